@@ -1,0 +1,27 @@
+"""sympy functions with a fixed meaning in generated code (the printers know them)."""
+
+import sympy as sp
+
+
+class WrapAngle(sp.Function):
+    """wrap(a) = a − 2π·ceil((a − π)/2π), the floor-mod wrap onto (−π, π].
+
+    Applied to output values only. Differentiating through it is an error: Jacobians are
+    taken of the unwrapped expression, whose derivative is the same wherever the wrap is
+    continuous.
+    """
+
+    nargs = 1
+
+    def fdiff(self, argindex=1):
+        raise TypeError("WrapAngle must not be differentiated: differentiate the unwrapped angle")
+
+
+class Fabs(sp.Function):
+    """|a|, left unevaluated: sympy's Abs pulls signs and factors out of its argument, which
+    hides the shared subexpression from CSE (1/|Dh| would be computed twice)."""
+
+    nargs = 1
+
+    def fdiff(self, argindex=1):
+        raise TypeError("Fabs is for output values only")

@@ -1,0 +1,119 @@
+"""Expression printers for the NumPy and C99 backends.
+
+Both expand small integer powers into products (x*x, never pow(x, 2) or x**2), print the
+wrap onto (−π, π] as a call to a floor-mod helper (never fmod), and refuse any function
+or power they do not know rather than print something that may not compile.
+The C printer writes every literal through ANGLESTATE_R() and every math function through
+an anglestate_* macro, so that one source compiles for double and for float.
+"""
+
+import sympy as sp
+from sympy.printing.c import C99CodePrinter
+from sympy.printing.numpy import NumPyPrinter
+from sympy.printing.precedence import PRECEDENCE
+
+from .functions import Fabs, WrapAngle
+
+MAX_EXPANDED_POWER = 4
+
+# sympy function name -> (C macro, NumPy callable)
+FUNCTIONS = {
+    "sin": ("anglestate_sin", "np.sin"),
+    "cos": ("anglestate_cos", "np.cos"),
+    "atan2": ("anglestate_atan2", "np.arctan2"),
+    "Abs": ("anglestate_fabs", "np.abs"),
+    "ceiling": ("anglestate_ceil", "np.ceil"),
+    "Max": ("anglestate_fmax", "np.maximum"),
+    "Min": ("anglestate_fmin", "np.minimum"),
+    Fabs.__name__: ("anglestate_fabs", "np.abs"),
+    WrapAngle.__name__: ("anglestate_wrap_angle", "_wrap_angle"),
+}
+
+
+class _ExpandedPowers:
+    """Shared power and function printing: products for |n| <= 4, sqrt for halves."""
+
+    one = "1"
+    sqrt_name = ""
+    backend = 0  # index into FUNCTIONS values
+
+    def _print_Pow(self, expr):
+        base, exp = expr.args
+        if exp == sp.Rational(1, 2):
+            return f"{self.sqrt_name}({self._print(base)})"
+        if exp == -sp.Rational(1, 2):
+            return f"({self.one}/{self.sqrt_name}({self._print(base)}))"
+        if exp.is_Integer and 1 <= abs(int(exp)) <= MAX_EXPANDED_POWER:
+            factor = self.parenthesize(base, PRECEDENCE["Mul"], strict=False)
+            product = "*".join([factor] * abs(int(exp)))
+            return f"({product})" if exp > 0 else f"({self.one}/({product}))"
+        raise NotImplementedError(f"no printer for the power {expr}")
+
+    def _print_call(self, expr):
+        name = FUNCTIONS[type(expr).__name__][self.backend]
+        args = [self._print(a) for a in expr.args]
+        if type(expr) in (sp.Max, sp.Min):  # n-ary in sympy, binary in C and NumPy
+            text = args[0]
+            for arg in args[1:]:
+                text = f"{name}({text}, {arg})"
+            return text
+        return f"{name}({', '.join(args)})"
+
+    def _print_Function(self, expr):
+        if type(expr).__name__ in FUNCTIONS:
+            return self._print_call(expr)
+        raise NotImplementedError(f"no printer for the function {type(expr).__name__}")
+
+
+for _name in FUNCTIONS:
+    setattr(_ExpandedPowers, f"_print_{_name}", _ExpandedPowers._print_call)
+
+
+class NumpyExpressionPrinter(_ExpandedPowers, NumPyPrinter):
+    """Prints element-wise NumPy expressions over arrays of any shape."""
+
+    one = "1.0"
+    sqrt_name = "np.sqrt"
+    backend = 1
+
+    def __init__(self):
+        super().__init__({"fully_qualified_modules": False, "allow_unknown_functions": False})
+
+    def _print_Float(self, expr):
+        return repr(float(expr))
+
+    def _print_Integer(self, expr):
+        return f"{int(expr)}.0"
+
+    def _print_Rational(self, expr):
+        return f"({expr.p}.0/{expr.q}.0)"
+
+    def _print_Pi(self, expr):
+        return "np.pi"
+
+
+class CExpressionPrinter(_ExpandedPowers, C99CodePrinter):
+    """Prints C99 expressions in anglestate_real through the macros of anglestate_real.h."""
+
+    one = "ANGLESTATE_R(1.0)"
+    sqrt_name = "anglestate_sqrt"
+    backend = 0
+
+    def _literal(self, value):
+        text = repr(abs(value))
+        if "." not in text and "e" not in text:
+            text += ".0"
+        literal = f"ANGLESTATE_R({text})"
+        return f"-{literal}" if value < 0 else literal
+
+    def _print_Float(self, expr):
+        return self._literal(float(expr))
+
+    def _print_Integer(self, expr):
+        return self._literal(float(int(expr)))
+
+    def _print_Rational(self, expr):
+        return f"({self._literal(float(expr.p))}/{self._literal(float(expr.q))})"
+
+    def _print_Pi(self, expr):
+        return "ANGLESTATE_PI"

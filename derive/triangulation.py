@@ -1,0 +1,194 @@
+"""Three-landmark triangulation and its error propagation, as sympy expressions.
+
+Bearings θ1..θ3 (robot frame) to landmarks (x1, y1), (x2, y2), (x3, y3) give the pose
+(x, y, ψ). Three position forms are built:
+
+* ``homogeneous_position`` (the default): ToTal (Pierlot & Van Droogenbroeck, T-RO 2014)
+  multiplied through by s12 = sin(θ2−θ1), s23 = sin(θ3−θ2), s31 = sin(θ1−θ3). Every cot
+  becomes a cos/sin pair, each circle centre becomes a homogeneous point (X, Y, s), and
+  the one remaining division is by Dh = s12·s23·s31·D. Dh vanishes only on the circle
+  through the three landmarks, so a robot in line with two landmarks (s = 0, where ToTal
+  has an infinite cot) is triangulated exactly, without clamping.
+* ``total_position``: the published ToTal with cot clamped to ±1e8.
+* ``font_llagunes_position``: the paper's Appendix, Eq. A.7 (circle intersection in a
+  frame at landmark 2 whose x' axis points at landmark 3).
+
+Derivatives do not differentiate these forms: by the inverse function theorem
+J = ∂pose/∂θ = H⁻¹ with H = ∂θ/∂pose, whose rows [(yi − y)/di², −(xi − x)/di², −1] are
+evaluated at the triangulated pose (mathematics.md, Error propagation). Second
+derivatives follow from ∂J/∂p = −J (∂H/∂p) J.
+"""
+
+import sympy as sp
+
+from .functions import Fabs, WrapAngle
+
+COT_CLAMP = sp.Float(1e8)
+
+
+def bearing(landmark, position, heading):
+    """θ = atan2(yl − y, xl − x) − ψ, unwrapped (mathematics.md, Conventions)."""
+    return sp.atan2(landmark[1] - position[1], landmark[0] - position[0]) - heading
+
+
+def landmark_points(landmarks):
+    """Split the flat (x1, y1, x2, y2, x3, y3) into three points."""
+    return [(landmarks[2 * i], landmarks[2 * i + 1]) for i in range(3)]
+
+
+def bearing_difference_sin_cos(bearings):
+    """(s12, c12), (s23, c23), (s31, c31) for θ2−θ1, θ3−θ2, θ1−θ3.
+
+    The third pair comes from the first two by the angle-sum identities, since
+    θ1 − θ3 = −((θ2 − θ1) + (θ3 − θ2)): two sin/cos pairs instead of three.
+    """
+    t1, t2, t3 = bearings
+    s12, c12 = sp.sin(t2 - t1), sp.cos(t2 - t1)
+    s23, c23 = sp.sin(t3 - t2), sp.cos(t3 - t2)
+    s31 = -(s12 * c23 + c12 * s23)
+    c31 = c12 * c23 - s12 * s23
+    return (s12, c12), (s23, c23), (s31, c31)
+
+
+def homogeneous_position_and_determinant(bearings, landmarks):
+    """Position (x, y), Dh and the sine product s12·s23·s31 of the homogeneous ToTal form.
+
+    With x1' = x1 − x2, y1' = y1 − y2, x3' = x3 − x2, y3' = y3 − y2 (ToTal's variables
+    scaled by the sine of their bearing difference):
+      X12 = s12·x1' + c12·y1',   Y12 = s12·y1' − c12·x1'
+      X23 = s23·x3' − c23·y3',   Y23 = s23·y3' + c23·x3'
+      X31 = s31·(x3' + x1') + c31·(y3' − y1'),  Y31 = s31·(y3' + y1') − c31·(x3' − x1')
+      K31 = s31·(x1'x3' + y1'y3') + c31·(x1'y3' − x3'y1')
+      Dh  = det [[X12, Y12, s12], [X23, Y23, s23], [X31, Y31, s31]] = s12·s23·s31·D
+      x = x2 + K31·(Y12·s23 − Y23·s12)/Dh,   y = y2 + K31·(X23·s12 − X12·s23)/Dh
+    """
+    (l1x, l1y), (l2x, l2y), (l3x, l3y) = landmark_points(landmarks)
+    (s12, c12), (s23, c23), (s31, c31) = bearing_difference_sin_cos(bearings)
+    x1, y1 = l1x - l2x, l1y - l2y
+    x3, y3 = l3x - l2x, l3y - l2y
+    X12, Y12 = s12 * x1 + c12 * y1, s12 * y1 - c12 * x1
+    X23, Y23 = s23 * x3 - c23 * y3, s23 * y3 + c23 * x3
+    X31 = s31 * (x3 + x1) + c31 * (y3 - y1)
+    Y31 = s31 * (y3 + y1) - c31 * (x3 - x1)
+    K31 = s31 * (x1 * x3 + y1 * y3) + c31 * (x1 * y3 - x3 * y1)
+    det_h = (s12 * (X23 * Y31 - X31 * Y23)
+             - s23 * (X12 * Y31 - X31 * Y12)
+             + s31 * (X12 * Y23 - X23 * Y12))
+    inv_det = 1 / det_h
+    x = l2x + K31 * (Y12 * s23 - Y23 * s12) * inv_det
+    y = l2y + K31 * (X23 * s12 - X12 * s23) * inv_det
+    return (x, y), det_h, s12 * s23 * s31
+
+
+def reliability_from_homogeneous(det_h, sine_product):
+    """1/|D| = |s12·s23·s31| / |Dh|: Pierlot's reliability, finite at pseudo-singularities."""
+    return Fabs(sine_product / det_h)
+
+
+def total_position_and_determinant(bearings, landmarks):
+    """Published ToTal: cot clamped to ±1e8, x = x2 + k31'(y12' − y23')/D, y = y2 + k31'(x23' − x12')/D."""
+    t1, t2, t3 = bearings
+    (l1x, l1y), (l2x, l2y), (l3x, l3y) = landmark_points(landmarks)
+
+    def clamped_cot(angle):
+        return sp.Max(-COT_CLAMP, sp.Min(COT_CLAMP, sp.cos(angle) / sp.sin(angle)))
+
+    x1, y1 = l1x - l2x, l1y - l2y
+    x3, y3 = l3x - l2x, l3y - l2y
+    t12, t23 = clamped_cot(t2 - t1), clamped_cot(t3 - t2)
+    t31 = sp.Max(-COT_CLAMP, sp.Min(COT_CLAMP, (1 - t12 * t23) / (t12 + t23)))
+    x12, y12 = x1 + t12 * y1, y1 - t12 * x1
+    x23, y23 = x3 - t23 * y3, y3 + t23 * x3
+    x31, y31 = (x3 + x1) + t31 * (y3 - y1), (y3 + y1) - t31 * (x3 - x1)
+    k31 = x1 * x3 + y1 * y3 + t31 * (x1 * y3 - x3 * y1)
+    det = (x12 - x23) * (y23 - y31) - (y12 - y23) * (x23 - x31)
+    inv_det = 1 / det
+    return (l2x + k31 * (y12 - y23) * inv_det, l2y + k31 * (x23 - x12) * inv_det), det
+
+
+def font_llagunes_position(bearings, landmarks):
+    """Paper Eq. A.7: α = θ2−θ1, β = θ3−θ2, frame at landmark 2 with x' toward landmark 3,
+    η = (x3' − x1' − y1'·cotα)/(x3'·cotβ − y1' + x1'·cotα), xR' = x3'(1 − η·cotβ)/(1 + η²),
+    yR' = −η·xR', rotated back by φ = atan2(y3 − y2, x3 − x2). Singular where xR' → 0."""
+    t1, t2, t3 = bearings
+    (l1x, l1y), (l2x, l2y), (l3x, l3y) = landmark_points(landmarks)
+    phi = sp.atan2(l3y - l2y, l3x - l2x)
+    cphi, sphi = sp.cos(phi), sp.sin(phi)
+    x3p = (l3x - l2x) * cphi + (l3y - l2y) * sphi
+    x1p = (l1x - l2x) * cphi + (l1y - l2y) * sphi
+    y1p = -(l1x - l2x) * sphi + (l1y - l2y) * cphi
+    cot_a = sp.cos(t2 - t1) / sp.sin(t2 - t1)
+    cot_b = sp.cos(t3 - t2) / sp.sin(t3 - t2)
+    eta = (x3p - x1p - y1p * cot_a) / (x3p * cot_b - y1p + x1p * cot_a)
+    xr = x3p * (1 - eta * cot_b) / (1 + eta * eta)
+    yr = -eta * xr
+    return l2x + xr * cphi - yr * sphi, l2y + xr * sphi + yr * cphi
+
+
+def unwrapped_heading(position, bearings, landmarks):
+    """ψ = atan2(y1 − y, x1 − x) − θ1 (unwrapped; wrap only the output value)."""
+    return bearing(landmark_points(landmarks)[0], position, 0) - bearings[0]
+
+
+def wrapped_pose(position, bearings, landmarks):
+    """(x, y, wrap(ψ)) as a 3-vector."""
+    return sp.Matrix([position[0], position[1],
+                      WrapAngle(unwrapped_heading(position, bearings, landmarks))])
+
+
+def bearing_jacobian(position, landmarks):
+    """H = ∂θ/∂(x, y, ψ): rows [(yi − y)/di², −(xi − x)/di², −1]."""
+    rows = []
+    for lx, ly in landmark_points(landmarks):
+        dx, dy = lx - position[0], ly - position[1]
+        inv_d2 = 1 / (dx * dx + dy * dy)
+        rows.append([dy * inv_d2, -dx * inv_d2, -1])
+    return sp.Matrix(rows)
+
+
+def inverse_3x3(matrix):
+    """M⁻¹ = adj(M)/det(M) from explicit 2×2 cofactors, det expanded along the first row.
+
+    Written out because sympy's adjugate() simplifies and takes minutes on these entries.
+    """
+    m = matrix
+
+    def cofactor(i, j):
+        rows = [r for r in range(3) if r != i]
+        cols = [c for c in range(3) if c != j]
+        minor = (m[rows[0], cols[0]] * m[rows[1], cols[1]]
+                 - m[rows[0], cols[1]] * m[rows[1], cols[0]])
+        return minor if (i + j) % 2 == 0 else -minor
+
+    adj = sp.Matrix(3, 3, lambda i, j: cofactor(j, i))
+    inv_det = 1 / sum(m[0, j] * adj[j, 0] for j in range(3))
+    return adj * inv_det
+
+
+def pose_jacobian(position, landmarks):
+    """J = ∂(x, y, ψ)/∂θ = H⁻¹ evaluated at the triangulated position."""
+    return inverse_3x3(bearing_jacobian(position, landmarks))
+
+
+def pose_hessian_diagonal(position, landmarks, jacobian):
+    """Column k holds ∂²pose/∂θk² = Σ_m (∂J/∂p_m)[:, k] J[m, k], with ∂J/∂p_m = −J (∂H/∂p_m) J.
+
+    H does not depend on ψ, so m runs over x and y only. ``jacobian`` is J at ``position``
+    (pass symbols to keep the expressions staged); ``position`` must be two symbols.
+    """
+    h = bearing_jacobian(position, landmarks)
+    dj = [-jacobian * h.diff(p) * jacobian for p in position]
+    columns = [sum((dj[m][:, k] * jacobian[m, k] for m in range(2)), sp.zeros(3, 1))
+               for k in range(3)]
+    return sp.Matrix.hstack(*columns)
+
+
+def first_order_covariance(jacobian, sigma):
+    """Cov(pose) ≈ J diag(σ1², σ2², σ3²) Jᵀ (paper, Section 3)."""
+    return jacobian * sp.diag(*[s * s for s in sigma]) * jacobian.T
+
+
+def second_order_bias(hessian_diagonal, sigma):
+    """E[δpose] ≈ ½ Σk (∂²pose/∂θk²) σk² (paper, Section 3)."""
+    return sum((hessian_diagonal[:, k] * sigma[k] * sigma[k] for k in range(3)),
+               sp.zeros(3, 1)) / 2

@@ -1,0 +1,113 @@
+"""Vectorized triangulation from bearings: pose, Jacobian, covariance and bias.
+
+Every function takes bearings of shape (..., 3) (rad, robot frame, CCW positive; they may
+be unwrapped) and landmarks of shape (3, 2) or (..., 3, 2) (m), broadcast against each
+other. The heading comes out wrapped to (−π, π].
+
+Singular rows are NaN, never an exception: a row is NaN when a bearing is NaN or
+infinite, when |D| <= epsilon (the robot is on or near the circle through the three
+landmarks, or landmarks coincide; D is Pierlot's determinant, 1/|D| the reliability),
+or when a result overflows. A robot in line with two landmarks (a bearing difference of
+0 or π) is *not* singular and is triangulated exactly. Wrong shapes or types, and
+non-finite landmarks or sigma, raise ValueError naming the argument.
+"""
+
+import numpy as np
+
+from ..generated.py import triangulation as generated
+from .validation import finite_array, positive_scalar, real_array, sigma_array
+
+DEFAULT_EPSILON = 1e-9
+"""Default threshold on |D| (m²); D is of order 1 for landmarks a few metres apart."""
+
+CHUNK = 1 << 14
+"""Rows evaluated per pass: bounds the temporaries' memory and keeps them in cache."""
+
+
+def _prepare(bearings, landmarks, epsilon, sigma=None):
+    """Validated inputs as (n, k) row arrays, or (k,) when shared by every row."""
+    bearings = real_array("bearings", bearings, (3,))
+    landmarks = finite_array("landmarks", real_array("landmarks", landmarks, (3, 2)))
+    epsilon = positive_scalar("epsilon", epsilon)
+    inputs = [bearings, landmarks.reshape(landmarks.shape[:-2] + (6,))]
+    if sigma is not None:
+        inputs.append(sigma_array(sigma))
+    batch = np.broadcast_shapes(*(a.shape[:-1] for a in inputs))
+    rows = [a if a.ndim == 1 else np.broadcast_to(a, batch + a.shape[-1:]).reshape(-1, a.shape[-1])
+            for a in inputs]
+    return rows, batch, epsilon
+
+
+def _evaluate(kernel, rows, batch, epsilon, shapes):
+    """Run a generated kernel chunk by chunk; NaN where singular or non-finite."""
+    n = int(np.prod(batch, dtype=np.int64))
+    results = [np.empty((n,) + shape) for shape in shapes]
+    with np.errstate(all="ignore"):
+        for start in range(0, n, CHUNK):
+            chunk = slice(start, min(start + CHUNK, n))
+            inputs = [a if a.ndim == 1 else a[chunk] for a in rows]
+            *values, reliability = kernel(*inputs)
+            count = chunk.stop - chunk.start
+            good = np.broadcast_to(reliability * epsilon < 1.0, (count,))
+            good = good & np.broadcast_to(np.isfinite(inputs[0]).all(axis=-1), (count,))
+            for value in values:
+                good &= np.isfinite(value.reshape(count, -1)).all(axis=-1)
+            for result, value in zip(results, values):
+                result[chunk] = value
+                result[chunk][~good] = np.nan
+    return [r.reshape(batch + r.shape[1:]) for r in results]
+
+
+def _run(kernel, shapes, bearings, landmarks, epsilon, sigma=None):
+    rows, batch, epsilon = _prepare(bearings, landmarks, epsilon, sigma)
+    return _evaluate(kernel, rows, batch, epsilon, shapes)
+
+
+def triangulate(bearings, landmarks, *, epsilon=DEFAULT_EPSILON):
+    """Poses (..., 3) = (x, y, ψ) from bearings (..., 3) and landmarks (3, 2)."""
+    (pose,) = _run(generated.triangulate, [(3,)], bearings, landmarks, epsilon)
+    return pose
+
+
+def triangulate_with_jacobian(bearings, landmarks, *, epsilon=DEFAULT_EPSILON):
+    """Poses (..., 3) and J = ∂(x, y, ψ)/∂(θ1, θ2, θ3), shape (..., 3, 3)."""
+    pose, jacobian = _run(generated.triangulate_with_jacobian, [(3,), (3, 3)],
+                          bearings, landmarks, epsilon)
+    return pose, jacobian
+
+
+def pose_covariance(bearings, landmarks, sigma, *, epsilon=DEFAULT_EPSILON):
+    """First-order covariance J diag(σ²) Jᵀ, shape (..., 3, 3); sigma scalar or (..., 3) rad."""
+    (covariance,) = _run(generated.pose_covariance, [(3, 3)], bearings, landmarks, epsilon, sigma)
+    return covariance
+
+
+def pose_bias(bearings, landmarks, sigma, *, epsilon=DEFAULT_EPSILON):
+    """Second-order bias E[pose estimate − pose] ≈ ½ Σk ∂²pose/∂θk² σk², shape (..., 3)."""
+    (bias,) = _run(generated.pose_bias, [(3,)], bearings, landmarks, epsilon, sigma)
+    return bias
+
+
+def reliability(bearings, landmarks):
+    """Pierlot's reliability 1/|D| (1/m²), shape (...); inf on the singular circle, NaN
+    where a bearing is not finite."""
+    rows, batch, _ = _prepare(bearings, landmarks, DEFAULT_EPSILON)
+    with np.errstate(all="ignore"):
+        _, value = generated.triangulate(*rows)
+        value = np.where(np.isfinite(rows[0]).all(axis=-1), value, np.nan)
+    return np.broadcast_to(value, (int(np.prod(batch, dtype=np.int64)),)).reshape(batch)
+
+
+def bearings_from_pose(pose, landmarks):
+    """Bearings (..., 3) wrapped to (−π, π] seen from poses (..., 3): θi = atan2(yi − y, xi − x) − ψ."""
+    pose = real_array("pose", pose, (3,))
+    landmarks = finite_array("landmarks", real_array("landmarks", landmarks, (3, 2)))
+    dx = landmarks[..., 0] - pose[..., None, 0]
+    dy = landmarks[..., 1] - pose[..., None, 1]
+    return wrap_angle(np.arctan2(dy, dx) - pose[..., None, 2])
+
+
+def wrap_angle(angle):
+    """Angles wrapped onto (−π, π] by floor-mod: a − 2π·ceil((a − π)/2π)."""
+    angle = np.asarray(angle, dtype=float)
+    return angle - 2.0 * np.pi * np.ceil((angle - np.pi) / (2.0 * np.pi))

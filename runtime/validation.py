@@ -1,0 +1,61 @@
+"""Input checks shared by the runtime API: clear ValueErrors that name the argument."""
+
+import numpy as np
+
+
+def real_array(name, value, trailing):
+    """``value`` as a float64 array whose last axes are ``trailing``.
+
+    Integer and float arrays are accepted (float32 is computed in float64); bool,
+    complex, object and string arrays are refused, as are wrong trailing shapes.
+    """
+    try:
+        array = np.asarray(value)
+    except Exception as error:  # ragged lists and the like
+        raise ValueError(f"{name} is not an array of numbers: {error}") from None
+    if array.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must hold real numbers, got dtype {array.dtype}")
+    n = len(trailing)
+    if array.ndim < n or array.shape[array.ndim - n:] != tuple(trailing):
+        expected = "(..., " + ", ".join(str(t) for t in trailing) + ")"
+        raise ValueError(f"{name} must have shape {expected}, got {array.shape}")
+    return array.astype(np.float64, copy=False)
+
+
+def finite_array(name, array):
+    """Refuse NaN or infinite entries, naming the first one."""
+    bad = ~np.isfinite(array)
+    if bad.any():
+        index = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise ValueError(f"{name} must be finite, got {array[index]} at index {index}")
+    return array
+
+
+def positive_scalar(name, value):
+    """A positive finite float."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a positive number, got {value!r}") from None
+    if not (np.isfinite(number) and number > 0):
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    return number
+
+
+def sigma_array(value):
+    """Bearing standard deviations: a scalar or (..., 3), finite and non-negative."""
+    try:
+        array = np.asarray(value)
+    except Exception as error:
+        raise ValueError(f"sigma is not an array of numbers: {error}") from None
+    if array.dtype.kind not in "iuf":
+        raise ValueError(f"sigma must hold real numbers, got dtype {array.dtype}")
+    array = array.astype(np.float64, copy=False)
+    if array.ndim == 0:
+        array = np.full(3, float(array))
+    elif array.shape[-1] != 3:
+        raise ValueError(f"sigma must be a scalar or have shape (..., 3), got {array.shape}")
+    finite_array("sigma", array)
+    if (array < 0).any():
+        raise ValueError(f"sigma must be non-negative, got {array[array < 0].flat[0]}")
+    return array
