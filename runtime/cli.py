@@ -54,7 +54,7 @@ def build_parser():
     gen.set_defaults(func=cmd_generate)
     ver = sub.add_parser("verify", help="check the generated derivations on fresh random inputs")
     ver.add_argument("--samples", type=int, default=2000, help="random configurations per check")
-    ver.add_argument("--monte-carlo", type=int, default=200_000, metavar="N",
+    ver.add_argument("--monte-carlo", type=int, default=1_000_000, metavar="N",
                      help="noise samples per Monte Carlo configuration")
     ver.add_argument("--seed", type=int, default=None, help="random seed (default: fresh)")
     ver.set_defaults(func=cmd_verify)

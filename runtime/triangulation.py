@@ -6,8 +6,8 @@ other. The heading comes out wrapped to (−π, π].
 
 Singular rows are NaN, never an exception: a row is NaN when a bearing is NaN or
 infinite, when |D| <= epsilon (the robot is on or near the circle through the three
-landmarks, or landmarks coincide; D is Pierlot's determinant, 1/|D| the reliability),
-or when a result overflows. A robot in line with two landmarks (a bearing difference of
+landmarks; D is Pierlot's determinant, 1/|D| the reliability), when two landmarks
+coincide (see COINCIDENT; D does not see that), or when a result overflows. A robot in line with two landmarks (a bearing difference of
 0 or π) is *not* singular and is triangulated exactly. Wrong shapes or types, and
 non-finite landmarks or sigma, raise ValueError naming the argument.
 """
@@ -19,6 +19,10 @@ from .validation import finite_array, positive_scalar, real_array, sigma_array
 
 DEFAULT_EPSILON = 1e-9
 """Default threshold on |D| (m²); D is of order 1 for landmarks a few metres apart."""
+
+COINCIDENT = 1e-9
+"""Landmarks closer than COINCIDENT × max(1 m, largest |coordinate|) count as coincident:
+the layout is degenerate (ToTal's D does not see it) and the row is NaN."""
 
 CHUNK = 1 << 14
 """Rows evaluated per pass: bounds the temporaries' memory and keeps them in cache."""
@@ -38,6 +42,14 @@ def _prepare(bearings, landmarks, epsilon, sigma=None):
     return rows, batch, epsilon
 
 
+def distinct_landmarks(landmarks):
+    """True where no two of the three landmarks (..., 6) coincide (see COINCIDENT)."""
+    points = landmarks.reshape(landmarks.shape[:-1] + (3, 2))
+    scale = np.maximum(1.0, np.abs(points).max(axis=(-1, -2)))
+    gaps = [np.hypot(*(points[..., i, :] - points[..., (i + 1) % 3, :]).T).T for i in range(3)]
+    return np.minimum(np.minimum(gaps[0], gaps[1]), gaps[2]) > COINCIDENT * scale
+
+
 def _evaluate(kernel, rows, batch, epsilon, shapes):
     """Run a generated kernel chunk by chunk; NaN where singular or non-finite."""
     n = int(np.prod(batch, dtype=np.int64))
@@ -50,6 +62,7 @@ def _evaluate(kernel, rows, batch, epsilon, shapes):
             count = chunk.stop - chunk.start
             good = np.broadcast_to(reliability * epsilon < 1.0, (count,))
             good = good & np.broadcast_to(np.isfinite(inputs[0]).all(axis=-1), (count,))
+            good = good & np.broadcast_to(distinct_landmarks(inputs[1]), (count,))
             for value in values:
                 good &= np.isfinite(value.reshape(count, -1)).all(axis=-1)
             for result, value in zip(results, values):
@@ -95,6 +108,7 @@ def reliability(bearings, landmarks):
     with np.errstate(all="ignore"):
         _, value = generated.triangulate(*rows)
         value = np.where(np.isfinite(rows[0]).all(axis=-1), value, np.nan)
+        value = np.where(distinct_landmarks(rows[1]), value, np.inf)
     return np.broadcast_to(value, (int(np.prod(batch, dtype=np.int64)),)).reshape(batch)
 
 

@@ -42,7 +42,8 @@ typedef double anglestate_real;
 #define ANGLESTATE_OK 0
 #define ANGLESTATE_ERR_NONFINITE 1 /* an input is NaN or infinite: outputs are NaN */
 #define ANGLESTATE_ERR_SINGULAR 2  /* |D| <= epsilon (robot on or near the circle through
-                                      the landmarks, or coincident landmarks), or a result
+                                      the landmarks), two landmarks closer than 1e-9 x
+                                      max(1 m, largest |coordinate|), or a result
                                       overflowed: outputs are NaN */
 #define ANGLESTATE_ERR_ARGUMENT 3  /* epsilon is not a positive finite number: outputs are NaN */
 

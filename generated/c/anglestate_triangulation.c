@@ -576,7 +576,29 @@ static void anglestate_fill_nan(anglestate_real *values, int count)
     }
 }
 
-/* Status of a call before evaluation: inputs finite, epsilon positive, sigma >= 0. */
+/* Nonzero when no two landmarks are closer than 1e-9 x max(1 m, largest |coordinate|):
+ * coincident landmarks make the layout degenerate, and ToTal's D does not see it. */
+static int anglestate_distinct_landmarks(const anglestate_real landmarks[6])
+{
+    anglestate_real scale = ANGLESTATE_R(1.0);
+    int i;
+    for (i = 0; i < 6; ++i) {
+        scale = anglestate_fmax(scale, anglestate_fabs(landmarks[i]));
+    }
+    for (i = 0; i < 3; ++i) {
+        const int j = (i + 1) % 3;
+        const anglestate_real dx = landmarks[2 * i] - landmarks[2 * j];
+        const anglestate_real dy = landmarks[2 * i + 1] - landmarks[2 * j + 1];
+        const anglestate_real gap = ANGLESTATE_R(1e-9) * scale;
+        if (dx * dx + dy * dy <= gap * gap) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* Status of a call before evaluation: inputs finite, epsilon positive, sigma >= 0,
+ * landmarks distinct. */
 static int anglestate_precheck(const anglestate_real bearings[3], const anglestate_real landmarks[6],
                                const anglestate_real *sigma, anglestate_real epsilon)
 {
@@ -592,6 +614,9 @@ static int anglestate_precheck(const anglestate_real bearings[3], const anglesta
         if (sigma[i] < ANGLESTATE_R(0.0)) {
             return ANGLESTATE_ERR_ARGUMENT;
         }
+    }
+    if (!anglestate_distinct_landmarks(landmarks)) {
+        return ANGLESTATE_ERR_SINGULAR;
     }
     return ANGLESTATE_OK;
 }

@@ -79,8 +79,8 @@ void anglestate_triangulate_font_llagunes_kernel(const anglestate_real bearings[
 
 /* Checked entry points. Each returns ANGLESTATE_OK (0), or ANGLESTATE_ERR_NONFINITE when
  * an input is NaN or infinite, ANGLESTATE_ERR_SINGULAR when |D| <= epsilon (the robot is
- * on or near the circle through the landmarks, or the landmarks coincide) or a result
- * is not finite, ANGLESTATE_ERR_ARGUMENT when epsilon is not positive and finite or a
+ * on or near the circle through the landmarks), two landmarks coincide (closer than
+ * 1e-9 x max(1 m, largest |coordinate|)) or a result is not finite, ANGLESTATE_ERR_ARGUMENT when epsilon is not positive and finite or a
  * sigma is negative; on any error every output is NaN. Bearings may be unwrapped; the
  * heading comes out wrapped to (-pi, pi]. Robots in line with two landmarks (bearing
  * differences of 0 or pi) are exact: the homogeneous form has no clamped cot.

@@ -1,0 +1,82 @@
+"""Compile C sources into a shared library or object and load it with ctypes (for tests).
+
+``compiler()`` finds gcc or cc; without one the calling test is skipped, unless the
+environment variable ANGLESTATE_REQUIRE_CC=1 is set (CI), in which case it fails.
+"""
+
+import ctypes
+import os
+import pathlib
+import shutil
+import subprocess
+
+import pytest
+
+REPO = pathlib.Path(__file__).resolve().parent.parent
+GENERATED_C = REPO / "generated" / "c"
+TESTS_C = REPO / "tests" / "c"
+
+STRICT_FLAGS = [
+    "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wdouble-promotion",
+    "-Werror", "-O2", "-fPIC", "-shared",
+]
+LIBS = ["-lm"]
+
+
+def compiler():
+    """Path of a C compiler ($CC, gcc or cc); skip the test (or fail under
+    ANGLESTATE_REQUIRE_CC=1) when there is none."""
+    for name in (os.environ.get("CC"), "gcc", "cc"):
+        path = shutil.which(name) if name else None
+        if path:
+            return path
+    if os.environ.get("ANGLESTATE_REQUIRE_CC") == "1":
+        pytest.fail("no C compiler found and ANGLESTATE_REQUIRE_CC=1")
+    pytest.skip("no C compiler")
+
+
+def run_compiler(args):
+    """Run the compiler with ``args``; raise RuntimeError carrying its stderr on failure."""
+    command = [compiler(), *map(str, args)]
+    result = subprocess.run(command, capture_output=True, text=True)
+    if result.returncode != 0:
+        raise RuntimeError(
+            f"compilation failed ({result.returncode}): {' '.join(command)}\n{result.stderr}")
+    return result
+
+
+def _include_flags(sources, include_dirs):
+    dirs = [GENERATED_C, *include_dirs, *(pathlib.Path(s).resolve().parent for s in sources)]
+    return [f"-I{d}" for d in dict.fromkeys(dirs)]
+
+
+def _define_flags(defines):
+    return [f"-D{d}" for d in defines]
+
+
+def build_shared(sources, tmp_dir, defines=(), flags=STRICT_FLAGS, include_dirs=(), name=None):
+    """Compile ``sources`` into a shared library in ``tmp_dir`` and load it (ctypes.CDLL).
+
+    Each distinct set of sources and defines gets its own file name unless ``name`` is
+    given, so a double and a float build can be loaded side by side.
+    """
+    sources = [pathlib.Path(s) for s in sources]
+    if name is None:
+        name = "_".join([s.stem for s in sources] + [d.replace("=", "_") for d in defines])
+    output = pathlib.Path(tmp_dir) / f"lib{name}.so"
+    run_compiler([*flags, *_define_flags(defines), *_include_flags(sources, include_dirs),
+                  *sources, "-o", output, *LIBS])
+    return ctypes.CDLL(str(output))
+
+
+def build_object(source, output, defines=(), flags=STRICT_FLAGS, include_dirs=()):
+    """Compile one source into an object file (``-c``; ``-shared`` dropped); return its path."""
+    flags = [f for f in flags if f != "-shared"]
+    run_compiler([*flags, *_define_flags(defines), *_include_flags([source], include_dirs),
+                  "-c", source, "-o", output])
+    return pathlib.Path(output)
+
+
+def generated_sources():
+    """The generated C translation units."""
+    return sorted(GENERATED_C.glob("*.c"))

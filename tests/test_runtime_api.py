@@ -1,0 +1,131 @@
+"""The public Python triangulation API: shapes, broadcasting, NaN flags, clear errors."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import anglestate.runtime as rt
+from anglestate.runtime import checks
+
+LANDMARKS = checks.PIERLOT_LANDMARKS
+
+
+def _bearings(pose, landmarks=LANDMARKS):
+    return rt.bearings_from_pose(pose, landmarks)
+
+
+def test_runtime_does_not_import_the_symbolic_stack():
+    code = ("import sys, anglestate.runtime, anglestate.runtime.cli, anglestate.runtime.checks; "
+            "bad = [m for m in ('sympy', 'casadi', 'jinja2') if m in sys.modules]; "
+            "print(bad); sys.exit(1 if bad else 0)")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_shapes_and_batch_broadcasting():
+    rng = np.random.default_rng(0)
+    lms, poses = checks.random_configurations(rng, 24)
+    bearings = _bearings(poses, lms)
+    assert rt.triangulate(bearings[0], lms[0]).shape == (3,)
+    assert rt.triangulate(bearings.reshape(4, 6, 3), lms.reshape(4, 6, 3, 2)).shape == (4, 6, 3)
+    pose, jac = rt.triangulate_with_jacobian(bearings.reshape(2, 12, 3), lms.reshape(2, 12, 3, 2))
+    assert pose.shape == (2, 12, 3) and jac.shape == (2, 12, 3, 3)
+    assert rt.pose_covariance(bearings, lms, 0.01).shape == (24, 3, 3)
+    assert rt.pose_bias(bearings, lms, [0.01, 0.02, 0.03]).shape == (24, 3)
+    assert rt.reliability(bearings, lms).shape == (24,)
+    # one layout for a batch of bearings
+    single = _bearings(poses[:5], lms[0])
+    np.testing.assert_allclose(rt.triangulate(single, lms[0])[:, :2], poses[:5, :2], atol=1e-9)
+
+
+def test_batch_larger_than_a_chunk_matches_row_by_row(monkeypatch):
+    rng = np.random.default_rng(1)
+    lms, poses = checks.random_configurations(rng, 50)
+    bearings = _bearings(poses, lms)
+    monkeypatch.setattr("anglestate.runtime.triangulation.CHUNK", 7)
+    batched = rt.triangulate(bearings, lms)
+    for n in range(50):
+        np.testing.assert_array_equal(batched[n], rt.triangulate(bearings[n], lms[n]))
+
+
+def test_empty_batch():
+    assert rt.triangulate(np.zeros((0, 3)), LANDMARKS).shape == (0, 3)
+    pose, jac = rt.triangulate_with_jacobian(np.zeros((0, 3)), LANDMARKS)
+    assert pose.shape == (0, 3) and jac.shape == (0, 3, 3)
+
+
+def test_int_and_float32_inputs_are_computed_in_double():
+    pose = np.array([0.1, -0.2, 0.3])
+    bearings = _bearings(pose)
+    out32 = rt.triangulate(bearings.astype(np.float32), LANDMARKS.astype(np.float32))
+    assert out32.dtype == np.float64
+    assert np.abs(out32 - pose).max() < 1e-5
+    assert np.isfinite(rt.triangulate(np.array([0, 2, 4]), LANDMARKS.round() + [[0, 0], [0, 0], [1, 0]])).all()
+
+
+def test_heading_wrapped_to_half_open_interval():
+    for psi in (np.pi, -np.pi, np.pi - 1e-12, 3 * np.pi):
+        pose = np.array([0.2, 0.1, psi])
+        out = rt.triangulate(_bearings(pose) + 4 * np.pi, LANDMARKS)
+        assert -np.pi < out[2] <= np.pi
+        assert abs(rt.wrap_angle(out[2] - psi)) < 1e-12
+    assert rt.wrap_angle(-np.pi) == np.pi and rt.wrap_angle(np.pi) == np.pi
+
+
+def test_singular_and_non_finite_rows_are_nan_not_exceptions():
+    # landmarks exactly on the unit circle (Pierlot's 0.866 is only close to it)
+    lms = np.array([[0.0, 1.0], [-np.sqrt(0.75), -0.5], [np.sqrt(0.75), -0.5]])
+    on_circle = np.array([np.cos(0.3), np.sin(0.3), 0.2])
+    good = np.array([0.3, -0.2, 1.0])
+    bearings = np.stack([_bearings(good, lms), _bearings(on_circle, lms), [np.nan, 0.1, 0.2],
+                         [np.inf, 0.1, 0.2], _bearings(good, lms)])
+    pose = rt.triangulate(bearings, lms)
+    assert np.isnan(pose[1:4]).all()
+    np.testing.assert_allclose(pose[[0, 4]], [good, good], atol=1e-12)
+    pose, jac = rt.triangulate_with_jacobian(bearings, lms)
+    assert np.isnan(jac[1:4]).all() and np.isfinite(jac[[0, 4]]).all()
+    assert np.isnan(rt.pose_covariance(bearings, lms, 0.01)[1:4]).all()
+    assert np.isnan(rt.pose_bias(bearings, lms, 0.01)[1:4]).all()
+    rel = rt.reliability(bearings, lms)
+    assert np.isnan(rel[2:4]).all() and rel[1] > 1e9 and rel[0] < 10
+
+
+def test_epsilon_sets_the_singular_threshold():
+    near = np.array([1.05 * np.cos(0.3), 1.05 * np.sin(0.3), 0.0])  # 5 % outside the circle
+    bearings = _bearings(near)
+    inv_d = rt.reliability(bearings, LANDMARKS)
+    assert np.isfinite(rt.triangulate(bearings, LANDMARKS, epsilon=0.5 / inv_d)).all()
+    assert np.isnan(rt.triangulate(bearings, LANDMARKS, epsilon=2.0 / inv_d)).all()
+
+
+@pytest.mark.parametrize("pair", [(0, 1), (1, 2), (0, 2)])
+def test_coincident_landmarks_are_singular(pair):
+    lms = LANDMARKS.copy()
+    lms[pair[1]] = lms[pair[0]] + [1e-12, 0.0]
+    bearings = _bearings(np.array([0.1, 0.2, 0.3]), lms)
+    assert np.isnan(rt.triangulate(bearings, lms)).all()
+    assert np.isinf(rt.reliability(bearings, lms))
+    lms[pair[1]] = lms[pair[0]] + [1e-6, 0.0]  # close, but distinct: not flagged by the layout test
+    assert np.isfinite(rt.reliability(bearings, lms))
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda: rt.triangulate(np.zeros((5, 2)), LANDMARKS), r"bearings must have shape \(\.\.\., 3\), got \(5, 2\)"),
+    (lambda: rt.triangulate(np.zeros(3), np.zeros((2, 2))), r"landmarks must have shape \(\.\.\., 3, 2\)"),
+    (lambda: rt.triangulate(np.zeros(3), [[0, np.nan], [1, 0], [0, 1]]), r"landmarks must be finite, got nan at index \(0, 1\)"),
+    (lambda: rt.triangulate(np.array(["a", "b", "c"]), LANDMARKS), r"bearings must hold real numbers, got dtype <U1"),
+    (lambda: rt.triangulate(np.zeros(3, dtype=complex), LANDMARKS), r"bearings must hold real numbers"),
+    (lambda: rt.triangulate(np.array([None, 1, 2], dtype=object), LANDMARKS), r"bearings must hold real numbers, got dtype object"),
+    (lambda: rt.triangulate([[0, 1], [2]], LANDMARKS), r"bearings is not an array of numbers"),
+    (lambda: rt.triangulate(np.zeros(3), LANDMARKS, epsilon=0.0), r"epsilon must be a positive finite number, got 0.0"),
+    (lambda: rt.triangulate(np.zeros(3), LANDMARKS, epsilon="x"), r"epsilon must be a positive number, got 'x'"),
+    (lambda: rt.pose_covariance(np.zeros(3), LANDMARKS, -0.1), r"sigma must be non-negative, got -0.1"),
+    (lambda: rt.pose_covariance(np.zeros(3), LANDMARKS, [0.1, 0.2]), r"sigma must be a scalar or have shape \(\.\.\., 3\)"),
+    (lambda: rt.pose_bias(np.zeros(3), LANDMARKS, np.inf), r"sigma must be finite, got inf"),
+    (lambda: rt.triangulate(np.zeros((4, 3)), np.zeros((3, 3, 2))), r"shape|broadcast"),
+])
+def test_bad_input_raises_value_error_naming_the_argument(call, message):
+    with pytest.raises(ValueError, match=message):
+        call()
