@@ -67,6 +67,11 @@ class Spec:
     outputs: tuple
     intermediates: tuple = ()
 
+    def __post_init__(self):
+        names = [a.name for a in self.inputs] + [o.argument.name for o in self.outputs]
+        if len(set(names)) != len(names):
+            raise ValueError(f"spec {self.name}: argument names must be unique, got {names}")
+
 
 def output(name, shape, doc, matrix):
     """An Output from a sympy Matrix (or scalar) of the given shape."""
@@ -163,6 +168,17 @@ def _topological(statements):
     return ordered
 
 
+def _live(statements, outputs):
+    """The statements that the outputs need, directly or through other statements."""
+    needed = set().union(*(e.free_symbols for e in outputs))
+    live = []
+    for sym, expr in reversed(statements):
+        if sym in needed:
+            live.append((sym, expr))
+            needed |= expr.free_symbols
+    return live[::-1]
+
+
 def eliminate_common_subexpressions(spec):
     """CSE over the intermediates and outputs of a spec.
 
@@ -175,6 +191,7 @@ def eliminate_common_subexpressions(spec):
     replacements, reduced = sp.cse(expressions, symbols=sp.numbered_symbols("t"), order="canonical")
     statements = _topological(list(replacements) + list(zip(symbols, reduced[:len(symbols)])))
     reduced_outputs = reduced[len(symbols):]
+    statements = _live(statements, reduced_outputs)
     ops_after = op_count([e for _, e in statements] + reduced_outputs)
     return statements, reduced_outputs, ops_before, ops_after
 

@@ -7,13 +7,26 @@ what ``anglestate generate`` writes under generated/.
 
 import sympy as sp
 
+from . import angular_state, omniwheel, pose_ekf
 from . import triangulation as tri
 from .codegen import Argument, Module, Spec, generate_files, intermediate_symbols, output
-from .functions import Fabs
+from .functions import Fabs, WrapAngle
 
 BEARINGS = Argument("bearings", (3,), "bearings θ1, θ2, θ3 to landmarks 1..3 in the robot frame (rad)")
 LANDMARKS = Argument("landmarks", (6,), "landmark positions x1, y1, x2, y2, x3, y3 (m)")
 SIGMA = Argument("sigma", (3,), "standard deviations σ1, σ2, σ3 of the bearing noise (rad)")
+
+POSE = Argument("pose", (3,), "pose x, y (m), heading ψ (rad)")
+DELTA = Argument("delta", (3,), "body-frame displacement Δx, Δy (m), Δψ (rad) over one odometry interval, "
+                 "in the robot frame at its start")
+LANDMARK = Argument("landmark", (2,), "one landmark position x, y (m)")
+WHEEL_INCREMENTS = Argument("wheel_increments", (3,), "wheel-angle increments Δφ1..3 over the interval (rad)")
+WHEEL_RATES = Argument("wheel_rates", (3,), "wheel rates φ̇1..3 (rad/s)")
+TWIST = Argument("twist", (3,), "body twist u, v (m/s), ω (rad/s)")
+GEOMETRY = Argument("geometry", (3,), "wheel radius r (m), centre-to-wheel distance R (m), "
+                    "angle γ of wheel 1 (rad); wheel j at γ + 2π(j−1)/3")
+ENCODER_NOISE = Argument("encoder_noise", (2,), "encoder variance model k (rad), floor (rad²): "
+                         "σφj² = k·|Δφj| + floor")
 
 POSE_DOC = "pose x, y (m) and heading ψ (rad) wrapped to (−π, π]"
 RELIABILITY_DOC = ("1/|D|, Pierlot's reliability (1/m²); infinite or NaN on the circle through "
@@ -114,6 +127,81 @@ def compute_triangulate_font_llagunes():
                 (output("pose", (3,), POSE_DOC, tri.wrapped_pose(position, b, lm)),))
 
 
+def compute_angular_state_predict():
+    b, lm, delta = BEARINGS.symbols(), LANDMARKS.symbols(), DELTA.symbols()
+    position, _, reliability = _position_stage(b, lm)
+    jacobian_definitions, jacobian = _jacobian_stage(lm)
+    distances, distance_definitions = intermediate_symbols(
+        "distance", sp.Matrix(angular_state.landmark_distances(POSITION, lm)))
+    distance_jac = angular_state.distance_jacobian(POSITION, lm, distances, jacobian)
+    predicted, state_jac, noise_jac = angular_state.process_model(b, distances, delta, distance_jac)
+    wrapped = sp.Matrix([WrapAngle(t) for t in predicted])
+    return Spec("angular_state_predict",
+                "Angular-state prediction θ' = f(θ, Δ) with F = ∂f/∂θ (through d(θ)) and G = ∂f/∂Δ.",
+                (BEARINGS, LANDMARKS, DELTA),
+                (output("bearings_next", (3,), "predicted bearings, wrapped to (−π, π]", wrapped),
+                 output("state_jacobian", (3, 3), "row-major F = ∂θ'/∂θ", state_jac),
+                 output("noise_jacobian", (3, 3), "row-major G = ∂θ'/∂Δ", noise_jac),
+                 output("reliability", (), RELIABILITY_DOC, reliability)),
+                position + jacobian_definitions + distance_definitions)
+
+
+def compute_pose_compose():
+    pose, delta = POSE.symbols(), DELTA.symbols()
+    composed = pose_ekf.compose(pose, delta)
+    state_jac, noise_jac = pose_ekf.compose_jacobians(pose, delta)
+    wrapped = sp.Matrix([composed[0], composed[1], WrapAngle(composed[2])])
+    return Spec("pose_compose", "Pose-EKF motion pose ⊕ Δ and its Jacobians.",
+                (POSE, DELTA),
+                (output("pose_next", (3,), POSE_DOC, wrapped),
+                 output("state_jacobian", (3, 3), "row-major ∂(pose ⊕ Δ)/∂pose", state_jac),
+                 output("noise_jacobian", (3, 3), "row-major ∂(pose ⊕ Δ)/∂Δ", noise_jac)))
+
+
+def compute_bearing_to_landmark():
+    pose, landmark = POSE.symbols(), LANDMARK.symbols()
+    value, jac = pose_ekf.bearing_measurement(pose, landmark)
+    return Spec("bearing_to_landmark", "Bearing θ = atan2(yl − y, xl − x) − ψ and its Jacobian row.",
+                (POSE, LANDMARK),
+                (output("bearing", (), "bearing in the robot frame, wrapped to (−π, π]", WrapAngle(value)),
+                 output("jacobian", (1, 3), "∂θ/∂(x, y, ψ)", jac)))
+
+
+def compute_omniwheel_displacement():
+    dphi, geometry, noise = WHEEL_INCREMENTS.symbols(), GEOMETRY.symbols(), ENCODER_NOISE.symbols()
+    r, big_r, gamma = geometry
+    twist, twist_definitions = intermediate_symbols(
+        "twist", omniwheel.body_increment(dphi, r, gamma, big_r))
+    delta = omniwheel.displacement_from_twist(twist)
+    jacobian = delta.jacobian(twist) * sp.Matrix([d for _, d in twist_definitions]).jacobian(sp.Matrix(dphi))
+    jac_symbols, jac_definitions = intermediate_symbols("jacobian", jacobian)
+    covariance = omniwheel.displacement_covariance(
+        jac_symbols, omniwheel.encoder_variances(dphi, noise[0], noise[1]))
+    return Spec("omniwheel_displacement",
+                "Body-frame displacement from wheel increments (constant twist), ∂Δ/∂Δφ and Σ_Δ.",
+                (WHEEL_INCREMENTS, GEOMETRY, ENCODER_NOISE),
+                (output("delta", (3,), "Δx, Δy (m), Δψ (rad) in the robot frame at the start", delta),
+                 output("jacobian", (3, 3), "row-major ∂Δ/∂Δφ", jac_symbols),
+                 output("covariance", (3, 3), "row-major Σ_Δ = G diag(k·|Δφ| + floor) Gᵀ", covariance)),
+                twist_definitions + jac_definitions)
+
+
+def compute_omniwheel_twist():
+    rates, geometry = WHEEL_RATES.symbols(), GEOMETRY.symbols()
+    r, big_r, gamma = geometry
+    twist = omniwheel.body_increment(rates, r, gamma, big_r)
+    return Spec("omniwheel_twist", "Forward kinematics: (u, v, ω) = r·M⁻¹·φ̇.",
+                (WHEEL_RATES, GEOMETRY), (output("twist", (3,), TWIST.doc, twist),))
+
+
+def compute_omniwheel_wheel_rates():
+    twist, geometry = TWIST.symbols(), GEOMETRY.symbols()
+    r, big_r, gamma = geometry
+    rates = omniwheel.inverse_kinematics_matrix(gamma, big_r) * sp.Matrix(twist) / r
+    return Spec("omniwheel_wheel_rates", "Inverse kinematics: φ̇ = M·(u, v, ω)/r, rows of M [−sin αj, cos αj, R].",
+                (TWIST, GEOMETRY), (output("wheel_rates", (3,), WHEEL_RATES.doc, rates),))
+
+
 def modules():
     """Every generated module, in the order they are written."""
     return (
@@ -124,6 +212,13 @@ def modules():
                 compute_triangulate_total(), compute_triangulate_font_llagunes()),
                c_source_template="c/triangulation.c.jinja",
                c_header_template="c/triangulation.h.jinja"),
+        Module("angular_state", "Angular-state EKF process model (paper, Section 4).",
+               (compute_angular_state_predict(),)),
+        Module("pose_ekf", "Pose-state EKF motion and bearing measurement models.",
+               (compute_pose_compose(), compute_bearing_to_landmark())),
+        Module("omniwheel", "Three-omniwheel kinematics and odometry (SPHERIK-3×3).",
+               (compute_omniwheel_displacement(), compute_omniwheel_twist(),
+                compute_omniwheel_wheel_rates())),
     )
 
 

@@ -25,3 +25,22 @@ class Fabs(sp.Function):
 
     def fdiff(self, argindex=1):
         raise TypeError("Fabs is for output values only")
+
+
+class Sinc(sp.Function):
+    """sinc(x) = sin(x)/x, 1 at x = 0 (unnormalized). Printed as a helper that is exact at 0."""
+
+    nargs = 1
+
+    def fdiff(self, argindex=1):
+        return SincDerivative(self.args[0])
+
+
+class SincDerivative(sp.Function):
+    """sinc'(x) = (x·cos x − sin x)/x², 0 at x = 0. The helper uses the series
+    −x/3 + x³/30 − x⁵/840 + x⁷/45360 for |x| < 0.1, where the quotient cancels."""
+
+    nargs = 1
+
+    def fdiff(self, argindex=1):
+        raise TypeError("second derivatives of sinc are not generated")

@@ -12,7 +12,7 @@ from sympy.printing.c import C99CodePrinter
 from sympy.printing.numpy import NumPyPrinter
 from sympy.printing.precedence import PRECEDENCE
 
-from .functions import Fabs, WrapAngle
+from .functions import Fabs, Sinc, SincDerivative, WrapAngle
 
 MAX_EXPANDED_POWER = 4
 
@@ -27,6 +27,8 @@ FUNCTIONS = {
     "Min": ("anglestate_fmin", "np.minimum"),
     Fabs.__name__: ("anglestate_fabs", "np.abs"),
     WrapAngle.__name__: ("anglestate_wrap_angle", "_wrap_angle"),
+    Sinc.__name__: ("anglestate_sinc", "_sinc"),
+    SincDerivative.__name__: ("anglestate_sinc_derivative", "_sinc_derivative"),
 }
 
 

@@ -325,6 +325,22 @@ def test_near_circle_is_not_singular(cdouble):
     assert status == OK and np.abs(pose_error(estimate, pose)).max() < 1e-9
 
 
+@pytest.mark.parametrize("gap", [0.0, 1e-10, 1e-3])
+def test_coincident_landmarks(cdouble, gap):
+    """Two landmarks closer than 1e-9 x max(1 m, largest |coordinate|) are singular."""
+    landmarks = PIERLOT_LANDMARKS.copy()
+    landmarks[2] = landmarks[1] + [gap, 0.0]
+    bearings = bearings_from_pose([0.1, 0.3, 0.2], landmarks)
+    for status, outputs in all_entry_points(cdouble, bearings, landmarks):
+        if gap < 1e-9:
+            assert status == ERR_SINGULAR and np.isnan(outputs).all()
+        else:  # 1 mm apart: a poor but legal layout (|D| ~ 4e-6 > epsilon), still exact
+            assert status == OK and np.isfinite(outputs).all()
+    status, pose = cdouble.triangulate(bearings, landmarks)
+    if gap >= 1e-9:
+        assert np.abs(pose_error(pose, [0.1, 0.3, 0.2])).max() <= 1e-9
+
+
 @pytest.mark.parametrize("epsilon", [0.0, -1e-9, math.nan, math.inf])
 def test_bad_epsilon(cdouble, epsilon):
     _, bearings = _inside_pose()
@@ -341,7 +357,7 @@ def test_negative_sigma(cdouble):
 
 def test_epsilon_is_the_gate(cdouble):
     """The _eps variants flag |D| <= epsilon: just below |D| is fine, just above singular."""
-    pose, bearings = _inside_pose()
+    _, bearings = _inside_pose()
     d = 1.0 / runtime.reliability(bearings, PIERLOT_LANDMARKS)  # |D| ~ 11 here
     for function in (cdouble.triangulate, cdouble.triangulate_with_jacobian):
         assert function(bearings, PIERLOT_LANDMARKS, epsilon=0.99 * d)[0] == OK

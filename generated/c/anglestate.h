@@ -9,5 +9,8 @@
 
 #include "anglestate_common.h"
 #include "anglestate_triangulation.h"
+#include "anglestate_angular_state.h"
+#include "anglestate_pose_ekf.h"
+#include "anglestate_omniwheel.h"
 
 #endif /* ANGLESTATE_H */

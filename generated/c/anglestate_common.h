@@ -41,11 +41,12 @@ typedef double anglestate_real;
 /* Status codes returned by the checked entry points. */
 #define ANGLESTATE_OK 0
 #define ANGLESTATE_ERR_NONFINITE 1 /* an input is NaN or infinite: outputs are NaN */
-#define ANGLESTATE_ERR_SINGULAR 2  /* |D| <= epsilon (robot on or near the circle through
-                                      the landmarks), two landmarks closer than 1e-9 x
-                                      max(1 m, largest |coordinate|), or a result
+#define ANGLESTATE_ERR_SINGULAR 2  /* |D| <= epsilon (robot on or near the circle
+                                      through the landmarks), two landmarks closer than
+                                      1e-9 x max(1 m, largest |coordinate|), or a result
                                       overflowed: outputs are NaN */
-#define ANGLESTATE_ERR_ARGUMENT 3  /* epsilon is not a positive finite number: outputs are NaN */
+#define ANGLESTATE_ERR_ARGUMENT 3  /* epsilon not positive and finite, or a negative
+                                      sigma: outputs are NaN */
 
 /* Default singularity threshold on |D| (m^2; D is Pierlot's determinant, 8 x the signed
  * area of the triangle of circle centres, for landmarks a few metres apart of order 1).
@@ -62,6 +63,25 @@ typedef double anglestate_real;
 static inline anglestate_real anglestate_wrap_angle(anglestate_real a)
 {
     return a - ANGLESTATE_TWO_PI * anglestate_ceil((a - ANGLESTATE_PI) / ANGLESTATE_TWO_PI);
+}
+
+/* sin(x)/x, exactly 1 at 0. */
+static inline anglestate_real anglestate_sinc(anglestate_real x)
+{
+    return x == ANGLESTATE_R(0.0) ? ANGLESTATE_R(1.0) : anglestate_sin(x) / x;
+}
+
+/* d/dx sin(x)/x = (x cos x - sin x)/x^2; a series below |x| < 0.1, where that cancels. */
+static inline anglestate_real anglestate_sinc_derivative(anglestate_real x)
+{
+    const anglestate_real x2 = x * x;
+    if (anglestate_fabs(x) < ANGLESTATE_R(0.1)) {
+        return x * (-ANGLESTATE_R(1.0) / ANGLESTATE_R(3.0)
+                    + x2 * (ANGLESTATE_R(1.0) / ANGLESTATE_R(30.0)
+                            + x2 * (-ANGLESTATE_R(1.0) / ANGLESTATE_R(840.0)
+                                    + x2 * (ANGLESTATE_R(1.0) / ANGLESTATE_R(45360.0)))));
+    }
+    return (x * anglestate_cos(x) - anglestate_sin(x)) / x2;
 }
 
 #endif /* ANGLESTATE_COMMON_H */

@@ -1,0 +1,48 @@
+"""The angular-state process model (paper, Section 4).
+
+The state is the vector of bearings θ = (θ1, θ2, θ3). Over one odometry interval the
+robot moves by the body-frame displacement Δ = (Δx, Δy, Δψ), expressed in the old robot
+frame. Landmark i, at distance di and bearing θi before the move, is then at
+(di·cosθi − Δx, di·sinθi − Δy) in the old frame, so exactly
+    θi' = atan2(di·sinθi − Δy, di·cosθi − Δx) − Δψ.
+di is not in the state: it comes from triangulating θ, so F = ∂θ'/∂θ has off-diagonal
+terms through ∂di/∂θ = ∂di/∂p · J (J the triangulation Jacobian). G = ∂θ'/∂Δ maps the
+odometry covariance into the process noise Q = G Σ_Δ Gᵀ. A detection of landmark i
+measures z = θi + noise: H = eᵢᵀ, linear, so it needs no generated code.
+"""
+
+import sympy as sp
+
+from .triangulation import landmark_points
+
+
+def predicted_bearing(bearing, distance, delta):
+    """θ' = atan2(d·sinθ − Δy, d·cosθ − Δx) − Δψ (unwrapped)."""
+    dx, dy, dpsi = delta
+    return sp.atan2(distance * sp.sin(bearing) - dy, distance * sp.cos(bearing) - dx) - dpsi
+
+
+def landmark_distances(position, landmarks):
+    """di = |Li − p| for the three landmarks."""
+    return [sp.sqrt((lx - position[0]) ** 2 + (ly - position[1]) ** 2)
+            for lx, ly in landmark_points(landmarks)]
+
+
+def distance_jacobian(position, landmarks, distances, pose_jacobian):
+    """∂d/∂θ = ∂d/∂p · J[:2, :], with ∂di/∂p = −(Li − p)/di."""
+    rows = []
+    for (lx, ly), d in zip(landmark_points(landmarks), distances):
+        dd_dp = sp.Matrix([[-(lx - position[0]) / d, -(ly - position[1]) / d]])
+        rows.append(dd_dp * pose_jacobian[:2, :])
+    return sp.Matrix.vstack(*rows)
+
+
+def process_model(bearings, distances, delta, distance_jac):
+    """(θ' unwrapped, F = ∂θ'/∂θ, G = ∂θ'/∂Δ), distances held as symbols so that
+    F = diag(∂θi'/∂θi) + diag(∂θi'/∂di)·∂d/∂θ."""
+    predicted = sp.Matrix([predicted_bearing(t, d, delta) for t, d in zip(bearings, distances)])
+    direct = sp.diag(*[predicted[i].diff(bearings[i]) for i in range(3)])
+    through_distance = sp.diag(*[predicted[i].diff(distances[i]) for i in range(3)])
+    state_jacobian = direct + through_distance * distance_jac
+    noise_jacobian = predicted.jacobian(sp.Matrix(delta))
+    return predicted, state_jacobian, noise_jacobian
