@@ -113,9 +113,12 @@ def reliability(bearings, landmarks):
 
 
 def bearings_from_pose(pose, landmarks):
-    """Bearings (..., 3) wrapped to (−π, π] seen from poses (..., 3): θi = atan2(yi − y, xi − x) − ψ."""
+    """Bearings (..., n), wrapped to (−π, π], seen from poses (..., 3) to n landmarks
+    (..., n, 2): θi = atan2(yi − y, xi − x) − ψ."""
     pose = real_array("pose", pose, (3,))
-    landmarks = finite_array("landmarks", real_array("landmarks", landmarks, (3, 2)))
+    landmarks = finite_array("landmarks", real_array("landmarks", landmarks, (2,)))
+    if landmarks.ndim < 2:
+        raise ValueError(f"landmarks must have shape (..., n, 2), got {landmarks.shape}")
     dx = landmarks[..., 0] - pose[..., None, 0]
     dy = landmarks[..., 1] - pose[..., None, 1]
     return wrap_angle(np.arctan2(dy, dx) - pose[..., None, 2])
