@@ -1,7 +1,9 @@
-"""The `anglestate` command line: generate, verify."""
+"""The `anglestate` command line: simulate, errormap, verify, generate."""
 
 import argparse
+import json
 import sys
+from pathlib import Path
 
 
 def _need_derive(command):
@@ -44,9 +46,104 @@ def cmd_verify(args):
     return 0
 
 
+def writable_folder(path):
+    """Create the folder (and parents) and prove it can be written, before any work."""
+    folder = Path(path)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / ".anglestate-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as error:
+        sys.exit(f"anglestate: cannot write to the output folder {folder}: {error.strerror or error}")
+    return folder
+
+
+def _speeds(text):
+    try:
+        speeds = [float(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected speeds like 0.25,0.5,1.0 (m/s), got {text!r}") from None
+    if not speeds or any(not (0 < s < 100) for s in speeds):
+        raise argparse.ArgumentTypeError(f"expected positive speeds in m/s, got {text!r}")
+    return speeds
+
+
+def _positive_int(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def _table(metrics):
+    header = f"{'method':<16}{'pos RMSE (mm)':>15}{'pos max (mm)':>14}{'head RMSE (mrad)':>18}{'NEES mean':>11}{'lost':>6}"
+    rows = [header, "-" * len(header)]
+    for method, m in metrics.items():
+        rows.append(f"{method:<16}{m['position_rmse_m'] * 1e3:>15.3f}{m['position_max_m'] * 1e3:>14.3f}"
+                    f"{m['heading_rmse_rad'] * 1e3:>18.3f}{m['nees_mean']:>11.3g}{m['lost_runs']:>6d}")
+    return "\n".join(rows)
+
+
+def cmd_simulate(args):
+    from . import experiment, plots
+    from .scenario import ScenarioError, default_scenario, load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario) if args.scenario else default_scenario()
+    except ScenarioError as error:
+        print(f"anglestate simulate: {error}", file=sys.stderr)
+        return 2
+    if args.seed is not None:
+        import dataclasses
+        scenario = dataclasses.replace(scenario, seed=args.seed)
+    folder = writable_folder(args.output)
+    progress = None if args.no_progress else experiment.progress_bar
+    base_speed = scenario.trajectory["speed"]
+    results = {}
+    for speed in dict.fromkeys([base_speed] + (args.speeds or [])):
+        label = f"{scenario.name} at {speed:g} m/s"
+        results[speed] = experiment.run_experiment(
+            scenario.with_speed(speed), args.runs, progress and progress(label))
+    base = results[base_speed]
+    metrics = base.metrics()
+    print(f"{scenario.name}: {args.runs} runs at {base_speed:g} m/s ({scenario.source})")
+    print(_table(metrics))
+    summary = {"scenario": scenario.name, "runs": args.runs, "speed_mps": base_speed,
+               "source": str(scenario.source), "methods": metrics}
+    files = [plots.trajectories(base, folder / "trajectories.png"),
+             plots.position_error(base, folder / "position_error.png"),
+             plots.nees(base, folder / "nees.png", experiment.nees_band(args.runs))]
+    if args.speeds:
+        sweep = [(speed, results[speed].metrics()) for speed in args.speeds]
+        for speed, m in sweep:
+            print(f"\nat {speed:g} m/s")
+            print(_table(m))
+        summary["speed_sweep"] = [{"speed_mps": speed, "methods": m} for speed, m in sweep]
+        files.append(plots.speed_sweep(sweep, folder / "speed_sweep.png"))
+    (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    files.append(folder / "summary.json")
+    print("\nwrote " + ", ".join(str(f) for f in files))
+    return 0
+
+
 def build_parser():
     parser = argparse.ArgumentParser(prog="anglestate", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
+    sim = sub.add_parser("simulate", help="compare naive triangulation, pose EKF, angular-state EKF "
+                         "and dead reckoning on simulated runs")
+    sim.add_argument("scenario", nargs="?", help="scenario TOML file (default: the paper's setting)")
+    sim.add_argument("--runs", type=_positive_int, default=20, help="Monte Carlo runs (default 20)")
+    sim.add_argument("--output", default="simulate-out", metavar="DIR",
+                     help="folder for summary.json and figures (default simulate-out)")
+    sim.add_argument("--speeds", type=_speeds, metavar="V1,V2,...",
+                     help="also run at these speeds (m/s) and plot RMSE against speed")
+    sim.add_argument("--seed", type=int, help="override the scenario's seed")
+    sim.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    sim.set_defaults(func=cmd_simulate)
     gen = sub.add_parser("generate", help="regenerate generated/ from the models in derive/")
     gen.add_argument("--check", action="store_true",
                      help="write nothing; exit 1 with a unified diff when generated/ is stale")

@@ -1,0 +1,402 @@
+/* Hand-written angular-state EKF on the generated kernels; see anglestate_angular_ekf.h.
+ * Mirrors runtime/filters.py's AngularStateEKF operation for operation (matrix products
+ * left to right, symmetrization 0.5 (M + M^T), Joseph form), so that a double build
+ * agrees with the Python filter to rounding. */
+#include "anglestate_angular_ekf.h"
+
+#include <string.h>
+
+#define EKF_MAX ANGLESTATE_EKF_MAX_LANDMARKS
+
+size_t anglestate_angular_ekf_size(void)
+{
+    return sizeof(anglestate_angular_ekf);
+}
+
+/* ---- small helpers (no state) ---------------------------------------------------- */
+
+static int ekf_all_finite(const anglestate_real *values, int n)
+{
+    int i;
+    for (i = 0; i < n; ++i) {
+        if (!isfinite(values[i])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+static void ekf_fill_nan(anglestate_real *values, int n)
+{
+    int i;
+    if (values == 0) {
+        return;
+    }
+    for (i = 0; i < n; ++i) {
+        values[i] = (anglestate_real)NAN;
+    }
+}
+
+static void ekf_copy(anglestate_real *to, const anglestate_real *from, int n)
+{
+    int i;
+    for (i = 0; i < n; ++i) {
+        to[i] = from[i];
+    }
+}
+
+/* c (rows x cols) = a (rows x inner) b (inner x cols), all row-major; c distinct. */
+static void ekf_multiply(const anglestate_real *a, const anglestate_real *b, anglestate_real *c,
+                         int rows, int inner, int cols)
+{
+    int i, j, k;
+    for (i = 0; i < rows; ++i) {
+        for (j = 0; j < cols; ++j) {
+            anglestate_real sum = ANGLESTATE_R(0.0);
+            for (k = 0; k < inner; ++k) {
+                sum += a[i * inner + k] * b[k * cols + j];
+            }
+            c[i * cols + j] = sum;
+        }
+    }
+}
+
+/* c (rows x rows_b) = a (rows x inner) b^T, b (rows_b x inner); c distinct. */
+static void ekf_multiply_transposed(const anglestate_real *a, const anglestate_real *b,
+                                    anglestate_real *c, int rows, int inner, int rows_b)
+{
+    int i, j, k;
+    for (i = 0; i < rows; ++i) {
+        for (j = 0; j < rows_b; ++j) {
+            anglestate_real sum = ANGLESTATE_R(0.0);
+            for (k = 0; k < inner; ++k) {
+                sum += a[i * inner + k] * b[j * inner + k];
+            }
+            c[i * rows_b + j] = sum;
+        }
+    }
+}
+
+/* m (n x n) <- 0.5 (m + m^T), in place. */
+static void ekf_symmetrize(anglestate_real *m, int n)
+{
+    int i, j;
+    for (i = 0; i < n; ++i) {
+        for (j = i + 1; j < n; ++j) {
+            const anglestate_real mean = ANGLESTATE_R(0.5) * (m[i * n + j] + m[j * n + i]);
+            m[i * n + j] = mean;
+            m[j * n + i] = mean;
+        }
+    }
+}
+
+/* a (rows x inner) b a^T, b (inner x inner), into c (rows x rows), symmetrized. */
+static void ekf_sandwich(const anglestate_real *a, const anglestate_real *b, anglestate_real *c,
+                         int rows, int inner)
+{
+    anglestate_real ab[EKF_MAX * EKF_MAX];
+    ekf_multiply(a, b, ab, rows, inner, inner);
+    ekf_multiply_transposed(ab, a, c, rows, inner, rows);
+}
+
+/* A 3x3 covariance as Python's _covariance checks it: finite (ANGLESTATE_ERR_NONFINITE),
+ * symmetric and positive semidefinite to ANGLESTATE_EKF_COVARIANCE_TOLERANCE relative to
+ * max |m_ij| (ANGLESTATE_ERR_COVARIANCE). The symmetrized matrix goes to out. The PSD
+ * test is an LDL^T factorization of m / scale + tol I (pivots > 0 exactly when the lowest
+ * eigenvalue of m is above -tol * scale). */
+static int ekf_check_covariance(const anglestate_real m[9], anglestate_real out[9])
+{
+    const anglestate_real tol = ANGLESTATE_EKF_COVARIANCE_TOLERANCE;
+    anglestate_real scale = ANGLESTATE_R(0.0);
+    anglestate_real asymmetry = ANGLESTATE_R(0.0);
+    anglestate_real a[9];
+    anglestate_real d0, d1, d2, l10, l20, l21;
+    int i, j;
+    if (!ekf_all_finite(m, 9)) {
+        return ANGLESTATE_ERR_NONFINITE;
+    }
+    for (i = 0; i < 3; ++i) {
+        for (j = 0; j < 3; ++j) {
+            scale = anglestate_fmax(scale, anglestate_fabs(m[3 * i + j]));
+            asymmetry = anglestate_fmax(asymmetry, anglestate_fabs(m[3 * i + j] - m[3 * j + i]));
+        }
+    }
+    ekf_copy(out, m, 9);
+    ekf_symmetrize(out, 3);
+    if (scale == ANGLESTATE_R(0.0)) {
+        return ANGLESTATE_OK; /* the zero matrix */
+    }
+    if (!(asymmetry <= tol * scale)) {
+        return ANGLESTATE_ERR_COVARIANCE;
+    }
+    for (i = 0; i < 9; ++i) {
+        a[i] = out[i] / scale; /* |a_ij| <= 1: no overflow below */
+    }
+    a[0] += tol;
+    a[4] += tol;
+    a[8] += tol;
+    d0 = a[0];
+    if (!(d0 > ANGLESTATE_R(0.0))) {
+        return ANGLESTATE_ERR_COVARIANCE;
+    }
+    l10 = a[3] / d0;
+    l20 = a[6] / d0;
+    d1 = a[4] - l10 * a[3];
+    if (!(d1 > ANGLESTATE_R(0.0))) {
+        return ANGLESTATE_ERR_COVARIANCE;
+    }
+    l21 = (a[7] - l20 * a[3]) / d1;
+    d2 = a[8] - l20 * a[6] - l21 * l21 * d1;
+    if (!(d2 > ANGLESTATE_R(0.0))) {
+        return ANGLESTATE_ERR_COVARIANCE;
+    }
+    return ANGLESTATE_OK;
+}
+
+/* Nonzero when no two of the three landmarks are closer than 1e-9 x max(1 m, largest
+ * |coordinate|) (the generated checked entry points' test, Python's distinct_landmarks). */
+static int ekf_distinct_landmarks(const anglestate_real landmarks[6])
+{
+    anglestate_real scale = ANGLESTATE_R(1.0);
+    int i;
+    for (i = 0; i < 6; ++i) {
+        scale = anglestate_fmax(scale, anglestate_fabs(landmarks[i]));
+    }
+    for (i = 0; i < 3; ++i) {
+        const int j = (i + 1) % 3;
+        const anglestate_real dx = landmarks[2 * i] - landmarks[2 * j];
+        const anglestate_real dy = landmarks[2 * i + 1] - landmarks[2 * j + 1];
+        const anglestate_real gap = ANGLESTATE_R(1e-9) * scale;
+        if (dx * dx + dy * dy <= gap * gap) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* Python's _singular: not (reliability * epsilon < 1), true for NaN. */
+static int ekf_singular(anglestate_real reliability, anglestate_real epsilon)
+{
+    return !(reliability * epsilon < ANGLESTATE_R(1.0));
+}
+
+/* Pose and J P J^T of bearings with covariance (n x n), or ANGLESTATE_ERR_SINGULAR. */
+static int ekf_triangulate(const anglestate_real *bearings, const anglestate_real *covariance,
+                           const anglestate_real *landmarks, int n, anglestate_real epsilon,
+                           anglestate_real pose[3], anglestate_real pose_covariance[9])
+{
+    anglestate_real jacobian[9];
+    anglestate_real reliability[1];
+    anglestate_triangulate_with_jacobian_kernel(bearings, landmarks, pose, jacobian, reliability);
+    if (ekf_singular(reliability[0], epsilon) || !ekf_all_finite(jacobian, 9)
+        || !ekf_all_finite(pose, 3)) {
+        return ANGLESTATE_ERR_SINGULAR;
+    }
+    ekf_sandwich(jacobian, covariance, pose_covariance, 3, n);
+    ekf_symmetrize(pose_covariance, 3);
+    if (!ekf_all_finite(pose_covariance, 9)) {
+        return ANGLESTATE_ERR_SINGULAR;
+    }
+    return ANGLESTATE_OK;
+}
+
+/* ---- the filter ------------------------------------------------------------------ */
+
+int anglestate_angular_ekf_init(anglestate_angular_ekf *ekf, int count,
+                                const anglestate_real *landmarks,
+                                const anglestate_real pose[3],
+                                const anglestate_real pose_covariance[9],
+                                anglestate_real bearing_sigma, anglestate_real gate_threshold,
+                                anglestate_real epsilon)
+{
+    anglestate_angular_ekf next;
+    anglestate_real covariance[9];
+    anglestate_real h[EKF_MAX * 3];
+    anglestate_real check_pose[3];
+    anglestate_real check_covariance[9];
+    int status, i;
+    /* Zeroed first so that padding and unused tail entries are deterministic bytes. */
+    memset(&next, 0, sizeof next);
+    if (ekf == 0 || landmarks == 0 || pose == 0 || pose_covariance == 0) {
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    if (count != 3 || count > EKF_MAX) {
+        return ANGLESTATE_ERR_ARGUMENT; /* the three-landmark triangulation needs 3 */
+    }
+    if (!ekf_all_finite(landmarks, 2 * count) || !ekf_all_finite(pose, 3)
+        || !isfinite(bearing_sigma) || !isfinite(gate_threshold)) {
+        return ANGLESTATE_ERR_NONFINITE;
+    }
+    if (!(bearing_sigma > ANGLESTATE_R(0.0))) {
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    if (!(epsilon > ANGLESTATE_R(0.0)) || !isfinite(epsilon)) {
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    next.bearing_variance = bearing_sigma * bearing_sigma;
+    if (!(next.bearing_variance > ANGLESTATE_R(0.0)) || !isfinite(next.bearing_variance)) {
+        return ANGLESTATE_ERR_ARGUMENT; /* sigma^2 underflows or overflows */
+    }
+    status = ekf_check_covariance(pose_covariance, covariance);
+    if (status != ANGLESTATE_OK) {
+        return status;
+    }
+    if (!ekf_distinct_landmarks(landmarks)) {
+        return ANGLESTATE_ERR_SINGULAR;
+    }
+
+    next.count = count;
+    ekf_copy(next.landmarks, landmarks, 2 * count);
+    next.gate_threshold = gate_threshold;
+    next.epsilon = epsilon;
+
+    /* theta_i and the rows of H = d theta / d pose. */
+    for (i = 0; i < count; ++i) {
+        anglestate_bearing_to_landmark_kernel(pose, &next.landmarks[2 * i], &next.bearings[i],
+                                              &h[3 * i]);
+    }
+    ekf_sandwich(h, covariance, next.covariance, count, 3);
+    ekf_symmetrize(next.covariance, count);
+    if (!ekf_all_finite(next.bearings, count) || !ekf_all_finite(next.covariance, count * count)) {
+        return ANGLESTATE_ERR_SINGULAR; /* the pose is on a landmark */
+    }
+
+    /* Refuse a singular start, as Python's __init__ does. */
+    status = ekf_triangulate(next.bearings, next.covariance, next.landmarks, count, epsilon,
+                             check_pose, check_covariance);
+    if (status != ANGLESTATE_OK) {
+        return status;
+    }
+    *ekf = next;
+    return ANGLESTATE_OK;
+}
+
+int anglestate_angular_ekf_predict(anglestate_angular_ekf *ekf, const anglestate_real delta[3],
+                                   const anglestate_real delta_covariance[9])
+{
+    anglestate_real sigma[9];
+    anglestate_real bearings[EKF_MAX];
+    anglestate_real f[EKF_MAX * EKF_MAX];
+    anglestate_real g[EKF_MAX * 3];
+    anglestate_real motion[EKF_MAX * EKF_MAX];
+    anglestate_real noise[EKF_MAX * EKF_MAX];
+    anglestate_real covariance[EKF_MAX * EKF_MAX];
+    anglestate_real reliability[1];
+    int status, i, n;
+    if (ekf == 0 || delta == 0 || delta_covariance == 0) {
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    n = ekf->count;
+    if (!ekf_all_finite(delta, 3)) {
+        return ANGLESTATE_ERR_NONFINITE;
+    }
+    status = ekf_check_covariance(delta_covariance, sigma);
+    if (status != ANGLESTATE_OK) {
+        return status;
+    }
+    anglestate_angular_state_predict_kernel(ekf->bearings, ekf->landmarks, delta, bearings, f, g,
+                                            reliability);
+    if (ekf_singular(reliability[0], ekf->epsilon) || !ekf_all_finite(f, n * n)
+        || !ekf_all_finite(bearings, n) || !ekf_all_finite(g, n * 3)) {
+        return ANGLESTATE_ERR_SINGULAR;
+    }
+    /* F P F^T + G Sigma G^T, then 0.5 (P + P^T). */
+    ekf_sandwich(f, ekf->covariance, motion, n, n);
+    ekf_sandwich(g, sigma, noise, n, 3);
+    for (i = 0; i < n * n; ++i) {
+        covariance[i] = motion[i] + noise[i];
+    }
+    ekf_symmetrize(covariance, n);
+    if (!ekf_all_finite(covariance, n * n)) {
+        return ANGLESTATE_ERR_SINGULAR; /* overflow */
+    }
+    ekf_copy(ekf->bearings, bearings, n);
+    ekf_copy(ekf->covariance, covariance, n * n);
+    return ANGLESTATE_OK;
+}
+
+int anglestate_angular_ekf_update(anglestate_angular_ekf *ekf, int landmark,
+                                  anglestate_real bearing, int *accepted)
+{
+    anglestate_real gain[EKF_MAX];
+    anglestate_real bearings[EKF_MAX];
+    anglestate_real a[EKF_MAX * EKF_MAX] = {ANGLESTATE_R(0.0)};
+    anglestate_real covariance[EKF_MAX * EKF_MAX];
+    anglestate_real innovation, variance, nis;
+    int i, j, n;
+    if (accepted != 0) {
+        *accepted = 0;
+    }
+    if (ekf == 0) {
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    n = ekf->count;
+    if (landmark < 0 || landmark >= n) {
+        return ANGLESTATE_ERR_INDEX;
+    }
+    if (!isfinite(bearing)) {
+        return ANGLESTATE_ERR_NONFINITE;
+    }
+    innovation = anglestate_wrap_angle(bearing - ekf->bearings[landmark]);
+    variance = ekf->covariance[landmark * n + landmark] + ekf->bearing_variance;
+    nis = innovation * innovation / variance;
+    if (ekf->gate_threshold > ANGLESTATE_R(0.0) && nis > ekf->gate_threshold) {
+        return ANGLESTATE_OK; /* gated out: state unchanged, *accepted == 0 */
+    }
+    /* K = P[:, i] / S; theta = wrap(theta + K y). */
+    for (i = 0; i < n; ++i) {
+        gain[i] = ekf->covariance[i * n + landmark] / variance;
+        bearings[i] = anglestate_wrap_angle(ekf->bearings[i] + gain[i] * innovation);
+    }
+    /* Joseph form as Python's _joseph: A = I - K e_i^T, A P A^T + R K K^T, symmetrized. */
+    for (i = 0; i < n; ++i) {
+        for (j = 0; j < n; ++j) {
+            const anglestate_real identity = i == j ? ANGLESTATE_R(1.0) : ANGLESTATE_R(0.0);
+            const anglestate_real h = j == landmark ? ANGLESTATE_R(1.0) : ANGLESTATE_R(0.0);
+            a[i * n + j] = identity - gain[i] * h;
+        }
+    }
+    ekf_sandwich(a, ekf->covariance, covariance, n, n);
+    for (i = 0; i < n; ++i) {
+        for (j = 0; j < n; ++j) {
+            covariance[i * n + j] += ekf->bearing_variance * (gain[i] * gain[j]);
+        }
+    }
+    ekf_symmetrize(covariance, n);
+    if (!ekf_all_finite(bearings, n) || !ekf_all_finite(covariance, n * n)) {
+        return ANGLESTATE_ERR_NONFINITE;
+    }
+    ekf_copy(ekf->bearings, bearings, n);
+    ekf_copy(ekf->covariance, covariance, n * n);
+    if (accepted != 0) {
+        *accepted = 1;
+    }
+    return ANGLESTATE_OK;
+}
+
+int anglestate_angular_ekf_pose(const anglestate_angular_ekf *ekf, anglestate_real pose[3],
+                                anglestate_real pose_covariance[9])
+{
+    anglestate_real p[3];
+    anglestate_real c[9];
+    int status;
+    if (ekf == 0) {
+        ekf_fill_nan(pose, 3);
+        ekf_fill_nan(pose_covariance, 9);
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    status = ekf_triangulate(ekf->bearings, ekf->covariance, ekf->landmarks, ekf->count,
+                             ekf->epsilon, p, c);
+    if (status != ANGLESTATE_OK) {
+        ekf_fill_nan(pose, 3);
+        ekf_fill_nan(pose_covariance, 9);
+        return status;
+    }
+    if (pose != 0) {
+        ekf_copy(pose, p, 3);
+    }
+    if (pose_covariance != 0) {
+        ekf_copy(pose_covariance, c, 9);
+    }
+    return status;
+}

@@ -1,0 +1,147 @@
+/* Hand-written angular-state EKF (Font-Llagunes & Batlle 2009, Section 4) on top of the
+ * generated kernels in generated/c. Compile with -I generated/c together with the
+ * generated .c files. C99, no heap, no globals with state: the caller owns the
+ * anglestate_angular_ekf struct. The real type is anglestate_real (float when
+ * ANGLESTATE_USE_FLOAT is defined).
+ *
+ * The algorithm is runtime/filters.py's AngularStateEKF, step for step:
+ *   state      theta (bearings to the landmarks, wrapped to (-pi, pi]) and its covariance P
+ *   predict    theta' = f(theta, delta), P' = F P F^T + G Sigma G^T, symmetrized
+ *   update     z = theta_i + noise (H = e_i^T), Mahalanobis gate, Joseph form, symmetrized
+ *   pose       triangulate(theta), covariance J P J^T, symmetrized
+ *
+ * Every function returns ANGLESTATE_OK or an error status and, on any error, leaves the
+ * filter exactly as it was (results are computed in locals and committed at the end).
+ *
+ * Status codes (ANGLESTATE_OK, _ERR_NONFINITE, _ERR_SINGULAR, _ERR_ARGUMENT come from
+ * anglestate_common.h; the last two are added here):
+ *   ANGLESTATE_OK            (0) success (an update rejected by the gate is a success).
+ *   ANGLESTATE_ERR_NONFINITE (1) an input is NaN or infinite (landmarks, pose, covariance,
+ *                                sigma, gate threshold, delta, delta covariance, bearing),
+ *                                or an update would produce a non-finite state.
+ *   ANGLESTATE_ERR_SINGULAR  (2) the bearings cannot be triangulated: reliability 1/|D|
+ *                                >= 1/epsilon (the robot is on or near the circle through
+ *                                the landmarks), a kernel result is not finite, or two
+ *                                landmarks are closer than 1e-9 x max(1 m, largest
+ *                                |coordinate|) (init only).
+ *   ANGLESTATE_ERR_ARGUMENT  (3) a NULL pointer, count != 3 (or > ANGLESTATE_EKF_MAX_LANDMARKS),
+ *                                bearing_sigma <= 0 (or sigma^2 not a positive finite
+ *                                number), epsilon <= 0.
+ *   ANGLESTATE_ERR_INDEX     (4) update: landmark index outside 0 .. count-1.
+ *   ANGLESTATE_ERR_COVARIANCE(5) a covariance (pose_covariance, delta_covariance) is not
+ *                                symmetric positive semidefinite; see below.
+ *
+ * Covariance check (as Python's _covariance): with scale = max |m_ij| and
+ * tol = ANGLESTATE_EKF_COVARIANCE_TOLERANCE, the matrix is refused when
+ * max |m_ij - m_ji| > tol * scale, or when the symmetrized matrix has an eigenvalue
+ * below -tol * scale. The eigenvalue test is an LDL^T (Cholesky) factorization of
+ * (m / scale) + tol * I: every pivot must be > 0, which holds exactly when the lowest
+ * eigenvalue of m exceeds -tol * scale (up to rounding). The zero matrix is accepted.
+ * The symmetrized matrix is what the filter uses.
+ */
+#ifndef ANGLESTATE_ANGULAR_EKF_H
+#define ANGLESTATE_ANGULAR_EKF_H
+
+#include <stddef.h>
+
+#include "anglestate.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* Capacity of the state arrays. The math (three-landmark triangulation) needs exactly
+ * count == 3, so this may be raised (the arrays grow, count must still be 3) but not
+ * lowered. */
+#ifndef ANGLESTATE_EKF_MAX_LANDMARKS
+#define ANGLESTATE_EKF_MAX_LANDMARKS 3
+#endif
+#if ANGLESTATE_EKF_MAX_LANDMARKS < 3
+#error "ANGLESTATE_EKF_MAX_LANDMARKS must be at least 3"
+#endif
+
+#ifndef ANGLESTATE_ERR_INDEX
+#define ANGLESTATE_ERR_INDEX 4      /* landmark index out of range */
+#endif
+#ifndef ANGLESTATE_ERR_COVARIANCE
+#define ANGLESTATE_ERR_COVARIANCE 5 /* covariance not symmetric positive semidefinite */
+#endif
+
+/* Relative tolerance of the covariance checks: Python's 1e-9 in double; in float a few
+ * hundred ulp (float rounding alone puts a rank-deficient covariance's lowest eigenvalue
+ * near -1e-7 x scale). Define before including this header to change it. */
+#ifndef ANGLESTATE_EKF_COVARIANCE_TOLERANCE
+#ifdef ANGLESTATE_USE_FLOAT
+#define ANGLESTATE_EKF_COVARIANCE_TOLERANCE ANGLESTATE_R(1e-5)
+#else
+#define ANGLESTATE_EKF_COVARIANCE_TOLERANCE ANGLESTATE_R(1e-9)
+#endif
+#endif
+
+/* The filter. Caller-owned; fill it with anglestate_angular_ekf_init. The fields may be
+ * read; change them only through the functions below. */
+typedef struct anglestate_angular_ekf {
+    int count;                                            /* number of landmarks (3) */
+    anglestate_real landmarks[2 * ANGLESTATE_EKF_MAX_LANDMARKS]; /* x1 y1 x2 y2 ... (m) */
+    anglestate_real bearings[ANGLESTATE_EKF_MAX_LANDMARKS];      /* state theta (rad), wrapped */
+    anglestate_real covariance[ANGLESTATE_EKF_MAX_LANDMARKS * ANGLESTATE_EKF_MAX_LANDMARKS];
+                               /* P: count x count row-major in the first count^2 entries */
+    anglestate_real bearing_variance;                     /* R = bearing_sigma^2 (rad^2) */
+    anglestate_real gate_threshold;                       /* Mahalanobis^2 gate; <= 0: off */
+    anglestate_real epsilon;                              /* singularity threshold on |D| */
+} anglestate_angular_ekf;
+
+/* sizeof(anglestate_angular_ekf), for bindings that allocate it as an opaque buffer. */
+size_t anglestate_angular_ekf_size(void);
+
+/* Start the filter from a pose estimate: theta_i = bearing from pose to landmark i
+ * (anglestate_bearing_to_landmark_kernel), P = H Ppose H^T symmetrized, H the 3x3 stack
+ * of bearing Jacobian rows.
+ *   count            number of landmarks; must be 3
+ *   landmarks        2*count values x1 y1 x2 y2 x3 y3 (m), finite and distinct
+ *   pose             x, y (m), psi (rad), finite
+ *   pose_covariance  3x3 row-major, symmetric positive semidefinite (see above)
+ *   bearing_sigma    standard deviation of a bearing detection (rad), > 0
+ *   gate_threshold   Mahalanobis^2 threshold on y^2/S (the chi^2 1-dof quantile, e.g.
+ *                    10.8276 for 0.999); <= 0 disables the gate; must be finite
+ *   epsilon          singularity threshold on |D| (m^2), > 0; e.g.
+ *                    ANGLESTATE_SINGULAR_EPSILON (1e-9 in double, as Python's default)
+ * Refuses a start whose bearings are singular to triangulate (ANGLESTATE_ERR_SINGULAR).
+ * On error *ekf is untouched. */
+int anglestate_angular_ekf_init(anglestate_angular_ekf *ekf, int count,
+                                const anglestate_real *landmarks,
+                                const anglestate_real pose[3],
+                                const anglestate_real pose_covariance[9],
+                                anglestate_real bearing_sigma, anglestate_real gate_threshold,
+                                anglestate_real epsilon);
+
+/* Odometry step: theta' = f(theta, delta), P' = F P F^T + G Sigma G^T, symmetrized
+ * (anglestate_angular_state_predict_kernel).
+ *   delta             body-frame displacement dx, dy (m), dpsi (rad), finite
+ *   delta_covariance  3x3 row-major Sigma, symmetric positive semidefinite
+ * ANGLESTATE_ERR_SINGULAR when the current bearings are singular to triangulate
+ * (reliability * epsilon >= 1) or a result is not finite; the state is then unchanged. */
+int anglestate_angular_ekf_predict(anglestate_angular_ekf *ekf, const anglestate_real delta[3],
+                                   const anglestate_real delta_covariance[9]);
+
+/* Bearing detection z of landmark `landmark` (0-based): innovation y = wrap(z - theta_i),
+ * S = P_ii + R. With the gate on and y^2/S > gate_threshold the detection is rejected:
+ * *accepted = 0, the state is unchanged and the status is ANGLESTATE_OK. Otherwise
+ * K = P[:, i] / S, theta = wrap(theta + K y), P = A P A^T + R K K^T with A = I - K e_i^T,
+ * symmetrized, and *accepted = 1. `accepted` may be NULL; on error it is set to 0.
+ * z may be unwrapped (any finite value). */
+int anglestate_angular_ekf_update(anglestate_angular_ekf *ekf, int landmark,
+                                  anglestate_real bearing, int *accepted);
+
+/* Current pose x, y (m), psi (rad, wrapped) by triangulating theta
+ * (anglestate_triangulate_with_jacobian_kernel), and its covariance J P J^T symmetrized
+ * (3x3 row-major). Either output may be NULL. ANGLESTATE_ERR_SINGULAR (outputs NaN) when
+ * the bearings are singular to triangulate or a result is not finite. */
+int anglestate_angular_ekf_pose(const anglestate_angular_ekf *ekf, anglestate_real pose[3],
+                                anglestate_real pose_covariance[9]);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* ANGLESTATE_ANGULAR_EKF_H */

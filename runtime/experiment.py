@@ -1,0 +1,166 @@
+"""The paper's comparison: four estimators on the same simulated runs.
+
+* ``naive``: triangulation of the latest bearing of each landmark. While the robot moves
+  those bearings belong to different poses, so the result is inconsistent (the point of
+  the paper).
+* ``pose_ekf``: the standard EKF on (x, y, ψ).
+* ``angular_ekf``: the angular-state EKF (the paper's method).
+* ``dead_reckoning``: odometry alone, from the same initial estimate.
+
+A detection at t* inside an odometry tick splits that tick's displacement Δ at the
+fraction s of the interval: the filters predict with exp(s·log Δ) (the constant-twist
+share) and covariance s·Σ_Δ, fuse the bearing, and predict the rest. Every estimate is
+scored at the tick times, after a warm-up of one laser revolution (all landmarks seen).
+"""
+
+import dataclasses
+import sys
+
+import numpy as np
+
+from . import se2
+from .consistency import nees_bounds
+from .filters import AngularStateEKF, PoseEKF, SingularGeometryError
+from .simulator import simulate_run
+from .triangulation import pose_covariance, triangulate, wrap_angle
+
+METHODS = ("naive", "pose_ekf", "angular_ekf", "dead_reckoning")
+
+
+@dataclasses.dataclass
+class MethodTrack:
+    """Estimates of one method in one run, at the tick times."""
+
+    poses: np.ndarray        # (K + 1, 3), NaN before the method has an estimate
+    covariances: np.ndarray  # (K + 1, 3, 3)
+
+
+def _filter_track(cls, scenario, run, updates=True):
+    landmarks = np.array(scenario.landmarks)
+    p0 = np.diag(np.square(scenario.initial_sigma))
+    ekf = cls(landmarks, run.initial_pose, p0, scenario.sensor_sigma,
+              gate_probability=scenario.gate_probability)
+    steps = len(run.deltas)
+    poses = np.full((steps + 1, 3), np.nan)
+    covariances = np.full((steps + 1, 3, 3), np.nan)
+    poses[0], covariances[0] = ekf.pose_and_covariance()
+    by_tick = np.searchsorted(run.detection_ticks, np.arange(steps + 1))
+    dt = run.times[1] - run.times[0]
+    try:
+        for k in range(steps):
+            delta, sigma = run.deltas[k], run.delta_covariances[k]
+            twist = se2.log(delta)
+            done = 0.0
+            for m in range(by_tick[k], by_tick[k + 1]) if updates else ():
+                s = (run.detection_times[m] - run.times[k]) / dt
+                ekf.predict(se2.exp((s - done) * twist), (s - done) * sigma)
+                ekf.update(int(run.detection_landmarks[m]), run.detection_bearings[m])
+                done = s
+            ekf.predict(se2.exp((1.0 - done) * twist) if done else delta, (1.0 - done) * sigma)
+            poses[k + 1], covariances[k + 1] = ekf.pose_and_covariance()
+    except SingularGeometryError:
+        pass  # the rest of the run stays NaN: counted as lost
+    return MethodTrack(poses, covariances)
+
+
+def _naive_track(scenario, run):
+    """Triangulate the latest bearing of each landmark, whenever all three have been seen."""
+    landmarks = np.array(scenario.landmarks)
+    steps = len(run.deltas)
+    latest = np.full(3, np.nan)
+    bearings = np.full((steps + 1, 3), np.nan)
+    by_tick = np.searchsorted(run.detection_ticks, np.arange(steps + 1))
+    for k in range(steps):
+        for m in range(by_tick[k], by_tick[k + 1]):
+            latest[run.detection_landmarks[m]] = run.detection_bearings[m]
+        bearings[k + 1] = latest
+    poses = triangulate(bearings, landmarks)
+    covariances = pose_covariance(np.where(np.isnan(bearings), 0.0, bearings), landmarks, scenario.sensor_sigma)
+    covariances[np.isnan(poses[:, 0])] = np.nan
+    return MethodTrack(poses, covariances)
+
+
+def run_methods(scenario, run):
+    return {
+        "naive": _naive_track(scenario, run),
+        "pose_ekf": _filter_track(PoseEKF, scenario, run),
+        "angular_ekf": _filter_track(AngularStateEKF, scenario, run),
+        "dead_reckoning": _filter_track(PoseEKF, scenario, run, updates=False),
+    }
+
+
+@dataclasses.dataclass
+class ExperimentResult:
+    scenario: object
+    runs: int
+    times: np.ndarray
+    true_poses: list          # per run (K + 1, 3)
+    errors: dict              # method -> (runs, K + 1, 3), heading wrapped
+    nees: dict                # method -> (runs, K + 1)
+    tracks: dict              # method -> MethodTrack of run 0 (for the trajectory figure)
+    warmup: int               # first scored tick
+
+    def metrics(self):
+        """Per method: position RMSE and max (m), heading RMSE (rad), mean NEES, lost runs."""
+        table = {}
+        for method in METHODS:
+            error = self.errors[method][:, self.warmup:]
+            position = np.hypot(error[..., 0], error[..., 1])
+            lost = int(np.isnan(position).any(axis=1).sum())
+            table[method] = {
+                "position_rmse_m": float(np.sqrt(np.nanmean(position**2))),
+                "position_max_m": float(np.nanmax(position)),
+                "heading_rmse_rad": float(np.sqrt(np.nanmean(error[..., 2] ** 2))),
+                "nees_mean": float(np.nanmean(self.nees[method][:, self.warmup:])),
+                "lost_runs": lost,
+            }
+        return table
+
+
+def _nees(error, covariance):
+    with np.errstate(invalid="ignore"):
+        good = np.isfinite(error).all(-1) & np.isfinite(covariance).all((-1, -2))
+        out = np.full(error.shape[:-1], np.nan)
+        out[good] = np.einsum("ni,ni->n", error[good], np.linalg.solve(covariance[good], error[good][..., None])[..., 0])
+    return out
+
+
+def run_experiment(scenario, runs, progress=None):
+    """Monte Carlo over ``runs`` seeds of the scenario; ``progress(i, runs)`` after each."""
+    errors = {m: [] for m in METHODS}
+    nees = {m: [] for m in METHODS}
+    truths, tracks, times = [], None, None
+    for index in range(runs):
+        run = simulate_run(scenario, index)
+        result = run_methods(scenario, run)
+        times = run.times
+        truths.append(run.true_poses)
+        if tracks is None:
+            tracks = result
+        for method, track in result.items():
+            error = track.poses - run.true_poses
+            error[:, 2] = wrap_angle(error[:, 2])
+            errors[method].append(error)
+            nees[method].append(_nees(error, track.covariances))
+        if progress:
+            progress(index + 1, runs)
+    revolution = 1.0 / scenario.sensor_rate
+    warmup = int(np.ceil(revolution * scenario.odometry_rate)) + 1
+    return ExperimentResult(scenario, runs, times, truths, {m: np.array(v) for m, v in errors.items()},
+                            {m: np.array(v) for m, v in nees.items()}, tracks, warmup)
+
+
+def progress_bar(label, stream=sys.stderr, width=30):
+    """A text progress bar on stderr: ``progress(done, total)``."""
+    def show(done, total):
+        filled = int(width * done / total)
+        stream.write(f"\r{label} [{'#' * filled}{'.' * (width - filled)}] {done}/{total}")
+        if done == total:
+            stream.write("\n")
+        stream.flush()
+    return show
+
+
+def nees_band(runs, probability=0.95):
+    """(low, high) of the average 3-dof pose NEES over ``runs`` consistent runs."""
+    return nees_bounds(runs, 3, probability)

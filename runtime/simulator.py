@@ -1,0 +1,181 @@
+"""Simulation of a three-omniwheel robot with wheel encoders and a rotating laser.
+
+Truth: a trajectory gives the pose at any time (line, circle, figure-eight, waypoints; the
+heading faces the motion or stays fixed). Odometry: at every tick the true displacement
+since the last tick is turned into the wheel increments of the constant twist that
+produces it (SE(2) log, inverse kinematics with each wheel's *true* radius), encoder noise
+of variance k·|Δφ| + floor is added, and the odometry model with the *nominal* radius
+turns them back into (Δ, Σ_Δ): a systematic error from a wrong radius and a random one.
+Laser: the beam turns counter-clockwise at ``sensor_rate`` revolutions per second; a
+landmark is detected at the instant t* when the beam angle in the robot frame equals the
+landmark's true bearing at t* (solved by bisection between ticks, not snapped to a tick),
+if it is within range; the measured bearing is that bearing plus Gaussian noise.
+"""
+
+import dataclasses
+
+import numpy as np
+
+from . import se2
+from .odometry import OmniwheelOdometry
+from .triangulation import bearings_from_pose, wrap_angle
+
+BISECTION_STEPS = 60  # halvings of a tick: far below 1e-12 s
+
+
+class Trajectory:
+    """Pose (x, y, ψ) as a function of time, vectorized, and its natural duration (s)."""
+
+    def __init__(self, spec):
+        self.spec = spec
+        self.kind = spec["type"]
+        self.speed = spec["speed"]
+        if self.kind == "line":
+            self._points = np.array([spec["start"], spec["end"]])
+        elif self.kind == "waypoints":
+            self._points = np.array(spec["points"])
+        if self.kind in ("line", "waypoints"):
+            lengths = np.linalg.norm(np.diff(self._points, axis=0), axis=1)
+            self._cumulative = np.concatenate([[0.0], np.cumsum(lengths)])
+            self.duration = self._cumulative[-1] / self.speed
+        elif self.kind == "circle":
+            self.duration = 2 * np.pi * spec["size"] / self.speed
+        else:  # figure_eight: Gerono's lemniscate, one loop at the requested mean speed
+            s = np.linspace(0.0, 2 * np.pi, 20001)
+            a = spec["size"]
+            speed_s = a * np.hypot(np.cos(s), np.cos(2 * s))
+            perimeter = np.trapezoid(speed_s, s) if hasattr(np, "trapezoid") else np.trapz(speed_s, s)
+            self._rate = 2 * np.pi * self.speed / perimeter
+            self.duration = perimeter / self.speed
+        self._heading0 = float(self._tangent(np.array([0.0]))[0])
+
+    def _position_and_velocity(self, t):
+        t = np.asarray(t, dtype=float)
+        if self.kind in ("line", "waypoints"):
+            distance = np.clip(self.speed * t, 0.0, self._cumulative[-1])
+            segment = np.clip(np.searchsorted(self._cumulative, distance, side="right") - 1,
+                              0, len(self._points) - 2)
+            start, end = self._points[segment], self._points[segment + 1]
+            length = self._cumulative[segment + 1] - self._cumulative[segment]
+            direction = (end - start) / length[..., None]
+            along = (distance - self._cumulative[segment])[..., None]
+            return start + along * direction, direction * self.speed
+        if self.kind == "circle":
+            radius, centre = self.spec["size"], np.array(self.spec["center"])
+            phase = self.speed * t / radius - np.pi / 2
+            radial = np.stack([np.cos(phase), np.sin(phase)], axis=-1)
+            tangent = np.stack([-np.sin(phase), np.cos(phase)], axis=-1)
+            return centre + radius * radial, self.speed * tangent
+        a, centre = self.spec["size"], np.array(self.spec["center"])
+        s = self._rate * t
+        position = centre + a * np.stack([np.sin(s), np.sin(s) * np.cos(s)], axis=-1)
+        velocity = a * self._rate * np.stack([np.cos(s), np.cos(2 * s)], axis=-1)
+        return position, velocity
+
+    def _tangent(self, t):
+        _, velocity = self._position_and_velocity(t)
+        return np.arctan2(velocity[..., 1], velocity[..., 0])
+
+    def pose(self, t):
+        """(..., 3) true pose at times t."""
+        position, velocity = self._position_and_velocity(t)
+        if self.spec["heading"] == "fixed":
+            heading = np.full(position.shape[:-1], self._heading0)
+        else:
+            heading = np.arctan2(velocity[..., 1], velocity[..., 0])
+        return np.concatenate([position, heading[..., None]], axis=-1)
+
+
+@dataclasses.dataclass
+class SimulatedRun:
+    """One run: odometry ticks and laser detections, with the truth for scoring."""
+
+    times: np.ndarray              # (K + 1,) tick times, s
+    true_poses: np.ndarray         # (K + 1, 3)
+    deltas: np.ndarray             # (K, 3) measured odometry displacement per tick
+    delta_covariances: np.ndarray  # (K, 3, 3)
+    wheel_increments: np.ndarray   # (K, 3) measured, rad
+    detection_times: np.ndarray    # (M,) s, sorted
+    detection_ticks: np.ndarray    # (M,) k with times[k] < t* <= times[k + 1]
+    detection_landmarks: np.ndarray  # (M,) landmark index
+    detection_bearings: np.ndarray   # (M,) measured, rad
+    true_detection_bearings: np.ndarray  # (M,) noise-free, rad
+    initial_pose: np.ndarray       # the estimators' start: truth + N(0, initial_sigma²)
+
+
+def odometry_model(scenario):
+    """The robot's odometry as the estimators believe it: nominal geometry, and the encoder
+    noise of [filter] (which may exceed the true noise to cover systematic errors)."""
+    return OmniwheelOdometry(scenario.wheel_radius, scenario.base_radius, scenario.gamma,
+                             noise_gain=scenario.filter_noise_gain, noise_floor=scenario.filter_noise_floor)
+
+
+def true_wheel_increments(deltas, scenario):
+    """Wheel increments that produce the true displacements with constant twist per tick,
+    on wheels whose true radii are nominal × (1 + wheel_radius_error)."""
+    true_radii = scenario.wheel_radius * (1.0 + np.asarray(scenario.wheel_radius_error))
+    unit_wheels = OmniwheelOdometry(1.0, scenario.base_radius, scenario.gamma)
+    return unit_wheels.wheel_rates(se2.log(deltas)) / true_radii
+
+
+def _beam_minus_bearing(trajectory, landmark, t, reference, beam0, beam_rate):
+    """β(t) − θ(t), with θ unwrapped next to the reference bearing."""
+    bearing = bearings_from_pose(trajectory.pose(t), landmark[None, :])[..., 0]
+    return beam0 + beam_rate * t - (reference + wrap_angle(bearing - reference))
+
+
+def detect(trajectory, times, landmarks, scenario):
+    """Detection instants (t*, tick k, landmark i) of every beam crossing in the run."""
+    beam_rate = 2 * np.pi * scenario.sensor_rate
+    poses = trajectory.pose(times)
+    found = []
+    for i, landmark in enumerate(np.asarray(landmarks)):
+        bearing = bearings_from_pose(poses, landmark[None, :])[:, 0]
+        unwrapped = np.concatenate([[bearing[0]], bearing[0] + np.cumsum(wrap_angle(np.diff(bearing)))])
+        phase = scenario.sensor_initial_angle + beam_rate * times - unwrapped
+        turns = np.floor(phase / (2 * np.pi))
+        ticks = np.flatnonzero(np.diff(turns) > 0)
+        if len(ticks) and np.diff(turns).max() > 1:
+            raise ValueError("the laser turns more than once per odometry tick: raise [odometry] rate")
+        low, high = times[ticks].copy(), times[ticks + 1].copy()
+        target = 2 * np.pi * turns[ticks + 1]
+        reference = unwrapped[ticks]
+        for _ in range(BISECTION_STEPS):
+            mid = 0.5 * (low + high)
+            above = _beam_minus_bearing(trajectory, landmark, mid, reference,
+                                        scenario.sensor_initial_angle, beam_rate) >= target
+            high = np.where(above, mid, high)
+            low = np.where(above, low, mid)
+        found.append((high, ticks, np.full(len(ticks), i)))
+    t_star = np.concatenate([f[0] for f in found])
+    order = np.argsort(t_star, kind="stable")
+    return (t_star[order], np.concatenate([f[1] for f in found])[order],
+            np.concatenate([f[2] for f in found])[order])
+
+
+def simulate_run(scenario, run_index, duration=None):
+    """One seeded run of the scenario (seed = scenario seed, run index)."""
+    rng = np.random.default_rng([scenario.seed, run_index])
+    trajectory = Trajectory(scenario.trajectory)
+    duration = duration or scenario.duration or trajectory.duration
+    steps = max(1, int(round(duration * scenario.odometry_rate)))
+    times = np.arange(steps + 1) / scenario.odometry_rate
+    true_poses = trajectory.pose(times)
+    true_deltas = se2.between(true_poses[:-1], true_poses[1:])
+    increments = true_wheel_increments(true_deltas, scenario)
+    variances = scenario.noise_gain * np.abs(increments) + scenario.noise_floor
+    measured = increments + rng.normal(size=increments.shape) * np.sqrt(variances)
+    deltas, covariances = odometry_model(scenario).increment(measured)
+
+    landmarks = np.array(scenario.landmarks)
+    t_star, ticks, which = detect(trajectory, times, landmarks, scenario)
+    detected_poses = trajectory.pose(t_star).reshape(-1, 3)
+    distance = np.linalg.norm(landmarks[which] - detected_poses[:, :2], axis=1)
+    keep = distance <= scenario.sensor_range
+    t_star, ticks, which, detected_poses = t_star[keep], ticks[keep], which[keep], detected_poses[keep]
+    true_bearings = bearings_from_pose(detected_poses, landmarks)[np.arange(len(which)), which]
+    measured_bearings = wrap_angle(true_bearings + rng.normal(0.0, scenario.sensor_sigma, len(which)))
+    initial = true_poses[0] + rng.normal(size=3) * np.asarray(scenario.initial_sigma)
+    initial[2] = wrap_angle(initial[2])
+    return SimulatedRun(times, true_poses, deltas, covariances, measured, t_star, ticks, which,
+                        measured_bearings, true_bearings, initial)
