@@ -1,4 +1,4 @@
-"""Independent automatic-differentiation check of the generated triangulation with casadi.
+"""Independent automatic-differentiation checks of the generated code with casadi.
 
 The generated Jacobian is not a derivative of the position formula: it is J = H⁻¹ at the
 triangulated pose (inverse function theorem), and the Hessian diagonal comes from
@@ -6,6 +6,12 @@ triangulated pose (inverse function theorem), and the Hessian diagonal comes fro
 *unwrapped* heading ψ = atan2(y1 − y, x1 − x) − θ1) is converted to casadi SX and
 differentiated by casadi's algorithmic differentiation, which shares no code with the
 sympy side beyond the model itself. The wrap of ψ is never differentiated.
+
+The process models are checked the same way (``process_model_autodiff_checks``): the
+angular-state prediction θ' = atan2(d·sinθ − Δy, d·cosθ − Δx) − Δψ with d computed from
+the *triangulated* position, so casadi differentiates through the triangulation (the
+generated F instead uses ∂d/∂θ = ∂d/∂p·H⁻¹); pose ⊕ Δ; the bearing to one landmark; and
+the omniwheel displacement through Sinc.
 """
 
 import functools
@@ -14,10 +20,15 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
+from . import angular_state, omniwheel, pose_ekf
 from . import triangulation as tri
+from .functions import Sinc
+from ..generated.py import angular_state as generated_angular_state
+from ..generated.py import omniwheel as generated_omniwheel
+from ..generated.py import pose_ekf as generated_pose_ekf
 from ..generated.py import triangulation as generated
 from ..runtime.checks import CheckRow, random_configurations, pose_error
-from ..runtime.triangulation import bearings_from_pose
+from ..runtime.triangulation import bearings_from_pose, wrap_angle
 
 JACOBIAN_TOLERANCE = 1e-9
 """Relative tolerance on J. Both sides are a few hundred double-precision flops of the same
@@ -58,12 +69,35 @@ def _power(base, twice_exponent):
     return 1 / value if twice_exponent < 0 else value
 
 
+SINC_SERIES_BELOW = 0.1
+"""casadi_sinc switches to its Taylor series below this |x|."""
+
+
+def casadi_sinc(x):
+    """sinc(x) = sin(x)/x as casadi SX that AD differentiates accurately everywhere.
+
+    AD of sin(x)/x gives cos(x)/x − sin(x)/x², which cancels catastrophically as x → 0
+    (relative error ≈ 3ε/x², and 0/0 at x = 0). Below |x| < 0.1 the Taylor series
+    1 − x²/3! + x⁴/5! − x⁶/7! + x⁸/9! − x¹⁰/11! is used instead: its truncation error is
+    x¹²/13! < 2e-22 there, and AD of it gives sinc' to x¹¹·12/13! < 2e-20 (relative
+    < 1e-18). Above it AD's quotient derivative keeps ≈ 3ε/x² ≲ 4e-14 relative error.
+    if_else evaluates both branches but discards the unselected one, so the
+    quotient's 0/0 at x = 0 does not leak into the value or its derivatives. The
+    derivative series is left to AD, so it shares nothing with the generated
+    _sinc_derivative's hand-written coefficients.
+    """
+    x2 = x * x
+    series = 1 - x2 / 6 * (1 - x2 / 20 * (1 - x2 / 42 * (1 - x2 / 72 * (1 - x2 / 110))))
+    return ca.if_else(ca.fabs(x) < SINC_SERIES_BELOW, series, ca.sin(x) / x)
+
+
 def sympy_to_casadi(expression, symbols):
     """The casadi SX of a sympy expression, by walking its tree.
 
     ``symbols`` maps every sympy Symbol in the expression to a casadi SX. Supported nodes:
     Symbol, Integer, Rational, Float, Add, Mul, Pow with a constant integer or half-integer
-    exponent, sin, cos, atan2. Anything else raises UnsupportedExpression naming the node.
+    exponent, sin, cos, atan2, and Sinc (see ``casadi_sinc``). Anything else (π included:
+    substitute a Float first) raises UnsupportedExpression naming the node.
     Shared subtrees are converted once (memoized), so the SX graph keeps sympy's sharing.
     """
     cache = {}
@@ -100,6 +134,8 @@ def sympy_to_casadi(expression, symbols):
             result = ca.cos(walk(node.args[0]))
         elif isinstance(node, sp.atan2):
             result = ca.atan2(walk(node.args[0]), walk(node.args[1]))
+        elif isinstance(node, Sinc):
+            result = casadi_sinc(walk(node.args[0]))
         else:
             raise UnsupportedExpression(
                 f"cannot convert sympy node {type(node).__name__} to casadi: {node}")
@@ -203,3 +239,200 @@ def autodiff_checks(samples, seed):
         CheckRow("hessian diagonal vs casadi AD", samples,
                  worst_relative_error(hessian, ad_hessian), HESSIAN_TOLERANCE),
     ]
+
+
+# --------------------------------------------------------------------------------------
+# Process models: angular-state prediction, pose-EKF motion and bearing, omniwheel odometry
+# --------------------------------------------------------------------------------------
+
+STATE_JACOBIAN_TOLERANCE = 1e-9
+"""Relative tolerance (absolute below 1) on the angular-state F = ∂θ'/∂θ. F goes through
+the triangulation (∂d/∂θ = ∂d/∂p·J), so it inherits J's conditioning: the same bound as
+JACOBIAN_TOLERANCE on the same configurations (|F| ≲ 10 there; measured ≤ 6e-14 over
+20 000 configurations, three seeds)."""
+
+NOISE_JACOBIAN_TOLERANCE = 1e-11
+"""Relative tolerance (absolute below 1) on G = ∂θ'/∂Δ: no triangulation derivative, only
+the triangulated distance (error ≲ 1e-13 m) divided by d'² ≳ 0.2 m², so ≲ 5e-13
+(measured ≤ 1e-14)."""
+
+PROCESS_VALUE_TOLERANCE = 1e-11
+"""Absolute tolerance (rad) on the predicted bearings: the triangulated position (error
+≲ 1e-13 m at this conditioning) moves θ' by ≲ |Δ|/(d·d') ≲ 1 times that, plus atan2
+rounding (measured 9e-16)."""
+
+SIMPLE_MODEL_TOLERANCE = 1e-12
+"""Relative tolerance (absolute below 1) for pose ⊕ Δ, the bearing Jacobian row and the
+omniwheel ∂Δ/∂Δφ: a few dozen flops on both sides with no ill-conditioned step
+(landmarks ≥ 0.5 m away; M⁻¹ of three wheels 120° apart has condition number √2 in
+scaled units), so both sides agree to a few ε (measured ≤ 2e-15). The generated sinc'
+quotient just above |x| = 0.1 is only good to ~5e-14 relative (x·cos x − sin x cancels),
+(bound 15ε/x² ≈ 1.7e-13), but it enters ∂Δ/∂Δφ as κ·a·sinc'(c) with
+κ·|a|·|sinc'| ≲ 0.33·0.3·0.033 ≈ 3e-3 against |J| ≳ 0.013: ≲ 4e-14 of |J| at worst."""
+
+
+def _symbols(name, count):
+    return sp.symbols(f"{name}_0:{count}", real=True)
+
+
+def _casadi_function(name, inputs, outputs):
+    """({input name: SX vector}, {output name: SX vector}) converted from {input name:
+    sympy symbols} and {output name: flat sympy expressions}; the caller takes Jacobians."""
+    sx_inputs, mapping = {}, {}
+    for input_name, symbols in inputs.items():
+        sx = ca.SX.sym(input_name, len(symbols))
+        sx_inputs[input_name] = sx
+        mapping.update({s: sx[i] for i, s in enumerate(symbols)})
+    converted = {key: ca.vertcat(*[sympy_to_casadi(e, mapping) for e in exprs])
+                 for key, exprs in outputs.items()}
+    return sx_inputs, converted
+
+
+def _jacobian_row_major(value, argument):
+    """ca.jacobian(value, argument) flattened row-major."""
+    jacobian = ca.jacobian(value, argument)
+    return ca.reshape(jacobian.T, jacobian.numel(), 1)
+
+
+def sympy_angular_state_model():
+    """(bearings, landmarks, delta symbols, [θ1', θ2', θ3'] unwrapped) with
+    θi' = atan2(di·sinθi − Δy, di·cosθi − Δx) − Δψ, di = |Li − p(θ)| and p(θ) the
+    homogeneous triangulation of the same bearings: the full expression, no intermediate
+    symbols, so AD differentiates through the triangulation."""
+    bearings, landmarks, delta = _symbols("theta", 3), _symbols("landmark", 6), _symbols("delta", 3)
+    position, _, _ = tri.homogeneous_position_and_determinant(bearings, landmarks)
+    distances = angular_state.landmark_distances(position, landmarks)
+    predicted = [angular_state.predicted_bearing(t, d, delta) for t, d in zip(bearings, distances)]
+    return bearings, landmarks, delta, predicted
+
+
+def sympy_omniwheel_model():
+    """(increments, geometry symbols, Δ) with Δ the SE(2) exponential of the twist
+    r·M⁻¹·Δφ, π replaced by a 30-digit Float (the converter does not take NumberSymbols)."""
+    increments, geometry = _symbols("dphi", 3), _symbols("geometry", 3)
+    r, big_r, gamma = geometry
+    twist = omniwheel.body_increment(increments, r, gamma, big_r)
+    delta = omniwheel.displacement_from_twist(list(twist))
+    pi = sp.Float(sp.pi.evalf(30), 30)
+    return increments, geometry, [e.xreplace({sp.pi: pi}) for e in delta]
+
+
+@functools.lru_cache(maxsize=None)
+def process_model_functions():
+    """casadi Functions, built once:
+
+    * ``angular_state``(bearings, landmarks, delta) -> (θ' unwrapped, F row-major 9,
+      G row-major 9), F = ∂θ'/∂θ and G = ∂θ'/∂Δ by AD;
+    * ``pose_compose``(pose, delta) -> (pose ⊕ Δ unwrapped, ∂/∂pose, ∂/∂Δ);
+    * ``bearing_to_landmark``(pose, landmark) -> (θ unwrapped, ∂θ/∂pose);
+    * ``omniwheel_displacement``(wheel_increments, geometry) -> (Δ, ∂Δ/∂Δφ).
+    """
+    functions = {}
+
+    bearings, landmarks, delta, predicted = sympy_angular_state_model()
+    sx, out = _casadi_function("angular_state", {"bearings": bearings, "landmarks": landmarks,
+                                                 "delta": delta}, {"predicted": predicted})
+    functions["angular_state"] = ca.Function(
+        "angular_state", [sx["bearings"], sx["landmarks"], sx["delta"]],
+        [out["predicted"], _jacobian_row_major(out["predicted"], sx["bearings"]),
+         _jacobian_row_major(out["predicted"], sx["delta"])],
+        ["bearings", "landmarks", "delta"], ["predicted", "state_jacobian", "noise_jacobian"])
+
+    pose, delta = _symbols("pose", 3), _symbols("delta", 3)
+    sx, out = _casadi_function("pose_compose", {"pose": pose, "delta": delta},
+                               {"composed": list(pose_ekf.compose(pose, delta))})
+    functions["pose_compose"] = ca.Function(
+        "pose_compose", [sx["pose"], sx["delta"]],
+        [out["composed"], _jacobian_row_major(out["composed"], sx["pose"]),
+         _jacobian_row_major(out["composed"], sx["delta"])],
+        ["pose", "delta"], ["pose_next", "state_jacobian", "noise_jacobian"])
+
+    landmark = _symbols("landmark", 2)
+    value, _ = pose_ekf.bearing_measurement(pose, landmark)
+    sx, out = _casadi_function("bearing", {"pose": pose, "landmark": landmark}, {"bearing": [value]})
+    functions["bearing_to_landmark"] = ca.Function(
+        "bearing_to_landmark", [sx["pose"], sx["landmark"]],
+        [out["bearing"], _jacobian_row_major(out["bearing"], sx["pose"])],
+        ["pose", "landmark"], ["bearing", "jacobian"])
+
+    increments, geometry, displacement = sympy_omniwheel_model()
+    sx, out = _casadi_function("omniwheel", {"wheel_increments": increments, "geometry": geometry},
+                               {"delta": displacement})
+    functions["omniwheel_displacement"] = ca.Function(
+        "omniwheel_displacement", [sx["wheel_increments"], sx["geometry"]],
+        [out["delta"], _jacobian_row_major(out["delta"], sx["wheel_increments"])],
+        ["wheel_increments", "geometry"], ["delta", "jacobian"])
+    return functions
+
+
+def evaluate_mapped(name, *arrays):
+    """Outputs of process_model_functions()[name] on row arrays (n, k), one mapped call;
+    each output as (n, size)."""
+    arrays = [np.atleast_2d(np.asarray(a, dtype=float)) for a in arrays]
+    n = arrays[0].shape[0]
+    mapped = process_model_functions()[name].map(n)
+    results = mapped(*[ca.DM(a.T) for a in arrays])
+    results = results if isinstance(results, (tuple, list)) else (results,)
+    return [np.asarray(r).T for r in results]
+
+
+def _per_sample_relative(difference, reference):
+    """max over entries of |difference| / max|reference| of the same sample (row):
+    relative to the sample's own scale (inf if anything is non-finite)."""
+    difference = np.asarray(difference, dtype=float).reshape(len(difference), -1)
+    scale = np.abs(np.asarray(reference, dtype=float).reshape(len(difference), -1)).max(axis=-1)
+    error = np.abs(difference) / scale[:, None]
+    if not np.isfinite(error).all():
+        return float("inf")
+    return float(error.max()) if error.size else 0.0
+
+
+def process_model_autodiff_checks(samples, seed):
+    """CheckRows comparing the generated process-model Jacobians (and values) with casadi
+    AD of the same sympy models on ``samples`` random inputs drawn with ``seed``."""
+    from ..runtime.checks import omniwheel_inputs  # shared input generator (both branches of sinc)
+
+    rng = np.random.default_rng(seed)
+    landmarks, poses = random_configurations(rng, samples)
+    bearings = bearings_from_pose(poses, landmarks)
+    flat = landmarks.reshape(samples, 6)
+    delta = rng.normal(0.0, 0.05, (samples, 3))
+    predicted, state_jac, noise_jac, _ = generated_angular_state.angular_state_predict(bearings, flat, delta)
+    ad_predicted, ad_state, ad_noise = evaluate_mapped("angular_state", bearings, flat, delta)
+    predicted_error = wrap_angle(predicted - ad_predicted)
+    rows = [
+        CheckRow("angular-state θ' vs casadi", samples,
+                 float(np.abs(predicted_error).max()), PROCESS_VALUE_TOLERANCE),
+        CheckRow("angular-state F vs casadi AD", samples,
+                 worst_relative_error(state_jac.reshape(samples, 9), ad_state), STATE_JACOBIAN_TOLERANCE),
+        CheckRow("angular-state G vs casadi AD", samples,
+                 worst_relative_error(noise_jac.reshape(samples, 9), ad_noise), NOISE_JACOBIAN_TOLERANCE),
+    ]
+
+    pose = np.column_stack([rng.uniform(-5, 5, (samples, 2)), rng.uniform(-np.pi, np.pi, samples)])
+    _, composed_state, composed_noise = generated_pose_ekf.pose_compose(pose, delta)
+    _, ad_state, ad_noise = evaluate_mapped("pose_compose", pose, delta)
+    rows.append(CheckRow("pose ⊕ Δ Jacobians vs casadi AD", samples,
+                         max(worst_relative_error(composed_state.reshape(samples, 9), ad_state),
+                             worst_relative_error(composed_noise.reshape(samples, 9), ad_noise)),
+                         SIMPLE_MODEL_TOLERANCE))
+
+    landmark = landmarks[:, 0]  # ≥ 0.5 m from the pose
+    _, bearing_jac = generated_pose_ekf.bearing_to_landmark(poses, landmark)
+    _, ad_bearing_jac = evaluate_mapped("bearing_to_landmark", poses, landmark)
+    rows.append(CheckRow("bearing Jacobian row vs casadi AD", samples,
+                         worst_relative_error(bearing_jac.reshape(samples, 3), ad_bearing_jac),
+                         SIMPLE_MODEL_TOLERANCE))
+
+    increments, geometry = omniwheel_inputs(rng, samples)
+    noise = np.tile([1e-4, 1e-8], (samples, 1))
+    displacement, wheel_jac, _ = generated_omniwheel.omniwheel_displacement(increments, geometry, noise)
+    ad_displacement, ad_wheel_jac = evaluate_mapped("omniwheel_displacement", increments, geometry)
+    rows.append(CheckRow("omniwheel Δ vs casadi", samples,
+                         _per_sample_relative(displacement - ad_displacement, ad_displacement),
+                         SIMPLE_MODEL_TOLERANCE))
+    rows.append(CheckRow("omniwheel ∂Δ/∂Δφ vs casadi AD", samples,
+                         _per_sample_relative(wheel_jac.reshape(samples, 9) - ad_wheel_jac, ad_wheel_jac),
+                         SIMPLE_MODEL_TOLERANCE))
+    return rows
+

@@ -9,6 +9,9 @@ import dataclasses
 
 import numpy as np
 
+from ..generated.py import angular_state as generated_angular_state
+from ..generated.py import omniwheel as generated_omniwheel
+from ..generated.py import pose_ekf as generated_pose_ekf
 from ..generated.py import triangulation as generated
 from .triangulation import (
     bearings_from_pose,
@@ -271,6 +274,275 @@ def check_monte_carlo(rng, configurations, draws, sigma=0.01):
             CheckRow("bias vs Monte Carlo (|z|, standard errors)", samples, worst_z, 5.0)]
 
 
+# --------------------------------------------------------------------------------------
+# Process models: angular-state prediction, pose-EKF motion and bearing, omniwheel odometry
+# --------------------------------------------------------------------------------------
+
+ODOMETRY_SIGMA = 0.05
+"""Standard deviation of the random displacements Δx, Δy (m) and Δψ (rad)."""
+
+
+def _random_displacements(rng, samples):
+    return rng.normal(0.0, ODOMETRY_SIGMA, (samples, 3))
+
+
+def _unwrapped_near(nominal, angles):
+    """angles shifted by multiples of 2π to lie within π of nominal: a smooth function of
+    the input wherever the wrapped one is continuous (never differentiate the wrap)."""
+    return nominal + wrap_angle(angles - nominal)
+
+
+def check_angular_state_predict(rng, samples, bearing_step=5e-5, delta_step=3e-4):
+    """Angular-state prediction: geometry, and F, G against fourth-order central differences.
+
+    Geometry: θ' must equal the bearings seen from pose ⊕ Δ (generated pose_compose,
+    bearings_from_pose), compared through the wrapped difference (rad). Both sides are
+    ≲ 30 flops of well-conditioned atan2 plus the triangulated distance; the position
+    error of the triangulation (≲ 1e-13 m at a 15 % margin from the circle) enters
+    multiplied by ∂θ'/∂d = O(|Δ|/d²) ≲ 1: tolerance 1e-12 (measured ~3e-15).
+
+    FD error model, ∂θ'/∂θk and ∂θ'/∂Δk by (8(f(h) − f(−h)) − (f(2h) − f(−2h)))/12h of
+    the generated θ' unwrapped around its nominal value: truncation h⁴·|f⁽⁵⁾|/30 plus
+    rounding ≈ 1.5·δf/h with δf ≈ 1e-15 rad the evaluation noise of θ' (measured from the
+    h → 0 growth of the error).
+    * F: f⁽⁵⁾ comes from the triangulation's fifth derivatives (large near the singular
+      circle: the worst measured truncation ≈ 7e-10 at h = 1e-4, from configurations at
+      15–18 % of the radius, i.e. |f⁽⁵⁾| up to ~2e8). At h = 5e-5 truncation ≲ 5e-11,
+      rounding ≈ 3e-11; measured worst ≈ 6e-11 over 20 000 configurations. Tolerance 1e-9.
+    * G: θ' depends on Δ only through atan2 of the landmark at d' ≥ 0.5 m − |Δ| from the
+      new position (≥ 0.2 m unless |Δ| > 0.3 m, probability e⁻¹⁸ per sample), and the
+      n-th derivative of atan2 along x or y is at most (n − 1)!/d'ⁿ, so |f⁽⁵⁾| ≤ 24/0.2⁵
+      ≈ 7.5e4 and at h = 3e-4 truncation ≤ 2e-11 in that worst case (≈ 2e-13 at a
+      typical d' ≈ 0.5 m); rounding ≈ 1.8e-12 (|f| ≈ π before unwrapping). Measured
+      ≈ 2e-12. Tolerance 1e-10.
+    Errors are relative per entry, absolute below 1 (|F| ≲ 10, |G| ≲ 2 here).
+    """
+    landmarks, poses = random_configurations(rng, samples)
+    bearings = bearings_from_pose(poses, landmarks)
+    flat, delta = _flat(landmarks), _random_displacements(rng, samples)
+    predicted, state_jacobian, noise_jacobian, _ = generated_angular_state.angular_state_predict(
+        bearings, flat, delta)
+
+    moved, _, _ = generated_pose_ekf.pose_compose(poses, delta)
+    geometric = bearings_from_pose(moved, landmarks)
+    geometry_worst = float(np.abs(wrap_angle(predicted - geometric)).max())
+
+    def predict_near(b, d):
+        return _unwrapped_near(predicted, generated_angular_state.angular_state_predict(b, flat, d)[0])
+
+    worst_f = worst_g = 0.0
+    for k in range(3):
+        fd = _central_difference(lambda b: predict_near(b, delta), bearings, k, bearing_step)
+        worst_f = max(worst_f, _relative(fd - state_jacobian[..., k], state_jacobian[..., k]))
+        fd = _central_difference(lambda d: predict_near(bearings, d), delta, k, delta_step)
+        worst_g = max(worst_g, _relative(fd - noise_jacobian[..., k], noise_jacobian[..., k]))
+    return [CheckRow("angular-state θ' vs bearings from pose ⊕ Δ", samples, geometry_worst, 1e-12),
+            CheckRow("angular-state F vs central FD of θ'", samples, worst_f, 1e-9),
+            CheckRow("angular-state G vs central FD of θ'", samples, worst_g, 1e-10)]
+
+
+def check_pose_ekf_fd(rng, samples, step=1e-3, bearing_step=5e-4):
+    """pose ⊕ Δ state and noise Jacobians and the bearing Jacobian row vs central FD.
+
+    FD error model as in check_angular_state_predict (ε = 1.1e-16 the unit roundoff):
+    * pose ⊕ Δ is linear in (x, y, Δx, Δy) and trigonometric in ψ with |Δ| ≲ 0.2 m, so
+      |f⁽⁵⁾| ≲ |Δ| and at h = 1e-3 truncation ≲ 1e-14; rounding ≈ 1.5·ε·|pose|/h with
+      |pose| ≲ 8 m (positions within 1.5 × the landmark extent) gives ≈ 1.3e-12
+      (measured 7.4e-13).
+    * The bearing atan2(yl − y, xl − x) − ψ of a landmark d ≥ 0.5 m away: the n-th
+      derivative of atan2 along x or y is at most (n − 1)!/dⁿ, so |f⁽⁵⁾| ≤ 4!/d⁵ ≤ 768 and
+      at h = 5e-4 truncation ≤ 1.6e-12; rounding ≈ 1.5·ε·π/h ≈ 1e-12 (measured ≈ 2e-12).
+    Tolerance 1e-10 (relative, absolute below 1) for all three.
+    """
+    landmarks, poses = random_configurations(rng, samples)
+    delta = _random_displacements(rng, samples)
+    composed, state_jacobian, noise_jacobian = generated_pose_ekf.pose_compose(poses, delta)
+
+    def compose_near(p, d):
+        value = generated_pose_ekf.pose_compose(p, d)[0].copy()
+        value[..., 2] = _unwrapped_near(composed[..., 2], value[..., 2])
+        return value
+
+    landmark = landmarks[:, 0]
+    bearing, bearing_jacobian = generated_pose_ekf.bearing_to_landmark(poses, landmark)
+
+    def bearing_near(p):
+        return _unwrapped_near(bearing, generated_pose_ekf.bearing_to_landmark(p, landmark)[0])
+
+    worst_state = worst_noise = worst_bearing = 0.0
+    for k in range(3):
+        fd = _central_difference(lambda p: compose_near(p, delta), poses, k, step)
+        worst_state = max(worst_state, _relative(fd - state_jacobian[..., k], state_jacobian[..., k]))
+        fd = _central_difference(lambda d: compose_near(poses, d), delta, k, step)
+        worst_noise = max(worst_noise, _relative(fd - noise_jacobian[..., k], noise_jacobian[..., k]))
+        fd = _central_difference(bearing_near, poses, k, bearing_step)
+        worst_bearing = max(worst_bearing,
+                            _relative(fd - bearing_jacobian[..., 0, k], bearing_jacobian[..., 0, k]))
+    return [CheckRow("pose ⊕ Δ state Jacobian vs central FD", samples, worst_state, 1e-10),
+            CheckRow("pose ⊕ Δ noise Jacobian vs central FD", samples, worst_noise, 1e-10),
+            CheckRow("bearing Jacobian row vs central FD", samples, worst_bearing, 1e-10)]
+
+
+OMNIWHEEL_ROTATION_CLASSES = ("exactly 0", "tiny (1e-10..1e-8)", "0.02..0.5 (both sides of 0.1)",
+                              "at ±0.1 and ±0.2 (±1e-6 relative)", "up to ±2")
+"""The rotation Δψ = c of the omniwheel inputs, cycling through the rows. The sinc helpers
+switch to a series below |x| < 0.1 and Δ uses sinc(c) and sinc(c/2): these classes put c
+and c/2 on both sides of the switch, at it, at 0 and next to 0."""
+
+
+def omniwheel_matrix(geometry):
+    """M (..., 3, 3) with r·φ̇ = M·(u, v, ω): rows [−sin αj, cos αj, R], αj = γ + 2π(j−1)/3
+    (mathematics.md, the counter-clockwise convention), built in numpy from the geometry."""
+    alpha = geometry[..., 2, None] + 2 * np.pi * np.arange(3) / 3
+    return np.stack([-np.sin(alpha), np.cos(alpha), np.broadcast_to(geometry[..., 1, None], alpha.shape)], -1)
+
+
+def omniwheel_inputs(rng, samples, max_translation=0.2):
+    """Wheel increments (n, 3) rad and geometry (n, 3) = (r, R, γ) for the omniwheel checks.
+
+    r ~ U[0.02, 0.1] m, R ~ U[0.1, 0.4] m, γ ~ U[−π, π]; the body increment (a, b, c) has
+    a, b ~ U[±max_translation] m and c from OMNIWHEEL_ROTATION_CLASSES (row i in class
+    i mod 5, random sign); increments = M·(a, b, c)/r (numpy, see omniwheel_matrix). The
+    exact-zero rows are (w, 0, −w) and its cyclic shifts, w ~ U[−5, 5] rad: every product
+    r/(3R)·Δφj is then exactly the negative of another, so the generated Δψ is exactly 0.
+    """
+    geometry = np.column_stack([rng.uniform(0.02, 0.1, samples), rng.uniform(0.1, 0.4, samples),
+                                rng.uniform(-np.pi, np.pi, samples)])
+    kind = np.arange(samples) % len(OMNIWHEEL_ROTATION_CLASSES)
+    sign = rng.choice([-1.0, 1.0], samples)
+    rotation = np.select(
+        [kind == 1, kind == 2, kind == 3, kind == 4],
+        [10.0 ** rng.uniform(-10, -8, samples),
+         rng.uniform(0.02, 0.5, samples),
+         rng.choice([0.1, 0.2], samples) * (1 + rng.uniform(-1e-6, 1e-6, samples)),
+         rng.uniform(0.0, 2.0, samples)], 0.0) * sign
+    translation = rng.uniform(-max_translation, max_translation, (samples, 2))
+    twist = np.column_stack([translation, rotation])
+    increments = np.einsum("nij,nj->ni", omniwheel_matrix(geometry), twist) / geometry[:, :1]
+    zero = kind == 0
+    w = rng.uniform(-5.0, 5.0, samples)
+    patterns = np.array([[1.0, 0.0, -1.0], [-1.0, 1.0, 0.0], [0.0, -1.0, 1.0]])
+    increments[zero] = w[zero, None] * patterns[rng.integers(0, 3, samples)][zero]
+    return increments, geometry
+
+
+def _omniwheel_noise(rng, samples):
+    """Encoder model k ~ U[1e-5, 1e-3] rad, floor ~ U[1e-8, 1e-6] rad²."""
+    return np.column_stack([rng.uniform(1e-5, 1e-3, samples), rng.uniform(1e-8, 1e-6, samples)])
+
+
+def _per_sample(error, scale):
+    """max |error| / scale, the scale one positive number per sample (row)."""
+    error = np.abs(error).reshape(len(scale), -1) / np.asarray(scale)[:, None]
+    return float(error.max()) if np.isfinite(error).all() else float("inf")
+
+
+def check_omniwheel_jacobian_fd(rng, samples, step=3e-3):
+    """∂Δ/∂Δφ against fourth-order central differences of the generated Δ, on every rotation
+    class (OMNIWHEEL_ROTATION_CLASSES), errors relative to the sample's max |J|.
+
+    FD error model: Δ = (a·sinc c − b·(c/2)·sinc²(c/2), a·(c/2)·sinc²(c/2) + b·sinc c, c)
+    with (a, b, c) = r·M⁻¹·Δφ, |∂(a, b)/∂Δφ| ≤ 2r/3 and ∂c/∂Δφ = κ = r/(3R) ≤ 1/3. As
+    |sinc⁽ⁿ⁾| ≤ 1/(n+1), |Δ⁽⁵⁾| ≲ 2r·κ⁴ + |(a, b)|·κ⁵ ≲ 5e-3 (r ≤ 0.1 m, |(a, b)| ≲ 0.6 m):
+    truncation h⁴·|Δ⁽⁵⁾|/30 ≲ 1.3e-14 m at h = 3e-3 rad. Rounding ≈ 1.5·δΔ/h with
+    δΔ ≈ 3ε|Δ| ≲ 2e-16 m: ≲ 1e-13 m. The scale max |J| is ≥ 0.013 (2r/3 with r ≥ 0.02 m, or
+    κ ≥ 1/60), so the relative error is ≲ 8e-12 in the worst case (measured ≈ 4e-12, in
+    the |c| ≤ 2 class; ≈ 1e-12 in the others). Tolerance 1e-10. The series branch of
+    sinc' (|x| < 0.1) and the quotient are both exercised; the FD of Δ itself uses only
+    sinc, which has no branch.
+    """
+    increments, geometry = omniwheel_inputs(rng, samples)
+    noise = _omniwheel_noise(rng, samples)
+    _, jacobian, _ = generated_omniwheel.omniwheel_displacement(increments, geometry, noise)
+
+    def displacement(d):
+        return generated_omniwheel.omniwheel_displacement(d, geometry, noise)[0]
+
+    scale = np.abs(jacobian).max(axis=(-1, -2))
+    worst = 0.0
+    for k in range(3):
+        fd = _central_difference(displacement, increments, k, step)
+        worst = max(worst, _per_sample(fd - jacobian[..., k], scale))
+    return CheckRow("omniwheel ∂Δ/∂Δφ vs central FD of Δ", samples, worst, 1e-10)
+
+
+def check_omniwheel_covariance(rng, samples):
+    """Σ_Δ = J diag(k·|Δφj| + floor) Jᵀ, recomputed in numpy from the generated J,
+    relative to the sample's max |Σ_Δ| (which bounds every |Σij| ≤ √(Σii Σjj)): three
+    products per entry, error ≲ 4ε ≈ 4.4e-16 (measured 4.7e-16: the two sides round
+    the products in different orders). Tolerance 1e-14."""
+    increments, geometry = omniwheel_inputs(rng, samples)
+    noise = _omniwheel_noise(rng, samples)
+    _, jacobian, covariance = generated_omniwheel.omniwheel_displacement(increments, geometry, noise)
+    variances = noise[:, :1] * np.abs(increments) + noise[:, 1:]
+    expected = np.einsum("nik,nk,njk->nij", jacobian, variances, jacobian)
+    worst = _per_sample(covariance - expected, np.abs(expected).max(axis=(-1, -2)))
+    return CheckRow("omniwheel Σ_Δ vs J diag(k|Δφ| + floor) Jᵀ", samples, worst, 1e-14)
+
+
+def _twist_scale(twist, geometry):
+    """max(|u|, |v|, R·|ω|) per sample: the twist in consistent units (m or m/s)."""
+    return np.maximum(np.abs(twist[:, :2]).max(-1), geometry[:, 1] * np.abs(twist[:, 2]))
+
+
+def check_omniwheel_kinematics_inverse(rng, samples):
+    """omniwheel_twist ∘ omniwheel_wheel_rates and omniwheel_wheel_rates ∘ omniwheel_twist
+    are the identity. In the units (u, v, R·ω) the matrix has rows [−sin αj, cos αj, 1]
+    with singular values √1.5, √1.5, √3 (condition number √2), so a round trip loses a few
+    ε (≲ 10ε ≈ 1.1e-15 for two 3×3 products; measured 9e-16): error relative to
+    max(|u|, |v|, R|ω|) (rates: to max |φ̇|), tolerance 1e-14."""
+    geometry = omniwheel_inputs(rng, samples)[1]
+    twist = np.column_stack([rng.uniform(-1, 1, (samples, 2)), rng.uniform(-3, 3, samples)])
+    (rates,) = generated_omniwheel.omniwheel_wheel_rates(twist, geometry)
+    (back,) = generated_omniwheel.omniwheel_twist(rates, geometry)
+    units = np.column_stack([np.ones((samples, 2)), geometry[:, 1]])
+    worst = _per_sample((back - twist) * units, _twist_scale(twist, geometry))
+    rates = rng.uniform(-20, 20, (samples, 3))
+    (twist,) = generated_omniwheel.omniwheel_twist(rates, geometry)
+    (back,) = generated_omniwheel.omniwheel_wheel_rates(twist, geometry)
+    worst = max(worst, _per_sample(back - rates, np.abs(rates).max(-1)))
+    return CheckRow("omniwheel twist ∘ wheel rates = identity", samples, worst, 1e-14)
+
+
+GAUSS_LEGENDRE_NODES = 24
+
+
+def check_omniwheel_integration(rng, samples):
+    """Δ against numerical integration of the constant twist, and Δ(Δφ/2) ⊕ Δ(Δφ/2) = Δ(Δφ).
+
+    Moving with the constant body twist (a, b, c) over t ∈ [0, 1], the heading in the
+    start frame is c·t, so the displacement is ∫₀¹ R(c·t)·(a, b) dt: computed by 24-point
+    Gauss–Legendre quadrature (no sinc involved), with (a, b, c) = r·M⁻¹·Δφ solved in
+    numpy (omniwheel_matrix). For an entire integrand with |c| ≤ 2 the quadrature error is
+    below (|c|^48/48!)·|(a, b)| ≈ 0; rounding of the 24-term sum ≲ 24ε ≈ 2.7e-15, the
+    numpy solve and the generated Δ a few ε more: bound ≈ 5e-15 (measured 1.3e-15). The
+    composition of two half steps (generated pose_compose) is exact for the SE(2)
+    exponential; rounding a few ε (measured 6.4e-16). Errors in the units (Δx, Δy, R·Δψ)
+    relative to max(|a|, |b|, R|c|): tolerance 2e-14 for both.
+    """
+    increments, geometry = omniwheel_inputs(rng, samples)
+    noise = _omniwheel_noise(rng, samples)
+    delta, _, _ = generated_omniwheel.omniwheel_displacement(increments, geometry, noise)
+    twist = np.linalg.solve(omniwheel_matrix(geometry), (geometry[:, :1] * increments)[..., None])[..., 0]
+    nodes, weights = np.polynomial.legendre.leggauss(GAUSS_LEGENDRE_NODES)
+    t, w = (nodes + 1) / 2, weights / 2
+    heading = twist[:, 2:] * t
+    a, b = twist[:, :1], twist[:, 1:2]
+    integrated = np.column_stack([((a * np.cos(heading) - b * np.sin(heading)) * w).sum(-1),
+                                  ((a * np.sin(heading) + b * np.cos(heading)) * w).sum(-1),
+                                  twist[:, 2]])
+    units = np.column_stack([np.ones((samples, 2)), geometry[:, 1]])
+    scale = _twist_scale(twist, geometry)
+    worst_quadrature = _per_sample((delta - integrated) * units, scale)
+
+    half, _, _ = generated_omniwheel.omniwheel_displacement(increments / 2, geometry, noise)
+    composed, _, _ = generated_pose_ekf.pose_compose(half, half)  # half read as a pose
+    worst_composition = _per_sample(pose_error(composed, delta) * units, scale)
+    return [CheckRow("omniwheel Δ vs Gauss-Legendre integral of the twist", samples,
+                     worst_quadrature, 2e-14),
+            CheckRow("omniwheel Δ(Δφ/2) ⊕ Δ(Δφ/2) = Δ(Δφ)", samples, worst_composition, 2e-14)]
+
+
 def run_all(samples=2000, seed=None, monte_carlo=1_000_000, configurations=8):
     """Every derivation check on fresh random inputs (seeded when seed is given)."""
     rng = np.random.default_rng(seed)
@@ -286,6 +558,19 @@ def run_all(samples=2000, seed=None, monte_carlo=1_000_000, configurations=8):
     else:
         rows += autodiff_checks(samples, int(rng.integers(2**31)))
     rows += check_monte_carlo(rng, configurations, monte_carlo)
+    # Process models (drawn after the triangulation checks, whose random streams stay as they were).
+    rows += check_angular_state_predict(rng, samples)
+    rows += check_pose_ekf_fd(rng, samples)
+    rows += [check_omniwheel_jacobian_fd(rng, samples), check_omniwheel_covariance(rng, samples),
+             check_omniwheel_kinematics_inverse(rng, samples)]
+    rows += check_omniwheel_integration(rng, samples)
+    try:
+        from ..derive.casadi_models import process_model_autodiff_checks
+    except ImportError as error:
+        rows.append(CheckRow("process-model Jacobians vs casadi AD", 0, float("nan"), 0.0, None,
+                             f"skipped: {error.name} not installed (pip install 'anglestate[derive]')"))
+    else:
+        rows += process_model_autodiff_checks(samples, int(rng.integers(2**31)))
     return rows
 
 

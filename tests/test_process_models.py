@@ -1,0 +1,335 @@
+"""Process models: angular-state prediction, pose-EKF motion and bearing, omniwheel odometry.
+
+Every Jacobian is checked against central differences of the generated function and
+against casadi AD of the same sympy model; here those checks run seeded on ≥ 1000 samples,
+and each is shown able to fail on a plausible mistake.
+"""
+
+import mpmath
+import numpy as np
+import pytest
+import sympy as sp
+
+from anglestate.derive import casadi_models as cm
+from anglestate.derive import omniwheel as omniwheel_model
+from anglestate.generated.py import angular_state as generated_angular_state
+from anglestate.generated.py import omniwheel as generated_omniwheel
+from anglestate.generated.py import pose_ekf as generated_pose_ekf
+from anglestate.runtime import checks
+from anglestate.runtime.triangulation import bearings_from_pose, wrap_angle
+
+SEED = 20240917
+SAMPLES = 1500
+UNIT_ROUNDOFF = 2.0 ** -53
+
+NEW_CHECKS = [
+    checks.check_angular_state_predict,         # geometry, F and G vs FD
+    checks.check_pose_ekf_fd,                   # pose ⊕ Δ Jacobians, bearing row vs FD
+    checks.check_omniwheel_jacobian_fd,         # ∂Δ/∂Δφ vs FD, every rotation class
+    checks.check_omniwheel_covariance,          # Σ_Δ = J diag(k|Δφ| + floor) Jᵀ
+    checks.check_omniwheel_kinematics_inverse,  # twist ∘ wheel rates = identity
+    checks.check_omniwheel_integration,         # Δ vs quadrature; half steps compose
+]
+
+
+def _rows(result):
+    return result if isinstance(result, list) else [result]
+
+
+def _by_name(rows):
+    return {row.name: row for row in rows}
+
+
+@pytest.mark.parametrize("check", NEW_CHECKS, ids=lambda c: c.__name__)
+def test_check_passes(check):
+    for row in _rows(check(np.random.default_rng(SEED), SAMPLES)):
+        assert row.samples >= 1000, row
+        assert row.passed, row
+
+
+def test_autodiff_rows_pass():
+    rows = cm.process_model_autodiff_checks(samples=SAMPLES, seed=SEED)
+    names = {row.name for row in rows}
+    assert {"angular-state F vs casadi AD", "angular-state G vs casadi AD",
+            "pose ⊕ Δ Jacobians vs casadi AD", "bearing Jacobian row vs casadi AD",
+            "omniwheel ∂Δ/∂Δφ vs casadi AD"} <= names
+    for row in rows:
+        assert row.samples >= 1000, row
+        assert row.passed, row
+
+
+def test_verify_lists_the_process_model_rows():
+    rows = checks.run_all(samples=200, seed=SEED, monte_carlo=20_000, configurations=2)
+    names = [row.name for row in rows]
+    for expected in ("angular-state F vs central FD of θ'", "angular-state F vs casadi AD",
+                     "omniwheel ∂Δ/∂Δφ vs central FD of Δ", "omniwheel ∂Δ/∂Δφ vs casadi AD",
+                     "bearing Jacobian row vs central FD", "omniwheel Δ(Δφ/2) ⊕ Δ(Δφ/2) = Δ(Δφ)"):
+        assert expected in names
+    assert len(set(names)) == len(names)
+    assert all(row.passed for row in rows), checks.format_table(rows)
+
+
+# ---------------------------------------------------------------- angular-state prediction
+
+def _angular_inputs(n, seed, sigma=0.05):
+    rng = np.random.default_rng(seed)
+    landmarks, poses = checks.random_configurations(rng, n)
+    return landmarks, poses, bearings_from_pose(poses, landmarks), rng.normal(0.0, sigma, (n, 3))
+
+
+def test_state_jacobian_is_not_diagonal():
+    # Off-diagonal F comes only through d(θ): ∂θi'/∂di·∂di/∂θk, with ∂θi'/∂di ∝ |Δ|.
+    landmarks, _, bearings, delta = _angular_inputs(2000, SEED)
+    _, state_jacobian, _, _ = generated_angular_state.angular_state_predict(
+        bearings, landmarks.reshape(-1, 6), delta)
+    off_diagonal = np.abs(state_jacobian * (1 - np.eye(3))).max(axis=(-1, -2))
+    assert np.median(off_diagonal) > 1e-2     # measured ≈ 0.06 at σ_Δ = 0.05
+    assert (off_diagonal > 1e-6).mean() > 0.99
+
+
+def test_zero_displacement_gives_identity_and_the_continuous_model():
+    # Δ = 0: θ' = θ, F = I (∂θ'/∂d = 0) and G rows = (sinθ/d, −cosθ/d, −1), the
+    # continuous model dθ/dt = (u sinθ − v cosθ)/d − ω of mathematics.md, d the true distance.
+    landmarks, poses, bearings, _ = _angular_inputs(1000, SEED + 1)
+    predicted, state_jacobian, noise_jacobian, _ = generated_angular_state.angular_state_predict(
+        bearings, landmarks.reshape(-1, 6), np.zeros((1000, 3)))
+    assert np.abs(wrap_angle(predicted - bearings)).max() < 1e-13
+    assert np.abs(state_jacobian - np.eye(3)).max() < 1e-12
+    distance = np.linalg.norm(landmarks - poses[:, None, :2], axis=-1)
+    expected = np.stack([np.sin(bearings) / distance, -np.cos(bearings) / distance,
+                         -np.ones_like(bearings)], axis=-1)
+    assert np.abs(noise_jacobian - expected).max() < 1e-12
+
+
+def test_diagonal_only_state_jacobian_fails(monkeypatch):
+    real = generated_angular_state.angular_state_predict
+
+    def diagonal_only(*args):
+        predicted, state_jacobian, noise_jacobian, reliability = real(*args)
+        return predicted, state_jacobian * np.eye(3), noise_jacobian, reliability
+
+    monkeypatch.setattr(generated_angular_state, "angular_state_predict", diagonal_only)
+    fd = _by_name(checks.check_angular_state_predict(np.random.default_rng(SEED), 1000))
+    ad = _by_name(cm.process_model_autodiff_checks(1000, SEED))
+    for row in (fd["angular-state F vs central FD of θ'"], ad["angular-state F vs casadi AD"]):
+        assert not row.passed and row.worst > 1e3 * row.tolerance, row
+    assert fd["angular-state G vs central FD of θ'"].passed
+    assert ad["angular-state G vs casadi AD"].passed
+
+
+def test_noise_jacobian_with_a_swapped_column_fails(monkeypatch):
+    real = generated_angular_state.angular_state_predict
+
+    def swapped(*args):
+        predicted, state_jacobian, noise_jacobian, reliability = real(*args)
+        return predicted, state_jacobian, noise_jacobian[..., [1, 0, 2]], reliability
+
+    monkeypatch.setattr(generated_angular_state, "angular_state_predict", swapped)
+    assert not _by_name(checks.check_angular_state_predict(
+        np.random.default_rng(SEED), 300))["angular-state G vs central FD of θ'"].passed
+    assert not _by_name(cm.process_model_autodiff_checks(300, SEED))["angular-state G vs casadi AD"].passed
+
+
+def test_casadi_model_differentiates_through_the_triangulation():
+    # The AD model has no distance symbol: d is a function of θ, so ∂θ'/∂θ is not diagonal.
+    bearings, landmarks, delta, predicted = cm.sympy_angular_state_model()
+    assert all(e.free_symbols <= set(bearings) | set(landmarks) | set(delta) for e in predicted)
+    assert predicted[0].has(bearings[1]) and predicted[0].has(bearings[2])
+
+
+# ---------------------------------------------------------------- pose EKF
+
+def test_transposed_compose_jacobian_fails(monkeypatch):
+    real = generated_pose_ekf.pose_compose
+
+    def transposed(*args):
+        pose, state_jacobian, noise_jacobian = real(*args)
+        return pose, np.swapaxes(state_jacobian, -1, -2), noise_jacobian
+
+    monkeypatch.setattr(generated_pose_ekf, "pose_compose", transposed)
+    rows = _by_name(checks.check_pose_ekf_fd(np.random.default_rng(SEED), 300))
+    assert not rows["pose ⊕ Δ state Jacobian vs central FD"].passed
+    assert rows["pose ⊕ Δ noise Jacobian vs central FD"].passed
+    assert not _by_name(cm.process_model_autodiff_checks(300, SEED))["pose ⊕ Δ Jacobians vs casadi AD"].passed
+
+
+def test_bearing_jacobian_sign_error_fails(monkeypatch):
+    real = generated_pose_ekf.bearing_to_landmark
+
+    def wrong_sign(*args):
+        value, jacobian = real(*args)
+        return value, jacobian * np.array([1.0, -1.0, 1.0])
+
+    monkeypatch.setattr(generated_pose_ekf, "bearing_to_landmark", wrong_sign)
+    assert not _by_name(checks.check_pose_ekf_fd(
+        np.random.default_rng(SEED), 300))["bearing Jacobian row vs central FD"].passed
+
+
+# ---------------------------------------------------------------- omniwheel
+
+def _omniwheel(n, seed):
+    rng = np.random.default_rng(seed)
+    increments, geometry = checks.omniwheel_inputs(rng, n)
+    return increments, geometry, np.tile([1e-4, 1e-8], (n, 1))
+
+
+def test_omniwheel_inputs_cover_the_sinc_branches():
+    increments, geometry, noise = _omniwheel(2000, SEED)
+    delta, _, _ = generated_omniwheel.omniwheel_displacement(increments, geometry, noise)
+    c = delta[:, 2]
+    kind = np.arange(2000) % len(checks.OMNIWHEEL_ROTATION_CLASSES)
+    assert np.all(c[kind == 0] == 0.0)                       # exactly no rotation
+    assert (np.hypot(delta[kind == 0, 0], delta[kind == 0, 1]) > 0).all()  # but translating
+    tiny = np.abs(c[kind == 1])
+    assert tiny.min() > 0 and tiny.max() < 1e-8
+    for x in (np.abs(c), np.abs(c) / 2):                     # sinc(c) and sinc(c/2)
+        assert (x[kind >= 2] < 0.1).sum() > 100 and (x[kind >= 2] >= 0.1).sum() > 100
+    at_switch = np.abs(c[kind == 3])
+    near = np.abs(at_switch - 0.1) < 1e-6
+    assert (at_switch[near] < 0.1).any() and (at_switch[near] >= 0.1).any()
+    assert (c > 0).any() and (c < 0).any()
+
+
+def test_omniwheel_matrices_are_inverse():
+    gamma, big_r = sp.symbols("gamma R", real=True)
+    m = sp.lambdify((gamma, big_r), omniwheel_model.inverse_kinematics_matrix(gamma, big_r), "numpy")
+    m_inv = sp.lambdify((gamma, big_r), omniwheel_model.forward_kinematics_matrix(gamma, big_r), "numpy")
+    rng = np.random.default_rng(SEED)
+    worst = 0.0
+    for g, r in zip(rng.uniform(-np.pi, np.pi, 1000), rng.uniform(0.05, 1.0, 1000)):
+        a, b = np.array(m(g, r), dtype=float), np.array(m_inv(g, r), dtype=float)
+        worst = max(worst, np.abs(a @ b - np.eye(3)).max(), np.abs(b @ a - np.eye(3)).max())
+        # and the same convention as the numpy matrix the checks build independently
+        assert np.abs(a - checks.omniwheel_matrix(np.array([0.05, r, g]))).max() < 1e-15
+    assert worst < 1e-14
+
+
+def _reference_sinc(x):
+    """sin(x)/x and (x cos x − sin x)/x² in mpmath, with 40 digits more than the
+    cancellation of x cos x − sin x ≈ −x³/3 against x costs (2·|log10 x| digits)."""
+    if x == 0:
+        return 1.0, 0.0
+    with mpmath.workdps(40 + int(2 * max(0.0, -np.log10(abs(x))))):
+        v = mpmath.mpf(float(x))
+        return float(mpmath.sin(v) / v), float((v * mpmath.cos(v) - mpmath.sin(v)) / v ** 2)
+
+
+def test_sinc_helpers_match_mpmath():
+    """_sinc to 1e-15 relative for |x| ≤ 2; _sinc_derivative to 1e-14 relative below the
+    series switch (4-term series: truncation 30x⁸/11! ≤ 7.5e-15 at 0.1) and to its
+    rounding bound 15ε/x² + 4ε above it: x·cos x − sin x ≈ −x³/3 cancels, and libm's
+    cos, sin (< 1 ulp) and the product leave ≈ 5ε·x of error in the numerator. At
+    x = 0.1⁺ that bound is 1.7e-13 and the measured error is ≈ 4.5e-14: the quotient side
+    just above the switch is *not* good to 1e-14 (more series terms and a higher switch
+    would be)."""
+    rng = np.random.default_rng(SEED)
+    below = np.concatenate([10.0 ** rng.uniform(-300, -1.0001, 400),
+                            np.nextafter(0.1, 0.0) - np.arange(100) * 1e-17])
+    above = np.concatenate([rng.uniform(0.1, 2.0, 400), 0.1 + np.arange(100) * 1e-17])
+    for points in (below, above):
+        points *= rng.choice([-1.0, 1.0], points.size)
+    x = np.concatenate([[0.0, -0.0], below, above])
+    reference = np.array([_reference_sinc(v) for v in x])
+    sinc, derivative = generated_omniwheel._sinc(x), generated_omniwheel._sinc_derivative(x)
+    assert sinc[0] == 1.0 and derivative[0] == 0.0 and sinc[1] == 1.0
+    assert np.all(np.abs(sinc - reference[:, 0]) <= 1e-15 * np.abs(reference[:, 0]))
+    nonzero = x != 0
+    relative = np.abs(derivative[nonzero] - reference[nonzero, 1]) / np.abs(reference[nonzero, 1])
+    series = np.abs(x[nonzero]) < 0.1
+    assert relative[series].max() <= 1e-14
+    bound = 15 * UNIT_ROUNDOFF / x[nonzero][~series] ** 2 + 4 * UNIT_ROUNDOFF
+    assert np.all(relative[~series] <= bound)
+    assert relative[~series].max() > 1e-15  # the quotient side was actually reached
+
+
+def test_fd_and_ad_detect_a_wrong_sinc_derivative(monkeypatch):
+    real = generated_omniwheel._sinc_derivative
+
+    def short_series(x):   # drops the x⁵ and x⁷ terms: 1.2e-8 relative at 0.1, series side only
+        x = np.asarray(x, dtype=float)
+        return np.where(np.abs(x) < 0.1, x * (-1.0 / 3.0 + x * x / 30.0), real(x))
+
+    def series_everywhere(x):   # wrong on the quotient side only
+        x = np.asarray(x, dtype=float)
+        x2 = x * x
+        return x * (-1.0 / 3.0 + x2 * (1.0 / 30.0 + x2 * (-1.0 / 840.0 + x2 / 45360.0)))
+
+    for wrong in (short_series, series_everywhere, np.zeros_like):
+        monkeypatch.setattr(generated_omniwheel, "_sinc_derivative", wrong)
+        fd = checks.check_omniwheel_jacobian_fd(np.random.default_rng(SEED), 1000)
+        ad = _by_name(cm.process_model_autodiff_checks(1000, SEED))["omniwheel ∂Δ/∂Δφ vs casadi AD"]
+        assert not fd.passed and not ad.passed, (wrong, fd, ad)
+
+
+def test_twist_convention_counter_clockwise():
+    # Equal positive wheel rates turn the robot counter-clockwise in place (mathematics.md).
+    geometry = np.array([0.05, 0.2, 0.3])
+    (twist,) = generated_omniwheel.omniwheel_twist(np.array([1.0, 1.0, 1.0]), geometry)
+    assert abs(twist[0]) < 1e-15 and abs(twist[1]) < 1e-15
+    assert twist[2] == pytest.approx(0.05 / 0.2)
+
+
+def test_ros_sign_convention_negates_the_rotation():
+    """ROS 2's omni_wheel_drive_controller counts wheel rates with the opposite sign, so
+    switching conventions negates every increment. Tested: Δψ(−Δφ) = −Δψ(Δφ) bitwise
+    (twist_2 is a sum of sign-symmetric products), the twist is negated, and the
+    displacement becomes the *inverse* motion, Δ(Δφ) ⊕ Δ(−Δφ) = 0, which is not −Δ(Δφ)
+    once Δψ ≠ 0 (its translation is −R(−Δψ)·(Δx, Δy)): negate increments, not Δ."""
+    increments, geometry, noise = _omniwheel(1500, SEED + 3)
+    forward, _, _ = generated_omniwheel.omniwheel_displacement(increments, geometry, noise)
+    backward, _, _ = generated_omniwheel.omniwheel_displacement(-increments, geometry, noise)
+    assert np.array_equal(backward[:, 2], -forward[:, 2])
+    (twist,) = generated_omniwheel.omniwheel_twist(increments, geometry)
+    (negated,) = generated_omniwheel.omniwheel_twist(-increments, geometry)
+    assert np.array_equal(negated, -twist)
+    round_trip, _, _ = generated_pose_ekf.pose_compose(forward, backward)
+    scale = np.abs(twist[:, :2]).max(-1) + np.abs(twist[:, 2])
+    assert (np.abs(round_trip).max(-1) / scale).max() < 1e-14
+    c = forward[:, 2:]
+    rotated = np.column_stack([np.cos(c[:, 0]) * forward[:, 0] + np.sin(c[:, 0]) * forward[:, 1],
+                               -np.sin(c[:, 0]) * forward[:, 0] + np.cos(c[:, 0]) * forward[:, 1]])
+    assert (np.abs(backward[:, :2] + rotated).max(-1) / scale).max() < 1e-14
+    turning = np.abs(c[:, 0]) > 0.1
+    assert (np.abs(backward[turning, :2] + forward[turning, :2]).max(-1) > 1e-4).all()
+
+
+def test_covariance_check_detects_a_missing_floor(monkeypatch):
+    real = generated_omniwheel.omniwheel_displacement
+
+    def no_floor(increments, geometry, noise):
+        return real(increments, geometry, noise * np.array([1.0, 0.0]))
+
+    monkeypatch.setattr(generated_omniwheel, "omniwheel_displacement", no_floor)
+    assert not checks.check_omniwheel_covariance(np.random.default_rng(SEED), 300).passed
+
+
+def test_integration_check_detects_a_straight_line_displacement(monkeypatch):
+    # Δ = (a, b, c) (no arc) is right to first order only: the quadrature must see it.
+    real = generated_omniwheel.omniwheel_displacement
+
+    def straight(increments, geometry, noise):
+        delta, jacobian, covariance = real(increments, geometry, noise)
+        (twist,) = generated_omniwheel.omniwheel_twist(increments, geometry)
+        return twist, jacobian, covariance
+
+    monkeypatch.setattr(generated_omniwheel, "omniwheel_displacement", straight)
+    rows = checks.check_omniwheel_integration(np.random.default_rng(SEED), 300)
+    assert not any(row.passed for row in rows)
+
+
+@pytest.mark.parametrize("x", [0.0, 1e-9, -1e-9, 0.05, np.nextafter(0.1, 0.0), 0.1, -0.1, 0.3, 1.0, -2.5])
+def test_converter_sinc_value_and_derivative(x):
+    # The converted Sinc and its AD derivative against mpmath, exact at 0 and next to it.
+    from anglestate.derive.functions import Sinc
+    import casadi as ca
+
+    symbol = sp.Symbol("x", real=True)
+    sx = ca.SX.sym("x")
+    value = cm.sympy_to_casadi(Sinc(2 * symbol) / 2, {symbol: sx})
+    function = ca.Function("f", [sx], [value, ca.jacobian(value, sx)])
+    got_value, got_derivative = (float(v) for v in function(x / 2))
+    expected_value, expected_derivative = _reference_sinc(x)
+    assert got_value == pytest.approx(expected_value / 2, rel=1e-15, abs=0.0)
+    # d/dy [sinc(2y)/2] = sinc'(2y); AD of the quotient keeps ≈ 3ε/x² relative above 0.1
+    tolerance = 1e-15 if abs(x) < 0.1 else 6 * UNIT_ROUNDOFF / x ** 2 + 4 * UNIT_ROUNDOFF
+    assert got_derivative == pytest.approx(expected_derivative, rel=tolerance, abs=1e-300)
