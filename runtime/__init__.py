@@ -1,5 +1,8 @@
 """anglestate's runtime: NumPy only, consuming the generated code in anglestate.generated."""
 
+from .consistency import chi2_quantile, nees, nees_bounds, nis, pose_nees
+from .filters import AngularStateEKF, PoseEKF, SingularGeometryError
+from .odometry import OmniwheelOdometry
 from .triangulation import (
     DEFAULT_EPSILON,
     bearings_from_pose,
@@ -13,9 +16,18 @@ from .triangulation import (
 
 __all__ = [
     "DEFAULT_EPSILON",
+    "AngularStateEKF",
+    "OmniwheelOdometry",
+    "PoseEKF",
+    "SingularGeometryError",
     "bearings_from_pose",
+    "chi2_quantile",
+    "nees",
+    "nees_bounds",
+    "nis",
     "pose_bias",
     "pose_covariance",
+    "pose_nees",
     "reliability",
     "triangulate",
     "triangulate_with_jacobian",

@@ -149,6 +149,12 @@ def build_parser():
                      help="write nothing; exit 1 with a unified diff when generated/ is stale")
     gen.add_argument("--output", metavar="DIR", help="generate into DIR instead of generated/")
     gen.set_defaults(func=cmd_generate)
+    err = sub.add_parser("errormap", help="maps of the predicted pose error (generated covariance and "
+                         "bias) beside Monte Carlo, on the Pierlot protocol grid")
+    from . import errormap
+
+    errormap.add_arguments(err)
+    err.set_defaults(func=errormap.run)
     ver = sub.add_parser("verify", help="check the generated derivations on fresh random inputs")
     ver.add_argument("--samples", type=int, default=2000, help="random configurations per check")
     ver.add_argument("--monte-carlo", type=int, default=1_000_000, metavar="N",
