@@ -71,6 +71,9 @@ class Spec:
         names = [a.name for a in self.inputs] + [o.argument.name for o in self.outputs]
         if len(set(names)) != len(names):
             raise ValueError(f"spec {self.name}: argument names must be unique, got {names}")
+        reserved = {"out", "batch", "np"} & set(names)
+        if reserved:
+            raise ValueError(f"spec {self.name}: {sorted(reserved)} are names the templates use")
 
 
 def output(name, shape, doc, matrix):
@@ -179,8 +182,180 @@ def _live(statements, outputs):
     return live[::-1]
 
 
+def _negative_terms(expr):
+    """(negative, positive) term counts of an Add, or of a one-term expression."""
+    terms = expr.args if expr.is_Add else (expr,)
+    negative = sum(1 for t in terms if t.could_extract_minus_sign())
+    return negative, len(terms) - negative
+
+
+def _mostly_negative(expr):
+    if not expr.is_Add:
+        return False
+    negative, positive = _negative_terms(expr)
+    return negative > positive
+
+
+def normalize_signs(expr):
+    """Pull the sign out of mostly negative sums inside products and integer powers:
+    a*(-b - c) -> -a*(b + c), 1/(-b - c) -> -1/(b + c). Exact (negation is exact)."""
+    if expr.is_Atom:
+        return expr
+    args = [normalize_signs(a) for a in expr.args]
+    if expr.is_Mul:
+        sign, factors = 1, []
+        for a in args:
+            if _mostly_negative(a):
+                a, sign = -a, -sign
+            elif a.is_Pow and a.exp.is_Integer and _mostly_negative(a.base):
+                a = sp.Pow(-a.base, a.exp)
+                sign = -sign if int(a.exp) % 2 else sign
+            factors.append(a)
+        return sign * sp.Mul(*factors)
+    if expr.is_Pow and expr.exp.is_Integer and _mostly_negative(args[0]):
+        return (-1) ** (int(expr.exp) % 2) * sp.Pow(-args[0], expr.exp)
+    return expr.func(*args)
+
+
+def fold_signs(statements, outputs, renamable):
+    """Fold negations and copies into the statements that use them.
+
+    sympy's CSE leaves pure negations (t8 = -landmarks_4), copies and sums whose terms
+    are mostly negative (t7 = -a*b - c*d). A temporary whose expression is a copy or a
+    negated copy of a symbol is substituted into its users; a temporary whose expression
+    is mostly negated is replaced by its negation (sympy then cancels the signs in the
+    users: x - (-y) -> x + y). Negation is exact in IEEE arithmetic and a − b = a + (−b),
+    so only the order of the terms of a sum may change. Only symbols in ``renamable``
+    (the CSE temporaries) change meaning; named intermediates keep theirs.
+
+    Returns (statements, outputs).
+    """
+    substitutions, folded = {}, []
+    for sym, expr in statements:
+        expr = normalize_signs(expr.xreplace(substitutions))
+        if sym in renamable:
+            negated = -expr
+            if expr.is_Symbol or negated.is_Symbol or expr.is_Number:
+                substitutions[sym] = expr  # a copy, a negated copy or a constant
+                continue
+            negative, positive = _negative_terms(expr)
+            if negative > positive:
+                expr = negated
+                substitutions[sym] = -sym
+        folded.append((sym, expr))
+    return folded, [normalize_signs(e.xreplace(substitutions)) for e in outputs]
+
+
+def _trig_calls(expressions):
+    """{argument: {"sin": node, "cos": node}} for the sin and cos calls in expressions."""
+    calls = {}
+    for expr in expressions:
+        for node in sp.preorder_traversal(expr):
+            if isinstance(node, (sp.sin, sp.cos)):
+                calls.setdefault(node.args[0], {})[type(node).__name__] = node
+    return calls
+
+
+def sin_cos_of_differences(statements, outputs):
+    """sin and cos of a difference u − v from those of u and v, when all four are
+    statements already: sin(u − v) = su·cv − cu·sv, cos(u − v) = cu·cv + su·sv.
+
+    Two calls become six flops (the angular-state prediction has sin and cos of every
+    bearing, and of two bearing differences for the triangulation). Exact at u = v
+    (su·cu − cu·su = 0); otherwise within a few ulp of 1 absolute, as the rounding of
+    u − v itself is. Returns (statements, outputs) in evaluation order.
+    """
+    roots = {expr: sym for sym, expr in statements if isinstance(expr, (sp.sin, sp.cos))}
+    definitions = dict(statements)
+    replacements = {}
+    for argument, calls in _trig_calls([e for _, e in statements] + list(outputs)).items():
+        if len(calls) != 2:
+            continue
+        difference = definitions.get(argument, argument)
+        if not (difference.is_Add and len(difference.args) == 2):
+            continue
+        positive = [t for t in difference.args if not t.could_extract_minus_sign()]
+        negative = [-t for t in difference.args if t.could_extract_minus_sign()]
+        if len(positive) != 1 or len(negative) != 1:
+            continue
+        (u,), (v,) = positive, negative
+        parts = [roots.get(f(x)) for x in (u, v) for f in (sp.sin, sp.cos)]
+        if None in parts:
+            continue
+        su, cu, sv, cv = parts
+        replacements[calls["sin"]] = su * cv - cu * sv
+        replacements[calls["cos"]] = cu * cv + su * sv
+    if not replacements:
+        return statements, outputs
+    rewritten = []
+    for sym, expr in statements:
+        rewritten.append((sym, replacements.get(expr, expr.xreplace(replacements))))
+    outputs = [e.xreplace(replacements) for e in outputs]
+    return _live(_topological(rewritten), outputs), outputs
+
+
+def sin_cos_from_half_angle_tangent(statements, outputs):
+    """Evaluate each pair sin(a), cos(a) from one tangent of the half angle.
+
+    With h = tan(a/2) and q = 2/(1 + h²): sin a = h·q and cos a = q − 1. One tan and five
+    flops instead of two calls, for a backend where tan is much cheaper than sin and cos
+    (NumPy's float64 tan is vectorized, its sin and cos are not). Both stay within about
+    one ulp of 1 absolute (sin also within 2 ulp relative); a = 0 gives exactly (0, 1), and
+    a bearing difference of exactly π gives h ≈ 1.6e16, still finite. Statements that
+    are the calls themselves keep their names; nested calls get new temporaries.
+
+    Returns (statements, outputs).
+    """
+    expressions = [e for _, e in statements] + list(outputs)
+    pairs = [(a, c) for a, c in _trig_calls(expressions).items() if len(c) == 2]
+    if not pairs:
+        return statements, outputs
+    roots = {expr: sym for sym, expr in statements if isinstance(expr, (sp.sin, sp.cos))}
+    taken = {str(sym) for sym, _ in statements} | {str(f) for e in expressions for f in e.free_symbols}
+    replacements, helpers = {}, {}
+    for argument, calls in pairs:
+        names = {kind: roots.get(node) for kind, node in calls.items()}
+        stem = str(names["sin"] or names["cos"] or _unique(f"sincos{len(helpers)}", taken))
+
+        def new(suffix):
+            name = _unique(f"{stem}_{suffix}", taken)
+            return sp.Symbol(name, real=True)
+
+        h, q = new("tan"), new("q")
+        sin_sym = names["sin"] or new("sin")
+        cos_sym = names["cos"] or new("cos")
+        replacements[calls["sin"]] = sin_sym
+        replacements[calls["cos"]] = cos_sym
+        helpers[argument] = [(h, sp.tan(argument / 2)), (q, 2 / (1 + h * h)),
+                             (sin_sym, h * q), (cos_sym, q - 1)]
+    rewritten, placed = [], set()
+
+    def place(expressions_here):
+        for argument, calls in pairs:
+            if argument not in placed and any(e.has(*calls.values()) for e in expressions_here):
+                rewritten.extend(helpers[argument])
+                placed.add(argument)
+
+    for sym, expr in statements:
+        place([expr])
+        if replacements.get(expr) == sym:
+            continue  # a root call: its definition is among the helpers
+        rewritten.append((sym, expr.xreplace(replacements)))
+    place(outputs)
+    outputs = [e.xreplace(replacements) for e in outputs]
+    return rewritten, outputs
+
+
+def _unique(name, taken):
+    candidate, k = name, 1
+    while candidate in taken:
+        candidate, k = f"{name}{k}", k + 1
+    taken.add(candidate)
+    return candidate
+
+
 def eliminate_common_subexpressions(spec):
-    """CSE over the intermediates and outputs of a spec.
+    """CSE over the intermediates and outputs of a spec, then ``fold_signs``.
 
     Returns (statements, reduced outputs, ops before, ops after): statements are the CSE
     temporaries and the intermediates, in an order that evaluates.
@@ -192,12 +367,19 @@ def eliminate_common_subexpressions(spec):
     statements = _topological(list(replacements) + list(zip(symbols, reduced[:len(symbols)])))
     reduced_outputs = reduced[len(symbols):]
     statements = _live(statements, reduced_outputs)
+    statements, reduced_outputs = fold_signs(statements, reduced_outputs,
+                                             {sym for sym, _ in replacements})
+    statements = _live(statements, reduced_outputs)
+    statements, reduced_outputs = sin_cos_of_differences(statements, reduced_outputs)
     ops_after = op_count([e for _, e in statements] + reduced_outputs)
     return statements, reduced_outputs, ops_before, ops_after
 
 
 def print_function(spec, cse_result, printer):
     statements, reduced, ops_before, ops_after = cse_result
+    if getattr(printer, "sin_cos_from_half_angle_tangent", False):
+        statements, reduced = sin_cos_from_half_angle_tangent(statements, reduced)
+        ops_after = op_count([e for _, e in statements] + list(reduced))
     printed = [(str(sym), printer.doprint(expr)) for sym, expr in statements]
     outputs, position = [], 0
     for out in spec.outputs:

@@ -30,7 +30,8 @@ ENCODER_NOISE = Argument("encoder_noise", (2,), "encoder variance model k (rad),
 
 POSE_DOC = "pose x, y (m) and heading ψ (rad) wrapped to (−π, π]"
 RELIABILITY_DOC = ("1/|D|, Pierlot's reliability (1/m²); infinite or NaN on the circle through "
-                   "the landmarks, the true singularity")
+                   "the landmarks (the true singularity), and +inf where the bearings admit no "
+                   "consistent pose (their differences reproduced only modulo π)")
 
 
 POSITION = sp.Matrix(sp.symbols("position_x position_y", real=True))
@@ -38,10 +39,11 @@ POSITION = sp.Matrix(sp.symbols("position_x position_y", real=True))
 
 def _position_stage(bearings, landmarks):
     """Intermediates (position_x, position_y) of the homogeneous form, the wrapped pose
-    and the reliability 1/|D|."""
+    and the reliability 1/|D|, +∞ where the bearings admit no consistent pose."""
     (x, y), det_h, sine_product = tri.homogeneous_position_and_determinant(bearings, landmarks)
     pose = tri.wrapped_pose(POSITION, bearings, landmarks)
-    reliability = tri.reliability_from_homogeneous(det_h, sine_product)
+    reliability = tri.flagged_reliability(tri.reliability_from_homogeneous(det_h, sine_product),
+                                          tri.bearing_consistency(POSITION, bearings, landmarks))
     return ((POSITION[0], x), (POSITION[1], y)), pose, reliability
 
 

@@ -27,6 +27,16 @@ class Fabs(sp.Function):
         raise TypeError("Fabs is for output values only")
 
 
+class InfinityUnlessPositive(sp.Function):
+    """0 where x > 0, +∞ otherwise (NaN included). Added to the reliability 1/|D| it
+    makes a triangulation whose bearing differences match only modulo π singular."""
+
+    nargs = 1
+
+    def fdiff(self, argindex=1):
+        raise TypeError("InfinityUnlessPositive is for output values only")
+
+
 class Sinc(sp.Function):
     """sinc(x) = sin(x)/x, 1 at x = 0 (unnormalized). Printed as a helper that is exact at 0."""
 

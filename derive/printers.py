@@ -12,7 +12,7 @@ from sympy.printing.c import C99CodePrinter
 from sympy.printing.numpy import NumPyPrinter
 from sympy.printing.precedence import PRECEDENCE
 
-from .functions import Fabs, Sinc, SincDerivative, WrapAngle
+from .functions import Fabs, InfinityUnlessPositive, Sinc, SincDerivative, WrapAngle
 
 MAX_EXPANDED_POWER = 4
 
@@ -20,6 +20,7 @@ MAX_EXPANDED_POWER = 4
 FUNCTIONS = {
     "sin": ("anglestate_sin", "np.sin"),
     "cos": ("anglestate_cos", "np.cos"),
+    "tan": ("anglestate_tan", "np.tan"),
     "atan2": ("anglestate_atan2", "np.arctan2"),
     "Abs": ("anglestate_fabs", "np.abs"),
     "ceiling": ("anglestate_ceil", "np.ceil"),
@@ -29,6 +30,7 @@ FUNCTIONS = {
     WrapAngle.__name__: ("anglestate_wrap_angle", "_wrap_angle"),
     Sinc.__name__: ("anglestate_sinc", "_sinc"),
     SincDerivative.__name__: ("anglestate_sinc_derivative", "_sinc_derivative"),
+    InfinityUnlessPositive.__name__: ("anglestate_infinity_unless_positive", "_infinity_unless_positive"),
 }
 
 
@@ -51,6 +53,30 @@ class _ExpandedPowers:
             return f"({product})" if exp > 0 else f"({self.one}/({product}))"
         raise NotImplementedError(f"no printer for the power {expr}")
 
+    def _print_Add(self, expr, order=None):
+        """A sum with its positive terms first (stable): a − b, never −b + a, so that
+        NumPy does not negate an array before adding it."""
+        terms = self._as_ordered_terms(expr, order=order)
+        printed = [(term, self._print(term)) for term in terms]
+        printed = ([tp for tp in printed if not tp[1].startswith("-")]
+                   + [tp for tp in printed if tp[1].startswith("-")])
+        precedence_add = PRECEDENCE["Add"]
+        parts = []
+        for term, text in printed:
+            sign = "+"
+            if text.startswith("-") and not term.is_Add:
+                sign, text = "-", text[1:]
+            if term.is_Add or self._precedence(term) < precedence_add:
+                text = f"({text})"
+            parts.extend([sign, text])
+        sign = parts.pop(0)
+        return ("" if sign == "+" else sign) + " ".join(parts)
+
+    def _precedence(self, expr):
+        from sympy.printing.precedence import precedence
+
+        return precedence(expr)
+
     def _print_call(self, expr):
         name = FUNCTIONS[type(expr).__name__][self.backend]
         args = [self._print(a) for a in expr.args]
@@ -71,12 +97,29 @@ for _name in FUNCTIONS:
     setattr(_ExpandedPowers, f"_print_{_name}", _ExpandedPowers._print_call)
 
 
+def _binary_fraction(expr):
+    """True for a rational p/q with q a power of two (exact as a double literal)."""
+    q = int(expr.q)
+    return q & (q - 1) == 0 and abs(int(expr.p)) < 2 ** 53
+
+
 class NumpyExpressionPrinter(_ExpandedPowers, NumPyPrinter):
-    """Prints element-wise NumPy expressions over arrays of any shape."""
+    """Prints element-wise NumPy expressions over arrays of any shape.
+
+    ``sin_cos_from_half_angle_tangent`` (off) would evaluate each sin/cos pair from one
+    tan of the half angle (codegen.sin_cos_from_half_angle_tangent): NumPy's float64 tan
+    is vectorized (about 2 ns per element here), its sin and cos are libm's (about 11 ns
+    each), so the NumPy triangulation would run at 0.68x the plain NumPy ToTal instead
+    of ~1.2x. It stays off: the NumPy and C backends would no longer share bit-identical
+    sin and cos (NumPy's tan is not libm's), the pose error against the truth grows by a
+    few percent at the median (1.72e-15 vs 1.55e-15 m on 400 000 random layouts), and at
+    exactly singular rows (det = 0 against a tiny det) NumPy and C could disagree on NaN.
+    """
 
     one = "1.0"
     sqrt_name = "np.sqrt"
     backend = 1
+    sin_cos_from_half_angle_tangent = False
 
     def __init__(self):
         super().__init__({"fully_qualified_modules": False, "allow_unknown_functions": False})
@@ -88,6 +131,8 @@ class NumpyExpressionPrinter(_ExpandedPowers, NumPyPrinter):
         return f"{int(expr)}.0"
 
     def _print_Rational(self, expr):
+        if _binary_fraction(expr):
+            return repr(float(expr))
         return f"({expr.p}.0/{expr.q}.0)"
 
     def _print_Pi(self, expr):
@@ -115,6 +160,8 @@ class CExpressionPrinter(_ExpandedPowers, C99CodePrinter):
         return self._literal(float(int(expr)))
 
     def _print_Rational(self, expr):
+        if _binary_fraction(expr):
+            return self._literal(float(expr))
         return f"({self._literal(float(expr.p))}/{self._literal(float(expr.q))})"
 
     def _print_Pi(self, expr):

@@ -21,7 +21,7 @@ derivatives follow from ∂J/∂p = −J (∂H/∂p) J.
 
 import sympy as sp
 
-from .functions import Fabs, WrapAngle
+from .functions import Fabs, InfinityUnlessPositive, WrapAngle
 
 COT_CLAMP = sp.Float(1e8)
 
@@ -83,6 +83,31 @@ def homogeneous_position_and_determinant(bearings, landmarks):
 def reliability_from_homogeneous(det_h, sine_product):
     """1/|D| = |s12·s23·s31| / |Dh|: Pierlot's reliability, finite at pseudo-singularities."""
     return Fabs(sine_product / det_h)
+
+
+def bearing_consistency(position, bearings, landmarks):
+    """cos(θj − θi)·(ui·uj) + sin(θj − θi)·(ui × uj) for the pairs (1, 2) and (2, 3), with
+    ui = Li − p: positive when the position reproduces each bearing difference modulo 2π.
+
+    The circle construction only fixes the differences modulo π: for inconsistent bearings
+    (large noise near the singular circle) it can return a position from which a landmark
+    is seen in the opposite direction; then a term is negative. Pair (3, 1) follows from the
+    other two.
+    """
+    (s12, c12), (s23, c23), _ = bearing_difference_sin_cos(bearings)
+    u = [(lx - position[0], ly - position[1]) for lx, ly in landmark_points(landmarks)]
+
+    def term(i, j, s, c):
+        dot = u[i][0] * u[j][0] + u[i][1] * u[j][1]
+        cross = u[i][0] * u[j][1] - u[i][1] * u[j][0]
+        return c * dot + s * cross
+
+    return term(0, 1, s12, c12), term(1, 2, s23, c23)
+
+
+def flagged_reliability(reliability, consistency):
+    """The reliability, made +∞ where a consistency term is not positive."""
+    return reliability + sum(InfinityUnlessPositive(t) for t in consistency)
 
 
 def total_position_and_determinant(bearings, landmarks):

@@ -130,6 +130,13 @@ def cmd_simulate(args):
     return 0
 
 
+def cmd_bench(args):
+    _need_derive("bench")  # the generate and op-count rows, and casadi's C, need the derive extra
+    from .. import bench
+
+    return bench.run(args)
+
+
 def build_parser():
     parser = argparse.ArgumentParser(prog="anglestate", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -155,6 +162,12 @@ def build_parser():
 
     errormap.add_arguments(err)
     err.set_defaults(func=errormap.run)
+    from .. import bench  # light: imports no numpy
+
+    ben = sub.add_parser("bench", help="benchmark the generated C and NumPy against plain ToTal, "
+                         "the filters and code generation")
+    bench.add_arguments(ben)
+    ben.set_defaults(func=cmd_bench)
     ver = sub.add_parser("verify", help="check the generated derivations on fresh random inputs")
     ver.add_argument("--samples", type=int, default=2000, help="random configurations per check")
     ver.add_argument("--monte-carlo", type=int, default=1_000_000, metavar="N",

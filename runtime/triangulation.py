@@ -12,6 +12,8 @@ coincide (see COINCIDENT; D does not see that), or when a result overflows. A ro
 non-finite landmarks or sigma, raise ValueError naming the argument.
 """
 
+import inspect
+
 import numpy as np
 
 from ..generated.py import triangulation as generated
@@ -44,30 +46,82 @@ def _prepare(bearings, landmarks, epsilon, sigma=None):
 
 def distinct_landmarks(landmarks):
     """True where no two of the three landmarks (..., 6) coincide (see COINCIDENT)."""
-    points = landmarks.reshape(landmarks.shape[:-1] + (3, 2))
-    scale = np.maximum(1.0, np.abs(points).max(axis=(-1, -2)))
-    gaps = [np.hypot(*(points[..., i, :] - points[..., (i + 1) % 3, :]).T).T for i in range(3)]
+    landmarks = np.asarray(landmarks)
+    columns = [landmarks[..., k] for k in range(6)]
+    scale = np.abs(columns[0])
+    for column in columns[1:]:
+        scale = np.maximum(scale, np.abs(column))
+    scale = np.maximum(1.0, scale)
+    gaps = [np.hypot(columns[2 * i] - columns[2 * j], columns[2 * i + 1] - columns[2 * j + 1])
+            for i, j in ((0, 1), (1, 2), (2, 0))]
     return np.minimum(np.minimum(gaps[0], gaps[1]), gaps[2]) > COINCIDENT * scale
 
 
+def _finite_rows(value, count):
+    """True per row where every entry of value (count, ...) is finite."""
+    return np.isfinite(value.reshape(count, -1)).all(axis=-1)
+
+
+def _all_good(reliability, epsilon, values):
+    """True when every row of the chunk is good, tested without per-row masks: the sum of
+    finite entries is finite (an infinity or NaN makes it non-finite; an overflow of the
+    sum itself only sends the chunk to the exact per-row test), and max reliability · ε < 1
+    (false for NaN)."""
+    if not reliability.size:
+        return True
+    if not float(np.max(reliability)) * epsilon < 1.0:
+        return False
+    return all(np.isfinite(np.add.reduce(value, axis=None)) for value in values)
+
+
+def _takes_out(kernel):
+    """Whether kernel(..., out=(...)) writes its results in place (the generated ones do)."""
+    try:
+        return "out" in inspect.signature(kernel).parameters
+    except (TypeError, ValueError):
+        return False
+
+
 def _evaluate(kernel, rows, batch, epsilon, shapes):
-    """Run a generated kernel chunk by chunk; NaN where singular or non-finite."""
+    """Run a generated kernel chunk by chunk, straight into the result arrays; NaN rows
+    where singular or non-finite.
+
+    A row is good when reliability·epsilon < 1 (false for NaN: a NaN or infinite bearing
+    makes every sine, hence the reliability, NaN), its landmarks are distinct and every
+    output entry is finite. Only chunks with a bad row pay for the per-row masks.
+    """
     n = int(np.prod(batch, dtype=np.int64))
     results = [np.empty((n,) + shape) for shape in shapes]
+    reliability = np.empty(min(n, CHUNK))
+    landmarks = rows[1]
+    takes_out = _takes_out(kernel)
     with np.errstate(all="ignore"):
+        shared_distinct = bool(distinct_landmarks(landmarks)) if landmarks.ndim == 1 else None
         for start in range(0, n, CHUNK):
-            chunk = slice(start, min(start + CHUNK, n))
-            inputs = [a if a.ndim == 1 else a[chunk] for a in rows]
-            *values, reliability = kernel(*inputs)
-            count = chunk.stop - chunk.start
-            good = np.broadcast_to(reliability * epsilon < 1.0, (count,))
-            good = good & np.broadcast_to(np.isfinite(inputs[0]).all(axis=-1), (count,))
-            good = good & np.broadcast_to(distinct_landmarks(inputs[1]), (count,))
+            stop = min(start + CHUNK, n)
+            count = stop - start
+            inputs = [a if a.ndim == 1 else a[start:stop] for a in rows]
+            values = [r[start:stop] for r in results]
+            if takes_out:
+                kernel(*inputs, out=(*values, reliability[:count]))
+                chunk_reliability = reliability[:count]
+            else:  # a kernel without out= (a test double, say): copy its results in
+                *computed, chunk_reliability = kernel(*inputs)
+                for value, result in zip(values, computed):
+                    value[...] = result
+            if shared_distinct and _all_good(chunk_reliability, epsilon, values):
+                continue  # the usual case: no per-row masks
+            good = np.array(np.broadcast_to(chunk_reliability * epsilon < 1.0, (count,)))
+            if shared_distinct is None:
+                good &= distinct_landmarks(inputs[1])
+            elif not shared_distinct:
+                good[:] = False
             for value in values:
-                good &= np.isfinite(value.reshape(count, -1)).all(axis=-1)
-            for result, value in zip(results, values):
-                result[chunk] = value
-                result[chunk][~good] = np.nan
+                good &= _finite_rows(value, count)
+            if not good.all():
+                bad = ~good
+                for value in values:
+                    value[bad] = np.nan
     return [r.reshape(batch + r.shape[1:]) for r in results]
 
 

@@ -14,7 +14,7 @@ import pytest
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
 GENERATED_C = REPO / "generated" / "c"
-TESTS_C = REPO / "tests" / "c"
+BENCH_C = REPO / "bench" / "c"  # the plain C ToTal (benchmark baseline and test reference)
 
 STRICT_FLAGS = [
     "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wdouble-promotion",

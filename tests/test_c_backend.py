@@ -1,5 +1,5 @@
 """The generated C99 backend: strict compilation (double and float), agreement with an
-independent ToTal implementation (tests/c/total_reference.c) and with the generated NumPy
+independent ToTal implementation (bench/c/total_reference.c) and with the generated NumPy
 code, the float build against the double build, and the documented status codes."""
 
 import ctypes
@@ -19,7 +19,7 @@ from anglestate.runtime.checks import (
     random_configurations,
 )
 from anglestate.runtime.triangulation import bearings_from_pose, wrap_angle
-from cbuild import GENERATED_C, TESTS_C, build_object, build_shared, generated_sources
+from cbuild import GENERATED_C, BENCH_C, build_object, build_shared, generated_sources
 
 OK, ERR_NONFINITE, ERR_SINGULAR, ERR_ARGUMENT = 0, 1, 2, 3
 N_CONFIGURATIONS = 1000
@@ -99,7 +99,7 @@ def cfloat(build_dir):
 
 @pytest.fixture(scope="module")
 def reference(build_dir):
-    lib = build_shared([TESTS_C / "total_reference.c"], build_dir)
+    lib = build_shared([BENCH_C / "total_reference.c"], build_dir)
     p = ctypes.POINTER(ctypes.c_double)
     lib.total_reference.argtypes, lib.total_reference.restype = [p, p, p], ctypes.c_int
 
@@ -134,7 +134,7 @@ def test_generated_c_compiles_strictly(build_dir, defines):
 
 
 def test_reference_compiles_strictly(build_dir):
-    build_object(TESTS_C / "total_reference.c", build_dir / "total_reference.o")
+    build_object(BENCH_C / "total_reference.c", build_dir / "total_reference.o")
 
 
 DOUBLE_MATH = {"sin", "cos", "tan", "sincos", "atan2", "sqrt", "ceil", "fabs", "fmin", "fmax"}

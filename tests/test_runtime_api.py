@@ -108,7 +108,7 @@ def test_coincident_landmarks_are_singular(pair):
     assert np.isnan(rt.triangulate(bearings, lms)).all()
     assert np.isinf(rt.reliability(bearings, lms))
     lms[pair[1]] = lms[pair[0]] + [1e-6, 0.0]  # close, but distinct: not flagged by the layout test
-    assert np.isfinite(rt.reliability(bearings, lms))
+    assert np.isfinite(rt.reliability(_bearings(np.array([0.1, 0.2, 0.3]), lms), lms))
 
 
 @pytest.mark.parametrize("call, message", [
@@ -129,3 +129,24 @@ def test_coincident_landmarks_are_singular(pair):
 def test_bad_input_raises_value_error_naming_the_argument(call, message):
     with pytest.raises(ValueError, match=message):
         call()
+
+
+def test_bearings_consistent_only_modulo_pi_are_flagged_not_triangulated():
+    """The circle construction fixes bearing differences modulo π only: a bearing turned
+    by π gives the same circles, hence a finite pose that reproduces no input. It is NaN."""
+    rng = np.random.default_rng(5)
+    lms, poses = checks.random_configurations(rng, 300)
+    bearings = _bearings(poses, lms)
+    np.testing.assert_allclose(rt.triangulate(bearings, lms)[:, :2], poses[:, :2], atol=1e-9)
+    for k in range(3):
+        flipped = bearings.copy()
+        flipped[:, k] += np.pi
+        assert np.isnan(rt.triangulate(flipped, lms)).all(), k
+        assert np.isinf(rt.reliability(flipped, lms)).all(), k
+    # two flipped bearings: pair (1, 3) agrees, the others do not
+    both = bearings + [np.pi, 0.0, np.pi]
+    assert np.isnan(rt.triangulate(both, lms)).all()
+    # all three flipped is a consistent set: the same position, the heading turned by π
+    turned = rt.triangulate(bearings + np.pi, lms)
+    np.testing.assert_allclose(turned[:, :2], poses[:, :2], atol=1e-9)
+    np.testing.assert_allclose(rt.wrap_angle(turned[:, 2] - poses[:, 2] - np.pi), 0.0, atol=1e-9)

@@ -16,35 +16,77 @@ typedef float anglestate_real;
 #define ANGLESTATE_R(x) x##f
 #define anglestate_sin sinf
 #define anglestate_cos cosf
+#define anglestate_tan tanf
 #define anglestate_atan2 atan2f
 #define anglestate_sqrt sqrtf
 #define anglestate_fabs fabsf
-#define anglestate_ceil ceilf
-#define anglestate_fmax fmaxf
-#define anglestate_fmin fminf
+#define anglestate_libm_ceil ceilf
+#define anglestate_copysign copysignf
+#define ANGLESTATE_EXACT_BELOW ANGLESTATE_R(8388608.0) /* 2^23 */
 #else
 typedef double anglestate_real;
 #define ANGLESTATE_R(x) x
 #define anglestate_sin sin
 #define anglestate_cos cos
+#define anglestate_tan tan
 #define anglestate_atan2 atan2
 #define anglestate_sqrt sqrt
 #define anglestate_fabs fabs
-#define anglestate_ceil ceil
-#define anglestate_fmax fmax
-#define anglestate_fmin fmin
+#define anglestate_libm_ceil ceil
+#define anglestate_copysign copysign
+#define ANGLESTATE_EXACT_BELOW ANGLESTATE_R(4503599627370496.0) /* 2^52 */
+#endif
+
+/* The generated kernels' bodies are inlined into their checked entry points. */
+#if defined(__GNUC__) || defined(__clang__)
+#define ANGLESTATE_ALWAYS_INLINE inline __attribute__((always_inline))
+#else
+#define ANGLESTATE_ALWAYS_INLINE inline
 #endif
 
 #define ANGLESTATE_PI ANGLESTATE_R(3.14159265358979323846)
 #define ANGLESTATE_TWO_PI ANGLESTATE_R(6.28318530717958647692)
+
+/* fmax and fmin with C99's semantics (a NaN argument yields the other one), inline:
+ * without -ffinite-math-only the compiler calls libm's for fmax() itself. */
+static inline anglestate_real anglestate_fmax(anglestate_real a, anglestate_real b)
+{
+    return (a > b || b != b) ? a : b;
+}
+
+static inline anglestate_real anglestate_fmin(anglestate_real a, anglestate_real b)
+{
+    return (a < b || b != b) ? a : b;
+}
+
+/* ceil(x), bit for bit (the sign of a zero result included), inline: x86-64 before
+ * SSE4.1 has no rounding instruction, and the compiler calls libm's ceil(). Below
+ * ANGLESTATE_EXACT_BELOW a real may have a fraction and converts exactly to long long;
+ * at or above it (or NaN, or infinite) it is its own ceiling. */
+static inline anglestate_real anglestate_ceil(anglestate_real x)
+{
+#if defined(__SSE4_1__) || defined(__aarch64__)
+    return anglestate_libm_ceil(x); /* one instruction there */
+#else
+    if (anglestate_fabs(x) < ANGLESTATE_EXACT_BELOW) {
+        const anglestate_real t = (anglestate_real)(long long)x; /* toward zero */
+        /* + 1 where t < x; the sign of x carried over: ceil(-0.5) and ceil(-0.0) are -0.
+         * Branch-free: the sign of a heading is as good as random. */
+        return anglestate_copysign(t + (anglestate_real)(t < x), x);
+    }
+    return x;
+#endif
+}
 
 /* Status codes returned by the checked entry points. */
 #define ANGLESTATE_OK 0
 #define ANGLESTATE_ERR_NONFINITE 1 /* an input is NaN or infinite: outputs are NaN */
 #define ANGLESTATE_ERR_SINGULAR 2  /* |D| <= epsilon (robot on or near the circle
                                       through the landmarks), two landmarks closer than
-                                      1e-9 x max(1 m, largest |coordinate|), or a result
-                                      overflowed: outputs are NaN */
+                                      1e-9 x max(1 m, largest |coordinate|), bearings
+                                      that admit no consistent pose (differences matched
+                                      only modulo pi), or a result overflowed: outputs
+                                      are NaN */
 #define ANGLESTATE_ERR_ARGUMENT 3  /* epsilon not positive and finite, or a negative
                                       sigma: outputs are NaN */
 
@@ -59,10 +101,34 @@ typedef double anglestate_real;
 #endif
 #endif
 
-/* a - 2 pi ceil((a - pi) / 2 pi): the floor-mod wrap onto (-pi, pi] (never fmod). */
+/* a - 2 pi ceil((a - pi) / 2 pi): the floor-mod wrap onto (-pi, pi] (never fmod).
+ *
+ * Bit for bit that formula, without its division on the usual path. Away from the
+ * edges (|a| within ANGLESTATE_WRAP_MARGIN of pi, or beyond 3 pi - margin, or NaN) the
+ * ceiling is k = -1, +-0 or 1 whatever the rounding, so k comes from two comparisons,
+ * branch-free (a heading's sign is as good as random); the final + 0 turns -0 into +0
+ * as the formula does when k = -0. Near the edges, and for |a| >= 3 pi, the formula
+ * itself runs (a branch that is almost never taken). */
+#ifdef ANGLESTATE_USE_FLOAT
+#define ANGLESTATE_WRAP_MARGIN ANGLESTATE_R(2e-5)
+#else
+#define ANGLESTATE_WRAP_MARGIN ANGLESTATE_R(1e-13)
+#endif
 static inline anglestate_real anglestate_wrap_angle(anglestate_real a)
 {
-    return a - ANGLESTATE_TWO_PI * anglestate_ceil((a - ANGLESTATE_PI) / ANGLESTATE_TWO_PI);
+    const anglestate_real m = anglestate_fabs(a);
+    if (((m > ANGLESTATE_PI - ANGLESTATE_WRAP_MARGIN) & (m < ANGLESTATE_PI + ANGLESTATE_WRAP_MARGIN))
+        | !(m < ANGLESTATE_R(3.0) * ANGLESTATE_PI - ANGLESTATE_WRAP_MARGIN)) {
+        return a - ANGLESTATE_TWO_PI * anglestate_ceil((a - ANGLESTATE_PI) / ANGLESTATE_TWO_PI);
+    }
+    return (a - ANGLESTATE_TWO_PI * (anglestate_real)((a > ANGLESTATE_PI) - (a < -ANGLESTATE_PI)))
+           + ANGLESTATE_R(0.0);
+}
+
+/* 0 where x > 0, +infinity otherwise (NaN included): flags a result as singular. */
+static inline anglestate_real anglestate_infinity_unless_positive(anglestate_real x)
+{
+    return x > ANGLESTATE_R(0.0) ? ANGLESTATE_R(0.0) : (anglestate_real)INFINITY;
 }
 
 /* sin(x)/x, exactly 1 at 0. */

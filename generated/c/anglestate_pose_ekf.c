@@ -6,7 +6,7 @@
  */
 #include "anglestate_pose_ekf.h"
 
-void anglestate_pose_compose_kernel(const anglestate_real pose[3], const anglestate_real delta[3], anglestate_real pose_next[3], anglestate_real state_jacobian[9], anglestate_real noise_jacobian[9])
+static ANGLESTATE_ALWAYS_INLINE void anglestate_pose_compose_body(const anglestate_real pose[3], const anglestate_real delta[3], anglestate_real pose_next[3], anglestate_real state_jacobian[9], anglestate_real noise_jacobian[9])
 {
     const anglestate_real pose_0 = pose[0];
     const anglestate_real pose_1 = pose[1];
@@ -41,7 +41,12 @@ void anglestate_pose_compose_kernel(const anglestate_real pose[3], const anglest
     noise_jacobian[8] = ANGLESTATE_R(1.0);
 }
 
-void anglestate_bearing_to_landmark_kernel(const anglestate_real pose[3], const anglestate_real landmark[2], anglestate_real bearing[1], anglestate_real jacobian[3])
+void anglestate_pose_compose_kernel(const anglestate_real pose[3], const anglestate_real delta[3], anglestate_real pose_next[3], anglestate_real state_jacobian[9], anglestate_real noise_jacobian[9])
+{
+    anglestate_pose_compose_body(pose, delta, pose_next, state_jacobian, noise_jacobian);
+}
+
+static ANGLESTATE_ALWAYS_INLINE void anglestate_bearing_to_landmark_body(const anglestate_real pose[3], const anglestate_real landmark[2], anglestate_real bearing[1], anglestate_real jacobian[3])
 {
     const anglestate_real pose_0 = pose[0];
     const anglestate_real pose_1 = pose[1];
@@ -51,8 +56,13 @@ void anglestate_bearing_to_landmark_kernel(const anglestate_real pose[3], const 
     const anglestate_real t0 = landmark_1 - pose_1;
     const anglestate_real t1 = landmark_0 - pose_0;
     const anglestate_real t2 = (ANGLESTATE_R(1.0)/(((t0*t0) + (t1*t1))));
-    bearing[0] = anglestate_wrap_angle(-pose_2 + anglestate_atan2(t0, t1));
+    bearing[0] = anglestate_wrap_angle(anglestate_atan2(t0, t1) - pose_2);
     jacobian[0] = t0*t2;
     jacobian[1] = -t1*t2;
     jacobian[2] = -ANGLESTATE_R(1.0);
+}
+
+void anglestate_bearing_to_landmark_kernel(const anglestate_real pose[3], const anglestate_real landmark[2], anglestate_real bearing[1], anglestate_real jacobian[3])
+{
+    anglestate_bearing_to_landmark_body(pose, landmark, bearing, jacobian);
 }

@@ -38,15 +38,30 @@ def _sinc_derivative(x):
     return np.where(np.abs(x) < 0.1, series, quotient)
 
 
-def _stack(entries, batch, shape):
-    """Entries (arrays or constants) broadcast to the batch shape, stacked as batch + shape."""
+def _infinity_unless_positive(x):
+    """0.0 where x > 0, inf otherwise (NaN included)."""
+    return np.where(np.asarray(x) > 0.0, 0.0, np.inf)
+
+
+def _stack(entries, batch, shape, out=None):
+    """Entries (arrays or constants) broadcast to the batch shape, stacked as batch + shape;
+    written into ``out`` (a C-contiguous float64 array of that many elements) when given."""
+    if out is None:
+        if shape == ():
+            return np.array(np.broadcast_to(entries[0], batch), dtype=float)
+        columns = [np.broadcast_to(e, batch) for e in entries]
+        return np.stack(columns, axis=-1).reshape(batch + shape)
+    flat = out.view()
+    flat.shape = batch + ((len(entries),) if shape != () else ())  # a view, never a copy
     if shape == ():
-        return np.array(np.broadcast_to(entries[0], batch), dtype=float)
-    columns = [np.broadcast_to(e, batch) for e in entries]
-    return np.stack(columns, axis=-1).reshape(batch + shape)
+        flat[...] = entries[0]
+    else:
+        for k, entry in enumerate(entries):
+            flat[..., k] = entry
+    return out
 
 
-def pose_compose(pose, delta):
+def pose_compose(pose, delta, out=None):
     """Pose-EKF motion pose ⊕ Δ and its Jacobians.
 
     pose: (..., 3) pose x, y (m), heading ψ (rad)
@@ -55,6 +70,8 @@ def pose_compose(pose, delta):
     pose_next: (..., 3) pose x, y (m) and heading ψ (rad) wrapped to (−π, π]
     state_jacobian: (..., 3, 3) row-major ∂(pose ⊕ Δ)/∂pose
     noise_jacobian: (..., 3, 3) row-major ∂(pose ⊕ Δ)/∂Δ
+    out: optional tuple of 3 C-contiguous float64 arrays of those shapes, written
+    in place and returned (no allocation of the results).
     """
     batch = np.broadcast_shapes(pose.shape[:-1], delta.shape[:-1])
     pose_0 = pose[..., 0]
@@ -67,14 +84,16 @@ def pose_compose(pose, delta):
     t1 = np.sin(pose_2)
     t2 = delta_0*t0 - delta_1*t1
     t3 = delta_0*t1 + delta_1*t0
+    if out is None:
+        out = (None,) * 3
     return (
-        _stack([pose_0 + t2, pose_1 + t3, _wrap_angle(delta_2 + pose_2)], batch, (3,)),
-        _stack([1.0, 0.0, -t3, 0.0, 1.0, t2, 0.0, 0.0, 1.0], batch, (3, 3)),
-        _stack([t0, -t1, 0.0, t1, t0, 0.0, 0.0, 0.0, 1.0], batch, (3, 3)),
+        _stack([pose_0 + t2, pose_1 + t3, _wrap_angle(delta_2 + pose_2)], batch, (3,), out[0]),
+        _stack([1.0, 0.0, -t3, 0.0, 1.0, t2, 0.0, 0.0, 1.0], batch, (3, 3), out[1]),
+        _stack([t0, -t1, 0.0, t1, t0, 0.0, 0.0, 0.0, 1.0], batch, (3, 3), out[2]),
     )
 
 
-def bearing_to_landmark(pose, landmark):
+def bearing_to_landmark(pose, landmark, out=None):
     """Bearing θ = atan2(yl − y, xl − x) − ψ and its Jacobian row.
 
     pose: (..., 3) pose x, y (m), heading ψ (rad)
@@ -82,6 +101,8 @@ def bearing_to_landmark(pose, landmark):
     Returns bearing, jacobian:
     bearing: (...) bearing in the robot frame, wrapped to (−π, π]
     jacobian: (..., 1, 3) ∂θ/∂(x, y, ψ)
+    out: optional tuple of 2 C-contiguous float64 arrays of those shapes, written
+    in place and returned (no allocation of the results).
     """
     batch = np.broadcast_shapes(pose.shape[:-1], landmark.shape[:-1])
     pose_0 = pose[..., 0]
@@ -92,7 +113,9 @@ def bearing_to_landmark(pose, landmark):
     t0 = landmark_1 - pose_1
     t1 = landmark_0 - pose_0
     t2 = (1.0/(((t0*t0) + (t1*t1))))
+    if out is None:
+        out = (None,) * 2
     return (
-        _stack([_wrap_angle(-pose_2 + np.arctan2(t0, t1))], batch, ()),
-        _stack([t0*t2, -t1*t2, -1.0], batch, (1, 3)),
+        _stack([_wrap_angle(np.arctan2(t0, t1) - pose_2)], batch, (), out[0]),
+        _stack([t0*t2, -t1*t2, -1.0], batch, (1, 3), out[1]),
     )

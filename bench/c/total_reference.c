@@ -1,4 +1,5 @@
-/* Independent ToTal triangulation, see total_reference.h. */
+/* Independent ToTal triangulation, see total_reference.h: the tests' reference and the
+ * benchmark baseline (bench/), written from the published formulas. */
 #include "total_reference.h"
 
 #include <math.h>
@@ -58,7 +59,7 @@ int total_reference(const double bearings[3], const double landmarks[6], double 
     const double k31p = x1p * x3p + y1p * y3p + t31 * (x1p * y3p - x3p * y1p);
     const double d = (x12p - x23p) * (y23p - y31p) - (y12p - y23p) * (x23p - x31p);
 
-    double x, y;
+    double k, x, y;
 
     if (d == 0.0) {
         pose[0] = (double)NAN;
@@ -67,8 +68,10 @@ int total_reference(const double bearings[3], const double landmarks[6], double 
         return 1;
     }
 
-    x = x2 + k31p * (y12p - y23p) / d;
-    y = y2 + k31p * (x23p - x12p) / d;
+    /* One division by D, shared by both coordinates, as in the published code. */
+    k = k31p / d;
+    x = x2 + k * (y12p - y23p);
+    y = y2 + k * (x23p - x12p);
     pose[0] = x;
     pose[1] = y;
     pose[2] = total_wrap(atan2(y1 - y, x1 - x) - bearings[0]);

@@ -1,0 +1,176 @@
+"""Build and run the C timing harness (bench/c/harness.c).
+
+One executable per flag set links the harness, the plain C ToTal (bench/c/total_reference.c),
+every generated C file, the hand-written C angular-state EKF (runtime/c) and casadi's
+generated C of the same model: all compiled by the same compiler with the same flags.
+"""
+
+import os
+import pathlib
+import shutil
+import subprocess
+import tempfile
+
+import numpy as np
+
+from .timing import Row
+
+HERE = pathlib.Path(__file__).resolve().parent
+BENCH_C = HERE / "c"
+REPO = HERE.parent
+GENERATED_C = REPO / "generated" / "c"
+RUNTIME_C = REPO / "runtime" / "c"
+
+FLAG_SETS = {
+    "O2": ["-O2"],
+    "O3-native": ["-O3", "-march=native"],
+}
+COMMON_FLAGS = ["-std=c99", "-Wall", "-Wextra"]
+
+
+class Unavailable(Exception):
+    """A benchmark group cannot run here (no compiler, casadi missing...)."""
+
+
+def compiler():
+    """$CC, gcc or cc, or raise Unavailable."""
+    for name in (os.environ.get("CC"), "gcc", "cc"):
+        path = shutil.which(name) if name else None
+        if path:
+            return path
+    raise Unavailable("no C compiler ($CC, gcc or cc)")
+
+
+def compiler_version():
+    try:
+        result = subprocess.run([compiler(), "--version"], capture_output=True, text=True)
+    except Unavailable:
+        return None
+    return result.stdout.splitlines()[0] if result.stdout else None
+
+
+def casadi_sources(folder):
+    """Write casadi's generated C for the homogeneous pose model and its AD Jacobian into
+    folder (anglestate_casadi.c/.h); return the .c path, or None without casadi."""
+    try:
+        import casadi as ca
+
+        from ..derive import casadi_models
+    except ImportError:
+        return None
+    bearings, landmarks, pose = casadi_models.casadi_pose_model()
+    pose = ca.cse(pose)
+    jacobian = ca.cse(ca.densify(ca.jacobian(pose, bearings)))
+    functions = [
+        ca.Function("casadi_pose", [bearings, landmarks], [pose]),
+        ca.Function("casadi_pose_jacobian", [bearings, landmarks],
+                    [pose, ca.reshape(jacobian.T, 9, 1)]),
+    ]
+    for f in functions:
+        if f.sz_w() > 256 or f.sz_iw() > 64:
+            raise RuntimeError(f"casadi work arrays too large for the harness: {f.sz_w()}, {f.sz_iw()}")
+    generator = ca.CodeGenerator("anglestate_casadi.c", {"with_header": True})
+    for f in functions:
+        generator.add(f)
+    generator.generate(str(folder) + os.sep)
+    return pathlib.Path(folder) / "anglestate_casadi.c"
+
+
+def build(folder, flags, with_casadi=True, extra_sources=(), defines=(), generated_c=GENERATED_C,
+          name=None):
+    """Compile the harness with ``flags`` into folder; return the executable's path.
+
+    ``generated_c`` may point at another generated C folder (to compare two versions of
+    the generator side by side)."""
+    folder = pathlib.Path(folder)
+    generated_c = pathlib.Path(generated_c)
+    sources = [BENCH_C / "harness.c", BENCH_C / "total_reference.c", RUNTIME_C / "anglestate_angular_ekf.c",
+               *sorted(generated_c.glob("*.c")), *extra_sources]
+    defines = list(defines)
+    if with_casadi:
+        casadi_c = folder / "anglestate_casadi.c"
+        if not casadi_c.exists():
+            casadi_c = casadi_sources(folder)
+        if casadi_c is not None:
+            sources.append(casadi_c)
+            defines.append("HARNESS_WITH_CASADI")
+    name = name or "harness_" + "_".join(f.strip("-").replace("=", "_") for f in flags)
+    executable = folder / name
+    command = [compiler(), *COMMON_FLAGS, *flags, *(f"-D{d}" for d in defines),
+               f"-I{generated_c}", f"-I{BENCH_C}", f"-I{RUNTIME_C}", f"-I{folder}",
+               *map(str, sources), "-o", str(executable), "-lm"]
+    result = subprocess.run(command, capture_output=True, text=True)
+    if result.returncode != 0:
+        raise RuntimeError(f"compiling the harness failed:\n{' '.join(command)}\n{result.stderr}")
+    return executable
+
+
+def _parse(stdout):
+    timings, extra = {}, {}
+    for line in stdout.splitlines():
+        fields = line.split("\t")
+        if len(fields) == 4:
+            timings[fields[0]] = tuple(float(x) for x in fields[1:])
+        elif len(fields) == 2:
+            extra[fields[0]] = float(fields[1])
+    return timings, extra
+
+
+def run_harness(executable, mode, data, passes):
+    """Run the harness on ``data`` (a float64 array); ({name: (median, min, max)}, extra)."""
+    with tempfile.NamedTemporaryFile(suffix=".bin", delete=False) as f:
+        f.write(np.asarray(data, dtype="<f8").tobytes())
+        path = f.name
+    try:
+        result = subprocess.run([str(executable), mode, path, str(passes)],
+                                capture_output=True, text=True)
+    finally:
+        os.unlink(path)
+    if result.returncode != 0:
+        raise RuntimeError(f"harness {mode} failed ({result.returncode}): {result.stderr}{result.stdout}")
+    return _parse(result.stdout)
+
+
+def triangulation_data(bearings, landmarks):
+    n = len(bearings)
+    return np.concatenate([[float(n)], np.ravel(landmarks), np.ravel(bearings)])
+
+
+TRIANGULATION_GOALS = {
+    "anglestate_triangulate": "ratio <= 0.9",
+    "anglestate_triangulate_with_jacobian": "ratio <= 1.3",
+}
+TRIANGULATION_NOTES = {
+    "total_reference": "plain C ToTal (bench/c/total_reference.c): the baseline",
+    "anglestate_triangulate": "checked entry point (input checks, status, NaN on error)",
+    "anglestate_triangulate_kernel": "unchecked kernel",
+    "anglestate_triangulate_with_jacobian": "checked; pose and J = H^-1",
+    "anglestate_triangulate_with_jacobian_kernel": "unchecked kernel",
+    "anglestate_triangulate_total_kernel": "generated published ToTal form (clamped cot)",
+    "anglestate_triangulate_kernel_batch": "batch entry point",
+    "casadi_pose": "casadi 3 codegen of the same homogeneous model (ca.cse), no wrap",
+    "casadi_pose_jacobian": "casadi codegen, pose and AD Jacobian of the same model",
+}
+
+
+def triangulation_rows(executable, label, bearings, landmarks, passes):
+    timings, _ = run_harness(executable, "triangulation", triangulation_data(bearings, landmarks), passes)
+    base = timings["total_reference"][0]
+    rows = []
+    for name, (median, low, high) in timings.items():
+        rows.append(Row(f"C {label} {name}", "ns/call", median, low, high, median / base,
+                        f"C {label} total_reference", TRIANGULATION_GOALS.get(name), None,
+                        TRIANGULATION_NOTES.get(name)).check_goal())
+    return rows
+
+
+def filter_rows(executable, label, run, passes):
+    timings, extra = run_harness(executable, "filter", run.as_doubles(), passes)
+    rows = []
+    for name, (median, low, high) in timings.items():
+        goal = "median <= 300" if name == "angular_ekf_predict_update" else None
+        note = ("one predict + one update per step (runtime/c/anglestate_angular_ekf.c)"
+                if goal else "predict only")
+        rows.append(Row(f"C {label} {name}", "ns/step", median, low, high, None, None, goal, None,
+                        note).check_goal())
+    return rows

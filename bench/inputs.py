@@ -1,0 +1,85 @@
+"""Benchmark inputs: the Pierlot layout with random poses, and a filter run.
+
+Triangulation (references.md, Pierlot & Van Droogenbroeck 2014): beacons (0, 1),
+(−0.866, −0.5), (0.866, −0.5); positions uniform in [−2, 2]²; here the heading is uniform
+in (−π, π] too (the paper used heading 0), and the bearings are precomputed.
+
+Filter: a robot on a circle of radius 1.25 m (0.5 m/s, 0.4 rad/s) among landmarks
+(0, 4), (−3.5, −2), (3.5, −2); odometry at 100 Hz with noise, and one bearing detection
+after every prediction (landmarks in turn), so a step is one predict and one update.
+"""
+
+import numpy as np
+
+from ..generated.py import pose_ekf
+from ..runtime.triangulation import bearings_from_pose
+
+PIERLOT_LANDMARKS = np.array([[0.0, 1.0], [-0.866, -0.5], [0.866, -0.5]])
+
+FILTER_LANDMARKS = np.array([[0.0, 4.0], [-3.5, -2.0], [3.5, -2.0]])
+FILTER_START = np.array([1.25, 0.0, np.pi / 2])
+FILTER_TWIST = np.array([0.5, 0.0, 0.4])
+FILTER_DT = 0.01
+ODOMETRY_SIGMA = np.array([2e-4, 2e-4, 2e-4])
+BEARING_SIGMA = 1e-3
+INITIAL_SIGMA = np.array([0.02, 0.02, 0.01])
+
+
+def pierlot_inputs(n, seed=20140601):
+    """(bearings (n, 3), landmarks (3, 2), poses (n, 3)) on the Pierlot layout."""
+    rng = np.random.default_rng(seed)
+    poses = np.column_stack([rng.uniform(-2.0, 2.0, n), rng.uniform(-2.0, 2.0, n),
+                             rng.uniform(-np.pi, np.pi, n)])
+    bearings = bearings_from_pose(poses, PIERLOT_LANDMARKS)
+    return np.ascontiguousarray(bearings), PIERLOT_LANDMARKS.copy(), poses
+
+
+def _displacement(twist, dt):
+    a, b, c = np.asarray(twist) * dt
+    return np.array([(a * np.sin(c) - b * (1 - np.cos(c))) / c,
+                     (a * (1 - np.cos(c)) + b * np.sin(c)) / c, c])
+
+
+class FilterRun:
+    """A seeded run: deltas (steps, 3), detections [(landmark, bearing)] one per step."""
+
+    def __init__(self, steps, seed=20090101):
+        rng = np.random.default_rng(seed)
+        true_delta = _displacement(FILTER_TWIST, FILTER_DT)
+        self.delta_covariance = np.diag(ODOMETRY_SIGMA ** 2)
+        self.initial_covariance = np.diag(INITIAL_SIGMA ** 2)
+        self.bearing_sigma = BEARING_SIGMA
+        self.landmarks = FILTER_LANDMARKS.copy()
+        self.initial_pose = FILTER_START + rng.normal(0.0, INITIAL_SIGMA)
+        pose = FILTER_START.copy()
+        deltas, detections = [], []
+        for step in range(steps):
+            pose = pose_ekf.pose_compose(pose, true_delta)[0]
+            deltas.append(true_delta + rng.normal(0.0, ODOMETRY_SIGMA))
+            landmark = step % 3
+            bearing = bearings_from_pose(pose, FILTER_LANDMARKS)[landmark] + rng.normal(0.0, BEARING_SIGMA)
+            detections.append((landmark, float(bearing)))
+        self.deltas = np.array(deltas)
+        self.detections = detections
+
+    @property
+    def steps(self):
+        return len(self.deltas)
+
+    def run(self, cls):
+        """Construct a filter of class ``cls`` and run every predict + update."""
+        ekf = cls(self.landmarks, self.initial_pose, self.initial_covariance, self.bearing_sigma)
+        sigma = self.delta_covariance
+        for delta, (landmark, bearing) in zip(self.deltas, self.detections):
+            ekf.predict(delta, sigma)
+            ekf.update(landmark, bearing)
+        return ekf
+
+    def as_doubles(self):
+        """The run as the flat double layout of bench/c/harness.c's filter input."""
+        head = np.concatenate([[self.steps], self.landmarks.ravel(), self.initial_pose,
+                               self.initial_covariance.ravel(), [self.bearing_sigma],
+                               self.delta_covariance.ravel()])
+        steps = np.column_stack([self.deltas, [d[0] for d in self.detections],
+                                 [d[1] for d in self.detections]])
+        return np.concatenate([head, steps.ravel()]).astype("<f8")

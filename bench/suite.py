@@ -1,0 +1,198 @@
+"""`anglestate bench [--quick] [--output FILE.json]`: the benchmark suite (issue 5).
+
+Groups (``--only`` picks some):
+  c        C, Pierlot layout with heading: generated anglestate_triangulate(_with_jacobian)
+           and the unchecked kernels against the plain C ToTal, casadi's C of the same
+           model; -O2 and -O3 -march=native (bench/c/harness.c, timed inside C).
+  numpy    runtime triangulate, triangulate_with_jacobian, pose_covariance against a plain
+           NumPy ToTal (bench/numpy_total.py), and the peak memory of each call.
+  filters  Python predict + update per step of both filters; the C angular-state filter.
+  generate `anglestate generate` wall time.
+  ops      op counts per generated function before/after CSE; casadi's and SymForce's.
+
+Every timing group runs its baseline and candidates alternately in one process.
+"""
+
+import argparse
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import tracemalloc
+
+import numpy as np
+
+from . import c_bench, inputs, numpy_total, ops
+from .cli import GROUPS, add_arguments
+from .timing import Row, alternate, constant_row, format_table, rows_from_samples, write_json
+
+
+SIZES = {
+    # elements / steps / passes for the full run and for --quick
+    "full": dict(c_n=1_000_000, c_passes=11, c_flags=("O2", "O3-native"), numpy_n=1_000_000,
+                 numpy_rounds=7, py_steps=1000, py_rounds=5, cfilter_steps=200_000,
+                 cfilter_passes=11, generate_rounds=3, memory_n=1_000_000),
+    "quick": dict(c_n=100_000, c_passes=5, c_flags=("O2", "O3-native"), numpy_n=100_000,
+                  numpy_rounds=3, py_steps=150, py_rounds=3, cfilter_steps=20_000,
+                  cfilter_passes=5, generate_rounds=1, memory_n=1_000_000),
+}
+
+MEMORY_METHOD = ("tracemalloc peak during one call, inputs allocated before (NumPy reports "
+                 "its array buffers to tracemalloc); MB = 1e6 bytes")
+
+
+def run(args):
+    """Run the suite for parsed arguments; print the table; return the exit status."""
+    sizes = dict(SIZES["quick" if args.quick else "full"])
+    sizes.update(getattr(args, "sizes", None) or {})
+    rows, meta = run_suite(sizes, getattr(args, "only", GROUPS), quick=args.quick,
+                           progress=lambda text: print(text, file=sys.stderr, flush=True))
+    print(format_table(rows))
+    if args.output:
+        write_json(args.output, rows, meta)
+        print(f"wrote {args.output}")
+    missed = [r.name for r in rows if r.goal_met is False]
+    if missed:
+        print(f"goals missed: {', '.join(missed)}", file=sys.stderr)
+    return 0
+
+
+def main(argv=None):
+    parser = add_arguments(argparse.ArgumentParser(prog="python -m anglestate.bench",
+                                                   description=__doc__.splitlines()[0]))
+    return run(parser.parse_args(argv))
+
+
+def _meta(sizes, quick):
+    return {
+        "quick": quick,
+        "sizes": {k: list(v) if isinstance(v, tuple) else v for k, v in sizes.items()},
+        "python": sys.version.split()[0],
+        "numpy": np.__version__,
+        "platform": platform.platform(),
+        "machine": platform.machine(),
+        "compiler": c_bench.compiler_version(),
+        "memory": MEMORY_METHOD,
+        "time": "medians over alternating rounds; C timed with clock_gettime inside C",
+    }
+
+
+def run_suite(sizes, groups=GROUPS, quick=False, progress=None):
+    """(rows, meta) for the selected groups."""
+    progress = progress or (lambda text: None)
+    rows = []
+    for group in GROUPS:
+        if group not in groups:
+            continue
+        progress(f"bench: {group}")
+        start = time.perf_counter()
+        rows.extend(GROUP_FUNCTIONS[group](sizes))
+        progress(f"bench: {group} done ({time.perf_counter() - start:.1f} s)")
+    return rows, _meta(sizes, quick)
+
+
+# ---- groups -----------------------------------------------------------------------------
+
+def _skipped(name, reason):
+    return Row(name, "-", float("nan"), float("nan"), float("nan"), note=f"skipped: {reason}")
+
+
+def bench_c(sizes):
+    try:
+        c_bench.compiler()
+    except c_bench.Unavailable as error:
+        return [_skipped("C triangulation", str(error)), _skipped("C filter", str(error))]
+    bearings, landmarks, _ = inputs.pierlot_inputs(sizes["c_n"])
+    run = inputs.FilterRun(sizes["cfilter_steps"])
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="anglestate-bench-") as folder:
+        for label in sizes["c_flags"]:
+            executable = c_bench.build(folder, c_bench.FLAG_SETS[label])
+            rows.extend(c_bench.triangulation_rows(executable, label, bearings, landmarks,
+                                                   sizes["c_passes"]))
+            rows.extend(c_bench.filter_rows(executable, label, run, sizes["cfilter_passes"]))
+    return rows
+
+
+def _peak_mb(function):
+    tracemalloc.start()
+    try:
+        function()
+        return tracemalloc.get_traced_memory()[1] / 1e6
+    finally:
+        tracemalloc.stop()
+
+
+def bench_numpy(sizes):
+    from .. import runtime
+
+    bearings, landmarks, _ = inputs.pierlot_inputs(sizes["numpy_n"])
+    candidates = [
+        ("total_numpy", lambda: numpy_total.total_numpy(bearings, landmarks)),
+        ("triangulate", lambda: runtime.triangulate(bearings, landmarks)),
+        ("triangulate_with_jacobian", lambda: runtime.triangulate_with_jacobian(bearings, landmarks)),
+        ("pose_covariance", lambda: runtime.pose_covariance(bearings, landmarks, 1e-3)),
+    ]
+    n = len(bearings)
+    samples = alternate(candidates, sizes["numpy_rounds"], scale=1e9 / n)
+    rows = rows_from_samples(
+        samples, "ns/elem", baseline="total_numpy", prefix="numpy ",
+        goals={"triangulate": "ratio <= 1.0", "triangulate_with_jacobian": "ratio <= 2.0"},
+        notes={"total_numpy": "plain NumPy ToTal (bench/numpy_total.py): the baseline",
+               "triangulate": "anglestate.runtime.triangulate (validation, chunks, NaN rows)"})
+    memory_n = sizes["memory_n"]
+    if memory_n != n:
+        bearings, landmarks, _ = inputs.pierlot_inputs(memory_n)
+    peaks = {}
+    for name, _ in candidates:
+        function = dict(candidates)[name]
+        peaks[name] = _peak_mb(function)
+    for name, peak in peaks.items():
+        goal = "median < 300" if name == "triangulate" else None
+        rows.append(constant_row(f"numpy {name} peak memory", "MB", peak,
+                                 ratio=peak / peaks["total_numpy"],
+                                 baseline="numpy total_numpy peak memory", goal=goal,
+                                 note=f"{memory_n} elements; {MEMORY_METHOD}"))
+    return rows
+
+
+def bench_filters(sizes):
+    from ..runtime.filters import AngularStateEKF, PoseEKF
+
+    run = inputs.FilterRun(sizes["py_steps"])
+    candidates = [("PoseEKF predict+update", lambda: run.run(PoseEKF)),
+                  ("AngularStateEKF predict+update", lambda: run.run(AngularStateEKF))]
+    samples = alternate(candidates, sizes["py_rounds"], scale=1e6 / run.steps)
+    return rows_from_samples(samples, "us/step", baseline="PoseEKF predict+update", prefix="python ",
+                             notes={"PoseEKF predict+update": "runtime/filters.py, includes construction"})
+
+
+def bench_generate(sizes):
+    from ..derive import generate
+
+    rows = []
+    samples = []
+    for _ in range(sizes["generate_rounds"]):
+        diff, _, seconds = generate.run(generate.GENERATED_ROOT, check=True)
+        samples.append(seconds)
+    rows.append(Row("generate (in process)", "s", statistics.median(samples), min(samples),
+                    max(samples), goal="median < 5",
+                    note="derive.generate.run(check=True): derive, CSE, print, render, compare"
+                         + ("; generated/ is STALE" if diff else "")).check_goal())
+    start = time.perf_counter()
+    result = subprocess.run([sys.executable, "-m", "anglestate.runtime.cli", "generate", "--check"],
+                            capture_output=True, text=True)
+    wall = time.perf_counter() - start
+    rows.append(constant_row("anglestate generate --check (wall)", "s", wall, goal="median < 5",
+                             note=f"new process, imports included; exit {result.returncode}"))
+    return rows
+
+
+def bench_ops(sizes):
+    return ops.generated_rows() + ops.model_rows()
+
+
+GROUP_FUNCTIONS = {"c": bench_c, "numpy": bench_numpy, "filters": bench_filters,
+                   "generate": bench_generate, "ops": bench_ops}
