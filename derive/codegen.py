@@ -419,10 +419,13 @@ def render_module(module, environment):
         ]),
     ):
         functions = [print_function(s, r, printer) for s, r in zip(module.specs, cse_results)]
+        code = "\n".join([c for f in functions for _, c in f.statements]
+                         + [c for f in functions for _, codes in f.outputs for c in codes])
         for template, path in templates:
             files[path] = environment.get_template(template).render(
                 module=module, functions=functions, template=template,
-                source=BANNER_SOURCE, regenerate=REGENERATE)
+                source=BANNER_SOURCE, regenerate=REGENERATE,
+                uses=lambda helper: f"{helper}(" in code)
     return files
 
 

@@ -21,21 +21,6 @@ def _wrap_angle(a):
     return a - 2.0 * np.pi * np.ceil((a - np.pi) / (2.0 * np.pi))
 
 
-def _sinc(x):
-    """sin(x)/x, exactly 1 at 0 (np.sinc is the normalized sin(πx)/(πx))."""
-    return np.sinc(x / np.pi)
-
-
-def _sinc_derivative(x):
-    """(x cos x − sin x)/x², by its series below |x| < 0.1 where the quotient cancels."""
-    x = np.asarray(x, dtype=float)
-    x2 = x * x
-    series = x * (-1.0 / 3.0 + x2 * (1.0 / 30.0 + x2 * (-1.0 / 840.0 + x2 / 45360.0)))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        quotient = (x * np.cos(x) - np.sin(x)) / x2
-    return np.where(np.abs(x) < 0.1, series, quotient)
-
-
 def _infinity_unless_positive(x):
     """0.0 where x > 0, inf otherwise (NaN included)."""
     return np.where(np.asarray(x) > 0.0, 0.0, np.inf)

@@ -20,11 +20,6 @@ OPS = {
 }
 
 
-def _wrap_angle(a):
-    """a − 2π·ceil((a − π)/2π): onto (−π, π] (floor-mod, not fmod)."""
-    return a - 2.0 * np.pi * np.ceil((a - np.pi) / (2.0 * np.pi))
-
-
 def _sinc(x):
     """sin(x)/x, exactly 1 at 0 (np.sinc is the normalized sin(πx)/(πx))."""
     return np.sinc(x / np.pi)
@@ -38,11 +33,6 @@ def _sinc_derivative(x):
     with np.errstate(divide="ignore", invalid="ignore"):
         quotient = (x * np.cos(x) - np.sin(x)) / x2
     return np.where(np.abs(x) < 0.1, series, quotient)
-
-
-def _infinity_unless_positive(x):
-    """0.0 where x > 0, inf otherwise (NaN included)."""
-    return np.where(np.asarray(x) > 0.0, 0.0, np.inf)
 
 
 def _stack(entries, batch, shape, out=None):

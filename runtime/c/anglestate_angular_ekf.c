@@ -46,7 +46,7 @@ static void ekf_copy(anglestate_real *to, const anglestate_real *from, int n)
 }
 
 /* c (rows x cols) = a (rows x inner) b (inner x cols), all row-major; c distinct. */
-static void ekf_multiply(const anglestate_real *a, const anglestate_real *b, anglestate_real *c,
+static inline void ekf_multiply(const anglestate_real *a, const anglestate_real *b, anglestate_real *c,
                          int rows, int inner, int cols)
 {
     int i, j, k;
@@ -62,7 +62,7 @@ static void ekf_multiply(const anglestate_real *a, const anglestate_real *b, ang
 }
 
 /* c (rows x rows_b) = a (rows x inner) b^T, b (rows_b x inner); c distinct. */
-static void ekf_multiply_transposed(const anglestate_real *a, const anglestate_real *b,
+static inline void ekf_multiply_transposed(const anglestate_real *a, const anglestate_real *b,
                                     anglestate_real *c, int rows, int inner, int rows_b)
 {
     int i, j, k;
@@ -78,7 +78,7 @@ static void ekf_multiply_transposed(const anglestate_real *a, const anglestate_r
 }
 
 /* m (n x n) <- 0.5 (m + m^T), in place. */
-static void ekf_symmetrize(anglestate_real *m, int n)
+static inline void ekf_symmetrize(anglestate_real *m, int n)
 {
     int i, j;
     for (i = 0; i < n; ++i) {
@@ -91,7 +91,7 @@ static void ekf_symmetrize(anglestate_real *m, int n)
 }
 
 /* a (rows x inner) b a^T, b (inner x inner), into c (rows x rows), symmetrized. */
-static void ekf_sandwich(const anglestate_real *a, const anglestate_real *b, anglestate_real *c,
+static inline void ekf_sandwich(const anglestate_real *a, const anglestate_real *b, anglestate_real *c,
                          int rows, int inner)
 {
     anglestate_real ab[EKF_MAX * EKF_MAX];
