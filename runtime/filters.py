@@ -9,9 +9,15 @@ Both take the same calls:
 Angles are wrapped to (−π, π] (states and innovations), the covariance update is in
 Joseph form and symmetrized, and an optional Mahalanobis gate (χ² with one degree of
 freedom at ``gate_probability``) rejects a bearing without touching the state: update
-then returns False. Bad input (landmark index out of range, non-finite numbers, a
-covariance that is not symmetric positive semidefinite) raises ValueError and leaves the
-filter as it was.
+then returns False. Bad input raises ValueError naming the argument and leaves the filter
+exactly as it was (bearings or pose, covariance and ``last_nis``): a landmark index that is
+not an integer in range, a bearing or delta that is not a finite real number (bool and
+strings are refused), an angle (bearing, Δψ, initial heading) beyond MAX_ANGLE, a
+covariance that is not finite, symmetric and positive semidefinite, a bearing_sigma whose
+square is not a positive normal float, a gate_probability outside (0, 1), and a step whose
+result would overflow or leave the covariance indefinite beyond rounding (numbers that
+span more than double precision). SingularGeometryError (a ValueError) is raised where the
+geometry, not the input, is at fault.
 """
 
 import numpy as np
@@ -20,7 +26,12 @@ from ..generated.py import angular_state as generated_angular
 from ..generated.py import pose_ekf as generated_pose
 from ..generated.py import triangulation as generated_triangulation
 from .triangulation import DEFAULT_EPSILON, distinct_landmarks, wrap_angle
-from .validation import finite_array, positive_scalar, real_array
+from .validation import finite_array, positive_scalar, real_array, real_scalar
+
+MAX_ANGLE = 1e9
+"""Largest |bearing|, |Δψ| and |initial heading| (rad) the filters take. Angles may be
+unwrapped, but the spacing of doubles at 1e9 is already 1.2e-7 rad, and at 1e16 it is
+2 rad: such an angle cannot be wrapped (wrap_angle(1e16) is 2.0) and carries no bearing."""
 
 
 class SingularGeometryError(ValueError):
@@ -36,20 +47,70 @@ def _vector(name, value, size):
     return array
 
 
+def _angle(name, value):
+    """An angle entry already known to be finite: refuse one beyond MAX_ANGLE."""
+    if abs(value) > MAX_ANGLE:
+        raise ValueError(f"{name} must be at most {MAX_ANGLE:g} rad in magnitude, got {value!r}: "
+                         "an angle that large has lost the precision to be wrapped")
+    return value
+
+
+def _wrappable(what, angles):
+    """Refuse a step that would move an angle beyond MAX_ANGLE before wrapping it (a gain
+    times innovation that large means the covariance has lost all meaning for an angle;
+    wrapping it would give garbage, not even in (−π, π])."""
+    largest = float(np.max(np.abs(angles)))
+    if not largest <= MAX_ANGLE:
+        raise ValueError(f"{what} would move an angle to {largest:.3g} rad, beyond MAX_ANGLE: the covariance "
+                         "is too large for a linear update of an angle; the filter is unchanged")
+
+
+def _finite_result(what, *arrays):
+    """Refuse a step whose result overflowed (the filter is left unchanged)."""
+    if not all(np.isfinite(a).all() for a in arrays):
+        raise ValueError(f"{what} would make the state or its covariance overflow "
+                         "(not finite); the filter is unchanged")
+
+
+def _still_psd(what, matrix, tolerance=1e-9):
+    """Refuse a step whose (symmetric, finite, 3×3) covariance came out indefinite beyond
+    rounding: the LDLᵀ pivots of m / max|m| + tolerance·I must be positive, which holds
+    when the lowest eigenvalue is above −tolerance × max|m_ij| (the C filter's input test).
+    It fails only when the numbers span more than double precision (a 1e150 covariance
+    meeting a 1e-6 bearing variance)."""
+    scale = float(np.abs(matrix).max())
+    if scale == 0.0:
+        return
+    (a00, a01, a02), (_, a11, a12), (_, _, a22) = (matrix / scale).tolist()
+    d0 = a00 + tolerance
+    ok = d0 > 0.0
+    if ok:
+        l10, l20 = a01 / d0, a02 / d0
+        d1 = a11 + tolerance - l10 * a01
+        ok = d1 > 0.0
+        if ok:
+            l21 = (a12 - l20 * a01) / d1
+            ok = a22 + tolerance - l20 * a02 - l21 * l21 * d1 > 0.0
+    if not ok:
+        raise ValueError(f"{what} would leave the covariance indefinite (an eigenvalue below "
+                         f"-{tolerance:g} x its largest entry {scale:.3g}): its numbers span more than "
+                         "double precision; the filter is unchanged")
+
+
 def _covariance(name, value, size, tolerance=1e-9):
     """A finite symmetric positive semidefinite (size, size) matrix, symmetrized."""
     matrix = finite_array(name, real_array(name, value, (size, size)))
     if matrix.ndim != 2:
         raise ValueError(f"{name} must have shape ({size}, {size}), got {matrix.shape}")
     scale = max(float(np.abs(matrix).max()), np.finfo(float).tiny)
-    asymmetry = float(np.abs(matrix - matrix.T).max())
-    if asymmetry > tolerance * scale:
-        raise ValueError(f"{name} must be symmetric, got an asymmetry of {asymmetry:.3g}")
-    matrix = 0.5 * (matrix + matrix.T)
-    lowest = float(np.linalg.eigvalsh(matrix)[0])
-    if lowest < -tolerance * scale:
-        raise ValueError(f"{name} must be positive semidefinite, got an eigenvalue of {lowest:.3g}")
-    return matrix
+    normalized = matrix / scale  # entries up to 1: nothing below can overflow
+    asymmetry = float(np.abs(normalized - normalized.T).max())
+    if asymmetry > tolerance:
+        raise ValueError(f"{name} must be symmetric, got an asymmetry of {asymmetry * scale:.3g}")
+    lowest = float(np.linalg.eigvalsh(0.5 * (normalized + normalized.T))[0])
+    if lowest < -tolerance:
+        raise ValueError(f"{name} must be positive semidefinite, got an eigenvalue of {lowest * scale:.3g}")
+    return 0.5 * matrix + 0.5 * matrix.T
 
 
 def _landmarks(value):
@@ -63,9 +124,15 @@ def gate_threshold(probability):
     """χ²₁ quantile for a Mahalanobis gate, or None when gating is off."""
     if probability is None:
         return None
+    try:
+        value = real_scalar("gate_probability", probability)
+    except ValueError:
+        value = None
+    if value is None or not 0.0 < value < 1.0:
+        raise ValueError(f"gate_probability must be None or a probability in (0, 1), got {probability!r}")
     from .consistency import chi2_quantile
 
-    return chi2_quantile(float(probability), 1)
+    return chi2_quantile(value, 1)
 
 
 def _joseph(covariance, gain, h_row, variance):
@@ -80,7 +147,11 @@ class _BearingFilter:
 
     def __init__(self, landmarks, bearing_sigma, gate_probability, epsilon):
         self.landmarks = _landmarks(landmarks)
-        self.bearing_variance = positive_scalar("bearing_sigma", bearing_sigma) ** 2
+        sigma = positive_scalar("bearing_sigma", bearing_sigma)
+        self.bearing_variance = sigma * sigma  # a float product: inf, not OverflowError
+        if not np.finfo(float).tiny <= self.bearing_variance < np.inf:
+            raise ValueError(f"bearing_sigma must have a square that is a positive normal float "
+                             f"(about 1.5e-154 to 1.3e154 rad), got {bearing_sigma!r}")
         self.gate_probability = gate_probability
         self._gate = gate_threshold(gate_probability)
         self.epsilon = positive_scalar("epsilon", epsilon)
@@ -96,16 +167,28 @@ class _BearingFilter:
 
     def _bearing(self, bearing):
         try:
-            value = float(bearing)
-        except (TypeError, ValueError):
+            value = real_scalar("bearing", bearing)
+        except ValueError:
             raise ValueError(f"bearing must be a number, got {bearing!r}") from None
         if not np.isfinite(value):
             raise ValueError(f"bearing must be finite, got {value}")
-        return value
+        return _angle("bearing", value)
 
-    def _gated_out(self, innovation, innovation_variance):
-        self.last_nis = innovation * innovation / innovation_variance
-        return self._gate is not None and self.last_nis > self._gate
+    def _delta(self, delta):
+        delta = _vector("delta", delta, 3)
+        _angle("delta[2] (the heading change)", float(delta[2]))
+        return delta
+
+    def _start_pose(self, pose):
+        pose = _vector("pose", pose, 3).copy()
+        _angle("pose[2] (the heading)", float(pose[2]))
+        pose[2] = wrap_angle(pose[2])
+        return pose
+
+    def _nis(self, innovation, innovation_variance):
+        """(nis, gated out?) without touching the filter."""
+        nis = innovation * innovation / innovation_variance
+        return nis, self._gate is not None and nis > self._gate
 
 
 class AngularStateEKF(_BearingFilter):
@@ -125,13 +208,18 @@ class AngularStateEKF(_BearingFilter):
         if not distinct_landmarks(self.landmarks.reshape(6)):
             raise ValueError("landmarks must be distinct: two of them coincide")
         self._flat_landmarks = self.landmarks.reshape(6)
-        pose = _vector("pose", pose, 3)
+        pose = self._start_pose(pose)
         covariance = _covariance("pose_covariance", pose_covariance, 3)
-        bearings, h = generated_pose.bearing_to_landmark(pose, self.landmarks)
-        h = h.reshape(3, 3)
-        self._bearings = bearings
-        self._covariance = h @ covariance @ h.T
-        self._covariance = 0.5 * (self._covariance + self._covariance.T)
+        with np.errstate(all="ignore"):
+            bearings, h = generated_pose.bearing_to_landmark(pose, self.landmarks)
+            h = h.reshape(3, 3)
+            if not (np.isfinite(bearings).all() and np.isfinite(h).all()):
+                raise SingularGeometryError("the start pose is on a landmark: its bearing is undefined")
+            self._bearings = bearings
+            transformed = h @ covariance @ h.T
+        if not np.isfinite(transformed).all():
+            raise ValueError("pose_covariance is too large: H P Hᵀ (the bearing covariance) overflows")
+        self._covariance = 0.5 * (transformed + transformed.T)
         self.pose_and_covariance()  # refuse a singular start
 
     @property
@@ -149,17 +237,21 @@ class AngularStateEKF(_BearingFilter):
 
     def predict(self, delta, delta_covariance):
         """θ ← f(θ, Δ), P ← F P Fᵀ + G Σ_Δ Gᵀ."""
-        delta = _vector("delta", delta, 3)
+        delta = self._delta(delta)
         sigma = _covariance("delta_covariance", delta_covariance, 3)
         with np.errstate(all="ignore"):
             bearings, f, g, reliability = generated_angular.angular_state_predict(
                 self._bearings, self._flat_landmarks, delta)
-        if self._singular(reliability) or not (np.isfinite(f).all() and np.isfinite(bearings).all()):
-            raise SingularGeometryError(
-                f"cannot predict: the bearings are singular to triangulate (1/|D| = {float(reliability):.3g})")
-        covariance = f @ self._covariance @ f.T + g @ sigma @ g.T
+            if self._singular(reliability) or not (np.isfinite(f).all() and np.isfinite(bearings).all()
+                                                   and np.isfinite(g).all()):
+                raise SingularGeometryError(
+                    f"cannot predict: the bearings are singular to triangulate (1/|D| = {float(reliability):.3g})")
+            covariance = f @ self._covariance @ f.T + g @ sigma @ g.T
+            covariance = 0.5 * (covariance + covariance.T)
+        _finite_result("predict", covariance)
+        _still_psd("predict", covariance)
         self._bearings = bearings
-        self._covariance = 0.5 * (covariance + covariance.T)
+        self._covariance = covariance
 
     def update(self, landmark, bearing):
         """Fuse a detection z = θi + noise (H = eᵢᵀ). Returns False when gated out."""
@@ -167,13 +259,21 @@ class AngularStateEKF(_BearingFilter):
         z = self._bearing(bearing)
         innovation = float(wrap_angle(z - self._bearings[i]))
         variance = self._covariance[i, i] + self.bearing_variance
-        if self._gated_out(innovation, variance):
+        nis, gated_out = self._nis(innovation, variance)
+        if gated_out:
+            self.last_nis = nis
             return False
         gain = self._covariance[:, i] / variance
         h_row = np.zeros(3)
         h_row[i] = 1.0
-        self._bearings = wrap_angle(self._bearings + gain * innovation)
-        self._covariance = _joseph(self._covariance, gain, h_row, self.bearing_variance)
+        with np.errstate(all="ignore"):
+            moved = self._bearings + gain * innovation
+            _wrappable("update", moved)
+            bearings = wrap_angle(moved)
+            covariance = _joseph(self._covariance, gain, h_row, self.bearing_variance)
+        _finite_result("update", bearings, covariance)
+        _still_psd("update", covariance)
+        self._bearings, self._covariance, self.last_nis = bearings, covariance, nis
         return True
 
     def pose_and_covariance(self):
@@ -185,7 +285,11 @@ class AngularStateEKF(_BearingFilter):
             raise SingularGeometryError(
                 f"the bearings are singular to triangulate (1/|D| = {float(reliability):.3g}): "
                 "the robot is on or near the circle through the landmarks")
-        covariance = jacobian @ self._covariance @ jacobian.T
+        with np.errstate(all="ignore"):
+            covariance = jacobian @ self._covariance @ jacobian.T
+        if not np.isfinite(covariance).all():
+            raise SingularGeometryError("the pose covariance J P Jᵀ overflows: the geometry is "
+                                        "too ill-conditioned to report a pose")
         return pose, 0.5 * (covariance + covariance.T)
 
     @property
@@ -204,37 +308,47 @@ class PoseEKF(_BearingFilter):
     def __init__(self, landmarks, pose, pose_covariance, bearing_sigma, *,
                  gate_probability=None, epsilon=DEFAULT_EPSILON):
         super().__init__(landmarks, bearing_sigma, gate_probability, epsilon)
-        pose = _vector("pose", pose, 3).copy()
-        pose[2] = wrap_angle(pose[2])
-        self._pose = pose
+        self._pose = self._start_pose(pose)
         self._covariance = _covariance("pose_covariance", pose_covariance, 3)
 
     def predict(self, delta, delta_covariance):
         """pose ← pose ⊕ Δ, P ← F P Fᵀ + G Σ_Δ Gᵀ."""
-        delta = _vector("delta", delta, 3)
+        delta = self._delta(delta)
         sigma = _covariance("delta_covariance", delta_covariance, 3)
-        pose, f, g = generated_pose.pose_compose(self._pose, delta)
-        covariance = f @ self._covariance @ f.T + g @ sigma @ g.T
+        with np.errstate(all="ignore"):
+            pose, f, g = generated_pose.pose_compose(self._pose, delta)
+            covariance = f @ self._covariance @ f.T + g @ sigma @ g.T
+            covariance = 0.5 * (covariance + covariance.T)
+        _finite_result("predict", pose, covariance)
+        _still_psd("predict", covariance)
         self._pose = pose
-        self._covariance = 0.5 * (covariance + covariance.T)
+        self._covariance = covariance
 
     def update(self, landmark, bearing):
         """Fuse a bearing to landmark i through its Jacobian row. Returns False when gated out."""
         i = self._landmark_index(landmark)
         z = self._bearing(bearing)
-        predicted, h = generated_pose.bearing_to_landmark(self._pose, self.landmarks[i])
-        h_row = h.reshape(3)
-        if not (np.isfinite(predicted) and np.isfinite(h_row).all()):
-            raise SingularGeometryError(f"the robot is at landmark {i}: its bearing is undefined")
-        innovation = float(wrap_angle(z - predicted))
-        variance = float(h_row @ self._covariance @ h_row) + self.bearing_variance
-        if self._gated_out(innovation, variance):
+        with np.errstate(all="ignore"):
+            predicted, h = generated_pose.bearing_to_landmark(self._pose, self.landmarks[i])
+            h_row = h.reshape(3)
+            if not (np.isfinite(predicted) and np.isfinite(h_row).all()):
+                raise SingularGeometryError(f"the robot is at landmark {i}: its bearing is undefined")
+            innovation = float(wrap_angle(z - predicted))
+            variance = float(h_row @ self._covariance @ h_row) + self.bearing_variance
+        _finite_result("update", variance)
+        nis, gated_out = self._nis(innovation, variance)
+        if gated_out:
+            self.last_nis = nis
             return False
-        gain = self._covariance @ h_row / variance
-        pose = self._pose + gain * innovation
-        pose[2] = wrap_angle(pose[2])
-        self._pose = pose
-        self._covariance = _joseph(self._covariance, gain, h_row, self.bearing_variance)
+        with np.errstate(all="ignore"):
+            gain = self._covariance @ h_row / variance
+            pose = self._pose + gain * innovation
+            _wrappable("update", pose[2:])
+            pose[2] = wrap_angle(pose[2])
+            covariance = _joseph(self._covariance, gain, h_row, self.bearing_variance)
+        _finite_result("update", pose, covariance)
+        _still_psd("update", covariance)
+        self._pose, self._covariance, self.last_nis = pose, covariance, nis
         return True
 
     @property

@@ -10,6 +10,11 @@ Laser: the beam turns counter-clockwise at ``sensor_rate`` revolutions per secon
 landmark is detected at the instant t* when the beam angle in the robot frame equals the
 landmark's true bearing at t* (solved by bisection between ticks, not snapped to a tick),
 if it is within range; the measured bearing is that bearing plus Gaussian noise.
+
+Time: there is no log reader. The simulator's only time inputs are the run duration
+(positive and finite, at most MAX_TICKS odometry ticks) and, for runs built or edited by
+hand, the arrays of a SimulatedRun, which refuses times that go backwards (or detections
+outside their tick) naming the offending entry.
 """
 
 import dataclasses
@@ -21,6 +26,9 @@ from .odometry import OmniwheelOdometry
 from .triangulation import bearings_from_pose, wrap_angle
 
 BISECTION_STEPS = 60  # halvings of a tick: far below 1e-12 s
+MAX_TICKS = 10_000_000
+"""Most odometry ticks in one run: every tick is held in memory (~250 bytes with its
+covariance), so 1e7 ticks is ~2.5 GB; more is refused before any work."""
 
 
 class Trajectory:
@@ -102,6 +110,60 @@ class SimulatedRun:
     true_detection_bearings: np.ndarray  # (M,) noise-free, rad
     initial_pose: np.ndarray       # the estimators' start: truth + N(0, initial_sigma²)
 
+    def __post_init__(self):
+        check_run(self)
+
+
+def _first_bad(mask):
+    return int(np.flatnonzero(mask)[0])
+
+
+def check_run(run):
+    """Refuse a run whose times go backwards, naming the offending entry (ValueError):
+    tick times must be finite and strictly increasing, detection times finite and
+    non-decreasing, each detection inside its tick (times[k] <= t* <= times[k + 1]), and the
+    per-tick and per-detection arrays of matching lengths."""
+    times = np.asarray(run.times, dtype=float)
+    if times.ndim != 1 or len(times) < 2:
+        raise ValueError(f"times must be a 1-d array of at least two tick times, got shape {times.shape}")
+    if not np.isfinite(times).all():
+        i = _first_bad(~np.isfinite(times))
+        raise ValueError(f"times[{i}] = {float(times[i])!r} is not a finite time")
+    steps = np.diff(times)
+    if (steps <= 0).any():
+        i = _first_bad(steps <= 0) + 1
+        raise ValueError(f"time goes backwards: times[{i}] = {float(times[i])!r} s is not after "
+                         f"times[{i - 1}] = {float(times[i - 1])!r} s")
+    ticks = len(times) - 1
+    for name in ("true_poses", "deltas", "delta_covariances", "wheel_increments"):
+        expected = ticks + (name == "true_poses")
+        if len(getattr(run, name)) != expected:
+            raise ValueError(f"{name} must have one row per {'tick time' if name == 'true_poses' else 'tick'} "
+                             f"({expected}), got {len(getattr(run, name))}")
+    detection_times = np.asarray(run.detection_times, dtype=float)
+    m = len(detection_times)
+    for name in ("detection_ticks", "detection_landmarks", "detection_bearings", "true_detection_bearings"):
+        if len(getattr(run, name)) != m:
+            raise ValueError(f"{name} must have one entry per detection ({m}), got {len(getattr(run, name))}")
+    if m == 0:
+        return
+    if not np.isfinite(detection_times).all():
+        i = _first_bad(~np.isfinite(detection_times))
+        raise ValueError(f"detection_times[{i}] = {float(detection_times[i])!r} is not a finite time")
+    if (np.diff(detection_times) < 0).any():
+        i = _first_bad(np.diff(detection_times) < 0) + 1
+        raise ValueError(f"time goes backwards: detection_times[{i}] = {float(detection_times[i])!r} s is before "
+                         f"detection_times[{i - 1}] = {float(detection_times[i - 1])!r} s")
+    k = np.asarray(run.detection_ticks)
+    if k.dtype.kind not in "iu" or ((k < 0) | (k >= ticks)).any():
+        i = _first_bad((k < 0) | (k >= ticks)) if k.dtype.kind in "iu" else 0
+        raise ValueError(f"detection_ticks[{i}] = {k[i].item()!r} is not a tick index in 0..{ticks - 1}")
+    outside = ~((times[k] <= detection_times) & (detection_times <= times[k + 1]))
+    if outside.any():
+        i = _first_bad(outside)
+        raise ValueError(f"detection_times[{i}] = {float(detection_times[i])!r} s is not inside its tick "
+                         f"{k[i]} [{float(times[k[i]])!r} s, {float(times[k[i] + 1])!r} s]")
+
 
 def odometry_model(scenario):
     """The robot's odometry as the estimators believe it: nominal geometry, and the encoder
@@ -153,12 +215,29 @@ def detect(trajectory, times, landmarks, scenario):
             np.concatenate([f[2] for f in found])[order])
 
 
+def run_ticks(duration, rate, what="duration"):
+    """Odometry ticks of a run of ``duration`` s at ``rate`` Hz; ValueError naming ``what``
+    when the duration is not positive and finite or the run exceeds MAX_TICKS."""
+    if isinstance(duration, bool) or not isinstance(duration, (int, float, np.integer, np.floating)) \
+            or not (np.isfinite(duration) and duration > 0):
+        shown = repr(float(duration)) if isinstance(duration, (np.integer, np.floating)) else repr(duration)
+        raise ValueError(f"{what} must be a positive finite number of seconds, got {shown}")
+    ticks = float(duration) * float(rate)
+    if not ticks <= MAX_TICKS:
+        raise ValueError(f"{what}: {float(duration):g} s at {float(rate):g} Hz is {ticks:.3g} odometry ticks, "
+                         f"more than the {MAX_TICKS:g} a run may hold in memory")
+    return max(1, int(round(ticks)))
+
+
 def simulate_run(scenario, run_index, duration=None):
     """One seeded run of the scenario (seed = scenario seed, run index)."""
-    rng = np.random.default_rng([scenario.seed, run_index])
+    if isinstance(run_index, bool) or not isinstance(run_index, (int, np.integer)) or run_index < 0:
+        raise ValueError(f"run_index must be a non-negative integer, got {run_index!r}")
     trajectory = Trajectory(scenario.trajectory)
-    duration = duration or scenario.duration or trajectory.duration
-    steps = max(1, int(round(duration * scenario.odometry_rate)))
+    if duration is None:
+        duration = scenario.duration or trajectory.duration
+    steps = run_ticks(duration, scenario.odometry_rate)
+    rng = np.random.default_rng([scenario.seed, int(run_index)])
     times = np.arange(steps + 1) / scenario.odometry_rate
     true_poses = trajectory.pose(times)
     true_deltas = se2.between(true_poses[:-1], true_poses[1:])

@@ -31,11 +31,25 @@ def finite_array(name, array):
     return array
 
 
+def real_scalar(name, value):
+    """A real number as a float: int, float, NumPy integer or float scalars and 0-d arrays.
+
+    bool, strings and bytes are refused (float() would take True or "1e-9"), as are
+    complex numbers, arrays with more than one element and anything float() refuses."""
+    if isinstance(value, (bool, np.bool_, str, bytes)) or (
+            isinstance(value, np.ndarray) and value.dtype.kind not in "iuf"):
+        raise ValueError(f"{name} must be a real number, got {value!r}")
+    try:
+        return float(value)
+    except (TypeError, ValueError, OverflowError):  # OverflowError: an int beyond float
+        raise ValueError(f"{name} must be a real number, got {value!r}") from None
+
+
 def positive_scalar(name, value):
     """A positive finite float."""
     try:
-        number = float(value)
-    except (TypeError, ValueError):
+        number = real_scalar(name, value)
+    except ValueError:
         raise ValueError(f"{name} must be a positive number, got {value!r}") from None
     if not (np.isfinite(number) and number > 0):
         raise ValueError(f"{name} must be a positive finite number, got {value!r}")

@@ -1,0 +1,65 @@
+"""ctypes wrapper of the C angular-state EKF (runtime/c/anglestate_angular_ekf.h) for the
+hostile and long-run tests; the struct mirrors the header's default layout."""
+
+import ctypes
+
+import numpy as np
+
+MAX_LANDMARKS = 3  # ANGLESTATE_EKF_MAX_LANDMARKS, the header's default
+
+
+def struct_type(real):
+    class AngularEKF(ctypes.Structure):
+        _fields_ = [
+            ("count", ctypes.c_int),
+            ("landmarks", real * (2 * MAX_LANDMARKS)),
+            ("bearings", real * MAX_LANDMARKS),
+            ("covariance", real * (MAX_LANDMARKS * MAX_LANDMARKS)),
+            ("bearing_variance", real),
+            ("gate_threshold", real),
+            ("epsilon", real),
+        ]
+    return AngularEKF
+
+
+class CFilter:
+    """One filter on a loaded build (real = c_double or c_float); arrays in, arrays out."""
+
+    def __init__(self, lib, real):
+        self.lib, self.real = lib, real
+        self.struct_type = struct_type(real)
+        self.state = self.struct_type()
+        p, r, s = ctypes.POINTER(real), real, ctypes.POINTER(self.struct_type)
+        for name, argtypes in {
+            "anglestate_angular_ekf_init": [s, ctypes.c_int, p, p, p, r, r, r],
+            "anglestate_angular_ekf_predict": [s, p, p],
+            "anglestate_angular_ekf_update": [s, ctypes.c_int, r, ctypes.POINTER(ctypes.c_int)],
+            "anglestate_angular_ekf_pose": [s, p, p],
+        }.items():
+            function = getattr(lib, name)
+            function.argtypes, function.restype = argtypes, ctypes.c_int
+        lib.anglestate_angular_ekf_size.restype = ctypes.c_size_t
+        assert lib.anglestate_angular_ekf_size() == ctypes.sizeof(self.struct_type)
+
+    def array(self, values):
+        values = np.asarray(values, dtype=float).ravel()
+        return (self.real * values.size)(*values)
+
+    def init(self, landmarks, pose, covariance, sigma, gate, epsilon, count=3):
+        return self.lib.anglestate_angular_ekf_init(ctypes.byref(self.state), count, self.array(landmarks),
+                                                    self.array(pose), self.array(covariance), sigma, gate, epsilon)
+
+    def predict(self, delta, covariance):
+        return self.lib.anglestate_angular_ekf_predict(ctypes.byref(self.state), self.array(delta),
+                                                       self.array(covariance))
+
+    def update(self, landmark, bearing):
+        accepted = ctypes.c_int(-1)
+        status = self.lib.anglestate_angular_ekf_update(ctypes.byref(self.state), landmark, bearing,
+                                                        ctypes.byref(accepted))
+        return status, accepted.value
+
+    def pose(self):
+        pose, covariance = (self.real * 3)(), (self.real * 9)()
+        status = self.lib.anglestate_angular_ekf_pose(ctypes.byref(self.state), pose, covariance)
+        return status, np.array(pose[:]), np.array(covariance[:]).reshape(3, 3)
