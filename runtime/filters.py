@@ -25,13 +25,12 @@ import numpy as np
 from ..generated.py import angular_state as generated_angular
 from ..generated.py import pose_ekf as generated_pose
 from ..generated.py import triangulation as generated_triangulation
-from .triangulation import DEFAULT_EPSILON, distinct_landmarks, wrap_angle
+from .triangulation import DEFAULT_EPSILON, MAX_ANGLE, distinct_landmarks, wrap_angle
 from .validation import finite_array, positive_scalar, real_array, real_scalar
 
-MAX_ANGLE = 1e9
-"""Largest |bearing|, |Δψ| and |initial heading| (rad) the filters take. Angles may be
-unwrapped, but the spacing of doubles at 1e9 is already 1.2e-7 rad, and at 1e16 it is
-2 rad: such an angle cannot be wrapped (wrap_angle(1e16) is 2.0) and carries no bearing."""
+# MAX_ANGLE (runtime.triangulation) is also the largest |bearing|, |Δψ| and |initial
+# heading| the filters take: angles may be unwrapped, but the spacing of doubles at 1e16
+# is 2 rad, so such an angle cannot be wrapped (wrap_angle(1e16) is 2.0).
 
 
 class SingularGeometryError(ValueError):

@@ -22,6 +22,10 @@ from .validation import finite_array, positive_scalar, real_array, sigma_array
 DEFAULT_EPSILON = 1e-9
 """Default threshold on |D| (m²); D is of order 1 for landmarks a few metres apart."""
 
+MAX_ANGLE = 1e9
+"""Bearings beyond ±MAX_ANGLE rad are refused (NaN rows): at that size a float64 keeps
+no useful angle (its spacing at 1e9 is 1.2e-7 rad, at 1e17 it exceeds 2π)."""
+
 COINCIDENT = 1e-9
 """Landmarks closer than COINCIDENT × max(1 m, largest |coordinate|) count as coincident:
 the layout is degenerate (ToTal's D does not see it) and the row is NaN."""
@@ -30,15 +34,31 @@ CHUNK = 1 << 14
 """Rows evaluated per pass: bounds the temporaries' memory and keeps them in cache."""
 
 
-def _prepare(bearings, landmarks, epsilon, sigma=None):
+_NO_SIGMA = object()
+
+
+def _prepare(bearings, landmarks, epsilon, sigma=_NO_SIGMA):
     """Validated inputs as (n, k) row arrays, or (k,) when shared by every row."""
     bearings = real_array("bearings", bearings, (3,))
+    with np.errstate(invalid="ignore"):
+        huge = np.abs(bearings) > MAX_ANGLE
+    if huge.any():  # as NaN bearings: their rows come out NaN
+        bearings = np.where(huge, np.nan, bearings)
     landmarks = finite_array("landmarks", real_array("landmarks", landmarks, (3, 2)))
     epsilon = positive_scalar("epsilon", epsilon)
     inputs = [bearings, landmarks.reshape(landmarks.shape[:-2] + (6,))]
-    if sigma is not None:
+    names = ["bearings", "landmarks"]
+    if sigma is not _NO_SIGMA:
+        if sigma is None:
+            raise ValueError("sigma must be a scalar or have shape (..., 3), got None")
         inputs.append(sigma_array(sigma))
-    batch = np.broadcast_shapes(*(a.shape[:-1] for a in inputs))
+        names.append("sigma")
+    shapes = [a.shape[:-1] for a in inputs]
+    try:
+        batch = np.broadcast_shapes(*shapes)
+    except ValueError:
+        described = ", ".join(f"{n} {s}" for n, s in zip(names, shapes))
+        raise ValueError(f"the batch shapes of {', '.join(names)} do not broadcast: {described}") from None
     rows = [a if a.ndim == 1 else np.broadcast_to(a, batch + a.shape[-1:]).reshape(-1, a.shape[-1])
             for a in inputs]
     return rows, batch, epsilon
@@ -125,7 +145,7 @@ def _evaluate(kernel, rows, batch, epsilon, shapes):
     return [r.reshape(batch + r.shape[1:]) for r in results]
 
 
-def _run(kernel, shapes, bearings, landmarks, epsilon, sigma=None):
+def _run(kernel, shapes, bearings, landmarks, epsilon, sigma=_NO_SIGMA):
     rows, batch, epsilon = _prepare(bearings, landmarks, epsilon, sigma)
     return _evaluate(kernel, rows, batch, epsilon, shapes)
 
@@ -181,4 +201,7 @@ def bearings_from_pose(pose, landmarks):
 def wrap_angle(angle):
     """Angles wrapped onto (−π, π] by floor-mod: a − 2π·ceil((a − π)/2π)."""
     angle = np.asarray(angle, dtype=float)
-    return angle - 2.0 * np.pi * np.ceil((angle - np.pi) / (2.0 * np.pi))
+    wrapped = angle - 2.0 * np.pi * np.ceil((angle - np.pi) / (2.0 * np.pi))
+    # the quotient's rounding can leave the result one ulp-scale step outside: fold it back
+    wrapped = np.where(wrapped > np.pi, wrapped - 2.0 * np.pi, wrapped)
+    return np.where(wrapped <= -np.pi, wrapped + 2.0 * np.pi, wrapped)

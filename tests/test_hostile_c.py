@@ -411,10 +411,6 @@ def test_sanitized_filter_on_hostile_scripts(drivers, compiler, tmp_path):
     assert np.bincount(float_out[:, 0].astype(int), minlength=6)[OK] > 0.5 * len(script.records)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="C filter: init, predict and update take any finite angle, so a "
-                   "1e17 or 1e300 rad bearing, a 1e20 rad heading change or a 1e17 rad start heading (which "
-                   "wrap to nonsense) are accepted and leave state bearings outside (-pi, pi]; Python refuses "
-                   "angles beyond 1e9 rad (filters.MAX_ANGLE)")
 def test_known_c_filter_refuses_huge_angles(drivers, tmp_path):
     start = np.array([0.3, 0.2, 0.1])
     init = _op(0, *LANDMARKS.ravel(), *start, *P0.ravel(), 1e-3, 0.0, DEFAULT_EPSILON, 3)

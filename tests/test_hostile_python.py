@@ -858,8 +858,6 @@ def test_known_heading_near_landmark_1_is_accurate():
     assert worst < 1e-6, worst
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="triangulation: a bearing of 1e17 rad (no angle left at that spacing) "
-                   "gives a finite pose, not NaN")
 def test_known_huge_bearing_is_nan():
     values = bearings_from_pose([0.1, 0.2, 0.3], LANDMARKS)
     values[0] += 1e17
@@ -878,16 +876,12 @@ def test_robot_on_the_line_of_collinear_landmarks_is_nan():
                                                           0.182098788959149]), tolerance=1.0), pose
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="triangulation: a shape mismatch between bearings, landmarks and sigma "
-                   "raises numpy's broadcast error, which names no argument")
 def test_broadcast_mismatch_names_the_arguments():
     with pytest.raises(ValueError) as info:
         triangulate(np.zeros((2, 3)), np.zeros((3, 3, 2)))
     assert "bearings" in str(info.value) and "landmarks" in str(info.value), str(info.value)
 
 
-@pytest.mark.xfail(strict=True, raises=TypeError, reason="triangulation: pose_covariance/pose_bias with sigma=None skip the sigma "
-                   "check and the kernel raises TypeError (missing argument), not a ValueError naming sigma")
 def test_known_sigma_none_is_a_value_error():
     values = bearings_from_pose([0.1, 0.2, 0.3], LANDMARKS)
     for function in (pose_covariance, pose_bias):
@@ -895,8 +889,6 @@ def test_known_sigma_none_is_a_value_error():
             function(values, LANDMARKS, None)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="triangulation.wrap_angle (and the C anglestate_wrap_angle): the "
-                   "floor-mod wrap lands up to its rounding outside (-pi, pi]: wrap_angle(13 pi) = pi + 3.6e-15")
 def test_known_wrap_angle_stays_in_the_documented_interval():
     angles = np.pi + 2 * np.pi * np.arange(1, 200)
     wrapped = wrap_angle(angles)

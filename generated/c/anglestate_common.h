@@ -87,8 +87,19 @@ static inline anglestate_real anglestate_ceil(anglestate_real x)
                                       that admit no consistent pose (differences matched
                                       only modulo pi), or a result overflowed: outputs
                                       are NaN */
-#define ANGLESTATE_ERR_ARGUMENT 3  /* epsilon not positive and finite, or a negative
-                                      sigma: outputs are NaN */
+#define ANGLESTATE_ERR_ARGUMENT 3  /* epsilon not positive and finite, a negative sigma,
+                                      or a bearing beyond +-ANGLESTATE_MAX_ANGLE: outputs
+                                      are NaN */
+
+/* Bearings beyond +-ANGLESTATE_MAX_ANGLE rad are refused (ANGLESTATE_ERR_ARGUMENT): the
+ * type keeps no useful angle there. */
+#ifndef ANGLESTATE_MAX_ANGLE
+#ifdef ANGLESTATE_USE_FLOAT
+#define ANGLESTATE_MAX_ANGLE ANGLESTATE_R(1e4)
+#else
+#define ANGLESTATE_MAX_ANGLE ANGLESTATE_R(1e9)
+#endif
+#endif
 
 /* Default singularity threshold on |D| (m^2; D is Pierlot's determinant, 8 x the signed
  * area of the triangle of circle centres, for landmarks a few metres apart of order 1).
@@ -119,7 +130,13 @@ static inline anglestate_real anglestate_wrap_angle(anglestate_real a)
     const anglestate_real m = anglestate_fabs(a);
     if (((m > ANGLESTATE_PI - ANGLESTATE_WRAP_MARGIN) & (m < ANGLESTATE_PI + ANGLESTATE_WRAP_MARGIN))
         | !(m < ANGLESTATE_R(3.0) * ANGLESTATE_PI - ANGLESTATE_WRAP_MARGIN)) {
-        return a - ANGLESTATE_TWO_PI * anglestate_ceil((a - ANGLESTATE_PI) / ANGLESTATE_TWO_PI);
+        anglestate_real w = a - ANGLESTATE_TWO_PI * anglestate_ceil((a - ANGLESTATE_PI) / ANGLESTATE_TWO_PI);
+        if (w > ANGLESTATE_PI) { /* the quotient's rounding: fold back into (-pi, pi] */
+            w -= ANGLESTATE_TWO_PI;
+        } else if (w <= -ANGLESTATE_PI) {
+            w += ANGLESTATE_TWO_PI;
+        }
+        return w;
     }
     return (a - ANGLESTATE_TWO_PI * (anglestate_real)((a > ANGLESTATE_PI) - (a < -ANGLESTATE_PI)))
            + ANGLESTATE_R(0.0);

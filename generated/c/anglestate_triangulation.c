@@ -612,7 +612,10 @@ static inline int anglestate_precheck(const anglestate_real bearings[3], const a
         || (sigma != 0 && !anglestate_all_finite(sigma, 3))) {
         return ANGLESTATE_ERR_NONFINITE;
     }
-    if (!(epsilon > ANGLESTATE_R(0.0)) || !isfinite(epsilon)) {
+    if (!(epsilon > ANGLESTATE_R(0.0)) || !isfinite(epsilon)
+        || (anglestate_fabs(bearings[0]) > ANGLESTATE_MAX_ANGLE)
+        | (anglestate_fabs(bearings[1]) > ANGLESTATE_MAX_ANGLE)
+        | (anglestate_fabs(bearings[2]) > ANGLESTATE_MAX_ANGLE)) {
         return ANGLESTATE_ERR_ARGUMENT;
     }
     if (sigma != 0 && ((sigma[0] < ANGLESTATE_R(0.0)) | (sigma[1] < ANGLESTATE_R(0.0))

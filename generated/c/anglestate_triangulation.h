@@ -83,7 +83,8 @@ void anglestate_triangulate_font_llagunes_kernel(const anglestate_real bearings[
  *     through the landmarks), two landmarks coincide (closer than 1e-9 x max(1 m, largest
  *     |coordinate|)), the bearings admit no consistent pose (the circle construction
  *     matches their differences only modulo pi), or a result is not finite;
- *   ANGLESTATE_ERR_ARGUMENT when epsilon is not positive and finite or a sigma is negative.
+ *   ANGLESTATE_ERR_ARGUMENT when epsilon is not positive and finite, a sigma is negative,
+ *     or a bearing is beyond +-ANGLESTATE_MAX_ANGLE (1e9 rad; 1e4 in float).
  * On any error every output is NaN. Bearings may be unwrapped; the heading comes out
  * wrapped to (-pi, pi]. Robots in line with two landmarks (bearing differences of 0 or
  * pi) are exact: the homogeneous form has no clamped cot.

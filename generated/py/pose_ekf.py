@@ -19,8 +19,11 @@ OPS = {
 
 
 def _wrap_angle(a):
-    """a − 2π·ceil((a − π)/2π): onto (−π, π] (floor-mod, not fmod)."""
-    return a - 2.0 * np.pi * np.ceil((a - np.pi) / (2.0 * np.pi))
+    """a − 2π·ceil((a − π)/2π): onto (−π, π] (floor-mod, not fmod), with the quotient's
+    rounding folded back into the interval."""
+    w = a - 2.0 * np.pi * np.ceil((a - np.pi) / (2.0 * np.pi))
+    w = np.where(w > np.pi, w - 2.0 * np.pi, w)
+    return np.where(w <= -np.pi, w + 2.0 * np.pi, w)
 
 
 def _stack(entries, batch, shape, out=None):

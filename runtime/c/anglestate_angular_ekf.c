@@ -230,7 +230,8 @@ int anglestate_angular_ekf_init(anglestate_angular_ekf *ekf, int count,
     if (!(bearing_sigma > ANGLESTATE_R(0.0))) {
         return ANGLESTATE_ERR_ARGUMENT;
     }
-    if (!(epsilon > ANGLESTATE_R(0.0)) || !isfinite(epsilon)) {
+    if (!(epsilon > ANGLESTATE_R(0.0)) || !isfinite(epsilon)
+        || !(anglestate_fabs(pose[2]) <= ANGLESTATE_MAX_ANGLE)) {
         return ANGLESTATE_ERR_ARGUMENT;
     }
     next.bearing_variance = bearing_sigma * bearing_sigma;
@@ -290,6 +291,9 @@ int anglestate_angular_ekf_predict(anglestate_angular_ekf *ekf, const anglestate
     if (!ekf_all_finite(delta, 3)) {
         return ANGLESTATE_ERR_NONFINITE;
     }
+    if (!(anglestate_fabs(delta[2]) <= ANGLESTATE_MAX_ANGLE)) {
+        return ANGLESTATE_ERR_ARGUMENT; /* a heading change that no angle type keeps */
+    }
     status = ekf_check_covariance(delta_covariance, sigma);
     if (status != ANGLESTATE_OK) {
         return status;
@@ -337,6 +341,9 @@ int anglestate_angular_ekf_update(anglestate_angular_ekf *ekf, int landmark,
     if (!isfinite(bearing)) {
         return ANGLESTATE_ERR_NONFINITE;
     }
+    if (!(anglestate_fabs(bearing) <= ANGLESTATE_MAX_ANGLE)) {
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
     innovation = anglestate_wrap_angle(bearing - ekf->bearings[landmark]);
     variance = ekf->covariance[landmark * n + landmark] + ekf->bearing_variance;
     nis = innovation * innovation / variance;
@@ -345,8 +352,13 @@ int anglestate_angular_ekf_update(anglestate_angular_ekf *ekf, int landmark,
     }
     /* K = P[:, i] / S; theta = wrap(theta + K y). */
     for (i = 0; i < n; ++i) {
+        anglestate_real moved;
         gain[i] = ekf->covariance[i * n + landmark] / variance;
-        bearings[i] = anglestate_wrap_angle(ekf->bearings[i] + gain[i] * innovation);
+        moved = ekf->bearings[i] + gain[i] * innovation;
+        if (!(anglestate_fabs(moved) <= ANGLESTATE_MAX_ANGLE)) {
+            return ANGLESTATE_ERR_NONFINITE; /* the covariance has blown up: refuse the step */
+        }
+        bearings[i] = anglestate_wrap_angle(moved);
     }
     /* Joseph form as Python's _joseph: A = I - K e_i^T, A P A^T + R K K^T, symmetrized. */
     for (i = 0; i < n; ++i) {

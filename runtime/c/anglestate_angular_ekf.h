@@ -18,7 +18,8 @@
  *   ANGLESTATE_OK            (0) success (an update rejected by the gate is a success).
  *   ANGLESTATE_ERR_NONFINITE (1) an input is NaN or infinite (landmarks, pose, covariance,
  *                                sigma, gate threshold, delta, delta covariance, bearing),
- *                                or an update would produce a non-finite state.
+ *                                or an update would produce a non-finite state or move a
+ *                                bearing beyond ANGLESTATE_MAX_ANGLE before wrapping it.
  *   ANGLESTATE_ERR_SINGULAR  (2) the bearings cannot be triangulated: reliability 1/|D|
  *                                >= 1/epsilon (the robot is on or near the circle through
  *                                the landmarks), a kernel result is not finite, or two
@@ -26,7 +27,9 @@
  *                                |coordinate|) (init only).
  *   ANGLESTATE_ERR_ARGUMENT  (3) a NULL pointer, count != 3 (or > ANGLESTATE_EKF_MAX_LANDMARKS),
  *                                bearing_sigma <= 0 (or sigma^2 not a positive finite
- *                                number), epsilon <= 0.
+ *                                number), epsilon <= 0, or an angle (start heading,
+ *                                delta[2], bearing) beyond +-ANGLESTATE_MAX_ANGLE (1e9 rad
+ *                                in double, 1e4 in float; anglestate_common.h).
  *   ANGLESTATE_ERR_INDEX     (4) update: landmark index outside 0 .. count-1.
  *   ANGLESTATE_ERR_COVARIANCE(5) a covariance (pose_covariance, delta_covariance) is not
  *                                symmetric positive semidefinite; see below.

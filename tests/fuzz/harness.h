@@ -120,7 +120,7 @@ static inline const char *harness_status_outputs(int status, const anglestate_re
 }
 
 /* The documented precheck: NONFINITE for any non-finite input, then ARGUMENT for a bad
- * epsilon or a negative sigma, else OK or SINGULAR. */
+ * epsilon, a negative sigma or a bearing beyond ANGLESTATE_MAX_ANGLE, else OK or SINGULAR. */
 static inline const char *harness_expected_status(int status, int nonfinite, int bad_argument)
 {
     if (nonfinite) {
@@ -140,7 +140,7 @@ static inline const char *harness_triangulate_case(const double in[HARNESS_CASE_
     anglestate_real bearings[3], landmarks[6], sigma[3], delta[3], epsilon;
     anglestate_real pose[3], pose_eps[3], pose_j[3], jacobian[9], covariance[9], bias[3];
     anglestate_real scratch_pose[3], scratch9[9], scratch9b[9], scratch1[1], next[3], reliability[1];
-    int status[5], i, nonfinite, sigma_nonfinite, bad_epsilon, negative_sigma;
+    int status[5], i, nonfinite, sigma_nonfinite, bad_epsilon, negative_sigma, huge_bearing;
     const char *problem;
     double largest = 0.0;
     for (i = 0; i < 3; ++i) {
@@ -193,6 +193,9 @@ static inline const char *harness_triangulate_case(const double in[HARNESS_CASE_
     sigma_nonfinite = !harness_all_finite(sigma, 3);
     bad_epsilon = !(epsilon > 0) || !isfinite(epsilon);
     negative_sigma = sigma[0] < 0 || sigma[1] < 0 || sigma[2] < 0;
+    huge_bearing = anglestate_fabs(bearings[0]) > ANGLESTATE_MAX_ANGLE
+                   || anglestate_fabs(bearings[1]) > ANGLESTATE_MAX_ANGLE
+                   || anglestate_fabs(bearings[2]) > ANGLESTATE_MAX_ANGLE;
     if ((problem = harness_status_outputs(status[0], pose, 3, 0, 0)) != 0
         || (problem = harness_status_outputs(status[1], pose_eps, 3, 0, 0)) != 0
         || (problem = harness_status_outputs(status[2], pose_j, 3, jacobian, 9)) != 0
@@ -200,12 +203,12 @@ static inline const char *harness_triangulate_case(const double in[HARNESS_CASE_
         || (problem = harness_status_outputs(status[4], bias, 3, 0, 0)) != 0) {
         return problem;
     }
-    if ((problem = harness_expected_status(status[0], nonfinite, 0)) != 0
-        || (problem = harness_expected_status(status[2], nonfinite, bad_epsilon)) != 0
+    if ((problem = harness_expected_status(status[0], nonfinite, huge_bearing)) != 0
+        || (problem = harness_expected_status(status[2], nonfinite, bad_epsilon || huge_bearing)) != 0
         || (problem = harness_expected_status(status[3], nonfinite || sigma_nonfinite,
-                                              bad_epsilon || negative_sigma)) != 0
+                                              bad_epsilon || negative_sigma || huge_bearing)) != 0
         || (problem = harness_expected_status(status[4], nonfinite || sigma_nonfinite,
-                                              bad_epsilon || negative_sigma)) != 0) {
+                                              bad_epsilon || negative_sigma || huge_bearing)) != 0) {
         return problem;
     }
     if (status[0] != status[1] || memcmp(pose, pose_eps, sizeof pose) != 0) {
