@@ -15,88 +15,15 @@ from anglestate.runtime.triangulation import DEFAULT_EPSILON
 from cbuild import REPO, build_shared, generated_sources
 
 from filter_runs import LANDMARKS, START, make_run
+from fuzz.cwrap import CFilter
 
 OK, ERR_NONFINITE, ERR_SINGULAR, ERR_ARGUMENT, ERR_INDEX, ERR_COVARIANCE = 0, 1, 2, 3, 4, 5
 EKF_C = REPO / "runtime" / "c" / "anglestate_angular_ekf.c"
-MAX_LANDMARKS = 3  # ANGLESTATE_EKF_MAX_LANDMARKS, the header's default
 GATE_PROBABILITY = 0.999
 GATE = float(chi2_quantile(GATE_PROBABILITY, 1))
 STEPS = 1000
 OUTLIER = 0.2  # rad, added to every 9th detection: 200 sigma, always gated out
 FLOAT_EPSILON = 1e-4  # ANGLESTATE_SINGULAR_EPSILON of the float build
-
-
-def _struct(real):
-    class AngularEKF(ctypes.Structure):
-        _fields_ = [
-            ("count", ctypes.c_int),
-            ("landmarks", real * (2 * MAX_LANDMARKS)),
-            ("bearings", real * MAX_LANDMARKS),
-            ("covariance", real * (MAX_LANDMARKS * MAX_LANDMARKS)),
-            ("bearing_variance", real),
-            ("gate_threshold", real),
-            ("epsilon", real),
-        ]
-    return AngularEKF
-
-
-class CFilter:
-    """ctypes wrapper of one build of the C filter; the struct lives in Python memory."""
-
-    def __init__(self, lib, real):
-        self.lib, self.real = lib, real
-        self.struct_type = _struct(real)
-        self.state = self.struct_type()
-        p, r, s = ctypes.POINTER(real), real, ctypes.POINTER(self.struct_type)
-        signatures = {
-            "anglestate_angular_ekf_init": [s, ctypes.c_int, p, p, p, r, r, r],
-            "anglestate_angular_ekf_predict": [s, p, p],
-            "anglestate_angular_ekf_update": [s, ctypes.c_int, r, ctypes.POINTER(ctypes.c_int)],
-            "anglestate_angular_ekf_pose": [s, p, p],
-        }
-        for name, argtypes in signatures.items():
-            function = getattr(lib, name)
-            function.argtypes, function.restype = argtypes, ctypes.c_int
-        lib.anglestate_angular_ekf_size.argtypes = []
-        lib.anglestate_angular_ekf_size.restype = ctypes.c_size_t
-
-    def array(self, values):
-        values = np.asarray(values, dtype=float).ravel()
-        return (self.real * values.size)(*values)
-
-    def init(self, landmarks, pose, covariance, sigma, gate=GATE, epsilon=DEFAULT_EPSILON,
-             count=None):
-        landmarks = np.asarray(landmarks, dtype=float).ravel()
-        count = landmarks.size // 2 if count is None else count
-        return self.lib.anglestate_angular_ekf_init(
-            ctypes.byref(self.state), count, self.array(landmarks), self.array(pose),
-            self.array(covariance), sigma, gate, epsilon)
-
-    def predict(self, delta, covariance):
-        return self.lib.anglestate_angular_ekf_predict(
-            ctypes.byref(self.state), self.array(delta), self.array(covariance))
-
-    def update(self, landmark, bearing):
-        accepted = ctypes.c_int(-1)
-        status = self.lib.anglestate_angular_ekf_update(
-            ctypes.byref(self.state), landmark, bearing, ctypes.byref(accepted))
-        return status, accepted.value
-
-    def pose(self):
-        pose, covariance = (self.real * 3)(), (self.real * 9)()
-        status = self.lib.anglestate_angular_ekf_pose(ctypes.byref(self.state), pose, covariance)
-        return status, np.array(pose[:]), np.array(covariance[:]).reshape(3, 3)
-
-    @property
-    def bearings(self):
-        return np.array(self.state.bearings[:3])
-
-    @property
-    def covariance(self):
-        return np.array(self.state.covariance[:9]).reshape(3, 3)
-
-    def raw(self):
-        return bytes(self.state)
 
 
 @pytest.fixture(scope="module")

@@ -1,5 +1,6 @@
 """ctypes wrapper of the C angular-state EKF (runtime/c/anglestate_angular_ekf.h) for the
-hostile and long-run tests; the struct mirrors the header's default layout."""
+C filter, hostile and long-run tests; the struct mirrors the header's default layout and
+lives in Python memory."""
 
 import ctypes
 
@@ -38,14 +39,16 @@ class CFilter:
         }.items():
             function = getattr(lib, name)
             function.argtypes, function.restype = argtypes, ctypes.c_int
+        lib.anglestate_angular_ekf_size.argtypes = []
         lib.anglestate_angular_ekf_size.restype = ctypes.c_size_t
-        assert lib.anglestate_angular_ekf_size() == ctypes.sizeof(self.struct_type)
 
     def array(self, values):
         values = np.asarray(values, dtype=float).ravel()
         return (self.real * values.size)(*values)
 
-    def init(self, landmarks, pose, covariance, sigma, gate, epsilon, count=3):
+    def init(self, landmarks, pose, covariance, sigma, gate, epsilon, count=None):
+        landmarks = np.asarray(landmarks, dtype=float).ravel()
+        count = landmarks.size // 2 if count is None else count
         return self.lib.anglestate_angular_ekf_init(ctypes.byref(self.state), count, self.array(landmarks),
                                                     self.array(pose), self.array(covariance), sigma, gate, epsilon)
 
@@ -63,3 +66,14 @@ class CFilter:
         pose, covariance = (self.real * 3)(), (self.real * 9)()
         status = self.lib.anglestate_angular_ekf_pose(ctypes.byref(self.state), pose, covariance)
         return status, np.array(pose[:]), np.array(covariance[:]).reshape(3, 3)
+
+    @property
+    def bearings(self):
+        return np.array(self.state.bearings[:3])
+
+    @property
+    def covariance(self):
+        return np.array(self.state.covariance[:9]).reshape(3, 3)
+
+    def raw(self):
+        return bytes(self.state)
