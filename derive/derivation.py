@@ -227,6 +227,7 @@ def modules():
 STATIC_TEMPLATES = {
     "py/package_init.py.jinja": "__init__.py",
     "py/subpackage_init.py.jinja": "py/__init__.py",
+    "py/helpers.py.jinja": "py/_helpers.py",
     "c/anglestate_common.h.jinja": "c/anglestate_common.h",
     "c/anglestate.h.jinja": "c/anglestate.h",
 }

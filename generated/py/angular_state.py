@@ -11,40 +11,13 @@ leading axes (any batch shape) broadcast against each other. No input checking h
 
 import numpy as np
 
+from ._helpers import _stack, _infinity_unless_positive, _wrap_angle
+
 OPS = {
     "angular_state_predict": (385551, 334),
 }
 
 
-def _wrap_angle(a):
-    """a − 2π·ceil((a − π)/2π): onto (−π, π] (floor-mod, not fmod), with the quotient's
-    rounding folded back into the interval."""
-    w = a - 2.0 * np.pi * np.ceil((a - np.pi) / (2.0 * np.pi))
-    w = np.where(w > np.pi, w - 2.0 * np.pi, w)
-    return np.where(w <= -np.pi, w + 2.0 * np.pi, w)
-
-
-def _infinity_unless_positive(x):
-    """0.0 where x > 0, inf otherwise (NaN included)."""
-    return np.where(np.asarray(x) > 0.0, 0.0, np.inf)
-
-
-def _stack(entries, batch, shape, out=None):
-    """Entries (arrays or constants) broadcast to the batch shape, stacked as batch + shape;
-    written into ``out`` (a C-contiguous float64 array of that many elements) when given."""
-    if out is None:
-        if shape == ():
-            return np.array(np.broadcast_to(entries[0], batch), dtype=float)
-        columns = [np.broadcast_to(e, batch) for e in entries]
-        return np.stack(columns, axis=-1).reshape(batch + shape)
-    flat = out.view()
-    flat.shape = batch + ((len(entries),) if shape != () else ())  # a view, never a copy
-    if shape == ():
-        flat[...] = entries[0]
-    else:
-        for k, entry in enumerate(entries):
-            flat[..., k] = entry
-    return out
 
 
 def angular_state_predict(bearings, landmarks, delta, out=None):

@@ -13,6 +13,8 @@ leading axes (any batch shape) broadcast against each other. No input checking h
 
 import numpy as np
 
+from ._helpers import _stack, _sinc, _sinc_derivative
+
 OPS = {
     "omniwheel_displacement": (7763, 166),
     "omniwheel_twist": (50, 40),
@@ -20,37 +22,6 @@ OPS = {
 }
 
 
-def _sinc(x):
-    """sin(x)/x, exactly 1 at 0 (np.sinc is the normalized sin(πx)/(πx))."""
-    return np.sinc(x / np.pi)
-
-
-def _sinc_derivative(x):
-    """(x cos x − sin x)/x², by its series below |x| < 0.1 where the quotient cancels."""
-    x = np.asarray(x, dtype=float)
-    x2 = x * x
-    series = x * (-1.0 / 3.0 + x2 * (1.0 / 30.0 + x2 * (-1.0 / 840.0 + x2 / 45360.0)))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        quotient = (x * np.cos(x) - np.sin(x)) / x2
-    return np.where(np.abs(x) < 0.1, series, quotient)
-
-
-def _stack(entries, batch, shape, out=None):
-    """Entries (arrays or constants) broadcast to the batch shape, stacked as batch + shape;
-    written into ``out`` (a C-contiguous float64 array of that many elements) when given."""
-    if out is None:
-        if shape == ():
-            return np.array(np.broadcast_to(entries[0], batch), dtype=float)
-        columns = [np.broadcast_to(e, batch) for e in entries]
-        return np.stack(columns, axis=-1).reshape(batch + shape)
-    flat = out.view()
-    flat.shape = batch + ((len(entries),) if shape != () else ())  # a view, never a copy
-    if shape == ():
-        flat[...] = entries[0]
-    else:
-        for k, entry in enumerate(entries):
-            flat[..., k] = entry
-    return out
 
 
 def omniwheel_displacement(wheel_increments, geometry, encoder_noise, out=None):

@@ -12,36 +12,14 @@ leading axes (any batch shape) broadcast against each other. No input checking h
 
 import numpy as np
 
+from ._helpers import _stack, _wrap_angle
+
 OPS = {
     "pose_compose": (33, 15),
     "bearing_to_landmark": (32, 15),
 }
 
 
-def _wrap_angle(a):
-    """a − 2π·ceil((a − π)/2π): onto (−π, π] (floor-mod, not fmod), with the quotient's
-    rounding folded back into the interval."""
-    w = a - 2.0 * np.pi * np.ceil((a - np.pi) / (2.0 * np.pi))
-    w = np.where(w > np.pi, w - 2.0 * np.pi, w)
-    return np.where(w <= -np.pi, w + 2.0 * np.pi, w)
-
-
-def _stack(entries, batch, shape, out=None):
-    """Entries (arrays or constants) broadcast to the batch shape, stacked as batch + shape;
-    written into ``out`` (a C-contiguous float64 array of that many elements) when given."""
-    if out is None:
-        if shape == ():
-            return np.array(np.broadcast_to(entries[0], batch), dtype=float)
-        columns = [np.broadcast_to(e, batch) for e in entries]
-        return np.stack(columns, axis=-1).reshape(batch + shape)
-    flat = out.view()
-    flat.shape = batch + ((len(entries),) if shape != () else ())  # a view, never a copy
-    if shape == ():
-        flat[...] = entries[0]
-    else:
-        for k, entry in enumerate(entries):
-            flat[..., k] = entry
-    return out
 
 
 def pose_compose(pose, delta, out=None):
