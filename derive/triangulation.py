@@ -151,8 +151,22 @@ def font_llagunes_position(bearings, landmarks):
 
 
 def unwrapped_heading(position, bearings, landmarks):
-    """ψ = atan2(y1 − y, x1 − x) − θ1 (unwrapped; wrap only the output value)."""
-    return bearing(landmark_points(landmarks)[0], position, 0) - bearings[0]
+    """ψ = atan2(v) − θ1 with v = Σi R(−(θi − θ1))·(Li − p) (unwrapped; wrap only the output).
+
+    Landmark i is seen from p at the world angle ψ + θi, so each rotated vector points
+    along ψ + θ1 with length di: v is their distance-weighted sum. For bearings that
+    admit a pose this equals atan2(y1 − y, x1 − x) − θ1, but far landmarks dominate, so
+    the heading stays accurate next to landmark 1 (where its direction is lost). The
+    rotations reuse the sin/cos pairs of the bearing differences.
+    """
+    (s12, c12), _, (s31, c31) = bearing_difference_sin_cos(bearings)
+    rotations = [(0, 1), (s12, c12), (-s31, c31)]  # sin, cos of θi − θ1
+    vx = vy = 0
+    for (lx, ly), (s, c) in zip(landmark_points(landmarks), rotations):
+        ux, uy = lx - position[0], ly - position[1]
+        vx += c * ux + s * uy
+        vy += c * uy - s * ux
+    return sp.atan2(vy, vx) - bearings[0]
 
 
 def wrapped_pose(position, bearings, landmarks):

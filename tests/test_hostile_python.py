@@ -845,8 +845,6 @@ def test_known_robot_near_the_circle_of_a_huge_layout_is_nan():
     assert _acceptable(pose, values, landmarks, truth, tolerance=1.0), pose
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="triangulation: the heading comes from landmark 1's direction only; "
-                   "1e-7 m from landmark 1 it is off by ~1e-2 rad (a farther landmark gives 1e-15)")
 def test_known_heading_near_landmark_1_is_accurate():
     worst = 0.0
     rng = np.random.default_rng(3)
