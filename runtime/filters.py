@@ -96,6 +96,11 @@ def _still_psd(what, matrix, tolerance=1e-9):
                          "double precision; the filter is unchanged")
 
 
+def _symmetrized(matrix):
+    """0.5 (M + Mᵀ): removes the rounding asymmetry of a covariance product."""
+    return 0.5 * (matrix + matrix.T)
+
+
 def _covariance(name, value, size, tolerance=1e-9):
     """A finite symmetric positive semidefinite (size, size) matrix, symmetrized."""
     matrix = finite_array(name, real_array(name, value, (size, size)))
@@ -106,7 +111,7 @@ def _covariance(name, value, size, tolerance=1e-9):
     asymmetry = float(np.abs(normalized - normalized.T).max())
     if asymmetry > tolerance:
         raise ValueError(f"{name} must be symmetric, got an asymmetry of {asymmetry * scale:.3g}")
-    lowest = float(np.linalg.eigvalsh(0.5 * (normalized + normalized.T))[0])
+    lowest = float(np.linalg.eigvalsh(_symmetrized(normalized))[0])
     if lowest < -tolerance:
         raise ValueError(f"{name} must be positive semidefinite, got an eigenvalue of {lowest * scale:.3g}")
     return 0.5 * matrix + 0.5 * matrix.T
@@ -138,7 +143,7 @@ def _joseph(covariance, gain, h_row, variance):
     """(I − K H) P (I − K H)ᵀ + K R Kᵀ, symmetrized."""
     a = np.eye(len(gain)) - np.outer(gain, h_row)
     updated = a @ covariance @ a.T + variance * np.outer(gain, gain)
-    return 0.5 * (updated + updated.T)
+    return _symmetrized(updated)
 
 
 class _BearingFilter:
@@ -218,7 +223,7 @@ class AngularStateEKF(_BearingFilter):
             transformed = h @ covariance @ h.T
         if not np.isfinite(transformed).all():
             raise ValueError("pose_covariance is too large: H P Hᵀ (the bearing covariance) overflows")
-        self._covariance = 0.5 * (transformed + transformed.T)
+        self._covariance = _symmetrized(transformed)
         self.pose_and_covariance()  # refuse a singular start
 
     @property
@@ -246,7 +251,7 @@ class AngularStateEKF(_BearingFilter):
                 raise SingularGeometryError(
                     f"cannot predict: the bearings are singular to triangulate (1/|D| = {float(reliability):.3g})")
             covariance = f @ self._covariance @ f.T + g @ sigma @ g.T
-            covariance = 0.5 * (covariance + covariance.T)
+            covariance = _symmetrized(covariance)
         _finite_result("predict", covariance)
         _still_psd("predict", covariance)
         self._bearings = bearings
@@ -289,7 +294,7 @@ class AngularStateEKF(_BearingFilter):
         if not np.isfinite(covariance).all():
             raise SingularGeometryError("the pose covariance J P Jᵀ overflows: the geometry is "
                                         "too ill-conditioned to report a pose")
-        return pose, 0.5 * (covariance + covariance.T)
+        return pose, _symmetrized(covariance)
 
     @property
     def pose(self):
@@ -317,7 +322,7 @@ class PoseEKF(_BearingFilter):
         with np.errstate(all="ignore"):
             pose, f, g = generated_pose.pose_compose(self._pose, delta)
             covariance = f @ self._covariance @ f.T + g @ sigma @ g.T
-            covariance = 0.5 * (covariance + covariance.T)
+            covariance = _symmetrized(covariance)
         _finite_result("predict", pose, covariance)
         _still_psd("predict", covariance)
         self._pose = pose

@@ -75,6 +75,18 @@ def _relative(a, b):
     return float(np.abs(a - b).max() / np.abs(b).max())
 
 
+def _track_worst(worst, c_filter, python, pose, covariance):
+    """Raise worst[...] to the C-vs-Python differences of this step (pose, bearings, pose
+    covariance and bearing covariance, the covariances relative); return Python's pose and
+    pose covariance."""
+    py_pose, py_covariance = python.pose_and_covariance()
+    worst["pose"] = max(worst["pose"], _pose_difference(pose, py_pose).max())
+    worst["bearings"] = max(worst["bearings"], _angle_difference(c_filter.bearings, python.bearings).max())
+    worst["pose_covariance"] = max(worst["pose_covariance"], _relative(covariance, py_covariance))
+    worst["covariance"] = max(worst["covariance"], _relative(c_filter.covariance, python.bearing_covariance))
+    return py_pose, py_covariance
+
+
 def _drive(c_filter, run, epsilon):
     """Run the C filter and the Python filter side by side; yield per step (step, python,
     (c pose status, pose, covariance), decision pair or None, python nis)."""
@@ -113,14 +125,7 @@ def test_double_build_agrees_with_python_at_every_step(libraries):
         if previous is not None:
             wraps += int((np.abs(python.bearings - previous) > np.pi).sum())
         previous = python.bearings
-        py_pose, py_covariance = python.pose_and_covariance()
-        worst["pose"] = max(worst["pose"], _pose_difference(pose, py_pose).max())
-        worst["bearings"] = max(worst["bearings"],
-                                _angle_difference(c_filter.bearings, python.bearings).max())
-        worst["pose_covariance"] = max(worst["pose_covariance"],
-                                       _relative(covariance, py_covariance))
-        worst["covariance"] = max(worst["covariance"],
-                                  _relative(c_filter.covariance, python.bearing_covariance))
+        _, py_covariance = _track_worst(worst, c_filter, python, pose, covariance)
         assert worst["pose"] <= 1e-9 and worst["bearings"] <= 1e-9, (step, worst)
         assert worst["pose_covariance"] <= 1e-9 and worst["covariance"] <= 1e-9, (step, worst)
         assert np.abs(covariance - py_covariance).max() <= 1e-9
@@ -150,14 +155,7 @@ def test_float_build_tracks_python_within_float_tolerance(libraries):
     for step, python, (status, pose, covariance), decision, nis in _drive(c_filter, run,
                                                                          FLOAT_EPSILON):
         assert status == OK, step
-        py_pose, py_covariance = python.pose_and_covariance()
-        worst["pose"] = max(worst["pose"], _pose_difference(pose, py_pose).max())
-        worst["bearings"] = max(worst["bearings"],
-                                _angle_difference(c_filter.bearings, python.bearings).max())
-        worst["pose_covariance"] = max(worst["pose_covariance"],
-                                       _relative(covariance, py_covariance))
-        worst["covariance"] = max(worst["covariance"],
-                                  _relative(c_filter.covariance, python.bearing_covariance))
+        _track_worst(worst, c_filter, python, pose, covariance)
         if decision is not None:
             assert abs(nis / GATE - 1.0) > 0.01, (step, nis)  # no borderline update in this run
             assert decision[0] == decision[1], (step, decision, nis)
