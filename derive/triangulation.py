@@ -85,22 +85,37 @@ def reliability_from_homogeneous(det_h, sine_product):
     return Fabs(sine_product / det_h)
 
 
-def bearing_consistency(position, bearings, landmarks):
-    """cos(θj − θi)·(ui·uj) + sin(θj − θi)·(ui × uj) for the pairs (1, 2) and (2, 3), with
-    ui = Li − p: positive when the position reproduces each bearing difference modulo 2π.
+LANDMARK_CLEARANCE = sp.Float(1e-9)
+"""Positions closer to a landmark than about this fraction of the layout are refused."""
 
-    The circle construction only fixes the differences modulo π: for inconsistent bearings
-    (large noise near the singular circle) it can return a position from which a landmark
-    is seen in the opposite direction; then a term is negative. Pair (3, 1) follows from the
-    other two.
+
+def bearing_consistency(position, bearings, landmarks):
+    """cos(θj − θi)·(ui·uj) + sin(θj − θi)·(ui × uj) − ρ·g for the pairs (i, j) = (1, 2)
+    and (2, 3), with ui = Li − p, g = |L1 − L2|² + |L3 − L2|² and ρ = LANDMARK_CLEARANCE:
+    positive when the position reproduces each bearing difference modulo 2π and is not at
+    a landmark.
+
+    The first two terms are |ui|·|uj|·cos(e), e the angle by which the position misses the
+    difference. The circle construction reproduces the differences exactly, but only
+    modulo π: for inconsistent bearings (large noise near the singular circle) it can
+    return a position from which a landmark is seen in the opposite direction (e = π).
+    Where the two circles through a landmark are tangent (bearings that no pose produces,
+    such as two equal bearings with a third from elsewhere) it returns that landmark give
+    or take rounding, where its bearing is undefined and e arbitrary; ρ·g refuses
+    positions within about ρ·g/|uj| (≳ ρ·ℓ/2, ℓ the largest landmark gap) of landmark i
+    (or j). Pair (3, 1) follows from the other two, and each landmark is in a pair. Each
+    term scales like the squared distances, as D does.
     """
     (s12, c12), (s23, c23), _ = bearing_difference_sin_cos(bearings)
-    u = [(lx - position[0], ly - position[1]) for lx, ly in landmark_points(landmarks)]
+    points = landmark_points(landmarks)
+    u = [(lx - position[0], ly - position[1]) for lx, ly in points]
+    (x1, y1), (x2, y2), (x3, y3) = points
+    clearance = LANDMARK_CLEARANCE * ((x1 - x2) ** 2 + (y1 - y2) ** 2 + (x3 - x2) ** 2 + (y3 - y2) ** 2)
 
     def term(i, j, s, c):
         dot = u[i][0] * u[j][0] + u[i][1] * u[j][1]
         cross = u[i][0] * u[j][1] - u[i][1] * u[j][0]
-        return c * dot + s * cross
+        return c * dot + s * cross - clearance
 
     return term(0, 1, s12, c12), term(1, 2, s23, c23)
 

@@ -6,6 +6,7 @@ from .odometry import OmniwheelOdometry
 from .triangulation import (
     DEFAULT_EPSILON,
     bearings_from_pose,
+    layout_scale,
     pose_bias,
     pose_covariance,
     reliability,
@@ -22,6 +23,7 @@ __all__ = [
     "SingularGeometryError",
     "bearings_from_pose",
     "chi2_quantile",
+    "layout_scale",
     "nees",
     "nees_bounds",
     "nis",

@@ -29,7 +29,7 @@ Quantities, each predicted and estimated by MC as the *same* statistic:
   conditioned) and 1/|D| has a kink there, so its noisy mean is lifted off zero and the
   ratio is ~0 along those lines: there 1/|D| is no measure of the position error.
 
-A trial whose triangulation is singular (|D| ≤ epsilon: on the circle through the
+A trial whose triangulation is singular (|D| ≤ epsilon·ℓ²: on the circle through the
 landmarks) is dropped from that point's statistics; ``mc_valid_trials`` counts the rest.
 Maps are (ny, nx) arrays, row i at y[i], column j at x[j].
 
@@ -172,11 +172,12 @@ def _triangulate_rows(bearings, landmarks_flat, epsilon):
     n = len(bearings)
     poses, rel = np.empty((n, 3)), np.empty(n)
     step = _triangulation.CHUNK
+    threshold = float(_triangulation.layout_scale(landmarks_flat)) * epsilon
     with np.errstate(all="ignore"):
         for start in range(0, n, step):
             rows = slice(start, min(start + step, n))
             pose, value = generated.triangulate(bearings[rows], landmarks_flat)
-            good = (value * epsilon < 1.0) & np.isfinite(pose).all(axis=-1)
+            good = (value * threshold < 1.0) & np.isfinite(pose).all(axis=-1)
             pose[~good] = np.nan
             poses[rows], rel[rows] = pose, value
     return poses, rel

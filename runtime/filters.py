@@ -25,7 +25,7 @@ import numpy as np
 from ..generated.py import angular_state as generated_angular
 from ..generated.py import pose_ekf as generated_pose
 from ..generated.py import triangulation as generated_triangulation
-from .triangulation import DEFAULT_EPSILON, MAX_ANGLE, distinct_landmarks, wrap_angle
+from .triangulation import DEFAULT_EPSILON, MAX_ANGLE, distinct_landmarks, layout_scale, wrap_angle
 from .validation import finite_array, positive_scalar, real_array, real_scalar
 
 # MAX_ANGLE (runtime.triangulation) is also the largest |bearing|, |Δψ| and |initial
@@ -35,7 +35,8 @@ from .validation import finite_array, positive_scalar, real_array, real_scalar
 
 class SingularGeometryError(ValueError):
     """The bearings cannot be triangulated: the robot is on or near the circle through
-    the landmarks (|D| <= epsilon). The angular-state filter refuses to predict or to
+    the landmarks (|D| <= epsilon·ℓ², ℓ the largest landmark gap; see
+    runtime.triangulation.DEFAULT_EPSILON). The angular-state filter refuses to predict or to
     report a pose there rather than return a wrong one."""
 
 
@@ -212,6 +213,7 @@ class AngularStateEKF(_BearingFilter):
         if not distinct_landmarks(self.landmarks.reshape(6)):
             raise ValueError("landmarks must be distinct: two of them coincide")
         self._flat_landmarks = self.landmarks.reshape(6)
+        self._singular_threshold = float(layout_scale(self._flat_landmarks)) * self.epsilon
         pose = self._start_pose(pose)
         covariance = _covariance("pose_covariance", pose_covariance, 3)
         with np.errstate(all="ignore"):
@@ -237,7 +239,8 @@ class AngularStateEKF(_BearingFilter):
         return self._covariance.copy()
 
     def _singular(self, reliability):
-        return not (reliability * self.epsilon < 1.0)
+        """|D| <= epsilon·ℓ² (true for NaN), as runtime.triangulate flags a row."""
+        return not (reliability * self._singular_threshold < 1.0)
 
     def predict(self, delta, delta_covariance):
         """θ ← f(θ, Δ), P ← F P Fᵀ + G Σ_Δ Gᵀ."""

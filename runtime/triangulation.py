@@ -5,9 +5,13 @@ be unwrapped) and landmarks of shape (3, 2) or (..., 3, 2) (m), broadcast agains
 other. The heading comes out wrapped to (−π, π].
 
 Singular rows are NaN, never an exception: a row is NaN when a bearing is NaN or
-infinite, when |D| <= epsilon (the robot is on or near the circle through the three
-landmarks; D is Pierlot's determinant, 1/|D| the reliability), when two landmarks
-coincide (see COINCIDENT; D does not see that), or when a result overflows. A robot in line with two landmarks (a bearing difference of
+infinite, when |D| <= epsilon·ℓ² (the robot is on or near the circle through the three
+landmarks; D is Pierlot's determinant, 1/|D| the reliability, ℓ the largest distance
+between two landmarks, see layout_scale), when two landmarks coincide (see COINCIDENT;
+D does not see that), when the bearings admit no consistent pose (reliability +inf: the
+circle construction reproduces their differences only modulo π, or returns a position
+within about 1e-9 ℓ of a landmark, where that landmark's bearing is undefined), or when a
+result overflows. A robot in line with two landmarks (a bearing difference of
 0 or π) is *not* singular and is triangulated exactly. Wrong shapes or types, and
 non-finite landmarks or sigma, raise ValueError naming the argument.
 """
@@ -20,7 +24,9 @@ from ..generated.py import triangulation as generated
 from .validation import finite_array, positive_scalar, real_array, sigma_array
 
 DEFAULT_EPSILON = 1e-9
-"""Default threshold on |D| (m²); D is of order 1 for landmarks a few metres apart."""
+"""Default singular threshold, relative: a row is singular when |D| <= epsilon·ℓ², i.e.
+reliability·ℓ²·epsilon >= 1 (ℓ² from layout_scale). D scales with the layout's size
+squared, so the threshold means the same for landmarks 1 cm or 1000 km apart."""
 
 MAX_ANGLE = 1e9
 """Bearings beyond ±MAX_ANGLE rad are refused (NaN rows): at that size a float64 keeps
@@ -64,17 +70,38 @@ def _prepare(bearings, landmarks, epsilon, sigma=_NO_SIGMA):
     return rows, batch, epsilon
 
 
-def distinct_landmarks(landmarks):
-    """True where no two of the three landmarks (..., 6) coincide (see COINCIDENT)."""
+def _squared_gaps(landmarks):
+    """The three squared distances between the landmarks (..., 6), as the C computes
+    them, and the coordinates."""
     landmarks = np.asarray(landmarks)
     columns = [landmarks[..., k] for k in range(6)]
-    scale = np.abs(columns[0])
-    for column in columns[1:]:
-        scale = np.maximum(scale, np.abs(column))
-    scale = np.maximum(1.0, scale)
-    gaps = [np.hypot(columns[2 * i] - columns[2 * j], columns[2 * i + 1] - columns[2 * j + 1])
-            for i, j in ((0, 1), (1, 2), (2, 0))]
-    return np.minimum(np.minimum(gaps[0], gaps[1]), gaps[2]) > COINCIDENT * scale
+    gaps = []
+    for i, j in ((0, 1), (1, 2), (2, 0)):
+        dx, dy = columns[2 * i] - columns[2 * j], columns[2 * i + 1] - columns[2 * j + 1]
+        gaps.append(dx * dx + dy * dy)
+    return gaps, columns
+
+
+def distinct_landmarks(landmarks):
+    """True where no two of the three landmarks (..., 6) coincide (see COINCIDENT)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        gaps, columns = _squared_gaps(landmarks)
+        scale = np.abs(columns[0])
+        for column in columns[1:]:
+            scale = np.maximum(scale, np.abs(column))
+        scale = COINCIDENT * np.maximum(1.0, scale)
+        return np.minimum(np.minimum(gaps[0], gaps[1]), gaps[2]) > scale * scale
+
+
+def layout_scale(landmarks):
+    """ℓ² (m²), the largest squared distance between two of the landmarks, (..., 6) or
+    (..., 3, 2): the scale of D that epsilon is relative to (+inf when it overflows)."""
+    landmarks = np.asarray(landmarks, dtype=float)
+    if landmarks.shape[-2:] == (3, 2):
+        landmarks = landmarks.reshape(landmarks.shape[:-2] + (6,))
+    with np.errstate(over="ignore", invalid="ignore"):
+        gaps, _ = _squared_gaps(landmarks)
+        return np.maximum(np.maximum(gaps[0], gaps[1]), gaps[2])
 
 
 def _finite_rows(value, count):
@@ -82,14 +109,14 @@ def _finite_rows(value, count):
     return np.isfinite(value.reshape(count, -1)).all(axis=-1)
 
 
-def _all_good(reliability, epsilon, values):
+def _all_good(reliability, threshold, values):
     """True when every row of the chunk is good, tested without per-row masks: the sum of
     finite entries is finite (an infinity or NaN makes it non-finite; an overflow of the
-    sum itself only sends the chunk to the exact per-row test), and max reliability · ε < 1
-    (false for NaN)."""
+    sum itself only sends the chunk to the exact per-row test), and max reliability ·
+    threshold < 1 (false for NaN), threshold = ε·ℓ² shared by the chunk."""
     if not reliability.size:
         return True
-    if not float(np.max(reliability)) * epsilon < 1.0:
+    if not float(np.max(reliability)) * threshold < 1.0:
         return False
     return all(np.isfinite(np.add.reduce(value, axis=None)) for value in values)
 
@@ -106,9 +133,9 @@ def _evaluate(kernel, rows, batch, epsilon, shapes):
     """Run a generated kernel chunk by chunk, straight into the result arrays; NaN rows
     where singular or non-finite.
 
-    A row is good when reliability·epsilon < 1 (false for NaN: a NaN or infinite bearing
-    makes every sine, hence the reliability, NaN), its landmarks are distinct and every
-    output entry is finite. Only chunks with a bad row pay for the per-row masks.
+    A row is good when reliability·ℓ²·epsilon < 1 (false for NaN: a NaN or infinite
+    bearing makes every sine, hence the reliability, NaN), its landmarks are distinct and
+    every output entry is finite. Only chunks with a bad row pay for the per-row masks.
     """
     n = int(np.prod(batch, dtype=np.int64))
     results = [np.empty((n,) + shape) for shape in shapes]
@@ -116,7 +143,9 @@ def _evaluate(kernel, rows, batch, epsilon, shapes):
     landmarks = rows[1]
     takes_out = _takes_out(kernel)
     with np.errstate(all="ignore"):
-        shared_distinct = bool(distinct_landmarks(landmarks)) if landmarks.ndim == 1 else None
+        shared = landmarks.ndim == 1
+        shared_distinct = bool(distinct_landmarks(landmarks)) if shared else None
+        shared_threshold = float(layout_scale(landmarks)) * epsilon if shared else None
         for start in range(0, n, CHUNK):
             stop = min(start + CHUNK, n)
             count = stop - start
@@ -129,9 +158,10 @@ def _evaluate(kernel, rows, batch, epsilon, shapes):
                 *computed, chunk_reliability = kernel(*inputs)
                 for value, result in zip(values, computed):
                     value[...] = result
-            if shared_distinct and _all_good(chunk_reliability, epsilon, values):
+            if shared_distinct and _all_good(chunk_reliability, shared_threshold, values):
                 continue  # the usual case: no per-row masks
-            good = np.array(np.broadcast_to(chunk_reliability * epsilon < 1.0, (count,)))
+            threshold = shared_threshold if shared else layout_scale(inputs[1]) * epsilon
+            good = np.array(np.broadcast_to(chunk_reliability * threshold < 1.0, (count,)))
             if shared_distinct is None:
                 good &= distinct_landmarks(inputs[1])
             elif not shared_distinct:

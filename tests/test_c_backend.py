@@ -334,7 +334,7 @@ def test_coincident_landmarks(cdouble, gap):
     for status, outputs in all_entry_points(cdouble, bearings, landmarks):
         if gap < 1e-9:
             assert status == ERR_SINGULAR and np.isnan(outputs).all()
-        else:  # 1 mm apart: a poor but legal layout (|D| ~ 4e-6 > epsilon), still exact
+        else:  # 1 mm apart: a poor but legal layout (|D| / ℓ² ~ 1e-6 > epsilon), still exact
             assert status == OK and np.isfinite(outputs).all()
     status, pose = cdouble.triangulate(bearings, landmarks)
     if gap >= 1e-9:
@@ -355,13 +355,17 @@ def test_negative_sigma(cdouble):
     assert status == ERR_ARGUMENT and np.isnan(cov).all()
 
 
-def test_epsilon_is_the_gate(cdouble):
-    """The _eps variants flag |D| <= epsilon: just below |D| is fine, just above singular."""
+@pytest.mark.parametrize("size", [1e-3, 1.0, 1e6])
+def test_epsilon_is_the_gate(cdouble, size):
+    """The _eps variants flag |D| <= epsilon·ℓ² (ℓ the largest landmark gap): just below
+    |D|/ℓ² is fine, just above singular, whatever the layout's size."""
     _, bearings = _inside_pose()
-    d = 1.0 / runtime.reliability(bearings, PIERLOT_LANDMARKS)  # |D| ~ 11 here
+    landmarks = size * PIERLOT_LANDMARKS
+    relative = 1.0 / (runtime.reliability(bearings, landmarks) * runtime.layout_scale(landmarks))
+    assert 1.0 < relative < 10.0  # |D| / ℓ² = 11 / 3 here, at every size
     for function in (cdouble.triangulate, cdouble.triangulate_with_jacobian):
-        assert function(bearings, PIERLOT_LANDMARKS, epsilon=0.99 * d)[0] == OK
-        status, *outputs = function(bearings, PIERLOT_LANDMARKS, epsilon=1.01 * d)
+        assert function(bearings, landmarks, epsilon=0.99 * relative)[0] == OK
+        status, *outputs = function(bearings, landmarks, epsilon=1.01 * relative)
         assert status == ERR_SINGULAR and all(np.isnan(o).all() for o in outputs)
 
 

@@ -11,7 +11,7 @@ import pytest
 from anglestate.runtime import bearings_from_pose, wrap_angle
 from anglestate.runtime.consistency import chi2_quantile
 from anglestate.runtime.filters import AngularStateEKF, SingularGeometryError
-from anglestate.runtime.triangulation import DEFAULT_EPSILON
+from anglestate.runtime.triangulation import DEFAULT_EPSILON, layout_scale, reliability
 from cbuild import REPO, build_shared, generated_sources
 
 from filter_runs import LANDMARKS, START, make_run
@@ -302,3 +302,22 @@ def test_singular_predict_and_pose_leave_the_state_unchanged(libraries):
     bearing = float(python.bearings[1]) + 1e-3
     assert c_filter.update(1, bearing) == (OK, int(python.update(1, bearing)))
     assert _angle_difference(c_filter.bearings, python.bearings).max() < 1e-9
+
+
+@pytest.mark.parametrize("size", [1e-3, 1e6])
+def test_singular_threshold_is_relative_to_the_layout(libraries, size):
+    """C and Python refuse a start with |D| <= epsilon·ℓ² alike, whatever the layout's
+    size: the same geometry scaled by 1e-3 or 1e6 passes or fails at the same epsilon."""
+    landmarks = size * LANDMARKS
+    centre = _circle_point(0.0) + _circle_point(np.pi)  # twice the centre
+    near = 0.5 * centre + 1.01 * (_circle_point(0.4) - 0.5 * centre)  # 1 % outside the circle
+    start = np.array([*(size * near), 0.2])
+    p0 = np.diag([size, size, 1.0]) @ P0 @ np.diag([size, size, 1.0])
+    relative = 1.0 / (reliability(bearings_from_pose(start, landmarks), landmarks) * layout_scale(landmarks))
+    assert 1e-4 < relative < 1e-1
+    c_filter = _fresh(libraries, "double")
+    assert c_filter.init(landmarks, start, p0, SIGMA, GATE, 0.5 * relative) == OK
+    AngularStateEKF(landmarks, start, p0, SIGMA, epsilon=0.5 * relative)
+    assert c_filter.init(landmarks, start, p0, SIGMA, GATE, 2.0 * relative) == ERR_SINGULAR
+    with pytest.raises(SingularGeometryError):
+        AngularStateEKF(landmarks, start, p0, SIGMA, epsilon=2.0 * relative)

@@ -24,6 +24,7 @@ from anglestate.runtime.scenario import default_scenario
 from anglestate.runtime.triangulation import (
     DEFAULT_EPSILON,
     bearings_from_pose,
+    layout_scale,
     pose_bias,
     pose_covariance,
     reliability,
@@ -137,14 +138,15 @@ def numpy_reference(records):
 
 def _borderline(record):
     """Rows where two correct implementations may round to different sides of a
-    documented threshold: |D| within 1e-6 of epsilon, two landmarks within 1e-6 of the
+    documented threshold: |D| within 1e-6 of epsilon·ℓ², two landmarks within 1e-6 of the
     coincidence threshold, bearings beyond 1e15 rad, or values near overflow."""
     bearings, landmarks, epsilon = record[0:3], record[3:9].reshape(3, 2), record[12]
     with np.errstate(all="ignore"):
         r = float(reliability(bearings, landmarks)) if np.isfinite(bearings).all() else np.nan
         scale = max(1.0, float(np.abs(landmarks).max()))
         gap = hc._min_gap(landmarks) / (1e-9 * scale)
-    return (abs(r * epsilon - 1.0) < 1e-6 or abs(gap - 1.0) < 1e-6 or np.abs(bearings).max() >= 1e15
+    threshold = float(layout_scale(landmarks)) * epsilon
+    return (abs(r * threshold - 1.0) < 1e-6 or abs(gap - 1.0) < 1e-6 or np.abs(bearings).max() >= 1e15
             or np.abs(landmarks).max() > 1e100 or not np.isfinite(r))
 
 
@@ -411,7 +413,7 @@ def test_sanitized_filter_on_hostile_scripts(drivers, compiler, tmp_path):
     assert np.bincount(float_out[:, 0].astype(int), minlength=6)[OK] > 0.5 * len(script.records)
 
 
-def test_known_c_filter_refuses_huge_angles(drivers, tmp_path):
+def test_c_filter_refuses_huge_angles(drivers, tmp_path):
     start = np.array([0.3, 0.2, 0.1])
     init = _op(0, *LANDMARKS.ravel(), *start, *P0.ravel(), 1e-3, 0.0, DEFAULT_EPSILON, 3)
     huge_heading = init.copy()

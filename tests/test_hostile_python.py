@@ -4,9 +4,9 @@ triangulation, the filters and the scenario files, seeded and bounded.
 Every input must give a valid result, a documented NaN row, or a ValueError naming the
 argument; a finite result is *checked* (tests/fuzz/hostile_cases.judge): with a known
 truth the pose is recovered within the conditioning bound, without one the bearings seen
-from the result reproduce the input. Finite-but-wrong results of the triangulation that
-are known (hostile_cases.KNOWN, reported to the lead) are counted, not failed, and each has
-a strict xfail test below that flips when it is fixed; any other wrong result fails.
+from the result reproduce the input. Results that the judge cannot verify, of kinds
+described in hostile_cases.KNOWN (near a landmark, ill-conditioned beyond every digit,
+bearings beyond 1e15 rad, ...), are counted, not failed; any other wrong result fails.
 
 Budget: ANGLESTATE_HYPOTHESIS_EXAMPLES (default 10500) examples in all, split over the
 property tests by WEIGHTS; ANGLESTATE_HYPOTHESIS_SEED=N draws fresh (seeded) examples
@@ -14,6 +14,7 @@ instead of the derandomized default. Counts per category are printed (pytest -s)
 """
 
 import collections
+import itertools
 import json
 import math
 import os
@@ -39,7 +40,7 @@ from anglestate.runtime import (
 )
 from anglestate.runtime.filters import MAX_ANGLE, AngularStateEKF, PoseEKF, SingularGeometryError
 from anglestate.runtime.scenario import ScenarioError, load_scenario
-from anglestate.runtime.triangulation import CHUNK, DEFAULT_EPSILON
+from anglestate.runtime.triangulation import CHUNK, DEFAULT_EPSILON, layout_scale
 
 from fuzz import hostile_cases as hc
 
@@ -133,7 +134,7 @@ def check_structured(case, counter):
     if not np.isfinite(values).all():  # NaN, or inf when the landmarks also coincide
         assert np.isnan(r) or (r == np.inf and hc.nan_required(landmarks, np.zeros(3))), where
     elif np.isfinite(pose).all():
-        assert r * DEFAULT_EPSILON < 1.0, where
+        assert r * (float(layout_scale(landmarks)) * DEFAULT_EPSILON) < 1.0, where
     # Row independence: the same row inside a batch gives the same bits.
     batch_bearings = np.stack([OTHER_ROWS[0][1], values, OTHER_ROWS[1][1]])
     batch_landmarks = np.stack([OTHER_ROWS[0][0], landmarks, OTHER_ROWS[1][0]])
@@ -320,9 +321,6 @@ PARAMETERS = st.tuples(st.sampled_from(["epsilon", "sigma"]), PARAMETER)
 
 def check_parameters(case, counter):
     name, value = case
-    if name == "sigma" and value is None:
-        counter["skipped sigma=None (known, see test_known_sigma_none_is_a_value_error)"] += 1
-        return
     values = bearings_from_pose([0.1, 0.2, 0.3], LANDMARKS)
     try:
         if name == "epsilon":
@@ -796,11 +794,11 @@ def test_cli_reports_a_too_long_run_in_one_line(tmp_path):
     assert "duration: expected a run of at most 1e+07 odometry ticks" in result.stderr
 
 
-# ---- known triangulation issues (not in the files this suite owns) ---------------------
-# Each is a finite, wrong pose (or a wrong error) where the documentation promises a NaN
-# row, a pose that reproduces the bearings, or a ValueError naming the argument. Strict
-# xfail: they flip to XPASS (and fail) once fixed. The first three were fixed while this
-# suite was written (the consistency flag in derive/triangulation.py) and are plain tests.
+# ---- triangulation issues found by this suite, fixed -----------------------------------
+# Each was a finite, wrong pose (or a wrong error) where the documentation promises a NaN
+# row, a pose that reproduces the bearings, or a ValueError naming the argument; each was
+# a strict xfail until fixed (the consistency flag and landmark clearance in
+# derive/triangulation.py, the relative epsilon in runtime/triangulation.py).
 
 def _acceptable(pose, values, landmarks, truth=None, tolerance=1e-6):
     """NaN, or a pose that reproduces the bearings (and the truth, if given)."""
@@ -833,10 +831,10 @@ def test_robot_on_a_large_flat_circle_is_nan():
     assert _acceptable(pose, values, landmarks, truth), pose
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="triangulation: |D| scales with the layout's size "
-                   "squared, so a robot 1e-12 (relative) off the circle through a 1e6 m layout has |D| = 1.5e-4 > "
-                   "epsilon: the result is landmark 2, 8.5e5 m off, not NaN")
-def test_known_robot_near_the_circle_of_a_huge_layout_is_nan():
+def test_robot_near_the_circle_of_a_huge_layout_is_nan():
+    """Fixed by the relative epsilon (|D| <= epsilon·ℓ²): |D| scales with the layout's size
+    squared, and with an absolute threshold a robot 1e-12 (relative) off the circle through
+    a 1e6 m layout (|D| = 1.5e-4) got landmark 2's position, 8.5e5 m off."""
     landmarks = np.array([[124081.6337645716, -809983.2318738182], [122522.8618673455, -148468.24597907803],
                           [-409863.4423961762, -960852.909468114]])
     truth = np.array([-7.291864430109448e+05, -3.018806719723691e+05, 8.202515811895057e-01])
@@ -880,7 +878,7 @@ def test_broadcast_mismatch_names_the_arguments():
     assert "bearings" in str(info.value) and "landmarks" in str(info.value), str(info.value)
 
 
-def test_known_sigma_none_is_a_value_error():
+def test_sigma_none_is_a_value_error():
     values = bearings_from_pose([0.1, 0.2, 0.3], LANDMARKS)
     for function in (pose_covariance, pose_bias):
         with pytest.raises(ValueError, match="sigma"):
@@ -891,3 +889,20 @@ def test_known_wrap_angle_stays_in_the_documented_interval():
     angles = np.pi + 2 * np.pi * np.arange(1, 200)
     wrapped = wrap_angle(angles)
     assert ((wrapped > -np.pi) & (wrapped <= np.pi)).all(), wrapped[wrapped > np.pi][:3] - np.pi
+
+
+def test_tangent_circles_do_not_give_a_landmark():
+    """Fixed with the landmark clearance of the consistency terms: bearings whose two
+    circles through a landmark are tangent (two equal, or π apart, with the third from
+    elsewhere) gave that landmark's position to rounding, where its bearing is undefined."""
+    snapped = []
+    for layout, robot, mode in itertools.product(hc.LAYOUTS, hc.ROBOTS, ("exact_zero_diffs", "exact_pi_diff")):
+        for seed in range(4):
+            with np.errstate(all="ignore"):
+                landmarks, values, truth, _ = hc.make_case(layout, robot, mode, seed)
+            pose = triangulate(values, landmarks)
+            if truth is None and np.isfinite(pose).all():
+                gap = np.hypot(*(landmarks - pose[:2]).T).min() / np.sqrt(layout_scale(landmarks))
+                if gap <= 1e-12:
+                    snapped.append((layout, robot, mode, seed, float(gap)))
+    assert not snapped, snapped

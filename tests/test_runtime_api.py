@@ -92,12 +92,25 @@ def test_singular_and_non_finite_rows_are_nan_not_exceptions():
     assert np.isnan(rel[2:4]).all() and rel[1] > 1e9 and rel[0] < 10
 
 
-def test_epsilon_sets_the_singular_threshold():
+@pytest.mark.parametrize("size", [1e-3, 1.0, 1e6])
+def test_epsilon_sets_the_singular_threshold(size):
+    """Singular where |D| <= epsilon·ℓ²: epsilon is relative, the same at any layout size."""
     near = np.array([1.05 * np.cos(0.3), 1.05 * np.sin(0.3), 0.0])  # 5 % outside the circle
-    bearings = _bearings(near)
-    inv_d = rt.reliability(bearings, LANDMARKS)
-    assert np.isfinite(rt.triangulate(bearings, LANDMARKS, epsilon=0.5 / inv_d)).all()
-    assert np.isnan(rt.triangulate(bearings, LANDMARKS, epsilon=2.0 / inv_d)).all()
+    landmarks = size * LANDMARKS
+    bearings = _bearings(np.array([size, size, 1.0]) * near, landmarks)
+    relative = 1.0 / (rt.reliability(bearings, landmarks) * rt.layout_scale(landmarks))
+    assert np.isfinite(rt.triangulate(bearings, landmarks, epsilon=0.5 * relative)).all()
+    assert np.isnan(rt.triangulate(bearings, landmarks, epsilon=2.0 * relative)).all()
+    batch = np.stack([landmarks, landmarks])  # per-row landmarks take the same threshold
+    assert np.isfinite(rt.triangulate(bearings, batch, epsilon=0.5 * relative)).all()
+    assert np.isnan(rt.triangulate(bearings, batch, epsilon=2.0 * relative)).all()
+
+
+def test_layout_scale_is_the_largest_squared_gap():
+    landmarks = np.array([[0.0, 0.0], [3.0, 4.0], [1.0, 0.0]])
+    assert rt.layout_scale(landmarks) == 25.0
+    assert rt.layout_scale(landmarks.reshape(6)) == 25.0
+    assert rt.layout_scale(np.stack([landmarks, 2 * landmarks])).tolist() == [25.0, 100.0]
 
 
 @pytest.mark.parametrize("pair", [(0, 1), (1, 2), (0, 2)])

@@ -81,12 +81,12 @@ static inline anglestate_real anglestate_ceil(anglestate_real x)
 /* Status codes returned by the checked entry points. */
 #define ANGLESTATE_OK 0
 #define ANGLESTATE_ERR_NONFINITE 1 /* an input is NaN or infinite: outputs are NaN */
-#define ANGLESTATE_ERR_SINGULAR 2  /* |D| <= epsilon (robot on or near the circle
+#define ANGLESTATE_ERR_SINGULAR 2  /* |D| <= epsilon l^2 (robot on or near the circle
                                       through the landmarks), two landmarks closer than
                                       1e-9 x max(1 m, largest |coordinate|), bearings
                                       that admit no consistent pose (differences matched
-                                      only modulo pi), or a result overflowed: outputs
-                                      are NaN */
+                                      only modulo pi, or a position at a landmark), or a
+                                      result overflowed: outputs are NaN */
 #define ANGLESTATE_ERR_ARGUMENT 3  /* epsilon not positive and finite, a negative sigma,
                                       or a bearing beyond +-ANGLESTATE_MAX_ANGLE: outputs
                                       are NaN */
@@ -101,9 +101,10 @@ static inline anglestate_real anglestate_ceil(anglestate_real x)
 #endif
 #endif
 
-/* Default singularity threshold on |D| (m^2; D is Pierlot's determinant, 8 x the signed
- * area of the triangle of circle centres, for landmarks a few metres apart of order 1).
- * Define it before including this header to change it. */
+/* Default singular threshold, relative: singular when |D| <= epsilon l^2 (D is Pierlot's
+ * determinant, 8 x the signed area of the triangle of circle centres, which scales with
+ * l^2, l the largest distance between two landmarks). Define it before including this
+ * header to change it. */
 #ifndef ANGLESTATE_SINGULAR_EPSILON
 #ifdef ANGLESTATE_USE_FLOAT
 #define ANGLESTATE_SINGULAR_EPSILON ANGLESTATE_R(1e-4)

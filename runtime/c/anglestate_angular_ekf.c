@@ -154,41 +154,46 @@ static int ekf_check_covariance(const anglestate_real m[9], anglestate_real out[
 }
 
 /* Nonzero when no two of the three landmarks are closer than 1e-9 x max(1 m, largest
- * |coordinate|) (the generated checked entry points' test, Python's distinct_landmarks). */
-static int ekf_distinct_landmarks(const anglestate_real landmarks[6])
+ * |coordinate|) (the generated checked entry points' test, Python's distinct_landmarks).
+ * Writes *scale = l^2, the largest squared landmark gap (m^2; Python's layout_scale). */
+static int ekf_distinct_landmarks(const anglestate_real landmarks[6], anglestate_real *scale)
 {
-    anglestate_real scale = ANGLESTATE_R(1.0);
-    int i;
+    anglestate_real size = ANGLESTATE_R(1.0), largest = ANGLESTATE_R(0.0);
+    int i, distinct = 1;
     for (i = 0; i < 6; ++i) {
-        scale = anglestate_fmax(scale, anglestate_fabs(landmarks[i]));
+        size = anglestate_fmax(size, anglestate_fabs(landmarks[i]));
     }
     for (i = 0; i < 3; ++i) {
         const int j = (i + 1) % 3;
         const anglestate_real dx = landmarks[2 * i] - landmarks[2 * j];
         const anglestate_real dy = landmarks[2 * i + 1] - landmarks[2 * j + 1];
-        const anglestate_real gap = ANGLESTATE_R(1e-9) * scale;
-        if (dx * dx + dy * dy <= gap * gap) {
-            return 0;
+        const anglestate_real gap = ANGLESTATE_R(1e-9) * size;
+        const anglestate_real squared = dx * dx + dy * dy;
+        largest = squared > largest ? squared : largest;
+        if (squared <= gap * gap) {
+            distinct = 0;
         }
     }
-    return 1;
+    *scale = largest;
+    return distinct;
 }
 
-/* Python's _singular: not (reliability * epsilon < 1), true for NaN. */
-static int ekf_singular(anglestate_real reliability, anglestate_real epsilon)
+/* Python's _singular: |D| <= epsilon l^2, i.e. not (reliability * threshold < 1) with
+ * threshold = epsilon l^2; true for NaN. */
+static int ekf_singular(anglestate_real reliability, anglestate_real threshold)
 {
-    return !(reliability * epsilon < ANGLESTATE_R(1.0));
+    return !(reliability * threshold < ANGLESTATE_R(1.0));
 }
 
 /* Pose and J P J^T of bearings with covariance (n x n), or ANGLESTATE_ERR_SINGULAR. */
 static int ekf_triangulate(const anglestate_real *bearings, const anglestate_real *covariance,
-                           const anglestate_real *landmarks, int n, anglestate_real epsilon,
+                           const anglestate_real *landmarks, int n, anglestate_real threshold,
                            anglestate_real pose[3], anglestate_real pose_covariance[9])
 {
     anglestate_real jacobian[9];
     anglestate_real reliability[1];
     anglestate_triangulate_with_jacobian_kernel(bearings, landmarks, pose, jacobian, reliability);
-    if (ekf_singular(reliability[0], epsilon) || !ekf_all_finite(jacobian, 9)
+    if (ekf_singular(reliability[0], threshold) || !ekf_all_finite(jacobian, 9)
         || !ekf_all_finite(pose, 3)) {
         return ANGLESTATE_ERR_SINGULAR;
     }
@@ -214,6 +219,7 @@ int anglestate_angular_ekf_init(anglestate_angular_ekf *ekf, int count,
     anglestate_real h[EKF_MAX * 3];
     anglestate_real check_pose[3];
     anglestate_real check_covariance[9];
+    anglestate_real scale;
     int status, i;
     /* Zeroed first so that padding and unused tail entries are deterministic bytes. */
     memset(&next, 0, sizeof next);
@@ -242,7 +248,7 @@ int anglestate_angular_ekf_init(anglestate_angular_ekf *ekf, int count,
     if (status != ANGLESTATE_OK) {
         return status;
     }
-    if (!ekf_distinct_landmarks(landmarks)) {
+    if (!ekf_distinct_landmarks(landmarks, &scale)) {
         return ANGLESTATE_ERR_SINGULAR;
     }
 
@@ -250,6 +256,7 @@ int anglestate_angular_ekf_init(anglestate_angular_ekf *ekf, int count,
     ekf_copy(next.landmarks, landmarks, 2 * count);
     next.gate_threshold = gate_threshold;
     next.epsilon = epsilon;
+    next.singular_threshold = epsilon * scale; /* +inf if l^2 overflowed: always singular */
 
     /* theta_i and the rows of H = d theta / d pose. */
     for (i = 0; i < count; ++i) {
@@ -263,8 +270,8 @@ int anglestate_angular_ekf_init(anglestate_angular_ekf *ekf, int count,
     }
 
     /* Refuse a singular start, as Python's __init__ does. */
-    status = ekf_triangulate(next.bearings, next.covariance, next.landmarks, count, epsilon,
-                             check_pose, check_covariance);
+    status = ekf_triangulate(next.bearings, next.covariance, next.landmarks, count,
+                             next.singular_threshold, check_pose, check_covariance);
     if (status != ANGLESTATE_OK) {
         return status;
     }
@@ -300,7 +307,7 @@ int anglestate_angular_ekf_predict(anglestate_angular_ekf *ekf, const anglestate
     }
     anglestate_angular_state_predict_kernel(ekf->bearings, ekf->landmarks, delta, bearings, f, g,
                                             reliability);
-    if (ekf_singular(reliability[0], ekf->epsilon) || !ekf_all_finite(f, n * n)
+    if (ekf_singular(reliability[0], ekf->singular_threshold) || !ekf_all_finite(f, n * n)
         || !ekf_all_finite(bearings, n) || !ekf_all_finite(g, n * 3)) {
         return ANGLESTATE_ERR_SINGULAR;
     }
@@ -398,7 +405,7 @@ int anglestate_angular_ekf_pose(const anglestate_angular_ekf *ekf, anglestate_re
         return ANGLESTATE_ERR_ARGUMENT;
     }
     status = ekf_triangulate(ekf->bearings, ekf->covariance, ekf->landmarks, ekf->count,
-                             ekf->epsilon, p, c);
+                             ekf->singular_threshold, p, c);
     if (status != ANGLESTATE_OK) {
         ekf_fill_nan(pose, 3);
         ekf_fill_nan(pose_covariance, 9);

@@ -20,9 +20,9 @@
  *                                sigma, gate threshold, delta, delta covariance, bearing),
  *                                or an update would produce a non-finite state or move a
  *                                bearing beyond ANGLESTATE_MAX_ANGLE before wrapping it.
- *   ANGLESTATE_ERR_SINGULAR  (2) the bearings cannot be triangulated: reliability 1/|D|
- *                                >= 1/epsilon (the robot is on or near the circle through
- *                                the landmarks), a kernel result is not finite, or two
+ *   ANGLESTATE_ERR_SINGULAR  (2) the bearings cannot be triangulated: |D| <= epsilon l^2,
+ *                                l the largest distance between two landmarks (the robot
+ *                                is on or near the circle through the landmarks), a kernel result is not finite, or two
  *                                landmarks are closer than 1e-9 x max(1 m, largest
  *                                |coordinate|) (init only).
  *   ANGLESTATE_ERR_ARGUMENT  (3) a NULL pointer, count != 3 (or > ANGLESTATE_EKF_MAX_LANDMARKS),
@@ -91,7 +91,8 @@ typedef struct anglestate_angular_ekf {
                                /* P: count x count row-major in the first count^2 entries */
     anglestate_real bearing_variance;                     /* R = bearing_sigma^2 (rad^2) */
     anglestate_real gate_threshold;                       /* Mahalanobis^2 gate; <= 0: off */
-    anglestate_real epsilon;                              /* singularity threshold on |D| */
+    anglestate_real epsilon;                              /* singular threshold, relative */
+    anglestate_real singular_threshold;                   /* epsilon l^2 (m^2) */
 } anglestate_angular_ekf;
 
 /* sizeof(anglestate_angular_ekf), for bindings that allocate it as an opaque buffer. */
@@ -107,8 +108,10 @@ size_t anglestate_angular_ekf_size(void);
  *   bearing_sigma    standard deviation of a bearing detection (rad), > 0
  *   gate_threshold   Mahalanobis^2 threshold on y^2/S (the chi^2 1-dof quantile, e.g.
  *                    10.8276 for 0.999); <= 0 disables the gate; must be finite
- *   epsilon          singularity threshold on |D| (m^2), > 0; e.g.
- *                    ANGLESTATE_SINGULAR_EPSILON (1e-9 in double, as Python's default)
+ *   epsilon          singular threshold relative to the layout, > 0: the bearings are
+ *                    singular when |D| <= epsilon l^2, l the largest distance between
+ *                    two landmarks; e.g. ANGLESTATE_SINGULAR_EPSILON (1e-9 in double, as
+ *                    Python's default; 1e-4 in float)
  * Refuses a start whose bearings are singular to triangulate (ANGLESTATE_ERR_SINGULAR).
  * On error *ekf is untouched. */
 int anglestate_angular_ekf_init(anglestate_angular_ekf *ekf, int count,
@@ -123,7 +126,7 @@ int anglestate_angular_ekf_init(anglestate_angular_ekf *ekf, int count,
  *   delta             body-frame displacement dx, dy (m), dpsi (rad), finite
  *   delta_covariance  3x3 row-major Sigma, symmetric positive semidefinite
  * ANGLESTATE_ERR_SINGULAR when the current bearings are singular to triangulate
- * (reliability * epsilon >= 1) or a result is not finite; the state is then unchanged. */
+ * (reliability * epsilon l^2 >= 1) or a result is not finite; the state is then unchanged. */
 int anglestate_angular_ekf_predict(anglestate_angular_ekf *ekf, const anglestate_real delta[3],
                                    const anglestate_real delta_covariance[9]);
 

@@ -19,6 +19,7 @@ def struct_type(real):
             ("bearing_variance", real),
             ("gate_threshold", real),
             ("epsilon", real),
+            ("singular_threshold", real),
         ]
     return AngularEKF
 

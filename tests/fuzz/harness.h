@@ -251,34 +251,12 @@ static inline void harness_state_out(const anglestate_angular_ekf *ekf, double *
     harness_out(out + 3, ekf->covariance, 9);
 }
 
-/* Known issue of the C filter (reported; strict xfail in tests/test_hostile_c.py): it
- * takes any finite angle, and one beyond ~1e9 rad (a bearing, a heading change, an
- * initial heading) cannot be wrapped, so the state bearings come out as garbage, not even
- * in (-pi, pi]. The Python filter refuses such angles (filters.MAX_ANGLE). Once such an
- * angle was accepted the wrap check is skipped until the next init. */
-#define HARNESS_MAX_ANGLE 1e9
-static int harness_tainted;
-
-/* Also known: an accepted update whose gain times innovation moves a bearing beyond
- * HARNESS_MAX_ANGLE (a bearing variance of ~1e80 after a start 1e-44 m from a landmark)
- * leaves it unwrappable. The Python filter refuses that step. */
-static inline int harness_update_moves_too_far(const anglestate_angular_ekf *ekf, int landmark,
-                                               anglestate_real bearing)
+/* An angle (initial heading, heading change, bearing) beyond ANGLESTATE_MAX_ANGLE cannot
+ * be wrapped: the filter must refuse it (as Python's filters.MAX_ANGLE), and refuse an
+ * update that would move a state bearing that far. */
+static inline int harness_angle_too_big(anglestate_real angle)
 {
-    double variance, innovation;
-    int j;
-    if (landmark < 0 || landmark >= ekf->count || ekf->count != 3) {
-        return 0;
-    }
-    variance = (double)ekf->covariance[4 * landmark] + (double)ekf->bearing_variance;
-    innovation = (double)anglestate_wrap_angle(bearing - ekf->bearings[landmark]);
-    for (j = 0; j < 3; ++j) {
-        const double moved = (double)ekf->bearings[j] + (double)ekf->covariance[3 * j + landmark] / variance * innovation;
-        if (!(fabs(moved) <= HARNESS_MAX_ANGLE)) {
-            return 1;
-        }
-    }
-    return 0;
+    return !(anglestate_fabs(angle) <= ANGLESTATE_MAX_ANGLE);
 }
 
 static inline const char *harness_check_state(const anglestate_angular_ekf *ekf)
@@ -288,7 +266,7 @@ static inline const char *harness_check_state(const anglestate_angular_ekf *ekf)
         return "a state that is not finite after ANGLESTATE_OK";
     }
     for (i = 0; i < 3; ++i) {
-        if (!harness_tainted && !(fabs((double)ekf->bearings[i]) <= 3.141592653589793 + harness_wrap_slack(HARNESS_MAX_ANGLE))) {
+        if (!(fabs((double)ekf->bearings[i]) <= 3.141592653589793 + harness_wrap_slack((double)ANGLESTATE_MAX_ANGLE))) {
             return "a state bearing not wrapped to (-pi, pi]";
         }
         for (j = 0; j < 3; ++j) {
@@ -339,22 +317,21 @@ static inline const char *harness_filter_op(anglestate_angular_ekf *ekf, const d
     switch (code) {
     case 0:
         status = anglestate_angular_ekf_init(ekf, harness_int(op[22]), a, a + 6, a + 9, a[18], a[19], a[20]);
-        if (status == ANGLESTATE_OK) {
-            harness_tainted = !(fabs(op[9]) <= HARNESS_MAX_ANGLE);
+        if (status == ANGLESTATE_OK && harness_angle_too_big(a[8])) {
+            return "init accepted a heading beyond ANGLESTATE_MAX_ANGLE";
         }
         break;
     case 1:
         status = anglestate_angular_ekf_predict(ekf, a, a + 3);
-        if (status == ANGLESTATE_OK && !(fabs(op[3]) <= HARNESS_MAX_ANGLE)) {
-            harness_tainted = 1;
+        if (status == ANGLESTATE_OK && harness_angle_too_big(a[2])) {
+            return "predict accepted a heading change beyond ANGLESTATE_MAX_ANGLE";
         }
         break;
     case 2:
         accepted = -1;
         status = anglestate_angular_ekf_update(ekf, harness_int(op[1]), a[1], &accepted);
-        if (status == ANGLESTATE_OK && accepted
-            && (!(fabs(op[2]) <= HARNESS_MAX_ANGLE) || harness_update_moves_too_far(&before, harness_int(op[1]), a[1]))) {
-            harness_tainted = 1;
+        if (status == ANGLESTATE_OK && harness_angle_too_big(a[1])) {
+            return "update accepted a bearing beyond ANGLESTATE_MAX_ANGLE";
         }
         if (accepted != 0 && accepted != 1) {
             return "update left *accepted neither 0 nor 1";

@@ -11,9 +11,9 @@ NaN, ...). ``judge`` decides whether a triangulation result is acceptable:
   set by the conditioning (|J|, the coordinates' and bearings' magnitudes); without one,
   the bearings seen from the result must equal the input modulo pi (ToTal intersects
   full circles, so modulo pi is all that the closed form guarantees; see KNOWN);
-* a finite result that fails this is WRONG, unless it matches a known issue of the
-  triangulation (KNOWN, reported to the lead, each with a strict xfail test in
-  tests/test_hostile_python.py), in which case it is counted under that name.
+* a finite result that fails this is WRONG, unless it is of a kind no check can verify
+  (KNOWN: near a landmark, no digit left, bearings beyond 1e15 rad, ...), in which case it
+  is counted under that name.
 """
 
 import math
@@ -21,7 +21,8 @@ import math
 import numpy as np
 
 from anglestate.runtime.checks import _circumcircle
-from anglestate.runtime.triangulation import DEFAULT_EPSILON, bearings_from_pose, reliability, wrap_angle
+from anglestate.runtime.triangulation import (DEFAULT_EPSILON, bearings_from_pose, layout_scale, reliability,
+                                              wrap_angle)
 
 EPS = np.finfo(float).eps
 # Headroom of the conditioning bound eps * |J| * scale below: the worst ratios seen are
@@ -43,10 +44,12 @@ KNOWN = {
         "give a finite pose that reproduces them only modulo pi, with no NaN (fixed by the "
         "consistency flag of the generated triangulation; the property tests now require 0)",
     "snaps_to_landmark":
-        "the closed form's circle intersection degenerates to a landmark: a robot on or "
-        "within 1e-12 of the circle through the landmarks whose |D| stays above epsilon "
-        "(D scales with the layout's size squared: large or flat layouts, far robots), or "
-        "inconsistent bearings, give a landmark's own position instead of NaN",
+        "a result within 1e-6 x size of a landmark that no check can verify (the bearing to "
+        "a landmark is undefined at it): bearings without a truth (one replaced by 1e6 rad, "
+        "two set equal) whose circle intersection lands 1e-7..1e-6 x size from a landmark. "
+        "Fixed: the relative epsilon (a robot 1e-12 off the circle through a 1e6 m layout "
+        "got landmark 2's position) and the landmark clearance of the consistency terms "
+        "(tangent circles gave a landmark's position to rounding)",
     "heading_near_landmark_1":
         "robot within ~1e-5 x scale of landmark 1 (index 0): the heading is computed from "
         "the direction to landmark 1 only and loses eps * scale / distance",
@@ -382,7 +385,7 @@ def well_conditioned(landmarks, truth, values):
     """Cases that must come out 'ok' (no NaN, no known issue): a known truth, a layout
     with no two landmarks closer than 5 % of its size and not flat, the robot 5 % of the
     radius off the circle, 5 % of the size from every landmark, within 10 sizes, |D| above
-    1000 epsilon, |J| <= 1e4 and bearings below 1e7 rad."""
+    1000 epsilon·ℓ², |J| <= 1e4 and bearings below 1e7 rad."""
     if truth is None or not np.isfinite(values).all() or np.abs(values).max() > 1e7:
         return False
     centre, size = _extent(landmarks)
@@ -397,6 +400,6 @@ def well_conditioned(landmarks, truth, values):
         return False
     if np.hypot(*(landmarks - position).T).min() < 0.05 * size or np.hypot(*(position - centre)) > 10 * size:
         return False
-    if not reliability(values, landmarks) * DEFAULT_EPSILON < 1e-3:  # |D| well above epsilon (m²)
+    if not reliability(values, landmarks) * layout_scale(landmarks) * DEFAULT_EPSILON < 1e-3:  # |D| >> ε·ℓ²
         return False
     return float(np.abs(jacobian_at(truth, landmarks)).max()) <= 1e4
