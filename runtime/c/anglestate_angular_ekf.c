@@ -1,7 +1,8 @@
 /* Hand-written angular-state EKF on the generated kernels; see anglestate_angular_ekf.h.
- * Mirrors runtime/filters.py's AngularStateEKF operation for operation (matrix products
- * left to right, symmetrization 0.5 (M + M^T), Joseph form), so that a double build
- * agrees with the Python filter to rounding. */
+ * Computes what runtime/filters.py's AngularStateEKF computes (F P F^T + G Sigma G^T, the
+ * Joseph form, J P J^T, all symmetric), so that a double build agrees with the Python
+ * filter to rounding; the products exploit the structure (symmetric results evaluated
+ * once per pair, the rank-one Joseph form of a unit measurement row). */
 #include "anglestate_angular_ekf.h"
 
 #include <string.h>
@@ -15,15 +16,16 @@ size_t anglestate_angular_ekf_size(void)
 
 /* ---- small helpers (no state) ---------------------------------------------------- */
 
+/* Nonzero when every value is finite: x - x is 0 for a finite x and NaN otherwise, so the
+ * sum is 0 exactly when all are (branch-free; folded only under -ffinite-math-only). */
 static int ekf_all_finite(const anglestate_real *values, int n)
 {
+    anglestate_real zero = ANGLESTATE_R(0.0);
     int i;
     for (i = 0; i < n; ++i) {
-        if (!isfinite(values[i])) {
-            return 0;
-        }
+        zero += values[i] - values[i];
     }
-    return 1;
+    return zero == ANGLESTATE_R(0.0);
 }
 
 static void ekf_fill_nan(anglestate_real *values, int n)
@@ -45,38 +47,6 @@ static void ekf_copy(anglestate_real *to, const anglestate_real *from, int n)
     }
 }
 
-/* c (rows x cols) = a (rows x inner) b (inner x cols), all row-major; c distinct. */
-static inline void ekf_multiply(const anglestate_real *a, const anglestate_real *b, anglestate_real *c,
-                         int rows, int inner, int cols)
-{
-    int i, j, k;
-    for (i = 0; i < rows; ++i) {
-        for (j = 0; j < cols; ++j) {
-            anglestate_real sum = ANGLESTATE_R(0.0);
-            for (k = 0; k < inner; ++k) {
-                sum += a[i * inner + k] * b[k * cols + j];
-            }
-            c[i * cols + j] = sum;
-        }
-    }
-}
-
-/* c (rows x rows_b) = a (rows x inner) b^T, b (rows_b x inner); c distinct. */
-static inline void ekf_multiply_transposed(const anglestate_real *a, const anglestate_real *b,
-                                    anglestate_real *c, int rows, int inner, int rows_b)
-{
-    int i, j, k;
-    for (i = 0; i < rows; ++i) {
-        for (j = 0; j < rows_b; ++j) {
-            anglestate_real sum = ANGLESTATE_R(0.0);
-            for (k = 0; k < inner; ++k) {
-                sum += a[i * inner + k] * b[j * inner + k];
-            }
-            c[i * rows_b + j] = sum;
-        }
-    }
-}
-
 /* m (n x n) <- 0.5 (m + m^T), in place. */
 static inline void ekf_symmetrize(anglestate_real *m, int n)
 {
@@ -90,13 +60,45 @@ static inline void ekf_symmetrize(anglestate_real *m, int n)
     }
 }
 
-/* a (rows x inner) b a^T, b (inner x inner), into c (rows x rows), symmetrized. */
-static inline void ekf_sandwich(const anglestate_real *a, const anglestate_real *b, anglestate_real *c,
-                         int rows, int inner)
+/* c (rows x rows) += a (rows x inner) b a^T, b (inner x inner) symmetric, all row-major:
+ * (a b) once, then each pair i <= j once and mirrored, so c stays exactly symmetric. */
+static inline void ekf_add_sandwich(const anglestate_real *a, const anglestate_real *b, anglestate_real *c,
+                                    int rows, int inner)
 {
     anglestate_real ab[EKF_MAX * EKF_MAX];
-    ekf_multiply(a, b, ab, rows, inner, inner);
-    ekf_multiply_transposed(ab, a, c, rows, inner, rows);
+    int i, j, k;
+    for (i = 0; i < rows; ++i) {
+        for (j = 0; j < inner; ++j) {
+            anglestate_real sum = ANGLESTATE_R(0.0);
+            for (k = 0; k < inner; ++k) {
+                sum += a[i * inner + k] * b[k * inner + j];
+            }
+            ab[i * inner + j] = sum;
+        }
+    }
+    for (i = 0; i < rows; ++i) {
+        for (j = i; j < rows; ++j) {
+            anglestate_real sum = ANGLESTATE_R(0.0);
+            for (k = 0; k < inner; ++k) {
+                sum += ab[i * inner + k] * a[j * inner + k];
+            }
+            c[i * rows + j] += sum;
+            if (j != i) {
+                c[j * rows + i] = c[i * rows + j];
+            }
+        }
+    }
+}
+
+/* c (rows x rows) = a b a^T (see ekf_add_sandwich). */
+static inline void ekf_sandwich(const anglestate_real *a, const anglestate_real *b, anglestate_real *c,
+                                int rows, int inner)
+{
+    int i;
+    for (i = 0; i < rows * rows; ++i) {
+        c[i] = ANGLESTATE_R(0.0);
+    }
+    ekf_add_sandwich(a, b, c, rows, inner);
 }
 
 /* A 3x3 covariance as Python's _covariance checks it: finite (ANGLESTATE_ERR_NONFINITE),
@@ -198,7 +200,6 @@ static int ekf_triangulate(const anglestate_real *bearings, const anglestate_rea
         return ANGLESTATE_ERR_SINGULAR;
     }
     ekf_sandwich(jacobian, covariance, pose_covariance, 3, n);
-    ekf_symmetrize(pose_covariance, 3);
     if (!ekf_all_finite(pose_covariance, 9)) {
         return ANGLESTATE_ERR_SINGULAR;
     }
@@ -264,7 +265,6 @@ int anglestate_angular_ekf_init(anglestate_angular_ekf *ekf, int count,
                                               &h[3 * i]);
     }
     ekf_sandwich(h, covariance, next.covariance, count, 3);
-    ekf_symmetrize(next.covariance, count);
     if (!ekf_all_finite(next.bearings, count) || !ekf_all_finite(next.covariance, count * count)) {
         return ANGLESTATE_ERR_SINGULAR; /* the pose is on a landmark */
     }
@@ -286,11 +286,9 @@ int anglestate_angular_ekf_predict(anglestate_angular_ekf *ekf, const anglestate
     anglestate_real bearings[EKF_MAX];
     anglestate_real f[EKF_MAX * EKF_MAX];
     anglestate_real g[EKF_MAX * 3];
-    anglestate_real motion[EKF_MAX * EKF_MAX];
-    anglestate_real noise[EKF_MAX * EKF_MAX];
     anglestate_real covariance[EKF_MAX * EKF_MAX];
     anglestate_real reliability[1];
-    int status, i, n;
+    int status, n;
     if (ekf == 0 || delta == 0 || delta_covariance == 0) {
         return ANGLESTATE_ERR_ARGUMENT;
     }
@@ -311,13 +309,9 @@ int anglestate_angular_ekf_predict(anglestate_angular_ekf *ekf, const anglestate
         || !ekf_all_finite(bearings, n) || !ekf_all_finite(g, n * 3)) {
         return ANGLESTATE_ERR_SINGULAR;
     }
-    /* F P F^T + G Sigma G^T, then 0.5 (P + P^T). */
-    ekf_sandwich(f, ekf->covariance, motion, n, n);
-    ekf_sandwich(g, sigma, noise, n, 3);
-    for (i = 0; i < n * n; ++i) {
-        covariance[i] = motion[i] + noise[i];
-    }
-    ekf_symmetrize(covariance, n);
+    /* F P F^T + G Sigma G^T, each pair once (symmetric by construction). */
+    ekf_sandwich(f, ekf->covariance, covariance, n, n);
+    ekf_add_sandwich(g, sigma, covariance, n, 3);
     if (!ekf_all_finite(covariance, n * n)) {
         return ANGLESTATE_ERR_SINGULAR; /* overflow */
     }
@@ -331,7 +325,7 @@ int anglestate_angular_ekf_update(anglestate_angular_ekf *ekf, int landmark,
 {
     anglestate_real gain[EKF_MAX];
     anglestate_real bearings[EKF_MAX];
-    anglestate_real a[EKF_MAX * EKF_MAX] = {ANGLESTATE_R(0.0)};
+    anglestate_real product[EKF_MAX * EKF_MAX];
     anglestate_real covariance[EKF_MAX * EKF_MAX];
     anglestate_real innovation, variance, nis;
     int i, j, n;
@@ -367,18 +361,18 @@ int anglestate_angular_ekf_update(anglestate_angular_ekf *ekf, int landmark,
         }
         bearings[i] = anglestate_wrap_angle(moved);
     }
-    /* Joseph form as Python's _joseph: A = I - K e_i^T, A P A^T + R K K^T, symmetrized. */
+    /* Joseph form as Python's _joseph, A P A^T + R K K^T with A = I - K e_l^T, in its
+     * rank-one steps: M = A P = P - K P[l, :], A P A^T = M - M[:, l] K^T, then
+     * symmetrized as 0.5 (C + C^T). */
     for (i = 0; i < n; ++i) {
         for (j = 0; j < n; ++j) {
-            const anglestate_real identity = i == j ? ANGLESTATE_R(1.0) : ANGLESTATE_R(0.0);
-            const anglestate_real h = j == landmark ? ANGLESTATE_R(1.0) : ANGLESTATE_R(0.0);
-            a[i * n + j] = identity - gain[i] * h;
+            product[i * n + j] = ekf->covariance[i * n + j] - gain[i] * ekf->covariance[landmark * n + j];
         }
     }
-    ekf_sandwich(a, ekf->covariance, covariance, n, n);
     for (i = 0; i < n; ++i) {
         for (j = 0; j < n; ++j) {
-            covariance[i * n + j] += ekf->bearing_variance * (gain[i] * gain[j]);
+            covariance[i * n + j] = product[i * n + j] - product[i * n + landmark] * gain[j]
+                                    + ekf->bearing_variance * (gain[i] * gain[j]);
         }
     }
     ekf_symmetrize(covariance, n);
