@@ -46,10 +46,11 @@ _NO_SIGMA = object()
 def _prepare(bearings, landmarks, epsilon, sigma=_NO_SIGMA):
     """Validated inputs as (n, k) row arrays, or (k,) when shared by every row."""
     bearings = real_array("bearings", bearings, (3,))
-    with np.errstate(invalid="ignore"):
-        huge = np.abs(bearings) > MAX_ANGLE
-    if huge.any():  # as NaN bearings: their rows come out NaN
-        bearings = np.where(huge, np.nan, bearings)
+    # Two NaN-ignoring reductions find a huge bearing without a temporary the batch's size.
+    if bearings.size and not (np.fmax.reduce(bearings, axis=None) <= MAX_ANGLE
+                              and np.fmin.reduce(bearings, axis=None) >= -MAX_ANGLE):
+        with np.errstate(invalid="ignore"):  # as NaN bearings: their rows come out NaN
+            bearings = np.where(np.abs(bearings) > MAX_ANGLE, np.nan, bearings)
     landmarks = finite_array("landmarks", real_array("landmarks", landmarks, (3, 2)))
     epsilon = positive_scalar("epsilon", epsilon)
     inputs = [bearings, landmarks.reshape(landmarks.shape[:-2] + (6,))]
