@@ -4,7 +4,8 @@ The state is the vector of bearings θ = (θ1, θ2, θ3). Over one odometry inte
 robot moves by the body-frame displacement Δ = (Δx, Δy, Δψ), expressed in the old robot
 frame. Landmark i, at distance di and bearing θi before the move, is then at
 (di·cosθi − Δx, di·sinθi − Δy) in the old frame, so exactly
-    θi' = atan2(di·sinθi − Δy, di·cosθi − Δx) − Δψ.
+    θi' = atan2(di·sinθi − Δy, di·cosθi − Δx) − Δψ
+(differentiated as θi plus the turn of that vector from the old direction; turned_bearing).
 di is not in the state: it comes from triangulating θ, so F = ∂θ'/∂θ has off-diagonal
 terms through ∂di/∂θ = ∂di/∂p · J (J the triangulation Jacobian). G = ∂θ'/∂Δ maps the
 odometry covariance into the process noise Q = G Σ_Δ Gᵀ. A detection of landmark i
@@ -20,6 +21,22 @@ def predicted_bearing(bearing, distance, delta):
     """θ' = atan2(d·sinθ − Δy, d·cosθ − Δx) − Δψ (unwrapped)."""
     dx, dy, dpsi = delta
     return sp.atan2(distance * sp.sin(bearing) - dy, distance * sp.cos(bearing) - dx) - dpsi
+
+
+def turned_bearing(bearing, distance, delta):
+    """The same angle modulo 2π as θ + atan2(sinθ·Δx − cosθ·Δy, d − cosθ·Δx − sinθ·Δy) − Δψ:
+    the moved landmark's components across and along its old direction, so that the
+    atan2 is of the turn. The process model differentiates this form: without
+    displacement the turn's components are exactly (0, d), so F = I exactly, whatever the
+    rounding of sinθ and cosθ (differentiated, the plain form has ∂θ'/∂d a difference of
+    two rounded products there, ~1e-17 instead of 0, which F P Fᵀ multiplies by the
+    covariance: after a huge one that pollutes the small entries of P). The value comes
+    from the plain form, which stays exact for huge displacements (the direction of −Δ),
+    where θ + turn would be θ plus nearly −θ.
+    """
+    dx, dy, dpsi = delta
+    sine, cosine = sp.sin(bearing), sp.cos(bearing)
+    return bearing + sp.atan2(sine * dx - cosine * dy, distance - cosine * dx - sine * dy) - dpsi
 
 
 def landmark_distances(position, landmarks):
@@ -39,10 +56,11 @@ def distance_jacobian(position, landmarks, distances, pose_jacobian):
 
 def process_model(bearings, distances, delta, distance_jac):
     """(θ' unwrapped, F = ∂θ'/∂θ, G = ∂θ'/∂Δ), distances held as symbols so that
-    F = diag(∂θi'/∂θi) + diag(∂θi'/∂di)·∂d/∂θ."""
+    F = diag(∂θi'/∂θi) + diag(∂θi'/∂di)·∂d/∂θ; F and G of the turned form."""
     predicted = sp.Matrix([predicted_bearing(t, d, delta) for t, d in zip(bearings, distances)])
-    direct = sp.diag(*[predicted[i].diff(bearings[i]) for i in range(3)])
-    through_distance = sp.diag(*[predicted[i].diff(distances[i]) for i in range(3)])
+    turned = sp.Matrix([turned_bearing(t, d, delta) for t, d in zip(bearings, distances)])
+    direct = sp.diag(*[turned[i].diff(bearings[i]) for i in range(3)])
+    through_distance = sp.diag(*[turned[i].diff(distances[i]) for i in range(3)])
     state_jacobian = direct + through_distance * distance_jac
-    noise_jacobian = predicted.jacobian(sp.Matrix(delta))
+    noise_jacobian = turned.jacobian(sp.Matrix(delta))
     return predicted, state_jacobian, noise_jacobian

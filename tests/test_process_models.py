@@ -333,3 +333,20 @@ def test_converter_sinc_value_and_derivative(x):
     # d/dy [sinc(2y)/2] = sinc'(2y); AD of the quotient keeps ≈ 3ε/x² relative above 0.1
     tolerance = 1e-15 if abs(x) < 0.1 else 6 * UNIT_ROUNDOFF / x ** 2 + 4 * UNIT_ROUNDOFF
     assert got_derivative == pytest.approx(expected_derivative, rel=tolerance, abs=1e-300)
+
+
+def test_prediction_without_displacement_has_f_exactly_identity():
+    """F = I to the bit when Delta = 0, whatever the rounding of sin and cos (F and G are
+    differentiated from the turned form, derive/angular_state.py), and G's rows are
+    (sin/d, -cos/d, -1): a huge covariance then passes through F P F^T untouched."""
+    rng = np.random.default_rng(5)
+    landmarks = np.array([0.0, 4.0, -3.5, -2.0, 3.5, -2.0])
+    for _ in range(200):
+        pose = np.array([*rng.uniform(-1.5, 1.5, 2), rng.uniform(-np.pi, np.pi)])
+        bearings = bearings_from_pose(pose, landmarks.reshape(3, 2))
+        _, state_jacobian, noise_jacobian, _ = generated_angular_state.angular_state_predict(
+            bearings, landmarks, np.zeros(3))
+        assert np.array_equal(state_jacobian.reshape(3, 3), np.eye(3))
+        distances = np.hypot(landmarks[0::2] - pose[0], landmarks[1::2] - pose[1])
+        expected = np.stack([np.sin(bearings) / distances, -np.cos(bearings) / distances, -np.ones(3)], -1)
+        assert np.abs(noise_jacobian.reshape(3, 3) - expected).max() <= 1e-12
