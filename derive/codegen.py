@@ -14,6 +14,7 @@ from pathlib import Path
 import jinja2
 import sympy as sp
 
+from .functions import SinCos
 from .printers import CExpressionPrinter, NumpyExpressionPrinter
 
 BANNER_SOURCE = "anglestate.derive (derive/derivation.py)"
@@ -100,6 +101,7 @@ class Module:
     name: str
     doc: str
     specs: tuple
+    exact_atan2: bool = False  # NumPy prints atan2 as _atan2, C's algorithm bit for bit (else np.arctan2)
     py_template: str = "py/module.py.jinja"
     c_header_template: str = "c/module.h.jinja"
     c_source_template: str = "c/module.c.jinja"
@@ -294,52 +296,49 @@ def sin_cos_of_differences(statements, outputs):
     return _live(_topological(rewritten), outputs), outputs
 
 
-def sin_cos_from_half_angle_tangent(statements, outputs):
-    """Evaluate each pair sin(a), cos(a) from one tangent of the half angle.
+def sin_cos_pairs(statements, outputs):
+    """Evaluate each sin(a) and cos(a) by one call of the pair helper: ``s, c = SinCos(a)``.
 
-    With h = tan(a/2) and q = 2/(1 + h²): sin a = h·q and cos a = q − 1. One tan and five
-    flops instead of two calls, for a backend where tan is much cheaper than sin and cos
-    (NumPy's float64 tan is vectorized, its sin and cos are not). Both stay within about
-    one ulp of 1 absolute (sin also within 2 ulp relative); a = 0 gives exactly (0, 1), and
-    a bearing difference of exactly π gives h ≈ 1.6e16, still finite. Statements that
-    are the calls themselves keep their names; nested calls get new temporaries.
+    For a backend without common-subexpression elimination of its own (NumPy), where sin
+    and cos of one argument share their reduction and polynomials (derive/trigonometry.py).
+    A statement that is such a call keeps its name; nested calls get new temporaries, and
+    the unused half of a pair is ``_``. The returned statements are (symbol or (sin
+    symbol, cos symbol), expression) pairs, in an order that evaluates.
 
     Returns (statements, outputs).
     """
     expressions = [e for _, e in statements] + list(outputs)
-    pairs = [(a, c) for a, c in _trig_calls(expressions).items() if len(c) == 2]
-    if not pairs:
+    calls = _trig_calls(expressions)
+    if not calls:
         return statements, outputs
     roots = {expr: sym for sym, expr in statements if isinstance(expr, (sp.sin, sp.cos))}
     taken = {str(sym) for sym, _ in statements} | {str(f) for e in expressions for f in e.free_symbols}
     replacements, helpers = {}, {}
-    for argument, calls in pairs:
-        names = {kind: roots.get(node) for kind, node in calls.items()}
-        stem = str(names["sin"] or names["cos"] or _unique(f"sincos{len(helpers)}", taken))
-
-        def new(suffix):
-            name = _unique(f"{stem}_{suffix}", taken)
-            return sp.Symbol(name, real=True)
-
-        h, q = new("tan"), new("q")
-        sin_sym = names["sin"] or new("sin")
-        cos_sym = names["cos"] or new("cos")
-        replacements[calls["sin"]] = sin_sym
-        replacements[calls["cos"]] = cos_sym
-        helpers[argument] = [(h, sp.tan(argument / 2)), (q, 2 / (1 + h * h)),
-                             (sin_sym, h * q), (cos_sym, q - 1)]
+    for k, (argument, nodes) in enumerate(calls.items()):
+        names = {kind: roots.get(node) for kind, node in nodes.items()}
+        stem = None if (names.get("sin") or names.get("cos")) else _unique(f"sincos{k}", taken)
+        pair = []
+        for kind in ("sin", "cos"):
+            if kind not in nodes:
+                pair.append(sp.Symbol("_"))
+                continue
+            symbol = names[kind] or sp.Symbol(_unique(f"{stem or names['sin'] or names['cos']}_{kind}", taken),
+                                             real=True)
+            replacements[nodes[kind]] = symbol
+            pair.append(symbol)
+        helpers[argument] = (tuple(pair), SinCos(argument))
     rewritten, placed = [], set()
 
     def place(expressions_here):
-        for argument, calls in pairs:
-            if argument not in placed and any(e.has(*calls.values()) for e in expressions_here):
-                rewritten.extend(helpers[argument])
+        for argument, nodes in calls.items():
+            if argument not in placed and any(e.has(*nodes.values()) for e in expressions_here):
+                rewritten.append(helpers[argument])
                 placed.add(argument)
 
     for sym, expr in statements:
         place([expr])
         if replacements.get(expr) == sym:
-            continue  # a root call: its definition is among the helpers
+            continue  # a root call: the pair statement defines it
         rewritten.append((sym, expr.xreplace(replacements)))
     place(outputs)
     outputs = [e.xreplace(replacements) for e in outputs]
@@ -377,10 +376,10 @@ def eliminate_common_subexpressions(spec):
 
 def print_function(spec, cse_result, printer):
     statements, reduced, ops_before, ops_after = cse_result
-    if getattr(printer, "sin_cos_from_half_angle_tangent", False):
-        statements, reduced = sin_cos_from_half_angle_tangent(statements, reduced)
-        ops_after = op_count([e for _, e in statements] + list(reduced))
-    printed = [(str(sym), printer.doprint(expr)) for sym, expr in statements]
+    if getattr(printer, "sin_cos_pairs", False):
+        statements, reduced = sin_cos_pairs(statements, reduced)
+    printed = [(", ".join(map(str, sym)) if isinstance(sym, tuple) else str(sym), printer.doprint(expr))
+               for sym, expr in statements]
     outputs, position = [], 0
     for out in spec.outputs:
         n = out.argument.size
@@ -412,7 +411,7 @@ def render_module(module, environment):
     cse_results = [eliminate_common_subexpressions(spec) for spec in module.specs]
     files = {}
     for backend, printer, templates in (
-        ("py", NumpyExpressionPrinter(), [(module.py_template, f"py/{module.name}.py")]),
+        ("py", NumpyExpressionPrinter(exact_atan2=module.exact_atan2), [(module.py_template, f"py/{module.name}.py")]),
         ("c", CExpressionPrinter(), [
             (module.c_header_template, f"c/anglestate_{module.name}.h"),
             (module.c_source_template, f"c/anglestate_{module.name}.c"),
@@ -429,9 +428,13 @@ def render_module(module, environment):
     return files
 
 
-def generate_files(modules, static_templates):
-    """Render every module and every static template ({template: path}) into a path map."""
+def generate_files(modules, static_templates, constants=None):
+    """Render every module and every static template ({template: path}) into a path map.
+
+    ``constants`` ({name: value}) are visible to every template (the numbers of the
+    hand-written helpers in a static template, say)."""
     environment = _environment()
+    environment.globals.update(constants or {})
     files = {}
     for module in modules:
         files.update(render_module(module, environment))

@@ -7,7 +7,7 @@ what ``anglestate generate`` writes under generated/.
 
 import sympy as sp
 
-from . import angular_state, omniwheel, pose_ekf
+from . import angular_state, omniwheel, pose_ekf, trigonometry
 from . import triangulation as tri
 from .codegen import Argument, Module, Spec, generate_files, intermediate_symbols, output
 from .functions import Fabs, WrapAngle
@@ -215,7 +215,7 @@ def modules():
                c_source_template="c/triangulation.c.jinja",
                c_header_template="c/triangulation.h.jinja"),
         Module("angular_state", "Angular-state EKF process model (paper, Section 4).",
-               (compute_angular_state_predict(),)),
+               (compute_angular_state_predict(),), exact_atan2=True),
         Module("pose_ekf", "Pose-state EKF motion and bearing measurement models.",
                (compute_pose_compose(), compute_bearing_to_landmark())),
         Module("omniwheel", "Three-omniwheel kinematics and odometry (SPHERIK-3×3).",
@@ -235,4 +235,4 @@ STATIC_TEMPLATES = {
 
 def generate():
     """{path relative to generated/: text} for everything anglestate generates."""
-    return generate_files(modules(), STATIC_TEMPLATES)
+    return generate_files(modules(), STATIC_TEMPLATES, {"trig": trigonometry.constants()})

@@ -54,3 +54,12 @@ class SincDerivative(sp.Function):
 
     def fdiff(self, argindex=1):
         raise TypeError("second derivatives of sinc are not generated")
+
+
+class SinCos(sp.Function):
+    """The pair (sin x, cos x) of one evaluation (codegen.sin_cos_pairs; NumPy's _sin_cos)."""
+
+    nargs = 1
+
+    def fdiff(self, argindex=1):
+        raise TypeError("SinCos appears only after differentiation, in printed code")

@@ -12,7 +12,7 @@ from sympy.printing.c import C99CodePrinter
 from sympy.printing.numpy import NumPyPrinter
 from sympy.printing.precedence import PRECEDENCE
 
-from .functions import Fabs, InfinityUnlessPositive, Sinc, SincDerivative, WrapAngle
+from .functions import Fabs, InfinityUnlessPositive, Sinc, SincDerivative, SinCos, WrapAngle
 
 MAX_EXPANDED_POWER = 4
 
@@ -31,6 +31,7 @@ FUNCTIONS = {
     Sinc.__name__: ("anglestate_sinc", "_sinc"),
     SincDerivative.__name__: ("anglestate_sinc_derivative", "_sinc_derivative"),
     InfinityUnlessPositive.__name__: ("anglestate_infinity_unless_positive", "_infinity_unless_positive"),
+    SinCos.__name__: (None, "_sin_cos"),  # NumPy only (codegen.sin_cos_pairs); C's sin and cos share by CSE
 }
 
 
@@ -79,6 +80,8 @@ class _ExpandedPowers:
 
     def _print_call(self, expr):
         name = FUNCTIONS[type(expr).__name__][self.backend]
+        if name is None:
+            raise NotImplementedError(f"no printer for the function {type(expr).__name__} in this backend")
         args = [self._print(a) for a in expr.args]
         if type(expr) in (sp.Max, sp.Min):  # n-ary in sympy, binary in C and NumPy
             text = args[0]
@@ -106,23 +109,38 @@ def _binary_fraction(expr):
 class NumpyExpressionPrinter(_ExpandedPowers, NumPyPrinter):
     """Prints element-wise NumPy expressions over arrays of any shape.
 
-    ``sin_cos_from_half_angle_tangent`` (off) would evaluate each sin/cos pair from one
-    tan of the half angle (codegen.sin_cos_from_half_angle_tangent): NumPy's float64 tan
-    is vectorized (about 2 ns per element here), its sin and cos are libm's (about 11 ns
-    each), so the NumPy triangulation would run at 0.68x the plain NumPy ToTal instead
-    of ~1.2x. It stays off: the NumPy and C backends would no longer share bit-identical
-    sin and cos (NumPy's tan is not libm's), the pose error against the truth grows by a
-    few percent at the median (1.72e-15 vs 1.55e-15 m on 400 000 random layouts), and at
-    exactly singular rows (det = 0 against a tiny det) NumPy and C could disagree on NaN.
+    ``sin_cos_pairs``: every sin(a) and cos(a) comes from one call of the generated
+    helper ``s, c = _sin_cos(a)`` (codegen.sin_cos_pairs), which evaluates the algorithm of
+    the C's inline anglestate_sin and anglestate_cos (derive/trigonometry.py) with the same
+    IEEE operations in the same order. NumPy and C therefore compute bit-identical sines
+    and cosines, hence positions, hence the same singular rows: tests/test_hostile_c.py
+    holds the backends to that, and a robot exactly on a landmark shows why it matters
+    (one rounding puts the position exactly on the landmark, where the consistency term is
+    0 and the row singular; another puts it an ulp away, where the row is finite).
+
+    The alternative measured for #5, sin and cos from one np.tan of the half angle
+    (h = tan(a/2), q = 2/(1 + h²), sin = h·q, cos = q − 1; np.tan is vectorized in float64,
+    ~1.3 ns an element against ~30 ns for np.sin + np.cos, and _sin_cos's ~20), made the
+    NumPy triangulation 1.34x the plain NumPy ToTal instead of ~1.6x, within 1.1e-16 of
+    libm. It is not used: NumPy's tan is not C's, so C computed different positions, and
+    with the half-angle form in C too (libm's tan is no faster than its sincos here, and
+    the q division lengthens the latency chain) the C pose kernel was 1.13x the plain C
+    ToTal instead of 0.87x.
     """
 
     one = "1.0"
     sqrt_name = "np.sqrt"
     backend = 1
-    sin_cos_from_half_angle_tangent = False
+    sin_cos_pairs = True
 
-    def __init__(self):
+    def __init__(self, exact_atan2=False):
         super().__init__({"fully_qualified_modules": False, "allow_unknown_functions": False})
+        self.exact_atan2 = exact_atan2
+
+    def _print_atan2(self, expr):
+        if not self.exact_atan2:
+            return self._print_call(expr)
+        return f"_atan2({', '.join(self._print(a) for a in expr.args)})"
 
     def _print_Float(self, expr):
         return repr(float(expr))

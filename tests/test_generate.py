@@ -47,7 +47,9 @@ def test_check_reports_a_stale_file_with_a_diff(repo, tmp_path):
     copy = tmp_path / "generated"
     shutil.copytree(repo / "generated", copy, ignore=shutil.ignore_patterns("__pycache__"))
     target = copy / "c" / "anglestate_triangulation.c"
-    target.write_text(target.read_text().replace("anglestate_sin(", "anglestate_cos(", 1))
+    original = target.read_text()
+    target.write_text(original.replace("anglestate_atan2(", "anglestate_fabs(", 1))
+    assert target.read_text() != original
     (copy / "py" / "leftover.py").write_text("x = 1\n")
     result = subprocess.run([sys.executable, "-m", "anglestate.runtime.cli", "generate", "--check",
                              "--output", str(copy)], capture_output=True, text=True)

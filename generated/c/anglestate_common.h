@@ -9,15 +9,17 @@
 #ifndef ANGLESTATE_COMMON_H
 #define ANGLESTATE_COMMON_H
 
+#include <float.h>
 #include <math.h>
 
 #ifdef ANGLESTATE_USE_FLOAT
 typedef float anglestate_real;
 #define ANGLESTATE_R(x) x##f
-#define anglestate_sin sinf
-#define anglestate_cos cosf
+#define anglestate_libm_sin sinf
+#define anglestate_libm_cos cosf
 #define anglestate_tan tanf
-#define anglestate_atan2 atan2f
+#define anglestate_libm_atan2 atan2f
+#define ANGLESTATE_REAL_MAX FLT_MAX
 #define anglestate_sqrt sqrtf
 #define anglestate_fabs fabsf
 #define anglestate_libm_ceil ceilf
@@ -26,10 +28,11 @@ typedef float anglestate_real;
 #else
 typedef double anglestate_real;
 #define ANGLESTATE_R(x) x
-#define anglestate_sin sin
-#define anglestate_cos cos
+#define anglestate_libm_sin sin
+#define anglestate_libm_cos cos
 #define anglestate_tan tan
-#define anglestate_atan2 atan2
+#define anglestate_libm_atan2 atan2
+#define ANGLESTATE_REAL_MAX DBL_MAX
 #define anglestate_sqrt sqrt
 #define anglestate_fabs fabs
 #define anglestate_libm_ceil ceil
@@ -140,6 +143,162 @@ static inline anglestate_real anglestate_wrap_angle(anglestate_real a)
     }
     return (a - ANGLESTATE_TWO_PI * (anglestate_real)((a > ANGLESTATE_PI) - (a < -ANGLESTATE_PI)))
            + ANGLESTATE_R(0.0);
+}
+
+/* sin(x) and cos(x) without a libm call: derive/trigonometry.py computes the constants
+ * and writes the steps, the same IEEE operations in the same order as _sin_cos in the
+ * generated NumPy helpers: bit-identical results where the compiler contracts no a*b + c
+ * into an FMA (GCC in ISO C mode, -std=c99, never does; clang does by default when the
+ * target has FMA, so clang -march=native needs -ffp-contract=off for that).
+ *
+ * The kernels are bound by their dependency chains (libm's sincos takes ~90 cycles from
+ * argument to result) and their instruction count, so this is written for both:
+ *   n = round(2x/pi) by adding and subtracting 1.5 2^(mantissa bits) (a conversion to long
+ *   where FLT_EVAL_METHOD is not 0: a wider evaluation type would defeat the shift), and
+ *   r = x - n pi/2 with pi/2 in parts such that n times each is exact below
+ *   ANGLESTATE_TRIG_REDUCE_BELOW (Cody-Waite): within ~1e-20 absolute of the remainder in
+ *   double (1e-11 in float), |r| <= pi/4;
+ *   sin r = r + r z S(z), cos r = (1 - z/2) + z^2 C(z) (the rounding of 1 - z/2 added
+ *   back), z = r^2, near-minimax polynomials (below 2^-59 relative in double, 2^-28 in
+ *   float) by Estrin's scheme;
+ *   sin x = sin r cos(n pi/2) + cos r sin(n pi/2), cos x = cos r cos(n pi/2) - sin r sin(n pi/2),
+ *   the factors 0 or +-1 from the low bits of n (exact, no branch).
+ * Error: at most 1.1e-16 absolute in double, 5.7e-8 in float, measured over random and edge
+ * arguments (libm: 1.1e-16, 6e-8; tests/test_trigonometry.py holds them to 1.2e-16, 1e-7).
+ * Near a multiple of pi/2 a tiny result keeps that absolute accuracy, not a relative one
+ * (sin(fl(pi)) is 1.2246467990769e-16 against 1.2246467991474e-16). Both functions compute the same pair on the same
+ * argument (0 beyond the range), so the compiler evaluates it once for a sin and a cos
+ * of one argument. |x| >= ANGLESTATE_TRIG_REDUCE_BELOW, NaN and infinities go to libm
+ * instead (a branch that is almost never taken). sin(-0) is +0. */
+#ifdef ANGLESTATE_USE_FLOAT
+#define ANGLESTATE_TRIG_REDUCE_BELOW ANGLESTATE_R(1e4)
+#define ANGLESTATE_ROUNDING_SHIFT ANGLESTATE_R(12582912.0) /* 1.5 2^23 */
+#define ANGLESTATE_TWO_OVER_PI ANGLESTATE_R(0.6366197466850281)
+#else
+#define ANGLESTATE_TRIG_REDUCE_BELOW ANGLESTATE_R(1e6)
+#define ANGLESTATE_ROUNDING_SHIFT ANGLESTATE_R(6755399441055744.0) /* 1.5 2^52 */
+#define ANGLESTATE_TWO_OVER_PI ANGLESTATE_R(0.6366197723675814)
+#endif
+
+static ANGLESTATE_ALWAYS_INLINE void anglestate_sin_cos_reduced(anglestate_real x, anglestate_real *sine,
+                                                                anglestate_real *cosine)
+{
+    const anglestate_real y = anglestate_fabs(x) < ANGLESTATE_TRIG_REDUCE_BELOW ? x : ANGLESTATE_R(0.0);
+    const anglestate_real t = y * ANGLESTATE_TWO_OVER_PI;
+#if !defined(ANGLESTATE_ROUND_BY_CONVERSION) && defined(FLT_EVAL_METHOD) && FLT_EVAL_METHOD == 0
+    const anglestate_real n = (t + ANGLESTATE_ROUNDING_SHIFT) - ANGLESTATE_ROUNDING_SHIFT; /* to nearest */
+    const long k = (long)n;
+#else /* floor(t + 1/2) */
+    const anglestate_real shifted = t + ANGLESTATE_R(0.5);
+    const long k = (long)shifted - ((anglestate_real)(long)shifted > shifted);
+    const anglestate_real n = (anglestate_real)k;
+#endif
+    /* n mod 4 in the low bits (two's complement through unsigned) */
+    const unsigned long quadrant = (unsigned long)k;
+    const anglestate_real odd = (anglestate_real)(quadrant & 1u);
+    const anglestate_real sign = ANGLESTATE_R(1.0) - (anglestate_real)(quadrant & 2u);
+    const anglestate_real cos_n = (ANGLESTATE_R(1.0) - odd) * sign; /* cos(n pi/2) */
+    const anglestate_real sin_n = odd * sign;                         /* sin(n pi/2) */
+#ifdef ANGLESTATE_USE_FLOAT
+    const anglestate_real r = ((y - n * ANGLESTATE_R(1.5703125)) - n * ANGLESTATE_R(0.0004837512969970703)) - n * ANGLESTATE_R(7.549790126404332e-08);
+    const anglestate_real z = r * r;
+    const anglestate_real z2 = z * z;
+    const anglestate_real sin_r = r + (r * z) * ((ANGLESTATE_R(-0.1666666716337204) + z * ANGLESTATE_R(0.008333331905305386)) + z2 * (ANGLESTATE_R(-0.00019840087043121457) + z * ANGLESTATE_R(2.7249925551586784e-06)));
+    const anglestate_real half_z = ANGLESTATE_R(0.5) * z;
+    const anglestate_real w = ANGLESTATE_R(1.0) - half_z;
+    const anglestate_real cos_r = w + (((ANGLESTATE_R(1.0) - w) - half_z) + z2 * ((ANGLESTATE_R(0.0416666679084301) + z * ANGLESTATE_R(-0.00138888880610466)) + z2 * (ANGLESTATE_R(2.480059993104078e-05) + z * ANGLESTATE_R(-2.730095900460583e-07))));
+#else
+    const anglestate_real r = (y - n * ANGLESTATE_R(1.5707963267341256)) - n * ANGLESTATE_R(6.077100506506192e-11);
+    const anglestate_real z = r * r;
+    const anglestate_real z2 = z * z;
+    const anglestate_real z4 = z2 * z2;
+    const anglestate_real sin_r = r + (r * z) * (((ANGLESTATE_R(-0.16666666666666666) + z * ANGLESTATE_R(0.008333333333330948)) + z2 * (ANGLESTATE_R(-0.00019841269836758538) + z * ANGLESTATE_R(2.755731610253375e-06))) + z4 * (ANGLESTATE_R(-2.5051131841108444e-08) + z * ANGLESTATE_R(1.5918129014234338e-10)));
+    const anglestate_real half_z = ANGLESTATE_R(0.5) * z;
+    const anglestate_real w = ANGLESTATE_R(1.0) - half_z;
+    const anglestate_real cos_r = w + (((ANGLESTATE_R(1.0) - w) - half_z) + z2 * (((ANGLESTATE_R(0.041666666666666664) + z * ANGLESTATE_R(-0.0013888888888887398)) + z2 * (ANGLESTATE_R(2.4801587298765665e-05) + z * ANGLESTATE_R(-2.75573172717181e-07))) + z4 * (ANGLESTATE_R(2.0876146265966424e-09) + z * ANGLESTATE_R(-1.1382632249960623e-11))));
+#endif
+    *sine = sin_r * cos_n + cos_r * sin_n;
+    *cosine = cos_r * cos_n - sin_r * sin_n;
+}
+
+static ANGLESTATE_ALWAYS_INLINE anglestate_real anglestate_sin(anglestate_real x)
+{
+    anglestate_real sine, cosine;
+    anglestate_sin_cos_reduced(x, &sine, &cosine);
+    (void)cosine;
+    return anglestate_fabs(x) < ANGLESTATE_TRIG_REDUCE_BELOW ? sine : anglestate_libm_sin(x);
+}
+
+static ANGLESTATE_ALWAYS_INLINE anglestate_real anglestate_cos(anglestate_real x)
+{
+    anglestate_real sine, cosine;
+    anglestate_sin_cos_reduced(x, &sine, &cosine);
+    (void)sine;
+    return anglestate_fabs(x) < ANGLESTATE_TRIG_REDUCE_BELOW ? cosine : anglestate_libm_cos(x);
+}
+
+/* atan2(y, x) without a libm call (derive/trigonometry.py writes the steps, the same as
+ * those of _atan2 in the generated NumPy helpers), written, like the sine and cosine
+ * above, for a short dependency chain and few instructions.
+ *
+ * The angle a = atan2(|y|, |x|) in [0, pi/2] lies in [0, pi/8], [pi/8, 3pi/8] or
+ * [3pi/8, pi/2]; there a = atan(t) + k pi/2, k = 0, 1/2 or 1, with t = |y|/|x|,
+ * (|y| - |x|)/(|y| + |x|) or -|x|/|y| respectively, so |t| <= tan(pi/8), and one division
+ * serves all three: t = (|y| p - |x| q)/(|x| p + |y| q) with weights p, q of 0 or 1
+ * (exact). The sector comes from signs (copysign is a bit operation, so the compiler
+ * makes no branch of it, which random headings would mispredict; a rounded difference
+ * keeps its exact sign). atan t = t + t z A(z), z = t^2, a near-minimax polynomial
+ * below 2^-56 relative in double, 2^-28 in float. For x < 0 (its sign bit) the angle is
+ * pi - a: atan2 = +-(K pi/2 + sx atan t) with sx = +-1 the sign of x and K = k or 2 - k;
+ * pi/2 is split in a high part two bits short (K times it is exact) and a low part.
+ * Error: within 4.5e-16 absolute in double (an ulp of pi), 1.7e-7 in float
+ * (tests/test_trigonometry.py).
+ * Where the denominator is 0 (x = y = 0), infinite or NaN, libm's atan2 decides instead
+ * (a branch that is almost never taken), which keeps its special values. */
+static ANGLESTATE_ALWAYS_INLINE anglestate_real anglestate_atan2(anglestate_real y, anglestate_real x)
+{
+    /* low = +1 in the low sector (|y| <= tan(pi/8) |x|), high = +1 in the high one
+     * (|y| >= tan(3pi/8) |x|); p = 0 in the high sector, q = 0 in the low one, else 1 */
+#ifdef ANGLESTATE_USE_FLOAT
+    const anglestate_real ax = anglestate_fabs(x);
+    const anglestate_real ay = anglestate_fabs(y);
+    const anglestate_real low = anglestate_copysign(ANGLESTATE_R(1.0), ax * ANGLESTATE_R(0.4142135679721832) - ay);
+    const anglestate_real high = anglestate_copysign(ANGLESTATE_R(1.0), ay - ax * ANGLESTATE_R(2.4142136573791504));
+    const anglestate_real p = ANGLESTATE_R(0.5) - ANGLESTATE_R(0.5) * high;
+    const anglestate_real q = ANGLESTATE_R(0.5) - ANGLESTATE_R(0.5) * low;
+    const anglestate_real denominator = ax * p + ay * q;
+    const anglestate_real t = (ay * p - ax * q) / denominator;
+    const anglestate_real z = t * t;
+    const anglestate_real z2 = z * z;
+    const anglestate_real z4 = z2 * z2;
+    const anglestate_real atan_t = t + (t * z) * (((ANGLESTATE_R(-0.3333333134651184) + z * ANGLESTATE_R(0.19999539852142334)) + z2 * (ANGLESTATE_R(-0.14263954758644104) + z * ANGLESTATE_R(0.10743730515241623))) + z4 * ANGLESTATE_R(-0.0645192414522171));
+    const anglestate_real sx = anglestate_copysign(ANGLESTATE_R(1.0), x);
+    const anglestate_real k = ANGLESTATE_R(0.25) * (high - low) + ANGLESTATE_R(0.5);
+    const anglestate_real offset = k * sx + (ANGLESTATE_R(1.0) - sx);
+    const anglestate_real magnitude = offset * ANGLESTATE_R(1.570796012878418) + (offset * ANGLESTATE_R(3.1391647326017846e-07) + sx * atan_t);
+#else
+    const anglestate_real ax = anglestate_fabs(x);
+    const anglestate_real ay = anglestate_fabs(y);
+    const anglestate_real low = anglestate_copysign(ANGLESTATE_R(1.0), ax * ANGLESTATE_R(0.41421356237309503) - ay);
+    const anglestate_real high = anglestate_copysign(ANGLESTATE_R(1.0), ay - ax * ANGLESTATE_R(2.414213562373095));
+    const anglestate_real p = ANGLESTATE_R(0.5) - ANGLESTATE_R(0.5) * high;
+    const anglestate_real q = ANGLESTATE_R(0.5) - ANGLESTATE_R(0.5) * low;
+    const anglestate_real denominator = ax * p + ay * q;
+    const anglestate_real t = (ay * p - ax * q) / denominator;
+    const anglestate_real z = t * t;
+    const anglestate_real z2 = z * z;
+    const anglestate_real z4 = z2 * z2;
+    const anglestate_real z8 = z4 * z4;
+    const anglestate_real atan_t = t + (t * z) * ((((ANGLESTATE_R(-0.3333333333333333) + z * ANGLESTATE_R(0.1999999999999552)) + z2 * (ANGLESTATE_R(-0.14285714284666526) + z * ANGLESTATE_R(0.11111111015254975))) + z4 * ((ANGLESTATE_R(-0.09090904578067568) + z * ANGLESTATE_R(0.07692183189517367)) + z2 * (ANGLESTATE_R(-0.06664511428947303) + z * ANGLESTATE_R(0.058581487526600855)))) + z8 * ((ANGLESTATE_R(-0.05085448899918921) + z * ANGLESTATE_R(0.03923163408550222)) + z2 * ANGLESTATE_R(-0.01917685746960811)));
+    const anglestate_real sx = anglestate_copysign(ANGLESTATE_R(1.0), x);
+    const anglestate_real k = ANGLESTATE_R(0.25) * (high - low) + ANGLESTATE_R(0.5);
+    const anglestate_real offset = k * sx + (ANGLESTATE_R(1.0) - sx);
+    const anglestate_real magnitude = offset * ANGLESTATE_R(1.5707963267948966) + (offset * ANGLESTATE_R(6.123233995736766e-17) + sx * atan_t);
+#endif
+    if ((denominator > ANGLESTATE_R(0.0)) & (denominator <= ANGLESTATE_REAL_MAX)) {
+        return anglestate_copysign(magnitude, y);
+    }
+    return anglestate_libm_atan2(y, x);
 }
 
 /* 0 where x > 0, +infinity otherwise (NaN included): flags a result as singular. */

@@ -11,7 +11,7 @@ leading axes (any batch shape) broadcast against each other. No input checking h
 
 import numpy as np
 
-from ._helpers import _stack, _infinity_unless_positive, _wrap_angle
+from ._helpers import _stack, _atan2, _infinity_unless_positive, _sin_cos, _wrap_angle
 
 OPS = {
     "angular_state_predict": (335703, 355),
@@ -51,16 +51,13 @@ def angular_state_predict(bearings, landmarks, delta, out=None):
     t5 = landmarks_1 - landmarks_3
     t9 = landmarks_4 - landmarks_2
     t12 = landmarks_5 - landmarks_3
-    t52 = np.sin(bearings_0)
-    t53 = np.cos(bearings_0)
-    t54 = np.sin(bearings_1)
-    t55 = np.cos(bearings_1)
+    t52, t53 = _sin_cos(bearings_0)
+    t54, t55 = _sin_cos(bearings_1)
     t4 = t52*t54 + t53*t55
     t6 = t52*t55 - t53*t54
     t7 = t2*t4 + t5*t6
     t15 = t4*t5 - t2*t6
-    t56 = np.sin(bearings_2)
-    t57 = np.cos(bearings_2)
+    t56, t57 = _sin_cos(bearings_2)
     t1 = t54*t57 - t55*t56
     t10 = t54*t56 + t55*t57
     t13 = t10*t9 - t1*t12
@@ -135,7 +132,7 @@ def angular_state_predict(bearings, landmarks, delta, out=None):
     if out is None:
         out = (None,) * 4
     return (
-        _stack([_wrap_angle(np.arctan2(distance_0*t52 - delta_1, distance_0*t53 - delta_0) - delta_2), _wrap_angle(np.arctan2(distance_1*t54 - delta_1, distance_1*t55 - delta_0) - delta_2), _wrap_angle(np.arctan2(distance_2*t56 - delta_1, distance_2*t57 - delta_0) - delta_2)], batch, (3,), out[0]),
+        _stack([_wrap_angle(_atan2(distance_0*t52 - delta_1, distance_0*t53 - delta_0) - delta_2), _wrap_angle(_atan2(distance_1*t54 - delta_1, distance_1*t55 - delta_0) - delta_2), _wrap_angle(_atan2(distance_2*t56 - delta_1, distance_2*t57 - delta_0) - delta_2)], batch, (3,), out[0]),
         _stack([t59*t63 + t62*(jacobian_0*t65 + jacobian_3*t66) + 1.0 - t58*t62, t62*(jacobian_1*t65 + jacobian_4*t66), t62*(jacobian_2*t65 + jacobian_5*t66), t74*(jacobian_0*t68 + jacobian_3*t69), t71*t75 + t74*(jacobian_1*t68 + jacobian_4*t69) + 1.0 - t70*t74, t74*(jacobian_2*t68 + jacobian_5*t69), t83*(jacobian_0*t77 + jacobian_3*t78), t83*(jacobian_1*t77 + jacobian_4*t78), t80*t84 + t83*(jacobian_2*t77 + jacobian_5*t78) + 1.0 - t79*t83], batch, (3, 3), out[1]),
         _stack([t52*t60*t61 + t53*t62, t52*t62 - t53*t63, -1.0, t54*t72*t73 + t55*t74, t54*t74 - t55*t75, -1.0, t56*t81*t82 + t57*t83, t56*t83 - t57*t84, -1.0], batch, (3, 3), out[2]),
         _stack([np.abs(t14*t17*t21) + _infinity_unless_positive(t10*(t24*t31 + t27*t33) - t1*(t24*t33 - t27*t31)) + _infinity_unless_positive(t4*(t24*t40 + t27*t39) - t6*(t27*t40 - t24*t39))], batch, (), out[3]),

@@ -13,7 +13,7 @@ leading axes (any batch shape) broadcast against each other. No input checking h
 
 import numpy as np
 
-from ._helpers import _stack, _sinc, _sinc_derivative
+from ._helpers import _stack, _sin_cos, _sinc, _sinc_derivative
 
 OPS = {
     "omniwheel_displacement": (7763, 166),
@@ -46,16 +46,13 @@ def omniwheel_displacement(wheel_increments, geometry, encoder_noise, out=None):
     geometry_2 = geometry[..., 2]
     encoder_noise_0 = encoder_noise[..., 0]
     encoder_noise_1 = encoder_noise[..., 1]
-    t0 = np.sin(geometry_2)
+    t0, t7 = _sin_cos(geometry_2)
     t1 = ((2.0/3.0))*geometry_0
     t2 = geometry_2 + ((1.0/6.0))*np.pi
-    t3 = np.cos(t2)
+    t8, t3 = _sin_cos(t2)
     t4 = t1*wheel_increments_1
     t5 = geometry_2 + ((1.0/3.0))*np.pi
-    t6 = np.sin(t5)
-    t7 = np.cos(geometry_2)
-    t8 = np.sin(t2)
-    t9 = np.cos(t5)
+    t6, t9 = _sin_cos(t5)
     t10 = (1.0/(geometry_1))
     t11 = ((1.0/3.0))*geometry_0
     t12 = t10*t11
@@ -125,10 +122,13 @@ def omniwheel_twist(wheel_rates, geometry, out=None):
     t2 = t0*wheel_rates_1
     t3 = geometry_2 + ((1.0/3.0))*np.pi
     t4 = ((1.0/3.0))*geometry_0/geometry_1
+    sincos0_sin, sincos0_cos = _sin_cos(t1)
+    sincos1_sin, sincos1_cos = _sin_cos(geometry_2)
+    sincos2_sin, sincos2_cos = _sin_cos(t3)
     if out is None:
         out = (None,) * 1
     return (
-        _stack([((2.0/3.0))*geometry_0*wheel_rates_2*np.sin(t3) - t0*wheel_rates_0*np.sin(geometry_2) - t2*np.cos(t1), ((2.0/3.0))*geometry_0*wheel_rates_0*np.cos(geometry_2) - t0*wheel_rates_2*np.cos(t3) - t2*np.sin(t1), t4*wheel_rates_0 + t4*wheel_rates_1 + t4*wheel_rates_2], batch, (3,), out[0]),
+        _stack([((2.0/3.0))*geometry_0*sincos2_sin*wheel_rates_2 - sincos0_cos*t2 - sincos1_sin*t0*wheel_rates_0, ((2.0/3.0))*geometry_0*sincos1_cos*wheel_rates_0 - sincos0_sin*t2 - sincos2_cos*t0*wheel_rates_2, t4*wheel_rates_0 + t4*wheel_rates_1 + t4*wheel_rates_2], batch, (3,), out[0]),
     )
 
 
@@ -153,8 +153,11 @@ def omniwheel_wheel_rates(twist, geometry, out=None):
     t1 = geometry_1*twist_2
     t2 = geometry_2 + ((1.0/6.0))*np.pi
     t3 = geometry_2 + ((1.0/3.0))*np.pi
+    sincos0_sin, sincos0_cos = _sin_cos(geometry_2)
+    sincos1_sin, sincos1_cos = _sin_cos(t2)
+    sincos2_sin, sincos2_cos = _sin_cos(t3)
     if out is None:
         out = (None,) * 1
     return (
-        _stack([t0*(t1 + twist_1*np.cos(geometry_2) - twist_0*np.sin(geometry_2)), -t0*(twist_0*np.cos(t2) + twist_1*np.sin(t2) - geometry_1*twist_2), t0*(t1 + twist_0*np.sin(t3) - twist_1*np.cos(t3))], batch, (3,), out[0]),
+        _stack([t0*(sincos0_cos*twist_1 + t1 - sincos0_sin*twist_0), -t0*(sincos1_cos*twist_0 + sincos1_sin*twist_1 - geometry_1*twist_2), t0*(sincos2_sin*twist_0 + t1 - sincos2_cos*twist_1)], batch, (3,), out[0]),
     )

@@ -12,7 +12,7 @@ leading axes (any batch shape) broadcast against each other. No input checking h
 
 import numpy as np
 
-from ._helpers import _stack, _wrap_angle
+from ._helpers import _stack, _sin_cos, _wrap_angle
 
 OPS = {
     "pose_compose": (33, 15),
@@ -41,8 +41,7 @@ def pose_compose(pose, delta, out=None):
     delta_0 = delta[..., 0]
     delta_1 = delta[..., 1]
     delta_2 = delta[..., 2]
-    t0 = np.cos(pose_2)
-    t1 = np.sin(pose_2)
+    t1, t0 = _sin_cos(pose_2)
     t2 = delta_0*t0 - delta_1*t1
     t3 = delta_0*t1 + delta_1*t0
     if out is None:
