@@ -123,7 +123,7 @@ def test_sin_cos_is_bit_identical_in_c_and_numpy(shims):
     rng = np.random.default_rng(2)
     x = np.concatenate([angles(rng, 1e6), rng.uniform(-2e9, 2e9, 100), [np.inf, -np.inf, np.nan, 1e300]])
     s, c = c_sin_cos(shims["double"], x)
-    with np.errstate(invalid="ignore"):
+    with np.errstate(all="ignore"):  # the replaced fast-path values of 1e300 overflow
         ns, nc = _sin_cos(x)
         scalar = [_sin_cos(v) for v in x[::7]]
     assert bits_equal(ns, s) and bits_equal(nc, c)

@@ -10,6 +10,8 @@ def _wrap_angle(a):
     """a − 2π·ceil((a − π)/2π): onto (−π, π] (floor-mod, not fmod), with the quotient's
     rounding folded back into the interval."""
     w = a - 2.0 * np.pi * np.ceil((a - np.pi) / (2.0 * np.pi))
+    if np.ndim(w) and not np.abs(w).max(initial=0.0) >= np.pi:
+        return w  # the usual case, no fold (two passes instead of six)
     w = np.where(w > np.pi, w - 2.0 * np.pi, w)
     return np.where(w <= -np.pi, w + 2.0 * np.pi, w)
 
@@ -17,22 +19,25 @@ def _wrap_angle(a):
 _TRIG_REDUCE_BELOW = 1e6
 
 
+_COS_QUARTER_TURNS = np.array([1.0, 0.0, -1.0, 0.0])  # cos(n pi/2) by n mod 4
+_SIN_QUARTER_TURNS = np.array([0.0, 1.0, 0.0, -1.0])
+
+
 def _sin_cos(x):
     """(sin x, cos x) by the algorithm of the generated C's anglestate_sin and anglestate_cos
     (derive/trigonometry.py): the same IEEE operations in the same order, so NumPy and C
-    agree to the bit. libm's (np.sin, np.cos) for |x| >= 1e6, NaN and infinities."""
+    agree to the bit (the quadrant factors 0 and +-1 come from a table here, by bit
+    operations there: the same exact values). libm's (np.sin, np.cos) for
+    |x| >= 1e6, NaN and infinities, whose fast-path values (garbage) are replaced."""
     x = np.asarray(x, dtype=float)
-    fast = np.abs(x) < _TRIG_REDUCE_BELOW
     if x.ndim == 0:
-        return _sin_cos_scalar(float(x)) if fast else (np.sin(x), np.cos(x))
-    y = np.where(fast, x, 0.0)
-    t = y * 0.6366197723675814
+        return _sin_cos_scalar(float(x)) if abs(float(x)) < _TRIG_REDUCE_BELOW else (np.sin(x), np.cos(x))
+    t = x * 0.6366197723675814
     n = (t + 6755399441055744.0) - 6755399441055744.0  # round to nearest
-    k = n.astype(np.int64)
-    odd = k & 1
-    sign = 1 - (k & 2)
-    cos_n = (1 - odd) * sign  # cos(n pi/2), exact
-    sin_n = odd * sign  # sin(n pi/2)
+    quadrant = n.astype(np.int64) & 3
+    cos_n = _COS_QUARTER_TURNS.take(quadrant)
+    sin_n = _SIN_QUARTER_TURNS.take(quadrant)
+    y = x
     r = (y - n * 1.5707963267341256) - n * 6.077100506506192e-11
     z = r * r
     z2 = z * z
@@ -43,15 +48,16 @@ def _sin_cos(x):
     cos_r = w + (((1.0 - w) - half_z) + z2 * (((0.041666666666666664 + z * -0.0013888888888887398) + z2 * (2.4801587298765665e-05 + z * -2.75573172717181e-07)) + z4 * (2.0876146265966424e-09 + z * -1.1382632249960623e-11)))
     sine = sin_r * cos_n + cos_r * sin_n
     cosine = cos_r * cos_n - sin_r * sin_n
-    if not fast.all():
+    if not np.abs(x).max(initial=0.0) < _TRIG_REDUCE_BELOW:  # rare: the reduction's range is left
+        fast = np.abs(x) < _TRIG_REDUCE_BELOW
         sine = np.where(fast, sine, np.sin(x))
         cosine = np.where(fast, cosine, np.cos(x))
     return sine, cosine
 
 
 def _sin_cos_scalar(y):
-    """_sin_cos of one finite float with |y| below the bound, in Python floats (IEEE double:
-    the same results as the array path, at a fraction of its cost for one element)."""
+    """_sin_cos of one float with |y| below the bound, in Python floats (IEEE double: the
+    same results as the array path, at a fraction of its cost for one element)."""
     t = y * 0.6366197723675814
     n = (t + 6755399441055744.0) - 6755399441055744.0
     k = int(n)
