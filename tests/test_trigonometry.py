@@ -10,7 +10,7 @@ import mpmath as mp
 import numpy as np
 import pytest
 
-from anglestate.generated.py._helpers import _atan2, _sin_cos
+from anglestate.generated.py._helpers import _atan2, _sin_cos, _wrap_angle
 from cbuild import STRICT_FLAGS, build_shared
 
 mp.mp.prec = 120
@@ -24,6 +24,13 @@ void shim_sin_cos(const double *x, double *out, int n)
         const anglestate_real v = (anglestate_real)x[i];
         out[2 * i] = (double)anglestate_sin(v);
         out[2 * i + 1] = (double)anglestate_cos(v);
+    }
+}
+void shim_wrap(const double *x, double *out, int n)
+{
+    int i;
+    for (i = 0; i < n; ++i) {
+        out[i] = (double)anglestate_wrap_angle((anglestate_real)x[i]);
     }
 }
 void shim_atan2(const double *yx, double *out, int n)
@@ -50,7 +57,7 @@ def shims(tmp_path_factory):
         lib = build_shared([source], directory, defines=defines, flags=STRICT_FLAGS,
                            name="shim_" + "_".join(defines))
         p = ctypes.POINTER(ctypes.c_double)
-        lib.shim_sin_cos.argtypes = lib.shim_atan2.argtypes = [p, p, ctypes.c_int]
+        lib.shim_sin_cos.argtypes = lib.shim_atan2.argtypes = lib.shim_wrap.argtypes = [p, p, ctypes.c_int]
         libraries[name] = lib
     return libraries
 
@@ -195,3 +202,24 @@ def test_float_shim_calls_only_float_math(shims, tmp_path):
     names = {line.split()[-1].split("@")[0] for line in symbols.splitlines() if line.strip()}
     assert not names & {"sin", "cos", "sincos", "atan2"}, names
     assert names & {"sinf", "sincosf"} and "atan2f" in names, names
+
+
+@pytest.mark.parametrize("build", ["double", "double, conversion rounding"])
+def test_wrap_is_the_formula_bit_for_bit(shims, build):
+    """anglestate_wrap_angle (rounding shift or conversion on its fast path) and NumPy's
+    _wrap_angle are a - 2 pi ceil((a - pi) / 2 pi) folded into (-pi, pi], bit for bit,
+    also at the edges of the fast path (pi, 3 pi, their neighbours) and for -0."""
+    rng = np.random.default_rng(6)
+    edges = np.array([k * np.pi + d for k in (-5, -3, -1, 1, 3, 5) for d in (-1e-13, -1e-15, 0.0, 1e-15, 1e-13)])
+    x = np.concatenate([rng.uniform(-12, 12, 20000), edges, np.nextafter(edges, np.inf), np.nextafter(edges, -np.inf),
+                        [0.0, -0.0, np.pi, -np.pi, 3 * np.pi, -3 * np.pi, 1e6, -1e9, 1e17, np.inf, np.nan]])
+    x = np.ascontiguousarray(x)
+    out = np.empty(len(x))
+    shims[build].shim_wrap(x.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
+                           out.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), len(x))
+    with np.errstate(invalid="ignore"):
+        assert bits_equal(out, _wrap_angle(x))
+        formula = x - 2.0 * np.pi * np.ceil((x - np.pi) / (2.0 * np.pi))
+        formula = np.where(formula > np.pi, formula - 2.0 * np.pi, formula)
+        formula = np.where(formula <= -np.pi, formula + 2.0 * np.pi, formula)
+    assert bits_equal(out, formula)

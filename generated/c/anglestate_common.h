@@ -25,6 +25,7 @@ typedef float anglestate_real;
 #define anglestate_libm_ceil ceilf
 #define anglestate_copysign copysignf
 #define ANGLESTATE_EXACT_BELOW ANGLESTATE_R(8388608.0) /* 2^23 */
+#define ANGLESTATE_ROUNDING_SHIFT ANGLESTATE_R(12582912.0) /* 1.5 2^23: (t + it) - it rounds t */
 #else
 typedef double anglestate_real;
 #define ANGLESTATE_R(x) x
@@ -38,6 +39,7 @@ typedef double anglestate_real;
 #define anglestate_libm_ceil ceil
 #define anglestate_copysign copysign
 #define ANGLESTATE_EXACT_BELOW ANGLESTATE_R(4503599627370496.0) /* 2^52 */
+#define ANGLESTATE_ROUNDING_SHIFT ANGLESTATE_R(6755399441055744.0) /* 1.5 2^52: (t + it) - it rounds t */
 #endif
 
 /* The generated kernels' bodies are inlined into their checked entry points. */
@@ -49,6 +51,14 @@ typedef double anglestate_real;
 
 #define ANGLESTATE_PI ANGLESTATE_R(3.14159265358979323846)
 #define ANGLESTATE_TWO_PI ANGLESTATE_R(6.28318530717958647692)
+#define ANGLESTATE_INV_TWO_PI ANGLESTATE_R(0.15915494309189533577)
+
+/* Rounding to the nearest integer by adding and subtracting ANGLESTATE_ROUNDING_SHIFT
+ * needs each operation rounded to the type (a wider evaluation type would defeat it):
+ * elsewhere, and when ANGLESTATE_ROUND_BY_CONVERSION is defined, conversions instead. */
+#if !defined(ANGLESTATE_ROUND_BY_CONVERSION) && defined(FLT_EVAL_METHOD) && FLT_EVAL_METHOD == 0
+#define ANGLESTATE_ROUND_BY_SHIFT 1
+#endif
 
 /* fmax and fmin with C99's semantics (a NaN argument yields the other one), inline:
  * without -ffinite-math-only the compiler calls libm's for fmax() itself. */
@@ -119,10 +129,11 @@ static inline anglestate_real anglestate_ceil(anglestate_real x)
  *
  * Bit for bit that formula, without its division on the usual path. Away from the
  * edges (|a| within ANGLESTATE_WRAP_MARGIN of pi, or beyond 3 pi - margin, or NaN) the
- * ceiling is k = -1, +-0 or 1 whatever the rounding, so k comes from two comparisons,
- * branch-free (a heading's sign is as good as random); the final + 0 turns -0 into +0
- * as the formula does when k = -0. Near the edges, and for |a| >= 3 pi, the formula
- * itself runs (a branch that is almost never taken). */
+ * ceiling is k = -1, +-0 or 1 whatever the rounding, and equals round(a / 2 pi): k comes
+ * from the rounding shift (three flops; two comparisons and a conversion where the shift
+ * cannot be used), branch-free (a heading's sign is as good as random); the final + 0
+ * turns -0 into +0 as the formula does when k = -0. Near the edges, and for
+ * |a| >= 3 pi, the formula itself runs (a branch that is almost never taken). */
 #ifdef ANGLESTATE_USE_FLOAT
 #define ANGLESTATE_WRAP_MARGIN ANGLESTATE_R(2e-5)
 #else
@@ -141,8 +152,15 @@ static inline anglestate_real anglestate_wrap_angle(anglestate_real a)
         }
         return w;
     }
+#ifdef ANGLESTATE_ROUND_BY_SHIFT
+    {
+        const anglestate_real k = (a * ANGLESTATE_INV_TWO_PI + ANGLESTATE_ROUNDING_SHIFT) - ANGLESTATE_ROUNDING_SHIFT;
+        return (a - ANGLESTATE_TWO_PI * k) + ANGLESTATE_R(0.0);
+    }
+#else
     return (a - ANGLESTATE_TWO_PI * (anglestate_real)((a > ANGLESTATE_PI) - (a < -ANGLESTATE_PI)))
            + ANGLESTATE_R(0.0);
+#endif
 }
 
 /* sin(x) and cos(x) without a libm call: derive/trigonometry.py computes the constants
@@ -172,11 +190,9 @@ static inline anglestate_real anglestate_wrap_angle(anglestate_real a)
  * instead (a branch that is almost never taken). sin(-0) is +0. */
 #ifdef ANGLESTATE_USE_FLOAT
 #define ANGLESTATE_TRIG_REDUCE_BELOW ANGLESTATE_R(1e4)
-#define ANGLESTATE_ROUNDING_SHIFT ANGLESTATE_R(12582912.0) /* 1.5 2^23 */
 #define ANGLESTATE_TWO_OVER_PI ANGLESTATE_R(0.6366197466850281)
 #else
 #define ANGLESTATE_TRIG_REDUCE_BELOW ANGLESTATE_R(1e6)
-#define ANGLESTATE_ROUNDING_SHIFT ANGLESTATE_R(6755399441055744.0) /* 1.5 2^52 */
 #define ANGLESTATE_TWO_OVER_PI ANGLESTATE_R(0.6366197723675814)
 #endif
 
@@ -185,7 +201,7 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_sin_cos_reduced(anglestate_real 
 {
     const anglestate_real y = anglestate_fabs(x) < ANGLESTATE_TRIG_REDUCE_BELOW ? x : ANGLESTATE_R(0.0);
     const anglestate_real t = y * ANGLESTATE_TWO_OVER_PI;
-#if !defined(ANGLESTATE_ROUND_BY_CONVERSION) && defined(FLT_EVAL_METHOD) && FLT_EVAL_METHOD == 0
+#ifdef ANGLESTATE_ROUND_BY_SHIFT
     const anglestate_real n = (t + ANGLESTATE_ROUNDING_SHIFT) - ANGLESTATE_ROUNDING_SHIFT; /* to nearest */
     const long k = (long)n;
 #else /* floor(t + 1/2) */

@@ -10,7 +10,7 @@ def _wrap_angle(a):
     """a − 2π·ceil((a − π)/2π): onto (−π, π] (floor-mod, not fmod), with the quotient's
     rounding folded back into the interval."""
     w = a - 2.0 * np.pi * np.ceil((a - np.pi) / (2.0 * np.pi))
-    if np.ndim(w) and not np.abs(w).max(initial=0.0) >= np.pi:
+    if np.ndim(w) and np.abs(w).max(initial=0.0) < np.pi:  # false with a NaN
         return w  # the usual case, no fold (two passes instead of six)
     w = np.where(w > np.pi, w - 2.0 * np.pi, w)
     return np.where(w <= -np.pi, w + 2.0 * np.pi, w)
