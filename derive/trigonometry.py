@@ -136,10 +136,10 @@ def _atan2_steps(literal, fabs, copysign, tangents, half_pi, coefficients):
     before = [
         ("ax", f"{fabs}(x)"),
         ("ay", f"{fabs}(y)"),
-        ("low", f"{copysign}({one}, ax * {tangents[0]} - ay)"),
-        ("high", f"{copysign}({one}, ay - ax * {tangents[1]})"),
-        ("p", f"{half} - {half} * high"),
-        ("q", f"{half} - {half} * low"),
+        ("low", f"{copysign}({half}, ax * {tangents[0]} - ay)"),  # +1/2 in the low sector, else -1/2
+        ("high", f"{copysign}({half}, ay - ax * {tangents[1]})"),  # +1/2 in the high sector
+        ("p", f"{half} - high"),
+        ("q", f"{half} - low"),
         ("denominator", "ax * p + ay * q"),
     ]
     after = [("t", "(ay * p - ax * q) / denominator"), ("z", "t * t"), ("z2", "z * z")]
@@ -150,7 +150,7 @@ def _atan2_steps(literal, fabs, copysign, tangents, half_pi, coefficients):
     after += [
         ("atan_t", f"t + (t * z) * {estrin(coefficients, literal)}"),
         ("sx", f"{copysign}({one}, x)"),
-        ("k", f"{literal('0.25')} * (high - low) + {half}"),
+        ("k", f"{half} * (high - low) + {half}"),
         ("offset", f"k * sx + ({one} - sx)"),
         ("magnitude", f"offset * {half_pi[0]} + (offset * {half_pi[1]} + sx * atan_t)"),
     ]

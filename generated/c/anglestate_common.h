@@ -273,15 +273,16 @@ static ANGLESTATE_ALWAYS_INLINE anglestate_real anglestate_cos(anglestate_real x
  * (a branch that is almost never taken), which keeps its special values. */
 static ANGLESTATE_ALWAYS_INLINE anglestate_real anglestate_atan2(anglestate_real y, anglestate_real x)
 {
-    /* low = +1 in the low sector (|y| <= tan(pi/8) |x|), high = +1 in the high one
-     * (|y| >= tan(3pi/8) |x|); p = 0 in the high sector, q = 0 in the low one, else 1 */
+    /* low = +1/2 in the low sector (|y| <= tan(pi/8) |x|), -1/2 elsewhere; high = +1/2 in
+     * the high one (|y| >= tan(3pi/8) |x|); p = 0 in the high sector, q = 0 in the low one,
+     * else 1; k = 0, 1/2, 1 in the low, middle and high sectors */
 #ifdef ANGLESTATE_USE_FLOAT
     const anglestate_real ax = anglestate_fabs(x);
     const anglestate_real ay = anglestate_fabs(y);
-    const anglestate_real low = anglestate_copysign(ANGLESTATE_R(1.0), ax * ANGLESTATE_R(0.4142135679721832) - ay);
-    const anglestate_real high = anglestate_copysign(ANGLESTATE_R(1.0), ay - ax * ANGLESTATE_R(2.4142136573791504));
-    const anglestate_real p = ANGLESTATE_R(0.5) - ANGLESTATE_R(0.5) * high;
-    const anglestate_real q = ANGLESTATE_R(0.5) - ANGLESTATE_R(0.5) * low;
+    const anglestate_real low = anglestate_copysign(ANGLESTATE_R(0.5), ax * ANGLESTATE_R(0.4142135679721832) - ay);
+    const anglestate_real high = anglestate_copysign(ANGLESTATE_R(0.5), ay - ax * ANGLESTATE_R(2.4142136573791504));
+    const anglestate_real p = ANGLESTATE_R(0.5) - high;
+    const anglestate_real q = ANGLESTATE_R(0.5) - low;
     const anglestate_real denominator = ax * p + ay * q;
     const anglestate_real t = (ay * p - ax * q) / denominator;
     const anglestate_real z = t * t;
@@ -289,16 +290,16 @@ static ANGLESTATE_ALWAYS_INLINE anglestate_real anglestate_atan2(anglestate_real
     const anglestate_real z4 = z2 * z2;
     const anglestate_real atan_t = t + (t * z) * (((ANGLESTATE_R(-0.3333333134651184) + z * ANGLESTATE_R(0.19999539852142334)) + z2 * (ANGLESTATE_R(-0.14263954758644104) + z * ANGLESTATE_R(0.10743730515241623))) + z4 * ANGLESTATE_R(-0.0645192414522171));
     const anglestate_real sx = anglestate_copysign(ANGLESTATE_R(1.0), x);
-    const anglestate_real k = ANGLESTATE_R(0.25) * (high - low) + ANGLESTATE_R(0.5);
+    const anglestate_real k = ANGLESTATE_R(0.5) * (high - low) + ANGLESTATE_R(0.5);
     const anglestate_real offset = k * sx + (ANGLESTATE_R(1.0) - sx);
     const anglestate_real magnitude = offset * ANGLESTATE_R(1.570796012878418) + (offset * ANGLESTATE_R(3.1391647326017846e-07) + sx * atan_t);
 #else
     const anglestate_real ax = anglestate_fabs(x);
     const anglestate_real ay = anglestate_fabs(y);
-    const anglestate_real low = anglestate_copysign(ANGLESTATE_R(1.0), ax * ANGLESTATE_R(0.41421356237309503) - ay);
-    const anglestate_real high = anglestate_copysign(ANGLESTATE_R(1.0), ay - ax * ANGLESTATE_R(2.414213562373095));
-    const anglestate_real p = ANGLESTATE_R(0.5) - ANGLESTATE_R(0.5) * high;
-    const anglestate_real q = ANGLESTATE_R(0.5) - ANGLESTATE_R(0.5) * low;
+    const anglestate_real low = anglestate_copysign(ANGLESTATE_R(0.5), ax * ANGLESTATE_R(0.41421356237309503) - ay);
+    const anglestate_real high = anglestate_copysign(ANGLESTATE_R(0.5), ay - ax * ANGLESTATE_R(2.414213562373095));
+    const anglestate_real p = ANGLESTATE_R(0.5) - high;
+    const anglestate_real q = ANGLESTATE_R(0.5) - low;
     const anglestate_real denominator = ax * p + ay * q;
     const anglestate_real t = (ay * p - ax * q) / denominator;
     const anglestate_real z = t * t;
@@ -307,7 +308,7 @@ static ANGLESTATE_ALWAYS_INLINE anglestate_real anglestate_atan2(anglestate_real
     const anglestate_real z8 = z4 * z4;
     const anglestate_real atan_t = t + (t * z) * ((((ANGLESTATE_R(-0.3333333333333333) + z * ANGLESTATE_R(0.1999999999999552)) + z2 * (ANGLESTATE_R(-0.14285714284666526) + z * ANGLESTATE_R(0.11111111015254975))) + z4 * ((ANGLESTATE_R(-0.09090904578067568) + z * ANGLESTATE_R(0.07692183189517367)) + z2 * (ANGLESTATE_R(-0.06664511428947303) + z * ANGLESTATE_R(0.058581487526600855)))) + z8 * ((ANGLESTATE_R(-0.05085448899918921) + z * ANGLESTATE_R(0.03923163408550222)) + z2 * ANGLESTATE_R(-0.01917685746960811)));
     const anglestate_real sx = anglestate_copysign(ANGLESTATE_R(1.0), x);
-    const anglestate_real k = ANGLESTATE_R(0.25) * (high - low) + ANGLESTATE_R(0.5);
+    const anglestate_real k = ANGLESTATE_R(0.5) * (high - low) + ANGLESTATE_R(0.5);
     const anglestate_real offset = k * sx + (ANGLESTATE_R(1.0) - sx);
     const anglestate_real magnitude = offset * ANGLESTATE_R(1.5707963267948966) + (offset * ANGLESTATE_R(6.123233995736766e-17) + sx * atan_t);
 #endif

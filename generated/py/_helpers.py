@@ -85,10 +85,10 @@ def _atan2(y, x):
         return _atan2_scalar(float(y), float(x))
     ax = np.abs(x)
     ay = np.abs(y)
-    low = np.copysign(1.0, ax * 0.41421356237309503 - ay)
-    high = np.copysign(1.0, ay - ax * 2.414213562373095)
-    p = 0.5 - 0.5 * high
-    q = 0.5 - 0.5 * low
+    low = np.copysign(0.5, ax * 0.41421356237309503 - ay)
+    high = np.copysign(0.5, ay - ax * 2.414213562373095)
+    p = 0.5 - high
+    q = 0.5 - low
     denominator = ax * p + ay * q
     t = (ay * p - ax * q) / denominator
     z = t * t
@@ -97,7 +97,7 @@ def _atan2(y, x):
     z8 = z4 * z4
     atan_t = t + (t * z) * ((((-0.3333333333333333 + z * 0.1999999999999552) + z2 * (-0.14285714284666526 + z * 0.11111111015254975)) + z4 * ((-0.09090904578067568 + z * 0.07692183189517367) + z2 * (-0.06664511428947303 + z * 0.058581487526600855))) + z8 * ((-0.05085448899918921 + z * 0.03923163408550222) + z2 * -0.01917685746960811))
     sx = np.copysign(1.0, x)
-    k = 0.25 * (high - low) + 0.5
+    k = 0.5 * (high - low) + 0.5
     offset = k * sx + (1.0 - sx)
     magnitude = offset * 1.5707963267948966 + (offset * 6.123233995736766e-17 + sx * atan_t)
     result = np.copysign(magnitude, y)
@@ -111,10 +111,10 @@ def _atan2_scalar(y, x):
     """_atan2 of two floats, in Python floats (the same results)."""
     ax = abs(x)
     ay = abs(y)
-    low = math.copysign(1.0, ax * 0.41421356237309503 - ay)
-    high = math.copysign(1.0, ay - ax * 2.414213562373095)
-    p = 0.5 - 0.5 * high
-    q = 0.5 - 0.5 * low
+    low = math.copysign(0.5, ax * 0.41421356237309503 - ay)
+    high = math.copysign(0.5, ay - ax * 2.414213562373095)
+    p = 0.5 - high
+    q = 0.5 - low
     denominator = ax * p + ay * q
     if not 0.0 < denominator <= 1.7976931348623157e308:
         return np.arctan2(np.float64(y), np.float64(x))
@@ -125,7 +125,7 @@ def _atan2_scalar(y, x):
     z8 = z4 * z4
     atan_t = t + (t * z) * ((((-0.3333333333333333 + z * 0.1999999999999552) + z2 * (-0.14285714284666526 + z * 0.11111111015254975)) + z4 * ((-0.09090904578067568 + z * 0.07692183189517367) + z2 * (-0.06664511428947303 + z * 0.058581487526600855))) + z8 * ((-0.05085448899918921 + z * 0.03923163408550222) + z2 * -0.01917685746960811))
     sx = math.copysign(1.0, x)
-    k = 0.25 * (high - low) + 0.5
+    k = 0.5 * (high - low) + 0.5
     offset = k * sx + (1.0 - sx)
     magnitude = offset * 1.5707963267948966 + (offset * 6.123233995736766e-17 + sx * atan_t)
     return np.float64(math.copysign(magnitude, y))
