@@ -113,19 +113,25 @@ class NumpyExpressionPrinter(_ExpandedPowers, NumPyPrinter):
     helper ``s, c = _sin_cos(a)`` (codegen.sin_cos_pairs), which evaluates the algorithm of
     the C's inline anglestate_sin and anglestate_cos (derive/trigonometry.py) with the same
     IEEE operations in the same order. NumPy and C therefore compute bit-identical sines
-    and cosines, hence positions, hence the same singular rows: tests/test_hostile_c.py
-    holds the backends to that, and a robot exactly on a landmark shows why it matters
-    (one rounding puts the position exactly on the landmark, where the consistency term is
-    0 and the row singular; another puts it an ulp away, where the row is finite).
+    and cosines, hence positions, hence the same singular rows. tests/test_hostile_c.py
+    holds the backends to that, and a robot exactly on a landmark shows why it matters:
+    one rounding puts the position exactly on the landmark, where a consistency term is 0
+    and the row singular; another puts it an ulp away, where the row is finite.
+    ``exact_atan2`` (per module) prints atan2 as the bit-identical ``_atan2`` too, for the
+    angular-state prediction, whose atan2 values become the filter's state (elsewhere
+    np.arctan2, vectorized: the heading feeds no singularity test).
 
-    The alternative measured for #5, sin and cos from one np.tan of the half angle
-    (h = tan(a/2), q = 2/(1 + h²), sin = h·q, cos = q − 1; np.tan is vectorized in float64,
-    ~1.3 ns an element against ~30 ns for np.sin + np.cos, and _sin_cos's ~20), made the
-    NumPy triangulation 1.34x the plain NumPy ToTal instead of ~1.6x, within 1.1e-16 of
-    libm. It is not used: NumPy's tan is not C's, so C computed different positions, and
-    with the half-angle form in C too (libm's tan is no faster than its sincos here, and
-    the q division lengthens the latency chain) the C pose kernel was 1.13x the plain C
-    ToTal instead of 0.87x.
+    The alternative evaluated for #5, sin and cos from one np.tan of the half angle
+    (h = tan(a/2), q = 2/(1 + h²), sin = h·q, cos = q − 1), is not used. It is accurate
+    (within 1.1e-16 of libm; a = 0 gives (0, 1), a = π a finite h ≈ 1.6e16, and an
+    overflowing h² gives q = 0, so (0, −1), never NaN), and np.tan is vectorized in float64
+    (~1.3 ns an element here, against ~30 for np.sin + np.cos and ~20 for _sin_cos), so the
+    NumPy triangulation ran at 1.1-1.3x the plain NumPy ToTal instead of ~1.6x. But
+    NumPy's tan is SVML's, not libm's (they differ in the last bit for ~0.5 % of
+    arguments), and no C can reproduce it: with it, NumPy and C disagreed on which hostile
+    rows are singular (a robot exactly on a landmark). In C the half-angle form was slower
+    anyway (glibc's tan is no faster than its sincos here, and the q division lengthens the
+    latency chain: the C pose 1.13x the plain C ToTal, against 0.80x now).
     """
 
     one = "1.0"
