@@ -114,9 +114,9 @@ class NumpyExpressionPrinter(_ExpandedPowers, NumPyPrinter):
     the C's inline anglestate_sin and anglestate_cos (derive/trigonometry.py) with the same
     IEEE operations in the same order. NumPy and C therefore compute bit-identical sines
     and cosines, hence positions, hence the same singular rows. tests/test_hostile_c.py
-    holds the backends to that, and a robot exactly on a landmark shows why it matters:
-    one rounding puts the position exactly on the landmark, where a consistency term is 0
-    and the row singular; another puts it an ulp away, where the row is finite.
+    holds the backends to that: every singular test (|D| against epsilon·ℓ², the signs of
+    the consistency terms) is a comparison that a one-ulp difference can flip (a robot
+    exactly on a landmark did, before the consistency terms had a landmark clearance).
     ``exact_atan2`` (per module) prints atan2 as the bit-identical ``_atan2`` too, for the
     angular-state prediction, whose atan2 values become the filter's state (elsewhere
     np.arctan2, vectorized: the heading feeds no singularity test).
@@ -126,7 +126,8 @@ class NumpyExpressionPrinter(_ExpandedPowers, NumPyPrinter):
     (within 1.1e-16 of libm; a = 0 gives (0, 1), a = π a finite h ≈ 1.6e16, and an
     overflowing h² gives q = 0, so (0, −1), never NaN), and np.tan is vectorized in float64
     (~1.3 ns an element here, against ~30 for np.sin + np.cos and ~20 for _sin_cos), so the
-    NumPy triangulation ran at 1.1-1.3x the plain NumPy ToTal instead of ~1.6x. But
+    NumPy triangulation ran at 1.1-1.3x the plain NumPy ToTal instead of ~1.6x (still
+    above the 1.0x goal). But
     NumPy's tan is SVML's, not libm's (they differ in the last bit for ~0.5 % of
     arguments), and no C can reproduce it: with it, NumPy and C disagreed on which hostile
     rows are singular (a robot exactly on a landmark). In C the half-angle form was slower
