@@ -83,15 +83,21 @@ def _squared_gaps(landmarks):
     return gaps, columns
 
 
-def distinct_landmarks(landmarks):
-    """True where no two of the three landmarks (..., 6) coincide (see COINCIDENT)."""
+def _layout(landmarks):
+    """(distinct_landmarks, layout_scale) of landmarks (..., 6), from one set of gaps."""
     with np.errstate(over="ignore", invalid="ignore"):
         gaps, columns = _squared_gaps(landmarks)
-        scale = np.abs(columns[0])
+        size = np.abs(columns[0])
         for column in columns[1:]:
-            scale = np.maximum(scale, np.abs(column))
-        scale = COINCIDENT * np.maximum(1.0, scale)
-        return np.minimum(np.minimum(gaps[0], gaps[1]), gaps[2]) > scale * scale
+            size = np.maximum(size, np.abs(column))
+        size = COINCIDENT * np.maximum(1.0, size)
+        distinct = np.minimum(np.minimum(gaps[0], gaps[1]), gaps[2]) > size * size
+        return distinct, np.maximum(np.maximum(gaps[0], gaps[1]), gaps[2])
+
+
+def distinct_landmarks(landmarks):
+    """True where no two of the three landmarks (..., 6) coincide (see COINCIDENT)."""
+    return _layout(landmarks)[0]
 
 
 def layout_scale(landmarks):
@@ -100,9 +106,7 @@ def layout_scale(landmarks):
     landmarks = np.asarray(landmarks, dtype=float)
     if landmarks.shape[-2:] == (3, 2):
         landmarks = landmarks.reshape(landmarks.shape[:-2] + (6,))
-    with np.errstate(over="ignore", invalid="ignore"):
-        gaps, _ = _squared_gaps(landmarks)
-        return np.maximum(np.maximum(gaps[0], gaps[1]), gaps[2])
+    return _layout(landmarks)[1]
 
 
 def _finite_rows(value, count):
@@ -145,8 +149,9 @@ def _evaluate(kernel, rows, batch, epsilon, shapes):
     takes_out = _takes_out(kernel)
     with np.errstate(all="ignore"):
         shared = landmarks.ndim == 1
-        shared_distinct = bool(distinct_landmarks(landmarks)) if shared else None
-        shared_threshold = float(layout_scale(landmarks)) * epsilon if shared else None
+        if shared:  # one layout test and threshold for every chunk
+            distinct, scale = _layout(landmarks)
+            distinct, threshold = bool(distinct), float(scale) * epsilon
         for start in range(0, n, CHUNK):
             stop = min(start + CHUNK, n)
             count = stop - start
@@ -159,14 +164,13 @@ def _evaluate(kernel, rows, batch, epsilon, shapes):
                 *computed, chunk_reliability = kernel(*inputs)
                 for value, result in zip(values, computed):
                     value[...] = result
-            if shared_distinct and _all_good(chunk_reliability, shared_threshold, values):
+            if shared and distinct and _all_good(chunk_reliability, threshold, values):
                 continue  # the usual case: no per-row masks
-            threshold = shared_threshold if shared else layout_scale(inputs[1]) * epsilon
+            if not shared:
+                distinct, scale = _layout(inputs[1])
+                threshold = scale * epsilon
             good = np.array(np.broadcast_to(chunk_reliability * threshold < 1.0, (count,)))
-            if shared_distinct is None:
-                good &= distinct_landmarks(inputs[1])
-            elif not shared_distinct:
-                good[:] = False
+            good &= distinct
             for value in values:
                 good &= _finite_rows(value, count)
             if not good.all():

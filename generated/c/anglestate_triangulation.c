@@ -612,8 +612,8 @@ static void anglestate_fill_nan(anglestate_real *values, int count)
  * Writes *scale = l^2, the largest squared distance between two landmarks (m^2): D
  * scales with it, and epsilon is relative to it. The landmarks are finite here (checked
  * first), so a plain comparison is the max. The differences are the kernels' own, for the
- * compiler to share. */
-static inline int anglestate_distinct_landmarks(const anglestate_real landmarks[6], anglestate_real *scale)
+ * compiler to share (it inlines this into the entry points below). */
+int anglestate_distinct_landmarks(const anglestate_real landmarks[6], anglestate_real *scale)
 {
     const anglestate_real dx01 = landmarks[0] - landmarks[2], dy01 = landmarks[1] - landmarks[3];
     const anglestate_real dx12 = landmarks[4] - landmarks[2], dy12 = landmarks[5] - landmarks[3];

@@ -107,6 +107,10 @@ int anglestate_triangulate_with_jacobian_eps(const anglestate_real bearings[3],
                                              anglestate_real epsilon,
                                              anglestate_real pose[3],
                                              anglestate_real jacobian[9]);
+/* Nonzero when no two of the finite landmarks are closer than 1e-9 x max(1 m, largest
+ * |coordinate|) (the entry points' coincidence test); writes *scale = l^2, the largest
+ * squared distance between two landmarks (m^2), the scale epsilon is relative to. */
+int anglestate_distinct_landmarks(const anglestate_real landmarks[6], anglestate_real *scale);
 /* First-order covariance J diag(sigma^2) J^T (row-major 3x3) and second-order bias. */
 int anglestate_pose_covariance_eps(const anglestate_real bearings[3],
                                    const anglestate_real landmarks[6],

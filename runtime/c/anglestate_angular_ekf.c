@@ -155,31 +155,6 @@ static int ekf_check_covariance(const anglestate_real m[9], anglestate_real out[
     return ANGLESTATE_OK;
 }
 
-/* Nonzero when no two of the three landmarks are closer than 1e-9 x max(1 m, largest
- * |coordinate|) (the generated checked entry points' test, Python's distinct_landmarks).
- * Writes *scale = l^2, the largest squared landmark gap (m^2; Python's layout_scale). */
-static int ekf_distinct_landmarks(const anglestate_real landmarks[6], anglestate_real *scale)
-{
-    anglestate_real size = ANGLESTATE_R(1.0), largest = ANGLESTATE_R(0.0);
-    int i, distinct = 1;
-    for (i = 0; i < 6; ++i) {
-        size = anglestate_fmax(size, anglestate_fabs(landmarks[i]));
-    }
-    for (i = 0; i < 3; ++i) {
-        const int j = (i + 1) % 3;
-        const anglestate_real dx = landmarks[2 * i] - landmarks[2 * j];
-        const anglestate_real dy = landmarks[2 * i + 1] - landmarks[2 * j + 1];
-        const anglestate_real gap = ANGLESTATE_R(1e-9) * size;
-        const anglestate_real squared = dx * dx + dy * dy;
-        largest = squared > largest ? squared : largest;
-        if (squared <= gap * gap) {
-            distinct = 0;
-        }
-    }
-    *scale = largest;
-    return distinct;
-}
-
 /* Python's _singular: |D| <= epsilon l^2, i.e. not (reliability * threshold < 1) with
  * threshold = epsilon l^2; true for NaN. */
 static int ekf_singular(anglestate_real reliability, anglestate_real threshold)
@@ -249,7 +224,7 @@ int anglestate_angular_ekf_init(anglestate_angular_ekf *ekf, int count,
     if (status != ANGLESTATE_OK) {
         return status;
     }
-    if (!ekf_distinct_landmarks(landmarks, &scale)) {
+    if (!anglestate_distinct_landmarks(landmarks, &scale)) { /* and scale = l^2 */
         return ANGLESTATE_ERR_SINGULAR;
     }
 
