@@ -18,7 +18,6 @@ from .triangulation import (
     pose_bias,
     pose_covariance,
     triangulate,
-    triangulate_with_jacobian,
     wrap_angle,
 )
 
