@@ -14,6 +14,7 @@ from pathlib import Path
 import jinja2
 import sympy as sp
 
+from . import in_place
 from .functions import SinCos
 from .printers import CExpressionPrinter, NumpyExpressionPrinter
 
@@ -102,6 +103,9 @@ class Module:
     doc: str
     specs: tuple
     exact_atan2: bool = False  # NumPy prints atan2 as _atan2, C's algorithm bit for bit (else np.arctan2)
+    tangent_sin_cos: bool = False  # NumPy's sin and cos pairs from np.tan of the half angle (in_place.py)
+    in_place: tuple = ()  # names of specs that also get an in-place NumPy kernel <name>_into (in_place.py)
+    row_input: str = "bearings"  # the input whose rows the in-place kernels evaluate
     py_template: str = "py/module.py.jinja"
     c_header_template: str = "c/module.h.jinja"
     c_source_template: str = "c/module.c.jinja"
@@ -154,6 +158,7 @@ class PrintedFunction:
     used_inputs: list  # [(Argument, [(index, symbol name), ...])] symbols that appear
     ops_before: int
     ops_after: int
+    lowered: object = None  # in_place.LoweredFunction of the NumPy in-place kernel, if any
 
 
 def _topological(statements):
@@ -411,13 +416,17 @@ def render_module(module, environment):
     cse_results = [eliminate_common_subexpressions(spec) for spec in module.specs]
     files = {}
     for backend, printer, templates in (
-        ("py", NumpyExpressionPrinter(exact_atan2=module.exact_atan2), [(module.py_template, f"py/{module.name}.py")]),
+        ("py", NumpyExpressionPrinter(module.exact_atan2, module.tangent_sin_cos), [(module.py_template, f"py/{module.name}.py")]),
         ("c", CExpressionPrinter(), [
             (module.c_header_template, f"c/anglestate_{module.name}.h"),
             (module.c_source_template, f"c/anglestate_{module.name}.c"),
         ]),
     ):
         functions = [print_function(s, r, printer) for s, r in zip(module.specs, cse_results)]
+        if backend == "py":
+            for function in functions:
+                if function.spec.name in module.in_place:
+                    function.lowered = in_place.lower(function, module.row_input)
         code = "\n".join([c for f in functions for _, c in f.statements]
                          + [c for f in functions for _, codes in f.outputs for c in codes])
         for template, path in templates:

@@ -7,7 +7,7 @@ what ``anglestate generate`` writes under generated/.
 
 import sympy as sp
 
-from . import angular_state, omniwheel, pose_ekf, trigonometry
+from . import angular_state, in_place, omniwheel, pose_ekf, trigonometry
 from . import triangulation as tri
 from .codegen import Argument, Module, Spec, generate_files, intermediate_symbols, output
 from .functions import Fabs, WrapAngle
@@ -212,6 +212,8 @@ def modules():
                (compute_triangulate(), compute_triangulate_with_jacobian(),
                 compute_pose_hessian_diagonal(), compute_pose_covariance(), compute_pose_bias(),
                 compute_triangulate_total(), compute_triangulate_font_llagunes()),
+               tangent_sin_cos=True,
+               in_place=("triangulate", "triangulate_with_jacobian", "pose_covariance", "pose_bias"),
                c_source_template="c/triangulation.c.jinja",
                c_header_template="c/triangulation.h.jinja"),
         Module("angular_state", "Angular-state EKF process model (paper, Section 4).",
@@ -235,4 +237,6 @@ STATIC_TEMPLATES = {
 
 def generate():
     """{path relative to generated/: text} for everything anglestate generates."""
-    return generate_files(modules(), STATIC_TEMPLATES, {"trig": trigonometry.constants()})
+    return generate_files(modules(), STATIC_TEMPLATES,
+                          {"trig": trigonometry.constants(), "wrap_angle": in_place.WRAP_ANGLE,
+                           "sin_cos_tangent": in_place.SIN_COS_TANGENT})

@@ -109,30 +109,31 @@ def _binary_fraction(expr):
 class NumpyExpressionPrinter(_ExpandedPowers, NumPyPrinter):
     """Prints element-wise NumPy expressions over arrays of any shape.
 
-    ``sin_cos_pairs``: every sin(a) and cos(a) comes from one call of the generated
-    helper ``s, c = _sin_cos(a)`` (codegen.sin_cos_pairs), which evaluates the algorithm of
-    the C's inline anglestate_sin and anglestate_cos (derive/trigonometry.py) with the same
-    IEEE operations in the same order. NumPy and C therefore compute bit-identical sines
-    and cosines, hence positions, hence the same singular rows. tests/test_hostile_c.py
-    holds the backends to that: every singular test (|D| against epsilon·ℓ², the signs of
-    the consistency terms) is a comparison that a one-ulp difference can flip (a robot
-    exactly on a landmark did, before the consistency terms had a landmark clearance).
+    ``sin_cos_pairs``: every sin(a) and cos(a) comes from one call of a pair helper
+    (codegen.sin_cos_pairs), one of two:
+
+    * ``s, c = _sin_cos(a)`` (the default) evaluates the algorithm of the C's inline
+      anglestate_sin and anglestate_cos (derive/trigonometry.py) with the same IEEE
+      operations in the same order: NumPy and C compute bit-identical sines and cosines.
+      ~48 array passes, ~20 ns an element.
+    * ``s, c = _sin_cos_tangent(a)`` (``tangent_sin_cos``, per module: the triangulation)
+      takes them from one np.tan of the half angle (in_place.SIN_COS_TANGENT), which NumPy
+      vectorizes in float64 (SVML, ~1.3 ns an element; np.sin and np.cos are scalar libm
+      loops, ~10 ns each). Seven passes instead of ~48: with the in-place kernels this is
+      what brings the NumPy triangulation under the plain NumPy ToTal (#5). The results
+      are within about one ulp of the C's, not bit-identical (SVML and libm differ in the
+      last bit for ~0.5 % of arguments), so a row whose |D| or consistency term lies
+      within rounding of its threshold may be refused by one backend and not the other;
+      tests/test_hostile_c.py allows that only for such borderline rows (the landmark
+      clearance of the consistency terms keeps a robot exactly on a landmark off the
+      threshold, where the two backends once disagreed). No pseudo-singularity comes
+      back: at a = π, h ≈ 1.6e16 is finite and gives (≈0, −1); an overflowing h² gives
+      (0, −1), never NaN. In C the half-angle form was slower (glibc's tan is no faster
+      than its sincos, and the division lengthens the latency chain), so C keeps its own.
+
     ``exact_atan2`` (per module) prints atan2 as the bit-identical ``_atan2`` too, for the
     angular-state prediction, whose atan2 values become the filter's state (elsewhere
     np.arctan2, vectorized: the heading feeds no singularity test).
-
-    The alternative evaluated for #5, sin and cos from one np.tan of the half angle
-    (h = tan(a/2), q = 2/(1 + h²), sin = h·q, cos = q − 1), is not used. It is accurate
-    (within 1.1e-16 of libm; a = 0 gives (0, 1), a = π a finite h ≈ 1.6e16, and an
-    overflowing h² gives q = 0, so (0, −1), never NaN), and np.tan is vectorized in float64
-    (~1.3 ns an element here, against ~30 for np.sin + np.cos and ~20 for _sin_cos), so the
-    NumPy triangulation ran at 1.1-1.3x the plain NumPy ToTal instead of ~1.6x (still
-    above the 1.0x goal). But
-    NumPy's tan is SVML's, not libm's (they differ in the last bit for ~0.5 % of
-    arguments), and no C can reproduce it: with it, NumPy and C disagreed on which hostile
-    rows are singular (a robot exactly on a landmark). In C the half-angle form was slower
-    anyway (glibc's tan is no faster than its sincos here, and the q division lengthens the
-    latency chain: the C pose 1.13x the plain C ToTal, against 0.80x now).
     """
 
     one = "1.0"
@@ -140,9 +141,15 @@ class NumpyExpressionPrinter(_ExpandedPowers, NumPyPrinter):
     backend = 1
     sin_cos_pairs = True
 
-    def __init__(self, exact_atan2=False):
+    def __init__(self, exact_atan2=False, tangent_sin_cos=False):
         super().__init__({"fully_qualified_modules": False, "allow_unknown_functions": False})
         self.exact_atan2 = exact_atan2
+        self.tangent_sin_cos = tangent_sin_cos
+
+    def _print_SinCos(self, expr):
+        if not self.tangent_sin_cos:
+            return self._print_call(expr)
+        return f"_sin_cos_tangent({self._print(expr.args[0])})"
 
     def _print_atan2(self, expr):
         if not self.exact_atan2:

@@ -134,9 +134,16 @@ def _takes_out(kernel):
         return False
 
 
-def _evaluate(kernel, rows, batch, epsilon, shapes):
-    """Run a generated kernel chunk by chunk, straight into the result arrays; NaN rows
-    where singular or non-finite.
+IN_PLACE_ROWS = 64
+"""From this many rows on, the generated in-place kernels (``<name>_into``, one ufunc call
+per operation into a workspace reused for every chunk) are evaluated instead of the
+expression kernels; below, the expression kernels, whose scalar paths are cheaper for a
+few rows. Both give bit-identical results."""
+
+
+def _evaluate(name, rows, batch, epsilon, shapes):
+    """Run the generated kernel ``name`` chunk by chunk, straight into the result arrays;
+    NaN rows where singular or non-finite.
 
     A row is good when reliability·ℓ²·epsilon < 1 (false for NaN: a NaN or infinite
     bearing makes every sine, hence the reliability, NaN), its landmarks are distinct and
@@ -145,8 +152,11 @@ def _evaluate(kernel, rows, batch, epsilon, shapes):
     n = int(np.prod(batch, dtype=np.int64))
     results = [np.empty((n,) + shape) for shape in shapes]
     reliability = np.empty(min(n, CHUNK))
-    landmarks = rows[1]
-    takes_out = _takes_out(kernel)
+    bearings, landmarks = rows[0], rows[1]
+    if n >= IN_PLACE_ROWS:
+        kernel, work = getattr(generated, name + "_into"), getattr(generated, name + "_workspace")(min(n, CHUNK))
+    else:
+        kernel, work = getattr(generated, name), None
     with np.errstate(all="ignore"):
         shared = landmarks.ndim == 1
         if shared:  # one layout test and threshold for every chunk
@@ -157,13 +167,17 @@ def _evaluate(kernel, rows, batch, epsilon, shapes):
             count = stop - start
             inputs = [a if a.ndim == 1 else a[start:stop] for a in rows]
             values = [r[start:stop] for r in results]
-            if takes_out:
-                kernel(*inputs, out=(*values, reliability[:count]))
-                chunk_reliability = reliability[:count]
-            else:  # a kernel without out= (a test double, say): copy its results in
-                *computed, chunk_reliability = kernel(*inputs)
-                for value, result in zip(values, computed):
+            out = (*values, reliability[:count])
+            if work is None and _takes_out(kernel):
+                kernel(*inputs, out=out)
+            elif work is None:  # a kernel without out= (a test double, say): copy its results in
+                for value, result in zip(out, kernel(*inputs)):
                     value[...] = result
+            else:
+                if bearings.ndim == 1:  # the in-place kernels take the bearings as rows
+                    inputs[0] = np.broadcast_to(bearings, (count, 3))
+                kernel(*inputs, out=out, work=work if count == CHUNK else tuple(w[:count] for w in work))
+            chunk_reliability = reliability[:count]
             if shared and distinct and _all_good(chunk_reliability, threshold, values):
                 continue  # the usual case: no per-row masks
             if not shared:
@@ -180,33 +194,33 @@ def _evaluate(kernel, rows, batch, epsilon, shapes):
     return [r.reshape(batch + r.shape[1:]) for r in results]
 
 
-def _run(kernel, shapes, bearings, landmarks, epsilon, sigma=_NO_SIGMA):
+def _run(name, shapes, bearings, landmarks, epsilon, sigma=_NO_SIGMA):
     rows, batch, epsilon = _prepare(bearings, landmarks, epsilon, sigma)
-    return _evaluate(kernel, rows, batch, epsilon, shapes)
+    return _evaluate(name, rows, batch, epsilon, shapes)
 
 
 def triangulate(bearings, landmarks, *, epsilon=DEFAULT_EPSILON):
     """Poses (..., 3) = (x, y, ψ) from bearings (..., 3) and landmarks (3, 2)."""
-    (pose,) = _run(generated.triangulate, [(3,)], bearings, landmarks, epsilon)
+    (pose,) = _run("triangulate", [(3,)], bearings, landmarks, epsilon)
     return pose
 
 
 def triangulate_with_jacobian(bearings, landmarks, *, epsilon=DEFAULT_EPSILON):
     """Poses (..., 3) and J = ∂(x, y, ψ)/∂(θ1, θ2, θ3), shape (..., 3, 3)."""
-    pose, jacobian = _run(generated.triangulate_with_jacobian, [(3,), (3, 3)],
+    pose, jacobian = _run("triangulate_with_jacobian", [(3,), (3, 3)],
                           bearings, landmarks, epsilon)
     return pose, jacobian
 
 
 def pose_covariance(bearings, landmarks, sigma, *, epsilon=DEFAULT_EPSILON):
     """First-order covariance J diag(σ²) Jᵀ, shape (..., 3, 3); sigma scalar or (..., 3) rad."""
-    (covariance,) = _run(generated.pose_covariance, [(3, 3)], bearings, landmarks, epsilon, sigma)
+    (covariance,) = _run("pose_covariance", [(3, 3)], bearings, landmarks, epsilon, sigma)
     return covariance
 
 
 def pose_bias(bearings, landmarks, sigma, *, epsilon=DEFAULT_EPSILON):
     """Second-order bias E[pose estimate − pose] ≈ ½ Σk ∂²pose/∂θk² σk², shape (..., 3)."""
-    (bias,) = _run(generated.pose_bias, [(3,)], bearings, landmarks, epsilon, sigma)
+    (bias,) = _run("pose_bias", [(3,)], bearings, landmarks, epsilon, sigma)
     return bias
 
 

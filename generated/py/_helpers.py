@@ -16,6 +16,23 @@ def _wrap_angle(a):
     return np.where(w <= -np.pi, w + 2.0 * np.pi, w)
 
 
+def _fold_wrapped(w):
+    """In place, the tail of _wrap_angle for the in-place kernels: w (an array) folded
+    back into (−π, π] where the quotient's rounding left it outside."""
+    if not w.size or (np.max(w) < np.pi and np.min(w) > -np.pi):  # false with a NaN
+        return
+    np.copyto(w, np.where(w > np.pi, w - 2.0 * np.pi, w))
+    np.copyto(w, np.where(w <= -np.pi, w + 2.0 * np.pi, w))
+
+
+def _workspace(buffers, rows):
+    """The workspace of an in-place kernel for up to ``rows`` rows: ``buffers`` = (float,
+    int64, bool) counts, in the order the kernel unpacks them."""
+    return tuple([np.empty(rows) for _ in range(buffers[0])]
+                 + [np.empty(rows, dtype=np.int64) for _ in range(buffers[1])]
+                 + [np.empty(rows, dtype=bool) for _ in range(buffers[2])])
+
+
 _TRIG_REDUCE_BELOW = 1e6
 
 
@@ -52,6 +69,17 @@ def _sin_cos(x):
         fast = np.abs(x) < _TRIG_REDUCE_BELOW
         sine = np.where(fast, sine, np.sin(x))
         cosine = np.where(fast, cosine, np.cos(x))
+    return sine, cosine
+
+
+def _sin_cos_tangent(x):
+    """(sin x, cos x) from np.tan of the half angle (derive/in_place.py SIN_COS_TANGENT):
+    vectorized, within about one ulp of libm and of _sin_cos, but not bit-identical to the
+    generated C."""
+    h = np.tan(x * 0.5)
+    q = 2.0 / (1.0 + h * h)
+    sine = h * q
+    cosine = q - 1.0
     return sine, cosine
 
 

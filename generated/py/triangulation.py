@@ -17,7 +17,8 @@ leading axes (any batch shape) broadcast against each other. No input checking h
 
 import numpy as np
 
-from ._helpers import _stack, _infinity_unless_positive, _sin_cos, _wrap_angle
+from ._helpers import _stack, _infinity_unless_positive, _sin_cos_tangent, _wrap_angle
+from ._helpers import _fold_wrapped, _workspace
 
 OPS = {
     "triangulate": (12133, 169),
@@ -29,6 +30,14 @@ OPS = {
     "triangulate_font_llagunes": (14524, 110),
 }
 
+
+WORKSPACE = {
+    "triangulate": (16, 0, 1),  # 132 calls
+    "triangulate_with_jacobian": (31, 0, 1),  # 191 calls
+    "pose_covariance": (33, 0, 1),  # 207 calls
+    "pose_bias": (49, 0, 1),  # 350 calls
+}
+"""Buffers (float64, int64, bool) of the in-place kernels' workspaces, and their calls."""
 
 
 
@@ -54,10 +63,10 @@ def triangulate(bearings, landmarks, out=None):
     landmarks_4 = landmarks[..., 4]
     landmarks_5 = landmarks[..., 5]
     t0 = bearings_1 - bearings_2
-    t1, t10 = _sin_cos(t0)
+    t1, t10 = _sin_cos_tangent(t0)
     t2 = landmarks_0 - landmarks_2
     t3 = bearings_0 - bearings_1
-    t6, t4 = _sin_cos(t3)
+    t6, t4 = _sin_cos_tangent(t3)
     t5 = landmarks_1 - landmarks_3
     t7 = t2*t4 + t5*t6
     t9 = landmarks_4 - landmarks_2
@@ -89,6 +98,170 @@ def triangulate(bearings, landmarks, out=None):
     )
 
 
+def triangulate_into(bearings, landmarks, out, work):
+    """triangulate in place (derive/in_place.py): the same operations in the same
+    order, so bit-identical results, each written into a buffer of ``work`` instead of a
+    new array. bearings: (rows, 3); the other inputs broadcast
+    against its rows. out: the 2 C-contiguous float64 result arrays (rows, ...), written
+    and returned. work: triangulate_workspace(rows) or views of its arrays' first rows.
+    """
+    w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15, m0, = work
+    out_pose = out[0].reshape(-1, 3)
+    out_reliability = out[1]
+    bearings_0 = bearings[..., 0]
+    bearings_1 = bearings[..., 1]
+    bearings_2 = bearings[..., 2]
+    landmarks_0 = landmarks[..., 0]
+    landmarks_1 = landmarks[..., 1]
+    landmarks_2 = landmarks[..., 2]
+    landmarks_3 = landmarks[..., 3]
+    landmarks_4 = landmarks[..., 4]
+    landmarks_5 = landmarks[..., 5]
+    t2 = landmarks_0 - landmarks_2
+    t5 = landmarks_1 - landmarks_3
+    t9 = landmarks_4 - landmarks_2
+    t12 = landmarks_5 - landmarks_3
+    t32 = 1e-09*(t12*t12) + 1e-09*(t2*t2) + 1e-09*(t5*t5) + 1e-09*(t9*t9)
+    np.subtract(bearings_1, bearings_2, out=w0)
+    np.multiply(w0, 0.5, out=w0)
+    np.tan(w0, out=w0)
+    np.multiply(w0, w0, out=w1)
+    np.add(1.0, w1, out=w1)
+    np.divide(2.0, w1, out=w1)
+    np.multiply(w0, w1, out=w0)
+    np.subtract(w1, 1.0, out=w1)
+    np.subtract(bearings_0, bearings_1, out=w2)
+    np.multiply(w2, 0.5, out=w2)
+    np.tan(w2, out=w2)
+    np.multiply(w2, w2, out=w3)
+    np.add(1.0, w3, out=w3)
+    np.divide(2.0, w3, out=w3)
+    np.multiply(w2, w3, out=w2)
+    np.subtract(w3, 1.0, out=w3)
+    np.multiply(t2, w3, out=w4)
+    np.multiply(t5, w2, out=w5)
+    np.add(w4, w5, out=w5)
+    np.multiply(w1, t9, out=w4)
+    np.multiply(w0, t12, out=w6)
+    np.subtract(w4, w6, out=w6)
+    np.multiply(w0, w3, out=w4)
+    np.multiply(w1, w2, out=w7)
+    np.add(w4, w7, out=w7)
+    np.multiply(w3, t5, out=w4)
+    np.multiply(t2, w2, out=w8)
+    np.subtract(w4, w8, out=w8)
+    np.multiply(w0, t9, out=w4)
+    np.multiply(w1, t12, out=w9)
+    np.add(w4, w9, out=w9)
+    np.multiply(w0, w2, out=w4)
+    np.multiply(w1, w3, out=w10)
+    np.subtract(w10, w4, out=w10)
+    np.multiply(w7, landmarks_1 + landmarks_5 - 2.0 * landmarks_3, out=w11)
+    np.multiply(w10, landmarks_4 - landmarks_0, out=w12)
+    np.subtract(w11, w12, out=w12)
+    np.multiply(w7, landmarks_0 + landmarks_4 - 2.0 * landmarks_2, out=w11)
+    np.multiply(w10, landmarks_5 - landmarks_1, out=w13)
+    np.add(w11, w13, out=w13)
+    np.multiply(w8, w12, out=w11)
+    np.multiply(w13, w5, out=w14)
+    np.add(w11, w14, out=w14)
+    np.multiply(w0, w14, out=w14)
+    np.multiply(w6, w8, out=w11)
+    np.multiply(w9, w5, out=w15)
+    np.subtract(w11, w15, out=w15)
+    np.multiply(w7, w15, out=w15)
+    np.add(w14, w15, out=w15)
+    np.multiply(w6, w13, out=w13)
+    np.multiply(w9, w12, out=w12)
+    np.add(w13, w12, out=w12)
+    np.multiply(w2, w12, out=w12)
+    np.add(w15, w12, out=w12)
+    np.divide(1.0, w12, out=w12)
+    np.multiply(w7, t12 * t5 + t2 * t9, out=w15)
+    np.multiply(w10, t12 * t2 - t5 * t9, out=w13)
+    np.add(w15, w13, out=w13)
+    np.multiply(w12, w13, out=w13)
+    np.multiply(w0, w5, out=w5)
+    np.multiply(w6, w2, out=w6)
+    np.add(w5, w6, out=w6)
+    np.multiply(w13, w6, out=w6)
+    np.add(landmarks_2, w6, out=w6)
+    np.subtract(landmarks_2, w6, out=w5)
+    np.subtract(landmarks_4, w6, out=w15)
+    np.subtract(landmarks_0, w6, out=w14)
+    np.multiply(w0, w8, out=w8)
+    np.multiply(w9, w2, out=w9)
+    np.add(w8, w9, out=w9)
+    np.multiply(w13, w9, out=w9)
+    np.add(landmarks_3, w9, out=w9)
+    np.subtract(landmarks_3, w9, out=w13)
+    np.subtract(landmarks_5, w9, out=w8)
+    np.subtract(landmarks_1, w9, out=w11)
+    np.copyto(out_pose[:, 0], w6)
+    np.copyto(out_pose[:, 1], w9)
+    np.multiply(w7, w15, out=w9)
+    np.multiply(w10, w8, out=w6)
+    np.add(w9, w6, out=w6)
+    np.multiply(w5, w2, out=w9)
+    np.add(w6, w9, out=w9)
+    np.multiply(w13, w3, out=w6)
+    np.add(w9, w6, out=w6)
+    np.add(w6, w11, out=w6)
+    np.multiply(w10, w15, out=w10)
+    np.multiply(w5, w3, out=w9)
+    np.add(w10, w9, out=w9)
+    np.add(w9, w14, out=w9)
+    np.multiply(w7, w8, out=w10)
+    np.subtract(w9, w10, out=w10)
+    np.multiply(w13, w2, out=w9)
+    np.subtract(w10, w9, out=w9)
+    np.arctan2(w6, w9, out=w9)
+    np.subtract(w9, bearings_0, out=w9)
+    np.subtract(w9, np.pi, out=w6)
+    np.divide(w6, 2.0 * np.pi, out=w6)
+    np.ceil(w6, out=w6)
+    np.multiply(2.0 * np.pi, w6, out=w6)
+    np.subtract(w9, w6, out=out_pose[:, 2])
+    _fold_wrapped(out_pose[:, 2])
+    np.multiply(w7, w4, out=w4)
+    np.multiply(w4, w12, out=w12)
+    np.abs(w12, out=w12)
+    np.multiply(w5, w14, out=w4)
+    np.multiply(w13, w11, out=w7)
+    np.add(w4, w7, out=w7)
+    np.multiply(w3, w7, out=w7)
+    np.subtract(w7, t32, out=w7)
+    np.multiply(w13, w14, out=w14)
+    np.multiply(w5, w11, out=w11)
+    np.subtract(w14, w11, out=w11)
+    np.multiply(w2, w11, out=w11)
+    np.subtract(w7, w11, out=w11)
+    np.greater(w11, 0.0, out=m0)
+    np.divide(1.0, m0, out=w11)
+    np.subtract(w11, 1.0, out=w11)
+    np.add(w12, w11, out=w11)
+    np.multiply(w5, w15, out=w12)
+    np.multiply(w13, w8, out=w7)
+    np.add(w12, w7, out=w7)
+    np.multiply(w1, w7, out=w7)
+    np.multiply(w5, w8, out=w8)
+    np.multiply(w13, w15, out=w15)
+    np.subtract(w8, w15, out=w15)
+    np.multiply(w0, w15, out=w15)
+    np.subtract(w7, w15, out=w15)
+    np.subtract(w15, t32, out=w15)
+    np.greater(w15, 0.0, out=m0)
+    np.divide(1.0, m0, out=w15)
+    np.subtract(w15, 1.0, out=w15)
+    np.add(w11, w15, out=out_reliability)
+    return out
+
+
+def triangulate_workspace(rows):
+    """The buffers triangulate_into needs for up to ``rows`` rows."""
+    return _workspace(WORKSPACE["triangulate"], rows)
+
+
 def triangulate_with_jacobian(bearings, landmarks, out=None):
     """Pose and J = ∂(x, y, ψ)/∂θ = H⁻¹ at the triangulated pose.
 
@@ -112,10 +285,10 @@ def triangulate_with_jacobian(bearings, landmarks, out=None):
     landmarks_4 = landmarks[..., 4]
     landmarks_5 = landmarks[..., 5]
     t0 = bearings_1 - bearings_2
-    t1, t10 = _sin_cos(t0)
+    t1, t10 = _sin_cos_tangent(t0)
     t2 = landmarks_0 - landmarks_2
     t3 = bearings_0 - bearings_1
-    t6, t4 = _sin_cos(t3)
+    t6, t4 = _sin_cos_tangent(t3)
     t5 = landmarks_1 - landmarks_3
     t7 = t2*t4 + t5*t6
     t9 = landmarks_4 - landmarks_2
@@ -170,6 +343,230 @@ def triangulate_with_jacobian(bearings, landmarks, out=None):
     )
 
 
+def triangulate_with_jacobian_into(bearings, landmarks, out, work):
+    """triangulate_with_jacobian in place (derive/in_place.py): the same operations in the same
+    order, so bit-identical results, each written into a buffer of ``work`` instead of a
+    new array. bearings: (rows, 3); the other inputs broadcast
+    against its rows. out: the 3 C-contiguous float64 result arrays (rows, ...), written
+    and returned. work: triangulate_with_jacobian_workspace(rows) or views of its arrays' first rows.
+    """
+    w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15, w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, m0, = work
+    out_pose = out[0].reshape(-1, 3)
+    out_jacobian = out[1].reshape(-1, 9)
+    out_reliability = out[2]
+    bearings_0 = bearings[..., 0]
+    bearings_1 = bearings[..., 1]
+    bearings_2 = bearings[..., 2]
+    landmarks_0 = landmarks[..., 0]
+    landmarks_1 = landmarks[..., 1]
+    landmarks_2 = landmarks[..., 2]
+    landmarks_3 = landmarks[..., 3]
+    landmarks_4 = landmarks[..., 4]
+    landmarks_5 = landmarks[..., 5]
+    t2 = landmarks_0 - landmarks_2
+    t5 = landmarks_1 - landmarks_3
+    t9 = landmarks_4 - landmarks_2
+    t12 = landmarks_5 - landmarks_3
+    t48 = 1e-09*(t12*t12) + 1e-09*(t2*t2) + 1e-09*(t5*t5) + 1e-09*(t9*t9)
+    np.subtract(bearings_1, bearings_2, out=w0)
+    np.multiply(w0, 0.5, out=w0)
+    np.tan(w0, out=w0)
+    np.multiply(w0, w0, out=w1)
+    np.add(1.0, w1, out=w1)
+    np.divide(2.0, w1, out=w1)
+    np.multiply(w0, w1, out=w0)
+    np.subtract(w1, 1.0, out=w1)
+    np.subtract(bearings_0, bearings_1, out=w2)
+    np.multiply(w2, 0.5, out=w2)
+    np.tan(w2, out=w2)
+    np.multiply(w2, w2, out=w3)
+    np.add(1.0, w3, out=w3)
+    np.divide(2.0, w3, out=w3)
+    np.multiply(w2, w3, out=w2)
+    np.subtract(w3, 1.0, out=w3)
+    np.multiply(t2, w3, out=w4)
+    np.multiply(t5, w2, out=w5)
+    np.add(w4, w5, out=w5)
+    np.multiply(w1, t9, out=w4)
+    np.multiply(w0, t12, out=w6)
+    np.subtract(w4, w6, out=w6)
+    np.multiply(w0, w3, out=w4)
+    np.multiply(w1, w2, out=w7)
+    np.add(w4, w7, out=w7)
+    np.multiply(w3, t5, out=w4)
+    np.multiply(t2, w2, out=w8)
+    np.subtract(w4, w8, out=w8)
+    np.multiply(w0, t9, out=w4)
+    np.multiply(w1, t12, out=w9)
+    np.add(w4, w9, out=w9)
+    np.multiply(w0, w2, out=w4)
+    np.multiply(w1, w3, out=w10)
+    np.subtract(w10, w4, out=w10)
+    np.multiply(w7, landmarks_1 + landmarks_5 - 2.0 * landmarks_3, out=w11)
+    np.multiply(w10, landmarks_4 - landmarks_0, out=w12)
+    np.subtract(w11, w12, out=w12)
+    np.multiply(w7, landmarks_0 + landmarks_4 - 2.0 * landmarks_2, out=w11)
+    np.multiply(w10, landmarks_5 - landmarks_1, out=w13)
+    np.add(w11, w13, out=w13)
+    np.multiply(w8, w12, out=w11)
+    np.multiply(w13, w5, out=w14)
+    np.add(w11, w14, out=w14)
+    np.multiply(w0, w14, out=w14)
+    np.multiply(w6, w8, out=w11)
+    np.multiply(w9, w5, out=w15)
+    np.subtract(w11, w15, out=w15)
+    np.multiply(w7, w15, out=w15)
+    np.add(w14, w15, out=w15)
+    np.multiply(w6, w13, out=w13)
+    np.multiply(w9, w12, out=w12)
+    np.add(w13, w12, out=w12)
+    np.multiply(w2, w12, out=w12)
+    np.add(w15, w12, out=w12)
+    np.divide(1.0, w12, out=w12)
+    np.multiply(w7, t12 * t5 + t2 * t9, out=w15)
+    np.multiply(w10, t12 * t2 - t5 * t9, out=w13)
+    np.add(w15, w13, out=w13)
+    np.multiply(w12, w13, out=w13)
+    np.multiply(w0, w5, out=w5)
+    np.multiply(w6, w2, out=w6)
+    np.add(w5, w6, out=w6)
+    np.multiply(w13, w6, out=w6)
+    np.add(landmarks_2, w6, out=w6)
+    np.subtract(landmarks_2, w6, out=w5)
+    np.subtract(landmarks_4, w6, out=w15)
+    np.subtract(landmarks_0, w6, out=w14)
+    np.multiply(w0, w8, out=w8)
+    np.multiply(w9, w2, out=w9)
+    np.add(w8, w9, out=w9)
+    np.multiply(w13, w9, out=w9)
+    np.add(landmarks_3, w9, out=w9)
+    np.subtract(landmarks_3, w9, out=w13)
+    np.multiply(w5, w5, out=w8)
+    np.multiply(w13, w13, out=w11)
+    np.add(w8, w11, out=w11)
+    np.divide(1.0, w11, out=w11)
+    np.multiply(w5, w11, out=w8)
+    np.subtract(landmarks_5, w9, out=w16)
+    np.multiply(w15, w15, out=w17)
+    np.multiply(w16, w16, out=w18)
+    np.add(w17, w18, out=w18)
+    np.divide(1.0, w18, out=w18)
+    np.multiply(w15, w18, out=w17)
+    np.subtract(w8, w17, out=w19)
+    np.subtract(landmarks_1, w9, out=w20)
+    np.multiply(w20, w20, out=w21)
+    np.multiply(w14, w14, out=w22)
+    np.add(w21, w22, out=w22)
+    np.divide(1.0, w22, out=w22)
+    np.multiply(w20, w22, out=w21)
+    np.multiply(w13, w11, out=w23)
+    np.multiply(w16, w18, out=w18)
+    np.subtract(w23, w18, out=w24)
+    np.multiply(w14, w22, out=w25)
+    np.multiply(w17, w23, out=w26)
+    np.multiply(w8, w18, out=w27)
+    np.subtract(w26, w27, out=w27)
+    np.multiply(w19, w21, out=w26)
+    np.add(w26, w27, out=w26)
+    np.multiply(w24, w25, out=w28)
+    np.subtract(w26, w28, out=w28)
+    np.divide(1.0, w28, out=w28)
+    np.multiply(w19, w28, out=w19)
+    np.subtract(w17, w25, out=w26)
+    np.multiply(w28, w26, out=w26)
+    np.subtract(w25, w8, out=w8)
+    np.multiply(w28, w8, out=w8)
+    np.multiply(w24, w28, out=w24)
+    np.subtract(w18, w21, out=w29)
+    np.multiply(w28, w29, out=w29)
+    np.subtract(w21, w23, out=w30)
+    np.multiply(w28, w30, out=w30)
+    np.negative(w27, out=w27)
+    np.multiply(w27, w28, out=w27)
+    np.multiply(w17, w21, out=w21)
+    np.multiply(w18, w25, out=w18)
+    np.subtract(w21, w18, out=w18)
+    np.multiply(w28, w18, out=w18)
+    np.multiply(w23, w25, out=w25)
+    np.multiply(w5, w11, out=w11)
+    np.multiply(w11, w20, out=w11)
+    np.multiply(w11, w22, out=w22)
+    np.subtract(w25, w22, out=w22)
+    np.multiply(w28, w22, out=w22)
+    np.copyto(out_pose[:, 0], w6)
+    np.copyto(out_pose[:, 1], w9)
+    np.multiply(w7, w15, out=w9)
+    np.multiply(w10, w16, out=w6)
+    np.add(w9, w6, out=w6)
+    np.multiply(w5, w2, out=w9)
+    np.add(w6, w9, out=w9)
+    np.multiply(w13, w3, out=w6)
+    np.add(w9, w6, out=w6)
+    np.add(w6, w20, out=w6)
+    np.multiply(w10, w15, out=w10)
+    np.multiply(w5, w3, out=w9)
+    np.add(w10, w9, out=w9)
+    np.add(w9, w14, out=w9)
+    np.multiply(w7, w16, out=w10)
+    np.subtract(w9, w10, out=w10)
+    np.multiply(w13, w2, out=w9)
+    np.subtract(w10, w9, out=w9)
+    np.arctan2(w6, w9, out=w9)
+    np.subtract(w9, bearings_0, out=w9)
+    np.subtract(w9, np.pi, out=w6)
+    np.divide(w6, 2.0 * np.pi, out=w6)
+    np.ceil(w6, out=w6)
+    np.multiply(2.0 * np.pi, w6, out=w6)
+    np.subtract(w9, w6, out=out_pose[:, 2])
+    _fold_wrapped(out_pose[:, 2])
+    np.copyto(out_jacobian[:, 0], w19)
+    np.copyto(out_jacobian[:, 1], w26)
+    np.copyto(out_jacobian[:, 2], w8)
+    np.copyto(out_jacobian[:, 3], w24)
+    np.copyto(out_jacobian[:, 4], w29)
+    np.copyto(out_jacobian[:, 5], w30)
+    np.copyto(out_jacobian[:, 6], w27)
+    np.copyto(out_jacobian[:, 7], w18)
+    np.copyto(out_jacobian[:, 8], w22)
+    np.multiply(w7, w4, out=w4)
+    np.multiply(w4, w12, out=w12)
+    np.abs(w12, out=w12)
+    np.multiply(w5, w15, out=w4)
+    np.multiply(w13, w16, out=w7)
+    np.add(w4, w7, out=w7)
+    np.multiply(w1, w7, out=w7)
+    np.multiply(w5, w16, out=w16)
+    np.multiply(w13, w15, out=w15)
+    np.subtract(w16, w15, out=w15)
+    np.multiply(w0, w15, out=w15)
+    np.subtract(w7, w15, out=w15)
+    np.subtract(w15, t48, out=w15)
+    np.greater(w15, 0.0, out=m0)
+    np.divide(1.0, m0, out=w15)
+    np.subtract(w15, 1.0, out=w15)
+    np.add(w12, w15, out=w15)
+    np.multiply(w5, w14, out=w12)
+    np.multiply(w13, w20, out=w7)
+    np.add(w12, w7, out=w7)
+    np.multiply(w3, w7, out=w7)
+    np.subtract(w7, t48, out=w7)
+    np.multiply(w13, w14, out=w14)
+    np.multiply(w5, w20, out=w20)
+    np.subtract(w14, w20, out=w20)
+    np.multiply(w2, w20, out=w20)
+    np.subtract(w7, w20, out=w20)
+    np.greater(w20, 0.0, out=m0)
+    np.divide(1.0, m0, out=w20)
+    np.subtract(w20, 1.0, out=w20)
+    np.add(w15, w20, out=out_reliability)
+    return out
+
+
+def triangulate_with_jacobian_workspace(rows):
+    """The buffers triangulate_with_jacobian_into needs for up to ``rows`` rows."""
+    return _workspace(WORKSPACE["triangulate_with_jacobian"], rows)
+
+
 def pose_hessian_diagonal(bearings, landmarks, out=None):
     """Second derivatives ∂²pose/∂θk² (row: pose component, column: k).
 
@@ -192,10 +589,10 @@ def pose_hessian_diagonal(bearings, landmarks, out=None):
     landmarks_4 = landmarks[..., 4]
     landmarks_5 = landmarks[..., 5]
     t0 = bearings_1 - bearings_2
-    t1, t10 = _sin_cos(t0)
+    t1, t10 = _sin_cos_tangent(t0)
     t2 = landmarks_0 - landmarks_2
     t3 = bearings_0 - bearings_1
-    t6, t4 = _sin_cos(t3)
+    t6, t4 = _sin_cos_tangent(t3)
     t5 = landmarks_1 - landmarks_3
     t7 = t2*t4 + t5*t6
     t9 = landmarks_4 - landmarks_2
@@ -315,10 +712,10 @@ def pose_covariance(bearings, landmarks, sigma, out=None):
     sigma_1 = sigma[..., 1]
     sigma_2 = sigma[..., 2]
     t0 = bearings_1 - bearings_2
-    t1, t10 = _sin_cos(t0)
+    t1, t10 = _sin_cos_tangent(t0)
     t2 = landmarks_0 - landmarks_2
     t3 = bearings_0 - bearings_1
-    t6, t4 = _sin_cos(t3)
+    t6, t4 = _sin_cos_tangent(t3)
     t5 = landmarks_1 - landmarks_3
     t7 = t2*t4 + t5*t6
     t9 = landmarks_4 - landmarks_2
@@ -381,6 +778,251 @@ def pose_covariance(bearings, landmarks, sigma, out=None):
     )
 
 
+def pose_covariance_into(bearings, landmarks, sigma, out, work):
+    """pose_covariance in place (derive/in_place.py): the same operations in the same
+    order, so bit-identical results, each written into a buffer of ``work`` instead of a
+    new array. bearings: (rows, 3); the other inputs broadcast
+    against its rows. out: the 2 C-contiguous float64 result arrays (rows, ...), written
+    and returned. work: pose_covariance_workspace(rows) or views of its arrays' first rows.
+    """
+    w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15, w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31, w32, m0, = work
+    out_covariance = out[0].reshape(-1, 9)
+    out_reliability = out[1]
+    bearings_0 = bearings[..., 0]
+    bearings_1 = bearings[..., 1]
+    bearings_2 = bearings[..., 2]
+    landmarks_0 = landmarks[..., 0]
+    landmarks_1 = landmarks[..., 1]
+    landmarks_2 = landmarks[..., 2]
+    landmarks_3 = landmarks[..., 3]
+    landmarks_4 = landmarks[..., 4]
+    landmarks_5 = landmarks[..., 5]
+    sigma_0 = sigma[..., 0]
+    sigma_1 = sigma[..., 1]
+    sigma_2 = sigma[..., 2]
+    t2 = landmarks_0 - landmarks_2
+    t5 = landmarks_1 - landmarks_3
+    t9 = landmarks_4 - landmarks_2
+    t12 = landmarks_5 - landmarks_3
+    t47 = (sigma_0*sigma_0)
+    t48 = (sigma_1*sigma_1)
+    t49 = (sigma_2*sigma_2)
+    t56 = 1e-09*(t12*t12) + 1e-09*(t2*t2) + 1e-09*(t5*t5) + 1e-09*(t9*t9)
+    np.subtract(bearings_1, bearings_2, out=w0)
+    np.multiply(w0, 0.5, out=w0)
+    np.tan(w0, out=w0)
+    np.multiply(w0, w0, out=w1)
+    np.add(1.0, w1, out=w1)
+    np.divide(2.0, w1, out=w1)
+    np.multiply(w0, w1, out=w0)
+    np.subtract(w1, 1.0, out=w1)
+    np.subtract(bearings_0, bearings_1, out=w2)
+    np.multiply(w2, 0.5, out=w2)
+    np.tan(w2, out=w2)
+    np.multiply(w2, w2, out=w3)
+    np.add(1.0, w3, out=w3)
+    np.divide(2.0, w3, out=w3)
+    np.multiply(w2, w3, out=w2)
+    np.subtract(w3, 1.0, out=w3)
+    np.multiply(t2, w3, out=w4)
+    np.multiply(t5, w2, out=w5)
+    np.add(w4, w5, out=w5)
+    np.multiply(w1, t9, out=w4)
+    np.multiply(w0, t12, out=w6)
+    np.subtract(w4, w6, out=w6)
+    np.multiply(w0, w3, out=w4)
+    np.multiply(w1, w2, out=w7)
+    np.add(w4, w7, out=w7)
+    np.multiply(w3, t5, out=w4)
+    np.multiply(t2, w2, out=w8)
+    np.subtract(w4, w8, out=w8)
+    np.multiply(w0, t9, out=w4)
+    np.multiply(w1, t12, out=w9)
+    np.add(w4, w9, out=w9)
+    np.multiply(w0, w2, out=w4)
+    np.multiply(w1, w3, out=w10)
+    np.subtract(w10, w4, out=w10)
+    np.multiply(w7, landmarks_1 + landmarks_5 - 2.0 * landmarks_3, out=w11)
+    np.multiply(w10, landmarks_4 - landmarks_0, out=w12)
+    np.subtract(w11, w12, out=w12)
+    np.multiply(w7, landmarks_0 + landmarks_4 - 2.0 * landmarks_2, out=w11)
+    np.multiply(w10, landmarks_5 - landmarks_1, out=w13)
+    np.add(w11, w13, out=w13)
+    np.multiply(w8, w12, out=w11)
+    np.multiply(w13, w5, out=w14)
+    np.add(w11, w14, out=w14)
+    np.multiply(w0, w14, out=w14)
+    np.multiply(w6, w8, out=w11)
+    np.multiply(w9, w5, out=w15)
+    np.subtract(w11, w15, out=w15)
+    np.multiply(w7, w15, out=w15)
+    np.add(w14, w15, out=w15)
+    np.multiply(w6, w13, out=w13)
+    np.multiply(w9, w12, out=w12)
+    np.add(w13, w12, out=w12)
+    np.multiply(w2, w12, out=w12)
+    np.add(w15, w12, out=w12)
+    np.divide(1.0, w12, out=w12)
+    np.multiply(w7, t12 * t5 + t2 * t9, out=w15)
+    np.multiply(w10, t12 * t2 - t5 * t9, out=w10)
+    np.add(w15, w10, out=w10)
+    np.multiply(w12, w10, out=w10)
+    np.multiply(w0, w5, out=w5)
+    np.multiply(w6, w2, out=w6)
+    np.add(w5, w6, out=w6)
+    np.multiply(w10, w6, out=w6)
+    np.add(landmarks_2, w6, out=w6)
+    np.subtract(landmarks_2, w6, out=w5)
+    np.subtract(landmarks_4, w6, out=w15)
+    np.subtract(landmarks_0, w6, out=w6)
+    np.multiply(w0, w8, out=w8)
+    np.multiply(w9, w2, out=w9)
+    np.add(w8, w9, out=w9)
+    np.multiply(w10, w9, out=w9)
+    np.add(landmarks_3, w9, out=w9)
+    np.subtract(landmarks_3, w9, out=w10)
+    np.multiply(w5, w5, out=w8)
+    np.multiply(w10, w10, out=w13)
+    np.add(w8, w13, out=w13)
+    np.divide(1.0, w13, out=w13)
+    np.multiply(w5, w13, out=w8)
+    np.subtract(landmarks_5, w9, out=w14)
+    np.multiply(w15, w15, out=w11)
+    np.multiply(w14, w14, out=w16)
+    np.add(w11, w16, out=w16)
+    np.divide(1.0, w16, out=w16)
+    np.multiply(w15, w16, out=w11)
+    np.subtract(w8, w11, out=w17)
+    np.subtract(landmarks_1, w9, out=w9)
+    np.multiply(w9, w9, out=w18)
+    np.multiply(w6, w6, out=w19)
+    np.add(w18, w19, out=w19)
+    np.divide(1.0, w19, out=w19)
+    np.multiply(w9, w19, out=w18)
+    np.multiply(w10, w13, out=w20)
+    np.multiply(w14, w16, out=w16)
+    np.subtract(w20, w16, out=w21)
+    np.multiply(w6, w19, out=w22)
+    np.multiply(w11, w20, out=w23)
+    np.multiply(w8, w16, out=w24)
+    np.subtract(w23, w24, out=w24)
+    np.multiply(w17, w18, out=w23)
+    np.add(w23, w24, out=w23)
+    np.multiply(w21, w22, out=w25)
+    np.subtract(w23, w25, out=w25)
+    np.divide(1.0, w25, out=w25)
+    np.multiply(w17, w25, out=w17)
+    np.multiply(w17, t47, out=w23)
+    np.subtract(w11, w22, out=w26)
+    np.multiply(w25, w26, out=w26)
+    np.multiply(w26, t48, out=w27)
+    np.subtract(w22, w8, out=w8)
+    np.multiply(w25, w8, out=w8)
+    np.multiply(w8, t49, out=w28)
+    np.multiply(w21, w25, out=w21)
+    np.subtract(w16, w18, out=w29)
+    np.multiply(w25, w29, out=w29)
+    np.subtract(w18, w20, out=w30)
+    np.multiply(w25, w30, out=w30)
+    np.multiply(w21, w23, out=w31)
+    np.multiply(w29, w27, out=w32)
+    np.add(w31, w32, out=w32)
+    np.multiply(w30, w28, out=w31)
+    np.add(w32, w31, out=w31)
+    np.negative(w24, out=w24)
+    np.multiply(w24, w25, out=w24)
+    np.multiply(w11, w18, out=w18)
+    np.multiply(w16, w22, out=w16)
+    np.subtract(w18, w16, out=w16)
+    np.multiply(w25, w16, out=w16)
+    np.multiply(w20, w22, out=w22)
+    np.multiply(w5, w13, out=w13)
+    np.multiply(w13, w9, out=w13)
+    np.multiply(w13, w19, out=w19)
+    np.subtract(w22, w19, out=w19)
+    np.multiply(w25, w19, out=w19)
+    np.multiply(w24, w23, out=w23)
+    np.multiply(w16, w27, out=w27)
+    np.add(w23, w27, out=w27)
+    np.multiply(w19, w28, out=w28)
+    np.add(w27, w28, out=w28)
+    np.multiply(w21, w24, out=w27)
+    np.multiply(w27, t47, out=w27)
+    np.multiply(w29, w16, out=w23)
+    np.multiply(w23, t48, out=w23)
+    np.add(w27, w23, out=w23)
+    np.multiply(w30, w19, out=w27)
+    np.multiply(w27, t49, out=w27)
+    np.add(w23, w27, out=w27)
+    np.multiply(w17, w17, out=w17)
+    np.multiply(w17, t47, out=w17)
+    np.multiply(w26, w26, out=w26)
+    np.multiply(w26, t48, out=w26)
+    np.add(w17, w26, out=w26)
+    np.multiply(w8, w8, out=w8)
+    np.multiply(w8, t49, out=w8)
+    np.add(w26, w8, out=out_covariance[:, 0])
+    np.copyto(out_covariance[:, 1], w31)
+    np.copyto(out_covariance[:, 2], w28)
+    np.copyto(out_covariance[:, 3], w31)
+    np.multiply(w21, w21, out=w21)
+    np.multiply(w21, t47, out=w21)
+    np.multiply(w29, w29, out=w29)
+    np.multiply(w29, t48, out=w29)
+    np.add(w21, w29, out=w29)
+    np.multiply(w30, w30, out=w30)
+    np.multiply(w30, t49, out=w30)
+    np.add(w29, w30, out=out_covariance[:, 4])
+    np.copyto(out_covariance[:, 5], w27)
+    np.copyto(out_covariance[:, 6], w28)
+    np.copyto(out_covariance[:, 7], w27)
+    np.multiply(w24, w24, out=w24)
+    np.multiply(w24, t47, out=w24)
+    np.multiply(w16, w16, out=w16)
+    np.multiply(w16, t48, out=w16)
+    np.add(w24, w16, out=w16)
+    np.multiply(w19, w19, out=w19)
+    np.multiply(w19, t49, out=w19)
+    np.add(w16, w19, out=out_covariance[:, 8])
+    np.multiply(w7, w4, out=w4)
+    np.multiply(w4, w12, out=w12)
+    np.abs(w12, out=w12)
+    np.multiply(w5, w15, out=w4)
+    np.multiply(w10, w14, out=w7)
+    np.add(w4, w7, out=w7)
+    np.multiply(w1, w7, out=w7)
+    np.multiply(w5, w14, out=w14)
+    np.multiply(w10, w15, out=w15)
+    np.subtract(w14, w15, out=w15)
+    np.multiply(w0, w15, out=w15)
+    np.subtract(w7, w15, out=w15)
+    np.subtract(w15, t56, out=w15)
+    np.greater(w15, 0.0, out=m0)
+    np.divide(1.0, m0, out=w15)
+    np.subtract(w15, 1.0, out=w15)
+    np.add(w12, w15, out=w15)
+    np.multiply(w5, w6, out=w12)
+    np.multiply(w10, w9, out=w7)
+    np.add(w12, w7, out=w7)
+    np.multiply(w3, w7, out=w7)
+    np.subtract(w7, t56, out=w7)
+    np.multiply(w10, w6, out=w6)
+    np.multiply(w5, w9, out=w9)
+    np.subtract(w6, w9, out=w9)
+    np.multiply(w2, w9, out=w9)
+    np.subtract(w7, w9, out=w9)
+    np.greater(w9, 0.0, out=m0)
+    np.divide(1.0, m0, out=w9)
+    np.subtract(w9, 1.0, out=w9)
+    np.add(w15, w9, out=out_reliability)
+    return out
+
+
+def pose_covariance_workspace(rows):
+    """The buffers pose_covariance_into needs for up to ``rows`` rows."""
+    return _workspace(WORKSPACE["pose_covariance"], rows)
+
+
 def pose_bias(bearings, landmarks, sigma, out=None):
     """Second-order pose bias ½ Σk ∂²pose/∂θk² σk² (paper, Section 3).
 
@@ -407,10 +1049,10 @@ def pose_bias(bearings, landmarks, sigma, out=None):
     sigma_1 = sigma[..., 1]
     sigma_2 = sigma[..., 2]
     t0 = bearings_1 - bearings_2
-    t1, t10 = _sin_cos(t0)
+    t1, t10 = _sin_cos_tangent(t0)
     t2 = landmarks_0 - landmarks_2
     t3 = bearings_0 - bearings_1
-    t6, t4 = _sin_cos(t3)
+    t6, t4 = _sin_cos_tangent(t3)
     t5 = landmarks_1 - landmarks_3
     t7 = t2*t4 + t5*t6
     t9 = landmarks_4 - landmarks_2
@@ -507,6 +1149,396 @@ def pose_bias(bearings, landmarks, sigma, out=None):
     )
 
 
+def pose_bias_into(bearings, landmarks, sigma, out, work):
+    """pose_bias in place (derive/in_place.py): the same operations in the same
+    order, so bit-identical results, each written into a buffer of ``work`` instead of a
+    new array. bearings: (rows, 3); the other inputs broadcast
+    against its rows. out: the 2 C-contiguous float64 result arrays (rows, ...), written
+    and returned. work: pose_bias_workspace(rows) or views of its arrays' first rows.
+    """
+    w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15, w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31, w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47, w48, m0, = work
+    out_bias = out[0].reshape(-1, 3)
+    out_reliability = out[1]
+    bearings_0 = bearings[..., 0]
+    bearings_1 = bearings[..., 1]
+    bearings_2 = bearings[..., 2]
+    landmarks_0 = landmarks[..., 0]
+    landmarks_1 = landmarks[..., 1]
+    landmarks_2 = landmarks[..., 2]
+    landmarks_3 = landmarks[..., 3]
+    landmarks_4 = landmarks[..., 4]
+    landmarks_5 = landmarks[..., 5]
+    sigma_0 = sigma[..., 0]
+    sigma_1 = sigma[..., 1]
+    sigma_2 = sigma[..., 2]
+    t2 = landmarks_0 - landmarks_2
+    t5 = landmarks_1 - landmarks_3
+    t9 = landmarks_4 - landmarks_2
+    t12 = landmarks_5 - landmarks_3
+    t19 = 2.0*landmarks_3
+    t21 = 2.0*landmarks_2
+    t81 = (0.5)*(sigma_0*sigma_0)
+    t82 = (0.5)*(sigma_1*sigma_1)
+    t83 = (0.5)*(sigma_2*sigma_2)
+    t92 = 1e-09*(t12*t12) + 1e-09*(t2*t2) + 1e-09*(t5*t5) + 1e-09*(t9*t9)
+    np.subtract(bearings_1, bearings_2, out=w0)
+    np.multiply(w0, 0.5, out=w0)
+    np.tan(w0, out=w0)
+    np.multiply(w0, w0, out=w1)
+    np.add(1.0, w1, out=w1)
+    np.divide(2.0, w1, out=w1)
+    np.multiply(w0, w1, out=w0)
+    np.subtract(w1, 1.0, out=w1)
+    np.subtract(bearings_0, bearings_1, out=w2)
+    np.multiply(w2, 0.5, out=w2)
+    np.tan(w2, out=w2)
+    np.multiply(w2, w2, out=w3)
+    np.add(1.0, w3, out=w3)
+    np.divide(2.0, w3, out=w3)
+    np.multiply(w2, w3, out=w2)
+    np.subtract(w3, 1.0, out=w3)
+    np.multiply(t2, w3, out=w4)
+    np.multiply(t5, w2, out=w5)
+    np.add(w4, w5, out=w5)
+    np.multiply(w1, t9, out=w4)
+    np.multiply(w0, t12, out=w6)
+    np.subtract(w4, w6, out=w6)
+    np.multiply(w0, w3, out=w4)
+    np.multiply(w1, w2, out=w7)
+    np.add(w4, w7, out=w7)
+    np.multiply(w3, t5, out=w4)
+    np.multiply(t2, w2, out=w8)
+    np.subtract(w4, w8, out=w8)
+    np.multiply(w0, t9, out=w4)
+    np.multiply(w1, t12, out=w9)
+    np.add(w4, w9, out=w9)
+    np.multiply(w0, w2, out=w4)
+    np.multiply(w1, w3, out=w10)
+    np.subtract(w10, w4, out=w10)
+    np.multiply(w7, landmarks_1 + landmarks_5 - t19, out=w11)
+    np.multiply(w10, landmarks_4 - landmarks_0, out=w12)
+    np.subtract(w11, w12, out=w12)
+    np.multiply(w7, landmarks_0 + landmarks_4 - t21, out=w11)
+    np.multiply(w10, landmarks_5 - landmarks_1, out=w13)
+    np.add(w11, w13, out=w13)
+    np.multiply(w8, w12, out=w11)
+    np.multiply(w13, w5, out=w14)
+    np.add(w11, w14, out=w14)
+    np.multiply(w0, w14, out=w14)
+    np.multiply(w6, w8, out=w11)
+    np.multiply(w9, w5, out=w15)
+    np.subtract(w11, w15, out=w15)
+    np.multiply(w7, w15, out=w15)
+    np.add(w14, w15, out=w15)
+    np.multiply(w6, w13, out=w13)
+    np.multiply(w9, w12, out=w12)
+    np.add(w13, w12, out=w12)
+    np.multiply(w2, w12, out=w12)
+    np.add(w15, w12, out=w12)
+    np.divide(1.0, w12, out=w12)
+    np.multiply(w7, t12 * t5 + t2 * t9, out=w15)
+    np.multiply(w10, t12 * t2 - t5 * t9, out=w10)
+    np.add(w15, w10, out=w10)
+    np.multiply(w12, w10, out=w10)
+    np.multiply(w0, w5, out=w5)
+    np.multiply(w6, w2, out=w6)
+    np.add(w5, w6, out=w6)
+    np.multiply(w10, w6, out=w6)
+    np.add(landmarks_2, w6, out=w6)
+    np.subtract(landmarks_2, w6, out=w5)
+    np.subtract(landmarks_4, w6, out=w15)
+    np.subtract(landmarks_0, w6, out=w13)
+    np.multiply(2.0, w6, out=w6)
+    np.multiply(w0, w8, out=w8)
+    np.multiply(w9, w2, out=w9)
+    np.add(w8, w9, out=w9)
+    np.multiply(w10, w9, out=w9)
+    np.add(landmarks_3, w9, out=w9)
+    np.subtract(landmarks_3, w9, out=w10)
+    np.multiply(w5, w5, out=w8)
+    np.multiply(w10, w10, out=w14)
+    np.add(w8, w14, out=w14)
+    np.divide(1.0, w14, out=w8)
+    np.multiply(w5, w8, out=w11)
+    np.subtract(landmarks_5, w9, out=w16)
+    np.multiply(w15, w15, out=w17)
+    np.multiply(w16, w16, out=w18)
+    np.add(w17, w18, out=w18)
+    np.divide(1.0, w18, out=w17)
+    np.multiply(w15, w17, out=w19)
+    np.subtract(w11, w19, out=w20)
+    np.subtract(landmarks_1, w9, out=w21)
+    np.multiply(w21, w21, out=w22)
+    np.multiply(w13, w13, out=w23)
+    np.add(w22, w23, out=w23)
+    np.divide(1.0, w23, out=w22)
+    np.multiply(w21, w22, out=w24)
+    np.multiply(w10, w8, out=w25)
+    np.multiply(w16, w17, out=w26)
+    np.subtract(w25, w26, out=w27)
+    np.multiply(w13, w22, out=w28)
+    np.multiply(w19, w25, out=w29)
+    np.multiply(w11, w26, out=w30)
+    np.subtract(w29, w30, out=w30)
+    np.multiply(w20, w24, out=w29)
+    np.add(w29, w30, out=w29)
+    np.multiply(w27, w28, out=w31)
+    np.subtract(w29, w31, out=w31)
+    np.divide(1.0, w31, out=w31)
+    np.multiply(w23, w23, out=w23)
+    np.divide(1.0, w23, out=w23)
+    np.subtract(2.0 * landmarks_0, w6, out=w29)
+    np.multiply(w23, w29, out=w29)
+    np.multiply(w21, w29, out=w32)
+    np.multiply(w14, w14, out=w14)
+    np.divide(1.0, w14, out=w14)
+    np.subtract(t21, w6, out=w33)
+    np.multiply(w14, w33, out=w33)
+    np.multiply(w10, w33, out=w34)
+    np.multiply(w18, w18, out=w18)
+    np.divide(1.0, w18, out=w18)
+    np.subtract(2.0 * landmarks_4, w6, out=w6)
+    np.multiply(w18, w6, out=w6)
+    np.multiply(w16, w6, out=w35)
+    np.multiply(w13, w29, out=w29)
+    np.subtract(w22, w29, out=w29)
+    np.multiply(w5, w33, out=w33)
+    np.subtract(w8, w33, out=w33)
+    np.multiply(w15, w6, out=w6)
+    np.subtract(w17, w6, out=w6)
+    np.multiply(2.0, w9, out=w9)
+    np.subtract(2.0 * landmarks_1, w9, out=w36)
+    np.multiply(w23, w36, out=w36)
+    np.multiply(w13, w36, out=w23)
+    np.subtract(t19, w9, out=w37)
+    np.multiply(w14, w37, out=w37)
+    np.multiply(w5, w37, out=w14)
+    np.subtract(2.0 * landmarks_5, w9, out=w9)
+    np.multiply(w18, w9, out=w9)
+    np.multiply(w15, w9, out=w18)
+    np.multiply(w21, w36, out=w36)
+    np.subtract(w36, w22, out=w36)
+    np.multiply(w10, w37, out=w37)
+    np.subtract(w37, w8, out=w37)
+    np.multiply(w16, w9, out=w9)
+    np.subtract(w9, w17, out=w17)
+    np.multiply(w20, w31, out=w20)
+    np.subtract(w19, w28, out=w9)
+    np.multiply(w31, w9, out=w9)
+    np.subtract(w28, w11, out=w11)
+    np.multiply(w31, w11, out=w11)
+    np.multiply(w20, w32, out=w38)
+    np.multiply(w9, w34, out=w39)
+    np.add(w38, w39, out=w39)
+    np.multiply(w11, w35, out=w38)
+    np.add(w39, w38, out=w38)
+    np.multiply(w20, w29, out=w39)
+    np.multiply(w9, w33, out=w40)
+    np.add(w39, w40, out=w40)
+    np.multiply(w11, w6, out=w39)
+    np.add(w40, w39, out=w39)
+    np.multiply(w20, w23, out=w40)
+    np.multiply(w9, w14, out=w41)
+    np.add(w40, w41, out=w41)
+    np.multiply(w11, w18, out=w40)
+    np.add(w41, w40, out=w40)
+    np.multiply(w20, w36, out=w41)
+    np.multiply(w9, w37, out=w42)
+    np.add(w41, w42, out=w42)
+    np.multiply(w11, w17, out=w41)
+    np.add(w42, w41, out=w41)
+    np.multiply(w27, w31, out=w27)
+    np.subtract(w26, w24, out=w42)
+    np.multiply(w31, w42, out=w42)
+    np.subtract(w24, w25, out=w43)
+    np.multiply(w31, w43, out=w43)
+    np.multiply(w27, w32, out=w44)
+    np.multiply(w42, w34, out=w45)
+    np.add(w44, w45, out=w45)
+    np.multiply(w43, w35, out=w44)
+    np.add(w45, w44, out=w44)
+    np.multiply(w27, w29, out=w45)
+    np.multiply(w42, w33, out=w46)
+    np.add(w45, w46, out=w46)
+    np.multiply(w43, w6, out=w45)
+    np.add(w46, w45, out=w45)
+    np.multiply(w27, w23, out=w46)
+    np.multiply(w42, w14, out=w47)
+    np.add(w46, w47, out=w47)
+    np.multiply(w43, w18, out=w46)
+    np.add(w47, w46, out=w46)
+    np.multiply(w27, w36, out=w47)
+    np.multiply(w42, w37, out=w48)
+    np.add(w47, w48, out=w48)
+    np.multiply(w43, w17, out=w47)
+    np.add(w48, w47, out=w47)
+    np.negative(w30, out=w30)
+    np.multiply(w30, w31, out=w30)
+    np.multiply(w19, w24, out=w24)
+    np.multiply(w26, w28, out=w26)
+    np.subtract(w24, w26, out=w26)
+    np.multiply(w31, w26, out=w26)
+    np.multiply(w25, w28, out=w28)
+    np.multiply(w5, w8, out=w8)
+    np.multiply(w8, w21, out=w8)
+    np.multiply(w8, w22, out=w22)
+    np.subtract(w28, w22, out=w22)
+    np.multiply(w31, w22, out=w22)
+    np.multiply(w30, w32, out=w32)
+    np.multiply(w26, w34, out=w34)
+    np.add(w32, w34, out=w34)
+    np.multiply(w22, w35, out=w35)
+    np.add(w34, w35, out=w35)
+    np.multiply(w30, w29, out=w29)
+    np.multiply(w26, w33, out=w33)
+    np.add(w29, w33, out=w33)
+    np.multiply(w22, w6, out=w6)
+    np.add(w33, w6, out=w6)
+    np.multiply(w30, w23, out=w23)
+    np.multiply(w26, w14, out=w14)
+    np.add(w23, w14, out=w14)
+    np.multiply(w22, w18, out=w18)
+    np.add(w14, w18, out=w18)
+    np.multiply(w30, w36, out=w36)
+    np.multiply(w26, w37, out=w37)
+    np.add(w36, w37, out=w37)
+    np.multiply(w22, w17, out=w17)
+    np.add(w37, w17, out=w17)
+    np.multiply(w27, w40, out=w37)
+    np.multiply(w20, w41, out=w22)
+    np.subtract(w37, w22, out=w22)
+    np.multiply(w27, w22, out=w22)
+    np.multiply(w20, w38, out=w37)
+    np.multiply(w27, w39, out=w36)
+    np.add(w37, w36, out=w36)
+    np.multiply(w20, w36, out=w36)
+    np.subtract(w22, w36, out=w36)
+    np.multiply(t81, w36, out=w36)
+    np.multiply(w42, w40, out=w22)
+    np.multiply(w9, w41, out=w37)
+    np.subtract(w22, w37, out=w37)
+    np.multiply(w42, w37, out=w37)
+    np.multiply(w9, w38, out=w22)
+    np.multiply(w42, w39, out=w26)
+    np.add(w22, w26, out=w26)
+    np.multiply(w9, w26, out=w26)
+    np.subtract(w37, w26, out=w26)
+    np.multiply(t82, w26, out=w26)
+    np.add(w36, w26, out=w26)
+    np.multiply(w43, w40, out=w40)
+    np.multiply(w11, w41, out=w41)
+    np.subtract(w40, w41, out=w41)
+    np.multiply(w43, w41, out=w41)
+    np.multiply(w11, w38, out=w38)
+    np.multiply(w43, w39, out=w39)
+    np.add(w38, w39, out=w39)
+    np.multiply(w11, w39, out=w39)
+    np.subtract(w41, w39, out=w39)
+    np.multiply(t83, w39, out=w39)
+    np.add(w26, w39, out=out_bias[:, 0])
+    np.multiply(w27, w46, out=w39)
+    np.multiply(w20, w47, out=w26)
+    np.subtract(w39, w26, out=w26)
+    np.multiply(w27, w26, out=w26)
+    np.multiply(w20, w44, out=w39)
+    np.multiply(w27, w45, out=w41)
+    np.add(w39, w41, out=w41)
+    np.multiply(w20, w41, out=w41)
+    np.subtract(w26, w41, out=w41)
+    np.multiply(t81, w41, out=w41)
+    np.multiply(w42, w46, out=w26)
+    np.multiply(w9, w47, out=w39)
+    np.subtract(w26, w39, out=w39)
+    np.multiply(w42, w39, out=w39)
+    np.multiply(w9, w44, out=w26)
+    np.multiply(w42, w45, out=w38)
+    np.add(w26, w38, out=w38)
+    np.multiply(w9, w38, out=w38)
+    np.subtract(w39, w38, out=w38)
+    np.multiply(t82, w38, out=w38)
+    np.add(w41, w38, out=w38)
+    np.multiply(w43, w46, out=w46)
+    np.multiply(w11, w47, out=w47)
+    np.subtract(w46, w47, out=w47)
+    np.multiply(w43, w47, out=w47)
+    np.multiply(w11, w44, out=w44)
+    np.multiply(w43, w45, out=w45)
+    np.add(w44, w45, out=w45)
+    np.multiply(w11, w45, out=w45)
+    np.subtract(w47, w45, out=w45)
+    np.multiply(t83, w45, out=w45)
+    np.add(w38, w45, out=out_bias[:, 1])
+    np.multiply(w27, w18, out=w45)
+    np.multiply(w20, w17, out=w38)
+    np.subtract(w45, w38, out=w38)
+    np.multiply(w27, w38, out=w38)
+    np.multiply(w20, w35, out=w45)
+    np.multiply(w27, w6, out=w27)
+    np.add(w45, w27, out=w27)
+    np.multiply(w20, w27, out=w27)
+    np.subtract(w38, w27, out=w27)
+    np.multiply(t81, w27, out=w27)
+    np.multiply(w42, w18, out=w38)
+    np.multiply(w9, w17, out=w20)
+    np.subtract(w38, w20, out=w20)
+    np.multiply(w42, w20, out=w20)
+    np.multiply(w9, w35, out=w38)
+    np.multiply(w42, w6, out=w42)
+    np.add(w38, w42, out=w42)
+    np.multiply(w9, w42, out=w42)
+    np.subtract(w20, w42, out=w42)
+    np.multiply(t82, w42, out=w42)
+    np.add(w27, w42, out=w42)
+    np.multiply(w43, w18, out=w18)
+    np.multiply(w11, w17, out=w17)
+    np.subtract(w18, w17, out=w17)
+    np.multiply(w43, w17, out=w17)
+    np.multiply(w11, w35, out=w35)
+    np.multiply(w43, w6, out=w6)
+    np.add(w35, w6, out=w6)
+    np.multiply(w11, w6, out=w6)
+    np.subtract(w17, w6, out=w6)
+    np.multiply(t83, w6, out=w6)
+    np.add(w42, w6, out=out_bias[:, 2])
+    np.multiply(w7, w4, out=w4)
+    np.multiply(w4, w12, out=w12)
+    np.abs(w12, out=w12)
+    np.multiply(w5, w15, out=w4)
+    np.multiply(w10, w16, out=w7)
+    np.add(w4, w7, out=w7)
+    np.multiply(w1, w7, out=w7)
+    np.multiply(w5, w16, out=w16)
+    np.multiply(w10, w15, out=w15)
+    np.subtract(w16, w15, out=w15)
+    np.multiply(w0, w15, out=w15)
+    np.subtract(w7, w15, out=w15)
+    np.subtract(w15, t92, out=w15)
+    np.greater(w15, 0.0, out=m0)
+    np.divide(1.0, m0, out=w15)
+    np.subtract(w15, 1.0, out=w15)
+    np.add(w12, w15, out=w15)
+    np.multiply(w5, w13, out=w12)
+    np.multiply(w10, w21, out=w7)
+    np.add(w12, w7, out=w7)
+    np.multiply(w3, w7, out=w7)
+    np.multiply(w10, w13, out=w13)
+    np.multiply(w5, w21, out=w21)
+    np.subtract(w13, w21, out=w21)
+    np.multiply(w2, w21, out=w21)
+    np.subtract(w7, w21, out=w21)
+    np.subtract(w21, t92, out=w21)
+    np.greater(w21, 0.0, out=m0)
+    np.divide(1.0, m0, out=w21)
+    np.subtract(w21, 1.0, out=w21)
+    np.add(w15, w21, out=out_reliability)
+    return out
+
+
+def pose_bias_workspace(rows):
+    """The buffers pose_bias_into needs for up to ``rows`` rows."""
+    return _workspace(WORKSPACE["pose_bias"], rows)
+
+
 def triangulate_total(bearings, landmarks, out=None):
     """Published ToTal (cot clamped to ±1e8), kept as a reference form.
 
@@ -530,11 +1562,11 @@ def triangulate_total(bearings, landmarks, out=None):
     landmarks_5 = landmarks[..., 5]
     t0 = landmarks_0 - landmarks_2
     t1 = bearings_0 - bearings_1
-    t3, t2 = _sin_cos(t1)
+    t3, t2 = _sin_cos_tangent(t1)
     t4 = np.maximum(-100000000.0, np.minimum(100000000.0, -t2/t3))
     t7 = landmarks_2 - landmarks_4
     t9 = bearings_1 - bearings_2
-    t11, t10 = _sin_cos(t9)
+    t11, t10 = _sin_cos_tangent(t9)
     t12 = np.maximum(-100000000.0, np.minimum(100000000.0, -t10/t11))
     t13 = landmarks_1 + t12*t7
     t14 = landmarks_5 + t0*t4 - t13
@@ -593,13 +1625,13 @@ def triangulate_font_llagunes(bearings, landmarks, out=None):
     t11 = landmarks_1 - landmarks_3
     t12 = t10*t9 - t11*t7
     t13 = bearings_0 - bearings_1
-    t15, t14 = _sin_cos(t13)
+    t15, t14 = _sin_cos_tangent(t13)
     t16 = t14/t15
     t17 = t7*t9
     t18 = t10*t11
     t19 = t12*t16 + t17 + t18 + t8
     t20 = bearings_1 - bearings_2
-    t22, t21 = _sin_cos(t20)
+    t22, t21 = _sin_cos_tangent(t20)
     t23 = t21/t22
     t24 = t12 + t23*t8 - t16*(t17 + t18)
     t25 = t19/t24
