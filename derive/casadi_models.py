@@ -150,7 +150,7 @@ def sympy_pose_model():
     bearings = sp.symbols("theta_1:4", real=True)
     landmarks = sp.symbols("landmark_0:6", real=True)
     position, _, _ = tri.homogeneous_position_and_determinant(bearings, landmarks)
-    heading = tri.unwrapped_heading(position, bearings, landmarks)
+    heading = tri.unwrapped_heading(tri.rotated_landmark_vectors(position, bearings, landmarks), bearings)
     return bearings, landmarks, [position[0], position[1], heading]
 
 

@@ -89,35 +89,29 @@ LANDMARK_CLEARANCE = sp.Float(1e-9)
 """Positions closer to a landmark than about this fraction of the layout are refused."""
 
 
-def bearing_consistency(position, bearings, landmarks):
-    """cos(θj − θi)·(ui·uj) + sin(θj − θi)·(ui × uj) − ρ·g for the pairs (i, j) = (1, 2)
-    and (2, 3), with ui = Li − p, g = |L1 − L2|² + |L3 − L2|² and ρ = LANDMARK_CLEARANCE:
+def bearing_consistency(rotated, landmarks):
+    """r1·r2 − ρ·g and r2·r3 − ρ·g, with ri the rotated landmark vectors
+    (rotated_landmark_vectors), g = |L1 − L2|² + |L3 − L2|² and ρ = LANDMARK_CLEARANCE:
     positive when the position reproduces each bearing difference modulo 2π and is not at
     a landmark.
 
-    The first two terms are |ui|·|uj|·cos(e), e the angle by which the position misses the
-    difference. The circle construction reproduces the differences exactly, but only
-    modulo π: for inconsistent bearings (large noise near the singular circle) it can
-    return a position from which a landmark is seen in the opposite direction (e = π).
-    Where the two circles through a landmark are tangent (bearings that no pose produces,
-    such as two equal bearings with a third from elsewhere) it returns that landmark give
-    or take rounding, where its bearing is undefined and e arbitrary; ρ·g refuses
-    positions within about ρ·g/|uj| (≳ ρ·ℓ/2, ℓ the largest landmark gap) of landmark i
-    (or j). Pair (3, 1) follows from the other two, and each landmark is in a pair. Each
-    term scales like the squared distances, as D does.
+    ri·rj = cos(θj − θi)·(ui·uj) + sin(θj − θi)·(ui × uj) with ui = Li − p, which is
+    |ui|·|uj|·cos(e), e the angle by which the position misses the difference. The circle
+    construction reproduces the differences exactly, but only modulo π: for inconsistent
+    bearings (large noise near the singular circle) it can return a position from which a
+    landmark is seen in the opposite direction (e = π). Where the two circles through a
+    landmark are tangent (bearings that no pose produces, such as two equal bearings with
+    a third from elsewhere) it returns that landmark give or take rounding, where its
+    bearing is undefined and e arbitrary; ρ·g refuses positions within about ρ·g/|uj|
+    (≳ ρ·ℓ/2, ℓ the largest landmark gap) of landmark i (or j). Pair (3, 1) follows from
+    the other two, and each landmark is in a pair. Each term scales like the squared
+    distances, as D does.
     """
-    (s12, c12), (s23, c23), _ = bearing_difference_sin_cos(bearings)
-    points = landmark_points(landmarks)
-    u = [(lx - position[0], ly - position[1]) for lx, ly in points]
-    (x1, y1), (x2, y2), (x3, y3) = points
+    (x1, y1), (x2, y2), (x3, y3) = landmark_points(landmarks)
     clearance = LANDMARK_CLEARANCE * ((x1 - x2) ** 2 + (y1 - y2) ** 2 + (x3 - x2) ** 2 + (y3 - y2) ** 2)
-
-    def term(i, j, s, c):
-        dot = u[i][0] * u[j][0] + u[i][1] * u[j][1]
-        cross = u[i][0] * u[j][1] - u[i][1] * u[j][0]
-        return c * dot + s * cross - clearance
-
-    return term(0, 1, s12, c12), term(1, 2, s23, c23)
+    r1, r2, r3 = rotated
+    return (r1[0] * r2[0] + r1[1] * r2[1] - clearance,
+            r2[0] * r3[0] + r2[1] * r3[1] - clearance)
 
 
 def flagged_reliability(reliability, consistency):
@@ -165,29 +159,38 @@ def font_llagunes_position(bearings, landmarks):
     return l2x + xr * cphi - yr * sphi, l2y + xr * sphi + yr * cphi
 
 
-def unwrapped_heading(position, bearings, landmarks):
-    """ψ = atan2(v) − θ1 with v = Σi R(−(θi − θ1))·(Li − p) (unwrapped; wrap only the output).
-
-    Landmark i is seen from p at the world angle ψ + θi, so each rotated vector points
-    along ψ + θ1 with length di: v is their distance-weighted sum. For bearings that
-    admit a pose this equals atan2(y1 − y, x1 − x) − θ1, but far landmarks dominate, so
-    the heading stays accurate next to landmark 1 (where its direction is lost). The
-    rotations reuse the sin/cos pairs of the bearing differences.
-    """
+def rotated_landmark_vectors(position, bearings, landmarks):
+    """ri = R(−(θi − θ1))·(Li − p), i = 1..3: each landmark's vector from p turned by its
+    bearing's difference to θ1. For bearings that admit a pose, all three point along
+    ψ + θ1 (landmark i is seen at the world angle ψ + θi), with lengths di. The rotations
+    reuse the sin/cos pairs of the bearing differences."""
     (s12, c12), _, (s31, c31) = bearing_difference_sin_cos(bearings)
     rotations = [(0, 1), (s12, c12), (-s31, c31)]  # sin, cos of θi − θ1
-    vx = vy = 0
+    vectors = []
     for (lx, ly), (s, c) in zip(landmark_points(landmarks), rotations):
         ux, uy = lx - position[0], ly - position[1]
-        vx += c * ux + s * uy
-        vy += c * uy - s * ux
+        vectors.append((c * ux + s * uy, c * uy - s * ux))
+    return vectors
+
+
+def unwrapped_heading(rotated, bearings):
+    """ψ = atan2(v) − θ1 with v = r1 + r2 + r3, the rotated landmark vectors' sum
+    (unwrapped; wrap only the output).
+
+    v is the distance-weighted sum of the three directions of ψ + θ1. For bearings that
+    admit a pose this equals atan2(y1 − y, x1 − x) − θ1, but far landmarks dominate, so
+    the heading stays accurate next to landmark 1 (where its direction is lost).
+    """
+    vx = sum(r[0] for r in rotated)
+    vy = sum(r[1] for r in rotated)
     return sp.atan2(vy, vx) - bearings[0]
 
 
-def wrapped_pose(position, bearings, landmarks):
-    """(x, y, wrap(ψ)) as a 3-vector."""
-    return sp.Matrix([position[0], position[1],
-                      WrapAngle(unwrapped_heading(position, bearings, landmarks))])
+def wrapped_pose(position, bearings, landmarks, rotated=None):
+    """(x, y, wrap(ψ)) as a 3-vector; ``rotated`` the rotated landmark vectors if they are
+    named already."""
+    rotated = rotated or rotated_landmark_vectors(position, bearings, landmarks)
+    return sp.Matrix([position[0], position[1], WrapAngle(unwrapped_heading(rotated, bearings))])
 
 
 def bearing_jacobian(position, landmarks):

@@ -137,8 +137,8 @@ def _takes_out(kernel):
 IN_PLACE_ROWS = 64
 """From this many rows on, the generated in-place kernels (``<name>_into``, one ufunc call
 per operation into a workspace reused for every chunk) are evaluated instead of the
-expression kernels; below, the expression kernels, whose scalar paths are cheaper for a
-few rows. Both give bit-identical results."""
+expression kernels; below, the expression kernels, which need no workspace and cost less
+for a few rows. Both give bit-identical results."""
 
 
 def _evaluate(name, rows, batch, epsilon, shapes):
@@ -157,6 +157,7 @@ def _evaluate(name, rows, batch, epsilon, shapes):
         kernel, work = getattr(generated, name + "_into"), getattr(generated, name + "_workspace")(min(n, CHUNK))
     else:
         kernel, work = getattr(generated, name), None
+    copies = work is None and not _takes_out(kernel)
     with np.errstate(all="ignore"):
         shared = landmarks.ndim == 1
         if shared:  # one layout test and threshold for every chunk
@@ -168,11 +169,11 @@ def _evaluate(name, rows, batch, epsilon, shapes):
             inputs = [a if a.ndim == 1 else a[start:stop] for a in rows]
             values = [r[start:stop] for r in results]
             out = (*values, reliability[:count])
-            if work is None and _takes_out(kernel):
-                kernel(*inputs, out=out)
-            elif work is None:  # a kernel without out= (a test double, say): copy its results in
+            if copies:  # a kernel without out= (a test double, say): copy its results in
                 for value, result in zip(out, kernel(*inputs)):
                     value[...] = result
+            elif work is None:
+                kernel(*inputs, out=out)
             else:
                 if bearings.ndim == 1:  # the in-place kernels take the bearings as rows
                     inputs[0] = np.broadcast_to(bearings, (count, 3))
