@@ -36,7 +36,7 @@ COINCIDENT = 1e-9
 """Landmarks closer than COINCIDENT × max(1 m, largest |coordinate|) count as coincident:
 the layout is degenerate (ToTal's D does not see it) and the row is NaN."""
 
-CHUNK = 1 << 14
+CHUNK = 1 << 13
 """Rows evaluated per pass: bounds the temporaries' memory and keeps them in cache."""
 
 
