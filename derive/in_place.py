@@ -45,10 +45,10 @@ _KINDS = {"float": "w", "int": "i", "bool": "m"}
 
 @dataclasses.dataclass
 class _Instruction:
-    """``template`` formatted with the operands' text ({0}, {1}, ...) and {out}."""
+    """``function(operands..., out)``; operands are register numbers or code (str)."""
 
-    template: str
-    operands: list  # register numbers (int) or plain code (str)
+    function: str  # a NumPy function (np.add, np.copyto, ...) or a helper (_fold_wrapped)
+    operands: list
     out: object = None  # a register number, a fixed target (str), or None (in place)
 
 
@@ -80,14 +80,10 @@ class _Lowering:
         self.kinds.append(kind)
         return len(self.kinds) - 1
 
-    def _emit(self, template, operands, kind="float"):
+    def _emit(self, function, operands, kind="float"):
         register = self._register(kind)
-        self.instructions.append(_Instruction(template, list(operands), register))
+        self.instructions.append(_Instruction(function, list(operands), register))
         return register
-
-    def _ufunc(self, name, operands):
-        fields = ", ".join("{%d}" % k for k in range(len(operands)))
-        return self._emit(f"{name}({fields}, out={{out}})", operands)
 
     # ---- expressions -------------------------------------------------------------------
 
@@ -104,14 +100,14 @@ class _Lowering:
         if isinstance(node, ast.BinOp) and type(node.op) in _BINARY:
             left = self._operand(node.left, scope)
             right = self._operand(node.right, scope)
-            return self._ufunc(_BINARY[type(node.op)], [left, right])
+            return self._emit(_BINARY[type(node.op)], [left, right])
         if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
-            return self._ufunc("np.negative", [self._operand(node.operand, scope)])
+            return self._emit("np.negative", [self._operand(node.operand, scope)])
         if isinstance(node, ast.Call) and not node.keywords:
             name = ast.unparse(node.func)
             arguments = [self._operand(a, scope) for a in node.args]
             if name in _UFUNCS:
-                return self._ufunc(name, arguments)
+                return self._emit(name, arguments)
             if name == "_wrap_angle":
                 return self._wrap_angle(*arguments)
             if name == "_infinity_unless_positive":
@@ -124,12 +120,12 @@ class _Lowering:
 
     def _wrap_angle(self, angle):
         wrapped = self._lower(WRAP_ANGLE, {"a": angle})
-        self.instructions.append(_Instruction("_fold_wrapped({0})", [wrapped]))
+        self.instructions.append(_Instruction("_fold_wrapped", [wrapped]))
         return wrapped
 
     def _infinity_unless_positive(self, value):
-        positive = self._emit("np.greater({0}, 0.0, out={out})", [value], kind="bool")
-        return self._ufunc("np.subtract", [self._ufunc("np.divide", ["1.0", positive]), "1.0"])
+        positive = self._emit("np.greater", [value, "0.0"], kind="bool")
+        return self._emit("np.subtract", [self._emit("np.divide", ["1.0", positive]), "1.0"])
 
     def _sin_cos_tangent(self, argument):
         """(sine, cosine) registers: _helpers._sin_cos_tangent step by step."""
@@ -166,23 +162,35 @@ class _Lowering:
         """Write an output entry into ``target`` (an out array's column, as code)."""
         tree = ast.parse(code, mode="eval").body
         if not self._is_row(tree, {}):
-            self.instructions.append(_Instruction(f"np.copyto({target}, {{0}})", [code]))
+            self.instructions.append(_Instruction("np.copyto", [target, code]))
             return
         bound = set(self.rows.values())
         produced = len(self.instructions)
         register = self._operand(tree, {})
-        if not isinstance(register, int) or register in bound:  # a named value: copied
-            self.instructions.append(_Instruction(f"np.copyto({target}, {{0}})", [register]))
+        later = self.instructions[produced:]
+        if (not isinstance(register, int) or register in bound  # a named value
+                or any(i.out is None and register in i.operands for i in later)):  # fixed up in place
+            self.instructions.append(_Instruction("np.copyto", [target, register]))
             return
-        for instruction in self.instructions[produced:]:  # computed straight into the output
+        for instruction in later:  # computed straight into the output
             if instruction.out == register:
                 instruction.out = target
-            instruction.operands = [target if o == register else o for o in instruction.operands]
 
     # ---- buffers -----------------------------------------------------------------------
 
+    def _constant(self, code, constants):
+        """The name of a 0-d (or per-row) float array of a row-independent operand: NumPy
+        takes those faster than Python floats or NumPy scalars."""
+        if code in self.rows or code.startswith("out_"):
+            return code
+        if code not in constants:
+            constants[code] = f"k{len(constants)}"
+            self.plain.append((constants[code], f"np.asarray({code}, dtype=np.float64)"))
+        return constants[code]
+
     def finish(self):
-        """Assign buffers by a linear scan; the LoweredFunction."""
+        """Hoist the constants, assign buffers by a linear scan, alias the NumPy functions
+        as locals and pass out positionally; the LoweredFunction."""
         last_use = {}
         for k, instruction in enumerate(self.instructions):
             for operand in instruction.operands:
@@ -190,12 +198,10 @@ class _Lowering:
                     last_use[operand] = k
         free = {kind: [] for kind in _KINDS}
         count = {kind: 0 for kind in _KINDS}
-        buffer = {}
-        calls = []
+        buffer, constants, functions, calls = {}, {}, {}, []
         for k, instruction in enumerate(self.instructions):
-            texts = []
-            for operand in instruction.operands:
-                texts.append(buffer[operand] if isinstance(operand, int) else operand)
+            texts = [buffer[o] if isinstance(o, int) else self._constant(o, constants)
+                     for o in instruction.operands]
             for operand in dict.fromkeys(o for o in instruction.operands if isinstance(o, int)):
                 if last_use[operand] == k:
                     free[self.kinds[operand]].append(buffer[operand])
@@ -210,7 +216,12 @@ class _Lowering:
                 if out not in last_use:  # never read (an unused half of a pair): free again
                     free[kind].append(buffer[out])
                 out = buffer[out]
-            calls.append(instruction.template.format(*texts, out=out))
+            function = instruction.function
+            if function.startswith("np."):
+                function = functions.setdefault(function, function.replace(".", "_"))
+            calls.append(f"{function}({', '.join(texts + ([out] if out is not None else []))})")
+        if functions:
+            self.plain.insert(0, (", ".join(functions.values()), ", ".join(functions)))
         return LoweredFunction(self.plain, calls, count)
 
 

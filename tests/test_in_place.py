@@ -105,10 +105,8 @@ def _run(lowered, a, c, size):
             + [np.empty(rows, dtype=bool) for _ in range(lowered.buffers["bool"])])
     y = np.empty((rows, size))
     namespace = {"np": np, "a": a, "c": c, "out_y": y, **dict(zip(lowered.names, work))}
-    for name, code in lowered.plain:
-        namespace[name] = eval(code, namespace)  # noqa: S307 (the code under test)
-    for call in lowered.calls:
-        exec(call, namespace)  # noqa: S102
+    for line in [f"{name} = {code}" for name, code in lowered.plain] + lowered.calls:
+        exec(line, namespace)  # noqa: S102 (the code under test)
     return y
 
 

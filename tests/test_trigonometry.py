@@ -10,7 +10,7 @@ import mpmath as mp
 import numpy as np
 import pytest
 
-from anglestate.generated.py._helpers import _atan2, _sin_cos, _wrap_angle
+from anglestate.generated.py._helpers import _atan2, _sin_cos, _sin_cos_tangent, _wrap_angle
 from cbuild import STRICT_FLAGS, build_shared
 
 mp.mp.prec = 120
@@ -122,6 +122,27 @@ def test_sin_cos_accuracy(shims, build):
         with np.errstate(invalid="ignore"):
             expected = np.sin(beyond), np.cos(beyond)
     assert bits_equal(s, expected[0]) and bits_equal(c, expected[1])
+
+
+def test_tangent_sin_cos_accuracy(shims):
+    """_sin_cos_tangent (the NumPy triangulation's pair, from np.tan of the half angle):
+    within 4.5e-16 absolute of the exact values, two ulps of 1, since cos = q − 1 with
+    q = 2/(1 + h²) near 2 carries q's rounding (one ulp of 2) and np.tan's; so within
+    5.6e-16 of the C's own sin and cos. No NaN from a finite argument: x = π (h finite,
+    ~1.6e16) gives (≈1.2e-16, −1); 0 gives (0, 1); NaN and ±inf give NaN."""
+    rng = np.random.default_rng(7)
+    x = np.concatenate([angles(rng, 1e6), rng.uniform(-1e9, 1e9, 200),
+                        np.pi * np.arange(-40, 41), np.nextafter(np.pi, 0) * np.array([1.0, -1.0, 3.0])])
+    s, c = _sin_cos_tangent(x)
+    es, ec = exact_sin_cos(x)
+    assert np.abs(s - es).max() <= 4.5e-16 and np.abs(c - ec).max() <= 4.5e-16
+    cs, cc = c_sin_cos(shims["double"], x[np.abs(x) < 1e6])
+    assert np.abs(s[np.abs(x) < 1e6] - cs).max() <= 5.6e-16 and np.abs(c[np.abs(x) < 1e6] - cc).max() <= 5.6e-16
+    sine, cosine = _sin_cos_tangent(np.array([0.0, np.pi]))  # at 0 and at π
+    assert (sine[0], cosine[0]) == (0.0, 1.0) and cosine[1] == -1.0
+    assert abs(sine[1] - 1.2246467991473532e-16) < 1e-31
+    with np.errstate(invalid="ignore"):
+        assert np.isnan(np.concatenate(_sin_cos_tangent(np.array([np.nan, np.inf, -np.inf])))).all()
 
 
 def test_sin_cos_is_bit_identical_in_c_and_numpy(shims):
