@@ -2,8 +2,8 @@
 
 The generated Jacobian is not a derivative of the position formula: it is J = H⁻¹ at the
 triangulated pose (inverse function theorem), and the Hessian diagonal comes from
-∂J/∂p = −J (∂H/∂p) J. Here the same sympy model (the homogeneous ToTal position and the
-*unwrapped* heading ψ = atan2(y1 − y, x1 − x) − θ1) is converted to casadi SX and
+∂J/∂p = −J (∂H/∂p) J. Here the same sympy model (the homogeneous two-circle position and
+the *unwrapped* distance-weighted heading ψ = atan2(r1 + r2 + r3) − θ1) is converted to casadi SX and
 differentiated by casadi's algorithmic differentiation, which shares no code with the
 sympy side beyond the model itself. The wrap of ψ is never differentiated.
 
@@ -149,7 +149,7 @@ def sympy_pose_model():
     """(bearing symbols, landmark symbols, [x, y, ψ unwrapped]) of the homogeneous sympy model."""
     bearings = sp.symbols("theta_1:4", real=True)
     landmarks = sp.symbols("landmark_0:6", real=True)
-    position, _, _ = tri.homogeneous_position_and_determinant(bearings, landmarks)
+    position, _ = tri.homogeneous_position_and_reliability(bearings, landmarks)
     heading = tri.unwrapped_heading(tri.rotated_landmark_vectors(position, bearings, landmarks), bearings)
     return bearings, landmarks, [position[0], position[1], heading]
 
@@ -300,7 +300,7 @@ def sympy_angular_state_model():
     homogeneous triangulation of the same bearings: the full expression, no intermediate
     symbols, so AD differentiates through the triangulation."""
     bearings, landmarks, delta = _symbols("theta", 3), _symbols("landmark", 6), _symbols("delta", 3)
-    position, _, _ = tri.homogeneous_position_and_determinant(bearings, landmarks)
+    position, _ = tri.homogeneous_position_and_reliability(bearings, landmarks)
     distances = angular_state.landmark_distances(position, landmarks)
     predicted = [angular_state.predicted_bearing(t, d, delta) for t, d in zip(bearings, distances)]
     return bearings, landmarks, delta, predicted

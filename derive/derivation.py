@@ -38,16 +38,15 @@ POSITION = sp.Matrix(sp.symbols("position_x position_y", real=True))
 
 
 def _position_stage(bearings, landmarks):
-    """Intermediates (position_x, position_y) of the homogeneous form and rotated_0..5 of
+    """Intermediates (position_x, position_y) of the two-circle form and rotated_0..5 of
     the rotated landmark vectors (shared by the heading and the consistency terms), the
     wrapped pose and the reliability 1/|D|, +∞ where the bearings admit no consistent pose."""
-    (x, y), det_h, sine_product = tri.homogeneous_position_and_determinant(bearings, landmarks)
+    (x, y), reliability = tri.homogeneous_position_and_reliability(bearings, landmarks)
     rotated_matrix, rotated_definitions = intermediate_symbols(
         "rotated", sp.Matrix(tri.rotated_landmark_vectors(POSITION, bearings, landmarks)))
     rotated = [tuple(rotated_matrix.row(i)) for i in range(3)]
     pose = tri.wrapped_pose(POSITION, bearings, landmarks, rotated)
-    reliability = tri.flagged_reliability(tri.reliability_from_homogeneous(det_h, sine_product),
-                                          tri.bearing_consistency(rotated, landmarks))
+    reliability = tri.flagged_reliability(reliability, tri.bearing_consistency(rotated, landmarks))
     return ((POSITION[0], x), (POSITION[1], y)) + rotated_definitions, pose, reliability
 
 
@@ -60,7 +59,7 @@ def _jacobian_stage(landmarks):
 def compute_triangulate():
     b, lm = BEARINGS.symbols(), LANDMARKS.symbols()
     position, pose, reliability = _position_stage(b, lm)
-    return Spec("triangulate", "Pose from three bearings, homogeneous ToTal form (no pseudo-singularity).",
+    return Spec("triangulate", "Pose from three bearings, two-circle homogeneous ToTal form (no pseudo-singularity).",
                 (BEARINGS, LANDMARKS),
                 (output("pose", (3,), POSE_DOC, pose),
                  output("reliability", (), RELIABILITY_DOC, reliability)),

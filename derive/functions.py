@@ -19,7 +19,7 @@ class WrapAngle(sp.Function):
 
 class Fabs(sp.Function):
     """|a|, left unevaluated: sympy's Abs pulls signs and factors out of its argument, which
-    hides the shared subexpression from CSE (1/|Dh| would be computed twice)."""
+    hides the shared subexpression from CSE (the reliability's 1/|E|² would be computed twice)."""
 
     nargs = 1
 

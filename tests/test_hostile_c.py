@@ -159,7 +159,7 @@ def test_sanitized_double_build_on_hostile_cases(drivers, hostile_cases, compile
     status_j = out[:, 2].astype(int)
     pose_j, jacobian = out[:, 11:14], out[:, 14:23].reshape(-1, 3, 3)
     reference = numpy_reference(records)
-    verdicts, mismatches, compared, row_verdict = {}, [], 0, {}
+    verdicts, mismatches, compared, row_verdict, explained = {}, [], 0, {}, set()
     for k in range(len(records)):
         truth = truths[k] if np.isfinite(truths[k]).all() else None
         landmarks, values = records[k, 3:9].reshape(3, 2), records[k, 0:3]
@@ -185,6 +185,7 @@ def test_sanitized_double_build_on_hostile_cases(drivers, hostile_cases, compile
             mismatches.append(finite_verdict if finite_verdict in hc.KNOWN else "borderline")
             assert finite_verdict in hc.KNOWN or _borderline(records[k]), \
                 f"record {k}: C status {status_j[k]}, NumPy {reference['pose'][k]}, {finite_verdict}"
+            explained.add(k)
         elif numpy_ok and hc.well_conditioned(landmarks, truth, values):
             # (elsewhere both are judged on their own: rounding differences of libm's sin
             # and cos pass through the conditioning, which J at the result underestimates)
@@ -196,12 +197,15 @@ def test_sanitized_double_build_on_hostile_cases(drivers, hostile_cases, compile
           f"NumPy: { {m: mismatches.count(m) for m in set(mismatches)} }; {compared} well-conditioned rows agree")
     assert compared > 0.05 * len(records)
     assert mismatches.count("borderline") <= 0.001 * len(records)
-    # NaN rows and statuses of the other entry points agree with NumPy's too.
+    # NaN rows and statuses of the other entry points agree with NumPy's too, but where the
+    # poses' statuses differ (explained above: the finite side is a KNOWN issue, or the row
+    # is borderline).
     for column, name, size in ((3, "covariance", 9), (4, "bias", 3)):
         c_ok = out[:, column] == OK
         numpy_ok = np.isfinite(reference[name].reshape(len(records), -1)).all(1)
         differ = np.flatnonzero(reference["valid_sigma"] & (c_ok != numpy_ok))
-        unexplained = [k for k in differ if not (_borderline(records[k]) or row_verdict.get(k) in hc.KNOWN)]
+        unexplained = [k for k in differ
+                       if not (k in explained or _borderline(records[k]) or row_verdict.get(k) in hc.KNOWN)]
         assert not unexplained, (name, [(k, out[k, :5].tolist(), numpy_ok[k], records[k].tolist())
                                         for k in unexplained[:3]])
 
