@@ -40,7 +40,7 @@ overflowing h² gives q = 0: (0, −1), never NaN."""
 
 _BINARY = {ast.Add: "np.add", ast.Sub: "np.subtract", ast.Mult: "np.multiply", ast.Div: "np.divide"}
 _UFUNCS = {"np.abs", "np.arctan2", "np.ceil", "np.copysign", "np.maximum", "np.minimum", "np.sqrt", "np.tan"}
-_KINDS = {"float": "w", "int": "i", "bool": "m"}
+_KINDS = {"float": "w", "bool": "m"}
 
 
 @dataclasses.dataclass
@@ -63,7 +63,7 @@ class LoweredFunction:
 
     @property
     def names(self):
-        """The workspace's unpacked names, in order: w0.., i0.., m0.."""
+        """The workspace's unpacked names, in order: w0.., m0.."""
         return [f"{prefix}{k}" for kind, prefix in _KINDS.items() for k in range(self.buffers[kind])]
 
 
@@ -188,9 +188,30 @@ class _Lowering:
             self.plain.append((constants[code], f"np.asarray({code}, dtype=np.float64)"))
         return constants[code]
 
+    def _write_outputs_directly(self):
+        """A copy into an output of a value nothing else reads: its producer writes into
+        the output instead (a Jacobian entry, say, which is a named intermediate)."""
+        readers, producer = {}, {}
+        for instruction in self.instructions:
+            for operand in instruction.operands:
+                if isinstance(operand, int):
+                    readers[operand] = readers.get(operand, 0) + 1
+            if isinstance(instruction.out, int):
+                producer[instruction.out] = instruction
+        kept = []
+        for instruction in self.instructions:
+            operands = instruction.operands
+            if (instruction.function == "np.copyto" and isinstance(operands[1], int)
+                    and readers[operands[1]] == 1 and operands[1] in producer):
+                producer[operands[1]].out = operands[0]
+                continue
+            kept.append(instruction)
+        self.instructions = kept
+
     def finish(self):
         """Hoist the constants, assign buffers by a linear scan, alias the NumPy functions
         as locals and pass out positionally; the LoweredFunction."""
+        self._write_outputs_directly()
         last_use = {}
         for k, instruction in enumerate(self.instructions):
             for operand in instruction.operands:

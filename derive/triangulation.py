@@ -70,9 +70,9 @@ def homogeneous_position_and_reliability(bearings, landmarks):
     K31 = s31·k31 = s31·(x1'x3' + y1'y3') + c31·(x1'y3' − x3'y1'):
       1/|D| = |s12·s23·s31·(C12 × C23)| / |K31·|E|²|.
     ToTal's third circle (C31), needed by its symmetric form, is not: 29 operations for
-    the position instead of 53, and closer to the exact position (median error 3.0e-15 m
-    against 4.2e-15, 99th percentile 1.9e-13 against 6.1e-13, on 2·10^5 random 10 m
-    layouts).
+    the position instead of 53 for the three-circle form it replaces, and closer to the
+    exact position (generated NumPy, 2·10^5 random robots and 10 m layouts: median error
+    3.2e-15 m against 4.2e-15, 99th percentile 1.9e-13 against 6.1e-13).
     """
     (l1x, l1y), (l2x, l2y), (l3x, l3y) = landmark_points(landmarks)
     (s12, c12), (s23, c23), (s31, c31) = bearing_difference_sin_cos(bearings)

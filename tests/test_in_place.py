@@ -53,8 +53,8 @@ def test_in_place_kernel_is_bit_identical_to_the_expression_kernel(name, per_row
 
 def test_workspace_counts_and_calls_are_published():
     for name in KERNELS:
-        floats, ints, bools = generated.WORKSPACE[name]
-        assert len(getattr(generated, name + "_workspace")(4)) == floats + ints + bools
+        floats, bools = generated.WORKSPACE[name]
+        assert len(getattr(generated, name + "_workspace")(4)) == floats + bools
         assert 0 < floats < 60  # reused buffers, far fewer than the operations
 
 
@@ -101,7 +101,6 @@ def _run(lowered, a, c, size):
     """Execute the lowered body as the template would; returns y (rows, size)."""
     rows = len(a)
     work = ([np.empty(rows) for _ in range(lowered.buffers["float"])]
-            + [np.empty(rows, dtype=np.int64) for _ in range(lowered.buffers["int"])]
             + [np.empty(rows, dtype=bool) for _ in range(lowered.buffers["bool"])])
     y = np.empty((rows, size))
     namespace = {"np": np, "a": a, "c": c, "out_y": y, **dict(zip(lowered.names, work))}

@@ -26,11 +26,9 @@ def _fold_wrapped(w):
 
 
 def _workspace(buffers, rows):
-    """The workspace of an in-place kernel for up to ``rows`` rows: ``buffers`` = (float,
-    int64, bool) counts, in the order the kernel unpacks them."""
-    return tuple([np.empty(rows) for _ in range(buffers[0])]
-                 + [np.empty(rows, dtype=np.int64) for _ in range(buffers[1])]
-                 + [np.empty(rows, dtype=bool) for _ in range(buffers[2])])
+    """The workspace of an in-place kernel for up to ``rows`` rows: ``buffers`` = (float64,
+    bool) counts, in the order the kernel unpacks them."""
+    return tuple([np.empty(rows) for _ in range(buffers[0])] + [np.empty(rows, dtype=bool) for _ in range(buffers[1])])
 
 
 _TRIG_REDUCE_BELOW = 1e6

@@ -32,12 +32,12 @@ OPS = {
 
 
 WORKSPACE = {
-    "triangulate": (16, 0, 1),  # 107 calls
-    "triangulate_with_jacobian": (28, 0, 1),  # 166 calls
-    "pose_covariance": (31, 0, 1),  # 193 calls
-    "pose_bias": (47, 0, 1),  # 336 calls
+    "triangulate": (16, 1),  # 107 calls
+    "triangulate_with_jacobian": (28, 1),  # 157 calls
+    "pose_covariance": (31, 1),  # 193 calls
+    "pose_bias": (47, 1),  # 336 calls
 }
-"""Buffers (float64, int64, bool) of the in-place kernels' workspaces, and their calls."""
+"""Buffers (float64, bool) of the in-place kernels' workspaces, and their calls."""
 
 
 
@@ -488,28 +488,28 @@ def triangulate_with_jacobian_into(bearings, landmarks, out, work):
     np_multiply(w4, w1, w4)
     np_multiply(w8, w13, w13)
     np_add(w4, w13, w13)
-    np_multiply(w18, w26, w18)
-    np_subtract(w16, w23, w4)
-    np_multiply(w26, w4, w4)
+    np_multiply(w18, w26, out_jacobian[:, 0])
+    np_subtract(w16, w23, w18)
+    np_multiply(w26, w18, out_jacobian[:, 1])
     np_subtract(w23, w14, w14)
-    np_multiply(w26, w14, w14)
-    np_multiply(w22, w26, w22)
-    np_subtract(w17, w19, w2)
-    np_multiply(w26, w2, w2)
-    np_subtract(w19, w21, w24)
-    np_multiply(w26, w24, w24)
+    np_multiply(w26, w14, out_jacobian[:, 2])
+    np_multiply(w22, w26, out_jacobian[:, 3])
+    np_subtract(w17, w19, w22)
+    np_multiply(w26, w22, out_jacobian[:, 4])
+    np_subtract(w19, w21, w22)
+    np_multiply(w26, w22, out_jacobian[:, 5])
     np_negative(w25, w25)
-    np_multiply(w25, w26, w25)
+    np_multiply(w25, w26, out_jacobian[:, 6])
     np_multiply(w16, w19, w19)
     np_multiply(w17, w23, w17)
     np_subtract(w19, w17, w17)
-    np_multiply(w26, w17, w17)
+    np_multiply(w26, w17, out_jacobian[:, 7])
     np_multiply(w21, w23, w23)
     np_multiply(w11, w6, w6)
     np_multiply(w6, w15, w15)
     np_multiply(w15, w20, w20)
     np_subtract(w23, w20, w20)
-    np_multiply(w26, w20, w20)
+    np_multiply(w26, w20, out_jacobian[:, 8])
     np_copyto(out_pose[:, 0], w7)
     np_copyto(out_pose[:, 1], w10)
     np_add(w11, w3, w10)
@@ -525,15 +525,6 @@ def triangulate_with_jacobian_into(bearings, landmarks, out, work):
     np_subtract(w7, w10, w10)
     _fold_wrapped(w10)
     np_copyto(out_pose[:, 2], w10)
-    np_copyto(out_jacobian[:, 0], w18)
-    np_copyto(out_jacobian[:, 1], w4)
-    np_copyto(out_jacobian[:, 2], w14)
-    np_copyto(out_jacobian[:, 3], w22)
-    np_copyto(out_jacobian[:, 4], w2)
-    np_copyto(out_jacobian[:, 5], w24)
-    np_copyto(out_jacobian[:, 6], w25)
-    np_copyto(out_jacobian[:, 7], w17)
-    np_copyto(out_jacobian[:, 8], w20)
     np_multiply(w9, w5, w5)
     np_multiply(w5, w1, w5)
     np_multiply(w8, k15, w8)
