@@ -134,11 +134,12 @@ def _takes_out(kernel):
         return False
 
 
-IN_PLACE_ROWS = 64
+IN_PLACE_ROWS = 2
 """From this many rows on, the generated in-place kernels (``<name>_into``, one ufunc call
 per operation into a workspace reused for every chunk) are evaluated instead of the
-expression kernels; below, the expression kernels, which need no workspace and cost less
-for a few rows. Both give bit-identical results."""
+expression kernels; for a single row, the expression kernels, which need no workspace
+(118 µs against 127 per call here; from 8 rows on the in-place ones are faster, 103 µs
+against 120). Both give bit-identical results."""
 
 
 def _evaluate(name, rows, batch, epsilon, shapes):
