@@ -46,11 +46,6 @@ _NO_SIGMA = object()
 def _prepare(bearings, landmarks, epsilon, sigma=_NO_SIGMA):
     """Validated inputs as (n, k) row arrays, or (k,) when shared by every row."""
     bearings = real_array("bearings", bearings, (3,))
-    # Two NaN-ignoring reductions find a huge bearing without a temporary the batch's size.
-    if bearings.size and not (np.fmax.reduce(bearings, axis=None) <= MAX_ANGLE
-                              and np.fmin.reduce(bearings, axis=None) >= -MAX_ANGLE):
-        with np.errstate(invalid="ignore"):  # as NaN bearings: their rows come out NaN
-            bearings = np.where(np.abs(bearings) > MAX_ANGLE, np.nan, bearings)
     landmarks = finite_array("landmarks", real_array("landmarks", landmarks, (3, 2)))
     epsilon = positive_scalar("epsilon", epsilon)
     inputs = [bearings, landmarks.reshape(landmarks.shape[:-2] + (6,))]
@@ -69,6 +64,17 @@ def _prepare(bearings, landmarks, epsilon, sigma=_NO_SIGMA):
     rows = [a if a.ndim == 1 else np.broadcast_to(a, batch + a.shape[-1:]).reshape(-1, a.shape[-1])
             for a in inputs]
     return rows, batch, epsilon
+
+
+def _without_huge(bearings):
+    """bearings with every entry beyond ±MAX_ANGLE made NaN (their rows come out NaN), the
+    input itself when there is none: two NaN-ignoring reductions find one without a
+    temporary of the bearings' size."""
+    if bearings.size and not (np.fmax.reduce(bearings, axis=None) <= MAX_ANGLE
+                              and np.fmin.reduce(bearings, axis=None) >= -MAX_ANGLE):
+        with np.errstate(invalid="ignore"):
+            return np.where(np.abs(bearings) > MAX_ANGLE, np.nan, bearings)
+    return bearings
 
 
 def _squared_gaps(landmarks):
@@ -168,6 +174,7 @@ def _evaluate(name, rows, batch, epsilon, shapes):
             stop = min(start + CHUNK, n)
             count = stop - start
             inputs = [a if a.ndim == 1 else a[start:stop] for a in rows]
+            inputs[0] = _without_huge(inputs[0])  # per chunk, while the chunk is in cache
             values = [r[start:stop] for r in results]
             out = (*values, reliability[:count])
             if copies:  # a kernel without out= (a test double, say): copy its results in
@@ -177,7 +184,7 @@ def _evaluate(name, rows, batch, epsilon, shapes):
                 kernel(*inputs, out=out)
             else:
                 if bearings.ndim == 1:  # the in-place kernels take the bearings as rows
-                    inputs[0] = np.broadcast_to(bearings, (count, 3))
+                    inputs[0] = np.broadcast_to(inputs[0], (count, 3))
                 kernel(*inputs, out=out, work=work if count == CHUNK else tuple(w[:count] for w in work))
             chunk_reliability = reliability[:count]
             if shared and distinct and _all_good(chunk_reliability, threshold, values):
@@ -230,6 +237,7 @@ def reliability(bearings, landmarks):
     """Pierlot's reliability 1/|D| (1/m²), shape (...); inf on the singular circle, NaN
     where a bearing is not finite."""
     rows, batch, _ = _prepare(bearings, landmarks, DEFAULT_EPSILON)
+    rows[0] = _without_huge(rows[0])
     with np.errstate(all="ignore"):
         _, value = generated.triangulate(*rows)
         value = np.where(np.isfinite(rows[0]).all(axis=-1), value, np.nan)

@@ -51,13 +51,19 @@ def test_fd_check_detects_a_wrong_jacobian(monkeypatch):
 
 
 def test_monte_carlo_detects_a_missing_bias(monkeypatch):
-    real = generated.pose_bias
+    real, real_into = generated.pose_bias, generated.pose_bias_into
 
     def zero_bias(*args):
         bias, reliability = real(*args)
         return np.zeros_like(bias), reliability
 
+    def zero_bias_into(*args, out, work):  # the in-place kernel the runtime evaluates batches with
+        real_into(*args, out=out, work=work)
+        out[0][...] = 0.0
+        return out
+
     monkeypatch.setattr(generated, "pose_bias", zero_bias)
+    monkeypatch.setattr(generated, "pose_bias_into", zero_bias_into)
     rows = checks.check_monte_carlo(np.random.default_rng(SEED), configurations=6, draws=300_000)
     assert not rows[1].passed
 

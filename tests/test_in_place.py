@@ -130,3 +130,20 @@ def test_lowering_keeps_the_evaluation_order_and_reuses_buffers():
 def test_lowering_refuses_what_it_does_not_know():
     with pytest.raises(NotImplementedError, match="no rule for np.exp"):
         in_place.lower(_printed([("t0", "np.exp(a_0)")], ["t0"]), "a")
+
+
+def test_bearings_beyond_max_angle_make_only_their_rows_nan(monkeypatch):
+    """The MAX_ANGLE refusal runs per chunk: a huge bearing in one chunk leaves the others'
+    rows alone, and shared huge bearings make every row NaN."""
+    monkeypatch.setattr(rt, "CHUNK", 16)
+    landmarks = np.array([[0.0, 0.0], [4.0, 0.5], [1.0, 3.0]])
+    rng = np.random.default_rng(8)
+    poses = np.column_stack([rng.uniform(0.5, 2.5, 40), rng.uniform(0.5, 2.0, 40), rng.uniform(-3, 3, 40)])
+    bearings = rt.bearings_from_pose(poses, np.broadcast_to(landmarks, (40, 3, 2)))
+    bearings[[3, 20], 1] = [2 * rt.MAX_ANGLE, -2 * rt.MAX_ANGLE]
+    result = rt.triangulate(bearings, landmarks)
+    assert np.isnan(result[[3, 20]]).all()
+    good = np.setdiff1d(np.arange(40), [3, 20])
+    np.testing.assert_allclose(result[good], poses[good], atol=1e-9)
+    assert np.isnan(rt.triangulate(bearings[3], np.broadcast_to(landmarks, (40, 3, 2)))).all()
+    assert np.isnan(rt.reliability(bearings[20], landmarks))
