@@ -32,7 +32,7 @@ from .timing import Row, alternate, constant_row, format_table, rows_from_sample
 SIZES = {
     # elements / steps / passes for the full run and for --quick
     "full": dict(c_n=1_000_000, c_passes=11, c_flags=("O2", "O3-native"), numpy_n=1_000_000,
-                 numpy_rounds=7, py_steps=1000, py_rounds=5, cfilter_steps=200_000,
+                 numpy_rounds=11, py_steps=1000, py_rounds=5, cfilter_steps=200_000,
                  cfilter_passes=11, generate_rounds=3, memory_n=1_000_000),
     "quick": dict(c_n=100_000, c_passes=5, c_flags=("O2", "O3-native"), numpy_n=100_000,
                   numpy_rounds=3, py_steps=150, py_rounds=3, cfilter_steps=20_000,

@@ -18,7 +18,7 @@ operand it reads last (an exact overlap, which ufuncs allow).
 
 The helpers of the expression kernels are expanded here into the same steps:
 ``_sin_cos_tangent`` (SIN_COS_TANGENT), ``_wrap_angle`` (WRAP_ANGLE, then an in-place
-fold) and ``_infinity_unless_positive`` (1/(x > 0) − 1: exactly 0 or +inf). Anything else
+fold) and ``_infinity_unless_positive`` (1/((x > 0) & (y > 0)) − 1: exactly 0 or +inf). Anything else
 (``_sin_cos``, ``_atan2``: the modules with those have no in-place kernels) is refused.
 """
 
@@ -123,8 +123,11 @@ class _Lowering:
         self.instructions.append(_Instruction("_fold_wrapped", [wrapped]))
         return wrapped
 
-    def _infinity_unless_positive(self, value):
-        positive = self._emit("np.greater", [value, "0.0"], kind="bool")
+    def _infinity_unless_positive(self, *values):
+        positive = self._emit("np.greater", [values[0], "0.0"], kind="bool")
+        for value in values[1:]:
+            positive = self._emit("np.logical_and", [positive, self._emit("np.greater", [value, "0.0"], kind="bool")],
+                                  kind="bool")
         return self._emit("np.subtract", [self._emit("np.divide", ["1.0", positive]), "1.0"])
 
     def _sin_cos_tangent(self, argument):

@@ -90,6 +90,11 @@ class _ExpandedPowers:
             return text
         return f"{name}({', '.join(args)})"
 
+    def _print_InfinityUnlessPositive(self, expr):
+        if self.backend == 0 and len(expr.args) == 2:
+            return f"anglestate_infinity_unless_positive2({', '.join(self._print(a) for a in expr.args)})"
+        return self._print_call(expr)
+
     def _print_Function(self, expr):
         if type(expr).__name__ in FUNCTIONS:
             return self._print_call(expr)
@@ -97,7 +102,8 @@ class _ExpandedPowers:
 
 
 for _name in FUNCTIONS:
-    setattr(_ExpandedPowers, f"_print_{_name}", _ExpandedPowers._print_call)
+    if f"_print_{_name}" not in vars(_ExpandedPowers):  # (InfinityUnlessPositive has its own)
+        setattr(_ExpandedPowers, f"_print_{_name}", _ExpandedPowers._print_call)
 
 
 def _binary_fraction(expr):

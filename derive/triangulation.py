@@ -120,7 +120,7 @@ def bearing_consistency(rotated, landmarks):
 
 def flagged_reliability(reliability, consistency):
     """The reliability, made +∞ where a consistency term is not positive."""
-    return reliability + sum(InfinityUnlessPositive(t) for t in consistency)
+    return reliability + InfinityUnlessPositive(*consistency)
 
 
 def total_position_and_determinant(bearings, landmarks):

@@ -325,6 +325,12 @@ static inline anglestate_real anglestate_infinity_unless_positive(anglestate_rea
     return x > ANGLESTATE_R(0.0) ? ANGLESTATE_R(0.0) : (anglestate_real)INFINITY;
 }
 
+/* 0 where x > 0 and y > 0, +infinity otherwise (NaN included). */
+static inline anglestate_real anglestate_infinity_unless_positive2(anglestate_real x, anglestate_real y)
+{
+    return (x > ANGLESTATE_R(0.0)) & (y > ANGLESTATE_R(0.0)) ? ANGLESTATE_R(0.0) : (anglestate_real)INFINITY;
+}
+
 /* sin(x)/x, exactly 1 at 0. */
 static inline anglestate_real anglestate_sinc(anglestate_real x)
 {
