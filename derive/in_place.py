@@ -162,22 +162,11 @@ class _Lowering:
             self.rows[name] = None
 
     def output(self, target, code):
-        """Write an output entry into ``target`` (an out array's column, as code)."""
+        """Copy an output entry into ``target`` (an out array's column, as code); finish()
+        has the entry computed there directly when nothing else reads it."""
         tree = ast.parse(code, mode="eval").body
-        if not self._is_row(tree, {}):
-            self.instructions.append(_Instruction("np.copyto", [target, code]))
-            return
-        bound = set(self.rows.values())
-        produced = len(self.instructions)
-        register = self._operand(tree, {})
-        later = self.instructions[produced:]
-        if (not isinstance(register, int) or register in bound  # a named value
-                or any(i.out is None and register in i.operands for i in later)):  # fixed up in place
-            self.instructions.append(_Instruction("np.copyto", [target, register]))
-            return
-        for instruction in later:  # computed straight into the output
-            if instruction.out == register:
-                instruction.out = target
+        value = self._operand(tree, {}) if self._is_row(tree, {}) else code
+        self.instructions.append(_Instruction("np.copyto", [target, value]))
 
     # ---- buffers -----------------------------------------------------------------------
 
@@ -192,8 +181,8 @@ class _Lowering:
         return constants[code]
 
     def _write_outputs_directly(self):
-        """A copy into an output of a value nothing else reads: its producer writes into
-        the output instead (a Jacobian entry, say, which is a named intermediate)."""
+        """A copy into an output of a value nothing else reads (no later statement, no
+        in-place fix-up): its producer writes into the output instead."""
         readers, producer = {}, {}
         for instruction in self.instructions:
             for operand in instruction.operands:
