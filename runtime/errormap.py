@@ -49,7 +49,6 @@ import time
 
 import numpy as np
 
-from ..generated.py import triangulation as generated
 from . import triangulation as _triangulation
 from .checks import PIERLOT_LANDMARKS, distance_to_singular_circle
 from .triangulation import (
@@ -168,19 +167,9 @@ def norm_std_from_covariance(cxx, cxy, cyy):
 
 def _triangulate_rows(bearings, landmarks_flat, epsilon):
     """Poses (n, 3) and reliabilities (n,) in one pass of the generated kernel, NaN poses
-    where singular exactly as runtime.triangulate flags them (landmarks already checked)."""
-    n = len(bearings)
-    poses, rel = np.empty((n, 3)), np.empty(n)
-    step = _triangulation.CHUNK
-    threshold = float(_triangulation.layout_scale(landmarks_flat)) * epsilon
-    with np.errstate(all="ignore"):
-        for start in range(0, n, step):
-            rows = slice(start, min(start + step, n))
-            pose, value = generated.triangulate(bearings[rows], landmarks_flat)
-            good = (value * threshold < 1.0) & np.isfinite(pose).all(axis=-1)
-            pose[~good] = np.nan
-            poses[rows], rel[rows] = pose, value
-    return poses, rel
+    where singular: runtime.triangulate's evaluation, the reliability kept."""
+    rows = [np.asarray(bearings, dtype=float), landmarks_flat]
+    return _triangulation._evaluate("triangulate", rows, (len(rows[0]),), epsilon, [(3,)], keep_reliability=True)
 
 
 def _moments(values, valid, count):

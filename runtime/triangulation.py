@@ -148,9 +148,10 @@ expression kernels; for a single row, the expression kernels, which need no work
 against 120). Both give bit-identical results."""
 
 
-def _evaluate(name, rows, batch, epsilon, shapes):
+def _evaluate(name, rows, batch, epsilon, shapes, keep_reliability=False):
     """Run the generated kernel ``name`` chunk by chunk, straight into the result arrays;
-    NaN rows where singular or non-finite.
+    NaN rows where singular or non-finite. With ``keep_reliability`` the reliability of
+    every row (n,) comes last in the results, as the kernel computed it.
 
     A row is good when reliability·ℓ²·epsilon < 1 (false for NaN: a NaN or infinite
     bearing makes every sine, hence the reliability, NaN), its landmarks are distinct and
@@ -158,7 +159,7 @@ def _evaluate(name, rows, batch, epsilon, shapes):
     """
     n = int(np.prod(batch, dtype=np.int64))
     results = [np.empty((n,) + shape) for shape in shapes]
-    reliability = np.empty(min(n, CHUNK))
+    reliability = np.empty(n if keep_reliability else min(n, CHUNK))
     bearings, landmarks = rows[0], rows[1]
     if n >= IN_PLACE_ROWS:
         kernel, work = getattr(generated, name + "_into"), getattr(generated, name + "_workspace")(min(n, CHUNK))
@@ -176,7 +177,8 @@ def _evaluate(name, rows, batch, epsilon, shapes):
             inputs = [a if a.ndim == 1 else a[start:stop] for a in rows]
             inputs[0] = _without_huge(inputs[0])  # per chunk, while the chunk is in cache
             values = [r[start:stop] for r in results]
-            out = (*values, reliability[:count])
+            chunk_reliability = reliability[start:stop] if keep_reliability else reliability[:count]
+            out = (*values, chunk_reliability)
             if copies:  # a kernel without out= (a test double, say): copy its results in
                 for value, result in zip(out, kernel(*inputs)):
                     value[...] = result
@@ -186,7 +188,6 @@ def _evaluate(name, rows, batch, epsilon, shapes):
                 if bearings.ndim == 1:  # the in-place kernels take the bearings as rows
                     inputs[0] = np.broadcast_to(inputs[0], (count, 3))
                 kernel(*inputs, out=out, work=work if count == CHUNK else tuple(w[:count] for w in work))
-            chunk_reliability = reliability[:count]
             if shared and distinct and _all_good(chunk_reliability, threshold, values):
                 continue  # the usual case: no per-row masks
             if not shared:
@@ -200,6 +201,7 @@ def _evaluate(name, rows, batch, epsilon, shapes):
                 bad = ~good
                 for value in values:
                     value[bad] = np.nan
+    results += [reliability.reshape(batch)] if keep_reliability else []
     return [r.reshape(batch + r.shape[1:]) for r in results]
 
 
