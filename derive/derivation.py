@@ -29,9 +29,10 @@ ENCODER_NOISE = Argument("encoder_noise", (2,), "encoder variance model k (rad),
                          "σφj² = k·|Δφj| + floor")
 
 POSE_DOC = "pose x, y (m) and heading ψ (rad) wrapped to (−π, π]"
-RELIABILITY_DOC = ("1/|D|, Pierlot's reliability (1/m²); infinite or NaN on the circle through "
-                   "the landmarks (the true singularity), and +inf where the bearings admit no "
-                   "consistent pose (their differences reproduced only modulo π)")
+RELIABILITY_DOC = ("1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the "
+                   "true singularity) infinite, NaN, or finite but far above any threshold (|D| is "
+                   "then rounding, a few ulps of the layout's squared size), and +inf where the "
+                   "bearings admit no consistent pose (their differences reproduced only modulo π)")
 
 
 POSITION = sp.Matrix(sp.symbols("position_x position_y", real=True))

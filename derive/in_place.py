@@ -35,8 +35,10 @@ SIN_COS_TANGENT = (
     ("cosine", "q - 1.0"),
 )
 """(sin x, cos x) from h = tan(x/2): sin = 2h/(1 + h²), cos = 2/(1 + h²) − 1, the steps of
-_helpers._sin_cos_tangent. At x = π, h ≈ 1.6e16 is finite and q ≈ 0, so (≈0, −1); an
-overflowing h² gives q = 0: (0, −1), never NaN."""
+_helpers._sin_cos_tangent. At x = π, h ≈ 1.6e16 is finite and q ≈ 0, so (≈0, −1), never
+NaN (|tan| of a double stays below ~1e19: h² never overflows). Within 4.5e-16 absolute of
+the exact values; relative to a cosine near 0 that is coarse (q − 1 cancels), as for any
+sin/cos of a rounded bearing difference."""
 
 _BINARY = {ast.Add: "np.add", ast.Sub: "np.subtract", ast.Mult: "np.multiply", ast.Div: "np.divide"}
 _UFUNCS = {"np.abs", "np.arctan2", "np.ceil", "np.copysign", "np.maximum", "np.minimum", "np.sqrt", "np.tan"}

@@ -127,14 +127,14 @@ class NumpyExpressionPrinter(_ExpandedPowers, NumPyPrinter):
       vectorizes in float64 (SVML, ~1.3 ns an element; np.sin and np.cos are scalar libm
       loops, ~10 ns each). Seven passes instead of ~48: with the in-place kernels this is
       what brings the NumPy triangulation under the plain NumPy ToTal (#5). The results
-      are within about one ulp of the C's, not bit-identical (SVML and libm differ in the
-      last bit for ~0.5 % of arguments), so a row whose |D| or consistency term lies
+      are within 5.6e-16 absolute of the C's (cos = q − 1 carries the rounding of q near
+      2), not bit-identical (SVML and libm differ in the last bit for ~0.5 % of arguments), so a row whose |D| or consistency term lies
       within rounding of its threshold may be refused by one backend and not the other;
       tests/test_hostile_c.py allows that only for such borderline rows (the landmark
       clearance of the consistency terms keeps a robot exactly on a landmark off the
       threshold, where the two backends once disagreed). No pseudo-singularity comes
-      back: at a = π, h ≈ 1.6e16 is finite and gives (≈0, −1); an overflowing h² gives
-      (0, −1), never NaN. In C the half-angle form was slower (glibc's tan is no faster
+      back: at a = π, h ≈ 1.6e16 is finite and gives (≈0, −1), never NaN (|tan| of a
+      double stays below ~1e19, so h² never overflows). In C the half-angle form was slower (glibc's tan is no faster
       than its sincos, and the division lengthens the latency chain), so C keeps its own.
 
     ``exact_atan2`` (per module) prints atan2 as the bit-identical ``_atan2`` too, for the

@@ -166,8 +166,8 @@ def norm_std_from_covariance(cxx, cxy, cyy):
 
 
 def _triangulate_rows(bearings, landmarks_flat, epsilon):
-    """Poses (n, 3) and reliabilities (n,) in one pass of the generated kernel, NaN poses
-    where singular: runtime.triangulate's evaluation, the reliability kept."""
+    """Poses (n, 3) and reliabilities (n,), NaN poses where singular: runtime.triangulate's
+    evaluation (chunks, in-place kernel, the same checks) with the kernel's reliability kept."""
     rows = [np.asarray(bearings, dtype=float), landmarks_flat]
     return _triangulation._evaluate("triangulate", rows, (len(rows[0]),), epsilon, [(3,)], keep_reliability=True)
 

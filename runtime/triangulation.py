@@ -144,14 +144,14 @@ IN_PLACE_ROWS = 2
 """From this many rows on, the generated in-place kernels (``<name>_into``, one ufunc call
 per operation into a workspace reused for every chunk) are evaluated instead of the
 expression kernels; for a single row, the expression kernels, which need no workspace
-(118 µs against 127 per call here; from 8 rows on the in-place ones are faster, 103 µs
-against 120). Both give bit-identical results."""
+(118 µs against 127 per call here; at 8 rows the in-place ones take 103 µs against 120).
+Both give bit-identical results."""
 
 
 def _evaluate(name, rows, batch, epsilon, shapes, keep_reliability=False):
     """Run the generated kernel ``name`` chunk by chunk, straight into the result arrays;
     NaN rows where singular or non-finite. With ``keep_reliability`` the reliability of
-    every row (n,) comes last in the results, as the kernel computed it.
+    every row (batch shape) comes last in the results, as the kernel computed it.
 
     A row is good when reliability·ℓ²·epsilon < 1 (false for NaN: a NaN or infinite
     bearing makes every sine, hence the reliability, NaN), its landmarks are distinct and
@@ -201,7 +201,7 @@ def _evaluate(name, rows, batch, epsilon, shapes, keep_reliability=False):
                 bad = ~good
                 for value in values:
                     value[bad] = np.nan
-    results += [reliability.reshape(batch)] if keep_reliability else []
+    results += [reliability] if keep_reliability else []
     return [r.reshape(batch + r.shape[1:]) for r in results]
 
 
@@ -236,8 +236,9 @@ def pose_bias(bearings, landmarks, sigma, *, epsilon=DEFAULT_EPSILON):
 
 
 def reliability(bearings, landmarks):
-    """Pierlot's reliability 1/|D| (1/m²), shape (...); inf on the singular circle, NaN
-    where a bearing is not finite."""
+    """Pierlot's reliability 1/|D| (1/m²), shape (...); on the singular circle infinite,
+    NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of ℓ²);
+    NaN where a bearing is not finite."""
     rows, batch, _ = _prepare(bearings, landmarks, DEFAULT_EPSILON)
     rows[0] = _without_huge(rows[0])
     with np.errstate(all="ignore"):

@@ -147,3 +147,17 @@ def test_bearings_beyond_max_angle_make_only_their_rows_nan(monkeypatch):
     np.testing.assert_allclose(result[good], poses[good], atol=1e-9)
     assert np.isnan(rt.triangulate(bearings[3], np.broadcast_to(landmarks, (40, 3, 2)))).all()
     assert np.isnan(rt.reliability(bearings[20], landmarks))
+
+
+def test_kept_reliability_has_the_batch_shape():
+    """_evaluate(..., keep_reliability=True) (the errormap's pass): the kernel's reliability
+    per row, shaped like the batch, next to the NaN-marked poses."""
+    landmarks = np.array([[0.0, 0.0], [4.0, 0.5], [1.0, 3.0]])
+    rng = np.random.default_rng(9)
+    poses = np.stack([rng.uniform(0.5, 2.5, (3, 4)), rng.uniform(0.5, 2.0, (3, 4)), rng.uniform(-3, 3, (3, 4))], -1)
+    bearings = rt.bearings_from_pose(poses, np.broadcast_to(landmarks, (3, 4, 3, 2)))
+    rows, batch, epsilon = rt._prepare(bearings, landmarks, rt.DEFAULT_EPSILON)
+    pose, reliability = rt._evaluate("triangulate", rows, batch, epsilon, [(3,)], keep_reliability=True)
+    assert pose.shape == (3, 4, 3) and reliability.shape == (3, 4)
+    assert np.array_equal(_bits(pose), _bits(rt.triangulate(bearings, landmarks)))
+    assert np.array_equal(_bits(reliability), _bits(rt.reliability(bearings, landmarks)))

@@ -20,7 +20,7 @@ extern "C" {
  *   out bearings_next[3]: predicted bearings, wrapped to (−π, π]
  *   out state_jacobian[9]: row-major F = ∂θ'/∂θ
  *   out noise_jacobian[9]: row-major G = ∂θ'/∂Δ
- *   out reliability[1]: 1/|D|, Pierlot's reliability (1/m²); infinite or NaN on the circle through the landmarks (the true singularity), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
+ *   out reliability[1]: 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity) infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
  * Unchecked: no test of finiteness or singularity. Operations: 153684 -> 345. */
 void anglestate_angular_state_predict_kernel(const anglestate_real bearings[3], const anglestate_real landmarks[6], const anglestate_real delta[3], anglestate_real bearings_next[3], anglestate_real state_jacobian[9], anglestate_real noise_jacobian[9], anglestate_real reliability[1]);
 

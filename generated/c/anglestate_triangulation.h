@@ -23,7 +23,7 @@ extern "C" {
  *   in  bearings[3]: bearings θ1, θ2, θ3 to landmarks 1..3 in the robot frame (rad)
  *   in  landmarks[6]: landmark positions x1, y1, x2, y2, x3, y3 (m)
  *   out pose[3]: pose x, y (m) and heading ψ (rad) wrapped to (−π, π]
- *   out reliability[1]: 1/|D|, Pierlot's reliability (1/m²); infinite or NaN on the circle through the landmarks (the true singularity), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
+ *   out reliability[1]: 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity) infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
  * Unchecked: no test of finiteness or singularity. Operations: 5385 -> 130. */
 void anglestate_triangulate_kernel(const anglestate_real bearings[3], const anglestate_real landmarks[6], anglestate_real pose[3], anglestate_real reliability[1]);
 
@@ -32,7 +32,7 @@ void anglestate_triangulate_kernel(const anglestate_real bearings[3], const angl
  *   in  landmarks[6]: landmark positions x1, y1, x2, y2, x3, y3 (m)
  *   out pose[3]: pose x, y (m) and heading ψ (rad) wrapped to (−π, π]
  *   out jacobian[9]: row-major ∂pose/∂bearings
- *   out reliability[1]: 1/|D|, Pierlot's reliability (1/m²); infinite or NaN on the circle through the landmarks (the true singularity), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
+ *   out reliability[1]: 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity) infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
  * Unchecked: no test of finiteness or singularity. Operations: 70572 -> 190. */
 void anglestate_triangulate_with_jacobian_kernel(const anglestate_real bearings[3], const anglestate_real landmarks[6], anglestate_real pose[3], anglestate_real jacobian[9], anglestate_real reliability[1]);
 
@@ -40,7 +40,7 @@ void anglestate_triangulate_with_jacobian_kernel(const anglestate_real bearings[
  *   in  bearings[3]: bearings θ1, θ2, θ3 to landmarks 1..3 in the robot frame (rad)
  *   in  landmarks[6]: landmark positions x1, y1, x2, y2, x3, y3 (m)
  *   out hessian_diagonal[9]: row-major [a, k] = ∂²pose_a/∂θk²
- *   out reliability[1]: 1/|D|, Pierlot's reliability (1/m²); infinite or NaN on the circle through the landmarks (the true singularity), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
+ *   out reliability[1]: 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity) infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
  * Unchecked: no test of finiteness or singularity. Operations: 1259139 -> 397. */
 void anglestate_pose_hessian_diagonal_kernel(const anglestate_real bearings[3], const anglestate_real landmarks[6], anglestate_real hessian_diagonal[9], anglestate_real reliability[1]);
 
@@ -49,7 +49,7 @@ void anglestate_pose_hessian_diagonal_kernel(const anglestate_real bearings[3], 
  *   in  landmarks[6]: landmark positions x1, y1, x2, y2, x3, y3 (m)
  *   in  sigma[3]: standard deviations σ1, σ2, σ3 of the bearing noise (rad)
  *   out covariance[9]: row-major pose covariance (m², m·rad, rad²)
- *   out reliability[1]: 1/|D|, Pierlot's reliability (1/m²); infinite or NaN on the circle through the landmarks (the true singularity), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
+ *   out reliability[1]: 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity) infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
  * Unchecked: no test of finiteness or singularity. Operations: 329061 -> 230. */
 void anglestate_pose_covariance_kernel(const anglestate_real bearings[3], const anglestate_real landmarks[6], const anglestate_real sigma[3], anglestate_real covariance[9], anglestate_real reliability[1]);
 
@@ -58,7 +58,7 @@ void anglestate_pose_covariance_kernel(const anglestate_real bearings[3], const 
  *   in  landmarks[6]: landmark positions x1, y1, x2, y2, x3, y3 (m)
  *   in  sigma[3]: standard deviations σ1, σ2, σ3 of the bearing noise (rad)
  *   out bias[3]: expected pose error E[pose_est − pose] (m, m, rad)
- *   out reliability[1]: 1/|D|, Pierlot's reliability (1/m²); infinite or NaN on the circle through the landmarks (the true singularity), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
+ *   out reliability[1]: 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity) infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
  * Unchecked: no test of finiteness or singularity. Operations: 1259172 -> 418. */
 void anglestate_pose_bias_kernel(const anglestate_real bearings[3], const anglestate_real landmarks[6], const anglestate_real sigma[3], anglestate_real bias[3], anglestate_real reliability[1]);
 
@@ -66,7 +66,7 @@ void anglestate_pose_bias_kernel(const anglestate_real bearings[3], const angles
  *   in  bearings[3]: bearings θ1, θ2, θ3 to landmarks 1..3 in the robot frame (rad)
  *   in  landmarks[6]: landmark positions x1, y1, x2, y2, x3, y3 (m)
  *   out pose[3]: pose x, y (m) and heading ψ (rad) wrapped to (−π, π]
- *   out reliability[1]: 1/|D|, Pierlot's reliability (1/m²); infinite or NaN on the circle through the landmarks (the true singularity), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
+ *   out reliability[1]: 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity) infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
  * Unchecked: no test of finiteness or singularity. Operations: 4332 -> 116. */
 void anglestate_triangulate_total_kernel(const anglestate_real bearings[3], const anglestate_real landmarks[6], anglestate_real pose[3], anglestate_real reliability[1]);
 

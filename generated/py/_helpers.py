@@ -72,7 +72,7 @@ def _sin_cos(x):
 
 def _sin_cos_tangent(x):
     """(sin x, cos x) from np.tan of the half angle (derive/in_place.py SIN_COS_TANGENT):
-    vectorized, within about one ulp of libm and of _sin_cos, but not bit-identical to the
+    vectorized, within 4.5e-16 absolute of the exact values, but not bit-identical to the
     generated C."""
     h = np.tan(x * 0.5)
     q = 2.0 / (1.0 + h * h)

@@ -30,7 +30,7 @@ def angular_state_predict(bearings, landmarks, delta, out=None):
     bearings_next: (..., 3) predicted bearings, wrapped to (−π, π]
     state_jacobian: (..., 3, 3) row-major F = ∂θ'/∂θ
     noise_jacobian: (..., 3, 3) row-major G = ∂θ'/∂Δ
-    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); infinite or NaN on the circle through the landmarks (the true singularity), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
+    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity) infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
     out: optional tuple of 4 C-contiguous float64 arrays of those shapes, written
     in place and returned (no allocation of the results).
     """

@@ -48,7 +48,7 @@ def triangulate(bearings, landmarks, out=None):
     landmarks: (..., 6) landmark positions x1, y1, x2, y2, x3, y3 (m)
     Returns pose, reliability:
     pose: (..., 3) pose x, y (m) and heading ψ (rad) wrapped to (−π, π]
-    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); infinite or NaN on the circle through the landmarks (the true singularity), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
+    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity) infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
     out: optional tuple of 2 C-contiguous float64 arrays of those shapes, written
     in place and returned (no allocation of the results).
     """
@@ -266,7 +266,7 @@ def triangulate_with_jacobian(bearings, landmarks, out=None):
     Returns pose, jacobian, reliability:
     pose: (..., 3) pose x, y (m) and heading ψ (rad) wrapped to (−π, π]
     jacobian: (..., 3, 3) row-major ∂pose/∂bearings
-    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); infinite or NaN on the circle through the landmarks (the true singularity), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
+    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity) infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
     out: optional tuple of 3 C-contiguous float64 arrays of those shapes, written
     in place and returned (no allocation of the results).
     """
@@ -559,7 +559,7 @@ def pose_hessian_diagonal(bearings, landmarks, out=None):
     landmarks: (..., 6) landmark positions x1, y1, x2, y2, x3, y3 (m)
     Returns hessian_diagonal, reliability:
     hessian_diagonal: (..., 3, 3) row-major [a, k] = ∂²pose_a/∂θk²
-    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); infinite or NaN on the circle through the landmarks (the true singularity), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
+    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity) infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
     out: optional tuple of 2 C-contiguous float64 arrays of those shapes, written
     in place and returned (no allocation of the results).
     """
@@ -682,7 +682,7 @@ def pose_covariance(bearings, landmarks, sigma, out=None):
     sigma: (..., 3) standard deviations σ1, σ2, σ3 of the bearing noise (rad)
     Returns covariance, reliability:
     covariance: (..., 3, 3) row-major pose covariance (m², m·rad, rad²)
-    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); infinite or NaN on the circle through the landmarks (the true singularity), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
+    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity) infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
     out: optional tuple of 2 C-contiguous float64 arrays of those shapes, written
     in place and returned (no allocation of the results).
     """
@@ -1029,7 +1029,7 @@ def pose_bias(bearings, landmarks, sigma, out=None):
     sigma: (..., 3) standard deviations σ1, σ2, σ3 of the bearing noise (rad)
     Returns bias, reliability:
     bias: (..., 3) expected pose error E[pose_est − pose] (m, m, rad)
-    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); infinite or NaN on the circle through the landmarks (the true singularity), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
+    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity) infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
     out: optional tuple of 2 C-contiguous float64 arrays of those shapes, written
     in place and returned (no allocation of the results).
     """
@@ -1556,7 +1556,7 @@ def triangulate_total(bearings, landmarks, out=None):
     landmarks: (..., 6) landmark positions x1, y1, x2, y2, x3, y3 (m)
     Returns pose, reliability:
     pose: (..., 3) pose x, y (m) and heading ψ (rad) wrapped to (−π, π]
-    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); infinite or NaN on the circle through the landmarks (the true singularity), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
+    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity) infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
     out: optional tuple of 2 C-contiguous float64 arrays of those shapes, written
     in place and returned (no allocation of the results).
     """
