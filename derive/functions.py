@@ -28,11 +28,11 @@ class Fabs(sp.Function):
 
 
 class InfinityUnlessPositive(sp.Function):
-    """0 where every argument is > 0, +∞ otherwise (NaN included); one or two arguments.
-    Added to the reliability 1/|D| it makes a triangulation whose bearing differences
-    match only modulo π singular."""
+    """0 where both arguments are > 0, +∞ otherwise (NaN included). Added to the
+    reliability 1/|D| with the two consistency terms, it makes a triangulation whose
+    bearing differences match only modulo π singular."""
 
-    nargs = (1, 2)
+    nargs = 2
 
     def fdiff(self, argindex=1):
         raise TypeError("InfinityUnlessPositive is for output values only")

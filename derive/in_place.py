@@ -125,11 +125,9 @@ class _Lowering:
         self.instructions.append(_Instruction("_fold_wrapped", [wrapped]))
         return wrapped
 
-    def _infinity_unless_positive(self, *values):
-        positive = self._emit("np.greater", [values[0], "0.0"], kind="bool")
-        for value in values[1:]:
-            positive = self._emit("np.logical_and", [positive, self._emit("np.greater", [value, "0.0"], kind="bool")],
-                                  kind="bool")
+    def _infinity_unless_positive(self, x, y):
+        positive = self._emit("np.logical_and", [self._emit("np.greater", [x, "0.0"], kind="bool"),
+                                                 self._emit("np.greater", [y, "0.0"], kind="bool")], kind="bool")
         return self._emit("np.subtract", [self._emit("np.divide", ["1.0", positive]), "1.0"])
 
     def _sin_cos_tangent(self, argument):

@@ -90,11 +90,6 @@ class _ExpandedPowers:
             return text
         return f"{name}({', '.join(args)})"
 
-    def _print_InfinityUnlessPositive(self, expr):
-        if self.backend == 0 and len(expr.args) == 2:
-            return f"anglestate_infinity_unless_positive2({', '.join(self._print(a) for a in expr.args)})"
-        return self._print_call(expr)
-
     def _print_Function(self, expr):
         if type(expr).__name__ in FUNCTIONS:
             return self._print_call(expr)
@@ -102,8 +97,7 @@ class _ExpandedPowers:
 
 
 for _name in FUNCTIONS:
-    if f"_print_{_name}" not in vars(_ExpandedPowers):  # (InfinityUnlessPositive has its own)
-        setattr(_ExpandedPowers, f"_print_{_name}", _ExpandedPowers._print_call)
+    setattr(_ExpandedPowers, f"_print_{_name}", _ExpandedPowers._print_call)
 
 
 def _binary_fraction(expr):

@@ -131,7 +131,7 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_angular_state_predict_body(const
     noise_jacobian[6] = t54*t79*t80 + t55*t81;
     noise_jacobian[7] = t54*t81 - t55*t82;
     noise_jacobian[8] = -ANGLESTATE_R(1.0);
-    reliability[0] = anglestate_fabs(t16*t24*t27/(t25*(t10*t2 - t5*t8) + t27*(t10*t5 + t2*t8))) + anglestate_infinity_unless_positive2(rotated_0*rotated_2 + rotated_1*rotated_3 - t83, rotated_2*rotated_4 + rotated_3*rotated_5 - t83);
+    reliability[0] = anglestate_fabs(t16*t24*t27/(t25*(t10*t2 - t5*t8) + t27*(t10*t5 + t2*t8))) + anglestate_infinity_unless_positive(rotated_0*rotated_2 + rotated_1*rotated_3 - t83, rotated_2*rotated_4 + rotated_3*rotated_5 - t83);
 }
 
 void anglestate_angular_state_predict_kernel(const anglestate_real bearings[3], const anglestate_real landmarks[6], const anglestate_real delta[3], anglestate_real bearings_next[3], anglestate_real state_jacobian[9], anglestate_real noise_jacobian[9], anglestate_real reliability[1])

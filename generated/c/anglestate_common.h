@@ -319,14 +319,8 @@ static ANGLESTATE_ALWAYS_INLINE anglestate_real anglestate_atan2(anglestate_real
     return anglestate_libm_atan2(y, x);
 }
 
-/* 0 where x > 0, +infinity otherwise (NaN included): flags a result as singular. */
-static inline anglestate_real anglestate_infinity_unless_positive(anglestate_real x)
-{
-    return x > ANGLESTATE_R(0.0) ? ANGLESTATE_R(0.0) : (anglestate_real)INFINITY;
-}
-
-/* 0 where x > 0 and y > 0, +infinity otherwise (NaN included). */
-static inline anglestate_real anglestate_infinity_unless_positive2(anglestate_real x, anglestate_real y)
+/* 0 where x > 0 and y > 0, +infinity otherwise (NaN included): flags a result as singular. */
+static inline anglestate_real anglestate_infinity_unless_positive(anglestate_real x, anglestate_real y)
 {
     return (x > ANGLESTATE_R(0.0)) & (y > ANGLESTATE_R(0.0)) ? ANGLESTATE_R(0.0) : (anglestate_real)INFINITY;
 }

@@ -58,7 +58,7 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_triangulate_body(const anglestat
     pose[0] = position_x;
     pose[1] = position_y;
     pose[2] = anglestate_wrap_angle(anglestate_atan2(rotated_1 + rotated_3 + rotated_5, rotated_0 + rotated_2 + rotated_4) - bearings_0);
-    reliability[0] = anglestate_fabs(t16*t22*t25/(t23*(t10*t2 - t5*t8) + t25*(t10*t5 + t2*t8))) + anglestate_infinity_unless_positive2(rotated_0*rotated_2 + rotated_1*rotated_3 - t27, rotated_2*rotated_4 + rotated_3*rotated_5 - t27);
+    reliability[0] = anglestate_fabs(t16*t22*t25/(t23*(t10*t2 - t5*t8) + t25*(t10*t5 + t2*t8))) + anglestate_infinity_unless_positive(rotated_0*rotated_2 + rotated_1*rotated_3 - t27, rotated_2*rotated_4 + rotated_3*rotated_5 - t27);
 }
 
 void anglestate_triangulate_kernel(const anglestate_real bearings[3], const anglestate_real landmarks[6], anglestate_real pose[3], anglestate_real reliability[1])
@@ -146,7 +146,7 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_triangulate_with_jacobian_body(c
     jacobian[6] = jacobian_6;
     jacobian[7] = jacobian_7;
     jacobian[8] = jacobian_8;
-    reliability[0] = anglestate_fabs(t16*t24*t27/(t25*(t10*t2 - t5*t8) + t27*(t10*t5 + t2*t8))) + anglestate_infinity_unless_positive2(rotated_0*rotated_2 + rotated_1*rotated_3 - t45, rotated_2*rotated_4 + rotated_3*rotated_5 - t45);
+    reliability[0] = anglestate_fabs(t16*t24*t27/(t25*(t10*t2 - t5*t8) + t27*(t10*t5 + t2*t8))) + anglestate_infinity_unless_positive(rotated_0*rotated_2 + rotated_1*rotated_3 - t45, rotated_2*rotated_4 + rotated_3*rotated_5 - t45);
 }
 
 void anglestate_triangulate_with_jacobian_kernel(const anglestate_real bearings[3], const anglestate_real landmarks[6], anglestate_real pose[3], anglestate_real jacobian[9], anglestate_real reliability[1])
@@ -269,7 +269,7 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_pose_hessian_diagonal_body(const
     hessian_diagonal[6] = jacobian_3*(jacobian_3*t83 - jacobian_0*t84) - jacobian_0*(jacobian_0*t81 + jacobian_3*t82);
     hessian_diagonal[7] = jacobian_4*(jacobian_4*t83 - jacobian_1*t84) - jacobian_1*(jacobian_1*t81 + jacobian_4*t82);
     hessian_diagonal[8] = jacobian_5*(jacobian_5*t83 - jacobian_2*t84) - jacobian_2*(jacobian_2*t81 + jacobian_5*t82);
-    reliability[0] = anglestate_fabs(t16*t24*t27/(t25*(t10*t2 - t5*t8) + t27*(t10*t5 + t2*t8))) + anglestate_infinity_unless_positive2(rotated_0*rotated_2 + rotated_1*rotated_3 - t85, rotated_2*rotated_4 + rotated_3*rotated_5 - t85);
+    reliability[0] = anglestate_fabs(t16*t24*t27/(t25*(t10*t2 - t5*t8) + t27*(t10*t5 + t2*t8))) + anglestate_infinity_unless_positive(rotated_0*rotated_2 + rotated_1*rotated_3 - t85, rotated_2*rotated_4 + rotated_3*rotated_5 - t85);
 }
 
 void anglestate_pose_hessian_diagonal_kernel(const anglestate_real bearings[3], const anglestate_real landmarks[6], anglestate_real hessian_diagonal[9], anglestate_real reliability[1])
@@ -366,7 +366,7 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_pose_covariance_body(const angle
     covariance[6] = t52;
     covariance[7] = t53;
     covariance[8] = (jacobian_6*jacobian_6)*t45 + (jacobian_7*jacobian_7)*t46 + (jacobian_8*jacobian_8)*t47;
-    reliability[0] = anglestate_fabs(t16*t24*t27/(t25*(t10*t2 - t5*t8) + t27*(t10*t5 + t2*t8))) + anglestate_infinity_unless_positive2(rotated_0*rotated_2 + rotated_1*rotated_3 - t54, rotated_2*rotated_4 + rotated_3*rotated_5 - t54);
+    reliability[0] = anglestate_fabs(t16*t24*t27/(t25*(t10*t2 - t5*t8) + t27*(t10*t5 + t2*t8))) + anglestate_infinity_unless_positive(rotated_0*rotated_2 + rotated_1*rotated_3 - t54, rotated_2*rotated_4 + rotated_3*rotated_5 - t54);
 }
 
 void anglestate_pose_covariance_kernel(const anglestate_real bearings[3], const anglestate_real landmarks[6], const anglestate_real sigma[3], anglestate_real covariance[9], anglestate_real reliability[1])
@@ -489,7 +489,7 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_pose_bias_body(const anglestate_
     bias[0] = t77*(jacobian_3*(jacobian_3*t72 - jacobian_0*t76) - jacobian_0*(jacobian_0*t60 + jacobian_3*t64)) + t78*(jacobian_4*(jacobian_4*t72 - jacobian_1*t76) - jacobian_1*(jacobian_1*t60 + jacobian_4*t64)) + t79*(jacobian_5*(jacobian_5*t72 - jacobian_2*t76) - jacobian_2*(jacobian_2*t60 + jacobian_5*t64));
     bias[1] = t77*(jacobian_3*(jacobian_3*t82 - jacobian_0*t83) - jacobian_0*(jacobian_0*t80 + jacobian_3*t81)) + t78*(jacobian_4*(jacobian_4*t82 - jacobian_1*t83) - jacobian_1*(jacobian_1*t80 + jacobian_4*t81)) + t79*(jacobian_5*(jacobian_5*t82 - jacobian_2*t83) - jacobian_2*(jacobian_2*t80 + jacobian_5*t81));
     bias[2] = t77*(jacobian_3*(jacobian_3*t86 - jacobian_0*t87) - jacobian_0*(jacobian_0*t84 + jacobian_3*t85)) + t78*(jacobian_4*(jacobian_4*t86 - jacobian_1*t87) - jacobian_1*(jacobian_1*t84 + jacobian_4*t85)) + t79*(jacobian_5*(jacobian_5*t86 - jacobian_2*t87) - jacobian_2*(jacobian_2*t84 + jacobian_5*t85));
-    reliability[0] = anglestate_fabs(t16*t24*t27/(t25*(t10*t2 - t5*t8) + t27*(t10*t5 + t2*t8))) + anglestate_infinity_unless_positive2(rotated_0*rotated_2 + rotated_1*rotated_3 - t88, rotated_2*rotated_4 + rotated_3*rotated_5 - t88);
+    reliability[0] = anglestate_fabs(t16*t24*t27/(t25*(t10*t2 - t5*t8) + t27*(t10*t5 + t2*t8))) + anglestate_infinity_unless_positive(rotated_0*rotated_2 + rotated_1*rotated_3 - t88, rotated_2*rotated_4 + rotated_3*rotated_5 - t88);
 }
 
 void anglestate_pose_bias_kernel(const anglestate_real bearings[3], const anglestate_real landmarks[6], const anglestate_real sigma[3], anglestate_real bias[3], anglestate_real reliability[1])

@@ -172,12 +172,9 @@ def _sinc_derivative(x):
     return np.where(np.abs(x) < 0.1, series, quotient)
 
 
-def _infinity_unless_positive(x, y=None):
-    """0.0 where x > 0 (and y > 0), inf otherwise (NaN included)."""
-    positive = np.asarray(x) > 0.0
-    if y is not None:
-        positive = positive & (np.asarray(y) > 0.0)
-    return np.where(positive, 0.0, np.inf)
+def _infinity_unless_positive(x, y):
+    """0.0 where x > 0 and y > 0, inf otherwise (NaN included)."""
+    return np.where((np.asarray(x) > 0.0) & (np.asarray(y) > 0.0), 0.0, np.inf)
 
 
 def _stack(entries, batch, shape, out=None):
