@@ -47,7 +47,8 @@ _KINDS = {"float": "w", "bool": "m"}
 
 @dataclasses.dataclass
 class _Instruction:
-    """``function(operands..., out)``; operands are register numbers or code (str)."""
+    """``function(operands..., out)`` (np.copyto: ``(out, operand)``); operands are
+    register numbers or code (str)."""
 
     function: str  # a NumPy function (np.add, np.copyto, ...) or a helper (_fold_wrapped)
     operands: list
@@ -166,14 +167,14 @@ class _Lowering:
         has the entry computed there directly when nothing else reads it."""
         tree = ast.parse(code, mode="eval").body
         value = self._operand(tree, {}) if self._is_row(tree, {}) else code
-        self.instructions.append(_Instruction("np.copyto", [target, value]))
+        self.instructions.append(_Instruction("np.copyto", [value], target))
 
     # ---- buffers -----------------------------------------------------------------------
 
     def _constant(self, code, constants):
         """The name of a 0-d (or per-row) float array of a row-independent operand: NumPy
         takes those faster than Python floats or NumPy scalars."""
-        if code in self.rows or code.startswith("out_"):
+        if code in self.rows:
             return code
         if code not in constants:
             constants[code] = f"k{len(constants)}"
@@ -192,10 +193,10 @@ class _Lowering:
                 producer[instruction.out] = instruction
         kept = []
         for instruction in self.instructions:
-            operands = instruction.operands
-            if (instruction.function == "np.copyto" and isinstance(operands[1], int)
-                    and readers[operands[1]] == 1 and operands[1] in producer):
-                producer[operands[1]].out = operands[0]
+            (value, *_) = instruction.operands
+            if (instruction.function == "np.copyto" and isinstance(value, int)
+                    and readers[value] == 1 and value in producer):
+                producer[value].out = instruction.out
                 continue
             kept.append(instruction)
         self.instructions = kept
@@ -232,7 +233,11 @@ class _Lowering:
             function = instruction.function
             if function.startswith("np."):
                 function = functions.setdefault(function, function.replace(".", "_"))
-            calls.append(f"{function}({', '.join(texts + ([out] if out is not None else []))})")
+            if instruction.function == "np.copyto":  # the destination first
+                texts.insert(0, out)
+            elif out is not None:
+                texts.append(out)
+            calls.append(f"{function}({', '.join(texts)})")
         if functions:
             self.plain.insert(0, (", ".join(functions.values()), ", ".join(functions)))
         return LoweredFunction(self.plain, calls, count)
