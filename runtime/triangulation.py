@@ -16,11 +16,10 @@ result overflows. A robot in line with two landmarks (a bearing difference of
 non-finite landmarks or sigma, raise ValueError naming the argument.
 """
 
-import inspect
-
 import numpy as np
 
 from ..generated.py import triangulation as generated
+from ..generated.py._helpers import _wrap_angle
 from .validation import finite_array, positive_scalar, real_array, sigma_array
 
 DEFAULT_EPSILON = 1e-9
@@ -132,14 +131,6 @@ def _all_good(reliability, threshold, values):
     return all(np.isfinite(np.add.reduce(value, axis=None)) for value in values)
 
 
-def _takes_out(kernel):
-    """Whether kernel(..., out=(...)) writes its results in place (the generated ones do)."""
-    try:
-        return "out" in inspect.signature(kernel).parameters
-    except (TypeError, ValueError):
-        return False
-
-
 IN_PLACE_ROWS = 2
 """From this many rows on, the generated in-place kernels (``<name>_into``, one ufunc call
 per operation into a workspace reused for every chunk) are evaluated instead of the
@@ -165,7 +156,6 @@ def _evaluate(name, rows, batch, epsilon, shapes, keep_reliability=False):
         kernel, work = getattr(generated, name + "_into"), getattr(generated, name + "_workspace")(min(n, CHUNK))
     else:
         kernel, work = getattr(generated, name), None
-    copies = work is None and not _takes_out(kernel)
     with np.errstate(all="ignore"):
         shared = landmarks.ndim == 1
         if shared:  # one layout test and threshold for every chunk
@@ -179,10 +169,7 @@ def _evaluate(name, rows, batch, epsilon, shapes, keep_reliability=False):
             values = [r[start:stop] for r in results]
             chunk_reliability = reliability[start:stop] if keep_reliability else reliability[:count]
             out = (*values, chunk_reliability)
-            if copies:  # a kernel without out= (a test double, say): copy its results in
-                for value, result in zip(out, kernel(*inputs)):
-                    value[...] = result
-            elif work is None:
+            if work is None:
                 kernel(*inputs, out=out)
             else:
                 if bearings.ndim == 1:  # the in-place kernels take the bearings as rows
@@ -241,9 +228,9 @@ def reliability(bearings, landmarks):
     NaN where a bearing is not finite."""
     rows, batch, _ = _prepare(bearings, landmarks, DEFAULT_EPSILON)
     rows[0] = _without_huge(rows[0])
+    _, value = _evaluate("triangulate", rows, batch, DEFAULT_EPSILON, [(3,)], keep_reliability=True)
     with np.errstate(all="ignore"):
-        _, value = generated.triangulate(*rows)
-        value = np.where(np.isfinite(rows[0]).all(axis=-1), value, np.nan)
+        value = np.where(np.isfinite(rows[0]).all(axis=-1), value.reshape(-1), np.nan)
         value = np.where(distinct_landmarks(rows[1]), value, np.inf)
     return np.broadcast_to(value, (int(np.prod(batch, dtype=np.int64)),)).reshape(batch)
 
@@ -261,9 +248,6 @@ def bearings_from_pose(pose, landmarks):
 
 
 def wrap_angle(angle):
-    """Angles wrapped onto (−π, π] by floor-mod: a − 2π·ceil((a − π)/2π)."""
-    angle = np.asarray(angle, dtype=float)
-    wrapped = angle - 2.0 * np.pi * np.ceil((angle - np.pi) / (2.0 * np.pi))
-    # the quotient's rounding can leave the result one ulp-scale step outside: fold it back
-    wrapped = np.where(wrapped > np.pi, wrapped - 2.0 * np.pi, wrapped)
-    return np.where(wrapped <= -np.pi, wrapped + 2.0 * np.pi, wrapped)
+    """Angles wrapped onto (−π, π] by floor-mod: a − 2π·ceil((a − π)/2π), the quotient's
+    rounding folded back (the generated kernels' own wrap, _helpers._wrap_angle)."""
+    return _wrap_angle(np.asarray(angle, dtype=float))

@@ -53,9 +53,10 @@ def test_fd_check_detects_a_wrong_jacobian(monkeypatch):
 def test_monte_carlo_detects_a_missing_bias(monkeypatch):
     real, real_into = generated.pose_bias, generated.pose_bias_into
 
-    def zero_bias(*args):
-        bias, reliability = real(*args)
-        return np.zeros_like(bias), reliability
+    def zero_bias(*args, out):  # the expression kernel the runtime evaluates single rows with
+        real(*args, out=out)
+        out[0][...] = 0.0
+        return out
 
     def zero_bias_into(*args, out, work):  # the in-place kernel the runtime evaluates batches with
         real_into(*args, out=out, work=work)

@@ -8,17 +8,16 @@ import numpy as np
 
 def _wrap_angle(a):
     """a − 2π·ceil((a − π)/2π): onto (−π, π] (floor-mod, not fmod), with the quotient's
-    rounding folded back into the interval."""
-    w = a - 2.0 * np.pi * np.ceil((a - np.pi) / (2.0 * np.pi))
-    if np.ndim(w) and np.abs(w).max(initial=0.0) < np.pi:  # false with a NaN
-        return w  # the usual case, no fold (two passes instead of six)
-    w = np.where(w > np.pi, w - 2.0 * np.pi, w)
-    return np.where(w <= -np.pi, w + 2.0 * np.pi, w)
+    rounding folded back into the interval; an array (0-d for a scalar)."""
+    w = np.asarray(a - 2.0 * np.pi * np.ceil((a - np.pi) / (2.0 * np.pi)))
+    _fold_wrapped(w)
+    return w
 
 
 def _fold_wrapped(w):
-    """In place, the tail of _wrap_angle for the in-place kernels: w (an array) folded
-    back into (−π, π] where the quotient's rounding left it outside."""
+    """In place, the tail of _wrap_angle (and of the in-place kernels' wraps): w (an
+    array) folded back into (−π, π] where the quotient's rounding left it outside; the
+    usual case is two reductions and no fold."""
     if not w.size or (np.max(w) < np.pi and np.min(w) > -np.pi):  # false with a NaN
         return
     np.copyto(w, np.where(w > np.pi, w - 2.0 * np.pi, w))
