@@ -63,8 +63,7 @@ def casadi_sources(folder):
     jacobian = ca.cse(ca.densify(ca.jacobian(pose, bearings)))
     functions = [
         ca.Function("casadi_pose", [bearings, landmarks], [pose]),
-        ca.Function("casadi_pose_jacobian", [bearings, landmarks],
-                    [pose, ca.reshape(jacobian.T, 9, 1)]),
+        ca.Function("casadi_pose_jacobian", [bearings, landmarks], [pose, ca.reshape(jacobian.T, 9, 1)]),
     ]
     for f in functions:
         if f.sz_w() > 256 or f.sz_iw() > 64:
@@ -76,16 +75,20 @@ def casadi_sources(folder):
     return pathlib.Path(folder) / "anglestate_casadi.c"
 
 
-def build(folder, flags, with_casadi=True, extra_sources=(), defines=(), generated_c=GENERATED_C,
-          name=None):
+def build(folder, flags, with_casadi=True, extra_sources=(), defines=(), generated_c=GENERATED_C, name=None):
     """Compile the harness with ``flags`` into folder; return the executable's path.
 
     ``generated_c`` may point at another generated C folder (to compare two versions of
     the generator side by side)."""
     folder = pathlib.Path(folder)
     generated_c = pathlib.Path(generated_c)
-    sources = [BENCH_C / "harness.c", BENCH_C / "total_reference.c", RUNTIME_C / "anglestate_angular_ekf.c",
-               *sorted(generated_c.glob("*.c")), *extra_sources]
+    sources = [
+        BENCH_C / "harness.c",
+        BENCH_C / "total_reference.c",
+        RUNTIME_C / "anglestate_angular_ekf.c",
+        *sorted(generated_c.glob("*.c")),
+        *extra_sources,
+    ]
     defines = list(defines)
     if with_casadi:
         casadi_c = folder / "anglestate_casadi.c"
@@ -96,9 +99,20 @@ def build(folder, flags, with_casadi=True, extra_sources=(), defines=(), generat
             defines.append("HARNESS_WITH_CASADI")
     name = name or "harness_" + "_".join(f.strip("-").replace("=", "_") for f in flags)
     executable = folder / name
-    command = [compiler(), *COMMON_FLAGS, *flags, *(f"-D{d}" for d in defines),
-               f"-I{generated_c}", f"-I{BENCH_C}", f"-I{RUNTIME_C}", f"-I{folder}",
-               *map(str, sources), "-o", str(executable), "-lm"]
+    command = [
+        compiler(),
+        *COMMON_FLAGS,
+        *flags,
+        *(f"-D{d}" for d in defines),
+        f"-I{generated_c}",
+        f"-I{BENCH_C}",
+        f"-I{RUNTIME_C}",
+        f"-I{folder}",
+        *map(str, sources),
+        "-o",
+        str(executable),
+        "-lm",
+    ]
     result = subprocess.run(command, capture_output=True, text=True)
     if result.returncode != 0:
         raise RuntimeError(f"compiling the harness failed:\n{' '.join(command)}\n{result.stderr}")
@@ -122,8 +136,7 @@ def run_harness(executable, mode, data, passes):
         f.write(np.asarray(data, dtype="<f8").tobytes())
         path = f.name
     try:
-        result = subprocess.run([str(executable), mode, path, str(passes)],
-                                capture_output=True, text=True)
+        result = subprocess.run([str(executable), mode, path, str(passes)], capture_output=True, text=True)
     finally:
         os.unlink(path)
     if result.returncode != 0:
@@ -158,9 +171,20 @@ def triangulation_rows(executable, label, bearings, landmarks, passes):
     base = timings["total_reference"][0]
     rows = []
     for name, (median, low, high) in timings.items():
-        rows.append(Row(f"C {label} {name}", "ns/call", median, low, high, median / base,
-                        f"C {label} total_reference", TRIANGULATION_GOALS.get(name), None,
-                        TRIANGULATION_NOTES.get(name)).check_goal())
+        rows.append(
+            Row(
+                f"C {label} {name}",
+                "ns/call",
+                median,
+                low,
+                high,
+                median / base,
+                f"C {label} total_reference",
+                TRIANGULATION_GOALS.get(name),
+                None,
+                TRIANGULATION_NOTES.get(name),
+            ).check_goal()
+        )
     return rows
 
 
@@ -169,8 +193,6 @@ def filter_rows(executable, label, run, passes):
     rows = []
     for name, (median, low, high) in timings.items():
         goal = "median <= 300" if name == "angular_ekf_predict_update" else None
-        note = ("one predict + one update per step (runtime/c/anglestate_angular_ekf.c)"
-                if goal else "predict only")
-        rows.append(Row(f"C {label} {name}", "ns/step", median, low, high, None, None, goal, None,
-                        note).check_goal())
+        note = "one predict + one update per step (runtime/c/anglestate_angular_ekf.c)" if goal else "predict only"
+        rows.append(Row(f"C {label} {name}", "ns/step", median, low, high, None, None, goal, None, note).check_goal())
     return rows

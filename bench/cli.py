@@ -16,11 +16,15 @@ def _groups(text):
 
 def add_arguments(parser):
     """Add the options of `anglestate bench` to an argparse parser; returns the parser."""
-    parser.add_argument("--quick", action="store_true",
-                        help="smaller sizes and fewer rounds (well under a minute)")
+    parser.add_argument("--quick", action="store_true", help="smaller sizes and fewer rounds (well under a minute)")
     parser.add_argument("--output", metavar="FILE.json", help="also write the rows as JSON")
-    parser.add_argument("--only", metavar="GROUPS", type=_groups, default=GROUPS,
-                        help=f"comma-separated groups to run, of {', '.join(GROUPS)} (default: all)")
+    parser.add_argument(
+        "--only",
+        metavar="GROUPS",
+        type=_groups,
+        default=GROUPS,
+        help=f"comma-separated groups to run, of {', '.join(GROUPS)} (default: all)",
+    )
     return parser
 
 

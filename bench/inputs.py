@@ -28,16 +28,14 @@ INITIAL_SIGMA = np.array([0.02, 0.02, 0.01])
 def pierlot_inputs(n, seed=20140601):
     """(bearings (n, 3), landmarks (3, 2), poses (n, 3)) on the Pierlot layout."""
     rng = np.random.default_rng(seed)
-    poses = np.column_stack([rng.uniform(-2.0, 2.0, n), rng.uniform(-2.0, 2.0, n),
-                             rng.uniform(-np.pi, np.pi, n)])
+    poses = np.column_stack([rng.uniform(-2.0, 2.0, n), rng.uniform(-2.0, 2.0, n), rng.uniform(-np.pi, np.pi, n)])
     bearings = bearings_from_pose(poses, PIERLOT_LANDMARKS)
     return np.ascontiguousarray(bearings), PIERLOT_LANDMARKS.copy(), poses
 
 
 def _displacement(twist, dt):
     a, b, c = np.asarray(twist) * dt
-    return np.array([(a * np.sin(c) - b * (1 - np.cos(c))) / c,
-                     (a * (1 - np.cos(c)) + b * np.sin(c)) / c, c])
+    return np.array([(a * np.sin(c) - b * (1 - np.cos(c))) / c, (a * (1 - np.cos(c)) + b * np.sin(c)) / c, c])
 
 
 class FilterRun:
@@ -46,8 +44,8 @@ class FilterRun:
     def __init__(self, steps, seed=20090101):
         rng = np.random.default_rng(seed)
         true_delta = _displacement(FILTER_TWIST, FILTER_DT)
-        self.delta_covariance = np.diag(ODOMETRY_SIGMA ** 2)
-        self.initial_covariance = np.diag(INITIAL_SIGMA ** 2)
+        self.delta_covariance = np.diag(ODOMETRY_SIGMA**2)
+        self.initial_covariance = np.diag(INITIAL_SIGMA**2)
         self.bearing_sigma = BEARING_SIGMA
         self.landmarks = FILTER_LANDMARKS.copy()
         self.initial_pose = FILTER_START + rng.normal(0.0, INITIAL_SIGMA)
@@ -77,9 +75,15 @@ class FilterRun:
 
     def as_doubles(self):
         """The run as the flat double layout of bench/c/harness.c's filter input."""
-        head = np.concatenate([[self.steps], self.landmarks.ravel(), self.initial_pose,
-                               self.initial_covariance.ravel(), [self.bearing_sigma],
-                               self.delta_covariance.ravel()])
-        steps = np.column_stack([self.deltas, [d[0] for d in self.detections],
-                                 [d[1] for d in self.detections]])
+        head = np.concatenate(
+            [
+                [self.steps],
+                self.landmarks.ravel(),
+                self.initial_pose,
+                self.initial_covariance.ravel(),
+                [self.bearing_sigma],
+                self.delta_covariance.ravel(),
+            ]
+        )
+        steps = np.column_stack([self.deltas, [d[0] for d in self.detections], [d[1] for d in self.detections]])
         return np.concatenate([head, steps.ravel()]).astype("<f8")

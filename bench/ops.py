@@ -34,9 +34,16 @@ def generated_ops():
 def generated_rows():
     rows = []
     for (module, function), (before, after) in generated_ops().items():
-        rows.append(constant_row(f"ops {module}.{function} after CSE", "ops", after,
-                                 ratio=after / before, baseline=f"ops {module}.{function} before CSE ({before})",
-                                 note=f"{before} before CSE"))
+        rows.append(
+            constant_row(
+                f"ops {module}.{function} after CSE",
+                "ops",
+                after,
+                ratio=after / before,
+                baseline=f"ops {module}.{function} before CSE ({before})",
+                note=f"{before} before CSE",
+            )
+        )
     return rows
 
 
@@ -80,8 +87,10 @@ def symforce_counts():
     except ImportError as error:
         return None, f"symforce not installed ({error.name}); pip install 'anglestate[bench]'"
     bearings, landmarks, pose = casadi_models.sympy_pose_model()
-    inputs = Values(bearings=sf.V3(*[sf.Symbol(s.name) for s in bearings]),
-                    landmarks=sf.Matrix(6, 1, [sf.Symbol(s.name) for s in landmarks]))
+    inputs = Values(
+        bearings=sf.V3(*[sf.Symbol(s.name) for s in bearings]),
+        landmarks=sf.Matrix(6, 1, [sf.Symbol(s.name) for s in landmarks]),
+    )
     pose = sf.V3(*[symengine.sympify(e) for e in pose])
     jacobian = pose.jacobian(inputs["bearings"])
     counts = []
@@ -97,23 +106,42 @@ def model_rows():
     rows = []
     labels = ("pose", "pose+jacobian")
     for i, label in enumerate(labels):
-        rows.append(constant_row(f"ops model {label}: anglestate", "ops", ours[i],
-                                 note="derive.codegen.op_count; pose with wrap and 1/|D|; J = H^-1"))
+        rows.append(
+            constant_row(
+                f"ops model {label}: anglestate",
+                "ops",
+                ours[i],
+                note="derive.codegen.op_count; pose with wrap and 1/|D|; J = H^-1",
+            )
+        )
     cas = casadi_counts()
     for i, label in enumerate(labels):
         if cas is None:
-            rows.append(constant_row(f"ops model {label}: casadi", "ops", float("nan"),
-                                     note="casadi not installed"))
+            rows.append(constant_row(f"ops model {label}: casadi", "ops", float("nan"), note="casadi not installed"))
         else:
-            rows.append(constant_row(f"ops model {label}: casadi", "ops", cas[i], ratio=cas[i] / ours[i],
-                                     baseline=f"ops model {label}: anglestate",
-                                     note="SX arithmetic instructions after ca.cse; AD Jacobian"))
+            rows.append(
+                constant_row(
+                    f"ops model {label}: casadi",
+                    "ops",
+                    cas[i],
+                    ratio=cas[i] / ours[i],
+                    baseline=f"ops model {label}: anglestate",
+                    note="SX arithmetic instructions after ca.cse; AD Jacobian",
+                )
+            )
     counts, reason = symforce_counts()
     for i, label in enumerate(labels):
         if counts is None:
             rows.append(constant_row(f"ops model {label}: symforce", "ops", float("nan"), note=reason))
         else:
-            rows.append(constant_row(f"ops model {label}: symforce", "ops", counts[i],
-                                     ratio=counts[i] / ours[i], baseline=f"ops model {label}: anglestate",
-                                     note="SymForce 0.12.0 codegen total_ops; symbolic Jacobian"))
+            rows.append(
+                constant_row(
+                    f"ops model {label}: symforce",
+                    "ops",
+                    counts[i],
+                    ratio=counts[i] / ours[i],
+                    baseline=f"ops model {label}: anglestate",
+                    note="SymForce 0.12.0 codegen total_ops; symbolic Jacobian",
+                )
+            )
     return rows

@@ -28,27 +28,52 @@ from . import c_bench, inputs, numpy_total, ops
 from .cli import GROUPS, add_arguments
 from .timing import Row, alternate, constant_row, format_table, rows_from_samples, write_json
 
-
 SIZES = {
     # elements / steps / passes for the full run and for --quick
-    "full": dict(c_n=1_000_000, c_passes=11, c_flags=("O2", "O3-native"), numpy_n=1_000_000,
-                 numpy_rounds=11, py_steps=1000, py_rounds=5, cfilter_steps=200_000,
-                 cfilter_passes=11, generate_rounds=3, memory_n=1_000_000),
-    "quick": dict(c_n=100_000, c_passes=5, c_flags=("O2", "O3-native"), numpy_n=100_000,
-                  numpy_rounds=3, py_steps=150, py_rounds=3, cfilter_steps=20_000,
-                  cfilter_passes=5, generate_rounds=1, memory_n=1_000_000),
+    "full": dict(
+        c_n=1_000_000,
+        c_passes=11,
+        c_flags=("O2", "O3-native"),
+        numpy_n=1_000_000,
+        numpy_rounds=11,
+        py_steps=1000,
+        py_rounds=5,
+        cfilter_steps=200_000,
+        cfilter_passes=11,
+        generate_rounds=3,
+        memory_n=1_000_000,
+    ),
+    "quick": dict(
+        c_n=100_000,
+        c_passes=5,
+        c_flags=("O2", "O3-native"),
+        numpy_n=100_000,
+        numpy_rounds=3,
+        py_steps=150,
+        py_rounds=3,
+        cfilter_steps=20_000,
+        cfilter_passes=5,
+        generate_rounds=1,
+        memory_n=1_000_000,
+    ),
 }
 
-MEMORY_METHOD = ("tracemalloc peak during one call, inputs allocated before (NumPy reports "
-                 "its array buffers to tracemalloc); MB = 1e6 bytes")
+MEMORY_METHOD = (
+    "tracemalloc peak during one call, inputs allocated before (NumPy reports "
+    "its array buffers to tracemalloc); MB = 1e6 bytes"
+)
 
 
 def run(args):
     """Run the suite for parsed arguments; print the table; return the exit status."""
     sizes = dict(SIZES["quick" if args.quick else "full"])
     sizes.update(getattr(args, "sizes", None) or {})
-    rows, meta = run_suite(sizes, getattr(args, "only", GROUPS), quick=args.quick,
-                           progress=lambda text: print(text, file=sys.stderr, flush=True))
+    rows, meta = run_suite(
+        sizes,
+        getattr(args, "only", GROUPS),
+        quick=args.quick,
+        progress=lambda text: print(text, file=sys.stderr, flush=True),
+    )
     print(format_table(rows))
     if args.output:
         write_json(args.output, rows, meta)
@@ -60,8 +85,9 @@ def run(args):
 
 
 def main(argv=None):
-    parser = add_arguments(argparse.ArgumentParser(prog="python -m anglestate.bench",
-                                                   description=__doc__.splitlines()[0]))
+    parser = add_arguments(
+        argparse.ArgumentParser(prog="python -m anglestate.bench", description=__doc__.splitlines()[0])
+    )
     return run(parser.parse_args(argv))
 
 
@@ -95,6 +121,7 @@ def run_suite(sizes, groups=GROUPS, quick=False, progress=None):
 
 # ---- groups -----------------------------------------------------------------------------
 
+
 def _skipped(name, reason):
     return Row(name, "-", float("nan"), float("nan"), float("nan"), note=f"skipped: {reason}")
 
@@ -110,8 +137,7 @@ def bench_c(sizes):
     with tempfile.TemporaryDirectory(prefix="anglestate-bench-") as folder:
         for label in sizes["c_flags"]:
             executable = c_bench.build(folder, c_bench.FLAG_SETS[label])
-            rows.extend(c_bench.triangulation_rows(executable, label, bearings, landmarks,
-                                                   sizes["c_passes"]))
+            rows.extend(c_bench.triangulation_rows(executable, label, bearings, landmarks, sizes["c_passes"]))
             rows.extend(c_bench.filter_rows(executable, label, run, sizes["cfilter_passes"]))
     return rows
 
@@ -138,10 +164,16 @@ def bench_numpy(sizes):
     n = len(bearings)
     samples = alternate(candidates, sizes["numpy_rounds"], scale=1e9 / n)
     rows = rows_from_samples(
-        samples, "ns/elem", baseline="total_numpy", prefix="numpy ",
+        samples,
+        "ns/elem",
+        baseline="total_numpy",
+        prefix="numpy ",
         goals={"triangulate": "ratio <= 1.0", "triangulate_with_jacobian": "ratio <= 2.0"},
-        notes={"total_numpy": "plain NumPy ToTal (bench/numpy_total.py): the baseline",
-               "triangulate": "anglestate.runtime.triangulate (validation, chunks, NaN rows)"})
+        notes={
+            "total_numpy": "plain NumPy ToTal (bench/numpy_total.py): the baseline",
+            "triangulate": "anglestate.runtime.triangulate (validation, chunks, NaN rows)",
+        },
+    )
     memory_n = sizes["memory_n"]
     if memory_n != n:
         bearings, landmarks, _ = inputs.pierlot_inputs(memory_n)
@@ -151,10 +183,17 @@ def bench_numpy(sizes):
         peaks[name] = _peak_mb(function)
     for name, peak in peaks.items():
         goal = "median < 300" if name == "triangulate" else None
-        rows.append(constant_row(f"numpy {name} peak memory", "MB", peak,
-                                 ratio=peak / peaks["total_numpy"],
-                                 baseline="numpy total_numpy peak memory", goal=goal,
-                                 note=f"{memory_n} elements; {MEMORY_METHOD}"))
+        rows.append(
+            constant_row(
+                f"numpy {name} peak memory",
+                "MB",
+                peak,
+                ratio=peak / peaks["total_numpy"],
+                baseline="numpy total_numpy peak memory",
+                goal=goal,
+                note=f"{memory_n} elements; {MEMORY_METHOD}",
+            )
+        )
     return rows
 
 
@@ -162,11 +201,18 @@ def bench_filters(sizes):
     from ..runtime.filters import AngularStateEKF, PoseEKF
 
     run = inputs.FilterRun(sizes["py_steps"])
-    candidates = [("PoseEKF predict+update", lambda: run.run(PoseEKF)),
-                  ("AngularStateEKF predict+update", lambda: run.run(AngularStateEKF))]
+    candidates = [
+        ("PoseEKF predict+update", lambda: run.run(PoseEKF)),
+        ("AngularStateEKF predict+update", lambda: run.run(AngularStateEKF)),
+    ]
     samples = alternate(candidates, sizes["py_rounds"], scale=1e6 / run.steps)
-    return rows_from_samples(samples, "us/step", baseline="PoseEKF predict+update", prefix="python ",
-                             notes={"PoseEKF predict+update": "runtime/filters.py, includes construction"})
+    return rows_from_samples(
+        samples,
+        "us/step",
+        baseline="PoseEKF predict+update",
+        prefix="python ",
+        notes={"PoseEKF predict+update": "runtime/filters.py, includes construction"},
+    )
 
 
 def bench_generate(sizes):
@@ -177,16 +223,32 @@ def bench_generate(sizes):
     for _ in range(sizes["generate_rounds"]):
         diff, _, seconds = generate.run(generate.GENERATED_ROOT, check=True)
         samples.append(seconds)
-    rows.append(Row("generate (in process)", "s", statistics.median(samples), min(samples),
-                    max(samples), goal="median < 5",
-                    note="derive.generate.run(check=True): derive, CSE, print, render, compare"
-                         + ("; generated/ is STALE" if diff else "")).check_goal())
+    rows.append(
+        Row(
+            "generate (in process)",
+            "s",
+            statistics.median(samples),
+            min(samples),
+            max(samples),
+            goal="median < 5",
+            note="derive.generate.run(check=True): derive, CSE, print, render, compare"
+            + ("; generated/ is STALE" if diff else ""),
+        ).check_goal()
+    )
     start = time.perf_counter()
-    result = subprocess.run([sys.executable, "-m", "anglestate.runtime.cli", "generate", "--check"],
-                            capture_output=True, text=True)
+    result = subprocess.run(
+        [sys.executable, "-m", "anglestate.runtime.cli", "generate", "--check"], capture_output=True, text=True
+    )
     wall = time.perf_counter() - start
-    rows.append(constant_row("anglestate generate --check (wall)", "s", wall, goal="median < 5",
-                             note=f"new process, imports included; exit {result.returncode}"))
+    rows.append(
+        constant_row(
+            "anglestate generate --check (wall)",
+            "s",
+            wall,
+            goal="median < 5",
+            note=f"new process, imports included; exit {result.returncode}",
+        )
+    )
     return rows
 
 
@@ -194,5 +256,10 @@ def bench_ops(sizes):
     return ops.generated_rows() + ops.model_rows()
 
 
-GROUP_FUNCTIONS = {"c": bench_c, "numpy": bench_numpy, "filters": bench_filters,
-                   "generate": bench_generate, "ops": bench_ops}
+GROUP_FUNCTIONS = {
+    "c": bench_c,
+    "numpy": bench_numpy,
+    "filters": bench_filters,
+    "generate": bench_generate,
+    "ops": bench_ops,
+}

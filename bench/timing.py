@@ -76,9 +76,20 @@ def rows_from_samples(samples, unit, baseline=None, goals=None, notes=None, pref
     for name, values in samples.items():
         median = statistics.median(values)
         ratio = median / base if base else None
-        rows.append(Row(prefix + name, unit, median, min(values), max(values), ratio,
-                        prefix + baseline if base else None, goals.get(name), None,
-                        notes.get(name)).check_goal())
+        rows.append(
+            Row(
+                prefix + name,
+                unit,
+                median,
+                min(values),
+                max(values),
+                ratio,
+                prefix + baseline if base else None,
+                goals.get(name),
+                None,
+                notes.get(name),
+            ).check_goal()
+        )
     return rows
 
 
@@ -95,16 +106,33 @@ def format_table(rows):
     header = ("benchmark", "unit", "median", "min", "max", "ratio", "goal")
     lines = []
     for row in rows:
-        goal = "" if not row.goal else f"{row.goal} {'ok' if row.goal_met else 'MISSED' if row.goal_met is False else '?'}"
-        lines.append((row.name, row.unit, _number(row.median, row.unit), _number(row.min, row.unit),
-                      _number(row.max, row.unit), "-" if row.ratio is None else f"{row.ratio:.3f}", goal))
+        goal = (
+            "" if not row.goal else f"{row.goal} {'ok' if row.goal_met else 'MISSED' if row.goal_met is False else '?'}"
+        )
+        lines.append(
+            (
+                row.name,
+                row.unit,
+                _number(row.median, row.unit),
+                _number(row.min, row.unit),
+                _number(row.max, row.unit),
+                "-" if row.ratio is None else f"{row.ratio:.3f}",
+                goal,
+            )
+        )
     widths = [max(len(str(x)) for x in column) for column in zip(header, *lines)]
-    out = ["  ".join(str(h).ljust(w) if i in (0, 1, 6) else str(h).rjust(w)
-                     for i, (h, w) in enumerate(zip(header, widths)))]
+    out = [
+        "  ".join(
+            str(h).ljust(w) if i in (0, 1, 6) else str(h).rjust(w) for i, (h, w) in enumerate(zip(header, widths))
+        )
+    ]
     out.append("  ".join("-" * w for w in widths))
     for line in lines:
-        out.append("  ".join(str(x).ljust(w) if i in (0, 1, 6) else str(x).rjust(w)
-                             for i, (x, w) in enumerate(zip(line, widths))))
+        out.append(
+            "  ".join(
+                str(x).ljust(w) if i in (0, 1, 6) else str(x).rjust(w) for i, (x, w) in enumerate(zip(line, widths))
+            )
+        )
     return "\n".join(out)
 
 

@@ -41,8 +41,7 @@ def turned_bearing(bearing, distance, delta):
 
 def landmark_distances(position, landmarks):
     """di = |Li − p| for the three landmarks."""
-    return [sp.sqrt((lx - position[0]) ** 2 + (ly - position[1]) ** 2)
-            for lx, ly in landmark_points(landmarks)]
+    return [sp.sqrt((lx - position[0]) ** 2 + (ly - position[1]) ** 2) for lx, ly in landmark_points(landmarks)]
 
 
 def distance_jacobian(position, landmarks, distances, pose_jacobian):

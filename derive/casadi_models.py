@@ -20,15 +20,15 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
-from . import angular_state, omniwheel, pose_ekf
-from . import triangulation as tri
-from .functions import Sinc
 from ..generated.py import angular_state as generated_angular_state
 from ..generated.py import omniwheel as generated_omniwheel
 from ..generated.py import pose_ekf as generated_pose_ekf
 from ..generated.py import triangulation as generated
-from ..runtime.checks import CheckRow, random_configurations, pose_error
+from ..runtime.checks import CheckRow, pose_error, random_configurations
 from ..runtime.triangulation import bearings_from_pose, wrap_angle
+from . import angular_state, omniwheel, pose_ekf
+from . import triangulation as tri
+from .functions import Sinc
 
 JACOBIAN_TOLERANCE = 1e-9
 """Relative tolerance on J. Both sides are a few hundred double-precision flops of the same
@@ -65,7 +65,7 @@ def _power(base, twice_exponent):
         base, magnitude = ca.sqrt(base), abs(twice_exponent)
     else:
         magnitude = abs(twice_exponent) // 2
-    value = base ** magnitude if magnitude != 1 else base
+    value = base**magnitude if magnitude != 1 else base
     return 1 / value if twice_exponent < 0 else value
 
 
@@ -126,7 +126,8 @@ def sympy_to_casadi(expression, symbols):
             if twice is None:
                 raise UnsupportedExpression(
                     f"Pow with exponent {node.exp} (only constant integer or half-integer "
-                    f"exponents are converted): {node}")
+                    f"exponents are converted): {node}"
+                )
             result = _power(walk(node.base), twice)
         elif isinstance(node, sp.sin):
             result = ca.sin(walk(node.args[0]))
@@ -137,8 +138,7 @@ def sympy_to_casadi(expression, symbols):
         elif isinstance(node, Sinc):
             result = casadi_sinc(walk(node.args[0]))
         else:
-            raise UnsupportedExpression(
-                f"cannot convert sympy node {type(node).__name__} to casadi: {node}")
+            raise UnsupportedExpression(f"cannot convert sympy node {type(node).__name__} to casadi: {node}")
         cache[node] = result
         return result
 
@@ -168,7 +168,7 @@ def _row_major(matrix):
     return ca.reshape(matrix.T, 9, 1)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def casadi_functions():
     """casadi Functions of (bearings[3], landmarks[6]):
 
@@ -186,8 +186,9 @@ def casadi_functions():
     return {
         "pose": ca.Function("pose", inputs, [pose], names, ["pose"]),
         "jacobian": ca.Function("jacobian", inputs, [_row_major(jacobian)], names, ["jacobian"]),
-        "hessian_diagonal": ca.Function("hessian_diagonal", inputs, [_row_major(hessian_diagonal)],
-                                        names, ["hessian_diagonal"]),
+        "hessian_diagonal": ca.Function(
+            "hessian_diagonal", inputs, [_row_major(hessian_diagonal)], names, ["hessian_diagonal"]
+        ),
     }
 
 
@@ -234,10 +235,10 @@ def autodiff_checks(samples, seed):
     pose_worst = _worst_relative(pose_error(pose, ad_pose), pose_error(ad_pose, 0.0))
     return [
         CheckRow("pose vs casadi", samples, pose_worst, POSE_TOLERANCE),
-        CheckRow("jacobian vs casadi AD", samples,
-                 worst_relative_error(jacobian, ad_jacobian), JACOBIAN_TOLERANCE),
-        CheckRow("hessian diagonal vs casadi AD", samples,
-                 worst_relative_error(hessian, ad_hessian), HESSIAN_TOLERANCE),
+        CheckRow("jacobian vs casadi AD", samples, worst_relative_error(jacobian, ad_jacobian), JACOBIAN_TOLERANCE),
+        CheckRow(
+            "hessian diagonal vs casadi AD", samples, worst_relative_error(hessian, ad_hessian), HESSIAN_TOLERANCE
+        ),
     ]
 
 
@@ -283,8 +284,7 @@ def _casadi_function(name, inputs, outputs):
         sx = ca.SX.sym(input_name, len(symbols))
         sx_inputs[input_name] = sx
         mapping.update({s: sx[i] for i, s in enumerate(symbols)})
-    converted = {key: ca.vertcat(*[sympy_to_casadi(e, mapping) for e in exprs])
-                 for key, exprs in outputs.items()}
+    converted = {key: ca.vertcat(*[sympy_to_casadi(e, mapping) for e in exprs]) for key, exprs in outputs.items()}
     return sx_inputs, converted
 
 
@@ -317,7 +317,7 @@ def sympy_omniwheel_model():
     return increments, geometry, [e.xreplace({sp.pi: pi}) for e in delta]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def process_model_functions():
     """casadi Functions, built once:
 
@@ -330,38 +330,59 @@ def process_model_functions():
     functions = {}
 
     bearings, landmarks, delta, predicted = sympy_angular_state_model()
-    sx, out = _casadi_function("angular_state", {"bearings": bearings, "landmarks": landmarks,
-                                                 "delta": delta}, {"predicted": predicted})
+    sx, out = _casadi_function(
+        "angular_state", {"bearings": bearings, "landmarks": landmarks, "delta": delta}, {"predicted": predicted}
+    )
     functions["angular_state"] = ca.Function(
-        "angular_state", [sx["bearings"], sx["landmarks"], sx["delta"]],
-        [out["predicted"], _jacobian_row_major(out["predicted"], sx["bearings"]),
-         _jacobian_row_major(out["predicted"], sx["delta"])],
-        ["bearings", "landmarks", "delta"], ["predicted", "state_jacobian", "noise_jacobian"])
+        "angular_state",
+        [sx["bearings"], sx["landmarks"], sx["delta"]],
+        [
+            out["predicted"],
+            _jacobian_row_major(out["predicted"], sx["bearings"]),
+            _jacobian_row_major(out["predicted"], sx["delta"]),
+        ],
+        ["bearings", "landmarks", "delta"],
+        ["predicted", "state_jacobian", "noise_jacobian"],
+    )
 
     pose, delta = _symbols("pose", 3), _symbols("delta", 3)
-    sx, out = _casadi_function("pose_compose", {"pose": pose, "delta": delta},
-                               {"composed": list(pose_ekf.compose(pose, delta))})
+    sx, out = _casadi_function(
+        "pose_compose", {"pose": pose, "delta": delta}, {"composed": list(pose_ekf.compose(pose, delta))}
+    )
     functions["pose_compose"] = ca.Function(
-        "pose_compose", [sx["pose"], sx["delta"]],
-        [out["composed"], _jacobian_row_major(out["composed"], sx["pose"]),
-         _jacobian_row_major(out["composed"], sx["delta"])],
-        ["pose", "delta"], ["pose_next", "state_jacobian", "noise_jacobian"])
+        "pose_compose",
+        [sx["pose"], sx["delta"]],
+        [
+            out["composed"],
+            _jacobian_row_major(out["composed"], sx["pose"]),
+            _jacobian_row_major(out["composed"], sx["delta"]),
+        ],
+        ["pose", "delta"],
+        ["pose_next", "state_jacobian", "noise_jacobian"],
+    )
 
     landmark = _symbols("landmark", 2)
     value, _ = pose_ekf.bearing_measurement(pose, landmark)
     sx, out = _casadi_function("bearing", {"pose": pose, "landmark": landmark}, {"bearing": [value]})
     functions["bearing_to_landmark"] = ca.Function(
-        "bearing_to_landmark", [sx["pose"], sx["landmark"]],
+        "bearing_to_landmark",
+        [sx["pose"], sx["landmark"]],
         [out["bearing"], _jacobian_row_major(out["bearing"], sx["pose"])],
-        ["pose", "landmark"], ["bearing", "jacobian"])
+        ["pose", "landmark"],
+        ["bearing", "jacobian"],
+    )
 
     increments, geometry, displacement = sympy_omniwheel_model()
-    sx, out = _casadi_function("omniwheel", {"wheel_increments": increments, "geometry": geometry},
-                               {"delta": displacement})
+    sx, out = _casadi_function(
+        "omniwheel", {"wheel_increments": increments, "geometry": geometry}, {"delta": displacement}
+    )
     functions["omniwheel_displacement"] = ca.Function(
-        "omniwheel_displacement", [sx["wheel_increments"], sx["geometry"]],
+        "omniwheel_displacement",
+        [sx["wheel_increments"], sx["geometry"]],
         [out["delta"], _jacobian_row_major(out["delta"], sx["wheel_increments"])],
-        ["wheel_increments", "geometry"], ["delta", "jacobian"])
+        ["wheel_increments", "geometry"],
+        ["delta", "jacobian"],
+    )
     return functions
 
 
@@ -401,38 +422,66 @@ def process_model_autodiff_checks(samples, seed):
     ad_predicted, ad_state, ad_noise = evaluate_mapped("angular_state", bearings, flat, delta)
     predicted_error = wrap_angle(predicted - ad_predicted)
     rows = [
-        CheckRow("angular-state θ' vs casadi", samples,
-                 float(np.abs(predicted_error).max()), PROCESS_VALUE_TOLERANCE),
-        CheckRow("angular-state F vs casadi AD", samples,
-                 worst_relative_error(state_jac.reshape(samples, 9), ad_state), STATE_JACOBIAN_TOLERANCE),
-        CheckRow("angular-state G vs casadi AD", samples,
-                 worst_relative_error(noise_jac.reshape(samples, 9), ad_noise), NOISE_JACOBIAN_TOLERANCE),
+        CheckRow("angular-state θ' vs casadi", samples, float(np.abs(predicted_error).max()), PROCESS_VALUE_TOLERANCE),
+        CheckRow(
+            "angular-state F vs casadi AD",
+            samples,
+            worst_relative_error(state_jac.reshape(samples, 9), ad_state),
+            STATE_JACOBIAN_TOLERANCE,
+        ),
+        CheckRow(
+            "angular-state G vs casadi AD",
+            samples,
+            worst_relative_error(noise_jac.reshape(samples, 9), ad_noise),
+            NOISE_JACOBIAN_TOLERANCE,
+        ),
     ]
 
     pose = np.column_stack([rng.uniform(-5, 5, (samples, 2)), rng.uniform(-np.pi, np.pi, samples)])
     _, composed_state, composed_noise = generated_pose_ekf.pose_compose(pose, delta)
     _, ad_state, ad_noise = evaluate_mapped("pose_compose", pose, delta)
-    rows.append(CheckRow("pose ⊕ Δ Jacobians vs casadi AD", samples,
-                         max(worst_relative_error(composed_state.reshape(samples, 9), ad_state),
-                             worst_relative_error(composed_noise.reshape(samples, 9), ad_noise)),
-                         SIMPLE_MODEL_TOLERANCE))
+    rows.append(
+        CheckRow(
+            "pose ⊕ Δ Jacobians vs casadi AD",
+            samples,
+            max(
+                worst_relative_error(composed_state.reshape(samples, 9), ad_state),
+                worst_relative_error(composed_noise.reshape(samples, 9), ad_noise),
+            ),
+            SIMPLE_MODEL_TOLERANCE,
+        )
+    )
 
     landmark = landmarks[:, 0]  # ≥ 0.5 m from the pose
     _, bearing_jac = generated_pose_ekf.bearing_to_landmark(poses, landmark)
     _, ad_bearing_jac = evaluate_mapped("bearing_to_landmark", poses, landmark)
-    rows.append(CheckRow("bearing Jacobian row vs casadi AD", samples,
-                         worst_relative_error(bearing_jac.reshape(samples, 3), ad_bearing_jac),
-                         SIMPLE_MODEL_TOLERANCE))
+    rows.append(
+        CheckRow(
+            "bearing Jacobian row vs casadi AD",
+            samples,
+            worst_relative_error(bearing_jac.reshape(samples, 3), ad_bearing_jac),
+            SIMPLE_MODEL_TOLERANCE,
+        )
+    )
 
     increments, geometry = omniwheel_inputs(rng, samples)
     noise = np.tile([1e-4, 1e-8], (samples, 1))
     displacement, wheel_jac, _ = generated_omniwheel.omniwheel_displacement(increments, geometry, noise)
     ad_displacement, ad_wheel_jac = evaluate_mapped("omniwheel_displacement", increments, geometry)
-    rows.append(CheckRow("omniwheel Δ vs casadi", samples,
-                         _per_sample_relative(displacement - ad_displacement, ad_displacement),
-                         SIMPLE_MODEL_TOLERANCE))
-    rows.append(CheckRow("omniwheel ∂Δ/∂Δφ vs casadi AD", samples,
-                         _per_sample_relative(wheel_jac.reshape(samples, 9) - ad_wheel_jac, ad_wheel_jac),
-                         SIMPLE_MODEL_TOLERANCE))
+    rows.append(
+        CheckRow(
+            "omniwheel Δ vs casadi",
+            samples,
+            _per_sample_relative(displacement - ad_displacement, ad_displacement),
+            SIMPLE_MODEL_TOLERANCE,
+        )
+    )
+    rows.append(
+        CheckRow(
+            "omniwheel ∂Δ/∂Δφ vs casadi AD",
+            samples,
+            _per_sample_relative(wheel_jac.reshape(samples, 9) - ad_wheel_jac, ad_wheel_jac),
+            SIMPLE_MODEL_TOLERANCE,
+        )
+    )
     return rows
-

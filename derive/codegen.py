@@ -327,8 +327,9 @@ def sin_cos_pairs(statements, outputs):
             if kind not in nodes:
                 pair.append(sp.Symbol("_"))
                 continue
-            symbol = names[kind] or sp.Symbol(_unique(f"{stem or names['sin'] or names['cos']}_{kind}", taken),
-                                             real=True)
+            symbol = names[kind] or sp.Symbol(
+                _unique(f"{stem or names['sin'] or names['cos']}_{kind}", taken), real=True
+            )
             replacements[nodes[kind]] = symbol
             pair.append(symbol)
         helpers[argument] = (tuple(pair), SinCos(argument))
@@ -366,13 +367,12 @@ def eliminate_common_subexpressions(spec):
     """
     symbols = [sym for sym, _ in spec.intermediates]
     expressions = [e for _, e in spec.intermediates] + [e for out in spec.outputs for e in out.expressions]
-    ops_before = op_count(expressions[len(symbols):], dict(spec.intermediates))
+    ops_before = op_count(expressions[len(symbols) :], dict(spec.intermediates))
     replacements, reduced = sp.cse(expressions, symbols=sp.numbered_symbols("t"), order="canonical")
-    statements = _topological(list(replacements) + list(zip(symbols, reduced[:len(symbols)])))
-    reduced_outputs = reduced[len(symbols):]
+    statements = _topological(list(replacements) + list(zip(symbols, reduced[: len(symbols)])))
+    reduced_outputs = reduced[len(symbols) :]
     statements = _live(statements, reduced_outputs)
-    statements, reduced_outputs = fold_signs(statements, reduced_outputs,
-                                             {sym for sym, _ in replacements})
+    statements, reduced_outputs = fold_signs(statements, reduced_outputs, {sym for sym, _ in replacements})
     statements = _live(statements, reduced_outputs)
     statements, reduced_outputs = sin_cos_of_differences(statements, reduced_outputs)
     ops_after = op_count([e for _, e in statements] + reduced_outputs)
@@ -383,12 +383,14 @@ def print_function(spec, cse_result, printer):
     statements, reduced, ops_before, ops_after = cse_result
     if getattr(printer, "sin_cos_pairs", False):
         statements, reduced = sin_cos_pairs(statements, reduced)
-    printed = [(", ".join(map(str, sym)) if isinstance(sym, tuple) else str(sym), printer.doprint(expr))
-               for sym, expr in statements]
+    printed = [
+        (", ".join(map(str, sym)) if isinstance(sym, tuple) else str(sym), printer.doprint(expr))
+        for sym, expr in statements
+    ]
     outputs, position = [], 0
     for out in spec.outputs:
         n = out.argument.size
-        outputs.append((out.argument, [printer.doprint(e) for e in reduced[position:position + n]]))
+        outputs.append((out.argument, [printer.doprint(e) for e in reduced[position : position + n]]))
         position += n
     free = set()
     for expr in [e for _, e in statements] + list(reduced):
@@ -416,24 +418,38 @@ def render_module(module, environment):
     cse_results = [eliminate_common_subexpressions(spec) for spec in module.specs]
     files = {}
     for backend, printer, templates in (
-        ("py", NumpyExpressionPrinter(module.exact_atan2, module.tangent_sin_cos), [(module.py_template, f"py/{module.name}.py")]),
-        ("c", CExpressionPrinter(), [
-            (module.c_header_template, f"c/anglestate_{module.name}.h"),
-            (module.c_source_template, f"c/anglestate_{module.name}.c"),
-        ]),
+        (
+            "py",
+            NumpyExpressionPrinter(module.exact_atan2, module.tangent_sin_cos),
+            [(module.py_template, f"py/{module.name}.py")],
+        ),
+        (
+            "c",
+            CExpressionPrinter(),
+            [
+                (module.c_header_template, f"c/anglestate_{module.name}.h"),
+                (module.c_source_template, f"c/anglestate_{module.name}.c"),
+            ],
+        ),
     ):
         functions = [print_function(s, r, printer) for s, r in zip(module.specs, cse_results)]
         if backend == "py":
             for function in functions:
                 if function.spec.name in module.in_place:
                     function.lowered = in_place.lower(function, module.row_input)
-        code = "\n".join([c for f in functions for _, c in f.statements]
-                         + [c for f in functions for _, codes in f.outputs for c in codes])
+        code = "\n".join(
+            [c for f in functions for _, c in f.statements]
+            + [c for f in functions for _, codes in f.outputs for c in codes]
+        )
         for template, path in templates:
             files[path] = environment.get_template(template).render(
-                module=module, functions=functions, template=template,
-                source=BANNER_SOURCE, regenerate=REGENERATE,
-                uses=lambda helper: f"{helper}(" in code)
+                module=module,
+                functions=functions,
+                template=template,
+                source=BANNER_SOURCE,
+                regenerate=REGENERATE,
+                uses=lambda helper, code=code: f"{helper}(" in code,
+            )
     return files
 
 
@@ -449,7 +465,8 @@ def generate_files(modules, static_templates, constants=None):
         files.update(render_module(module, environment))
     for template, path in static_templates.items():
         files[path] = environment.get_template(template).render(
-            modules=modules, template=template, source=BANNER_SOURCE, regenerate=REGENERATE)
+            modules=modules, template=template, source=BANNER_SOURCE, regenerate=REGENERATE
+        )
     return dict(sorted(files.items()))
 
 
@@ -457,9 +474,11 @@ def _existing_files(root):
     root = Path(root)
     if not root.is_dir():
         return {}
-    return {p.relative_to(root).as_posix(): p.read_text(encoding="utf-8")
-            for p in sorted(root.rglob("*"))
-            if p.is_file() and "__pycache__" not in p.parts}
+    return {
+        p.relative_to(root).as_posix(): p.read_text(encoding="utf-8")
+        for p in sorted(root.rglob("*"))
+        if p.is_file() and "__pycache__" not in p.parts
+    }
 
 
 def stale_diff(files, root):
@@ -470,11 +489,14 @@ def stale_diff(files, root):
         old, new = existing.get(path), files.get(path)
         if old == new:
             continue
-        chunks.extend(difflib.unified_diff(
-            [] if old is None else old.splitlines(keepends=True),
-            [] if new is None else new.splitlines(keepends=True),
-            fromfile=f"{path} (on disk)" if old is not None else "/dev/null",
-            tofile=f"{path} (regenerated)" if new is not None else "/dev/null"))
+        chunks.extend(
+            difflib.unified_diff(
+                [] if old is None else old.splitlines(keepends=True),
+                [] if new is None else new.splitlines(keepends=True),
+                fromfile=f"{path} (on disk)" if old is not None else "/dev/null",
+                tofile=f"{path} (regenerated)" if new is not None else "/dev/null",
+            )
+        )
     return "".join(chunks)
 
 

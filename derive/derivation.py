@@ -17,22 +17,29 @@ LANDMARKS = Argument("landmarks", (6,), "landmark positions x1, y1, x2, y2, x3, 
 SIGMA = Argument("sigma", (3,), "standard deviations σ1, σ2, σ3 of the bearing noise (rad)")
 
 POSE = Argument("pose", (3,), "pose x, y (m), heading ψ (rad)")
-DELTA = Argument("delta", (3,), "body-frame displacement Δx, Δy (m), Δψ (rad) over one odometry interval, "
-                 "in the robot frame at its start")
+DELTA = Argument(
+    "delta",
+    (3,),
+    "body-frame displacement Δx, Δy (m), Δψ (rad) over one odometry interval, in the robot frame at its start",
+)
 LANDMARK = Argument("landmark", (2,), "one landmark position x, y (m)")
 WHEEL_INCREMENTS = Argument("wheel_increments", (3,), "wheel-angle increments Δφ1..3 over the interval (rad)")
 WHEEL_RATES = Argument("wheel_rates", (3,), "wheel rates φ̇1..3 (rad/s)")
 TWIST = Argument("twist", (3,), "body twist u, v (m/s), ω (rad/s)")
-GEOMETRY = Argument("geometry", (3,), "wheel radius r (m), centre-to-wheel distance R (m), "
-                    "angle γ of wheel 1 (rad); wheel j at γ + 2π(j−1)/3")
-ENCODER_NOISE = Argument("encoder_noise", (2,), "encoder variance model k (rad), floor (rad²): "
-                         "σφj² = k·|Δφj| + floor")
+GEOMETRY = Argument(
+    "geometry",
+    (3,),
+    "wheel radius r (m), centre-to-wheel distance R (m), angle γ of wheel 1 (rad); wheel j at γ + 2π(j−1)/3",
+)
+ENCODER_NOISE = Argument("encoder_noise", (2,), "encoder variance model k (rad), floor (rad²): σφj² = k·|Δφj| + floor")
 
 POSE_DOC = "pose x, y (m) and heading ψ (rad) wrapped to (−π, π]"
-RELIABILITY_DOC = ("1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the "
-                   "true singularity) infinite, NaN, or finite but far above any threshold (|D| is "
-                   "then rounding, a few ulps of the layout's squared size), and +inf where the "
-                   "bearings admit no consistent pose (their differences reproduced only modulo π)")
+RELIABILITY_DOC = (
+    "1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the "
+    "true singularity) infinite, NaN, or finite but far above any threshold (|D| is "
+    "then rounding, a few ulps of the layout's squared size), and +inf where the "
+    "bearings admit no consistent pose (their differences reproduced only modulo π)"
+)
 
 
 POSITION = sp.Matrix(sp.symbols("position_x position_y", real=True))
@@ -44,7 +51,8 @@ def _position_stage(bearings, landmarks):
     wrapped pose and the reliability 1/|D|, +∞ where the bearings admit no consistent pose."""
     (x, y), reliability = tri.homogeneous_position_and_reliability(bearings, landmarks)
     rotated_matrix, rotated_definitions = intermediate_symbols(
-        "rotated", sp.Matrix(tri.rotated_landmark_vectors(POSITION, bearings, landmarks)))
+        "rotated", sp.Matrix(tri.rotated_landmark_vectors(POSITION, bearings, landmarks))
+    )
     rotated = [tuple(rotated_matrix.row(i)) for i in range(3)]
     pose = tri.wrapped_pose(POSITION, bearings, landmarks, rotated)
     reliability = tri.flagged_reliability(reliability, tri.bearing_consistency(rotated, landmarks))
@@ -60,23 +68,30 @@ def _jacobian_stage(landmarks):
 def compute_triangulate():
     b, lm = BEARINGS.symbols(), LANDMARKS.symbols()
     position, pose, reliability = _position_stage(b, lm)
-    return Spec("triangulate", "Pose from three bearings, two-circle homogeneous ToTal form (no pseudo-singularity).",
-                (BEARINGS, LANDMARKS),
-                (output("pose", (3,), POSE_DOC, pose),
-                 output("reliability", (), RELIABILITY_DOC, reliability)),
-                position)
+    return Spec(
+        "triangulate",
+        "Pose from three bearings, two-circle homogeneous ToTal form (no pseudo-singularity).",
+        (BEARINGS, LANDMARKS),
+        (output("pose", (3,), POSE_DOC, pose), output("reliability", (), RELIABILITY_DOC, reliability)),
+        position,
+    )
 
 
 def compute_triangulate_with_jacobian():
     b, lm = BEARINGS.symbols(), LANDMARKS.symbols()
     position, pose, reliability = _position_stage(b, lm)
     jacobian_definitions, jacobian = _jacobian_stage(lm)
-    return Spec("triangulate_with_jacobian", "Pose and J = ∂(x, y, ψ)/∂θ = H⁻¹ at the triangulated pose.",
-                (BEARINGS, LANDMARKS),
-                (output("pose", (3,), POSE_DOC, pose),
-                 output("jacobian", (3, 3), "row-major ∂pose/∂bearings", jacobian),
-                 output("reliability", (), RELIABILITY_DOC, reliability)),
-                position + jacobian_definitions)
+    return Spec(
+        "triangulate_with_jacobian",
+        "Pose and J = ∂(x, y, ψ)/∂θ = H⁻¹ at the triangulated pose.",
+        (BEARINGS, LANDMARKS),
+        (
+            output("pose", (3,), POSE_DOC, pose),
+            output("jacobian", (3, 3), "row-major ∂pose/∂bearings", jacobian),
+            output("reliability", (), RELIABILITY_DOC, reliability),
+        ),
+        position + jacobian_definitions,
+    )
 
 
 def compute_pose_hessian_diagonal():
@@ -84,11 +99,16 @@ def compute_pose_hessian_diagonal():
     position, _, reliability = _position_stage(b, lm)
     jacobian_definitions, jacobian = _jacobian_stage(lm)
     hessian = tri.pose_hessian_diagonal(POSITION, lm, jacobian)
-    return Spec("pose_hessian_diagonal", "Second derivatives ∂²pose/∂θk² (row: pose component, column: k).",
-                (BEARINGS, LANDMARKS),
-                (output("hessian_diagonal", (3, 3), "row-major [a, k] = ∂²pose_a/∂θk²", hessian),
-                 output("reliability", (), RELIABILITY_DOC, reliability)),
-                position + jacobian_definitions)
+    return Spec(
+        "pose_hessian_diagonal",
+        "Second derivatives ∂²pose/∂θk² (row: pose component, column: k).",
+        (BEARINGS, LANDMARKS),
+        (
+            output("hessian_diagonal", (3, 3), "row-major [a, k] = ∂²pose_a/∂θk²", hessian),
+            output("reliability", (), RELIABILITY_DOC, reliability),
+        ),
+        position + jacobian_definitions,
+    )
 
 
 def compute_pose_covariance():
@@ -96,11 +116,16 @@ def compute_pose_covariance():
     position, _, reliability = _position_stage(b, lm)
     jacobian_definitions, jacobian = _jacobian_stage(lm)
     covariance = tri.first_order_covariance(jacobian, sigma)
-    return Spec("pose_covariance", "First-order pose covariance J diag(σ²) Jᵀ (paper, Section 3).",
-                (BEARINGS, LANDMARKS, SIGMA),
-                (output("covariance", (3, 3), "row-major pose covariance (m², m·rad, rad²)", covariance),
-                 output("reliability", (), RELIABILITY_DOC, reliability)),
-                position + jacobian_definitions)
+    return Spec(
+        "pose_covariance",
+        "First-order pose covariance J diag(σ²) Jᵀ (paper, Section 3).",
+        (BEARINGS, LANDMARKS, SIGMA),
+        (
+            output("covariance", (3, 3), "row-major pose covariance (m², m·rad, rad²)", covariance),
+            output("reliability", (), RELIABILITY_DOC, reliability),
+        ),
+        position + jacobian_definitions,
+    )
 
 
 def compute_pose_bias():
@@ -108,29 +133,41 @@ def compute_pose_bias():
     position, _, reliability = _position_stage(b, lm)
     jacobian_definitions, jacobian = _jacobian_stage(lm)
     bias = tri.second_order_bias(tri.pose_hessian_diagonal(POSITION, lm, jacobian), sigma)
-    return Spec("pose_bias", "Second-order pose bias ½ Σk ∂²pose/∂θk² σk² (paper, Section 3).",
-                (BEARINGS, LANDMARKS, SIGMA),
-                (output("bias", (3,), "expected pose error E[pose_est − pose] (m, m, rad)", bias),
-                 output("reliability", (), RELIABILITY_DOC, reliability)),
-                position + jacobian_definitions)
+    return Spec(
+        "pose_bias",
+        "Second-order pose bias ½ Σk ∂²pose/∂θk² σk² (paper, Section 3).",
+        (BEARINGS, LANDMARKS, SIGMA),
+        (
+            output("bias", (3,), "expected pose error E[pose_est − pose] (m, m, rad)", bias),
+            output("reliability", (), RELIABILITY_DOC, reliability),
+        ),
+        position + jacobian_definitions,
+    )
 
 
 def compute_triangulate_total():
     b, lm = BEARINGS.symbols(), LANDMARKS.symbols()
     position, det = tri.total_position_and_determinant(b, lm)
-    return Spec("triangulate_total", "Published ToTal (cot clamped to ±1e8), kept as a reference form.",
-                (BEARINGS, LANDMARKS),
-                (output("pose", (3,), POSE_DOC, tri.wrapped_pose(position, b, lm)),
-                 output("reliability", (), RELIABILITY_DOC, Fabs(1 / det))))
+    return Spec(
+        "triangulate_total",
+        "Published ToTal (cot clamped to ±1e8), kept as a reference form.",
+        (BEARINGS, LANDMARKS),
+        (
+            output("pose", (3,), POSE_DOC, tri.wrapped_pose(position, b, lm)),
+            output("reliability", (), RELIABILITY_DOC, Fabs(1 / det)),
+        ),
+    )
 
 
 def compute_triangulate_font_llagunes():
     b, lm = BEARINGS.symbols(), LANDMARKS.symbols()
     position = tri.font_llagunes_position(b, lm)
-    return Spec("triangulate_font_llagunes",
-                "The paper's Eq. A.7 (singular where the robot is on the normal to L2L3 at L2).",
-                (BEARINGS, LANDMARKS),
-                (output("pose", (3,), POSE_DOC, tri.wrapped_pose(position, b, lm)),))
+    return Spec(
+        "triangulate_font_llagunes",
+        "The paper's Eq. A.7 (singular where the robot is on the normal to L2L3 at L2).",
+        (BEARINGS, LANDMARKS),
+        (output("pose", (3,), POSE_DOC, tri.wrapped_pose(position, b, lm)),),
+    )
 
 
 def compute_angular_state_predict():
@@ -138,18 +175,23 @@ def compute_angular_state_predict():
     position, _, reliability = _position_stage(b, lm)
     jacobian_definitions, jacobian = _jacobian_stage(lm)
     distances, distance_definitions = intermediate_symbols(
-        "distance", sp.Matrix(angular_state.landmark_distances(POSITION, lm)))
+        "distance", sp.Matrix(angular_state.landmark_distances(POSITION, lm))
+    )
     distance_jac = angular_state.distance_jacobian(POSITION, lm, distances, jacobian)
     predicted, state_jac, noise_jac = angular_state.process_model(b, distances, delta, distance_jac)
     wrapped = sp.Matrix([WrapAngle(t) for t in predicted])
-    return Spec("angular_state_predict",
-                "Angular-state prediction θ' = f(θ, Δ) with F = ∂f/∂θ (through d(θ)) and G = ∂f/∂Δ.",
-                (BEARINGS, LANDMARKS, DELTA),
-                (output("bearings_next", (3,), "predicted bearings, wrapped to (−π, π]", wrapped),
-                 output("state_jacobian", (3, 3), "row-major F = ∂θ'/∂θ", state_jac),
-                 output("noise_jacobian", (3, 3), "row-major G = ∂θ'/∂Δ", noise_jac),
-                 output("reliability", (), RELIABILITY_DOC, reliability)),
-                position + jacobian_definitions + distance_definitions)
+    return Spec(
+        "angular_state_predict",
+        "Angular-state prediction θ' = f(θ, Δ) with F = ∂f/∂θ (through d(θ)) and G = ∂f/∂Δ.",
+        (BEARINGS, LANDMARKS, DELTA),
+        (
+            output("bearings_next", (3,), "predicted bearings, wrapped to (−π, π]", wrapped),
+            output("state_jacobian", (3, 3), "row-major F = ∂θ'/∂θ", state_jac),
+            output("noise_jacobian", (3, 3), "row-major G = ∂θ'/∂Δ", noise_jac),
+            output("reliability", (), RELIABILITY_DOC, reliability),
+        ),
+        position + jacobian_definitions + distance_definitions,
+    )
 
 
 def compute_pose_compose():
@@ -157,76 +199,113 @@ def compute_pose_compose():
     composed = pose_ekf.compose(pose, delta)
     state_jac, noise_jac = pose_ekf.compose_jacobians(pose, delta)
     wrapped = sp.Matrix([composed[0], composed[1], WrapAngle(composed[2])])
-    return Spec("pose_compose", "Pose-EKF motion pose ⊕ Δ and its Jacobians.",
-                (POSE, DELTA),
-                (output("pose_next", (3,), POSE_DOC, wrapped),
-                 output("state_jacobian", (3, 3), "row-major ∂(pose ⊕ Δ)/∂pose", state_jac),
-                 output("noise_jacobian", (3, 3), "row-major ∂(pose ⊕ Δ)/∂Δ", noise_jac)))
+    return Spec(
+        "pose_compose",
+        "Pose-EKF motion pose ⊕ Δ and its Jacobians.",
+        (POSE, DELTA),
+        (
+            output("pose_next", (3,), POSE_DOC, wrapped),
+            output("state_jacobian", (3, 3), "row-major ∂(pose ⊕ Δ)/∂pose", state_jac),
+            output("noise_jacobian", (3, 3), "row-major ∂(pose ⊕ Δ)/∂Δ", noise_jac),
+        ),
+    )
 
 
 def compute_bearing_to_landmark():
     pose, landmark = POSE.symbols(), LANDMARK.symbols()
     value, jac = pose_ekf.bearing_measurement(pose, landmark)
-    return Spec("bearing_to_landmark", "Bearing θ = atan2(yl − y, xl − x) − ψ and its Jacobian row.",
-                (POSE, LANDMARK),
-                (output("bearing", (), "bearing in the robot frame, wrapped to (−π, π]", WrapAngle(value)),
-                 output("jacobian", (1, 3), "∂θ/∂(x, y, ψ)", jac)))
+    return Spec(
+        "bearing_to_landmark",
+        "Bearing θ = atan2(yl − y, xl − x) − ψ and its Jacobian row.",
+        (POSE, LANDMARK),
+        (
+            output("bearing", (), "bearing in the robot frame, wrapped to (−π, π]", WrapAngle(value)),
+            output("jacobian", (1, 3), "∂θ/∂(x, y, ψ)", jac),
+        ),
+    )
 
 
 def compute_omniwheel_displacement():
     dphi, geometry, noise = WHEEL_INCREMENTS.symbols(), GEOMETRY.symbols(), ENCODER_NOISE.symbols()
     r, big_r, gamma = geometry
-    twist, twist_definitions = intermediate_symbols(
-        "twist", omniwheel.body_increment(dphi, r, gamma, big_r))
+    twist, twist_definitions = intermediate_symbols("twist", omniwheel.body_increment(dphi, r, gamma, big_r))
     delta = omniwheel.displacement_from_twist(twist)
     jacobian = delta.jacobian(twist) * sp.Matrix([d for _, d in twist_definitions]).jacobian(sp.Matrix(dphi))
     jac_symbols, jac_definitions = intermediate_symbols("jacobian", jacobian)
-    covariance = omniwheel.displacement_covariance(
-        jac_symbols, omniwheel.encoder_variances(dphi, noise[0], noise[1]))
-    return Spec("omniwheel_displacement",
-                "Body-frame displacement from wheel increments (constant twist), ∂Δ/∂Δφ and Σ_Δ.",
-                (WHEEL_INCREMENTS, GEOMETRY, ENCODER_NOISE),
-                (output("delta", (3,), "Δx, Δy (m), Δψ (rad) in the robot frame at the start", delta),
-                 output("jacobian", (3, 3), "row-major ∂Δ/∂Δφ", jac_symbols),
-                 output("covariance", (3, 3), "row-major Σ_Δ = G diag(k·|Δφ| + floor) Gᵀ", covariance)),
-                twist_definitions + jac_definitions)
+    covariance = omniwheel.displacement_covariance(jac_symbols, omniwheel.encoder_variances(dphi, noise[0], noise[1]))
+    return Spec(
+        "omniwheel_displacement",
+        "Body-frame displacement from wheel increments (constant twist), ∂Δ/∂Δφ and Σ_Δ.",
+        (WHEEL_INCREMENTS, GEOMETRY, ENCODER_NOISE),
+        (
+            output("delta", (3,), "Δx, Δy (m), Δψ (rad) in the robot frame at the start", delta),
+            output("jacobian", (3, 3), "row-major ∂Δ/∂Δφ", jac_symbols),
+            output("covariance", (3, 3), "row-major Σ_Δ = G diag(k·|Δφ| + floor) Gᵀ", covariance),
+        ),
+        twist_definitions + jac_definitions,
+    )
 
 
 def compute_omniwheel_twist():
     rates, geometry = WHEEL_RATES.symbols(), GEOMETRY.symbols()
     r, big_r, gamma = geometry
     twist = omniwheel.body_increment(rates, r, gamma, big_r)
-    return Spec("omniwheel_twist", "Forward kinematics: (u, v, ω) = r·M⁻¹·φ̇.",
-                (WHEEL_RATES, GEOMETRY), (output("twist", (3,), TWIST.doc, twist),))
+    return Spec(
+        "omniwheel_twist",
+        "Forward kinematics: (u, v, ω) = r·M⁻¹·φ̇.",
+        (WHEEL_RATES, GEOMETRY),
+        (output("twist", (3,), TWIST.doc, twist),),
+    )
 
 
 def compute_omniwheel_wheel_rates():
     twist, geometry = TWIST.symbols(), GEOMETRY.symbols()
     r, big_r, gamma = geometry
     rates = omniwheel.inverse_kinematics_matrix(gamma, big_r) * sp.Matrix(twist) / r
-    return Spec("omniwheel_wheel_rates", "Inverse kinematics: φ̇ = M·(u, v, ω)/r, rows of M [−sin αj, cos αj, R].",
-                (TWIST, GEOMETRY), (output("wheel_rates", (3,), WHEEL_RATES.doc, rates),))
+    return Spec(
+        "omniwheel_wheel_rates",
+        "Inverse kinematics: φ̇ = M·(u, v, ω)/r, rows of M [−sin αj, cos αj, R].",
+        (TWIST, GEOMETRY),
+        (output("wheel_rates", (3,), WHEEL_RATES.doc, rates),),
+    )
 
 
 def modules():
     """Every generated module, in the order they are written."""
     return (
-        Module("triangulation",
-               "Three-landmark triangulation, its Jacobian, covariance and bias.",
-               (compute_triangulate(), compute_triangulate_with_jacobian(),
-                compute_pose_hessian_diagonal(), compute_pose_covariance(), compute_pose_bias(),
-                compute_triangulate_total(), compute_triangulate_font_llagunes()),
-               tangent_sin_cos=True,
-               in_place=("triangulate", "triangulate_with_jacobian", "pose_covariance", "pose_bias"),
-               c_source_template="c/triangulation.c.jinja",
-               c_header_template="c/triangulation.h.jinja"),
-        Module("angular_state", "Angular-state EKF process model (paper, Section 4).",
-               (compute_angular_state_predict(),), exact_atan2=True),
-        Module("pose_ekf", "Pose-state EKF motion and bearing measurement models.",
-               (compute_pose_compose(), compute_bearing_to_landmark())),
-        Module("omniwheel", "Three-omniwheel kinematics and odometry (SPHERIK-3×3).",
-               (compute_omniwheel_displacement(), compute_omniwheel_twist(),
-                compute_omniwheel_wheel_rates())),
+        Module(
+            "triangulation",
+            "Three-landmark triangulation, its Jacobian, covariance and bias.",
+            (
+                compute_triangulate(),
+                compute_triangulate_with_jacobian(),
+                compute_pose_hessian_diagonal(),
+                compute_pose_covariance(),
+                compute_pose_bias(),
+                compute_triangulate_total(),
+                compute_triangulate_font_llagunes(),
+            ),
+            tangent_sin_cos=True,
+            in_place=("triangulate", "triangulate_with_jacobian", "pose_covariance", "pose_bias"),
+            c_source_template="c/triangulation.c.jinja",
+            c_header_template="c/triangulation.h.jinja",
+        ),
+        Module(
+            "angular_state",
+            "Angular-state EKF process model (paper, Section 4).",
+            (compute_angular_state_predict(),),
+            exact_atan2=True,
+        ),
+        Module(
+            "pose_ekf",
+            "Pose-state EKF motion and bearing measurement models.",
+            (compute_pose_compose(), compute_bearing_to_landmark()),
+        ),
+        Module(
+            "omniwheel",
+            "Three-omniwheel kinematics and odometry (SPHERIK-3×3).",
+            (compute_omniwheel_displacement(), compute_omniwheel_twist(), compute_omniwheel_wheel_rates()),
+        ),
     )
 
 
@@ -241,6 +320,12 @@ STATIC_TEMPLATES = {
 
 def generate():
     """{path relative to generated/: text} for everything anglestate generates."""
-    return generate_files(modules(), STATIC_TEMPLATES,
-                          {"trig": trigonometry.constants(), "wrap_angle": in_place.WRAP_ANGLE,
-                           "sin_cos_tangent": in_place.SIN_COS_TANGENT})
+    return generate_files(
+        modules(),
+        STATIC_TEMPLATES,
+        {
+            "trig": trigonometry.constants(),
+            "wrap_angle": in_place.WRAP_ANGLE,
+            "sin_cos_tangent": in_place.SIN_COS_TANGENT,
+        },
+    )

@@ -127,8 +127,11 @@ class _Lowering:
         return wrapped
 
     def _infinity_unless_positive(self, x, y):
-        positive = self._emit("np.logical_and", [self._emit("np.greater", [x, "0.0"], kind="bool"),
-                                                 self._emit("np.greater", [y, "0.0"], kind="bool")], kind="bool")
+        positive = self._emit(
+            "np.logical_and",
+            [self._emit("np.greater", [x, "0.0"], kind="bool"), self._emit("np.greater", [y, "0.0"], kind="bool")],
+            kind="bool",
+        )
         return self._emit("np.subtract", [self._emit("np.divide", ["1.0", positive]), "1.0"])
 
     def _sin_cos_tangent(self, argument):
@@ -194,8 +197,12 @@ class _Lowering:
         kept = []
         for instruction in self.instructions:
             (value, *_) = instruction.operands
-            if (instruction.function == "np.copyto" and isinstance(value, int)
-                    and readers[value] == 1 and value in producer):
+            if (
+                instruction.function == "np.copyto"
+                and isinstance(value, int)
+                and readers[value] == 1
+                and value in producer
+            ):
                 producer[value].out = instruction.out
                 continue
             kept.append(instruction)
@@ -214,8 +221,7 @@ class _Lowering:
         count = {kind: 0 for kind in _KINDS}
         buffer, constants, functions, calls = {}, {}, {}, []
         for k, instruction in enumerate(self.instructions):
-            texts = [buffer[o] if isinstance(o, int) else self._constant(o, constants)
-                     for o in instruction.operands]
+            texts = [buffer[o] if isinstance(o, int) else self._constant(o, constants) for o in instruction.operands]
             for operand in dict.fromkeys(o for o in instruction.operands if isinstance(o, int)):
                 if last_use[operand] == k:
                     free[self.kinds[operand]].append(buffer[operand])
@@ -246,15 +252,14 @@ class _Lowering:
 def lower(printed, row_input):
     """The LoweredFunction of a PrintedFunction (NumPy) whose rows come from the input
     named ``row_input``."""
-    row_names = [symbol for argument, used in printed.used_inputs if argument.name == row_input
-                 for _, symbol in used]
+    row_names = [symbol for argument, used in printed.used_inputs if argument.name == row_input for _, symbol in used]
     lowering = _Lowering(row_names)
     for argument, used in printed.used_inputs:
         for index, symbol in used:
             lowering.plain.append((symbol, f"{argument.name}[..., {index}]"))
     for name, code in printed.statements:
         lowering.statement(name, code)
-    for k, (argument, codes) in enumerate(printed.outputs):
+    for argument, codes in printed.outputs:
         for j, code in enumerate(codes):
             target = f"out_{argument.name}" if argument.shape == () else f"out_{argument.name}[:, {j}]"
             lowering.output(target, code)

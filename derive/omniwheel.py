@@ -28,9 +28,13 @@ def forward_kinematics_matrix(gamma, base_radius):
     """M⁻¹, so that (u, v, ω) = r·M⁻¹·φ̇. For wheels 120° apart column j of M⁻¹ is
     (−2 sin αj/3, 2 cos αj/3, 1/(3R)): (M·M⁻¹)ij = (2/3)·cos(αi − αj) + 1/3 = δij."""
     angles = wheel_angles(gamma)
-    return sp.Matrix([[-2 * sp.sin(a) / 3 for a in angles],
-                      [2 * sp.cos(a) / 3 for a in angles],
-                      [1 / (3 * base_radius) for _ in angles]])
+    return sp.Matrix(
+        [
+            [-2 * sp.sin(a) / 3 for a in angles],
+            [2 * sp.cos(a) / 3 for a in angles],
+            [1 / (3 * base_radius) for _ in angles],
+        ]
+    )
 
 
 def body_increment(wheel_increments, wheel_radius, gamma, base_radius):
@@ -56,4 +60,3 @@ def displacement_covariance(jacobian, wheel_variances):
 def encoder_variances(wheel_increments, noise_gain, noise_floor):
     """σφj² = k·|Δφj| + floor (rad²) per wheel."""
     return [noise_gain * Fabs(d) + noise_floor for d in wheel_increments]
-

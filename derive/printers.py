@@ -59,8 +59,7 @@ class _ExpandedPowers:
         NumPy does not negate an array before adding it."""
         terms = self._as_ordered_terms(expr, order=order)
         printed = [(term, self._print(term)) for term in terms]
-        printed = ([tp for tp in printed if not tp[1].startswith("-")]
-                   + [tp for tp in printed if tp[1].startswith("-")])
+        printed = [tp for tp in printed if not tp[1].startswith("-")] + [tp for tp in printed if tp[1].startswith("-")]
         precedence_add = PRECEDENCE["Add"]
         parts = []
         for term, text in printed:
@@ -103,7 +102,7 @@ for _name in FUNCTIONS:
 def _binary_fraction(expr):
     """True for a rational p/q with q a power of two (exact as a double literal)."""
     q = int(expr.q)
-    return q & (q - 1) == 0 and abs(int(expr.p)) < 2 ** 53
+    return q & (q - 1) == 0 and abs(int(expr.p)) < 2**53
 
 
 class NumpyExpressionPrinter(_ExpandedPowers, NumPyPrinter):
@@ -122,7 +121,8 @@ class NumpyExpressionPrinter(_ExpandedPowers, NumPyPrinter):
       loops, ~10 ns each). Seven passes instead of ~48: with the in-place kernels this is
       what brings the NumPy triangulation under the plain NumPy ToTal (#5). The results
       are within 5.6e-16 absolute of the C's (cos = q − 1 carries the rounding of q near
-      2), not bit-identical (SVML and libm differ in the last bit for ~0.5 % of arguments), so a row whose |D| or consistency term lies
+      2), not bit-identical (SVML and libm differ in the last bit for ~0.5 % of arguments),
+      so a row whose |D| or consistency term lies
       within rounding of its threshold may be refused by one backend and not the other;
       tests/test_hostile_c.py allows that only for such borderline rows (the landmark
       clearance of the consistency terms keeps a robot exactly on a landmark off the

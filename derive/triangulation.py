@@ -114,8 +114,7 @@ def bearing_consistency(rotated, landmarks):
     (x1, y1), (x2, y2), (x3, y3) = landmark_points(landmarks)
     clearance = LANDMARK_CLEARANCE * ((x1 - x2) ** 2 + (y1 - y2) ** 2 + (x3 - x2) ** 2 + (y3 - y2) ** 2)
     r1, r2, r3 = rotated
-    return (r1[0] * r2[0] + r1[1] * r2[1] - clearance,
-            r2[0] * r3[0] + r2[1] * r3[1] - clearance)
+    return (r1[0] * r2[0] + r1[1] * r2[1] - clearance, r2[0] * r3[0] + r2[1] * r3[1] - clearance)
 
 
 def flagged_reliability(reliability, consistency):
@@ -217,8 +216,7 @@ def inverse_3x3(matrix):
     def cofactor(i, j):
         rows = [r for r in range(3) if r != i]
         cols = [c for c in range(3) if c != j]
-        minor = (m[rows[0], cols[0]] * m[rows[1], cols[1]]
-                 - m[rows[0], cols[1]] * m[rows[1], cols[0]])
+        minor = m[rows[0], cols[0]] * m[rows[1], cols[1]] - m[rows[0], cols[1]] * m[rows[1], cols[0]]
         return minor if (i + j) % 2 == 0 else -minor
 
     adj = sp.Matrix(3, 3, lambda i, j: cofactor(j, i))
@@ -239,8 +237,7 @@ def pose_hessian_diagonal(position, landmarks, jacobian):
     """
     h = bearing_jacobian(position, landmarks)
     dj = [-jacobian * h.diff(p) * jacobian for p in position]
-    columns = [sum((dj[m][:, k] * jacobian[m, k] for m in range(2)), sp.zeros(3, 1))
-               for k in range(3)]
+    columns = [sum((dj[m][:, k] * jacobian[m, k] for m in range(2)), sp.zeros(3, 1)) for k in range(3)]
     return sp.Matrix.hstack(*columns)
 
 
@@ -251,5 +248,4 @@ def first_order_covariance(jacobian, sigma):
 
 def second_order_bias(hessian_diagonal, sigma):
     """E[δpose] ≈ ½ Σk (∂²pose/∂θk²) σk² (paper, Section 3)."""
-    return sum((hessian_diagonal[:, k] * sigma[k] * sigma[k] for k in range(3)),
-               sp.zeros(3, 1)) / 2
+    return sum((hessian_diagonal[:, k] * sigma[k] * sigma[k] for k in range(3)), sp.zeros(3, 1)) / 2

@@ -38,10 +38,24 @@ _PRECISION = 200
 # Per type: bits of the parts of π/2 (n times each is exact for |n| below the reduction
 # bound's 2n/π), polynomial degrees in z, the reduction bound.
 _FORMATS = {
-    "double": dict(dtype=np.float64, part_bits=(33, 53), sin_degree=5, cos_degree=5,
-                   atan_degree=10, reduce_below="1e6", shift="6755399441055744.0"),  # 1.5·2^52
-    "float": dict(dtype=np.float32, part_bits=(11, 11, 24), sin_degree=3, cos_degree=3,
-                  atan_degree=4, reduce_below="1e4", shift="12582912.0"),  # 1.5·2^23
+    "double": dict(
+        dtype=np.float64,
+        part_bits=(33, 53),
+        sin_degree=5,
+        cos_degree=5,
+        atan_degree=10,
+        reduce_below="1e6",
+        shift="6755399441055744.0",
+    ),  # 1.5·2^52
+    "float": dict(
+        dtype=np.float32,
+        part_bits=(11, 11, 24),
+        sin_degree=3,
+        cos_degree=3,
+        atan_degree=4,
+        reduce_below="1e4",
+        shift="12582912.0",
+    ),  # 1.5·2^23
 }
 
 
@@ -157,7 +171,7 @@ def _atan2_steps(literal, fabs, copysign, tangents, half_pi, coefficients):
     return before, after
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def constants():
     """{"double": {...}, "float": {...}}: literals and evaluation steps of the sin/cos and
     atan2 in anglestate_common.h, and (double) of the NumPy helper in _helpers.py."""
@@ -172,10 +186,9 @@ def constants():
                 return _literal(value, dtype)
 
             parts = [literal(p) for p in _split(mp.pi / 2, f["part_bits"])]
-            sin_poly = [literal(c) for c in mp.chebyfit(_sin_tail, [0, bound ** 2], f["sin_degree"] + 1)[::-1]]
-            cos_poly = [literal(c) for c in mp.chebyfit(_cos_tail, [0, bound ** 2], f["cos_degree"] + 1)[::-1]]
-            atan_poly = [literal(c) for c in
-                         mp.chebyfit(_atan_tail, [0, atan_bound ** 2], f["atan_degree"] + 1)[::-1]]
+            sin_poly = [literal(c) for c in mp.chebyfit(_sin_tail, [0, bound**2], f["sin_degree"] + 1)[::-1]]
+            cos_poly = [literal(c) for c in mp.chebyfit(_cos_tail, [0, bound**2], f["cos_degree"] + 1)[::-1]]
+            atan_poly = [literal(c) for c in mp.chebyfit(_atan_tail, [0, atan_bound**2], f["atan_degree"] + 1)[::-1]]
             # π/2 = high + low with high two bits short, so that K·high is exact for the
             # offsets K ∈ {0, 1/2, 1, 3/2, 2} of atan2
             mantissa = 53 if dtype is np.float64 else 24
@@ -190,11 +203,21 @@ def constants():
             tangents = (literal(mp.sqrt(2) - 1), literal(mp.sqrt(2) + 1))  # tan(π/8), tan(3π/8)
             atan_half_pi = (literal(half_pi_high), literal(mp.pi / 2 - half_pi_high))  # high, low
             c_literal = lambda v: f"ANGLESTATE_R({v})"  # noqa: E731
-            result[name]["c_atan2_steps"] = sum(_atan2_steps(
-                c_literal, "anglestate_fabs", "anglestate_copysign", [c_literal(t) for t in tangents],
-                [c_literal(h) for h in atan_half_pi], atan_poly), [])
-            result[name]["py_atan2_steps"] = _atan2_steps(str, "np.abs", "np.copysign", tangents, atan_half_pi,
-                                                          atan_poly)
-            result[name]["scalar_atan2_steps"] = _atan2_steps(str, "abs", "math.copysign", tangents,
-                                                              atan_half_pi, atan_poly)
+            result[name]["c_atan2_steps"] = sum(
+                _atan2_steps(
+                    c_literal,
+                    "anglestate_fabs",
+                    "anglestate_copysign",
+                    [c_literal(t) for t in tangents],
+                    [c_literal(h) for h in atan_half_pi],
+                    atan_poly,
+                ),
+                [],
+            )
+            result[name]["py_atan2_steps"] = _atan2_steps(
+                str, "np.abs", "np.copysign", tangents, atan_half_pi, atan_poly
+            )
+            result[name]["scalar_atan2_steps"] = _atan2_steps(
+                str, "abs", "math.copysign", tangents, atan_half_pi, atan_poly
+            )
     return result

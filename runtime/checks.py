@@ -41,8 +41,9 @@ class CheckRow:
 def _circumcircle(landmarks):
     """Centre (..., 2) and radius (...) of the circle through three landmarks (..., 3, 2)."""
     a, b, c = landmarks[..., 0, :], landmarks[..., 1, :], landmarks[..., 2, :]
-    d = 2 * (a[..., 0] * (b[..., 1] - c[..., 1]) + b[..., 0] * (c[..., 1] - a[..., 1])
-             + c[..., 0] * (a[..., 1] - b[..., 1]))
+    d = 2 * (
+        a[..., 0] * (b[..., 1] - c[..., 1]) + b[..., 0] * (c[..., 1] - a[..., 1]) + c[..., 0] * (a[..., 1] - b[..., 1])
+    )
     sa, sb, sc = (a * a).sum(-1), (b * b).sum(-1), (c * c).sum(-1)
     ux = (sa * (b[..., 1] - c[..., 1]) + sb * (c[..., 1] - a[..., 1]) + sc * (a[..., 1] - b[..., 1])) / d
     uy = (sa * (c[..., 0] - b[..., 0]) + sb * (a[..., 0] - c[..., 0]) + sc * (b[..., 0] - a[..., 0])) / d
@@ -146,8 +147,10 @@ def check_hessian_fd(rng, samples, step=1e-4):
     hessian, _ = generated.pose_hessian_diagonal(bearings, _flat(landmarks))
     worst = 0.0
     for k in range(3):
+
         def column(b, k=k):
             return generated.triangulate_with_jacobian(b, _flat(landmarks))[1][..., k]
+
         fd = _central_difference(column, bearings, k, step)
         worst = max(worst, _relative(fd - hessian[..., k], hessian[..., k]))
     return CheckRow("hessian diagonal vs central FD of J", samples, worst, 1e-7)
@@ -164,8 +167,10 @@ def check_moments_algebra(rng, samples):
     bias, _ = generated.pose_bias(bearings, _flat(landmarks), sigma)
     expected_cov = np.einsum("nik,nk,njk->nij", jacobian, sigma**2, jacobian)
     expected_bias = 0.5 * np.einsum("nik,nk->ni", hessian, sigma**2)
-    worst = max(float(np.max(np.abs(covariance - expected_cov) / np.abs(expected_cov).max(axis=(1, 2))[:, None, None])),
-                float(np.max(np.abs(bias - expected_bias) / np.abs(expected_bias).max(axis=1)[:, None])))
+    worst = max(
+        float(np.max(np.abs(covariance - expected_cov) / np.abs(expected_cov).max(axis=(1, 2))[:, None, None])),
+        float(np.max(np.abs(bias - expected_bias) / np.abs(expected_bias).max(axis=1)[:, None])),
+    )
     return CheckRow("covariance and bias vs J and Hessian", samples, worst, 1e-10)
 
 
@@ -196,10 +201,12 @@ def check_forms_agree(rng, samples):
     default, _ = generated.triangulate(bearings, _flat(landmarks))
     total, _ = generated.triangulate_total(bearings, _flat(landmarks))
     (font_llagunes,) = generated.triangulate_font_llagunes(bearings, _flat(landmarks))
-    return [CheckRow("ToTal form vs homogeneous", len(poses),
-                     float(np.max(np.abs(pose_error(total, default)))), 1e-8),
-            CheckRow("Eq. A.7 form vs homogeneous", len(poses),
-                     float(np.max(np.abs(pose_error(font_llagunes, default)))), 1e-8)]
+    return [
+        CheckRow("ToTal form vs homogeneous", len(poses), float(np.max(np.abs(pose_error(total, default)))), 1e-8),
+        CheckRow(
+            "Eq. A.7 form vs homogeneous", len(poses), float(np.max(np.abs(pose_error(font_llagunes, default)))), 1e-8
+        ),
+    ]
 
 
 def collinear_configurations(rng, samples, offset=0.0):
@@ -225,8 +232,7 @@ def check_collinear(rng, samples):
     for offset, label in ((0.0, "in line with two landmarks"), (1e-6, "1e-6 m from that line")):
         landmarks, poses = collinear_configurations(rng, samples, offset)
         estimate = triangulate(bearings_from_pose(poses, landmarks), landmarks)
-        rows.append(CheckRow(f"robot {label}", len(poses),
-                             float(np.max(np.abs(pose_error(estimate, poses)))), 1e-6))
+        rows.append(CheckRow(f"robot {label}", len(poses), float(np.max(np.abs(pose_error(estimate, poses)))), 1e-6))
     return rows
 
 
@@ -245,8 +251,9 @@ def check_monte_carlo(rng, configurations, draws, sigma=0.01):
         landmarks, poses = random_configurations(rng, 4 * configurations, margin=0.3)
         bearings = bearings_from_pose(poses, landmarks)
         cov = pose_covariance(bearings, landmarks, sigma)
-        spacing = np.min([np.linalg.norm(landmarks[:, i] - landmarks[:, (i + 1) % 3], axis=-1)
-                          for i in range(3)], axis=0)
+        spacing = np.min(
+            [np.linalg.norm(landmarks[:, i] - landmarks[:, (i + 1) % 3], axis=-1) for i in range(3)], axis=0
+        )
         keep = np.sqrt(cov[:, 0, 0] + cov[:, 1, 1]) < 0.02 * spacing
         chosen_landmarks.append(landmarks[keep])
         chosen_poses.append(poses[keep])
@@ -268,9 +275,12 @@ def check_monte_carlo(rng, configurations, draws, sigma=0.01):
         z = (errors.mean(axis=0) - predicted_bias[n]) / standard_error
         worst_z = max(worst_z, float(np.max(np.abs(z))))
     samples = configurations * draws
-    return [CheckRow("covariance vs Monte Carlo (eigen ratio - 1)", samples, worst_cov,
-                     float(0.01 + 5 * np.sqrt(2.0 / draws))),
-            CheckRow("bias vs Monte Carlo (|z|, standard errors)", samples, worst_z, 5.0)]
+    return [
+        CheckRow(
+            "covariance vs Monte Carlo (eigen ratio - 1)", samples, worst_cov, float(0.01 + 5 * np.sqrt(2.0 / draws))
+        ),
+        CheckRow("bias vs Monte Carlo (|z|, standard errors)", samples, worst_z, 5.0),
+    ]
 
 
 # --------------------------------------------------------------------------------------
@@ -319,8 +329,7 @@ def check_angular_state_predict(rng, samples, bearing_step=5e-5, delta_step=3e-4
     landmarks, poses = random_configurations(rng, samples)
     bearings = bearings_from_pose(poses, landmarks)
     flat, delta = _flat(landmarks), _random_displacements(rng, samples)
-    predicted, state_jacobian, noise_jacobian, _ = generated_angular_state.angular_state_predict(
-        bearings, flat, delta)
+    predicted, state_jacobian, noise_jacobian, _ = generated_angular_state.angular_state_predict(bearings, flat, delta)
 
     moved, _, _ = generated_pose_ekf.pose_compose(poses, delta)
     geometric = bearings_from_pose(moved, landmarks)
@@ -335,9 +344,11 @@ def check_angular_state_predict(rng, samples, bearing_step=5e-5, delta_step=3e-4
         worst_f = max(worst_f, _relative(fd - state_jacobian[..., k], state_jacobian[..., k]))
         fd = _central_difference(lambda d: predict_near(bearings, d), delta, k, delta_step)
         worst_g = max(worst_g, _relative(fd - noise_jacobian[..., k], noise_jacobian[..., k]))
-    return [CheckRow("angular-state θ' vs bearings from pose ⊕ Δ", samples, geometry_worst, 1e-12),
-            CheckRow("angular-state F vs central FD of θ'", samples, worst_f, 1e-9),
-            CheckRow("angular-state G vs central FD of θ'", samples, worst_g, 1e-10)]
+    return [
+        CheckRow("angular-state θ' vs bearings from pose ⊕ Δ", samples, geometry_worst, 1e-12),
+        CheckRow("angular-state F vs central FD of θ'", samples, worst_f, 1e-9),
+        CheckRow("angular-state G vs central FD of θ'", samples, worst_g, 1e-10),
+    ]
 
 
 def check_pose_ekf_fd(rng, samples, step=1e-3, bearing_step=5e-4):
@@ -375,15 +386,21 @@ def check_pose_ekf_fd(rng, samples, step=1e-3, bearing_step=5e-4):
         fd = _central_difference(lambda d: compose_near(poses, d), delta, k, step)
         worst_noise = max(worst_noise, _relative(fd - noise_jacobian[..., k], noise_jacobian[..., k]))
         fd = _central_difference(bearing_near, poses, k, bearing_step)
-        worst_bearing = max(worst_bearing,
-                            _relative(fd - bearing_jacobian[..., 0, k], bearing_jacobian[..., 0, k]))
-    return [CheckRow("pose ⊕ Δ state Jacobian vs central FD", samples, worst_state, 1e-10),
-            CheckRow("pose ⊕ Δ noise Jacobian vs central FD", samples, worst_noise, 1e-10),
-            CheckRow("bearing Jacobian row vs central FD", samples, worst_bearing, 1e-10)]
+        worst_bearing = max(worst_bearing, _relative(fd - bearing_jacobian[..., 0, k], bearing_jacobian[..., 0, k]))
+    return [
+        CheckRow("pose ⊕ Δ state Jacobian vs central FD", samples, worst_state, 1e-10),
+        CheckRow("pose ⊕ Δ noise Jacobian vs central FD", samples, worst_noise, 1e-10),
+        CheckRow("bearing Jacobian row vs central FD", samples, worst_bearing, 1e-10),
+    ]
 
 
-OMNIWHEEL_ROTATION_CLASSES = ("exactly 0", "tiny (1e-10..1e-8)", "0.02..0.5 (both sides of 0.1)",
-                              "at ±0.1 and ±0.2 (±1e-6 relative)", "up to ±2")
+OMNIWHEEL_ROTATION_CLASSES = (
+    "exactly 0",
+    "tiny (1e-10..1e-8)",
+    "0.02..0.5 (both sides of 0.1)",
+    "at ±0.1 and ±0.2 (±1e-6 relative)",
+    "up to ±2",
+)
 """The rotation Δψ = c of the omniwheel inputs, cycling through the rows. The sinc helpers
 switch to a series below |x| < 0.1 and Δ uses sinc(c) and sinc(c/2): these classes put c
 and c/2 on both sides of the switch, at it, at 0 and next to 0."""
@@ -405,16 +422,24 @@ def omniwheel_inputs(rng, samples, max_translation=0.2):
     exact-zero rows are (w, 0, −w) and its cyclic shifts, w ~ U[−5, 5] rad: every product
     r/(3R)·Δφj is then exactly the negative of another, so the generated Δψ is exactly 0.
     """
-    geometry = np.column_stack([rng.uniform(0.02, 0.1, samples), rng.uniform(0.1, 0.4, samples),
-                                rng.uniform(-np.pi, np.pi, samples)])
+    geometry = np.column_stack(
+        [rng.uniform(0.02, 0.1, samples), rng.uniform(0.1, 0.4, samples), rng.uniform(-np.pi, np.pi, samples)]
+    )
     kind = np.arange(samples) % len(OMNIWHEEL_ROTATION_CLASSES)
     sign = rng.choice([-1.0, 1.0], samples)
-    rotation = np.select(
-        [kind == 1, kind == 2, kind == 3, kind == 4],
-        [10.0 ** rng.uniform(-10, -8, samples),
-         rng.uniform(0.02, 0.5, samples),
-         rng.choice([0.1, 0.2], samples) * (1 + rng.uniform(-1e-6, 1e-6, samples)),
-         rng.uniform(0.0, 2.0, samples)], 0.0) * sign
+    rotation = (
+        np.select(
+            [kind == 1, kind == 2, kind == 3, kind == 4],
+            [
+                10.0 ** rng.uniform(-10, -8, samples),
+                rng.uniform(0.02, 0.5, samples),
+                rng.choice([0.1, 0.2], samples) * (1 + rng.uniform(-1e-6, 1e-6, samples)),
+                rng.uniform(0.0, 2.0, samples),
+            ],
+            0.0,
+        )
+        * sign
+    )
     translation = rng.uniform(-max_translation, max_translation, (samples, 2))
     twist = np.column_stack([translation, rotation])
     increments = np.einsum("nij,nj->ni", omniwheel_matrix(geometry), twist) / geometry[:, :1]
@@ -527,9 +552,13 @@ def check_omniwheel_integration(rng, samples):
     t, w = (nodes + 1) / 2, weights / 2
     heading = twist[:, 2:] * t
     a, b = twist[:, :1], twist[:, 1:2]
-    integrated = np.column_stack([((a * np.cos(heading) - b * np.sin(heading)) * w).sum(-1),
-                                  ((a * np.sin(heading) + b * np.cos(heading)) * w).sum(-1),
-                                  twist[:, 2]])
+    integrated = np.column_stack(
+        [
+            ((a * np.cos(heading) - b * np.sin(heading)) * w).sum(-1),
+            ((a * np.sin(heading) + b * np.cos(heading)) * w).sum(-1),
+            twist[:, 2],
+        ]
+    )
     units = np.column_stack([np.ones((samples, 2)), geometry[:, 1]])
     scale = _twist_scale(twist, geometry)
     worst_quadrature = _per_sample((delta - integrated) * units, scale)
@@ -537,37 +566,61 @@ def check_omniwheel_integration(rng, samples):
     half, _, _ = generated_omniwheel.omniwheel_displacement(increments / 2, geometry, noise)
     composed, _, _ = generated_pose_ekf.pose_compose(half, half)  # half read as a pose
     worst_composition = _per_sample(pose_error(composed, delta) * units, scale)
-    return [CheckRow("omniwheel Δ vs Gauss-Legendre integral of the twist", samples,
-                     worst_quadrature, 2e-14),
-            CheckRow("omniwheel Δ(Δφ/2) ⊕ Δ(Δφ/2) = Δ(Δφ)", samples, worst_composition, 2e-14)]
+    return [
+        CheckRow("omniwheel Δ vs Gauss-Legendre integral of the twist", samples, worst_quadrature, 2e-14),
+        CheckRow("omniwheel Δ(Δφ/2) ⊕ Δ(Δφ/2) = Δ(Δφ)", samples, worst_composition, 2e-14),
+    ]
 
 
 def run_all(samples=2000, seed=None, monte_carlo=1_000_000, configurations=8):
     """Every derivation check on fresh random inputs (seeded when seed is given)."""
     rng = np.random.default_rng(seed)
-    rows = [check_jacobian_fd(rng, samples), check_hessian_fd(rng, samples),
-            check_moments_algebra(rng, samples), check_round_trip(rng, samples)]
+    rows = [
+        check_jacobian_fd(rng, samples),
+        check_hessian_fd(rng, samples),
+        check_moments_algebra(rng, samples),
+        check_round_trip(rng, samples),
+    ]
     rows += check_forms_agree(rng, samples)
     rows += check_collinear(rng, samples)
     try:
         from ..derive.casadi_models import autodiff_checks
     except ImportError as error:
-        rows.append(CheckRow("jacobian and hessian vs casadi AD", 0, float("nan"), 0.0, None,
-                             f"skipped: {error.name} not installed (pip install 'anglestate[derive]')"))
+        rows.append(
+            CheckRow(
+                "jacobian and hessian vs casadi AD",
+                0,
+                float("nan"),
+                0.0,
+                None,
+                f"skipped: {error.name} not installed (pip install 'anglestate[derive]')",
+            )
+        )
     else:
         rows += autodiff_checks(samples, int(rng.integers(2**31)))
     rows += check_monte_carlo(rng, configurations, monte_carlo)
     # Process models (drawn after the triangulation checks, whose random streams stay as they were).
     rows += check_angular_state_predict(rng, samples)
     rows += check_pose_ekf_fd(rng, samples)
-    rows += [check_omniwheel_jacobian_fd(rng, samples), check_omniwheel_covariance(rng, samples),
-             check_omniwheel_kinematics_inverse(rng, samples)]
+    rows += [
+        check_omniwheel_jacobian_fd(rng, samples),
+        check_omniwheel_covariance(rng, samples),
+        check_omniwheel_kinematics_inverse(rng, samples),
+    ]
     rows += check_omniwheel_integration(rng, samples)
     try:
         from ..derive.casadi_models import process_model_autodiff_checks
     except ImportError as error:
-        rows.append(CheckRow("process-model Jacobians vs casadi AD", 0, float("nan"), 0.0, None,
-                             f"skipped: {error.name} not installed (pip install 'anglestate[derive]')"))
+        rows.append(
+            CheckRow(
+                "process-model Jacobians vs casadi AD",
+                0,
+                float("nan"),
+                0.0,
+                None,
+                f"skipped: {error.name} not installed (pip install 'anglestate[derive]')",
+            )
+        )
     else:
         rows += process_model_autodiff_checks(samples, int(rng.integers(2**31)))
     return rows
@@ -576,8 +629,16 @@ def run_all(samples=2000, seed=None, monte_carlo=1_000_000, configurations=8):
 def format_table(rows):
     """The verify table: check, samples, worst error, tolerance, pass."""
     header = ("check", "samples", "worst", "tolerance", "pass")
-    lines = [(r.name, str(r.samples), f"{r.worst:.3g}", f"{r.tolerance:.3g}",
-              r.note if r.passed is None else ("yes" if r.passed else "NO")) for r in rows]
+    lines = [
+        (
+            r.name,
+            str(r.samples),
+            f"{r.worst:.3g}",
+            f"{r.tolerance:.3g}",
+            r.note if r.passed is None else ("yes" if r.passed else "NO"),
+        )
+        for r in rows
+    ]
     widths = [max(len(x[i]) for x in [header] + lines) for i in range(5)]
     fmt = "  ".join(f"{{:{'<' if i == 0 else '>'}{w}}}" for i, w in enumerate(widths))
     out = [fmt.format(*header), fmt.format(*("-" * w for w in widths))]

@@ -10,8 +10,10 @@ def _need_derive(command):
     try:
         from ..derive import generate  # noqa: F401  (sympy, jinja2)
     except ImportError as error:
-        sys.exit(f"anglestate {command}: needs the derive extra ({error.name} is missing); "
-                 "install it with: pip install 'anglestate[derive]'")
+        sys.exit(
+            f"anglestate {command}: needs the derive extra ({error.name} is missing); "
+            "install it with: pip install 'anglestate[derive]'"
+        )
 
 
 def cmd_generate(args):
@@ -25,8 +27,7 @@ def cmd_generate(args):
     if args.check:
         if diff:
             sys.stdout.write(diff)
-            print(f"generated code in {root} is stale; regenerate with: anglestate generate",
-                  file=sys.stderr)
+            print(f"generated code in {root} is stale; regenerate with: anglestate generate", file=sys.stderr)
             return 1
         print(f"{root}: {count} files up to date ({seconds:.2f} s)")
         return 0
@@ -80,11 +81,15 @@ def _positive_int(text):
 
 
 def _table(metrics):
-    header = f"{'method':<16}{'pos RMSE (mm)':>15}{'pos max (mm)':>14}{'head RMSE (mrad)':>18}{'NEES mean':>11}{'lost':>6}"
+    header = (
+        f"{'method':<16}{'pos RMSE (mm)':>15}{'pos max (mm)':>14}{'head RMSE (mrad)':>18}{'NEES mean':>11}{'lost':>6}"
+    )
     rows = [header, "-" * len(header)]
     for method, m in metrics.items():
-        rows.append(f"{method:<16}{m['position_rmse_m'] * 1e3:>15.3f}{m['position_max_m'] * 1e3:>14.3f}"
-                    f"{m['heading_rmse_rad'] * 1e3:>18.3f}{m['nees_mean']:>11.3g}{m['lost_runs']:>6d}")
+        rows.append(
+            f"{method:<16}{m['position_rmse_m'] * 1e3:>15.3f}{m['position_max_m'] * 1e3:>14.3f}"
+            f"{m['heading_rmse_rad'] * 1e3:>18.3f}{m['nees_mean']:>11.3g}{m['lost_runs']:>6d}"
+        )
     return "\n".join(rows)
 
 
@@ -99,6 +104,7 @@ def cmd_simulate(args):
         return 2
     if args.seed is not None:
         import dataclasses
+
         scenario = dataclasses.replace(scenario, seed=args.seed)
     folder = writable_folder(args.output)
     progress = None if args.no_progress else experiment.progress_bar
@@ -106,17 +112,23 @@ def cmd_simulate(args):
     results = {}
     for speed in dict.fromkeys([base_speed] + (args.speeds or [])):
         label = f"{scenario.name} at {speed:g} m/s"
-        results[speed] = experiment.run_experiment(
-            scenario.with_speed(speed), args.runs, progress and progress(label))
+        results[speed] = experiment.run_experiment(scenario.with_speed(speed), args.runs, progress and progress(label))
     base = results[base_speed]
     metrics = base.metrics()
     print(f"{scenario.name}: {args.runs} runs at {base_speed:g} m/s ({scenario.source})")
     print(_table(metrics))
-    summary = {"scenario": scenario.name, "runs": args.runs, "speed_mps": base_speed,
-               "source": str(scenario.source), "methods": metrics}
-    files = [plots.trajectories(base, folder / "trajectories.png"),
-             plots.position_error(base, folder / "position_error.png"),
-             plots.nees(base, folder / "nees.png", experiment.nees_band(args.runs))]
+    summary = {
+        "scenario": scenario.name,
+        "runs": args.runs,
+        "speed_mps": base_speed,
+        "source": str(scenario.source),
+        "methods": metrics,
+    }
+    files = [
+        plots.trajectories(base, folder / "trajectories.png"),
+        plots.position_error(base, folder / "position_error.png"),
+        plots.nees(base, folder / "nees.png", experiment.nees_band(args.runs)),
+    ]
     if args.speeds:
         sweep = [(speed, results[speed].metrics()) for speed in args.speeds]
         for speed, m in sweep:
@@ -140,38 +152,50 @@ def cmd_bench(args):
 def build_parser():
     parser = argparse.ArgumentParser(prog="anglestate", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    sim = sub.add_parser("simulate", help="compare naive triangulation, pose EKF, angular-state EKF "
-                         "and dead reckoning on simulated runs")
+    sim = sub.add_parser(
+        "simulate", help="compare naive triangulation, pose EKF, angular-state EKF and dead reckoning on simulated runs"
+    )
     sim.add_argument("scenario", nargs="?", help="scenario TOML file (default: the paper's setting)")
     sim.add_argument("--runs", type=_positive_int, default=20, help="Monte Carlo runs (default 20)")
-    sim.add_argument("--output", default="simulate-out", metavar="DIR",
-                     help="folder for summary.json and figures (default simulate-out)")
-    sim.add_argument("--speeds", type=_speeds, metavar="V1,V2,...",
-                     help="also run at these speeds (m/s) and plot RMSE against speed")
+    sim.add_argument(
+        "--output",
+        default="simulate-out",
+        metavar="DIR",
+        help="folder for summary.json and figures (default simulate-out)",
+    )
+    sim.add_argument(
+        "--speeds", type=_speeds, metavar="V1,V2,...", help="also run at these speeds (m/s) and plot RMSE against speed"
+    )
     sim.add_argument("--seed", type=int, help="override the scenario's seed")
     sim.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     sim.set_defaults(func=cmd_simulate)
     gen = sub.add_parser("generate", help="regenerate generated/ from the models in derive/")
-    gen.add_argument("--check", action="store_true",
-                     help="write nothing; exit 1 with a unified diff when generated/ is stale")
+    gen.add_argument(
+        "--check", action="store_true", help="write nothing; exit 1 with a unified diff when generated/ is stale"
+    )
     gen.add_argument("--output", metavar="DIR", help="generate into DIR instead of generated/")
     gen.set_defaults(func=cmd_generate)
-    err = sub.add_parser("errormap", help="maps of the predicted pose error (generated covariance and "
-                         "bias) beside Monte Carlo, on the Pierlot protocol grid")
+    err = sub.add_parser(
+        "errormap",
+        help="maps of the predicted pose error (generated covariance and "
+        "bias) beside Monte Carlo, on the Pierlot protocol grid",
+    )
     from . import errormap
 
     errormap.add_arguments(err)
     err.set_defaults(func=errormap.run)
     from .. import bench  # light: imports no numpy
 
-    ben = sub.add_parser("bench", help="benchmark the generated C and NumPy against plain ToTal, "
-                         "the filters and code generation")
+    ben = sub.add_parser(
+        "bench", help="benchmark the generated C and NumPy against plain ToTal, the filters and code generation"
+    )
     bench.add_arguments(ben)
     ben.set_defaults(func=cmd_bench)
     ver = sub.add_parser("verify", help="check the generated derivations on fresh random inputs")
     ver.add_argument("--samples", type=int, default=2000, help="random configurations per check")
-    ver.add_argument("--monte-carlo", type=int, default=1_000_000, metavar="N",
-                     help="noise samples per Monte Carlo configuration")
+    ver.add_argument(
+        "--monte-carlo", type=int, default=1_000_000, metavar="N", help="noise samples per Monte Carlo configuration"
+    )
     ver.add_argument("--seed", type=int, default=None, help="random seed (default: fresh)")
     ver.set_defaults(func=cmd_verify)
     return parser

@@ -29,12 +29,19 @@ _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
 # Regularized incomplete gamma function
 # --------------------------------------------------------------------------------------
 
+
 def _stirling_remainder(a):
     """lnΓ(a) − [(a − ½)·ln a − a + ½·ln 2π]: asymptotic series from a = 10, else direct."""
     if a >= 10.0:
         r = 1.0 / (a * a)
-        return (1.0 / 12.0 + r * (-1.0 / 360.0 + r * (1.0 / 1260.0 + r * (
-            -1.0 / 1680.0 + r * (1.0 / 1188.0 + r * (-691.0 / 360360.0 + r / 156.0)))))) / a
+        return (
+            1.0 / 12.0
+            + r
+            * (
+                -1.0 / 360.0
+                + r * (1.0 / 1260.0 + r * (-1.0 / 1680.0 + r * (1.0 / 1188.0 + r * (-691.0 / 360360.0 + r / 156.0))))
+            )
+        ) / a
     return math.lgamma(a) - ((a - 0.5) * math.log(a) - a + _HALF_LOG_2PI)
 
 
@@ -112,6 +119,7 @@ def _gamma_pq(a, x):
 # --------------------------------------------------------------------------------------
 # Chi-square distribution
 # --------------------------------------------------------------------------------------
+
 
 def _dof_value(dof):
     try:
@@ -212,6 +220,7 @@ def _quantile(probability, dof):
 
         def f(x):  # increasing in x
             return target - _sf(x, dof)
+
     # Bracket by halving/doubling from the mean; bounded (x stays within float range).
     lo = hi = dof
     f_lo = f_hi = f(dof)
@@ -251,6 +260,7 @@ def chi2_quantile(probability, dof):
 # NEES and NIS
 # --------------------------------------------------------------------------------------
 
+
 def _quadratic_form(name_vector, vector, name_matrix, matrix):
     """vᵀM⁻¹v per row for v (..., n), symmetric positive definite M (..., n, n): |L⁻¹v|²
     with M = LLᵀ (Cholesky), which refuses a matrix that is not positive definite."""
@@ -270,8 +280,9 @@ def _quadratic_form(name_vector, vector, name_matrix, matrix):
     try:
         whitened = np.linalg.solve(lower, vector[..., None])[..., 0]
     except ValueError as error:  # batch shapes that do not broadcast
-        raise ValueError(f"{name_vector} {vector.shape} and {name_matrix} {matrix.shape} "
-                         f"do not broadcast: {error}") from None
+        raise ValueError(
+            f"{name_vector} {vector.shape} and {name_matrix} {matrix.shape} do not broadcast: {error}"
+        ) from None
     result = np.sum(whitened * whitened, axis=-1)
     return float(result) if result.ndim == 0 else result
 
@@ -291,8 +302,7 @@ def pose_nees(estimate, truth, covariance):
     try:
         error = estimate - truth
     except ValueError as e:
-        raise ValueError(f"estimate {estimate.shape} and truth {truth.shape} "
-                         f"do not broadcast: {e}") from None
+        raise ValueError(f"estimate {estimate.shape} and truth {truth.shape} do not broadcast: {e}") from None
     error = error.copy()
     error[..., 2] = wrap_angle(error[..., 2])
     return _quadratic_form("error", error, "covariance", covariance)
@@ -306,26 +316,26 @@ def nis(innovation, innovation_covariance):
     innovation and innovation_covariance (> 0) broadcast against each other."""
     innovation = real_array("innovation", innovation, ())
     covariance = real_array("innovation_covariance", innovation_covariance, ())
-    vector = (innovation.ndim >= 1 and covariance.ndim >= 2
-              and covariance.shape[-2:] == (innovation.shape[-1],) * 2)
+    vector = innovation.ndim >= 1 and covariance.ndim >= 2 and covariance.shape[-2:] == (innovation.shape[-1],) * 2
     if vector:
         return _quadratic_form("innovation", innovation, "innovation_covariance", covariance)
     finite_array("innovation", innovation)
     finite_array("innovation_covariance", covariance)
     if (covariance <= 0).any():
-        raise ValueError("innovation_covariance must be positive, got "
-                         f"{covariance[covariance <= 0].flat[0]!r}")
+        raise ValueError(f"innovation_covariance must be positive, got {covariance[covariance <= 0].flat[0]!r}")
     try:
         result = innovation * innovation / covariance
     except ValueError as error:
-        raise ValueError(f"innovation {innovation.shape} and innovation_covariance "
-                         f"{covariance.shape} do not broadcast: {error}") from None
+        raise ValueError(
+            f"innovation {innovation.shape} and innovation_covariance {covariance.shape} do not broadcast: {error}"
+        ) from None
     return float(result) if result.ndim == 0 else result
 
 
 # --------------------------------------------------------------------------------------
 # Monte Carlo bounds
 # --------------------------------------------------------------------------------------
+
 
 def nees_bounds(runs, dof, probability=0.95):
     """Two-sided acceptance interval of the NEES averaged over N runs:

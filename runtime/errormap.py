@@ -79,14 +79,15 @@ NOISE_BLOCK_ROWS = 1 << 16
 
 QUANTITIES = {
     # key: (title, unit, predicted label, MC label)
-    "position_norm_std": ("std of the position-error norm", "m",
-                          "predicted (first order, Gaussian)", "Monte Carlo"),
-    "position_rms": ("√(var x + var y) of the position error", "m",
-                     "predicted √trace C_xy (first order)", "Monte Carlo"),
-    "heading_std": ("std of the heading error", "rad", "predicted √C_ψψ (first order)",
-                    "Monte Carlo"),
-    "bias_position": ("|bias| of the position", "m", "predicted (second order)",
-                      "Monte Carlo |mean error|"),
+    "position_norm_std": ("std of the position-error norm", "m", "predicted (first order, Gaussian)", "Monte Carlo"),
+    "position_rms": (
+        "√(var x + var y) of the position error",
+        "m",
+        "predicted √trace C_xy (first order)",
+        "Monte Carlo",
+    ),
+    "heading_std": ("std of the heading error", "rad", "predicted √C_ψψ (first order)", "Monte Carlo"),
+    "bias_position": ("|bias| of the position", "m", "predicted (second order)", "Monte Carlo |mean error|"),
     "reliability": ("reliability 1/|D|", "1/m²", "noise-free", "Monte Carlo mean"),
 }
 
@@ -94,6 +95,7 @@ QUANTITIES = {
 # --------------------------------------------------------------------------------------
 # Computation
 # --------------------------------------------------------------------------------------
+
 
 def _validated_landmarks(landmarks):
     landmarks = finite_array("landmarks", real_array("landmarks", landmarks, (3, 2)))
@@ -104,8 +106,7 @@ def _validated_landmarks(landmarks):
     u, v = landmarks[1] - landmarks[0], landmarks[2] - landmarks[0]
     longest = max(np.dot(u, u), np.dot(v, v), np.dot(u - v, u - v))
     if abs(u[0] * v[1] - u[1] * v[0]) <= 1e-9 * longest:
-        raise ValueError(f"landmarks must not be collinear (no circle through them), "
-                         f"got {landmarks.tolist()}")
+        raise ValueError(f"landmarks must not be collinear (no circle through them), got {landmarks.tolist()}")
     return landmarks
 
 
@@ -181,8 +182,9 @@ def _moments(values, valid, count):
     return mean, variance
 
 
-def compute_error_map(landmarks, sigma, extent=2.0, step=0.05, trials=200, seed=0, chunk=None,
-                      *, epsilon=DEFAULT_EPSILON):
+def compute_error_map(
+    landmarks, sigma, extent=2.0, step=0.05, trials=200, seed=0, chunk=None, *, epsilon=DEFAULT_EPSILON
+):
     """Predicted and Monte Carlo error maps (see the module docstring).
 
     landmarks: (3, 2) (m); sigma: bearing standard deviation (rad, the same for the three
@@ -222,8 +224,15 @@ def compute_error_map(landmarks, sigma, extent=2.0, step=0.05, trials=200, seed=
         "pred_bias_heading": bias[:, 2],
         "pred_reliability": reliability(bearings, landmarks),
     }
-    for name in ("mc_position_norm_std", "mc_position_rms", "mc_heading_std", "mc_bias_position",
-                 "mc_bias_heading", "mc_bias_sampling_error", "mc_reliability"):
+    for name in (
+        "mc_position_norm_std",
+        "mc_position_rms",
+        "mc_heading_std",
+        "mc_bias_position",
+        "mc_bias_heading",
+        "mc_bias_sampling_error",
+        "mc_reliability",
+    ):
         maps[name] = np.full(points, np.nan)
     maps["mc_valid_trials"] = np.zeros(points, dtype=np.int64)
 
@@ -234,10 +243,9 @@ def compute_error_map(landmarks, sigma, extent=2.0, step=0.05, trials=200, seed=
         stop = min(start + per_pass, points)
         noise = np.empty((stop - start, trials, 3))
         for first in range(start, stop, block):
-            rng = np.random.Generator(np.random.PCG64(
-                np.random.SeedSequence(seed, spawn_key=(first // block,))))
+            rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(first // block,))))
             last = min(first + block, stop)
-            noise[first - start:last - start] = rng.standard_normal((last - first, trials, 3))
+            noise[first - start : last - start] = rng.standard_normal((last - first, trials, 3))
         noise *= sigma
         noise += bearings[start:stop, None, :]
         poses, rel = _triangulate_rows(noise.reshape(-1, 3), flat, epsilon)
@@ -273,9 +281,16 @@ def compute_error_map(landmarks, sigma, extent=2.0, step=0.05, trials=200, seed=
 
     result = {name: value.reshape(gx.shape) for name, value in maps.items()}
     result.update(
-        x=x, y=y, landmarks=landmarks, sigma=np.float64(sigma), extent=np.float64(x[-1]),
-        step=np.float64(x[1] - x[0]), trials=np.int64(trials), seed=np.int64(seed),
-        epsilon=np.float64(epsilon), seconds=np.float64(time.perf_counter() - started),
+        x=x,
+        y=y,
+        landmarks=landmarks,
+        sigma=np.float64(sigma),
+        extent=np.float64(x[-1]),
+        step=np.float64(x[1] - x[0]),
+        trials=np.int64(trials),
+        seed=np.int64(seed),
+        epsilon=np.float64(epsilon),
+        seconds=np.float64(time.perf_counter() - started),
     )
     return result
 
@@ -284,15 +299,21 @@ def compute_error_map(landmarks, sigma, extent=2.0, step=0.05, trials=200, seed=
 # Summary
 # --------------------------------------------------------------------------------------
 
+
 def _ratio_stats(ratio):
     ratio = ratio[np.isfinite(ratio) & (ratio > 0)]
     if ratio.size == 0:
-        return {"points": 0, "median": None, "p05": None, "p95": None, "min": None,
-                "max": None, "worst": None}
+        return {"points": 0, "median": None, "p05": None, "p95": None, "min": None, "max": None, "worst": None}
     worst = ratio[np.argmax(np.abs(np.log(ratio)))]
-    return {"points": int(ratio.size), "median": float(np.median(ratio)),
-            "p05": float(np.percentile(ratio, 5)), "p95": float(np.percentile(ratio, 95)),
-            "min": float(ratio.min()), "max": float(ratio.max()), "worst": float(worst)}
+    return {
+        "points": int(ratio.size),
+        "median": float(np.median(ratio)),
+        "p05": float(np.percentile(ratio, 5)),
+        "p95": float(np.percentile(ratio, 95)),
+        "min": float(ratio.min()),
+        "max": float(ratio.max()),
+        "worst": float(worst),
+    }
 
 
 def comparable(result, name, margin=DEFAULT_MARGIN, bias_significance=BIAS_SIGNIFICANCE):
@@ -302,8 +323,7 @@ def comparable(result, name, margin=DEFAULT_MARGIN, bias_significance=BIAS_SIGNI
     with np.errstate(invalid="ignore"):
         mask = result["distance_to_circle"] >= margin
         if name == "bias_position":
-            mask = mask & (result["pred_bias_position"]
-                           >= bias_significance * result["mc_bias_sampling_error"])
+            mask = mask & (result["pred_bias_position"] >= bias_significance * result["mc_bias_sampling_error"])
     return mask
 
 
@@ -313,19 +333,25 @@ def summarize(result, margin=DEFAULT_MARGIN, bias_significance=BIAS_SIGNIFICANCE
     trials = int(result["trials"])
     away = result["distance_to_circle"] >= margin
     valid = result["mc_valid_trials"]
-    ratios = {name: _ratio_stats(result[f"ratio_{name}"][comparable(result, name, margin,
-                                                                    bias_significance)])
-              for name in QUANTITIES}
+    ratios = {
+        name: _ratio_stats(result[f"ratio_{name}"][comparable(result, name, margin, bias_significance)])
+        for name in QUANTITIES
+    }
     ratios["bias_position"]["significance_se"] = float(bias_significance)
     sigma = float(result["sigma"])
     return {
         "parameters": {
             "landmarks": np.asarray(result["landmarks"]).tolist(),
-            "sigma_rad": sigma, "sigma_deg": math.degrees(sigma),
-            "extent_m": float(result["extent"]), "step_m": float(result["step"]),
+            "sigma_rad": sigma,
+            "sigma_deg": math.degrees(sigma),
+            "extent_m": float(result["extent"]),
+            "step_m": float(result["step"]),
             "grid": [int(len(result["y"])), int(len(result["x"]))],
-            "trials": trials, "seed": int(result["seed"]), "heading_rad": 0.0,
-            "epsilon": float(result["epsilon"]), "margin": float(margin),
+            "trials": trials,
+            "seed": int(result["seed"]),
+            "heading_rad": 0.0,
+            "epsilon": float(result["epsilon"]),
+            "margin": float(margin),
         },
         "points_away_from_circle": int(away.sum()),
         "relative_sampling_error_of_a_std": 1.0 / math.sqrt(2.0 * trials),
@@ -333,9 +359,12 @@ def summarize(result, margin=DEFAULT_MARGIN, bias_significance=BIAS_SIGNIFICANCE
         "singular_trial_fraction_away": float(1.0 - valid[away].sum() / (trials * max(1, away.sum()))),
         "ratio_predicted_over_mc": ratios,
         "worst_ratio_by_margin": {
-            f"{m:g}": {name: _ratio_stats(result[f"ratio_{name}"][comparable(result, name, m)])["worst"]
-                       for name in ("position_norm_std", "position_rms", "heading_std")}
-            for m in BREAKDOWN_MARGINS},
+            f"{m:g}": {
+                name: _ratio_stats(result[f"ratio_{name}"][comparable(result, name, m)])["worst"]
+                for name in ("position_norm_std", "position_rms", "heading_std")
+            }
+            for m in BREAKDOWN_MARGINS
+        },
         "seconds": float(result["seconds"]),
     }
 
@@ -343,6 +372,7 @@ def summarize(result, margin=DEFAULT_MARGIN, bias_significance=BIAS_SIGNIFICANCE
 # --------------------------------------------------------------------------------------
 # Figures and files
 # --------------------------------------------------------------------------------------
+
 
 def _colour_range(values):
     values = values[np.isfinite(values) & (values > 0)]
@@ -377,18 +407,23 @@ def _figure(result, name, margin, bias_significance):
     axes = figure.subplots(1, 3, sharex=True, sharey=True)
     value_map = matplotlib.colormaps["viridis"].with_extremes(bad="0.8")
     ratio_map = matplotlib.colormaps["RdBu_r"].with_extremes(bad="0.8")
-    panels = [(predicted, pred_label, value_map, norm, unit),
-              (measured, f"{mc_label} ({int(result['trials'])} trials)", value_map, norm, unit),
-              (ratio, "ratio predicted / MC", ratio_map,
-               colors.LogNorm(1.0 / spread, spread), "")]
+    panels = [
+        (predicted, pred_label, value_map, norm, unit),
+        (measured, f"{mc_label} ({int(result['trials'])} trials)", value_map, norm, unit),
+        (ratio, "ratio predicted / MC", ratio_map, colors.LogNorm(1.0 / spread, spread), ""),
+    ]
     if name == "bias_position":
-        panels[2] = (ratio, f"ratio predicted / MC where predicted ≥ {bias_significance:g} MC standard errors",
-                     ratio_map, colors.LogNorm(1.0 / spread, spread), "")
+        panels[2] = (
+            ratio,
+            f"ratio predicted / MC where predicted ≥ {bias_significance:g} MC standard errors",
+            ratio_map,
+            colors.LogNorm(1.0 / spread, spread),
+            "",
+        )
     centre, radius = circumcircle(result["landmarks"])
     t = np.linspace(0, 2 * np.pi, 400)
     for axis, (image, label, cmap, scale, bar_unit) in zip(axes, panels):
-        shown = axis.imshow(image, origin="lower", extent=extent, cmap=cmap, norm=scale,
-                            interpolation="nearest")
+        shown = axis.imshow(image, origin="lower", extent=extent, cmap=cmap, norm=scale, interpolation="nearest")
         bar = figure.colorbar(shown, ax=axis, shrink=0.9, extend="both")
         if bar_unit:
             bar.set_label(bar_unit)
@@ -410,9 +445,12 @@ def _figure(result, name, margin, bias_significance):
         axis.set_xlabel("x (m)")
     axes[0].set_ylabel("y (m)")
     sigma = float(result["sigma"])
-    figure.suptitle(f"{title}, σ = {math.degrees(sigma):g}° ({sigma:.3g} rad), heading 0; "
-                    f"dashed: singular circle, dotted: ±{margin:g} R excluded from the summary; "
-                    f"red: landmarks", fontsize=11)
+    figure.suptitle(
+        f"{title}, σ = {math.degrees(sigma):g}° ({sigma:.3g} rad), heading 0; "
+        f"dashed: singular circle, dotted: ±{margin:g} R excluded from the summary; "
+        f"red: landmarks",
+        fontsize=11,
+    )
     return figure
 
 
@@ -450,28 +488,48 @@ def write_error_map(result, output_dir, margin=DEFAULT_MARGIN, bias_significance
 # Command line
 # --------------------------------------------------------------------------------------
 
+
 def add_arguments(parser):
     """The options of `anglestate errormap`."""
-    parser.add_argument("--sigma-deg", action="append", metavar="DEG",
-                        help="bearing noise standard deviation in degrees; repeat the option or "
-                             "give a comma list for several maps (default 0.1; the paper: "
-                             "0.01,0.1,1)")
-    parser.add_argument("--extent", type=float, default=2.0, metavar="M",
-                        help="grid over [-M, M]^2 (default 2)")
-    parser.add_argument("--step", type=float, default=0.05, metavar="M",
-                        help="grid step (default 0.05; the paper: 0.02)")
-    parser.add_argument("--trials", type=int, default=200, metavar="N",
-                        help="noisy triangulations per grid point (default 200; the paper: 1000)")
+    parser.add_argument(
+        "--sigma-deg",
+        action="append",
+        metavar="DEG",
+        help="bearing noise standard deviation in degrees; repeat the option or "
+        "give a comma list for several maps (default 0.1; the paper: "
+        "0.01,0.1,1)",
+    )
+    parser.add_argument("--extent", type=float, default=2.0, metavar="M", help="grid over [-M, M]^2 (default 2)")
+    parser.add_argument(
+        "--step", type=float, default=0.05, metavar="M", help="grid step (default 0.05; the paper: 0.02)"
+    )
+    parser.add_argument(
+        "--trials",
+        type=int,
+        default=200,
+        metavar="N",
+        help="noisy triangulations per grid point (default 200; the paper: 1000)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    parser.add_argument("--margin", type=float, default=DEFAULT_MARGIN, metavar="F",
-                        help="summary excludes points within F x radius of the singular circle "
-                             f"(default {DEFAULT_MARGIN})")
-    parser.add_argument("--landmarks", metavar="x1,y1,x2,y2,x3,y3",
-                        help="landmark positions in m (default Pierlot's (0,1), (-0.866,-0.5), "
-                             "(0.866,-0.5))")
-    parser.add_argument("--output", metavar="DIR", default="errormap-out",
-                        help="folder for the PNGs, errormap.npz and errormap.json (default "
-                             "errormap-out; with several sigmas one sub-folder per sigma)")
+    parser.add_argument(
+        "--margin",
+        type=float,
+        default=DEFAULT_MARGIN,
+        metavar="F",
+        help=f"summary excludes points within F x radius of the singular circle (default {DEFAULT_MARGIN})",
+    )
+    parser.add_argument(
+        "--landmarks",
+        metavar="x1,y1,x2,y2,x3,y3",
+        help="landmark positions in m (default Pierlot's (0,1), (-0.866,-0.5), (0.866,-0.5))",
+    )
+    parser.add_argument(
+        "--output",
+        metavar="DIR",
+        default="errormap-out",
+        help="folder for the PNGs, errormap.npz and errormap.json (default "
+        "errormap-out; with several sigmas one sub-folder per sigma)",
+    )
     return parser
 
 
@@ -512,11 +570,9 @@ def _validate_options(args):
         if not (math.isfinite(value) and value > 0):
             raise ValueError(f"{option} must be positive, got {value}")
     if args.step > 2 * args.extent:
-        raise ValueError(f"--step ({args.step}) must not exceed the grid width 2 x --extent "
-                         f"({2 * args.extent})")
+        raise ValueError(f"--step ({args.step}) must not exceed the grid width 2 x --extent ({2 * args.extent})")
     if args.trials < 2:
-        raise ValueError(f"--trials must be at least 2 (a standard deviation needs two), "
-                         f"got {args.trials}")
+        raise ValueError(f"--trials must be at least 2 (a standard deviation needs two), got {args.trials}")
     if args.seed < 0:
         raise ValueError(f"--seed must be non-negative, got {args.seed}")
     if not (math.isfinite(args.margin) and args.margin >= 0):
@@ -535,8 +591,7 @@ def check_output_folder(path):
         with tempfile.TemporaryFile(dir=folder):
             pass
     except OSError as error:
-        raise OSError(f"cannot write to output folder '{folder}': "
-                      f"{error.strerror or error}") from None
+        raise OSError(f"cannot write to output folder '{folder}': {error.strerror or error}") from None
     return folder
 
 
@@ -567,8 +622,10 @@ def run(args):
     try:
         import matplotlib  # noqa: F401
     except ImportError:
-        print("anglestate errormap: needs matplotlib for the figures; install it with: "
-              "pip install 'anglestate[plot]'", file=sys.stderr)
+        print(
+            "anglestate errormap: needs matplotlib for the figures; install it with: pip install 'anglestate[plot]'",
+            file=sys.stderr,
+        )
         return 2
     output = pathlib.Path(args.output)
     folders = [output] if len(sigmas) == 1 else [output / f"sigma-{s:g}deg" for s in sigmas]
@@ -582,20 +639,23 @@ def run(args):
 
     written, summaries = [], []
     for sigma_deg, folder in zip(sigmas, folders):
-        result = compute_error_map(landmarks, math.radians(sigma_deg), args.extent, args.step,
-                                   args.trials, args.seed)
+        result = compute_error_map(landmarks, math.radians(sigma_deg), args.extent, args.step, args.trials, args.seed)
         summary = summarize(result, args.margin)
         summaries.append(summary)
         ny, nx = summary["parameters"]["grid"]
-        print(f"sigma = {sigma_deg:g} deg ({math.radians(sigma_deg):.3g} rad): {nx} x {ny} grid, "
-              f"{args.trials} trials, {summary['seconds']:.1f} s; ratio predicted / Monte Carlo "
-              f"at {summary['points_away_from_circle']} points >= {args.margin:g} R from the "
-              f"singular circle (sampling error of a std: {summary['relative_sampling_error_of_a_std']:.1%})")
+        print(
+            f"sigma = {sigma_deg:g} deg ({math.radians(sigma_deg):.3g} rad): {nx} x {ny} grid, "
+            f"{args.trials} trials, {summary['seconds']:.1f} s; ratio predicted / Monte Carlo "
+            f"at {summary['points_away_from_circle']} points >= {args.margin:g} R from the "
+            f"singular circle (sampling error of a std: {summary['relative_sampling_error_of_a_std']:.1%})"
+        )
         print(_format_table(summary))
         worst = summary["ratio_predicted_over_mc"]["reliability"]["worst"]
         if worst is not None and worst < 0.5:
-            print("  (noise-free 1/|D| is 0 on the lines through two landmarks, where ToTal's D is "
-                  "infinite; the noisy mean is not)")
+            print(
+                "  (noise-free 1/|D| is 0 on the lines through two landmarks, where ToTal's D is "
+                "infinite; the noisy mean is not)"
+            )
         written += write_error_map(result, folder, args.margin)
     if len(sigmas) > 1:
         path = output / "errormap.json"

@@ -31,15 +31,14 @@ METHODS = ("naive", "pose_ekf", "angular_ekf", "dead_reckoning")
 class MethodTrack:
     """Estimates of one method in one run, at the tick times."""
 
-    poses: np.ndarray        # (K + 1, 3), NaN before the method has an estimate
+    poses: np.ndarray  # (K + 1, 3), NaN before the method has an estimate
     covariances: np.ndarray  # (K + 1, 3, 3)
 
 
 def _filter_track(cls, scenario, run, updates=True):
     landmarks = np.array(scenario.landmarks)
     p0 = np.diag(np.square(scenario.initial_sigma))
-    ekf = cls(landmarks, run.initial_pose, p0, scenario.sensor_sigma,
-              gate_probability=scenario.gate_probability)
+    ekf = cls(landmarks, run.initial_pose, p0, scenario.sensor_sigma, gate_probability=scenario.gate_probability)
     steps = len(run.deltas)
     poses = np.full((steps + 1, 3), np.nan)
     covariances = np.full((steps + 1, 3, 3), np.nan)
@@ -94,24 +93,24 @@ class ExperimentResult:
     scenario: object
     runs: int
     times: np.ndarray
-    true_poses: list          # per run (K + 1, 3)
-    errors: dict              # method -> (runs, K + 1, 3), heading wrapped
-    nees: dict                # method -> (runs, K + 1)
-    tracks: dict              # method -> MethodTrack of run 0 (for the trajectory figure)
-    warmup: int               # first scored tick
+    true_poses: list  # per run (K + 1, 3)
+    errors: dict  # method -> (runs, K + 1, 3), heading wrapped
+    nees: dict  # method -> (runs, K + 1)
+    tracks: dict  # method -> MethodTrack of run 0 (for the trajectory figure)
+    warmup: int  # first scored tick
 
     def metrics(self):
         """Per method: position RMSE and max (m), heading RMSE (rad), mean NEES, lost runs."""
         table = {}
         for method in METHODS:
-            error = self.errors[method][:, self.warmup:]
+            error = self.errors[method][:, self.warmup :]
             position = np.hypot(error[..., 0], error[..., 1])
             lost = int(np.isnan(position).any(axis=1).sum())
             table[method] = {
                 "position_rmse_m": float(np.sqrt(np.nanmean(position**2))),
                 "position_max_m": float(np.nanmax(position)),
                 "heading_rmse_rad": float(np.sqrt(np.nanmean(error[..., 2] ** 2))),
-                "nees_mean": float(np.nanmean(self.nees[method][:, self.warmup:])),
+                "nees_mean": float(np.nanmean(self.nees[method][:, self.warmup :])),
                 "lost_runs": lost,
             }
         return table
@@ -121,7 +120,9 @@ def _nees(error, covariance):
     with np.errstate(invalid="ignore"):
         good = np.isfinite(error).all(-1) & np.isfinite(covariance).all((-1, -2))
         out = np.full(error.shape[:-1], np.nan)
-        out[good] = np.einsum("ni,ni->n", error[good], np.linalg.solve(covariance[good], error[good][..., None])[..., 0])
+        out[good] = np.einsum(
+            "ni,ni->n", error[good], np.linalg.solve(covariance[good], error[good][..., None])[..., 0]
+        )
     return out
 
 
@@ -146,18 +147,28 @@ def run_experiment(scenario, runs, progress=None):
             progress(index + 1, runs)
     revolution = 1.0 / scenario.sensor_rate
     warmup = int(np.ceil(revolution * scenario.odometry_rate)) + 1
-    return ExperimentResult(scenario, runs, times, truths, {m: np.array(v) for m, v in errors.items()},
-                            {m: np.array(v) for m, v in nees.items()}, tracks, warmup)
+    return ExperimentResult(
+        scenario,
+        runs,
+        times,
+        truths,
+        {m: np.array(v) for m, v in errors.items()},
+        {m: np.array(v) for m, v in nees.items()},
+        tracks,
+        warmup,
+    )
 
 
 def progress_bar(label, stream=sys.stderr, width=30):
     """A text progress bar on stderr: ``progress(done, total)``."""
+
     def show(done, total):
         filled = int(width * done / total)
         stream.write(f"\r{label} [{'#' * filled}{'.' * (width - filled)}] {done}/{total}")
         if done == total:
             stream.write("\n")
         stream.flush()
+
     return show
 
 

@@ -50,8 +50,10 @@ def _vector(name, value, size):
 def _angle(name, value):
     """An angle entry already known to be finite: refuse one beyond MAX_ANGLE."""
     if abs(value) > MAX_ANGLE:
-        raise ValueError(f"{name} must be at most {MAX_ANGLE:g} rad in magnitude, got {value!r}: "
-                         "an angle that large has lost the precision to be wrapped")
+        raise ValueError(
+            f"{name} must be at most {MAX_ANGLE:g} rad in magnitude, got {value!r}: "
+            "an angle that large has lost the precision to be wrapped"
+        )
     return value
 
 
@@ -61,15 +63,18 @@ def _wrappable(what, angles):
     wrapping it would give garbage, not even in (−π, π])."""
     largest = float(np.max(np.abs(angles)))
     if not largest <= MAX_ANGLE:
-        raise ValueError(f"{what} would move an angle to {largest:.3g} rad, beyond MAX_ANGLE: the covariance "
-                         "is too large for a linear update of an angle; the filter is unchanged")
+        raise ValueError(
+            f"{what} would move an angle to {largest:.3g} rad, beyond MAX_ANGLE: the covariance "
+            "is too large for a linear update of an angle; the filter is unchanged"
+        )
 
 
 def _finite_result(what, *arrays):
     """Refuse a step whose result overflowed (the filter is left unchanged)."""
     if not all(np.isfinite(a).all() for a in arrays):
-        raise ValueError(f"{what} would make the state or its covariance overflow "
-                         "(not finite); the filter is unchanged")
+        raise ValueError(
+            f"{what} would make the state or its covariance overflow (not finite); the filter is unchanged"
+        )
 
 
 def _still_psd(what, matrix, tolerance=1e-9):
@@ -92,9 +97,11 @@ def _still_psd(what, matrix, tolerance=1e-9):
             l21 = (a12 - l20 * a01) / d1
             ok = a22 + tolerance - l20 * a02 - l21 * l21 * d1 > 0.0
     if not ok:
-        raise ValueError(f"{what} would leave the covariance indefinite (an eigenvalue below "
-                         f"-{tolerance:g} x its largest entry {scale:.3g}): its numbers span more than "
-                         "double precision; the filter is unchanged")
+        raise ValueError(
+            f"{what} would leave the covariance indefinite (an eigenvalue below "
+            f"-{tolerance:g} x its largest entry {scale:.3g}): its numbers span more than "
+            "double precision; the filter is unchanged"
+        )
 
 
 def _symmetrized(matrix):
@@ -155,8 +162,10 @@ class _BearingFilter:
         sigma = positive_scalar("bearing_sigma", bearing_sigma)
         self.bearing_variance = sigma * sigma  # a float product: inf, not OverflowError
         if not np.finfo(float).tiny <= self.bearing_variance < np.inf:
-            raise ValueError(f"bearing_sigma must have a square that is a positive normal float "
-                             f"(about 1.5e-154 to 1.3e154 rad), got {bearing_sigma!r}")
+            raise ValueError(
+                f"bearing_sigma must have a square that is a positive normal float "
+                f"(about 1.5e-154 to 1.3e154 rad), got {bearing_sigma!r}"
+            )
         self.gate_probability = gate_probability
         self._gate = gate_threshold(gate_probability)
         self.epsilon = positive_scalar("epsilon", epsilon)
@@ -166,8 +175,10 @@ class _BearingFilter:
         if isinstance(landmark, (bool, np.bool_)) or not isinstance(landmark, (int, np.integer)):
             raise ValueError(f"landmark must be an integer index, got {landmark!r}")
         if not 0 <= landmark < len(self.landmarks):
-            raise ValueError(f"landmark index {landmark} is out of range for "
-                             f"{len(self.landmarks)} landmarks (0..{len(self.landmarks) - 1})")
+            raise ValueError(
+                f"landmark index {landmark} is out of range for "
+                f"{len(self.landmarks)} landmarks (0..{len(self.landmarks) - 1})"
+            )
         return int(landmark)
 
     def _bearing(self, bearing):
@@ -205,8 +216,9 @@ class AngularStateEKF(_BearingFilter):
     Three landmarks (the triangulation is the three-landmark closed form).
     """
 
-    def __init__(self, landmarks, pose, pose_covariance, bearing_sigma, *,
-                 gate_probability=None, epsilon=DEFAULT_EPSILON):
+    def __init__(
+        self, landmarks, pose, pose_covariance, bearing_sigma, *, gate_probability=None, epsilon=DEFAULT_EPSILON
+    ):
         super().__init__(landmarks, bearing_sigma, gate_probability, epsilon)
         if len(self.landmarks) != 3:
             raise ValueError(f"AngularStateEKF needs exactly 3 landmarks for now, got {len(self.landmarks)}")
@@ -248,11 +260,14 @@ class AngularStateEKF(_BearingFilter):
         sigma = _covariance("delta_covariance", delta_covariance, 3)
         with np.errstate(all="ignore"):
             bearings, f, g, reliability = generated_angular.angular_state_predict(
-                self._bearings, self._flat_landmarks, delta)
-            if self._singular(reliability) or not (np.isfinite(f).all() and np.isfinite(bearings).all()
-                                                   and np.isfinite(g).all()):
+                self._bearings, self._flat_landmarks, delta
+            )
+            if self._singular(reliability) or not (
+                np.isfinite(f).all() and np.isfinite(bearings).all() and np.isfinite(g).all()
+            ):
                 raise SingularGeometryError(
-                    f"cannot predict: the bearings are singular to triangulate (1/|D| = {float(reliability):.3g})")
+                    f"cannot predict: the bearings are singular to triangulate (1/|D| = {float(reliability):.3g})"
+                )
             covariance = f @ self._covariance @ f.T + g @ sigma @ g.T
             covariance = _symmetrized(covariance)
         _finite_result("predict", covariance)
@@ -287,16 +302,19 @@ class AngularStateEKF(_BearingFilter):
         """(pose (3,), covariance J P Jᵀ (3, 3)) by triangulating the state."""
         with np.errstate(all="ignore"):
             pose, jacobian, reliability = generated_triangulation.triangulate_with_jacobian(
-                self._bearings, self._flat_landmarks)
+                self._bearings, self._flat_landmarks
+            )
         if self._singular(reliability) or not np.isfinite(jacobian).all():
             raise SingularGeometryError(
                 f"the bearings are singular to triangulate (1/|D| = {float(reliability):.3g}): "
-                "the robot is on or near the circle through the landmarks")
+                "the robot is on or near the circle through the landmarks"
+            )
         with np.errstate(all="ignore"):
             covariance = jacobian @ self._covariance @ jacobian.T
         if not np.isfinite(covariance).all():
-            raise SingularGeometryError("the pose covariance J P Jᵀ overflows: the geometry is "
-                                        "too ill-conditioned to report a pose")
+            raise SingularGeometryError(
+                "the pose covariance J P Jᵀ overflows: the geometry is too ill-conditioned to report a pose"
+            )
         return pose, _symmetrized(covariance)
 
     @property
@@ -312,8 +330,9 @@ class PoseEKF(_BearingFilter):
     """The standard EKF on the pose (x, y, ψ): pose' = pose ⊕ Δ, and the nonlinear bearing
     measurement θi = atan2(yi − y, xi − x) − ψ. Any number of landmarks."""
 
-    def __init__(self, landmarks, pose, pose_covariance, bearing_sigma, *,
-                 gate_probability=None, epsilon=DEFAULT_EPSILON):
+    def __init__(
+        self, landmarks, pose, pose_covariance, bearing_sigma, *, gate_probability=None, epsilon=DEFAULT_EPSILON
+    ):
         super().__init__(landmarks, bearing_sigma, gate_probability, epsilon)
         self._pose = self._start_pose(pose)
         self._covariance = _covariance("pose_covariance", pose_covariance, 3)

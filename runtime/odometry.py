@@ -61,20 +61,35 @@ class OmniwheelOdometry:
     convention: "anglestate" or "ros2" (see the module docstring).
     """
 
-    __slots__ = ("_wheel_radius", "_base_radius", "_gamma", "_noise_gain", "_noise_floor",
-                 "_convention", "_sign", "_geometry", "_noise")
+    __slots__ = (
+        "_wheel_radius",
+        "_base_radius",
+        "_gamma",
+        "_noise_gain",
+        "_noise_floor",
+        "_convention",
+        "_sign",
+        "_geometry",
+        "_noise",
+    )
 
-    def __init__(self, wheel_radius, base_radius, gamma=0.0, *,
-                 noise_gain=DEFAULT_NOISE_GAIN, noise_floor=DEFAULT_NOISE_FLOOR,
-                 convention="anglestate"):
+    def __init__(
+        self,
+        wheel_radius,
+        base_radius,
+        gamma=0.0,
+        *,
+        noise_gain=DEFAULT_NOISE_GAIN,
+        noise_floor=DEFAULT_NOISE_FLOOR,
+        convention="anglestate",
+    ):
         self._wheel_radius = positive_scalar("wheel_radius", wheel_radius)
         self._base_radius = positive_scalar("base_radius", base_radius)
         self._gamma = _finite_scalar("gamma", gamma)
         self._noise_gain = _non_negative_scalar("noise_gain", noise_gain)
         self._noise_floor = _non_negative_scalar("noise_floor", noise_floor)
         if not isinstance(convention, str) or convention not in CONVENTIONS:
-            raise ValueError(f"convention must be one of {', '.join(map(repr, CONVENTIONS))}, "
-                             f"got {convention!r}")
+            raise ValueError(f"convention must be one of {', '.join(map(repr, CONVENTIONS))}, got {convention!r}")
         self._convention = convention
         self._sign = 1.0 if convention == "anglestate" else -1.0
         self._geometry = np.array([self._wheel_radius, self._base_radius, self._gamma])
@@ -88,10 +103,12 @@ class OmniwheelOdometry:
     convention = property(lambda self: self._convention, doc='"anglestate" or "ros2"')
 
     def __repr__(self):
-        return (f"OmniwheelOdometry(wheel_radius={self._wheel_radius!r}, "
-                f"base_radius={self._base_radius!r}, gamma={self._gamma!r}, "
-                f"noise_gain={self._noise_gain!r}, noise_floor={self._noise_floor!r}, "
-                f"convention={self._convention!r})")
+        return (
+            f"OmniwheelOdometry(wheel_radius={self._wheel_radius!r}, "
+            f"base_radius={self._base_radius!r}, gamma={self._gamma!r}, "
+            f"noise_gain={self._noise_gain!r}, noise_floor={self._noise_floor!r}, "
+            f"convention={self._convention!r})"
+        )
 
     def increment(self, wheel_angle_increments):
         """Displacement over one interval from the three wheel-angle increments Δφ (rad).
@@ -100,10 +117,10 @@ class OmniwheelOdometry:
         interval, and its covariance Σ_Δ = G·diag(k·|Δφj| + floor)·Gᵀ (3, 3) with
         G = ∂Δ/∂Δφ, symmetric (symmetrized explicitly) and positive semi-definite.
         A batch (..., 3) of intervals gives (..., 3) and (..., 3, 3)."""
-        increments = finite_array("wheel_angle_increments",
-                                  real_array("wheel_angle_increments", wheel_angle_increments, (3,)))
-        delta, _, covariance = generated.omniwheel_displacement(
-            self._sign * increments, self._geometry, self._noise)
+        increments = finite_array(
+            "wheel_angle_increments", real_array("wheel_angle_increments", wheel_angle_increments, (3,))
+        )
+        delta, _, covariance = generated.omniwheel_displacement(self._sign * increments, self._geometry, self._noise)
         covariance = 0.5 * (covariance + np.swapaxes(covariance, -1, -2))
         return delta, covariance
 

@@ -4,10 +4,18 @@ import warnings
 
 import numpy as np
 
-LABELS = {"naive": "naive triangulation", "pose_ekf": "pose-state EKF",
-          "angular_ekf": "angular-state EKF", "dead_reckoning": "dead reckoning"}
-STYLES = {"naive": ("tab:red", "-"), "pose_ekf": ("tab:blue", "-"),
-          "angular_ekf": ("tab:green", "--"), "dead_reckoning": ("tab:gray", ":")}
+LABELS = {
+    "naive": "naive triangulation",
+    "pose_ekf": "pose-state EKF",
+    "angular_ekf": "angular-state EKF",
+    "dead_reckoning": "dead reckoning",
+}
+STYLES = {
+    "naive": ("tab:red", "-"),
+    "pose_ekf": ("tab:blue", "-"),
+    "angular_ekf": ("tab:green", "--"),
+    "dead_reckoning": ("tab:gray", ":"),
+}
 
 
 def _pyplot():
@@ -42,8 +50,7 @@ def trajectories(result, path):
         ax.set_aspect("equal")
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
-    axes[0].scatter(*landmarks.T, marker="*", s=250, color="gold", edgecolor="black", zorder=5,
-                    label="landmarks")
+    axes[0].scatter(*landmarks.T, marker="*", s=250, color="gold", edgecolor="black", zorder=5, label="landmarks")
     axes[0].set_title(f"{result.scenario.name}: run 0 at {result.scenario.trajectory['speed']:g} m/s")
     axes[0].legend(loc="best", fontsize=8)
     axes[1].set_xlim(middle[0] - 0.05, middle[0] + 0.05)
@@ -61,7 +68,7 @@ def position_error(result, path):
         with warnings.catch_warnings():  # all-NaN columns (before a method's first estimate)
             warnings.simplefilter("ignore", RuntimeWarning)
             rms = np.sqrt(np.nanmean(error[..., 0] ** 2 + error[..., 1] ** 2, axis=0))
-        ax.semilogy(result.times[result.warmup:], rms[result.warmup:], color=color, ls=style, label=LABELS[method])
+        ax.semilogy(result.times[result.warmup :], rms[result.warmup :], color=color, ls=style, label=LABELS[method])
     ax.set_xlabel("time (s)")
     ax.set_ylabel("position error, RMS over runs (m)")
     ax.set_title(f"position error over {result.runs} runs")
@@ -79,7 +86,9 @@ def nees(result, path, bounds):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             average = np.nanmean(values, axis=0)
-        ax.semilogy(result.times[result.warmup:], average[result.warmup:], color=color, ls=style, label=LABELS[method])
+        ax.semilogy(
+            result.times[result.warmup :], average[result.warmup :], color=color, ls=style, label=LABELS[method]
+        )
     ax.axhspan(*bounds, color="tab:green", alpha=0.15, label=f"95 % band ({result.runs} runs)")
     ax.axhline(3.0, color="black", lw=0.8)
     ax.set_xlabel("time (s)")
@@ -97,8 +106,9 @@ def speed_sweep(sweep, path):
     speeds = [s for s, _ in sweep]
     for method in LABELS:
         color, style = STYLES[method]
-        ax.semilogy(speeds, [m[method]["position_rmse_m"] for _, m in sweep], "o", color=color, ls=style,
-                    label=LABELS[method])
+        ax.semilogy(
+            speeds, [m[method]["position_rmse_m"] for _, m in sweep], "o", color=color, ls=style, label=LABELS[method]
+        )
     ax.set_xlabel("speed (m/s)")
     ax.set_ylabel("position RMSE (m)")
     ax.set_title("position RMSE against speed")

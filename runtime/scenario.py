@@ -3,7 +3,8 @@
 ``load_scenario(path)`` validates everything up front. Any problem (a missing or unknown
 key, a wrong type, a negative rate, a file that is not UTF-8 TOML, a run too long to hold
 in memory, ...) raises ScenarioError with one line naming the file, the key and what was
-expected (keys and values are shown escaped, long values cut, so the line stays one). ``default_scenario()`` is the paper's setting,
+expected (keys and values are shown escaped, long values cut, so the line stays one).
+``default_scenario()`` is the paper's setting,
 embedded in the package (runtime/scenarios/default.toml).
 """
 
@@ -28,7 +29,7 @@ class ScenarioError(ValueError):
 def _show(value, limit=80):
     """repr of a value for a one-line message: escaped, and cut when long."""
     text = repr(value)
-    return text if len(text) <= limit else text[:limit - 4] + " ..."
+    return text if len(text) <= limit else text[: limit - 4] + " ..."
 
 
 def _key(key):
@@ -42,11 +43,11 @@ class Scenario:
     description: str
     seed: int
     duration: float | None
-    landmarks: tuple            # ((x, y), ...)
+    landmarks: tuple  # ((x, y), ...)
     wheel_radius: float
     base_radius: float
     gamma: float
-    wheel_radius_error: tuple   # relative, per wheel
+    wheel_radius_error: tuple  # relative, per wheel
     odometry_rate: float
     noise_gain: float
     noise_floor: float
@@ -54,11 +55,11 @@ class Scenario:
     sensor_sigma: float
     sensor_range: float
     sensor_initial_angle: float
-    trajectory: dict            # type, speed, heading and the type's own keys
+    trajectory: dict  # type, speed, heading and the type's own keys
     initial_sigma: tuple
     gate_probability: float | None
-    filter_noise_gain: float    # the encoder noise the estimators assume (k, floor);
-    filter_noise_floor: float   # larger than the true one to cover systematic errors
+    filter_noise_gain: float  # the encoder noise the estimators assume (k, floor);
+    filter_noise_floor: float  # larger than the true one to cover systematic errors
     source: str = "<default>"
 
     def with_speed(self, speed):
@@ -140,10 +141,14 @@ class _Section:
 
 
 def _trajectory(section):
-    kind = _string(section.where("type"), section.get("type", expected="one of " + ", ".join(TRAJECTORIES)), TRAJECTORIES)
+    kind = _string(
+        section.where("type"), section.get("type", expected="one of " + ", ".join(TRAJECTORIES)), TRAJECTORIES
+    )
     trajectory = {
         "type": kind,
-        "speed": float(_number(section.where("speed"), section.get("speed", expected="a positive number (m/s)"), positive=True)),
+        "speed": float(
+            _number(section.where("speed"), section.get("speed", expected="a positive number (m/s)"), positive=True)
+        ),
         "heading": _string(section.where("heading"), section.get("heading", "tangent"), HEADINGS),
     }
     if kind == "line":
@@ -153,11 +158,15 @@ def _trajectory(section):
             raise ScenarioError(f"{section.where('end')}: expected a point other than start")
     elif kind in ("circle", "figure_eight"):
         trajectory["center"] = _point(section.where("center"), section.get("center", [0.0, 0.0]))
-        trajectory["size"] = float(_number(section.where("size"), section.get("size", expected="a positive number (m)"), positive=True))
+        trajectory["size"] = float(
+            _number(section.where("size"), section.get("size", expected="a positive number (m)"), positive=True)
+        )
     else:
         points = section.get("points", expected="a list of at least two points")
         if not (isinstance(points, list) and len(points) >= 2):
-            raise ScenarioError(f"{section.where('points')}: expected a list of at least two points, got {_show(points)}")
+            raise ScenarioError(
+                f"{section.where('points')}: expected a list of at least two points, got {_show(points)}"
+            )
         trajectory["points"] = tuple(_point(f"{section.where('points')}[{i}]", p) for i, p in enumerate(points))
         if any(a == b for a, b in zip(trajectory["points"], trajectory["points"][1:])):
             raise ScenarioError(f"{section.where('points')}: expected consecutive points to differ")
@@ -183,34 +192,58 @@ def parse_scenario(data, source):
     lm.finish()
 
     robot = _Section(source, data, "robot")
-    wheel_radius = float(_number(robot.where("wheel_radius"), robot.get("wheel_radius", expected="a positive number (m)"), positive=True))
-    base_radius = float(_number(robot.where("base_radius"), robot.get("base_radius", expected="a positive number (m)"), positive=True))
+    wheel_radius = float(
+        _number(robot.where("wheel_radius"), robot.get("wheel_radius", expected="a positive number (m)"), positive=True)
+    )
+    base_radius = float(
+        _number(robot.where("base_radius"), robot.get("base_radius", expected="a positive number (m)"), positive=True)
+    )
     gamma = float(_number(robot.where("gamma"), robot.get("gamma", 0.0)))
     radius_error = _vector(robot.where("wheel_radius_error"), robot.get("wheel_radius_error", [0, 0, 0]), 3)
     if any(e <= -1 for e in radius_error):
-        raise ScenarioError(f"{robot.where('wheel_radius_error')}: expected relative errors above -1, got {radius_error}")
+        raise ScenarioError(
+            f"{robot.where('wheel_radius_error')}: expected relative errors above -1, got {radius_error}"
+        )
     robot.finish()
 
     odo = _Section(source, data, "odometry")
     odometry_rate = float(_number(odo.where("rate"), odo.get("rate", expected="a positive number (Hz)"), positive=True))
-    noise_gain = float(_number(odo.where("noise_gain"), odo.get("noise_gain", expected="a non-negative number (rad)"), non_negative=True))
-    noise_floor = float(_number(odo.where("noise_floor"), odo.get("noise_floor", expected="a non-negative number (rad^2)"), non_negative=True))
+    noise_gain = float(
+        _number(
+            odo.where("noise_gain"), odo.get("noise_gain", expected="a non-negative number (rad)"), non_negative=True
+        )
+    )
+    noise_floor = float(
+        _number(
+            odo.where("noise_floor"),
+            odo.get("noise_floor", expected="a non-negative number (rad^2)"),
+            non_negative=True,
+        )
+    )
     odo.finish()
 
     sensor = _Section(source, data, "sensor")
-    sensor_rate = float(_number(sensor.where("rate"), sensor.get("rate", expected="a positive number (Hz)"), positive=True))
-    sigma = float(_number(sensor.where("sigma"), sensor.get("sigma", expected="a positive number (rad)"), positive=True))
+    sensor_rate = float(
+        _number(sensor.where("rate"), sensor.get("rate", expected="a positive number (Hz)"), positive=True)
+    )
+    sigma = float(
+        _number(sensor.where("sigma"), sensor.get("sigma", expected="a positive number (rad)"), positive=True)
+    )
     sensor_range = float(_number(sensor.where("range"), sensor.get("range", 1e9), positive=True))
     initial_angle = float(_number(sensor.where("initial_angle"), sensor.get("initial_angle", 0.0)))
     sensor.finish()
     if sensor_rate * 2 > odometry_rate:
-        raise ScenarioError(f"{sensor.where('rate')}: expected at most half the odometry rate "
-                            f"({odometry_rate / 2:g} Hz), got {sensor_rate:g}")
+        raise ScenarioError(
+            f"{sensor.where('rate')}: expected at most half the odometry rate "
+            f"({odometry_rate / 2:g} Hz), got {sensor_rate:g}"
+        )
 
     trajectory = _trajectory(_Section(source, data, "trajectory"))
 
     flt = _Section(source, data, "filter")
-    initial_sigma = _vector(flt.where("initial_sigma"), flt.get("initial_sigma", expected="a list of 3 positive numbers"), 3, positive=True)
+    initial_sigma = _vector(
+        flt.where("initial_sigma"), flt.get("initial_sigma", expected="a list of 3 positive numbers"), 3, positive=True
+    )
     gate = flt.get("gate_probability", None)
     if gate is not None:
         gate = float(_number(flt.where("gate_probability"), gate))
@@ -222,10 +255,30 @@ def parse_scenario(data, source):
     top.finish(allowed_tables=("landmarks", "robot", "odometry", "sensor", "trajectory", "filter"))
     _check_run_length(source, duration, odometry_rate, trajectory)
 
-    return Scenario(name, description, seed, duration, landmarks, wheel_radius, base_radius, gamma,
-                    radius_error, odometry_rate, noise_gain, noise_floor, sensor_rate, sigma,
-                    sensor_range, initial_angle, trajectory, initial_sigma, gate, filter_gain, filter_floor,
-                    str(source))
+    return Scenario(
+        name,
+        description,
+        seed,
+        duration,
+        landmarks,
+        wheel_radius,
+        base_radius,
+        gamma,
+        radius_error,
+        odometry_rate,
+        noise_gain,
+        noise_floor,
+        sensor_rate,
+        sigma,
+        sensor_range,
+        initial_angle,
+        trajectory,
+        initial_sigma,
+        gate,
+        filter_gain,
+        filter_floor,
+        str(source),
+    )
 
 
 def _check_run_length(source, duration, odometry_rate, trajectory):
@@ -239,8 +292,10 @@ def _check_run_length(source, duration, odometry_rate, trajectory):
     ticks = seconds * odometry_rate
     if not ticks <= MAX_TICKS:
         what = "duration" if key == "duration" else "the path length over [trajectory] speed"
-        raise ScenarioError(f"{source}: {key}: expected a run of at most {MAX_TICKS:g} odometry ticks, got "
-                            f"{ticks:.3g} ({what} {seconds:.3g} s x [odometry] rate {odometry_rate:g} Hz)")
+        raise ScenarioError(
+            f"{source}: {key}: expected a run of at most {MAX_TICKS:g} odometry ticks, got "
+            f"{ticks:.3g} ({what} {seconds:.3g} s x [odometry] rate {odometry_rate:g} Hz)"
+        )
 
 
 def load_scenario(path):

@@ -27,8 +27,7 @@ def between(start, end):
     start, end = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
     c, s = np.cos(start[..., 2]), np.sin(start[..., 2])
     dx, dy = end[..., 0] - start[..., 0], end[..., 1] - start[..., 1]
-    return np.stack([c * dx + s * dy, -s * dx + c * dy,
-                     wrap_angle(end[..., 2] - start[..., 2])], axis=-1)
+    return np.stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(end[..., 2] - start[..., 2])], axis=-1)
 
 
 def _v_matrix_terms(c):

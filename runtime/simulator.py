@@ -61,8 +61,7 @@ class Trajectory:
         t = np.asarray(t, dtype=float)
         if self.kind in ("line", "waypoints"):
             distance = np.clip(self.speed * t, 0.0, self._cumulative[-1])
-            segment = np.clip(np.searchsorted(self._cumulative, distance, side="right") - 1,
-                              0, len(self._points) - 2)
+            segment = np.clip(np.searchsorted(self._cumulative, distance, side="right") - 1, 0, len(self._points) - 2)
             start, end = self._points[segment], self._points[segment + 1]
             length = self._cumulative[segment + 1] - self._cumulative[segment]
             direction = (end - start) / length[..., None]
@@ -98,17 +97,17 @@ class Trajectory:
 class SimulatedRun:
     """One run: odometry ticks and laser detections, with the truth for scoring."""
 
-    times: np.ndarray              # (K + 1,) tick times, s
-    true_poses: np.ndarray         # (K + 1, 3)
-    deltas: np.ndarray             # (K, 3) measured odometry displacement per tick
+    times: np.ndarray  # (K + 1,) tick times, s
+    true_poses: np.ndarray  # (K + 1, 3)
+    deltas: np.ndarray  # (K, 3) measured odometry displacement per tick
     delta_covariances: np.ndarray  # (K, 3, 3)
-    wheel_increments: np.ndarray   # (K, 3) measured, rad
-    detection_times: np.ndarray    # (M,) s, sorted
-    detection_ticks: np.ndarray    # (M,) k with times[k] < t* <= times[k + 1]
+    wheel_increments: np.ndarray  # (K, 3) measured, rad
+    detection_times: np.ndarray  # (M,) s, sorted
+    detection_ticks: np.ndarray  # (M,) k with times[k] < t* <= times[k + 1]
     detection_landmarks: np.ndarray  # (M,) landmark index
-    detection_bearings: np.ndarray   # (M,) measured, rad
+    detection_bearings: np.ndarray  # (M,) measured, rad
     true_detection_bearings: np.ndarray  # (M,) noise-free, rad
-    initial_pose: np.ndarray       # the estimators' start: truth + N(0, initial_sigma²)
+    initial_pose: np.ndarray  # the estimators' start: truth + N(0, initial_sigma²)
 
     def __post_init__(self):
         check_run(self)
@@ -132,14 +131,18 @@ def check_run(run):
     steps = np.diff(times)
     if (steps <= 0).any():
         i = _first_bad(steps <= 0) + 1
-        raise ValueError(f"time goes backwards: times[{i}] = {float(times[i])!r} s is not after "
-                         f"times[{i - 1}] = {float(times[i - 1])!r} s")
+        raise ValueError(
+            f"time goes backwards: times[{i}] = {float(times[i])!r} s is not after "
+            f"times[{i - 1}] = {float(times[i - 1])!r} s"
+        )
     ticks = len(times) - 1
     for name in ("true_poses", "deltas", "delta_covariances", "wheel_increments"):
         expected = ticks + (name == "true_poses")
         if len(getattr(run, name)) != expected:
-            raise ValueError(f"{name} must have one row per {'tick time' if name == 'true_poses' else 'tick'} "
-                             f"({expected}), got {len(getattr(run, name))}")
+            raise ValueError(
+                f"{name} must have one row per {'tick time' if name == 'true_poses' else 'tick'} "
+                f"({expected}), got {len(getattr(run, name))}"
+            )
     detection_times = np.asarray(run.detection_times, dtype=float)
     m = len(detection_times)
     for name in ("detection_ticks", "detection_landmarks", "detection_bearings", "true_detection_bearings"):
@@ -152,8 +155,10 @@ def check_run(run):
         raise ValueError(f"detection_times[{i}] = {float(detection_times[i])!r} is not a finite time")
     if (np.diff(detection_times) < 0).any():
         i = _first_bad(np.diff(detection_times) < 0) + 1
-        raise ValueError(f"time goes backwards: detection_times[{i}] = {float(detection_times[i])!r} s is before "
-                         f"detection_times[{i - 1}] = {float(detection_times[i - 1])!r} s")
+        raise ValueError(
+            f"time goes backwards: detection_times[{i}] = {float(detection_times[i])!r} s is before "
+            f"detection_times[{i - 1}] = {float(detection_times[i - 1])!r} s"
+        )
     k = np.asarray(run.detection_ticks)
     if k.dtype.kind not in "iu" or ((k < 0) | (k >= ticks)).any():
         i = _first_bad((k < 0) | (k >= ticks)) if k.dtype.kind in "iu" else 0
@@ -161,15 +166,22 @@ def check_run(run):
     outside = ~((times[k] <= detection_times) & (detection_times <= times[k + 1]))
     if outside.any():
         i = _first_bad(outside)
-        raise ValueError(f"detection_times[{i}] = {float(detection_times[i])!r} s is not inside its tick "
-                         f"{k[i]} [{float(times[k[i]])!r} s, {float(times[k[i] + 1])!r} s]")
+        raise ValueError(
+            f"detection_times[{i}] = {float(detection_times[i])!r} s is not inside its tick "
+            f"{k[i]} [{float(times[k[i]])!r} s, {float(times[k[i] + 1])!r} s]"
+        )
 
 
 def odometry_model(scenario):
     """The robot's odometry as the estimators believe it: nominal geometry, and the encoder
     noise of [filter] (which may exceed the true noise to cover systematic errors)."""
-    return OmniwheelOdometry(scenario.wheel_radius, scenario.base_radius, scenario.gamma,
-                             noise_gain=scenario.filter_noise_gain, noise_floor=scenario.filter_noise_floor)
+    return OmniwheelOdometry(
+        scenario.wheel_radius,
+        scenario.base_radius,
+        scenario.gamma,
+        noise_gain=scenario.filter_noise_gain,
+        noise_floor=scenario.filter_noise_floor,
+    )
 
 
 def true_wheel_increments(deltas, scenario):
@@ -204,28 +216,34 @@ def detect(trajectory, times, landmarks, scenario):
         reference = unwrapped[ticks]
         for _ in range(BISECTION_STEPS):
             mid = 0.5 * (low + high)
-            above = _beam_minus_bearing(trajectory, landmark, mid, reference,
-                                        scenario.sensor_initial_angle, beam_rate) >= target
+            above = (
+                _beam_minus_bearing(trajectory, landmark, mid, reference, scenario.sensor_initial_angle, beam_rate)
+                >= target
+            )
             high = np.where(above, mid, high)
             low = np.where(above, low, mid)
         found.append((high, ticks, np.full(len(ticks), i)))
     t_star = np.concatenate([f[0] for f in found])
     order = np.argsort(t_star, kind="stable")
-    return (t_star[order], np.concatenate([f[1] for f in found])[order],
-            np.concatenate([f[2] for f in found])[order])
+    return (t_star[order], np.concatenate([f[1] for f in found])[order], np.concatenate([f[2] for f in found])[order])
 
 
 def run_ticks(duration, rate, what="duration"):
     """Odometry ticks of a run of ``duration`` s at ``rate`` Hz; ValueError naming ``what``
     when the duration is not positive and finite or the run exceeds MAX_TICKS."""
-    if isinstance(duration, bool) or not isinstance(duration, (int, float, np.integer, np.floating)) \
-            or not (np.isfinite(duration) and duration > 0):
+    if (
+        isinstance(duration, bool)
+        or not isinstance(duration, (int, float, np.integer, np.floating))
+        or not (np.isfinite(duration) and duration > 0)
+    ):
         shown = repr(float(duration)) if isinstance(duration, (np.integer, np.floating)) else repr(duration)
         raise ValueError(f"{what} must be a positive finite number of seconds, got {shown}")
     ticks = float(duration) * float(rate)
     if not ticks <= MAX_TICKS:
-        raise ValueError(f"{what}: {float(duration):g} s at {float(rate):g} Hz is {ticks:.3g} odometry ticks, "
-                         f"more than the {MAX_TICKS:g} a run may hold in memory")
+        raise ValueError(
+            f"{what}: {float(duration):g} s at {float(rate):g} Hz is {ticks:.3g} odometry ticks, "
+            f"more than the {MAX_TICKS:g} a run may hold in memory"
+        )
     return max(1, int(round(ticks)))
 
 
@@ -256,5 +274,16 @@ def simulate_run(scenario, run_index, duration=None):
     measured_bearings = wrap_angle(true_bearings + rng.normal(0.0, scenario.sensor_sigma, len(which)))
     initial = true_poses[0] + rng.normal(size=3) * np.asarray(scenario.initial_sigma)
     initial[2] = wrap_angle(initial[2])
-    return SimulatedRun(times, true_poses, deltas, covariances, measured, t_star, ticks, which,
-                        measured_bearings, true_bearings, initial)
+    return SimulatedRun(
+        times,
+        true_poses,
+        deltas,
+        covariances,
+        measured,
+        t_star,
+        ticks,
+        which,
+        measured_bearings,
+        true_bearings,
+        initial,
+    )

@@ -60,8 +60,7 @@ def _prepare(bearings, landmarks, epsilon, sigma=_NO_SIGMA):
     except ValueError:
         described = ", ".join(f"{n} {s}" for n, s in zip(names, shapes))
         raise ValueError(f"the batch shapes of {', '.join(names)} do not broadcast: {described}") from None
-    rows = [a if a.ndim == 1 else np.broadcast_to(a, batch + a.shape[-1:]).reshape(-1, a.shape[-1])
-            for a in inputs]
+    rows = [a if a.ndim == 1 else np.broadcast_to(a, batch + a.shape[-1:]).reshape(-1, a.shape[-1]) for a in inputs]
     return rows, batch, epsilon
 
 
@@ -69,8 +68,9 @@ def _without_huge(bearings):
     """bearings with every entry beyond ±MAX_ANGLE made NaN (their rows come out NaN), the
     input itself when there is none: two NaN-ignoring reductions find one without a
     temporary of the bearings' size."""
-    if bearings.size and not (np.fmax.reduce(bearings, axis=None) <= MAX_ANGLE
-                              and np.fmin.reduce(bearings, axis=None) >= -MAX_ANGLE):
+    if bearings.size and not (
+        np.fmax.reduce(bearings, axis=None) <= MAX_ANGLE and np.fmin.reduce(bearings, axis=None) >= -MAX_ANGLE
+    ):
         with np.errstate(invalid="ignore"):
             return np.where(np.abs(bearings) > MAX_ANGLE, np.nan, bearings)
     return bearings
@@ -205,8 +205,7 @@ def triangulate(bearings, landmarks, *, epsilon=DEFAULT_EPSILON):
 
 def triangulate_with_jacobian(bearings, landmarks, *, epsilon=DEFAULT_EPSILON):
     """Poses (..., 3) and J = ∂(x, y, ψ)/∂(θ1, θ2, θ3), shape (..., 3, 3)."""
-    pose, jacobian = _run("triangulate_with_jacobian", [(3,), (3, 3)],
-                          bearings, landmarks, epsilon)
+    pose, jacobian = _run("triangulate_with_jacobian", [(3,), (3, 3)], bearings, landmarks, epsilon)
     return pose, jacobian
 
 

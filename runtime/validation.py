@@ -16,7 +16,7 @@ def real_array(name, value, trailing):
     if array.dtype.kind not in "iuf":
         raise ValueError(f"{name} must hold real numbers, got dtype {array.dtype}")
     n = len(trailing)
-    if array.ndim < n or array.shape[array.ndim - n:] != tuple(trailing):
+    if array.ndim < n or array.shape[array.ndim - n :] != tuple(trailing):
         expected = "(..., " + ", ".join(str(t) for t in trailing) + ")"
         raise ValueError(f"{name} must have shape {expected}, got {array.shape}")
     return array.astype(np.float64, copy=False)
@@ -37,7 +37,8 @@ def real_scalar(name, value):
     bool, strings and bytes are refused (float() would take True or "1e-9"), as are
     complex numbers, arrays with more than one element and anything float() refuses."""
     if isinstance(value, (bool, np.bool_, str, bytes)) or (
-            isinstance(value, np.ndarray) and value.dtype.kind not in "iuf"):
+        isinstance(value, np.ndarray) and value.dtype.kind not in "iuf"
+    ):
         raise ValueError(f"{name} must be a real number, got {value!r}")
     try:
         return float(value)

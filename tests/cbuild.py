@@ -17,8 +17,16 @@ GENERATED_C = REPO / "generated" / "c"
 BENCH_C = REPO / "bench" / "c"  # the plain C ToTal (benchmark baseline and test reference)
 
 STRICT_FLAGS = [
-    "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wdouble-promotion",
-    "-Werror", "-O2", "-fPIC", "-shared",
+    "-std=c99",
+    "-Wall",
+    "-Wextra",
+    "-Wpedantic",
+    "-Wconversion",
+    "-Wdouble-promotion",
+    "-Werror",
+    "-O2",
+    "-fPIC",
+    "-shared",
 ]
 LIBS = ["-lm"]
 
@@ -40,8 +48,7 @@ def run_compiler(args):
     command = [compiler(), *map(str, args)]
     result = subprocess.run(command, capture_output=True, text=True)
     if result.returncode != 0:
-        raise RuntimeError(
-            f"compilation failed ({result.returncode}): {' '.join(command)}\n{result.stderr}")
+        raise RuntimeError(f"compilation failed ({result.returncode}): {' '.join(command)}\n{result.stderr}")
     return result
 
 
@@ -64,16 +71,16 @@ def build_shared(sources, tmp_dir, defines=(), flags=STRICT_FLAGS, include_dirs=
     if name is None:
         name = "_".join([s.stem for s in sources] + [d.replace("=", "_") for d in defines])
     output = pathlib.Path(tmp_dir) / f"lib{name}.so"
-    run_compiler([*flags, *_define_flags(defines), *_include_flags(sources, include_dirs),
-                  *sources, "-o", output, *LIBS])
+    run_compiler(
+        [*flags, *_define_flags(defines), *_include_flags(sources, include_dirs), *sources, "-o", output, *LIBS]
+    )
     return ctypes.CDLL(str(output))
 
 
 def build_object(source, output, defines=(), flags=STRICT_FLAGS, include_dirs=()):
     """Compile one source into an object file (``-c``; ``-shared`` dropped); return its path."""
     flags = [f for f in flags if f != "-shared"]
-    run_compiler([*flags, *_define_flags(defines), *_include_flags([source], include_dirs),
-                  "-c", source, "-o", output])
+    run_compiler([*flags, *_define_flags(defines), *_include_flags([source], include_dirs), "-c", source, "-o", output])
     return pathlib.Path(output)
 
 

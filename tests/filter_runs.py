@@ -15,9 +15,9 @@ TWIST = np.array([0.5, 0.0, 0.4])  # m/s, m/s, rad/s: a circle of radius 1.25 m
 
 @dataclasses.dataclass
 class Run:
-    true_poses: np.ndarray   # (steps + 1, 3), index 0 the start
-    deltas: np.ndarray       # (steps, 3) measured odometry
-    detections: dict         # step -> (landmark, bearing), after that step's predict
+    true_poses: np.ndarray  # (steps + 1, 3), index 0 the start
+    deltas: np.ndarray  # (steps, 3) measured odometry
+    detections: dict  # step -> (landmark, bearing), after that step's predict
     delta_covariance: np.ndarray
     bearing_sigma: float
     initial_pose: np.ndarray
@@ -29,12 +29,19 @@ def displacement(twist, dt):
     a, b, c = np.asarray(twist) * dt
     if c == 0:
         return np.array([a, b, 0.0])
-    return np.array([(a * np.sin(c) - b * (1 - np.cos(c))) / c,
-                     (a * (1 - np.cos(c)) + b * np.sin(c)) / c, c])
+    return np.array([(a * np.sin(c) - b * (1 - np.cos(c))) / c, (a * (1 - np.cos(c)) + b * np.sin(c)) / c, c])
 
 
-def make_run(rng, steps=400, dt=0.01, detect_every=4, odometry_sigma=(2e-4, 2e-4, 2e-4),
-             bearing_sigma=1e-3, initial_sigma=(0.02, 0.02, 0.01), noise=True):
+def make_run(
+    rng,
+    steps=400,
+    dt=0.01,
+    detect_every=4,
+    odometry_sigma=(2e-4, 2e-4, 2e-4),
+    bearing_sigma=1e-3,
+    initial_sigma=(0.02, 0.02, 0.01),
+    noise=True,
+):
     true_delta = displacement(TWIST, dt)
     delta_covariance = np.diag(np.square(odometry_sigma))
     initial_covariance = np.diag(np.square(initial_sigma))

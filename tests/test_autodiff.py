@@ -24,14 +24,17 @@ def _convert_and_evaluate(expression, point):
     return float(function([point[s] for s in symbols]))
 
 
-@pytest.mark.parametrize("expression", [
-    X + 2 * Y - sp.Rational(3, 7) * Z,
-    X * Y * Z + sp.Float(0.25) * X,
-    X ** 3 / Y ** 2 - 1 / Z,
-    sp.sqrt(X ** 2 + Y ** 2) + (X ** 2 + Z ** 2) ** sp.Rational(-3, 2),
-    sp.sin(X - Y) * sp.cos(2 * Z) + sp.atan2(Y - Z, X),
-    sp.atan2(-Y, -X) - sp.sin(X) ** 2 / (1 + sp.cos(Y) ** 2),
-])
+@pytest.mark.parametrize(
+    "expression",
+    [
+        X + 2 * Y - sp.Rational(3, 7) * Z,
+        X * Y * Z + sp.Float(0.25) * X,
+        X**3 / Y**2 - 1 / Z,
+        sp.sqrt(X**2 + Y**2) + (X**2 + Z**2) ** sp.Rational(-3, 2),
+        sp.sin(X - Y) * sp.cos(2 * Z) + sp.atan2(Y - Z, X),
+        sp.atan2(-Y, -X) - sp.sin(X) ** 2 / (1 + sp.cos(Y) ** 2),
+    ],
+)
 def test_converter_matches_sympy(expression):
     rng = np.random.default_rng(SEED)
     for _ in range(5):
@@ -40,10 +43,20 @@ def test_converter_matches_sympy(expression):
         assert _convert_and_evaluate(expression, point) == pytest.approx(expected, rel=1e-13, abs=1e-14)
 
 
-@pytest.mark.parametrize("expression", [
-    sp.exp(X), sp.tan(X), sp.Abs(X), Fabs(X), WrapAngle(X), X ** Y, X ** sp.Rational(1, 3),
-    sp.pi * X, sp.Max(X, Y),
-])
+@pytest.mark.parametrize(
+    "expression",
+    [
+        sp.exp(X),
+        sp.tan(X),
+        sp.Abs(X),
+        Fabs(X),
+        WrapAngle(X),
+        X**Y,
+        X ** sp.Rational(1, 3),
+        sp.pi * X,
+        sp.Max(X, Y),
+    ],
+)
 def test_converter_refuses_unsupported(expression):
     sx = ca.SX.sym("v", 2)
     with pytest.raises(cm.UnsupportedExpression):

@@ -9,11 +9,22 @@ import math
 import pytest
 
 from anglestate import bench
-from anglestate.bench import c_bench, numpy_total, inputs
+from anglestate.bench import c_bench, inputs, numpy_total
 from anglestate.bench.timing import REQUIRED_KEYS
 
-TINY = dict(c_n=500, c_passes=1, c_flags=("O2",), numpy_n=500, numpy_rounds=1, py_steps=4,
-            py_rounds=1, cfilter_steps=100, cfilter_passes=1, generate_rounds=1, memory_n=500)
+TINY = dict(
+    c_n=500,
+    c_passes=1,
+    c_flags=("O2",),
+    numpy_n=500,
+    numpy_rounds=1,
+    py_steps=4,
+    py_rounds=1,
+    cfilter_steps=100,
+    cfilter_passes=1,
+    generate_rounds=1,
+    memory_n=500,
+)
 
 
 @pytest.fixture(scope="module")
@@ -45,19 +56,33 @@ def test_json_schema(document):
 
 def test_every_group_reports(document):
     names = [row["name"] for row in document["rows"]]
-    expected = ["numpy total_numpy", "numpy triangulate", "numpy triangulate_with_jacobian",
-                "numpy pose_covariance", "numpy triangulate peak memory",
-                "python PoseEKF predict+update", "python AngularStateEKF predict+update",
-                "generate (in process)", "ops triangulation.triangulate after CSE",
-                "ops model pose: anglestate", "ops model pose: casadi", "ops model pose: symforce"]
+    expected = [
+        "numpy total_numpy",
+        "numpy triangulate",
+        "numpy triangulate_with_jacobian",
+        "numpy pose_covariance",
+        "numpy triangulate peak memory",
+        "python PoseEKF predict+update",
+        "python AngularStateEKF predict+update",
+        "generate (in process)",
+        "ops triangulation.triangulate after CSE",
+        "ops model pose: anglestate",
+        "ops model pose: casadi",
+        "ops model pose: symforce",
+    ]
     for name in expected:
         assert name in names, name
     try:
         c_bench.compiler()
     except c_bench.Unavailable:
         return
-    for name in ("C O2 total_reference", "C O2 anglestate_triangulate", "C O2 anglestate_triangulate_kernel",
-                 "C O2 anglestate_triangulate_with_jacobian", "C O2 angular_ekf_predict_update"):
+    for name in (
+        "C O2 total_reference",
+        "C O2 anglestate_triangulate",
+        "C O2 anglestate_triangulate_kernel",
+        "C O2 anglestate_triangulate_with_jacobian",
+        "C O2 angular_ekf_predict_update",
+    ):
         assert name in names, name
     rows = {row["name"]: row for row in document["rows"]}
     assert rows["C O2 total_reference"]["ratio"] == 1.0
@@ -70,8 +95,7 @@ def test_plain_numpy_total_matches_the_runtime():
     bearings, landmarks, poses = inputs.pierlot_inputs(2000, seed=3)
     total = numpy_total.total_numpy(bearings, landmarks)
     ours = runtime.triangulate(bearings, landmarks)
-    good = (inputs.np.isfinite(ours).all(axis=1)
-            & (runtime.reliability(bearings, landmarks) < 1e3))
+    good = inputs.np.isfinite(ours).all(axis=1) & (runtime.reliability(bearings, landmarks) < 1e3)
     assert good.mean() > 0.9
     error = runtime.wrap_angle(total[good] - ours[good])
     assert float(inputs.np.abs(error).max()) < 1e-6

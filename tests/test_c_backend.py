@@ -9,6 +9,7 @@ import subprocess
 
 import numpy as np
 import pytest
+from cbuild import BENCH_C, GENERATED_C, build_object, build_shared, generated_sources
 
 from anglestate import runtime
 from anglestate.runtime.checks import (
@@ -19,7 +20,6 @@ from anglestate.runtime.checks import (
     random_configurations,
 )
 from anglestate.runtime.triangulation import bearings_from_pose, wrap_angle
-from cbuild import GENERATED_C, BENCH_C, build_object, build_shared, generated_sources
 
 OK, ERR_NONFINITE, ERR_SINGULAR, ERR_ARGUMENT = 0, 1, 2, 3
 N_CONFIGURATIONS = 1000
@@ -63,22 +63,31 @@ class Backend:
     def triangulate_with_jacobian(self, bearings, landmarks, epsilon=None):
         args = [self.array(bearings, 3), self.array(landmarks, 6)]
         if epsilon is None:
-            status, pose, jac = self.call("anglestate_triangulate_with_jacobian", *args,
-                                          outputs=[3, 9])
+            status, pose, jac = self.call("anglestate_triangulate_with_jacobian", *args, outputs=[3, 9])
         else:
-            status, pose, jac = self.call("anglestate_triangulate_with_jacobian_eps", *args,
-                                          epsilon, outputs=[3, 9])
+            status, pose, jac = self.call("anglestate_triangulate_with_jacobian_eps", *args, epsilon, outputs=[3, 9])
         return status, pose, jac.reshape(3, 3)
 
     def covariance(self, bearings, landmarks, sigma, epsilon=1e-9):
-        status, cov = self.call("anglestate_pose_covariance_eps", self.array(bearings, 3),
-                                self.array(landmarks, 6), self.array(sigma, 3), epsilon,
-                                outputs=[9])
+        status, cov = self.call(
+            "anglestate_pose_covariance_eps",
+            self.array(bearings, 3),
+            self.array(landmarks, 6),
+            self.array(sigma, 3),
+            epsilon,
+            outputs=[9],
+        )
         return status, cov.reshape(3, 3)
 
     def bias(self, bearings, landmarks, sigma, epsilon=1e-9):
-        return self.call("anglestate_pose_bias_eps", self.array(bearings, 3),
-                         self.array(landmarks, 6), self.array(sigma, 3), epsilon, outputs=[3])
+        return self.call(
+            "anglestate_pose_bias_eps",
+            self.array(bearings, 3),
+            self.array(landmarks, 6),
+            self.array(sigma, 3),
+            epsilon,
+            outputs=[3],
+        )
 
 
 @pytest.fixture(scope="module")
@@ -105,8 +114,9 @@ def reference(build_dir):
 
     def total_reference(bearings, landmarks):
         pose = (ctypes.c_double * 3)()
-        status = lib.total_reference((ctypes.c_double * 3)(*bearings),
-                                     (ctypes.c_double * 6)(*np.ravel(landmarks)), pose)
+        status = lib.total_reference(
+            (ctypes.c_double * 3)(*bearings), (ctypes.c_double * 6)(*np.ravel(landmarks)), pose
+        )
         return status, np.array(pose[:])
 
     return total_reference
@@ -114,8 +124,7 @@ def reference(build_dir):
 
 @pytest.fixture(scope="module")
 def configurations():
-    landmarks, poses = random_configurations(np.random.default_rng(20240611), N_CONFIGURATIONS,
-                                             min_bearing_sine=0.05)
+    landmarks, poses = random_configurations(np.random.default_rng(20240611), N_CONFIGURATIONS, min_bearing_sine=0.05)
     return landmarks, poses, bearings_from_pose(poses, landmarks)
 
 
@@ -125,6 +134,7 @@ def scaled_error(value, expected):
 
 
 # ---- compilation ------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("defines", [(), ("ANGLESTATE_USE_FLOAT",)], ids=["double", "float"])
 def test_generated_c_compiles_strictly(build_dir, defines):
@@ -151,8 +161,7 @@ def test_float_build_calls_float_math(build_dir):
         pytest.skip("nm not available")
     source = GENERATED_C / "anglestate_triangulation.c"
     double_syms = undefined_symbols(build_object(source, build_dir / "math_d.o"))
-    float_syms = undefined_symbols(build_object(source, build_dir / "math_f.o",
-                                               defines=["ANGLESTATE_USE_FLOAT"]))
+    float_syms = undefined_symbols(build_object(source, build_dir / "math_f.o", defines=["ANGLESTATE_USE_FLOAT"]))
     assert "atan2" in double_syms and double_syms & {"sin", "sincos"}  # the check can see calls
     assert "atan2f" in float_syms and float_syms & {"sinf", "sincosf"}, float_syms
     assert not float_syms & DOUBLE_MATH, f"float build calls double math: {float_syms & DOUBLE_MATH}"
@@ -160,6 +169,7 @@ def test_float_build_calls_float_math(build_dir):
 
 
 # ---- double build against the reference and NumPy -----------------------------------------
+
 
 def test_double_matches_independent_total_reference(cdouble, reference, configurations):
     landmarks, poses, bearings = configurations
@@ -188,8 +198,10 @@ def test_double_jacobian_entry_matches_reference_and_numpy(cdouble, reference, c
 def test_double_matches_numpy(cdouble, configurations):
     landmarks, _, bearings = configurations
     np_pose = runtime.triangulate(bearings, landmarks)
-    worst = max(np.abs(pose_error(cdouble.triangulate(b, lm)[1], expected)).max()
-                for lm, b, expected in zip(landmarks, bearings, np_pose))
+    worst = max(
+        np.abs(pose_error(cdouble.triangulate(b, lm)[1], expected)).max()
+        for lm, b, expected in zip(landmarks, bearings, np_pose)
+    )
     assert worst <= 1e-10
 
 
@@ -208,7 +220,7 @@ def test_jacobian_matches_finite_differences(cdouble, configurations):
 
 # ---- float build --------------------------------------------------------------------------
 
-FLOAT_EPS = 2.0 ** -24
+FLOAT_EPS = 2.0**-24
 WELL_CONDITIONED_JACOBIAN = 10.0  # max |dpose/dtheta| (m/rad) of a well-conditioned input
 
 
@@ -255,6 +267,7 @@ def test_float_status_codes(cfloat):
 
 # ---- status codes -------------------------------------------------------------------------
 
+
 def _inside_pose():
     pose = np.array([0.1, -0.2, 0.7])
     return pose, bearings_from_pose(pose, PIERLOT_LANDMARKS)
@@ -268,8 +281,7 @@ def all_entry_points(backend, bearings, landmarks, epsilon=None):
     status_j, pose_j, jac = backend.triangulate_with_jacobian(bearings, landmarks, epsilon)
     status_c, cov = backend.covariance(bearings, landmarks, sigma, eps)
     status_b, bias = backend.bias(bearings, landmarks, sigma, eps)
-    return [(status_t, pose), (status_j, np.concatenate([pose_j, jac.ravel()])),
-            (status_c, cov), (status_b, bias)]
+    return [(status_t, pose), (status_j, np.concatenate([pose_j, jac.ravel()])), (status_c, cov), (status_b, bias)]
 
 
 @pytest.mark.parametrize("where", ["bearing", "landmark"])
@@ -304,8 +316,7 @@ SQRT3_2 = math.sqrt(3.0) / 2.0
 EXACT_UNIT_LANDMARKS = np.array([[0.0, 1.0], [-SQRT3_2, -0.5], [SQRT3_2, -0.5]])
 
 
-@pytest.mark.parametrize("landmarks", [PIERLOT_LANDMARKS, EXACT_UNIT_LANDMARKS],
-                         ids=["pierlot", "exact_unit"])
+@pytest.mark.parametrize("landmarks", [PIERLOT_LANDMARKS, EXACT_UNIT_LANDMARKS], ids=["pierlot", "exact_unit"])
 @pytest.mark.parametrize("angle", [-math.pi / 2, 0.0, 0.4, 2.5])
 def test_robot_on_singular_circle(cdouble, landmarks, angle):
     (position,) = _circle_points(landmarks, [angle])
@@ -320,8 +331,7 @@ def test_near_circle_is_not_singular(cdouble):
     """A pose 1% of the radius off the circle is triangulated fine (the gate is not too wide)."""
     (position,) = _circle_points(PIERLOT_LANDMARKS, [-math.pi / 2])
     pose = np.append(position * 0.99, 0.3)
-    status, estimate = cdouble.triangulate(bearings_from_pose(pose, PIERLOT_LANDMARKS),
-                                           PIERLOT_LANDMARKS)
+    status, estimate = cdouble.triangulate(bearings_from_pose(pose, PIERLOT_LANDMARKS), PIERLOT_LANDMARKS)
     assert status == OK and np.abs(pose_error(estimate, pose)).max() < 1e-9
 
 
@@ -393,6 +403,7 @@ def test_robot_in_line_with_two_landmarks(cdouble, reference, pair, where):
 
 
 # ---- covariance and bias --------------------------------------------------------------------
+
 
 def test_covariance_and_bias_match_numpy(cdouble, configurations):
     landmarks, _, bearings = configurations

@@ -7,15 +7,14 @@ import ctypes
 
 import numpy as np
 import pytest
+from cbuild import REPO, build_shared, generated_sources
+from filter_runs import LANDMARKS, START, make_run
+from fuzz.cwrap import CFilter
 
 from anglestate.runtime import bearings_from_pose, wrap_angle
 from anglestate.runtime.consistency import chi2_quantile
 from anglestate.runtime.filters import AngularStateEKF, SingularGeometryError
 from anglestate.runtime.triangulation import DEFAULT_EPSILON, layout_scale, reliability
-from cbuild import REPO, build_shared, generated_sources
-
-from filter_runs import LANDMARKS, START, make_run
-from fuzz.cwrap import CFilter
 
 OK, ERR_NONFINITE, ERR_SINGULAR, ERR_ARGUMENT, ERR_INDEX, ERR_COVARIANCE = 0, 1, 2, 3, 4, 5
 EKF_C = REPO / "runtime" / "c" / "anglestate_angular_ekf.c"
@@ -31,11 +30,15 @@ def libraries(tmp_path_factory):
     directory = tmp_path_factory.mktemp("c_filter")
     sources = [EKF_C, *generated_sources()]
     return {
-        "double": CFilter(build_shared(sources, directory, include_dirs=[EKF_C.parent],
-                                       name="ekf_double"), ctypes.c_double),
-        "float": CFilter(build_shared(sources, directory, defines=["ANGLESTATE_USE_FLOAT"],
-                                      include_dirs=[EKF_C.parent], name="ekf_float"),
-                         ctypes.c_float),
+        "double": CFilter(
+            build_shared(sources, directory, include_dirs=[EKF_C.parent], name="ekf_double"), ctypes.c_double
+        ),
+        "float": CFilter(
+            build_shared(
+                sources, directory, defines=["ANGLESTATE_USE_FLOAT"], include_dirs=[EKF_C.parent], name="ekf_float"
+            ),
+            ctypes.c_float,
+        ),
     }
 
 
@@ -90,10 +93,10 @@ def _track_worst(worst, c_filter, python, pose, covariance):
 def _drive(c_filter, run, epsilon):
     """Run the C filter and the Python filter side by side; yield per step (step, python,
     (c pose status, pose, covariance), decision pair or None, python nis)."""
-    python = AngularStateEKF(LANDMARKS, run.initial_pose, run.initial_covariance,
-                             run.bearing_sigma, gate_probability=GATE_PROBABILITY)
-    assert c_filter.init(LANDMARKS, run.initial_pose, run.initial_covariance, run.bearing_sigma,
-                         GATE, epsilon) == OK
+    python = AngularStateEKF(
+        LANDMARKS, run.initial_pose, run.initial_covariance, run.bearing_sigma, gate_probability=GATE_PROBABILITY
+    )
+    assert c_filter.init(LANDMARKS, run.initial_pose, run.initial_covariance, run.bearing_sigma, GATE, epsilon) == OK
     yield -1, python, c_filter.pose(), None, None
     for step, delta in enumerate(run.deltas):
         python.predict(delta, run.delta_covariance)
@@ -119,8 +122,7 @@ def test_double_build_agrees_with_python_at_every_step(libraries):
     c_filter = _fresh(libraries, "double")
     worst = dict(pose=0.0, bearings=0.0, pose_covariance=0.0, covariance=0.0)
     decisions, wraps, previous = [], 0, None
-    for step, python, (status, pose, covariance), decision, _ in _drive(c_filter, run,
-                                                                       DEFAULT_EPSILON):
+    for step, python, (status, pose, covariance), decision, _ in _drive(c_filter, run, DEFAULT_EPSILON):
         assert status == OK, step
         if previous is not None:
             wraps += int((np.abs(python.bearings - previous) > np.pi).sum())
@@ -152,8 +154,7 @@ def test_float_build_tracks_python_within_float_tolerance(libraries):
     run, outliers = _gated_run()
     c_filter = _fresh(libraries, "float")
     worst = dict(pose=0.0, bearings=0.0, pose_covariance=0.0, covariance=0.0)
-    for step, python, (status, pose, covariance), decision, nis in _drive(c_filter, run,
-                                                                         FLOAT_EPSILON):
+    for step, python, (status, pose, covariance), decision, nis in _drive(c_filter, run, FLOAT_EPSILON):
         assert status == OK, step
         _track_worst(worst, c_filter, python, pose, covariance)
         if decision is not None:
@@ -193,11 +194,9 @@ def _unchanged(c_filter, call, expected):
 def test_update_errors_leave_the_state_unchanged(started):
     bearing = float(bearings_from_pose(START, LANDMARKS)[0])
     for landmark in (-1, 3, 1000):
-        assert _unchanged(started, lambda: started.update(landmark, bearing), ERR_INDEX) \
-            == (ERR_INDEX, 0)
+        assert _unchanged(started, lambda: started.update(landmark, bearing), ERR_INDEX) == (ERR_INDEX, 0)
     for bad in (np.nan, np.inf, -np.inf):
-        assert _unchanged(started, lambda: started.update(0, bad), ERR_NONFINITE) \
-            == (ERR_NONFINITE, 0)
+        assert _unchanged(started, lambda: started.update(0, bad), ERR_NONFINITE) == (ERR_NONFINITE, 0)
     # An outlier is not an error: OK, rejected, state unchanged.
     assert _unchanged(started, lambda: started.update(0, bearing + 0.5), OK) == (OK, 0)
     before = started.raw()
@@ -244,15 +243,16 @@ def test_init_errors(libraries):
         assert c_filter.init(LANDMARKS, START, P0, SIGMA, GATE, epsilon) == OK
         good = c_filter.raw()
 
-        def refused(expected, landmarks=LANDMARKS, pose=START, covariance=P0, sigma=SIGMA,
-                    gate=GATE, eps=epsilon, count=None):
+        def refused(
+            expected, landmarks=LANDMARKS, pose=START, covariance=P0, sigma=SIGMA, gate=GATE, eps=epsilon, count=None
+        ):
             status = c_filter.init(landmarks, pose, covariance, sigma, gate, eps, count)
             assert status == expected, (kind, status, expected)
             assert c_filter.raw() == good, kind
 
         four = np.vstack([LANDMARKS, [[5.0, 5.0]]])
-        refused(ERR_ARGUMENT, landmarks=four)                  # count 4
-        refused(ERR_ARGUMENT, landmarks=LANDMARKS[:2])         # count 2
+        refused(ERR_ARGUMENT, landmarks=four)  # count 4
+        refused(ERR_ARGUMENT, landmarks=LANDMARKS[:2])  # count 2
         refused(ERR_ARGUMENT, count=0)
         refused(ERR_ARGUMENT, sigma=0.0)
         refused(ERR_ARGUMENT, sigma=-1e-3)
@@ -274,7 +274,7 @@ def test_init_errors(libraries):
         with pytest.raises(SingularGeometryError):
             AngularStateEKF(LANDMARKS, on_circle, P0, SIGMA)
         refused(ERR_SINGULAR, pose=on_circle)
-        refused(ERR_SINGULAR, pose=[*LANDMARKS[0], 0.0])        # on a landmark
+        refused(ERR_SINGULAR, pose=[*LANDMARKS[0], 0.0])  # on a landmark
 
 
 def test_singular_predict_and_pose_leave_the_state_unchanged(libraries):
@@ -287,8 +287,13 @@ def test_singular_predict_and_pose_leave_the_state_unchanged(libraries):
     target = _circle_point(0.0)
     heading = START[2]
     world = target - START[:2]
-    delta = np.array([np.cos(heading) * world[0] + np.sin(heading) * world[1],
-                      -np.sin(heading) * world[0] + np.cos(heading) * world[1], 0.1])
+    delta = np.array(
+        [
+            np.cos(heading) * world[0] + np.sin(heading) * world[1],
+            -np.sin(heading) * world[0] + np.cos(heading) * world[1],
+            0.1,
+        ]
+    )
     python.predict(delta, Q)
     assert c_filter.predict(delta, Q) == OK
     assert _angle_difference(c_filter.bearings, python.bearings).max() < 1e-9

@@ -7,8 +7,7 @@ from scipy import stats
 from anglestate.runtime import consistency as cs
 
 DOFS = (1, 2, 3, 10, 300, 3000)
-PROBABILITIES = (1e-9, 1e-6, 1e-3, 0.025, 0.05, 0.3, 0.5, 0.7, 0.95, 0.975, 0.999,
-                 1 - 1e-6, 1 - 1e-9)
+PROBABILITIES = (1e-9, 1e-6, 1e-3, 0.025, 0.05, 0.3, 0.5, 0.7, 0.95, 0.975, 0.999, 1 - 1e-6, 1 - 1e-9)
 RTOL = 1e-10
 
 
@@ -24,10 +23,10 @@ def test_chi2_quantile_and_cdf_match_scipy(dof):
         reference = stats.chi2.ppf(p, dof)
         assert abs(x - reference) <= RTOL * reference, (dof, p, x, reference)
         # The cdf and the sf at scipy's quantile, each relative to itself (tails included).
-        assert abs(cs.chi2_cdf(reference, dof) - stats.chi2.cdf(reference, dof)) <= \
-            RTOL * stats.chi2.cdf(reference, dof)
-        assert abs(cs.chi2_sf(reference, dof) - stats.chi2.sf(reference, dof)) <= \
-            RTOL * stats.chi2.sf(reference, dof)
+        assert abs(cs.chi2_cdf(reference, dof) - stats.chi2.cdf(reference, dof)) <= RTOL * stats.chi2.cdf(
+            reference, dof
+        )
+        assert abs(cs.chi2_sf(reference, dof) - stats.chi2.sf(reference, dof)) <= RTOL * stats.chi2.sf(reference, dof)
 
 
 @pytest.mark.parametrize("dof", [3000, 10000])
@@ -89,14 +88,12 @@ def test_nees_matches_explicit_formula():
     for n in (1, 3, 5):
         covariance = _spd(rng, (4, 6), n)
         error = rng.normal(size=(4, 6, n))
-        expected = np.array([[e @ np.linalg.inv(p) @ e for e, p in zip(er, pr)]
-                             for er, pr in zip(error, covariance)])
+        expected = np.array([[e @ np.linalg.inv(p) @ e for e, p in zip(er, pr)] for er, pr in zip(error, covariance)])
         np.testing.assert_allclose(cs.nees(error, covariance), expected, rtol=1e-12)
     # One covariance shared by a batch, and a single row giving a float.
     p = _spd(rng, (), 3)
     e = rng.normal(size=(10, 3))
-    np.testing.assert_allclose(cs.nees(e, p), np.einsum("bi,ij,bj->b", e, np.linalg.inv(p), e),
-                               rtol=1e-12)
+    np.testing.assert_allclose(cs.nees(e, p), np.einsum("bi,ij,bj->b", e, np.linalg.inv(p), e), rtol=1e-12)
     single = cs.nees(e[0], p)
     assert isinstance(single, float)
     assert single == pytest.approx(e[0] @ np.linalg.solve(p, e[0]), rel=1e-12)
@@ -114,8 +111,7 @@ def test_nees_is_chi2_distributed():
     averages = values.reshape(800, 25).mean(axis=1)
     assert cs.fraction_inside(averages, cs.nees_bounds(25, 3)) == pytest.approx(0.95, abs=0.03)
     # An overconfident filter (covariance halved) fails them.
-    assert cs.fraction_inside(cs.nees(errors, p / 2).reshape(800, 25).mean(axis=1),
-                              cs.nees_bounds(25, 3)) < 0.05
+    assert cs.fraction_inside(cs.nees(errors, p / 2).reshape(800, 25).mean(axis=1), cs.nees_bounds(25, 3)) < 0.05
 
 
 def test_pose_nees_wraps_the_heading():
@@ -131,8 +127,7 @@ def test_pose_nees_wraps_the_heading():
     truths = rng.normal(size=(50, 3))
     estimates = truths + rng.normal(scale=0.1, size=(50, 3))
     shifted = estimates + np.array([0, 0, 2 * np.pi]) * rng.integers(-3, 4, size=(50, 1))
-    np.testing.assert_allclose(cs.pose_nees(shifted, truths, p),
-                               cs.nees(estimates - truths, p), rtol=1e-9)
+    np.testing.assert_allclose(cs.pose_nees(shifted, truths, p), cs.nees(estimates - truths, p), rtol=1e-9)
     far = np.array([1.0 + 2 * np.pi, 2.0, truth[2]])
     assert cs.pose_nees(far, truth, p) == pytest.approx((2 * np.pi) ** 2 / 0.01)
 
@@ -142,8 +137,7 @@ def test_nis_vector_and_scalar():
     s = _spd(rng, (7,), 2)
     nu = rng.normal(size=(7, 2))
     np.testing.assert_allclose(cs.nis(nu, s), cs.nees(nu, s), rtol=1e-14)
-    np.testing.assert_allclose(cs.nis(nu, s),
-                               [v @ np.linalg.solve(m, v) for v, m in zip(nu, s)], rtol=1e-12)
+    np.testing.assert_allclose(cs.nis(nu, s), [v @ np.linalg.solve(m, v) for v, m in zip(nu, s)], rtol=1e-12)
     assert cs.nis(0.3, 0.04) == pytest.approx(2.25)
     assert isinstance(cs.nis(0.3, 0.04), float)
     np.testing.assert_allclose(cs.nis([0.1, -0.2, 0.3], [0.01, 0.04, 0.09]), [1.0, 1.0, 1.0])
@@ -157,8 +151,7 @@ def test_nis_vector_and_scalar():
 
 
 def test_nees_bounds_match_scipy():
-    for runs, dof, p in ((1, 3, 0.95), (50, 3, 0.95), (100, 2, 0.99), (1000, 1, 0.9),
-                         (30, 10, 0.95)):
+    for runs, dof, p in ((1, 3, 0.95), (50, 3, 0.95), (100, 2, 0.99), (1000, 1, 0.9), (30, 10, 0.95)):
         low, high = cs.nees_bounds(runs, dof, p)
         assert low == pytest.approx(stats.chi2.ppf((1 - p) / 2, runs * dof) / runs, rel=RTOL)
         assert high == pytest.approx(stats.chi2.ppf((1 + p) / 2, runs * dof) / runs, rel=RTOL)
@@ -208,8 +201,11 @@ def test_nees_refuses_bad_inputs():
 def test_consistency_module_imports_numpy_only():
     import subprocess
     import sys
-    code = ("import sys, anglestate.runtime.consistency, anglestate.runtime.odometry; "
-            "bad = [m for m in ('scipy', 'sympy', 'casadi', 'jinja2') if m in sys.modules]; "
-            "print(bad); sys.exit(1 if bad else 0)")
+
+    code = (
+        "import sys, anglestate.runtime.consistency, anglestate.runtime.odometry; "
+        "bad = [m for m in ('scipy', 'sympy', 'casadi', 'jinja2') if m in sys.modules]; "
+        "print(bad); sys.exit(1 if bad else 0)"
+    )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr

@@ -9,14 +9,17 @@ from anglestate.runtime import checks
 SEED = 20261212
 
 
-@pytest.mark.parametrize("check", [
-    checks.check_jacobian_fd,       # ≥ 1000 random layouts, FD of the generated pose
-    checks.check_hessian_fd,        # FD of the generated J
-    checks.check_moments_algebra,
-    checks.check_round_trip,
-    checks.check_forms_agree,       # ToTal vs Eq. A.7 vs homogeneous default
-    checks.check_collinear,         # in line with two landmarks, and 1e-6 m from it
-])
+@pytest.mark.parametrize(
+    "check",
+    [
+        checks.check_jacobian_fd,  # ≥ 1000 random layouts, FD of the generated pose
+        checks.check_hessian_fd,  # FD of the generated J
+        checks.check_moments_algebra,
+        checks.check_round_trip,
+        checks.check_forms_agree,  # ToTal vs Eq. A.7 vs homogeneous default
+        checks.check_collinear,  # in line with two landmarks, and 1e-6 m from it
+    ],
+)
 def test_check_passes(check):
     rows = check(np.random.default_rng(SEED), 1500)
     for row in rows if isinstance(rows, list) else [rows]:

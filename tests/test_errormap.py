@@ -35,8 +35,7 @@ MARGIN = 0.1
 MODEL_ERROR = 0.01
 SE_GAUSSIAN = 1.0 / math.sqrt(2 * TRIALS)
 SE_NORM = 0.85 / math.sqrt(TRIALS)
-STD_QUANTITIES = {"position_norm_std": SE_NORM, "position_rms": SE_GAUSSIAN,
-                  "heading_std": SE_GAUSSIAN}
+STD_QUANTITIES = {"position_norm_std": SE_NORM, "position_rms": SE_GAUSSIAN, "heading_std": SE_GAUSSIAN}
 
 
 @pytest.fixture(scope="module")
@@ -53,6 +52,7 @@ def _cli(argv):
 # --------------------------------------------------------------------------------------
 # Predicted against Monte Carlo
 # --------------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("name", sorted(STD_QUANTITIES))
 def test_predicted_std_agrees_with_monte_carlo_away_from_the_circle(coarse, name):
@@ -87,8 +87,7 @@ def test_summary_reports_the_ratios_away_from_the_circle(coarse):
 
 
 def test_bias_agrees_with_monte_carlo_where_it_is_resolvable():
-    result = errormap.compute_error_map(PIERLOT_LANDMARKS, math.radians(1.0), step=0.5,
-                                        trials=20000, seed=2)
+    result = errormap.compute_error_map(PIERLOT_LANDMARKS, math.radians(1.0), step=0.5, trials=20000, seed=2)
     compared = errormap.comparable(result, "bias_position", margin=MARGIN)
     assert compared.sum() >= 20  # the check is not vacuous
     predicted = result["pred_bias_position"][compared]
@@ -104,8 +103,7 @@ def test_bias_agrees_with_monte_carlo_where_it_is_resolvable():
 def test_first_order_breaks_down_on_the_singular_circle():
     """Near the circle the MC error is far from the first-order value at σ = 1° (a sanity
     check that the MC is independent of the prediction, and the reason for the margin)."""
-    result = errormap.compute_error_map(PIERLOT_LANDMARKS, math.radians(1.0), step=0.1,
-                                        trials=400, seed=3)
+    result = errormap.compute_error_map(PIERLOT_LANDMARKS, math.radians(1.0), step=0.1, trials=400, seed=3)
     near = result["distance_to_circle"] < 0.03
     ratio = result["ratio_position_rms"][near]
     assert np.nanmax(np.abs(np.log(ratio))) > np.log(1.5)
@@ -115,11 +113,16 @@ def test_first_order_breaks_down_on_the_singular_circle():
 # Building blocks
 # --------------------------------------------------------------------------------------
 
+
 def test_norm_std_of_a_gaussian_error():
     a = 0.3
     # isotropic: Rayleigh, std = a √(2 − π/2); degenerate: half-normal, std = a √(1 − 2/π)
-    assert errormap.norm_std_from_covariance(a * a, 0.0, a * a) == pytest.approx(a * math.sqrt(2 - math.pi / 2), rel=1e-12)
-    assert errormap.norm_std_from_covariance(a * a, 0.0, 0.0) == pytest.approx(a * math.sqrt(1 - 2 / math.pi), rel=1e-12)
+    assert errormap.norm_std_from_covariance(a * a, 0.0, a * a) == pytest.approx(
+        a * math.sqrt(2 - math.pi / 2), rel=1e-12
+    )
+    assert errormap.norm_std_from_covariance(a * a, 0.0, 0.0) == pytest.approx(
+        a * math.sqrt(1 - 2 / math.pi), rel=1e-12
+    )
     # general: E|e| by quadrature over the direction, E|e| = √(π/2)·mean_t √(eᵀ_t C e_t)
     rng = np.random.default_rng(4)
     t = np.linspace(0, 2 * np.pi, 20001)[:-1]
@@ -146,8 +149,7 @@ def test_one_pass_triangulation_flags_rows_like_the_runtime():
     rng = np.random.default_rng(5)
     centre, radius = errormap.circumcircle(PIERLOT_LANDMARKS)
     angles = rng.uniform(0, 2 * np.pi, 50)
-    on_circle = np.column_stack([centre + radius * np.column_stack([np.cos(angles), np.sin(angles)]),
-                                 np.zeros(50)])
+    on_circle = np.column_stack([centre + radius * np.column_stack([np.cos(angles), np.sin(angles)]), np.zeros(50)])
     elsewhere = np.column_stack([rng.uniform(-2, 2, (200, 2)), rng.uniform(-3, 3, 200)])
     poses = np.concatenate([on_circle, elsewhere])
     bearings = bearings_from_pose(poses, PIERLOT_LANDMARKS) + rng.normal(0, 0.01, (250, 3))
@@ -183,15 +185,24 @@ def test_grid_and_shapes():
     assert len(errormap.grid_axis(2.0, 0.02)) == 201
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    (dict(step=0.0), "step"), (dict(step=-0.1), "step"), (dict(step=5.0), "step"),
-    (dict(extent=0.0), "extent"), (dict(trials=1), "trials"), (dict(trials=2.5), "trials"),
-    (dict(sigma=0.0), "sigma"), (dict(sigma=float("nan")), "sigma"), (dict(seed=-1), "seed"),
-    (dict(chunk=0), "chunk"),
-    (dict(landmarks=[[0, 0], [1, 1], [2, 2]]), "collinear"),
-    (dict(landmarks=[[0, 0], [0, 0], [2, 1]]), "distinct"),
-    (dict(landmarks=[[0, 0], [1, 1]]), "landmarks"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(step=0.0), "step"),
+        (dict(step=-0.1), "step"),
+        (dict(step=5.0), "step"),
+        (dict(extent=0.0), "extent"),
+        (dict(trials=1), "trials"),
+        (dict(trials=2.5), "trials"),
+        (dict(sigma=0.0), "sigma"),
+        (dict(sigma=float("nan")), "sigma"),
+        (dict(seed=-1), "seed"),
+        (dict(chunk=0), "chunk"),
+        (dict(landmarks=[[0, 0], [1, 1], [2, 2]]), "collinear"),
+        (dict(landmarks=[[0, 0], [0, 0], [2, 1]]), "distinct"),
+        (dict(landmarks=[[0, 0], [1, 1]]), "landmarks"),
+    ],
+)
 def test_compute_refuses_bad_arguments(kwargs, message):
     call = dict(landmarks=PIERLOT_LANDMARKS, sigma=SIGMA, step=0.5, trials=4)
     call.update(kwargs)
@@ -202,6 +213,7 @@ def test_compute_refuses_bad_arguments(kwargs, message):
 # --------------------------------------------------------------------------------------
 # Files and command line
 # --------------------------------------------------------------------------------------
+
 
 def test_cli_writes_figures_arrays_and_summary(tmp_path, capsys):
     out = tmp_path / "maps"
@@ -228,14 +240,25 @@ def test_write_error_map_returns_the_files(tmp_path):
     result = errormap.compute_error_map(PIERLOT_LANDMARKS, SIGMA, step=1.0, trials=4)
     files = errormap.write_error_map(result, tmp_path / "a" / "b")
     assert sorted(p.name for p in files) == sorted(
-        [f"{n}.png" for n in errormap.QUANTITIES] + ["errormap.npz", "errormap.json"])
+        [f"{n}.png" for n in errormap.QUANTITIES] + ["errormap.npz", "errormap.json"]
+    )
     assert all(p.is_file() for p in files)
 
 
 def test_cli_several_sigmas_one_folder_each(tmp_path, capsys):
     out = tmp_path / "maps"
-    argv = ["--step", "1", "--trials", "4", "--sigma-deg", "0.01,1", "--output", str(out),
-            "--landmarks", "0,1,-0.866,-0.5,0.866,-0.5"]
+    argv = [
+        "--step",
+        "1",
+        "--trials",
+        "4",
+        "--sigma-deg",
+        "0.01,1",
+        "--output",
+        str(out),
+        "--landmarks",
+        "0,1,-0.866,-0.5,0.866,-0.5",
+    ]
     assert _cli(argv) == 0
     for tag in ("0.01", "1"):
         summary = json.loads((out / f"sigma-{tag}deg" / "errormap.json").read_text())
@@ -259,19 +282,22 @@ def test_unwritable_output_fails_before_any_work(tmp_path, capsys, monkeypatch, 
     assert blocker.read_text() == "a regular file"
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--step", "0"], "--step must be positive"),
-    (["--step", "-0.5"], "--step must be positive"),
-    (["--step", "10"], "--step"),
-    (["--extent", "-1"], "--extent must be positive"),
-    (["--trials", "1"], "--trials must be at least 2"),
-    (["--sigma-deg", "0"], "--sigma-deg must be positive"),
-    (["--sigma-deg", "0.1,x"], "'x' is not a number"),
-    (["--seed", "-3"], "--seed"),
-    (["--margin", "-0.1"], "--margin"),
-    (["--landmarks", "1,2,3"], "six numbers"),
-    (["--landmarks", "0,0,1,1,2,2"], "collinear"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--step", "0"], "--step must be positive"),
+        (["--step", "-0.5"], "--step must be positive"),
+        (["--step", "10"], "--step"),
+        (["--extent", "-1"], "--extent must be positive"),
+        (["--trials", "1"], "--trials must be at least 2"),
+        (["--sigma-deg", "0"], "--sigma-deg must be positive"),
+        (["--sigma-deg", "0.1,x"], "'x' is not a number"),
+        (["--seed", "-3"], "--seed"),
+        (["--margin", "-0.1"], "--margin"),
+        (["--landmarks", "1,2,3"], "six numbers"),
+        (["--landmarks", "0,0,1,1,2,2"], "collinear"),
+    ],
+)
 def test_cli_refuses_bad_options_clearly(tmp_path, capsys, argv, message):
     out = tmp_path / "never"
     assert _cli(argv + ["--output", str(out)]) == 2
@@ -280,8 +306,10 @@ def test_cli_refuses_bad_options_clearly(tmp_path, capsys, argv, message):
 
 
 def test_runtime_module_imports_no_plotting_or_symbolic_stack():
-    code = ("import sys, anglestate.runtime.errormap; "
-            "bad = [m for m in ('matplotlib', 'sympy', 'casadi', 'jinja2', 'scipy') if m in sys.modules]; "
-            "print(bad); sys.exit(1 if bad else 0)")
+    code = (
+        "import sys, anglestate.runtime.errormap; "
+        "bad = [m for m in ('matplotlib', 'sympy', 'casadi', 'jinja2', 'scipy') if m in sys.modules]; "
+        "print(bad); sys.exit(1 if bad else 0)"
+    )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr

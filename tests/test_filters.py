@@ -3,12 +3,11 @@
 
 import numpy as np
 import pytest
+from filter_runs import LANDMARKS, START, make_run, run_filter
 
 from anglestate.runtime import bearings_from_pose, wrap_angle
 from anglestate.runtime.consistency import nees_bounds, pose_nees
 from anglestate.runtime.filters import AngularStateEKF, PoseEKF, SingularGeometryError
-
-from filter_runs import LANDMARKS, START, make_run, run_filter
 
 FILTERS = [AngularStateEKF, PoseEKF]
 P0 = np.diag([0.02**2, 0.02**2, 0.01**2])
@@ -55,8 +54,10 @@ def test_average_nees_inside_95_percent_bounds(cls, monte_carlo_nees):
     runs, average = monte_carlo_nees
     low, high = nees_bounds(runs, 3, 0.95)
     inside = np.mean((average[cls] >= low) & (average[cls] <= high))
-    print(f"{cls.__name__}: averaged NEES inside [{low:.3f}, {high:.3f}] at {inside:.1%} of "
-          f"{len(average[cls])} steps, mean {average[cls].mean():.3f}")
+    print(
+        f"{cls.__name__}: averaged NEES inside [{low:.3f}, {high:.3f}] at {inside:.1%} of "
+        f"{len(average[cls])} steps, mean {average[cls].mean():.3f}"
+    )
     assert inside >= 0.90
 
 
@@ -109,8 +110,14 @@ def test_bad_input_raises_and_keeps_the_state(cls):
         (lambda: ekf.update(0, "x"), "bearing must be a number"),
         (lambda: ekf.predict([0.01, np.inf, 0.0], np.eye(3) * 1e-8), "delta must be finite"),
         (lambda: ekf.predict([0.01, 0.0], np.eye(3) * 1e-8), r"delta must have shape \(\.\.\., 3\)"),
-        (lambda: ekf.predict([0.01, 0.0, 0.0], [[1, 2, 0], [0, 1, 0], [0, 0, 1]]), "delta_covariance must be symmetric"),
-        (lambda: ekf.predict([0.01, 0.0, 0.0], np.diag([1e-8, -1e-6, 1e-8])), "delta_covariance must be positive semidefinite"),
+        (
+            lambda: ekf.predict([0.01, 0.0, 0.0], [[1, 2, 0], [0, 1, 0], [0, 0, 1]]),
+            "delta_covariance must be symmetric",
+        ),
+        (
+            lambda: ekf.predict([0.01, 0.0, 0.0], np.diag([1e-8, -1e-6, 1e-8])),
+            "delta_covariance must be positive semidefinite",
+        ),
         (lambda: ekf.predict([0.01, 0.0, 0.0], np.full((3, 3), np.nan)), "delta_covariance must be finite"),
     ]
     for call, message in cases:
@@ -143,7 +150,7 @@ def test_angular_filter_reports_singular_geometry():
     np.testing.assert_array_equal(ekf.bearings, bearings_from_pose(on_circle, lms))
     np.testing.assert_array_equal(ekf.bearing_covariance, covariance)
     with pytest.raises(SingularGeometryError):
-        ekf.pose
+        _ = ekf.pose
 
 
 def test_angular_filter_needs_three_distinct_landmarks():

@@ -25,14 +25,13 @@ def test_generated_folder_is_up_to_date(files, repo):
 def test_regenerating_into_an_empty_folder_gives_the_same_bytes(files, repo, tmp_path):
     diff, count, _ = generate.run(tmp_path, check=False)
     assert diff and count == len(files)
-    for path, text in files.items():
+    for path in files:
         assert (tmp_path / path).read_bytes() == (repo / "generated" / path).read_bytes(), path
 
 
 def _generate_in_subprocess(out, seed):
     env = dict(os.environ, PYTHONHASHSEED=str(seed))
-    code = ("import sys, pathlib; from anglestate.derive import generate; "
-            "generate.run(pathlib.Path(sys.argv[1]))")
+    code = "import sys, pathlib; from anglestate.derive import generate; generate.run(pathlib.Path(sys.argv[1]))"
     subprocess.run([sys.executable, "-c", code, str(out)], check=True, env=env)
     return {p.relative_to(out).as_posix(): p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
 
@@ -51,15 +50,21 @@ def test_check_reports_a_stale_file_with_a_diff(repo, tmp_path):
     target.write_text(original.replace("anglestate_atan2(", "anglestate_fabs(", 1))
     assert target.read_text() != original
     (copy / "py" / "leftover.py").write_text("x = 1\n")
-    result = subprocess.run([sys.executable, "-m", "anglestate.runtime.cli", "generate", "--check",
-                             "--output", str(copy)], capture_output=True, text=True)
+    result = subprocess.run(
+        [sys.executable, "-m", "anglestate.runtime.cli", "generate", "--check", "--output", str(copy)],
+        capture_output=True,
+        text=True,
+    )
     assert result.returncode == 1
     assert "--- c/anglestate_triangulation.c (on disk)" in result.stdout
     assert "py/leftover.py" in result.stdout
     assert "anglestate generate" in result.stderr
     # and generate repairs it, removing the leftover
-    subprocess.run([sys.executable, "-m", "anglestate.runtime.cli", "generate", "--output", str(copy)],
-                   check=True, capture_output=True)
+    subprocess.run(
+        [sys.executable, "-m", "anglestate.runtime.cli", "generate", "--output", str(copy)],
+        check=True,
+        capture_output=True,
+    )
     assert not (copy / "py" / "leftover.py").exists()
     assert codegen.stale_diff(derivation.generate(), copy) == ""
 

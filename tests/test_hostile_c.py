@@ -16,6 +16,10 @@ import os
 
 import numpy as np
 import pytest
+from cbuild import build_shared
+from fuzz import build as fb
+from fuzz import hostile_cases as hc
+from fuzz.cwrap import CFilter
 
 from anglestate.runtime import se2, simulator
 from anglestate.runtime.consistency import chi2_quantile
@@ -31,11 +35,6 @@ from anglestate.runtime.triangulation import (
     triangulate_with_jacobian,
     wrap_angle,
 )
-from cbuild import build_shared
-
-from fuzz import build as fb
-from fuzz import hostile_cases as hc
-from fuzz.cwrap import CFilter
 
 OK, ERR_NONFINITE, ERR_SINGULAR, ERR_ARGUMENT, ERR_INDEX, ERR_COVARIANCE = range(6)
 CASES = int(os.environ.get("ANGLESTATE_C_HOSTILE_CASES", "20000"))
@@ -54,8 +53,9 @@ def drivers(tmp_path_factory):
     built = {}
     for name, path in fb.c_compilers():
         for precision, defines in (("double", ()), ("float", ("ANGLESTATE_USE_FLOAT",))):
-            built[name, precision] = fb.build(path, [fb.FUZZ / "hostile_driver.c"],
-                                              directory / f"driver_{name}_{precision}", defines)
+            built[name, precision] = fb.build(
+                path, [fb.FUZZ / "hostile_driver.c"], directory / f"driver_{name}_{precision}", defines
+            )
     return built
 
 
@@ -71,8 +71,28 @@ def run_driver(path, mode, records, n_out, tmp_path):
 
 # ---- hostile triangulation cases ---------------------------------------------------------
 
-SPECIAL = np.array([0.0, -0.0, np.pi, -np.pi, 1e-300, 5e-324, 1e6, -1e6, 1e17, 1e300, -1e300,
-                    1.7976931348623157e308, np.nan, np.inf, -np.inf, 3.4e38, 1e39, 1e-45])
+SPECIAL = np.array(
+    [
+        0.0,
+        -0.0,
+        np.pi,
+        -np.pi,
+        1e-300,
+        5e-324,
+        1e6,
+        -1e6,
+        1e17,
+        1e300,
+        -1e300,
+        1.7976931348623157e308,
+        np.nan,
+        np.inf,
+        -np.inf,
+        3.4e38,
+        1e39,
+        1e-45,
+    ]
+)
 
 
 def hostile_records(n, seed=20260601):
@@ -90,8 +110,9 @@ def hostile_records(n, seed=20260601):
     records[:, 12] = DEFAULT_EPSILON
     records[:, 13:16] = rng.uniform(-0.05, 0.05, (n, 3))
     hostile = rng.random(n) < 0.15
-    records[hostile, 9 + rng.integers(0, 3, hostile.sum())] = rng.choice([-1e-3, 0.0, np.nan, np.inf, 1e200],
-                                                                       hostile.sum())
+    records[hostile, 9 + rng.integers(0, 3, hostile.sum())] = rng.choice(
+        [-1e-3, 0.0, np.nan, np.inf, 1e200], hostile.sum()
+    )
     hostile = rng.random(n) < 0.1
     records[hostile, 12] = rng.choice([0.0, -1e-9, np.nan, np.inf, 1e300, 5e-324, 1e-4], hostile.sum())
     hostile = rng.random(n) < 0.1
@@ -117,9 +138,13 @@ def numpy_reference(records):
     refuses, which C reports as NONFINITE or ARGUMENT, are NaN), row by row where the
     arguments differ."""
     n = len(records)
-    out = {"pose": np.full((n, 3), np.nan), "jacobian": np.full((n, 3, 3), np.nan),
-           "covariance": np.full((n, 3, 3), np.nan), "bias": np.full((n, 3), np.nan),
-           "valid": np.zeros(n, bool)}
+    out = {
+        "pose": np.full((n, 3), np.nan),
+        "jacobian": np.full((n, 3, 3), np.nan),
+        "covariance": np.full((n, 3, 3), np.nan),
+        "bias": np.full((n, 3), np.nan),
+        "valid": np.zeros(n, bool),
+    }
     bearings, landmarks = records[:, 0:3], records[:, 3:9].reshape(n, 3, 2)
     sigma, epsilon = records[:, 9:12], records[:, 12]
     valid = np.isfinite(landmarks).all(axis=(1, 2)) & np.isfinite(epsilon) & (epsilon > 0)
@@ -146,8 +171,13 @@ def _borderline(record):
         scale = max(1.0, float(np.abs(landmarks).max()))
         gap = hc._min_gap(landmarks) / (1e-9 * scale)
     threshold = float(layout_scale(landmarks)) * epsilon
-    return (abs(r * threshold - 1.0) < 1e-6 or abs(gap - 1.0) < 1e-6 or np.abs(bearings).max() >= 1e15
-            or np.abs(landmarks).max() > 1e100 or not np.isfinite(r))
+    return (
+        abs(r * threshold - 1.0) < 1e-6
+        or abs(gap - 1.0) < 1e-6
+        or np.abs(bearings).max() >= 1e15
+        or np.abs(landmarks).max() > 1e100
+        or not np.isfinite(r)
+    )
 
 
 @pytest.mark.parametrize("compiler", ["gcc", "clang"])
@@ -183,31 +213,41 @@ def test_sanitized_double_build_on_hostile_cases(drivers, hostile_cases, compile
             with np.errstate(all="ignore"):
                 finite_verdict = hc.judge(landmarks, values, truth, finite, finite_j, perturbations[k])
             mismatches.append(finite_verdict if finite_verdict in hc.KNOWN else "borderline")
-            assert finite_verdict in hc.KNOWN or _borderline(records[k]), \
+            assert finite_verdict in hc.KNOWN or _borderline(records[k]), (
                 f"record {k}: C status {status_j[k]}, NumPy {reference['pose'][k]}, {finite_verdict}"
+            )
             explained.add(k)
         elif numpy_ok and hc.well_conditioned(landmarks, truth, values):
             # (elsewhere both are judged on their own: rounding differences of libm's sin
             # and cos pass through the conditioning, which J at the result underestimates)
-            assert hc.same_result(landmarks, values, pose_j[k], reference["pose"][k], jacobian[k]), \
-                (k, records[k].tolist(), pose_j[k], reference["pose"][k])
+            assert hc.same_result(landmarks, values, pose_j[k], reference["pose"][k], jacobian[k]), (
+                k,
+                records[k].tolist(),
+                pose_j[k],
+                reference["pose"][k],
+            )
             compared += 1
     assert verdicts.get("inconsistent_not_flagged", 0) == 0  # fixed: the consistency flag
-    print(f"\n{compiler} double, {len(records)} hostile cases: {verdicts}; status differences from "
-          f"NumPy: { {m: mismatches.count(m) for m in set(mismatches)} }; {compared} well-conditioned rows agree")
+    print(
+        f"\n{compiler} double, {len(records)} hostile cases: {verdicts}; status differences from "
+        f"NumPy: { {m: mismatches.count(m) for m in set(mismatches)} }; {compared} well-conditioned rows agree"
+    )
     assert compared > 0.05 * len(records)
     assert mismatches.count("borderline") <= 0.001 * len(records)
     # NaN rows and statuses of the other entry points agree with NumPy's too, but where the
     # poses' statuses differ (explained above: the finite side is a KNOWN issue, or the row
     # is borderline).
-    for column, name, size in ((3, "covariance", 9), (4, "bias", 3)):
+    for column, name, _size in ((3, "covariance", 9), (4, "bias", 3)):
         c_ok = out[:, column] == OK
         numpy_ok = np.isfinite(reference[name].reshape(len(records), -1)).all(1)
         differ = np.flatnonzero(reference["valid_sigma"] & (c_ok != numpy_ok))
-        unexplained = [k for k in differ
-                       if not (k in explained or _borderline(records[k]) or row_verdict.get(k) in hc.KNOWN)]
-        assert not unexplained, (name, [(k, out[k, :5].tolist(), numpy_ok[k], records[k].tolist())
-                                        for k in unexplained[:3]])
+        unexplained = [
+            k for k in differ if not (k in explained or _borderline(records[k]) or row_verdict.get(k) in hc.KNOWN)
+        ]
+        assert not unexplained, (
+            name,
+            [(k, out[k, :5].tolist(), numpy_ok[k], records[k].tolist()) for k in unexplained[:3]],
+        )
 
 
 @pytest.mark.parametrize("compiler", ["gcc", "clang"])
@@ -224,17 +264,18 @@ def test_sanitized_float_build_on_hostile_cases(drivers, hostile_cases, compiler
 
 # ---- hostile filter scripts -----------------------------------------------------------------
 
+
 def _op(code, *arguments):
     row = np.zeros(24)
     row[0] = code
-    row[1:1 + len(arguments)] = arguments
+    row[1 : 1 + len(arguments)] = arguments
     return row
 
 
 @dataclasses.dataclass
 class Script:
-    records: np.ndarray   # (n, 24)
-    episode: np.ndarray   # (n,) episode index
+    records: np.ndarray  # (n, 24)
+    episode: np.ndarray  # (n,) episode index
 
 
 def filter_script(seed, episodes):
@@ -284,7 +325,7 @@ def filter_script(seed, episodes):
                     z += 2 * np.pi * rng.integers(-1000, 1000)  # unwrapped
                 rows.append(_op(2, i, z))
             elif u < 0.72:
-                rows.append(_op(2, rng.choice([-1, 3, 1000, -2**31, 2**31 - 1]), 0.1))
+                rows.append(_op(2, rng.choice([-1, 3, 1000, -(2**31), 2**31 - 1]), 0.1))
             elif u < 0.79:
                 rows.append(_op(2, int(rng.integers(0, 3)), rng.choice([np.nan, np.inf, -np.inf, 1e17, 1e300])))
             elif u < 0.86:
@@ -293,10 +334,14 @@ def filter_script(seed, episodes):
                 rows.append(_op(1, *delta, *Q.ravel()))
             elif u < 0.93:
                 covariance = rng.choice(["asymmetric", "indefinite", "nan", "negative", "zero", "huge"])
-                matrix = {"asymmetric": Q + np.diag([0, 0, 0]) + np.triu(np.ones((3, 3)), 1) * 1e-9,
-                          "indefinite": np.array([[1e-8, 2e-8, 0], [2e-8, 1e-8, 0], [0, 0, 1e-8]]),
-                          "nan": np.full((3, 3), np.nan), "negative": -Q, "zero": np.zeros((3, 3)),
-                          "huge": np.eye(3) * 1e300}[covariance]
+                matrix = {
+                    "asymmetric": Q + np.diag([0, 0, 0]) + np.triu(np.ones((3, 3)), 1) * 1e-9,
+                    "indefinite": np.array([[1e-8, 2e-8, 0], [2e-8, 1e-8, 0], [0, 0, 1e-8]]),
+                    "nan": np.full((3, 3), np.nan),
+                    "negative": -Q,
+                    "zero": np.zeros((3, 3)),
+                    "huge": np.eye(3) * 1e300,
+                }[covariance]
                 rows.append(_op(1, 0.01, 0.0, 0.0, *matrix.ravel()))
             elif u < 0.97:
                 rows.append(_op(3))
@@ -307,11 +352,19 @@ def filter_script(seed, episodes):
 
 
 # C status -> what Python does for the same call (None: no exception).
-PYTHON_FOR = {OK: None, ERR_NONFINITE: ValueError, ERR_ARGUMENT: ValueError, ERR_INDEX: ValueError,
-              ERR_COVARIANCE: ValueError, ERR_SINGULAR: SingularGeometryError}
-KNOWN_C_DIFFERENCES = ("must be at most 1e+09 rad",          # C takes any finite angle
-                       "beyond MAX_ANGLE",                    # nor refuses to move one that far
-                       "would leave the covariance indefinite")  # nor checks its own P
+PYTHON_FOR = {
+    OK: None,
+    ERR_NONFINITE: ValueError,
+    ERR_ARGUMENT: ValueError,
+    ERR_INDEX: ValueError,
+    ERR_COVARIANCE: ValueError,
+    ERR_SINGULAR: SingularGeometryError,
+}
+KNOWN_C_DIFFERENCES = (
+    "must be at most 1e+09 rad",  # C takes any finite angle
+    "beyond MAX_ANGLE",  # nor refuses to move one that far
+    "would leave the covariance indefinite",
+)  # nor checks its own P
 
 
 def _python_step(ekf, row):
@@ -326,8 +379,14 @@ def _python_step(ekf, row):
             gate = row[20]
             if not np.isfinite(gate):
                 raise ValueError("gate threshold must be finite")
-            ekf = AngularStateEKF(landmarks, row[7:10], row[10:19].reshape(3, 3), row[19],
-                                  gate_probability=0.999 if gate > 0 else None, epsilon=row[21])
+            ekf = AngularStateEKF(
+                landmarks,
+                row[7:10],
+                row[10:19].reshape(3, 3),
+                row[19],
+                gate_probability=0.999 if gate > 0 else None,
+                epsilon=row[21],
+            )
         elif code == 1:
             ekf.predict(row[1:4], row[4:13].reshape(3, 3))
         elif code == 2:
@@ -381,10 +440,14 @@ def compare_script(out, script):
             counts["errors"] += 1
             # SINGULAR in C is also a predict that overflows and, at init, coincident
             # landmarks, which Python reports as plain ValueErrors.
-            ok_overflow = status == ERR_SINGULAR and isinstance(error, ValueError) and (
-                "overflow" in str(error) or "landmarks must be distinct" in str(error))
-            assert error is not None and (isinstance(error, expected) or ok_overflow), \
+            ok_overflow = (
+                status == ERR_SINGULAR
+                and isinstance(error, ValueError)
+                and ("overflow" in str(error) or "landmarks must be distinct" in str(error))
+            )
+            assert error is not None and (isinstance(error, expected) or ok_overflow), (
                 f"row {k} {row[:4]}: C status {status}, Python {error!r}"
+            )
             if status != ERR_SINGULAR:
                 assert not isinstance(error, SingularGeometryError), (k, status, error)
         if ekf is not None and error is None and np.abs(ekf.bearing_covariance).max() > 1e100:
@@ -422,13 +485,13 @@ def test_c_filter_refuses_huge_angles(drivers, tmp_path):
     init = _op(0, *LANDMARKS.ravel(), *start, *P0.ravel(), 1e-3, 0.0, DEFAULT_EPSILON, 3)
     huge_heading = init.copy()
     huge_heading[9] = 1e17
-    script = np.array([init, _op(2, 0, 1e300), _op(2, 1, 1e17), _op(1, 0.01, 0.0, 1e20, *Q.ravel()),
-                       huge_heading])
+    script = np.array([init, _op(2, 0, 1e300), _op(2, 1, 1e17), _op(1, 0.01, 0.0, 1e20, *Q.ravel()), huge_heading])
     out = run_driver(drivers["gcc", "double"], "filter", script, 28, tmp_path)
     assert (out[1:, 0] != OK).all(), out[:, :3]
 
 
 # ---- fuzzing ---------------------------------------------------------------------------------
+
 
 def seed_corpus(directory, kind, n=64):
     """Seed inputs for the harnesses, from the hostile cases (same byte layouts as
@@ -442,8 +505,11 @@ def seed_corpus(directory, kind, n=64):
         script = filter_script(11, episodes=n)
         for e in range(n):
             ops = script.records[script.episode == e][1:40]  # after the harness's own init
-            data = b"".join(bytes([int(op[0]) % 5, 23 if op[0] == 0 else 13]) +
-                            op[1:(24 if op[0] == 0 else 14)].astype(np.float64).tobytes() for op in ops)
+            data = b"".join(
+                bytes([int(op[0]) % 5, 23 if op[0] == 0 else 13])
+                + op[1 : (24 if op[0] == 0 else 14)].astype(np.float64).tobytes()
+                for op in ops
+            )
             (directory / f"seed{e:03d}").write_bytes(data)
     return directory
 
@@ -480,6 +546,7 @@ def test_fuzz_harness_bounded_run(engine, harness, tmp_path):
         command = [binary, "-seed=1", "-max_len=1024", "-print_final_stats=1", *limit, corpus]
     else:
         from cbuild import compiler
+
         binary = fb.build(compiler(), [source, fb.FUZZ / "fuzz_main.c"], tmp_path / f"fuzz_{harness}")
         command = [binary, "-seed=1", *limit, corpus]
     result = fb.run(command, timeout=seconds + 120, cwd=tmp_path)  # crash files land in tmp_path
@@ -491,16 +558,22 @@ def test_fuzz_harness_bounded_run(engine, harness, tmp_path):
 
 # ---- float against double, and the float filter over 10 simulated minutes ------------------------
 
+
 @pytest.fixture(scope="module")
 def plain_builds(tmp_path_factory):
     """Optimized (no sanitizer) shared libraries of the generated C and the C filter."""
     directory = tmp_path_factory.mktemp("float_double")
     srcs = fb.sources()
-    libs = {"double": build_shared(srcs, directory, include_dirs=[fb.FILTER_C.parent], name="hostile_double"),
-            "float": build_shared(srcs, directory, defines=["ANGLESTATE_USE_FLOAT"],
-                                  include_dirs=[fb.FILTER_C.parent], name="hostile_float")}
-    return {precision: (lib, CFilter(lib, ctypes.c_double if precision == "double" else ctypes.c_float))
-            for precision, lib in libs.items()}
+    libs = {
+        "double": build_shared(srcs, directory, include_dirs=[fb.FILTER_C.parent], name="hostile_double"),
+        "float": build_shared(
+            srcs, directory, defines=["ANGLESTATE_USE_FLOAT"], include_dirs=[fb.FILTER_C.parent], name="hostile_float"
+        ),
+    }
+    return {
+        precision: (lib, CFilter(lib, ctypes.c_double if precision == "double" else ctypes.c_float))
+        for precision, lib in libs.items()
+    }
 
 
 def _call(lib, real, name, inputs, outputs):
@@ -539,15 +612,14 @@ def test_float_covariance_bias_and_prediction_agree_with_double(plain_builds):
             real = wrapper.real
             cov, _ = _call(lib, real, "anglestate_pose_covariance_kernel", [b32, lm32, sigma], [9, 1])
             bias, _ = _call(lib, real, "anglestate_pose_bias_kernel", [b32, lm32, sigma], [3, 1])
-            nxt, f, g, _ = _call(lib, real, "anglestate_angular_state_predict_kernel", [b32, lm32, delta],
-                                 [3, 9, 9, 1])
+            nxt, f, g, _ = _call(lib, real, "anglestate_angular_state_predict_kernel", [b32, lm32, delta], [3, 9, 9, 1])
             results[precision] = dict(covariance=cov, bias=bias, nxt=nxt, f=f, g=g)
         d, s = results["double"], results["float"]
-        worst["covariance"] = max(worst["covariance"], np.abs(s["covariance"] - d["covariance"]).max()
-                                  / np.abs(d["covariance"]).max())
+        worst["covariance"] = max(
+            worst["covariance"], np.abs(s["covariance"] - d["covariance"]).max() / np.abs(d["covariance"]).max()
+        )
         worst["bias"] = max(worst["bias"], np.abs(s["bias"] - d["bias"]).max() / np.abs(d["bias"]).max())
-        worst["predicted bearings"] = max(worst["predicted bearings"],
-                                          np.abs(wrap_angle(s["nxt"] - d["nxt"])).max())
+        worst["predicted bearings"] = max(worst["predicted bearings"], np.abs(wrap_angle(s["nxt"] - d["nxt"])).max())
         worst["F"] = max(worst["F"], np.abs(s["f"] - d["f"]).max() / max(1.0, np.abs(d["f"]).max()))
         worst["G"] = max(worst["G"], np.abs(s["g"] - d["g"]).max() / max(1.0, np.abs(d["g"]).max()))
     print(f"\nfloat vs double over {used} well-conditioned inputs: {worst}")
@@ -618,20 +690,24 @@ def test_float_filter_stays_consistent_over_ten_simulated_minutes(plain_builds):
         assert np.isfinite(covariances).all() and (eigenvalues > 0).all(), precision
         assert np.array_equal(covariances, np.swapaxes(covariances, 1, 2)), precision
         nees = np.einsum("ni,ni->n", error, np.linalg.solve(covariances, error[..., None])[..., 0])
-        results[precision] = dict(poses=poses, nees=nees, rejected=rejected,
-                                  rmse=float(np.sqrt(np.mean(np.sum(error[:, :2] ** 2, 1)))))
+        results[precision] = dict(
+            poses=poses, nees=nees, rejected=rejected, rmse=float(np.sqrt(np.mean(np.sum(error[:, :2] ** 2, 1))))
+        )
     warmup = int(np.ceil(scenario.odometry_rate / scenario.sensor_rate)) + 1
     mean = {p: float(results[p]["nees"][warmup:].mean()) for p in results}
     gap = np.abs(hc.pose_error_wrapped(results["float"]["poses"], results["double"]["poses"]))
-    print(f"\n600 s run, {len(run.deltas)} ticks, {len(run.detection_times)} detections: mean NEES "
-          f"{mean}, position RMSE (m) { {p: results[p]['rmse'] for p in results} }, rejected "
-          f"{ {p: results[p]['rejected'] for p in results} }, float - double: position "
-          f"{gap[:, :2].max():.3g} m, heading {gap[:, 2].max():.3g} rad")
+    print(
+        f"\n600 s run, {len(run.deltas)} ticks, {len(run.detection_times)} detections: mean NEES "
+        f"{mean}, position RMSE (m) { {p: results[p]['rmse'] for p in results} }, rejected "
+        f"{ {p: results[p]['rejected'] for p in results} }, float - double: position "
+        f"{gap[:, :2].max():.3g} m, heading {gap[:, 2].max():.3g} rad"
+    )
     assert 0.5 <= mean["float"] <= 6.0 and abs(mean["float"] / mean["double"] - 1) < 0.1, mean
     assert gap[:, :2].max() < 1e-3 and gap[:, 2].max() < 1e-3
     # The Python filter on the same operations (double): the C double build follows it.
-    python = AngularStateEKF(LANDMARKS, run.initial_pose, p0, scenario.sensor_sigma,
-                             gate_probability=scenario.gate_probability)
+    python = AngularStateEKF(
+        LANDMARKS, run.initial_pose, p0, scenario.sensor_sigma, gate_probability=scenario.gate_probability
+    )
     worst, next_score = 0.0, 0
     for index, operation in enumerate(operations[: scored[5999] + 1]):  # the first minute
         if operation[0] == "predict":

@@ -25,6 +25,7 @@ import tempfile
 
 import numpy as np
 import pytest
+from fuzz import hostile_cases as hc
 from hypothesis import HealthCheck, given, settings
 from hypothesis import seed as hypothesis_seed
 from hypothesis import strategies as st
@@ -42,12 +43,16 @@ from anglestate.runtime.filters import MAX_ANGLE, AngularStateEKF, PoseEKF, Sing
 from anglestate.runtime.scenario import ScenarioError, load_scenario
 from anglestate.runtime.triangulation import CHUNK, DEFAULT_EPSILON, layout_scale
 
-from fuzz import hostile_cases as hc
-
 BUDGET = int(os.environ.get("ANGLESTATE_HYPOTHESIS_EXAMPLES", "10500"))
 SEED = os.environ.get("ANGLESTATE_HYPOTHESIS_SEED")
-WEIGHTS = {"structured": 0.42, "raw_floats": 0.2, "shapes_dtypes": 0.14, "parameters": 0.06,
-           "filters": 0.1, "scenarios": 0.08}
+WEIGHTS = {
+    "structured": 0.42,
+    "raw_floats": 0.2,
+    "shapes_dtypes": 0.14,
+    "parameters": 0.06,
+    "filters": 0.1,
+    "scenarios": 0.08,
+}
 COUNTS = collections.defaultdict(collections.Counter)
 LANDMARKS = np.array([[0.0, 4.0], [-3.5, -2.0], [3.5, -2.0]])
 REPO = pathlib.Path(__file__).resolve().parent.parent
@@ -63,8 +68,14 @@ def run_property(name, strategy, body):
     return the counter (its "cases" entry counts the calls)."""
     counter = COUNTS[name]
 
-    @settings(max_examples=examples(name), deadline=None, derandomize=SEED is None,
-              database=None, suppress_health_check=list(HealthCheck), print_blob=True)
+    @settings(
+        max_examples=examples(name),
+        deadline=None,
+        derandomize=SEED is None,
+        database=None,
+        suppress_health_check=list(HealthCheck),
+        print_blob=True,
+    )
     @given(strategy)
     def property_test(case):
         counter["cases"] += 1
@@ -86,12 +97,16 @@ def same(a, b):
 # ---- 1. structured hostile cases ------------------------------------------------------
 
 STRUCTURED = st.one_of(
-    st.tuples(st.sampled_from(hc.LAYOUTS), st.sampled_from(hc.ROBOTS), st.sampled_from(hc.BEARINGS),
-              st.integers(0, 2**63 - 1)),
+    st.tuples(
+        st.sampled_from(hc.LAYOUTS), st.sampled_from(hc.ROBOTS), st.sampled_from(hc.BEARINGS), st.integers(0, 2**63 - 1)
+    ),
     # ordinary cases too, so that the strict check (well_conditioned) runs often
-    st.tuples(*(st.sampled_from(kinds) for kinds in hc.TYPICAL), st.integers(0, 2**63 - 1)))
-OTHER_ROWS = [hc.make_case("random", "inside", "consistent", 1)[:2],
-              hc.make_case("equilateral", "on_circle", "consistent", 2)[:2]]
+    st.tuples(*(st.sampled_from(kinds) for kinds in hc.TYPICAL), st.integers(0, 2**63 - 1)),
+)
+OTHER_ROWS = [
+    hc.make_case("random", "inside", "consistent", 1)[:2],
+    hc.make_case("equilateral", "on_circle", "consistent", 2)[:2],
+]
 
 
 def check_structured(case, counter):
@@ -118,8 +133,9 @@ def check_structured(case, counter):
     else:
         assert np.isnan(plain).all() == np.isnan(pose).all(), where
     if np.isfinite(pose).all():
-        assert np.abs(hc.pose_error_wrapped(plain, pose)).max() <= 1e-9 * hc.scale_of(landmarks, values) * \
-            max(1.0, float(np.abs(jacobian).max())), where
+        assert np.abs(hc.pose_error_wrapped(plain, pose)).max() <= 1e-9 * hc.scale_of(landmarks, values) * max(
+            1.0, float(np.abs(jacobian).max())
+        ), where
     covariance = pose_covariance(values, landmarks, 1e-4)
     bias = pose_bias(values, landmarks, 1e-4)
     if np.isnan(pose).all():
@@ -127,8 +143,10 @@ def check_structured(case, counter):
     for output in (covariance, bias):  # all or nothing per row
         assert np.isnan(output).all() or np.isfinite(output).all(), where
     if np.isfinite(covariance).all():
-        assert same(covariance, covariance.T) or np.abs(covariance - covariance.T).max() <= \
-            1e-12 * np.abs(covariance).max(), where
+        assert (
+            same(covariance, covariance.T)
+            or np.abs(covariance - covariance.T).max() <= 1e-12 * np.abs(covariance).max()
+        ), where
         assert np.linalg.eigvalsh(covariance)[0] >= -1e-9 * np.abs(covariance).max(), where
     r = reliability(values, landmarks)
     if not np.isfinite(values).all():  # NaN, or inf when the landmarks also coincide
@@ -156,15 +174,38 @@ def test_structured_hostile_cases():
 
 # ---- 2. raw floats: any float64 in bearings and landmarks ---------------------------
 
-SPECIAL = [0.0, -0.0, math.pi, -math.pi, 2 * math.pi, 1e-300, 5e-324, 1e-9, 1e6, -1e6, 1e16, 1e17,
-           1e300, -1e300, 1.7976931348623157e308, math.nan, math.inf, -math.inf]
-ANY_FLOAT = st.one_of(st.floats(-10, 10), st.sampled_from(SPECIAL),
-                      st.floats(allow_nan=True, allow_infinity=True, allow_subnormal=True))
-FINITE_FLOAT = st.one_of(st.floats(-10, 10), st.sampled_from([s for s in SPECIAL if math.isfinite(s)]),
-                         st.floats(allow_nan=False, allow_infinity=False, allow_subnormal=True))
-RAW = st.tuples(st.lists(ANY_FLOAT, min_size=3, max_size=3),
-                st.one_of(st.lists(FINITE_FLOAT, min_size=6, max_size=6),
-                          st.lists(ANY_FLOAT, min_size=6, max_size=6)))
+SPECIAL = [
+    0.0,
+    -0.0,
+    math.pi,
+    -math.pi,
+    2 * math.pi,
+    1e-300,
+    5e-324,
+    1e-9,
+    1e6,
+    -1e6,
+    1e16,
+    1e17,
+    1e300,
+    -1e300,
+    1.7976931348623157e308,
+    math.nan,
+    math.inf,
+    -math.inf,
+]
+ANY_FLOAT = st.one_of(
+    st.floats(-10, 10), st.sampled_from(SPECIAL), st.floats(allow_nan=True, allow_infinity=True, allow_subnormal=True)
+)
+FINITE_FLOAT = st.one_of(
+    st.floats(-10, 10),
+    st.sampled_from([s for s in SPECIAL if math.isfinite(s)]),
+    st.floats(allow_nan=False, allow_infinity=False, allow_subnormal=True),
+)
+RAW = st.tuples(
+    st.lists(ANY_FLOAT, min_size=3, max_size=3),
+    st.one_of(st.lists(FINITE_FLOAT, min_size=6, max_size=6), st.lists(ANY_FLOAT, min_size=6, max_size=6)),
+)
 
 
 def check_raw(case, counter):
@@ -192,8 +233,24 @@ def test_raw_float_inputs():
 
 # ---- 3. shapes and dtypes -----------------------------------------------------------
 
-DTYPES = ["int8", "int64", "uint8", "uint64", "float16", "float32", "float64", "longdouble",
-          "bool", "complex128", "object", "str", "datetime64[s]", "list", "scalar", "none"]
+DTYPES = [
+    "int8",
+    "int64",
+    "uint8",
+    "uint64",
+    "float16",
+    "float32",
+    "float64",
+    "longdouble",
+    "bool",
+    "complex128",
+    "object",
+    "str",
+    "datetime64[s]",
+    "list",
+    "scalar",
+    "none",
+]
 SHAPE = st.lists(st.integers(0, 3), max_size=3)
 
 
@@ -216,10 +273,14 @@ def _array(kind, shape, rng):
 
 VALID_DTYPES = ["int8", "int64", "uint8", "float16", "float32", "float64", "longdouble", "list"]
 SHAPES_DTYPES = st.tuples(
-    SHAPE, st.one_of(st.just((3,)), st.sampled_from([(3,), (2,), (4,), ()])),
+    SHAPE,
+    st.one_of(st.just((3,)), st.sampled_from([(3,), (2,), (4,), ()])),
     st.one_of(st.sampled_from(VALID_DTYPES), st.sampled_from(DTYPES)),
-    SHAPE, st.one_of(st.just((3, 2)), st.sampled_from([(3, 2), (2, 3), (3,), (4, 2), (3, 2, 1)])),
-    st.one_of(st.sampled_from(VALID_DTYPES), st.sampled_from(DTYPES)), st.integers(0, 2**32))
+    SHAPE,
+    st.one_of(st.just((3, 2)), st.sampled_from([(3, 2), (2, 3), (3,), (4, 2), (3, 2, 1)])),
+    st.one_of(st.sampled_from(VALID_DTYPES), st.sampled_from(DTYPES)),
+    st.integers(0, 2**32),
+)
 
 
 def _expected_error(name, value, trailing):
@@ -229,7 +290,7 @@ def _expected_error(name, value, trailing):
     array = np.asarray(value)
     if array.dtype.kind not in "iuf":
         return f"{name} must hold real numbers"
-    if array.shape[array.ndim - len(trailing):] != trailing or array.ndim < len(trailing):
+    if array.shape[array.ndim - len(trailing) :] != trailing or array.ndim < len(trailing):
         return f"{name} must have shape"
     return None
 
@@ -243,8 +304,11 @@ def check_shapes(case, counter):
         # a well-conditioned layout in whatever dtype, so that results are comparable
         base = np.asarray(landmarks).astype(float) if np.asarray(landmarks).dtype.kind in "iufb" else None
         if base is not None and base.shape[-2:] == (3, 2):
-            landmarks = np.broadcast_to(LANDMARKS, base.shape).astype(np.asarray(landmarks).dtype) \
-                if kind_l != "list" else np.broadcast_to(LANDMARKS, base.shape).tolist()
+            landmarks = (
+                np.broadcast_to(LANDMARKS, base.shape).astype(np.asarray(landmarks).dtype)
+                if kind_l != "list"
+                else np.broadcast_to(LANDMARKS, base.shape).tolist()
+            )
     error_b = _expected_error("bearings", values, (3,))
     error_l = _expected_error("landmarks", landmarks, (3, 2))
     expected = error_b or error_l
@@ -264,8 +328,9 @@ def check_shapes(case, counter):
             assert "broadcast" in message, message
             counter["ValueError broadcast (unnamed)"] += 1
             return
-        assert expected is not None, f"unexpected ValueError {message!r} for {kind_b} {np.shape(values)}, " \
-                                     f"{kind_l} {np.shape(landmarks)}"
+        assert expected is not None, (
+            f"unexpected ValueError {message!r} for {kind_b} {np.shape(values)}, {kind_l} {np.shape(landmarks)}"
+        )
         assert message.startswith(expected), (message, expected)
         counter["ValueError " + message.split(" must")[0]] += 1
         return
@@ -282,8 +347,12 @@ def test_shapes_and_dtypes():
 
 
 def test_empty_batches():
-    for b_shape, l_shape, out in [((0, 3), (3, 2), (0, 3)), ((0, 3), (0, 3, 2), (0, 3)),
-                                  ((2, 0, 3), (3, 2), (2, 0, 3)), ((3,), (0, 3, 2), (0, 3))]:
+    for b_shape, l_shape, out in [
+        ((0, 3), (3, 2), (0, 3)),
+        ((0, 3), (0, 3, 2), (0, 3)),
+        ((2, 0, 3), (3, 2), (2, 0, 3)),
+        ((3,), (0, 3, 2), (0, 3)),
+    ]:
         values, landmarks = np.zeros(b_shape), np.broadcast_to(LANDMARKS, l_shape)
         assert triangulate(values, landmarks).shape == out
         pose, jacobian = triangulate_with_jacobian(values, landmarks)
@@ -313,9 +382,18 @@ def test_rows_across_chunk_boundaries_are_independent():
 
 # ---- 4. sigma and epsilon -----------------------------------------------------------
 
-PARAMETER = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-5, 5), st.booleans(),
-                      st.text(max_size=4), st.none(), st.just([1e-3, 2e-3]), st.just(np.array([1e-3])),
-                      st.just(np.array(2e-3)), st.just(1 + 1j), st.just(10**400))
+PARAMETER = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.integers(-5, 5),
+    st.booleans(),
+    st.text(max_size=4),
+    st.none(),
+    st.just([1e-3, 2e-3]),
+    st.just(np.array([1e-3])),
+    st.just(np.array(2e-3)),
+    st.just(1 + 1j),
+    st.just(10**400),
+)
 PARAMETERS = st.tuples(st.sampled_from(["epsilon", "sigma"]), PARAMETER)
 
 
@@ -354,13 +432,39 @@ P0 = np.diag([0.02**2, 0.02**2, 0.01**2])
 GATE = float(__import__("anglestate.runtime.consistency", fromlist=["chi2_quantile"]).chi2_quantile(0.999, 1))
 Q = np.diag([2e-4**2, 2e-4**2, 2e-4**2])
 BAD_INDICES = [-1, 3, 1000, 1.0, True, "0", None, np.int64(7), 2**70]
-BAD_BEARINGS = [math.nan, math.inf, -math.inf, "0.3", True, None, [0.1], np.array([0.1, 0.2]), 1 + 2j,
-                1e17, -1e300, 2 * MAX_ANGLE]
-BAD_DELTAS = [[0.01, math.nan, 0.0], [math.inf, 0, 0], [0.01, 0.0], [[0.01, 0, 0]], "abc", None,
-              [0.0, 0.0, 1e20], [True, False, True]]
-BAD_COVARIANCES = [np.diag([1e-8, -1e-6, 1e-8]), np.array([[1, 2, 0], [0, 1, 0], [0, 0, 1]]) * 1e-8,
-                   np.full((3, 3), math.nan), np.eye(2), np.eye(3)[None], "x",
-                   np.array([[1e-8, 2e-8, 0], [2e-8, 1e-8, 0], [0, 0, 1e-8]])]
+BAD_BEARINGS = [
+    math.nan,
+    math.inf,
+    -math.inf,
+    "0.3",
+    True,
+    None,
+    [0.1],
+    np.array([0.1, 0.2]),
+    1 + 2j,
+    1e17,
+    -1e300,
+    2 * MAX_ANGLE,
+]
+BAD_DELTAS = [
+    [0.01, math.nan, 0.0],
+    [math.inf, 0, 0],
+    [0.01, 0.0],
+    [[0.01, 0, 0]],
+    "abc",
+    None,
+    [0.0, 0.0, 1e20],
+    [True, False, True],
+]
+BAD_COVARIANCES = [
+    np.diag([1e-8, -1e-6, 1e-8]),
+    np.array([[1, 2, 0], [0, 1, 0], [0, 0, 1]]) * 1e-8,
+    np.full((3, 3), math.nan),
+    np.eye(2),
+    np.eye(3)[None],
+    "x",
+    np.array([[1e-8, 2e-8, 0], [2e-8, 1e-8, 0], [0, 0, 1e-8]]),
+]
 OPERATION = st.one_of(
     st.tuples(st.just("predict"), st.floats(-0.02, 0.02), st.floats(-0.02, 0.02), st.floats(-0.05, 0.05)),
     st.tuples(st.just("update"), st.integers(0, 2), st.floats(-3e-3, 3e-3)),
@@ -370,10 +474,17 @@ OPERATION = st.one_of(
     st.tuples(st.just("bad_delta"), st.sampled_from(range(len(BAD_DELTAS)))),
     st.tuples(st.just("bad_covariance"), st.sampled_from(range(len(BAD_COVARIANCES)))),
     st.tuples(st.just("huge_covariance"), st.sampled_from([1e150, 1e300])),
-    st.tuples(st.just("pose"),),
+    st.tuples(
+        st.just("pose"),
+    ),
 )
-FILTER_RUNS = st.tuples(st.sampled_from(["angular", "pose"]), st.floats(-1.5, 1.5), st.floats(-1.0, 1.0),
-                        st.floats(-math.pi, math.pi), st.lists(OPERATION, min_size=1, max_size=25))
+FILTER_RUNS = st.tuples(
+    st.sampled_from(["angular", "pose"]),
+    st.floats(-1.5, 1.5),
+    st.floats(-1.0, 1.0),
+    st.floats(-math.pi, math.pi),
+    st.lists(OPERATION, min_size=1, max_size=25),
+)
 
 
 def snapshot(ekf):
@@ -424,10 +535,16 @@ def check_filter_run(case, counter):
             continue
         except ValueError as error:
             message = str(error)
-            expected = {"bad_index": "landmark", "bad_bearing": "bearing", "bad_delta": "delta",
-                        "bad_covariance": "delta_covariance", "huge_covariance": "predict"}.get(operation[0])
-            if message.startswith(("update would leave the covariance indefinite",
-                                   "predict would leave the covariance indefinite")):
+            expected = {
+                "bad_index": "landmark",
+                "bad_bearing": "bearing",
+                "bad_delta": "delta",
+                "bad_covariance": "delta_covariance",
+                "huge_covariance": "predict",
+            }.get(operation[0])
+            if message.startswith(
+                ("update would leave the covariance indefinite", "predict would leave the covariance indefinite")
+            ):
                 expected = message[:6]  # numbers beyond double precision after a huge covariance
                 counter["ValueError indefinite after " + operation[0]] += 1
             assert expected is not None, (operation, message)
@@ -435,8 +552,7 @@ def check_filter_run(case, counter):
             assert snapshot(ekf) == before, (operation, message)
             counter["ValueError " + operation[0]] += 1
             continue
-        assert operation[0] in ("predict", "update", "outlier", "pose", "huge_covariance"), \
-            f"{operation} was accepted"
+        assert operation[0] in ("predict", "update", "outlier", "pose", "huge_covariance"), f"{operation} was accepted"
         if operation[0] == "predict":
             truth = np.array(hc.compose(truth, operation[1:]))
         if operation[0] in ("update", "outlier"):
@@ -485,10 +601,11 @@ def test_filter_construction_refuses_hostile_parameters(cls):
         (dict(epsilon="1e-9"), "epsilon must be a positive number"),
         (dict(pose=[0.5, 0.2, 1e17]), r"pose\[2\] \(the heading\) must be at most"),
         (dict(pose=[0.5, math.nan, 0.1]), "pose must be finite"),
-        (dict(pose_covariance=np.eye(3) * 1.7e308), "pose_covariance is too large" if cls is AngularStateEKF
-         else None),
-        (dict(pose_covariance=np.array([[1.7e308, -1.7e308, 0], [1.7e308, 1.7e308, 0], [0, 0, 1]])),
-         "pose_covariance must be symmetric"),
+        (dict(pose_covariance=np.eye(3) * 1.7e308), "pose_covariance is too large" if cls is AngularStateEKF else None),
+        (
+            dict(pose_covariance=np.array([[1.7e308, -1.7e308, 0], [1.7e308, 1.7e308, 0], [0, 0, 1]])),
+            "pose_covariance must be symmetric",
+        ),
         (dict(pose_covariance=-np.eye(3) * 1.7e308), "pose_covariance must be positive semidefinite"),
     ]
     for changes, message in cases:
@@ -548,6 +665,7 @@ def test_overflowing_step_is_refused_and_keeps_the_state(cls):
 
 # ---- 6. scenario files ----------------------------------------------------------------
 
+
 def _toml_string(text):
     """A TOML basic string: JSON's escapes, raw non-ASCII, DEL escaped (TOML forbids it raw)."""
     return json.dumps(text, ensure_ascii=False).replace("\x7f", "\\u007f")
@@ -559,8 +677,11 @@ def _toml_value(value):
     if isinstance(value, int):
         return str(value)
     if isinstance(value, float):
-        return "nan" if math.isnan(value) else ("inf" if value == math.inf else "-inf" if value == -math.inf
-                                                 else repr(value))
+        return (
+            "nan"
+            if math.isnan(value)
+            else ("inf" if value == math.inf else "-inf" if value == -math.inf else repr(value))
+        )
     if isinstance(value, str):
         return _toml_string(value)
     if isinstance(value, (list, tuple)):
@@ -582,30 +703,62 @@ def dump_toml(data):
 
 def default_data():
     import tomllib
+
     return tomllib.loads(DEFAULT_TOML.read_text())
 
 
-KEYS = [(None, k) for k, v in default_data().items() if not isinstance(v, dict)] + [
-    (section, key) for section, table in default_data().items() if isinstance(table, dict) for key in table
-] + [(None, "duration")]
+KEYS = (
+    [(None, k) for k, v in default_data().items() if not isinstance(v, dict)]
+    + [(section, key) for section, table in default_data().items() if isinstance(table, dict) for key in table]
+    + [(None, "duration")]
+)
 HOSTILE_VALUES = st.one_of(
-    st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**20, 10**20), st.booleans(),
-    st.text(max_size=6), st.sampled_from([-8.0, -1, 0, 0.0, 1e-300, 1e300, 10**400, [], [1, 2], [[0, 0]] * 3,
-                                          {"a": 1}, "line", [["x", 1], [2, 3], [4, 5]], [1e-9] * 3]),
-    st.lists(st.floats(-10, 10), max_size=4))
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.integers(-(10**20), 10**20),
+    st.booleans(),
+    st.text(max_size=6),
+    st.sampled_from(
+        [
+            -8.0,
+            -1,
+            0,
+            0.0,
+            1e-300,
+            1e300,
+            10**400,
+            [],
+            [1, 2],
+            [[0, 0]] * 3,
+            {"a": 1},
+            "line",
+            [["x", 1], [2, 3], [4, 5]],
+            [1e-9] * 3,
+        ]
+    ),
+    st.lists(st.floats(-10, 10), max_size=4),
+)
 MUTATION = st.one_of(
     st.tuples(st.just("delete"), st.sampled_from(KEYS)),
     st.tuples(st.just("set"), st.sampled_from(KEYS), HOSTILE_VALUES),
     st.tuples(st.just("negate"), st.sampled_from(KEYS)),
-    st.tuples(st.just("unknown"), st.sampled_from([None, "landmarks", "robot", "sensor", "filter"]),
-              st.text(min_size=1, max_size=6)),
-    st.tuples(st.just("table_as_value"), st.sampled_from(["landmarks", "robot", "odometry", "sensor",
-                                                          "trajectory", "filter"]), HOSTILE_VALUES),
+    st.tuples(
+        st.just("unknown"),
+        st.sampled_from([None, "landmarks", "robot", "sensor", "filter"]),
+        st.text(min_size=1, max_size=6),
+    ),
+    st.tuples(
+        st.just("table_as_value"),
+        st.sampled_from(["landmarks", "robot", "odometry", "sensor", "trajectory", "filter"]),
+        HOSTILE_VALUES,
+    ),
 )
-CROSS_KEY = ("[sensor] rate: expected at most half the odometry rate",
-             "duration: expected a run of at most", "[trajectory] speed: expected a run of at most",
-             "[trajectory] end: expected a point other than start",
-             "[trajectory] points: expected consecutive points to differ")
+CROSS_KEY = (
+    "[sensor] rate: expected at most half the odometry rate",
+    "duration: expected a run of at most",
+    "[trajectory] speed: expected a run of at most",
+    "[trajectory] end: expected a point other than start",
+    "[trajectory] points: expected consecutive points to differ",
+)
 SCRATCH = tempfile.TemporaryDirectory(prefix="anglestate-hostile-")
 
 
@@ -673,19 +826,22 @@ def _replaced(old, new):
 
 
 # Every required key missing, with what was expected.
-REQUIRED = [("name = ", "name", "a string"), ("positions = ", "[landmarks] positions", "three points"),
-            ("wheel_radius = ", "[robot] wheel_radius", "a positive number"),
-            ("base_radius = ", "[robot] base_radius", "a positive number"),
-            ("rate = 100.0", "[odometry] rate", "a positive number (Hz)"),
-            ("noise_gain = 1e-5", "[odometry] noise_gain", "a non-negative number"),
-            ("noise_floor = ", "[odometry] noise_floor", "a non-negative number"),
-            ("rate = 8.0", "[sensor] rate", "a positive number (Hz)"),
-            ("sigma = 1e-4", "[sensor] sigma", "a positive number (rad)"),
-            ('type = "line"', "[trajectory] type", "one of line"),
-            ("speed = 0.5", "[trajectory] speed", "a positive number"),
-            ("start = [-2.5, -1.0]", "[trajectory] start", "a point [x, y]"),
-            ("end = [2.5, 1.5]", "[trajectory] end", "a point [x, y]"),
-            ("initial_sigma = ", "[filter] initial_sigma", "a list of 3 positive numbers")]
+REQUIRED = [
+    ("name = ", "name", "a string"),
+    ("positions = ", "[landmarks] positions", "three points"),
+    ("wheel_radius = ", "[robot] wheel_radius", "a positive number"),
+    ("base_radius = ", "[robot] base_radius", "a positive number"),
+    ("rate = 100.0", "[odometry] rate", "a positive number (Hz)"),
+    ("noise_gain = 1e-5", "[odometry] noise_gain", "a non-negative number"),
+    ("noise_floor = ", "[odometry] noise_floor", "a non-negative number"),
+    ("rate = 8.0", "[sensor] rate", "a positive number (Hz)"),
+    ("sigma = 1e-4", "[sensor] sigma", "a positive number (rad)"),
+    ('type = "line"', "[trajectory] type", "one of line"),
+    ("speed = 0.5", "[trajectory] speed", "a positive number"),
+    ("start = [-2.5, -1.0]", "[trajectory] start", "a point [x, y]"),
+    ("end = [2.5, 1.5]", "[trajectory] end", "a point [x, y]"),
+    ("initial_sigma = ", "[filter] initial_sigma", "a list of 3 positive numbers"),
+]
 
 
 def _drop_line(starting):
@@ -724,22 +880,38 @@ WRONG_VALUES = [
     ('name = "paper-room"', "name = 3", "name: expected a string, got 3"),
     ("start = [-2.5, -1.0]", "start = [-2.5]", "[trajectory] start: expected a point [x, y], got [-2.5]"),
     ("start = [-2.5, -1.0]", 'start = ["a", 1]', "[trajectory] start[0]: expected a number, got 'a'"),
-    ("initial_sigma = [0.01, 0.01, 0.005]", "initial_sigma = [0.01, -0.01, 0.005]",
-     "[filter] initial_sigma[1]: expected a positive number, got -0.01"),
-    ("wheel_radius_error = [0.0, 0.005, 0.0]", "wheel_radius_error = [0.0, -1.0, 0.0]",
-     "[robot] wheel_radius_error: expected relative errors above -1"),
+    (
+        "initial_sigma = [0.01, 0.01, 0.005]",
+        "initial_sigma = [0.01, -0.01, 0.005]",
+        "[filter] initial_sigma[1]: expected a positive number, got -0.01",
+    ),
+    (
+        "wheel_radius_error = [0.0, 0.005, 0.0]",
+        "wheel_radius_error = [0.0, -1.0, 0.0]",
+        "[robot] wheel_radius_error: expected relative errors above -1",
+    ),
     ('heading = "tangent"', 'heading = "north"', "[trajectory] heading: expected one of tangent, fixed"),
     ("seed = 1", "seed = 1\nduration = -5.0", "duration: expected a positive number, got -5.0"),
     ("seed = 1", "seed = 1\nduration = 1e9", "duration: expected a run of at most 1e+07 odometry ticks"),
     ("speed = 0.5", "speed = 1e-9", "[trajectory] speed: expected a run of at most 1e+07 odometry ticks"),
-    ("seed = 1", "seed = 1\nduration = 99999999999999999999",
-     "duration: expected a run of at most 1e+07 odometry ticks"),
+    (
+        "seed = 1",
+        "seed = 1\nduration = 99999999999999999999",
+        "duration: expected a run of at most 1e+07 odometry ticks",
+    ),
     ("sigma = 1e-4", "sigma = 1" + "0" * 400, "[sensor] sigma: expected a finite number, got 1000"),
-    ("[robot]", "[robot]\n\"bad\\nkey\" = 1", "[robot] 'bad\\nkey': unknown key (expected one of: "),
-    ("[sensor]", "[sensor]\nsigmaa = 2", "[sensor] sigmaa: unknown key (expected one of: initial_angle, range, rate, sigma)"),
+    ("[robot]", '[robot]\n"bad\\nkey" = 1', "[robot] 'bad\\nkey': unknown key (expected one of: "),
+    (
+        "[sensor]",
+        "[sensor]\nsigmaa = 2",
+        "[sensor] sigmaa: unknown key (expected one of: initial_angle, range, rate, sigma)",
+    ),
     ("[landmarks]", "landmarks = 3\n[other]", "[landmarks]: expected a table, got 3"),
-    ("positions = [[0.0, 4.0], [-3.5, -2.0], [3.5, -2.0]]", "positions = [" + ", ".join(["[0.0, 1.0]"] * 500) + "]",
-     "[landmarks] positions: expected three points [[x, y], ...], got [[0.0, 1.0], [0.0, 1.0]"),
+    (
+        "positions = [[0.0, 4.0], [-3.5, -2.0], [3.5, -2.0]]",
+        "positions = [" + ", ".join(["[0.0, 1.0]"] * 500) + "]",
+        "[landmarks] positions: expected three points [[x, y], ...], got [[0.0, 1.0], [0.0, 1.0]",
+    ),
 ]
 
 
@@ -755,7 +927,7 @@ def test_wrong_values_name_file_key_and_expectation(tmp_path, old, new, message)
 
 def test_files_that_are_not_toml_text(tmp_path):
     binary = tmp_path / "binary.toml"
-    binary.write_bytes(b"name = \"x\"\n\xff\xfe\x00garbage")
+    binary.write_bytes(b'name = "x"\n\xff\xfe\x00garbage')
     with pytest.raises(ScenarioError, match=r"binary.toml: not a UTF-8 text file \(byte 11\)"):
         load_scenario(binary)
     with pytest.raises(ScenarioError, match="cannot read the scenario"):
@@ -763,15 +935,19 @@ def test_files_that_are_not_toml_text(tmp_path):
     empty = _write(tmp_path, "", "empty.toml")
     with pytest.raises(ScenarioError, match=r"empty.toml: name: missing key, expected a string"):
         load_scenario(empty)
-    broken = _write(tmp_path, "name = \"x\n[landmarks", "broken.toml")
+    broken = _write(tmp_path, 'name = "x\n[landmarks', "broken.toml")
     with pytest.raises(ScenarioError, match="broken.toml: not valid TOML") as info:
         load_scenario(broken)
     assert "\n" not in str(info.value)
 
 
 def _simulate(args, timeout=120):
-    return subprocess.run([sys.executable, "-m", "anglestate.runtime.cli", "simulate", "--no-progress", *args],
-                          capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "anglestate.runtime.cli", "simulate", "--no-progress", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 @pytest.mark.parametrize("where", ["file", "under_file", "proc"])
@@ -782,8 +958,9 @@ def test_unwritable_output_folder_fails_before_any_work(tmp_path, where):
     result = _simulate(["--runs", "500", "--output", str(output)], timeout=60)
     assert result.returncode != 0
     lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith(f"anglestate: cannot write to the output folder {output}: "), \
+    assert len(lines) == 1 and lines[0].startswith(f"anglestate: cannot write to the output folder {output}: "), (
         result.stderr
+    )
     assert result.stdout == ""  # no table: nothing ran
 
 
@@ -799,6 +976,7 @@ def test_cli_reports_a_too_long_run_in_one_line(tmp_path):
 # row, a pose that reproduces the bearings, or a ValueError naming the argument; each was
 # a strict xfail until fixed (the consistency flag and landmark clearance in
 # derive/triangulation.py, the relative epsilon in runtime/triangulation.py).
+
 
 def _acceptable(pose, values, landmarks, truth=None, tolerance=1e-6):
     """NaN, or a pose that reproduces the bearings (and the truth, if given)."""
@@ -823,8 +1001,13 @@ def test_inconsistent_bearings_are_nan():
 def test_robot_on_a_large_flat_circle_is_nan():
     """Fixed with the consistency flag: was landmark 2's position (~100 m off) for a robot
     on the circle through a flat layout, |D| = 1.1e-9 > epsilon."""
-    landmarks = np.array([[-0.15526665519057659, -3.616679642089329], [-7.330623267227761, 1.5498990595904125],
-                          [-8.850373432615552, 2.6488222599017774]])
+    landmarks = np.array(
+        [
+            [-0.15526665519057659, -3.616679642089329],
+            [-7.330623267227761, 1.5498990595904125],
+            [-8.850373432615552, 2.6488222599017774],
+        ]
+    )
     truth = np.array([77.3740843624164, -57.20100563577216, 0.0])
     values = bearings_from_pose(truth, landmarks)
     pose = triangulate(values, landmarks)
@@ -835,9 +1018,14 @@ def test_robot_near_the_circle_of_a_huge_layout_is_nan():
     """Fixed by the relative epsilon (|D| <= epsilon·ℓ²): |D| scales with the layout's size
     squared, and with an absolute threshold a robot 1e-12 (relative) off the circle through
     a 1e6 m layout (|D| = 1.5e-4) got landmark 2's position, 8.5e5 m off."""
-    landmarks = np.array([[124081.6337645716, -809983.2318738182], [122522.8618673455, -148468.24597907803],
-                          [-409863.4423961762, -960852.909468114]])
-    truth = np.array([-7.291864430109448e+05, -3.018806719723691e+05, 8.202515811895057e-01])
+    landmarks = np.array(
+        [
+            [124081.6337645716, -809983.2318738182],
+            [122522.8618673455, -148468.24597907803],
+            [-409863.4423961762, -960852.909468114],
+        ]
+    )
+    truth = np.array([-7.291864430109448e05, -3.018806719723691e05, 8.202515811895057e-01])
     values = bearings_from_pose(truth, landmarks)
     pose = triangulate(values, landmarks)
     assert _acceptable(pose, values, landmarks, truth, tolerance=1.0), pose
@@ -864,12 +1052,18 @@ def test_known_huge_bearing_is_nan():
 def test_robot_on_the_line_of_collinear_landmarks_is_nan():
     """Fixed with the consistency flag: was a pose 1e16 m away for a robot on the line
     through (nearly) collinear landmarks, |D| ~ 10."""
-    landmarks = np.array([[3.108692506825181, -4.0421311298041225], [3.7526313773387567, -2.6439097709940134],
-                          [7.212345683781637, 4.868366098905273]])
+    landmarks = np.array(
+        [
+            [3.108692506825181, -4.0421311298041225],
+            [3.7526313773387567, -2.6439097709940134],
+            [7.212345683781637, 4.868366098905273],
+        ]
+    )
     values = np.array([-2.1844806403253973, 0.9571120132643958, 0.9571120132643955])
     pose = triangulate(values, landmarks)
-    assert _acceptable(pose, values, landmarks, np.array([3.465785403013673, -3.2667548675637392,
-                                                          0.182098788959149]), tolerance=1.0), pose
+    assert _acceptable(
+        pose, values, landmarks, np.array([3.465785403013673, -3.2667548675637392, 0.182098788959149]), tolerance=1.0
+    ), pose
 
 
 def test_broadcast_mismatch_names_the_arguments():

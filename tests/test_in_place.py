@@ -43,8 +43,7 @@ def test_in_place_kernel_is_bit_identical_to_the_expression_kernel(name, per_row
         expected = getattr(generated, name)(bearings, landmarks, *extra)
         out = tuple(np.full(e.shape, 7.0) for e in expected)
         work = getattr(generated, name + "_workspace")(n + 10)  # views of a larger workspace
-        got = getattr(generated, name + "_into")(bearings, landmarks, *extra, out=out,
-                                                 work=tuple(w[:n] for w in work))
+        got = getattr(generated, name + "_into")(bearings, landmarks, *extra, out=out, work=tuple(w[:n] for w in work))
     assert got is out
     for e, g in zip(expected, got):
         assert np.array_equal(_bits(e), _bits(g))
@@ -67,8 +66,12 @@ def test_runtime_in_place_batches_match_row_by_row(monkeypatch):
     assert n >= rt.IN_PLACE_ROWS
     bearings = _hostile_rows(rng, n)
     landmarks = [[0.0, 0.0], [4.0, 0.5], [1.0, 3.0]]
-    for function, extra in ((rt.triangulate, ()), (rt.triangulate_with_jacobian, ()),
-                            (rt.pose_covariance, (0.01,)), (rt.pose_bias, ([0.01, 0.02, 0.005],))):
+    for function, extra in (
+        (rt.triangulate, ()),
+        (rt.triangulate_with_jacobian, ()),
+        (rt.pose_covariance, (0.01,)),
+        (rt.pose_bias, ([0.01, 0.02, 0.005],)),
+    ):
         batched = function(bearings, landmarks, *extra)
         batched = batched if isinstance(batched, tuple) else (batched,)
         for k in range(0, n, 7):
@@ -100,8 +103,9 @@ def _printed(statements, codes):
 def _run(lowered, a, c, size):
     """Execute the lowered body as the template would; returns y (rows, size)."""
     rows = len(a)
-    work = ([np.empty(rows) for _ in range(lowered.buffers["float"])]
-            + [np.empty(rows, dtype=bool) for _ in range(lowered.buffers["bool"])])
+    work = [np.empty(rows) for _ in range(lowered.buffers["float"])] + [
+        np.empty(rows, dtype=bool) for _ in range(lowered.buffers["bool"])
+    ]
     y = np.empty((rows, size))
     namespace = {"np": np, "a": a, "c": c, "out_y": y, **dict(zip(lowered.names, work))}
     for line in [f"{name} = {code}" for name, code in lowered.plain] + lowered.calls:
@@ -111,8 +115,12 @@ def _run(lowered, a, c, size):
 
 def test_lowering_keeps_the_evaluation_order_and_reuses_buffers():
     """a*b*c and a*(b*c) round differently; the lowered code must round as Python does."""
-    statements = [("t0", "a_0*a_1*a_2"), ("t1", "a_0*(a_1*a_2)"), ("t2", "c_0 + c_1*2.0"),
-                  ("t3", "-t0 + t1/t2 - np.abs(a_2 - t2)")]
+    statements = [
+        ("t0", "a_0*a_1*a_2"),
+        ("t1", "a_0*(a_1*a_2)"),
+        ("t2", "c_0 + c_1*2.0"),
+        ("t3", "-t0 + t1/t2 - np.abs(a_2 - t2)"),
+    ]
     lowered = in_place.lower(_printed(statements, ["t0", "t1", "t3", "t2", "t0 - t1"]), "a")
     rng = np.random.default_rng(0)
     a, c = rng.uniform(0.1, 3, (1000, 3)), np.array([0.3, 0.7])

@@ -16,15 +16,14 @@ import os
 
 import numpy as np
 import pytest
+from fuzz import build as fb
+from fuzz import hostile_cases as hc
 
 from anglestate.runtime import simulator
 from anglestate.runtime.consistency import chi2_quantile
 from anglestate.runtime.filters import AngularStateEKF, PoseEKF
 from anglestate.runtime.scenario import default_scenario
 from anglestate.runtime.triangulation import bearings_from_pose, wrap_angle
-
-from fuzz import build as fb
-from fuzz import hostile_cases as hc
 
 C_STEPS = int(os.environ.get("ANGLESTATE_LONG_RUN_STEPS", "1000000"))
 PYTHON_STEPS = int(os.environ.get("ANGLESTATE_PYTHON_RUN_STEPS", "20000"))
@@ -54,9 +53,21 @@ def test_c_filter_long_run(precision, tmp_path):
     from cbuild import compiler, run_compiler
 
     binary = tmp_path / f"long_run_{precision}"
-    run_compiler([*fb.WARNINGS, "-Werror", "-O2", *(["-DANGLESTATE_USE_FLOAT"] if precision == "float" else []),
-                  f"-I{fb.GENERATED_C}", f"-I{fb.FILTER_C.parent}", fb.FUZZ / "long_run.c", *fb.sources(),
-                  "-o", binary, "-lm"])
+    run_compiler(
+        [
+            *fb.WARNINGS,
+            "-Werror",
+            "-O2",
+            *(["-DANGLESTATE_USE_FLOAT"] if precision == "float" else []),
+            f"-I{fb.GENERATED_C}",
+            f"-I{fb.FILTER_C.parent}",
+            fb.FUZZ / "long_run.c",
+            *fb.sources(),
+            "-o",
+            binary,
+            "-lm",
+        ]
+    )
     assert compiler()
     result = fb.run([binary, C_STEPS, 20260612], timeout=600)
     fb.require_clean(result, f"long run ({precision})")
@@ -107,8 +118,10 @@ BAD_CALLS = [
     (lambda ekf: ekf.predict([0.005, 0.0, math.inf], Q), "delta must be finite"),
     (lambda ekf: ekf.predict([0.005, 0.0, 0.004], np.diag([4e-8, -4e-8, 4e-8])), "must be positive semidefinite"),
     (lambda ekf: ekf.predict([0.005, 0.0, 0.004], Q + np.eye(3, k=1) * 1e-8), "must be symmetric"),
-    (lambda ekf: ekf.predict([0.005, 0.0, 0.004], np.array([[1, 2, 0], [2, 1, 0], [0, 0, 1]]) * 4e-8),
-     "must be positive semidefinite"),
+    (
+        lambda ekf: ekf.predict([0.005, 0.0, 0.004], np.array([[1, 2, 0], [2, 1, 0], [0, 0, 1]]) * 4e-8),
+        "must be positive semidefinite",
+    ),
     (lambda ekf: ekf.predict([0.005, 0.0, 0.004], np.full((3, 3), math.nan)), "must be finite"),
 ]
 
@@ -123,8 +136,9 @@ def test_python_filter_long_run(cls):
     c = TWIST[2] * DT
     true_delta = np.array([TWIST[0] * DT * math.sin(c) / c, TWIST[0] * DT * (1 - math.cos(c)) / c, c])
     p0 = np.diag([4e-4, 4e-4, 1e-4])
-    ekf = cls(LANDMARKS, _true_pose(0) + rng.normal(0, np.sqrt(np.diag(p0))), p0, SIGMA,
-              gate_probability=GATE_PROBABILITY)
+    ekf = cls(
+        LANDMARKS, _true_pose(0) + rng.normal(0, np.sqrt(np.diag(p0))), p0, SIGMA, gate_probability=GATE_PROBABILITY
+    )
     covariances = np.empty((steps, 3, 3))
     pose_covariances = np.empty((steps, 3, 3))
     errors = np.empty((steps, 3))
@@ -166,10 +180,12 @@ def test_python_filter_long_run(cls):
         np.linalg.cholesky(matrices)  # raises unless every one is positive definite
     warm = slice(1000, None)
     nees = np.einsum("ni,ni->n", errors[warm], np.linalg.solve(pose_covariances[warm], errors[warm][..., None])[..., 0])
-    print(f"\n{cls.__name__}, {steps} steps: {detections} detections, {outliers} outliers "
-          f"({outliers_rejected} rejected), {inliers_rejected} good ones rejected, {refused} bad calls "
-          f"refused, mean NEES {nees.mean():.3f}, eigenvalues of P in "
-          f"[{np.linalg.eigvalsh(covariances)[:, 0].min():.3g}, {np.linalg.eigvalsh(covariances)[:, 2].max():.3g}]")
+    print(
+        f"\n{cls.__name__}, {steps} steps: {detections} detections, {outliers} outliers "
+        f"({outliers_rejected} rejected), {inliers_rejected} good ones rejected, {refused} bad calls "
+        f"refused, mean NEES {nees.mean():.3f}, eigenvalues of P in "
+        f"[{np.linalg.eigvalsh(covariances)[:, 0].min():.3g}, {np.linalg.eigvalsh(covariances)[:, 2].max():.3g}]"
+    )
     assert outliers > 0 and outliers_rejected == outliers
     assert inliers_rejected <= max(3, 0.005 * detections)
     assert refused == len(BAD_CALLS) * (steps // 1001)
@@ -177,6 +193,7 @@ def test_python_filter_long_run(cls):
 
 
 # ---- time going backwards -------------------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def run():
@@ -212,8 +229,11 @@ def test_tick_times_going_backwards_are_refused_with_the_offending_entry(run):
 def test_detection_times_going_backwards_are_refused_with_the_offending_entry(run):
     detection_times = run.detection_times.copy()
     detection_times[[10, 11]] = detection_times[[11, 10]]
-    with pytest.raises(ValueError, match=r"time goes backwards: detection_times\[11\] = .* is before "
-                                         r"detection_times\[10\]"):
+    with pytest.raises(
+        ValueError,
+        match=r"time goes backwards: detection_times\[11\] = .* is before "
+        r"detection_times\[10\]",
+    ):
         _edited(run, detection_times=detection_times)
     detection_times = run.detection_times.copy()
     detection_times[5] = run.times[run.detection_ticks[5] + 1] + 0.05  # after its tick
@@ -230,14 +250,17 @@ def test_detection_times_going_backwards_are_refused_with_the_offending_entry(ru
         _edited(run, deltas=run.deltas[:-2])
 
 
-@pytest.mark.parametrize("duration, message", [
-    (-5.0, "duration must be a positive finite number of seconds, got -5.0"),
-    (0.0, "duration must be a positive finite number of seconds, got 0.0"),
-    (math.nan, "duration must be a positive finite number of seconds, got nan"),
-    (math.inf, "duration must be a positive finite number of seconds, got inf"),
-    ("10", "duration must be a positive finite number of seconds, got '10'"),
-    (1e6, r"duration: 1e\+06 s at 100 Hz is 1e\+08 odometry ticks, more than the 1e\+07"),
-])
+@pytest.mark.parametrize(
+    "duration, message",
+    [
+        (-5.0, "duration must be a positive finite number of seconds, got -5.0"),
+        (0.0, "duration must be a positive finite number of seconds, got 0.0"),
+        (math.nan, "duration must be a positive finite number of seconds, got nan"),
+        (math.inf, "duration must be a positive finite number of seconds, got inf"),
+        ("10", "duration must be a positive finite number of seconds, got '10'"),
+        (1e6, r"duration: 1e\+06 s at 100 Hz is 1e\+08 odometry ticks, more than the 1e\+07"),
+    ],
+)
 def test_simulator_refuses_a_bad_duration_before_any_work(duration, message):
     with pytest.raises(ValueError, match=message):
         simulator.simulate_run(default_scenario(), 0, duration=duration)

@@ -19,8 +19,7 @@ def _fd_jacobian(odometry, increments, h=1e-6):
     for j in range(3):
         step = np.zeros(3)
         step[j] = h
-        columns.append((odometry.increment(increments + step)[0]
-                        - odometry.increment(increments - step)[0]) / (2 * h))
+        columns.append((odometry.increment(increments + step)[0] - odometry.increment(increments - step)[0]) / (2 * h))
     return np.stack(columns, axis=1)
 
 
@@ -44,8 +43,7 @@ def test_pure_translation_along_x(gamma):
     distance = 0.4
     # r·Δφj = −sin αj·Δx for a straight move along the body x axis.
     increments = -np.sin(_alphas(gamma)) * distance / R_WHEEL
-    np.testing.assert_allclose(odometry.wheel_rates([distance, 0.0, 0.0]), increments,
-                               rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(odometry.wheel_rates([distance, 0.0, 0.0]), increments, rtol=1e-14, atol=1e-14)
     delta, _ = odometry.increment(increments)
     np.testing.assert_allclose(delta, [distance, 0.0, 0.0], atol=1e-15)
     ros2 = OmniwheelOdometry(R_WHEEL, R_BASE, gamma, convention="ros2")
@@ -98,11 +96,9 @@ def test_twist_and_wheel_rates_are_inverse(convention):
     for gamma in GAMMAS:
         odometry = OmniwheelOdometry(R_WHEEL, R_BASE, gamma, convention=convention)
         twists = rng.normal(size=(4, 5, 3))
-        np.testing.assert_allclose(odometry.twist(odometry.wheel_rates(twists)), twists,
-                                   rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(odometry.twist(odometry.wheel_rates(twists)), twists, rtol=1e-12, atol=1e-14)
         rates = rng.normal(size=(10, 3))
-        np.testing.assert_allclose(odometry.wheel_rates(odometry.twist(rates)), rates,
-                                   rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(odometry.wheel_rates(odometry.twist(rates)), rates, rtol=1e-12, atol=1e-14)
         assert odometry.twist([1.0, 2.0, 3.0]).shape == (3,)
 
 
@@ -110,8 +106,7 @@ def test_twist_and_wheel_rates_are_inverse(convention):
 def test_covariance_is_the_propagated_encoder_noise(convention):
     rng = np.random.default_rng(7)
     k, floor = 3e-4, 2e-8
-    odometry = OmniwheelOdometry(R_WHEEL, R_BASE, 0.9, noise_gain=k, noise_floor=floor,
-                                 convention=convention)
+    odometry = OmniwheelOdometry(R_WHEEL, R_BASE, 0.9, noise_gain=k, noise_floor=floor, convention=convention)
     for increments in [np.zeros(3), np.array([1.0, 1.0, 1.0]), *rng.normal(scale=3, size=(6, 3))]:
         delta, covariance = odometry.increment(increments)
         assert delta.shape == (3,) and covariance.shape == (3, 3)
@@ -119,8 +114,7 @@ def test_covariance_is_the_propagated_encoder_noise(convention):
         assert np.linalg.eigvalsh(covariance).min() > 0
         jacobian = _fd_jacobian(odometry, increments)
         expected = jacobian @ np.diag(k * np.abs(increments) + floor) @ jacobian.T
-        np.testing.assert_allclose(covariance, expected, rtol=1e-6,
-                                   atol=1e-6 * np.abs(expected).max())
+        np.testing.assert_allclose(covariance, expected, rtol=1e-6, atol=1e-6 * np.abs(expected).max())
     # No noise, no covariance; the defaults are small but positive.
     silent = OmniwheelOdometry(R_WHEEL, R_BASE, noise_gain=0, noise_floor=0.0)
     assert not silent.increment([1.0, 2.0, 3.0])[1].any()
@@ -137,8 +131,7 @@ def test_covariance_is_consistent_in_monte_carlo():
     delta, covariance = odometry.increment(increments)
     sigma = np.sqrt(k * np.abs(increments) + floor)
     runs = 2000
-    errors = np.array([odometry.increment(increments + sigma * rng.normal(size=3))[0] - delta
-                       for _ in range(runs)])
+    errors = np.array([odometry.increment(increments + sigma * rng.normal(size=3))[0] - delta for _ in range(runs)])
     average = cs.nees(errors, covariance).mean()
     low, high = cs.nees_bounds(runs, 3, 0.999)
     assert low < average < high
@@ -177,10 +170,22 @@ def test_constructor_refuses_bad_arguments(change, name):
         assert str(change[name]) in str(info.value)  # the offending value is shown
 
 
-@pytest.mark.parametrize("increments", [
-    [1.0, 2.0], [1.0, 2.0, 3.0, 4.0], [[1.0, 2.0]], [1.0, np.nan, 3.0], [np.inf, 0, 0],
-    [1 + 1j, 0, 0], [True, False, True], ["a", "b", "c"], 1.0, None, [[1, 2], [3]],
-])
+@pytest.mark.parametrize(
+    "increments",
+    [
+        [1.0, 2.0],
+        [1.0, 2.0, 3.0, 4.0],
+        [[1.0, 2.0]],
+        [1.0, np.nan, 3.0],
+        [np.inf, 0, 0],
+        [1 + 1j, 0, 0],
+        [True, False, True],
+        ["a", "b", "c"],
+        1.0,
+        None,
+        [[1, 2], [3]],
+    ],
+)
 def test_increment_refuses_bad_increments(increments):
     odometry = OmniwheelOdometry(R_WHEEL, R_BASE)
     with pytest.raises(ValueError, match="wheel_angle_increments"):

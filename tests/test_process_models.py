@@ -20,15 +20,15 @@ from anglestate.runtime.triangulation import bearings_from_pose, wrap_angle
 
 SEED = 20240917
 SAMPLES = 1500
-UNIT_ROUNDOFF = 2.0 ** -53
+UNIT_ROUNDOFF = 2.0**-53
 
 NEW_CHECKS = [
-    checks.check_angular_state_predict,         # geometry, F and G vs FD
-    checks.check_pose_ekf_fd,                   # pose ⊕ Δ Jacobians, bearing row vs FD
-    checks.check_omniwheel_jacobian_fd,         # ∂Δ/∂Δφ vs FD, every rotation class
-    checks.check_omniwheel_covariance,          # Σ_Δ = J diag(k|Δφ| + floor) Jᵀ
+    checks.check_angular_state_predict,  # geometry, F and G vs FD
+    checks.check_pose_ekf_fd,  # pose ⊕ Δ Jacobians, bearing row vs FD
+    checks.check_omniwheel_jacobian_fd,  # ∂Δ/∂Δφ vs FD, every rotation class
+    checks.check_omniwheel_covariance,  # Σ_Δ = J diag(k|Δφ| + floor) Jᵀ
     checks.check_omniwheel_kinematics_inverse,  # twist ∘ wheel rates = identity
-    checks.check_omniwheel_integration,         # Δ vs quadrature; half steps compose
+    checks.check_omniwheel_integration,  # Δ vs quadrature; half steps compose
 ]
 
 
@@ -50,9 +50,13 @@ def test_check_passes(check):
 def test_autodiff_rows_pass():
     rows = cm.process_model_autodiff_checks(samples=SAMPLES, seed=SEED)
     names = {row.name for row in rows}
-    assert {"angular-state F vs casadi AD", "angular-state G vs casadi AD",
-            "pose ⊕ Δ Jacobians vs casadi AD", "bearing Jacobian row vs casadi AD",
-            "omniwheel ∂Δ/∂Δφ vs casadi AD"} <= names
+    assert {
+        "angular-state F vs casadi AD",
+        "angular-state G vs casadi AD",
+        "pose ⊕ Δ Jacobians vs casadi AD",
+        "bearing Jacobian row vs casadi AD",
+        "omniwheel ∂Δ/∂Δφ vs casadi AD",
+    } <= names
     for row in rows:
         assert row.samples >= 1000, row
         assert row.passed, row
@@ -61,15 +65,21 @@ def test_autodiff_rows_pass():
 def test_verify_lists_the_process_model_rows():
     rows = checks.run_all(samples=200, seed=SEED, monte_carlo=20_000, configurations=2)
     names = [row.name for row in rows]
-    for expected in ("angular-state F vs central FD of θ'", "angular-state F vs casadi AD",
-                     "omniwheel ∂Δ/∂Δφ vs central FD of Δ", "omniwheel ∂Δ/∂Δφ vs casadi AD",
-                     "bearing Jacobian row vs central FD", "omniwheel Δ(Δφ/2) ⊕ Δ(Δφ/2) = Δ(Δφ)"):
+    for expected in (
+        "angular-state F vs central FD of θ'",
+        "angular-state F vs casadi AD",
+        "omniwheel ∂Δ/∂Δφ vs central FD of Δ",
+        "omniwheel ∂Δ/∂Δφ vs casadi AD",
+        "bearing Jacobian row vs central FD",
+        "omniwheel Δ(Δφ/2) ⊕ Δ(Δφ/2) = Δ(Δφ)",
+    ):
         assert expected in names
     assert len(set(names)) == len(names)
     assert all(row.passed for row in rows), checks.format_table(rows)
 
 
 # ---------------------------------------------------------------- angular-state prediction
+
 
 def _angular_inputs(n, seed, sigma=0.05):
     rng = np.random.default_rng(seed)
@@ -80,10 +90,9 @@ def _angular_inputs(n, seed, sigma=0.05):
 def test_state_jacobian_is_not_diagonal():
     # Off-diagonal F comes only through d(θ): ∂θi'/∂di·∂di/∂θk, with ∂θi'/∂di ∝ |Δ|.
     landmarks, _, bearings, delta = _angular_inputs(2000, SEED)
-    _, state_jacobian, _, _ = generated_angular_state.angular_state_predict(
-        bearings, landmarks.reshape(-1, 6), delta)
+    _, state_jacobian, _, _ = generated_angular_state.angular_state_predict(bearings, landmarks.reshape(-1, 6), delta)
     off_diagonal = np.abs(state_jacobian * (1 - np.eye(3))).max(axis=(-1, -2))
-    assert np.median(off_diagonal) > 1e-2     # measured ≈ 0.06 at σ_Δ = 0.05
+    assert np.median(off_diagonal) > 1e-2  # measured ≈ 0.06 at σ_Δ = 0.05
     assert (off_diagonal > 1e-6).mean() > 0.99
 
 
@@ -92,12 +101,12 @@ def test_zero_displacement_gives_identity_and_the_continuous_model():
     # continuous model dθ/dt = (u sinθ − v cosθ)/d − ω of mathematics.md, d the true distance.
     landmarks, poses, bearings, _ = _angular_inputs(1000, SEED + 1)
     predicted, state_jacobian, noise_jacobian, _ = generated_angular_state.angular_state_predict(
-        bearings, landmarks.reshape(-1, 6), np.zeros((1000, 3)))
+        bearings, landmarks.reshape(-1, 6), np.zeros((1000, 3))
+    )
     assert np.abs(wrap_angle(predicted - bearings)).max() < 1e-13
     assert np.abs(state_jacobian - np.eye(3)).max() < 1e-12
     distance = np.linalg.norm(landmarks - poses[:, None, :2], axis=-1)
-    expected = np.stack([np.sin(bearings) / distance, -np.cos(bearings) / distance,
-                         -np.ones_like(bearings)], axis=-1)
+    expected = np.stack([np.sin(bearings) / distance, -np.cos(bearings) / distance, -np.ones_like(bearings)], axis=-1)
     assert np.abs(noise_jacobian - expected).max() < 1e-12
 
 
@@ -125,8 +134,9 @@ def test_noise_jacobian_with_a_swapped_column_fails(monkeypatch):
         return predicted, state_jacobian, noise_jacobian[..., [1, 0, 2]], reliability
 
     monkeypatch.setattr(generated_angular_state, "angular_state_predict", swapped)
-    assert not _by_name(checks.check_angular_state_predict(
-        np.random.default_rng(SEED), 300))["angular-state G vs central FD of θ'"].passed
+    assert not _by_name(checks.check_angular_state_predict(np.random.default_rng(SEED), 300))[
+        "angular-state G vs central FD of θ'"
+    ].passed
     assert not _by_name(cm.process_model_autodiff_checks(300, SEED))["angular-state G vs casadi AD"].passed
 
 
@@ -138,6 +148,7 @@ def test_casadi_model_differentiates_through_the_triangulation():
 
 
 # ---------------------------------------------------------------- pose EKF
+
 
 def test_transposed_compose_jacobian_fails(monkeypatch):
     real = generated_pose_ekf.pose_compose
@@ -161,11 +172,13 @@ def test_bearing_jacobian_sign_error_fails(monkeypatch):
         return value, jacobian * np.array([1.0, -1.0, 1.0])
 
     monkeypatch.setattr(generated_pose_ekf, "bearing_to_landmark", wrong_sign)
-    assert not _by_name(checks.check_pose_ekf_fd(
-        np.random.default_rng(SEED), 300))["bearing Jacobian row vs central FD"].passed
+    assert not _by_name(checks.check_pose_ekf_fd(np.random.default_rng(SEED), 300))[
+        "bearing Jacobian row vs central FD"
+    ].passed
 
 
 # ---------------------------------------------------------------- omniwheel
+
 
 def _omniwheel(n, seed):
     rng = np.random.default_rng(seed)
@@ -178,11 +191,11 @@ def test_omniwheel_inputs_cover_the_sinc_branches():
     delta, _, _ = generated_omniwheel.omniwheel_displacement(increments, geometry, noise)
     c = delta[:, 2]
     kind = np.arange(2000) % len(checks.OMNIWHEEL_ROTATION_CLASSES)
-    assert np.all(c[kind == 0] == 0.0)                       # exactly no rotation
+    assert np.all(c[kind == 0] == 0.0)  # exactly no rotation
     assert (np.hypot(delta[kind == 0, 0], delta[kind == 0, 1]) > 0).all()  # but translating
     tiny = np.abs(c[kind == 1])
     assert tiny.min() > 0 and tiny.max() < 1e-8
-    for x in (np.abs(c), np.abs(c) / 2):                     # sinc(c) and sinc(c/2)
+    for x in (np.abs(c), np.abs(c) / 2):  # sinc(c) and sinc(c/2)
         assert (x[kind >= 2] < 0.1).sum() > 100 and (x[kind >= 2] >= 0.1).sum() > 100
     at_switch = np.abs(c[kind == 3])
     near = np.abs(at_switch - 0.1) < 1e-6
@@ -211,7 +224,7 @@ def _reference_sinc(x):
         return 1.0, 0.0
     with mpmath.workdps(40 + int(2 * max(0.0, -np.log10(abs(x))))):
         v = mpmath.mpf(float(x))
-        return float(mpmath.sin(v) / v), float((v * mpmath.cos(v) - mpmath.sin(v)) / v ** 2)
+        return float(mpmath.sin(v) / v), float((v * mpmath.cos(v) - mpmath.sin(v)) / v**2)
 
 
 def test_sinc_helpers_match_mpmath():
@@ -223,8 +236,7 @@ def test_sinc_helpers_match_mpmath():
     just above the switch is *not* good to 1e-14 (more series terms and a higher switch
     would be)."""
     rng = np.random.default_rng(SEED)
-    below = np.concatenate([10.0 ** rng.uniform(-300, -1.0001, 400),
-                            np.nextafter(0.1, 0.0) - np.arange(100) * 1e-17])
+    below = np.concatenate([10.0 ** rng.uniform(-300, -1.0001, 400), np.nextafter(0.1, 0.0) - np.arange(100) * 1e-17])
     above = np.concatenate([rng.uniform(0.1, 2.0, 400), 0.1 + np.arange(100) * 1e-17])
     for points in (below, above):
         points *= rng.choice([-1.0, 1.0], points.size)
@@ -245,11 +257,11 @@ def test_sinc_helpers_match_mpmath():
 def test_fd_and_ad_detect_a_wrong_sinc_derivative(monkeypatch):
     real = generated_omniwheel._sinc_derivative
 
-    def short_series(x):   # drops the x⁵ and x⁷ terms: 1.2e-8 relative at 0.1, series side only
+    def short_series(x):  # drops the x⁵ and x⁷ terms: 1.2e-8 relative at 0.1, series side only
         x = np.asarray(x, dtype=float)
         return np.where(np.abs(x) < 0.1, x * (-1.0 / 3.0 + x * x / 30.0), real(x))
 
-    def series_everywhere(x):   # wrong on the quotient side only
+    def series_everywhere(x):  # wrong on the quotient side only
         x = np.asarray(x, dtype=float)
         x2 = x * x
         return x * (-1.0 / 3.0 + x2 * (1.0 / 30.0 + x2 * (-1.0 / 840.0 + x2 / 45360.0)))
@@ -286,8 +298,12 @@ def test_ros_sign_convention_negates_the_rotation():
     scale = np.abs(twist[:, :2]).max(-1) + np.abs(twist[:, 2])
     assert (np.abs(round_trip).max(-1) / scale).max() < 1e-14
     c = forward[:, 2:]
-    rotated = np.column_stack([np.cos(c[:, 0]) * forward[:, 0] + np.sin(c[:, 0]) * forward[:, 1],
-                               -np.sin(c[:, 0]) * forward[:, 0] + np.cos(c[:, 0]) * forward[:, 1]])
+    rotated = np.column_stack(
+        [
+            np.cos(c[:, 0]) * forward[:, 0] + np.sin(c[:, 0]) * forward[:, 1],
+            -np.sin(c[:, 0]) * forward[:, 0] + np.cos(c[:, 0]) * forward[:, 1],
+        ]
+    )
     assert (np.abs(backward[:, :2] + rotated).max(-1) / scale).max() < 1e-14
     turning = np.abs(c[:, 0]) > 0.1
     assert (np.abs(backward[turning, :2] + forward[turning, :2]).max(-1) > 1e-4).all()
@@ -320,8 +336,9 @@ def test_integration_check_detects_a_straight_line_displacement(monkeypatch):
 @pytest.mark.parametrize("x", [0.0, 1e-9, -1e-9, 0.05, np.nextafter(0.1, 0.0), 0.1, -0.1, 0.3, 1.0, -2.5])
 def test_converter_sinc_value_and_derivative(x):
     # The converted Sinc and its AD derivative against mpmath, exact at 0 and next to it.
-    from anglestate.derive.functions import Sinc
     import casadi as ca
+
+    from anglestate.derive.functions import Sinc
 
     symbol = sp.Symbol("x", real=True)
     sx = ca.SX.sym("x")
@@ -331,7 +348,7 @@ def test_converter_sinc_value_and_derivative(x):
     expected_value, expected_derivative = _reference_sinc(x)
     assert got_value == pytest.approx(expected_value / 2, rel=1e-15, abs=0.0)
     # d/dy [sinc(2y)/2] = sinc'(2y); AD of the quotient keeps ≈ 3ε/x² relative above 0.1
-    tolerance = 1e-15 if abs(x) < 0.1 else 6 * UNIT_ROUNDOFF / x ** 2 + 4 * UNIT_ROUNDOFF
+    tolerance = 1e-15 if abs(x) < 0.1 else 6 * UNIT_ROUNDOFF / x**2 + 4 * UNIT_ROUNDOFF
     assert got_derivative == pytest.approx(expected_derivative, rel=tolerance, abs=1e-300)
 
 
@@ -345,7 +362,8 @@ def test_prediction_without_displacement_has_f_exactly_identity():
         pose = np.array([*rng.uniform(-1.5, 1.5, 2), rng.uniform(-np.pi, np.pi)])
         bearings = bearings_from_pose(pose, landmarks.reshape(3, 2))
         _, state_jacobian, noise_jacobian, _ = generated_angular_state.angular_state_predict(
-            bearings, landmarks, np.zeros(3))
+            bearings, landmarks, np.zeros(3)
+        )
         assert np.array_equal(state_jacobian.reshape(3, 3), np.eye(3))
         distances = np.hypot(landmarks[0::2] - pose[0], landmarks[1::2] - pose[1])
         expected = np.stack([np.sin(bearings) / distances, -np.cos(bearings) / distances, -np.ones(3)], -1)

@@ -17,9 +17,11 @@ def _bearings(pose, landmarks=LANDMARKS):
 
 
 def test_runtime_does_not_import_the_symbolic_stack():
-    code = ("import sys, anglestate.runtime, anglestate.runtime.cli, anglestate.runtime.checks; "
-            "bad = [m for m in ('sympy', 'casadi', 'jinja2') if m in sys.modules]; "
-            "print(bad); sys.exit(1 if bad else 0)")
+    code = (
+        "import sys, anglestate.runtime, anglestate.runtime.cli, anglestate.runtime.checks; "
+        "bad = [m for m in ('sympy', 'casadi', 'jinja2') if m in sys.modules]; "
+        "print(bad); sys.exit(1 if bad else 0)"
+    )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr
 
@@ -79,8 +81,9 @@ def test_singular_and_non_finite_rows_are_nan_not_exceptions():
     lms = np.array([[0.0, 1.0], [-np.sqrt(0.75), -0.5], [np.sqrt(0.75), -0.5]])
     on_circle = np.array([np.cos(0.3), np.sin(0.3), 0.2])
     good = np.array([0.3, -0.2, 1.0])
-    bearings = np.stack([_bearings(good, lms), _bearings(on_circle, lms), [np.nan, 0.1, 0.2],
-                         [np.inf, 0.1, 0.2], _bearings(good, lms)])
+    bearings = np.stack(
+        [_bearings(good, lms), _bearings(on_circle, lms), [np.nan, 0.1, 0.2], [np.inf, 0.1, 0.2], _bearings(good, lms)]
+    )
     pose = rt.triangulate(bearings, lms)
     assert np.isnan(pose[1:4]).all()
     np.testing.assert_allclose(pose[[0, 4]], [good, good], atol=1e-12)
@@ -124,21 +127,39 @@ def test_coincident_landmarks_are_singular(pair):
     assert np.isfinite(rt.reliability(_bearings(np.array([0.1, 0.2, 0.3]), lms), lms))
 
 
-@pytest.mark.parametrize("call, message", [
-    (lambda: rt.triangulate(np.zeros((5, 2)), LANDMARKS), r"bearings must have shape \(\.\.\., 3\), got \(5, 2\)"),
-    (lambda: rt.triangulate(np.zeros(3), np.zeros((2, 2))), r"landmarks must have shape \(\.\.\., 3, 2\)"),
-    (lambda: rt.triangulate(np.zeros(3), [[0, np.nan], [1, 0], [0, 1]]), r"landmarks must be finite, got nan at index \(0, 1\)"),
-    (lambda: rt.triangulate(np.array(["a", "b", "c"]), LANDMARKS), r"bearings must hold real numbers, got dtype <U1"),
-    (lambda: rt.triangulate(np.zeros(3, dtype=complex), LANDMARKS), r"bearings must hold real numbers"),
-    (lambda: rt.triangulate(np.array([None, 1, 2], dtype=object), LANDMARKS), r"bearings must hold real numbers, got dtype object"),
-    (lambda: rt.triangulate([[0, 1], [2]], LANDMARKS), r"bearings is not an array of numbers"),
-    (lambda: rt.triangulate(np.zeros(3), LANDMARKS, epsilon=0.0), r"epsilon must be a positive finite number, got 0.0"),
-    (lambda: rt.triangulate(np.zeros(3), LANDMARKS, epsilon="x"), r"epsilon must be a positive number, got 'x'"),
-    (lambda: rt.pose_covariance(np.zeros(3), LANDMARKS, -0.1), r"sigma must be non-negative, got -0.1"),
-    (lambda: rt.pose_covariance(np.zeros(3), LANDMARKS, [0.1, 0.2]), r"sigma must be a scalar or have shape \(\.\.\., 3\)"),
-    (lambda: rt.pose_bias(np.zeros(3), LANDMARKS, np.inf), r"sigma must be finite, got inf"),
-    (lambda: rt.triangulate(np.zeros((4, 3)), np.zeros((3, 3, 2))), r"shape|broadcast"),
-])
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (lambda: rt.triangulate(np.zeros((5, 2)), LANDMARKS), r"bearings must have shape \(\.\.\., 3\), got \(5, 2\)"),
+        (lambda: rt.triangulate(np.zeros(3), np.zeros((2, 2))), r"landmarks must have shape \(\.\.\., 3, 2\)"),
+        (
+            lambda: rt.triangulate(np.zeros(3), [[0, np.nan], [1, 0], [0, 1]]),
+            r"landmarks must be finite, got nan at index \(0, 1\)",
+        ),
+        (
+            lambda: rt.triangulate(np.array(["a", "b", "c"]), LANDMARKS),
+            r"bearings must hold real numbers, got dtype <U1",
+        ),
+        (lambda: rt.triangulate(np.zeros(3, dtype=complex), LANDMARKS), r"bearings must hold real numbers"),
+        (
+            lambda: rt.triangulate(np.array([None, 1, 2], dtype=object), LANDMARKS),
+            r"bearings must hold real numbers, got dtype object",
+        ),
+        (lambda: rt.triangulate([[0, 1], [2]], LANDMARKS), r"bearings is not an array of numbers"),
+        (
+            lambda: rt.triangulate(np.zeros(3), LANDMARKS, epsilon=0.0),
+            r"epsilon must be a positive finite number, got 0.0",
+        ),
+        (lambda: rt.triangulate(np.zeros(3), LANDMARKS, epsilon="x"), r"epsilon must be a positive number, got 'x'"),
+        (lambda: rt.pose_covariance(np.zeros(3), LANDMARKS, -0.1), r"sigma must be non-negative, got -0.1"),
+        (
+            lambda: rt.pose_covariance(np.zeros(3), LANDMARKS, [0.1, 0.2]),
+            r"sigma must be a scalar or have shape \(\.\.\., 3\)",
+        ),
+        (lambda: rt.pose_bias(np.zeros(3), LANDMARKS, np.inf), r"sigma must be finite, got inf"),
+        (lambda: rt.triangulate(np.zeros((4, 3)), np.zeros((3, 3, 2))), r"shape|broadcast"),
+    ],
+)
 def test_bad_input_raises_value_error_naming_the_argument(call, message):
     with pytest.raises(ValueError, match=message):
         call()

@@ -75,8 +75,14 @@ def test_landmarks_out_of_range_are_not_detected():
 def test_filters_track_noise_free_runs_with_detections_between_ticks():
     """At 1.5 m/s, snapping detections to ticks would cost millimetres; splitting the tick
     at the detection instant keeps both EKFs on the truth."""
-    scenario = _scenario(TRAJECTORIES[0], noise_gain=0.0, noise_floor=1e-16, wheel_radius_error=(0.0, 0.0, 0.0),
-                         sensor_sigma=1e-9, initial_sigma=(1e-9, 1e-9, 1e-9))
+    scenario = _scenario(
+        TRAJECTORIES[0],
+        noise_gain=0.0,
+        noise_floor=1e-16,
+        wheel_radius_error=(0.0, 0.0, 0.0),
+        sensor_sigma=1e-9,
+        initial_sigma=(1e-9, 1e-9, 1e-9),
+    )
     run = simulator.simulate_run(scenario, 0)
     run.initial_pose = run.true_poses[0].copy()
     run.detection_bearings = run.true_detection_bearings.copy()
@@ -97,9 +103,8 @@ def test_naive_triangulation_is_inconsistent_while_moving_and_the_filters_are_no
         assert 1.0 < fast[method]["nees_mean"] < 6.0
 
 
-
 def _write_scenario(tmp_path, replace=None, append=""):
-    text = (simulator.__file__.replace("simulator.py", "scenarios/default.toml"))
+    text = simulator.__file__.replace("simulator.py", "scenarios/default.toml")
     text = open(text).read()
     for old, new in (replace or {}).items():
         assert old in text, old
@@ -112,9 +117,25 @@ def _write_scenario(tmp_path, replace=None, append=""):
 def test_simulate_cli_writes_the_summary_and_figures(tmp_path):
     scenario = _write_scenario(tmp_path, {"speed = 0.5": "speed = 1.5"})
     out = tmp_path / "out"
-    result = subprocess.run([sys.executable, "-m", "anglestate.runtime.cli", "simulate", str(scenario),
-                             "--runs", "2", "--output", str(out), "--speeds", "1.0,1.5", "--no-progress"],
-                            capture_output=True, text=True, timeout=300)
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "anglestate.runtime.cli",
+            "simulate",
+            str(scenario),
+            "--runs",
+            "2",
+            "--output",
+            str(out),
+            "--speeds",
+            "1.0,1.5",
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert result.returncode == 0, result.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["scenario"] == "paper-room" and summary["runs"] == 2
@@ -130,28 +151,55 @@ def test_simulate_cli_writes_the_summary_and_figures(tmp_path):
 def test_simulate_refuses_an_unwritable_output_before_any_work(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("")
-    result = subprocess.run([sys.executable, "-m", "anglestate.runtime.cli", "simulate", "--runs", "50",
-                             "--output", str(blocker / "out"), "--no-progress"],
-                            capture_output=True, text=True, timeout=60)
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "anglestate.runtime.cli",
+            "simulate",
+            "--runs",
+            "50",
+            "--output",
+            str(blocker / "out"),
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert result.returncode != 0
     assert f"cannot write to the output folder {blocker / 'out'}" in result.stderr
     assert "[" not in result.stderr  # no progress: it stopped before running anything
 
 
-@pytest.mark.parametrize("replace, append, message", [
-    ({"rate = 8.0": "rate = -8.0"}, "", r"scenario.toml: \[sensor\] rate: expected a positive number, got -8.0"),
-    ({'type = "line"': 'type = "spiral"'}, "", r"\[trajectory\] type: expected one of line, circle, figure_eight, waypoints"),
-    ({"wheel_radius = 0.05": "wheel_radius = \"big\""}, "", r"\[robot\] wheel_radius: expected a number, got 'big'"),
-    ({"sigma = 1e-4": "sigmaa = 1e-4"}, "", r"\[sensor\] sigma: missing key"),
-    ({}, "\n[extra]\nx = 1\n", r"scenario.toml: extra: unknown key"),
-    ({"range = 30.0": "range = 30.0\nranges = 2"}, "", r"\[sensor\] ranges: unknown key"),
-    ({"seed = 1": "seed = 1.5"}, "", r"seed: expected an integer, got 1.5"),
-    ({"positions = [[0.0, 4.0], [-3.5, -2.0], [3.5, -2.0]]": "positions = [[0.0, 4.0], [-3.5, -2.0]]"}, "",
-     r"\[landmarks\] positions: expected three points"),
-    ({"gate_probability = 0.999": "gate_probability = 1.5"}, "", r"gate_probability: expected a probability in \(0, 1\)"),
-    ({"end = [2.5, 1.5]": "end = [-2.5, -1.0]"}, "", r"\[trajectory\] end: expected a point other than start"),
-    ({"name = ": "name = ["}, "", r"scenario.toml: not valid TOML"),
-])
+@pytest.mark.parametrize(
+    "replace, append, message",
+    [
+        ({"rate = 8.0": "rate = -8.0"}, "", r"scenario.toml: \[sensor\] rate: expected a positive number, got -8.0"),
+        (
+            {'type = "line"': 'type = "spiral"'},
+            "",
+            r"\[trajectory\] type: expected one of line, circle, figure_eight, waypoints",
+        ),
+        ({"wheel_radius = 0.05": 'wheel_radius = "big"'}, "", r"\[robot\] wheel_radius: expected a number, got 'big'"),
+        ({"sigma = 1e-4": "sigmaa = 1e-4"}, "", r"\[sensor\] sigma: missing key"),
+        ({}, "\n[extra]\nx = 1\n", r"scenario.toml: extra: unknown key"),
+        ({"range = 30.0": "range = 30.0\nranges = 2"}, "", r"\[sensor\] ranges: unknown key"),
+        ({"seed = 1": "seed = 1.5"}, "", r"seed: expected an integer, got 1.5"),
+        (
+            {"positions = [[0.0, 4.0], [-3.5, -2.0], [3.5, -2.0]]": "positions = [[0.0, 4.0], [-3.5, -2.0]]"},
+            "",
+            r"\[landmarks\] positions: expected three points",
+        ),
+        (
+            {"gate_probability = 0.999": "gate_probability = 1.5"},
+            "",
+            r"gate_probability: expected a probability in \(0, 1\)",
+        ),
+        ({"end = [2.5, 1.5]": "end = [-2.5, -1.0]"}, "", r"\[trajectory\] end: expected a point other than start"),
+        ({"name = ": "name = ["}, "", r"scenario.toml: not valid TOML"),
+    ],
+)
 def test_malformed_scenarios_give_one_line_naming_file_key_and_expectation(tmp_path, replace, append, message):
     path = _write_scenario(tmp_path, replace, append)
     with pytest.raises(ScenarioError, match=message) as info:
@@ -162,8 +210,12 @@ def test_malformed_scenarios_give_one_line_naming_file_key_and_expectation(tmp_p
 
 def test_cli_reports_a_bad_scenario_in_one_line(tmp_path):
     path = _write_scenario(tmp_path, {"rate = 100.0": "rate = 0"})
-    result = subprocess.run([sys.executable, "-m", "anglestate.runtime.cli", "simulate", str(path),
-                             "--output", str(tmp_path / "out")], capture_output=True, text=True, timeout=60)
+    result = subprocess.run(
+        [sys.executable, "-m", "anglestate.runtime.cli", "simulate", str(path), "--output", str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert result.returncode == 2
     assert result.stderr.strip().count("\n") == 0
     assert "[odometry] rate: expected a positive number, got 0" in result.stderr

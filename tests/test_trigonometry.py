@@ -9,9 +9,9 @@ import subprocess
 import mpmath as mp
 import numpy as np
 import pytest
+from cbuild import STRICT_FLAGS, build_shared
 
 from anglestate.generated.py._helpers import _atan2, _sin_cos, _sin_cos_tangent, _wrap_angle
-from cbuild import STRICT_FLAGS, build_shared
 
 mp.mp.prec = 120
 
@@ -42,9 +42,12 @@ void shim_atan2(const double *yx, double *out, int n)
 }
 """
 
-BUILDS = {"double": (), "float": ("ANGLESTATE_USE_FLOAT",),
-          "double, conversion rounding": ("ANGLESTATE_ROUND_BY_CONVERSION",),
-          "float, conversion rounding": ("ANGLESTATE_USE_FLOAT", "ANGLESTATE_ROUND_BY_CONVERSION")}
+BUILDS = {
+    "double": (),
+    "float": ("ANGLESTATE_USE_FLOAT",),
+    "double, conversion rounding": ("ANGLESTATE_ROUND_BY_CONVERSION",),
+    "float, conversion rounding": ("ANGLESTATE_USE_FLOAT", "ANGLESTATE_ROUND_BY_CONVERSION"),
+}
 
 
 @pytest.fixture(scope="module")
@@ -54,8 +57,7 @@ def shims(tmp_path_factory):
     source.write_text(SHIM)
     libraries = {}
     for name, defines in BUILDS.items():
-        lib = build_shared([source], directory, defines=defines, flags=STRICT_FLAGS,
-                           name="shim_" + "_".join(defines))
+        lib = build_shared([source], directory, defines=defines, flags=STRICT_FLAGS, name="shim_" + "_".join(defines))
         p = ctypes.POINTER(ctypes.c_double)
         lib.shim_sin_cos.argtypes = lib.shim_atan2.argtypes = lib.shim_wrap.argtypes = [p, p, ctypes.c_int]
         libraries[name] = lib
@@ -65,31 +67,41 @@ def shims(tmp_path_factory):
 def c_sin_cos(lib, x):
     x = np.ascontiguousarray(x, dtype=np.float64)
     out = np.empty((len(x), 2))
-    lib.shim_sin_cos(x.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
-                     out.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), len(x))
+    lib.shim_sin_cos(
+        x.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), out.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), len(x)
+    )
     return out[:, 0], out[:, 1]
 
 
 def c_atan2(lib, y, x):
     yx = np.ascontiguousarray(np.stack([y, x], -1), dtype=np.float64)
     out = np.empty(len(yx))
-    lib.shim_atan2(yx.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
-                   out.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), len(yx))
+    lib.shim_atan2(
+        yx.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), out.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), len(yx)
+    )
     return out
 
 
 def angles(rng, limit):
     """Random and edge arguments below the reduction bound ``limit``."""
     near = np.array([float(mp.mpf(int(k)) * mp.pi / 2) for k in rng.integers(-int(limit / 1.6), int(limit / 1.6), 300)])
-    return np.concatenate([
-        rng.uniform(-2 * np.pi, 2 * np.pi, 3000), rng.uniform(-limit, limit, 1000) * rng.random(1000) ** 4,
-        near, np.nextafter(near, np.inf), np.nextafter(near, -np.inf),
-        [0.0, np.pi, -np.pi, np.pi / 2, 2 * np.pi, 1e-300, 5e-324, np.nextafter(limit, 0), -np.nextafter(limit, 0)]])
+    return np.concatenate(
+        [
+            rng.uniform(-2 * np.pi, 2 * np.pi, 3000),
+            rng.uniform(-limit, limit, 1000) * rng.random(1000) ** 4,
+            near,
+            np.nextafter(near, np.inf),
+            np.nextafter(near, -np.inf),
+            [0.0, np.pi, -np.pi, np.pi / 2, 2 * np.pi, 1e-300, 5e-324, np.nextafter(limit, 0), -np.nextafter(limit, 0)],
+        ]
+    )
 
 
 def exact_sin_cos(x):
-    return (np.array([float(mp.sin(mp.mpf(float(v)))) for v in x]),
-            np.array([float(mp.cos(mp.mpf(float(v)))) for v in x]))
+    return (
+        np.array([float(mp.sin(mp.mpf(float(v)))) for v in x]),
+        np.array([float(mp.cos(mp.mpf(float(v)))) for v in x]),
+    )
 
 
 def bits_equal(a, b):
@@ -131,8 +143,14 @@ def test_tangent_sin_cos_accuracy(shims):
     5.6e-16 of the C's own sin and cos. No NaN from a finite argument: x = π (h finite,
     ~1.6e16) gives (≈1.2e-16, −1); 0 gives (0, 1); NaN and ±inf give NaN."""
     rng = np.random.default_rng(7)
-    x = np.concatenate([angles(rng, 1e6), rng.uniform(-1e9, 1e9, 200),
-                        np.pi * np.arange(-40, 41), np.nextafter(np.pi, 0) * np.array([1.0, -1.0, 3.0])])
+    x = np.concatenate(
+        [
+            angles(rng, 1e6),
+            rng.uniform(-1e9, 1e9, 200),
+            np.pi * np.arange(-40, 41),
+            np.nextafter(np.pi, 0) * np.array([1.0, -1.0, 3.0]),
+        ]
+    )
     s, c = _sin_cos_tangent(x)
     es, ec = exact_sin_cos(x)
     assert np.abs(s - es).max() <= 4.5e-16 and np.abs(c - ec).max() <= 4.5e-16
@@ -164,16 +182,38 @@ def atan2_arguments(rng, n=20000):
     radius = np.exp(rng.uniform(-40, 40, n))
     y, x = radius * np.sin(angle), radius * np.cos(angle)
     k = rng.uniform(0.5, 2.0, 500)
-    edges = [(s1 * k * ratio * (1 + rng.uniform(-1e-15, 1e-15, len(k))), s2 * k)
-             for ratio in (math.sqrt(2) - 1, math.sqrt(2) + 1, 1.0) for s1 in (1, -1) for s2 in (1, -1)]
+    edges = [
+        (s1 * k * ratio * (1 + rng.uniform(-1e-15, 1e-15, len(k))), s2 * k)
+        for ratio in (math.sqrt(2) - 1, math.sqrt(2) + 1, 1.0)
+        for s1 in (1, -1)
+        for s2 in (1, -1)
+    ]
     y = np.concatenate([y, *[e[0] for e in edges]])
     x = np.concatenate([x, *[e[1] for e in edges]])
     return y, x
 
 
-SPECIAL = [(0.0, 1.0), (-0.0, 1.0), (0.0, -1.0), (-0.0, -1.0), (0.0, 0.0), (-0.0, 0.0), (0.0, -0.0),
-           (-0.0, -0.0), (1.0, 0.0), (-1.0, -0.0), (np.inf, 1.0), (np.inf, np.inf), (-np.inf, -np.inf),
-           (1.0, -np.inf), (np.nan, 1.0), (1.0, np.nan), (1e308, 1e308), (1e-310, -3e-310), (1.0, 1.0)]
+SPECIAL = [
+    (0.0, 1.0),
+    (-0.0, 1.0),
+    (0.0, -1.0),
+    (-0.0, -1.0),
+    (0.0, 0.0),
+    (-0.0, 0.0),
+    (0.0, -0.0),
+    (-0.0, -0.0),
+    (1.0, 0.0),
+    (-1.0, -0.0),
+    (np.inf, 1.0),
+    (np.inf, np.inf),
+    (-np.inf, -np.inf),
+    (1.0, -np.inf),
+    (np.nan, 1.0),
+    (1.0, np.nan),
+    (1e308, 1e308),
+    (1e-310, -3e-310),
+    (1.0, 1.0),
+]
 
 
 @pytest.mark.parametrize("build", ["double", "float"])
@@ -218,6 +258,7 @@ def test_float_shim_calls_only_float_math(shims, tmp_path):
     obj = tmp_path / "shim.o"
     flags = [f for f in STRICT_FLAGS if f != "-shared"]
     from cbuild import GENERATED_C, run_compiler
+
     run_compiler([*flags, "-DANGLESTATE_USE_FLOAT", f"-I{GENERATED_C}", "-c", source, "-o", obj])
     symbols = subprocess.run(["nm", "-u", str(obj)], capture_output=True, text=True).stdout
     names = {line.split()[-1].split("@")[0] for line in symbols.splitlines() if line.strip()}
@@ -232,12 +273,20 @@ def test_wrap_is_the_formula_bit_for_bit(shims, build):
     also at the edges of the fast path (pi, 3 pi, their neighbours) and for -0."""
     rng = np.random.default_rng(6)
     edges = np.array([k * np.pi + d for k in (-5, -3, -1, 1, 3, 5) for d in (-1e-13, -1e-15, 0.0, 1e-15, 1e-13)])
-    x = np.concatenate([rng.uniform(-12, 12, 20000), edges, np.nextafter(edges, np.inf), np.nextafter(edges, -np.inf),
-                        [0.0, -0.0, np.pi, -np.pi, 3 * np.pi, -3 * np.pi, 1e6, -1e9, 1e17, np.inf, np.nan]])
+    x = np.concatenate(
+        [
+            rng.uniform(-12, 12, 20000),
+            edges,
+            np.nextafter(edges, np.inf),
+            np.nextafter(edges, -np.inf),
+            [0.0, -0.0, np.pi, -np.pi, 3 * np.pi, -3 * np.pi, 1e6, -1e9, 1e17, np.inf, np.nan],
+        ]
+    )
     x = np.ascontiguousarray(x)
     out = np.empty(len(x))
-    shims[build].shim_wrap(x.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
-                           out.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), len(x))
+    shims[build].shim_wrap(
+        x.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), out.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), len(x)
+    )
     with np.errstate(invalid="ignore"):
         assert bits_equal(out, _wrap_angle(x))
         formula = x - 2.0 * np.pi * np.ceil((x - np.pi) / (2.0 * np.pi))

@@ -16,8 +16,13 @@ FILTER_C = REPO / "runtime" / "c" / "anglestate_angular_ekf.c"
 
 # float-cast-overflow is not part of -fsanitize=undefined (gcc and clang): it catches an
 # out-of-range float-to-integer conversion, e.g. in an inline ceil().
-SANITIZE = ["-fsanitize=address,undefined,float-cast-overflow", "-fno-sanitize-recover=all",
-            "-fno-omit-frame-pointer", "-g", "-O1"]
+SANITIZE = [
+    "-fsanitize=address,undefined,float-cast-overflow",
+    "-fno-sanitize-recover=all",
+    "-fno-omit-frame-pointer",
+    "-g",
+    "-O1",
+]
 WARNINGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wdouble-promotion"]
 SANITIZER_ENV = {
     # The code under test allocates nothing; leak checking needs ptrace, which some
@@ -25,9 +30,16 @@ SANITIZER_ENV = {
     "ASAN_OPTIONS": "detect_leaks=0:halt_on_error=1:abort_on_error=1:detect_stack_use_after_return=1",
     "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1",
 }
-REPORT_MARKERS = ("ERROR: AddressSanitizer", "runtime error:", "ERROR: UndefinedBehaviorSanitizer",
-                  "SUMMARY: AddressSanitizer", "SUMMARY: UndefinedBehaviorSanitizer", "ERROR: libFuzzer",
-                  "VIOLATION", "deadly signal")
+REPORT_MARKERS = (
+    "ERROR: AddressSanitizer",
+    "runtime error:",
+    "ERROR: UndefinedBehaviorSanitizer",
+    "SUMMARY: AddressSanitizer",
+    "SUMMARY: UndefinedBehaviorSanitizer",
+    "ERROR: libFuzzer",
+    "VIOLATION",
+    "deadly signal",
+)
 
 
 def sources():
@@ -52,9 +64,21 @@ def clang():
 
 def build(compiler, main_sources, output, defines=(), extra=(), with_library=True):
     """Compile ``main_sources`` (+ the generated C and the C filter) with the sanitizers."""
-    command = [compiler, *WARNINGS, *SANITIZE, *extra, *(f"-D{d}" for d in defines),
-               f"-I{GENERATED_C}", f"-I{FILTER_C.parent}", f"-I{FUZZ}",
-               *map(str, main_sources), *(map(str, sources()) if with_library else ()), "-o", str(output), "-lm"]
+    command = [
+        compiler,
+        *WARNINGS,
+        *SANITIZE,
+        *extra,
+        *(f"-D{d}" for d in defines),
+        f"-I{GENERATED_C}",
+        f"-I{FILTER_C.parent}",
+        f"-I{FUZZ}",
+        *map(str, main_sources),
+        *(map(str, sources()) if with_library else ()),
+        "-o",
+        str(output),
+        "-lm",
+    ]
     result = subprocess.run(command, capture_output=True, text=True)
     if result.returncode != 0:
         raise RuntimeError(f"compilation failed: {' '.join(command)}\n{result.stderr}")
@@ -65,8 +89,7 @@ def run(command, timeout=300, **kwargs):
     """Run a sanitizer build; return the CompletedProcess. The caller checks the exit code
     and ``reports``."""
     env = dict(os.environ, **SANITIZER_ENV)
-    return subprocess.run([str(c) for c in command], capture_output=True, text=True, timeout=timeout,
-                          env=env, **kwargs)
+    return subprocess.run([str(c) for c in command], capture_output=True, text=True, timeout=timeout, env=env, **kwargs)
 
 
 def reports(result):
@@ -78,5 +101,9 @@ def reports(result):
 def require_clean(result, what):
     found = reports(result)
     if result.returncode != 0 or found:
-        pytest.fail(f"{what}: exit {result.returncode}, {len(found)} report line(s):\n"
-                    + "\n".join(found[:20]) + "\n--- stderr tail ---\n" + result.stderr[-4000:])
+        pytest.fail(
+            f"{what}: exit {result.returncode}, {len(found)} report line(s):\n"
+            + "\n".join(found[:20])
+            + "\n--- stderr tail ---\n"
+            + result.stderr[-4000:]
+        )

@@ -21,6 +21,7 @@ def struct_type(real):
             ("epsilon", real),
             ("singular_threshold", real),
         ]
+
     return AngularEKF
 
 
@@ -50,17 +51,27 @@ class CFilter:
     def init(self, landmarks, pose, covariance, sigma, gate, epsilon, count=None):
         landmarks = np.asarray(landmarks, dtype=float).ravel()
         count = landmarks.size // 2 if count is None else count
-        return self.lib.anglestate_angular_ekf_init(ctypes.byref(self.state), count, self.array(landmarks),
-                                                    self.array(pose), self.array(covariance), sigma, gate, epsilon)
+        return self.lib.anglestate_angular_ekf_init(
+            ctypes.byref(self.state),
+            count,
+            self.array(landmarks),
+            self.array(pose),
+            self.array(covariance),
+            sigma,
+            gate,
+            epsilon,
+        )
 
     def predict(self, delta, covariance):
-        return self.lib.anglestate_angular_ekf_predict(ctypes.byref(self.state), self.array(delta),
-                                                       self.array(covariance))
+        return self.lib.anglestate_angular_ekf_predict(
+            ctypes.byref(self.state), self.array(delta), self.array(covariance)
+        )
 
     def update(self, landmark, bearing):
         accepted = ctypes.c_int(-1)
-        status = self.lib.anglestate_angular_ekf_update(ctypes.byref(self.state), landmark, bearing,
-                                                        ctypes.byref(accepted))
+        status = self.lib.anglestate_angular_ekf_update(
+            ctypes.byref(self.state), landmark, bearing, ctypes.byref(accepted)
+        )
         return status, accepted.value
 
     def pose(self):

@@ -21,8 +21,7 @@ import math
 import numpy as np
 
 from anglestate.runtime.checks import _circumcircle
-from anglestate.runtime.triangulation import (DEFAULT_EPSILON, bearings_from_pose, layout_scale, reliability,
-                                              wrap_angle)
+from anglestate.runtime.triangulation import DEFAULT_EPSILON, bearings_from_pose, layout_scale, reliability, wrap_angle
 
 EPS = np.finfo(float).eps
 # Headroom of the conditioning bound eps * |J| * scale below: the worst ratios seen are
@@ -30,46 +29,73 @@ EPS = np.finfo(float).eps
 # landmarks; a real bug misses the bound by many orders.
 HEADROOM = 1e5
 
-LAYOUTS = ("random", "equilateral", "collinear", "coincident", "gap_half_threshold",
-           "gap_twice_threshold", "far_1e6", "huge_1e6", "tiny_1e-6", "integer_grid")
-ROBOTS = ("inside", "outside", "on_circle", "circle_1e-12", "circle_1e-6", "far_1e6",
-          "in_line_beyond", "in_line_between", "near_landmark", "at_landmark")
-BEARINGS = ("consistent", "unwrapped", "unwrapped_1e6", "random", "nan", "inf", "neg_inf",
-            "huge_1e6", "huge_1e17", "huge_1e300", "exact_zero_diffs", "exact_pi_diff",
-            "all_equal", "float32_rounded", "noisy_1e-4")
+LAYOUTS = (
+    "random",
+    "equilateral",
+    "collinear",
+    "coincident",
+    "gap_half_threshold",
+    "gap_twice_threshold",
+    "far_1e6",
+    "huge_1e6",
+    "tiny_1e-6",
+    "integer_grid",
+)
+ROBOTS = (
+    "inside",
+    "outside",
+    "on_circle",
+    "circle_1e-12",
+    "circle_1e-6",
+    "far_1e6",
+    "in_line_beyond",
+    "in_line_between",
+    "near_landmark",
+    "at_landmark",
+)
+BEARINGS = (
+    "consistent",
+    "unwrapped",
+    "unwrapped_1e6",
+    "random",
+    "nan",
+    "inf",
+    "neg_inf",
+    "huge_1e6",
+    "huge_1e17",
+    "huge_1e300",
+    "exact_zero_diffs",
+    "exact_pi_diff",
+    "all_equal",
+    "float32_rounded",
+    "noisy_1e-4",
+)
 
 KNOWN = {
-    "inconsistent_not_flagged":
-        "bearings that no pose produces (a bearing difference off by pi from every pose's) "
-        "give a finite pose that reproduces them only modulo pi, with no NaN (fixed by the "
-        "consistency flag of the generated triangulation; the property tests now require 0)",
-    "snaps_to_landmark":
-        "a result within 1e-6 x size of a landmark that no check can verify (the bearing to "
-        "a landmark is undefined at it): bearings without a truth (one replaced by 1e6 rad, "
-        "two set equal) whose circle intersection lands 1e-7..1e-6 x size from a landmark. "
-        "Fixed: the relative epsilon (a robot 1e-12 off the circle through a 1e6 m layout "
-        "got landmark 2's position) and the landmark clearance of the consistency terms "
-        "(tangent circles gave a landmark's position to rounding)",
-    "heading_near_landmark_1":
-        "robot within ~1e-5 x scale of landmark 1 (index 0): the heading is computed from "
-        "the direction to landmark 1 only and loses eps * scale / distance",
-    "ill_conditioned_not_flagged":
-        "the true problem has no significant digit left (|J| * eps * scale above a tenth "
-        "of the robot's distance: a robot ~1e6 m from a 10 m layout, or on the line "
-        "through collinear landmarks) but |D| > epsilon: a finite pose up to 1e16 m off "
-        "instead of NaN (only the returned J / covariance shows it)",
-    "near_coincident_layout":
-        "two landmarks between 1e-9 and 1e-6 x the layout's size apart (legal by "
-        "COINCIDENT) with bearings that no pose produces, or rounded/noisy ones: a "
-        "finite pose that reproduces nothing (or is far outside J's linear regime), not NaN",
-    "wrap_rounding":
-        "the floor-mod wrap a - 2 pi ceil((a - pi) / 2 pi) lands in (-pi, pi] only up to its "
-        "rounding: wrap_angle(13 pi) = pi + 3.6e-15, and a heading from a bearing of 2e9 rad "
-        "can be pi + 9e-8 (accepted here within 8 eps (|bearing| + 4))",
-    "huge_bearing_garbage":
-        "bearings beyond ~1e15 rad (spacing of doubles >= 0.1 rad) carry no angle, yet give "
-        "a finite pose instead of NaN, with a heading that may not even be wrapped "
-        "(wrap_angle(1e16) = 2.0; a heading of 16.0 or 1.5e284 comes out)",
+    "inconsistent_not_flagged": "bearings that no pose produces (a bearing difference off by pi from every pose's) "
+    "give a finite pose that reproduces them only modulo pi, with no NaN (fixed by the "
+    "consistency flag of the generated triangulation; the property tests now require 0)",
+    "snaps_to_landmark": "a result within 1e-6 x size of a landmark that no check can verify (the bearing to "
+    "a landmark is undefined at it): bearings without a truth (one replaced by 1e6 rad, "
+    "two set equal) whose circle intersection lands 1e-7..1e-6 x size from a landmark. "
+    "Fixed: the relative epsilon (a robot 1e-12 off the circle through a 1e6 m layout "
+    "got landmark 2's position) and the landmark clearance of the consistency terms "
+    "(tangent circles gave a landmark's position to rounding)",
+    "heading_near_landmark_1": "robot within ~1e-5 x scale of landmark 1 (index 0): the heading is computed from "
+    "the direction to landmark 1 only and loses eps * scale / distance",
+    "ill_conditioned_not_flagged": "the true problem has no significant digit left (|J| * eps * scale above a tenth "
+    "of the robot's distance: a robot ~1e6 m from a 10 m layout, or on the line "
+    "through collinear landmarks) but |D| > epsilon: a finite pose up to 1e16 m off "
+    "instead of NaN (only the returned J / covariance shows it)",
+    "near_coincident_layout": "two landmarks between 1e-9 and 1e-6 x the layout's size apart (legal by "
+    "COINCIDENT) with bearings that no pose produces, or rounded/noisy ones: a "
+    "finite pose that reproduces nothing (or is far outside J's linear regime), not NaN",
+    "wrap_rounding": "the floor-mod wrap a - 2 pi ceil((a - pi) / 2 pi) lands in (-pi, pi] only up to its "
+    "rounding: wrap_angle(13 pi) = pi + 3.6e-15, and a heading from a bearing of 2e9 rad "
+    "can be pi + 9e-8 (accepted here within 8 eps (|bearing| + 4))",
+    "huge_bearing_garbage": "bearings beyond ~1e15 rad (spacing of doubles >= 0.1 rad) carry no angle, yet give "
+    "a finite pose instead of NaN, with a heading that may not even be wrapped "
+    "(wrap_angle(1e16) = 2.0; a heading of 16.0 or 1.5e284 comes out)",
 }
 HUGE_BEARING = 1e15
 
@@ -215,9 +241,11 @@ def make_case(layout_kind, robot_kind, bearing_mode, seed):
     return landmarks, values, (pose if is_truth else None), perturbation
 
 
-TYPICAL = (("random", "equilateral", "integer_grid", "huge_1e6", "far_1e6"),
-           ("inside", "outside", "in_line_beyond", "in_line_between"),
-           ("consistent", "unwrapped", "unwrapped_1e6", "noisy_1e-4", "float32_rounded"))
+TYPICAL = (
+    ("random", "equilateral", "integer_grid", "huge_1e6", "far_1e6"),
+    ("inside", "outside", "in_line_beyond", "in_line_between"),
+    ("consistent", "unwrapped", "unwrapped_1e6", "noisy_1e-4", "float32_rounded"),
+)
 """Ordinary kinds, mixed in so that the strict checks of well-conditioned cases run often."""
 
 
@@ -242,6 +270,7 @@ def batch(rng, n, typical=0.25):
 
 
 # ---- judging a result ----------------------------------------------------------------
+
 
 def scale_of(landmarks, values):
     """max(1, largest |coordinate|, largest |bearing|): what rounding is relative to."""
@@ -317,11 +346,15 @@ def judge(landmarks, values, truth, pose, jacobian=None, perturbation=0.0):
         if perturbation > 0 and _min_gap(landmarks) < 1e-6 * extent:
             return "near_coincident_layout"  # far outside the linear regime of J
         gap = float(np.hypot(*(truth[:2] - landmarks[0])))
-        if error[:2].max() <= tolerance and \
-                error[2] <= HEADROOM * (error[:2].max() + EPS * size) / gap + 100.0 * j_size * perturbation:
+        if (
+            error[:2].max() <= tolerance
+            and error[2] <= HEADROOM * (error[:2].max() + EPS * size) / gap + 100.0 * j_size * perturbation
+        ):
             return "heading_near_landmark_1"
-        return (f"WRONG: pose {pose.tolist()} but the bearings are those of {truth.tolist()} "
-                f"(error {error.tolist()}, tolerance {tolerance:.3g})")
+        return (
+            f"WRONG: pose {pose.tolist()} but the bearings are those of {truth.tolist()} "
+            f"(error {error.tolist()}, tolerance {tolerance:.3g})"
+        )
     # No truth: the result must reproduce the bearings (modulo pi, see KNOWN).
     j_size = 1.0 if jacobian is None else max(1.0, float(np.abs(jacobian).max()))
     centre, _ = _extent(landmarks)
@@ -339,8 +372,10 @@ def judge(landmarks, values, truth, pose, jacobian=None, perturbation=0.0):
         return "inconsistent_not_flagged"
     if _min_gap(landmarks) < 1e-6 * extent:
         return "near_coincident_layout"
-    return (f"WRONG: result {pose.tolist()} sees bearings {seen.tolist()}, not {values.tolist()} "
-            f"(residual {residual.tolist()}, tolerance {tolerance:.3g})")
+    return (
+        f"WRONG: result {pose.tolist()} sees bearings {seen.tolist()}, not {values.tolist()} "
+        f"(residual {residual.tolist()}, tolerance {tolerance:.3g})"
+    )
 
 
 def nan_required(landmarks, values):
@@ -366,8 +401,13 @@ def compose(pose, delta):
     """pose (+) delta: the body-frame displacement delta applied to pose (heading wrapped)."""
     x, y, psi = pose
     dx, dy, dpsi = delta
-    return np.array([x + math.cos(psi) * dx - math.sin(psi) * dy,
-                     y + math.sin(psi) * dx + math.cos(psi) * dy, float(wrap_angle(psi + dpsi))])
+    return np.array(
+        [
+            x + math.cos(psi) * dx - math.sin(psi) * dy,
+            y + math.sin(psi) * dx + math.cos(psi) * dy,
+            float(wrap_angle(psi + dpsi)),
+        ]
+    )
 
 
 def same_result(landmarks, values, a, b, jacobian):
