@@ -55,7 +55,7 @@ def casadi_sources(folder):
     try:
         import casadi as ca
 
-        from ..derive import casadi_models
+        from ..verify import casadi_models
     except ImportError:
         return None
     bearings, landmarks, pose = casadi_models.casadi_pose_model()

@@ -52,7 +52,7 @@ def casadi_counts():
     try:
         import casadi as ca
 
-        from ..derive import casadi_models
+        from ..verify import casadi_models
     except ImportError:
         return None
     skip = {getattr(ca, name) for name in NON_ARITHMETIC if hasattr(ca, name)}
@@ -83,7 +83,7 @@ def symforce_counts():
         from symforce.codegen import CppConfig, codegen_util
         from symforce.values import Values
 
-        from ..derive import casadi_models
+        from ..verify import casadi_models
     except ImportError as error:
         return None, f"symforce not installed ({error.name}); pip install 'anglestate[bench]'"
     bearings, landmarks, pose = casadi_models.sympy_pose_model()

@@ -25,7 +25,7 @@ import tracemalloc
 import numpy as np
 
 from . import c_bench, inputs, numpy_total, ops
-from .cli import GROUPS, add_arguments
+from .options import GROUPS, add_arguments
 from .timing import Row, alternate, constant_row, format_table, rows_from_samples, write_json
 
 SIZES = {

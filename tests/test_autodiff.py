@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from anglestate.derive import casadi_models as cm
+from anglestate.verify import casadi_models as cm
 from anglestate.derive.functions import Fabs, WrapAngle
 from anglestate.generated.py import triangulation as generated
-from anglestate.runtime.checks import random_configurations
+from anglestate.verify.checks import random_configurations
 from anglestate.runtime.triangulation import bearings_from_pose
 
 SEED = 20240611

@@ -12,7 +12,7 @@ import pytest
 from cbuild import BENCH_C, GENERATED_C, build_object, build_shared, generated_sources
 
 from anglestate import runtime
-from anglestate.runtime.checks import (
+from anglestate.verify.checks import (
     PIERLOT_LANDMARKS,
     _circumcircle,
     distance_to_singular_circle,

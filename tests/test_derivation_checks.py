@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from anglestate.generated.py import triangulation as generated
-from anglestate.runtime import checks
+from anglestate.verify import checks
 
 SEED = 20261212
 

@@ -24,8 +24,8 @@ import sys
 import numpy as np
 import pytest
 
-from anglestate.runtime import errormap
-from anglestate.runtime.checks import PIERLOT_LANDMARKS
+from anglestate.experiment import errormap
+from anglestate.verify.checks import PIERLOT_LANDMARKS
 from anglestate.runtime.triangulation import bearings_from_pose, reliability, triangulate
 
 SIGMA = math.radians(0.1)
@@ -307,7 +307,7 @@ def test_cli_refuses_bad_options_clearly(tmp_path, capsys, argv, message):
 
 def test_runtime_module_imports_no_plotting_or_symbolic_stack():
     code = (
-        "import sys, anglestate.runtime.errormap; "
+        "import sys, anglestate.experiment.errormap; "
         "bad = [m for m in ('matplotlib', 'sympy', 'casadi', 'jinja2', 'scipy') if m in sys.modules]; "
         "print(bad); sys.exit(1 if bad else 0)"
     )

@@ -51,7 +51,7 @@ def test_check_reports_a_stale_file_with_a_diff(repo, tmp_path):
     assert target.read_text() != original
     (copy / "py" / "leftover.py").write_text("x = 1\n")
     result = subprocess.run(
-        [sys.executable, "-m", "anglestate.runtime.cli", "generate", "--check", "--output", str(copy)],
+        [sys.executable, "-m", "anglestate.cli", "generate", "--check", "--output", str(copy)],
         capture_output=True,
         text=True,
     )
@@ -61,7 +61,7 @@ def test_check_reports_a_stale_file_with_a_diff(repo, tmp_path):
     assert "anglestate generate" in result.stderr
     # and generate repairs it, removing the leftover
     subprocess.run(
-        [sys.executable, "-m", "anglestate.runtime.cli", "generate", "--output", str(copy)],
+        [sys.executable, "-m", "anglestate.cli", "generate", "--output", str(copy)],
         check=True,
         capture_output=True,
     )

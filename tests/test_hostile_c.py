@@ -21,10 +21,11 @@ from fuzz import build as fb
 from fuzz import hostile_cases as hc
 from fuzz.cwrap import CFilter
 
-from anglestate.runtime import se2, simulator
+from anglestate.experiment import simulator
+from anglestate.runtime import se2
 from anglestate.runtime.consistency import chi2_quantile
 from anglestate.runtime.filters import AngularStateEKF, SingularGeometryError
-from anglestate.runtime.scenario import default_scenario
+from anglestate.experiment.scenario import default_scenario
 from anglestate.runtime.triangulation import (
     DEFAULT_EPSILON,
     bearings_from_pose,
@@ -591,7 +592,7 @@ def test_float_covariance_bias_and_prediction_agree_with_double(plain_builds):
     float-representable, well-conditioned inputs, to 1e-4 relative (covariances relative to
     their largest entry). Conditioning as there: |J| <= 10 m/rad, robot 15 % of the radius
     off the circle."""
-    from anglestate.runtime.checks import random_configurations
+    from anglestate.verify.checks import random_configurations
 
     landmarks, poses = random_configurations(np.random.default_rng(5), 600, min_bearing_sine=0.05)
     bearings = bearings_from_pose(poses, landmarks)
@@ -628,7 +629,7 @@ def test_float_covariance_bias_and_prediction_agree_with_double(plain_builds):
 
 
 def _split_ticks(run):
-    """(operations, scored) for a simulated run, as runtime/experiment.py feeds the filters:
+    """(operations, scored) for a simulated run, as experiment/comparison.py feeds the filters:
     a detection at t* inside tick k splits its displacement at s = (t* - t_k)/dt into
     exp(s log Delta) with covariance s Sigma, the update, and the rest. ``scored`` lists the
     operation index after which each tick ends."""
@@ -651,7 +652,7 @@ def _split_ticks(run):
 
 def test_float_filter_stays_consistent_over_ten_simulated_minutes(plain_builds):
     """A 600 s run of the paper's room with the robot on a circle (r = 1.5 m, 0.5 m/s:
-    60000 odometry ticks, ~14400 detections split between ticks as in runtime/experiment.py),
+    60000 odometry ticks, ~14400 detections split between ticks as in experiment/comparison.py),
     fed to the float and the double C filter and to the Python filter. The float filter
     keeps a finite, symmetric positive definite covariance, its average pose NEES is within
     10 % of the double filter's and inside [0.5, 6] (3 for a consistent filter; the

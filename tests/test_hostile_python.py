@@ -40,7 +40,7 @@ from anglestate.runtime import (
     wrap_angle,
 )
 from anglestate.runtime.filters import MAX_ANGLE, AngularStateEKF, PoseEKF, SingularGeometryError
-from anglestate.runtime.scenario import ScenarioError, load_scenario
+from anglestate.experiment.scenario import ScenarioError, load_scenario
 from anglestate.runtime.triangulation import CHUNK, DEFAULT_EPSILON, layout_scale
 
 BUDGET = int(os.environ.get("ANGLESTATE_HYPOTHESIS_EXAMPLES", "10500"))
@@ -943,7 +943,7 @@ def test_files_that_are_not_toml_text(tmp_path):
 
 def _simulate(args, timeout=120):
     return subprocess.run(
-        [sys.executable, "-m", "anglestate.runtime.cli", "simulate", "--no-progress", *args],
+        [sys.executable, "-m", "anglestate.cli", "simulate", "--no-progress", *args],
         capture_output=True,
         text=True,
         timeout=timeout,

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import anglestate.runtime as rt
-from anglestate.runtime import checks
+from anglestate.verify import checks
 
 LANDMARKS = checks.PIERLOT_LANDMARKS
 
@@ -18,7 +18,7 @@ def _bearings(pose, landmarks=LANDMARKS):
 
 def test_runtime_does_not_import_the_symbolic_stack():
     code = (
-        "import sys, anglestate.runtime, anglestate.runtime.cli, anglestate.runtime.checks; "
+        "import sys, anglestate.runtime, anglestate.cli, anglestate.verify.checks; "
         "bad = [m for m in ('sympy', 'casadi', 'jinja2') if m in sys.modules]; "
         "print(bad); sys.exit(1 if bad else 0)"
     )

@@ -9,8 +9,10 @@ import sys
 import numpy as np
 import pytest
 
-from anglestate.runtime import experiment, se2, simulator
-from anglestate.runtime.scenario import ScenarioError, default_scenario, load_scenario
+from anglestate.experiment import comparison as experiment
+from anglestate.experiment import simulator
+from anglestate.runtime import se2
+from anglestate.experiment.scenario import ScenarioError, default_scenario, load_scenario
 from anglestate.runtime.triangulation import bearings_from_pose, wrap_angle
 
 TRAJECTORIES = [
@@ -121,7 +123,7 @@ def test_simulate_cli_writes_the_summary_and_figures(tmp_path):
         [
             sys.executable,
             "-m",
-            "anglestate.runtime.cli",
+            "anglestate.cli",
             "simulate",
             str(scenario),
             "--runs",
@@ -155,7 +157,7 @@ def test_simulate_refuses_an_unwritable_output_before_any_work(tmp_path):
         [
             sys.executable,
             "-m",
-            "anglestate.runtime.cli",
+            "anglestate.cli",
             "simulate",
             "--runs",
             "50",
@@ -211,7 +213,7 @@ def test_malformed_scenarios_give_one_line_naming_file_key_and_expectation(tmp_p
 def test_cli_reports_a_bad_scenario_in_one_line(tmp_path):
     path = _write_scenario(tmp_path, {"rate = 100.0": "rate = 0"})
     result = subprocess.run(
-        [sys.executable, "-m", "anglestate.runtime.cli", "simulate", str(path), "--output", str(tmp_path / "out")],
+        [sys.executable, "-m", "anglestate.cli", "simulate", str(path), "--output", str(tmp_path / "out")],
         capture_output=True,
         text=True,
         timeout=60,

@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from anglestate.runtime.checks import _circumcircle
+from anglestate.verify.checks import _circumcircle
 from anglestate.runtime.triangulation import DEFAULT_EPSILON, bearings_from_pose, layout_scale, reliability, wrap_angle
 
 EPS = np.finfo(float).eps

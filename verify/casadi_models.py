@@ -24,11 +24,11 @@ from ..generated.py import angular_state as generated_angular_state
 from ..generated.py import omniwheel as generated_omniwheel
 from ..generated.py import pose_ekf as generated_pose_ekf
 from ..generated.py import triangulation as generated
-from ..runtime.checks import CheckRow, pose_error, random_configurations
+from .checks import CheckRow, pose_error, random_configurations
 from ..runtime.triangulation import bearings_from_pose, wrap_angle
-from . import angular_state, omniwheel, pose_ekf
-from . import triangulation as tri
-from .functions import Sinc
+from ..derive import angular_state, omniwheel, pose_ekf
+from ..derive import triangulation as tri
+from ..derive.functions import Sinc
 
 JACOBIAN_TOLERANCE = 1e-9
 """Relative tolerance on J. Both sides are a few hundred double-precision flops of the same
@@ -411,7 +411,7 @@ def _per_sample_relative(difference, reference):
 def process_model_autodiff_checks(samples, seed):
     """CheckRows comparing the generated process-model Jacobians (and values) with casadi
     AD of the same sympy models on ``samples`` random inputs drawn with ``seed``."""
-    from ..runtime.checks import omniwheel_inputs  # shared input generator (both branches of sinc)
+    from .checks import omniwheel_inputs  # shared input generator (both branches of sinc)
 
     rng = np.random.default_rng(seed)
     landmarks, poses = random_configurations(rng, samples)

@@ -13,7 +13,7 @@ from ..generated.py import angular_state as generated_angular_state
 from ..generated.py import omniwheel as generated_omniwheel
 from ..generated.py import pose_ekf as generated_pose_ekf
 from ..generated.py import triangulation as generated
-from .triangulation import (
+from ..runtime.triangulation import (
     bearings_from_pose,
     pose_bias,
     pose_covariance,
@@ -584,7 +584,7 @@ def run_all(samples=2000, seed=None, monte_carlo=1_000_000, configurations=8):
     rows += check_forms_agree(rng, samples)
     rows += check_collinear(rng, samples)
     try:
-        from ..derive.casadi_models import autodiff_checks
+        from .casadi_models import autodiff_checks
     except ImportError as error:
         rows.append(
             CheckRow(
@@ -609,7 +609,7 @@ def run_all(samples=2000, seed=None, monte_carlo=1_000_000, configurations=8):
     ]
     rows += check_omniwheel_integration(rng, samples)
     try:
-        from ..derive.casadi_models import process_model_autodiff_checks
+        from .casadi_models import process_model_autodiff_checks
     except ImportError as error:
         rows.append(
             CheckRow(

@@ -36,7 +36,7 @@ def cmd_generate(args):
 
 
 def cmd_verify(args):
-    from . import checks
+    from ..verify import checks
 
     rows = checks.run_all(samples=args.samples, seed=args.seed, monte_carlo=args.monte_carlo)
     print(checks.format_table(rows))
@@ -94,8 +94,8 @@ def _table(metrics):
 
 
 def cmd_simulate(args):
-    from . import experiment, plots
-    from .scenario import ScenarioError, default_scenario, load_scenario
+    from ..experiment import comparison, plots
+    from ..experiment.scenario import ScenarioError, default_scenario, load_scenario
 
     try:
         scenario = load_scenario(args.scenario) if args.scenario else default_scenario()
@@ -107,12 +107,12 @@ def cmd_simulate(args):
 
         scenario = dataclasses.replace(scenario, seed=args.seed)
     folder = writable_folder(args.output)
-    progress = None if args.no_progress else experiment.progress_bar
+    progress = None if args.no_progress else comparison.progress_bar
     base_speed = scenario.trajectory["speed"]
     results = {}
     for speed in dict.fromkeys([base_speed] + (args.speeds or [])):
         label = f"{scenario.name} at {speed:g} m/s"
-        results[speed] = experiment.run_experiment(scenario.with_speed(speed), args.runs, progress and progress(label))
+        results[speed] = comparison.run_experiment(scenario.with_speed(speed), args.runs, progress and progress(label))
     base = results[base_speed]
     metrics = base.metrics()
     print(f"{scenario.name}: {args.runs} runs at {base_speed:g} m/s ({scenario.source})")
@@ -127,7 +127,7 @@ def cmd_simulate(args):
     files = [
         plots.trajectories(base, folder / "trajectories.png"),
         plots.position_error(base, folder / "position_error.png"),
-        plots.nees(base, folder / "nees.png", experiment.nees_band(args.runs)),
+        plots.nees(base, folder / "nees.png", comparison.nees_band(args.runs)),
     ]
     if args.speeds:
         sweep = [(speed, results[speed].metrics()) for speed in args.speeds]
@@ -180,7 +180,7 @@ def build_parser():
         help="maps of the predicted pose error (generated covariance and "
         "bias) beside Monte Carlo, on the Pierlot protocol grid",
     )
-    from . import errormap
+    from ..experiment import errormap
 
     errormap.add_arguments(err)
     err.set_defaults(func=errormap.run)

@@ -21,9 +21,9 @@ import dataclasses
 
 import numpy as np
 
-from . import se2
-from .odometry import OmniwheelOdometry
-from .triangulation import bearings_from_pose, wrap_angle
+from ..runtime import se2
+from ..runtime.odometry import OmniwheelOdometry
+from ..runtime.triangulation import bearings_from_pose, wrap_angle
 
 BISECTION_STEPS = 60  # halvings of a tick: far below 1e-12 s
 MAX_TICKS = 10_000_000

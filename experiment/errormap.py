@@ -49,9 +49,9 @@ import time
 
 import numpy as np
 
-from . import triangulation as _triangulation
-from .checks import PIERLOT_LANDMARKS, distance_to_singular_circle
-from .triangulation import (
+from ..runtime import triangulation as _triangulation
+from ..verify.checks import PIERLOT_LANDMARKS, distance_to_singular_circle
+from ..runtime.triangulation import (
     DEFAULT_EPSILON,
     bearings_from_pose,
     distinct_landmarks,
@@ -60,7 +60,7 @@ from .triangulation import (
     reliability,
     wrap_angle,
 )
-from .validation import finite_array, positive_scalar, real_array
+from ..runtime.validation import finite_array, positive_scalar, real_array
 
 DEFAULT_MARGIN = 0.1
 """Points with distance_to_singular_circle < margin (|r − R|/R) are left out of the summary."""

@@ -18,11 +18,11 @@ import sys
 
 import numpy as np
 
-from . import se2
-from .consistency import nees_bounds
-from .filters import AngularStateEKF, PoseEKF, SingularGeometryError
+from ..runtime import se2
+from ..runtime.consistency import nees_bounds
+from ..runtime.filters import AngularStateEKF, PoseEKF, SingularGeometryError
 from .simulator import simulate_run
-from .triangulation import pose_covariance, triangulate, wrap_angle
+from ..runtime.triangulation import pose_covariance, triangulate, wrap_angle
 
 METHODS = ("naive", "pose_ekf", "angular_ekf", "dead_reckoning")
 

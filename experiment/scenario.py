@@ -5,7 +5,7 @@ key, a wrong type, a negative rate, a file that is not UTF-8 TOML, a run too lon
 in memory, ...) raises ScenarioError with one line naming the file, the key and what was
 expected (keys and values are shown escaped, long values cut, so the line stays one).
 ``default_scenario()`` is the paper's setting,
-embedded in the package (runtime/scenarios/default.toml).
+embedded in the package (experiment/scenarios/default.toml).
 """
 
 import dataclasses
@@ -316,5 +316,5 @@ def load_scenario(path):
 
 def default_scenario():
     """The paper's setting, embedded in the package."""
-    text = resources.files("anglestate.runtime").joinpath("scenarios/default.toml").read_text(encoding="utf-8")
+    text = resources.files("anglestate.experiment").joinpath("scenarios/default.toml").read_text(encoding="utf-8")
     return parse_scenario(tomllib.loads(text), "default.toml")
