@@ -21,8 +21,8 @@ import numpy as np
 from ..runtime import se2
 from ..runtime.consistency import nees_bounds
 from ..runtime.filters import AngularStateEKF, PoseEKF, SingularGeometryError
-from .simulator import simulate_run
 from ..runtime.triangulation import pose_covariance, triangulate, wrap_angle
+from .simulator import simulate_run
 
 METHODS = ("naive", "pose_ekf", "angular_ekf", "dead_reckoning")
 

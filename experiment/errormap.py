@@ -50,7 +50,6 @@ import time
 import numpy as np
 
 from ..runtime import triangulation as _triangulation
-from ..verify.checks import PIERLOT_LANDMARKS, distance_to_singular_circle
 from ..runtime.triangulation import (
     DEFAULT_EPSILON,
     bearings_from_pose,
@@ -61,6 +60,7 @@ from ..runtime.triangulation import (
     wrap_angle,
 )
 from ..runtime.validation import finite_array, positive_scalar, real_array
+from ..verify.checks import PIERLOT_LANDMARKS, distance_to_singular_circle
 
 DEFAULT_MARGIN = 0.1
 """Points with distance_to_singular_circle < margin (|r − R|/R) are left out of the summary."""

@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from anglestate.verify import casadi_models as cm
 from anglestate.derive.functions import Fabs, WrapAngle
 from anglestate.generated.py import triangulation as generated
-from anglestate.verify.checks import random_configurations
 from anglestate.runtime.triangulation import bearings_from_pose
+from anglestate.verify import casadi_models as cm
+from anglestate.verify.checks import random_configurations
 
 SEED = 20240611
 X, Y, Z = sp.symbols("x y z", real=True)

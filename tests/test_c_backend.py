@@ -12,6 +12,7 @@ import pytest
 from cbuild import BENCH_C, GENERATED_C, build_object, build_shared, generated_sources
 
 from anglestate import runtime
+from anglestate.runtime.triangulation import bearings_from_pose, wrap_angle
 from anglestate.verify.checks import (
     PIERLOT_LANDMARKS,
     _circumcircle,
@@ -19,7 +20,6 @@ from anglestate.verify.checks import (
     pose_error,
     random_configurations,
 )
-from anglestate.runtime.triangulation import bearings_from_pose, wrap_angle
 
 OK, ERR_NONFINITE, ERR_SINGULAR, ERR_ARGUMENT = 0, 1, 2, 3
 N_CONFIGURATIONS = 1000

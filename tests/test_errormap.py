@@ -25,8 +25,8 @@ import numpy as np
 import pytest
 
 from anglestate.experiment import errormap
-from anglestate.verify.checks import PIERLOT_LANDMARKS
 from anglestate.runtime.triangulation import bearings_from_pose, reliability, triangulate
+from anglestate.verify.checks import PIERLOT_LANDMARKS
 
 SIGMA = math.radians(0.1)
 TRIALS = 2000

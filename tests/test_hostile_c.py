@@ -22,10 +22,10 @@ from fuzz import hostile_cases as hc
 from fuzz.cwrap import CFilter
 
 from anglestate.experiment import simulator
+from anglestate.experiment.scenario import default_scenario
 from anglestate.runtime import se2
 from anglestate.runtime.consistency import chi2_quantile
 from anglestate.runtime.filters import AngularStateEKF, SingularGeometryError
-from anglestate.experiment.scenario import default_scenario
 from anglestate.runtime.triangulation import (
     DEFAULT_EPSILON,
     bearings_from_pose,

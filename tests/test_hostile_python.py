@@ -30,6 +30,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import seed as hypothesis_seed
 from hypothesis import strategies as st
 
+from anglestate.experiment.scenario import ScenarioError, load_scenario
 from anglestate.runtime import (
     bearings_from_pose,
     pose_bias,
@@ -40,7 +41,6 @@ from anglestate.runtime import (
     wrap_angle,
 )
 from anglestate.runtime.filters import MAX_ANGLE, AngularStateEKF, PoseEKF, SingularGeometryError
-from anglestate.experiment.scenario import ScenarioError, load_scenario
 from anglestate.runtime.triangulation import CHUNK, DEFAULT_EPSILON, layout_scale
 
 BUDGET = int(os.environ.get("ANGLESTATE_HYPOTHESIS_EXAMPLES", "10500"))

@@ -20,9 +20,9 @@ from fuzz import build as fb
 from fuzz import hostile_cases as hc
 
 from anglestate.experiment import simulator
+from anglestate.experiment.scenario import default_scenario
 from anglestate.runtime.consistency import chi2_quantile
 from anglestate.runtime.filters import AngularStateEKF, PoseEKF
-from anglestate.experiment.scenario import default_scenario
 from anglestate.runtime.triangulation import bearings_from_pose, wrap_angle
 
 C_STEPS = int(os.environ.get("ANGLESTATE_LONG_RUN_STEPS", "1000000"))

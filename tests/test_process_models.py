@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from anglestate.verify import casadi_models as cm
 from anglestate.derive import omniwheel as omniwheel_model
 from anglestate.generated.py import angular_state as generated_angular_state
 from anglestate.generated.py import omniwheel as generated_omniwheel
 from anglestate.generated.py import pose_ekf as generated_pose_ekf
-from anglestate.verify import checks
 from anglestate.runtime.triangulation import bearings_from_pose, wrap_angle
+from anglestate.verify import casadi_models as cm
+from anglestate.verify import checks
 
 SEED = 20240917
 SAMPLES = 1500

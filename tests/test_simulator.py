@@ -11,8 +11,8 @@ import pytest
 
 from anglestate.experiment import comparison as experiment
 from anglestate.experiment import simulator
-from anglestate.runtime import se2
 from anglestate.experiment.scenario import ScenarioError, default_scenario, load_scenario
+from anglestate.runtime import se2
 from anglestate.runtime.triangulation import bearings_from_pose, wrap_angle
 
 TRAJECTORIES = [

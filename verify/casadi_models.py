@@ -20,15 +20,15 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
+from ..derive import angular_state, omniwheel, pose_ekf
+from ..derive import triangulation as tri
+from ..derive.functions import Sinc
 from ..generated.py import angular_state as generated_angular_state
 from ..generated.py import omniwheel as generated_omniwheel
 from ..generated.py import pose_ekf as generated_pose_ekf
 from ..generated.py import triangulation as generated
-from .checks import CheckRow, pose_error, random_configurations
 from ..runtime.triangulation import bearings_from_pose, wrap_angle
-from ..derive import angular_state, omniwheel, pose_ekf
-from ..derive import triangulation as tri
-from ..derive.functions import Sinc
+from .checks import CheckRow, pose_error, random_configurations
 
 JACOBIAN_TOLERANCE = 1e-9
 """Relative tolerance on J. Both sides are a few hundred double-precision flops of the same

@@ -20,8 +20,8 @@ import math
 
 import numpy as np
 
-from anglestate.verify.checks import _circumcircle
 from anglestate.runtime.triangulation import DEFAULT_EPSILON, bearings_from_pose, layout_scale, reliability, wrap_angle
+from anglestate.verify.checks import _circumcircle
 
 EPS = np.finfo(float).eps
 # Headroom of the conditioning bound eps * |J| * scale below: the worst ratios seen are
