@@ -56,7 +56,7 @@ WEIGHTS = {
 COUNTS = collections.defaultdict(collections.Counter)
 LANDMARKS = np.array([[0.0, 4.0], [-3.5, -2.0], [3.5, -2.0]])
 REPO = pathlib.Path(__file__).resolve().parent.parent
-DEFAULT_TOML = REPO / "runtime" / "scenarios" / "default.toml"
+DEFAULT_TOML = REPO / "experiment" / "scenarios" / "default.toml"
 
 
 def examples(name):
