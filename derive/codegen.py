@@ -1,9 +1,12 @@
 """Specs, common-subexpression elimination and template rendering.
 
 A ``Spec`` names one generated function: its ordered inputs (with shapes), its named
-outputs (sympy matrices), and a docstring. ``generate_files`` runs CSE on each spec, prints
-the result for NumPy and C, and renders the jinja2 templates in ``anglestate.templates``
-into a {relative path: text} map. Nothing here knows any model.
+outputs (sympy matrices), a docstring, and what it declares beyond its code: the backends
+it is printed for, an in-place NumPy kernel, a checked C entry point, which outputs are
+derivatives of which, whether verify/ has an independent casadi model. ``generate_files``
+runs CSE on each spec, prints it for each backend in ``BACKENDS`` and renders the jinja2
+templates in ``anglestate.templates`` into a {relative path: text} map, the registry of
+every function (generated/py/registry.py) included. Nothing here knows any model.
 """
 
 import dataclasses
@@ -15,7 +18,7 @@ import jinja2
 import sympy as sp
 
 from . import in_place
-from .functions import SinCos
+from .functions import SinCos, WrapAngle
 from .printers import CExpressionPrinter, NumpyExpressionPrinter
 
 BANNER_SOURCE = "anglestate.derive (derive/derivation.py)"
@@ -47,11 +50,64 @@ class Argument:
     def c_declarator(self):
         return f"{self.name}[{self.size}]"
 
+    @property
+    def c_input(self):
+        return f"const anglestate_real {self.c_declarator}"
+
+    @property
+    def c_output(self):
+        return f"anglestate_real {self.c_declarator}"
+
 
 @dataclasses.dataclass(frozen=True)
 class Output:
     argument: Argument
     expressions: tuple  # flat, row-major
+
+    @property
+    def angles(self):
+        """Flat indices of the entries wrapped onto (−π, π] (compared modulo 2π)."""
+        return tuple(i for i, e in enumerate(self.expressions) if isinstance(e, WrapAngle))
+
+
+@dataclasses.dataclass(frozen=True)
+class Derivative:
+    """Output ``output`` holds derivatives of output ``of`` (of function ``source``, this
+    one when None) with respect to input ``wrt``: ``output[a, k] = ∂of_a/∂wrt_k``, or with
+    ``second_diagonal`` ``∂²of_a/∂wrt_k²``. The verifier differences ``of`` to check it."""
+
+    output: str
+    of: str
+    wrt: str
+    source: str = None
+    second_diagonal: bool = False
+
+
+@dataclasses.dataclass(frozen=True)
+class Checked:
+    """A checked C entry point ``int anglestate_<name>_eps(inputs..., epsilon, outputs...)``
+    (every output but ``reliability``), with the status contract of anglestate_common.h:
+
+    * ANGLESTATE_ERR_NONFINITE when an input is NaN or infinite;
+    * ANGLESTATE_ERR_ARGUMENT when epsilon is not positive and finite, an entry of an
+      ``angles`` input lies beyond ±ANGLESTATE_MAX_ANGLE, or one of a ``nonnegative``
+      input is negative;
+    * ANGLESTATE_ERR_SINGULAR when two of the ``points`` (an (n, 2) input) coincide, when
+      ``reliability``·epsilon·ℓ² >= 1 (ℓ² the largest squared distance between two
+      points; NaN included), or when an output is not finite.
+
+    On any error every output is NaN. ``default_epsilon`` adds ``anglestate_<name>(...)``
+    with ANGLESTATE_SINGULAR_EPSILON. The runtime applies the same contract to NumPy rows.
+    """
+
+    points: str
+    reliability: str
+    angles: tuple = ()
+    nonnegative: tuple = ()
+    default_epsilon: bool = False
+
+
+BACKEND_NAMES = ("py", "c")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,6 +117,12 @@ class Spec:
     ``intermediates`` is an ordered tuple of (symbol, expression) pairs, each expression in
     the inputs and earlier intermediates: the stages a person would write (position, then
     J, then what uses J). They keep CSE fast and the generated code readable.
+
+    Declared beside the code, for the generator, the runtime and the verifier alike:
+    ``backends`` it is printed for; ``in_place``, the input whose rows an in-place NumPy
+    kernel ``<name>_into`` evaluates (None: none); ``checked``, its C checked entry point
+    (a ``Checked``); ``derivatives``, ``Derivative`` relations between its outputs and
+    inputs; ``casadi``, whether verify/casadi_models.py has an independent model of it.
     """
 
     name: str
@@ -68,14 +130,35 @@ class Spec:
     inputs: tuple
     outputs: tuple
     intermediates: tuple = ()
+    backends: tuple = BACKEND_NAMES
+    in_place: str = None
+    checked: Checked = None
+    derivatives: tuple = ()
+    casadi: bool = False
 
     def __post_init__(self):
         names = [a.name for a in self.inputs] + [o.argument.name for o in self.outputs]
         if len(set(names)) != len(names):
             raise ValueError(f"spec {self.name}: argument names must be unique, got {names}")
-        reserved = {"out", "batch", "np"} & set(names)
+        reserved = {"out", "batch", "np", "epsilon", "work", "status"} & set(names)
         if reserved:
             raise ValueError(f"spec {self.name}: {sorted(reserved)} are names the templates use")
+        unknown = sorted(set(self.backends) - set(BACKEND_NAMES))
+        if unknown or not self.backends:
+            raise ValueError(f"spec {self.name}: backends {unknown or '()'} are not among {BACKEND_NAMES}")
+        inputs = {a.name: a for a in self.inputs}
+        outputs = {o.argument.name for o in self.outputs}
+        if self.in_place is not None and self.in_place not in inputs:
+            raise ValueError(f"spec {self.name}: in_place names {self.in_place!r}, which is not an input")
+        for d in self.derivatives:
+            if d.output not in outputs or d.wrt not in inputs or (d.source is None and d.of not in outputs):
+                raise ValueError(f"spec {self.name}: {d} names an argument the spec does not have")
+        if self.checked is not None:
+            c = self.checked
+            if c.reliability not in outputs or c.points not in inputs or inputs[c.points].shape[-1:] != (2,):
+                raise ValueError(f"spec {self.name}: {c} needs an output reliability and an (n, 2) points input")
+            if not set(c.angles) | set(c.nonnegative) <= set(inputs):
+                raise ValueError(f"spec {self.name}: {c} names an input the spec does not have")
 
 
 def output(name, shape, doc, matrix):
@@ -97,18 +180,40 @@ def intermediate_symbols(prefix, matrix):
 
 @dataclasses.dataclass(frozen=True)
 class Module:
-    """A generated module: a list of specs rendered by a NumPy and a C template pair."""
+    """A generated module: specs rendered together, one file set per backend."""
 
     name: str
     doc: str
     specs: tuple
     exact_atan2: bool = False  # NumPy prints atan2 as _atan2, C's algorithm bit for bit (else np.arctan2)
     tangent_sin_cos: bool = False  # NumPy's sin and cos pairs from np.tan of the half angle (in_place.py)
-    in_place: tuple = ()  # names of specs that also get an in-place NumPy kernel <name>_into (in_place.py)
-    row_input: str = "bearings"  # the input whose rows the in-place kernels evaluate
-    py_template: str = "py/module.py.jinja"
-    c_header_template: str = "c/module.h.jinja"
-    c_source_template: str = "c/module.c.jinja"
+
+
+@dataclasses.dataclass(frozen=True)
+class Backend:
+    """A target: its printer for a module, and the templates it renders per module
+    ((template, path pattern) with ``{module}`` for the module's name). A new target is one
+    more Backend: a printer and a template folder."""
+
+    name: str
+    printer: object  # module -> printer
+    templates: tuple
+    lower_in_place: bool = False  # specs with in_place get an in-place kernel (NumPy)
+
+
+BACKENDS = (
+    Backend(
+        "py",
+        lambda module: NumpyExpressionPrinter(module.exact_atan2, module.tangent_sin_cos),
+        (("py/module.py.jinja", "py/{module}.py"),),
+        lower_in_place=True,
+    ),
+    Backend(
+        "c",
+        lambda module: CExpressionPrinter(),
+        (("c/module.h.jinja", "c/anglestate_{module}.h"), ("c/module.c.jinja", "c/anglestate_{module}.c")),
+    ),
+)
 
 
 def _own_ops(expr):
@@ -158,7 +263,14 @@ class PrintedFunction:
     used_inputs: list  # [(Argument, [(index, symbol name), ...])] symbols that appear
     ops_before: int
     ops_after: int
+    helpers: frozenset = frozenset()  # the generated helper functions the printed code calls
     lowered: object = None  # in_place.LoweredFunction of the NumPy in-place kernel, if any
+
+    @property
+    def points_argument(self):
+        """(name, number of points) of the points input of a checked entry point."""
+        argument = next(a for a in self.spec.inputs if a.name == self.spec.checked.points)
+        return argument.name, argument.size // 2
 
 
 def _topological(statements):
@@ -381,6 +493,7 @@ def eliminate_common_subexpressions(spec):
 
 def print_function(spec, cse_result, printer):
     statements, reduced, ops_before, ops_after = cse_result
+    printer.helpers = set()
     if getattr(printer, "sin_cos_pairs", False):
         statements, reduced = sin_cos_pairs(statements, reduced)
     printed = [
@@ -399,11 +512,59 @@ def print_function(spec, cse_result, printer):
     for arg in spec.inputs:
         used = [(i, s.name) for i, s in enumerate(arg.symbols()) if s.name in free]
         used_inputs.append((arg, used))
-    return PrintedFunction(spec, printed, outputs, used_inputs, ops_before, ops_after)
+    return PrintedFunction(spec, printed, outputs, used_inputs, ops_before, ops_after, frozenset(printer.helpers))
+
+
+LINE_WIDTH = 120
+"""No generated line is longer (the templates wrap code with the filters below)."""
+
+
+def wrap_words(text, first, rest, width=LINE_WIDTH):
+    """text broken at its spaces into lines of at most ``width`` characters where the words
+    allow, the first line prefixed by ``first``, the others by ``rest``. Code may break at
+    any space: C between any two tokens, Python inside brackets."""
+    words = text.split(" ")
+    lines, line = [], first + words[0]
+    for word in words[1:]:
+        if len(line) + 1 + len(word) > width and line.strip():
+            lines.append(line)
+            line = rest + word
+        else:
+            line += " " + word
+    return "\n".join(lines + [line])
+
+
+def c_statement(code, indent=4):
+    """A C statement at ``indent``, its continuation lines indented 8 more."""
+    return wrap_words(code, " " * indent, " " * (indent + 8))
+
+
+def py_statement(code, indent=4):
+    """A Python statement at ``indent``. When too long: an assignment's value (and a long
+    tuple target) in parentheses, broken over lines indented 4 more; a call broken inside
+    its parentheses. Parentheses change nothing of the evaluation."""
+    pad, inner = " " * indent, " " * (indent + 4)
+    if len(pad) + len(code) <= LINE_WIDTH:
+        return pad + code
+    if " = " not in code:
+        return wrap_words(code, pad, inner)
+    target, value = code.split(" = ", 1)
+    if len(pad) + len(target) + 4 > LINE_WIDTH:
+        target = f"(\n{wrap_words(target.rstrip(','), inner, inner)},\n{pad})"
+    return f"{pad}{target} = (\n{wrap_words(value, inner, inner)}\n{pad})"
+
+
+def c_signature(head, parameters):
+    """``head(parameters...)`` on one line, or one parameter a line aligned after the
+    parenthesis when that is too long."""
+    one_line = f"{head}({', '.join(parameters)})"
+    if len(one_line) <= LINE_WIDTH:
+        return one_line
+    return f"{head}(" + (",\n" + " " * (len(head) + 1)).join(parameters) + ")"
 
 
 def _environment():
-    return jinja2.Environment(
+    environment = jinja2.Environment(
         loader=jinja2.FileSystemLoader(str(resources.files("anglestate.templates"))),
         undefined=jinja2.StrictUndefined,
         keep_trailing_newline=True,
@@ -411,44 +572,35 @@ def _environment():
         lstrip_blocks=True,
         autoescape=False,
     )
+    environment.filters.update(
+        wrap_words=wrap_words, c_statement=c_statement, py_statement=py_statement, c_signature=c_signature
+    )
+    environment.globals["LINE_WIDTH"] = LINE_WIDTH
+    return environment
 
 
 def render_module(module, environment):
-    """{relative path: text} for one module, both backends."""
-    cse_results = [eliminate_common_subexpressions(spec) for spec in module.specs]
+    """{relative path: text} for one module, every backend its specs are printed for."""
+    cse_results = {spec.name: eliminate_common_subexpressions(spec) for spec in module.specs}
     files = {}
-    for backend, printer, templates in (
-        (
-            "py",
-            NumpyExpressionPrinter(module.exact_atan2, module.tangent_sin_cos),
-            [(module.py_template, f"py/{module.name}.py")],
-        ),
-        (
-            "c",
-            CExpressionPrinter(),
-            [
-                (module.c_header_template, f"c/anglestate_{module.name}.h"),
-                (module.c_source_template, f"c/anglestate_{module.name}.c"),
-            ],
-        ),
-    ):
-        functions = [print_function(s, r, printer) for s, r in zip(module.specs, cse_results)]
-        if backend == "py":
+    for backend in BACKENDS:
+        specs = [s for s in module.specs if backend.name in s.backends]
+        if not specs:
+            continue
+        printer = backend.printer(module)
+        functions = [print_function(s, cse_results[s.name], printer) for s in specs]
+        if backend.lower_in_place:
             for function in functions:
-                if function.spec.name in module.in_place:
-                    function.lowered = in_place.lower(function, module.row_input)
-        code = "\n".join(
-            [c for f in functions for _, c in f.statements]
-            + [c for f in functions for _, codes in f.outputs for c in codes]
-        )
-        for template, path in templates:
-            files[path] = environment.get_template(template).render(
+                if function.spec.in_place is not None:
+                    function.lowered = in_place.lower(function, function.spec.in_place)
+        for template, pattern in backend.templates:
+            files[pattern.format(module=module.name)] = environment.get_template(template).render(
                 module=module,
                 functions=functions,
                 template=template,
                 source=BANNER_SOURCE,
                 regenerate=REGENERATE,
-                uses=lambda helper, code=code: f"{helper}(" in code,
+                helpers=sorted(set().union(*(f.helpers for f in functions))),
             )
     return files
 

@@ -9,11 +9,11 @@ import sympy as sp
 
 from . import angular_state, in_place, omniwheel, pose_ekf, trigonometry
 from . import triangulation as tri
-from .codegen import Argument, Module, Spec, generate_files, intermediate_symbols, output
+from .codegen import Argument, Checked, Derivative, Module, Spec, generate_files, intermediate_symbols, output
 from .functions import Fabs, WrapAngle
 
 BEARINGS = Argument("bearings", (3,), "bearings θ1, θ2, θ3 to landmarks 1..3 in the robot frame (rad)")
-LANDMARKS = Argument("landmarks", (6,), "landmark positions x1, y1, x2, y2, x3, y3 (m)")
+LANDMARKS = Argument("landmarks", (3, 2), "landmark positions x1, y1, x2, y2, x3, y3 (m)")
 SIGMA = Argument("sigma", (3,), "standard deviations σ1, σ2, σ3 of the bearing noise (rad)")
 
 POSE = Argument("pose", (3,), "pose x, y (m), heading ψ (rad)")
@@ -32,6 +32,15 @@ GEOMETRY = Argument(
     "wheel radius r (m), centre-to-wheel distance R (m), angle γ of wheel 1 (rad); wheel j at γ + 2π(j−1)/3",
 )
 ENCODER_NOISE = Argument("encoder_noise", (2,), "encoder variance model k (rad), floor (rad²): σφj² = k·|Δφj| + floor")
+
+CHECKED_DEFAULT_EPSILON = Checked(
+    points="landmarks", reliability="reliability", angles=("bearings",), default_epsilon=True
+)
+"""The checked C entry points of the triangulation, anglestate_<name>(_eps)."""
+CHECKED_WITH_SIGMA = Checked(
+    points="landmarks", reliability="reliability", angles=("bearings",), nonnegative=("sigma",)
+)
+"""The same contract with a noise σ, which must be >= 0; only anglestate_<name>_eps."""
 
 POSE_DOC = "pose x, y (m) and heading ψ (rad) wrapped to (−π, π]"
 RELIABILITY_DOC = (
@@ -74,6 +83,8 @@ def compute_triangulate():
         (BEARINGS, LANDMARKS),
         (output("pose", (3,), POSE_DOC, pose), output("reliability", (), RELIABILITY_DOC, reliability)),
         position,
+        in_place="bearings",
+        checked=CHECKED_DEFAULT_EPSILON,
     )
 
 
@@ -91,6 +102,10 @@ def compute_triangulate_with_jacobian():
             output("reliability", (), RELIABILITY_DOC, reliability),
         ),
         position + jacobian_definitions,
+        in_place="bearings",
+        checked=CHECKED_DEFAULT_EPSILON,
+        derivatives=(Derivative("jacobian", "pose", "bearings"),),
+        casadi=True,
     )
 
 
@@ -108,6 +123,8 @@ def compute_pose_hessian_diagonal():
             output("reliability", (), RELIABILITY_DOC, reliability),
         ),
         position + jacobian_definitions,
+        derivatives=(Derivative("hessian_diagonal", "pose", "bearings", "triangulate", True),),
+        casadi=True,
     )
 
 
@@ -125,6 +142,8 @@ def compute_pose_covariance():
             output("reliability", (), RELIABILITY_DOC, reliability),
         ),
         position + jacobian_definitions,
+        in_place="bearings",
+        checked=CHECKED_WITH_SIGMA,
     )
 
 
@@ -142,6 +161,8 @@ def compute_pose_bias():
             output("reliability", (), RELIABILITY_DOC, reliability),
         ),
         position + jacobian_definitions,
+        in_place="bearings",
+        checked=CHECKED_WITH_SIGMA,
     )
 
 
@@ -191,6 +212,11 @@ def compute_angular_state_predict():
             output("reliability", (), RELIABILITY_DOC, reliability),
         ),
         position + jacobian_definitions + distance_definitions,
+        derivatives=(
+            Derivative("state_jacobian", "bearings_next", "bearings"),
+            Derivative("noise_jacobian", "bearings_next", "delta"),
+        ),
+        casadi=True,
     )
 
 
@@ -208,6 +234,11 @@ def compute_pose_compose():
             output("state_jacobian", (3, 3), "row-major ∂(pose ⊕ Δ)/∂pose", state_jac),
             output("noise_jacobian", (3, 3), "row-major ∂(pose ⊕ Δ)/∂Δ", noise_jac),
         ),
+        derivatives=(
+            Derivative("state_jacobian", "pose_next", "pose"),
+            Derivative("noise_jacobian", "pose_next", "delta"),
+        ),
+        casadi=True,
     )
 
 
@@ -222,6 +253,8 @@ def compute_bearing_to_landmark():
             output("bearing", (), "bearing in the robot frame, wrapped to (−π, π]", WrapAngle(value)),
             output("jacobian", (1, 3), "∂θ/∂(x, y, ψ)", jac),
         ),
+        derivatives=(Derivative("jacobian", "bearing", "pose"),),
+        casadi=True,
     )
 
 
@@ -243,6 +276,8 @@ def compute_omniwheel_displacement():
             output("covariance", (3, 3), "row-major Σ_Δ = G diag(k·|Δφ| + floor) Gᵀ", covariance),
         ),
         twist_definitions + jac_definitions,
+        derivatives=(Derivative("jacobian", "delta", "wheel_increments"),),
+        casadi=True,
     )
 
 
@@ -286,9 +321,6 @@ def modules():
                 compute_triangulate_font_llagunes(),
             ),
             tangent_sin_cos=True,
-            in_place=("triangulate", "triangulate_with_jacobian", "pose_covariance", "pose_bias"),
-            c_source_template="c/triangulation.c.jinja",
-            c_header_template="c/triangulation.h.jinja",
         ),
         Module(
             "angular_state",
@@ -313,19 +345,21 @@ STATIC_TEMPLATES = {
     "py/package_init.py.jinja": "__init__.py",
     "py/subpackage_init.py.jinja": "py/__init__.py",
     "py/helpers.py.jinja": "py/_helpers.py",
+    "py/registry.py.jinja": "py/registry.py",
     "c/anglestate_common.h.jinja": "c/anglestate_common.h",
     "c/anglestate.h.jinja": "c/anglestate.h",
 }
 
 
+def constants():
+    """The numbers the static templates' hand-written helpers print."""
+    return {
+        "trig": trigonometry.constants(),
+        "wrap_angle": in_place.WRAP_ANGLE,
+        "sin_cos_tangent": in_place.SIN_COS_TANGENT,
+    }
+
+
 def generate():
     """{path relative to generated/: text} for everything anglestate generates."""
-    return generate_files(
-        modules(),
-        STATIC_TEMPLATES,
-        {
-            "trig": trigonometry.constants(),
-            "wrap_angle": in_place.WRAP_ANGLE,
-            "sin_cos_tangent": in_place.SIN_COS_TANGENT,
-        },
-    )
+    return generate_files(modules(), STATIC_TEMPLATES, constants())

@@ -77,10 +77,19 @@ class _ExpandedPowers:
 
         return precedence(expr)
 
+    helpers = None  # a set: the names of the generated helpers printed (codegen.print_function)
+
+    def _helper(self, name):
+        """name, recorded in ``helpers`` when it is one of the generated helpers (_name)."""
+        if name.startswith("_") and self.helpers is not None:
+            self.helpers.add(name)
+        return name
+
     def _print_call(self, expr):
         name = FUNCTIONS[type(expr).__name__][self.backend]
         if name is None:
             raise NotImplementedError(f"no printer for the function {type(expr).__name__} in this backend")
+        name = self._helper(name)
         args = [self._print(a) for a in expr.args]
         if type(expr) in (sp.Max, sp.Min):  # n-ary in sympy, binary in C and NumPy
             text = args[0]
@@ -149,12 +158,12 @@ class NumpyExpressionPrinter(_ExpandedPowers, NumPyPrinter):
     def _print_SinCos(self, expr):
         if not self.tangent_sin_cos:
             return self._print_call(expr)
-        return f"_sin_cos_tangent({self._print(expr.args[0])})"
+        return f"{self._helper('_sin_cos_tangent')}({self._print(expr.args[0])})"
 
     def _print_atan2(self, expr):
         if not self.exact_atan2:
             return self._print_call(expr)
-        return f"_atan2({', '.join(self._print(a) for a in expr.args)})"
+        return f"{self._helper('_atan2')}({', '.join(self._print(a) for a in expr.args)})"
 
     def _print_Float(self, expr):
         return repr(float(expr))

@@ -170,7 +170,7 @@ def _triangulate_rows(bearings, landmarks_flat, epsilon):
     """Poses (n, 3) and reliabilities (n,), NaN poses where singular: runtime.triangulate's
     evaluation (chunks, in-place kernel, the same checks) with the kernel's reliability kept."""
     rows = [np.asarray(bearings, dtype=float), landmarks_flat]
-    return _triangulation._evaluate("triangulate", rows, (len(rows[0]),), epsilon, [(3,)], keep_reliability=True)
+    return _triangulation._evaluate("triangulate", rows, (len(rows[0]),), epsilon, keep_reliability=True)
 
 
 def _moments(values, valid, count):

@@ -22,15 +22,19 @@ geometry, not the input, is at fault.
 
 import numpy as np
 
-from ..generated.py import angular_state as generated_angular
-from ..generated.py import pose_ekf as generated_pose
-from ..generated.py import triangulation as generated_triangulation
+from ..generated.py import registry
 from .triangulation import DEFAULT_EPSILON, MAX_ANGLE, distinct_landmarks, layout_scale, wrap_angle
 from .validation import finite_array, positive_scalar, real_array, real_scalar
 
 # MAX_ANGLE (runtime.triangulation) is also the largest |bearing|, |Δψ| and |initial
 # heading| the filters take: angles may be unwrapped, but the spacing of doubles at 1e16
 # is 2 rad, so such an angle cannot be wrapped (wrap_angle(1e16) is 2.0).
+
+
+_angular_state_predict = registry.kernel("angular_state_predict")
+_bearing_to_landmark = registry.kernel("bearing_to_landmark")
+_pose_compose = registry.kernel("pose_compose")
+_triangulate_with_jacobian = registry.kernel("triangulate_with_jacobian")
 
 
 class SingularGeometryError(ValueError):
@@ -229,7 +233,7 @@ class AngularStateEKF(_BearingFilter):
         pose = self._start_pose(pose)
         covariance = _covariance("pose_covariance", pose_covariance, 3)
         with np.errstate(all="ignore"):
-            bearings, h = generated_pose.bearing_to_landmark(pose, self.landmarks)
+            bearings, h = _bearing_to_landmark(pose, self.landmarks)
             h = h.reshape(3, 3)
             if not (np.isfinite(bearings).all() and np.isfinite(h).all()):
                 raise SingularGeometryError("the start pose is on a landmark: its bearing is undefined")
@@ -259,9 +263,7 @@ class AngularStateEKF(_BearingFilter):
         delta = self._delta(delta)
         sigma = _covariance("delta_covariance", delta_covariance, 3)
         with np.errstate(all="ignore"):
-            bearings, f, g, reliability = generated_angular.angular_state_predict(
-                self._bearings, self._flat_landmarks, delta
-            )
+            bearings, f, g, reliability = _angular_state_predict(self._bearings, self._flat_landmarks, delta)
             if self._singular(reliability) or not (
                 np.isfinite(f).all() and np.isfinite(bearings).all() and np.isfinite(g).all()
             ):
@@ -301,9 +303,7 @@ class AngularStateEKF(_BearingFilter):
     def pose_and_covariance(self):
         """(pose (3,), covariance J P Jᵀ (3, 3)) by triangulating the state."""
         with np.errstate(all="ignore"):
-            pose, jacobian, reliability = generated_triangulation.triangulate_with_jacobian(
-                self._bearings, self._flat_landmarks
-            )
+            pose, jacobian, reliability = _triangulate_with_jacobian(self._bearings, self._flat_landmarks)
         if self._singular(reliability) or not np.isfinite(jacobian).all():
             raise SingularGeometryError(
                 f"the bearings are singular to triangulate (1/|D| = {float(reliability):.3g}): "
@@ -342,7 +342,7 @@ class PoseEKF(_BearingFilter):
         delta = self._delta(delta)
         sigma = _covariance("delta_covariance", delta_covariance, 3)
         with np.errstate(all="ignore"):
-            pose, f, g = generated_pose.pose_compose(self._pose, delta)
+            pose, f, g = _pose_compose(self._pose, delta)
             covariance = f @ self._covariance @ f.T + g @ sigma @ g.T
             covariance = _symmetrized(covariance)
         _finite_result("predict", pose, covariance)
@@ -355,7 +355,7 @@ class PoseEKF(_BearingFilter):
         i = self._landmark_index(landmark)
         z = self._bearing(bearing)
         with np.errstate(all="ignore"):
-            predicted, h = generated_pose.bearing_to_landmark(self._pose, self.landmarks[i])
+            predicted, h = _bearing_to_landmark(self._pose, self.landmarks[i])
             h_row = h.reshape(3)
             if not (np.isfinite(predicted) and np.isfinite(h_row).all()):
                 raise SingularGeometryError(f"the robot is at landmark {i}: its bearing is undefined")

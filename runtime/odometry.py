@@ -19,8 +19,12 @@ import math
 
 import numpy as np
 
-from ..generated.py import omniwheel as generated
+from ..generated.py import registry
 from .validation import finite_array, positive_scalar, real_array
+
+_displacement = registry.kernel("omniwheel_displacement")
+_twist = registry.kernel("omniwheel_twist")
+_wheel_rates = registry.kernel("omniwheel_wheel_rates")
 
 CONVENTIONS = ("anglestate", "ros2")
 
@@ -120,18 +124,18 @@ class OmniwheelOdometry:
         increments = finite_array(
             "wheel_angle_increments", real_array("wheel_angle_increments", wheel_angle_increments, (3,))
         )
-        delta, _, covariance = generated.omniwheel_displacement(self._sign * increments, self._geometry, self._noise)
+        delta, _, covariance = _displacement(self._sign * increments, self._geometry, self._noise)
         covariance = 0.5 * (covariance + np.swapaxes(covariance, -1, -2))
         return delta, covariance
 
     def twist(self, wheel_rates):
         """Body twist (..., 3) = (u, v (m/s), ω (rad/s)) from wheel rates (..., 3) (rad/s)."""
         rates = finite_array("wheel_rates", real_array("wheel_rates", wheel_rates, (3,)))
-        (twist,) = generated.omniwheel_twist(self._sign * rates, self._geometry)
+        (twist,) = _twist(self._sign * rates, self._geometry)
         return twist
 
     def wheel_rates(self, twist):
         """Wheel rates (..., 3) (rad/s) that produce the body twist (..., 3) = (u, v, ω)."""
         twist = finite_array("twist", real_array("twist", twist, (3,)))
-        (rates,) = generated.omniwheel_wheel_rates(twist, self._geometry)
+        (rates,) = _wheel_rates(twist, self._geometry)
         return self._sign * rates

@@ -9,8 +9,10 @@ detection instant (exp(s·log Δ) is the displacement after the fraction s).
 
 import numpy as np
 
-from ..generated.py import pose_ekf as generated_pose
+from ..generated.py import registry
 from .triangulation import wrap_angle
+
+_pose_compose = registry.kernel("pose_compose")
 
 
 def _sinc(x):
@@ -19,7 +21,7 @@ def _sinc(x):
 
 def compose(pose, delta):
     """pose ⊕ Δ, heading wrapped (the generated pose-EKF motion model)."""
-    return generated_pose.pose_compose(np.asarray(pose, dtype=float), np.asarray(delta, dtype=float))[0]
+    return _pose_compose(np.asarray(pose, dtype=float), np.asarray(delta, dtype=float))[0]
 
 
 def between(start, end):

@@ -16,11 +16,13 @@ result overflows. A robot in line with two landmarks (a bearing difference of
 non-finite landmarks or sigma, raise ValueError naming the argument.
 """
 
+import functools
+
 import numpy as np
 
-from ..generated.py import triangulation as generated
+from ..generated.py import registry
 from ..generated.py._helpers import _wrap_angle
-from .validation import finite_array, positive_scalar, real_array, sigma_array
+from .validation import finite_array, nonnegative_array, positive_scalar, real_array
 
 DEFAULT_EPSILON = 1e-9
 """Default singular threshold, relative: a row is singular when |D| <= epsilon·ℓ², i.e.
@@ -39,21 +41,27 @@ CHUNK = 1 << 13
 """Rows evaluated per pass: bounds the temporaries' memory and keeps them in cache."""
 
 
-_NO_SIGMA = object()
-
-
-def _prepare(bearings, landmarks, epsilon, sigma=_NO_SIGMA):
-    """Validated inputs as (n, k) row arrays, or (k,) when shared by every row."""
-    bearings = real_array("bearings", bearings, (3,))
-    landmarks = finite_array("landmarks", real_array("landmarks", landmarks, (3, 2)))
+def _prepare(name, values, epsilon):
+    """The validated inputs of the generated function ``name`` (registry.FUNCTIONS) from
+    values {input name: array}, each flattened to its size k as (n, k) rows or, when one
+    value serves every row, (k,); the batch shape; epsilon. Its checked contract says
+    which input holds points (finite, else ValueError) and which must be non-negative (a
+    scalar is then broadcast to every entry)."""
+    function = registry.FUNCTIONS[name]
+    checked = function.checked
+    inputs = []
+    for argument in function.inputs:
+        value = values[argument.name]
+        if argument.name in checked.nonnegative:
+            array = nonnegative_array(argument.name, value, argument.size)
+        else:
+            array = real_array(argument.name, value, argument.shape)
+            if argument.name == checked.points:
+                array = finite_array(argument.name, array)
+            array = array.reshape(array.shape[: array.ndim - len(argument.shape)] + (argument.size,))
+        inputs.append(array)
     epsilon = positive_scalar("epsilon", epsilon)
-    inputs = [bearings, landmarks.reshape(landmarks.shape[:-2] + (6,))]
-    names = ["bearings", "landmarks"]
-    if sigma is not _NO_SIGMA:
-        if sigma is None:
-            raise ValueError("sigma must be a scalar or have shape (..., 3), got None")
-        inputs.append(sigma_array(sigma))
-        names.append("sigma")
+    names = [a.name for a in function.inputs]
     shapes = [a.shape[:-1] for a in inputs]
     try:
         batch = np.broadcast_shapes(*shapes)
@@ -76,42 +84,50 @@ def _without_huge(bearings):
     return bearings
 
 
-def _squared_gaps(landmarks):
-    """The three squared distances between the landmarks (..., 6), as the C computes
-    them, and the coordinates."""
-    landmarks = np.asarray(landmarks)
-    columns = [landmarks[..., k] for k in range(6)]
+def _squared_gaps(points):
+    """The squared distances between every two of the points (..., 2n) (x, y pairs), as the
+    C computes them, and the coordinates."""
+    points = np.asarray(points)
+    columns = [points[..., k] for k in range(points.shape[-1])]
+    count = len(columns) // 2
     gaps = []
-    for i, j in ((0, 1), (1, 2), (2, 0)):
-        dx, dy = columns[2 * i] - columns[2 * j], columns[2 * i + 1] - columns[2 * j + 1]
-        gaps.append(dx * dx + dy * dy)
+    for i in range(count):
+        for j in range(i + 1, count):
+            dx, dy = columns[2 * i] - columns[2 * j], columns[2 * i + 1] - columns[2 * j + 1]
+            gaps.append(dx * dx + dy * dy)
     return gaps, columns
 
 
-def _layout(landmarks):
-    """(distinct_landmarks, layout_scale) of landmarks (..., 6), from one set of gaps."""
+def _layout(points):
+    """(distinct, ℓ²) of points (..., 2n), from one set of gaps: no two closer than
+    COINCIDENT × max(1 m, largest |coordinate|), and the largest squared gap."""
     with np.errstate(over="ignore", invalid="ignore"):
-        gaps, columns = _squared_gaps(landmarks)
+        gaps, columns = _squared_gaps(points)
         size = np.abs(columns[0])
         for column in columns[1:]:
             size = np.maximum(size, np.abs(column))
         size = COINCIDENT * np.maximum(1.0, size)
-        distinct = np.minimum(np.minimum(gaps[0], gaps[1]), gaps[2]) > size * size
-        return distinct, np.maximum(np.maximum(gaps[0], gaps[1]), gaps[2])
+        distinct = functools.reduce(np.minimum, gaps) > size * size
+        return distinct, functools.reduce(np.maximum, gaps)
+
+
+def _flat_points(points):
+    """Points (..., n, 2) as (..., 2n); (..., 2n) as they are."""
+    points = np.asarray(points, dtype=float)
+    if points.ndim >= 2 and points.shape[-1] == 2:
+        points = points.reshape(points.shape[:-2] + (2 * points.shape[-2],))
+    return points
 
 
 def distinct_landmarks(landmarks):
-    """True where no two of the three landmarks (..., 6) coincide (see COINCIDENT)."""
-    return _layout(landmarks)[0]
+    """True where no two of the landmarks, (..., n, 2) or (..., 2n), coincide (see COINCIDENT)."""
+    return _layout(_flat_points(landmarks))[0]
 
 
 def layout_scale(landmarks):
-    """ℓ² (m²), the largest squared distance between two of the landmarks, (..., 6) or
-    (..., 3, 2): the scale of D that epsilon is relative to (+inf when it overflows)."""
-    landmarks = np.asarray(landmarks, dtype=float)
-    if landmarks.shape[-2:] == (3, 2):
-        landmarks = landmarks.reshape(landmarks.shape[:-2] + (6,))
-    return _layout(landmarks)[1]
+    """ℓ² (m²), the largest squared distance between two of the landmarks, (..., n, 2) or
+    (..., 2n): the scale of D that epsilon is relative to (+inf when it overflows)."""
+    return _layout(_flat_points(landmarks))[1]
 
 
 def _finite_rows(value, count):
@@ -139,46 +155,54 @@ expression kernels; for a single row, the expression kernels, which need no work
 Both give bit-identical results."""
 
 
-def _evaluate(name, rows, batch, epsilon, shapes, keep_reliability=False):
-    """Run the generated kernel ``name`` chunk by chunk, straight into the result arrays;
-    NaN rows where singular or non-finite. With ``keep_reliability`` the reliability of
-    every row (batch shape) comes last in the results, as the kernel computed it.
+def _evaluate(name, rows, batch, epsilon, keep_reliability=False):
+    """Run the generated kernel ``name`` chunk by chunk, straight into the result arrays
+    (its outputs but the reliability, in order); NaN rows where its checked contract
+    (registry.Checked) refuses them. With ``keep_reliability`` the reliability of every row
+    (batch shape) comes last in the results, as the kernel computed it.
 
     A row is good when reliability·ℓ²·epsilon < 1 (false for NaN: a NaN or infinite
-    bearing makes every sine, hence the reliability, NaN), its landmarks are distinct and
-    every output entry is finite. Only chunks with a bad row pay for the per-row masks.
+    bearing makes every sine, hence the reliability, NaN), its points are distinct and
+    every output entry is finite; angles beyond ±MAX_ANGLE make it NaN. Only chunks with
+    a bad row pay for the per-row masks.
     """
+    function = registry.FUNCTIONS[name]
+    checked = function.checked
+    index = {a.name: k for k, a in enumerate(function.inputs)}
+    points, angles = index[checked.points], [index[a] for a in checked.angles]
+    position = function.output_index(checked.reliability)
     n = int(np.prod(batch, dtype=np.int64))
-    results = [np.empty((n,) + shape) for shape in shapes]
+    results = [np.empty((n,) + a.shape) for a in function.outputs if a.name != checked.reliability]
     reliability = np.empty(n if keep_reliability else min(n, CHUNK))
-    bearings, landmarks = rows[0], rows[1]
-    if n >= IN_PLACE_ROWS:
-        kernel, work = getattr(generated, name + "_into"), getattr(generated, name + "_workspace")(min(n, CHUNK))
+    if n >= IN_PLACE_ROWS and function.in_place is not None:
+        kernel, workspace = registry.in_place_kernel(name)
+        work, row_input = workspace(min(n, CHUNK)), index[function.in_place]
     else:
-        kernel, work = getattr(generated, name), None
+        kernel, work = registry.kernel(name), None
     with np.errstate(all="ignore"):
-        shared = landmarks.ndim == 1
+        shared = rows[points].ndim == 1
         if shared:  # one layout test and threshold for every chunk
-            distinct, scale = _layout(landmarks)
+            distinct, scale = _layout(rows[points])
             distinct, threshold = bool(distinct), float(scale) * epsilon
         for start in range(0, n, CHUNK):
             stop = min(start + CHUNK, n)
             count = stop - start
             inputs = [a if a.ndim == 1 else a[start:stop] for a in rows]
-            inputs[0] = _without_huge(inputs[0])  # per chunk, while the chunk is in cache
+            for k in angles:  # per chunk, while the chunk is in cache
+                inputs[k] = _without_huge(inputs[k])
             values = [r[start:stop] for r in results]
             chunk_reliability = reliability[start:stop] if keep_reliability else reliability[:count]
-            out = (*values, chunk_reliability)
+            out = (*values[:position], chunk_reliability, *values[position:])
             if work is None:
                 kernel(*inputs, out=out)
             else:
-                if bearings.ndim == 1:  # the in-place kernels take the bearings as rows
-                    inputs[0] = np.broadcast_to(inputs[0], (count, 3))
+                if inputs[row_input].ndim == 1:  # the in-place kernels take their row input as rows
+                    inputs[row_input] = np.broadcast_to(inputs[row_input], (count, inputs[row_input].size))
                 kernel(*inputs, out=out, work=work if count == CHUNK else tuple(w[:count] for w in work))
             if shared and distinct and _all_good(chunk_reliability, threshold, values):
                 continue  # the usual case: no per-row masks
             if not shared:
-                distinct, scale = _layout(inputs[1])
+                distinct, scale = _layout(inputs[points])
                 threshold = scale * epsilon
             good = np.array(np.broadcast_to(chunk_reliability * threshold < 1.0, (count,)))
             good &= distinct
@@ -192,32 +216,32 @@ def _evaluate(name, rows, batch, epsilon, shapes, keep_reliability=False):
     return [r.reshape(batch + r.shape[1:]) for r in results]
 
 
-def _run(name, shapes, bearings, landmarks, epsilon, sigma=_NO_SIGMA):
-    rows, batch, epsilon = _prepare(bearings, landmarks, epsilon, sigma)
-    return _evaluate(name, rows, batch, epsilon, shapes)
+def _run(name, epsilon, **values):
+    rows, batch, epsilon = _prepare(name, values, epsilon)
+    return _evaluate(name, rows, batch, epsilon)
 
 
 def triangulate(bearings, landmarks, *, epsilon=DEFAULT_EPSILON):
     """Poses (..., 3) = (x, y, ψ) from bearings (..., 3) and landmarks (3, 2)."""
-    (pose,) = _run("triangulate", [(3,)], bearings, landmarks, epsilon)
+    (pose,) = _run("triangulate", epsilon, bearings=bearings, landmarks=landmarks)
     return pose
 
 
 def triangulate_with_jacobian(bearings, landmarks, *, epsilon=DEFAULT_EPSILON):
     """Poses (..., 3) and J = ∂(x, y, ψ)/∂(θ1, θ2, θ3), shape (..., 3, 3)."""
-    pose, jacobian = _run("triangulate_with_jacobian", [(3,), (3, 3)], bearings, landmarks, epsilon)
+    pose, jacobian = _run("triangulate_with_jacobian", epsilon, bearings=bearings, landmarks=landmarks)
     return pose, jacobian
 
 
 def pose_covariance(bearings, landmarks, sigma, *, epsilon=DEFAULT_EPSILON):
     """First-order covariance J diag(σ²) Jᵀ, shape (..., 3, 3); sigma scalar or (..., 3) rad."""
-    (covariance,) = _run("pose_covariance", [(3, 3)], bearings, landmarks, epsilon, sigma)
+    (covariance,) = _run("pose_covariance", epsilon, bearings=bearings, landmarks=landmarks, sigma=sigma)
     return covariance
 
 
 def pose_bias(bearings, landmarks, sigma, *, epsilon=DEFAULT_EPSILON):
     """Second-order bias E[pose estimate − pose] ≈ ½ Σk ∂²pose/∂θk² σk², shape (..., 3)."""
-    (bias,) = _run("pose_bias", [(3,)], bearings, landmarks, epsilon, sigma)
+    (bias,) = _run("pose_bias", epsilon, bearings=bearings, landmarks=landmarks, sigma=sigma)
     return bias
 
 
@@ -225,9 +249,9 @@ def reliability(bearings, landmarks):
     """Pierlot's reliability 1/|D| (1/m²), shape (...); on the singular circle infinite,
     NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of ℓ²);
     NaN where a bearing is not finite."""
-    rows, batch, _ = _prepare(bearings, landmarks, DEFAULT_EPSILON)
+    rows, batch, _ = _prepare("triangulate", {"bearings": bearings, "landmarks": landmarks}, DEFAULT_EPSILON)
     rows[0] = _without_huge(rows[0])
-    _, value = _evaluate("triangulate", rows, batch, DEFAULT_EPSILON, [(3,)], keep_reliability=True)
+    _, value = _evaluate("triangulate", rows, batch, DEFAULT_EPSILON, keep_reliability=True)
     with np.errstate(all="ignore"):
         value = np.where(np.isfinite(rows[0]).all(axis=-1), value.reshape(-1), np.nan)
         value = np.where(distinct_landmarks(rows[1]), value, np.inf)

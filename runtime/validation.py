@@ -57,20 +57,23 @@ def positive_scalar(name, value):
     return number
 
 
-def sigma_array(value):
-    """Bearing standard deviations: a scalar or (..., 3), finite and non-negative."""
+def nonnegative_array(name, value, size):
+    """A scalar (for every entry) or an array (..., size), finite and non-negative, as
+    float64 (..., size); a standard deviation, say."""
+    if value is None:
+        raise ValueError(f"{name} must be a scalar or have shape (..., {size}), got None")
     try:
         array = np.asarray(value)
     except Exception as error:
-        raise ValueError(f"sigma is not an array of numbers: {error}") from None
+        raise ValueError(f"{name} is not an array of numbers: {error}") from None
     if array.dtype.kind not in "iuf":
-        raise ValueError(f"sigma must hold real numbers, got dtype {array.dtype}")
+        raise ValueError(f"{name} must hold real numbers, got dtype {array.dtype}")
     array = array.astype(np.float64, copy=False)
     if array.ndim == 0:
-        array = np.full(3, float(array))
-    elif array.shape[-1] != 3:
-        raise ValueError(f"sigma must be a scalar or have shape (..., 3), got {array.shape}")
-    finite_array("sigma", array)
+        array = np.full(size, float(array))
+    elif array.shape[-1] != size:
+        raise ValueError(f"{name} must be a scalar or have shape (..., {size}), got {array.shape}")
+    finite_array(name, array)
     if (array < 0).any():
-        raise ValueError(f"sigma must be non-negative, got {array[array < 0].flat[0]}")
+        raise ValueError(f"{name} must be non-negative, got {array[array < 0].flat[0]}")
     return array

@@ -8,10 +8,12 @@ import sympy as sp
 
 from anglestate.derive import in_place
 from anglestate.derive.codegen import Argument, PrintedFunction, Spec, output
+from anglestate.generated.py import registry
 from anglestate.generated.py import triangulation as generated
 from anglestate.runtime import triangulation as rt
 
-KERNELS = {"triangulate": 0, "triangulate_with_jacobian": 0, "pose_covariance": 1, "pose_bias": 1}
+KERNELS = sorted(name for name, f in registry.FUNCTIONS.items() if f.in_place is not None)
+"""Every function whose spec declares an in-place kernel (the registry)."""
 
 
 def _bits(a):
@@ -31,19 +33,21 @@ def _hostile_rows(rng, n):
     return bearings
 
 
-@pytest.mark.parametrize("name", sorted(KERNELS))
+@pytest.mark.parametrize("name", KERNELS)
 @pytest.mark.parametrize("per_row", [False, True], ids=["shared landmarks", "per-row landmarks"])
 def test_in_place_kernel_is_bit_identical_to_the_expression_kernel(name, per_row):
     rng = np.random.default_rng(5)
     n = 3000
     bearings = _hostile_rows(rng, n)
     landmarks = rng.uniform(-5, 5, (n, 6) if per_row else (6,))
-    extra = (rng.uniform(0.001, 0.02, (n, 3)),) if KERNELS[name] else ()
+    # every input after the bearings and the landmarks is a noise σ
+    extra = tuple(rng.uniform(0.001, 0.02, (n, a.size)) for a in registry.FUNCTIONS[name].inputs[2:])
     with np.errstate(all="ignore"):
-        expected = getattr(generated, name)(bearings, landmarks, *extra)
+        expected = registry.kernel(name)(bearings, landmarks, *extra)
+        into, workspace = registry.in_place_kernel(name)
         out = tuple(np.full(e.shape, 7.0) for e in expected)
-        work = getattr(generated, name + "_workspace")(n + 10)  # views of a larger workspace
-        got = getattr(generated, name + "_into")(bearings, landmarks, *extra, out=out, work=tuple(w[:n] for w in work))
+        work = workspace(n + 10)  # views of a larger workspace
+        got = into(bearings, landmarks, *extra, out=out, work=tuple(w[:n] for w in work))
     assert got is out
     for e, g in zip(expected, got):
         assert np.array_equal(_bits(e), _bits(g))
@@ -53,7 +57,7 @@ def test_in_place_kernel_is_bit_identical_to_the_expression_kernel(name, per_row
 def test_workspace_counts_and_calls_are_published():
     for name in KERNELS:
         floats, bools = generated.WORKSPACE[name]
-        assert len(getattr(generated, name + "_workspace")(4)) == floats + bools
+        assert len(registry.in_place_kernel(name)[1](4)) == floats + bools
         assert 0 < floats < 60  # reused buffers, far fewer than the operations
 
 
@@ -164,8 +168,10 @@ def test_kept_reliability_has_the_batch_shape():
     rng = np.random.default_rng(9)
     poses = np.stack([rng.uniform(0.5, 2.5, (3, 4)), rng.uniform(0.5, 2.0, (3, 4)), rng.uniform(-3, 3, (3, 4))], -1)
     bearings = rt.bearings_from_pose(poses, np.broadcast_to(landmarks, (3, 4, 3, 2)))
-    rows, batch, epsilon = rt._prepare(bearings, landmarks, rt.DEFAULT_EPSILON)
-    pose, reliability = rt._evaluate("triangulate", rows, batch, epsilon, [(3,)], keep_reliability=True)
+    rows, batch, epsilon = rt._prepare(
+        "triangulate", {"bearings": bearings, "landmarks": landmarks}, rt.DEFAULT_EPSILON
+    )
+    pose, reliability = rt._evaluate("triangulate", rows, batch, epsilon, keep_reliability=True)
     assert pose.shape == (3, 4, 3) and reliability.shape == (3, 4)
     assert np.array_equal(_bits(pose), _bits(rt.triangulate(bearings, landmarks)))
     assert np.array_equal(_bits(reliability), _bits(rt.reliability(bearings, landmarks)))

@@ -5,7 +5,13 @@
  */
 #include "anglestate_angular_state.h"
 
-static ANGLESTATE_ALWAYS_INLINE void anglestate_angular_state_predict_body(const anglestate_real bearings[3], const anglestate_real landmarks[6], const anglestate_real delta[3], anglestate_real bearings_next[3], anglestate_real state_jacobian[9], anglestate_real noise_jacobian[9], anglestate_real reliability[1])
+static ANGLESTATE_ALWAYS_INLINE void anglestate_angular_state_predict_body(const anglestate_real bearings[3],
+                                                                           const anglestate_real landmarks[6],
+                                                                           const anglestate_real delta[3],
+                                                                           anglestate_real bearings_next[3],
+                                                                           anglestate_real state_jacobian[9],
+                                                                           anglestate_real noise_jacobian[9],
+                                                                           anglestate_real reliability[1])
 {
     const anglestate_real bearings_0 = bearings[0];
     const anglestate_real bearings_1 = bearings[1];
@@ -49,7 +55,8 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_angular_state_predict_body(const
     const anglestate_real t69 = delta_0*t53 + delta_1*t52;
     const anglestate_real t77 = delta_0*t54 - delta_1*t55;
     const anglestate_real t78 = delta_0*t55 + delta_1*t54;
-    const anglestate_real t83 = ANGLESTATE_R(1e-09)*(t10*t10) + ANGLESTATE_R(1e-09)*(t2*t2) + ANGLESTATE_R(1e-09)*(t5*t5) + ANGLESTATE_R(1e-09)*(t8*t8);
+    const anglestate_real t83 = ANGLESTATE_R(1e-09)*(t10*t10) + ANGLESTATE_R(1e-09)*(t2*t2) +
+            ANGLESTATE_R(1e-09)*(t5*t5) + ANGLESTATE_R(1e-09)*(t8*t8);
     const anglestate_real position_x = landmarks_2 - t12*t16;
     const anglestate_real t18 = landmarks_0 - position_x;
     const anglestate_real t21 = landmarks_2 - position_x;
@@ -110,9 +117,12 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_angular_state_predict_body(const
     const anglestate_real t80 = (ANGLESTATE_R(1.0)/(((t77*t77) + (t79*t79))));
     const anglestate_real t81 = t77*t80;
     const anglestate_real t82 = t79*t80;
-    bearings_next[0] = anglestate_wrap_angle(anglestate_atan2(distance_0*t50 - delta_1, distance_0*t51 - delta_0) - delta_2);
-    bearings_next[1] = anglestate_wrap_angle(anglestate_atan2(distance_1*t52 - delta_1, distance_1*t53 - delta_0) - delta_2);
-    bearings_next[2] = anglestate_wrap_angle(anglestate_atan2(distance_2*t54 - delta_1, distance_2*t55 - delta_0) - delta_2);
+    bearings_next[0] = anglestate_wrap_angle(anglestate_atan2(distance_0*t50 - delta_1, distance_0*t51 - delta_0) -
+            delta_2);
+    bearings_next[1] = anglestate_wrap_angle(anglestate_atan2(distance_1*t52 - delta_1, distance_1*t53 - delta_0) -
+            delta_2);
+    bearings_next[2] = anglestate_wrap_angle(anglestate_atan2(distance_2*t54 - delta_1, distance_2*t55 - delta_0) -
+            delta_2);
     state_jacobian[0] = t57*t61 + t60*(jacobian_0*t63 + jacobian_3*t64) + ANGLESTATE_R(1.0) - t56*t60;
     state_jacobian[1] = t60*(jacobian_1*t63 + jacobian_4*t64);
     state_jacobian[2] = t60*(jacobian_2*t63 + jacobian_5*t64);
@@ -131,10 +141,19 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_angular_state_predict_body(const
     noise_jacobian[6] = t54*t79*t80 + t55*t81;
     noise_jacobian[7] = t54*t81 - t55*t82;
     noise_jacobian[8] = -ANGLESTATE_R(1.0);
-    reliability[0] = anglestate_fabs(t16*t24*t27/(t25*(t10*t2 - t5*t8) + t27*(t10*t5 + t2*t8))) + anglestate_infinity_unless_positive(rotated_0*rotated_2 + rotated_1*rotated_3 - t83, rotated_2*rotated_4 + rotated_3*rotated_5 - t83);
+    reliability[0] = anglestate_fabs(t16*t24*t27/(t25*(t10*t2 - t5*t8) + t27*(t10*t5 + t2*t8))) +
+            anglestate_infinity_unless_positive(rotated_0*rotated_2 + rotated_1*rotated_3 - t83, rotated_2*rotated_4 +
+            rotated_3*rotated_5 - t83);
 }
 
-void anglestate_angular_state_predict_kernel(const anglestate_real bearings[3], const anglestate_real landmarks[6], const anglestate_real delta[3], anglestate_real bearings_next[3], anglestate_real state_jacobian[9], anglestate_real noise_jacobian[9], anglestate_real reliability[1])
+void anglestate_angular_state_predict_kernel(const anglestate_real bearings[3],
+                                             const anglestate_real landmarks[6],
+                                             const anglestate_real delta[3],
+                                             anglestate_real bearings_next[3],
+                                             anglestate_real state_jacobian[9],
+                                             anglestate_real noise_jacobian[9],
+                                             anglestate_real reliability[1])
 {
-    anglestate_angular_state_predict_body(bearings, landmarks, delta, bearings_next, state_jacobian, noise_jacobian, reliability);
+    anglestate_angular_state_predict_body(bearings, landmarks, delta, bearings_next, state_jacobian, noise_jacobian,
+            reliability);
 }

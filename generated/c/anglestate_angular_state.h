@@ -16,13 +16,22 @@ extern "C" {
 /* Angular-state prediction θ' = f(θ, Δ) with F = ∂f/∂θ (through d(θ)) and G = ∂f/∂Δ.
  *   in  bearings[3]: bearings θ1, θ2, θ3 to landmarks 1..3 in the robot frame (rad)
  *   in  landmarks[6]: landmark positions x1, y1, x2, y2, x3, y3 (m)
- *   in  delta[3]: body-frame displacement Δx, Δy (m), Δψ (rad) over one odometry interval, in the robot frame at its start
+ *   in  delta[3]: body-frame displacement Δx, Δy (m), Δψ (rad) over one odometry interval, in the robot frame at its
+ *       start
  *   out bearings_next[3]: predicted bearings, wrapped to (−π, π]
  *   out state_jacobian[9]: row-major F = ∂θ'/∂θ
  *   out noise_jacobian[9]: row-major G = ∂θ'/∂Δ
- *   out reliability[1]: 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity) infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
+ *   out reliability[1]: 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity)
+ *       infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared
+ *       size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
  * Unchecked: no test of finiteness or singularity. Operations: 153684 -> 345. */
-void anglestate_angular_state_predict_kernel(const anglestate_real bearings[3], const anglestate_real landmarks[6], const anglestate_real delta[3], anglestate_real bearings_next[3], anglestate_real state_jacobian[9], anglestate_real noise_jacobian[9], anglestate_real reliability[1]);
+void anglestate_angular_state_predict_kernel(const anglestate_real bearings[3],
+                                             const anglestate_real landmarks[6],
+                                             const anglestate_real delta[3],
+                                             anglestate_real bearings_next[3],
+                                             anglestate_real state_jacobian[9],
+                                             anglestate_real noise_jacobian[9],
+                                             anglestate_real reliability[1]);
 
 
 #ifdef __cplusplus

@@ -114,6 +114,49 @@ static inline anglestate_real anglestate_ceil(anglestate_real x)
 #endif
 #endif
 
+/* Helpers of the checked entry points (templates/c/kernel.jinja, checked_definition). */
+
+/* Nonzero when every value is finite: x - x is +0 for a finite x and NaN for a NaN or
+ * an infinity (compilers fold it to 0 only under -ffinite-math-only), so the sum is 0
+ * exactly when all are finite. Branch-free, a few flops that overlap with the kernel. */
+static inline int anglestate_all_finite(const anglestate_real *values, int count)
+{
+    anglestate_real zero = ANGLESTATE_R(0.0);
+    int i;
+    for (i = 0; i < count; ++i) {
+        zero += values[i] - values[i];
+    }
+    return zero == ANGLESTATE_R(0.0);
+}
+
+/* Nonzero when every |value| <= limit (the values are finite here). Branch-free. */
+static inline int anglestate_all_within(const anglestate_real *values, int count, anglestate_real limit)
+{
+    int within = 1, i;
+    for (i = 0; i < count; ++i) {
+        within &= anglestate_fabs(values[i]) <= limit;
+    }
+    return within;
+}
+
+/* Nonzero when a value is negative. Branch-free. */
+static inline int anglestate_any_negative(const anglestate_real *values, int count)
+{
+    int negative = 0, i;
+    for (i = 0; i < count; ++i) {
+        negative |= values[i] < ANGLESTATE_R(0.0);
+    }
+    return negative;
+}
+
+static inline void anglestate_fill_nan(anglestate_real *values, int count)
+{
+    int i;
+    for (i = 0; i < count; ++i) {
+        values[i] = (anglestate_real)NAN;
+    }
+}
+
 /* Default singular threshold, relative: singular when |D| <= epsilon l^2 (D is Pierlot's
  * determinant, 8 x the signed area of the triangle of circle centres, which scales with
  * l^2, l the largest distance between two landmarks). Define it before including this
@@ -217,22 +260,33 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_sin_cos_reduced(anglestate_real 
     const anglestate_real cos_n = (ANGLESTATE_R(1.0) - odd) * sign; /* cos(n pi/2) */
     const anglestate_real sin_n = odd * sign;                         /* sin(n pi/2) */
 #ifdef ANGLESTATE_USE_FLOAT
-    const anglestate_real r = ((y - n * ANGLESTATE_R(1.5703125)) - n * ANGLESTATE_R(0.0004837512969970703)) - n * ANGLESTATE_R(7.549790126404332e-08);
+    const anglestate_real r = ((y - n * ANGLESTATE_R(1.5703125)) - n * ANGLESTATE_R(0.0004837512969970703)) - n *
+            ANGLESTATE_R(7.549790126404332e-08);
     const anglestate_real z = r * r;
     const anglestate_real z2 = z * z;
-    const anglestate_real sin_r = r + (r * z) * ((ANGLESTATE_R(-0.1666666716337204) + z * ANGLESTATE_R(0.008333331905305386)) + z2 * (ANGLESTATE_R(-0.00019840087043121457) + z * ANGLESTATE_R(2.7249925551586784e-06)));
+    const anglestate_real sin_r = r + (r * z) * ((ANGLESTATE_R(-0.1666666716337204) + z *
+            ANGLESTATE_R(0.008333331905305386)) + z2 * (ANGLESTATE_R(-0.00019840087043121457) + z *
+            ANGLESTATE_R(2.7249925551586784e-06)));
     const anglestate_real half_z = ANGLESTATE_R(0.5) * z;
     const anglestate_real w = ANGLESTATE_R(1.0) - half_z;
-    const anglestate_real cos_r = w + (((ANGLESTATE_R(1.0) - w) - half_z) + z2 * ((ANGLESTATE_R(0.0416666679084301) + z * ANGLESTATE_R(-0.00138888880610466)) + z2 * (ANGLESTATE_R(2.480059993104078e-05) + z * ANGLESTATE_R(-2.730095900460583e-07))));
+    const anglestate_real cos_r = w + (((ANGLESTATE_R(1.0) - w) - half_z) + z2 * ((ANGLESTATE_R(0.0416666679084301) + z
+            * ANGLESTATE_R(-0.00138888880610466)) + z2 * (ANGLESTATE_R(2.480059993104078e-05) + z *
+            ANGLESTATE_R(-2.730095900460583e-07))));
 #else
     const anglestate_real r = (y - n * ANGLESTATE_R(1.5707963267341256)) - n * ANGLESTATE_R(6.077100506506192e-11);
     const anglestate_real z = r * r;
     const anglestate_real z2 = z * z;
     const anglestate_real z4 = z2 * z2;
-    const anglestate_real sin_r = r + (r * z) * (((ANGLESTATE_R(-0.16666666666666666) + z * ANGLESTATE_R(0.008333333333330948)) + z2 * (ANGLESTATE_R(-0.00019841269836758538) + z * ANGLESTATE_R(2.755731610253375e-06))) + z4 * (ANGLESTATE_R(-2.5051131841108444e-08) + z * ANGLESTATE_R(1.5918129014234338e-10)));
+    const anglestate_real sin_r = r + (r * z) * (((ANGLESTATE_R(-0.16666666666666666) + z *
+            ANGLESTATE_R(0.008333333333330948)) + z2 * (ANGLESTATE_R(-0.00019841269836758538) + z *
+            ANGLESTATE_R(2.755731610253375e-06))) + z4 * (ANGLESTATE_R(-2.5051131841108444e-08) + z *
+            ANGLESTATE_R(1.5918129014234338e-10)));
     const anglestate_real half_z = ANGLESTATE_R(0.5) * z;
     const anglestate_real w = ANGLESTATE_R(1.0) - half_z;
-    const anglestate_real cos_r = w + (((ANGLESTATE_R(1.0) - w) - half_z) + z2 * (((ANGLESTATE_R(0.041666666666666664) + z * ANGLESTATE_R(-0.0013888888888887398)) + z2 * (ANGLESTATE_R(2.4801587298765665e-05) + z * ANGLESTATE_R(-2.75573172717181e-07))) + z4 * (ANGLESTATE_R(2.0876146265966424e-09) + z * ANGLESTATE_R(-1.1382632249960623e-11))));
+    const anglestate_real cos_r = w + (((ANGLESTATE_R(1.0) - w) - half_z) + z2 * (((ANGLESTATE_R(0.041666666666666664) +
+            z * ANGLESTATE_R(-0.0013888888888887398)) + z2 * (ANGLESTATE_R(2.4801587298765665e-05) + z *
+            ANGLESTATE_R(-2.75573172717181e-07))) + z4 * (ANGLESTATE_R(2.0876146265966424e-09) + z *
+            ANGLESTATE_R(-1.1382632249960623e-11))));
 #endif
     *sine = sin_r * cos_n + cos_r * sin_n;
     *cosine = cos_r * cos_n - sin_r * sin_n;
@@ -289,11 +343,14 @@ static ANGLESTATE_ALWAYS_INLINE anglestate_real anglestate_atan2(anglestate_real
     const anglestate_real z = t * t;
     const anglestate_real z2 = z * z;
     const anglestate_real z4 = z2 * z2;
-    const anglestate_real atan_t = t + (t * z) * (((ANGLESTATE_R(-0.3333333134651184) + z * ANGLESTATE_R(0.19999539852142334)) + z2 * (ANGLESTATE_R(-0.14263954758644104) + z * ANGLESTATE_R(0.10743730515241623))) + z4 * ANGLESTATE_R(-0.0645192414522171));
+    const anglestate_real atan_t = t + (t * z) * (((ANGLESTATE_R(-0.3333333134651184) + z *
+            ANGLESTATE_R(0.19999539852142334)) + z2 * (ANGLESTATE_R(-0.14263954758644104) + z *
+            ANGLESTATE_R(0.10743730515241623))) + z4 * ANGLESTATE_R(-0.0645192414522171));
     const anglestate_real sx = anglestate_copysign(ANGLESTATE_R(1.0), x);
     const anglestate_real k = ANGLESTATE_R(0.5) * (high - low) + ANGLESTATE_R(0.5);
     const anglestate_real offset = k * sx + (ANGLESTATE_R(1.0) - sx);
-    const anglestate_real magnitude = offset * ANGLESTATE_R(1.570796012878418) + (offset * ANGLESTATE_R(3.1391647326017846e-07) + sx * atan_t);
+    const anglestate_real magnitude = offset * ANGLESTATE_R(1.570796012878418) + (offset *
+            ANGLESTATE_R(3.1391647326017846e-07) + sx * atan_t);
 #else
     const anglestate_real ax = anglestate_fabs(x);
     const anglestate_real ay = anglestate_fabs(y);
@@ -307,11 +364,17 @@ static ANGLESTATE_ALWAYS_INLINE anglestate_real anglestate_atan2(anglestate_real
     const anglestate_real z2 = z * z;
     const anglestate_real z4 = z2 * z2;
     const anglestate_real z8 = z4 * z4;
-    const anglestate_real atan_t = t + (t * z) * ((((ANGLESTATE_R(-0.3333333333333333) + z * ANGLESTATE_R(0.1999999999999552)) + z2 * (ANGLESTATE_R(-0.14285714284666526) + z * ANGLESTATE_R(0.11111111015254975))) + z4 * ((ANGLESTATE_R(-0.09090904578067568) + z * ANGLESTATE_R(0.07692183189517367)) + z2 * (ANGLESTATE_R(-0.06664511428947303) + z * ANGLESTATE_R(0.058581487526600855)))) + z8 * ((ANGLESTATE_R(-0.05085448899918921) + z * ANGLESTATE_R(0.03923163408550222)) + z2 * ANGLESTATE_R(-0.01917685746960811)));
+    const anglestate_real atan_t = t + (t * z) * ((((ANGLESTATE_R(-0.3333333333333333) + z *
+            ANGLESTATE_R(0.1999999999999552)) + z2 * (ANGLESTATE_R(-0.14285714284666526) + z *
+            ANGLESTATE_R(0.11111111015254975))) + z4 * ((ANGLESTATE_R(-0.09090904578067568) + z *
+            ANGLESTATE_R(0.07692183189517367)) + z2 * (ANGLESTATE_R(-0.06664511428947303) + z *
+            ANGLESTATE_R(0.058581487526600855)))) + z8 * ((ANGLESTATE_R(-0.05085448899918921) + z *
+            ANGLESTATE_R(0.03923163408550222)) + z2 * ANGLESTATE_R(-0.01917685746960811)));
     const anglestate_real sx = anglestate_copysign(ANGLESTATE_R(1.0), x);
     const anglestate_real k = ANGLESTATE_R(0.5) * (high - low) + ANGLESTATE_R(0.5);
     const anglestate_real offset = k * sx + (ANGLESTATE_R(1.0) - sx);
-    const anglestate_real magnitude = offset * ANGLESTATE_R(1.5707963267948966) + (offset * ANGLESTATE_R(6.123233995736766e-17) + sx * atan_t);
+    const anglestate_real magnitude = offset * ANGLESTATE_R(1.5707963267948966) + (offset *
+            ANGLESTATE_R(6.123233995736766e-17) + sx * atan_t);
 #endif
     if ((denominator > ANGLESTATE_R(0.0)) & (denominator <= ANGLESTATE_REAL_MAX)) {
         return anglestate_copysign(magnitude, y);

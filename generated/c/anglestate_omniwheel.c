@@ -7,7 +7,12 @@
  */
 #include "anglestate_omniwheel.h"
 
-static ANGLESTATE_ALWAYS_INLINE void anglestate_omniwheel_displacement_body(const anglestate_real wheel_increments[3], const anglestate_real geometry[3], const anglestate_real encoder_noise[2], anglestate_real delta[3], anglestate_real jacobian[9], anglestate_real covariance[9])
+static ANGLESTATE_ALWAYS_INLINE void anglestate_omniwheel_displacement_body(const anglestate_real wheel_increments[3],
+                                                                            const anglestate_real geometry[3],
+                                                                            const anglestate_real encoder_noise[2],
+                                                                            anglestate_real delta[3],
+                                                                            anglestate_real jacobian[9],
+                                                                            anglestate_real covariance[9])
 {
     const anglestate_real wheel_increments_0 = wheel_increments[0];
     const anglestate_real wheel_increments_1 = wheel_increments[1];
@@ -33,8 +38,10 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_omniwheel_displacement_body(cons
     const anglestate_real t27 = encoder_noise_0*anglestate_fabs(wheel_increments_0) + encoder_noise_1;
     const anglestate_real t28 = encoder_noise_0*anglestate_fabs(wheel_increments_1) + encoder_noise_1;
     const anglestate_real t29 = encoder_noise_0*anglestate_fabs(wheel_increments_2) + encoder_noise_1;
-    const anglestate_real twist_0 = ((ANGLESTATE_R(2.0)/ANGLESTATE_R(3.0)))*geometry_0*t6*wheel_increments_2 - t0*t1*wheel_increments_0 - t3*t4;
-    const anglestate_real twist_1 = ((ANGLESTATE_R(2.0)/ANGLESTATE_R(3.0)))*geometry_0*t7*wheel_increments_0 - t1*t9*wheel_increments_2 - t4*t8;
+    const anglestate_real twist_0 = ((ANGLESTATE_R(2.0)/ANGLESTATE_R(3.0)))*geometry_0*t6*wheel_increments_2 -
+            t0*t1*wheel_increments_0 - t3*t4;
+    const anglestate_real twist_1 = ((ANGLESTATE_R(2.0)/ANGLESTATE_R(3.0)))*geometry_0*t7*wheel_increments_0 -
+            t1*t9*wheel_increments_2 - t4*t8;
     const anglestate_real twist_2 = t12*wheel_increments_0 + t12*wheel_increments_1 + t12*wheel_increments_2;
     const anglestate_real t13 = anglestate_sinc(twist_2);
     const anglestate_real t14 = t1*t13;
@@ -88,12 +95,19 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_omniwheel_displacement_body(cons
     covariance[8] = (jacobian_6*jacobian_6)*t27 + (jacobian_7*jacobian_7)*t28 + (jacobian_8*jacobian_8)*t29;
 }
 
-void anglestate_omniwheel_displacement_kernel(const anglestate_real wheel_increments[3], const anglestate_real geometry[3], const anglestate_real encoder_noise[2], anglestate_real delta[3], anglestate_real jacobian[9], anglestate_real covariance[9])
+void anglestate_omniwheel_displacement_kernel(const anglestate_real wheel_increments[3],
+                                              const anglestate_real geometry[3],
+                                              const anglestate_real encoder_noise[2],
+                                              anglestate_real delta[3],
+                                              anglestate_real jacobian[9],
+                                              anglestate_real covariance[9])
 {
     anglestate_omniwheel_displacement_body(wheel_increments, geometry, encoder_noise, delta, jacobian, covariance);
 }
 
-static ANGLESTATE_ALWAYS_INLINE void anglestate_omniwheel_twist_body(const anglestate_real wheel_rates[3], const anglestate_real geometry[3], anglestate_real twist[3])
+static ANGLESTATE_ALWAYS_INLINE void anglestate_omniwheel_twist_body(const anglestate_real wheel_rates[3],
+                                                                     const anglestate_real geometry[3],
+                                                                     anglestate_real twist[3])
 {
     const anglestate_real wheel_rates_0 = wheel_rates[0];
     const anglestate_real wheel_rates_1 = wheel_rates[1];
@@ -106,17 +120,23 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_omniwheel_twist_body(const angle
     const anglestate_real t2 = t0*wheel_rates_1;
     const anglestate_real t3 = geometry_2 + ((ANGLESTATE_R(1.0)/ANGLESTATE_R(3.0)))*ANGLESTATE_PI;
     const anglestate_real t4 = ((ANGLESTATE_R(1.0)/ANGLESTATE_R(3.0)))*geometry_0/geometry_1;
-    twist[0] = ((ANGLESTATE_R(2.0)/ANGLESTATE_R(3.0)))*geometry_0*wheel_rates_2*anglestate_sin(t3) - t0*wheel_rates_0*anglestate_sin(geometry_2) - t2*anglestate_cos(t1);
-    twist[1] = ((ANGLESTATE_R(2.0)/ANGLESTATE_R(3.0)))*geometry_0*wheel_rates_0*anglestate_cos(geometry_2) - t0*wheel_rates_2*anglestate_cos(t3) - t2*anglestate_sin(t1);
+    twist[0] = ((ANGLESTATE_R(2.0)/ANGLESTATE_R(3.0)))*geometry_0*wheel_rates_2*anglestate_sin(t3) -
+            t0*wheel_rates_0*anglestate_sin(geometry_2) - t2*anglestate_cos(t1);
+    twist[1] = ((ANGLESTATE_R(2.0)/ANGLESTATE_R(3.0)))*geometry_0*wheel_rates_0*anglestate_cos(geometry_2) -
+            t0*wheel_rates_2*anglestate_cos(t3) - t2*anglestate_sin(t1);
     twist[2] = t4*wheel_rates_0 + t4*wheel_rates_1 + t4*wheel_rates_2;
 }
 
-void anglestate_omniwheel_twist_kernel(const anglestate_real wheel_rates[3], const anglestate_real geometry[3], anglestate_real twist[3])
+void anglestate_omniwheel_twist_kernel(const anglestate_real wheel_rates[3],
+                                       const anglestate_real geometry[3],
+                                       anglestate_real twist[3])
 {
     anglestate_omniwheel_twist_body(wheel_rates, geometry, twist);
 }
 
-static ANGLESTATE_ALWAYS_INLINE void anglestate_omniwheel_wheel_rates_body(const anglestate_real twist[3], const anglestate_real geometry[3], anglestate_real wheel_rates[3])
+static ANGLESTATE_ALWAYS_INLINE void anglestate_omniwheel_wheel_rates_body(const anglestate_real twist[3],
+                                                                           const anglestate_real geometry[3],
+                                                                           anglestate_real wheel_rates[3])
 {
     const anglestate_real twist_0 = twist[0];
     const anglestate_real twist_1 = twist[1];
@@ -133,7 +153,9 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_omniwheel_wheel_rates_body(const
     wheel_rates[2] = t0*(t1 + twist_0*anglestate_sin(t3) - twist_1*anglestate_cos(t3));
 }
 
-void anglestate_omniwheel_wheel_rates_kernel(const anglestate_real twist[3], const anglestate_real geometry[3], anglestate_real wheel_rates[3])
+void anglestate_omniwheel_wheel_rates_kernel(const anglestate_real twist[3],
+                                             const anglestate_real geometry[3],
+                                             anglestate_real wheel_rates[3])
 {
     anglestate_omniwheel_wheel_rates_body(twist, geometry, wheel_rates);
 }

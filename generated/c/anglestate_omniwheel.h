@@ -17,27 +17,39 @@ extern "C" {
 #endif
 /* Body-frame displacement from wheel increments (constant twist), ∂Δ/∂Δφ and Σ_Δ.
  *   in  wheel_increments[3]: wheel-angle increments Δφ1..3 over the interval (rad)
- *   in  geometry[3]: wheel radius r (m), centre-to-wheel distance R (m), angle γ of wheel 1 (rad); wheel j at γ + 2π(j−1)/3
+ *   in  geometry[3]: wheel radius r (m), centre-to-wheel distance R (m), angle γ of wheel 1 (rad); wheel j at γ +
+ *       2π(j−1)/3
  *   in  encoder_noise[2]: encoder variance model k (rad), floor (rad²): σφj² = k·|Δφj| + floor
  *   out delta[3]: Δx, Δy (m), Δψ (rad) in the robot frame at the start
  *   out jacobian[9]: row-major ∂Δ/∂Δφ
  *   out covariance[9]: row-major Σ_Δ = G diag(k·|Δφ| + floor) Gᵀ
  * Unchecked: no test of finiteness or singularity. Operations: 7763 -> 166. */
-void anglestate_omniwheel_displacement_kernel(const anglestate_real wheel_increments[3], const anglestate_real geometry[3], const anglestate_real encoder_noise[2], anglestate_real delta[3], anglestate_real jacobian[9], anglestate_real covariance[9]);
+void anglestate_omniwheel_displacement_kernel(const anglestate_real wheel_increments[3],
+                                              const anglestate_real geometry[3],
+                                              const anglestate_real encoder_noise[2],
+                                              anglestate_real delta[3],
+                                              anglestate_real jacobian[9],
+                                              anglestate_real covariance[9]);
 
 /* Forward kinematics: (u, v, ω) = r·M⁻¹·φ̇.
  *   in  wheel_rates[3]: wheel rates φ̇1..3 (rad/s)
- *   in  geometry[3]: wheel radius r (m), centre-to-wheel distance R (m), angle γ of wheel 1 (rad); wheel j at γ + 2π(j−1)/3
+ *   in  geometry[3]: wheel radius r (m), centre-to-wheel distance R (m), angle γ of wheel 1 (rad); wheel j at γ +
+ *       2π(j−1)/3
  *   out twist[3]: body twist u, v (m/s), ω (rad/s)
  * Unchecked: no test of finiteness or singularity. Operations: 50 -> 40. */
-void anglestate_omniwheel_twist_kernel(const anglestate_real wheel_rates[3], const anglestate_real geometry[3], anglestate_real twist[3]);
+void anglestate_omniwheel_twist_kernel(const anglestate_real wheel_rates[3],
+                                       const anglestate_real geometry[3],
+                                       anglestate_real twist[3]);
 
 /* Inverse kinematics: φ̇ = M·(u, v, ω)/r, rows of M [−sin αj, cos αj, R].
  *   in  twist[3]: body twist u, v (m/s), ω (rad/s)
- *   in  geometry[3]: wheel radius r (m), centre-to-wheel distance R (m), angle γ of wheel 1 (rad); wheel j at γ + 2π(j−1)/3
+ *   in  geometry[3]: wheel radius r (m), centre-to-wheel distance R (m), angle γ of wheel 1 (rad); wheel j at γ +
+ *       2π(j−1)/3
  *   out wheel_rates[3]: wheel rates φ̇1..3 (rad/s)
  * Unchecked: no test of finiteness or singularity. Operations: 39 -> 32. */
-void anglestate_omniwheel_wheel_rates_kernel(const anglestate_real twist[3], const anglestate_real geometry[3], anglestate_real wheel_rates[3]);
+void anglestate_omniwheel_wheel_rates_kernel(const anglestate_real twist[3],
+                                             const anglestate_real geometry[3],
+                                             anglestate_real wheel_rates[3]);
 
 
 #ifdef __cplusplus

@@ -6,7 +6,11 @@
  */
 #include "anglestate_pose_ekf.h"
 
-static ANGLESTATE_ALWAYS_INLINE void anglestate_pose_compose_body(const anglestate_real pose[3], const anglestate_real delta[3], anglestate_real pose_next[3], anglestate_real state_jacobian[9], anglestate_real noise_jacobian[9])
+static ANGLESTATE_ALWAYS_INLINE void anglestate_pose_compose_body(const anglestate_real pose[3],
+                                                                  const anglestate_real delta[3],
+                                                                  anglestate_real pose_next[3],
+                                                                  anglestate_real state_jacobian[9],
+                                                                  anglestate_real noise_jacobian[9])
 {
     const anglestate_real pose_0 = pose[0];
     const anglestate_real pose_1 = pose[1];
@@ -41,12 +45,19 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_pose_compose_body(const anglesta
     noise_jacobian[8] = ANGLESTATE_R(1.0);
 }
 
-void anglestate_pose_compose_kernel(const anglestate_real pose[3], const anglestate_real delta[3], anglestate_real pose_next[3], anglestate_real state_jacobian[9], anglestate_real noise_jacobian[9])
+void anglestate_pose_compose_kernel(const anglestate_real pose[3],
+                                    const anglestate_real delta[3],
+                                    anglestate_real pose_next[3],
+                                    anglestate_real state_jacobian[9],
+                                    anglestate_real noise_jacobian[9])
 {
     anglestate_pose_compose_body(pose, delta, pose_next, state_jacobian, noise_jacobian);
 }
 
-static ANGLESTATE_ALWAYS_INLINE void anglestate_bearing_to_landmark_body(const anglestate_real pose[3], const anglestate_real landmark[2], anglestate_real bearing[1], anglestate_real jacobian[3])
+static ANGLESTATE_ALWAYS_INLINE void anglestate_bearing_to_landmark_body(const anglestate_real pose[3],
+                                                                         const anglestate_real landmark[2],
+                                                                         anglestate_real bearing[1],
+                                                                         anglestate_real jacobian[3])
 {
     const anglestate_real pose_0 = pose[0];
     const anglestate_real pose_1 = pose[1];
@@ -62,7 +73,10 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_bearing_to_landmark_body(const a
     jacobian[2] = -ANGLESTATE_R(1.0);
 }
 
-void anglestate_bearing_to_landmark_kernel(const anglestate_real pose[3], const anglestate_real landmark[2], anglestate_real bearing[1], anglestate_real jacobian[3])
+void anglestate_bearing_to_landmark_kernel(const anglestate_real pose[3],
+                                           const anglestate_real landmark[2],
+                                           anglestate_real bearing[1],
+                                           anglestate_real jacobian[3])
 {
     anglestate_bearing_to_landmark_body(pose, landmark, bearing, jacobian);
 }

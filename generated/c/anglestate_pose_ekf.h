@@ -16,12 +16,17 @@ extern "C" {
 #endif
 /* Pose-EKF motion pose ⊕ Δ and its Jacobians.
  *   in  pose[3]: pose x, y (m), heading ψ (rad)
- *   in  delta[3]: body-frame displacement Δx, Δy (m), Δψ (rad) over one odometry interval, in the robot frame at its start
+ *   in  delta[3]: body-frame displacement Δx, Δy (m), Δψ (rad) over one odometry interval, in the robot frame at its
+ *       start
  *   out pose_next[3]: pose x, y (m) and heading ψ (rad) wrapped to (−π, π]
  *   out state_jacobian[9]: row-major ∂(pose ⊕ Δ)/∂pose
  *   out noise_jacobian[9]: row-major ∂(pose ⊕ Δ)/∂Δ
  * Unchecked: no test of finiteness or singularity. Operations: 33 -> 15. */
-void anglestate_pose_compose_kernel(const anglestate_real pose[3], const anglestate_real delta[3], anglestate_real pose_next[3], anglestate_real state_jacobian[9], anglestate_real noise_jacobian[9]);
+void anglestate_pose_compose_kernel(const anglestate_real pose[3],
+                                    const anglestate_real delta[3],
+                                    anglestate_real pose_next[3],
+                                    anglestate_real state_jacobian[9],
+                                    anglestate_real noise_jacobian[9]);
 
 /* Bearing θ = atan2(yl − y, xl − x) − ψ and its Jacobian row.
  *   in  pose[3]: pose x, y (m), heading ψ (rad)
@@ -29,7 +34,10 @@ void anglestate_pose_compose_kernel(const anglestate_real pose[3], const anglest
  *   out bearing[1]: bearing in the robot frame, wrapped to (−π, π]
  *   out jacobian[3]: ∂θ/∂(x, y, ψ)
  * Unchecked: no test of finiteness or singularity. Operations: 32 -> 15. */
-void anglestate_bearing_to_landmark_kernel(const anglestate_real pose[3], const anglestate_real landmark[2], anglestate_real bearing[1], anglestate_real jacobian[3]);
+void anglestate_bearing_to_landmark_kernel(const anglestate_real pose[3],
+                                           const anglestate_real landmark[2],
+                                           anglestate_real bearing[1],
+                                           anglestate_real jacobian[3]);
 
 
 #ifdef __cplusplus

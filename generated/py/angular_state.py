@@ -25,12 +25,15 @@ def angular_state_predict(bearings, landmarks, delta, out=None):
 
     bearings: (..., 3) bearings θ1, θ2, θ3 to landmarks 1..3 in the robot frame (rad)
     landmarks: (..., 6) landmark positions x1, y1, x2, y2, x3, y3 (m)
-    delta: (..., 3) body-frame displacement Δx, Δy (m), Δψ (rad) over one odometry interval, in the robot frame at its start
+    delta: (..., 3) body-frame displacement Δx, Δy (m), Δψ (rad) over one odometry interval, in the robot frame at its
+        start
     Returns bearings_next, state_jacobian, noise_jacobian, reliability:
     bearings_next: (..., 3) predicted bearings, wrapped to (−π, π]
     state_jacobian: (..., 3, 3) row-major F = ∂θ'/∂θ
     noise_jacobian: (..., 3, 3) row-major G = ∂θ'/∂Δ
-    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity) infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
+    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity)
+        infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared
+        size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
     out: optional tuple of 4 C-contiguous float64 arrays of those shapes, written
     in place and returned (no allocation of the results).
     """
@@ -138,8 +141,17 @@ def angular_state_predict(bearings, landmarks, delta, out=None):
     if out is None:
         out = (None,) * 4
     return (
-        _stack([_wrap_angle(_atan2(distance_0*t50 - delta_1, distance_0*t51 - delta_0) - delta_2), _wrap_angle(_atan2(distance_1*t52 - delta_1, distance_1*t53 - delta_0) - delta_2), _wrap_angle(_atan2(distance_2*t54 - delta_1, distance_2*t55 - delta_0) - delta_2)], batch, (3,), out[0]),
-        _stack([t57*t61 + t60*(jacobian_0*t63 + jacobian_3*t64) + 1.0 - t56*t60, t60*(jacobian_1*t63 + jacobian_4*t64), t60*(jacobian_2*t63 + jacobian_5*t64), t72*(jacobian_0*t66 + jacobian_3*t67), t69*t73 + t72*(jacobian_1*t66 + jacobian_4*t67) + 1.0 - t68*t72, t72*(jacobian_2*t66 + jacobian_5*t67), t81*(jacobian_0*t75 + jacobian_3*t76), t81*(jacobian_1*t75 + jacobian_4*t76), t78*t82 + t81*(jacobian_2*t75 + jacobian_5*t76) + 1.0 - t77*t81], batch, (3, 3), out[1]),
-        _stack([t50*t58*t59 + t51*t60, t50*t60 - t51*t61, -1.0, t52*t70*t71 + t53*t72, t52*t72 - t53*t73, -1.0, t54*t79*t80 + t55*t81, t54*t81 - t55*t82, -1.0], batch, (3, 3), out[2]),
-        _stack([np.abs(t16*t24*t27/(t25*(t10*t2 - t5*t8) + t27*(t10*t5 + t2*t8))) + _infinity_unless_positive(rotated_0*rotated_2 + rotated_1*rotated_3 - t83, rotated_2*rotated_4 + rotated_3*rotated_5 - t83)], batch, (), out[3]),
+        _stack([_wrap_angle(_atan2(distance_0*t50 - delta_1, distance_0*t51 - delta_0) - delta_2),
+            _wrap_angle(_atan2(distance_1*t52 - delta_1, distance_1*t53 - delta_0) - delta_2),
+            _wrap_angle(_atan2(distance_2*t54 - delta_1, distance_2*t55 - delta_0) - delta_2)], batch, (3,), out[0]),
+        _stack([t57*t61 + t60*(jacobian_0*t63 + jacobian_3*t64) + 1.0 - t56*t60, t60*(jacobian_1*t63 + jacobian_4*t64),
+            t60*(jacobian_2*t63 + jacobian_5*t64), t72*(jacobian_0*t66 + jacobian_3*t67), t69*t73 + t72*(jacobian_1*t66
+            + jacobian_4*t67) + 1.0 - t68*t72, t72*(jacobian_2*t66 + jacobian_5*t67), t81*(jacobian_0*t75 +
+            jacobian_3*t76), t81*(jacobian_1*t75 + jacobian_4*t76), t78*t82 + t81*(jacobian_2*t75 + jacobian_5*t76) +
+            1.0 - t77*t81], batch, (3, 3), out[1]),
+        _stack([t50*t58*t59 + t51*t60, t50*t60 - t51*t61, -1.0, t52*t70*t71 + t53*t72, t52*t72 - t53*t73, -1.0,
+            t54*t79*t80 + t55*t81, t54*t81 - t55*t82, -1.0], batch, (3, 3), out[2]),
+        _stack([np.abs(t16*t24*t27/(t25*(t10*t2 - t5*t8) + t27*(t10*t5 + t2*t8))) +
+            _infinity_unless_positive(rotated_0*rotated_2 + rotated_1*rotated_3 - t83, rotated_2*rotated_4 +
+            rotated_3*rotated_5 - t83)], batch, (), out[3]),
     )

@@ -28,7 +28,8 @@ def omniwheel_displacement(wheel_increments, geometry, encoder_noise, out=None):
     """Body-frame displacement from wheel increments (constant twist), ∂Δ/∂Δφ and Σ_Δ.
 
     wheel_increments: (..., 3) wheel-angle increments Δφ1..3 over the interval (rad)
-    geometry: (..., 3) wheel radius r (m), centre-to-wheel distance R (m), angle γ of wheel 1 (rad); wheel j at γ + 2π(j−1)/3
+    geometry: (..., 3) wheel radius r (m), centre-to-wheel distance R (m), angle γ of wheel 1 (rad); wheel j at γ +
+        2π(j−1)/3
     encoder_noise: (..., 2) encoder variance model k (rad), floor (rad²): σφj² = k·|Δφj| + floor
     Returns delta, jacobian, covariance:
     delta: (..., 3) Δx, Δy (m), Δψ (rad) in the robot frame at the start
@@ -95,8 +96,12 @@ def omniwheel_displacement(wheel_increments, geometry, encoder_noise, out=None):
         out = (None,) * 3
     return (
         _stack([t13*twist_0 - t26*twist_1, t13*twist_1 + t26*twist_0, twist_2], batch, (3,), out[0]),
-        _stack([jacobian_0, jacobian_1, jacobian_2, jacobian_3, jacobian_4, jacobian_5, jacobian_6, jacobian_7, jacobian_8], batch, (3, 3), out[1]),
-        _stack([(jacobian_0*jacobian_0)*t27 + (jacobian_1*jacobian_1)*t28 + (jacobian_2*jacobian_2)*t29, t33, t34, t33, (jacobian_3*jacobian_3)*t27 + (jacobian_4*jacobian_4)*t28 + (jacobian_5*jacobian_5)*t29, t35, t34, t35, (jacobian_6*jacobian_6)*t27 + (jacobian_7*jacobian_7)*t28 + (jacobian_8*jacobian_8)*t29], batch, (3, 3), out[2]),
+        _stack([jacobian_0, jacobian_1, jacobian_2, jacobian_3, jacobian_4, jacobian_5, jacobian_6, jacobian_7,
+            jacobian_8], batch, (3, 3), out[1]),
+        _stack([(jacobian_0*jacobian_0)*t27 + (jacobian_1*jacobian_1)*t28 + (jacobian_2*jacobian_2)*t29, t33, t34, t33,
+            (jacobian_3*jacobian_3)*t27 + (jacobian_4*jacobian_4)*t28 + (jacobian_5*jacobian_5)*t29, t35, t34, t35,
+            (jacobian_6*jacobian_6)*t27 + (jacobian_7*jacobian_7)*t28 + (jacobian_8*jacobian_8)*t29], batch, (3, 3),
+            out[2]),
     )
 
 
@@ -104,7 +109,8 @@ def omniwheel_twist(wheel_rates, geometry, out=None):
     """Forward kinematics: (u, v, ω) = r·M⁻¹·φ̇.
 
     wheel_rates: (..., 3) wheel rates φ̇1..3 (rad/s)
-    geometry: (..., 3) wheel radius r (m), centre-to-wheel distance R (m), angle γ of wheel 1 (rad); wheel j at γ + 2π(j−1)/3
+    geometry: (..., 3) wheel radius r (m), centre-to-wheel distance R (m), angle γ of wheel 1 (rad); wheel j at γ +
+        2π(j−1)/3
     Returns twist:
     twist: (..., 3) body twist u, v (m/s), ω (rad/s)
     out: optional tuple of 1 C-contiguous float64 arrays of those shapes, written
@@ -128,7 +134,9 @@ def omniwheel_twist(wheel_rates, geometry, out=None):
     if out is None:
         out = (None,) * 1
     return (
-        _stack([((2.0/3.0))*geometry_0*sincos2_sin*wheel_rates_2 - sincos0_cos*t2 - sincos1_sin*t0*wheel_rates_0, ((2.0/3.0))*geometry_0*sincos1_cos*wheel_rates_0 - sincos0_sin*t2 - sincos2_cos*t0*wheel_rates_2, t4*wheel_rates_0 + t4*wheel_rates_1 + t4*wheel_rates_2], batch, (3,), out[0]),
+        _stack([((2.0/3.0))*geometry_0*sincos2_sin*wheel_rates_2 - sincos0_cos*t2 - sincos1_sin*t0*wheel_rates_0,
+            ((2.0/3.0))*geometry_0*sincos1_cos*wheel_rates_0 - sincos0_sin*t2 - sincos2_cos*t0*wheel_rates_2,
+            t4*wheel_rates_0 + t4*wheel_rates_1 + t4*wheel_rates_2], batch, (3,), out[0]),
     )
 
 
@@ -136,7 +144,8 @@ def omniwheel_wheel_rates(twist, geometry, out=None):
     """Inverse kinematics: φ̇ = M·(u, v, ω)/r, rows of M [−sin αj, cos αj, R].
 
     twist: (..., 3) body twist u, v (m/s), ω (rad/s)
-    geometry: (..., 3) wheel radius r (m), centre-to-wheel distance R (m), angle γ of wheel 1 (rad); wheel j at γ + 2π(j−1)/3
+    geometry: (..., 3) wheel radius r (m), centre-to-wheel distance R (m), angle γ of wheel 1 (rad); wheel j at γ +
+        2π(j−1)/3
     Returns wheel_rates:
     wheel_rates: (..., 3) wheel rates φ̇1..3 (rad/s)
     out: optional tuple of 1 C-contiguous float64 arrays of those shapes, written
@@ -159,5 +168,6 @@ def omniwheel_wheel_rates(twist, geometry, out=None):
     if out is None:
         out = (None,) * 1
     return (
-        _stack([t0*(sincos0_cos*twist_1 + t1 - sincos0_sin*twist_0), -t0*(sincos1_cos*twist_0 + sincos1_sin*twist_1 - geometry_1*twist_2), t0*(sincos2_sin*twist_0 + t1 - sincos2_cos*twist_1)], batch, (3,), out[0]),
+        _stack([t0*(sincos0_cos*twist_1 + t1 - sincos0_sin*twist_0), -t0*(sincos1_cos*twist_0 + sincos1_sin*twist_1 -
+            geometry_1*twist_2), t0*(sincos2_sin*twist_0 + t1 - sincos2_cos*twist_1)], batch, (3,), out[0]),
     )

@@ -26,7 +26,8 @@ def pose_compose(pose, delta, out=None):
     """Pose-EKF motion pose ⊕ Δ and its Jacobians.
 
     pose: (..., 3) pose x, y (m), heading ψ (rad)
-    delta: (..., 3) body-frame displacement Δx, Δy (m), Δψ (rad) over one odometry interval, in the robot frame at its start
+    delta: (..., 3) body-frame displacement Δx, Δy (m), Δψ (rad) over one odometry interval, in the robot frame at its
+        start
     Returns pose_next, state_jacobian, noise_jacobian:
     pose_next: (..., 3) pose x, y (m) and heading ψ (rad) wrapped to (−π, π]
     state_jacobian: (..., 3, 3) row-major ∂(pose ⊕ Δ)/∂pose

@@ -48,7 +48,9 @@ def triangulate(bearings, landmarks, out=None):
     landmarks: (..., 6) landmark positions x1, y1, x2, y2, x3, y3 (m)
     Returns pose, reliability:
     pose: (..., 3) pose x, y (m) and heading ψ (rad) wrapped to (−π, π]
-    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity) infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
+    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity)
+        infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared
+        size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
     out: optional tuple of 2 C-contiguous float64 arrays of those shapes, written
     in place and returned (no allocation of the results).
     """
@@ -96,8 +98,11 @@ def triangulate(bearings, landmarks, out=None):
     if out is None:
         out = (None,) * 2
     return (
-        _stack([position_x, position_y, _wrap_angle(np.arctan2(rotated_1 + rotated_3 + rotated_5, rotated_0 + rotated_2 + rotated_4) - bearings_0)], batch, (3,), out[0]),
-        _stack([np.abs(t16*t22*t25/(t23*(t10*t2 - t5*t8) + t25*(t10*t5 + t2*t8))) + _infinity_unless_positive(rotated_0*rotated_2 + rotated_1*rotated_3 - t27, rotated_2*rotated_4 + rotated_3*rotated_5 - t27)], batch, (), out[1]),
+        _stack([position_x, position_y, _wrap_angle(np.arctan2(rotated_1 + rotated_3 + rotated_5, rotated_0 + rotated_2
+            + rotated_4) - bearings_0)], batch, (3,), out[0]),
+        _stack([np.abs(t16*t22*t25/(t23*(t10*t2 - t5*t8) + t25*(t10*t5 + t2*t8))) +
+            _infinity_unless_positive(rotated_0*rotated_2 + rotated_1*rotated_3 - t27, rotated_2*rotated_4 +
+            rotated_3*rotated_5 - t27)], batch, (), out[1]),
     )
 
 
@@ -111,7 +116,13 @@ def triangulate_into(bearings, landmarks, out, work):
     w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15, m0, m1, = work
     out_pose = out[0].reshape(-1, 3)
     out_reliability = out[1]
-    np_subtract, np_multiply, np_tan, np_add, np_divide, np_copyto, np_arctan2, np_ceil, np_abs, np_greater, np_logical_and = np.subtract, np.multiply, np.tan, np.add, np.divide, np.copyto, np.arctan2, np.ceil, np.abs, np.greater, np.logical_and
+    (
+        np_subtract, np_multiply, np_tan, np_add, np_divide, np_copyto, np_arctan2, np_ceil, np_abs, np_greater,
+        np_logical_and,
+    ) = (
+        np.subtract, np.multiply, np.tan, np.add, np.divide, np.copyto, np.arctan2, np.ceil, np.abs, np.greater,
+        np.logical_and
+    )
     bearings_0 = bearings[..., 0]
     bearings_1 = bearings[..., 1]
     bearings_2 = bearings[..., 2]
@@ -266,7 +277,9 @@ def triangulate_with_jacobian(bearings, landmarks, out=None):
     Returns pose, jacobian, reliability:
     pose: (..., 3) pose x, y (m) and heading ψ (rad) wrapped to (−π, π]
     jacobian: (..., 3, 3) row-major ∂pose/∂bearings
-    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity) infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
+    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity)
+        infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared
+        size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
     out: optional tuple of 3 C-contiguous float64 arrays of those shapes, written
     in place and returned (no allocation of the results).
     """
@@ -338,9 +351,13 @@ def triangulate_with_jacobian(bearings, landmarks, out=None):
     if out is None:
         out = (None,) * 3
     return (
-        _stack([position_x, position_y, _wrap_angle(np.arctan2(rotated_1 + rotated_3 + rotated_5, rotated_0 + rotated_2 + rotated_4) - bearings_0)], batch, (3,), out[0]),
-        _stack([jacobian_0, jacobian_1, jacobian_2, jacobian_3, jacobian_4, jacobian_5, jacobian_6, jacobian_7, jacobian_8], batch, (3, 3), out[1]),
-        _stack([np.abs(t16*t24*t27/(t25*(t10*t2 - t5*t8) + t27*(t10*t5 + t2*t8))) + _infinity_unless_positive(rotated_0*rotated_2 + rotated_1*rotated_3 - t45, rotated_2*rotated_4 + rotated_3*rotated_5 - t45)], batch, (), out[2]),
+        _stack([position_x, position_y, _wrap_angle(np.arctan2(rotated_1 + rotated_3 + rotated_5, rotated_0 + rotated_2
+            + rotated_4) - bearings_0)], batch, (3,), out[0]),
+        _stack([jacobian_0, jacobian_1, jacobian_2, jacobian_3, jacobian_4, jacobian_5, jacobian_6, jacobian_7,
+            jacobian_8], batch, (3, 3), out[1]),
+        _stack([np.abs(t16*t24*t27/(t25*(t10*t2 - t5*t8) + t27*(t10*t5 + t2*t8))) +
+            _infinity_unless_positive(rotated_0*rotated_2 + rotated_1*rotated_3 - t45, rotated_2*rotated_4 +
+            rotated_3*rotated_5 - t45)], batch, (), out[2]),
     )
 
 
@@ -351,11 +368,22 @@ def triangulate_with_jacobian_into(bearings, landmarks, out, work):
     against its rows. out: the 3 C-contiguous float64 result arrays (rows, ...), written
     and returned. work: triangulate_with_jacobian_workspace(rows) or views of its arrays' first rows.
     """
-    w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15, w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, m0, m1, = work
+    (
+        w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15, w16, w17, w18, w19, w20, w21, w22, w23,
+        w24, w25, w26, w27, m0, m1,
+    ) = (
+        work
+    )
     out_pose = out[0].reshape(-1, 3)
     out_jacobian = out[1].reshape(-1, 9)
     out_reliability = out[2]
-    np_subtract, np_multiply, np_tan, np_add, np_divide, np_negative, np_copyto, np_arctan2, np_ceil, np_abs, np_greater, np_logical_and = np.subtract, np.multiply, np.tan, np.add, np.divide, np.negative, np.copyto, np.arctan2, np.ceil, np.abs, np.greater, np.logical_and
+    (
+        np_subtract, np_multiply, np_tan, np_add, np_divide, np_negative, np_copyto, np_arctan2, np_ceil, np_abs,
+        np_greater, np_logical_and,
+    ) = (
+        np.subtract, np.multiply, np.tan, np.add, np.divide, np.negative, np.copyto, np.arctan2, np.ceil, np.abs,
+        np.greater, np.logical_and
+    )
     bearings_0 = bearings[..., 0]
     bearings_1 = bearings[..., 1]
     bearings_2 = bearings[..., 2]
@@ -559,7 +587,9 @@ def pose_hessian_diagonal(bearings, landmarks, out=None):
     landmarks: (..., 6) landmark positions x1, y1, x2, y2, x3, y3 (m)
     Returns hessian_diagonal, reliability:
     hessian_diagonal: (..., 3, 3) row-major [a, k] = ∂²pose_a/∂θk²
-    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity) infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
+    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity)
+        infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared
+        size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
     out: optional tuple of 2 C-contiguous float64 arrays of those shapes, written
     in place and returned (no allocation of the results).
     """
@@ -669,8 +699,19 @@ def pose_hessian_diagonal(bearings, landmarks, out=None):
     if out is None:
         out = (None,) * 2
     return (
-        _stack([jacobian_3*(jacobian_3*t72 - jacobian_0*t76) - jacobian_0*(jacobian_0*t60 + jacobian_3*t64), jacobian_4*(jacobian_4*t72 - jacobian_1*t76) - jacobian_1*(jacobian_1*t60 + jacobian_4*t64), jacobian_5*(jacobian_5*t72 - jacobian_2*t76) - jacobian_2*(jacobian_2*t60 + jacobian_5*t64), jacobian_3*(jacobian_3*t79 - jacobian_0*t80) - jacobian_0*(jacobian_0*t77 + jacobian_3*t78), jacobian_4*(jacobian_4*t79 - jacobian_1*t80) - jacobian_1*(jacobian_1*t77 + jacobian_4*t78), jacobian_5*(jacobian_5*t79 - jacobian_2*t80) - jacobian_2*(jacobian_2*t77 + jacobian_5*t78), jacobian_3*(jacobian_3*t83 - jacobian_0*t84) - jacobian_0*(jacobian_0*t81 + jacobian_3*t82), jacobian_4*(jacobian_4*t83 - jacobian_1*t84) - jacobian_1*(jacobian_1*t81 + jacobian_4*t82), jacobian_5*(jacobian_5*t83 - jacobian_2*t84) - jacobian_2*(jacobian_2*t81 + jacobian_5*t82)], batch, (3, 3), out[0]),
-        _stack([np.abs(t16*t24*t27/(t25*(t10*t2 - t5*t8) + t27*(t10*t5 + t2*t8))) + _infinity_unless_positive(rotated_0*rotated_2 + rotated_1*rotated_3 - t85, rotated_2*rotated_4 + rotated_3*rotated_5 - t85)], batch, (), out[1]),
+        _stack([jacobian_3*(jacobian_3*t72 - jacobian_0*t76) - jacobian_0*(jacobian_0*t60 + jacobian_3*t64),
+            jacobian_4*(jacobian_4*t72 - jacobian_1*t76) - jacobian_1*(jacobian_1*t60 + jacobian_4*t64),
+            jacobian_5*(jacobian_5*t72 - jacobian_2*t76) - jacobian_2*(jacobian_2*t60 + jacobian_5*t64),
+            jacobian_3*(jacobian_3*t79 - jacobian_0*t80) - jacobian_0*(jacobian_0*t77 + jacobian_3*t78),
+            jacobian_4*(jacobian_4*t79 - jacobian_1*t80) - jacobian_1*(jacobian_1*t77 + jacobian_4*t78),
+            jacobian_5*(jacobian_5*t79 - jacobian_2*t80) - jacobian_2*(jacobian_2*t77 + jacobian_5*t78),
+            jacobian_3*(jacobian_3*t83 - jacobian_0*t84) - jacobian_0*(jacobian_0*t81 + jacobian_3*t82),
+            jacobian_4*(jacobian_4*t83 - jacobian_1*t84) - jacobian_1*(jacobian_1*t81 + jacobian_4*t82),
+            jacobian_5*(jacobian_5*t83 - jacobian_2*t84) - jacobian_2*(jacobian_2*t81 + jacobian_5*t82)], batch, (3, 3),
+            out[0]),
+        _stack([np.abs(t16*t24*t27/(t25*(t10*t2 - t5*t8) + t27*(t10*t5 + t2*t8))) +
+            _infinity_unless_positive(rotated_0*rotated_2 + rotated_1*rotated_3 - t85, rotated_2*rotated_4 +
+            rotated_3*rotated_5 - t85)], batch, (), out[1]),
     )
 
 
@@ -682,7 +723,9 @@ def pose_covariance(bearings, landmarks, sigma, out=None):
     sigma: (..., 3) standard deviations σ1, σ2, σ3 of the bearing noise (rad)
     Returns covariance, reliability:
     covariance: (..., 3, 3) row-major pose covariance (m², m·rad, rad²)
-    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity) infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
+    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity)
+        infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared
+        size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
     out: optional tuple of 2 C-contiguous float64 arrays of those shapes, written
     in place and returned (no allocation of the results).
     """
@@ -766,8 +809,13 @@ def pose_covariance(bearings, landmarks, sigma, out=None):
     if out is None:
         out = (None,) * 2
     return (
-        _stack([(jacobian_0*jacobian_0)*t45 + (jacobian_1*jacobian_1)*t46 + (jacobian_2*jacobian_2)*t47, t51, t52, t51, (jacobian_3*jacobian_3)*t45 + (jacobian_4*jacobian_4)*t46 + (jacobian_5*jacobian_5)*t47, t53, t52, t53, (jacobian_6*jacobian_6)*t45 + (jacobian_7*jacobian_7)*t46 + (jacobian_8*jacobian_8)*t47], batch, (3, 3), out[0]),
-        _stack([np.abs(t16*t24*t27/(t25*(t10*t2 - t5*t8) + t27*(t10*t5 + t2*t8))) + _infinity_unless_positive(rotated_0*rotated_2 + rotated_1*rotated_3 - t54, rotated_2*rotated_4 + rotated_3*rotated_5 - t54)], batch, (), out[1]),
+        _stack([(jacobian_0*jacobian_0)*t45 + (jacobian_1*jacobian_1)*t46 + (jacobian_2*jacobian_2)*t47, t51, t52, t51,
+            (jacobian_3*jacobian_3)*t45 + (jacobian_4*jacobian_4)*t46 + (jacobian_5*jacobian_5)*t47, t53, t52, t53,
+            (jacobian_6*jacobian_6)*t45 + (jacobian_7*jacobian_7)*t46 + (jacobian_8*jacobian_8)*t47], batch, (3, 3),
+            out[0]),
+        _stack([np.abs(t16*t24*t27/(t25*(t10*t2 - t5*t8) + t27*(t10*t5 + t2*t8))) +
+            _infinity_unless_positive(rotated_0*rotated_2 + rotated_1*rotated_3 - t54, rotated_2*rotated_4 +
+            rotated_3*rotated_5 - t54)], batch, (), out[1]),
     )
 
 
@@ -778,10 +826,17 @@ def pose_covariance_into(bearings, landmarks, sigma, out, work):
     against its rows. out: the 2 C-contiguous float64 result arrays (rows, ...), written
     and returned. work: pose_covariance_workspace(rows) or views of its arrays' first rows.
     """
-    w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15, w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, m0, m1, = work
+    (
+        w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15, w16, w17, w18, w19, w20, w21, w22, w23,
+        w24, w25, w26, w27, w28, w29, w30, m0, m1,
+    ) = (
+        work
+    )
     out_covariance = out[0].reshape(-1, 9)
     out_reliability = out[1]
-    np_subtract, np_multiply, np_tan, np_add, np_divide, np_negative, np_copyto, np_abs, np_greater, np_logical_and = np.subtract, np.multiply, np.tan, np.add, np.divide, np.negative, np.copyto, np.abs, np.greater, np.logical_and
+    np_subtract, np_multiply, np_tan, np_add, np_divide, np_negative, np_copyto, np_abs, np_greater, np_logical_and = (
+        np.subtract, np.multiply, np.tan, np.add, np.divide, np.negative, np.copyto, np.abs, np.greater, np.logical_and
+    )
     bearings_0 = bearings[..., 0]
     bearings_1 = bearings[..., 1]
     bearings_2 = bearings[..., 2]
@@ -1029,7 +1084,9 @@ def pose_bias(bearings, landmarks, sigma, out=None):
     sigma: (..., 3) standard deviations σ1, σ2, σ3 of the bearing noise (rad)
     Returns bias, reliability:
     bias: (..., 3) expected pose error E[pose_est − pose] (m, m, rad)
-    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity) infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
+    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity)
+        infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared
+        size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
     out: optional tuple of 2 C-contiguous float64 arrays of those shapes, written
     in place and returned (no allocation of the results).
     """
@@ -1145,8 +1202,19 @@ def pose_bias(bearings, landmarks, sigma, out=None):
     if out is None:
         out = (None,) * 2
     return (
-        _stack([t77*(jacobian_3*(jacobian_3*t72 - jacobian_0*t76) - jacobian_0*(jacobian_0*t60 + jacobian_3*t64)) + t78*(jacobian_4*(jacobian_4*t72 - jacobian_1*t76) - jacobian_1*(jacobian_1*t60 + jacobian_4*t64)) + t79*(jacobian_5*(jacobian_5*t72 - jacobian_2*t76) - jacobian_2*(jacobian_2*t60 + jacobian_5*t64)), t77*(jacobian_3*(jacobian_3*t82 - jacobian_0*t83) - jacobian_0*(jacobian_0*t80 + jacobian_3*t81)) + t78*(jacobian_4*(jacobian_4*t82 - jacobian_1*t83) - jacobian_1*(jacobian_1*t80 + jacobian_4*t81)) + t79*(jacobian_5*(jacobian_5*t82 - jacobian_2*t83) - jacobian_2*(jacobian_2*t80 + jacobian_5*t81)), t77*(jacobian_3*(jacobian_3*t86 - jacobian_0*t87) - jacobian_0*(jacobian_0*t84 + jacobian_3*t85)) + t78*(jacobian_4*(jacobian_4*t86 - jacobian_1*t87) - jacobian_1*(jacobian_1*t84 + jacobian_4*t85)) + t79*(jacobian_5*(jacobian_5*t86 - jacobian_2*t87) - jacobian_2*(jacobian_2*t84 + jacobian_5*t85))], batch, (3,), out[0]),
-        _stack([np.abs(t16*t24*t27/(t25*(t10*t2 - t5*t8) + t27*(t10*t5 + t2*t8))) + _infinity_unless_positive(rotated_0*rotated_2 + rotated_1*rotated_3 - t88, rotated_2*rotated_4 + rotated_3*rotated_5 - t88)], batch, (), out[1]),
+        _stack([t77*(jacobian_3*(jacobian_3*t72 - jacobian_0*t76) - jacobian_0*(jacobian_0*t60 + jacobian_3*t64)) +
+            t78*(jacobian_4*(jacobian_4*t72 - jacobian_1*t76) - jacobian_1*(jacobian_1*t60 + jacobian_4*t64)) +
+            t79*(jacobian_5*(jacobian_5*t72 - jacobian_2*t76) - jacobian_2*(jacobian_2*t60 + jacobian_5*t64)),
+            t77*(jacobian_3*(jacobian_3*t82 - jacobian_0*t83) - jacobian_0*(jacobian_0*t80 + jacobian_3*t81)) +
+            t78*(jacobian_4*(jacobian_4*t82 - jacobian_1*t83) - jacobian_1*(jacobian_1*t80 + jacobian_4*t81)) +
+            t79*(jacobian_5*(jacobian_5*t82 - jacobian_2*t83) - jacobian_2*(jacobian_2*t80 + jacobian_5*t81)),
+            t77*(jacobian_3*(jacobian_3*t86 - jacobian_0*t87) - jacobian_0*(jacobian_0*t84 + jacobian_3*t85)) +
+            t78*(jacobian_4*(jacobian_4*t86 - jacobian_1*t87) - jacobian_1*(jacobian_1*t84 + jacobian_4*t85)) +
+            t79*(jacobian_5*(jacobian_5*t86 - jacobian_2*t87) - jacobian_2*(jacobian_2*t84 + jacobian_5*t85))], batch,
+            (3,), out[0]),
+        _stack([np.abs(t16*t24*t27/(t25*(t10*t2 - t5*t8) + t27*(t10*t5 + t2*t8))) +
+            _infinity_unless_positive(rotated_0*rotated_2 + rotated_1*rotated_3 - t88, rotated_2*rotated_4 +
+            rotated_3*rotated_5 - t88)], batch, (), out[1]),
     )
 
 
@@ -1157,10 +1225,18 @@ def pose_bias_into(bearings, landmarks, sigma, out, work):
     against its rows. out: the 2 C-contiguous float64 result arrays (rows, ...), written
     and returned. work: pose_bias_workspace(rows) or views of its arrays' first rows.
     """
-    w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15, w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31, w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, m0, m1, = work
+    (
+        w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15, w16, w17, w18, w19, w20, w21, w22, w23,
+        w24, w25, w26, w27, w28, w29, w30, w31, w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45,
+        w46, m0, m1,
+    ) = (
+        work
+    )
     out_bias = out[0].reshape(-1, 3)
     out_reliability = out[1]
-    np_subtract, np_multiply, np_tan, np_add, np_divide, np_negative, np_abs, np_greater, np_logical_and = np.subtract, np.multiply, np.tan, np.add, np.divide, np.negative, np.abs, np.greater, np.logical_and
+    np_subtract, np_multiply, np_tan, np_add, np_divide, np_negative, np_abs, np_greater, np_logical_and = (
+        np.subtract, np.multiply, np.tan, np.add, np.divide, np.negative, np.abs, np.greater, np.logical_and
+    )
     bearings_0 = bearings[..., 0]
     bearings_1 = bearings[..., 1]
     bearings_2 = bearings[..., 2]
@@ -1556,7 +1632,9 @@ def triangulate_total(bearings, landmarks, out=None):
     landmarks: (..., 6) landmark positions x1, y1, x2, y2, x3, y3 (m)
     Returns pose, reliability:
     pose: (..., 3) pose x, y (m) and heading ψ (rad) wrapped to (−π, π]
-    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity) infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
+    reliability: (...) 1/|D|, Pierlot's reliability (1/m²); on the circle through the landmarks (the true singularity)
+        infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of the layout's squared
+        size), and +inf where the bearings admit no consistent pose (their differences reproduced only modulo π)
     out: optional tuple of 2 C-contiguous float64 arrays of those shapes, written
     in place and returned (no allocation of the results).
     """
@@ -1598,7 +1676,8 @@ def triangulate_total(bearings, landmarks, out=None):
     if out is None:
         out = (None,) * 2
     return (
-        _stack([landmarks_2 - t25, t27, _wrap_angle(np.arctan2(landmarks_1 + t2*t26 + t25*t3 + t28*t29 + t30*t31 - t27, t0 + t2*t25 + t25 + t29*t30 - t26*t3 - t28*t31) - bearings_0)], batch, (3,), out[0]),
+        _stack([landmarks_2 - t25, t27, _wrap_angle(np.arctan2(landmarks_1 + t2*t26 + t25*t3 + t28*t29 + t30*t31 - t27,
+            t0 + t2*t25 + t25 + t29*t30 - t26*t3 - t28*t31) - bearings_0)], batch, (3,), out[0]),
         _stack([np.abs(-t23)], batch, (), out[1]),
     )
 
@@ -1660,5 +1739,6 @@ def triangulate_font_llagunes(bearings, landmarks, out=None):
     if out is None:
         out = (None,) * 1
     return (
-        _stack([landmarks_2 + t30, landmarks_3 - t32, _wrap_angle(np.arctan2(t11 + t14*t36 + t33*t34 + t36 - t15*t30 - t37*t38, t27 + t9 - t14*t30 - t15*t36 - t29 - t33*t38 - t34*t37) - bearings_0)], batch, (3,), out[0]),
+        _stack([landmarks_2 + t30, landmarks_3 - t32, _wrap_angle(np.arctan2(t11 + t14*t36 + t33*t34 + t36 - t15*t30 -
+            t37*t38, t27 + t9 - t14*t30 - t15*t36 - t29 - t33*t38 - t34*t37) - bearings_0)], batch, (3,), out[0]),
     )

@@ -1,0 +1,158 @@
+"""Generic tests from the registry alone: every declared derivative against finite
+differences, every C kernel against its NumPy kernel, the registry against the modules,
+and a new spec (the README's worked example) checked without any code of its own."""
+
+import importlib
+import re
+import sys
+
+import numpy as np
+import pytest
+from cbuild import REPO, compiler
+
+from anglestate.derive import codegen, derivation
+from anglestate.generated.py import registry
+from anglestate.verify import registry_checks as rc
+
+KERNELS = {name: registry.kernel(name) for name in registry.FUNCTIONS}
+DERIVATIVES = [(name, d) for name, f in registry.FUNCTIONS.items() for d in f.derivatives]
+SAMPLES = 200
+README = REPO / "README.md"
+
+
+def _id(item):
+    name, derivative = item
+    return f"{name}.{derivative.output}"
+
+
+def test_the_registry_lists_every_spec_with_its_declarations():
+    specs = {spec.name: (module.name, spec) for module in derivation.modules() for spec in module.specs}
+    assert set(registry.FUNCTIONS) == set(specs)
+    for name, function in registry.FUNCTIONS.items():
+        module, spec = specs[name]
+        assert function.module == module
+        assert [(a.name, a.shape) for a in function.inputs] == [(a.name, a.shape) for a in spec.inputs]
+        outputs = [(o.argument.name, o.argument.shape) for o in spec.outputs]
+        assert [(a.name, a.shape) for a in function.outputs] == outputs
+        assert (function.in_place, function.casadi, len(function.derivatives)) == (
+            spec.in_place,
+            spec.casadi,
+            len(spec.derivatives),
+        )
+
+
+@pytest.mark.parametrize("item", DERIVATIVES, ids=_id)
+def test_declared_derivative_matches_finite_differences(item):
+    name, derivative = item
+    row = rc.check_derivative(registry.FUNCTIONS, KERNELS, name, derivative, np.random.default_rng(7), SAMPLES)
+    assert row.passed, (row.name, row.worst, row.tolerance)
+
+
+def test_a_wrong_derivative_fails_its_check():
+    name = "triangulate_with_jacobian"
+    derivative = registry.FUNCTIONS[name].derivatives[0]
+
+    def wrong(*inputs):
+        pose, jacobian, reliability = KERNELS[name](*inputs)
+        jacobian = jacobian.copy()
+        jacobian[..., 1, 2] *= 1 + 1e-5  # one entry off by 1e-5 of itself
+        return pose, jacobian, reliability
+
+    kernels = {**KERNELS, name: wrong}
+    row = rc.check_derivative(registry.FUNCTIONS, kernels, name, derivative, np.random.default_rng(7), 50)
+    assert not row.passed and row.worst > 10 * row.tolerance
+
+
+def test_a_wrong_second_derivative_fails_its_check():
+    name = "pose_hessian_diagonal"
+    derivative = registry.FUNCTIONS[name].derivatives[0]
+
+    def wrong(*inputs):
+        hessian, reliability = KERNELS[name](*inputs)
+        return hessian * (1 + 1e-3), reliability
+
+    kernels = {**KERNELS, name: wrong}
+    row = rc.check_derivative(registry.FUNCTIONS, kernels, name, derivative, np.random.default_rng(7), 50)
+    assert not row.passed
+
+
+@pytest.fixture(scope="module")
+def c_library(tmp_path_factory):
+    compiler()  # skip, or fail under ANGLESTATE_REQUIRE_CC=1, without one
+    return rc.build_c_library(REPO / "generated" / "c", tmp_path_factory.mktemp("registry") / "libgenerated.so")
+
+
+C_FUNCTIONS = [name for name, f in registry.FUNCTIONS.items() if {"c", "py"} <= set(f.backends)]
+
+
+@pytest.mark.parametrize("name", C_FUNCTIONS)
+def test_c_kernel_matches_numpy_kernel(c_library, name):
+    function = registry.FUNCTIONS[name]
+    inputs = rc.sample_inputs(function, np.random.default_rng(11), SAMPLES)
+    worst, same_nan = rc.c_error(c_library, function, KERNELS[name], inputs)
+    assert same_nan and worst <= rc.C_TOLERANCE, (name, worst)
+
+
+def test_a_numpy_kernel_off_by_an_ulp_scale_error_fails_the_c_check(c_library):
+    name = "pose_compose"
+    function = registry.FUNCTIONS[name]
+
+    def off(*inputs):
+        pose, state_jacobian, noise_jacobian = KERNELS[name](*inputs)
+        return pose * (1 + 1e-10), state_jacobian, noise_jacobian
+
+    worst, _ = rc.c_error(c_library, function, off, rc.sample_inputs(function, np.random.default_rng(3), 20))
+    assert worst > rc.C_TOLERANCE
+
+
+# ---- a new spec, from the README's worked example, with no test code of its own ------
+
+
+def readme_example():
+    """The README's worked example of adding a function: the python block of the
+    "Regenerating" section that defines compute_bearing_to_fourth_landmark."""
+    blocks = re.findall(r"```python\n(.*?)```", README.read_text(encoding="utf-8"), re.S)
+    (block,) = [b for b in blocks if "def compute_bearing_to_fourth_landmark" in b]
+    return block
+
+
+@pytest.fixture(scope="module")
+def toy(tmp_path_factory):
+    """The README's spec added to a copy of the registry's modules, generated into a
+    temporary package: (its registry module, its C folder)."""
+    namespace = {}
+    exec(compile(readme_example(), "README.md", "exec"), namespace)
+    spec = namespace["compute_bearing_to_fourth_landmark"]()
+    modules = (codegen.Module("toy", "The README's example.", (spec,)),)
+    files = codegen.generate_files(modules, derivation.STATIC_TEMPLATES, derivation.constants())
+    root = tmp_path_factory.mktemp("toy")
+    codegen.write_files(files, root / "toygen")
+    sys.path.insert(0, str(root))
+    try:
+        toy_registry = importlib.import_module("toygen.py.registry")
+    finally:
+        sys.path.remove(str(root))
+    return toy_registry, root / "toygen" / "c", files
+
+
+def test_the_new_spec_is_generated_for_both_backends(toy):
+    toy_registry, c_folder, files = toy
+    assert set(toy_registry.FUNCTIONS) == {"bearing_to_fourth_landmark"}
+    assert "py/toy.py" in files and "c/anglestate_toy.c" in files and "c/anglestate_toy.h" in files
+    assert all(len(line) <= codegen.LINE_WIDTH for text in files.values() for line in text.splitlines())
+
+
+def test_the_new_spec_derivative_matches_finite_differences(toy):
+    toy_registry = toy[0]
+    kernels = {name: toy_registry.kernel(name) for name in toy_registry.FUNCTIONS}
+    rows = rc.derivative_rows(toy_registry.FUNCTIONS, kernels, np.random.default_rng(1), SAMPLES)
+    assert len(rows) == 1 and rows[0].passed, rows
+
+
+def test_the_new_spec_c_matches_numpy(toy, tmp_path):
+    compiler()
+    toy_registry, c_folder, _ = toy
+    library = rc.build_c_library(c_folder, tmp_path / "libtoy.so")
+    kernels = {name: toy_registry.kernel(name) for name in toy_registry.FUNCTIONS}
+    rows = rc.c_rows(toy_registry.FUNCTIONS, kernels, library, np.random.default_rng(2), SAMPLES)
+    assert len(rows) == 1 and rows[0].passed, rows

@@ -1,0 +1,215 @@
+"""The checks every generated function gets from its spec alone (generated/py/registry.py).
+
+* ``check_derivative``: each ``Derivative`` a spec declares agrees with a fourth-order
+  central difference of the output it differentiates (wrapped outputs differenced
+  modulo 2π, never through the wrap).
+* ``check_c_agrees``: the C kernel ``anglestate_<name>_kernel`` gives the NumPy kernel's
+  outputs on the same inputs.
+
+Inputs are drawn by input name (``sample_inputs``), so a new spec whose inputs reuse the
+known names is checked without a line of test code; tests/test_registry.py and
+``anglestate verify`` run these for every function in the registry.
+"""
+
+import ctypes
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+from ..runtime.triangulation import bearings_from_pose, wrap_angle
+from .checks import CheckRow, omniwheel_inputs, random_configurations
+
+FD_STEP = 1e-4
+"""Step of the first-order differences (rad, m): the truncation error h⁴·f⁽⁵⁾/30 and the
+rounding ε·|f|/h are both below 1e-11 of the derivative's scale here."""
+
+FD_SECOND_STEP = 1e-3
+"""Step of the second-order differences: truncation h⁴·f⁽⁶⁾/90 and rounding 16ε·|f|/(3h²)
+both near 1e-10."""
+
+FD_TOLERANCE = {False: 1e-7, True: 1e-5}
+"""Worst |declared − difference| / max(1, largest |declared| of the sample), first order
+and second-order diagonal. Measured worst errors sit three or more orders below; a
+derivative wrong by 1e-5 of its scale, or an entry off by a sign, fails."""
+
+C_TOLERANCE = 1e-12
+"""Worst |C − NumPy| / max(1, largest |NumPy| entry of the output in that sample): the two
+backends round differently only where their sin/cos differ (a few ulps), amplified by the
+conditioning of well-conditioned samples; small entries of a large matrix carry the
+rounding of its large ones."""
+
+
+def sample_inputs(function, rng, n):
+    """n inputs of a registry function, flat (n, size) arrays in its input order, drawn by
+    input name: bearings to landmarks from well-conditioned triangulation geometries
+    (verify.checks.random_configurations); a pose in [−1, 1]² with any heading; landmarks
+    without bearings 2 to 5 m from the origin; a displacement delta of up to 5 cm and
+    0.05 rad; a noise sigma in [1e-3, 1e-2]; omniwheel increments, geometry and encoder
+    noise as verify.checks.omniwheel_inputs; anything else standard normal."""
+    names = [a.name for a in function.inputs]
+    drawn = {}
+    if "bearings" in names and "landmarks" in names:
+        landmarks, poses = random_configurations(rng, n)
+        drawn["landmarks"] = landmarks.reshape(n, -1)
+        drawn["bearings"] = bearings_from_pose(poses, landmarks)
+    if "wheel_increments" in names or "geometry" in names:
+        increments, geometry = omniwheel_inputs(rng, n)
+        drawn["wheel_increments"], drawn["geometry"] = increments, geometry
+        drawn["encoder_noise"] = np.column_stack([rng.uniform(1e-4, 1e-2, n), rng.uniform(0.0, 1e-6, n)])
+    inputs = []
+    for argument in function.inputs:
+        if argument.name in drawn:
+            value = drawn[argument.name]
+        elif argument.name == "pose":
+            value = np.column_stack([rng.uniform(-1, 1, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
+        elif argument.name in ("landmark", "landmarks"):
+            count = argument.size // 2
+            radius, angle = rng.uniform(2, 5, (n, count)), rng.uniform(-np.pi, np.pi, (n, count))
+            value = np.stack([radius * np.cos(angle), radius * np.sin(angle)], -1).reshape(n, -1)
+        elif argument.name == "delta":
+            value = rng.uniform(-0.05, 0.05, (n, 3))
+        elif argument.name == "sigma":
+            value = rng.uniform(1e-3, 1e-2, (n, argument.size))
+        else:
+            value = rng.standard_normal((n, argument.size))
+        inputs.append(np.ascontiguousarray(value, dtype=float).reshape(n, argument.size))
+    return inputs
+
+
+def _difference(function, kernel, inputs, name, wrt, offsets, step, component):
+    """{m: output ``name`` at input ``wrt`` moved by m·step along ``component``, minus the
+    output at m = 0 (wrapped entries modulo 2π)} for m in offsets, each (n, size)."""
+    position = [a.name for a in function.inputs].index(wrt)
+    output = function.output_index(name)
+    angles = list(function.outputs[output].angles)
+
+    def at(m):
+        moved = list(inputs)
+        moved[position] = inputs[position].copy()
+        moved[position][:, component] += m * step
+        with np.errstate(all="ignore"):
+            return kernel(*moved)[output].reshape(len(inputs[0]), -1)
+
+    base = at(0)
+    differences = {}
+    for m in offsets:
+        d = at(m) - base
+        d[:, angles] = wrap_angle(d[:, angles])
+        differences[m] = d
+    return differences
+
+
+def finite_difference(function, kernel, inputs, derivative):
+    """The derivative a ``Derivative`` declares, by central differences: (n, len(of), len(wrt))."""
+    size = function.input(derivative.wrt).size
+    columns = []
+    for k in range(size):
+        if derivative.second_diagonal:
+            d = _difference(function, kernel, inputs, derivative.of, derivative.wrt, (-2, -1, 1, 2), FD_SECOND_STEP, k)
+            columns.append((16 * (d[1] + d[-1]) - (d[2] + d[-2])) / (12 * FD_SECOND_STEP**2))
+        else:
+            d = _difference(function, kernel, inputs, derivative.of, derivative.wrt, (-2, -1, 1, 2), FD_STEP, k)
+            columns.append((8 * (d[1] - d[-1]) - (d[2] - d[-2])) / (12 * FD_STEP))
+    return np.stack(columns, -1)
+
+
+def derivative_error(functions, kernels, name, derivative, inputs):
+    """Worst |declared − difference| / max(1, largest |declared| of the sample) of one
+    declared derivative of function ``name`` on inputs."""
+    function, source = functions[name], functions[derivative.source]
+    by_name = dict(zip([a.name for a in function.inputs], inputs))
+    source_inputs = [by_name[a.name] for a in source.inputs]
+    with np.errstate(all="ignore"):
+        declared = kernels[name](*inputs)[function.output_index(derivative.output)]
+    estimate = finite_difference(source, kernels[derivative.source], source_inputs, derivative)
+    declared = declared.reshape(estimate.shape)
+    scale = np.maximum(1.0, np.abs(declared).reshape(len(declared), -1).max(-1))[:, None, None]
+    return float(np.max(np.abs(declared - estimate) / scale))
+
+
+def check_derivative(functions, kernels, name, derivative, rng, samples):
+    """A CheckRow of one declared derivative against its finite difference."""
+    function = functions[name]
+    inputs = sample_inputs(function, rng, samples)
+    worst = derivative_error(functions, kernels, name, derivative, inputs)
+    order = "∂²/∂x² diagonal" if derivative.second_diagonal else "∂/∂x"
+    label = f"{name}: {derivative.output} = {order} of {derivative.source}.{derivative.of} by {derivative.wrt}"
+    return CheckRow(f"{label} vs central FD", samples, worst, FD_TOLERANCE[derivative.second_diagonal])
+
+
+def derivative_rows(functions, kernels, rng, samples):
+    """One CheckRow per declared derivative of every function."""
+    return [
+        check_derivative(functions, kernels, name, derivative, rng, samples)
+        for name, function in functions.items()
+        for derivative in function.derivatives
+    ]
+
+
+# ---- C against NumPy ---------------------------------------------------------------
+
+C_FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared")
+
+
+def c_compiler():
+    """Path of gcc or cc, or None."""
+    return shutil.which("gcc") or shutil.which("cc")
+
+
+def build_c_library(c_folder, output):
+    """The generated C of ``c_folder`` compiled into the shared library ``output`` and
+    loaded; RuntimeError with the compiler's message when it fails or there is none."""
+    compiler = c_compiler()
+    if compiler is None:
+        raise RuntimeError("no C compiler (gcc or cc) on PATH")
+    sources = sorted(str(p) for p in Path(c_folder).glob("*.c"))
+    command = [compiler, *C_FLAGS, f"-I{c_folder}", *sources, "-o", str(output), "-lm"]
+    result = subprocess.run(command, capture_output=True, text=True)
+    if result.returncode != 0:
+        raise RuntimeError(f"{' '.join(command)} failed:\n{result.stderr}")
+    return ctypes.CDLL(str(output))
+
+
+def c_outputs(library, function, inputs):
+    """The C kernel's outputs for each row of inputs: a list of (n, size) arrays."""
+    c_function = getattr(library, f"anglestate_{function.name}_kernel")
+    c_function.restype = None
+    pointer = ctypes.POINTER(ctypes.c_double)
+    n = len(inputs[0])
+    outputs = [np.empty((n, a.size)) for a in function.outputs]
+    for row in range(n):
+        arguments = [np.ascontiguousarray(x[row]) for x in inputs]
+        c_function(*[a.ctypes.data_as(pointer) for a in arguments], *[o[row].ctypes.data_as(pointer) for o in outputs])
+    return outputs
+
+
+def c_error(library, function, kernel, inputs):
+    """Worst |C − NumPy| over every output entry (angles modulo 2π), relative to
+    max(1, the output's largest |entry| in that sample), and whether both backends put NaN
+    in the same places."""
+    with np.errstate(all="ignore"):
+        expected = [e.reshape(len(inputs[0]), -1) for e in kernel(*inputs)]
+    worst, same_nan = 0.0, True
+    for argument, got, want in zip(function.outputs, c_outputs(library, function, inputs), expected):
+        same_nan &= bool(np.array_equal(np.isnan(got), np.isnan(want)))
+        difference = got - want
+        difference[:, list(argument.angles)] = wrap_angle(difference[:, list(argument.angles)])
+        with np.errstate(invalid="ignore"):
+            scale = np.maximum(1.0, np.nanmax(np.abs(want), axis=-1, initial=0.0))[:, None]
+            error = np.abs(difference) / scale
+        worst = max(worst, float(np.nanmax(error, initial=0.0)))
+    return worst, same_nan
+
+
+def c_rows(functions, kernels, library, rng, samples):
+    """One CheckRow per function printed for C: its C kernel against its NumPy kernel."""
+    rows = []
+    for name, function in functions.items():
+        if "c" not in function.backends or "py" not in function.backends:
+            continue
+        worst, same_nan = c_error(library, function, kernels[name], sample_inputs(function, rng, samples))
+        row = CheckRow(f"{name}: C kernel vs NumPy kernel", samples, worst if same_nan else np.inf, C_TOLERANCE)
+        rows.append(row)
+    return rows
