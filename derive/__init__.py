@@ -1,4 +1,5 @@
-"""anglestate's symbolic side: sympy models, the code generator, casadi cross-checks.
+"""anglestate's symbolic side: the sympy models and the code generator.
 
-The only package of anglestate that imports sympy, casadi and jinja2 (the `derive` extra).
+It imports sympy (with its mpmath) and jinja2, the `derive` extra. The casadi cross-checks
+are in verify/.
 """

@@ -10,6 +10,7 @@ di is not in the state: it comes from triangulating θ, so F = ∂θ'/∂θ has 
 terms through ∂di/∂θ = ∂di/∂p · J (J the triangulation Jacobian). G = ∂θ'/∂Δ maps the
 odometry covariance into the process noise Q = G Σ_Δ Gᵀ. A detection of landmark i
 measures z = θi + noise: H = eᵢᵀ, linear, so it needs no generated code.
+Derivation: docs/mathematics.md, "The angular-state EKF".
 """
 
 import sympy as sp
@@ -28,11 +29,8 @@ def turned_bearing(bearing, distance, delta):
     the moved landmark's components across and along its old direction, so that the
     atan2 is of the turn. The process model differentiates this form: without
     displacement the turn's components are exactly (0, d), so F = I exactly, whatever the
-    rounding of sinθ and cosθ (differentiated, the plain form has ∂θ'/∂d a difference of
-    two rounded products there, ~1e-17 instead of 0, which F P Fᵀ multiplies by the
-    covariance: after a huge one that pollutes the small entries of P). The value comes
-    from the plain form, which stays exact for huge displacements (the direction of −Δ),
-    where θ + turn would be θ plus nearly −θ.
+    rounding of sinθ and cosθ. The value comes from the plain form, which stays exact for
+    huge displacements. Why both: docs/mathematics.md, "The turned form, F and G".
     """
     dx, dy, dpsi = delta
     sine, cosine = sp.sin(bearing), sp.cos(bearing)

@@ -4,7 +4,8 @@ An expression kernel (``triangulate``) allocates a temporary array for every ope
 frees it again; at the runtime's chunk of rows that is a fresh 64-128 KB buffer ~200 times
 per chunk, and cache misses on each. Its in-place twin (``triangulate_into``) performs the
 same operations as ufunc calls with ``out=``, into the buffers of a workspace that the
-caller allocates once and reuses for every chunk (#5).
+caller allocates once and reuses for every chunk (docs/mathematics.md, "The in-place
+lowering").
 
 The lowering reads the printed NumPy code with ``ast`` and keeps Python's evaluation
 order: the left operand before the right, arguments left to right. A ufunc computes the

@@ -2,7 +2,7 @@
 
 Wheel j sits at angle αj = γ + 2π(j−1)/3 around the centre (counter-clockwise), at
 distance R from it, with radius r; its drive direction is tangent to that circle.
-Convention used here (mathematics.md, "Three omnidirectional wheels"):
+Convention used here (docs/mathematics.md, "Three omnidirectional wheels"):
     r·φ̇j = −sin(αj)·u + cos(αj)·v + R·ω,
 so a positive rate of every wheel turns the robot counter-clockwise. ros2_controllers'
 omni_wheel_drive_controller counts wheel rates with the opposite sign; the runtime offers

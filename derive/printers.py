@@ -111,29 +111,18 @@ class NumpyExpressionPrinter(_ExpandedPowers, NumPyPrinter):
     ``sin_cos_pairs``: every sin(a) and cos(a) comes from one call of a pair helper
     (codegen.sin_cos_pairs), one of two:
 
-    * ``s, c = _sin_cos(a)`` (the default) evaluates the algorithm of the C's inline
-      anglestate_sin and anglestate_cos (derive/trigonometry.py) with the same IEEE
-      operations in the same order: NumPy and C compute bit-identical sines and cosines.
-      ~48 array passes, ~20 ns an element.
-    * ``s, c = _sin_cos_tangent(a)`` (``tangent_sin_cos``, per module: the triangulation)
-      takes them from one np.tan of the half angle (in_place.SIN_COS_TANGENT), which NumPy
-      vectorizes in float64 (SVML, ~1.3 ns an element; np.sin and np.cos are scalar libm
-      loops, ~10 ns each). Seven passes instead of ~48: with the in-place kernels this is
-      what brings the NumPy triangulation under the plain NumPy ToTal (#5). The results
-      are within 5.6e-16 absolute of the C's (cos = q − 1 carries the rounding of q near
-      2), not bit-identical (SVML and libm differ in the last bit for ~0.5 % of arguments),
-      so a row whose |D| or consistency term lies
-      within rounding of its threshold may be refused by one backend and not the other;
-      tests/test_hostile_c.py allows that only for such borderline rows (the landmark
-      clearance of the consistency terms keeps a robot exactly on a landmark off the
-      threshold, where the two backends once disagreed). No pseudo-singularity comes
-      back: at a = π, h ≈ 1.6e16 is finite and gives (≈0, −1), never NaN (|tan| of a
-      double stays below ~1e19, so h² never overflows). In C the half-angle form was slower (glibc's tan is no faster
-      than its sincos, and the division lengthens the latency chain), so C keeps its own.
+    * ``s, c = _sin_cos(a)`` (the default): the algorithm of the C's inline anglestate_sin
+      and anglestate_cos (derive/trigonometry.py), the same IEEE operations in the same
+      order, so NumPy and C compute bit-identical sines and cosines.
+    * ``s, c = _sin_cos_tangent(a)`` (``tangent_sin_cos``, per module: the triangulation):
+      from one np.tan of the half angle (in_place.SIN_COS_TANGENT), which NumPy vectorizes.
+      Finite at a = π (no pseudo-singularity), within 5.6e-16 absolute of the C's but not
+      bit-identical, so a row within rounding of a singular threshold may be refused by one
+      backend and not the other.
 
-    ``exact_atan2`` (per module) prints atan2 as the bit-identical ``_atan2`` too, for the
-    angular-state prediction, whose atan2 values become the filter's state (elsewhere
-    np.arctan2, vectorized: the heading feeds no singularity test).
+    ``exact_atan2`` (per module) prints atan2 as the bit-identical ``_atan2`` (the
+    angular-state prediction, whose atan2 values become the filter's state); elsewhere
+    np.arctan2. Why each choice: docs/mathematics.md, "Where NumPy uses which".
     """
 
     one = "1.0"
@@ -172,7 +161,7 @@ class NumpyExpressionPrinter(_ExpandedPowers, NumPyPrinter):
 
 
 class CExpressionPrinter(_ExpandedPowers, C99CodePrinter):
-    """Prints C99 expressions in anglestate_real through the macros of anglestate_real.h."""
+    """Prints C99 expressions in anglestate_real through the macros of anglestate_common.h."""
 
     one = "ANGLESTATE_R(1.0)"
     sqrt_name = "anglestate_sqrt"

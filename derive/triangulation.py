@@ -15,8 +15,9 @@ Bearings θ1..θ3 (robot frame) to landmarks (x1, y1), (x2, y2), (x3, y3) give t
 
 Derivatives do not differentiate these forms: by the inverse function theorem
 J = ∂pose/∂θ = H⁻¹ with H = ∂θ/∂pose, whose rows [(yi − y)/di², −(xi − x)/di², −1] are
-evaluated at the triangulated pose (mathematics.md, Error propagation). Second
-derivatives follow from ∂J/∂p = −J (∂H/∂p) J.
+evaluated at the triangulated pose. Second derivatives follow from ∂J/∂p = −J (∂H/∂p) J.
+The derivations and the reasons for each form: docs/mathematics.md, "Triangulation" and
+"Derivatives of the triangulation".
 """
 
 import sympy as sp
@@ -27,7 +28,7 @@ COT_CLAMP = sp.Float(1e8)
 
 
 def bearing(landmark, position, heading):
-    """θ = atan2(yl − y, xl − x) − ψ, unwrapped (mathematics.md, Conventions)."""
+    """θ = atan2(yl − y, xl − x) − ψ, unwrapped (docs/mathematics.md, "Conventions")."""
     return sp.atan2(landmark[1] - position[1], landmark[0] - position[0]) - heading
 
 
@@ -54,25 +55,18 @@ def homogeneous_position_and_reliability(bearings, landmarks):
     """Position (x, y) and Pierlot's reliability 1/|D| from two of ToTal's circles, in
     homogeneous form (no sine divides).
 
-    With x1' = x1 − x2, y1' = y1 − y2, x3' = x3 − x2, y3' = y3 − y2, ToTal's modified circle
-    centres, relative to landmark 2 (the circles' common point), scaled by the sine of
-    their bearing difference:
+    With x1' = x1 − x2, y1' = y1 − y2, x3' = x3 − x2, y3' = y3 − y2, the circle centres
+    relative to landmark 2, scaled by the sines of their bearing differences:
       C12 = (X12, Y12) = (s12·x1' + c12·y1', s12·y1' − c12·x1')
       C23 = (X23, Y23) = (s23·x3' − c23·y3', s23·y3' + c23·x3')
-    The two circles through landmark 2 meet again at the robot, landmark 2's mirror image
-    in the line of centres: with E = s23·C12 − s12·C23 (s12·s23 times the difference of
-    the unscaled centres) and JE = (−E_y, E_x),
-      (x, y) = L2 + (C12 × C23)·JE/|E|².
-    At s12 = 0 (the robot in line with landmarks 1 and 2) C12 is that line's normal and
-    E = s23·C12, so the position stays exact; E = 0 only on the circle through the three
-    landmarks (the true singularity: the circles coincide) or at landmark 2. ToTal's D
-    is D = −k31·|d|²/(c12 × c23) for the unscaled centres c and d = c12 − c23, so with
-    K31 = s31·k31 = s31·(x1'x3' + y1'y3') + c31·(x1'y3' − x3'y1'):
-      1/|D| = |s12·s23·s31·(C12 × C23)| / |K31·|E|²|.
-    ToTal's third circle (C31), needed by its symmetric form, is not: 29 operations for
-    the position instead of 53 for the three-circle form it replaces, and closer to the
-    exact position (generated NumPy, 2·10^5 random robots and 10 m layouts: median error
-    3.2e-15 m against 4.2e-15, 99th percentile 1.9e-13 against 6.1e-13).
+    The robot is landmark 2's mirror image in the line of centres: with
+    E = s23·C12 − s12·C23 and JE = (−E_y, E_x),
+      (x, y) = L2 + (C12 × C23)·JE/|E|²,
+      1/|D| = |s12·s23·s31·(C12 × C23)| / |K31·|E|²|,
+    K31 = s31·(x1'x3' + y1'y3') + c31·(x1'y3' − x3'y1'). E = 0 only on the circle through
+    the three landmarks or at landmark 2; a robot in line with two landmarks is exact.
+    Source: ToTal (Pierlot & Van Droogenbroeck 2014); derivation in docs/mathematics.md,
+    "The two-circle homogeneous form" and "Reliability and the relative singular threshold".
     """
     (l1x, l1y), (l2x, l2y), (l3x, l3y) = landmark_points(landmarks)
     (s12, c12), (s23, c23), (s31, c31) = bearing_difference_sin_cos(bearings)
@@ -96,20 +90,12 @@ LANDMARK_CLEARANCE = sp.Float(1e-9)
 def bearing_consistency(rotated, landmarks):
     """r1·r2 − ρ·g and r2·r3 − ρ·g, with ri the rotated landmark vectors
     (rotated_landmark_vectors), g = |L1 − L2|² + |L3 − L2|² and ρ = LANDMARK_CLEARANCE:
-    positive when the position reproduces each bearing difference modulo 2π and is not at
-    a landmark.
+    positive when the position reproduces each bearing difference modulo 2π and is not
+    within about ρ·ℓ/2 of a landmark (ℓ the largest landmark gap).
 
-    ri·rj = cos(θj − θi)·(ui·uj) + sin(θj − θi)·(ui × uj) with ui = Li − p, which is
-    |ui|·|uj|·cos(e), e the angle by which the position misses the difference. The circle
-    construction reproduces the differences exactly, but only modulo π: for inconsistent
-    bearings (large noise near the singular circle) it can return a position from which a
-    landmark is seen in the opposite direction (e = π). Where the two circles through a
-    landmark are tangent (bearings that no pose produces, such as two equal bearings with
-    a third from elsewhere) it returns that landmark give or take rounding, where its
-    bearing is undefined and e arbitrary; ρ·g refuses positions within about ρ·g/|uj|
-    (≳ ρ·ℓ/2, ℓ the largest landmark gap) of landmark i (or j). Pair (3, 1) follows from
-    the other two, and each landmark is in a pair. Each term scales like the squared
-    distances, as D does.
+    ri·rj = |ui|·|uj|·cos(e) with ui = Li − p and e the angle by which the position misses
+    θj − θi: negative where the circle construction matched the difference only modulo π.
+    Why, and the landmark clearance: docs/mathematics.md, "The consistency terms".
     """
     (x1, y1), (x2, y2), (x3, y3) = landmark_points(landmarks)
     clearance = LANDMARK_CLEARANCE * ((x1 - x2) ** 2 + (y1 - y2) ** 2 + (x3 - x2) ** 2 + (y3 - y2) ** 2)
@@ -209,7 +195,7 @@ def bearing_jacobian(position, landmarks):
 def inverse_3x3(matrix):
     """M⁻¹ = adj(M)/det(M) from explicit 2×2 cofactors, det expanded along the first row.
 
-    Written out because sympy's adjugate() simplifies and takes minutes on these entries.
+    Written out because sympy's adjugate() simplifies the entries, which is slow for these.
     """
     m = matrix
 

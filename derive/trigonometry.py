@@ -1,12 +1,12 @@
 """The sine, cosine and atan2 of the generated code, without libm on the usual path.
 
 Why: the C kernels are bound by the latency of their dependency chains and by their
-instruction count, and glibc's sincos (~90 cycles from argument to result, ~21 ns a call
-here) and atan2 (~105 cycles) dominate both; NumPy's float64 np.sin and np.cos are
-scalar libm loops (~15 ns an element each). One algorithm, evaluated with the same IEEE
-operations in the same order, serves C and the NumPy helper _sin_cos, so that they compute
-bit-identical sines and cosines (without FMA contraction, as under -std=c99). The NumPy
-triangulation module uses np.tan of the half angle instead, for speed (printers.py).
+instruction count, which libm's sincos and atan2 dominate, and NumPy's float64 np.sin and
+np.cos are scalar loops. One algorithm, evaluated with the same IEEE operations in the
+same order, serves C and the NumPy helper _sin_cos, so that they compute bit-identical
+sines and cosines (without FMA contraction, as under -std=c99). The NumPy triangulation
+module uses np.tan of the half angle instead (printers.py). The algorithm and its error
+bounds: docs/mathematics.md, "sin, cos and atan2 without libm".
 
 * sin/cos: x = n·π/2 + r with n = round(2x/π) (add and subtract 1.5·2^52), π/2 split in
   parts for Cody–Waite (the first 33 bits long in double, so that n times it is exact for
