@@ -3,7 +3,7 @@
 The protocol of Pierlot & Van Droogenbroeck (2014): the robot at every point of a grid
 over [−extent, extent]², heading 0, sees the three landmarks with independent Gaussian
 bearing noise of standard deviation σ (the same for the three); ``trials`` noisy bearing
-triples per point are triangulated (ToTal) and the errors estimate − truth are summarized.
+triples per point are triangulated (runtime.triangulate) and the errors estimate − truth are summarized.
 Beside each Monte Carlo (MC) map sits the prediction of the generated expressions and the
 ratio predicted / MC.
 

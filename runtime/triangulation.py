@@ -134,9 +134,9 @@ def _all_good(reliability, threshold, values):
 IN_PLACE_ROWS = 2
 """From this many rows on, the generated in-place kernels (``<name>_into``, one ufunc call
 per operation into a workspace reused for every chunk) are evaluated instead of the
-expression kernels; for a single row, the expression kernels, which need no workspace
-(118 µs against 127 per call here; at 8 rows the in-place ones take 103 µs against 120).
-Both give bit-identical results."""
+expression kernels; a single row uses the expression kernel, which needs no workspace.
+Both give bit-identical results (docs/mathematics.md, "The in-place lowering"; the timings
+behind the threshold are in docs/measurements.md, "Speed")."""
 
 
 def _evaluate(name, rows, batch, epsilon, shapes, keep_reliability=False):
@@ -198,31 +198,36 @@ def _run(name, shapes, bearings, landmarks, epsilon, sigma=_NO_SIGMA):
 
 
 def triangulate(bearings, landmarks, *, epsilon=DEFAULT_EPSILON):
-    """Poses (..., 3) = (x, y, ψ) from bearings (..., 3) and landmarks (3, 2)."""
+    """Poses (..., 3) = (x, y, ψ) from bearings (..., 3) and landmarks (3, 2): the two-circle
+    homogeneous form of ToTal (docs/mathematics.md, "Triangulation")."""
     (pose,) = _run("triangulate", [(3,)], bearings, landmarks, epsilon)
     return pose
 
 
 def triangulate_with_jacobian(bearings, landmarks, *, epsilon=DEFAULT_EPSILON):
-    """Poses (..., 3) and J = ∂(x, y, ψ)/∂(θ1, θ2, θ3), shape (..., 3, 3)."""
+    """Poses (..., 3) and J = ∂(x, y, ψ)/∂(θ1, θ2, θ3) = H⁻¹ at the pose, shape (..., 3, 3)
+    (docs/mathematics.md, "J = H⁻¹ by the inverse function theorem")."""
     pose, jacobian = _run("triangulate_with_jacobian", [(3,), (3, 3)], bearings, landmarks, epsilon)
     return pose, jacobian
 
 
 def pose_covariance(bearings, landmarks, sigma, *, epsilon=DEFAULT_EPSILON):
-    """First-order covariance J diag(σ²) Jᵀ, shape (..., 3, 3); sigma scalar or (..., 3) rad."""
+    """First-order covariance J diag(σ²) Jᵀ, shape (..., 3, 3); sigma scalar or (..., 3) rad
+    (Font-Llagunes & Batlle 2009, Section 3)."""
     (covariance,) = _run("pose_covariance", [(3, 3)], bearings, landmarks, epsilon, sigma)
     return covariance
 
 
 def pose_bias(bearings, landmarks, sigma, *, epsilon=DEFAULT_EPSILON):
-    """Second-order bias E[pose estimate − pose] ≈ ½ Σk ∂²pose/∂θk² σk², shape (..., 3)."""
+    """Second-order bias E[pose estimate − pose] ≈ ½ Σk ∂²pose/∂θk² σk², shape (..., 3)
+    (Font-Llagunes & Batlle 2009, Section 3)."""
     (bias,) = _run("pose_bias", [(3,)], bearings, landmarks, epsilon, sigma)
     return bias
 
 
 def reliability(bearings, landmarks):
-    """Pierlot's reliability 1/|D| (1/m²), shape (...); on the singular circle infinite,
+    """Pierlot's reliability 1/|D| (1/m²), shape (...), +inf where the bearings admit no
+    consistent pose or two landmarks coincide; on the singular circle infinite,
     NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of ℓ²);
     NaN where a bearing is not finite."""
     rows, batch, _ = _prepare(bearings, landmarks, DEFAULT_EPSILON)
