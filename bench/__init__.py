@@ -1,4 +1,4 @@
-"""anglestate's benchmark suite (issue 5): `anglestate bench [--quick] [--output FILE.json]`.
+"""anglestate's benchmark suite: `anglestate bench [--quick] [--output FILE.json]`.
 
 ``add_arguments(parser)`` and ``run(args) -> int`` are the command-line glue (``cli``,
 light to import); ``suite`` has the groups, ``timing`` how rows are measured.

@@ -1,6 +1,6 @@
 """Benchmark inputs: the Pierlot layout with random poses, and a filter run.
 
-Triangulation (references.md, Pierlot & Van Droogenbroeck 2014): beacons (0, 1),
+Triangulation (docs/references.md, Pierlot & Van Droogenbroeck 2014): beacons (0, 1),
 (−0.866, −0.5), (0.866, −0.5); positions uniform in [−2, 2]²; here the heading is uniform
 in (−π, π] too (the paper used heading 0), and the bearings are precomputed.
 

@@ -1,4 +1,5 @@
-"""Plain NumPy ToTal: the published formulas (references.md) vectorized in the obvious way.
+"""Plain NumPy ToTal: the published formulas (docs/mathematics.md, "ToTal, the published
+form") vectorized in the obvious way.
 
 The NumPy baseline of the benchmark. Bearings (n, 3), landmarks (3, 2) shared by every
 row; the whole batch at once, no chunking, no input checks. cot is 1/tan clamped to ±1e8

@@ -1,4 +1,4 @@
-"""`anglestate bench [--quick] [--output FILE.json]`: the benchmark suite (issue 5).
+"""`anglestate bench [--quick] [--output FILE.json]`: the benchmark suite.
 
 Groups (``--only`` picks some):
   c        C, Pierlot layout with heading: generated anglestate_triangulate(_with_jacobian)
