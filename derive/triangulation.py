@@ -9,7 +9,7 @@ Bearings θ1..θ3 (robot frame) to landmarks (x1, y1), (x2, y2), (x3, y3) give t
   remaining division is by |E|², which vanishes only on the circle through the three
   landmarks, so a robot in line with two landmarks (s = 0, where ToTal has an infinite
   cot) is triangulated exactly, without clamping.
-* ``total_position``: the published ToTal with cot clamped to ±1e8.
+* ``total_position_and_determinant``: the published ToTal with cot clamped to ±1e8.
 * ``font_llagunes_position``: the paper's Appendix, Eq. A.7 (circle intersection in a
   frame at landmark 2 whose x' axis points at landmark 3).
 
