@@ -36,15 +36,20 @@ def cmd_generate(args):
 
 
 def cmd_verify(args):
+    """Exit 0 when every row passed, 1 when one failed, 2 when none failed but one could
+    not run (casadi missing, say): a check that did not run is not a pass."""
     from ..verify import checks
 
+    print(f"anglestate verify: seed {args.seed} (--seed to vary), {args.samples} samples per check")
     rows = checks.run_all(samples=args.samples, seed=args.seed, monte_carlo=args.monte_carlo)
     print(checks.format_table(rows))
     failed = [r for r in rows if r.passed is False]
+    skipped = [r for r in rows if r.passed is None]
     if failed:
         print(f"{len(failed)} check(s) failed: {', '.join(r.name for r in failed)}", file=sys.stderr)
-        return 1
-    return 0
+    if skipped:
+        print(f"{len(skipped)} check(s) could not run: {', '.join(r.name for r in skipped)}", file=sys.stderr)
+    return 1 if failed else 2 if skipped else 0
 
 
 def writable_folder(path):
@@ -191,12 +196,15 @@ def build_parser():
     )
     bench.add_arguments(ben)
     ben.set_defaults(func=cmd_bench)
-    ver = sub.add_parser("verify", help="check the generated derivations on fresh random inputs")
+    ver = sub.add_parser(
+        "verify",
+        help="check the generated code against independent references (exit 1: a check failed, 2: one could not run)",
+    )
     ver.add_argument("--samples", type=int, default=2000, help="random configurations per check")
     ver.add_argument(
         "--monte-carlo", type=int, default=1_000_000, metavar="N", help="noise samples per Monte Carlo configuration"
     )
-    ver.add_argument("--seed", type=int, default=None, help="random seed (default: fresh)")
+    ver.add_argument("--seed", type=int, default=1, help="random seed (default 1: the same table every run; printed)")
     ver.set_defaults(func=cmd_verify)
     return parser
 

@@ -1,4 +1,12 @@
-"""casadi automatic differentiation of the sympy model vs the generated J = H⁻¹ and Hessian."""
+"""The independent casadi models (verify/casadi_models.py) against every generated function,
+each shown able to fail on a realistic defect; and the printing check (verify/sympy_casadi.py),
+the sympy → casadi converter."""
+
+import ast
+import inspect
+import pathlib
+import subprocess
+import sys
 
 import casadi as ca
 import numpy as np
@@ -6,20 +14,263 @@ import pytest
 import sympy as sp
 
 from anglestate.derive.functions import Fabs, WrapAngle
-from anglestate.generated.py import triangulation as generated
+from anglestate.generated.py import angular_state, omniwheel, pose_ekf, triangulation
 from anglestate.runtime.triangulation import bearings_from_pose
 from anglestate.verify import casadi_models as cm
+from anglestate.verify import checks
+from anglestate.verify import sympy_casadi as sc
 from anglestate.verify.checks import random_configurations
 
 SEED = 20240611
+SAMPLES = 1500
 X, Y, Z = sp.symbols("x y z", real=True)
+MODULES = (triangulation, angular_state, pose_ekf, omniwheel)
+
+
+def _kernel(name):
+    return next(getattr(m, name) for m in MODULES if hasattr(m, name))
+
+
+def _public_generated_functions():
+    names = set()
+    for module in MODULES:
+        for name, value in vars(module).items():
+            if inspect.isfunction(value) and value.__module__ == module.__name__ and not name.startswith("_"):
+                if not name.endswith(("_into", "_workspace")):
+                    names.add(name)
+    return names
+
+
+# --------------------------------------------------------------------------------------
+# The independent models
+# --------------------------------------------------------------------------------------
+
+
+def test_every_generated_function_has_a_model():
+    assert set(cm.MODELS) == _public_generated_functions()
+    assert set(cm.OUTPUTS) == set(cm.MODELS) == set(cm.TOLERANCES) == set(cm.REFERENCES)
+
+
+@pytest.mark.parametrize("name", sorted(cm.MODELS))
+def test_model_signature_is_the_kernels(name):
+    """Input names and order from the kernel's signature; output names, order and flat
+    sizes from what the kernel returns on one row."""
+    function = cm.model(name)
+    kernel = _kernel(name)
+    inputs = [p for p in inspect.signature(kernel).parameters if p != "out"]
+    assert function.name() == name
+    assert function.name_in() == inputs
+    assert function.name_out() == list(cm.OUTPUTS[name]) == list(cm.TOLERANCES[name]) == list(cm.REFERENCES[name])
+    rows = [a[:1] for a in cm.sample_inputs(name, np.random.default_rng(SEED), 4)]
+    assert [function.size1_in(i) for i in range(function.n_in())] == [a.shape[-1] for a in rows]
+    outputs = kernel(*rows)
+    outputs = outputs if isinstance(outputs, tuple) else (outputs,)
+    sizes = [int(np.prod(np.shape(o)[1:])) for o in outputs]
+    assert [function.size1_out(i) for i in range(function.n_out())] == sizes
+    assert all(function.size2_out(i) == 1 for i in range(function.n_out()))
+
+
+def test_models_are_written_in_casadi_not_converted():
+    """casadi_models.py imports no sympy and nothing from derive/ (the generated kernels only
+    inside check_rows, to compare them), checked on its source and in a fresh interpreter."""
+    tree = ast.parse(pathlib.Path(cm.__file__).read_text())
+    top = [n for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom))]
+    assert {a.name for n in top for a in n.names} == {"functools", "casadi", "numpy"}
+    modules = {n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    assert not any("derive" in m for m in modules), modules
+    code = (
+        "import sys; import anglestate.verify.casadi_models as m; m.evaluate('pose_bias', [0.1, 2.0, 4.0],"
+        " [0, 1, -1, 0, 1, 0], [1e-3] * 3); print('sympy' in sys.modules, 'anglestate.derive' in sys.modules)"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert result.stdout.split() == ["False", "False"]
+
+
+def test_independent_models_pass():
+    rows = cm.check_rows(np.random.default_rng(SEED), SAMPLES)
+    assert len(rows) == sum(len(v) for v in cm.OUTPUTS.values())
+    for row in rows:
+        assert row.samples == SAMPLES, row
+        assert row.passed, row
+        assert row.worst > 0 or "bearing_to_landmark.bearing" in row.name  # really compared
+
+
+def test_line_intersection_recovers_the_true_pose_where_total_is_pseudo_singular():
+    """The model is exact in line with two landmarks and for every heading (the π of the
+    line intersection resolved), independently of the generated code."""
+    rng = np.random.default_rng(SEED)
+    for landmarks, poses in (
+        random_configurations(rng, 2000),
+        checks.collinear_configurations(rng, 2000),
+    ):
+        bearings = bearings_from_pose(poses, landmarks)
+        pose, reliability = cm.evaluate("triangulate", bearings, landmarks.reshape(-1, 6))
+        assert cm.output_error(cm.POSE, pose, poses) < 1e-11
+    # In line with two landmarks one circle is a line: |D| = ∞ (ToTal's cot) and 1/|D| = 0,
+    # which the model's circumcentres give as 0 or as 0/0 (it is compared only off those lines).
+    generated = triangulation.triangulate(bearings, landmarks.reshape(-1, 6))[1]
+    finite = np.isfinite(reliability[:, 0])
+    assert finite.mean() > 0.9 and reliability[finite].max() < 1e-12 and generated.max() < 1e-12
+
+
+def test_model_jacobian_sum_rules():
+    # Only bearing differences enter the position; ψ shifts with a common θ.
+    name = "triangulate_with_jacobian"
+    _, jacobian, _ = cm.evaluate(name, *cm.sample_inputs(name, np.random.default_rng(SEED), 500))
+    jacobian = jacobian.reshape(-1, 3, 3)
+    scale = np.maximum(1.0, np.abs(jacobian).max(axis=-1))
+    assert (np.abs(jacobian.sum(axis=-1) - [0.0, 0.0, -1.0]) / scale).max() < 1e-10
+    assert np.abs(jacobian).max() > 1.0
+
+
+def _replace(outputs, index, value):
+    outputs = list(outputs)
+    outputs[index] = value
+    return tuple(outputs)
+
+
+def _transposed_jacobian(out, inputs):
+    return _replace(out, 1, np.swapaxes(out[1], -1, -2))
+
+
+def _hessian_row_off(out, inputs):
+    hessian = out[0].copy()
+    hessian[..., 2, :] *= 1 + 1e-5
+    return _replace(out, 0, hessian)
+
+
+def _covariance_with_sigma_not_squared(out, inputs):
+    bearings, landmarks, sigma = inputs
+    _, jacobian, _ = triangulation.triangulate_with_jacobian(bearings, landmarks)
+    return _replace(out, 0, np.einsum("nik,nk,njk->nij", jacobian, sigma, jacobian))
+
+
+def _bias_without_half(out, inputs):
+    return _replace(out, 0, 2 * out[0])
+
+
+def _reliability_off(out, inputs):
+    return _replace(out, len(out) - 1, out[-1] * (1 + 1e-6))
+
+
+def _heading_off_by_pi(out, inputs):  # the π of the line intersection unresolved
+    pose = out[0].copy()
+    pose[:, 2] += np.pi
+    return _replace(out, 0, pose)
+
+
+def _f_without_distance_derivative(out, inputs):  # d(θ) treated as a constant
+    state = out[1].copy()
+    state[:, ~np.eye(3, dtype=bool)] = 0.0
+    return _replace(out, 1, state)
+
+
+def _compose_rotated_the_wrong_way(out, inputs):
+    pose, delta = inputs
+    wrong = pose_ekf.pose_compose(pose, delta * [1.0, -1.0, 1.0])[0]
+    return _replace(out, 0, wrong)
+
+
+def _compose_state_jacobian_missing_heading_term(out, inputs):
+    state = out[1].copy()
+    state[:, 0, 2] = 0.0
+    return _replace(out, 1, state)
+
+
+def _bearing_jacobian_sign(out, inputs):
+    return _replace(out, 1, out[1] * [1.0, 1.0, -1.0])
+
+
+def _omniwheel_ros2_sign(out, inputs):  # the other convention's Δ
+    increments, geometry, noise = inputs
+    return omniwheel.omniwheel_displacement(-increments, geometry, noise)
+
+
+def _omniwheel_jacobian_off(out, inputs):
+    return _replace(out, 1, out[1] * (1 + 1e-9))
+
+
+def _omniwheel_covariance_without_floor(out, inputs):
+    increments, geometry, noise = inputs
+    return _replace(out, 2, omniwheel.omniwheel_displacement(increments, geometry, noise * [1.0, 0.0])[2])
+
+
+def _wheels_relabelled(out, inputs):  # wheel 1 taken at γ + 120°
+    twist, geometry = inputs
+    return omniwheel.omniwheel_wheel_rates(twist, geometry + [0.0, 0.0, 2 * np.pi / 3])
+
+
+def _twist_wrong_radius(out, inputs):  # r² instead of r
+    rates, geometry = inputs
+    return (out[0] * geometry[:, :1],)
+
+
+BROKEN = [
+    ("triangulate_with_jacobian", "jacobian", _transposed_jacobian),
+    ("pose_hessian_diagonal", "hessian_diagonal", _hessian_row_off),
+    ("pose_covariance", "covariance", _covariance_with_sigma_not_squared),
+    ("pose_bias", "bias", _bias_without_half),
+    ("triangulate", "reliability", _reliability_off),
+    ("triangulate", "pose", _heading_off_by_pi),
+    ("triangulate_font_llagunes", "pose", _heading_off_by_pi),
+    ("angular_state_predict", "state_jacobian", _f_without_distance_derivative),
+    ("pose_compose", "pose_next", _compose_rotated_the_wrong_way),
+    ("pose_compose", "state_jacobian", _compose_state_jacobian_missing_heading_term),
+    ("bearing_to_landmark", "jacobian", _bearing_jacobian_sign),
+    ("omniwheel_displacement", "delta", _omniwheel_ros2_sign),
+    ("omniwheel_displacement", "jacobian", _omniwheel_jacobian_off),
+    ("omniwheel_displacement", "covariance", _omniwheel_covariance_without_floor),
+    ("omniwheel_wheel_rates", "wheel_rates", _wheels_relabelled),
+    ("omniwheel_twist", "twist", _twist_wrong_radius),
+]
+
+
+@pytest.mark.parametrize("name, output, sabotage", BROKEN, ids=[f"{n}.{o}:{s.__name__}" for n, o, s in BROKEN])
+def test_a_broken_kernel_fails_its_model_row(name, output, sabotage):
+    kernel = _kernel(name)
+
+    def broken(*inputs):
+        return sabotage(kernel(*inputs), inputs)
+
+    rows = {r.name: r for r in cm.check_rows(np.random.default_rng(SEED), 400, [name], {name: broken})}
+    row = rows[f"{name}.{output} vs {cm.REFERENCES[name][output]}"]
+    assert not row.passed, row
+    assert row.worst > 10 * row.tolerance, row
+
+
+def test_compare_refuses_a_kernel_with_the_wrong_outputs():
+    with pytest.raises(ValueError, match="outputs"):
+        cm.compare(
+            "triangulate",
+            lambda b, lm: triangulation.triangulate(b, lm)[:1],
+            cm.sample_inputs("triangulate", np.random.default_rng(SEED), 3),
+        )
+
+
+def test_non_finite_results_fail():
+    reference = np.ones((2, 3))
+    for metric in (cm.POSE, cm.ANGLE, cm.SCALED, cm.RELATIVE):
+        assert cm.output_error(metric, reference, reference) == 0.0
+        bad = reference.copy()
+        bad[1, 1] = np.nan
+        assert cm.output_error(metric, bad, reference) == float("inf")
+
+
+def test_angles_compare_modulo_two_pi():
+    assert cm.output_error(cm.ANGLE, [[np.pi - 1e-3]], [[-np.pi + 1e-3]]) == pytest.approx(2e-3)
+    assert cm.output_error(cm.POSE, [[1.0, 2.0, 3.0 + 2 * np.pi]], [[1.0, 2.0, 3.0]]) < 1e-15
+
+
+# --------------------------------------------------------------------------------------
+# The printing check: sympy models converted to casadi
+# --------------------------------------------------------------------------------------
 
 
 def _convert_and_evaluate(expression, point):
     """Evaluate expression at point {symbol: value} through the casadi converter."""
     symbols = list(point)
     sx = ca.SX.sym("v", len(symbols))
-    converted = cm.sympy_to_casadi(expression, {s: sx[i] for i, s in enumerate(symbols)})
+    converted = sc.sympy_to_casadi(expression, {s: sx[i] for i, s in enumerate(symbols)})
     function = ca.Function("f", [sx], [converted])
     return float(function([point[s] for s in symbols]))
 
@@ -45,95 +296,60 @@ def test_converter_matches_sympy(expression):
 
 @pytest.mark.parametrize(
     "expression",
-    [
-        sp.exp(X),
-        sp.tan(X),
-        sp.Abs(X),
-        Fabs(X),
-        WrapAngle(X),
-        X**Y,
-        X ** sp.Rational(1, 3),
-        sp.pi * X,
-        sp.Max(X, Y),
-    ],
+    [sp.exp(X), sp.tan(X), sp.Abs(X), Fabs(X), WrapAngle(X), X**Y, X ** sp.Rational(1, 3), sp.pi * X, sp.Max(X, Y)],
 )
 def test_converter_refuses_unsupported(expression):
     sx = ca.SX.sym("v", 2)
-    with pytest.raises(cm.UnsupportedExpression):
-        cm.sympy_to_casadi(expression, {X: sx[0], Y: sx[1]})
+    with pytest.raises(sc.UnsupportedExpression):
+        sc.sympy_to_casadi(expression, {X: sx[0], Y: sx[1]})
 
 
 def test_converter_refuses_unmapped_symbol():
-    with pytest.raises(cm.UnsupportedExpression, match="z"):
-        cm.sympy_to_casadi(X + Z, {X: ca.SX.sym("x")})
+    with pytest.raises(sc.UnsupportedExpression, match="z"):
+        sc.sympy_to_casadi(X + Z, {X: ca.SX.sym("x")})
 
 
-def test_model_heading_is_not_wrapped():
-    _, _, pose = cm.sympy_pose_model()
+def test_printing_model_heading_is_not_wrapped():
+    _, _, pose = sc.sympy_pose_model()
     assert not any(expr.has(WrapAngle) for expr in pose)
 
 
-def test_autodiff_checks_pass():
-    rows = cm.autodiff_checks(samples=1000, seed=SEED)
-    names = [row.name for row in rows]
-    assert "jacobian vs casadi AD" in names and "hessian diagonal vs casadi AD" in names
+def test_printing_rows_pass_and_say_what_they_are():
+    rows = sc.autodiff_checks(samples=1000, seed=SEED) + sc.process_model_autodiff_checks(1000, SEED)
     for row in rows:
         assert row.samples == 1000
         assert row.passed, row
+        assert row.name.startswith("printing:") or "converted sympy" in row.name, row.name
 
 
-def _casadi_on_random(n, seed):
-    landmarks, poses = random_configurations(np.random.default_rng(seed), n)
-    bearings = bearings_from_pose(poses, landmarks)
-    return poses, bearings, landmarks.reshape(n, 6), cm.evaluate_casadi(bearings, landmarks.reshape(n, 6))
-
-
-def test_casadi_pose_recovers_truth():
-    poses, _, _, (pose, _, _) = _casadi_on_random(500, SEED + 1)
-    assert np.abs(pose[:, :2] - poses[:, :2]).max() < 1e-9
-    heading_error = np.angle(np.exp(1j * (pose[:, 2] - poses[:, 2])))
-    assert np.abs(heading_error).max() < 1e-9
-
-
-def test_casadi_jacobian_sum_rules():
-    # Only bearing differences enter the position; ψ = atan2(·) − θ1 shifts with a common θ.
-    _, _, _, (_, jacobian, hessian) = _casadi_on_random(500, SEED + 2)
-    row_sums = jacobian.sum(axis=-1)
-    scale = np.maximum(1.0, np.abs(jacobian).max(axis=-1))
-    assert (np.abs(row_sums - [0.0, 0.0, -1.0]) / scale).max() < 1e-10
-    assert np.abs(jacobian).max() > 1.0  # not trivially satisfied by a zero matrix
-    assert np.abs(hessian).max() > 1.0
-
-
-def test_comparison_detects_transposed_jacobian(monkeypatch):
-    original = generated.triangulate_with_jacobian
+def test_printing_check_detects_transposed_jacobian(monkeypatch):
+    original = triangulation.triangulate_with_jacobian
 
     def transposed(bearings, landmarks):
         pose, jacobian, reliability = original(bearings, landmarks)
         return pose, np.swapaxes(jacobian, -1, -2), reliability
 
-    monkeypatch.setattr(generated, "triangulate_with_jacobian", transposed)
-    rows = {row.name: row for row in cm.autodiff_checks(samples=200, seed=SEED)}
-    assert not rows["jacobian vs casadi AD"].passed
-    assert rows["jacobian vs casadi AD"].worst > 1e3 * cm.JACOBIAN_TOLERANCE
-    assert rows["hessian diagonal vs casadi AD"].passed
+    monkeypatch.setattr(triangulation, "triangulate_with_jacobian", transposed)
+    rows = sc.autodiff_checks(samples=200, seed=SEED)
+    assert not rows[1].passed and rows[1].worst > 1e3 * sc.JACOBIAN_TOLERANCE
+    assert rows[2].passed
 
 
-def test_comparison_detects_wrong_hessian(monkeypatch):
-    original = generated.pose_hessian_diagonal
+def test_printing_check_detects_wrong_hessian(monkeypatch):
+    original = triangulation.pose_hessian_diagonal
 
     def scaled_heading_row(bearings, landmarks):
         hessian, reliability = original(bearings, landmarks)
         hessian = hessian.copy()
-        hessian[..., 2, :] *= 1.0 + 1e-5  # a subtle error in one row only
+        hessian[..., 2, :] *= 1.0 + 1e-7
         return hessian, reliability
 
-    monkeypatch.setattr(generated, "pose_hessian_diagonal", scaled_heading_row)
-    rows = {row.name: row for row in cm.autodiff_checks(samples=200, seed=SEED)}
-    assert not rows["hessian diagonal vs casadi AD"].passed
-    assert rows["jacobian vs casadi AD"].passed
+    monkeypatch.setattr(triangulation, "pose_hessian_diagonal", scaled_heading_row)
+    rows = sc.autodiff_checks(samples=200, seed=SEED)
+    assert not rows[2].passed
+    assert rows[1].passed
 
 
-def test_non_finite_results_fail():
-    assert cm.worst_relative_error([1.0, np.nan], [1.0, 2.0]) == float("inf")
-    assert cm.worst_relative_error([1.0, 2.0], [1.0, 2.0]) == 0.0
+def test_worst_relative_error_of_non_finite_is_inf():
+    assert sc.worst_relative_error([1.0, np.nan], [1.0, 2.0]) == float("inf")
+    assert sc.worst_relative_error([1.0, 2.0], [1.0, 2.0]) == 0.0

@@ -27,10 +27,87 @@ def test_check_passes(check):
         assert row.passed, row
 
 
+MC_CONFIGURATIONS, MC_DRAWS = 6, 300_000
+
+
 def test_monte_carlo_covariance_and_bias():
-    rows = checks.check_monte_carlo(np.random.default_rng(SEED), configurations=6, draws=300_000)
+    rows = checks.check_monte_carlo(np.random.default_rng(SEED), MC_CONFIGURATIONS, MC_DRAWS)
     for row in rows:
         assert row.passed, row
+        assert row.worst > 0.05 * row.tolerance, row  # the statistic is sampling noise, not zero
+
+
+def test_collinear_row_fails_the_clamped_published_total():
+    """The pseudo-singular regression the collinear row exists for: ToTal with cot clamped
+    to ±1e8 errs by ~1e-7..1e-6 m there, the default form by ~1e-13."""
+
+    def clamped_total(bearings, landmarks):
+        return generated.triangulate_total(bearings, landmarks.reshape(landmarks.shape[:-2] + (6,)))[0]
+
+    for row in checks.check_collinear(np.random.default_rng(SEED), 1500, clamped_total):
+        assert not row.passed, row
+        assert row.worst > 100 * row.tolerance, row
+
+
+def test_monte_carlo_tolerances_are_the_stated_quantiles():
+    from scipy import stats
+
+    cov_tolerance, z_tolerance = checks.monte_carlo_tolerances(8, 10**6, 1e-6)
+    assert cov_tolerance == pytest.approx(np.sqrt(2 * stats.chi2.isf(1e-6 / 8, 6) / 10**6), rel=1e-9)
+    assert z_tolerance == pytest.approx(stats.norm.isf(1e-6 / 48), rel=1e-9)
+
+
+def test_covariance_statistic_has_the_stated_distribution():
+    """(N/2)·‖W − I‖²_F of whitened Gaussian sample covariances is χ²₆ (so the bound on
+    |λ − 1| has the stated false-alarm rate): its mean 6 and variance 12 over 4000
+    simulated N = 2000 covariances, and |λ − 1| ≤ ‖W − I‖_F."""
+    rng = np.random.default_rng(SEED)
+    n = 2000
+    samples = rng.normal(size=(4000, n, 3))
+    w = np.einsum("kni,knj->kij", samples - samples.mean(1, keepdims=True), samples - samples.mean(1, keepdims=True))
+    w /= n - 1
+    frobenius = np.linalg.norm(w - np.eye(3), axis=(1, 2))
+    statistic = n / 2 * frobenius**2
+    assert abs(statistic.mean() - 6) < 4 * np.sqrt(12 / 4000)
+    assert abs(statistic.var() / 12 - 1) < 0.15
+    assert (np.abs(np.linalg.eigvalsh(w) - 1).max(-1) <= frobenius + 1e-15).all()
+
+
+def _scaled_kernels(monkeypatch, name, factor):
+    """Scale the runtime's pose_bias or pose_covariance results by ``factor`` (both the
+    expression kernel and the in-place kernel the runtime evaluates batches with)."""
+    real, real_into = getattr(generated, name), getattr(generated, f"{name}_into")
+
+    def scaled(*args, out):
+        real(*args, out=out)
+        out[0][...] *= factor
+        return out
+
+    def scaled_into(*args, out, work):
+        real_into(*args, out=out, work=work)
+        out[0][...] *= factor
+        return out
+
+    monkeypatch.setattr(generated, name, scaled)
+    monkeypatch.setattr(generated, f"{name}_into", scaled_into)
+
+
+@pytest.mark.parametrize("factor", [0.0, 0.9, 1.1])
+def test_monte_carlo_detects_a_bias_error(monkeypatch, factor):
+    """A missing bias and a bias 10 % too small or too large each fail the bias row."""
+    _scaled_kernels(monkeypatch, "pose_bias", factor)
+    cov_row, bias_row = checks.check_monte_carlo(np.random.default_rng(SEED), MC_CONFIGURATIONS, MC_DRAWS)
+    assert cov_row.passed
+    assert not bias_row.passed, bias_row
+
+
+@pytest.mark.parametrize("factor", [0.9, 1.1])
+def test_monte_carlo_detects_a_covariance_error(monkeypatch, factor):
+    """A covariance 10 % too small or too large fails the covariance row."""
+    _scaled_kernels(monkeypatch, "pose_covariance", factor)
+    cov_row, _ = checks.check_monte_carlo(np.random.default_rng(SEED), MC_CONFIGURATIONS, MC_DRAWS)
+    assert not cov_row.passed, cov_row
+    assert cov_row.worst > 3 * cov_row.tolerance, cov_row
 
 
 def test_random_configurations_are_well_conditioned():
@@ -53,28 +130,50 @@ def test_fd_check_detects_a_wrong_jacobian(monkeypatch):
     assert not checks.check_jacobian_fd(np.random.default_rng(SEED), 200).passed
 
 
-def test_monte_carlo_detects_a_missing_bias(monkeypatch):
-    real, real_into = generated.pose_bias, generated.pose_bias_into
-
-    def zero_bias(*args, out):  # the expression kernel the runtime evaluates single rows with
-        real(*args, out=out)
-        out[0][...] = 0.0
-        return out
-
-    def zero_bias_into(*args, out, work):  # the in-place kernel the runtime evaluates batches with
-        real_into(*args, out=out, work=work)
-        out[0][...] = 0.0
-        return out
-
-    monkeypatch.setattr(generated, "pose_bias", zero_bias)
-    monkeypatch.setattr(generated, "pose_bias_into", zero_bias_into)
-    rows = checks.check_monte_carlo(np.random.default_rng(SEED), configurations=6, draws=300_000)
-    assert not rows[1].passed
-
-
 def test_verify_table_lists_every_check():
     rows = checks.run_all(samples=300, seed=SEED, monte_carlo=50_000, configurations=3)
     table = checks.format_table(rows)
     assert table.splitlines()[0].split()[:2] == ["check", "samples"]
     assert len(table.splitlines()) == len(rows) + 2
     assert all(r.passed for r in rows), table
+
+
+def test_verify_is_seeded_by_default():
+    import inspect
+
+    assert inspect.signature(checks.run_all).parameters["seed"].default == checks.DEFAULT_SEED
+    first = checks.run_all(samples=200, monte_carlo=20_000, configurations=2)
+    second = checks.run_all(samples=200, monte_carlo=20_000, configurations=2)
+    assert [(r.name, r.worst) for r in first] == [(r.name, r.worst) for r in second]
+
+
+def _hide_casadi(monkeypatch):
+    import sys
+
+    import anglestate.verify
+
+    monkeypatch.setitem(sys.modules, "casadi", None)
+    for name in ("casadi_models", "sympy_casadi"):
+        monkeypatch.delitem(sys.modules, f"anglestate.verify.{name}", raising=False)
+        monkeypatch.delattr(anglestate.verify, name, raising=False)
+
+
+def test_verify_without_casadi_says_so_in_its_exit_code(monkeypatch, capsys):
+    from anglestate.cli.main import main
+
+    _hide_casadi(monkeypatch)
+    status = main(["verify", "--samples", "200", "--monte-carlo", "20000"])
+    out, err = capsys.readouterr()
+    assert status == 2
+    assert "seed 1" in out
+    assert "could not run" in out and "could not run" in err
+
+
+def test_verify_exit_code_on_a_failed_row(monkeypatch, capsys):
+    from anglestate.cli.main import main
+
+    monkeypatch.setattr(checks, "COLLINEAR_TOLERANCE", 0.0)
+    status = main(["verify", "--samples", "200", "--monte-carlo", "20000", "--seed", "7"])
+    out, err = capsys.readouterr()
+    assert status == 1
+    assert "seed 7" in out and "failed" in err

@@ -1,8 +1,9 @@
 """Process models: angular-state prediction, pose-EKF motion and bearing, omniwheel odometry.
 
 Every Jacobian is checked against central differences of the generated function and
-against casadi AD of the same sympy model; here those checks run seeded on ≥ 1000 samples,
-and each is shown able to fail on a plausible mistake.
+against casadi AD of an independent model (verify/casadi_models.py); here those checks run
+seeded on ≥ 1000 samples, and each is shown able to fail on a plausible mistake. The
+sympy → casadi printing check (verify/sympy_casadi.py) is run as well.
 """
 
 import mpmath
@@ -15,8 +16,9 @@ from anglestate.generated.py import angular_state as generated_angular_state
 from anglestate.generated.py import omniwheel as generated_omniwheel
 from anglestate.generated.py import pose_ekf as generated_pose_ekf
 from anglestate.runtime.triangulation import bearings_from_pose, wrap_angle
-from anglestate.verify import casadi_models as cm
+from anglestate.verify import casadi_models as models
 from anglestate.verify import checks
+from anglestate.verify import sympy_casadi as cm
 
 SEED = 20240917
 SAMPLES = 1500
@@ -40,6 +42,12 @@ def _by_name(rows):
     return {row.name: row for row in rows}
 
 
+def _model_row(name, output, samples=1000):
+    """The verify row of the generated ``name``'s ``output`` against its independent casadi model."""
+    rows = _by_name(models.check_rows(np.random.default_rng(SEED), samples, [name]))
+    return rows[f"{name}.{output} vs {models.REFERENCES[name][output]}"]
+
+
 @pytest.mark.parametrize("check", NEW_CHECKS, ids=lambda c: c.__name__)
 def test_check_passes(check):
     for row in _rows(check(np.random.default_rng(SEED), SAMPLES)):
@@ -49,13 +57,18 @@ def test_check_passes(check):
 
 def test_autodiff_rows_pass():
     rows = cm.process_model_autodiff_checks(samples=SAMPLES, seed=SEED)
+    rows += models.check_rows(
+        np.random.default_rng(SEED), SAMPLES, ["angular_state_predict", "pose_compose", "bearing_to_landmark"]
+    )
+    rows += models.check_rows(np.random.default_rng(SEED), SAMPLES, [n for n in models.MODELS if "omniwheel" in n])
     names = {row.name for row in rows}
     assert {
-        "angular-state F vs casadi AD",
-        "angular-state G vs casadi AD",
-        "pose ⊕ Δ Jacobians vs casadi AD",
-        "bearing Jacobian row vs casadi AD",
-        "omniwheel ∂Δ/∂Δφ vs casadi AD",
+        "F (∂d/∂p·H⁻¹) vs AD of the converted sympy θ'",
+        "angular_state_predict.state_jacobian vs AD of those bearings",
+        "angular_state_predict.noise_jacobian vs AD of those bearings",
+        "pose_compose.state_jacobian vs AD of the SE(2) product",
+        "bearing_to_landmark.jacobian vs AD of the atan2 definition",
+        "omniwheel_displacement.jacobian vs AD of that integral",
     } <= names
     for row in rows:
         assert row.samples >= 1000, row
@@ -67,9 +80,9 @@ def test_verify_lists_the_process_model_rows():
     names = [row.name for row in rows]
     for expected in (
         "angular-state F vs central FD of θ'",
-        "angular-state F vs casadi AD",
+        "angular_state_predict.state_jacobian vs AD of those bearings",
         "omniwheel ∂Δ/∂Δφ vs central FD of Δ",
-        "omniwheel ∂Δ/∂Δφ vs casadi AD",
+        "omniwheel_displacement.jacobian vs AD of that integral",
         "bearing Jacobian row vs central FD",
         "omniwheel Δ(Δφ/2) ⊕ Δ(Δφ/2) = Δ(Δφ)",
     ):
@@ -120,10 +133,11 @@ def test_diagonal_only_state_jacobian_fails(monkeypatch):
     monkeypatch.setattr(generated_angular_state, "angular_state_predict", diagonal_only)
     fd = _by_name(checks.check_angular_state_predict(np.random.default_rng(SEED), 1000))
     ad = _by_name(cm.process_model_autodiff_checks(1000, SEED))
-    for row in (fd["angular-state F vs central FD of θ'"], ad["angular-state F vs casadi AD"]):
+    model = _model_row("angular_state_predict", "state_jacobian")
+    for row in (fd["angular-state F vs central FD of θ'"], ad["F (∂d/∂p·H⁻¹) vs AD of the converted sympy θ'"], model):
         assert not row.passed and row.worst > 1e3 * row.tolerance, row
     assert fd["angular-state G vs central FD of θ'"].passed
-    assert ad["angular-state G vs casadi AD"].passed
+    assert _model_row("angular_state_predict", "noise_jacobian").passed
 
 
 def test_noise_jacobian_with_a_swapped_column_fails(monkeypatch):
@@ -137,7 +151,7 @@ def test_noise_jacobian_with_a_swapped_column_fails(monkeypatch):
     assert not _by_name(checks.check_angular_state_predict(np.random.default_rng(SEED), 300))[
         "angular-state G vs central FD of θ'"
     ].passed
-    assert not _by_name(cm.process_model_autodiff_checks(300, SEED))["angular-state G vs casadi AD"].passed
+    assert not _model_row("angular_state_predict", "noise_jacobian", 300).passed
 
 
 def test_casadi_model_differentiates_through_the_triangulation():
@@ -161,7 +175,8 @@ def test_transposed_compose_jacobian_fails(monkeypatch):
     rows = _by_name(checks.check_pose_ekf_fd(np.random.default_rng(SEED), 300))
     assert not rows["pose ⊕ Δ state Jacobian vs central FD"].passed
     assert rows["pose ⊕ Δ noise Jacobian vs central FD"].passed
-    assert not _by_name(cm.process_model_autodiff_checks(300, SEED))["pose ⊕ Δ Jacobians vs casadi AD"].passed
+    assert not _model_row("pose_compose", "state_jacobian", 300).passed
+    assert _model_row("pose_compose", "noise_jacobian", 300).passed
 
 
 def test_bearing_jacobian_sign_error_fails(monkeypatch):
@@ -175,6 +190,7 @@ def test_bearing_jacobian_sign_error_fails(monkeypatch):
     assert not _by_name(checks.check_pose_ekf_fd(np.random.default_rng(SEED), 300))[
         "bearing Jacobian row vs central FD"
     ].passed
+    assert not _model_row("bearing_to_landmark", "jacobian", 300).passed
 
 
 # ---------------------------------------------------------------- omniwheel
@@ -269,8 +285,11 @@ def test_fd_and_ad_detect_a_wrong_sinc_derivative(monkeypatch):
     for wrong in (short_series, series_everywhere, np.zeros_like):
         monkeypatch.setattr(generated_omniwheel, "_sinc_derivative", wrong)
         fd = checks.check_omniwheel_jacobian_fd(np.random.default_rng(SEED), 1000)
-        ad = _by_name(cm.process_model_autodiff_checks(1000, SEED))["omniwheel ∂Δ/∂Δφ vs casadi AD"]
-        assert not fd.passed and not ad.passed, (wrong, fd, ad)
+        ad = _model_row("omniwheel_displacement", "jacobian")
+        printing = _by_name(cm.process_model_autodiff_checks(1000, SEED))[
+            "printing: omniwheel ∂Δ/∂Δφ vs AD of the converted sympy Δ"
+        ]
+        assert not fd.passed and not ad.passed and not printing.passed, (wrong, fd, ad, printing)
 
 
 def test_twist_convention_counter_clockwise():

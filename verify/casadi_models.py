@@ -1,487 +1,598 @@
-"""Independent automatic-differentiation checks of the generated code with casadi.
+"""Independent casadi models of every generated function, for automatic-differentiation checks.
 
-The generated Jacobian is not a derivative of the position formula: it is J = H⁻¹ at the
-triangulated pose (inverse function theorem), and the Hessian diagonal comes from
-∂J/∂p = −J (∂H/∂p) J. Here the same sympy model (the homogeneous two-circle position and
-the *unwrapped* distance-weighted heading ψ = atan2(r1 + r2 + r3) − θ1) is converted to casadi SX and
-differentiated by casadi's algorithmic differentiation, which shares no code with the
-sympy side beyond the model itself. The wrap of ψ is never differentiated.
+Nothing here is converted from the sympy models under derive/: each value is written again
+in casadi's own symbols from the equations (mathematics.md, the paper), by a route chosen
+to share no algebra with derive/, and each derivative output is casadi's algorithmic
+differentiation (``ca.jacobian``) of that independent value. So a comparison of a
+generated kernel with its model checks the model and its derivatives at once: a wrong
+formula in derive/ fails the value rows, a wrong derivative the derivative rows.
 
-The process models are checked the same way (``process_model_autodiff_checks``): the
-angular-state prediction θ' = atan2(d·sinθ − Δy, d·cosθ − Δx) − Δψ with d computed from
-the *triangulated* position, so casadi differentiates through the triangulation (the
-generated F instead uses ∂d/∂θ = ∂d/∂p·H⁻¹); pose ⊕ Δ; the bearing to one landmark; and
-the omniwheel displacement through Sinc.
+The independent formulations:
+
+* **bearing** (``bearing_to_landmark``): θ = atan2(yl − y, xl − x) − ψ, the definition.
+* **pose ⊕ Δ** (``pose_compose``): the product of the homogeneous 3×3 SE(2) matrices
+  T(pose)·T(Δ), read back as (x, y, ψ) (ψ = ψ0 + Δψ, unwrapped).
+* **triangulation** (every ``triangulate*`` and ``pose_*`` function): *heading first, by
+  line intersection*, not the circles of derive/triangulation.py. The robot sees landmark i
+  along the world direction ψ + θi, so it lies on the line through Li with normal
+  ni = R(ψ)·(−sin θi, cos θi): ni·(Li − p) = 0 for i = 1, 2, 3. Three linear equations in
+  p (two unknowns) are consistent only when det[ni, ni·Li] = 0; with
+  ni·Li = cos ψ·(n0i·Li) + sin ψ·(n0i × Li) and det[R n0i] = det[n0i] that reads
+  cos ψ·A + sin ψ·B = 0 with A = det[n0i, n0i·Li], B = det[n0i, n0i × Li]. So
+  ψ = atan2(−A, B) up to π; p is the least-squares (here exact) intersection of the three
+  lines, (NᵀN)⁻¹Nᵀc, which stays well posed when two lines are parallel (the robot in line
+  with two landmarks: ToTal's pseudo-singularity). The π is resolved by the sign of
+  (L1 − p)·(cos(ψ + θ1), sin(ψ + θ1)) (a branch that adds a constant, so AD is unaffected).
+  A = B = 0 exactly on the circle through the landmarks, the true singularity.
+  Reliability 1/|D|: D = 4·(C12 − C23) × (C23 − C31) with Cij the circumcentre of
+  (Li, Lj, p), each from the textbook circumcentre formula (|D| is 8 × the area of the
+  triangle of the centres, mathematics.md).
+  J, the Hessian diagonal, J diag(σ²) Jᵀ and ½ Σk ∂²pose/∂θk² σk² are AD of that pose.
+* **angular-state prediction**: the bearings seen after the displacement,
+  θi' = atan2(Li − p') − ψ' with (p', ψ') = pose(θ) ⊕ Δ (pose by the line intersection,
+  ⊕ by the SE(2) matrices), not the paper's atan2(di sin θi − Δy, di cos θi − Δx) − Δψ.
+  F = ∂θ'/∂θ and G = ∂θ'/∂Δ by AD through the triangulation.
+* **omniwheel**: the wheel equations r·φ̇j = −sin αj·u + cos αj·v + R·ω, αj = γ + 2π(j−1)/3,
+  assembled as a matrix M and solved by ``ca.solve`` (twist) or applied (wheel rates); the
+  displacement of a constant twist (a, b, c) = r·M⁻¹·Δφ as the integral
+  ∫₀¹ R(c·t)·(a, b) dt by 24-point Gauss–Legendre quadrature (no sinc, no series branch;
+  exact to rounding for |c| ≲ 6: the error is below |c|⁴⁸/48! relative), Δψ = c.
+  ∂Δ/∂Δφ by AD, Σ_Δ = J diag(k·|Δφj| + floor) Jᵀ.
+
+Interface, for registry-parametrized tests: ``MODELS`` maps each generated function name to
+a builder; ``builder()`` returns a ``casadi.Function`` with exactly the generated kernel's
+input and output names, in order, flat row-major sizes. ``compare(name, kernel, inputs)``
+evaluates both and returns the worst error per output, measured as ``OUTPUTS[name]``
+states, to be held against ``TOLERANCES[name]``. ``sample_inputs(name, rng, n)`` draws
+inputs on which those tolerances hold.
+
+Wrapped angle outputs (every heading and bearing the generated code returns) are compared
+modulo 2π: the models never wrap, and nothing is differentiated through a wrap.
 """
 
 import functools
 
 import casadi as ca
 import numpy as np
-import sympy as sp
 
-from ..derive import angular_state, omniwheel, pose_ekf
-from ..derive import triangulation as tri
-from ..derive.functions import Sinc
-from ..generated.py import angular_state as generated_angular_state
-from ..generated.py import omniwheel as generated_omniwheel
-from ..generated.py import pose_ekf as generated_pose_ekf
-from ..generated.py import triangulation as generated
-from ..runtime.triangulation import bearings_from_pose, wrap_angle
-from .checks import CheckRow, pose_error, random_configurations
+GAUSS_LEGENDRE_NODES = 24
 
-JACOBIAN_TOLERANCE = 1e-9
-"""Relative tolerance on J. Both sides are a few hundred double-precision flops of the same
-model; 15 % of the radius away from the circle through the landmarks |J| stays ≲ 1e2, so
-rounding gives ~1e-12 (measured: < 1e-12 over 40 000 configurations). The error grows
-like the conditioning towards the circle (≈1e-9 at 0.2 % of the radius)."""
-
-HESSIAN_TOLERANCE = 1e-7
-"""Relative tolerance on ∂²pose/∂θk²: one more derivative, one more factor of the
-conditioning (|H| ≲ 5e3 here; measured: < 3e-11 over 40 000 configurations)."""
-
-POSE_TOLERANCE = 1e-9
-"""Relative tolerance on the pose itself (same formula on both sides, different evaluation order)."""
+# --------------------------------------------------------------------------------------
+# The independent models, in casadi SX
+# --------------------------------------------------------------------------------------
 
 
-class UnsupportedExpression(TypeError):
-    """A sympy node the converter does not translate (it refuses rather than guesses)."""
+def _rotation(angle):
+    c, s = ca.cos(angle), ca.sin(angle)
+    return ca.vertcat(ca.horzcat(c, -s), ca.horzcat(s, c))
 
 
-def _half_integer_exponent(exponent):
-    """2·e as an int when the sympy exponent e is an integer or a half-integer, else None."""
-    if isinstance(exponent, (sp.Integer, sp.Rational)):
-        twice = 2 * exponent
-        return int(twice) if twice.is_Integer else None
-    if isinstance(exponent, sp.Float):
-        twice = 2 * float(exponent)
-        return int(twice) if twice.is_integer() else None
-    return None
+def _se2(x, y, angle):
+    """Homogeneous 3×3 matrix of the pose (x, y, angle)."""
+    c, s = ca.cos(angle), ca.sin(angle)
+    return ca.vertcat(ca.horzcat(c, -s, x), ca.horzcat(s, c, y), ca.horzcat(0, 0, 1))
 
 
-def _power(base, twice_exponent):
-    """base ** (twice_exponent / 2) in casadi, via sqrt for half-integers and 1/· for negatives."""
-    if twice_exponent % 2:
-        base, magnitude = ca.sqrt(base), abs(twice_exponent)
-    else:
-        magnitude = abs(twice_exponent) // 2
-    value = base**magnitude if magnitude != 1 else base
-    return 1 / value if twice_exponent < 0 else value
+def compose_model(pose, delta):
+    """pose ⊕ Δ from the product of homogeneous matrices; heading ψ + Δψ (unwrapped)."""
+    product = _se2(pose[0], pose[1], pose[2]) @ _se2(delta[0], delta[1], delta[2])
+    return ca.vertcat(product[0, 2], product[1, 2], pose[2] + delta[2])
 
 
-SINC_SERIES_BELOW = 0.1
-"""casadi_sinc switches to its Taylor series below this |x|."""
+def bearing_model(pose, landmark):
+    """θ = atan2(yl − y, xl − x) − ψ (unwrapped)."""
+    return ca.atan2(landmark[1] - pose[1], landmark[0] - pose[0]) - pose[2]
 
 
-def casadi_sinc(x):
-    """sinc(x) = sin(x)/x as casadi SX that AD differentiates accurately everywhere.
-
-    AD of sin(x)/x gives cos(x)/x − sin(x)/x², which cancels catastrophically as x → 0
-    (relative error ≈ 3ε/x², and 0/0 at x = 0). Below |x| < 0.1 the Taylor series
-    1 − x²/3! + x⁴/5! − x⁶/7! + x⁸/9! − x¹⁰/11! is used instead: its truncation error is
-    x¹²/13! < 2e-22 there, and AD of it gives sinc' to x¹¹·12/13! < 2e-20 (relative
-    < 1e-18). Above it AD's quotient derivative keeps ≈ 3ε/x² ≲ 4e-14 relative error.
-    if_else evaluates both branches but discards the unselected one, so the
-    quotient's 0/0 at x = 0 does not leak into the value or its derivatives. The
-    derivative series is left to AD, so it shares nothing with the generated
-    _sinc_derivative's hand-written coefficients.
-    """
-    x2 = x * x
-    series = 1 - x2 / 6 * (1 - x2 / 20 * (1 - x2 / 42 * (1 - x2 / 72 * (1 - x2 / 110))))
-    return ca.if_else(ca.fabs(x) < SINC_SERIES_BELOW, series, ca.sin(x) / x)
+def _det3(rows):
+    """Determinant of a 3×3 given as three rows of three SX scalars (cofactor expansion)."""
+    (a, b, c), (d, e, f), (g, h, i) = rows
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
 
 
-def sympy_to_casadi(expression, symbols):
-    """The casadi SX of a sympy expression, by walking its tree.
-
-    ``symbols`` maps every sympy Symbol in the expression to a casadi SX. Supported nodes:
-    Symbol, Integer, Rational, Float, Add, Mul, Pow with a constant integer or half-integer
-    exponent, sin, cos, atan2, and Sinc (see ``casadi_sinc``). Anything else (π included:
-    substitute a Float first) raises UnsupportedExpression naming the node.
-    Shared subtrees are converted once (memoized), so the SX graph keeps sympy's sharing.
-    """
-    cache = {}
-
-    def walk(node):
-        if node in cache:
-            return cache[node]
-        if isinstance(node, sp.Symbol):
-            if node not in symbols:
-                raise UnsupportedExpression(f"no casadi symbol given for sympy symbol {node}")
-            result = symbols[node]
-        elif isinstance(node, (sp.Integer, sp.Rational, sp.Float)):
-            result = ca.SX(float(node))
-        elif isinstance(node, sp.Add):
-            terms = [walk(a) for a in node.args]
-            result = terms[0]
-            for term in terms[1:]:
-                result = result + term
-        elif isinstance(node, sp.Mul):
-            factors = [walk(a) for a in node.args]
-            result = factors[0]
-            for factor in factors[1:]:
-                result = result * factor
-        elif isinstance(node, sp.Pow):
-            twice = _half_integer_exponent(node.exp)
-            if twice is None:
-                raise UnsupportedExpression(
-                    f"Pow with exponent {node.exp} (only constant integer or half-integer "
-                    f"exponents are converted): {node}"
-                )
-            result = _power(walk(node.base), twice)
-        elif isinstance(node, sp.sin):
-            result = ca.sin(walk(node.args[0]))
-        elif isinstance(node, sp.cos):
-            result = ca.cos(walk(node.args[0]))
-        elif isinstance(node, sp.atan2):
-            result = ca.atan2(walk(node.args[0]), walk(node.args[1]))
-        elif isinstance(node, Sinc):
-            result = casadi_sinc(walk(node.args[0]))
-        else:
-            raise UnsupportedExpression(f"cannot convert sympy node {type(node).__name__} to casadi: {node}")
-        cache[node] = result
-        return result
-
-    return walk(sp.sympify(expression))
+def line_intersection_pose(bearings, landmarks):
+    """(x, y, ψ unwrapped) from three bearings by heading-first line intersection (module doc)."""
+    points = [ca.vertcat(landmarks[2 * i], landmarks[2 * i + 1]) for i in range(3)]
+    normals0 = [ca.vertcat(-ca.sin(bearings[i]), ca.cos(bearings[i])) for i in range(3)]
+    dots = [normals0[i][0] * points[i][0] + normals0[i][1] * points[i][1] for i in range(3)]
+    crosses = [normals0[i][0] * points[i][1] - normals0[i][1] * points[i][0] for i in range(3)]
+    a = _det3([(normals0[i][0], normals0[i][1], dots[i]) for i in range(3)])
+    b = _det3([(normals0[i][0], normals0[i][1], crosses[i]) for i in range(3)])
+    heading = ca.atan2(-a, b)
+    rotation = _rotation(heading)
+    normals = ca.horzcat(*[rotation @ n for n in normals0]).T  # 3×2, row i = ni
+    offsets = ca.vertcat(*[ca.dot(normals[i, :].T, points[i]) for i in range(3)])
+    position = ca.solve(normals.T @ normals, normals.T @ offsets)
+    # The lines fix ψ modulo π: the right one looks at landmark 1 forwards, not backwards.
+    direction = ca.vertcat(ca.cos(heading + bearings[0]), ca.sin(heading + bearings[0]))
+    ahead = ca.dot(points[0] - position, direction)
+    heading = ca.if_else(ahead >= 0, heading, heading + np.pi)
+    return ca.vertcat(position, heading)
 
 
-def sympy_pose_model():
-    """(bearing symbols, landmark symbols, [x, y, ψ unwrapped]) of the homogeneous sympy model."""
-    bearings = sp.symbols("theta_1:4", real=True)
-    landmarks = sp.symbols("landmark_0:6", real=True)
-    position, _ = tri.homogeneous_position_and_reliability(bearings, landmarks)
-    heading = tri.unwrapped_heading(tri.rotated_landmark_vectors(position, bearings, landmarks), bearings)
-    return bearings, landmarks, [position[0], position[1], heading]
+def _circumcentre(p, q, r):
+    """Centre of the circle through three points (2-vectors), the textbook formula, as
+    (numerator 2-vector, denominator): centre = numerator/denominator, and the
+    denominator (twice the signed area of the triangle) is 0 for collinear points."""
+    d = 2 * (p[0] * (q[1] - r[1]) + q[0] * (r[1] - p[1]) + r[0] * (p[1] - q[1]))
+    sp, sq, sr = ca.dot(p, p), ca.dot(q, q), ca.dot(r, r)
+    ux = sp * (q[1] - r[1]) + sq * (r[1] - p[1]) + sr * (p[1] - q[1])
+    uy = sp * (r[0] - q[0]) + sq * (p[0] - r[0]) + sr * (q[0] - p[0])
+    return ca.vertcat(ux, uy), d
 
 
-def casadi_pose_model():
-    """(θ SX 3×1, landmarks SX 6×1, pose SX 3×1 = (x, y, ψ unwrapped)) converted from sympy."""
-    sym_bearings, sym_landmarks, pose = sympy_pose_model()
-    bearings, landmarks = ca.SX.sym("bearings", 3), ca.SX.sym("landmarks", 6)
-    mapping = {s: bearings[i] for i, s in enumerate(sym_bearings)}
-    mapping.update({s: landmarks[i] for i, s in enumerate(sym_landmarks)})
-    return bearings, landmarks, ca.vertcat(*[sympy_to_casadi(e, mapping) for e in pose])
+def reliability_model(position, landmarks):
+    """1/|D| with D = 4·(C12 − C23) × (C23 − C31), Cij the circumcentre of (Li, Lj, p).
+
+    With Cij = Nij/dij: 1/|D| = |d12·d23²·d31| / |4·U × V|, U = N12·d23 − N23·d12,
+    V = N23·d31 − N31·d23, so a robot in line with two landmarks (dij = 0, a circle
+    become a line, D infinite) mostly gives the right 0 instead of 0/0; there (exactly
+    collinear) it may still be 0/0, and it is not compared (sample_inputs never is)."""
+    points = [ca.vertcat(landmarks[2 * i], landmarks[2 * i + 1]) for i in range(3)]
+    n12, d12 = _circumcentre(points[0], points[1], position)
+    n23, d23 = _circumcentre(points[1], points[2], position)
+    n31, d31 = _circumcentre(points[2], points[0], position)
+    u, v = n12 * d23 - n23 * d12, n23 * d31 - n31 * d23
+    return ca.fabs(d12 * d23 * d23 * d31) / ca.fabs(4 * (u[0] * v[1] - u[1] * v[0]))
 
 
 def _row_major(matrix):
-    """A 3×3 SX flattened row-major into 9×1 (casadi reshapes column-major)."""
-    return ca.reshape(matrix.T, 9, 1)
-
-
-@functools.cache
-def casadi_functions():
-    """casadi Functions of (bearings[3], landmarks[6]):
-
-    * ``pose``: (x, y, ψ unwrapped), 3×1;
-    * ``jacobian``: ∂pose/∂θ by ca.jacobian, row-major 9×1;
-    * ``hessian_diagonal``: [a, k] = ∂²pose_a/∂θk² by ca.hessian of each component,
-      row-major 9×1.
-    Built once and cached.
-    """
-    bearings, landmarks, pose = casadi_pose_model()
-    jacobian = ca.jacobian(pose, bearings)
-    hessian_rows = [ca.diag(ca.hessian(pose[a], bearings)[0]).T for a in range(3)]
-    hessian_diagonal = ca.vertcat(*hessian_rows)
-    inputs, names = [bearings, landmarks], ["bearings", "landmarks"]
-    return {
-        "pose": ca.Function("pose", inputs, [pose], names, ["pose"]),
-        "jacobian": ca.Function("jacobian", inputs, [_row_major(jacobian)], names, ["jacobian"]),
-        "hessian_diagonal": ca.Function(
-            "hessian_diagonal", inputs, [_row_major(hessian_diagonal)], names, ["hessian_diagonal"]
-        ),
-    }
-
-
-def evaluate_casadi(bearings, landmarks):
-    """casadi pose (n, 3), AD Jacobian (n, 3, 3) and AD Hessian diagonal (n, 3, 3) for
-    bearings (n, 3) and flat landmarks (n, 6), evaluated in one mapped call per function."""
-    bearings = np.atleast_2d(np.asarray(bearings, dtype=float))
-    landmarks = np.atleast_2d(np.asarray(landmarks, dtype=float))
-    n = bearings.shape[0]
-    functions = casadi_functions()
-    results = []
-    for name, shape in (("pose", (3,)), ("jacobian", (3, 3)), ("hessian_diagonal", (3, 3))):
-        mapped = functions[name].map(n)
-        value = np.asarray(mapped(ca.DM(bearings.T), ca.DM(landmarks.T)))
-        results.append(value.T.reshape((n,) + shape))
-    return tuple(results)
-
-
-def _worst_relative(difference, reference):
-    """max |difference| / max(1, |reference|) over entries; inf if any entry is non-finite."""
-    error = np.abs(difference) / np.maximum(1.0, np.abs(reference))
-    if not np.isfinite(error).all():
-        return float("inf")
-    return float(error.max()) if error.size else 0.0
-
-
-def worst_relative_error(value, reference):
-    """max over entries of |value − reference| / max(1, |reference|) (inf if any is non-finite)."""
-    value, reference = np.asarray(value, dtype=float), np.asarray(reference, dtype=float)
-    return _worst_relative(value - reference, reference)
-
-
-def autodiff_checks(samples, seed):
-    """CheckRows comparing the generated NumPy pose, J = H⁻¹ and Hessian diagonal with casadi
-    AD of the sympy model on ``samples`` random configurations drawn with ``seed``."""
-    landmarks, poses = random_configurations(np.random.default_rng(seed), samples)
-    bearings = bearings_from_pose(poses, landmarks)
-    flat = landmarks.reshape(samples, 6)
-    with np.errstate(all="ignore"):
-        pose, jacobian, _ = generated.triangulate_with_jacobian(bearings, flat)
-        hessian, _ = generated.pose_hessian_diagonal(bearings, flat)
-    ad_pose, ad_jacobian, ad_hessian = evaluate_casadi(bearings, flat)
-    # The generated heading is wrapped, casadi's is not: compare through the wrapped difference.
-    pose_worst = _worst_relative(pose_error(pose, ad_pose), pose_error(ad_pose, 0.0))
-    return [
-        CheckRow("pose vs casadi", samples, pose_worst, POSE_TOLERANCE),
-        CheckRow("jacobian vs casadi AD", samples, worst_relative_error(jacobian, ad_jacobian), JACOBIAN_TOLERANCE),
-        CheckRow(
-            "hessian diagonal vs casadi AD", samples, worst_relative_error(hessian, ad_hessian), HESSIAN_TOLERANCE
-        ),
-    ]
-
-
-# --------------------------------------------------------------------------------------
-# Process models: angular-state prediction, pose-EKF motion and bearing, omniwheel odometry
-# --------------------------------------------------------------------------------------
-
-STATE_JACOBIAN_TOLERANCE = 1e-9
-"""Relative tolerance (absolute below 1) on the angular-state F = ∂θ'/∂θ. F goes through
-the triangulation (∂d/∂θ = ∂d/∂p·J), so it inherits J's conditioning: the same bound as
-JACOBIAN_TOLERANCE on the same configurations (|F| ≲ 10 there; measured ≤ 6e-14 over
-20 000 configurations, three seeds)."""
-
-NOISE_JACOBIAN_TOLERANCE = 1e-11
-"""Relative tolerance (absolute below 1) on G = ∂θ'/∂Δ: no triangulation derivative, only
-the triangulated distance (error ≲ 1e-13 m) divided by d'² ≳ 0.2 m², so ≲ 5e-13
-(measured ≤ 1e-14)."""
-
-PROCESS_VALUE_TOLERANCE = 1e-11
-"""Absolute tolerance (rad) on the predicted bearings: the triangulated position (error
-≲ 1e-13 m at this conditioning) moves θ' by ≲ |Δ|/(d·d') ≲ 1 times that, plus atan2
-rounding (measured 9e-16)."""
-
-SIMPLE_MODEL_TOLERANCE = 1e-12
-"""Relative tolerance (absolute below 1) for pose ⊕ Δ, the bearing Jacobian row and the
-omniwheel ∂Δ/∂Δφ: a few dozen flops on both sides with no ill-conditioned step
-(landmarks ≥ 0.5 m away; M⁻¹ of three wheels 120° apart has condition number √2 in
-scaled units), so both sides agree to a few ε (measured ≤ 2e-15). The generated sinc'
-quotient just above |x| = 0.1 is only good to ~5e-14 relative (x·cos x − sin x cancels),
-(bound 15ε/x² ≈ 1.7e-13), but it enters ∂Δ/∂Δφ as κ·a·sinc'(c) with
-κ·|a|·|sinc'| ≲ 0.33·0.3·0.033 ≈ 3e-3 against |J| ≳ 0.013: ≲ 4e-14 of |J| at worst."""
-
-
-def _symbols(name, count):
-    return sp.symbols(f"{name}_0:{count}", real=True)
-
-
-def _casadi_function(name, inputs, outputs):
-    """({input name: SX vector}, {output name: SX vector}) converted from {input name:
-    sympy symbols} and {output name: flat sympy expressions}; the caller takes Jacobians."""
-    sx_inputs, mapping = {}, {}
-    for input_name, symbols in inputs.items():
-        sx = ca.SX.sym(input_name, len(symbols))
-        sx_inputs[input_name] = sx
-        mapping.update({s: sx[i] for i, s in enumerate(symbols)})
-    converted = {key: ca.vertcat(*[sympy_to_casadi(e, mapping) for e in exprs]) for key, exprs in outputs.items()}
-    return sx_inputs, converted
+    """An SX matrix flattened row-major (casadi reshapes column-major)."""
+    return ca.reshape(matrix.T, matrix.numel(), 1)
 
 
 def _jacobian_row_major(value, argument):
-    """ca.jacobian(value, argument) flattened row-major."""
-    jacobian = ca.jacobian(value, argument)
-    return ca.reshape(jacobian.T, jacobian.numel(), 1)
+    return _row_major(ca.jacobian(value, argument))
 
 
-def sympy_angular_state_model():
-    """(bearings, landmarks, delta symbols, [θ1', θ2', θ3'] unwrapped) with
-    θi' = atan2(di·sinθi − Δy, di·cosθi − Δx) − Δψ, di = |Li − p(θ)| and p(θ) the
-    homogeneous triangulation of the same bearings: the full expression, no intermediate
-    symbols, so AD differentiates through the triangulation."""
-    bearings, landmarks, delta = _symbols("theta", 3), _symbols("landmark", 6), _symbols("delta", 3)
-    position, _ = tri.homogeneous_position_and_reliability(bearings, landmarks)
-    distances = angular_state.landmark_distances(position, landmarks)
-    predicted = [angular_state.predicted_bearing(t, d, delta) for t, d in zip(bearings, distances)]
-    return bearings, landmarks, delta, predicted
+def _hessian_diagonal(pose, bearings):
+    """[a, k] = ∂²pose_a/∂θk², 3×3, by AD twice."""
+    return ca.vertcat(*[ca.diag(ca.hessian(pose[a], bearings)[0]).T for a in range(3)])
 
 
-def sympy_omniwheel_model():
-    """(increments, geometry symbols, Δ) with Δ the SE(2) exponential of the twist
-    r·M⁻¹·Δφ, π replaced by a 30-digit Float (the converter does not take NumberSymbols)."""
-    increments, geometry = _symbols("dphi", 3), _symbols("geometry", 3)
-    r, big_r, gamma = geometry
-    twist = omniwheel.body_increment(increments, r, gamma, big_r)
-    delta = omniwheel.displacement_from_twist(list(twist))
-    pi = sp.Float(sp.pi.evalf(30), 30)
-    return increments, geometry, [e.xreplace({sp.pi: pi}) for e in delta]
+def _build(name, inputs, outputs):
+    """casadi Function ``name`` of SX vectors {input name: size} with outputs
+    ``outputs(*symbols)`` -> {output name: SX}, names and order as given."""
+    symbols = [ca.SX.sym(input_name, size) for input_name, size in inputs.items()]
+    values = outputs(*symbols)
+    return ca.Function(name, symbols, list(values.values()), list(inputs), list(values))
+
+
+TRIANGULATION_INPUTS = {"bearings": 3, "landmarks": 6}
+MOMENT_INPUTS = {"bearings": 3, "landmarks": 6, "sigma": 3}
+
+
+def _pose_and_reliability(bearings, landmarks):
+    pose = line_intersection_pose(bearings, landmarks)
+    return pose, reliability_model(pose[:2], landmarks)
+
+
+def build_triangulate(name="triangulate"):
+    def outputs(bearings, landmarks):
+        pose, reliability = _pose_and_reliability(bearings, landmarks)
+        return {"pose": pose, "reliability": reliability}
+
+    return _build(name, TRIANGULATION_INPUTS, outputs)
+
+
+def build_triangulate_font_llagunes():
+    return _build(
+        "triangulate_font_llagunes", TRIANGULATION_INPUTS, lambda b, lm: {"pose": line_intersection_pose(b, lm)}
+    )
+
+
+def build_triangulate_with_jacobian():
+    def outputs(bearings, landmarks):
+        pose, reliability = _pose_and_reliability(bearings, landmarks)
+        return {"pose": pose, "jacobian": _jacobian_row_major(pose, bearings), "reliability": reliability}
+
+    return _build("triangulate_with_jacobian", TRIANGULATION_INPUTS, outputs)
+
+
+def build_pose_hessian_diagonal():
+    def outputs(bearings, landmarks):
+        pose, reliability = _pose_and_reliability(bearings, landmarks)
+        return {"hessian_diagonal": _row_major(_hessian_diagonal(pose, bearings)), "reliability": reliability}
+
+    return _build("pose_hessian_diagonal", TRIANGULATION_INPUTS, outputs)
+
+
+def build_pose_covariance():
+    def outputs(bearings, landmarks, sigma):
+        pose, reliability = _pose_and_reliability(bearings, landmarks)
+        jacobian = ca.jacobian(pose, bearings)
+        covariance = jacobian @ ca.diag(sigma * sigma) @ jacobian.T
+        return {"covariance": _row_major(covariance), "reliability": reliability}
+
+    return _build("pose_covariance", MOMENT_INPUTS, outputs)
+
+
+def build_pose_bias():
+    def outputs(bearings, landmarks, sigma):
+        pose, reliability = _pose_and_reliability(bearings, landmarks)
+        bias = 0.5 * _hessian_diagonal(pose, bearings) @ (sigma * sigma)
+        return {"bias": bias, "reliability": reliability}
+
+    return _build("pose_bias", MOMENT_INPUTS, outputs)
+
+
+def build_angular_state_predict():
+    def outputs(bearings, landmarks, delta):
+        pose, reliability = _pose_and_reliability(bearings, landmarks)
+        moved = compose_model(pose, delta)
+        predicted = ca.vertcat(
+            *[bearing_model(moved, ca.vertcat(landmarks[2 * i], landmarks[2 * i + 1])) for i in range(3)]
+        )
+        return {
+            "bearings_next": predicted,
+            "state_jacobian": _jacobian_row_major(predicted, bearings),
+            "noise_jacobian": _jacobian_row_major(predicted, delta),
+            "reliability": reliability,
+        }
+
+    return _build("angular_state_predict", {"bearings": 3, "landmarks": 6, "delta": 3}, outputs)
+
+
+def build_pose_compose():
+    def outputs(pose, delta):
+        composed = compose_model(pose, delta)
+        return {
+            "pose_next": composed,
+            "state_jacobian": _jacobian_row_major(composed, pose),
+            "noise_jacobian": _jacobian_row_major(composed, delta),
+        }
+
+    return _build("pose_compose", {"pose": 3, "delta": 3}, outputs)
+
+
+def build_bearing_to_landmark():
+    def outputs(pose, landmark):
+        bearing = bearing_model(pose, landmark)
+        return {"bearing": bearing, "jacobian": _jacobian_row_major(bearing, pose)}
+
+    return _build("bearing_to_landmark", {"pose": 3, "landmark": 2}, outputs)
+
+
+def wheel_matrix(geometry):
+    """M (3×3) with r·φ̇ = M·(u, v, ω): rows [−sin αj, cos αj, R], αj = γ + 2π(j−1)/3."""
+    big_r, gamma = geometry[1], geometry[2]
+    rows = []
+    for j in range(3):
+        alpha = gamma + 2 * np.pi * j / 3
+        rows.append(ca.horzcat(-ca.sin(alpha), ca.cos(alpha), big_r))
+    return ca.vertcat(*rows)
+
+
+def twist_integral(twist):
+    """(Δx, Δy, Δψ) of the constant body twist (a, b, c) over unit time: ∫₀¹ R(c·t)(a, b) dt
+    by Gauss–Legendre quadrature, Δψ = c."""
+    nodes, weights = np.polynomial.legendre.leggauss(GAUSS_LEGENDRE_NODES)
+    a, b, c = twist[0], twist[1], twist[2]
+    dx = dy = 0
+    for node, weight in zip(nodes, weights):
+        angle = c * float((node + 1) / 2)
+        dx = dx + float(weight / 2) * (a * ca.cos(angle) - b * ca.sin(angle))
+        dy = dy + float(weight / 2) * (a * ca.sin(angle) + b * ca.cos(angle))
+    return ca.vertcat(dx, dy, c)
+
+
+def build_omniwheel_displacement():
+    def outputs(wheel_increments, geometry, encoder_noise):
+        twist = ca.solve(wheel_matrix(geometry), geometry[0] * wheel_increments)
+        delta = twist_integral(twist)
+        jacobian = ca.jacobian(delta, wheel_increments)
+        variances = encoder_noise[0] * ca.fabs(wheel_increments) + encoder_noise[1]
+        covariance = jacobian @ ca.diag(variances) @ jacobian.T
+        return {"delta": delta, "jacobian": _row_major(jacobian), "covariance": _row_major(covariance)}
+
+    return _build("omniwheel_displacement", {"wheel_increments": 3, "geometry": 3, "encoder_noise": 2}, outputs)
+
+
+def build_omniwheel_twist():
+    return _build(
+        "omniwheel_twist",
+        {"wheel_rates": 3, "geometry": 3},
+        lambda rates, geometry: {"twist": ca.solve(wheel_matrix(geometry), geometry[0] * rates)},
+    )
+
+
+def build_omniwheel_wheel_rates():
+    return _build(
+        "omniwheel_wheel_rates",
+        {"twist": 3, "geometry": 3},
+        lambda twist, geometry: {"wheel_rates": wheel_matrix(geometry) @ twist / geometry[0]},
+    )
+
+
+MODELS = {
+    "triangulate": build_triangulate,
+    "triangulate_with_jacobian": build_triangulate_with_jacobian,
+    "pose_hessian_diagonal": build_pose_hessian_diagonal,
+    "pose_covariance": build_pose_covariance,
+    "pose_bias": build_pose_bias,
+    "triangulate_total": functools.partial(build_triangulate, "triangulate_total"),
+    "triangulate_font_llagunes": build_triangulate_font_llagunes,
+    "angular_state_predict": build_angular_state_predict,
+    "pose_compose": build_pose_compose,
+    "bearing_to_landmark": build_bearing_to_landmark,
+    "omniwheel_displacement": build_omniwheel_displacement,
+    "omniwheel_twist": build_omniwheel_twist,
+    "omniwheel_wheel_rates": build_omniwheel_wheel_rates,
+}
+"""{generated function name: builder() -> casadi.Function}, one per generated function."""
 
 
 @functools.cache
-def process_model_functions():
-    """casadi Functions, built once:
-
-    * ``angular_state``(bearings, landmarks, delta) -> (θ' unwrapped, F row-major 9,
-      G row-major 9), F = ∂θ'/∂θ and G = ∂θ'/∂Δ by AD;
-    * ``pose_compose``(pose, delta) -> (pose ⊕ Δ unwrapped, ∂/∂pose, ∂/∂Δ);
-    * ``bearing_to_landmark``(pose, landmark) -> (θ unwrapped, ∂θ/∂pose);
-    * ``omniwheel_displacement``(wheel_increments, geometry) -> (Δ, ∂Δ/∂Δφ).
-    """
-    functions = {}
-
-    bearings, landmarks, delta, predicted = sympy_angular_state_model()
-    sx, out = _casadi_function(
-        "angular_state", {"bearings": bearings, "landmarks": landmarks, "delta": delta}, {"predicted": predicted}
-    )
-    functions["angular_state"] = ca.Function(
-        "angular_state",
-        [sx["bearings"], sx["landmarks"], sx["delta"]],
-        [
-            out["predicted"],
-            _jacobian_row_major(out["predicted"], sx["bearings"]),
-            _jacobian_row_major(out["predicted"], sx["delta"]),
-        ],
-        ["bearings", "landmarks", "delta"],
-        ["predicted", "state_jacobian", "noise_jacobian"],
-    )
-
-    pose, delta = _symbols("pose", 3), _symbols("delta", 3)
-    sx, out = _casadi_function(
-        "pose_compose", {"pose": pose, "delta": delta}, {"composed": list(pose_ekf.compose(pose, delta))}
-    )
-    functions["pose_compose"] = ca.Function(
-        "pose_compose",
-        [sx["pose"], sx["delta"]],
-        [
-            out["composed"],
-            _jacobian_row_major(out["composed"], sx["pose"]),
-            _jacobian_row_major(out["composed"], sx["delta"]),
-        ],
-        ["pose", "delta"],
-        ["pose_next", "state_jacobian", "noise_jacobian"],
-    )
-
-    landmark = _symbols("landmark", 2)
-    value, _ = pose_ekf.bearing_measurement(pose, landmark)
-    sx, out = _casadi_function("bearing", {"pose": pose, "landmark": landmark}, {"bearing": [value]})
-    functions["bearing_to_landmark"] = ca.Function(
-        "bearing_to_landmark",
-        [sx["pose"], sx["landmark"]],
-        [out["bearing"], _jacobian_row_major(out["bearing"], sx["pose"])],
-        ["pose", "landmark"],
-        ["bearing", "jacobian"],
-    )
-
-    increments, geometry, displacement = sympy_omniwheel_model()
-    sx, out = _casadi_function(
-        "omniwheel", {"wheel_increments": increments, "geometry": geometry}, {"delta": displacement}
-    )
-    functions["omniwheel_displacement"] = ca.Function(
-        "omniwheel_displacement",
-        [sx["wheel_increments"], sx["geometry"]],
-        [out["delta"], _jacobian_row_major(out["delta"], sx["wheel_increments"])],
-        ["wheel_increments", "geometry"],
-        ["delta", "jacobian"],
-    )
-    return functions
+def model(name):
+    """MODELS[name](), built once."""
+    return MODELS[name]()
 
 
-def evaluate_mapped(name, *arrays):
-    """Outputs of process_model_functions()[name] on row arrays (n, k), one mapped call;
-    each output as (n, size)."""
+def evaluate(name, *arrays):
+    """The model's outputs on row arrays (n, size) (or single rows), one mapped call;
+    each output as (n, size), flat row-major."""
     arrays = [np.atleast_2d(np.asarray(a, dtype=float)) for a in arrays]
-    n = arrays[0].shape[0]
-    mapped = process_model_functions()[name].map(n)
-    results = mapped(*[ca.DM(a.T) for a in arrays])
+    n = max(a.shape[0] for a in arrays)
+    arrays = [np.broadcast_to(a, (n, a.shape[-1])) for a in arrays]
+    mapped = model(name).map(n)
+    results = mapped(*[ca.DM(np.ascontiguousarray(a.T)) for a in arrays])
     results = results if isinstance(results, (tuple, list)) else (results,)
-    return [np.asarray(r).T for r in results]
+    return [np.asarray(r).T.reshape(n, -1) for r in results]
 
 
-def _per_sample_relative(difference, reference):
-    """max over entries of |difference| / max|reference| of the same sample (row):
-    relative to the sample's own scale (inf if anything is non-finite)."""
-    difference = np.asarray(difference, dtype=float).reshape(len(difference), -1)
-    scale = np.abs(np.asarray(reference, dtype=float).reshape(len(difference), -1)).max(axis=-1)
-    error = np.abs(difference) / scale[:, None]
+# --------------------------------------------------------------------------------------
+# Comparing a kernel with its model
+# --------------------------------------------------------------------------------------
+
+POSE = "pose"
+"""(x, y, ψ): the largest of |Δx|, |Δy| (m) and the wrapped |Δψ| (rad), absolute."""
+ANGLE = "angle"
+"""Angles: |wrap(kernel − model)| (rad), absolute: the kernel wraps, the model does not."""
+SCALED = "scaled"
+"""Matrices and vectors: max |kernel − model| over a sample's entries divided by that
+sample's max |model| (its own scale; a matrix error relative to its norm)."""
+RELATIVE = "relative"
+"""Positive scalars (the reliability 1/|D|): |kernel/model − 1|."""
+
+
+OUTPUTS = {
+    "triangulate": {"pose": POSE, "reliability": RELATIVE},
+    "triangulate_with_jacobian": {"pose": POSE, "jacobian": SCALED, "reliability": RELATIVE},
+    "pose_hessian_diagonal": {"hessian_diagonal": SCALED, "reliability": RELATIVE},
+    "pose_covariance": {"covariance": SCALED, "reliability": RELATIVE},
+    "pose_bias": {"bias": SCALED, "reliability": RELATIVE},
+    "triangulate_total": {"pose": POSE, "reliability": RELATIVE},
+    "triangulate_font_llagunes": {"pose": POSE},
+    "angular_state_predict": {
+        "bearings_next": ANGLE,
+        "state_jacobian": SCALED,
+        "noise_jacobian": SCALED,
+        "reliability": RELATIVE,
+    },
+    "pose_compose": {"pose_next": POSE, "state_jacobian": SCALED, "noise_jacobian": SCALED},
+    "bearing_to_landmark": {"bearing": ANGLE, "jacobian": SCALED},
+    "omniwheel_displacement": {"delta": SCALED, "jacobian": SCALED, "covariance": SCALED},
+    "omniwheel_twist": {"twist": SCALED},
+    "omniwheel_wheel_rates": {"wheel_rates": SCALED},
+}
+"""{function: {output: metric}}, the metric each output is compared with."""
+
+
+def output_error(metric, value, reference):
+    """Worst error of ``value`` against ``reference`` (both (n, size)) under ``metric``;
+    inf when anything is non-finite."""
+    value = np.asarray(value, dtype=float).reshape(len(reference), -1)
+    reference = np.asarray(reference, dtype=float).reshape(len(reference), -1)
+    difference = value - reference
+    if metric == POSE:
+        difference[:, 2] = np.mod(difference[:, 2] + np.pi, 2 * np.pi) - np.pi
+        error = np.abs(difference)
+    elif metric == ANGLE:
+        error = np.abs(np.mod(difference + np.pi, 2 * np.pi) - np.pi)
+    elif metric == SCALED:
+        error = np.abs(difference) / np.abs(reference).max(axis=-1, keepdims=True)
+    elif metric == RELATIVE:
+        error = np.abs(value / reference - 1.0)
+    else:
+        raise ValueError(f"unknown metric {metric!r}")
     if not np.isfinite(error).all():
         return float("inf")
     return float(error.max()) if error.size else 0.0
 
 
-def process_model_autodiff_checks(samples, seed):
-    """CheckRows comparing the generated process-model Jacobians (and values) with casadi
-    AD of the same sympy models on ``samples`` random inputs drawn with ``seed``."""
-    from .checks import omniwheel_inputs  # shared input generator (both branches of sinc)
+def compare(name, kernel, inputs):
+    """{output name: worst error} of ``kernel(*inputs)`` against the independent model on
+    the same inputs (arrays (n, size) in the model's input order), each output measured by
+    OUTPUTS[name]; hold them against TOLERANCES[name]. ``kernel`` returns the outputs in the
+    generated order, any shapes with n leading rows (a generated NumPy function qualifies)."""
+    expected = evaluate(name, *inputs)
+    with np.errstate(all="ignore"):
+        got = kernel(*inputs)
+    got = got if isinstance(got, (tuple, list)) else (got,)
+    names = list(OUTPUTS[name])
+    if len(got) != len(names):
+        raise ValueError(f"{name}: kernel returned {len(got)} outputs, the model has {len(names)} ({names})")
+    return {
+        output: output_error(OUTPUTS[name][output], value, reference)
+        for output, value, reference in zip(names, got, expected)
+    }
 
-    rng = np.random.default_rng(seed)
-    landmarks, poses = random_configurations(rng, samples)
-    bearings = bearings_from_pose(poses, landmarks)
-    flat = landmarks.reshape(samples, 6)
-    delta = rng.normal(0.0, 0.05, (samples, 3))
-    predicted, state_jac, noise_jac, _ = generated_angular_state.angular_state_predict(bearings, flat, delta)
-    ad_predicted, ad_state, ad_noise = evaluate_mapped("angular_state", bearings, flat, delta)
-    predicted_error = wrap_angle(predicted - ad_predicted)
-    rows = [
-        CheckRow("angular-state θ' vs casadi", samples, float(np.abs(predicted_error).max()), PROCESS_VALUE_TOLERANCE),
-        CheckRow(
-            "angular-state F vs casadi AD",
-            samples,
-            worst_relative_error(state_jac.reshape(samples, 9), ad_state),
-            STATE_JACOBIAN_TOLERANCE,
-        ),
-        CheckRow(
-            "angular-state G vs casadi AD",
-            samples,
-            worst_relative_error(noise_jac.reshape(samples, 9), ad_noise),
-            NOISE_JACOBIAN_TOLERANCE,
-        ),
-    ]
 
-    pose = np.column_stack([rng.uniform(-5, 5, (samples, 2)), rng.uniform(-np.pi, np.pi, samples)])
-    _, composed_state, composed_noise = generated_pose_ekf.pose_compose(pose, delta)
-    _, ad_state, ad_noise = evaluate_mapped("pose_compose", pose, delta)
-    rows.append(
-        CheckRow(
-            "pose ⊕ Δ Jacobians vs casadi AD",
-            samples,
-            max(
-                worst_relative_error(composed_state.reshape(samples, 9), ad_state),
-                worst_relative_error(composed_noise.reshape(samples, 9), ad_noise),
-            ),
-            SIMPLE_MODEL_TOLERANCE,
-        )
-    )
+_CONFIGURATION_FUNCTIONS = ("triangulate", "pose_hessian", "pose_covariance", "pose_bias", "angular")
 
-    landmark = landmarks[:, 0]  # ≥ 0.5 m from the pose
-    _, bearing_jac = generated_pose_ekf.bearing_to_landmark(poses, landmark)
-    _, ad_bearing_jac = evaluate_mapped("bearing_to_landmark", poses, landmark)
-    rows.append(
-        CheckRow(
-            "bearing Jacobian row vs casadi AD",
-            samples,
-            worst_relative_error(bearing_jac.reshape(samples, 3), ad_bearing_jac),
-            SIMPLE_MODEL_TOLERANCE,
-        )
-    )
 
-    increments, geometry = omniwheel_inputs(rng, samples)
-    noise = np.tile([1e-4, 1e-8], (samples, 1))
-    displacement, wheel_jac, _ = generated_omniwheel.omniwheel_displacement(increments, geometry, noise)
-    ad_displacement, ad_wheel_jac = evaluate_mapped("omniwheel_displacement", increments, geometry)
-    rows.append(
-        CheckRow(
-            "omniwheel Δ vs casadi",
-            samples,
-            _per_sample_relative(displacement - ad_displacement, ad_displacement),
-            SIMPLE_MODEL_TOLERANCE,
-        )
+def sample_inputs(name, rng, n):
+    """Inputs (a list of (n, size) arrays, the model's input order) on which TOLERANCES hold.
+
+    Triangulation: checks.random_configurations (random layouts, the robot ≥ 15 % of the
+    radius from the circle through the landmarks), exact bearings plus random multiples of
+    2π (unwrapped input), σ ~ U[1e-4, 2e-2] rad. The published ToTal and Eq. A.7 only away
+    from their own pseudo-singularities (|sin| of bearing differences ≥ 0.05, the robot
+    ≥ 0.25 m off the normal to L2L3 at L2), where they are exact. Angular state: those
+    bearings with Δ ~ N(0, 0.05²). pose ⊕ Δ: (x, y) ~ U[±5] m, ψ ~ U[±π], Δ ~ N(0, 0.3²)
+    (rotations up to ~1 rad). Bearing: a robot and a landmark ≥ 0.5 m apart. Omniwheel:
+    checks.omniwheel_inputs (the rotation classes either side of the sinc series switch),
+    encoder k ~ U[1e-5, 1e-3] rad, floor ~ U[1e-8, 1e-6] rad².
+    """
+    from . import checks
+
+    if name in ("triangulate_total", "triangulate_font_llagunes"):
+        landmarks, poses = checks.random_configurations(rng, 2 * n + 16, min_bearing_sine=0.05)
+        keep = checks.font_llagunes_regular(poses, landmarks, 0.25)
+        while keep.sum() < n:  # pragma: no cover - about 80 % pass
+            more_landmarks, more_poses = checks.random_configurations(rng, 2 * n, min_bearing_sine=0.05)
+            landmarks, poses = np.concatenate([landmarks, more_landmarks]), np.concatenate([poses, more_poses])
+            keep = checks.font_llagunes_regular(poses, landmarks, 0.25)
+        landmarks, poses = landmarks[keep][:n], poses[keep][:n]
+    elif name.startswith(_CONFIGURATION_FUNCTIONS + ("bearing",)):
+        landmarks, poses = checks.random_configurations(rng, n)
+    if name == "bearing_to_landmark":
+        return [poses, landmarks[:, 0]]
+    if name.startswith(_CONFIGURATION_FUNCTIONS):
+        bearings = checks.bearings_from_pose(poses, landmarks) + 2 * np.pi * rng.integers(-2, 3, (n, 3))
+        inputs = [bearings, landmarks.reshape(n, 6)]
+        if name in ("pose_covariance", "pose_bias"):
+            inputs.append(rng.uniform(1e-4, 2e-2, (n, 3)))
+        if name == "angular_state_predict":
+            inputs.append(rng.normal(0.0, 0.05, (n, 3)))
+        return inputs
+    if name == "pose_compose":
+        pose = np.column_stack([rng.uniform(-5, 5, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
+        return [pose, rng.normal(0.0, 0.3, (n, 3))]
+    if name == "omniwheel_displacement":
+        increments, geometry = checks.omniwheel_inputs(rng, n)
+        noise = np.column_stack([rng.uniform(1e-5, 1e-3, n), rng.uniform(1e-8, 1e-6, n)])
+        return [increments, geometry, noise]
+    if name == "omniwheel_twist":
+        return [rng.uniform(-20, 20, (n, 3)), checks.omniwheel_inputs(rng, n)[1]]
+    if name == "omniwheel_wheel_rates":
+        twist = np.column_stack([rng.uniform(-1, 1, (n, 2)), rng.uniform(-3, 3, n)])
+        return [twist, checks.omniwheel_inputs(rng, n)[1]]
+    raise KeyError(name)
+
+
+_LINES = "line-intersection pose"
+_CIRCUMCENTRES = "1/|D| from circumcentres at that pose"
+REFERENCES = {
+    "triangulate": {"pose": _LINES, "reliability": _CIRCUMCENTRES},
+    "triangulate_with_jacobian": {"pose": _LINES, "jacobian": f"AD of the {_LINES}", "reliability": _CIRCUMCENTRES},
+    "pose_hessian_diagonal": {"hessian_diagonal": f"AD² of the {_LINES}", "reliability": _CIRCUMCENTRES},
+    "pose_covariance": {"covariance": f"J Σ Jᵀ, J by AD of the {_LINES}", "reliability": _CIRCUMCENTRES},
+    "pose_bias": {"bias": f"½ Σ ∂²pose σ², AD² of the {_LINES}", "reliability": _CIRCUMCENTRES},
+    "triangulate_total": {"pose": _LINES, "reliability": _CIRCUMCENTRES},
+    "triangulate_font_llagunes": {"pose": _LINES},
+    "angular_state_predict": {
+        "bearings_next": "bearings from line-intersection pose ⊕ Δ",
+        "state_jacobian": "AD of those bearings",
+        "noise_jacobian": "AD of those bearings",
+        "reliability": _CIRCUMCENTRES,
+    },
+    "pose_compose": {
+        "pose_next": "SE(2) matrix product",
+        "state_jacobian": "AD of the SE(2) product",
+        "noise_jacobian": "AD of the SE(2) product",
+    },
+    "bearing_to_landmark": {"bearing": "atan2 definition", "jacobian": "AD of the atan2 definition"},
+    "omniwheel_displacement": {
+        "delta": "Gauss-Legendre integral of the solved twist",
+        "jacobian": "AD of that integral",
+        "covariance": "J diag(k|Δφ| + floor) Jᵀ, J by AD",
+    },
+    "omniwheel_twist": {"twist": "ca.solve of the wheel equations"},
+    "omniwheel_wheel_rates": {"wheel_rates": "the wheel equations applied"},
+}
+"""{function: {output: the independent reference it is compared with}} (verify row names)."""
+
+_TRIANGULATION_TOLERANCES = {
+    "pose": 1e-11,
+    "jacobian": 5e-12,
+    "hessian_diagonal": 5e-12,
+    "covariance": 5e-12,
+    "bias": 5e-12,
+    "reliability": 2e-9,
+}
+TOLERANCES = {
+    name: {output: _TRIANGULATION_TOLERANCES[output] for output in OUTPUTS[name]}
+    for name in (
+        "triangulate",
+        "triangulate_with_jacobian",
+        "pose_hessian_diagonal",
+        "pose_covariance",
+        "pose_bias",
+        "triangulate_total",
+        "triangulate_font_llagunes",
     )
-    rows.append(
-        CheckRow(
-            "omniwheel ∂Δ/∂Δφ vs casadi AD",
-            samples,
-            _per_sample_relative(wheel_jac.reshape(samples, 9) - ad_wheel_jac, ad_wheel_jac),
-            SIMPLE_MODEL_TOLERANCE,
-        )
-    )
+}
+TOLERANCES.update(
+    {
+        "angular_state_predict": {
+            "bearings_next": 1e-12,
+            "state_jacobian": 1e-11,
+            "noise_jacobian": 1e-12,
+            "reliability": 2e-9,
+        },
+        "pose_compose": {"pose_next": 1e-14, "state_jacobian": 1e-14, "noise_jacobian": 1e-14},
+        "bearing_to_landmark": {"bearing": 1e-14, "jacobian": 1e-14},
+        "omniwheel_displacement": {"delta": 5e-14, "jacobian": 5e-14, "covariance": 5e-14},
+        "omniwheel_twist": {"twist": 5e-14},
+        "omniwheel_wheel_rates": {"wheel_rates": 5e-14},
+    }
+)
+"""{function: {output: tolerance}} on sample_inputs, in the units of OUTPUTS' metrics.
+
+Why these scales (measured: the worst over 3 × 20 000 samples per function, seeds 0-2):
+
+* Triangulation pose, 1e-11 m / rad (measured 4e-13). The inputs are bearings rounded to
+  ε·|θ| ≲ 3e-15 rad (|θ| ≲ 5π with the added turns), amplified by |J| ≲ 1e2 at a 15 %
+  margin from the circle: ≈ 3e-13 on either side, whichever formula. A formula error of
+  any kind is orders larger (the clamped ToTal's 8e-7 m at a collinear robot is the
+  smallest real one we know); this tolerance is 20 × the measured rounding.
+* J, the Hessian diagonal, covariance and bias, 5e-12 of the sample's largest entry
+  (measured 1.1e-13 … 3.3e-13): one more factor of the conditioning on each side; a
+  1e-5 relative error in one Hessian row (tests/test_autodiff.py) is 1e6 × above.
+* Reliability 1/|D|, 2e-9 relative (measured 1.2e-10): |D| is a difference of products of
+  size ℓ⁴ that cancels towards the circle (at a 15 % margin, |D| ≈ 0.1 ℓ⁴ … so
+  ≈ 1e-14/1e-4 relative at worst), and the model's circumcentres divide by the triangle
+  (Li, Lj, p), which is thin when the robot is nearly in line with two landmarks.
+* Angular state: θ' 1e-12 rad (measured 1.2e-14: the triangulated position error
+  ≲ 3e-13 m enters times |Δ|/d² ≲ 0.05), F 1e-11 (measured 3.3e-13, it carries J), G and
+  θ' 1e-12 (measured 2.4e-14).
+* pose ⊕ Δ, bearing: 1e-14 (measured ≤ 9e-16: a handful of flops, no conditioning).
+* Omniwheel: 5e-14 (measured ≤ 4e-15: a 3×3 solve of condition √2 in scaled units, a
+  24-term sum, and the generated sinc series / quotient at ~1e-15).
+"""
+
+
+def check_rows(rng, samples, names=None, kernels=None):
+    """One CheckRow per (function, output): the generated NumPy kernel (or ``kernels[name]``)
+    against its independent casadi model on ``sample_inputs``; the row names the reference."""
+    from ..generated.py import angular_state, omniwheel, pose_ekf, triangulation
+    from .checks import CheckRow
+
+    modules = (triangulation, angular_state, pose_ekf, omniwheel)
+    rows = []
+    for name in names or MODELS:
+        kernel = (kernels or {}).get(name) or next(getattr(m, name) for m in modules if hasattr(m, name))
+        errors = compare(name, kernel, sample_inputs(name, rng, samples))
+        for output, worst in errors.items():
+            rows.append(
+                CheckRow(
+                    f"{name}.{output} vs {REFERENCES[name][output]}",
+                    samples,
+                    worst,
+                    TOLERANCES[name][output],
+                )
+            )
     return rows
+
+
+def __getattr__(name):
+    """bench/ builds casadi's C of the *converted* sympy pose model (a baseline of the same
+    formula, not an independent one) through ``casadi_models.casadi_pose_model`` and
+    ``sympy_pose_model``; those now live in sympy_casadi.py and are forwarded lazily, so
+    importing this module still imports no sympy."""
+    if name in ("casadi_pose_model", "sympy_pose_model"):
+        from . import sympy_casadi
+
+        return getattr(sympy_casadi, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -6,6 +6,7 @@ error seen and the tolerance it must stay under.
 """
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -184,7 +185,7 @@ def check_round_trip(rng, samples):
     return CheckRow("round trip pose -> bearings -> pose", samples, worst, 1e-9)
 
 
-def _font_llagunes_regular(poses, landmarks, min_offset):
+def font_llagunes_regular(poses, landmarks, min_offset):
     """Away from Eq. A.7's own singularity: the robot's x' (along L2 -> L3) is not ~0."""
     u = landmarks[:, 2] - landmarks[:, 1]
     u /= np.linalg.norm(u, axis=-1, keepdims=True)
@@ -195,7 +196,7 @@ def check_forms_agree(rng, samples):
     """ToTal (clamped cot) and Eq. A.7 against the homogeneous default, away from their
     pseudo-singularities (|sin| of bearing differences ≥ 0.05, |xR'| ≥ 0.25 m)."""
     landmarks, poses = random_configurations(rng, 2 * samples, min_bearing_sine=0.05)
-    keep = _font_llagunes_regular(poses, landmarks, 0.25)
+    keep = font_llagunes_regular(poses, landmarks, 0.25)
     landmarks, poses = landmarks[keep][:samples], poses[keep][:samples]
     bearings = bearings_from_pose(poses, landmarks)
     default, _ = generated.triangulate(bearings, _flat(landmarks))
@@ -226,60 +227,138 @@ def collinear_configurations(rng, samples, offset=0.0):
     return landmarks[ok], poses[ok]
 
 
-def check_collinear(rng, samples):
-    """Robots in line with two landmarks, and 1e-6 m from such a line: exact (m, rad)."""
+COLLINEAR_TOLERANCE = 1e-11
+"""m / rad. In line with two landmarks the default form is exact to rounding (measured
+≤ 1e-13: the bearings' rounding times |J|, with the robot ≥ 5 % of the radius from the
+circle); the published ToTal with its cot clamped to ±1e8 errs by ~1e-7 … 1e-6 there
+(8.3e-7 measured), the pseudo-singular regression this row exists to catch."""
+
+
+def check_collinear(rng, samples, triangulator=None):
+    """Robots in line with two landmarks, and 1e-6 m from such a line: exact (m, rad).
+
+    ``triangulator(bearings, landmarks) -> poses`` defaults to the runtime's triangulate;
+    tests pass the clamped published ToTal to show the row fails it."""
+    triangulator = triangulator or triangulate
     rows = []
     for offset, label in ((0.0, "in line with two landmarks"), (1e-6, "1e-6 m from that line")):
         landmarks, poses = collinear_configurations(rng, samples, offset)
-        estimate = triangulate(bearings_from_pose(poses, landmarks), landmarks)
-        rows.append(CheckRow(f"robot {label}", len(poses), float(np.max(np.abs(pose_error(estimate, poses)))), 1e-6))
+        with np.errstate(all="ignore"):
+            estimate = triangulator(bearings_from_pose(poses, landmarks), landmarks)
+        error = np.abs(pose_error(estimate, poses))
+        worst = float(error.max()) if np.isfinite(error).all() else float("inf")
+        rows.append(CheckRow(f"robot {label} vs its true pose", len(poses), worst, COLLINEAR_TOLERANCE))
     return rows
 
 
-def check_monte_carlo(rng, configurations, draws, sigma=0.01):
-    """pose_covariance and pose_bias against Monte Carlo of the triangulation, σ = 10 mrad.
+FALSE_ALARM = 1e-6
+"""The false-alarm probability of each Monte Carlo row (over random seeds): the chance
+that a correct model fails it by sampling error alone."""
 
-    Configurations are drawn where a first-order model can hold: predicted position
-    standard deviation below 2 % of the smallest landmark spacing (farther out the error
-    distribution is visibly non-Gaussian and no first-order covariance matches it).
-    Covariance: eigenvalues of C⁻¹ᐟ² Ĉ C⁻¹ᐟ² within 1 ± (1 % + 5·√(2/N)), the model error
-    we accept plus five sampling standard deviations. Bias: sample mean error minus the
-    predicted bias, in standard errors, within ±5 (a zero bias is off by up to ~40 there).
-    """
+
+def chi2_6_survival(x):
+    """P(χ²₆ > x) = e^(−x/2)·(1 + x/2 + x²/8), the closed form for 6 degrees of freedom."""
+    return float(np.exp(-x / 2) * (1 + x / 2 + x * x / 8))
+
+
+def normal_two_sided(z):
+    """P(|N(0, 1)| > z)."""
+    return math.erfc(z / math.sqrt(2))
+
+
+def _quantile(survival, probability, high):
+    """x with survival(x) = probability, by bisection on [0, high] (survival decreasing)."""
+    low = 0.0
+    for _ in range(200):
+        middle = (low + high) / 2
+        low, high = (middle, high) if survival(middle) > probability else (low, middle)
+    return (low + high) / 2
+
+
+def monte_carlo_tolerances(configurations, draws, false_alarm=FALSE_ALARM):
+    """(covariance tolerance on max |λ − 1|, bias tolerance on max |z|), each failing a
+    correct model over ``configurations`` with probability at most ``false_alarm``.
+
+    Covariance: W = C^(-1/2) Ĉ C^(-1/2) of N Gaussian draws has diagonal entries of
+    variance 2/N and off-diagonal ones of 1/N, so (N/2)·‖W − I‖²_F ≈ χ²₆, and every
+    eigenvalue obeys |λ − 1| ≤ ‖W − I‖_F: |λ − 1| ≤ √(2q/N) with q the χ²₆ quantile at
+    1 − α/configurations holds with probability ≥ 1 − α (Bonferroni; the bound is
+    conservative). Bias: three z per configuration, two-sided normal quantile at
+    α/(3·configurations)."""
+    q = _quantile(chi2_6_survival, false_alarm / configurations, 1e3)
+    z = _quantile(normal_two_sided, false_alarm / (3 * configurations), 40.0)
+    return float(np.sqrt(2 * q / draws)), float(z)
+
+
+MONTE_CARLO_SIGMA = 1e-3
+"""Bearing noise of the Monte Carlo checks (rad). Small enough that the first-order
+covariance and second-order bias are exact to well below the sampling error (their
+neglected terms are O(σ²) relative: ≲ 1e-4 here, against a resolution of ~1e-3), so the
+tolerances are the sampling error alone. The bias z-test does not lose resolution at a
+small σ: with antithetic pairs both the bias and its sampling error scale like σ²."""
+
+
+def monte_carlo_configurations(rng, configurations):
+    """Configurations where the first-order model holds: predicted position standard
+    deviation at σ = 10 mrad below 2 % of the smallest landmark spacing (0.2 % at 1 mrad)."""
     chosen_landmarks, chosen_poses = [], []
     while sum(len(p) for p in chosen_poses) < configurations:
         landmarks, poses = random_configurations(rng, 4 * configurations, margin=0.3)
         bearings = bearings_from_pose(poses, landmarks)
-        cov = pose_covariance(bearings, landmarks, sigma)
+        cov = pose_covariance(bearings, landmarks, 0.01)
         spacing = np.min(
             [np.linalg.norm(landmarks[:, i] - landmarks[:, (i + 1) % 3], axis=-1) for i in range(3)], axis=0
         )
         keep = np.sqrt(cov[:, 0, 0] + cov[:, 1, 1]) < 0.02 * spacing
         chosen_landmarks.append(landmarks[keep])
         chosen_poses.append(poses[keep])
-    landmarks = np.concatenate(chosen_landmarks)[:configurations]
-    poses = np.concatenate(chosen_poses)[:configurations]
+    return np.concatenate(chosen_landmarks)[:configurations], np.concatenate(chosen_poses)[:configurations]
+
+
+def check_monte_carlo(rng, configurations, draws, sigma=MONTE_CARLO_SIGMA, false_alarm=FALSE_ALARM):
+    """pose_covariance and pose_bias against Monte Carlo of the triangulation.
+
+    Each configuration draws N noise vectors δ ~ N(0, σ²I) and triangulates θ + δ and
+    θ − δ. Covariance: the sample covariance of the θ + δ errors, whitened by the
+    predicted one; the row is the worst |λ − 1| of its eigenvalues. Bias: the mean of the
+    antithetic averages (e(θ + δ) + e(θ − δ))/2, which cancel the first-order term (the
+    one that dominates the variance of a plain mean), minus the predicted bias, in
+    standard errors of that mean; the row is the worst |z|. Tolerances from
+    monte_carlo_tolerances: each row fails a correct model with probability ≤
+    ``false_alarm`` (1e-6) over seeds. Power: a 10 % covariance error moves an
+    eigenvalue ratio by 0.09 against a tolerance of ≈ 0.009 at N = 10⁶ (0.017 at
+    3·10⁵); a 10 % bias error moves z by 0.1·|b|/SE, and SE/|b| ≲ 1e-2 for the largest
+    bias component of the configurations drawn here, so |z| ≳ 10 against ≈ 5.5.
+    """
+    landmarks, poses = monte_carlo_configurations(rng, configurations)
     bearings = bearings_from_pose(poses, landmarks)
     predicted_cov = pose_covariance(bearings, landmarks, sigma)
     predicted_bias = pose_bias(bearings, landmarks, sigma)
     worst_cov, worst_z = 0.0, 0.0
     for n in range(configurations):
-        noisy = bearings[n] + rng.normal(0.0, sigma, (draws, 3))
-        errors = pose_error(triangulate(noisy, landmarks[n]), poses[n])
-        sample_cov = np.cov(errors, rowvar=False)
+        noise = rng.normal(0.0, sigma, (draws, 3))
+        plus = pose_error(triangulate(bearings[n] + noise, landmarks[n]), poses[n])
+        minus = pose_error(triangulate(bearings[n] - noise, landmarks[n]), poses[n])
+        sample_cov = np.cov(plus, rowvar=False)
         values, vectors = np.linalg.eigh(predicted_cov[n])
         whiten = vectors / np.sqrt(values)
         ratio = np.linalg.eigvalsh(whiten.T @ sample_cov @ whiten)
         worst_cov = max(worst_cov, float(np.max(np.abs(ratio - 1.0))))
-        standard_error = np.sqrt(np.diag(sample_cov) / draws)
-        z = (errors.mean(axis=0) - predicted_bias[n]) / standard_error
+        pairs = (plus + minus) / 2
+        z = (pairs.mean(axis=0) - predicted_bias[n]) / (pairs.std(axis=0, ddof=1) / np.sqrt(draws))
         worst_z = max(worst_z, float(np.max(np.abs(z))))
+    cov_tolerance, z_tolerance = monte_carlo_tolerances(configurations, draws, false_alarm)
     samples = configurations * draws
     return [
         CheckRow(
-            "covariance vs Monte Carlo (eigen ratio - 1)", samples, worst_cov, float(0.01 + 5 * np.sqrt(2.0 / draws))
+            f"covariance vs Monte Carlo (max |eigen ratio - 1|, false alarm {false_alarm:.0e})",
+            samples,
+            worst_cov,
+            cov_tolerance,
         ),
-        CheckRow("bias vs Monte Carlo (|z|, standard errors)", samples, worst_z, 5.0),
+        CheckRow(
+            f"bias vs antithetic Monte Carlo (max |z|, false alarm {false_alarm:.0e})", samples, worst_z, z_tolerance
+        ),
     ]
 
 
@@ -572,8 +651,24 @@ def check_omniwheel_integration(rng, samples):
     ]
 
 
-def run_all(samples=2000, seed=None, monte_carlo=1_000_000, configurations=8):
-    """Every derivation check on fresh random inputs (seeded when seed is given)."""
+DEFAULT_SEED = 1
+"""`anglestate verify` is seeded by default: the same table on every run (``--seed`` varies it)."""
+
+
+def _skipped(name, error):
+    note = f"could not run: {error.name} not installed (pip install 'anglestate[derive]')"
+    return CheckRow(name, 0, float("nan"), 0.0, None, note)
+
+
+def run_all(samples=2000, seed=DEFAULT_SEED, monte_carlo=1_000_000, configurations=8):
+    """Every derivation check, on random inputs drawn from ``seed``.
+
+    Rows come in four groups, each naming its reference: finite differences of the
+    generated code, geometric identities and Monte Carlo (numpy only); the independent
+    casadi models of every generated function (casadi_models.py); and the printing checks
+    against the converted sympy models (sympy_casadi.py). A group that cannot run
+    (casadi missing) gives a row with passed None, which `anglestate verify` reports
+    in its exit code."""
     rng = np.random.default_rng(seed)
     rows = [
         check_jacobian_fd(rng, samples),
@@ -583,23 +678,7 @@ def run_all(samples=2000, seed=None, monte_carlo=1_000_000, configurations=8):
     ]
     rows += check_forms_agree(rng, samples)
     rows += check_collinear(rng, samples)
-    try:
-        from .casadi_models import autodiff_checks
-    except ImportError as error:
-        rows.append(
-            CheckRow(
-                "jacobian and hessian vs casadi AD",
-                0,
-                float("nan"),
-                0.0,
-                None,
-                f"skipped: {error.name} not installed (pip install 'anglestate[derive]')",
-            )
-        )
-    else:
-        rows += autodiff_checks(samples, int(rng.integers(2**31)))
     rows += check_monte_carlo(rng, configurations, monte_carlo)
-    # Process models (drawn after the triangulation checks, whose random streams stay as they were).
     rows += check_angular_state_predict(rng, samples)
     rows += check_pose_ekf_fd(rng, samples)
     rows += [
@@ -608,21 +687,20 @@ def run_all(samples=2000, seed=None, monte_carlo=1_000_000, configurations=8):
         check_omniwheel_kinematics_inverse(rng, samples),
     ]
     rows += check_omniwheel_integration(rng, samples)
+    model_seed, printing_seed = (int(s) for s in rng.integers(2**31, size=2))
     try:
-        from .casadi_models import process_model_autodiff_checks
+        from . import casadi_models
     except ImportError as error:
-        rows.append(
-            CheckRow(
-                "process-model Jacobians vs casadi AD",
-                0,
-                float("nan"),
-                0.0,
-                None,
-                f"skipped: {error.name} not installed (pip install 'anglestate[derive]')",
-            )
-        )
+        rows.append(_skipped("generated functions vs independent casadi models", error))
     else:
-        rows += process_model_autodiff_checks(samples, int(rng.integers(2**31)))
+        rows += casadi_models.check_rows(np.random.default_rng(model_seed), samples)
+    try:
+        from . import sympy_casadi
+    except ImportError as error:
+        rows.append(_skipped("printing checks vs the converted sympy models", error))
+    else:
+        rows += sympy_casadi.autodiff_checks(samples, printing_seed)
+        rows += sympy_casadi.process_model_autodiff_checks(samples, printing_seed + 1)
     return rows
 
 
