@@ -31,6 +31,18 @@ STRICT_FLAGS = [
 LIBS = ["-lm"]
 
 
+def required():
+    """True under ANGLESTATE_REQUIRE_CC=1 (CI): every C tool the tests use must be there."""
+    return os.environ.get("ANGLESTATE_REQUIRE_CC") == "1"
+
+
+def missing(what):
+    """A C tool the test needs is missing: fail under ANGLESTATE_REQUIRE_CC=1, else skip."""
+    if required():
+        pytest.fail(f"{what}, and ANGLESTATE_REQUIRE_CC=1 (CI must run this test; .ci/run installs it)")
+    pytest.skip(what)
+
+
 def compiler():
     """Path of a C compiler ($CC, gcc or cc); skip the test (or fail under
     ANGLESTATE_REQUIRE_CC=1) when there is none."""
@@ -38,9 +50,7 @@ def compiler():
         path = shutil.which(name) if name else None
         if path:
             return path
-    if os.environ.get("ANGLESTATE_REQUIRE_CC") == "1":
-        pytest.fail("no C compiler found and ANGLESTATE_REQUIRE_CC=1")
-    pytest.skip("no C compiler")
+    missing("no C compiler ($CC, gcc or cc)")
 
 
 def run_compiler(args):

@@ -75,7 +75,9 @@ def test_every_group_reports(document):
     try:
         c_bench.compiler()
     except c_bench.Unavailable:
-        return
+        from cbuild import missing
+
+        missing("no C compiler: the C rows of the benchmark are not checked")
     for name in (
         "C O2 total_reference",
         "C O2 anglestate_triangulate",

@@ -1,12 +1,14 @@
 """Angular-state EKF and pose EKF: exact tracking without noise, NEES consistency over
-100 Monte Carlo runs, gating, and clear errors that leave the filter as it was."""
+2000 independent runs (a 10 % miscalibration fails with probability ≥ 0.977), gating, and
+clear errors that leave the filter as it was. The truth is built in closed form
+(tests/filter_runs.py), not with the generated models the filters use."""
 
 import numpy as np
 import pytest
-from filter_runs import LANDMARKS, START, make_run, run_filter
+from filter_runs import LANDMARKS, START, final_pose_and_covariance, make_run, run_filter
 
 from anglestate.runtime import bearings_from_pose, wrap_angle
-from anglestate.runtime.consistency import nees_bounds, pose_nees
+from anglestate.runtime.consistency import pose_nees
 from anglestate.runtime.filters import AngularStateEKF, PoseEKF, SingularGeometryError
 
 FILTERS = [AngularStateEKF, PoseEKF]
@@ -36,43 +38,96 @@ def test_noise_free_run_from_an_offset_start_converges(cls):
     assert error[-1].max() < 1e-6
 
 
+NEES_RUNS, NEES_STEPS = 2000, 12
+NEES_FALSE_ALARM = 1e-3
+
+
+def nees_test(nees, false_alarm=NEES_FALSE_ALARM):
+    """(consistent, low, high): the two-sided χ² test of a consistent filter's NEES.
+
+    ``nees`` holds one pose NEES per independent run (each at the end of its run), so
+    under consistency their sum is χ² with 3·runs degrees of freedom; it is accepted
+    inside the (α/2, 1 − α/2) quantiles. Returns the bounds on the mean NEES."""
+    from scipy import stats
+
+    dof = 3 * len(nees)
+    low, high = stats.chi2.ppf(false_alarm / 2, dof), stats.chi2.ppf(1 - false_alarm / 2, dof)
+    total = float(np.sum(nees))
+    return low <= total <= high, low / len(nees), high / len(nees)
+
+
+def nees_power(runs, scale, false_alarm=NEES_FALSE_ALARM):
+    """Probability that nees_test rejects a filter whose true error covariance is
+    ``scale`` times the one it reports (its NEES ~ scale·χ²₃)."""
+    from scipy import stats
+
+    dof = 3 * runs
+    low, high = stats.chi2.ppf(false_alarm / 2, dof), stats.chi2.ppf(1 - false_alarm / 2, dof)
+    return float(stats.chi2.cdf(low / scale, dof) + stats.chi2.sf(high / scale, dof))
+
+
 @pytest.fixture(scope="module")
-def monte_carlo_nees():
+def final_nees():
+    """One pose NEES per filter for each of NEES_RUNS independent runs: NEES_STEPS ticks
+    of odometry with a detection on every tick (landmarks in turn), starting at a random
+    point of the circle, truth in closed form (filter_runs). The filter's assumed noise is
+    the noise drawn."""
     rng = np.random.default_rng(20261212)
-    runs = 100
     nees = {cls: [] for cls in FILTERS}
-    for _ in range(runs):
-        run = make_run(rng)
+    for _ in range(NEES_RUNS):
+        run = make_run(rng, steps=NEES_STEPS, detect_every=1, phase=rng.uniform(0, 2 * np.pi))
         for cls in FILTERS:
-            estimates, covariances = run_filter(cls, run)
-            nees[cls].append(pose_nees(estimates, run.true_poses, covariances))
-    return runs, {cls: np.mean(values, axis=0) for cls, values in nees.items()}
+            pose, covariance = final_pose_and_covariance(cls, run)
+            nees[cls].append(float(pose_nees(pose, run.true_poses[-1], covariance)))
+    return {cls: np.array(values) for cls, values in nees.items()}
+
+
+def test_nees_test_has_the_stated_power():
+    """False alarm 1e-3 (two-sided); with 2000 runs (6000 degrees of freedom) a filter whose
+    covariance is 10 % too small (true error covariance 1.1 P) fails with probability
+    0.977, one 10 % too large (0.9 P) with 0.993."""
+    assert nees_power(NEES_RUNS, 1.0) == pytest.approx(NEES_FALSE_ALARM, rel=1e-6)
+    assert nees_power(NEES_RUNS, 1.1) > 0.97
+    assert nees_power(NEES_RUNS, 1 / 1.1) > 0.97
+    assert nees_power(NEES_RUNS, 0.9) > 0.99
 
 
 @pytest.mark.parametrize("cls", FILTERS)
-def test_average_nees_inside_95_percent_bounds(cls, monte_carlo_nees):
-    runs, average = monte_carlo_nees
-    low, high = nees_bounds(runs, 3, 0.95)
-    inside = np.mean((average[cls] >= low) & (average[cls] <= high))
+def test_nees_is_consistent(cls, final_nees):
+    consistent, low, high = nees_test(final_nees[cls])
     print(
-        f"{cls.__name__}: averaged NEES inside [{low:.3f}, {high:.3f}] at {inside:.1%} of "
-        f"{len(average[cls])} steps, mean {average[cls].mean():.3f}"
+        f"{cls.__name__}: mean NEES {final_nees[cls].mean():.4f} over {NEES_RUNS} runs, "
+        f"accepted in [{low:.4f}, {high:.4f}]"
     )
-    assert inside >= 0.90
+    assert consistent, (final_nees[cls].mean(), low, high)
 
 
-def test_an_overconfident_filter_fails_the_nees_test():
-    """The NEES test can fail: the same runs with odometry noise under-reported 100×."""
-    rng = np.random.default_rng(7)
-    values = []
-    for _ in range(30):
-        run = make_run(rng)
-        run.delta_covariance = run.delta_covariance / 100
-        estimates, covariances = run_filter(PoseEKF, run)
-        values.append(pose_nees(estimates, run.true_poses, covariances))
-    low, high = nees_bounds(30, 3, 0.95)
-    average = np.mean(values, axis=0)
-    assert np.mean((average >= low) & (average <= high)) < 0.5
+@pytest.mark.parametrize("cls", FILTERS)
+@pytest.mark.parametrize("scale", [1.1, 1 / 1.1])
+def test_a_ten_percent_miscalibration_fails_the_nees_test(cls, scale, final_nees):
+    """A filter told noise variances 1/scale times the true ones (P0, odometry and bearing
+    alike) computes the same gains and estimates with its covariance scaled by 1/scale
+    (test_miscalibrated_filter_scales_only_its_covariance), so its NEES on these runs is
+    scale × the calibrated one: 10 % overconfident (scale 1.1) or underconfident fails."""
+    consistent, _, _ = nees_test(scale * final_nees[cls])
+    assert not consistent
+
+
+@pytest.mark.parametrize("cls", FILTERS)
+def test_miscalibrated_filter_scales_only_its_covariance(cls):
+    """Scaling P0, Q and R by c leaves every EKF gain, hence every estimate, unchanged and
+    scales P by c (no gate): checked by running the filter miscalibrated on a few runs."""
+    rng = np.random.default_rng(11)
+    c = 1 / 1.1
+    for _ in range(5):
+        run = make_run(rng, steps=NEES_STEPS, detect_every=1, phase=rng.uniform(0, 2 * np.pi))
+        pose, covariance = final_pose_and_covariance(cls, run)
+        run.initial_covariance = c * run.initial_covariance
+        run.delta_covariance = c * run.delta_covariance
+        run.bearing_sigma = np.sqrt(c) * run.bearing_sigma
+        scaled_pose, scaled_covariance = final_pose_and_covariance(cls, run)
+        np.testing.assert_allclose(scaled_pose, pose, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(scaled_covariance, c * covariance, rtol=1e-9, atol=0)
 
 
 @pytest.mark.parametrize("cls", FILTERS)

@@ -184,7 +184,7 @@ def _borderline(record):
 @pytest.mark.parametrize("compiler", ["gcc", "clang"])
 def test_sanitized_double_build_on_hostile_cases(drivers, hostile_cases, compiler, tmp_path):
     if (compiler, "double") not in drivers:
-        pytest.skip("clang is not installed (.ci/run installs it)")
+        fb.require(compiler)
     records, truths, perturbations = hostile_cases
     out = run_driver(drivers[compiler, "double"], "cases", records, 43, tmp_path)
     status_j = out[:, 2].astype(int)
@@ -256,7 +256,7 @@ def test_sanitized_float_build_on_hostile_cases(drivers, hostile_cases, compiler
     """Float: the same cases (converted, so 1e300 becomes inf) under the sanitizers; the
     harness checks statuses and NaN outputs; every OK pose is finite."""
     if (compiler, "float") not in drivers:
-        pytest.skip("clang is not installed (.ci/run installs it)")
+        fb.require(compiler)
     records, _, _ = hostile_cases
     out = run_driver(drivers[compiler, "float"], "cases", records, 43, tmp_path)
     assert np.isfinite(out[out[:, 0] == OK, 5:8]).all()
@@ -470,7 +470,7 @@ def compare_script(out, script):
 @pytest.mark.parametrize("compiler", ["gcc", "clang"])
 def test_sanitized_filter_on_hostile_scripts(drivers, compiler, tmp_path):
     if (compiler, "double") not in drivers:
-        pytest.skip("clang is not installed (.ci/run installs it)")
+        fb.require(compiler)
     script = filter_script(7, episodes=400)
     out = run_driver(drivers[compiler, "double"], "filter", script.records, 28, tmp_path)
     counts = compare_script(out, script)
@@ -538,12 +538,7 @@ def test_fuzz_harness_bounded_run(engine, harness, tmp_path):
     seconds = FUZZ_SECONDS if engine == "libFuzzer" else max(1.0, FUZZ_SECONDS * 0.6)
     limit = ([f"-runs={FUZZ_RUNS}"] if FUZZ_RUNS else []) + [f"-max_total_time={max(1, int(seconds))}"]
     if engine == "libFuzzer":
-        if not fb.clang():
-            pytest.skip("clang is not installed (.ci/run installs it); the standalone driver runs instead")
-        try:
-            binary = fb.build(fb.clang(), [source], tmp_path / f"fuzz_{harness}", extra=["-fsanitize=fuzzer"])
-        except RuntimeError as error:
-            pytest.skip(f"clang without its libFuzzer runtime (libclang-rt-N-dev): {str(error)[-200:]}")
+        binary = fb.require_libfuzzer(source, tmp_path / f"fuzz_{harness}")
         command = [binary, "-seed=1", "-max_len=1024", "-print_final_stats=1", *limit, corpus]
     else:
         from cbuild import compiler
@@ -650,16 +645,17 @@ def _split_ticks(run):
     return operations, scored
 
 
-def test_float_filter_stays_consistent_over_ten_simulated_minutes(plain_builds):
+def test_float_filter_stays_stable_and_follows_double_over_ten_simulated_minutes(plain_builds):
     """A 600 s run of the paper's room with the robot on a circle (r = 1.5 m, 0.5 m/s:
     60000 odometry ticks, ~14400 detections split between ticks as in experiment/comparison.py),
-    fed to the float and the double C filter and to the Python filter. The float filter
-    keeps a finite, symmetric positive definite covariance, its average pose NEES is within
-    10 % of the double filter's and inside [0.5, 6] (3 for a consistent filter; the
+    fed to the float and the double C filter and to the Python filter. A stability and
+    float-vs-double test, not a consistency test (that is tests/test_filters.py): the
     scenario's filter inflates the encoder noise 10x to cover the wheel-radius error, so
-    about 1 here: conservative), and
-    its estimate stays within 1 mm of the double one. The double C filter follows Python
-    to 1e-7 m."""
+    its NEES is about 1 by design, not 3. The float filter keeps a finite, symmetric
+    positive definite covariance, its average pose NEES is within 10 % of the double
+    filter's (the float-specific check) and below 6 (a divergence guard only), and its
+    estimate stays within 1 mm of the double one. The double C filter follows Python to
+    1e-7 m."""
     circle = {"type": "circle", "speed": 0.5, "heading": "tangent", "center": (0.0, 0.0), "size": 1.5}
     scenario = dataclasses.replace(default_scenario(), trajectory=circle, duration=600.0)
     run = simulator.simulate_run(scenario, 0)
@@ -703,7 +699,8 @@ def test_float_filter_stays_consistent_over_ten_simulated_minutes(plain_builds):
         f"{ {p: results[p]['rejected'] for p in results} }, float - double: position "
         f"{gap[:, :2].max():.3g} m, heading {gap[:, 2].max():.3g} rad"
     )
-    assert 0.5 <= mean["float"] <= 6.0 and abs(mean["float"] / mean["double"] - 1) < 0.1, mean
+    assert 0.5 <= mean["float"] <= 6.0, mean  # divergence guard (docstring)
+    assert abs(mean["float"] / mean["double"] - 1) < 0.1, mean
     assert gap[:, :2].max() < 1e-3 and gap[:, 2].max() < 1e-3
     # The Python filter on the same operations (double): the C double build follows it.
     python = AngularStateEKF(

@@ -3,10 +3,14 @@ tests/fuzz/long_run.c) and 2*10^4 of each Python filter, with realistic noise, o
 long gaps without detections and bad input injected along the way; and the simulator's
 refusal of time that goes backwards.
 
-Checked: the covariance stays finite, symmetric and positive definite (Cholesky and
-eigenvalues) at every step, the gate rejects every outlier, the filter stays consistent
-(average pose NEES near 3), bad input gets its documented error and leaves the filter
-unchanged. ANGLESTATE_LONG_RUN_STEPS (default 10^6) and ANGLESTATE_PYTHON_RUN_STEPS
+These are stability tests, not consistency tests. Checked: the covariance stays finite,
+symmetric and positive definite (Cholesky and eigenvalues) at every step, the gate
+rejects every outlier, bad input gets its documented error and leaves the filter
+unchanged, and the time-averaged NEES of the one long run stays in a wide band around 3.
+That band only guards against divergence or a gross miscalibration: the NEES of one run
+is strongly correlated in time (through gaps of 10^4 steps), so its mean has no χ² law
+to set a tight band from. The consistency test, with its power against a 10 %
+miscalibration, is tests/test_filters.py. ANGLESTATE_LONG_RUN_STEPS (default 10^6) and ANGLESTATE_PYTHON_RUN_STEPS
 (default 2*10^4) set the lengths.
 """
 
@@ -39,7 +43,7 @@ def _check_summary(summary, steps):
     assert summary["outliers"] > 0 and summary["outliers_rejected"] == summary["outliers"], summary
     # a consistent gate at 0.999 rejects ~0.1 % of good detections
     assert summary["inliers_rejected"] <= 0.005 * (summary["detections"] - summary["outliers"]), summary
-    assert 2.5 <= summary["nees_mean"] <= 3.6, summary
+    assert 2.5 <= summary["nees_mean"] <= 3.6, summary  # divergence guard (module doc), not consistency
     assert summary["nees_above_999"] < 0.01, summary
     assert summary["position_error_max"] < 0.2 and summary["position_rmse"] < 0.02, summary
     assert summary["min_eigenvalue"] > 0 and summary["min_pose_eigenvalue"] > 0, summary
@@ -49,8 +53,8 @@ def _check_summary(summary, steps):
 
 
 @pytest.mark.parametrize("precision", ["double", "float"])
-def test_c_filter_long_run(precision, tmp_path):
-    from cbuild import compiler, run_compiler
+def test_c_filter_long_run_stability(precision, tmp_path):
+    from cbuild import run_compiler
 
     binary = tmp_path / f"long_run_{precision}"
     run_compiler(
@@ -68,7 +72,6 @@ def test_c_filter_long_run(precision, tmp_path):
             "-lm",
         ]
     )
-    assert compiler()
     result = fb.run([binary, C_STEPS, 20260612], timeout=600)
     fb.require_clean(result, f"long run ({precision})")
     summary = _parse(result.stdout)
@@ -76,14 +79,16 @@ def test_c_filter_long_run(precision, tmp_path):
     _check_summary(summary, C_STEPS)
 
 
-def test_c_filter_long_run_under_sanitizers(tmp_path):
+@pytest.mark.parametrize("name", ["gcc", "clang"])
+def test_c_filter_stability_under_sanitizers(name, tmp_path):
     """The same run, 3*10^4 steps (through one 100 s gap), under ASan, UBSan and
-    float-cast-overflow, with gcc and clang when installed."""
-    for name, path in fb.c_compilers():
-        binary = fb.build(path, [fb.FUZZ / "long_run.c"], tmp_path / f"long_run_{name}")
-        result = fb.run([binary, 30000, 3], timeout=300)
-        fb.require_clean(result, f"sanitized long run ({name})")
-        _check_summary(_parse(result.stdout), 30000)
+    float-cast-overflow, with gcc and with clang (a skip without clang, a failure under
+    ANGLESTATE_REQUIRE_CC=1)."""
+    path = fb.require(name)
+    binary = fb.build(path, [fb.FUZZ / "long_run.c"], tmp_path / f"long_run_{name}")
+    result = fb.run([binary, 30000, 3], timeout=300)
+    fb.require_clean(result, f"sanitized long run ({name})")
+    _check_summary(_parse(result.stdout), 30000)
 
 
 # ---- the Python filters ---------------------------------------------------------------------
@@ -127,7 +132,7 @@ BAD_CALLS = [
 
 
 @pytest.mark.parametrize("cls", [AngularStateEKF, PoseEKF])
-def test_python_filter_long_run(cls):
+def test_python_filter_long_run_stability(cls):
     """The C run's scheme in Python, PYTHON_STEPS steps: circle at 0.5 m/s, odometry noise
     2e-4, a detection every 4 ticks (sigma 1e-3), every 97th an outlier, detections off
     for 10 s of every 50 s, bad input every 1001 steps."""
@@ -189,7 +194,7 @@ def test_python_filter_long_run(cls):
     assert outliers > 0 and outliers_rejected == outliers
     assert inliers_rejected <= max(3, 0.005 * detections)
     assert refused == len(BAD_CALLS) * (steps // 1001)
-    assert 2.3 <= nees.mean() <= 3.8
+    assert 2.3 <= nees.mean() <= 3.8  # divergence guard (module doc); consistency: tests/test_filters.py
 
 
 # ---- time going backwards -------------------------------------------------------------------

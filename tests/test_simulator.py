@@ -102,7 +102,10 @@ def test_naive_triangulation_is_inconsistent_while_moving_and_the_filters_are_no
     for method in ("pose_ekf", "angular_ekf"):
         assert fast[method]["position_rmse_m"] < fast["naive"]["position_rmse_m"] / 20
         assert fast[method]["position_rmse_m"] < fast["dead_reckoning"]["position_rmse_m"] / 10
-        assert 1.0 < fast[method]["nees_mean"] < 6.0
+        # Not a consistency test (tests/test_filters.py is): the scenario's filters assume 10x the
+        # encoder noise, so they are conservative by design, NEES below the 3 of a consistent
+        # filter (measured 1.85 here, 1.52 over 20 runs); an overconfident filter exceeds 3.
+        assert 0.5 < fast[method]["nees_mean"] < 3.0
 
 
 def _write_scenario(tmp_path, replace=None, append=""):

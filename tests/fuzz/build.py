@@ -48,7 +48,9 @@ def sources():
 
 def c_compilers():
     """[(name, path)]: gcc (or $CC, through tests/cbuild.compiler, which skips or fails per
-    ANGLESTATE_REQUIRE_CC) and clang when installed."""
+    ANGLESTATE_REQUIRE_CC) and clang when installed. Callers that build with each compiler
+    parametrize over ("gcc", "clang") and call ``require(name, found)``, so a missing
+    clang is a visible skip, or a failure under ANGLESTATE_REQUIRE_CC=1, never a silent omission."""
     from cbuild import compiler
 
     found = [("gcc", compiler())]
@@ -58,8 +60,32 @@ def c_compilers():
     return found
 
 
+def require(name, found=None):
+    """The path of compiler ``name`` ("gcc" or "clang") among ``found`` (c_compilers());
+    skip, or fail under ANGLESTATE_REQUIRE_CC=1, when it is not installed."""
+    from cbuild import missing
+
+    paths = dict(found if found is not None else c_compilers())
+    if name not in paths:
+        missing(f"{name} is not installed")
+    return paths[name]
+
+
 def clang():
     return shutil.which("clang")
+
+
+def require_libfuzzer(source, output, extra=()):
+    """Build ``source`` with clang -fsanitize=fuzzer (and the sanitizers); skip, or fail under
+    ANGLESTATE_REQUIRE_CC=1, when clang or its libFuzzer runtime (libclang-rt-N-dev) is missing."""
+    from cbuild import missing
+
+    if not clang():
+        missing("clang is not installed (.ci/run installs it); the standalone driver runs instead")
+    try:
+        return build(clang(), [source], output, extra=["-fsanitize=fuzzer", *extra])
+    except RuntimeError as error:
+        missing(f"clang without its libFuzzer runtime (libclang-rt-N-dev): {str(error)[-300:]}")
 
 
 def build(compiler, main_sources, output, defines=(), extra=(), with_library=True):
