@@ -717,3 +717,20 @@ def test_float_filter_stays_stable_and_follows_double_over_ten_simulated_minutes
             worst = max(worst, np.abs(hc.pose_error_wrapped(pose, results["double"]["poses"][next_score])).max())
             next_score += 1
     assert worst < 1e-7, worst
+
+
+def test_a_missing_clang_or_libfuzzer_fails_under_require_cc(monkeypatch, tmp_path):
+    """CI (ANGLESTATE_REQUIRE_CC=1) cannot pass with the clang builds or libFuzzer silently
+    gone: a missing clang fails the test that needs it; locally it is a visible skip."""
+    only_gcc = [("gcc", "/usr/bin/gcc")]
+    monkeypatch.setenv("ANGLESTATE_REQUIRE_CC", "1")
+    with pytest.raises(pytest.fail.Exception, match="clang is not installed"):
+        fb.require("clang", only_gcc)
+    monkeypatch.setattr(fb, "clang", lambda: None)
+    with pytest.raises(pytest.fail.Exception, match="clang is not installed"):
+        fb.require_libfuzzer(fb.FUZZ / "fuzz_triangulate.c", tmp_path / "fuzz")
+    monkeypatch.setenv("ANGLESTATE_REQUIRE_CC", "0")
+    with pytest.raises(pytest.skip.Exception):
+        fb.require("clang", only_gcc)
+    with pytest.raises(pytest.skip.Exception):
+        fb.require_libfuzzer(fb.FUZZ / "fuzz_triangulate.c", tmp_path / "fuzz")

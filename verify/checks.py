@@ -1,8 +1,18 @@
 """Numerical checks of the generated derivations, shared by `anglestate verify` and the tests.
 
-Each check draws fresh random configurations (random landmark layouts, not only the
-benchmark triangle), evaluates the generated code and returns a CheckRow with the worst
-error seen and the tolerance it must stay under.
+Each check draws random configurations (random landmark layouts, not only the benchmark
+triangle) from the caller's generator, evaluates the generated code and returns a
+CheckRow with the worst error seen, the tolerance it must stay under, and in its name the
+reference it is compared with. `anglestate verify` seeds the generator (DEFAULT_SEED, or
+``--seed``) and prints the seed.
+
+False alarms: the finite-difference, identity and casadi-model rows have tolerances from
+error bounds (truncation and rounding at the inputs' conditioning, the robot kept ≥ 15 %
+of the radius from the circle through the landmarks), one to two orders of magnitude
+above the worst errors measured over many seeds, so a correct model does not fail them
+on any seed we have seen; they are not probabilistic. The two Monte Carlo rows are: their
+tolerances come from the sampling distribution at a false-alarm probability of
+FALSE_ALARM = 1e-6 each (monte_carlo_tolerances).
 """
 
 import dataclasses
@@ -327,8 +337,12 @@ def check_monte_carlo(rng, configurations, draws, sigma=MONTE_CARLO_SIGMA, false
     monte_carlo_tolerances: each row fails a correct model with probability ≤
     ``false_alarm`` (1e-6) over seeds. Power: a 10 % covariance error moves an
     eigenvalue ratio by 0.09 against a tolerance of ≈ 0.009 at N = 10⁶ (0.017 at
-    3·10⁵); a 10 % bias error moves z by 0.1·|b|/SE, and SE/|b| ≲ 1e-2 for the largest
-    bias component of the configurations drawn here, so |z| ≳ 10 against ≈ 5.5.
+    3·10⁵); a 10 % bias error moves z by 0.1·|b|/SE of its largest component: at N = 10⁶
+    that is z ≈ 47 in the median configuration drawn here (it resolves a 1.2 % bias
+    error), ≥ 5 in the worst of 200 (11 %); the row takes the worst |z| over its
+    configurations, so a 10 % error fails it unless every configuration is a worst one.
+    The old plain-mean test resolved about 12 % at best (the first-order noise dominated
+    its standard error).
     """
     landmarks, poses = monte_carlo_configurations(rng, configurations)
     bearings = bearings_from_pose(poses, landmarks)
