@@ -249,11 +249,12 @@ def test_compare_refuses_a_kernel_with_the_wrong_outputs():
 
 def test_non_finite_results_fail():
     reference = np.ones((2, 3))
-    for metric in (cm.POSE, cm.ANGLE, cm.SCALED, cm.RELATIVE):
-        assert cm.output_error(metric, reference, reference) == 0.0
+    for metric in (cm.POSE, cm.ANGLE, cm.SCALED, cm.RELATIVE, cm.RELIABILITY):
+        landmarks = np.tile([0.0, 1.0, -1.0, 0.0, 1.0, 0.0], (2, 1))
+        assert cm.output_error(metric, reference, reference, landmarks) == 0.0
         bad = reference.copy()
         bad[1, 1] = np.nan
-        assert cm.output_error(metric, bad, reference) == float("inf")
+        assert cm.output_error(metric, bad, reference, landmarks) == float("inf")
 
 
 def test_angles_compare_modulo_two_pi():

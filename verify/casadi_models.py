@@ -352,22 +352,27 @@ SCALED = "scaled"
 """Matrices and vectors: max |kernel − model| over a sample's entries divided by that
 sample's max |model| (its own scale; a matrix error relative to its norm)."""
 RELATIVE = "relative"
-"""Positive scalars (the reliability 1/|D|): |kernel/model − 1|."""
+"""Positive scalars: |kernel/model − 1|."""
+RELIABILITY = "reliability"
+"""The reliability 1/|D| (1/m²): |kernel − model| / max(model, 1/ℓ²), ℓ² the layout's
+largest squared landmark distance: relative, except where 1/|D| falls below 1/ℓ² (the
+robot nearly in line with two landmarks, where 1/|D| → 0 and both sides lose relative
+accuracy like ε/|sin Δθ|; there the error is absolute in units of 1/ℓ²)."""
 
 
 OUTPUTS = {
-    "triangulate": {"pose": POSE, "reliability": RELATIVE},
-    "triangulate_with_jacobian": {"pose": POSE, "jacobian": SCALED, "reliability": RELATIVE},
-    "pose_hessian_diagonal": {"hessian_diagonal": SCALED, "reliability": RELATIVE},
-    "pose_covariance": {"covariance": SCALED, "reliability": RELATIVE},
-    "pose_bias": {"bias": SCALED, "reliability": RELATIVE},
-    "triangulate_total": {"pose": POSE, "reliability": RELATIVE},
+    "triangulate": {"pose": POSE, "reliability": RELIABILITY},
+    "triangulate_with_jacobian": {"pose": POSE, "jacobian": SCALED, "reliability": RELIABILITY},
+    "pose_hessian_diagonal": {"hessian_diagonal": SCALED, "reliability": RELIABILITY},
+    "pose_covariance": {"covariance": SCALED, "reliability": RELIABILITY},
+    "pose_bias": {"bias": SCALED, "reliability": RELIABILITY},
+    "triangulate_total": {"pose": POSE, "reliability": RELIABILITY},
     "triangulate_font_llagunes": {"pose": POSE},
     "angular_state_predict": {
         "bearings_next": ANGLE,
         "state_jacobian": SCALED,
         "noise_jacobian": SCALED,
-        "reliability": RELATIVE,
+        "reliability": RELIABILITY,
     },
     "pose_compose": {"pose_next": POSE, "state_jacobian": SCALED, "noise_jacobian": SCALED},
     "bearing_to_landmark": {"bearing": ANGLE, "jacobian": SCALED},
@@ -378,9 +383,15 @@ OUTPUTS = {
 """{function: {output: metric}}, the metric each output is compared with."""
 
 
-def output_error(metric, value, reference):
-    """Worst error of ``value`` against ``reference`` (both (n, size)) under ``metric``;
-    inf when anything is non-finite."""
+def layout_scale(landmarks):
+    """ℓ² (n,): the largest squared distance between two of the three landmarks (n, 6)."""
+    points = np.asarray(landmarks, dtype=float).reshape(-1, 3, 2)
+    return np.max([((points[:, i] - points[:, (i + 1) % 3]) ** 2).sum(-1) for i in range(3)], axis=0)
+
+
+def output_error(metric, value, reference, landmarks=None):
+    """Worst error of ``value`` against ``reference`` (both (n, size)) under ``metric``
+    (RELIABILITY needs the flat ``landmarks`` (n, 6)); inf when anything is non-finite."""
     value = np.asarray(value, dtype=float).reshape(len(reference), -1)
     reference = np.asarray(reference, dtype=float).reshape(len(reference), -1)
     difference = value - reference
@@ -393,6 +404,9 @@ def output_error(metric, value, reference):
         error = np.abs(difference) / np.abs(reference).max(axis=-1, keepdims=True)
     elif metric == RELATIVE:
         error = np.abs(value / reference - 1.0)
+    elif metric == RELIABILITY:
+        floor = 1.0 / layout_scale(landmarks)[:, None]
+        error = np.abs(difference) / np.maximum(reference, floor)
     else:
         raise ValueError(f"unknown metric {metric!r}")
     if not np.isfinite(error).all():
@@ -412,8 +426,9 @@ def compare(name, kernel, inputs):
     names = list(OUTPUTS[name])
     if len(got) != len(names):
         raise ValueError(f"{name}: kernel returned {len(got)} outputs, the model has {len(names)} ({names})")
+    landmarks = inputs[1] if any(m == RELIABILITY for m in OUTPUTS[name].values()) else None
     return {
-        output: output_error(OUTPUTS[name][output], value, reference)
+        output: output_error(OUTPUTS[name][output], value, reference, landmarks)
         for output, value, reference in zip(names, got, expected)
     }
 
@@ -509,7 +524,7 @@ _TRIANGULATION_TOLERANCES = {
     "hessian_diagonal": 5e-12,
     "covariance": 5e-12,
     "bias": 5e-12,
-    "reliability": 2e-9,
+    "reliability": 2e-12,
 }
 TOLERANCES = {
     name: {output: _TRIANGULATION_TOLERANCES[output] for output in OUTPUTS[name]}
@@ -529,7 +544,7 @@ TOLERANCES.update(
             "bearings_next": 1e-12,
             "state_jacobian": 1e-11,
             "noise_jacobian": 1e-12,
-            "reliability": 2e-9,
+            "reliability": 2e-12,
         },
         "pose_compose": {"pose_next": 1e-14, "state_jacobian": 1e-14, "noise_jacobian": 1e-14},
         "bearing_to_landmark": {"bearing": 1e-14, "jacobian": 1e-14},
@@ -550,10 +565,11 @@ Why these scales (measured: the worst over 3 × 20 000 samples per function, see
 * J, the Hessian diagonal, covariance and bias, 5e-12 of the sample's largest entry
   (measured 1.1e-13 … 3.3e-13): one more factor of the conditioning on each side; a
   1e-5 relative error in one Hessian row (tests/test_autodiff.py) is 1e6 × above.
-* Reliability 1/|D|, 2e-9 relative (measured 1.2e-10): |D| is a difference of products of
-  size ℓ⁴ that cancels towards the circle (at a 15 % margin, |D| ≈ 0.1 ℓ⁴ … so
-  ≈ 1e-14/1e-4 relative at worst), and the model's circumcentres divide by the triangle
-  (Li, Lj, p), which is thin when the robot is nearly in line with two landmarks.
+* Reliability 1/|D|, 2e-12 (RELIABILITY: relative, absolute in units of 1/ℓ² below
+  1/ℓ²; measured 7e-14 over 6 × 20 000): |D| is a difference of products of size ℓ⁴ that
+  cancels towards the circle, and the model's circumcentres divide by thin triangles
+  when the robot is nearly in line with two landmarks, where 1/|D| → 0 (plain relative
+  errors reach 1e-10 there, on both sides, against an mpmath reference).
 * Angular state: θ' 1e-12 rad (measured 1.2e-14: the triangulated position error
   ≲ 3e-13 m enters times |Δ|/d² ≲ 0.05), F 1e-11 (measured 3.3e-13, it carries J), G and
   θ' 1e-12 (measured 2.4e-14).
