@@ -336,6 +336,17 @@ def test_printing_check_detects_transposed_jacobian(monkeypatch):
     assert rows[2].passed
 
 
+def test_printing_check_detects_a_heading_off_by_a_microradian(monkeypatch):
+    original = triangulation.triangulate_with_jacobian
+
+    def shifted(bearings, landmarks):
+        pose, jacobian, reliability = original(bearings, landmarks)
+        return pose + [0.0, 0.0, 1e-6], jacobian, reliability
+
+    monkeypatch.setattr(triangulation, "triangulate_with_jacobian", shifted)
+    assert not sc.autodiff_checks(samples=200, seed=SEED)[0].passed
+
+
 def test_printing_check_detects_wrong_hessian(monkeypatch):
     original = triangulation.pose_hessian_diagonal
 

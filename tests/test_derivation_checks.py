@@ -177,3 +177,62 @@ def test_verify_exit_code_on_a_failed_row(monkeypatch, capsys):
     out, err = capsys.readouterr()
     assert status == 1
     assert "seed 7" in out and "failed" in err
+
+
+# ---- every row fails a realistic defect (the collinear, Monte Carlo and FD-Jacobian ones above) ----
+
+
+def test_hessian_fd_detects_mislabelled_columns(monkeypatch):
+    real = generated.pose_hessian_diagonal
+
+    def rotated(*args):  # ∂²/∂θk² filed under the wrong k
+        hessian, reliability = real(*args)
+        return hessian[..., [1, 2, 0]], reliability
+
+    monkeypatch.setattr(generated, "pose_hessian_diagonal", rotated)
+    assert not checks.check_hessian_fd(np.random.default_rng(SEED), 300).passed
+
+
+@pytest.mark.parametrize("defect", ["sigma not squared", "bias without the half"])
+def test_moments_algebra_detects_a_wrong_moment(monkeypatch, defect):
+    if defect == "sigma not squared":
+        real = generated.pose_covariance
+
+        def wrong(bearings, landmarks, sigma):
+            _, jacobian, reliability = generated.triangulate_with_jacobian(bearings, landmarks)
+            return np.einsum("nik,nk,njk->nij", jacobian, sigma, jacobian), reliability
+
+        monkeypatch.setattr(generated, "pose_covariance", wrong)
+    else:
+        real = generated.pose_bias
+
+        def wrong(*args):
+            bias, reliability = real(*args)
+            return 2 * bias, reliability
+
+        monkeypatch.setattr(generated, "pose_bias", wrong)
+    assert not checks.check_moments_algebra(np.random.default_rng(SEED), 300).passed
+
+
+def test_round_trip_detects_swapped_landmarks(monkeypatch):
+    real = checks.triangulate
+
+    def swapped(bearings, landmarks):  # bearings 1 and 2 read for the other landmark
+        return real(bearings[..., [1, 0, 2]], landmarks)
+
+    monkeypatch.setattr(checks, "triangulate", swapped)
+    assert not checks.check_round_trip(np.random.default_rng(SEED), 300).passed
+
+
+@pytest.mark.parametrize("form", ["triangulate_total", "triangulate_font_llagunes"])
+def test_forms_agree_detects_a_form_with_its_landmarks_reversed(monkeypatch, form):
+    real = getattr(generated, form)
+
+    def reversed_landmarks(bearings, landmarks):  # L1 and L3 exchanged, bearings not
+        return real(bearings, landmarks[..., [4, 5, 2, 3, 0, 1]])
+
+    monkeypatch.setattr(generated, form, reversed_landmarks)
+    rows = {row.name: row for row in checks.check_forms_agree(np.random.default_rng(SEED), 300)}
+    name = "ToTal form vs homogeneous" if form == "triangulate_total" else "Eq. A.7 form vs homogeneous"
+    assert not rows[name].passed
+    assert all(row.passed for key, row in rows.items() if key != name)

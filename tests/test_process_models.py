@@ -152,6 +152,9 @@ def test_noise_jacobian_with_a_swapped_column_fails(monkeypatch):
         "angular-state G vs central FD of θ'"
     ].passed
     assert not _model_row("angular_state_predict", "noise_jacobian", 300).passed
+    assert not _by_name(cm.process_model_autodiff_checks(300, SEED))[
+        "printing: angular-state G vs AD of the converted sympy θ'"
+    ].passed
 
 
 def test_casadi_model_differentiates_through_the_triangulation():
@@ -387,3 +390,46 @@ def test_prediction_without_displacement_has_f_exactly_identity():
         distances = np.hypot(landmarks[0::2] - pose[0], landmarks[1::2] - pose[1])
         expected = np.stack([np.sin(bearings) / distances, -np.cos(bearings) / distances, -np.ones(3)], -1)
         assert np.abs(noise_jacobian.reshape(3, 3) - expected).max() <= 1e-12
+
+
+# ---- every process-model row fails a realistic defect (besides the ones above) ----
+
+
+def test_geometry_row_detects_a_heading_change_of_the_wrong_sign(monkeypatch):
+    real = generated_angular_state.angular_state_predict
+
+    def wrong_sign(bearings, landmarks, delta):
+        return real(bearings, landmarks, delta * np.array([1.0, 1.0, -1.0]))
+
+    monkeypatch.setattr(generated_angular_state, "angular_state_predict", wrong_sign)
+    rows = _by_name(checks.check_angular_state_predict(np.random.default_rng(SEED), 300))
+    assert not rows["angular-state θ' vs bearings from pose ⊕ Δ"].passed
+    assert not _model_row("angular_state_predict", "bearings_next", 300).passed
+    assert not _by_name(cm.process_model_autodiff_checks(300, SEED))[
+        "printing: angular-state θ' vs the converted sympy model"
+    ].passed
+
+
+def test_transposed_noise_jacobian_fails(monkeypatch):
+    real = generated_pose_ekf.pose_compose
+
+    def transposed(*args):
+        pose, state_jacobian, noise_jacobian = real(*args)
+        return pose, state_jacobian, np.swapaxes(noise_jacobian, -1, -2)
+
+    monkeypatch.setattr(generated_pose_ekf, "pose_compose", transposed)
+    rows = _by_name(checks.check_pose_ekf_fd(np.random.default_rng(SEED), 300))
+    assert not rows["pose ⊕ Δ noise Jacobian vs central FD"].passed
+    assert rows["pose ⊕ Δ state Jacobian vs central FD"].passed
+    assert not _model_row("pose_compose", "noise_jacobian", 300).passed
+
+
+def test_kinematics_round_trip_detects_wheels_out_of_order(monkeypatch):
+    real = generated_omniwheel.omniwheel_twist
+
+    def reordered(rates, geometry):  # wheels 2 and 3 exchanged
+        return real(rates[..., [0, 2, 1]], geometry)
+
+    monkeypatch.setattr(generated_omniwheel, "omniwheel_twist", reordered)
+    assert not checks.check_omniwheel_kinematics_inverse(np.random.default_rng(SEED), 300).passed
+    assert not _model_row("omniwheel_twist", "twist", 300).passed

@@ -388,6 +388,21 @@ def _random_displacements(rng, samples):
     return rng.normal(0.0, ODOMETRY_SIGMA, (samples, 3))
 
 
+def compose(pose, delta):
+    """pose ⊕ Δ in numpy, written here (not the generated pose_compose): the position moves
+    by R(ψ)·(Δx, Δy), the heading by Δψ (unwrapped)."""
+    pose, delta = np.asarray(pose, dtype=float), np.asarray(delta, dtype=float)
+    c, s = np.cos(pose[..., 2]), np.sin(pose[..., 2])
+    return np.stack(
+        [
+            pose[..., 0] + c * delta[..., 0] - s * delta[..., 1],
+            pose[..., 1] + s * delta[..., 0] + c * delta[..., 1],
+            pose[..., 2] + delta[..., 2],
+        ],
+        axis=-1,
+    )
+
+
 def _unwrapped_near(nominal, angles):
     """angles shifted by multiples of 2π to lie within π of nominal: a smooth function of
     the input wherever the wrapped one is continuous (never differentiate the wrap)."""
@@ -397,8 +412,8 @@ def _unwrapped_near(nominal, angles):
 def check_angular_state_predict(rng, samples, bearing_step=5e-5, delta_step=3e-4):
     """Angular-state prediction: geometry, and F, G against fourth-order central differences.
 
-    Geometry: θ' must equal the bearings seen from pose ⊕ Δ (generated pose_compose,
-    bearings_from_pose), compared through the wrapped difference (rad). Both sides are
+    Geometry: θ' must equal the bearings seen from pose ⊕ Δ (``compose``, numpy written
+    here, and bearings_from_pose), compared through the wrapped difference (rad). Both sides are
     ≲ 30 flops of well-conditioned atan2 plus the triangulated distance; the position
     error of the triangulation (≲ 1e-13 m at a 15 % margin from the circle) enters
     multiplied by ∂θ'/∂d = O(|Δ|/d²) ≲ 1: tolerance 1e-12 (measured ~3e-15).
@@ -424,7 +439,7 @@ def check_angular_state_predict(rng, samples, bearing_step=5e-5, delta_step=3e-4
     flat, delta = _flat(landmarks), _random_displacements(rng, samples)
     predicted, state_jacobian, noise_jacobian, _ = generated_angular_state.angular_state_predict(bearings, flat, delta)
 
-    moved, _, _ = generated_pose_ekf.pose_compose(poses, delta)
+    moved = compose(poses, delta)
     geometric = bearings_from_pose(moved, landmarks)
     geometry_worst = float(np.abs(wrap_angle(predicted - geometric)).max())
 
@@ -634,7 +649,7 @@ def check_omniwheel_integration(rng, samples):
     below (|c|^48/48!)·|(a, b)| ≈ 0; rounding of the 24-term sum ≲ 24ε ≈ 2.7e-15, the
     numpy solve and the generated Δ a few ε more: bound ≈ 5e-15 (measured 1.3e-15). The
     composition of two half steps (generated pose_compose) is exact for the SE(2)
-    exponential; rounding a few ε (measured 6.4e-16). Errors in the units (Δx, Δy, R·Δψ)
+    exponential (``compose``, numpy); rounding a few ε (measured 6.4e-16). Errors in the units (Δx, Δy, R·Δψ)
     relative to max(|a|, |b|, R|c|): tolerance 2e-14 for both.
     """
     increments, geometry = omniwheel_inputs(rng, samples)
@@ -657,7 +672,7 @@ def check_omniwheel_integration(rng, samples):
     worst_quadrature = _per_sample((delta - integrated) * units, scale)
 
     half, _, _ = generated_omniwheel.omniwheel_displacement(increments / 2, geometry, noise)
-    composed, _, _ = generated_pose_ekf.pose_compose(half, half)  # half read as a pose
+    composed = compose(half, half)  # half read as a pose
     worst_composition = _per_sample(pose_error(composed, delta) * units, scale)
     return [
         CheckRow("omniwheel Δ vs Gauss-Legendre integral of the twist", samples, worst_quadrature, 2e-14),
