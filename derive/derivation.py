@@ -85,6 +85,7 @@ def compute_triangulate():
         position,
         in_place="bearings",
         checked=CHECKED_DEFAULT_EPSILON,
+        casadi=True,
     )
 
 
@@ -144,6 +145,7 @@ def compute_pose_covariance():
         position + jacobian_definitions,
         in_place="bearings",
         checked=CHECKED_WITH_SIGMA,
+        casadi=True,
     )
 
 
@@ -163,6 +165,7 @@ def compute_pose_bias():
         position + jacobian_definitions,
         in_place="bearings",
         checked=CHECKED_WITH_SIGMA,
+        casadi=True,
     )
 
 
@@ -177,6 +180,7 @@ def compute_triangulate_total():
             output("pose", (3,), POSE_DOC, tri.wrapped_pose(position, b, lm)),
             output("reliability", (), RELIABILITY_DOC, Fabs(1 / det)),
         ),
+        casadi=True,
     )
 
 
@@ -188,6 +192,7 @@ def compute_triangulate_font_llagunes():
         "The paper's Eq. A.7 (singular where the robot is on the normal to L2L3 at L2).",
         (BEARINGS, LANDMARKS),
         (output("pose", (3,), POSE_DOC, tri.wrapped_pose(position, b, lm)),),
+        casadi=True,
     )
 
 
@@ -290,6 +295,7 @@ def compute_omniwheel_twist():
         "Forward kinematics: (u, v, ω) = r·M⁻¹·φ̇.",
         (WHEEL_RATES, GEOMETRY),
         (output("twist", (3,), TWIST.doc, twist),),
+        casadi=True,
     )
 
 
@@ -302,6 +308,7 @@ def compute_omniwheel_wheel_rates():
         "Inverse kinematics: φ̇ = M·(u, v, ω)/r, rows of M [−sin αj, cos αj, R].",
         (TWIST, GEOMETRY),
         (output("wheel_rates", (3,), WHEEL_RATES.doc, rates),),
+        casadi=True,
     )
 
 

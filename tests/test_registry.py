@@ -12,6 +12,7 @@ from cbuild import REPO, compiler
 
 from anglestate.derive import codegen, derivation
 from anglestate.generated.py import registry
+from anglestate.verify import casadi_models
 from anglestate.verify import registry_checks as rc
 
 KERNELS = {name: registry.kernel(name) for name in registry.FUNCTIONS}
@@ -39,6 +40,10 @@ def test_the_registry_lists_every_spec_with_its_declarations():
             spec.casadi,
             len(spec.derivatives),
         )
+
+
+def test_the_casadi_models_are_those_the_registry_declares():
+    assert set(casadi_models.MODELS) == {name for name, f in registry.FUNCTIONS.items() if f.casadi}
 
 
 @pytest.mark.parametrize("item", DERIVATIVES, ids=_id)

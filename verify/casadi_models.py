@@ -582,13 +582,12 @@ Why these scales (measured: the worst over 3 × 20 000 samples per function, see
 def check_rows(rng, samples, names=None, kernels=None):
     """One CheckRow per (function, output): the generated NumPy kernel (or ``kernels[name]``)
     against its independent casadi model on ``sample_inputs``; the row names the reference."""
-    from ..generated.py import angular_state, omniwheel, pose_ekf, triangulation
+    from ..generated.py import registry
     from .checks import CheckRow
 
-    modules = (triangulation, angular_state, pose_ekf, omniwheel)
     rows = []
-    for name in names or MODELS:
-        kernel = (kernels or {}).get(name) or next(getattr(m, name) for m in modules if hasattr(m, name))
+    for name in names or [n for n, f in registry.FUNCTIONS.items() if f.casadi]:
+        kernel = (kernels or {}).get(name) or registry.kernel(name)
         errors = compare(name, kernel, sample_inputs(name, rng, samples))
         for output, worst in errors.items():
             rows.append(

@@ -730,6 +730,13 @@ def run_all(samples=2000, seed=DEFAULT_SEED, monte_carlo=1_000_000, configuratio
     else:
         rows += sympy_casadi.autodiff_checks(samples, printing_seed)
         rows += sympy_casadi.process_model_autodiff_checks(samples, printing_seed + 1)
+    # Every derivative a spec declares in the registry, against central differences.
+    from ..generated.py import registry
+    from . import registry_checks
+
+    kernels = {name: registry.kernel(name) for name in registry.FUNCTIONS}
+    registry_rng = np.random.default_rng(int(rng.integers(2**31)))
+    rows += registry_checks.derivative_rows(registry.FUNCTIONS, kernels, registry_rng, samples)
     return rows
 
 

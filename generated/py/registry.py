@@ -87,7 +87,7 @@ FUNCTIONS = {
         ),
         derivatives=(
         ),
-        casadi=False,
+        casadi=True,
     ),
     "triangulate_with_jacobian": Function(
         name="triangulate_with_jacobian",
@@ -147,7 +147,7 @@ FUNCTIONS = {
         ),
         derivatives=(
         ),
-        casadi=False,
+        casadi=True,
     ),
     "pose_bias": Function(
         name="pose_bias",
@@ -168,7 +168,7 @@ FUNCTIONS = {
         ),
         derivatives=(
         ),
-        casadi=False,
+        casadi=True,
     ),
     "triangulate_total": Function(
         name="triangulate_total",
@@ -183,7 +183,7 @@ FUNCTIONS = {
         checked=None,
         derivatives=(
         ),
-        casadi=False,
+        casadi=True,
     ),
     "triangulate_font_llagunes": Function(
         name="triangulate_font_llagunes",
@@ -197,7 +197,7 @@ FUNCTIONS = {
         checked=None,
         derivatives=(
         ),
-        casadi=False,
+        casadi=True,
     ),
     "angular_state_predict": Function(
         name="angular_state_predict",
@@ -281,7 +281,7 @@ FUNCTIONS = {
         checked=None,
         derivatives=(
         ),
-        casadi=False,
+        casadi=True,
     ),
     "omniwheel_wheel_rates": Function(
         name="omniwheel_wheel_rates",
@@ -295,7 +295,7 @@ FUNCTIONS = {
         checked=None,
         derivatives=(
         ),
-        casadi=False,
+        casadi=True,
     ),
 }
 
