@@ -7,16 +7,17 @@ Groups (``--only`` picks some):
   numpy    runtime triangulate, triangulate_with_jacobian, pose_covariance against a plain
            NumPy ToTal (bench/numpy_total.py), and the peak memory of each call.
   filters  Python predict + update per step of both filters; the C angular-state filter.
-  generate `anglestate generate` wall time.
+  generate `anglestate generate --check` as a command, cold and warm, beside the generator of
+           4487cff (before the cache, issue 17); the cold run in process.
   ops      op counts per generated function before/after CSE; casadi's and SymForce's.
 
 Every timing group runs its baseline and candidates alternately in one process.
 """
 
 import argparse
+import contextlib
 import platform
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -216,38 +217,70 @@ def bench_filters(sizes):
 
 
 def bench_generate(sizes):
+    """`anglestate generate --check` as a command, cold (an empty cache folder each run) and
+    warm (nothing changed), beside the generator of generate_bench.BASELINE (before
+    issue 17) run the same way, alternately in the same rounds; and the cold run in
+    process."""
     from ..derive import generate
+    from . import generate_bench as gb
+
+    rounds = sizes["generate_rounds"]
+    cli = ["-m", "anglestate.cli", "generate", "--check"]
+    entry_point = ["-m", "anglestate.derive.generate", "--check"]
+    statuses = {}
+
+    def timed(name, function):
+        def run():
+            statuses.setdefault(name, set()).add(function())
+
+        return name, run
 
     rows = []
-    samples = []
-    for _ in range(sizes["generate_rounds"]):
-        diff, _, seconds = generate.run(generate.GENERATED_ROOT, check=True)
-        samples.append(seconds)
+    with contextlib.ExitStack() as stack:
+        fresh = stack.enter_context(gb.empty_cache())
+        warm = fresh()
+        gb.command(cli, cache=warm)()  # fills the warm cache (and compiles what is not yet)
+        candidates = [
+            timed("cold", lambda: gb.command(cli, cache=fresh())()),
+            timed("cold --jobs 1", lambda: gb.command(cli + ["--jobs", "1"], cache=fresh())()),
+            timed("warm", gb.command(cli, cache=warm)),
+            timed("warm, python -m anglestate.derive.generate", gb.command(entry_point, cache=warm)),
+        ]
+        baseline = f"cold, baseline {gb.BASELINE}"
+        try:
+            path = stack.enter_context(gb.baseline_path())
+            folder = stack.enter_context(tempfile.TemporaryDirectory(prefix="anglestate-baseline-cwd-"))
+            candidates.insert(0, timed(baseline, gb.command(entry_point, python_path=path, cwd=folder)))
+        except gb.Unavailable as error:
+            rows.append(_skipped(f"generate {baseline}", f"{error}; the other generate rows have no ratio"))
+        samples = alternate(candidates, rounds)
+    notes = {
+        baseline: f"python -m anglestate.derive.generate --check of {gb.BASELINE}'s derive/ and templates/",
+        "cold": "anglestate generate --check, an empty cache folder each run (derive, CSE, print, render, write it)",
+        "cold --jobs 1": "the same, rendering in one process",
+        "warm": "anglestate generate --check, nothing changed since the cache was written",
+        "warm, python -m anglestate.derive.generate": "the same without the CLI (which imports numpy)",
+    }
+    for name, codes in statuses.items():
+        if codes != {0}:
+            notes[name] += f"; exit {sorted(codes)}: generated/ is STALE or the run failed"
+    goals = {"cold": "ratio <= 0.33", "warm": "ratio <= 0.1"}
+    rows.extend(rows_from_samples(samples, "s", baseline=baseline, goals=goals, notes=notes, prefix="generate "))
+    in_process = []
+    for _ in range(rounds):
+        diff, _, seconds = generate.run(generate.GENERATED_ROOT, check=True, use_cache=False)
+        in_process.append(seconds)
     rows.append(
         Row(
             "generate (in process)",
             "s",
-            statistics.median(samples),
-            min(samples),
-            max(samples),
+            statistics.median(in_process),
+            min(in_process),
+            max(in_process),
             goal="median < 5",
-            note="derive.generate.run(check=True): derive, CSE, print, render, compare"
+            note="derive.generate.run(check=True, use_cache=False): derive, CSE, print, render, compare"
             + ("; generated/ is STALE" if diff else ""),
         ).check_goal()
-    )
-    start = time.perf_counter()
-    result = subprocess.run(
-        [sys.executable, "-m", "anglestate.runtime.cli", "generate", "--check"], capture_output=True, text=True
-    )
-    wall = time.perf_counter() - start
-    rows.append(
-        constant_row(
-            "anglestate generate --check (wall)",
-            "s",
-            wall,
-            goal="median < 5",
-            note=f"new process, imports included; exit {result.returncode}",
-        )
     )
     return rows
 

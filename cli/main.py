@@ -23,7 +23,7 @@ def cmd_generate(args):
     from ..derive import generate
 
     root = Path(args.output) if args.output else generate.GENERATED_ROOT
-    diff, count, seconds = generate.run(root, check=args.check)
+    diff, count, seconds = generate.run(root, check=args.check, jobs=args.jobs, use_cache=not args.no_cache)
     if args.check:
         if diff:
             sys.stdout.write(diff)
@@ -174,6 +174,14 @@ def build_parser():
         "--check", action="store_true", help="write nothing; exit 1 with a unified diff when generated/ is stale"
     )
     gen.add_argument("--output", metavar="DIR", help="generate into DIR instead of generated/")
+    gen.add_argument(
+        "--jobs", type=_positive_int, metavar="N", help="processes that render modules (default: one per processor)"
+    )
+    gen.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="neither read nor write the cache (~/.cache/anglestate, $ANGLESTATE_CACHE_DIR)",
+    )
     gen.set_defaults(func=cmd_generate)
     err = sub.add_parser(
         "errormap",

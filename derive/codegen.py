@@ -7,14 +7,13 @@ into a {relative path: text} map. Nothing here knows any model.
 """
 
 import dataclasses
-import difflib
 from importlib import resources
-from pathlib import Path
 
 import jinja2
 import sympy as sp
 
 from . import in_place
+from .files import stale_diff, write_files  # noqa: F401  (they moved to files.py, which needs no sympy)
 from .functions import SinCos
 from .printers import CExpressionPrinter, NumpyExpressionPrinter
 
@@ -453,60 +452,25 @@ def render_module(module, environment):
     return files
 
 
-def generate_files(modules, static_templates, constants=None):
+def render_modules(modules, environment):
+    """[render_module(module, environment) for each module]: the default of generate_files."""
+    return [render_module(module, environment) for module in modules]
+
+
+def generate_files(modules, static_templates, constants=None, render=render_modules):
     """Render every module and every static template ({template: path}) into a path map.
 
     ``constants`` ({name: value}) are visible to every template (the numbers of the
-    hand-written helpers in a static template, say)."""
+    hand-written helpers in a static template, say). ``render(modules, environment)``
+    returns the {path: text} of each module: render_modules, or derive/generate.py's
+    cached and parallel equivalent."""
     environment = _environment()
     environment.globals.update(constants or {})
     files = {}
-    for module in modules:
-        files.update(render_module(module, environment))
+    for rendered in render(modules, environment):
+        files.update(rendered)
     for template, path in static_templates.items():
         files[path] = environment.get_template(template).render(
             modules=modules, template=template, source=BANNER_SOURCE, regenerate=REGENERATE
         )
     return dict(sorted(files.items()))
-
-
-def _existing_files(root):
-    root = Path(root)
-    if not root.is_dir():
-        return {}
-    return {
-        p.relative_to(root).as_posix(): p.read_text(encoding="utf-8")
-        for p in sorted(root.rglob("*"))
-        if p.is_file() and "__pycache__" not in p.parts
-    }
-
-
-def stale_diff(files, root):
-    """Unified diff between the generated files and what is in root ('' when identical)."""
-    existing = _existing_files(root)
-    chunks = []
-    for path in sorted(set(files) | set(existing)):
-        old, new = existing.get(path), files.get(path)
-        if old == new:
-            continue
-        chunks.extend(
-            difflib.unified_diff(
-                [] if old is None else old.splitlines(keepends=True),
-                [] if new is None else new.splitlines(keepends=True),
-                fromfile=f"{path} (on disk)" if old is not None else "/dev/null",
-                tofile=f"{path} (regenerated)" if new is not None else "/dev/null",
-            )
-        )
-    return "".join(chunks)
-
-
-def write_files(files, root):
-    """Write the files under root and remove files there that are no longer generated."""
-    root = Path(root)
-    for path in set(_existing_files(root)) - set(files):
-        (root / path).unlink()
-    for path, text in files.items():
-        target = root / path
-        target.parent.mkdir(parents=True, exist_ok=True)
-        if not target.exists() or target.read_text(encoding="utf-8") != text:
-            target.write_text(text, encoding="utf-8")

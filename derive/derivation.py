@@ -318,8 +318,9 @@ STATIC_TEMPLATES = {
 }
 
 
-def generate():
-    """{path relative to generated/: text} for everything anglestate generates."""
+def generate(**options):
+    """{path relative to generated/: text} for everything anglestate generates; ``options``
+    go to generate_files (``render``: derive/generate.py's cached, parallel rendering)."""
     return generate_files(
         modules(),
         STATIC_TEMPLATES,
@@ -328,4 +329,5 @@ def generate():
             "wrap_angle": in_place.WRAP_ANGLE,
             "sin_cos_tangent": in_place.SIN_COS_TANGENT,
         },
+        **options,
     )

@@ -1,5 +1,6 @@
 """generated/ is up to date, deterministic, and `anglestate generate --check` catches drift."""
 
+import ast
 import os
 import shutil
 import subprocess
@@ -29,17 +30,40 @@ def test_regenerating_into_an_empty_folder_gives_the_same_bytes(files, repo, tmp
         assert (tmp_path / path).read_bytes() == (repo / "generated" / path).read_bytes(), path
 
 
-def _generate_in_subprocess(out, seed):
-    env = dict(os.environ, PYTHONHASHSEED=str(seed))
-    code = "import sys, pathlib; from anglestate.derive import generate; generate.run(pathlib.Path(sys.argv[1]))"
-    subprocess.run([sys.executable, "-c", code, str(out)], check=True, env=env)
-    return {p.relative_to(out).as_posix(): p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+def _generate_in_subprocess(out, seed, jobs, cache):
+    """{path: bytes} generated into out by a new process, and its run's details."""
+    env = dict(os.environ, PYTHONHASHSEED=str(seed), ANGLESTATE_CACHE_DIR=str(cache or ""))
+    code = (
+        "import sys, pathlib; from anglestate.derive import generate; details = {}; "
+        "generate.run(pathlib.Path(sys.argv[1]), jobs=int(sys.argv[2]), use_cache=sys.argv[3] == 'cache', "
+        "details=details); print(details)"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code, str(out), str(jobs), "cache" if cache else "no-cache"],
+        check=True,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    files = {p.relative_to(out).as_posix(): p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+    return files, ast.literal_eval(result.stdout)
 
 
-def test_output_does_not_depend_on_hash_seed(tmp_path):
-    first = _generate_in_subprocess(tmp_path / "a", 1)
-    second = _generate_in_subprocess(tmp_path / "b", 4242)
-    assert first == second
+def test_output_does_not_depend_on_hash_seed_jobs_or_cache(repo, tmp_path):
+    """Byte-identical output with another hash seed, one process or two, no cache, a cold
+    cache, and module entries written by another process (whose keys must not depend on
+    the hash seed either: all four modules come from them)."""
+    cache = tmp_path / "cache"
+    first, details = _generate_in_subprocess(tmp_path / "a", 1, 1, None)
+    assert details["cache"] == "off" and details["modules rendered"] == details["modules"]
+    second, details = _generate_in_subprocess(tmp_path / "b", 4242, 2, cache)
+    assert details["cache"] == "miss" and details["modules rendered"] == details["modules"]
+    for entry in (cache / "generate").glob("run-*.json"):
+        entry.unlink()
+    third, details = _generate_in_subprocess(tmp_path / "c", 77, 2, cache)
+    assert details["cache"] == "miss" and details["modules rendered"] == 0
+    assert first == second == third
+    assert first == {path: (repo / "generated" / path).read_bytes() for path in first}
 
 
 def test_check_reports_a_stale_file_with_a_diff(repo, tmp_path):
