@@ -236,18 +236,20 @@ def bench_generate(sizes):
         return name, run
 
     rows = []
+    baseline = f"cold, baseline {gb.BASELINE}"
     with contextlib.ExitStack() as stack:
         fresh = stack.enter_context(gb.empty_cache())
         warm = fresh()
-        gb.command(cli, cache=warm)()  # fills the warm cache (and compiles what is not yet)
+        gb.command(entry_point, cache=warm)()  # fills the warm cache (and compiles what is not yet)
         candidates = [
-            timed("cold", lambda: gb.command(cli, cache=fresh())()),
-            timed("cold --jobs 1", lambda: gb.command(cli + ["--jobs", "1"], cache=fresh())()),
-            timed("warm", gb.command(cli, cache=warm)),
-            timed("warm, python -m anglestate.derive.generate", gb.command(entry_point, cache=warm)),
+            timed("cold", lambda: gb.command(entry_point, cache=fresh())()),
+            timed("cold --jobs 1", lambda: gb.command(entry_point + ["--jobs", "1"], cache=fresh())()),
+            timed("warm", gb.command(entry_point, cache=warm)),
+            timed("warm, anglestate generate --check", gb.command(cli, cache=warm)),
         ]
-        baseline = f"cold, baseline {gb.BASELINE}"
         try:
+            if not sizes.get("generate_baseline", True):
+                raise gb.Unavailable("not run at these sizes")
             path = stack.enter_context(gb.baseline_path())
             folder = stack.enter_context(tempfile.TemporaryDirectory(prefix="anglestate-baseline-cwd-"))
             candidates.insert(0, timed(baseline, gb.command(entry_point, python_path=path, cwd=folder)))
@@ -256,15 +258,16 @@ def bench_generate(sizes):
         samples = alternate(candidates, rounds)
     notes = {
         baseline: f"python -m anglestate.derive.generate --check of {gb.BASELINE}'s derive/ and templates/",
-        "cold": "anglestate generate --check, an empty cache folder each run (derive, CSE, print, render, write it)",
+        "cold": "python -m anglestate.derive.generate --check, an empty cache folder each run"
+        " (derive, CSE, print, render, write the cache)",
         "cold --jobs 1": "the same, rendering in one process",
-        "warm": "anglestate generate --check, nothing changed since the cache was written",
-        "warm, python -m anglestate.derive.generate": "the same without the CLI (which imports numpy)",
+        "warm": "python -m anglestate.derive.generate --check, nothing changed since the cache was written",
+        "warm, anglestate generate --check": "the same through the CLI (whose parser imports numpy)",
     }
     for name, codes in statuses.items():
         if codes != {0}:
             notes[name] += f"; exit {sorted(codes)}: generated/ is STALE or the run failed"
-    goals = {"cold": "ratio <= 0.33", "warm": "ratio <= 0.1"}
+    goals = {"cold": "ratio <= 0.33", "warm": "ratio <= 0.1", "warm, anglestate generate --check": "ratio <= 0.1"}
     rows.extend(rows_from_samples(samples, "s", baseline=baseline, goals=goals, notes=notes, prefix="generate "))
     in_process = []
     for _ in range(rounds):

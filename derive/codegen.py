@@ -188,10 +188,21 @@ def _live(statements, outputs):
     return live[::-1]
 
 
+_MINUS_SIGN = {}  # could_extract_minus_sign of terms: an Add's sorts its terms, and terms recur
+
+
+def _extracts_minus_sign(term):
+    try:
+        return _MINUS_SIGN[term]
+    except KeyError:
+        value = _MINUS_SIGN[term] = term.could_extract_minus_sign()
+        return value
+
+
 def _negative_terms(expr):
     """(negative, positive) term counts of an Add, or of a one-term expression."""
     terms = expr.args if expr.is_Add else (expr,)
-    negative = sum(1 for t in terms if t.could_extract_minus_sign())
+    negative = sum(1 for t in terms if _extracts_minus_sign(t))
     return negative, len(terms) - negative
 
 
@@ -202,12 +213,22 @@ def _mostly_negative(expr):
     return negative > positive
 
 
-def normalize_signs(expr):
+def normalize_signs(expr, memo=None):
     """Pull the sign out of mostly negative sums inside products and integer powers:
-    a*(-b - c) -> -a*(b + c), 1/(-b - c) -> -1/(b + c). Exact (negation is exact)."""
+    a*(-b - c) -> -a*(b + c), 1/(-b - c) -> -1/(b + c). Exact (negation is exact).
+
+    ``memo`` ({expr: result}) shares the work between the statements of a function; an
+    expression none of whose arguments changes is returned as it is, not rebuilt (sympy
+    guarantees expr.func(*expr.args) == expr)."""
     if expr.is_Atom:
         return expr
-    args = [normalize_signs(a) for a in expr.args]
+    memo = {} if memo is None else memo
+    try:
+        return memo[expr]
+    except KeyError:
+        pass
+    args = [normalize_signs(a, memo) for a in expr.args]
+    unchanged = all(a is b for a, b in zip(args, expr.args))
     if expr.is_Mul:
         sign, factors = 1, []
         for a in args:
@@ -217,10 +238,14 @@ def normalize_signs(expr):
                 a = sp.Pow(-a.base, a.exp)
                 sign = -sign if int(a.exp) % 2 else sign
             factors.append(a)
-        return sign * sp.Mul(*factors)
-    if expr.is_Pow and expr.exp.is_Integer and _mostly_negative(args[0]):
-        return (-1) ** (int(expr.exp) % 2) * sp.Pow(-args[0], expr.exp)
-    return expr.func(*args)
+        unchanged = unchanged and sign == 1 and all(a is b for a, b in zip(factors, expr.args))
+        result = expr if unchanged else sign * sp.Mul(*factors)
+    elif expr.is_Pow and expr.exp.is_Integer and _mostly_negative(args[0]):
+        result = (-1) ** (int(expr.exp) % 2) * sp.Pow(-args[0], expr.exp)
+    else:
+        result = expr if unchanged else expr.func(*args)
+    memo[expr] = result
+    return result
 
 
 def fold_signs(statements, outputs, renamable):
@@ -236,9 +261,9 @@ def fold_signs(statements, outputs, renamable):
 
     Returns (statements, outputs).
     """
-    substitutions, folded = {}, []
+    substitutions, folded, memo = {}, [], {}
     for sym, expr in statements:
-        expr = normalize_signs(expr.xreplace(substitutions))
+        expr = normalize_signs(expr.xreplace(substitutions), memo)
         if sym in renamable:
             negated = -expr
             if expr.is_Symbol or negated.is_Symbol or expr.is_Number:
@@ -249,7 +274,7 @@ def fold_signs(statements, outputs, renamable):
                 expr = negated
                 substitutions[sym] = -sym
         folded.append((sym, expr))
-    return folded, [normalize_signs(e.xreplace(substitutions)) for e in outputs]
+    return folded, [normalize_signs(e.xreplace(substitutions), memo) for e in outputs]
 
 
 def _trig_calls(expressions):

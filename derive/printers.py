@@ -42,6 +42,20 @@ class _ExpandedPowers:
     sqrt_name = ""
     backend = 0  # index into FUNCTIONS values
 
+    def doprint(self, expr, assign_to=None):
+        """The code of expr, memoized per printer: render_module prints each module's specs
+        with one printer, and the specs of a module share their stages (the triangulation's
+        position and J), so ~40 % of the statements recur. doprint starts from empty state,
+        so its text is a function of the expression alone."""
+        if assign_to is not None:
+            return super().doprint(expr, assign_to)
+        memo = self.__dict__.setdefault("_printed", {})
+        try:
+            return memo[expr]
+        except KeyError:
+            text = memo[expr] = super().doprint(expr)
+            return text
+
     def _print_Pow(self, expr):
         base, exp = expr.args
         if exp == sp.Rational(1, 2):

@@ -23,6 +23,7 @@ TINY = dict(
     cfilter_steps=100,
     cfilter_passes=1,
     generate_rounds=1,
+    generate_baseline=False,  # the generate rows without the baseline's cold run (bench/generate_bench.py)
     memory_n=500,
 )
 
