@@ -35,6 +35,23 @@ FUNCTIONS = {
 }
 
 
+_ORDERED_TERMS = {}
+
+
+def _ordered_terms(printer, expr, order):
+    """printer._as_ordered_terms(expr, order), computed once for both backends: sorting
+    the terms of a sum by their sort keys is most of the cost of printing it."""
+    order = order or printer.order
+    if order in ("old", "none"):
+        return printer._as_ordered_terms(expr, order=order)
+    key = (expr, order)
+    try:
+        return list(_ORDERED_TERMS[key])
+    except KeyError:
+        terms = _ORDERED_TERMS[key] = tuple(expr.as_ordered_terms(order=order))
+        return list(terms)
+
+
 class _ExpandedPowers:
     """Shared power and function printing: products for |n| <= 4, sqrt for halves."""
 
@@ -71,7 +88,7 @@ class _ExpandedPowers:
     def _print_Add(self, expr, order=None):
         """A sum with its positive terms first (stable): a − b, never −b + a, so that
         NumPy does not negate an array before adding it."""
-        terms = self._as_ordered_terms(expr, order=order)
+        terms = _ordered_terms(self, expr, order)
         printed = [(term, self._print(term)) for term in terms]
         printed = [tp for tp in printed if not tp[1].startswith("-")] + [tp for tp in printed if tp[1].startswith("-")]
         precedence_add = PRECEDENCE["Add"]
