@@ -29,9 +29,20 @@ so that `anglestate generate` reproduces the files byte for byte.
 """
 
 import functools
+import struct
 
 import mpmath as mp
-import numpy as np
+
+
+def _float32(value):
+    """value (a double) rounded to the nearest float32, as a double: the C cast (round to
+    nearest even), as numpy's float32 rounds; numpy itself is not needed here."""
+    return struct.unpack("f", struct.pack("f", value))[0]
+
+
+def _float64(value):
+    return float(value)
+
 
 _PRECISION = 200
 
@@ -39,7 +50,7 @@ _PRECISION = 200
 # bound's 2n/π), polynomial degrees in z, the reduction bound.
 _FORMATS = {
     "double": dict(
-        dtype=np.float64,
+        dtype=_float64,
         part_bits=(33, 53),
         sin_degree=5,
         cos_degree=5,
@@ -48,7 +59,7 @@ _FORMATS = {
         shift="6755399441055744.0",
     ),  # 1.5·2^52
     "float": dict(
-        dtype=np.float32,
+        dtype=_float32,
         part_bits=(11, 11, 24),
         sin_degree=3,
         cos_degree=3,
@@ -191,7 +202,7 @@ def constants():
             atan_poly = [literal(c) for c in mp.chebyfit(_atan_tail, [0, atan_bound**2], f["atan_degree"] + 1)[::-1]]
             # π/2 = high + low with high two bits short, so that K·high is exact for the
             # offsets K ∈ {0, 1/2, 1, 3/2, 2} of atan2
-            mantissa = 53 if dtype is np.float64 else 24
+            mantissa = 53 if dtype is _float64 else 24
             half_pi_high = _split(mp.pi / 2, (mantissa - 2, mantissa))[0]
             result[name] = {
                 "reduce_below": f["reduce_below"],
