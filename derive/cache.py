@@ -159,25 +159,37 @@ class Unhashable(Exception):
 
 class _Digest:
     """A structural digest of modules: dataclasses field by field, sympy expressions as
-    trees (memoized on the DAG), classes by qualified name plus, for classes defined
-    under derive/, their file's bytes (a printer hook in a model changes the output)."""
+    the nodes of their DAG (each distinct node once, numbered by content in post-order), classes by
+    qualified name plus, for classes defined under derive/, their file's bytes (a printer
+    hook in a model changes the output)."""
 
     def __init__(self):
         import sympy
 
         self.sympy = sympy
-        self.memo = {}
+        self.nodes = []  # one line per distinct expression node
+        self.numbers = {}  # line -> its number
+        self.memo = {}  # id(node) -> (node, number): kept alive so that ids stay unique
+        self.names = {}
         self.files = {}
 
     def _name(self, value):
         """module.qualname of a class or function; the bytes of its file when under derive/."""
+        try:
+            return self.names[value]
+        except (KeyError, TypeError):
+            pass
         module_name, qualname = getattr(value, "__module__", None), getattr(value, "__qualname__", None)
         if not (module_name and qualname):
             raise Unhashable(f"no content digest for {value!r}")
-        name = f"{module_name}.{qualname}"
         path = getattr(sys.modules.get(module_name), "__file__", None)
-        if path and Path(path).resolve().parent == DERIVE_ROOT and module_name not in self.files:
+        if path and Path(path).resolve().parent == DERIVE_ROOT:
             self.files[module_name] = _sha256(Path(path).read_bytes())
+        name = f"{module_name}.{qualname}"
+        try:
+            self.names[value] = name
+        except TypeError:
+            pass
         return name
 
     def expression(self, expr):
@@ -185,18 +197,23 @@ class _Digest:
         if entry is None:
             if isinstance(expr, self.sympy.Dummy):
                 raise Unhashable("a Dummy symbol (its index changes from run to run)")
+            name = self._name(type(expr))
             if expr.args:
-                parts = [self._name(type(expr))] + [self.value(a) for a in expr.args]
+                line = f"{name}({', '.join(self.value(a) for a in expr.args)})"
             else:
-                parts = [self._name(type(expr)), self.sympy.srepr(expr)]
-            entry = (expr, _sha256(repr(parts).encode()))  # the expression is kept alive with its id
+                line = f"{name} {self.sympy.srepr(expr)}"
+            number = self.numbers.get(line)
+            if number is None:  # numbered by content: object sharing does not matter
+                number = self.numbers[line] = len(self.nodes)
+                self.nodes.append(line)
+            entry = (expr, number)
             self.memo[id(expr)] = entry
-        return entry[1]
+        return f"#{entry[1]}"
 
     def value(self, value):
         sympy = self.sympy
         if isinstance(value, sympy.Basic):
-            return "E" + self.expression(value)
+            return self.expression(value)
         if isinstance(value, sympy.MatrixBase):
             return "M" + repr((value.shape, [self.value(e) for e in value]))
         if dataclasses.is_dataclass(value) and not isinstance(value, type):
@@ -213,20 +230,25 @@ class _Digest:
             return "F" + self._name(value)
         raise Unhashable(f"no content digest for {type(value).__name__}")
 
+    def of(self, value):
+        """The digest of value, with the expression nodes it refers to."""
+        top = self.value(value)
+        return _sha256("\n".join(self.nodes + [top]).encode())
+
 
 def module_keys(modules, constants):
     """[key or None (not cacheable)] of each module, given the environment's constants."""
     generator = [generator_sources(), _tree(_templates_root()), _environment()]
     try:
         digest = _Digest()
-        shared = [digest.value(constants), sorted(digest.files.items())]
+        shared = [digest.of(constants), sorted(digest.files.items())]
     except Unhashable:
         return [None for _ in modules]
     keys = []
     for module in modules:
         digest = _Digest()  # per module: the files of the classes it uses are its own
         try:
-            content = digest.value(module)
+            content = digest.of(module)
         except Unhashable:
             keys.append(None)
             continue
