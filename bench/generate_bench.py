@@ -64,7 +64,8 @@ def baseline_path(commit=BASELINE):
 
 def command(arguments, cache=None, python_path=None, cwd=None):
     """A callable that runs ``python arguments...`` with the cache folder ``cache`` and
-    ``python_path`` first on PYTHONPATH; it returns the exit status."""
+    ``python_path`` first on PYTHONPATH; it returns (exit status, CPU seconds of the
+    command and its children: user + system)."""
     environment = dict(os.environ)
     if cache is not None:
         environment["ANGLESTATE_CACHE_DIR"] = str(cache)
@@ -72,11 +73,22 @@ def command(arguments, cache=None, python_path=None, cwd=None):
         environment["PYTHONPATH"] = os.pathsep.join(filter(None, [str(python_path), environment.get("PYTHONPATH")]))
 
     def run():
-        return subprocess.run(
+        before = _children_cpu()
+        status = subprocess.run(
             [sys.executable, *arguments], env=environment, cwd=cwd, capture_output=True, check=False
         ).returncode
+        return status, _children_cpu() - before
 
     return run
+
+
+def _children_cpu():
+    try:
+        import resource
+    except ImportError:  # not POSIX: no CPU figures
+        return float("nan")
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
 
 
 @contextlib.contextmanager

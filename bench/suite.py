@@ -227,11 +227,13 @@ def bench_generate(sizes):
     rounds = sizes["generate_rounds"]
     cli = ["-m", "anglestate.cli", "generate", "--check"]
     entry_point = ["-m", "anglestate.derive.generate", "--check"]
-    statuses = {}
+    statuses, cpu = {}, {}
 
     def timed(name, function):
         def run():
-            statuses.setdefault(name, set()).add(function())
+            status, seconds = function()
+            statuses.setdefault(name, set()).add(status)
+            cpu.setdefault(name, []).append(seconds)
 
         return name, run
 
@@ -269,6 +271,8 @@ def bench_generate(sizes):
             notes[name] += f"; exit {sorted(codes)}: generated/ is STALE or the run failed"
     goals = {"cold": "ratio <= 0.33", "warm": "ratio <= 0.1", "warm, anglestate generate --check": "ratio <= 0.1"}
     rows.extend(rows_from_samples(samples, "s", baseline=baseline, goals=goals, notes=notes, prefix="generate "))
+    cpu_notes = {baseline: "user + system CPU of the same runs: what a shared machine's load does not inflate"}
+    rows.extend(rows_from_samples(cpu, "s CPU", baseline=baseline, notes=cpu_notes, prefix="generate CPU "))
     in_process = []
     for _ in range(rounds):
         diff, _, seconds = generate.run(generate.GENERATED_ROOT, check=True, use_cache=False)

@@ -175,7 +175,7 @@ def build_parser():
     )
     gen.add_argument("--output", metavar="DIR", help="generate into DIR instead of generated/")
     gen.add_argument(
-        "--jobs", type=_positive_int, metavar="N", help="processes that render modules (default: one per processor)"
+        "--jobs", type=_positive_int, metavar="N", help="processes that render modules (default: the idle processors)"
     )
     gen.add_argument(
         "--no-cache",

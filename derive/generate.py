@@ -29,6 +29,18 @@ def available_jobs():
         return os.cpu_count() or 1
 
 
+def default_jobs():
+    """Processes for rendering when --jobs is not given: the processors that the load
+    (the 1-minute average) leaves idle, at least one. On a busy machine a second process
+    only shares a core, and costs the sympy work the processes no longer share."""
+    processors = available_jobs()
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return processors
+    return max(1, min(processors, processors - int(load)))
+
+
 def _can_fork():
     import multiprocessing
 
@@ -73,7 +85,7 @@ def _cached_render(modules, environment, jobs, use_cache, details):
     keys = cache.module_keys(modules, constants) if use_cache else [None] * len(modules)
     results = {i: cache.read("module", key) for i, key in enumerate(keys) if key}
     missing = [i for i in range(len(modules)) if results.get(i) is None]
-    jobs = available_jobs() if jobs is None else jobs
+    jobs = default_jobs() if jobs is None else jobs
     if jobs > 1 and len(missing) > 1 and _can_fork():
         rendered = _render_parallel(modules, environment, missing, jobs)
     else:
@@ -111,7 +123,7 @@ def generate(jobs=None, use_cache=True, details=None):
 
 def run(root=GENERATED_ROOT, check=False, jobs=None, use_cache=True, details=None):
     """Regenerate into root, or with check=True compare only. ``jobs``: processes for
-    rendering (None: one per processor), ``use_cache``: read and write the cache.
+    rendering (None: default_jobs()), ``use_cache``: read and write the cache.
 
     Returns (stale diff or '', number of files, seconds taken).
     """
@@ -144,7 +156,7 @@ def add_arguments(parser):
         "--jobs",
         type=positive_int,
         metavar="N",
-        help="processes that render modules in parallel (default: one per processor; 1: none)",
+        help="processes that render modules in parallel (default: the processors the load leaves idle; 1: none)",
     )
     parser.add_argument(
         "--no-cache",
