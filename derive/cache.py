@@ -114,9 +114,24 @@ def _key(kind, *parts):
     return _sha256(json.dumps([kind, *parts], sort_keys=True, ensure_ascii=False).encode())
 
 
+def _sources(derive_root=DERIVE_ROOT, templates_root=None):
+    return [_tree(Path(derive_root)), _tree(Path(templates_root or _templates_root()))]
+
+
 def run_key(derive_root=DERIVE_ROOT, templates_root=None):
     """The key of the whole output: derive/, templates/ and the environment."""
-    return _key("run", _environment(), _tree(Path(derive_root)), _tree(Path(templates_root or _templates_root())))
+    return _key("run", _environment(), *_sources(derive_root, templates_root))
+
+
+SOURCES_AT_IMPORT = _sources()
+"""derive/ and templates/ as they were when the package was imported (derive/__init__.py
+imports this module first): a process whose code may be older than the files on disk
+(an edit during a long session) must not store entries under the files' key."""
+
+
+def sources_unchanged():
+    """True when derive/ and templates/ are as they were when the package was imported."""
+    return _sources() == SOURCES_AT_IMPORT
 
 
 # ---- the generator's own sources --------------------------------------------------------

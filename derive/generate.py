@@ -76,9 +76,10 @@ def _render_parallel(modules, environment, indices, jobs):
     return results
 
 
-def _cached_render(modules, environment, jobs, use_cache, details):
+def _cached_render(modules, environment, jobs, use_cache, details, pending):
     """codegen.generate_files's ``render``: each module's files from a verified cache
-    entry when its content key matches, else rendered (and stored)."""
+    entry when its content key matches, else rendered (and their entries appended to
+    ``pending``, for generate() to store)."""
     from jinja2.defaults import DEFAULT_NAMESPACE
 
     constants = {k: v for k, v in environment.globals.items() if DEFAULT_NAMESPACE.get(k) is not v}
@@ -92,9 +93,7 @@ def _cached_render(modules, environment, jobs, use_cache, details):
         from .codegen import render_module
 
         rendered = {i: render_module(modules[i], environment) for i in missing}
-    for i in missing:
-        if keys[i]:
-            cache.write("module", keys[i], rendered[i])
+    pending.extend((keys[i], rendered[i]) for i in missing if keys[i])
     results.update(rendered)
     details["modules"] = len(modules)
     details["modules rendered"] = len(missing)
@@ -112,11 +111,14 @@ def generate(jobs=None, use_cache=True, details=None):
             return files
     from . import derivation
 
+    pending = []
     files = derivation.generate(
-        render=lambda modules, environment: _cached_render(modules, environment, jobs, use_cache, details)
+        render=lambda modules, environment: _cached_render(modules, environment, jobs, use_cache, details, pending)
     )
     details["cache"] = "miss" if use_cache else "off"
-    if key and cache.run_key() == key:  # nothing was edited while the run lasted
+    if key and cache.run_key() == key and cache.sources_unchanged():  # the code that ran is the code on disk
+        for module_key, module_files in pending:
+            cache.write("module", module_key, module_files)
         cache.write("run", key, files)
     return files
 

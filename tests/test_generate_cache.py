@@ -81,6 +81,18 @@ def test_module_entries_serve_a_run_whose_key_changed(cold, cache_dir):
     assert len(_entries(cache_dir, "run")) == 1  # written again
 
 
+def test_code_older_than_its_files_stores_nothing(cold, cache_dir, monkeypatch):
+    """A long session that imported derive/ before an edit must not store the old code's
+    output under the edited files' key."""
+    _drop_run_entries(cache_dir)
+    monkeypatch.setattr(cache, "SOURCES_AT_IMPORT", [[("printers.py", "0" * 64)], []])
+    assert _generate() == (cold, {"cache": "miss", "modules": 4, "modules rendered": 0})
+    assert _entries(cache_dir, "run") == []
+    monkeypatch.undo()
+    assert _generate() == (cold, {"cache": "miss", "modules": 4, "modules rendered": 0})
+    assert len(_entries(cache_dir, "run")) == 1
+
+
 def test_corrupt_truncated_and_foreign_entries_are_ignored_and_rewritten(cold, cache_dir):
     run_entry = _entries(cache_dir, "run")[0]
     run_entry.write_text(run_entry.read_text()[:1000])  # truncated
