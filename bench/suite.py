@@ -41,7 +41,7 @@ SIZES = {
         py_rounds=5,
         cfilter_steps=200_000,
         cfilter_passes=11,
-        generate_rounds=5,
+        generate_rounds=9,
         memory_n=1_000_000,
     ),
     "quick": dict(
