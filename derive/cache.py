@@ -325,20 +325,21 @@ def write(kind, key, files, root=None):
             except OSError:
                 pass
             raise
-        _prune(path.parent, kind)
+        _prune(path, kind)
         return True
     except OSError:
         return False
 
 
-def _prune(folder, kind):
+def _prune(written, kind):
+    """Remove the least recently used entries of a kind beyond KEEP, never the one just written."""
     entries = []
-    for path in folder.glob(f"{kind}-*.json"):
+    for path in written.parent.glob(f"{kind}-*.json"):
         try:
-            entries.append((path.stat().st_mtime, path))
+            entries.append((path == written, path.stat().st_mtime_ns, path.name, path))
         except OSError:
             pass
-    for _, path in sorted(entries, reverse=True)[KEEP[kind] :]:
+    for *_, path in sorted(entries, reverse=True)[KEEP[kind] :]:
         try:
             path.unlink()
         except OSError:

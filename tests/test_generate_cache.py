@@ -190,3 +190,37 @@ def test_check_finds_a_stale_file_with_a_warm_cache(cold, cache_dir, repo_root, 
         env=dict(os.environ),
     )
     assert result.returncode == 1 and "--- py/omniwheel.py (on disk)" in result.stdout
+
+
+def test_concurrent_writers_leave_whole_entries(tmp_path):
+    import threading
+
+    files = {f"f{i}": "x" * 20000 for i in range(20)}
+    key, seen, stop = "2" * 64, [], threading.Event()
+
+    def writer():
+        for _ in range(20):
+            assert cache.write("module", key, files, root=tmp_path)
+
+    def reader():
+        while not stop.is_set():
+            seen.append(cache.read("module", key, root=tmp_path))
+
+    threads = [threading.Thread(target=writer) for _ in range(3)]
+    watcher = threading.Thread(target=reader)
+    watcher.start()
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    stop.set()
+    watcher.join()
+    assert all(entry in (None, files) for entry in seen)
+    assert cache.read("module", key, root=tmp_path) == files
+    assert [p.name for p in (tmp_path / "generate").iterdir()] == [f"module-{key}.json"]
+
+
+def test_old_entries_are_pruned(tmp_path):
+    for k in range(cache.KEEP["run"] + 5):
+        cache.write("run", f"{k:064x}", {"k": str(k)}, root=tmp_path)
+    assert len(list((tmp_path / "generate").glob("run-*.json"))) == cache.KEEP["run"]
