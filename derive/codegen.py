@@ -10,14 +10,13 @@ every function (generated/py/registry.py) included. Nothing here knows any model
 """
 
 import dataclasses
-import difflib
 from importlib import resources
-from pathlib import Path
 
 import jinja2
 import sympy as sp
 
 from . import in_place
+from .files import stale_diff, write_files  # noqa: F401  (they moved to files.py, which needs no sympy)
 from .functions import SinCos, WrapAngle
 from .printers import CExpressionPrinter, NumpyExpressionPrinter
 
@@ -263,7 +262,6 @@ class PrintedFunction:
     used_inputs: list  # [(Argument, [(index, symbol name), ...])] symbols that appear
     ops_before: int
     ops_after: int
-    helpers: frozenset = frozenset()  # the generated helper functions the printed code calls
     lowered: object = None  # in_place.LoweredFunction of the NumPy in-place kernel, if any
 
     @property
@@ -301,10 +299,21 @@ def _live(statements, outputs):
     return live[::-1]
 
 
+_MINUS_SIGN = {}  # could_extract_minus_sign of terms: an Add's sorts its terms, and terms recur
+
+
+def _extracts_minus_sign(term):
+    try:
+        return _MINUS_SIGN[term]
+    except KeyError:
+        value = _MINUS_SIGN[term] = term.could_extract_minus_sign()
+        return value
+
+
 def _negative_terms(expr):
     """(negative, positive) term counts of an Add, or of a one-term expression."""
     terms = expr.args if expr.is_Add else (expr,)
-    negative = sum(1 for t in terms if t.could_extract_minus_sign())
+    negative = sum(1 for t in terms if _extracts_minus_sign(t))
     return negative, len(terms) - negative
 
 
@@ -315,12 +324,22 @@ def _mostly_negative(expr):
     return negative > positive
 
 
-def normalize_signs(expr):
+def normalize_signs(expr, memo=None):
     """Pull the sign out of mostly negative sums inside products and integer powers:
-    a*(-b - c) -> -a*(b + c), 1/(-b - c) -> -1/(b + c). Exact (negation is exact)."""
+    a*(-b - c) -> -a*(b + c), 1/(-b - c) -> -1/(b + c). Exact (negation is exact).
+
+    ``memo`` ({expr: result}) shares the work between the statements of a function; an
+    expression none of whose arguments changes is returned as it is, not rebuilt (sympy
+    guarantees expr.func(*expr.args) == expr)."""
     if expr.is_Atom:
         return expr
-    args = [normalize_signs(a) for a in expr.args]
+    memo = {} if memo is None else memo
+    try:
+        return memo[expr]
+    except KeyError:
+        pass
+    args = [normalize_signs(a, memo) for a in expr.args]
+    unchanged = all(a is b for a, b in zip(args, expr.args))
     if expr.is_Mul:
         sign, factors = 1, []
         for a in args:
@@ -330,10 +349,14 @@ def normalize_signs(expr):
                 a = sp.Pow(-a.base, a.exp)
                 sign = -sign if int(a.exp) % 2 else sign
             factors.append(a)
-        return sign * sp.Mul(*factors)
-    if expr.is_Pow and expr.exp.is_Integer and _mostly_negative(args[0]):
-        return (-1) ** (int(expr.exp) % 2) * sp.Pow(-args[0], expr.exp)
-    return expr.func(*args)
+        unchanged = unchanged and sign == 1 and all(a is b for a, b in zip(factors, expr.args))
+        result = expr if unchanged else sign * sp.Mul(*factors)
+    elif expr.is_Pow and expr.exp.is_Integer and _mostly_negative(args[0]):
+        result = (-1) ** (int(expr.exp) % 2) * sp.Pow(-args[0], expr.exp)
+    else:
+        result = expr if unchanged else expr.func(*args)
+    memo[expr] = result
+    return result
 
 
 def fold_signs(statements, outputs, renamable):
@@ -349,9 +372,9 @@ def fold_signs(statements, outputs, renamable):
 
     Returns (statements, outputs).
     """
-    substitutions, folded = {}, []
+    substitutions, folded, memo = {}, [], {}
     for sym, expr in statements:
-        expr = normalize_signs(expr.xreplace(substitutions))
+        expr = normalize_signs(expr.xreplace(substitutions), memo)
         if sym in renamable:
             negated = -expr
             if expr.is_Symbol or negated.is_Symbol or expr.is_Number:
@@ -362,7 +385,7 @@ def fold_signs(statements, outputs, renamable):
                 expr = negated
                 substitutions[sym] = -sym
         folded.append((sym, expr))
-    return folded, [normalize_signs(e.xreplace(substitutions)) for e in outputs]
+    return folded, [normalize_signs(e.xreplace(substitutions), memo) for e in outputs]
 
 
 def _trig_calls(expressions):
@@ -493,7 +516,6 @@ def eliminate_common_subexpressions(spec):
 
 def print_function(spec, cse_result, printer):
     statements, reduced, ops_before, ops_after = cse_result
-    printer.helpers = set()
     if getattr(printer, "sin_cos_pairs", False):
         statements, reduced = sin_cos_pairs(statements, reduced)
     printed = [
@@ -512,7 +534,7 @@ def print_function(spec, cse_result, printer):
     for arg in spec.inputs:
         used = [(i, s.name) for i, s in enumerate(arg.symbols()) if s.name in free]
         used_inputs.append((arg, used))
-    return PrintedFunction(spec, printed, outputs, used_inputs, ops_before, ops_after, frozenset(printer.helpers))
+    return PrintedFunction(spec, printed, outputs, used_inputs, ops_before, ops_after)
 
 
 LINE_WIDTH = 120
@@ -588,6 +610,7 @@ def render_module(module, environment):
         if not specs:
             continue
         printer = backend.printer(module)
+        printer.helpers = set()  # the generated helpers its code calls, recorded as it prints
         functions = [print_function(s, cse_results[s.name], printer) for s in specs]
         if backend.lower_in_place:
             for function in functions:
@@ -600,65 +623,30 @@ def render_module(module, environment):
                 template=template,
                 source=BANNER_SOURCE,
                 regenerate=REGENERATE,
-                helpers=sorted(set().union(*(f.helpers for f in functions))),
+                helpers=sorted(printer.helpers),
             )
     return files
 
 
-def generate_files(modules, static_templates, constants=None):
+def render_modules(modules, environment):
+    """[render_module(module, environment) for each module]: the default of generate_files."""
+    return [render_module(module, environment) for module in modules]
+
+
+def generate_files(modules, static_templates, constants=None, render=render_modules):
     """Render every module and every static template ({template: path}) into a path map.
 
     ``constants`` ({name: value}) are visible to every template (the numbers of the
-    hand-written helpers in a static template, say)."""
+    hand-written helpers in a static template, say). ``render(modules, environment)``
+    returns the {path: text} of each module: render_modules, or derive/generate.py's
+    cached and parallel equivalent."""
     environment = _environment()
     environment.globals.update(constants or {})
     files = {}
-    for module in modules:
-        files.update(render_module(module, environment))
+    for rendered in render(modules, environment):
+        files.update(rendered)
     for template, path in static_templates.items():
         files[path] = environment.get_template(template).render(
             modules=modules, template=template, source=BANNER_SOURCE, regenerate=REGENERATE
         )
     return dict(sorted(files.items()))
-
-
-def _existing_files(root):
-    root = Path(root)
-    if not root.is_dir():
-        return {}
-    return {
-        p.relative_to(root).as_posix(): p.read_text(encoding="utf-8")
-        for p in sorted(root.rglob("*"))
-        if p.is_file() and "__pycache__" not in p.parts
-    }
-
-
-def stale_diff(files, root):
-    """Unified diff between the generated files and what is in root ('' when identical)."""
-    existing = _existing_files(root)
-    chunks = []
-    for path in sorted(set(files) | set(existing)):
-        old, new = existing.get(path), files.get(path)
-        if old == new:
-            continue
-        chunks.extend(
-            difflib.unified_diff(
-                [] if old is None else old.splitlines(keepends=True),
-                [] if new is None else new.splitlines(keepends=True),
-                fromfile=f"{path} (on disk)" if old is not None else "/dev/null",
-                tofile=f"{path} (regenerated)" if new is not None else "/dev/null",
-            )
-        )
-    return "".join(chunks)
-
-
-def write_files(files, root):
-    """Write the files under root and remove files there that are no longer generated."""
-    root = Path(root)
-    for path in set(_existing_files(root)) - set(files):
-        (root / path).unlink()
-    for path, text in files.items():
-        target = root / path
-        target.parent.mkdir(parents=True, exist_ok=True)
-        if not target.exists() or target.read_text(encoding="utf-8") != text:
-            target.write_text(text, encoding="utf-8")

@@ -367,6 +367,7 @@ def constants():
     }
 
 
-def generate():
-    """{path relative to generated/: text} for everything anglestate generates."""
-    return generate_files(modules(), STATIC_TEMPLATES, constants())
+def generate(**options):
+    """{path relative to generated/: text} for everything anglestate generates; ``options``
+    go to generate_files (``render``: derive/generate.py's cached, parallel rendering)."""
+    return generate_files(modules(), STATIC_TEMPLATES, constants(), **options)

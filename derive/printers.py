@@ -35,12 +35,43 @@ FUNCTIONS = {
 }
 
 
+_ORDERED_TERMS = {}
+
+
+def _ordered_terms(printer, expr, order):
+    """printer._as_ordered_terms(expr, order), computed once for both backends: sorting
+    the terms of a sum by their sort keys is most of the cost of printing it."""
+    order = order or printer.order
+    if order in ("old", "none"):
+        return printer._as_ordered_terms(expr, order=order)
+    key = (expr, order)
+    try:
+        return list(_ORDERED_TERMS[key])
+    except KeyError:
+        terms = _ORDERED_TERMS[key] = tuple(expr.as_ordered_terms(order=order))
+        return list(terms)
+
+
 class _ExpandedPowers:
     """Shared power and function printing: products for |n| <= 4, sqrt for halves."""
 
     one = "1"
     sqrt_name = ""
     backend = 0  # index into FUNCTIONS values
+
+    def doprint(self, expr, assign_to=None):
+        """The code of expr, memoized per printer: render_module prints each module's specs
+        with one printer, and the specs of a module share their stages (the triangulation's
+        position and J), so ~40 % of the statements recur. doprint starts from empty state,
+        so its text is a function of the expression alone."""
+        if assign_to is not None:
+            return super().doprint(expr, assign_to)
+        memo = self.__dict__.setdefault("_printed", {})
+        try:
+            return memo[expr]
+        except KeyError:
+            text = memo[expr] = super().doprint(expr)
+            return text
 
     def _print_Pow(self, expr):
         base, exp = expr.args
@@ -57,7 +88,7 @@ class _ExpandedPowers:
     def _print_Add(self, expr, order=None):
         """A sum with its positive terms first (stable): a − b, never −b + a, so that
         NumPy does not negate an array before adding it."""
-        terms = self._as_ordered_terms(expr, order=order)
+        terms = _ordered_terms(self, expr, order)
         printed = [(term, self._print(term)) for term in terms]
         printed = [tp for tp in printed if not tp[1].startswith("-")] + [tp for tp in printed if tp[1].startswith("-")]
         precedence_add = PRECEDENCE["Add"]
