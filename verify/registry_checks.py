@@ -25,14 +25,16 @@ FD_STEP = 1e-4
 """Step of the first-order differences (rad, m): the truncation error h⁴·f⁽⁵⁾/30 and the
 rounding ε·|f|/h are both below 1e-11 of the derivative's scale here."""
 
-FD_SECOND_STEP = 1e-3
-"""Step of the second-order differences: truncation h⁴·f⁽⁶⁾/90 and rounding 16ε·|f|/(3h²)
-both near 1e-10."""
+FD_SECOND_STEP = 3e-4
+"""Step of the second-order differences, where truncation h⁴·f⁽⁶⁾/90 and rounding
+16ε·|f|/(3h²) balance: worst 4e-8 of the scale over 6 × 2000 triangulations (1e-3 gave
+up to 1.4e-6, the truncation of ill-conditioned samples)."""
 
-FD_TOLERANCE = {False: 1e-7, True: 1e-5}
+FD_TOLERANCE = {False: 1e-7, True: 1e-6}
 """Worst |declared − difference| / max(1, largest |declared| of the sample), first order
-and second-order diagonal. Measured worst errors sit three or more orders below; a
-derivative wrong by 1e-5 of its scale, or an entry off by a sign, fails."""
+and second-order diagonal. Measured worst errors sit 25 times (second order) to three
+orders (first order) below; a derivative wrong by 1e-6 of its scale, or an entry off by a
+sign, fails."""
 
 C_TOLERANCE = 1e-12
 """Worst |C − NumPy| / max(1, largest |NumPy| entry of the output in that sample): the two
