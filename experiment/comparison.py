@@ -13,6 +13,7 @@ share) and covariance s·Σ_Δ, fuse the bearing, and predict the rest. Every es
 scored at the tick times, after a warm-up of one laser revolution (all landmarks seen).
 """
 
+import concurrent.futures
 import dataclasses
 import sys
 
@@ -22,6 +23,7 @@ from ..runtime import se2
 from ..runtime.consistency import nees_bounds
 from ..runtime.filters import AngularStateEKF, PoseEKF, SingularGeometryError
 from ..runtime.triangulation import pose_covariance, triangulate, wrap_angle
+from . import parallel
 from .simulator import simulate_run
 
 METHODS = ("naive", "pose_ekf", "angular_ekf", "dead_reckoning")
@@ -126,25 +128,67 @@ def _nees(error, covariance):
     return out
 
 
-def run_experiment(scenario, runs, progress=None):
-    """Monte Carlo over ``runs`` seeds of the scenario; ``progress(i, runs)`` after each."""
+def _one_run(scenario, index):
+    """Simulate run ``index`` and score the four methods: (times, truth, errors, NEES, tracks),
+    the tracks for run 0 only (the trajectory figure). A function of (scenario, index)
+    alone, so a worker process gives the same bits."""
+    run = simulate_run(scenario, index)
+    result = run_methods(scenario, run)
+    errors, nees = {}, {}
+    for method, track in result.items():
+        error = track.poses - run.true_poses
+        error[:, 2] = wrap_angle(error[:, 2])
+        errors[method] = error
+        nees[method] = _nees(error, track.covariances)
+    return run.times, run.true_poses, errors, nees, result if index == 0 else None
+
+
+def worker_pool(jobs):
+    """A pool of ``jobs`` spawned workers to share between run_experiment calls (a context
+    manager; None for one job)."""
+    return parallel.pool(jobs)
+
+
+def _results_in_order(scenario, runs, progress, pool):
+    """Yield _one_run(scenario, i) for i in range(runs), in order; progress(done, runs) as runs finish."""
+    if pool is None:
+        for index in range(runs):
+            yield _one_run(scenario, index)
+            if progress:
+                progress(index + 1, runs)
+        return
+    futures = [pool.submit(_one_run, scenario, index) for index in range(runs)]
+    try:
+        if progress:
+            for done, _ in enumerate(concurrent.futures.as_completed(futures), 1):
+                progress(done, runs)
+        for future in futures:
+            yield future.result()
+    finally:
+        for future in futures:
+            future.cancel()
+
+
+def run_experiment(scenario, runs, progress=None, jobs=1, pool=None):
+    """Monte Carlo over ``runs`` seeds of the scenario; ``progress(i, runs)`` after each.
+
+    ``jobs`` > 1 spreads the runs over that many processes (``pool``: an executor from
+    worker_pool to reuse instead). Each run depends on its seed alone and the results are
+    gathered in run order, so they are the same, bit for bit, whatever the number of jobs."""
+    if pool is None and parallel.check_jobs(jobs) > 1:
+        with worker_pool(max(1, min(jobs, runs))) as own:
+            return run_experiment(scenario, runs, progress, pool=own)
     errors = {m: [] for m in METHODS}
     nees = {m: [] for m in METHODS}
     truths, tracks, times = [], None, None
-    for index in range(runs):
-        run = simulate_run(scenario, index)
-        result = run_methods(scenario, run)
-        times = run.times
-        truths.append(run.true_poses)
+    for run_times, true_poses, run_errors, run_nees, result in _results_in_order(scenario, runs, progress, pool):
+        times = run_times
+        truths.append(true_poses)
         if tracks is None:
             tracks = result
-        for method, track in result.items():
-            error = track.poses - run.true_poses
-            error[:, 2] = wrap_angle(error[:, 2])
-            errors[method].append(error)
-            nees[method].append(_nees(error, track.covariances))
-        if progress:
-            progress(index + 1, runs)
+        for method in METHODS:
+            errors[method].append(run_errors[method])
+            nees[method].append(run_nees[method])
     revolution = 1.0 / scenario.sensor_rate
     warmup = int(np.ceil(revolution * scenario.odometry_rate)) + 1
     return ExperimentResult(

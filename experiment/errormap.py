@@ -61,6 +61,7 @@ from ..runtime.triangulation import (
 )
 from ..runtime.validation import finite_array, positive_scalar, real_array
 from ..verify.checks import PIERLOT_LANDMARKS, distance_to_singular_circle
+from . import parallel
 
 DEFAULT_MARGIN = 0.1
 """Points with distance_to_singular_circle < margin (|r − R|/R) are left out of the summary."""
@@ -182,8 +183,49 @@ def _moments(values, valid, count):
     return mean, variance
 
 
+def _monte_carlo_pass(start, bearings, truth, flat, trials, sigma, seed, block, epsilon):
+    """The Monte Carlo statistics of the grid points start, start + 1, ... (their noise-free
+    ``bearings`` and ``truth``): {map name: values}. The noise of point i comes from noise
+    block i // block, so a pass gives the same numbers whichever process runs it."""
+    count_points = len(bearings)
+    stop = start + count_points
+    noise = np.empty((count_points, trials, 3))
+    for first in range(start, stop, block):
+        rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(first // block,))))
+        last = min(first + block, stop)
+        noise[first - start : last - start] = rng.standard_normal((last - first, trials, 3))
+    noise *= sigma
+    noise += bearings[:, None, :]
+    poses, rel = _triangulate_rows(noise.reshape(-1, 3), flat, epsilon)
+    del noise
+    poses = poses.reshape(count_points, trials, 3)
+    ex = poses[..., 0] - truth[:, 0, None]
+    ey = poses[..., 1] - truth[:, 1, None]
+    eh = wrap_angle(poses[..., 2] - truth[:, 2, None])
+    del poses
+    valid = np.isfinite(ex)
+    count = valid.sum(axis=1)
+    mean_x, var_x = _moments(ex, valid, count)
+    mean_y, var_y = _moments(ey, valid, count)
+    mean_h, var_h = _moments(eh, valid, count)
+    _, var_norm = _moments(np.hypot(ex, ey), valid, count)
+    finite_rel = np.isfinite(rel.reshape(count_points, trials))
+    rel_mean, _ = _moments(rel.reshape(count_points, trials), finite_rel, finite_rel.sum(axis=1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return {
+            "mc_position_norm_std": np.sqrt(var_norm),
+            "mc_position_rms": np.sqrt(var_x + var_y),
+            "mc_heading_std": np.sqrt(var_h),
+            "mc_bias_position": np.hypot(mean_x, mean_y),
+            "mc_bias_heading": mean_h,
+            "mc_bias_sampling_error": np.sqrt((var_x + var_y) / count),
+            "mc_reliability": rel_mean,
+            "mc_valid_trials": count,
+        }
+
+
 def compute_error_map(
-    landmarks, sigma, extent=2.0, step=0.05, trials=200, seed=0, chunk=None, *, epsilon=DEFAULT_EPSILON
+    landmarks, sigma, extent=2.0, step=0.05, trials=200, seed=0, chunk=None, *, epsilon=DEFAULT_EPSILON, jobs=1
 ):
     """Predicted and Monte Carlo error maps (see the module docstring).
 
@@ -195,7 +237,8 @@ def compute_error_map(
     ``pred_<q>``, ``mc_<q>``, ``ratio_<q>`` (predicted / MC) for each q in QUANTITIES, plus
     ``distance_to_circle``, ``mc_bias_sampling_error``, ``pred_bias_heading``,
     ``mc_bias_heading`` and ``mc_valid_trials``. ``mc_reliability`` is the mean of 1/|D|
-    over the trials whose 1/|D| is finite (singular trials included).
+    over the trials whose 1/|D| is finite (singular trials included). ``jobs`` > 1 runs
+    the passes in that many processes; the maps are the same, bit for bit.
     """
     landmarks = _validated_landmarks(landmarks)
     sigma = positive_scalar("sigma", sigma)
@@ -204,6 +247,7 @@ def compute_error_map(
     if chunk is not None:
         chunk = _whole("chunk", chunk, 1)
     epsilon = positive_scalar("epsilon", epsilon)
+    jobs = parallel.check_jobs(jobs)
     x = grid_axis(extent, step)
     y = x.copy()
     started = time.perf_counter()
@@ -239,40 +283,17 @@ def compute_error_map(
     block = max(1, NOISE_BLOCK_ROWS // trials)
     per_pass = chunk if chunk is not None else max(1, ROW_BUDGET // trials)
     per_pass = -(-per_pass // block) * block
-    for start in range(0, points, per_pass):
-        stop = min(start + per_pass, points)
-        noise = np.empty((stop - start, trials, 3))
-        for first in range(start, stop, block):
-            rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(first // block,))))
-            last = min(first + block, stop)
-            noise[first - start : last - start] = rng.standard_normal((last - first, trials, 3))
-        noise *= sigma
-        noise += bearings[start:stop, None, :]
-        poses, rel = _triangulate_rows(noise.reshape(-1, 3), flat, epsilon)
-        del noise
-        poses = poses.reshape(stop - start, trials, 3)
-        ex = poses[..., 0] - truth[start:stop, 0, None]
-        ey = poses[..., 1] - truth[start:stop, 1, None]
-        eh = wrap_angle(poses[..., 2] - truth[start:stop, 2, None])
-        del poses
-        valid = np.isfinite(ex)
-        count = valid.sum(axis=1)
-        mean_x, var_x = _moments(ex, valid, count)
-        mean_y, var_y = _moments(ey, valid, count)
-        mean_h, var_h = _moments(eh, valid, count)
-        _, var_norm = _moments(np.hypot(ex, ey), valid, count)
-        finite_rel = np.isfinite(rel.reshape(stop - start, trials))
-        rel_mean, _ = _moments(rel.reshape(stop - start, trials), finite_rel, finite_rel.sum(axis=1))
-        rows = slice(start, stop)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            maps["mc_position_norm_std"][rows] = np.sqrt(var_norm)
-            maps["mc_position_rms"][rows] = np.sqrt(var_x + var_y)
-            maps["mc_heading_std"][rows] = np.sqrt(var_h)
-            maps["mc_bias_position"][rows] = np.hypot(mean_x, mean_y)
-            maps["mc_bias_heading"][rows] = mean_h
-            maps["mc_bias_sampling_error"][rows] = np.sqrt((var_x + var_y) / count)
-        maps["mc_reliability"][rows] = rel_mean
-        maps["mc_valid_trials"][rows] = count
+    passes = [(start, min(start + per_pass, points)) for start in range(0, points, per_pass)]
+    jobs = min(jobs, len(passes))
+    arguments = [
+        (start, bearings[start:stop], truth[start:stop], flat, trials, sigma, seed, block, epsilon)
+        for start, stop in passes
+    ]
+    with parallel.pool(jobs) as workers:  # a pass depends on its arguments alone: same bits
+        outcomes = (workers.map if workers else map)(_monte_carlo_pass, *zip(*arguments))
+        for (start, stop), outcome in zip(passes, outcomes):
+            for name, values in outcome.items():
+                maps[name][start:stop] = values
 
     with np.errstate(invalid="ignore", divide="ignore"):
         for name in QUANTITIES:
@@ -512,6 +533,13 @@ def add_arguments(parser):
     )
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument(
+        "--jobs",
+        type=int,
+        metavar="N",
+        help="processes for the Monte Carlo passes (default: all cores for maps of 1e7 "
+        "triangulations or more, such as the paper's, else 1); the maps do not depend on it",
+    )
+    parser.add_argument(
         "--margin",
         type=float,
         default=DEFAULT_MARGIN,
@@ -563,6 +591,17 @@ def _parse_landmarks(text):
         raise ValueError(f"--{error}") from None
 
 
+PARALLEL_TRIANGULATIONS = 10_000_000
+"""Without --jobs, maps of at least this many Monte Carlo triangulations (points × trials)
+run on all cores; smaller ones (the default map: 1.3e6, about 0.6 s) in one process, where
+starting workers would cost more than they save."""
+
+
+def _default_jobs(extent, step, trials):
+    points = len(grid_axis(extent, step)) ** 2
+    return parallel.default_jobs() if points * trials >= PARALLEL_TRIANGULATIONS else 1
+
+
 def _validate_options(args):
     sigmas = _parse_sigmas(args.sigma_deg)
     landmarks = _parse_landmarks(args.landmarks)
@@ -573,6 +612,8 @@ def _validate_options(args):
         raise ValueError(f"--step ({args.step}) must not exceed the grid width 2 x --extent ({2 * args.extent})")
     if args.trials < 2:
         raise ValueError(f"--trials must be at least 2 (a standard deviation needs two), got {args.trials}")
+    if args.jobs is not None and args.jobs < 1:
+        raise ValueError(f"--jobs must be a positive number of processes, got {args.jobs}")
     if args.seed < 0:
         raise ValueError(f"--seed must be non-negative, got {args.seed}")
     if not (math.isfinite(args.margin) and args.margin >= 0):
@@ -637,9 +678,12 @@ def run(args):
         print(f"anglestate errormap: error: {error}", file=sys.stderr)
         return 2
 
+    jobs = args.jobs or _default_jobs(args.extent, args.step, args.trials)
     written, summaries = [], []
     for sigma_deg, folder in zip(sigmas, folders):
-        result = compute_error_map(landmarks, math.radians(sigma_deg), args.extent, args.step, args.trials, args.seed)
+        result = compute_error_map(
+            landmarks, math.radians(sigma_deg), args.extent, args.step, args.trials, args.seed, jobs=jobs
+        )
         summary = summarize(result, args.margin)
         summaries.append(summary)
         ny, nx = summary["parameters"]["grid"]
