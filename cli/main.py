@@ -1,9 +1,17 @@
-"""The `anglestate` command line: simulate, errormap, verify, generate."""
+"""The `anglestate` command line: simulate, errormap, bench, verify, generate."""
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``anglestate simulate: error: ...`` and no usage block."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def _need_derive(command):
@@ -17,6 +25,8 @@ def _need_derive(command):
 
 
 def cmd_generate(args):
+    if args.output:  # before the derive import: a bad path costs nothing
+        generate_folder(args.output, write=not args.check)
     _need_derive("generate")
     from pathlib import Path
 
@@ -52,27 +62,65 @@ def cmd_verify(args):
     return 1 if failed else 2 if skipped else 0
 
 
-def writable_folder(path):
+def _fail(command, message):
+    sys.exit(f"anglestate {command}: error: {message}" if command else f"anglestate: {message}")
+
+
+def writable_folder(path, command=None):
     """Create the folder (and parents) and prove it can be written, before any work."""
     folder = Path(path)
+    if folder.exists() and not folder.is_dir():
+        _fail(command, f"the output folder {folder} is a file, not a folder")
     try:
         folder.mkdir(parents=True, exist_ok=True)
         probe = folder / ".anglestate-write-test"
         probe.write_text("")
         probe.unlink()
     except OSError as error:
-        sys.exit(f"anglestate: cannot write to the output folder {folder}: {error.strerror or error}")
+        _fail(command, f"cannot write to the output folder {folder}: {error.strerror or error}")
+    return folder
+
+
+def generate_folder(path, write=True):
+    """`generate --output DIR`: DIR must be a folder (created when writing), never a file."""
+    folder = Path(path)
+    if folder.exists() and not folder.is_dir():
+        _fail("generate", f"--output {folder} is a file; it must be a folder (generated/ holds c/ and py/)")
+    if write:
+        writable_folder(folder, "generate")
     return folder
 
 
 def _speeds(text):
-    try:
-        speeds = [float(s) for s in text.split(",") if s.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected speeds like 0.25,0.5,1.0 (m/s), got {text!r}") from None
-    if not speeds or any(not (0 < s < 100) for s in speeds):
-        raise argparse.ArgumentTypeError(f"expected positive speeds in m/s, got {text!r}")
+    """--speeds: a comma list of positive finite speeds (m/s); an error names the bad item."""
+    speeds = []
+    for position, item in enumerate(text.split(","), 1):
+        item = item.strip()
+        if not item:
+            raise argparse.ArgumentTypeError(f"item {position} of {text!r} is empty; expected speeds like 0.25,0.5,1.0")
+        try:
+            speed = float(item)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{item!r} (item {position}) is not a number; expected a speed in m/s"
+            ) from None
+        if not (math.isfinite(speed) and speed > 0):
+            raise argparse.ArgumentTypeError(f"{item!r} (item {position}): a speed must be positive and finite (m/s)")
+        if speed >= 100:
+            raise argparse.ArgumentTypeError(f"{item!r} (item {position}): a speed must be below 100 m/s")
+        speeds.append(speed)
     return speeds
+
+
+def _jobs(text):
+    """--jobs: a positive number of processes."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number of processes, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive number of processes, got {text!r}")
+    return value
 
 
 def _positive_int(text):
@@ -99,7 +147,7 @@ def _table(metrics):
 
 
 def cmd_simulate(args):
-    from ..experiment import comparison, plots
+    from ..experiment import comparison, parallel, plots
     from ..experiment.scenario import ScenarioError, default_scenario, load_scenario
 
     try:
@@ -111,13 +159,17 @@ def cmd_simulate(args):
         import dataclasses
 
         scenario = dataclasses.replace(scenario, seed=args.seed)
-    folder = writable_folder(args.output)
+    folder = writable_folder(args.output, "simulate")
     progress = None if args.no_progress else comparison.progress_bar
     base_speed = scenario.trajectory["speed"]
+    jobs = min(args.jobs or parallel.default_jobs(), args.runs)
     results = {}
-    for speed in dict.fromkeys([base_speed] + (args.speeds or [])):
-        label = f"{scenario.name} at {speed:g} m/s"
-        results[speed] = comparison.run_experiment(scenario.with_speed(speed), args.runs, progress and progress(label))
+    with comparison.worker_pool(jobs) as pool:  # one pool for every speed
+        for speed in dict.fromkeys([base_speed] + (args.speeds or [])):
+            label = f"{scenario.name} at {speed:g} m/s"
+            results[speed] = comparison.run_experiment(
+                scenario.with_speed(speed), args.runs, progress and progress(label), pool=pool
+            )
     base = results[base_speed]
     metrics = base.metrics()
     print(f"{scenario.name}: {args.runs} runs at {base_speed:g} m/s ({scenario.source})")
@@ -154,11 +206,45 @@ def cmd_bench(args):
     return bench.run(args)
 
 
+class _Formatter(argparse.HelpFormatter):
+    """Help without the subcommands' placeholder line: one line per command."""
+
+    def _format_action(self, action):
+        text = super()._format_action(action)
+        if isinstance(action, argparse._SubParsersAction):
+            text = text.split("\n", 1)[1]
+        return text
+
+
+def _command(sub, name, summary, description=None):
+    """A subcommand: ``summary`` is its line in `anglestate --help` (kept to one line)."""
+    return sub.add_parser(name, help=summary, description=description or summary)
+
+
+def _version():
+    from importlib import metadata
+
+    try:
+        return metadata.version("anglestate")
+    except metadata.PackageNotFoundError:  # run from a source tree that is not installed
+        return "unknown (not installed)"
+
+
 def build_parser():
-    parser = argparse.ArgumentParser(prog="anglestate", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
-    sim = sub.add_parser(
-        "simulate", help="compare naive triangulation, pose EKF, angular-state EKF and dead reckoning on simulated runs"
+    parser = _Parser(
+        prog="anglestate",
+        formatter_class=_Formatter,
+        description="Landmark-bearing localization: generated, verified NumPy and C99 code, and the "
+        "angular-state EKF of Font-Llagunes & Batlle (2009) against the pose EKF on simulated runs.",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", title="commands")
+    sim = _command(
+        sub,
+        "simulate",
+        "compare the four estimators on seeded Monte Carlo runs",
+        "compare naive triangulation, the pose EKF, the angular-state EKF and dead reckoning on "
+        "simulated runs; print a table, write summary.json and figures",
     )
     sim.add_argument("scenario", nargs="?", help="scenario TOML file (default: the paper's setting)")
     sim.add_argument("--runs", type=_positive_int, default=20, help="Monte Carlo runs (default 20)")
@@ -172,9 +258,15 @@ def build_parser():
         "--speeds", type=_speeds, metavar="V1,V2,...", help="also run at these speeds (m/s) and plot RMSE against speed"
     )
     sim.add_argument("--seed", type=int, help="override the scenario's seed")
+    sim.add_argument(
+        "--jobs",
+        type=_jobs,
+        metavar="N",
+        help="processes for the Monte Carlo runs (default: all cores); the results do not depend on it",
+    )
     sim.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     sim.set_defaults(func=cmd_simulate)
-    gen = sub.add_parser("generate", help="regenerate generated/ from the models in derive/")
+    gen = _command(sub, "generate", "regenerate generated/ from the sympy models in derive/")
     gen.add_argument(
         "--check", action="store_true", help="write nothing; exit 1 with a unified diff when generated/ is stale"
     )
@@ -188,10 +280,12 @@ def build_parser():
         help="neither read nor write the cache (~/.cache/anglestate, $ANGLESTATE_CACHE_DIR)",
     )
     gen.set_defaults(func=cmd_generate)
-    err = sub.add_parser(
+    err = _command(
+        sub,
         "errormap",
-        help="maps of the predicted pose error (generated covariance and "
-        "bias) beside Monte Carlo, on the Pierlot protocol grid",
+        "predicted pose-error maps beside Monte Carlo on Pierlot's grid",
+        "maps of the predicted pose error (generated covariance and bias) beside Monte Carlo, "
+        "on the Pierlot protocol grid",
     )
     from ..experiment import errormap
 
@@ -199,8 +293,11 @@ def build_parser():
     err.set_defaults(func=errormap.run)
     from .. import bench  # light: imports no numpy
 
-    ben = sub.add_parser(
-        "bench", help="benchmark the generated C and NumPy against plain ToTal, the filters and code generation"
+    ben = _command(
+        sub,
+        "bench",
+        "time the generated C and NumPy against plain ToTal; op counts",
+        "benchmark the generated C and NumPy against plain ToTal, the filters and code generation",
     )
     bench.add_arguments(ben)
     ben.set_defaults(func=cmd_bench)
