@@ -16,6 +16,8 @@ Every timing group runs its baseline and candidates alternately in one process.
 
 import argparse
 import contextlib
+import importlib.util
+import math
 import platform
 import statistics
 import sys
@@ -26,7 +28,7 @@ import tracemalloc
 import numpy as np
 
 from . import c_bench, inputs, numpy_total, ops
-from .options import GROUPS, add_arguments
+from .options import GROUPS, OutputError, add_arguments, check_output_file
 from .timing import Row, alternate, constant_row, format_table, rows_from_samples, write_json
 
 SIZES = {
@@ -67,6 +69,12 @@ MEMORY_METHOD = (
 
 def run(args):
     """Run the suite for parsed arguments; print the table; return the exit status."""
+    if args.output:  # before any timing: a bad path fails now, not after the whole run
+        try:
+            check_output_file(args.output)
+        except OutputError as error:
+            print(f"anglestate bench: error: {error}", file=sys.stderr)
+            return 2
     sizes = dict(SIZES["quick" if args.quick else "full"])
     sizes.update(getattr(args, "sizes", None) or {})
     rows, meta = run_suite(
@@ -131,7 +139,8 @@ def bench_c(sizes):
     try:
         c_bench.compiler()
     except c_bench.Unavailable as error:
-        return [_skipped("C triangulation", str(error)), _skipped("C filter", str(error))]
+        reason = f"needs a C compiler: {error} (install gcc, or set CC)"
+        return [_skipped("C triangulation", reason), _skipped("C filter", reason)]
     bearings, landmarks, _ = inputs.pierlot_inputs(sizes["c_n"])
     run = inputs.FilterRun(sizes["cfilter_steps"])
     rows = []
@@ -292,8 +301,24 @@ def bench_generate(sizes):
     return rows
 
 
+NEEDS = {
+    ": casadi": ("casadi", "needs casadi, in the derive extra: pip install 'anglestate[derive]'"),
+    ": symforce": ("symforce", "needs symforce 0.12.0, in the bench extra: pip install 'anglestate[bench]'"),
+}
+"""Row-name suffix: (module, what a row measured as NaN needs when the module is missing)."""
+
+
+def _name_what_is_missing(rows):
+    """A NaN row of a missing optional tool says which extra brings it."""
+    for row in rows:
+        for suffix, (module, needs) in NEEDS.items():
+            if row.name.endswith(suffix) and math.isnan(row.median) and importlib.util.find_spec(module) is None:
+                row.note = needs
+    return rows
+
+
 def bench_ops(sizes):
-    return ops.generated_rows() + ops.model_rows()
+    return _name_what_is_missing(ops.generated_rows() + ops.model_rows())
 
 
 GROUP_FUNCTIONS = {

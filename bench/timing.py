@@ -102,37 +102,39 @@ def _number(value, unit=""):
 
 
 def format_table(rows):
-    """The rows as a fixed-width text table."""
+    """The rows as a fixed-width text table. Rows without a number (NaN: a tool or extra
+    missing) show their note, which says what they need, in a last column."""
     header = ("benchmark", "unit", "median", "min", "max", "ratio", "goal")
+    missing = [row.median is not None and not math.isfinite(row.median) for row in rows]
+    if any(missing):
+        header += ("note",)
     lines = []
-    for row in rows:
+    for row, unmeasured in zip(rows, missing):
         goal = (
             "" if not row.goal else f"{row.goal} {'ok' if row.goal_met else 'MISSED' if row.goal_met is False else '?'}"
         )
-        lines.append(
-            (
-                row.name,
-                row.unit,
-                _number(row.median, row.unit),
-                _number(row.min, row.unit),
-                _number(row.max, row.unit),
-                "-" if row.ratio is None else f"{row.ratio:.3f}",
-                goal,
-            )
+        line = (
+            row.name,
+            row.unit,
+            _number(row.median, row.unit),
+            _number(row.min, row.unit),
+            _number(row.max, row.unit),
+            "-" if row.ratio is None else f"{row.ratio:.3f}",
+            goal,
         )
+        if any(missing):
+            line += ((row.note or "not measured") if unmeasured else "",)
+        lines.append(line)
+    left = (0, 1, 6, 7)
     widths = [max(len(str(x)) for x in column) for column in zip(header, *lines)]
-    out = [
-        "  ".join(
-            str(h).ljust(w) if i in (0, 1, 6) else str(h).rjust(w) for i, (h, w) in enumerate(zip(header, widths))
-        )
-    ]
-    out.append("  ".join("-" * w for w in widths))
-    for line in lines:
-        out.append(
-            "  ".join(
-                str(x).ljust(w) if i in (0, 1, 6) else str(x).rjust(w) for i, (x, w) in enumerate(zip(line, widths))
-            )
-        )
+    widths[-1] = 0 if any(missing) else widths[-1]  # the note column is last: no padding
+
+    def format_line(cells):
+        padded = (str(x).ljust(w) if i in left else str(x).rjust(w) for i, (x, w) in enumerate(zip(cells, widths)))
+        return "  ".join(padded).rstrip()
+
+    out = [format_line(header), "  ".join("-" * max(w, len(h)) for w, h in zip(widths, header))]
+    out.extend(format_line(line) for line in lines)
     return "\n".join(out)
 
 
