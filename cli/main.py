@@ -123,6 +123,16 @@ def _jobs(text):
     return value
 
 
+def _seed(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
+    return value
+
+
 def _positive_int(text):
     try:
         value = int(text)
@@ -257,7 +267,7 @@ def build_parser():
     sim.add_argument(
         "--speeds", type=_speeds, metavar="V1,V2,...", help="also run at these speeds (m/s) and plot RMSE against speed"
     )
-    sim.add_argument("--seed", type=int, help="override the scenario's seed")
+    sim.add_argument("--seed", type=_seed, help="override the scenario's seed (a non-negative integer)")
     sim.add_argument(
         "--jobs",
         type=_jobs,

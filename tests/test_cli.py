@@ -105,6 +105,13 @@ def test_bad_jobs_are_a_one_line_error(capsys, jobs):
     assert line.startswith("anglestate simulate: error: argument --jobs:") and repr(jobs) in line
 
 
+@pytest.mark.parametrize("seed", ["-1", "one"])
+def test_bad_seed_is_a_one_line_error(capsys, seed):
+    line = _error_line(capsys, ["simulate", f"--seed={seed}"])
+    assert line.startswith("anglestate simulate: error: argument --seed: expected a non-negative integer")
+    assert repr(seed) in line
+
+
 @pytest.mark.parametrize("jobs", [0, -3])
 def test_errormap_refuses_non_positive_jobs(tmp_path, capsys, jobs):
     assert main(["errormap", f"--jobs={jobs}", "--output", str(tmp_path / "out")]) == 2
