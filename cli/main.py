@@ -62,22 +62,20 @@ def cmd_verify(args):
     return 1 if failed else 2 if skipped else 0
 
 
-def _fail(command, message):
-    sys.exit(f"anglestate {command}: error: {message}" if command else f"anglestate: {message}")
-
-
-def writable_folder(path, command=None):
+def writable_folder(path):
     """Create the folder (and parents) and prove it can be written, before any work."""
     folder = Path(path)
-    if folder.exists() and not folder.is_dir():
-        _fail(command, f"the output folder {folder} is a file, not a folder")
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        probe = folder / ".anglestate-write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as error:
-        _fail(command, f"cannot write to the output folder {folder}: {error.strerror or error}")
+    reason = "it is a file, not a folder" if folder.exists() and not folder.is_dir() else None
+    if reason is None:
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            probe = folder / ".anglestate-write-test"
+            probe.write_text("")
+            probe.unlink()
+        except OSError as error:
+            reason = error.strerror or str(error)
+    if reason:
+        sys.exit(f"anglestate: cannot write to the output folder {folder}: {reason}")
     return folder
 
 
@@ -85,9 +83,9 @@ def generate_folder(path, write=True):
     """`generate --output DIR`: DIR must be a folder (created when writing), never a file."""
     folder = Path(path)
     if folder.exists() and not folder.is_dir():
-        _fail("generate", f"--output {folder} is a file; it must be a folder (generated/ holds c/ and py/)")
+        sys.exit(f"anglestate generate: error: --output {folder} is a file; it must be a folder (of c/ and py/)")
     if write:
-        writable_folder(folder, "generate")
+        writable_folder(folder)
     return folder
 
 
@@ -169,7 +167,7 @@ def cmd_simulate(args):
         import dataclasses
 
         scenario = dataclasses.replace(scenario, seed=args.seed)
-    folder = writable_folder(args.output, "simulate")
+    folder = writable_folder(args.output)
     progress = None if args.no_progress else comparison.progress_bar
     base_speed = scenario.trajectory["speed"]
     jobs = min(args.jobs or parallel.default_jobs(), args.runs)

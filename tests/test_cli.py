@@ -141,9 +141,7 @@ def test_generate_refuses_a_file_as_output(tmp_path, capsys):
     target.write_text("keep me\n")
     for argv in (["generate", "--output", str(target)], ["generate", "--check", "--output", str(target)]):
         line = _error_line(capsys, argv)
-        assert line == f"anglestate generate: error: --output {target} is a file; it must be a folder " + (
-            "(generated/ holds c/ and py/)"
-        )
+        assert line == f"anglestate generate: error: --output {target} is a file; it must be a folder (of c/ and py/)"
     assert target.read_text() == "keep me\n"
 
 
@@ -158,7 +156,7 @@ def test_simulate_refuses_a_file_as_output_folder(tmp_path, capsys):
     target = tmp_path / "summary"
     target.write_text("")
     line = _error_line(capsys, ["simulate", "--runs", "1", "--no-progress", "--output", str(target)])
-    assert line == f"anglestate simulate: error: the output folder {target} is a file, not a folder"
+    assert line == f"anglestate: cannot write to the output folder {target}: it is a file, not a folder"
 
 
 def _bench_error(tmp_path, output):
