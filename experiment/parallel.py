@@ -10,6 +10,7 @@ import concurrent.futures
 import contextlib
 import multiprocessing
 import os
+import signal
 
 import numpy as np
 
@@ -29,10 +30,25 @@ def check_jobs(jobs):
     return int(jobs)
 
 
+def _ignore_interrupts():
+    """Workers leave Ctrl-C to the parent, which cancels what has not started."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@contextlib.contextmanager
 def pool(jobs):
-    """A context manager giving a ProcessPoolExecutor of ``jobs`` spawned workers, or None
-    for ``jobs`` = 1 (run in this process)."""
+    """A ProcessPoolExecutor of ``jobs`` spawned workers, or None for ``jobs`` = 1 (run in
+    this process). On an exception (Ctrl-C included) the work not yet started is cancelled
+    and only the running tasks are waited for."""
     jobs = check_jobs(jobs)
     if jobs == 1:
-        return contextlib.nullcontext(None)
-    return concurrent.futures.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"))
+        yield None
+        return
+    context = multiprocessing.get_context("spawn")
+    executor = concurrent.futures.ProcessPoolExecutor(jobs, mp_context=context, initializer=_ignore_interrupts)
+    try:
+        yield executor
+    except BaseException:
+        executor.shutdown(wait=True, cancel_futures=True)
+        raise
+    executor.shutdown(wait=True)
