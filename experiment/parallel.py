@@ -9,10 +9,13 @@ pool of any size gives the same numbers, bit for bit, as one process.
 import concurrent.futures
 import contextlib
 import multiprocessing
+import numbers
 import os
 import signal
 
-import numpy as np
+# No numpy here: a worker runs _start_worker before its first task imports numpy, so the
+# thread limits below are in place when numpy's BLAS starts.
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def default_jobs():
@@ -25,13 +28,17 @@ def default_jobs():
 
 def check_jobs(jobs):
     """``jobs`` as a positive int, or ValueError naming the value."""
-    if isinstance(jobs, (bool, np.bool_)) or not isinstance(jobs, (int, np.integer)) or jobs < 1:
+    if isinstance(jobs, bool) or not isinstance(jobs, numbers.Integral) or jobs < 1:
         raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
     return int(jobs)
 
 
-def _ignore_interrupts():
-    """Workers leave Ctrl-C to the parent, which cancels what has not started."""
+def _start_worker():
+    """In each worker: one BLAS thread (unless the environment says otherwise), since the
+    workers already fill the cores and BLAS threads spinning beside them slow every run
+    down; and Ctrl-C left to the parent, which cancels what has not started."""
+    for name in BLAS_THREAD_VARIABLES:
+        os.environ.setdefault(name, "1")
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
@@ -45,7 +52,7 @@ def pool(jobs):
         yield None
         return
     context = multiprocessing.get_context("spawn")
-    executor = concurrent.futures.ProcessPoolExecutor(jobs, mp_context=context, initializer=_ignore_interrupts)
+    executor = concurrent.futures.ProcessPoolExecutor(jobs, mp_context=context, initializer=_start_worker)
     try:
         yield executor
     except BaseException:
