@@ -535,9 +535,10 @@ def add_arguments(parser):
     parser.add_argument(
         "--jobs",
         type=int,
+        default=1,
         metavar="N",
-        help="processes for the Monte Carlo passes (default: all cores for maps of 1e7 "
-        "triangulations or more, such as the paper's, else 1); the maps do not depend on it",
+        help="processes for the Monte Carlo passes (default 1: on a 2-core machine the passes, bound by "
+        "memory bandwidth, measured slower on 2); the maps do not depend on it",
     )
     parser.add_argument(
         "--margin",
@@ -591,17 +592,6 @@ def _parse_landmarks(text):
         raise ValueError(f"--{error}") from None
 
 
-PARALLEL_TRIANGULATIONS = 10_000_000
-"""Without --jobs, maps of at least this many Monte Carlo triangulations (points × trials)
-run on all cores; smaller ones (the default map: 1.3e6, about 0.6 s) in one process, where
-starting workers would cost more than they save."""
-
-
-def _default_jobs(extent, step, trials):
-    points = len(grid_axis(extent, step)) ** 2
-    return parallel.default_jobs() if points * trials >= PARALLEL_TRIANGULATIONS else 1
-
-
 def _validate_options(args):
     sigmas = _parse_sigmas(args.sigma_deg)
     landmarks = _parse_landmarks(args.landmarks)
@@ -612,7 +602,7 @@ def _validate_options(args):
         raise ValueError(f"--step ({args.step}) must not exceed the grid width 2 x --extent ({2 * args.extent})")
     if args.trials < 2:
         raise ValueError(f"--trials must be at least 2 (a standard deviation needs two), got {args.trials}")
-    if args.jobs is not None and args.jobs < 1:
+    if args.jobs < 1:
         raise ValueError(f"--jobs must be a positive number of processes, got {args.jobs}")
     if args.seed < 0:
         raise ValueError(f"--seed must be non-negative, got {args.seed}")
@@ -678,11 +668,10 @@ def run(args):
         print(f"anglestate errormap: error: {error}", file=sys.stderr)
         return 2
 
-    jobs = args.jobs or _default_jobs(args.extent, args.step, args.trials)
     written, summaries = [], []
     for sigma_deg, folder in zip(sigmas, folders):
         result = compute_error_map(
-            landmarks, math.radians(sigma_deg), args.extent, args.step, args.trials, args.seed, jobs=jobs
+            landmarks, math.radians(sigma_deg), args.extent, args.step, args.trials, args.seed, jobs=args.jobs
         )
         summary = summarize(result, args.margin)
         summaries.append(summary)
