@@ -229,6 +229,20 @@ def _command(sub, name, summary, description=None):
     return sub.add_parser(name, help=summary, description=description or summary)
 
 
+SUMMARIES = {"verify": "check the generated code against independent references"}
+"""Lines of `anglestate --help` for commands whose help is longer than one line there; the
+longer help becomes the command's own description (`anglestate verify --help`)."""
+
+
+def _one_line_summaries(sub):
+    for action in sub._choices_actions:
+        summary = SUMMARIES.get(action.dest)
+        if summary and action.help != summary:
+            command = sub.choices[action.dest]
+            command.description = command.description or action.help
+            action.help = summary
+
+
 def _version():
     from importlib import metadata
 
@@ -319,6 +333,7 @@ def build_parser():
     )
     ver.add_argument("--seed", type=int, default=1, help="random seed (default 1: the same table every run; printed)")
     ver.set_defaults(func=cmd_verify)
+    _one_line_summaries(sub)
     return parser
 
 
