@@ -97,6 +97,8 @@ class Checked:
 
     On any error every output is NaN. ``default_epsilon`` adds ``anglestate_<name>(...)``
     with ANGLESTATE_SINGULAR_EPSILON. The runtime applies the same contract to NumPy rows.
+    ``origin``: the point the kernel measures the others from; the coincidence test takes
+    its differences from it too, and the compiler shares them with the kernel.
     """
 
     points: str
@@ -104,6 +106,7 @@ class Checked:
     angles: tuple = ()
     nonnegative: tuple = ()
     default_epsilon: bool = False
+    origin: int = 0
 
 
 BACKEND_NAMES = ("py", "c")
@@ -266,9 +269,9 @@ class PrintedFunction:
 
     @property
     def points_argument(self):
-        """(name, number of points) of the points input of a checked entry point."""
+        """(name, number of points, origin) of the points input of a checked entry point."""
         argument = next(a for a in self.spec.inputs if a.name == self.spec.checked.points)
-        return argument.name, argument.size // 2
+        return argument.name, argument.size // 2, self.spec.checked.origin
 
 
 def _topological(statements):

@@ -34,11 +34,12 @@ GEOMETRY = Argument(
 ENCODER_NOISE = Argument("encoder_noise", (2,), "encoder variance model k (rad), floor (rad²): σφj² = k·|Δφj| + floor")
 
 CHECKED_DEFAULT_EPSILON = Checked(
-    points="landmarks", reliability="reliability", angles=("bearings",), default_epsilon=True
+    points="landmarks", reliability="reliability", angles=("bearings",), default_epsilon=True, origin=1
 )
-"""The checked C entry points of the triangulation, anglestate_<name>(_eps)."""
+"""The checked C entry points of the triangulation, anglestate_<name>(_eps); the kernels
+measure the landmarks from L2 (origin 1)."""
 CHECKED_WITH_SIGMA = Checked(
-    points="landmarks", reliability="reliability", angles=("bearings",), nonnegative=("sigma",)
+    points="landmarks", reliability="reliability", angles=("bearings",), nonnegative=("sigma",), origin=1
 )
 """The same contract with a noise σ, which must be >= 0; only anglestate_<name>_eps."""
 

@@ -4,11 +4,12 @@ and a new spec (the README's worked example) checked without any code of its own
 
 import importlib
 import re
+import subprocess
 import sys
 
 import numpy as np
 import pytest
-from cbuild import REPO, compiler
+from cbuild import REPO, STRICT_FLAGS, compiler
 
 from anglestate.derive import codegen, derivation
 from anglestate.generated.py import registry
@@ -161,3 +162,23 @@ def test_the_new_spec_c_matches_numpy(toy, tmp_path):
     kernels = {name: toy_registry.kernel(name) for name in toy_registry.FUNCTIONS}
     rows = rc.c_rows(toy_registry.FUNCTIONS, kernels, library, np.random.default_rng(2), SAMPLES)
     assert len(rows) == 1 and rows[0].passed, rows
+
+
+@pytest.mark.parametrize("name", ["gcc", "clang"])
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_all_c_is_clean_under_the_strict_warnings_of_both_compilers(name, real, tmp_path):
+    """The generated C and the C filter compile with -Wall -Wextra -Wpedantic -Wconversion
+    -Wdouble-promotion -Werror under gcc and clang (their warning sets differ), in both
+    real types."""
+    from fuzz.build import require
+
+    path = require(name)
+    defines = ["-DANGLESTATE_USE_FLOAT"] if real == "float" else []
+    flags = [f for f in STRICT_FLAGS if f not in ("-shared", "-fPIC")]
+    for source in [*(REPO / "generated" / "c").glob("*.c"), *(REPO / "runtime" / "c").glob("*.c")]:
+        result = subprocess.run(
+            [path, *flags, *defines, f"-I{REPO / 'generated' / 'c'}", "-c", str(source), "-o", str(tmp_path / "x.o")],
+            capture_output=True,
+            text=True,
+        )
+        assert result.returncode == 0, f"{name} ({real}) on {source.name}:\n{result.stderr}"

@@ -385,7 +385,7 @@ static ANGLESTATE_ALWAYS_INLINE anglestate_real anglestate_atan2(anglestate_real
 /* 0 where x > 0 and y > 0, +infinity otherwise (NaN included): flags a result as singular. */
 static inline anglestate_real anglestate_infinity_unless_positive(anglestate_real x, anglestate_real y)
 {
-    return (x > ANGLESTATE_R(0.0)) & (y > ANGLESTATE_R(0.0)) ? ANGLESTATE_R(0.0) : (anglestate_real)INFINITY;
+    return ((x > ANGLESTATE_R(0.0)) & (y > ANGLESTATE_R(0.0))) ? ANGLESTATE_R(0.0) : (anglestate_real)INFINITY;
 }
 
 /* sin(x)/x, exactly 1 at 0. */

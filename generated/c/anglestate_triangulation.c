@@ -683,11 +683,11 @@ int anglestate_distinct_landmarks(const anglestate_real landmarks[6], anglestate
     const anglestate_real dx01 = landmarks[0] - landmarks[2];
     const anglestate_real dy01 = landmarks[1] - landmarks[3];
     const anglestate_real g01 = dx01 * dx01 + dy01 * dy01;
-    const anglestate_real dx02 = landmarks[0] - landmarks[4];
-    const anglestate_real dy02 = landmarks[1] - landmarks[5];
+    const anglestate_real dx02 = landmarks[4] - landmarks[0];
+    const anglestate_real dy02 = landmarks[5] - landmarks[1];
     const anglestate_real g02 = dx02 * dx02 + dy02 * dy02;
-    const anglestate_real dx12 = landmarks[2] - landmarks[4];
-    const anglestate_real dy12 = landmarks[3] - landmarks[5];
+    const anglestate_real dx12 = landmarks[4] - landmarks[2];
+    const anglestate_real dy12 = landmarks[5] - landmarks[3];
     const anglestate_real g12 = dx12 * dx12 + dy12 * dy12;
     anglestate_real size = ANGLESTATE_R(1.0), gap, largest = ANGLESTATE_R(0.0);
     int distinct = 1, i;
