@@ -2,8 +2,9 @@
 
 Both take the same calls:
 
-    ekf.predict(delta, delta_covariance)      # body-frame (Δx, Δy, Δψ) and its 3×3 covariance
-    accepted = ekf.update(landmark, bearing)  # landmark index, measured bearing (rad)
+    ekf.predict(delta, delta_covariance)      # body-frame (Δx, Δy, Δψ), its 3×3 covariance or diagonal
+    accepted = ekf.update(landmark, bearing)  # landmark index (or id), measured bearing (rad)
+    ekf.update(landmark, bearing, sigma)      # with this detection's own standard deviation
     ekf.pose, ekf.pose_covariance             # (3,), (3, 3) at the current time
 
 Angles are wrapped to (−π, π] (states and innovations), the covariance update is in
@@ -129,6 +130,54 @@ def _covariance(name, value, size, tolerance=1e-9):
     return 0.5 * matrix + 0.5 * matrix.T
 
 
+def _delta_covariance(value):
+    """delta_covariance as a 3×3 matrix or as its diagonal (3,) of variances."""
+    try:
+        shape = np.shape(value)
+    except Exception:  # ragged: let _covariance name it
+        shape = None
+    if shape == (3,):
+        diagonal = finite_array("delta_covariance", real_array("delta_covariance", value, (3,)))
+        if (diagonal < 0).any():
+            raise ValueError(
+                f"delta_covariance given as a diagonal must be non-negative variances, got {diagonal.tolist()}"
+            )
+        return np.diag(diagonal)
+    return _covariance("delta_covariance", value, 3)
+
+
+def _landmark_ids(value, count):
+    """landmark_ids as a tuple of distinct ints (one per landmark), or None."""
+    if value is None:
+        return None
+    try:
+        ids = list(value)
+    except TypeError:
+        raise ValueError(f"landmark_ids must be a sequence of {count} integers, got {value!r}") from None
+    if len(ids) != count:
+        raise ValueError(f"landmark_ids must have one id per landmark ({count}), got {len(ids)}")
+    checked = [_integral_id(identifier, f"landmark_ids[{k}]") for k, identifier in enumerate(ids)]
+    if len(set(checked)) != count:
+        duplicate = next(i for i in checked if checked.count(i) > 1)
+        raise ValueError(f"landmark_ids must be distinct, got {duplicate} twice")
+    return tuple(checked)
+
+
+def _integral_id(value, what="landmark id"):
+    """An integral id as an int: ints, NumPy integers and integral floats (6.0 from a CSV)."""
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise ValueError(f"{what} must be an integer, got {value!r}")
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    try:
+        number = float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"{what} must be an integer, got {value!r}") from None
+    if not (np.isfinite(number) and number == np.floor(number) and abs(number) < 2.0**53):
+        raise ValueError(f"{what} must be an integer, got {value!r}")
+    return int(number)
+
+
 def _landmarks(value):
     landmarks = finite_array("landmarks", real_array("landmarks", value, (2,)))
     if landmarks.ndim != 2 or landmarks.shape[0] < 1:
@@ -161,21 +210,39 @@ def _joseph(covariance, gain, h_row, variance):
 class _BearingFilter:
     """What both filters share: landmarks, bearing noise, the gate, argument checks."""
 
-    def __init__(self, landmarks, bearing_sigma, gate_probability, epsilon):
+    def __init__(self, landmarks, bearing_sigma, gate_probability, epsilon, landmark_ids=None):
         self.landmarks = _landmarks(landmarks)
-        sigma = positive_scalar("bearing_sigma", bearing_sigma)
-        self.bearing_variance = sigma * sigma  # a float product: inf, not OverflowError
-        if not np.finfo(float).tiny <= self.bearing_variance < np.inf:
-            raise ValueError(
-                f"bearing_sigma must have a square that is a positive normal float "
-                f"(about 1.5e-154 to 1.3e154 rad), got {bearing_sigma!r}"
-            )
+        self.bearing_variance = self._variance("bearing_sigma", bearing_sigma)
+        self.landmark_ids = _landmark_ids(landmark_ids, len(self.landmarks))
+        self._index_of_id = None if self.landmark_ids is None else {i: k for k, i in enumerate(self.landmark_ids)}
         self.gate_probability = gate_probability
         self._gate = gate_threshold(gate_probability)
         self.epsilon = positive_scalar("epsilon", epsilon)
         self.last_nis = None  # normalized innovation squared of the last update
 
+    @staticmethod
+    def _variance(name, sigma):
+        """sigma² for a positive sigma whose square is a positive normal float."""
+        value = positive_scalar(name, sigma)
+        variance = value * value  # a float product: inf, not OverflowError
+        if not np.finfo(float).tiny <= variance < np.inf:
+            raise ValueError(
+                f"{name} must have a square that is a positive normal float "
+                f"(about 1.5e-154 to 1.3e154 rad), got {sigma!r}"
+            )
+        return variance
+
+    def _detection_variance(self, sigma):
+        return self.bearing_variance if sigma is None else self._variance("sigma", sigma)
+
     def _landmark_index(self, landmark):
+        if self._index_of_id is not None:
+            identifier = _integral_id(landmark)
+            if identifier not in self._index_of_id:
+                raise ValueError(
+                    f"landmark id {landmark!r} is not one of this filter's landmark ids {list(self.landmark_ids)}"
+                )
+            return self._index_of_id[identifier]
         if isinstance(landmark, (bool, np.bool_)) or not isinstance(landmark, (int, np.integer)):
             raise ValueError(f"landmark must be an integer index, got {landmark!r}")
         if not 0 <= landmark < len(self.landmarks):
@@ -211,6 +278,36 @@ class _BearingFilter:
         return nis, self._gate is not None and nis > self._gate
 
 
+BEARING_MODE = "bearings"
+POSE_MODE = "pose"
+
+DEFAULT_CIRCLE_MARGIN = (4.0, 8.0)
+"""(enter, leave) of the angular-state filter's pose mode, in standard deviations of the
+distance to the circle through the landmarks (see AngularStateEKF)."""
+
+
+def _circle_form(flat_landmarks):
+    """(x1, y1, α, β, γ) of g(p) = α u_x + β u_y + γ |u|², u = p − landmark 1: zero exactly on
+    the circle through the three landmarks (their line when collinear), the determinant
+    | u, |u|² ; b', |b'|² ; c', |c'|² | with b', c' landmarks 2 and 3 relative to landmark 1."""
+    x1, y1, x2, y2, x3, y3 = (float(v) for v in flat_landmarks)
+    bx, by, cx, cy = x2 - x1, y2 - y1, x3 - x1, y3 - y1
+    b2, c2 = bx * bx + by * by, cx * cx + cy * cy
+    return x1, y1, by * c2 - cy * b2, cx * b2 - bx * c2, bx * cy - by * cx
+
+
+def _clear_of_circle(form, pose, covariance, margin):
+    """True when the pose is more than ``margin`` standard deviations from the circle
+    through the landmarks, to first order: g² > margin² ∇gᵀ C ∇g (C the position covariance)."""
+    x1, y1, alpha, beta, gamma = form
+    ux, uy = float(pose[0]) - x1, float(pose[1]) - y1
+    g = alpha * ux + beta * uy + gamma * (ux * ux + uy * uy)
+    gx, gy = alpha + 2.0 * gamma * ux, beta + 2.0 * gamma * uy
+    c00, c01, c11 = float(covariance[0, 0]), float(covariance[0, 1]), float(covariance[1, 1])
+    spread = gx * gx * c00 + 2.0 * gx * gy * c01 + gy * gy * c11
+    return bool(g * g > margin * margin * spread)  # Python floats: inf on overflow, no warning
+
+
 class AngularStateEKF(_BearingFilter):
     """EKF whose state is the vector of bearings θ to the landmarks (paper, Section 4).
 
@@ -218,18 +315,49 @@ class AngularStateEKF(_BearingFilter):
     di from triangulating θ); a detection of landmark i is the linear measurement
     z = θi + noise; the pose at any time is the triangulation of θ, its covariance J P Jᵀ.
     Three landmarks (the triangulation is the three-landmark closed form).
+
+    Near the circle through the three landmarks the bearings stop determining the pose
+    (J = ∂pose/∂θ grows like 1/distance) and the angular state cannot be propagated. The
+    filter then runs in *pose mode* (``mode == "pose"``, ``degraded`` True): its state
+    is the pose and its covariance, propagated by pose ⊕ Δ and updated with the nonlinear
+    bearing, as PoseEKF does. It enters pose mode when a step would leave the pose less
+    than ``circle_margin[0]`` standard deviations (first order, of the pose covariance)
+    from the circle, or would leave bearings that cannot be triangulated (|D| ≤ epsilon·ℓ²,
+    or no consistent pose): that step is taken in pose mode from the triangulated start
+    instead. It leaves pose mode (θ = bearings of the pose, P = H C Hᵀ) once the pose is
+    more than ``circle_margin[1]`` standard deviations from it. In pose mode ``bearings``
+    and ``bearing_covariance`` are those of the pose (H C Hᵀ, singular on the circle),
+    and ``pose``, ``pose_covariance`` the state itself: they never raise.
     """
 
     def __init__(
-        self, landmarks, pose, pose_covariance, bearing_sigma, *, gate_probability=None, epsilon=DEFAULT_EPSILON
+        self,
+        landmarks,
+        pose,
+        pose_covariance,
+        bearing_sigma,
+        *,
+        gate_probability=None,
+        epsilon=DEFAULT_EPSILON,
+        landmark_ids=None,
+        circle_margin=DEFAULT_CIRCLE_MARGIN,
     ):
-        super().__init__(landmarks, bearing_sigma, gate_probability, epsilon)
+        super().__init__(landmarks, bearing_sigma, gate_probability, epsilon, landmark_ids)
         if len(self.landmarks) != 3:
             raise ValueError(f"AngularStateEKF needs exactly 3 landmarks for now, got {len(self.landmarks)}")
         if not distinct_landmarks(self.landmarks.reshape(6)):
             raise ValueError("landmarks must be distinct: two of them coincide")
+        try:
+            enter, leave = (real_scalar("circle_margin", m) for m in circle_margin)
+        except (TypeError, ValueError):
+            raise ValueError(f"circle_margin must be two numbers (enter, leave), got {circle_margin!r}") from None
+        if not (np.isfinite(leave) and 0.0 <= enter <= leave):
+            raise ValueError(f"circle_margin must be finite with 0 <= enter <= leave, got {circle_margin!r}")
+        self.circle_margin = (enter, leave)
         self._flat_landmarks = self.landmarks.reshape(6)
         self._singular_threshold = float(layout_scale(self._flat_landmarks)) * self.epsilon
+        self._circle = _circle_form(self._flat_landmarks)
+        self._last_triangulation = None
         pose = self._start_pose(pose)
         covariance = _covariance("pose_covariance", pose_covariance, 3)
         with np.errstate(all="ignore"):
@@ -237,85 +365,188 @@ class AngularStateEKF(_BearingFilter):
             h = h.reshape(3, 3)
             if not (np.isfinite(bearings).all() and np.isfinite(h).all()):
                 raise SingularGeometryError("the start pose is on a landmark: its bearing is undefined")
-            self._bearings = bearings
             transformed = h @ covariance @ h.T
         if not np.isfinite(transformed).all():
             raise ValueError("pose_covariance is too large: H P Hᵀ (the bearing covariance) overflows")
+        self._bearings = bearings
         self._covariance = _symmetrized(transformed)
-        self.pose_and_covariance()  # refuse a singular start
+        self._mode, self._pose, self._pose_covariance = BEARING_MODE, None, None
+        triangulated = self._triangulated(self._bearings, self._covariance)
+        if triangulated is None:  # refuse a singular start, with the reason
+            self._raise_singular()
+        if not _clear_of_circle(self._circle, *triangulated, enter):
+            self._mode, self._pose, self._pose_covariance = POSE_MODE, pose, covariance
 
     @property
     def bearings(self):
-        """The state θ (3,), wrapped to (−π, π]."""
+        """The state θ (3,), wrapped to (−π, π] (in pose mode, the bearings of the pose)."""
         return self._bearings.copy()
 
     @property
     def bearing_covariance(self):
-        """The state covariance P (3, 3)."""
+        """The state covariance P (3, 3) (in pose mode H C Hᵀ)."""
         return self._covariance.copy()
+
+    @property
+    def mode(self):
+        """The mode: "bearings" (the angular state) or "pose" (near the singular circle)."""
+        return self._mode
+
+    @property
+    def degraded(self):
+        """True in pose mode."""
+        return self._mode == POSE_MODE
 
     def _singular(self, reliability):
         """|D| <= epsilon·ℓ² (true for NaN), as runtime.triangulate flags a row."""
         return not (reliability * self._singular_threshold < 1.0)
 
-    def predict(self, delta, delta_covariance):
-        """θ ← f(θ, Δ), P ← F P Fᵀ + G Σ_Δ Gᵀ."""
-        delta = self._delta(delta)
-        sigma = _covariance("delta_covariance", delta_covariance, 3)
-        with np.errstate(all="ignore"):
-            bearings, f, g, reliability = _angular_state_predict(self._bearings, self._flat_landmarks, delta)
-            if self._singular(reliability) or not (
-                np.isfinite(f).all() and np.isfinite(bearings).all() and np.isfinite(g).all()
-            ):
-                raise SingularGeometryError(
-                    f"cannot predict: the bearings are singular to triangulate (1/|D| = {float(reliability):.3g})"
-                )
-            covariance = f @ self._covariance @ f.T + g @ sigma @ g.T
-            covariance = _symmetrized(covariance)
-        _finite_result("predict", covariance)
-        _still_psd("predict", covariance)
-        self._bearings = bearings
-        self._covariance = covariance
+    def _triangulated(self, bearings, covariance):
+        """(pose, J P Jᵀ) of bearings, or None when they are singular or it overflows (the
+        last result is kept: a pose read after a step does not triangulate again)."""
+        cached = self._last_triangulation
+        if cached is not None and cached[0] is bearings and cached[1] is covariance:
+            return cached[2]
+        result = self._triangulate(bearings, covariance)
+        self._last_triangulation = (bearings, covariance, result)
+        return result
 
-    def update(self, landmark, bearing):
-        """Fuse a detection z = θi + noise (H = eᵢᵀ). Returns False when gated out."""
-        i = self._landmark_index(landmark)
-        z = self._bearing(bearing)
-        innovation = float(wrap_angle(z - self._bearings[i]))
-        variance = self._covariance[i, i] + self.bearing_variance
-        nis, gated_out = self._nis(innovation, variance)
-        if gated_out:
-            self.last_nis = nis
-            return False
-        gain = self._covariance[:, i] / variance
-        h_row = np.zeros(3)
-        h_row[i] = 1.0
+    def _triangulate(self, bearings, covariance):
         with np.errstate(all="ignore"):
-            moved = self._bearings + gain * innovation
-            _wrappable("update", moved)
-            bearings = wrap_angle(moved)
-            covariance = _joseph(self._covariance, gain, h_row, self.bearing_variance)
-        _finite_result("update", bearings, covariance)
-        _still_psd("update", covariance)
-        self._bearings, self._covariance, self.last_nis = bearings, covariance, nis
-        return True
+            pose, jacobian, reliability = _triangulate_with_jacobian(bearings, self._flat_landmarks)
+            if self._singular(reliability) or not (np.isfinite(jacobian).all() and np.isfinite(pose).all()):
+                return None
+            pose_covariance = jacobian @ covariance @ jacobian.T
+        if not np.isfinite(pose_covariance).all():
+            return None
+        return pose, _symmetrized(pose_covariance)
 
-    def pose_and_covariance(self):
-        """(pose (3,), covariance J P Jᵀ (3, 3)) by triangulating the state."""
+    def _raise_singular(self):
         with np.errstate(all="ignore"):
-            pose, jacobian, reliability = _triangulate_with_jacobian(self._bearings, self._flat_landmarks)
+            _, jacobian, reliability = _triangulate_with_jacobian(self._bearings, self._flat_landmarks)
         if self._singular(reliability) or not np.isfinite(jacobian).all():
             raise SingularGeometryError(
                 f"the bearings are singular to triangulate (1/|D| = {float(reliability):.3g}): "
                 "the robot is on or near the circle through the landmarks"
             )
+        raise SingularGeometryError(
+            "the pose covariance J P Jᵀ overflows: the geometry is too ill-conditioned to report a pose"
+        )
+
+    def _pose_state(self):
+        """The pose and its covariance the pose-mode steps start from (None: singular)."""
+        if self._mode == POSE_MODE:
+            return self._pose, self._pose_covariance
+        return self._triangulated(self._bearings, self._covariance)
+
+    def _commit_pose(self, what, pose, covariance):
+        """Commit a pose-mode result: back to the angular state when clear of the circle."""
         with np.errstate(all="ignore"):
-            covariance = jacobian @ self._covariance @ jacobian.T
-        if not np.isfinite(covariance).all():
+            bearings, h = _bearing_to_landmark(pose, self.landmarks)
+            h = h.reshape(3, 3)
+            transformed = _symmetrized(h @ covariance @ h.T)
+        _finite_result(what, pose, covariance, bearings, transformed)
+        mode = POSE_MODE
+        if _clear_of_circle(self._circle, pose, covariance, self.circle_margin[1]):
+            back = self._triangulated(bearings, transformed)
+            if back is not None and _clear_of_circle(self._circle, *back, self.circle_margin[1]):
+                mode = BEARING_MODE
+        self._bearings, self._covariance = bearings, transformed
+        if mode == BEARING_MODE:
+            self._mode, self._pose, self._pose_covariance = BEARING_MODE, None, None
+        else:
+            self._mode, self._pose, self._pose_covariance = POSE_MODE, pose, covariance
+
+    def _angular_ok(self, bearings, covariance):
+        """An angular result that may be kept: triangulable and clear of the circle."""
+        triangulated = self._triangulated(bearings, covariance)
+        return triangulated is not None and _clear_of_circle(self._circle, *triangulated, self.circle_margin[0])
+
+    def predict(self, delta, delta_covariance):
+        """θ ← f(θ, Δ), P ← F P Fᵀ + G Σ_Δ Gᵀ; in pose mode pose ← pose ⊕ Δ.
+
+        delta_covariance is Σ_Δ (3, 3) or its diagonal (3,)."""
+        delta = self._delta(delta)
+        sigma = _delta_covariance(delta_covariance)
+        if self._mode == BEARING_MODE:
+            with np.errstate(all="ignore"):
+                bearings, f, g, reliability = _angular_state_predict(self._bearings, self._flat_landmarks, delta)
+                ok = not self._singular(reliability) and (
+                    np.isfinite(f).all() and np.isfinite(bearings).all() and np.isfinite(g).all()
+                )
+                if ok:
+                    covariance = _symmetrized(f @ self._covariance @ f.T + g @ sigma @ g.T)
+                if ok:
+                    ok = np.isfinite(covariance).all()
+            if ok:
+                _still_psd("predict", covariance)
+                if self._angular_ok(bearings, covariance):
+                    self._bearings = bearings
+                    self._covariance = covariance
+                    return
+        start = self._pose_state()
+        if start is None:  # only a state set from outside: the filter keeps the bearings
             raise SingularGeometryError(
-                "the pose covariance J P Jᵀ overflows: the geometry is too ill-conditioned to report a pose"
+                f"cannot predict: the bearings are singular to triangulate (1/|D| = {float(reliability):.3g})"
             )
-        return pose, _symmetrized(covariance)
+        with np.errstate(all="ignore"):
+            pose, f, g = _pose_compose(start[0], delta)
+            covariance = _symmetrized(f @ start[1] @ f.T + g @ sigma @ g.T)
+        _finite_result("predict", pose, covariance)
+        _still_psd("predict", covariance)
+        self._commit_pose("predict", pose, covariance)
+
+    def update(self, landmark, bearing, sigma=None):
+        """Fuse a detection z = θi + noise (H = eᵢᵀ). Returns False when gated out.
+
+        landmark is an index, or an id when the filter has landmark_ids; sigma (rad) is
+        this detection's standard deviation, the filter's bearing_sigma when None. In pose
+        mode, or when the linear update would leave the bearings near the circle or
+        inconsistent, the detection is fused as PoseEKF does (nonlinear bearing)."""
+        i = self._landmark_index(landmark)
+        z = self._bearing(bearing)
+        noise = self._detection_variance(sigma)
+        if self._mode == BEARING_MODE:
+            innovation = float(wrap_angle(z - self._bearings[i]))
+            variance = self._covariance[i, i] + noise
+            nis, gated_out = self._nis(innovation, variance)
+            if gated_out:
+                self.last_nis = nis
+                return False
+            gain = self._covariance[:, i] / variance
+            h_row = np.zeros(3)
+            h_row[i] = 1.0
+            with np.errstate(all="ignore"):
+                moved = self._bearings + gain * innovation
+                _wrappable("update", moved)
+                bearings = wrap_angle(moved)
+                covariance = _joseph(self._covariance, gain, h_row, noise)
+            _finite_result("update", bearings, covariance)
+            _still_psd("update", covariance)
+            start = None
+            if not self._angular_ok(bearings, covariance):
+                start = self._triangulated(self._bearings, self._covariance)
+            if start is None:  # clear of the circle (or a start set from outside)
+                self._bearings, self._covariance, self.last_nis = bearings, covariance, nis
+                return True
+        else:
+            start = (self._pose, self._pose_covariance)
+        pose, covariance, nis = _pose_update(self, start[0], start[1], i, z, noise)
+        if pose is None:
+            self.last_nis = nis
+            return False
+        self._commit_pose("update", pose, covariance)
+        self.last_nis = nis
+        return True
+
+    def pose_and_covariance(self):
+        """(pose (3,), covariance (3, 3)): J P Jᵀ of the triangulated state, or the pose mode's."""
+        if self._mode == POSE_MODE:
+            return self._pose.copy(), self._pose_covariance.copy()
+        triangulated = self._triangulated(self._bearings, self._covariance)
+        if triangulated is None:
+            self._raise_singular()
+        return triangulated[0].copy(), triangulated[1].copy()
 
     @property
     def pose(self):
@@ -326,21 +557,54 @@ class AngularStateEKF(_BearingFilter):
         return self.pose_and_covariance()[1]
 
 
+def _pose_update(ekf, pose, covariance, i, z, noise):
+    """The pose EKF's bearing update of (pose, covariance): (pose, covariance, nis), pose
+    None when gated out. Raises as the filters do (nothing is committed here)."""
+    with np.errstate(all="ignore"):
+        predicted, h = _bearing_to_landmark(pose, ekf.landmarks[i])
+        h_row = h.reshape(3)
+        if not (np.isfinite(predicted) and np.isfinite(h_row).all()):
+            raise SingularGeometryError(f"the robot is at landmark {i}: its bearing is undefined")
+        innovation = float(wrap_angle(z - predicted))
+        variance = float(h_row @ covariance @ h_row) + noise
+    _finite_result("update", variance)
+    nis, gated_out = ekf._nis(innovation, variance)
+    if gated_out:
+        return None, None, nis
+    with np.errstate(all="ignore"):
+        gain = covariance @ h_row / variance
+        moved = pose + gain * innovation
+        _wrappable("update", moved[2:])
+        moved[2] = wrap_angle(moved[2])
+        updated = _joseph(covariance, gain, h_row, noise)
+    _finite_result("update", moved, updated)
+    _still_psd("update", updated)
+    return moved, updated, nis
+
+
 class PoseEKF(_BearingFilter):
     """The standard EKF on the pose (x, y, ψ): pose' = pose ⊕ Δ, and the nonlinear bearing
     measurement θi = atan2(yi − y, xi − x) − ψ. Any number of landmarks."""
 
     def __init__(
-        self, landmarks, pose, pose_covariance, bearing_sigma, *, gate_probability=None, epsilon=DEFAULT_EPSILON
+        self,
+        landmarks,
+        pose,
+        pose_covariance,
+        bearing_sigma,
+        *,
+        gate_probability=None,
+        epsilon=DEFAULT_EPSILON,
+        landmark_ids=None,
     ):
-        super().__init__(landmarks, bearing_sigma, gate_probability, epsilon)
+        super().__init__(landmarks, bearing_sigma, gate_probability, epsilon, landmark_ids)
         self._pose = self._start_pose(pose)
         self._covariance = _covariance("pose_covariance", pose_covariance, 3)
 
     def predict(self, delta, delta_covariance):
-        """pose ← pose ⊕ Δ, P ← F P Fᵀ + G Σ_Δ Gᵀ."""
+        """pose ← pose ⊕ Δ, P ← F P Fᵀ + G Σ_Δ Gᵀ (Σ_Δ (3, 3) or its diagonal (3,))."""
         delta = self._delta(delta)
-        sigma = _covariance("delta_covariance", delta_covariance, 3)
+        sigma = _delta_covariance(delta_covariance)
         with np.errstate(all="ignore"):
             pose, f, g = _pose_compose(self._pose, delta)
             covariance = f @ self._covariance @ f.T + g @ sigma @ g.T
@@ -350,31 +614,18 @@ class PoseEKF(_BearingFilter):
         self._pose = pose
         self._covariance = covariance
 
-    def update(self, landmark, bearing):
-        """Fuse a bearing to landmark i through its Jacobian row. Returns False when gated out."""
+    def update(self, landmark, bearing, sigma=None):
+        """Fuse a bearing to landmark i (an index, or an id when the filter has
+        landmark_ids) through its Jacobian row, with standard deviation sigma (the
+        filter's bearing_sigma when None). Returns False when gated out."""
         i = self._landmark_index(landmark)
         z = self._bearing(bearing)
-        with np.errstate(all="ignore"):
-            predicted, h = _bearing_to_landmark(self._pose, self.landmarks[i])
-            h_row = h.reshape(3)
-            if not (np.isfinite(predicted) and np.isfinite(h_row).all()):
-                raise SingularGeometryError(f"the robot is at landmark {i}: its bearing is undefined")
-            innovation = float(wrap_angle(z - predicted))
-            variance = float(h_row @ self._covariance @ h_row) + self.bearing_variance
-        _finite_result("update", variance)
-        nis, gated_out = self._nis(innovation, variance)
-        if gated_out:
-            self.last_nis = nis
+        noise = self._detection_variance(sigma)
+        pose, covariance, nis = _pose_update(self, self._pose, self._covariance, i, z, noise)
+        self.last_nis = nis
+        if pose is None:
             return False
-        with np.errstate(all="ignore"):
-            gain = self._covariance @ h_row / variance
-            pose = self._pose + gain * innovation
-            _wrappable("update", pose[2:])
-            pose[2] = wrap_angle(pose[2])
-            covariance = _joseph(self._covariance, gain, h_row, self.bearing_variance)
-        _finite_result("update", pose, covariance)
-        _still_psd("update", covariance)
-        self._pose, self._covariance, self.last_nis = pose, covariance, nis
+        self._pose, self._covariance = pose, covariance
         return True
 
     @property

@@ -277,10 +277,11 @@ def test_init_errors(libraries):
         refused(ERR_SINGULAR, pose=[*LANDMARKS[0], 0.0])  # on a landmark
 
 
-def test_singular_predict_and_pose_leave_the_state_unchanged(libraries):
-    """Move the robot onto the circle through the landmarks: that predict still starts
-    from good bearings and succeeds, the next one refuses (as Python does), the pose is
-    NaN with ANGLESTATE_ERR_SINGULAR, and an update still works on the bearings."""
+def test_a_step_onto_the_circle_goes_to_pose_mode_in_both(libraries):
+    """Move the robot onto the circle through the landmarks: C and Python both take that
+    step in pose mode (the bearings there cannot be triangulated), keep predicting, keep a
+    finite pose and agree; bearings set from outside onto the circle (no public way there)
+    still make predict refuse with ANGLESTATE_ERR_SINGULAR and leave the bytes as they were."""
     c_filter = _fresh(libraries, "double")
     python = AngularStateEKF(LANDMARKS, START, P0, SIGMA, gate_probability=GATE_PROBABILITY)
     assert c_filter.init(LANDMARKS, START, P0, SIGMA, GATE, DEFAULT_EPSILON) == OK
@@ -296,17 +297,27 @@ def test_singular_predict_and_pose_leave_the_state_unchanged(libraries):
     )
     python.predict(delta, Q)
     assert c_filter.predict(delta, Q) == OK
-    assert _angle_difference(c_filter.bearings, python.bearings).max() < 1e-9
-    with pytest.raises(SingularGeometryError):
+    assert python.mode == c_filter.mode == "pose"
+    for _ in range(3):
         python.predict(DELTA, Q)
-    _unchanged(c_filter, lambda: c_filter.predict(DELTA, Q), ERR_SINGULAR)
-    with pytest.raises(SingularGeometryError):
-        python.pose_and_covariance()
-    status, pose, covariance = _unchanged(c_filter, c_filter.pose, ERR_SINGULAR)
-    assert np.isnan(pose).all() and np.isnan(covariance).all()
+        assert c_filter.predict(DELTA, Q) == OK
+    status, pose, covariance = c_filter.pose()
+    expected, expected_covariance = python.pose_and_covariance()
+    assert status == OK and _pose_difference(pose, expected).max() < 1e-12
+    assert _relative(covariance, expected_covariance) < 1e-12
+    assert _angle_difference(c_filter.bearings, python.bearings).max() < 1e-12
     bearing = float(python.bearings[1]) + 1e-3
     assert c_filter.update(1, bearing) == (OK, int(python.update(1, bearing)))
-    assert _angle_difference(c_filter.bearings, python.bearings).max() < 1e-9
+    assert _pose_difference(c_filter.pose()[1], python.pose).max() < 1e-12
+
+    c_filter = _fresh(libraries, "double")
+    assert c_filter.init(LANDMARKS, START, P0, SIGMA, GATE, DEFAULT_EPSILON) == OK
+    on_circle = bearings_from_pose(np.array([*target, 0.0]), LANDMARKS)
+    for k in range(3):
+        c_filter.state.bearings[k] = on_circle[k]
+    _unchanged(c_filter, lambda: c_filter.predict(DELTA, Q), ERR_SINGULAR)
+    status, pose, covariance = _unchanged(c_filter, c_filter.pose, ERR_SINGULAR)
+    assert np.isnan(pose).all() and np.isnan(covariance).all()
 
 
 @pytest.mark.parametrize("size", [1e-3, 1e6])

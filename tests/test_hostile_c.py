@@ -416,7 +416,8 @@ def compare_script(out, script):
                 continue
             try:
                 pose, _ = ekf.pose_and_covariance()
-                assert out[k, 15] == OK and np.abs(hc.pose_error_wrapped(out[k, 16:19], pose)).max() < 1e-9, k
+                scale = max(1.0, float(np.abs(pose[:2]).max()))  # pose mode reaches hostile distances
+                assert out[k, 15] == OK and np.abs(hc.pose_error_wrapped(out[k, 16:19], pose)).max() < 1e-9 * scale, k
             except SingularGeometryError:
                 assert out[k, 15] == ERR_SINGULAR, k
             counts["compared"] += 1

@@ -649,17 +649,11 @@ def test_overflowing_step_is_refused_and_keeps_the_state(cls):
             ekf.predict([0.01, 0.0, 0.0], np.eye(3) * 1e308)
     assert np.isfinite(ekf._covariance).all()
     ekf2 = cls(LANDMARKS, [0.5, 0.2, 0.1], np.eye(3) * 1e-4, 1e-3)
-    if cls is PoseEKF:
-        before = snapshot(ekf2)
-        with pytest.raises(ValueError, match="overflow"):
-            ekf2.predict([1e300, 0.0, 0.0], np.eye(3) * 1e300)
-    else:  # 1e300 m away the bearings are all alike: the next step is singular, not wrong
+    # 1e300 m away the bearings are all alike: the angular filter takes that step in pose
+    # mode (issue #16), where it overflows as the pose EKF's does.
+    before = snapshot(ekf2)
+    with pytest.raises(ValueError, match="overflow"):
         ekf2.predict([1e300, 0.0, 0.0], np.eye(3) * 1e300)
-        before = snapshot(ekf2)
-        with pytest.raises(SingularGeometryError):
-            ekf2.predict([0.01, 0.0, 0.0], np.eye(3) * 1e-8)
-        with pytest.raises(SingularGeometryError):
-            ekf2.pose_and_covariance()
     assert snapshot(ekf2) == before
 
 

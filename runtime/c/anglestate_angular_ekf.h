@@ -81,6 +81,24 @@ extern "C" {
 #endif
 #endif
 
+/* The two modes (Python's AngularStateEKF.mode): the angular state, or, near the circle
+ * through the landmarks where the bearings stop determining the pose, the pose itself
+ * (pose mode: pose (+) delta and the nonlinear bearing update, as the pose EKF). The
+ * filter enters pose mode when a step would leave the pose less than margin_enter
+ * standard deviations (first order) from the circle, or bearings that cannot be
+ * triangulated: that step is taken in pose mode from the triangulated start instead. It
+ * goes back (theta = bearings of the pose, P = H C H^T) once the pose is more than
+ * margin_leave standard deviations from the circle. In pose mode `bearings` and
+ * `covariance` hold the bearings of the pose and H C H^T. */
+#define ANGLESTATE_EKF_BEARING_MODE 0
+#define ANGLESTATE_EKF_POSE_MODE 1
+#ifndef ANGLESTATE_EKF_CIRCLE_MARGIN_ENTER
+#define ANGLESTATE_EKF_CIRCLE_MARGIN_ENTER ANGLESTATE_R(4.0)
+#endif
+#ifndef ANGLESTATE_EKF_CIRCLE_MARGIN_LEAVE
+#define ANGLESTATE_EKF_CIRCLE_MARGIN_LEAVE ANGLESTATE_R(8.0)
+#endif
+
 /* The filter. Caller-owned; fill it with anglestate_angular_ekf_init. The fields may be
  * read; change them only through the functions below. */
 typedef struct anglestate_angular_ekf {
@@ -93,6 +111,12 @@ typedef struct anglestate_angular_ekf {
     anglestate_real gate_threshold;                       /* Mahalanobis^2 gate; <= 0: off */
     anglestate_real epsilon;                              /* singular threshold, relative */
     anglestate_real singular_threshold;                   /* epsilon l^2 (m^2) */
+    int mode;                      /* ANGLESTATE_EKF_BEARING_MODE or ANGLESTATE_EKF_POSE_MODE */
+    anglestate_real pose[3];              /* pose mode: the state x, y (m), psi (rad); else NaN */
+    anglestate_real pose_covariance[9];   /* pose mode: its covariance, row-major; else NaN */
+    anglestate_real circle[5];            /* x1, y1, alpha, beta, gamma of the circle test */
+    anglestate_real margin_enter;         /* pose mode below this many sigmas from the circle */
+    anglestate_real margin_leave;         /* back to the bearings beyond this many */
 } anglestate_angular_ekf;
 
 /* sizeof(anglestate_angular_ekf), for bindings that allocate it as an opaque buffer. */
@@ -112,7 +136,9 @@ size_t anglestate_angular_ekf_size(void);
  *                    singular when |D| <= epsilon l^2, l the largest distance between
  *                    two landmarks; e.g. ANGLESTATE_SINGULAR_EPSILON (1e-9 in double, as
  *                    Python's default; 1e-4 in float)
- * Refuses a start whose bearings are singular to triangulate (ANGLESTATE_ERR_SINGULAR).
+ * Refuses a start whose bearings are singular to triangulate (ANGLESTATE_ERR_SINGULAR);
+ * a start less than ANGLESTATE_EKF_CIRCLE_MARGIN_ENTER sigmas from the circle starts in
+ * pose mode.
  * On error *ekf is untouched. */
 int anglestate_angular_ekf_init(anglestate_angular_ekf *ekf, int count,
                                 const anglestate_real *landmarks,
@@ -121,12 +147,19 @@ int anglestate_angular_ekf_init(anglestate_angular_ekf *ekf, int count,
                                 anglestate_real bearing_sigma, anglestate_real gate_threshold,
                                 anglestate_real epsilon);
 
+/* The pose-mode margins (standard deviations; 0 <= enter <= leave, finite); init sets
+ * ANGLESTATE_EKF_CIRCLE_MARGIN_ENTER and _LEAVE (4 and 8, as Python's default). */
+int anglestate_angular_ekf_set_circle_margin(anglestate_angular_ekf *ekf, anglestate_real enter,
+                                             anglestate_real leave);
+
 /* Odometry step: theta' = f(theta, delta), P' = F P F^T + G Sigma G^T, symmetrized
- * (anglestate_angular_state_predict_kernel).
+ * (anglestate_angular_state_predict_kernel); in pose mode (or when the angular step would
+ * end near the circle) pose' = pose (+) delta (anglestate_pose_compose_kernel).
  *   delta             body-frame displacement dx, dy (m), dpsi (rad), finite
  *   delta_covariance  3x3 row-major Sigma, symmetric positive semidefinite
- * ANGLESTATE_ERR_SINGULAR when the current bearings are singular to triangulate
- * (reliability * epsilon l^2 >= 1) or a result is not finite; the state is then unchanged. */
+ * ANGLESTATE_ERR_SINGULAR when the current bearings are singular to triangulate (only
+ * bearings set from outside: the filter never keeps such a state) or a result is not
+ * finite; the state is then unchanged. */
 int anglestate_angular_ekf_predict(anglestate_angular_ekf *ekf, const anglestate_real delta[3],
                                    const anglestate_real delta_covariance[9]);
 
@@ -135,13 +168,21 @@ int anglestate_angular_ekf_predict(anglestate_angular_ekf *ekf, const anglestate
  * *accepted = 0, the state is unchanged and the status is ANGLESTATE_OK. Otherwise
  * K = P[:, i] / S, theta = wrap(theta + K y), P = A P A^T + R K K^T with A = I - K e_i^T,
  * symmetrized, and *accepted = 1. `accepted` may be NULL; on error it is set to 0.
- * z may be unwrapped (any finite value). */
+ * z may be unwrapped (any finite value). In pose mode, or when the linear update would
+ * leave the bearings near the circle or inconsistent, the detection is fused as the pose
+ * EKF does (h the bearing's Jacobian row, S = h C h^T + R). */
 int anglestate_angular_ekf_update(anglestate_angular_ekf *ekf, int landmark,
                                   anglestate_real bearing, int *accepted);
 
+/* The same with this detection's own standard deviation sigma (rad, > 0) instead of the
+ * filter's bearing_sigma (ANGLESTATE_ERR_ARGUMENT for sigma <= 0 or sigma^2 not positive
+ * and finite, ANGLESTATE_ERR_NONFINITE for NaN or inf). */
+int anglestate_angular_ekf_update_sigma(anglestate_angular_ekf *ekf, int landmark,
+                                        anglestate_real bearing, anglestate_real sigma, int *accepted);
+
 /* Current pose x, y (m), psi (rad, wrapped) by triangulating theta
  * (anglestate_triangulate_with_jacobian_kernel), and its covariance J P J^T symmetrized
- * (3x3 row-major). Either output may be NULL. ANGLESTATE_ERR_SINGULAR (outputs NaN) when
+ * (3x3 row-major); in pose mode the state itself. Either output may be NULL. ANGLESTATE_ERR_SINGULAR (outputs NaN) when
  * the bearings are singular to triangulate or a result is not finite. */
 int anglestate_angular_ekf_pose(const anglestate_angular_ekf *ekf, anglestate_real pose[3],
                                 anglestate_real pose_covariance[9]);

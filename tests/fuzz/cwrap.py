@@ -20,6 +20,12 @@ def struct_type(real):
             ("gate_threshold", real),
             ("epsilon", real),
             ("singular_threshold", real),
+            ("mode", ctypes.c_int),
+            ("pose", real * 3),
+            ("pose_covariance", real * 9),
+            ("circle", real * 5),
+            ("margin_enter", real),
+            ("margin_leave", real),
         ]
 
     return AngularEKF
@@ -37,6 +43,8 @@ class CFilter:
             "anglestate_angular_ekf_init": [s, ctypes.c_int, p, p, p, r, r, r],
             "anglestate_angular_ekf_predict": [s, p, p],
             "anglestate_angular_ekf_update": [s, ctypes.c_int, r, ctypes.POINTER(ctypes.c_int)],
+            "anglestate_angular_ekf_update_sigma": [s, ctypes.c_int, r, r, ctypes.POINTER(ctypes.c_int)],
+            "anglestate_angular_ekf_set_circle_margin": [s, r, r],
             "anglestate_angular_ekf_pose": [s, p, p],
         }.items():
             function = getattr(lib, name)
@@ -67,12 +75,25 @@ class CFilter:
             ctypes.byref(self.state), self.array(delta), self.array(covariance)
         )
 
-    def update(self, landmark, bearing):
+    def update(self, landmark, bearing, sigma=None):
         accepted = ctypes.c_int(-1)
-        status = self.lib.anglestate_angular_ekf_update(
-            ctypes.byref(self.state), landmark, bearing, ctypes.byref(accepted)
-        )
+        if sigma is None:
+            status = self.lib.anglestate_angular_ekf_update(
+                ctypes.byref(self.state), landmark, bearing, ctypes.byref(accepted)
+            )
+        else:
+            status = self.lib.anglestate_angular_ekf_update_sigma(
+                ctypes.byref(self.state), landmark, bearing, sigma, ctypes.byref(accepted)
+            )
         return status, accepted.value
+
+    def set_circle_margin(self, enter, leave):
+        return self.lib.anglestate_angular_ekf_set_circle_margin(ctypes.byref(self.state), enter, leave)
+
+    @property
+    def mode(self):
+        """The mode, "bearings" or "pose", as Python's AngularStateEKF.mode."""
+        return ("bearings", "pose")[self.state.mode]
 
     def pose(self):
         pose, covariance = (self.real * 3)(), (self.real * 9)()
