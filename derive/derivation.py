@@ -7,7 +7,7 @@ what ``anglestate generate`` writes under generated/.
 
 import sympy as sp
 
-from . import angular_state, in_place, omniwheel, pose_ekf, trigonometry
+from . import angular_state, differential_drive, in_place, omniwheel, pose_ekf, trigonometry
 from . import triangulation as tri
 from .codegen import Argument, Checked, Derivative, Module, Spec, generate_files, intermediate_symbols, output
 from .functions import Fabs, WrapAngle
@@ -32,6 +32,20 @@ GEOMETRY = Argument(
     "wheel radius r (m), centre-to-wheel distance R (m), angle γ of wheel 1 (rad); wheel j at γ + 2π(j−1)/3",
 )
 ENCODER_NOISE = Argument("encoder_noise", (2,), "encoder variance model k (rad), floor (rad²): σφj² = k·|Δφj| + floor")
+
+DRIVE_WHEEL_INCREMENTS = Argument(
+    "drive_wheel_increments", (2,), "left and right wheel-angle increments ΔφL, ΔφR over the interval (rad)"
+)
+DRIVE_WHEEL_RATES = Argument("drive_wheel_rates", (2,), "left and right wheel rates φ̇L, φ̇R (rad/s)")
+DRIVE_TWIST = Argument("drive_twist", (2,), "forward speed v (m/s) and yaw rate ω (rad/s)")
+INTERVAL = Argument("interval", (1,), "duration dt of the interval (s)")
+DRIVE_GEOMETRY = Argument("drive_geometry", (2,), "wheel radius r (m), track width b (m, between the wheels)")
+WHEEL_NOISE = Argument("wheel_noise", (2,), "encoder variance model k (rad), floor (rad²): σφ² = k·|Δφ| + floor")
+AXIS_NOISE = Argument(
+    "axis_noise",
+    (4,),
+    "arc variance model ks (m), floor_s (m²), kθ (rad), floor_θ (rad²): σs² = ks·|s| + floor_s, σθ² = kθ·|θ| + floor_θ",
+)
 
 CHECKED_DEFAULT_EPSILON = Checked(
     points="landmarks", reliability="reliability", angles=("bearings",), default_epsilon=True
@@ -305,6 +319,85 @@ def compute_omniwheel_wheel_rates():
     )
 
 
+def compute_differential_drive_displacement():
+    dphi, geometry, noise = DRIVE_WHEEL_INCREMENTS.symbols(), DRIVE_GEOMETRY.symbols(), WHEEL_NOISE.symbols()
+    r, b = geometry
+    arc, arc_definitions = intermediate_symbols("arc", differential_drive.twist_from_wheel_rates(dphi, r, b))
+    delta = differential_drive.arc_displacement(arc[0], arc[1])
+    jacobian = delta.jacobian(arc) * sp.Matrix([d for _, d in arc_definitions]).jacobian(sp.Matrix(dphi))
+    jac_symbols, jac_definitions = intermediate_symbols("jacobian", jacobian)
+    covariance = differential_drive.displacement_covariance(
+        jac_symbols, differential_drive.wheel_variances(dphi, noise[0], noise[1])
+    )
+    return Spec(
+        "differential_drive_displacement",
+        "Body-frame displacement of a differential drive from its wheel increments (exact arc), ∂Δ/∂Δφ and Σ_Δ.",
+        (DRIVE_WHEEL_INCREMENTS, DRIVE_GEOMETRY, WHEEL_NOISE),
+        (
+            output("delta", (3,), "Δx, Δy (m), Δψ (rad) in the robot frame at the start", delta),
+            output("jacobian", (3, 2), "row-major ∂Δ/∂(ΔφL, ΔφR)", jac_symbols),
+            output("covariance", (3, 3), "row-major Σ_Δ = G diag(k·|Δφ| + floor) Gᵀ", covariance),
+        ),
+        arc_definitions + jac_definitions,
+        derivatives=(Derivative("jacobian", "delta", "drive_wheel_increments"),),
+        casadi=True,
+    )
+
+
+def compute_differential_drive_twist_displacement():
+    twist, interval, noise = DRIVE_TWIST.symbols(), INTERVAL.symbols(), AXIS_NOISE.symbols()
+    arc, arc_definitions = intermediate_symbols("arc", sp.Matrix([twist[0] * interval[0], twist[1] * interval[0]]))
+    delta = differential_drive.arc_displacement(arc[0], arc[1])
+    arc_jacobian, arc_jacobian_definitions = intermediate_symbols("arc_jacobian", delta.jacobian(arc))
+    jacobian = arc_jacobian * interval[0]  # ∂Δ/∂(v, ω) = ∂Δ/∂(s, θ)·dt
+    covariance = differential_drive.displacement_covariance(
+        arc_jacobian, differential_drive.axis_variances(arc[0], arc[1], noise)
+    )
+    return Spec(
+        "differential_drive_twist_displacement",
+        "Body-frame displacement of a constant twist (v, ω) over dt (exact arc), ∂Δ/∂(v, ω) and Σ_Δ of the "
+        "per-axis noise model.",
+        (DRIVE_TWIST, INTERVAL, AXIS_NOISE),
+        (
+            output("delta", (3,), "Δx, Δy (m), Δψ (rad) in the robot frame at the start", delta),
+            output("jacobian", (3, 2), "row-major ∂Δ/∂(v, ω)", jacobian),
+            output(
+                "covariance",
+                (3, 3),
+                "row-major Σ_Δ = G diag(σs², σθ²) Gᵀ, G = ∂Δ/∂(s, θ), s = v·dt, θ = ω·dt",
+                covariance,
+            ),
+        ),
+        arc_definitions + arc_jacobian_definitions,
+        derivatives=(Derivative("jacobian", "delta", "drive_twist"),),
+        casadi=True,
+    )
+
+
+def compute_differential_drive_twist():
+    rates, geometry = DRIVE_WHEEL_RATES.symbols(), DRIVE_GEOMETRY.symbols()
+    return Spec(
+        "differential_drive_twist",
+        "Forward kinematics: v = r·(φ̇R + φ̇L)/2, ω = r·(φ̇R − φ̇L)/b.",
+        (DRIVE_WHEEL_RATES, DRIVE_GEOMETRY),
+        (output("twist", (2,), DRIVE_TWIST.doc, differential_drive.twist_from_wheel_rates(rates, *geometry)),),
+    )
+
+
+def compute_differential_drive_wheel_rates():
+    twist, geometry = DRIVE_TWIST.symbols(), DRIVE_GEOMETRY.symbols()
+    return Spec(
+        "differential_drive_wheel_rates",
+        "Inverse kinematics: φ̇L = (v − ω·b/2)/r, φ̇R = (v + ω·b/2)/r.",
+        (DRIVE_TWIST, DRIVE_GEOMETRY),
+        (
+            output(
+                "wheel_rates", (2,), DRIVE_WHEEL_RATES.doc, differential_drive.wheel_rates_from_twist(twist, *geometry)
+            ),
+        ),
+    )
+
+
 def modules():
     """Every generated module, in the order they are written."""
     return (
@@ -337,6 +430,16 @@ def modules():
             "omniwheel",
             "Three-omniwheel kinematics and odometry (SPHERIK-3×3).",
             (compute_omniwheel_displacement(), compute_omniwheel_twist(), compute_omniwheel_wheel_rates()),
+        ),
+        Module(
+            "differential_drive",
+            "Differential-drive kinematics and odometry (two wheels on one axle).",
+            (
+                compute_differential_drive_displacement(),
+                compute_differential_drive_twist_displacement(),
+                compute_differential_drive_twist(),
+                compute_differential_drive_wheel_rates(),
+            ),
         ),
     )
 

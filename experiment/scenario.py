@@ -19,6 +19,7 @@ except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
 TRAJECTORIES = ("line", "circle", "figure_eight", "waypoints")
+DRIVES = ("omniwheel", "differential")
 HEADINGS = ("tangent", "fixed")
 
 
@@ -61,6 +62,8 @@ class Scenario:
     filter_noise_gain: float  # the encoder noise the estimators assume (k, floor);
     filter_noise_floor: float  # larger than the true one to cover systematic errors
     source: str = "<default>"
+    drive: str = "omniwheel"  # [robot] drive: "omniwheel" (three wheels) or "differential"
+    track_width: float | None = None  # m, the differential drive's (base_radius is then None)
 
     def with_speed(self, speed):
         """The same scenario at another trajectory speed (m/s)."""
@@ -192,14 +195,29 @@ def parse_scenario(data, source):
     lm.finish()
 
     robot = _Section(source, data, "robot")
+    drive = _string(robot.where("drive"), robot.get("drive", "omniwheel"), DRIVES)
     wheel_radius = float(
         _number(robot.where("wheel_radius"), robot.get("wheel_radius", expected="a positive number (m)"), positive=True)
     )
-    base_radius = float(
-        _number(robot.where("base_radius"), robot.get("base_radius", expected="a positive number (m)"), positive=True)
-    )
-    gamma = float(_number(robot.where("gamma"), robot.get("gamma", 0.0)))
-    radius_error = _vector(robot.where("wheel_radius_error"), robot.get("wheel_radius_error", [0, 0, 0]), 3)
+    wheels = 3 if drive == "omniwheel" else 2
+    track_width = None
+    if drive == "omniwheel":
+        base_radius = float(
+            _number(
+                robot.where("base_radius"), robot.get("base_radius", expected="a positive number (m)"), positive=True
+            )
+        )
+        gamma = float(_number(robot.where("gamma"), robot.get("gamma", 0.0)))
+    else:
+        base_radius, gamma = None, 0.0
+        track_width = float(
+            _number(
+                robot.where("track_width"),
+                robot.get("track_width", expected="a positive number (m, between the wheels)"),
+                positive=True,
+            )
+        )
+    radius_error = _vector(robot.where("wheel_radius_error"), robot.get("wheel_radius_error", [0] * wheels), wheels)
     if any(e <= -1 for e in radius_error):
         raise ScenarioError(
             f"{robot.where('wheel_radius_error')}: expected relative errors above -1, got {radius_error}"
@@ -238,7 +256,13 @@ def parse_scenario(data, source):
             f"({odometry_rate / 2:g} Hz), got {sensor_rate:g}"
         )
 
-    trajectory = _trajectory(_Section(source, data, "trajectory"))
+    trajectory_section = _Section(source, data, "trajectory")
+    trajectory = _trajectory(trajectory_section)
+    if drive == "differential" and trajectory["heading"] != "tangent":
+        raise ScenarioError(
+            f'{trajectory_section.where("heading")}: expected "tangent" for [robot] drive = "differential" '
+            f"(it cannot move sideways), got {_show(trajectory['heading'])}"
+        )
 
     flt = _Section(source, data, "filter")
     initial_sigma = _vector(
@@ -278,6 +302,8 @@ def parse_scenario(data, source):
         filter_gain,
         filter_floor,
         str(source),
+        drive=drive,
+        track_width=track_width,
     )
 
 

@@ -1,4 +1,5 @@
-"""Simulation of a three-omniwheel robot with wheel encoders and a rotating laser.
+"""Simulation of a three-omniwheel or a differential-drive robot with wheel encoders and a
+rotating laser.
 
 Truth: a trajectory gives the pose at any time (line, circle, figure-eight, waypoints; the
 heading faces the motion or stays fixed). Odometry: at every tick the true displacement
@@ -6,6 +7,10 @@ since the last tick is turned into the wheel increments of the constant twist th
 produces it (SE(2) log, inverse kinematics with each wheel's *true* radius), encoder noise
 of variance k·|Δφ| + floor is added, and the odometry model with the *nominal* radius
 turns them back into (Δ, Σ_Δ): a systematic error from a wrong radius and a random one.
+A differential drive ([robot] drive = "differential", heading "tangent") has two wheels
+(left, right) on an axle of track_width; its wheels follow the log's forward speed and
+yaw rate, and a sideways component of the true displacement (zero on lines and circles,
+of order dt³ on a figure-eight, a jump at a waypoint's corner) is unmodelled slip.
 Laser: the beam turns counter-clockwise at ``sensor_rate`` revolutions per second; a
 landmark is detected at the instant t* when the beam angle in the robot frame equals the
 landmark's true bearing at t* (solved by bisection between ticks, not snapped to a tick),
@@ -22,7 +27,7 @@ import dataclasses
 import numpy as np
 
 from ..runtime import se2
-from ..runtime.odometry import OmniwheelOdometry
+from ..runtime.odometry import DifferentialDriveOdometry, OmniwheelOdometry
 from ..runtime.triangulation import bearings_from_pose, wrap_angle
 
 BISECTION_STEPS = 60  # halvings of a tick: far below 1e-12 s
@@ -101,7 +106,7 @@ class SimulatedRun:
     true_poses: np.ndarray  # (K + 1, 3)
     deltas: np.ndarray  # (K, 3) measured odometry displacement per tick
     delta_covariances: np.ndarray  # (K, 3, 3)
-    wheel_increments: np.ndarray  # (K, 3) measured, rad
+    wheel_increments: np.ndarray  # (K, 3) measured, rad ((K, 2) left, right for a differential drive)
     detection_times: np.ndarray  # (M,) s, sorted
     detection_ticks: np.ndarray  # (M,) k with times[k] < t* <= times[k + 1]
     detection_landmarks: np.ndarray  # (M,) landmark index
@@ -175,6 +180,13 @@ def check_run(run):
 def odometry_model(scenario):
     """The robot's odometry as the estimators believe it: nominal geometry, and the encoder
     noise of [filter] (which may exceed the true noise to cover systematic errors)."""
+    if scenario.drive == "differential":
+        return DifferentialDriveOdometry(
+            scenario.wheel_radius,
+            scenario.track_width,
+            noise_gain=scenario.filter_noise_gain,
+            noise_floor=scenario.filter_noise_floor,
+        )
     return OmniwheelOdometry(
         scenario.wheel_radius,
         scenario.base_radius,
@@ -188,6 +200,10 @@ def true_wheel_increments(deltas, scenario):
     """Wheel increments that produce the true displacements with constant twist per tick,
     on wheels whose true radii are nominal × (1 + wheel_radius_error)."""
     true_radii = scenario.wheel_radius * (1.0 + np.asarray(scenario.wheel_radius_error))
+    if scenario.drive == "differential":
+        twist = se2.log(deltas)  # per tick: (forward, sideways, turn); sideways is slip
+        unit_wheels = DifferentialDriveOdometry(1.0, scenario.track_width)
+        return unit_wheels.wheel_rates(twist[..., [0, 2]]) / true_radii
     unit_wheels = OmniwheelOdometry(1.0, scenario.base_radius, scenario.gamma)
     return unit_wheels.wheel_rates(se2.log(deltas)) / true_radii
 

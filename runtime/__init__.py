@@ -2,7 +2,7 @@
 
 from .consistency import chi2_quantile, nees, nees_bounds, nis, pose_nees
 from .filters import AngularStateEKF, PoseEKF, SingularGeometryError
-from .odometry import OmniwheelOdometry
+from .odometry import DifferentialDriveOdometry, OmniwheelOdometry
 from .triangulation import (
     DEFAULT_EPSILON,
     bearings_from_pose,
@@ -18,6 +18,7 @@ from .triangulation import (
 __all__ = [
     "DEFAULT_EPSILON",
     "AngularStateEKF",
+    "DifferentialDriveOdometry",
     "OmniwheelOdometry",
     "PoseEKF",
     "SingularGeometryError",

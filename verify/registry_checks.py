@@ -47,7 +47,9 @@ def sample_inputs(function, rng, n):
     (verify.checks.random_configurations); a pose in [−1, 1]² with any heading; landmarks
     without bearings 2 to 5 m from the origin; a displacement delta of up to 5 cm and
     0.05 rad; a noise sigma in [1e-3, 1e-2]; omniwheel increments, geometry and encoder
-    noise as verify.checks.omniwheel_inputs; anything else standard normal."""
+    noise as verify.checks.omniwheel_inputs; differential-drive geometry, increments,
+    twists, intervals and noise models in their physical ranges (below); anything else
+    standard normal."""
     names = [a.name for a in function.inputs]
     drawn = {}
     if "bearings" in names and "landmarks" in names:
@@ -58,6 +60,28 @@ def sample_inputs(function, rng, n):
         increments, geometry = omniwheel_inputs(rng, n)
         drawn["wheel_increments"], drawn["geometry"] = increments, geometry
         drawn["encoder_noise"] = np.column_stack([rng.uniform(1e-4, 1e-2, n), rng.uniform(0.0, 1e-6, n)])
+    if {"drive_geometry", "drive_twist", "drive_wheel_increments", "interval"} & set(names):
+        # differential drive: r 3-15 cm, track 0.2-0.6 m, increments up to 1 rad and speeds
+        # up to 1.5 m/s and 3 rad/s over 5-100 ms, a quarter of them turning by < 1e-3 rad
+        # (the series branch of sinc), positive noise models
+        drawn["drive_geometry"] = np.column_stack([rng.uniform(0.03, 0.15, n), rng.uniform(0.2, 0.6, n)])
+        increments = rng.uniform(-1.0, 1.0, (n, 2))
+        straight = rng.random(n) < 0.25
+        increments[straight, 1] = increments[straight, 0] + rng.uniform(-1e-3, 1e-3, straight.sum())
+        drawn["drive_wheel_increments"] = increments
+        twist = np.column_stack([rng.uniform(-1.5, 1.5, n), rng.uniform(-3.0, 3.0, n)])
+        twist[straight, 1] = rng.uniform(-1e-2, 1e-2, straight.sum())
+        drawn["drive_twist"] = twist
+        drawn["interval"] = rng.uniform(0.005, 0.1, (n, 1))
+        drawn["wheel_noise"] = np.column_stack([rng.uniform(1e-4, 1e-2, n), rng.uniform(0.0, 1e-6, n)])
+        drawn["axis_noise"] = np.column_stack(
+            [
+                rng.uniform(1e-4, 1e-2, n),
+                rng.uniform(0.0, 1e-8, n),
+                rng.uniform(1e-4, 1e-2, n),
+                rng.uniform(0.0, 1e-8, n),
+            ]
+        )
     inputs = []
     for argument in function.inputs:
         if argument.name in drawn:

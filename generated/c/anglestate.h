@@ -12,5 +12,6 @@
 #include "anglestate_angular_state.h"
 #include "anglestate_pose_ekf.h"
 #include "anglestate_omniwheel.h"
+#include "anglestate_differential_drive.h"
 
 #endif /* ANGLESTATE_H */

@@ -297,6 +297,68 @@ FUNCTIONS = {
         ),
         casadi=False,
     ),
+    "differential_drive_displacement": Function(
+        name="differential_drive_displacement",
+        module="differential_drive",
+        inputs=(Argument("drive_wheel_increments", (2,)), Argument("drive_geometry", (2,)), Argument("wheel_noise", (2,)), ),
+        outputs=(
+            Argument("delta", (3,), ()),
+            Argument("jacobian", (3, 2), ()),
+            Argument("covariance", (3, 3), ()),
+        ),
+        backends=('py', 'c'),
+        in_place=None,
+        checked=None,
+        derivatives=(
+            Derivative("jacobian", "delta", "drive_wheel_increments", "differential_drive_displacement", False),
+        ),
+        casadi=True,
+    ),
+    "differential_drive_twist_displacement": Function(
+        name="differential_drive_twist_displacement",
+        module="differential_drive",
+        inputs=(Argument("drive_twist", (2,)), Argument("interval", (1,)), Argument("axis_noise", (4,)), ),
+        outputs=(
+            Argument("delta", (3,), ()),
+            Argument("jacobian", (3, 2), ()),
+            Argument("covariance", (3, 3), ()),
+        ),
+        backends=('py', 'c'),
+        in_place=None,
+        checked=None,
+        derivatives=(
+            Derivative("jacobian", "delta", "drive_twist", "differential_drive_twist_displacement", False),
+        ),
+        casadi=True,
+    ),
+    "differential_drive_twist": Function(
+        name="differential_drive_twist",
+        module="differential_drive",
+        inputs=(Argument("drive_wheel_rates", (2,)), Argument("drive_geometry", (2,)), ),
+        outputs=(
+            Argument("twist", (2,), ()),
+        ),
+        backends=('py', 'c'),
+        in_place=None,
+        checked=None,
+        derivatives=(
+        ),
+        casadi=False,
+    ),
+    "differential_drive_wheel_rates": Function(
+        name="differential_drive_wheel_rates",
+        module="differential_drive",
+        inputs=(Argument("drive_twist", (2,)), Argument("drive_geometry", (2,)), ),
+        outputs=(
+            Argument("wheel_rates", (2,), ()),
+        ),
+        backends=('py', 'c'),
+        in_place=None,
+        checked=None,
+        derivatives=(
+        ),
+        casadi=False,
+    ),
 }
 
 
