@@ -41,8 +41,9 @@ _triangulate_with_jacobian = registry.kernel("triangulate_with_jacobian")
 class SingularGeometryError(ValueError):
     """The bearings cannot be triangulated: the robot is on or near the circle through
     the landmarks (|D| <= epsilon·ℓ², ℓ the largest landmark gap; see
-    runtime.triangulation.DEFAULT_EPSILON). The angular-state filter refuses to predict or to
-    report a pose there rather than return a wrong one."""
+    runtime.triangulation.DEFAULT_EPSILON). The angular-state filter raises it only for a
+    start there (or on a landmark) and for bearings set from outside onto the circle: its
+    own steps go to pose mode near the circle instead (AngularStateEKF)."""
 
 
 def _vector(name, value, size):

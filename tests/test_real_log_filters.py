@@ -224,6 +224,29 @@ def test_pose_mode_is_flagged_and_reads_like_the_pose_ekf():
     np.testing.assert_allclose(ekf.bearings, bearings_from_pose(ekf.pose, LANDMARKS), atol=1e-15)
 
 
+def test_a_detection_no_pose_reproduces_is_not_fatal():
+    """Gross bearings (up to ±3 rad off, no gate) from 0.5 m inside the circle with a
+    5 cm prior: where the linear update would leave bearings that admit no consistent
+    pose (the triangulation refuses them), the detection is fused in pose mode instead;
+    nothing raises and the pose stays readable."""
+    from anglestate.runtime import triangulate, wrap_angle
+
+    start = _start(0.5)
+    rng = np.random.default_rng(0)
+    inconsistent = 0
+    for trial in range(120):
+        ekf = AngularStateEKF(LANDMARKS, start, np.diag([0.05**2, 0.05**2, 0.02**2]), BEARING_SIGMA)
+        i = trial % 3
+        z = float(bearings_from_pose(start, LANDMARKS)[i]) + rng.uniform(-3.0, 3.0)
+        p, theta = ekf.bearing_covariance, ekf.bearings
+        linear = theta + p[:, i] / (p[i, i] + BEARING_SIGMA**2) * wrap_angle(z - theta[i])
+        inconsistent += bool(np.isnan(triangulate(linear, LANDMARKS)).any())
+        assert ekf.update(i, z) is True
+        pose, covariance = ekf.pose_and_covariance()
+        assert np.isfinite(pose).all() and np.isfinite(covariance).all()
+    assert inconsistent > 20  # the case was exercised
+
+
 def test_a_start_exactly_on_the_circle_is_still_refused():
     on_circle = np.array([*(CENTRE + RADIUS * np.array([np.cos(2.0), np.sin(2.0)])), 0.0])
     with pytest.raises(SingularGeometryError):
