@@ -280,8 +280,7 @@ def test_init_errors(libraries):
 def test_a_step_onto_the_circle_goes_to_pose_mode_in_both(libraries):
     """Move the robot onto the circle through the landmarks: C and Python both take that
     step in pose mode (the bearings there cannot be triangulated), keep predicting, keep a
-    finite pose and agree; bearings set from outside onto the circle (no public way there)
-    still make predict refuse with ANGLESTATE_ERR_SINGULAR and leave the bytes as they were."""
+    finite pose and agree."""
     c_filter = _fresh(libraries, "double")
     python = AngularStateEKF(LANDMARKS, START, P0, SIGMA, gate_probability=GATE_PROBABILITY)
     assert c_filter.init(LANDMARKS, START, P0, SIGMA, GATE, DEFAULT_EPSILON) == OK
@@ -309,15 +308,6 @@ def test_a_step_onto_the_circle_goes_to_pose_mode_in_both(libraries):
     bearing = float(python.bearings[1]) + 1e-3
     assert c_filter.update(1, bearing) == (OK, int(python.update(1, bearing)))
     assert _pose_difference(c_filter.pose()[1], python.pose).max() < 1e-12
-
-    c_filter = _fresh(libraries, "double")
-    assert c_filter.init(LANDMARKS, START, P0, SIGMA, GATE, DEFAULT_EPSILON) == OK
-    on_circle = bearings_from_pose(np.array([*target, 0.0]), LANDMARKS)
-    for k in range(3):
-        c_filter.state.bearings[k] = on_circle[k]
-    _unchanged(c_filter, lambda: c_filter.predict(DELTA, Q), ERR_SINGULAR)
-    status, pose, covariance = _unchanged(c_filter, c_filter.pose, ERR_SINGULAR)
-    assert np.isnan(pose).all() and np.isnan(covariance).all()
 
 
 @pytest.mark.parametrize("size", [1e-3, 1e6])

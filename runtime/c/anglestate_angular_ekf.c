@@ -195,29 +195,16 @@ static int ekf_clear_of_circle(const anglestate_real circle[5], const anglestate
     return g * g > margin * margin * spread;
 }
 
-/* An angular result that may be kept: triangulable and clear of the circle (enter margin). */
+/* An angular result that may be kept: triangulable and clear of the circle (enter
+ * margin); its pose and J P J^T go to p and c (kept as the filter's pose when committed). */
 static int ekf_angular_ok(const anglestate_angular_ekf *ekf, const anglestate_real *bearings,
-                          const anglestate_real *covariance)
+                          const anglestate_real *covariance, anglestate_real p[3], anglestate_real c[9])
 {
-    anglestate_real p[3], c[9];
     if (ekf_triangulate(bearings, covariance, ekf->landmarks, ekf->count, ekf->singular_threshold, p, c)
         != ANGLESTATE_OK) {
         return 0;
     }
     return ekf_clear_of_circle(ekf->circle, p, c, ekf->margin_enter);
-}
-
-/* The pose and covariance pose-mode steps start from (ANGLESTATE_ERR_SINGULAR: none). */
-static int ekf_pose_state(const anglestate_angular_ekf *ekf, anglestate_real pose[3],
-                          anglestate_real covariance[9])
-{
-    if (ekf->mode == ANGLESTATE_EKF_POSE_MODE) {
-        ekf_copy(pose, ekf->pose, 3);
-        ekf_copy(covariance, ekf->pose_covariance, 9);
-        return ANGLESTATE_OK;
-    }
-    return ekf_triangulate(ekf->bearings, ekf->covariance, ekf->landmarks, ekf->count,
-                           ekf->singular_threshold, pose, covariance);
 }
 
 /* Python's _commit_pose: store a pose-mode result (bearings = those of the pose,
@@ -249,9 +236,9 @@ static int ekf_commit_pose(anglestate_angular_ekf *ekf, const anglestate_real po
     if (mode == ANGLESTATE_EKF_POSE_MODE) {
         ekf_copy(ekf->pose, pose, 3);
         ekf_copy(ekf->pose_covariance, covariance, 9);
-    } else {
-        ekf_fill_nan(ekf->pose, 3);
-        ekf_fill_nan(ekf->pose_covariance, 9);
+    } else { /* the triangulation of the new bearings, as every angular step keeps it */
+        ekf_copy(ekf->pose, p, 3);
+        ekf_copy(ekf->pose_covariance, c, 9);
     }
     return 0;
 }
@@ -321,8 +308,6 @@ int anglestate_angular_ekf_init(anglestate_angular_ekf *ekf, int count,
     next.margin_enter = ANGLESTATE_EKF_CIRCLE_MARGIN_ENTER;
     next.margin_leave = ANGLESTATE_EKF_CIRCLE_MARGIN_LEAVE;
     next.mode = ANGLESTATE_EKF_BEARING_MODE;
-    ekf_fill_nan(next.pose, 3);
-    ekf_fill_nan(next.pose_covariance, 9);
 
     /* theta_i and the rows of H = d theta / d pose. */
     for (i = 0; i < count; ++i) {
@@ -340,6 +325,8 @@ int anglestate_angular_ekf_init(anglestate_angular_ekf *ekf, int count,
     if (status != ANGLESTATE_OK) {
         return status;
     }
+    ekf_copy(next.pose, check_pose, 3); /* the triangulated state, kept */
+    ekf_copy(next.pose_covariance, check_covariance, 9);
     if (!ekf_clear_of_circle(next.circle, check_pose, check_covariance, next.margin_enter)) {
         next.mode = ANGLESTATE_EKF_POSE_MODE; /* near the circle: start in pose mode */
         ekf_copy(next.pose, pose, 3);
@@ -376,7 +363,7 @@ int anglestate_angular_ekf_predict(anglestate_angular_ekf *ekf, const anglestate
     anglestate_real g[EKF_MAX * 3];
     anglestate_real covariance[EKF_MAX * EKF_MAX];
     anglestate_real reliability[1];
-    anglestate_real start[3], start_covariance[9], next[3], next_covariance[9], f3[9], g3[9];
+    anglestate_real next[3], next_covariance[9], f3[9], g3[9];
     int status, n;
     if (ekf == 0 || delta == 0 || delta_covariance == 0) {
         return ANGLESTATE_ERR_ARGUMENT;
@@ -404,18 +391,18 @@ int anglestate_angular_ekf_predict(anglestate_angular_ekf *ekf, const anglestate
             ekf_add_sandwich(g, sigma, covariance, n, 3);
             ok = ekf_all_finite(covariance, n * n);
         }
-        if (ok && ekf_angular_ok(ekf, bearings, covariance)) {
+        if (ok && ekf_angular_ok(ekf, bearings, covariance, next, next_covariance)) {
             ekf_copy(ekf->bearings, bearings, n);
             ekf_copy(ekf->covariance, covariance, n * n);
+            ekf_copy(ekf->pose, next, 3);
+            ekf_copy(ekf->pose_covariance, next_covariance, 9);
             return ANGLESTATE_OK;
         }
     }
-    /* Pose mode, or an angular step that would end near the circle: pose <- pose (+) delta. */
-    if (ekf_pose_state(ekf, start, start_covariance) != ANGLESTATE_OK) {
-        return ANGLESTATE_ERR_SINGULAR; /* only bearings set from outside */
-    }
-    anglestate_pose_compose_kernel(start, delta, next, f3, g3);
-    ekf_sandwich(f3, start_covariance, next_covariance, 3, 3);
+    /* Pose mode, or an angular step that would end near the circle: pose <- pose (+) delta
+     * from the current pose (in bearing mode the triangulation of the state, kept). */
+    anglestate_pose_compose_kernel(ekf->pose, delta, next, f3, g3);
+    ekf_sandwich(f3, ekf->pose_covariance, next_covariance, 3, 3);
     ekf_add_sandwich(g3, sigma, next_covariance, 3, 3);
     if (ekf_commit_pose(ekf, next, next_covariance) != 0) {
         return ANGLESTATE_ERR_SINGULAR; /* overflow */
@@ -498,7 +485,7 @@ static int ekf_update(anglestate_angular_ekf *ekf, int landmark, anglestate_real
     anglestate_real bearings[EKF_MAX];
     anglestate_real product[EKF_MAX * EKF_MAX];
     anglestate_real covariance[EKF_MAX * EKF_MAX];
-    anglestate_real start[3], start_covariance[9], next[3], next_covariance[9];
+    anglestate_real next[3], next_covariance[9];
     anglestate_real innovation, variance, nis;
     int i, j, n, status, gated_out;
     n = ekf->count;
@@ -537,22 +524,20 @@ static int ekf_update(anglestate_angular_ekf *ekf, int landmark, anglestate_real
         if (!ekf_all_finite(bearings, n) || !ekf_all_finite(covariance, n * n)) {
             return ANGLESTATE_ERR_NONFINITE;
         }
-        /* Keep it when clear of the circle, or when the start cannot be triangulated
-         * (bearings set from outside); otherwise fuse it in pose mode from the start. */
-        if (ekf_angular_ok(ekf, bearings, covariance)
-            || ekf_pose_state(ekf, start, start_covariance) != ANGLESTATE_OK) {
+        /* Keep it when clear of the circle; otherwise fuse it in pose mode from the
+         * current pose (the triangulation of the state, kept). */
+        if (ekf_angular_ok(ekf, bearings, covariance, next, next_covariance)) {
             ekf_copy(ekf->bearings, bearings, n);
             ekf_copy(ekf->covariance, covariance, n * n);
+            ekf_copy(ekf->pose, next, 3);
+            ekf_copy(ekf->pose_covariance, next_covariance, 9);
             if (accepted != 0) {
                 *accepted = 1;
             }
             return ANGLESTATE_OK;
         }
-    } else {
-        ekf_copy(start, ekf->pose, 3);
-        ekf_copy(start_covariance, ekf->pose_covariance, 9);
     }
-    status = ekf_pose_update(ekf, start, start_covariance, landmark, bearing, noise, next, next_covariance,
+    status = ekf_pose_update(ekf, ekf->pose, ekf->pose_covariance, landmark, bearing, noise, next, next_covariance,
                              &gated_out);
     if (status != ANGLESTATE_OK || gated_out) {
         return status;
@@ -623,25 +608,16 @@ int anglestate_angular_ekf_update_sigma(anglestate_angular_ekf *ekf, int landmar
 int anglestate_angular_ekf_pose(const anglestate_angular_ekf *ekf, anglestate_real pose[3],
                                 anglestate_real pose_covariance[9])
 {
-    anglestate_real p[3];
-    anglestate_real c[9];
-    int status;
     if (ekf == 0) {
         ekf_fill_nan(pose, 3);
         ekf_fill_nan(pose_covariance, 9);
         return ANGLESTATE_ERR_ARGUMENT;
     }
-    status = ekf_pose_state(ekf, p, c);
-    if (status != ANGLESTATE_OK) {
-        ekf_fill_nan(pose, 3);
-        ekf_fill_nan(pose_covariance, 9);
-        return status;
-    }
     if (pose != 0) {
-        ekf_copy(pose, p, 3);
+        ekf_copy(pose, ekf->pose, 3);
     }
     if (pose_covariance != 0) {
-        ekf_copy(pose_covariance, c, 9);
+        ekf_copy(pose_covariance, ekf->pose_covariance, 9);
     }
-    return status;
+    return ANGLESTATE_OK;
 }

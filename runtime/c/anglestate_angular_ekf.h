@@ -89,7 +89,10 @@ extern "C" {
  * triangulated: that step is taken in pose mode from the triangulated start instead. It
  * goes back (theta = bearings of the pose, P = H C H^T) once the pose is more than
  * margin_leave standard deviations from the circle. In pose mode `bearings` and
- * `covariance` hold the bearings of the pose and H C H^T. */
+ * `covariance` hold the bearings of the pose and H C H^T. Every step keeps the pose and its
+ * covariance in `pose` and `pose_covariance` (in bearing mode the triangulation of the new
+ * state, which the step computes anyway to test the margin), so that
+ * anglestate_angular_ekf_pose is a copy. Change the fields only through the functions. */
 #define ANGLESTATE_EKF_BEARING_MODE 0
 #define ANGLESTATE_EKF_POSE_MODE 1
 #ifndef ANGLESTATE_EKF_CIRCLE_MARGIN_ENTER
@@ -112,8 +115,8 @@ typedef struct anglestate_angular_ekf {
     anglestate_real epsilon;                              /* singular threshold, relative */
     anglestate_real singular_threshold;                   /* epsilon l^2 (m^2) */
     int mode;                      /* ANGLESTATE_EKF_BEARING_MODE or ANGLESTATE_EKF_POSE_MODE */
-    anglestate_real pose[3];              /* pose mode: the state x, y (m), psi (rad); else NaN */
-    anglestate_real pose_covariance[9];   /* pose mode: its covariance, row-major; else NaN */
+    anglestate_real pose[3];              /* the pose x, y (m), psi (rad): the state in pose mode, */
+    anglestate_real pose_covariance[9];   /* else the triangulation of theta (J P J^T), kept */
     anglestate_real circle[5];            /* x1, y1, alpha, beta, gamma of the circle test */
     anglestate_real margin_enter;         /* pose mode below this many sigmas from the circle */
     anglestate_real margin_leave;         /* back to the bearings beyond this many */
@@ -157,9 +160,8 @@ int anglestate_angular_ekf_set_circle_margin(anglestate_angular_ekf *ekf, angles
  * end near the circle) pose' = pose (+) delta (anglestate_pose_compose_kernel).
  *   delta             body-frame displacement dx, dy (m), dpsi (rad), finite
  *   delta_covariance  3x3 row-major Sigma, symmetric positive semidefinite
- * ANGLESTATE_ERR_SINGULAR when the current bearings are singular to triangulate (only
- * bearings set from outside: the filter never keeps such a state) or a result is not
- * finite; the state is then unchanged. */
+ * ANGLESTATE_ERR_SINGULAR when a result is not finite (an overflow); the state is then
+ * unchanged. */
 int anglestate_angular_ekf_predict(anglestate_angular_ekf *ekf, const anglestate_real delta[3],
                                    const anglestate_real delta_covariance[9]);
 
@@ -180,10 +182,11 @@ int anglestate_angular_ekf_update(anglestate_angular_ekf *ekf, int landmark,
 int anglestate_angular_ekf_update_sigma(anglestate_angular_ekf *ekf, int landmark,
                                         anglestate_real bearing, anglestate_real sigma, int *accepted);
 
-/* Current pose x, y (m), psi (rad, wrapped) by triangulating theta
- * (anglestate_triangulate_with_jacobian_kernel), and its covariance J P J^T symmetrized
- * (3x3 row-major); in pose mode the state itself. Either output may be NULL. ANGLESTATE_ERR_SINGULAR (outputs NaN) when
- * the bearings are singular to triangulate or a result is not finite. */
+/* Current pose x, y (m), psi (rad, wrapped) and its covariance (3x3 row-major): the
+ * triangulation of theta (anglestate_triangulate_with_jacobian_kernel) and J P J^T
+ * symmetrized, as the last step kept it; in pose mode the state itself. Either output may
+ * be NULL. Always ANGLESTATE_OK for a filter that init accepted (ANGLESTATE_ERR_ARGUMENT,
+ * outputs NaN, for a NULL filter). */
 int anglestate_angular_ekf_pose(const anglestate_angular_ekf *ekf, anglestate_real pose[3],
                                 anglestate_real pose_covariance[9]);
 
