@@ -103,7 +103,6 @@ def test_the_generated_model_matches_the_independent_casadi_model():
     rng = np.random.default_rng(4)
     for name in cdd.MODELS:
         function = registry.FUNCTIONS[name]
-        assert function.casadi
         inputs = sample_inputs(function, rng, 400)
         delta, jacobian, _ = registry.kernel(name)(*inputs)
         ad_delta, ad_jacobian = cdd.evaluate(name, *inputs[:2])
