@@ -348,6 +348,7 @@ def compute_differential_drive_displacement():
         ),
         arc_definitions + jac_definitions,
         derivatives=(Derivative("jacobian", "delta", "drive_wheel_increments"),),
+        casadi=True,
     )
 
 
@@ -377,6 +378,7 @@ def compute_differential_drive_twist_displacement():
         ),
         arc_definitions + arc_jacobian_definitions,
         derivatives=(Derivative("jacobian", "delta", "drive_twist"),),
+        casadi=True,
     )
 
 

@@ -105,7 +105,7 @@ def test_the_generated_model_matches_the_independent_casadi_model():
         function = registry.FUNCTIONS[name]
         inputs = sample_inputs(function, rng, 400)
         delta, jacobian, _ = registry.kernel(name)(*inputs)
-        ad_delta, ad_jacobian = cdd.evaluate(name, *inputs[:2])
+        ad_delta, ad_jacobian, _ = cdd.evaluate(name, *inputs)
         assert np.abs(delta - ad_delta).max() < 1e-15, name
         scale = np.maximum(1.0, np.abs(ad_jacobian).max(axis=1))[:, None]
         assert (np.abs(jacobian.reshape(len(delta), -1) - ad_jacobian) / scale).max() < 1e-12, name

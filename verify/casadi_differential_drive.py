@@ -30,36 +30,71 @@ def _row_major(jacobian):
     return ca.reshape(jacobian.T, jacobian.numel(), 1)
 
 
+def _arc_jacobian(s, theta):
+    """∂(Δx, Δy, Δψ)/∂(s, θ) at (s, θ), by AD of the arc."""
+    arc_s, arc_theta = ca.SX.sym("s"), ca.SX.sym("theta")
+    arc = _arc(arc_s, arc_theta)
+    jacobian = ca.Function("arc_jacobian", [arc_s, arc_theta], [ca.jacobian(arc, ca.vertcat(arc_s, arc_theta))])
+    return jacobian(s, theta)
+
+
 def wheel_model():
+    """Δ from the wheel increments, ∂Δ/∂Δφ by AD, Σ_Δ = J diag(k·|Δφ| + floor) Jᵀ."""
     increments, geometry = ca.SX.sym("drive_wheel_increments", 2), ca.SX.sym("drive_geometry", 2)
+    noise = ca.SX.sym("wheel_noise", 2)
     r, b = geometry[0], geometry[1]
     s = r * (increments[1] + increments[0]) / 2
     theta = r * (increments[1] - increments[0]) / b
     delta = _arc(s, theta)
+    jacobian = ca.jacobian(delta, increments)
+    variances = ca.diag(noise[0] * ca.fabs(increments) + noise[1])
     return ca.Function(
         "differential_drive_displacement",
-        [increments, geometry],
-        [delta, _row_major(ca.jacobian(delta, increments))],
-        ["drive_wheel_increments", "drive_geometry"],
-        ["delta", "jacobian"],
+        [increments, geometry, noise],
+        [delta, _row_major(jacobian), _row_major(jacobian @ variances @ jacobian.T)],
+        ["drive_wheel_increments", "drive_geometry", "wheel_noise"],
+        ["delta", "jacobian", "covariance"],
     )
 
 
 def twist_model():
-    twist, interval = ca.SX.sym("drive_twist", 2), ca.SX.sym("interval", 1)
-    delta = _arc(twist[0] * interval[0], twist[1] * interval[0])
+    """Δ of (v, ω) over dt, ∂Δ/∂(v, ω) by AD, Σ_Δ = G diag(ks·|s| + fs, kθ·|θ| + fθ) Gᵀ with
+    G = ∂Δ/∂(s, θ) by AD."""
+    twist, interval, noise = ca.SX.sym("drive_twist", 2), ca.SX.sym("interval", 1), ca.SX.sym("axis_noise", 4)
+    s, theta = twist[0] * interval[0], twist[1] * interval[0]
+    delta = _arc(s, theta)
+    g = _arc_jacobian(s, theta)
+    variances = ca.diag(ca.vertcat(noise[0] * ca.fabs(s) + noise[1], noise[2] * ca.fabs(theta) + noise[3]))
     return ca.Function(
         "differential_drive_twist_displacement",
-        [twist, interval],
-        [delta, _row_major(ca.jacobian(delta, twist))],
-        ["drive_twist", "interval"],
-        ["delta", "jacobian"],
+        [twist, interval, noise],
+        [delta, _row_major(ca.jacobian(delta, twist)), _row_major(g @ variances @ g.T)],
+        ["drive_twist", "interval", "axis_noise"],
+        ["delta", "jacobian", "covariance"],
     )
 
 
 MODELS = {"differential_drive_displacement": wheel_model, "differential_drive_twist_displacement": twist_model}
-"""name -> a builder of the casadi Function (its first inputs those of the generated
-function, in order; outputs delta and the row-major Jacobian the spec declares)."""
+"""name -> a builder of the casadi Function with the generated function's inputs and
+outputs (delta, the row-major Jacobian the spec declares, the covariance); casadi_models.py
+merges them into its MODELS."""
+
+OUTPUTS = {name: {"delta": "scaled", "jacobian": "scaled", "covariance": "scaled"} for name in MODELS}
+REFERENCES = {
+    "differential_drive_displacement": {
+        "delta": "the arc of the wheel equations",
+        "jacobian": "AD of that arc",
+        "covariance": "J diag(k|Δφ| + floor) Jᵀ, J by AD",
+    },
+    "differential_drive_twist_displacement": {
+        "delta": "the arc of v·dt, ω·dt",
+        "jacobian": "AD of that arc",
+        "covariance": "G diag(σs², σθ²) Gᵀ, G by AD",
+    },
+}
+TOLERANCES = {name: {"delta": 1e-14, "jacobian": 1e-12, "covariance": 1e-12} for name in MODELS}
+"""Measured 1e-15 (Δ) and 1e-12 (J) before the covariance was added: the series below
+|θ| = 1e-2 and the closed forms above it agree to rounding."""
 
 
 def evaluate(name, *arrays):

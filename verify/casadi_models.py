@@ -55,6 +55,8 @@ import functools
 import casadi as ca
 import numpy as np
 
+from . import casadi_differential_drive
+
 GAUSS_LEGENDRE_NODES = 24
 
 # --------------------------------------------------------------------------------------
@@ -483,6 +485,11 @@ def sample_inputs(name, rng, n):
     if name == "omniwheel_wheel_rates":
         twist = np.column_stack([rng.uniform(-1, 1, (n, 2)), rng.uniform(-3, 3, n)])
         return [twist, checks.omniwheel_inputs(rng, n)[1]]
+    if name.startswith("differential_drive"):
+        from ..generated.py import registry
+        from .registry_checks import sample_inputs as by_name
+
+        return by_name(registry.FUNCTIONS[name], rng, n)
     raise KeyError(name)
 
 
@@ -577,6 +584,14 @@ Why these scales (measured: the worst over 3 × 20 000 samples per function, see
 * Omniwheel: 5e-14 (measured ≤ 4e-15: a 3×3 solve of condition √2 in scaled units, a
   24-term sum, and the generated sinc series / quotient at ~1e-15).
 """
+
+for _table, _more in (
+    (MODELS, casadi_differential_drive.MODELS),
+    (OUTPUTS, casadi_differential_drive.OUTPUTS),
+    (REFERENCES, casadi_differential_drive.REFERENCES),
+    (TOLERANCES, casadi_differential_drive.TOLERANCES),
+):
+    _table.update(_more)  # the differential drive's models (verify/casadi_differential_drive.py)
 
 
 def check_rows(rng, samples, names=None, kernels=None):

@@ -312,7 +312,7 @@ FUNCTIONS = {
         derivatives=(
             Derivative("jacobian", "delta", "drive_wheel_increments", "differential_drive_displacement", False),
         ),
-        casadi=False,
+        casadi=True,
     ),
     "differential_drive_twist_displacement": Function(
         name="differential_drive_twist_displacement",
@@ -329,7 +329,7 @@ FUNCTIONS = {
         derivatives=(
             Derivative("jacobian", "delta", "drive_twist", "differential_drive_twist_displacement", False),
         ),
-        casadi=False,
+        casadi=True,
     ),
     "differential_drive_twist": Function(
         name="differential_drive_twist",
