@@ -52,7 +52,7 @@ def _generate_in_subprocess(out, seed, jobs, cache):
 def test_output_does_not_depend_on_hash_seed_jobs_or_cache(repo, tmp_path):
     """Byte-identical output with another hash seed, one process or two, no cache, a cold
     cache, and module entries written by another process (whose keys must not depend on
-    the hash seed either: all four modules come from them)."""
+    the hash seed either: every module comes from them)."""
     cache = tmp_path / "cache"
     first, details = _generate_in_subprocess(tmp_path / "a", 1, 1, None)
     assert details["cache"] == "off" and details["modules rendered"] == details["modules"]

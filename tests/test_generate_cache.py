@@ -14,6 +14,9 @@ import pytest
 
 from anglestate.derive import cache, codegen, derivation, generate
 
+MODULES = len(derivation.modules())
+"""How many modules the registry generates."""
+
 
 @pytest.fixture(scope="module")
 def cache_dir(tmp_path_factory):
@@ -28,7 +31,7 @@ def cold(cache_dir, repo_root):
     """The files of a cold run (it fills cache_dir), checked against generated/."""
     details = {}
     files = generate.generate(details=details)
-    assert details == {"cache": "miss", "modules": 4, "modules rendered": 4}
+    assert details == {"cache": "miss", "modules": MODULES, "modules rendered": MODULES}
     assert codegen.stale_diff(files, repo_root / "generated") == ""
     return files
 
@@ -77,7 +80,7 @@ def test_a_warm_run_gives_the_same_bytes_without_sympy(cold, cache_dir):
 
 def test_module_entries_serve_a_run_whose_key_changed(cold, cache_dir):
     _drop_run_entries(cache_dir)
-    assert _generate(jobs=1) == (cold, {"cache": "miss", "modules": 4, "modules rendered": 0})
+    assert _generate(jobs=1) == (cold, {"cache": "miss", "modules": MODULES, "modules rendered": 0})
     assert len(_entries(cache_dir, "run")) == 1  # written again
 
 
@@ -86,20 +89,20 @@ def test_code_older_than_its_files_stores_nothing(cold, cache_dir, monkeypatch):
     output under the edited files' key."""
     _drop_run_entries(cache_dir)
     monkeypatch.setattr(cache, "SOURCES_AT_IMPORT", [[("printers.py", "0" * 64)], []])
-    assert _generate() == (cold, {"cache": "miss", "modules": 4, "modules rendered": 0})
+    assert _generate() == (cold, {"cache": "miss", "modules": MODULES, "modules rendered": 0})
     assert _entries(cache_dir, "run") == []
     monkeypatch.undo()
-    assert _generate() == (cold, {"cache": "miss", "modules": 4, "modules rendered": 0})
+    assert _generate() == (cold, {"cache": "miss", "modules": MODULES, "modules rendered": 0})
     assert len(_entries(cache_dir, "run")) == 1
 
 
 def test_corrupt_truncated_and_foreign_entries_are_ignored_and_rewritten(cold, cache_dir):
     run_entry = _entries(cache_dir, "run")[0]
     run_entry.write_text(run_entry.read_text()[:1000])  # truncated
-    assert _generate() == (cold, {"cache": "miss", "modules": 4, "modules rendered": 0})
+    assert _generate() == (cold, {"cache": "miss", "modules": MODULES, "modules rendered": 0})
     assert _generate() == (cold, {"cache": "hit"})  # rewritten
 
-    first, second, third, fourth = _entries(cache_dir, "module")
+    first, second, third, fourth = _entries(cache_dir, "module")[:4]  # the other entries stay sound
     first.write_bytes(first.read_bytes()[:-10])  # truncated
     entry = json.loads(second.read_text())
     path = sorted(entry["files"])[0]
@@ -108,9 +111,9 @@ def test_corrupt_truncated_and_foreign_entries_are_ignored_and_rewritten(cold, c
     shutil.copyfile(third, fourth)  # a foreign entry: another module's, under this key
     for corrupt_run_entry in _entries(cache_dir, "run"):
         corrupt_run_entry.write_text("{}")
-    assert _generate(jobs=2) == (cold, {"cache": "miss", "modules": 4, "modules rendered": 3})
+    assert _generate(jobs=2) == (cold, {"cache": "miss", "modules": MODULES, "modules rendered": 3})
     _drop_run_entries(cache_dir)
-    assert _generate() == (cold, {"cache": "miss", "modules": 4, "modules rendered": 0})  # rewritten
+    assert _generate() == (cold, {"cache": "miss", "modules": MODULES, "modules rendered": 0})  # rewritten
     assert not list((cache_dir / "generate").glob("*.tmp"))
 
 
