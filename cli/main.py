@@ -242,6 +242,12 @@ def _version():
         return "unknown (not installed)"
 
 
+def cmd_errormap(args):
+    from ..experiment import errormap
+
+    return errormap.run(args)
+
+
 def build_parser():
     parser = _Parser(
         prog="anglestate",
@@ -299,10 +305,10 @@ def build_parser():
         "maps of the predicted pose error (generated covariance and bias) beside Monte Carlo, "
         "on the Pierlot protocol grid",
     )
-    from ..experiment import errormap
+    from ..experiment import errormap_options
 
-    errormap.add_arguments(err)
-    err.set_defaults(func=errormap.run)
+    errormap_options.add_arguments(err)
+    err.set_defaults(func=cmd_errormap)
     from .. import bench  # light: imports no numpy
 
     ben = _command(
@@ -317,11 +323,15 @@ def build_parser():
         "verify",
         help="check the generated code against independent references (exit 1: a check failed, 2: one could not run)",
     )
-    ver.add_argument("--samples", type=int, default=2000, help="random configurations per check")
+    ver.add_argument("--samples", type=_positive_int, default=2000, help="random configurations per check")
     ver.add_argument(
-        "--monte-carlo", type=int, default=1_000_000, metavar="N", help="noise samples per Monte Carlo configuration"
+        "--monte-carlo",
+        type=_positive_int,
+        default=1_000_000,
+        metavar="N",
+        help="noise samples per Monte Carlo configuration",
     )
-    ver.add_argument("--seed", type=int, default=1, help="random seed (default 1: the same table every run; printed)")
+    ver.add_argument("--seed", type=_seed, default=1, help="random seed (default 1: the same table every run; printed)")
     ver.set_defaults(func=cmd_verify)
     _one_line_summaries(sub)
     return parser

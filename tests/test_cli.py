@@ -278,3 +278,23 @@ def test_bench_rows_without_casadi_or_symforce_name_the_extra(monkeypatch):
         assert casadi.note in table and symforce.note in table
     measured = rows["ops model pose: anglestate"]
     assert math.isfinite(measured.median) and measured.note not in table  # notes only where NaN
+
+
+def test_the_parser_needs_neither_numpy_nor_the_generated_code():
+    """Building the command line imports no numpy and nothing of generated/ or the runtime,
+    so `anglestate generate` starts even when generated/ is broken."""
+    code = (
+        "import sys, importlib; importlib.import_module('anglestate.cli.main').build_parser(); "
+        "bad = [m for m in sys.modules if m == 'numpy' "
+        "or m.startswith(('anglestate.generated', 'anglestate.runtime'))]; "
+        "print(bad); sys.exit(1 if bad else 0)"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+@pytest.mark.parametrize("option", [["--samples", "-1"], ["--monte-carlo", "0"], ["--seed", "-2"]])
+def test_verify_refuses_bad_counts_in_one_line(option):
+    result = subprocess.run([sys.executable, "-m", "anglestate.cli", "verify", *option], capture_output=True, text=True)
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert option[1] in result.stderr
