@@ -28,8 +28,6 @@ def cmd_generate(args):
     if args.output:  # before the derive import: a bad path costs nothing
         generate_folder(args.output, write=not args.check)
     _need_derive("generate")
-    from pathlib import Path
-
     from ..derive import generate
 
     root = Path(args.output) if args.output else generate.GENERATED_ROOT

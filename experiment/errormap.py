@@ -64,6 +64,11 @@ from ..verify.checks import PIERLOT_LANDMARKS, distance_to_singular_circle
 from . import parallel
 from .errormap_options import DEFAULT_MARGIN, add_arguments  # noqa: F401  (the CLI's options)
 
+MAX_TRIANGULATIONS = 1e11
+"""The most noisy triangulations one map may ask for (the paper's protocol takes 4e7; at
+about 50 ns each this bound is more than an hour), so a mistyped option is refused at once
+instead of running out of memory or time."""
+
 BREAKDOWN_MARGINS = (0.02, 0.05, 0.1, 0.2, 0.3, 0.5)
 """Margins at which the summary also gives the worst ratio: where first order breaks down."""
 
@@ -548,6 +553,12 @@ def _validate_options(args):
         raise ValueError(f"--step ({args.step}) must not exceed the grid width 2 x --extent ({2 * args.extent})")
     if args.trials < 2:
         raise ValueError(f"--trials must be at least 2 (a standard deviation needs two), got {args.trials}")
+    points = (round(2 * args.extent / args.step) + 1) ** 2
+    if points * args.trials > MAX_TRIANGULATIONS:
+        raise ValueError(
+            f"--extent {args.extent}, --step {args.step} and --trials {args.trials} ask for {points:.3g} grid points x "
+            f"{args.trials} trials, beyond the {MAX_TRIANGULATIONS:.0e} triangulations a map may take"
+        )
     if args.jobs < 1:
         raise ValueError(f"--jobs must be a positive number of processes, got {args.jobs}")
     if args.seed < 0:

@@ -9,7 +9,7 @@ import subprocess
 
 import numpy as np
 import pytest
-from cbuild import BENCH_C, GENERATED_C, build_object, build_shared, generated_sources
+from cbuild import BENCH_C, GENERATED_C, build_object, build_shared, generated_sources, missing
 
 from anglestate import runtime
 from anglestate.runtime.triangulation import bearings_from_pose, wrap_angle
@@ -158,7 +158,7 @@ def undefined_symbols(obj):
 
 def test_float_build_calls_float_math(build_dir):
     if shutil.which("nm") is None:
-        pytest.skip("nm not available")
+        missing("nm is not installed")
     source = GENERATED_C / "anglestate_triangulation.c"
     double_syms = undefined_symbols(build_object(source, build_dir / "math_d.o"))
     float_syms = undefined_symbols(build_object(source, build_dir / "math_f.o", defines=["ANGLESTATE_USE_FLOAT"]))

@@ -298,3 +298,13 @@ def test_verify_refuses_bad_counts_in_one_line(option):
     result = subprocess.run([sys.executable, "-m", "anglestate.cli", "verify", *option], capture_output=True, text=True)
     assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
     assert option[1] in result.stderr
+
+
+def test_errormap_refuses_a_grid_beyond_its_bound_in_one_line(tmp_path):
+    result = subprocess.run(
+        [sys.executable, "-m", "anglestate.cli", "errormap", "--step", "1e-7", "--output", str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode != 0 and "Traceback" not in result.stderr, result.stderr
+    assert "--step 1e-07" in result.stderr and "triangulations" in result.stderr

@@ -84,8 +84,8 @@ def test_a_wrong_second_derivative_fails_its_check():
 
 @pytest.fixture(scope="module")
 def c_library(tmp_path_factory):
-    compiler()  # skip, or fail under ANGLESTATE_REQUIRE_CC=1, without one
-    return rc.build_c_library(REPO / "generated" / "c", tmp_path_factory.mktemp("registry") / "libgenerated.so")
+    path = compiler()  # skip, or fail under ANGLESTATE_REQUIRE_CC=1, without one
+    return rc.build_c_library(REPO / "generated" / "c", tmp_path_factory.mktemp("registry") / "libgenerated.so", path)
 
 
 C_FUNCTIONS = [name for name, f in registry.FUNCTIONS.items() if {"c", "py"} <= set(f.backends)]
@@ -156,9 +156,9 @@ def test_the_new_spec_derivative_matches_finite_differences(toy):
 
 
 def test_the_new_spec_c_matches_numpy(toy, tmp_path):
-    compiler()
+    path = compiler()
     toy_registry, c_folder, _ = toy
-    library = rc.build_c_library(c_folder, tmp_path / "libtoy.so")
+    library = rc.build_c_library(c_folder, tmp_path / "libtoy.so", path)
     kernels = {name: toy_registry.kernel(name) for name in toy_registry.FUNCTIONS}
     rows = rc.c_rows(toy_registry.FUNCTIONS, kernels, library, np.random.default_rng(2), SAMPLES)
     assert len(rows) == 1 and rows[0].passed, rows

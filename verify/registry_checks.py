@@ -2,13 +2,12 @@
 
 * ``check_derivative``: each ``Derivative`` a spec declares agrees with a fourth-order
   central difference of the output it differentiates (wrapped outputs differenced
-  modulo 2π, never through the wrap).
-* ``check_c_agrees``: the C kernel ``anglestate_<name>_kernel`` gives the NumPy kernel's
-  outputs on the same inputs.
+  modulo 2π, never through the wrap). ``anglestate verify`` has a row of each.
+* ``c_rows`` / ``c_error``: the C kernel ``anglestate_<name>_kernel`` gives the NumPy
+  kernel's outputs on the same inputs (tests/test_registry.py; it needs a C compiler).
 
 Inputs are drawn by input name (``sample_inputs``), so a new spec whose inputs reuse the
-known names is checked without a line of test code; tests/test_registry.py and
-``anglestate verify`` run these for every function in the registry.
+known names is checked without a line of test code.
 """
 
 import ctypes
@@ -184,10 +183,11 @@ def c_compiler():
     return shutil.which("gcc") or shutil.which("cc")
 
 
-def build_c_library(c_folder, output):
-    """The generated C of ``c_folder`` compiled into the shared library ``output`` and
-    loaded; RuntimeError with the compiler's message when it fails or there is none."""
-    compiler = c_compiler()
+def build_c_library(c_folder, output, compiler=None):
+    """The generated C of ``c_folder`` compiled (by ``compiler``, else gcc or cc) into the
+    shared library ``output`` and loaded; RuntimeError with the compiler's message when it
+    fails or there is none."""
+    compiler = compiler or c_compiler()
     if compiler is None:
         raise RuntimeError("no C compiler (gcc or cc) on PATH")
     sources = sorted(str(p) for p in Path(c_folder).glob("*.c"))
