@@ -19,7 +19,7 @@ import sympy as sp
 
 from . import in_place
 from .functions import SinCos, WrapAngle
-from .printers import CExpressionPrinter, NumpyExpressionPrinter
+from .printers import CExpressionPrinter, NumpyExpressionPrinter, ScalarExpressionPrinter
 
 BANNER_SOURCE = "anglestate.derive (derive/derivation.py)"
 REGENERATE = "anglestate generate"
@@ -107,7 +107,7 @@ class Checked:
     default_epsilon: bool = False
 
 
-BACKEND_NAMES = ("py", "c")
+BACKEND_NAMES = ("py", "c", "scalar")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -212,6 +212,11 @@ BACKENDS = (
         "c",
         lambda module: CExpressionPrinter(),
         (("c/module.h.jinja", "c/anglestate_{module}.h"), ("c/module.c.jinja", "c/anglestate_{module}.c")),
+    ),
+    Backend(
+        "scalar",
+        lambda module: ScalarExpressionPrinter(module.exact_atan2),
+        (("py/scalar_module.py.jinja", "py/{module}_scalar.py"),),
     ),
 )
 

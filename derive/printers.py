@@ -207,3 +207,66 @@ class CExpressionPrinter(_ExpandedPowers, C99CodePrinter):
 
     def _print_Pi(self, expr):
         return "ANGLESTATE_PI"
+
+
+# sympy function name -> scalar Python callable (plain floats; the _*_float helpers of
+# generated/py/_helpers.py reproduce the C's algorithms where NumPy's do)
+SCALAR_FUNCTIONS = {
+    "sin": "math.sin",
+    "cos": "math.cos",
+    "tan": "math.tan",
+    "atan2": "math.atan2",
+    "Abs": "abs",
+    "ceiling": "_ceil_float",
+    "Max": "_max_float",
+    "Min": "_min_float",
+    Fabs.__name__: "abs",
+    WrapAngle.__name__: "_wrap_angle_float",
+    Sinc.__name__: "_sinc_float",
+    SincDerivative.__name__: "_sinc_derivative_float",
+    InfinityUnlessPositive.__name__: "_infinity_unless_positive_float",
+    SinCos.__name__: "_sin_cos_float",
+}
+
+
+class ScalarExpressionPrinter(NumpyExpressionPrinter):
+    """Prints plain-float Python expressions (the ``scalar`` backend): the NumPy printer's
+    operations in the same order, on Python floats, with ``math`` and the float helpers
+    instead of ufuncs. Sines and cosines always come from ``_sin_cos_float``, the C's
+    algorithm (bit-identical to the C, and to NumPy where NumPy uses ``_sin_cos``; within
+    a few ulps of the half-angle ``_sin_cos_tangent`` of the triangulation's NumPy module);
+    atan2 is the bit-identical ``_atan2_float`` where the module has ``exact_atan2``, else
+    math.atan2 (libm, as np.arctan2 of one element). A division by zero, a math domain
+    error or an overflow raises in Python: the generated kernel catches it and evaluates
+    that call with the NumPy kernel instead (IEEE inf and NaN, as the batch kernels)."""
+
+    sqrt_name = "math.sqrt"
+
+    def __init__(self, exact_atan2=False):
+        super().__init__(exact_atan2=exact_atan2, tangent_sin_cos=False)
+
+    def _print_call(self, expr):
+        name = self._helper(SCALAR_FUNCTIONS[type(expr).__name__])
+        args = [self._print(a) for a in expr.args]
+        if type(expr) in (sp.Max, sp.Min):
+            text = args[0]
+            for arg in args[1:]:
+                text = f"{name}({text}, {arg})"
+            return text
+        return f"{name}({', '.join(args)})"
+
+    def _print_SinCos(self, expr):
+        return self._print_call(expr)
+
+    def _print_atan2(self, expr):
+        if not self.exact_atan2:
+            return self._print_call(expr)
+        return f"{self._helper('_atan2_float')}({', '.join(self._print(a) for a in expr.args)})"
+
+    def _print_Pi(self, expr):
+        return "math.pi"
+
+
+for _name in SCALAR_FUNCTIONS:
+    if _name not in ("SinCos", "atan2"):
+        setattr(ScalarExpressionPrinter, f"_print_{_name}", ScalarExpressionPrinter._print_call)

@@ -156,3 +156,57 @@ def test_the_new_spec_c_matches_numpy(toy, tmp_path):
     kernels = {name: toy_registry.kernel(name) for name in toy_registry.FUNCTIONS}
     rows = rc.c_rows(toy_registry.FUNCTIONS, kernels, library, np.random.default_rng(2), SAMPLES)
     assert len(rows) == 1 and rows[0].passed, rows
+
+
+# ---- the scalar backend ----------------------------------------------------------------
+
+SCALAR_FUNCTIONS = [name for name, f in registry.FUNCTIONS.items() if {"scalar", "py"} <= set(f.backends)]
+
+
+def test_every_function_has_a_scalar_kernel():
+    assert set(SCALAR_FUNCTIONS) == set(registry.FUNCTIONS)
+    with pytest.raises(KeyError, match="not a function"):
+        registry.scalar_kernel("not a function")
+
+
+@pytest.mark.parametrize("name", SCALAR_FUNCTIONS)
+def test_scalar_kernel_matches_numpy_kernel(name):
+    (row,) = rc.scalar_rows(
+        {name: registry.FUNCTIONS[name]},
+        KERNELS,
+        {name: registry.scalar_kernel(name)},
+        np.random.default_rng(12),
+        SAMPLES,
+    )
+    assert row.passed, row
+
+
+def test_scalar_kernel_falls_back_to_numpy_where_floats_raise():
+    """A division by zero (a pose on its landmark) and NaN input: NumPy's inf and NaN."""
+    bearing, jacobian = registry.scalar_kernel("bearing_to_landmark")((1.0, 2.0, 0.0), (1.0, 2.0))
+    with np.errstate(all="ignore"):
+        want_bearing, want_jacobian = KERNELS["bearing_to_landmark"](np.array([1.0, 2.0, 0.0]), np.array([1.0, 2.0]))
+    np.testing.assert_array_equal(bearing, want_bearing)
+    np.testing.assert_array_equal(jacobian, want_jacobian.reshape(-1))
+    pose, f, g = registry.scalar_kernel("pose_compose")((0.0, 0.0, float("nan")), (0.1, 0.0, 0.0))
+    assert isinstance(pose, tuple) and len(f) == 9 and np.isnan(pose[2])
+
+
+def test_a_scalar_kernel_off_by_an_ulp_fails_its_check():
+    name = "pose_compose"
+    scalar = registry.scalar_kernel(name)
+
+    def off(*inputs):
+        pose, f, g = scalar(*inputs)
+        return (pose[0] * (1 + 2**-52), pose[1], pose[2]), f, g
+
+    (row,) = rc.scalar_rows({name: registry.FUNCTIONS[name]}, KERNELS, {name: off}, np.random.default_rng(3), 20)
+    assert not row.passed
+
+
+def test_the_new_spec_scalar_matches_numpy(toy):
+    toy_registry = toy[0]
+    kernels = {name: toy_registry.kernel(name) for name in toy_registry.FUNCTIONS}
+    scalars = {name: toy_registry.scalar_kernel(name) for name in toy_registry.FUNCTIONS}
+    rows = rc.scalar_rows(toy_registry.FUNCTIONS, kernels, scalars, np.random.default_rng(4), SAMPLES)
+    assert len(rows) == 1 and rows[0].passed, rows

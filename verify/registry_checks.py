@@ -5,6 +5,8 @@
   modulo 2π, never through the wrap).
 * ``check_c_agrees``: the C kernel ``anglestate_<name>_kernel`` gives the NumPy kernel's
   outputs on the same inputs.
+* ``scalar_rows``: the scalar Python kernel (``registry.scalar_kernel``) gives the NumPy
+  kernel's outputs, to the bit where both compute the same operations.
 
 Inputs are drawn by input name (``sample_inputs``), so a new spec whose inputs reuse the
 known names is checked without a line of test code; tests/test_registry.py and
@@ -236,4 +238,70 @@ def c_rows(functions, kernels, library, rng, samples):
         worst, same_nan = c_error(library, function, kernels[name], sample_inputs(function, rng, samples))
         row = CheckRow(f"{name}: C kernel vs NumPy kernel", samples, worst if same_nan else np.inf, C_TOLERANCE)
         rows.append(row)
+    return rows
+
+
+SCALAR_TOLERANCE = C_TOLERANCE
+"""Worst |scalar − NumPy| / max(1, the output's largest |entry| in that sample), for
+modules whose NumPy sines and cosines are not the C's (the triangulation's half-angle
+_sin_cos_tangent, libm's atan2): a few ulps of sin and cos, amplified by the conditioning
+as for C against NumPy (measured worst 1.3e-14 over 500 samples). Where
+NumPy computes with _sin_cos (and _atan2 for exact_atan2 modules), the scalar kernel's
+operations are NumPy's on floats: bit-identical, checked as such."""
+
+BIT_IDENTICAL_MODULES = ("angular_state", "pose_ekf", "omniwheel", "differential_drive")
+"""The modules whose scalar kernels reproduce the NumPy kernels to the bit (every sin and
+cos from _sin_cos, atan2 in the filters' state from _atan2; the triangulation's NumPy
+module takes its sines from np.tan of the half angle, so it agrees within SCALAR_TOLERANCE)."""
+
+
+def scalar_outputs(scalar, function, inputs):
+    """The scalar kernel's outputs for each row of inputs: a list of (n, size) arrays."""
+    n = len(inputs[0])
+    outputs = [np.empty((n, a.size)) for a in function.outputs]
+    rows = [x.tolist() for x in inputs]
+    for row in range(n):
+        results = scalar(*[r[row] for r in rows])
+        for out, value in zip(outputs, results):
+            out[row] = value
+    return outputs
+
+
+def scalar_error(function, kernel, scalar, inputs):
+    """(worst |scalar − NumPy| relative to max(1, the output's largest |entry|), exact:
+    every entry bit-identical, same NaN places)."""
+    with np.errstate(all="ignore"):
+        expected = [e.reshape(len(inputs[0]), -1) for e in kernel(*inputs)]
+    worst, exact, same_nan = 0.0, True, True
+    for argument, got, want in zip(function.outputs, scalar_outputs(scalar, function, inputs), expected):
+        same_nan &= bool(np.array_equal(np.isnan(got), np.isnan(want)))
+        exact &= bool(np.array_equal(got, want, equal_nan=True))
+        difference = got - want
+        difference[:, list(argument.angles)] = wrap_angle(difference[:, list(argument.angles)])
+        with np.errstate(invalid="ignore"):
+            scale = np.maximum(1.0, np.nanmax(np.abs(want), axis=-1, initial=0.0))[:, None]
+            error = np.abs(difference) / scale
+        worst = max(worst, float(np.nanmax(error, initial=0.0)))
+    return worst, exact and same_nan, same_nan
+
+
+def scalar_rows(functions, kernels, scalars, rng, samples):
+    """One CheckRow per function printed for the scalar backend: its scalar kernel against
+    its NumPy kernel, 0 required for the bit-identical modules, SCALAR_TOLERANCE else."""
+    rows = []
+    for name, function in functions.items():
+        if "scalar" not in function.backends or "py" not in function.backends:
+            continue
+        worst, exact, same_nan = scalar_error(
+            function, kernels[name], scalars[name], sample_inputs(function, rng, samples)
+        )
+        if function.module in BIT_IDENTICAL_MODULES:
+            rows.append(
+                CheckRow(f"{name}: scalar kernel vs NumPy kernel (bits)", samples, 0.0 if exact else np.inf, 0.0)
+            )
+        else:
+            row = CheckRow(
+                f"{name}: scalar kernel vs NumPy kernel", samples, worst if same_nan else np.inf, SCALAR_TOLERANCE
+            )
+            rows.append(row)
     return rows

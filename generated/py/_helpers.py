@@ -91,6 +91,17 @@ def _sin_cos_tangent(x):
 def _sin_cos_scalar(y):
     """_sin_cos of one float with |y| below the bound, in Python floats (IEEE double: the
     same results as the array path, at a fraction of its cost for one element)."""
+    sine, cosine = _sin_cos_float(y)
+    return np.float64(sine), np.float64(cosine)
+
+
+def _sin_cos_float(y):
+    """(sin y, cos y) of a Python float as Python floats, by the C's algorithm (the scalar
+    backend): math.sin and math.cos (libm, as np.sin of one element) for |y| at or above
+    the bound; a NaN or infinity raises ValueError (the scalar kernels then evaluate with
+    NumPy)."""
+    if not -_TRIG_REDUCE_BELOW < y < _TRIG_REDUCE_BELOW:
+        return math.sin(y), math.cos(y)
     t = y * 0.6366197723675814
     n = (t + 6755399441055744.0) - 6755399441055744.0
     k = int(n)
@@ -113,7 +124,7 @@ def _sin_cos_scalar(y):
         (2.4801587298765665e-05 + z * -2.75573172717181e-07)) + z4 * (2.0876146265966424e-09 + z *
         -1.1382632249960623e-11)))
     )
-    return np.float64(sin_r * cos_n + cos_r * sin_n), np.float64(cos_r * cos_n - sin_r * sin_n)
+    return sin_r * cos_n + cos_r * sin_n, cos_r * cos_n - sin_r * sin_n
 
 
 def _atan2(y, x):
@@ -153,6 +164,12 @@ def _atan2(y, x):
 
 def _atan2_scalar(y, x):
     """_atan2 of two floats, in Python floats (the same results)."""
+    return np.float64(_atan2_float(y, x))
+
+
+def _atan2_float(y, x):
+    """_atan2 of two Python floats as a Python float (the scalar backend); math.atan2
+    (libm, as np.arctan2) where the sector's denominator is 0, infinite or NaN."""
     ax = abs(x)
     ay = abs(y)
     low = math.copysign(0.5, ax * 0.41421356237309503 - ay)
@@ -161,7 +178,7 @@ def _atan2_scalar(y, x):
     q = 0.5 - low
     denominator = ax * p + ay * q
     if not 0.0 < denominator <= 1.7976931348623157e308:
-        return np.arctan2(np.float64(y), np.float64(x))
+        return math.atan2(y, x)
     t = (ay * p - ax * q) / denominator
     z = t * t
     z2 = z * z
@@ -176,7 +193,7 @@ def _atan2_scalar(y, x):
     k = 0.5 * (high - low) + 0.5
     offset = k * sx + (1.0 - sx)
     magnitude = offset * 1.5707963267948966 + (offset * 6.123233995736766e-17 + sx * atan_t)
-    return np.float64(math.copysign(magnitude, y))
+    return math.copysign(magnitude, y)
 
 
 def _sinc(x):
@@ -197,6 +214,55 @@ def _sinc_derivative(x):
 def _infinity_unless_positive(x, y):
     """0.0 where x > 0 and y > 0, inf otherwise (NaN included)."""
     return np.where((np.asarray(x) > 0.0) & (np.asarray(y) > 0.0), 0.0, np.inf)
+
+
+def _wrap_angle_float(a):
+    """_wrap_angle of a Python float, the same operations (math.ceil raises on NaN or inf)."""
+    w = a - 6.283185307179586 * float(math.ceil((a - math.pi) / 6.283185307179586))
+    if w > math.pi:
+        w -= 6.283185307179586
+    elif w <= -math.pi:
+        w += 6.283185307179586
+    return w
+
+
+def _ceil_float(a):
+    return float(math.ceil(a))
+
+
+def _max_float(a, b):
+    return float(np.maximum(a, b)) if a != a or b != b else max(a, b)  # NaN propagates, as np.maximum
+
+
+def _min_float(a, b):
+    return float(np.minimum(a, b)) if a != a or b != b else min(a, b)
+
+
+def _sinc_float(x):
+    """_sinc of a Python float (np.sinc's operations: sin(y)/y, y = π·(x/π), 1e-20 at 0)."""
+    y = math.pi * (x / math.pi if x != 0.0 else 1e-20)
+    return math.sin(y) / y
+
+
+def _sinc_derivative_float(x):
+    """_sinc_derivative of a Python float."""
+    x2 = x * x
+    if abs(x) < 0.1:
+        return x * (-1.0 / 3.0 + x2 * (1.0 / 30.0 + x2 * (-1.0 / 840.0 + x2 / 45360.0)))
+    return (x * math.cos(x) - math.sin(x)) / x2
+
+
+def _infinity_unless_positive_float(x, y):
+    """0.0 when x > 0 and y > 0, inf otherwise (NaN included)."""
+    return 0.0 if x > 0.0 and y > 0.0 else math.inf
+
+
+def _scalar_fallback(kernel, inputs, shapes):
+    """A scalar kernel's call evaluated by its NumPy kernel (where Python floats raise: a
+    division by zero, a domain error, an overflow): IEEE inf and NaN, as floats and tuples."""
+    with np.errstate(all="ignore"):
+        outputs = kernel(*(np.asarray(a, dtype=float) for a in inputs))
+    return tuple(float(o) if shape == () else tuple(o.reshape(-1).tolist()) for o, shape in zip(outputs, shapes))
 
 
 def _stack(entries, batch, shape, out=None):

@@ -76,7 +76,7 @@ FUNCTIONS = {
             Argument("pose", (3,), (2,)),
             Argument("reliability", (), ()),
         ),
-        backends=('py', 'c'),
+        backends=('py', 'c', 'scalar'),
         in_place="bearings",
         checked=Checked(
             points="landmarks",
@@ -98,7 +98,7 @@ FUNCTIONS = {
             Argument("jacobian", (3, 3), ()),
             Argument("reliability", (), ()),
         ),
-        backends=('py', 'c'),
+        backends=('py', 'c', 'scalar'),
         in_place="bearings",
         checked=Checked(
             points="landmarks",
@@ -120,7 +120,7 @@ FUNCTIONS = {
             Argument("hessian_diagonal", (3, 3), ()),
             Argument("reliability", (), ()),
         ),
-        backends=('py', 'c'),
+        backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
         derivatives=(
@@ -136,7 +136,7 @@ FUNCTIONS = {
             Argument("covariance", (3, 3), ()),
             Argument("reliability", (), ()),
         ),
-        backends=('py', 'c'),
+        backends=('py', 'c', 'scalar'),
         in_place="bearings",
         checked=Checked(
             points="landmarks",
@@ -157,7 +157,7 @@ FUNCTIONS = {
             Argument("bias", (3,), ()),
             Argument("reliability", (), ()),
         ),
-        backends=('py', 'c'),
+        backends=('py', 'c', 'scalar'),
         in_place="bearings",
         checked=Checked(
             points="landmarks",
@@ -178,7 +178,7 @@ FUNCTIONS = {
             Argument("pose", (3,), (2,)),
             Argument("reliability", (), ()),
         ),
-        backends=('py', 'c'),
+        backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
         derivatives=(
@@ -192,7 +192,7 @@ FUNCTIONS = {
         outputs=(
             Argument("pose", (3,), (2,)),
         ),
-        backends=('py', 'c'),
+        backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
         derivatives=(
@@ -209,7 +209,7 @@ FUNCTIONS = {
             Argument("noise_jacobian", (3, 3), ()),
             Argument("reliability", (), ()),
         ),
-        backends=('py', 'c'),
+        backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
         derivatives=(
@@ -227,7 +227,7 @@ FUNCTIONS = {
             Argument("state_jacobian", (3, 3), ()),
             Argument("noise_jacobian", (3, 3), ()),
         ),
-        backends=('py', 'c'),
+        backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
         derivatives=(
@@ -244,7 +244,7 @@ FUNCTIONS = {
             Argument("bearing", (), (0,)),
             Argument("jacobian", (1, 3), ()),
         ),
-        backends=('py', 'c'),
+        backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
         derivatives=(
@@ -261,7 +261,7 @@ FUNCTIONS = {
             Argument("jacobian", (3, 3), ()),
             Argument("covariance", (3, 3), ()),
         ),
-        backends=('py', 'c'),
+        backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
         derivatives=(
@@ -276,7 +276,7 @@ FUNCTIONS = {
         outputs=(
             Argument("twist", (3,), ()),
         ),
-        backends=('py', 'c'),
+        backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
         derivatives=(
@@ -290,7 +290,7 @@ FUNCTIONS = {
         outputs=(
             Argument("wheel_rates", (3,), ()),
         ),
-        backends=('py', 'c'),
+        backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
         derivatives=(
@@ -306,7 +306,7 @@ FUNCTIONS = {
             Argument("jacobian", (3, 2), ()),
             Argument("covariance", (3, 3), ()),
         ),
-        backends=('py', 'c'),
+        backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
         derivatives=(
@@ -323,7 +323,7 @@ FUNCTIONS = {
             Argument("jacobian", (3, 2), ()),
             Argument("covariance", (3, 3), ()),
         ),
-        backends=('py', 'c'),
+        backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
         derivatives=(
@@ -338,7 +338,7 @@ FUNCTIONS = {
         outputs=(
             Argument("twist", (2,), ()),
         ),
-        backends=('py', 'c'),
+        backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
         derivatives=(
@@ -352,7 +352,7 @@ FUNCTIONS = {
         outputs=(
             Argument("wheel_rates", (2,), ()),
         ),
-        backends=('py', 'c'),
+        backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
         derivatives=(
@@ -379,3 +379,13 @@ def in_place_kernel(name):
         raise KeyError(f"{name} declares no in-place kernel")
     module = _module(function)
     return getattr(module, name + "_into"), getattr(module, name + "_workspace")
+
+
+def scalar_kernel(name):
+    """The scalar Python kernel of a function (generated/py/<module>_scalar.py): one
+    evaluation on plain floats, each input a flat sequence, each output a float or a flat
+    tuple; KeyError naming it when its spec is not printed for the scalar backend."""
+    function = FUNCTIONS[name]
+    if "scalar" not in function.backends:
+        raise KeyError(f"{name} is not printed for the scalar backend")
+    return getattr(importlib.import_module(f".{function.module}_scalar", __package__), name)
