@@ -197,6 +197,48 @@ def bench_numpy(sizes):
     return rows
 
 
+def _filterpy_run(run):
+    """The pose EKF of run with filterpy's ExtendedKalmanFilter (predict with F and Q,
+    update with the bearing HJacobian and Hx): the anchor of the Python filter rows, or
+    None when filterpy (the bench extra) is missing."""
+    try:
+        from filterpy.kalman import ExtendedKalmanFilter
+    except ImportError:
+        return None
+    from ..generated.py import registry
+
+    compose, bearing = registry.kernel("pose_compose"), registry.kernel("bearing_to_landmark")
+
+    def go():
+        ekf = ExtendedKalmanFilter(3, 1)
+        ekf.x = np.array(run.initial_pose, dtype=float).reshape(3, 1)
+        ekf.P = run.initial_covariance.copy()
+        ekf.R = np.array([[run.bearing_sigma**2]])
+        for delta, (landmark, z) in zip(run.deltas, run.detections):
+            pose, f, g = compose(ekf.x[:, 0], delta)
+            ekf.F, ekf.Q = f, g @ run.delta_covariance @ g.T
+            ekf.predict()
+            ekf.x = pose.reshape(3, 1)  # filterpy predicts x = F x; the motion is pose ⊕ Δ
+            point = run.landmarks[landmark]
+            ekf.update(
+                np.array([[z]]),
+                lambda x, point=point: bearing(x[:, 0], point)[1].reshape(1, 3),
+                lambda x, point=point: bearing(x[:, 0], point)[0].reshape(1, 1),
+            )
+        return ekf
+
+    return go
+
+
+def _peak_bytes(function):
+    tracemalloc.start()
+    try:
+        function()
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
 def bench_filters(sizes):
     from ..runtime.filters import AngularStateEKF, PoseEKF
 
@@ -205,14 +247,40 @@ def bench_filters(sizes):
         ("PoseEKF predict+update", lambda: run.run(PoseEKF)),
         ("AngularStateEKF predict+update", lambda: run.run(AngularStateEKF)),
     ]
+    anchor = _filterpy_run(run)
+    if anchor is not None:
+        candidates.insert(0, ("filterpy ExtendedKalmanFilter (pose EKF)", anchor))
     samples = alternate(candidates, sizes["py_rounds"], scale=1e6 / run.steps)
-    return rows_from_samples(
+    goal = "ratio <= 0.5" if anchor is not None else "median <= 20"
+    note = "scalar backend; goal also median <= 20 us/step; includes construction"
+    rows = rows_from_samples(
         samples,
         "us/step",
-        baseline="PoseEKF predict+update",
+        baseline="filterpy ExtendedKalmanFilter (pose EKF)" if anchor is not None else "PoseEKF predict+update",
         prefix="python ",
-        notes={"PoseEKF predict+update": "runtime/filters.py, includes construction"},
+        goals={"PoseEKF predict+update": goal, "AngularStateEKF predict+update": goal},
+        notes={
+            "PoseEKF predict+update": note,
+            "AngularStateEKF predict+update": note,
+            "filterpy ExtendedKalmanFilter (pose EKF)": "anchor: F, Q = G Σ Gᵀ, bearing HJacobian and Hx",
+        },
     )
+    if anchor is None:
+        rows.append(
+            constant_row("python filterpy anchor", "us/step", float("nan"), note="needs filterpy (bench extra)")
+        )
+    long_run = inputs.FilterRun(4 * sizes["py_steps"])
+    for cls in (PoseEKF, AngularStateEKF):
+        short, long = _peak_bytes(lambda c=cls: run.run(c)), _peak_bytes(lambda c=cls: long_run.run(c))
+        rows.append(
+            constant_row(
+                f"python {cls.__name__} peak memory",
+                "kB",
+                long / 1e3,
+                note=f"tracemalloc peak of a {long_run.steps}-step run; {short / 1e3:.1f} kB at {run.steps} steps",
+            )
+        )
+    return rows
 
 
 def bench_generate(sizes):

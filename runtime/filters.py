@@ -21,9 +21,12 @@ span more than double precision). SingularGeometryError (a ValueError) is raised
 geometry, not the input, is at fault.
 """
 
+import math
+
 import numpy as np
 
 from ..generated.py import registry
+from ..generated.py._helpers import _wrap_angle_float
 from .triangulation import DEFAULT_EPSILON, MAX_ANGLE, distinct_landmarks, layout_scale, wrap_angle
 from .validation import finite_array, positive_scalar, real_array, real_scalar
 
@@ -36,6 +39,147 @@ _angular_state_predict = registry.kernel("angular_state_predict")
 _bearing_to_landmark = registry.kernel("bearing_to_landmark")
 _pose_compose = registry.kernel("pose_compose")
 _triangulate_with_jacobian = registry.kernel("triangulate_with_jacobian")
+
+# The per-step calls use the scalar backend (plain floats): NumPy's per-call overhead on
+# 3-element arrays was almost all of a step's cost (issue #14).
+_angular_state_predict_scalar = registry.scalar_kernel("angular_state_predict")
+_bearing_to_landmark_scalar = registry.scalar_kernel("bearing_to_landmark")
+_pose_compose_scalar = registry.scalar_kernel("pose_compose")
+_triangulate_with_jacobian_scalar = registry.scalar_kernel("triangulate_with_jacobian")
+_isfinite = math.isfinite
+
+
+def _all_finite(values):
+    """True when every float of a flat sequence is finite."""
+    return all(map(_isfinite, values))
+
+
+def _product(a, p):
+    """A P of flat row-major 3×3 float sequences (each entry summed k = 0, 1, 2)."""
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = a
+    p0, p1, p2, p3, p4, p5, p6, p7, p8 = p
+    return (
+        a0 * p0 + a1 * p3 + a2 * p6, a0 * p1 + a1 * p4 + a2 * p7, a0 * p2 + a1 * p5 + a2 * p8,
+        a3 * p0 + a4 * p3 + a5 * p6, a3 * p1 + a4 * p4 + a5 * p7, a3 * p2 + a4 * p5 + a5 * p8,
+        a6 * p0 + a7 * p3 + a8 * p6, a6 * p1 + a7 * p4 + a8 * p7, a6 * p2 + a7 * p5 + a8 * p8,
+    )  # fmt: skip
+
+
+def _sandwich(a, p):
+    """A P Aᵀ of flat row-major 3×3 float sequences, P symmetric, as a flat list: (A P)
+    once, then each pair i <= j once and mirrored, exactly symmetric (the C filter's
+    ekf_sandwich, the same operations in the same order)."""
+    m0, m1, m2, m3, m4, m5, m6, m7, m8 = _product(a, p)
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = a
+    c01, c02 = m0 * a3 + m1 * a4 + m2 * a5, m0 * a6 + m1 * a7 + m2 * a8
+    c12 = m3 * a6 + m4 * a7 + m5 * a8
+    return [
+        m0 * a0 + m1 * a1 + m2 * a2, c01, c02,
+        c01, m3 * a3 + m4 * a4 + m5 * a5, c12,
+        c02, c12, m6 * a6 + m7 * a7 + m8 * a8,
+    ]  # fmt: skip
+
+
+def _propagated(f, p, g, sigma):
+    """F P Fᵀ + G Σ Gᵀ, exactly symmetric, flat (the C's ekf_sandwich + ekf_add_sandwich)."""
+    return [x + y for x, y in zip(_sandwich(f, p), _sandwich(g, sigma))]
+
+
+def _symmetrized_flat(m):
+    """0.5 (M + Mᵀ) off the diagonal of a flat 3×3 (the C's ekf_symmetrize)."""
+    a01, a02, a12 = 0.5 * (m[1] + m[3]), 0.5 * (m[2] + m[6]), 0.5 * (m[5] + m[7])
+    return [m[0], a01, a02, a01, m[4], a12, a02, a12, m[8]]
+
+
+def _joseph_flat(p, k, h, variance):
+    """(I − K hᵀ) P (I − K hᵀ)ᵀ + R K Kᵀ, symmetrized, flat (K, h 3-vectors): every
+    entry of both products, as the C's ekf_pose_update."""
+    k0, k1, k2 = k
+    h0, h1, h2 = h
+    a = (
+        1.0 - k0 * h0, 0.0 - k0 * h1, 0.0 - k0 * h2,
+        0.0 - k1 * h0, 1.0 - k1 * h1, 0.0 - k1 * h2,
+        0.0 - k2 * h0, 0.0 - k2 * h1, 1.0 - k2 * h2,
+    )  # fmt: skip
+    m0, m1, m2, m3, m4, m5, m6, m7, m8 = _product(a, p)
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = a
+    return _symmetrized_flat([
+        m0 * a0 + m1 * a1 + m2 * a2 + variance * (k0 * k0), m0 * a3 + m1 * a4 + m2 * a5 + variance * (k0 * k1),
+        m0 * a6 + m1 * a7 + m2 * a8 + variance * (k0 * k2), m3 * a0 + m4 * a1 + m5 * a2 + variance * (k1 * k0),
+        m3 * a3 + m4 * a4 + m5 * a5 + variance * (k1 * k1), m3 * a6 + m4 * a7 + m5 * a8 + variance * (k1 * k2),
+        m6 * a0 + m7 * a1 + m8 * a2 + variance * (k2 * k0), m6 * a3 + m7 * a4 + m8 * a5 + variance * (k2 * k1),
+        m6 * a6 + m7 * a7 + m8 * a8 + variance * (k2 * k2),
+    ])  # fmt: skip
+
+
+def _joseph_unit(p, k, i, variance):
+    """The Joseph form for h = e_i in its rank-one steps, as the C's ekf_update: M = P − K
+    P[i, :], M − M[:, i] Kᵀ + R K Kᵀ, symmetrized, flat."""
+    row = p[3 * i : 3 * i + 3]
+    m = [p[3 * r + c] - k[r] * row[c] for r in range(3) for c in range(3)]
+    return _symmetrized_flat(
+        [m[3 * r + c] - m[3 * r + i] * k[c] + variance * (k[r] * k[c]) for r in range(3) for c in range(3)]
+    )
+
+
+def _div(x, y):
+    """x / y of floats, IEEE inf or NaN for y = 0 (where Python raises), as NumPy does."""
+    if y != 0.0:
+        return x / y
+    with np.errstate(all="ignore"):
+        return float(np.float64(x) / np.float64(y))
+
+
+def _matrix(flat):
+    return np.array(flat).reshape(3, 3)
+
+
+def _fast_vector(value, size):
+    """value as a list of ``size`` finite Python floats when it plainly is one (a float64
+    array of that shape, or a list or tuple of floats and ints), else None: the full
+    checks then run and name what is wrong."""
+    if type(value) is np.ndarray:
+        if value.dtype != np.float64 or value.shape != (size,):
+            return None
+        values = value.tolist()
+    elif type(value) in (list, tuple) and len(value) == size:
+        values = list(value)
+        for v in values:
+            if type(v) is not float and type(v) is not int:
+                return None
+        values = [float(v) for v in values]
+    else:
+        return None
+    return values if _all_finite(values) else None
+
+
+def _fast_delta_covariance(value):
+    """delta_covariance as a flat list when it is plainly valid (a float64 (3,) diagonal of
+    non-negative variances, or a (3, 3) float64 matrix, exactly symmetric, whose LDLᵀ
+    pivots are positive), else None: _delta_covariance then checks it and names the fault."""
+    if type(value) is not np.ndarray or value.dtype != np.float64:
+        return None
+    if value.shape == (3,):
+        d0, d1, d2 = value.tolist()
+        if not (_isfinite(d0) and _isfinite(d1) and _isfinite(d2) and d0 >= 0.0 and d1 >= 0.0 and d2 >= 0.0):
+            return None
+        return [d0, 0.0, 0.0, 0.0, d1, 0.0, 0.0, 0.0, d2]
+    if value.shape != (3, 3):
+        return None
+    m = value.reshape(9).tolist()
+    if not _all_finite(m) or m[1] != m[3] or m[2] != m[6] or m[5] != m[7]:
+        return None
+    if m[1] == 0.0 and m[2] == 0.0 and m[5] == 0.0:
+        return m if m[0] >= 0.0 and m[4] >= 0.0 and m[8] >= 0.0 else None
+    d0 = m[0]
+    if not d0 > 0.0:
+        return None
+    l10, l20 = m[1] / d0, m[2] / d0
+    d1 = m[4] - l10 * m[1]
+    if not d1 > 0.0:
+        return None
+    l21 = (m[5] - l20 * m[1]) / d1
+    return m if m[8] - l20 * m[2] - l21 * l21 * d1 > 0.0 else None
 
 
 class SingularGeometryError(ValueError):
@@ -67,7 +211,9 @@ def _wrappable(what, angles):
     """Refuse a step that would move an angle beyond MAX_ANGLE before wrapping it (a gain
     times innovation that large means the covariance has lost all meaning for an angle;
     wrapping it would give garbage, not even in (−π, π])."""
-    largest = float(np.max(np.abs(angles)))
+    largest = max(abs(float(a)) for a in angles) if len(angles) else 0.0
+    if any(a != a for a in angles):
+        largest = math.nan
     if not largest <= MAX_ANGLE:
         raise ValueError(
             f"{what} would move an angle to {largest:.3g} rad, beyond MAX_ANGLE: the covariance "
@@ -77,7 +223,7 @@ def _wrappable(what, angles):
 
 def _finite_result(what, *arrays):
     """Refuse a step whose result overflowed (the filter is left unchanged)."""
-    if not all(np.isfinite(a).all() for a in arrays):
+    if not all(_all_finite(a) if type(a) is list else np.isfinite(a).all() for a in arrays):
         raise ValueError(
             f"{what} would make the state or its covariance overflow (not finite); the filter is unchanged"
         )
@@ -89,10 +235,12 @@ def _still_psd(what, matrix, tolerance=1e-9):
     when the lowest eigenvalue is above −tolerance × max|m_ij| (the C filter's input test).
     It fails only when the numbers span more than double precision (a 1e150 covariance
     meeting a 1e-6 bearing variance)."""
-    scale = float(np.abs(matrix).max())
+    flat = matrix.reshape(9).tolist() if isinstance(matrix, np.ndarray) else matrix
+    scale = max(map(abs, flat))
     if scale == 0.0:
         return
-    (a00, a01, a02), (_, a11, a12), (_, _, a22) = (matrix / scale).tolist()
+    a00, a01, a02, _, a11, a12, _, _, a22 = flat
+    a00, a01, a02, a11, a12, a22 = a00 / scale, a01 / scale, a02 / scale, a11 / scale, a12 / scale, a22 / scale
     d0 = a00 + tolerance
     ok = d0 > 0.0
     if ok:
@@ -213,6 +361,7 @@ class _BearingFilter:
 
     def __init__(self, landmarks, bearing_sigma, gate_probability, epsilon, landmark_ids=None):
         self.landmarks = _landmarks(landmarks)
+        self._landmark_rows = [tuple(row) for row in self.landmarks.tolist()]
         self.bearing_variance = self._variance("bearing_sigma", bearing_sigma)
         self.landmark_ids = _landmark_ids(landmark_ids, len(self.landmarks))
         self._index_of_id = None if self.landmark_ids is None else {i: k for k, i in enumerate(self.landmark_ids)}
@@ -237,6 +386,8 @@ class _BearingFilter:
         return self.bearing_variance if sigma is None else self._variance("sigma", sigma)
 
     def _landmark_index(self, landmark):
+        if type(landmark) is int and self._index_of_id is None and 0 <= landmark < len(self._landmark_rows):
+            return landmark
         if self._index_of_id is not None:
             identifier = _integral_id(landmark)
             if identifier not in self._index_of_id:
@@ -254,6 +405,8 @@ class _BearingFilter:
         return int(landmark)
 
     def _bearing(self, bearing):
+        if type(bearing) is float and _isfinite(bearing) and -MAX_ANGLE <= bearing <= MAX_ANGLE:
+            return bearing
         try:
             value = real_scalar("bearing", bearing)
         except ValueError:
@@ -267,6 +420,21 @@ class _BearingFilter:
         _angle("delta[2] (the heading change)", float(delta[2]))
         return delta
 
+    def _delta_floats(self, delta):
+        """delta as a list of 3 floats (the checks of _delta)."""
+        values = _fast_vector(delta, 3)
+        if values is None or not -MAX_ANGLE <= values[2] <= MAX_ANGLE:
+            values = self._delta(delta).tolist()
+        return values
+
+    @staticmethod
+    def _sigma_floats(delta_covariance):
+        """delta_covariance as a flat list of 9 floats (the checks of _delta_covariance)."""
+        values = _fast_delta_covariance(delta_covariance)
+        if values is None:
+            values = _delta_covariance(delta_covariance).reshape(9).tolist()
+        return values
+
     def _start_pose(self, pose):
         pose = _vector("pose", pose, 3).copy()
         _angle("pose[2] (the heading)", float(pose[2]))
@@ -275,7 +443,7 @@ class _BearingFilter:
 
     def _nis(self, innovation, innovation_variance):
         """(nis, gated out?) without touching the filter."""
-        nis = innovation * innovation / innovation_variance
+        nis = _div(innovation * innovation, innovation_variance)
         return nis, self._gate is not None and nis > self._gate
 
 
@@ -356,6 +524,7 @@ class AngularStateEKF(_BearingFilter):
             raise ValueError(f"circle_margin must be finite with 0 <= enter <= leave, got {circle_margin!r}")
         self.circle_margin = (enter, leave)
         self._flat_landmarks = self.landmarks.reshape(6)
+        self._flat_landmark_list = self._flat_landmarks.tolist()
         self._singular_threshold = float(layout_scale(self._flat_landmarks)) * self.epsilon
         self._circle = _circle_form(self._flat_landmarks)
         self._last_triangulation = None
@@ -413,14 +582,13 @@ class AngularStateEKF(_BearingFilter):
         return result
 
     def _triangulate(self, bearings, covariance):
-        with np.errstate(all="ignore"):
-            pose, jacobian, reliability = _triangulate_with_jacobian(bearings, self._flat_landmarks)
-            if self._singular(reliability) or not (np.isfinite(jacobian).all() and np.isfinite(pose).all()):
-                return None
-            pose_covariance = jacobian @ covariance @ jacobian.T
-        if not np.isfinite(pose_covariance).all():
+        pose, jacobian, reliability = _triangulate_with_jacobian_scalar(bearings.tolist(), self._flat_landmark_list)
+        if self._singular(reliability) or not (_all_finite(jacobian) and _all_finite(pose)):
             return None
-        return pose, _symmetrized(pose_covariance)
+        pose_covariance = _sandwich(jacobian, covariance.reshape(9).tolist())
+        if not _all_finite(pose_covariance):
+            return None
+        return np.array(pose), _matrix(_symmetrized_flat(pose_covariance))
 
     def _raise_singular(self):
         with np.errstate(all="ignore"):
@@ -467,20 +635,20 @@ class AngularStateEKF(_BearingFilter):
         """θ ← f(θ, Δ), P ← F P Fᵀ + G Σ_Δ Gᵀ; in pose mode pose ← pose ⊕ Δ.
 
         delta_covariance is Σ_Δ (3, 3) or its diagonal (3,)."""
-        delta = self._delta(delta)
-        sigma = _delta_covariance(delta_covariance)
+        delta = self._delta_floats(delta)
+        sigma = self._sigma_floats(delta_covariance)
+        reliability = math.nan
         if self._mode == BEARING_MODE:
-            with np.errstate(all="ignore"):
-                bearings, f, g, reliability = _angular_state_predict(self._bearings, self._flat_landmarks, delta)
-                ok = not self._singular(reliability) and (
-                    np.isfinite(f).all() and np.isfinite(bearings).all() and np.isfinite(g).all()
-                )
-                if ok:
-                    covariance = _symmetrized(f @ self._covariance @ f.T + g @ sigma @ g.T)
-                if ok:
-                    ok = np.isfinite(covariance).all()
+            bearings, f, g, reliability = _angular_state_predict_scalar(
+                self._bearings.tolist(), self._flat_landmark_list, delta
+            )
+            ok = not self._singular(reliability) and (_all_finite(f) and _all_finite(bearings) and _all_finite(g))
+            if ok:
+                covariance = _propagated(f, self._covariance.reshape(9).tolist(), g, sigma)
+                ok = _all_finite(covariance)
             if ok:
                 _still_psd("predict", covariance)
+                bearings, covariance = np.array(bearings), _matrix(covariance)
                 if self._angular_ok(bearings, covariance):
                     self._bearings = bearings
                     self._covariance = covariance
@@ -490,12 +658,11 @@ class AngularStateEKF(_BearingFilter):
             raise SingularGeometryError(
                 f"cannot predict: the bearings are singular to triangulate (1/|D| = {float(reliability):.3g})"
             )
-        with np.errstate(all="ignore"):
-            pose, f, g = _pose_compose(start[0], delta)
-            covariance = _symmetrized(f @ start[1] @ f.T + g @ sigma @ g.T)
-        _finite_result("predict", pose, covariance)
+        pose, f, g = _pose_compose_scalar(start[0].tolist(), delta)
+        covariance = _propagated(f, start[1].reshape(9).tolist(), g, sigma)
+        _finite_result("predict", list(pose), covariance)
         _still_psd("predict", covariance)
-        self._commit_pose("predict", pose, covariance)
+        self._commit_pose("predict", np.array(pose), _matrix(covariance))
 
     def update(self, landmark, bearing, sigma=None):
         """Fuse a detection z = θi + noise (H = eᵢᵀ). Returns False when gated out.
@@ -508,22 +675,21 @@ class AngularStateEKF(_BearingFilter):
         z = self._bearing(bearing)
         noise = self._detection_variance(sigma)
         if self._mode == BEARING_MODE:
-            innovation = float(wrap_angle(z - self._bearings[i]))
-            variance = self._covariance[i, i] + noise
+            state, p = self._bearings.tolist(), self._covariance.reshape(9).tolist()
+            innovation = _wrap_angle_float(z - state[i])
+            variance = p[4 * i] + noise
             nis, gated_out = self._nis(innovation, variance)
             if gated_out:
                 self.last_nis = nis
                 return False
-            gain = self._covariance[:, i] / variance
-            h_row = np.zeros(3)
-            h_row[i] = 1.0
-            with np.errstate(all="ignore"):
-                moved = self._bearings + gain * innovation
-                _wrappable("update", moved)
-                bearings = wrap_angle(moved)
-                covariance = _joseph(self._covariance, gain, h_row, noise)
+            gain = [_div(p[3 * j + i], variance) for j in range(3)]
+            moved = [b + k * innovation for b, k in zip(state, gain)]
+            _wrappable("update", moved)
+            bearings = [_wrap_angle_float(m) for m in moved]
+            covariance = _joseph_unit(p, gain, i, noise)
             _finite_result("update", bearings, covariance)
             _still_psd("update", covariance)
+            bearings, covariance = np.array(bearings), _matrix(covariance)
             start = None
             if not self._angular_ok(bearings, covariance):
                 start = self._triangulated(self._bearings, self._covariance)
@@ -561,26 +727,27 @@ class AngularStateEKF(_BearingFilter):
 def _pose_update(ekf, pose, covariance, i, z, noise):
     """The pose EKF's bearing update of (pose, covariance): (pose, covariance, nis), pose
     None when gated out. Raises as the filters do (nothing is committed here)."""
-    with np.errstate(all="ignore"):
-        predicted, h = _bearing_to_landmark(pose, ekf.landmarks[i])
-        h_row = h.reshape(3)
-        if not (np.isfinite(predicted) and np.isfinite(h_row).all()):
-            raise SingularGeometryError(f"the robot is at landmark {i}: its bearing is undefined")
-        innovation = float(wrap_angle(z - predicted))
-        variance = float(h_row @ covariance @ h_row) + noise
-    _finite_result("update", variance)
+    pose = pose.tolist()
+    p = covariance.reshape(9).tolist()
+    predicted, h_row = _bearing_to_landmark_scalar(pose, ekf._landmark_rows[i])
+    if not (_isfinite(predicted) and _all_finite(h_row)):
+        raise SingularGeometryError(f"the robot is at landmark {i}: its bearing is undefined")
+    innovation = _wrap_angle_float(z - predicted)
+    h0, h1, h2 = h_row
+    ph = [p[0] * h0 + p[1] * h1 + p[2] * h2, p[3] * h0 + p[4] * h1 + p[5] * h2, p[6] * h0 + p[7] * h1 + p[8] * h2]
+    variance = h0 * ph[0] + h1 * ph[1] + h2 * ph[2] + noise
+    _finite_result("update", [variance])
     nis, gated_out = ekf._nis(innovation, variance)
     if gated_out:
         return None, None, nis
-    with np.errstate(all="ignore"):
-        gain = covariance @ h_row / variance
-        moved = pose + gain * innovation
-        _wrappable("update", moved[2:])
-        moved[2] = wrap_angle(moved[2])
-        updated = _joseph(covariance, gain, h_row, noise)
+    gain = [_div(x, variance) for x in ph]
+    moved = [x + k * innovation for x, k in zip(pose, gain)]
+    _wrappable("update", moved[2:])
+    moved[2] = _wrap_angle_float(moved[2])
+    updated = _joseph_flat(p, gain, h_row, noise)
     _finite_result("update", moved, updated)
     _still_psd("update", updated)
-    return moved, updated, nis
+    return np.array(moved), _matrix(updated), nis
 
 
 class PoseEKF(_BearingFilter):
@@ -604,16 +771,14 @@ class PoseEKF(_BearingFilter):
 
     def predict(self, delta, delta_covariance):
         """pose ← pose ⊕ Δ, P ← F P Fᵀ + G Σ_Δ Gᵀ (Σ_Δ (3, 3) or its diagonal (3,))."""
-        delta = self._delta(delta)
-        sigma = _delta_covariance(delta_covariance)
-        with np.errstate(all="ignore"):
-            pose, f, g = _pose_compose(self._pose, delta)
-            covariance = f @ self._covariance @ f.T + g @ sigma @ g.T
-            covariance = _symmetrized(covariance)
-        _finite_result("predict", pose, covariance)
+        delta = self._delta_floats(delta)
+        sigma = self._sigma_floats(delta_covariance)
+        pose, f, g = _pose_compose_scalar(self._pose.tolist(), delta)
+        covariance = _propagated(f, self._covariance.reshape(9).tolist(), g, sigma)
+        _finite_result("predict", list(pose), covariance)
         _still_psd("predict", covariance)
-        self._pose = pose
-        self._covariance = covariance
+        self._pose = np.array(pose)
+        self._covariance = _matrix(covariance)
 
     def update(self, landmark, bearing, sigma=None):
         """Fuse a bearing to landmark i (an index, or an id when the filter has

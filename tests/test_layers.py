@@ -35,7 +35,7 @@ THIRD_PARTY = {
     "runtime": {"numpy"},
     "verify": {"numpy", "casadi", "sympy"},
     "experiment": {"numpy", "matplotlib", "tomli"},
-    "bench": {"numpy", "casadi", "symforce", "symengine", "sympy"},
+    "bench": {"numpy", "casadi", "symforce", "filterpy", "symengine", "sympy"},
     "cli": set(),
 }
 

@@ -95,6 +95,10 @@ def _sin_cos_scalar(y):
     return np.float64(sine), np.float64(cosine)
 
 
+_QUADRANT_FACTORS = ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0))
+"""(cos, sin) of n·π/2 by n mod 4: the exact factors of the bit operations of the C."""
+
+
 def _sin_cos_float(y):
     """(sin y, cos y) of a Python float as Python floats, by the C's algorithm (the scalar
     backend): math.sin and math.cos (libm, as np.sin of one element) for |y| at or above
@@ -104,11 +108,7 @@ def _sin_cos_float(y):
         return math.sin(y), math.cos(y)
     t = y * 0.6366197723675814
     n = (t + 6755399441055744.0) - 6755399441055744.0
-    k = int(n)
-    odd = k & 1
-    sign = 1 - (k & 2)
-    cos_n = float((1 - odd) * sign)
-    sin_n = float(odd * sign)
+    cos_n, sin_n = _QUADRANT_FACTORS[int(n) & 3]
     r = (y - n * 1.5707963267341256) - n * 6.077100506506192e-11
     z = r * r
     z2 = z * z
