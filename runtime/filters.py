@@ -147,7 +147,10 @@ def _fast_vector(value, size):
         for v in values:
             if type(v) is not float and type(v) is not int:
                 return None
-        values = [float(v) for v in values]
+        try:
+            values = [float(v) for v in values]
+        except OverflowError:  # an int beyond float: the full checks refuse it
+            return None
     else:
         return None
     return values if _all_finite(values) else None
@@ -405,8 +408,10 @@ class _BearingFilter:
         return int(landmark)
 
     def _bearing(self, bearing):
-        if type(bearing) is float and _isfinite(bearing) and -MAX_ANGLE <= bearing <= MAX_ANGLE:
-            return bearing
+        if isinstance(bearing, float):  # float and np.float64
+            value = float(bearing)
+            if _isfinite(value) and -MAX_ANGLE <= value <= MAX_ANGLE:
+                return value
         try:
             value = real_scalar("bearing", bearing)
         except ValueError:
@@ -615,6 +620,7 @@ class AngularStateEKF(_BearingFilter):
             h = h.reshape(3, 3)
             transformed = _symmetrized(h @ covariance @ h.T)
         _finite_result(what, pose, covariance, bearings, transformed)
+        _still_psd(what, transformed)  # the bearing covariance H C Hᵀ kept beside the pose
         mode = POSE_MODE
         if _clear_of_circle(self._circle, pose, covariance, self.circle_margin[1]):
             back = self._triangulated(bearings, transformed)

@@ -7,9 +7,12 @@ turns a true displacement into wheel increments and splits an odometry interval 
 detection instant (exp(s·log Δ) is the displacement after the fraction s).
 """
 
+import math
+
 import numpy as np
 
 from ..generated.py import registry
+from ..generated.py._helpers import _sinc_float
 from .triangulation import wrap_angle
 
 _pose_compose = registry.kernel("pose_compose")
@@ -38,9 +41,22 @@ def _v_matrix_terms(c):
     return _sinc(c), half * _sinc(half) ** 2
 
 
+def _v_matrix_terms_float(c):
+    """_v_matrix_terms of one float, on Python floats (one step of a filter loop: NumPy's
+    per-call overhead on 0-d arrays was most of the simulator's odometry split)."""
+    half = 0.5 * c
+    sinc_half = _sinc_float(half)
+    return _sinc_float(c), half * (sinc_half * sinc_half)
+
+
 def exp(twist):
     """Displacement of a constant twist (a, b, c): Δx = a·S − b·C, Δy = a·C + b·S, Δψ = c."""
     twist = np.asarray(twist, dtype=float)
+    if twist.shape == (3,):
+        a, b, c = twist.tolist()
+        if math.isfinite(c):
+            s_term, c_term = _v_matrix_terms_float(c)
+            return np.array([a * s_term - b * c_term, a * c_term + b * s_term, c])
     a, b, c = twist[..., 0], twist[..., 1], twist[..., 2]
     s_term, c_term = _v_matrix_terms(c)
     return np.stack([a * s_term - b * c_term, a * c_term + b * s_term, c], axis=-1)
@@ -49,6 +65,13 @@ def exp(twist):
 def log(delta):
     """The constant twist (a, b, c) whose exp is Δ (|Δψ| < π): solves the 2×2 system of exp."""
     delta = np.asarray(delta, dtype=float)
+    if delta.shape == (3,):
+        d0, d1, c = delta.tolist()
+        if math.isfinite(c):
+            s_term, c_term = _v_matrix_terms_float(c)
+            det = s_term * s_term + c_term * c_term
+            if det != 0.0:
+                return np.array([(s_term * d0 + c_term * d1) / det, (-c_term * d0 + s_term * d1) / det, c])
     c = delta[..., 2]
     s_term, c_term = _v_matrix_terms(c)
     det = s_term * s_term + c_term * c_term
