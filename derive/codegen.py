@@ -18,7 +18,7 @@ import sympy as sp
 from . import in_place
 from .files import stale_diff, write_files  # noqa: F401  (they moved to files.py, which needs no sympy)
 from .functions import SinCos, WrapAngle
-from .printers import CExpressionPrinter, NumpyExpressionPrinter
+from .printers import CExpressionPrinter, NumpyExpressionPrinter, ScalarExpressionPrinter
 
 BANNER_SOURCE = "anglestate.derive (derive/derivation.py)"
 REGENERATE = "anglestate generate"
@@ -109,7 +109,7 @@ class Checked:
     origin: int = 0
 
 
-BACKEND_NAMES = ("py", "c")
+BACKEND_NAMES = ("py", "c", "scalar")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -214,6 +214,11 @@ BACKENDS = (
         "c",
         lambda module: CExpressionPrinter(),
         (("c/module.h.jinja", "c/anglestate_{module}.h"), ("c/module.c.jinja", "c/anglestate_{module}.c")),
+    ),
+    Backend(
+        "scalar",
+        lambda module: ScalarExpressionPrinter(module.exact_atan2),
+        (("py/scalar_module.py.jinja", "py/{module}_scalar.py"),),
     ),
 )
 
