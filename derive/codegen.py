@@ -586,11 +586,13 @@ def py_statement(code, indent=4):
 
 def c_signature(head, parameters):
     """``head(parameters...)`` on one line, or one parameter a line aligned after the
-    parenthesis when that is too long."""
+    parenthesis when that is too long, or indented by 4 when the head is too long for that."""
     one_line = f"{head}({', '.join(parameters)})"
     if len(one_line) <= LINE_WIDTH:
         return one_line
-    return f"{head}(" + (",\n" + " " * (len(head) + 1)).join(parameters) + ")"
+    if len(head) + 2 + max(len(p) for p in parameters) <= LINE_WIDTH:
+        return f"{head}(" + (",\n" + " " * (len(head) + 1)).join(parameters) + ")"
+    return f"{head}(\n    " + ",\n    ".join(parameters) + ")"
 
 
 def _environment():

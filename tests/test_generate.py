@@ -108,3 +108,13 @@ def test_no_fmod_and_no_pow_in_generated_code(files):
         assert "pow(" not in text, path
         if path.endswith(".py"):
             assert "**" not in text, path
+
+
+def test_no_generated_line_is_longer_than_the_line_width(files):
+    long = [
+        f"{path}:{number}: {len(line)}"
+        for path, text in files.items()
+        for number, line in enumerate(text.splitlines(), 1)
+        if len(line) > codegen.LINE_WIDTH
+    ]
+    assert long == []

@@ -8,12 +8,13 @@
  */
 #include "anglestate_differential_drive.h"
 
-static ANGLESTATE_ALWAYS_INLINE void anglestate_differential_drive_displacement_body(const anglestate_real drive_wheel_increments[2],
-                                                                                     const anglestate_real drive_geometry[2],
-                                                                                     const anglestate_real wheel_noise[2],
-                                                                                     anglestate_real delta[3],
-                                                                                     anglestate_real jacobian[6],
-                                                                                     anglestate_real covariance[9])
+static ANGLESTATE_ALWAYS_INLINE void anglestate_differential_drive_displacement_body(
+    const anglestate_real drive_wheel_increments[2],
+    const anglestate_real drive_geometry[2],
+    const anglestate_real wheel_noise[2],
+    anglestate_real delta[3],
+    anglestate_real jacobian[6],
+    anglestate_real covariance[9])
 {
     const anglestate_real drive_wheel_increments_0 = drive_wheel_increments[0];
     const anglestate_real drive_wheel_increments_1 = drive_wheel_increments[1];
@@ -77,12 +78,13 @@ void anglestate_differential_drive_displacement_kernel(const anglestate_real dri
             jacobian, covariance);
 }
 
-static ANGLESTATE_ALWAYS_INLINE void anglestate_differential_drive_twist_displacement_body(const anglestate_real drive_twist[2],
-                                                                                           const anglestate_real interval[1],
-                                                                                           const anglestate_real axis_noise[4],
-                                                                                           anglestate_real delta[3],
-                                                                                           anglestate_real jacobian[6],
-                                                                                           anglestate_real covariance[9])
+static ANGLESTATE_ALWAYS_INLINE void anglestate_differential_drive_twist_displacement_body(
+    const anglestate_real drive_twist[2],
+    const anglestate_real interval[1],
+    const anglestate_real axis_noise[4],
+    anglestate_real delta[3],
+    anglestate_real jacobian[6],
+    anglestate_real covariance[9])
 {
     const anglestate_real drive_twist_0 = drive_twist[0];
     const anglestate_real drive_twist_1 = drive_twist[1];
@@ -142,9 +144,10 @@ void anglestate_differential_drive_twist_displacement_kernel(const anglestate_re
             covariance);
 }
 
-static ANGLESTATE_ALWAYS_INLINE void anglestate_differential_drive_twist_body(const anglestate_real drive_wheel_rates[2],
-                                                                              const anglestate_real drive_geometry[2],
-                                                                              anglestate_real twist[2])
+static ANGLESTATE_ALWAYS_INLINE void anglestate_differential_drive_twist_body(
+    const anglestate_real drive_wheel_rates[2],
+    const anglestate_real drive_geometry[2],
+    anglestate_real twist[2])
 {
     const anglestate_real drive_wheel_rates_0 = drive_wheel_rates[0];
     const anglestate_real drive_wheel_rates_1 = drive_wheel_rates[1];
@@ -161,9 +164,10 @@ void anglestate_differential_drive_twist_kernel(const anglestate_real drive_whee
     anglestate_differential_drive_twist_body(drive_wheel_rates, drive_geometry, twist);
 }
 
-static ANGLESTATE_ALWAYS_INLINE void anglestate_differential_drive_wheel_rates_body(const anglestate_real drive_twist[2],
-                                                                                    const anglestate_real drive_geometry[2],
-                                                                                    anglestate_real wheel_rates[2])
+static ANGLESTATE_ALWAYS_INLINE void anglestate_differential_drive_wheel_rates_body(
+    const anglestate_real drive_twist[2],
+    const anglestate_real drive_geometry[2],
+    anglestate_real wheel_rates[2])
 {
     const anglestate_real drive_twist_0 = drive_twist[0];
     const anglestate_real drive_twist_1 = drive_twist[1];

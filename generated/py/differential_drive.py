@@ -83,7 +83,8 @@ def differential_drive_displacement(drive_wheel_increments, drive_geometry, whee
 
 
 def differential_drive_twist_displacement(drive_twist, interval, axis_noise, out=None):
-    """Body-frame displacement of a constant twist (v, ω) over dt (exact arc), ∂Δ/∂(v, ω) and Σ_Δ of the per-axis noise model.
+    """Body-frame displacement of a constant twist (v, ω) over dt (exact arc), ∂Δ/∂(v, ω) and Σ_Δ of the per-axis noise
+    model.
 
     drive_twist: (..., 2) forward speed v (m/s) and yaw rate ω (rad/s)
     interval: (..., 1) duration dt of the interval (s)

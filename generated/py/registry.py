@@ -300,7 +300,8 @@ FUNCTIONS = {
     "differential_drive_displacement": Function(
         name="differential_drive_displacement",
         module="differential_drive",
-        inputs=(Argument("drive_wheel_increments", (2,)), Argument("drive_geometry", (2,)), Argument("wheel_noise", (2,)), ),
+        inputs=(Argument("drive_wheel_increments", (2,)), Argument("drive_geometry", (2,)), Argument("wheel_noise",
+            (2,)), ),
         outputs=(
             Argument("delta", (3,), ()),
             Argument("jacobian", (3, 2), ()),

@@ -22,7 +22,9 @@ returns. No input checking here.
 import math  # noqa: F401 (not every module calls it)
 
 from . import triangulation as _numpy
-from ._helpers import _scalar_fallback, _infinity_unless_positive_float, _max_float, _min_float, _sin_cos_float, _wrap_angle_float
+from ._helpers import (
+    _scalar_fallback, _infinity_unless_positive_float, _max_float, _min_float, _sin_cos_float, _wrap_angle_float,
+)
 
 
 def triangulate(bearings, landmarks):
