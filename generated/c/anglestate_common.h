@@ -129,26 +129,6 @@ static inline int anglestate_all_finite(const anglestate_real *values, int count
     return zero == ANGLESTATE_R(0.0);
 }
 
-/* Nonzero when every |value| <= limit (the values are finite here). Branch-free. */
-static inline int anglestate_all_within(const anglestate_real *values, int count, anglestate_real limit)
-{
-    int within = 1, i;
-    for (i = 0; i < count; ++i) {
-        within &= anglestate_fabs(values[i]) <= limit;
-    }
-    return within;
-}
-
-/* Nonzero when a value is negative. Branch-free. */
-static inline int anglestate_any_negative(const anglestate_real *values, int count)
-{
-    int negative = 0, i;
-    for (i = 0; i < count; ++i) {
-        negative |= values[i] < ANGLESTATE_R(0.0);
-    }
-    return negative;
-}
-
 static inline void anglestate_fill_nan(anglestate_real *values, int count)
 {
     int i;

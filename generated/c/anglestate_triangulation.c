@@ -712,21 +712,24 @@ int anglestate_triangulate_eps(const anglestate_real bearings[3],
                                anglestate_real epsilon,
                                anglestate_real pose[3])
 {
-    anglestate_real reliability[1], scale = ANGLESTATE_R(0.0);
+    anglestate_real reliability[1], scale = ANGLESTATE_R(0.0), threshold = ANGLESTATE_R(0.0);
     int status = ANGLESTATE_OK;
     if (!(anglestate_all_finite(bearings, 3) & anglestate_all_finite(landmarks, 6))) {
         status = ANGLESTATE_ERR_NONFINITE;
-    } else if (!(epsilon > ANGLESTATE_R(0.0))
-               || !isfinite(epsilon)
-               || !anglestate_all_within(bearings, 3, ANGLESTATE_MAX_ANGLE)) {
+    } else if (!(epsilon > ANGLESTATE_R(0.0)) || !isfinite(epsilon) || ((anglestate_fabs(bearings[0]) >
+            ANGLESTATE_MAX_ANGLE) | (anglestate_fabs(bearings[1]) > ANGLESTATE_MAX_ANGLE) |
+            (anglestate_fabs(bearings[2]) > ANGLESTATE_MAX_ANGLE))) {
         status = ANGLESTATE_ERR_ARGUMENT;
     } else if (!anglestate_distinct_landmarks(landmarks, &scale)) {
         status = ANGLESTATE_ERR_SINGULAR;
     } else {
+        threshold = epsilon * scale;
+    }
+    if (status == ANGLESTATE_OK) {
         anglestate_triangulate_body(bearings, landmarks, pose, reliability);
         /* singular when reliability x epsilon x l^2 >= 1 (or NaN: an l^2 that overflowed
          * is +inf) or when an output is not finite */
-        if (!((reliability[0] * (epsilon * scale) < ANGLESTATE_R(1.0)) & anglestate_all_finite(pose, 3))) {
+        if (!((reliability[0] * threshold < ANGLESTATE_R(1.0)) & anglestate_all_finite(pose, 3))) {
             status = ANGLESTATE_ERR_SINGULAR;
         }
     }
@@ -749,21 +752,24 @@ int anglestate_triangulate_with_jacobian_eps(const anglestate_real bearings[3],
                                              anglestate_real pose[3],
                                              anglestate_real jacobian[9])
 {
-    anglestate_real reliability[1], scale = ANGLESTATE_R(0.0);
+    anglestate_real reliability[1], scale = ANGLESTATE_R(0.0), threshold = ANGLESTATE_R(0.0);
     int status = ANGLESTATE_OK;
     if (!(anglestate_all_finite(bearings, 3) & anglestate_all_finite(landmarks, 6))) {
         status = ANGLESTATE_ERR_NONFINITE;
-    } else if (!(epsilon > ANGLESTATE_R(0.0))
-               || !isfinite(epsilon)
-               || !anglestate_all_within(bearings, 3, ANGLESTATE_MAX_ANGLE)) {
+    } else if (!(epsilon > ANGLESTATE_R(0.0)) || !isfinite(epsilon) || ((anglestate_fabs(bearings[0]) >
+            ANGLESTATE_MAX_ANGLE) | (anglestate_fabs(bearings[1]) > ANGLESTATE_MAX_ANGLE) |
+            (anglestate_fabs(bearings[2]) > ANGLESTATE_MAX_ANGLE))) {
         status = ANGLESTATE_ERR_ARGUMENT;
     } else if (!anglestate_distinct_landmarks(landmarks, &scale)) {
         status = ANGLESTATE_ERR_SINGULAR;
     } else {
+        threshold = epsilon * scale;
+    }
+    if (status == ANGLESTATE_OK) {
         anglestate_triangulate_with_jacobian_body(bearings, landmarks, pose, jacobian, reliability);
         /* singular when reliability x epsilon x l^2 >= 1 (or NaN: an l^2 that overflowed
          * is +inf) or when an output is not finite */
-        if (!((reliability[0] * (epsilon * scale) < ANGLESTATE_R(1.0)) & anglestate_all_finite(pose, 3) &
+        if (!((reliability[0] * threshold < ANGLESTATE_R(1.0)) & anglestate_all_finite(pose, 3) &
                 anglestate_all_finite(jacobian, 9))) {
             status = ANGLESTATE_ERR_SINGULAR;
         }
@@ -789,22 +795,25 @@ int anglestate_pose_covariance_eps(const anglestate_real bearings[3],
                                    anglestate_real epsilon,
                                    anglestate_real covariance[9])
 {
-    anglestate_real reliability[1], scale = ANGLESTATE_R(0.0);
+    anglestate_real reliability[1], scale = ANGLESTATE_R(0.0), threshold = ANGLESTATE_R(0.0);
     int status = ANGLESTATE_OK;
     if (!(anglestate_all_finite(bearings, 3) & anglestate_all_finite(landmarks, 6) & anglestate_all_finite(sigma, 3))) {
         status = ANGLESTATE_ERR_NONFINITE;
-    } else if (!(epsilon > ANGLESTATE_R(0.0))
-               || !isfinite(epsilon)
-               || !anglestate_all_within(bearings, 3, ANGLESTATE_MAX_ANGLE)
-               || anglestate_any_negative(sigma, 3)) {
+    } else if (!(epsilon > ANGLESTATE_R(0.0)) || !isfinite(epsilon) || ((anglestate_fabs(bearings[0]) >
+            ANGLESTATE_MAX_ANGLE) | (anglestate_fabs(bearings[1]) > ANGLESTATE_MAX_ANGLE) |
+            (anglestate_fabs(bearings[2]) > ANGLESTATE_MAX_ANGLE)) || ((sigma[0] < ANGLESTATE_R(0.0)) | (sigma[1] <
+            ANGLESTATE_R(0.0)) | (sigma[2] < ANGLESTATE_R(0.0)))) {
         status = ANGLESTATE_ERR_ARGUMENT;
     } else if (!anglestate_distinct_landmarks(landmarks, &scale)) {
         status = ANGLESTATE_ERR_SINGULAR;
     } else {
+        threshold = epsilon * scale;
+    }
+    if (status == ANGLESTATE_OK) {
         anglestate_pose_covariance_body(bearings, landmarks, sigma, covariance, reliability);
         /* singular when reliability x epsilon x l^2 >= 1 (or NaN: an l^2 that overflowed
          * is +inf) or when an output is not finite */
-        if (!((reliability[0] * (epsilon * scale) < ANGLESTATE_R(1.0)) & anglestate_all_finite(covariance, 9))) {
+        if (!((reliability[0] * threshold < ANGLESTATE_R(1.0)) & anglestate_all_finite(covariance, 9))) {
             status = ANGLESTATE_ERR_SINGULAR;
         }
     }
@@ -820,22 +829,25 @@ int anglestate_pose_bias_eps(const anglestate_real bearings[3],
                              anglestate_real epsilon,
                              anglestate_real bias[3])
 {
-    anglestate_real reliability[1], scale = ANGLESTATE_R(0.0);
+    anglestate_real reliability[1], scale = ANGLESTATE_R(0.0), threshold = ANGLESTATE_R(0.0);
     int status = ANGLESTATE_OK;
     if (!(anglestate_all_finite(bearings, 3) & anglestate_all_finite(landmarks, 6) & anglestate_all_finite(sigma, 3))) {
         status = ANGLESTATE_ERR_NONFINITE;
-    } else if (!(epsilon > ANGLESTATE_R(0.0))
-               || !isfinite(epsilon)
-               || !anglestate_all_within(bearings, 3, ANGLESTATE_MAX_ANGLE)
-               || anglestate_any_negative(sigma, 3)) {
+    } else if (!(epsilon > ANGLESTATE_R(0.0)) || !isfinite(epsilon) || ((anglestate_fabs(bearings[0]) >
+            ANGLESTATE_MAX_ANGLE) | (anglestate_fabs(bearings[1]) > ANGLESTATE_MAX_ANGLE) |
+            (anglestate_fabs(bearings[2]) > ANGLESTATE_MAX_ANGLE)) || ((sigma[0] < ANGLESTATE_R(0.0)) | (sigma[1] <
+            ANGLESTATE_R(0.0)) | (sigma[2] < ANGLESTATE_R(0.0)))) {
         status = ANGLESTATE_ERR_ARGUMENT;
     } else if (!anglestate_distinct_landmarks(landmarks, &scale)) {
         status = ANGLESTATE_ERR_SINGULAR;
     } else {
+        threshold = epsilon * scale;
+    }
+    if (status == ANGLESTATE_OK) {
         anglestate_pose_bias_body(bearings, landmarks, sigma, bias, reliability);
         /* singular when reliability x epsilon x l^2 >= 1 (or NaN: an l^2 that overflowed
          * is +inf) or when an output is not finite */
-        if (!((reliability[0] * (epsilon * scale) < ANGLESTATE_R(1.0)) & anglestate_all_finite(bias, 3))) {
+        if (!((reliability[0] * threshold < ANGLESTATE_R(1.0)) & anglestate_all_finite(bias, 3))) {
             status = ANGLESTATE_ERR_SINGULAR;
         }
     }
