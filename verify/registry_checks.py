@@ -213,21 +213,30 @@ def c_outputs(library, function, inputs):
     return outputs
 
 
-def c_error(library, function, kernel, inputs):
-    """Worst |C − NumPy| over every output entry (angles modulo 2π), relative to
-    max(1, the output's largest |entry| in that sample), and whether both backends put NaN
-    in the same places."""
+def compare_outputs(function, kernel, got, inputs):
+    """How another backend's outputs ``got`` ((n, size) arrays) compare with the NumPy
+    kernel's on the same inputs: (worst |got − NumPy| over every entry, angles modulo 2π,
+    relative to max(1, the output's largest |entry| in that sample); every entry
+    bit-identical, NaN places included; the same NaN places)."""
     with np.errstate(all="ignore"):
         expected = [e.reshape(len(inputs[0]), -1) for e in kernel(*inputs)]
-    worst, same_nan = 0.0, True
-    for argument, got, want in zip(function.outputs, c_outputs(library, function, inputs), expected):
-        same_nan &= bool(np.array_equal(np.isnan(got), np.isnan(want)))
-        difference = got - want
+    worst, exact, same_nan = 0.0, True, True
+    for argument, value, want in zip(function.outputs, got, expected):
+        same_nan &= bool(np.array_equal(np.isnan(value), np.isnan(want)))
+        exact &= bool(np.array_equal(value, want, equal_nan=True))
+        difference = value - want
         difference[:, list(argument.angles)] = wrap_angle(difference[:, list(argument.angles)])
         with np.errstate(invalid="ignore"):
             scale = np.maximum(1.0, np.nanmax(np.abs(want), axis=-1, initial=0.0))[:, None]
             error = np.abs(difference) / scale
         worst = max(worst, float(np.nanmax(error, initial=0.0)))
+    return worst, exact and same_nan, same_nan
+
+
+def c_error(library, function, kernel, inputs):
+    """(worst error, same NaN places) of the C kernel against the NumPy kernel
+    (compare_outputs)."""
+    worst, _, same_nan = compare_outputs(function, kernel, c_outputs(library, function, inputs), inputs)
     return worst, same_nan
 
 
@@ -270,21 +279,9 @@ def scalar_outputs(scalar, function, inputs):
 
 
 def scalar_error(function, kernel, scalar, inputs):
-    """(worst |scalar − NumPy| relative to max(1, the output's largest |entry|), exact:
-    every entry bit-identical, same NaN places)."""
-    with np.errstate(all="ignore"):
-        expected = [e.reshape(len(inputs[0]), -1) for e in kernel(*inputs)]
-    worst, exact, same_nan = 0.0, True, True
-    for argument, got, want in zip(function.outputs, scalar_outputs(scalar, function, inputs), expected):
-        same_nan &= bool(np.array_equal(np.isnan(got), np.isnan(want)))
-        exact &= bool(np.array_equal(got, want, equal_nan=True))
-        difference = got - want
-        difference[:, list(argument.angles)] = wrap_angle(difference[:, list(argument.angles)])
-        with np.errstate(invalid="ignore"):
-            scale = np.maximum(1.0, np.nanmax(np.abs(want), axis=-1, initial=0.0))[:, None]
-            error = np.abs(difference) / scale
-        worst = max(worst, float(np.nanmax(error, initial=0.0)))
-    return worst, exact and same_nan, same_nan
+    """(worst error, bit-identical, same NaN places) of the scalar kernel against the NumPy
+    kernel (compare_outputs)."""
+    return compare_outputs(function, kernel, scalar_outputs(scalar, function, inputs), inputs)
 
 
 def scalar_rows(functions, kernels, scalars, rng, samples):
