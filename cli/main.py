@@ -293,7 +293,8 @@ def build_parser():
     gen.add_argument(
         "--no-cache",
         action="store_true",
-        help="neither read nor write the cache (~/.cache/anglestate, $ANGLESTATE_CACHE_DIR)",
+        help="neither read nor write the cache ($ANGLESTATE_CACHE_DIR, else $XDG_CACHE_HOME/anglestate, "
+        "else ~/.cache/anglestate)",
     )
     gen.set_defaults(func=cmd_generate)
     err = _command(
