@@ -273,6 +273,11 @@ class PrintedFunction:
     lowered: object = None  # in_place.LoweredFunction of the NumPy in-place kernel, if any
 
     @property
+    def c_parameters(self):
+        """The C kernel's parameter declarations: the inputs (const), then the outputs."""
+        return [a.c_input for a in self.spec.inputs] + [a.c_output for a, _ in self.outputs]
+
+    @property
     def points_argument(self):
         """(name, number of points, origin) of the points input of a checked entry point."""
         argument = next(a for a in self.spec.inputs if a.name == self.spec.checked.points)
