@@ -21,12 +21,14 @@ span more than double precision). SingularGeometryError (a ValueError) is raised
 geometry, not the input, is at fault.
 """
 
+import itertools
 import math
 
 import numpy as np
 
 from ..generated.py import registry
 from ..generated.py._helpers import _wrap_angle_float
+from .mount import ZERO_MOUNT, checked_mount, is_zero, robot_pose_floats, sensor_displacement_floats, sensor_pose_floats
 from .triangulation import DEFAULT_EPSILON, MAX_ANGLE, distinct_landmarks, layout_scale, wrap_angle
 from .validation import finite_array, positive_scalar, real_array, real_scalar
 
@@ -362,8 +364,10 @@ def _joseph(covariance, gain, h_row, variance):
 class _BearingFilter:
     """What both filters share: landmarks, bearing noise, the gate, argument checks."""
 
-    def __init__(self, landmarks, bearing_sigma, gate_probability, epsilon, landmark_ids=None):
+    def __init__(self, landmarks, bearing_sigma, gate_probability, epsilon, landmark_ids=None, mount=ZERO_MOUNT):
         self.landmarks = _landmarks(landmarks)
+        self.mount = checked_mount(mount)
+        self._mounted = not is_zero(self.mount)
         self._landmark_rows = [tuple(row) for row in self.landmarks.tolist()]
         self.bearing_variance = self._variance("bearing_sigma", bearing_sigma)
         self.landmark_ids = _landmark_ids(landmark_ids, len(self.landmarks))
@@ -446,6 +450,29 @@ class _BearingFilter:
         pose[2] = wrap_angle(pose[2])
         return pose
 
+    def _to_sensor(self, pose, covariance):
+        """(s = p ⊕ mount, Js C Jsᵀ) of a robot pose (3,) and covariance (3, 3)."""
+        if not self._mounted:
+            return pose, covariance
+        sensor, jacobian = sensor_pose_floats(pose.tolist(), self.mount)
+        transformed = _sandwich(jacobian, covariance.reshape(9).tolist())
+        _finite_result("the start through the mount", list(sensor), transformed)
+        return np.array(sensor), _matrix(transformed)
+
+    def _to_robot(self, sensor, covariance):
+        """(p = s ⊕ mount⁻¹, Jr C Jrᵀ), copies, of a sensor pose and its covariance."""
+        if not self._mounted:
+            return sensor.copy(), covariance.copy()
+        robot, jacobian = robot_pose_floats(sensor.tolist(), self.mount)
+        return np.array(robot), _matrix(_symmetrized_flat(_sandwich(jacobian, covariance.reshape(9).tolist())))
+
+    def _sensor_delta(self, delta, sigma):
+        """(Δ' = mount⁻¹ ⊕ Δ ⊕ mount, A Σ Aᵀ) of flat float lists: the sensor's displacement."""
+        if not self._mounted:
+            return delta, sigma
+        moved, jacobian = sensor_displacement_floats(delta, self.mount)
+        return list(moved), _sandwich(jacobian, sigma)
+
     def _nis(self, innovation, innovation_variance):
         """(nis, gated out?) without touching the filter."""
         nis = _div(innovation * innovation, innovation_variance)
@@ -482,26 +509,78 @@ def _clear_of_circle(form, pose, covariance, margin):
     return bool(g * g > margin * margin * spread)  # Python floats: inf on overflow, no warning
 
 
+def _triplet_circle_forms(landmarks):
+    """(indices (m, 3), x1, y1, α, β, γ (m,)) of _circle_form for every triplet i < j < k
+    of the landmarks (n, 2), in itertools.combinations order, the same operations."""
+    indices = np.array(list(itertools.combinations(range(len(landmarks)), 3)), dtype=np.intp)
+    points = landmarks[indices]
+    x1, y1 = points[:, 0, 0], points[:, 0, 1]
+    bx, by = points[:, 1, 0] - x1, points[:, 1, 1] - y1
+    cx, cy = points[:, 2, 0] - x1, points[:, 2, 1] - y1
+    b2, c2 = bx * bx + by * by, cx * cx + cy * cy
+    return indices, (x1, y1, by * c2 - cy * b2, cx * b2 - bx * c2, bx * cy - by * cx)
+
+
+def _circle_ratios(forms, pose, covariance):
+    """g² / (∇gᵀ C ∇g) of every triplet's circle form at the pose: the squared number of
+    standard deviations (first order) from each triplet's circle (+inf for a zero spread)."""
+    x1, y1, alpha, beta, gamma = forms
+    ux, uy = float(pose[0]) - x1, float(pose[1]) - y1
+    g = alpha * ux + beta * uy + gamma * (ux * ux + uy * uy)
+    gx, gy = alpha + 2.0 * gamma * ux, beta + 2.0 * gamma * uy
+    c00, c01, c11 = float(covariance[0, 0]), float(covariance[0, 1]), float(covariance[1, 1])
+    spread = gx * gx * c00 + 2.0 * gx * gy * c01 + gy * gy * c11
+    with np.errstate(all="ignore"):
+        ratio = (g * g) / spread
+    return np.where(np.isnan(ratio), -np.inf, ratio)
+
+
+class _Basis:
+    """One triplet of landmarks (indices i < j < k) as the angular state's basis: its
+    points, the flat layout the generated kernels take, the singular threshold ε·ℓ² and
+    the circle form."""
+
+    def __init__(self, landmarks, indices, epsilon):
+        self.indices = tuple(int(i) for i in indices)
+        self.points = landmarks[list(self.indices)]
+        self.flat = self.points.reshape(6)
+        self.flat_list = self.flat.tolist()
+        self.threshold = float(layout_scale(self.flat)) * epsilon
+        self.circle = _circle_form(self.flat)
+
+
 class AngularStateEKF(_BearingFilter):
-    """EKF whose state is the vector of bearings θ to the landmarks (paper, Section 4).
+    """EKF whose state is a vector of bearings θ (paper, Section 4), over any n >= 3
+    mapped landmarks.
 
-    Odometry propagates every bearing (θi' = atan2(di sinθi − Δy, di cosθi − Δx) − Δψ,
-    di from triangulating θ); a detection of landmark i is the linear measurement
-    z = θi + noise; the pose at any time is the triangulation of θ, its covariance J P Jᵀ.
-    Three landmarks (the triangulation is the three-landmark closed form).
+    The state is the bearings of a *basis*, three of the landmarks (``basis``, their
+    indices), measured in the sensor frame from the laser's position (``mount`` is the
+    laser's pose in the robot frame; the robot pose stays the estimated and reported
+    pose). Odometry propagates the basis bearings (θi' = atan2(di sinθi − Δy', di cosθi
+    − Δx') − Δψ', di from triangulating θ, Δ' = mount⁻¹ ⊕ Δ ⊕ mount the displacement of
+    the sensor); a detection of a basis landmark is the linear measurement z = θi + noise;
+    a detection of any other landmark j is the bearing of j from the triangulated sensor
+    pose, with H = h_j J (J the triangulation Jacobian). The pose at any time is the
+    triangulation of θ, carried to the robot through the mount; its covariance J P Jᵀ.
+    With three landmarks the basis is all of them and the filter is the paper's.
 
-    Near the circle through the three landmarks the bearings stop determining the pose
-    (J = ∂pose/∂θ grows like 1/distance) and the angular state cannot be propagated. The
-    filter then runs in *pose mode* (``mode == "pose"``, ``degraded`` True): its state
-    is the pose and its covariance, propagated by pose ⊕ Δ and updated with the nonlinear
-    bearing, as PoseEKF does. It enters pose mode when a step would leave the pose less
-    than ``circle_margin[0]`` standard deviations (first order, of the pose covariance)
-    from the circle, or would leave bearings that cannot be triangulated (|D| ≤ epsilon·ℓ²,
-    or no consistent pose): that step is taken in pose mode from the triangulated start
-    instead. It leaves pose mode (θ = bearings of the pose, P = H C Hᵀ) once the pose is
-    more than ``circle_margin[1]`` standard deviations from it. In pose mode ``bearings``
-    and ``bearing_covariance`` are those of the pose (H C Hᵀ, singular on the circle),
-    and ``pose``, ``pose_covariance`` the state itself: they never raise.
+    The bearings stop determining the pose near the circle through the basis landmarks
+    (J grows like 1/distance). After every step the filter measures, to first order, how
+    many standard deviations of the pose covariance the pose is from that circle; below
+    ``circle_margin[1]`` it switches to the triplet farthest from its own circle in
+    those units, if that one is farther (θ' = bearings of the pose to the new basis,
+    P' = H' (J P Jᵀ) H'ᵀ: an exact state transformation, the covariance through its
+    Jacobian). When no triplet is clear, it runs in *pose mode* (``mode == "pose"``,
+    ``degraded`` True): its state is the sensor pose and its covariance, propagated by
+    pose ⊕ Δ' and updated with the nonlinear bearing, as PoseEKF does. It enters pose
+    mode when a step would leave the pose less than ``circle_margin[0]`` standard
+    deviations from the basis circle, or would leave bearings that cannot be triangulated
+    (|D| <= epsilon·ℓ², or no consistent pose): that step is taken in pose mode from the
+    triangulated start instead. It leaves pose mode for the best triplet (θ = bearings of
+    the pose, P = H C Hᵀ) once the pose is more than ``circle_margin[1]`` standard
+    deviations from that triplet's circle. In pose mode ``bearings`` and
+    ``bearing_covariance`` are those of the pose (H C Hᵀ, singular on the circle), and
+    ``pose``, ``pose_covariance`` the state itself: they never raise.
     """
 
     def __init__(
@@ -511,15 +590,17 @@ class AngularStateEKF(_BearingFilter):
         pose_covariance,
         bearing_sigma,
         *,
+        mount=ZERO_MOUNT,
         gate_probability=None,
         epsilon=DEFAULT_EPSILON,
         landmark_ids=None,
         circle_margin=DEFAULT_CIRCLE_MARGIN,
     ):
-        super().__init__(landmarks, bearing_sigma, gate_probability, epsilon, landmark_ids)
-        if len(self.landmarks) != 3:
-            raise ValueError(f"AngularStateEKF needs exactly 3 landmarks for now, got {len(self.landmarks)}")
-        if not distinct_landmarks(self.landmarks.reshape(6)):
+        super().__init__(landmarks, bearing_sigma, gate_probability, epsilon, landmark_ids, mount)
+        count = len(self.landmarks)
+        if count < 3:
+            raise ValueError(f"AngularStateEKF needs at least 3 landmarks, got {count}")
+        if not distinct_landmarks(self.landmarks):
             raise ValueError("landmarks must be distinct: two of them coincide")
         try:
             enter, leave = (real_scalar("circle_margin", m) for m in circle_margin)
@@ -528,18 +609,18 @@ class AngularStateEKF(_BearingFilter):
         if not (np.isfinite(leave) and 0.0 <= enter <= leave):
             raise ValueError(f"circle_margin must be finite with 0 <= enter <= leave, got {circle_margin!r}")
         self.circle_margin = (enter, leave)
-        self._flat_landmarks = self.landmarks.reshape(6)
-        self._flat_landmark_list = self._flat_landmarks.tolist()
-        self._singular_threshold = float(layout_scale(self._flat_landmarks)) * self.epsilon
-        self._circle = _circle_form(self._flat_landmarks)
-        self._last_triangulation = None
+        self._bases = {}
+        self._triplets = _triplet_circle_forms(self.landmarks) if count > 3 else None
+        self.switches = 0  # how many times the basis changed
         pose = self._start_pose(pose)
         covariance = _covariance("pose_covariance", pose_covariance, 3)
+        pose, covariance = self._to_sensor(pose, covariance)
+        self._set_basis(self._best_basis(pose, covariance))
         with np.errstate(all="ignore"):
-            bearings, h = _bearing_to_landmark(pose, self.landmarks)
-            h = h.reshape(3, 3)
+            bearings, h = _bearing_to_landmark(pose, self._basis.points)
             if not (np.isfinite(bearings).all() and np.isfinite(h).all()):
                 raise SingularGeometryError("the start pose is on a landmark: its bearing is undefined")
+            h = h.reshape(3, 3)
             transformed = h @ covariance @ h.T
         if not np.isfinite(transformed).all():
             raise ValueError("pose_covariance is too large: H P Hᵀ (the bearing covariance) overflows")
@@ -549,18 +630,24 @@ class AngularStateEKF(_BearingFilter):
         triangulated = self._triangulated(self._bearings, self._covariance)
         if triangulated is None:  # refuse a singular start, with the reason
             self._raise_singular()
-        if not _clear_of_circle(self._circle, *triangulated, enter):
+        if not _clear_of_circle(self._basis.circle, *triangulated, enter):
             self._mode, self._pose, self._pose_covariance = POSE_MODE, pose, covariance
 
     @property
     def bearings(self):
-        """The state θ (3,), wrapped to (−π, π] (in pose mode, the bearings of the pose)."""
+        """The state θ (3,) of the basis landmarks, in the sensor frame, wrapped to (−π, π]
+        (in pose mode, the bearings of the pose)."""
         return self._bearings.copy()
 
     @property
     def bearing_covariance(self):
         """The state covariance P (3, 3) (in pose mode H C Hᵀ)."""
         return self._covariance.copy()
+
+    @property
+    def basis(self):
+        """The indices (i, j, k) of the three landmarks whose bearings are the state."""
+        return self._basis.indices
 
     @property
     def mode(self):
@@ -572,13 +659,37 @@ class AngularStateEKF(_BearingFilter):
         """True in pose mode."""
         return self._mode == POSE_MODE
 
+    def _set_basis(self, indices):
+        basis = self._bases.get(indices)
+        if basis is None:
+            basis = self._bases[indices] = _Basis(self.landmarks, indices, self.epsilon)
+        self._basis = basis
+        self._last_triangulation = None
+
+    def _best_basis(self, pose, covariance):
+        """The triplet whose circle is the most standard deviations from the pose (the
+        first in combinations order among equals); (0, 1, 2) for three landmarks."""
+        if self._triplets is None:
+            return (0, 1, 2)
+        indices, forms = self._triplets
+        return tuple(int(i) for i in indices[int(np.argmax(_circle_ratios(forms, pose, covariance)))])
+
+    def _bearings_of(self, pose, covariance, basis=None):
+        """(θ, H C Hᵀ) of a sensor pose and its covariance for the basis landmarks."""
+        basis = basis or self._basis
+        with np.errstate(all="ignore"):
+            bearings, h = _bearing_to_landmark(pose, basis.points)
+            h = h.reshape(3, 3)
+            return bearings, _symmetrized(h @ covariance @ h.T)
+
     def _singular(self, reliability):
         """|D| <= epsilon·ℓ² (true for NaN), as runtime.triangulate flags a row."""
-        return not (reliability * self._singular_threshold < 1.0)
+        return not (reliability * self._basis.threshold < 1.0)
 
     def _triangulated(self, bearings, covariance):
-        """(pose, J P Jᵀ) of bearings, or None when they are singular or it overflows (the
-        last result is kept: a pose read after a step does not triangulate again)."""
+        """(sensor pose, J P Jᵀ) of bearings, or None when they are singular or it
+        overflows (the last result is kept: a pose read after a step does not triangulate
+        again)."""
         cached = self._last_triangulation
         if cached is not None and cached[0] is bearings and cached[1] is covariance:
             return cached[2]
@@ -587,17 +698,18 @@ class AngularStateEKF(_BearingFilter):
         return result
 
     def _triangulate(self, bearings, covariance):
-        pose, jacobian, reliability = _triangulate_with_jacobian_scalar(bearings.tolist(), self._flat_landmark_list)
+        pose, jacobian, reliability = _triangulate_with_jacobian_scalar(bearings.tolist(), self._basis.flat_list)
         if self._singular(reliability) or not (_all_finite(jacobian) and _all_finite(pose)):
             return None
         pose_covariance = _sandwich(jacobian, covariance.reshape(9).tolist())
         if not _all_finite(pose_covariance):
             return None
+        self._last_jacobian = jacobian
         return np.array(pose), _matrix(_symmetrized_flat(pose_covariance))
 
     def _raise_singular(self):
         with np.errstate(all="ignore"):
-            _, jacobian, reliability = _triangulate_with_jacobian(self._bearings, self._flat_landmarks)
+            _, jacobian, reliability = _triangulate_with_jacobian(self._bearings, self._basis.flat)
         if self._singular(reliability) or not np.isfinite(jacobian).all():
             raise SingularGeometryError(
                 f"the bearings are singular to triangulate (1/|D| = {float(reliability):.3g}): "
@@ -608,24 +720,28 @@ class AngularStateEKF(_BearingFilter):
         )
 
     def _pose_state(self):
-        """The pose and its covariance the pose-mode steps start from (None: singular)."""
+        """The sensor pose and its covariance the pose-mode steps start from (None: singular)."""
         if self._mode == POSE_MODE:
             return self._pose, self._pose_covariance
         return self._triangulated(self._bearings, self._covariance)
 
     def _commit_pose(self, what, pose, covariance):
-        """Commit a pose-mode result: back to the angular state when clear of the circle."""
-        with np.errstate(all="ignore"):
-            bearings, h = _bearing_to_landmark(pose, self.landmarks)
-            h = h.reshape(3, 3)
-            transformed = _symmetrized(h @ covariance @ h.T)
+        """Commit a pose-mode result: back to the angular state, in the best basis, when
+        clear of its circle."""
+        indices = self._best_basis(pose, covariance)
+        basis = self._bases.get(indices) or _Basis(self.landmarks, indices, self.epsilon)
+        bearings, transformed = self._bearings_of(pose, covariance, basis)
         _finite_result(what, pose, covariance, bearings, transformed)
         _still_psd(what, transformed)  # the bearing covariance H C Hᵀ kept beside the pose
+        previous = self._basis
+        self._set_basis(indices)
         mode = POSE_MODE
-        if _clear_of_circle(self._circle, pose, covariance, self.circle_margin[1]):
+        if _clear_of_circle(basis.circle, pose, covariance, self.circle_margin[1]):
             back = self._triangulated(bearings, transformed)
-            if back is not None and _clear_of_circle(self._circle, *back, self.circle_margin[1]):
+            if back is not None and _clear_of_circle(basis.circle, *back, self.circle_margin[1]):
                 mode = BEARING_MODE
+        if basis is not previous:
+            self.switches += 1
         self._bearings, self._covariance = bearings, transformed
         if mode == BEARING_MODE:
             self._mode, self._pose, self._pose_covariance = BEARING_MODE, None, None
@@ -635,18 +751,43 @@ class AngularStateEKF(_BearingFilter):
     def _angular_ok(self, bearings, covariance):
         """An angular result that may be kept: triangulable and clear of the circle."""
         triangulated = self._triangulated(bearings, covariance)
-        return triangulated is not None and _clear_of_circle(self._circle, *triangulated, self.circle_margin[0])
+        return triangulated is not None and _clear_of_circle(self._basis.circle, *triangulated, self.circle_margin[0])
+
+    def _commit_bearings(self, bearings, covariance):
+        """Commit an angular result, then switch the basis if its circle is nearer than
+        circle_margin[1] standard deviations and another triplet's is farther."""
+        self._bearings, self._covariance = bearings, covariance
+        if self._triplets is None:
+            return
+        pose, pose_covariance = self._triangulated(bearings, covariance)  # _angular_ok triangulated them
+        if _clear_of_circle(self._basis.circle, pose, pose_covariance, self.circle_margin[1]):
+            return
+        indices = self._best_basis(pose, pose_covariance)
+        if indices == self._basis.indices:
+            return
+        basis = self._bases.get(indices) or _Basis(self.landmarks, indices, self.epsilon)
+        switched, transformed = self._bearings_of(pose, pose_covariance, basis)
+        if not (_all_finite(switched.tolist()) and np.isfinite(transformed).all()):
+            return  # keep the basis; the next step goes to pose mode if it must
+        previous = self._basis
+        self._set_basis(indices)
+        if self._triangulated(switched, transformed) is None:
+            self._set_basis(previous.indices)
+            return
+        self._bearings, self._covariance = switched, transformed
+        self.switches += 1
 
     def predict(self, delta, delta_covariance):
-        """θ ← f(θ, Δ), P ← F P Fᵀ + G Σ_Δ Gᵀ; in pose mode pose ← pose ⊕ Δ.
+        """θ ← f(θ, Δ'), P ← F P Fᵀ + G Σ' Gᵀ with Δ' = mount⁻¹ ⊕ Δ ⊕ mount and Σ' its
+        covariance; in pose mode pose ← pose ⊕ Δ'.
 
-        delta_covariance is Σ_Δ (3, 3) or its diagonal (3,)."""
-        delta = self._delta_floats(delta)
-        sigma = self._sigma_floats(delta_covariance)
+        delta is the robot's body-frame displacement, delta_covariance Σ_Δ (3, 3) or its
+        diagonal (3,)."""
+        delta, sigma = self._sensor_delta(self._delta_floats(delta), self._sigma_floats(delta_covariance))
         reliability = math.nan
         if self._mode == BEARING_MODE:
             bearings, f, g, reliability = _angular_state_predict_scalar(
-                self._bearings.tolist(), self._flat_landmark_list, delta
+                self._bearings.tolist(), self._basis.flat_list, delta
             )
             ok = not self._singular(reliability) and (_all_finite(f) and _all_finite(bearings) and _all_finite(g))
             if ok:
@@ -656,8 +797,7 @@ class AngularStateEKF(_BearingFilter):
                 _still_psd("predict", covariance)
                 bearings, covariance = np.array(bearings), _matrix(covariance)
                 if self._angular_ok(bearings, covariance):
-                    self._bearings = bearings
-                    self._covariance = covariance
+                    self._commit_bearings(bearings, covariance)
                     return
         start = self._pose_state()
         if start is None:  # only a state set from outside: the filter keeps the bearings
@@ -670,29 +810,70 @@ class AngularStateEKF(_BearingFilter):
         _still_psd("predict", covariance)
         self._commit_pose("predict", np.array(pose), _matrix(covariance))
 
+    def _basis_update(self, k, z, noise):
+        """The linear update of basis bearing k: (bearings, covariance, nis), bearings None
+        when gated out."""
+        state, p = self._bearings.tolist(), self._covariance.reshape(9).tolist()
+        innovation = _wrap_angle_float(z - state[k])
+        variance = p[4 * k] + noise
+        nis, gated_out = self._nis(innovation, variance)
+        if gated_out:
+            return None, None, nis
+        gain = [_div(p[3 * j + k], variance) for j in range(3)]
+        moved = [b + g * innovation for b, g in zip(state, gain)]
+        _wrappable("update", moved)
+        bearings = [_wrap_angle_float(m) for m in moved]
+        covariance = _joseph_unit(p, gain, k, noise)
+        return bearings, covariance, nis
+
+    def _derived_update(self, i, z, noise):
+        """The update of the bearing of landmark i outside the basis, h(θ) = bearing of i
+        from the triangulated sensor pose, H = h_i J: (bearings, covariance, nis)."""
+        triangulated = self._triangulated(self._bearings, self._covariance)
+        if triangulated is None:
+            self._raise_singular()
+        predicted, h_row = _bearing_to_landmark_scalar(triangulated[0].tolist(), self._landmark_rows[i])
+        if not (_isfinite(predicted) and _all_finite(h_row)):
+            raise SingularGeometryError(f"the sensor is at landmark {i}: its bearing is undefined")
+        j = self._last_jacobian
+        h = [h_row[0] * j[c] + h_row[1] * j[3 + c] + h_row[2] * j[6 + c] for c in range(3)]
+        state, p = self._bearings.tolist(), self._covariance.reshape(9).tolist()
+        innovation = _wrap_angle_float(z - predicted)
+        ph = [p[3 * r] * h[0] + p[3 * r + 1] * h[1] + p[3 * r + 2] * h[2] for r in range(3)]
+        variance = h[0] * ph[0] + h[1] * ph[1] + h[2] * ph[2] + noise
+        _finite_result("update", [variance])
+        nis, gated_out = self._nis(innovation, variance)
+        if gated_out:
+            return None, None, nis
+        gain = [_div(x, variance) for x in ph]
+        moved = [b + g * innovation for b, g in zip(state, gain)]
+        _wrappable("update", moved)
+        bearings = [_wrap_angle_float(m) for m in moved]
+        covariance = _joseph_flat(p, gain, h, noise)
+        return bearings, covariance, nis
+
     def update(self, landmark, bearing, sigma=None):
-        """Fuse a detection z = θi + noise (H = eᵢᵀ). Returns False when gated out.
+        """Fuse a detection of a landmark at bearing z (sensor frame). Returns False when
+        gated out.
 
         landmark is an index, or an id when the filter has landmark_ids; sigma (rad) is
-        this detection's standard deviation, the filter's bearing_sigma when None. In pose
-        mode, or when the linear update would leave the bearings near the circle or
-        inconsistent, the detection is fused as PoseEKF does (nonlinear bearing)."""
+        this detection's standard deviation, the filter's bearing_sigma when None. A basis
+        landmark is the linear z = θk + noise (H = e_kᵀ), any other the bearing from the
+        triangulated pose. In pose mode, or when the angular update would leave the
+        bearings near the circle or inconsistent, the detection is fused as PoseEKF does
+        (nonlinear bearing)."""
         i = self._landmark_index(landmark)
         z = self._bearing(bearing)
         noise = self._detection_variance(sigma)
         if self._mode == BEARING_MODE:
-            state, p = self._bearings.tolist(), self._covariance.reshape(9).tolist()
-            innovation = _wrap_angle_float(z - state[i])
-            variance = p[4 * i] + noise
-            nis, gated_out = self._nis(innovation, variance)
-            if gated_out:
+            indices = self._basis.indices
+            if i in indices:
+                bearings, covariance, nis = self._basis_update(indices.index(i), z, noise)
+            else:
+                bearings, covariance, nis = self._derived_update(i, z, noise)
+            if bearings is None:
                 self.last_nis = nis
                 return False
-            gain = [_div(p[3 * j + i], variance) for j in range(3)]
-            moved = [b + k * innovation for b, k in zip(state, gain)]
-            _wrappable("update", moved)
-            bearings = [_wrap_angle_float(m) for m in moved]
-            covariance = _joseph_unit(p, gain, i, noise)
             _finite_result("update", bearings, covariance)
             _still_psd("update", covariance)
             bearings, covariance = np.array(bearings), _matrix(covariance)
@@ -700,7 +881,8 @@ class AngularStateEKF(_BearingFilter):
             if not self._angular_ok(bearings, covariance):
                 start = self._triangulated(self._bearings, self._covariance)
             if start is None:  # clear of the circle (or a start set from outside)
-                self._bearings, self._covariance, self.last_nis = bearings, covariance, nis
+                self._commit_bearings(bearings, covariance)
+                self.last_nis = nis
                 return True
         else:
             start = (self._pose, self._pose_covariance)
@@ -713,13 +895,14 @@ class AngularStateEKF(_BearingFilter):
         return True
 
     def pose_and_covariance(self):
-        """(pose (3,), covariance (3, 3)): J P Jᵀ of the triangulated state, or the pose mode's."""
+        """(robot pose (3,), covariance (3, 3)): the triangulated state's (J P Jᵀ) or the
+        pose mode's, carried from the sensor to the robot through the mount."""
         if self._mode == POSE_MODE:
-            return self._pose.copy(), self._pose_covariance.copy()
+            return self._to_robot(self._pose, self._pose_covariance)
         triangulated = self._triangulated(self._bearings, self._covariance)
         if triangulated is None:
             self._raise_singular()
-        return triangulated[0].copy(), triangulated[1].copy()
+        return self._to_robot(*triangulated)
 
     @property
     def pose(self):
@@ -730,14 +913,21 @@ class AngularStateEKF(_BearingFilter):
         return self.pose_and_covariance()[1]
 
 
-def _pose_update(ekf, pose, covariance, i, z, noise):
+def _pose_update(ekf, pose, covariance, i, z, noise, mount=None):
     """The pose EKF's bearing update of (pose, covariance): (pose, covariance, nis), pose
-    None when gated out. Raises as the filters do (nothing is committed here)."""
+    None when gated out. With a mount the pose is the robot's and the bearing is measured
+    from the sensor at pose ⊕ mount (H = h(s) ∂s/∂p); without, the pose is the sensor's.
+    Raises as the filters do (nothing is committed here)."""
     pose = pose.tolist()
     p = covariance.reshape(9).tolist()
-    predicted, h_row = _bearing_to_landmark_scalar(pose, ekf._landmark_rows[i])
+    if mount is None:
+        predicted, h_row = _bearing_to_landmark_scalar(pose, ekf._landmark_rows[i])
+    else:
+        sensor, js = sensor_pose_floats(pose, mount)
+        predicted, h_sensor = _bearing_to_landmark_scalar(sensor, ekf._landmark_rows[i])
+        h_row = [h_sensor[0] * js[c] + h_sensor[1] * js[3 + c] + h_sensor[2] * js[6 + c] for c in range(3)]
     if not (_isfinite(predicted) and _all_finite(h_row)):
-        raise SingularGeometryError(f"the robot is at landmark {i}: its bearing is undefined")
+        raise SingularGeometryError(f"the sensor is at landmark {i}: its bearing is undefined")
     innovation = _wrap_angle_float(z - predicted)
     h0, h1, h2 = h_row
     ph = [p[0] * h0 + p[1] * h1 + p[2] * h2, p[3] * h0 + p[4] * h1 + p[5] * h2, p[6] * h0 + p[7] * h1 + p[8] * h2]
@@ -757,8 +947,9 @@ def _pose_update(ekf, pose, covariance, i, z, noise):
 
 
 class PoseEKF(_BearingFilter):
-    """The standard EKF on the pose (x, y, ψ): pose' = pose ⊕ Δ, and the nonlinear bearing
-    measurement θi = atan2(yi − y, xi − x) − ψ. Any number of landmarks."""
+    """The standard EKF on the robot pose (x, y, ψ): pose' = pose ⊕ Δ, and the nonlinear
+    bearing measurement θi = atan2(yi − sy, xi − sx) − (ψ + mψ) from the sensor at
+    (sx, sy, ψ + mψ) = pose ⊕ mount. Any number of landmarks."""
 
     def __init__(
         self,
@@ -767,11 +958,12 @@ class PoseEKF(_BearingFilter):
         pose_covariance,
         bearing_sigma,
         *,
+        mount=ZERO_MOUNT,
         gate_probability=None,
         epsilon=DEFAULT_EPSILON,
         landmark_ids=None,
     ):
-        super().__init__(landmarks, bearing_sigma, gate_probability, epsilon, landmark_ids)
+        super().__init__(landmarks, bearing_sigma, gate_probability, epsilon, landmark_ids, mount)
         self._pose = self._start_pose(pose)
         self._covariance = _covariance("pose_covariance", pose_covariance, 3)
 
@@ -787,13 +979,14 @@ class PoseEKF(_BearingFilter):
         self._covariance = _matrix(covariance)
 
     def update(self, landmark, bearing, sigma=None):
-        """Fuse a bearing to landmark i (an index, or an id when the filter has
-        landmark_ids) through its Jacobian row, with standard deviation sigma (the
+        """Fuse a bearing (sensor frame) to landmark i (an index, or an id when the filter
+        has landmark_ids) through its Jacobian row, with standard deviation sigma (the
         filter's bearing_sigma when None). Returns False when gated out."""
         i = self._landmark_index(landmark)
         z = self._bearing(bearing)
         noise = self._detection_variance(sigma)
-        pose, covariance, nis = _pose_update(self, self._pose, self._covariance, i, z, noise)
+        mount = self.mount if self._mounted else None
+        pose, covariance, nis = _pose_update(self, self._pose, self._covariance, i, z, noise, mount)
         self.last_nis = nis
         if pose is None:
             return False

@@ -209,7 +209,7 @@ def test_angular_filter_reports_singular_geometry():
 
 
 def test_angular_filter_needs_three_distinct_landmarks():
-    with pytest.raises(ValueError, match="exactly 3 landmarks"):
+    with pytest.raises(ValueError, match="at least 3 landmarks, got 2"):
         AngularStateEKF(LANDMARKS[:2], START, P0, 1e-3)
     with pytest.raises(ValueError, match="landmarks must be distinct"):
         AngularStateEKF(LANDMARKS[[0, 0, 2]], START, P0, 1e-3)
