@@ -49,7 +49,8 @@ def sample_inputs(function, rng, n):
     input name: bearings to landmarks from well-conditioned triangulation geometries
     (verify.checks.random_configurations); a pose in [−1, 1]² with any heading; landmarks
     without bearings 2 to 5 m from the origin; a displacement delta of up to 5 cm and
-    0.05 rad; a noise sigma in [1e-3, 1e-2]; omniwheel increments, geometry and encoder
+    0.05 rad; a noise sigma in [1e-3, 1e-2]; a landmark distance of 0.5 to 10 m, a single
+    bearing in [−π, π], a sensor mount within 0.3 m of the centre at any yaw; omniwheel increments, geometry and encoder
     noise as verify.checks.omniwheel_inputs; differential-drive geometry, increments,
     twists, intervals and noise models in their physical ranges (below); anything else
     standard normal."""
@@ -89,7 +90,7 @@ def sample_inputs(function, rng, n):
     for argument in function.inputs:
         if argument.name in drawn:
             value = drawn[argument.name]
-        elif argument.name == "pose":
+        elif argument.name in ("pose", "sensor_pose"):
             value = np.column_stack([rng.uniform(-1, 1, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
         elif argument.name in ("landmark", "landmarks"):
             count = argument.size // 2
@@ -99,6 +100,12 @@ def sample_inputs(function, rng, n):
             value = rng.uniform(-0.05, 0.05, (n, 3))
         elif argument.name == "sigma":
             value = rng.uniform(1e-3, 1e-2, (n, argument.size))
+        elif argument.name == "distance":
+            value = rng.uniform(0.5, 10.0, (n, argument.size))
+        elif argument.name == "bearing":
+            value = rng.uniform(-np.pi, np.pi, (n, argument.size))
+        elif argument.name == "mount":
+            value = np.column_stack([rng.uniform(-0.3, 0.3, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
         else:
             value = rng.standard_normal((n, argument.size))
         inputs.append(np.ascontiguousarray(value, dtype=float).reshape(n, argument.size))
