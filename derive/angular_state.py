@@ -51,13 +51,26 @@ def distance_jacobian(position, landmarks, distances, pose_jacobian):
     return sp.Matrix.vstack(*rows)
 
 
+def landmark_process_model(bearing, distance, delta):
+    """One landmark's prediction with its distance d an input of its own: (θ' unwrapped,
+    ∂θ'/∂θ, ∂θ'/∂d, ∂θ'/∂Δ as a 1×3 row), the value of the plain form, the derivatives
+    of the turned form. process_model holds each di as a symbol in the same way."""
+    turned = turned_bearing(bearing, distance, delta)
+    return (
+        predicted_bearing(bearing, distance, delta),
+        turned.diff(bearing),
+        turned.diff(distance),
+        sp.Matrix([turned]).jacobian(sp.Matrix(delta)),
+    )
+
+
 def process_model(bearings, distances, delta, distance_jac):
     """(θ' unwrapped, F = ∂θ'/∂θ, G = ∂θ'/∂Δ), distances held as symbols so that
     F = diag(∂θi'/∂θi) + diag(∂θi'/∂di)·∂d/∂θ; F and G of the turned form."""
-    predicted = sp.Matrix([predicted_bearing(t, d, delta) for t, d in zip(bearings, distances)])
-    turned = sp.Matrix([turned_bearing(t, d, delta) for t, d in zip(bearings, distances)])
-    direct = sp.diag(*[turned[i].diff(bearings[i]) for i in range(3)])
-    through_distance = sp.diag(*[turned[i].diff(distances[i]) for i in range(3)])
+    landmarks = [landmark_process_model(t, d, delta) for t, d in zip(bearings, distances)]
+    predicted = sp.Matrix([value for value, _, _, _ in landmarks])
+    direct = sp.diag(*[by_bearing for _, by_bearing, _, _ in landmarks])
+    through_distance = sp.diag(*[by_distance for _, _, by_distance, _ in landmarks])
     state_jacobian = direct + through_distance * distance_jac
-    noise_jacobian = turned.jacobian(sp.Matrix(delta))
+    noise_jacobian = sp.Matrix.vstack(*[by_delta for _, _, _, by_delta in landmarks])
     return predicted, state_jacobian, noise_jacobian

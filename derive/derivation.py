@@ -8,6 +8,7 @@ what ``anglestate generate`` writes under generated/.
 import sympy as sp
 
 from . import angular_state, differential_drive, in_place, omniwheel, pose_ekf, trigonometry
+from . import mount as mounting
 from . import triangulation as tri
 from .codegen import Argument, Checked, Derivative, Module, Spec, generate_files, intermediate_symbols, output
 from .functions import Fabs, WrapAngle
@@ -23,6 +24,10 @@ DELTA = Argument(
     "body-frame displacement Δx, Δy (m), Δψ (rad) over one odometry interval, in the robot frame at its start",
 )
 LANDMARK = Argument("landmark", (2,), "one landmark position x, y (m)")
+MOUNT = Argument("mount", (3,), "the sensor's pose in the robot frame: mx, my (m), mψ (rad)")
+SENSOR_POSE = Argument("sensor_pose", (3,), "the sensor's pose x, y (m), heading ψ (rad) in the world frame")
+BEARING = Argument("bearing", (1,), "one landmark's bearing θ before the displacement (rad)")
+DISTANCE = Argument("distance", (1,), "that landmark's distance d before the displacement (m)")
 WHEEL_INCREMENTS = Argument("wheel_increments", (3,), "wheel-angle increments Δφ1..3 over the interval (rad)")
 WHEEL_RATES = Argument("wheel_rates", (3,), "wheel rates φ̇1..3 (rad/s)")
 TWIST = Argument("twist", (3,), "body twist u, v (m/s), ω (rad/s)")
@@ -240,6 +245,28 @@ def compute_angular_state_predict():
     )
 
 
+def compute_bearing_prediction():
+    bearing, distance, delta = BEARING.symbols()[0], DISTANCE.symbols()[0], DELTA.symbols()
+    predicted, by_bearing, by_distance, by_delta = angular_state.landmark_process_model(bearing, distance, delta)
+    return Spec(
+        "bearing_prediction",
+        "One landmark's prediction θ' = atan2(d·sinθ − Δy, d·cosθ − Δx) − Δψ, d an input, with its derivatives.",
+        (BEARING, DISTANCE, DELTA),
+        (
+            output("bearing_next", (1,), "predicted bearing, wrapped to (−π, π]", WrapAngle(predicted)),
+            output("bearing_jacobian", (1, 1), "∂θ'/∂θ at fixed d", sp.Matrix([by_bearing])),
+            output("distance_jacobian", (1, 1), "∂θ'/∂d", sp.Matrix([by_distance])),
+            output("noise_jacobian", (1, 3), "∂θ'/∂Δ", by_delta),
+        ),
+        derivatives=(
+            Derivative("bearing_jacobian", "bearing_next", "bearing"),
+            Derivative("distance_jacobian", "bearing_next", "distance"),
+            Derivative("noise_jacobian", "bearing_next", "delta"),
+        ),
+        casadi=True,
+    )
+
+
 def compute_pose_compose():
     pose, delta = POSE.symbols(), DELTA.symbols()
     composed = pose_ekf.compose(pose, delta)
@@ -406,6 +433,31 @@ def compute_differential_drive_wheel_rates():
     )
 
 
+def _wrapped_heading(pose):
+    return sp.Matrix([pose[0], pose[1], WrapAngle(pose[2])])
+
+
+def compute_sensor_displacement():
+    delta, mount = DELTA.symbols(), MOUNT.symbols()
+    displacement = mounting.sensor_displacement(delta, mount)
+    return Spec(
+        "sensor_displacement",
+        "Sensor displacement Δs = m⁻¹ ⊕ Δ ⊕ m = (R(−mψ)·(Δ_xy + (R(Δψ) − I)·m_xy), Δψ) and ∂Δs/∂Δ.",
+        (DELTA, MOUNT),
+        (
+            output(
+                "sensor_delta",
+                (3,),
+                "Δx, Δy (m), Δψ (rad) of the sensor in its frame at the start; Δψ is the robot's, unwrapped",
+                displacement,
+            ),
+            output("jacobian", (3, 3), "row-major ∂Δs/∂Δ", displacement.jacobian(sp.Matrix(delta))),
+        ),
+        derivatives=(Derivative("jacobian", "sensor_delta", "delta"),),
+        casadi=True,
+    )
+
+
 def modules():
     """Every generated module, in the order they are written."""
     return (
@@ -426,7 +478,7 @@ def modules():
         Module(
             "angular_state",
             "Angular-state EKF process model (paper, Section 4).",
-            (compute_angular_state_predict(),),
+            (compute_angular_state_predict(), compute_bearing_prediction()),
             exact_atan2=True,
         ),
         Module(
@@ -448,6 +500,11 @@ def modules():
                 compute_differential_drive_twist(),
                 compute_differential_drive_wheel_rates(),
             ),
+        ),
+        Module(
+            "mount",
+            "The laser's mount on the robot: sensor and robot poses, sensor odometry, the mounted bearing.",
+            (compute_sensor_displacement(),),
         ),
     )
 

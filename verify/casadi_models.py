@@ -38,6 +38,10 @@ The independent formulations:
   ∫₀¹ R(c·t)·(a, b) dt by 24-point Gauss–Legendre quadrature (no sinc, no series branch;
   exact to rounding for |c| ≲ 6: the error is below |c|⁴⁸/48! relative), Δψ = c.
   ∂Δ/∂Δφ by AD, Σ_Δ = J diag(k·|Δφj| + floor) Jᵀ.
+* **the sensor mount and one landmark's bearing prediction** (verify/casadi_mount.py):
+  products and ``ca.solve`` of the homogeneous SE(2) matrices, headings read back by
+  atan2 from the rotation block, the landmark mapped into the moved frame.
+* **differential drive** (verify/casadi_differential_drive.py).
 
 Interface, for registry-parametrized tests: ``MODELS`` maps each generated function name to
 a builder; ``builder()`` returns a ``casadi.Function`` with exactly the generated kernel's
@@ -55,7 +59,7 @@ import functools
 import casadi as ca
 import numpy as np
 
-from . import casadi_differential_drive
+from . import casadi_differential_drive, casadi_mount
 
 GAUSS_LEGENDRE_NODES = 24
 
@@ -353,6 +357,9 @@ ANGLE = "angle"
 SCALED = "scaled"
 """Matrices and vectors: max |kernel − model| over a sample's entries divided by that
 sample's max |model| (its own scale; a matrix error relative to its norm)."""
+ABSOLUTE = "absolute"
+"""Small derivatives with no scale of their own (a single entry that passes through 0, as
+∂θ'/∂d): |kernel − model| in the output's units."""
 RELATIVE = "relative"
 """Positive scalars: |kernel/model − 1|."""
 RELIABILITY = "reliability"
@@ -404,6 +411,8 @@ def output_error(metric, value, reference, landmarks=None):
         error = np.abs(np.mod(difference + np.pi, 2 * np.pi) - np.pi)
     elif metric == SCALED:
         error = np.abs(difference) / np.abs(reference).max(axis=-1, keepdims=True)
+    elif metric == ABSOLUTE:
+        error = np.abs(difference)
     elif metric == RELATIVE:
         error = np.abs(value / reference - 1.0)
     elif metric == RELIABILITY:
@@ -485,6 +494,8 @@ def sample_inputs(name, rng, n):
     if name == "omniwheel_wheel_rates":
         twist = np.column_stack([rng.uniform(-1, 1, (n, 2)), rng.uniform(-3, 3, n)])
         return [twist, checks.omniwheel_inputs(rng, n)[1]]
+    if name in casadi_mount.MODELS:
+        return casadi_mount.sample_inputs(name, rng, n)
     if name.startswith("differential_drive"):
         from ..generated.py import registry
         from .registry_checks import sample_inputs as by_name
@@ -585,13 +596,14 @@ Why these scales (measured: the worst over 3 × 20 000 samples per function, see
   24-term sum, and the generated sinc series / quotient at ~1e-15).
 """
 
-for _table, _more in (
-    (MODELS, casadi_differential_drive.MODELS),
-    (OUTPUTS, casadi_differential_drive.OUTPUTS),
-    (REFERENCES, casadi_differential_drive.REFERENCES),
-    (TOLERANCES, casadi_differential_drive.TOLERANCES),
-):
-    _table.update(_more)  # the differential drive's models (verify/casadi_differential_drive.py)
+for _block in (casadi_differential_drive, casadi_mount):
+    for _table, _more in (
+        (MODELS, _block.MODELS),
+        (OUTPUTS, _block.OUTPUTS),
+        (REFERENCES, _block.REFERENCES),
+        (TOLERANCES, _block.TOLERANCES),
+    ):
+        _table.update(_more)  # verify/casadi_differential_drive.py's and verify/casadi_mount.py's models
 
 
 def check_rows(rng, samples, names=None, kernels=None):

@@ -13,5 +13,6 @@
 #include "anglestate_pose_ekf.h"
 #include "anglestate_omniwheel.h"
 #include "anglestate_differential_drive.h"
+#include "anglestate_mount.h"
 
 #endif /* ANGLESTATE_H */

@@ -2,6 +2,7 @@
  * Do not edit: change the model under derive/ and run `anglestate generate`.
  * Operations per function (tree before CSE -> after CSE):
  *   angular_state_predict: 153684 -> 345
+ *   bearing_prediction: 221 -> 41
  */
 #include "anglestate_angular_state.h"
 
@@ -156,4 +157,46 @@ void anglestate_angular_state_predict_kernel(const anglestate_real bearings[3],
 {
     anglestate_angular_state_predict_body(bearings, landmarks, delta, bearings_next, state_jacobian, noise_jacobian,
             reliability);
+}
+
+static ANGLESTATE_ALWAYS_INLINE void anglestate_bearing_prediction_body(const anglestate_real bearing[1],
+                                                                        const anglestate_real distance[1],
+                                                                        const anglestate_real delta[3],
+                                                                        anglestate_real bearing_next[1],
+                                                                        anglestate_real bearing_jacobian[1],
+                                                                        anglestate_real distance_jacobian[1],
+                                                                        anglestate_real noise_jacobian[3])
+{
+    const anglestate_real bearing_0 = bearing[0];
+    const anglestate_real distance_0 = distance[0];
+    const anglestate_real delta_0 = delta[0];
+    const anglestate_real delta_1 = delta[1];
+    const anglestate_real delta_2 = delta[2];
+    const anglestate_real t0 = anglestate_sin(bearing_0);
+    const anglestate_real t1 = anglestate_cos(bearing_0);
+    const anglestate_real t2 = delta_0*t0 - delta_1*t1;
+    const anglestate_real t3 = delta_0*t1 + delta_1*t0;
+    const anglestate_real t4 = distance_0 - t3;
+    const anglestate_real t5 = (ANGLESTATE_R(1.0)/(((t2*t2) + (t4*t4))));
+    const anglestate_real t6 = t2*t5;
+    const anglestate_real t7 = t4*t5;
+    bearing_next[0] = anglestate_wrap_angle(anglestate_atan2(distance_0*t0 - delta_1, distance_0*t1 - delta_0) -
+            delta_2);
+    bearing_jacobian[0] = t3*t7 + ANGLESTATE_R(1.0) - t2*t6;
+    distance_jacobian[0] = -t6;
+    noise_jacobian[0] = t0*t4*t5 + t1*t6;
+    noise_jacobian[1] = t0*t6 - t1*t7;
+    noise_jacobian[2] = -ANGLESTATE_R(1.0);
+}
+
+void anglestate_bearing_prediction_kernel(const anglestate_real bearing[1],
+                                          const anglestate_real distance[1],
+                                          const anglestate_real delta[3],
+                                          anglestate_real bearing_next[1],
+                                          anglestate_real bearing_jacobian[1],
+                                          anglestate_real distance_jacobian[1],
+                                          anglestate_real noise_jacobian[3])
+{
+    anglestate_bearing_prediction_body(bearing, distance, delta, bearing_next, bearing_jacobian, distance_jacobian,
+            noise_jacobian);
 }

@@ -2,6 +2,7 @@
  * Do not edit: change the model under derive/ and run `anglestate generate`.
  * Operations per function (tree before CSE -> after CSE):
  *   angular_state_predict: 153684 -> 345
+ *   bearing_prediction: 221 -> 41
  *
  * Angular-state EKF process model (paper, Section 4).
  */
@@ -32,6 +33,24 @@ void anglestate_angular_state_predict_kernel(const anglestate_real bearings[3],
                                              anglestate_real state_jacobian[9],
                                              anglestate_real noise_jacobian[9],
                                              anglestate_real reliability[1]);
+
+/* One landmark's prediction θ' = atan2(d·sinθ − Δy, d·cosθ − Δx) − Δψ, d an input, with its derivatives.
+ *   in  bearing[1]: one landmark's bearing θ before the displacement (rad)
+ *   in  distance[1]: that landmark's distance d before the displacement (m)
+ *   in  delta[3]: body-frame displacement Δx, Δy (m), Δψ (rad) over one odometry interval, in the robot frame at its
+ *       start
+ *   out bearing_next[1]: predicted bearing, wrapped to (−π, π]
+ *   out bearing_jacobian[1]: ∂θ'/∂θ at fixed d
+ *   out distance_jacobian[1]: ∂θ'/∂d
+ *   out noise_jacobian[3]: ∂θ'/∂Δ
+ * Unchecked: no test of finiteness or singularity. Operations: 221 -> 41. */
+void anglestate_bearing_prediction_kernel(const anglestate_real bearing[1],
+                                          const anglestate_real distance[1],
+                                          const anglestate_real delta[3],
+                                          anglestate_real bearing_next[1],
+                                          anglestate_real bearing_jacobian[1],
+                                          anglestate_real distance_jacobian[1],
+                                          anglestate_real noise_jacobian[3]);
 
 
 #ifdef __cplusplus

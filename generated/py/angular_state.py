@@ -2,6 +2,7 @@
 # Do not edit: change the model under derive/ and run `anglestate generate`.
 # Operations per function (tree before CSE -> after CSE):
 #   angular_state_predict: 153684 -> 345
+#   bearing_prediction: 221 -> 41
 """Angular-state EKF process model (paper, Section 4).
 
 Element-wise NumPy: every input is an array whose last axis holds the components; the
@@ -15,6 +16,7 @@ from ._helpers import _stack, _atan2, _infinity_unless_positive, _sin_cos, _wrap
 
 OPS = {
     "angular_state_predict": (153684, 345),
+    "bearing_prediction": (221, 41),
 }
 
 
@@ -154,4 +156,42 @@ def angular_state_predict(bearings, landmarks, delta, out=None):
         _stack([np.abs(t16*t24*t27/(t25*(t10*t2 - t5*t8) + t27*(t10*t5 + t2*t8))) +
             _infinity_unless_positive(rotated_0*rotated_2 + rotated_1*rotated_3 - t83, rotated_2*rotated_4 +
             rotated_3*rotated_5 - t83)], batch, (), out[3]),
+    )
+
+
+def bearing_prediction(bearing, distance, delta, out=None):
+    """One landmark's prediction θ' = atan2(d·sinθ − Δy, d·cosθ − Δx) − Δψ, d an input, with its derivatives.
+
+    bearing: (..., 1) one landmark's bearing θ before the displacement (rad)
+    distance: (..., 1) that landmark's distance d before the displacement (m)
+    delta: (..., 3) body-frame displacement Δx, Δy (m), Δψ (rad) over one odometry interval, in the robot frame at its
+        start
+    Returns bearing_next, bearing_jacobian, distance_jacobian, noise_jacobian:
+    bearing_next: (..., 1) predicted bearing, wrapped to (−π, π]
+    bearing_jacobian: (..., 1, 1) ∂θ'/∂θ at fixed d
+    distance_jacobian: (..., 1, 1) ∂θ'/∂d
+    noise_jacobian: (..., 1, 3) ∂θ'/∂Δ
+    out: optional tuple of 4 C-contiguous float64 arrays of those shapes, written
+    in place and returned (no allocation of the results).
+    """
+    batch = np.broadcast_shapes(bearing.shape[:-1], distance.shape[:-1], delta.shape[:-1])
+    bearing_0 = bearing[..., 0]
+    distance_0 = distance[..., 0]
+    delta_0 = delta[..., 0]
+    delta_1 = delta[..., 1]
+    delta_2 = delta[..., 2]
+    t0, t1 = _sin_cos(bearing_0)
+    t2 = delta_0*t0 - delta_1*t1
+    t3 = delta_0*t1 + delta_1*t0
+    t4 = distance_0 - t3
+    t5 = (1.0/(((t2*t2) + (t4*t4))))
+    t6 = t2*t5
+    t7 = t4*t5
+    if out is None:
+        out = (None,) * 4
+    return (
+        _stack([_wrap_angle(_atan2(distance_0*t0 - delta_1, distance_0*t1 - delta_0) - delta_2)], batch, (1,), out[0]),
+        _stack([t3*t7 + 1.0 - t2*t6], batch, (1, 1), out[1]),
+        _stack([-t6], batch, (1, 1), out[2]),
+        _stack([t0*t4*t5 + t1*t6, t0*t6 - t1*t7, -1.0], batch, (1, 3), out[3]),
     )

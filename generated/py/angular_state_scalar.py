@@ -2,6 +2,7 @@
 # Do not edit: change the model under derive/ and run `anglestate generate`.
 # Operations per function (tree before CSE -> after CSE):
 #   angular_state_predict: 153684 -> 345
+#   bearing_prediction: 221 -> 41
 """Angular-state EKF process model (paper, Section 4).
 
 Scalar Python (the ``scalar`` backend): one evaluation on plain floats, for the filters'
@@ -139,3 +140,28 @@ def angular_state_predict(bearings, landmarks, delta):
         )
     except (ZeroDivisionError, ValueError, OverflowError):
         return _scalar_fallback(_numpy.angular_state_predict, (bearings, landmarks, delta,), [(3,), (3, 3), (3, 3), ()])
+
+
+def bearing_prediction(bearing, distance, delta):
+    """bearing_prediction of one set of inputs, in floats (the NumPy kernel's docs)."""
+    try:
+        bearing_0 = bearing[0]
+        distance_0 = distance[0]
+        delta_0 = delta[0]
+        delta_1 = delta[1]
+        delta_2 = delta[2]
+        t0, t1 = _sin_cos_float(bearing_0)
+        t2 = delta_0*t0 - delta_1*t1
+        t3 = delta_0*t1 + delta_1*t0
+        t4 = distance_0 - t3
+        t5 = (1.0/(((t2*t2) + (t4*t4))))
+        t6 = t2*t5
+        t7 = t4*t5
+        return (
+            (_wrap_angle_float(_atan2_float(distance_0*t0 - delta_1, distance_0*t1 - delta_0) - delta_2),),
+            (t3*t7 + 1.0 - t2*t6,),
+            (-t6,),
+            (t0*t4*t5 + t1*t6, t0*t6 - t1*t7, -1.0),
+        )
+    except (ZeroDivisionError, ValueError, OverflowError):
+        return _scalar_fallback(_numpy.bearing_prediction, (bearing, distance, delta,), [(1,), (1, 1), (1, 1), (1, 3)])

@@ -218,6 +218,26 @@ FUNCTIONS = {
         ),
         casadi=True,
     ),
+    "bearing_prediction": Function(
+        name="bearing_prediction",
+        module="angular_state",
+        inputs=(Argument("bearing", (1,)), Argument("distance", (1,)), Argument("delta", (3,)), ),
+        outputs=(
+            Argument("bearing_next", (1,), (0,)),
+            Argument("bearing_jacobian", (1, 1), ()),
+            Argument("distance_jacobian", (1, 1), ()),
+            Argument("noise_jacobian", (1, 3), ()),
+        ),
+        backends=('py', 'c', 'scalar'),
+        in_place=None,
+        checked=None,
+        derivatives=(
+            Derivative("bearing_jacobian", "bearing_next", "bearing", "bearing_prediction", False),
+            Derivative("distance_jacobian", "bearing_next", "distance", "bearing_prediction", False),
+            Derivative("noise_jacobian", "bearing_next", "delta", "bearing_prediction", False),
+        ),
+        casadi=True,
+    ),
     "pose_compose": Function(
         name="pose_compose",
         module="pose_ekf",
@@ -359,6 +379,22 @@ FUNCTIONS = {
         derivatives=(
         ),
         casadi=False,
+    ),
+    "sensor_displacement": Function(
+        name="sensor_displacement",
+        module="mount",
+        inputs=(Argument("delta", (3,)), Argument("mount", (3,)), ),
+        outputs=(
+            Argument("sensor_delta", (3,), ()),
+            Argument("jacobian", (3, 3), ()),
+        ),
+        backends=('py', 'c', 'scalar'),
+        in_place=None,
+        checked=None,
+        derivatives=(
+            Derivative("jacobian", "sensor_delta", "delta", "sensor_displacement", False),
+        ),
+        casadi=True,
     ),
 }
 
