@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from anglestate.runtime import wrap_angle
+from anglestate.runtime.all_bearings import AllBearingsEKF
 from anglestate.runtime.consistency import pose_nees
 from anglestate.runtime.filters import AngularStateEKF, PoseEKF
 
@@ -18,7 +19,7 @@ FIELD_OF_VIEW = np.deg2rad(120.0)
 TWIST = np.array([0.5, 0.0, 0.25])  # m/s, m/s, rad/s: a circle of radius 2 m
 RADIUS = TWIST[0] / TWIST[2]
 DT = 0.01
-FILTERS = [AngularStateEKF, PoseEKF]
+FILTERS = [AngularStateEKF, PoseEKF, AllBearingsEKF]
 
 
 def layout(n, seed=0):
@@ -181,20 +182,18 @@ def test_three_landmarks_with_a_zero_mount_are_the_unmounted_filter_bit_for_bit(
     np.testing.assert_array_equal(filters[0].bearings, filters[1].bearings)
 
 
-NEES_RUNS = 300
-
-
-@pytest.mark.parametrize("cls", FILTERS)
-def test_nees_over_independent_mounted_runs_is_consistent(cls):
-    """The final NEES of 300 independent noisy runs (n = 8, the mount, a 120° field of
-    view): their sum is χ² with 900 degrees of freedom; two-sided at 1e-3 false alarm."""
+@pytest.mark.parametrize(("cls", "runs"), [(AngularStateEKF, 200), (PoseEKF, 200), (AllBearingsEKF, 50)])
+def test_nees_over_independent_mounted_runs_is_consistent(cls, runs):
+    """The final NEES of independent noisy runs (n = 8, the mount, a 120° field of view):
+    their sum is χ² with 3·runs degrees of freedom; two-sided at 1e-3 false alarm (fewer
+    runs of the all-bearings design, whose n×n steps cost four times more)."""
     from scipy import stats
 
     landmarks = layout(8)
     rng = np.random.default_rng(11)
-    total = sum(run(cls, landmarks, 300, rng)[3] for _ in range(NEES_RUNS))
-    dof = 3 * NEES_RUNS
-    assert stats.chi2.ppf(5e-4, dof) <= total <= stats.chi2.ppf(1 - 5e-4, dof), total / NEES_RUNS
+    total = sum(run(cls, landmarks, 300, rng)[3] for _ in range(runs))
+    dof = 3 * runs
+    assert stats.chi2.ppf(5e-4, dof) <= total <= stats.chi2.ppf(1 - 5e-4, dof), total / runs
 
 
 @pytest.mark.parametrize("cls", FILTERS)

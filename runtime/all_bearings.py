@@ -1,0 +1,177 @@
+"""The angular-state EKF with every mapped landmark's bearing in the state: the design
+the default AngularStateEKF (a basis triplet) was measured against (docs/angular-state-n.md).
+
+The state is θ = (θ1..θn), the bearings of all n landmarks in the sensor frame, with an
+n×n covariance P. Odometry propagates every bearing with the generated per-landmark
+model (bearing_prediction: θi' = atan2(di sinθi − Δy', di cosθi − Δx') − Δψ', Δ' the
+sensor's displacement), di from the triangulated pose, so that
+    F = diag(∂θ'/∂θ) + diag(∂θ'/∂d) ∂d/∂s J,   G = ∂θ'/∂Δ',
+J = (HᵀH)⁻¹Hᵀ the triangulation's Jacobian (H = ∂θ/∂s, n×3). A detection of landmark i
+is the linear z = θi + noise for every landmark. The pose is the Gauss–Newton
+least-squares fit of the n bearings (warm-started at the last pose), carried to the robot
+through the mount, its covariance J P Jᵀ. P has rank 3 (the bearings of one pose span a
+3-dimensional manifold) and stays in its tangent: every update moves θ along P's columns.
+The n×n algebra costs O(n²) to O(n³) a step where the triplet design costs O(1).
+"""
+
+import math
+
+import numpy as np
+
+from ..generated.py import registry
+from .filters import (
+    SingularGeometryError,
+    _BearingFilter,
+    _covariance,
+    _finite_result,
+    _symmetrized,
+    _wrappable,
+)
+from .mount import ZERO_MOUNT
+from .triangulation import DEFAULT_EPSILON, distinct_landmarks, wrap_angle
+
+_bearing_to_landmark = registry.kernel("bearing_to_landmark")
+_bearing_prediction = registry.kernel("bearing_prediction")
+
+ITERATIONS = 20
+"""Most Gauss–Newton steps of one triangulation (a warm start converges in two or three)."""
+
+TOLERANCE = 1e-13
+"""Converged when a step moves the position by less than this times the layout's size."""
+
+
+class AllBearingsEKF(_BearingFilter):
+    """The angular-state EKF over all n landmarks' bearings (module docs). The same calls
+    as AngularStateEKF: predict(delta, delta_covariance), update(landmark, bearing, sigma),
+    pose, pose_covariance, pose_and_covariance()."""
+
+    def __init__(
+        self,
+        landmarks,
+        pose,
+        pose_covariance,
+        bearing_sigma,
+        *,
+        mount=ZERO_MOUNT,
+        gate_probability=None,
+        epsilon=DEFAULT_EPSILON,
+        landmark_ids=None,
+    ):
+        super().__init__(landmarks, bearing_sigma, gate_probability, epsilon, landmark_ids, mount)
+        if len(self.landmarks) < 3:
+            raise ValueError(f"AllBearingsEKF needs at least 3 landmarks, got {len(self.landmarks)}")
+        if not distinct_landmarks(self.landmarks):
+            raise ValueError("landmarks must be distinct: two of them coincide")
+        self._size = float(np.abs(self.landmarks - self.landmarks.mean(axis=0)).max()) + 1.0
+        pose = self._start_pose(pose)
+        covariance = _covariance("pose_covariance", pose_covariance, 3)
+        sensor, covariance = self._to_sensor(pose, covariance)
+        with np.errstate(all="ignore"):
+            bearings, h = _bearing_to_landmark(sensor, self.landmarks)
+            h = h.reshape(-1, 3)
+            transformed = h @ covariance @ h.T
+        if not (np.isfinite(bearings).all() and np.isfinite(h).all()):
+            raise SingularGeometryError("the start pose is on a landmark: its bearing is undefined")
+        if not np.isfinite(transformed).all():
+            raise ValueError("pose_covariance is too large: H P Hᵀ (the bearing covariance) overflows")
+        self._bearings, self._covariance = bearings, _symmetrized(transformed)
+        self._sensor = sensor
+        self._last = None
+
+    @property
+    def bearings(self):
+        """The state θ (n,), sensor frame, wrapped to (−π, π]."""
+        return self._bearings.copy()
+
+    @property
+    def bearing_covariance(self):
+        """The state covariance P (n, n), of rank 3."""
+        return self._covariance.copy()
+
+    def _triangulated(self, bearings):
+        """(sensor pose, J (3, n), H (n, 3)): the least-squares fit of the bearings by
+        Gauss–Newton from the last pose; SingularGeometryError when it cannot be fitted."""
+        if self._last is not None and self._last[0] is bearings:
+            return self._last[1]
+        sensor = self._sensor.copy()
+        with np.errstate(all="ignore"):
+            for _ in range(ITERATIONS):
+                predicted, h = _bearing_to_landmark(sensor, self.landmarks)
+                h = h.reshape(-1, 3)
+                normal = h.T @ h
+                try:
+                    jacobian = np.linalg.solve(normal, h.T)
+                except np.linalg.LinAlgError:
+                    jacobian = None
+                if jacobian is None or not np.isfinite(jacobian).all():
+                    raise SingularGeometryError("the bearings cannot be fitted: HᵀH is singular")
+                step = jacobian @ wrap_angle(bearings - predicted)
+                sensor = sensor + step
+                sensor[2] = wrap_angle(sensor[2])
+                if abs(step[0]) + abs(step[1]) < TOLERANCE * self._size:
+                    break
+            else:
+                raise SingularGeometryError("the bearings cannot be fitted: Gauss–Newton did not converge")
+            predicted, h = _bearing_to_landmark(sensor, self.landmarks)
+            h = h.reshape(-1, 3)
+            jacobian = np.linalg.solve(h.T @ h, h.T)
+        result = (sensor, jacobian, h)
+        self._last = (bearings, result)
+        return result
+
+    def predict(self, delta, delta_covariance):
+        """θ ← f(θ, Δ'), P ← F P Fᵀ + G Σ' Gᵀ (Δ' = mount⁻¹ ⊕ Δ ⊕ mount, Σ' its covariance)."""
+        delta, sigma = self._sensor_delta(self._delta_floats(delta), self._sigma_floats(delta_covariance))
+        sensor, jacobian, _ = self._triangulated(self._bearings)
+        offset = self.landmarks - sensor[:2]
+        distance = np.hypot(offset[:, 0], offset[:, 1])
+        distance_jacobian = (-offset / distance[:, None]) @ jacobian[:2]  # ∂d/∂θ (n, n)
+        with np.errstate(all="ignore"):
+            bearings, along, through, noise = _bearing_prediction(
+                self._bearings[:, None], distance[:, None], np.array(delta)
+            )
+        f = np.diag(along.reshape(-1)) + through.reshape(-1, 1) * distance_jacobian
+        g = noise.reshape(-1, 3)
+        covariance = _symmetrized(f @ self._covariance @ f.T + g @ np.array(sigma).reshape(3, 3) @ g.T)
+        bearings = bearings.reshape(-1)
+        _finite_result("predict", bearings, covariance)
+        self._bearings, self._covariance = bearings, covariance
+        self._sensor = sensor  # the warm start of the next fit
+
+    def update(self, landmark, bearing, sigma=None):
+        """Fuse z = θi + noise (H = eᵢᵀ) for any landmark i. Returns False when gated out."""
+        i = self._landmark_index(landmark)
+        z = self._bearing(bearing)
+        noise = self._detection_variance(sigma)
+        p = self._covariance
+        innovation = float(wrap_angle(z - self._bearings[i]))
+        variance = float(p[i, i]) + noise
+        nis, gated_out = self._nis(innovation, variance)
+        if gated_out:
+            self.last_nis = nis
+            return False
+        gain = p[:, i] / variance
+        moved = self._bearings + gain * innovation
+        _wrappable("update", moved.tolist())
+        joseph = p - np.outer(gain, p[i])
+        joseph = joseph - np.outer(joseph[:, i], gain) + noise * np.outer(gain, gain)
+        covariance = _symmetrized(joseph)
+        bearings = wrap_angle(moved)
+        _finite_result("update", bearings, covariance)
+        if not math.isfinite(nis):
+            raise ValueError("update would make the state or its covariance overflow (not finite)")
+        self._bearings, self._covariance, self.last_nis = bearings, covariance, nis
+        return True
+
+    def pose_and_covariance(self):
+        """(robot pose (3,), covariance (3, 3)): the fit of θ and J P Jᵀ through the mount."""
+        sensor, jacobian, _ = self._triangulated(self._bearings)
+        return self._to_robot(sensor, _symmetrized(jacobian @ self._covariance @ jacobian.T))
+
+    @property
+    def pose(self):
+        return self.pose_and_covariance()[0]
+
+    @property
+    def pose_covariance(self):
+        return self.pose_and_covariance()[1]
