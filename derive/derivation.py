@@ -437,6 +437,43 @@ def _wrapped_heading(pose):
     return sp.Matrix([pose[0], pose[1], WrapAngle(pose[2])])
 
 
+def compute_sensor_pose():
+    pose, mount = POSE.symbols(), MOUNT.symbols()
+    sensor = mounting.sensor_pose(pose, mount)
+    return Spec(
+        "sensor_pose",
+        "Sensor pose s = p ⊕ m and ∂s/∂p.",
+        (POSE, MOUNT),
+        (
+            output(
+                "sensor_pose",
+                (3,),
+                "sensor pose x, y (m) and heading ψ + mψ (rad) wrapped to (−π, π]",
+                _wrapped_heading(sensor),
+            ),
+            output("jacobian", (3, 3), "row-major ∂s/∂p", sensor.jacobian(sp.Matrix(pose))),
+        ),
+        derivatives=(Derivative("jacobian", "sensor_pose", "pose"),),
+        casadi=True,
+    )
+
+
+def compute_robot_pose():
+    sensor, mount = SENSOR_POSE.symbols(), MOUNT.symbols()
+    pose = mounting.robot_pose(sensor, mount)
+    return Spec(
+        "robot_pose",
+        "Robot pose p = s ⊕ m⁻¹ = (s_xy − R(sψ − mψ)·m_xy, sψ − mψ) and ∂p/∂s.",
+        (SENSOR_POSE, MOUNT),
+        (
+            output("pose", (3,), POSE_DOC, _wrapped_heading(pose)),
+            output("jacobian", (3, 3), "row-major ∂p/∂s", pose.jacobian(sp.Matrix(sensor))),
+        ),
+        derivatives=(Derivative("jacobian", "pose", "sensor_pose"),),
+        casadi=True,
+    )
+
+
 def compute_sensor_displacement():
     delta, mount = DELTA.symbols(), MOUNT.symbols()
     displacement = mounting.sensor_displacement(delta, mount)
@@ -454,6 +491,22 @@ def compute_sensor_displacement():
             output("jacobian", (3, 3), "row-major ∂Δs/∂Δ", displacement.jacobian(sp.Matrix(delta))),
         ),
         derivatives=(Derivative("jacobian", "sensor_delta", "delta"),),
+        casadi=True,
+    )
+
+
+def compute_mounted_bearing():
+    pose, landmark, mount = POSE.symbols(), LANDMARK.symbols(), MOUNT.symbols()
+    value = mounting.mounted_bearing(pose, landmark, mount)
+    return Spec(
+        "mounted_bearing",
+        "Bearing in the sensor frame θ = atan2(yl − sy, xl − sx) − (ψ + mψ), s = p ⊕ m, and ∂θ/∂p.",
+        (POSE, LANDMARK, MOUNT),
+        (
+            output("bearing", (), "bearing in the sensor frame, wrapped to (−π, π]", WrapAngle(value)),
+            output("jacobian", (1, 3), "∂θ/∂(x, y, ψ) of the robot pose", sp.Matrix([value]).jacobian(sp.Matrix(pose))),
+        ),
+        derivatives=(Derivative("jacobian", "bearing", "pose"),),
         casadi=True,
     )
 
@@ -504,7 +557,7 @@ def modules():
         Module(
             "mount",
             "The laser's mount on the robot: sensor and robot poses, sensor odometry, the mounted bearing.",
-            (compute_sensor_displacement(),),
+            (compute_sensor_pose(), compute_robot_pose(), compute_sensor_displacement(), compute_mounted_bearing()),
         ),
     )
 

@@ -33,10 +33,17 @@ def inverse(pose):
     return [position[0], position[1], -pose[2]]
 
 
+def _vanishes(expression):
+    """expression == 0 identically: the angle sums expanded and the polynomial in the sines
+    and cosines expanded (enough for symbol arguments, as generation calls), else simplify."""
+    expanded = sp.expand(sp.expand_trig(expression))
+    return expanded == 0 or sp.simplify(expanded) == 0
+
+
 def _require_equal(closed, composed, what):
-    """Raise unless the closed form equals the composition (expanded, angle sums expanded)."""
+    """Raise unless the closed form equals the composition."""
     difference = sp.Matrix(closed) - sp.Matrix(composed)
-    if any(sp.expand(sp.expand_trig(e)) != 0 for e in difference):
+    if not all(_vanishes(e) for e in difference):
         raise ArithmeticError(f"derive/mount.py: the closed form of {what} is not the composition")
 
 

@@ -380,6 +380,38 @@ FUNCTIONS = {
         ),
         casadi=False,
     ),
+    "sensor_pose": Function(
+        name="sensor_pose",
+        module="mount",
+        inputs=(Argument("pose", (3,)), Argument("mount", (3,)), ),
+        outputs=(
+            Argument("sensor_pose", (3,), (2,)),
+            Argument("jacobian", (3, 3), ()),
+        ),
+        backends=('py', 'c', 'scalar'),
+        in_place=None,
+        checked=None,
+        derivatives=(
+            Derivative("jacobian", "sensor_pose", "pose", "sensor_pose", False),
+        ),
+        casadi=True,
+    ),
+    "robot_pose": Function(
+        name="robot_pose",
+        module="mount",
+        inputs=(Argument("sensor_pose", (3,)), Argument("mount", (3,)), ),
+        outputs=(
+            Argument("pose", (3,), (2,)),
+            Argument("jacobian", (3, 3), ()),
+        ),
+        backends=('py', 'c', 'scalar'),
+        in_place=None,
+        checked=None,
+        derivatives=(
+            Derivative("jacobian", "pose", "sensor_pose", "robot_pose", False),
+        ),
+        casadi=True,
+    ),
     "sensor_displacement": Function(
         name="sensor_displacement",
         module="mount",
@@ -393,6 +425,22 @@ FUNCTIONS = {
         checked=None,
         derivatives=(
             Derivative("jacobian", "sensor_delta", "delta", "sensor_displacement", False),
+        ),
+        casadi=True,
+    ),
+    "mounted_bearing": Function(
+        name="mounted_bearing",
+        module="mount",
+        inputs=(Argument("pose", (3,)), Argument("landmark", (2,)), Argument("mount", (3,)), ),
+        outputs=(
+            Argument("bearing", (), (0,)),
+            Argument("jacobian", (1, 3), ()),
+        ),
+        backends=('py', 'c', 'scalar'),
+        in_place=None,
+        checked=None,
+        derivatives=(
+            Derivative("jacobian", "bearing", "pose", "mounted_bearing", False),
         ),
         casadi=True,
     ),
