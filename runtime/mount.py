@@ -10,20 +10,25 @@ angular state and the triangulation live in the sensor frame:
 
 Each function returns the value and its Jacobian with respect to its first argument
 (3×3), which carries a covariance across (C' = J C Jᵀ). Two forms: ``*_floats`` on flat
-Python float sequences for the filters' per-step calls, and NumPy batches (..., 3).
-docs/mathematics.md, "The sensor mount".
+Python float sequences for the filters' per-step calls (the generated scalar kernels), and
+NumPy batches (..., 3) (the generated NumPy kernels); both are the generated specs
+sensor_pose, robot_pose and sensor_displacement of derive/mount.py, bit for bit the same.
+A zero mount gives the input back exactly (headings already in (−π, π]) and identity
+Jacobians. docs/mount.md.
 """
 
 import math
-
-import numpy as np
 
 from ..generated.py import registry
 from .triangulation import MAX_ANGLE
 from .validation import finite_array, real_array
 
-_pose_compose = registry.kernel("pose_compose")
-_pose_compose_scalar = registry.scalar_kernel("pose_compose")
+_sensor_pose = registry.kernel("sensor_pose")
+_robot_pose = registry.kernel("robot_pose")
+_sensor_displacement = registry.kernel("sensor_displacement")
+_sensor_pose_scalar = registry.scalar_kernel("sensor_pose")
+_robot_pose_scalar = registry.scalar_kernel("robot_pose")
+_sensor_displacement_scalar = registry.scalar_kernel("sensor_displacement")
 
 ZERO_MOUNT = (0.0, 0.0, 0.0)
 
@@ -55,53 +60,33 @@ def inverse_floats(mount):
 
 def sensor_pose_floats(pose, mount):
     """(s = p ⊕ m, ∂s/∂p flat 3×3) of float sequences."""
-    sensor, jacobian, _ = _pose_compose_scalar(pose, mount)
-    return sensor, jacobian
+    return _sensor_pose_scalar(pose, mount)
 
 
 def robot_pose_floats(sensor, mount):
     """(p = s ⊕ m⁻¹, ∂p/∂s flat 3×3) of float sequences."""
-    robot, jacobian, _ = _pose_compose_scalar(sensor, inverse_floats(mount))
-    return robot, jacobian
-
-
-def _product(a, b):
-    return tuple(sum(a[3 * r + k] * b[3 * k + c] for k in range(3)) for r in range(3) for c in range(3))
+    return _robot_pose_scalar(sensor, mount)
 
 
 def sensor_displacement_floats(delta, mount):
     """(Δs = m⁻¹ ⊕ Δ ⊕ m, ∂Δs/∂Δ flat 3×3) of float sequences."""
-    moved, outer, _ = _pose_compose_scalar(delta, mount)  # Δ ⊕ m and ∂/∂Δ
-    displacement, _, inner = _pose_compose_scalar(inverse_floats(mount), moved)  # m⁻¹ ⊕ (Δ ⊕ m), ∂/∂(Δ ⊕ m)
-    return displacement, _product(inner, outer)
+    return _sensor_displacement_scalar(delta, mount)
 
 
 def _batch(name, value):
     return real_array(name, value, (3,))
 
 
-def _inverse(mount):
-    mount = np.asarray(mount, dtype=float)
-    c, s = np.cos(mount[..., 2]), np.sin(mount[..., 2])
-    x, y = mount[..., 0], mount[..., 1]
-    return np.stack([-(c * x + s * y), -(c * y - s * x), -mount[..., 2]], axis=-1)
-
-
 def sensor_pose(pose, mount):
     """(s = p ⊕ m (..., 3), ∂s/∂p (..., 3, 3)) of batches."""
-    sensor, jacobian, _ = _pose_compose(_batch("pose", pose), _batch("mount", mount))
-    return sensor, jacobian
+    return _sensor_pose(_batch("pose", pose), _batch("mount", mount))
 
 
 def robot_pose(sensor, mount):
     """(p = s ⊕ m⁻¹ (..., 3), ∂p/∂s (..., 3, 3)) of batches."""
-    robot, jacobian, _ = _pose_compose(_batch("sensor pose", sensor), _inverse(_batch("mount", mount)))
-    return robot, jacobian
+    return _robot_pose(_batch("sensor pose", sensor), _batch("mount", mount))
 
 
 def sensor_displacement(delta, mount):
     """(Δs = m⁻¹ ⊕ Δ ⊕ m (..., 3), ∂Δs/∂Δ (..., 3, 3)) of batches."""
-    mount = _batch("mount", mount)
-    moved, outer, _ = _pose_compose(_batch("delta", delta), mount)
-    displacement, _, inner = _pose_compose(_inverse(mount), moved)
-    return displacement, inner @ outer
+    return _sensor_displacement(_batch("delta", delta), _batch("mount", mount))
