@@ -46,6 +46,7 @@ _triangulate_with_jacobian = registry.kernel("triangulate_with_jacobian")
 # 3-element arrays was almost all of a step's cost (issue #14).
 _angular_state_predict_scalar = registry.scalar_kernel("angular_state_predict")
 _bearing_to_landmark_scalar = registry.scalar_kernel("bearing_to_landmark")
+_mounted_bearing_scalar = registry.scalar_kernel("mounted_bearing")
 _pose_compose_scalar = registry.scalar_kernel("pose_compose")
 _triangulate_with_jacobian_scalar = registry.scalar_kernel("triangulate_with_jacobian")
 _isfinite = math.isfinite
@@ -916,16 +917,15 @@ class AngularStateEKF(_BearingFilter):
 def _pose_update(ekf, pose, covariance, i, z, noise, mount=None):
     """The pose EKF's bearing update of (pose, covariance): (pose, covariance, nis), pose
     None when gated out. With a mount the pose is the robot's and the bearing is measured
-    from the sensor at pose ⊕ mount (H = h(s) ∂s/∂p); without, the pose is the sensor's.
+    from the sensor at pose ⊕ mount (the generated mounted_bearing); without, the pose is
+    the sensor's.
     Raises as the filters do (nothing is committed here)."""
     pose = pose.tolist()
     p = covariance.reshape(9).tolist()
     if mount is None:
         predicted, h_row = _bearing_to_landmark_scalar(pose, ekf._landmark_rows[i])
     else:
-        sensor, js = sensor_pose_floats(pose, mount)
-        predicted, h_sensor = _bearing_to_landmark_scalar(sensor, ekf._landmark_rows[i])
-        h_row = [h_sensor[0] * js[c] + h_sensor[1] * js[3 + c] + h_sensor[2] * js[6 + c] for c in range(3)]
+        predicted, h_row = _mounted_bearing_scalar(pose, ekf._landmark_rows[i], mount)
     if not (_isfinite(predicted) and _all_finite(h_row)):
         raise SingularGeometryError(f"the sensor is at landmark {i}: its bearing is undefined")
     innovation = _wrap_angle_float(z - predicted)
