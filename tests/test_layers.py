@@ -14,17 +14,18 @@ import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 
-LAYERS = ("derive", "templates", "generated", "runtime", "verify", "experiment", "bench", "cli")
+LAYERS = ("derive", "templates", "generated", "runtime", "logs", "verify", "experiment", "bench", "cli")
 
 ALLOWED = {
     "derive": {"derive", "templates"},
     "templates": set(),
     "generated": {"generated"},
     "runtime": {"runtime", "generated"},
-    "verify": {"verify", "runtime", "generated", "derive"},
-    "experiment": {"experiment", "verify", "runtime", "generated"},
-    "bench": {"bench", "experiment", "verify", "runtime", "generated", "derive"},
-    "cli": {"cli", "bench", "experiment", "verify", "runtime", "generated", "derive"},
+    "logs": {"logs", "runtime", "generated"},
+    "verify": {"verify", "logs", "runtime", "generated", "derive"},
+    "experiment": {"experiment", "verify", "logs", "runtime", "generated"},
+    "bench": {"bench", "experiment", "verify", "logs", "runtime", "generated", "derive"},
+    "cli": {"cli", "bench", "experiment", "verify", "logs", "runtime", "generated", "derive"},
 }
 """Which layers each layer may import (derive and the layers above it never run backwards)."""
 
@@ -33,6 +34,7 @@ THIRD_PARTY = {
     "templates": set(),
     "generated": {"numpy"},
     "runtime": {"numpy"},
+    "logs": {"numpy", "tomli", "rosbags"},
     "verify": {"numpy", "casadi", "sympy"},
     "experiment": {"numpy", "matplotlib", "tomli"},
     "bench": {"numpy", "casadi", "symforce", "filterpy", "symengine", "sympy"},
