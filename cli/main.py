@@ -318,6 +318,7 @@ def build_parser():
     )
     bench.add_arguments(ben)
     ben.set_defaults(func=cmd_bench)
+    __import__("anglestate.cli.convert", fromlist=["register"]).register(sub, _command)  # `convert`
     ver = sub.add_parser(
         "verify",
         help="check the generated code against independent references (exit 1: a check failed, 2: one could not run)",

@@ -1,0 +1,301 @@
+"""UTIAS MRCLAM (Leung et al., IJRR 2011) → the pinned log files of `anglestate localize`.
+
+One robot of one run becomes three files (docs/logs.md has the formats):
+
+- ``LANDMARKS.csv`` from ``Landmark_Groundtruth.dat``: ``id,x,y``, the id being the MRCLAM
+  subject number (6 … 20 in every run);
+- ``EVENTS.csv`` from ``Robot{k}_Odometry.dat`` and ``Robot{k}_Measurement.dat``;
+- ``TRUTH.csv`` from ``Robot{k}_Groundtruth.dat``: ``t,x,y,psi``.
+
+Times are relative to the robot's first odometry stamp, computed in decimal so that a
+stamp of 1248444188.862 s with a first stamp of 1248444187.886 s is written ``0.976`` and
+not ``0.9760000705718994``. The origin is in ``convert.json`` (``time_origin``, the file's
+own text), so absolute stamps are origin + t.
+
+Odometry: MRCLAM gives (t, v, ω) rows, the commanded forward and angular velocity from that
+stamp on. The interval from stamp i to stamp i+1 is integrated as the constant twist of row
+i over the exact arc, s = v·Δt, θ = ω·Δt:
+
+    dx = s·sin θ / θ,   dy = s·(1 − cos θ)/θ,   dpsi = θ
+
+(written here with sinc so that it is exact at θ = 0; runtime.se2.exp((s, 0, θ)) is the
+same closed form). Each interval is the ``odom`` row at stamp i+1; the first row is a zero
+displacement at the first stamp, and the last row's velocities are not used. Rows with
+equal stamps (Δt = 0) give zero displacements, one output row per input row.
+
+Measurements: each barcode goes to its subject through ``Barcodes.dat``; a subject that is
+a landmark (a row of ``Landmark_Groundtruth.dat``) gives a ``bearing`` row with that id. A
+subject that is not a landmark (the other robots, 1 … 5) and a barcode that ``Barcodes.dat``
+does not list are dropped and counted per subject or barcode, and so is a measurement
+outside the odometry's time span (no odometry places the robot there). The ranges are not
+written, unless ``ranges=True``, which appends the range (m) as a fifth field of each
+bearing row (``t,bearing,ID,bearing,range``).
+
+Every malformed line raises :class:`LogFormatError` naming the file, the line number and
+what was expected. The output is deterministic: floats are written with ``repr`` (the
+shortest text that reads back to the same float), rows in a fixed order.
+"""
+
+import json
+import math
+from decimal import Decimal, InvalidOperation
+from pathlib import Path
+
+OUTPUTS = ("LANDMARKS.csv", "EVENTS.csv", "TRUTH.csv", "convert.json")
+
+
+class LogFormatError(ValueError):
+    """A missing or malformed input file; the message is one line naming the file and line."""
+
+
+# ---- the pinned files: interim writers ----------------------------------------------------
+# logs/events.py (the localizer's branch) will own the writers of the pinned formats; until it
+# lands these write exactly the rows of issue 13, item 4. The lead unifies them.
+
+
+def _number(value):
+    """A float as the shortest text that reads back to it (deterministic; -0.0 written 0.0)."""
+    return repr(float(value) + 0.0)
+
+
+def write_landmarks(path, ids, xy):
+    lines = ["id,x,y"] + [f"{i},{_number(x)},{_number(y)}" for i, (x, y) in zip(ids, xy)]
+    Path(path).write_text("\n".join(lines) + "\n")
+
+
+def write_events(path, rows, comments=()):
+    """``rows``: text rows (t and the fields already formatted), in order."""
+    lines = [f"# {c}" for c in comments] + list(rows)
+    Path(path).write_text("\n".join(lines) + ("\n" if lines else ""))
+
+
+def write_truth(path, rows):
+    """``rows``: (t text, x, y, psi)."""
+    lines = ["t,x,y,psi"] + [f"{t},{_number(x)},{_number(y)},{_number(psi)}" for t, x, y, psi in rows]
+    Path(path).write_text("\n".join(lines) + "\n")
+
+
+def odom_row(t, dx, dy, dpsi):
+    return f"{t},odom,{_number(dx)},{_number(dy)},{_number(dpsi)}"
+
+
+def bearing_row(t, landmark, bearing, extra=()):
+    fields = [t, "bearing", "" if landmark is None else str(landmark), _number(bearing)]
+    return ",".join(fields + [_number(e) for e in extra])
+
+
+# ---- the arc ------------------------------------------------------------------------------
+
+
+def _sinc(x):
+    """sin x / x, exact at 0 (the series below 1e-4, where its next term is below 1e-17)."""
+    if abs(x) < 1e-4:
+        return 1.0 - x * x / 6.0
+    return math.sin(x) / x
+
+
+def arc(v, omega, dt):
+    """The body-frame displacement (dx, dy, dpsi) after moving with forward speed v and
+    turn rate omega for dt: the exact arc, dx = s·sinc θ, dy = s·(θ/2)·sinc²(θ/2)."""
+    s, theta = v * dt, omega * dt
+    half = 0.5 * theta
+    return s * _sinc(theta), s * half * _sinc(half) ** 2, theta
+
+
+# ---- reading ------------------------------------------------------------------------------
+
+
+def _rows(path, fields, expected):
+    """(line number, [str fields]) of each data line of an MRCLAM .dat file: ``#`` lines and
+    blank lines skipped, exactly ``fields`` whitespace-separated fields per line."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="ascii")
+    except FileNotFoundError:
+        raise LogFormatError(f"{path}: no such file (the MRCLAM run's {expected})") from None
+    except UnicodeDecodeError as error:
+        line = text_line(path, error.start)
+        raise LogFormatError(f"{path}: line {line}: expected ASCII text ({expected})") from None
+    except OSError as error:
+        raise LogFormatError(f"{path}: cannot read it: {error.strerror or error}") from None
+    for number, line in enumerate(text.splitlines(), 1):
+        stripped = line.strip()
+        if not stripped or stripped.startswith("#"):
+            continue
+        parts = stripped.split()
+        if len(parts) != fields:
+            raise LogFormatError(
+                f"{path}: line {number}: expected {fields} fields ({expected}), got {len(parts)}: {stripped!r}"
+            )
+        yield number, parts
+
+
+def text_line(path, offset):
+    """The 1-based line number of byte ``offset`` of a file."""
+    return Path(path).read_bytes()[:offset].count(b"\n") + 1
+
+
+def _parse(path, number, text, kind, name):
+    """One field: kind 'int' (a non-negative integer), 'float' (finite) or 'time' (a finite
+    decimal, kept exact)."""
+    try:
+        if kind == "int":
+            value = int(text)
+            if value < 0:
+                raise ValueError
+            return value
+        if kind == "time":
+            value = Decimal(text)
+            if not value.is_finite():
+                raise InvalidOperation
+            return value
+        value = float(text)
+        if not math.isfinite(value):
+            raise ValueError
+        return value
+    except (ValueError, InvalidOperation):
+        what = {"int": "a non-negative integer", "float": "a finite number", "time": "a finite time in s"}[kind]
+        raise LogFormatError(f"{path}: line {number}: expected {what} for the {name}, got {text!r}") from None
+
+
+def _table(path, columns, expected):
+    """[(line number, values)] with ``columns`` a list of (name, kind)."""
+    out = []
+    for number, parts in _rows(path, len(columns), expected):
+        out.append((number, [_parse(path, number, t, kind, name) for t, (name, kind) in zip(parts, columns)]))
+    return out
+
+
+def read_barcodes(path):
+    """{barcode: subject} from Barcodes.dat (subject, barcode)."""
+    mapping = {}
+    for number, (subject, barcode) in _table(
+        path, [("subject", "int"), ("barcode", "int")], "barcode table: subject, barcode"
+    ):
+        if barcode in mapping and mapping[barcode] != subject:
+            raise LogFormatError(
+                f"{path}: line {number}: expected each barcode once, barcode {barcode} is also subject "
+                f"{mapping[barcode]}"
+            )
+        mapping[barcode] = subject
+    return mapping
+
+
+def read_landmarks(path):
+    """{subject: (x, y)} from Landmark_Groundtruth.dat (subject, x, y, σx, σy), file order."""
+    landmarks = {}
+    columns = [("subject", "int"), ("x", "float"), ("y", "float"), ("x std-dev", "float"), ("y std-dev", "float")]
+    for number, (subject, x, y, _sx, _sy) in _table(path, columns, "landmark ground truth: subject, x, y, sx, sy"):
+        if subject in landmarks:
+            raise LogFormatError(f"{path}: line {number}: expected each landmark once, subject {subject} repeats")
+        landmarks[subject] = (x, y)
+    if not landmarks:
+        raise LogFormatError(f"{path}: expected at least one landmark row, found none")
+    return landmarks
+
+
+def convert(data_dir, robot, out_dir, ranges=False):
+    """Convert robot ``robot`` of the MRCLAM run in ``data_dir`` into ``out_dir``; returns the
+    counts (also written to out_dir/convert.json)."""
+    data_dir, out_dir = Path(data_dir), Path(out_dir)
+    barcodes = read_barcodes(data_dir / "Barcodes.dat")
+    landmarks = read_landmarks(data_dir / "Landmark_Groundtruth.dat")
+    odometry_path = data_dir / f"Robot{robot}_Odometry.dat"
+    odometry = _table(
+        odometry_path,
+        [("time", "time"), ("forward velocity", "float"), ("angular velocity", "float")],
+        "odometry: time, v, omega",
+    )
+    measurement_path = data_dir / f"Robot{robot}_Measurement.dat"
+    measurements = _table(
+        measurement_path,
+        [("time", "time"), ("barcode", "int"), ("range", "float"), ("bearing", "float")],
+        "measurement: time, barcode, range, bearing",
+    )
+    truth_path = data_dir / f"Robot{robot}_Groundtruth.dat"
+    truth = _table(
+        truth_path,
+        [("time", "time"), ("x", "float"), ("y", "float"), ("orientation", "float")],
+        "ground truth: time, x, y, orientation",
+    )
+    if not odometry:
+        raise LogFormatError(f"{odometry_path}: expected at least one odometry row, found none")
+
+    t0 = odometry[0][1][0]
+    events = []  # (t, kind order, input order, row text): odometry before a bearing at one stamp
+    previous = None
+    for order, (number, (t, v, omega)) in enumerate(odometry):
+        if previous is None:
+            delta = (0.0, 0.0, 0.0)
+        else:
+            dt = t - previous[0]
+            if dt < 0:
+                raise LogFormatError(
+                    f"{odometry_path}: line {number}: expected time stamps in order, {t} is before "
+                    f"{previous[0]} of line {previous[3]}"
+                )
+            delta = arc(previous[1], previous[2], float(dt))
+        events.append((t, 0, order, odom_row(_number(t - t0), *delta)))
+        previous = (t, v, omega, number)
+    t_end = odometry[-1][1][0]
+
+    robots, unknown, outside, kept = {}, {}, 0, 0
+    for order, (_line, (t, barcode, distance, bearing)) in enumerate(measurements):
+        subject = barcodes.get(barcode)
+        if subject is None:
+            unknown[barcode] = unknown.get(barcode, 0) + 1
+        elif subject not in landmarks:
+            robots[subject] = robots.get(subject, 0) + 1
+        elif not t0 <= t <= t_end:
+            outside += 1
+        else:
+            extra = (distance,) if ranges else ()
+            events.append((t, 1, order, bearing_row(_number(t - t0), subject, bearing, extra)))
+            kept += 1
+    events.sort(key=lambda e: e[:3])
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    ids = list(landmarks)
+    write_landmarks(out_dir / "LANDMARKS.csv", ids, [landmarks[i] for i in ids])
+    comments = [
+        f"MRCLAM robot {robot}: t in s after the first odometry stamp {t0} (convert.json time_origin)",
+        "rows t,odom,dx,dy,dpsi (m, m, rad) and t,bearing,ID,bearing (rad)" + (",range (m)" if ranges else ""),
+    ]
+    write_events(out_dir / "EVENTS.csv", [e[3] for e in events], comments)
+    write_truth(out_dir / "TRUTH.csv", [(_number(t - t0), x, y, psi) for _n, (t, x, y, psi) in truth])
+    counts = {
+        "format": "MRCLAM",
+        "robot": robot,
+        "time_origin": str(t0),
+        "time": "s after time_origin (the first odometry stamp)",
+        "odometry_rows": len(odometry),
+        "measurements": len(measurements),
+        "bearing_rows": kept,
+        "landmarks": len(landmarks),
+        "truth_rows": len(truth),
+        "ranges": bool(ranges),
+        "dropped": {
+            "robot_subjects": {str(k): robots[k] for k in sorted(robots)},
+            "unknown_barcodes": {str(k): unknown[k] for k in sorted(unknown)},
+            "outside_odometry": outside,
+        },
+    }
+    (out_dir / "convert.json").write_text(json.dumps(counts, indent=2) + "\n")
+    return counts
+
+
+def summary(counts):
+    """One line of the counts."""
+    dropped = counts["dropped"]
+    robots = dropped["robot_subjects"]
+    unknown = dropped["unknown_barcodes"]
+
+    def listing(counted):
+        return " (" + ", ".join(f"{k}: {n}" for k, n in counted.items()) + ")" if counted else ""
+
+    return (
+        f"robot {counts['robot']}: {counts['odometry_rows']} odom rows, {counts['bearing_rows']} bearings of "
+        f"{counts['measurements']} measurements to {counts['landmarks']} landmarks, {counts['truth_rows']} truth "
+        f"rows; dropped {sum(robots.values())} of robots{listing(robots)}, {sum(unknown.values())} of unknown "
+        f"barcodes{listing(unknown)}, {dropped['outside_odometry']} outside the odometry; t0 {counts['time_origin']}"
+    )
