@@ -49,39 +49,39 @@ class LogFormatError(ValueError):
 
 
 # ---- the pinned files: interim writers ----------------------------------------------------
-# logs/events.py (the localizer's branch) will own the writers of the pinned formats; until it
-# lands these write exactly the rows of issue 13, item 4. The lead unifies them.
+# logs/events.py (the localizer's branch) owns the writers of the pinned formats; until it is
+# on this branch these write the same rows with the same signatures (tuples in column order,
+# floats by repr), so that the lead can swap them for ``from .events import ...``.
 
 
 def _number(value):
-    """A float as the shortest text that reads back to it (deterministic; -0.0 written 0.0)."""
-    return repr(float(value) + 0.0)
+    """A float as the shortest text that reads back to it (deterministic)."""
+    return repr(float(value))
 
 
 def write_landmarks(path, ids, xy):
-    lines = ["id,x,y"] + [f"{i},{_number(x)},{_number(y)}" for i, (x, y) in zip(ids, xy)]
-    Path(path).write_text("\n".join(lines) + "\n")
+    lines = ["id,x,y"] + [f"{int(i)},{_number(x)},{_number(y)}" for i, (x, y) in zip(ids, xy)]
+    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def _event_line(row):
+    t, kind, *rest = row
+    if kind == "odom":
+        return f"{_number(t)},odom," + ",".join(_number(v) for v in rest)
+    landmark, bearing, *extra = rest
+    fields = [_number(t), "bearing", "" if landmark is None else str(int(landmark)), _number(bearing)]
+    return ",".join(fields + [_number(e) for e in extra])
 
 
 def write_events(path, rows, comments=()):
-    """``rows``: text rows (t and the fields already formatted), in order."""
-    lines = [f"# {c}" for c in comments] + list(rows)
-    Path(path).write_text("\n".join(lines) + ("\n" if lines else ""))
+    """``rows``: ``(t, "odom", dx, dy, dpsi)`` and ``(t, "bearing", id or None, bearing[, range])``."""
+    lines = [f"# {c}" for c in comments] + [_event_line(row) for row in rows]
+    Path(path).write_text("\n".join(lines) + ("\n" if lines else ""), encoding="utf-8")
 
 
-def write_truth(path, rows):
-    """``rows``: (t text, x, y, psi)."""
-    lines = ["t,x,y,psi"] + [f"{t},{_number(x)},{_number(y)},{_number(psi)}" for t, x, y, psi in rows]
-    Path(path).write_text("\n".join(lines) + "\n")
-
-
-def odom_row(t, dx, dy, dpsi):
-    return f"{t},odom,{_number(dx)},{_number(dy)},{_number(dpsi)}"
-
-
-def bearing_row(t, landmark, bearing, extra=()):
-    fields = [t, "bearing", "" if landmark is None else str(landmark), _number(bearing)]
-    return ",".join(fields + [_number(e) for e in extra])
+def write_truth(path, t, poses):
+    lines = ["t,x,y,psi"] + [f"{_number(s)},{_number(x)},{_number(y)},{_number(p)}" for s, (x, y, p) in zip(t, poses)]
+    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
 # ---- the arc ------------------------------------------------------------------------------
@@ -99,7 +99,7 @@ def arc(v, omega, dt):
     turn rate omega for dt: the exact arc, dx = s·sinc θ, dy = s·(θ/2)·sinc²(θ/2)."""
     s, theta = v * dt, omega * dt
     half = 0.5 * theta
-    return s * _sinc(theta), s * half * _sinc(half) ** 2, theta
+    return s * _sinc(theta) + 0.0, s * half * _sinc(half) ** 2 + 0.0, theta + 0.0  # + 0.0: no -0.0
 
 
 # ---- reading ------------------------------------------------------------------------------
@@ -235,7 +235,7 @@ def convert(data_dir, robot, out_dir, ranges=False):
                     f"{previous[0]} of line {previous[3]}"
                 )
             delta = arc(previous[1], previous[2], float(dt))
-        events.append((t, 0, order, odom_row(_number(t - t0), *delta)))
+        events.append((t, 0, order, (float(t - t0), "odom", *delta)))
         previous = (t, v, omega, number)
     t_end = odometry[-1][1][0]
 
@@ -250,7 +250,7 @@ def convert(data_dir, robot, out_dir, ranges=False):
             outside += 1
         else:
             extra = (distance,) if ranges else ()
-            events.append((t, 1, order, bearing_row(_number(t - t0), subject, bearing, extra)))
+            events.append((t, 1, order, (float(t - t0), "bearing", subject, bearing, *extra)))
             kept += 1
     events.sort(key=lambda e: e[:3])
 
@@ -262,7 +262,7 @@ def convert(data_dir, robot, out_dir, ranges=False):
         "rows t,odom,dx,dy,dpsi (m, m, rad) and t,bearing,ID,bearing (rad)" + (",range (m)" if ranges else ""),
     ]
     write_events(out_dir / "EVENTS.csv", [e[3] for e in events], comments)
-    write_truth(out_dir / "TRUTH.csv", [(_number(t - t0), x, y, psi) for _n, (t, x, y, psi) in truth])
+    write_truth(out_dir / "TRUTH.csv", [float(row[0] - t0) for _n, row in truth], [row[1:] for _n, row in truth])
     counts = {
         "format": "MRCLAM",
         "robot": robot,
