@@ -53,14 +53,50 @@ def cmd_mrclam(args):
     return 0
 
 
+def cmd_rosbag(args):
+    from ..logs import rosbag
+
+    folder = _out_dir("rosbag", args.out_dir)
+    if folder is None:
+        return 2
+    start = time.perf_counter()
+    try:
+        counts = rosbag.convert(
+            args.bag, folder, odom_topic=args.odom_topic, detections_topic=args.detections_topic, ranges=args.ranges
+        )
+    except rosbag.BagError as error:
+        print(f"anglestate convert rosbag: {error}", file=sys.stderr)
+        return 2
+    print(f"{rosbag.summary(counts)} ({time.perf_counter() - start:.2f} s)")
+    print(f"wrote {folder / 'EVENTS.csv'}, {folder / 'convert.json'}")
+    return 0
+
+
+def cmd_trajectory_to_bag(args):
+    from ..logs import rosbag
+
+    try:
+        count, skipped = rosbag.trajectory_to_bag(
+            args.trajectory, args.bag, topic=args.topic, frame_id=args.frame_id, time_offset=args.time_offset
+        )
+    except rosbag.BagError as error:
+        print(f"anglestate convert trajectory-to-bag: {error}", file=sys.stderr)
+        return 2
+    print(
+        f"wrote {count} geometry_msgs/msg/PoseWithCovarianceStamped on {args.topic} to {args.bag}"
+        f" ({skipped} rows without a pose skipped)"
+    )
+    return 0
+
+
 def register(sub, command):
     """Add `convert` and its formats to the top-level subparsers (``command``: main's _command)."""
     parser = command(
         sub,
         "convert",
-        "convert MRCLAM runs to the localize log files",
-        "convert a public log (an UTIAS MRCLAM run) into LANDMARKS.csv, EVENTS.csv and "
-        "TRUTH.csv for `anglestate localize` (docs/logs.md)",
+        "convert MRCLAM runs and ROS 2 bags to the localize log files",
+        "convert a public log (an UTIAS MRCLAM run, a ROS 2 bag) into LANDMARKS.csv, EVENTS.csv and "
+        "TRUTH.csv for `anglestate localize`, or a trajectory.csv into a ROS 2 bag (docs/logs.md)",
     )
     formats = parser.add_subparsers(dest="format", required=True, metavar="FORMAT", title="formats")
     mrc = formats.add_parser(
@@ -75,4 +111,40 @@ def register(sub, command):
     mrc.add_argument("out_dir", metavar="OUT_DIR", help="folder for the converted files (created)")
     mrc.add_argument("--ranges", action="store_true", help="append each measurement's range (m) to its bearing row")
     mrc.set_defaults(func=cmd_mrclam)
+    bag = formats.add_parser(
+        "rosbag",
+        help="a ROS 2 bag of nav_msgs/msg/Odometry and geometry_msgs/msg/PoseArray detections",
+        description="a ROS 2 bag: nav_msgs/msg/Odometry (consecutive poses become body-frame odom rows) and "
+        "reflector detections as geometry_msgs/msg/PoseArray in the sensor frame (each position a bearing "
+        "atan2(y, x), no id) into OUT_DIR/EVENTS.csv and convert.json",
+    )
+    bag.add_argument("bag", metavar="BAG", help="the bag's folder (with its metadata.yaml)")
+    bag.add_argument("out_dir", metavar="OUT_DIR", help="folder for the converted files (created)")
+    bag.add_argument("--odom-topic", default="/odom", metavar="TOPIC", help="nav_msgs/msg/Odometry (default /odom)")
+    bag.add_argument(
+        "--detections-topic",
+        default="/reflectors",
+        metavar="TOPIC",
+        help="geometry_msgs/msg/PoseArray of reflector positions in the sensor frame (default /reflectors)",
+    )
+    bag.add_argument("--ranges", action="store_true", help="append each detection's range hypot(x, y) (m)")
+    bag.set_defaults(func=cmd_rosbag)
+    back = formats.add_parser(
+        "trajectory-to-bag",
+        help="a trajectory.csv of `anglestate localize` into a bag of PoseWithCovarianceStamped",
+        description="write a trajectory.csv (header t,x,y,psi then the 3x3 pose covariance) as "
+        "geometry_msgs/msg/PoseWithCovarianceStamped messages (x, y, yaw at indices 0, 1, 5 of the 6x6) into "
+        "a new ROS 2 bag",
+    )
+    back.add_argument("trajectory", metavar="TRAJECTORY.csv", help="trajectory.csv of `anglestate localize`")
+    back.add_argument("bag", metavar="BAG", help="the bag folder to create (must not exist)")
+    back.add_argument("--topic", default="/anglestate/pose", help="topic (default /anglestate/pose)")
+    back.add_argument("--frame-id", default="map", help="header.frame_id (default map)")
+    back.add_argument(
+        "--time-offset",
+        default="0",
+        metavar="SECONDS",
+        help="added to each t for the stamps, e.g. the time_origin of convert.json (default 0)",
+    )
+    back.set_defaults(func=cmd_trajectory_to_bag)
     return parser
