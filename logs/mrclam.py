@@ -125,7 +125,7 @@ def _rows(path, fields, expected):
         parts = stripped.split()
         if len(parts) != fields:
             raise LogFormatError(
-                f"{path}: line {number}: expected {fields} fields ({expected}), got {len(parts)}: {stripped!r}"
+                f"{path}: line {number}: expected {fields} fields ({expected}), got {len(parts)}: {' '.join(parts)!r}"
             )
         yield number, parts
 
