@@ -158,25 +158,11 @@ def _parse(path, number, text, kind, name):
         raise LogFormatError(f"{path}: line {number}: expected {what} for the {name}, got {text!r}") from None
 
 
-_CONVERT = {"int": int, "float": float, "time": Decimal}
-_VALID = {"int": lambda v: v >= 0, "float": math.isfinite, "time": Decimal.is_finite}
-
-
 def _table(path, columns, expected):
-    """[(line number, values)] with ``columns`` a list of (name, kind). The fast path converts
-    a whole line; a line that fails is parsed field by field, for the error that names it."""
-    converters = [_CONVERT[kind] for _name, kind in columns]
-    checks = [_VALID[kind] for _name, kind in columns]
+    """[(line number, values)] with ``columns`` a list of (name, kind)."""
     out = []
     for number, parts in _rows(path, len(columns), expected):
-        try:
-            values = [convert(text) for convert, text in zip(converters, parts)]
-            valid = all(check(v) for check, v in zip(checks, values))
-        except (ValueError, InvalidOperation):
-            valid = False
-        if not valid:
-            values = [_parse(path, number, t, kind, name) for t, (name, kind) in zip(parts, columns)]
-        out.append((number, values))
+        out.append((number, [_parse(path, number, t, kind, name) for t, (name, kind) in zip(parts, columns)]))
     return out
 
 
