@@ -1,10 +1,12 @@
-"""The `anglestate` command line: simulate, errormap, bench, verify, generate."""
+"""The `anglestate` command line: simulate, errormap, bench, verify, generate, convert."""
 
 import argparse
 import json
 import math
 import sys
 from pathlib import Path
+
+from . import convert
 
 
 class _Parser(argparse.ArgumentParser):
@@ -318,7 +320,7 @@ def build_parser():
     )
     bench.add_arguments(ben)
     ben.set_defaults(func=cmd_bench)
-    __import__("anglestate.cli.convert", fromlist=["register"]).register(sub, _command)  # `convert`
+    convert.register(sub, _command)
     ver = sub.add_parser(
         "verify",
         help="check the generated code against independent references (exit 1: a check failed, 2: one could not run)",
