@@ -38,9 +38,18 @@ The independent formulations:
   ∫₀¹ R(c·t)·(a, b) dt by 24-point Gauss–Legendre quadrature (no sinc, no series branch;
   exact to rounding for |c| ≲ 6: the error is below |c|⁴⁸/48! relative), Δψ = c.
   ∂Δ/∂Δφ by AD, Σ_Δ = J diag(k·|Δφj| + floor) Jᵀ.
-* **the sensor mount and one landmark's bearing prediction** (verify/casadi_mount.py):
-  products and ``ca.solve`` of the homogeneous SE(2) matrices, headings read back by
-  atan2 from the rotation block, the landmark mapped into the moved frame.
+* **the sensor mount** (``sensor_pose``, ``robot_pose``, ``sensor_displacement``,
+  ``mounted_bearing``): every pose its homogeneous SE(2) matrix T, composition the matrix
+  product, every inverse a ``ca.solve`` (not the closed-form inverse), each heading read
+  back from the rotation block as atan2(T10, T00) (so compared modulo 2π):
+  T(s) = T(p)·T(m); T(p) = T(s)·T(m)⁻¹, solved as T(m)ᵀ·Xᵀ = T(s)ᵀ; T(Δs) = T(m)⁻¹·T(Δ)·T(m),
+  solved as T(m)·X = T(Δ)·T(m); and the mounted bearing as the direction of the landmark
+  in the sensor frame, q = (T(p)·T(m))⁻¹·(xl, yl, 1) (solved), θ = atan2(qy, qx): no
+  sensor position, no subtraction of headings.
+* **one landmark's bearing prediction** (``bearing_prediction``): the landmark at
+  d·(cos θ, sin θ) in the robot frame before the move, mapped into the frame after it,
+  q = T(Δ)⁻¹·(d cos θ, d sin θ, 1) (solved), θ' = atan2(qy, qx): not the paper's
+  atan2(d sin θ − Δy, d cos θ − Δx) − Δψ. Its three derivatives by AD.
 * **differential drive** (verify/casadi_differential_drive.py).
 
 Interface, for registry-parametrized tests: ``MODELS`` maps each generated function name to
@@ -59,7 +68,7 @@ import functools
 import casadi as ca
 import numpy as np
 
-from . import casadi_differential_drive, casadi_mount
+from . import casadi_differential_drive
 
 GAUSS_LEGENDRE_NODES = 24
 
@@ -259,6 +268,63 @@ def build_bearing_to_landmark():
     return _build("bearing_to_landmark", {"pose": 3, "landmark": 2}, outputs)
 
 
+def _matrix(pose):
+    return _se2(pose[0], pose[1], pose[2])
+
+
+def _pose_of(matrix):
+    """(x, y, ψ) read from a homogeneous matrix, ψ = atan2(T10, T00) in (−π, π]."""
+    return ca.vertcat(matrix[0, 2], matrix[1, 2], ca.atan2(matrix[1, 0], matrix[0, 0]))
+
+
+def build_sensor_pose():
+    def outputs(pose, mount):
+        sensor = _pose_of(_matrix(pose) @ _matrix(mount))
+        return {"sensor_pose": sensor, "jacobian": _jacobian_row_major(sensor, pose)}
+
+    return _build("sensor_pose", {"pose": 3, "mount": 3}, outputs)
+
+
+def build_robot_pose():
+    def outputs(sensor_pose, mount):
+        robot = _pose_of(ca.solve(_matrix(mount).T, _matrix(sensor_pose).T).T)
+        return {"pose": robot, "jacobian": _jacobian_row_major(robot, sensor_pose)}
+
+    return _build("robot_pose", {"sensor_pose": 3, "mount": 3}, outputs)
+
+
+def build_sensor_displacement():
+    def outputs(delta, mount):
+        displacement = _pose_of(ca.solve(_matrix(mount), _matrix(delta) @ _matrix(mount)))
+        return {"sensor_delta": displacement, "jacobian": _jacobian_row_major(displacement, delta)}
+
+    return _build("sensor_displacement", {"delta": 3, "mount": 3}, outputs)
+
+
+def build_mounted_bearing():
+    def outputs(pose, landmark, mount):
+        seen = ca.solve(_matrix(pose) @ _matrix(mount), ca.vertcat(landmark[0], landmark[1], 1))
+        bearing = ca.atan2(seen[1], seen[0])
+        return {"bearing": bearing, "jacobian": _jacobian_row_major(bearing, pose)}
+
+    return _build("mounted_bearing", {"pose": 3, "landmark": 2, "mount": 3}, outputs)
+
+
+def build_bearing_prediction():
+    def outputs(bearing, distance, delta):
+        landmark = ca.vertcat(distance * ca.cos(bearing), distance * ca.sin(bearing), 1)
+        seen = ca.solve(_matrix(delta), landmark)
+        predicted = ca.atan2(seen[1], seen[0])
+        return {
+            "bearing_next": predicted,
+            "bearing_jacobian": _jacobian_row_major(predicted, bearing),
+            "distance_jacobian": _jacobian_row_major(predicted, distance),
+            "noise_jacobian": _jacobian_row_major(predicted, delta),
+        }
+
+    return _build("bearing_prediction", {"bearing": 1, "distance": 1, "delta": 3}, outputs)
+
+
 def wheel_matrix(geometry):
     """M (3×3) with r·φ̇ = M·(u, v, ω): rows [−sin αj, cos αj, R], αj = γ + 2π(j−1)/3."""
     big_r, gamma = geometry[1], geometry[2]
@@ -324,6 +390,11 @@ MODELS = {
     "omniwheel_displacement": build_omniwheel_displacement,
     "omniwheel_twist": build_omniwheel_twist,
     "omniwheel_wheel_rates": build_omniwheel_wheel_rates,
+    "sensor_pose": build_sensor_pose,
+    "robot_pose": build_robot_pose,
+    "sensor_displacement": build_sensor_displacement,
+    "mounted_bearing": build_mounted_bearing,
+    "bearing_prediction": build_bearing_prediction,
 }
 """{generated function name: builder() -> casadi.Function}, one per generated function."""
 
@@ -388,8 +459,21 @@ OUTPUTS = {
     "omniwheel_displacement": {"delta": SCALED, "jacobian": SCALED, "covariance": SCALED},
     "omniwheel_twist": {"twist": SCALED},
     "omniwheel_wheel_rates": {"wheel_rates": SCALED},
+    "sensor_pose": {"sensor_pose": POSE, "jacobian": SCALED},
+    "robot_pose": {"pose": POSE, "jacobian": SCALED},
+    "sensor_displacement": {"sensor_delta": POSE, "jacobian": SCALED},
+    "mounted_bearing": {"bearing": ANGLE, "jacobian": SCALED},
+    "bearing_prediction": {
+        "bearing_next": ANGLE,
+        "bearing_jacobian": SCALED,
+        "distance_jacobian": ABSOLUTE,
+        "noise_jacobian": SCALED,
+    },
 }
-"""{function: {output: metric}}, the metric each output is compared with."""
+"""{function: {output: metric}}, the metric each output is compared with. ∂θ'/∂d of the
+bearing prediction is a single entry ≈ (Δ across the landmark's direction)/d², which
+passes through 0 where the robot moves along that direction: compared in rad/m (ABSOLUTE),
+not relative to itself."""
 
 
 def layout_scale(landmarks):
@@ -458,7 +542,8 @@ def sample_inputs(name, rng, n):
     bearings with Δ ~ N(0, 0.05²). pose ⊕ Δ: (x, y) ~ U[±5] m, ψ ~ U[±π], Δ ~ N(0, 0.3²)
     (rotations up to ~1 rad). Bearing: a robot and a landmark ≥ 0.5 m apart. Omniwheel:
     checks.omniwheel_inputs (the rotation classes either side of the sinc series switch),
-    encoder k ~ U[1e-5, 1e-3] rad, floor ~ U[1e-8, 1e-6] rad².
+    encoder k ~ U[1e-5, 1e-3] rad, floor ~ U[1e-8, 1e-6] rad². The mount and one
+    landmark's bearing prediction: _mount_inputs.
     """
     from . import checks
 
@@ -494,14 +579,40 @@ def sample_inputs(name, rng, n):
     if name == "omniwheel_wheel_rates":
         twist = np.column_stack([rng.uniform(-1, 1, (n, 2)), rng.uniform(-3, 3, n)])
         return [twist, checks.omniwheel_inputs(rng, n)[1]]
-    if name in casadi_mount.MODELS:
-        return casadi_mount.sample_inputs(name, rng, n)
+    if name in _MOUNT_FUNCTIONS:
+        return _mount_inputs(name, rng, n)
     if name.startswith("differential_drive"):
         from ..generated.py import registry
         from .registry_checks import sample_inputs as by_name
 
         return by_name(registry.FUNCTIONS[name], rng, n)
     raise KeyError(name)
+
+
+_MOUNT_FUNCTIONS = ("sensor_pose", "robot_pose", "sensor_displacement", "mounted_bearing", "bearing_prediction")
+
+
+def _mount_inputs(name, rng, n):
+    """sample_inputs of the mount and of one landmark's bearing prediction.
+
+    Mount: mx, my ~ U[±0.5] m, mψ ~ U[±π]. Poses (robot or sensor): x, y ~ U[±5] m,
+    ψ ~ U[±π]. Mounted bearing: the landmark 0.5 to 10 m from the sensor, in any direction.
+    Sensor displacement: Δ ~ N(0, 0.3²) (turns up to ~1 rad). Bearing prediction:
+    θ ~ U[±π] plus a random multiple of 2π (unwrapped input), d ~ U[0.5, 10] m,
+    Δ ~ N(0, 0.05²) (the moved landmark stays ≥ 0.3 m away)."""
+    mount = np.column_stack([rng.uniform(-0.5, 0.5, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
+    pose = np.column_stack([rng.uniform(-5, 5, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
+    if name in ("sensor_pose", "robot_pose"):
+        return [pose, mount]
+    if name == "mounted_bearing":
+        c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+        sensor = pose[:, :2] + np.column_stack([c * mount[:, 0] - s * mount[:, 1], s * mount[:, 0] + c * mount[:, 1]])
+        radius, angle = rng.uniform(0.5, 10.0, n), rng.uniform(-np.pi, np.pi, n)
+        return [pose, sensor + np.column_stack([radius * np.cos(angle), radius * np.sin(angle)]), mount]
+    if name == "sensor_displacement":
+        return [rng.normal(0.0, 0.3, (n, 3)), mount]
+    bearing = rng.uniform(-np.pi, np.pi, (n, 1)) + 2 * np.pi * rng.integers(-2, 3, (n, 1))
+    return [bearing, rng.uniform(0.5, 10.0, (n, 1)), rng.normal(0.0, 0.05, (n, 3))]
 
 
 _LINES = "line-intersection pose"
@@ -533,6 +644,22 @@ REFERENCES = {
     },
     "omniwheel_twist": {"twist": "ca.solve of the wheel equations"},
     "omniwheel_wheel_rates": {"wheel_rates": "the wheel equations applied"},
+    "sensor_pose": {"sensor_pose": "SE(2) product T(p)·T(m)", "jacobian": "AD of that product"},
+    "robot_pose": {"pose": "SE(2) T(s)·T(m)⁻¹, solved", "jacobian": "AD of that product"},
+    "sensor_displacement": {
+        "sensor_delta": "SE(2) T(m)⁻¹·T(Δ)·T(m), solved",
+        "jacobian": "AD of that product",
+    },
+    "mounted_bearing": {
+        "bearing": "atan2 of the landmark in the sensor frame (T(p)·T(m) solved)",
+        "jacobian": "AD of that atan2",
+    },
+    "bearing_prediction": {
+        "bearing_next": "atan2 of the landmark mapped into the moved frame (solved)",
+        "bearing_jacobian": "AD of that atan2",
+        "distance_jacobian": "AD of that atan2",
+        "noise_jacobian": "AD of that atan2",
+    },
 }
 """{function: {output: the independent reference it is compared with}} (verify row names)."""
 
@@ -569,6 +696,16 @@ TOLERANCES.update(
         "omniwheel_displacement": {"delta": 5e-14, "jacobian": 5e-14, "covariance": 5e-14},
         "omniwheel_twist": {"twist": 5e-14},
         "omniwheel_wheel_rates": {"wheel_rates": 5e-14},
+        "sensor_pose": {"sensor_pose": 1e-14, "jacobian": 1e-14},
+        "robot_pose": {"pose": 1e-14, "jacobian": 1e-14},
+        "sensor_displacement": {"sensor_delta": 1e-14, "jacobian": 1e-14},
+        "mounted_bearing": {"bearing": 3e-14, "jacobian": 3e-14},
+        "bearing_prediction": {
+            "bearing_next": 1e-14,
+            "bearing_jacobian": 1e-14,
+            "distance_jacobian": 1e-14,
+            "noise_jacobian": 1e-14,
+        },
     }
 )
 """{function: {output: tolerance}} on sample_inputs, in the units of OUTPUTS' metrics.
@@ -594,16 +731,20 @@ Why these scales (measured: the worst over 3 × 20 000 samples per function, see
 * pose ⊕ Δ, bearing: 1e-14 (measured ≤ 9e-16: a handful of flops, no conditioning).
 * Omniwheel: 5e-14 (measured ≤ 4e-15: a 3×3 solve of condition √2 in scaled units, a
   24-term sum, and the generated sinc series / quotient at ~1e-15).
+* Mount: poses and displacements 1e-14 (measured ≤ 9e-16, their Jacobians ≤ 4e-16: a
+  handful of flops and a 3×3 solve, as pose ⊕ Δ); the mounted bearing 3e-14 (measured
+  2.7e-15 rad, 3e-15 for its row: the rounding of positions up to ~15 m divided by a
+  landmark as close as 0.5 m). Bearing prediction 1e-14 (measured ≤ 9e-16: d ≥ 0.5 m,
+  |Δ| ≲ 0.2 m).
 """
 
-for _block in (casadi_differential_drive, casadi_mount):
-    for _table, _more in (
-        (MODELS, _block.MODELS),
-        (OUTPUTS, _block.OUTPUTS),
-        (REFERENCES, _block.REFERENCES),
-        (TOLERANCES, _block.TOLERANCES),
-    ):
-        _table.update(_more)  # verify/casadi_differential_drive.py's and verify/casadi_mount.py's models
+for _table, _more in (
+    (MODELS, casadi_differential_drive.MODELS),
+    (OUTPUTS, casadi_differential_drive.OUTPUTS),
+    (REFERENCES, casadi_differential_drive.REFERENCES),
+    (TOLERANCES, casadi_differential_drive.TOLERANCES),
+):
+    _table.update(_more)  # the differential drive's models (verify/casadi_differential_drive.py)
 
 
 def check_rows(rng, samples, names=None, kernels=None):
