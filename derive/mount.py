@@ -34,10 +34,25 @@ def inverse(pose):
 
 
 def _vanishes(expression):
-    """expression == 0 identically: the angle sums expanded and the polynomial in the sines
-    and cosines expanded (enough for symbol arguments, as generation calls), else simplify."""
+    """expression == 0 identically. The angle sums expanded, it is a polynomial in the
+    sines and cosines of symbols a; it vanishes when its remainder modulo every
+    sin²a + cos²a − 1 does (those relations are their own Gröbner basis, so the test is
+    exact). Generation's calls, on plain symbols, are zero after the expansion alone."""
     expanded = sp.expand(sp.expand_trig(expression))
-    return expanded == 0 or sp.simplify(expanded) == 0
+    if expanded == 0:
+        return True
+    calls = sorted(expanded.atoms(sp.sin, sp.cos), key=sp.default_sort_key)
+    names = {call: sp.Dummy() for call in calls}
+    polynomial = expanded.xreplace(names)
+    relations = [
+        names[sp.sin(a)] ** 2 + names[sp.cos(a)] ** 2 - 1
+        for a in sorted({call.args[0] for call in calls}, key=sp.default_sort_key)
+        if sp.sin(a) in names and sp.cos(a) in names
+    ]
+    if not relations:
+        return False
+    generators = [names[call] for call in calls] + sorted(polynomial.free_symbols - set(names.values()), key=str)
+    return sp.reduced(polynomial, relations, *generators)[1] == 0
 
 
 def _require_equal(closed, composed, what):

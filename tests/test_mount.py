@@ -238,17 +238,23 @@ def _symbols(name):
 
 def test_the_closed_forms_are_the_compositions():
     pose, mount_, delta = _symbols("p"), _symbols("m"), _symbols("d")
-    zero = [sp.S.Zero] * 3
-    identity = sp.Matrix(compose(mount_, model.inverse(mount_)))
-    assert [sp.simplify(e) for e in identity] == zero
-    assert [sp.simplify(e) for e in compose(model.inverse(mount_), mount_)] == zero
-    sensor = model.sensor_pose(pose, mount_)
-    assert [sp.simplify(e) for e in model.robot_pose(sensor, mount_) - sp.Matrix(pose)] == zero
+    assert all(model._vanishes(e) for e in compose(mount_, model.inverse(mount_)))
+    assert all(model._vanishes(e) for e in compose(model.inverse(mount_), mount_))
+    sensor = model.sensor_pose(pose, mount_)  # robot_pose checks its closed form on these expressions too
+    assert all(model._vanishes(e) for e in model.robot_pose(sensor, mount_) - sp.Matrix(pose))
     displacement = model.sensor_displacement(delta, mount_)
     assert displacement[2] == delta[2]  # mψ cancels: the sensor turns by the robot's turn
     lhs = compose(compose(pose, delta), mount_)
     rhs = compose(model.sensor_pose(pose, mount_), displacement)
-    assert [sp.simplify(sp.expand_trig(e)) for e in lhs - rhs] == zero
+    assert all(model._vanishes(e) for e in lhs - rhs)
+    assert all(sp.simplify(e) == 0 for e in model.robot_pose(sensor, mount_) - sp.Matrix(pose))  # by sympy alone
+
+
+def test_vanishes_is_exact_on_the_pythagorean_identity_and_refuses_the_rest():
+    a, b = sp.symbols("a b", real=True)
+    assert model._vanishes(sp.sin(a + b) ** 2 + sp.cos(a + b) ** 2 - 1)
+    assert not model._vanishes(sp.sin(a) ** 2 + sp.cos(b) ** 2 - 1)
+    assert not model._vanishes(sp.sin(a) - a)
 
 
 def test_a_wrong_closed_form_is_refused():
