@@ -267,7 +267,7 @@ as for C against NumPy (measured worst 1.3e-14 over 500 samples). Where
 NumPy computes with _sin_cos (and _atan2 for exact_atan2 modules), the scalar kernel's
 operations are NumPy's on floats: bit-identical, checked as such."""
 
-BIT_IDENTICAL_MODULES = ("angular_state", "pose_ekf", "omniwheel", "differential_drive")
+BIT_IDENTICAL_MODULES = ("angular_state", "pose_ekf", "omniwheel", "differential_drive", "mount")
 """The modules whose scalar kernels reproduce the NumPy kernels to the bit (every sin and
 cos from _sin_cos, atan2 in the filters' state from _atan2; the triangulation's NumPy
 module takes its sines from np.tan of the half angle, so it agrees within SCALAR_TOLERANCE)."""
