@@ -221,40 +221,454 @@ def _run(name, epsilon, **values):
     return _evaluate(name, rows, batch, epsilon)
 
 
-def triangulate(bearings, landmarks, *, epsilon=DEFAULT_EPSILON):
-    """Poses (..., 3) = (x, y, ψ) from bearings (..., 3) and landmarks (3, 2): the two-circle
-    homogeneous form of ToTal (docs/mathematics.md, "Triangulation")."""
-    (pose,) = _run("triangulate", epsilon, bearings=bearings, landmarks=landmarks)
-    return pose
+# ---- n bearings: validation ------------------------------------------------------------
+
+MAX_ITERATIONS = 50
+"""Gauss–Newton iterations per row at most (n > 3 bearings); a row that has not converged
+by then is NaN."""
+
+STEP_TOLERANCE = 1e-12
+"""A row has converged when its Gauss–Newton step changes the predicted bearings by at most
+this much (rad, weighted RMS over the row's bearings): sqrt(Δᵀ HᵀWH Δ / Σw)."""
+
+START_CANDIDATES = 4
+"""Triplets of bearings tried for the closed-form start of an n > 3 row (spread around the
+robot in angle; the one with the smallest relative 1/|D| starts Gauss–Newton)."""
+
+NEWTON_BELOW = 1e-3
+"""Below this Gauss–Newton step (rad, predicted bearing change) a positive definite Newton
+matrix (the residual curvature added) is used instead, for quadratic convergence."""
+
+COST_SLACK = 1e-10
+COST_FLOOR = 1e-28
+"""A trial pose is accepted when its cost Σ w r² is at most (1 + COST_SLACK) × the last
+accepted cost + COST_FLOOR·Σw: the cost's rounding (relative ~1e-12 for residuals of 1e-3
+rad, absolute ~1e-30 per bearing for exact ones) is not taken for an increase."""
+
+MIN_FRACTION = 2.0**-30
+"""A row whose step has been halved below this fraction without lowering the cost fails."""
+
+LANDMARK_CLEARANCE = 1e-9
+"""An n > 3 row whose pose is within LANDMARK_CLEARANCE × ℓ of a landmark it has a bearing
+to is NaN: that bearing is undefined there (the three-landmark form's clearance, ρ)."""
+
+_bearing_to_landmark = registry.kernel("bearing_to_landmark")
+_bearing_to_landmark_scalar = registry.scalar_kernel("bearing_to_landmark")
+_triangulate_scalar = registry.scalar_kernel("triangulate")
+_triangulate_with_jacobian_scalar = registry.scalar_kernel("triangulate_with_jacobian")
 
 
-def triangulate_with_jacobian(bearings, landmarks, *, epsilon=DEFAULT_EPSILON):
-    """Poses (..., 3) and J = ∂(x, y, ψ)/∂(θ1, θ2, θ3) = H⁻¹ at the pose, shape (..., 3, 3)
-    (docs/mathematics.md, "J = H⁻¹ by the inverse function theorem")."""
-    pose, jacobian = _run("triangulate_with_jacobian", epsilon, bearings=bearings, landmarks=landmarks)
+def _mount(mount):
+    """The checked mount as a tuple, or None for no mount or the zero mount (nothing to do)."""
+    from .mount import checked_mount, is_zero  # here: runtime.mount imports this module
+
+    checked = checked_mount(mount)
+    return None if is_zero(checked) else checked
+
+
+def _landmark_count(landmarks):
+    """n of landmarks shaped (..., n, 2) with n >= 3, else None (for a message only)."""
+    try:
+        shape = np.shape(landmarks)
+    except Exception:  # ragged lists: the landmarks' own check says so later
+        return None
+    return shape[-2] if len(shape) >= 2 and shape[-1] == 2 and shape[-2] >= 3 else None
+
+
+def _bearing_array(bearings, landmarks):
+    """(bearings as float64 (..., n), n) for n >= 3, else ValueError naming the bearings
+    (their count taken from the landmarks for the message when those have one)."""
+    array = real_array("bearings", bearings, ())
+    if array.ndim >= 1 and array.shape[-1] >= 3:
+        return array, array.shape[-1]
+    count = _landmark_count(landmarks)
+    expected = f"(..., {count})" if count else "(..., n) with n >= 3"
+    raise ValueError(f"bearings must have shape {expected}, got {array.shape}")
+
+
+def _sigma_array(sigma, n, positive):
+    """sigma as (..., n) float64, non-negative; positive too when it weights (n > 3)."""
+    array = nonnegative_array("sigma", sigma, n)
+    if positive and not (array > 0).all():
+        raise ValueError(
+            f"sigma must be positive for more than 3 bearings (the weights are 1/σ²), got {array[array <= 0].flat[0]}"
+        )
+    return array
+
+
+def _batch_of(named):
+    """The broadcast batch shape of {name: batch shape}, or ValueError naming them all."""
+    try:
+        return np.broadcast_shapes(*named.values())
+    except ValueError:
+        described = ", ".join(f"{n} {s}" for n, s in named.items())
+        raise ValueError(f"the batch shapes of {', '.join(named)} do not broadcast: {described}") from None
+
+
+def _rows(array, batch, size):
+    """array (..., size) as (rows, size), or (size,) when one value serves every row."""
+    if array.ndim == 1:
+        return array
+    return np.broadcast_to(array, batch + (size,)).reshape(-1, size)
+
+
+# ---- n bearings: the solver ------------------------------------------------------------
+
+
+def _three_rows(theta, finite, points, sigma, epsilon, n, want):
+    """Rows with exactly three finite bearings, by the generated three-landmark kernels on
+    those three: {output: (rows, ...)} for the outputs in ``want``."""
+    m = theta.shape[0]
+    order = np.argsort(~finite, axis=-1, kind="stable")[:, :3]  # the finite three, in order
+    bearings = np.take_along_axis(theta, order, -1)
+    grid = np.broadcast_to(points.reshape(-1, n, 2), (m, n, 2))
+    picked = np.take_along_axis(grid, order[..., None], -2).reshape(m, 6)
+    out = {}
+    if "jacobian" in want:
+        pose, jacobian = _evaluate("triangulate_with_jacobian", [bearings, picked], (m,), epsilon)
+        full = np.zeros((m, 3, n))
+        np.put_along_axis(full, np.broadcast_to(order[:, None, :], (m, 3, 3)), jacobian, -1)
+        full[np.isnan(pose).any(-1)] = np.nan
+        out["pose"], out["jacobian"] = pose, full
+    if "covariance" in want:
+        chosen = np.take_along_axis(np.broadcast_to(sigma, (m, n)), order, -1)
+        (out["covariance"],) = _evaluate("pose_covariance", [bearings, picked, chosen], (m,), epsilon)
+    if "reliability" in want or "pose" not in out:
+        pose, value = _evaluate("triangulate", [bearings, picked], (m,), epsilon, keep_reliability=True)
+        out.setdefault("pose", pose)
+        with np.errstate(invalid="ignore"):
+            out["reliability"] = np.where(distinct_landmarks(picked), value, np.inf)
+    return out
+
+
+def _start(theta, finite, count, points, epsilon, n):
+    """Closed-form starts (rows, 3) for rows of more than three finite (wrapped) bearings:
+    START_CANDIDATES triplets spread around the robot (the bearings sorted by angle, taken
+    about a third of the way round from each other), each triangulated by the generated
+    kernel; the one with the smallest relative reliability 1/|D|·ℓ² wins. NaN where none
+    is regular."""
+    m, k = theta.shape[0], START_CANDIDATES
+    order = np.argsort(np.where(finite, theta, np.inf), axis=-1, kind="stable")
+    first = (np.arange(k)[None, :] * count[:, None]) // k
+    spread = np.stack([first, first + ((count + 1) // 3)[:, None], first + ((2 * count + 1) // 3)[:, None]], -1)
+    spread %= count[:, None, None]
+    picks = np.take_along_axis(np.broadcast_to(order[:, None, :], (m, k, n)), spread, -1)  # (m, k, 3)
+    bearings = np.take_along_axis(np.broadcast_to(theta[:, None, :], (m, k, n)), picks, -1).reshape(m * k, 3)
+    grid = np.broadcast_to(points.reshape(-1, 1, n, 2), (m, k, n, 2))
+    picked = np.take_along_axis(grid, picks[..., None], -2).reshape(m * k, 6)
+    pose, value = _evaluate("triangulate", [bearings, picked], (m * k,), epsilon, keep_reliability=True)
+    with np.errstate(invalid="ignore", over="ignore"):
+        score = np.where(np.isfinite(pose).all(-1), value * _layout(picked)[1], np.inf).reshape(m, k)
+    best = np.argmin(score, axis=-1)
+    start = pose.reshape(m, k, 3)[np.arange(m), best]
+    start[~np.isfinite(score[np.arange(m), best])] = np.nan
+    return start
+
+
+def _normal_equations(theta, weights, points, pose, ell):
+    """At poses (rows, 3): the scaled Jacobian columns H̃x, H̃y (rows, n) (zero for missing
+    bearings), the weighted cost Σ w r², the entries of Ñ = H̃ᵀWH̃ (n00 n01 n02 n11 n12 n22)
+    and of g = H̃ᵀW r, r = wrap(θ − h(pose)), and the residual curvature s00, s01 of
+    Σ w r ∇²h (position block: ∇²h = [[−2hx·hy, hx² − hy²], [hx² − hy², 2hx·hy]], scaled)."""
+    h, rows = _bearing_to_landmark(pose[:, None, :], points)
+    present = weights > 0
+    hx = np.where(present, rows[..., 0, 0] * ell, 0.0)
+    hy = np.where(present, rows[..., 0, 1] * ell, 0.0)
+    r = np.where(present, _wrap_angle(np.where(present, theta - h, 0.0)), 0.0)
+    wx, wy, wr = weights * hx, weights * hy, weights * r
+    normal = ((wx * hx).sum(-1), (wx * hy).sum(-1), -wx.sum(-1), (wy * hy).sum(-1), -wy.sum(-1), weights.sum(-1))
+    gradient = ((wx * r).sum(-1), (wy * r).sum(-1), -wr.sum(-1))
+    curvature = ((wr * (-2.0 * hx * hy)).sum(-1), (wr * (hx * hx - hy * hy)).sum(-1))
+    return hx, hy, (wr * r).sum(-1), normal, gradient, curvature
+
+
+def _solve_3x3(entries, rhs):
+    """(x, det) with x = A⁻¹ rhs for symmetric A given by its entries, by the adjugate."""
+    n00, n01, n02, n11, n12, n22 = entries
+    g0, g1, g2 = rhs
+    c00, c01, c02 = n11 * n22 - n12 * n12, n02 * n12 - n01 * n22, n01 * n12 - n02 * n11
+    c11, c12, c22 = n00 * n22 - n02 * n02, n01 * n02 - n00 * n12, n00 * n11 - n01 * n01
+    det = n00 * c00 + n01 * c01 + n02 * c02
+    return ((c00 * g0 + c01 * g1 + c02 * g2) / det, (c01 * g0 + c11 * g1 + c12 * g2) / det,
+            (c02 * g0 + c12 * g1 + c22 * g2) / det), det  # fmt: skip
+
+
+def _gauss_newton(theta, weights, points, scale, start, n):
+    """Damped Gauss–Newton on r_i = wrap(θi − h_i(s)) weighted by w_i (0: missing), per
+    row, in coordinates scaled by ℓ (position/ℓ, heading): H̃ = H·diag(ℓ, ℓ, 1). A step that
+    raises the cost is halved (from the last accepted pose); once the Gauss–Newton step is
+    below NEWTON_BELOW (rad, predicted bearing change) the residual curvature is added (a
+    Newton step) while that keeps the matrix positive definite, so that the last digits
+    converge quadratically. Returns (pose (rows, 3), NaN where it failed; H̃x, H̃y (rows,
+    n) and the entries of Ñ (rows, 6) at the converged pose)."""
+    m = theta.shape[0]
+    pose = start.copy()
+    hx_out, hy_out = np.full((m, n), np.nan), np.full((m, n), np.nan)
+    normal_out = np.full((m, 6), np.nan)
+    done = np.zeros(m, dtype=bool)
+    shared_points = points.ndim == 1
+    grid = points.reshape(-1, n, 2)
+    per_row_scale = np.ndim(scale) != 0
+    base = start.copy()  # the last accepted pose
+    base_cost = np.full(m, np.inf)
+    step = np.zeros((m, 3))  # the step from the base, in scaled coordinates
+    fraction = np.ones(m)
+    active = np.flatnonzero(np.isfinite(start).all(-1))
+    for _ in range(MAX_ITERATIONS):
+        if not active.size:
+            break
+        ell = scale[active] if per_row_scale else scale
+        w = weights[active]
+        hx, hy, cost, normal, gradient, curvature = _normal_equations(
+            theta[active],
+            w,
+            grid if shared_points else grid[active],
+            pose[active],
+            ell if not per_row_scale else ell[:, None],
+        )
+        accepted = cost <= base_cost[active] * (1.0 + COST_SLACK) + normal[5] * COST_FLOOR
+        rejected = ~accepted & np.isfinite(cost)
+        # accepted: the new base, and its step
+        full, det = _solve_3x3(normal, gradient)
+        moved = np.abs(full[0] * gradient[0] + full[1] * gradient[1] + full[2] * gradient[2]) / normal[5]
+        n00, n01, n02, n11, n12, n22 = normal
+        e00, e01, e11 = n00 - curvature[0], n01 - curvature[1], n11 + curvature[0]
+        newton, newton_det = _solve_3x3((e00, e01, n02, e11, n12, n22), gradient)
+        use_newton = (moved <= NEWTON_BELOW * NEWTON_BELOW) & (e00 > 0) & (e00 * e11 - e01 * e01 > 0) & (newton_det > 0)
+        chosen = np.stack([np.where(use_newton, newton[k], full[k]) for k in range(3)], -1)
+        converged = accepted & (moved <= STEP_TOLERANCE * STEP_TOLERANCE)
+        failed = (accepted & (~(det > 0) | ~np.isfinite(moved))) | ~(accepted | rejected)
+        fraction[active[rejected]] *= 0.5
+        failed |= rejected & (fraction[active] < MIN_FRACTION)
+        took = active[accepted]
+        base[took], base_cost[took] = pose[took], cost[accepted]
+        step[took], fraction[took] = chosen[accepted], np.minimum(1.0, 2.0 * fraction[took])
+        if converged.any():
+            finished = active[converged]
+            hx_out[finished], hy_out[finished] = hx[converged], hy[converged]
+            normal_out[finished] = np.stack(normal, -1)[converged]
+            done[finished] = True
+        active = active[~converged & ~failed]
+        ell_rows = scale[active] if per_row_scale else scale
+        stretch = np.stack([ell_rows * np.ones(active.size), ell_rows * np.ones(active.size), np.ones(active.size)], -1)
+        pose[active] = base[active] + fraction[active, None] * step[active] * stretch
+    pose[~done] = np.nan
+    return pose, hx_out, hy_out, normal_out
+
+
+def _inverse_entries(entries):
+    """(inverse entries (..., 6) in the same order, det) of symmetric 3×3 matrices given by
+    their entries n00 n01 n02 n11 n12 n22, by the adjugate."""
+    n00, n01, n02, n11, n12, n22 = np.moveaxis(entries, -1, 0)
+    c00, c01, c02 = n11 * n22 - n12 * n12, n02 * n12 - n01 * n22, n01 * n12 - n02 * n11
+    c11, c12, c22 = n00 * n22 - n02 * n02, n01 * n02 - n00 * n12, n00 * n11 - n01 * n01
+    det = n00 * c00 + n01 * c01 + n02 * c02
+    return np.stack([c00, c01, c02, c11, c12, c22], -1) / det[..., None], det
+
+
+def _full(entries):
+    """Symmetric (..., 3, 3) from entries (..., 6)."""
+    e = [entries[..., k] for k in range(6)]
+    return np.stack([e[0], e[1], e[2], e[1], e[3], e[4], e[2], e[4], e[5]], -1).reshape(entries.shape[:-1] + (3, 3))
+
+
+def _many_rows(theta, finite, count, points, sigma, scale, epsilon, n, want):
+    """Rows with more than three finite bearings: the maximum-likelihood pose by Gauss–Newton
+    from the closed-form start, {output: (rows, ...)} for ``want``."""
+    m = theta.shape[0]
+    wrapped = _wrap_angle(np.where(finite, theta, 0.0))
+    if sigma is None:
+        weights, reference = finite.astype(float), np.ones(m)
+    else:
+        spread = np.broadcast_to(sigma, (m, n))
+        reference = np.where(finite, spread, np.inf).min(-1)
+        with np.errstate(under="ignore"):
+            weights = np.where(finite, (reference[:, None] / spread) ** 2, 0.0)
+    with np.errstate(all="ignore"):
+        start = _start(wrapped, finite, count, points, epsilon, n)
+        pose, hx, hy, normal = _gauss_newton(wrapped, weights, points, np.sqrt(scale), start, n)
+        # geometry alone (equal weights): the relative position GDOP² and the singular test
+        present = finite.astype(float)
+        plain = np.stack(
+            [(hx * hx).sum(-1), (hx * hy).sum(-1), -hx.sum(-1), (hy * hy).sum(-1), -hy.sum(-1), present.sum(-1)], -1
+        )
+        plain_inverse, plain_det = _inverse_entries(plain if sigma is not None else normal)
+        gdop2 = plain_inverse[:, 0] + plain_inverse[:, 3]  # trace of the position block of (H̃ᵀH̃)⁻¹
+        value = np.where(plain_det > 0, gdop2 / scale, np.inf)
+        grid = points.reshape(-1, n, 2)
+        gaps = (grid[..., 0] - pose[:, None, 0]) ** 2 + (grid[..., 1] - pose[:, None, 1]) ** 2
+        clear = (
+            np.where(finite, gaps, np.inf).min(-1) > (LANDMARK_CLEARANCE * LANDMARK_CLEARANCE) * scale
+        ) | ~finite.any(-1)
+        good = np.isfinite(pose).all(-1) & (value * scale * epsilon < 1.0) & clear
+        inverse, det = _inverse_entries(normal)
+        good &= (det > 0) & np.isfinite(inverse).all(-1)
+        ell = np.broadcast_to(np.sqrt(scale), (m,))
+        out = {}
+        pose[:, 2] = _wrap_angle(pose[:, 2])
+        out["pose"] = pose
+        if "reliability" in want:
+            out["reliability"] = np.where(np.isfinite(pose).all(-1), value, np.inf)
+        stretch = np.stack([ell, ell, np.ones(m)], -1)  # diag(ℓ, ℓ, 1)
+        inverse_full = _full(inverse) * stretch[:, :, None] * stretch[:, None, :]  # (HᵀWH)⁻¹, unscaled
+        if "jacobian" in want:
+            rows = np.stack([hx / ell[:, None], hy / ell[:, None], -present], -2)  # H (m, 3, n)
+            out["jacobian"] = inverse_full @ (rows * weights[:, None, :])
+        if "covariance" in want:
+            out["covariance"] = inverse_full * (reference * reference)[:, None, None]
+        for name in ("jacobian", "covariance"):
+            if name in out:
+                good &= np.isfinite(out[name].reshape(m, -1)).all(-1)
+        for name, array in out.items():
+            if name != "reliability":
+                array[~good] = np.nan
+    return out
+
+
+def _solve(bearings, landmarks, sigma, epsilon, want, *, need_sigma=False):
+    """The n > 3 entry: validate, then per row the closed form (3 finite bearings), the ML
+    pose (more) or NaN (fewer); {output: batch + shape} for ``want``, and the batch."""
+    theta, n = _bearing_array(bearings, landmarks)
+    points = finite_array("landmarks", real_array("landmarks", landmarks, (n, 2)))
+    points = points.reshape(points.shape[:-2] + (2 * n,))
+    sigma = _sigma_array(sigma, n, positive=True) if (sigma is not None or need_sigma) else None
+    epsilon = positive_scalar("epsilon", epsilon)
+    named = {"bearings": theta.shape[:-1], "landmarks": points.shape[:-1]}
+    if sigma is not None:
+        named["sigma"] = sigma.shape[:-1]
+    batch = _batch_of(named)
+    m = int(np.prod(batch, dtype=np.int64))
+    theta = np.broadcast_to(theta, batch + (n,)).reshape(m, n)
+    points = _rows(points, batch, 2 * n)
+    sigma = None if sigma is None else _rows(sigma, batch, n)
+    shapes = {"pose": (3,), "jacobian": (3, n), "covariance": (3, 3), "reliability": ()}
+    out = {name: np.full((m,) + shapes[name], np.nan) for name in ("pose",) + tuple(want)}
+    with np.errstate(all="ignore"):
+        theta = _without_huge(theta)
+        finite = np.isfinite(theta)
+        count = finite.sum(-1)
+    for select, solver in ((count == 3, _three_rows), (count > 3, _many_rows)):
+        index = np.flatnonzero(select)
+        if not index.size:
+            continue
+        part_points = points if points.ndim == 1 else points[index]
+        part_sigma = None if sigma is None else (sigma if sigma.ndim == 1 else sigma[index])
+        if solver is _three_rows:
+            part = solver(theta[index], finite[index], part_points, part_sigma, epsilon, n, want)
+        else:
+            scale = _layout(part_points)[1]
+            part = solver(theta[index], finite[index], count[index], part_points, part_sigma, scale, epsilon, n, want)
+        for name, array in out.items():
+            array[index] = part[name]
+    return {name: array.reshape(batch + array.shape[1:]) for name, array in out.items()}, batch
+
+
+def _robot(pose, mount, jacobian=None, covariance=None):
+    """The robot pose p = s ⊕ m⁻¹ of sensor poses s, with ∂p/∂θ = (∂p/∂s) J and (∂p/∂s) C
+    (∂p/∂s)ᵀ (runtime.mount.robot_pose)."""
+    from .mount import robot_pose
+
+    with np.errstate(all="ignore"):
+        robot, chain = robot_pose(pose, np.asarray(mount))
+        if jacobian is not None:
+            jacobian = chain @ jacobian
+        if covariance is not None:
+            covariance = chain @ covariance @ np.swapaxes(chain, -1, -2)
+    return robot, jacobian, covariance
+
+
+def _check_sigma_3(sigma, batch_of):
+    """Validate an (unused) sigma given to a three-bearing triangulate: its pose and
+    Jacobian do not depend on the weights."""
+    if sigma is not None:
+        array = nonnegative_array("sigma", sigma, 3)
+        _batch_of({**batch_of, "sigma": array.shape[:-1]})
+
+
+# ---- the public API ------------------------------------------------------------------
+
+
+def triangulate(bearings, landmarks, *, sigma=None, mount=None, epsilon=DEFAULT_EPSILON):
+    """Poses (..., 3) = (x, y, ψ) from bearings (..., n), n >= 3 (NaN: missing), and
+    landmarks (n, 2) or (..., n, 2). Three bearings: the two-circle homogeneous form of
+    ToTal (docs/mathematics.md, "Triangulation"). More: the maximum-likelihood pose under
+    independent Gaussian bearing noise of standard deviations sigma (scalar or (..., n);
+    None: equal), by Gauss–Newton from a closed-form start (docs/triangulation-n.md). A row
+    with fewer than three finite bearings is NaN; with exactly three, the closed form on
+    them. With a mount (the sensor's pose in the robot frame) the bearings are the
+    sensor's and the robot pose is returned."""
+    theta, n = _bearing_array(bearings, landmarks)
+    if n == 3:
+        (pose,) = _run("triangulate", epsilon, bearings=theta, landmarks=landmarks)
+        _check_sigma_3(sigma, {"bearings": theta.shape[:-1]})
+        checked = _mount(mount)
+    else:
+        checked = _mount(mount)
+        pose = _solve(theta, landmarks, sigma, epsilon, ())[0]["pose"]
+    return pose if checked is None else _robot(pose, checked)[0]
+
+
+def triangulate_with_jacobian(bearings, landmarks, *, sigma=None, mount=None, epsilon=DEFAULT_EPSILON):
+    """Poses (..., 3) and J = ∂(x, y, ψ)/∂θ, shape (..., 3, n): H⁻¹ for three bearings
+    (docs/mathematics.md, "J = H⁻¹ by the inverse function theorem"), (HᵀWH)⁻¹HᵀW for more
+    (W = diag 1/σ², zero columns for missing bearings), chained through the mount."""
+    theta, n = _bearing_array(bearings, landmarks)
+    if n == 3:
+        pose, jacobian = _run("triangulate_with_jacobian", epsilon, bearings=theta, landmarks=landmarks)
+        _check_sigma_3(sigma, {"bearings": theta.shape[:-1]})
+        checked = _mount(mount)
+    else:
+        checked = _mount(mount)
+        out = _solve(theta, landmarks, sigma, epsilon, ("jacobian",))[0]
+        pose, jacobian = out["pose"], out["jacobian"]
+    if checked is None:
+        return pose, jacobian
+    pose, jacobian, _ = _robot(pose, checked, jacobian=jacobian)
     return pose, jacobian
 
 
-def pose_covariance(bearings, landmarks, sigma, *, epsilon=DEFAULT_EPSILON):
-    """First-order covariance J diag(σ²) Jᵀ, shape (..., 3, 3); sigma scalar or (..., 3) rad
-    (Font-Llagunes & Batlle 2009, Section 3)."""
-    (covariance,) = _run("pose_covariance", epsilon, bearings=bearings, landmarks=landmarks, sigma=sigma)
-    return covariance
+def pose_covariance(bearings, landmarks, sigma, *, mount=None, epsilon=DEFAULT_EPSILON):
+    """First-order covariance, shape (..., 3, 3); sigma scalar or (..., n) rad. Three
+    bearings: J diag(σ²) Jᵀ (Font-Llagunes & Batlle 2009, Section 3); more: (HᵀWH)⁻¹, W =
+    diag 1/σ² over the finite bearings (sigma positive); chained through the mount."""
+    theta, n = _bearing_array(bearings, landmarks)
+    if n == 3:
+        (covariance,) = _run("pose_covariance", epsilon, bearings=theta, landmarks=landmarks, sigma=sigma)
+        checked = _mount(mount)
+        if checked is None:
+            return covariance
+        pose = triangulate(theta, landmarks, epsilon=epsilon)
+    else:
+        checked = _mount(mount)
+        out = _solve(theta, landmarks, sigma, epsilon, ("covariance",), need_sigma=True)[0]
+        if checked is None:
+            return out["covariance"]
+        pose, covariance = out["pose"], out["covariance"]
+    return _robot(pose, checked, covariance=covariance)[2]
 
 
 def pose_bias(bearings, landmarks, sigma, *, epsilon=DEFAULT_EPSILON):
     """Second-order bias E[pose estimate − pose] ≈ ½ Σk ∂²pose/∂θk² σk², shape (..., 3)
-    (Font-Llagunes & Batlle 2009, Section 3)."""
+    (Font-Llagunes & Batlle 2009, Section 3). Three bearings only."""
     (bias,) = _run("pose_bias", epsilon, bearings=bearings, landmarks=landmarks, sigma=sigma)
     return bias
 
 
 def reliability(bearings, landmarks):
-    """Pierlot's reliability 1/|D| (1/m²), shape (...), +inf where the bearings admit no
-    consistent pose or two landmarks coincide; on the singular circle infinite,
-    NaN, or finite but far above any threshold (|D| is then rounding, a few ulps of ℓ²);
-    NaN where a bearing is not finite."""
-    rows, batch, _ = _prepare("triangulate", {"bearings": bearings, "landmarks": landmarks}, DEFAULT_EPSILON)
+    """Three bearings: Pierlot's reliability 1/|D| (1/m²), shape (...), +inf where the
+    bearings admit no consistent pose or two landmarks coincide; on the singular circle
+    infinite, NaN, or finite but far above any threshold (|D| is then rounding, a few ulps
+    of ℓ²); NaN where a bearing is not finite.
+
+    n > 3 bearings (NaN: missing), per row: NaN with fewer than three finite bearings;
+    with three, the 1/|D| of those; with more, G²/ℓ², G² = trace of the position block of
+    (HᵀH)⁻¹ at the ML pose (the squared position GDOP, m² per rad²), ℓ² = layout_scale:
+    the same units and the same singular rule (reliability·ℓ²·epsilon >= 1) as 1/|D|
+    (docs/triangulation-n.md, "Reliability"); +inf where no pose is found."""
+    theta, n = _bearing_array(bearings, landmarks)
+    if n != 3:
+        return _solve(theta, landmarks, None, DEFAULT_EPSILON, ("reliability",))[0]["reliability"]
+    rows, batch, _ = _prepare("triangulate", {"bearings": theta, "landmarks": landmarks}, DEFAULT_EPSILON)
     rows[0] = _without_huge(rows[0])
     _, value = _evaluate("triangulate", rows, batch, DEFAULT_EPSILON, keep_reliability=True)
     with np.errstate(all="ignore"):
@@ -263,13 +677,19 @@ def reliability(bearings, landmarks):
     return np.broadcast_to(value, (int(np.prod(batch, dtype=np.int64)),)).reshape(batch)
 
 
-def bearings_from_pose(pose, landmarks):
+def bearings_from_pose(pose, landmarks, *, mount=None):
     """Bearings (..., n), wrapped to (−π, π], seen from poses (..., 3) to n landmarks
-    (..., n, 2): θi = atan2(yi − y, xi − x) − ψ."""
+    (..., n, 2): θi = atan2(yi − y, xi − x) − ψ; with a mount, from the sensor pose
+    s = p ⊕ m, in the sensor frame."""
     pose = real_array("pose", pose, (3,))
     landmarks = finite_array("landmarks", real_array("landmarks", landmarks, (2,)))
     if landmarks.ndim < 2:
         raise ValueError(f"landmarks must have shape (..., n, 2), got {landmarks.shape}")
+    checked = _mount(mount)
+    if checked is not None:
+        from .mount import sensor_pose
+
+        pose = sensor_pose(pose, np.asarray(checked))[0]
     dx = landmarks[..., 0] - pose[..., None, 0]
     dy = landmarks[..., 1] - pose[..., None, 1]
     return wrap_angle(np.arctan2(dy, dx) - pose[..., None, 2])
