@@ -17,11 +17,12 @@ non-finite landmarks or sigma, raise ValueError naming the argument.
 """
 
 import functools
+import math
 
 import numpy as np
 
 from ..generated.py import registry
-from ..generated.py._helpers import _wrap_angle
+from ..generated.py._helpers import _wrap_angle, _wrap_angle_float
 from .validation import finite_array, nonnegative_array, positive_scalar, real_array
 
 DEFAULT_EPSILON = 1e-9
@@ -523,6 +524,220 @@ def _many_rows(theta, finite, count, points, sigma, scale, epsilon, n, want):
             if name != "reliability":
                 array[~good] = np.nan
     return out
+
+
+# ---- n bearings: one row in Python floats (for a filter's per-step call) ----------------
+
+
+def _layout_floats(flat):
+    """(distinct, ℓ²) of flat landmark floats (x1, y1, ...), as _layout computes them."""
+    count = len(flat) // 2
+    size = max(1.0, max(abs(v) for v in flat)) * COINCIDENT
+    closest, largest = math.inf, 0.0
+    for i in range(count):
+        xi, yi = flat[2 * i], flat[2 * i + 1]
+        for j in range(i + 1, count):
+            dx, dy = xi - flat[2 * j], yi - flat[2 * j + 1]
+            gap = dx * dx + dy * dy
+            closest, largest = min(closest, gap), max(largest, gap)
+    return closest > size * size, largest
+
+
+def _triplet_floats(bearings, flat, epsilon, jacobian):
+    """The generated three-landmark kernel on three bearings and landmarks (flat 6), with
+    the runtime's row test (_evaluate): (pose, J flat 9 or None, relative 1/|D|·ℓ²), or None."""
+    try:
+        if jacobian:
+            pose, jac, value = _triangulate_with_jacobian_scalar(bearings, flat)
+        else:
+            (pose, value), jac = _triangulate_scalar(bearings, flat), ()
+    except (ValueError, OverflowError, ZeroDivisionError):
+        return None
+    distinct, scale = _layout_floats(flat)
+    relative = value * scale
+    if not (distinct and relative * epsilon < 1.0 and all(map(math.isfinite, pose)) and all(map(math.isfinite, jac))):
+        return None
+    return pose, jac, relative
+
+
+def _start_floats(theta, flat, epsilon):
+    """_start of one row: theta the wrapped finite bearings, flat their landmarks."""
+    k = len(theta)
+    order = sorted(range(k), key=theta.__getitem__)
+    a, b = (k + 1) // 3, (2 * k + 1) // 3
+    best, best_score = None, math.inf
+    for j in range(START_CANDIDATES):
+        first = (j * k) // START_CANDIDATES
+        picks = [order[first % k], order[(first + a) % k], order[(first + b) % k]]
+        points = [c for i in picks for c in (flat[2 * i], flat[2 * i + 1])]
+        found = _triplet_floats([theta[i] for i in picks], points, epsilon, False)
+        if found is not None and found[2] < best_score:  # the first of equal scores, as argmin
+            best, best_score = found[0], found[2]
+    return best
+
+
+def _normal_floats(theta, weights, flat, pose, ell):
+    """_normal_equations of one row in floats: (H̃x, H̃y lists, cost, Ñ entries, g, curvature)."""
+    hxs, hys = [], []
+    n00 = n01 = n02 = n11 = n12 = n22 = g0 = g1 = g2 = s00 = s01 = cost = 0.0
+    for i, t in enumerate(theta):
+        w = weights[i]
+        h, row = _bearing_to_landmark_scalar(pose, (flat[2 * i], flat[2 * i + 1]))
+        hx, hy = row[0] * ell, row[1] * ell
+        r = _wrap_angle_float(t - h)
+        wx, wy, wr = w * hx, w * hy, w * r
+        n00 += wx * hx
+        n01 += wx * hy
+        n02 -= wx
+        n11 += wy * hy
+        n12 -= wy
+        n22 += w
+        g0 += wx * r
+        g1 += wy * r
+        g2 -= wr
+        s00 += wr * (-2.0 * hx * hy)
+        s01 += wr * (hx * hx - hy * hy)
+        cost += wr * r
+        hxs.append(hx)
+        hys.append(hy)
+    return hxs, hys, cost, (n00, n01, n02, n11, n12, n22), (g0, g1, g2), (s00, s01)
+
+
+def _solve_3x3_floats(entries, rhs):
+    n00, n01, n02, n11, n12, n22 = entries
+    g0, g1, g2 = rhs
+    c00, c01, c02 = n11 * n22 - n12 * n12, n02 * n12 - n01 * n22, n01 * n12 - n02 * n11
+    c11, c12, c22 = n00 * n22 - n02 * n02, n01 * n02 - n00 * n12, n00 * n11 - n01 * n01
+    det = n00 * c00 + n01 * c01 + n02 * c02
+    if not det > 0 or not math.isfinite(det):
+        return None, (c00, c01, c02, c11, c12, c22), det
+    return ((c00 * g0 + c01 * g1 + c02 * g2) / det, (c01 * g0 + c11 * g1 + c12 * g2) / det,
+            (c02 * g0 + c12 * g1 + c22 * g2) / det), (c00, c01, c02, c11, c12, c22), det  # fmt: skip
+
+
+def _gauss_newton_floats(theta, weights, flat, ell, start):
+    """_gauss_newton of one row in floats: (pose, H̃x, H̃y, Ñ entries) or None."""
+    pose = base = tuple(start)
+    base_cost, step, fraction = math.inf, (0.0, 0.0, 0.0), 1.0
+    for _ in range(MAX_ITERATIONS):
+        hx, hy, cost, normal, gradient, curvature = _normal_floats(theta, weights, flat, pose, ell)
+        if not math.isfinite(cost):
+            return None
+        if cost <= base_cost * (1.0 + COST_SLACK) + normal[5] * COST_FLOOR:
+            full, _, _ = _solve_3x3_floats(normal, gradient)
+            if full is None:
+                return None
+            moved = abs(full[0] * gradient[0] + full[1] * gradient[1] + full[2] * gradient[2]) / normal[5]
+            if not math.isfinite(moved):
+                return None
+            if moved <= STEP_TOLERANCE * STEP_TOLERANCE:
+                return pose, hx, hy, normal
+            chosen = full
+            if moved <= NEWTON_BELOW * NEWTON_BELOW:
+                n00, n01, n02, n11, n12, n22 = normal
+                e00, e01, e11 = n00 - curvature[0], n01 - curvature[1], n11 + curvature[0]
+                if e00 > 0 and e00 * e11 - e01 * e01 > 0:
+                    newton, _, _ = _solve_3x3_floats((e00, e01, n02, e11, n12, n22), gradient)
+                    chosen = newton if newton is not None else full
+            base, base_cost, step, fraction = pose, cost, chosen, min(1.0, 2.0 * fraction)
+        else:
+            fraction *= 0.5
+            if fraction < MIN_FRACTION:
+                return None
+        pose = (base[0] + fraction * step[0] * ell, base[1] + fraction * step[1] * ell, base[2] + fraction * step[2])
+    return None
+
+
+def _ml_pose_floats(bearings, landmarks_flat, weights=None, start=None, scale=None, epsilon=DEFAULT_EPSILON):
+    """One row of n bearings in plain Python floats, for a filter's per-step call: (sensor
+    pose (x, y, ψ), ∂pose/∂θ flat row-major 3×n (zero columns for missing bearings), the
+    information HᵀWH flat 3×3) or None where the row is NaN for triangulate. No checking.
+
+    bearings: n floats, NaN (or beyond ±MAX_ANGLE) for a missing bearing; landmarks_flat:
+    2n floats; weights: n floats 1/σi² (None: equal weights 1; 0: missing); start: a pose
+    to start Gauss–Newton from (the filter's last one, say; None or a failure: the
+    closed-form start); scale: ℓ² of all n landmarks (layout_scale, computed when None);
+    epsilon: the singular threshold. No mount: compose with runtime.mount.robot_pose_floats.
+    The same algorithm as the batch functions, in floats (its sums in plain order, so it
+    agrees with them to rounding, not to the bit)."""
+    n = len(bearings)
+    used, theta, raw, chosen_weights, flat = [], [], [], [], []
+    for i in range(n):
+        value = bearings[i]
+        w = 1.0 if weights is None else weights[i]
+        if -MAX_ANGLE <= value <= MAX_ANGLE and w > 0:
+            used.append(i)
+            raw.append(value)
+            theta.append(_wrap_angle_float(value))
+            chosen_weights.append(w)
+            flat += (landmarks_flat[2 * i], landmarks_flat[2 * i + 1])
+    k = len(used)
+    if k < 3:
+        return None
+    if scale is None:
+        scale = _layout_floats(landmarks_flat)[1]
+    jacobian = [0.0] * (3 * n)
+    if k == 3:
+        found = _triplet_floats(raw, flat, epsilon, True)
+        if found is None:
+            return None
+        pose, jac, _ = found
+        for r in range(3):
+            for c, i in enumerate(used):
+                jacobian[r * n + i] = jac[3 * r + c]
+        information = [0.0] * 9
+        for c in range(3):
+            _, (hx, hy, hp) = _bearing_to_landmark_scalar(pose, (flat[2 * c], flat[2 * c + 1]))
+            row = (hx, hy, hp)
+            for a in range(3):
+                for b in range(3):
+                    information[3 * a + b] += chosen_weights[c] * row[a] * row[b]
+        return tuple(pose), jacobian, information
+    ell = math.sqrt(scale)
+    reference = max(chosen_weights)
+    relative = [w / reference for w in chosen_weights]
+    solved = None
+    if start is not None:
+        solved = _gauss_newton_floats(theta, relative, flat, ell, start)
+    if solved is None:
+        closed = _start_floats(theta, flat, epsilon)
+        if closed is None:
+            return None
+        solved = _gauss_newton_floats(theta, relative, flat, ell, closed)
+        if solved is None:
+            return None
+    pose, hx, hy, normal = solved
+    # the singular tests of _many_rows
+    plain = (sum(a * a for a in hx), sum(a * b for a, b in zip(hx, hy)), -sum(hx), sum(b * b for b in hy), -sum(hy),
+             float(k))  # fmt: skip
+    _, plain_adjugate, plain_det = _solve_3x3_floats(plain, (0.0, 0.0, 0.0))
+    if not plain_det > 0 or not (plain_adjugate[0] + plain_adjugate[3]) / plain_det * epsilon < 1.0:
+        return None
+    clearance = LANDMARK_CLEARANCE * LANDMARK_CLEARANCE * scale
+    for c in range(k):
+        dx, dy = flat[2 * c] - pose[0], flat[2 * c + 1] - pose[1]
+        if not dx * dx + dy * dy > clearance:
+            return None
+    _, adjugate, det = _solve_3x3_floats(normal, (0.0, 0.0, 0.0))
+    if not det > 0:
+        return None
+    c00, c01, c02, c11, c12, c22 = (a / det for a in adjugate)
+    inverse = (
+        (c00 * ell * ell, c01 * ell * ell, c02 * ell),
+        (c01 * ell * ell, c11 * ell * ell, c12 * ell),
+        (c02 * ell, c12 * ell, c22),
+    )  # fmt: skip  (H̃ᵀW̃H̃)⁻¹ unscaled
+    for c, i in enumerate(used):
+        w = relative[c]
+        row = (hx[c] / ell * w, hy[c] / ell * w, -w)
+        for r in range(3):
+            jacobian[r * n + i] = inverse[r][0] * row[0] + inverse[r][1] * row[1] + inverse[r][2] * row[2]
+    n00, n01, n02, n11, n12, n22 = (a * reference for a in normal)
+    information = [n00 / (ell * ell), n01 / (ell * ell), n02 / ell, n01 / (ell * ell), n11 / (ell * ell), n12 / ell,
+                   n02 / ell, n12 / ell, n22]  # fmt: skip
+    if not (all(map(math.isfinite, jacobian)) and all(map(math.isfinite, information))):
+        return None
+    return (pose[0], pose[1], _wrap_angle_float(pose[2])), jacobian, information
 
 
 def _solve(bearings, landmarks, sigma, epsilon, want, *, need_sigma=False):
