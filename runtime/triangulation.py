@@ -241,10 +241,12 @@ NEWTON_BELOW = 1e-3
 matrix (the residual curvature added) is used instead, for quadratic convergence."""
 
 COST_SLACK = 1e-10
+COST_ROUNDING = 1e-14
 COST_FLOOR = 1e-28
-"""A trial pose is accepted when its cost Σ w r² is at most (1 + COST_SLACK) × the last
-accepted cost + COST_FLOOR·Σw: the cost's rounding (relative ~1e-12 for residuals of 1e-3
-rad, absolute ~1e-30 per bearing for exact ones) is not taken for an increase."""
+"""A trial pose is accepted when its cost C' = Σ w r² is at most C·(1 + COST_SLACK) +
+COST_ROUNDING·sqrt(C·Σw) + COST_FLOOR·Σw, C the last accepted cost: residuals carry
+rounding of ~1e-16 rad each, so C carries ~2·sqrt(C·Σw)·1e-16, which is not an increase.
+A pose whose Gauss–Newton step is within STEP_TOLERANCE has converged whatever its cost."""
 
 MIN_FRACTION = 2.0**-30
 """A row whose step has been halved below this fraction without lowering the cost fails."""
@@ -394,6 +396,12 @@ def _solve_3x3(entries, rhs):
             (c02 * g0 + c12 * g1 + c22 * g2) / det), det  # fmt: skip
 
 
+def _cost_bound(cost, weight):
+    """The largest cost accepted after ``cost`` (Σw = weight): its rounding is no increase."""
+    with np.errstate(invalid="ignore"):
+        return cost * (1.0 + COST_SLACK) + COST_ROUNDING * np.sqrt(cost * weight) + COST_FLOOR * weight
+
+
 def _gauss_newton(theta, weights, points, scale, start, n):
     """Damped Gauss–Newton on r_i = wrap(θi − h_i(s)) weighted by w_i (0: missing), per
     row, in coordinates scaled by ℓ (position/ℓ, heading): H̃ = H·diag(ℓ, ℓ, 1). A step that
@@ -427,7 +435,7 @@ def _gauss_newton(theta, weights, points, scale, start, n):
             pose[active],
             ell if not per_row_scale else ell[:, None],
         )
-        accepted = cost <= base_cost[active] * (1.0 + COST_SLACK) + normal[5] * COST_FLOOR
+        accepted = cost <= _cost_bound(base_cost[active], normal[5])
         rejected = ~accepted & np.isfinite(cost)
         # accepted: the new base, and its step
         full, det = _solve_3x3(normal, gradient)
@@ -437,7 +445,8 @@ def _gauss_newton(theta, weights, points, scale, start, n):
         newton, newton_det = _solve_3x3((e00, e01, n02, e11, n12, n22), gradient)
         use_newton = (moved <= NEWTON_BELOW * NEWTON_BELOW) & (e00 > 0) & (e00 * e11 - e01 * e01 > 0) & (newton_det > 0)
         chosen = np.stack([np.where(use_newton, newton[k], full[k]) for k in range(3)], -1)
-        converged = accepted & (moved <= STEP_TOLERANCE * STEP_TOLERANCE)
+        # stationary to the tolerance converges, whatever the cost's rounding said
+        converged = (moved <= STEP_TOLERANCE * STEP_TOLERANCE) & (det > 0)
         failed = (accepted & (~(det > 0) | ~np.isfinite(moved))) | ~(accepted | rejected)
         fraction[active[rejected]] *= 0.5
         failed |= rejected & (fraction[active] < MIN_FRACTION)
@@ -623,15 +632,21 @@ def _gauss_newton_floats(theta, weights, flat, ell, start):
         hx, hy, cost, normal, gradient, curvature = _normal_floats(theta, weights, flat, pose, ell)
         if not math.isfinite(cost):
             return None
-        if cost <= base_cost * (1.0 + COST_SLACK) + normal[5] * COST_FLOOR:
-            full, _, _ = _solve_3x3_floats(normal, gradient)
-            if full is None:
+        full, _, _ = _solve_3x3_floats(normal, gradient)
+        moved = math.inf if full is None else abs(full[0] * gradient[0] + full[1] * gradient[1] + full[2] * gradient[2])
+        if moved / normal[5] <= STEP_TOLERANCE * STEP_TOLERANCE:
+            return pose, hx, hy, normal
+        bound = (
+            math.inf
+            if base_cost == math.inf
+            else base_cost * (1.0 + COST_SLACK)
+            + COST_ROUNDING * math.sqrt(base_cost * normal[5])
+            + COST_FLOOR * normal[5]
+        )
+        if cost <= bound:
+            if full is None or not math.isfinite(moved):
                 return None
-            moved = abs(full[0] * gradient[0] + full[1] * gradient[1] + full[2] * gradient[2]) / normal[5]
-            if not math.isfinite(moved):
-                return None
-            if moved <= STEP_TOLERANCE * STEP_TOLERANCE:
-                return pose, hx, hy, normal
+            moved /= normal[5]
             chosen = full
             if moved <= NEWTON_BELOW * NEWTON_BELOW:
                 n00, n01, n02, n11, n12, n22 = normal
