@@ -1,8 +1,13 @@
 """Vectorized triangulation from bearings: pose, Jacobian, covariance and bias.
 
-Every function takes bearings of shape (..., 3) (rad, robot frame, CCW positive; they may
-be unwrapped) and landmarks of shape (3, 2) or (..., 3, 2) (m), broadcast against each
-other. The heading comes out wrapped to (−π, π].
+Every function takes bearings of shape (..., n), n >= 3 (rad, sensor frame, CCW positive;
+they may be unwrapped) and landmarks of shape (n, 2) or (..., n, 2) (m), broadcast against
+each other. The heading comes out wrapped to (−π, π]. Three bearings are the closed form
+(the generated kernels, unchanged); more are the maximum-likelihood pose under independent
+Gaussian bearing noise, by damped Gauss–Newton from a closed-form start (NaN bearings are
+missing: fewer than three finite is a NaN row, exactly three the closed form on them;
+docs/triangulation-n.md). With a mount (runtime.mount) the bearings are the sensor's and
+the robot pose comes out. pose_bias is three bearings only.
 
 Singular rows are NaN, never an exception: a row is NaN when a bearing is NaN or
 infinite, when |D| <= epsilon·ℓ² (the robot is on or near the circle through the three
@@ -12,8 +17,12 @@ D does not see that), when the bearings admit no consistent pose (reliability +i
 circle construction reproduces their differences only modulo π, or returns a position
 within about 1e-9 ℓ of a landmark, where that landmark's bearing is undefined), or when a
 result overflows. A robot in line with two landmarks (a bearing difference of
-0 or π) is *not* singular and is triangulated exactly. Wrong shapes or types, and
-non-finite landmarks or sigma, raise ValueError naming the argument.
+0 or π) is *not* singular and is triangulated exactly. For n > 3 a row with more than
+three finite bearings is NaN when Gauss–Newton does not converge within MAX_ITERATIONS,
+when the relative squared position GDOP·epsilon >= 1 (reliability), or when the pose is
+within LANDMARK_CLEARANCE·ℓ of a landmark it sees. Wrong shapes or types, non-finite
+landmarks or sigma, negative sigma (zero too for n > 3, where 1/σ² weights), a bad mount
+and a non-positive epsilon raise ValueError naming the argument.
 """
 
 import functools
