@@ -309,8 +309,10 @@ def check_shapes(case, counter):
                 if kind_l != "list"
                 else np.broadcast_to(LANDMARKS, base.shape).tolist()
             )
-    error_b = _expected_error("bearings", values, (3,))
-    error_l = _expected_error("landmarks", landmarks, (3, 2))
+    shape_b = np.shape(values) if kind_b not in ("scalar", "none") else ()
+    n = shape_b[-1] if len(shape_b) >= 1 and shape_b[-1] >= 3 else 3  # n >= 3 bearings are valid
+    error_b = _expected_error("bearings", values, (n,))
+    error_l = _expected_error("landmarks", landmarks, (n, 2))
     expected = error_b or error_l
     if expected is None:
         batch = None
