@@ -21,6 +21,10 @@ except ModuleNotFoundError:  # Python 3.10
 TRAJECTORIES = ("line", "circle", "figure_eight", "waypoints")
 DRIVES = ("omniwheel", "differential")
 HEADINGS = ("tangent", "fixed")
+SENSORS = ("laser", "camera")
+EMBEDDED = ("default", "differential", "warehouse", "camera")
+"""The scenarios embedded in the package (experiment/scenarios/<name>.toml)."""
+DEFAULT_REFLECTOR_RADIUS = 0.04  # m: [sensor] reflector_radius, the occlusion rule's disc
 
 
 class ScenarioError(ValueError):
@@ -64,6 +68,11 @@ class Scenario:
     source: str = "<default>"
     drive: str = "omniwheel"  # [robot] drive: "omniwheel" (three wheels) or "differential"
     track_width: float | None = None  # m, the differential drive's (base_radius is then None)
+    sensor_type: str = "laser"  # [sensor] type: "laser" (a rotating beam) or "camera" (frames)
+    mount: tuple = (0.0, 0.0, 0.0)  # [sensor] mount: the sensor's pose (x, y, yaw) in the robot frame
+    field_of_view: float = 2 * math.pi  # rad, a sector centred on the sensor's x axis (2π: all round)
+    range_min: float = 0.0  # m; [sensor] range = [min, max] (sensor_range is the max)
+    reflector_radius: float = DEFAULT_REFLECTOR_RADIUS  # m, the disc of a reflector for occlusion
 
     def with_speed(self, speed):
         """The same scenario at another trajectory speed (m/s)."""
@@ -173,8 +182,23 @@ def _trajectory(section):
         trajectory["points"] = tuple(_point(f"{section.where('points')}[{i}]", p) for i, p in enumerate(points))
         if any(a == b for a, b in zip(trajectory["points"], trajectory["points"][1:])):
             raise ScenarioError(f"{section.where('points')}: expected consecutive points to differ")
+        corner = section.get("corner_radius", 0.0)
+        trajectory["corner_radius"] = float(_number(section.where("corner_radius"), corner, non_negative=True))
+        if trajectory["corner_radius"] > 0:
+            _check_corners(section, trajectory["points"], trajectory["corner_radius"])
     section.finish()
     return trajectory
+
+
+def _check_corners(section, points, radius):
+    """Refuse corners the arcs of ``corner_radius`` cannot round: a reversal (a turn of π),
+    or arcs whose tangent points overrun a segment."""
+    from .simulator import corner_cuts
+
+    try:
+        corner_cuts(points, radius)
+    except ValueError as error:
+        raise ScenarioError(f"{section.where('corner_radius')}: {error}") from None
 
 
 def parse_scenario(data, source):
@@ -188,10 +212,18 @@ def parse_scenario(data, source):
         duration = float(_number(top.where("duration"), duration, positive=True))
 
     lm = _Section(source, data, "landmarks")
-    positions = lm.get("positions", expected="three points [[x, y], ...]")
-    if not (isinstance(positions, list) and len(positions) == 3):
-        raise ScenarioError(f"{lm.where('positions')}: expected three points [[x, y], ...], got {_show(positions)}")
+    positions = lm.get("positions", expected="at least three points [[x, y], ...]")
+    if not (isinstance(positions, list) and len(positions) >= 3):
+        raise ScenarioError(
+            f"{lm.where('positions')}: expected at least three points [[x, y], ...], got {_show(positions)}"
+        )
     landmarks = tuple(_point(f"{lm.where('positions')}[{i}]", p) for i, p in enumerate(positions))
+    for i, p in enumerate(landmarks):
+        if p in landmarks[:i]:
+            raise ScenarioError(
+                f"{lm.where('positions')}[{i}]: expected distinct landmarks, got {_show(list(p))} "
+                f"twice (also [{landmarks.index(p)}])"
+            )
     lm.finish()
 
     robot = _Section(source, data, "robot")
@@ -241,14 +273,35 @@ def parse_scenario(data, source):
     odo.finish()
 
     sensor = _Section(source, data, "sensor")
+    sensor_type = _string(sensor.where("type"), sensor.get("type", "laser"), SENSORS)
     sensor_rate = float(
         _number(sensor.where("rate"), sensor.get("rate", expected="a positive number (Hz)"), positive=True)
     )
     sigma = float(
         _number(sensor.where("sigma"), sensor.get("sigma", expected="a positive number (rad)"), positive=True)
     )
-    sensor_range = float(_number(sensor.where("range"), sensor.get("range", 1e9), positive=True))
+    range_min, sensor_range = _sensor_range(sensor)
+    if sensor_type == "camera" and "initial_angle" in sensor.data:
+        raise ScenarioError(
+            f'{sensor.where("initial_angle")}: only for type = "laser" (a camera has no beam); remove it'
+        )
     initial_angle = float(_number(sensor.where("initial_angle"), sensor.get("initial_angle", 0.0)))
+    mount = _vector(sensor.where("mount"), sensor.get("mount", [0.0, 0.0, 0.0]), 3)
+    if abs(mount[2]) > math.pi:
+        raise ScenarioError(f"{sensor.where('mount')}[2]: expected a yaw in [-pi, pi] rad, got {_show(mount[2])}")
+    field_of_view = float(_number(sensor.where("field_of_view"), sensor.get("field_of_view", 2 * math.pi)))
+    if not 0 < field_of_view <= 2 * math.pi:
+        raise ScenarioError(
+            f"{sensor.where('field_of_view')}: expected an angle in (0, 2 pi] rad "
+            f"(2 pi = all round), got {_show(field_of_view)}"
+        )
+    reflector_radius = float(
+        _number(
+            sensor.where("reflector_radius"),
+            sensor.get("reflector_radius", DEFAULT_REFLECTOR_RADIUS),
+            non_negative=True,
+        )
+    )
     sensor.finish()
     if sensor_rate * 2 > odometry_rate:
         raise ScenarioError(
@@ -304,7 +357,29 @@ def parse_scenario(data, source):
         str(source),
         drive=drive,
         track_width=track_width,
+        sensor_type=sensor_type,
+        mount=mount,
+        field_of_view=field_of_view,
+        range_min=range_min,
+        reflector_radius=reflector_radius,
     )
+
+
+def _sensor_range(sensor):
+    """(min, max) from [sensor] range: a number (the max, min 0) or [min, max]; default no limit."""
+    value = sensor.get("range", 1e9)
+    where = sensor.where("range")
+    if isinstance(value, list):
+        if len(value) != 2:
+            raise ScenarioError(f"{where}: expected a number (m, the maximum) or [min, max], got {_show(value)}")
+        low = float(_number(f"{where}[0]", value[0], non_negative=True))
+        high = float(_number(f"{where}[1]", value[1], positive=True))
+        if not low < high:
+            raise ScenarioError(f"{where}: expected min < max, got {_show(value)}")
+        return low, high
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(f"{where}: expected a number (m, the maximum) or [min, max], got {_show(value)}")
+    return 0.0, float(_number(where, value, positive=True))
 
 
 def _check_run_length(source, duration, odometry_rate, trajectory):
@@ -342,5 +417,13 @@ def load_scenario(path):
 
 def default_scenario():
     """The paper's setting, embedded in the package."""
-    text = resources.files("anglestate.experiment").joinpath("scenarios/default.toml").read_text(encoding="utf-8")
-    return parse_scenario(tomllib.loads(text), "default.toml")
+    return embedded_scenario("default")
+
+
+def embedded_scenario(name):
+    """One of the scenarios embedded in the package (EMBEDDED: default, differential,
+    warehouse, camera), by name; ScenarioError naming the choices otherwise."""
+    if name not in EMBEDDED:
+        raise ScenarioError(f"no embedded scenario {_show(name)}: expected one of {', '.join(EMBEDDED)}")
+    text = resources.files("anglestate.experiment").joinpath(f"scenarios/{name}.toml").read_text(encoding="utf-8")
+    return parse_scenario(tomllib.loads(text), f"{name}.toml")

@@ -27,6 +27,7 @@ import dataclasses
 import numpy as np
 
 from ..runtime import se2
+from ..runtime.mount import sensor_pose
 from ..runtime.odometry import DifferentialDriveOdometry, OmniwheelOdometry
 from ..runtime.triangulation import bearings_from_pose, wrap_angle
 
@@ -47,7 +48,12 @@ class Trajectory:
             self._points = np.array([spec["start"], spec["end"]])
         elif self.kind == "waypoints":
             self._points = np.array(spec["points"])
-        if self.kind in ("line", "waypoints"):
+        if self.kind == "waypoints" and spec.get("corner_radius", 0.0) > 0:
+            self.kind = "rounded"
+            self._pieces = _rounded_pieces(self._points, spec["corner_radius"])
+            self._cumulative = np.concatenate([[0.0], np.cumsum(self._pieces["length"])])
+            self.duration = self._cumulative[-1] / self.speed
+        elif self.kind in ("line", "waypoints"):
             lengths = np.linalg.norm(np.diff(self._points, axis=0), axis=1)
             self._cumulative = np.concatenate([[0.0], np.cumsum(lengths)])
             self.duration = self._cumulative[-1] / self.speed
@@ -64,6 +70,8 @@ class Trajectory:
 
     def _position_and_velocity(self, t):
         t = np.asarray(t, dtype=float)
+        if self.kind == "rounded":
+            return self._rounded(t)
         if self.kind in ("line", "waypoints"):
             distance = np.clip(self.speed * t, 0.0, self._cumulative[-1])
             segment = np.clip(np.searchsorted(self._cumulative, distance, side="right") - 1, 0, len(self._points) - 2)
@@ -84,6 +92,23 @@ class Trajectory:
         velocity = a * self._rate * np.stack([np.cos(s), np.cos(2 * s)], axis=-1)
         return position, velocity
 
+    def _rounded(self, t):
+        """Waypoints joined by lines and arcs of corner_radius, by arc length."""
+        pieces = self._pieces
+        distance = np.clip(self.speed * t, 0.0, self._cumulative[-1])
+        piece = np.clip(np.searchsorted(self._cumulative, distance, side="right") - 1, 0, len(pieces["length"]) - 1)
+        along = distance - self._cumulative[piece]
+        start, direction = pieces["start"][piece], pieces["direction"][piece]
+        line_position = start + along[..., None] * direction
+        radius, turn = pieces["radius"][piece], pieces["turn"][piece]
+        angle = pieces["angle0"][piece] + turn * along / np.where(radius > 0, radius, 1.0)
+        radial = np.stack([np.cos(angle), np.sin(angle)], axis=-1)
+        arc_position = pieces["centre"][piece] + radius[..., None] * radial
+        arc_direction = turn[..., None] * np.stack([-np.sin(angle), np.cos(angle)], axis=-1)
+        is_arc = (radius > 0)[..., None]
+        position = np.where(is_arc, arc_position, line_position)
+        return position, np.where(is_arc, arc_direction, direction) * self.speed
+
     def _tangent(self, t):
         _, velocity = self._position_and_velocity(t)
         return np.arctan2(velocity[..., 1], velocity[..., 0])
@@ -96,6 +121,56 @@ class Trajectory:
         else:
             heading = np.arctan2(velocity[..., 1], velocity[..., 0])
         return np.concatenate([position, heading[..., None]], axis=-1)
+
+
+def corner_cuts(points, radius):
+    """Per interior waypoint: (tangent length R·tan(φ/2), turn φ signed, CCW positive) of the
+    arc of radius R that rounds it. ValueError for a reversal or arcs overrunning a segment."""
+    points = np.asarray(points, dtype=float)
+    segments = np.diff(points, axis=0)
+    lengths = np.linalg.norm(segments, axis=1)
+    units = segments / lengths[:, None]
+    cuts, turns = [], []
+    for i in range(1, len(points) - 1):
+        u, v = units[i - 1], units[i]
+        turn = float(np.arctan2(u[0] * v[1] - u[1] * v[0], u @ v))
+        if abs(turn) > np.pi - 1e-6:
+            raise ValueError(f"expected no reversal at points[{i}] (a turn of pi cannot be rounded)")
+        cuts.append(radius * np.tan(abs(turn) / 2))
+        turns.append(turn)
+    cut_at = np.concatenate([[0.0], cuts, [0.0]])
+    for i, length in enumerate(lengths):
+        if cut_at[i] + cut_at[i + 1] > length * (1 + 1e-12):
+            raise ValueError(
+                f"expected arcs that fit: segment points[{i}] to points[{i + 1}] ({length:.6g} m) is shorter "
+                f"than its corners' tangent lengths ({cut_at[i] + cut_at[i + 1]:.6g} m); lower corner_radius"
+            )
+    return np.array(cuts), np.array(turns)
+
+
+def _rounded_pieces(points, radius):
+    """Lines and arcs of a waypoint path with corners rounded by ``radius`` (arrays by piece:
+    length, start, direction for lines; centre, angle0, turn ±1, radius > 0 for arcs)."""
+    cuts, turns = corner_cuts(points, radius)
+    segments = np.diff(points, axis=0)
+    lengths = np.linalg.norm(segments, axis=1)
+    units = segments / lengths[:, None]
+    cut_at = np.concatenate([[0.0], cuts, [0.0]])
+    rows = []
+    for i in range(len(segments)):
+        start = points[i] + cut_at[i] * units[i]
+        line = lengths[i] - cut_at[i] - cut_at[i + 1]
+        if line > 0:
+            rows.append((line, start, units[i], (0.0, 0.0), 0.0, 0.0, 0.0))
+        if i + 1 < len(segments) and turns[i] != 0:
+            tangent_point = points[i + 1] - cut_at[i + 1] * units[i]
+            side = np.sign(turns[i])
+            normal = side * np.array([-units[i][1], units[i][0]])  # towards the centre
+            centre = tangent_point + radius * normal
+            angle0 = float(np.arctan2(*(tangent_point - centre)[::-1]))
+            rows.append((radius * abs(turns[i]), tangent_point, units[i], centre, angle0, side, radius))
+    names = ("length", "start", "direction", "centre", "angle0", "turn", "radius")
+    return {name: np.array([row[k] for row in rows], dtype=float) for k, name in enumerate(names)}
 
 
 @dataclasses.dataclass
@@ -208,16 +283,59 @@ def true_wheel_increments(deltas, scenario):
     return unit_wheels.wheel_rates(se2.log(deltas)) / true_radii
 
 
-def _beam_minus_bearing(trajectory, landmark, t, reference, beam0, beam_rate):
+def sensor_poses(trajectory, t, mount):
+    """(..., 3) true sensor poses p ⊕ m at times t (the robot's pose itself at the zero mount)."""
+    poses = trajectory.pose(t)
+    if tuple(mount) == (0.0, 0.0, 0.0):
+        return poses
+    return sensor_pose(poses, np.broadcast_to(np.asarray(mount, dtype=float), poses.shape))[0]
+
+
+def visible(sensor, landmarks, scenario):
+    """(..., n) True where each landmark can be detected from sensor poses (..., 3):
+
+    * range: range_min <= d <= range (max), d the distance from the sensor;
+    * field of view: |θ| <= field_of_view / 2, θ the bearing in the sensor frame, wrapped
+      (every bearing when field_of_view = 2π);
+    * occlusion: landmark i is hidden by a nearer reflector j (d_j < d_i) whose disc of
+      reflector_radius r the line of sight to i's centre crosses: the angle α between the
+      two directions is below π/2 and d_j·sin α < r. A reflector occludes whether or not it
+      is itself in range (a pillar blocks the beam either way); a disc around the sensor
+      itself (d_j <= r) is ignored.
+    """
+    landmarks = np.asarray(landmarks, dtype=float)
+    offset = landmarks - sensor[..., None, :2]
+    distance = np.hypot(offset[..., 0], offset[..., 1])
+    bearing = bearings_from_pose(sensor, landmarks)
+    seen = (distance >= scenario.range_min) & (distance <= scenario.sensor_range)
+    if scenario.field_of_view < 2 * np.pi:
+        seen &= np.abs(bearing) <= scenario.field_of_view / 2
+    if scenario.reflector_radius > 0:
+        alpha = np.abs(wrap_angle(bearing[..., :, None] - bearing[..., None, :]))  # [i, j]
+        near = distance[..., None, :]
+        blocks = (
+            (near < distance[..., :, None])
+            & (near > scenario.reflector_radius)
+            & (alpha < np.pi / 2)
+            & (near * np.sin(alpha) < scenario.reflector_radius)
+        )
+        seen &= ~blocks.any(axis=-1)
+    return seen
+
+
+def _beam_minus_bearing(trajectory, mount, landmark, t, reference, beam0, beam_rate):
     """β(t) − θ(t), with θ unwrapped next to the reference bearing."""
-    bearing = bearings_from_pose(trajectory.pose(t), landmark[None, :])[..., 0]
+    bearing = bearings_from_pose(sensor_poses(trajectory, t, mount), landmark[None, :])[..., 0]
     return beam0 + beam_rate * t - (reference + wrap_angle(bearing - reference))
 
 
 def detect(trajectory, times, landmarks, scenario):
-    """Detection instants (t*, tick k, landmark i) of every beam crossing in the run."""
+    """Instants (t*, tick k, landmark i) the sensor could detect a landmark, before the
+    visibility test: every beam crossing of a laser, every landmark at every frame of a camera."""
+    if scenario.sensor_type == "camera":
+        return _frames(times, len(landmarks), scenario.sensor_rate)
     beam_rate = 2 * np.pi * scenario.sensor_rate
-    poses = trajectory.pose(times)
+    poses = sensor_poses(trajectory, times, scenario.mount)
     found = []
     for i, landmark in enumerate(np.asarray(landmarks)):
         bearing = bearings_from_pose(poses, landmark[None, :])[:, 0]
@@ -233,7 +351,9 @@ def detect(trajectory, times, landmarks, scenario):
         for _ in range(BISECTION_STEPS):
             mid = 0.5 * (low + high)
             above = (
-                _beam_minus_bearing(trajectory, landmark, mid, reference, scenario.sensor_initial_angle, beam_rate)
+                _beam_minus_bearing(
+                    trajectory, scenario.mount, landmark, mid, reference, scenario.sensor_initial_angle, beam_rate
+                )
                 >= target
             )
             high = np.where(above, mid, high)
@@ -242,6 +362,15 @@ def detect(trajectory, times, landmarks, scenario):
     t_star = np.concatenate([f[0] for f in found])
     order = np.argsort(t_star, kind="stable")
     return (t_star[order], np.concatenate([f[1] for f in found])[order], np.concatenate([f[2] for f in found])[order])
+
+
+def _frames(times, count, rate):
+    """A camera's frames at j / rate (j = 1, 2, ... up to the last tick), each offering every
+    landmark at the same instant, in index order; tick k with times[k] < t <= times[k + 1]."""
+    frame_times = np.arange(1, int(np.floor(times[-1] * rate * (1 + 1e-12))) + 1) / rate
+    frame_times = frame_times[frame_times <= times[-1]]
+    ticks = np.clip(np.searchsorted(times, frame_times, side="left") - 1, 0, len(times) - 2)
+    return np.repeat(frame_times, count), np.repeat(ticks, count), np.tile(np.arange(count), len(frame_times))
 
 
 def run_ticks(duration, rate, what="duration"):
@@ -282,9 +411,8 @@ def simulate_run(scenario, run_index, duration=None):
 
     landmarks = np.array(scenario.landmarks)
     t_star, ticks, which = detect(trajectory, times, landmarks, scenario)
-    detected_poses = trajectory.pose(t_star).reshape(-1, 3)
-    distance = np.linalg.norm(landmarks[which] - detected_poses[:, :2], axis=1)
-    keep = distance <= scenario.sensor_range
+    detected_poses = sensor_poses(trajectory, t_star, scenario.mount).reshape(-1, 3)
+    keep = visible(detected_poses, landmarks, scenario)[np.arange(len(which)), which]
     t_star, ticks, which, detected_poses = t_star[keep], ticks[keep], which[keep], detected_poses[keep]
     true_bearings = bearings_from_pose(detected_poses, landmarks)[np.arange(len(which)), which]
     measured_bearings = wrap_angle(true_bearings + rng.normal(0.0, scenario.sensor_sigma, len(which)))

@@ -194,7 +194,7 @@ def test_simulate_refuses_an_unwritable_output_before_any_work(tmp_path):
         (
             {"positions = [[0.0, 4.0], [-3.5, -2.0], [3.5, -2.0]]": "positions = [[0.0, 4.0], [-3.5, -2.0]]"},
             "",
-            r"\[landmarks\] positions: expected three points",
+            r"\[landmarks\] positions: expected at least three points",
         ),
         (
             {"gate_probability = 0.999": "gate_probability = 1.5"},
