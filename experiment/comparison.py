@@ -24,7 +24,7 @@ from ..runtime.consistency import nees_bounds
 from ..runtime.filters import AngularStateEKF, PoseEKF, SingularGeometryError
 from ..runtime.triangulation import pose_covariance, triangulate, wrap_angle
 from . import parallel
-from .simulator import simulate_run
+from .simulator import Trajectory, sensor_poses, simulate_run, visible
 
 METHODS = ("naive", "pose_ekf", "angular_ekf", "dead_reckoning")
 
@@ -40,7 +40,14 @@ class MethodTrack:
 def _filter_track(cls, scenario, run, updates=True):
     landmarks = np.array(scenario.landmarks)
     p0 = np.diag(np.square(scenario.initial_sigma))
-    ekf = cls(landmarks, run.initial_pose, p0, scenario.sensor_sigma, gate_probability=scenario.gate_probability)
+    ekf = cls(
+        landmarks,
+        run.initial_pose,
+        p0,
+        scenario.sensor_sigma,
+        mount=scenario.mount,
+        gate_probability=scenario.gate_probability,
+    )
     steps = len(run.deltas)
     poses = np.full((steps + 1, 3), np.nan)
     covariances = np.full((steps + 1, 3, 3), np.nan)
@@ -53,7 +60,8 @@ def _filter_track(cls, scenario, run, updates=True):
             twist = se2.log(delta)
             done = 0.0
             for m in range(by_tick[k], by_tick[k + 1]) if updates else ():
-                s = (run.detection_times[m] - run.times[k]) / dt
+                # in [done, 1]: a camera frame on a tick time may land an ulp past it
+                s = min(max((run.detection_times[m] - run.times[k]) / dt, done), 1.0)
                 ekf.predict(se2.exp((s - done) * twist), (s - done) * sigma)
                 ekf.update(int(run.detection_landmarks[m]), run.detection_bearings[m])
                 done = s
@@ -90,6 +98,30 @@ def run_methods(scenario, run):
     }
 
 
+def visible_sets(scenario, times):
+    """(K + 1, n) bool: the landmarks the sensor can detect from its true pose at each tick
+    time (range, field of view, occlusion; simulator.visible). The truth is the same in
+    every run of a scenario, so this is too."""
+    poses = sensor_poses(Trajectory(scenario.trajectory), times, scenario.mount)
+    return visible(poses, np.array(scenario.landmarks), scenario)
+
+
+def scenario_counts(scenario, times, detections):
+    """Counts for summary.json: detections per run, how often the visible set changes
+    between consecutive ticks, the fewest landmarks visible at a tick and the ticks with at
+    most two visible."""
+    sets = visible_sets(scenario, times)
+    count = sets.sum(axis=1)
+    return {
+        "landmarks": len(scenario.landmarks),
+        "detections_per_run": float(np.mean(detections)),
+        "visible_set_changes": int((sets[1:] != sets[:-1]).any(axis=1).sum()),
+        "fewest_visible": int(count.min()),
+        "ticks_with_at_most_two_visible": int((count <= 2).sum()),
+        "ticks": len(times) - 1,
+    }
+
+
 @dataclasses.dataclass
 class ExperimentResult:
     scenario: object
@@ -100,6 +132,11 @@ class ExperimentResult:
     nees: dict  # method -> (runs, K + 1)
     tracks: dict  # method -> MethodTrack of run 0 (for the trajectory figure)
     warmup: int  # first scored tick
+    detections: list = dataclasses.field(default_factory=list)  # per run, how many
+
+    def counts(self):
+        """scenario_counts of this experiment (detections, changes of the visible set, ...)."""
+        return scenario_counts(self.scenario, self.times, self.detections)
 
     def metrics(self):
         """Per method: position RMSE and max (m), heading RMSE (rad), mean NEES, lost runs."""
@@ -129,8 +166,8 @@ def _nees(error, covariance):
 
 
 def _one_run(scenario, index):
-    """Simulate run ``index`` and score the four methods: (times, truth, errors, NEES, tracks),
-    the tracks for run 0 only (the trajectory figure). A function of (scenario, index)
+    """Simulate run ``index`` and score the four methods: (times, truth, errors, NEES, tracks,
+    detections), the tracks for run 0 only (the trajectory figure). A function of (scenario, index)
     alone, so a worker process gives the same bits."""
     run = simulate_run(scenario, index)
     result = run_methods(scenario, run)
@@ -140,7 +177,7 @@ def _one_run(scenario, index):
         error[:, 2] = wrap_angle(error[:, 2])
         errors[method] = error
         nees[method] = _nees(error, track.covariances)
-    return run.times, run.true_poses, errors, nees, result if index == 0 else None
+    return run.times, run.true_poses, errors, nees, result if index == 0 else None, len(run.detection_times)
 
 
 def worker_pool(jobs):
@@ -180,9 +217,12 @@ def run_experiment(scenario, runs, progress=None, jobs=1, pool=None):
             return run_experiment(scenario, runs, progress, pool=own)
     errors = {m: [] for m in METHODS}
     nees = {m: [] for m in METHODS}
-    truths, tracks, times = [], None, None
-    for run_times, true_poses, run_errors, run_nees, result in _results_in_order(scenario, runs, progress, pool):
+    truths, tracks, times, detections = [], None, None, []
+    for run_times, true_poses, run_errors, run_nees, result, detected in _results_in_order(
+        scenario, runs, progress, pool
+    ):
         times = run_times
+        detections.append(detected)
         truths.append(true_poses)
         if tracks is None:
             tracks = result
@@ -200,6 +240,7 @@ def run_experiment(scenario, runs, progress=None, jobs=1, pool=None):
         {m: np.array(v) for m, v in nees.items()},
         tracks,
         warmup,
+        detections,
     )
 
 
