@@ -73,18 +73,26 @@ def _filter_track(cls, scenario, run, updates=True):
 
 
 def _naive_track(scenario, run):
-    """Triangulate the latest bearing of each landmark, whenever all three have been seen."""
+    """Triangulate the latest bearing of each landmark (NaN for a landmark not seen yet),
+    whenever at least three have been seen: runtime.triangulate over n landmarks (the
+    maximum-likelihood pose for more than three), through the mount to the robot."""
     landmarks = np.array(scenario.landmarks)
+    count = len(landmarks)
     steps = len(run.deltas)
-    latest = np.full(3, np.nan)
-    bearings = np.full((steps + 1, 3), np.nan)
+    latest = np.full(count, np.nan)
+    bearings = np.full((steps + 1, count), np.nan)
     by_tick = np.searchsorted(run.detection_ticks, np.arange(steps + 1))
     for k in range(steps):
         for m in range(by_tick[k], by_tick[k + 1]):
             latest[run.detection_landmarks[m]] = run.detection_bearings[m]
         bearings[k + 1] = latest
-    poses = triangulate(bearings, landmarks)
-    covariances = pose_covariance(np.where(np.isnan(bearings), 0.0, bearings), landmarks, scenario.sensor_sigma)
+    if count == 3 and tuple(scenario.mount) == (0.0, 0.0, 0.0):  # the paper's case, as before issue 12
+        poses = triangulate(bearings, landmarks)
+        covariances = pose_covariance(np.where(np.isnan(bearings), 0.0, bearings), landmarks, scenario.sensor_sigma)
+    else:
+        sigma, mount = scenario.sensor_sigma, scenario.mount
+        poses = triangulate(bearings, landmarks, sigma=sigma, mount=mount)
+        covariances = pose_covariance(bearings, landmarks, sigma, mount=mount)
     covariances[np.isnan(poses[:, 0])] = np.nan
     return MethodTrack(poses, covariances)
 
