@@ -81,6 +81,9 @@ def test_a_nearer_reflector_hides_the_line_of_sight_it_crosses(radius):
     # the farther one never hides the nearer; one behind the sensor hides nothing
     seen = _visible(scenario, pose, [(5.0, 0.0), (2.0, 0.0), (-1.0, 0.0)])
     assert seen.tolist() == [False, True, True]
+    # a reflector whose disc holds the sensor (a pillar it touches) is not taken to hide anything
+    seen = _visible(scenario, pose, [(radius * 0.9, 0.0), (4.0, 0.0), (-3.0, 1.0)])
+    assert seen.tolist() == [True, True, True]
     # no occlusion with reflector_radius = 0
     assert _visible(_sensor_case(), pose, [(2.0, 0.0), (5.0, 0.0), (-3.0, 1.0)]).all()
 
