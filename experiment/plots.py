@@ -51,12 +51,29 @@ def trajectories(result, path):
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
     axes[0].scatter(*landmarks.T, marker="*", s=250, color="gold", edgecolor="black", zorder=5, label="landmarks")
+    _keep_to_the_scene(axes[0], np.concatenate([truth[:, :2], landmarks]), result.tracks.values())
     axes[0].set_title(f"{result.scenario.name}: run 0 at {result.scenario.trajectory['speed']:g} m/s")
     axes[0].legend(loc="best", fontsize=8)
     axes[1].set_xlim(middle[0] - 0.05, middle[0] + 0.05)
     axes[1].set_ylim(middle[1] - 0.05, middle[1] + 0.05)
     axes[1].set_title("10 cm window at the middle of the run")
     return _save(fig, path)
+
+
+def _keep_to_the_scene(ax, scene, tracks, margin=0.1):
+    """Limit the axes to the truth and the landmarks (plus a margin) when an estimate
+    leaves them (naive triangulation of stale bearings can land kilometres away); the
+    axes are left alone otherwise."""
+    low, high = scene.min(axis=0), scene.max(axis=0)
+    pad = margin * max(float((high - low).max()), 1.0)
+    low, high = low - pad, high + pad
+    for track in tracks:
+        points = track.poses[:, :2]
+        points = points[np.isfinite(points).all(axis=1)]
+        if len(points) and ((points < low).any() or (points > high).any()):
+            ax.set_xlim(low[0], high[0])
+            ax.set_ylim(low[1], high[1])
+            return
 
 
 def position_error(result, path):
