@@ -1,16 +1,22 @@
 """The paper's comparison: four estimators on the same simulated runs.
 
-* ``naive``: triangulation of the latest bearing of each landmark. While the robot moves
-  those bearings belong to different poses, so the result is inconsistent (the point of
-  the paper).
+* ``naive``: triangulation of the latest bearing of each landmark (runtime.triangulate
+  over the n landmarks, NaN for one not seen yet, through the sensor mount). While the
+  robot moves those bearings belong to different poses, so the result is inconsistent
+  (the point of the paper); over many landmarks of which only a few are in view, the
+  stale bearings of the others make it far worse.
 * ``pose_ekf``: the standard EKF on (x, y, ψ).
 * ``angular_ekf``: the angular-state EKF (the paper's method).
 * ``dead_reckoning``: odometry alone, from the same initial estimate.
 
-A detection at t* inside an odometry tick splits that tick's displacement Δ at the
-fraction s of the interval: the filters predict with exp(s·log Δ) (the constant-twist
-share) and covariance s·Σ_Δ, fuse the bearing, and predict the rest. Every estimate is
-scored at the tick times, after a warm-up of one laser revolution (all landmarks seen).
+Both filters get the scenario's mount (bearings in the sensor frame, odometry of the
+robot's centre). A detection at t* inside an odometry tick splits that tick's
+displacement Δ at the fraction s of the interval: the filters predict with exp(s·log Δ)
+(the constant-twist share) and covariance s·Σ_Δ, fuse the bearing, and predict the rest
+(a camera frame's detections share one t*: fused one after another). Every estimate is
+scored at the tick times, after a warm-up of one laser revolution or camera frame.
+``ExperimentResult.counts()`` gives the scenario's detections and how often the visible set
+changes (``scenario_counts``).
 """
 
 import concurrent.futures

@@ -1,8 +1,10 @@
 """Simulation of a three-omniwheel or a differential-drive robot with wheel encoders and a
-rotating laser.
+rotating laser or a camera, among any number n >= 3 of landmarks.
 
 Truth: a trajectory gives the pose at any time (line, circle, figure-eight, waypoints; the
-heading faces the motion or stays fixed). Odometry: at every tick the true displacement
+heading faces the motion or stays fixed). Waypoints with ``corner_radius`` > 0 are joined
+by lines and tangent arcs of that radius, by arc length (a differential drive can follow
+them); with 0 the polyline has sharp corners. Odometry: at every tick the true displacement
 since the last tick is turned into the wheel increments of the constant twist that
 produces it (SE(2) log, inverse kinematics with each wheel's *true* radius), encoder noise
 of variance k·|Δφ| + floor is added, and the odometry model with the *nominal* radius
@@ -10,11 +12,23 @@ turns them back into (Δ, Σ_Δ): a systematic error from a wrong radius and a r
 A differential drive ([robot] drive = "differential", heading "tangent") has two wheels
 (left, right) on an axle of track_width; its wheels follow the log's forward speed and
 yaw rate, and a sideways component of the true displacement (zero on lines and circles,
-of order dt³ on a figure-eight, a jump at a waypoint's corner) is unmodelled slip.
-Laser: the beam turns counter-clockwise at ``sensor_rate`` revolutions per second; a
-landmark is detected at the instant t* when the beam angle in the robot frame equals the
-landmark's true bearing at t* (solved by bisection between ticks, not snapped to a tick),
-if it is within range; the measured bearing is that bearing plus Gaussian noise.
+of order dt³ on a figure-eight, a jump at a sharp waypoint corner, small where a line
+meets an arc) is unmodelled slip.
+
+Sensor: it sits at the mount m = (x, y, yaw), its pose in the robot frame, so its true
+pose is s = p ⊕ m, and a bearing is measured in the sensor frame from the sensor's
+position: θi = atan2(yi − sy, xi − sx) − sψ (the robot's pose itself at the default zero
+mount). Laser ([sensor] type = "laser"): the beam turns counter-clockwise in the sensor
+frame at ``sensor_rate`` revolutions per second; a landmark is detected at the instant t*
+when the beam angle equals its true bearing at t* (solved by bisection between ticks, not
+snapped to a tick). Camera (type = "camera"): frames at t = j / rate (j = 1, 2, ...), each
+giving every visible landmark at the frame's instant, in index order. A candidate
+detection is kept when the landmark is visible at that instant (``visible``): within
+[range_min, range], within the field of view (|θ| <= field_of_view / 2) and not occluded
+by a nearer reflector of reflector_radius. The measured bearing is the true one plus
+Gaussian noise, drawn for the kept detections only: with the default keys (all round, no
+range limit that cuts, no occlusion on the paper's layout) the random streams, and so
+every number of the default scenario, are as before the keys existed.
 
 Time: there is no log reader. The simulator's only time inputs are the run duration
 (positive and finite, at most MAX_TICKS odometry ticks) and, for runs built or edited by
