@@ -5,7 +5,24 @@ key, a wrong type, a negative rate, a file that is not UTF-8 TOML, a run too lon
 in memory, ...) raises ScenarioError with one line naming the file, the key and what was
 expected (keys and values are shown escaped, long values cut, so the line stays one).
 ``default_scenario()`` is the paper's setting,
-embedded in the package (experiment/scenarios/default.toml).
+embedded in the package (experiment/scenarios/default.toml); ``embedded_scenario(name)``
+reads any of EMBEDDED (default, differential, warehouse, camera).
+
+[landmarks] positions: at least three distinct points. [sensor] keys beyond rate and
+sigma, each with a default that keeps the paper's laser:
+
+* ``type``: "laser" (a beam turning at ``rate`` revolutions per second) or "camera"
+  (frames at ``rate`` per second, each seeing every visible landmark at once); "laser".
+* ``mount``: [x, y, yaw], the sensor's pose in the robot frame (m, m, rad, |yaw| <= π);
+  [0, 0, 0].
+* ``field_of_view``: rad in (0, 2π], a sector centred on the sensor's x axis; 2π.
+* ``range``: the maximum distance (m), or [min, max]; no limit (1e9), min 0.
+* ``reflector_radius``: m, the disc of a reflector (or the pillar it is on) that hides
+  the reflectors behind it (simulator.visible); 0.04, 0 for no occlusion.
+* ``initial_angle``: the beam's angle at t = 0, laser only; 0.
+
+[trajectory] ``corner_radius`` (waypoints only, m): arcs of that radius round the corners;
+0, sharp corners.
 """
 
 import dataclasses
