@@ -300,7 +300,7 @@ def parse_scenario(data, source):
     range_min, sensor_range = _sensor_range(sensor)
     if sensor_type == "camera" and "initial_angle" in sensor.data:
         raise ScenarioError(
-            f'{sensor.where("initial_angle")}: only for type = "laser" (a camera has no beam); remove it'
+            f'{sensor.where("initial_angle")}: expected no initial_angle for type = "camera" (a camera has no beam)'
         )
     initial_angle = float(_number(sensor.where("initial_angle"), sensor.get("initial_angle", 0.0)))
     mount = _vector(sensor.where("mount"), sensor.get("mount", [0.0, 0.0, 0.0]), 3)

@@ -315,7 +315,7 @@ def _write(tmp_path, name, replace):
         (
             "camera",
             {"rate = 5.0 ": "rate = 5.0\ninitial_angle = 0.1 "},
-            r'\[sensor\] initial_angle: only for type = "laser"',
+            r'\[sensor\] initial_angle: expected no initial_angle for type = "camera"',
         ),
         ("camera", {"reflector_radius = 0.05": "reflector_radius = 0.05\nfov = 1.0"}, r"\[sensor\] fov: unknown key"),
         (
