@@ -152,6 +152,11 @@ def test_mounted_laser_detects_in_the_sensor_frame_from_the_sensor_position(moun
     expected = bearings_from_pose(sensor, np.array(scenario.landmarks))
     expected = expected[np.arange(len(run.detection_times)), run.detection_landmarks]
     assert np.abs(wrap_angle(run.true_detection_bearings - expected)).max() <= 1e-12
+    # the same through the runtime's own mount argument, from the robot's pose
+    robot_pose = simulator.Trajectory(scenario.trajectory).pose(run.detection_times)
+    mounted = bearings_from_pose(robot_pose, np.array(scenario.landmarks), mount=mount)
+    mounted = mounted[np.arange(len(run.detection_times)), run.detection_landmarks]
+    assert np.abs(wrap_angle(run.true_detection_bearings - mounted)).max() <= 1e-12
     # the beam turns in the sensor frame: at t* its angle is the bearing from the sensor
     beam = scenario.sensor_initial_angle + 2 * np.pi * scenario.sensor_rate * run.detection_times
     assert np.abs(wrap_angle(beam - expected)).max() < 1e-9
