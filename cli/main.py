@@ -146,10 +146,15 @@ def _table(metrics):
 
 def cmd_simulate(args):
     from ..experiment import comparison, parallel, plots
-    from ..experiment.scenario import ScenarioError, default_scenario, load_scenario
+    from ..experiment.scenario import EMBEDDED, ScenarioError, default_scenario, embedded_scenario, load_scenario
 
     try:
-        scenario = load_scenario(args.scenario) if args.scenario else default_scenario()
+        if not args.scenario:
+            scenario = default_scenario()
+        elif args.scenario in EMBEDDED and not Path(args.scenario).exists():
+            scenario = embedded_scenario(args.scenario)
+        else:
+            scenario = load_scenario(args.scenario)
     except ScenarioError as error:
         print(f"anglestate simulate: {error}", file=sys.stderr)
         return 2
@@ -172,12 +177,18 @@ def cmd_simulate(args):
     metrics = base.metrics()
     print(f"{scenario.name}: {args.runs} runs at {base_speed:g} m/s ({scenario.source})")
     print(_table(metrics))
+    counts = base.counts()
+    print(
+        f"{counts['landmarks']} landmarks; the visible set changes {counts['visible_set_changes']} times over "
+        f"{counts['ticks']} ticks, {counts['ticks_with_at_most_two_visible']} of them with at most two in view"
+    )
     summary = {
         "scenario": scenario.name,
         "runs": args.runs,
         "speed_mps": base_speed,
         "source": str(scenario.source),
         "methods": metrics,
+        "counts": counts,
     }
     files = [
         plots.trajectories(base, folder / "trajectories.png"),
@@ -264,7 +275,12 @@ def build_parser():
         "compare naive triangulation, the pose EKF, the angular-state EKF and dead reckoning on "
         "simulated runs; print a table, write summary.json and figures",
     )
-    sim.add_argument("scenario", nargs="?", help="scenario TOML file (default: the paper's setting)")
+    sim.add_argument(
+        "scenario",
+        nargs="?",
+        help="an embedded scenario (default, differential, warehouse, camera) or a scenario TOML file "
+        "(default: the paper's setting)",
+    )
     sim.add_argument("--runs", type=_positive_int, default=20, help="Monte Carlo runs (default 20)")
     sim.add_argument(
         "--output",

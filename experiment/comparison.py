@@ -1,10 +1,9 @@
 """The paper's comparison: four estimators on the same simulated runs.
 
-* ``naive``: triangulation of the latest bearing of each landmark (runtime.triangulate
-  over the n landmarks, NaN for one not seen yet, through the sensor mount). While the
-  robot moves those bearings belong to different poses, so the result is inconsistent
-  (the point of the paper); over many landmarks of which only a few are in view, the
-  stale bearings of the others make it far worse.
+* ``naive``: triangulation of the latest bearing of each landmark seen within the last
+  1.5 sensor periods (runtime.triangulate over the n landmarks, NaN for the others,
+  through the sensor mount). While the robot moves those bearings belong to different
+  poses, so the result is inconsistent (the point of the paper).
 * ``pose_ekf``: the standard EKF on (x, y, ψ).
 * ``angular_ekf``: the angular-state EKF (the paper's method).
 * ``dead_reckoning``: odometry alone, from the same initial estimate.
@@ -78,20 +77,31 @@ def _filter_track(cls, scenario, run, updates=True):
     return MethodTrack(poses, covariances)
 
 
+NAIVE_MAX_AGE = 1.5
+"""Naive triangulation uses a landmark's latest bearing while it is at most this many sensor
+periods (laser revolutions or camera frames) old: one period with slack for the robot's
+own turning, so that a landmark that left the view is dropped rather than triangulated
+from where the robot was seconds ago."""
+
+
 def _naive_track(scenario, run):
-    """Triangulate the latest bearing of each landmark (NaN for a landmark not seen yet),
-    whenever at least three have been seen: runtime.triangulate over n landmarks (the
-    maximum-likelihood pose for more than three), through the mount to the robot."""
+    """Triangulate the latest bearing of each landmark, while it is at most NAIVE_MAX_AGE
+    sensor periods old (NaN otherwise, and for a landmark not seen yet), whenever at least
+    three are left: runtime.triangulate over n landmarks (the maximum-likelihood pose for
+    more than three), through the mount to the robot."""
     landmarks = np.array(scenario.landmarks)
     count = len(landmarks)
     steps = len(run.deltas)
     latest = np.full(count, np.nan)
+    seen = np.full(count, -np.inf)
+    max_age = NAIVE_MAX_AGE / scenario.sensor_rate
     bearings = np.full((steps + 1, count), np.nan)
     by_tick = np.searchsorted(run.detection_ticks, np.arange(steps + 1))
     for k in range(steps):
         for m in range(by_tick[k], by_tick[k + 1]):
             latest[run.detection_landmarks[m]] = run.detection_bearings[m]
-        bearings[k + 1] = latest
+            seen[run.detection_landmarks[m]] = run.detection_times[m]
+        bearings[k + 1] = np.where(run.times[k + 1] - seen <= max_age, latest, np.nan)
     if count == 3 and tuple(scenario.mount) == (0.0, 0.0, 0.0):  # the paper's case, as before issue 12
         poses = triangulate(bearings, landmarks)
         covariances = pose_covariance(np.where(np.isnan(bearings), 0.0, bearings), landmarks, scenario.sensor_sigma)
