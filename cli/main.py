@@ -132,14 +132,31 @@ _positive_int = _integer(1, "a positive integer")
 
 
 def _table(metrics):
+    """The comparison table: one row per method, then the bound (pcrlb) when there is one,
+    with each method's RMSEs over the bound's (``/bound``) and the fraction of scored ticks
+    with the run-averaged NEES inside its 95 % band (``in band``)."""
+    bound = "pcrlb" in metrics
     header = (
-        f"{'method':<16}{'pos RMSE (mm)':>15}{'pos max (mm)':>14}{'head RMSE (mrad)':>18}{'NEES mean':>11}{'lost':>6}"
+        f"{'method':<16}{'pos RMSE (mm)':>15}{'pos max (mm)':>14}{'head RMSE (mrad)':>18}{'NEES mean':>11}"
+        f"{'in band':>9}{'lost':>6}" + (f"{'pos/bound':>11}{'head/bound':>12}" if bound else "")
     )
     rows = [header, "-" * len(header)]
     for method, m in metrics.items():
-        rows.append(
+        if method == "pcrlb":
+            continue
+        row = (
             f"{method:<16}{m['position_rmse_m'] * 1e3:>15.3f}{m['position_max_m'] * 1e3:>14.3f}"
-            f"{m['heading_rmse_rad'] * 1e3:>18.3f}{m['nees_mean']:>11.3g}{m['lost_runs']:>6d}"
+            f"{m['heading_rmse_rad'] * 1e3:>18.3f}{m['nees_mean']:>11.3g}{m['nees_inside_band']:>9.2f}"
+            f"{m['lost_runs']:>6d}"
+        )
+        if bound:
+            row += f"{m['position_rmse_over_pcrlb']:>11.3f}{m['heading_rmse_over_pcrlb']:>12.3f}"
+        rows.append(row)
+    if bound:
+        m = metrics["pcrlb"]
+        rows.append(
+            f"{'pcrlb':<16}{m['position_rmse_m'] * 1e3:>15.3f}{'':>14}{m['heading_rmse_rad'] * 1e3:>18.3f}"
+            f"{'':>11}{'':>9}{'':>6}{1.0:>11.3f}{1.0:>12.3f}"
         )
     return "\n".join(rows)
 
@@ -171,12 +188,16 @@ def cmd_simulate(args):
         for speed in dict.fromkeys([base_speed] + (args.speeds or [])):
             label = f"{scenario.name} at {speed:g} m/s"
             results[speed] = comparison.run_experiment(
-                scenario.with_speed(speed), args.runs, progress and progress(label), pool=pool
+                scenario.with_speed(speed), args.runs, progress and progress(label), pool=pool, peers=not args.no_peers
             )
     base = results[base_speed]
     metrics = base.metrics()
     print(f"{scenario.name}: {args.runs} runs at {base_speed:g} m/s ({scenario.source})")
     print(_table(metrics))
+    print(
+        "pcrlb: the posterior Cramer-Rao bound along the truth with the simulator's odometry and bearing noise "
+        "(not its wheel-radius error, which no bound covers); in band: NEES averaged over the runs inside its 95 % band"
+    )
     counts = base.counts()
     print(
         f"{counts['landmarks']} landmarks; the visible set changes {counts['visible_set_changes']} times over "
@@ -189,6 +210,8 @@ def cmd_simulate(args):
         "source": str(scenario.source),
         "methods": metrics,
         "counts": counts,
+        "nees_band_95": list(comparison.nees_band(args.runs)),
+        "peers": not args.no_peers,
     }
     files = [
         plots.trajectories(base, folder / "trajectories.png"),
@@ -271,14 +294,16 @@ def build_parser():
     sim = _command(
         sub,
         "simulate",
-        "compare the four estimators on seeded Monte Carlo runs",
-        "compare naive triangulation, the pose EKF, the angular-state EKF and dead reckoning on "
-        "simulated runs; print a table, write summary.json and figures",
+        "the estimators beside their lower bound on Monte Carlo runs",
+        "compare naive triangulation, the pose EKF, the angular-state EKF, an iterated EKF, a UKF and "
+        "dead reckoning on simulated runs against the posterior Cramer-Rao bound; print a table, write "
+        "summary.json and figures",
     )
     sim.add_argument(
         "scenario",
         nargs="?",
-        help="an embedded scenario (default, differential, warehouse, camera) or a scenario TOML file "
+        help="an embedded scenario (default, differential, warehouse, camera, bad-start, fast, fast-4hz, "
+        "noisy-bearings) or a scenario TOML file "
         "(default: the paper's setting)",
     )
     sim.add_argument("--runs", type=_positive_int, default=20, help="Monte Carlo runs (default 20)")
@@ -299,6 +324,11 @@ def build_parser():
         help="processes for the Monte Carlo runs (default: all cores); the results do not depend on it",
     )
     sim.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    sim.add_argument(
+        "--no-peers",
+        action="store_true",
+        help="leave out the peers (iterated EKF and UKF on the pose, rows iekf and ukf): about half the time",
+    )
     sim.set_defaults(func=cmd_simulate)
     gen = _command(sub, "generate", "regenerate generated/ from the sympy models in derive/")
     gen.add_argument(

@@ -28,10 +28,14 @@ from ..runtime import se2
 from ..runtime.consistency import nees_bounds
 from ..runtime.filters import AngularStateEKF, PoseEKF, SingularGeometryError
 from ..runtime.triangulation import pose_covariance, triangulate, wrap_angle
-from . import parallel
+from . import parallel, pcrlb
+from .peers import IteratedPoseEKF, PoseUKF
 from .simulator import Trajectory, sensor_poses, simulate_run, visible
 
-METHODS = ("naive", "pose_ekf", "angular_ekf", "dead_reckoning")
+METHODS = ("naive", "pose_ekf", "angular_ekf", "iekf", "ukf", "dead_reckoning")
+BASE_METHODS = ("naive", "pose_ekf", "angular_ekf", "dead_reckoning")
+PEERS = ("iekf", "ukf")
+"""The peers (experiment/peers.py): run unless run_experiment(..., peers=False)."""
 
 
 @dataclasses.dataclass
@@ -72,8 +76,8 @@ def _filter_track(cls, scenario, run, updates=True):
                 done = s
             ekf.predict(se2.exp((1.0 - done) * twist) if done else delta, (1.0 - done) * sigma)
             poses[k + 1], covariances[k + 1] = ekf.pose_and_covariance()
-    except SingularGeometryError:
-        pass  # the rest of the run stays NaN: counted as lost
+    except (SingularGeometryError, np.linalg.LinAlgError):
+        pass  # the rest of the run stays NaN: counted as lost (LinAlgError: a UKF's P lost definiteness)
     return MethodTrack(poses, covariances)
 
 
@@ -113,13 +117,18 @@ def _naive_track(scenario, run):
     return MethodTrack(poses, covariances)
 
 
-def run_methods(scenario, run):
-    return {
+def run_methods(scenario, run, peers=True):
+    """{method: MethodTrack} of one run: METHODS, or BASE_METHODS without the peers."""
+    tracks = {
         "naive": _naive_track(scenario, run),
         "pose_ekf": _filter_track(PoseEKF, scenario, run),
         "angular_ekf": _filter_track(AngularStateEKF, scenario, run),
-        "dead_reckoning": _filter_track(PoseEKF, scenario, run, updates=False),
     }
+    if peers:
+        tracks["iekf"] = _filter_track(IteratedPoseEKF, scenario, run)
+        tracks["ukf"] = _filter_track(PoseUKF, scenario, run)
+    tracks["dead_reckoning"] = _filter_track(PoseEKF, scenario, run, updates=False)
+    return tracks
 
 
 def visible_sets(scenario, times):
@@ -157,15 +166,34 @@ class ExperimentResult:
     tracks: dict  # method -> MethodTrack of run 0 (for the trajectory figure)
     warmup: int  # first scored tick
     detections: list = dataclasses.field(default_factory=list)  # per run, how many
+    bound: np.ndarray | None = None  # (K + 1, 3, 3) the PCRLB covariance at the tick times (pcrlb.py)
 
     def counts(self):
         """scenario_counts of this experiment (detections, changes of the visible set, ...)."""
         return scenario_counts(self.scenario, self.times, self.detections)
 
+    def methods(self):
+        """The methods that were run, in METHODS order."""
+        return [m for m in METHODS if m in self.errors]
+
+    def nees_inside(self, method, probability=0.95):
+        """Fraction of the scored ticks at which the NEES averaged over the runs lies inside
+        the ``probability`` band of a consistent filter (nees_band); a tick where a run has
+        no estimate (NaN) counts as outside."""
+        average = np.mean(self.nees[method][:, self.warmup :], axis=0)
+        low, high = nees_band(self.runs, probability)
+        with np.errstate(invalid="ignore"):
+            return float(np.mean((average >= low) & (average <= high)))
+
     def metrics(self):
-        """Per method: position RMSE and max (m), heading RMSE (rad), mean NEES, lost runs."""
+        """Per method: position RMSE and max (m), heading RMSE (rad), mean NEES, lost runs,
+        the fraction of scored ticks with the run-averaged NEES inside its 95 % band
+        (``nees_inside_band``) and, with the bound, each RMSE over the bound's
+        (``position_rmse_over_pcrlb``, ``heading_rmse_over_pcrlb``); then the row ``pcrlb``:
+        the bound's position and heading RMSE (pcrlb.bound_metrics)."""
         table = {}
-        for method in METHODS:
+        bound = None if self.bound is None else pcrlb.bound_metrics(self.bound, self.warmup)
+        for method in self.methods():
             error = self.errors[method][:, self.warmup :]
             position = np.hypot(error[..., 0], error[..., 1])
             lost = int(np.isnan(position).any(axis=1).sum())
@@ -175,7 +203,14 @@ class ExperimentResult:
                 "heading_rmse_rad": float(np.sqrt(np.nanmean(error[..., 2] ** 2))),
                 "nees_mean": float(np.nanmean(self.nees[method][:, self.warmup :])),
                 "lost_runs": lost,
+                "nees_inside_band": self.nees_inside(method),
             }
+            if bound is not None:
+                row = table[method]
+                row["position_rmse_over_pcrlb"] = row["position_rmse_m"] / bound["position_rmse_m"]
+                row["heading_rmse_over_pcrlb"] = row["heading_rmse_rad"] / bound["heading_rmse_rad"]
+        if bound is not None:
+            table["pcrlb"] = bound
         return table
 
 
@@ -189,12 +224,12 @@ def _nees(error, covariance):
     return out
 
 
-def _one_run(scenario, index):
-    """Simulate run ``index`` and score the four methods: (times, truth, errors, NEES, tracks,
+def _one_run(scenario, index, peers=True):
+    """Simulate run ``index`` and score the methods: (times, truth, errors, NEES, tracks,
     detections), the tracks for run 0 only (the trajectory figure). A function of (scenario, index)
     alone, so a worker process gives the same bits."""
     run = simulate_run(scenario, index)
-    result = run_methods(scenario, run)
+    result = run_methods(scenario, run, peers)
     errors, nees = {}, {}
     for method, track in result.items():
         error = track.poses - run.true_poses
@@ -210,15 +245,15 @@ def worker_pool(jobs):
     return parallel.pool(jobs)
 
 
-def _results_in_order(scenario, runs, progress, pool):
+def _results_in_order(scenario, runs, progress, pool, peers=True):
     """Yield _one_run(scenario, i) for i in range(runs), in order; progress(done, runs) as runs finish."""
     if pool is None:
         for index in range(runs):
-            yield _one_run(scenario, index)
+            yield _one_run(scenario, index, peers)
             if progress:
                 progress(index + 1, runs)
         return
-    futures = [pool.submit(_one_run, scenario, index) for index in range(runs)]
+    futures = [pool.submit(_one_run, scenario, index, peers) for index in range(runs)]
     try:
         if progress:
             for done, _ in enumerate(concurrent.futures.as_completed(futures), 1):
@@ -230,31 +265,39 @@ def _results_in_order(scenario, runs, progress, pool):
             future.cancel()
 
 
-def run_experiment(scenario, runs, progress=None, jobs=1, pool=None):
+def run_experiment(scenario, runs, progress=None, jobs=1, pool=None, peers=True, bound=True):
     """Monte Carlo over ``runs`` seeds of the scenario; ``progress(i, runs)`` after each.
 
     ``jobs`` > 1 spreads the runs over that many processes (``pool``: an executor from
     worker_pool to reuse instead). Each run depends on its seed alone and the results are
-    gathered in run order, so they are the same, bit for bit, whatever the number of jobs."""
+    gathered in run order, so they are the same, bit for bit, whatever the number of jobs.
+    ``peers``: also run the IEKF and the UKF (PEERS); ``bound``: compute the PCRLB along
+    the truth (pcrlb.scenario_bound, the same for every run), in a worker when there is a pool."""
     if pool is None and parallel.check_jobs(jobs) > 1:
         with worker_pool(max(1, min(jobs, runs))) as own:
-            return run_experiment(scenario, runs, progress, pool=own)
-    errors = {m: [] for m in METHODS}
-    nees = {m: [] for m in METHODS}
+            return run_experiment(scenario, runs, progress, pool=own, peers=peers, bound=bound)
+    methods = METHODS if peers else BASE_METHODS
+    bound_future = pool.submit(pcrlb.scenario_bound, scenario) if bound and pool is not None else None
+    errors = {m: [] for m in methods}
+    nees = {m: [] for m in methods}
     truths, tracks, times, detections = [], None, None, []
     for run_times, true_poses, run_errors, run_nees, result, detected in _results_in_order(
-        scenario, runs, progress, pool
+        scenario, runs, progress, pool, peers
     ):
         times = run_times
         detections.append(detected)
         truths.append(true_poses)
         if tracks is None:
             tracks = result
-        for method in METHODS:
+        for method in methods:
             errors[method].append(run_errors[method])
             nees[method].append(run_nees[method])
     revolution = 1.0 / scenario.sensor_rate
     warmup = int(np.ceil(revolution * scenario.odometry_rate)) + 1
+    if bound_future is not None:
+        bound_covariance = bound_future.result()
+    else:
+        bound_covariance = pcrlb.scenario_bound(scenario) if bound else None
     return ExperimentResult(
         scenario,
         runs,
@@ -265,6 +308,7 @@ def run_experiment(scenario, runs, progress=None, jobs=1, pool=None):
         tracks,
         warmup,
         detections,
+        bound_covariance,
     )
 
 

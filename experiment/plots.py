@@ -8,12 +8,16 @@ LABELS = {
     "naive": "naive triangulation",
     "pose_ekf": "pose-state EKF",
     "angular_ekf": "angular-state EKF",
+    "iekf": "iterated pose EKF",
+    "ukf": "pose UKF",
     "dead_reckoning": "dead reckoning",
 }
 STYLES = {
     "naive": ("tab:red", "-"),
     "pose_ekf": ("tab:blue", "-"),
     "angular_ekf": ("tab:green", "--"),
+    "iekf": ("tab:purple", "-."),
+    "ukf": ("tab:orange", ":"),
     "dead_reckoning": ("tab:gray", ":"),
 }
 
@@ -77,7 +81,8 @@ def _keep_to_the_scene(ax, scene, tracks, margin=0.1):
 
 
 def position_error(result, path):
-    """RMS over runs of the position error against time, per method (log scale)."""
+    """RMS over runs of the position error against time, per method (log scale), and the
+    posterior Cramér–Rao bound sqrt(trace of its position block) when the result has it."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for method, error in result.errors.items():
@@ -86,6 +91,11 @@ def position_error(result, path):
             warnings.simplefilter("ignore", RuntimeWarning)
             rms = np.sqrt(np.nanmean(error[..., 0] ** 2 + error[..., 1] ** 2, axis=0))
         ax.semilogy(result.times[result.warmup :], rms[result.warmup :], color=color, ls=style, label=LABELS[method])
+    if result.bound is not None:
+        bound = np.sqrt(result.bound[:, 0, 0] + result.bound[:, 1, 1])
+        ax.semilogy(
+            result.times[result.warmup :], bound[result.warmup :], color="black", lw=1.5, label="PCRLB (any estimator)"
+        )
     ax.set_xlabel("time (s)")
     ax.set_ylabel("position error, RMS over runs (m)")
     ax.set_title(f"position error over {result.runs} runs")
@@ -103,14 +113,19 @@ def nees(result, path, bounds):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             average = np.nanmean(values, axis=0)
+        inside = result.nees_inside(method)
         ax.semilogy(
-            result.times[result.warmup :], average[result.warmup :], color=color, ls=style, label=LABELS[method]
+            result.times[result.warmup :],
+            average[result.warmup :],
+            color=color,
+            ls=style,
+            label=f"{LABELS[method]} ({inside:.0%} of ticks in band)",
         )
     ax.axhspan(*bounds, color="tab:green", alpha=0.15, label=f"95 % band ({result.runs} runs)")
     ax.axhline(3.0, color="black", lw=0.8)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("average NEES (3 dof)")
-    ax.set_title("consistency: average NEES against its bounds")
+    ax.set_title(f"{result.scenario.name}: average NEES against its 95 % band")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     return _save(fig, path)
@@ -122,10 +137,14 @@ def speed_sweep(sweep, path):
     fig, ax = plt.subplots(figsize=(7, 4.5))
     speeds = [s for s, _ in sweep]
     for method in LABELS:
+        if method not in sweep[0][1]:
+            continue
         color, style = STYLES[method]
         ax.semilogy(
             speeds, [m[method]["position_rmse_m"] for _, m in sweep], "o", color=color, ls=style, label=LABELS[method]
         )
+    if "pcrlb" in sweep[0][1]:
+        ax.semilogy(speeds, [m["pcrlb"]["position_rmse_m"] for _, m in sweep], "s", color="black", label="PCRLB")
     ax.set_xlabel("speed (m/s)")
     ax.set_ylabel("position RMSE (m)")
     ax.set_title("position RMSE against speed")

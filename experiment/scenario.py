@@ -6,7 +6,8 @@ in memory, ...) raises ScenarioError with one line naming the file, the key and 
 expected (keys and values are shown escaped, long values cut, so the line stays one).
 ``default_scenario()`` is the paper's setting,
 embedded in the package (experiment/scenarios/default.toml); ``embedded_scenario(name)``
-reads any of EMBEDDED (default, differential, warehouse, camera).
+reads any of EMBEDDED (default, differential, warehouse, camera, bad-start, fast, fast-4hz,
+noisy-bearings).
 
 [landmarks] positions: at least three distinct points. [sensor] keys beyond rate and
 sigma, each with a default that keeps the paper's laser:
@@ -39,8 +40,10 @@ TRAJECTORIES = ("line", "circle", "figure_eight", "waypoints")
 DRIVES = ("omniwheel", "differential")
 HEADINGS = ("tangent", "fixed")
 SENSORS = ("laser", "camera")
-EMBEDDED = ("default", "differential", "warehouse", "camera")
-"""The scenarios embedded in the package (experiment/scenarios/<name>.toml)."""
+EMBEDDED = ("default", "differential", "warehouse", "camera", "bad-start", "fast", "fast-4hz", "noisy-bearings")
+"""The scenarios embedded in the package (experiment/scenarios/<name>.toml). Issue 15's:
+bad-start (the default room, the filters 0.3 m and 0.2 rad off), fast and fast-4hz (a loop
+round the room at 3 m/s, the laser at 8 and 4 Hz), noisy-bearings (5 mrad bearings)."""
 DEFAULT_REFLECTOR_RADIUS = 0.04  # m: [sensor] reflector_radius, the occlusion rule's disc
 
 
@@ -438,8 +441,8 @@ def default_scenario():
 
 
 def embedded_scenario(name):
-    """One of the scenarios embedded in the package (EMBEDDED: default, differential,
-    warehouse, camera), by name; ScenarioError naming the choices otherwise."""
+    """One of the scenarios embedded in the package (EMBEDDED), by name; ScenarioError
+    naming the choices otherwise."""
     if name not in EMBEDDED:
         raise ScenarioError(f"no embedded scenario {_show(name)}: expected one of {', '.join(EMBEDDED)}")
     text = resources.files("anglestate.experiment").joinpath(f"scenarios/{name}.toml").read_text(encoding="utf-8")

@@ -144,13 +144,21 @@ def test_simulate_cli_writes_the_summary_and_figures(tmp_path):
     assert result.returncode == 0, result.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["scenario"] == "paper-room" and summary["runs"] == 2
-    assert set(summary["methods"]) == {"naive", "pose_ekf", "angular_ekf", "dead_reckoning"}
+    assert set(summary["methods"]) == {"naive", "pose_ekf", "angular_ekf", "iekf", "ukf", "dead_reckoning", "pcrlb"}
+    bound = summary["methods"].pop("pcrlb")
+    assert set(bound) == {"position_rmse_m", "heading_rmse_rad"} and 0 < bound["position_rmse_m"] < 1e-2
     for metrics in summary["methods"].values():
-        assert {"position_rmse_m", "position_max_m", "heading_rmse_rad", "nees_mean"} <= set(metrics)
+        assert {"position_rmse_m", "position_max_m", "heading_rmse_rad", "nees_mean", "nees_inside_band"} <= set(
+            metrics
+        )
+        ratio = metrics["position_rmse_m"] / bound["position_rmse_m"]
+        assert metrics["position_rmse_over_pcrlb"] == pytest.approx(ratio, rel=1e-12)
+        assert 0.0 <= metrics["nees_inside_band"] <= 1.0
     assert [s["speed_mps"] for s in summary["speed_sweep"]] == [1.0, 1.5]
     for name in ("trajectories.png", "position_error.png", "nees.png", "speed_sweep.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
     assert "angular_ekf" in result.stdout and "pos RMSE (mm)" in result.stdout
+    assert "pcrlb" in result.stdout and "pos/bound" in result.stdout
 
 
 def test_simulate_refuses_an_unwritable_output_before_any_work(tmp_path):

@@ -1,0 +1,185 @@
+"""The posterior Cramér–Rao lower bound (PCRLB) of a simulated scenario, along its truth.
+
+Tichavský, Muravchik & Nehorai (IEEE TSP 46(5), 1998) give the Bayesian information
+matrix J_k of the state x_k (any estimator's error covariance E[(x̂_k − x_k)(…)ᵀ] is at
+least J_k⁻¹) by the recursion
+
+    J_{k+1} = D22 − D21 (J_k + D11)⁻¹ D12,
+    D11 = Fᵀ Q⁻¹ F,  D12 = D21ᵀ = −Fᵀ Q⁻¹,  D22 = Q⁻¹ + Hᵀ R⁻¹ H,
+
+for x_{k+1} = f(x_k) + w (w ~ N(0, Q)), z = h(x) + v (v ~ N(0, R)), with F = ∂f/∂x and
+H = ∂h/∂x evaluated at the *true* states (the expectations of the paper, taken at the one
+truth of a scenario, the usual approximation). By the matrix-inversion lemma the same
+recursion is P_{k+1} = ((F P_k Fᵀ + Q)⁻¹ + Hᵀ R⁻¹ H)⁻¹ with P = J⁻¹: the covariance of an
+EKF linearized at the truth. ``covariance_bound`` evaluates that form (``information_bound``
+the D-form, for the tests): it needs no Q⁻¹, and the differential drive's Q is singular (its
+odometry has no sideways noise). A measurement is an update event of its own (F = I, no
+noise between), which is the D-form with its Hᵀ R⁻¹ H term split off.
+
+For the simulator (``scenario_bound``): the state is the robot pose; the motion is
+x ⊕ Δ with the measured odometry Δ = Δ_true + noise, so Q = G Σ_Δ Gᵀ, F and G the
+generated pose_compose Jacobians at the true pose and displacement, and Σ_Δ the
+simulator's own encoder noise (``[odometry]`` noise_gain, noise_floor on the true wheel
+increments, through the nominal kinematics), not the filters' assumed one. A detection at
+t* inside a tick splits it as the filters do: the true pose at t*, Σ_Δ scaled by the
+fraction. The bearing's H is the generated bearing_to_landmark Jacobian (mounted_bearing
+with the scenario's mount), R = sensor_sigma². The prior is J_0 = diag(initial_sigma)⁻²,
+the distribution of the filters' initial estimate around the truth.
+
+Not covered: the wheel-radius error (``[robot] wheel_radius_error``) is a systematic,
+unmodelled error; no bound accounts for it, so a filter can only be further from the bound
+where it is set. Also left out: the information term ½ tr((Q⁻¹ ∂Q/∂ψ)²) of the
+heading-dependent process covariance (Q rotates with ψ), of order 1 rad⁻² against the
+≥ 1e4 rad⁻² of the heading's information here; dropping it can only raise the bound by a
+negligible amount.
+"""
+
+import numpy as np
+
+from ..generated.py import registry
+from ..runtime import se2
+from ..runtime.odometry import DifferentialDriveOdometry, OmniwheelOdometry
+from .simulator import Trajectory, simulate_run, true_wheel_increments
+
+_pose_compose = registry.scalar_kernel("pose_compose")
+_bearing_to_landmark = registry.kernel("bearing_to_landmark")
+_mounted_bearing = registry.kernel("mounted_bearing")
+
+PREDICT, UPDATE, MARK = "predict", "update", "mark"
+"""Event kinds: (PREDICT, F, Q), (UPDATE, H (m, n), R (m, m)), (MARK,): record the bound."""
+
+
+def covariance_bound(p0, events):
+    """The bound's covariance J⁻¹ at each MARK of ``events``, (marks, n, n): P ← F P Fᵀ + Q
+    at a PREDICT, P ← P − P Hᵀ (H P Hᵀ + R)⁻¹ H P (that is (P⁻¹ + Hᵀ R⁻¹ H)⁻¹) at an UPDATE."""
+    p = np.array(p0, dtype=float)
+    marks = []
+    for event in events:
+        kind = event[0]
+        if kind == PREDICT:
+            f, q = event[1], event[2]
+            p = f @ p @ f.T + q
+        elif kind == UPDATE:
+            h, r = np.atleast_2d(event[1]), np.atleast_2d(event[2])
+            ph = p @ h.T
+            p = p - ph @ np.linalg.solve(h @ ph + r, ph.T)
+        elif kind == MARK:
+            marks.append(p.copy())
+            continue
+        else:
+            raise ValueError(f"unknown event {kind!r}")
+        p = 0.5 * (p + p.T)
+    return np.array(marks)
+
+
+def information_bound(j0, events):
+    """Tichavský's recursion of J itself (Q must be invertible): J ← D22 − D21 (J + D11)⁻¹ D12
+    with D11 = Fᵀ Q⁻¹ F, D12 = −Fᵀ Q⁻¹, D22 = Q⁻¹ at a PREDICT, J ← J + Hᵀ R⁻¹ H at an UPDATE;
+    J⁻¹ at each MARK, (marks, n, n)."""
+    j = np.array(j0, dtype=float)
+    marks = []
+    for event in events:
+        kind = event[0]
+        if kind == PREDICT:
+            f, q = event[1], event[2]
+            q_inv = np.linalg.inv(q)
+            d11, d12, d22 = f.T @ q_inv @ f, -f.T @ q_inv, q_inv
+            j = d22 - d12.T @ np.linalg.solve(j + d11, d12)
+        elif kind == UPDATE:
+            h, r = np.atleast_2d(event[1]), np.atleast_2d(event[2])
+            j = j + h.T @ np.linalg.solve(r, h)
+        elif kind == MARK:
+            marks.append(np.linalg.inv(j))
+            continue
+        else:
+            raise ValueError(f"unknown event {kind!r}")
+        j = 0.5 * (j + j.T)
+    return np.array(marks)
+
+
+def true_odometry_covariances(scenario, true_poses):
+    """(K, 3, 3) Σ_Δ of the simulator's encoder noise on the true wheel increments (the
+    scenario's noise_gain and noise_floor), through the nominal kinematics."""
+    increments = true_wheel_increments(se2.between(true_poses[:-1], true_poses[1:]), scenario)
+    if scenario.drive == "differential":
+        model = DifferentialDriveOdometry(
+            scenario.wheel_radius,
+            scenario.track_width,
+            noise_gain=scenario.noise_gain,
+            noise_floor=scenario.noise_floor,
+        )
+    else:
+        model = OmniwheelOdometry(
+            scenario.wheel_radius,
+            scenario.base_radius,
+            scenario.gamma,
+            noise_gain=scenario.noise_gain,
+            noise_floor=scenario.noise_floor,
+        )
+    return model.increment(increments)[1]
+
+
+def scenario_events(scenario, run=None):
+    """The events of a scenario's truth: per tick, the predicts split at its detections
+    (true poses at t*), each detection's bearing update, and a MARK at every tick time
+    (tick 0 included). ``run`` (a SimulatedRun) gives the tick and detection times; the
+    truth and the detection instants do not depend on the seed, so run 0 is as good as any."""
+    if run is None:
+        run = simulate_run(scenario, 0)
+    trajectory = Trajectory(scenario.trajectory)
+    landmarks = np.array(scenario.landmarks)
+    mount = np.asarray(scenario.mount, dtype=float)
+    mounted = not np.array_equal(mount, np.zeros(3))
+    sigma = true_odometry_covariances(scenario, run.true_poses)
+    r = np.array([[scenario.sensor_sigma**2]])
+    steps = len(run.times) - 1
+    by_tick = np.searchsorted(run.detection_ticks, np.arange(steps + 1))
+    detection_poses = trajectory.pose(run.detection_times).reshape(-1, 3)
+    if mounted:
+        _, h_rows = _mounted_bearing(
+            detection_poses, landmarks[run.detection_landmarks], np.broadcast_to(mount, detection_poses.shape)
+        )
+    else:
+        _, h_rows = _bearing_to_landmark(detection_poses, landmarks[run.detection_landmarks])
+    dt = run.times[1] - run.times[0]
+    events = [(MARK,)]
+    for k in range(steps):
+        start, done = run.true_poses[k], 0.0
+        for m in range(by_tick[k], by_tick[k + 1]):
+            s = min(max((run.detection_times[m] - run.times[k]) / dt, done), 1.0)
+            if s > done:
+                events.append(_predict(start, detection_poses[m], (s - done) * sigma[k]))
+                start = detection_poses[m]
+            events.append((UPDATE, h_rows[m], r))
+            done = s
+        if done < 1.0:
+            events.append(_predict(start, run.true_poses[k + 1], (1.0 - done) * sigma[k]))
+        events.append((MARK,))
+    return events
+
+
+def _predict(start, end, sigma):
+    """(PREDICT, F, G Σ Gᵀ) of the true move start → end (generated pose_compose Jacobians)."""
+    delta = se2.between(start, end)
+    _, f, g = _pose_compose(start.tolist(), delta.tolist())
+    f, g = np.array(f).reshape(3, 3), np.array(g).reshape(3, 3)
+    return (PREDICT, f, g @ sigma @ g.T)
+
+
+def scenario_bound(scenario, run=None):
+    """(K + 1, 3, 3): the PCRLB covariance of the robot pose at every tick time of the
+    scenario (covariance_bound of scenario_events from J_0 = diag(initial_sigma)⁻²)."""
+    p0 = np.diag(np.square(np.asarray(scenario.initial_sigma, dtype=float)))
+    return covariance_bound(p0, scenario_events(scenario, run))
+
+
+def bound_metrics(bound, warmup):
+    """The bound on the RMSEs as the comparison scores them (mean over the scored ticks of the
+    squared error, then the square root): position_rmse_m = sqrt(mean trace of the position
+    block), heading_rmse_rad = sqrt(mean of the heading variance); the same for every run, so
+    also the bound on the RMSE over runs and ticks."""
+    scored = bound[warmup:]
+    return {
+        "position_rmse_m": float(np.sqrt(np.mean(scored[:, 0, 0] + scored[:, 1, 1]))),
+        "heading_rmse_rad": float(np.sqrt(np.mean(scored[:, 2, 2]))),
+    }
