@@ -78,10 +78,7 @@ class IteratedPoseEKF(PoseEKF):
             if step <= self.tolerance:
                 break
         self.last_iterations = count
-        _, h = self._bearing_and_row(iterate, i)
-        ph = [p[3 * r] * h[0] + p[3 * r + 1] * h[1] + p[3 * r + 2] * h[2] for r in range(3)]
-        variance = h[0] * ph[0] + h[1] * ph[1] + h[2] * ph[2] + noise
-        gain = [x / variance for x in ph]
+        gain = [x / variance for x in ph]  # at the linearization point of the last step
         covariance = _joseph_flat(p, gain, h, noise)
         if not all(map(math.isfinite, iterate + covariance)):
             raise np.linalg.LinAlgError("the iterated update diverged")

@@ -1,0 +1,192 @@
+"""The posterior Cramér–Rao bound (experiment/pcrlb.py, issue 15).
+
+* On a linear-Gaussian model, where the Kalman filter is optimal, the bound is the Kalman
+  filter's covariance (to 1e-9), in both of its forms (Tichavský's information recursion
+  and the covariance form), and the filter's Monte Carlo MSE meets it.
+* On the default scenario the two forms agree, and no method's Monte Carlo MSE falls below
+  the bound by more than sampling error: a one-sided z-test on the per-run mean squared
+  errors (20 runs, z = 3.5, p = 2.3e-4 per comparison, below 3e-3 for all 12), which
+  rejects a bound computed with the filters' own, 10x larger, assumed encoder noise.
+* Every embedded scenario (the named ones of issue 15 included) loads, has a finite
+  positive bound and runs.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from anglestate.experiment import comparison, pcrlb, simulator
+from anglestate.experiment.scenario import EMBEDDED, default_scenario, embedded_scenario
+
+Z = 3.5
+
+
+def _linear_model(steps=60, seed=0):
+    """A 3-state linear-Gaussian model (position, velocity and a constant offset), a scalar
+    measurement of position + offset at most steps, and of the offset alone at some: the
+    PCRLB events and the model's matrices."""
+    rng = np.random.default_rng(seed)
+    dt = 0.1
+    f = np.array([[1.0, dt, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    a = rng.normal(size=(3, 3))
+    q = 1e-3 * (a @ a.T + 0.1 * np.eye(3))
+    rows = [np.array([[1.0, 0.0, 1.0]]), np.array([[0.0, 0.0, 1.0]])]
+    events, schedule = [(pcrlb.MARK,)], []
+    for k in range(steps):
+        events.append((pcrlb.PREDICT, f, q))
+        measured = [] if k % 7 == 3 else [rows[0]] + ([rows[1]] if k % 5 == 0 else [])
+        for h in measured:
+            events.append((pcrlb.UPDATE, h, np.array([[0.04]])))
+        schedule.append(measured)
+        events.append((pcrlb.MARK,))
+    return events, f, q, schedule
+
+
+def _kalman(p0, f, q, schedule, truth=None, rng=None):
+    """The textbook Kalman filter (Joseph form) on the schedule: its covariances and, given
+    initial truths (runs, 3) and an rng, its errors (runs, steps + 1, 3) on simulated runs
+    that start from the estimate 0 (the gains are the same in every run)."""
+    p, covariances = p0.copy(), [p0.copy()]
+    x = None if truth is None else np.zeros_like(truth)
+    t = None if truth is None else truth.copy()
+    errors = [] if truth is None else [x - t]
+    root = np.linalg.cholesky(q)
+    for measured in schedule:
+        p = f @ p @ f.T + q
+        if x is not None:
+            t = t @ f.T + rng.normal(size=t.shape) @ root.T
+            x = x @ f.T
+        for h in measured:
+            s = h @ p @ h.T + 0.04
+            k = p @ h.T / s
+            a = np.eye(3) - k @ h
+            p = a @ p @ a.T + 0.04 * k @ k.T
+            if x is not None:
+                z = t @ h.T + rng.normal(0.0, 0.2, size=(len(t), 1))
+                x = x + (z - x @ h.T) @ k.T
+        covariances.append(p)
+        if x is not None:
+            errors.append(x - t)
+    return np.array(covariances), None if x is None else np.stack(errors, axis=1)
+
+
+def test_the_bound_is_the_kalman_filters_covariance_on_a_linear_gaussian_model():
+    events, f, q, schedule = _linear_model()
+    p0 = np.diag([0.5, 0.2, 0.1])
+    kalman, _ = _kalman(p0, f, q, schedule)
+    for form, bound in (
+        ("covariance", pcrlb.covariance_bound(p0, events)),
+        ("information", pcrlb.information_bound(np.linalg.inv(p0), events)),
+    ):
+        assert bound.shape == kalman.shape
+        relative = np.abs(bound - kalman).max() / np.abs(kalman).max()
+        assert relative < 1e-9, (form, relative)
+    # the bound is informative: far below the prior, and not the prior propagated alone
+    assert np.trace(kalman[-1]) < 0.1 * np.trace(
+        pcrlb.covariance_bound(p0, [e for e in events if e[0] != "update"])[-1]
+    )
+
+
+def test_the_kalman_filter_attains_the_bound_in_monte_carlo():
+    """Its MSE, averaged over 400 runs and the steps, is the bound's trace within 4 standard
+    errors (an optimal estimator attains the bound; a bound too low or too high fails)."""
+    events, f, q, schedule = _linear_model()
+    p0 = np.diag([0.5, 0.2, 0.1])
+    bound = pcrlb.covariance_bound(p0, events)
+    rng = np.random.default_rng(5)
+    truth = rng.normal(size=(400, 3)) @ np.linalg.cholesky(p0).T
+    _, errors = _kalman(p0, f, q, schedule, truth=truth, rng=rng)
+    per_run = np.mean(np.sum(errors**2, axis=2), axis=1)
+    target = np.mean(np.trace(bound, axis1=1, axis2=2))
+    assert abs(per_run.mean() - target) < 4 * per_run.std(ddof=1) / np.sqrt(len(per_run))
+
+
+def test_the_two_forms_agree_on_the_default_scenario():
+    scenario = dataclasses.replace(default_scenario(), duration=3.0)
+    events = pcrlb.scenario_events(scenario)
+    p0 = np.diag(np.square(scenario.initial_sigma))
+    by_covariance = pcrlb.covariance_bound(p0, events)
+    by_information = pcrlb.information_bound(np.linalg.inv(p0), events)
+    scale = np.sqrt(np.einsum("kii->ki", by_covariance))
+    normalized = (by_covariance - by_information) / (scale[:, :, None] * scale[:, None, :])
+    assert np.abs(normalized).max() < 1e-6  # correlation units; Q spans 1e-10 to 1e-6
+    assert len(by_covariance) == len(simulator.simulate_run(scenario, 0).times)
+
+
+@pytest.fixture(scope="module")
+def default_result():
+    return comparison.run_experiment(default_scenario(), 20, jobs=2)
+
+
+def _per_run_mse(result, method):
+    error = result.errors[method][:, result.warmup :]
+    return np.mean(error[..., 0] ** 2 + error[..., 1] ** 2, axis=1), np.mean(error[..., 2] ** 2, axis=1)
+
+
+def _below_by_more_than_sampling_error(per_run, bound):
+    """True when the mean of per_run is below bound by more than Z standard errors."""
+    return per_run.mean() < bound - Z * per_run.std(ddof=1) / np.sqrt(len(per_run))
+
+
+def test_no_method_beats_the_bound_in_the_default_scenario(default_result):
+    result = default_result
+    bound = pcrlb.bound_metrics(result.bound, result.warmup)
+    for method in comparison.METHODS:
+        position, heading = _per_run_mse(result, method)
+        assert np.isfinite(position).all(), method
+        assert not _below_by_more_than_sampling_error(position, bound["position_rmse_m"] ** 2), method
+        assert not _below_by_more_than_sampling_error(heading, bound["heading_rmse_rad"] ** 2), method
+    # the test can fail: the bound with the filters' assumed (10x) encoder noise is above
+    # what the filters achieve, and the same test rejects it
+    inflated = dataclasses.replace(
+        default_scenario(),
+        noise_gain=default_scenario().filter_noise_gain,
+        noise_floor=default_scenario().filter_noise_floor,
+    )
+    wrong = pcrlb.bound_metrics(pcrlb.scenario_bound(inflated), result.warmup)
+    position, _ = _per_run_mse(result, "angular_ekf")
+    assert _below_by_more_than_sampling_error(position, wrong["position_rmse_m"] ** 2)
+
+
+def test_the_bound_is_in_the_metrics_and_the_ratios_follow(default_result):
+    metrics = default_result.metrics()
+    bound = metrics["pcrlb"]
+    assert set(bound) == {"position_rmse_m", "heading_rmse_rad"}
+    for method in comparison.METHODS:
+        row = metrics[method]
+        assert row["position_rmse_over_pcrlb"] == row["position_rmse_m"] / bound["position_rmse_m"]
+        assert row["heading_rmse_over_pcrlb"] >= 1.0 - 0.05  # sampling error allowed
+        assert 0.0 <= row["nees_inside_band"] <= 1.0
+
+
+@pytest.mark.parametrize("name", EMBEDDED)
+def test_every_embedded_scenario_has_a_bound_and_runs(name):
+    scenario = embedded_scenario(name)
+    short = dataclasses.replace(scenario, duration=min(3.0, simulator.Trajectory(scenario.trajectory).duration))
+    result = comparison.run_experiment(short, 2)
+    metrics = result.metrics()
+    assert np.isfinite(result.bound).all() and result.bound.shape == (len(result.times), 3, 3)
+    assert np.linalg.eigvalsh(result.bound).min() > 0
+    assert 0 < metrics["pcrlb"]["position_rmse_m"] < 0.1 and 0 < metrics["pcrlb"]["heading_rmse_rad"] < 0.1
+    for method in comparison.METHODS:
+        if method != "naive":  # it has no pose while fewer than three landmarks are in view
+            assert metrics[method]["lost_runs"] == 0, method
+        assert np.isfinite(metrics[method]["position_rmse_m"]), method
+
+
+def test_the_named_scenarios_are_the_brief():
+    base = default_scenario()
+    bad = embedded_scenario("bad-start")
+    assert (
+        bad.initial_sigma == (0.3, 0.3, 0.2)
+        and dataclasses.replace(
+            bad, initial_sigma=base.initial_sigma, name=base.name, description=base.description, source=base.source
+        )
+        == base
+    )
+    noisy = embedded_scenario("noisy-bearings")
+    assert noisy.sensor_sigma == 5e-3
+    for name, rate in (("fast", 8.0), ("fast-4hz", 4.0)):
+        fast = embedded_scenario(name)
+        assert fast.trajectory["speed"] == 3.0 and fast.sensor_rate == rate
