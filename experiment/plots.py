@@ -98,7 +98,7 @@ def position_error(result, path):
         )
     ax.set_xlabel("time (s)")
     ax.set_ylabel("position error, RMS over runs (m)")
-    ax.set_title(f"position error over {result.runs} runs")
+    ax.set_title(f"{result.scenario.name}: position error over {result.runs} runs")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     return _save(fig, path)

@@ -7,11 +7,14 @@
   the bound by more than sampling error: a one-sided z-test on the per-run mean squared
   errors (20 runs, z = 3.5, p = 2.3e-4 per comparison, below 3e-3 for all 12), which
   rejects a bound computed with the filters' own, 10x larger, assumed encoder noise.
+* With ANGLESTATE_SCENARIO_RUNS set (a campaign), the same z-test on every other embedded
+  scenario.
 * Every embedded scenario (the named ones of issue 15 included) loads, has a finite
   positive bound and runs.
 """
 
 import dataclasses
+import os
 
 import numpy as np
 import pytest
@@ -190,3 +193,22 @@ def test_the_named_scenarios_are_the_brief():
     for name, rate in (("fast", 8.0), ("fast-4hz", 4.0)):
         fast = embedded_scenario(name)
         assert fast.trajectory["speed"] == 3.0 and fast.sensor_rate == rate
+
+
+CAMPAIGN_RUNS = os.environ.get("ANGLESTATE_SCENARIO_RUNS")
+
+
+@pytest.mark.skipif(not CAMPAIGN_RUNS, reason="a campaign: set ANGLESTATE_SCENARIO_RUNS (e.g. 100)")
+@pytest.mark.parametrize("name", [n for n in EMBEDDED if n != "default"])
+def test_no_method_beats_the_bound_in_any_scenario(name):
+    """The default scenario's test on every other embedded scenario, over
+    ANGLESTATE_SCENARIO_RUNS runs (minutes each: the campaign of tests/test_scenarios_n.py)."""
+    result = comparison.run_experiment(embedded_scenario(name), int(CAMPAIGN_RUNS), jobs=2)
+    bound = pcrlb.bound_metrics(result.bound, result.warmup)
+    for method in comparison.METHODS:
+        if method == "naive":  # NaN where fewer than three landmarks are in view
+            continue
+        position, heading = _per_run_mse(result, method)
+        print(f"\n{name} {method}: position MSE / bound {position.mean() / bound['position_rmse_m'] ** 2:.3f}")
+        assert not _below_by_more_than_sampling_error(position, bound["position_rmse_m"] ** 2), method
+        assert not _below_by_more_than_sampling_error(heading, bound["heading_rmse_rad"] ** 2), method
