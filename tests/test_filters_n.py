@@ -209,3 +209,18 @@ def test_nees_over_independent_mounted_runs_is_consistent(cls, runs):
 def test_a_bad_mount_is_refused_by_name(cls, mount, message):
     with pytest.raises(ValueError, match=message):
         cls(layout(4), [0.0, 0.0, 0.0], np.eye(3) * 1e-4, 1e-3, mount=mount)
+
+
+def test_the_design_comparison_runs_every_design_on_a_short_warehouse():
+    import dataclasses
+
+    from anglestate.experiment import designs
+    from anglestate.experiment.scenario import embedded_scenario
+
+    table = designs.compare(dataclasses.replace(embedded_scenario("warehouse"), duration=4.0), 2)
+    assert set(table) == {"triplet", "all", "pose"}
+    reference = table["pose"]["position_rmse_m"]
+    for row in table.values():
+        assert row["lost"] == 0 and row["us_per_tick"] > 0
+        assert 0.0 < row["position_rmse_m"] < 0.02
+        assert abs(row["position_rmse_m"] - reference) < 0.2 * reference
