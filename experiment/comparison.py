@@ -1,4 +1,4 @@
-"""The paper's comparison: four estimators on the same simulated runs.
+"""The paper's comparison: the estimators on the same simulated runs, against their bound.
 
 * ``naive``: triangulation of the latest bearing of each landmark seen within the last
   1.5 sensor periods (runtime.triangulate over the n landmarks, NaN for the others,
@@ -6,7 +6,13 @@
   poses, so the result is inconsistent (the point of the paper).
 * ``pose_ekf``: the standard EKF on (x, y, ψ).
 * ``angular_ekf``: the angular-state EKF (the paper's method).
+* ``iekf``, ``ukf``: the peers of experiment/peers.py, an iterated EKF and an unscented
+  Kalman filter on the pose (left out with ``peers=False``).
 * ``dead_reckoning``: odometry alone, from the same initial estimate.
+
+``ExperimentResult.bound`` is the posterior Cramér–Rao bound along the truth
+(experiment/pcrlb.py); ``metrics()`` adds the row ``pcrlb``, each method's RMSEs over it and
+the fraction of scored ticks with the run-averaged NEES inside its 95 % band.
 
 Both filters get the scenario's mount (bearings in the sensor frame, odometry of the
 robot's centre). A detection at t* inside an odometry tick splits that tick's
