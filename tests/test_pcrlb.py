@@ -113,7 +113,7 @@ def test_the_two_forms_agree_on_the_default_scenario():
     by_information = pcrlb.information_bound(np.linalg.inv(p0), events)
     scale = np.sqrt(np.einsum("kii->ki", by_covariance))
     normalized = (by_covariance - by_information) / (scale[:, :, None] * scale[:, None, :])
-    assert np.abs(normalized).max() < 1e-6  # correlation units; Q spans 1e-10 to 1e-6
+    assert np.abs(normalized).max() < 1e-6  # correlation units; eig(Q) spans 4e-16 to 1e-8
     assert len(by_covariance) == len(simulator.simulate_run(scenario, 0).times)
 
 
