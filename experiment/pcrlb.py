@@ -29,9 +29,12 @@ the distribution of the filters' initial estimate around the truth.
 Not covered: the wheel-radius error (``[robot] wheel_radius_error``) is a systematic,
 unmodelled error; no bound accounts for it, so a filter can only be further from the bound
 where it is set. Also left out: the information term ½ tr((Q⁻¹ ∂Q/∂ψ)²) of the
-heading-dependent process covariance (Q rotates with ψ), of order 1 rad⁻² against the
-≥ 1e4 rad⁻² of the heading's information here; dropping it can only raise the bound by a
-negligible amount.
+heading-dependent process covariance (Q rotates with ψ). For a noise ellipse of variances
+a ≥ b across the plane it is a/b + b/a − 2 per step, against the mean's term (in D11) of
+about |Δ|²/b, so its share is about a/|Δ|², the odometry's relative variance per step
+(1e-4 in the paper's room at 0.5 m/s); it is undefined for a singular Q (the differential
+drive), where the mean's term is unbounded too. Dropping it can only raise the bound, by
+about that share.
 """
 
 import numpy as np
