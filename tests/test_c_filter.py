@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from cbuild import REPO, build_shared, generated_sources
 from filter_runs import LANDMARKS, START, make_run
-from fuzz.cwrap import CFilter
+from fuzz.cwrap import MAX_LANDMARKS, CFilter
 
 from anglestate.runtime import bearings_from_pose, wrap_angle
 from anglestate.runtime.consistency import chi2_quantile
@@ -244,16 +244,30 @@ def test_init_errors(libraries):
         good = c_filter.raw()
 
         def refused(
-            expected, landmarks=LANDMARKS, pose=START, covariance=P0, sigma=SIGMA, gate=GATE, eps=epsilon, count=None
+            expected,
+            landmarks=LANDMARKS,
+            pose=START,
+            covariance=P0,
+            sigma=SIGMA,
+            gate=GATE,
+            eps=epsilon,
+            count=None,
+            mount=None,
         ):
-            status = c_filter.init(landmarks, pose, covariance, sigma, gate, eps, count)
+            status = c_filter.init(landmarks, pose, covariance, sigma, gate, eps, count, mount)
             assert status == expected, (kind, status, expected)
             assert c_filter.raw() == good, kind
 
-        four = np.vstack([LANDMARKS, [[5.0, 5.0]]])
-        refused(ERR_ARGUMENT, landmarks=four)  # count 4
+        # count 3 .. ANGLESTATE_MAX_LANDMARKS (32): 33 distinct landmarks are refused.
+        beyond = np.column_stack([np.arange(MAX_LANDMARKS + 1.0), np.arange(MAX_LANDMARKS + 1.0) ** 2])
+        refused(ERR_ARGUMENT, landmarks=beyond)  # count 33
         refused(ERR_ARGUMENT, landmarks=LANDMARKS[:2])  # count 2
         refused(ERR_ARGUMENT, count=0)
+        refused(ERR_ARGUMENT, count=-1)
+        refused(ERR_NONFINITE, pose=START, covariance=P0, mount=[0.1, np.nan, 0.0])
+        refused(ERR_ARGUMENT, mount=[0.1, 0.0, 1e17])  # a mount yaw beyond ANGLESTATE_MAX_ANGLE
+        four = np.vstack([LANDMARKS, LANDMARKS[1] + 1e-12])
+        refused(ERR_SINGULAR, landmarks=four)  # landmark 4 coincides with landmark 2
         refused(ERR_ARGUMENT, sigma=0.0)
         refused(ERR_ARGUMENT, sigma=-1e-3)
         refused(ERR_ARGUMENT, eps=0.0)

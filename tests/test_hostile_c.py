@@ -19,7 +19,7 @@ import pytest
 from cbuild import build_shared
 from fuzz import build as fb
 from fuzz import hostile_cases as hc
-from fuzz.cwrap import CFilter
+from fuzz.cwrap import MAX_LANDMARKS, CFilter
 
 from anglestate.experiment import simulator
 from anglestate.experiment.scenario import default_scenario
@@ -368,15 +368,22 @@ KNOWN_C_DIFFERENCES = (
 )  # nor checks its own P
 
 
+def _landmarks(first_three, count):
+    """The landmarks of an init record, as tests/fuzz/harness.h's harness_landmarks: its
+    three, then landmark k >= 3 at (100 + 10 k, 100 + 7 k) m."""
+    extra = [[100.0 + 10 * k, 100.0 + 7 * k] for k in range(3, count)]
+    return np.vstack([np.reshape(first_three, (3, 2)), np.reshape(extra, (-1, 2))])
+
+
 def _python_step(ekf, row):
     """Apply one script row to the Python filter; return (new filter, exception or None)."""
     code = int(row[0])
     try:
         if code == 0:
             count = int(row[22]) if np.isfinite(row[22]) and abs(row[22]) < 100 else -1
-            landmarks = row[1:7].reshape(3, 2)
-            if count != 3:
-                raise ValueError("count must be 3")
+            if not 3 <= count <= MAX_LANDMARKS:
+                raise ValueError("count must be 3 .. ANGLESTATE_MAX_LANDMARKS")
+            landmarks = _landmarks(row[1:7], count)
             gate = row[20]
             if not np.isfinite(gate):
                 raise ValueError("gate threshold must be finite")
@@ -387,6 +394,7 @@ def _python_step(ekf, row):
                 row[19],
                 gate_probability=0.999 if gate > 0 else None,
                 epsilon=row[21],
+                mount=(0.2, 0.05, row[23]) if row[23] != 0 else None,
             )
         elif code == 1:
             ekf.predict(row[1:4], row[4:13].reshape(3, 3))

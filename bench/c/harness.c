@@ -276,7 +276,7 @@ static double run_filter(const struct filter_input *in, int with_update, int *fa
     anglestate_angular_ekf ekf;
     size_t i;
     if (anglestate_angular_ekf_init(&ekf, 3, in->landmarks, in->pose, in->pose_covariance,
-                                    in->sigma, 0.0, ANGLESTATE_SINGULAR_EPSILON) != ANGLESTATE_OK) {
+                                    in->sigma, 0.0, ANGLESTATE_SINGULAR_EPSILON, 0) != ANGLESTATE_OK) {
         ++*failures;
         return 0.0;
     }

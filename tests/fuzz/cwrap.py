@@ -6,7 +6,7 @@ import ctypes
 
 import numpy as np
 
-MAX_LANDMARKS = 3  # ANGLESTATE_EKF_MAX_LANDMARKS, the header's default
+MAX_LANDMARKS = 32  # ANGLESTATE_MAX_LANDMARKS, the header's default
 
 
 def struct_type(real):
@@ -14,18 +14,25 @@ def struct_type(real):
         _fields_ = [
             ("count", ctypes.c_int),
             ("landmarks", real * (2 * MAX_LANDMARKS)),
-            ("bearings", real * MAX_LANDMARKS),
-            ("covariance", real * (MAX_LANDMARKS * MAX_LANDMARKS)),
+            ("basis", ctypes.c_int * 3),
+            ("basis_landmarks", real * 6),
+            ("bearings", real * 3),
+            ("covariance", real * 9),
             ("bearing_variance", real),
             ("gate_threshold", real),
             ("epsilon", real),
             ("singular_threshold", real),
             ("mode", ctypes.c_int),
-            ("pose", real * 3),
-            ("pose_covariance", real * 9),
+            ("sensor_pose", real * 3),
+            ("sensor_covariance", real * 9),
+            ("jacobian", real * 9),
             ("circle", real * 5),
             ("margin_enter", real),
             ("margin_leave", real),
+            ("mount", real * 3),
+            ("mount_inverse", real * 3),
+            ("mounted", ctypes.c_int),
+            ("switches", ctypes.c_long),
         ]
 
     return AngularEKF
@@ -40,7 +47,7 @@ class CFilter:
         self.state = self.struct_type()
         p, r, s = ctypes.POINTER(real), real, ctypes.POINTER(self.struct_type)
         for name, argtypes in {
-            "anglestate_angular_ekf_init": [s, ctypes.c_int, p, p, p, r, r, r],
+            "anglestate_angular_ekf_init": [s, ctypes.c_int, p, p, p, r, r, r, p],
             "anglestate_angular_ekf_predict": [s, p, p],
             "anglestate_angular_ekf_update": [s, ctypes.c_int, r, ctypes.POINTER(ctypes.c_int)],
             "anglestate_angular_ekf_update_sigma": [s, ctypes.c_int, r, r, ctypes.POINTER(ctypes.c_int)],
@@ -56,7 +63,8 @@ class CFilter:
         values = np.asarray(values, dtype=float).ravel()
         return (self.real * values.size)(*values)
 
-    def init(self, landmarks, pose, covariance, sigma, gate, epsilon, count=None):
+    def init(self, landmarks, pose, covariance, sigma, gate, epsilon, count=None, mount=None):
+        """mount None passes NULL (the zero mount)."""
         landmarks = np.asarray(landmarks, dtype=float).ravel()
         count = landmarks.size // 2 if count is None else count
         return self.lib.anglestate_angular_ekf_init(
@@ -68,6 +76,7 @@ class CFilter:
             sigma,
             gate,
             epsilon,
+            None if mount is None else self.array(mount),
         )
 
     def predict(self, delta, covariance):
@@ -107,6 +116,15 @@ class CFilter:
     @property
     def covariance(self):
         return np.array(self.state.covariance[:9]).reshape(3, 3)
+
+    @property
+    def basis(self):
+        """The basis landmarks' indices, as Python's AngularStateEKF.basis."""
+        return tuple(self.state.basis[:3])
+
+    @property
+    def switches(self):
+        return int(self.state.switches)
 
     def raw(self):
         return bytes(self.state)

@@ -287,10 +287,10 @@ static inline const char *harness_null_probes(anglestate_angular_ekf *ekf)
                                    ANGLESTATE_R(-2.0), ANGLESTATE_R(3.5), ANGLESTATE_R(-2.0)};
     anglestate_real pose[3], pose_covariance[9];
     int accepted = 7;
-    if (anglestate_angular_ekf_init(0, 3, lm, good3, eye, ANGLESTATE_R(1e-3), 0, ANGLESTATE_R(1e-4)) != ANGLESTATE_ERR_ARGUMENT
-        || anglestate_angular_ekf_init(ekf, 3, 0, good3, eye, ANGLESTATE_R(1e-3), 0, ANGLESTATE_R(1e-4)) != ANGLESTATE_ERR_ARGUMENT
-        || anglestate_angular_ekf_init(ekf, 3, lm, 0, eye, ANGLESTATE_R(1e-3), 0, ANGLESTATE_R(1e-4)) != ANGLESTATE_ERR_ARGUMENT
-        || anglestate_angular_ekf_init(ekf, 3, lm, good3, 0, ANGLESTATE_R(1e-3), 0, ANGLESTATE_R(1e-4)) != ANGLESTATE_ERR_ARGUMENT
+    if (anglestate_angular_ekf_init(0, 3, lm, good3, eye, ANGLESTATE_R(1e-3), 0, ANGLESTATE_R(1e-4), 0) != ANGLESTATE_ERR_ARGUMENT
+        || anglestate_angular_ekf_init(ekf, 3, 0, good3, eye, ANGLESTATE_R(1e-3), 0, ANGLESTATE_R(1e-4), 0) != ANGLESTATE_ERR_ARGUMENT
+        || anglestate_angular_ekf_init(ekf, 3, lm, 0, eye, ANGLESTATE_R(1e-3), 0, ANGLESTATE_R(1e-4), 0) != ANGLESTATE_ERR_ARGUMENT
+        || anglestate_angular_ekf_init(ekf, 3, lm, good3, 0, ANGLESTATE_R(1e-3), 0, ANGLESTATE_R(1e-4), 0) != ANGLESTATE_ERR_ARGUMENT
         || anglestate_angular_ekf_predict(0, good3, eye) != ANGLESTATE_ERR_ARGUMENT
         || anglestate_angular_ekf_predict(ekf, 0, eye) != ANGLESTATE_ERR_ARGUMENT
         || anglestate_angular_ekf_predict(ekf, good3, 0) != ANGLESTATE_ERR_ARGUMENT
@@ -303,11 +303,30 @@ static inline const char *harness_null_probes(anglestate_angular_ekf *ekf)
     return 0;
 }
 
+/* The landmarks of an init record: its three (a[0..5]), then, for a count above 3,
+ * landmark k >= 3 at (100 + 10 k, 100 + 7 k) m (tests/test_hostile_c.py's _landmarks). */
+static inline void harness_landmarks(const anglestate_real a[6], anglestate_real *landmarks)
+{
+    int k;
+    for (k = 0; k < 6; ++k) {
+        landmarks[k] = a[k];
+    }
+    for (k = 3; k < ANGLESTATE_MAX_LANDMARKS; ++k) {
+        landmarks[2 * k] = (anglestate_real)(100 + 10 * k);
+        landmarks[2 * k + 1] = (anglestate_real)(100 + 7 * k);
+    }
+}
+
+/* One filter operation op[0]: 0 init (landmarks op[1..6] (see harness_landmarks), pose
+ * op[7..9], covariance op[10..18], sigma, gate, epsilon op[19..21], count op[22], mount
+ * (0.2, 0.05, op[23]) or NULL when op[23] is 0), 1 predict, 2 update, 3 pose only, else
+ * the NULL probes. */
 static inline const char *harness_filter_op(anglestate_angular_ekf *ekf, const double op[HARNESS_OP_IN],
                                      double out[HARNESS_OP_OUT])
 {
     anglestate_angular_ekf before;
-    anglestate_real a[23], pose[3], pose_covariance[9];
+    anglestate_real a[23], pose[3], pose_covariance[9], landmarks[2 * ANGLESTATE_MAX_LANDMARKS];
+    anglestate_real mount[3] = {ANGLESTATE_R(0.2), ANGLESTATE_R(0.05), ANGLESTATE_R(0.0)};
     int code = harness_int(op[0]), status = ANGLESTATE_OK, accepted = 0, pose_status, i;
     const char *problem = 0;
     for (i = 0; i < 23; ++i) {
@@ -316,7 +335,10 @@ static inline const char *harness_filter_op(anglestate_angular_ekf *ekf, const d
     memcpy(&before, ekf, sizeof before);
     switch (code) {
     case 0:
-        status = anglestate_angular_ekf_init(ekf, harness_int(op[22]), a, a + 6, a + 9, a[18], a[19], a[20]);
+        harness_landmarks(a, landmarks);
+        mount[2] = a[22];
+        status = anglestate_angular_ekf_init(ekf, harness_int(op[22]), landmarks, a + 6, a + 9, a[18], a[19], a[20],
+                                             a[22] != ANGLESTATE_R(0.0) ? mount : 0);
         if (status == ANGLESTATE_OK && harness_angle_too_big(a[8])) {
             return "init accepted a heading beyond ANGLESTATE_MAX_ANGLE";
         }
@@ -376,7 +398,7 @@ static inline const char *harness_filter_op(anglestate_angular_ekf *ekf, const d
     out[15] = (double)pose_status;
     harness_out(out + 16, pose, 3);
     harness_out(out + 19, pose_covariance, 9);
-    if (ekf->count == 3 && (code == 1 || code == 2 || code == 0) && status == ANGLESTATE_OK) {
+    if (ekf->count >= 3 && (code == 1 || code == 2 || code == 0) && status == ANGLESTATE_OK) {
         return harness_check_state(ekf);
     }
     return 0;

@@ -285,7 +285,7 @@ int main(int argc, char **argv)
             landmarks[i] = (anglestate_real)LANDMARKS[i];
         }
         status = anglestate_angular_ekf_init(&ekf, 3, landmarks, start, p0, (anglestate_real)BEARING_SIGMA,
-                                             (anglestate_real)GATE, EPSILON);
+                                             (anglestate_real)GATE, EPSILON, 0);
     }
     if (status != ANGLESTATE_OK) {
         return fail(0, "init failed");
