@@ -75,11 +75,53 @@ def casadi_sources(folder):
     return pathlib.Path(folder) / "anglestate_casadi.c"
 
 
-def build(folder, flags, with_casadi=True, extra_sources=(), defines=(), generated_c=GENERATED_C, name=None):
+BASELINE_FILTER = "6613776"
+"""The commit whose C filter (n = 3, no mount: runtime/c before issue #12 part 4) is the
+anchor of the C filter rows, built from ``git show`` of its source beside today's."""
+
+
+def baseline_filter_sources(folder, commit=BASELINE_FILTER):
+    """Write the C filter of ``commit`` into folder as baseline_angular_ekf.{h,c}, its
+    public names renamed (anglestate_angular_ekf -> baseline_angular_ekf, ANGLESTATE_EKF_ ->
+    BASELINE_EKF_) so that it links beside today's; return (the .c path, None), or (None,
+    the reason) without git or the commit."""
+    texts = {}
+    for suffix in ("h", "c"):
+        try:
+            result = subprocess.run(
+                ["git", "-C", str(REPO), "show", f"{commit}:runtime/c/anglestate_angular_ekf.{suffix}"],
+                capture_output=True,
+                text=True,
+            )
+        except OSError as error:
+            return None, f"git is not available ({error})"
+        if result.returncode != 0:
+            return None, f"git show {commit} failed: {result.stderr.strip()[:200]}"
+        text = result.stdout.replace("anglestate_angular_ekf", "baseline_angular_ekf")
+        texts[suffix] = text.replace("ANGLESTATE_ANGULAR_EKF_H", "BASELINE_ANGULAR_EKF_H").replace(
+            "ANGLESTATE_EKF_", "BASELINE_EKF_"
+        )
+    folder = pathlib.Path(folder)
+    (folder / "baseline_angular_ekf.h").write_text(texts["h"])
+    (folder / "baseline_angular_ekf.c").write_text(texts["c"])
+    return folder / "baseline_angular_ekf.c", None
+
+
+def build(
+    folder,
+    flags,
+    with_casadi=True,
+    extra_sources=(),
+    defines=(),
+    generated_c=GENERATED_C,
+    name=None,
+    with_baseline_filter=True,
+):
     """Compile the harness with ``flags`` into folder; return the executable's path.
 
     ``generated_c`` may point at another generated C folder (to compare two versions of
-    the generator side by side)."""
+    the generator side by side). With ``with_baseline_filter`` the C filter of
+    BASELINE_FILTER is linked in as the filter rows' anchor when git can show it."""
     folder = pathlib.Path(folder)
     generated_c = pathlib.Path(generated_c)
     sources = [
@@ -90,6 +132,13 @@ def build(folder, flags, with_casadi=True, extra_sources=(), defines=(), generat
         *extra_sources,
     ]
     defines = list(defines)
+    if with_baseline_filter:
+        baseline_c = folder / "baseline_angular_ekf.c"
+        if not baseline_c.exists():
+            baseline_c, _ = baseline_filter_sources(folder)
+        if baseline_c is not None:
+            sources.append(baseline_c)
+            defines.append("HARNESS_WITH_BASELINE_EKF")
     if with_casadi:
         casadi_c = folder / "anglestate_casadi.c"
         if not casadi_c.exists():
@@ -188,11 +237,41 @@ def triangulation_rows(executable, label, bearings, landmarks, passes):
     return rows
 
 
-def filter_rows(executable, label, run, passes):
-    timings, extra = run_harness(executable, "filter", run.as_doubles(), passes)
+FILTER_BASELINE_ROW = "angular_ekf_baseline_predict_update"
+
+
+def filter_runs(steps):
+    """The C filter rows' runs: the n = 3 run without a mount (today's filter and the
+    baseline's on it), then n = 3, 8 and 32 with the laser at FILTER_MOUNT."""
+    from . import inputs
+
+    return [inputs.FilterRun(steps), *(inputs.MountedFilterRun(steps, n) for n in (3, 8, 32))]
+
+
+def filter_rows(executable, label, runs, passes):
+    """Rows of the C filter timings (ns per step), each with its ratio to the baseline
+    filter's step (BASELINE_FILTER's source on run 0, timed in the same rounds) when the
+    harness has it."""
+    from . import inputs
+
+    timings, extra = run_harness(executable, "filter", inputs.filter_input(runs), passes)
+    anchor = timings.get(FILTER_BASELINE_ROW)
+    baseline_name = f"C {label} {FILTER_BASELINE_ROW}" if anchor else None
     rows = []
     for name, (median, low, high) in timings.items():
         goal = "median <= 300" if name == "angular_ekf_predict_update" else None
-        note = "one predict + one update per step (runtime/c/anglestate_angular_ekf.c)" if goal else "predict only"
-        rows.append(Row(f"C {label} {name}", "ns/step", median, low, high, None, None, goal, None, note).check_goal())
+        if name == FILTER_BASELINE_ROW:
+            note = f"anchor: the C filter of {BASELINE_FILTER} (n = 3 only, no mount), predict + update, run 0"
+        elif name == "angular_ekf_predict_update":
+            note = "one predict + one update per step, n = 3, no mount (runtime/c/anglestate_angular_ekf.c)"
+        elif name == "angular_ekf_predict":
+            note = "predict only, n = 3, no mount"
+        else:
+            note = "one predict + one update per step, mount (0.2, 0.05, 0.1), landmarks in turn"
+        if anchor is None and name != FILTER_BASELINE_ROW:
+            note += f"; no anchor: the source of {BASELINE_FILTER} could not be shown (git)"
+        ratio = median / anchor[0] if anchor else None
+        rows.append(
+            Row(f"C {label} {name}", "ns/step", median, low, high, ratio, baseline_name, goal, None, note).check_goal()
+        )
     return rows

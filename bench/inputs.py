@@ -7,11 +7,13 @@ in (−π, π] too (the paper used heading 0), and the bearings are precomputed.
 Filter: a robot on a circle of radius 1.25 m (0.5 m/s, 0.4 rad/s) among landmarks
 (0, 4), (−3.5, −2), (3.5, −2); odometry at 100 Hz with noise, and one bearing detection
 after every prediction (landmarks in turn), so a step is one predict and one update.
+The mounted runs (MountedFilterRun) drive the same robot among 3, 8 or 32 landmarks with the
+laser at FILTER_MOUNT on it.
 """
 
 import numpy as np
 
-from ..generated.py import pose_ekf
+from ..generated.py import pose_ekf, registry
 from ..runtime.triangulation import bearings_from_pose
 
 PIERLOT_LANDMARKS = np.array([[0.0, 1.0], [-0.866, -0.5], [0.866, -0.5]])
@@ -73,12 +75,17 @@ class FilterRun:
             ekf.update(landmark, bearing)
         return ekf
 
-    def as_doubles(self):
-        """The run as the flat double layout of bench/c/harness.c's filter input."""
+    mount = np.zeros(3)
+
+    def run_doubles(self):
+        """The run as one run block of bench/c/harness.c's filter input: steps, count,
+        landmarks, mount, pose, pose covariance, bearing sigma, delta covariance, then per
+        step delta, landmark index, bearing."""
         head = np.concatenate(
             [
-                [self.steps],
+                [self.steps, len(self.landmarks)],
                 self.landmarks.ravel(),
+                self.mount,
                 self.initial_pose,
                 self.initial_covariance.ravel(),
                 [self.bearing_sigma],
@@ -86,4 +93,67 @@ class FilterRun:
             ]
         )
         steps = np.column_stack([self.deltas, [d[0] for d in self.detections], [d[1] for d in self.detections]])
-        return np.concatenate([head, steps.ravel()]).astype("<f8")
+        return np.concatenate([head, steps.ravel()])
+
+    def as_doubles(self):
+        """This run alone as bench/c/harness.c's filter input."""
+        return filter_input([self])
+
+
+FILTER_MOUNT = np.array([0.2, 0.05, 0.1])
+"""The laser's pose in the robot frame of the mounted filter runs (m, m, rad)."""
+
+
+def filter_layout(count, seed=20261217):
+    """count landmarks: the filter run's three for 3, else seeded uniform in [-6, 6]² m,
+    none within 0.5 m of the robot's circle (radius 1.25 m) nor of another."""
+    if count == 3:
+        return FILTER_LANDMARKS.copy()
+    rng = np.random.default_rng(seed + count)
+    points = []
+    while len(points) < count:
+        p = rng.uniform(-6.0, 6.0, 2)
+        if abs(np.hypot(*p) - 1.25) < 0.5 or any(np.hypot(*(p - q)) < 0.5 for q in points):
+            continue
+        points.append(p)
+    return np.array(points)
+
+
+class MountedFilterRun(FilterRun):
+    """FilterRun's robot and odometry among ``count`` landmarks (filter_layout) seen by a
+    laser at FILTER_MOUNT: the bearings are measured from the sensor pose pose ⊕ mount,
+    one per step, landmarks in turn."""
+
+    def __init__(self, steps, count, seed=20090101):
+        rng = np.random.default_rng(seed)
+        true_delta = _displacement(FILTER_TWIST, FILTER_DT)
+        self.mount = FILTER_MOUNT.copy()
+        self.delta_covariance = np.diag(ODOMETRY_SIGMA**2)
+        self.initial_covariance = np.diag(INITIAL_SIGMA**2)
+        self.bearing_sigma = BEARING_SIGMA
+        self.landmarks = filter_layout(count)
+        self.initial_pose = FILTER_START + rng.normal(0.0, INITIAL_SIGMA)
+        compose = registry.scalar_kernel("pose_compose")  # plain floats: the same poses, faster
+        poses, pose, step_delta = [], FILTER_START.tolist(), true_delta.tolist()
+        for _ in range(steps):
+            pose = list(compose(pose, step_delta)[0])
+            poses.append(pose)
+        self.deltas = true_delta + rng.normal(0.0, ODOMETRY_SIGMA, (steps, 3))
+        sensors = pose_ekf.pose_compose(np.array(poses), np.broadcast_to(self.mount, (steps, 3)))[0]
+        landmarks = np.arange(steps) % count
+        bearings = bearings_from_pose(sensors, self.landmarks)[np.arange(steps), landmarks]
+        bearings = bearings + rng.normal(0.0, BEARING_SIGMA, steps)
+        self.detections = [(int(k), float(b)) for k, b in zip(landmarks, bearings)]
+
+    def run(self, cls):
+        ekf = cls(self.landmarks, self.initial_pose, self.initial_covariance, self.bearing_sigma, mount=self.mount)
+        for delta, (landmark, bearing) in zip(self.deltas, self.detections):
+            ekf.predict(delta, self.delta_covariance)
+            ekf.update(landmark, bearing)
+        return ekf
+
+
+def filter_input(runs):
+    """The runs as bench/c/harness.c's filter input (little-endian doubles): their number,
+    then each run's block; run 0 is the anchor's (n = 3, no mount)."""
+    return np.concatenate([[len(runs)], *(run.run_doubles() for run in runs)]).astype("<f8")

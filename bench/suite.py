@@ -142,13 +142,13 @@ def bench_c(sizes):
         reason = f"needs a C compiler: {error} (install gcc, or set CC)"
         return [_skipped("C triangulation", reason), _skipped("C filter", reason)]
     bearings, landmarks, _ = inputs.pierlot_inputs(sizes["c_n"])
-    run = inputs.FilterRun(sizes["cfilter_steps"])
+    runs = c_bench.filter_runs(sizes["cfilter_steps"])
     rows = []
     with tempfile.TemporaryDirectory(prefix="anglestate-bench-") as folder:
         for label in sizes["c_flags"]:
             executable = c_bench.build(folder, c_bench.FLAG_SETS[label])
             rows.extend(c_bench.triangulation_rows(executable, label, bearings, landmarks, sizes["c_passes"]))
-            rows.extend(c_bench.filter_rows(executable, label, run, sizes["cfilter_passes"]))
+            rows.extend(c_bench.filter_rows(executable, label, runs, sizes["cfilter_passes"]))
     return rows
 
 

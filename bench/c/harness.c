@@ -263,20 +263,35 @@ static int time_triangulation(const double *data, size_t size, int passes)
 
 /* ---- the C angular-state filter ----------------------------------------------------- */
 
-/* Filter input: double steps, landmarks[6], pose[3], pose_covariance[9], bearing_sigma,
- * delta_covariance[9], then per step delta[3], landmark index, bearing. */
+/* Filter input: double runs, then per run: steps, count, landmarks[2 count], mount[3],
+ * pose[3], pose_covariance[9], bearing_sigma, delta_covariance[9], then per step delta[3],
+ * landmark index, bearing (bench/inputs.py, filter_input). Run 0 is the n = 3 run without a
+ * mount: the new filter's predict + update and predict only, and (with
+ * HARNESS_WITH_BASELINE_EKF) the baseline filter built from an older commit's source
+ * (bench/c_bench.py, baseline_filter_sources) run on it, the anchor. Every other run is
+ * timed with predict + update and its mount. */
+#define MAX_RUNS 8
+#define MAX_FILTER_CANDIDATES (MAX_RUNS + 2)
+
+#ifdef HARNESS_WITH_BASELINE_EKF
+#include "baseline_angular_ekf.h"
+#endif
+
 struct filter_input {
     size_t steps;
-    const double *landmarks, *pose, *pose_covariance, *delta_covariance, *step;
+    int count;
+    const double *landmarks, *mount, *pose, *pose_covariance, *delta_covariance, *step;
     double sigma;
 };
 
-static double run_filter(const struct filter_input *in, int with_update, int *failures)
+enum filter_kind { PREDICT_UPDATE, PREDICT_ONLY, BASELINE };
+
+static double run_filter(const struct filter_input *in, enum filter_kind kind, int *failures)
 {
     anglestate_angular_ekf ekf;
     size_t i;
-    if (anglestate_angular_ekf_init(&ekf, 3, in->landmarks, in->pose, in->pose_covariance,
-                                    in->sigma, 0.0, ANGLESTATE_SINGULAR_EPSILON, 0) != ANGLESTATE_OK) {
+    if (anglestate_angular_ekf_init(&ekf, in->count, in->landmarks, in->pose, in->pose_covariance, in->sigma, 0.0,
+                                    ANGLESTATE_SINGULAR_EPSILON, in->mount) != ANGLESTATE_OK) {
         ++*failures;
         return 0.0;
     }
@@ -284,42 +299,122 @@ static double run_filter(const struct filter_input *in, int with_update, int *fa
         const double *s = in->step + 5 * i;
         int accepted;
         *failures += anglestate_angular_ekf_predict(&ekf, s, in->delta_covariance) != ANGLESTATE_OK;
-        if (with_update) {
+        if (kind == PREDICT_UPDATE) {
             *failures += anglestate_angular_ekf_update(&ekf, (int)s[3], s[4], &accepted) != ANGLESTATE_OK;
         }
     }
+    return ekf.bearings[0] + ekf.covariance[0] + (double)ekf.switches;
+}
+
+#ifdef HARNESS_WITH_BASELINE_EKF
+static double run_baseline(const struct filter_input *in, int *failures)
+{
+    baseline_angular_ekf ekf;
+    size_t i;
+    if (baseline_angular_ekf_init(&ekf, 3, in->landmarks, in->pose, in->pose_covariance, in->sigma, 0.0,
+                                  ANGLESTATE_SINGULAR_EPSILON) != ANGLESTATE_OK) {
+        ++*failures;
+        return 0.0;
+    }
+    for (i = 0; i < in->steps; ++i) {
+        const double *s = in->step + 5 * i;
+        int accepted;
+        *failures += baseline_angular_ekf_predict(&ekf, s, in->delta_covariance) != ANGLESTATE_OK;
+        *failures += baseline_angular_ekf_update(&ekf, (int)s[3], s[4], &accepted) != ANGLESTATE_OK;
+    }
     return ekf.bearings[0] + ekf.covariance[0];
+}
+#endif
+
+struct filter_candidate {
+    char name[64];
+    int run;
+    enum filter_kind kind;
+};
+
+static double run_candidate(const struct filter_input *runs, const struct filter_candidate *c, int *failures)
+{
+#ifdef HARNESS_WITH_BASELINE_EKF
+    if (c->kind == BASELINE) {
+        return run_baseline(&runs[c->run], failures);
+    }
+#endif
+    return run_filter(&runs[c->run], c->kind, failures);
 }
 
 static int time_filter(const double *data, size_t size, int passes)
 {
-    static double samples[2][MAX_PASSES];
-    static const char *names[2] = {"angular_ekf_predict_update", "angular_ekf_predict"};
-    struct filter_input in;
+    static double samples[MAX_FILTER_CANDIDATES][MAX_PASSES];
+    struct filter_input runs[MAX_RUNS];
+    struct filter_candidate candidates[MAX_FILTER_CANDIDATES];
+    const size_t total = size / sizeof(double);
+    size_t at = 1, count = 0, c;
     double checksum = 0.0;
-    int failures = 0, pass, k;
-    in.steps = (size_t)data[0];
-    if (size < 29 * sizeof(double) || size != (29 + 5 * in.steps) * sizeof(double)) {
+    int failures = 0, pass, r, n_runs;
+    if (size < sizeof(double) || size % sizeof(double) != 0 || !(data[0] >= 1.0 && data[0] <= MAX_RUNS)) {
         fprintf(stderr, "harness: bad filter input\n");
         return 2;
     }
-    in.landmarks = data + 1;
-    in.pose = data + 7;
-    in.pose_covariance = data + 10;
-    in.sigma = data[19];
-    in.delta_covariance = data + 20;
-    in.step = data + 29;
-    checksum += run_filter(&in, 1, &failures); /* warm up */
-    for (pass = 0; pass < passes; ++pass) {
-        for (k = 0; k < 2; ++k) {
-            const int which = (k + pass) % 2;
-            const double start = now_ns();
-            checksum += run_filter(&in, which == 0, &failures);
-            samples[which][pass] = (now_ns() - start) / (double)in.steps;
+    n_runs = (int)data[0];
+    for (r = 0; r < n_runs; ++r) {
+        struct filter_input *in = &runs[r];
+        if (at + 2 > total || !(data[at + 1] >= 3.0 && data[at + 1] <= ANGLESTATE_MAX_LANDMARKS)) {
+            fprintf(stderr, "harness: bad filter run %d\n", r);
+            return 2;
+        }
+        in->steps = (size_t)data[at];
+        in->count = (int)data[at + 1];
+        at += 2;
+        in->landmarks = data + at;
+        at += 2 * (size_t)in->count;
+        in->mount = data + at;
+        in->pose = data + at + 3;
+        in->pose_covariance = data + at + 6;
+        in->sigma = data[at + 15];
+        in->delta_covariance = data + at + 16;
+        at += 25;
+        in->step = data + at;
+        at += 5 * in->steps;
+        if (at > total) {
+            fprintf(stderr, "harness: filter run %d is truncated\n", r);
+            return 2;
         }
     }
-    report(names[0], samples[0], passes);
-    report(names[1], samples[1], passes);
+    if (at != total) {
+        fprintf(stderr, "harness: bad filter input size\n");
+        return 2;
+    }
+    snprintf(candidates[count].name, sizeof candidates[count].name, "angular_ekf_predict_update");
+    candidates[count].run = 0;
+    candidates[count++].kind = PREDICT_UPDATE;
+    snprintf(candidates[count].name, sizeof candidates[count].name, "angular_ekf_predict");
+    candidates[count].run = 0;
+    candidates[count++].kind = PREDICT_ONLY;
+#ifdef HARNESS_WITH_BASELINE_EKF
+    snprintf(candidates[count].name, sizeof candidates[count].name, "angular_ekf_baseline_predict_update");
+    candidates[count].run = 0;
+    candidates[count++].kind = BASELINE;
+#endif
+    for (r = 1; r < n_runs; ++r) {
+        snprintf(candidates[count].name, sizeof candidates[count].name, "angular_ekf_n%d_mount_predict_update",
+                 runs[r].count);
+        candidates[count].run = r;
+        candidates[count++].kind = PREDICT_UPDATE;
+    }
+    for (c = 0; c < count; ++c) {
+        checksum += run_candidate(runs, &candidates[c], &failures); /* warm up */
+    }
+    for (pass = 0; pass < passes; ++pass) {
+        for (c = 0; c < count; ++c) {
+            const size_t k = (c + (size_t)pass) % count;
+            const double start = now_ns();
+            checksum += run_candidate(runs, &candidates[k], &failures);
+            samples[k][pass] = (now_ns() - start) / (double)runs[candidates[k].run].steps;
+        }
+    }
+    for (c = 0; c < count; ++c) {
+        report(candidates[c].name, samples[c], passes);
+    }
     printf("checksum\t%.17g\n", checksum);
     printf("failures\t%d\n", failures);
     return failures != 0;

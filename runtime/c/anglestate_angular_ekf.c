@@ -221,17 +221,6 @@ static void ekf_make_basis(const anglestate_real *landmarks, const int indices[3
     ekf_circle_form(landmarks, indices[0], indices[1], indices[2], basis->circle);
 }
 
-static void ekf_current_basis(const anglestate_angular_ekf *ekf, ekf_basis *basis)
-{
-    int m;
-    for (m = 0; m < 3; ++m) {
-        basis->indices[m] = ekf->basis[m];
-    }
-    ekf_copy(basis->landmarks, ekf->basis_landmarks, 6);
-    basis->threshold = ekf->singular_threshold;
-    ekf_copy(basis->circle, ekf->circle, 5);
-}
-
 static void ekf_set_basis(anglestate_angular_ekf *ekf, const ekf_basis *basis)
 {
     int m;
@@ -300,13 +289,13 @@ static void ekf_best_basis(const anglestate_real *landmarks, int count, const an
 
 /* Python's _triangulate: the sensor pose, J and J P J^T of basis bearings with covariance
  * P, or ANGLESTATE_ERR_SINGULAR (|D| <= epsilon l^2 or a result not finite). */
-static int ekf_triangulate(const anglestate_real bearings[3], const anglestate_real covariance[9],
-                           const ekf_basis *basis, anglestate_real pose[3], anglestate_real pose_covariance[9],
-                           anglestate_real jacobian[9])
+static int ekf_triangulate_with(const anglestate_real bearings[3], const anglestate_real covariance[9],
+                                const anglestate_real landmarks[6], anglestate_real threshold, anglestate_real pose[3],
+                                anglestate_real pose_covariance[9], anglestate_real jacobian[9])
 {
     anglestate_real reliability[1];
-    anglestate_triangulate_with_jacobian_kernel(bearings, basis->landmarks, pose, jacobian, reliability);
-    if (ekf_singular(reliability[0], basis->threshold) || !ekf_all_finite(jacobian, 9)
+    anglestate_triangulate_with_jacobian_kernel(bearings, landmarks, pose, jacobian, reliability);
+    if (ekf_singular(reliability[0], threshold) || !ekf_all_finite(jacobian, 9)
         || !ekf_all_finite(pose, 3)) {
         return ANGLESTATE_ERR_SINGULAR;
     }
@@ -315,6 +304,14 @@ static int ekf_triangulate(const anglestate_real bearings[3], const anglestate_r
         return ANGLESTATE_ERR_SINGULAR;
     }
     return ANGLESTATE_OK;
+}
+
+static int ekf_triangulate(const anglestate_real bearings[3], const anglestate_real covariance[9],
+                           const ekf_basis *basis, anglestate_real pose[3], anglestate_real pose_covariance[9],
+                           anglestate_real jacobian[9])
+{
+    return ekf_triangulate_with(bearings, covariance, basis->landmarks, basis->threshold, pose, pose_covariance,
+                                jacobian);
 }
 
 /* Python's _clear_of_circle: the pose is more than `margin` standard deviations (first
@@ -355,9 +352,9 @@ typedef struct ekf_triangulation {
 static int ekf_angular_ok(const anglestate_angular_ekf *ekf, const anglestate_real bearings[3],
                           const anglestate_real covariance[9], ekf_triangulation *t)
 {
-    ekf_basis basis;
-    ekf_current_basis(ekf, &basis);
-    if (ekf_triangulate(bearings, covariance, &basis, t->pose, t->covariance, t->jacobian) != ANGLESTATE_OK) {
+    if (ekf_triangulate_with(bearings, covariance, ekf->basis_landmarks, ekf->singular_threshold, t->pose,
+                             t->covariance, t->jacobian)
+        != ANGLESTATE_OK) {
         return 0;
     }
     return ekf_clear_of_circle(ekf->circle, t->pose, t->covariance, ekf->margin_enter);

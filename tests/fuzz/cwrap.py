@@ -9,7 +9,10 @@ import numpy as np
 MAX_LANDMARKS = 32  # ANGLESTATE_MAX_LANDMARKS, the header's default
 
 
-def struct_type(real):
+def struct_type(real, max_landmarks=MAX_LANDMARKS):
+    """The struct of a build with ANGLESTATE_MAX_LANDMARKS = max_landmarks."""
+    MAX_LANDMARKS = max_landmarks  # noqa: N806
+
     class AngularEKF(ctypes.Structure):
         _fields_ = [
             ("count", ctypes.c_int),
@@ -41,9 +44,9 @@ def struct_type(real):
 class CFilter:
     """One filter on a loaded build (real = c_double or c_float); arrays in, arrays out."""
 
-    def __init__(self, lib, real):
+    def __init__(self, lib, real, max_landmarks=MAX_LANDMARKS):
         self.lib, self.real = lib, real
-        self.struct_type = struct_type(real)
+        self.struct_type = struct_type(real, max_landmarks)
         self.state = self.struct_type()
         p, r, s = ctypes.POINTER(real), real, ctypes.POINTER(self.struct_type)
         for name, argtypes in {
