@@ -2,7 +2,7 @@
 part 4) against the Python AngularStateEKF: 1000 steps of predict + update for n = 3, 8
 and 32 with a non-zero mount, seeded random layouts and trajectories that switch the basis
 (n = 8 and 32), a run across the circle (pose mode entered and left), the zero mount, the
-mount's refusals and the capacity macro.
+mount's refusals, the capacity macro and the float build.
 
 Agreement at every step: robot pose (m, rad), bearings (rad) and both covariances
 (absolute) within 1e-12; the covariances relative to their largest entry within 1e-9;
@@ -253,3 +253,42 @@ def test_the_old_capacity_macro_still_sets_the_capacity(tmp_path):
     landmarks = np.array([[0.0, 4.0], [-3.5, -2.0], [3.5, -2.0], [4.0, 3.0], [-4.0, 3.0]])
     assert c_filter.init(landmarks[:4], [0.5, 0.0, 0.2], P0, SIGMA, GATE, DEFAULT_EPSILON) == OK
     assert c_filter.init(landmarks, [0.5, 0.0, 0.2], P0, SIGMA, GATE, DEFAULT_EPSILON) == ERR_ARGUMENT
+
+
+@pytest.fixture(scope="module")
+def float_library(tmp_path_factory):
+    return build_shared(
+        [EKF_C, *generated_sources()],
+        tmp_path_factory.mktemp("c_filter_n_float"),
+        defines=["ANGLESTATE_USE_FLOAT"],
+        include_dirs=[EKF_C.parent],
+        name="ekf_n_float",
+    )
+
+
+@pytest.mark.parametrize(("n", "seed"), [(8, 30), (32, 55)])
+def test_the_float_build_follows_python_over_n_landmarks(float_library, n, seed):
+    """The float build (epsilon 1e-4) over the same runs: every status OK, the same gate
+    decisions, bases and switches as Python, the pose within 1 mm (seen: 1.7e-5 m for 8
+    landmarks, 2.1e-4 m for 32, whose coordinates reach 6 m: float's spacing there is 5e-7 m
+    and the state's errors random-walk between detections)."""
+    landmarks, initial, deltas, detections = _run(seed, n)
+    c_filter = CFilter(float_library, ctypes.c_float)
+    python = AngularStateEKF(landmarks, initial, P0, SIGMA, mount=MOUNT, gate_probability=GATE_PROBABILITY)
+    assert c_filter.init(landmarks, initial, P0, SIGMA, GATE, 1e-4, mount=MOUNT) == OK
+    sigma = np.diag(ODOMETRY_SIGMA**2)
+    worst = 0.0
+    for step, (delta, (landmark, bearing)) in enumerate(zip(deltas, detections)):
+        python.predict(delta, sigma)
+        assert c_filter.predict(delta, sigma) == OK, step
+        accepted = python.update(landmark, bearing)
+        assert c_filter.update(landmark, bearing) == (OK, int(accepted)), step
+        assert c_filter.basis == python.basis, step
+        _, pose, _ = c_filter.pose()
+        expected = python.pose
+        difference = np.abs(pose - expected)
+        difference[2] = abs(float(wrap_angle(pose[2] - expected[2])))
+        worst = max(worst, float(difference.max()))
+    print(f"\nfloat, n = {n}: worst pose difference {worst:.2g}")
+    assert worst < 1e-3
+    assert c_filter.switches == python.switches > 0
