@@ -1,7 +1,8 @@
 /* Hand-written angular-state EKF on the generated kernels; see anglestate_angular_ekf.h and
  * docs/c-filter.md. Computes what runtime/filters.py's AngularStateEKF computes, step for
  * step and in the same order of operations (F P F^T + G Sigma G^T, the Joseph forms, J P J^T,
- * the circle tests, the basis choice and switch, the mount transforms), so that a double
+ * the circle tests, the basis choice and switch; the mount transforms are the generated
+ * sensor_pose, sensor_displacement and robot_pose kernels, as runtime/mount.py's), so that a double
  * build agrees with the Python filter to rounding; the products exploit the structure
  * (symmetric results evaluated once per pair, the rank-one Joseph form of a unit
  * measurement row). */
@@ -164,7 +165,7 @@ static int ekf_singular(anglestate_real reliability, anglestate_real threshold)
     return !(reliability * threshold < ANGLESTATE_R(1.0));
 }
 
-/* c (3x3) = a b, row-major, each entry summed k = 0, 1, 2 (mount.py's _product). */
+/* c (3x3) = a b, row-major, each entry summed k = 0, 1, 2 (filters.py's _product). */
 static void ekf_product(const anglestate_real a[9], const anglestate_real b[9], anglestate_real c[9])
 {
     int i, j, k;
@@ -526,20 +527,14 @@ int anglestate_angular_ekf_init(anglestate_angular_ekf *ekf, int count,
     next.mode = ANGLESTATE_EKF_BEARING_MODE;
     ekf_copy(next.mount, mount, 3);
     next.mounted = !(mount[0] == ANGLESTATE_R(0.0) && mount[1] == ANGLESTATE_R(0.0) && mount[2] == ANGLESTATE_R(0.0));
-    {   /* mount.py's inverse_floats, libm's cos and sin as Python's math module */
-        const anglestate_real c = anglestate_libm_cos(mount[2]), s = anglestate_libm_sin(mount[2]);
-        next.mount_inverse[0] = -(c * mount[0] + s * mount[1]);
-        next.mount_inverse[1] = -(c * mount[1] - s * mount[0]);
-        next.mount_inverse[2] = -mount[2];
-    }
 
     /* The start, wrapped (Python's _start_pose), in the sensor frame (_to_sensor). */
     start[0] = pose[0];
     start[1] = pose[1];
     start[2] = anglestate_wrap_angle(pose[2]);
     if (next.mounted) {
-        anglestate_real js[9], unused[9];
-        anglestate_pose_compose_kernel(start, mount, sensor, js, unused);
+        anglestate_real js[9];
+        anglestate_sensor_pose_kernel(start, mount, sensor, js); /* mount.py's sensor_pose_floats */
         ekf_sandwich(js, covariance, sensor_covariance, 3, 3);
         if (!ekf_all_finite(sensor, 3) || !ekf_all_finite(sensor_covariance, 9)) {
             return ANGLESTATE_ERR_NONFINITE; /* the start through the mount overflows */
@@ -613,11 +608,9 @@ int anglestate_angular_ekf_predict(anglestate_angular_ekf *ekf, const anglestate
         return status;
     }
     if (ekf->mounted) {
-        /* mount.py's sensor_displacement_floats: delta' = m^-1 (+) (delta (+) m), A = inner outer */
-        anglestate_real through[3], outer[9], inner[9], a[9], unused[9];
-        anglestate_pose_compose_kernel(delta, ekf->mount, through, outer, unused);
-        anglestate_pose_compose_kernel(ekf->mount_inverse, through, moved, unused, inner);
-        ekf_product(inner, outer, a);
+        /* mount.py's sensor_displacement_floats: delta' = m^-1 (+) delta (+) m and A = d delta' / d delta */
+        anglestate_real a[9];
+        anglestate_sensor_displacement_kernel(delta, ekf->mount, moved, a);
         ekf_sandwich(a, sigma, moved_sigma, 3, 3);
         d = moved;
         s = moved_sigma;
@@ -921,8 +914,8 @@ int anglestate_angular_ekf_pose(const anglestate_angular_ekf *ekf, anglestate_re
         return ANGLESTATE_OK;
     }
     {   /* Python's _to_robot: p = s (+) m^-1, Jr C Jr^T symmetrized */
-        anglestate_real robot[3], jr[9], unused[9], c[9];
-        anglestate_pose_compose_kernel(ekf->sensor_pose, ekf->mount_inverse, robot, jr, unused);
+        anglestate_real robot[3], jr[9], c[9];
+        anglestate_robot_pose_kernel(ekf->sensor_pose, ekf->mount, robot, jr); /* mount.py's robot_pose_floats */
         if (pose != 0) {
             ekf_copy(pose, robot, 3);
         }

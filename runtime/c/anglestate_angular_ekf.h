@@ -13,8 +13,9 @@
  *              n = 3
  *   frame      everything inside is in the sensor frame: the start s = p (+) m with
  *              covariance Js C Js^T, the odometry delta' = m^-1 (+) delta (+) m with
- *              A Sigma A^T, the output p = s (+) m^-1 with Jr C Jr^T (m the mount; a zero
- *              mount skips all of it)
+ *              A Sigma A^T, the output p = s (+) m^-1 with Jr C Jr^T (m the mount; the
+ *              generated anglestate_sensor_pose, _sensor_displacement and _robot_pose
+ *              kernels; a zero mount skips all of it)
  *   state      theta (the basis bearings, wrapped to (-pi, pi]) and its 3x3 covariance P
  *   predict    theta' = f(theta, delta'), P' = F P F^T + G Sigma' G^T
  *   update     a basis landmark: z = theta_k + noise (H = e_k^T); any other landmark j:
@@ -153,7 +154,6 @@ typedef struct anglestate_angular_ekf {
     anglestate_real margin_enter;         /* pose mode below this many sigmas from the circle */
     anglestate_real margin_leave;         /* switch / back to the bearings beyond this many */
     anglestate_real mount[3];             /* the sensor's pose in the robot frame */
-    anglestate_real mount_inverse[3];     /* m^-1 */
     int mounted;                          /* 0 for the zero mount: no transforms at all */
     long switches;                        /* how many times the basis changed */
 } anglestate_angular_ekf;

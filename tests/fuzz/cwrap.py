@@ -33,7 +33,6 @@ def struct_type(real, max_landmarks=MAX_LANDMARKS):
             ("margin_enter", real),
             ("margin_leave", real),
             ("mount", real * 3),
-            ("mount_inverse", real * 3),
             ("mounted", ctypes.c_int),
             ("switches", ctypes.c_long),
         ]
