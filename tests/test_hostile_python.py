@@ -900,13 +900,14 @@ WRONG_VALUES = [
     (
         "[sensor]",
         "[sensor]\nsigmaa = 2",
-        "[sensor] sigmaa: unknown key (expected one of: initial_angle, range, rate, sigma)",
+        "[sensor] sigmaa: unknown key (expected one of: field_of_view, initial_angle, mount, range, rate, "
+        "reflector_radius, sigma, type)",
     ),
     ("[landmarks]", "landmarks = 3\n[other]", "[landmarks]: expected a table, got 3"),
     (
         "positions = [[0.0, 4.0], [-3.5, -2.0], [3.5, -2.0]]",
         "positions = [" + ", ".join(["[0.0, 1.0]"] * 500) + "]",
-        "[landmarks] positions: expected three points [[x, y], ...], got [[0.0, 1.0], [0.0, 1.0]",
+        "[landmarks] positions[1]: expected distinct landmarks, got [0.0, 1.0] twice (also [0])",
     ),
 ]
 
