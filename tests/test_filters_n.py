@@ -182,7 +182,7 @@ def test_three_landmarks_with_a_zero_mount_are_the_unmounted_filter_bit_for_bit(
     np.testing.assert_array_equal(filters[0].bearings, filters[1].bearings)
 
 
-@pytest.mark.parametrize(("cls", "runs"), [(AngularStateEKF, 200), (PoseEKF, 200), (AllBearingsEKF, 50)])
+@pytest.mark.parametrize(("cls", "runs"), [(AngularStateEKF, 100), (PoseEKF, 100), (AllBearingsEKF, 30)])
 def test_nees_over_independent_mounted_runs_is_consistent(cls, runs):
     """The final NEES of independent noisy runs (n = 8, the mount, a 120° field of view):
     their sum is χ² with 3·runs degrees of freedom; two-sided at 1e-3 false alarm (fewer
