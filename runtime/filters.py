@@ -498,15 +498,27 @@ def _circle_form(flat_landmarks):
     return x1, y1, by * c2 - cy * b2, cx * b2 - bx * c2, bx * cy - by * cx
 
 
-def _clear_of_circle(form, pose, covariance, margin):
+def _clear_of_circle(form, pose, covariance, margin, jacobian=None, bearing_variance=0.0):
     """True when the pose is more than ``margin`` standard deviations from the circle
-    through the landmarks, to first order: g² > margin² ∇gᵀ C ∇g (C the position covariance)."""
+    through the landmarks, to first order: g² > margin² ∇gᵀ C ∇g (C the position covariance).
+
+    With the triangulation's ``jacobian`` J (flat 3×3) the standard deviation is the
+    smaller of the pose covariance's and that of one triangulation of the sensor's own
+    noise, σ² J Jᵀ: the test is then of the geometry, not of a large covariance alone. A
+    start 0.3 m off, far from the circle in what the bearings resolve, keeps the angular
+    state (where it converges; pose mode is the pose EKF, which does not)."""
     x1, y1, alpha, beta, gamma = form
     ux, uy = float(pose[0]) - x1, float(pose[1]) - y1
     g = alpha * ux + beta * uy + gamma * (ux * ux + uy * uy)
     gx, gy = alpha + 2.0 * gamma * ux, beta + 2.0 * gamma * uy
     c00, c01, c11 = float(covariance[0, 0]), float(covariance[0, 1]), float(covariance[1, 1])
     spread = gx * gx * c00 + 2.0 * gx * gy * c01 + gy * gy * c11
+    if jacobian is not None:
+        j0, j1, j2, j3, j4, j5 = jacobian[:6]
+        t00, t01, t11 = j0 * j0 + j1 * j1 + j2 * j2, j0 * j3 + j1 * j4 + j2 * j5, j3 * j3 + j4 * j4 + j5 * j5
+        sensor = bearing_variance * (gx * gx * t00 + 2.0 * gx * gy * t01 + gy * gy * t11)
+        if sensor < spread:
+            spread = sensor
     return bool(g * g > margin * margin * spread)  # Python floats: inf on overflow, no warning
 
 
@@ -631,7 +643,7 @@ class AngularStateEKF(_BearingFilter):
         triangulated = self._triangulated(self._bearings, self._covariance)
         if triangulated is None:  # refuse a singular start, with the reason
             self._raise_singular()
-        if not _clear_of_circle(self._basis.circle, *triangulated, enter):
+        if not self._clear(self._basis.circle, triangulated, enter):
             self._mode, self._pose, self._pose_covariance = POSE_MODE, pose, covariance
 
     @property
@@ -687,8 +699,15 @@ class AngularStateEKF(_BearingFilter):
         """|D| <= epsilon·ℓ² (true for NaN), as runtime.triangulate flags a row."""
         return not (reliability * self._basis.threshold < 1.0)
 
+    def _clear(self, form, triangulated, margin, pose=None, covariance=None):
+        """_clear_of_circle of a triangulation (pose, covariance, J), or of another pose and
+        covariance with that triangulation's J."""
+        if pose is None:
+            pose, covariance = triangulated[0], triangulated[1]
+        return _clear_of_circle(form, pose, covariance, margin, triangulated[2], self.bearing_variance)
+
     def _triangulated(self, bearings, covariance):
-        """(sensor pose, J P Jᵀ) of bearings, or None when they are singular or it
+        """(sensor pose, J P Jᵀ, J flat) of bearings, or None when they are singular or it
         overflows (the last result is kept: a pose read after a step does not triangulate
         again)."""
         cached = self._last_triangulation
@@ -705,8 +724,7 @@ class AngularStateEKF(_BearingFilter):
         pose_covariance = _sandwich(jacobian, covariance.reshape(9).tolist())
         if not _all_finite(pose_covariance):
             return None
-        self._last_jacobian = jacobian
-        return np.array(pose), _matrix(_symmetrized_flat(pose_covariance))
+        return np.array(pose), _matrix(_symmetrized_flat(pose_covariance)), jacobian
 
     def _raise_singular(self):
         with np.errstate(all="ignore"):
@@ -737,10 +755,14 @@ class AngularStateEKF(_BearingFilter):
         previous = self._basis
         self._set_basis(indices)
         mode = POSE_MODE
-        if _clear_of_circle(basis.circle, pose, covariance, self.circle_margin[1]):
-            back = self._triangulated(bearings, transformed)
-            if back is not None and _clear_of_circle(basis.circle, *back, self.circle_margin[1]):
-                mode = BEARING_MODE
+        back = self._triangulated(bearings, transformed)
+        leave = self.circle_margin[1]
+        if (
+            back is not None
+            and self._clear(basis.circle, back, leave, pose, covariance)
+            and self._clear(basis.circle, back, leave)
+        ):
+            mode = BEARING_MODE
         if basis is not previous:
             self.switches += 1
         self._bearings, self._covariance = bearings, transformed
@@ -752,7 +774,7 @@ class AngularStateEKF(_BearingFilter):
     def _angular_ok(self, bearings, covariance):
         """An angular result that may be kept: triangulable and clear of the circle."""
         triangulated = self._triangulated(bearings, covariance)
-        return triangulated is not None and _clear_of_circle(self._basis.circle, *triangulated, self.circle_margin[0])
+        return triangulated is not None and self._clear(self._basis.circle, triangulated, self.circle_margin[0])
 
     def _commit_bearings(self, bearings, covariance):
         """Commit an angular result, then switch the basis if its circle is nearer than
@@ -760,9 +782,10 @@ class AngularStateEKF(_BearingFilter):
         self._bearings, self._covariance = bearings, covariance
         if self._triplets is None:
             return
-        pose, pose_covariance = self._triangulated(bearings, covariance)  # _angular_ok triangulated them
-        if _clear_of_circle(self._basis.circle, pose, pose_covariance, self.circle_margin[1]):
+        triangulated = self._triangulated(bearings, covariance)  # _angular_ok triangulated them
+        if self._clear(self._basis.circle, triangulated, self.circle_margin[1]):
             return
+        pose, pose_covariance = triangulated[0], triangulated[1]
         indices = self._best_basis(pose, pose_covariance)
         if indices == self._basis.indices:
             return
@@ -836,7 +859,7 @@ class AngularStateEKF(_BearingFilter):
         predicted, h_row = _bearing_to_landmark_scalar(triangulated[0].tolist(), self._landmark_rows[i])
         if not (_isfinite(predicted) and _all_finite(h_row)):
             raise SingularGeometryError(f"the sensor is at landmark {i}: its bearing is undefined")
-        j = self._last_jacobian
+        j = triangulated[2]
         h = [h_row[0] * j[c] + h_row[1] * j[3 + c] + h_row[2] * j[6 + c] for c in range(3)]
         state, p = self._bearings.tolist(), self._covariance.reshape(9).tolist()
         innovation = _wrap_angle_float(z - predicted)
@@ -903,7 +926,7 @@ class AngularStateEKF(_BearingFilter):
         triangulated = self._triangulated(self._bearings, self._covariance)
         if triangulated is None:
             self._raise_singular()
-        return self._to_robot(*triangulated)
+        return self._to_robot(triangulated[0], triangulated[1])
 
     @property
     def pose(self):

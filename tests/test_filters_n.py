@@ -224,3 +224,29 @@ def test_the_design_comparison_runs_every_design_on_a_short_warehouse():
         assert row["lost"] == 0 and row["us_per_tick"] > 0
         assert 0.0 < row["position_rmse_m"] < 0.02
         assert abs(row["position_rmse_m"] - reference) < 0.2 * reference
+
+
+def test_a_bad_start_keeps_the_angular_state_and_converges_in_every_run():
+    """The paper's claim: from 0.3 m and 0.2 rad off, the angular state converges (the pose
+    EKF does not). A large covariance alone must not send the filter to pose mode far from
+    the circle (it did, before the clearance took the sensor's own resolution: 3 of these
+    20 runs then stayed 25-30 mm off, the pose EKF's lock-out behind its gate)."""
+    from anglestate.experiment.comparison import _filter_track
+    from anglestate.experiment.scenario import embedded_scenario
+    from anglestate.experiment.simulator import simulate_run
+
+    scenario = embedded_scenario("bad-start")
+    worst = 0.0
+    for index in range(20):
+        run = simulate_run(scenario, index)
+        made = []
+
+        def make(*args, **kwargs):
+            made.append(AngularStateEKF(*args, **kwargs))
+            return made[-1]
+
+        track = _filter_track(make, scenario, run)
+        error = _error(track.poses, run.true_poses)[len(run.times) // 2 :]  # the second half
+        worst = max(worst, float(np.sqrt(np.mean(np.hypot(error[:, 0], error[:, 1]) ** 2))))
+        assert made[-1].mode == "bearings"
+    assert worst < 2e-3, worst

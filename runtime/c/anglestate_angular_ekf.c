@@ -316,16 +316,26 @@ static int ekf_triangulate(const anglestate_real bearings[3], const anglestate_r
 }
 
 /* Python's _clear_of_circle: the pose is more than `margin` standard deviations (first
- * order, of the position covariance c) from the circle, g^2 > margin^2 grad g^T C grad g
- * with g(p) = alpha ux + beta uy + gamma |u|^2, u = p - landmark 1. */
+ * order) from the circle, g^2 > margin^2 grad g^T C grad g with g(p) = alpha ux + beta uy
+ * + gamma |u|^2, u = p - landmark 1, and C the smaller (in that direction) of the
+ * position covariance c and one triangulation's sensor noise, variance J J^T (j the
+ * triangulation's Jacobian, row-major 3x3). */
 static int ekf_clear_of_circle(const anglestate_real circle[5], const anglestate_real pose[3],
-                               const anglestate_real c[9], anglestate_real margin)
+                               const anglestate_real c[9], anglestate_real margin, const anglestate_real j[9],
+                               anglestate_real variance)
 {
     const anglestate_real ux = pose[0] - circle[0], uy = pose[1] - circle[1];
     const anglestate_real g = circle[2] * ux + circle[3] * uy + circle[4] * (ux * ux + uy * uy);
     const anglestate_real gx = circle[2] + ANGLESTATE_R(2.0) * circle[4] * ux;
     const anglestate_real gy = circle[3] + ANGLESTATE_R(2.0) * circle[4] * uy;
-    const anglestate_real spread = gx * gx * c[0] + ANGLESTATE_R(2.0) * gx * gy * c[1] + gy * gy * c[4];
+    const anglestate_real t00 = j[0] * j[0] + j[1] * j[1] + j[2] * j[2];
+    const anglestate_real t01 = j[0] * j[3] + j[1] * j[4] + j[2] * j[5];
+    const anglestate_real t11 = j[3] * j[3] + j[4] * j[4] + j[5] * j[5];
+    const anglestate_real sensor = variance * (gx * gx * t00 + ANGLESTATE_R(2.0) * gx * gy * t01 + gy * gy * t11);
+    anglestate_real spread = gx * gx * c[0] + ANGLESTATE_R(2.0) * gx * gy * c[1] + gy * gy * c[4];
+    if (sensor < spread) {
+        spread = sensor;
+    }
     return g * g > margin * margin * spread;
 }
 
@@ -358,7 +368,8 @@ static int ekf_angular_ok(const anglestate_angular_ekf *ekf, const anglestate_re
         != ANGLESTATE_OK) {
         return 0;
     }
-    return ekf_clear_of_circle(ekf->circle, t->pose, t->covariance, ekf->margin_enter);
+    return ekf_clear_of_circle(ekf->circle, t->pose, t->covariance, ekf->margin_enter, t->jacobian,
+                               ekf->bearing_variance);
 }
 
 static void ekf_keep_state(anglestate_angular_ekf *ekf, const anglestate_real bearings[3],
@@ -386,7 +397,8 @@ static void ekf_commit_bearings(anglestate_angular_ekf *ekf, const anglestate_re
     if (ekf->count == 3) {
         return;
     }
-    if (ekf_clear_of_circle(ekf->circle, t->pose, t->covariance, ekf->margin_leave)) {
+    if (ekf_clear_of_circle(ekf->circle, t->pose, t->covariance, ekf->margin_leave, t->jacobian,
+                            ekf->bearing_variance)) {
         return;
     }
     ekf_best_basis(ekf->landmarks, ekf->count, t->pose, t->covariance, best);
@@ -423,9 +435,10 @@ static int ekf_commit_pose(anglestate_angular_ekf *ekf, const anglestate_real po
         || !ekf_all_finite(covariance, 9)) {
         return 1;
     }
-    if (ekf_clear_of_circle(basis.circle, pose, covariance, ekf->margin_leave)
-        && ekf_triangulate(bearings, transformed, &basis, back.pose, back.covariance, back.jacobian) == ANGLESTATE_OK
-        && ekf_clear_of_circle(basis.circle, back.pose, back.covariance, ekf->margin_leave)) {
+    if (ekf_triangulate(bearings, transformed, &basis, back.pose, back.covariance, back.jacobian) == ANGLESTATE_OK
+        && ekf_clear_of_circle(basis.circle, pose, covariance, ekf->margin_leave, back.jacobian, ekf->bearing_variance)
+        && ekf_clear_of_circle(basis.circle, back.pose, back.covariance, ekf->margin_leave, back.jacobian,
+                               ekf->bearing_variance)) {
         mode = ANGLESTATE_EKF_BEARING_MODE;
     }
     if (!ekf_same_basis(best, ekf->basis)) {
@@ -557,7 +570,7 @@ int anglestate_angular_ekf_init(anglestate_angular_ekf *ekf, int count,
         return status;
     }
     ekf_keep_state(&next, next.bearings, next.covariance, &t);
-    if (!ekf_clear_of_circle(next.circle, t.pose, t.covariance, next.margin_enter)) {
+    if (!ekf_clear_of_circle(next.circle, t.pose, t.covariance, next.margin_enter, t.jacobian, next.bearing_variance)) {
         next.mode = ANGLESTATE_EKF_POSE_MODE; /* near the circle: start in pose mode */
         ekf_copy(next.sensor_pose, sensor, 3);
         ekf_copy(next.sensor_covariance, sensor_covariance, 9);
