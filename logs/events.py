@@ -1,0 +1,493 @@
+"""The files of `anglestate localize` (issue #13, pinned): readers and writers.
+
+``LANDMARKS.csv``  rows ``id,x,y`` (integer id, metres).
+``EVENTS.csv``     rows ``t,odom,dx,dy,dpsi`` (s; the robot's body-frame displacement since
+                   the previous odom row, in the robot frame at that row's start, m and rad)
+                   and ``t,bearing,ID,bearing`` (rad, sensor frame; ID empty for an
+                   unidentified reflector). Extensions: a fifth column on a bearing row is
+                   a range (m, read and kept, ignored by the localizer), and
+                   ``t,twist,v,omega`` is the displacement of a constant twist (v m/s forward,
+                   omega rad/s) held since the previous odom or twist row, turned into an odom
+                   row on reading (the exact arc).
+``TRUTH.csv``      rows ``t,x,y,psi``.
+
+Every file: comma separated, an optional header row (a first row whose first field is not
+a number), ``#`` comments (a line starting with ``#``, or the rest of a line after ``#``)
+and blank lines ignored. Rows of EVENTS.csv need not be in time order (the localizer's
+latency window).
+
+Row types (what ``read_events`` returns and ``write_events`` takes):
+
+    OdomRow(t, dx, dy, dpsi, line=0)
+    BearingRow(t, landmark, bearing, range=None, line=0)   # landmark: int id or None
+
+``write_events`` also takes plain tuples in the CSV's column order:
+``(t, "odom", dx, dy, dpsi)`` and ``(t, "bearing", id_or_None, bearing[, range])``.
+Floats are written with ``repr`` (the shortest text that reads back to the same double),
+so a written log reads back bit for bit.
+
+Errors: ``LogFormatError`` (a ValueError) with one line naming the file, the row (its line
+number) or key, what was expected and what was found.
+"""
+
+import csv
+import json
+import math
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
+
+class LogFormatError(ValueError):
+    """A file that cannot be used; the message is one line: FILE:LINE: what is wrong."""
+
+
+class OdomRow(NamedTuple):
+    """``t,odom,dx,dy,dpsi``: body-frame displacement since the previous odom row."""
+
+    t: float
+    dx: float
+    dy: float
+    dpsi: float
+    line: int = 0
+
+
+class BearingRow(NamedTuple):
+    """``t,bearing,ID,bearing[,range]``: a detection in the sensor frame, landmark None when
+    the reflector is unidentified."""
+
+    t: float
+    landmark: int | None
+    bearing: float
+    range: float | None = None
+    line: int = 0
+
+
+def _show(value, limit=60):
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 4] + " ..."
+
+
+def _fmt(value):
+    """A float as the shortest text that reads back to the same double."""
+    value = float(value)
+    if value == 0.0:
+        return "0.0" if math.copysign(1.0, value) > 0 else "-0.0"
+    return repr(value)
+
+
+# --------------------------------------------------------------------------------------
+# Writers
+# --------------------------------------------------------------------------------------
+
+
+def write_landmarks(path, ids, xy):
+    """LANDMARKS.csv with a header ``id,x,y``: ids (n,) integers, xy (n, 2) metres."""
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    ids = list(ids)
+    if len(ids) != len(xy):
+        raise ValueError(f"write_landmarks: {len(ids)} ids for {len(xy)} positions")
+    lines = ["id,x,y"] + [f"{int(i)},{_fmt(x)},{_fmt(y)}" for i, (x, y) in zip(ids, xy.tolist())]
+    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def _event_line(row):
+    if isinstance(row, OdomRow):
+        return f"{_fmt(row.t)},odom,{_fmt(row.dx)},{_fmt(row.dy)},{_fmt(row.dpsi)}"
+    if isinstance(row, BearingRow):
+        t, landmark, bearing, rng = row.t, row.landmark, row.bearing, row.range
+    else:
+        t, kind, *rest = row
+        if kind == "odom":
+            dx, dy, dpsi = rest
+            return f"{_fmt(t)},odom,{_fmt(dx)},{_fmt(dy)},{_fmt(dpsi)}"
+        if kind != "bearing":
+            raise ValueError(f"write_events: a row kind must be 'odom' or 'bearing', got {_show(kind)}")
+        landmark, bearing, *extra = rest
+        rng = extra[0] if extra else None
+    ident = "" if landmark is None else str(int(landmark))
+    text = f"{_fmt(t)},bearing,{ident},{_fmt(bearing)}"
+    return text if rng is None else f"{text},{_fmt(rng)}"
+
+
+def write_events(path, rows, header=True):
+    """EVENTS.csv from OdomRow / BearingRow (or tuples in column order), in the order given."""
+    lines = ["t,kind,a,b,c"] if header else []
+    lines += [_event_line(row) for row in rows]
+    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def write_truth(path, t, poses):
+    """TRUTH.csv with a header ``t,x,y,psi``: t (n,) s, poses (n, 3) (x, y m, psi rad)."""
+    t = np.asarray(t, dtype=float).reshape(-1)
+    poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+    if len(t) != len(poses):
+        raise ValueError(f"write_truth: {len(t)} times for {len(poses)} poses")
+    lines = ["t,x,y,psi"] + [
+        f"{_fmt(s)},{_fmt(x)},{_fmt(y)},{_fmt(p)}" for s, (x, y, p) in zip(t.tolist(), poses.tolist())
+    ]
+    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+TRAJECTORY_HEADER = (
+    "t",
+    "x",
+    "y",
+    "psi",
+    "cov_xx",
+    "cov_xy",
+    "cov_xpsi",
+    "cov_yy",
+    "cov_ypsi",
+    "cov_psipsi",
+    "mode",
+)
+"""trajectory.csv's columns: the pose, the upper triangle of its covariance (row-major),
+and the localizer's state ("tracking", "lost" before a pose is known or after a loss)."""
+
+
+def write_trajectory(path, rows):
+    """trajectory.csv: rows (t, pose (3,), covariance (3, 3), mode), one per odom row; a
+    pose not known yet is written as empty fields (nan)."""
+    with open(path, "w", encoding="utf-8", newline="") as handle:
+        handle.write(",".join(TRAJECTORY_HEADER) + "\n")
+        for t, pose, cov, mode in rows:
+            if pose is None:
+                handle.write(f"{_fmt(t)}" + ",nan" * 9 + f",{mode}\n")
+                continue
+            c = cov
+            values = (pose[0], pose[1], pose[2], c[0][0], c[0][1], c[0][2], c[1][1], c[1][2], c[2][2])
+            handle.write(_fmt(t) + "," + ",".join(_fmt(v) for v in values) + f",{mode}\n")
+
+
+def read_trajectory(path):
+    """(t (n,), poses (n, 3), covariances (n, 3, 3), modes [str]) of a trajectory.csv."""
+    rows = _rows(path)
+    header = None
+    t, poses, covs, modes = [], [], [], []
+    for _line, fields in rows:
+        if header is None and fields and not _is_number(fields[0]):
+            header = fields
+            continue
+        values = [float(f) for f in fields[:10]]
+        t.append(values[0])
+        poses.append(values[1:4])
+        xx, xy, xp, yy, yp, pp = values[4:10]
+        covs.append([[xx, xy, xp], [xy, yy, yp], [xp, yp, pp]])
+        modes.append(fields[10] if len(fields) > 10 else "")
+    return np.array(t), np.array(poses).reshape(-1, 3), np.array(covs).reshape(-1, 3, 3), modes
+
+
+def write_summary(path, summary):
+    """summary.json: a dict, NaN and infinities written as null (strict JSON)."""
+
+    def clean(value):
+        if isinstance(value, float) and not math.isfinite(value):
+            return None
+        if isinstance(value, dict):
+            return {str(k): clean(v) for k, v in value.items()}
+        if isinstance(value, (list, tuple)):
+            return [clean(v) for v in value]
+        if isinstance(value, np.generic):
+            return clean(value.item())
+        return value
+
+    Path(path).write_text(json.dumps(clean(summary), indent=2) + "\n", encoding="utf-8")
+
+
+# --------------------------------------------------------------------------------------
+# Readers
+# --------------------------------------------------------------------------------------
+
+
+def _rows(path):
+    """[(line number, [fields])] of a CSV: comments and blank lines dropped, fields stripped."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise LogFormatError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise LogFormatError(f"{path}: is a folder, expected a CSV file") from None
+    except UnicodeDecodeError as error:
+        raise LogFormatError(f"{path}: not UTF-8 text (byte {error.start})") from None
+    except OSError as error:
+        raise LogFormatError(f"{path}: cannot be read: {error.strerror or error}") from None
+    found = []
+    for number, raw in enumerate(text.splitlines(), 1):
+        content = raw.split("#", 1)[0].strip()
+        if not content:
+            continue
+        fields = [f.strip() for f in next(csv.reader([content]))]
+        found.append((number, fields))
+    return found
+
+
+def _is_number(text):
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _number(path, line, fields, k, what, finite=True):
+    try:
+        text = fields[k]
+    except IndexError:
+        raise LogFormatError(f"{path}:{line}: expected {what} in column {k + 1}, the row has {len(fields)}") from None
+    try:
+        value = float(text)
+    except ValueError:
+        raise LogFormatError(f"{path}:{line}: expected {what} in column {k + 1}, got {_show(text)}") from None
+    if finite and not math.isfinite(value):
+        raise LogFormatError(f"{path}:{line}: expected a finite {what} in column {k + 1}, got {_show(text)}")
+    return value
+
+
+def _identifier(path, line, text, column):
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value == math.floor(value) and abs(value) < 2.0**53):
+        raise LogFormatError(
+            f"{path}:{line}: expected an integer landmark id (or nothing) in column {column}, got {_show(text)}"
+        )
+    return int(value)
+
+
+def _data_rows(path, header_first):
+    rows = _rows(path)
+    if rows and not _is_number(rows[0][1][0]):
+        if rows[0][1][0].lower() != header_first:
+            raise LogFormatError(
+                f"{path}:{rows[0][0]}: expected a number (or a header row starting {header_first!r}) "
+                f"in column 1, got {_show(rows[0][1][0])}"
+            )
+        rows = rows[1:]
+    return rows
+
+
+def read_landmarks(path):
+    """(ids [int], xy (n, 2)) of LANDMARKS.csv; duplicate ids and fewer than 3 refused."""
+    ids, xy, seen = [], [], {}
+    for line, fields in _data_rows(path, "id"):
+        if len(fields) != 3:
+            raise LogFormatError(f"{path}:{line}: expected 3 columns id,x,y, got {len(fields)}")
+        identifier = _identifier(path, line, fields[0], 1)
+        if identifier in seen:
+            raise LogFormatError(f"{path}:{line}: landmark id {identifier} again (first on line {seen[identifier]})")
+        seen[identifier] = line
+        ids.append(identifier)
+        xy.append((_number(path, line, fields, 1, "x (m)"), _number(path, line, fields, 2, "y (m)")))
+    if len(ids) < 3:
+        raise LogFormatError(f"{path}: expected at least 3 landmarks, got {len(ids)}")
+    return ids, np.array(xy, dtype=float)
+
+
+def read_truth(path):
+    """(t (n,), poses (n, 3)) of TRUTH.csv, sorted by time."""
+    t, poses = [], []
+    for line, fields in _data_rows(path, "t"):
+        if len(fields) != 4:
+            raise LogFormatError(f"{path}:{line}: expected 4 columns t,x,y,psi, got {len(fields)}")
+        t.append(_number(path, line, fields, 0, "a time t (s)"))
+        poses.append([_number(path, line, fields, k, what) for k, what in ((1, "x (m)"), (2, "y (m)"), (3, "psi"))])
+    if not t:
+        raise LogFormatError(f"{path}: expected rows t,x,y,psi, found none")
+    t = np.array(t)
+    order = np.argsort(t, kind="stable")
+    return t[order], np.array(poses, dtype=float)[order]
+
+
+def _twist_displacement(v, omega, dt):
+    """The exact arc of a constant (v, omega) over dt: (dx, dy, dpsi)."""
+    theta = omega * dt
+    s = v * dt
+    if abs(theta) < 1e-9:
+        return s * (1.0 - theta * theta / 6.0), s * theta / 2.0, theta
+    return s * math.sin(theta) / theta, s * (1.0 - math.cos(theta)) / theta, theta
+
+
+def read_events(path, *, finite=False):
+    """[OdomRow | BearingRow] of EVENTS.csv, in file order (not sorted).
+
+    Malformed rows raise LogFormatError naming the line. Non-finite numbers (``nan``) are
+    kept as NaN when ``finite`` is False (the localizer names the row and counts or refuses
+    it, as configured), refused here when True."""
+    events = []
+    last_motion_t = None
+    for line, fields in _data_rows(path, "t"):
+        if len(fields) < 2:
+            raise LogFormatError(
+                f"{path}:{line}: expected t,odom,dx,dy,dpsi or t,bearing,ID,bearing, got {len(fields)} column(s)"
+            )
+        t = _number(path, line, fields, 0, "a time t (s)", finite)
+        kind = fields[1].lower()
+        if kind == "odom":
+            if len(fields) != 5:
+                raise LogFormatError(f"{path}:{line}: expected 5 columns t,odom,dx,dy,dpsi, got {len(fields)}")
+            dx, dy, dpsi = (
+                _number(path, line, fields, k, w, finite) for k, w in ((2, "dx (m)"), (3, "dy (m)"), (4, "dpsi (rad)"))
+            )
+            events.append(OdomRow(t, dx, dy, dpsi, line))
+            last_motion_t = t
+        elif kind == "twist":
+            if len(fields) != 4:
+                raise LogFormatError(f"{path}:{line}: expected 4 columns t,twist,v,omega, got {len(fields)}")
+            v = _number(path, line, fields, 2, "v (m/s)", finite)
+            omega = _number(path, line, fields, 3, "omega (rad/s)", finite)
+            dt = 0.0 if last_motion_t is None else t - last_motion_t
+            if dt < 0:
+                raise LogFormatError(f"{path}:{line}: a twist row must come after the previous odom/twist row in time")
+            events.append(OdomRow(t, *_twist_displacement(v, omega, dt), line))
+            last_motion_t = t
+        elif kind == "bearing":
+            if len(fields) not in (4, 5):
+                raise LogFormatError(
+                    f"{path}:{line}: expected 4 columns t,bearing,ID,bearing (or a fifth, the range), got {len(fields)}"
+                )
+            landmark = None if fields[2] == "" else _identifier(path, line, fields[2], 3)
+            bearing = _number(path, line, fields, 3, "a bearing (rad)", finite)
+            rng = _number(path, line, fields, 4, "a range (m)", finite) if len(fields) == 5 and fields[4] else None
+            events.append(BearingRow(t, landmark, bearing, rng, line))
+        else:
+            raise LogFormatError(
+                f"{path}:{line}: expected a row kind odom, bearing or twist in column 2, got {_show(fields[1])}"
+            )
+    return events
+
+
+# --------------------------------------------------------------------------------------
+# CONFIG.toml
+# --------------------------------------------------------------------------------------
+
+DEFAULTS = {
+    "filter": {
+        "type": "angular",
+        "bearing_sigma": 0.01,
+        "gate_probability": 0.99,
+        "latency": 0.5,
+        "late": "error",
+        "lost_after": 20,
+        "nis_window": 30,
+    },
+    "odometry": {"along": 5e-3, "cross": 1e-3, "heading": 1e-2, "heading_per_second": 1e-4},
+    "sensor": {"mount": [0.0, 0.0, 0.0], "range": [0.0, 30.0], "field_of_view": 2.0 * math.pi},
+    "association": {"startup_window": 10.0, "min_inliers": 6, "margin": 2},
+}
+"""Every key of CONFIG.toml and its default. ``[initial]`` (pose, sigma) is optional: without
+it the localizer finds its pose (docs/localize.md)."""
+
+_INITIAL = {"pose": None, "sigma": [0.1, 0.1, 0.05]}
+
+
+def _config_error(path, key, expected, value):
+    return LogFormatError(f"{path}: key {key}: expected {expected}, got {_show(value)}")
+
+
+def _check_value(path, key, default, value):
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise _config_error(path, key, "a string", value)
+        return value
+    if isinstance(default, bool):
+        raise AssertionError
+    if isinstance(default, int):
+        if type(value) is not int or value < 1:
+            raise _config_error(path, key, "a positive integer", value)
+        return value
+    if isinstance(default, float):
+        if type(value) not in (int, float) or not math.isfinite(value):
+            raise _config_error(path, key, "a finite number", value)
+        return float(value)
+    if isinstance(default, list):
+        if (
+            not isinstance(value, list)
+            or len(value) != len(default)
+            or not all(type(v) in (int, float) and math.isfinite(v) for v in value)
+        ):
+            raise _config_error(path, key, f"a list of {len(default)} finite numbers", value)
+        return [float(v) for v in value]
+    raise AssertionError(key)
+
+
+def read_config(path=None):
+    """CONFIG.toml as a dict of tables with every default filled in; ``initial`` is None
+    without an [initial] table. Unknown tables or keys, wrong types and out-of-range values
+    raise LogFormatError naming the key."""
+    data = {}
+    if path is not None:
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise LogFormatError(f"{path}: no such file") from None
+        except (UnicodeDecodeError, OSError) as error:
+            raise LogFormatError(f"{path}: cannot be read as UTF-8 text: {error}") from None
+        except tomllib.TOMLDecodeError as error:
+            raise LogFormatError(f"{path}: not valid TOML: {str(error).splitlines()[0]}") from None
+    config = {table: dict(keys) for table, keys in DEFAULTS.items()}
+    config["initial"] = None
+    for table, keys in data.items():
+        if table == "initial":
+            if not isinstance(keys, dict):
+                raise _config_error(path, "initial", "a table", keys)
+            initial = dict(_INITIAL)
+            for key, value in keys.items():
+                if key not in _INITIAL:
+                    raise LogFormatError(f"{path}: unknown key initial.{key} (expected one of pose, sigma)")
+                initial[key] = _check_value(path, f"initial.{key}", [0.0, 0.0, 0.0], value)
+            if initial["pose"] is None:
+                raise LogFormatError(f"{path}: key initial.pose: expected [x, y, psi] in an [initial] table, missing")
+            if not all(s > 0 for s in initial["sigma"]):
+                raise _config_error(path, "initial.sigma", "three positive standard deviations", initial["sigma"])
+            config["initial"] = initial
+            continue
+        if table not in DEFAULTS:
+            raise LogFormatError(
+                f"{path}: unknown table [{table}] (expected {', '.join(list(DEFAULTS) + ['initial'])})"
+            )
+        if not isinstance(keys, dict):
+            raise _config_error(path, table, "a table", keys)
+        for key, value in keys.items():
+            if key not in DEFAULTS[table]:
+                raise LogFormatError(
+                    f"{path}: unknown key {table}.{key} (expected one of {', '.join(DEFAULTS[table])})"
+                )
+            config[table][key] = _check_value(path, f"{table}.{key}", DEFAULTS[table][key], value)
+    _check_ranges(path, config)
+    return config
+
+
+def _check_ranges(path, config):
+    f, o, s = config["filter"], config["odometry"], config["sensor"]
+    if f["type"] not in ("angular", "pose"):
+        raise _config_error(path, "filter.type", '"angular" or "pose"', f["type"])
+    if f["late"] not in ("error", "skip"):
+        raise _config_error(path, "filter.late", '"error" or "skip"', f["late"])
+    if not f["bearing_sigma"] > 0:
+        raise _config_error(path, "filter.bearing_sigma", "a positive number (rad)", f["bearing_sigma"])
+    if not 0 < f["gate_probability"] < 1:
+        raise _config_error(path, "filter.gate_probability", "a probability in (0, 1)", f["gate_probability"])
+    if not f["latency"] >= 0:
+        raise _config_error(path, "filter.latency", "a non-negative number (s)", f["latency"])
+    for key, value in o.items():
+        if not value >= 0:
+            raise _config_error(path, f"odometry.{key}", "a non-negative number", value)
+    lo, hi = s["range"]
+    if not 0 <= lo < hi:
+        raise _config_error(path, "sensor.range", "[min, max] with 0 <= min < max (m)", s["range"])
+    if not 0 < s["field_of_view"] <= 2 * math.pi + 1e-9:
+        raise _config_error(path, "sensor.field_of_view", "a number in (0, 2 pi] (rad)", s["field_of_view"])
+    if not config["association"]["startup_window"] > 0:
+        raise _config_error(
+            path, "association.startup_window", "a positive number (s)", config["association"]["startup_window"]
+        )
