@@ -33,10 +33,15 @@ number) or key, what was expected and what was found.
 import csv
 import json
 import math
+import time
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
+
+from ..runtime.consistency import chi2_quantile
+from ..runtime.localizer import Localizer, OdometryNoise
+from ..runtime.triangulation import wrap_angle
 
 try:
     import tomllib
@@ -375,7 +380,7 @@ DEFAULTS = {
         "bearing_sigma": 0.01,
         "gate_probability": 0.99,
         "latency": 0.5,
-        "late": "error",
+        "bad_rows": "error",
         "lost_after": 20,
         "nis_window": 30,
     },
@@ -471,8 +476,8 @@ def _check_ranges(path, config):
     f, o, s = config["filter"], config["odometry"], config["sensor"]
     if f["type"] not in ("angular", "pose"):
         raise _config_error(path, "filter.type", '"angular" or "pose"', f["type"])
-    if f["late"] not in ("error", "skip"):
-        raise _config_error(path, "filter.late", '"error" or "skip"', f["late"])
+    if f["bad_rows"] not in ("error", "skip"):
+        raise _config_error(path, "filter.bad_rows", '"error" or "skip"', f["bad_rows"])
     if not f["bearing_sigma"] > 0:
         raise _config_error(path, "filter.bearing_sigma", "a positive number (rad)", f["bearing_sigma"])
     if not 0 < f["gate_probability"] < 1:
@@ -491,3 +496,92 @@ def _check_ranges(path, config):
         raise _config_error(
             path, "association.startup_window", "a positive number (s)", config["association"]["startup_window"]
         )
+
+
+# --------------------------------------------------------------------------------------
+# Running a log
+# --------------------------------------------------------------------------------------
+
+
+def localizer_from_config(config, ids, xy):
+    """A runtime Localizer from read_config's dict."""
+    f, o, s, a = config["filter"], config["odometry"], config["sensor"], config["association"]
+    initial = None
+    if config["initial"] is not None:
+        sigma = np.asarray(config["initial"]["sigma"])
+        initial = (np.asarray(config["initial"]["pose"]), np.diag(sigma * sigma))
+    return Localizer(
+        xy,
+        ids,
+        filter=f["type"],
+        bearing_sigma=f["bearing_sigma"],
+        gate_probability=f["gate_probability"],
+        odometry=OdometryNoise(**o),
+        mount=s["mount"],
+        sensor_range=s["range"],
+        field_of_view=s["field_of_view"],
+        latency=f["latency"],
+        bad_rows=f["bad_rows"],
+        initial=initial,
+        lost_after=f["lost_after"],
+        nis_window=f["nis_window"],
+        startup_window=a["startup_window"],
+        min_inliers=a["min_inliers"],
+        margin=a["margin"],
+    )
+
+
+def run(localizer, rows, progress=None):
+    """Feed the rows (logs.events types) to the localizer; returns events per second."""
+    total = len(rows)
+    step = max(total // 30, 1)
+    started = time.perf_counter()
+    add_odometry, add_bearing = localizer.add_odometry, localizer.add_bearing
+    for k, row in enumerate(rows):
+        if type(row) is OdomRow:
+            add_odometry(row.t, row.dx, row.dy, row.dpsi, row.line)
+        else:
+            add_bearing(row.t, row.landmark, row.bearing, row.line)
+        if progress is not None and k % step == 0:
+            progress(k, total)
+    localizer.finish()
+    seconds = time.perf_counter() - started
+    if progress is not None:
+        progress(total, total)
+    return total / seconds if seconds > 0 else math.inf
+
+
+def errors_against_truth(trajectory, truth_t, truth_poses):
+    """Position RMSE / max, heading RMSE, NEES (mean, share inside the 95 % χ²₃ band) over
+    the tracked rows within the truth's time span (truth interpolated linearly)."""
+    rows = [(t, p, c) for t, p, c, _ in trajectory if p is not None and truth_t[0] <= t <= truth_t[-1]]
+    if not rows:
+        return {"compared_rows": 0}
+    t = np.array([r[0] for r in rows])
+    poses = np.array([r[1] for r in rows])
+    covs = np.array([r[2] for r in rows])
+    heading = np.unwrap(truth_poses[:, 2])
+    truth = np.stack(
+        [
+            np.interp(t, truth_t, truth_poses[:, 0]),
+            np.interp(t, truth_t, truth_poses[:, 1]),
+            np.interp(t, truth_t, heading),
+        ],
+        axis=-1,
+    )
+    error = poses - truth
+    error[:, 2] = wrap_angle(error[:, 2])
+    distance = np.hypot(error[:, 0], error[:, 1])
+    with np.errstate(all="ignore"):
+        nees = np.einsum("ni,ni->n", error, np.linalg.solve(covs, error[..., None])[..., 0])
+    low, high = chi2_quantile(0.025, 3), chi2_quantile(0.975, 3)
+    return {
+        "compared_rows": len(t),
+        "position_rmse_m": float(np.sqrt(np.mean(distance**2))),
+        "position_max_m": float(distance.max()),
+        "heading_rmse_rad": float(np.sqrt(np.mean(error[:, 2] ** 2))),
+        "nees_mean": float(np.mean(nees)),
+        "nees_median": float(np.median(nees)),
+        "nees_inside_95": float(np.mean((nees >= low) & (nees <= high))),
+        "nees_band_95": [low, high],
+    }, (t, error, covs, truth)

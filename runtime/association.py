@@ -1,0 +1,278 @@
+"""Bearings to mapped landmarks from a pose, gating of unidentified detections, and the
+pose from a window of detections (start-up and recovery). NumPy only.
+
+A detection j seen at time tj is written relative to the pose P wanted at the current
+time: the sensor was at Sj = P ⊕ Fj, with Fj = Ej ⊕ mount and Ej the dead-reckoned
+displacement from now back to tj (O_now⁻¹ ⊕ O_j of the odometry). The bearing model is
+βj = atan2(Ly − Sj,y, Lx − Sj,x) − (ψ + Fj,ψ), its Jacobian with respect to P in closed form
+(``bearings_and_jacobian``). Association uses it with Fj = mount (one instant); the
+start-up solves for P from many detections (Gauss-Newton), with ids or, without them, from
+hypotheses of which landmarks three detections saw, verified against the others.
+"""
+
+import itertools
+import math
+
+import numpy as np
+
+from .triangulation import triangulate, wrap_angle
+
+_TWO_PI = 2.0 * math.pi
+
+
+def compose_floats(a, b):
+    """a ⊕ b of (x, y, ψ) float triples, heading wrapped."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], _wrap(a[2] + b[2]))
+
+
+def inverse_floats(a):
+    """a⁻¹ of an (x, y, ψ) float triple."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return (-(c * a[0] + s * a[1]), s * a[0] - c * a[1], _wrap(-a[2]))
+
+
+def _wrap(angle):
+    """(−π, π] by floor-mod, as the package's wrap_angle (floats)."""
+    return angle - _TWO_PI * math.ceil((angle - math.pi) / _TWO_PI)
+
+
+def bearings_and_jacobian(pose, offsets, points):
+    """(β (..., ), H (..., 3), r (...,)) of bearings from sensors at pose ⊕ offsets to points.
+
+    pose (..., 3) broadcast against offsets (..., 3) and points (..., 2); β wrapped,
+    H = ∂β/∂pose, r the range."""
+    pose = np.asarray(pose, dtype=float)
+    offsets = np.asarray(offsets, dtype=float)
+    points = np.asarray(points, dtype=float)
+    x, y, psi = pose[..., 0], pose[..., 1], pose[..., 2]
+    fx, fy, fpsi = offsets[..., 0], offsets[..., 1], offsets[..., 2]
+    c, s = np.cos(psi), np.sin(psi)
+    sx = x + c * fx - s * fy
+    sy = y + s * fx + c * fy
+    dx, dy = points[..., 0] - sx, points[..., 1] - sy
+    r2 = dx * dx + dy * dy
+    beta = wrap_angle(np.arctan2(dy, dx) - psi - fpsi)
+    with np.errstate(all="ignore"):
+        hx, hy = dy / r2, -dx / r2
+    dsx, dsy = -s * fx - c * fy, c * fx - s * fy
+    hpsi = -1.0 + hx * dsx + hy * dsy
+    hx, hy, hpsi = np.broadcast_arrays(hx, hy, hpsi)
+    return beta, np.stack([hx, hy, hpsi], axis=-1), np.sqrt(r2)
+
+
+def gate_candidates(pose, covariance, landmarks, mount, bearing, variance, gate, sensor_range, field_of_view):
+    """(indices, nis) of the mapped landmarks in view whose predicted bearing (sensor frame,
+    from the robot pose and its covariance) is inside the χ² gate of the measured bearing.
+
+    In view: the predicted range within sensor_range widened by 3 standard deviations of
+    the position, and the predicted bearing within ±field_of_view/2 widened by 3 standard
+    deviations of the prediction (a landmark just outside may still have been seen)."""
+    beta, h, r = bearings_and_jacobian(pose, mount, landmarks)
+    predicted_variance = np.einsum("ni,ij,nj->n", h, covariance, h)
+    s = predicted_variance + variance
+    innovation = wrap_angle(bearing - beta)
+    nis = innovation * innovation / s
+    position_sigma = math.sqrt(max(float(covariance[0, 0]), float(covariance[1, 1]), 0.0))
+    low, high = sensor_range
+    in_view = (r >= low - 3.0 * position_sigma) & (r <= high + 3.0 * position_sigma)
+    if field_of_view < _TWO_PI:
+        in_view &= np.abs(beta) <= 0.5 * field_of_view + 3.0 * np.sqrt(predicted_variance)
+    inside = np.flatnonzero(in_view & (nis <= gate))
+    return inside, nis[inside]
+
+
+def in_view_mask(beta, r, sensor_range, field_of_view, slack_angle=0.0, slack_range=0.0):
+    low, high = sensor_range
+    mask = (r >= low - slack_range) & (r <= high + slack_range)
+    if field_of_view < _TWO_PI:
+        mask &= np.abs(beta) <= 0.5 * field_of_view + slack_angle
+    return mask
+
+
+def gauss_newton(pose, offsets, points, bearings, sigma, iterations=10):
+    """The pose P minimizing Σ (wrap(zj − βj(P)) / σj)² over detections with known landmarks:
+    (pose (3,), covariance (HᵀWH)⁻¹ (3, 3), residuals (m,), chi² ) or None when singular."""
+    pose = np.array(pose, dtype=float)
+    weights = 1.0 / np.broadcast_to(np.asarray(sigma, dtype=float), np.shape(bearings)) ** 2
+    for _ in range(iterations):
+        beta, h, _ = bearings_and_jacobian(pose, offsets, points)
+        residual = wrap_angle(bearings - beta)
+        a = (h * weights[:, None]).T @ h
+        b = (h * weights[:, None]).T @ residual
+        if not (np.isfinite(a).all() and np.isfinite(b).all()):
+            return None
+        try:
+            step = np.linalg.solve(a, b)
+        except np.linalg.LinAlgError:
+            return None
+        pose = pose + step
+        pose[2] = _wrap(float(pose[2]))
+        if np.abs(step[:2]).max() < 1e-7 and abs(step[2]) < 1e-8:
+            break
+    beta, h, _ = bearings_and_jacobian(pose, offsets, points)
+    residual = wrap_angle(bearings - beta)
+    a = (h * weights[:, None]).T @ h
+    try:
+        covariance = np.linalg.inv(a)
+    except np.linalg.LinAlgError:
+        return None
+    if not (np.isfinite(covariance).all() and np.isfinite(pose).all()):
+        return None
+    covariance = 0.5 * (covariance + covariance.T)
+    if np.linalg.eigvalsh(covariance)[0] <= 0:
+        return None
+    return pose, covariance, residual, float(np.sum(residual * residual * weights))
+
+
+def _batch_gauss_newton(poses, offsets, points, bearings, iterations=4):
+    """Gauss-Newton of many hypotheses at once, three detections each (exactly determined):
+    poses (H, 3), offsets (3, 3), points (H, 3, 2), bearings (3,). NaN where it fails."""
+    poses = poses.copy()
+    for _ in range(iterations):
+        beta, h, _ = bearings_and_jacobian(poses[:, None, :], offsets[None], points)
+        residual = wrap_angle(bearings[None] - beta)
+        with np.errstate(all="ignore"):
+            det = np.linalg.det(h)
+            good = np.isfinite(det) & (np.abs(det) > 1e-12)
+            step = np.full_like(poses, np.nan)
+            if good.any():
+                step[good] = np.linalg.solve(h[good], residual[good][..., None])[..., 0]
+        poses = poses + step
+        poses[:, 2] = wrap_angle(poses[:, 2])
+    return poses
+
+
+def _explained(poses, offsets, bearings, landmarks, tolerance, sensor_range, field_of_view):
+    """For hypotheses poses (H, 3) and detections (offsets (m, 3), bearings (m,)): the
+    landmark index explaining each detection (H, m), −1 when none is within tolerance (rad)
+    in view, −2 when two are (ambiguous: not counted for the hypothesis)."""
+    beta, _, r = bearings_and_jacobian(poses[:, None, None, :], offsets[None, :, None, :], landmarks[None, None])
+    error = np.abs(wrap_angle(bearings[None, :, None] - beta))
+    close = (error <= tolerance) & in_view_mask(beta, r, sensor_range, field_of_view, tolerance)
+    count = close.sum(axis=2)
+    index = np.where(count == 1, np.argmax(close, axis=2), np.where(count == 0, -1, -2))
+    return index
+
+
+def pose_with_ids(offsets, landmark_xy, bearings, sigma, guess=None, gate=None):
+    """The pose from detections of known landmarks: (pose, covariance, inliers) or None.
+
+    The first guess triangulates three detections of distinct landmarks with their
+    bearings rotated to the current heading (translation of the odometry ignored); then
+    Gauss-Newton over all, detections beyond the χ² ``gate`` dropped once."""
+    m = len(bearings)
+    if m < 3:
+        return None
+    starts = [] if guess is None else [np.asarray(guess, dtype=float)]
+    keys = [tuple(p) for p in landmark_xy.tolist()]
+    chosen, seen = [], set()
+    for j in range(m - 1, -1, -1):  # the latest of each landmark
+        if keys[j] not in seen:
+            seen.add(keys[j])
+            chosen.append(j)
+    if len(chosen) < 3:
+        return None
+    for triple in list(itertools.combinations(chosen, 3))[:20]:
+        triple = list(triple)
+        rays = bearings[triple] + offsets[triple, 2]
+        pose = triangulate(rays, landmark_xy[triple])
+        if np.isfinite(pose).all():
+            starts.append(pose)
+            if len(starts) >= 3:
+                break
+    best = None
+    for start in starts:
+        result = gauss_newton(start, offsets, landmark_xy, bearings, sigma)
+        if result is None:
+            continue
+        pose, covariance, residual, chi2 = result
+        inliers = np.ones(m, dtype=bool)
+        if gate is not None:
+            inliers = (residual / sigma) ** 2 <= gate
+            if inliers.sum() >= 3 and not inliers.all():
+                again = gauss_newton(pose, offsets[inliers], landmark_xy[inliers], bearings[inliers], sigma)
+                if again is None:
+                    continue
+                pose, covariance, residual_in, chi2 = again
+        if best is None or inliers.sum() > best[2].sum() or (inliers.sum() == best[2].sum() and chi2 < best[3]):
+            best = (pose, covariance, inliers, chi2)
+    if best is None:
+        return None
+    return best[0], best[1], best[2]
+
+
+def pose_without_ids(
+    offsets, bearings, landmarks, sigma, sensor_range, field_of_view, *, min_inliers=6, margin=2, tolerance=None
+):
+    """The pose from unidentified detections: hypotheses of which mapped landmarks three of
+    them saw (every ordered triple of distinct landmarks), each verified against all the
+    detections (how many a landmark in view explains within ``tolerance``, 3σ by default).
+
+    Returns (pose, covariance, assignment (m,) landmark index or −1, score, runner-up) or
+    None. Accepted when the best explains at least ``min_inliers`` detections and every
+    hypothesis with a pose farther than 0.3 m / 0.1 rad from it explains at least
+    ``margin`` fewer."""
+    m, n = len(bearings), len(landmarks)
+    if m < max(3, min_inliers):
+        return None
+    tolerance = 3.0 * sigma if tolerance is None else tolerance
+    triples = np.array(list(itertools.permutations(range(n), 3)), dtype=np.intp)
+    best = None
+    for seeds in _seed_triples(offsets, bearings):
+        rays = bearings[seeds] + offsets[seeds, 2]
+        hypotheses = triangulate(np.broadcast_to(rays, (len(triples), 3)), landmarks[triples])
+        good = np.isfinite(hypotheses).all(axis=1)
+        if not good.any():
+            continue
+        hypotheses = _batch_gauss_newton(hypotheses[good], offsets[seeds], landmarks[triples[good]], bearings[seeds])
+        hypotheses = hypotheses[np.isfinite(hypotheses).all(axis=1)]
+        if not len(hypotheses):
+            continue
+        # the seeds must be seen by their own landmarks in view: _explained counts them
+        index = _explained(hypotheses, offsets, bearings, landmarks, tolerance, sensor_range, field_of_view)
+        score = (index >= 0).sum(axis=1)
+        order = np.argsort(-score, kind="stable")
+        top = order[0]
+        if best is not None and score[top] <= best[3]:
+            continue
+        distance = np.hypot(*(hypotheses[:, :2] - hypotheses[top, :2]).T)
+        turn = np.abs(wrap_angle(hypotheses[:, 2] - hypotheses[top, 2]))
+        other = (distance > 0.3) | (turn > 0.1)
+        runner_up = int(score[other].max()) if other.any() else 0
+        best = (hypotheses[top], index[top], runner_up, int(score[top]))
+    if best is None or best[3] < min_inliers or best[3] - best[2] < margin:
+        return None
+    pose, assignment, runner_up, score = best
+    used = assignment >= 0
+    refined = gauss_newton(pose, offsets[used], landmarks[assignment[used]], bearings[used], sigma)
+    if refined is None:
+        return None
+    pose, covariance = refined[0], refined[1]
+    index = _explained(pose[None], offsets, bearings, landmarks, tolerance, sensor_range, field_of_view)[0]
+    return pose, covariance, index, int((index >= 0).sum()), runner_up
+
+
+def _seed_triples(offsets, bearings, tries=6):
+    """Triples of detections to seed hypotheses: recent ones whose rays (rotated to the
+    current heading) are spread apart, the latest first."""
+    m = len(bearings)
+    rays = wrap_angle(bearings + offsets[:, 2])
+    found = []
+    latest = list(range(m - 1, -1, -1))
+    for a in latest:
+        for b in latest:
+            if b >= a or abs(_wrap(float(rays[a] - rays[b]))) < 0.05:
+                continue
+            for c in latest:
+                if c >= b:
+                    continue
+                spread = [abs(_wrap(float(rays[p] - rays[q]))) for p, q in ((a, c), (b, c))]
+                if min(spread) < 0.05:
+                    continue
+                found.append([a, b, c])
+                break
+            if len(found) >= tries:
+                return found
+            break
+    return found
