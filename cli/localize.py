@@ -4,7 +4,7 @@
 import sys
 from pathlib import Path
 
-USAGE = "localize a log of odometry and bearings (trajectory, counts, errors)"
+USAGE = "localize a log of odometry and bearings on a map of reflectors"
 
 
 def add_arguments(parser):
