@@ -151,6 +151,7 @@ class Localizer:
         startup_window=10.0,
         min_inliers=6,
         margin=2,
+        record=False,
     ):
         if filter not in FILTERS:
             raise ValueError(f"filter must be one of {', '.join(FILTERS)}, got {filter!r}")
@@ -176,6 +177,7 @@ class Localizer:
         self.min_inliers = int(min_inliers)
         self.margin = int(margin)
         self.filter = None
+        self.decisions = [] if record else None  # (row, outcome, landmark index or None) per detection
         self.trajectory = []
         self.counts = dict.fromkeys(
             (
@@ -211,6 +213,8 @@ class Localizer:
         self._odometry_variance = 0.0  # position variance accumulated by the odometry model
         self._window = []  # (t, odometry pose, landmark index or None, bearing, accumulated variance)
         self._refused_run = 0
+        self._refused_since = None
+        self._refused_run_lost = False
         self._nis = []
         if initial is not None:
             pose, covariance = initial
@@ -355,6 +359,7 @@ class Localizer:
             self._window.pop(0)
         if self.filter is None:
             self.counts["while_searching"] += 1
+            self._decide(row, "searching", index)
             self._try_start(t)
             return
         accepted = None
@@ -373,25 +378,28 @@ class Localizer:
                     self.field_of_view,
                 )
                 if len(candidates) == 0:
-                    self.counts["rejected"] += 1
-                    accepted = False
+                    outcome, accepted = "rejected", False
                 elif len(candidates) > 1:
-                    self.counts["ambiguous"] += 1
-                    accepted = False
+                    outcome, accepted = "ambiguous", False
                 else:
-                    accepted = self._update(int(candidates[0]), bearing)
-                    if accepted:
-                        self.counts["associated"] += 1
-                    else:
-                        self.counts["rejected"] += 1
+                    index = int(candidates[0])
+                    accepted = self._update(index, bearing)
+                    outcome = "associated" if accepted else "rejected"
             else:
                 accepted = self._update(index, bearing)
-                if not accepted:
-                    self.counts["gated"] += 1
+                outcome = "accepted" if accepted else "gated"
         except SingularGeometryError:
             self.counts["singular"] += 1
+            self._decide(row, "singular", index)
             return
+        if outcome != "accepted":
+            self.counts[outcome] += 1
+        self._decide(row, outcome, index if accepted else None)
         self._track(t, accepted)
+
+    def _decide(self, row, outcome, index):
+        if self.decisions is not None:
+            self.decisions.append((row, outcome, index))
 
     def _update(self, index, bearing):
         landmark = index if self.ids is None else self.ids[index]
@@ -404,8 +412,13 @@ class Localizer:
         return accepted
 
     def _track(self, t, accepted):
-        self._refused_run = 0 if accepted else self._refused_run + 1
-        lost = self._refused_run >= self.lost_after
+        if accepted:
+            self._refused_run = 0
+        else:
+            if self._refused_run == 0:
+                self._refused_since = t
+            self._refused_run += 1
+        lost = self._refused_run_lost = self._refused_run >= self.lost_after
         if len(self._nis) == self.nis_window and sum(self._nis) / self.nis_window > self._nis_bound:
             lost = True
         if lost:
@@ -414,6 +427,10 @@ class Localizer:
             self.filter = None
             self._nis = []
             self._refused_run = 0
+            # the start-up keeps only what came after the trouble began: the odometry
+            # before it may be what went wrong
+            since = self._refused_since if self._refused_run_lost else t - 1.0
+            self._window = [entry for entry in self._window if entry[0] >= since]
 
     # ----------------------------------------------------------------------------------
     # Start-up
