@@ -6,7 +6,7 @@ import math
 import sys
 from pathlib import Path
 
-from . import convert
+from . import convert, localize
 
 
 class _Parser(argparse.ArgumentParser):
@@ -335,7 +335,7 @@ def build_parser():
     )
     ver.add_argument("--seed", type=_seed, default=1, help="random seed (default 1: the same table every run; printed)")
     ver.set_defaults(func=cmd_verify)
-    __import__("anglestate.cli.localize", fromlist=["register"]).register(sub, _command)
+    localize.register(sub, _command)
     _one_line_summaries(sub)
     return parser
 

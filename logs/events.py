@@ -121,9 +121,11 @@ def _event_line(row):
     return text if rng is None else f"{text},{_fmt(rng)}"
 
 
-def write_events(path, rows, header=True):
-    """EVENTS.csv from OdomRow / BearingRow (or tuples in column order), in the order given."""
-    lines = ["t,kind,a,b,c"] if header else []
+def write_events(path, rows, comments=(), header=False):
+    """EVENTS.csv from OdomRow / BearingRow (or tuples in column order), in the order given;
+    ``comments`` are written first, each line as ``# text``; header=True adds a header row."""
+    lines = [f"# {line}" for text in comments for line in str(text).splitlines()]
+    lines += ["t,kind,a,b,c"] if header else []
     lines += [_event_line(row) for row in rows]
     Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
 

@@ -1,0 +1,126 @@
+"""The pinned files of `anglestate localize` (logs/events.py): writers and readers round
+trip bit for bit, optional headers and comments, the extensions (range column, twist rows),
+CONFIG.toml's defaults and its one-line errors."""
+
+import math
+
+import numpy as np
+import pytest
+
+from anglestate.logs import events as ev
+
+
+def test_events_round_trip_bit_for_bit(tmp_path):
+    rng = np.random.default_rng(1)
+    rows = []
+    for k in range(200):
+        t = 0.01 * k + float(rng.uniform(0, 1e-3))
+        if k % 3:
+            rows.append(ev.OdomRow(t, *map(float, rng.normal(size=3) * [0.01, 0.001, 0.02])))
+        else:
+            ident = None if k % 2 else int(rng.integers(6, 21))
+            rows.append(ev.BearingRow(t, ident, float(rng.uniform(-math.pi, math.pi))))
+    rows.append(ev.BearingRow(3.0, 7, -0.5, 2.25))
+    path = tmp_path / "EVENTS.csv"
+    ev.write_events(path, rows, comments=["made by a test"], header=True)
+    back = ev.read_events(path)
+    assert [r._replace(line=0) for r in back] == rows
+    assert path.read_text().startswith("# made by a test\nt,kind")
+
+
+def test_tuples_in_column_order_are_written_as_rows(tmp_path):
+    path = tmp_path / "EVENTS.csv"
+    ev.write_events(path, [(0.0, "odom", 0.0, 0.0, 0.0), (0.5, "bearing", None, 0.25), (0.5, "bearing", 6, 0.5, 3.0)])
+    assert path.read_text() == "0.0,odom,0.0,0.0,0.0\n0.5,bearing,,0.25\n0.5,bearing,6,0.5,3.0\n"
+
+
+def test_landmarks_and_truth_round_trip(tmp_path):
+    xy = np.array([[0.58831396, -4.28264845], [0.1 + 0.2, 1e-17], [-3.0, 2.0]])
+    ev.write_landmarks(tmp_path / "L.csv", [6, 7, 8], xy)
+    ids, back = ev.read_landmarks(tmp_path / "L.csv")
+    assert ids == [6, 7, 8] and np.array_equal(back, xy)
+    t = np.array([0.0, 0.1, 0.2])
+    poses = np.array([[1.0, 2.0, 3.0], [1.1, 2.1, -3.1], [1.2, 2.2, 0.0]])
+    ev.write_truth(tmp_path / "T.csv", t, poses)
+    tb, pb = ev.read_truth(tmp_path / "T.csv")
+    assert np.array_equal(tb, t) and np.array_equal(pb, poses)
+
+
+def test_headers_comments_and_blank_lines_are_optional(tmp_path):
+    path = tmp_path / "L.csv"
+    path.write_text("# a map\n\n6, 0.5, 1.0  # the door\n7,1,2\n\n8,-1,0\n")
+    ids, xy = ev.read_landmarks(path)
+    assert ids == [6, 7, 8] and xy.tolist() == [[0.5, 1.0], [1.0, 2.0], [-1.0, 0.0]]
+
+
+def test_a_twist_row_is_the_exact_arc_since_the_previous_motion_row(tmp_path):
+    path = tmp_path / "EVENTS.csv"
+    path.write_text("0.0,odom,0,0,0\n0.5,twist,0.2,0.4\n")
+    rows = ev.read_events(path)
+    dx, dy, dpsi = rows[1].dx, rows[1].dy, rows[1].dpsi
+    theta, s = 0.2, 0.1
+    assert math.isclose(dpsi, theta) and math.isclose(dx, s * math.sin(theta) / theta)
+    assert math.isclose(dy, s * (1 - math.cos(theta)) / theta)
+
+
+def test_nan_is_kept_for_the_localizer_to_name_unless_refused(tmp_path):
+    path = tmp_path / "EVENTS.csv"
+    path.write_text("0.0,odom,0,0,0\n0.5,bearing,6,nan\n")
+    assert math.isnan(ev.read_events(path)[1].bearing)
+    with pytest.raises(ev.LogFormatError, match=r"EVENTS\.csv:2: expected a finite a bearing"):
+        ev.read_events(path, finite=True)
+
+
+def test_config_defaults_cover_every_key():
+    config = ev.read_config(None)
+    assert config["initial"] is None
+    assert config["filter"]["type"] == "angular" and config["sensor"]["field_of_view"] == 2 * math.pi
+    for table, keys in ev.DEFAULTS.items():
+        assert set(config[table]) == set(keys)
+
+
+def test_config_reads_the_issues_example(tmp_path):
+    path = tmp_path / "CONFIG.toml"
+    path.write_text(
+        '[filter]\ntype = "pose"\nbearing_sigma = 0.0105\ngate_probability = 0.99\nlatency = 0.2\n'
+        "[odometry]\nalong = 5e-3\ncross = 1.25e-3\nheading = 1.1e-2\nheading_per_second = 3e-4\n"
+        "[sensor]\nmount = [0.0, 0.0, 0.0]\nrange = [0.0, 30.0]\nfield_of_view = 6.283185307\n"
+        "[initial]\npose = [0.0, 0.0, 0.0]\nsigma = [0.1, 0.1, 0.05]\n"
+    )
+    config = ev.read_config(path)
+    assert config["filter"]["type"] == "pose" and config["odometry"]["cross"] == 1.25e-3
+    assert config["initial"] == {"pose": [0.0, 0.0, 0.0], "sigma": [0.1, 0.1, 0.05]}
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ('[filter]\ntype = "kalman"\n', r"key filter\.type: expected \"angular\" or \"pose\", got 'kalman'"),
+        ("[filter]\nbearing_sigma = -1.0\n", r"key filter\.bearing_sigma: expected a positive number"),
+        ("[filter]\ngate_probability = 1.0\n", r"key filter\.gate_probability: expected a probability"),
+        ('[odometry]\nalong = "big"\n', r"key odometry\.along: expected a finite number, got 'big'"),
+        ("[sensor]\nmount = [0.0, 0.0]\n", r"key sensor\.mount: expected a list of 3 finite numbers"),
+        ("[sensor]\nrange = [5.0, 1.0]\n", r"key sensor\.range: expected \[min, max\]"),
+        ("[initial]\nsigma = [0.1, 0.1, 0.1]\n", r"key initial\.pose: expected \[x, y, psi\]"),
+        ("[initial]\npose = [0, 0, 0]\nsigma = [0.1, 0.0, 0.1]\n", r"key initial\.sigma: expected three positive"),
+        ("[initial]\npose = [0, 0, 0]\nheading = 1\n", r"unknown key initial\.heading"),
+        ("[filter]\nlost_after = 0\n", r"key filter\.lost_after: expected a positive integer"),
+    ],
+)
+def test_config_errors_name_the_key(tmp_path, text, message):
+    path = tmp_path / "CONFIG.toml"
+    path.write_text(text)
+    with pytest.raises(ev.LogFormatError, match=message) as error:
+        ev.read_config(path)
+    assert "\n" not in str(error.value) and str(error.value).startswith(str(path))
+
+
+def test_trajectory_round_trip(tmp_path):
+    cov = np.array([[1e-4, 2e-6, 3e-6], [2e-6, 4e-4, 5e-6], [3e-6, 5e-6, 1e-3]])
+    rows = [(0.0, None, None, "searching"), (0.1, np.array([1.0, 2.0, 0.5]), cov, "tracking")]
+    ev.write_trajectory(tmp_path / "trajectory.csv", rows)
+    text = (tmp_path / "trajectory.csv").read_text().splitlines()
+    assert text[0].startswith("t,x,y,psi,cov_xx,cov_xy,cov_xpsi,cov_yy,cov_ypsi,cov_psipsi")
+    t, poses, covs, modes = ev.read_trajectory(tmp_path / "trajectory.csv")
+    assert np.isnan(poses[0]).all() and np.array_equal(poses[1], rows[1][1]) and np.array_equal(covs[1], cov)
+    assert modes == ["searching", "tracking"]
