@@ -19,6 +19,12 @@ from .triangulation import triangulate, wrap_angle
 
 _TWO_PI = 2.0 * math.pi
 
+PRESCREEN = 12
+"""The hypotheses are first scored on this many of the latest detections ..."""
+
+KEEP = 64
+"""... and this many of the best then on all of them."""
+
 
 def compose_floats(a, b):
     """a ⊕ b of (x, y, ψ) float triples, heading wrapped."""
@@ -143,12 +149,27 @@ def _batch_gauss_newton(poses, offsets, points, bearings, iterations=4):
     return poses
 
 
+def _bearings_from(poses, offsets, landmarks):
+    """(β (H, m, n), r (H, m, n)) from sensors at poses (H, 3) ⊕ offsets (m, 3) to landmarks (n, 2)."""
+    c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+    sx = poses[:, 0, None] + c * offsets[None, :, 0] - s * offsets[None, :, 1]
+    sy = poses[:, 1, None] + s * offsets[None, :, 0] + c * offsets[None, :, 1]
+    heading = poses[:, 2, None] + offsets[None, :, 2]
+    dx = landmarks[None, None, :, 0] - sx[..., None]
+    dy = landmarks[None, None, :, 1] - sy[..., None]
+    return np.arctan2(dy, dx) - heading[..., None], np.hypot(dx, dy)
+
+
 def _explained(poses, offsets, bearings, landmarks, tolerance, sensor_range, field_of_view):
     """For hypotheses poses (H, 3) and detections (offsets (m, 3), bearings (m,)): the
-    landmark index explaining each detection (H, m), −1 when none is within tolerance (rad)
-    in view, −2 when two are (ambiguous: not counted for the hypothesis)."""
-    beta, _, r = bearings_and_jacobian(poses[:, None, None, :], offsets[None, :, None, :], landmarks[None, None])
-    error = np.abs(wrap_angle(bearings[None, :, None] - beta))
+    landmark index explaining each detection (H, m), −1 when none is within tolerance (rad,
+    a scalar or one per detection) in view, −2 when two are (ambiguous: not counted for
+    the hypothesis)."""
+    beta, r = _bearings_from(poses, offsets, landmarks)
+    tolerance = np.broadcast_to(np.asarray(tolerance, dtype=float), bearings.shape)[None, :, None]
+    error = bearings[None, :, None] - beta
+    error = np.abs(error - 2.0 * np.pi * np.round(error / (2.0 * np.pi)))
+    beta = beta - 2.0 * np.pi * np.round(beta / (2.0 * np.pi))
     close = (error <= tolerance) & in_view_mask(beta, r, sensor_range, field_of_view, tolerance)
     count = close.sum(axis=2)
     index = np.where(count == 1, np.argmax(close, axis=2), np.where(count == 0, -1, -2))
@@ -205,6 +226,7 @@ def pose_with_ids(offsets, landmark_xy, bearings, sigma, guess=None, gate=None):
 def pose_without_ids(
     offsets, bearings, landmarks, sigma, sensor_range, field_of_view, *, min_inliers=6, margin=2, tolerance=None
 ):
+    """tolerance: a scalar or one per detection (rad), 3σ by default."""
     """The pose from unidentified detections: hypotheses of which mapped landmarks three of
     them saw (every ordered triple of distinct landmarks), each verified against all the
     detections (how many a landmark in view explains within ``tolerance``, 3σ by default).
@@ -216,7 +238,7 @@ def pose_without_ids(
     m, n = len(bearings), len(landmarks)
     if m < max(3, min_inliers):
         return None
-    tolerance = 3.0 * sigma if tolerance is None else tolerance
+    tolerance = np.broadcast_to(3.0 * sigma if tolerance is None else tolerance, (m,)).astype(float)
     triples = np.array(list(itertools.permutations(range(n), 3)), dtype=np.intp)
     best = None
     for seeds in _seed_triples(offsets, bearings):
@@ -229,9 +251,17 @@ def pose_without_ids(
         hypotheses = hypotheses[np.isfinite(hypotheses).all(axis=1)]
         if not len(hypotheses):
             continue
-        # the seeds must be seen by their own landmarks in view: _explained counts them
+        # the seeds must be seen by their own landmarks in view: _explained counts them.
+        # First on the latest detections only, then the best few on all of them.
+        recent = slice(max(m - PRESCREEN, 0), m)
+        quick = _explained(
+            hypotheses, offsets[recent], bearings[recent], landmarks, tolerance[recent], sensor_range, field_of_view
+        )
+        quick_score = (quick != -1).sum(axis=1)
+        keep = np.argsort(-quick_score, kind="stable")[:KEEP]
+        hypotheses = hypotheses[keep]
         index = _explained(hypotheses, offsets, bearings, landmarks, tolerance, sensor_range, field_of_view)
-        score = (index >= 0).sum(axis=1)
+        score = _score(index, len(landmarks))
         order = np.argsort(-score, kind="stable")
         top = order[0]
         if best is not None and score[top] <= best[3]:
@@ -250,7 +280,19 @@ def pose_without_ids(
         return None
     pose, covariance = refined[0], refined[1]
     index = _explained(pose[None], offsets, bearings, landmarks, tolerance, sensor_range, field_of_view)[0]
-    return pose, covariance, index, int((index >= 0).sum()), runner_up
+    return pose, covariance, index, int((index != -1).sum()), runner_up
+
+
+def _score(index, n):
+    """A hypothesis's score: the detections it explains (by one landmark, or by several
+    close together: consistent, if not usable), 0 unless its unique explanations name at
+    least three distinct landmarks (one direction alone explains a cone of detections)."""
+    explained = (index != -1).sum(axis=1)
+    seen = np.zeros((len(index), n + 1), dtype=bool)
+    rows = np.broadcast_to(np.arange(len(index))[:, None], index.shape)
+    seen[rows, np.where(index >= 0, index, n)] = True
+    distinct = seen[:, :n].sum(axis=1)
+    return np.where(distinct >= 3, explained, 0)
 
 
 def _seed_triples(offsets, bearings, tries=6):
@@ -276,3 +318,74 @@ def _seed_triples(offsets, bearings, tries=6):
                 return found
             break
     return found
+
+
+MAX_JOINT_HYPOTHESES = 4096
+"""Above this many joint assignments of one instant's detections, each is decided alone."""
+
+
+def joint_associations(pose, covariance, landmarks, mount, bearings, variance, gate_of, sensor_range, field_of_view):
+    """Association of k unidentified detections taken at one instant (one camera image, one
+    laser sweep), by joint compatibility: every assignment of the detections to distinct
+    candidate landmarks (or to none) whose joint NIS νᵀ S⁻¹ ν, S = H C Hᵀ + R I, is inside
+    the χ² gate with as many degrees of freedom as detections assigned (gate_of(dof)).
+    Among the compatible assignments of the largest size, a detection is associated when
+    every one gives it the same landmark, rejected when it has no candidate or every one
+    leaves it out, ambiguous otherwise. One detection alone is exactly gate_candidates'
+    rule (one candidate: associated; two: ambiguous; none: rejected).
+
+    Returns [(outcome, landmark index or None)] in the order of the bearings."""
+    k = len(bearings)
+    gate1 = gate_of(1)
+    candidates = []
+    for z in bearings:
+        inside, _ = gate_candidates(pose, covariance, landmarks, mount, z, variance, gate1, sensor_range, field_of_view)
+        candidates.append([int(i) for i in inside])
+    if k == 1 or math.prod(len(c) + 1 for c in candidates) > MAX_JOINT_HYPOTHESES:
+        return [
+            ("rejected", None) if not c else ("associated", c[0]) if len(c) == 1 else ("ambiguous", None)
+            for c in candidates
+        ]
+    used = sorted({i for c in candidates for i in c})
+    if not used:
+        return [("rejected", None)] * k
+    beta, h, _ = bearings_and_jacobian(pose, mount, landmarks[used])
+    where = {landmark: position for position, landmark in enumerate(used)}
+    hc = h @ covariance @ h.T
+    best, best_size = [], 0
+    bearings = np.asarray(bearings, dtype=float)
+
+    def visit(i, chosen, taken):
+        nonlocal best, best_size
+        if i == k:
+            assigned = [(d, landmark) for d, landmark in enumerate(chosen) if landmark is not None]
+            size = len(assigned)
+            if size == 0 or size < best_size:
+                return
+            rows = [where[landmark] for _, landmark in assigned]
+            nu = wrap_angle(bearings[[d for d, _ in assigned]] - beta[rows])
+            s = hc[np.ix_(rows, rows)] + variance * np.eye(size)
+            nis = float(nu @ np.linalg.solve(s, nu))
+            if nis <= gate_of(size):
+                if size > best_size:
+                    best, best_size = [], size
+                best.append(tuple(chosen))
+            return
+        visit(i + 1, chosen + [None], taken)
+        for landmark in candidates[i]:
+            if landmark not in taken:
+                visit(i + 1, chosen + [landmark], taken | {landmark})
+
+    visit(0, [], frozenset())
+    decided = []
+    for d in range(k):
+        if not candidates[d]:
+            decided.append(("rejected", None))
+            continue
+        choices = {assignment[d] for assignment in best}
+        if len(choices) == 1:
+            (landmark,) = choices
+            decided.append(("rejected", None) if landmark is None else ("associated", landmark))
+        else:
+            decided.append(("ambiguous", None))
+    return decided

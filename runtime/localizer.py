@@ -58,6 +58,7 @@ from .association import (
     compose_floats,
     gate_candidates,
     inverse_floats,
+    joint_associations,
     pose_with_ids,
     pose_without_ids,
 )
@@ -71,6 +72,14 @@ TRACKING = "tracking"
 SEARCHING = "searching"
 
 _DETECTION, _ODOM = 0, 1  # sort order at equal times: a detection at t_k belongs to (t_{k-1}, t_k]
+
+
+WINDOW_DETECTIONS = 60
+"""At most this many of the latest detections are kept for the start-up."""
+
+ATTEMPT_EVERY = 3
+"""Without ids the start-up is tried every this many detections (each try costs about
+2730 hypotheses × the window for 15 landmarks)."""
 
 
 class LocalizerError(ValueError):
@@ -211,7 +220,11 @@ class Localizer:
         self._t_odom = None  # time of the last processed odom row
         self._odometry_pose = (0.0, 0.0, 0.0)  # dead reckoning, for the start-up window
         self._odometry_variance = 0.0  # position variance accumulated by the odometry model
+        self._heading_variance = 0.0  # and heading variance
+        self._since_attempt = 0
         self._window = []  # (t, odometry pose, landmark index or None, bearing, accumulated variance)
+        self._joint = None  # (t, decisions) of the last instant's unidentified detections
+        self._joint_gates = {}
         self._refused_run = 0
         self._refused_since = None
         self._refused_run_lost = False
@@ -322,13 +335,15 @@ class Localizer:
             fractions = [min(max((td - start) / dt, 0.0), 1.0) if dt > 0 else 1.0 for td, *_ in pending]
             cuts = [s for s in fractions if s < 1.0]
             parts = split_interval(delta, dt, cuts, self.noise)
-            k = 0
-            for s, (td, index, bearing, drow) in zip(fractions, pending):
+            k, previous = 0, None
+            for j, (s, (td, index, bearing, drow)) in enumerate(zip(fractions, pending)):
                 if s < 1.0:
                     part, covariance, _ = parts[k]
                     self._move(part, covariance)
                     k += 1
-                self._detection(td, index, bearing, drow)
+                group = self._group(pending, j, previous)
+                self._detection(td, index, bearing, drow, group=group, entry=pending[j])
+                previous = td
             for part, covariance, _ in parts[k:]:
                 self._move(part, covariance)
             self._pending = []
@@ -339,6 +354,7 @@ class Localizer:
         delta = [float(v) for v in delta]
         self._odometry_pose = compose_floats(self._odometry_pose, delta)
         self._odometry_variance += float(covariance[0, 0] + covariance[1, 1])
+        self._heading_variance += float(covariance[2, 2])
         if self.filter is not None:
             self.filter.predict(delta, covariance)
 
@@ -349,13 +365,46 @@ class Localizer:
             pose, covariance = self.filter.pose_and_covariance()
             self.trajectory.append((t, pose, covariance, TRACKING))
 
-    def _detection(self, t, index, bearing, row):
+    def _group(self, pending, j, previous):
+        """The unidentified detections at pending[j]'s instant, decided jointly once (at the
+        first of them): a dict row -> (outcome, landmark index), or None."""
+        t = pending[j][0]
+        if pending[j][1] is not None or self.filter is None:
+            return None
+        if t == previous and self._joint is not None and self._joint[0] == t:
+            return self._joint[1]
+        same = [p for p in pending[j:] if p[0] == t and p[1] is None]
+        if len(same) < 2:
+            self._joint = None
+            return None
+        pose, covariance = self.filter.pose_and_covariance()
+        decided = joint_associations(
+            pose,
+            covariance,
+            self.landmarks,
+            self.mount,
+            [p[2] for p in same],
+            self.bearing_sigma**2,
+            self._joint_gate,
+            self.sensor_range,
+            self.field_of_view,
+        )
+        self._joint = (t, {id(p): d for p, d in zip(same, decided)})
+        return self._joint[1]
+
+    def _joint_gate(self, dof):
+        gate = self._joint_gates.get(dof)
+        if gate is None:
+            gate = self._joint_gates[dof] = chi2_quantile(self.gate_probability, dof)
+        return gate
+
+    def _detection(self, t, index, bearing, row, group=None, entry=None):
         if index is None:
             self.counts["without_id"] += 1
         else:
             self.counts["with_id"] += 1
-        self._window.append((t, self._odometry_pose, index, bearing, self._odometry_variance))
-        while self._window and self._window[0][0] < t - self.startup_window:
+        self._window.append((t, self._odometry_pose, index, bearing, self._odometry_variance, self._heading_variance))
+        while self._window and (self._window[0][0] < t - self.startup_window or len(self._window) > WINDOW_DETECTIONS):
             self._window.pop(0)
         if self.filter is None:
             self.counts["while_searching"] += 1
@@ -364,7 +413,13 @@ class Localizer:
             return
         accepted = None
         try:
-            if index is None:
+            if index is None and group is not None:
+                outcome, index = group[id(entry)]
+                accepted = False
+                if outcome == "associated":
+                    accepted = self._update(index, bearing)
+                    outcome = "associated" if accepted else "rejected"
+            elif index is None:
                 pose, covariance = self.filter.pose_and_covariance()
                 candidates, _ = gate_candidates(
                     pose,
@@ -395,6 +450,8 @@ class Localizer:
         if outcome != "accepted":
             self.counts[outcome] += 1
         self._decide(row, outcome, index if accepted else None)
+        if outcome == "ambiguous":
+            return  # no evidence either way: neither a refusal nor an acceptance for the loss test
         self._track(t, accepted)
 
     def _decide(self, row, outcome, index):
@@ -440,16 +497,22 @@ class Localizer:
         """Offsets F_j = (O_now⁻¹ ⊕ O_j) ⊕ mount, bearings, indices and odometry variance
         since each detection, of the window's detections."""
         now_inverse = inverse_floats(self._odometry_pose)
-        offsets, bearings, indices, drift = [], [], [], []
-        for _, pose, index, bearing, variance in self._window:
+        offsets, bearings, indices, drift, turn = [], [], [], [], []
+        for _, pose, index, bearing, variance, heading in self._window:
             offsets.append(compose_floats(compose_floats(now_inverse, pose), self.mount))
             bearings.append(bearing)
             indices.append(-1 if index is None else index)
             drift.append(self._odometry_variance - variance)
-        return np.array(offsets), np.array(bearings), np.array(indices), np.array(drift)
+            turn.append(self._heading_variance - heading)
+        return np.array(offsets), np.array(bearings), np.array(indices), np.array(drift), np.array(turn)
 
     def _try_start(self, t):
-        offsets, bearings, indices, drift = self._window_arrays()
+        self._since_attempt += 1
+        known_count = sum(1 for entry in self._window if entry[2] is not None)
+        if known_count < 3 and self._since_attempt < ATTEMPT_EVERY:
+            return  # the hypotheses of unidentified detections are costly: every few detections
+        self._since_attempt = 0
+        offsets, bearings, indices, drift, turn = self._window_arrays()
         known = indices >= 0
         result = None
         if known.sum() >= 3 and len(set(indices[known].tolist())) >= 3:
@@ -462,6 +525,9 @@ class Localizer:
                     result = pose, covariance, float(drift[known][inliers].max())
         elif (~known).sum() >= self.min_inliers:
             unknown = ~known
+            # each detection's tolerance: 3 sigma of its bearing with the odometry's drift
+            # since (heading, and position over a typical range of 3 m)
+            spread = np.sqrt(self.bearing_sigma**2 + turn[unknown] + drift[unknown] / 9.0)
             found = pose_without_ids(
                 offsets[unknown],
                 bearings[unknown],
@@ -471,6 +537,7 @@ class Localizer:
                 self.field_of_view,
                 min_inliers=self.min_inliers,
                 margin=self.margin,
+                tolerance=3.0 * spread,
             )
             if found is not None:
                 pose, covariance, assignment, _, _ = found

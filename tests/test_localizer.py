@@ -377,3 +377,23 @@ def test_a_malformed_file_or_key_is_one_line_naming_it(tmp_path, capsys, edit, e
 
     line = _cli_error(tmp_path, capsys, edit)
     assert line.startswith("anglestate localize: ") and re.search(expected, line), line
+
+
+def test_joint_compatibility_resolves_a_cluster_seen_at_one_instant():
+    """Three close reflectors seen in one image with a heading known only to 0.05 rad: each
+    detection alone has the three in its gate (ambiguous); jointly only the assignment that
+    keeps their spacing fits, and a spurious fourth detection is left out."""
+    from anglestate.runtime.association import bearings_and_jacobian, joint_associations
+
+    cluster = np.array([[7.0, -0.15], [7.0, 0.0], [7.1, 0.2], [0.0, 6.0]])
+    pose = np.array([0.0, 0.0, 0.0])
+    covariance = np.diag([1e-4, 1e-4, 0.05**2])
+    beta, _, _ = bearings_and_jacobian(pose + [0, 0, 0.04], (0.0, 0.0, 0.0), cluster)
+    gate = lambda dof: chi2_quantile(0.99, dof)  # noqa: E731
+    args = (cluster, (0.0, 0.0, 0.0))
+    alone = joint_associations(pose, covariance, *args, beta[:1], 1e-6, gate, (0.0, 30.0), 2 * math.pi)
+    assert alone == [("ambiguous", None)]
+    together = joint_associations(pose, covariance, *args, beta[:3], 1e-6, gate, (0.0, 30.0), 2 * math.pi)
+    assert together == [("associated", 0), ("associated", 1), ("associated", 2)]
+    spurious = joint_associations(pose, covariance, *args, np.r_[beta[:3], 2.5], 1e-6, gate, (0.0, 30.0), 2 * math.pi)
+    assert spurious[:3] == together and spurious[3] == ("rejected", None)
