@@ -386,7 +386,7 @@ DEFAULTS = {
         "lost_after": 20,
         "nis_window": 30,
     },
-    "odometry": {"along": 5e-3, "cross": 1e-3, "heading": 1e-2, "heading_per_second": 1e-4},
+    "odometry": {"along": 5e-3, "cross": 1e-3, "heading": 1e-2, "heading_per_second": 1e-4, "delay": 0.0},
     "sensor": {"mount": [0.0, 0.0, 0.0], "range": [0.0, 30.0], "field_of_view": 2.0 * math.pi},
     "association": {"startup_window": 10.0, "min_inliers": 6, "margin": 2},
 }
@@ -487,7 +487,7 @@ def _check_ranges(path, config):
     if not f["latency"] >= 0:
         raise _config_error(path, "filter.latency", "a non-negative number (s)", f["latency"])
     for key, value in o.items():
-        if not value >= 0:
+        if key != "delay" and not value >= 0:
             raise _config_error(path, f"odometry.{key}", "a non-negative number", value)
     lo, hi = s["range"]
     if not 0 <= lo < hi:
@@ -518,7 +518,8 @@ def localizer_from_config(config, ids, xy):
         filter=f["type"],
         bearing_sigma=f["bearing_sigma"],
         gate_probability=f["gate_probability"],
-        odometry=OdometryNoise(**o),
+        odometry=OdometryNoise(**{k: v for k, v in o.items() if k != "delay"}),
+        odometry_delay=o["delay"],
         mount=s["mount"],
         sensor_range=s["range"],
         field_of_view=s["field_of_view"],

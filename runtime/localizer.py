@@ -26,7 +26,10 @@ s = (t − t_{k−1}) / (t_k − t_{k−1}): the part exp(s ξ) with the model's
 own length, turn and duration, then the rest. The model is linear in length, turn and
 time, so the parts' variances add up to the whole interval's. Detections before the first
 odom row are taken with the robot still; the first odom row starts the clock (its
-displacement is applied at its time).
+displacement is applied at its time). ``odometry_delay`` (s, default 0) is added to every
+odom row's time: odometry that reports commands the robot carries out later (MRCLAM's
+v, ω lead its motion by about 0.2 s) or a clock offset between odometry and sensor; the
+trajectory rows are at the shifted times.
 
 Detections. With an id, the filter's update (its χ² gate may refuse it: ``gated``).
 Without one, association (runtime.association.gate_candidates): the mapped landmarks in
@@ -161,6 +164,7 @@ class Localizer:
         min_inliers=6,
         margin=2,
         record=False,
+        odometry_delay=0.0,
     ):
         if filter not in FILTERS:
             raise ValueError(f"filter must be one of {', '.join(FILTERS)}, got {filter!r}")
@@ -178,6 +182,9 @@ class Localizer:
         self.sensor_range = tuple(float(v) for v in sensor_range)
         self.field_of_view = float(field_of_view)
         self.latency = float(latency)
+        self.odometry_delay = float(odometry_delay)
+        if not math.isfinite(self.odometry_delay):
+            raise ValueError(f"odometry_delay must be a finite number of seconds, got {odometry_delay!r}")
         self.bad_rows = bad_rows
         self.lost_after = int(lost_after)
         self.nis_window = int(nis_window)
@@ -247,7 +254,7 @@ class Localizer:
     def add_odometry(self, t, dx, dy, dpsi, row=None):
         """An odom row: the body-frame displacement (dx, dy m, dpsi rad) over the interval
         since the previous odom row, ending at t (s)."""
-        values = (float(t), float(dx), float(dy), float(dpsi))
+        values = (float(t) + self.odometry_delay, float(dx), float(dy), float(dpsi))
         self.counts["odom_rows"] += 1
         if not all(map(math.isfinite, values)):
             return self._bad("skipped_nonfinite", row, f"odom row at t={t!r} has a non-finite value {values}")
