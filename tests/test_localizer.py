@@ -29,6 +29,7 @@ LANDMARKS = np.array([[4.0, 0.0], [1.2, 3.8], [-3.3, 2.4], [-3.2, -2.5], [1.3, -
 IDS = [11, 12, 13, 14, 15]
 NOISE = OdometryNoise(along=2e-4, cross=1e-4, heading=4e-4, heading_per_second=1e-5)
 SIGMA = 2e-3
+CLEARANCE = 0.05  # rad: how far a simulated spurious reflection is from every true bearing
 
 
 def simulate(seed, duration=30.0, odom_rate=50.0, detection_rate=40.0, clutter=0.0, ids=True):
@@ -56,7 +57,7 @@ def simulate(seed, duration=30.0, odom_rate=50.0, detection_rate=40.0, clutter=0
         if rng.random() < clutter:
             while True:
                 z = rng.uniform(-math.pi, math.pi)
-                if np.abs(wrap_angle(z - bearings)).min() > 0.05:
+                if np.abs(wrap_angle(z - bearings)).min() > CLEARANCE:
                     break
             rows.append(ev.BearingRow(float(t), None, float(z)))
             spurious[id(rows[-1])] = True
@@ -317,6 +318,7 @@ def test_cli_end_to_end(tmp_path, capsys, options):
         assert counts["accepted"] > 0 and counts["associated"] == 0
     stdout = capsys.readouterr().out
     assert "position RMSE" in stdout
+    assert (out / "trajectory.png").stat().st_size > 0 and (out / "error.png").stat().st_size > 0
 
 
 def _cli_error(tmp_path, capsys, edit):
