@@ -1,16 +1,21 @@
 """The paper's comparison: four estimators on the same simulated runs.
 
-* ``naive``: triangulation of the latest bearing of each landmark. While the robot moves
-  those bearings belong to different poses, so the result is inconsistent (the point of
-  the paper).
+* ``naive``: triangulation of the latest bearing of each landmark seen within the last
+  1.5 sensor periods (runtime.triangulate over the n landmarks, NaN for the others,
+  through the sensor mount). While the robot moves those bearings belong to different
+  poses, so the result is inconsistent (the point of the paper).
 * ``pose_ekf``: the standard EKF on (x, y, ψ).
 * ``angular_ekf``: the angular-state EKF (the paper's method).
 * ``dead_reckoning``: odometry alone, from the same initial estimate.
 
-A detection at t* inside an odometry tick splits that tick's displacement Δ at the
-fraction s of the interval: the filters predict with exp(s·log Δ) (the constant-twist
-share) and covariance s·Σ_Δ, fuse the bearing, and predict the rest. Every estimate is
-scored at the tick times, after a warm-up of one laser revolution (all landmarks seen).
+Both filters get the scenario's mount (bearings in the sensor frame, odometry of the
+robot's centre). A detection at t* inside an odometry tick splits that tick's
+displacement Δ at the fraction s of the interval: the filters predict with exp(s·log Δ)
+(the constant-twist share) and covariance s·Σ_Δ, fuse the bearing, and predict the rest
+(a camera frame's detections share one t*: fused one after another). Every estimate is
+scored at the tick times, after a warm-up of one laser revolution or camera frame.
+``ExperimentResult.counts()`` gives the scenario's detections and how often the visible set
+changes (``scenario_counts``).
 """
 
 import concurrent.futures
@@ -24,7 +29,7 @@ from ..runtime.consistency import nees_bounds
 from ..runtime.filters import AngularStateEKF, PoseEKF, SingularGeometryError
 from ..runtime.triangulation import pose_covariance, triangulate, wrap_angle
 from . import parallel
-from .simulator import simulate_run
+from .simulator import Trajectory, sensor_poses, simulate_run, visible
 
 METHODS = ("naive", "pose_ekf", "angular_ekf", "dead_reckoning")
 
@@ -40,7 +45,14 @@ class MethodTrack:
 def _filter_track(cls, scenario, run, updates=True):
     landmarks = np.array(scenario.landmarks)
     p0 = np.diag(np.square(scenario.initial_sigma))
-    ekf = cls(landmarks, run.initial_pose, p0, scenario.sensor_sigma, gate_probability=scenario.gate_probability)
+    ekf = cls(
+        landmarks,
+        run.initial_pose,
+        p0,
+        scenario.sensor_sigma,
+        mount=scenario.mount,
+        gate_probability=scenario.gate_probability,
+    )
     steps = len(run.deltas)
     poses = np.full((steps + 1, 3), np.nan)
     covariances = np.full((steps + 1, 3, 3), np.nan)
@@ -53,7 +65,8 @@ def _filter_track(cls, scenario, run, updates=True):
             twist = se2.log(delta)
             done = 0.0
             for m in range(by_tick[k], by_tick[k + 1]) if updates else ():
-                s = (run.detection_times[m] - run.times[k]) / dt
+                # in [done, 1]: a camera frame on a tick time may land an ulp past it
+                s = min(max((run.detection_times[m] - run.times[k]) / dt, done), 1.0)
                 ekf.predict(se2.exp((s - done) * twist), (s - done) * sigma)
                 ekf.update(int(run.detection_landmarks[m]), run.detection_bearings[m])
                 done = s
@@ -64,19 +77,38 @@ def _filter_track(cls, scenario, run, updates=True):
     return MethodTrack(poses, covariances)
 
 
+NAIVE_MAX_AGE = 1.5
+"""Naive triangulation uses a landmark's latest bearing while it is at most this many sensor
+periods (laser revolutions or camera frames) old: one period with slack for the robot's
+own turning, so that a landmark that left the view is dropped rather than triangulated
+from where the robot was seconds ago."""
+
+
 def _naive_track(scenario, run):
-    """Triangulate the latest bearing of each landmark, whenever all three have been seen."""
+    """Triangulate the latest bearing of each landmark, while it is at most NAIVE_MAX_AGE
+    sensor periods old (NaN otherwise, and for a landmark not seen yet), whenever at least
+    three are left: runtime.triangulate over n landmarks (the maximum-likelihood pose for
+    more than three), through the mount to the robot."""
     landmarks = np.array(scenario.landmarks)
+    count = len(landmarks)
     steps = len(run.deltas)
-    latest = np.full(3, np.nan)
-    bearings = np.full((steps + 1, 3), np.nan)
+    latest = np.full(count, np.nan)
+    seen = np.full(count, -np.inf)
+    max_age = NAIVE_MAX_AGE / scenario.sensor_rate
+    bearings = np.full((steps + 1, count), np.nan)
     by_tick = np.searchsorted(run.detection_ticks, np.arange(steps + 1))
     for k in range(steps):
         for m in range(by_tick[k], by_tick[k + 1]):
             latest[run.detection_landmarks[m]] = run.detection_bearings[m]
-        bearings[k + 1] = latest
-    poses = triangulate(bearings, landmarks)
-    covariances = pose_covariance(np.where(np.isnan(bearings), 0.0, bearings), landmarks, scenario.sensor_sigma)
+            seen[run.detection_landmarks[m]] = run.detection_times[m]
+        bearings[k + 1] = np.where(run.times[k + 1] - seen <= max_age, latest, np.nan)
+    if count == 3 and tuple(scenario.mount) == (0.0, 0.0, 0.0):  # the paper's case, as before issue 12
+        poses = triangulate(bearings, landmarks)
+        covariances = pose_covariance(np.where(np.isnan(bearings), 0.0, bearings), landmarks, scenario.sensor_sigma)
+    else:
+        sigma, mount = scenario.sensor_sigma, scenario.mount
+        poses = triangulate(bearings, landmarks, sigma=sigma, mount=mount)
+        covariances = pose_covariance(bearings, landmarks, sigma, mount=mount)
     covariances[np.isnan(poses[:, 0])] = np.nan
     return MethodTrack(poses, covariances)
 
@@ -90,6 +122,30 @@ def run_methods(scenario, run):
     }
 
 
+def visible_sets(scenario, times):
+    """(K + 1, n) bool: the landmarks the sensor can detect from its true pose at each tick
+    time (range, field of view, occlusion; simulator.visible). The truth is the same in
+    every run of a scenario, so this is too."""
+    poses = sensor_poses(Trajectory(scenario.trajectory), times, scenario.mount)
+    return visible(poses, np.array(scenario.landmarks), scenario)
+
+
+def scenario_counts(scenario, times, detections):
+    """Counts for summary.json: detections per run, how often the visible set changes
+    between consecutive ticks, the fewest landmarks visible at a tick and the ticks with at
+    most two visible."""
+    sets = visible_sets(scenario, times)
+    count = sets.sum(axis=1)
+    return {
+        "landmarks": len(scenario.landmarks),
+        "detections_per_run": float(np.mean(detections)),
+        "visible_set_changes": int((sets[1:] != sets[:-1]).any(axis=1).sum()),
+        "fewest_visible": int(count.min()),
+        "ticks_with_at_most_two_visible": int((count <= 2).sum()),
+        "ticks": len(times) - 1,
+    }
+
+
 @dataclasses.dataclass
 class ExperimentResult:
     scenario: object
@@ -100,6 +156,11 @@ class ExperimentResult:
     nees: dict  # method -> (runs, K + 1)
     tracks: dict  # method -> MethodTrack of run 0 (for the trajectory figure)
     warmup: int  # first scored tick
+    detections: list = dataclasses.field(default_factory=list)  # per run, how many
+
+    def counts(self):
+        """scenario_counts of this experiment (detections, changes of the visible set, ...)."""
+        return scenario_counts(self.scenario, self.times, self.detections)
 
     def metrics(self):
         """Per method: position RMSE and max (m), heading RMSE (rad), mean NEES, lost runs."""
@@ -129,8 +190,8 @@ def _nees(error, covariance):
 
 
 def _one_run(scenario, index):
-    """Simulate run ``index`` and score the four methods: (times, truth, errors, NEES, tracks),
-    the tracks for run 0 only (the trajectory figure). A function of (scenario, index)
+    """Simulate run ``index`` and score the four methods: (times, truth, errors, NEES, tracks,
+    detections), the tracks for run 0 only (the trajectory figure). A function of (scenario, index)
     alone, so a worker process gives the same bits."""
     run = simulate_run(scenario, index)
     result = run_methods(scenario, run)
@@ -140,7 +201,7 @@ def _one_run(scenario, index):
         error[:, 2] = wrap_angle(error[:, 2])
         errors[method] = error
         nees[method] = _nees(error, track.covariances)
-    return run.times, run.true_poses, errors, nees, result if index == 0 else None
+    return run.times, run.true_poses, errors, nees, result if index == 0 else None, len(run.detection_times)
 
 
 def worker_pool(jobs):
@@ -180,9 +241,12 @@ def run_experiment(scenario, runs, progress=None, jobs=1, pool=None):
             return run_experiment(scenario, runs, progress, pool=own)
     errors = {m: [] for m in METHODS}
     nees = {m: [] for m in METHODS}
-    truths, tracks, times = [], None, None
-    for run_times, true_poses, run_errors, run_nees, result in _results_in_order(scenario, runs, progress, pool):
+    truths, tracks, times, detections = [], None, None, []
+    for run_times, true_poses, run_errors, run_nees, result, detected in _results_in_order(
+        scenario, runs, progress, pool
+    ):
         times = run_times
+        detections.append(detected)
         truths.append(true_poses)
         if tracks is None:
             tracks = result
@@ -200,6 +264,7 @@ def run_experiment(scenario, runs, progress=None, jobs=1, pool=None):
         {m: np.array(v) for m, v in nees.items()},
         tracks,
         warmup,
+        detections,
     )
 
 
