@@ -179,8 +179,9 @@ def _explained(poses, offsets, bearings, landmarks, tolerance, sensor_range, fie
 def pose_with_ids(offsets, landmark_xy, bearings, sigma, guess=None, gate=None):
     """The pose from detections of known landmarks: (pose, covariance, inliers) or None.
 
-    The first guess triangulates three detections of distinct landmarks with their
-    bearings rotated to the current heading (translation of the odometry ignored); then
+    The first guess triangulates the latest detection of every landmark seen, their
+    bearings rotated to the current heading (translation of the odometry ignored; the
+    n-bearing runtime.triangulate), triplets as fallbacks; then
     Gauss-Newton over all, detections beyond the χ² ``gate`` dropped once."""
     m = len(bearings)
     if m < 3:
@@ -194,14 +195,18 @@ def pose_with_ids(offsets, landmark_xy, bearings, sigma, guess=None, gate=None):
             chosen.append(j)
     if len(chosen) < 3:
         return None
-    for triple in list(itertools.combinations(chosen, 3))[:20]:
+    # the paper's idea over every landmark seen: the latest bearing of each, carried to the
+    # current heading by the odometry, triangulated at once (n bearings, maximum likelihood)
+    pose = triangulate(bearings[chosen] + offsets[chosen, 2], landmark_xy[chosen])
+    if np.isfinite(pose).all():
+        starts.append(pose)
+    for triple in list(itertools.combinations(chosen, 3))[:20]:  # fallbacks: triplets
+        if len(starts) >= 3:
+            break
         triple = list(triple)
-        rays = bearings[triple] + offsets[triple, 2]
-        pose = triangulate(rays, landmark_xy[triple])
+        pose = triangulate(bearings[triple] + offsets[triple, 2], landmark_xy[triple])
         if np.isfinite(pose).all():
             starts.append(pose)
-            if len(starts) >= 3:
-                break
     best = None
     for start in starts:
         result = gauss_newton(start, offsets, landmark_xy, bearings, sigma)
