@@ -127,7 +127,7 @@ def write_events(path, rows, comments=(), header=False):
     lines = [f"# {line}" for text in comments for line in str(text).splitlines()]
     lines += ["t,kind,a,b,c"] if header else []
     lines += [_event_line(row) for row in rows]
-    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+    Path(path).write_text("\n".join(lines) + ("\n" if lines else ""), encoding="utf-8")
 
 
 def write_truth(path, t, poses):
