@@ -41,47 +41,13 @@ import math
 from decimal import Decimal, InvalidOperation
 from pathlib import Path
 
+from .events import write_events, write_landmarks, write_truth
+
 OUTPUTS = ("LANDMARKS.csv", "EVENTS.csv", "TRUTH.csv", "convert.json")
 
 
 class LogFormatError(ValueError):
     """A missing or malformed input file; the message is one line naming the file and line."""
-
-
-# ---- the pinned files: interim writers ----------------------------------------------------
-# logs/events.py (the localizer's branch) owns the writers of the pinned formats; until it is
-# on this branch these write the same rows with the same signatures (tuples in column order,
-# floats by repr), so that the lead can swap them for ``from .events import ...``.
-
-
-def _number(value):
-    """A float as the shortest text that reads back to it (deterministic)."""
-    return repr(float(value))
-
-
-def write_landmarks(path, ids, xy):
-    lines = ["id,x,y"] + [f"{int(i)},{_number(x)},{_number(y)}" for i, (x, y) in zip(ids, xy)]
-    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
-
-
-def _event_line(row):
-    t, kind, *rest = row
-    if kind == "odom":
-        return f"{_number(t)},odom," + ",".join(_number(v) for v in rest)
-    landmark, bearing, *extra = rest
-    fields = [_number(t), "bearing", "" if landmark is None else str(int(landmark)), _number(bearing)]
-    return ",".join(fields + [_number(e) for e in extra])
-
-
-def write_events(path, rows, comments=()):
-    """``rows``: ``(t, "odom", dx, dy, dpsi)`` and ``(t, "bearing", id or None, bearing[, range])``."""
-    lines = [f"# {c}" for c in comments] + [_event_line(row) for row in rows]
-    Path(path).write_text("\n".join(lines) + ("\n" if lines else ""), encoding="utf-8")
-
-
-def write_truth(path, t, poses):
-    lines = ["t,x,y,psi"] + [f"{_number(s)},{_number(x)},{_number(y)},{_number(p)}" for s, (x, y, p) in zip(t, poses)]
-    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
 # ---- the arc ------------------------------------------------------------------------------

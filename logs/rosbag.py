@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .mrclam import write_events
+from .events import write_events
 
 ODOMETRY = "nav_msgs/msg/Odometry"
 DETECTIONS = "geometry_msgs/msg/PoseArray"
