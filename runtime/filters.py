@@ -362,6 +362,21 @@ def _joseph(covariance, gain, h_row, variance):
     return _symmetrized(updated)
 
 
+def _backend_class(cls, backend, name):
+    """The class __new__ makes for ``backend``: cls itself for "python", the C-backed
+    subclass ``name`` of runtime/cfilter.py for "c" (whose __init__ then runs)."""
+    if backend == "python":
+        return cls
+    if backend != "c":
+        raise ValueError(f'backend must be "python" or "c", got {backend!r}')
+    from . import cfilter
+
+    target = getattr(cfilter, name)
+    if not issubclass(target, cls):
+        raise ValueError(f'backend="c" makes a {name}, not a {cls.__name__}')
+    return target
+
+
 class _BearingFilter:
     """What both filters share: landmarks, bearing noise, the gate, argument checks."""
 
@@ -584,6 +599,9 @@ class AngularStateEKF(_BearingFilter):
     ``pose``, ``pose_covariance`` the state itself: they never raise.
     """
 
+    def __new__(cls, *args, backend="python", **kwargs):
+        return object.__new__(_backend_class(cls, backend, "CAngularStateEKF"))
+
     def __init__(
         self,
         landmarks,
@@ -596,7 +614,11 @@ class AngularStateEKF(_BearingFilter):
         epsilon=DEFAULT_EPSILON,
         landmark_ids=None,
         circle_margin=DEFAULT_CIRCLE_MARGIN,
+        backend="python",
     ):
+        """backend "python" (this class) or "c": the C filter through runtime/cfilter.py
+        (CAngularStateEKF; the same results to rounding and the same errors, needs a C
+        compiler, at most 32 landmarks)."""
         super().__init__(landmarks, bearing_sigma, gate_probability, epsilon, landmark_ids, mount)
         count = len(self.landmarks)
         if count < 3:
@@ -951,6 +973,9 @@ class PoseEKF(_BearingFilter):
     bearing measurement θi = atan2(yi − sy, xi − sx) − (ψ + mψ) from the sensor at
     (sx, sy, ψ + mψ) = pose ⊕ mount. Any number of landmarks."""
 
+    def __new__(cls, *args, backend="python", **kwargs):
+        return object.__new__(_backend_class(cls, backend, "CPoseEKF"))
+
     def __init__(
         self,
         landmarks,
@@ -962,7 +987,11 @@ class PoseEKF(_BearingFilter):
         gate_probability=None,
         epsilon=DEFAULT_EPSILON,
         landmark_ids=None,
+        backend="python",
     ):
+        """backend "python" (this class) or "c": the C pose EKF through runtime/cfilter.py
+        (CPoseEKF; the same results to rounding and the same errors, needs a C compiler, at
+        most 32 landmarks)."""
         super().__init__(landmarks, bearing_sigma, gate_probability, epsilon, landmark_ids, mount)
         self._pose = self._start_pose(pose)
         self._covariance = _covariance("pose_covariance", pose_covariance, 3)
