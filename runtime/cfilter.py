@@ -415,11 +415,17 @@ class _PoseStruct(ctypes.Structure):
 
 
 def load(flags=FLAGS, extra="", folder=None):
-    """The loaded library (ctypes.CDLL, argtypes set), built first if need be; one per path
-    and process."""
+    """The loaded library (ctypes.CDLL, argtypes set), built first if need be. Looked up
+    once per process for the same arguments, $CC and cache folder: a filter's construction
+    then costs no hashing (a source edited while a process runs takes effect in the next)."""
+    lookup = (tuple(flags), extra, folder, os.environ.get("CC"), str(cache_root()))
+    lib = _LOADED.get(lookup)
+    if lib is not None:
+        return lib
     path, key = library_path(flags, extra, folder)
     lib = _LOADED.get(path)
     if lib is not None:
+        _LOADED[lookup] = lib
         return lib
     try:
         lib = ctypes.CDLL(str(path))
@@ -450,7 +456,7 @@ def load(flags=FLAGS, extra="", folder=None):
         ctypes.sizeof(_PoseStruct)
     ):
         raise CBackendError(f'backend="c": the library at {path} has another struct layout than this module')
-    _LOADED[path] = lib
+    _LOADED[path] = _LOADED[lookup] = lib
     return lib
 
 
