@@ -6,7 +6,8 @@ Groups (``--only`` picks some):
            model; -O2 and -O3 -march=native (bench/c/harness.c, timed inside C).
   numpy    runtime triangulate, triangulate_with_jacobian, pose_covariance against a plain
            NumPy ToTal (bench/numpy_total.py), and the peak memory of each call.
-  filters  Python predict + update per step of both filters; the C angular-state filter.
+  filters  Python predict + update per step of both filters, backend python and c, n = 3
+           and 8, beside filterpy's pose EKF.
   generate `anglestate generate --check` as a command, cold and warm, beside the generator of
            4487cff (before the cache, issue 17); the cold run in process.
   ops      op counts per generated function before/after CSE; casadi's and SymForce's.
@@ -16,6 +17,7 @@ Every timing group runs its baseline and candidates alternately in one process.
 
 import argparse
 import contextlib
+import functools
 import importlib.util
 import math
 import platform
@@ -249,42 +251,84 @@ def _peak_bytes(function):
         tracemalloc.stop()
 
 
+def _c_backend():
+    """None when the filters' C backend (runtime/cfilter.py) builds and loads here, else
+    why not (the backend="c" rows are then skipped)."""
+    from ..runtime import cfilter
+
+    try:
+        cfilter.load()  # built (or found in the cache) before any timing
+    except cfilter.CBackendError as error:
+        return str(error).splitlines()[0]
+    return None
+
+
 def bench_filters(sizes):
+    """Python predict + update per step: filterpy's pose EKF (the anchor), both filters on
+    the scalar Python backend and on the C backend (backend="c": ctypes into runtime/c),
+    at n = 3 (no mount) and n = 8 (the laser at inputs.FILTER_MOUNT), all in the same
+    alternating rounds."""
     from ..runtime.filters import AngularStateEKF, PoseEKF
 
     run = inputs.FilterRun(sizes["py_steps"])
+    run8 = inputs.MountedFilterRun(sizes["py_steps"], 8)
+    unavailable = _c_backend()
+    c_classes = {}
+    if unavailable is None:
+        c_classes = {cls: functools.partial(cls, backend="c") for cls in (PoseEKF, AngularStateEKF)}
     candidates = [
         ("PoseEKF predict+update", lambda: run.run(PoseEKF)),
         ("AngularStateEKF predict+update", lambda: run.run(AngularStateEKF)),
     ]
+    for cls, c_cls in c_classes.items():
+        candidates.append((f"{cls.__name__} predict+update (backend c)", lambda c=c_cls: run.run(c)))
+    for cls in (PoseEKF, AngularStateEKF):
+        candidates.append((f"{cls.__name__} predict+update, n = 8, mount", lambda c=cls: run8.run(c)))
+    for cls, c_cls in c_classes.items():
+        candidates.append((f"{cls.__name__} predict+update, n = 8, mount (backend c)", lambda c=c_cls: run8.run(c)))
     anchor = _filterpy_run(run)
     if anchor is not None:
         candidates.insert(0, ("filterpy ExtendedKalmanFilter (pose EKF)", anchor))
     samples = alternate(candidates, sizes["py_rounds"], scale=1e6 / run.steps)
     goal = "ratio <= 0.5" if anchor is not None else "median <= 20"
     note = "scalar backend; goal also median <= 20 us/step; includes construction"
+    c_note = "C backend (ctypes into runtime/c); goal also median <= 20 us/step; includes construction"
+    note8 = "scalar backend, 8 landmarks, mount (0.2, 0.05, 0.1); includes construction"
+    c_note8 = "C backend, 8 landmarks, mount (0.2, 0.05, 0.1); includes construction"
+    goals, notes = {}, {"filterpy ExtendedKalmanFilter (pose EKF)": "anchor: F, Q = G Σ Gᵀ, bearing HJacobian and Hx"}
+    for cls in (PoseEKF, AngularStateEKF):
+        name = cls.__name__
+        goals[f"{name} predict+update"] = goals[f"{name} predict+update (backend c)"] = goal
+        goals[f"{name} predict+update, n = 8, mount"] = "median <= 40"
+        goals[f"{name} predict+update, n = 8, mount (backend c)"] = "median <= 40"
+        notes[f"{name} predict+update"] = note
+        notes[f"{name} predict+update (backend c)"] = c_note
+        notes[f"{name} predict+update, n = 8, mount"] = note8
+        notes[f"{name} predict+update, n = 8, mount (backend c)"] = c_note8
     rows = rows_from_samples(
         samples,
         "us/step",
         baseline="filterpy ExtendedKalmanFilter (pose EKF)" if anchor is not None else "PoseEKF predict+update",
         prefix="python ",
-        goals={"PoseEKF predict+update": goal, "AngularStateEKF predict+update": goal},
-        notes={
-            "PoseEKF predict+update": note,
-            "AngularStateEKF predict+update": note,
-            "filterpy ExtendedKalmanFilter (pose EKF)": "anchor: F, Q = G Σ Gᵀ, bearing HJacobian and Hx",
-        },
+        goals=goals,
+        notes=notes,
     )
     if anchor is None:
         rows.append(
             constant_row("python filterpy anchor", "us/step", float("nan"), note="needs filterpy (bench extra)")
         )
+    if unavailable is not None:
+        for cls in (PoseEKF, AngularStateEKF):
+            for suffix in ("", ", n = 8, mount"):
+                rows.append(_skipped(f"python {cls.__name__} predict+update{suffix} (backend c)", unavailable))
     long_run = inputs.FilterRun(4 * sizes["py_steps"])
-    for cls in (PoseEKF, AngularStateEKF):
+    memory = [(cls.__name__, cls) for cls in (PoseEKF, AngularStateEKF)]
+    memory += [(f"{cls.__name__} (backend c)", c_cls) for cls, c_cls in c_classes.items()]
+    for name, cls in memory:
         short, long = _peak_bytes(lambda c=cls: run.run(c)), _peak_bytes(lambda c=cls: long_run.run(c))
         rows.append(
             constant_row(
-                f"python {cls.__name__} peak memory",
+                f"python {name} peak memory",
                 "kB",
                 long / 1e3,
                 note=f"tracemalloc peak of a {long_run.steps}-step run; {short / 1e3:.1f} kB at {run.steps} steps",
