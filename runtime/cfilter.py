@@ -488,6 +488,35 @@ def _view(struct, field, count):
     return np.frombuffer(struct, dtype=np.float64, count=count, offset=getattr(type(struct), field).offset)
 
 
+_FLOAT64 = np.dtype(np.float64)
+
+
+def _load_predict_arguments(ekf, delta, delta_covariance):
+    """Check delta and delta_covariance as the Python filter does and put them in the
+    filter's ctypes arrays. Two shortcuts, neither changing what is accepted: a float64
+    (3,) delta is copied as it is, since the C refuses exactly what Python's _delta_floats
+    does (a non-finite entry, |Δψ| beyond MAX_ANGLE; the mirror then names it); and a
+    float64 delta_covariance with the bytes of the last one accepted is not checked again."""
+    py = ekf._py
+    if type(delta) is np.ndarray and delta.dtype == _FLOAT64 and delta.shape == (3,):
+        ekf._delta_view[:] = delta
+    else:
+        buffer = ekf._delta
+        buffer[0], buffer[1], buffer[2] = py._delta_floats(delta)
+    key = None
+    if type(delta_covariance) is np.ndarray and delta_covariance.dtype == _FLOAT64:
+        key = (delta_covariance.shape, delta_covariance.tobytes())
+        if key == ekf._sigma_key:
+            return
+    try:
+        flat = py._sigma_floats(delta_covariance)
+    except ValueError:
+        py._delta_floats(delta)  # Python checks delta first: its error comes first
+        raise
+    ekf._sigma[:] = flat
+    ekf._sigma_key = key
+
+
 def _unexpected(what, status):
     error = SingularGeometryError if status == ERR_SINGULAR else ValueError
     return error(
@@ -566,6 +595,8 @@ class CAngularStateEKF(AngularStateEKF):
         self._z, self._noise = ctypes.c_double(), ctypes.c_double()
         self._delta = (ctypes.c_double * 3)()
         self._sigma = (ctypes.c_double * 9)()
+        self._delta_view = np.frombuffer(self._delta, dtype=np.float64)
+        self._sigma_key = None
         self._accepted = ctypes.c_int()
         self._nis = ctypes.c_double()
         self._accepted_ref, self._nis_ref = ctypes.byref(self._accepted), ctypes.byref(self._nis)
@@ -607,11 +638,8 @@ class CAngularStateEKF(AngularStateEKF):
     # ---- the steps ----------------------------------------------------------------------
 
     def predict(self, delta, delta_covariance):
-        py = self._py
-        buffer = self._delta
-        buffer[0], buffer[1], buffer[2] = py._delta_floats(delta)
-        self._sigma[:] = py._sigma_floats(delta_covariance)
-        status = self._predict(self._ref, buffer, self._sigma)
+        _load_predict_arguments(self, delta, delta_covariance)
+        status = self._predict(self._ref, self._delta, self._sigma)
         if status:
             self._refused("predict", status, lambda f: AngularStateEKF.predict(f, delta, delta_covariance))
 
@@ -728,6 +756,8 @@ class CPoseEKF(PoseEKF):
         self._z, self._noise = ctypes.c_double(), ctypes.c_double()
         self._delta = (ctypes.c_double * 3)()
         self._sigma = (ctypes.c_double * 9)()
+        self._delta_view = np.frombuffer(self._delta, dtype=np.float64)
+        self._sigma_key = None
         self._accepted = ctypes.c_int()
         self._accepted_ref = ctypes.byref(self._accepted)
         self._pose_view = _view(self._state, "pose", 3)
@@ -749,11 +779,8 @@ class CPoseEKF(PoseEKF):
         raise _unexpected(what, status)
 
     def predict(self, delta, delta_covariance):
-        py = self._py
-        buffer = self._delta
-        buffer[0], buffer[1], buffer[2] = py._delta_floats(delta)
-        self._sigma[:] = py._sigma_floats(delta_covariance)
-        status = self._predict(self._ref, buffer, self._sigma)
+        _load_predict_arguments(self, delta, delta_covariance)
+        status = self._predict(self._ref, self._delta, self._sigma)
         if status:
             self._refused("predict", status, lambda f: PoseEKF.predict(f, delta, delta_covariance))
 

@@ -368,3 +368,26 @@ def test_the_cache_folder_is_derive_caches(monkeypatch, tmp_path):
     assert cfilter.cache_root() == cache.cache_root() == tmp_path / "anglestate"
     monkeypatch.setenv(cfilter.ENVIRONMENT_VARIABLE, os.fspath(tmp_path / "x"))
     assert cfilter.cache_root() == cache.cache_root()
+
+
+def test_a_covariance_changed_in_place_is_checked_again_and_delta_errors_come_first():
+    """The C backend skips re-checking a delta_covariance with the bytes of the last one
+    accepted: an array edited in place is checked again; and with both arguments bad the
+    delta's error comes first, as in Python."""
+    for cls in (AngularStateEKF, PoseEKF):
+        filters = [cls(**GOOD, mount=MOUNT, backend=b) for b in ("python", "c")]
+        sigma = np.diag(ODOMETRY_SIGMA**2)
+        results = []
+        for ekf in filters:
+            ekf.predict(np.array([0.01, 0.0, 0.001]), sigma)
+            sigma[1, 1] = -1e-6
+            results.append(_raised(lambda: ekf.predict(np.array([0.01, 0.0, 0.001]), sigma)))
+            results.append(_raised(lambda: ekf.predict(np.array([0.01, np.nan, 0.001]), sigma)))
+            results.append(_raised(lambda: ekf.predict(np.array([0.01, 0.0, 2e9]), np.diag(ODOMETRY_SIGMA**2))))
+            sigma[1, 1] = ODOMETRY_SIGMA[1] ** 2
+            ekf.predict(np.array([0.01, 0.0, 0.001]), sigma)
+            results.append(tuple(np.round(ekf.pose, 12)))
+        python, c = results[:4], results[4:]
+        assert all(r is not None for r in python[:3])
+        assert "delta" in python[1][1] and "delta_covariance" in python[0][1]
+        assert c == python, cls
