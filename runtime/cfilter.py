@@ -612,6 +612,12 @@ class CAngularStateEKF(AngularStateEKF):
         if py.mode != self.mode or py.basis != self.basis:
             raise _unexpected("init", ERR_ARGUMENT)
 
+    def __reduce_ex__(self, protocol):
+        raise TypeError(
+            f'a backend="c" {type(self).__mro__[1].__name__} cannot be copied or pickled (its state is a '
+            'ctypes struct); build another one, or use backend="python"'
+        )
+
     # ---- the mirror: the Python filter set to the C state, to name a refusal --------------
 
     def _sync_mirror(self):
@@ -763,6 +769,12 @@ class CPoseEKF(PoseEKF):
         self._pose_view = _view(self._state, "pose", 3)
         self._covariance_view = _view(self._state, "covariance", 9).reshape(3, 3)
         self._updated = False
+
+    def __reduce_ex__(self, protocol):
+        raise TypeError(
+            f'a backend="c" {type(self).__mro__[1].__name__} cannot be copied or pickled (its state is a '
+            'ctypes struct); build another one, or use backend="python"'
+        )
 
     @property
     def last_nis(self):

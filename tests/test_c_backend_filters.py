@@ -391,3 +391,15 @@ def test_a_covariance_changed_in_place_is_checked_again_and_delta_errors_come_fi
         assert all(r is not None for r in python[:3])
         assert "delta" in python[1][1] and "delta_covariance" in python[0][1]
         assert c == python, cls
+
+
+def test_a_c_backed_filter_is_not_copied_silently():
+    import copy
+    import pickle
+
+    for cls in (AngularStateEKF, PoseEKF):
+        ekf = cls(**GOOD, backend="c")
+        for attempt in (copy.copy, copy.deepcopy, pickle.dumps):
+            with pytest.raises(TypeError, match="cannot be copied or pickled"):
+                attempt(ekf)
+        copy.deepcopy(cls(**GOOD))  # the Python backend still copies
