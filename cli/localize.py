@@ -18,6 +18,9 @@ def add_arguments(parser):
         "--output", required=True, metavar="DIR", help="folder for trajectory.csv, summary.json, figures"
     )
     parser.add_argument("--filter", choices=("angular", "pose"), help="override [filter] type")
+    parser.add_argument(
+        "--backend", choices=("python", "c"), help="override [filter] backend (c: the C filters, built once)"
+    )
     parser.add_argument("--no-ids", action="store_true", help="drop every landmark id (identical reflectors)")
     parser.add_argument("--no-initial", action="store_true", help="ignore the [initial] table (start-up)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -44,11 +47,14 @@ def cmd_localize(args):
         return 2
     if args.filter:
         config["filter"]["type"] = args.filter
+    if args.backend:
+        config["filter"]["backend"] = args.backend
     if args.no_initial:
         config["initial"] = None
     if args.no_ids:
         rows = [r._replace(landmark=None) if type(r) is ev.BearingRow else r for r in rows]
     folder = writable_folder(args.output)
+    from ..runtime.cfilter import CBackendError
     from ..runtime.localizer import LocalizerError
 
     try:
@@ -63,7 +69,7 @@ def cmd_localize(args):
         progress = progress_bar(f"localize {Path(args.events).name}")
     try:
         rate = ev.run(localizer, rows, progress)
-    except LocalizerError as error:
+    except (LocalizerError, CBackendError) as error:
         if progress is not None:
             sys.stderr.write("\n")
         print(f"anglestate localize: {args.events}: {error}", file=sys.stderr)

@@ -379,6 +379,7 @@ def read_events(path, *, finite=False):
 DEFAULTS = {
     "filter": {
         "type": "angular",
+        "backend": "python",
         "bearing_sigma": 0.01,
         "gate_probability": 0.99,
         "latency": 0.5,
@@ -478,6 +479,8 @@ def _check_ranges(path, config):
     f, o, s = config["filter"], config["odometry"], config["sensor"]
     if f["type"] not in ("angular", "pose"):
         raise _config_error(path, "filter.type", '"angular" or "pose"', f["type"])
+    if f["backend"] not in ("python", "c"):
+        raise _config_error(path, "filter.backend", '"python" or "c"', f["backend"])
     if f["bad_rows"] not in ("error", "skip"):
         raise _config_error(path, "filter.bad_rows", '"error" or "skip"', f["bad_rows"])
     if not f["bearing_sigma"] > 0:
@@ -516,6 +519,7 @@ def localizer_from_config(config, ids, xy):
         xy,
         ids,
         filter=f["type"],
+        backend=f["backend"],
         bearing_sigma=f["bearing_sigma"],
         gate_probability=f["gate_probability"],
         odometry=OdometryNoise(**{k: v for k, v in o.items() if k != "delay"}),

@@ -165,9 +165,13 @@ class Localizer:
         margin=2,
         record=False,
         odometry_delay=0.0,
+        backend="python",
     ):
         if filter not in FILTERS:
             raise ValueError(f"filter must be one of {', '.join(FILTERS)}, got {filter!r}")
+        if backend not in ("python", "c"):
+            raise ValueError(f"backend must be 'python' or 'c', got {backend!r}")
+        self.backend = backend
         if bad_rows not in ("error", "skip"):
             raise ValueError(f"bad_rows must be 'error' or 'skip', got {bad_rows!r}")
         self.landmarks = np.asarray(landmarks, dtype=float).reshape(-1, 2)
@@ -570,6 +574,7 @@ class Localizer:
                 mount=self.mount,
                 gate_probability=self.gate_probability,
                 landmark_ids=self.ids,
+                backend=self.backend,
             )
         except SingularGeometryError:
             self.filter = None

@@ -399,3 +399,24 @@ def test_joint_compatibility_resolves_a_cluster_seen_at_one_instant():
     assert together == [("associated", 0), ("associated", 1), ("associated", 2)]
     spurious = joint_associations(pose, covariance, *args, np.r_[beta[:3], 2.5], 1e-6, gate, (0.0, 30.0), 2 * math.pi)
     assert spurious[:3] == together and spurious[3] == ("rejected", None)
+
+
+@pytest.mark.parametrize("name", ["angular", "pose"])
+def test_the_c_backend_localizes_as_the_python_one(name):
+    """`[filter] backend = "c"` (localize --backend c): the same trajectory, to rounding,
+    from the C filters through ctypes; the same counts."""
+    from cbuild import missing
+
+    from anglestate.runtime import cfilter
+
+    if cfilter.compiler() is None:
+        missing("no C compiler ($CC or cc) for the C backend")
+    rows, *_ = simulate(3, duration=8.0)
+    python = _feed(_localizer(filter=name), rows)
+    c = _feed(_localizer(filter=name, backend="c"), rows)
+    assert len(c.trajectory) == len(python.trajectory) > 300
+    for (t, pose, cov, state), (t_py, pose_py, cov_py, state_py) in zip(c.trajectory, python.trajectory):
+        assert t == t_py and state == state_py
+        assert np.abs(pose - pose_py).max() < 1e-12
+        assert np.abs(cov - cov_py).max() <= 1e-9 * np.abs(cov_py).max()
+    assert c.counts == python.counts
