@@ -3,7 +3,8 @@ a trajectory back into a ROS 2 bag (docs/logs.md)."""
 
 import sys
 import time
-from pathlib import Path
+
+from .folders import folder_problem
 
 
 def _robot(text):
@@ -20,16 +21,7 @@ def _robot(text):
 
 def _out_dir(command, path):
     """The output folder, created and proved writable; None (after one line) when it is not."""
-    folder = Path(path)
-    reason = "it is a file, not a folder" if folder.exists() and not folder.is_dir() else None
-    if reason is None:
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-            probe = folder / ".anglestate-write-test"
-            probe.write_text("")
-            probe.unlink()
-        except OSError as error:
-            reason = error.strerror or str(error)
+    folder, reason = folder_problem(path)
     if reason:
         print(f"anglestate convert {command}: cannot write to the output folder {folder}: {reason}", file=sys.stderr)
         return None

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from . import convert, localize
+from .folders import folder_problem
 
 
 class _Parser(argparse.ArgumentParser):
@@ -64,16 +65,7 @@ def cmd_verify(args):
 
 def writable_folder(path):
     """Create the folder (and parents) and prove it can be written, before any work."""
-    folder = Path(path)
-    reason = "it is a file, not a folder" if folder.exists() and not folder.is_dir() else None
-    if reason is None:
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-            probe = folder / ".anglestate-write-test"
-            probe.write_text("")
-            probe.unlink()
-        except OSError as error:
-            reason = error.strerror or str(error)
+    folder, reason = folder_problem(path)
     if reason:
         sys.exit(f"anglestate: cannot write to the output folder {folder}: {reason}")
     return folder
