@@ -195,15 +195,15 @@ def test_the_named_scenarios_are_the_brief():
         assert fast.trajectory["speed"] == 3.0 and fast.sensor_rate == rate
 
 
-CAMPAIGN_RUNS = os.environ.get("ANGLESTATE_SCENARIO_RUNS")
+CAMPAIGN_RUNS = int(os.environ.get("ANGLESTATE_SCENARIO_RUNS") or 4)
+"""Runs of the campaign below: 4 in CI (a bounded part), ANGLESTATE_SCENARIO_RUNS (e.g. 100,
+minutes a scenario) for the full campaign, as in tests/test_scenarios_n.py."""
 
 
-@pytest.mark.skipif(not CAMPAIGN_RUNS, reason="a campaign: set ANGLESTATE_SCENARIO_RUNS (e.g. 100)")
 @pytest.mark.parametrize("name", [n for n in EMBEDDED if n != "default"])
 def test_no_method_beats_the_bound_in_any_scenario(name):
-    """The default scenario's test on every other embedded scenario, over
-    ANGLESTATE_SCENARIO_RUNS runs (minutes each: the campaign of tests/test_scenarios_n.py)."""
-    result = comparison.run_experiment(embedded_scenario(name), int(CAMPAIGN_RUNS), jobs=2)
+    """The default scenario's test on every other embedded scenario, over CAMPAIGN_RUNS runs."""
+    result = comparison.run_experiment(embedded_scenario(name), CAMPAIGN_RUNS, jobs=2)
     bound = pcrlb.bound_metrics(result.bound, result.warmup)
     for method in comparison.METHODS:
         if method == "naive":  # NaN where fewer than three landmarks are in view
