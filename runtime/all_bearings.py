@@ -8,7 +8,7 @@ sensor's displacement), di from the triangulated pose, so that
     F = diag(∂θ'/∂θ) + diag(∂θ'/∂d) ∂d/∂s J,   G = ∂θ'/∂Δ',
 J = (HᵀH)⁻¹Hᵀ the triangulation's Jacobian (H = ∂θ/∂s, n×3). A detection of landmark i
 is the linear z = θi + noise for every landmark. The pose is the Gauss–Newton
-least-squares fit of the n bearings (warm-started at the last pose), carried to the robot
+least-squares fit of the n bearings (runtime.triangulation's, warm-started at the last pose), carried to the robot
 through the mount, its covariance J P Jᵀ. P has rank 3 (the bearings of one pose span a
 3-dimensional manifold) and stays in its tangent: every update moves θ along P's columns.
 The n×n algebra costs O(n²) to O(n³) a step where the triplet design costs O(1).
@@ -28,16 +28,10 @@ from .filters import (
     _wrappable,
 )
 from .mount import ZERO_MOUNT
-from .triangulation import DEFAULT_EPSILON, distinct_landmarks, wrap_angle
+from .triangulation import DEFAULT_EPSILON, _ml_pose_floats, distinct_landmarks, layout_scale, wrap_angle
 
 _bearing_to_landmark = registry.kernel("bearing_to_landmark")
 _bearing_prediction = registry.kernel("bearing_prediction")
-
-ITERATIONS = 20
-"""Most Gauss–Newton steps of one triangulation (a warm start converges in two or three)."""
-
-TOLERANCE = 1e-13
-"""Converged when a step moves the position by less than this times the layout's size."""
 
 
 class AllBearingsEKF(_BearingFilter):
@@ -62,7 +56,8 @@ class AllBearingsEKF(_BearingFilter):
             raise ValueError(f"AllBearingsEKF needs at least 3 landmarks, got {len(self.landmarks)}")
         if not distinct_landmarks(self.landmarks):
             raise ValueError("landmarks must be distinct: two of them coincide")
-        self._size = float(np.abs(self.landmarks - self.landmarks.mean(axis=0)).max()) + 1.0
+        self._flat_landmarks = self.landmarks.reshape(-1).tolist()
+        self._scale = float(layout_scale(self.landmarks))
         pose = self._start_pose(pose)
         covariance = _covariance("pose_covariance", pose_covariance, 3)
         sensor, covariance = self._to_sensor(pose, covariance)
@@ -89,40 +84,29 @@ class AllBearingsEKF(_BearingFilter):
         return self._covariance.copy()
 
     def _triangulated(self, bearings):
-        """(sensor pose, J (3, n), H (n, 3)): the least-squares fit of the bearings by
-        Gauss–Newton from the last pose; SingularGeometryError when it cannot be fitted."""
+        """(sensor pose, J (3, n)): the least-squares fit of the bearings, Gauss–Newton
+        warm-started at the last pose (runtime.triangulation's one-row ML pose, equal
+        weights); SingularGeometryError when it cannot be fitted."""
         if self._last is not None and self._last[0] is bearings:
             return self._last[1]
-        sensor = self._sensor.copy()
-        with np.errstate(all="ignore"):
-            for _ in range(ITERATIONS):
-                predicted, h = _bearing_to_landmark(sensor, self.landmarks)
-                h = h.reshape(-1, 3)
-                normal = h.T @ h
-                try:
-                    jacobian = np.linalg.solve(normal, h.T)
-                except np.linalg.LinAlgError:
-                    jacobian = None
-                if jacobian is None or not np.isfinite(jacobian).all():
-                    raise SingularGeometryError("the bearings cannot be fitted: HᵀH is singular")
-                step = jacobian @ wrap_angle(bearings - predicted)
-                sensor = sensor + step
-                sensor[2] = wrap_angle(sensor[2])
-                if abs(step[0]) + abs(step[1]) < TOLERANCE * self._size:
-                    break
-            else:
-                raise SingularGeometryError("the bearings cannot be fitted: Gauss–Newton did not converge")
-            predicted, h = _bearing_to_landmark(sensor, self.landmarks)
-            h = h.reshape(-1, 3)
-            jacobian = np.linalg.solve(h.T @ h, h.T)
-        result = (sensor, jacobian, h)
+        found = _ml_pose_floats(
+            bearings.tolist(),
+            self._flat_landmarks,
+            start=self._sensor.tolist(),
+            scale=self._scale,
+            epsilon=self.epsilon,
+        )
+        if found is None:
+            raise SingularGeometryError("the bearings cannot be fitted: no consistent least-squares pose")
+        pose, jacobian, _ = found
+        result = (np.array(pose), np.array(jacobian).reshape(3, -1))
         self._last = (bearings, result)
         return result
 
     def predict(self, delta, delta_covariance):
         """θ ← f(θ, Δ'), P ← F P Fᵀ + G Σ' Gᵀ (Δ' = mount⁻¹ ⊕ Δ ⊕ mount, Σ' its covariance)."""
         delta, sigma = self._sensor_delta(self._delta_floats(delta), self._sigma_floats(delta_covariance))
-        sensor, jacobian, _ = self._triangulated(self._bearings)
+        sensor, jacobian = self._triangulated(self._bearings)
         offset = self.landmarks - sensor[:2]
         distance = np.hypot(offset[:, 0], offset[:, 1])
         distance_jacobian = (-offset / distance[:, None]) @ jacobian[:2]  # ∂d/∂θ (n, n)
@@ -165,7 +149,7 @@ class AllBearingsEKF(_BearingFilter):
 
     def pose_and_covariance(self):
         """(robot pose (3,), covariance (3, 3)): the fit of θ and J P Jᵀ through the mount."""
-        sensor, jacobian, _ = self._triangulated(self._bearings)
+        sensor, jacobian = self._triangulated(self._bearings)
         return self._to_robot(sensor, _symmetrized(jacobian @ self._covariance @ jacobian.T))
 
     @property
