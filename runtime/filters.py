@@ -513,6 +513,17 @@ def _circle_form(flat_landmarks):
     return x1, y1, by * c2 - cy * b2, cx * b2 - bx * c2, bx * cy - by * cx
 
 
+def _circle_terms(form, pose, covariance):
+    """(g, ∂g/∂x, ∂g/∂y, ∇gᵀ C ∇g) of the circle form(s) (x1, y1, α, β, γ) at the pose: floats
+    for one form, arrays for _triplet_circle_forms' (the same operations either way)."""
+    x1, y1, alpha, beta, gamma = form
+    ux, uy = float(pose[0]) - x1, float(pose[1]) - y1
+    g = alpha * ux + beta * uy + gamma * (ux * ux + uy * uy)
+    gx, gy = alpha + 2.0 * gamma * ux, beta + 2.0 * gamma * uy
+    c00, c01, c11 = float(covariance[0, 0]), float(covariance[0, 1]), float(covariance[1, 1])
+    return g, gx, gy, gx * gx * c00 + 2.0 * gx * gy * c01 + gy * gy * c11
+
+
 def _clear_of_circle(form, pose, covariance, margin, jacobian=None, bearing_variance=0.0):
     """True when the pose is more than ``margin`` standard deviations from the circle
     through the landmarks, to first order: g² > margin² ∇gᵀ C ∇g (C the position covariance).
@@ -522,12 +533,7 @@ def _clear_of_circle(form, pose, covariance, margin, jacobian=None, bearing_vari
     noise, σ² J Jᵀ: the test is then of the geometry, not of a large covariance alone. A
     start 0.3 m off, far from the circle in what the bearings resolve, keeps the angular
     state (where it converges; pose mode is the pose EKF, which does not)."""
-    x1, y1, alpha, beta, gamma = form
-    ux, uy = float(pose[0]) - x1, float(pose[1]) - y1
-    g = alpha * ux + beta * uy + gamma * (ux * ux + uy * uy)
-    gx, gy = alpha + 2.0 * gamma * ux, beta + 2.0 * gamma * uy
-    c00, c01, c11 = float(covariance[0, 0]), float(covariance[0, 1]), float(covariance[1, 1])
-    spread = gx * gx * c00 + 2.0 * gx * gy * c01 + gy * gy * c11
+    g, gx, gy, spread = _circle_terms(form, pose, covariance)
     if jacobian is not None:
         j0, j1, j2, j3, j4, j5 = jacobian[:6]
         t00, t01, t11 = j0 * j0 + j1 * j1 + j2 * j2, j0 * j3 + j1 * j4 + j2 * j5, j3 * j3 + j4 * j4 + j5 * j5
@@ -552,12 +558,7 @@ def _triplet_circle_forms(landmarks):
 def _circle_ratios(forms, pose, covariance):
     """g² / (∇gᵀ C ∇g) of every triplet's circle form at the pose: the squared number of
     standard deviations (first order) from each triplet's circle (+inf for a zero spread)."""
-    x1, y1, alpha, beta, gamma = forms
-    ux, uy = float(pose[0]) - x1, float(pose[1]) - y1
-    g = alpha * ux + beta * uy + gamma * (ux * ux + uy * uy)
-    gx, gy = alpha + 2.0 * gamma * ux, beta + 2.0 * gamma * uy
-    c00, c01, c11 = float(covariance[0, 0]), float(covariance[0, 1]), float(covariance[1, 1])
-    spread = gx * gx * c00 + 2.0 * gx * gy * c01 + gy * gy * c11
+    g, _, _, spread = _circle_terms(forms, pose, covariance)
     with np.errstate(all="ignore"):
         ratio = (g * g) / spread
     return np.where(np.isnan(ratio), -np.inf, ratio)
@@ -694,11 +695,15 @@ class AngularStateEKF(_BearingFilter):
         """True in pose mode."""
         return self._mode == POSE_MODE
 
-    def _set_basis(self, indices):
+    def _basis_of(self, indices):
+        """The _Basis of a triplet, made once per filter."""
         basis = self._bases.get(indices)
         if basis is None:
             basis = self._bases[indices] = _Basis(self.landmarks, indices, self.epsilon)
-        self._basis = basis
+        return basis
+
+    def _set_basis(self, indices):
+        self._basis = self._basis_of(indices)
         self._last_triangulation = None
 
     def _best_basis(self, pose, covariance):
@@ -770,7 +775,7 @@ class AngularStateEKF(_BearingFilter):
         """Commit a pose-mode result: back to the angular state, in the best basis, when
         clear of its circle."""
         indices = self._best_basis(pose, covariance)
-        basis = self._bases.get(indices) or _Basis(self.landmarks, indices, self.epsilon)
+        basis = self._basis_of(indices)
         bearings, transformed = self._bearings_of(pose, covariance, basis)
         _finite_result(what, pose, covariance, bearings, transformed)
         _still_psd(what, transformed)  # the bearing covariance H C Hᵀ kept beside the pose
@@ -811,7 +816,7 @@ class AngularStateEKF(_BearingFilter):
         indices = self._best_basis(pose, pose_covariance)
         if indices == self._basis.indices:
             return
-        basis = self._bases.get(indices) or _Basis(self.landmarks, indices, self.epsilon)
+        basis = self._basis_of(indices)
         switched, transformed = self._bearings_of(pose, pose_covariance, basis)
         if not (_all_finite(switched.tolist()) and np.isfinite(transformed).all()):
             return  # keep the basis; the next step goes to pose mode if it must
