@@ -17,8 +17,6 @@ A zero mount gives the input back exactly (headings already in (−π, π]) and 
 Jacobians. docs/mount.md.
 """
 
-import math
-
 from ..generated.py import registry
 from .triangulation import MAX_ANGLE
 from .validation import finite_array, real_array
@@ -49,13 +47,6 @@ def checked_mount(mount):
 def is_zero(mount):
     """True for the mount at the robot's centre, facing forward (every step is then skipped)."""
     return mount[0] == 0.0 and mount[1] == 0.0 and mount[2] == 0.0
-
-
-def inverse_floats(mount):
-    """m⁻¹ = (−R(−mψ)(mx, my), −mψ)."""
-    x, y, yaw = mount
-    c, s = math.cos(yaw), math.sin(yaw)
-    return (-(c * x + s * y), -(c * y - s * x), -yaw)
 
 
 def sensor_pose_floats(pose, mount):

@@ -7,6 +7,8 @@ and the symbolic identities behind the closed forms. The registry tests
 independent casadi models (verify/casadi_models.py) of every mount spec.
 """
 
+import math
+
 import numpy as np
 import pytest
 import sympy as sp
@@ -83,11 +85,18 @@ def test_sensor_odometry_moves_the_sensor_as_the_robot_moves(rng):
     np.testing.assert_array_equal(displacement[:, 2], deltas[:, 2])  # the turn passes unchanged
 
 
+def _inverse(m):
+    """m⁻¹ = (−R(−mψ)(mx, my), −mψ), written out here."""
+    x, y, yaw = m
+    c, s = math.cos(yaw), math.sin(yaw)
+    return (-(c * x + s * y), -(c * y - s * x), -yaw)
+
+
 def test_sensor_odometry_jacobian_is_the_chain_of_compositions(rng):
     """∂Δs/∂Δ against the product of pose_compose's Jacobians of m⁻¹ ⊕ (Δ ⊕ m), the
     chain runtime/mount.py computed before the mount was a generated module."""
     mounts, deltas = _mounts(rng, SAMPLES), _deltas(rng, SAMPLES)
-    inverses = np.array([mount.inverse_floats(m) for m in mounts.tolist()])
+    inverses = np.array([_inverse(m) for m in mounts.tolist()])
     moved, outer, _ = pose_compose(deltas, mounts)
     chained, _, inner = pose_compose(inverses, moved)
     displacement, jacobian = mount.sensor_displacement(deltas, mounts)
@@ -97,7 +106,7 @@ def test_sensor_odometry_jacobian_is_the_chain_of_compositions(rng):
 
 def test_robot_pose_is_the_composition_with_the_inverse_mount(rng):
     sensors, mounts = _poses(rng, SAMPLES), _mounts(rng, SAMPLES)
-    inverses = np.array([mount.inverse_floats(m) for m in mounts.tolist()])
+    inverses = np.array([_inverse(m) for m in mounts.tolist()])
     chained, chained_jacobian, _ = pose_compose(sensors, inverses)
     robot, jacobian = mount.robot_pose(sensors, mounts)
     assert _pose_error(robot, chained) <= 1e-15
