@@ -525,6 +525,21 @@ def _unexpected(what, status):
     )
 
 
+def _adopt(c_filter, py):
+    """Take the checked arguments of the Python mirror ``py`` onto the C-backed filter;
+    the library. At most MAX_LANDMARKS landmarks (the C struct's capacity)."""
+    count = len(py.landmarks)
+    if count > MAX_LANDMARKS:
+        raise ValueError(f'backend="c" takes at most {MAX_LANDMARKS} landmarks, got {count}')
+    lib = load()
+    c_filter._py = py
+    c_filter.backend = "c"
+    c_filter.landmarks, c_filter.mount, c_filter.landmark_ids = py.landmarks, py.mount, py.landmark_ids
+    c_filter.bearing_variance, c_filter.gate_probability = py.bearing_variance, py.gate_probability
+    c_filter.epsilon = py.epsilon
+    return lib
+
+
 class CAngularStateEKF(AngularStateEKF):
     """AngularStateEKF on the C filter (runtime/c/anglestate_angular_ekf.c): the same
     arguments, calls, results (to rounding) and errors. Made by ``AngularStateEKF(...,
@@ -557,15 +572,7 @@ class CAngularStateEKF(AngularStateEKF):
             landmark_ids=landmark_ids,
             circle_margin=circle_margin,
         )
-        count = len(py.landmarks)
-        if count > MAX_LANDMARKS:
-            raise ValueError(f'backend="c" takes at most {MAX_LANDMARKS} landmarks, got {count}')
-        lib = load()
-        self._py = py
-        self.backend = "c"
-        self.landmarks, self.mount, self.landmark_ids = py.landmarks, py.mount, py.landmark_ids
-        self.bearing_variance, self.gate_probability = py.bearing_variance, py.gate_probability
-        self.epsilon = py.epsilon
+        lib = _adopt(self, py)
         self.circle_margin = py.circle_margin
         self.last_nis = None
         self._state = _AngularStruct()
@@ -574,7 +581,7 @@ class CAngularStateEKF(AngularStateEKF):
         covariance = _covariance("pose_covariance", pose_covariance, 3)
         status = lib.anglestate_angular_ekf_init(
             self._address,
-            count,
+            len(py.landmarks),
             _doubles(py.landmarks),
             _doubles(start),
             _doubles(covariance),
@@ -733,20 +740,12 @@ class CPoseEKF(PoseEKF):
             epsilon=epsilon,
             landmark_ids=landmark_ids,
         )
-        count = len(py.landmarks)
-        if count > MAX_LANDMARKS:
-            raise ValueError(f'backend="c" takes at most {MAX_LANDMARKS} landmarks, got {count}')
-        lib = load()
-        self._py = py
-        self.backend = "c"
-        self.landmarks, self.mount, self.landmark_ids = py.landmarks, py.mount, py.landmark_ids
-        self.bearing_variance, self.gate_probability = py.bearing_variance, py.gate_probability
-        self.epsilon = py.epsilon
+        lib = _adopt(self, py)
         self._state = _PoseStruct()
         self._address = ctypes.addressof(self._state)
         status = lib.anglestate_pose_ekf_init(
             self._address,
-            count,
+            len(py.landmarks),
             _doubles(py.landmarks),
             _doubles(py._pose),
             _doubles(py._covariance),
