@@ -88,6 +88,29 @@ def gate_candidates(pose, covariance, landmarks, mount, bearing, variance, gate,
     return inside, nis[inside]
 
 
+def predictive_log_likelihood(
+    pose, covariance, landmarks, mount, bearing, variance, sensor_range, field_of_view, clutter
+):
+    """log p(z | pose, covariance): the bearing z is one of the mapped landmarks in view
+    (gate_candidates' view, each equally likely, N(ν; 0, S) with S = h C hᵀ + variance) or,
+    with probability ``clutter``, a spurious detection uniform over the field of view."""
+    beta, h, r = bearings_and_jacobian(pose, mount, landmarks)
+    predicted_variance = np.einsum("ni,ij,nj->n", h, covariance, h)
+    s = predicted_variance + variance
+    innovation = wrap_angle(bearing - beta)
+    position_sigma = math.sqrt(max(float(covariance[0, 0]), float(covariance[1, 1]), 0.0))
+    low, high = sensor_range
+    in_view = (r >= low - 3.0 * position_sigma) & (r <= high + 3.0 * position_sigma)
+    if field_of_view < _TWO_PI:
+        in_view &= np.abs(beta) <= 0.5 * field_of_view + 3.0 * np.sqrt(predicted_variance)
+    density = clutter / min(field_of_view, _TWO_PI)
+    if in_view.any():
+        s, innovation = s[in_view], innovation[in_view]
+        landmark = np.mean(np.exp(-0.5 * innovation * innovation / s) / np.sqrt(_TWO_PI * s))
+        density += (1.0 - clutter) * float(landmark)
+    return math.log(density)
+
+
 def in_view_mask(beta, r, sensor_range, field_of_view, slack_angle=0.0, slack_range=0.0):
     low, high = sensor_range
     mask = (r >= low - slack_range) & (r <= high + slack_range)
@@ -160,20 +183,71 @@ def _bearings_from(poses, offsets, landmarks):
     return np.arctan2(dy, dx) - heading[..., None], np.hypot(dx, dy)
 
 
-def _explained(poses, offsets, bearings, landmarks, tolerance, sensor_range, field_of_view):
+def _explained(poses, offsets, bearings, landmarks, tolerance, sensor_range, field_of_view, instants=None):
     """For hypotheses poses (H, 3) and detections (offsets (m, 3), bearings (m,)): the
-    landmark index explaining each detection (H, m), −1 when none is within tolerance (rad,
-    a scalar or one per detection) in view, −2 when two are (ambiguous: not counted for
-    the hypothesis)."""
+    landmark index explaining each detection (H, m), the nearest in bearing among those in
+    view within tolerance, −1 when none is; how far it missed, in tolerances (H, m); and
+    the landmarks each hypothesis expects to have seen (H, n): well inside the view (range
+    and field of view shrunk by EXPECTED_MARGIN) at the poses of at least half of the
+    latest PRESCREEN detections.
+
+    tolerance: (loose, tight), rad, scalars or one per detection: loose allows for the
+    odometry's heading drift since the detection, tight only for its position drift. The
+    detections of one instant (instants (m,) the same number, −1 for one alone) share
+    their heading drift: once assigned with the loose tolerance, the instant's median
+    residual is taken out and they are assigned again with the tight one, so that the
+    spacing of reflectors seen together counts at the bearing noise's precision."""
+    loose, tight = (np.broadcast_to(np.asarray(v, dtype=float), bearings.shape) for v in tolerance)
     beta, r = _bearings_from(poses, offsets, landmarks)
-    tolerance = np.broadcast_to(np.asarray(tolerance, dtype=float), bearings.shape)[None, :, None]
-    error = bearings[None, :, None] - beta
-    error = np.abs(error - 2.0 * np.pi * np.round(error / (2.0 * np.pi)))
     beta = beta - 2.0 * np.pi * np.round(beta / (2.0 * np.pi))
-    close = (error <= tolerance) & in_view_mask(beta, r, sensor_range, field_of_view, tolerance)
-    count = close.sum(axis=2)
-    index = np.where(count == 1, np.argmax(close, axis=2), np.where(count == 0, -1, -2))
-    return index
+    error = bearings[None, :, None] - beta
+    error = error - 2.0 * np.pi * np.round(error / (2.0 * np.pi))
+    usable = (r >= CLOSEST) & in_view_mask(beta, r, sensor_range, field_of_view, loose[None, :, None])
+    index, residual = _nearest(error, usable, loose)
+    width = np.broadcast_to(loose, index.shape).copy()
+    if instants is not None:
+        for instant in np.unique(instants[instants >= 0]):
+            members = np.flatnonzero(instants == instant)
+            if len(members) < 2:
+                continue
+            assigned = index[:, members] >= 0
+            shift = np.zeros(len(poses))
+            some = assigned.any(axis=1)
+            shift[some] = np.nanmedian(np.where(assigned[some], residual[some][:, members], np.nan), axis=1)
+            again, left = _nearest(error[:, members] - shift[:, None, None], usable[:, members], tight[members])
+            index[:, members], residual[:, members] = again, left
+            width[:, members] = tight[members]
+    miss = np.abs(residual) / width
+    recent = slice(max(len(bearings) - PRESCREEN, 0), len(bearings))
+    low, high = sensor_range
+    angle, distance = EXPECTED_MARGIN
+    inside = in_view_mask(beta[:, recent], r[:, recent], (low + distance, high - distance), field_of_view, -angle)
+    expected = inside.mean(axis=1) >= 0.5
+    return index, miss, expected
+
+
+def _nearest(error, usable, tolerance):
+    """(index (H, m), residual (H, m)): the usable landmark nearest in bearing error (H, m, n)
+    within tolerance (m,), −1 (residual NaN) when none."""
+    distance = np.where(usable & (np.abs(error) <= tolerance[None, :, None]), np.abs(error), np.inf)
+    nearest = np.argmin(distance, axis=2)
+    found = np.isfinite(np.take_along_axis(distance, nearest[..., None], axis=2)[..., 0])
+    residual = np.take_along_axis(error, nearest[..., None], axis=2)[..., 0]
+    return np.where(found, nearest, -1), np.where(found, residual, np.nan)
+
+
+CLOSEST = 0.5
+"""A landmark nearer than this (m) explains nothing: its bearing turns with any small
+change of the pose, and poses on top of a landmark would explain a fan of detections."""
+
+EXPECTED_MARGIN = (0.1, 0.5)
+"""How far (rad, m) inside the field of view and the range a landmark must be to be
+expected in the detections (a landmark at the edge may be missed honestly)."""
+
+UNSEEN_WEIGHT = 2
+"""What a landmark a hypothesis expects but no detection explains costs its score, in
+explained detections: a pose from which many landmarks crowd into a narrow cone explains
+every detection, but would have seen landmarks that nobody saw."""
 
 
 def pose_with_ids(offsets, landmark_xy, bearings, sigma, guess=None, gate=None):
@@ -228,24 +302,58 @@ def pose_with_ids(offsets, landmark_xy, bearings, sigma, guess=None, gate=None):
     return best[0], best[1], best[2]
 
 
-def pose_without_ids(
-    offsets, bearings, landmarks, sigma, sensor_range, field_of_view, *, min_inliers=6, margin=2, tolerance=None
+def hypotheses_without_ids(
+    offsets,
+    bearings,
+    landmarks,
+    sigma,
+    sensor_range,
+    field_of_view,
+    *,
+    min_inliers=6,
+    limit=8,
+    tolerance=None,
+    instants=None,
 ):
-    """tolerance: a scalar or one per detection (rad), 3σ by default."""
-    """The pose from unidentified detections: hypotheses of which mapped landmarks three of
-    them saw (every ordered triple of distinct landmarks), each verified against all the
-    detections (how many a landmark in view explains within ``tolerance``, 3σ by default).
+    """Candidate poses from unidentified detections: hypotheses of which mapped landmarks
+    three of them saw (every ordered triple of distinct landmarks, for a few seed triples
+    of detections), each scored against all the detections (_explained, _score): a
+    detection explained within its tolerance counts exp(−½ (miss/σ)²), an expected
+    landmark nobody explains costs UNSEEN_WEIGHT.
 
-    Returns (pose, covariance, assignment (m,) landmark index or −1, score, runner-up) or
-    None. Accepted when the best explains at least ``min_inliers`` detections and every
-    hypothesis with a pose farther than 0.3 m / 0.1 rad from it explains at least
-    ``margin`` fewer."""
+    tolerance: (loose, tight) 3σ bounds, rad, scalars or one per detection (3σ of the
+    bearing noise by default); instants: (m,) the instant of each detection, −1 alone.
+
+    Returns up to ``limit`` of them, best first, each scoring at least ``min_inliers``
+    with at least three distinct landmarks and farther than DISTINCT from every better
+    one: [(pose, covariance, assignment (m,) landmark index or −1, score)], the pose
+    refined by Gauss-Newton over the detections it explains. Which one is right is for
+    the caller to decide (the localizer tracks each and lets the later detections
+    choose)."""
     m, n = len(bearings), len(landmarks)
     if m < max(3, min_inliers):
-        return None
-    tolerance = np.broadcast_to(3.0 * sigma if tolerance is None else tolerance, (m,)).astype(float)
+        return []
+    if tolerance is None:
+        tolerance = (3.0 * sigma, 3.0 * sigma)
+    loose, tight = (np.broadcast_to(np.asarray(v, dtype=float), (m,)) for v in tolerance)
+    instants = np.full(m, -1) if instants is None else np.asarray(instants)
     triples = np.array(list(itertools.permutations(range(n), 3)), dtype=np.intp)
-    best = None
+    found, scores = [], []
+    recent = slice(max(m - PRESCREEN, 0), m)
+
+    def score_of(poses, part=slice(None)):
+        index, miss, expected = _explained(
+            poses,
+            offsets[part],
+            bearings[part],
+            landmarks,
+            (loose[part], tight[part]),
+            sensor_range,
+            field_of_view,
+            instants[part],
+        )
+        return index, _score(index, miss, expected, n)
+
     for seeds in _seed_triples(offsets, bearings):
         rays = bearings[seeds] + offsets[seeds, 2]
         hypotheses = triangulate(np.broadcast_to(rays, (len(triples), 3)), landmarks[triples])
@@ -258,71 +366,73 @@ def pose_without_ids(
             continue
         # the seeds must be seen by their own landmarks in view: _explained counts them.
         # First on the latest detections only, then the best few on all of them.
-        recent = slice(max(m - PRESCREEN, 0), m)
-        quick = _explained(
-            hypotheses, offsets[recent], bearings[recent], landmarks, tolerance[recent], sensor_range, field_of_view
-        )
-        quick_score = (quick != -1).sum(axis=1)
-        keep = np.argsort(-quick_score, kind="stable")[:KEEP]
+        keep = np.argsort(-score_of(hypotheses, recent)[1], kind="stable")[:KEEP]
         hypotheses = hypotheses[keep]
-        index = _explained(hypotheses, offsets, bearings, landmarks, tolerance, sensor_range, field_of_view)
-        score = _score(index, len(landmarks))
-        order = np.argsort(-score, kind="stable")
-        top = order[0]
-        if best is not None and score[top] <= best[3]:
+        index, score = score_of(hypotheses)
+        worthy = score >= min_inliers
+        found.extend(zip(hypotheses[worthy], index[worthy]))
+        scores.extend(score[worthy].tolist())
+    chosen = []
+    for k in np.argsort(-np.asarray(scores, dtype=float), kind="stable"):
+        pose, assignment = found[k]
+        if any(near(pose, other[0]) for other in chosen):
             continue
-        distance = np.hypot(*(hypotheses[:, :2] - hypotheses[top, :2]).T)
-        turn = np.abs(wrap_angle(hypotheses[:, 2] - hypotheses[top, 2]))
-        other = (distance > 0.3) | (turn > 0.1)
-        runner_up = int(score[other].max()) if other.any() else 0
-        best = (hypotheses[top], index[top], runner_up, int(score[top]))
-    if best is None or best[3] < min_inliers or best[3] - best[2] < margin:
-        return None
-    pose, assignment, runner_up, score = best
-    used = assignment >= 0
-    refined = gauss_newton(pose, offsets[used], landmarks[assignment[used]], bearings[used], sigma)
-    if refined is None:
-        return None
-    pose, covariance = refined[0], refined[1]
-    index = _explained(pose[None], offsets, bearings, landmarks, tolerance, sensor_range, field_of_view)[0]
-    return pose, covariance, index, int((index != -1).sum()), runner_up
+        used = assignment >= 0
+        refined = gauss_newton(pose, offsets[used], landmarks[assignment[used]], bearings[used], sigma)
+        if refined is None:
+            continue
+        pose, covariance = refined[0], refined[1]
+        if any(near(pose, other[0]) for other in chosen):
+            continue
+        index, score = score_of(pose[None])
+        if score[0] >= min_inliers:
+            chosen.append((pose, covariance, index[0], float(score[0])))
+        if len(chosen) >= limit:
+            break
+    return chosen
 
 
-def _score(index, n):
-    """A hypothesis's score: the detections it explains (by one landmark, or by several
-    close together: consistent, if not usable), 0 unless its unique explanations name at
-    least three distinct landmarks (one direction alone explains a cone of detections)."""
-    explained = (index != -1).sum(axis=1)
+DISTINCT = (0.3, 0.1)
+"""Two poses closer than this (m, rad) are one hypothesis."""
+
+
+def near(a, b):
+    """Whether poses a and b are within DISTINCT of each other."""
+    return math.hypot(a[0] - b[0], a[1] - b[1]) <= DISTINCT[0] and abs(_wrap(float(a[2] - b[2]))) <= DISTINCT[1]
+
+
+def _score(index, miss, expected, n):
+    """A hypothesis's score: the detections it explains less UNSEEN_WEIGHT per landmark it
+    expects that none of them explains; 0 unless its explanations name at least three
+    distinct landmarks (one direction alone explains a cone of detections)."""
+    explained = np.where(index >= 0, np.exp(-4.5 * np.where(index >= 0, miss, 0.0) ** 2), 0.0).sum(axis=1)
     seen = np.zeros((len(index), n + 1), dtype=bool)
     rows = np.broadcast_to(np.arange(len(index))[:, None], index.shape)
     seen[rows, np.where(index >= 0, index, n)] = True
-    distinct = seen[:, :n].sum(axis=1)
-    return np.where(distinct >= 3, explained, 0)
+    seen = seen[:, :n]
+    unseen = (expected & ~seen).sum(axis=1)
+    return np.where(seen.sum(axis=1) >= 3, explained - UNSEEN_WEIGHT * unseen, 0)
 
 
-def _seed_triples(offsets, bearings, tries=6):
-    """Triples of detections to seed hypotheses: recent ones whose rays (rotated to the
-    current heading) are spread apart, the latest first."""
+def _seed_triples(offsets, bearings, tries=6, among=PRESCREEN):
+    """Triples of detections to seed hypotheses: among the latest ``among``, those whose
+    rays (rotated to the current heading) are the most spread apart (the smallest angle
+    between two of them the largest), at least SEED_SPREAD."""
     m = len(bearings)
     rays = wrap_angle(bearings + offsets[:, 2])
-    found = []
-    latest = list(range(m - 1, -1, -1))
-    for a in latest:
-        for b in latest:
-            if b >= a or abs(_wrap(float(rays[a] - rays[b]))) < 0.05:
-                continue
-            for c in latest:
-                if c >= b:
-                    continue
-                spread = [abs(_wrap(float(rays[p] - rays[q]))) for p, q in ((a, c), (b, c))]
-                if min(spread) < 0.05:
-                    continue
-                found.append([a, b, c])
-                break
-            if len(found) >= tries:
-                return found
-            break
-    return found
+    latest = range(max(m - among, 0), m)
+    ranked = []
+    for triple in itertools.combinations(latest, 3):
+        spread = min(abs(_wrap(float(rays[p] - rays[q]))) for p, q in itertools.combinations(triple, 2))
+        if spread >= SEED_SPREAD:
+            ranked.append((-spread, -triple[-1], list(triple)))
+    ranked.sort()
+    return [triple for *_, triple in ranked[:tries]]
+
+
+SEED_SPREAD = 0.05
+"""rad: the rays of three seed detections at least this far apart (else they triangulate
+nothing)."""
 
 
 MAX_JOINT_HYPOTHESES = 4096

@@ -42,10 +42,13 @@ Start-up and recovery. Without an initial pose, or once the track is lost, the
 localizer keeps the last ``startup_window`` seconds of detections with the odometry
 between them and, at each detection, tries to find the pose now: with ids by
 triangulating three detections of distinct landmarks (their bearings carried to the
-current heading by the odometry) and Gauss-Newton over all of the window's detections;
-without ids from the hypotheses of which mapped landmarks three detections saw,
-verified against the others (association.pose_without_ids). The filter then starts there
-with the solution's covariance plus the odometry's over the window. Lost: ``lost_after``
+current heading by the odometry) and Gauss-Newton over all of the window's detections,
+and the filter starts there with the solution's covariance plus the odometry's over the
+window. Without ids, hypotheses of which mapped landmarks three detections saw, scored
+against the window (association.hypotheses_without_ids), become candidates, each tracked
+by its own filter and scored by the predictive log-likelihood of the later detections;
+the best is adopted once it has ``confirm`` associations and leads every other by
+``margin`` nats (docs/localize.md). Lost: ``lost_after``
 detections in a row refused (gated, rejected or ambiguous) with none accepted, or a mean
 NIS over the last ``nis_window`` accepted detections above its 99.9 % χ² bound; counted
 in ``lost``, then the start-up runs again (``initializations`` counts each start).
@@ -60,10 +63,12 @@ from . import se2
 from .association import (
     compose_floats,
     gate_candidates,
+    hypotheses_without_ids,
     inverse_floats,
     joint_associations,
+    near,
     pose_with_ids,
-    pose_without_ids,
+    predictive_log_likelihood,
 )
 from .consistency import chi2_quantile
 from .filters import AngularStateEKF, PoseEKF, SingularGeometryError, gate_threshold
@@ -81,8 +86,55 @@ WINDOW_DETECTIONS = 60
 """At most this many of the latest detections are kept for the start-up."""
 
 ATTEMPT_EVERY = 3
-"""Without ids the start-up is tried every this many detections (each try costs about
+"""Without ids new hypotheses are sought every this many detections (each try costs about
 2730 hypotheses × the window for 15 landmarks)."""
+
+MAX_CANDIDATES = 64
+"""Without ids the start-up tracks at most this many candidate poses, found together."""
+
+REFUSED_SHARE = 0.25
+"""A candidate dies once more than this share of the detections it decided (with at least
+three) were refused: no landmark of its map in the gate, or its filter's gate."""
+
+CLUTTER = 0.05
+"""The share of spurious detections the start-up's likelihoods assume."""
+
+PRUNE = 20.0
+"""nats: a candidate whose log-likelihood falls this far below the best one's dies."""
+
+
+class _Candidate:
+    """A pose hypothesis of the start-up without ids, tracked by its own filter until the
+    later detections pick one: the log-likelihood of the detections since it was born
+    (each predicted by its filter before the update), associated and refused counts."""
+
+    __slots__ = ("filter", "log_likelihood", "associated", "refused")
+
+    def __init__(self, filter):
+        self.filter = filter
+        self.log_likelihood = 0.0
+        self.associated = 0
+        self.refused = 0
+
+    @property
+    def dead(self):
+        return self.refused >= 3 and self.refused > REFUSED_SHARE * (self.associated + self.refused)
+
+
+def _instants(pending):
+    """For each pending detection (t, index, bearing, row), time-sorted: the list of the
+    unidentified detections of its instant (the same time stamp: one camera image, one
+    laser sweep's cluster), or None when it has an id or is alone in its instant."""
+    instants, current = [], None
+    for entry in pending:
+        if entry[1] is not None:
+            instants.append(None)
+            continue
+        if current is None or entry[0] != current[0][0]:
+            current = []
+        current.append(entry)
+        instants.append(current)
+    return [group if group is not None and len(group) > 1 else None for group in instants]
 
 
 class LocalizerError(ValueError):
@@ -161,8 +213,9 @@ class Localizer:
         lost_after=20,
         nis_window=30,
         startup_window=10.0,
-        min_inliers=6,
-        margin=2,
+        min_inliers=12,
+        confirm=30,
+        margin=15.0,
         record=False,
         odometry_delay=0.0,
         backend="python",
@@ -195,7 +248,8 @@ class Localizer:
         self._nis_bound = chi2_quantile(0.999, self.nis_window) / self.nis_window
         self.startup_window = float(startup_window)
         self.min_inliers = int(min_inliers)
-        self.margin = int(margin)
+        self.confirm = int(confirm)
+        self.margin = float(margin)
         self.filter = None
         self.decisions = [] if record else None  # (row, outcome, landmark index or None) per detection
         self.trajectory = []
@@ -234,7 +288,8 @@ class Localizer:
         self._heading_variance = 0.0  # and heading variance
         self._since_attempt = 0
         self._window = []  # (t, odometry pose, landmark index or None, bearing, accumulated variance)
-        self._joint = None  # (t, decisions) of the last instant's unidentified detections
+        self._candidates = []  # _Candidate: the start-up's hypotheses without ids
+        self._joint = (None, {})  # (instant, {id(filter): (filter, decisions)}) of joint association
         self._joint_gates = {}
         self._refused_run = 0
         self._refused_since = None
@@ -346,15 +401,14 @@ class Localizer:
             fractions = [min(max((td - start) / dt, 0.0), 1.0) if dt > 0 else 1.0 for td, *_ in pending]
             cuts = [s for s in fractions if s < 1.0]
             parts = split_interval(delta, dt, cuts, self.noise)
-            k, previous = 0, None
+            k = 0
+            instants = _instants(pending)
             for j, (s, (td, index, bearing, drow)) in enumerate(zip(fractions, pending)):
                 if s < 1.0:
                     part, covariance, _ = parts[k]
                     self._move(part, covariance)
                     k += 1
-                group = self._group(pending, j, previous)
-                self._detection(td, index, bearing, drow, group=group, entry=pending[j])
-                previous = td
+                self._detection(td, index, bearing, drow, instant=instants[j], entry=pending[j])
             for part, covariance, _ in parts[k:]:
                 self._move(part, covariance)
             self._pending = []
@@ -368,6 +422,8 @@ class Localizer:
         self._heading_variance += float(covariance[2, 2])
         if self.filter is not None:
             self.filter.predict(delta, covariance)
+        for candidate in self._candidates:
+            candidate.filter.predict(delta, covariance)
 
     def _emit(self, t):
         if self.filter is None:
@@ -376,32 +432,27 @@ class Localizer:
             pose, covariance = self.filter.pose_and_covariance()
             self.trajectory.append((t, pose, covariance, TRACKING))
 
-    def _group(self, pending, j, previous):
-        """The unidentified detections at pending[j]'s instant, decided jointly once (at the
-        first of them): a dict row -> (outcome, landmark index), or None."""
-        t = pending[j][0]
-        if pending[j][1] is not None or self.filter is None:
-            return None
-        if t == previous and self._joint is not None and self._joint[0] == t:
-            return self._joint[1]
-        same = [p for p in pending[j:] if p[0] == t and p[1] is None]
-        if len(same) < 2:
-            self._joint = None
-            return None
-        pose, covariance = self.filter.pose_and_covariance()
-        decided = joint_associations(
-            pose,
-            covariance,
-            self.landmarks,
-            self.mount,
-            [p[2] for p in same],
-            self.bearing_sigma**2,
-            self._joint_gate,
-            self.sensor_range,
-            self.field_of_view,
-        )
-        self._joint = (t, {id(p): d for p, d in zip(same, decided)})
-        return self._joint[1]
+    def _joint_for(self, filter, instant):
+        """The joint association of an instant's unidentified detections against filter's
+        pose, decided once (at the first of them): {id(entry): (outcome, landmark index)}."""
+        if self._joint[0] is not instant:
+            self._joint = (instant, {})
+        cached = self._joint[1].get(id(filter))
+        if cached is None or cached[0] is not filter:
+            pose, covariance = filter.pose_and_covariance()
+            decided = joint_associations(
+                pose,
+                covariance,
+                self.landmarks,
+                self.mount,
+                [p[2] for p in instant],
+                self.bearing_sigma**2,
+                self._joint_gate,
+                self.sensor_range,
+                self.field_of_view,
+            )
+            cached = self._joint[1][id(filter)] = (filter, {id(p): d for p, d in zip(instant, decided)})
+        return cached[1]
 
     def _joint_gate(self, dof):
         gate = self._joint_gates.get(dof)
@@ -409,7 +460,7 @@ class Localizer:
             gate = self._joint_gates[dof] = chi2_quantile(self.gate_probability, dof)
         return gate
 
-    def _detection(self, t, index, bearing, row, group=None, entry=None):
+    def _detection(self, t, index, bearing, row, instant=None, entry=None):
         if index is None:
             self.counts["without_id"] += 1
         else:
@@ -420,44 +471,22 @@ class Localizer:
         if self.filter is None:
             self.counts["while_searching"] += 1
             self._decide(row, "searching", index)
-            self._try_start(t)
+            self._verify(t, index, bearing, instant, entry)
+            if self.filter is None:
+                self._try_start(t)
             return
-        accepted = None
         try:
-            if index is None and group is not None:
-                outcome, index = group[id(entry)]
-                accepted = False
-                if outcome == "associated":
-                    accepted = self._update(index, bearing)
-                    outcome = "associated" if accepted else "rejected"
-            elif index is None:
-                pose, covariance = self.filter.pose_and_covariance()
-                candidates, _ = gate_candidates(
-                    pose,
-                    covariance,
-                    self.landmarks,
-                    self.mount,
-                    bearing,
-                    self.bearing_sigma**2,
-                    self._gate,
-                    self.sensor_range,
-                    self.field_of_view,
-                )
-                if len(candidates) == 0:
-                    outcome, accepted = "rejected", False
-                elif len(candidates) > 1:
-                    outcome, accepted = "ambiguous", False
-                else:
-                    index = int(candidates[0])
-                    accepted = self._update(index, bearing)
-                    outcome = "associated" if accepted else "rejected"
-            else:
-                accepted = self._update(index, bearing)
-                outcome = "accepted" if accepted else "gated"
+            outcome, index = self._associate(self.filter, index, bearing, instant, entry)
         except SingularGeometryError:
             self.counts["singular"] += 1
             self._decide(row, "singular", index)
             return
+        accepted = outcome in ("accepted", "associated")
+        if accepted:
+            self.counts["accepted"] += 1
+            self._nis.append(self.filter.last_nis)
+            if len(self._nis) > self.nis_window:
+                self._nis.pop(0)
         if outcome != "accepted":
             self.counts[outcome] += 1
         self._decide(row, outcome, index if accepted else None)
@@ -465,19 +494,43 @@ class Localizer:
             return  # no evidence either way: neither a refusal nor an acceptance for the loss test
         self._track(t, accepted)
 
+    def _associate(self, filter, index, bearing, instant, entry):
+        """Associate a detection against filter's pose and fuse it: (outcome, landmark
+        index), outcome accepted or gated (with an id), associated, ambiguous or rejected
+        (without one; an association the filter's gate refuses is rejected)."""
+        if index is not None:
+            return ("accepted" if self._fuse(filter, index, bearing) else "gated"), index
+        if instant is not None:
+            outcome, index = self._joint_for(filter, instant)[id(entry)]
+        else:
+            pose, covariance = filter.pose_and_covariance()
+            candidates, _ = gate_candidates(
+                pose,
+                covariance,
+                self.landmarks,
+                self.mount,
+                bearing,
+                self.bearing_sigma**2,
+                self._gate,
+                self.sensor_range,
+                self.field_of_view,
+            )
+            if len(candidates) == 0:
+                outcome, index = "rejected", None
+            elif len(candidates) > 1:
+                outcome, index = "ambiguous", None
+            else:
+                outcome, index = "associated", int(candidates[0])
+        if outcome == "associated" and not self._fuse(filter, index, bearing):
+            outcome = "rejected"
+        return outcome, index
+
     def _decide(self, row, outcome, index):
         if self.decisions is not None:
             self.decisions.append((row, outcome, index))
 
-    def _update(self, index, bearing):
-        landmark = index if self.ids is None else self.ids[index]
-        accepted = self.filter.update(landmark, bearing)
-        if accepted:
-            self.counts["accepted"] += 1
-            self._nis.append(self.filter.last_nis)
-            if len(self._nis) > self.nis_window:
-                self._nis.pop(0)
-        return accepted
+    def _fuse(self, filter, index, bearing):
+        return filter.update(index if self.ids is None else self.ids[index], bearing)
 
     def _track(self, t, accepted):
         if accepted:
@@ -505,17 +558,19 @@ class Localizer:
     # ----------------------------------------------------------------------------------
 
     def _window_arrays(self):
-        """Offsets F_j = (O_now⁻¹ ⊕ O_j) ⊕ mount, bearings, indices and odometry variance
-        since each detection, of the window's detections."""
+        """Times, offsets F_j = (O_now⁻¹ ⊕ O_j) ⊕ mount, bearings, indices and odometry
+        variance since each detection (position, heading), of the window's detections."""
         now_inverse = inverse_floats(self._odometry_pose)
-        offsets, bearings, indices, drift, turn = [], [], [], [], []
-        for _, pose, index, bearing, variance, heading in self._window:
+        times, offsets, bearings, indices, drift, turn = [], [], [], [], [], []
+        for t, pose, index, bearing, variance, heading in self._window:
+            times.append(t)
             offsets.append(compose_floats(compose_floats(now_inverse, pose), self.mount))
             bearings.append(bearing)
             indices.append(-1 if index is None else index)
             drift.append(self._odometry_variance - variance)
             turn.append(self._heading_variance - heading)
-        return np.array(offsets), np.array(bearings), np.array(indices), np.array(drift), np.array(turn)
+        arrays = times, offsets, bearings, indices, drift, turn
+        return tuple(np.array(a) for a in arrays)
 
     def _try_start(self, t):
         self._since_attempt += 1
@@ -523,7 +578,7 @@ class Localizer:
         if known_count < 3 and self._since_attempt < ATTEMPT_EVERY:
             return  # the hypotheses of unidentified detections are costly: every few detections
         self._since_attempt = 0
-        offsets, bearings, indices, drift, turn = self._window_arrays()
+        times, offsets, bearings, indices, drift, turn = self._window_arrays()
         known = indices >= 0
         result = None
         if known.sum() >= 3 and len(set(indices[known].tolist())) >= 3:
@@ -534,39 +589,101 @@ class Localizer:
                 pose, covariance, inliers = found
                 if inliers.sum() >= max(4, self.min_inliers // 2) and len(set(indices[known][inliers].tolist())) >= 3:
                     result = pose, covariance, float(drift[known][inliers].max())
-        elif (~known).sum() >= self.min_inliers:
+        elif (~known).sum() >= self.min_inliers and not self._candidates:
             unknown = ~known
-            # each detection's tolerance: 3 sigma of its bearing with the odometry's drift
-            # since (heading, and position over a typical range of 3 m)
-            spread = np.sqrt(self.bearing_sigma**2 + turn[unknown] + drift[unknown] / 9.0)
-            found = pose_without_ids(
-                offsets[unknown],
-                bearings[unknown],
-                self.landmarks,
-                self.bearing_sigma,
-                self.sensor_range,
-                self.field_of_view,
-                min_inliers=self.min_inliers,
-                margin=self.margin,
-                tolerance=3.0 * spread,
-            )
-            if found is not None:
-                pose, covariance, assignment, _, _ = found
-                used = assignment >= 0
-                if len(set(assignment[used].tolist())) >= 3:
-                    result = pose, covariance, float(drift[unknown][used].max())
+            self._spawn(times[unknown], offsets[unknown], bearings[unknown], drift[unknown], turn[unknown])
         if result is None:
             return
         pose, covariance, variance = result
         if not (np.sqrt(max(covariance[0, 0], covariance[1, 1])) < 0.5):
             return  # too poorly determined yet: wait for more detections
-        inflated = 2.0 * covariance + np.diag([variance, variance, 0.0]) + np.diag([1e-4, 1e-4, 1e-4])
-        self._start(pose, inflated, t)
+        self._start(pose, self._inflated(covariance, variance), t)
 
-    def _start(self, pose, covariance, t):
-        kind = FILTERS[self.filter_type]
+    def _spawn(self, times, offsets, bearings, drift, turn):
+        """New candidates from the window's unidentified detections (tracked by _verify)."""
+        instants = np.cumsum(np.diff(times, prepend=-math.inf) > 0.0)
+        # each detection's tolerance: 3 sigma of its bearing with the odometry's drift
+        # since (heading, and position over a typical range of 3 m)
+        loose = 3.0 * np.sqrt(self.bearing_sigma**2 + turn + drift / 9.0)
+        tight = 3.0 * np.sqrt(self.bearing_sigma**2 + drift / 9.0)
+        found = hypotheses_without_ids(
+            offsets,
+            bearings,
+            self.landmarks,
+            self.bearing_sigma,
+            self.sensor_range,
+            self.field_of_view,
+            min_inliers=self.min_inliers,
+            limit=MAX_CANDIDATES,
+            tolerance=(loose, tight),
+            instants=instants,
+        )
+        tracked = []
+        for pose, covariance, assignment, _ in found:
+            if any(near(pose, other) for other in tracked):
+                continue
+            if not (np.sqrt(max(covariance[0, 0], covariance[1, 1])) < 0.5):
+                continue  # too poorly determined yet: wait for more detections
+            variance = float(drift[assignment >= 0].max())
+            filter = self._new_filter(pose, self._inflated(covariance, variance))
+            if filter is not None:
+                self._candidates.append(_Candidate(filter))
+                tracked.append(pose)
+
+    def _verify(self, t, index, bearing, instant, entry):
+        """A detection while searching, for every candidate: its predictive log-likelihood,
+        then associate, fuse, count; drop the dead (refusals, or PRUNE nats below the best)
+        and the duplicates; adopt the best once it has ``confirm`` associations and leads
+        every other candidate by ``margin`` nats."""
+        if not self._candidates:
+            return
+        for candidate in self._candidates:
+            pose, covariance = candidate.filter.pose_and_covariance()
+            candidate.log_likelihood += predictive_log_likelihood(
+                pose,
+                covariance,
+                self.landmarks,
+                self.mount,
+                bearing,
+                self.bearing_sigma**2,
+                self.sensor_range,
+                self.field_of_view,
+                CLUTTER,
+            )
+            try:
+                outcome, _ = self._associate(candidate.filter, index, bearing, instant, entry)
+            except SingularGeometryError:
+                continue
+            if outcome in ("accepted", "associated"):
+                candidate.associated += 1
+            elif outcome != "ambiguous":
+                candidate.refused += 1
+        alive = sorted((c for c in self._candidates if not c.dead), key=lambda c: -c.log_likelihood)
+        kept, poses = [], []
+        for candidate in alive:  # two candidates that met are one: keep the likelier
+            pose = candidate.filter.pose_and_covariance()[0]
+            if candidate.log_likelihood < alive[0].log_likelihood - PRUNE:
+                break
+            if not any(near(pose, other) for other in poses):
+                kept.append(candidate)
+                poses.append(pose)
+        self._candidates = kept
+        if not kept:
+            return
+        best = kept[0]
+        lead = best.log_likelihood - kept[1].log_likelihood if len(kept) > 1 else math.inf
+        if best.associated >= self.confirm and lead >= self.margin:
+            self._adopt(best.filter, t)
+
+    @staticmethod
+    def _inflated(covariance, variance):
+        """A start's covariance: twice the solution's, plus the odometry's position
+        variance over the window and a floor."""
+        return 2.0 * covariance + np.diag([variance, variance, 0.0]) + np.diag([1e-4, 1e-4, 1e-4])
+
+    def _new_filter(self, pose, covariance):
         try:
-            self.filter = kind(
+            return FILTERS[self.filter_type](
                 self.landmarks,
                 pose,
                 covariance,
@@ -577,8 +694,16 @@ class Localizer:
                 backend=self.backend,
             )
         except SingularGeometryError:
-            self.filter = None
-            return
+            return None
+
+    def _start(self, pose, covariance, t):
+        filter = self._new_filter(pose, covariance)
+        if filter is not None:
+            self._adopt(filter, t)
+
+    def _adopt(self, filter, t):
+        self.filter = filter
+        self._candidates = []
         self.counts["initializations"] += 1
         self._refused_run = 0
         self._nis = []

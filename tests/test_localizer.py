@@ -32,8 +32,11 @@ SIGMA = 2e-3
 CLEARANCE = 0.05  # rad: how far a simulated spurious reflection is from every true bearing
 
 
-def simulate(seed, duration=30.0, odom_rate=50.0, detection_rate=40.0, clutter=0.0, ids=True):
-    """(rows in time order, truth times, truth poses, the indices of the spurious rows)."""
+def simulate(
+    seed, duration=30.0, odom_rate=50.0, detection_rate=40.0, clutter=0.0, ids=True, landmarks=LANDMARKS, max_range=None
+):
+    """(rows in time order, truth times, truth poses, the indices of the spurious rows);
+    max_range: only landmarks this near are detected."""
     rng = np.random.default_rng(seed)
     speed, radius = 0.4, 1.5
     omega = speed / radius
@@ -53,7 +56,8 @@ def simulate(seed, duration=30.0, odom_rate=50.0, detection_rate=40.0, clutter=0
     t = 0.013
     while t < duration:
         pose = truth(t)
-        bearings = wrap_angle(np.arctan2(LANDMARKS[:, 1] - pose[1], LANDMARKS[:, 0] - pose[0]) - pose[2])
+        bearings = wrap_angle(np.arctan2(landmarks[:, 1] - pose[1], landmarks[:, 0] - pose[0]) - pose[2])
+        near = np.flatnonzero(np.hypot(*(landmarks - pose[:2]).T) <= (math.inf if max_range is None else max_range))
         if rng.random() < clutter:
             while True:
                 z = rng.uniform(-math.pi, math.pi)
@@ -62,7 +66,7 @@ def simulate(seed, duration=30.0, odom_rate=50.0, detection_rate=40.0, clutter=0
             rows.append(ev.BearingRow(float(t), None, float(z)))
             spurious[id(rows[-1])] = True
         else:
-            k = int(rng.integers(len(LANDMARKS)))
+            k = int(near[rng.integers(len(near))])
             z = bearings[k] + rng.normal(0.0, SIGMA)
             rows.append(ev.BearingRow(float(t), IDS[k] if ids else None, float(wrap_angle(z))))
         t += rng.exponential(1.0 / detection_rate)
@@ -253,6 +257,54 @@ def test_start_up_without_an_initial_pose_finds_it(ids):
     assert max(errors) < 0.05
     share, _ = _nees_inside(loc, times, poses)
     assert share >= 0.85
+
+
+SYMMETRIC = np.array([[4.0, 0.0], [1.0, 3.5], [-2.5, 2.0], [-4.0, 0.0], [-1.0, -3.5], [2.5, -2.0]])
+"""Symmetric under a half turn about the origin: a pose and its half-turned twin see the
+same bearings, and with the same odometry keep seeing them."""
+
+
+@pytest.mark.parametrize("odd", [False, True])
+def test_the_start_up_without_ids_waits_while_two_poses_explain_the_detections(odd):
+    """Without ids, on a map symmetric under a half turn, the truth and its twin explain
+    every detection equally well: the start-up must not pick one. One more landmark, in
+    range (5 m) only from t ≈ 4 s, breaks the tie: the start then comes after its first
+    detection, at the true pose."""
+    landmarks = np.vstack([SYMMETRIC, [[0.0, 6.2]]]) if odd else SYMMETRIC
+    rows, times, poses, _ = simulate(22, duration=14.0, ids=False, landmarks=landmarks, max_range=5.0)
+    loc = Localizer(
+        landmarks,
+        None,
+        filter="pose",
+        bearing_sigma=SIGMA,
+        odometry=NOISE,
+        latency=0.2,
+        sensor_range=(0.0, 5.0),
+        min_inliers=8,
+    )
+    _feed(loc, rows)
+    if not odd:
+        assert loc.counts["initializations"] == 0
+        assert loc.counts["while_searching"] == loc.counts["bearing_rows"]
+        assert {s for *_, s in loc.trajectory} == {"searching"}
+        return
+    tie_broken = min(
+        r.t
+        for r in rows
+        if isinstance(r, ev.BearingRow) and abs(r.bearing - _bearing_to(poses, times, r.t, landmarks[-1])) < 5 * SIGMA
+    )
+    assert tie_broken > 3.0
+    found = loc.first_pose_time
+    assert loc.counts["initializations"] == 1 and loc.counts["lost"] == 0
+    assert found > tie_broken
+    tracked = [(t, p) for t, p, _, s in loc.trajectory if s == "tracking"]
+    index = {t: k for k, t in enumerate(times.tolist())}
+    assert max(np.hypot(*(p[:2] - poses[index[t], :2])) for t, p in tracked) < 0.05
+
+
+def _bearing_to(poses, times, t, landmark):
+    pose = poses[min(np.searchsorted(times, t), len(times) - 1)]
+    return math.atan2(landmark[1] - pose[1], landmark[0] - pose[0]) - pose[2]
 
 
 def test_a_lost_track_is_found_again():
