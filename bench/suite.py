@@ -8,6 +8,9 @@ Groups (``--only`` picks some):
            NumPy ToTal (bench/numpy_total.py), and the peak memory of each call.
   filters  Python predict + update per step of both filters, backend python and c, n = 3
            and 8, beside filterpy's pose EKF.
+  localize runtime.Localizer over a MRCLAM-sized simulated log, both filters, backend
+           python and c, each beside the same filter's calls alone.
+  simulate `anglestate simulate` (the README's main job) as a command, beside --jobs 1.
   generate `anglestate generate --check` as a command, cold and warm, beside the generator of
            4487cff (before the cache, issue 17); the cold run in process.
   ops      op counts per generated function before/after CSE; casadi's and SymForce's.
@@ -47,6 +50,10 @@ SIZES = {
         cfilter_passes=11,
         generate_rounds=9,
         memory_n=1_000_000,
+        localize_seconds=887.0,
+        localize_rounds=3,
+        simulate_rounds=3,
+        simulate_arguments=[],
     ),
     "quick": dict(
         c_n=100_000,
@@ -60,6 +67,10 @@ SIZES = {
         cfilter_passes=5,
         generate_rounds=1,
         memory_n=1_000_000,
+        localize_seconds=60.0,
+        localize_rounds=1,
+        simulate_rounds=1,
+        simulate_arguments=["--runs", "2"],
     ),
 }
 
@@ -337,6 +348,89 @@ def bench_filters(sizes):
     return rows
 
 
+def bench_localize(sizes):
+    """`Localizer` over a MRCLAM-sized simulated log (bench/localize_bench.py), both filters,
+    backend python and c, each beside the same filter making the same calls alone (the
+    anchor: the localizer's own cost is the ratio), all in the same alternating rounds."""
+    from ..logs.events import run as run_log
+    from ..runtime.filters import AngularStateEKF, PoseEKF
+    from ..runtime.localizer import Localizer
+    from . import localize_bench as lb
+
+    rows_in, initial = lb.mrclam_sized_log(duration=sizes["localize_seconds"])
+    calls = lb.filter_calls(rows_in)
+    xy, ids = lb.landmarks()
+    options = lb.localizer_options()
+    unavailable = _c_backend()
+    backends = ("python",) if unavailable is not None else ("python", "c")
+    kinds = {"pose": PoseEKF, "angular": AngularStateEKF}
+    candidates = []
+    for name, cls in kinds.items():
+        for backend in backends:
+
+            def localize(name=name, backend=backend):
+                run_log(Localizer(xy, ids, filter=name, backend=backend, initial=initial, **options), rows_in)
+
+            def alone(cls=cls, backend=backend):
+                pose, covariance = initial
+                lb.run_calls(cls(xy, pose, covariance, lb.BEARING_SIGMA, landmark_ids=ids, backend=backend), calls)
+
+            candidates.append((f"localize {name} ({backend})", localize))
+            candidates.append((f"localize {name} ({backend}) anchor: the filter alone", alone))
+    samples = alternate(candidates, sizes["localize_rounds"], scale=1e6 / len(rows_in))
+    rows = []
+    for name in kinds:
+        for backend in backends:
+            row, anchor = f"localize {name} ({backend})", f"localize {name} ({backend}) anchor: the filter alone"
+            goal = "median <= 20" if backend == "python" else "median <= 2"
+            events = len(rows_in)
+            rows += rows_from_samples(
+                {anchor: samples[anchor], row: samples[row]},
+                "us/event",
+                baseline=anchor,
+                goals={row: goal},
+                notes={
+                    row: f"{events} rows ({sizes['localize_seconds']:g} s of log); goal "
+                    + ("50 000" if backend == "python" else "500 000")
+                    + " events/s",
+                    anchor: f"{len(calls)} predict/update calls, precomputed",
+                },
+            )
+    if unavailable is not None:
+        for name in kinds:
+            rows.append(_skipped(f"localize {name} (c)", unavailable))
+    return rows
+
+
+def bench_simulate(sizes):
+    """The README's main job, `anglestate simulate` (default scenario, all cores, figures
+    included), as a command, beside the same with --jobs 1, alternately."""
+    import subprocess
+
+    def command(*extra):
+        def run():
+            with tempfile.TemporaryDirectory() as folder:
+                arguments = [sys.executable, "-m", "anglestate.cli", "simulate", "--output", folder, *extra]
+                arguments += sizes["simulate_arguments"]
+                subprocess.run(arguments, check=True, capture_output=True)
+
+        return run
+
+    candidates = [("simulate --jobs 1", command("--jobs", "1")), ("simulate (all cores)", command())]
+    samples = alternate(candidates, sizes["simulate_rounds"])
+    return rows_from_samples(
+        samples,
+        "s",
+        baseline="simulate --jobs 1",
+        goals={"simulate (all cores)": "median <= 20"},
+        notes={
+            "simulate (all cores)": "wall time of the command, "
+            + (" ".join(sizes["simulate_arguments"]) or "the default scenario, 20 runs, figures")
+        },
+        prefix="",
+    )
+
+
 def bench_generate(sizes):
     """`anglestate generate --check` as a command, cold (an empty cache folder each run) and
     warm (nothing changed), beside the generator of generate_bench.BASELINE (before
@@ -437,6 +531,8 @@ GROUP_FUNCTIONS = {
     "c": bench_c,
     "numpy": bench_numpy,
     "filters": bench_filters,
+    "localize": bench_localize,
+    "simulate": bench_simulate,
     "generate": bench_generate,
     "ops": bench_ops,
 }

@@ -28,6 +28,17 @@ def _out_dir(command, path):
     return folder
 
 
+def _speed_law(text):
+    import argparse
+
+    from ..logs.mrclam import checked_speed_law
+
+    try:
+        return checked_speed_law(text.split(","))
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(f"{error} (write A,T, e.g. 1.038,1.07)") from None
+
+
 def cmd_mrclam(args):
     from ..logs import mrclam
 
@@ -36,7 +47,7 @@ def cmd_mrclam(args):
         return 2
     start = time.perf_counter()
     try:
-        counts = mrclam.convert(args.data_dir, args.robot, folder, ranges=args.ranges)
+        counts = mrclam.convert(args.data_dir, args.robot, folder, ranges=args.ranges, speed_law=args.speed_law)
     except mrclam.LogFormatError as error:
         print(f"anglestate convert mrclam: {error}", file=sys.stderr)
         return 2
@@ -102,6 +113,13 @@ def register(sub, command):
     mrc.add_argument("robot", metavar="ROBOT", type=_robot, help="robot number (1 to 5)")
     mrc.add_argument("out_dir", metavar="OUT_DIR", help="folder for the converted files (created)")
     mrc.add_argument("--ranges", action="store_true", help="append each measurement's range (m) to its bearing row")
+    mrc.add_argument(
+        "--speed-law",
+        metavar="A,T",
+        type=_speed_law,
+        help="integrate the driven speed A*v*max(0, 1 - T*|omega|) instead of the commanded v "
+        "(run 6: 1.038,1.07; docs/logs.md)",
+    )
     mrc.set_defaults(func=cmd_mrclam)
     bag = formats.add_parser(
         "rosbag",

@@ -23,6 +23,12 @@ same closed form). Each interval is the ``odom`` row at stamp i+1; the first row
 displacement at the first stamp, and the last row's velocities are not used. Rows with
 equal stamps (Δt = 0) give zero displacements, one output row per input row.
 
+The commanded speed is not what MRCLAM's robots drive: against the ground truth they go
+about 4 % faster than commanded straight ahead, and slower while turning. ``speed_law=(a,
+T)`` integrates v' = a·v·max(0, 1 − T·|ω|) instead of v (ω unchanged); ``fit_speed_law``
+fits a and T to a robot's ground truth (docs/logs.md has the fit and the figures: a = 1.038,
+T = 1.07 s from robots 1, 2, 4 and 5 of run 6). The default is the commands as they are.
+
 Measurements: each barcode goes to its subject through ``Barcodes.dat``; a subject that is
 a landmark (a row of ``Landmark_Groundtruth.dat``) gives a ``bearing`` row with that id. A
 subject that is not a landmark (the other robots, 1 … 5) and a barcode that ``Barcodes.dat``
@@ -40,6 +46,8 @@ import json
 import math
 from decimal import Decimal, InvalidOperation
 from pathlib import Path
+
+import numpy as np
 
 from .events import write_events, write_landmarks, write_truth
 
@@ -160,18 +168,91 @@ def read_landmarks(path):
     return landmarks
 
 
-def convert(data_dir, robot, out_dir, ranges=False):
+def checked_speed_law(speed_law):
+    """(a, T) as floats, or None; a ValueError naming the value unless a > 0 and T ≥ 0."""
+    if speed_law is None:
+        return None
+    try:
+        a, t = (float(v) for v in speed_law)
+    except (TypeError, ValueError):
+        raise ValueError(f"speed law must be two numbers (a, T), got {speed_law!r}") from None
+    if not (math.isfinite(a) and a > 0.0 and math.isfinite(t) and t >= 0.0):
+        raise ValueError(f"speed law (a, T) needs a > 0 and T >= 0 s, got {speed_law!r}")
+    return a, t
+
+
+def driven_speed(v, omega, speed_law):
+    """v' = a·v·max(0, 1 − T·|ω|), or v without a law."""
+    if speed_law is None:
+        return v
+    a, t = speed_law
+    return a * v * max(0.0, 1.0 - t * abs(omega))
+
+
+def _read_odometry(path):
+    return _table(
+        path,
+        [("time", "time"), ("forward velocity", "float"), ("angular velocity", "float")],
+        "odometry: time, v, omega",
+    )
+
+
+def _read_truth(path):
+    return _table(
+        path,
+        [("time", "time"), ("x", "float"), ("y", "float"), ("orientation", "float")],
+        "ground truth: time, x, y, orientation",
+    )
+
+
+def fit_speed_law(data_dir, robot, delay=0.2, window=0.5):
+    """(a, T, windows): the least-squares fit of ds = a·∫v − a·T·∫v|ω| over ``window``-second
+    windows of robot ``robot``'s run, ds the ground truth's travel (the chord projected on
+    the mid-window heading), the integrals of the commands ``delay`` seconds earlier (they
+    lead the motion). Windows with a gap of more than 0.1 s in the truth are left out."""
+    data_dir = Path(data_dir)
+    odometry = np.array([row for _n, row in _read_odometry(data_dir / f"Robot{robot}_Odometry.dat")], dtype=float)
+    truth = np.array([row for _n, row in _read_truth(data_dir / f"Robot{robot}_Groundtruth.dat")], dtype=float)
+    if len(odometry) < 2 or len(truth) < 2:
+        raise LogFormatError(f"{data_dir}: robot {robot}: too few odometry or ground-truth rows to fit a speed law")
+    t0 = odometry[0, 0]
+    tc, v, w = odometry[:, 0] - t0, odometry[:, 1], odometry[:, 2]
+    tt, psi = truth[:, 0] - t0, np.unwrap(truth[:, 3])
+    step = np.diff(tc)
+
+    def integral(rate, at):
+        """∫ rate dt from tc[0] to at, rate held from each stamp to the next."""
+        total = np.concatenate([[0.0], np.cumsum(rate[:-1] * step)])
+        i = np.clip(np.searchsorted(tc, at, side="right") - 1, 0, len(tc) - 1)
+        return total[i] + rate[i] * (at - tc[i])
+
+    low, high = max(tc[0], tt[0]) + 1.0, min(tc[-1], tt[-1]) - 2.0
+    start = np.arange(low, high - window, window)
+    end = start + window
+    i, j = np.searchsorted(tt, start), np.searchsorted(tt, end)
+    gaps = np.array([np.diff(tt[max(a - 1, 0) : b + 1]).max() if b > a else np.inf for a, b in zip(i, j)])
+    keep = gaps < 0.1
+    x0, y0, p0 = (np.interp(start, tt, c) for c in (truth[:, 1], truth[:, 2], psi))
+    x1, y1, p1 = (np.interp(end, tt, c) for c in (truth[:, 1], truth[:, 2], psi))
+    middle = 0.5 * (p0 + p1)
+    ds = (x1 - x0) * np.cos(middle) + (y1 - y0) * np.sin(middle)
+    commanded = integral(v, end - delay) - integral(v, start - delay)
+    turning = integral(v * np.abs(w), end - delay) - integral(v * np.abs(w), start - delay)
+    design = np.stack([commanded, turning], axis=1)[keep]
+    (p, q), *_ = np.linalg.lstsq(design, ds[keep], rcond=None)
+    return float(p), float(-q / p), int(keep.sum())
+
+
+def convert(data_dir, robot, out_dir, ranges=False, speed_law=None):
     """Convert robot ``robot`` of the MRCLAM run in ``data_dir`` into ``out_dir``; returns the
-    counts (also written to out_dir/convert.json)."""
+    counts (also written to out_dir/convert.json). speed_law: (a, T) or None (module
+    docstring)."""
+    speed_law = checked_speed_law(speed_law)
     data_dir, out_dir = Path(data_dir), Path(out_dir)
     barcodes = read_barcodes(data_dir / "Barcodes.dat")
     landmarks = read_landmarks(data_dir / "Landmark_Groundtruth.dat")
     odometry_path = data_dir / f"Robot{robot}_Odometry.dat"
-    odometry = _table(
-        odometry_path,
-        [("time", "time"), ("forward velocity", "float"), ("angular velocity", "float")],
-        "odometry: time, v, omega",
-    )
+    odometry = _read_odometry(odometry_path)
     measurement_path = data_dir / f"Robot{robot}_Measurement.dat"
     measurements = _table(
         measurement_path,
@@ -179,11 +260,7 @@ def convert(data_dir, robot, out_dir, ranges=False):
         "measurement: time, barcode, range, bearing",
     )
     truth_path = data_dir / f"Robot{robot}_Groundtruth.dat"
-    truth = _table(
-        truth_path,
-        [("time", "time"), ("x", "float"), ("y", "float"), ("orientation", "float")],
-        "ground truth: time, x, y, orientation",
-    )
+    truth = _read_truth(truth_path)
     if not odometry:
         raise LogFormatError(f"{odometry_path}: expected at least one odometry row, found none")
 
@@ -200,7 +277,7 @@ def convert(data_dir, robot, out_dir, ranges=False):
                     f"{odometry_path}: line {number}: expected time stamps in order, {t} is before "
                     f"{previous[0]} of line {previous[3]}"
                 )
-            delta = arc(previous[1], previous[2], float(dt))
+            delta = arc(driven_speed(previous[1], previous[2], speed_law), previous[2], float(dt))
         events.append((t, 0, order, (float(t - t0), "odom", *delta)))
         previous = (t, v, omega, number)
     t_end = odometry[-1][1][0]
@@ -227,6 +304,9 @@ def convert(data_dir, robot, out_dir, ranges=False):
         f"MRCLAM robot {robot}: t in s after the first odometry stamp {t0} (convert.json time_origin)",
         "rows t,odom,dx,dy,dpsi (m, m, rad) and t,bearing,ID,bearing (rad)" + (",range (m)" if ranges else ""),
     ]
+    if speed_law is not None:
+        a, t = speed_law
+        comments.append(f"odometry: the driven speed a*v*max(0, 1 - T*|omega|), a = {a!r}, T = {t!r} s")
     write_events(out_dir / "EVENTS.csv", [e[3] for e in events], comments)
     write_truth(out_dir / "TRUTH.csv", [float(row[0] - t0) for _n, row in truth], [row[1:] for _n, row in truth])
     counts = {
@@ -240,6 +320,7 @@ def convert(data_dir, robot, out_dir, ranges=False):
         "landmarks": len(landmarks),
         "truth_rows": len(truth),
         "ranges": bool(ranges),
+        "speed_law": None if speed_law is None else {"a": speed_law[0], "T_s": speed_law[1]},
         "dropped": {
             "robot_subjects": {str(k): robots[k] for k in sorted(robots)},
             "unknown_barcodes": {str(k): unknown[k] for k in sorted(unknown)},

@@ -25,6 +25,10 @@ TINY = dict(
     generate_rounds=1,
     generate_baseline=False,  # the generate rows without the baseline's cold run (bench/generate_bench.py)
     memory_n=500,
+    localize_seconds=3.0,
+    localize_rounds=1,
+    simulate_rounds=1,
+    simulate_arguments=["--runs", "1"],
 )
 
 
@@ -65,6 +69,10 @@ def test_every_group_reports(document):
         "numpy triangulate peak memory",
         "python PoseEKF predict+update",
         "python AngularStateEKF predict+update",
+        "localize pose (python)",
+        "localize angular (python) anchor: the filter alone",
+        "simulate (all cores)",
+        "simulate --jobs 1",
         "generate (in process)",
         "ops triangulation.triangulate after CSE",
         "ops model pose: anglestate",

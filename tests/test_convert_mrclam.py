@@ -6,6 +6,7 @@ relative decimal times, a malformed line reported with its line number."""
 import json
 import math
 
+import numpy as np
 import pytest
 
 from anglestate.cli.main import main
@@ -165,3 +166,63 @@ def test_a_missing_file_is_named(tmp_path, capsys):
     )
     assert main(["convert", "mrclam", str(data), "3", str(tmp_path / "out")]) == 2
     assert "Robot3_Odometry.dat: no such file" in capsys.readouterr().err
+
+
+def test_the_speed_law_scales_the_commanded_speed_and_is_recorded(tmp_path):
+    """--speed-law A,T integrates A·v·max(0, 1 − T·|ω|) (ω unchanged): checked on the first
+    interval by hand, and on a turn fast enough that the law stops the robot."""
+    counts, out = _run(tmp_path)
+    law = mrclam.convert(tmp_path / "data", 2, tmp_path / "law", speed_law=(1.04, 1.5))
+    plain = [row for row in _rows(out / "EVENTS.csv") if row[1] == "odom"]
+    scaled = [row for row in _rows(tmp_path / "law" / "EVENTS.csv") if row[1] == "odom"]
+    s, theta = 1.04 * 0.1 * (1.0 - 1.5 * 0.5) * 0.2, 0.5 * 0.2
+    assert [float(v) for v in scaled[1][2:]] == pytest.approx(se2.exp([s, 0.0, theta]).tolist(), rel=1e-15)
+    assert float(scaled[2][2]) == pytest.approx(1.04 * float(plain[2][2]), rel=1e-15)  # straight: a·v
+    assert law["speed_law"] == {"a": 1.04, "T_s": 1.5} and counts["speed_law"] is None
+    mrclam.convert(tmp_path / "data", 2, tmp_path / "stop", speed_law=(1.0, 3.0))  # 1 − 3·0.5 < 0
+    stopped = [row for row in _rows(tmp_path / "stop" / "EVENTS.csv") if row[1] == "odom"]
+    assert stopped[1][2:4] == ["0.0", "0.0"] and float(stopped[1][4]) == pytest.approx(0.1)
+
+
+@pytest.mark.parametrize("text", ["1.04", "0,1", "1,-1", "a,b", "nan,1"])
+def test_a_bad_speed_law_is_refused_naming_it(tmp_path, capsys, text):
+    data = tmp_path / "data"
+    data.mkdir()
+    for name, body in FILES.items():
+        (data / name).write_text(body)
+    with pytest.raises(SystemExit) as exit_info:
+        main(["convert", "mrclam", str(data), "2", str(tmp_path / "out"), "--speed-law", text])
+    assert exit_info.value.code == 2
+    assert "speed law" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_fit_speed_law_recovers_the_law_of_a_synthetic_run(tmp_path):
+    """A robot that drives a·v·(1 − T·|ω|) 0.2 s after each command: the fit gives a and T
+    back from its ground truth."""
+    a, t_law, delay, dt = 1.04, 1.05, 0.2, 0.05
+    rng = np.random.default_rng(5)
+    times = np.arange(0.0, 200.0, dt)
+    v = np.repeat(rng.uniform(0.05, 0.25, len(times) // 40 + 1), 40)[: len(times)]
+    w = np.repeat(rng.uniform(-0.5, 0.5, len(times) // 40 + 1), 40)[: len(times)]
+    pose, truth = np.array([0.0, 0.0, 0.0]), []
+    fine = 0.005
+    for k in range(int(200.0 / fine)):
+        now = k * fine
+        i = max(int(np.searchsorted(times, now - delay, side="right")) - 1, 0)
+        speed = a * v[i] * max(0.0, 1.0 - t_law * abs(w[i])) if now >= delay else 0.0
+        turn = w[i] if now >= delay else 0.0
+        truth.append((now, *pose))
+        pose = se2.compose(pose, se2.exp([speed * fine, 0.0, turn * fine]))
+    data = tmp_path / "data"
+    data.mkdir()
+    base = 1248444187.0
+    (data / "Robot1_Odometry.dat").write_text(
+        HEADER + "".join(f"{base + s:.3f}\t{vi:.5f}\t{wi:.5f}\n" for s, vi, wi in zip(times, v, w))
+    )
+    (data / "Robot1_Groundtruth.dat").write_text(
+        HEADER + "".join(f"{base + s:.3f}\t{x:.8f}\t{y:.8f}\t{p:.8f}\n" for s, x, y, p in truth[::2])
+    )
+    fitted_a, fitted_t, windows = mrclam.fit_speed_law(data, 1, delay=delay)
+    assert windows > 300
+    assert fitted_a == pytest.approx(a, abs=0.01) and fitted_t == pytest.approx(t_law, abs=0.05)
