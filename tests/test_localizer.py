@@ -307,10 +307,12 @@ def _bearing_to(poses, times, t, landmark):
     return math.atan2(landmark[1] - pose[1], landmark[0] - pose[0]) - pose[2]
 
 
-def test_a_lost_track_is_found_again():
+@pytest.mark.parametrize("ids", [True, False])
+def test_a_lost_track_is_found_again(ids):
     """The odometry jumps 1 m sideways (a kidnapped robot): detections are refused in a row,
-    the track is declared lost, and the start-up finds the pose again."""
-    rows, times, poses, _ = simulate(21, duration=20.0)
+    the track is declared lost, and the start-up finds the pose again (without ids: from
+    candidates that the later detections decide between)."""
+    rows, times, poses, _ = simulate(21, duration=20.0, ids=ids)
     k = next(i for i, r in enumerate(rows) if isinstance(r, ev.OdomRow) and r.t >= 8.0)
     rows[k] = rows[k]._replace(dy=rows[k].dy + 1.0)
     loc = _feed(_localizer(), rows)
