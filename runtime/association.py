@@ -67,42 +67,43 @@ def bearings_and_jacobian(pose, offsets, points):
     return beta, np.stack([hx, hy, hpsi], axis=-1), np.sqrt(r2)
 
 
-def gate_candidates(pose, covariance, landmarks, mount, bearing, variance, gate, sensor_range, field_of_view):
-    """(indices, nis) of the mapped landmarks in view whose predicted bearing (sensor frame,
-    from the robot pose and its covariance) is inside the χ² gate of the measured bearing.
-
-    In view: the predicted range within sensor_range widened by 3 standard deviations of
-    the position, and the predicted bearing within ±field_of_view/2 widened by 3 standard
-    deviations of the prediction (a landmark just outside may still have been seen)."""
+def _predicted(pose, covariance, landmarks, mount, bearing, variance, sensor_range, field_of_view):
+    """(ν (n,), S (n,), in view (n,)) of a measured bearing against every mapped landmark:
+    the innovation, its variance S = h C hᵀ + variance, and whether the landmark is in view
+    (the predicted range within sensor_range widened by 3 standard deviations of the
+    position, the predicted bearing within ±field_of_view/2 widened by 3 standard
+    deviations of the prediction: a landmark just outside may still have been seen)."""
     beta, h, r = bearings_and_jacobian(pose, mount, landmarks)
     predicted_variance = np.einsum("ni,ij,nj->n", h, covariance, h)
-    s = predicted_variance + variance
-    innovation = wrap_angle(bearing - beta)
-    nis = innovation * innovation / s
     position_sigma = math.sqrt(max(float(covariance[0, 0]), float(covariance[1, 1]), 0.0))
     low, high = sensor_range
     in_view = (r >= low - 3.0 * position_sigma) & (r <= high + 3.0 * position_sigma)
     if field_of_view < _TWO_PI:
         in_view &= np.abs(beta) <= 0.5 * field_of_view + 3.0 * np.sqrt(predicted_variance)
+    return wrap_angle(bearing - beta), predicted_variance + variance, in_view
+
+
+def gate_candidates(pose, covariance, landmarks, mount, bearing, variance, gate, sensor_range, field_of_view):
+    """(indices, nis) of the mapped landmarks in view (_predicted) whose predicted bearing
+    (sensor frame, from the robot pose and its covariance) has the measured one inside its
+    χ² gate."""
+    innovation, s, in_view = _predicted(
+        pose, covariance, landmarks, mount, bearing, variance, sensor_range, field_of_view
+    )
+    nis = innovation * innovation / s
     inside = np.flatnonzero(in_view & (nis <= gate))
     return inside, nis[inside]
 
 
 def predictive_log_likelihood(
-    pose, covariance, landmarks, mount, bearing, variance, sensor_range, field_of_view, clutter
+    pose, covariance, landmarks, mount, bearing, variance, clutter, sensor_range, field_of_view
 ):
     """log p(z | pose, covariance): the bearing z is one of the mapped landmarks in view
-    (gate_candidates' view, each equally likely, N(ν; 0, S) with S = h C hᵀ + variance) or,
-    with probability ``clutter``, a spurious detection uniform over the field of view."""
-    beta, h, r = bearings_and_jacobian(pose, mount, landmarks)
-    predicted_variance = np.einsum("ni,ij,nj->n", h, covariance, h)
-    s = predicted_variance + variance
-    innovation = wrap_angle(bearing - beta)
-    position_sigma = math.sqrt(max(float(covariance[0, 0]), float(covariance[1, 1]), 0.0))
-    low, high = sensor_range
-    in_view = (r >= low - 3.0 * position_sigma) & (r <= high + 3.0 * position_sigma)
-    if field_of_view < _TWO_PI:
-        in_view &= np.abs(beta) <= 0.5 * field_of_view + 3.0 * np.sqrt(predicted_variance)
+    (_predicted; each equally likely, N(ν; 0, S)) or, with probability ``clutter``, a
+    spurious detection uniform over the field of view."""
+    innovation, s, in_view = _predicted(
+        pose, covariance, landmarks, mount, bearing, variance, sensor_range, field_of_view
+    )
     density = clutter / min(field_of_view, _TWO_PI)
     if in_view.any():
         s, innovation = s[in_view], innovation[in_view]

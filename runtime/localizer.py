@@ -503,18 +503,7 @@ class Localizer:
         if instant is not None:
             outcome, index = self._joint_for(filter, instant)[id(entry)]
         else:
-            pose, covariance = filter.pose_and_covariance()
-            candidates, _ = gate_candidates(
-                pose,
-                covariance,
-                self.landmarks,
-                self.mount,
-                bearing,
-                self.bearing_sigma**2,
-                self._gate,
-                self.sensor_range,
-                self.field_of_view,
-            )
+            candidates, _ = self._against(gate_candidates, filter, bearing, self._gate)
             if len(candidates) == 0:
                 outcome, index = "rejected", None
             elif len(candidates) > 1:
@@ -524,6 +513,23 @@ class Localizer:
         if outcome == "associated" and not self._fuse(filter, index, bearing):
             outcome = "rejected"
         return outcome, index
+
+    def _against(self, function, filter, bearing, parameter):
+        """function(pose, covariance, landmarks, mount, bearing, variance, parameter, sensor
+        range, field of view) at filter's pose: gate_candidates (parameter the gate) or
+        predictive_log_likelihood (the clutter share)."""
+        pose, covariance = filter.pose_and_covariance()
+        return function(
+            pose,
+            covariance,
+            self.landmarks,
+            self.mount,
+            bearing,
+            self.bearing_sigma**2,
+            parameter,
+            self.sensor_range,
+            self.field_of_view,
+        )
 
     def _decide(self, row, outcome, index):
         if self.decisions is not None:
@@ -638,18 +644,7 @@ class Localizer:
         if not self._candidates:
             return
         for candidate in self._candidates:
-            pose, covariance = candidate.filter.pose_and_covariance()
-            candidate.log_likelihood += predictive_log_likelihood(
-                pose,
-                covariance,
-                self.landmarks,
-                self.mount,
-                bearing,
-                self.bearing_sigma**2,
-                self.sensor_range,
-                self.field_of_view,
-                CLUTTER,
-            )
+            candidate.log_likelihood += self._against(predictive_log_likelihood, candidate.filter, bearing, CLUTTER)
             try:
                 outcome, _ = self._associate(candidate.filter, index, bearing, instant, entry)
             except SingularGeometryError:
