@@ -517,6 +517,15 @@ def _load_predict_arguments(ekf, delta, delta_covariance):
     ekf._sigma_key = key
 
 
+def _load_checked_floats(ekf, delta, sigma):
+    """Put arguments already checked (Python floats: 3 of delta, 9 of Σ_Δ) in the filter's
+    ctypes arrays, for _predict_floats."""
+    buffer = ekf._delta
+    buffer[0], buffer[1], buffer[2] = delta
+    ekf._sigma[:] = sigma
+    ekf._sigma_key = None
+
+
 def _unexpected(what, status):
     error = SingularGeometryError if status == ERR_SINGULAR else ValueError
     return error(
@@ -656,6 +665,12 @@ class CAngularStateEKF(AngularStateEKF):
         if status:
             self._refused("predict", status, lambda f: AngularStateEKF.predict(f, delta, delta_covariance))
 
+    def _predict_floats(self, delta, sigma):
+        _load_checked_floats(self, delta, sigma)
+        status = self._predict(self._ref, self._delta, self._sigma)
+        if status:
+            self._refused("predict", status, lambda f: AngularStateEKF._predict_floats(f, delta, sigma))
+
     def update(self, landmark, bearing, sigma=None):
         py = self._py
         i = py._landmark_index(landmark)
@@ -794,6 +809,12 @@ class CPoseEKF(PoseEKF):
         status = self._predict(self._ref, self._delta, self._sigma)
         if status:
             self._refused("predict", status, lambda f: PoseEKF.predict(f, delta, delta_covariance))
+
+    def _predict_floats(self, delta, sigma):
+        _load_checked_floats(self, delta, sigma)
+        status = self._predict(self._ref, self._delta, self._sigma)
+        if status:
+            self._refused("predict", status, lambda f: PoseEKF._predict_floats(f, delta, sigma))
 
     def update(self, landmark, bearing, sigma=None):
         py = self._py

@@ -834,7 +834,12 @@ class AngularStateEKF(_BearingFilter):
 
         delta is the robot's body-frame displacement, delta_covariance Σ_Δ (3, 3) or its
         diagonal (3,)."""
-        delta, sigma = self._sensor_delta(self._delta_floats(delta), self._sigma_floats(delta_covariance))
+        self._predict_floats(self._delta_floats(delta), self._sigma_floats(delta_covariance))
+
+    def _predict_floats(self, delta, sigma):
+        """predict on arguments already checked: delta 3 finite floats (|Δψ| < π), sigma the
+        9 floats of a symmetric PSD Σ_Δ (runtime.localizer makes them so)."""
+        delta, sigma = self._sensor_delta(delta, sigma)
         reliability = math.nan
         if self._mode == BEARING_MODE:
             bearings, f, g, reliability = _angular_state_predict_scalar(
@@ -1026,8 +1031,10 @@ class PoseEKF(_BearingFilter):
 
     def predict(self, delta, delta_covariance):
         """pose ← pose ⊕ Δ, P ← F P Fᵀ + G Σ_Δ Gᵀ (Σ_Δ (3, 3) or its diagonal (3,))."""
-        delta = self._delta_floats(delta)
-        sigma = self._sigma_floats(delta_covariance)
+        self._predict_floats(self._delta_floats(delta), self._sigma_floats(delta_covariance))
+
+    def _predict_floats(self, delta, sigma):
+        """predict on arguments already checked (AngularStateEKF._predict_floats)."""
         pose, f, g = _pose_compose_scalar(self._pose.tolist(), delta)
         covariance = _propagated(f, self._covariance.reshape(9).tolist(), g, sigma)
         _finite_result("predict", list(pose), covariance)

@@ -160,7 +160,10 @@ class OdometryNoise:
 
     def covariance(self, twist, dt):
         """Σ (3, 3) of a displacement with constant twist (a, b, c) over dt seconds."""
-        a, b, c = float(twist[0]), float(twist[1]), float(twist[2])
+        return np.array(self.flat(float(twist[0]), float(twist[1]), float(twist[2]), dt)).reshape(3, 3)
+
+    def flat(self, a, b, c, dt):
+        """Σ of ``covariance`` as 9 Python floats, row by row, for floats a, b, c and dt."""
         length = math.hypot(a, b)
         sxx = syy = sxy = 0.0
         if length > 0.0:
@@ -170,22 +173,36 @@ class OdometryNoise:
             syy = va * uy * uy + vc * ux * ux
             sxy = (va - vc) * ux * uy
         spp = self.heading * abs(c) + self.heading_per_second * max(dt, 0.0)
-        return np.array([[sxx, sxy, 0.0], [sxy, syy, 0.0], [0.0, 0.0, spp]])
+        return [sxx, sxy, 0.0, sxy, syy, 0.0, 0.0, 0.0, spp]
 
 
 def split_interval(delta, dt, fractions, noise):
     """The parts of an odometry interval cut at increasing fractions in [0, 1]:
     [(Δ_part (3,), Σ_part (3, 3), dt_part)], one more than the cuts. The parts compose to Δ
     (constant twist); a single part (no cuts) is Δ itself."""
-    delta = np.asarray(delta, dtype=float)
-    twist = se2.log(delta)
+    delta = tuple(float(v) for v in np.asarray(delta, dtype=float))
+    return [
+        (np.array(part), np.array(sigma).reshape(3, 3), share)
+        for part, sigma, share in _split_floats(delta, float(dt), fractions, noise)
+    ]
+
+
+def _twist_floats(delta):
+    """se2.log of a displacement (3 floats, |Δψ| < π) as 3 floats."""
+    twist = se2.log_floats(*delta)
+    return twist if twist is not None else tuple(se2.log(np.array(delta)).tolist())
+
+
+def _split_floats(delta, dt, fractions, noise):
+    """split_interval on Python floats: [(Δ_part 3 floats, Σ_part 9 floats, dt_part)]."""
+    a, b, c = _twist_floats(delta)
     if not len(fractions):
-        return [(delta, noise.covariance(twist, dt), dt)]
+        return [(delta, noise.flat(a, b, c, dt), dt)]
     parts, previous = [], 0.0
     for s in list(fractions) + [1.0]:
         share = s - previous
-        part_twist = twist * share
-        parts.append((se2.exp(part_twist), noise.covariance(part_twist, dt * share), dt * share))
+        pa, pb, pc = a * share, b * share, c * share
+        parts.append((se2.exp_floats(pa, pb, pc), noise.flat(pa, pb, pc, dt * share), dt * share))
         previous = s
     return parts
 
@@ -390,17 +407,17 @@ class Localizer:
                 self._detection(td, index, bearing, drow)
             self._pending = []
             self._t_odom = t
-            self._move(delta, self.noise.covariance(se2.log(np.asarray(delta)), 0.0))
+            self._move(delta, self.noise.flat(*_twist_floats(delta), 0.0))
             self._emit(t)
             return
         start, dt = self._t_odom, t - self._t_odom
         pending = self._pending
         if not pending:
-            self._move(delta, self.noise.covariance(se2.log(np.asarray(delta)), dt))
+            self._move(delta, self.noise.flat(*_twist_floats(delta), dt))
         else:
             fractions = [min(max((td - start) / dt, 0.0), 1.0) if dt > 0 else 1.0 for td, *_ in pending]
             cuts = [s for s in fractions if s < 1.0]
-            parts = split_interval(delta, dt, cuts, self.noise)
+            parts = _split_floats(delta, dt, cuts, self.noise)
             k = 0
             instants = _instants(pending)
             for j, (s, (td, index, bearing, drow)) in enumerate(zip(fractions, pending)):
@@ -415,15 +432,17 @@ class Localizer:
         self._t_odom = t
         self._emit(t)
 
-    def _move(self, delta, covariance):
-        delta = [float(v) for v in delta]
+    def _move(self, delta, sigma):
+        """Dead reckoning and every filter's prediction over a part of an odometry interval:
+        delta 3 floats, sigma its covariance's 9 floats (both checked by add_odometry and
+        made by the [odometry] model)."""
         self._odometry_pose = compose_floats(self._odometry_pose, delta)
-        self._odometry_variance += float(covariance[0, 0] + covariance[1, 1])
-        self._heading_variance += float(covariance[2, 2])
+        self._odometry_variance += sigma[0] + sigma[4]
+        self._heading_variance += sigma[8]
         if self.filter is not None:
-            self.filter.predict(delta, covariance)
+            self.filter._predict_floats(delta, sigma)
         for candidate in self._candidates:
-            candidate.filter.predict(delta, covariance)
+            candidate.filter._predict_floats(delta, sigma)
 
     def _emit(self, t):
         if self.filter is None:

@@ -49,14 +49,29 @@ def _v_matrix_terms_float(c):
     return _sinc_float(c), half * (sinc_half * sinc_half)
 
 
+def exp_floats(a, b, c):
+    """exp of one twist on Python floats (c finite), the same operations as exp."""
+    s_term, c_term = _v_matrix_terms_float(c)
+    return (a * s_term - b * c_term, a * c_term + b * s_term, c)
+
+
+def log_floats(d0, d1, c):
+    """log of one displacement on Python floats (c finite), the same operations as log;
+    None where its 2×2 system is singular."""
+    s_term, c_term = _v_matrix_terms_float(c)
+    det = s_term * s_term + c_term * c_term
+    if det == 0.0:
+        return None
+    return ((s_term * d0 + c_term * d1) / det, (-c_term * d0 + s_term * d1) / det, c)
+
+
 def exp(twist):
     """Displacement of a constant twist (a, b, c): Δx = a·S − b·C, Δy = a·C + b·S, Δψ = c."""
     twist = np.asarray(twist, dtype=float)
     if twist.shape == (3,):
         a, b, c = twist.tolist()
         if math.isfinite(c):
-            s_term, c_term = _v_matrix_terms_float(c)
-            return np.array([a * s_term - b * c_term, a * c_term + b * s_term, c])
+            return np.array(exp_floats(a, b, c))
     a, b, c = twist[..., 0], twist[..., 1], twist[..., 2]
     s_term, c_term = _v_matrix_terms(c)
     return np.stack([a * s_term - b * c_term, a * c_term + b * s_term, c], axis=-1)
@@ -68,10 +83,9 @@ def log(delta):
     if delta.shape == (3,):
         d0, d1, c = delta.tolist()
         if math.isfinite(c):
-            s_term, c_term = _v_matrix_terms_float(c)
-            det = s_term * s_term + c_term * c_term
-            if det != 0.0:
-                return np.array([(s_term * d0 + c_term * d1) / det, (-c_term * d0 + s_term * d1) / det, c])
+            twist = log_floats(d0, d1, c)
+            if twist is not None:
+                return np.array(twist)
     c = delta[..., 2]
     s_term, c_term = _v_matrix_terms(c)
     det = s_term * s_term + c_term * c_term
