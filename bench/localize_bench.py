@@ -28,6 +28,7 @@ ODOM_RATE = 69.0
 DETECTION_RATE = 4.9
 FIELD_OF_VIEW = 1.117
 BEARING_SIGMA = 0.007
+GATE = 0.99
 NOISE = OdometryNoise(along=1e-3, cross=5e-4, heading=1e-3, heading_per_second=1e-5)
 RADIUS, SPEED = 1.5, 0.2
 
@@ -90,12 +91,12 @@ def filter_calls(rows):
             pending.append(row)
             continue
         delta = (row.dx, row.dy, row.dpsi)
-        if previous is None:
-            calls.append(("predict", np.array(delta), NOISE.covariance(se2.log(np.array(delta)), 0.0)))
+        if previous is None:  # detections before the first odom row: the robot still
             calls.extend(("update", d.landmark, d.bearing) for d in pending)
+            calls.append(("predict", np.array(delta), NOISE.covariance(se2.log(np.array(delta)), 0.0)))
         else:
             dt = row.t - previous
-            fractions = [min(max((d.t - previous) / dt, 0.0), 1.0) for d in pending]
+            fractions = [min(max((d.t - previous) / dt, 0.0), 1.0) if dt > 0 else 1.0 for d in pending]
             parts = split_interval(delta, dt, [s for s in fractions if s < 1.0], NOISE)
             k = 0
             for s, d in zip(fractions, pending):
@@ -112,6 +113,7 @@ def localizer_options():
     """The Localizer keywords of the log (besides filter, backend and initial)."""
     return dict(
         bearing_sigma=BEARING_SIGMA,
+        gate_probability=GATE,
         odometry=NOISE,
         field_of_view=FIELD_OF_VIEW,
         sensor_range=(0.0, 10.0),

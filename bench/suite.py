@@ -373,7 +373,10 @@ def bench_localize(sizes):
 
             def alone(cls=cls, backend=backend):
                 pose, covariance = initial
-                lb.run_calls(cls(xy, pose, covariance, lb.BEARING_SIGMA, landmark_ids=ids, backend=backend), calls)
+                ekf = cls(
+                    xy, pose, covariance, lb.BEARING_SIGMA, gate_probability=lb.GATE, landmark_ids=ids, backend=backend
+                )
+                lb.run_calls(ekf, calls)
 
             candidates.append((f"localize {name} ({backend})", localize))
             candidates.append((f"localize {name} ({backend}) anchor: the filter alone", alone))
@@ -393,7 +396,7 @@ def bench_localize(sizes):
                     row: f"{events} rows ({sizes['localize_seconds']:g} s of log); goal "
                     + ("50 000" if backend == "python" else "500 000")
                     + " events/s",
-                    anchor: f"{len(calls)} predict/update calls, precomputed",
+                    anchor: f"{len(calls)} predict/update calls, precomputed, through the public checked API",
                 },
             )
     if unavailable is not None:

@@ -389,7 +389,7 @@ DEFAULTS = {
     },
     "odometry": {"along": 5e-3, "cross": 1e-3, "heading": 1e-2, "heading_per_second": 1e-4, "delay": 0.0},
     "sensor": {"mount": [0.0, 0.0, 0.0], "range": [0.0, 30.0], "field_of_view": 2.0 * math.pi},
-    "association": {"startup_window": 10.0, "min_inliers": 12, "confirm": 30, "margin": 15.0},
+    "association": {"startup_window": 10.0, "min_inliers": 12, "confirm": 30, "lead": 15.0},
 }
 """Every key of CONFIG.toml and its default. ``[initial]`` (pose, sigma) is optional: without
 it the localizer finds its pose (docs/localize.md)."""
@@ -535,7 +535,7 @@ def localizer_from_config(config, ids, xy):
         startup_window=a["startup_window"],
         min_inliers=a["min_inliers"],
         confirm=a["confirm"],
-        margin=a["margin"],
+        lead=a["lead"],
     )
 
 

@@ -205,6 +205,10 @@ def _read_truth(path):
     )
 
 
+MIN_FIT_WINDOWS = 20
+"""fit_speed_law refuses fewer windows than this (10 s of data at the default window)."""
+
+
 def fit_speed_law(data_dir, robot, delay=0.2, window=0.5):
     """(a, T, windows): the least-squares fit of ds = a·∫v − a·T·∫v|ω| over ``window``-second
     windows of robot ``robot``'s run, ds the ground truth's travel (the chord projected on
@@ -238,8 +242,15 @@ def fit_speed_law(data_dir, robot, delay=0.2, window=0.5):
     ds = (x1 - x0) * np.cos(middle) + (y1 - y0) * np.sin(middle)
     commanded = integral(v, end - delay) - integral(v, start - delay)
     turning = integral(v * np.abs(w), end - delay) - integral(v * np.abs(w), start - delay)
+    if keep.sum() < MIN_FIT_WINDOWS:
+        raise LogFormatError(
+            f"{data_dir}: robot {robot}: {int(keep.sum())} usable {window:g} s windows, at least "
+            f"{MIN_FIT_WINDOWS} needed to fit a speed law"
+        )
     design = np.stack([commanded, turning], axis=1)[keep]
     (p, q), *_ = np.linalg.lstsq(design, ds[keep], rcond=None)
+    if not p > 0.0:
+        raise LogFormatError(f"{data_dir}: robot {robot}: the fitted speed scale is {p!r}, not positive")
     return float(p), float(-q / p), int(keep.sum())
 
 

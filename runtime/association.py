@@ -332,7 +332,7 @@ def hypotheses_without_ids(
     the caller to decide (the localizer tracks each and lets the later detections
     choose)."""
     m, n = len(bearings), len(landmarks)
-    if m < max(3, min_inliers):
+    if m < max(3, min_inliers) or n < 3:
         return []
     if tolerance is None:
         tolerance = (3.0 * sigma, 3.0 * sigma)

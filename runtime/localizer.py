@@ -48,8 +48,8 @@ window. Without ids, hypotheses of which mapped landmarks three detections saw, 
 against the window (association.hypotheses_without_ids), become candidates, each tracked
 by its own filter and scored by the predictive log-likelihood of the later detections;
 the best is adopted once it has ``confirm`` associations and leads every other by
-``margin`` nats (docs/localize.md). Lost: ``lost_after``
-detections in a row refused (gated, rejected or ambiguous) with none accepted, or a mean
+``lead`` nats (docs/localize.md). Lost: ``lost_after``
+detections in a row refused (gated or rejected; ambiguous ones count neither way), or a mean
 NIS over the last ``nis_window`` accepted detections above its 99.9 % χ² bound; counted
 in ``lost``, then the start-up runs again (``initializations`` counts each start).
 """
@@ -100,7 +100,8 @@ CLUTTER = 0.05
 """The share of spurious detections the start-up's likelihoods assume."""
 
 PRUNE = 20.0
-"""nats: a candidate whose log-likelihood falls this far below the best one's dies."""
+"""nats: a candidate whose log-likelihood falls this far (or ``lead``, if more) below the
+best one's dies."""
 
 
 class _Candidate:
@@ -118,7 +119,9 @@ class _Candidate:
 
     @property
     def dead(self):
-        return self.refused >= 3 and self.refused > REFUSED_SHARE * (self.associated + self.refused)
+        """Too many refusals, or a score that is no longer a number (a filter that failed)."""
+        refused = self.refused >= 3 and self.refused > REFUSED_SHARE * (self.associated + self.refused)
+        return refused or not math.isfinite(self.log_likelihood)
 
 
 def _instants(pending):
@@ -232,7 +235,7 @@ class Localizer:
         startup_window=10.0,
         min_inliers=12,
         confirm=30,
-        margin=15.0,
+        lead=15.0,
         record=False,
         odometry_delay=0.0,
         backend="python",
@@ -266,7 +269,7 @@ class Localizer:
         self.startup_window = float(startup_window)
         self.min_inliers = int(min_inliers)
         self.confirm = int(confirm)
-        self.margin = float(margin)
+        self.lead = float(lead)
         self.filter = None
         self.decisions = [] if record else None  # (row, outcome, landmark index or None) per detection
         self.trajectory = []
@@ -442,7 +445,10 @@ class Localizer:
         if self.filter is not None:
             self.filter._predict_floats(delta, sigma)
         for candidate in self._candidates:
-            candidate.filter._predict_floats(delta, sigma)
+            try:
+                candidate.filter._predict_floats(delta, sigma)
+            except ValueError:  # this candidate's filter cannot go on: _verify drops it
+                candidate.log_likelihood = math.nan
 
     def _emit(self, t):
         if self.filter is None:
@@ -612,7 +618,7 @@ class Localizer:
             )
             if found is not None:
                 pose, covariance, inliers = found
-                if inliers.sum() >= max(4, self.min_inliers // 2) and len(set(indices[known][inliers].tolist())) >= 3:
+                if inliers.sum() >= max(4, self.min_inliers // 3) and len(set(indices[known][inliers].tolist())) >= 3:
                     result = pose, covariance, float(drift[known][inliers].max())
         elif (~known).sum() >= self.min_inliers and not self._candidates:
             unknown = ~known
@@ -643,30 +649,28 @@ class Localizer:
             tolerance=(loose, tight),
             instants=instants,
         )
-        tracked = []
-        for pose, covariance, assignment, _ in found:
-            if any(near(pose, other) for other in tracked):
-                continue
+        for pose, covariance, assignment, _ in found:  # distinct poses, best first
             if not (np.sqrt(max(covariance[0, 0], covariance[1, 1])) < 0.5):
                 continue  # too poorly determined yet: wait for more detections
             variance = float(drift[assignment >= 0].max())
             filter = self._new_filter(pose, self._inflated(covariance, variance))
             if filter is not None:
                 self._candidates.append(_Candidate(filter))
-                tracked.append(pose)
 
     def _verify(self, t, index, bearing, instant, entry):
         """A detection while searching, for every candidate: its predictive log-likelihood,
-        then associate, fuse, count; drop the dead (refusals, or PRUNE nats below the best)
+        then associate, fuse, count; drop the dead (refusals, a failed filter, or PRUNE nats
+        below the best)
         and the duplicates; adopt the best once it has ``confirm`` associations and leads
-        every other candidate by ``margin`` nats."""
+        every other candidate by ``lead`` nats (a candidate left alone leads by any amount)."""
         if not self._candidates:
             return
         for candidate in self._candidates:
-            candidate.log_likelihood += self._against(predictive_log_likelihood, candidate.filter, bearing, CLUTTER)
             try:
+                candidate.log_likelihood += self._against(predictive_log_likelihood, candidate.filter, bearing, CLUTTER)
                 outcome, _ = self._associate(candidate.filter, index, bearing, instant, entry)
-            except SingularGeometryError:
+            except ValueError:  # SingularGeometryError too: a pose no filter can use
+                candidate.log_likelihood = math.nan
                 continue
             if outcome in ("accepted", "associated"):
                 candidate.associated += 1
@@ -674,9 +678,10 @@ class Localizer:
                 candidate.refused += 1
         alive = sorted((c for c in self._candidates if not c.dead), key=lambda c: -c.log_likelihood)
         kept, poses = [], []
+        prune = max(PRUNE, self.lead)  # the runner-up is kept until the best leads by ``lead``
         for candidate in alive:  # two candidates that met are one: keep the likelier
             pose = candidate.filter.pose_and_covariance()[0]
-            if candidate.log_likelihood < alive[0].log_likelihood - PRUNE:
+            if candidate.log_likelihood < alive[0].log_likelihood - prune:
                 break
             if not any(near(pose, other) for other in poses):
                 kept.append(candidate)
@@ -686,7 +691,7 @@ class Localizer:
             return
         best = kept[0]
         lead = best.log_likelihood - kept[1].log_likelihood if len(kept) > 1 else math.inf
-        if best.associated >= self.confirm and lead >= self.margin:
+        if best.associated >= self.confirm and lead >= self.lead:
             self._adopt(best.filter, t)
 
     @staticmethod

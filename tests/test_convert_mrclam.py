@@ -226,3 +226,14 @@ def test_fit_speed_law_recovers_the_law_of_a_synthetic_run(tmp_path):
     fitted_a, fitted_t, windows = mrclam.fit_speed_law(data, 1, delay=delay)
     assert windows > 300
     assert fitted_a == pytest.approx(a, abs=0.01) and fitted_t == pytest.approx(t_law, abs=0.05)
+
+
+def test_fit_speed_law_refuses_a_run_too_short_to_fit(tmp_path):
+    data = tmp_path / "data"
+    data.mkdir()
+    (data / "Robot1_Odometry.dat").write_text(HEADER + "".join(f"{100.0 + 0.1 * k:.3f}\t0.1\t0.0\n" for k in range(40)))
+    (data / "Robot1_Groundtruth.dat").write_text(
+        HEADER + "".join(f"{100.0 + 0.01 * k:.3f}\t{0.001 * k:.6f}\t0.0\t0.0\n" for k in range(400))
+    )
+    with pytest.raises(mrclam.LogFormatError, match="windows, at least 20 needed"):
+        mrclam.fit_speed_law(data, 1)

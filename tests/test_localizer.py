@@ -302,6 +302,52 @@ def test_the_start_up_without_ids_waits_while_two_poses_explain_the_detections(o
     assert max(np.hypot(*(p[:2] - poses[index[t], :2])) for t, p in tracked) < 0.05
 
 
+def _symmetric_start(**options):
+    landmarks = np.vstack([SYMMETRIC, [[0.0, 6.2]]])
+    rows, times, poses, _ = simulate(22, duration=14.0, ids=False, landmarks=landmarks, max_range=5.0)
+    defaults = dict(filter="pose", bearing_sigma=SIGMA, odometry=NOISE, latency=0.2, sensor_range=(0.0, 5.0))
+    defaults.update(min_inliers=8, **options)
+    return Localizer(landmarks, None, **defaults), rows
+
+
+def test_a_larger_lead_waits_longer_and_is_not_cut_short_by_the_pruning():
+    """lead = 30 nats is above the pruning distance (20): the runner-up must be kept until
+    the best leads by 30, so the start comes later than with lead = 20."""
+    starts = {}
+    for lead in (20.0, 30.0):
+        loc, rows = _symmetric_start(lead=lead)
+        _feed(loc, rows)
+        assert loc.counts["initializations"] == 1
+        starts[lead] = loc.first_pose_time
+    assert starts[30.0] > starts[20.0]
+
+
+def test_a_candidate_whose_filter_fails_is_dropped_and_the_start_up_goes_on():
+    loc, rows = _symmetric_start()
+    half = next(k for k, r in enumerate(rows) if r.t > 2.0)
+    _feed_part = rows[:half]
+    for k, row in enumerate(_feed_part):
+        if isinstance(row, ev.OdomRow):
+            loc.add_odometry(row.t, row.dx, row.dy, row.dpsi, row=k)
+        else:
+            loc.add_bearing(row.t, row.landmark, row.bearing, row=k)
+    assert len(loc._candidates) >= 2 and loc.filter is None
+    broken = loc._candidates[0].filter
+
+    def fail(*_):
+        raise ValueError("a filter that cannot go on")
+
+    broken._predict_floats = fail
+    for k, row in enumerate(rows[half:], start=half):
+        if isinstance(row, ev.OdomRow):
+            loc.add_odometry(row.t, row.dx, row.dy, row.dpsi, row=k)
+        else:
+            loc.add_bearing(row.t, row.landmark, row.bearing, row=k)
+    loc.finish()
+    assert all(c.filter is not broken for c in loc._candidates) and loc.filter is not broken
+    assert loc.counts["initializations"] == 1
+
+
 def _bearing_to(poses, times, t, landmark):
     pose = poses[min(np.searchsorted(times, t), len(times) - 1)]
     return math.atan2(landmark[1] - pose[1], landmark[0] - pose[0]) - pose[2]
