@@ -124,6 +124,17 @@ class _Candidate:
         return refused or not math.isfinite(self.log_likelihood)
 
 
+def _well_determined(covariance):
+    """Whether a start-up solution's position is known well enough to start a filter: its
+    standard deviation below START_SIGMA in x and y."""
+    return bool(np.sqrt(max(covariance[0, 0], covariance[1, 1])) < START_SIGMA)
+
+
+START_SIGMA = 0.5
+"""m: a start-up solution with a larger position standard deviation waits for more
+detections."""
+
+
 def _instants(pending):
     """For each pending detection (t, index, bearing, row), time-sorted: the list of the
     unidentified detections of its instant (the same time stamp: one camera image, one
@@ -626,9 +637,8 @@ class Localizer:
         if result is None:
             return
         pose, covariance, variance = result
-        if not (np.sqrt(max(covariance[0, 0], covariance[1, 1])) < 0.5):
-            return  # too poorly determined yet: wait for more detections
-        self._start(pose, self._inflated(covariance, variance), t)
+        if _well_determined(covariance):  # else wait for more detections
+            self._start(pose, self._inflated(covariance, variance), t)
 
     def _spawn(self, times, offsets, bearings, drift, turn):
         """New candidates from the window's unidentified detections (tracked by _verify)."""
@@ -650,8 +660,8 @@ class Localizer:
             instants=instants,
         )
         for pose, covariance, assignment, _ in found:  # distinct poses, best first
-            if not (np.sqrt(max(covariance[0, 0], covariance[1, 1])) < 0.5):
-                continue  # too poorly determined yet: wait for more detections
+            if not _well_determined(covariance):
+                continue
             variance = float(drift[assignment >= 0].max())
             filter = self._new_filter(pose, self._inflated(covariance, variance))
             if filter is not None:
@@ -660,8 +670,7 @@ class Localizer:
     def _verify(self, t, index, bearing, instant, entry):
         """A detection while searching, for every candidate: its predictive log-likelihood,
         then associate, fuse, count; drop the dead (refusals, a failed filter, or PRUNE nats
-        below the best)
-        and the duplicates; adopt the best once it has ``confirm`` associations and leads
+        below the best) and the duplicates; adopt the best once it has ``confirm`` associations and leads
         every other candidate by ``lead`` nats (a candidate left alone leads by any amount)."""
         if not self._candidates:
             return
