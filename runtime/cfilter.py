@@ -549,7 +549,25 @@ def _adopt(c_filter, py):
     return lib
 
 
-class CAngularStateEKF(AngularStateEKF):
+class _CPredict:
+    """The prediction of both C-backed filters: the arguments into the filter's ctypes
+    arrays, one C step; a step the C refuses is run on the Python mirror (``_py``, the
+    filter's Python class), which raises what the Python filter raises."""
+
+    def predict(self, delta, delta_covariance):
+        _load_predict_arguments(self, delta, delta_covariance)
+        status = self._predict(self._ref, self._delta, self._sigma)
+        if status:
+            self._refused("predict", status, lambda f: type(f).predict(f, delta, delta_covariance))
+
+    def _predict_floats(self, delta, sigma):
+        _load_checked_floats(self, delta, sigma)
+        status = self._predict(self._ref, self._delta, self._sigma)
+        if status:
+            self._refused("predict", status, lambda f: type(f)._predict_floats(f, delta, sigma))
+
+
+class CAngularStateEKF(_CPredict, AngularStateEKF):
     """AngularStateEKF on the C filter (runtime/c/anglestate_angular_ekf.c): the same
     arguments, calls, results (to rounding) and errors. Made by ``AngularStateEKF(...,
     backend="c")``; at most ANGLESTATE_MAX_LANDMARKS (32) landmarks."""
@@ -659,18 +677,6 @@ class CAngularStateEKF(AngularStateEKF):
 
     # ---- the steps ----------------------------------------------------------------------
 
-    def predict(self, delta, delta_covariance):
-        _load_predict_arguments(self, delta, delta_covariance)
-        status = self._predict(self._ref, self._delta, self._sigma)
-        if status:
-            self._refused("predict", status, lambda f: AngularStateEKF.predict(f, delta, delta_covariance))
-
-    def _predict_floats(self, delta, sigma):
-        _load_checked_floats(self, delta, sigma)
-        status = self._predict(self._ref, self._delta, self._sigma)
-        if status:
-            self._refused("predict", status, lambda f: AngularStateEKF._predict_floats(f, delta, sigma))
-
     def update(self, landmark, bearing, sigma=None):
         py = self._py
         i = py._landmark_index(landmark)
@@ -727,7 +733,7 @@ def _sigma_of(bearing_sigma):
     return float(positive_scalar("bearing_sigma", bearing_sigma))
 
 
-class CPoseEKF(PoseEKF):
+class CPoseEKF(_CPredict, PoseEKF):
     """PoseEKF on the C pose EKF (runtime/c/anglestate_pose_filter.c): the same arguments,
     calls, results (to rounding) and errors. Made by ``PoseEKF(..., backend="c")``; at most
     ANGLESTATE_MAX_LANDMARKS (32) landmarks."""
@@ -803,18 +809,6 @@ class CPoseEKF(PoseEKF):
         py._pose, py._covariance = self._pose_view.copy(), self._covariance_view.copy()
         call(py)
         raise _unexpected(what, status)
-
-    def predict(self, delta, delta_covariance):
-        _load_predict_arguments(self, delta, delta_covariance)
-        status = self._predict(self._ref, self._delta, self._sigma)
-        if status:
-            self._refused("predict", status, lambda f: PoseEKF.predict(f, delta, delta_covariance))
-
-    def _predict_floats(self, delta, sigma):
-        _load_checked_floats(self, delta, sigma)
-        status = self._predict(self._ref, self._delta, self._sigma)
-        if status:
-            self._refused("predict", status, lambda f: PoseEKF._predict_floats(f, delta, sigma))
 
     def update(self, landmark, bearing, sigma=None):
         py = self._py
