@@ -222,31 +222,34 @@ def fit_speed_law(data_dir, robot, delay=0.2, window=0.5):
     t0 = odometry[0, 0]
     tc, v, w = odometry[:, 0] - t0, odometry[:, 1], odometry[:, 2]
     tt, psi = truth[:, 0] - t0, np.unwrap(truth[:, 3])
-    step = np.diff(tc)
-
-    def integral(rate, at):
-        """∫ rate dt from tc[0] to at, rate held from each stamp to the next."""
-        total = np.concatenate([[0.0], np.cumsum(rate[:-1] * step)])
-        i = np.clip(np.searchsorted(tc, at, side="right") - 1, 0, len(tc) - 1)
-        return total[i] + rate[i] * (at - tc[i])
-
     low, high = max(tc[0], tt[0]) + 1.0, min(tc[-1], tt[-1]) - 2.0
     start = np.arange(low, high - window, window)
     end = start + window
     i, j = np.searchsorted(tt, start), np.searchsorted(tt, end)
     gaps = np.array([np.diff(tt[max(a - 1, 0) : b + 1]).max() if b > a else np.inf for a, b in zip(i, j)])
     keep = gaps < 0.1
-    x0, y0, p0 = (np.interp(start, tt, c) for c in (truth[:, 1], truth[:, 2], psi))
-    x1, y1, p1 = (np.interp(end, tt, c) for c in (truth[:, 1], truth[:, 2], psi))
-    middle = 0.5 * (p0 + p1)
-    ds = (x1 - x0) * np.cos(middle) + (y1 - y0) * np.sin(middle)
-    commanded = integral(v, end - delay) - integral(v, start - delay)
-    turning = integral(v * np.abs(w), end - delay) - integral(v * np.abs(w), start - delay)
     if keep.sum() < MIN_FIT_WINDOWS:
         raise LogFormatError(
             f"{data_dir}: robot {robot}: {int(keep.sum())} usable {window:g} s windows, at least "
             f"{MIN_FIT_WINDOWS} needed to fit a speed law"
         )
+    step = np.diff(tc)
+
+    def over_windows(rate):
+        """∫ rate dt over each window, ``delay`` s earlier, rate held from stamp to stamp."""
+        total = np.concatenate([[0.0], np.cumsum(rate[:-1] * step)])
+
+        def at(time):
+            k = np.clip(np.searchsorted(tc, time, side="right") - 1, 0, len(tc) - 1)
+            return total[k] + rate[k] * (time - tc[k])
+
+        return at(end - delay) - at(start - delay)
+
+    x0, y0, p0 = (np.interp(start, tt, c) for c in (truth[:, 1], truth[:, 2], psi))
+    x1, y1, p1 = (np.interp(end, tt, c) for c in (truth[:, 1], truth[:, 2], psi))
+    middle = 0.5 * (p0 + p1)
+    ds = (x1 - x0) * np.cos(middle) + (y1 - y0) * np.sin(middle)
+    commanded, turning = over_windows(v), over_windows(v * np.abs(w))
     design = np.stack([commanded, turning], axis=1)[keep]
     (p, q), *_ = np.linalg.lstsq(design, ds[keep], rcond=None)
     if not p > 0.0:
