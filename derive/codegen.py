@@ -16,6 +16,7 @@ import jinja2
 import sympy as sp
 
 from . import in_place
+from . import program as programs
 from .files import stale_diff, write_files  # noqa: F401  (they moved to files.py, which needs no sympy)
 from .functions import SinCos, WrapAngle
 from .printers import CExpressionPrinter, NumpyExpressionPrinter, ScalarExpressionPrinter
@@ -217,7 +218,7 @@ BACKENDS = (
     ),
     Backend(
         "scalar",
-        lambda module: ScalarExpressionPrinter(module.exact_atan2),
+        lambda module: ScalarExpressionPrinter(exact_atan2=True),
         (("py/scalar_module.py.jinja", "py/{module}_scalar.py"),),
     ),
 )
@@ -612,6 +613,7 @@ def _environment():
     environment.filters.update(
         wrap_words=wrap_words, c_statement=c_statement, py_statement=py_statement, c_signature=c_signature
     )
+    environment.filters.update(programs.FILTERS)
     environment.globals["LINE_WIDTH"] = LINE_WIDTH
     return environment
 
@@ -664,4 +666,6 @@ def generate_files(modules, static_templates, constants=None, render=render_modu
         files[path] = environment.get_template(template).render(
             modules=modules, template=template, source=BANNER_SOURCE, regenerate=REGENERATE
         )
+    environment.globals.update(source=BANNER_SOURCE, regenerate=REGENERATE)
+    files.update(programs.render(modules, environment))
     return dict(sorted(files.items()))

@@ -7,7 +7,7 @@ what ``anglestate generate`` writes under generated/.
 
 import sympy as sp
 
-from . import angular_state, differential_drive, in_place, omniwheel, pose_ekf, trigonometry
+from . import angular_state, differential_drive, ekf_steps, in_place, omniwheel, pose_ekf, program, trigonometry
 from . import mount as mounting
 from . import triangulation as tri
 from .codegen import Argument, Checked, Derivative, Module, Spec, generate_files, intermediate_symbols, output
@@ -511,6 +511,142 @@ def compute_mounted_bearing():
     )
 
 
+COVARIANCE = Argument("covariance", (3, 3), "symmetric covariance P (row-major; its upper triangle is read)")
+STATE_JACOBIAN = Argument("state_jacobian", (3, 3), "row-major F = ∂x'/∂x of the step")
+NOISE_JACOBIAN = Argument("noise_jacobian", (3, 3), "row-major G = ∂x'/∂Δ of the step")
+NOISE_COVARIANCE = Argument(
+    "noise_covariance", (3, 3), "symmetric covariance Σ of Δ (row-major; its upper triangle is read)"
+)
+CHANGE_JACOBIAN = Argument("jacobian", (3, 3), "row-major Jacobian A of a change of variables")
+STATE = Argument("state", (3,), "the filter's state x (pose, or bearings), before the update")
+MEASUREMENT_ROW = Argument("row", (3,), "the measurement's Jacobian row h = ∂θ/∂x")
+INNOVATION = Argument("innovation", (1,), "the innovation ν = wrap(z − h(x)) (rad)")
+NOISE = Argument("noise", (1,), "the measurement variance R (rad²)")
+CIRCLE = Argument("circle", (5,), "x₁, y₁, α, β, γ of the circle form g(p) = α uₓ + β u_y + γ |u|², u = p − L₁")
+TRIANGULATION_JACOBIAN = Argument("jacobian", (3, 3), "row-major triangulation Jacobian J = ∂pose/∂θ")
+VARIANCE = Argument("variance", (1,), "σ², the variance of one bearing (rad²)")
+
+UPDATE_OUTPUTS_DOC = (
+    ("innovation_variance", "S = h P hᵀ + R (rad²)"),
+    ("nis", "ν²/S, the normalized innovation squared"),
+    ("state_next", "x + K ν with K = P h / S (angles not wrapped)"),
+    ("covariance_next", "row-major (I − K hᵀ) P (I − K hᵀ)ᵀ + R K Kᵀ, exactly symmetric"),
+)
+
+
+def _symmetric(argument):
+    return ekf_steps.symmetric(argument.symbols())
+
+
+def _matrix(argument):
+    return sp.Matrix(3, 3, argument.symbols())
+
+
+def compute_propagated_covariance():
+    f, g = _matrix(STATE_JACOBIAN), _matrix(NOISE_JACOBIAN)
+    p, sigma = _symmetric(COVARIANCE), _symmetric(NOISE_COVARIANCE)
+    return Spec(
+        "propagated_covariance",
+        "The prediction's covariance F P Fᵀ + G Σ Gᵀ, exactly symmetric.",
+        (STATE_JACOBIAN, COVARIANCE, NOISE_JACOBIAN, NOISE_COVARIANCE),
+        (
+            output(
+                "covariance_next",
+                (3, 3),
+                "row-major F P Fᵀ + G Σ Gᵀ",
+                ekf_steps.propagated_covariance(f, p, g, sigma),
+            ),
+        ),
+        backends=("c", "scalar", "py"),
+    )
+
+
+def compute_transformed_covariance():
+    a, c = _matrix(CHANGE_JACOBIAN), _symmetric(COVARIANCE)
+    return Spec(
+        "transformed_covariance",
+        "A covariance through a change of variables, A C Aᵀ, exactly symmetric.",
+        (CHANGE_JACOBIAN, COVARIANCE),
+        (output("covariance_next", (3, 3), "row-major A C Aᵀ", ekf_steps.transformed_covariance(a, c)),),
+        backends=("c", "scalar", "py"),
+    )
+
+
+def _update_outputs(values):
+    variance, nis, state, covariance = values
+    (v, nv), (n, nd), (s, sd), (c, cd) = UPDATE_OUTPUTS_DOC
+    return (
+        output(v, (), nv, variance),
+        output(n, (), nd, nis),
+        output(s, (3,), sd, state),
+        output(c, (3, 3), cd, covariance),
+    )
+
+
+def compute_bearing_update():
+    state, p, h = STATE.symbols(), _symmetric(COVARIANCE), MEASUREMENT_ROW.symbols()
+    values = ekf_steps.bearing_update(state, p, h, INNOVATION.symbols()[0], NOISE.symbols()[0])
+    return Spec(
+        "bearing_update",
+        "A scalar bearing measurement with Jacobian row h: S, ν²/S, the moved state and the Joseph-form covariance.",
+        (STATE, COVARIANCE, MEASUREMENT_ROW, INNOVATION, NOISE),
+        _update_outputs(values),
+        backends=("c", "scalar", "py"),
+    )
+
+
+def compute_basis_bearing_update(k):
+    state, p = STATE.symbols(), _symmetric(COVARIANCE)
+    row = [1 if j == k else 0 for j in range(3)]
+    values = ekf_steps.bearing_update(state, p, row, INNOVATION.symbols()[0], NOISE.symbols()[0])
+    return Spec(
+        f"basis_bearing_update_{k}",
+        f"bearing_update with h = e_{k}: the linear measurement z = θ_{k} of the angular state's basis bearing {k}.",
+        (STATE, COVARIANCE, INNOVATION, NOISE),
+        _update_outputs(values),
+        backends=("c", "scalar", "py"),
+    )
+
+
+def compute_circle_form():
+    return Spec(
+        "circle_form",
+        "The circle form (x₁, y₁, α, β, γ) of three landmarks: g(p) = 0 on the circle through them.",
+        (LANDMARKS,),
+        (output("circle", (5,), CIRCLE.doc, ekf_steps.circle_form(LANDMARKS.symbols())),),
+        backends=("c", "scalar", "py"),
+    )
+
+
+def compute_circle_clearance():
+    circle, pose = CIRCLE.symbols(), POSE.symbols()
+    c, j = _symmetric(COVARIANCE), _matrix(TRIANGULATION_JACOBIAN)
+    g2, spread, sensor = ekf_steps.circle_clearance(circle, pose, c, j, VARIANCE.symbols()[0])
+    return Spec(
+        "circle_clearance",
+        "How far a pose is from a circle, to first order: g², ∇gᵀ C ∇g, and σ² ∇gᵀ J Jᵀ ∇g.",
+        (CIRCLE, POSE, COVARIANCE, TRIANGULATION_JACOBIAN, VARIANCE),
+        (
+            output("value_squared", (), "g(p)², the squared circle form at the position", g2),
+            output("spread", (), "∇gᵀ C ∇g, its variance from the pose covariance (position block)", spread),
+            output("sensor_spread", (), "σ² ∇gᵀ (J Jᵀ) ∇g, its variance from one triangulation's noise", sensor),
+        ),
+        backends=("c", "scalar", "py"),
+    )
+
+
+def compute_triplet_circle_ratio():
+    c = _symmetric(COVARIANCE)
+    g, _, spread = ekf_steps.circle_terms(ekf_steps.circle_form(LANDMARKS.symbols()), POSE.symbols(), c)
+    return Spec(
+        "triplet_circle_ratio",
+        "g²/(∇gᵀ C ∇g): how many standard deviations squared a pose is from three landmarks' circle.",
+        (LANDMARKS, POSE, COVARIANCE),
+        (output("ratio", (), "g²/(∇gᵀ C ∇g) (+inf for a zero spread, NaN for 0/0)", g * g / spread),),
+        backends=("c", "scalar", "py"),
+    )
+
+
 def modules():
     """Every generated module, in the order they are written."""
     return (
@@ -559,6 +695,20 @@ def modules():
             "The laser's mount on the robot: sensor and robot poses, sensor odometry, the mounted bearing.",
             (compute_sensor_pose(), compute_robot_pose(), compute_sensor_displacement(), compute_mounted_bearing()),
         ),
+        Module(
+            "ekf_steps",
+            "The filters' linear-algebra steps: covariance propagation and transformation, the scalar bearing "
+            "update in Joseph form, the circle clearance.",
+            (
+                compute_propagated_covariance(),
+                compute_transformed_covariance(),
+                compute_bearing_update(),
+                *(compute_basis_bearing_update(k) for k in range(3)),
+                compute_circle_form(),
+                compute_circle_clearance(),
+                compute_triplet_circle_ratio(),
+            ),
+        ),
     )
 
 
@@ -567,6 +717,7 @@ STATIC_TEMPLATES = {
     "py/subpackage_init.py.jinja": "py/__init__.py",
     "py/helpers.py.jinja": "py/_helpers.py",
     "py/registry.py.jinja": "py/registry.py",
+    "py/status.py.jinja": "py/status.py",
     "c/anglestate_common.h.jinja": "c/anglestate_common.h",
     "c/anglestate.h.jinja": "c/anglestate.h",
 }
@@ -578,6 +729,7 @@ def constants():
         "trig": trigonometry.constants(),
         "wrap_angle": in_place.WRAP_ANGLE,
         "sin_cos_tangent": in_place.SIN_COS_TANGENT,
+        "statuses": program.STATUSES,
     }
 
 

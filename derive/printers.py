@@ -255,8 +255,9 @@ class ScalarExpressionPrinter(NumpyExpressionPrinter):
     instead of ufuncs. Sines and cosines always come from ``_sin_cos_float``, the C's
     algorithm (bit-identical to the C, and to NumPy where NumPy uses ``_sin_cos``; within
     a few ulps of the half-angle ``_sin_cos_tangent`` of the triangulation's NumPy module);
-    atan2 is the bit-identical ``_atan2_float`` where the module has ``exact_atan2``, else
-    math.atan2 (libm, as np.arctan2 of one element). A division by zero, a math domain
+    atan2 is the bit-identical ``_atan2_float`` (the scalar backend is always given
+    ``exact_atan2``: its kernels are the C's to the bit, so the filter programs printed in
+    Python and in C take the same steps; math.atan2 is within an ulp). A division by zero, a math domain
     error or an overflow raises in Python: the generated kernel catches it and evaluates
     that call with the NumPy kernel instead (IEEE inf and NaN, as the batch kernels)."""
 

@@ -1,6 +1,6 @@
 """anglestate's runtime: NumPy only, consuming the generated code in anglestate.generated."""
 
-from .cfilter import CBackendError
+from .cbuild import CBuildError
 from .consistency import chi2_quantile, nees, nees_bounds, nis, pose_nees
 from .filters import AngularStateEKF, PoseEKF, SingularGeometryError
 from .odometry import DifferentialDriveOdometry, OmniwheelOdometry
@@ -19,7 +19,7 @@ from .triangulation import (
 __all__ = [
     "DEFAULT_EPSILON",
     "AngularStateEKF",
-    "CBackendError",
+    "CBuildError",
     "DifferentialDriveOdometry",
     "OmniwheelOdometry",
     "PoseEKF",

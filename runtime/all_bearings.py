@@ -19,22 +19,42 @@ import math
 import numpy as np
 
 from ..generated.py import registry
-from .filters import (
-    SingularGeometryError,
-    _BearingFilter,
-    _covariance,
-    _finite_result,
-    _symmetrized,
-    _wrappable,
-)
+from .filter_base import MAX_ANGLE, BearingFilter, covariance_floats, delta_covariance_floats
 from .mount import ZERO_MOUNT
+from .status import SingularGeometryError
 from .triangulation import DEFAULT_EPSILON, _ml_pose_floats, distinct_landmarks, layout_scale, wrap_angle
 
 _bearing_to_landmark = registry.kernel("bearing_to_landmark")
 _bearing_prediction = registry.kernel("bearing_prediction")
 
 
-class AllBearingsEKF(_BearingFilter):
+def _symmetrized(matrix):
+    """0.5 (M + Mᵀ): removes the rounding asymmetry of a covariance product."""
+    return 0.5 * (matrix + matrix.T)
+
+
+def _finite(what, *arrays):
+    """Refuse a step whose result overflowed (the filter is left unchanged)."""
+    if not all(np.isfinite(a).all() for a in arrays):
+        raise ValueError(
+            f"{what} would make the state or its covariance overflow (not finite); the filter is unchanged"
+        )
+
+
+def _covariance(name, value):
+    """A finite, symmetric, positive semidefinite 3×3 (relative tolerance 1e-9), symmetrized."""
+    matrix = np.array(covariance_floats(name, value)).reshape(3, 3)
+    scale = max(float(np.abs(matrix).max()), np.finfo(float).tiny)
+    normalized = matrix / scale
+    if (
+        float(np.abs(normalized - normalized.T).max()) > 1e-9
+        or float(np.linalg.eigvalsh(_symmetrized(normalized))[0]) < -1e-9
+    ):
+        raise ValueError(f"{name} must be symmetric and positive semidefinite (to 1e-09 of its largest entry)")
+    return _symmetrized(matrix)
+
+
+class AllBearingsEKF(BearingFilter):
     """The angular-state EKF over all n landmarks' bearings (module docs). The same calls
     as AngularStateEKF: predict(delta, delta_covariance), update(landmark, bearing, sigma),
     pose, pose_covariance, pose_and_covariance()."""
@@ -59,8 +79,10 @@ class AllBearingsEKF(_BearingFilter):
         self._flat_landmarks = self.landmarks.reshape(-1).tolist()
         self._scale = float(layout_scale(self.landmarks))
         pose = self._start_pose(pose)
-        covariance = _covariance("pose_covariance", pose_covariance, 3)
-        sensor, covariance = self._to_sensor(pose, covariance)
+        pose[2] = float(wrap_angle(pose[2]))
+        covariance = _covariance("pose_covariance", pose_covariance)
+        sensor, covariance = self._to_sensor(pose, covariance.reshape(9).tolist())
+        sensor, covariance = np.array(sensor), np.array(covariance).reshape(3, 3)
         with np.errstate(all="ignore"):
             bearings, h = _bearing_to_landmark(sensor, self.landmarks)
             h = h.reshape(-1, 3)
@@ -72,6 +94,7 @@ class AllBearingsEKF(_BearingFilter):
         self._bearings, self._covariance = bearings, _symmetrized(transformed)
         self._sensor = sensor
         self._last = None
+        self.last_nis = None  # ν²/S of the last update
 
     @property
     def bearings(self):
@@ -105,7 +128,7 @@ class AllBearingsEKF(_BearingFilter):
 
     def predict(self, delta, delta_covariance):
         """θ ← f(θ, Δ'), P ← F P Fᵀ + G Σ' Gᵀ (Δ' = mount⁻¹ ⊕ Δ ⊕ mount, Σ' its covariance)."""
-        delta, sigma = self._sensor_delta(self._delta_floats(delta), self._sigma_floats(delta_covariance))
+        delta, sigma = self._sensor_delta(self._delta_floats(delta), delta_covariance_floats(delta_covariance))
         sensor, jacobian = self._triangulated(self._bearings)
         offset = self.landmarks - sensor[:2]
         distance = np.hypot(offset[:, 0], offset[:, 1])
@@ -118,7 +141,7 @@ class AllBearingsEKF(_BearingFilter):
         g = noise.reshape(-1, 3)
         covariance = _symmetrized(f @ self._covariance @ f.T + g @ np.array(sigma).reshape(3, 3) @ g.T)
         bearings = bearings.reshape(-1)
-        _finite_result("predict", bearings, covariance)
+        _finite("predict", bearings, covariance)
         self._bearings, self._covariance = bearings, covariance
         self._sensor = sensor  # the warm start of the next fit
 
@@ -130,18 +153,22 @@ class AllBearingsEKF(_BearingFilter):
         p = self._covariance
         innovation = float(wrap_angle(z - self._bearings[i]))
         variance = float(p[i, i]) + noise
-        nis, gated_out = self._nis(innovation, variance)
-        if gated_out:
+        with np.errstate(all="ignore"):
+            nis = float(np.float64(innovation) * innovation / np.float64(variance))
+        if self._gate is not None and nis > self._gate:
             self.last_nis = nis
             return False
         gain = p[:, i] / variance
         moved = self._bearings + gain * innovation
-        _wrappable("update", moved.tolist())
+        if not np.abs(moved).max() <= MAX_ANGLE:
+            raise ValueError(
+                "update would move an angle beyond MAX_ANGLE: the covariance is too large; the filter is unchanged"
+            )
         joseph = p - np.outer(gain, p[i])
         joseph = joseph - np.outer(joseph[:, i], gain) + noise * np.outer(gain, gain)
         covariance = _symmetrized(joseph)
         bearings = wrap_angle(moved)
-        _finite_result("update", bearings, covariance)
+        _finite("update", bearings, covariance)
         if not math.isfinite(nis):
             raise ValueError("update would make the state or its covariance overflow (not finite)")
         self._bearings, self._covariance, self.last_nis = bearings, covariance, nis
@@ -150,7 +177,9 @@ class AllBearingsEKF(_BearingFilter):
     def pose_and_covariance(self):
         """(robot pose (3,), covariance (3, 3)): the fit of θ and J P Jᵀ through the mount."""
         sensor, jacobian = self._triangulated(self._bearings)
-        return self._to_robot(sensor, _symmetrized(jacobian @ self._covariance @ jacobian.T))
+        return self._to_robot(
+            sensor.tolist(), _symmetrized(jacobian @ self._covariance @ jacobian.T).reshape(9).tolist()
+        )
 
     @property
     def pose(self):

@@ -14,5 +14,6 @@
 #include "anglestate_omniwheel.h"
 #include "anglestate_differential_drive.h"
 #include "anglestate_mount.h"
+#include "anglestate_ekf_steps.h"
 
 #endif /* ANGLESTATE_H */

@@ -91,18 +91,106 @@ static inline anglestate_real anglestate_ceil(anglestate_real x)
 #endif
 }
 
-/* Status codes returned by the checked entry points. */
-#define ANGLESTATE_OK 0
-#define ANGLESTATE_ERR_NONFINITE 1 /* an input is NaN or infinite: outputs are NaN */
-#define ANGLESTATE_ERR_SINGULAR 2  /* |D| <= epsilon l^2 (robot on or near the circle
-                                      through the landmarks), two landmarks closer than
-                                      1e-9 x max(1 m, largest |coordinate|), bearings
-                                      that admit no consistent pose (differences matched
-                                      only modulo pi, or a position at a landmark), or a
-                                      result overflowed: outputs are NaN */
-#define ANGLESTATE_ERR_ARGUMENT 3  /* epsilon not positive and finite, a negative sigma,
-                                      or a bearing beyond +-ANGLESTATE_MAX_ANGLE: outputs
-                                      are NaN */
+/* Copies and fills of the filter programs (derive/program.py). */
+static inline void anglestate_program_copy(anglestate_real *to, const anglestate_real *from, int count)
+{
+    int i;
+    for (i = 0; i < count; ++i) {
+        to[i] = from[i];
+    }
+}
+
+static inline void anglestate_program_copy_int(int *to, const int *from, int count)
+{
+    int i;
+    for (i = 0; i < count; ++i) {
+        to[i] = from[i];
+    }
+}
+
+static inline void anglestate_program_fill(anglestate_real *to, int count, anglestate_real value)
+{
+    int i;
+    for (i = 0; i < count; ++i) {
+        to[i] = value;
+    }
+}
+
+static inline void anglestate_program_fill_int(int *to, int count, int value)
+{
+    int i;
+    for (i = 0; i < count; ++i) {
+        to[i] = value;
+    }
+}
+
+/* Status codes returned by the checked entry points and the filters (derive/program.py
+ * STATUSES; runtime/status.py maps each to one Python exception). */
+#define ANGLESTATE_OK 0 /* success (an update the gate refuses is a success) */
+#define ANGLESTATE_ERR_NONFINITE 1 /* an input is NaN or infinite */
+#define ANGLESTATE_ERR_SINGULAR 2 /* the geometry: the bearings cannot be triangulated (|D| <= epsilon l^2: on or near
+        the circle through the landmarks), or two landmarks coincide */
+#define ANGLESTATE_ERR_ARGUMENT 3 /* an argument out of its range (a NULL pointer, a count, a sigma, an epsilon, an
+        angle) */
+#define ANGLESTATE_ERR_INDEX 4 /* a landmark index out of range */
+#define ANGLESTATE_ERR_COVARIANCE 5 /* an input covariance is not symmetric positive semidefinite */
+#define ANGLESTATE_ERR_OVERFLOW 6 /* a step's result would not be finite, or would move an angle beyond the largest one
+        kept */
+#define ANGLESTATE_ERR_INDEFINITE 7 /* a step's covariance came out indefinite beyond rounding */
+#define ANGLESTATE_ERR_ON_LANDMARK 8 /* the sensor is on a landmark: that bearing is undefined */
+#define ANGLESTATE_ERR_COINCIDENT 9 /* two landmarks of a filter's map coincide (closer than 1e-9 x max(1 m,
+        |coordinate|)) */
+
+/* The smallest positive normal real: a variance must be at least this. */
+#ifdef ANGLESTATE_USE_FLOAT
+#define ANGLESTATE_REAL_MIN FLT_MIN
+#else
+#define ANGLESTATE_REAL_MIN DBL_MIN
+#endif
+
+/* Landmarks closer than this x max(1 m, largest |coordinate|) coincide. */
+#define ANGLESTATE_COINCIDENT ANGLESTATE_R(1e-9)
+
+/* The angular-state filter's two modes (derive/programs/angular_ekf.py). */
+#define ANGLESTATE_EKF_BEARING_MODE 0
+#define ANGLESTATE_EKF_POSE_MODE 1
+
+/* The capacity of a filter struct: the most landmarks its init takes.
+ * ANGLESTATE_EKF_MAX_LANDMARKS, its old name, still works: defined alone it sets the
+ * capacity, and it is always defined as an alias. */
+#ifndef ANGLESTATE_MAX_LANDMARKS
+#ifdef ANGLESTATE_EKF_MAX_LANDMARKS
+#define ANGLESTATE_MAX_LANDMARKS ANGLESTATE_EKF_MAX_LANDMARKS
+#else
+#define ANGLESTATE_MAX_LANDMARKS 32
+#endif
+#endif
+#ifndef ANGLESTATE_EKF_MAX_LANDMARKS
+#define ANGLESTATE_EKF_MAX_LANDMARKS ANGLESTATE_MAX_LANDMARKS
+#endif
+#if ANGLESTATE_MAX_LANDMARKS < 3
+#error "ANGLESTATE_MAX_LANDMARKS must be at least 3"
+#endif
+
+/* Relative tolerance of the filters' covariance checks: 1e-9 in double; in float a few
+ * hundred ulp (float rounding alone puts a rank-deficient covariance's lowest eigenvalue
+ * near -1e-7 x scale). Define before including the headers to change it. */
+#ifndef ANGLESTATE_COVARIANCE_TOLERANCE
+#ifdef ANGLESTATE_USE_FLOAT
+#define ANGLESTATE_COVARIANCE_TOLERANCE ANGLESTATE_R(1e-5)
+#else
+#define ANGLESTATE_COVARIANCE_TOLERANCE ANGLESTATE_R(1e-9)
+#endif
+#endif
+
+/* The angular-state filter's pose-mode margins, in standard deviations of the distance
+ * to the circle through its basis landmarks: pose mode below ENTER, back above LEAVE. */
+#ifndef ANGLESTATE_EKF_CIRCLE_MARGIN_ENTER
+#define ANGLESTATE_EKF_CIRCLE_MARGIN_ENTER ANGLESTATE_R(4.0)
+#endif
+#ifndef ANGLESTATE_EKF_CIRCLE_MARGIN_LEAVE
+#define ANGLESTATE_EKF_CIRCLE_MARGIN_LEAVE ANGLESTATE_R(8.0)
+#endif
 
 /* Bearings beyond +-ANGLESTATE_MAX_ANGLE rad are refused (ANGLESTATE_ERR_ARGUMENT): the
  * type keeps no useful angle there. */

@@ -281,3 +281,39 @@ def _stack(entries, batch, shape, out=None):
         for k, entry in enumerate(entries):
             flat[..., k] = entry
     return out
+
+
+# The filter programs' operations (derive/program.py) with C's IEEE semantics on floats.
+
+_isfinite = math.isfinite
+
+
+def _div(x, y):
+    """x / y, an IEEE inf or NaN for y = 0 (where Python raises), as C divides."""
+    if y != 0.0:
+        return x / y
+    if x != x or y != y:
+        return math.nan
+    if x == 0.0:
+        return math.nan
+    return math.copysign(math.inf, x) * math.copysign(1.0, y)
+
+
+def _fmax(a, b):
+    """C99's fmax: a NaN argument yields the other (anglestate_fmax)."""
+    return a if (a > b or b != b) else b
+
+
+def _fmin(a, b):
+    """C99's fmin (anglestate_fmin)."""
+    return a if (a < b or b != b) else b
+
+
+def _sqrt(x):
+    """C's sqrt: NaN for a negative or NaN argument (math.sqrt raises), inf for inf."""
+    return math.sqrt(x) if x >= 0.0 else math.nan
+
+
+def _all_finite(values):
+    """Every entry finite (anglestate_all_finite)."""
+    return all(map(math.isfinite, values))

@@ -19,7 +19,7 @@ returns. No input checking here.
 import math  # noqa: F401 (not every module calls it)
 
 from . import mount as _numpy
-from ._helpers import _scalar_fallback, _sin_cos_float, _wrap_angle_float
+from ._helpers import _scalar_fallback, _atan2_float, _sin_cos_float, _wrap_angle_float
 
 
 def sensor_pose(pose, mount):
@@ -109,7 +109,7 @@ def mounted_bearing(pose, landmark, mount):
         t8 = t3*t7
         t9 = t6*t7
         return (
-            _wrap_angle_float(math.atan2(-t3, t6) - mount_2 - pose_2),
+            _wrap_angle_float(_atan2_float(-t3, t6) - mount_2 - pose_2),
             (-t8, -t9, t2*t8 + t9*(mount_1*t0 - t5) - 1.0),
         )
     except (ZeroDivisionError, ValueError, OverflowError):

@@ -17,7 +17,7 @@ returns. No input checking here.
 import math  # noqa: F401 (not every module calls it)
 
 from . import pose_ekf as _numpy
-from ._helpers import _scalar_fallback, _sin_cos_float, _wrap_angle_float
+from ._helpers import _scalar_fallback, _atan2_float, _sin_cos_float, _wrap_angle_float
 
 
 def pose_compose(pose, delta):
@@ -53,7 +53,7 @@ def bearing_to_landmark(pose, landmark):
         t1 = landmark_0 - pose_0
         t2 = (1.0/(((t0*t0) + (t1*t1))))
         return (
-            _wrap_angle_float(math.atan2(t0, t1) - pose_2),
+            _wrap_angle_float(_atan2_float(t0, t1) - pose_2),
             (t0*t2, -t1*t2, -1.0),
         )
     except (ZeroDivisionError, ValueError, OverflowError):

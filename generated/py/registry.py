@@ -444,6 +444,152 @@ FUNCTIONS = {
         ),
         casadi=True,
     ),
+    "propagated_covariance": Function(
+        name="propagated_covariance",
+        module="ekf_steps",
+        inputs=(Argument("state_jacobian", (3, 3)), Argument("covariance", (3, 3)), Argument("noise_jacobian", (3, 3)),
+            Argument("noise_covariance", (3, 3)), ),
+        outputs=(
+            Argument("covariance_next", (3, 3), ()),
+        ),
+        backends=('c', 'scalar', 'py'),
+        in_place=None,
+        checked=None,
+        derivatives=(
+        ),
+        casadi=False,
+    ),
+    "transformed_covariance": Function(
+        name="transformed_covariance",
+        module="ekf_steps",
+        inputs=(Argument("jacobian", (3, 3)), Argument("covariance", (3, 3)), ),
+        outputs=(
+            Argument("covariance_next", (3, 3), ()),
+        ),
+        backends=('c', 'scalar', 'py'),
+        in_place=None,
+        checked=None,
+        derivatives=(
+        ),
+        casadi=False,
+    ),
+    "bearing_update": Function(
+        name="bearing_update",
+        module="ekf_steps",
+        inputs=(Argument("state", (3,)), Argument("covariance", (3, 3)), Argument("row", (3,)), Argument("innovation",
+            (1,)), Argument("noise", (1,)), ),
+        outputs=(
+            Argument("innovation_variance", (), ()),
+            Argument("nis", (), ()),
+            Argument("state_next", (3,), ()),
+            Argument("covariance_next", (3, 3), ()),
+        ),
+        backends=('c', 'scalar', 'py'),
+        in_place=None,
+        checked=None,
+        derivatives=(
+        ),
+        casadi=False,
+    ),
+    "basis_bearing_update_0": Function(
+        name="basis_bearing_update_0",
+        module="ekf_steps",
+        inputs=(Argument("state", (3,)), Argument("covariance", (3, 3)), Argument("innovation", (1,)), Argument("noise",
+            (1,)), ),
+        outputs=(
+            Argument("innovation_variance", (), ()),
+            Argument("nis", (), ()),
+            Argument("state_next", (3,), ()),
+            Argument("covariance_next", (3, 3), ()),
+        ),
+        backends=('c', 'scalar', 'py'),
+        in_place=None,
+        checked=None,
+        derivatives=(
+        ),
+        casadi=False,
+    ),
+    "basis_bearing_update_1": Function(
+        name="basis_bearing_update_1",
+        module="ekf_steps",
+        inputs=(Argument("state", (3,)), Argument("covariance", (3, 3)), Argument("innovation", (1,)), Argument("noise",
+            (1,)), ),
+        outputs=(
+            Argument("innovation_variance", (), ()),
+            Argument("nis", (), ()),
+            Argument("state_next", (3,), ()),
+            Argument("covariance_next", (3, 3), ()),
+        ),
+        backends=('c', 'scalar', 'py'),
+        in_place=None,
+        checked=None,
+        derivatives=(
+        ),
+        casadi=False,
+    ),
+    "basis_bearing_update_2": Function(
+        name="basis_bearing_update_2",
+        module="ekf_steps",
+        inputs=(Argument("state", (3,)), Argument("covariance", (3, 3)), Argument("innovation", (1,)), Argument("noise",
+            (1,)), ),
+        outputs=(
+            Argument("innovation_variance", (), ()),
+            Argument("nis", (), ()),
+            Argument("state_next", (3,), ()),
+            Argument("covariance_next", (3, 3), ()),
+        ),
+        backends=('c', 'scalar', 'py'),
+        in_place=None,
+        checked=None,
+        derivatives=(
+        ),
+        casadi=False,
+    ),
+    "circle_form": Function(
+        name="circle_form",
+        module="ekf_steps",
+        inputs=(Argument("landmarks", (3, 2)), ),
+        outputs=(
+            Argument("circle", (5,), ()),
+        ),
+        backends=('c', 'scalar', 'py'),
+        in_place=None,
+        checked=None,
+        derivatives=(
+        ),
+        casadi=False,
+    ),
+    "circle_clearance": Function(
+        name="circle_clearance",
+        module="ekf_steps",
+        inputs=(Argument("circle", (5,)), Argument("pose", (3,)), Argument("covariance", (3, 3)), Argument("jacobian",
+            (3, 3)), Argument("variance", (1,)), ),
+        outputs=(
+            Argument("value_squared", (), ()),
+            Argument("spread", (), ()),
+            Argument("sensor_spread", (), ()),
+        ),
+        backends=('c', 'scalar', 'py'),
+        in_place=None,
+        checked=None,
+        derivatives=(
+        ),
+        casadi=False,
+    ),
+    "triplet_circle_ratio": Function(
+        name="triplet_circle_ratio",
+        module="ekf_steps",
+        inputs=(Argument("landmarks", (3, 2)), Argument("pose", (3,)), Argument("covariance", (3, 3)), ),
+        outputs=(
+            Argument("ratio", (), ()),
+        ),
+        backends=('c', 'scalar', 'py'),
+        in_place=None,
+        checked=None,
+        derivatives=(
+        ),
+        casadi=False,
+    ),
 }
 
 

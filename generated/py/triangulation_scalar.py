@@ -23,7 +23,8 @@ import math  # noqa: F401 (not every module calls it)
 
 from . import triangulation as _numpy
 from ._helpers import (
-    _scalar_fallback, _infinity_unless_positive_float, _max_float, _min_float, _sin_cos_float, _wrap_angle_float,
+    _scalar_fallback, _atan2_float, _infinity_unless_positive_float, _max_float, _min_float, _sin_cos_float,
+    _wrap_angle_float,
 )
 
 
@@ -71,7 +72,7 @@ def triangulate(bearings, landmarks):
         rotated_4 = t21*t23 - t24*t25
         rotated_5 = t21*t25 + t23*t24
         return (
-            (position_x, position_y, _wrap_angle_float(math.atan2(rotated_1 + rotated_3 + rotated_5, rotated_0 +
+            (position_x, position_y, _wrap_angle_float(_atan2_float(rotated_1 + rotated_3 + rotated_5, rotated_0 +
                 rotated_2 + rotated_4) - bearings_0)),
             abs(t16*t22*t25/(t23*(t10*t2 - t5*t8) + t25*(t10*t5 + t2*t8))) +
                 _infinity_unless_positive_float(rotated_0*rotated_2 + rotated_1*rotated_3 - t27, rotated_2*rotated_4 +
@@ -149,7 +150,7 @@ def triangulate_with_jacobian(bearings, landmarks):
         jacobian_7 = t44*(t33*t37 - t39*t42)
         jacobian_8 = t44*(t38*t42 - t20*t21*t30*t36)
         return (
-            (position_x, position_y, _wrap_angle_float(math.atan2(rotated_1 + rotated_3 + rotated_5, rotated_0 +
+            (position_x, position_y, _wrap_angle_float(_atan2_float(rotated_1 + rotated_3 + rotated_5, rotated_0 +
                 rotated_2 + rotated_4) - bearings_0)),
             (jacobian_0, jacobian_1, jacobian_2, jacobian_3, jacobian_4, jacobian_5, jacobian_6, jacobian_7,
                 jacobian_8),
@@ -542,7 +543,7 @@ def triangulate_total(bearings, landmarks):
         t30 = t10*t2 - t11*t3
         t31 = t26 - t17
         return (
-            (landmarks_2 - t25, t27, _wrap_angle_float(math.atan2(landmarks_1 + t2*t26 + t25*t3 + t28*t29 + t30*t31 -
+            (landmarks_2 - t25, t27, _wrap_angle_float(_atan2_float(landmarks_1 + t2*t26 + t25*t3 + t28*t29 + t30*t31 -
                 t27, t0 + t2*t25 + t25 + t29*t30 - t26*t3 - t28*t31) - bearings_0)),
             abs(-t23),
         )
@@ -597,8 +598,8 @@ def triangulate_font_llagunes(bearings, landmarks):
         t37 = t14*t22 + t15*t21
         t38 = t0 + t30
         return (
-            (landmarks_2 + t30, landmarks_3 - t32, _wrap_angle_float(math.atan2(t11 + t14*t36 + t33*t34 + t36 - t15*t30
-                - t37*t38, t27 + t9 - t14*t30 - t15*t36 - t29 - t33*t38 - t34*t37) - bearings_0)),
+            (landmarks_2 + t30, landmarks_3 - t32, _wrap_angle_float(_atan2_float(t11 + t14*t36 + t33*t34 + t36 -
+                t15*t30 - t37*t38, t27 + t9 - t14*t30 - t15*t36 - t29 - t33*t38 - t34*t37) - bearings_0)),
         )
     except (ZeroDivisionError, ValueError, OverflowError):
         return _scalar_fallback(_numpy.triangulate_font_llagunes, (bearings, landmarks,), [(3,)])

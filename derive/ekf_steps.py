@@ -1,0 +1,90 @@
+"""The filters' linear-algebra steps, shared by both EKFs and every backend.
+
+Each is a 3×3 block with a symmetric covariance: read from its upper triangle (the entries
+P[0,0], P[0,1], P[0,2], P[1,1], P[1,2], P[2,2]) and written with each pair (i, j), (j, i)
+from one expression, so that the result is exactly symmetric by construction.
+
+    propagated covariance   P' = F P Fᵀ + G Σ Gᵀ                 (the prediction)
+    transformed covariance  C' = A C Aᵀ                          (a change of variables)
+    bearing update          S = h P hᵀ + R,  ν²/S,  K = P h / S,
+                            x' = x + K ν (unwrapped),
+                            P' = (I − K hᵀ) P (I − K hᵀ)ᵀ + R K Kᵀ  (Joseph form)
+    circle clearance        g(p) = α uₓ + β u_y + γ |u|², u = p − L₁ (zero on the circle
+                            through three landmarks), ∇gᵀ C ∇g and σ² ∇gᵀ J Jᵀ ∇g
+
+The Joseph form keeps P' positive semidefinite whatever the rounding of K (Bucy & Joseph
+1968); with h = e_k (a basis bearing of the angular state) the same expressions lose their
+zero terms. Derivation: docs/mathematics.md, "The filter steps".
+"""
+
+import sympy as sp
+
+from .triangulation import landmark_points
+
+UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+"""The entries a symmetric 3×3 is read from and computed for."""
+
+
+def symmetric(flat):
+    """The symmetric 3×3 of a flat row-major symbol list, from its upper triangle."""
+    m = sp.zeros(3, 3)
+    for i, j in UPPER:
+        m[i, j] = m[j, i] = flat[3 * i + j]
+    return m
+
+
+def mirrored(matrix):
+    """A 3×3 whose (j, i) entries are its (i, j) entries (the same expressions)."""
+    m = sp.zeros(3, 3)
+    for i, j in UPPER:
+        m[i, j] = m[j, i] = matrix[i, j]
+    return m
+
+
+def propagated_covariance(f, p, g, sigma):
+    """F P Fᵀ + G Σ Gᵀ (P, Σ symmetric), upper triangle mirrored."""
+    return mirrored(f * p * f.T + g * sigma * g.T)
+
+
+def transformed_covariance(a, c):
+    """A C Aᵀ (C symmetric), upper triangle mirrored."""
+    return mirrored(a * c * a.T)
+
+
+def bearing_update(state, p, h, innovation, noise):
+    """(S, ν²/S, x + K ν, Joseph P') of a scalar bearing measurement with row h."""
+    h = sp.Matrix(h)
+    ph = p * h
+    variance = (h.T * ph)[0, 0] + noise
+    gain = ph / variance
+    a = sp.eye(3) - gain * h.T
+    covariance = mirrored(a * p * a.T + noise * gain * gain.T)
+    return variance, innovation * innovation / variance, sp.Matrix(state) + gain * innovation, covariance
+
+
+def circle_form(landmarks):
+    """(x₁, y₁, α, β, γ) of g(p) = α uₓ + β u_y + γ |u|², u = p − L₁: the determinant
+    | u, |u|² ; b, |b|² ; c, |c|² | with b = L₂ − L₁, c = L₃ − L₁, zero exactly on the circle
+    through the three landmarks (their line when collinear)."""
+    (x1, y1), (x2, y2), (x3, y3) = landmark_points(landmarks)
+    bx, by, cx, cy = x2 - x1, y2 - y1, x3 - x1, y3 - y1
+    b2, c2 = bx * bx + by * by, cx * cx + cy * cy
+    return sp.Matrix([x1, y1, by * c2 - cy * b2, cx * b2 - bx * c2, bx * cy - by * cx])
+
+
+def circle_terms(circle, position, c):
+    """(g, ∇g, ∇gᵀ C ∇g) of a circle form at a position, C the 2×2 position covariance."""
+    x1, y1, alpha, beta, gamma = circle
+    ux, uy = position[0] - x1, position[1] - y1
+    g = alpha * ux + beta * uy + gamma * (ux * ux + uy * uy)
+    gradient = sp.Matrix([alpha + 2 * gamma * ux, beta + 2 * gamma * uy])
+    return g, gradient, (gradient.T * c[:2, :2] * gradient)[0, 0]
+
+
+def circle_clearance(circle, pose, covariance, jacobian, variance):
+    """(g², ∇gᵀ C ∇g, σ² ∇gᵀ (J Jᵀ)[:2, :2] ∇g): the squared value of the circle form and its
+    first-order variance from the pose covariance C and from one triangulation of the
+    sensor's own noise (J the triangulation Jacobian, σ² the bearing variance)."""
+    g, gradient, spread = circle_terms(circle, pose, covariance)
+    jj = jacobian[:2, :] * jacobian[:2, :].T
+    return g * g, spread, variance * (gradient.T * jj * gradient)[0, 0]

@@ -1,0 +1,182 @@
+"""The pose-state EKF (the paper's baseline) over 1 <= n <= MAX_LANDMARKS mapped landmarks,
+with the laser's mount on the robot.
+
+    state    the robot pose (x, y, ψ), ψ wrapped to (−π, π], and its covariance P
+    predict  pose' = pose ⊕ Δ, P' = F P Fᵀ + G Σ Gᵀ (pose_compose, propagated_covariance)
+    update   the bearing of landmark i from the sensor at pose ⊕ mount (mounted_bearing;
+             bearing_to_landmark for the zero mount), ν = wrap(z − h), S = h P hᵀ + R,
+             the χ²₁ gate ν²/S > gate_threshold refuses it, else pose + K ν (ψ wrapped)
+             and the Joseph form (bearing_update)
+
+Every step returns OK or an error status and leaves the filter unchanged on an error; a
+detection the gate refuses is OK with accepted 0. After each step the covariance must
+still be positive semidefinite beyond rounding (ERR_INDEFINITE otherwise).
+"""
+
+from .checks import checked_covariance, valid_variance, variance_of
+from .language import (
+    ERR_ARGUMENT,
+    ERR_INDEX,
+    ERR_NONFINITE,
+    MAX_ANGLE,
+    MAX_LANDMARKS,
+    NAN,
+    OK,
+    Int,
+    Optional,
+    Real,
+    Ref,
+    Returns,
+    all_finite,
+    clear,
+    export,
+    fabs,
+    isfinite,
+    struct,
+    wrap_angle,
+)
+from .pose_steps import pose_bearing_update, pose_predict
+
+PREFIX = "anglestate_pose_ekf"
+
+
+@struct("anglestate_pose_ekf")
+class PoseEkf:
+    """The pose EKF. Caller-owned and opaque: fill it with init, read it with state."""
+
+    count: Int  # number of landmarks, 1 .. MAX_LANDMARKS
+    landmarks: Real[2 * MAX_LANDMARKS]  # x1 y1 x2 y2 ... (m)
+    pose: Real[3]  # robot x, y (m), psi (rad), psi wrapped
+    covariance: Real[9]  # P, row-major
+    bearing_variance: Real  # R = bearing_sigma^2 (rad^2)
+    gate_threshold: Real  # the chi^2 gate on nu^2 / S; <= 0: off
+    mount: Real[3]  # the sensor's pose in the robot frame
+    mounted: Int  # 0 for the zero mount
+    last_nis: Real  # nu^2 / S of the last update that was not refused (NaN before)
+
+
+@export
+def init(
+    ekf: PoseEkf,
+    count: Int,
+    landmarks: Real[...],
+    pose: Real[3],
+    pose_covariance: Real[9],
+    bearing_sigma: Real,
+    gate_threshold: Real,
+    mount: Optional[Real[3]],
+) -> Int:
+    """Start from a robot pose (psi wrapped) and its covariance (symmetrized): count
+    landmarks x1 y1 ... (finite), bearing_sigma > 0 with a normal square, a finite gate
+    threshold (<= 0: no gate), the mount (NULL: the zero mount). On error ekf is untouched."""
+    if count < 1 or count > MAX_LANDMARKS:
+        return ERR_ARGUMENT
+    if not all_finite(landmarks, 2 * count) or not all_finite(pose) or not isfinite(bearing_sigma):
+        return ERR_NONFINITE
+    if not isfinite(gate_threshold):
+        return ERR_NONFINITE
+    if mount is not None and not all_finite(mount):
+        return ERR_NONFINITE
+    if not fabs(pose[2]) <= MAX_ANGLE:
+        return ERR_ARGUMENT
+    if mount is not None and not fabs(mount[2]) <= MAX_ANGLE:
+        return ERR_ARGUMENT
+    variance = variance_of(bearing_sigma)
+    if variance == 0.0:
+        return ERR_ARGUMENT
+    status, covariance = checked_covariance(pose_covariance)
+    if status != OK:
+        return status
+    clear(ekf)
+    ekf.count = count
+    for i in range(2 * count):
+        ekf.landmarks[i] = landmarks[i]
+    ekf.pose[0] = pose[0]
+    ekf.pose[1] = pose[1]
+    ekf.pose[2] = wrap_angle(pose[2])
+    ekf.covariance = covariance
+    ekf.bearing_variance = variance
+    ekf.gate_threshold = gate_threshold
+    if mount is not None:
+        ekf.mount = mount
+        ekf.mounted = mount[0] != 0.0 or mount[1] != 0.0 or mount[2] != 0.0
+    ekf.last_nis = NAN
+    return OK
+
+
+@export
+def predict(ekf: PoseEkf, delta: Real[3], delta_covariance: Real[9]) -> Int:
+    """pose <- pose (+) delta, P <- F P F^T + G Sigma G^T: delta the robot's body-frame
+    displacement (finite, |dpsi| <= MAX_ANGLE), Sigma its covariance (symmetric PSD)."""
+    if not all_finite(delta):
+        return ERR_NONFINITE
+    if not fabs(delta[2]) <= MAX_ANGLE:
+        return ERR_ARGUMENT
+    status, sigma = checked_covariance(delta_covariance)
+    if status != OK:
+        return status
+    status, pose, covariance = pose_predict(ekf.pose, ekf.covariance, delta, sigma)
+    if status != OK:
+        return status
+    ekf.pose = pose
+    ekf.covariance = covariance
+    return OK
+
+
+def fuse(ekf: PoseEkf, landmark: Int, bearing: Real, noise: Real) -> Returns(status=Int, accepted=Int):
+    """The bearing z (sensor frame) of landmark `landmark` with variance `noise`."""
+    if landmark < 0 or landmark >= ekf.count:
+        return ERR_INDEX, 0
+    if not isfinite(bearing):
+        return ERR_NONFINITE, 0
+    if not fabs(bearing) <= MAX_ANGLE:
+        return ERR_ARGUMENT, 0
+    point = ekf.landmarks[2 * landmark : 2 * landmark + 2]
+    status, accepted, nis, pose, covariance = pose_bearing_update(
+        ekf.pose, ekf.covariance, point, ekf.mount, ekf.mounted, bearing, noise, ekf.gate_threshold
+    )
+    if status != OK:
+        return status, 0
+    ekf.last_nis = nis
+    if accepted:
+        ekf.pose = pose
+        ekf.covariance = covariance
+    return OK, accepted
+
+
+@export
+def update(ekf: PoseEkf, landmark: Int, bearing: Real) -> Returns(status=Int, accepted=Int):
+    """The bearing (sensor frame, may be unwrapped) of landmark `landmark` (0-based) with
+    the filter's bearing variance. Gated out: accepted 0, state unchanged, last_nis set."""
+    return fuse(ekf, landmark, bearing, ekf.bearing_variance)
+
+
+@export
+def update_sigma(ekf: PoseEkf, landmark: Int, bearing: Real, sigma: Real) -> Returns(status=Int, accepted=Int):
+    """The same with this detection's own standard deviation sigma (rad)."""
+    if not isfinite(sigma):
+        return ERR_NONFINITE, 0
+    variance = variance_of(sigma)
+    if variance == 0.0:
+        return ERR_ARGUMENT, 0
+    return fuse(ekf, landmark, bearing, variance)
+
+
+@export
+def update_variance(
+    ekf: PoseEkf, landmark: Int, bearing: Real, variance: Real
+) -> Returns(status=Int, accepted=Int):
+    """The same with this detection's own variance sigma^2 (rad^2, a positive normal real)."""
+    if not isfinite(variance):
+        return ERR_NONFINITE, 0
+    if not valid_variance(variance):
+        return ERR_ARGUMENT, 0
+    return fuse(ekf, landmark, bearing, variance)
+
+
+@export
+def state(
+    ekf: Ref[PoseEkf],
+) -> Returns(status=Int, pose=Real[3], pose_covariance=Real[9], last_nis=Real):
+    """The robot pose, its covariance and the last NIS (copies)."""
+    return OK, ekf.pose, ekf.covariance, ekf.last_nis
