@@ -609,6 +609,7 @@ def _environment():
         trim_blocks=True,
         lstrip_blocks=True,
         autoescape=False,
+        extensions=["jinja2.ext.do"],
     )
     environment.filters.update(
         wrap_words=wrap_words, c_statement=c_statement, py_statement=py_statement, c_signature=c_signature

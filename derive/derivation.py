@@ -608,6 +608,47 @@ def compute_basis_bearing_update(k):
     )
 
 
+MATRIX = Argument("matrix", (3, 3), "a 3×3 matrix, row-major (every entry read)")
+SCALE = Argument("scale", (1,), "max |c_ij| of the covariance, > 0")
+TOLERANCE = Argument("tolerance", (1,), "the relative tolerance of the test")
+
+
+def compute_largest_entry():
+    return Spec(
+        "largest_entry",
+        "max |m_ij| of a 3×3 (its scale).",
+        (MATRIX,),
+        (output("scale", (), "max |m_ij|", ekf_steps.largest_entry(MATRIX.symbols())),),
+        backends=("c", "scalar", "py"),
+    )
+
+
+def compute_covariance_symmetry():
+    scale, asymmetry, symmetrized = ekf_steps.symmetry(_matrix(MATRIX))
+    return Spec(
+        "covariance_symmetry",
+        "A covariance handed in: its scale max |m_ij|, its asymmetry max |m_ij − m_ji| and ½(m + mᵀ).",
+        (MATRIX,),
+        (
+            output("scale", (), "max |m_ij|", scale),
+            output("asymmetry", (), "max |m_ij − m_ji|", asymmetry),
+            output("symmetrized", (3, 3), "row-major ½(m + mᵀ)", symmetrized),
+        ),
+        backends=("c", "scalar", "py"),
+    )
+
+
+def compute_covariance_pivots():
+    pivots = ekf_steps.ldl_pivots(_symmetric(COVARIANCE), SCALE.symbols()[0], TOLERANCE.symbols()[0])
+    return Spec(
+        "covariance_pivots",
+        "The L D Lᵀ pivots of c / scale + tolerance·I: all positive when c is positive semidefinite to the tolerance.",
+        (COVARIANCE, SCALE, TOLERANCE),
+        (output("pivots", (3,), "d0, d1, d2", pivots),),
+        backends=("c", "scalar", "py"),
+    )
+
+
 def compute_circle_form():
     return Spec(
         "circle_form",
@@ -704,6 +745,9 @@ def modules():
                 compute_transformed_covariance(),
                 compute_bearing_update(),
                 *(compute_basis_bearing_update(k) for k in range(3)),
+                compute_largest_entry(),
+                compute_covariance_symmetry(),
+                compute_covariance_pivots(),
                 compute_circle_form(),
                 compute_circle_clearance(),
                 compute_triplet_circle_ratio(),

@@ -19,6 +19,7 @@ zero terms. Derivation: docs/mathematics.md, "The filter steps".
 
 import sympy as sp
 
+from .functions import Fabs
 from .triangulation import landmark_points
 
 UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
@@ -60,6 +61,32 @@ def bearing_update(state, p, h, innovation, noise):
     a = sp.eye(3) - gain * h.T
     covariance = mirrored(a * p * a.T + noise * gain * gain.T)
     return variance, innovation * innovation / variance, sp.Matrix(state) + gain * innovation, covariance
+
+
+def largest_entry(entries):
+    """max |m_ij| over the given entries."""
+    return sp.Max(*[Fabs(e) for e in entries])
+
+
+def symmetry(m):
+    """(max |m_ij|, max |m_ij − m_ji|, ½(m + mᵀ)) of a full 3×3."""
+    pairs = [(i, j) for i, j in UPPER if i != j]
+    symmetrized = sp.zeros(3, 3)
+    for i, j in UPPER:
+        symmetrized[i, j] = symmetrized[j, i] = m[i, j] if i == j else sp.Rational(1, 2) * (m[i, j] + m[j, i])
+    return largest_entry(list(m)), largest_entry([m[i, j] - m[j, i] for i, j in pairs]), symmetrized
+
+
+def ldl_pivots(c, scale, tolerance):
+    """The pivots d0, d1, d2 of the L D Lᵀ factorization of c / scale + tolerance·I (c
+    symmetric): all positive exactly when the lowest eigenvalue of c is above
+    −tolerance·scale (up to rounding)."""
+    a = c / scale + tolerance * sp.eye(3)
+    d0 = a[0, 0]
+    l10, l20 = a[0, 1] / d0, a[0, 2] / d0
+    d1 = a[1, 1] - l10 * a[0, 1]
+    l21 = (a[1, 2] - l20 * a[0, 1]) / d1
+    return sp.Matrix([d0, d1, a[2, 2] - l20 * a[0, 2] - l21 * l21 * d1])
 
 
 def circle_form(landmarks):

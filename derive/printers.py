@@ -269,12 +269,7 @@ class ScalarExpressionPrinter(NumpyExpressionPrinter):
     def _print_call(self, expr):
         name = self._helper(SCALAR_FUNCTIONS[type(expr).__name__])
         args = [self._print(a) for a in expr.args]
-        if type(expr) in (sp.Max, sp.Min):
-            text = args[0]
-            for arg in args[1:]:
-                text = f"{name}({text}, {arg})"
-            return text
-        return f"{name}({', '.join(args)})"
+        return f"{name}({', '.join(args)})"  # Max and Min n-ary: one call, NaN propagating
 
     def _print_SinCos(self, expr):
         return self._print_call(expr)

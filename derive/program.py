@@ -229,8 +229,7 @@ def kernel_catalog(modules):
 
             def typed(arguments):  # an input of one entry is a scalar, passed as a 1-element array
                 return [
-                    (a.name, REAL if a.size == 1 else Type("real", a.size, str(a.size), const=True))
-                    for a in arguments
+                    (a.name, REAL if a.size == 1 else Type("real", a.size, str(a.size), const=True)) for a in arguments
                 ]
 
             outputs = [(o.argument.name, o.argument) for o in spec.outputs]
@@ -421,7 +420,11 @@ class _Checker:
                     raise self.error(node, "clear takes a mutable struct")
                 return
             call = node.value
-            if isinstance(call, ast.Call) and isinstance(call.func, ast.Name) and call.func.id in self.program.functions:
+            if (
+                isinstance(call, ast.Call)
+                and isinstance(call.func, ast.Name)
+                and call.func.id in self.program.functions
+            ):
                 if not self.call_results(call):
                     return
             raise self.error(node, "an expression statement is a call of a function without results")
@@ -516,7 +519,9 @@ class _Checker:
             raise self.error(target, "structs are passed by pointer, not assigned")
         if isinstance(target, ast.Name):
             self.writable(target)
-            self.bind(target.id, dataclasses.replace(type_, view=isinstance(value, ast.Subscript) and type_.is_array), target)
+            self.bind(
+                target.id, dataclasses.replace(type_, view=isinstance(value, ast.Subscript) and type_.is_array), target
+            )
             return
         self.writable(target)
         expected = self.expression(target)
@@ -947,7 +952,9 @@ class _CPrinter(_Printer):
             self.emit(depth, f"anglestate_{name}_kernel({', '.join(arguments + outputs)});")
             return
         function = self.program.functions[name]
-        names = [self.scratch_name(t) if e.id == "_" else self.name(e.id) for e, (_, t) in zip(targets, function.results)]
+        names = [
+            self.scratch_name(t) if e.id == "_" else self.name(e.id) for e, (_, t) in zip(targets, function.results)
+        ]
         outputs = [n if t.is_array else f"&{n}" for n, (_, t) in zip(names, function.results)]
         call = f"{self.program.c_function_name(function)}"
         arguments = self.arguments(value, function.params)
@@ -1062,7 +1069,9 @@ class _CPrinter(_Printer):
                 parameters.append(f"{c_type(type_)} {name}")
         for name, type_ in f.results[1 if f.returns_value else 0 :]:
             name = self.outs[name]
-            parameters.append(f"{c_type(type_)} {name}[{type_.c_size}]" if type_.is_array else f"{c_type(type_)} *{name}")
+            parameters.append(
+                f"{c_type(type_)} {name}[{type_.c_size}]" if type_.is_array else f"{c_type(type_)} *{name}"
+            )
         result = c_type(f.results[0][1]) if f.returns_value else "void"
         head = f"{'' if f.exported else 'static '}{result} {self.program.c_function_name(f)}"
         return head, parameters
@@ -1223,7 +1232,9 @@ class _PythonPrinter(_Printer):
                 call = value.func.id
                 if call in self.program.kernels:  # a kernel takes a scalar as a 1-element sequence
                     inputs = self.program.kernels[call].inputs
-                    texts = [self.expr(a) if t.is_array else f"({self.expr(a)},)" for a, (_, t) in zip(value.args, inputs)]
+                    texts = [
+                        self.expr(a) if t.is_array else f"({self.expr(a)},)" for a, (_, t) in zip(value.args, inputs)
+                    ]
                     self.emit(depth, f"{names} = _{call}({', '.join(texts)})")
                 else:
                     self.emit(depth, f"{names} = {call}({', '.join(self.expr(a) for a in value.args)})")
@@ -1249,7 +1260,9 @@ class _PythonPrinter(_Printer):
             self.emit(depth, f"for {node.target.id} in range({args}):")
             self.block(depth + 1, node.body)
         elif isinstance(node, ast.Return):
-            values = node.value.elts if isinstance(node.value, ast.Tuple) else [] if node.value is None else [node.value]
+            values = (
+                node.value.elts if isinstance(node.value, ast.Tuple) else [] if node.value is None else [node.value]
+            )
             if len(values) == 1 and len(self.function.results) > 1:  # return f(...)
                 self.emit(depth, f"return {self.expr(values[0])}")
             else:
@@ -1296,20 +1309,25 @@ def python_function(program, function):
 
 def _kind(type_):
     if type_.is_struct:
-        return ["state", None]
+        return "state", None
     if type_.nullable:
-        return ["optional", type_.size]
+        return "optional", type_.size
     if type_.is_array:
-        return ["reals" if type_.base == "real" else "ints", None if type_.size == "any" else type_.size]
-    return [type_.base, None]
+        return "reals" if type_.base == "real" else "ints", None if type_.size == "any" else type_.size
+    return type_.base, None
 
 
 def export_signature(function):
-    """{name, parameters, results} of an entry point for the C binding: [name, kind, size]."""
+    """An entry point for the ctypes binding: its parameters and results as (name, kind,
+    size), kind "state", "int", "real", "reals", "ints" or "optional" (size None: any length);
+    ``outputs`` the results written through out-parameters."""
+    results = [(name, *_kind(t)) for name, t in function.results]
     return {
         "name": function.name,
-        "parameters": [[name, *_kind(t)] for name, t in function.params],
-        "results": [[name, *_kind(t)] for name, t in function.results],
+        "parameters": [(name, *_kind(t)) for name, t in function.params],
+        "results": results,
+        "returns_value": function.returns_value,
+        "outputs": results[1:] if function.returns_value else results,
     }
 
 
@@ -1318,7 +1336,13 @@ def mutable_fields(program):
     fields = set()
     for function in program.ordered_functions():
         for node in ast.walk(function.node):
-            targets = node.targets if isinstance(node, ast.Assign) else [node.target] if isinstance(node, ast.AugAssign) else []
+            targets = (
+                node.targets
+                if isinstance(node, ast.Assign)
+                else [node.target]
+                if isinstance(node, ast.AugAssign)
+                else []
+            )
             for target in targets:
                 if isinstance(target, ast.Subscript) and isinstance(target.value, ast.Attribute):
                     fields.add(target.value.attr)
@@ -1351,7 +1375,15 @@ def render_context(program):
                 if type_.is_array
                 else ("0.0" if type_.base == "real" else "0")
             )
-            fields.append({"name": name, "c_type": c_type(type_), "declarator": declarator, "comment": comment, "default": default})
+            fields.append(
+                {
+                    "name": name,
+                    "c_type": c_type(type_),
+                    "declarator": declarator,
+                    "comment": comment,
+                    "default": default,
+                }
+            )
         structs.append({"name": struct.name, "c_name": struct.c_name, "doc": struct.doc, "fields": fields})
     return {
         "program": program,
@@ -1489,6 +1521,7 @@ def render(modules, environment):
             ("c/program.h.jinja", f"c/anglestate_{name}.h"),
             ("c/program.c.jinja", f"c/anglestate_{name}.c"),
             ("py/program.py.jinja", f"py/{name}.py"),
+            ("py/program_ctypes.py.jinja", f"py/{name}_ctypes.py"),
         ):
             files[path] = environment.get_template(template).render(template=template, **context)
     return files

@@ -129,9 +129,9 @@ def distinct(landmarks: Real[...], count: Int) -> Int:
     return found
 
 
-def make_basis(
-    landmarks: Real[...], indices: Int[3], epsilon: Real
-) -> Returns(points=Real[6], threshold=Real, circle=Real[5]):
+def make_basis(landmarks: Real[...], indices: Int[3], epsilon: Real) -> Returns(
+    points=Real[6], threshold=Real, circle=Real[5]
+):
     """A triplet's coordinates, its singular threshold epsilon l^2 (l^2 the largest squared
     distance between two of them) and its circle form."""
     points = zeros(6)
@@ -185,9 +185,9 @@ def same_basis(a: Int[3], b: Int[3]) -> Int:
     return a[0] == b[0] and a[1] == b[1] and a[2] == b[2]
 
 
-def triangulated(
-    bearings: Real[3], covariance: Real[9], points: Real[6], threshold: Real
-) -> Returns(found=Int, pose=Real[3], pose_covariance=Real[9], jacobian=Real[9]):
+def triangulated(bearings: Real[3], covariance: Real[9], points: Real[6], threshold: Real) -> Returns(
+    found=Int, pose=Real[3], pose_covariance=Real[9], jacobian=Real[9]
+):
     """The sensor pose, J P J^T and J of basis bearings; found 0 when they are singular
     (|D| <= epsilon l^2, NaN included) or a result is not finite."""
     pose, jacobian, reliability = triangulate_with_jacobian(bearings, points)
@@ -210,9 +210,9 @@ def clear_of_circle(
     return value_squared > margin * margin * spread
 
 
-def bearings_of(
-    pose: Real[3], covariance: Real[9], points: Real[6]
-) -> Returns(status=Int, bearings=Real[3], transformed=Real[9]):
+def bearings_of(pose: Real[3], covariance: Real[9], points: Real[6]) -> Returns(
+    status=Int, bearings=Real[3], transformed=Real[9]
+):
     """The bearings of a sensor pose to three landmarks and H C H^T: ERR_ON_LANDMARK when
     a bearing or its row is not finite, ERR_OVERFLOW when H C H^T is not."""
     bearings = zeros(3)
@@ -257,9 +257,9 @@ def keep_state(
     ekf.jacobian = jacobian
 
 
-def angular_ok(
-    ekf: Ref[AngularEkf], bearings: Real[3], covariance: Real[9]
-) -> Returns(ok=Int, pose=Real[3], pose_covariance=Real[9], jacobian=Real[9]):
+def angular_ok(ekf: Ref[AngularEkf], bearings: Real[3], covariance: Real[9]) -> Returns(
+    ok=Int, pose=Real[3], pose_covariance=Real[9], jacobian=Real[9]
+):
     """An angular result that may be kept: triangulable with the basis and clear of its
     circle by margin_enter; its triangulation."""
     found, pose, pose_covariance, jacobian = triangulated(
@@ -404,9 +404,7 @@ def init_with_margins(
     status, bearings, transformed = bearings_of(sensor, sensor_covariance, points)
     if status != OK:
         return status
-    found, triangulated_pose, triangulated_covariance, jacobian = triangulated(
-        bearings, transformed, points, threshold
-    )
+    found, triangulated_pose, triangulated_covariance, jacobian = triangulated(bearings, transformed, points, threshold)
     if not found:
         return ERR_SINGULAR
     clear(ekf)
@@ -517,9 +515,9 @@ def basis_position(basis: Int[3], landmark: Int) -> Int:
     return -1
 
 
-def angular_update(
-    ekf: Ref[AngularEkf], landmark: Int, bearing: Real, noise: Real
-) -> Returns(status=Int, accepted=Int, nis=Real, bearings=Real[3], covariance=Real[9]):
+def angular_update(ekf: Ref[AngularEkf], landmark: Int, bearing: Real, noise: Real) -> Returns(
+    status=Int, accepted=Int, nis=Real, bearings=Real[3], covariance=Real[9]
+):
     """The linear update of a basis bearing (h = e_k), or of another landmark's bearing from
     the kept sensor pose (h = h_j J): accepted 0 when gated out; the bearings wrapped."""
     k = basis_position(ekf.basis, landmark)
@@ -615,9 +613,7 @@ def update_sigma(ekf: AngularEkf, landmark: Int, bearing: Real, sigma: Real) -> 
 
 
 @export
-def update_variance(
-    ekf: AngularEkf, landmark: Int, bearing: Real, variance: Real
-) -> Returns(status=Int, accepted=Int):
+def update_variance(ekf: AngularEkf, landmark: Int, bearing: Real, variance: Real) -> Returns(status=Int, accepted=Int):
     """The same with this detection's own variance sigma^2 (rad^2, a positive normal real)."""
     if not isfinite(variance):
         return ERR_NONFINITE, 0

@@ -163,9 +163,7 @@ def update_sigma(ekf: PoseEkf, landmark: Int, bearing: Real, sigma: Real) -> Ret
 
 
 @export
-def update_variance(
-    ekf: PoseEkf, landmark: Int, bearing: Real, variance: Real
-) -> Returns(status=Int, accepted=Int):
+def update_variance(ekf: PoseEkf, landmark: Int, bearing: Real, variance: Real) -> Returns(status=Int, accepted=Int):
     """The same with this detection's own variance sigma^2 (rad^2, a positive normal real)."""
     if not isfinite(variance):
         return ERR_NONFINITE, 0

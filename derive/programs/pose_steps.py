@@ -28,9 +28,9 @@ from .language import (
 )
 
 
-def pose_predict(
-    pose: Real[3], covariance: Real[9], delta: Real[3], sigma: Real[9]
-) -> Returns(status=Int, pose=Real[3], covariance=Real[9]):
+def pose_predict(pose: Real[3], covariance: Real[9], delta: Real[3], sigma: Real[9]) -> Returns(
+    status=Int, pose=Real[3], covariance=Real[9]
+):
     """pose ⊕ Δ and F P Fᵀ + G Σ Gᵀ: ERR_OVERFLOW when not finite, ERR_INDEFINITE when the
     covariance is indefinite beyond rounding."""
     moved, f, g = pose_compose(pose, delta)

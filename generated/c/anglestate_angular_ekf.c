@@ -12,8 +12,6 @@ size_t anglestate_angular_ekf_size(void)
     return sizeof(anglestate_angular_ekf);
 }
 
-static int checks_pivots_positive(const anglestate_real m[9], anglestate_real scale);
-static anglestate_real checks_largest_magnitude(const anglestate_real m[9]);
 static int checks_still_psd(const anglestate_real m[9]);
 static int checks_checked_covariance(const anglestate_real m[9], anglestate_real covariance[9]);
 static anglestate_real checks_variance_of(anglestate_real sigma);
@@ -109,55 +107,18 @@ static int angular_ekf_fuse(anglestate_angular_ekf *ekf,
                             anglestate_real noise,
                             int *accepted);
 
-/* The L D Lᵀ pivots of m / scale + COVARIANCE_TOLERANCE·I are all positive (m symmetric, scale > 0). */
-static int checks_pivots_positive(const anglestate_real m[9], anglestate_real scale)
-{
-    anglestate_real tolerance = ANGLESTATE_R(0.0);
-    anglestate_real a01 = ANGLESTATE_R(0.0);
-    anglestate_real a02 = ANGLESTATE_R(0.0);
-    anglestate_real d0 = ANGLESTATE_R(0.0);
-    anglestate_real l10 = ANGLESTATE_R(0.0);
-    anglestate_real l20 = ANGLESTATE_R(0.0);
-    anglestate_real d1 = ANGLESTATE_R(0.0);
-    anglestate_real l21 = ANGLESTATE_R(0.0);
-    tolerance = ANGLESTATE_COVARIANCE_TOLERANCE;
-    a01 = m[1] / scale;
-    a02 = m[2] / scale;
-    d0 = m[0] / scale + tolerance;
-    if (!(d0 > ANGLESTATE_R(0.0))) {
-        return 0;
-    }
-    l10 = a01 / d0;
-    l20 = a02 / d0;
-    d1 = m[4] / scale + tolerance - l10 * a01;
-    if (!(d1 > ANGLESTATE_R(0.0))) {
-        return 0;
-    }
-    l21 = (m[5] / scale - l20 * a01) / d1;
-    return m[8] / scale + tolerance - l20 * a02 - l21 * l21 * d1 > ANGLESTATE_R(0.0);
-}
-
-/* max |m_ij|. */
-static anglestate_real checks_largest_magnitude(const anglestate_real m[9])
-{
-    anglestate_real scale = ANGLESTATE_R(0.0);
-    int i = 0;
-    scale = ANGLESTATE_R(0.0);
-    for (i = 0; i < 9; ++i) {
-        scale = anglestate_fmax(scale, anglestate_fabs(m[i]));
-    }
-    return scale;
-}
-
 /* A step's covariance (finite, symmetric) is positive semidefinite beyond rounding; the zero matrix is. */
 static int checks_still_psd(const anglestate_real m[9])
 {
     anglestate_real scale = ANGLESTATE_R(0.0);
-    scale = checks_largest_magnitude(m);
+    anglestate_real pivots[3];
+    anglestate_largest_entry_kernel(m, &scale);
     if (scale == ANGLESTATE_R(0.0)) {
         return 1;
     }
-    return checks_pivots_positive(m, scale);
+    anglestate_covariance_pivots_kernel(m, (const anglestate_real[1]){scale}, (const
+            anglestate_real[1]){ANGLESTATE_COVARIANCE_TOLERANCE}, pivots);
+    return pivots[0] > ANGLESTATE_R(0.0) && pivots[1] > ANGLESTATE_R(0.0) && pivots[2] > ANGLESTATE_R(0.0);
 }
 
 /* An input covariance: ERR_NONFINITE unless finite, ERR_COVARIANCE unless symmetric
@@ -165,38 +126,30 @@ static int checks_still_psd(const anglestate_real m[9])
  * the symmetrized matrix ½(m + mᵀ), which the filter uses. */
 static int checks_checked_covariance(const anglestate_real m[9], anglestate_real covariance[9])
 {
-    anglestate_real out[9];
     anglestate_real scale = ANGLESTATE_R(0.0);
     anglestate_real asymmetry = ANGLESTATE_R(0.0);
-    int i = 0;
-    int j = 0;
-    anglestate_program_fill(out, 9, ANGLESTATE_R(0.0));
+    anglestate_real symmetrized[9];
+    anglestate_real pivots[3];
     if (!(anglestate_all_finite(m, 9))) {
-        anglestate_program_copy(covariance, out, 9);
+        anglestate_program_copy(covariance, m, 9);
         return ANGLESTATE_ERR_NONFINITE;
     }
-    scale = ANGLESTATE_R(0.0);
-    asymmetry = ANGLESTATE_R(0.0);
-    for (i = 0; i < 3; ++i) {
-        for (j = 0; j < 3; ++j) {
-            scale = anglestate_fmax(scale, anglestate_fabs(m[3 * i + j]));
-            asymmetry = anglestate_fmax(asymmetry, anglestate_fabs(m[3 * i + j] - m[3 * j + i]));
-            out[3 * i + j] = ANGLESTATE_R(0.5) * (m[3 * i + j] + m[3 * j + i]);
-        }
-    }
+    anglestate_covariance_symmetry_kernel(m, &scale, &asymmetry, symmetrized);
     if (scale == ANGLESTATE_R(0.0)) {
-        anglestate_program_copy(covariance, out, 9);
+        anglestate_program_copy(covariance, symmetrized, 9);
         return ANGLESTATE_OK;
     }
     if (!(asymmetry <= ANGLESTATE_COVARIANCE_TOLERANCE * scale)) {
-        anglestate_program_copy(covariance, out, 9);
+        anglestate_program_copy(covariance, symmetrized, 9);
         return ANGLESTATE_ERR_COVARIANCE;
     }
-    if (!(checks_pivots_positive(out, scale))) {
-        anglestate_program_copy(covariance, out, 9);
+    anglestate_covariance_pivots_kernel(symmetrized, (const anglestate_real[1]){scale}, (const
+            anglestate_real[1]){ANGLESTATE_COVARIANCE_TOLERANCE}, pivots);
+    if (!(pivots[0] > ANGLESTATE_R(0.0) && pivots[1] > ANGLESTATE_R(0.0) && pivots[2] > ANGLESTATE_R(0.0))) {
+        anglestate_program_copy(covariance, symmetrized, 9);
         return ANGLESTATE_ERR_COVARIANCE;
     }
-    anglestate_program_copy(covariance, out, 9);
+    anglestate_program_copy(covariance, symmetrized, 9);
     return ANGLESTATE_OK;
 }
 

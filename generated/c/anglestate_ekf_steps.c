@@ -7,6 +7,9 @@
  *   basis_bearing_update_0: 234 -> 70
  *   basis_bearing_update_1: 222 -> 67
  *   basis_bearing_update_2: 210 -> 64
+ *   largest_entry: 10 -> 10
+ *   covariance_symmetry: 38 -> 29
+ *   covariance_pivots: 63 -> 29
  *   circle_form: 56 -> 26
  *   circle_clearance: 116 -> 52
  *   triplet_circle_ratio: 318 -> 60
@@ -446,6 +449,104 @@ void anglestate_basis_bearing_update_2_kernel(const anglestate_real state[3],
 {
     anglestate_basis_bearing_update_2_body(state, covariance, innovation, noise, innovation_variance, nis, state_next,
             covariance_next);
+}
+
+static ANGLESTATE_ALWAYS_INLINE void anglestate_largest_entry_body(const anglestate_real matrix[9],
+                                                                   anglestate_real scale[1])
+{
+    const anglestate_real matrix_0 = matrix[0];
+    const anglestate_real matrix_1 = matrix[1];
+    const anglestate_real matrix_2 = matrix[2];
+    const anglestate_real matrix_3 = matrix[3];
+    const anglestate_real matrix_4 = matrix[4];
+    const anglestate_real matrix_5 = matrix[5];
+    const anglestate_real matrix_6 = matrix[6];
+    const anglestate_real matrix_7 = matrix[7];
+    const anglestate_real matrix_8 = matrix[8];
+    scale[0] =
+            anglestate_fmax(anglestate_fmax(anglestate_fmax(anglestate_fmax(anglestate_fmax(anglestate_fmax(anglestate_fmax(anglestate_fmax(anglestate_fabs(matrix_0),
+            anglestate_fabs(matrix_1)), anglestate_fabs(matrix_2)), anglestate_fabs(matrix_3)),
+            anglestate_fabs(matrix_4)), anglestate_fabs(matrix_5)), anglestate_fabs(matrix_6)),
+            anglestate_fabs(matrix_7)), anglestate_fabs(matrix_8));
+}
+
+void anglestate_largest_entry_kernel(const anglestate_real matrix[9], anglestate_real scale[1])
+{
+    anglestate_largest_entry_body(matrix, scale);
+}
+
+static ANGLESTATE_ALWAYS_INLINE void anglestate_covariance_symmetry_body(const anglestate_real matrix[9],
+                                                                         anglestate_real scale[1],
+                                                                         anglestate_real asymmetry[1],
+                                                                         anglestate_real symmetrized[9])
+{
+    const anglestate_real matrix_0 = matrix[0];
+    const anglestate_real matrix_1 = matrix[1];
+    const anglestate_real matrix_2 = matrix[2];
+    const anglestate_real matrix_3 = matrix[3];
+    const anglestate_real matrix_4 = matrix[4];
+    const anglestate_real matrix_5 = matrix[5];
+    const anglestate_real matrix_6 = matrix[6];
+    const anglestate_real matrix_7 = matrix[7];
+    const anglestate_real matrix_8 = matrix[8];
+    const anglestate_real t0 = (ANGLESTATE_R(0.5))*matrix_1 + (ANGLESTATE_R(0.5))*matrix_3;
+    const anglestate_real t1 = (ANGLESTATE_R(0.5))*matrix_2 + (ANGLESTATE_R(0.5))*matrix_6;
+    const anglestate_real t2 = (ANGLESTATE_R(0.5))*matrix_5 + (ANGLESTATE_R(0.5))*matrix_7;
+    scale[0] =
+            anglestate_fmax(anglestate_fmax(anglestate_fmax(anglestate_fmax(anglestate_fmax(anglestate_fmax(anglestate_fmax(anglestate_fmax(anglestate_fabs(matrix_0),
+            anglestate_fabs(matrix_1)), anglestate_fabs(matrix_2)), anglestate_fabs(matrix_3)),
+            anglestate_fabs(matrix_4)), anglestate_fabs(matrix_5)), anglestate_fabs(matrix_6)),
+            anglestate_fabs(matrix_7)), anglestate_fabs(matrix_8));
+    asymmetry[0] = anglestate_fmax(anglestate_fmax(anglestate_fabs(matrix_1 - matrix_3), anglestate_fabs(matrix_2 -
+            matrix_6)), anglestate_fabs(matrix_5 - matrix_7));
+    symmetrized[0] = matrix_0;
+    symmetrized[1] = t0;
+    symmetrized[2] = t1;
+    symmetrized[3] = t0;
+    symmetrized[4] = matrix_4;
+    symmetrized[5] = t2;
+    symmetrized[6] = t1;
+    symmetrized[7] = t2;
+    symmetrized[8] = matrix_8;
+}
+
+void anglestate_covariance_symmetry_kernel(const anglestate_real matrix[9],
+                                           anglestate_real scale[1],
+                                           anglestate_real asymmetry[1],
+                                           anglestate_real symmetrized[9])
+{
+    anglestate_covariance_symmetry_body(matrix, scale, asymmetry, symmetrized);
+}
+
+static ANGLESTATE_ALWAYS_INLINE void anglestate_covariance_pivots_body(const anglestate_real covariance[9],
+                                                                       const anglestate_real scale[1],
+                                                                       const anglestate_real tolerance[1],
+                                                                       anglestate_real pivots[3])
+{
+    const anglestate_real covariance_0 = covariance[0];
+    const anglestate_real covariance_1 = covariance[1];
+    const anglestate_real covariance_2 = covariance[2];
+    const anglestate_real covariance_4 = covariance[4];
+    const anglestate_real covariance_5 = covariance[5];
+    const anglestate_real covariance_8 = covariance[8];
+    const anglestate_real scale_0 = scale[0];
+    const anglestate_real tolerance_0 = tolerance[0];
+    const anglestate_real t0 = (ANGLESTATE_R(1.0)/(scale_0));
+    const anglestate_real t1 = covariance_0*t0 + tolerance_0;
+    const anglestate_real t2 = ANGLESTATE_R(1.0)/((scale_0*scale_0)*t1);
+    const anglestate_real t3 = covariance_4*t0 + tolerance_0 - (covariance_1*covariance_1)*t2;
+    pivots[0] = t1;
+    pivots[1] = t3;
+    pivots[2] = covariance_8*t0 + tolerance_0 - (covariance_2*covariance_2)*t2 - ((covariance_5*t0 -
+            covariance_1*covariance_2*t2)*(covariance_5*t0 - covariance_1*covariance_2*t2))/t3;
+}
+
+void anglestate_covariance_pivots_kernel(const anglestate_real covariance[9],
+                                         const anglestate_real scale[1],
+                                         const anglestate_real tolerance[1],
+                                         anglestate_real pivots[3])
+{
+    anglestate_covariance_pivots_body(covariance, scale, tolerance, pivots);
 }
 
 static ANGLESTATE_ALWAYS_INLINE void anglestate_circle_form_body(const anglestate_real landmarks[6],

@@ -7,6 +7,9 @@
  *   basis_bearing_update_0: 234 -> 70
  *   basis_bearing_update_1: 222 -> 67
  *   basis_bearing_update_2: 210 -> 64
+ *   largest_entry: 10 -> 10
+ *   covariance_symmetry: 38 -> 29
+ *   covariance_pivots: 63 -> 29
  *   circle_form: 56 -> 26
  *   circle_clearance: 116 -> 52
  *   triplet_circle_ratio: 318 -> 60
@@ -120,6 +123,34 @@ void anglestate_basis_bearing_update_2_kernel(const anglestate_real state[3],
                                               anglestate_real nis[1],
                                               anglestate_real state_next[3],
                                               anglestate_real covariance_next[9]);
+
+/* max |m_ij| of a 3×3 (its scale).
+ *   in  matrix[9]: a 3×3 matrix, row-major (every entry read)
+ *   out scale[1]: max |m_ij|
+ * Unchecked: no test of finiteness or singularity. Operations: 10 -> 10. */
+void anglestate_largest_entry_kernel(const anglestate_real matrix[9], anglestate_real scale[1]);
+
+/* A covariance handed in: its scale max |m_ij|, its asymmetry max |m_ij − m_ji| and ½(m + mᵀ).
+ *   in  matrix[9]: a 3×3 matrix, row-major (every entry read)
+ *   out scale[1]: max |m_ij|
+ *   out asymmetry[1]: max |m_ij − m_ji|
+ *   out symmetrized[9]: row-major ½(m + mᵀ)
+ * Unchecked: no test of finiteness or singularity. Operations: 38 -> 29. */
+void anglestate_covariance_symmetry_kernel(const anglestate_real matrix[9],
+                                           anglestate_real scale[1],
+                                           anglestate_real asymmetry[1],
+                                           anglestate_real symmetrized[9]);
+
+/* The L D Lᵀ pivots of c / scale + tolerance·I: all positive when c is positive semidefinite to the tolerance.
+ *   in  covariance[9]: symmetric covariance P (row-major; its upper triangle is read)
+ *   in  scale[1]: max |c_ij| of the covariance, > 0
+ *   in  tolerance[1]: the relative tolerance of the test
+ *   out pivots[3]: d0, d1, d2
+ * Unchecked: no test of finiteness or singularity. Operations: 63 -> 29. */
+void anglestate_covariance_pivots_kernel(const anglestate_real covariance[9],
+                                         const anglestate_real scale[1],
+                                         const anglestate_real tolerance[1],
+                                         anglestate_real pivots[3]);
 
 /* The circle form (x₁, y₁, α, β, γ) of three landmarks: g(p) = 0 on the circle through them.
  *   in  landmarks[6]: landmark positions x1, y1, x2, y2, x3, y3 (m)

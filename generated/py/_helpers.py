@@ -230,12 +230,20 @@ def _ceil_float(a):
     return float(math.ceil(a))
 
 
-def _max_float(a, b):
-    return float(np.maximum(a, b)) if a != a or b != b else max(a, b)  # NaN propagates, as np.maximum
+def _max_float(*values):
+    """The largest of floats, NaN when one is NaN (as np.maximum of them)."""
+    for value in values:
+        if value != value:
+            return value
+    return max(values)
 
 
-def _min_float(a, b):
-    return float(np.minimum(a, b)) if a != a or b != b else min(a, b)
+def _min_float(*values):
+    """The smallest of floats, NaN when one is NaN (as np.minimum of them)."""
+    for value in values:
+        if value != value:
+            return value
+    return min(values)
 
 
 def _sinc_float(x):

@@ -36,6 +36,9 @@ from .ekf_steps_scalar import basis_bearing_update_2 as _basis_bearing_update_2
 from .ekf_steps_scalar import bearing_update as _bearing_update
 from .ekf_steps_scalar import circle_clearance as _circle_clearance
 from .ekf_steps_scalar import circle_form as _circle_form
+from .ekf_steps_scalar import covariance_pivots as _covariance_pivots
+from .ekf_steps_scalar import covariance_symmetry as _covariance_symmetry
+from .ekf_steps_scalar import largest_entry as _largest_entry
 from .ekf_steps_scalar import propagated_covariance as _propagated_covariance
 from .ekf_steps_scalar import transformed_covariance as _transformed_covariance
 from .ekf_steps_scalar import triplet_circle_ratio as _triplet_circle_ratio
@@ -73,54 +76,6 @@ OK = 0
 POSE_MODE = 1
 REAL_MAX = 1.7976931348623157e+308
 
-EXPORTS = {
-    "init_with_margins": (
-        (('ekf', 'state', None), ('count', 'int', None), ('landmarks', 'reals', None), ('pose', 'reals', 3),
-            ('pose_covariance', 'reals', 9), ('bearing_sigma', 'real', None), ('gate_threshold', 'real', None),
-            ('epsilon', 'real', None), ('mount', 'optional', 3), ('margin_enter', 'real', None), ('margin_leave',
-            'real', None)),
-        (('result', 'int', None),),
-    ),
-    "init": (
-        (('ekf', 'state', None), ('count', 'int', None), ('landmarks', 'reals', None), ('pose', 'reals', 3),
-            ('pose_covariance', 'reals', 9), ('bearing_sigma', 'real', None), ('gate_threshold', 'real', None),
-            ('epsilon', 'real', None), ('mount', 'optional', 3)),
-        (('result', 'int', None),),
-    ),
-    "set_circle_margin": (
-        (('ekf', 'state', None), ('enter', 'real', None), ('leave', 'real', None)),
-        (('result', 'int', None),),
-    ),
-    "predict": (
-        (('ekf', 'state', None), ('delta', 'reals', 3), ('delta_covariance', 'reals', 9)),
-        (('result', 'int', None),),
-    ),
-    "update": (
-        (('ekf', 'state', None), ('landmark', 'int', None), ('bearing', 'real', None)),
-        (('status', 'int', None), ('accepted', 'int', None)),
-    ),
-    "update_sigma": (
-        (('ekf', 'state', None), ('landmark', 'int', None), ('bearing', 'real', None), ('sigma', 'real', None)),
-        (('status', 'int', None), ('accepted', 'int', None)),
-    ),
-    "update_variance": (
-        (('ekf', 'state', None), ('landmark', 'int', None), ('bearing', 'real', None), ('variance', 'real', None)),
-        (('status', 'int', None), ('accepted', 'int', None)),
-    ),
-    "pose": (
-        (('ekf', 'state', None),),
-        (('status', 'int', None), ('pose', 'reals', 3), ('pose_covariance', 'reals', 9)),
-    ),
-    "state": (
-        (('ekf', 'state', None),),
-        (('status', 'int', None), ('mode', 'int', None), ('basis', 'ints', 3), ('bearings', 'reals', 3), ('covariance',
-            'reals', 9), ('switches', 'int', None), ('last_nis', 'real', None)),
-    ),
-}
-"""Each entry point's parameters and results as (name, kind, size): kind "state" (the
-struct), "int", "real", "reals" (an array of ``size``; None: any length), "optional" (an
-array of ``size`` or None), "ints" (an int array); the C binding (runtime/cprogram.py)
-calls the C build with the same arguments and results as the Python functions below."""
 
 
 class AngularEkf:
@@ -184,60 +139,30 @@ class AngularEkf:
         return other
 
 
-def pivots_positive(m, scale):
-    """The L D Lᵀ pivots of m / scale + COVARIANCE_TOLERANCE·I are all positive (m symmetric, scale > 0)."""
-    tolerance = COVARIANCE_TOLERANCE
-    a01 = _div(m[1], scale)
-    a02 = _div(m[2], scale)
-    d0 = _div(m[0], scale) + tolerance
-    if not d0 > 0.0:
-        return 0
-    l10 = _div(a01, d0)
-    l20 = _div(a02, d0)
-    d1 = _div(m[4], scale) + tolerance - l10 * a01
-    if not d1 > 0.0:
-        return 0
-    l21 = _div(_div(m[5], scale) - l20 * a01, d1)
-    return _div(m[8], scale) + tolerance - l20 * a02 - l21 * l21 * d1 > 0.0
-
-
-def largest_magnitude(m):
-    """max |m_ij|."""
-    scale = 0.0
-    for i in range(9):
-        scale = _fmax(scale, abs(m[i]))
-    return scale
-
-
 def still_psd(m):
     """A step's covariance (finite, symmetric) is positive semidefinite beyond rounding; the zero matrix is."""
-    scale = largest_magnitude(m)
+    scale, = _largest_entry(m)
     if scale == 0.0:
         return 1
-    return pivots_positive(m, scale)
+    pivots, = _covariance_pivots(m, (scale,), (COVARIANCE_TOLERANCE,))
+    return pivots[0] > 0.0 and pivots[1] > 0.0 and pivots[2] > 0.0
 
 
 def checked_covariance(m):
     """An input covariance: ERR_NONFINITE unless finite, ERR_COVARIANCE unless symmetric
     (max |m_ij − m_ji| <= COVARIANCE_TOLERANCE·max|m_ij|) and positive semidefinite;
     the symmetrized matrix ½(m + mᵀ), which the filter uses."""
-    out = [0.0] * 9
     if not _all_finite(m):
-        return ERR_NONFINITE, tuple(out)
-    scale = 0.0
-    asymmetry = 0.0
-    for i in range(3):
-        for j in range(3):
-            scale = _fmax(scale, abs(m[3 * i + j]))
-            asymmetry = _fmax(asymmetry, abs(m[3 * i + j] - m[3 * j + i]))
-            out[3 * i + j] = 0.5 * (m[3 * i + j] + m[3 * j + i])
+        return ERR_NONFINITE, m
+    scale, asymmetry, symmetrized = _covariance_symmetry(m)
     if scale == 0.0:
-        return OK, tuple(out)
+        return OK, symmetrized
     if not asymmetry <= COVARIANCE_TOLERANCE * scale:
-        return ERR_COVARIANCE, tuple(out)
-    if not pivots_positive(out, scale):
-        return ERR_COVARIANCE, tuple(out)
-    return OK, tuple(out)
+        return ERR_COVARIANCE, symmetrized
+    pivots, = _covariance_pivots(symmetrized, (scale,), (COVARIANCE_TOLERANCE,))
+    if not (pivots[0] > 0.0 and pivots[1] > 0.0 and pivots[2] > 0.0):
+        return ERR_COVARIANCE, symmetrized
+    return OK, symmetrized
 
 
 def variance_of(sigma):

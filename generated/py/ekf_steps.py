@@ -7,6 +7,9 @@
 #   basis_bearing_update_0: 234 -> 70
 #   basis_bearing_update_1: 222 -> 67
 #   basis_bearing_update_2: 210 -> 64
+#   largest_entry: 10 -> 10
+#   covariance_symmetry: 38 -> 29
+#   covariance_pivots: 63 -> 29
 #   circle_form: 56 -> 26
 #   circle_clearance: 116 -> 52
 #   triplet_circle_ratio: 318 -> 60
@@ -28,6 +31,9 @@ OPS = {
     "basis_bearing_update_0": (234, 70),
     "basis_bearing_update_1": (222, 67),
     "basis_bearing_update_2": (210, 64),
+    "largest_entry": (10, 10),
+    "covariance_symmetry": (38, 29),
+    "covariance_pivots": (63, 29),
     "circle_form": (56, 26),
     "circle_clearance": (116, 52),
     "triplet_circle_ratio": (318, 60),
@@ -413,6 +419,102 @@ def basis_bearing_update_2(state, covariance, innovation, noise, out=None):
         _stack([covariance_2*t2 + state_0, covariance_5*t2 + state_1, innovation_0*t3 + state_2], batch, (3,), out[2]),
         _stack([covariance_0 + t4*t5 - t1*t4 - t6*t7, t10, t12, t10, covariance_4 + t13*t5 - t1*t13 - t14*t9, t15, t12,
             t15, (covariance_8*covariance_8)*t5 + covariance_8*(t11*t11)], batch, (3, 3), out[3]),
+    )
+
+
+def largest_entry(matrix, out=None):
+    """max |m_ij| of a 3×3 (its scale).
+
+    matrix: (..., 9) a 3×3 matrix, row-major (every entry read)
+    Returns scale:
+    scale: (...) max |m_ij|
+    out: optional tuple of 1 C-contiguous float64 arrays of those shapes, written
+    in place and returned (no allocation of the results).
+    """
+    batch = np.broadcast_shapes(matrix.shape[:-1])
+    matrix_0 = matrix[..., 0]
+    matrix_1 = matrix[..., 1]
+    matrix_2 = matrix[..., 2]
+    matrix_3 = matrix[..., 3]
+    matrix_4 = matrix[..., 4]
+    matrix_5 = matrix[..., 5]
+    matrix_6 = matrix[..., 6]
+    matrix_7 = matrix[..., 7]
+    matrix_8 = matrix[..., 8]
+    if out is None:
+        out = (None,) * 1
+    return (
+        _stack([np.maximum(np.maximum(np.maximum(np.maximum(np.maximum(np.maximum(np.maximum(np.maximum(np.abs(matrix_0),
+            np.abs(matrix_1)), np.abs(matrix_2)), np.abs(matrix_3)), np.abs(matrix_4)), np.abs(matrix_5)),
+            np.abs(matrix_6)), np.abs(matrix_7)), np.abs(matrix_8))], batch, (), out[0]),
+    )
+
+
+def covariance_symmetry(matrix, out=None):
+    """A covariance handed in: its scale max |m_ij|, its asymmetry max |m_ij − m_ji| and ½(m + mᵀ).
+
+    matrix: (..., 9) a 3×3 matrix, row-major (every entry read)
+    Returns scale, asymmetry, symmetrized:
+    scale: (...) max |m_ij|
+    asymmetry: (...) max |m_ij − m_ji|
+    symmetrized: (..., 3, 3) row-major ½(m + mᵀ)
+    out: optional tuple of 3 C-contiguous float64 arrays of those shapes, written
+    in place and returned (no allocation of the results).
+    """
+    batch = np.broadcast_shapes(matrix.shape[:-1])
+    matrix_0 = matrix[..., 0]
+    matrix_1 = matrix[..., 1]
+    matrix_2 = matrix[..., 2]
+    matrix_3 = matrix[..., 3]
+    matrix_4 = matrix[..., 4]
+    matrix_5 = matrix[..., 5]
+    matrix_6 = matrix[..., 6]
+    matrix_7 = matrix[..., 7]
+    matrix_8 = matrix[..., 8]
+    t0 = (0.5)*matrix_1 + (0.5)*matrix_3
+    t1 = (0.5)*matrix_2 + (0.5)*matrix_6
+    t2 = (0.5)*matrix_5 + (0.5)*matrix_7
+    if out is None:
+        out = (None,) * 3
+    return (
+        _stack([np.maximum(np.maximum(np.maximum(np.maximum(np.maximum(np.maximum(np.maximum(np.maximum(np.abs(matrix_0),
+            np.abs(matrix_1)), np.abs(matrix_2)), np.abs(matrix_3)), np.abs(matrix_4)), np.abs(matrix_5)),
+            np.abs(matrix_6)), np.abs(matrix_7)), np.abs(matrix_8))], batch, (), out[0]),
+        _stack([np.maximum(np.maximum(np.abs(matrix_1 - matrix_3), np.abs(matrix_2 - matrix_6)), np.abs(matrix_5 -
+            matrix_7))], batch, (), out[1]),
+        _stack([matrix_0, t0, t1, t0, matrix_4, t2, t1, t2, matrix_8], batch, (3, 3), out[2]),
+    )
+
+
+def covariance_pivots(covariance, scale, tolerance, out=None):
+    """The L D Lᵀ pivots of c / scale + tolerance·I: all positive when c is positive semidefinite to the tolerance.
+
+    covariance: (..., 9) symmetric covariance P (row-major; its upper triangle is read)
+    scale: (..., 1) max |c_ij| of the covariance, > 0
+    tolerance: (..., 1) the relative tolerance of the test
+    Returns pivots:
+    pivots: (..., 3) d0, d1, d2
+    out: optional tuple of 1 C-contiguous float64 arrays of those shapes, written
+    in place and returned (no allocation of the results).
+    """
+    batch = np.broadcast_shapes(covariance.shape[:-1], scale.shape[:-1], tolerance.shape[:-1])
+    covariance_0 = covariance[..., 0]
+    covariance_1 = covariance[..., 1]
+    covariance_2 = covariance[..., 2]
+    covariance_4 = covariance[..., 4]
+    covariance_5 = covariance[..., 5]
+    covariance_8 = covariance[..., 8]
+    scale_0 = scale[..., 0]
+    tolerance_0 = tolerance[..., 0]
+    t0 = (1.0/(scale_0))
+    t1 = covariance_0*t0 + tolerance_0
+    t2 = 1.0/((scale_0*scale_0)*t1)
+    t3 = covariance_4*t0 + tolerance_0 - (covariance_1*covariance_1)*t2
+    if out is None:
+        out = (None,) * 1
+    return (
+        _stack([t1, t3, covariance_8*t0 + tolerance_0 - (covariance_2*covariance_2)*t2 - ((covariance_5*t0 -
+            covariance_1*covariance_2*t2)*(covariance_5*t0 - covariance_1*covariance_2*t2))/t3], batch, (3,), out[0]),
     )
 
 

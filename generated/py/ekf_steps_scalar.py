@@ -7,6 +7,9 @@
 #   basis_bearing_update_0: 234 -> 70
 #   basis_bearing_update_1: 222 -> 67
 #   basis_bearing_update_2: 210 -> 64
+#   largest_entry: 10 -> 10
+#   covariance_symmetry: 38 -> 29
+#   covariance_pivots: 63 -> 29
 #   circle_form: 56 -> 26
 #   circle_clearance: 116 -> 52
 #   triplet_circle_ratio: 318 -> 60
@@ -24,7 +27,7 @@ returns. No input checking here.
 import math  # noqa: F401 (not every module calls it)
 
 from . import ekf_steps as _numpy
-from ._helpers import _scalar_fallback
+from ._helpers import _scalar_fallback, _max_float
 
 
 def propagated_covariance(state_jacobian, covariance, noise_jacobian, noise_covariance):
@@ -352,6 +355,74 @@ def basis_bearing_update_2(state, covariance, innovation, noise):
     except (ZeroDivisionError, ValueError, OverflowError):
         return _scalar_fallback(_numpy.basis_bearing_update_2, (state, covariance, innovation, noise,), [(), (), (3,),
             (3, 3)])
+
+
+def largest_entry(matrix):
+    """largest_entry of one set of inputs, in floats (the NumPy kernel's docs)."""
+    try:
+        matrix_0 = matrix[0]
+        matrix_1 = matrix[1]
+        matrix_2 = matrix[2]
+        matrix_3 = matrix[3]
+        matrix_4 = matrix[4]
+        matrix_5 = matrix[5]
+        matrix_6 = matrix[6]
+        matrix_7 = matrix[7]
+        matrix_8 = matrix[8]
+        return (
+            _max_float(abs(matrix_0), abs(matrix_1), abs(matrix_2), abs(matrix_3), abs(matrix_4), abs(matrix_5),
+                abs(matrix_6), abs(matrix_7), abs(matrix_8)),
+        )
+    except (ZeroDivisionError, ValueError, OverflowError):
+        return _scalar_fallback(_numpy.largest_entry, (matrix,), [()])
+
+
+def covariance_symmetry(matrix):
+    """covariance_symmetry of one set of inputs, in floats (the NumPy kernel's docs)."""
+    try:
+        matrix_0 = matrix[0]
+        matrix_1 = matrix[1]
+        matrix_2 = matrix[2]
+        matrix_3 = matrix[3]
+        matrix_4 = matrix[4]
+        matrix_5 = matrix[5]
+        matrix_6 = matrix[6]
+        matrix_7 = matrix[7]
+        matrix_8 = matrix[8]
+        t0 = (0.5)*matrix_1 + (0.5)*matrix_3
+        t1 = (0.5)*matrix_2 + (0.5)*matrix_6
+        t2 = (0.5)*matrix_5 + (0.5)*matrix_7
+        return (
+            _max_float(abs(matrix_0), abs(matrix_1), abs(matrix_2), abs(matrix_3), abs(matrix_4), abs(matrix_5),
+                abs(matrix_6), abs(matrix_7), abs(matrix_8)),
+            _max_float(abs(matrix_1 - matrix_3), abs(matrix_2 - matrix_6), abs(matrix_5 - matrix_7)),
+            (matrix_0, t0, t1, t0, matrix_4, t2, t1, t2, matrix_8),
+        )
+    except (ZeroDivisionError, ValueError, OverflowError):
+        return _scalar_fallback(_numpy.covariance_symmetry, (matrix,), [(), (), (3, 3)])
+
+
+def covariance_pivots(covariance, scale, tolerance):
+    """covariance_pivots of one set of inputs, in floats (the NumPy kernel's docs)."""
+    try:
+        covariance_0 = covariance[0]
+        covariance_1 = covariance[1]
+        covariance_2 = covariance[2]
+        covariance_4 = covariance[4]
+        covariance_5 = covariance[5]
+        covariance_8 = covariance[8]
+        scale_0 = scale[0]
+        tolerance_0 = tolerance[0]
+        t0 = (1.0/(scale_0))
+        t1 = covariance_0*t0 + tolerance_0
+        t2 = 1.0/((scale_0*scale_0)*t1)
+        t3 = covariance_4*t0 + tolerance_0 - (covariance_1*covariance_1)*t2
+        return (
+            (t1, t3, covariance_8*t0 + tolerance_0 - (covariance_2*covariance_2)*t2 - ((covariance_5*t0 -
+                covariance_1*covariance_2*t2)*(covariance_5*t0 - covariance_1*covariance_2*t2))/t3),
+        )
+    except (ZeroDivisionError, ValueError, OverflowError):
+        return _scalar_fallback(_numpy.covariance_pivots, (covariance, scale, tolerance,), [(3,)])
 
 
 def circle_form(landmarks):

@@ -545,6 +545,50 @@ FUNCTIONS = {
         ),
         casadi=False,
     ),
+    "largest_entry": Function(
+        name="largest_entry",
+        module="ekf_steps",
+        inputs=(Argument("matrix", (3, 3)), ),
+        outputs=(
+            Argument("scale", (), ()),
+        ),
+        backends=('c', 'scalar', 'py'),
+        in_place=None,
+        checked=None,
+        derivatives=(
+        ),
+        casadi=False,
+    ),
+    "covariance_symmetry": Function(
+        name="covariance_symmetry",
+        module="ekf_steps",
+        inputs=(Argument("matrix", (3, 3)), ),
+        outputs=(
+            Argument("scale", (), ()),
+            Argument("asymmetry", (), ()),
+            Argument("symmetrized", (3, 3), ()),
+        ),
+        backends=('c', 'scalar', 'py'),
+        in_place=None,
+        checked=None,
+        derivatives=(
+        ),
+        casadi=False,
+    ),
+    "covariance_pivots": Function(
+        name="covariance_pivots",
+        module="ekf_steps",
+        inputs=(Argument("covariance", (3, 3)), Argument("scale", (1,)), Argument("tolerance", (1,)), ),
+        outputs=(
+            Argument("pivots", (3,), ()),
+        ),
+        backends=('c', 'scalar', 'py'),
+        in_place=None,
+        checked=None,
+        derivatives=(
+        ),
+        casadi=False,
+    ),
     "circle_form": Function(
         name="circle_form",
         module="ekf_steps",
