@@ -16,7 +16,7 @@ import jinja2
 import sympy as sp
 
 from . import in_place
-from . import program as programs
+from . import program as programs  # the templates' filters of the filter programs
 from .files import stale_diff, write_files  # noqa: F401  (they moved to files.py, which needs no sympy)
 from .functions import SinCos, WrapAngle
 from .printers import CExpressionPrinter, NumpyExpressionPrinter, ScalarExpressionPrinter
@@ -619,6 +619,14 @@ def _environment():
     return environment
 
 
+def template_environment(constants=None):
+    """The templates' environment with ``constants`` ({name: value}) and the banner's names."""
+    environment = _environment()
+    environment.globals.update(constants or {})
+    environment.globals.update(source=BANNER_SOURCE, regenerate=REGENERATE)
+    return environment
+
+
 def render_module(module, environment):
     """{relative path: text} for one module, every backend its specs are printed for."""
     cse_results = {spec.name: eliminate_common_subexpressions(spec) for spec in module.specs}
@@ -658,8 +666,7 @@ def generate_files(modules, static_templates, constants=None, render=render_modu
     hand-written helpers in a static template, say). ``render(modules, environment)``
     returns the {path: text} of each module: render_modules, or derive/generate.py's
     cached and parallel equivalent."""
-    environment = _environment()
-    environment.globals.update(constants or {})
+    environment = template_environment(constants)
     files = {}
     for rendered in render(modules, environment):
         files.update(rendered)
@@ -667,6 +674,4 @@ def generate_files(modules, static_templates, constants=None, render=render_modu
         files[path] = environment.get_template(template).render(
             modules=modules, template=template, source=BANNER_SOURCE, regenerate=REGENERATE
         )
-    environment.globals.update(source=BANNER_SOURCE, regenerate=REGENERATE)
-    files.update(programs.render(modules, environment))
     return dict(sorted(files.items()))

@@ -10,7 +10,17 @@ import sympy as sp
 from . import angular_state, differential_drive, ekf_steps, in_place, omniwheel, pose_ekf, program, trigonometry
 from . import mount as mounting
 from . import triangulation as tri
-from .codegen import Argument, Checked, Derivative, Module, Spec, generate_files, intermediate_symbols, output
+from .codegen import (
+    Argument,
+    Checked,
+    Derivative,
+    Module,
+    Spec,
+    generate_files,
+    intermediate_symbols,
+    output,
+    template_environment,
+)
 from .functions import Fabs, WrapAngle
 
 BEARINGS = Argument("bearings", (3,), "bearings θ1, θ2, θ3 to landmarks 1..3 in the robot frame (rad)")
@@ -542,32 +552,48 @@ def _matrix(argument):
     return sp.Matrix(3, 3, argument.symbols())
 
 
+class _Stages:
+    """``stage(prefix, matrix)`` for ekf_steps: the matrix's entries as intermediate symbols
+    ``prefix_i``, their definitions collected for the Spec (a stage of zeros and ones, as
+    with h = e_k, stays an expression: nothing to name)."""
+
+    def __init__(self):
+        self.definitions = ()
+
+    def __call__(self, prefix, matrix):
+        named = sp.Matrix(matrix)
+        for k, entry in enumerate(matrix):
+            if not entry.is_number:  # a 0 or a 1 stays a number: the products of e_k lose their terms
+                named[k] = sp.Symbol(f"{prefix}_{k}", real=True)
+                self.definitions += ((named[k], entry),)
+        return named
+
+
 def compute_propagated_covariance():
     f, g = _matrix(STATE_JACOBIAN), _matrix(NOISE_JACOBIAN)
     p, sigma = _symmetric(COVARIANCE), _symmetric(NOISE_COVARIANCE)
+    stages = _Stages()
+    covariance = ekf_steps.propagated_covariance(f, p, g, sigma, stages)
     return Spec(
         "propagated_covariance",
         "The prediction's covariance F P Fᵀ + G Σ Gᵀ, exactly symmetric.",
         (STATE_JACOBIAN, COVARIANCE, NOISE_JACOBIAN, NOISE_COVARIANCE),
-        (
-            output(
-                "covariance_next",
-                (3, 3),
-                "row-major F P Fᵀ + G Σ Gᵀ",
-                ekf_steps.propagated_covariance(f, p, g, sigma),
-            ),
-        ),
+        (output("covariance_next", (3, 3), "row-major F P Fᵀ + G Σ Gᵀ", covariance),),
+        stages.definitions,
         backends=("c", "scalar", "py"),
     )
 
 
 def compute_transformed_covariance():
     a, c = _matrix(CHANGE_JACOBIAN), _symmetric(COVARIANCE)
+    stages = _Stages()
+    covariance = ekf_steps.transformed_covariance(a, c, stages)
     return Spec(
         "transformed_covariance",
         "A covariance through a change of variables, A C Aᵀ, exactly symmetric.",
         (CHANGE_JACOBIAN, COVARIANCE),
-        (output("covariance_next", (3, 3), "row-major A C Aᵀ", ekf_steps.transformed_covariance(a, c)),),
+        (output("covariance_next", (3, 3), "row-major A C Aᵀ", covariance),),
+        stages.definitions,
         backends=("c", "scalar", "py"),
     )
 
@@ -585,12 +611,14 @@ def _update_outputs(values):
 
 def compute_bearing_update():
     state, p, h = STATE.symbols(), _symmetric(COVARIANCE), MEASUREMENT_ROW.symbols()
-    values = ekf_steps.bearing_update(state, p, h, INNOVATION.symbols()[0], NOISE.symbols()[0])
+    stages = _Stages()
+    values = ekf_steps.bearing_update(state, p, h, INNOVATION.symbols()[0], NOISE.symbols()[0], stages)
     return Spec(
         "bearing_update",
         "A scalar bearing measurement with Jacobian row h: S, ν²/S, the moved state and the Joseph-form covariance.",
         (STATE, COVARIANCE, MEASUREMENT_ROW, INNOVATION, NOISE),
         _update_outputs(values),
+        stages.definitions,
         backends=("c", "scalar", "py"),
     )
 
@@ -598,12 +626,14 @@ def compute_bearing_update():
 def compute_basis_bearing_update(k):
     state, p = STATE.symbols(), _symmetric(COVARIANCE)
     row = [1 if j == k else 0 for j in range(3)]
-    values = ekf_steps.bearing_update(state, p, row, INNOVATION.symbols()[0], NOISE.symbols()[0])
+    stages = _Stages()
+    values = ekf_steps.bearing_update(state, p, row, INNOVATION.symbols()[0], NOISE.symbols()[0], stages)
     return Spec(
         f"basis_bearing_update_{k}",
         f"bearing_update with h = e_{k}: the linear measurement z = θ_{k} of the angular state's basis bearing {k}.",
         (STATE, COVARIANCE, INNOVATION, NOISE),
         _update_outputs(values),
+        stages.definitions,
         backends=("c", "scalar", "py"),
     )
 
@@ -614,17 +644,21 @@ TOLERANCE = Argument("tolerance", (1,), "the relative tolerance of the test")
 
 
 def compute_largest_entry():
+    stages = _Stages()
+    scale = ekf_steps.largest_entry(MATRIX.symbols(), stages)
     return Spec(
         "largest_entry",
         "max |m_ij| of a 3×3 (its scale).",
         (MATRIX,),
-        (output("scale", (), "max |m_ij|", ekf_steps.largest_entry(MATRIX.symbols())),),
+        (output("scale", (), "max |m_ij|", scale),),
+        stages.definitions,
         backends=("c", "scalar", "py"),
     )
 
 
 def compute_covariance_symmetry():
-    scale, asymmetry, symmetrized = ekf_steps.symmetry(_matrix(MATRIX))
+    stages = _Stages()
+    scale, asymmetry, symmetrized = ekf_steps.symmetry(_matrix(MATRIX), stages)
     return Spec(
         "covariance_symmetry",
         "A covariance handed in: its scale max |m_ij|, its asymmetry max |m_ij − m_ji| and ½(m + mᵀ).",
@@ -634,6 +668,7 @@ def compute_covariance_symmetry():
             output("asymmetry", (), "max |m_ij − m_ji|", asymmetry),
             output("symmetrized", (3, 3), "row-major ½(m + mᵀ)", symmetrized),
         ),
+        stages.definitions,
         backends=("c", "scalar", "py"),
     )
 
@@ -715,6 +750,7 @@ def modules():
             "pose_ekf",
             "Pose-state EKF motion and bearing measurement models.",
             (compute_pose_compose(), compute_bearing_to_landmark()),
+            exact_atan2=True,
         ),
         Module(
             "omniwheel",
@@ -735,11 +771,11 @@ def modules():
             "mount",
             "The laser's mount on the robot: sensor and robot poses, sensor odometry, the mounted bearing.",
             (compute_sensor_pose(), compute_robot_pose(), compute_sensor_displacement(), compute_mounted_bearing()),
+            exact_atan2=True,
         ),
         Module(
             "ekf_steps",
-            "The filters' linear-algebra steps: covariance propagation and transformation, the scalar bearing "
-            "update in Joseph form, the circle clearance.",
+            "The filters' steps: covariance propagation and checks, the bearing update (Joseph form), the circle.",
             (
                 compute_propagated_covariance(),
                 compute_transformed_covariance(),
@@ -777,7 +813,17 @@ def constants():
     }
 
 
+def render_programs(directory=program.PROGRAMS_DIR):
+    """{path: text} of the filter programs alone, read from ``directory`` (a test prints a
+    changed copy of derive/programs/ to show every backend follows it)."""
+    return program.render(modules(), template_environment(constants()), directory)  # the same as generate's
+
+
 def generate(**options):
-    """{path relative to generated/: text} for everything anglestate generates; ``options``
-    go to generate_files (``render``: derive/generate.py's cached, parallel rendering)."""
-    return generate_files(modules(), STATIC_TEMPLATES, constants(), **options)
+    """{path relative to generated/: text} for everything anglestate generates, the filter
+    programs included; ``options`` go to generate_files (``render``: derive/generate.py's
+    cached, parallel rendering)."""
+    every = modules()
+    files = generate_files(every, STATIC_TEMPLATES, constants(), **options)
+    files.update(program.render(every, template_environment(constants())))
+    return dict(sorted(files.items()))

@@ -42,39 +42,55 @@ def mirrored(matrix):
     return m
 
 
-def propagated_covariance(f, p, g, sigma):
-    """F P Fᵀ + G Σ Gᵀ (P, Σ symmetric), upper triangle mirrored."""
-    return mirrored(f * p * f.T + g * sigma * g.T)
+def _unstaged(prefix, matrix):
+    return matrix
 
 
-def transformed_covariance(a, c):
-    """A C Aᵀ (C symmetric), upper triangle mirrored."""
-    return mirrored(a * c * a.T)
+def propagated_covariance(f, p, g, sigma, stage=_unstaged):
+    """F P Fᵀ + G Σ Gᵀ (P, Σ symmetric), upper triangle mirrored, in the stages F P, G Σ,
+    (F P) Fᵀ, (G Σ) Gᵀ and their sum (``stage(prefix, matrix)`` names a stage's entries:
+    derivation.py's intermediate symbols, which keep the generated code to this order)."""
+    fpf = stage("fpf", mirrored(stage("fp", f * p) * f.T))
+    gsg = stage("gsg", mirrored(stage("gs", g * sigma) * g.T))
+    return mirrored(fpf + gsg)
 
 
-def bearing_update(state, p, h, innovation, noise):
-    """(S, ν²/S, x + K ν, Joseph P') of a scalar bearing measurement with row h."""
+def transformed_covariance(a, c, stage=_unstaged):
+    """A C Aᵀ (C symmetric), upper triangle mirrored, in the stages A C and (A C) Aᵀ."""
+    return mirrored(stage("ac", a * c) * a.T)
+
+
+def bearing_update(state, p, h, innovation, noise, stage=_unstaged):
+    """(S, ν²/S, x + K ν, Joseph P') of a scalar bearing measurement with row h, in the
+    stages P h, S = hᵀ (P h) + R, K = (P h)/S, A = I − K hᵀ, M = A P, then M Aᵀ + R K Kᵀ: the
+    product of A is formed before it meets P, as the Joseph form must be evaluated (an
+    expanded form cancels where P is nearly singular and h large)."""
     h = sp.Matrix(h)
-    ph = p * h
-    variance = (h.T * ph)[0, 0] + noise
-    gain = ph / variance
-    a = sp.eye(3) - gain * h.T
-    covariance = mirrored(a * p * a.T + noise * gain * gain.T)
+    ph = stage("ph", p * h)
+    variance = stage("variance", sp.Matrix([(h.T * ph)[0, 0] + noise]))[0, 0]
+    gain = stage("gain", ph / variance)
+    a = stage("a", sp.eye(3) - gain * h.T)
+    m = stage("m", a * p)
+    covariance = mirrored(m * a.T + noise * gain * gain.T)
     return variance, innovation * innovation / variance, sp.Matrix(state) + gain * innovation, covariance
 
 
-def largest_entry(entries):
-    """max |m_ij| over the given entries."""
-    return sp.Max(*[Fabs(e) for e in entries])
+def largest_entry(entries, stage=_unstaged):
+    """max |m_ij| over the given entries, three at a time (the maxima of each three a stage)."""
+    triples = [entries[k : k + 3] for k in range(0, len(entries), 3)]
+    if len(triples) == 1:
+        return sp.Max(*[Fabs(e) for e in entries])
+    parts = stage("largest", sp.Matrix([sp.Max(*[Fabs(e) for e in triple]) for triple in triples]))
+    return sp.Max(*parts)
 
 
-def symmetry(m):
+def symmetry(m, stage=_unstaged):
     """(max |m_ij|, max |m_ij − m_ji|, ½(m + mᵀ)) of a full 3×3."""
     pairs = [(i, j) for i, j in UPPER if i != j]
     symmetrized = sp.zeros(3, 3)
     for i, j in UPPER:
         symmetrized[i, j] = symmetrized[j, i] = m[i, j] if i == j else sp.Rational(1, 2) * (m[i, j] + m[j, i])
-    return largest_entry(list(m)), largest_entry([m[i, j] - m[j, i] for i, j in pairs]), symmetrized
+    return largest_entry(list(m), stage), largest_entry([m[i, j] - m[j, i] for i, j in pairs]), symmetrized
 
 
 def ldl_pivots(c, scale, tolerance):

@@ -308,8 +308,8 @@ def _results(node, path, structs):
     return [("result", _annotation(node, path, structs))]
 
 
-def _parse_module(name, structs, functions, comments, path=None):
-    path = path or PROGRAMS_DIR / f"{name}.py"
+def _parse_module(name, structs, functions, comments, directory):
+    path = Path(directory) / f"{name}.py"
     text = path.read_text(encoding="utf-8")
     tree = ast.parse(text, str(path))
     comments.update({(name, line): c for line, c in _comments(text).items()})
@@ -348,13 +348,14 @@ def _parse_module(name, structs, functions, comments, path=None):
     return doc, prefix, uses, path
 
 
-def load(name, kernels, path=None):
-    """The Program of derive/programs/<name>.py, type-checked (ProgramError otherwise)."""
+def load(name, kernels, directory=PROGRAMS_DIR):
+    """The Program of <directory>/<name>.py (derive/programs/ by default), type-checked
+    (ProgramError otherwise)."""
     structs, functions, comments = {}, {}, {}
-    doc, prefix, uses, path = _parse_module(name, structs, functions, comments, path)
+    doc, prefix, uses, path = _parse_module(name, structs, functions, comments, directory)
     own = [n for n, f in functions.items() if f.module == name]
     for used in uses:
-        _parse_module(used, structs, functions, comments)
+        _parse_module(used, structs, functions, comments, directory)
     program = Program(name, path, doc, prefix, structs, functions, own, uses, comments, kernels)
     for function in program.ordered_functions():
         _Checker(program, function).check()
@@ -369,7 +370,7 @@ class _Checker:
 
     def __init__(self, program, function):
         self.program, self.function = program, function
-        self.path = PROGRAMS_DIR / f"{function.module}.py"
+        self.path = program.path.parent / f"{function.module}.py"
         self.params = dict(function.params)
 
     def error(self, node, message):
@@ -1498,6 +1499,14 @@ def py_string(text, indent, width=120):
     return "(\n" + "\n".join(inner + p for p in parts) + "\n" + indent + ")"
 
 
+def py_def(head, parameters, indent="", width=120):
+    """``def name(parameters):`` at ``indent``, one parameter a line when too long."""
+    one = f"{indent}{head}({', '.join(parameters)}):"
+    if len(one) <= width:
+        return one
+    return f"{indent}{head}(\n" + "".join(f"{indent}    {p},\n" for p in parameters) + f"{indent}):"
+
+
 FILTERS = {
     "c_comment": c_comment,
     "c_comment_body": c_comment_body,
@@ -1507,16 +1516,18 @@ FILTERS = {
     "py_docstring": py_docstring,
     "py_line": py_line,
     "py_string": py_string,
+    "py_def": py_def,
     "py_repr": lambda value: repr(tuple(value) if isinstance(value, list) else value),
 }
 
 
-def render(modules, environment):
-    """{path: text} of every program, from the templates and the kernels of ``modules``."""
+def render(modules, environment, directory=PROGRAMS_DIR):
+    """{path: text} of every program (in ``directory``), from the templates and the kernels
+    of ``modules``."""
     kernels = kernel_catalog(modules)
     files = {}
     for name in PROGRAMS:
-        context = render_context(load(name, kernels))
+        context = render_context(load(name, kernels, directory))
         for template, path in (
             ("c/program.h.jinja", f"c/anglestate_{name}.h"),
             ("c/program.c.jinja", f"c/anglestate_{name}.c"),

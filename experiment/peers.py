@@ -28,63 +28,103 @@ import numpy as np
 
 from ..generated.py import registry
 from ..generated.py._helpers import _wrap_angle_float
-from ..runtime.filters import PoseEKF, _joseph_flat, _sandwich, _symmetrized_flat, gate_threshold
+from ..runtime.filter_base import BearingFilter, covariance_floats, delta_covariance_floats, gate_threshold
 from ..runtime.mount import ZERO_MOUNT, checked_mount, is_zero
-from ..runtime.triangulation import wrap_angle
+from ..runtime.triangulation import DEFAULT_EPSILON, wrap_angle
 
 _mounted_bearing_scalar = registry.scalar_kernel("mounted_bearing")
 _bearing_to_landmark_scalar = registry.scalar_kernel("bearing_to_landmark")
 _pose_compose_scalar = registry.scalar_kernel("pose_compose")
+_propagated_covariance = registry.scalar_kernel("propagated_covariance")
+_transformed_covariance = registry.scalar_kernel("transformed_covariance")
+_bearing_update = registry.scalar_kernel("bearing_update")
 _wrap = _wrap_angle_float
 
 
-class IteratedPoseEKF(PoseEKF):
-    """The pose EKF with an iterated (Gauss–Newton) bearing update; same arguments as
-    PoseEKF plus ``iterations`` (most Gauss–Newton steps, default 10) and ``tolerance``
-    (the step norm that stops them, default 1e-12)."""
+def _symmetrized(m):
+    """0.5 (M + Mᵀ) off the diagonal of a flat 3×3."""
+    a01, a02, a12 = 0.5 * (m[1] + m[3]), 0.5 * (m[2] + m[6]), 0.5 * (m[5] + m[7])
+    return [m[0], a01, a02, a01, m[4], a12, a02, a12, m[8]]
 
-    def __init__(self, *args, iterations=10, tolerance=1e-12, **kwargs):
-        super().__init__(*args, **kwargs)
+
+class IteratedPoseEKF(BearingFilter):
+    """The pose EKF with an iterated (Gauss–Newton) bearing update: PoseEKF's arguments plus
+    ``iterations`` (most Gauss–Newton steps, default 10) and ``tolerance`` (the step norm
+    that stops them, default 1e-12). The prediction and the final Joseph form are the
+    generated kernels PoseEKF's program calls, so one iteration is PoseEKF's update."""
+
+    def __init__(
+        self,
+        landmarks,
+        pose,
+        pose_covariance,
+        bearing_sigma,
+        *,
+        mount=ZERO_MOUNT,
+        gate_probability=None,
+        epsilon=DEFAULT_EPSILON,
+        landmark_ids=None,
+        iterations=10,
+        tolerance=1e-12,
+    ):
+        super().__init__(landmarks, bearing_sigma, gate_probability, epsilon, landmark_ids, mount)
+        self._landmark_rows = [tuple(row) for row in self.landmarks.tolist()]
+        self._pose = self._start_pose(pose)
+        self._pose[2] = _wrap(self._pose[2])
+        self._covariance = _symmetrized(covariance_floats("pose_covariance", pose_covariance))
         self.iterations = int(iterations)
         self.tolerance = float(tolerance)
         self.last_iterations = 0
+        self.last_nis = None
 
     def _bearing_and_row(self, pose, i):
         if self._mounted:
             return _mounted_bearing_scalar(pose, self._landmark_rows[i], self.mount)
         return _bearing_to_landmark_scalar(pose, self._landmark_rows[i])
 
+    def predict(self, delta, delta_covariance):
+        pose, f, g = _pose_compose_scalar(self._pose, self._delta_floats(delta))
+        (covariance,) = _propagated_covariance(f, self._covariance, g, delta_covariance_floats(delta_covariance))
+        if not all(map(math.isfinite, list(pose) + list(covariance))):
+            raise ValueError("predict would make the state or its covariance overflow (not finite)")
+        self._pose, self._covariance = list(pose), list(covariance)
+
     def update(self, landmark, bearing, sigma=None):
         i = self._landmark_index(landmark)
         z = self._bearing(bearing)
         noise = self._detection_variance(sigma)
-        prior, p = self._pose.tolist(), self._covariance.reshape(9).tolist()
+        prior, p = self._pose, self._covariance
         iterate = prior
         for count in range(1, self.iterations + 1):
             predicted, h = self._bearing_and_row(iterate, i)
             offset = (prior[0] - iterate[0], prior[1] - iterate[1], _wrap(prior[2] - iterate[2]))
             innovation = _wrap(z - predicted - (h[0] * offset[0] + h[1] * offset[1] + h[2] * offset[2]))
-            ph = [p[3 * r] * h[0] + p[3 * r + 1] * h[1] + p[3 * r + 2] * h[2] for r in range(3)]
-            variance = h[0] * ph[0] + h[1] * ph[1] + h[2] * ph[2] + noise
+            variance, nis, moved, covariance = _bearing_update(prior, p, h, (innovation,), (noise,))
             if count == 1:
-                nis, gated_out = self._nis(innovation, variance)
                 self.last_nis = nis
-                if gated_out:
+                if self._gate is not None and nis > self._gate:
                     return False
-            moved = [prior[r] + ph[r] / variance * innovation for r in range(3)]
-            moved[2] = _wrap(moved[2])
+            moved = [moved[0], moved[1], _wrap(moved[2])]
             step = math.hypot(moved[0] - iterate[0], moved[1] - iterate[1], _wrap(moved[2] - iterate[2]))
             iterate = moved
             if step <= self.tolerance:
                 break
         self.last_iterations = count
-        gain = [x / variance for x in ph]  # at the linearization point of the last step
-        covariance = _joseph_flat(p, gain, h, noise)
-        if not all(map(math.isfinite, iterate + covariance)):
+        if not all(map(math.isfinite, iterate + list(covariance))):  # the Joseph form at the last linearization
             raise np.linalg.LinAlgError("the iterated update diverged")
-        self._pose = np.array(iterate)
-        self._covariance = np.array(covariance).reshape(3, 3)
+        self._pose, self._covariance = iterate, list(covariance)
         return True
+
+    def pose_and_covariance(self):
+        return np.array(self._pose), np.array(self._covariance).reshape(3, 3)
+
+    @property
+    def pose(self):
+        return np.array(self._pose)
+
+    @property
+    def pose_covariance(self):
+        return np.array(self._covariance).reshape(3, 3)
 
 
 def merwe_weights(n, alpha, beta, kappa):
@@ -187,14 +227,14 @@ class PoseUKF:
         mean = [sum(w * m[0] for w, m in zip(wm, moved)), sum(w * m[1] for w, m in zip(wm, moved))]
         mean.append(self._circular_mean([m[2] for m in moved]))
         g = _pose_compose_scalar(self._pose, delta)[2]
-        covariance = _sandwich(g, sigma)
+        covariance = list(_transformed_covariance(g, sigma)[0])
         for w, m in zip(wc, moved):
             d = (m[0] - mean[0], m[1] - mean[1], _wrap(m[2] - mean[2]))
             for r in range(3):
                 for c in range(3):
                     covariance[3 * r + c] += w * d[r] * d[c]
         self._pose = mean
-        self._covariance = _symmetrized_flat(covariance)
+        self._covariance = _symmetrized(covariance)
 
     def _bearing_of(self, point, i):
         if self._mounted:
@@ -222,7 +262,7 @@ class PoseUKF:
         gain = [c / variance for c in cross]
         self._pose = [x[0] + gain[0] * innovation, x[1] + gain[1] * innovation, _wrap(x[2] + gain[2] * innovation)]
         p = self._covariance
-        self._covariance = _symmetrized_flat(
+        self._covariance = _symmetrized(
             [p[3 * r + c] - variance * gain[r] * gain[c] for r in range(3) for c in range(3)]
         )
         return True

@@ -28,10 +28,10 @@ from . import cbuild, cprogram
 from .filter_base import BearingFilter, covariance_floats, delta_covariance_floats
 from .mount import ZERO_MOUNT
 from .status import SingularGeometryError, error_for
-from .triangulation import DEFAULT_EPSILON
+from .triangulation import DEFAULT_EPSILON, MAX_ANGLE
 from .validation import real_scalar
 
-__all__ = ["AngularStateEKF", "PoseEKF", "SingularGeometryError"]
+__all__ = ["MAX_ANGLE", "AngularStateEKF", "PoseEKF", "SingularGeometryError"]
 
 BACKENDS = ("auto", "python", "c")
 

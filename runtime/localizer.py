@@ -71,7 +71,8 @@ from .association import (
     predictive_log_likelihood,
 )
 from .consistency import chi2_quantile
-from .filters import AngularStateEKF, PoseEKF, SingularGeometryError, gate_threshold
+from .filter_base import gate_threshold
+from .filters import AngularStateEKF, PoseEKF, SingularGeometryError
 from .mount import checked_mount
 
 FILTERS = {"angular": AngularStateEKF, "pose": PoseEKF}

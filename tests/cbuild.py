@@ -1,33 +1,23 @@
-"""Compile C sources into a shared library or object and load it with ctypes (for tests).
-
-``compiler()`` finds gcc or cc; without one the calling test is skipped, unless the
-environment variable ANGLESTATE_REQUIRE_CC=1 is set (CI), in which case it fails.
+"""Compile C sources into a shared library or object and load it with ctypes (for tests),
+with runtime/cbuild.py's compiler ($CC or cc) and flags; without a compiler the calling
+test is skipped, unless the environment variable ANGLESTATE_REQUIRE_CC=1 is set (CI), in
+which case it fails.
 """
 
 import ctypes
 import os
 import pathlib
-import shutil
-import subprocess
 
 import pytest
+
+from anglestate.runtime import cbuild
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
 GENERATED_C = REPO / "generated" / "c"
 BENCH_C = REPO / "bench" / "c"  # the plain C ToTal (benchmark baseline and test reference)
 
-STRICT_FLAGS = [
-    "-std=c99",
-    "-Wall",
-    "-Wextra",
-    "-Wpedantic",
-    "-Wconversion",
-    "-Wdouble-promotion",
-    "-Werror",
-    "-O2",
-    "-fPIC",
-    "-shared",
-]
+STRICT_FLAGS = [*cbuild.FLAGS, *cbuild.WARNINGS, "-shared"]
+"""runtime/cbuild.py's flags and warnings, as a shared library."""
 LIBS = ["-lm"]
 
 
@@ -44,22 +34,23 @@ def missing(what):
 
 
 def compiler():
-    """Path of a C compiler ($CC, gcc or cc); skip the test (or fail under
-    ANGLESTATE_REQUIRE_CC=1) when there is none."""
-    for name in (os.environ.get("CC"), "gcc", "cc"):
-        path = shutil.which(name) if name else None
-        if path:
-            return path
-    missing("no C compiler ($CC, gcc or cc)")
+    """The C compiler command (runtime/cbuild.py's: $CC or cc) as one path-like string; skip
+    the test (or fail under ANGLESTATE_REQUIRE_CC=1) when there is none."""
+    command = cbuild.compiler()
+    if command is None:
+        missing("no C compiler ($CC or cc)")
+    return command[0] if len(command) == 1 else command
 
 
 def run_compiler(args):
     """Run the compiler with ``args``; raise RuntimeError carrying its stderr on failure."""
-    command = [compiler(), *map(str, args)]
-    result = subprocess.run(command, capture_output=True, text=True)
-    if result.returncode != 0:
-        raise RuntimeError(f"compilation failed ({result.returncode}): {' '.join(command)}\n{result.stderr}")
-    return result
+    command = cbuild.compiler()
+    if command is None:
+        missing("no C compiler ($CC or cc)")
+    try:
+        return cbuild.run_compiler(command, args, "a test build")
+    except cbuild.CBuildError as error:
+        raise RuntimeError(str(error)) from None
 
 
 def _include_flags(sources, include_dirs):

@@ -7,7 +7,7 @@ import ctypes
 
 import numpy as np
 import pytest
-from cbuild import REPO, build_shared, generated_sources
+from cbuild import build_shared, generated_sources
 from filter_runs import LANDMARKS, START, make_run
 from fuzz.cwrap import MAX_LANDMARKS, CFilter
 
@@ -17,7 +17,6 @@ from anglestate.runtime.filters import AngularStateEKF, SingularGeometryError
 from anglestate.runtime.triangulation import DEFAULT_EPSILON, layout_scale, reliability
 
 OK, ERR_NONFINITE, ERR_SINGULAR, ERR_ARGUMENT, ERR_INDEX, ERR_COVARIANCE = 0, 1, 2, 3, 4, 5
-EKF_C = REPO / "runtime" / "c" / "anglestate_angular_ekf.c"
 GATE_PROBABILITY = 0.999
 GATE = float(chi2_quantile(GATE_PROBABILITY, 1))
 STEPS = 1000
@@ -28,15 +27,11 @@ FLOAT_EPSILON = 1e-4  # ANGLESTATE_SINGULAR_EPSILON of the float build
 @pytest.fixture(scope="module")
 def libraries(tmp_path_factory):
     directory = tmp_path_factory.mktemp("c_filter")
-    sources = [EKF_C, *generated_sources()]
+    sources = generated_sources()
     return {
-        "double": CFilter(
-            build_shared(sources, directory, include_dirs=[EKF_C.parent], name="ekf_double"), ctypes.c_double
-        ),
+        "double": CFilter(build_shared(sources, directory, name="ekf_double"), ctypes.c_double),
         "float": CFilter(
-            build_shared(
-                sources, directory, defines=["ANGLESTATE_USE_FLOAT"], include_dirs=[EKF_C.parent], name="ekf_float"
-            ),
+            build_shared(sources, directory, defines=["ANGLESTATE_USE_FLOAT"], name="ekf_float"),
             ctypes.c_float,
         ),
     }

@@ -25,7 +25,7 @@ import ctypes
 
 import numpy as np
 import pytest
-from cbuild import REPO, STRICT_FLAGS, build_shared, generated_sources
+from cbuild import STRICT_FLAGS, build_shared, generated_sources
 from fuzz.cwrap import MAX_LANDMARKS, CFilter
 
 from anglestate.runtime import wrap_angle
@@ -34,7 +34,6 @@ from anglestate.runtime.filters import AngularStateEKF
 from anglestate.runtime.triangulation import DEFAULT_EPSILON
 
 OK, ERR_NONFINITE, ERR_ARGUMENT, ERR_INDEX = 0, 1, 3, 4
-EKF_C = REPO / "runtime" / "c" / "anglestate_angular_ekf.c"
 MOUNT = np.array([0.2, 0.05, 0.1])
 GATE_PROBABILITY = 0.999
 GATE = float(chi2_quantile(GATE_PROBABILITY, 1))
@@ -51,10 +50,9 @@ RELATIVE_TOLERANCE = 1e-9  # the covariances relative to their largest entry: se
 def library(tmp_path_factory):
     directory = tmp_path_factory.mktemp("c_filter_n")
     return build_shared(
-        [EKF_C, *generated_sources()],
+        generated_sources(),
         directory,
         flags=[*STRICT_FLAGS, "-ffp-contract=off"],
-        include_dirs=[EKF_C.parent],
         name="ekf_n_double",
     )
 
@@ -242,10 +240,9 @@ def test_init_refusals_of_the_mount_and_the_count(library):
 def test_the_old_capacity_macro_still_sets_the_capacity(tmp_path):
     """-DANGLESTATE_EKF_MAX_LANDMARKS=4 (the old name) builds a filter for at most 4."""
     lib = build_shared(
-        [EKF_C, *generated_sources()],
+        generated_sources(),
         tmp_path,
         defines=["ANGLESTATE_EKF_MAX_LANDMARKS=4"],
-        include_dirs=[EKF_C.parent],
         name="ekf_max4",
     )
     c_filter = CFilter(lib, ctypes.c_double, max_landmarks=4)
@@ -258,10 +255,9 @@ def test_the_old_capacity_macro_still_sets_the_capacity(tmp_path):
 @pytest.fixture(scope="module")
 def float_library(tmp_path_factory):
     return build_shared(
-        [EKF_C, *generated_sources()],
+        generated_sources(),
         tmp_path_factory.mktemp("c_filter_n_float"),
         defines=["ANGLESTATE_USE_FLOAT"],
-        include_dirs=[EKF_C.parent],
         name="ekf_n_float",
     )
 

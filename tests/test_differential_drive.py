@@ -9,7 +9,7 @@ import importlib.resources
 
 import numpy as np
 import pytest
-from cbuild import REPO, build_shared, generated_sources
+from cbuild import build_shared, generated_sources
 from fuzz.cwrap import CFilter
 
 from anglestate.experiment import comparison, simulator
@@ -20,7 +20,6 @@ from anglestate.runtime.consistency import nees_bounds, pose_nees
 from anglestate.runtime.triangulation import DEFAULT_EPSILON
 
 R, B = 0.05, 0.3
-EKF_C = REPO / "runtime" / "c" / "anglestate_angular_ekf.c"
 SCENARIO = importlib.resources.files("anglestate.experiment").joinpath("scenarios/differential.toml")
 
 
@@ -241,7 +240,7 @@ def test_differential_drive_nees_is_inside_its_band_over_100_runs(tmp_path):
         filter_noise_gain=1e-5,
         gate_probability=None,
     )
-    library = build_shared([EKF_C, *generated_sources()], tmp_path, include_dirs=[EKF_C.parent], name="ekf")
+    library = build_shared(generated_sources(), tmp_path, name="ekf")
     c_filter = CFilter(library, ctypes.c_double)
     runs = 100
     values = []

@@ -171,7 +171,7 @@ def test_bad_input_raises_and_keeps_the_state(cls):
         ),
         (
             lambda: ekf.predict([0.01, 0.0, 0.0], np.diag([1e-8, -1e-6, 1e-8])),
-            "delta_covariance must be positive semidefinite",
+            "delta_covariance must be symmetric and positive semidefinite",
         ),
         (lambda: ekf.predict([0.01, 0.0, 0.0], np.full((3, 3), np.nan)), "delta_covariance must be finite"),
     ]
@@ -184,7 +184,7 @@ def test_bad_input_raises_and_keeps_the_state(cls):
 
 @pytest.mark.parametrize("cls", FILTERS)
 def test_bad_construction_is_refused(cls):
-    with pytest.raises(ValueError, match="pose_covariance must be positive semidefinite"):
+    with pytest.raises(ValueError, match="pose_covariance must be symmetric and positive semidefinite"):
         cls(LANDMARKS, START, -P0, 1e-3)
     with pytest.raises(ValueError, match="bearing_sigma must be a positive finite number"):
         cls(LANDMARKS, START, P0, 0.0)
@@ -193,19 +193,13 @@ def test_bad_construction_is_refused(cls):
 
 
 def test_angular_filter_reports_singular_geometry():
+    """A start on the circle through the landmarks is refused. (A step cannot end there: it
+    goes to pose mode first, and the filter keeps the triangulation of the state it holds,
+    so no later step meets an untriangulable state.)"""
     lms = np.array([[0.0, 1.0], [-np.sqrt(0.75), -0.5], [np.sqrt(0.75), -0.5]])
     on_circle = np.array([np.cos(0.4), np.sin(0.4), 0.0])
     with pytest.raises(SingularGeometryError, match="circle through the landmarks"):
         AngularStateEKF(lms, on_circle, P0, 1e-3)
-    ekf = AngularStateEKF(lms, [0.2, 0.1, 0.0], P0, 1e-3)
-    ekf._bearings = bearings_from_pose(on_circle, lms)  # no public way onto the circle: set the state
-    covariance = ekf.bearing_covariance
-    with pytest.raises(SingularGeometryError, match="cannot predict"):
-        ekf.predict([0.01, 0.0, 0.0], np.eye(3) * 1e-8)
-    np.testing.assert_array_equal(ekf.bearings, bearings_from_pose(on_circle, lms))
-    np.testing.assert_array_equal(ekf.bearing_covariance, covariance)
-    with pytest.raises(SingularGeometryError):
-        _ = ekf.pose
 
 
 def test_angular_filter_needs_three_distinct_landmarks():

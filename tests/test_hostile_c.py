@@ -570,10 +570,8 @@ def plain_builds(tmp_path_factory):
     directory = tmp_path_factory.mktemp("float_double")
     srcs = fb.sources()
     libs = {
-        "double": build_shared(srcs, directory, include_dirs=[fb.FILTER_C.parent], name="hostile_double"),
-        "float": build_shared(
-            srcs, directory, defines=["ANGLESTATE_USE_FLOAT"], include_dirs=[fb.FILTER_C.parent], name="hostile_float"
-        ),
+        "double": build_shared(srcs, directory, name="hostile_double"),
+        "float": build_shared(srcs, directory, defines=["ANGLESTATE_USE_FLOAT"], name="hostile_float"),
     }
     return {
         precision: (lib, CFilter(lib, ctypes.c_double if precision == "double" else ctypes.c_float))

@@ -490,8 +490,11 @@ FILTER_RUNS = st.tuples(
 
 
 def snapshot(ekf):
-    state = ekf._bearings if isinstance(ekf, AngularStateEKF) else ekf._pose
-    return state.tobytes(), ekf._covariance.tobytes(), ekf.last_nis
+    return (
+        snapshot_state(ekf).tobytes(),
+        (ekf.bearing_covariance if isinstance(ekf, AngularStateEKF) else ekf.pose_covariance).tobytes(),
+        ekf.last_nis,
+    )
 
 
 def _call(ekf, operation, truth):
@@ -567,7 +570,7 @@ def check_filter_run(case, counter):
                 counter["outliers"] += 1
                 counter["outliers rejected"] += not accepted
         counter["ok " + operation[0]] += 1
-        covariance = ekf._covariance
+        covariance = ekf.bearing_covariance if isinstance(ekf, AngularStateEKF) else ekf.pose_covariance
         assert np.isfinite(covariance).all() and np.isfinite(snapshot_state(ekf)).all()
         assert np.array_equal(covariance, covariance.T)
         # PSD to the filters' own tolerance (a step that would break it raises instead).
@@ -576,7 +579,7 @@ def check_filter_run(case, counter):
 
 
 def snapshot_state(ekf):
-    return ekf._bearings if isinstance(ekf, AngularStateEKF) else ekf._pose
+    return ekf.bearings if isinstance(ekf, AngularStateEKF) else ekf.pose
 
 
 def test_filters_under_hostile_call_sequences():
@@ -603,12 +606,15 @@ def test_filter_construction_refuses_hostile_parameters(cls):
         (dict(epsilon="1e-9"), "epsilon must be a positive number"),
         (dict(pose=[0.5, 0.2, 1e17]), r"pose\[2\] \(the heading\) must be at most"),
         (dict(pose=[0.5, math.nan, 0.1]), "pose must be finite"),
-        (dict(pose_covariance=np.eye(3) * 1.7e308), "pose_covariance is too large" if cls is AngularStateEKF else None),
+        (
+            dict(pose_covariance=np.eye(3) * 1.7e308),
+            "would make the state or its covariance overflow" if cls is AngularStateEKF else None,
+        ),
         (
             dict(pose_covariance=np.array([[1.7e308, -1.7e308, 0], [1.7e308, 1.7e308, 0], [0, 0, 1]])),
             "pose_covariance must be symmetric",
         ),
-        (dict(pose_covariance=-np.eye(3) * 1.7e308), "pose_covariance must be positive semidefinite"),
+        (dict(pose_covariance=-np.eye(3) * 1.7e308), "pose_covariance must be symmetric and positive semidefinite"),
     ]
     for changes, message in cases:
         arguments = dict(landmarks=LANDMARKS, pose=start, pose_covariance=P0, bearing_sigma=1e-3)
@@ -649,7 +655,7 @@ def test_overflowing_step_is_refused_and_keeps_the_state(cls):
     with pytest.raises(ValueError, match="would make the state or its covariance overflow"):
         for _ in range(3):
             ekf.predict([0.01, 0.0, 0.0], np.eye(3) * 1e308)
-    assert np.isfinite(ekf._covariance).all()
+    assert np.isfinite(ekf.bearing_covariance if isinstance(ekf, AngularStateEKF) else ekf.pose_covariance).all()
     ekf2 = cls(LANDMARKS, [0.5, 0.2, 0.1], np.eye(3) * 1e-4, 1e-3)
     # 1e300 m away the bearings are all alike: the angular filter takes that step in pose
     # mode (issue #16), where it overflows as the pose EKF's does.

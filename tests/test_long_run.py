@@ -64,7 +64,6 @@ def test_c_filter_long_run_stability(precision, tmp_path):
             "-O2",
             *(["-DANGLESTATE_USE_FLOAT"] if precision == "float" else []),
             f"-I{fb.GENERATED_C}",
-            f"-I{fb.FILTER_C.parent}",
             fb.FUZZ / "long_run.c",
             *fb.sources(),
             "-o",
@@ -107,8 +106,11 @@ def _true_pose(step):
 
 
 def _snapshot(ekf):
-    state = ekf._bearings if isinstance(ekf, AngularStateEKF) else ekf._pose
-    return state.tobytes(), ekf._covariance.tobytes(), ekf.last_nis
+    return (
+        (ekf.bearings if isinstance(ekf, AngularStateEKF) else ekf.pose).tobytes(),
+        (ekf.bearing_covariance if isinstance(ekf, AngularStateEKF) else ekf.pose_covariance).tobytes(),
+        ekf.last_nis,
+    )
 
 
 BAD_CALLS = [
@@ -121,11 +123,14 @@ BAD_CALLS = [
     (lambda ekf: ekf.update(2, 1e300), "bearing must be at most"),
     (lambda ekf: ekf.predict([0.005, math.nan, 0.004], Q), "delta must be finite"),
     (lambda ekf: ekf.predict([0.005, 0.0, math.inf], Q), "delta must be finite"),
-    (lambda ekf: ekf.predict([0.005, 0.0, 0.004], np.diag([4e-8, -4e-8, 4e-8])), "must be positive semidefinite"),
+    (
+        lambda ekf: ekf.predict([0.005, 0.0, 0.004], np.diag([4e-8, -4e-8, 4e-8])),
+        "must be symmetric and positive semidefinite",
+    ),
     (lambda ekf: ekf.predict([0.005, 0.0, 0.004], Q + np.eye(3, k=1) * 1e-8), "must be symmetric"),
     (
         lambda ekf: ekf.predict([0.005, 0.0, 0.004], np.array([[1, 2, 0], [2, 1, 0], [0, 0, 1]]) * 4e-8),
-        "must be positive semidefinite",
+        "must be symmetric and positive semidefinite",
     ),
     (lambda ekf: ekf.predict([0.005, 0.0, 0.004], np.full((3, 3), math.nan)), "must be finite"),
 ]
@@ -174,7 +179,7 @@ def test_python_filter_long_run_stability(cls):
                     call(ekf)
                 assert _snapshot(ekf) == before, message
                 refused += 1
-        covariances[k] = ekf._covariance
+        covariances[k] = ekf.bearing_covariance if isinstance(ekf, AngularStateEKF) else ekf.pose_covariance
         pose, pose_covariances[k] = ekf.pose_and_covariance()
         errors[k] = hc.pose_error_wrapped(pose, truth)
     for name, matrices in (("covariance", covariances), ("pose covariance", pose_covariances)):

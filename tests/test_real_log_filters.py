@@ -6,7 +6,7 @@ import ctypes
 
 import numpy as np
 import pytest
-from cbuild import REPO, build_shared, generated_sources
+from cbuild import build_shared, generated_sources
 from fuzz.cwrap import CFilter
 
 from anglestate.generated.py import pose_ekf
@@ -22,7 +22,6 @@ STEP = 0.002  # m per odometry tick (0.2 m/s at 100 Hz)
 BEARING_SIGMA = 1e-3
 ODOMETRY_SIGMA = 2e-4
 INITIAL_SIGMA = (0.01, 0.01, 0.005)
-EKF_C = REPO / "runtime" / "c" / "anglestate_angular_ekf.c"
 
 
 def _circle(landmarks):
@@ -107,7 +106,7 @@ def _error(estimates, truth):
 @pytest.fixture(scope="module")
 def c_filter(tmp_path_factory):
     directory = tmp_path_factory.mktemp("real_log_c")
-    library = build_shared([EKF_C, *generated_sources()], directory, include_dirs=[EKF_C.parent], name="ekf")
+    library = build_shared(generated_sources(), directory, name="ekf")
     return CFilter(library, ctypes.c_double)
 
 

@@ -18,8 +18,11 @@ def _run(cls, delta, sigma, bearing):
     for _ in range(5):
         ekf.predict(delta, sigma)
         ekf.update(1, bearing)
-    state = ekf._bearings if cls is AngularStateEKF else ekf._pose
-    return state.tobytes(), ekf._covariance.tobytes(), ekf.last_nis
+    return (
+        (ekf.bearings if isinstance(ekf, AngularStateEKF) else ekf.pose).tobytes(),
+        (ekf.bearing_covariance if isinstance(ekf, AngularStateEKF) else ekf.pose_covariance).tobytes(),
+        ekf.last_nis,
+    )
 
 
 @pytest.mark.parametrize("cls", [PoseEKF, AngularStateEKF])
@@ -49,7 +52,7 @@ def test_every_form_of_an_argument_gives_the_same_state(cls):
             np.array([[1e-8, 1e-9, 0], [0, 1e-8, 0], [0, 0, 1e-8]]),
             "delta_covariance must be symmetric",
         ),
-        ([0.0, 0.0, 0.0], np.diag([1e-8, -1e-8, 1e-8]), "delta_covariance must be positive semidefinite"),
+        ([0.0, 0.0, 0.0], np.diag([1e-8, -1e-8, 1e-8]), "delta_covariance must be symmetric and positive semidefinite"),
         ([0.0, 0.0, 0.0], np.array([1e-8, -1e-8, 1e-8]), "delta_covariance given as a diagonal"),
     ],
 )

@@ -568,7 +568,10 @@ static int angular_ekf_angular_ok(const anglestate_angular_ekf *ekf,
 }
 
 /* Commit an angular result, then switch the basis when nearer than margin_leave to its
- * circle and another triplet is the best (kept only when its bearings triangulate). */
+ * circle and another triplet is the best (kept only when its bearings triangulate and
+ * their covariance H C H^T is positive semidefinite beyond rounding: a triplet of far,
+ * nearly aligned landmarks makes H ill-conditioned, and its rounding can leave H C H^T
+ * indefinite, which the next step would refuse). */
 static void angular_ekf_commit_bearings(anglestate_angular_ekf *ekf,
                                         const anglestate_real bearings[3],
                                         const anglestate_real covariance[9],
@@ -601,8 +604,8 @@ static void angular_ekf_commit_bearings(anglestate_angular_ekf *ekf,
     }
     angular_ekf_make_basis(ekf->landmarks, best, ekf->epsilon, points, &threshold, circle);
     status = angular_ekf_bearings_of(pose, pose_covariance, points, switched, transformed);
-    if (status != ANGLESTATE_OK) {
-        return; /* keep the basis; the next step goes to pose mode if it must */
+    if (status != ANGLESTATE_OK || !(checks_still_psd(transformed))) {
+        return; /* keep the basis (its H C H^T would not be a covariance); the next step goes to pose mode if it must */
     }
     found = angular_ekf_triangulated(switched, transformed, points, threshold, switched_pose, switched_covariance,
             switched_jacobian);

@@ -3,12 +3,12 @@
  * Operations per function (tree before CSE -> after CSE):
  *   propagated_covariance: 369 -> 156
  *   transformed_covariance: 180 -> 75
- *   bearing_update: 3909 -> 160
- *   basis_bearing_update_0: 234 -> 70
- *   basis_bearing_update_1: 222 -> 67
- *   basis_bearing_update_2: 210 -> 64
- *   largest_entry: 10 -> 10
- *   covariance_symmetry: 38 -> 29
+ *   bearing_update: 4038 -> 146
+ *   basis_bearing_update_0: 248 -> 58
+ *   basis_bearing_update_1: 236 -> 56
+ *   basis_bearing_update_2: 224 -> 54
+ *   largest_entry: 13 -> 13
+ *   covariance_symmetry: 41 -> 32
  *   covariance_pivots: 63 -> 29
  *   circle_form: 56 -> 26
  *   circle_clearance: 116 -> 52
@@ -52,55 +52,72 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_propagated_covariance_body(const
     const anglestate_real noise_covariance_4 = noise_covariance[4];
     const anglestate_real noise_covariance_5 = noise_covariance[5];
     const anglestate_real noise_covariance_8 = noise_covariance[8];
-    const anglestate_real t0 = noise_covariance_0*noise_jacobian_0 + noise_covariance_1*noise_jacobian_1 +
-            noise_covariance_2*noise_jacobian_2;
-    const anglestate_real t1 = noise_covariance_1*noise_jacobian_0 + noise_covariance_4*noise_jacobian_1 +
-            noise_covariance_5*noise_jacobian_2;
-    const anglestate_real t2 = noise_covariance_2*noise_jacobian_0 + noise_covariance_5*noise_jacobian_1 +
-            noise_covariance_8*noise_jacobian_2;
-    const anglestate_real t3 = covariance_0*state_jacobian_0 + covariance_1*state_jacobian_1 +
+    const anglestate_real fp_0 = covariance_0*state_jacobian_0 + covariance_1*state_jacobian_1 +
             covariance_2*state_jacobian_2;
-    const anglestate_real t4 = covariance_1*state_jacobian_0 + covariance_4*state_jacobian_1 +
+    const anglestate_real fp_1 = covariance_1*state_jacobian_0 + covariance_4*state_jacobian_1 +
             covariance_5*state_jacobian_2;
-    const anglestate_real t5 = covariance_2*state_jacobian_0 + covariance_5*state_jacobian_1 +
+    const anglestate_real fp_2 = covariance_2*state_jacobian_0 + covariance_5*state_jacobian_1 +
             covariance_8*state_jacobian_2;
-    const anglestate_real t6 = noise_jacobian_3*t0 + noise_jacobian_4*t1 + noise_jacobian_5*t2 + state_jacobian_3*t3 +
-            state_jacobian_4*t4 + state_jacobian_5*t5;
-    const anglestate_real t7 = noise_jacobian_6*t0 + noise_jacobian_7*t1 + noise_jacobian_8*t2 + state_jacobian_6*t3 +
-            state_jacobian_7*t4 + state_jacobian_8*t5;
-    const anglestate_real t8 = noise_covariance_0*noise_jacobian_3 + noise_covariance_1*noise_jacobian_4 +
-            noise_covariance_2*noise_jacobian_5;
-    const anglestate_real t9 = noise_covariance_1*noise_jacobian_3 + noise_covariance_4*noise_jacobian_4 +
-            noise_covariance_5*noise_jacobian_5;
-    const anglestate_real t10 = noise_covariance_2*noise_jacobian_3 + noise_covariance_5*noise_jacobian_4 +
-            noise_covariance_8*noise_jacobian_5;
-    const anglestate_real t11 = covariance_0*state_jacobian_3 + covariance_1*state_jacobian_4 +
+    const anglestate_real t0 = fp_0*state_jacobian_3 + fp_1*state_jacobian_4 + fp_2*state_jacobian_5;
+    const anglestate_real t1 = fp_0*state_jacobian_6 + fp_1*state_jacobian_7 + fp_2*state_jacobian_8;
+    const anglestate_real fp_3 = covariance_0*state_jacobian_3 + covariance_1*state_jacobian_4 +
             covariance_2*state_jacobian_5;
-    const anglestate_real t12 = covariance_1*state_jacobian_3 + covariance_4*state_jacobian_4 +
+    const anglestate_real fp_4 = covariance_1*state_jacobian_3 + covariance_4*state_jacobian_4 +
             covariance_5*state_jacobian_5;
-    const anglestate_real t13 = covariance_2*state_jacobian_3 + covariance_5*state_jacobian_4 +
+    const anglestate_real fp_5 = covariance_2*state_jacobian_3 + covariance_5*state_jacobian_4 +
             covariance_8*state_jacobian_5;
-    const anglestate_real t14 = noise_jacobian_6*t8 + noise_jacobian_7*t9 + noise_jacobian_8*t10 + state_jacobian_6*t11
-            + state_jacobian_7*t12 + state_jacobian_8*t13;
-    covariance_next[0] = noise_jacobian_0*t0 + noise_jacobian_1*t1 + noise_jacobian_2*t2 + state_jacobian_0*t3 +
-            state_jacobian_1*t4 + state_jacobian_2*t5;
+    const anglestate_real t2 = fp_3*state_jacobian_6 + fp_4*state_jacobian_7 + fp_5*state_jacobian_8;
+    const anglestate_real fp_6 = covariance_0*state_jacobian_6 + covariance_1*state_jacobian_7 +
+            covariance_2*state_jacobian_8;
+    const anglestate_real fp_7 = covariance_1*state_jacobian_6 + covariance_4*state_jacobian_7 +
+            covariance_5*state_jacobian_8;
+    const anglestate_real fp_8 = covariance_2*state_jacobian_6 + covariance_5*state_jacobian_7 +
+            covariance_8*state_jacobian_8;
+    const anglestate_real fpf_0 = fp_0*state_jacobian_0 + fp_1*state_jacobian_1 + fp_2*state_jacobian_2;
+    const anglestate_real fpf_1 = t0;
+    const anglestate_real fpf_2 = t1;
+    const anglestate_real fpf_4 = fp_3*state_jacobian_3 + fp_4*state_jacobian_4 + fp_5*state_jacobian_5;
+    const anglestate_real fpf_5 = t2;
+    const anglestate_real fpf_8 = fp_6*state_jacobian_6 + fp_7*state_jacobian_7 + fp_8*state_jacobian_8;
+    const anglestate_real gs_0 = noise_covariance_0*noise_jacobian_0 + noise_covariance_1*noise_jacobian_1 +
+            noise_covariance_2*noise_jacobian_2;
+    const anglestate_real gs_1 = noise_covariance_1*noise_jacobian_0 + noise_covariance_4*noise_jacobian_1 +
+            noise_covariance_5*noise_jacobian_2;
+    const anglestate_real gs_2 = noise_covariance_2*noise_jacobian_0 + noise_covariance_5*noise_jacobian_1 +
+            noise_covariance_8*noise_jacobian_2;
+    const anglestate_real t3 = gs_0*noise_jacobian_3 + gs_1*noise_jacobian_4 + gs_2*noise_jacobian_5;
+    const anglestate_real t4 = gs_0*noise_jacobian_6 + gs_1*noise_jacobian_7 + gs_2*noise_jacobian_8;
+    const anglestate_real gs_3 = noise_covariance_0*noise_jacobian_3 + noise_covariance_1*noise_jacobian_4 +
+            noise_covariance_2*noise_jacobian_5;
+    const anglestate_real gs_4 = noise_covariance_1*noise_jacobian_3 + noise_covariance_4*noise_jacobian_4 +
+            noise_covariance_5*noise_jacobian_5;
+    const anglestate_real gs_5 = noise_covariance_2*noise_jacobian_3 + noise_covariance_5*noise_jacobian_4 +
+            noise_covariance_8*noise_jacobian_5;
+    const anglestate_real t5 = gs_3*noise_jacobian_6 + gs_4*noise_jacobian_7 + gs_5*noise_jacobian_8;
+    const anglestate_real gs_6 = noise_covariance_0*noise_jacobian_6 + noise_covariance_1*noise_jacobian_7 +
+            noise_covariance_2*noise_jacobian_8;
+    const anglestate_real gs_7 = noise_covariance_1*noise_jacobian_6 + noise_covariance_4*noise_jacobian_7 +
+            noise_covariance_5*noise_jacobian_8;
+    const anglestate_real gs_8 = noise_covariance_2*noise_jacobian_6 + noise_covariance_5*noise_jacobian_7 +
+            noise_covariance_8*noise_jacobian_8;
+    const anglestate_real gsg_0 = gs_0*noise_jacobian_0 + gs_1*noise_jacobian_1 + gs_2*noise_jacobian_2;
+    const anglestate_real gsg_1 = t3;
+    const anglestate_real t6 = fpf_1 + gsg_1;
+    const anglestate_real gsg_2 = t4;
+    const anglestate_real t7 = fpf_2 + gsg_2;
+    const anglestate_real gsg_4 = gs_3*noise_jacobian_3 + gs_4*noise_jacobian_4 + gs_5*noise_jacobian_5;
+    const anglestate_real gsg_5 = t5;
+    const anglestate_real t8 = fpf_5 + gsg_5;
+    const anglestate_real gsg_8 = gs_6*noise_jacobian_6 + gs_7*noise_jacobian_7 + gs_8*noise_jacobian_8;
+    covariance_next[0] = fpf_0 + gsg_0;
     covariance_next[1] = t6;
     covariance_next[2] = t7;
     covariance_next[3] = t6;
-    covariance_next[4] = noise_jacobian_3*t8 + noise_jacobian_4*t9 + noise_jacobian_5*t10 + state_jacobian_3*t11 +
-            state_jacobian_4*t12 + state_jacobian_5*t13;
-    covariance_next[5] = t14;
+    covariance_next[4] = fpf_4 + gsg_4;
+    covariance_next[5] = t8;
     covariance_next[6] = t7;
-    covariance_next[7] = t14;
-    covariance_next[8] = noise_jacobian_6*(noise_covariance_0*noise_jacobian_6 + noise_covariance_1*noise_jacobian_7 +
-            noise_covariance_2*noise_jacobian_8) + noise_jacobian_7*(noise_covariance_1*noise_jacobian_6 +
-            noise_covariance_4*noise_jacobian_7 + noise_covariance_5*noise_jacobian_8) +
-            noise_jacobian_8*(noise_covariance_2*noise_jacobian_6 + noise_covariance_5*noise_jacobian_7 +
-            noise_covariance_8*noise_jacobian_8) + state_jacobian_6*(covariance_0*state_jacobian_6 +
-            covariance_1*state_jacobian_7 + covariance_2*state_jacobian_8) +
-            state_jacobian_7*(covariance_1*state_jacobian_6 + covariance_4*state_jacobian_7 +
-            covariance_5*state_jacobian_8) + state_jacobian_8*(covariance_2*state_jacobian_6 +
-            covariance_5*state_jacobian_7 + covariance_8*state_jacobian_8);
+    covariance_next[7] = t8;
+    covariance_next[8] = fpf_8 + gsg_8;
 }
 
 void anglestate_propagated_covariance_kernel(const anglestate_real state_jacobian[9],
@@ -132,26 +149,27 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_transformed_covariance_body(cons
     const anglestate_real covariance_4 = covariance[4];
     const anglestate_real covariance_5 = covariance[5];
     const anglestate_real covariance_8 = covariance[8];
-    const anglestate_real t0 = covariance_0*jacobian_0 + covariance_1*jacobian_1 + covariance_2*jacobian_2;
-    const anglestate_real t1 = covariance_1*jacobian_0 + covariance_4*jacobian_1 + covariance_5*jacobian_2;
-    const anglestate_real t2 = covariance_2*jacobian_0 + covariance_5*jacobian_1 + covariance_8*jacobian_2;
-    const anglestate_real t3 = jacobian_3*t0 + jacobian_4*t1 + jacobian_5*t2;
-    const anglestate_real t4 = jacobian_6*t0 + jacobian_7*t1 + jacobian_8*t2;
-    const anglestate_real t5 = covariance_0*jacobian_3 + covariance_1*jacobian_4 + covariance_2*jacobian_5;
-    const anglestate_real t6 = covariance_1*jacobian_3 + covariance_4*jacobian_4 + covariance_5*jacobian_5;
-    const anglestate_real t7 = covariance_2*jacobian_3 + covariance_5*jacobian_4 + covariance_8*jacobian_5;
-    const anglestate_real t8 = jacobian_6*t5 + jacobian_7*t6 + jacobian_8*t7;
-    covariance_next[0] = jacobian_0*t0 + jacobian_1*t1 + jacobian_2*t2;
-    covariance_next[1] = t3;
-    covariance_next[2] = t4;
-    covariance_next[3] = t3;
-    covariance_next[4] = jacobian_3*t5 + jacobian_4*t6 + jacobian_5*t7;
-    covariance_next[5] = t8;
-    covariance_next[6] = t4;
-    covariance_next[7] = t8;
-    covariance_next[8] = jacobian_6*(covariance_0*jacobian_6 + covariance_1*jacobian_7 + covariance_2*jacobian_8) +
-            jacobian_7*(covariance_1*jacobian_6 + covariance_4*jacobian_7 + covariance_5*jacobian_8) +
-            jacobian_8*(covariance_2*jacobian_6 + covariance_5*jacobian_7 + covariance_8*jacobian_8);
+    const anglestate_real ac_0 = covariance_0*jacobian_0 + covariance_1*jacobian_1 + covariance_2*jacobian_2;
+    const anglestate_real ac_1 = covariance_1*jacobian_0 + covariance_4*jacobian_1 + covariance_5*jacobian_2;
+    const anglestate_real ac_2 = covariance_2*jacobian_0 + covariance_5*jacobian_1 + covariance_8*jacobian_2;
+    const anglestate_real t0 = ac_0*jacobian_3 + ac_1*jacobian_4 + ac_2*jacobian_5;
+    const anglestate_real t1 = ac_0*jacobian_6 + ac_1*jacobian_7 + ac_2*jacobian_8;
+    const anglestate_real ac_3 = covariance_0*jacobian_3 + covariance_1*jacobian_4 + covariance_2*jacobian_5;
+    const anglestate_real ac_4 = covariance_1*jacobian_3 + covariance_4*jacobian_4 + covariance_5*jacobian_5;
+    const anglestate_real ac_5 = covariance_2*jacobian_3 + covariance_5*jacobian_4 + covariance_8*jacobian_5;
+    const anglestate_real t2 = ac_3*jacobian_6 + ac_4*jacobian_7 + ac_5*jacobian_8;
+    const anglestate_real ac_6 = covariance_0*jacobian_6 + covariance_1*jacobian_7 + covariance_2*jacobian_8;
+    const anglestate_real ac_7 = covariance_1*jacobian_6 + covariance_4*jacobian_7 + covariance_5*jacobian_8;
+    const anglestate_real ac_8 = covariance_2*jacobian_6 + covariance_5*jacobian_7 + covariance_8*jacobian_8;
+    covariance_next[0] = ac_0*jacobian_0 + ac_1*jacobian_1 + ac_2*jacobian_2;
+    covariance_next[1] = t0;
+    covariance_next[2] = t1;
+    covariance_next[3] = t0;
+    covariance_next[4] = ac_3*jacobian_3 + ac_4*jacobian_4 + ac_5*jacobian_5;
+    covariance_next[5] = t2;
+    covariance_next[6] = t1;
+    covariance_next[7] = t2;
+    covariance_next[8] = ac_6*jacobian_6 + ac_7*jacobian_7 + ac_8*jacobian_8;
 }
 
 void anglestate_transformed_covariance_kernel(const anglestate_real jacobian[9],
@@ -185,60 +203,50 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_bearing_update_body(const angles
     const anglestate_real row_2 = row[2];
     const anglestate_real innovation_0 = innovation[0];
     const anglestate_real noise_0 = noise[0];
-    const anglestate_real t0 = covariance_0*row_0;
-    const anglestate_real t1 = covariance_1*row_1;
-    const anglestate_real t2 = covariance_2*row_2;
-    const anglestate_real t3 = t0 + t1 + t2;
-    const anglestate_real t4 = row_0*t3;
-    const anglestate_real t5 = covariance_1*row_0;
-    const anglestate_real t6 = covariance_4*row_1;
-    const anglestate_real t7 = covariance_5*row_2;
-    const anglestate_real t8 = t5 + t6 + t7;
-    const anglestate_real t9 = row_1*t8;
-    const anglestate_real t10 = covariance_2*row_0;
-    const anglestate_real t11 = covariance_5*row_1;
-    const anglestate_real t12 = covariance_8*row_2;
-    const anglestate_real t13 = t10 + t11 + t12;
-    const anglestate_real t14 = row_2*t13;
-    const anglestate_real t15 = noise_0 + t14 + t4 + t9;
-    const anglestate_real t16 = (ANGLESTATE_R(1.0)/(t15));
-    const anglestate_real t17 = innovation_0*t16;
-    const anglestate_real t18 = noise_0/(t15*t15);
-    const anglestate_real t19 = t16*t3;
-    const anglestate_real t20 = ANGLESTATE_R(1.0) - t16*t4;
-    const anglestate_real t21 = t19*t6 + t19*t7 - covariance_1*t20;
-    const anglestate_real t22 = row_1*t21;
-    const anglestate_real t23 = t11*t19 + t12*t19 - covariance_2*t20;
-    const anglestate_real t24 = row_2*t23;
-    const anglestate_real t25 = t1*t19 + t19*t2 - covariance_0*t20;
-    const anglestate_real t26 = t18*t3;
-    const anglestate_real t27 = t16*t8;
-    const anglestate_real t28 = row_0*t25;
-    const anglestate_real t29 = ANGLESTATE_R(1.0) - t16*t9;
-    const anglestate_real t30 = t24*t27 + t26*t8 + t27*t28 - t21*t29;
-    const anglestate_real t31 = t13*t16;
-    const anglestate_real t32 = ANGLESTATE_R(1.0) - t14*t16;
-    const anglestate_real t33 = t13*t26 + t22*t31 + t28*t31 - t23*t32;
-    const anglestate_real t34 = row_0*(t0*t27 + t2*t27 - covariance_1*t29);
-    const anglestate_real t35 = t10*t27 + t12*t27 - covariance_5*t29;
-    const anglestate_real t36 = t27*t5 + t27*t7 - covariance_4*t29;
-    const anglestate_real t37 = row_1*t31;
-    const anglestate_real t38 = t13*t18*t8 + t31*t34 + t36*t37 - t32*t35;
-    innovation_variance[0] = t15;
-    nis[0] = (innovation_0*innovation_0)*t16;
-    state_next[0] = state_0 + t17*t3;
-    state_next[1] = state_1 + t17*t8;
-    state_next[2] = state_2 + t13*t17;
-    covariance_next[0] = t18*(t3*t3) + t19*t22 + t19*t24 - t20*t25;
-    covariance_next[1] = t30;
-    covariance_next[2] = t33;
-    covariance_next[3] = t30;
-    covariance_next[4] = row_2*t27*t35 + t18*(t8*t8) + t27*t34 - t29*t36;
-    covariance_next[5] = t38;
-    covariance_next[6] = t33;
-    covariance_next[7] = t38;
-    covariance_next[8] = row_0*t31*(t0*t31 + t1*t31 - covariance_2*t32) + (t13*t13)*t18 + t37*(t31*t5 + t31*t6 -
-            covariance_5*t32) - t32*(t10*t31 + t11*t31 - covariance_8*t32);
+    const anglestate_real ph_0 = covariance_0*row_0 + covariance_1*row_1 + covariance_2*row_2;
+    const anglestate_real ph_1 = covariance_1*row_0 + covariance_4*row_1 + covariance_5*row_2;
+    const anglestate_real ph_2 = covariance_2*row_0 + covariance_5*row_1 + covariance_8*row_2;
+    const anglestate_real variance_0 = noise_0 + ph_0*row_0 + ph_1*row_1 + ph_2*row_2;
+    const anglestate_real t0 = (ANGLESTATE_R(1.0)/(variance_0));
+    const anglestate_real gain_0 = ph_0*t0;
+    const anglestate_real t1 = gain_0*noise_0;
+    const anglestate_real gain_1 = ph_1*t0;
+    const anglestate_real gain_2 = ph_2*t0;
+    const anglestate_real a_0 = ANGLESTATE_R(1.0) - gain_0*row_0;
+    const anglestate_real a_1 = -gain_0*row_1;
+    const anglestate_real a_2 = -gain_0*row_2;
+    const anglestate_real a_3 = -gain_1*row_0;
+    const anglestate_real a_4 = ANGLESTATE_R(1.0) - gain_1*row_1;
+    const anglestate_real a_5 = -gain_1*row_2;
+    const anglestate_real a_6 = -gain_2*row_0;
+    const anglestate_real a_7 = -gain_2*row_1;
+    const anglestate_real a_8 = ANGLESTATE_R(1.0) - gain_2*row_2;
+    const anglestate_real m_0 = a_0*covariance_0 + a_1*covariance_1 + a_2*covariance_2;
+    const anglestate_real m_1 = a_0*covariance_1 + a_1*covariance_4 + a_2*covariance_5;
+    const anglestate_real m_2 = a_0*covariance_2 + a_1*covariance_5 + a_2*covariance_8;
+    const anglestate_real t2 = a_3*m_0 + a_4*m_1 + a_5*m_2 + gain_1*t1;
+    const anglestate_real t3 = a_6*m_0 + a_7*m_1 + a_8*m_2 + gain_2*t1;
+    const anglestate_real m_3 = a_3*covariance_0 + a_4*covariance_1 + a_5*covariance_2;
+    const anglestate_real m_4 = a_3*covariance_1 + a_4*covariance_4 + a_5*covariance_5;
+    const anglestate_real m_5 = a_3*covariance_2 + a_4*covariance_5 + a_5*covariance_8;
+    const anglestate_real t4 = a_6*m_3 + a_7*m_4 + a_8*m_5 + gain_1*gain_2*noise_0;
+    const anglestate_real m_6 = a_6*covariance_0 + a_7*covariance_1 + a_8*covariance_2;
+    const anglestate_real m_7 = a_6*covariance_1 + a_7*covariance_4 + a_8*covariance_5;
+    const anglestate_real m_8 = a_6*covariance_2 + a_7*covariance_5 + a_8*covariance_8;
+    innovation_variance[0] = variance_0;
+    nis[0] = (innovation_0*innovation_0)*t0;
+    state_next[0] = gain_0*innovation_0 + state_0;
+    state_next[1] = gain_1*innovation_0 + state_1;
+    state_next[2] = gain_2*innovation_0 + state_2;
+    covariance_next[0] = a_0*m_0 + a_1*m_1 + a_2*m_2 + (gain_0*gain_0)*noise_0;
+    covariance_next[1] = t2;
+    covariance_next[2] = t3;
+    covariance_next[3] = t2;
+    covariance_next[4] = a_3*m_3 + a_4*m_4 + a_5*m_5 + (gain_1*gain_1)*noise_0;
+    covariance_next[5] = t4;
+    covariance_next[6] = t3;
+    covariance_next[7] = t4;
+    covariance_next[8] = a_6*m_6 + a_7*m_7 + a_8*m_8 + (gain_2*gain_2)*noise_0;
 }
 
 void anglestate_bearing_update_kernel(const anglestate_real state[3],
@@ -275,37 +283,43 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_basis_bearing_update_0_body(cons
     const anglestate_real covariance_8 = covariance[8];
     const anglestate_real innovation_0 = innovation[0];
     const anglestate_real noise_0 = noise[0];
-    const anglestate_real t0 = covariance_0 + noise_0;
-    const anglestate_real t1 = (ANGLESTATE_R(1.0)/(t0));
-    const anglestate_real t2 = covariance_0*t1;
-    const anglestate_real t3 = innovation_0*t1;
-    const anglestate_real t4 = noise_0/(t0*t0);
-    const anglestate_real t5 = ANGLESTATE_R(1.0) - t2;
-    const anglestate_real t6 = covariance_0*t4;
-    const anglestate_real t7 = covariance_1*t5;
-    const anglestate_real t8 = covariance_1*t6 + t7 - t2*t7;
-    const anglestate_real t9 = covariance_2*t5;
-    const anglestate_real t10 = covariance_2*t6 + t9 - t2*t9;
-    const anglestate_real t11 = (covariance_1*covariance_1);
-    const anglestate_real t12 = covariance_1 - covariance_1*t2;
-    const anglestate_real t13 = covariance_1*t1;
-    const anglestate_real t14 = covariance_2*t1;
-    const anglestate_real t15 = covariance_1*covariance_2*t4 + covariance_5 - covariance_2*t13 - t12*t14;
-    const anglestate_real t16 = (covariance_2*covariance_2);
-    innovation_variance[0] = t0;
-    nis[0] = (innovation_0*innovation_0)*t1;
-    state_next[0] = innovation_0*t2 + state_0;
-    state_next[1] = covariance_1*t3 + state_1;
-    state_next[2] = covariance_2*t3 + state_2;
-    covariance_next[0] = (covariance_0*covariance_0)*t4 + covariance_0*(t5*t5);
-    covariance_next[1] = t8;
-    covariance_next[2] = t10;
-    covariance_next[3] = t8;
-    covariance_next[4] = covariance_4 + t11*t4 - t1*t11 - t12*t13;
-    covariance_next[5] = t15;
-    covariance_next[6] = t10;
-    covariance_next[7] = t15;
-    covariance_next[8] = covariance_8 + t16*t4 - t1*t16 - t14*(covariance_2 - covariance_2*t2);
+    const anglestate_real ph_0 = covariance_0;
+    const anglestate_real ph_1 = covariance_1;
+    const anglestate_real ph_2 = covariance_2;
+    const anglestate_real variance_0 = noise_0 + ph_0;
+    const anglestate_real t0 = (ANGLESTATE_R(1.0)/(variance_0));
+    const anglestate_real gain_0 = ph_0*t0;
+    const anglestate_real t1 = gain_0*noise_0;
+    const anglestate_real gain_1 = ph_1*t0;
+    const anglestate_real gain_2 = ph_2*t0;
+    const anglestate_real a_0 = ANGLESTATE_R(1.0) - gain_0;
+    const anglestate_real a_3 = -gain_1;
+    const anglestate_real a_6 = -gain_2;
+    const anglestate_real m_0 = a_0*covariance_0;
+    const anglestate_real m_1 = a_0*covariance_1;
+    const anglestate_real t2 = a_3*m_0 + gain_1*t1 + m_1;
+    const anglestate_real m_2 = a_0*covariance_2;
+    const anglestate_real t3 = a_6*m_0 + gain_2*t1 + m_2;
+    const anglestate_real m_3 = a_3*covariance_0 + covariance_1;
+    const anglestate_real m_4 = a_3*covariance_1 + covariance_4;
+    const anglestate_real m_5 = a_3*covariance_2 + covariance_5;
+    const anglestate_real t4 = a_6*m_3 + gain_1*gain_2*noise_0 + m_5;
+    const anglestate_real m_6 = a_6*covariance_0 + covariance_2;
+    const anglestate_real m_8 = a_6*covariance_2 + covariance_8;
+    innovation_variance[0] = variance_0;
+    nis[0] = (innovation_0*innovation_0)*t0;
+    state_next[0] = gain_0*innovation_0 + state_0;
+    state_next[1] = gain_1*innovation_0 + state_1;
+    state_next[2] = gain_2*innovation_0 + state_2;
+    covariance_next[0] = a_0*m_0 + (gain_0*gain_0)*noise_0;
+    covariance_next[1] = t2;
+    covariance_next[2] = t3;
+    covariance_next[3] = t2;
+    covariance_next[4] = a_3*m_3 + (gain_1*gain_1)*noise_0 + m_4;
+    covariance_next[5] = t4;
+    covariance_next[6] = t3;
+    covariance_next[7] = t4;
+    covariance_next[8] = a_6*m_6 + (gain_2*gain_2)*noise_0 + m_8;
 }
 
 void anglestate_basis_bearing_update_0_kernel(const anglestate_real state[3],
@@ -341,36 +355,42 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_basis_bearing_update_1_body(cons
     const anglestate_real covariance_8 = covariance[8];
     const anglestate_real innovation_0 = innovation[0];
     const anglestate_real noise_0 = noise[0];
-    const anglestate_real t0 = covariance_4 + noise_0;
-    const anglestate_real t1 = (ANGLESTATE_R(1.0)/(t0));
-    const anglestate_real t2 = innovation_0*t1;
-    const anglestate_real t3 = covariance_4*t1;
-    const anglestate_real t4 = (covariance_1*covariance_1);
-    const anglestate_real t5 = noise_0/(t0*t0);
-    const anglestate_real t6 = covariance_1 - covariance_1*t3;
-    const anglestate_real t7 = covariance_1*t1;
-    const anglestate_real t8 = covariance_1*t5;
-    const anglestate_real t9 = ANGLESTATE_R(1.0) - t3;
-    const anglestate_real t10 = covariance_4*t8 + t6*t9;
-    const anglestate_real t11 = covariance_5*t1;
-    const anglestate_real t12 = covariance_2 + covariance_5*t8 - covariance_5*t7 - t11*t6;
-    const anglestate_real t13 = covariance_5*t9;
-    const anglestate_real t14 = covariance_4*covariance_5*t5 + t13 - t13*t3;
-    const anglestate_real t15 = (covariance_5*covariance_5);
-    innovation_variance[0] = t0;
-    nis[0] = (innovation_0*innovation_0)*t1;
-    state_next[0] = covariance_1*t2 + state_0;
-    state_next[1] = innovation_0*t3 + state_1;
-    state_next[2] = covariance_5*t2 + state_2;
-    covariance_next[0] = covariance_0 + t4*t5 - t1*t4 - t6*t7;
-    covariance_next[1] = t10;
-    covariance_next[2] = t12;
-    covariance_next[3] = t10;
-    covariance_next[4] = (covariance_4*covariance_4)*t5 + covariance_4*(t9*t9);
-    covariance_next[5] = t14;
-    covariance_next[6] = t12;
-    covariance_next[7] = t14;
-    covariance_next[8] = covariance_8 + t15*t5 - t1*t15 - t11*(covariance_5 - covariance_5*t3);
+    const anglestate_real ph_0 = covariance_1;
+    const anglestate_real ph_1 = covariance_4;
+    const anglestate_real ph_2 = covariance_5;
+    const anglestate_real variance_0 = noise_0 + ph_1;
+    const anglestate_real t0 = (ANGLESTATE_R(1.0)/(variance_0));
+    const anglestate_real gain_0 = ph_0*t0;
+    const anglestate_real t1 = gain_0*noise_0;
+    const anglestate_real gain_1 = ph_1*t0;
+    const anglestate_real gain_2 = ph_2*t0;
+    const anglestate_real a_1 = -gain_0;
+    const anglestate_real a_4 = ANGLESTATE_R(1.0) - gain_1;
+    const anglestate_real a_7 = -gain_2;
+    const anglestate_real m_0 = a_1*covariance_1 + covariance_0;
+    const anglestate_real m_1 = a_1*covariance_4 + covariance_1;
+    const anglestate_real t2 = a_4*m_1 + gain_1*t1;
+    const anglestate_real m_2 = a_1*covariance_5 + covariance_2;
+    const anglestate_real t3 = a_7*m_1 + gain_2*t1 + m_2;
+    const anglestate_real m_4 = a_4*covariance_4;
+    const anglestate_real m_5 = a_4*covariance_5;
+    const anglestate_real t4 = a_7*m_4 + gain_1*gain_2*noise_0 + m_5;
+    const anglestate_real m_7 = a_7*covariance_4 + covariance_5;
+    const anglestate_real m_8 = a_7*covariance_5 + covariance_8;
+    innovation_variance[0] = variance_0;
+    nis[0] = (innovation_0*innovation_0)*t0;
+    state_next[0] = gain_0*innovation_0 + state_0;
+    state_next[1] = gain_1*innovation_0 + state_1;
+    state_next[2] = gain_2*innovation_0 + state_2;
+    covariance_next[0] = a_1*m_1 + (gain_0*gain_0)*noise_0 + m_0;
+    covariance_next[1] = t2;
+    covariance_next[2] = t3;
+    covariance_next[3] = t2;
+    covariance_next[4] = a_4*m_4 + (gain_1*gain_1)*noise_0;
+    covariance_next[5] = t4;
+    covariance_next[6] = t3;
+    covariance_next[7] = t4;
+    covariance_next[8] = a_7*m_7 + (gain_2*gain_2)*noise_0 + m_8;
 }
 
 void anglestate_basis_bearing_update_1_kernel(const anglestate_real state[3],
@@ -406,36 +426,41 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_basis_bearing_update_2_body(cons
     const anglestate_real covariance_8 = covariance[8];
     const anglestate_real innovation_0 = innovation[0];
     const anglestate_real noise_0 = noise[0];
-    const anglestate_real t0 = covariance_8 + noise_0;
-    const anglestate_real t1 = (ANGLESTATE_R(1.0)/(t0));
-    const anglestate_real t2 = innovation_0*t1;
-    const anglestate_real t3 = covariance_8*t1;
-    const anglestate_real t4 = (covariance_2*covariance_2);
-    const anglestate_real t5 = noise_0/(t0*t0);
-    const anglestate_real t6 = covariance_2 - covariance_2*t3;
-    const anglestate_real t7 = covariance_2*t1;
-    const anglestate_real t8 = covariance_2*t5;
-    const anglestate_real t9 = covariance_5*t1;
-    const anglestate_real t10 = covariance_1 + covariance_5*t8 - covariance_5*t7 - t6*t9;
-    const anglestate_real t11 = ANGLESTATE_R(1.0) - t3;
-    const anglestate_real t12 = covariance_8*t8 + t11*t6;
-    const anglestate_real t13 = (covariance_5*covariance_5);
-    const anglestate_real t14 = covariance_5 - covariance_5*t3;
-    const anglestate_real t15 = covariance_5*covariance_8*t5 + t11*t14;
-    innovation_variance[0] = t0;
-    nis[0] = (innovation_0*innovation_0)*t1;
-    state_next[0] = covariance_2*t2 + state_0;
-    state_next[1] = covariance_5*t2 + state_1;
-    state_next[2] = innovation_0*t3 + state_2;
-    covariance_next[0] = covariance_0 + t4*t5 - t1*t4 - t6*t7;
-    covariance_next[1] = t10;
-    covariance_next[2] = t12;
-    covariance_next[3] = t10;
-    covariance_next[4] = covariance_4 + t13*t5 - t1*t13 - t14*t9;
-    covariance_next[5] = t15;
-    covariance_next[6] = t12;
-    covariance_next[7] = t15;
-    covariance_next[8] = (covariance_8*covariance_8)*t5 + covariance_8*(t11*t11);
+    const anglestate_real ph_0 = covariance_2;
+    const anglestate_real ph_1 = covariance_5;
+    const anglestate_real ph_2 = covariance_8;
+    const anglestate_real variance_0 = noise_0 + ph_2;
+    const anglestate_real t0 = (ANGLESTATE_R(1.0)/(variance_0));
+    const anglestate_real gain_0 = ph_0*t0;
+    const anglestate_real t1 = gain_0*noise_0;
+    const anglestate_real gain_1 = ph_1*t0;
+    const anglestate_real gain_2 = ph_2*t0;
+    const anglestate_real a_2 = -gain_0;
+    const anglestate_real a_5 = -gain_1;
+    const anglestate_real a_8 = ANGLESTATE_R(1.0) - gain_2;
+    const anglestate_real m_0 = a_2*covariance_2 + covariance_0;
+    const anglestate_real m_1 = a_2*covariance_5 + covariance_1;
+    const anglestate_real m_2 = a_2*covariance_8 + covariance_2;
+    const anglestate_real t2 = a_5*m_2 + gain_1*t1 + m_1;
+    const anglestate_real t3 = a_8*m_2 + gain_2*t1;
+    const anglestate_real m_4 = a_5*covariance_5 + covariance_4;
+    const anglestate_real m_5 = a_5*covariance_8 + covariance_5;
+    const anglestate_real t4 = a_8*m_5 + gain_1*gain_2*noise_0;
+    const anglestate_real m_8 = a_8*covariance_8;
+    innovation_variance[0] = variance_0;
+    nis[0] = (innovation_0*innovation_0)*t0;
+    state_next[0] = gain_0*innovation_0 + state_0;
+    state_next[1] = gain_1*innovation_0 + state_1;
+    state_next[2] = gain_2*innovation_0 + state_2;
+    covariance_next[0] = a_2*m_2 + (gain_0*gain_0)*noise_0 + m_0;
+    covariance_next[1] = t2;
+    covariance_next[2] = t3;
+    covariance_next[3] = t2;
+    covariance_next[4] = a_5*m_5 + (gain_1*gain_1)*noise_0 + m_4;
+    covariance_next[5] = t4;
+    covariance_next[6] = t3;
+    covariance_next[7] = t4;
+    covariance_next[8] = a_8*m_8 + (gain_2*gain_2)*noise_0;
 }
 
 void anglestate_basis_bearing_update_2_kernel(const anglestate_real state[3],
@@ -463,11 +488,13 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_largest_entry_body(const anglest
     const anglestate_real matrix_6 = matrix[6];
     const anglestate_real matrix_7 = matrix[7];
     const anglestate_real matrix_8 = matrix[8];
-    scale[0] =
-            anglestate_fmax(anglestate_fmax(anglestate_fmax(anglestate_fmax(anglestate_fmax(anglestate_fmax(anglestate_fmax(anglestate_fmax(anglestate_fabs(matrix_0),
-            anglestate_fabs(matrix_1)), anglestate_fabs(matrix_2)), anglestate_fabs(matrix_3)),
-            anglestate_fabs(matrix_4)), anglestate_fabs(matrix_5)), anglestate_fabs(matrix_6)),
+    const anglestate_real largest_0 = anglestate_fmax(anglestate_fmax(anglestate_fabs(matrix_0),
+            anglestate_fabs(matrix_1)), anglestate_fabs(matrix_2));
+    const anglestate_real largest_1 = anglestate_fmax(anglestate_fmax(anglestate_fabs(matrix_3),
+            anglestate_fabs(matrix_4)), anglestate_fabs(matrix_5));
+    const anglestate_real largest_2 = anglestate_fmax(anglestate_fmax(anglestate_fabs(matrix_6),
             anglestate_fabs(matrix_7)), anglestate_fabs(matrix_8));
+    scale[0] = anglestate_fmax(anglestate_fmax(largest_0, largest_1), largest_2);
 }
 
 void anglestate_largest_entry_kernel(const anglestate_real matrix[9], anglestate_real scale[1])
@@ -492,11 +519,13 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_covariance_symmetry_body(const a
     const anglestate_real t0 = (ANGLESTATE_R(0.5))*matrix_1 + (ANGLESTATE_R(0.5))*matrix_3;
     const anglestate_real t1 = (ANGLESTATE_R(0.5))*matrix_2 + (ANGLESTATE_R(0.5))*matrix_6;
     const anglestate_real t2 = (ANGLESTATE_R(0.5))*matrix_5 + (ANGLESTATE_R(0.5))*matrix_7;
-    scale[0] =
-            anglestate_fmax(anglestate_fmax(anglestate_fmax(anglestate_fmax(anglestate_fmax(anglestate_fmax(anglestate_fmax(anglestate_fmax(anglestate_fabs(matrix_0),
-            anglestate_fabs(matrix_1)), anglestate_fabs(matrix_2)), anglestate_fabs(matrix_3)),
-            anglestate_fabs(matrix_4)), anglestate_fabs(matrix_5)), anglestate_fabs(matrix_6)),
+    const anglestate_real largest_0 = anglestate_fmax(anglestate_fmax(anglestate_fabs(matrix_0),
+            anglestate_fabs(matrix_1)), anglestate_fabs(matrix_2));
+    const anglestate_real largest_1 = anglestate_fmax(anglestate_fmax(anglestate_fabs(matrix_3),
+            anglestate_fabs(matrix_4)), anglestate_fabs(matrix_5));
+    const anglestate_real largest_2 = anglestate_fmax(anglestate_fmax(anglestate_fabs(matrix_6),
             anglestate_fabs(matrix_7)), anglestate_fabs(matrix_8));
+    scale[0] = anglestate_fmax(anglestate_fmax(largest_0, largest_1), largest_2);
     asymmetry[0] = anglestate_fmax(anglestate_fmax(anglestate_fabs(matrix_1 - matrix_3), anglestate_fabs(matrix_2 -
             matrix_6)), anglestate_fabs(matrix_5 - matrix_7));
     symmetrized[0] = matrix_0;

@@ -3,18 +3,18 @@
  * Operations per function (tree before CSE -> after CSE):
  *   propagated_covariance: 369 -> 156
  *   transformed_covariance: 180 -> 75
- *   bearing_update: 3909 -> 160
- *   basis_bearing_update_0: 234 -> 70
- *   basis_bearing_update_1: 222 -> 67
- *   basis_bearing_update_2: 210 -> 64
- *   largest_entry: 10 -> 10
- *   covariance_symmetry: 38 -> 29
+ *   bearing_update: 4038 -> 146
+ *   basis_bearing_update_0: 248 -> 58
+ *   basis_bearing_update_1: 236 -> 56
+ *   basis_bearing_update_2: 224 -> 54
+ *   largest_entry: 13 -> 13
+ *   covariance_symmetry: 41 -> 32
  *   covariance_pivots: 63 -> 29
  *   circle_form: 56 -> 26
  *   circle_clearance: 116 -> 52
  *   triplet_circle_ratio: 318 -> 60
  *
- * The filters' linear-algebra steps: covariance propagation and transformation, the scalar bearing update in Joseph form, the circle clearance.
+ * The filters' steps: covariance propagation and checks, the bearing update (Joseph form), the circle.
  */
 #ifndef ANGLESTATE_EKF_STEPS_H
 #define ANGLESTATE_EKF_STEPS_H
@@ -56,7 +56,7 @@ void anglestate_transformed_covariance_kernel(const anglestate_real jacobian[9],
  *   out nis[1]: ν²/S, the normalized innovation squared
  *   out state_next[3]: x + K ν with K = P h / S (angles not wrapped)
  *   out covariance_next[9]: row-major (I − K hᵀ) P (I − K hᵀ)ᵀ + R K Kᵀ, exactly symmetric
- * Unchecked: no test of finiteness or singularity. Operations: 3909 -> 160. */
+ * Unchecked: no test of finiteness or singularity. Operations: 4038 -> 146. */
 void anglestate_bearing_update_kernel(const anglestate_real state[3],
                                       const anglestate_real covariance[9],
                                       const anglestate_real row[3],
@@ -76,7 +76,7 @@ void anglestate_bearing_update_kernel(const anglestate_real state[3],
  *   out nis[1]: ν²/S, the normalized innovation squared
  *   out state_next[3]: x + K ν with K = P h / S (angles not wrapped)
  *   out covariance_next[9]: row-major (I − K hᵀ) P (I − K hᵀ)ᵀ + R K Kᵀ, exactly symmetric
- * Unchecked: no test of finiteness or singularity. Operations: 234 -> 70. */
+ * Unchecked: no test of finiteness or singularity. Operations: 248 -> 58. */
 void anglestate_basis_bearing_update_0_kernel(const anglestate_real state[3],
                                               const anglestate_real covariance[9],
                                               const anglestate_real innovation[1],
@@ -95,7 +95,7 @@ void anglestate_basis_bearing_update_0_kernel(const anglestate_real state[3],
  *   out nis[1]: ν²/S, the normalized innovation squared
  *   out state_next[3]: x + K ν with K = P h / S (angles not wrapped)
  *   out covariance_next[9]: row-major (I − K hᵀ) P (I − K hᵀ)ᵀ + R K Kᵀ, exactly symmetric
- * Unchecked: no test of finiteness or singularity. Operations: 222 -> 67. */
+ * Unchecked: no test of finiteness or singularity. Operations: 236 -> 56. */
 void anglestate_basis_bearing_update_1_kernel(const anglestate_real state[3],
                                               const anglestate_real covariance[9],
                                               const anglestate_real innovation[1],
@@ -114,7 +114,7 @@ void anglestate_basis_bearing_update_1_kernel(const anglestate_real state[3],
  *   out nis[1]: ν²/S, the normalized innovation squared
  *   out state_next[3]: x + K ν with K = P h / S (angles not wrapped)
  *   out covariance_next[9]: row-major (I − K hᵀ) P (I − K hᵀ)ᵀ + R K Kᵀ, exactly symmetric
- * Unchecked: no test of finiteness or singularity. Operations: 210 -> 64. */
+ * Unchecked: no test of finiteness or singularity. Operations: 224 -> 54. */
 void anglestate_basis_bearing_update_2_kernel(const anglestate_real state[3],
                                               const anglestate_real covariance[9],
                                               const anglestate_real innovation[1],
@@ -127,7 +127,7 @@ void anglestate_basis_bearing_update_2_kernel(const anglestate_real state[3],
 /* max |m_ij| of a 3×3 (its scale).
  *   in  matrix[9]: a 3×3 matrix, row-major (every entry read)
  *   out scale[1]: max |m_ij|
- * Unchecked: no test of finiteness or singularity. Operations: 10 -> 10. */
+ * Unchecked: no test of finiteness or singularity. Operations: 13 -> 13. */
 void anglestate_largest_entry_kernel(const anglestate_real matrix[9], anglestate_real scale[1]);
 
 /* A covariance handed in: its scale max |m_ij|, its asymmetry max |m_ij − m_ji| and ½(m + mᵀ).
@@ -135,7 +135,7 @@ void anglestate_largest_entry_kernel(const anglestate_real matrix[9], anglestate
  *   out scale[1]: max |m_ij|
  *   out asymmetry[1]: max |m_ij − m_ji|
  *   out symmetrized[9]: row-major ½(m + mᵀ)
- * Unchecked: no test of finiteness or singularity. Operations: 38 -> 29. */
+ * Unchecked: no test of finiteness or singularity. Operations: 41 -> 32. */
 void anglestate_covariance_symmetry_kernel(const anglestate_real matrix[9],
                                            anglestate_real scale[1],
                                            anglestate_real asymmetry[1],

@@ -369,7 +369,10 @@ def angular_ok(ekf, bearings, covariance):
 
 def commit_bearings(ekf, bearings, covariance, pose, pose_covariance, jacobian):
     """Commit an angular result, then switch the basis when nearer than margin_leave to its
-    circle and another triplet is the best (kept only when its bearings triangulate)."""
+    circle and another triplet is the best (kept only when its bearings triangulate and
+    their covariance H C H^T is positive semidefinite beyond rounding: a triplet of far,
+    nearly aligned landmarks makes H ill-conditioned, and its rounding can leave H C H^T
+    indefinite, which the next step would refuse)."""
     keep_state(ekf, bearings, covariance, pose, pose_covariance, jacobian)
     if ekf.count == 3:
         return
@@ -380,8 +383,8 @@ def commit_bearings(ekf, bearings, covariance, pose, pose_covariance, jacobian):
         return
     points, threshold, circle = make_basis(ekf.landmarks, best, ekf.epsilon)
     status, switched, transformed = bearings_of(pose, pose_covariance, points)
-    if status != OK:
-        return  # keep the basis; the next step goes to pose mode if it must
+    if status != OK or not still_psd(transformed):
+        return  # keep the basis (its H C H^T would not be a covariance); the next step goes to pose mode if it must
     found, switched_pose, switched_covariance, switched_jacobian = (
         triangulated(switched, transformed, points, threshold)
     )
@@ -424,7 +427,19 @@ def commit_pose(ekf, pose, covariance):
     return OK
 
 
-def init_with_margins(ekf, count, landmarks, pose, pose_covariance, bearing_sigma, gate_threshold, epsilon, mount, margin_enter, margin_leave):
+def init_with_margins(
+    ekf,
+    count,
+    landmarks,
+    pose,
+    pose_covariance,
+    bearing_sigma,
+    gate_threshold,
+    epsilon,
+    mount,
+    margin_enter,
+    margin_leave,
+):
     """Start from a robot pose estimate: s = pose (+) mount with covariance Js C Js^T, the
     basis the triplet farthest (in standard deviations) from its circle, theta = the
     bearings of s, P = H C H^T; in pose mode when less than margin_enter from the circle.

@@ -3,17 +3,17 @@
 # Operations per function (tree before CSE -> after CSE):
 #   propagated_covariance: 369 -> 156
 #   transformed_covariance: 180 -> 75
-#   bearing_update: 3909 -> 160
-#   basis_bearing_update_0: 234 -> 70
-#   basis_bearing_update_1: 222 -> 67
-#   basis_bearing_update_2: 210 -> 64
-#   largest_entry: 10 -> 10
-#   covariance_symmetry: 38 -> 29
+#   bearing_update: 4038 -> 146
+#   basis_bearing_update_0: 248 -> 58
+#   basis_bearing_update_1: 236 -> 56
+#   basis_bearing_update_2: 224 -> 54
+#   largest_entry: 13 -> 13
+#   covariance_symmetry: 41 -> 32
 #   covariance_pivots: 63 -> 29
 #   circle_form: 56 -> 26
 #   circle_clearance: 116 -> 52
 #   triplet_circle_ratio: 318 -> 60
-"""The filters' linear-algebra steps: covariance propagation and transformation, the scalar bearing update in Joseph form, the circle clearance.
+"""The filters' steps: covariance propagation and checks, the bearing update (Joseph form), the circle.
 
 Element-wise NumPy: every input is an array whose last axis holds the components; the
 leading axes (any batch shape) broadcast against each other. No input checking here:
@@ -27,12 +27,12 @@ from ._helpers import _stack
 OPS = {
     "propagated_covariance": (369, 156),
     "transformed_covariance": (180, 75),
-    "bearing_update": (3909, 160),
-    "basis_bearing_update_0": (234, 70),
-    "basis_bearing_update_1": (222, 67),
-    "basis_bearing_update_2": (210, 64),
-    "largest_entry": (10, 10),
-    "covariance_symmetry": (38, 29),
+    "bearing_update": (4038, 146),
+    "basis_bearing_update_0": (248, 58),
+    "basis_bearing_update_1": (236, 56),
+    "basis_bearing_update_2": (224, 54),
+    "largest_entry": (13, 13),
+    "covariance_symmetry": (41, 32),
     "covariance_pivots": (63, 29),
     "circle_form": (56, 26),
     "circle_clearance": (116, 52),
@@ -54,7 +54,10 @@ def propagated_covariance(state_jacobian, covariance, noise_jacobian, noise_cova
     out: optional tuple of 1 C-contiguous float64 arrays of those shapes, written
     in place and returned (no allocation of the results).
     """
-    batch = np.broadcast_shapes(state_jacobian.shape[:-1], covariance.shape[:-1], noise_jacobian.shape[:-1], noise_covariance.shape[:-1])
+    batch = (
+        np.broadcast_shapes(state_jacobian.shape[:-1], covariance.shape[:-1], noise_jacobian.shape[:-1],
+        noise_covariance.shape[:-1])
+    )
     state_jacobian_0 = state_jacobian[..., 0]
     state_jacobian_1 = state_jacobian[..., 1]
     state_jacobian_2 = state_jacobian[..., 2]
@@ -85,47 +88,67 @@ def propagated_covariance(state_jacobian, covariance, noise_jacobian, noise_cova
     noise_covariance_4 = noise_covariance[..., 4]
     noise_covariance_5 = noise_covariance[..., 5]
     noise_covariance_8 = noise_covariance[..., 8]
-    t0 = noise_covariance_0*noise_jacobian_0 + noise_covariance_1*noise_jacobian_1 + noise_covariance_2*noise_jacobian_2
-    t1 = noise_covariance_1*noise_jacobian_0 + noise_covariance_4*noise_jacobian_1 + noise_covariance_5*noise_jacobian_2
-    t2 = noise_covariance_2*noise_jacobian_0 + noise_covariance_5*noise_jacobian_1 + noise_covariance_8*noise_jacobian_2
-    t3 = covariance_0*state_jacobian_0 + covariance_1*state_jacobian_1 + covariance_2*state_jacobian_2
-    t4 = covariance_1*state_jacobian_0 + covariance_4*state_jacobian_1 + covariance_5*state_jacobian_2
-    t5 = covariance_2*state_jacobian_0 + covariance_5*state_jacobian_1 + covariance_8*state_jacobian_2
-    t6 = (
-        noise_jacobian_3*t0 + noise_jacobian_4*t1 + noise_jacobian_5*t2 + state_jacobian_3*t3 + state_jacobian_4*t4 +
-        state_jacobian_5*t5
+    fp_0 = covariance_0*state_jacobian_0 + covariance_1*state_jacobian_1 + covariance_2*state_jacobian_2
+    fp_1 = covariance_1*state_jacobian_0 + covariance_4*state_jacobian_1 + covariance_5*state_jacobian_2
+    fp_2 = covariance_2*state_jacobian_0 + covariance_5*state_jacobian_1 + covariance_8*state_jacobian_2
+    t0 = fp_0*state_jacobian_3 + fp_1*state_jacobian_4 + fp_2*state_jacobian_5
+    t1 = fp_0*state_jacobian_6 + fp_1*state_jacobian_7 + fp_2*state_jacobian_8
+    fp_3 = covariance_0*state_jacobian_3 + covariance_1*state_jacobian_4 + covariance_2*state_jacobian_5
+    fp_4 = covariance_1*state_jacobian_3 + covariance_4*state_jacobian_4 + covariance_5*state_jacobian_5
+    fp_5 = covariance_2*state_jacobian_3 + covariance_5*state_jacobian_4 + covariance_8*state_jacobian_5
+    t2 = fp_3*state_jacobian_6 + fp_4*state_jacobian_7 + fp_5*state_jacobian_8
+    fp_6 = covariance_0*state_jacobian_6 + covariance_1*state_jacobian_7 + covariance_2*state_jacobian_8
+    fp_7 = covariance_1*state_jacobian_6 + covariance_4*state_jacobian_7 + covariance_5*state_jacobian_8
+    fp_8 = covariance_2*state_jacobian_6 + covariance_5*state_jacobian_7 + covariance_8*state_jacobian_8
+    fpf_0 = fp_0*state_jacobian_0 + fp_1*state_jacobian_1 + fp_2*state_jacobian_2
+    fpf_1 = t0
+    fpf_2 = t1
+    fpf_4 = fp_3*state_jacobian_3 + fp_4*state_jacobian_4 + fp_5*state_jacobian_5
+    fpf_5 = t2
+    fpf_8 = fp_6*state_jacobian_6 + fp_7*state_jacobian_7 + fp_8*state_jacobian_8
+    gs_0 = (
+        noise_covariance_0*noise_jacobian_0 + noise_covariance_1*noise_jacobian_1 + noise_covariance_2*noise_jacobian_2
     )
-    t7 = (
-        noise_jacobian_6*t0 + noise_jacobian_7*t1 + noise_jacobian_8*t2 + state_jacobian_6*t3 + state_jacobian_7*t4 +
-        state_jacobian_8*t5
+    gs_1 = (
+        noise_covariance_1*noise_jacobian_0 + noise_covariance_4*noise_jacobian_1 + noise_covariance_5*noise_jacobian_2
     )
-    t8 = noise_covariance_0*noise_jacobian_3 + noise_covariance_1*noise_jacobian_4 + noise_covariance_2*noise_jacobian_5
-    t9 = noise_covariance_1*noise_jacobian_3 + noise_covariance_4*noise_jacobian_4 + noise_covariance_5*noise_jacobian_5
-    t10 = (
+    gs_2 = (
+        noise_covariance_2*noise_jacobian_0 + noise_covariance_5*noise_jacobian_1 + noise_covariance_8*noise_jacobian_2
+    )
+    t3 = gs_0*noise_jacobian_3 + gs_1*noise_jacobian_4 + gs_2*noise_jacobian_5
+    t4 = gs_0*noise_jacobian_6 + gs_1*noise_jacobian_7 + gs_2*noise_jacobian_8
+    gs_3 = (
+        noise_covariance_0*noise_jacobian_3 + noise_covariance_1*noise_jacobian_4 + noise_covariance_2*noise_jacobian_5
+    )
+    gs_4 = (
+        noise_covariance_1*noise_jacobian_3 + noise_covariance_4*noise_jacobian_4 + noise_covariance_5*noise_jacobian_5
+    )
+    gs_5 = (
         noise_covariance_2*noise_jacobian_3 + noise_covariance_5*noise_jacobian_4 + noise_covariance_8*noise_jacobian_5
     )
-    t11 = covariance_0*state_jacobian_3 + covariance_1*state_jacobian_4 + covariance_2*state_jacobian_5
-    t12 = covariance_1*state_jacobian_3 + covariance_4*state_jacobian_4 + covariance_5*state_jacobian_5
-    t13 = covariance_2*state_jacobian_3 + covariance_5*state_jacobian_4 + covariance_8*state_jacobian_5
-    t14 = (
-        noise_jacobian_6*t8 + noise_jacobian_7*t9 + noise_jacobian_8*t10 + state_jacobian_6*t11 + state_jacobian_7*t12 +
-        state_jacobian_8*t13
+    t5 = gs_3*noise_jacobian_6 + gs_4*noise_jacobian_7 + gs_5*noise_jacobian_8
+    gs_6 = (
+        noise_covariance_0*noise_jacobian_6 + noise_covariance_1*noise_jacobian_7 + noise_covariance_2*noise_jacobian_8
     )
+    gs_7 = (
+        noise_covariance_1*noise_jacobian_6 + noise_covariance_4*noise_jacobian_7 + noise_covariance_5*noise_jacobian_8
+    )
+    gs_8 = (
+        noise_covariance_2*noise_jacobian_6 + noise_covariance_5*noise_jacobian_7 + noise_covariance_8*noise_jacobian_8
+    )
+    gsg_0 = gs_0*noise_jacobian_0 + gs_1*noise_jacobian_1 + gs_2*noise_jacobian_2
+    gsg_1 = t3
+    t6 = fpf_1 + gsg_1
+    gsg_2 = t4
+    t7 = fpf_2 + gsg_2
+    gsg_4 = gs_3*noise_jacobian_3 + gs_4*noise_jacobian_4 + gs_5*noise_jacobian_5
+    gsg_5 = t5
+    t8 = fpf_5 + gsg_5
+    gsg_8 = gs_6*noise_jacobian_6 + gs_7*noise_jacobian_7 + gs_8*noise_jacobian_8
     if out is None:
         out = (None,) * 1
     return (
-        _stack([noise_jacobian_0*t0 + noise_jacobian_1*t1 + noise_jacobian_2*t2 + state_jacobian_0*t3 +
-            state_jacobian_1*t4 + state_jacobian_2*t5, t6, t7, t6, noise_jacobian_3*t8 + noise_jacobian_4*t9 +
-            noise_jacobian_5*t10 + state_jacobian_3*t11 + state_jacobian_4*t12 + state_jacobian_5*t13, t14, t7, t14,
-            noise_jacobian_6*(noise_covariance_0*noise_jacobian_6 + noise_covariance_1*noise_jacobian_7 +
-            noise_covariance_2*noise_jacobian_8) + noise_jacobian_7*(noise_covariance_1*noise_jacobian_6 +
-            noise_covariance_4*noise_jacobian_7 + noise_covariance_5*noise_jacobian_8) +
-            noise_jacobian_8*(noise_covariance_2*noise_jacobian_6 + noise_covariance_5*noise_jacobian_7 +
-            noise_covariance_8*noise_jacobian_8) + state_jacobian_6*(covariance_0*state_jacobian_6 +
-            covariance_1*state_jacobian_7 + covariance_2*state_jacobian_8) +
-            state_jacobian_7*(covariance_1*state_jacobian_6 + covariance_4*state_jacobian_7 +
-            covariance_5*state_jacobian_8) + state_jacobian_8*(covariance_2*state_jacobian_6 +
-            covariance_5*state_jacobian_7 + covariance_8*state_jacobian_8)], batch, (3, 3), out[0]),
+        _stack([fpf_0 + gsg_0, t6, t7, t6, fpf_4 + gsg_4, t8, t7, t8, fpf_8 + gsg_8], batch, (3, 3), out[0]),
     )
 
 
@@ -155,23 +178,23 @@ def transformed_covariance(jacobian, covariance, out=None):
     covariance_4 = covariance[..., 4]
     covariance_5 = covariance[..., 5]
     covariance_8 = covariance[..., 8]
-    t0 = covariance_0*jacobian_0 + covariance_1*jacobian_1 + covariance_2*jacobian_2
-    t1 = covariance_1*jacobian_0 + covariance_4*jacobian_1 + covariance_5*jacobian_2
-    t2 = covariance_2*jacobian_0 + covariance_5*jacobian_1 + covariance_8*jacobian_2
-    t3 = jacobian_3*t0 + jacobian_4*t1 + jacobian_5*t2
-    t4 = jacobian_6*t0 + jacobian_7*t1 + jacobian_8*t2
-    t5 = covariance_0*jacobian_3 + covariance_1*jacobian_4 + covariance_2*jacobian_5
-    t6 = covariance_1*jacobian_3 + covariance_4*jacobian_4 + covariance_5*jacobian_5
-    t7 = covariance_2*jacobian_3 + covariance_5*jacobian_4 + covariance_8*jacobian_5
-    t8 = jacobian_6*t5 + jacobian_7*t6 + jacobian_8*t7
+    ac_0 = covariance_0*jacobian_0 + covariance_1*jacobian_1 + covariance_2*jacobian_2
+    ac_1 = covariance_1*jacobian_0 + covariance_4*jacobian_1 + covariance_5*jacobian_2
+    ac_2 = covariance_2*jacobian_0 + covariance_5*jacobian_1 + covariance_8*jacobian_2
+    t0 = ac_0*jacobian_3 + ac_1*jacobian_4 + ac_2*jacobian_5
+    t1 = ac_0*jacobian_6 + ac_1*jacobian_7 + ac_2*jacobian_8
+    ac_3 = covariance_0*jacobian_3 + covariance_1*jacobian_4 + covariance_2*jacobian_5
+    ac_4 = covariance_1*jacobian_3 + covariance_4*jacobian_4 + covariance_5*jacobian_5
+    ac_5 = covariance_2*jacobian_3 + covariance_5*jacobian_4 + covariance_8*jacobian_5
+    t2 = ac_3*jacobian_6 + ac_4*jacobian_7 + ac_5*jacobian_8
+    ac_6 = covariance_0*jacobian_6 + covariance_1*jacobian_7 + covariance_2*jacobian_8
+    ac_7 = covariance_1*jacobian_6 + covariance_4*jacobian_7 + covariance_5*jacobian_8
+    ac_8 = covariance_2*jacobian_6 + covariance_5*jacobian_7 + covariance_8*jacobian_8
     if out is None:
         out = (None,) * 1
     return (
-        _stack([jacobian_0*t0 + jacobian_1*t1 + jacobian_2*t2, t3, t4, t3, jacobian_3*t5 + jacobian_4*t6 +
-            jacobian_5*t7, t8, t4, t8, jacobian_6*(covariance_0*jacobian_6 + covariance_1*jacobian_7 +
-            covariance_2*jacobian_8) + jacobian_7*(covariance_1*jacobian_6 + covariance_4*jacobian_7 +
-            covariance_5*jacobian_8) + jacobian_8*(covariance_2*jacobian_6 + covariance_5*jacobian_7 +
-            covariance_8*jacobian_8)], batch, (3, 3), out[0]),
+        _stack([ac_0*jacobian_0 + ac_1*jacobian_1 + ac_2*jacobian_2, t0, t1, t0, ac_3*jacobian_3 + ac_4*jacobian_4 +
+            ac_5*jacobian_5, t2, t1, t2, ac_6*jacobian_6 + ac_7*jacobian_7 + ac_8*jacobian_8], batch, (3, 3), out[0]),
     )
 
 
@@ -191,7 +214,10 @@ def bearing_update(state, covariance, row, innovation, noise, out=None):
     out: optional tuple of 4 C-contiguous float64 arrays of those shapes, written
     in place and returned (no allocation of the results).
     """
-    batch = np.broadcast_shapes(state.shape[:-1], covariance.shape[:-1], row.shape[:-1], innovation.shape[:-1], noise.shape[:-1])
+    batch = (
+        np.broadcast_shapes(state.shape[:-1], covariance.shape[:-1], row.shape[:-1], innovation.shape[:-1],
+        noise.shape[:-1])
+    )
     state_0 = state[..., 0]
     state_1 = state[..., 1]
     state_2 = state[..., 2]
@@ -206,54 +232,46 @@ def bearing_update(state, covariance, row, innovation, noise, out=None):
     row_2 = row[..., 2]
     innovation_0 = innovation[..., 0]
     noise_0 = noise[..., 0]
-    t0 = covariance_0*row_0
-    t1 = covariance_1*row_1
-    t2 = covariance_2*row_2
-    t3 = t0 + t1 + t2
-    t4 = row_0*t3
-    t5 = covariance_1*row_0
-    t6 = covariance_4*row_1
-    t7 = covariance_5*row_2
-    t8 = t5 + t6 + t7
-    t9 = row_1*t8
-    t10 = covariance_2*row_0
-    t11 = covariance_5*row_1
-    t12 = covariance_8*row_2
-    t13 = t10 + t11 + t12
-    t14 = row_2*t13
-    t15 = noise_0 + t14 + t4 + t9
-    t16 = (1.0/(t15))
-    t17 = innovation_0*t16
-    t18 = noise_0/(t15*t15)
-    t19 = t16*t3
-    t20 = 1.0 - t16*t4
-    t21 = t19*t6 + t19*t7 - covariance_1*t20
-    t22 = row_1*t21
-    t23 = t11*t19 + t12*t19 - covariance_2*t20
-    t24 = row_2*t23
-    t25 = t1*t19 + t19*t2 - covariance_0*t20
-    t26 = t18*t3
-    t27 = t16*t8
-    t28 = row_0*t25
-    t29 = 1.0 - t16*t9
-    t30 = t24*t27 + t26*t8 + t27*t28 - t21*t29
-    t31 = t13*t16
-    t32 = 1.0 - t14*t16
-    t33 = t13*t26 + t22*t31 + t28*t31 - t23*t32
-    t34 = row_0*(t0*t27 + t2*t27 - covariance_1*t29)
-    t35 = t10*t27 + t12*t27 - covariance_5*t29
-    t36 = t27*t5 + t27*t7 - covariance_4*t29
-    t37 = row_1*t31
-    t38 = t13*t18*t8 + t31*t34 + t36*t37 - t32*t35
+    ph_0 = covariance_0*row_0 + covariance_1*row_1 + covariance_2*row_2
+    ph_1 = covariance_1*row_0 + covariance_4*row_1 + covariance_5*row_2
+    ph_2 = covariance_2*row_0 + covariance_5*row_1 + covariance_8*row_2
+    variance_0 = noise_0 + ph_0*row_0 + ph_1*row_1 + ph_2*row_2
+    t0 = (1.0/(variance_0))
+    gain_0 = ph_0*t0
+    t1 = gain_0*noise_0
+    gain_1 = ph_1*t0
+    gain_2 = ph_2*t0
+    a_0 = 1.0 - gain_0*row_0
+    a_1 = -gain_0*row_1
+    a_2 = -gain_0*row_2
+    a_3 = -gain_1*row_0
+    a_4 = 1.0 - gain_1*row_1
+    a_5 = -gain_1*row_2
+    a_6 = -gain_2*row_0
+    a_7 = -gain_2*row_1
+    a_8 = 1.0 - gain_2*row_2
+    m_0 = a_0*covariance_0 + a_1*covariance_1 + a_2*covariance_2
+    m_1 = a_0*covariance_1 + a_1*covariance_4 + a_2*covariance_5
+    m_2 = a_0*covariance_2 + a_1*covariance_5 + a_2*covariance_8
+    t2 = a_3*m_0 + a_4*m_1 + a_5*m_2 + gain_1*t1
+    t3 = a_6*m_0 + a_7*m_1 + a_8*m_2 + gain_2*t1
+    m_3 = a_3*covariance_0 + a_4*covariance_1 + a_5*covariance_2
+    m_4 = a_3*covariance_1 + a_4*covariance_4 + a_5*covariance_5
+    m_5 = a_3*covariance_2 + a_4*covariance_5 + a_5*covariance_8
+    t4 = a_6*m_3 + a_7*m_4 + a_8*m_5 + gain_1*gain_2*noise_0
+    m_6 = a_6*covariance_0 + a_7*covariance_1 + a_8*covariance_2
+    m_7 = a_6*covariance_1 + a_7*covariance_4 + a_8*covariance_5
+    m_8 = a_6*covariance_2 + a_7*covariance_5 + a_8*covariance_8
     if out is None:
         out = (None,) * 4
     return (
-        _stack([t15], batch, (), out[0]),
-        _stack([(innovation_0*innovation_0)*t16], batch, (), out[1]),
-        _stack([state_0 + t17*t3, state_1 + t17*t8, state_2 + t13*t17], batch, (3,), out[2]),
-        _stack([t18*(t3*t3) + t19*t22 + t19*t24 - t20*t25, t30, t33, t30, row_2*t27*t35 + t18*(t8*t8) + t27*t34 -
-            t29*t36, t38, t33, t38, row_0*t31*(t0*t31 + t1*t31 - covariance_2*t32) + (t13*t13)*t18 + t37*(t31*t5 +
-            t31*t6 - covariance_5*t32) - t32*(t10*t31 + t11*t31 - covariance_8*t32)], batch, (3, 3), out[3]),
+        _stack([variance_0], batch, (), out[0]),
+        _stack([(innovation_0*innovation_0)*t0], batch, (), out[1]),
+        _stack([gain_0*innovation_0 + state_0, gain_1*innovation_0 + state_1, gain_2*innovation_0 + state_2], batch,
+            (3,), out[2]),
+        _stack([a_0*m_0 + a_1*m_1 + a_2*m_2 + (gain_0*gain_0)*noise_0, t2, t3, t2, a_3*m_3 + a_4*m_4 + a_5*m_5 +
+            (gain_1*gain_1)*noise_0, t4, t3, t4, a_6*m_6 + a_7*m_7 + a_8*m_8 + (gain_2*gain_2)*noise_0], batch, (3, 3),
+            out[3]),
     )
 
 
@@ -284,32 +302,38 @@ def basis_bearing_update_0(state, covariance, innovation, noise, out=None):
     covariance_8 = covariance[..., 8]
     innovation_0 = innovation[..., 0]
     noise_0 = noise[..., 0]
-    t0 = covariance_0 + noise_0
-    t1 = (1.0/(t0))
-    t2 = covariance_0*t1
-    t3 = innovation_0*t1
-    t4 = noise_0/(t0*t0)
-    t5 = 1.0 - t2
-    t6 = covariance_0*t4
-    t7 = covariance_1*t5
-    t8 = covariance_1*t6 + t7 - t2*t7
-    t9 = covariance_2*t5
-    t10 = covariance_2*t6 + t9 - t2*t9
-    t11 = (covariance_1*covariance_1)
-    t12 = covariance_1 - covariance_1*t2
-    t13 = covariance_1*t1
-    t14 = covariance_2*t1
-    t15 = covariance_1*covariance_2*t4 + covariance_5 - covariance_2*t13 - t12*t14
-    t16 = (covariance_2*covariance_2)
+    ph_0 = covariance_0
+    ph_1 = covariance_1
+    ph_2 = covariance_2
+    variance_0 = noise_0 + ph_0
+    t0 = (1.0/(variance_0))
+    gain_0 = ph_0*t0
+    t1 = gain_0*noise_0
+    gain_1 = ph_1*t0
+    gain_2 = ph_2*t0
+    a_0 = 1.0 - gain_0
+    a_3 = -gain_1
+    a_6 = -gain_2
+    m_0 = a_0*covariance_0
+    m_1 = a_0*covariance_1
+    t2 = a_3*m_0 + gain_1*t1 + m_1
+    m_2 = a_0*covariance_2
+    t3 = a_6*m_0 + gain_2*t1 + m_2
+    m_3 = a_3*covariance_0 + covariance_1
+    m_4 = a_3*covariance_1 + covariance_4
+    m_5 = a_3*covariance_2 + covariance_5
+    t4 = a_6*m_3 + gain_1*gain_2*noise_0 + m_5
+    m_6 = a_6*covariance_0 + covariance_2
+    m_8 = a_6*covariance_2 + covariance_8
     if out is None:
         out = (None,) * 4
     return (
-        _stack([t0], batch, (), out[0]),
-        _stack([(innovation_0*innovation_0)*t1], batch, (), out[1]),
-        _stack([innovation_0*t2 + state_0, covariance_1*t3 + state_1, covariance_2*t3 + state_2], batch, (3,), out[2]),
-        _stack([(covariance_0*covariance_0)*t4 + covariance_0*(t5*t5), t8, t10, t8, covariance_4 + t11*t4 - t1*t11 -
-            t12*t13, t15, t10, t15, covariance_8 + t16*t4 - t1*t16 - t14*(covariance_2 - covariance_2*t2)], batch, (3,
-            3), out[3]),
+        _stack([variance_0], batch, (), out[0]),
+        _stack([(innovation_0*innovation_0)*t0], batch, (), out[1]),
+        _stack([gain_0*innovation_0 + state_0, gain_1*innovation_0 + state_1, gain_2*innovation_0 + state_2], batch,
+            (3,), out[2]),
+        _stack([a_0*m_0 + (gain_0*gain_0)*noise_0, t2, t3, t2, a_3*m_3 + (gain_1*gain_1)*noise_0 + m_4, t4, t3, t4,
+            a_6*m_6 + (gain_2*gain_2)*noise_0 + m_8], batch, (3, 3), out[3]),
     )
 
 
@@ -340,31 +364,37 @@ def basis_bearing_update_1(state, covariance, innovation, noise, out=None):
     covariance_8 = covariance[..., 8]
     innovation_0 = innovation[..., 0]
     noise_0 = noise[..., 0]
-    t0 = covariance_4 + noise_0
-    t1 = (1.0/(t0))
-    t2 = innovation_0*t1
-    t3 = covariance_4*t1
-    t4 = (covariance_1*covariance_1)
-    t5 = noise_0/(t0*t0)
-    t6 = covariance_1 - covariance_1*t3
-    t7 = covariance_1*t1
-    t8 = covariance_1*t5
-    t9 = 1.0 - t3
-    t10 = covariance_4*t8 + t6*t9
-    t11 = covariance_5*t1
-    t12 = covariance_2 + covariance_5*t8 - covariance_5*t7 - t11*t6
-    t13 = covariance_5*t9
-    t14 = covariance_4*covariance_5*t5 + t13 - t13*t3
-    t15 = (covariance_5*covariance_5)
+    ph_0 = covariance_1
+    ph_1 = covariance_4
+    ph_2 = covariance_5
+    variance_0 = noise_0 + ph_1
+    t0 = (1.0/(variance_0))
+    gain_0 = ph_0*t0
+    t1 = gain_0*noise_0
+    gain_1 = ph_1*t0
+    gain_2 = ph_2*t0
+    a_1 = -gain_0
+    a_4 = 1.0 - gain_1
+    a_7 = -gain_2
+    m_0 = a_1*covariance_1 + covariance_0
+    m_1 = a_1*covariance_4 + covariance_1
+    t2 = a_4*m_1 + gain_1*t1
+    m_2 = a_1*covariance_5 + covariance_2
+    t3 = a_7*m_1 + gain_2*t1 + m_2
+    m_4 = a_4*covariance_4
+    m_5 = a_4*covariance_5
+    t4 = a_7*m_4 + gain_1*gain_2*noise_0 + m_5
+    m_7 = a_7*covariance_4 + covariance_5
+    m_8 = a_7*covariance_5 + covariance_8
     if out is None:
         out = (None,) * 4
     return (
-        _stack([t0], batch, (), out[0]),
-        _stack([(innovation_0*innovation_0)*t1], batch, (), out[1]),
-        _stack([covariance_1*t2 + state_0, innovation_0*t3 + state_1, covariance_5*t2 + state_2], batch, (3,), out[2]),
-        _stack([covariance_0 + t4*t5 - t1*t4 - t6*t7, t10, t12, t10, (covariance_4*covariance_4)*t5 +
-            covariance_4*(t9*t9), t14, t12, t14, covariance_8 + t15*t5 - t1*t15 - t11*(covariance_5 - covariance_5*t3)],
-            batch, (3, 3), out[3]),
+        _stack([variance_0], batch, (), out[0]),
+        _stack([(innovation_0*innovation_0)*t0], batch, (), out[1]),
+        _stack([gain_0*innovation_0 + state_0, gain_1*innovation_0 + state_1, gain_2*innovation_0 + state_2], batch,
+            (3,), out[2]),
+        _stack([a_1*m_1 + (gain_0*gain_0)*noise_0 + m_0, t2, t3, t2, a_4*m_4 + (gain_1*gain_1)*noise_0, t4, t3, t4,
+            a_7*m_7 + (gain_2*gain_2)*noise_0 + m_8], batch, (3, 3), out[3]),
     )
 
 
@@ -395,30 +425,36 @@ def basis_bearing_update_2(state, covariance, innovation, noise, out=None):
     covariance_8 = covariance[..., 8]
     innovation_0 = innovation[..., 0]
     noise_0 = noise[..., 0]
-    t0 = covariance_8 + noise_0
-    t1 = (1.0/(t0))
-    t2 = innovation_0*t1
-    t3 = covariance_8*t1
-    t4 = (covariance_2*covariance_2)
-    t5 = noise_0/(t0*t0)
-    t6 = covariance_2 - covariance_2*t3
-    t7 = covariance_2*t1
-    t8 = covariance_2*t5
-    t9 = covariance_5*t1
-    t10 = covariance_1 + covariance_5*t8 - covariance_5*t7 - t6*t9
-    t11 = 1.0 - t3
-    t12 = covariance_8*t8 + t11*t6
-    t13 = (covariance_5*covariance_5)
-    t14 = covariance_5 - covariance_5*t3
-    t15 = covariance_5*covariance_8*t5 + t11*t14
+    ph_0 = covariance_2
+    ph_1 = covariance_5
+    ph_2 = covariance_8
+    variance_0 = noise_0 + ph_2
+    t0 = (1.0/(variance_0))
+    gain_0 = ph_0*t0
+    t1 = gain_0*noise_0
+    gain_1 = ph_1*t0
+    gain_2 = ph_2*t0
+    a_2 = -gain_0
+    a_5 = -gain_1
+    a_8 = 1.0 - gain_2
+    m_0 = a_2*covariance_2 + covariance_0
+    m_1 = a_2*covariance_5 + covariance_1
+    m_2 = a_2*covariance_8 + covariance_2
+    t2 = a_5*m_2 + gain_1*t1 + m_1
+    t3 = a_8*m_2 + gain_2*t1
+    m_4 = a_5*covariance_5 + covariance_4
+    m_5 = a_5*covariance_8 + covariance_5
+    t4 = a_8*m_5 + gain_1*gain_2*noise_0
+    m_8 = a_8*covariance_8
     if out is None:
         out = (None,) * 4
     return (
-        _stack([t0], batch, (), out[0]),
-        _stack([(innovation_0*innovation_0)*t1], batch, (), out[1]),
-        _stack([covariance_2*t2 + state_0, covariance_5*t2 + state_1, innovation_0*t3 + state_2], batch, (3,), out[2]),
-        _stack([covariance_0 + t4*t5 - t1*t4 - t6*t7, t10, t12, t10, covariance_4 + t13*t5 - t1*t13 - t14*t9, t15, t12,
-            t15, (covariance_8*covariance_8)*t5 + covariance_8*(t11*t11)], batch, (3, 3), out[3]),
+        _stack([variance_0], batch, (), out[0]),
+        _stack([(innovation_0*innovation_0)*t0], batch, (), out[1]),
+        _stack([gain_0*innovation_0 + state_0, gain_1*innovation_0 + state_1, gain_2*innovation_0 + state_2], batch,
+            (3,), out[2]),
+        _stack([a_2*m_2 + (gain_0*gain_0)*noise_0 + m_0, t2, t3, t2, a_5*m_5 + (gain_1*gain_1)*noise_0 + m_4, t4, t3,
+            t4, a_8*m_8 + (gain_2*gain_2)*noise_0], batch, (3, 3), out[3]),
     )
 
 
@@ -441,12 +477,13 @@ def largest_entry(matrix, out=None):
     matrix_6 = matrix[..., 6]
     matrix_7 = matrix[..., 7]
     matrix_8 = matrix[..., 8]
+    largest_0 = np.maximum(np.maximum(np.abs(matrix_0), np.abs(matrix_1)), np.abs(matrix_2))
+    largest_1 = np.maximum(np.maximum(np.abs(matrix_3), np.abs(matrix_4)), np.abs(matrix_5))
+    largest_2 = np.maximum(np.maximum(np.abs(matrix_6), np.abs(matrix_7)), np.abs(matrix_8))
     if out is None:
         out = (None,) * 1
     return (
-        _stack([np.maximum(np.maximum(np.maximum(np.maximum(np.maximum(np.maximum(np.maximum(np.maximum(np.abs(matrix_0),
-            np.abs(matrix_1)), np.abs(matrix_2)), np.abs(matrix_3)), np.abs(matrix_4)), np.abs(matrix_5)),
-            np.abs(matrix_6)), np.abs(matrix_7)), np.abs(matrix_8))], batch, (), out[0]),
+        _stack([np.maximum(np.maximum(largest_0, largest_1), largest_2)], batch, (), out[0]),
     )
 
 
@@ -474,12 +511,13 @@ def covariance_symmetry(matrix, out=None):
     t0 = (0.5)*matrix_1 + (0.5)*matrix_3
     t1 = (0.5)*matrix_2 + (0.5)*matrix_6
     t2 = (0.5)*matrix_5 + (0.5)*matrix_7
+    largest_0 = np.maximum(np.maximum(np.abs(matrix_0), np.abs(matrix_1)), np.abs(matrix_2))
+    largest_1 = np.maximum(np.maximum(np.abs(matrix_3), np.abs(matrix_4)), np.abs(matrix_5))
+    largest_2 = np.maximum(np.maximum(np.abs(matrix_6), np.abs(matrix_7)), np.abs(matrix_8))
     if out is None:
         out = (None,) * 3
     return (
-        _stack([np.maximum(np.maximum(np.maximum(np.maximum(np.maximum(np.maximum(np.maximum(np.maximum(np.abs(matrix_0),
-            np.abs(matrix_1)), np.abs(matrix_2)), np.abs(matrix_3)), np.abs(matrix_4)), np.abs(matrix_5)),
-            np.abs(matrix_6)), np.abs(matrix_7)), np.abs(matrix_8))], batch, (), out[0]),
+        _stack([np.maximum(np.maximum(largest_0, largest_1), largest_2)], batch, (), out[0]),
         _stack([np.maximum(np.maximum(np.abs(matrix_1 - matrix_3), np.abs(matrix_2 - matrix_6)), np.abs(matrix_5 -
             matrix_7))], batch, (), out[1]),
         _stack([matrix_0, t0, t1, t0, matrix_4, t2, t1, t2, matrix_8], batch, (3, 3), out[2]),
@@ -562,7 +600,10 @@ def circle_clearance(circle, pose, covariance, jacobian, variance, out=None):
     out: optional tuple of 3 C-contiguous float64 arrays of those shapes, written
     in place and returned (no allocation of the results).
     """
-    batch = np.broadcast_shapes(circle.shape[:-1], pose.shape[:-1], covariance.shape[:-1], jacobian.shape[:-1], variance.shape[:-1])
+    batch = (
+        np.broadcast_shapes(circle.shape[:-1], pose.shape[:-1], covariance.shape[:-1], jacobian.shape[:-1],
+        variance.shape[:-1])
+    )
     circle_0 = circle[..., 0]
     circle_1 = circle[..., 1]
     circle_2 = circle[..., 2]

@@ -14,7 +14,7 @@ leading axes (any batch shape) broadcast against each other. No input checking h
 
 import numpy as np
 
-from ._helpers import _stack, _sin_cos, _wrap_angle
+from ._helpers import _stack, _atan2, _sin_cos, _wrap_angle
 
 OPS = {
     "sensor_pose": (28, 14),
@@ -153,6 +153,6 @@ def mounted_bearing(pose, landmark, mount, out=None):
     if out is None:
         out = (None,) * 2
     return (
-        _stack([_wrap_angle(np.arctan2(-t3, t6) - mount_2 - pose_2)], batch, (), out[0]),
+        _stack([_wrap_angle(_atan2(-t3, t6) - mount_2 - pose_2)], batch, (), out[0]),
         _stack([-t8, -t9, t2*t8 + t9*(mount_1*t0 - t5) - 1.0], batch, (1, 3), out[1]),
     )

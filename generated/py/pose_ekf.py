@@ -12,7 +12,7 @@ leading axes (any batch shape) broadcast against each other. No input checking h
 
 import numpy as np
 
-from ._helpers import _stack, _sin_cos, _wrap_angle
+from ._helpers import _stack, _atan2, _sin_cos, _wrap_angle
 
 OPS = {
     "pose_compose": (33, 15),
@@ -77,6 +77,6 @@ def bearing_to_landmark(pose, landmark, out=None):
     if out is None:
         out = (None,) * 2
     return (
-        _stack([_wrap_angle(np.arctan2(t0, t1) - pose_2)], batch, (), out[0]),
+        _stack([_wrap_angle(_atan2(t0, t1) - pose_2)], batch, (), out[0]),
         _stack([t0*t2, -t1*t2, -1.0], batch, (1, 3), out[1]),
     )

@@ -3,7 +3,8 @@
 """The entry points of generated/c/anglestate_pose_filter.c called through ctypes with the
 arguments and results of generated/py/pose_filter.py's functions of the same names.
 
-``bind(lib)`` takes the loaded library (runtime/cbuild.py) and returns them; the state is an
+``bind(lib)`` takes the loaded library (runtime/cbuild.py; ``real=ctypes.c_float`` for a build
+with ANGLESTATE_USE_FLOAT) and returns them; the state is an
 opaque buffer of anglestate_pose_ekf_size() bytes (``new_state``; its layout is the C header's
 alone). Arrays go through one preallocated buffer per parameter, packed and unpacked by
 ``struct`` (ctypes' element access is several times slower).
@@ -13,18 +14,20 @@ import ctypes
 import struct
 import types
 
-_REAL, _INT = ctypes.c_double, ctypes.c_int
+_INT = ctypes.c_int
 
 
-def bind(lib):
+def bind(lib, real=ctypes.c_double):
     """The C entry points as Python functions, and new_state / copy_state."""
+    _REAL = real  # noqa: N806 (the C's anglestate_real)
+    code = "d" if real is ctypes.c_double else "f"
     size_of = lib.anglestate_pose_ekf_size
     size_of.restype, size_of.argtypes = ctypes.c_size_t, []
     size = size_of()
-    words = (size + 7) // 8  # whole reals: the buffer aligned as the struct's reals
+    words = (size + 7) // 8  # whole doubles: the buffer aligned as any struct of reals and ints
 
     def new_state():
-        return (_REAL * words)()
+        return (ctypes.c_double * words)()
 
     def copy_state(state):
         copied = new_state()
@@ -34,13 +37,13 @@ def bind(lib):
     _c_init = lib.anglestate_pose_ekf_init
     _c_init.restype = _INT
     _c_init_pose = (_REAL * 3)()
-    _c_init_pose_pack = struct.Struct("3d").pack_into
+    _c_init_pose_pack = struct.Struct("3" + code).pack_into
     _c_init_pose_covariance = (_REAL * 9)()
-    _c_init_pose_covariance_pack = struct.Struct("9d").pack_into
+    _c_init_pose_covariance_pack = struct.Struct("9" + code).pack_into
     _c_init_bearing_sigma = _REAL()
     _c_init_gate_threshold = _REAL()
     _c_init_mount = (_REAL * 3)()
-    _c_init_mount_pack = struct.Struct("3d").pack_into
+    _c_init_mount_pack = struct.Struct("3" + code).pack_into
 
     def init(ekf, count, landmarks, pose, pose_covariance, bearing_sigma, gate_threshold, mount):
         _c_init_pose_pack(_c_init_pose, 0, *pose)
@@ -57,9 +60,9 @@ def bind(lib):
     _c_predict = lib.anglestate_pose_ekf_predict
     _c_predict.restype = _INT
     _c_predict_delta = (_REAL * 3)()
-    _c_predict_delta_pack = struct.Struct("3d").pack_into
+    _c_predict_delta_pack = struct.Struct("3" + code).pack_into
     _c_predict_delta_covariance = (_REAL * 9)()
-    _c_predict_delta_covariance_pack = struct.Struct("9d").pack_into
+    _c_predict_delta_covariance_pack = struct.Struct("9" + code).pack_into
 
     def predict(ekf, delta, delta_covariance):
         _c_predict_delta_pack(_c_predict_delta, 0, *delta)
@@ -111,9 +114,9 @@ def bind(lib):
     _c_state = lib.anglestate_pose_ekf_state
     _c_state.restype = _INT
     _c_state_out_pose = (_REAL * 3)()
-    _c_state_unpack_pose = struct.Struct("3d").unpack_from
+    _c_state_unpack_pose = struct.Struct("3" + code).unpack_from
     _c_state_out_pose_covariance = (_REAL * 9)()
-    _c_state_unpack_pose_covariance = struct.Struct("9d").unpack_from
+    _c_state_unpack_pose_covariance = struct.Struct("9" + code).unpack_from
     _c_state_out_last_nis = _REAL()
     _c_state_ref_last_nis = ctypes.byref(_c_state_out_last_nis)
 

@@ -9,10 +9,11 @@ import subprocess
 
 import pytest
 
+from anglestate.runtime import cbuild
+
 FUZZ = pathlib.Path(__file__).resolve().parent
 REPO = FUZZ.parent.parent
 GENERATED_C = REPO / "generated" / "c"
-FILTER_C = REPO / "runtime" / "c" / "anglestate_angular_ekf.c"
 
 # float-cast-overflow is not part of -fsanitize=undefined (gcc and clang): it catches an
 # out-of-range float-to-integer conversion, e.g. in an inline ceil().
@@ -23,7 +24,9 @@ SANITIZE = [
     "-g",
     "-O1",
 ]
-WARNINGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wdouble-promotion"]
+WARNINGS = ["-std=c99", *(w for w in cbuild.WARNINGS if w != "-Werror"), "-ffp-contract=off"]
+"""runtime/cbuild.py's language and warnings (its -O2 replaced by the sanitizers' -O1; no
+-Werror: a sanitizer build reports, the strict builds of tests/cbuild.py refuse)."""
 SANITIZER_ENV = {
     # The code under test allocates nothing; leak checking needs ptrace, which some
     # sandboxes refuse, so it is off. Everything else halts on the first report.
@@ -43,7 +46,7 @@ REPORT_MARKERS = (
 
 
 def sources():
-    return sorted(GENERATED_C.glob("*.c")) + [FILTER_C]
+    return sorted(GENERATED_C.glob("*.c"))
 
 
 def c_compilers():
@@ -89,7 +92,7 @@ def require_libfuzzer(source, output, extra=()):
 
 
 def build(compiler, main_sources, output, defines=(), extra=(), with_library=True):
-    """Compile ``main_sources`` (+ the generated C and the C filter) with the sanitizers."""
+    """Compile ``main_sources`` (+ the generated C, the filters included) with the sanitizers."""
     command = [
         compiler,
         *WARNINGS,
@@ -97,7 +100,6 @@ def build(compiler, main_sources, output, defines=(), extra=(), with_library=Tru
         *extra,
         *(f"-D{d}" for d in defines),
         f"-I{GENERATED_C}",
-        f"-I{FILTER_C.parent}",
         f"-I{FUZZ}",
         *map(str, main_sources),
         *(map(str, sources()) if with_library else ()),

@@ -377,8 +377,8 @@ static inline const char *harness_filter_op(anglestate_angular_ekf *ekf, const d
     if (problem != 0) {
         return problem;
     }
-    if (status < ANGLESTATE_OK || status > ANGLESTATE_ERR_COVARIANCE) {
-        return "filter status outside 0..5";
+    if (status < ANGLESTATE_OK || status > ANGLESTATE_ERR_COINCIDENT) {
+        return "filter status outside the table of anglestate_common.h";
     }
     if (status != ANGLESTATE_OK && memcmp(&before, ekf, sizeof before) != 0) {
         return "an error status but the filter changed";

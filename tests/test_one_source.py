@@ -1,0 +1,103 @@
+"""Each filter step is written once (issue 23): a change to a rule in its one place in
+derive/programs/ reaches both backends. The gate (derive/programs/checks.py ``gated``: a
+detection is refused when ν²/S exceeds the χ²₁ threshold) is changed in a copy of the
+programs to refuse only beyond four times the threshold; the copy is printed (C and
+Python), the C built, and a detection whose ν²/S lies between one and four thresholds is
+refused by both backends of today's programs and accepted by both of the changed ones;
+one beyond four thresholds is refused by all four."""
+
+import importlib
+import math
+import shutil
+import sys
+
+import pytest
+from cbuild import REPO, build_shared, missing
+
+from anglestate.derive import derivation, program
+from anglestate.generated.py import angular_ekf, angular_ekf_ctypes, pose_filter, pose_filter_ctypes
+from anglestate.runtime import cbuild
+from anglestate.runtime.consistency import chi2_quantile
+
+GATE = chi2_quantile(0.99, 1)
+LANDMARKS = [0.0, 4.0, -3.5, -2.0, 3.5, -2.0]
+POSE = [0.3, 0.1, 0.2]
+COVARIANCE = [1e-4, 0.0, 0.0, 0.0, 1e-4, 0.0, 0.0, 0.0, 1e-5]
+SIGMA = 1e-3
+
+
+@pytest.fixture(scope="module")
+def changed(tmp_path_factory):
+    """The generated Python package and C library of programs whose gate is 4x looser."""
+    if cbuild.compiler() is None:
+        missing("no C compiler ($CC or cc)")
+    root = tmp_path_factory.mktemp("one_source")
+    programs = root / "programs"
+    shutil.copytree(program.PROGRAMS_DIR, programs)
+    checks = programs / "checks.py"
+    rule = "    return threshold > 0.0 and nis > threshold\n"
+    text = checks.read_text()
+    assert text.count(rule) == 1  # the gate's one place
+    checks.write_text(text.replace(rule, "    return threshold > 0.0 and nis > 4.0 * threshold\n"))
+    package = root / "changed_generated"
+    shutil.copytree(REPO / "generated", package)
+    for path, content in derivation.render_programs(programs).items():
+        (package / path).write_text(content)
+    (package / "__init__.py").write_text("")
+    sys.path.insert(0, str(root))
+    try:
+        modules = {
+            name: importlib.import_module(f"changed_generated.py.{name}")
+            for name in ("angular_ekf", "angular_ekf_ctypes", "pose_filter", "pose_filter_ctypes")
+        }
+    finally:
+        sys.path.remove(str(root))
+    library = build_shared(sorted((package / "c").glob("*.c")), root, include_dirs=[package / "c"], name="changed")
+    return modules, library
+
+
+def _innovation(factor):
+    """A bearing to landmark 0 whose ν²/S at the start is ``factor`` gate thresholds."""
+    dx, dy = LANDMARKS[0] - POSE[0], LANDMARKS[1] - POSE[1]
+    d2 = dx * dx + dy * dy
+    h = [dy / d2, -dx / d2, -1.0]
+    p = COVARIANCE
+    s = sum(h[i] * p[3 * i + j] * h[j] for i in range(3) for j in range(3)) + SIGMA * SIGMA
+    return math.atan2(dy, dx) - POSE[2] + math.sqrt(factor * GATE * s)
+
+
+def _accepts(module, binding, lib, factor):
+    """(Python printing accepts, C printing accepts) a detection of ν²/S = factor x gate."""
+    results = []
+    for backend in ("python", "c"):
+        if backend == "python":
+            calls = module
+            state = module.AngularEkf() if hasattr(module, "AngularEkf") else module.PoseEkf()
+        else:
+            calls = binding.bind(lib)
+            state = calls.new_state()
+        init = calls.init
+        if hasattr(module, "AngularEkf"):
+            status = init(state, 3, LANDMARKS, POSE, COVARIANCE, SIGMA, GATE, 1e-9, None)
+        else:
+            status = init(state, 3, LANDMARKS, POSE, COVARIANCE, SIGMA, GATE, None)
+        assert status == 0
+        status, accepted = calls.update(state, 0, _innovation(factor))
+        assert status == 0
+        results.append(accepted == 1)
+    return results
+
+
+@pytest.mark.parametrize("name", ["angular_ekf", "pose_filter"])
+def test_the_gate_changed_in_its_one_place_changes_both_backends(changed, name):
+    modules, library = changed
+    today = {"angular_ekf": (angular_ekf, angular_ekf_ctypes), "pose_filter": (pose_filter, pose_filter_ctypes)}
+    lib = cbuild.library()
+    module, binding = today[name]
+    assert _accepts(module, binding, lib, 0.5) == [True, True]
+    assert _accepts(module, binding, lib, 2.0) == [False, False]  # today: refused by both
+    assert _accepts(module, binding, lib, 6.0) == [False, False]
+    changed_module, changed_binding = modules[name], modules[f"{name}_ctypes"]
+    assert _accepts(changed_module, changed_binding, library, 0.5) == [True, True]
+    assert _accepts(changed_module, changed_binding, library, 2.0) == [True, True]  # changed: accepted by both
+    assert _accepts(changed_module, changed_binding, library, 6.0) == [False, False]
