@@ -23,7 +23,7 @@ from test_c_filter_n import GATE_PROBABILITY, MOUNT, ODOMETRY_SIGMA, P0, SIGMA, 
 from anglestate.runtime import AngularStateEKF, PoseEKF, cbuild
 
 SEEDS = range(50)
-STEPS = 200
+STEPS = 500
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -113,10 +113,15 @@ def test_without_a_compiler_the_default_backend_is_python_and_c_says_why(monkeyp
 LANDMARKS = np.array([[0.0, 4.0], [-3.5, -2.0], [3.5, -2.0], [4.0, 3.0]])
 GOOD = {"landmarks": LANDMARKS, "pose": [0.5, 0.2, 0.3], "pose_covariance": P0, "bearing_sigma": SIGMA}
 
+ON_LANDMARK = {"pose": [0.0, 4.0, 0.0]}
+DUPLICATES = {"landmarks": [[0.0, 1.0], [0.0, 1.0], [2.0, 0.0]]}
+ACCEPTED = {AngularStateEKF: [ON_LANDMARK], PoseEKF: [ON_LANDMARK, DUPLICATES]}
+"""Not bad for that filter: landmark 0 need not be in the basis, the pose EKF needs no distinct landmarks."""
+
 BAD_CONSTRUCTIONS = [
     {"landmarks": [[0.0, 1.0], [1.0, np.nan], [2.0, 0.0]]},
     {"landmarks": np.zeros((3, 3))},
-    {"landmarks": [[0.0, 1.0], [0.0, 1.0], [2.0, 0.0]]},
+    DUPLICATES,
     {"pose": [0.0, 0.0]},
     {"pose": [0.0, 0.0, 2e9]},
     {"pose": [0.0, np.inf, 0.0]},
@@ -132,7 +137,7 @@ BAD_CONSTRUCTIONS = [
     {"landmark_ids": [1, 2, 2, 3]},
     {"landmark_ids": [1, 2]},
     {"landmark_ids": [1, 2, 3, "a"]},
-    {"pose": [0.0, 4.0, 0.0]},  # on a landmark
+    ON_LANDMARK,
     {"circle_margin": (5.0, 1.0)},
 ]
 
@@ -159,7 +164,7 @@ def test_constructor_errors_are_the_same(cls, bad):
     arguments = {**GOOD, **bad}
     expected = _raised(lambda: cls(**arguments, backend="python"))
     got = _raised(lambda: cls(**arguments, backend="c"))
-    if not (cls is PoseEKF and "pose" in bad and bad["pose"] == [0.0, 4.0, 0.0]):  # a pose EKF may start there
+    if not any(bad is accepted for accepted in ACCEPTED[cls]):
         assert expected is not None
     assert got == expected
 
@@ -268,7 +273,7 @@ def test_a_failed_build_raises_one_clear_error(monkeypatch, tmp_path):
     monkeypatch.setenv("CC", str(fake))
     monkeypatch.setenv(cbuild.ENVIRONMENT_VARIABLE, str(tmp_path / "cache"))
     monkeypatch.setattr(cbuild, "_LOADED", {})
-    with pytest.raises(cbuild.CBuildError, match="building the C library failed .*fakecc: no"):
+    with pytest.raises(cbuild.CBuildError, match="(?s)building the C library failed .*fakecc: no"):
         cbuild.library()
 
 
