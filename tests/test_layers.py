@@ -30,7 +30,7 @@ ALLOWED = {
 """Which layers each layer may import (derive and the layers above it never run backwards)."""
 
 THIRD_PARTY = {
-    "derive": {"sympy", "mpmath", "jinja2", "numpy"},
+    "derive": {"sympy", "mpmath", "jinja2", "numpy", "casadi"},
     "templates": set(),
     "generated": {"numpy"},
     "runtime": {"numpy"},
