@@ -55,10 +55,10 @@ def casadi_sources(folder):
     try:
         import casadi as ca
 
-        from ..verify import casadi_models
+        from ..verify import sympy_casadi
     except ImportError:
         return None
-    bearings, landmarks, pose = casadi_models.casadi_pose_model()
+    bearings, landmarks, pose = sympy_casadi.casadi_pose_model()
     pose = ca.cse(pose)
     jacobian = ca.cse(ca.densify(ca.jacobian(pose, bearings)))
     functions = [

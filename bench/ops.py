@@ -52,11 +52,11 @@ def casadi_counts():
     try:
         import casadi as ca
 
-        from ..verify import casadi_models
+        from ..verify import sympy_casadi
     except ImportError:
         return None
     skip = {getattr(ca, name) for name in NON_ARITHMETIC if hasattr(ca, name)}
-    bearings, landmarks, pose = casadi_models.casadi_pose_model()
+    bearings, landmarks, pose = sympy_casadi.casadi_pose_model()
     pose = ca.cse(pose)
     jacobian = ca.cse(ca.densify(ca.jacobian(pose, bearings)))
 
@@ -83,10 +83,10 @@ def symforce_counts():
         from symforce.codegen import CppConfig, codegen_util
         from symforce.values import Values
 
-        from ..verify import casadi_models
+        from ..verify import sympy_casadi
     except ImportError as error:
         return None, f"symforce not installed ({error.name}); pip install 'anglestate[bench]'"
-    bearings, landmarks, pose = casadi_models.sympy_pose_model()
+    bearings, landmarks, pose = sympy_casadi.sympy_pose_model()
     inputs = Values(
         bearings=sf.V3(*[sf.Symbol(s.name) for s in bearings]),
         landmarks=sf.Matrix(6, 1, [sf.Symbol(s.name) for s in landmarks]),

@@ -49,13 +49,13 @@ def cmd_generate(args):
 def cmd_verify(args):
     """Exit 0 when every row passed, 1 when one failed, 2 when none failed but one could
     not run (casadi missing, say): a check that did not run is not a pass."""
-    from ..verify import checks
+    from ..verify import checks, rows
 
     print(f"anglestate verify: seed {args.seed} (--seed to vary), {args.samples} samples per check")
-    rows = checks.run_all(samples=args.samples, seed=args.seed, monte_carlo=args.monte_carlo)
-    print(checks.format_table(rows))
-    failed = [r for r in rows if r.passed is False]
-    skipped = [r for r in rows if r.passed is None]
+    table = checks.run_all(samples=args.samples, seed=args.seed, monte_carlo=args.monte_carlo)
+    print(rows.format_table(table))
+    failed = [r for r in table if r.passed is False]
+    skipped = [r for r in table if r.passed is None]
     if failed:
         print(f"{len(failed)} check(s) failed: {', '.join(r.name for r in failed)}", file=sys.stderr)
     if skipped:

@@ -11,8 +11,9 @@ The cache lives outside the repository, under the user's cache folder
   disk: no sympy, no jinja2, no derivation.
 * **module**: the files of one generated module (``codegen.render_module``), keyed by the
   module's content after derivation (a structural digest of its specs' sympy expressions
-  and of every other field), the environment's constants and the bytes of the generator
-  (codegen.py and the derive/ files it imports, the templates). An edit to one model or
+  and of every other field but those only verify reads, codegen.VERIFICATION), the
+  environment's constants and the bytes of the generator (codegen.py and the derive/
+  files it imports, the templates). An edit to one model or
   one spec re-derives the specs (cheap) but runs CSE, printing and rendering again only
   for the modules whose content changed.
 
@@ -173,7 +174,8 @@ class Unhashable(Exception):
 
 
 class _Digest:
-    """A structural digest of modules: dataclasses field by field, sympy expressions as
+    """A structural digest of modules: dataclasses field by field (but the fields whose
+    metadata says ``generated: False``), sympy expressions as
     the nodes of their DAG (each distinct node once, numbered by content in post-order), classes by
     qualified name plus, for classes defined under derive/, their file's bytes (a printer
     hook in a model changes the output)."""
@@ -232,7 +234,11 @@ class _Digest:
         if isinstance(value, sympy.MatrixBase):
             return "M" + repr((value.shape, [self.value(e) for e in value]))
         if dataclasses.is_dataclass(value) and not isinstance(value, type):
-            fields = [(f.name, self.value(getattr(value, f.name))) for f in dataclasses.fields(value)]
+            fields = [
+                (f.name, self.value(getattr(value, f.name)))
+                for f in dataclasses.fields(value)
+                if f.metadata.get("generated", True)  # not what only verify reads (codegen.VERIFICATION)
+            ]
             return "D" + repr((self._name(type(value)), fields))
         if isinstance(value, (tuple, list)):
             return ("T" if isinstance(value, tuple) else "L") + repr([self.value(v) for v in value])

@@ -3,13 +3,15 @@
 A ``Spec`` names one generated function: its ordered inputs (with shapes), its named
 outputs (sympy matrices), a docstring, and what it declares beyond its code: the backends
 it is printed for, an in-place NumPy kernel, a checked C entry point, which outputs are
-derivatives of which, whether verify/ has an independent casadi model. ``generate_files``
+derivatives of which, and how `anglestate verify` checks it (its independent reference,
+the metric and tolerance of each output, its sampling domain). ``generate_files``
 runs CSE on each spec, prints it for each backend in ``BACKENDS`` and renders the jinja2
 templates in ``anglestate.templates`` into a {relative path: text} map, the registry of
 every function (generated/py/registry.py) included. Nothing here knows any model.
 """
 
 import dataclasses
+import math
 from importlib import resources
 
 import jinja2
@@ -18,6 +20,7 @@ import sympy as sp
 from . import in_place
 from .files import stale_diff, write_files  # noqa: F401  (they moved to files.py, which needs no sympy)
 from .functions import SinCos, WrapAngle
+from .metrics import RELATIVE, Metric
 from .printers import CExpressionPrinter, NumpyExpressionPrinter, ScalarExpressionPrinter
 
 BANNER_SOURCE = "anglestate.derive (derive/derivation.py)"
@@ -72,14 +75,45 @@ class Output:
 @dataclasses.dataclass(frozen=True)
 class Derivative:
     """Output ``output`` holds derivatives of output ``of`` (of function ``source``, this
-    one when None) with respect to input ``wrt``: ``output[a, k] = ∂of_a/∂wrt_k``, or with
-    ``second_diagonal`` ``∂²of_a/∂wrt_k²``. The verifier differences ``of`` to check it."""
+    one when None) with respect to input ``wrt``, k running over the entries of ``wrt``:
+
+    * ``output[a, k] = ∂of_a/∂wrt_k`` (order 1);
+    * with ``diagonal``, ``output[a, k] = ∂of[a, k]/∂wrt_k``, ``of`` an (m, size of wrt)
+      output (the diagonal of the derivative of a Jacobian: the Hessian diagonal from J);
+    * with ``order=2`` (and ``diagonal``), ``output[a, k] = ∂²of_a/∂wrt_k²``.
+
+    The verifier differences ``of`` by fourth-order central differences of ``step`` (in
+    the units of ``wrt``) on the spec's domain (or on ``domain``, a sampler of the same
+    form, where the differences need other inputs than the reference: bearings without
+    added turns, whose rounding a difference would divide by h) and holds the declared
+    output to it: the worst error under ``metric`` (derive/metrics.py, the declared
+    output's scale) must be at most ``tolerance``, which every Derivative states (from the
+    truncation and rounding bound of its step at the inputs' conditioning)."""
 
     output: str
     of: str
     wrt: str
+    _: dataclasses.KW_ONLY
+    tolerance: float = None
+    step: float = 1e-4
+    metric: Metric = RELATIVE
     source: str = None
-    second_diagonal: bool = False
+    order: int = 1
+    diagonal: bool = False
+    domain: object = None
+
+
+@dataclasses.dataclass(frozen=True)
+class Compared:
+    """Output ``output`` against the spec's independent reference: the worst error under
+    ``metric`` (derive/metrics.py) over the spec's domain must be at most ``tolerance``;
+    ``versus`` says what the reference computes (the verify row is
+    ``<spec>.<output> vs <versus>``)."""
+
+    output: str
+    versus: str
+    metric: Metric
+    tolerance: float
 
 
 @dataclasses.dataclass(frozen=True)
@@ -111,6 +145,10 @@ class Checked:
 
 BACKEND_NAMES = ("py", "c", "scalar")
 
+VERIFICATION = {"generated": False}
+"""Field metadata of what only verify reads: the content digest of a module
+(derive/cache.py) leaves it out, so a tolerance changed renders nothing again."""
+
 
 @dataclasses.dataclass(frozen=True)
 class Spec:
@@ -124,7 +162,23 @@ class Spec:
     ``backends`` it is printed for; ``in_place``, the input whose rows an in-place NumPy
     kernel ``<name>_into`` evaluates (None: none); ``checked``, its C checked entry point
     (a ``Checked``); ``derivatives``, ``Derivative`` relations between its outputs and
-    inputs; ``casadi``, whether verify/casadi_models.py has an independent model of it.
+    inputs, each with its finite-difference step and tolerance.
+
+    `anglestate verify` checks it from its declarations alone (verify/spec_checks.py):
+    each declared derivative, and these three, which every spec must give (a spec without
+    them is refused here, naming it). A new spec is verified by declaring them: no table
+    keyed by its name, no sampler, no check of its own.
+
+    * ``reference``: the independent model, ``reference(*inputs) -> {output: value}`` in
+      casadi symbols (column vectors of the inputs' flat sizes; a value of any shape,
+      read row-major), written from the equations without the sympy expressions, one
+      module per model under derive/references/. Every output must be computed.
+    * ``compared``: one ``Compared`` per output (metric, tolerance and what the reference
+      computes), the generated NumPy kernel held to the reference.
+    * ``domain``: ``domain(rng, n) -> {input name: (n, ...) array}``, n valid inputs
+      (derive/domains.py): ranges, layouts away from singularities, mounts. The
+      reference and every finite difference (but those of a Derivative with a domain of
+      its own) are evaluated there.
     """
 
     name: str
@@ -135,8 +189,10 @@ class Spec:
     backends: tuple = BACKEND_NAMES
     in_place: str = None
     checked: Checked = None
-    derivatives: tuple = ()
-    casadi: bool = False
+    derivatives: tuple = dataclasses.field(default=(), metadata=VERIFICATION)
+    reference: object = dataclasses.field(default=None, metadata=VERIFICATION)
+    compared: tuple = dataclasses.field(default=(), metadata=VERIFICATION)
+    domain: object = dataclasses.field(default=None, metadata=VERIFICATION)
 
     def __post_init__(self):
         names = [a.name for a in self.inputs] + [o.argument.name for o in self.outputs]
@@ -155,12 +211,43 @@ class Spec:
         for d in self.derivatives:
             if d.output not in outputs or d.wrt not in inputs or (d.source is None and d.of not in outputs):
                 raise ValueError(f"spec {self.name}: {d} names an argument the spec does not have")
+            if not _positive(d.tolerance) or not _positive(d.step) or not isinstance(d.metric, Metric):
+                raise ValueError(f"spec {self.name}: {d} needs a positive tolerance and step and a Metric")
+            if d.order not in (1, 2) or (d.order == 2 and not d.diagonal):
+                raise ValueError(f"spec {self.name}: {d}: order 1, or order 2 with diagonal")
+            if d.domain is not None and not callable(d.domain):
+                raise ValueError(f"spec {self.name}: {d}: its domain is not a sampler")
+        self._check_verification()
         if self.checked is not None:
             c = self.checked
             if c.reliability not in outputs or c.points not in inputs or inputs[c.points].shape[-1:] != (2,):
                 raise ValueError(f"spec {self.name}: {c} needs an output reliability and an (n, 2) points input")
             if not set(c.angles) | set(c.nonnegative) <= set(inputs):
                 raise ValueError(f"spec {self.name}: {c} names an input the spec does not have")
+
+    def _check_verification(self):
+        """A reference, a domain and one Compared per output, or a ValueError naming the spec."""
+        if not callable(self.reference):
+            raise ValueError(
+                f"spec {self.name}: no reference (reference=, the independent casadi model of derive/references/)"
+            )
+        if not callable(self.domain):
+            raise ValueError(f"spec {self.name}: no domain (domain=, the sampler of valid inputs of derive/domains.py)")
+        compared = [c.output for c in self.compared]
+        names = [o.argument.name for o in self.outputs]
+        if sorted(compared) != sorted(names):
+            missing, extra = sorted(set(names) - set(compared)), sorted(set(compared) - set(names))
+            raise ValueError(
+                f"spec {self.name}: compared= must hold one Compared per output {names}: "
+                f"missing {missing}, unknown {extra}, given {compared}"
+            )
+        for c in self.compared:
+            if not _positive(c.tolerance) or not isinstance(c.metric, Metric) or not c.versus:
+                raise ValueError(f"spec {self.name}: {c} needs a Metric, a positive tolerance and a reference named")
+
+
+def _positive(value):
+    return isinstance(value, (int, float)) and math.isfinite(value) and value > 0
 
 
 def output(name, shape, doc, matrix):

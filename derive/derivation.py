@@ -1,16 +1,34 @@
 """What anglestate generates: one small function per spec, and the list of modules.
 
 Read top to bottom like PX4's EKF2 derivation.py: each ``compute_*`` builds the sympy
-expressions of one generated function from the models in this package; ``MODULES`` lists
-what ``anglestate generate`` writes under generated/.
+expressions of one generated function from the models in this package, and declares how
+`anglestate verify` checks it: its independent reference (derive/references/), the metric
+and tolerance of each output against it, its domain (derive/domains.py) and the
+finite-difference step and tolerance of each derivative. ``modules()`` lists what
+``anglestate generate`` writes under generated/.
+
+The tolerances come from error bounds at the domain's conditioning and sit one to two
+orders of magnitude above the worst errors measured over many seeds (the comments give
+both), so a correct model does not fail them; they are not probabilistic.
 """
 
 import sympy as sp
 
-from . import angular_state, differential_drive, in_place, omniwheel, pose_ekf, trigonometry
+from . import angular_state, differential_drive, domains, in_place, metrics, omniwheel, pose_ekf, trigonometry
 from . import mount as mounting
+from . import references as ref
 from . import triangulation as tri
-from .codegen import Argument, Checked, Derivative, Module, Spec, generate_files, intermediate_symbols, output
+from .codegen import (
+    Argument,
+    Checked,
+    Compared,
+    Derivative,
+    Module,
+    Spec,
+    generate_files,
+    intermediate_symbols,
+    output,
+)
 from .functions import Fabs, WrapAngle
 
 BEARINGS = Argument("bearings", (3,), "bearings θ1, θ2, θ3 to landmarks 1..3 in the robot frame (rad)")
@@ -73,6 +91,25 @@ RELIABILITY_DOC = (
 
 POSITION = sp.Matrix(sp.symbols("position_x position_y", real=True))
 
+TRIANGULATION_POSE = Compared("pose", "line-intersection pose", metrics.POSE, 1e-11)
+"""m / rad (measured 4e-13 over 3 × 20 000 samples). The inputs are bearings rounded to
+ε·|θ| ≲ 3e-15 rad (|θ| ≲ 5π with the added turns), amplified by |J| ≲ 1e2 at a 15 %
+margin from the circle: ≈ 3e-13 on either side, whichever formula. A formula error of any
+kind is orders larger (the clamped ToTal's 8e-7 m at a collinear robot is the smallest
+real one we know); this tolerance is 20 × the measured rounding."""
+
+TRIANGULATION_RELIABILITY = Compared("reliability", "1/|D| from circumcentres at that pose", metrics.RELIABILITY, 2e-12)
+"""Measured 7e-14 over 6 × 20 000: |D| is a difference of products of size ℓ⁴ that
+cancels towards the circle, and the reference's circumcentres divide by thin triangles
+when the robot is nearly in line with two landmarks, where 1/|D| → 0 (plain relative
+errors reach 1e-10 there, on both sides, against an mpmath reference)."""
+
+POSE_DERIVATIVES = 5e-12
+"""J, the Hessian diagonal, the covariance and the bias against AD of the line-intersection
+pose, SCALED (measured 1e-13 … 5.5e-13 over 50 × 2000): one more factor of the conditioning on each
+side than the pose; a 1e-5 relative error in one Hessian row (tests/test_autodiff.py) is
+1e6 × above."""
+
 
 def _position_stage(bearings, landmarks):
     """Intermediates (position_x, position_y) of the two-circle form and rotated_0..5 of
@@ -105,7 +142,9 @@ def compute_triangulate():
         position,
         in_place="bearings",
         checked=CHECKED_DEFAULT_EPSILON,
-        casadi=True,
+        reference=ref.triangulation.triangulate,
+        compared=(TRIANGULATION_POSE, TRIANGULATION_RELIABILITY),
+        domain=domains.triangulation,
     )
 
 
@@ -125,8 +164,19 @@ def compute_triangulate_with_jacobian():
         position + jacobian_definitions,
         in_place="bearings",
         checked=CHECKED_DEFAULT_EPSILON,
-        derivatives=(Derivative("jacobian", "pose", "bearings"),),
-        casadi=True,
+        # FD error O(h⁴·f⁽⁵⁾ + δf/h) (RELATIVE: absolute below 1), on bearings without added
+        # turns (whose rounding ε·|θ|·|J| in δf would dominate at h = 5e-5): measured ≤ 2.9e-10
+        # over 50 × 2000 (at h = 1e-4 truncation near the 15 % margin gives 1.5e-9)
+        derivatives=(
+            Derivative("jacobian", "pose", "bearings", step=5e-5, tolerance=1e-8, domain=domains.triangulation_seen),
+        ),
+        reference=ref.triangulation.triangulate_with_jacobian,
+        compared=(
+            TRIANGULATION_POSE,
+            Compared("jacobian", "AD of the line-intersection pose", metrics.SCALED, POSE_DERIVATIVES),
+            TRIANGULATION_RELIABILITY,
+        ),
+        domain=domains.triangulation,
     )
 
 
@@ -144,8 +194,42 @@ def compute_pose_hessian_diagonal():
             output("reliability", (), RELIABILITY_DOC, reliability),
         ),
         position + jacobian_definitions,
-        derivatives=(Derivative("hessian_diagonal", "pose", "bearings", "triangulate", True),),
-        casadi=True,
+        derivatives=(
+            # FD of the generated J's column k along θk, on bearings without added turns:
+            # measured ≤ 9.6e-9 over 50 × 2000 at h = 5e-5 (at 1e-4 the truncation of the
+            # configurations near the 15 % margin reaches 1.5e-7 on some seeds)
+            Derivative(
+                "hessian_diagonal",
+                "jacobian",
+                "bearings",
+                source="triangulate_with_jacobian",
+                diagonal=True,
+                step=5e-5,
+                tolerance=1e-7,
+                domain=domains.triangulation_seen,
+            ),
+            # second differences of the pose, where truncation h⁴·f⁽⁶⁾/90 and rounding
+            # 16ε·|f|/(3h²) balance at h = 3e-4, on bearings without added turns: measured
+            # ≤ 5.6e-8 of the sample's scale over 50 × 2000 (2e-4 gave 1.2e-7, 5e-4 1.9e-7)
+            Derivative(
+                "hessian_diagonal",
+                "pose",
+                "bearings",
+                source="triangulate",
+                order=2,
+                diagonal=True,
+                step=3e-4,
+                metric=metrics.SCALED_ABOVE_ONE,
+                tolerance=1e-6,
+                domain=domains.triangulation_seen,
+            ),
+        ),
+        reference=ref.triangulation.pose_hessian_diagonal,
+        compared=(
+            Compared("hessian_diagonal", "AD² of the line-intersection pose", metrics.SCALED, POSE_DERIVATIVES),
+            TRIANGULATION_RELIABILITY,
+        ),
+        domain=domains.triangulation,
     )
 
 
@@ -165,7 +249,12 @@ def compute_pose_covariance():
         position + jacobian_definitions,
         in_place="bearings",
         checked=CHECKED_WITH_SIGMA,
-        casadi=True,
+        reference=ref.triangulation.pose_covariance,
+        compared=(
+            Compared("covariance", "J Σ Jᵀ, J by AD of the line-intersection pose", metrics.SCALED, POSE_DERIVATIVES),
+            TRIANGULATION_RELIABILITY,
+        ),
+        domain=domains.triangulation_with_noise,
     )
 
 
@@ -185,7 +274,12 @@ def compute_pose_bias():
         position + jacobian_definitions,
         in_place="bearings",
         checked=CHECKED_WITH_SIGMA,
-        casadi=True,
+        reference=ref.triangulation.pose_bias,
+        compared=(
+            Compared("bias", "½ Σ ∂²pose σ², AD² of the line-intersection pose", metrics.SCALED, POSE_DERIVATIVES),
+            TRIANGULATION_RELIABILITY,
+        ),
+        domain=domains.triangulation_with_noise,
     )
 
 
@@ -200,7 +294,9 @@ def compute_triangulate_total():
             output("pose", (3,), POSE_DOC, tri.wrapped_pose(position, b, lm)),
             output("reliability", (), RELIABILITY_DOC, Fabs(1 / det)),
         ),
-        casadi=True,
+        reference=ref.triangulation.triangulate,
+        compared=(TRIANGULATION_POSE, TRIANGULATION_RELIABILITY),
+        domain=domains.triangulation_regular_forms,
     )
 
 
@@ -212,7 +308,9 @@ def compute_triangulate_font_llagunes():
         "The paper's Eq. A.7 (singular where the robot is on the normal to L2L3 at L2).",
         (BEARINGS, LANDMARKS),
         (output("pose", (3,), POSE_DOC, tri.wrapped_pose(position, b, lm)),),
-        casadi=True,
+        reference=ref.triangulation.triangulate_font_llagunes,
+        compared=(TRIANGULATION_POSE,),
+        domain=domains.triangulation_regular_forms,
     )
 
 
@@ -237,11 +335,26 @@ def compute_angular_state_predict():
             output("reliability", (), RELIABILITY_DOC, reliability),
         ),
         position + jacobian_definitions + distance_definitions,
+        # FD of θ' (RELATIVE: |F| ≲ 10, |G| ≲ 2 here): truncation h⁴·|f⁽⁵⁾|/30 plus rounding
+        # ≈ 1.5·δf/h, δf ≈ 1e-15 rad the evaluation noise of θ'. F: f⁽⁵⁾ from the
+        # triangulation's fifth derivatives, up to ~2e8 at 15-18 % of the radius: at
+        # h = 5e-5 truncation ≲ 5e-11, rounding ≈ 3e-11 (measured 6e-11 over 20 000). G: θ'
+        # depends on Δ only through atan2 of the landmark at d' ≳ 0.2 m, |f⁽⁵⁾| ≤ 24/d'⁵
+        # ≈ 7.5e4: at h = 3e-4 truncation ≤ 2e-11, rounding ≈ 1.8e-12 (measured 2e-12).
         derivatives=(
-            Derivative("state_jacobian", "bearings_next", "bearings"),
-            Derivative("noise_jacobian", "bearings_next", "delta"),
+            Derivative("state_jacobian", "bearings_next", "bearings", step=5e-5, tolerance=1e-9),
+            Derivative("noise_jacobian", "bearings_next", "delta", step=3e-4, tolerance=1e-10),
         ),
-        casadi=True,
+        reference=ref.angular_state.angular_state_predict,
+        # θ' 1e-12 rad (measured 1.2e-14: the triangulated position error ≲ 3e-13 m enters
+        # times |Δ|/d² ≲ 0.05); F 1e-11 (measured 3.3e-13, it carries J); G 1e-12 (2.4e-14)
+        compared=(
+            Compared("bearings_next", "bearings from line-intersection pose ⊕ Δ", metrics.ANGLE, 1e-12),
+            Compared("state_jacobian", "AD of those bearings", metrics.SCALED, 1e-11),
+            Compared("noise_jacobian", "AD of those bearings", metrics.SCALED, 1e-12),
+            TRIANGULATION_RELIABILITY,
+        ),
+        domain=domains.angular_state,
     )
 
 
@@ -258,12 +371,26 @@ def compute_bearing_prediction():
             output("distance_jacobian", (1, 1), "∂θ'/∂d", sp.Matrix([by_distance])),
             output("noise_jacobian", (1, 3), "∂θ'/∂Δ", by_delta),
         ),
+        # FD at h = 1e-4 of atan2 of a landmark d' ≳ 0.3 m away: truncation h⁴·(4!/d'⁵)/30
+        # ≲ 3e-15, rounding ≈ 1.5·ε·|θ'|/h ≲ 1e-11 (measured ≤ 6.8e-12 over 50 × 2000)
         derivatives=(
-            Derivative("bearing_jacobian", "bearing_next", "bearing"),
-            Derivative("distance_jacobian", "bearing_next", "distance"),
-            Derivative("noise_jacobian", "bearing_next", "delta"),
+            Derivative("bearing_jacobian", "bearing_next", "bearing", tolerance=1e-9),
+            Derivative("distance_jacobian", "bearing_next", "distance", tolerance=1e-9),
+            Derivative("noise_jacobian", "bearing_next", "delta", tolerance=1e-9),
         ),
-        casadi=True,
+        reference=ref.angular_state.bearing_prediction,
+        # measured ≤ 9e-16 (d ≥ 0.5 m, |Δ| ≲ 0.2 m). ∂θ'/∂d is a single entry
+        # ≈ (Δ across the landmark's direction)/d², which passes through 0 where the robot
+        # moves along that direction: compared in rad/m (ABSOLUTE), not relative to itself.
+        compared=(
+            Compared(
+                "bearing_next", "atan2 of the landmark mapped into the moved frame (solved)", metrics.ANGLE, 1e-14
+            ),
+            Compared("bearing_jacobian", "AD of that atan2", metrics.SCALED, 1e-14),
+            Compared("distance_jacobian", "AD of that atan2", metrics.ABSOLUTE, 1e-14),
+            Compared("noise_jacobian", "AD of that atan2", metrics.SCALED, 1e-14),
+        ),
+        domain=domains.landmark_bearing_and_delta,
     )
 
 
@@ -281,11 +408,20 @@ def compute_pose_compose():
             output("state_jacobian", (3, 3), "row-major ∂(pose ⊕ Δ)/∂pose", state_jac),
             output("noise_jacobian", (3, 3), "row-major ∂(pose ⊕ Δ)/∂Δ", noise_jac),
         ),
+        # FD: linear in (x, y, Δx, Δy), trigonometric in ψ, |f⁽⁵⁾| ≲ |Δ| ≲ 1: at h = 1e-3
+        # truncation ≲ 3e-14; rounding ≈ 1.5·ε·|pose|/h ≲ 1.3e-12 (measured 7.4e-13)
         derivatives=(
-            Derivative("state_jacobian", "pose_next", "pose"),
-            Derivative("noise_jacobian", "pose_next", "delta"),
+            Derivative("state_jacobian", "pose_next", "pose", step=1e-3, tolerance=1e-10),
+            Derivative("noise_jacobian", "pose_next", "delta", step=1e-3, tolerance=1e-10),
         ),
-        casadi=True,
+        reference=ref.pose_ekf.pose_compose,
+        # measured ≤ 9e-16: a handful of flops, no conditioning
+        compared=(
+            Compared("pose_next", "SE(2) matrix product", metrics.POSE, 1e-14),
+            Compared("state_jacobian", "AD of the SE(2) product", metrics.SCALED, 1e-14),
+            Compared("noise_jacobian", "AD of the SE(2) product", metrics.SCALED, 1e-14),
+        ),
+        domain=domains.pose_and_delta,
     )
 
 
@@ -300,8 +436,16 @@ def compute_bearing_to_landmark():
             output("bearing", (), "bearing in the robot frame, wrapped to (−π, π]", WrapAngle(value)),
             output("jacobian", (1, 3), "∂θ/∂(x, y, ψ)", jac),
         ),
-        derivatives=(Derivative("jacobian", "bearing", "pose"),),
-        casadi=True,
+        # FD of atan2 of a landmark d ≥ 0.5 m away: its n-th derivative is at most
+        # (n − 1)!/dⁿ, |f⁽⁵⁾| ≤ 768, at h = 5e-4 truncation ≤ 1.6e-12; rounding ≈ 1.5·ε·π/h
+        # ≈ 1e-12 (measured 2.3e-12 over 50 × 2000)
+        derivatives=(Derivative("jacobian", "bearing", "pose", step=5e-4, tolerance=1e-10),),
+        reference=ref.pose_ekf.bearing_to_landmark,
+        compared=(
+            Compared("bearing", "atan2 definition", metrics.ANGLE, 1e-14),
+            Compared("jacobian", "AD of the atan2 definition", metrics.SCALED, 1e-14),
+        ),
+        domain=domains.pose_and_landmark,
     )
 
 
@@ -323,8 +467,23 @@ def compute_omniwheel_displacement():
             output("covariance", (3, 3), "row-major Σ_Δ = G diag(k·|Δφ| + floor) Gᵀ", covariance),
         ),
         twist_definitions + jac_definitions,
-        derivatives=(Derivative("jacobian", "delta", "wheel_increments"),),
-        casadi=True,
+        # FD of Δ = (a·sinc c − b·(c/2)·sinc²(c/2), a·(c/2)·sinc²(c/2) + b·sinc c, c), SCALED
+        # (the sample's max |J| ≥ 0.013): |Δ⁽⁵⁾| ≲ 2r·κ⁴ + |(a, b)|·κ⁵ ≲ 5e-3 (κ = r/(3R)
+        # ≤ 1/3), truncation h⁴·|Δ⁽⁵⁾|/30 ≲ 1.3e-14 m at h = 3e-3 rad; rounding ≈ 1.5·3ε|Δ|/h
+        # ≲ 1e-13 m; so ≲ 8e-12 relative (measured 4e-12, in the |c| ≤ 2 class). Both the
+        # series branch of sinc' (|x| < 0.1) and the quotient are exercised.
+        derivatives=(
+            Derivative("jacobian", "delta", "wheel_increments", step=3e-3, metric=metrics.SCALED, tolerance=1e-10),
+        ),
+        reference=ref.omniwheel.omniwheel_displacement,
+        # measured ≤ 4e-15: a 3×3 solve of condition √2 in scaled units, a 24-term sum, and
+        # the generated sinc series / quotient at ~1e-15
+        compared=(
+            Compared("delta", "Gauss-Legendre integral of the solved twist", metrics.SCALED, 5e-14),
+            Compared("jacobian", "AD of that integral", metrics.SCALED, 5e-14),
+            Compared("covariance", "J diag(k|Δφ| + floor) Jᵀ, J by AD", metrics.SCALED, 5e-14),
+        ),
+        domain=domains.omniwheel_displacement,
     )
 
 
@@ -337,7 +496,9 @@ def compute_omniwheel_twist():
         "Forward kinematics: (u, v, ω) = r·M⁻¹·φ̇.",
         (WHEEL_RATES, GEOMETRY),
         (output("twist", (3,), TWIST.doc, twist),),
-        casadi=True,
+        reference=ref.omniwheel.omniwheel_twist,
+        compared=(Compared("twist", "ca.solve of the wheel equations", metrics.SCALED, 5e-14),),
+        domain=domains.omniwheel_rates,
     )
 
 
@@ -350,7 +511,9 @@ def compute_omniwheel_wheel_rates():
         "Inverse kinematics: φ̇ = M·(u, v, ω)/r, rows of M [−sin αj, cos αj, R].",
         (TWIST, GEOMETRY),
         (output("wheel_rates", (3,), WHEEL_RATES.doc, rates),),
-        casadi=True,
+        reference=ref.omniwheel.omniwheel_wheel_rates,
+        compared=(Compared("wheel_rates", "the wheel equations applied", metrics.SCALED, 5e-14),),
+        domain=domains.omniwheel_twist,
     )
 
 
@@ -374,8 +537,17 @@ def compute_differential_drive_displacement():
             output("covariance", (3, 3), "row-major Σ_Δ = G diag(k·|Δφ| + floor) Gᵀ", covariance),
         ),
         arc_definitions + jac_definitions,
-        derivatives=(Derivative("jacobian", "delta", "drive_wheel_increments"),),
-        casadi=True,
+        # FD at h = 1e-4: the arc's rounding ε·|Δ|/h ≲ 1e-12 (measured ≤ 1.4e-12 over 50 × 2000)
+        derivatives=(Derivative("jacobian", "delta", "drive_wheel_increments", tolerance=1e-9),),
+        reference=ref.differential_drive.differential_drive_displacement,
+        # measured ≤ 4.1e-16 (Δ) and 3.4e-15 (J, Σ_Δ) over 50 × 2000: the series below
+        # |θ| = 1e-2 and the closed forms above it agree to rounding
+        compared=(
+            Compared("delta", "the arc of the wheel equations", metrics.SCALED, 1e-14),
+            Compared("jacobian", "AD of that arc", metrics.SCALED, 1e-12),
+            Compared("covariance", "J diag(k|Δφ| + floor) Jᵀ, J by AD", metrics.SCALED, 1e-12),
+        ),
+        domain=domains.drive_wheel_increments,
     )
 
 
@@ -404,8 +576,15 @@ def compute_differential_drive_twist_displacement():
             ),
         ),
         arc_definitions + arc_jacobian_definitions,
-        derivatives=(Derivative("jacobian", "delta", "drive_twist"),),
-        casadi=True,
+        # FD at h = 1e-4 (measured ≤ 3.9e-13 over 50 × 2000)
+        derivatives=(Derivative("jacobian", "delta", "drive_twist", tolerance=1e-9),),
+        reference=ref.differential_drive.differential_drive_twist_displacement,
+        compared=(
+            Compared("delta", "the arc of v·dt, ω·dt", metrics.SCALED, 1e-14),
+            Compared("jacobian", "AD of that arc", metrics.SCALED, 1e-12),
+            Compared("covariance", "G diag(σs², σθ²) Gᵀ, G by AD", metrics.SCALED, 1e-12),
+        ),
+        domain=domains.drive_twist_interval,
     )
 
 
@@ -416,6 +595,10 @@ def compute_differential_drive_twist():
         "Forward kinematics: v = r·(φ̇R + φ̇L)/2, ω = r·(φ̇R − φ̇L)/b.",
         (DRIVE_WHEEL_RATES, DRIVE_GEOMETRY),
         (output("twist", (2,), DRIVE_TWIST.doc, differential_drive.twist_from_wheel_rates(rates, *geometry)),),
+        reference=ref.differential_drive.differential_drive_twist,
+        # a 2×2 solve against the closed form: measured ≤ 1.5e-15 over 50 × 2000
+        compared=(Compared("twist", "ca.solve of the wheel equations", metrics.SCALED, 5e-14),),
+        domain=domains.drive_wheel_rates,
     )
 
 
@@ -430,6 +613,10 @@ def compute_differential_drive_wheel_rates():
                 "wheel_rates", (2,), DRIVE_WHEEL_RATES.doc, differential_drive.wheel_rates_from_twist(twist, *geometry)
             ),
         ),
+        reference=ref.differential_drive.differential_drive_wheel_rates,
+        # a 2×2 product: measured ≤ 2.2e-16 over 50 × 2000
+        compared=(Compared("wheel_rates", "the wheel equations applied", metrics.SCALED, 5e-14),),
+        domain=domains.drive_twist,
     )
 
 
@@ -453,8 +640,18 @@ def compute_sensor_pose():
             ),
             output("jacobian", (3, 3), "row-major ∂s/∂p", sensor.jacobian(sp.Matrix(pose))),
         ),
-        derivatives=(Derivative("jacobian", "sensor_pose", "pose"),),
-        casadi=True,
+        # the mount's FD rows at h = 1e-4: rounding ≈ 1.5·ε·|pose|/h with |pose| ≲ 8 m
+        # (≲ 1.3e-11), truncation of the trigonometry in ψ ≲ h⁴/30 (measured ≤ 2.1e-11 over
+        # 50 × 2000, the mounted bearing's)
+        derivatives=(Derivative("jacobian", "sensor_pose", "pose", tolerance=1e-9),),
+        reference=ref.mount.sensor_pose,
+        # the mount's poses and displacements: measured ≤ 9e-16, their Jacobians ≤ 4e-16
+        # (a handful of flops and a 3×3 solve, as pose ⊕ Δ)
+        compared=(
+            Compared("sensor_pose", "SE(2) product T(p)·T(m)", metrics.POSE, 1e-14),
+            Compared("jacobian", "AD of that product", metrics.SCALED, 1e-14),
+        ),
+        domain=domains.pose_and_mount,
     )
 
 
@@ -469,8 +666,13 @@ def compute_robot_pose():
             output("pose", (3,), POSE_DOC, _wrapped_heading(pose)),
             output("jacobian", (3, 3), "row-major ∂p/∂s", pose.jacobian(sp.Matrix(sensor))),
         ),
-        derivatives=(Derivative("jacobian", "pose", "sensor_pose"),),
-        casadi=True,
+        derivatives=(Derivative("jacobian", "pose", "sensor_pose", tolerance=1e-9),),
+        reference=ref.mount.robot_pose,
+        compared=(
+            Compared("pose", "SE(2) T(s)·T(m)⁻¹, solved", metrics.POSE, 1e-14),
+            Compared("jacobian", "AD of that product", metrics.SCALED, 1e-14),
+        ),
+        domain=domains.sensor_pose_and_mount,
     )
 
 
@@ -490,8 +692,13 @@ def compute_sensor_displacement():
             ),
             output("jacobian", (3, 3), "row-major ∂Δs/∂Δ", displacement.jacobian(sp.Matrix(delta))),
         ),
-        derivatives=(Derivative("jacobian", "sensor_delta", "delta"),),
-        casadi=True,
+        derivatives=(Derivative("jacobian", "sensor_delta", "delta", tolerance=1e-9),),
+        reference=ref.mount.sensor_displacement,
+        compared=(
+            Compared("sensor_delta", "SE(2) T(m)⁻¹·T(Δ)·T(m), solved", metrics.POSE, 1e-14),
+            Compared("jacobian", "AD of that product", metrics.SCALED, 1e-14),
+        ),
+        domain=domains.delta_and_mount,
     )
 
 
@@ -506,8 +713,15 @@ def compute_mounted_bearing():
             output("bearing", (), "bearing in the sensor frame, wrapped to (−π, π]", WrapAngle(value)),
             output("jacobian", (1, 3), "∂θ/∂(x, y, ψ) of the robot pose", sp.Matrix([value]).jacobian(sp.Matrix(pose))),
         ),
-        derivatives=(Derivative("jacobian", "bearing", "pose"),),
-        casadi=True,
+        derivatives=(Derivative("jacobian", "bearing", "pose", tolerance=1e-9),),
+        reference=ref.mount.mounted_bearing,
+        # measured 2.7e-15 rad, 3e-15 for the row: the rounding of positions up to ~15 m
+        # divided by a landmark as close as 0.5 m
+        compared=(
+            Compared("bearing", "atan2 of the landmark in the sensor frame (T(p)·T(m) solved)", metrics.ANGLE, 3e-14),
+            Compared("jacobian", "AD of that atan2", metrics.SCALED, 3e-14),
+        ),
+        domain=domains.mounted_landmark,
     )
 
 

@@ -16,7 +16,7 @@ from .files import stale_diff, write_files
 
 GENERATED_ROOT = Path(__file__).resolve().parent.parent / "generated"
 
-for _name in ("sympy", "jinja2", "mpmath"):  # the derive extra, checked without importing it
+for _name in ("sympy", "jinja2", "mpmath", "casadi"):  # the derive extra, checked without importing it
     if importlib.util.find_spec(_name) is None:
         raise ModuleNotFoundError(f"No module named {_name!r}", name=_name)
 

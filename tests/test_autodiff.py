@@ -1,4 +1,4 @@
-"""The independent casadi models (verify/casadi_models.py) against every generated function,
+"""The independent references (derive/references/) against every generated function,
 each shown able to fail on a realistic defect; and the printing check (verify/sympy_casadi.py),
 the sympy → casadi converter."""
 
@@ -13,51 +13,46 @@ import numpy as np
 import pytest
 import sympy as sp
 
+from anglestate.derive import domains, metrics, references
 from anglestate.derive.functions import Fabs, WrapAngle
+from anglestate.derive.references import model
 from anglestate.generated.py import omniwheel, pose_ekf, registry, triangulation
-from anglestate.runtime.triangulation import bearings_from_pose
-from anglestate.verify import casadi_models as cm
-from anglestate.verify import checks
+from anglestate.verify import checks, spec_checks
 from anglestate.verify import sympy_casadi as sc
-from anglestate.verify.checks import random_configurations
 
 SEED = 20240611
 SAMPLES = 1500
 X, Y, Z = sp.symbols("x y z", real=True)
+SPECS = spec_checks.specs()
 
 
 def _kernel(name):
     return registry.kernel(name)
 
 
-def _functions_declaring_a_model():
-    """The generated functions whose spec declares casadi=True (the registry)."""
-    return {name for name, function in registry.FUNCTIONS.items() if function.casadi}
-
-
 # --------------------------------------------------------------------------------------
-# The independent models
+# The independent references
 # --------------------------------------------------------------------------------------
 
 
-def test_every_generated_function_has_a_model():
-    assert set(cm.MODELS) == _functions_declaring_a_model()
-    # the two differential-drive kinematics maps have no independent model yet
-    assert set(registry.FUNCTIONS) - set(cm.MODELS) == {"differential_drive_twist", "differential_drive_wheel_rates"}
-    assert set(cm.OUTPUTS) == set(cm.MODELS) == set(cm.TOLERANCES) == set(cm.REFERENCES)
+def test_every_generated_function_has_a_spec_with_a_reference():
+    assert set(SPECS) == set(registry.FUNCTIONS)
+    for spec in SPECS.values():
+        assert spec.reference.__module__.startswith("anglestate.derive.references."), spec.name
 
 
-@pytest.mark.parametrize("name", sorted(cm.MODELS))
-def test_model_signature_is_the_kernels(name):
+@pytest.mark.parametrize("name", sorted(SPECS))
+def test_reference_signature_is_the_kernels(name):
     """Input names and order from the kernel's signature; output names, order and flat
-    sizes from what the kernel returns on one row."""
-    function = cm.model(name)
+    sizes from what the kernel returns on one row of the spec's domain."""
+    spec = SPECS[name]
+    function = model.function(spec)
     kernel = _kernel(name)
     inputs = [p for p in inspect.signature(kernel).parameters if p != "out"]
     assert function.name() == name
     assert function.name_in() == inputs
-    assert function.name_out() == list(cm.OUTPUTS[name]) == list(cm.TOLERANCES[name]) == list(cm.REFERENCES[name])
-    rows = [a[:1] for a in cm.sample_inputs(name, np.random.default_rng(SEED), 4)]
+    assert function.name_out() == [c.output for c in spec.compared] == [o.argument.name for o in spec.outputs]
+    rows = [a[:1] for a in spec_checks.sample(spec, np.random.default_rng(SEED), 4)]
     assert [function.size1_in(i) for i in range(function.n_in())] == [a.shape[-1] for a in rows]
     outputs = kernel(*rows)
     outputs = outputs if isinstance(outputs, tuple) else (outputs,)
@@ -66,25 +61,32 @@ def test_model_signature_is_the_kernels(name):
     assert all(function.size2_out(i) == 1 for i in range(function.n_out()))
 
 
-def test_models_are_written_in_casadi_not_converted():
-    """casadi_models.py imports no sympy and nothing from derive/ (the generated kernels only
-    inside check_rows, to compare them), checked on its source and in a fresh interpreter."""
-    tree = ast.parse(pathlib.Path(cm.__file__).read_text())
-    top = [n for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom))]
-    assert {a.name for n in top for a in n.names} == {"functools", "casadi", "numpy", "casadi_differential_drive"}
-    modules = {n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
-    assert not any("derive" in m for m in modules), modules
+def test_references_are_written_in_casadi_not_converted():
+    """The reference modules import casadi, numpy and each other only: no sympy, nothing
+    else of derive/ (checked on their sources, and in a fresh interpreter)."""
+    folder = pathlib.Path(references.__file__).parent
+    for path in sorted(folder.glob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                assert {a.name for a in node.names} <= {"casadi", "numpy"}, (path.name, ast.dump(node))
+            elif isinstance(node, ast.ImportFrom):
+                assert node.level == 1 or node.module in ("casadi", "numpy"), (path.name, node.module)
     code = (
-        "import sys; import anglestate.verify.casadi_models as m; m.evaluate('pose_bias', [0.1, 2.0, 4.0],"
-        " [0, 1, -1, 0, 1, 0], [1e-3] * 3); print('sympy' in sys.modules, 'anglestate.derive' in sys.modules)"
+        "import sys, casadi as ca; from anglestate.derive.references import triangulation as t;"
+        " b, lm, s = ca.SX.sym('b', 3), ca.SX.sym('lm', 6), ca.SX.sym('s', 3);"
+        " f = ca.Function('f', [b, lm, s], [t.pose_bias(b, lm, s)['bias']]);"
+        " f([0.1, 2.0, 4.0], [0, 1, -1, 0, 1, 0], [1e-3] * 3);"
+        " print('sympy' in sys.modules, sorted(m for m in sys.modules if m.startswith('anglestate.derive.')"
+        " and not m.startswith('anglestate.derive.references') and m != 'anglestate.derive.cache'))"
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert result.stdout.split() == ["False", "False"]
+    assert result.stdout.split() == ["False", "[]"]
 
 
-def test_independent_models_pass():
-    rows = cm.check_rows(np.random.default_rng(SEED), SAMPLES)
-    assert len(rows) == sum(len(v) for v in cm.OUTPUTS.values())
+def test_independent_references_pass():
+    rows = spec_checks.rows(np.random.default_rng(SEED), SAMPLES)
+    assert len(rows) == sum(len(s.compared) + len(s.derivatives) for s in SPECS.values())
     for row in rows:
         assert row.samples == SAMPLES, row
         assert row.passed, row
@@ -92,27 +94,28 @@ def test_independent_models_pass():
 
 
 def test_line_intersection_recovers_the_true_pose_where_total_is_pseudo_singular():
-    """The model is exact in line with two landmarks and for every heading (the π of the
-    line intersection resolved), independently of the generated code."""
+    """The reference is exact in line with two landmarks and for every heading (the π of
+    the line intersection resolved), independently of the generated code."""
     rng = np.random.default_rng(SEED)
+    spec = SPECS["triangulate"]
     for landmarks, poses in (
-        random_configurations(rng, 2000),
+        domains.random_configurations(rng, 2000),
         checks.collinear_configurations(rng, 2000),
     ):
-        bearings = bearings_from_pose(poses, landmarks)
-        pose, reliability = cm.evaluate("triangulate", bearings, landmarks.reshape(-1, 6))
-        assert cm.output_error(cm.POSE, pose, poses) < 1e-11
+        bearings = domains.bearings_from_pose(poses, landmarks)
+        pose, reliability = model.evaluate(spec, [bearings, landmarks.reshape(-1, 6)])
+        assert metrics.POSE.worst(pose, poses, {}) < 1e-11
     # In line with two landmarks one circle is a line: |D| = ∞ (ToTal's cot) and 1/|D| = 0,
-    # which the model's circumcentres give as 0 or as 0/0 (it is compared only off those lines).
+    # which the reference's circumcentres give as 0 or as 0/0 (no domain draws those lines).
     generated = triangulation.triangulate(bearings, landmarks.reshape(-1, 6))[1]
     finite = np.isfinite(reliability[:, 0])
     assert finite.mean() > 0.9 and reliability[finite].max() < 1e-12 and generated.max() < 1e-12
 
 
-def test_model_jacobian_sum_rules():
+def test_reference_jacobian_sum_rules():
     # Only bearing differences enter the position; ψ shifts with a common θ.
-    name = "triangulate_with_jacobian"
-    _, jacobian, _ = cm.evaluate(name, *cm.sample_inputs(name, np.random.default_rng(SEED), 500))
+    spec = SPECS["triangulate_with_jacobian"]
+    _, jacobian, _ = model.evaluate(spec, spec_checks.sample(spec, np.random.default_rng(SEED), 500))
     jacobian = jacobian.reshape(-1, 3, 3)
     scale = np.maximum(1.0, np.abs(jacobian).max(axis=-1))
     assert (np.abs(jacobian.sum(axis=-1) - [0.0, 0.0, -1.0]) / scale).max() < 1e-10
@@ -222,40 +225,39 @@ BROKEN = [
 
 
 @pytest.mark.parametrize("name, output, sabotage", BROKEN, ids=[f"{n}.{o}:{s.__name__}" for n, o, s in BROKEN])
-def test_a_broken_kernel_fails_its_model_row(name, output, sabotage):
+def test_a_broken_kernel_fails_its_reference_row(name, output, sabotage):
     kernel = _kernel(name)
 
     def broken(*inputs):
         return sabotage(kernel(*inputs), inputs)
 
-    rows = {r.name: r for r in cm.check_rows(np.random.default_rng(SEED), 400, [name], {name: broken})}
-    row = rows[f"{name}.{output} vs {cm.REFERENCES[name][output]}"]
+    rows = {r.name: r for r in spec_checks.rows(np.random.default_rng(SEED), 400, [name], {name: broken})}
+    (versus,) = [c.versus for c in SPECS[name].compared if c.output == output]
+    row = rows[f"{name}.{output} vs {versus}"]
     assert not row.passed, row
     assert row.worst > 10 * row.tolerance, row
 
 
-def test_compare_refuses_a_kernel_with_the_wrong_outputs():
-    with pytest.raises(ValueError, match="outputs"):
-        cm.compare(
-            "triangulate",
-            lambda b, lm: triangulation.triangulate(b, lm)[:1],
-            cm.sample_inputs("triangulate", np.random.default_rng(SEED), 3),
-        )
+def test_a_kernel_with_the_wrong_outputs_is_refused():
+    spec = SPECS["triangulate"]
+    inputs = spec_checks.sample(spec, np.random.default_rng(SEED), 3)
+    with pytest.raises(ValueError, match="triangulate: the kernel returned 1 outputs"):
+        spec_checks.reference_rows(spec, lambda b, lm: triangulation.triangulate(b, lm)[:1], inputs)
 
 
 def test_non_finite_results_fail():
     reference = np.ones((2, 3))
-    for metric in (cm.POSE, cm.ANGLE, cm.SCALED, cm.RELATIVE, cm.RELIABILITY):
-        landmarks = np.tile([0.0, 1.0, -1.0, 0.0, 1.0, 0.0], (2, 1))
-        assert cm.output_error(metric, reference, reference, landmarks) == 0.0
+    landmarks = np.tile([0.0, 1.0, -1.0, 0.0, 1.0, 0.0], (2, 1))
+    for metric in (metrics.POSE, metrics.ANGLE, metrics.SCALED, metrics.RELATIVE, metrics.RELIABILITY):
+        assert metric.worst(reference, reference, {"landmarks": landmarks}) == 0.0
         bad = reference.copy()
         bad[1, 1] = np.nan
-        assert cm.output_error(metric, bad, reference, landmarks) == float("inf")
+        assert metric.worst(bad, reference, {"landmarks": landmarks}) == float("inf")
 
 
 def test_angles_compare_modulo_two_pi():
-    assert cm.output_error(cm.ANGLE, [[np.pi - 1e-3]], [[-np.pi + 1e-3]]) == pytest.approx(2e-3)
-    assert cm.output_error(cm.POSE, [[1.0, 2.0, 3.0 + 2 * np.pi]], [[1.0, 2.0, 3.0]]) < 1e-15
+    assert metrics.ANGLE.worst([[np.pi - 1e-3]], [[-np.pi + 1e-3]], {}) == pytest.approx(2e-3)
+    assert metrics.POSE.worst([[1.0, 2.0, 3.0 + 2 * np.pi]], [[1.0, 2.0, 3.0]], {}) < 1e-15
 
 
 # --------------------------------------------------------------------------------------

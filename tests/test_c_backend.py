@@ -12,14 +12,9 @@ import pytest
 from cbuild import BENCH_C, GENERATED_C, build_object, build_shared, generated_sources, missing
 
 from anglestate import runtime
+from anglestate.derive.domains import circumcircle
 from anglestate.runtime.triangulation import bearings_from_pose, wrap_angle
-from anglestate.verify.checks import (
-    PIERLOT_LANDMARKS,
-    _circumcircle,
-    distance_to_singular_circle,
-    pose_error,
-    random_configurations,
-)
+from anglestate.verify.checks import PIERLOT_LANDMARKS, distance_to_singular_circle, pose_error, random_configurations
 
 OK, ERR_NONFINITE, ERR_SINGULAR, ERR_ARGUMENT = 0, 1, 2, 3
 N_CONFIGURATIONS = 1000
@@ -308,7 +303,7 @@ def test_nonfinite_sigma(cdouble):
 
 
 def _circle_points(landmarks, angles):
-    centre, radius = _circumcircle(np.asarray(landmarks))
+    centre, radius = circumcircle(np.asarray(landmarks))
     return [centre + radius * np.array([math.cos(a), math.sin(a)]) for a in angles]
 
 

@@ -4,19 +4,30 @@ import numpy as np
 import pytest
 
 from anglestate.generated.py import triangulation as generated
-from anglestate.verify import checks
+from anglestate.verify import checks, rows, spec_checks
 
 SEED = 20261212
+TRIANGULATION = ["triangulate", "triangulate_with_jacobian", "pose_hessian_diagonal", "triangulate_total"]
+TRIANGULATION += ["triangulate_font_llagunes", "pose_covariance", "pose_bias"]
+
+
+def _spec_rows(names, samples=300):
+    """{row name: row} of the specs' own rows (reference and finite differences)."""
+    return {row.name: row for row in spec_checks.rows(np.random.default_rng(SEED), samples, names)}
+
+
+@pytest.mark.parametrize("name", TRIANGULATION)
+def test_spec_rows_pass(name):  # the pose, J (also by FD of the pose), the Hessian (FD of J and of the pose), ...
+    for row in _spec_rows([name], 1500).values():
+        assert row.samples >= 1000, row
+        assert row.passed, row
 
 
 @pytest.mark.parametrize(
     "check",
     [
-        checks.check_jacobian_fd,  # ≥ 1000 random layouts, FD of the generated pose
-        checks.check_hessian_fd,  # FD of the generated J
         checks.check_moments_algebra,
         checks.check_round_trip,
-        checks.check_forms_agree,  # ToTal vs Eq. A.7 vs homogeneous default
         checks.check_collinear,  # in line with two landmarks, and 1e-6 m from it
     ],
 )
@@ -127,15 +138,20 @@ def test_fd_check_detects_a_wrong_jacobian(monkeypatch):
         return pose, np.swapaxes(jacobian, -1, -2), reliability
 
     monkeypatch.setattr(generated, "triangulate_with_jacobian", transposed)
-    assert not checks.check_jacobian_fd(np.random.default_rng(SEED), 200).passed
+    (row,) = [r for name, r in _spec_rows(["triangulate_with_jacobian"], 200).items() if "central FD" in name]
+    assert not row.passed and row.name.startswith("triangulate_with_jacobian.jacobian vs central FD of ∂pose/∂bearings")
 
 
 def test_verify_table_lists_every_check():
-    rows = checks.run_all(samples=300, seed=SEED, monte_carlo=50_000, configurations=3)
-    table = checks.format_table(rows)
+    table_rows = checks.run_all(samples=300, seed=SEED, monte_carlo=50_000, configurations=3)
+    table = rows.format_table(table_rows)
     assert table.splitlines()[0].split()[:2] == ["check", "samples"]
-    assert len(table.splitlines()) == len(rows) + 2
-    assert all(r.passed for r in rows), table
+    assert len(table.splitlines()) == len(table_rows) + 2
+    assert all(r.passed for r in table_rows), table
+    names = [r.name for r in table_rows]
+    assert len(set(names)) == len(names)
+    specs = spec_checks.specs().values()
+    assert sum(1 for n in names if " vs central FD of " in n) == sum(len(s.derivatives) for s in specs)
 
 
 def test_verify_is_seeded_by_default():
@@ -148,14 +164,22 @@ def test_verify_is_seeded_by_default():
 
 
 def _hide_casadi(monkeypatch):
+    """casadi uninstalled, as far as a fresh import can tell: the modules that import it
+    (the references, the specs that name them, the checks that read the specs) unloaded."""
+    import importlib
     import sys
 
-    import anglestate.verify
-
     monkeypatch.setitem(sys.modules, "casadi", None)
-    for name in ("casadi_models", "sympy_casadi"):
-        monkeypatch.delitem(sys.modules, f"anglestate.verify.{name}", raising=False)
-        monkeypatch.delattr(anglestate.verify, name, raising=False)
+    for name in ("anglestate.verify.spec_checks", "anglestate.verify.sympy_casadi", "anglestate.derive.derivation"):
+        package, _, attribute = name.rpartition(".")
+        monkeypatch.delattr(importlib.import_module(package), attribute, raising=False)
+    for name in [m for m in sys.modules if m.startswith("anglestate.derive.references")] + [
+        "anglestate.verify.spec_checks",
+        "anglestate.verify.sympy_casadi",
+        "anglestate.derive.derivation",
+    ]:
+        monkeypatch.delitem(sys.modules, name, raising=False)
+    monkeypatch.delattr(importlib.import_module("anglestate.derive"), "references", raising=False)
 
 
 def test_verify_without_casadi_says_so_in_its_exit_code(monkeypatch, capsys):
@@ -166,7 +190,8 @@ def test_verify_without_casadi_says_so_in_its_exit_code(monkeypatch, capsys):
     out, err = capsys.readouterr()
     assert status == 2
     assert "seed 1" in out
-    assert "could not run" in out and "could not run" in err
+    assert "could not run: casadi not installed" in out and "could not run" in err
+    assert "round trip" in out  # the checks that need no casadi still ran
 
 
 def test_verify_exit_code_on_a_failed_row(monkeypatch, capsys):
@@ -190,7 +215,8 @@ def test_hessian_fd_detects_mislabelled_columns(monkeypatch):
         return hessian[..., [1, 2, 0]], reliability
 
     monkeypatch.setattr(generated, "pose_hessian_diagonal", rotated)
-    assert not checks.check_hessian_fd(np.random.default_rng(SEED), 300).passed
+    found = [r for name, r in _spec_rows(["pose_hessian_diagonal"]).items() if "hessian_diagonal vs" in name]
+    assert len(found) == 3 and not any(row.passed for row in found)  # the reference, FD of J, FD² of the pose
 
 
 @pytest.mark.parametrize("defect", ["sigma not squared", "bias without the half"])
@@ -225,14 +251,14 @@ def test_round_trip_detects_swapped_landmarks(monkeypatch):
 
 
 @pytest.mark.parametrize("form", ["triangulate_total", "triangulate_font_llagunes"])
-def test_forms_agree_detects_a_form_with_its_landmarks_reversed(monkeypatch, form):
+def test_a_form_with_its_landmarks_reversed_fails_its_reference_row(monkeypatch, form):
     real = getattr(generated, form)
 
     def reversed_landmarks(bearings, landmarks):  # L1 and L3 exchanged, bearings not
         return real(bearings, landmarks[..., [4, 5, 2, 3, 0, 1]])
 
     monkeypatch.setattr(generated, form, reversed_landmarks)
-    rows = {row.name: row for row in checks.check_forms_agree(np.random.default_rng(SEED), 300)}
-    name = "ToTal form vs homogeneous" if form == "triangulate_total" else "Eq. A.7 form vs homogeneous"
-    assert not rows[name].passed
-    assert all(row.passed for key, row in rows.items() if key != name)
+    found = _spec_rows(["triangulate", "triangulate_total", "triangulate_font_llagunes"])
+    assert not found[f"{form}.pose vs line-intersection pose"].passed
+    assert all(row.passed for name, row in found.items() if not name.startswith(form))
+

@@ -97,15 +97,15 @@ def test_axis_covariance_is_the_arc_noise_through_the_jacobian():
 
 
 def test_the_generated_model_matches_the_independent_casadi_model():
-    from anglestate.verify import casadi_differential_drive as cdd
-    from anglestate.verify.registry_checks import sample_inputs
+    from anglestate.derive.references import model
+    from anglestate.verify import spec_checks
 
     rng = np.random.default_rng(4)
-    for name in cdd.MODELS:
-        function = registry.FUNCTIONS[name]
-        inputs = sample_inputs(function, rng, 400)
+    for name in ("differential_drive_displacement", "differential_drive_twist_displacement"):
+        spec = spec_checks.specs()[name]
+        inputs = spec_checks.sample(spec, rng, 400)
         delta, jacobian, _ = registry.kernel(name)(*inputs)
-        ad_delta, ad_jacobian, _ = cdd.evaluate(name, *inputs)
+        ad_delta, ad_jacobian, _ = model.evaluate(spec, inputs)
         assert np.abs(delta - ad_delta).max() < 1e-15, name
         scale = np.maximum(1.0, np.abs(ad_jacobian).max(axis=1))[:, None]
         assert (np.abs(jacobian.reshape(len(delta), -1) - ad_jacobian) / scale).max() < 1e-12, name

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from anglestate.derive import in_place
-from anglestate.derive.codegen import Argument, PrintedFunction, Spec, output
+from anglestate.derive import in_place, metrics
+from anglestate.derive.codegen import Argument, Compared, PrintedFunction, Spec, output
 from anglestate.generated.py import registry
 from anglestate.generated.py import triangulation as generated
 from anglestate.runtime import triangulation as rt
@@ -99,7 +99,17 @@ def _printed(statements, codes):
     shared input c (2,), with one output y (len(codes),)."""
     a, c = Argument("a", (3,), "rows"), Argument("c", (2,), "shared")
     y = output("y", (len(codes),), "result", sp.Matrix([0] * len(codes)))
-    spec = Spec("f", "test", (a, c), (y,))
+    # the lowering reads the inputs only; every spec declares its verification, this one
+    # (never generated, never verified) a zero reference for its zero output
+    spec = Spec(
+        "f",
+        "test",
+        (a, c),
+        (y,),
+        reference=lambda a, c: {"y": np.zeros(len(codes))},
+        compared=(Compared("y", "zero", metrics.ABSOLUTE, 1e-15),),
+        domain=lambda rng, n: {"a": rng.uniform(0.1, 3, (n, 3)), "c": rng.uniform(0.1, 3, (n, 2))},
+    )
     used = [(a, [(0, "a_0"), (1, "a_1"), (2, "a_2")]), (c, [(0, "c_0"), (1, "c_1")])]
     return PrintedFunction(spec, statements, [(y.argument, codes)], used, 0, 0)
 

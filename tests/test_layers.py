@@ -3,7 +3,8 @@
 Read with ``ast`` from the sources (nothing is imported), over every module outside
 generated/ and tests/, plus generated/'s own imports. A module may import its own layer and
 the layers ``ALLOWED`` lists for it; a third-party package only if ``THIRD_PARTY`` lists it
-(the runtime is NumPy alone). No module-level import cycle between modules.
+(the runtime is NumPy alone). No module-level import cycle between modules, and none in
+derive/ and verify/ even counting the imports inside functions.
 """
 
 import ast
@@ -102,15 +103,16 @@ def violations(modules=MODULES):
     return found
 
 
-def cycles(modules=MODULES):
-    """Module-level import cycles, each as a list of module names."""
+def cycles(modules=MODULES, lazy=False):
+    """Module-level import cycles (with ``lazy``, counting imports inside functions too),
+    each as a list of module names."""
     graph = {}
     for name, path in modules.items():
         edges = set()
         for _, target, top in _imports(name, path):
             while target and target not in modules:
                 target = target.rpartition(".")[0]
-            if top and target and target != name:
+            if (top or lazy) and target and target != name:
                 edges.add(target)
         graph[name] = edges
     found, state = [], {}
@@ -137,6 +139,19 @@ def test_every_import_follows_the_layer_order():
 
 def test_there_is_no_import_cycle():
     assert cycles() == []
+
+
+@pytest.mark.parametrize("layer", ["derive", "verify"])
+def test_there_is_no_cycle_counting_imports_inside_functions(layer):
+    assert cycles({n: p for n, p in MODULES.items() if _layer(n) == layer}, lazy=True) == []
+
+
+def test_a_lazy_cycle_is_found_when_counted(tmp_path):
+    a, b = tmp_path / "a.py", tmp_path / "b.py"
+    a.write_text("from . import b\n")
+    b.write_text("def f():\n    from . import a\n")
+    modules = {"anglestate.verify.a": a, "anglestate.verify.b": b}
+    assert cycles(modules) == [] and len(cycles(modules, lazy=True)) == 1
 
 
 @pytest.mark.parametrize(

@@ -4,7 +4,7 @@ Round trips, the sensor odometry against the compositions it stands for, a zero 
 giving its input back to the bit, the scalar and NumPy paths agreeing, refused mounts,
 and the symbolic identities behind the closed forms. The registry tests
 (tests/test_registry.py) add finite differences, C and scalar against NumPy, and the
-independent casadi models (verify/casadi_models.py) of every mount spec.
+independent casadi references (derive/references/mount.py) of every mount spec.
 """
 
 import math

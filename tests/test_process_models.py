@@ -1,9 +1,10 @@
 """Process models: angular-state prediction, pose-EKF motion and bearing, omniwheel odometry.
 
 Every Jacobian is checked against central differences of the generated function and
-against casadi AD of an independent model (verify/casadi_models.py); here those checks run
-seeded on ≥ 1000 samples, and each is shown able to fail on a plausible mistake. The
-sympy → casadi printing check (verify/sympy_casadi.py) is run as well.
+against casadi AD of an independent reference (derive/references/), as its spec declares
+(verify/spec_checks.py); here those checks run seeded on ≥ 1000 samples, and each is shown
+able to fail on a plausible mistake. The sympy → casadi printing check
+(verify/sympy_casadi.py) is run as well.
 """
 
 import mpmath
@@ -11,27 +12,32 @@ import numpy as np
 import pytest
 import sympy as sp
 
+from anglestate.derive import domains
 from anglestate.derive import omniwheel as omniwheel_model
 from anglestate.generated.py import angular_state as generated_angular_state
 from anglestate.generated.py import omniwheel as generated_omniwheel
 from anglestate.generated.py import pose_ekf as generated_pose_ekf
 from anglestate.runtime.triangulation import bearings_from_pose, wrap_angle
-from anglestate.verify import casadi_models as models
-from anglestate.verify import checks
+from anglestate.verify import checks, rows, spec_checks
 from anglestate.verify import sympy_casadi as cm
 
 SEED = 20240917
 SAMPLES = 1500
 UNIT_ROUNDOFF = 2.0**-53
+PROCESS_MODELS = ["angular_state_predict", "bearing_prediction", "pose_compose", "bearing_to_landmark"]
+PROCESS_MODELS += ["omniwheel_displacement", "omniwheel_twist", "omniwheel_wheel_rates"]
 
 NEW_CHECKS = [
-    checks.check_angular_state_predict,  # geometry, F and G vs FD
-    checks.check_pose_ekf_fd,  # pose ⊕ Δ Jacobians, bearing row vs FD
-    checks.check_omniwheel_jacobian_fd,  # ∂Δ/∂Δφ vs FD, every rotation class
     checks.check_omniwheel_covariance,  # Σ_Δ = J diag(k|Δφ| + floor) Jᵀ
     checks.check_omniwheel_kinematics_inverse,  # twist ∘ wheel rates = identity
     checks.check_omniwheel_integration,  # Δ vs quadrature; half steps compose
 ]
+F_FD = "angular_state_predict.state_jacobian vs central FD of ∂bearings_next/∂bearings, h = 5e-05"
+G_FD = "angular_state_predict.noise_jacobian vs central FD of ∂bearings_next/∂delta, h = 0.0003"
+COMPOSE_STATE_FD = "pose_compose.state_jacobian vs central FD of ∂pose_next/∂pose, h = 0.001"
+COMPOSE_NOISE_FD = "pose_compose.noise_jacobian vs central FD of ∂pose_next/∂delta, h = 0.001"
+BEARING_FD = "bearing_to_landmark.jacobian vs central FD of ∂bearing/∂pose, h = 0.0005"
+OMNIWHEEL_FD = "omniwheel_displacement.jacobian vs central FD of ∂delta/∂wheel_increments, h = 0.003"
 
 
 def _rows(result):
@@ -42,10 +48,15 @@ def _by_name(rows):
     return {row.name: row for row in rows}
 
 
+def _spec_rows(name, samples=1000):
+    """{row name: row} of the spec's own rows: its reference rows and its FD rows."""
+    return _by_name(spec_checks.rows(np.random.default_rng(SEED), samples, [name]))
+
+
 def _model_row(name, output, samples=1000):
-    """The verify row of the generated ``name``'s ``output`` against its independent casadi model."""
-    rows = _by_name(models.check_rows(np.random.default_rng(SEED), samples, [name]))
-    return rows[f"{name}.{output} vs {models.REFERENCES[name][output]}"]
+    """The verify row of the generated ``name``'s ``output`` against its independent reference."""
+    (versus,) = [c.versus for c in spec_checks.specs()[name].compared if c.output == output]
+    return _spec_rows(name, samples)[f"{name}.{output} vs {versus}"]
 
 
 @pytest.mark.parametrize("check", NEW_CHECKS, ids=lambda c: c.__name__)
@@ -55,13 +66,10 @@ def test_check_passes(check):
         assert row.passed, row
 
 
-def test_autodiff_rows_pass():
-    rows = cm.process_model_autodiff_checks(samples=SAMPLES, seed=SEED)
-    rows += models.check_rows(
-        np.random.default_rng(SEED), SAMPLES, ["angular_state_predict", "pose_compose", "bearing_to_landmark"]
-    )
-    rows += models.check_rows(np.random.default_rng(SEED), SAMPLES, [n for n in models.MODELS if "omniwheel" in n])
-    names = {row.name for row in rows}
+def test_spec_and_autodiff_rows_pass():
+    found = cm.process_model_autodiff_checks(samples=SAMPLES, seed=SEED)
+    found += spec_checks.rows(np.random.default_rng(SEED), SAMPLES, PROCESS_MODELS)
+    names = {row.name for row in found}
     assert {
         "F (∂d/∂p·H⁻¹) vs AD of the converted sympy θ'",
         "angular_state_predict.state_jacobian vs AD of those bearings",
@@ -69,26 +77,32 @@ def test_autodiff_rows_pass():
         "pose_compose.state_jacobian vs AD of the SE(2) product",
         "bearing_to_landmark.jacobian vs AD of the atan2 definition",
         "omniwheel_displacement.jacobian vs AD of that integral",
+        F_FD,
+        G_FD,
+        COMPOSE_STATE_FD,
+        COMPOSE_NOISE_FD,
+        BEARING_FD,
+        OMNIWHEEL_FD,
     } <= names
-    for row in rows:
+    for row in found:
         assert row.samples >= 1000, row
         assert row.passed, row
 
 
 def test_verify_lists_the_process_model_rows():
-    rows = checks.run_all(samples=200, seed=SEED, monte_carlo=20_000, configurations=2)
-    names = [row.name for row in rows]
+    found = checks.run_all(samples=200, seed=SEED, monte_carlo=20_000, configurations=2)
+    names = [row.name for row in found]
     for expected in (
-        "angular-state F vs central FD of θ'",
+        F_FD,
         "angular_state_predict.state_jacobian vs AD of those bearings",
-        "omniwheel ∂Δ/∂Δφ vs central FD of Δ",
+        OMNIWHEEL_FD,
         "omniwheel_displacement.jacobian vs AD of that integral",
-        "bearing Jacobian row vs central FD",
+        BEARING_FD,
         "omniwheel Δ(Δφ/2) ⊕ Δ(Δφ/2) = Δ(Δφ)",
     ):
         assert expected in names
     assert len(set(names)) == len(names)
-    assert all(row.passed for row in rows), checks.format_table(rows)
+    assert all(row.passed for row in found), rows.format_table(found)
 
 
 # ---------------------------------------------------------------- angular-state prediction
@@ -96,7 +110,7 @@ def test_verify_lists_the_process_model_rows():
 
 def _angular_inputs(n, seed, sigma=0.05):
     rng = np.random.default_rng(seed)
-    landmarks, poses = checks.random_configurations(rng, n)
+    landmarks, poses = domains.random_configurations(rng, n)
     return landmarks, poses, bearings_from_pose(poses, landmarks), rng.normal(0.0, sigma, (n, 3))
 
 
@@ -131,13 +145,13 @@ def test_diagonal_only_state_jacobian_fails(monkeypatch):
         return predicted, state_jacobian * np.eye(3), noise_jacobian, reliability
 
     monkeypatch.setattr(generated_angular_state, "angular_state_predict", diagonal_only)
-    fd = _by_name(checks.check_angular_state_predict(np.random.default_rng(SEED), 1000))
+    own = _spec_rows("angular_state_predict")
     ad = _by_name(cm.process_model_autodiff_checks(1000, SEED))
-    model = _model_row("angular_state_predict", "state_jacobian")
-    for row in (fd["angular-state F vs central FD of θ'"], ad["F (∂d/∂p·H⁻¹) vs AD of the converted sympy θ'"], model):
+    model = own["angular_state_predict.state_jacobian vs AD of those bearings"]
+    for row in (own[F_FD], ad["F (∂d/∂p·H⁻¹) vs AD of the converted sympy θ'"], model):
         assert not row.passed and row.worst > 1e3 * row.tolerance, row
-    assert fd["angular-state G vs central FD of θ'"].passed
-    assert _model_row("angular_state_predict", "noise_jacobian").passed
+    assert own[G_FD].passed
+    assert own["angular_state_predict.noise_jacobian vs AD of those bearings"].passed
 
 
 def test_noise_jacobian_with_a_swapped_column_fails(monkeypatch):
@@ -148,9 +162,7 @@ def test_noise_jacobian_with_a_swapped_column_fails(monkeypatch):
         return predicted, state_jacobian, noise_jacobian[..., [1, 0, 2]], reliability
 
     monkeypatch.setattr(generated_angular_state, "angular_state_predict", swapped)
-    assert not _by_name(checks.check_angular_state_predict(np.random.default_rng(SEED), 300))[
-        "angular-state G vs central FD of θ'"
-    ].passed
+    assert not _spec_rows("angular_state_predict", 300)[G_FD].passed
     assert not _model_row("angular_state_predict", "noise_jacobian", 300).passed
     assert not _by_name(cm.process_model_autodiff_checks(300, SEED))[
         "printing: angular-state G vs AD of the converted sympy θ'"
@@ -175,9 +187,9 @@ def test_transposed_compose_jacobian_fails(monkeypatch):
         return pose, np.swapaxes(state_jacobian, -1, -2), noise_jacobian
 
     monkeypatch.setattr(generated_pose_ekf, "pose_compose", transposed)
-    rows = _by_name(checks.check_pose_ekf_fd(np.random.default_rng(SEED), 300))
-    assert not rows["pose ⊕ Δ state Jacobian vs central FD"].passed
-    assert rows["pose ⊕ Δ noise Jacobian vs central FD"].passed
+    own = _spec_rows("pose_compose", 300)
+    assert not own[COMPOSE_STATE_FD].passed
+    assert own[COMPOSE_NOISE_FD].passed
     assert not _model_row("pose_compose", "state_jacobian", 300).passed
     assert _model_row("pose_compose", "noise_jacobian", 300).passed
 
@@ -190,9 +202,7 @@ def test_bearing_jacobian_sign_error_fails(monkeypatch):
         return value, jacobian * np.array([1.0, -1.0, 1.0])
 
     monkeypatch.setattr(generated_pose_ekf, "bearing_to_landmark", wrong_sign)
-    assert not _by_name(checks.check_pose_ekf_fd(np.random.default_rng(SEED), 300))[
-        "bearing Jacobian row vs central FD"
-    ].passed
+    assert not _spec_rows("bearing_to_landmark", 300)[BEARING_FD].passed
     assert not _model_row("bearing_to_landmark", "jacobian", 300).passed
 
 
@@ -201,7 +211,7 @@ def test_bearing_jacobian_sign_error_fails(monkeypatch):
 
 def _omniwheel(n, seed):
     rng = np.random.default_rng(seed)
-    increments, geometry = checks.omniwheel_inputs(rng, n)
+    increments, geometry = domains.omniwheel_inputs(rng, n)
     return increments, geometry, np.tile([1e-4, 1e-8], (n, 1))
 
 
@@ -209,7 +219,7 @@ def test_omniwheel_inputs_cover_the_sinc_branches():
     increments, geometry, noise = _omniwheel(2000, SEED)
     delta, _, _ = generated_omniwheel.omniwheel_displacement(increments, geometry, noise)
     c = delta[:, 2]
-    kind = np.arange(2000) % len(checks.OMNIWHEEL_ROTATION_CLASSES)
+    kind = np.arange(2000) % len(domains.OMNIWHEEL_ROTATION_CLASSES)
     assert np.all(c[kind == 0] == 0.0)  # exactly no rotation
     assert (np.hypot(delta[kind == 0, 0], delta[kind == 0, 1]) > 0).all()  # but translating
     tiny = np.abs(c[kind == 1])
@@ -232,7 +242,7 @@ def test_omniwheel_matrices_are_inverse():
         a, b = np.array(m(g, r), dtype=float), np.array(m_inv(g, r), dtype=float)
         worst = max(worst, np.abs(a @ b - np.eye(3)).max(), np.abs(b @ a - np.eye(3)).max())
         # and the same convention as the numpy matrix the checks build independently
-        assert np.abs(a - checks.omniwheel_matrix(np.array([0.05, r, g]))).max() < 1e-15
+        assert np.abs(a - domains.omniwheel_matrix(np.array([0.05, r, g]))).max() < 1e-15
     assert worst < 1e-14
 
 
@@ -287,8 +297,8 @@ def test_fd_and_ad_detect_a_wrong_sinc_derivative(monkeypatch):
 
     for wrong in (short_series, series_everywhere, np.zeros_like):
         monkeypatch.setattr(generated_omniwheel, "_sinc_derivative", wrong)
-        fd = checks.check_omniwheel_jacobian_fd(np.random.default_rng(SEED), 1000)
-        ad = _model_row("omniwheel_displacement", "jacobian")
+        own = _spec_rows("omniwheel_displacement")
+        fd, ad = own[OMNIWHEEL_FD], own["omniwheel_displacement.jacobian vs AD of that integral"]
         printing = _by_name(cm.process_model_autodiff_checks(1000, SEED))[
             "printing: omniwheel ∂Δ/∂Δφ vs AD of the converted sympy Δ"
         ]
@@ -351,8 +361,8 @@ def test_integration_check_detects_a_straight_line_displacement(monkeypatch):
         return twist, jacobian, covariance
 
     monkeypatch.setattr(generated_omniwheel, "omniwheel_displacement", straight)
-    rows = checks.check_omniwheel_integration(np.random.default_rng(SEED), 300)
-    assert not any(row.passed for row in rows)
+    found = checks.check_omniwheel_integration(np.random.default_rng(SEED), 300)
+    assert not any(row.passed for row in found)
 
 
 @pytest.mark.parametrize("x", [0.0, 1e-9, -1e-9, 0.05, np.nextafter(0.1, 0.0), 0.1, -0.1, 0.3, 1.0, -2.5])
@@ -402,8 +412,6 @@ def test_geometry_row_detects_a_heading_change_of_the_wrong_sign(monkeypatch):
         return real(bearings, landmarks, delta * np.array([1.0, 1.0, -1.0]))
 
     monkeypatch.setattr(generated_angular_state, "angular_state_predict", wrong_sign)
-    rows = _by_name(checks.check_angular_state_predict(np.random.default_rng(SEED), 300))
-    assert not rows["angular-state θ' vs bearings from pose ⊕ Δ"].passed
     assert not _model_row("angular_state_predict", "bearings_next", 300).passed
     assert not _by_name(cm.process_model_autodiff_checks(300, SEED))[
         "printing: angular-state θ' vs the converted sympy model"
@@ -418,9 +426,9 @@ def test_transposed_noise_jacobian_fails(monkeypatch):
         return pose, state_jacobian, np.swapaxes(noise_jacobian, -1, -2)
 
     monkeypatch.setattr(generated_pose_ekf, "pose_compose", transposed)
-    rows = _by_name(checks.check_pose_ekf_fd(np.random.default_rng(SEED), 300))
-    assert not rows["pose ⊕ Δ noise Jacobian vs central FD"].passed
-    assert rows["pose ⊕ Δ state Jacobian vs central FD"].passed
+    own = _spec_rows("pose_compose", 300)
+    assert not own[COMPOSE_NOISE_FD].passed
+    assert own[COMPOSE_STATE_FD].passed
     assert not _model_row("pose_compose", "noise_jacobian", 300).passed
 
 

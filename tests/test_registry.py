@@ -1,6 +1,7 @@
-"""Generic tests from the registry alone: every declared derivative against finite
-differences, every C kernel against its NumPy kernel, the registry against the modules,
-and a new spec (the README's worked example) checked without any code of its own."""
+"""Generic tests from the specs alone: every declared derivative against finite
+differences, every C and scalar kernel against its NumPy kernel on its spec's domain, the
+registry against the modules, and a new spec (the README's worked example) generated and
+verified without any code of its own."""
 
 import importlib
 import re
@@ -13,18 +14,25 @@ from cbuild import REPO, STRICT_FLAGS, compiler
 
 from anglestate.derive import codegen, derivation
 from anglestate.generated.py import registry
-from anglestate.verify import casadi_models
 from anglestate.verify import registry_checks as rc
+from anglestate.verify import spec_checks
 
 KERNELS = {name: registry.kernel(name) for name in registry.FUNCTIONS}
-DERIVATIVES = [(name, d) for name, f in registry.FUNCTIONS.items() for d in f.derivatives]
+SPECS = spec_checks.specs()
+DERIVATIVES = [(name, d) for name, spec in SPECS.items() for d in spec.derivatives]
 SAMPLES = 200
 README = REPO / "README.md"
 
 
 def _id(item):
     name, derivative = item
-    return f"{name}.{derivative.output}"
+    return f"{name}.{derivative.output}.{derivative.source or name}.{derivative.of}"
+
+
+def _derivative_row(name, derivative, kernels=KERNELS, samples=SAMPLES):
+    spec = SPECS[name]
+    inputs = spec_checks.sample(spec, np.random.default_rng(7), samples)
+    return spec_checks.derivative_row(spec, derivative, inputs, SPECS, kernels)
 
 
 def test_the_registry_lists_every_spec_with_its_declarations():
@@ -36,27 +44,19 @@ def test_the_registry_lists_every_spec_with_its_declarations():
         assert [(a.name, a.shape) for a in function.inputs] == [(a.name, a.shape) for a in spec.inputs]
         outputs = [(o.argument.name, o.argument.shape) for o in spec.outputs]
         assert [(a.name, a.shape) for a in function.outputs] == outputs
-        assert (function.in_place, function.casadi, len(function.derivatives)) == (
-            spec.in_place,
-            spec.casadi,
-            len(spec.derivatives),
-        )
-
-
-def test_the_casadi_models_are_those_the_registry_declares():
-    assert set(casadi_models.MODELS) == {name for name, f in registry.FUNCTIONS.items() if f.casadi}
+        assert (function.in_place, function.backends) == (spec.in_place, spec.backends)
+        assert [a.angles for a in function.outputs] == [o.angles for o in spec.outputs]
 
 
 @pytest.mark.parametrize("item", DERIVATIVES, ids=_id)
 def test_declared_derivative_matches_finite_differences(item):
-    name, derivative = item
-    row = rc.check_derivative(registry.FUNCTIONS, KERNELS, name, derivative, np.random.default_rng(7), SAMPLES)
+    row = _derivative_row(*item)
     assert row.passed, (row.name, row.worst, row.tolerance)
 
 
 def test_a_wrong_derivative_fails_its_check():
     name = "triangulate_with_jacobian"
-    derivative = registry.FUNCTIONS[name].derivatives[0]
+    (derivative,) = SPECS[name].derivatives
 
     def wrong(*inputs):
         pose, jacobian, reliability = KERNELS[name](*inputs)
@@ -64,22 +64,19 @@ def test_a_wrong_derivative_fails_its_check():
         jacobian[..., 1, 2] *= 1 + 1e-5  # one entry off by 1e-5 of itself
         return pose, jacobian, reliability
 
-    kernels = {**KERNELS, name: wrong}
-    row = rc.check_derivative(registry.FUNCTIONS, kernels, name, derivative, np.random.default_rng(7), 50)
+    row = _derivative_row(name, derivative, {**KERNELS, name: wrong}, 50)
     assert not row.passed and row.worst > 10 * row.tolerance
 
 
-def test_a_wrong_second_derivative_fails_its_check():
+@pytest.mark.parametrize("derivative", SPECS["pose_hessian_diagonal"].derivatives, ids=["of J", "second order"])
+def test_a_wrong_second_derivative_fails_its_check(derivative):
     name = "pose_hessian_diagonal"
-    derivative = registry.FUNCTIONS[name].derivatives[0]
 
     def wrong(*inputs):
         hessian, reliability = KERNELS[name](*inputs)
         return hessian * (1 + 1e-3), reliability
 
-    kernels = {**KERNELS, name: wrong}
-    row = rc.check_derivative(registry.FUNCTIONS, kernels, name, derivative, np.random.default_rng(7), 50)
-    assert not row.passed
+    assert not _derivative_row(name, derivative, {**KERNELS, name: wrong}, 50).passed
 
 
 @pytest.fixture(scope="module")
@@ -94,7 +91,7 @@ C_FUNCTIONS = [name for name, f in registry.FUNCTIONS.items() if {"c", "py"} <= 
 @pytest.mark.parametrize("name", C_FUNCTIONS)
 def test_c_kernel_matches_numpy_kernel(c_library, name):
     function = registry.FUNCTIONS[name]
-    inputs = rc.sample_inputs(function, np.random.default_rng(11), SAMPLES)
+    inputs = spec_checks.sample(SPECS[name], np.random.default_rng(11), SAMPLES)
     worst, same_nan = rc.c_error(c_library, function, KERNELS[name], inputs)
     assert same_nan and worst <= rc.C_TOLERANCE, (name, worst)
 
@@ -107,7 +104,7 @@ def test_a_numpy_kernel_off_by_an_ulp_scale_error_fails_the_c_check(c_library):
         pose, state_jacobian, noise_jacobian = KERNELS[name](*inputs)
         return pose * (1 + 1e-10), state_jacobian, noise_jacobian
 
-    worst, _ = rc.c_error(c_library, function, off, rc.sample_inputs(function, np.random.default_rng(3), 20))
+    worst, _ = rc.c_error(c_library, function, off, spec_checks.sample(SPECS[name], np.random.default_rng(3), 20))
     assert worst > rc.C_TOLERANCE
 
 
@@ -124,8 +121,8 @@ def readme_example():
 
 @pytest.fixture(scope="module")
 def toy(tmp_path_factory):
-    """The README's spec added to a copy of the registry's modules, generated into a
-    temporary package: (its registry module, its C folder)."""
+    """The README's spec generated alone into a temporary package: (its registry module,
+    its C folder, the files, the spec)."""
     namespace = {}
     exec(compile(readme_example(), "README.md", "exec"), namespace)
     spec = namespace["compute_bearing_to_fourth_landmark"]()
@@ -138,29 +135,36 @@ def toy(tmp_path_factory):
         toy_registry = importlib.import_module("toygen.py.registry")
     finally:
         sys.path.remove(str(root))
-    return toy_registry, root / "toygen" / "c", files
+    return toy_registry, root / "toygen" / "c", files, spec
+
+
+def _toy_kernels(toy_registry):
+    return {name: toy_registry.kernel(name) for name in toy_registry.FUNCTIONS}
 
 
 def test_the_new_spec_is_generated_for_both_backends(toy):
-    toy_registry, c_folder, files = toy
+    toy_registry, c_folder, files, _ = toy
     assert set(toy_registry.FUNCTIONS) == {"bearing_to_fourth_landmark"}
     assert "py/toy.py" in files and "c/anglestate_toy.c" in files and "c/anglestate_toy.h" in files
     assert all(len(line) <= codegen.LINE_WIDTH for text in files.values() for line in text.splitlines())
 
 
-def test_the_new_spec_derivative_matches_finite_differences(toy):
-    toy_registry = toy[0]
-    kernels = {name: toy_registry.kernel(name) for name in toy_registry.FUNCTIONS}
-    rows = rc.derivative_rows(toy_registry.FUNCTIONS, kernels, np.random.default_rng(1), SAMPLES)
-    assert len(rows) == 1 and rows[0].passed, rows
+def test_the_new_spec_is_verified_from_its_declarations(toy):
+    """Its reference rows (bearing, Jacobian) and its FD row, as `anglestate verify` runs them."""
+    toy_registry, _, _, spec = toy
+    rows = spec_checks.spec_rows(spec, np.random.default_rng(1), SAMPLES, {spec.name: spec}, _toy_kernels(toy_registry))
+    assert [row.name.split(" vs ")[0] for row in rows] == [
+        f"{spec.name}.{o}" for o in ("bearing", "jacobian", "jacobian")
+    ]
+    assert all(row.passed and row.samples == SAMPLES for row in rows), rows
 
 
 def test_the_new_spec_c_matches_numpy(toy, tmp_path):
     path = compiler()
-    toy_registry, c_folder, _ = toy
+    toy_registry, c_folder, _, spec = toy
     library = rc.build_c_library(c_folder, tmp_path / "libtoy.so", path)
-    kernels = {name: toy_registry.kernel(name) for name in toy_registry.FUNCTIONS}
-    rows = rc.c_rows(toy_registry.FUNCTIONS, kernels, library, np.random.default_rng(2), SAMPLES)
+    kernels = _toy_kernels(toy_registry)
+    rows = rc.c_rows(toy_registry.FUNCTIONS, {spec.name: spec}, kernels, library, np.random.default_rng(2), SAMPLES)
     assert len(rows) == 1 and rows[0].passed, rows
 
 
@@ -199,6 +203,7 @@ def test_every_function_has_a_scalar_kernel():
 def test_scalar_kernel_matches_numpy_kernel(name):
     (row,) = rc.scalar_rows(
         {name: registry.FUNCTIONS[name]},
+        SPECS,
         KERNELS,
         {name: registry.scalar_kernel(name)},
         np.random.default_rng(12),
@@ -226,13 +231,19 @@ def test_a_scalar_kernel_off_by_an_ulp_fails_its_check():
         pose, f, g = scalar(*inputs)
         return (pose[0] * (1 + 2**-52), pose[1], pose[2]), f, g
 
-    (row,) = rc.scalar_rows({name: registry.FUNCTIONS[name]}, KERNELS, {name: off}, np.random.default_rng(3), 20)
+    (row,) = rc.scalar_rows({name: registry.FUNCTIONS[name]}, SPECS, KERNELS, {name: off}, np.random.default_rng(3), 20)
     assert not row.passed
 
 
 def test_the_new_spec_scalar_matches_numpy(toy):
-    toy_registry = toy[0]
-    kernels = {name: toy_registry.kernel(name) for name in toy_registry.FUNCTIONS}
+    toy_registry, _, _, spec = toy
     scalars = {name: toy_registry.scalar_kernel(name) for name in toy_registry.FUNCTIONS}
-    rows = rc.scalar_rows(toy_registry.FUNCTIONS, kernels, scalars, np.random.default_rng(4), SAMPLES)
+    rows = rc.scalar_rows(
+        toy_registry.FUNCTIONS,
+        {spec.name: spec},
+        _toy_kernels(toy_registry),
+        scalars,
+        np.random.default_rng(4),
+        SAMPLES,
+    )
     assert len(rows) == 1 and rows[0].passed, rows

@@ -1,8 +1,9 @@
 """The printing check: the sympy models of derive/, converted to casadi, against the generated code.
 
 These rows check the code printer (CSE, the in-place lowering, the templates), not the
-mathematics: both sides start from the same sympy expression. The independent models
-are in casadi_models.py. Two rows here do compare different routes, and say so: the
+mathematics: both sides start from the same sympy expression. The independent references
+are in derive/references/. Their inputs come from the domains of the specs they print
+(derive/domains.py). Two rows here do compare different routes, and say so: the
 generated J = H⁻¹ at the triangulated pose (inverse function theorem) and its Hessian
 ∂J/∂p = −J (∂H/∂p) J against casadi AD of the converted homogeneous position, and the
 generated F (through ∂d/∂p·H⁻¹) against AD of the converted θ' = atan2(d·sinθ − Δy,
@@ -16,14 +17,14 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
-from ..derive import angular_state, omniwheel
+from ..derive import angular_state, domains, omniwheel
 from ..derive import triangulation as tri
 from ..derive.functions import Sinc
 from ..generated.py import angular_state as generated_angular_state
 from ..generated.py import omniwheel as generated_omniwheel
 from ..generated.py import triangulation as generated
-from ..runtime.triangulation import bearings_from_pose, wrap_angle
-from .checks import CheckRow, pose_error, random_configurations
+from ..runtime.triangulation import wrap_angle
+from .rows import CheckRow
 
 JACOBIAN_TOLERANCE = 1e-11
 """Relative tolerance on J. Both sides are a few hundred double-precision flops of the same
@@ -219,16 +220,17 @@ def worst_relative_error(value, reference):
 
 def autodiff_checks(samples, seed):
     """CheckRows comparing the generated NumPy pose, J = H⁻¹ and Hessian diagonal with casadi
-    AD of the sympy model on ``samples`` random configurations drawn with ``seed``."""
-    landmarks, poses = random_configurations(np.random.default_rng(seed), samples)
-    bearings = bearings_from_pose(poses, landmarks)
-    flat = landmarks.reshape(samples, 6)
+    AD of the sympy model on ``samples`` inputs of the triangulation's domain drawn with ``seed``."""
+    inputs = domains.triangulation(np.random.default_rng(seed), samples)
+    bearings, flat = inputs["bearings"], inputs["landmarks"]
     with np.errstate(all="ignore"):
         pose, jacobian, _ = generated.triangulate_with_jacobian(bearings, flat)
         hessian, _ = generated.pose_hessian_diagonal(bearings, flat)
     ad_pose, ad_jacobian, ad_hessian = evaluate_casadi(bearings, flat)
     # The generated heading is wrapped, casadi's is not: compare through the wrapped difference.
-    pose_worst = _worst_relative(pose_error(pose, ad_pose), pose_error(ad_pose, 0.0))
+    difference, reference = pose - ad_pose, ad_pose.copy()
+    difference[:, 2], reference[:, 2] = wrap_angle(difference[:, 2]), wrap_angle(reference[:, 2])
+    pose_worst = _worst_relative(difference, reference)
     return [
         CheckRow("printing: triangulate pose vs the converted sympy model", samples, pose_worst, POSE_TOLERANCE),
         CheckRow(
@@ -385,14 +387,10 @@ def _per_sample_relative(difference, reference):
 
 def process_model_autodiff_checks(samples, seed):
     """CheckRows comparing the generated process-model Jacobians (and values) with casadi
-    AD of the same sympy models on ``samples`` random inputs drawn with ``seed``."""
-    from .checks import omniwheel_inputs  # shared input generator (both branches of sinc)
-
+    AD of the same sympy models on ``samples`` inputs of the specs' domains drawn with ``seed``."""
     rng = np.random.default_rng(seed)
-    landmarks, poses = random_configurations(rng, samples)
-    bearings = bearings_from_pose(poses, landmarks)
-    flat = landmarks.reshape(samples, 6)
-    delta = rng.normal(0.0, 0.05, (samples, 3))
+    inputs = domains.angular_state(rng, samples)
+    bearings, flat, delta = inputs["bearings"], inputs["landmarks"], inputs["delta"]
     predicted, state_jac, noise_jac, _ = generated_angular_state.angular_state_predict(bearings, flat, delta)
     ad_predicted, ad_state, ad_noise = evaluate_mapped("angular_state", bearings, flat, delta)
     predicted_error = wrap_angle(predicted - ad_predicted)
@@ -417,9 +415,11 @@ def process_model_autodiff_checks(samples, seed):
         ),
     ]
 
-    increments, geometry = omniwheel_inputs(rng, samples)
-    noise = np.tile([1e-4, 1e-8], (samples, 1))
-    displacement, wheel_jac, _ = generated_omniwheel.omniwheel_displacement(increments, geometry, noise)
+    inputs = domains.omniwheel_displacement(rng, samples)
+    increments, geometry = inputs["wheel_increments"], inputs["geometry"]
+    displacement, wheel_jac, _ = generated_omniwheel.omniwheel_displacement(
+        increments, geometry, inputs["encoder_noise"]
+    )
     ad_displacement, ad_wheel_jac = evaluate_mapped("omniwheel_displacement", increments, geometry)
     rows.append(
         CheckRow(

@@ -2,9 +2,10 @@
 # Do not edit: change the specs under derive/ and run `anglestate generate`.
 """Every generated function and what its spec declares (derive/codegen.py Spec), as data.
 
-The runtime looks its kernels up here; the generic tests and `anglestate verify` are
-parametrized from ``FUNCTIONS``. Shapes are the user-facing ones (landmarks (3, 2)); the
-kernels take each input flattened to its last axis (landmarks (..., 6)).
+The runtime looks its kernels up here, and the generic tests and `anglestate verify` find
+each kernel here by its spec's name (verify reads what it checks from the specs
+themselves, derive/). Shapes are the user-facing ones (landmarks (3, 2)); the kernels take
+each input flattened to its last axis (landmarks (..., 6)).
 """
 
 import importlib
@@ -22,17 +23,6 @@ class Argument(NamedTuple):
         for n in self.shape:
             size *= n
         return size
-
-
-class Derivative(NamedTuple):
-    """``output[a, k] = ∂of_a/∂wrt_k`` (``second_diagonal``: ∂²of_a/∂wrt_k²), ``of`` an
-    output of function ``source``."""
-
-    output: str
-    of: str
-    wrt: str
-    source: str
-    second_diagonal: bool
 
 
 class Checked(NamedTuple):
@@ -54,8 +44,6 @@ class Function(NamedTuple):
     backends: tuple
     in_place: object  # the input whose rows the in-place kernel <name>_into evaluates, or None
     checked: object  # Checked or None
-    derivatives: tuple
-    casadi: bool
 
     def input(self, name):
         return next(a for a in self.inputs if a.name == name)
@@ -85,9 +73,6 @@ FUNCTIONS = {
             nonnegative=(),
             default_epsilon=True,
         ),
-        derivatives=(
-        ),
-        casadi=True,
     ),
     "triangulate_with_jacobian": Function(
         name="triangulate_with_jacobian",
@@ -107,10 +92,6 @@ FUNCTIONS = {
             nonnegative=(),
             default_epsilon=True,
         ),
-        derivatives=(
-            Derivative("jacobian", "pose", "bearings", "triangulate_with_jacobian", False),
-        ),
-        casadi=True,
     ),
     "pose_hessian_diagonal": Function(
         name="pose_hessian_diagonal",
@@ -123,10 +104,6 @@ FUNCTIONS = {
         backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
-        derivatives=(
-            Derivative("hessian_diagonal", "pose", "bearings", "triangulate", True),
-        ),
-        casadi=True,
     ),
     "pose_covariance": Function(
         name="pose_covariance",
@@ -145,9 +122,6 @@ FUNCTIONS = {
             nonnegative=('sigma',),
             default_epsilon=False,
         ),
-        derivatives=(
-        ),
-        casadi=True,
     ),
     "pose_bias": Function(
         name="pose_bias",
@@ -166,9 +140,6 @@ FUNCTIONS = {
             nonnegative=('sigma',),
             default_epsilon=False,
         ),
-        derivatives=(
-        ),
-        casadi=True,
     ),
     "triangulate_total": Function(
         name="triangulate_total",
@@ -181,9 +152,6 @@ FUNCTIONS = {
         backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
-        derivatives=(
-        ),
-        casadi=True,
     ),
     "triangulate_font_llagunes": Function(
         name="triangulate_font_llagunes",
@@ -195,9 +163,6 @@ FUNCTIONS = {
         backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
-        derivatives=(
-        ),
-        casadi=True,
     ),
     "angular_state_predict": Function(
         name="angular_state_predict",
@@ -212,11 +177,6 @@ FUNCTIONS = {
         backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
-        derivatives=(
-            Derivative("state_jacobian", "bearings_next", "bearings", "angular_state_predict", False),
-            Derivative("noise_jacobian", "bearings_next", "delta", "angular_state_predict", False),
-        ),
-        casadi=True,
     ),
     "bearing_prediction": Function(
         name="bearing_prediction",
@@ -231,12 +191,6 @@ FUNCTIONS = {
         backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
-        derivatives=(
-            Derivative("bearing_jacobian", "bearing_next", "bearing", "bearing_prediction", False),
-            Derivative("distance_jacobian", "bearing_next", "distance", "bearing_prediction", False),
-            Derivative("noise_jacobian", "bearing_next", "delta", "bearing_prediction", False),
-        ),
-        casadi=True,
     ),
     "pose_compose": Function(
         name="pose_compose",
@@ -250,11 +204,6 @@ FUNCTIONS = {
         backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
-        derivatives=(
-            Derivative("state_jacobian", "pose_next", "pose", "pose_compose", False),
-            Derivative("noise_jacobian", "pose_next", "delta", "pose_compose", False),
-        ),
-        casadi=True,
     ),
     "bearing_to_landmark": Function(
         name="bearing_to_landmark",
@@ -267,10 +216,6 @@ FUNCTIONS = {
         backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
-        derivatives=(
-            Derivative("jacobian", "bearing", "pose", "bearing_to_landmark", False),
-        ),
-        casadi=True,
     ),
     "omniwheel_displacement": Function(
         name="omniwheel_displacement",
@@ -284,10 +229,6 @@ FUNCTIONS = {
         backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
-        derivatives=(
-            Derivative("jacobian", "delta", "wheel_increments", "omniwheel_displacement", False),
-        ),
-        casadi=True,
     ),
     "omniwheel_twist": Function(
         name="omniwheel_twist",
@@ -299,9 +240,6 @@ FUNCTIONS = {
         backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
-        derivatives=(
-        ),
-        casadi=True,
     ),
     "omniwheel_wheel_rates": Function(
         name="omniwheel_wheel_rates",
@@ -313,9 +251,6 @@ FUNCTIONS = {
         backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
-        derivatives=(
-        ),
-        casadi=True,
     ),
     "differential_drive_displacement": Function(
         name="differential_drive_displacement",
@@ -330,10 +265,6 @@ FUNCTIONS = {
         backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
-        derivatives=(
-            Derivative("jacobian", "delta", "drive_wheel_increments", "differential_drive_displacement", False),
-        ),
-        casadi=True,
     ),
     "differential_drive_twist_displacement": Function(
         name="differential_drive_twist_displacement",
@@ -347,10 +278,6 @@ FUNCTIONS = {
         backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
-        derivatives=(
-            Derivative("jacobian", "delta", "drive_twist", "differential_drive_twist_displacement", False),
-        ),
-        casadi=True,
     ),
     "differential_drive_twist": Function(
         name="differential_drive_twist",
@@ -362,9 +289,6 @@ FUNCTIONS = {
         backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
-        derivatives=(
-        ),
-        casadi=False,
     ),
     "differential_drive_wheel_rates": Function(
         name="differential_drive_wheel_rates",
@@ -376,9 +300,6 @@ FUNCTIONS = {
         backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
-        derivatives=(
-        ),
-        casadi=False,
     ),
     "sensor_pose": Function(
         name="sensor_pose",
@@ -391,10 +312,6 @@ FUNCTIONS = {
         backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
-        derivatives=(
-            Derivative("jacobian", "sensor_pose", "pose", "sensor_pose", False),
-        ),
-        casadi=True,
     ),
     "robot_pose": Function(
         name="robot_pose",
@@ -407,10 +324,6 @@ FUNCTIONS = {
         backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
-        derivatives=(
-            Derivative("jacobian", "pose", "sensor_pose", "robot_pose", False),
-        ),
-        casadi=True,
     ),
     "sensor_displacement": Function(
         name="sensor_displacement",
@@ -423,10 +336,6 @@ FUNCTIONS = {
         backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
-        derivatives=(
-            Derivative("jacobian", "sensor_delta", "delta", "sensor_displacement", False),
-        ),
-        casadi=True,
     ),
     "mounted_bearing": Function(
         name="mounted_bearing",
@@ -439,10 +348,6 @@ FUNCTIONS = {
         backends=('py', 'c', 'scalar'),
         in_place=None,
         checked=None,
-        derivatives=(
-            Derivative("jacobian", "bearing", "pose", "mounted_bearing", False),
-        ),
-        casadi=True,
     ),
 }
 

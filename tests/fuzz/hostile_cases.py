@@ -20,8 +20,8 @@ import math
 
 import numpy as np
 
+from anglestate.derive.domains import circumcircle
 from anglestate.runtime.triangulation import DEFAULT_EPSILON, bearings_from_pose, layout_scale, reliability, wrap_angle
-from anglestate.verify.checks import _circumcircle
 
 EPS = np.finfo(float).eps
 # Headroom of the conditioning bound eps * |J| * scale below: the worst ratios seen are
@@ -155,7 +155,7 @@ def robot(kind, landmarks, rng):
         position = centre + radius * np.array([np.cos(angle), np.sin(angle)])
     elif kind in ("on_circle", "circle_1e-12", "circle_1e-6"):
         with np.errstate(all="ignore"):
-            circle_centre, radius = _circumcircle(landmarks)
+            circle_centre, radius = circumcircle(landmarks)
         if not (np.isfinite(circle_centre).all() and radius < 1e3 * size):
             position = centre  # (nearly) collinear or coincident: no usable circle
         else:
@@ -432,7 +432,7 @@ def well_conditioned(landmarks, truth, values):
     if _min_gap(landmarks) < 0.05 * size:
         return False
     with np.errstate(all="ignore"):
-        circle_centre, radius = _circumcircle(landmarks)
+        circle_centre, radius = circumcircle(landmarks)
     if not (np.isfinite(radius) and radius < 20 * size):
         return False  # flat layouts
     position = truth[:2]
