@@ -262,3 +262,32 @@ def test_a_form_with_its_landmarks_reversed_fails_its_reference_row(monkeypatch,
     assert not found[f"{form}.pose vs line-intersection pose"].passed
     assert all(row.passed for name, row in found.items() if not name.startswith(form))
 
+
+def _documented_verify_table():
+    """[(check, tolerance)] of the verify table in docs/measurements.md."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parent.parent / "docs" / "measurements.md").read_text(encoding="utf-8")
+    block = text.split("<!-- verify table -->\n", 1)[1].split("<!-- end of verify table -->", 1)[0]
+    cells = [[c.strip().replace("\\|", "|") for c in re.split(r"(?<!\\)\|", line)[1:-1]] for line in block.splitlines()]
+    return [(name, tolerance) for name, _, tolerance in cells[2:]]
+
+
+def test_the_documented_tolerances_are_the_asserted_ones():
+    """Every row of `anglestate verify` is in docs/measurements.md, in order, with the
+    tolerance it asserts (the Monte Carlo ones at the command's default draws)."""
+    import inspect
+
+    defaults = inspect.signature(checks.run_all).parameters
+    cov, z = checks.monte_carlo_tolerances(defaults["configurations"].default, defaults["monte_carlo"].default)
+    found = checks.run_all(samples=100, seed=SEED, monte_carlo=2000, configurations=2)
+    asserted = [(row.name, f"{row.tolerance:.3g}") for row in found]
+    asserted = [
+        (
+            name,
+            f"{cov:.3g}" if "covariance vs Monte Carlo" in name else f"{z:.3g}" if "bias vs antithetic" in name else t,
+        )
+        for name, t in asserted
+    ]
+    assert _documented_verify_table() == asserted
