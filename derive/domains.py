@@ -90,7 +90,7 @@ def font_llagunes_regular(poses, landmarks, min_offset):
 # ---- the triangulation and the angular state -------------------------------------------
 
 
-def _seen(rng, landmarks, poses):
+def _turned(rng, landmarks, poses):
     """The triangulation inputs of configurations: exact bearings plus random multiples of
     2π (unwrapped input, up to two turns either way), flat landmarks."""
     n = len(poses)
@@ -101,7 +101,7 @@ def _seen(rng, landmarks, poses):
 def triangulation(rng, n):
     """random_configurations (random layouts, the robot ≥ 15 % of the radius from the
     circle through the landmarks), exact bearings plus random multiples of 2π."""
-    return _seen(rng, *random_configurations(rng, n))
+    return _turned(rng, *random_configurations(rng, n))
 
 
 def triangulation_seen(rng, n):
@@ -128,7 +128,7 @@ def triangulation_regular_forms(rng, n):
         more_landmarks, more_poses = random_configurations(rng, 2 * n, min_bearing_sine=0.05)
         landmarks, poses = np.concatenate([landmarks, more_landmarks]), np.concatenate([poses, more_poses])
         keep = font_llagunes_regular(poses, landmarks, 0.25)
-    return _seen(rng, landmarks[keep][:n], poses[keep][:n])
+    return _turned(rng, landmarks[keep][:n], poses[keep][:n])
 
 
 def angular_state(rng, n):
