@@ -18,9 +18,18 @@ import math
 
 import numpy as np
 
-from ..logs.events import BearingRow, OdomRow
 from ..runtime import se2
-from ..runtime.localizer import OdometryNoise, split_interval
+from ..runtime.localizer import (
+    BearingRow,
+    FilterConfig,
+    InitialConfig,
+    LocalizerConfig,
+    OdometryConfig,
+    OdometryNoise,
+    OdomRow,
+    SensorConfig,
+    split_interval,
+)
 from ..runtime.triangulation import wrap_angle
 
 DURATION = 887.0
@@ -29,8 +38,10 @@ DETECTION_RATE = 4.9
 FIELD_OF_VIEW = 1.117
 BEARING_SIGMA = 0.007
 GATE = 0.99
-NOISE = OdometryNoise(along=1e-3, cross=5e-4, heading=1e-3, heading_per_second=1e-5)
+ODOMETRY = OdometryConfig(along=1e-3, cross=5e-4, heading=1e-3, heading_per_second=1e-5)
+NOISE = OdometryNoise(ODOMETRY)
 RADIUS, SPEED = 1.5, 0.2
+INITIAL_SIGMA = (0.05, 0.05, 0.02)
 
 
 def landmarks():
@@ -48,7 +59,7 @@ def _truth(t):
 
 def mrclam_sized_log(duration=DURATION, seed=14):
     """(rows in time order, initial (pose, covariance)): OdomRow and BearingRow as
-    logs.events reads them."""
+    logs.events reads them; the initial pose is the truth with INITIAL_SIGMA."""
     rng = np.random.default_rng(seed)
     xy, ids = landmarks()
     rows = [OdomRow(0.0, 0.0, 0.0, 0.0)]
@@ -78,7 +89,7 @@ def mrclam_sized_log(duration=DURATION, seed=14):
         t += rng.exponential(1.0 / DETECTION_RATE)
     rows.sort(key=lambda r: (r.t, type(r) is OdomRow))
     rows = [row._replace(line=k + 1) for k, row in enumerate(rows)]
-    initial = (_truth(0.0), np.diag([0.05, 0.05, 0.02]) ** 2)
+    initial = (_truth(0.0), np.diag(INITIAL_SIGMA) ** 2)
     return rows, initial
 
 
@@ -109,15 +120,16 @@ def filter_calls(rows):
     return calls
 
 
-def localizer_options():
-    """The Localizer keywords of the log (besides filter, backend and initial)."""
-    return dict(
-        bearing_sigma=BEARING_SIGMA,
-        gate_probability=GATE,
-        odometry=NOISE,
-        field_of_view=FIELD_OF_VIEW,
-        sensor_range=(0.0, 10.0),
-        latency=0.0,
+def localizer_config(filter, backend):
+    """The LocalizerConfig of the log: the filter type and backend, the truth at t = 0 with
+    INITIAL_SIGMA as [initial]."""
+    return LocalizerConfig(
+        filter=FilterConfig(
+            type=filter, backend=backend, bearing_sigma=BEARING_SIGMA, gate_probability=GATE, latency=0.0
+        ),
+        odometry=ODOMETRY,
+        sensor=SensorConfig(range=(0.0, 10.0), field_of_view=FIELD_OF_VIEW),
+        initial=InitialConfig(pose=tuple(_truth(0.0).tolist()), sigma=INITIAL_SIGMA),
     )
 
 

@@ -352,15 +352,14 @@ def bench_localize(sizes):
     """`Localizer` over a MRCLAM-sized simulated log (bench/localize_bench.py), both filters,
     backend python and c, each beside the same filter making the same calls alone (the
     anchor: the localizer's own cost is the ratio), all in the same alternating rounds."""
-    from ..logs.events import run as run_log
     from ..runtime.filters import AngularStateEKF, PoseEKF
     from ..runtime.localizer import Localizer
+    from ..runtime.localizer import run as run_log
     from . import localize_bench as lb
 
     rows_in, initial = lb.mrclam_sized_log(duration=sizes["localize_seconds"])
     calls = lb.filter_calls(rows_in)
     xy, ids = lb.landmarks()
-    options = lb.localizer_options()
     unavailable = _c_backend()
     backends = ("python",) if unavailable is not None else ("python", "c")
     kinds = {"pose": PoseEKF, "angular": AngularStateEKF}
@@ -369,7 +368,7 @@ def bench_localize(sizes):
         for backend in backends:
 
             def localize(name=name, backend=backend):
-                run_log(Localizer(xy, ids, filter=name, backend=backend, initial=initial, **options), rows_in)
+                run_log(Localizer(xy, ids, lb.localizer_config(name, backend)), rows_in)
 
             def alone(cls=cls, backend=backend):
                 pose, covariance = initial

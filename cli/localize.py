@@ -35,31 +35,28 @@ def register(sub, command):
 
 def cmd_localize(args):
     from ..logs import events as ev
+    from ..runtime import localizer as lz
+    from ..runtime.cfilter import CBackendError
     from .main import writable_folder
 
     try:
         ids, xy = ev.read_landmarks(args.landmarks)
-        config = ev.read_config(args.config)
+        config = lz.LocalizerConfig.from_toml(args.config) if args.config else lz.LocalizerConfig()
         rows = ev.read_events(args.events)
         truth = ev.read_truth(args.truth) if args.truth else None
-    except ev.LogFormatError as error:
+    except (ev.LogFormatError, lz.ConfigError) as error:
         print(f"anglestate localize: {error}", file=sys.stderr)
         return 2
-    if args.filter:
-        config["filter"]["type"] = args.filter
-    if args.backend:
-        config["filter"]["backend"] = args.backend
+    changes = {"filter": {key: value for key, value in (("type", args.filter), ("backend", args.backend)) if value}}
     if args.no_initial:
-        config["initial"] = None
+        changes["initial"] = None
+    config = config.updated(changes)
     if args.no_ids:
         rows = [r._replace(landmark=None) if type(r) is ev.BearingRow else r for r in rows]
     folder = writable_folder(args.output)
-    from ..runtime.cfilter import CBackendError
-    from ..runtime.localizer import LocalizerError
-
     try:
-        localizer = ev.localizer_from_config(config, ids, xy)
-    except ValueError as error:
+        localizer = lz.Localizer(xy, ids, config)
+    except (ValueError, CBackendError) as error:  # the filter at the [initial] pose refused, or no C backend
         print(f"anglestate localize: {args.config or 'the default configuration'}: {error}", file=sys.stderr)
         return 2
     progress = None
@@ -68,8 +65,8 @@ def cmd_localize(args):
 
         progress = progress_bar(f"localize {Path(args.events).name}")
     try:
-        rate = ev.run(localizer, rows, progress)
-    except (LocalizerError, CBackendError) as error:
+        rate = lz.run(localizer, rows, progress)
+    except (lz.LocalizerError, CBackendError) as error:
         if progress is not None:
             sys.stderr.write("\n")
         print(f"anglestate localize: {args.events}: {error}", file=sys.stderr)
@@ -79,19 +76,16 @@ def cmd_localize(args):
         "events": str(args.events),
         "landmarks": str(args.landmarks),
         "config": args.config,
-        "filter": config["filter"]["type"],
+        "filter": config.filter.type,
         "ids": not args.no_ids,
-        "initial": config["initial"] is not None,
+        "initial": config.initial is not None,
         "rows": len(rows),
         "events_per_second": rate,
         **localizer.summary(),
     }
     compared = None
     if truth is not None:
-        metrics = ev.errors_against_truth(localizer.trajectory, *truth)
-        if isinstance(metrics, tuple):
-            metrics, compared = metrics
-        summary["truth"] = metrics
+        summary["truth"], compared = lz.errors_against_truth(localizer.trajectory, *truth)
     ev.write_summary(folder / "summary.json", summary)
     files = [folder / "trajectory.csv", folder / "summary.json"]
     if not args.no_figures:
@@ -103,7 +97,7 @@ def cmd_localize(args):
             files += localize_plots.figures(folder, localizer.trajectory, xy, truth, compared)
     counts = localizer.counts
     line = (
-        f"{config['filter']['type']}: {counts['odom_rows']} odom rows, {counts['bearing_rows']} detections "
+        f"{config.filter.type}: {counts['odom_rows']} odom rows, {counts['bearing_rows']} detections "
         f"({counts['accepted']} accepted, {counts['gated']} gated, {counts['associated']} associated, "
         f"{counts['ambiguous']} ambiguous, {counts['rejected']} rejected), {counts['initializations']} start(s), "
         f"{counts['lost']} lost; {rate:.0f} events/s"

@@ -16,7 +16,7 @@ a number), ``#`` comments (a line starting with ``#``, or the rest of a line aft
 and blank lines ignored. Rows of EVENTS.csv need not be in time order (the localizer's
 latency window).
 
-Row types (what ``read_events`` returns and ``write_events`` takes):
+Row types (runtime.localizer.rows: what ``read_events`` returns and ``write_events`` takes):
 
     OdomRow(t, dx, dy, dpsi, line=0)
     BearingRow(t, landmark, bearing, range=None, line=0)   # landmark: int id or None
@@ -27,51 +27,22 @@ Floats are written with ``repr`` (the shortest text that reads back to the same 
 so a written log reads back bit for bit.
 
 Errors: ``LogFormatError`` (a ValueError) with one line naming the file, the row (its line
-number) or key, what was expected and what was found.
+number), what was expected and what was found. CONFIG.toml is read by
+runtime.localizer.config (LocalizerConfig.from_toml).
 """
 
 import csv
 import json
 import math
-import time
 from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
 
-from ..runtime.consistency import chi2_quantile
-from ..runtime.localizer import Localizer, OdometryNoise
-from ..runtime.triangulation import wrap_angle
-
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
+from ..runtime.localizer.rows import BearingRow, OdomRow
 
 
 class LogFormatError(ValueError):
     """A file that cannot be used; the message is one line: FILE:LINE: what is wrong."""
-
-
-class OdomRow(NamedTuple):
-    """``t,odom,dx,dy,dpsi``: body-frame displacement since the previous odom row."""
-
-    t: float
-    dx: float
-    dy: float
-    dpsi: float
-    line: int = 0
-
-
-class BearingRow(NamedTuple):
-    """``t,bearing,ID,bearing[,range]``: a detection in the sensor frame, landmark None when
-    the reflector is unidentified."""
-
-    t: float
-    landmark: int | None
-    bearing: float
-    range: float | None = None
-    line: int = 0
 
 
 def _show(value, limit=60):
@@ -370,226 +341,3 @@ def read_events(path, *, finite=False):
                 f"{path}:{line}: expected a row kind odom, bearing or twist in column 2, got {_show(fields[1])}"
             )
     return events
-
-
-# --------------------------------------------------------------------------------------
-# CONFIG.toml
-# --------------------------------------------------------------------------------------
-
-DEFAULTS = {
-    "filter": {
-        "type": "angular",
-        "backend": "python",
-        "bearing_sigma": 0.01,
-        "gate_probability": 0.99,
-        "latency": 0.5,
-        "bad_rows": "error",
-        "lost_after": 20,
-        "nis_window": 30,
-    },
-    "odometry": {"along": 5e-3, "cross": 1e-3, "heading": 1e-2, "heading_per_second": 1e-4, "delay": 0.0},
-    "sensor": {"mount": [0.0, 0.0, 0.0], "range": [0.0, 30.0], "field_of_view": 2.0 * math.pi},
-    "association": {"startup_window": 10.0, "min_inliers": 12, "confirm": 30, "lead": 15.0},
-}
-"""Every key of CONFIG.toml and its default. ``[initial]`` (pose, sigma) is optional: without
-it the localizer finds its pose (docs/localize.md)."""
-
-_INITIAL = {"pose": None, "sigma": [0.1, 0.1, 0.05]}
-
-
-def _config_error(path, key, expected, value):
-    return LogFormatError(f"{path}: key {key}: expected {expected}, got {_show(value)}")
-
-
-def _check_value(path, key, default, value):
-    if isinstance(default, str):
-        if not isinstance(value, str):
-            raise _config_error(path, key, "a string", value)
-        return value
-    if isinstance(default, bool):
-        raise AssertionError
-    if isinstance(default, int):
-        if type(value) is not int or value < 1:
-            raise _config_error(path, key, "a positive integer", value)
-        return value
-    if isinstance(default, float):
-        if type(value) not in (int, float) or not math.isfinite(value):
-            raise _config_error(path, key, "a finite number", value)
-        return float(value)
-    if isinstance(default, list):
-        if (
-            not isinstance(value, list)
-            or len(value) != len(default)
-            or not all(type(v) in (int, float) and math.isfinite(v) for v in value)
-        ):
-            raise _config_error(path, key, f"a list of {len(default)} finite numbers", value)
-        return [float(v) for v in value]
-    raise AssertionError(key)
-
-
-def read_config(path=None):
-    """CONFIG.toml as a dict of tables with every default filled in; ``initial`` is None
-    without an [initial] table. Unknown tables or keys, wrong types and out-of-range values
-    raise LogFormatError naming the key."""
-    data = {}
-    if path is not None:
-        path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise LogFormatError(f"{path}: no such file") from None
-        except (UnicodeDecodeError, OSError) as error:
-            raise LogFormatError(f"{path}: cannot be read as UTF-8 text: {error}") from None
-        except tomllib.TOMLDecodeError as error:
-            raise LogFormatError(f"{path}: not valid TOML: {str(error).splitlines()[0]}") from None
-    config = {table: dict(keys) for table, keys in DEFAULTS.items()}
-    config["initial"] = None
-    for table, keys in data.items():
-        if table == "initial":
-            if not isinstance(keys, dict):
-                raise _config_error(path, "initial", "a table", keys)
-            initial = dict(_INITIAL)
-            for key, value in keys.items():
-                if key not in _INITIAL:
-                    raise LogFormatError(f"{path}: unknown key initial.{key} (expected one of pose, sigma)")
-                initial[key] = _check_value(path, f"initial.{key}", [0.0, 0.0, 0.0], value)
-            if initial["pose"] is None:
-                raise LogFormatError(f"{path}: key initial.pose: expected [x, y, psi] in an [initial] table, missing")
-            if not all(s > 0 for s in initial["sigma"]):
-                raise _config_error(path, "initial.sigma", "three positive standard deviations", initial["sigma"])
-            config["initial"] = initial
-            continue
-        if table not in DEFAULTS:
-            raise LogFormatError(
-                f"{path}: unknown table [{table}] (expected {', '.join(list(DEFAULTS) + ['initial'])})"
-            )
-        if not isinstance(keys, dict):
-            raise _config_error(path, table, "a table", keys)
-        for key, value in keys.items():
-            if key not in DEFAULTS[table]:
-                raise LogFormatError(
-                    f"{path}: unknown key {table}.{key} (expected one of {', '.join(DEFAULTS[table])})"
-                )
-            config[table][key] = _check_value(path, f"{table}.{key}", DEFAULTS[table][key], value)
-    _check_ranges(path, config)
-    return config
-
-
-def _check_ranges(path, config):
-    f, o, s = config["filter"], config["odometry"], config["sensor"]
-    if f["type"] not in ("angular", "pose"):
-        raise _config_error(path, "filter.type", '"angular" or "pose"', f["type"])
-    if f["backend"] not in ("python", "c"):
-        raise _config_error(path, "filter.backend", '"python" or "c"', f["backend"])
-    if f["bad_rows"] not in ("error", "skip"):
-        raise _config_error(path, "filter.bad_rows", '"error" or "skip"', f["bad_rows"])
-    if not f["bearing_sigma"] > 0:
-        raise _config_error(path, "filter.bearing_sigma", "a positive number (rad)", f["bearing_sigma"])
-    if not 0 < f["gate_probability"] < 1:
-        raise _config_error(path, "filter.gate_probability", "a probability in (0, 1)", f["gate_probability"])
-    if not f["latency"] >= 0:
-        raise _config_error(path, "filter.latency", "a non-negative number (s)", f["latency"])
-    for key, value in o.items():
-        if key != "delay" and not value >= 0:
-            raise _config_error(path, f"odometry.{key}", "a non-negative number", value)
-    lo, hi = s["range"]
-    if not 0 <= lo < hi:
-        raise _config_error(path, "sensor.range", "[min, max] with 0 <= min < max (m)", s["range"])
-    if not 0 < s["field_of_view"] <= 2 * math.pi + 1e-9:
-        raise _config_error(path, "sensor.field_of_view", "a number in (0, 2 pi] (rad)", s["field_of_view"])
-    if not config["association"]["startup_window"] > 0:
-        raise _config_error(
-            path, "association.startup_window", "a positive number (s)", config["association"]["startup_window"]
-        )
-
-
-# --------------------------------------------------------------------------------------
-# Running a log
-# --------------------------------------------------------------------------------------
-
-
-def localizer_from_config(config, ids, xy):
-    """A runtime Localizer from read_config's dict."""
-    f, o, s, a = config["filter"], config["odometry"], config["sensor"], config["association"]
-    initial = None
-    if config["initial"] is not None:
-        sigma = np.asarray(config["initial"]["sigma"])
-        initial = (np.asarray(config["initial"]["pose"]), np.diag(sigma * sigma))
-    return Localizer(
-        xy,
-        ids,
-        filter=f["type"],
-        backend=f["backend"],
-        bearing_sigma=f["bearing_sigma"],
-        gate_probability=f["gate_probability"],
-        odometry=OdometryNoise(**{k: v for k, v in o.items() if k != "delay"}),
-        odometry_delay=o["delay"],
-        mount=s["mount"],
-        sensor_range=s["range"],
-        field_of_view=s["field_of_view"],
-        latency=f["latency"],
-        bad_rows=f["bad_rows"],
-        initial=initial,
-        lost_after=f["lost_after"],
-        nis_window=f["nis_window"],
-        startup_window=a["startup_window"],
-        min_inliers=a["min_inliers"],
-        confirm=a["confirm"],
-        lead=a["lead"],
-    )
-
-
-def run(localizer, rows, progress=None):
-    """Feed the rows (logs.events types) to the localizer; returns events per second."""
-    total = len(rows)
-    step = max(total // 30, 1)
-    started = time.perf_counter()
-    add_odometry, add_bearing = localizer.add_odometry, localizer.add_bearing
-    for k, row in enumerate(rows):
-        if type(row) is OdomRow:
-            add_odometry(row.t, row.dx, row.dy, row.dpsi, row.line)
-        else:
-            add_bearing(row.t, row.landmark, row.bearing, row.line)
-        if progress is not None and k % step == 0:
-            progress(k, total)
-    localizer.finish()
-    seconds = time.perf_counter() - started
-    if progress is not None:
-        progress(total, total)
-    return total / seconds if seconds > 0 else math.inf
-
-
-def errors_against_truth(trajectory, truth_t, truth_poses):
-    """Position RMSE / max, heading RMSE, NEES (mean, share inside the 95 % χ²₃ band) over
-    the tracked rows within the truth's time span (truth interpolated linearly)."""
-    rows = [(t, p, c) for t, p, c, _ in trajectory if p is not None and truth_t[0] <= t <= truth_t[-1]]
-    if not rows:
-        return {"compared_rows": 0}
-    t = np.array([r[0] for r in rows])
-    poses = np.array([r[1] for r in rows])
-    covs = np.array([r[2] for r in rows])
-    heading = np.unwrap(truth_poses[:, 2])
-    truth = np.stack(
-        [
-            np.interp(t, truth_t, truth_poses[:, 0]),
-            np.interp(t, truth_t, truth_poses[:, 1]),
-            np.interp(t, truth_t, heading),
-        ],
-        axis=-1,
-    )
-    error = poses - truth
-    error[:, 2] = wrap_angle(error[:, 2])
-    distance = np.hypot(error[:, 0], error[:, 1])
-    with np.errstate(all="ignore"):
-        nees = np.einsum("ni,ni->n", error, np.linalg.solve(covs, error[..., None])[..., 0])
-    low, high = chi2_quantile(0.025, 3), chi2_quantile(0.975, 3)
-    return {
-        "compared_rows": len(t),
-        "position_rmse_m": float(np.sqrt(np.mean(distance**2))),
-        "position_max_m": float(distance.max()),
-        "heading_rmse_rad": float(np.sqrt(np.mean(error[:, 2] ** 2))),
-        "nees_mean": float(np.mean(nees)),
-        "nees_median": float(np.median(nees)),
-        "nees_inside_95": float(np.mean((nees >= low) & (nees <= high))),
-        "nees_band_95": [low, high],
-    }, (t, error, covs, truth)

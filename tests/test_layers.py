@@ -3,7 +3,8 @@
 Read with ``ast`` from the sources (nothing is imported), over every module outside
 generated/ and tests/, plus generated/'s own imports. A module may import its own layer and
 the layers ``ALLOWED`` lists for it; a third-party package only if ``THIRD_PARTY`` lists it
-(the runtime is NumPy alone). No module-level import cycle between modules.
+(the runtime is NumPy alone, with tomllib's backport on Python 3.10). No module-level import
+cycle between modules.
 """
 
 import ast
@@ -33,7 +34,7 @@ THIRD_PARTY = {
     "derive": {"sympy", "mpmath", "jinja2", "numpy"},
     "templates": set(),
     "generated": {"numpy"},
-    "runtime": {"numpy"},
+    "runtime": {"numpy", "tomli"},  # tomli: tomllib on Python 3.10 (LocalizerConfig.from_toml)
     "logs": {"numpy", "tomli", "rosbags"},
     "verify": {"numpy", "casadi", "sympy"},
     "experiment": {"numpy", "matplotlib", "tomli"},

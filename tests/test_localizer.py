@@ -1,4 +1,4 @@
-"""The time-stamped localizer (runtime.localizer, issue #13): exactness for in-order data,
+"""The time-stamped localizer (runtime.localizer, issue #13), its parts composed: exactness for in-order data,
 the latency window, bad rows, the odometry split, association of identical reflectors
 with clutter, start-up without a pose, and `anglestate localize` end to end.
 
@@ -22,13 +22,29 @@ from anglestate.logs import events as ev
 from anglestate.runtime import se2
 from anglestate.runtime.consistency import chi2_quantile
 from anglestate.runtime.filters import AngularStateEKF, PoseEKF
-from anglestate.runtime.localizer import Localizer, LocalizerError, OdometryNoise, split_interval
+from anglestate.runtime.localizer import (
+    FilterConfig,
+    InitialConfig,
+    Localizer,
+    LocalizerConfig,
+    LocalizerError,
+    OdometryConfig,
+    OdometryNoise,
+    split_interval,
+)
 from anglestate.runtime.triangulation import wrap_angle
 
 LANDMARKS = np.array([[4.0, 0.0], [1.2, 3.8], [-3.3, 2.4], [-3.2, -2.5], [1.3, -3.8]])
 IDS = [11, 12, 13, 14, 15]
-NOISE = OdometryNoise(along=2e-4, cross=1e-4, heading=4e-4, heading_per_second=1e-5)
+ODOMETRY = OdometryConfig(along=2e-4, cross=1e-4, heading=4e-4, heading_per_second=1e-5)
+NOISE = OdometryNoise(ODOMETRY)
 SIGMA = 2e-3
+BASE = LocalizerConfig(
+    filter=FilterConfig(bearing_sigma=SIGMA, gate_probability=0.99, latency=0.2),
+    odometry=ODOMETRY,
+    initial=InitialConfig(pose=(1.5, 0.0, math.pi / 2), sigma=(0.01, 0.01, 0.01)),
+)
+"""The tests' configuration: the simulation's noise, the true start known to 1 cm, 0.01 rad."""
 CLEARANCE = 0.05  # rad: how far a simulated spurious reflection is from every true bearing
 
 
@@ -76,17 +92,9 @@ def simulate(
     return rows, times, np.array([truth(s) for s in times]), spurious
 
 
-def _localizer(**options):
-    defaults = dict(
-        filter="angular",
-        bearing_sigma=SIGMA,
-        gate_probability=0.99,
-        odometry=NOISE,
-        latency=0.2,
-        initial=(np.array([1.5, 0.0, math.pi / 2]), np.diag([1e-4, 1e-4, 1e-4])),
-    )
-    defaults.update(options)
-    return Localizer(LANDMARKS, IDS, **defaults)
+def _localizer(record=False, landmarks=LANDMARKS, ids=IDS, **changes):
+    """A Localizer on BASE with {table: {key: value}} changes (initial=None: no [initial])."""
+    return Localizer(landmarks, ids, BASE.updated(changes), record=record)
 
 
 def _feed(loc, rows, lines=None):
@@ -140,7 +148,7 @@ def test_in_order_data_equals_a_plain_predict_update_loop_exactly(cls, name):
     rows, *_ = simulate(1, duration=8.0)
     reference = _plain_loop(rows, cls)
     for latency in (0.0, 0.3):
-        loc = _feed(_localizer(filter=name, latency=latency), rows)
+        loc = _feed(_localizer(filter={"type": name, "latency": latency}), rows)
         assert len(loc.trajectory) == len(reference)
         for (_, pose, cov, state), (ref_pose, ref_cov) in zip(loc.trajectory, reference):
             assert state == "tracking"
@@ -149,13 +157,13 @@ def test_in_order_data_equals_a_plain_predict_update_loop_exactly(cls, name):
 
 def test_shuffled_within_the_latency_window_gives_the_in_order_result():
     rows, *_ = simulate(2, duration=8.0)
-    in_order = _feed(_localizer(latency=0.15), rows)
+    in_order = _feed(_localizer(filter={"latency": 0.15}), rows)
     rng = np.random.default_rng(5)
     arrival = [r.t + (rng.uniform(0.0, 0.1) if isinstance(r, ev.BearingRow) else 0.0) for r in rows]
     order = np.argsort(arrival, kind="stable")
     shuffled = [rows[k] for k in order]
     assert shuffled != rows
-    out = _feed(_localizer(latency=0.15), shuffled)
+    out = _feed(_localizer(filter={"latency": 0.15}), shuffled)
     assert len(out.trajectory) == len(in_order.trajectory)
     for a, b in zip(out.trajectory, in_order.trajectory):
         assert a[0] == b[0] and np.array_equal(a[1], b[1]) and np.array_equal(a[2], b[2])
@@ -167,8 +175,8 @@ def test_late_beyond_the_window_is_an_error_naming_the_row_or_a_counted_skip():
     position = next(k for k, r in enumerate(rows) if r.t > 2.0)
     bad = rows[:position] + [late] + rows[position:]
     with pytest.raises(LocalizerError, match=rf"^row {position}: time 1.0 s is before"):
-        _feed(_localizer(latency=0.5), bad)
-    loc = _feed(_localizer(latency=0.5, bad_rows="skip"), bad)
+        _feed(_localizer(filter={"latency": 0.5}), bad)
+    loc = _feed(_localizer(filter={"latency": 0.5, "bad_rows": "skip"}), bad)
     assert loc.counts["skipped_late"] == 1
     assert loc.counts["bearing_rows"] == sum(isinstance(r, ev.BearingRow) for r in bad)
 
@@ -186,7 +194,7 @@ def test_nan_and_unknown_ids_are_an_error_naming_the_row_or_a_counted_skip(row, 
     bad = rows[:10] + [row] + rows[10:]
     with pytest.raises(LocalizerError, match=f"^row 10: .*{message}"):
         _feed(_localizer(), bad)
-    loc = _feed(_localizer(bad_rows="skip"), bad)
+    loc = _feed(_localizer(filter={"bad_rows": "skip"}), bad)
     assert loc.counts[count] == 1
 
 
@@ -229,7 +237,7 @@ def test_unidentified_reflectors_with_clutter_and_latency(name):
         rng = np.random.default_rng(seed)
         arrival = [r.t + (rng.uniform(0.0, 0.1) if isinstance(r, ev.BearingRow) else 0.0) for r in rows]
         order = np.argsort(arrival, kind="stable")
-        loc = _localizer(filter=name, latency=0.1, record=True)
+        loc = _localizer(filter={"type": name, "latency": 0.1}, record=True)
         _feed(loc, [rows[k] for k in order], lines=[int(k) for k in order])
         outcomes = {row: (outcome, index) for row, outcome, index in loc.decisions}
         assert len(spurious) > 50
@@ -245,7 +253,7 @@ def test_unidentified_reflectors_with_clutter_and_latency(name):
 @pytest.mark.parametrize("ids", [True, False])
 def test_start_up_without_an_initial_pose_finds_it(ids):
     rows, times, poses, _ = simulate(20, duration=20.0, ids=ids)
-    loc = _feed(_localizer(initial=None, min_inliers=8), rows)
+    loc = _feed(_localizer(initial=None, association={"min_inliers": 8}), rows)
     assert loc.counts["initializations"] == 1 and loc.counts["lost"] == 0
     found = loc.summary()["first_pose_after_s"]
     assert found is not None and found < 2.0
@@ -272,15 +280,13 @@ def test_the_start_up_without_ids_waits_while_two_poses_explain_the_detections(o
     detection, at the true pose."""
     landmarks = np.vstack([SYMMETRIC, [[0.0, 6.2]]]) if odd else SYMMETRIC
     rows, times, poses, _ = simulate(22, duration=14.0, ids=False, landmarks=landmarks, max_range=5.0)
-    loc = Localizer(
-        landmarks,
-        None,
-        filter="pose",
-        bearing_sigma=SIGMA,
-        odometry=NOISE,
-        latency=0.2,
-        sensor_range=(0.0, 5.0),
-        min_inliers=8,
+    loc = _localizer(
+        landmarks=landmarks,
+        ids=None,
+        filter={"type": "pose"},
+        sensor={"range": [0.0, 5.0]},
+        association={"min_inliers": 8},
+        initial=None,
     )
     _feed(loc, rows)
     if not odd:
@@ -302,12 +308,18 @@ def test_the_start_up_without_ids_waits_while_two_poses_explain_the_detections(o
     assert max(np.hypot(*(p[:2] - poses[index[t], :2])) for t, p in tracked) < 0.05
 
 
-def _symmetric_start(**options):
+def _symmetric_start(**association):
     landmarks = np.vstack([SYMMETRIC, [[0.0, 6.2]]])
     rows, times, poses, _ = simulate(22, duration=14.0, ids=False, landmarks=landmarks, max_range=5.0)
-    defaults = dict(filter="pose", bearing_sigma=SIGMA, odometry=NOISE, latency=0.2, sensor_range=(0.0, 5.0))
-    defaults.update(min_inliers=8, **options)
-    return Localizer(landmarks, None, **defaults), rows
+    loc = _localizer(
+        landmarks=landmarks,
+        ids=None,
+        filter={"type": "pose"},
+        sensor={"range": [0.0, 5.0]},
+        association={"min_inliers": 8, **association},
+        initial=None,
+    )
+    return loc, rows
 
 
 def test_a_larger_lead_waits_longer_and_is_not_cut_short_by_the_pruning():
@@ -331,8 +343,8 @@ def test_a_candidate_whose_filter_fails_is_dropped_and_the_start_up_goes_on():
             loc.add_odometry(row.t, row.dx, row.dy, row.dpsi, row=k)
         else:
             loc.add_bearing(row.t, row.landmark, row.bearing, row=k)
-    assert len(loc._candidates) >= 2 and loc.filter is None
-    broken = loc._candidates[0].filter
+    assert len(loc.search.candidates) >= 2 and loc.filter is None
+    broken = loc.search.candidates[0].filter
 
     def fail(*_):
         raise ValueError("a filter that cannot go on")
@@ -344,7 +356,7 @@ def test_a_candidate_whose_filter_fails_is_dropped_and_the_start_up_goes_on():
         else:
             loc.add_bearing(row.t, row.landmark, row.bearing, row=k)
     loc.finish()
-    assert all(c.filter is not broken for c in loc._candidates) and loc.filter is not broken
+    assert all(c.filter is not broken for c in loc.search.candidates) and loc.filter is not broken
     assert loc.counts["initializations"] == 1
 
 
@@ -512,8 +524,8 @@ def test_the_c_backend_localizes_as_the_python_one(name):
     if cfilter.compiler() is None:
         missing("no C compiler ($CC or cc) for the C backend")
     rows, *_ = simulate(3, duration=8.0)
-    python = _feed(_localizer(filter=name), rows)
-    c = _feed(_localizer(filter=name, backend="c"), rows)
+    python = _feed(_localizer(filter={"type": name}), rows)
+    c = _feed(_localizer(filter={"type": name, "backend": "c"}), rows)
     assert len(c.trajectory) == len(python.trajectory) > 300
     for (t, pose, cov, state), (t_py, pose_py, cov_py, state_py) in zip(c.trajectory, python.trajectory):
         assert t == t_py and state == state_py

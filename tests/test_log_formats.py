@@ -1,6 +1,6 @@
 """The pinned files of `anglestate localize` (logs/events.py): writers and readers round
-trip bit for bit, optional headers and comments, the extensions (range column, twist rows),
-CONFIG.toml's defaults and its one-line errors."""
+trip bit for bit, optional headers and comments, the extensions (range column, twist rows).
+CONFIG.toml: tests/test_localizer_config.py."""
 
 import math
 
@@ -69,50 +69,6 @@ def test_nan_is_kept_for_the_localizer_to_name_unless_refused(tmp_path):
     assert math.isnan(ev.read_events(path)[1].bearing)
     with pytest.raises(ev.LogFormatError, match=r"EVENTS\.csv:2: expected a finite a bearing"):
         ev.read_events(path, finite=True)
-
-
-def test_config_defaults_cover_every_key():
-    config = ev.read_config(None)
-    assert config["initial"] is None
-    assert config["filter"]["type"] == "angular" and config["sensor"]["field_of_view"] == 2 * math.pi
-    for table, keys in ev.DEFAULTS.items():
-        assert set(config[table]) == set(keys)
-
-
-def test_config_reads_the_issues_example(tmp_path):
-    path = tmp_path / "CONFIG.toml"
-    path.write_text(
-        '[filter]\ntype = "pose"\nbearing_sigma = 0.0105\ngate_probability = 0.99\nlatency = 0.2\n'
-        "[odometry]\nalong = 5e-3\ncross = 1.25e-3\nheading = 1.1e-2\nheading_per_second = 3e-4\n"
-        "[sensor]\nmount = [0.0, 0.0, 0.0]\nrange = [0.0, 30.0]\nfield_of_view = 6.283185307\n"
-        "[initial]\npose = [0.0, 0.0, 0.0]\nsigma = [0.1, 0.1, 0.05]\n"
-    )
-    config = ev.read_config(path)
-    assert config["filter"]["type"] == "pose" and config["odometry"]["cross"] == 1.25e-3
-    assert config["initial"] == {"pose": [0.0, 0.0, 0.0], "sigma": [0.1, 0.1, 0.05]}
-
-
-@pytest.mark.parametrize(
-    "text, message",
-    [
-        ('[filter]\ntype = "kalman"\n', r"key filter\.type: expected \"angular\" or \"pose\", got 'kalman'"),
-        ("[filter]\nbearing_sigma = -1.0\n", r"key filter\.bearing_sigma: expected a positive number"),
-        ("[filter]\ngate_probability = 1.0\n", r"key filter\.gate_probability: expected a probability"),
-        ('[odometry]\nalong = "big"\n', r"key odometry\.along: expected a finite number, got 'big'"),
-        ("[sensor]\nmount = [0.0, 0.0]\n", r"key sensor\.mount: expected a list of 3 finite numbers"),
-        ("[sensor]\nrange = [5.0, 1.0]\n", r"key sensor\.range: expected \[min, max\]"),
-        ("[initial]\nsigma = [0.1, 0.1, 0.1]\n", r"key initial\.pose: expected \[x, y, psi\]"),
-        ("[initial]\npose = [0, 0, 0]\nsigma = [0.1, 0.0, 0.1]\n", r"key initial\.sigma: expected three positive"),
-        ("[initial]\npose = [0, 0, 0]\nheading = 1\n", r"unknown key initial\.heading"),
-        ("[filter]\nlost_after = 0\n", r"key filter\.lost_after: expected a positive integer"),
-    ],
-)
-def test_config_errors_name_the_key(tmp_path, text, message):
-    path = tmp_path / "CONFIG.toml"
-    path.write_text(text)
-    with pytest.raises(ev.LogFormatError, match=message) as error:
-        ev.read_config(path)
-    assert "\n" not in str(error.value) and str(error.value).startswith(str(path))
 
 
 def test_trajectory_round_trip(tmp_path):

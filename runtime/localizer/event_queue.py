@@ -1,0 +1,107 @@
+"""The event queue: rows checked as they arrive, held, and replayed in time order.
+
+Rows are processed once the newest time stamp seen is ``latency`` seconds past them (buffer
+and replay): data in order, or out of order by at most ``latency``, gives exactly the same
+operations as a plain loop over the sorted rows. At equal times a detection comes before
+the odom row (it belongs to the interval that row ends). The odometry's ``delay`` is added
+to each odom row's time as it arrives.
+
+Bad rows: a row that would sort before one already released (time going back by more than
+the window), a non-finite value, an odom row turning by π or more, and a detection of an id
+not on the map. With ``bad_rows="error"`` the first raises LocalizerError naming the row;
+with ``"skip"`` each is skipped and counted (``skipped_late``, ``skipped_nonfinite``,
+``skipped_unknown_id``). Nothing else is dropped. The heap is the localizer's only buffer
+of rows.
+"""
+
+import heapq
+import math
+
+_DETECTION, _ODOM = 0, 1  # sort order at equal times: a detection at t_k belongs to (t_{k-1}, t_k]
+
+
+class LocalizerError(ValueError):
+    """A row the localizer cannot take (bad_rows="error"); the message names the row."""
+
+
+class EventQueue:
+    """odometry(t, Δ 3 floats, row) and detection(t, map index or None, bearing, row) are
+    called in time order as rows are released; ``index`` {landmark id: map index};
+    ``counts`` the localizer's counts (odom_rows, bearing_rows, skipped_*)."""
+
+    def __init__(self, latency, delay, bad_rows, index, counts, odometry, detection):
+        self.latency = float(latency)
+        self._delay = float(delay)
+        self._raise = bad_rows == "error"
+        self._index = index
+        self._counts = counts
+        self._odometry = odometry
+        self._detection = detection
+        self._heap = []
+        self._sequence = 0
+        self._newest = -math.inf
+        self._last_key = None
+
+    def _bad(self, kind, row, message):
+        if self._raise:
+            where = f"row {row}" if row is not None else "a row"
+            raise LocalizerError(f"{where}: {message}")
+        self._counts[kind] += 1
+
+    def add_odometry(self, t, dx, dy, dpsi, row=None):
+        """An odom row: the body-frame displacement (dx, dy m, dpsi rad) over the interval
+        since the previous odom row, ending at t (s)."""
+        values = (float(t) + self._delay, float(dx), float(dy), float(dpsi))
+        self._counts["odom_rows"] += 1
+        if not all(map(math.isfinite, values)):
+            return self._bad("skipped_nonfinite", row, f"odom row at t={t!r} has a non-finite value {values}")
+        if abs(values[3]) >= math.pi:
+            return self._bad("skipped_nonfinite", row, f"odom row at t={t!r}: |dpsi| must be below pi, got {dpsi!r}")
+        self._push(values[0], _ODOM, (values[1], values[2], values[3]), row)
+
+    def add_bearing(self, t, landmark, bearing, row=None):
+        """A detection at t (s): landmark id (None: an unidentified reflector), bearing (rad)
+        in the sensor frame."""
+        self._counts["bearing_rows"] += 1
+        t, bearing = float(t), float(bearing)
+        if not (math.isfinite(t) and math.isfinite(bearing)):
+            return self._bad("skipped_nonfinite", row, f"bearing row has a non-finite time or bearing ({t}, {bearing})")
+        index = None
+        if landmark is not None:
+            try:
+                identifier = int(landmark)
+                known = identifier == landmark and identifier in self._index
+            except (TypeError, ValueError, OverflowError):
+                known = False
+            if not known:
+                return self._bad(
+                    "skipped_unknown_id", row, f"landmark id {landmark!r} is not on the map ({len(self._index)} ids)"
+                )
+            index = self._index[identifier]
+        self._push(t, _DETECTION, (index, bearing), row)
+
+    def _push(self, t, kind, payload, row):
+        key = (t, kind)
+        if self._last_key is not None and key < self._last_key:
+            return self._bad(
+                "skipped_late",
+                row,
+                f"time {t!r} s is before {self._last_key[0]!r} s, already processed: "
+                f"more than the latency window ({self.latency:g} s) late",
+            )
+        heapq.heappush(self._heap, (t, kind, self._sequence, payload, row))
+        self._sequence += 1
+        if t > self._newest:
+            self._newest = t
+        self.release(self._newest - self.latency)
+
+    def release(self, until=math.inf):
+        """Process every held row up to time ``until`` (all of them by default: the end)."""
+        heap = self._heap
+        while heap and heap[0][0] <= until:
+            t, kind, _, payload, row = heapq.heappop(heap)
+            self._last_key = (t, kind)
+            if kind == _ODOM:
+                self._odometry(t, payload, row)
+            else:
+                self._detection(t, payload[0], payload[1], row)

@@ -1,0 +1,84 @@
+"""The recorder: what the localizer reports (docs/localize.md).
+
+``trajectory``: (t, pose (3,) or None, covariance (3, 3) or None, state) per odom row, state
+TRACKING or SEARCHING; ``counts`` (COUNTS); ``events``: (t, "start" | "lost"); with
+``record`` the ``decisions`` (row, outcome, landmark index or None) per detection.
+"""
+
+import math
+
+TRACKING = "tracking"
+SEARCHING = "searching"
+
+COUNTS = (
+    "odom_rows",
+    "bearing_rows",
+    "with_id",
+    "without_id",
+    "accepted",
+    "gated",
+    "associated",
+    "ambiguous",
+    "rejected",
+    "singular",
+    "while_searching",
+    "skipped_late",
+    "skipped_nonfinite",
+    "skipped_unknown_id",
+    "initializations",
+    "lost",
+)
+
+
+class Recorder:
+    """The localizer's output; ``first_pose_time`` the time of the first start (−inf: an
+    initial pose, known from the start)."""
+
+    def __init__(self, record=False):
+        self.trajectory = []
+        self.counts = dict.fromkeys(COUNTS, 0)
+        self.events = []
+        self.decisions = [] if record else None
+        self.first_pose_time = None
+
+    def row(self, t, filter):
+        """The trajectory row at t: filter's pose, or SEARCHING without a filter."""
+        if filter is None:
+            self.trajectory.append((t, None, None, SEARCHING))
+        else:
+            pose, covariance = filter.pose_and_covariance()
+            self.trajectory.append((t, pose, covariance, TRACKING))
+
+    def decide(self, row, outcome, index):
+        """A detection's outcome (kept with ``record``)."""
+        if self.decisions is not None:
+            self.decisions.append((row, outcome, index))
+
+    def started(self, t):
+        """A filter started at t (None: at the initial pose)."""
+        self.counts["initializations"] += 1
+        if t is not None:
+            self.events.append((t, "start"))
+            if self.first_pose_time is None:
+                self.first_pose_time = t
+
+    def known_from_start(self):
+        """An initial pose was given: the first pose is the log's start."""
+        self.first_pose_time = -math.inf
+
+    def lost(self, t):
+        """The track lost at t."""
+        self.counts["lost"] += 1
+        self.events.append((t, "lost"))
+
+    def summary(self, start_time):
+        """The counts, the first pose's time after the log's start (start_time) and the
+        start/loss events."""
+        found = self.first_pose_time
+        if found == -math.inf:
+            found = start_time
+        return {
+            "counts": dict(self.counts),
+            "first_pose_after_s": None if found is None else (0.0 if start_time is None else found - start_time),
+            "events": [{"t": t, "event": kind} for t, kind in self.events],
+        }

@@ -1,0 +1,27 @@
+"""Feeding a log's rows to a localizer."""
+
+import math
+import time
+
+from .rows import OdomRow
+
+
+def run(localizer, rows, progress=None):
+    """Feed the rows (rows.OdomRow, rows.BearingRow) to the localizer and finish it; returns
+    events per second. progress(k, total), if given, is called about 30 times."""
+    total = len(rows)
+    step = max(total // 30, 1)
+    started = time.perf_counter()
+    add_odometry, add_bearing = localizer.add_odometry, localizer.add_bearing
+    for k, row in enumerate(rows):
+        if type(row) is OdomRow:
+            add_odometry(row.t, row.dx, row.dy, row.dpsi, row.line)
+        else:
+            add_bearing(row.t, row.landmark, row.bearing, row.line)
+        if progress is not None and k % step == 0:
+            progress(k, total)
+    localizer.finish()
+    seconds = time.perf_counter() - started
+    if progress is not None:
+        progress(total, total)
+    return total / seconds if seconds > 0 else math.inf
