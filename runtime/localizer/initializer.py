@@ -42,28 +42,24 @@ class Initializer:
 
     def __init__(self, map, config, gate):
         self.map = map
-        self.filter_class = FILTERS[config.filter.type]
-        self.backend = config.filter.backend
-        self.bearing_sigma = config.filter.bearing_sigma
-        self.gate_probability = config.filter.gate_probability
-        self.mount = config.sensor.mount
-        self.min_inliers = config.association.min_inliers
+        self.config = config
         self._gate = gate
         self._since_attempt = 0
 
     def new_filter(self, pose, covariance):
         """The configured filter at pose (3,) with covariance (3, 3), or None when its
         geometry cannot start there."""
+        options = self.config.filter
         try:
-            return self.filter_class(
+            return FILTERS[options.type](
                 self.map.xy,
                 pose,
                 covariance,
-                self.bearing_sigma,
-                mount=self.mount,
-                gate_probability=self.gate_probability,
+                options.bearing_sigma,
+                mount=self.config.sensor.mount,
+                gate_probability=options.gate_probability,
                 landmark_ids=self.map.ids,
-                backend=self.backend,
+                backend=options.backend,
             )
         except SingularGeometryError:
             return None
@@ -94,13 +90,13 @@ class Initializer:
             detections.offsets[known],
             self.map.xy[indices],
             detections.bearings[known],
-            self.bearing_sigma,
+            self.config.filter.bearing_sigma,
             gate=self._gate,
         )
         if found is None:
             return None
         pose, covariance, inliers = found
-        if inliers.sum() < max(4, self.min_inliers // 3) or len(set(indices[inliers].tolist())) < 3:
+        if inliers.sum() < max(4, self.config.association.min_inliers // 3) or len(set(indices[inliers].tolist())) < 3:
             return None
         if not well_determined(covariance):
             return None

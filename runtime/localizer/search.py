@@ -58,12 +58,7 @@ class HypothesisSearch:
 
     def __init__(self, map, config, associator):
         self.map = map
-        self.bearing_sigma = config.filter.bearing_sigma
-        self.sensor_range = config.sensor.range
-        self.field_of_view = config.sensor.field_of_view
-        self.min_inliers = config.association.min_inliers
-        self.confirm = config.association.confirm
-        self.lead = config.association.lead
+        self.config = config
         self.associator = associator
         self.candidates = []
 
@@ -81,22 +76,24 @@ class HypothesisSearch:
     def spawn(self, detections, new_filter):
         """New candidates from unidentified window.WindowDetections (at least min_inliers of
         them); new_filter(pose, covariance) builds a filter or None."""
-        if len(detections.times) < self.min_inliers:
+        sigma, sensor = self.config.filter.bearing_sigma, self.config.sensor
+        min_inliers = self.config.association.min_inliers
+        if len(detections.times) < min_inliers:
             return
         instants = np.cumsum(np.diff(detections.times, prepend=-math.inf) > 0.0)
         # each detection's tolerance: 3 sigma of its bearing with the odometry's drift
         # since (heading, and position over a typical range of 3 m)
         drift, turn = detections.drift, detections.turn
-        loose = 3.0 * np.sqrt(self.bearing_sigma**2 + turn + drift / 9.0)
-        tight = 3.0 * np.sqrt(self.bearing_sigma**2 + drift / 9.0)
+        loose = 3.0 * np.sqrt(sigma**2 + turn + drift / 9.0)
+        tight = 3.0 * np.sqrt(sigma**2 + drift / 9.0)
         found = hypotheses_without_ids(
             detections.offsets,
             detections.bearings,
             self.map.xy,
-            self.bearing_sigma,
-            self.sensor_range,
-            self.field_of_view,
-            min_inliers=self.min_inliers,
+            sigma,
+            sensor.range,
+            sensor.field_of_view,
+            min_inliers=min_inliers,
             limit=MAX_CANDIDATES,
             tolerance=(loose, tight),
             instants=instants,
@@ -130,7 +127,8 @@ class HypothesisSearch:
                 candidate.refused += 1
         alive = sorted((c for c in self.candidates if not c.dead), key=lambda c: -c.log_likelihood)
         kept, poses = [], []
-        prune = max(PRUNE, self.lead)  # the runner-up is kept until the best leads by ``lead``
+        wanted = self.config.association
+        prune = max(PRUNE, wanted.lead)  # the runner-up is kept until the best leads by ``lead``
         for candidate in alive:  # two candidates that met are one: keep the likelier
             pose = candidate.filter.pose_and_covariance()[0]
             if candidate.log_likelihood < alive[0].log_likelihood - prune:
@@ -143,6 +141,6 @@ class HypothesisSearch:
             return None
         best = kept[0]
         lead = best.log_likelihood - kept[1].log_likelihood if len(kept) > 1 else math.inf
-        if best.associated >= self.confirm and lead >= self.lead:
+        if best.associated >= wanted.confirm and lead >= wanted.lead:
             return best.filter
         return None
