@@ -1,5 +1,6 @@
 """Output folders of the commands, proved writable before any work."""
 
+import sys
 from pathlib import Path
 
 
@@ -17,3 +18,11 @@ def folder_problem(path):
     except OSError as error:
         return folder, error.strerror or str(error)
     return folder, None
+
+
+def writable_folder(path):
+    """Create the folder (and parents) and prove it can be written, before any work."""
+    folder, reason = folder_problem(path)
+    if reason:
+        sys.exit(f"anglestate: cannot write to the output folder {folder}: {reason}")
+    return folder

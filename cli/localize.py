@@ -4,6 +4,8 @@
 import sys
 from pathlib import Path
 
+from .folders import writable_folder
+
 USAGE = "localize a log of odometry and bearings on a map of reflectors"
 
 
@@ -37,7 +39,6 @@ def cmd_localize(args):
     from ..logs import events as ev
     from ..runtime import localizer as lz
     from ..runtime.cfilter import CBackendError
-    from .main import writable_folder
 
     try:
         ids, xy = ev.read_landmarks(args.landmarks)

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from . import convert, localize
-from .folders import folder_problem
+from .folders import writable_folder
 
 
 class _Parser(argparse.ArgumentParser):
@@ -61,14 +61,6 @@ def cmd_verify(args):
     if skipped:
         print(f"{len(skipped)} check(s) could not run: {', '.join(r.name for r in skipped)}", file=sys.stderr)
     return 1 if failed else 2 if skipped else 0
-
-
-def writable_folder(path):
-    """Create the folder (and parents) and prove it can be written, before any work."""
-    folder, reason = folder_problem(path)
-    if reason:
-        sys.exit(f"anglestate: cannot write to the output folder {folder}: {reason}")
-    return folder
 
 
 def generate_folder(path, write=True):
