@@ -90,7 +90,21 @@ def test_independent_references_pass():
     for row in rows:
         assert row.samples == SAMPLES, row
         assert row.passed, row
-        assert row.worst > 0 or "bearing_to_landmark.bearing" in row.name  # really compared
+        assert row.worst > 0 or any(name in row.name for name in EXACT), row  # really compared
+
+
+EXACT = (
+    "bearing_to_landmark.bearing",
+    # exact operations on both sides: max and |·|, a sum halved, P_kk + R
+    "largest_entry.scale",
+    "covariance_symmetry.",
+    ".innovation_variance vs P_kk + R",
+    # the form's coefficients, and g, ∇g of given coefficients, are the same few products either way
+    "circle_form.circle",
+    "circle_clearance.value_squared",
+    "circle_clearance.spread",
+)
+"""Rows whose worst error is 0 because the reference's operations are the kernel's exact ones."""
 
 
 def test_line_intersection_recovers_the_true_pose_where_total_is_pseudo_singular():

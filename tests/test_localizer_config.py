@@ -109,7 +109,7 @@ def test_initial_covariance_is_the_diagonal_of_the_squared_sigmas():
     "text, message",
     [
         ('[filter]\ntype = "kalman"\n', r"key filter\.type: expected \"angular\" or \"pose\", got 'kalman'$"),
-        ('[filter]\nbackend = "gpu"\n', r"key filter\.backend: expected \"python\" or \"c\", got 'gpu'$"),
+        ('[filter]\nbackend = "gpu"\n', r"key filter\.backend: expected \"auto\" or \"python\" or \"c\", got 'gpu'$"),
         ('[filter]\nbad_rows = "drop"\n', r"key filter\.bad_rows: expected \"error\" or \"skip\", got 'drop'$"),
         ("[filter]\ntype = 3\n", r"key filter\.type: expected a string, got 3$"),
         (
