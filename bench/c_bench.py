@@ -1,8 +1,10 @@
 """Build and run the C timing harness (bench/c/harness.c).
 
 One executable per flag set links the harness, the plain C ToTal (bench/c/total_reference.c),
-every generated C file, the hand-written C angular-state EKF (runtime/c) and casadi's
-generated C of the same model: all compiled by the same compiler with the same flags.
+every generated C file (the C filters among them: the C printing of derive/programs/),
+the hand-written C filter they replaced (BASELINE_FILTER, from git) and casadi's generated
+C of the same model: all compiled by the same compiler (runtime/cbuild.py's $CC or cc) with
+the same flags.
 """
 
 import os
@@ -25,7 +27,8 @@ FLAG_SETS = {
     "O2": ["-O2"],
     "O3-native": ["-O3", "-march=native"],
 }
-COMMON_FLAGS = ["-std=c99", "-Wall", "-Wextra"]
+COMMON_FLAGS = ["-std=c99", "-Wall", "-Wextra", "-ffp-contract=off"]
+"""runtime/cbuild.py's language and floating-point flags with warnings (each FLAG_SETS entry adds its -O)."""
 
 
 class Unavailable(Exception):
@@ -33,12 +36,13 @@ class Unavailable(Exception):
 
 
 def compiler():
-    """$CC, gcc or cc, or raise Unavailable."""
-    for name in (os.environ.get("CC"), "gcc", "cc"):
-        path = shutil.which(name) if name else None
-        if path:
-            return path
-    raise Unavailable("no C compiler ($CC, gcc or cc)")
+    """runtime/cbuild.py's compiler ($CC or cc) as one command string, or raise Unavailable."""
+    from ..runtime import cbuild
+
+    command = cbuild.compiler()
+    if command is None:
+        raise Unavailable("no C compiler ($CC or cc)")
+    return command[0] if len(command) == 1 else " ".join(command)
 
 
 def compiler_version():
@@ -75,9 +79,11 @@ def casadi_sources(folder):
     return pathlib.Path(folder) / "anglestate_casadi.c"
 
 
-BASELINE_FILTER = "6613776"
-"""The commit whose C filter (n = 3, no mount: runtime/c before issue #12 part 4) is the
-anchor of the C filter rows, built from ``git show`` of its source beside today's."""
+BASELINE_FILTER = "6395f2f"
+"""The commit whose hand-written C angular-state filter (runtime/c/anglestate_angular_ekf.c,
+n landmarks and the mount: the last before issue 23 wrote the filters once) is the anchor
+of the C filter rows, each run timed with it beside today's generated filter, built from
+``git show`` of its source."""
 
 
 def baseline_filter_sources(folder, commit=BASELINE_FILTER):
@@ -127,7 +133,6 @@ def build(
     sources = [
         BENCH_C / "harness.c",
         BENCH_C / "total_reference.c",
-        RUNTIME_C / "anglestate_angular_ekf.c",
         *sorted(generated_c.glob("*.c")),
         *extra_sources,
     ]
@@ -237,8 +242,6 @@ def triangulation_rows(executable, label, bearings, landmarks, passes):
     return rows
 
 
-FILTER_BASELINE_ROW = "angular_ekf_baseline_predict_update"
-
 
 def filter_runs(steps):
     """The C filter rows' runs: the n = 3 run without a mount (today's filter and the
@@ -255,23 +258,25 @@ def filter_rows(executable, label, runs, passes):
     from . import inputs
 
     timings, extra = run_harness(executable, "filter", inputs.filter_input(runs), passes)
-    anchor = timings.get(FILTER_BASELINE_ROW)
-    baseline_name = f"C {label} {FILTER_BASELINE_ROW}" if anchor else None
     rows = []
     for name, (median, low, high) in timings.items():
         goal = "median <= 300" if name == "angular_ekf_predict_update" else None
-        if name == FILTER_BASELINE_ROW:
-            note = f"anchor: the C filter of {BASELINE_FILTER} (n = 3 only, no mount), predict + update, run 0"
+        paired = name.endswith("_predict_update") and "baseline" not in name
+        baseline = name.replace("_predict_update", "_baseline_predict_update") if paired else None
+        anchor = timings.get(baseline) if baseline else None
+        if "baseline" in name:
+            note = f"anchor: the hand-written C filter of {BASELINE_FILTER} on the same run"
         elif name == "angular_ekf_predict_update":
-            note = "one predict + one update per step, n = 3, no mount (runtime/c/anglestate_angular_ekf.c)"
+            note = "one predict + one update per step, n = 3, no mount (generated/c/anglestate_angular_ekf.c)"
         elif name == "angular_ekf_predict":
             note = "predict only, n = 3, no mount"
         else:
             note = "one predict + one update per step, mount (0.2, 0.05, 0.1), landmarks in turn"
-        if anchor is None and name != FILTER_BASELINE_ROW:
+        if baseline and anchor is None and name.endswith("_predict_update"):
             note += f"; no anchor: the source of {BASELINE_FILTER} could not be shown (git)"
         ratio = median / anchor[0] if anchor else None
+        anchor_name = f"C {label} {baseline}" if anchor else None
         rows.append(
-            Row(f"C {label} {name}", "ns/step", median, low, high, ratio, baseline_name, goal, None, note).check_goal()
+            Row(f"C {label} {name}", "ns/step", median, low, high, ratio, anchor_name, goal, None, note).check_goal()
         )
     return rows

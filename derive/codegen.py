@@ -301,7 +301,11 @@ BACKENDS = (
     Backend(
         "c",
         lambda module: CExpressionPrinter(),
-        (("c/module.h.jinja", "c/anglestate_{module}.h"), ("c/module.c.jinja", "c/anglestate_{module}.c")),
+        (
+            ("c/module.h.jinja", "c/anglestate_{module}.h"),
+            ("c/module_inline.h.jinja", "c/anglestate_{module}_inline.h"),
+            ("c/module.c.jinja", "c/anglestate_{module}.c"),
+        ),
     ),
     Backend(
         "scalar",

@@ -950,7 +950,7 @@ class _CPrinter(_Printer):
                 text if ptype.is_array else f"(const anglestate_real[1]){{{text}}}"
                 for text, (_, ptype) in zip(self.arguments(value, kernel.inputs), kernel.inputs)
             ]
-            self.emit(depth, f"anglestate_{name}_kernel({', '.join(arguments + outputs)});")
+            self.emit(depth, f"anglestate_{name}_body({', '.join(arguments + outputs)});")  # inline: _inline.h
             return
         function = self.program.functions[name]
         names = [

@@ -1,7 +1,9 @@
-"""The hand-written C angular-state EKF (runtime/c/anglestate_angular_ekf.c) against the
-Python AngularStateEKF: strict compilation (double and float), step-by-step agreement over
-a seeded 1000-step run with a gate and injected outliers, the float build within a loose
-tolerance, and the documented status codes, each leaving the filter's bytes unchanged."""
+"""The C angular-state EKF at its C API (generated/c/anglestate_angular_ekf.c, the C printing
+of derive/programs/angular_ekf.py) against the Python AngularStateEKF: strict builds
+(double and float), the double build equal to the bit at every step of a seeded 1000-step
+run with a gate and injected outliers (both print one program), the float build within a
+loose tolerance, and the documented status codes, each leaving the filter's bytes
+unchanged."""
 
 import ctypes
 
@@ -11,12 +13,21 @@ from cbuild import build_shared, generated_sources
 from filter_runs import LANDMARKS, START, make_run
 from fuzz.cwrap import MAX_LANDMARKS, CFilter
 
+from anglestate.generated.py.status import (  # noqa: E402
+    ERR_ARGUMENT,
+    ERR_COINCIDENT,
+    ERR_COVARIANCE,
+    ERR_INDEX,
+    ERR_NONFINITE,
+    ERR_ON_LANDMARK,
+    ERR_SINGULAR,
+    OK,
+)
 from anglestate.runtime import bearings_from_pose, wrap_angle
 from anglestate.runtime.consistency import chi2_quantile
 from anglestate.runtime.filters import AngularStateEKF, SingularGeometryError
 from anglestate.runtime.triangulation import DEFAULT_EPSILON, layout_scale, reliability
 
-OK, ERR_NONFINITE, ERR_SINGULAR, ERR_ARGUMENT, ERR_INDEX, ERR_COVARIANCE = 0, 1, 2, 3, 4, 5
 GATE_PROBABILITY = 0.999
 GATE = float(chi2_quantile(GATE_PROBABILITY, 1))
 STEPS = 1000
@@ -106,30 +117,22 @@ def _drive(c_filter, run, epsilon):
         yield step, python, c_filter.pose(), decision, nis
 
 
-def test_struct_layout_matches_the_c_build(libraries):
-    for kind in ("double", "float"):
-        c_filter = libraries[kind]
-        assert c_filter.lib.anglestate_angular_ekf_size() == ctypes.sizeof(c_filter.struct_type)
-
-
 def test_double_build_agrees_with_python_at_every_step(libraries):
     run, outliers = _gated_run()
     c_filter = _fresh(libraries, "double")
-    worst = dict(pose=0.0, bearings=0.0, pose_covariance=0.0, covariance=0.0)
     decisions, wraps, previous = [], 0, None
     for step, python, (status, pose, covariance), decision, _ in _drive(c_filter, run, DEFAULT_EPSILON):
         assert status == OK, step
         if previous is not None:
             wraps += int((np.abs(python.bearings - previous) > np.pi).sum())
         previous = python.bearings
-        _, py_covariance = _track_worst(worst, c_filter, python, pose, covariance)
-        assert worst["pose"] <= 1e-9 and worst["bearings"] <= 1e-9, (step, worst)
-        assert worst["pose_covariance"] <= 1e-9 and worst["covariance"] <= 1e-9, (step, worst)
-        assert np.abs(covariance - py_covariance).max() <= 1e-9
+        py_pose, py_covariance = python.pose_and_covariance()
+        assert pose.tobytes() == py_pose.tobytes() and covariance.tobytes() == py_covariance.tobytes(), step
+        assert c_filter.bearings.tobytes() == python.bearings.tobytes(), step
+        assert c_filter.covariance.tobytes() == python.bearing_covariance.tobytes(), step
         if decision is not None:
             assert decision[0] == decision[1], (step, decision)
             decisions.append((step, decision[0]))
-    print(f"\ndouble build vs Python, worst over {STEPS} steps: {worst}")
     rejected = {step for step, accepted in decisions if not accepted}
     assert outliers <= rejected  # every injected outlier gated out, by both
     assert len(decisions) - len(rejected) > 200  # and the run is mostly accepted updates
@@ -192,8 +195,10 @@ def test_update_errors_leave_the_state_unchanged(started):
         assert _unchanged(started, lambda: started.update(landmark, bearing), ERR_INDEX) == (ERR_INDEX, 0)
     for bad in (np.nan, np.inf, -np.inf):
         assert _unchanged(started, lambda: started.update(0, bad), ERR_NONFINITE) == (ERR_NONFINITE, 0)
-    # An outlier is not an error: OK, rejected, state unchanged.
-    assert _unchanged(started, lambda: started.update(0, bearing + 0.5), OK) == (OK, 0)
+    # An outlier is not an error: OK, rejected, the state unchanged (its NIS is kept as last_nis).
+    state = started.bearings.tobytes(), started.covariance.tobytes(), started.pose()[1].tobytes()
+    assert started.update(0, bearing + 0.5) == (OK, 0)
+    assert (started.bearings.tobytes(), started.covariance.tobytes(), started.pose()[1].tobytes()) == state
     before = started.raw()
     assert started.update(0, bearing) == (OK, 1)
     assert started.raw() != before
@@ -262,7 +267,7 @@ def test_init_errors(libraries):
         refused(ERR_NONFINITE, pose=START, covariance=P0, mount=[0.1, np.nan, 0.0])
         refused(ERR_ARGUMENT, mount=[0.1, 0.0, 1e17])  # a mount yaw beyond ANGLESTATE_MAX_ANGLE
         four = np.vstack([LANDMARKS, LANDMARKS[1] + 1e-12])
-        refused(ERR_SINGULAR, landmarks=four)  # landmark 4 coincides with landmark 2
+        refused(ERR_COINCIDENT, landmarks=four)  # landmark 4 coincides with landmark 2
         refused(ERR_ARGUMENT, sigma=0.0)
         refused(ERR_ARGUMENT, sigma=-1e-3)
         refused(ERR_ARGUMENT, eps=0.0)
@@ -277,13 +282,13 @@ def test_init_errors(libraries):
         refused(ERR_COVARIANCE, covariance=asymmetric)
         coincident = LANDMARKS.copy()
         coincident[2] = coincident[1]
-        refused(ERR_SINGULAR, landmarks=coincident)
+        refused(ERR_COINCIDENT, landmarks=coincident)
         # A start on the circle through the landmarks: Python refuses it too.
         on_circle = np.array([*_circle_point(0.3), 0.2])
         with pytest.raises(SingularGeometryError):
             AngularStateEKF(LANDMARKS, on_circle, P0, SIGMA)
         refused(ERR_SINGULAR, pose=on_circle)
-        refused(ERR_SINGULAR, pose=[*LANDMARKS[0], 0.0])  # on a landmark
+        refused(ERR_ON_LANDMARK, pose=[*LANDMARKS[0], 0.0])  # on a landmark
 
 
 def test_a_step_onto_the_circle_goes_to_pose_mode_in_both(libraries):
@@ -311,12 +316,12 @@ def test_a_step_onto_the_circle_goes_to_pose_mode_in_both(libraries):
         assert c_filter.predict(DELTA, Q) == OK
     status, pose, covariance = c_filter.pose()
     expected, expected_covariance = python.pose_and_covariance()
-    assert status == OK and _pose_difference(pose, expected).max() < 1e-12
-    assert _relative(covariance, expected_covariance) < 1e-12
-    assert _angle_difference(c_filter.bearings, python.bearings).max() < 1e-12
+    assert status == OK and pose.tobytes() == expected.tobytes()
+    assert covariance.tobytes() == expected_covariance.tobytes()
+    assert c_filter.bearings.tobytes() == python.bearings.tobytes()
     bearing = float(python.bearings[1]) + 1e-3
     assert c_filter.update(1, bearing) == (OK, int(python.update(1, bearing)))
-    assert _pose_difference(c_filter.pose()[1], python.pose).max() < 1e-12
+    assert c_filter.pose()[1].tobytes() == python.pose.tobytes()
 
 
 @pytest.mark.parametrize("size", [1e-3, 1e6])

@@ -1,25 +1,15 @@
-"""The C angular-state EKF over n landmarks with the sensor mount (runtime/c, issue #12
-part 4) against the Python AngularStateEKF: 1000 steps of predict + update for n = 3, 8
-and 32 with a non-zero mount, seeded random layouts and trajectories that switch the basis
-(n = 8 and 32), a run across the circle (pose mode entered and left), the zero mount, the
-mount's refusals, the capacity macro and the float build.
+"""The C angular-state EKF over n landmarks with the sensor mount, at its C API, built with
+the strict flags (runtime/cbuild.py's, -ffp-contract=off among them), against the Python
+AngularStateEKF: 1000 steps of predict + update for n = 3, 8 and 32 with a non-zero mount,
+seeded random layouts and trajectories that switch the basis (n = 8 and 32), a run across
+the circle (pose mode entered and left), the zero mount, the mount's refusals, the capacity
+macro and the float build.
 
-Agreement at every step: robot pose (m, rad), bearings (rad) and both covariances
-(absolute) within 1e-12; the covariances relative to their largest entry within 1e-9;
-basis, mode, accepted flags and switch counts exactly. The comparison build has
--ffp-contract=off, so that no compiler contracts a*b + c into an FMA the Python floats do
-not have (gcc on x86-64 without -march does not anyway; aarch64 gcc would).
-
-The C takes the same operations in the same order as Python; two things differ below the
-last bit: the C kernels' atan2 (the generated polynomial) against the math.atan2 of
-Python's scalar pose_ekf and triangulation kernels, and NumPy's H C Hᵀ in Python's
-__init__ against the C's pairwise sandwich. With Python given the C's atan2 the runs agree
-bit for bit where init's product happens to round alike (docs/c-filter.md). Those
-last-bit differences grow with the conditioning of the triangulation: near a basis circle
-|J| reaches 1e3-1e4 m/rad before the switch (at the default margins), and a seeded run
-that switches there differs by up to ~1e-10 m afterwards (32 landmarks, seed 23), the
-relative covariances by ~1e-7. The seeds below are runs whose switch comes at moderate
-|J| (found by trying seeds: 8 landmarks seed 30, 32 landmarks seed 55)."""
+Both print one program (derive/programs/angular_ekf.py) on kernels whose scalar Python is
+the C's to the bit: the double build equals Python at every step, bearings, covariances,
+pose, basis, mode, accepted flags and switch counts, byte for byte (this run's seeds were
+once chosen for agreement within 1e-12; any seed agrees now: tests/test_filter_backends.py
+runs 50)."""
 
 import ctypes
 
@@ -28,12 +18,12 @@ import pytest
 from cbuild import STRICT_FLAGS, build_shared, generated_sources
 from fuzz.cwrap import MAX_LANDMARKS, CFilter
 
+from anglestate.generated.py.status import ERR_ARGUMENT, ERR_INDEX, ERR_NONFINITE, ERR_OVERFLOW, OK  # noqa: E402
 from anglestate.runtime import wrap_angle
 from anglestate.runtime.consistency import chi2_quantile
 from anglestate.runtime.filters import AngularStateEKF
 from anglestate.runtime.triangulation import DEFAULT_EPSILON
 
-OK, ERR_NONFINITE, ERR_ARGUMENT, ERR_INDEX = 0, 1, 3, 4
 MOUNT = np.array([0.2, 0.05, 0.1])
 GATE_PROBABILITY = 0.999
 GATE = float(chi2_quantile(GATE_PROBABILITY, 1))
@@ -42,8 +32,6 @@ DT = 0.02
 SIGMA = 1e-3
 ODOMETRY_SIGMA = np.array([2e-4, 2e-4, 2e-4])
 P0 = np.diag([0.02**2, 0.02**2, 0.01**2])
-TOLERANCE = 1e-12
-RELATIVE_TOLERANCE = 1e-9  # the covariances relative to their largest entry: see the module docs
 
 
 @pytest.fixture(scope="module")
@@ -108,30 +96,13 @@ def _run(seed, n, steps=STEPS, mount=MOUNT, landmarks=None, twist=None, start=No
 
 
 def _differences(c_filter, python):
-    """{what: difference} of this step: pose (m, rad), bearings (rad), the covariances
-    absolute and relative to their largest entry."""
+    """The state of both, as bytes: pose, its covariance, bearings, their covariance."""
     status, pose, covariance = c_filter.pose()
     assert status == OK
     py_pose, py_covariance = python.pose_and_covariance()
-    pose_difference = np.abs(pose - py_pose)
-    pose_difference[2] = abs(float(wrap_angle(pose[2] - py_pose[2])))
-    pose_covariance = float(np.abs(covariance - py_covariance).max())
-    bearing_covariance = float(np.abs(c_filter.covariance - python.bearing_covariance).max())
-    return {
-        "pose": float(pose_difference.max()),
-        "bearings": float(np.abs(wrap_angle(c_filter.bearings - python.bearings)).max()),
-        "pose_covariance": pose_covariance,
-        "covariance": bearing_covariance,
-        "pose_covariance_relative": pose_covariance / float(np.abs(py_covariance).max()),
-        "covariance_relative": bearing_covariance / float(np.abs(python.bearing_covariance).max()),
-    }
-
-
-def _within(worst):
-    absolute = ("pose", "bearings", "pose_covariance", "covariance")
     return (
-        max(worst[k] for k in absolute) <= TOLERANCE
-        and max(worst["pose_covariance_relative"], worst["covariance_relative"]) <= RELATIVE_TOLERANCE
+        (pose.tobytes(), covariance.tobytes(), c_filter.bearings.tobytes(), c_filter.covariance.tobytes()),
+        (py_pose.tobytes(), py_covariance.tobytes(), python.bearings.tobytes(), python.bearing_covariance.tobytes()),
     )
 
 
@@ -153,13 +124,11 @@ def _compare(library, landmarks, initial, deltas, detections, mount=MOUNT, margi
     assert c_filter.init(landmarks, initial, P0, SIGMA, GATE, DEFAULT_EPSILON, mount=mount) == OK
     if margins is not None:
         assert c_filter.set_circle_margin(*margins) == OK
-    worst = dict.fromkeys(_differences(c_filter, python), 0.0)
     modes, counts = set(), {True: 0, False: 0}
 
     def check(step):
-        for key, value in _differences(c_filter, python).items():
-            worst[key] = max(worst[key], value)
-        assert _within(worst), (step, worst)
+        c_state, python_state = _differences(c_filter, python)
+        assert c_state == python_state, step
         assert c_filter.basis == python.basis, step
         assert c_filter.mode == python.mode, step
         assert c_filter.switches == python.switches, step
@@ -177,14 +146,14 @@ def _compare(library, landmarks, initial, deltas, detections, mount=MOUNT, margi
         assert bool(c_accepted) == accepted, step
         counts[accepted] += 1
         check(step)
-    return worst, python.switches, modes, counts
+    return python.switches, modes, counts
 
 
 @pytest.mark.parametrize(("n", "seed"), [(3, 1), (8, 30), (32, 55)])
 def test_c_matches_python_over_n_landmarks_with_a_mount(library, n, seed):
     landmarks, initial, deltas, detections = _run(seed, n)
-    worst, switches, modes, counts = _compare(library, landmarks, initial, deltas, detections)
-    print(f"\nn = {n}: worst over {STEPS} steps {worst}; {switches} basis switches, modes {modes}, {counts}")
+    switches, modes, counts = _compare(library, landmarks, initial, deltas, detections)
+    print(f"\nn = {n}: {switches} basis switches, modes {modes}, {counts}")
     assert counts[False] >= STEPS // 17  # the outliers gated out, by both
     assert counts[True] > 0.9 * STEPS
     if n > 3:
@@ -200,8 +169,7 @@ def test_the_zero_mount_and_null_agree(library):
     null = c_filter.raw()
     assert c_filter.init(landmarks, initial, P0, SIGMA, GATE, DEFAULT_EPSILON, mount=np.zeros(3)) == OK
     assert c_filter.raw() == null
-    worst, *_ = _compare(library, landmarks, initial, deltas, detections, mount=np.zeros(3))
-    assert _within(worst)
+    _compare(library, landmarks, initial, deltas, detections, mount=np.zeros(3))
 
 
 def test_a_run_across_the_circle_enters_and_leaves_pose_mode(library):
@@ -212,8 +180,7 @@ def test_a_run_across_the_circle_enters_and_leaves_pose_mode(library):
     steps = 1000
     twist = np.tile([0.5, 0.0, 0.0], (steps, 1))  # 10 m east from (0, -1)
     landmarks, initial, deltas, detections = _run(5, 3, steps=steps, landmarks=landmarks, twist=twist, start=[0, -1, 0])
-    worst, switches, modes, _ = _compare(library, landmarks, initial, deltas, detections)
-    print(f"\nacross the circle: worst {worst}, modes {modes}")
+    switches, modes, _ = _compare(library, landmarks, initial, deltas, detections)
     assert modes == {"bearings", "pose"}
     assert switches == 0
 
@@ -227,7 +194,7 @@ def test_init_refusals_of_the_mount_and_the_count(library):
         ([np.nan, 0.0, 0.0], ERR_NONFINITE),
         ([0.0, np.inf, 0.0], ERR_NONFINITE),
         ([0.0, 0.0, 2e9], ERR_ARGUMENT),
-        ([1e308, 1e308, 0.0], ERR_NONFINITE),  # the start through the mount overflows
+        ([1e308, 1e308, 0.0], ERR_OVERFLOW),  # the start through the mount overflows
     ):
         assert c_filter.init(landmarks, initial, P0, SIGMA, GATE, DEFAULT_EPSILON, mount=mount) == expected, mount
         assert c_filter.raw() == good
@@ -245,8 +212,9 @@ def test_the_old_capacity_macro_still_sets_the_capacity(tmp_path):
         defines=["ANGLESTATE_EKF_MAX_LANDMARKS=4"],
         name="ekf_max4",
     )
-    c_filter = CFilter(lib, ctypes.c_double, max_landmarks=4)
-    assert lib.anglestate_angular_ekf_size() == ctypes.sizeof(c_filter.struct_type)
+    c_filter = CFilter(lib, ctypes.c_double)
+    default = CFilter(build_shared(generated_sources(), tmp_path, name="ekf_default"), ctypes.c_double)
+    assert c_filter.size == default.size - 2 * (MAX_LANDMARKS - 4) * ctypes.sizeof(ctypes.c_double)
     landmarks = np.array([[0.0, 4.0], [-3.5, -2.0], [3.5, -2.0], [4.0, 3.0], [-4.0, 3.0]])
     assert c_filter.init(landmarks[:4], [0.5, 0.0, 0.2], P0, SIGMA, GATE, DEFAULT_EPSILON) == OK
     assert c_filter.init(landmarks, [0.5, 0.0, 0.2], P0, SIGMA, GATE, DEFAULT_EPSILON) == ERR_ARGUMENT

@@ -23,9 +23,11 @@ from fuzz.cwrap import MAX_LANDMARKS, CFilter
 
 from anglestate.experiment import simulator
 from anglestate.experiment.scenario import default_scenario
+from anglestate.generated.py import angular_ekf as program
+from anglestate.generated.py import status as codes
 from anglestate.runtime import se2
 from anglestate.runtime.consistency import chi2_quantile
-from anglestate.runtime.filters import AngularStateEKF, SingularGeometryError
+from anglestate.runtime.filters import AngularStateEKF
 from anglestate.runtime.triangulation import (
     DEFAULT_EPSILON,
     bearings_from_pose,
@@ -37,7 +39,7 @@ from anglestate.runtime.triangulation import (
     wrap_angle,
 )
 
-OK, ERR_NONFINITE, ERR_SINGULAR, ERR_ARGUMENT, ERR_INDEX, ERR_COVARIANCE = range(6)
+OK, ERR_NONFINITE, ERR_SINGULAR, ERR_ARGUMENT = codes.OK, codes.ERR_NONFINITE, codes.ERR_SINGULAR, codes.ERR_ARGUMENT
 CASES = int(os.environ.get("ANGLESTATE_C_HOSTILE_CASES", "20000"))
 FUZZ_SECONDS = float(os.environ.get("ANGLESTATE_FUZZ_SECONDS", "4"))
 FUZZ_RUNS = int(os.environ.get("ANGLESTATE_FUZZ_RUNS", "0"))  # 0: bounded by time only
@@ -352,22 +354,6 @@ def filter_script(seed, episodes):
     return Script(np.array(rows), np.array(owner))
 
 
-# C status -> what Python does for the same call (None: no exception).
-PYTHON_FOR = {
-    OK: None,
-    ERR_NONFINITE: ValueError,
-    ERR_ARGUMENT: ValueError,
-    ERR_INDEX: ValueError,
-    ERR_COVARIANCE: ValueError,
-    ERR_SINGULAR: SingularGeometryError,
-}
-KNOWN_C_DIFFERENCES = (
-    "must be at most 1e+09 rad",  # C takes any finite angle
-    "beyond MAX_ANGLE",  # nor refuses to move one that far
-    "would leave the covariance indefinite",
-)  # nor checks its own P
-
-
 def _landmarks(first_three, count):
     """The landmarks of an init record, as tests/fuzz/harness.h's harness_landmarks: its
     three, then landmark k >= 3 at (100 + 10 k, 100 + 7 k) m."""
@@ -375,103 +361,52 @@ def _landmarks(first_three, count):
     return np.vstack([np.reshape(first_three, (3, 2)), np.reshape(extra, (-1, 2))])
 
 
-def _python_step(ekf, row):
-    """Apply one script row to the Python filter; return (new filter, exception or None)."""
-    code = int(row[0])
-    try:
-        if code == 0:
-            count = int(row[22]) if np.isfinite(row[22]) and abs(row[22]) < 100 else -1
-            if not 3 <= count <= MAX_LANDMARKS:
-                raise ValueError("count must be 3 .. ANGLESTATE_MAX_LANDMARKS")
-            landmarks = _landmarks(row[1:7], count)
-            gate = row[20]
-            if not np.isfinite(gate):
-                raise ValueError("gate threshold must be finite")
-            ekf = AngularStateEKF(
-                landmarks,
-                row[7:10],
-                row[10:19].reshape(3, 3),
-                row[19],
-                gate_probability=0.999 if gate > 0 else None,
-                epsilon=row[21],
-                mount=(0.2, 0.05, row[23]) if row[23] != 0 else None,
-            )
-        elif code == 1:
-            ekf.predict(row[1:4], row[4:13].reshape(3, 3))
-        elif code == 2:
-            index = int(row[1]) if np.isfinite(row[1]) else -1
-            ekf.update(index, float(row[2]))
-        elif code == 3:
-            ekf.pose_and_covariance()
-        return ekf, None
-    except ValueError as error:  # SingularGeometryError included
-        return ekf, error
+def _integer(x):
+    """harness_int: a double to int without the undefined conversion (NaN -> INT_MIN)."""
+    if not x >= -(2.0**31):
+        return -(2**31)
+    return min(int(x), 2**31 - 1)
+
+
+def _program_step(ekf, row):
+    """Apply one script row to the Python printing of the filter's program (the C's twin),
+    with the C's raw arguments: (status, accepted)."""
+    code = _integer(row[0])
+    if code == 0:
+        count = _integer(row[22])
+        landmarks = _landmarks(row[1:7], MAX_LANDMARKS).reshape(-1).tolist()
+        mount = None if row[23] == 0.0 else [0.2, 0.05, float(row[23])]
+        status = program.init(
+            ekf, count, landmarks, *(row[7:10].tolist(), row[10:19].tolist()), *row[19:22].tolist(), mount
+        )
+        return status, 0
+    if code == 1:
+        return program.predict(ekf, row[1:4].tolist(), row[4:13].tolist()), 0
+    if code == 2:
+        return program.update(ekf, _integer(row[1]), float(row[2]))
+    return OK, 0
 
 
 def compare_script(out, script):
-    """Statuses of the double C filter against the Python filter; states agree to 1e-9.
-    An episode stops being compared after a KNOWN_C_DIFFERENCES divergence."""
-    counts = {"compared": 0, "known C differences": 0, "errors": 0}
-    ekf, diverged, episode = None, False, -1
+    """The C filter's status, accepted flag, state and pose at every record against the
+    Python printing of the same program given the same raw arguments: equal to the bit
+    (the sanitizer build has -ffp-contract=off like every build of runtime/cbuild.py)."""
+    ekf = program.AngularEkf()
+    counts = {"compared": 0, "errors": 0}
     for k, row in enumerate(script.records):
-        if script.episode[k] != episode:
-            episode, diverged = script.episode[k], False
-        if diverged or int(row[0]) == 4:
+        if _integer(row[0]) == 4:  # the NULL probes: C only
             continue
-        status = int(out[k, 0])
-        if int(row[0]) == 3:
-            if ekf is None:
-                continue
-            try:
-                pose, _ = ekf.pose_and_covariance()
-                scale = max(1.0, float(np.abs(pose[:2]).max()))  # pose mode reaches hostile distances
-                assert out[k, 15] == OK and np.abs(hc.pose_error_wrapped(out[k, 16:19], pose)).max() < 1e-9 * scale, k
-            except SingularGeometryError:
-                assert out[k, 15] == ERR_SINGULAR, k
-            counts["compared"] += 1
-            continue
-        previous = ekf
-        ekf, error = _python_step(ekf, row)
-        expected = PYTHON_FOR[status]
-        if error is not None and any(text in str(error) for text in KNOWN_C_DIFFERENCES):
-            if status == OK:  # C took it: the states part from here on
-                counts["known C differences"] += 1
-                diverged = True
-            else:  # both refuse, C with another code (e.g. SINGULAR for a garbage angle)
-                counts["both refuse (known, other code)"] = counts.get("both refuse (known, other code)", 0) + 1
-            if int(row[0]) == 0:
-                ekf = previous
-            continue
-        if int(row[0]) == 0 and error is not None:
-            ekf = previous  # C kept its previous filter too
-        if expected is None:
-            assert error is None, f"row {k} {row[:4]}: C OK, Python {error!r}"
-        else:
-            counts["errors"] += 1
-            # SINGULAR in C is also a predict that overflows and, at init, coincident
-            # landmarks, which Python reports as plain ValueErrors.
-            ok_overflow = (
-                status == ERR_SINGULAR
-                and isinstance(error, ValueError)
-                and ("overflow" in str(error) or "landmarks must be distinct" in str(error))
-            )
-            assert error is not None and (isinstance(error, expected) or ok_overflow), (
-                f"row {k} {row[:4]}: C status {status}, Python {error!r}"
-            )
-            if status != ERR_SINGULAR:
-                assert not isinstance(error, SingularGeometryError), (k, status, error)
-        if ekf is not None and error is None and np.abs(ekf.bearing_covariance).max() > 1e100:
-            # after a 1e300 delta covariance both carry numbers whose Joseph-form
-            # cancellations no longer agree: nothing to compare in this episode any more
-            counts["beyond precision"] = counts.get("beyond precision", 0) + 1
-            diverged = True
-            continue
-        if ekf is not None and error is None:
-            assert np.abs(wrap_angle(out[k, 3:6] - ekf.bearings)).max() < 1e-9, k
-            scale = max(np.abs(ekf.bearing_covariance).max(), 1e-300)
-            assert np.abs(out[k, 6:15] - ekf.bearing_covariance.ravel()).max() <= 1e-9 * scale, k
-            if int(row[0]) == 2:
-                assert bool(out[k, 1]) == (ekf.last_nis <= GATE), k
+        status, accepted = _program_step(ekf, row)
+        assert (int(out[k, 0]), int(out[k, 1])) == (status, accepted), (k, row[:4].tolist())
+        _, _, _, bearings, covariance, _, _ = program.state(ekf)
+        assert out[k, 3:6].tobytes() == np.array(bearings).tobytes(), k
+        assert out[k, 6:15].tobytes() == np.array(covariance).tobytes(), k
+        pose_status, pose, pose_covariance = program.pose(ekf)
+        assert int(out[k, 15]) == pose_status, k
+        if pose_status == OK:
+            assert out[k, 16:19].tobytes() == np.array(pose).tobytes(), k
+            assert out[k, 19:28].tobytes() == np.array(pose_covariance).tobytes(), k
+        counts["errors"] += status != OK
         counts["compared"] += 1
     return counts
 
@@ -483,9 +418,12 @@ def test_sanitized_filter_on_hostile_scripts(drivers, compiler, tmp_path):
     script = filter_script(7, episodes=400)
     out = run_driver(drivers[compiler, "double"], "filter", script.records, 28, tmp_path)
     counts = compare_script(out, script)
-    statuses = np.bincount(out[:, 0].astype(int), minlength=6)
+    statuses = np.bincount(out[:, 0].astype(int), minlength=len(codes.NAMES))
     print(f"\n{compiler} C filter, {len(script.records)} operations: statuses {statuses.tolist()}, {counts}")
-    assert all(statuses[s] > 0 for s in range(6))  # every documented code was exercised
+    # every code a hostile script reaches (a start on the circle, ERR_SINGULAR, is test_c_filter's)
+    exercised = {codes.OK, codes.ERR_NONFINITE, codes.ERR_ARGUMENT, codes.ERR_INDEX, codes.ERR_COVARIANCE}
+    exercised |= {codes.ERR_INDEFINITE, codes.ERR_ON_LANDMARK, codes.ERR_COINCIDENT}
+    assert all(statuses[s] > 0 for s in exercised), statuses
     float_out = run_driver(drivers[compiler, "float"], "filter", script.records, 28, tmp_path)
     assert np.bincount(float_out[:, 0].astype(int), minlength=6)[OK] > 0.5 * len(script.records)
 

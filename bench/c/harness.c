@@ -266,12 +266,13 @@ static int time_triangulation(const double *data, size_t size, int passes)
 /* Filter input: double runs, then per run: steps, count, landmarks[2 count], mount[3],
  * pose[3], pose_covariance[9], bearing_sigma, delta_covariance[9], then per step delta[3],
  * landmark index, bearing (bench/inputs.py, filter_input). Run 0 is the n = 3 run without a
- * mount: the new filter's predict + update and predict only, and (with
- * HARNESS_WITH_BASELINE_EKF) the baseline filter built from an older commit's source
- * (bench/c_bench.py, baseline_filter_sources) run on it, the anchor. Every other run is
- * timed with predict + update and its mount. */
+ * mount: the filter's predict + update and predict only. Every other run is timed with
+ * predict + update and its mount. With HARNESS_WITH_BASELINE_EKF the baseline filter built
+ * from an older commit's source (bench/c_bench.py, baseline_filter_sources: the
+ * hand-written C filter before the filters were written once) runs every run beside it,
+ * each one's anchor. */
 #define MAX_RUNS 8
-#define MAX_FILTER_CANDIDATES (MAX_RUNS + 2)
+#define MAX_FILTER_CANDIDATES (2 * MAX_RUNS + 1)
 
 #ifdef HARNESS_WITH_BASELINE_EKF
 #include "baseline_angular_ekf.h"
@@ -311,8 +312,8 @@ static double run_baseline(const struct filter_input *in, int *failures)
 {
     baseline_angular_ekf ekf;
     size_t i;
-    if (baseline_angular_ekf_init(&ekf, 3, in->landmarks, in->pose, in->pose_covariance, in->sigma, 0.0,
-                                  ANGLESTATE_SINGULAR_EPSILON) != ANGLESTATE_OK) {
+    if (baseline_angular_ekf_init(&ekf, in->count, in->landmarks, in->pose, in->pose_covariance, in->sigma, 0.0,
+                                  ANGLESTATE_SINGULAR_EPSILON, in->mount) != ANGLESTATE_OK) {
         ++*failures;
         return 0.0;
     }
@@ -400,6 +401,12 @@ static int time_filter(const double *data, size_t size, int passes)
                  runs[r].count);
         candidates[count].run = r;
         candidates[count++].kind = PREDICT_UPDATE;
+#ifdef HARNESS_WITH_BASELINE_EKF
+        snprintf(candidates[count].name, sizeof candidates[count].name,
+                 "angular_ekf_n%d_mount_baseline_predict_update", runs[r].count);
+        candidates[count].run = r;
+        candidates[count++].kind = BASELINE;
+#endif
     }
     for (c = 0; c < count; ++c) {
         checksum += run_candidate(runs, &candidates[c], &failures); /* warm up */

@@ -7,6 +7,12 @@
 
 #include <string.h>
 
+#include "anglestate_angular_state_inline.h"
+#include "anglestate_ekf_steps_inline.h"
+#include "anglestate_mount_inline.h"
+#include "anglestate_pose_ekf_inline.h"
+#include "anglestate_triangulation_inline.h"
+
 size_t anglestate_angular_ekf_size(void)
 {
     return sizeof(anglestate_angular_ekf);
@@ -112,11 +118,11 @@ static int checks_still_psd(const anglestate_real m[9])
 {
     anglestate_real scale = ANGLESTATE_R(0.0);
     anglestate_real pivots[3];
-    anglestate_largest_entry_kernel(m, &scale);
+    anglestate_largest_entry_body(m, &scale);
     if (scale == ANGLESTATE_R(0.0)) {
         return 1;
     }
-    anglestate_covariance_pivots_kernel(m, (const anglestate_real[1]){scale}, (const
+    anglestate_covariance_pivots_body(m, (const anglestate_real[1]){scale}, (const
             anglestate_real[1]){ANGLESTATE_COVARIANCE_TOLERANCE}, pivots);
     return pivots[0] > ANGLESTATE_R(0.0) && pivots[1] > ANGLESTATE_R(0.0) && pivots[2] > ANGLESTATE_R(0.0);
 }
@@ -134,7 +140,7 @@ static int checks_checked_covariance(const anglestate_real m[9], anglestate_real
         anglestate_program_copy(covariance, m, 9);
         return ANGLESTATE_ERR_NONFINITE;
     }
-    anglestate_covariance_symmetry_kernel(m, &scale, &asymmetry, symmetrized);
+    anglestate_covariance_symmetry_body(m, &scale, &asymmetry, symmetrized);
     if (scale == ANGLESTATE_R(0.0)) {
         anglestate_program_copy(covariance, symmetrized, 9);
         return ANGLESTATE_OK;
@@ -143,7 +149,7 @@ static int checks_checked_covariance(const anglestate_real m[9], anglestate_real
         anglestate_program_copy(covariance, symmetrized, 9);
         return ANGLESTATE_ERR_COVARIANCE;
     }
-    anglestate_covariance_pivots_kernel(symmetrized, (const anglestate_real[1]){scale}, (const
+    anglestate_covariance_pivots_body(symmetrized, (const anglestate_real[1]){scale}, (const
             anglestate_real[1]){ANGLESTATE_COVARIANCE_TOLERANCE}, pivots);
     if (!(pivots[0] > ANGLESTATE_R(0.0) && pivots[1] > ANGLESTATE_R(0.0) && pivots[2] > ANGLESTATE_R(0.0))) {
         anglestate_program_copy(covariance, symmetrized, 9);
@@ -190,8 +196,8 @@ static int pose_steps_pose_predict(const anglestate_real pose[3],
     anglestate_real f[9];
     anglestate_real g[9];
     anglestate_real propagated[9];
-    anglestate_pose_compose_kernel(pose, delta, moved, f, g);
-    anglestate_propagated_covariance_kernel(f, covariance, g, sigma, propagated);
+    anglestate_pose_compose_body(pose, delta, moved, f, g);
+    anglestate_propagated_covariance_body(f, covariance, g, sigma, propagated);
     if (!(anglestate_all_finite(moved, 3) && anglestate_all_finite(propagated, 9))) {
         anglestate_program_copy(pose_out, moved, 3);
         anglestate_program_copy(covariance_out, propagated, 9);
@@ -233,9 +239,9 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
     anglestate_real updated[9];
     anglestate_real result[3];
     if (mounted) {
-        anglestate_mounted_bearing_kernel(pose, point, mount, &predicted, row);
+        anglestate_mounted_bearing_body(pose, point, mount, &predicted, row);
     } else {
-        anglestate_bearing_to_landmark_kernel(pose, point, &predicted, row);
+        anglestate_bearing_to_landmark_body(pose, point, &predicted, row);
     }
     if (!(isfinite(predicted) && anglestate_all_finite(row, 3))) {
         *accepted = 0;
@@ -245,7 +251,7 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
         return ANGLESTATE_ERR_ON_LANDMARK; /* the bearing of the sensor's own position is undefined */
     }
     innovation = anglestate_wrap_angle(bearing - predicted);
-    anglestate_bearing_update_kernel(pose, covariance, row, (const anglestate_real[1]){innovation}, (const
+    anglestate_bearing_update_body(pose, covariance, row, (const anglestate_real[1]){innovation}, (const
             anglestate_real[1]){noise}, &variance, &nis_, moved, updated);
     if (!(isfinite(variance))) {
         *accepted = 0;
@@ -352,7 +358,7 @@ static void angular_ekf_make_basis(const anglestate_real *landmarks,
             largest = anglestate_fmax(largest, dx * dx + dy * dy);
         }
     }
-    anglestate_circle_form_kernel(points_, circle_);
+    anglestate_circle_form_body(points_, circle_);
     anglestate_program_copy(points, points_, 6);
     *threshold = largest * epsilon;
     anglestate_program_copy(circle, circle_, 5);
@@ -395,7 +401,7 @@ static void angular_ekf_best_basis(const anglestate_real *landmarks,
             for (k = j + 1; k < count; ++k) {
                 triplet[4] = landmarks[2 * k];
                 triplet[5] = landmarks[2 * k + 1];
-                anglestate_triplet_circle_ratio_kernel(triplet, pose, covariance, &ratio);
+                anglestate_triplet_circle_ratio_body(triplet, pose, covariance, &ratio);
                 if (ratio != ratio) {
                     ratio = -(anglestate_real)INFINITY;
                 }
@@ -433,8 +439,8 @@ static int angular_ekf_triangulated(const anglestate_real bearings[3],
     anglestate_real jacobian_[9];
     anglestate_real reliability = ANGLESTATE_R(0.0);
     anglestate_real pose_covariance_[9];
-    anglestate_triangulate_with_jacobian_kernel(bearings, points, pose_, jacobian_, &reliability);
-    anglestate_transformed_covariance_kernel(jacobian_, covariance, pose_covariance_);
+    anglestate_triangulate_with_jacobian_body(bearings, points, pose_, jacobian_, &reliability);
+    anglestate_transformed_covariance_body(jacobian_, covariance, pose_covariance_);
     if (!(reliability * threshold < ANGLESTATE_R(1.0) && anglestate_all_finite(jacobian_, 9) &&
             anglestate_all_finite(pose_, 3))) {
         anglestate_program_copy(pose, pose_, 3);
@@ -462,7 +468,7 @@ static int angular_ekf_clear_of_circle(const anglestate_real circle[5],
     anglestate_real value_squared = ANGLESTATE_R(0.0);
     anglestate_real spread = ANGLESTATE_R(0.0);
     anglestate_real sensor_spread = ANGLESTATE_R(0.0);
-    anglestate_circle_clearance_kernel(circle, pose, covariance, jacobian, (const anglestate_real[1]){variance},
+    anglestate_circle_clearance_body(circle, pose, covariance, jacobian, (const anglestate_real[1]){variance},
             &value_squared, &spread, &sensor_spread);
     if (sensor_spread < spread) {
         spread = sensor_spread;
@@ -487,13 +493,13 @@ static int angular_ekf_bearings_of(const anglestate_real pose[3],
     anglestate_program_fill(bearings_, 3, ANGLESTATE_R(0.0));
     anglestate_program_fill(h, 9, ANGLESTATE_R(0.0));
     for (m = 0; m < 3; ++m) {
-        anglestate_bearing_to_landmark_kernel(pose, &points[2 * m], &bearing, row);
+        anglestate_bearing_to_landmark_body(pose, &points[2 * m], &bearing, row);
         bearings_[m] = bearing;
         h[3 * m] = row[0];
         h[3 * m + 1] = row[1];
         h[3 * m + 2] = row[2];
     }
-    anglestate_transformed_covariance_kernel(h, covariance, transformed_);
+    anglestate_transformed_covariance_body(h, covariance, transformed_);
     if (!(anglestate_all_finite(bearings_, 3) && anglestate_all_finite(h, 9))) {
         anglestate_program_copy(bearings, bearings_, 3);
         anglestate_program_copy(transformed, transformed_, 9);
@@ -758,8 +764,8 @@ int anglestate_angular_ekf_init_with_margins(anglestate_angular_ekf *ekf,
     start[2] = anglestate_wrap_angle(pose[2]);
     mounted = m[0] != ANGLESTATE_R(0.0) || m[1] != ANGLESTATE_R(0.0) || m[2] != ANGLESTATE_R(0.0);
     if (mounted) {
-        anglestate_sensor_pose_kernel(start, m, sensor, js);
-        anglestate_transformed_covariance_kernel(js, covariance, sensor_covariance);
+        anglestate_sensor_pose_body(start, m, sensor, js);
+        anglestate_transformed_covariance_body(js, covariance, sensor_covariance);
         if (!(anglestate_all_finite(sensor, 3) && anglestate_all_finite(sensor_covariance, 9))) {
             return ANGLESTATE_ERR_OVERFLOW; /* the start through the mount overflows */
         }
@@ -875,18 +881,17 @@ int anglestate_angular_ekf_predict(anglestate_angular_ekf *ekf,
         return status;
     }
     if (ekf->mounted) {
-        anglestate_sensor_displacement_kernel(delta, ekf->mount, moved, a);
-        anglestate_transformed_covariance_kernel(a, sigma, moved_sigma);
+        anglestate_sensor_displacement_body(delta, ekf->mount, moved, a);
+        anglestate_transformed_covariance_body(a, sigma, moved_sigma);
     } else {
         anglestate_program_copy(moved, delta, 3);
         anglestate_program_copy(moved_sigma, sigma, 9);
     }
     if (ekf->mode == ANGLESTATE_EKF_BEARING_MODE) {
-        anglestate_angular_state_predict_kernel(ekf->bearings, ekf->basis_landmarks, moved, bearings, f, g,
-                &reliability);
+        anglestate_angular_state_predict_body(ekf->bearings, ekf->basis_landmarks, moved, bearings, f, g, &reliability);
         if (reliability * ekf->singular_threshold < ANGLESTATE_R(1.0) && anglestate_all_finite(f, 9) &&
                 anglestate_all_finite(bearings, 3) && anglestate_all_finite(g, 9)) {
-            anglestate_propagated_covariance_kernel(f, ekf->covariance, g, moved_sigma, covariance);
+            anglestate_propagated_covariance_body(f, ekf->covariance, g, moved_sigma, covariance);
             if (anglestate_all_finite(covariance, 9)) {
                 if (!(checks_still_psd(covariance))) {
                     return ANGLESTATE_ERR_INDEFINITE;
@@ -948,21 +953,21 @@ static int angular_ekf_angular_update(const anglestate_angular_ekf *ekf,
     if (k >= 0) {
         innovation = anglestate_wrap_angle(bearing - ekf->bearings[k]);
         if (k == 0) {
-            anglestate_basis_bearing_update_0_kernel(ekf->bearings, ekf->covariance, (const
+            anglestate_basis_bearing_update_0_body(ekf->bearings, ekf->covariance, (const
                     anglestate_real[1]){innovation}, (const anglestate_real[1]){noise}, &variance, &nis_, moved,
                     covariance_);
         } else if (k == 1) {
-            anglestate_basis_bearing_update_1_kernel(ekf->bearings, ekf->covariance, (const
+            anglestate_basis_bearing_update_1_body(ekf->bearings, ekf->covariance, (const
                     anglestate_real[1]){innovation}, (const anglestate_real[1]){noise}, &variance, &nis_, moved,
                     covariance_);
         } else {
-            anglestate_basis_bearing_update_2_kernel(ekf->bearings, ekf->covariance, (const
+            anglestate_basis_bearing_update_2_body(ekf->bearings, ekf->covariance, (const
                     anglestate_real[1]){innovation}, (const anglestate_real[1]){noise}, &variance, &nis_, moved,
                     covariance_);
         }
     } else {
         point = &ekf->landmarks[2 * landmark];
-        anglestate_bearing_to_landmark_kernel(ekf->sensor_pose, point, &predicted, row);
+        anglestate_bearing_to_landmark_body(ekf->sensor_pose, point, &predicted, row);
         if (!(isfinite(predicted) && anglestate_all_finite(row, 3))) {
             *accepted = 0;
             *nis = ANGLESTATE_R(0.0);
@@ -975,8 +980,8 @@ static int angular_ekf_angular_update(const anglestate_angular_ekf *ekf,
             h[c] = row[0] * ekf->jacobian[c] + row[1] * ekf->jacobian[3 + c] + row[2] * ekf->jacobian[6 + c];
         }
         innovation = anglestate_wrap_angle(bearing - predicted);
-        anglestate_bearing_update_kernel(ekf->bearings, ekf->covariance, h, (const anglestate_real[1]){innovation},
-                (const anglestate_real[1]){noise}, &variance, &nis_, moved, covariance_);
+        anglestate_bearing_update_body(ekf->bearings, ekf->covariance, h, (const anglestate_real[1]){innovation}, (const
+                anglestate_real[1]){noise}, &variance, &nis_, moved, covariance_);
     }
     if (!(isfinite(variance))) {
         *accepted = 0;
@@ -1213,8 +1218,8 @@ int anglestate_angular_ekf_pose(const anglestate_angular_ekf *ekf,
         }
         return ANGLESTATE_OK;
     }
-    anglestate_robot_pose_kernel(ekf->sensor_pose, ekf->mount, robot, jacobian);
-    anglestate_transformed_covariance_kernel(jacobian, ekf->sensor_covariance, covariance);
+    anglestate_robot_pose_body(ekf->sensor_pose, ekf->mount, robot, jacobian);
+    anglestate_transformed_covariance_body(jacobian, ekf->sensor_covariance, covariance);
     if (pose != 0) {
         anglestate_program_copy(pose, robot, 3);
     }

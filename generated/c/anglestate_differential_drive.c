@@ -6,66 +6,7 @@
  *   differential_drive_twist: 8 -> 8
  *   differential_drive_wheel_rates: 10 -> 8
  */
-#include "anglestate_differential_drive.h"
-
-static ANGLESTATE_ALWAYS_INLINE void anglestate_differential_drive_displacement_body(
-    const anglestate_real drive_wheel_increments[2],
-    const anglestate_real drive_geometry[2],
-    const anglestate_real wheel_noise[2],
-    anglestate_real delta[3],
-    anglestate_real jacobian[6],
-    anglestate_real covariance[9])
-{
-    const anglestate_real drive_wheel_increments_0 = drive_wheel_increments[0];
-    const anglestate_real drive_wheel_increments_1 = drive_wheel_increments[1];
-    const anglestate_real drive_geometry_0 = drive_geometry[0];
-    const anglestate_real drive_geometry_1 = drive_geometry[1];
-    const anglestate_real wheel_noise_0 = wheel_noise[0];
-    const anglestate_real wheel_noise_1 = wheel_noise[1];
-    const anglestate_real t0 = (ANGLESTATE_R(0.5))*drive_geometry_0;
-    const anglestate_real t1 = drive_geometry_0/drive_geometry_1;
-    const anglestate_real t10 = wheel_noise_0*anglestate_fabs(drive_wheel_increments_0) + wheel_noise_1;
-    const anglestate_real t11 = wheel_noise_0*anglestate_fabs(drive_wheel_increments_1) + wheel_noise_1;
-    const anglestate_real arc_0 = t0*(drive_wheel_increments_0 + drive_wheel_increments_1);
-    const anglestate_real arc_1 = t1*(drive_wheel_increments_1 - drive_wheel_increments_0);
-    const anglestate_real t2 = anglestate_sinc(arc_1);
-    const anglestate_real t3 = arc_0*t1*anglestate_sinc_derivative(arc_1);
-    const anglestate_real t4 = (ANGLESTATE_R(0.5))*arc_1;
-    const anglestate_real t5 = anglestate_sinc(t4);
-    const anglestate_real t6 = (t5*t5);
-    const anglestate_real t7 = (ANGLESTATE_R(0.25))*arc_1*drive_geometry_0*t6;
-    const anglestate_real t8 = arc_0*t6;
-    const anglestate_real t9 = t1*(arc_0*t4*t5*anglestate_sinc_derivative(t4) + (ANGLESTATE_R(0.5))*t8);
-    const anglestate_real jacobian_0 = (ANGLESTATE_R(0.5))*drive_geometry_0*t2 - t3;
-    const anglestate_real t12 = jacobian_0*t10;
-    const anglestate_real jacobian_1 = t0*t2 + t3;
-    const anglestate_real t13 = jacobian_1*t11;
-    const anglestate_real jacobian_2 = t7 - t9;
-    const anglestate_real jacobian_3 = t7 + t9;
-    const anglestate_real t14 = jacobian_2*t12 + jacobian_3*t13;
-    const anglestate_real jacobian_4 = -t1;
-    const anglestate_real jacobian_5 = t1;
-    const anglestate_real t15 = jacobian_4*t12 + jacobian_5*t13;
-    const anglestate_real t16 = jacobian_2*jacobian_4*t10 + jacobian_3*jacobian_5*t11;
-    delta[0] = arc_0*t2;
-    delta[1] = t4*t8;
-    delta[2] = arc_1;
-    jacobian[0] = jacobian_0;
-    jacobian[1] = jacobian_1;
-    jacobian[2] = jacobian_2;
-    jacobian[3] = jacobian_3;
-    jacobian[4] = jacobian_4;
-    jacobian[5] = jacobian_5;
-    covariance[0] = (jacobian_0*jacobian_0)*t10 + (jacobian_1*jacobian_1)*t11;
-    covariance[1] = t14;
-    covariance[2] = t15;
-    covariance[3] = t14;
-    covariance[4] = (jacobian_2*jacobian_2)*t10 + (jacobian_3*jacobian_3)*t11;
-    covariance[5] = t16;
-    covariance[6] = t15;
-    covariance[7] = t16;
-    covariance[8] = (jacobian_4*jacobian_4)*t10 + (jacobian_5*jacobian_5)*t11;
-}
+#include "anglestate_differential_drive_inline.h"
 
 void anglestate_differential_drive_displacement_kernel(const anglestate_real drive_wheel_increments[2],
                                                        const anglestate_real drive_geometry[2],
@@ -76,61 +17,6 @@ void anglestate_differential_drive_displacement_kernel(const anglestate_real dri
 {
     anglestate_differential_drive_displacement_body(drive_wheel_increments, drive_geometry, wheel_noise, delta,
             jacobian, covariance);
-}
-
-static ANGLESTATE_ALWAYS_INLINE void anglestate_differential_drive_twist_displacement_body(
-    const anglestate_real drive_twist[2],
-    const anglestate_real interval[1],
-    const anglestate_real axis_noise[4],
-    anglestate_real delta[3],
-    anglestate_real jacobian[6],
-    anglestate_real covariance[9])
-{
-    const anglestate_real drive_twist_0 = drive_twist[0];
-    const anglestate_real drive_twist_1 = drive_twist[1];
-    const anglestate_real interval_0 = interval[0];
-    const anglestate_real axis_noise_0 = axis_noise[0];
-    const anglestate_real axis_noise_1 = axis_noise[1];
-    const anglestate_real axis_noise_2 = axis_noise[2];
-    const anglestate_real axis_noise_3 = axis_noise[3];
-    const anglestate_real arc_0 = drive_twist_0*interval_0;
-    const anglestate_real t5 = axis_noise_0*anglestate_fabs(arc_0) + axis_noise_1;
-    const anglestate_real arc_1 = drive_twist_1*interval_0;
-    const anglestate_real t0 = anglestate_sinc(arc_1);
-    const anglestate_real t1 = (ANGLESTATE_R(0.5))*arc_1;
-    const anglestate_real t2 = anglestate_sinc(t1);
-    const anglestate_real t3 = (t2*t2);
-    const anglestate_real t4 = t1*t3;
-    const anglestate_real t6 = axis_noise_2*anglestate_fabs(arc_1) + axis_noise_3;
-    const anglestate_real arc_jacobian_0 = t0;
-    const anglestate_real t7 = arc_jacobian_0*t5;
-    const anglestate_real arc_jacobian_1 = arc_0*anglestate_sinc_derivative(arc_1);
-    const anglestate_real t8 = arc_jacobian_1*t6;
-    const anglestate_real arc_jacobian_2 = t4;
-    const anglestate_real arc_jacobian_3 = arc_0*t1*t2*anglestate_sinc_derivative(t1) + (ANGLESTATE_R(0.5))*arc_0*t3;
-    const anglestate_real t9 = arc_jacobian_2*t7 + arc_jacobian_3*t8;
-    const anglestate_real arc_jacobian_4 = ANGLESTATE_R(0.0);
-    const anglestate_real arc_jacobian_5 = ANGLESTATE_R(1.0);
-    const anglestate_real t10 = arc_jacobian_4*t7 + arc_jacobian_5*t8;
-    const anglestate_real t11 = arc_jacobian_2*arc_jacobian_4*t5 + arc_jacobian_3*arc_jacobian_5*t6;
-    delta[0] = arc_0*t0;
-    delta[1] = arc_0*t4;
-    delta[2] = arc_1;
-    jacobian[0] = arc_jacobian_0*interval_0;
-    jacobian[1] = arc_jacobian_1*interval_0;
-    jacobian[2] = arc_jacobian_2*interval_0;
-    jacobian[3] = arc_jacobian_3*interval_0;
-    jacobian[4] = arc_jacobian_4*interval_0;
-    jacobian[5] = arc_jacobian_5*interval_0;
-    covariance[0] = (arc_jacobian_0*arc_jacobian_0)*t5 + (arc_jacobian_1*arc_jacobian_1)*t6;
-    covariance[1] = t9;
-    covariance[2] = t10;
-    covariance[3] = t9;
-    covariance[4] = (arc_jacobian_2*arc_jacobian_2)*t5 + (arc_jacobian_3*arc_jacobian_3)*t6;
-    covariance[5] = t11;
-    covariance[6] = t10;
-    covariance[7] = t11;
-    covariance[8] = (arc_jacobian_4*arc_jacobian_4)*t5 + (arc_jacobian_5*arc_jacobian_5)*t6;
 }
 
 void anglestate_differential_drive_twist_displacement_kernel(const anglestate_real drive_twist[2],
@@ -144,39 +30,11 @@ void anglestate_differential_drive_twist_displacement_kernel(const anglestate_re
             covariance);
 }
 
-static ANGLESTATE_ALWAYS_INLINE void anglestate_differential_drive_twist_body(
-    const anglestate_real drive_wheel_rates[2],
-    const anglestate_real drive_geometry[2],
-    anglestate_real twist[2])
-{
-    const anglestate_real drive_wheel_rates_0 = drive_wheel_rates[0];
-    const anglestate_real drive_wheel_rates_1 = drive_wheel_rates[1];
-    const anglestate_real drive_geometry_0 = drive_geometry[0];
-    const anglestate_real drive_geometry_1 = drive_geometry[1];
-    twist[0] = (ANGLESTATE_R(0.5))*drive_geometry_0*(drive_wheel_rates_0 + drive_wheel_rates_1);
-    twist[1] = drive_geometry_0*(drive_wheel_rates_1 - drive_wheel_rates_0)/drive_geometry_1;
-}
-
 void anglestate_differential_drive_twist_kernel(const anglestate_real drive_wheel_rates[2],
                                                 const anglestate_real drive_geometry[2],
                                                 anglestate_real twist[2])
 {
     anglestate_differential_drive_twist_body(drive_wheel_rates, drive_geometry, twist);
-}
-
-static ANGLESTATE_ALWAYS_INLINE void anglestate_differential_drive_wheel_rates_body(
-    const anglestate_real drive_twist[2],
-    const anglestate_real drive_geometry[2],
-    anglestate_real wheel_rates[2])
-{
-    const anglestate_real drive_twist_0 = drive_twist[0];
-    const anglestate_real drive_twist_1 = drive_twist[1];
-    const anglestate_real drive_geometry_0 = drive_geometry[0];
-    const anglestate_real drive_geometry_1 = drive_geometry[1];
-    const anglestate_real t0 = (ANGLESTATE_R(1.0)/(drive_geometry_0));
-    const anglestate_real t1 = (ANGLESTATE_R(0.5))*drive_geometry_1*drive_twist_1;
-    wheel_rates[0] = t0*(drive_twist_0 - t1);
-    wheel_rates[1] = t0*(drive_twist_0 + t1);
 }
 
 void anglestate_differential_drive_wheel_rates_kernel(const anglestate_real drive_twist[2],

@@ -14,111 +14,7 @@
  *   circle_clearance: 116 -> 52
  *   triplet_circle_ratio: 318 -> 60
  */
-#include "anglestate_ekf_steps.h"
-
-static ANGLESTATE_ALWAYS_INLINE void anglestate_propagated_covariance_body(const anglestate_real state_jacobian[9],
-                                                                           const anglestate_real covariance[9],
-                                                                           const anglestate_real noise_jacobian[9],
-                                                                           const anglestate_real noise_covariance[9],
-                                                                           anglestate_real covariance_next[9])
-{
-    const anglestate_real state_jacobian_0 = state_jacobian[0];
-    const anglestate_real state_jacobian_1 = state_jacobian[1];
-    const anglestate_real state_jacobian_2 = state_jacobian[2];
-    const anglestate_real state_jacobian_3 = state_jacobian[3];
-    const anglestate_real state_jacobian_4 = state_jacobian[4];
-    const anglestate_real state_jacobian_5 = state_jacobian[5];
-    const anglestate_real state_jacobian_6 = state_jacobian[6];
-    const anglestate_real state_jacobian_7 = state_jacobian[7];
-    const anglestate_real state_jacobian_8 = state_jacobian[8];
-    const anglestate_real covariance_0 = covariance[0];
-    const anglestate_real covariance_1 = covariance[1];
-    const anglestate_real covariance_2 = covariance[2];
-    const anglestate_real covariance_4 = covariance[4];
-    const anglestate_real covariance_5 = covariance[5];
-    const anglestate_real covariance_8 = covariance[8];
-    const anglestate_real noise_jacobian_0 = noise_jacobian[0];
-    const anglestate_real noise_jacobian_1 = noise_jacobian[1];
-    const anglestate_real noise_jacobian_2 = noise_jacobian[2];
-    const anglestate_real noise_jacobian_3 = noise_jacobian[3];
-    const anglestate_real noise_jacobian_4 = noise_jacobian[4];
-    const anglestate_real noise_jacobian_5 = noise_jacobian[5];
-    const anglestate_real noise_jacobian_6 = noise_jacobian[6];
-    const anglestate_real noise_jacobian_7 = noise_jacobian[7];
-    const anglestate_real noise_jacobian_8 = noise_jacobian[8];
-    const anglestate_real noise_covariance_0 = noise_covariance[0];
-    const anglestate_real noise_covariance_1 = noise_covariance[1];
-    const anglestate_real noise_covariance_2 = noise_covariance[2];
-    const anglestate_real noise_covariance_4 = noise_covariance[4];
-    const anglestate_real noise_covariance_5 = noise_covariance[5];
-    const anglestate_real noise_covariance_8 = noise_covariance[8];
-    const anglestate_real fp_0 = covariance_0*state_jacobian_0 + covariance_1*state_jacobian_1 +
-            covariance_2*state_jacobian_2;
-    const anglestate_real fp_1 = covariance_1*state_jacobian_0 + covariance_4*state_jacobian_1 +
-            covariance_5*state_jacobian_2;
-    const anglestate_real fp_2 = covariance_2*state_jacobian_0 + covariance_5*state_jacobian_1 +
-            covariance_8*state_jacobian_2;
-    const anglestate_real t0 = fp_0*state_jacobian_3 + fp_1*state_jacobian_4 + fp_2*state_jacobian_5;
-    const anglestate_real t1 = fp_0*state_jacobian_6 + fp_1*state_jacobian_7 + fp_2*state_jacobian_8;
-    const anglestate_real fp_3 = covariance_0*state_jacobian_3 + covariance_1*state_jacobian_4 +
-            covariance_2*state_jacobian_5;
-    const anglestate_real fp_4 = covariance_1*state_jacobian_3 + covariance_4*state_jacobian_4 +
-            covariance_5*state_jacobian_5;
-    const anglestate_real fp_5 = covariance_2*state_jacobian_3 + covariance_5*state_jacobian_4 +
-            covariance_8*state_jacobian_5;
-    const anglestate_real t2 = fp_3*state_jacobian_6 + fp_4*state_jacobian_7 + fp_5*state_jacobian_8;
-    const anglestate_real fp_6 = covariance_0*state_jacobian_6 + covariance_1*state_jacobian_7 +
-            covariance_2*state_jacobian_8;
-    const anglestate_real fp_7 = covariance_1*state_jacobian_6 + covariance_4*state_jacobian_7 +
-            covariance_5*state_jacobian_8;
-    const anglestate_real fp_8 = covariance_2*state_jacobian_6 + covariance_5*state_jacobian_7 +
-            covariance_8*state_jacobian_8;
-    const anglestate_real fpf_0 = fp_0*state_jacobian_0 + fp_1*state_jacobian_1 + fp_2*state_jacobian_2;
-    const anglestate_real fpf_1 = t0;
-    const anglestate_real fpf_2 = t1;
-    const anglestate_real fpf_4 = fp_3*state_jacobian_3 + fp_4*state_jacobian_4 + fp_5*state_jacobian_5;
-    const anglestate_real fpf_5 = t2;
-    const anglestate_real fpf_8 = fp_6*state_jacobian_6 + fp_7*state_jacobian_7 + fp_8*state_jacobian_8;
-    const anglestate_real gs_0 = noise_covariance_0*noise_jacobian_0 + noise_covariance_1*noise_jacobian_1 +
-            noise_covariance_2*noise_jacobian_2;
-    const anglestate_real gs_1 = noise_covariance_1*noise_jacobian_0 + noise_covariance_4*noise_jacobian_1 +
-            noise_covariance_5*noise_jacobian_2;
-    const anglestate_real gs_2 = noise_covariance_2*noise_jacobian_0 + noise_covariance_5*noise_jacobian_1 +
-            noise_covariance_8*noise_jacobian_2;
-    const anglestate_real t3 = gs_0*noise_jacobian_3 + gs_1*noise_jacobian_4 + gs_2*noise_jacobian_5;
-    const anglestate_real t4 = gs_0*noise_jacobian_6 + gs_1*noise_jacobian_7 + gs_2*noise_jacobian_8;
-    const anglestate_real gs_3 = noise_covariance_0*noise_jacobian_3 + noise_covariance_1*noise_jacobian_4 +
-            noise_covariance_2*noise_jacobian_5;
-    const anglestate_real gs_4 = noise_covariance_1*noise_jacobian_3 + noise_covariance_4*noise_jacobian_4 +
-            noise_covariance_5*noise_jacobian_5;
-    const anglestate_real gs_5 = noise_covariance_2*noise_jacobian_3 + noise_covariance_5*noise_jacobian_4 +
-            noise_covariance_8*noise_jacobian_5;
-    const anglestate_real t5 = gs_3*noise_jacobian_6 + gs_4*noise_jacobian_7 + gs_5*noise_jacobian_8;
-    const anglestate_real gs_6 = noise_covariance_0*noise_jacobian_6 + noise_covariance_1*noise_jacobian_7 +
-            noise_covariance_2*noise_jacobian_8;
-    const anglestate_real gs_7 = noise_covariance_1*noise_jacobian_6 + noise_covariance_4*noise_jacobian_7 +
-            noise_covariance_5*noise_jacobian_8;
-    const anglestate_real gs_8 = noise_covariance_2*noise_jacobian_6 + noise_covariance_5*noise_jacobian_7 +
-            noise_covariance_8*noise_jacobian_8;
-    const anglestate_real gsg_0 = gs_0*noise_jacobian_0 + gs_1*noise_jacobian_1 + gs_2*noise_jacobian_2;
-    const anglestate_real gsg_1 = t3;
-    const anglestate_real t6 = fpf_1 + gsg_1;
-    const anglestate_real gsg_2 = t4;
-    const anglestate_real t7 = fpf_2 + gsg_2;
-    const anglestate_real gsg_4 = gs_3*noise_jacobian_3 + gs_4*noise_jacobian_4 + gs_5*noise_jacobian_5;
-    const anglestate_real gsg_5 = t5;
-    const anglestate_real t8 = fpf_5 + gsg_5;
-    const anglestate_real gsg_8 = gs_6*noise_jacobian_6 + gs_7*noise_jacobian_7 + gs_8*noise_jacobian_8;
-    covariance_next[0] = fpf_0 + gsg_0;
-    covariance_next[1] = t6;
-    covariance_next[2] = t7;
-    covariance_next[3] = t6;
-    covariance_next[4] = fpf_4 + gsg_4;
-    covariance_next[5] = t8;
-    covariance_next[6] = t7;
-    covariance_next[7] = t8;
-    covariance_next[8] = fpf_8 + gsg_8;
-}
+#include "anglestate_ekf_steps_inline.h"
 
 void anglestate_propagated_covariance_kernel(const anglestate_real state_jacobian[9],
                                              const anglestate_real covariance[9],
@@ -130,123 +26,11 @@ void anglestate_propagated_covariance_kernel(const anglestate_real state_jacobia
             covariance_next);
 }
 
-static ANGLESTATE_ALWAYS_INLINE void anglestate_transformed_covariance_body(const anglestate_real jacobian[9],
-                                                                            const anglestate_real covariance[9],
-                                                                            anglestate_real covariance_next[9])
-{
-    const anglestate_real jacobian_0 = jacobian[0];
-    const anglestate_real jacobian_1 = jacobian[1];
-    const anglestate_real jacobian_2 = jacobian[2];
-    const anglestate_real jacobian_3 = jacobian[3];
-    const anglestate_real jacobian_4 = jacobian[4];
-    const anglestate_real jacobian_5 = jacobian[5];
-    const anglestate_real jacobian_6 = jacobian[6];
-    const anglestate_real jacobian_7 = jacobian[7];
-    const anglestate_real jacobian_8 = jacobian[8];
-    const anglestate_real covariance_0 = covariance[0];
-    const anglestate_real covariance_1 = covariance[1];
-    const anglestate_real covariance_2 = covariance[2];
-    const anglestate_real covariance_4 = covariance[4];
-    const anglestate_real covariance_5 = covariance[5];
-    const anglestate_real covariance_8 = covariance[8];
-    const anglestate_real ac_0 = covariance_0*jacobian_0 + covariance_1*jacobian_1 + covariance_2*jacobian_2;
-    const anglestate_real ac_1 = covariance_1*jacobian_0 + covariance_4*jacobian_1 + covariance_5*jacobian_2;
-    const anglestate_real ac_2 = covariance_2*jacobian_0 + covariance_5*jacobian_1 + covariance_8*jacobian_2;
-    const anglestate_real t0 = ac_0*jacobian_3 + ac_1*jacobian_4 + ac_2*jacobian_5;
-    const anglestate_real t1 = ac_0*jacobian_6 + ac_1*jacobian_7 + ac_2*jacobian_8;
-    const anglestate_real ac_3 = covariance_0*jacobian_3 + covariance_1*jacobian_4 + covariance_2*jacobian_5;
-    const anglestate_real ac_4 = covariance_1*jacobian_3 + covariance_4*jacobian_4 + covariance_5*jacobian_5;
-    const anglestate_real ac_5 = covariance_2*jacobian_3 + covariance_5*jacobian_4 + covariance_8*jacobian_5;
-    const anglestate_real t2 = ac_3*jacobian_6 + ac_4*jacobian_7 + ac_5*jacobian_8;
-    const anglestate_real ac_6 = covariance_0*jacobian_6 + covariance_1*jacobian_7 + covariance_2*jacobian_8;
-    const anglestate_real ac_7 = covariance_1*jacobian_6 + covariance_4*jacobian_7 + covariance_5*jacobian_8;
-    const anglestate_real ac_8 = covariance_2*jacobian_6 + covariance_5*jacobian_7 + covariance_8*jacobian_8;
-    covariance_next[0] = ac_0*jacobian_0 + ac_1*jacobian_1 + ac_2*jacobian_2;
-    covariance_next[1] = t0;
-    covariance_next[2] = t1;
-    covariance_next[3] = t0;
-    covariance_next[4] = ac_3*jacobian_3 + ac_4*jacobian_4 + ac_5*jacobian_5;
-    covariance_next[5] = t2;
-    covariance_next[6] = t1;
-    covariance_next[7] = t2;
-    covariance_next[8] = ac_6*jacobian_6 + ac_7*jacobian_7 + ac_8*jacobian_8;
-}
-
 void anglestate_transformed_covariance_kernel(const anglestate_real jacobian[9],
                                               const anglestate_real covariance[9],
                                               anglestate_real covariance_next[9])
 {
     anglestate_transformed_covariance_body(jacobian, covariance, covariance_next);
-}
-
-static ANGLESTATE_ALWAYS_INLINE void anglestate_bearing_update_body(const anglestate_real state[3],
-                                                                    const anglestate_real covariance[9],
-                                                                    const anglestate_real row[3],
-                                                                    const anglestate_real innovation[1],
-                                                                    const anglestate_real noise[1],
-                                                                    anglestate_real innovation_variance[1],
-                                                                    anglestate_real nis[1],
-                                                                    anglestate_real state_next[3],
-                                                                    anglestate_real covariance_next[9])
-{
-    const anglestate_real state_0 = state[0];
-    const anglestate_real state_1 = state[1];
-    const anglestate_real state_2 = state[2];
-    const anglestate_real covariance_0 = covariance[0];
-    const anglestate_real covariance_1 = covariance[1];
-    const anglestate_real covariance_2 = covariance[2];
-    const anglestate_real covariance_4 = covariance[4];
-    const anglestate_real covariance_5 = covariance[5];
-    const anglestate_real covariance_8 = covariance[8];
-    const anglestate_real row_0 = row[0];
-    const anglestate_real row_1 = row[1];
-    const anglestate_real row_2 = row[2];
-    const anglestate_real innovation_0 = innovation[0];
-    const anglestate_real noise_0 = noise[0];
-    const anglestate_real ph_0 = covariance_0*row_0 + covariance_1*row_1 + covariance_2*row_2;
-    const anglestate_real ph_1 = covariance_1*row_0 + covariance_4*row_1 + covariance_5*row_2;
-    const anglestate_real ph_2 = covariance_2*row_0 + covariance_5*row_1 + covariance_8*row_2;
-    const anglestate_real variance_0 = noise_0 + ph_0*row_0 + ph_1*row_1 + ph_2*row_2;
-    const anglestate_real t0 = (ANGLESTATE_R(1.0)/(variance_0));
-    const anglestate_real gain_0 = ph_0*t0;
-    const anglestate_real t1 = gain_0*noise_0;
-    const anglestate_real gain_1 = ph_1*t0;
-    const anglestate_real gain_2 = ph_2*t0;
-    const anglestate_real a_0 = ANGLESTATE_R(1.0) - gain_0*row_0;
-    const anglestate_real a_1 = -gain_0*row_1;
-    const anglestate_real a_2 = -gain_0*row_2;
-    const anglestate_real a_3 = -gain_1*row_0;
-    const anglestate_real a_4 = ANGLESTATE_R(1.0) - gain_1*row_1;
-    const anglestate_real a_5 = -gain_1*row_2;
-    const anglestate_real a_6 = -gain_2*row_0;
-    const anglestate_real a_7 = -gain_2*row_1;
-    const anglestate_real a_8 = ANGLESTATE_R(1.0) - gain_2*row_2;
-    const anglestate_real m_0 = a_0*covariance_0 + a_1*covariance_1 + a_2*covariance_2;
-    const anglestate_real m_1 = a_0*covariance_1 + a_1*covariance_4 + a_2*covariance_5;
-    const anglestate_real m_2 = a_0*covariance_2 + a_1*covariance_5 + a_2*covariance_8;
-    const anglestate_real t2 = a_3*m_0 + a_4*m_1 + a_5*m_2 + gain_1*t1;
-    const anglestate_real t3 = a_6*m_0 + a_7*m_1 + a_8*m_2 + gain_2*t1;
-    const anglestate_real m_3 = a_3*covariance_0 + a_4*covariance_1 + a_5*covariance_2;
-    const anglestate_real m_4 = a_3*covariance_1 + a_4*covariance_4 + a_5*covariance_5;
-    const anglestate_real m_5 = a_3*covariance_2 + a_4*covariance_5 + a_5*covariance_8;
-    const anglestate_real t4 = a_6*m_3 + a_7*m_4 + a_8*m_5 + gain_1*gain_2*noise_0;
-    const anglestate_real m_6 = a_6*covariance_0 + a_7*covariance_1 + a_8*covariance_2;
-    const anglestate_real m_7 = a_6*covariance_1 + a_7*covariance_4 + a_8*covariance_5;
-    const anglestate_real m_8 = a_6*covariance_2 + a_7*covariance_5 + a_8*covariance_8;
-    innovation_variance[0] = variance_0;
-    nis[0] = (innovation_0*innovation_0)*t0;
-    state_next[0] = gain_0*innovation_0 + state_0;
-    state_next[1] = gain_1*innovation_0 + state_1;
-    state_next[2] = gain_2*innovation_0 + state_2;
-    covariance_next[0] = a_0*m_0 + a_1*m_1 + a_2*m_2 + (gain_0*gain_0)*noise_0;
-    covariance_next[1] = t2;
-    covariance_next[2] = t3;
-    covariance_next[3] = t2;
-    covariance_next[4] = a_3*m_3 + a_4*m_4 + a_5*m_5 + (gain_1*gain_1)*noise_0;
-    covariance_next[5] = t4;
-    covariance_next[6] = t3;
-    covariance_next[7] = t4;
-    covariance_next[8] = a_6*m_6 + a_7*m_7 + a_8*m_8 + (gain_2*gain_2)*noise_0;
 }
 
 void anglestate_bearing_update_kernel(const anglestate_real state[3],
@@ -263,65 +47,6 @@ void anglestate_bearing_update_kernel(const anglestate_real state[3],
             covariance_next);
 }
 
-static ANGLESTATE_ALWAYS_INLINE void anglestate_basis_bearing_update_0_body(const anglestate_real state[3],
-                                                                            const anglestate_real covariance[9],
-                                                                            const anglestate_real innovation[1],
-                                                                            const anglestate_real noise[1],
-                                                                            anglestate_real innovation_variance[1],
-                                                                            anglestate_real nis[1],
-                                                                            anglestate_real state_next[3],
-                                                                            anglestate_real covariance_next[9])
-{
-    const anglestate_real state_0 = state[0];
-    const anglestate_real state_1 = state[1];
-    const anglestate_real state_2 = state[2];
-    const anglestate_real covariance_0 = covariance[0];
-    const anglestate_real covariance_1 = covariance[1];
-    const anglestate_real covariance_2 = covariance[2];
-    const anglestate_real covariance_4 = covariance[4];
-    const anglestate_real covariance_5 = covariance[5];
-    const anglestate_real covariance_8 = covariance[8];
-    const anglestate_real innovation_0 = innovation[0];
-    const anglestate_real noise_0 = noise[0];
-    const anglestate_real ph_0 = covariance_0;
-    const anglestate_real ph_1 = covariance_1;
-    const anglestate_real ph_2 = covariance_2;
-    const anglestate_real variance_0 = noise_0 + ph_0;
-    const anglestate_real t0 = (ANGLESTATE_R(1.0)/(variance_0));
-    const anglestate_real gain_0 = ph_0*t0;
-    const anglestate_real t1 = gain_0*noise_0;
-    const anglestate_real gain_1 = ph_1*t0;
-    const anglestate_real gain_2 = ph_2*t0;
-    const anglestate_real a_0 = ANGLESTATE_R(1.0) - gain_0;
-    const anglestate_real a_3 = -gain_1;
-    const anglestate_real a_6 = -gain_2;
-    const anglestate_real m_0 = a_0*covariance_0;
-    const anglestate_real m_1 = a_0*covariance_1;
-    const anglestate_real t2 = a_3*m_0 + gain_1*t1 + m_1;
-    const anglestate_real m_2 = a_0*covariance_2;
-    const anglestate_real t3 = a_6*m_0 + gain_2*t1 + m_2;
-    const anglestate_real m_3 = a_3*covariance_0 + covariance_1;
-    const anglestate_real m_4 = a_3*covariance_1 + covariance_4;
-    const anglestate_real m_5 = a_3*covariance_2 + covariance_5;
-    const anglestate_real t4 = a_6*m_3 + gain_1*gain_2*noise_0 + m_5;
-    const anglestate_real m_6 = a_6*covariance_0 + covariance_2;
-    const anglestate_real m_8 = a_6*covariance_2 + covariance_8;
-    innovation_variance[0] = variance_0;
-    nis[0] = (innovation_0*innovation_0)*t0;
-    state_next[0] = gain_0*innovation_0 + state_0;
-    state_next[1] = gain_1*innovation_0 + state_1;
-    state_next[2] = gain_2*innovation_0 + state_2;
-    covariance_next[0] = a_0*m_0 + (gain_0*gain_0)*noise_0;
-    covariance_next[1] = t2;
-    covariance_next[2] = t3;
-    covariance_next[3] = t2;
-    covariance_next[4] = a_3*m_3 + (gain_1*gain_1)*noise_0 + m_4;
-    covariance_next[5] = t4;
-    covariance_next[6] = t3;
-    covariance_next[7] = t4;
-    covariance_next[8] = a_6*m_6 + (gain_2*gain_2)*noise_0 + m_8;
-}
-
 void anglestate_basis_bearing_update_0_kernel(const anglestate_real state[3],
                                               const anglestate_real covariance[9],
                                               const anglestate_real innovation[1],
@@ -333,64 +58,6 @@ void anglestate_basis_bearing_update_0_kernel(const anglestate_real state[3],
 {
     anglestate_basis_bearing_update_0_body(state, covariance, innovation, noise, innovation_variance, nis, state_next,
             covariance_next);
-}
-
-static ANGLESTATE_ALWAYS_INLINE void anglestate_basis_bearing_update_1_body(const anglestate_real state[3],
-                                                                            const anglestate_real covariance[9],
-                                                                            const anglestate_real innovation[1],
-                                                                            const anglestate_real noise[1],
-                                                                            anglestate_real innovation_variance[1],
-                                                                            anglestate_real nis[1],
-                                                                            anglestate_real state_next[3],
-                                                                            anglestate_real covariance_next[9])
-{
-    const anglestate_real state_0 = state[0];
-    const anglestate_real state_1 = state[1];
-    const anglestate_real state_2 = state[2];
-    const anglestate_real covariance_0 = covariance[0];
-    const anglestate_real covariance_1 = covariance[1];
-    const anglestate_real covariance_2 = covariance[2];
-    const anglestate_real covariance_4 = covariance[4];
-    const anglestate_real covariance_5 = covariance[5];
-    const anglestate_real covariance_8 = covariance[8];
-    const anglestate_real innovation_0 = innovation[0];
-    const anglestate_real noise_0 = noise[0];
-    const anglestate_real ph_0 = covariance_1;
-    const anglestate_real ph_1 = covariance_4;
-    const anglestate_real ph_2 = covariance_5;
-    const anglestate_real variance_0 = noise_0 + ph_1;
-    const anglestate_real t0 = (ANGLESTATE_R(1.0)/(variance_0));
-    const anglestate_real gain_0 = ph_0*t0;
-    const anglestate_real t1 = gain_0*noise_0;
-    const anglestate_real gain_1 = ph_1*t0;
-    const anglestate_real gain_2 = ph_2*t0;
-    const anglestate_real a_1 = -gain_0;
-    const anglestate_real a_4 = ANGLESTATE_R(1.0) - gain_1;
-    const anglestate_real a_7 = -gain_2;
-    const anglestate_real m_0 = a_1*covariance_1 + covariance_0;
-    const anglestate_real m_1 = a_1*covariance_4 + covariance_1;
-    const anglestate_real t2 = a_4*m_1 + gain_1*t1;
-    const anglestate_real m_2 = a_1*covariance_5 + covariance_2;
-    const anglestate_real t3 = a_7*m_1 + gain_2*t1 + m_2;
-    const anglestate_real m_4 = a_4*covariance_4;
-    const anglestate_real m_5 = a_4*covariance_5;
-    const anglestate_real t4 = a_7*m_4 + gain_1*gain_2*noise_0 + m_5;
-    const anglestate_real m_7 = a_7*covariance_4 + covariance_5;
-    const anglestate_real m_8 = a_7*covariance_5 + covariance_8;
-    innovation_variance[0] = variance_0;
-    nis[0] = (innovation_0*innovation_0)*t0;
-    state_next[0] = gain_0*innovation_0 + state_0;
-    state_next[1] = gain_1*innovation_0 + state_1;
-    state_next[2] = gain_2*innovation_0 + state_2;
-    covariance_next[0] = a_1*m_1 + (gain_0*gain_0)*noise_0 + m_0;
-    covariance_next[1] = t2;
-    covariance_next[2] = t3;
-    covariance_next[3] = t2;
-    covariance_next[4] = a_4*m_4 + (gain_1*gain_1)*noise_0;
-    covariance_next[5] = t4;
-    covariance_next[6] = t3;
-    covariance_next[7] = t4;
-    covariance_next[8] = a_7*m_7 + (gain_2*gain_2)*noise_0 + m_8;
 }
 
 void anglestate_basis_bearing_update_1_kernel(const anglestate_real state[3],
@@ -406,63 +73,6 @@ void anglestate_basis_bearing_update_1_kernel(const anglestate_real state[3],
             covariance_next);
 }
 
-static ANGLESTATE_ALWAYS_INLINE void anglestate_basis_bearing_update_2_body(const anglestate_real state[3],
-                                                                            const anglestate_real covariance[9],
-                                                                            const anglestate_real innovation[1],
-                                                                            const anglestate_real noise[1],
-                                                                            anglestate_real innovation_variance[1],
-                                                                            anglestate_real nis[1],
-                                                                            anglestate_real state_next[3],
-                                                                            anglestate_real covariance_next[9])
-{
-    const anglestate_real state_0 = state[0];
-    const anglestate_real state_1 = state[1];
-    const anglestate_real state_2 = state[2];
-    const anglestate_real covariance_0 = covariance[0];
-    const anglestate_real covariance_1 = covariance[1];
-    const anglestate_real covariance_2 = covariance[2];
-    const anglestate_real covariance_4 = covariance[4];
-    const anglestate_real covariance_5 = covariance[5];
-    const anglestate_real covariance_8 = covariance[8];
-    const anglestate_real innovation_0 = innovation[0];
-    const anglestate_real noise_0 = noise[0];
-    const anglestate_real ph_0 = covariance_2;
-    const anglestate_real ph_1 = covariance_5;
-    const anglestate_real ph_2 = covariance_8;
-    const anglestate_real variance_0 = noise_0 + ph_2;
-    const anglestate_real t0 = (ANGLESTATE_R(1.0)/(variance_0));
-    const anglestate_real gain_0 = ph_0*t0;
-    const anglestate_real t1 = gain_0*noise_0;
-    const anglestate_real gain_1 = ph_1*t0;
-    const anglestate_real gain_2 = ph_2*t0;
-    const anglestate_real a_2 = -gain_0;
-    const anglestate_real a_5 = -gain_1;
-    const anglestate_real a_8 = ANGLESTATE_R(1.0) - gain_2;
-    const anglestate_real m_0 = a_2*covariance_2 + covariance_0;
-    const anglestate_real m_1 = a_2*covariance_5 + covariance_1;
-    const anglestate_real m_2 = a_2*covariance_8 + covariance_2;
-    const anglestate_real t2 = a_5*m_2 + gain_1*t1 + m_1;
-    const anglestate_real t3 = a_8*m_2 + gain_2*t1;
-    const anglestate_real m_4 = a_5*covariance_5 + covariance_4;
-    const anglestate_real m_5 = a_5*covariance_8 + covariance_5;
-    const anglestate_real t4 = a_8*m_5 + gain_1*gain_2*noise_0;
-    const anglestate_real m_8 = a_8*covariance_8;
-    innovation_variance[0] = variance_0;
-    nis[0] = (innovation_0*innovation_0)*t0;
-    state_next[0] = gain_0*innovation_0 + state_0;
-    state_next[1] = gain_1*innovation_0 + state_1;
-    state_next[2] = gain_2*innovation_0 + state_2;
-    covariance_next[0] = a_2*m_2 + (gain_0*gain_0)*noise_0 + m_0;
-    covariance_next[1] = t2;
-    covariance_next[2] = t3;
-    covariance_next[3] = t2;
-    covariance_next[4] = a_5*m_5 + (gain_1*gain_1)*noise_0 + m_4;
-    covariance_next[5] = t4;
-    covariance_next[6] = t3;
-    covariance_next[7] = t4;
-    covariance_next[8] = a_8*m_8 + (gain_2*gain_2)*noise_0;
-}
-
 void anglestate_basis_bearing_update_2_kernel(const anglestate_real state[3],
                                               const anglestate_real covariance[9],
                                               const anglestate_real innovation[1],
@@ -476,67 +86,9 @@ void anglestate_basis_bearing_update_2_kernel(const anglestate_real state[3],
             covariance_next);
 }
 
-static ANGLESTATE_ALWAYS_INLINE void anglestate_largest_entry_body(const anglestate_real matrix[9],
-                                                                   anglestate_real scale[1])
-{
-    const anglestate_real matrix_0 = matrix[0];
-    const anglestate_real matrix_1 = matrix[1];
-    const anglestate_real matrix_2 = matrix[2];
-    const anglestate_real matrix_3 = matrix[3];
-    const anglestate_real matrix_4 = matrix[4];
-    const anglestate_real matrix_5 = matrix[5];
-    const anglestate_real matrix_6 = matrix[6];
-    const anglestate_real matrix_7 = matrix[7];
-    const anglestate_real matrix_8 = matrix[8];
-    const anglestate_real largest_0 = anglestate_fmax(anglestate_fmax(anglestate_fabs(matrix_0),
-            anglestate_fabs(matrix_1)), anglestate_fabs(matrix_2));
-    const anglestate_real largest_1 = anglestate_fmax(anglestate_fmax(anglestate_fabs(matrix_3),
-            anglestate_fabs(matrix_4)), anglestate_fabs(matrix_5));
-    const anglestate_real largest_2 = anglestate_fmax(anglestate_fmax(anglestate_fabs(matrix_6),
-            anglestate_fabs(matrix_7)), anglestate_fabs(matrix_8));
-    scale[0] = anglestate_fmax(anglestate_fmax(largest_0, largest_1), largest_2);
-}
-
 void anglestate_largest_entry_kernel(const anglestate_real matrix[9], anglestate_real scale[1])
 {
     anglestate_largest_entry_body(matrix, scale);
-}
-
-static ANGLESTATE_ALWAYS_INLINE void anglestate_covariance_symmetry_body(const anglestate_real matrix[9],
-                                                                         anglestate_real scale[1],
-                                                                         anglestate_real asymmetry[1],
-                                                                         anglestate_real symmetrized[9])
-{
-    const anglestate_real matrix_0 = matrix[0];
-    const anglestate_real matrix_1 = matrix[1];
-    const anglestate_real matrix_2 = matrix[2];
-    const anglestate_real matrix_3 = matrix[3];
-    const anglestate_real matrix_4 = matrix[4];
-    const anglestate_real matrix_5 = matrix[5];
-    const anglestate_real matrix_6 = matrix[6];
-    const anglestate_real matrix_7 = matrix[7];
-    const anglestate_real matrix_8 = matrix[8];
-    const anglestate_real t0 = (ANGLESTATE_R(0.5))*matrix_1 + (ANGLESTATE_R(0.5))*matrix_3;
-    const anglestate_real t1 = (ANGLESTATE_R(0.5))*matrix_2 + (ANGLESTATE_R(0.5))*matrix_6;
-    const anglestate_real t2 = (ANGLESTATE_R(0.5))*matrix_5 + (ANGLESTATE_R(0.5))*matrix_7;
-    const anglestate_real largest_0 = anglestate_fmax(anglestate_fmax(anglestate_fabs(matrix_0),
-            anglestate_fabs(matrix_1)), anglestate_fabs(matrix_2));
-    const anglestate_real largest_1 = anglestate_fmax(anglestate_fmax(anglestate_fabs(matrix_3),
-            anglestate_fabs(matrix_4)), anglestate_fabs(matrix_5));
-    const anglestate_real largest_2 = anglestate_fmax(anglestate_fmax(anglestate_fabs(matrix_6),
-            anglestate_fabs(matrix_7)), anglestate_fabs(matrix_8));
-    scale[0] = anglestate_fmax(anglestate_fmax(largest_0, largest_1), largest_2);
-    asymmetry[0] = anglestate_fmax(anglestate_fmax(anglestate_fabs(matrix_1 - matrix_3), anglestate_fabs(matrix_2 -
-            matrix_6)), anglestate_fabs(matrix_5 - matrix_7));
-    symmetrized[0] = matrix_0;
-    symmetrized[1] = t0;
-    symmetrized[2] = t1;
-    symmetrized[3] = t0;
-    symmetrized[4] = matrix_4;
-    symmetrized[5] = t2;
-    symmetrized[6] = t1;
-    symmetrized[7] = t2;
-    symmetrized[8] = matrix_8;
 }
 
 void anglestate_covariance_symmetry_kernel(const anglestate_real matrix[9],
@@ -547,29 +99,6 @@ void anglestate_covariance_symmetry_kernel(const anglestate_real matrix[9],
     anglestate_covariance_symmetry_body(matrix, scale, asymmetry, symmetrized);
 }
 
-static ANGLESTATE_ALWAYS_INLINE void anglestate_covariance_pivots_body(const anglestate_real covariance[9],
-                                                                       const anglestate_real scale[1],
-                                                                       const anglestate_real tolerance[1],
-                                                                       anglestate_real pivots[3])
-{
-    const anglestate_real covariance_0 = covariance[0];
-    const anglestate_real covariance_1 = covariance[1];
-    const anglestate_real covariance_2 = covariance[2];
-    const anglestate_real covariance_4 = covariance[4];
-    const anglestate_real covariance_5 = covariance[5];
-    const anglestate_real covariance_8 = covariance[8];
-    const anglestate_real scale_0 = scale[0];
-    const anglestate_real tolerance_0 = tolerance[0];
-    const anglestate_real t0 = (ANGLESTATE_R(1.0)/(scale_0));
-    const anglestate_real t1 = covariance_0*t0 + tolerance_0;
-    const anglestate_real t2 = ANGLESTATE_R(1.0)/((scale_0*scale_0)*t1);
-    const anglestate_real t3 = covariance_4*t0 + tolerance_0 - (covariance_1*covariance_1)*t2;
-    pivots[0] = t1;
-    pivots[1] = t3;
-    pivots[2] = covariance_8*t0 + tolerance_0 - (covariance_2*covariance_2)*t2 - ((covariance_5*t0 -
-            covariance_1*covariance_2*t2)*(covariance_5*t0 - covariance_1*covariance_2*t2))/t3;
-}
-
 void anglestate_covariance_pivots_kernel(const anglestate_real covariance[9],
                                          const anglestate_real scale[1],
                                          const anglestate_real tolerance[1],
@@ -578,70 +107,9 @@ void anglestate_covariance_pivots_kernel(const anglestate_real covariance[9],
     anglestate_covariance_pivots_body(covariance, scale, tolerance, pivots);
 }
 
-static ANGLESTATE_ALWAYS_INLINE void anglestate_circle_form_body(const anglestate_real landmarks[6],
-                                                                 anglestate_real circle[5])
-{
-    const anglestate_real landmarks_0 = landmarks[0];
-    const anglestate_real landmarks_1 = landmarks[1];
-    const anglestate_real landmarks_2 = landmarks[2];
-    const anglestate_real landmarks_3 = landmarks[3];
-    const anglestate_real landmarks_4 = landmarks[4];
-    const anglestate_real landmarks_5 = landmarks[5];
-    const anglestate_real t0 = landmarks_3 - landmarks_1;
-    const anglestate_real t1 = landmarks_4 - landmarks_0;
-    const anglestate_real t2 = landmarks_5 - landmarks_1;
-    const anglestate_real t3 = (t1*t1) + (t2*t2);
-    const anglestate_real t4 = landmarks_2 - landmarks_0;
-    const anglestate_real t5 = (t0*t0) + (t4*t4);
-    circle[0] = landmarks_0;
-    circle[1] = landmarks_1;
-    circle[2] = t0*t3 - t2*t5;
-    circle[3] = t1*t5 - t3*t4;
-    circle[4] = t2*t4 - t0*t1;
-}
-
 void anglestate_circle_form_kernel(const anglestate_real landmarks[6], anglestate_real circle[5])
 {
     anglestate_circle_form_body(landmarks, circle);
-}
-
-static ANGLESTATE_ALWAYS_INLINE void anglestate_circle_clearance_body(const anglestate_real circle[5],
-                                                                      const anglestate_real pose[3],
-                                                                      const anglestate_real covariance[9],
-                                                                      const anglestate_real jacobian[9],
-                                                                      const anglestate_real variance[1],
-                                                                      anglestate_real value_squared[1],
-                                                                      anglestate_real spread[1],
-                                                                      anglestate_real sensor_spread[1])
-{
-    const anglestate_real circle_0 = circle[0];
-    const anglestate_real circle_1 = circle[1];
-    const anglestate_real circle_2 = circle[2];
-    const anglestate_real circle_3 = circle[3];
-    const anglestate_real circle_4 = circle[4];
-    const anglestate_real pose_0 = pose[0];
-    const anglestate_real pose_1 = pose[1];
-    const anglestate_real covariance_0 = covariance[0];
-    const anglestate_real covariance_1 = covariance[1];
-    const anglestate_real covariance_4 = covariance[4];
-    const anglestate_real jacobian_0 = jacobian[0];
-    const anglestate_real jacobian_1 = jacobian[1];
-    const anglestate_real jacobian_2 = jacobian[2];
-    const anglestate_real jacobian_3 = jacobian[3];
-    const anglestate_real jacobian_4 = jacobian[4];
-    const anglestate_real jacobian_5 = jacobian[5];
-    const anglestate_real variance_0 = variance[0];
-    const anglestate_real t0 = pose_0 - circle_0;
-    const anglestate_real t1 = pose_1 - circle_1;
-    const anglestate_real t2 = ANGLESTATE_R(2.0)*circle_4;
-    const anglestate_real t3 = circle_2 + t0*t2;
-    const anglestate_real t4 = circle_3 + t1*t2;
-    const anglestate_real t5 = jacobian_0*jacobian_3 + jacobian_1*jacobian_4 + jacobian_2*jacobian_5;
-    value_squared[0] = ((circle_2*t0 + circle_3*t1 + circle_4*((t0*t0) + (t1*t1)))*(circle_2*t0 + circle_3*t1 +
-            circle_4*((t0*t0) + (t1*t1))));
-    spread[0] = t3*(covariance_0*t3 + covariance_1*t4) + t4*(covariance_1*t3 + covariance_4*t4);
-    sensor_spread[0] = variance_0*(t3*(t3*((jacobian_0*jacobian_0) + (jacobian_1*jacobian_1) + (jacobian_2*jacobian_2))
-            + t4*t5) + t4*(t3*t5 + t4*((jacobian_3*jacobian_3) + (jacobian_4*jacobian_4) + (jacobian_5*jacobian_5))));
 }
 
 void anglestate_circle_clearance_kernel(const anglestate_real circle[5],
@@ -655,42 +123,6 @@ void anglestate_circle_clearance_kernel(const anglestate_real circle[5],
 {
     anglestate_circle_clearance_body(circle, pose, covariance, jacobian, variance, value_squared, spread,
             sensor_spread);
-}
-
-static ANGLESTATE_ALWAYS_INLINE void anglestate_triplet_circle_ratio_body(const anglestate_real landmarks[6],
-                                                                          const anglestate_real pose[3],
-                                                                          const anglestate_real covariance[9],
-                                                                          anglestate_real ratio[1])
-{
-    const anglestate_real landmarks_0 = landmarks[0];
-    const anglestate_real landmarks_1 = landmarks[1];
-    const anglestate_real landmarks_2 = landmarks[2];
-    const anglestate_real landmarks_3 = landmarks[3];
-    const anglestate_real landmarks_4 = landmarks[4];
-    const anglestate_real landmarks_5 = landmarks[5];
-    const anglestate_real pose_0 = pose[0];
-    const anglestate_real pose_1 = pose[1];
-    const anglestate_real covariance_0 = covariance[0];
-    const anglestate_real covariance_1 = covariance[1];
-    const anglestate_real covariance_4 = covariance[4];
-    const anglestate_real t0 = pose_0 - landmarks_0;
-    const anglestate_real t1 = pose_1 - landmarks_1;
-    const anglestate_real t2 = landmarks_2 - landmarks_0;
-    const anglestate_real t3 = landmarks_5 - landmarks_1;
-    const anglestate_real t4 = t2*t3;
-    const anglestate_real t5 = landmarks_4 - landmarks_0;
-    const anglestate_real t6 = landmarks_3 - landmarks_1;
-    const anglestate_real t7 = t5*t6;
-    const anglestate_real t8 = (t3*t3) + (t5*t5);
-    const anglestate_real t9 = (t2*t2) + (t6*t6);
-    const anglestate_real t10 = t6*t8 - t3*t9;
-    const anglestate_real t11 = t2*t8;
-    const anglestate_real t12 = ANGLESTATE_R(2.0)*t4 - ANGLESTATE_R(2.0)*t7;
-    const anglestate_real t13 = t0*t12 + t10;
-    const anglestate_real t14 = t1*t12 + t5*t9 - t11;
-    ratio[0] = ((t0*t10 + t1*(t5*t9 - t11) + ((t0*t0) + (t1*t1))*(t4 - t7))*(t0*t10 + t1*(t5*t9 - t11) + ((t0*t0) +
-            (t1*t1))*(t4 - t7)))/(t13*(covariance_0*t13 + covariance_1*t14) + t14*(covariance_1*t13 +
-            covariance_4*t14));
 }
 
 void anglestate_triplet_circle_ratio_kernel(const anglestate_real landmarks[6],

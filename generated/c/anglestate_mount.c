@@ -6,36 +6,7 @@
  *   sensor_displacement: 83 -> 34
  *   mounted_bearing: 172 -> 37
  */
-#include "anglestate_mount.h"
-
-static ANGLESTATE_ALWAYS_INLINE void anglestate_sensor_pose_body(const anglestate_real pose[3],
-                                                                 const anglestate_real mount[3],
-                                                                 anglestate_real sensor_pose[3],
-                                                                 anglestate_real jacobian[9])
-{
-    const anglestate_real pose_0 = pose[0];
-    const anglestate_real pose_1 = pose[1];
-    const anglestate_real pose_2 = pose[2];
-    const anglestate_real mount_0 = mount[0];
-    const anglestate_real mount_1 = mount[1];
-    const anglestate_real mount_2 = mount[2];
-    const anglestate_real t0 = anglestate_cos(pose_2);
-    const anglestate_real t1 = anglestate_sin(pose_2);
-    const anglestate_real t2 = mount_0*t0 - mount_1*t1;
-    const anglestate_real t3 = mount_0*t1 + mount_1*t0;
-    sensor_pose[0] = pose_0 + t2;
-    sensor_pose[1] = pose_1 + t3;
-    sensor_pose[2] = anglestate_wrap_angle(mount_2 + pose_2);
-    jacobian[0] = ANGLESTATE_R(1.0);
-    jacobian[1] = ANGLESTATE_R(0.0);
-    jacobian[2] = -t3;
-    jacobian[3] = ANGLESTATE_R(0.0);
-    jacobian[4] = ANGLESTATE_R(1.0);
-    jacobian[5] = t2;
-    jacobian[6] = ANGLESTATE_R(0.0);
-    jacobian[7] = ANGLESTATE_R(0.0);
-    jacobian[8] = ANGLESTATE_R(1.0);
-}
+#include "anglestate_mount_inline.h"
 
 void anglestate_sensor_pose_kernel(const anglestate_real pose[3],
                                    const anglestate_real mount[3],
@@ -43,36 +14,6 @@ void anglestate_sensor_pose_kernel(const anglestate_real pose[3],
                                    anglestate_real jacobian[9])
 {
     anglestate_sensor_pose_body(pose, mount, sensor_pose, jacobian);
-}
-
-static ANGLESTATE_ALWAYS_INLINE void anglestate_robot_pose_body(const anglestate_real sensor_pose[3],
-                                                                const anglestate_real mount[3],
-                                                                anglestate_real pose[3],
-                                                                anglestate_real jacobian[9])
-{
-    const anglestate_real sensor_pose_0 = sensor_pose[0];
-    const anglestate_real sensor_pose_1 = sensor_pose[1];
-    const anglestate_real sensor_pose_2 = sensor_pose[2];
-    const anglestate_real mount_0 = mount[0];
-    const anglestate_real mount_1 = mount[1];
-    const anglestate_real mount_2 = mount[2];
-    const anglestate_real t0 = mount_2 - sensor_pose_2;
-    const anglestate_real t1 = anglestate_cos(t0);
-    const anglestate_real t2 = anglestate_sin(t0);
-    const anglestate_real t3 = mount_0*t1 + mount_1*t2;
-    const anglestate_real t4 = mount_0*t2 - mount_1*t1;
-    pose[0] = sensor_pose_0 - t3;
-    pose[1] = sensor_pose_1 + t4;
-    pose[2] = anglestate_wrap_angle(-t0);
-    jacobian[0] = ANGLESTATE_R(1.0);
-    jacobian[1] = ANGLESTATE_R(0.0);
-    jacobian[2] = -t4;
-    jacobian[3] = ANGLESTATE_R(0.0);
-    jacobian[4] = ANGLESTATE_R(1.0);
-    jacobian[5] = -t3;
-    jacobian[6] = ANGLESTATE_R(0.0);
-    jacobian[7] = ANGLESTATE_R(0.0);
-    jacobian[8] = ANGLESTATE_R(1.0);
 }
 
 void anglestate_robot_pose_kernel(const anglestate_real sensor_pose[3],
@@ -83,77 +24,12 @@ void anglestate_robot_pose_kernel(const anglestate_real sensor_pose[3],
     anglestate_robot_pose_body(sensor_pose, mount, pose, jacobian);
 }
 
-static ANGLESTATE_ALWAYS_INLINE void anglestate_sensor_displacement_body(const anglestate_real delta[3],
-                                                                         const anglestate_real mount[3],
-                                                                         anglestate_real sensor_delta[3],
-                                                                         anglestate_real jacobian[9])
-{
-    const anglestate_real delta_0 = delta[0];
-    const anglestate_real delta_1 = delta[1];
-    const anglestate_real delta_2 = delta[2];
-    const anglestate_real mount_0 = mount[0];
-    const anglestate_real mount_1 = mount[1];
-    const anglestate_real mount_2 = mount[2];
-    const anglestate_real t0 = anglestate_sin(mount_2);
-    const anglestate_real t1 = anglestate_sin(delta_2);
-    const anglestate_real t2 = mount_0*t1;
-    const anglestate_real t3 = anglestate_cos(delta_2);
-    const anglestate_real t4 = t3 - ANGLESTATE_R(1.0);
-    const anglestate_real t5 = delta_1 + mount_1*t4 + t2;
-    const anglestate_real t6 = anglestate_cos(mount_2);
-    const anglestate_real t7 = mount_1*t1;
-    const anglestate_real t8 = delta_0 + mount_0*t4 - t7;
-    const anglestate_real t9 = mount_0*t3 - t7;
-    const anglestate_real t10 = mount_1*t3 + t2;
-    sensor_delta[0] = t0*t5 + t6*t8;
-    sensor_delta[1] = t5*t6 - t0*t8;
-    sensor_delta[2] = delta_2;
-    jacobian[0] = t6;
-    jacobian[1] = t0;
-    jacobian[2] = t0*t9 - t10*t6;
-    jacobian[3] = -t0;
-    jacobian[4] = t6;
-    jacobian[5] = t0*t10 + t6*t9;
-    jacobian[6] = ANGLESTATE_R(0.0);
-    jacobian[7] = ANGLESTATE_R(0.0);
-    jacobian[8] = ANGLESTATE_R(1.0);
-}
-
 void anglestate_sensor_displacement_kernel(const anglestate_real delta[3],
                                            const anglestate_real mount[3],
                                            anglestate_real sensor_delta[3],
                                            anglestate_real jacobian[9])
 {
     anglestate_sensor_displacement_body(delta, mount, sensor_delta, jacobian);
-}
-
-static ANGLESTATE_ALWAYS_INLINE void anglestate_mounted_bearing_body(const anglestate_real pose[3],
-                                                                     const anglestate_real landmark[2],
-                                                                     const anglestate_real mount[3],
-                                                                     anglestate_real bearing[1],
-                                                                     anglestate_real jacobian[3])
-{
-    const anglestate_real pose_0 = pose[0];
-    const anglestate_real pose_1 = pose[1];
-    const anglestate_real pose_2 = pose[2];
-    const anglestate_real landmark_0 = landmark[0];
-    const anglestate_real landmark_1 = landmark[1];
-    const anglestate_real mount_0 = mount[0];
-    const anglestate_real mount_1 = mount[1];
-    const anglestate_real mount_2 = mount[2];
-    const anglestate_real t0 = anglestate_sin(pose_2);
-    const anglestate_real t1 = anglestate_cos(pose_2);
-    const anglestate_real t2 = mount_0*t0 + mount_1*t1;
-    const anglestate_real t3 = pose_1 + t2 - landmark_1;
-    const anglestate_real t5 = mount_0*t1;
-    const anglestate_real t6 = landmark_0 + mount_1*t0 - pose_0 - t5;
-    const anglestate_real t7 = (ANGLESTATE_R(1.0)/(((t3*t3) + (t6*t6))));
-    const anglestate_real t8 = t3*t7;
-    const anglestate_real t9 = t6*t7;
-    bearing[0] = anglestate_wrap_angle(anglestate_atan2(-t3, t6) - mount_2 - pose_2);
-    jacobian[0] = -t8;
-    jacobian[1] = -t9;
-    jacobian[2] = t2*t8 + t9*(mount_1*t0 - t5) - ANGLESTATE_R(1.0);
 }
 
 void anglestate_mounted_bearing_kernel(const anglestate_real pose[3],

@@ -5,95 +5,7 @@
  *   omniwheel_twist: 50 -> 40
  *   omniwheel_wheel_rates: 39 -> 32
  */
-#include "anglestate_omniwheel.h"
-
-static ANGLESTATE_ALWAYS_INLINE void anglestate_omniwheel_displacement_body(const anglestate_real wheel_increments[3],
-                                                                            const anglestate_real geometry[3],
-                                                                            const anglestate_real encoder_noise[2],
-                                                                            anglestate_real delta[3],
-                                                                            anglestate_real jacobian[9],
-                                                                            anglestate_real covariance[9])
-{
-    const anglestate_real wheel_increments_0 = wheel_increments[0];
-    const anglestate_real wheel_increments_1 = wheel_increments[1];
-    const anglestate_real wheel_increments_2 = wheel_increments[2];
-    const anglestate_real geometry_0 = geometry[0];
-    const anglestate_real geometry_1 = geometry[1];
-    const anglestate_real geometry_2 = geometry[2];
-    const anglestate_real encoder_noise_0 = encoder_noise[0];
-    const anglestate_real encoder_noise_1 = encoder_noise[1];
-    const anglestate_real t0 = anglestate_sin(geometry_2);
-    const anglestate_real t1 = ((ANGLESTATE_R(2.0)/ANGLESTATE_R(3.0)))*geometry_0;
-    const anglestate_real t2 = geometry_2 + ((ANGLESTATE_R(1.0)/ANGLESTATE_R(6.0)))*ANGLESTATE_PI;
-    const anglestate_real t3 = anglestate_cos(t2);
-    const anglestate_real t4 = t1*wheel_increments_1;
-    const anglestate_real t5 = geometry_2 + ((ANGLESTATE_R(1.0)/ANGLESTATE_R(3.0)))*ANGLESTATE_PI;
-    const anglestate_real t6 = anglestate_sin(t5);
-    const anglestate_real t7 = anglestate_cos(geometry_2);
-    const anglestate_real t8 = anglestate_sin(t2);
-    const anglestate_real t9 = anglestate_cos(t5);
-    const anglestate_real t10 = (ANGLESTATE_R(1.0)/(geometry_1));
-    const anglestate_real t11 = ((ANGLESTATE_R(1.0)/ANGLESTATE_R(3.0)))*geometry_0;
-    const anglestate_real t12 = t10*t11;
-    const anglestate_real t27 = encoder_noise_0*anglestate_fabs(wheel_increments_0) + encoder_noise_1;
-    const anglestate_real t28 = encoder_noise_0*anglestate_fabs(wheel_increments_1) + encoder_noise_1;
-    const anglestate_real t29 = encoder_noise_0*anglestate_fabs(wheel_increments_2) + encoder_noise_1;
-    const anglestate_real twist_0 = ((ANGLESTATE_R(2.0)/ANGLESTATE_R(3.0)))*geometry_0*t6*wheel_increments_2 -
-            t0*t1*wheel_increments_0 - t3*t4;
-    const anglestate_real twist_1 = ((ANGLESTATE_R(2.0)/ANGLESTATE_R(3.0)))*geometry_0*t7*wheel_increments_0 -
-            t1*t9*wheel_increments_2 - t4*t8;
-    const anglestate_real twist_2 = t12*wheel_increments_0 + t12*wheel_increments_1 + t12*wheel_increments_2;
-    const anglestate_real t13 = anglestate_sinc(twist_2);
-    const anglestate_real t14 = t1*t13;
-    const anglestate_real t15 = (ANGLESTATE_R(0.5))*twist_2;
-    const anglestate_real t16 = anglestate_sinc(t15);
-    const anglestate_real t17 = (t16*t16);
-    const anglestate_real t18 = t11*t17*twist_2;
-    const anglestate_real t19 = anglestate_sinc_derivative(twist_2);
-    const anglestate_real t20 = (ANGLESTATE_R(0.5))*t17;
-    const anglestate_real t21 = t15*t16*anglestate_sinc_derivative(t15);
-    const anglestate_real t22 = t20*twist_1 + t21*twist_1 - t19*twist_0;
-    const anglestate_real t23 = t12*t22;
-    const anglestate_real t24 = t19*twist_1 + t20*twist_0 + t21*twist_0;
-    const anglestate_real t25 = t12*t24;
-    const anglestate_real t26 = t15*t17;
-    const anglestate_real jacobian_0 = -(ANGLESTATE_R(1.0)/ANGLESTATE_R(3.0))*geometry_0*t10*t22 - t0*t14 - t18*t7;
-    const anglestate_real t30 = jacobian_0*t27;
-    const anglestate_real jacobian_1 = t18*t8 - t14*t3 - t23;
-    const anglestate_real t31 = jacobian_1*t28;
-    const anglestate_real jacobian_2 = t14*t6 + t18*t9 - t23;
-    const anglestate_real t32 = jacobian_2*t29;
-    const anglestate_real jacobian_3 = t14*t7 + t25 - t0*t18;
-    const anglestate_real jacobian_4 = ((ANGLESTATE_R(1.0)/ANGLESTATE_R(3.0)))*geometry_0*t10*t24 - t14*t8 - t18*t3;
-    const anglestate_real jacobian_5 = t18*t6 + t25 - t14*t9;
-    const anglestate_real t33 = jacobian_3*t30 + jacobian_4*t31 + jacobian_5*t32;
-    const anglestate_real jacobian_6 = t12;
-    const anglestate_real jacobian_7 = t12;
-    const anglestate_real jacobian_8 = t12;
-    const anglestate_real t34 = jacobian_6*t30 + jacobian_7*t31 + jacobian_8*t32;
-    const anglestate_real t35 = jacobian_3*jacobian_6*t27 + jacobian_4*jacobian_7*t28 + jacobian_5*jacobian_8*t29;
-    delta[0] = t13*twist_0 - t26*twist_1;
-    delta[1] = t13*twist_1 + t26*twist_0;
-    delta[2] = twist_2;
-    jacobian[0] = jacobian_0;
-    jacobian[1] = jacobian_1;
-    jacobian[2] = jacobian_2;
-    jacobian[3] = jacobian_3;
-    jacobian[4] = jacobian_4;
-    jacobian[5] = jacobian_5;
-    jacobian[6] = jacobian_6;
-    jacobian[7] = jacobian_7;
-    jacobian[8] = jacobian_8;
-    covariance[0] = (jacobian_0*jacobian_0)*t27 + (jacobian_1*jacobian_1)*t28 + (jacobian_2*jacobian_2)*t29;
-    covariance[1] = t33;
-    covariance[2] = t34;
-    covariance[3] = t33;
-    covariance[4] = (jacobian_3*jacobian_3)*t27 + (jacobian_4*jacobian_4)*t28 + (jacobian_5*jacobian_5)*t29;
-    covariance[5] = t35;
-    covariance[6] = t34;
-    covariance[7] = t35;
-    covariance[8] = (jacobian_6*jacobian_6)*t27 + (jacobian_7*jacobian_7)*t28 + (jacobian_8*jacobian_8)*t29;
-}
+#include "anglestate_omniwheel_inline.h"
 
 void anglestate_omniwheel_displacement_kernel(const anglestate_real wheel_increments[3],
                                               const anglestate_real geometry[3],
@@ -105,52 +17,11 @@ void anglestate_omniwheel_displacement_kernel(const anglestate_real wheel_increm
     anglestate_omniwheel_displacement_body(wheel_increments, geometry, encoder_noise, delta, jacobian, covariance);
 }
 
-static ANGLESTATE_ALWAYS_INLINE void anglestate_omniwheel_twist_body(const anglestate_real wheel_rates[3],
-                                                                     const anglestate_real geometry[3],
-                                                                     anglestate_real twist[3])
-{
-    const anglestate_real wheel_rates_0 = wheel_rates[0];
-    const anglestate_real wheel_rates_1 = wheel_rates[1];
-    const anglestate_real wheel_rates_2 = wheel_rates[2];
-    const anglestate_real geometry_0 = geometry[0];
-    const anglestate_real geometry_1 = geometry[1];
-    const anglestate_real geometry_2 = geometry[2];
-    const anglestate_real t0 = ((ANGLESTATE_R(2.0)/ANGLESTATE_R(3.0)))*geometry_0;
-    const anglestate_real t1 = geometry_2 + ((ANGLESTATE_R(1.0)/ANGLESTATE_R(6.0)))*ANGLESTATE_PI;
-    const anglestate_real t2 = t0*wheel_rates_1;
-    const anglestate_real t3 = geometry_2 + ((ANGLESTATE_R(1.0)/ANGLESTATE_R(3.0)))*ANGLESTATE_PI;
-    const anglestate_real t4 = ((ANGLESTATE_R(1.0)/ANGLESTATE_R(3.0)))*geometry_0/geometry_1;
-    twist[0] = ((ANGLESTATE_R(2.0)/ANGLESTATE_R(3.0)))*geometry_0*wheel_rates_2*anglestate_sin(t3) -
-            t0*wheel_rates_0*anglestate_sin(geometry_2) - t2*anglestate_cos(t1);
-    twist[1] = ((ANGLESTATE_R(2.0)/ANGLESTATE_R(3.0)))*geometry_0*wheel_rates_0*anglestate_cos(geometry_2) -
-            t0*wheel_rates_2*anglestate_cos(t3) - t2*anglestate_sin(t1);
-    twist[2] = t4*wheel_rates_0 + t4*wheel_rates_1 + t4*wheel_rates_2;
-}
-
 void anglestate_omniwheel_twist_kernel(const anglestate_real wheel_rates[3],
                                        const anglestate_real geometry[3],
                                        anglestate_real twist[3])
 {
     anglestate_omniwheel_twist_body(wheel_rates, geometry, twist);
-}
-
-static ANGLESTATE_ALWAYS_INLINE void anglestate_omniwheel_wheel_rates_body(const anglestate_real twist[3],
-                                                                           const anglestate_real geometry[3],
-                                                                           anglestate_real wheel_rates[3])
-{
-    const anglestate_real twist_0 = twist[0];
-    const anglestate_real twist_1 = twist[1];
-    const anglestate_real twist_2 = twist[2];
-    const anglestate_real geometry_0 = geometry[0];
-    const anglestate_real geometry_1 = geometry[1];
-    const anglestate_real geometry_2 = geometry[2];
-    const anglestate_real t0 = (ANGLESTATE_R(1.0)/(geometry_0));
-    const anglestate_real t1 = geometry_1*twist_2;
-    const anglestate_real t2 = geometry_2 + ((ANGLESTATE_R(1.0)/ANGLESTATE_R(6.0)))*ANGLESTATE_PI;
-    const anglestate_real t3 = geometry_2 + ((ANGLESTATE_R(1.0)/ANGLESTATE_R(3.0)))*ANGLESTATE_PI;
-    wheel_rates[0] = t0*(t1 + twist_1*anglestate_cos(geometry_2) - twist_0*anglestate_sin(geometry_2));
-    wheel_rates[1] = -t0*(twist_0*anglestate_cos(t2) + twist_1*anglestate_sin(t2) - geometry_1*twist_2);
-    wheel_rates[2] = t0*(t1 + twist_0*anglestate_sin(t3) - twist_1*anglestate_cos(t3));
 }
 
 void anglestate_omniwheel_wheel_rates_kernel(const anglestate_real twist[3],

@@ -4,46 +4,7 @@
  *   pose_compose: 33 -> 15
  *   bearing_to_landmark: 32 -> 15
  */
-#include "anglestate_pose_ekf.h"
-
-static ANGLESTATE_ALWAYS_INLINE void anglestate_pose_compose_body(const anglestate_real pose[3],
-                                                                  const anglestate_real delta[3],
-                                                                  anglestate_real pose_next[3],
-                                                                  anglestate_real state_jacobian[9],
-                                                                  anglestate_real noise_jacobian[9])
-{
-    const anglestate_real pose_0 = pose[0];
-    const anglestate_real pose_1 = pose[1];
-    const anglestate_real pose_2 = pose[2];
-    const anglestate_real delta_0 = delta[0];
-    const anglestate_real delta_1 = delta[1];
-    const anglestate_real delta_2 = delta[2];
-    const anglestate_real t0 = anglestate_cos(pose_2);
-    const anglestate_real t1 = anglestate_sin(pose_2);
-    const anglestate_real t2 = delta_0*t0 - delta_1*t1;
-    const anglestate_real t3 = delta_0*t1 + delta_1*t0;
-    pose_next[0] = pose_0 + t2;
-    pose_next[1] = pose_1 + t3;
-    pose_next[2] = anglestate_wrap_angle(delta_2 + pose_2);
-    state_jacobian[0] = ANGLESTATE_R(1.0);
-    state_jacobian[1] = ANGLESTATE_R(0.0);
-    state_jacobian[2] = -t3;
-    state_jacobian[3] = ANGLESTATE_R(0.0);
-    state_jacobian[4] = ANGLESTATE_R(1.0);
-    state_jacobian[5] = t2;
-    state_jacobian[6] = ANGLESTATE_R(0.0);
-    state_jacobian[7] = ANGLESTATE_R(0.0);
-    state_jacobian[8] = ANGLESTATE_R(1.0);
-    noise_jacobian[0] = t0;
-    noise_jacobian[1] = -t1;
-    noise_jacobian[2] = ANGLESTATE_R(0.0);
-    noise_jacobian[3] = t1;
-    noise_jacobian[4] = t0;
-    noise_jacobian[5] = ANGLESTATE_R(0.0);
-    noise_jacobian[6] = ANGLESTATE_R(0.0);
-    noise_jacobian[7] = ANGLESTATE_R(0.0);
-    noise_jacobian[8] = ANGLESTATE_R(1.0);
-}
+#include "anglestate_pose_ekf_inline.h"
 
 void anglestate_pose_compose_kernel(const anglestate_real pose[3],
                                     const anglestate_real delta[3],
@@ -52,25 +13,6 @@ void anglestate_pose_compose_kernel(const anglestate_real pose[3],
                                     anglestate_real noise_jacobian[9])
 {
     anglestate_pose_compose_body(pose, delta, pose_next, state_jacobian, noise_jacobian);
-}
-
-static ANGLESTATE_ALWAYS_INLINE void anglestate_bearing_to_landmark_body(const anglestate_real pose[3],
-                                                                         const anglestate_real landmark[2],
-                                                                         anglestate_real bearing[1],
-                                                                         anglestate_real jacobian[3])
-{
-    const anglestate_real pose_0 = pose[0];
-    const anglestate_real pose_1 = pose[1];
-    const anglestate_real pose_2 = pose[2];
-    const anglestate_real landmark_0 = landmark[0];
-    const anglestate_real landmark_1 = landmark[1];
-    const anglestate_real t0 = landmark_1 - pose_1;
-    const anglestate_real t1 = landmark_0 - pose_0;
-    const anglestate_real t2 = (ANGLESTATE_R(1.0)/(((t0*t0) + (t1*t1))));
-    bearing[0] = anglestate_wrap_angle(anglestate_atan2(t0, t1) - pose_2);
-    jacobian[0] = t0*t2;
-    jacobian[1] = -t1*t2;
-    jacobian[2] = -ANGLESTATE_R(1.0);
 }
 
 void anglestate_bearing_to_landmark_kernel(const anglestate_real pose[3],

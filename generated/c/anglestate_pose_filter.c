@@ -7,6 +7,10 @@
 
 #include <string.h>
 
+#include "anglestate_ekf_steps_inline.h"
+#include "anglestate_mount_inline.h"
+#include "anglestate_pose_ekf_inline.h"
+
 size_t anglestate_pose_ekf_size(void)
 {
     return sizeof(anglestate_pose_ekf);
@@ -46,11 +50,11 @@ static int checks_still_psd(const anglestate_real m[9])
 {
     anglestate_real scale = ANGLESTATE_R(0.0);
     anglestate_real pivots[3];
-    anglestate_largest_entry_kernel(m, &scale);
+    anglestate_largest_entry_body(m, &scale);
     if (scale == ANGLESTATE_R(0.0)) {
         return 1;
     }
-    anglestate_covariance_pivots_kernel(m, (const anglestate_real[1]){scale}, (const
+    anglestate_covariance_pivots_body(m, (const anglestate_real[1]){scale}, (const
             anglestate_real[1]){ANGLESTATE_COVARIANCE_TOLERANCE}, pivots);
     return pivots[0] > ANGLESTATE_R(0.0) && pivots[1] > ANGLESTATE_R(0.0) && pivots[2] > ANGLESTATE_R(0.0);
 }
@@ -68,7 +72,7 @@ static int checks_checked_covariance(const anglestate_real m[9], anglestate_real
         anglestate_program_copy(covariance, m, 9);
         return ANGLESTATE_ERR_NONFINITE;
     }
-    anglestate_covariance_symmetry_kernel(m, &scale, &asymmetry, symmetrized);
+    anglestate_covariance_symmetry_body(m, &scale, &asymmetry, symmetrized);
     if (scale == ANGLESTATE_R(0.0)) {
         anglestate_program_copy(covariance, symmetrized, 9);
         return ANGLESTATE_OK;
@@ -77,7 +81,7 @@ static int checks_checked_covariance(const anglestate_real m[9], anglestate_real
         anglestate_program_copy(covariance, symmetrized, 9);
         return ANGLESTATE_ERR_COVARIANCE;
     }
-    anglestate_covariance_pivots_kernel(symmetrized, (const anglestate_real[1]){scale}, (const
+    anglestate_covariance_pivots_body(symmetrized, (const anglestate_real[1]){scale}, (const
             anglestate_real[1]){ANGLESTATE_COVARIANCE_TOLERANCE}, pivots);
     if (!(pivots[0] > ANGLESTATE_R(0.0) && pivots[1] > ANGLESTATE_R(0.0) && pivots[2] > ANGLESTATE_R(0.0))) {
         anglestate_program_copy(covariance, symmetrized, 9);
@@ -124,8 +128,8 @@ static int pose_steps_pose_predict(const anglestate_real pose[3],
     anglestate_real f[9];
     anglestate_real g[9];
     anglestate_real propagated[9];
-    anglestate_pose_compose_kernel(pose, delta, moved, f, g);
-    anglestate_propagated_covariance_kernel(f, covariance, g, sigma, propagated);
+    anglestate_pose_compose_body(pose, delta, moved, f, g);
+    anglestate_propagated_covariance_body(f, covariance, g, sigma, propagated);
     if (!(anglestate_all_finite(moved, 3) && anglestate_all_finite(propagated, 9))) {
         anglestate_program_copy(pose_out, moved, 3);
         anglestate_program_copy(covariance_out, propagated, 9);
@@ -167,9 +171,9 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
     anglestate_real updated[9];
     anglestate_real result[3];
     if (mounted) {
-        anglestate_mounted_bearing_kernel(pose, point, mount, &predicted, row);
+        anglestate_mounted_bearing_body(pose, point, mount, &predicted, row);
     } else {
-        anglestate_bearing_to_landmark_kernel(pose, point, &predicted, row);
+        anglestate_bearing_to_landmark_body(pose, point, &predicted, row);
     }
     if (!(isfinite(predicted) && anglestate_all_finite(row, 3))) {
         *accepted = 0;
@@ -179,7 +183,7 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
         return ANGLESTATE_ERR_ON_LANDMARK; /* the bearing of the sensor's own position is undefined */
     }
     innovation = anglestate_wrap_angle(bearing - predicted);
-    anglestate_bearing_update_kernel(pose, covariance, row, (const anglestate_real[1]){innovation}, (const
+    anglestate_bearing_update_body(pose, covariance, row, (const anglestate_real[1]){innovation}, (const
             anglestate_real[1]){noise}, &variance, &nis_, moved, updated);
     if (!(isfinite(variance))) {
         *accepted = 0;

@@ -361,8 +361,12 @@ static inline const char *harness_filter_op(anglestate_angular_ekf *ekf, const d
         if (status != ANGLESTATE_OK && accepted != 0) {
             return "update failed but set *accepted";
         }
-        if (status == ANGLESTATE_OK && accepted == 0 && memcmp(&before, ekf, sizeof before) != 0) {
-            return "a gated-out update changed the state";
+        if (status == ANGLESTATE_OK && accepted == 0) {
+            anglestate_angular_ekf gated = before; /* a gated-out update keeps its NIS as last_nis, nothing else */
+            gated.last_nis = ekf->last_nis;
+            if (memcmp(&gated, ekf, sizeof gated) != 0) {
+                return "a gated-out update changed the state";
+            }
         }
         break;
     case 3:
