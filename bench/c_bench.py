@@ -9,7 +9,6 @@ the same flags.
 
 import os
 import pathlib
-import shutil
 import subprocess
 import tempfile
 
@@ -240,7 +239,6 @@ def triangulation_rows(executable, label, bearings, landmarks, passes):
             ).check_goal()
         )
     return rows
-
 
 
 def filter_runs(steps):

@@ -7,7 +7,7 @@ Groups (``--only`` picks some):
   numpy    runtime triangulate, triangulate_with_jacobian, pose_covariance against a plain
            NumPy ToTal (bench/numpy_total.py), and the peak memory of each call.
   filters  Python predict + update per step of both filters, backend python and c, n = 3
-           and 8, beside filterpy's pose EKF.
+           and 8, beside the hand-written filters of 6395f2f and filterpy's pose EKF.
   localize runtime.Localizer over a MRCLAM-sized simulated log, both filters, backend
            python and c, each beside the same filter's calls alone.
   simulate `anglestate simulate` (the README's main job) as a command, beside --jobs 1.
@@ -274,67 +274,111 @@ def _c_backend():
     return None
 
 
+def _filter_candidates(filters, label, run, run8, c_ok):
+    """(name, callable) for both filters of the module ``filters`` on run (n = 3) and run8
+    (n = 8, mount), backend python and, when c_ok, c; names end in ``label``."""
+    candidates = []
+    for cls in (filters.PoseEKF, filters.AngularStateEKF):
+        backends = ("python", "c") if c_ok else ("python",)
+        for backend in backends:
+            make = functools.partial(cls, backend=backend)  # today's default is "auto"
+            suffix = "" if backend == "python" else " (backend c)"
+            candidates.append((f"{cls.__name__} predict+update{suffix}{label}", lambda m=make: run.run(m)))
+            candidates.append(
+                (f"{cls.__name__} predict+update, n = 8, mount{suffix}{label}", lambda m=make: run8.run(m))
+            )
+    return candidates
+
+
 def bench_filters(sizes):
     """Python predict + update per step: filterpy's pose EKF (the anchor), both filters on
-    the scalar Python backend and on the C backend (backend="c": ctypes into runtime/c),
-    at n = 3 (no mount) and n = 8 (the laser at inputs.FILTER_MOUNT), all in the same
-    alternating rounds."""
-    from ..runtime.filters import AngularStateEKF, PoseEKF
+    the scalar Python backend and on the C backend (backend="c": ctypes into the generated
+    C), at n = 3 (no mount) and n = 8 (the laser at inputs.FILTER_MOUNT), beside the
+    hand-written filters of bench/baseline.BASELINE_FILTERS (the same runs, both backends),
+    all in the same alternating rounds. Today's rows have their ratio to the hand-written
+    filter (issue 23: no step slower by more than 10 %), the hand-written rows to filterpy."""
+    from ..runtime import filters
+    from . import baseline
 
     run = inputs.FilterRun(sizes["py_steps"])
     run8 = inputs.MountedFilterRun(sizes["py_steps"], 8)
     unavailable = _c_backend()
-    c_classes = {}
-    if unavailable is None:
-        c_classes = {cls: functools.partial(cls, backend="c") for cls in (PoseEKF, AngularStateEKF)}
-    candidates = [
-        ("PoseEKF predict+update", lambda: run.run(PoseEKF)),
-        ("AngularStateEKF predict+update", lambda: run.run(AngularStateEKF)),
-    ]
-    for cls, c_cls in c_classes.items():
-        candidates.append((f"{cls.__name__} predict+update (backend c)", lambda c=c_cls: run.run(c)))
-    for cls in (PoseEKF, AngularStateEKF):
-        candidates.append((f"{cls.__name__} predict+update, n = 8, mount", lambda c=cls: run8.run(c)))
-    for cls, c_cls in c_classes.items():
-        candidates.append((f"{cls.__name__} predict+update, n = 8, mount (backend c)", lambda c=c_cls: run8.run(c)))
-    anchor = _filterpy_run(run)
-    if anchor is not None:
-        candidates.insert(0, ("filterpy ExtendedKalmanFilter (pose EKF)", anchor))
-    samples = alternate(candidates, sizes["py_rounds"], scale=1e6 / run.steps)
-    goal = "ratio <= 0.5" if anchor is not None else "median <= 20"
-    note = "scalar backend; goal also median <= 20 us/step; includes construction"
-    c_note = "C backend (ctypes into runtime/c); goal also median <= 20 us/step; includes construction"
-    note8 = "scalar backend, 8 landmarks, mount (0.2, 0.05, 0.1); includes construction"
-    c_note8 = "C backend, 8 landmarks, mount (0.2, 0.05, 0.1); includes construction"
-    goals, notes = {}, {"filterpy ExtendedKalmanFilter (pose EKF)": "anchor: F, Q = G Σ Gᵀ, bearing HJacobian and Hx"}
-    for cls in (PoseEKF, AngularStateEKF):
-        name = cls.__name__
-        goals[f"{name} predict+update"] = goals[f"{name} predict+update (backend c)"] = goal
-        goals[f"{name} predict+update, n = 8, mount"] = "median <= 40"
-        goals[f"{name} predict+update, n = 8, mount (backend c)"] = "median <= 40"
-        notes[f"{name} predict+update"] = note
-        notes[f"{name} predict+update (backend c)"] = c_note
-        notes[f"{name} predict+update, n = 8, mount"] = note8
-        notes[f"{name} predict+update, n = 8, mount (backend c)"] = c_note8
-    rows = rows_from_samples(
-        samples,
-        "us/step",
-        baseline="filterpy ExtendedKalmanFilter (pose EKF)" if anchor is not None else "PoseEKF predict+update",
-        prefix="python ",
-        goals=goals,
-        notes=notes,
-    )
+    before = f" (hand-written, {baseline.BASELINE_FILTERS})"
+    with contextlib.ExitStack() as stack:
+        try:
+            old = stack.enter_context(baseline.baseline_runtime())
+            before_reason = None
+        except baseline.Unavailable as error:
+            old, before_reason = None, str(error)
+        candidates = _filter_candidates(filters, "", run, run8, unavailable is None)
+        if old is not None:
+            candidates += _filter_candidates(old, before, run, run8, unavailable is None)
+        anchor = _filterpy_run(run)
+        if anchor is not None:
+            candidates.insert(0, ("filterpy ExtendedKalmanFilter (pose EKF)", anchor))
+        for _, function in candidates:
+            function()  # the C libraries built and loaded, the modules imported, before any timing
+        samples = alternate(candidates, sizes["py_rounds"], scale=1e6 / run.steps)
+    medians = {name: statistics.median(values) for name, values in samples.items()}
+    filterpy = "filterpy ExtendedKalmanFilter (pose EKF)"
+    rows = []
+    for name, values in samples.items():
+        if name == filterpy:
+            rows += rows_from_samples(
+                {name: values},
+                "us/step",
+                prefix="python ",
+                notes={name: "anchor: F, Q = G Σ Gᵀ, bearing HJacobian and Hx"},
+            )
+            continue
+        hand_written = name.endswith(before)
+        case = name[: -len(before)] if hand_written else name
+        note = (
+            ("C backend (ctypes)" if "(backend c)" in case else "scalar backend")
+            + (", 8 landmarks, mount (0.2, 0.05, 0.1)" if "n = 8" in case else ", 3 landmarks, no mount")
+            + "; includes construction"
+        )
+        if hand_written or old is None:
+            base = filterpy if anchor is not None and "n = 8" not in case else None
+            goal = None
+        else:
+            base, goal = case + before, "ratio <= 1.1"
+            if anchor is not None and "n = 8" not in case:
+                note += f"; {medians[name] / medians[filterpy]:.2f}x filterpy"
+        if old is None and not hand_written:
+            note += f"; no hand-written anchor: {before_reason}"
+        ratio = medians[name] / medians[base] if base else None
+        rows.append(
+            Row(
+                "python " + name,
+                "us/step",
+                medians[name],
+                min(values),
+                max(values),
+                ratio,
+                "python " + base if base else None,
+                goal,
+                None,
+                note,
+            ).check_goal()
+        )
     if anchor is None:
         rows.append(
             constant_row("python filterpy anchor", "us/step", float("nan"), note="needs filterpy (bench extra)")
         )
     if unavailable is not None:
-        for cls in (PoseEKF, AngularStateEKF):
+        for cls in (filters.PoseEKF, filters.AngularStateEKF):
             for suffix in ("", ", n = 8, mount"):
                 rows.append(_skipped(f"python {cls.__name__} predict+update{suffix} (backend c)", unavailable))
     long_run = inputs.FilterRun(4 * sizes["py_steps"])
-    memory = [(cls.__name__, cls) for cls in (PoseEKF, AngularStateEKF)]
-    memory += [(f"{cls.__name__} (backend c)", c_cls) for cls, c_cls in c_classes.items()]
+    memory = [
+        (cls.__name__, functools.partial(cls, backend="python")) for cls in (filters.PoseEKF, filters.AngularStateEKF)
+    ]
+    if unavailable is None:
+        memory += [
+            (f"{cls.__name__} (backend c)", functools.partial(cls, backend="c"))
+            for cls in (filters.PoseEKF, filters.AngularStateEKF)
+        ]
     for name, cls in memory:
         short, long = _peak_bytes(lambda c=cls: run.run(c)), _peak_bytes(lambda c=cls: long_run.run(c))
         rows.append(

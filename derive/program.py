@@ -975,7 +975,8 @@ class _CPrinter(_Printer):
             name = self.outs[name]
             guard = self.function.exported
             if type_.is_array:
-                statement = f"anglestate_program_copy{'' if type_.base == 'real' else '_int'}({name}, {self.expr(value)}, {type_.c_size});"
+                copy = "anglestate_program_copy" if type_.base == "real" else "anglestate_program_copy_int"
+                statement = f"{copy}({name}, {self.expr(value)}, {type_.c_size});"
             else:
                 text = self.real_argument(value) if type_ == REAL else self.expr(value)
                 statement = f"*{name} = {text};"
