@@ -929,12 +929,14 @@ def compute_covariance_symmetry():
 
 
 def compute_covariance_pivots():
-    pivots = ekf_steps.ldl_pivots(_symmetric(COVARIANCE), SCALE.symbols()[0], TOLERANCE.symbols()[0])
+    stages = _Stages()
+    pivots = ekf_steps.ldl_pivots(_symmetric(COVARIANCE), SCALE.symbols()[0], TOLERANCE.symbols()[0], stages)
     return Spec(
         "covariance_pivots",
         "The L D Lᵀ pivots of c / scale + tolerance·I: all positive when c is positive semidefinite to the tolerance.",
         (COVARIANCE, SCALE, TOLERANCE),
         (output("pivots", (3,), "d0, d1, d2", pivots),),
+        stages.definitions,
         reference=ref.ekf_steps.covariance_pivots,
         # measured ≤ 9.1e-13 (the minors' ratios lose digits with the conditioning, up to 1e4)
         compared=(Compared("pivots", "ratios of the leading minors", metrics.RELATIVE, 1e-10),),

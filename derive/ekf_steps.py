@@ -93,14 +93,18 @@ def symmetry(m, stage=_unstaged):
     return largest_entry(list(m), stage), largest_entry([m[i, j] - m[j, i] for i, j in pairs]), symmetrized
 
 
-def ldl_pivots(c, scale, tolerance):
-    """The pivots d0, d1, d2 of the L D Lᵀ factorization of c / scale + tolerance·I (c
+def ldl_pivots(c, scale, tolerance, stage=_unstaged):
+    """The pivots d0, d1, d2 of the L D Lᵀ factorization of a = c / scale + tolerance·I (c
     symmetric): all positive exactly when the lowest eigenvalue of c is above
-    −tolerance·scale (up to rounding)."""
-    a = c / scale + tolerance * sp.eye(3)
+    −tolerance·scale (up to rounding). In the stages a (every entry at most 1 + tolerance:
+    nothing after it can overflow, whatever the scale), l10 and l20, d1."""
+    upper = stage("scaled", sp.Matrix([c[i, j] / scale + (tolerance if i == j else 0) for i, j in UPPER]))
+    a = sp.zeros(3, 3)
+    for (i, j), entry in zip(UPPER, upper):
+        a[i, j] = a[j, i] = entry
     d0 = a[0, 0]
-    l10, l20 = a[0, 1] / d0, a[0, 2] / d0
-    d1 = a[1, 1] - l10 * a[0, 1]
+    l10, l20 = stage("column", sp.Matrix([a[0, 1] / d0, a[0, 2] / d0]))
+    d1 = stage("d1", sp.Matrix([a[1, 1] - l10 * a[0, 1]]))[0]
     l21 = (a[1, 2] - l20 * a[0, 1]) / d1
     return sp.Matrix([d0, d1, a[2, 2] - l20 * a[0, 2] - l21 * l21 * d1])
 

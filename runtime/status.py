@@ -13,17 +13,18 @@ class SingularGeometryError(ValueError):
 
 
 ERRORS = {
-    codes.ERR_NONFINITE: (ValueError, "{step}: {argument} must be finite"),
+    codes.ERR_NONFINITE: (ValueError, "{argument} must be finite ({step} refused it)"),
     codes.ERR_SINGULAR: (
         SingularGeometryError,
         "{step}: the bearings are singular to triangulate: the sensor is on or near the circle through the "
         "landmarks (|D| <= epsilon·ℓ²), or two landmarks coincide",
     ),
-    codes.ERR_ARGUMENT: (ValueError, "{step}: {argument} is out of range"),
+    codes.ERR_ARGUMENT: (ValueError, "{argument} is out of range ({step} refused it)"),
     codes.ERR_INDEX: (ValueError, "{step}: the landmark index is out of range"),
     codes.ERR_COVARIANCE: (
         ValueError,
-        "{step}: {argument} must be symmetric and positive semidefinite (to {tolerance:g} of its largest entry)",
+        "{argument} must be symmetric and positive semidefinite (to {tolerance:g} of its largest entry; "
+        "{step} refused it)",
     ),
     codes.ERR_OVERFLOW: (
         ValueError,
@@ -39,7 +40,8 @@ ERRORS = {
     codes.ERR_COINCIDENT: (ValueError, "{step}: landmarks must be distinct: two of them coincide"),
 }
 """{status: (exception class, message)}; the message's fields: step (init, predict,
-update), argument (the argument the status names), tolerance."""
+update), argument (the argument the status names), tolerance. A status that names an
+argument leads with it, as the Python argument checks (runtime/filter_base.py) do."""
 
 COVARIANCE_TOLERANCE = 1e-9
 """The relative tolerance of the covariance checks in double (derive/program.py)."""

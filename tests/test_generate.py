@@ -69,7 +69,7 @@ def test_output_does_not_depend_on_hash_seed_jobs_or_cache(repo, tmp_path):
 def test_check_reports_a_stale_file_with_a_diff(repo, tmp_path):
     copy = tmp_path / "generated"
     shutil.copytree(repo / "generated", copy, ignore=shutil.ignore_patterns("__pycache__"))
-    target = copy / "c" / "anglestate_triangulation.c"
+    target = copy / "c" / "anglestate_triangulation_inline.h"
     original = target.read_text()
     target.write_text(original.replace("anglestate_atan2(", "anglestate_fabs(", 1))
     assert target.read_text() != original
@@ -80,7 +80,7 @@ def test_check_reports_a_stale_file_with_a_diff(repo, tmp_path):
         text=True,
     )
     assert result.returncode == 1
-    assert "--- c/anglestate_triangulation.c (on disk)" in result.stdout
+    assert "--- c/anglestate_triangulation_inline.h (on disk)" in result.stdout
     assert "py/leftover.py" in result.stdout
     assert "anglestate generate" in result.stderr
     # and generate repairs it, removing the leftover

@@ -256,12 +256,24 @@ DEFAULT_METRICS = {
 }
 """summary.json of `anglestate simulate` with the default scenario before issue 12 (20 runs)."""
 
+FILTER_ORDER_TOLERANCE = 1e-12
+"""Relative: the filters' numbers since issue 23 (measured ≤ 3.6e-13; the table's printed
+digits unchanged). The one-source filter steps (derive/programs/, derive/ekf_steps.py) evaluate
+the same equations in another order than the hand-written filters of 6395f2f: the Joseph form
+as A = I − K hᵀ, M = A P, M Aᵀ + R K Kᵀ with its upper triangle mirrored (before: averaged
+with its transpose; for a basis bearing, rank-one steps), so a step's last bits differ. The
+naive triangulation and dead reckoning do not use them and stay exact."""
+
 
 def test_default_scenario_numbers_are_unchanged():
     metrics = comparison.run_experiment(default_scenario(), 20, jobs=2).metrics()
     keys = ("position_rmse_m", "position_max_m", "heading_rmse_rad", "nees_mean")
     for method, expected in DEFAULT_METRICS.items():
-        assert tuple(metrics[method][k] for k in keys[: len(expected)]) == expected, method
+        got = tuple(metrics[method][k] for k in keys[: len(expected)])
+        if method in ("naive", "dead_reckoning"):
+            assert got == expected, method
+        else:
+            assert got == pytest.approx(expected, rel=FILTER_ORDER_TOLERANCE, abs=0.0), method
         assert metrics[method]["lost_runs"] == 0
 
 

@@ -9,7 +9,7 @@
  *   basis_bearing_update_2: 224 -> 54
  *   largest_entry: 13 -> 13
  *   covariance_symmetry: 41 -> 32
- *   covariance_pivots: 63 -> 29
+ *   covariance_pivots: 67 -> 27
  *   circle_form: 56 -> 26
  *   circle_clearance: 116 -> 52
  *   triplet_circle_ratio: 318 -> 60

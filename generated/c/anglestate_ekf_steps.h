@@ -9,7 +9,7 @@
  *   basis_bearing_update_2: 224 -> 54
  *   largest_entry: 13 -> 13
  *   covariance_symmetry: 41 -> 32
- *   covariance_pivots: 63 -> 29
+ *   covariance_pivots: 67 -> 27
  *   circle_form: 56 -> 26
  *   circle_clearance: 116 -> 52
  *   triplet_circle_ratio: 318 -> 60
@@ -146,7 +146,7 @@ void anglestate_covariance_symmetry_kernel(const anglestate_real matrix[9],
  *   in  scale[1]: max |c_ij| of the covariance, > 0
  *   in  tolerance[1]: the relative tolerance of the test
  *   out pivots[3]: d0, d1, d2
- * Unchecked: no test of finiteness or singularity. Operations: 63 -> 29. */
+ * Unchecked: no test of finiteness or singularity. Operations: 67 -> 27. */
 void anglestate_covariance_pivots_kernel(const anglestate_real covariance[9],
                                          const anglestate_real scale[1],
                                          const anglestate_real tolerance[1],

@@ -473,13 +473,19 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_covariance_pivots_body(const ang
     const anglestate_real scale_0 = scale[0];
     const anglestate_real tolerance_0 = tolerance[0];
     const anglestate_real t0 = (ANGLESTATE_R(1.0)/(scale_0));
-    const anglestate_real t1 = covariance_0*t0 + tolerance_0;
-    const anglestate_real t2 = ANGLESTATE_R(1.0)/((scale_0*scale_0)*t1);
-    const anglestate_real t3 = covariance_4*t0 + tolerance_0 - (covariance_1*covariance_1)*t2;
-    pivots[0] = t1;
-    pivots[1] = t3;
-    pivots[2] = covariance_8*t0 + tolerance_0 - (covariance_2*covariance_2)*t2 - ((covariance_5*t0 -
-            covariance_1*covariance_2*t2)*(covariance_5*t0 - covariance_1*covariance_2*t2))/t3;
+    const anglestate_real scaled_0 = covariance_0*t0 + tolerance_0;
+    const anglestate_real t1 = (ANGLESTATE_R(1.0)/(scaled_0));
+    const anglestate_real scaled_1 = covariance_1*t0;
+    const anglestate_real scaled_2 = covariance_2*t0;
+    const anglestate_real scaled_3 = covariance_4*t0 + tolerance_0;
+    const anglestate_real scaled_4 = covariance_5*t0;
+    const anglestate_real scaled_5 = covariance_8*t0 + tolerance_0;
+    const anglestate_real column_0 = scaled_1*t1;
+    const anglestate_real column_1 = scaled_2*t1;
+    const anglestate_real d1_0 = scaled_3 - column_0*scaled_1;
+    pivots[0] = scaled_0;
+    pivots[1] = d1_0;
+    pivots[2] = scaled_5 - column_1*scaled_2 - ((scaled_4 - column_1*scaled_1)*(scaled_4 - column_1*scaled_1))/d1_0;
 }
 
 static ANGLESTATE_ALWAYS_INLINE void anglestate_circle_form_body(const anglestate_real landmarks[6],

@@ -9,7 +9,7 @@
 #   basis_bearing_update_2: 224 -> 54
 #   largest_entry: 13 -> 13
 #   covariance_symmetry: 41 -> 32
-#   covariance_pivots: 63 -> 29
+#   covariance_pivots: 67 -> 27
 #   circle_form: 56 -> 26
 #   circle_clearance: 116 -> 52
 #   triplet_circle_ratio: 318 -> 60
@@ -439,12 +439,19 @@ def covariance_pivots(covariance, scale, tolerance):
         scale_0 = scale[0]
         tolerance_0 = tolerance[0]
         t0 = (1.0/(scale_0))
-        t1 = covariance_0*t0 + tolerance_0
-        t2 = 1.0/((scale_0*scale_0)*t1)
-        t3 = covariance_4*t0 + tolerance_0 - (covariance_1*covariance_1)*t2
+        scaled_0 = covariance_0*t0 + tolerance_0
+        t1 = (1.0/(scaled_0))
+        scaled_1 = covariance_1*t0
+        scaled_2 = covariance_2*t0
+        scaled_3 = covariance_4*t0 + tolerance_0
+        scaled_4 = covariance_5*t0
+        scaled_5 = covariance_8*t0 + tolerance_0
+        column_0 = scaled_1*t1
+        column_1 = scaled_2*t1
+        d1_0 = scaled_3 - column_0*scaled_1
         return (
-            (t1, t3, covariance_8*t0 + tolerance_0 - (covariance_2*covariance_2)*t2 - ((covariance_5*t0 -
-                covariance_1*covariance_2*t2)*(covariance_5*t0 - covariance_1*covariance_2*t2))/t3),
+            (scaled_0, d1_0, scaled_5 - column_1*scaled_2 - ((scaled_4 - column_1*scaled_1)*(scaled_4 -
+                column_1*scaled_1))/d1_0),
         )
     except (ZeroDivisionError, ValueError, OverflowError):
         return _scalar_fallback(_numpy.covariance_pivots, (covariance, scale, tolerance,), [(3,)])
