@@ -17,8 +17,7 @@ from importlib import resources
 import jinja2
 import sympy as sp
 
-from . import in_place
-from . import program as programs  # the templates' filters of the filter programs
+from . import in_place, translate  # translate: the templates' filters of the filter programs
 from .files import stale_diff, write_files  # noqa: F401  (they moved to files.py, which needs no sympy)
 from .functions import SinCos, WrapAngle
 from .metrics import RELATIVE, Metric
@@ -705,7 +704,7 @@ def _environment():
     environment.filters.update(
         wrap_words=wrap_words, c_statement=c_statement, py_statement=py_statement, c_signature=c_signature
     )
-    environment.filters.update(programs.FILTERS)
+    environment.filters.update(translate.FILTERS)
     environment.globals["LINE_WIDTH"] = LINE_WIDTH
     return environment
 

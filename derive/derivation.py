@@ -23,7 +23,7 @@ from . import (
     metrics,
     omniwheel,
     pose_ekf,
-    program,
+    translate,
     trigonometry,
 )
 from . import mount as mounting
@@ -1086,14 +1086,14 @@ def constants():
         "trig": trigonometry.constants(),
         "wrap_angle": in_place.WRAP_ANGLE,
         "sin_cos_tangent": in_place.SIN_COS_TANGENT,
-        "statuses": program.STATUSES,
+        "statuses": translate.STATUSES,
     }
 
 
-def render_programs(directory=program.PROGRAMS_DIR):
+def render_programs(directory=translate.PROGRAMS_DIR):
     """{path: text} of the filter programs alone, read from ``directory`` (a test prints a
     changed copy of derive/programs/ to show every backend follows it)."""
-    return program.render(modules(), template_environment(constants()), directory)  # the same as generate's
+    return translate.render(modules(), template_environment(constants()), directory)  # the same as generate's
 
 
 def generate(**options):
@@ -1102,5 +1102,5 @@ def generate(**options):
     cached, parallel rendering)."""
     every = modules()
     files = generate_files(every, STATIC_TEMPLATES, constants(), **options)
-    files.update(program.render(every, template_environment(constants())))
+    files.update(translate.render(every, template_environment(constants())))
     return dict(sorted(files.items()))

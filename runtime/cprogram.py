@@ -1,4 +1,4 @@
-"""A filter program called the same way in either printing (derive/program.py).
+"""A filter program called the same way in either printing (derive/translate/).
 
 ``python_program(module, state_class)`` and ``c_program(module)`` return objects with one
 function per entry point of the program (init, predict, update, ...), each taking the same

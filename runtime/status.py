@@ -44,7 +44,7 @@ update), argument (the argument the status names), tolerance. A status that name
 argument leads with it, as the Python argument checks (runtime/filter_base.py) do."""
 
 COVARIANCE_TOLERANCE = 1e-9
-"""The relative tolerance of the covariance checks in double (derive/program.py)."""
+"""The relative tolerance of the covariance checks in double (derive/translate/model.py CONSTANTS)."""
 
 
 def error_for(status, step, argument="an input"):

@@ -14,7 +14,7 @@ import sys
 import pytest
 from cbuild import REPO, build_shared, missing
 
-from anglestate.derive import derivation, program
+from anglestate.derive import derivation, translate
 from anglestate.generated.py import angular_ekf, angular_ekf_ctypes, pose_filter, pose_filter_ctypes
 from anglestate.runtime import cbuild
 from anglestate.runtime.consistency import chi2_quantile
@@ -33,7 +33,7 @@ def changed(tmp_path_factory):
         missing("no C compiler ($CC or cc)")
     root = tmp_path_factory.mktemp("one_source")
     programs = root / "programs"
-    shutil.copytree(program.PROGRAMS_DIR, programs)
+    shutil.copytree(translate.PROGRAMS_DIR, programs)
     checks = programs / "checks.py"
     rule = "    return threshold > 0.0 and nis > threshold\n"
     text = checks.read_text()

@@ -1,1 +1,1 @@
-"""The filters, written once as programs that derive/program.py prints as C99 and Python."""
+"""The filters, written once as programs that derive/translate/ prints as C99 and Python."""

@@ -1,6 +1,6 @@
 """The vocabulary of filter programs: the restricted Python the filters are written in once.
 
-A filter program (this package's other modules) is Python that derive/program.py reads
+A filter program (this package's other modules) is Python that derive/translate/ reads
 with ``ast`` and prints twice: as C99 (generated/c, the embedded filter) and as Python
 (generated/py, the filter without a compiler). The programs are never imported to run;
 the names below exist so that they are valid, lintable Python and say what they mean.
@@ -65,12 +65,12 @@ def export(function):
 
 
 def _builtin(*_):
-    raise RuntimeError("filter programs are translated by derive/program.py, not run")
+    raise RuntimeError("filter programs are translated by derive/translate/, not run")
 
 
 zeros = izeros = nans = all_finite = wrap_angle = fabs = fmax = fmin = sqrt = isfinite = real = clear = _builtin
 
-# Constants (values in each backend: derive/program.py CONSTANTS)
+# Constants (values in each backend: derive/translate/model.py CONSTANTS)
 NAN = INFINITY = MAX_ANGLE = MIN_NORMAL = REAL_MAX = MAX_LANDMARKS = COVARIANCE_TOLERANCE = None
 CIRCLE_MARGIN_ENTER = CIRCLE_MARGIN_LEAVE = BEARING_MODE = POSE_MODE = COINCIDENT = None
 OK = ERR_NONFINITE = ERR_SINGULAR = ERR_ARGUMENT = ERR_INDEX = ERR_COVARIANCE = None

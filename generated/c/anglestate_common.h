@@ -91,7 +91,7 @@ static inline anglestate_real anglestate_ceil(anglestate_real x)
 #endif
 }
 
-/* Copies and fills of the filter programs (derive/program.py). */
+/* Copies and fills of the filter programs (derive/translate/). */
 static inline void anglestate_program_copy(anglestate_real *to, const anglestate_real *from, int count)
 {
     int i;
@@ -124,7 +124,7 @@ static inline void anglestate_program_fill_int(int *to, int count, int value)
     }
 }
 
-/* Status codes returned by the checked entry points and the filters (derive/program.py
+/* Status codes returned by the checked entry points and the filters (derive/translate/
  * STATUSES; runtime/status.py maps each to one Python exception). */
 #define ANGLESTATE_OK 0 /* success (an update the gate refuses is a success) */
 #define ANGLESTATE_ERR_NONFINITE 1 /* an input is NaN or infinite */

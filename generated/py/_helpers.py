@@ -291,7 +291,7 @@ def _stack(entries, batch, shape, out=None):
     return out
 
 
-# The filter programs' operations (derive/program.py) with C's IEEE semantics on floats.
+# The filter programs' operations (derive/translate/) with C's IEEE semantics on floats.
 
 _isfinite = math.isfinite
 
