@@ -21,7 +21,9 @@ def add_arguments(parser):
     )
     parser.add_argument("--filter", choices=("angular", "pose"), help="override [filter] type")
     parser.add_argument(
-        "--backend", choices=("python", "c"), help="override [filter] backend (c: the C filters, built once)"
+        "--backend",
+        choices=("auto", "python", "c"),
+        help="override [filter] backend (c: the C filters, built once; auto: c when it builds, else python)",
     )
     parser.add_argument("--no-ids", action="store_true", help="drop every landmark id (identical reflectors)")
     parser.add_argument("--no-initial", action="store_true", help="ignore the [initial] table (start-up)")
