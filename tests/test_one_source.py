@@ -4,10 +4,13 @@ detection is refused when ν²/S exceeds the χ²₁ threshold) is changed in a 
 programs to refuse only beyond four times the threshold; the copy is printed (C and
 Python), the C built, and a detection whose ν²/S lies between one and four thresholds is
 refused by both backends of today's programs and accepted by both of the changed ones;
-one beyond four thresholds is refused by all four."""
+one beyond four thresholds is refused by all four. And C source lives only in .c/.h files and
+templates, never in a Python string."""
 
+import ast
 import importlib
 import math
+import re
 import shutil
 import sys
 
@@ -101,3 +104,21 @@ def test_the_gate_changed_in_its_one_place_changes_both_backends(changed, name):
     assert _accepts(changed_module, changed_binding, library, 0.5) == [True, True]
     assert _accepts(changed_module, changed_binding, library, 2.0) == [True, True]  # changed: accepted by both
     assert _accepts(changed_module, changed_binding, library, 6.0) == [False, False]
+
+
+C_SOURCE = re.compile("#" + r"include|\)\s*\{[^{}]*;[^{}]*\}", re.S)
+"""What only C source has: an include directive, or a block with statements after a parenthesis."""
+
+
+def test_no_c_source_in_a_python_string():
+    """C lives in .c/.h files and templates: no Python module of the project holds C source
+    in a string (the C of a filter, a shim or a harness is a file the C build compiles)."""
+    found = []
+    for path in sorted(REPO.glob("**/*.py")):
+        parts = path.relative_to(REPO).parts
+        if parts[0] in (".venv", "build", ".git") or "site-packages" in parts:
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and C_SOURCE.search(node.value):
+                found.append(f"{path.relative_to(REPO)}:{node.lineno}")
+    assert not found, found

@@ -5,6 +5,7 @@ mpmath in the C double and float builds, bit-identity between C and the NumPy he
 import ctypes
 import math
 import subprocess
+from pathlib import Path
 
 import mpmath as mp
 import numpy as np
@@ -15,32 +16,8 @@ from anglestate.generated.py._helpers import _atan2, _sin_cos, _sin_cos_tangent,
 
 mp.mp.prec = 120
 
-SHIM = r"""
-#include "anglestate_common.h"
-void shim_sin_cos(const double *x, double *out, int n)
-{
-    int i;
-    for (i = 0; i < n; ++i) {
-        const anglestate_real v = (anglestate_real)x[i];
-        out[2 * i] = (double)anglestate_sin(v);
-        out[2 * i + 1] = (double)anglestate_cos(v);
-    }
-}
-void shim_wrap(const double *x, double *out, int n)
-{
-    int i;
-    for (i = 0; i < n; ++i) {
-        out[i] = (double)anglestate_wrap_angle((anglestate_real)x[i]);
-    }
-}
-void shim_atan2(const double *yx, double *out, int n)
-{
-    int i;
-    for (i = 0; i < n; ++i) {
-        out[i] = (double)anglestate_atan2((anglestate_real)yx[2 * i], (anglestate_real)yx[2 * i + 1]);
-    }
-}
-"""
+SHIM = Path(__file__).resolve().parent / "c" / "trigonometry_shim.c"
+"""The generated functions over arrays of doubles, called through ctypes."""
 
 BUILDS = {
     "double": (),
@@ -53,11 +30,9 @@ BUILDS = {
 @pytest.fixture(scope="module")
 def shims(tmp_path_factory):
     directory = tmp_path_factory.mktemp("trigonometry")
-    source = directory / "shim.c"
-    source.write_text(SHIM)
     libraries = {}
     for name, defines in BUILDS.items():
-        lib = build_shared([source], directory, defines=defines, flags=STRICT_FLAGS, name="shim_" + "_".join(defines))
+        lib = build_shared([SHIM], directory, defines=defines, flags=STRICT_FLAGS, name="shim_" + "_".join(defines))
         p = ctypes.POINTER(ctypes.c_double)
         lib.shim_sin_cos.argtypes = lib.shim_atan2.argtypes = lib.shim_wrap.argtypes = [p, p, ctypes.c_int]
         libraries[name] = lib
@@ -253,8 +228,7 @@ def test_atan2_is_bit_identical_in_c_and_numpy(shims):
 
 def test_float_shim_calls_only_float_math(shims, tmp_path):
     """The fallbacks of the float build are sinf, cosf and atan2f, never the double ones."""
-    source = tmp_path / "shim.c"
-    source.write_text(SHIM)
+    source = SHIM
     obj = tmp_path / "shim.o"
     flags = [f for f in STRICT_FLAGS if f != "-shared"]
     from cbuild import GENERATED_C, run_compiler
