@@ -1000,6 +1000,118 @@ def compute_triplet_circle_ratio():
     )
 
 
+CROSS = Argument("cross", (3, 3), "row-major cross-covariance C = cov(x, c), 3 × 3 (unused columns zero)")
+CALIBRATION_COVARIANCE = Argument(
+    "calibration_covariance", (3, 3), "symmetric covariance Pc of the calibration states (upper triangle read)"
+)
+CALIBRATION_JACOBIAN = Argument("calibration_jacobian", (3, 3), "row-major D = ∂Δ/∂c of the step's displacement")
+CALIBRATION = Argument("calibration", (3,), "the calibration states c (unused ones zero)")
+
+
+def compute_calibrated_propagated_covariance():
+    f, g, d, cross = _matrix(STATE_JACOBIAN), _matrix(NOISE_JACOBIAN), _matrix(CALIBRATION_JACOBIAN), _matrix(CROSS)
+    p, sigma, pc = _symmetric(COVARIANCE), _symmetric(NOISE_COVARIANCE), _symmetric(CALIBRATION_COVARIANCE)
+    stages = _Stages()
+    covariance, cross_next = ekf_steps.calibrated_propagated_covariance(f, p, g, sigma, cross, pc, d, stages)
+    return Spec(
+        "calibrated_propagated_covariance",
+        "The prediction's covariance and cross-covariance with calibration states c (x' = f(x, Δ(c)), B = G D).",
+        (
+            STATE_JACOBIAN,
+            COVARIANCE,
+            NOISE_JACOBIAN,
+            NOISE_COVARIANCE,
+            CROSS,
+            CALIBRATION_COVARIANCE,
+            CALIBRATION_JACOBIAN,
+        ),
+        (
+            output("covariance_next", (3, 3), "row-major F P Fᵀ + G Σ Gᵀ + F C Bᵀ + B Cᵀ Fᵀ + B Pc Bᵀ", covariance),
+            output("cross_next", (3, 3), "row-major F C + B Pc", cross_next),
+        ),
+        stages.definitions,
+        reference=ref.ekf_steps.calibrated_propagated_covariance,
+        # measured ≤ 1.3e-15 (P'), 5.8e-16 (C') over seeds 1-4
+        compared=(
+            Compared("covariance_next", "the augmented F P Fᵀ + Q, 6 × 6", metrics.SCALED, 1e-13),
+            Compared("cross_next", "its upper-right block", metrics.SCALED, 1e-13),
+        ),
+        domain=domains.calibrated_propagated_covariance,
+        backends=("c", "scalar", "py"),
+    )
+
+
+def compute_calibration_update():
+    p, pc, cross = _symmetric(COVARIANCE), _symmetric(CALIBRATION_COVARIANCE), _matrix(CROSS)
+    stages = _Stages()
+    moved, cross_next, reduced = ekf_steps.calibration_update(
+        p,
+        cross,
+        pc,
+        CALIBRATION.symbols(),
+        MEASUREMENT_ROW.symbols(),
+        INNOVATION.symbols()[0],
+        NOISE.symbols()[0],
+        stages,
+    )
+    return Spec(
+        "calibration_update",
+        "What a scalar measurement on x (row h) does to the calibration states: c', C' and Pc'.",
+        (COVARIANCE, CROSS, CALIBRATION_COVARIANCE, CALIBRATION, MEASUREMENT_ROW, INNOVATION, NOISE),
+        (
+            output("calibration_next", (3,), "c + (Cᵀ h) ν / S", moved),
+            output("cross_next", (3, 3), "row-major (I − K hᵀ) C", cross_next),
+            output("calibration_covariance_next", (3, 3), "row-major Pc − (Cᵀ h)(Cᵀ h)ᵀ / S", reduced),
+        ),
+        stages.definitions,
+        reference=ref.ekf_steps.calibration_update,
+        # measured ≤ 2.2e-16 (c'), 7.1e-14 (C'), 4.7e-14 (Pc': the reference's P − K S Kᵀ
+        # cancels where the update removes most of the covariance) over seeds 1-4
+        compared=(
+            Compared("calibration_next", "the augmented update's x + K ν", metrics.RELATIVE, 1e-13),
+            Compared("cross_next", "the augmented P − K S Kᵀ, upper-right block", metrics.SCALED, 1e-11),
+            Compared("calibration_covariance_next", "its lower-right block", metrics.SCALED, 1e-11),
+        ),
+        domain=domains.calibration_update,
+        backends=("c", "scalar", "py"),
+    )
+
+
+def compute_joint_pivots():
+    p, pc, cross = _symmetric(COVARIANCE), _symmetric(CALIBRATION_COVARIANCE), _matrix(CROSS)
+    stages = _Stages()
+    pivots = ekf_steps.joint_pivots(p, cross, pc, SCALE.symbols()[0], TOLERANCE.symbols()[0], stages)
+    return Spec(
+        "joint_pivots",
+        "The L D Lᵀ pivots of [[P, C], [Cᵀ, Pc]] / scale + tolerance·I: all positive when the joint covariance is "
+        "positive semidefinite to the tolerance.",
+        (COVARIANCE, CROSS, CALIBRATION_COVARIANCE, SCALE, TOLERANCE),
+        (output("pivots", (6,), "d0 … d5", pivots),),
+        stages.definitions,
+        reference=ref.ekf_steps.joint_pivots,
+        # measured ≤ 4.1e-10 over seeds 1-4: the reference's determinants of 6 × 6 minors
+        # (conditioning up to 1e4, squared in a determinant ratio) lose the digits
+        compared=(Compared("pivots", "ratios of the leading minors", metrics.RELATIVE, 4e-8),),
+        domain=domains.joint_pivots,
+        backends=("c", "scalar", "py"),
+    )
+
+
+def compute_transformed_cross():
+    a, cross = _matrix(CHANGE_JACOBIAN), _matrix(CROSS)
+    return Spec(
+        "transformed_cross",
+        "A cross-covariance through a change of variables of x, A C.",
+        (CHANGE_JACOBIAN, CROSS),
+        (output("cross_next", (3, 3), "row-major A C", a * cross),),
+        reference=ref.ekf_steps.transformed_cross,
+        # measured 0: the same products in the same order
+        compared=(Compared("cross_next", "A C as a product", metrics.SCALED, 1e-14),),
+        domain=domains.transformed_cross,
+        backends=("c", "scalar", "py"),
+    )
+
+
 def modules():
     """Every generated module, in the order they are written."""
     return (
@@ -1064,6 +1176,10 @@ def modules():
                 compute_circle_form(),
                 compute_circle_clearance(),
                 compute_triplet_circle_ratio(),
+                compute_calibrated_propagated_covariance(),
+                compute_calibration_update(),
+                compute_joint_pivots(),
+                compute_transformed_cross(),
             ),
         ),
     )

@@ -404,3 +404,49 @@ def circle_clearance(rng, n):
 def triplet_circle_ratio(rng, n):
     landmarks, robots = random_configurations(rng, n)
     return {"landmarks": landmarks.reshape(n, 6), "pose": robots, "covariance": covariances(rng, n, -6.0, -1.0)}
+
+
+def joint_covariances(rng, n, low=-8.0, high=0.0):
+    """(P, C, Pc) blocks (n, 9) each of a symmetric positive definite 6×6 scaled by
+    10^U[low, high], conditioning up to about 1e4: a pose-and-calibration covariance."""
+    a = rng.normal(size=(n, 6, 6)) * np.exp(rng.uniform(-2.0, 2.0, (n, 1, 6)))
+    joint = (a @ np.swapaxes(a, 1, 2) + 1e-3 * np.eye(6)) * 10.0 ** rng.uniform(low, high, (n, 1, 1))
+    return joint[:, :3, :3].reshape(n, 9), joint[:, :3, 3:].reshape(n, 9), joint[:, 3:, 3:].reshape(n, 9)
+
+
+def calibrated_propagated_covariance(rng, n):
+    """propagated_covariance's step with a joint covariance and D of a speed law's size."""
+    p, cross, pc = joint_covariances(rng, n)
+    inputs = propagated_covariance(rng, n)
+    inputs.update(
+        covariance=p,
+        cross=cross,
+        calibration_covariance=pc,
+        calibration_jacobian=rng.normal(0.0, 0.1, (n, 9)),
+    )
+    return inputs
+
+
+def calibration_update(rng, n):
+    p, cross, pc = joint_covariances(rng, n, -6.0, -1.0)
+    inputs = bearing_update(rng, n)
+    del inputs["state"]
+    inputs.update(covariance=p, cross=cross, calibration_covariance=pc, calibration=rng.normal(1.0, 0.5, (n, 3)))
+    return inputs
+
+
+def joint_pivots(rng, n):
+    p, cross, pc = joint_covariances(rng, n)
+    scale = np.abs(np.concatenate([p, cross, pc], axis=1)).max(axis=1, keepdims=True)
+    return {
+        "covariance": p,
+        "cross": cross,
+        "calibration_covariance": pc,
+        "scale": scale,
+        "tolerance": 10.0 ** rng.uniform(-10.0, -5.0, (n, 1)),
+    }
+
+
+def transformed_cross(rng, n):
+    p, cross, pc = joint_covariances(rng, n)
+    return {"jacobian": rng.normal(0.0, 3.0, (n, 9)), "cross": cross}

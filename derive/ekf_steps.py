@@ -12,6 +12,15 @@ from one expression, so that the result is exactly symmetric by construction.
     circle clearance        g(p) = α uₓ + β u_y + γ |u|², u = p − L₁ (zero on the circle
                             through three landmarks), ∇gᵀ C ∇g and σ² ∇gᵀ J Jᵀ ∇g
 
+With calibration states c (up to three: the odometry's, appended to the state; their
+covariance Pc and the cross-covariance C = cov(x, c), 3×3 with unused columns zero):
+
+    calibrated propagation  x' = f(x, Δ(c)), B = G D (D = ∂Δ/∂c):
+                            P' = F P Fᵀ + G Σ Gᵀ + F C Bᵀ + B Cᵀ Fᵀ + B Pc Bᵀ, C' = F C + B Pc
+    calibration update      (h on x only) K_c = Cᵀ h / S, c' = c + K_c ν,
+                            C' = (I − K hᵀ) C, Pc' = Pc − (Cᵀ h)(Cᵀ h)ᵀ / S
+    joint pivots            the L D Lᵀ pivots of [[P, C], [Cᵀ, Pc]] / scale + tolerance·I
+
 The Joseph form keeps P' positive semidefinite whatever the rounding of K (Bucy & Joseph
 1968); with h = e_k (a basis bearing of the angular state) the same expressions lose their
 zero terms. Derivation: docs/mathematics.md, "The filter steps".
@@ -73,6 +82,76 @@ def bearing_update(state, p, h, innovation, noise, stage=_unstaged):
     m = stage("m", a * p)
     covariance = mirrored(m * a.T + noise * gain * gain.T)
     return variance, innovation * innovation / variance, sp.Matrix(state) + gain * innovation, covariance
+
+
+def calibrated_propagated_covariance(f, p, g, sigma, cross, pc, d, stage=_unstaged):
+    """(P', C') of a prediction with calibration states: B = G D, then P' = F P Fᵀ + G Σ Gᵀ
+    + M + Mᵀ + (B Pc) Bᵀ with M = (F C) Bᵀ (upper triangle mirrored) and C' = F C + B Pc, in
+    the stages F P, (F P) Fᵀ, G Σ, (G Σ) Gᵀ, B, F C, B Pc, M. The augmented state's F is
+    [[F, B], [0, I]]: this is its F P Fᵀ + Q written by blocks."""
+    b = stage("b", g * d)
+    fpf = stage("fpf", mirrored(stage("fp", f * p) * f.T))
+    gsg = stage("gsg", mirrored(stage("gs", g * sigma) * g.T))
+    fc = stage("fc", f * cross)
+    bpc = stage("bpc", b * pc)
+    m = stage("m", fc * b.T)
+    return mirrored(fpf + gsg + m + m.T + bpc * b.T), fc + bpc
+
+
+def calibration_update(p, cross, pc, calibration, h, innovation, noise, stage=_unstaged):
+    """(c', C', Pc') of a scalar measurement with row h on x alone (the calibration does not
+    enter it): S = hᵀ P h + R, K = P h / S, u = Cᵀ h, c' = c + u ν / S, C' = C − K uᵀ and
+    Pc' = Pc − u uᵀ / S, in the stages P h, S, K, u. The augmented Joseph form's blocks: its
+    x-block is the plain update's, and for the optimal gain (I − K hᵀ) P h = R K makes the
+    cross terms collapse to these."""
+    h = sp.Matrix(h)
+    ph = stage("ph", p * h)
+    variance = stage("variance", sp.Matrix([(h.T * ph)[0, 0] + noise]))[0, 0]
+    gain = stage("gain", ph / variance)
+    u = stage("u", cross.T * h)
+    moved = sp.Matrix(calibration) + u * (innovation / variance)
+    reduced = sp.zeros(3, 3)
+    for i, j in UPPER:
+        reduced[i, j] = reduced[j, i] = pc[i, j] - u[i] * u[j] / variance
+    return moved, cross - gain * u.T, reduced
+
+
+def joint_pivots(p, cross, pc, scale, tolerance, stage=_unstaged):
+    """The six pivots of the L D Lᵀ factorization of A = [[P, C], [Cᵀ, Pc]] / scale +
+    tolerance·I: all positive exactly when the lowest eigenvalue of the joint covariance is
+    above −tolerance·scale (up to rounding). A is scaled first (every entry at most
+    1 + tolerance); each column of L is a stage."""
+    joint = sp.zeros(6, 6)
+    for i in range(3):
+        for j in range(3):
+            joint[i, j], joint[i, 3 + j], joint[3 + j, i], joint[3 + i, 3 + j] = (
+                p[i, j],
+                cross[i, j],
+                cross[i, j],
+                pc[i, j],
+            )
+    entries = [joint[i, j] / scale + (tolerance if i == j else 0) for i in range(6) for j in range(i, 6)]
+    upper = stage("scaled", sp.Matrix(entries))
+    a = sp.zeros(6, 6)
+    k = 0
+    for i in range(6):
+        for j in range(i, 6):
+            a[i, j] = a[j, i] = upper[k]
+            k += 1
+    pivots, lower = [], sp.zeros(6, 6)
+    for j in range(6):
+        d = a[j, j] - sum((lower[j, k] ** 2 * pivots[k] for k in range(j)), sp.S.Zero)
+        d = stage(f"d{j}", sp.Matrix([d]))[0]
+        pivots.append(d)
+        if j < 5:
+            column = [
+                (a[i, j] - sum((lower[i, k] * lower[j, k] * pivots[k] for k in range(j)), sp.S.Zero)) / d
+                for i in range(j + 1, 6)
+            ]
+            column = stage(f"l{j}", sp.Matrix(column))
+            for i, value in zip(range(j + 1, 6), column):
+                lower[i, j] = value
+    return sp.Matrix(pivots)
 
 
 def largest_entry(entries, stage=_unstaged):

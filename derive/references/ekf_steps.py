@@ -106,3 +106,44 @@ def triplet_circle_ratio(landmarks, pose, covariance):
     gradient = ca.gradient(g, position)
     spread = gradient.T @ square(covariance)[:2, :2] @ gradient
     return {"ratio": ca.substitute(g * g / spread, position, pose[0:2])}
+
+
+def _joint(covariance, cross, calibration_covariance):
+    p, c, pc = square(covariance), square(cross), square(calibration_covariance)
+    return ca.vertcat(ca.horzcat(p, c), ca.horzcat(c.T, pc))
+
+
+def calibrated_propagated_covariance(
+    state_jacobian, covariance, noise_jacobian, noise_covariance, cross, calibration_covariance, calibration_jacobian
+):
+    """The augmented state (x, c): F_a = [[F, G D], [0, I]], Q_a = [[G Σ Gᵀ, 0], [0, 0]], F_a P_a F_aᵀ + Q_a."""
+    f, g, d = square(state_jacobian), square(noise_jacobian), square(calibration_jacobian)
+    fa = ca.vertcat(ca.horzcat(f, g @ d), ca.horzcat(ca.DM.zeros(3, 3), ca.DM.eye(3)))
+    ga = ca.vertcat(g, ca.DM.zeros(3, 3))
+    joint = fa @ _joint(covariance, cross, calibration_covariance) @ fa.T + ga @ square(noise_covariance) @ ga.T
+    return {"covariance_next": joint[:3, :3], "cross_next": joint[:3, 3:]}
+
+
+def calibration_update(covariance, cross, calibration_covariance, calibration, row, innovation, noise):
+    """The augmented update with H = [h, 0] in its optimal-gain form P_a − K S Kᵀ."""
+    joint = _joint(covariance, cross, calibration_covariance)
+    h = ca.vertcat(row, ca.DM.zeros(3, 1))
+    variance = h.T @ joint @ h + noise
+    gain = joint @ h / variance
+    updated = joint - gain @ gain.T * variance
+    return {
+        "calibration_next": calibration + gain[3:] * innovation,
+        "cross_next": updated[:3, 3:],
+        "calibration_covariance_next": updated[3:, 3:],
+    }
+
+
+def joint_pivots(covariance, cross, calibration_covariance, scale, tolerance):
+    """The pivots from the leading principal minors of the scaled, shifted joint matrix."""
+    a = _joint(covariance, cross, calibration_covariance) / scale + tolerance * ca.DM.eye(6)
+    minors = [ca.det(a[:k, :k]) for k in range(1, 7)]
+    return {"pivots": ca.vertcat(minors[0], *[minors[k] / minors[k - 1] for k in range(1, 6)])}
+
+
+def transformed_cross(jacobian, cross):
+    return {"cross_next": square(jacobian) @ square(cross)}

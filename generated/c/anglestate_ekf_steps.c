@@ -13,6 +13,10 @@
  *   circle_form: 56 -> 26
  *   circle_clearance: 116 -> 52
  *   triplet_circle_ratio: 318 -> 60
+ *   calibrated_propagated_covariance: 1875 -> 393
+ *   calibration_update: 723 -> 97
+ *   joint_pivots: 10546 -> 174
+ *   transformed_cross: 45 -> 45
  */
 #include "anglestate_ekf_steps_inline.h"
 
@@ -131,4 +135,50 @@ void anglestate_triplet_circle_ratio_kernel(const anglestate_real landmarks[6],
                                             anglestate_real ratio[1])
 {
     anglestate_triplet_circle_ratio_body(landmarks, pose, covariance, ratio);
+}
+
+void anglestate_calibrated_propagated_covariance_kernel(const anglestate_real state_jacobian[9],
+                                                        const anglestate_real covariance[9],
+                                                        const anglestate_real noise_jacobian[9],
+                                                        const anglestate_real noise_covariance[9],
+                                                        const anglestate_real cross[9],
+                                                        const anglestate_real calibration_covariance[9],
+                                                        const anglestate_real calibration_jacobian[9],
+                                                        anglestate_real covariance_next[9],
+                                                        anglestate_real cross_next[9])
+{
+    anglestate_calibrated_propagated_covariance_body(state_jacobian, covariance, noise_jacobian, noise_covariance,
+            cross, calibration_covariance, calibration_jacobian, covariance_next, cross_next);
+}
+
+void anglestate_calibration_update_kernel(const anglestate_real covariance[9],
+                                          const anglestate_real cross[9],
+                                          const anglestate_real calibration_covariance[9],
+                                          const anglestate_real calibration[3],
+                                          const anglestate_real row[3],
+                                          const anglestate_real innovation[1],
+                                          const anglestate_real noise[1],
+                                          anglestate_real calibration_next[3],
+                                          anglestate_real cross_next[9],
+                                          anglestate_real calibration_covariance_next[9])
+{
+    anglestate_calibration_update_body(covariance, cross, calibration_covariance, calibration, row, innovation, noise,
+            calibration_next, cross_next, calibration_covariance_next);
+}
+
+void anglestate_joint_pivots_kernel(const anglestate_real covariance[9],
+                                    const anglestate_real cross[9],
+                                    const anglestate_real calibration_covariance[9],
+                                    const anglestate_real scale[1],
+                                    const anglestate_real tolerance[1],
+                                    anglestate_real pivots[6])
+{
+    anglestate_joint_pivots_body(covariance, cross, calibration_covariance, scale, tolerance, pivots);
+}
+
+void anglestate_transformed_cross_kernel(const anglestate_real jacobian[9],
+                                         const anglestate_real cross[9],
+                                         anglestate_real cross_next[9])
+{
+    anglestate_transformed_cross_body(jacobian, cross, cross_next);
 }

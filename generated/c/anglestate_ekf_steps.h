@@ -13,6 +13,10 @@
  *   circle_form: 56 -> 26
  *   circle_clearance: 116 -> 52
  *   triplet_circle_ratio: 318 -> 60
+ *   calibrated_propagated_covariance: 1875 -> 393
+ *   calibration_update: 723 -> 97
+ *   joint_pivots: 10546 -> 174
+ *   transformed_cross: 45 -> 45
  *
  * The filters' steps: covariance propagation and checks, the bearing update (Joseph form), the circle.
  */
@@ -187,6 +191,75 @@ void anglestate_triplet_circle_ratio_kernel(const anglestate_real landmarks[6],
                                             const anglestate_real pose[3],
                                             const anglestate_real covariance[9],
                                             anglestate_real ratio[1]);
+
+/* The prediction's covariance and cross-covariance with calibration states c (x' = f(x, Δ(c)), B = G D).
+ *   in  state_jacobian[9]: row-major F = ∂x'/∂x of the step
+ *   in  covariance[9]: symmetric covariance P (row-major; its upper triangle is read)
+ *   in  noise_jacobian[9]: row-major G = ∂x'/∂Δ of the step
+ *   in  noise_covariance[9]: symmetric covariance Σ of Δ (row-major; its upper triangle is read)
+ *   in  cross[9]: row-major cross-covariance C = cov(x, c), 3 × 3 (unused columns zero)
+ *   in  calibration_covariance[9]: symmetric covariance Pc of the calibration states (upper triangle read)
+ *   in  calibration_jacobian[9]: row-major D = ∂Δ/∂c of the step's displacement
+ *   out covariance_next[9]: row-major F P Fᵀ + G Σ Gᵀ + F C Bᵀ + B Cᵀ Fᵀ + B Pc Bᵀ
+ *   out cross_next[9]: row-major F C + B Pc
+ * Unchecked: no test of finiteness or singularity. Operations: 1875 -> 393. */
+void anglestate_calibrated_propagated_covariance_kernel(const anglestate_real state_jacobian[9],
+                                                        const anglestate_real covariance[9],
+                                                        const anglestate_real noise_jacobian[9],
+                                                        const anglestate_real noise_covariance[9],
+                                                        const anglestate_real cross[9],
+                                                        const anglestate_real calibration_covariance[9],
+                                                        const anglestate_real calibration_jacobian[9],
+                                                        anglestate_real covariance_next[9],
+                                                        anglestate_real cross_next[9]);
+
+/* What a scalar measurement on x (row h) does to the calibration states: c', C' and Pc'.
+ *   in  covariance[9]: symmetric covariance P (row-major; its upper triangle is read)
+ *   in  cross[9]: row-major cross-covariance C = cov(x, c), 3 × 3 (unused columns zero)
+ *   in  calibration_covariance[9]: symmetric covariance Pc of the calibration states (upper triangle read)
+ *   in  calibration[3]: the calibration states c (unused ones zero)
+ *   in  row[3]: the measurement's Jacobian row h = ∂θ/∂x
+ *   in  innovation[1]: the innovation ν = wrap(z − h(x)) (rad)
+ *   in  noise[1]: the measurement variance R (rad²)
+ *   out calibration_next[3]: c + (Cᵀ h) ν / S
+ *   out cross_next[9]: row-major (I − K hᵀ) C
+ *   out calibration_covariance_next[9]: row-major Pc − (Cᵀ h)(Cᵀ h)ᵀ / S
+ * Unchecked: no test of finiteness or singularity. Operations: 723 -> 97. */
+void anglestate_calibration_update_kernel(const anglestate_real covariance[9],
+                                          const anglestate_real cross[9],
+                                          const anglestate_real calibration_covariance[9],
+                                          const anglestate_real calibration[3],
+                                          const anglestate_real row[3],
+                                          const anglestate_real innovation[1],
+                                          const anglestate_real noise[1],
+                                          anglestate_real calibration_next[3],
+                                          anglestate_real cross_next[9],
+                                          anglestate_real calibration_covariance_next[9]);
+
+/* The L D Lᵀ pivots of [[P, C], [Cᵀ, Pc]] / scale + tolerance·I: all positive when the joint covariance is positive
+ *       semidefinite to the tolerance.
+ *   in  covariance[9]: symmetric covariance P (row-major; its upper triangle is read)
+ *   in  cross[9]: row-major cross-covariance C = cov(x, c), 3 × 3 (unused columns zero)
+ *   in  calibration_covariance[9]: symmetric covariance Pc of the calibration states (upper triangle read)
+ *   in  scale[1]: max |c_ij| of the covariance, > 0
+ *   in  tolerance[1]: the relative tolerance of the test
+ *   out pivots[6]: d0 … d5
+ * Unchecked: no test of finiteness or singularity. Operations: 10546 -> 174. */
+void anglestate_joint_pivots_kernel(const anglestate_real covariance[9],
+                                    const anglestate_real cross[9],
+                                    const anglestate_real calibration_covariance[9],
+                                    const anglestate_real scale[1],
+                                    const anglestate_real tolerance[1],
+                                    anglestate_real pivots[6]);
+
+/* A cross-covariance through a change of variables of x, A C.
+ *   in  jacobian[9]: row-major Jacobian A of a change of variables
+ *   in  cross[9]: row-major cross-covariance C = cov(x, c), 3 × 3 (unused columns zero)
+ *   out cross_next[9]: row-major A C
+ * Unchecked: no test of finiteness or singularity. Operations: 45 -> 45. */
+void anglestate_transformed_cross_kernel(const anglestate_real jacobian[9],
+                                         const anglestate_real cross[9],
+                                         anglestate_real cross_next[9]);
 
 
 #ifdef __cplusplus

@@ -585,4 +585,404 @@ static ANGLESTATE_ALWAYS_INLINE void anglestate_triplet_circle_ratio_body(const 
             covariance_4*t14));
 }
 
+static ANGLESTATE_ALWAYS_INLINE void anglestate_calibrated_propagated_covariance_body(
+    const anglestate_real state_jacobian[9],
+    const anglestate_real covariance[9],
+    const anglestate_real noise_jacobian[9],
+    const anglestate_real noise_covariance[9],
+    const anglestate_real cross[9],
+    const anglestate_real calibration_covariance[9],
+    const anglestate_real calibration_jacobian[9],
+    anglestate_real covariance_next[9],
+    anglestate_real cross_next[9])
+{
+    const anglestate_real state_jacobian_0 = state_jacobian[0];
+    const anglestate_real state_jacobian_1 = state_jacobian[1];
+    const anglestate_real state_jacobian_2 = state_jacobian[2];
+    const anglestate_real state_jacobian_3 = state_jacobian[3];
+    const anglestate_real state_jacobian_4 = state_jacobian[4];
+    const anglestate_real state_jacobian_5 = state_jacobian[5];
+    const anglestate_real state_jacobian_6 = state_jacobian[6];
+    const anglestate_real state_jacobian_7 = state_jacobian[7];
+    const anglestate_real state_jacobian_8 = state_jacobian[8];
+    const anglestate_real covariance_0 = covariance[0];
+    const anglestate_real covariance_1 = covariance[1];
+    const anglestate_real covariance_2 = covariance[2];
+    const anglestate_real covariance_4 = covariance[4];
+    const anglestate_real covariance_5 = covariance[5];
+    const anglestate_real covariance_8 = covariance[8];
+    const anglestate_real noise_jacobian_0 = noise_jacobian[0];
+    const anglestate_real noise_jacobian_1 = noise_jacobian[1];
+    const anglestate_real noise_jacobian_2 = noise_jacobian[2];
+    const anglestate_real noise_jacobian_3 = noise_jacobian[3];
+    const anglestate_real noise_jacobian_4 = noise_jacobian[4];
+    const anglestate_real noise_jacobian_5 = noise_jacobian[5];
+    const anglestate_real noise_jacobian_6 = noise_jacobian[6];
+    const anglestate_real noise_jacobian_7 = noise_jacobian[7];
+    const anglestate_real noise_jacobian_8 = noise_jacobian[8];
+    const anglestate_real noise_covariance_0 = noise_covariance[0];
+    const anglestate_real noise_covariance_1 = noise_covariance[1];
+    const anglestate_real noise_covariance_2 = noise_covariance[2];
+    const anglestate_real noise_covariance_4 = noise_covariance[4];
+    const anglestate_real noise_covariance_5 = noise_covariance[5];
+    const anglestate_real noise_covariance_8 = noise_covariance[8];
+    const anglestate_real cross_0 = cross[0];
+    const anglestate_real cross_1 = cross[1];
+    const anglestate_real cross_2 = cross[2];
+    const anglestate_real cross_3 = cross[3];
+    const anglestate_real cross_4 = cross[4];
+    const anglestate_real cross_5 = cross[5];
+    const anglestate_real cross_6 = cross[6];
+    const anglestate_real cross_7 = cross[7];
+    const anglestate_real cross_8 = cross[8];
+    const anglestate_real calibration_covariance_0 = calibration_covariance[0];
+    const anglestate_real calibration_covariance_1 = calibration_covariance[1];
+    const anglestate_real calibration_covariance_2 = calibration_covariance[2];
+    const anglestate_real calibration_covariance_4 = calibration_covariance[4];
+    const anglestate_real calibration_covariance_5 = calibration_covariance[5];
+    const anglestate_real calibration_covariance_8 = calibration_covariance[8];
+    const anglestate_real calibration_jacobian_0 = calibration_jacobian[0];
+    const anglestate_real calibration_jacobian_1 = calibration_jacobian[1];
+    const anglestate_real calibration_jacobian_2 = calibration_jacobian[2];
+    const anglestate_real calibration_jacobian_3 = calibration_jacobian[3];
+    const anglestate_real calibration_jacobian_4 = calibration_jacobian[4];
+    const anglestate_real calibration_jacobian_5 = calibration_jacobian[5];
+    const anglestate_real calibration_jacobian_6 = calibration_jacobian[6];
+    const anglestate_real calibration_jacobian_7 = calibration_jacobian[7];
+    const anglestate_real calibration_jacobian_8 = calibration_jacobian[8];
+    const anglestate_real b_0 = calibration_jacobian_0*noise_jacobian_0 + calibration_jacobian_3*noise_jacobian_1 +
+            calibration_jacobian_6*noise_jacobian_2;
+    const anglestate_real b_1 = calibration_jacobian_1*noise_jacobian_0 + calibration_jacobian_4*noise_jacobian_1 +
+            calibration_jacobian_7*noise_jacobian_2;
+    const anglestate_real b_2 = calibration_jacobian_2*noise_jacobian_0 + calibration_jacobian_5*noise_jacobian_1 +
+            calibration_jacobian_8*noise_jacobian_2;
+    const anglestate_real b_3 = calibration_jacobian_0*noise_jacobian_3 + calibration_jacobian_3*noise_jacobian_4 +
+            calibration_jacobian_6*noise_jacobian_5;
+    const anglestate_real b_4 = calibration_jacobian_1*noise_jacobian_3 + calibration_jacobian_4*noise_jacobian_4 +
+            calibration_jacobian_7*noise_jacobian_5;
+    const anglestate_real b_5 = calibration_jacobian_2*noise_jacobian_3 + calibration_jacobian_5*noise_jacobian_4 +
+            calibration_jacobian_8*noise_jacobian_5;
+    const anglestate_real b_6 = calibration_jacobian_0*noise_jacobian_6 + calibration_jacobian_3*noise_jacobian_7 +
+            calibration_jacobian_6*noise_jacobian_8;
+    const anglestate_real b_7 = calibration_jacobian_1*noise_jacobian_6 + calibration_jacobian_4*noise_jacobian_7 +
+            calibration_jacobian_7*noise_jacobian_8;
+    const anglestate_real b_8 = calibration_jacobian_2*noise_jacobian_6 + calibration_jacobian_5*noise_jacobian_7 +
+            calibration_jacobian_8*noise_jacobian_8;
+    const anglestate_real fp_0 = covariance_0*state_jacobian_0 + covariance_1*state_jacobian_1 +
+            covariance_2*state_jacobian_2;
+    const anglestate_real fp_1 = covariance_1*state_jacobian_0 + covariance_4*state_jacobian_1 +
+            covariance_5*state_jacobian_2;
+    const anglestate_real fp_2 = covariance_2*state_jacobian_0 + covariance_5*state_jacobian_1 +
+            covariance_8*state_jacobian_2;
+    const anglestate_real t0 = fp_0*state_jacobian_3 + fp_1*state_jacobian_4 + fp_2*state_jacobian_5;
+    const anglestate_real t1 = fp_0*state_jacobian_6 + fp_1*state_jacobian_7 + fp_2*state_jacobian_8;
+    const anglestate_real fp_3 = covariance_0*state_jacobian_3 + covariance_1*state_jacobian_4 +
+            covariance_2*state_jacobian_5;
+    const anglestate_real fp_4 = covariance_1*state_jacobian_3 + covariance_4*state_jacobian_4 +
+            covariance_5*state_jacobian_5;
+    const anglestate_real fp_5 = covariance_2*state_jacobian_3 + covariance_5*state_jacobian_4 +
+            covariance_8*state_jacobian_5;
+    const anglestate_real t2 = fp_3*state_jacobian_6 + fp_4*state_jacobian_7 + fp_5*state_jacobian_8;
+    const anglestate_real fp_6 = covariance_0*state_jacobian_6 + covariance_1*state_jacobian_7 +
+            covariance_2*state_jacobian_8;
+    const anglestate_real fp_7 = covariance_1*state_jacobian_6 + covariance_4*state_jacobian_7 +
+            covariance_5*state_jacobian_8;
+    const anglestate_real fp_8 = covariance_2*state_jacobian_6 + covariance_5*state_jacobian_7 +
+            covariance_8*state_jacobian_8;
+    const anglestate_real fpf_0 = fp_0*state_jacobian_0 + fp_1*state_jacobian_1 + fp_2*state_jacobian_2;
+    const anglestate_real fpf_1 = t0;
+    const anglestate_real fpf_2 = t1;
+    const anglestate_real fpf_4 = fp_3*state_jacobian_3 + fp_4*state_jacobian_4 + fp_5*state_jacobian_5;
+    const anglestate_real fpf_5 = t2;
+    const anglestate_real fpf_8 = fp_6*state_jacobian_6 + fp_7*state_jacobian_7 + fp_8*state_jacobian_8;
+    const anglestate_real gs_0 = noise_covariance_0*noise_jacobian_0 + noise_covariance_1*noise_jacobian_1 +
+            noise_covariance_2*noise_jacobian_2;
+    const anglestate_real gs_1 = noise_covariance_1*noise_jacobian_0 + noise_covariance_4*noise_jacobian_1 +
+            noise_covariance_5*noise_jacobian_2;
+    const anglestate_real gs_2 = noise_covariance_2*noise_jacobian_0 + noise_covariance_5*noise_jacobian_1 +
+            noise_covariance_8*noise_jacobian_2;
+    const anglestate_real t3 = gs_0*noise_jacobian_3 + gs_1*noise_jacobian_4 + gs_2*noise_jacobian_5;
+    const anglestate_real t4 = gs_0*noise_jacobian_6 + gs_1*noise_jacobian_7 + gs_2*noise_jacobian_8;
+    const anglestate_real gs_3 = noise_covariance_0*noise_jacobian_3 + noise_covariance_1*noise_jacobian_4 +
+            noise_covariance_2*noise_jacobian_5;
+    const anglestate_real gs_4 = noise_covariance_1*noise_jacobian_3 + noise_covariance_4*noise_jacobian_4 +
+            noise_covariance_5*noise_jacobian_5;
+    const anglestate_real gs_5 = noise_covariance_2*noise_jacobian_3 + noise_covariance_5*noise_jacobian_4 +
+            noise_covariance_8*noise_jacobian_5;
+    const anglestate_real t5 = gs_3*noise_jacobian_6 + gs_4*noise_jacobian_7 + gs_5*noise_jacobian_8;
+    const anglestate_real gs_6 = noise_covariance_0*noise_jacobian_6 + noise_covariance_1*noise_jacobian_7 +
+            noise_covariance_2*noise_jacobian_8;
+    const anglestate_real gs_7 = noise_covariance_1*noise_jacobian_6 + noise_covariance_4*noise_jacobian_7 +
+            noise_covariance_5*noise_jacobian_8;
+    const anglestate_real gs_8 = noise_covariance_2*noise_jacobian_6 + noise_covariance_5*noise_jacobian_7 +
+            noise_covariance_8*noise_jacobian_8;
+    const anglestate_real gsg_0 = gs_0*noise_jacobian_0 + gs_1*noise_jacobian_1 + gs_2*noise_jacobian_2;
+    const anglestate_real gsg_1 = t3;
+    const anglestate_real gsg_2 = t4;
+    const anglestate_real gsg_4 = gs_3*noise_jacobian_3 + gs_4*noise_jacobian_4 + gs_5*noise_jacobian_5;
+    const anglestate_real gsg_5 = t5;
+    const anglestate_real gsg_8 = gs_6*noise_jacobian_6 + gs_7*noise_jacobian_7 + gs_8*noise_jacobian_8;
+    const anglestate_real fc_0 = cross_0*state_jacobian_0 + cross_3*state_jacobian_1 + cross_6*state_jacobian_2;
+    const anglestate_real fc_1 = cross_1*state_jacobian_0 + cross_4*state_jacobian_1 + cross_7*state_jacobian_2;
+    const anglestate_real fc_2 = cross_2*state_jacobian_0 + cross_5*state_jacobian_1 + cross_8*state_jacobian_2;
+    const anglestate_real fc_3 = cross_0*state_jacobian_3 + cross_3*state_jacobian_4 + cross_6*state_jacobian_5;
+    const anglestate_real fc_4 = cross_1*state_jacobian_3 + cross_4*state_jacobian_4 + cross_7*state_jacobian_5;
+    const anglestate_real fc_5 = cross_2*state_jacobian_3 + cross_5*state_jacobian_4 + cross_8*state_jacobian_5;
+    const anglestate_real fc_6 = cross_0*state_jacobian_6 + cross_3*state_jacobian_7 + cross_6*state_jacobian_8;
+    const anglestate_real fc_7 = cross_1*state_jacobian_6 + cross_4*state_jacobian_7 + cross_7*state_jacobian_8;
+    const anglestate_real fc_8 = cross_2*state_jacobian_6 + cross_5*state_jacobian_7 + cross_8*state_jacobian_8;
+    const anglestate_real bpc_0 = b_0*calibration_covariance_0 + b_1*calibration_covariance_1 +
+            b_2*calibration_covariance_2;
+    const anglestate_real bpc_1 = b_0*calibration_covariance_1 + b_1*calibration_covariance_4 +
+            b_2*calibration_covariance_5;
+    const anglestate_real bpc_2 = b_0*calibration_covariance_2 + b_1*calibration_covariance_5 +
+            b_2*calibration_covariance_8;
+    const anglestate_real bpc_3 = b_3*calibration_covariance_0 + b_4*calibration_covariance_1 +
+            b_5*calibration_covariance_2;
+    const anglestate_real bpc_4 = b_3*calibration_covariance_1 + b_4*calibration_covariance_4 +
+            b_5*calibration_covariance_5;
+    const anglestate_real bpc_5 = b_3*calibration_covariance_2 + b_4*calibration_covariance_5 +
+            b_5*calibration_covariance_8;
+    const anglestate_real bpc_6 = b_6*calibration_covariance_0 + b_7*calibration_covariance_1 +
+            b_8*calibration_covariance_2;
+    const anglestate_real bpc_7 = b_6*calibration_covariance_1 + b_7*calibration_covariance_4 +
+            b_8*calibration_covariance_5;
+    const anglestate_real bpc_8 = b_6*calibration_covariance_2 + b_7*calibration_covariance_5 +
+            b_8*calibration_covariance_8;
+    const anglestate_real m_0 = b_0*fc_0 + b_1*fc_1 + b_2*fc_2;
+    const anglestate_real m_1 = b_3*fc_0 + b_4*fc_1 + b_5*fc_2;
+    const anglestate_real m_2 = b_6*fc_0 + b_7*fc_1 + b_8*fc_2;
+    const anglestate_real m_3 = b_0*fc_3 + b_1*fc_4 + b_2*fc_5;
+    const anglestate_real t6 = b_3*bpc_0 + b_4*bpc_1 + b_5*bpc_2 + fpf_1 + gsg_1 + m_1 + m_3;
+    const anglestate_real m_4 = b_3*fc_3 + b_4*fc_4 + b_5*fc_5;
+    const anglestate_real m_5 = b_6*fc_3 + b_7*fc_4 + b_8*fc_5;
+    const anglestate_real m_6 = b_0*fc_6 + b_1*fc_7 + b_2*fc_8;
+    const anglestate_real t7 = b_6*bpc_0 + b_7*bpc_1 + b_8*bpc_2 + fpf_2 + gsg_2 + m_2 + m_6;
+    const anglestate_real m_7 = b_3*fc_6 + b_4*fc_7 + b_5*fc_8;
+    const anglestate_real t8 = b_6*bpc_3 + b_7*bpc_4 + b_8*bpc_5 + fpf_5 + gsg_5 + m_5 + m_7;
+    const anglestate_real m_8 = b_6*fc_6 + b_7*fc_7 + b_8*fc_8;
+    covariance_next[0] = b_0*bpc_0 + b_1*bpc_1 + b_2*bpc_2 + fpf_0 + gsg_0 + ANGLESTATE_R(2.0)*m_0;
+    covariance_next[1] = t6;
+    covariance_next[2] = t7;
+    covariance_next[3] = t6;
+    covariance_next[4] = b_3*bpc_3 + b_4*bpc_4 + b_5*bpc_5 + fpf_4 + gsg_4 + ANGLESTATE_R(2.0)*m_4;
+    covariance_next[5] = t8;
+    covariance_next[6] = t7;
+    covariance_next[7] = t8;
+    covariance_next[8] = b_6*bpc_6 + b_7*bpc_7 + b_8*bpc_8 + fpf_8 + gsg_8 + ANGLESTATE_R(2.0)*m_8;
+    cross_next[0] = bpc_0 + fc_0;
+    cross_next[1] = bpc_1 + fc_1;
+    cross_next[2] = bpc_2 + fc_2;
+    cross_next[3] = bpc_3 + fc_3;
+    cross_next[4] = bpc_4 + fc_4;
+    cross_next[5] = bpc_5 + fc_5;
+    cross_next[6] = bpc_6 + fc_6;
+    cross_next[7] = bpc_7 + fc_7;
+    cross_next[8] = bpc_8 + fc_8;
+}
+
+static ANGLESTATE_ALWAYS_INLINE void anglestate_calibration_update_body(const anglestate_real covariance[9],
+                                                                        const anglestate_real cross[9],
+                                                                        const anglestate_real calibration_covariance[9],
+                                                                        const anglestate_real calibration[3],
+                                                                        const anglestate_real row[3],
+                                                                        const anglestate_real innovation[1],
+                                                                        const anglestate_real noise[1],
+                                                                        anglestate_real calibration_next[3],
+                                                                        anglestate_real cross_next[9],
+                                                                        anglestate_real calibration_covariance_next[9])
+{
+    const anglestate_real covariance_0 = covariance[0];
+    const anglestate_real covariance_1 = covariance[1];
+    const anglestate_real covariance_2 = covariance[2];
+    const anglestate_real covariance_4 = covariance[4];
+    const anglestate_real covariance_5 = covariance[5];
+    const anglestate_real covariance_8 = covariance[8];
+    const anglestate_real cross_0 = cross[0];
+    const anglestate_real cross_1 = cross[1];
+    const anglestate_real cross_2 = cross[2];
+    const anglestate_real cross_3 = cross[3];
+    const anglestate_real cross_4 = cross[4];
+    const anglestate_real cross_5 = cross[5];
+    const anglestate_real cross_6 = cross[6];
+    const anglestate_real cross_7 = cross[7];
+    const anglestate_real cross_8 = cross[8];
+    const anglestate_real calibration_covariance_0 = calibration_covariance[0];
+    const anglestate_real calibration_covariance_1 = calibration_covariance[1];
+    const anglestate_real calibration_covariance_2 = calibration_covariance[2];
+    const anglestate_real calibration_covariance_4 = calibration_covariance[4];
+    const anglestate_real calibration_covariance_5 = calibration_covariance[5];
+    const anglestate_real calibration_covariance_8 = calibration_covariance[8];
+    const anglestate_real calibration_0 = calibration[0];
+    const anglestate_real calibration_1 = calibration[1];
+    const anglestate_real calibration_2 = calibration[2];
+    const anglestate_real row_0 = row[0];
+    const anglestate_real row_1 = row[1];
+    const anglestate_real row_2 = row[2];
+    const anglestate_real innovation_0 = innovation[0];
+    const anglestate_real noise_0 = noise[0];
+    const anglestate_real ph_0 = covariance_0*row_0 + covariance_1*row_1 + covariance_2*row_2;
+    const anglestate_real ph_1 = covariance_1*row_0 + covariance_4*row_1 + covariance_5*row_2;
+    const anglestate_real ph_2 = covariance_2*row_0 + covariance_5*row_1 + covariance_8*row_2;
+    const anglestate_real variance_0 = noise_0 + ph_0*row_0 + ph_1*row_1 + ph_2*row_2;
+    const anglestate_real t0 = (ANGLESTATE_R(1.0)/(variance_0));
+    const anglestate_real t1 = innovation_0*t0;
+    const anglestate_real gain_0 = ph_0*t0;
+    const anglestate_real gain_1 = ph_1*t0;
+    const anglestate_real gain_2 = ph_2*t0;
+    const anglestate_real u_0 = cross_0*row_0 + cross_3*row_1 + cross_6*row_2;
+    const anglestate_real t2 = t0*u_0;
+    const anglestate_real u_1 = cross_1*row_0 + cross_4*row_1 + cross_7*row_2;
+    const anglestate_real t3 = calibration_covariance_1 - t2*u_1;
+    const anglestate_real u_2 = cross_2*row_0 + cross_5*row_1 + cross_8*row_2;
+    const anglestate_real t4 = calibration_covariance_2 - t2*u_2;
+    const anglestate_real t5 = calibration_covariance_5 - t0*u_1*u_2;
+    calibration_next[0] = calibration_0 + t1*u_0;
+    calibration_next[1] = calibration_1 + t1*u_1;
+    calibration_next[2] = calibration_2 + t1*u_2;
+    cross_next[0] = cross_0 - gain_0*u_0;
+    cross_next[1] = cross_1 - gain_0*u_1;
+    cross_next[2] = cross_2 - gain_0*u_2;
+    cross_next[3] = cross_3 - gain_1*u_0;
+    cross_next[4] = cross_4 - gain_1*u_1;
+    cross_next[5] = cross_5 - gain_1*u_2;
+    cross_next[6] = cross_6 - gain_2*u_0;
+    cross_next[7] = cross_7 - gain_2*u_1;
+    cross_next[8] = cross_8 - gain_2*u_2;
+    calibration_covariance_next[0] = calibration_covariance_0 - t0*(u_0*u_0);
+    calibration_covariance_next[1] = t3;
+    calibration_covariance_next[2] = t4;
+    calibration_covariance_next[3] = t3;
+    calibration_covariance_next[4] = calibration_covariance_4 - t0*(u_1*u_1);
+    calibration_covariance_next[5] = t5;
+    calibration_covariance_next[6] = t4;
+    calibration_covariance_next[7] = t5;
+    calibration_covariance_next[8] = calibration_covariance_8 - t0*(u_2*u_2);
+}
+
+static ANGLESTATE_ALWAYS_INLINE void anglestate_joint_pivots_body(const anglestate_real covariance[9],
+                                                                  const anglestate_real cross[9],
+                                                                  const anglestate_real calibration_covariance[9],
+                                                                  const anglestate_real scale[1],
+                                                                  const anglestate_real tolerance[1],
+                                                                  anglestate_real pivots[6])
+{
+    const anglestate_real covariance_0 = covariance[0];
+    const anglestate_real covariance_1 = covariance[1];
+    const anglestate_real covariance_2 = covariance[2];
+    const anglestate_real covariance_4 = covariance[4];
+    const anglestate_real covariance_5 = covariance[5];
+    const anglestate_real covariance_8 = covariance[8];
+    const anglestate_real cross_0 = cross[0];
+    const anglestate_real cross_1 = cross[1];
+    const anglestate_real cross_2 = cross[2];
+    const anglestate_real cross_3 = cross[3];
+    const anglestate_real cross_4 = cross[4];
+    const anglestate_real cross_5 = cross[5];
+    const anglestate_real cross_6 = cross[6];
+    const anglestate_real cross_7 = cross[7];
+    const anglestate_real cross_8 = cross[8];
+    const anglestate_real calibration_covariance_0 = calibration_covariance[0];
+    const anglestate_real calibration_covariance_1 = calibration_covariance[1];
+    const anglestate_real calibration_covariance_2 = calibration_covariance[2];
+    const anglestate_real calibration_covariance_4 = calibration_covariance[4];
+    const anglestate_real calibration_covariance_5 = calibration_covariance[5];
+    const anglestate_real calibration_covariance_8 = calibration_covariance[8];
+    const anglestate_real scale_0 = scale[0];
+    const anglestate_real tolerance_0 = tolerance[0];
+    const anglestate_real t0 = (ANGLESTATE_R(1.0)/(scale_0));
+    const anglestate_real scaled_0 = covariance_0*t0 + tolerance_0;
+    const anglestate_real scaled_1 = covariance_1*t0;
+    const anglestate_real scaled_2 = covariance_2*t0;
+    const anglestate_real scaled_3 = cross_0*t0;
+    const anglestate_real scaled_4 = cross_1*t0;
+    const anglestate_real scaled_5 = cross_2*t0;
+    const anglestate_real scaled_6 = covariance_4*t0 + tolerance_0;
+    const anglestate_real scaled_7 = covariance_5*t0;
+    const anglestate_real scaled_8 = cross_3*t0;
+    const anglestate_real scaled_9 = cross_4*t0;
+    const anglestate_real scaled_10 = cross_5*t0;
+    const anglestate_real scaled_11 = covariance_8*t0 + tolerance_0;
+    const anglestate_real scaled_12 = cross_6*t0;
+    const anglestate_real scaled_13 = cross_7*t0;
+    const anglestate_real scaled_14 = cross_8*t0;
+    const anglestate_real scaled_15 = calibration_covariance_0*t0 + tolerance_0;
+    const anglestate_real scaled_16 = calibration_covariance_1*t0;
+    const anglestate_real scaled_17 = calibration_covariance_2*t0;
+    const anglestate_real scaled_18 = calibration_covariance_4*t0 + tolerance_0;
+    const anglestate_real scaled_19 = calibration_covariance_5*t0;
+    const anglestate_real scaled_20 = calibration_covariance_8*t0 + tolerance_0;
+    const anglestate_real d0_0 = scaled_0;
+    const anglestate_real t1 = (ANGLESTATE_R(1.0)/(d0_0));
+    const anglestate_real l0_0 = scaled_1*t1;
+    const anglestate_real t3 = d0_0*l0_0;
+    const anglestate_real l0_1 = scaled_2*t1;
+    const anglestate_real t5 = d0_0*l0_1;
+    const anglestate_real l0_2 = scaled_3*t1;
+    const anglestate_real t8 = d0_0*l0_2;
+    const anglestate_real l0_3 = scaled_4*t1;
+    const anglestate_real l0_4 = scaled_5*t1;
+    const anglestate_real d1_0 = scaled_6 - d0_0*(l0_0*l0_0);
+    const anglestate_real t2 = (ANGLESTATE_R(1.0)/(d1_0));
+    const anglestate_real l1_0 = t2*(scaled_7 - l0_1*t3);
+    const anglestate_real t6 = d1_0*l1_0;
+    const anglestate_real l1_1 = t2*(scaled_8 - l0_2*t3);
+    const anglestate_real t9 = d1_0*l1_1;
+    const anglestate_real l1_2 = t2*(scaled_9 - l0_3*t3);
+    const anglestate_real l1_3 = t2*(scaled_10 - l0_4*t3);
+    const anglestate_real d2_0 = scaled_11 - d0_0*(l0_1*l0_1) - d1_0*(l1_0*l1_0);
+    const anglestate_real t4 = (ANGLESTATE_R(1.0)/(d2_0));
+    const anglestate_real l2_0 = -t4*(l0_2*t5 + l1_1*t6 - scaled_12);
+    const anglestate_real t10 = d2_0*l2_0;
+    const anglestate_real l2_1 = -t4*(l0_3*t5 + l1_2*t6 - scaled_13);
+    const anglestate_real l2_2 = -t4*(l0_4*t5 + l1_3*t6 - scaled_14);
+    const anglestate_real d3_0 = scaled_15 - d0_0*(l0_2*l0_2) - d1_0*(l1_1*l1_1) - d2_0*(l2_0*l2_0);
+    const anglestate_real t7 = (ANGLESTATE_R(1.0)/(d3_0));
+    const anglestate_real l3_0 = -t7*(l0_3*t8 + l1_2*t9 + l2_1*t10 - scaled_16);
+    const anglestate_real l3_1 = -t7*(l0_4*t8 + l1_3*t9 + l2_2*t10 - scaled_17);
+    const anglestate_real d4_0 = scaled_18 - d0_0*(l0_3*l0_3) - d1_0*(l1_2*l1_2) - d2_0*(l2_1*l2_1) - d3_0*(l3_0*l3_0);
+    const anglestate_real l4_0 = -(d0_0*l0_3*l0_4 + d1_0*l1_2*l1_3 + d2_0*l2_1*l2_2 + d3_0*l3_0*l3_1 - scaled_19)/d4_0;
+    const anglestate_real d5_0 = scaled_20 - d0_0*(l0_4*l0_4) - d1_0*(l1_3*l1_3) - d2_0*(l2_2*l2_2) - d3_0*(l3_1*l3_1) -
+            d4_0*(l4_0*l4_0);
+    pivots[0] = d0_0;
+    pivots[1] = d1_0;
+    pivots[2] = d2_0;
+    pivots[3] = d3_0;
+    pivots[4] = d4_0;
+    pivots[5] = d5_0;
+}
+
+static ANGLESTATE_ALWAYS_INLINE void anglestate_transformed_cross_body(const anglestate_real jacobian[9],
+                                                                       const anglestate_real cross[9],
+                                                                       anglestate_real cross_next[9])
+{
+    const anglestate_real jacobian_0 = jacobian[0];
+    const anglestate_real jacobian_1 = jacobian[1];
+    const anglestate_real jacobian_2 = jacobian[2];
+    const anglestate_real jacobian_3 = jacobian[3];
+    const anglestate_real jacobian_4 = jacobian[4];
+    const anglestate_real jacobian_5 = jacobian[5];
+    const anglestate_real jacobian_6 = jacobian[6];
+    const anglestate_real jacobian_7 = jacobian[7];
+    const anglestate_real jacobian_8 = jacobian[8];
+    const anglestate_real cross_0 = cross[0];
+    const anglestate_real cross_1 = cross[1];
+    const anglestate_real cross_2 = cross[2];
+    const anglestate_real cross_3 = cross[3];
+    const anglestate_real cross_4 = cross[4];
+    const anglestate_real cross_5 = cross[5];
+    const anglestate_real cross_6 = cross[6];
+    const anglestate_real cross_7 = cross[7];
+    const anglestate_real cross_8 = cross[8];
+    cross_next[0] = cross_0*jacobian_0 + cross_3*jacobian_1 + cross_6*jacobian_2;
+    cross_next[1] = cross_1*jacobian_0 + cross_4*jacobian_1 + cross_7*jacobian_2;
+    cross_next[2] = cross_2*jacobian_0 + cross_5*jacobian_1 + cross_8*jacobian_2;
+    cross_next[3] = cross_0*jacobian_3 + cross_3*jacobian_4 + cross_6*jacobian_5;
+    cross_next[4] = cross_1*jacobian_3 + cross_4*jacobian_4 + cross_7*jacobian_5;
+    cross_next[5] = cross_2*jacobian_3 + cross_5*jacobian_4 + cross_8*jacobian_5;
+    cross_next[6] = cross_0*jacobian_6 + cross_3*jacobian_7 + cross_6*jacobian_8;
+    cross_next[7] = cross_1*jacobian_6 + cross_4*jacobian_7 + cross_7*jacobian_8;
+    cross_next[8] = cross_2*jacobian_6 + cross_5*jacobian_7 + cross_8*jacobian_8;
+}
+
 #endif /* ANGLESTATE_EKF_STEPS_INLINE_H */

@@ -13,6 +13,10 @@
 #   circle_form: 56 -> 26
 #   circle_clearance: 116 -> 52
 #   triplet_circle_ratio: 318 -> 60
+#   calibrated_propagated_covariance: 1875 -> 393
+#   calibration_update: 723 -> 97
+#   joint_pivots: 10546 -> 174
+#   transformed_cross: 45 -> 45
 """The filters' steps: covariance propagation and checks, the bearing update (Joseph form), the circle.
 
 Element-wise NumPy: every input is an array whose last axis holds the components; the
@@ -37,6 +41,10 @@ OPS = {
     "circle_form": (56, 26),
     "circle_clearance": (116, 52),
     "triplet_circle_ratio": (318, 60),
+    "calibrated_propagated_covariance": (1875, 393),
+    "calibration_update": (723, 97),
+    "joint_pivots": (10546, 174),
+    "transformed_cross": (45, 45),
 }
 
 
@@ -690,4 +698,430 @@ def triplet_circle_ratio(landmarks, pose, covariance, out=None):
         _stack([((t0*t10 + t1*(t5*t9 - t11) + ((t0*t0) + (t1*t1))*(t4 - t7))*(t0*t10 + t1*(t5*t9 - t11) + ((t0*t0) +
             (t1*t1))*(t4 - t7)))/(t13*(covariance_0*t13 + covariance_1*t14) + t14*(covariance_1*t13 +
             covariance_4*t14))], batch, (), out[0]),
+    )
+
+
+def calibrated_propagated_covariance(state_jacobian, covariance, noise_jacobian, noise_covariance, cross, calibration_covariance, calibration_jacobian, out=None):
+    """The prediction's covariance and cross-covariance with calibration states c (x' = f(x, Δ(c)), B = G D).
+
+    state_jacobian: (..., 9) row-major F = ∂x'/∂x of the step
+    covariance: (..., 9) symmetric covariance P (row-major; its upper triangle is read)
+    noise_jacobian: (..., 9) row-major G = ∂x'/∂Δ of the step
+    noise_covariance: (..., 9) symmetric covariance Σ of Δ (row-major; its upper triangle is read)
+    cross: (..., 9) row-major cross-covariance C = cov(x, c), 3 × 3 (unused columns zero)
+    calibration_covariance: (..., 9) symmetric covariance Pc of the calibration states (upper triangle read)
+    calibration_jacobian: (..., 9) row-major D = ∂Δ/∂c of the step's displacement
+    Returns covariance_next, cross_next:
+    covariance_next: (..., 3, 3) row-major F P Fᵀ + G Σ Gᵀ + F C Bᵀ + B Cᵀ Fᵀ + B Pc Bᵀ
+    cross_next: (..., 3, 3) row-major F C + B Pc
+    out: optional tuple of 2 C-contiguous float64 arrays of those shapes, written
+    in place and returned (no allocation of the results).
+    """
+    batch = (
+        np.broadcast_shapes(state_jacobian.shape[:-1], covariance.shape[:-1], noise_jacobian.shape[:-1],
+        noise_covariance.shape[:-1], cross.shape[:-1], calibration_covariance.shape[:-1],
+        calibration_jacobian.shape[:-1])
+    )
+    state_jacobian_0 = state_jacobian[..., 0]
+    state_jacobian_1 = state_jacobian[..., 1]
+    state_jacobian_2 = state_jacobian[..., 2]
+    state_jacobian_3 = state_jacobian[..., 3]
+    state_jacobian_4 = state_jacobian[..., 4]
+    state_jacobian_5 = state_jacobian[..., 5]
+    state_jacobian_6 = state_jacobian[..., 6]
+    state_jacobian_7 = state_jacobian[..., 7]
+    state_jacobian_8 = state_jacobian[..., 8]
+    covariance_0 = covariance[..., 0]
+    covariance_1 = covariance[..., 1]
+    covariance_2 = covariance[..., 2]
+    covariance_4 = covariance[..., 4]
+    covariance_5 = covariance[..., 5]
+    covariance_8 = covariance[..., 8]
+    noise_jacobian_0 = noise_jacobian[..., 0]
+    noise_jacobian_1 = noise_jacobian[..., 1]
+    noise_jacobian_2 = noise_jacobian[..., 2]
+    noise_jacobian_3 = noise_jacobian[..., 3]
+    noise_jacobian_4 = noise_jacobian[..., 4]
+    noise_jacobian_5 = noise_jacobian[..., 5]
+    noise_jacobian_6 = noise_jacobian[..., 6]
+    noise_jacobian_7 = noise_jacobian[..., 7]
+    noise_jacobian_8 = noise_jacobian[..., 8]
+    noise_covariance_0 = noise_covariance[..., 0]
+    noise_covariance_1 = noise_covariance[..., 1]
+    noise_covariance_2 = noise_covariance[..., 2]
+    noise_covariance_4 = noise_covariance[..., 4]
+    noise_covariance_5 = noise_covariance[..., 5]
+    noise_covariance_8 = noise_covariance[..., 8]
+    cross_0 = cross[..., 0]
+    cross_1 = cross[..., 1]
+    cross_2 = cross[..., 2]
+    cross_3 = cross[..., 3]
+    cross_4 = cross[..., 4]
+    cross_5 = cross[..., 5]
+    cross_6 = cross[..., 6]
+    cross_7 = cross[..., 7]
+    cross_8 = cross[..., 8]
+    calibration_covariance_0 = calibration_covariance[..., 0]
+    calibration_covariance_1 = calibration_covariance[..., 1]
+    calibration_covariance_2 = calibration_covariance[..., 2]
+    calibration_covariance_4 = calibration_covariance[..., 4]
+    calibration_covariance_5 = calibration_covariance[..., 5]
+    calibration_covariance_8 = calibration_covariance[..., 8]
+    calibration_jacobian_0 = calibration_jacobian[..., 0]
+    calibration_jacobian_1 = calibration_jacobian[..., 1]
+    calibration_jacobian_2 = calibration_jacobian[..., 2]
+    calibration_jacobian_3 = calibration_jacobian[..., 3]
+    calibration_jacobian_4 = calibration_jacobian[..., 4]
+    calibration_jacobian_5 = calibration_jacobian[..., 5]
+    calibration_jacobian_6 = calibration_jacobian[..., 6]
+    calibration_jacobian_7 = calibration_jacobian[..., 7]
+    calibration_jacobian_8 = calibration_jacobian[..., 8]
+    b_0 = (
+        calibration_jacobian_0*noise_jacobian_0 + calibration_jacobian_3*noise_jacobian_1 +
+        calibration_jacobian_6*noise_jacobian_2
+    )
+    b_1 = (
+        calibration_jacobian_1*noise_jacobian_0 + calibration_jacobian_4*noise_jacobian_1 +
+        calibration_jacobian_7*noise_jacobian_2
+    )
+    b_2 = (
+        calibration_jacobian_2*noise_jacobian_0 + calibration_jacobian_5*noise_jacobian_1 +
+        calibration_jacobian_8*noise_jacobian_2
+    )
+    b_3 = (
+        calibration_jacobian_0*noise_jacobian_3 + calibration_jacobian_3*noise_jacobian_4 +
+        calibration_jacobian_6*noise_jacobian_5
+    )
+    b_4 = (
+        calibration_jacobian_1*noise_jacobian_3 + calibration_jacobian_4*noise_jacobian_4 +
+        calibration_jacobian_7*noise_jacobian_5
+    )
+    b_5 = (
+        calibration_jacobian_2*noise_jacobian_3 + calibration_jacobian_5*noise_jacobian_4 +
+        calibration_jacobian_8*noise_jacobian_5
+    )
+    b_6 = (
+        calibration_jacobian_0*noise_jacobian_6 + calibration_jacobian_3*noise_jacobian_7 +
+        calibration_jacobian_6*noise_jacobian_8
+    )
+    b_7 = (
+        calibration_jacobian_1*noise_jacobian_6 + calibration_jacobian_4*noise_jacobian_7 +
+        calibration_jacobian_7*noise_jacobian_8
+    )
+    b_8 = (
+        calibration_jacobian_2*noise_jacobian_6 + calibration_jacobian_5*noise_jacobian_7 +
+        calibration_jacobian_8*noise_jacobian_8
+    )
+    fp_0 = covariance_0*state_jacobian_0 + covariance_1*state_jacobian_1 + covariance_2*state_jacobian_2
+    fp_1 = covariance_1*state_jacobian_0 + covariance_4*state_jacobian_1 + covariance_5*state_jacobian_2
+    fp_2 = covariance_2*state_jacobian_0 + covariance_5*state_jacobian_1 + covariance_8*state_jacobian_2
+    t0 = fp_0*state_jacobian_3 + fp_1*state_jacobian_4 + fp_2*state_jacobian_5
+    t1 = fp_0*state_jacobian_6 + fp_1*state_jacobian_7 + fp_2*state_jacobian_8
+    fp_3 = covariance_0*state_jacobian_3 + covariance_1*state_jacobian_4 + covariance_2*state_jacobian_5
+    fp_4 = covariance_1*state_jacobian_3 + covariance_4*state_jacobian_4 + covariance_5*state_jacobian_5
+    fp_5 = covariance_2*state_jacobian_3 + covariance_5*state_jacobian_4 + covariance_8*state_jacobian_5
+    t2 = fp_3*state_jacobian_6 + fp_4*state_jacobian_7 + fp_5*state_jacobian_8
+    fp_6 = covariance_0*state_jacobian_6 + covariance_1*state_jacobian_7 + covariance_2*state_jacobian_8
+    fp_7 = covariance_1*state_jacobian_6 + covariance_4*state_jacobian_7 + covariance_5*state_jacobian_8
+    fp_8 = covariance_2*state_jacobian_6 + covariance_5*state_jacobian_7 + covariance_8*state_jacobian_8
+    fpf_0 = fp_0*state_jacobian_0 + fp_1*state_jacobian_1 + fp_2*state_jacobian_2
+    fpf_1 = t0
+    fpf_2 = t1
+    fpf_4 = fp_3*state_jacobian_3 + fp_4*state_jacobian_4 + fp_5*state_jacobian_5
+    fpf_5 = t2
+    fpf_8 = fp_6*state_jacobian_6 + fp_7*state_jacobian_7 + fp_8*state_jacobian_8
+    gs_0 = (
+        noise_covariance_0*noise_jacobian_0 + noise_covariance_1*noise_jacobian_1 + noise_covariance_2*noise_jacobian_2
+    )
+    gs_1 = (
+        noise_covariance_1*noise_jacobian_0 + noise_covariance_4*noise_jacobian_1 + noise_covariance_5*noise_jacobian_2
+    )
+    gs_2 = (
+        noise_covariance_2*noise_jacobian_0 + noise_covariance_5*noise_jacobian_1 + noise_covariance_8*noise_jacobian_2
+    )
+    t3 = gs_0*noise_jacobian_3 + gs_1*noise_jacobian_4 + gs_2*noise_jacobian_5
+    t4 = gs_0*noise_jacobian_6 + gs_1*noise_jacobian_7 + gs_2*noise_jacobian_8
+    gs_3 = (
+        noise_covariance_0*noise_jacobian_3 + noise_covariance_1*noise_jacobian_4 + noise_covariance_2*noise_jacobian_5
+    )
+    gs_4 = (
+        noise_covariance_1*noise_jacobian_3 + noise_covariance_4*noise_jacobian_4 + noise_covariance_5*noise_jacobian_5
+    )
+    gs_5 = (
+        noise_covariance_2*noise_jacobian_3 + noise_covariance_5*noise_jacobian_4 + noise_covariance_8*noise_jacobian_5
+    )
+    t5 = gs_3*noise_jacobian_6 + gs_4*noise_jacobian_7 + gs_5*noise_jacobian_8
+    gs_6 = (
+        noise_covariance_0*noise_jacobian_6 + noise_covariance_1*noise_jacobian_7 + noise_covariance_2*noise_jacobian_8
+    )
+    gs_7 = (
+        noise_covariance_1*noise_jacobian_6 + noise_covariance_4*noise_jacobian_7 + noise_covariance_5*noise_jacobian_8
+    )
+    gs_8 = (
+        noise_covariance_2*noise_jacobian_6 + noise_covariance_5*noise_jacobian_7 + noise_covariance_8*noise_jacobian_8
+    )
+    gsg_0 = gs_0*noise_jacobian_0 + gs_1*noise_jacobian_1 + gs_2*noise_jacobian_2
+    gsg_1 = t3
+    gsg_2 = t4
+    gsg_4 = gs_3*noise_jacobian_3 + gs_4*noise_jacobian_4 + gs_5*noise_jacobian_5
+    gsg_5 = t5
+    gsg_8 = gs_6*noise_jacobian_6 + gs_7*noise_jacobian_7 + gs_8*noise_jacobian_8
+    fc_0 = cross_0*state_jacobian_0 + cross_3*state_jacobian_1 + cross_6*state_jacobian_2
+    fc_1 = cross_1*state_jacobian_0 + cross_4*state_jacobian_1 + cross_7*state_jacobian_2
+    fc_2 = cross_2*state_jacobian_0 + cross_5*state_jacobian_1 + cross_8*state_jacobian_2
+    fc_3 = cross_0*state_jacobian_3 + cross_3*state_jacobian_4 + cross_6*state_jacobian_5
+    fc_4 = cross_1*state_jacobian_3 + cross_4*state_jacobian_4 + cross_7*state_jacobian_5
+    fc_5 = cross_2*state_jacobian_3 + cross_5*state_jacobian_4 + cross_8*state_jacobian_5
+    fc_6 = cross_0*state_jacobian_6 + cross_3*state_jacobian_7 + cross_6*state_jacobian_8
+    fc_7 = cross_1*state_jacobian_6 + cross_4*state_jacobian_7 + cross_7*state_jacobian_8
+    fc_8 = cross_2*state_jacobian_6 + cross_5*state_jacobian_7 + cross_8*state_jacobian_8
+    bpc_0 = b_0*calibration_covariance_0 + b_1*calibration_covariance_1 + b_2*calibration_covariance_2
+    bpc_1 = b_0*calibration_covariance_1 + b_1*calibration_covariance_4 + b_2*calibration_covariance_5
+    bpc_2 = b_0*calibration_covariance_2 + b_1*calibration_covariance_5 + b_2*calibration_covariance_8
+    bpc_3 = b_3*calibration_covariance_0 + b_4*calibration_covariance_1 + b_5*calibration_covariance_2
+    bpc_4 = b_3*calibration_covariance_1 + b_4*calibration_covariance_4 + b_5*calibration_covariance_5
+    bpc_5 = b_3*calibration_covariance_2 + b_4*calibration_covariance_5 + b_5*calibration_covariance_8
+    bpc_6 = b_6*calibration_covariance_0 + b_7*calibration_covariance_1 + b_8*calibration_covariance_2
+    bpc_7 = b_6*calibration_covariance_1 + b_7*calibration_covariance_4 + b_8*calibration_covariance_5
+    bpc_8 = b_6*calibration_covariance_2 + b_7*calibration_covariance_5 + b_8*calibration_covariance_8
+    m_0 = b_0*fc_0 + b_1*fc_1 + b_2*fc_2
+    m_1 = b_3*fc_0 + b_4*fc_1 + b_5*fc_2
+    m_2 = b_6*fc_0 + b_7*fc_1 + b_8*fc_2
+    m_3 = b_0*fc_3 + b_1*fc_4 + b_2*fc_5
+    t6 = b_3*bpc_0 + b_4*bpc_1 + b_5*bpc_2 + fpf_1 + gsg_1 + m_1 + m_3
+    m_4 = b_3*fc_3 + b_4*fc_4 + b_5*fc_5
+    m_5 = b_6*fc_3 + b_7*fc_4 + b_8*fc_5
+    m_6 = b_0*fc_6 + b_1*fc_7 + b_2*fc_8
+    t7 = b_6*bpc_0 + b_7*bpc_1 + b_8*bpc_2 + fpf_2 + gsg_2 + m_2 + m_6
+    m_7 = b_3*fc_6 + b_4*fc_7 + b_5*fc_8
+    t8 = b_6*bpc_3 + b_7*bpc_4 + b_8*bpc_5 + fpf_5 + gsg_5 + m_5 + m_7
+    m_8 = b_6*fc_6 + b_7*fc_7 + b_8*fc_8
+    if out is None:
+        out = (None,) * 2
+    return (
+        _stack([b_0*bpc_0 + b_1*bpc_1 + b_2*bpc_2 + fpf_0 + gsg_0 + 2.0*m_0, t6, t7, t6, b_3*bpc_3 + b_4*bpc_4 +
+            b_5*bpc_5 + fpf_4 + gsg_4 + 2.0*m_4, t8, t7, t8, b_6*bpc_6 + b_7*bpc_7 + b_8*bpc_8 + fpf_8 + gsg_8 +
+            2.0*m_8], batch, (3, 3), out[0]),
+        _stack([bpc_0 + fc_0, bpc_1 + fc_1, bpc_2 + fc_2, bpc_3 + fc_3, bpc_4 + fc_4, bpc_5 + fc_5, bpc_6 + fc_6, bpc_7
+            + fc_7, bpc_8 + fc_8], batch, (3, 3), out[1]),
+    )
+
+
+def calibration_update(covariance, cross, calibration_covariance, calibration, row, innovation, noise, out=None):
+    """What a scalar measurement on x (row h) does to the calibration states: c', C' and Pc'.
+
+    covariance: (..., 9) symmetric covariance P (row-major; its upper triangle is read)
+    cross: (..., 9) row-major cross-covariance C = cov(x, c), 3 × 3 (unused columns zero)
+    calibration_covariance: (..., 9) symmetric covariance Pc of the calibration states (upper triangle read)
+    calibration: (..., 3) the calibration states c (unused ones zero)
+    row: (..., 3) the measurement's Jacobian row h = ∂θ/∂x
+    innovation: (..., 1) the innovation ν = wrap(z − h(x)) (rad)
+    noise: (..., 1) the measurement variance R (rad²)
+    Returns calibration_next, cross_next, calibration_covariance_next:
+    calibration_next: (..., 3) c + (Cᵀ h) ν / S
+    cross_next: (..., 3, 3) row-major (I − K hᵀ) C
+    calibration_covariance_next: (..., 3, 3) row-major Pc − (Cᵀ h)(Cᵀ h)ᵀ / S
+    out: optional tuple of 3 C-contiguous float64 arrays of those shapes, written
+    in place and returned (no allocation of the results).
+    """
+    batch = (
+        np.broadcast_shapes(covariance.shape[:-1], cross.shape[:-1], calibration_covariance.shape[:-1],
+        calibration.shape[:-1], row.shape[:-1], innovation.shape[:-1], noise.shape[:-1])
+    )
+    covariance_0 = covariance[..., 0]
+    covariance_1 = covariance[..., 1]
+    covariance_2 = covariance[..., 2]
+    covariance_4 = covariance[..., 4]
+    covariance_5 = covariance[..., 5]
+    covariance_8 = covariance[..., 8]
+    cross_0 = cross[..., 0]
+    cross_1 = cross[..., 1]
+    cross_2 = cross[..., 2]
+    cross_3 = cross[..., 3]
+    cross_4 = cross[..., 4]
+    cross_5 = cross[..., 5]
+    cross_6 = cross[..., 6]
+    cross_7 = cross[..., 7]
+    cross_8 = cross[..., 8]
+    calibration_covariance_0 = calibration_covariance[..., 0]
+    calibration_covariance_1 = calibration_covariance[..., 1]
+    calibration_covariance_2 = calibration_covariance[..., 2]
+    calibration_covariance_4 = calibration_covariance[..., 4]
+    calibration_covariance_5 = calibration_covariance[..., 5]
+    calibration_covariance_8 = calibration_covariance[..., 8]
+    calibration_0 = calibration[..., 0]
+    calibration_1 = calibration[..., 1]
+    calibration_2 = calibration[..., 2]
+    row_0 = row[..., 0]
+    row_1 = row[..., 1]
+    row_2 = row[..., 2]
+    innovation_0 = innovation[..., 0]
+    noise_0 = noise[..., 0]
+    ph_0 = covariance_0*row_0 + covariance_1*row_1 + covariance_2*row_2
+    ph_1 = covariance_1*row_0 + covariance_4*row_1 + covariance_5*row_2
+    ph_2 = covariance_2*row_0 + covariance_5*row_1 + covariance_8*row_2
+    variance_0 = noise_0 + ph_0*row_0 + ph_1*row_1 + ph_2*row_2
+    t0 = (1.0/(variance_0))
+    t1 = innovation_0*t0
+    gain_0 = ph_0*t0
+    gain_1 = ph_1*t0
+    gain_2 = ph_2*t0
+    u_0 = cross_0*row_0 + cross_3*row_1 + cross_6*row_2
+    t2 = t0*u_0
+    u_1 = cross_1*row_0 + cross_4*row_1 + cross_7*row_2
+    t3 = calibration_covariance_1 - t2*u_1
+    u_2 = cross_2*row_0 + cross_5*row_1 + cross_8*row_2
+    t4 = calibration_covariance_2 - t2*u_2
+    t5 = calibration_covariance_5 - t0*u_1*u_2
+    if out is None:
+        out = (None,) * 3
+    return (
+        _stack([calibration_0 + t1*u_0, calibration_1 + t1*u_1, calibration_2 + t1*u_2], batch, (3,), out[0]),
+        _stack([cross_0 - gain_0*u_0, cross_1 - gain_0*u_1, cross_2 - gain_0*u_2, cross_3 - gain_1*u_0, cross_4 -
+            gain_1*u_1, cross_5 - gain_1*u_2, cross_6 - gain_2*u_0, cross_7 - gain_2*u_1, cross_8 - gain_2*u_2], batch,
+            (3, 3), out[1]),
+        _stack([calibration_covariance_0 - t0*(u_0*u_0), t3, t4, t3, calibration_covariance_4 - t0*(u_1*u_1), t5, t4,
+            t5, calibration_covariance_8 - t0*(u_2*u_2)], batch, (3, 3), out[2]),
+    )
+
+
+def joint_pivots(covariance, cross, calibration_covariance, scale, tolerance, out=None):
+    """The L D Lᵀ pivots of [[P, C], [Cᵀ, Pc]] / scale + tolerance·I: all positive when the joint covariance is positive
+    semidefinite to the tolerance.
+
+    covariance: (..., 9) symmetric covariance P (row-major; its upper triangle is read)
+    cross: (..., 9) row-major cross-covariance C = cov(x, c), 3 × 3 (unused columns zero)
+    calibration_covariance: (..., 9) symmetric covariance Pc of the calibration states (upper triangle read)
+    scale: (..., 1) max |c_ij| of the covariance, > 0
+    tolerance: (..., 1) the relative tolerance of the test
+    Returns pivots:
+    pivots: (..., 6) d0 … d5
+    out: optional tuple of 1 C-contiguous float64 arrays of those shapes, written
+    in place and returned (no allocation of the results).
+    """
+    batch = (
+        np.broadcast_shapes(covariance.shape[:-1], cross.shape[:-1], calibration_covariance.shape[:-1],
+        scale.shape[:-1], tolerance.shape[:-1])
+    )
+    covariance_0 = covariance[..., 0]
+    covariance_1 = covariance[..., 1]
+    covariance_2 = covariance[..., 2]
+    covariance_4 = covariance[..., 4]
+    covariance_5 = covariance[..., 5]
+    covariance_8 = covariance[..., 8]
+    cross_0 = cross[..., 0]
+    cross_1 = cross[..., 1]
+    cross_2 = cross[..., 2]
+    cross_3 = cross[..., 3]
+    cross_4 = cross[..., 4]
+    cross_5 = cross[..., 5]
+    cross_6 = cross[..., 6]
+    cross_7 = cross[..., 7]
+    cross_8 = cross[..., 8]
+    calibration_covariance_0 = calibration_covariance[..., 0]
+    calibration_covariance_1 = calibration_covariance[..., 1]
+    calibration_covariance_2 = calibration_covariance[..., 2]
+    calibration_covariance_4 = calibration_covariance[..., 4]
+    calibration_covariance_5 = calibration_covariance[..., 5]
+    calibration_covariance_8 = calibration_covariance[..., 8]
+    scale_0 = scale[..., 0]
+    tolerance_0 = tolerance[..., 0]
+    t0 = (1.0/(scale_0))
+    scaled_0 = covariance_0*t0 + tolerance_0
+    scaled_1 = covariance_1*t0
+    scaled_2 = covariance_2*t0
+    scaled_3 = cross_0*t0
+    scaled_4 = cross_1*t0
+    scaled_5 = cross_2*t0
+    scaled_6 = covariance_4*t0 + tolerance_0
+    scaled_7 = covariance_5*t0
+    scaled_8 = cross_3*t0
+    scaled_9 = cross_4*t0
+    scaled_10 = cross_5*t0
+    scaled_11 = covariance_8*t0 + tolerance_0
+    scaled_12 = cross_6*t0
+    scaled_13 = cross_7*t0
+    scaled_14 = cross_8*t0
+    scaled_15 = calibration_covariance_0*t0 + tolerance_0
+    scaled_16 = calibration_covariance_1*t0
+    scaled_17 = calibration_covariance_2*t0
+    scaled_18 = calibration_covariance_4*t0 + tolerance_0
+    scaled_19 = calibration_covariance_5*t0
+    scaled_20 = calibration_covariance_8*t0 + tolerance_0
+    d0_0 = scaled_0
+    t1 = (1.0/(d0_0))
+    l0_0 = scaled_1*t1
+    t3 = d0_0*l0_0
+    l0_1 = scaled_2*t1
+    t5 = d0_0*l0_1
+    l0_2 = scaled_3*t1
+    t8 = d0_0*l0_2
+    l0_3 = scaled_4*t1
+    l0_4 = scaled_5*t1
+    d1_0 = scaled_6 - d0_0*(l0_0*l0_0)
+    t2 = (1.0/(d1_0))
+    l1_0 = t2*(scaled_7 - l0_1*t3)
+    t6 = d1_0*l1_0
+    l1_1 = t2*(scaled_8 - l0_2*t3)
+    t9 = d1_0*l1_1
+    l1_2 = t2*(scaled_9 - l0_3*t3)
+    l1_3 = t2*(scaled_10 - l0_4*t3)
+    d2_0 = scaled_11 - d0_0*(l0_1*l0_1) - d1_0*(l1_0*l1_0)
+    t4 = (1.0/(d2_0))
+    l2_0 = -t4*(l0_2*t5 + l1_1*t6 - scaled_12)
+    t10 = d2_0*l2_0
+    l2_1 = -t4*(l0_3*t5 + l1_2*t6 - scaled_13)
+    l2_2 = -t4*(l0_4*t5 + l1_3*t6 - scaled_14)
+    d3_0 = scaled_15 - d0_0*(l0_2*l0_2) - d1_0*(l1_1*l1_1) - d2_0*(l2_0*l2_0)
+    t7 = (1.0/(d3_0))
+    l3_0 = -t7*(l0_3*t8 + l1_2*t9 + l2_1*t10 - scaled_16)
+    l3_1 = -t7*(l0_4*t8 + l1_3*t9 + l2_2*t10 - scaled_17)
+    d4_0 = scaled_18 - d0_0*(l0_3*l0_3) - d1_0*(l1_2*l1_2) - d2_0*(l2_1*l2_1) - d3_0*(l3_0*l3_0)
+    l4_0 = -(d0_0*l0_3*l0_4 + d1_0*l1_2*l1_3 + d2_0*l2_1*l2_2 + d3_0*l3_0*l3_1 - scaled_19)/d4_0
+    d5_0 = scaled_20 - d0_0*(l0_4*l0_4) - d1_0*(l1_3*l1_3) - d2_0*(l2_2*l2_2) - d3_0*(l3_1*l3_1) - d4_0*(l4_0*l4_0)
+    if out is None:
+        out = (None,) * 1
+    return (
+        _stack([d0_0, d1_0, d2_0, d3_0, d4_0, d5_0], batch, (6,), out[0]),
+    )
+
+
+def transformed_cross(jacobian, cross, out=None):
+    """A cross-covariance through a change of variables of x, A C.
+
+    jacobian: (..., 9) row-major Jacobian A of a change of variables
+    cross: (..., 9) row-major cross-covariance C = cov(x, c), 3 × 3 (unused columns zero)
+    Returns cross_next:
+    cross_next: (..., 3, 3) row-major A C
+    out: optional tuple of 1 C-contiguous float64 arrays of those shapes, written
+    in place and returned (no allocation of the results).
+    """
+    batch = np.broadcast_shapes(jacobian.shape[:-1], cross.shape[:-1])
+    jacobian_0 = jacobian[..., 0]
+    jacobian_1 = jacobian[..., 1]
+    jacobian_2 = jacobian[..., 2]
+    jacobian_3 = jacobian[..., 3]
+    jacobian_4 = jacobian[..., 4]
+    jacobian_5 = jacobian[..., 5]
+    jacobian_6 = jacobian[..., 6]
+    jacobian_7 = jacobian[..., 7]
+    jacobian_8 = jacobian[..., 8]
+    cross_0 = cross[..., 0]
+    cross_1 = cross[..., 1]
+    cross_2 = cross[..., 2]
+    cross_3 = cross[..., 3]
+    cross_4 = cross[..., 4]
+    cross_5 = cross[..., 5]
+    cross_6 = cross[..., 6]
+    cross_7 = cross[..., 7]
+    cross_8 = cross[..., 8]
+    if out is None:
+        out = (None,) * 1
+    return (
+        _stack([cross_0*jacobian_0 + cross_3*jacobian_1 + cross_6*jacobian_2, cross_1*jacobian_0 + cross_4*jacobian_1 +
+            cross_7*jacobian_2, cross_2*jacobian_0 + cross_5*jacobian_1 + cross_8*jacobian_2, cross_0*jacobian_3 +
+            cross_3*jacobian_4 + cross_6*jacobian_5, cross_1*jacobian_3 + cross_4*jacobian_4 + cross_7*jacobian_5,
+            cross_2*jacobian_3 + cross_5*jacobian_4 + cross_8*jacobian_5, cross_0*jacobian_6 + cross_3*jacobian_7 +
+            cross_6*jacobian_8, cross_1*jacobian_6 + cross_4*jacobian_7 + cross_7*jacobian_8, cross_2*jacobian_6 +
+            cross_5*jacobian_7 + cross_8*jacobian_8], batch, (3, 3), out[0]),
     )

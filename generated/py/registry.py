@@ -503,6 +503,58 @@ FUNCTIONS = {
         in_place=None,
         checked=None,
     ),
+    "calibrated_propagated_covariance": Function(
+        name="calibrated_propagated_covariance",
+        module="ekf_steps",
+        inputs=(Argument("state_jacobian", (3, 3)), Argument("covariance", (3, 3)), Argument("noise_jacobian", (3, 3)),
+            Argument("noise_covariance", (3, 3)), Argument("cross", (3, 3)), Argument("calibration_covariance", (3, 3)),
+            Argument("calibration_jacobian", (3, 3)), ),
+        outputs=(
+            Argument("covariance_next", (3, 3), ()),
+            Argument("cross_next", (3, 3), ()),
+        ),
+        backends=('c', 'scalar', 'py'),
+        in_place=None,
+        checked=None,
+    ),
+    "calibration_update": Function(
+        name="calibration_update",
+        module="ekf_steps",
+        inputs=(Argument("covariance", (3, 3)), Argument("cross", (3, 3)), Argument("calibration_covariance", (3, 3)),
+            Argument("calibration", (3,)), Argument("row", (3,)), Argument("innovation", (1,)), Argument("noise", (1,)),
+            ),
+        outputs=(
+            Argument("calibration_next", (3,), ()),
+            Argument("cross_next", (3, 3), ()),
+            Argument("calibration_covariance_next", (3, 3), ()),
+        ),
+        backends=('c', 'scalar', 'py'),
+        in_place=None,
+        checked=None,
+    ),
+    "joint_pivots": Function(
+        name="joint_pivots",
+        module="ekf_steps",
+        inputs=(Argument("covariance", (3, 3)), Argument("cross", (3, 3)), Argument("calibration_covariance", (3, 3)),
+            Argument("scale", (1,)), Argument("tolerance", (1,)), ),
+        outputs=(
+            Argument("pivots", (6,), ()),
+        ),
+        backends=('c', 'scalar', 'py'),
+        in_place=None,
+        checked=None,
+    ),
+    "transformed_cross": Function(
+        name="transformed_cross",
+        module="ekf_steps",
+        inputs=(Argument("jacobian", (3, 3)), Argument("cross", (3, 3)), ),
+        outputs=(
+            Argument("cross_next", (3, 3), ()),
+        ),
+        backends=('c', 'scalar', 'py'),
+        in_place=None,
+        checked=None,
+    ),
 }
 
 
