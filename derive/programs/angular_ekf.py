@@ -17,12 +17,22 @@ mapped landmarks, with the laser's mount on the robot.
                basis circle, or with bearings that do not triangulate, it is taken on the
                sensor pose instead (pose ⊕ Δ', the nonlinear bearing: pose_steps.py); the
                filter goes back to the best triplet once more than margin_leave from it
+    calibration  up to MAX_CALIBRATION states c appended (set_calibration, calibration.py):
+               their cross-covariance is kept with the state (C = cov(θ, c)) and with the
+               sensor pose (J C), and follows every change of variables (A C)
 
 Every step keeps the sensor pose, its covariance and (angular mode) the triangulation
 Jacobian of the state, so that a pose read or a derived update does not triangulate again.
 Every function returns OK or an error status and leaves the filter unchanged on an error.
 """
 
+from .calibration import (
+    calibrated_pose_predict,
+    calibrated_step,
+    calibration_after_update,
+    checked_prior,
+    checked_step_terms,
+)
 from .checks import checked_covariance, gated, still_psd, valid_variance, variance_of
 from .kernels import (
     angular_state_predict,
@@ -38,6 +48,7 @@ from .kernels import (
     sensor_displacement,
     sensor_pose,
     transformed_covariance,
+    transformed_cross,
     triangulate_with_jacobian,
     triplet_circle_ratio,
 )
@@ -107,6 +118,11 @@ class AngularEkf:
     mounted: Int  # 0 for the zero mount: no transforms at all
     switches: Int  # how many times the basis changed
     last_nis: Real  # nu^2 / S of the last update that was not refused (NaN before)
+    calibration_count: Int  # calibration states appended to the state, 0 .. MAX_CALIBRATION
+    calibration: Real[3]  # c (unused entries zero)
+    calibration_covariance: Real[9]  # Pc, row-major 3 x 3
+    cross: Real[9]  # C = cov(theta, c), row-major 3 x 3; in pose mode that of the bearings of the pose
+    sensor_cross: Real[9]  # cov(sensor pose, c): J C in angular mode, the state's in pose mode
 
 
 # ---- geometry ------------------------------------------------------------------------
@@ -211,9 +227,9 @@ def clear_of_circle(
 
 
 def bearings_of(pose: Real[3], covariance: Real[9], points: Real[6]) -> Returns(
-    status=Int, bearings=Real[3], transformed=Real[9]
+    status=Int, bearings=Real[3], transformed=Real[9], h=Real[9]
 ):
-    """The bearings of a sensor pose to three landmarks and H C H^T: ERR_ON_LANDMARK when
+    """The bearings of a sensor pose to three landmarks, H C H^T and H: ERR_ON_LANDMARK when
     a bearing or its row is not finite, ERR_OVERFLOW when H C H^T is not."""
     bearings = zeros(3)
     h = zeros(9)
@@ -225,10 +241,10 @@ def bearings_of(pose: Real[3], covariance: Real[9], points: Real[6]) -> Returns(
         h[3 * m + 2] = row[2]
     transformed = transformed_covariance(h, covariance)
     if not (all_finite(bearings) and all_finite(h)):
-        return ERR_ON_LANDMARK, bearings, transformed
+        return ERR_ON_LANDMARK, bearings, transformed, h
     if not all_finite(transformed):
-        return ERR_OVERFLOW, bearings, transformed
-    return OK, bearings, transformed
+        return ERR_OVERFLOW, bearings, transformed, h
+    return OK, bearings, transformed, h
 
 
 # ---- committing a step ------------------------------------------------------------------
@@ -271,6 +287,13 @@ def angular_ok(ekf: Ref[AngularEkf], bearings: Real[3], covariance: Real[9]) -> 
     return away, pose, pose_covariance, jacobian
 
 
+def keep_cross(ekf: AngularEkf, cross: Real[9], jacobian: Real[9]) -> None:
+    """An angular state's cross-covariance C and the sensor pose's, J C."""
+    ekf.cross = cross
+    sensor = transformed_cross(jacobian, cross)
+    ekf.sensor_cross = sensor
+
+
 def commit_bearings(
     ekf: AngularEkf,
     bearings: Real[3],
@@ -278,6 +301,7 @@ def commit_bearings(
     pose: Real[3],
     pose_covariance: Real[9],
     jacobian: Real[9],
+    cross: Real[9],
 ) -> None:
     """Commit an angular result, then switch the basis when nearer than margin_leave to its
     circle and another triplet is the best (kept only when its bearings triangulate and
@@ -285,6 +309,8 @@ def commit_bearings(
     nearly aligned landmarks makes H ill-conditioned, and its rounding can leave H C H^T
     indefinite, which the next step would refuse)."""
     keep_state(ekf, bearings, covariance, pose, pose_covariance, jacobian)
+    if ekf.calibration_count > 0:
+        keep_cross(ekf, cross, jacobian)
     if ekf.count == 3:
         return
     if clear_of_circle(ekf.circle, pose, pose_covariance, ekf.margin_leave, jacobian, ekf.bearing_variance):
@@ -293,7 +319,7 @@ def commit_bearings(
     if same_basis(best, ekf.basis):
         return
     points, threshold, circle = make_basis(ekf.landmarks, best, ekf.epsilon)
-    status, switched, transformed = bearings_of(pose, pose_covariance, points)
+    status, switched, transformed, h = bearings_of(pose, pose_covariance, points)
     if status != OK or not still_psd(transformed):
         return  # keep the basis (its H C H^T would not be a covariance); the next step goes to pose mode if it must
     found, switched_pose, switched_covariance, switched_jacobian = triangulated(
@@ -303,17 +329,20 @@ def commit_bearings(
         return
     set_basis(ekf, best, points, threshold, circle)
     keep_state(ekf, switched, transformed, switched_pose, switched_covariance, switched_jacobian)
+    if ekf.calibration_count > 0:
+        switched_cross = transformed_cross(h, ekf.sensor_cross)
+        keep_cross(ekf, switched_cross, switched_jacobian)
     ekf.switches += 1
 
 
-def commit_pose(ekf: AngularEkf, pose: Real[3], covariance: Real[9]) -> Int:
-    """Commit a pose-mode result (sensor pose and covariance) in the best basis (its
-    bearings and H C H^T beside it), back in angular mode when clear of that basis' circle
-    by margin_leave. ERR_OVERFLOW / ERR_INDEFINITE (nothing stored) when H C H^T is not
-    finite / positive semidefinite."""
+def commit_pose(ekf: AngularEkf, pose: Real[3], covariance: Real[9], sensor_cross: Real[9]) -> Int:
+    """Commit a pose-mode result (sensor pose, covariance, cross-covariance) in the best
+    basis (its bearings, H C H^T and H C_s beside it), back in angular mode when clear of
+    that basis' circle by margin_leave. ERR_OVERFLOW / ERR_INDEFINITE (nothing stored) when
+    H C H^T is not finite / positive semidefinite."""
     best = best_basis(ekf.landmarks, ekf.count, pose, covariance)
     points, threshold, circle = make_basis(ekf.landmarks, best, ekf.epsilon)
-    status, bearings, transformed = bearings_of(pose, covariance, points)
+    status, bearings, transformed, h = bearings_of(pose, covariance, points)
     if status != OK or not (all_finite(pose) and all_finite(covariance)):
         return ERR_OVERFLOW
     if not still_psd(transformed):
@@ -336,6 +365,13 @@ def commit_pose(ekf: AngularEkf, pose: Real[3], covariance: Real[9]) -> Int:
     else:
         unknown = nans(9)  # no triangulation in pose mode
         keep_state(ekf, bearings, transformed, pose, covariance, unknown)
+    if ekf.calibration_count > 0:
+        cross = transformed_cross(h, sensor_cross)
+        if mode == BEARING_MODE:
+            keep_cross(ekf, cross, back_jacobian)
+        else:
+            ekf.cross = cross
+            ekf.sensor_cross = sensor_cross
     return OK
 
 
@@ -404,7 +440,7 @@ def init_with_margins(
         sensor_covariance = covariance
     best = best_basis(landmarks, count, sensor, sensor_covariance)
     points, threshold, circle = make_basis(landmarks, best, epsilon)
-    status, bearings, transformed = bearings_of(sensor, sensor_covariance, points)
+    status, bearings, transformed, h = bearings_of(sensor, sensor_covariance, points)
     if status != OK:
         return status
     found, triangulated_pose, triangulated_covariance, jacobian = triangulated(bearings, transformed, points, threshold)
@@ -472,42 +508,124 @@ def set_circle_margin(ekf: AngularEkf, enter: Real, leave: Real) -> Int:
     return OK
 
 
+def checked_step(delta: Real[3], delta_covariance: Real[9]) -> Returns(status=Int, sigma=Real[9]):
+    """An odometry step's arguments: delta finite with |dpsi| <= MAX_ANGLE, Sigma a covariance."""
+    if not all_finite(delta):
+        return ERR_NONFINITE, delta_covariance
+    if not fabs(delta[2]) <= MAX_ANGLE:
+        return ERR_ARGUMENT, delta_covariance
+    return checked_covariance(delta_covariance)
+
+
+def step(ekf: AngularEkf, delta: Real[3], sigma: Real[9], jacobian: Real[9], noise: Real[9]) -> Int:
+    """The prediction on checked arguments (the calibration blocks when the filter has
+    states: D and Q_c through the mount as A D and Q_c)."""
+    if ekf.mounted:
+        moved, a = sensor_displacement(delta, ekf.mount)
+        moved_sigma = transformed_covariance(a, sigma)
+        moved_jacobian = transformed_cross(a, jacobian)
+    else:
+        moved = delta
+        moved_sigma = sigma
+        moved_jacobian = jacobian
+    calibrated = ekf.calibration_count > 0
+    if ekf.mode == BEARING_MODE:
+        bearings, f, g, reliability = angular_state_predict(ekf.bearings, ekf.basis_landmarks, moved)
+        if reliability * ekf.singular_threshold < 1.0 and all_finite(f) and all_finite(bearings) and all_finite(g):
+            if calibrated:
+                status, covariance, cross, grown = calibrated_step(
+                    f, g, ekf.covariance, moved_sigma, ekf.cross, ekf.calibration_covariance, moved_jacobian, noise
+                )
+                if status == ERR_INDEFINITE:
+                    return ERR_INDEFINITE
+                finite = status == OK
+            else:
+                covariance = propagated_covariance(f, ekf.covariance, g, moved_sigma)
+                cross = ekf.cross
+                grown = ekf.calibration_covariance
+                finite = all_finite(covariance)
+                if finite and not still_psd(covariance):
+                    return ERR_INDEFINITE
+            if finite:
+                ok, pose, pose_covariance, triangulation = angular_ok(ekf, bearings, covariance)
+                if ok:
+                    commit_bearings(ekf, bearings, covariance, pose, pose_covariance, triangulation, cross)
+                    ekf.calibration_covariance = grown
+                    return OK
+    # pose mode, or an angular step that would end near the circle: from the kept sensor pose
+    if calibrated:
+        status, pose, pose_covariance, sensor_cross, grown = calibrated_pose_predict(
+            ekf.sensor_pose,
+            ekf.sensor_covariance,
+            ekf.sensor_cross,
+            ekf.calibration_covariance,
+            moved,
+            moved_sigma,
+            moved_jacobian,
+            noise,
+        )
+        if status != OK:
+            return status
+        status = commit_pose(ekf, pose, pose_covariance, sensor_cross)
+        if status == OK:
+            ekf.calibration_covariance = grown
+        return status
+    status, pose, pose_covariance = pose_predict(ekf.sensor_pose, ekf.sensor_covariance, moved, moved_sigma)
+    if status != OK:
+        return status
+    return commit_pose(ekf, pose, pose_covariance, ekf.sensor_cross)
+
+
 @export
 def predict(ekf: AngularEkf, delta: Real[3], delta_covariance: Real[9]) -> Int:
     """Odometry: delta' = mount^-1 (+) delta (+) mount, Sigma' = A Sigma A^T; theta' =
     f(theta, delta'), P' = F P F^T + G Sigma' G^T; in pose mode, or when the angular step
     would end near the circle or singular, s' = s (+) delta' from the kept sensor pose.
     delta the robot's body-frame displacement (finite, |dpsi| <= MAX_ANGLE), Sigma its
-    covariance (symmetric positive semidefinite)."""
-    if not all_finite(delta):
-        return ERR_NONFINITE
-    if not fabs(delta[2]) <= MAX_ANGLE:
-        return ERR_ARGUMENT
-    status, sigma = checked_covariance(delta_covariance)
+    covariance (symmetric positive semidefinite). With calibration states, the step as
+    predict_calibrated with D = 0 and Q_c = 0."""
+    status, sigma = checked_step(delta, delta_covariance)
     if status != OK:
         return status
-    if ekf.mounted:
-        moved, a = sensor_displacement(delta, ekf.mount)
-        moved_sigma = transformed_covariance(a, sigma)
-    else:
-        moved = delta
-        moved_sigma = sigma
-    if ekf.mode == BEARING_MODE:
-        bearings, f, g, reliability = angular_state_predict(ekf.bearings, ekf.basis_landmarks, moved)
-        if reliability * ekf.singular_threshold < 1.0 and all_finite(f) and all_finite(bearings) and all_finite(g):
-            covariance = propagated_covariance(f, ekf.covariance, g, moved_sigma)
-            if all_finite(covariance):
-                if not still_psd(covariance):
-                    return ERR_INDEFINITE
-                ok, pose, pose_covariance, jacobian = angular_ok(ekf, bearings, covariance)
-                if ok:
-                    commit_bearings(ekf, bearings, covariance, pose, pose_covariance, jacobian)
-                    return OK
-    # pose mode, or an angular step that would end near the circle: from the kept sensor pose
-    status, pose, pose_covariance = pose_predict(ekf.sensor_pose, ekf.sensor_covariance, moved, moved_sigma)
+    none = zeros(9)
+    return step(ekf, delta, sigma, none, none)
+
+
+@export
+def predict_calibrated(
+    ekf: AngularEkf,
+    delta: Real[3],
+    delta_covariance: Real[9],
+    calibration_jacobian: Real[9],
+    calibration_noise: Real[9],
+) -> Int:
+    """predict with the calibration states: delta = Delta(c) at the filter's c (the caller's
+    model), D = d Delta / d c of the robot's displacement (row-major 3 x 3, columns beyond
+    the count ignored), Q_c the states' random walk over the step (a covariance)."""
+    status, sigma = checked_step(delta, delta_covariance)
     if status != OK:
         return status
-    return commit_pose(ekf, pose, pose_covariance)
+    status, jacobian, noise = checked_step_terms(ekf.calibration_count, calibration_jacobian, calibration_noise)
+    if status != OK:
+        return status
+    return step(ekf, delta, sigma, jacobian, noise)
+
+
+@export
+def set_calibration(ekf: AngularEkf, count: Int, values: Real[3], covariance: Real[9]) -> Int:
+    """Append `count` calibration states (0 .. MAX_CALIBRATION; 0 removes them) with the
+    prior c = values, Pc = covariance (a covariance; entries beyond the count ignored),
+    independent of the state (C = 0)."""
+    status, kept, prior = checked_prior(count, values, covariance)
+    if status != OK:
+        return status
+    ekf.calibration_count = count
+    ekf.calibration = kept
+    ekf.calibration_covariance = prior
+    independent = zeros(9)
+    ekf.cross = independent
+    ekf.sensor_cross = independent
+    return OK
 
 
 def basis_position(basis: Int[3], landmark: Int) -> Int:
@@ -519,12 +637,15 @@ def basis_position(basis: Int[3], landmark: Int) -> Int:
 
 
 def angular_update(ekf: Ref[AngularEkf], landmark: Int, bearing: Real, noise: Real) -> Returns(
-    status=Int, accepted=Int, nis=Real, bearings=Real[3], covariance=Real[9]
+    status=Int, accepted=Int, nis=Real, bearings=Real[3], covariance=Real[9], h=Real[3], innovation=Real
 ):
     """The linear update of a basis bearing (h = e_k), or of another landmark's bearing from
-    the kept sensor pose (h = h_j J): accepted 0 when gated out; the bearings wrapped."""
+    the kept sensor pose (h = h_j J): accepted 0 when gated out; the bearings wrapped; h and
+    the innovation (for the calibration blocks)."""
     k = basis_position(ekf.basis, landmark)
+    h = zeros(3)
     if k >= 0:
+        h[k] = 1.0
         innovation = wrap_angle(bearing - ekf.bearings[k])
         if k == 0:
             variance, nis, moved, covariance = basis_bearing_update_0(ekf.bearings, ekf.covariance, innovation, noise)
@@ -536,52 +657,63 @@ def angular_update(ekf: Ref[AngularEkf], landmark: Int, bearing: Real, noise: Re
         point = ekf.landmarks[2 * landmark : 2 * landmark + 2]
         predicted, row = bearing_to_landmark(ekf.sensor_pose, point)
         if not (isfinite(predicted) and all_finite(row)):
-            return ERR_ON_LANDMARK, 0, 0.0, ekf.bearings, ekf.covariance
-        h = zeros(3)
+            return ERR_ON_LANDMARK, 0, 0.0, ekf.bearings, ekf.covariance, h, 0.0
         for c in range(3):
             h[c] = row[0] * ekf.jacobian[c] + row[1] * ekf.jacobian[3 + c] + row[2] * ekf.jacobian[6 + c]
         innovation = wrap_angle(bearing - predicted)
         variance, nis, moved, covariance = bearing_update(ekf.bearings, ekf.covariance, h, innovation, noise)
     if not isfinite(variance):
-        return ERR_OVERFLOW, 0, nis, ekf.bearings, ekf.covariance
+        return ERR_OVERFLOW, 0, nis, ekf.bearings, ekf.covariance, h, innovation
     if gated(nis, ekf.gate_threshold):
-        return OK, 0, nis, ekf.bearings, ekf.covariance
+        return OK, 0, nis, ekf.bearings, ekf.covariance, h, innovation
     bearings = zeros(3)
     for i in range(3):
         if not fabs(moved[i]) <= MAX_ANGLE:
-            return ERR_OVERFLOW, 0, nis, ekf.bearings, ekf.covariance  # the covariance has blown up
+            return ERR_OVERFLOW, 0, nis, ekf.bearings, ekf.covariance, h, innovation  # the covariance has blown up
         bearings[i] = wrap_angle(moved[i])
     if not (all_finite(bearings) and all_finite(covariance)):
-        return ERR_OVERFLOW, 0, nis, ekf.bearings, ekf.covariance
+        return ERR_OVERFLOW, 0, nis, ekf.bearings, ekf.covariance, h, innovation
     if not still_psd(covariance):
-        return ERR_INDEFINITE, 0, nis, ekf.bearings, ekf.covariance
-    return OK, 1, nis, bearings, covariance
+        return ERR_INDEFINITE, 0, nis, ekf.bearings, ekf.covariance, h, innovation
+    return OK, 1, nis, bearings, covariance, h, innovation
 
 
 def fuse(ekf: AngularEkf, landmark: Int, bearing: Real, noise: Real) -> Returns(status=Int, accepted=Int):
     """A bearing z (sensor frame) of landmark `landmark` with variance `noise`: the angular
     update, kept when clear of the circle; else (or in pose mode) the pose-mode update from
-    the kept sensor pose."""
+    the kept sensor pose. The calibration states move with either."""
     if landmark < 0 or landmark >= ekf.count:
         return ERR_INDEX, 0
     if not isfinite(bearing):
         return ERR_NONFINITE, 0
     if not fabs(bearing) <= MAX_ANGLE:
         return ERR_ARGUMENT, 0
+    calibrated = ekf.calibration_count > 0
     if ekf.mode == BEARING_MODE:
-        status, accepted, nis, bearings, covariance = angular_update(ekf, landmark, bearing, noise)
+        status, accepted, nis, bearings, covariance, h, innovation = angular_update(ekf, landmark, bearing, noise)
         if status != OK:
             return status, 0
         if not accepted:
             ekf.last_nis = nis
             return OK, 0
+        moved = ekf.calibration
+        cross = ekf.cross
+        reduced = ekf.calibration_covariance
+        if calibrated:
+            status, moved, cross, reduced = calibration_after_update(
+                ekf.covariance, ekf.cross, ekf.calibration_covariance, ekf.calibration, h, innovation, noise, covariance
+            )
+            if status != OK:
+                return status, 0
         ok, pose, pose_covariance, jacobian = angular_ok(ekf, bearings, covariance)
         if ok:
-            commit_bearings(ekf, bearings, covariance, pose, pose_covariance, jacobian)
+            commit_bearings(ekf, bearings, covariance, pose, pose_covariance, jacobian, cross)
+            ekf.calibration = moved
+            ekf.calibration_covariance = reduced
             ekf.last_nis = nis
             return OK, 1
     point = ekf.landmarks[2 * landmark : 2 * landmark + 2]
-    status, accepted, nis, pose, pose_covariance = pose_bearing_update(
+    status, accepted, nis, pose, pose_covariance, row, innovation = pose_bearing_update(
         ekf.sensor_pose, ekf.sensor_covariance, point, ekf.mount, 0, bearing, noise, ekf.gate_threshold
     )
     if status != OK:
@@ -589,9 +721,27 @@ def fuse(ekf: AngularEkf, landmark: Int, bearing: Real, noise: Real) -> Returns(
     if not accepted:
         ekf.last_nis = nis
         return OK, 0
-    status = commit_pose(ekf, pose, pose_covariance)
+    moved = ekf.calibration
+    sensor_cross = ekf.sensor_cross
+    reduced = ekf.calibration_covariance
+    if calibrated:
+        status, moved, sensor_cross, reduced = calibration_after_update(
+            ekf.sensor_covariance,
+            ekf.sensor_cross,
+            ekf.calibration_covariance,
+            ekf.calibration,
+            row,
+            innovation,
+            noise,
+            pose_covariance,
+        )
+        if status != OK:
+            return status, 0
+    status = commit_pose(ekf, pose, pose_covariance, sensor_cross)
     if status != OK:
         return status, 0
+    ekf.calibration = moved
+    ekf.calibration_covariance = reduced
     ekf.last_nis = nis
     return OK, 1
 
@@ -642,3 +792,16 @@ def state(
 ) -> Returns(status=Int, mode=Int, basis=Int[3], bearings=Real[3], covariance=Real[9], switches=Int, last_nis=Real):
     """The mode, the basis, the state and its covariance, the switches, the last NIS (copies)."""
     return OK, ekf.mode, ekf.basis, ekf.bearings, ekf.covariance, ekf.switches, ekf.last_nis
+
+
+@export
+def calibration_state(
+    ekf: Ref[AngularEkf],
+) -> Returns(status=Int, count=Int, calibration=Real[3], calibration_covariance=Real[9], cross=Real[9]):
+    """The calibration states: their count, c, Pc and C = cov(robot pose, c), the sensor
+    pose's carried through the mount (copies)."""
+    if not ekf.mounted:
+        return OK, ekf.calibration_count, ekf.calibration, ekf.calibration_covariance, ekf.sensor_cross
+    robot, jacobian = robot_pose(ekf.sensor_pose, ekf.mount)
+    cross = transformed_cross(jacobian, ekf.sensor_cross)
+    return OK, ekf.calibration_count, ekf.calibration, ekf.calibration_covariance, cross

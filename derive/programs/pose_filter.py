@@ -7,12 +7,21 @@ with the laser's mount on the robot.
              bearing_to_landmark for the zero mount), ν = wrap(z − h), S = h P hᵀ + R,
              the χ²₁ gate ν²/S > gate_threshold refuses it, else pose + K ν (ψ wrapped)
              and the Joseph form (bearing_update)
+    calibration  up to MAX_CALIBRATION states c appended (set_calibration): predict_calibrated
+             takes D = ∂Δ/∂c and a random walk Q_c, every update moves c, C, Pc too
+             (calibration.py)
 
 Every step returns OK or an error status and leaves the filter unchanged on an error; a
 detection the gate refuses is OK with accepted 0. After each step the covariance must
 still be positive semidefinite beyond rounding (ERR_INDEFINITE otherwise).
 """
 
+from .calibration import (
+    calibrated_pose_predict,
+    calibration_after_update,
+    checked_prior,
+    checked_step_terms,
+)
 from .checks import checked_covariance, valid_variance, variance_of
 from .language import (
     ERR_ARGUMENT,
@@ -34,6 +43,7 @@ from .language import (
     isfinite,
     struct,
     wrap_angle,
+    zeros,
 )
 from .pose_steps import pose_bearing_update, pose_predict
 
@@ -53,6 +63,10 @@ class PoseEkf:
     mount: Real[3]  # the sensor's pose in the robot frame
     mounted: Int  # 0 for the zero mount
     last_nis: Real  # nu^2 / S of the last update that was not refused (NaN before)
+    calibration_count: Int  # calibration states appended to the pose, 0 .. MAX_CALIBRATION
+    calibration: Real[3]  # c (unused entries zero)
+    calibration_covariance: Real[9]  # Pc, row-major 3 x 3
+    cross: Real[9]  # C = cov(pose, c), row-major 3 x 3
 
 
 @export
@@ -104,22 +118,82 @@ def init(
     return OK
 
 
+def checked_step(delta: Real[3], delta_covariance: Real[9]) -> Returns(status=Int, sigma=Real[9]):
+    """An odometry step's arguments: delta finite with |dpsi| <= MAX_ANGLE, Sigma a covariance."""
+    if not all_finite(delta):
+        return ERR_NONFINITE, delta_covariance
+    if not fabs(delta[2]) <= MAX_ANGLE:
+        return ERR_ARGUMENT, delta_covariance
+    return checked_covariance(delta_covariance)
+
+
+def calibrated(ekf: PoseEkf, delta: Real[3], sigma: Real[9], jacobian: Real[9], noise: Real[9]) -> Int:
+    """The prediction with the calibration blocks, its arguments checked."""
+    status, pose, covariance, cross, grown = calibrated_pose_predict(
+        ekf.pose, ekf.covariance, ekf.cross, ekf.calibration_covariance, delta, sigma, jacobian, noise
+    )
+    if status != OK:
+        return status
+    ekf.pose = pose
+    ekf.covariance = covariance
+    ekf.cross = cross
+    ekf.calibration_covariance = grown
+    return OK
+
+
 @export
 def predict(ekf: PoseEkf, delta: Real[3], delta_covariance: Real[9]) -> Int:
     """pose <- pose (+) delta, P <- F P F^T + G Sigma G^T: delta the robot's body-frame
-    displacement (finite, |dpsi| <= MAX_ANGLE), Sigma its covariance (symmetric PSD)."""
-    if not all_finite(delta):
-        return ERR_NONFINITE
-    if not fabs(delta[2]) <= MAX_ANGLE:
-        return ERR_ARGUMENT
-    status, sigma = checked_covariance(delta_covariance)
+    displacement (finite, |dpsi| <= MAX_ANGLE), Sigma its covariance (symmetric PSD).
+    With calibration states, the step as predict_calibrated with D = 0 and Q_c = 0."""
+    status, sigma = checked_step(delta, delta_covariance)
     if status != OK:
         return status
+    if ekf.calibration_count > 0:
+        none = zeros(9)
+        return calibrated(ekf, delta, sigma, none, none)
     status, pose, covariance = pose_predict(ekf.pose, ekf.covariance, delta, sigma)
     if status != OK:
         return status
     ekf.pose = pose
     ekf.covariance = covariance
+    return OK
+
+
+@export
+def predict_calibrated(
+    ekf: PoseEkf,
+    delta: Real[3],
+    delta_covariance: Real[9],
+    calibration_jacobian: Real[9],
+    calibration_noise: Real[9],
+) -> Int:
+    """predict with the calibration states: delta = Delta(c) at the filter's c (the caller's
+    model), D = d Delta / d c (row-major 3 x 3, columns beyond the count ignored), Q_c the
+    states' random walk over the step (a covariance); P, C, Pc by the augmented F
+    [[F, G D], [0, I]]."""
+    status, sigma = checked_step(delta, delta_covariance)
+    if status != OK:
+        return status
+    status, jacobian, noise = checked_step_terms(ekf.calibration_count, calibration_jacobian, calibration_noise)
+    if status != OK:
+        return status
+    return calibrated(ekf, delta, sigma, jacobian, noise)
+
+
+@export
+def set_calibration(ekf: PoseEkf, count: Int, values: Real[3], covariance: Real[9]) -> Int:
+    """Append `count` calibration states (0 .. MAX_CALIBRATION; 0 removes them) with the
+    prior c = values, Pc = covariance (a covariance; entries beyond the count ignored),
+    independent of the pose (C = 0)."""
+    status, kept, prior = checked_prior(count, values, covariance)
+    if status != OK:
+        return status
+    ekf.calibration_count = count
+    ekf.calibration = kept
+    ekf.calibration_covariance = prior
+    independent = zeros(9)
+    ekf.cross = independent
     return OK
 
 
@@ -132,11 +206,20 @@ def fuse(ekf: PoseEkf, landmark: Int, bearing: Real, noise: Real) -> Returns(sta
     if not fabs(bearing) <= MAX_ANGLE:
         return ERR_ARGUMENT, 0
     point = ekf.landmarks[2 * landmark : 2 * landmark + 2]
-    status, accepted, nis, pose, covariance = pose_bearing_update(
+    status, accepted, nis, pose, covariance, row, innovation = pose_bearing_update(
         ekf.pose, ekf.covariance, point, ekf.mount, ekf.mounted, bearing, noise, ekf.gate_threshold
     )
     if status != OK:
         return status, 0
+    if accepted and ekf.calibration_count > 0:
+        status, moved, cross, reduced = calibration_after_update(
+            ekf.covariance, ekf.cross, ekf.calibration_covariance, ekf.calibration, row, innovation, noise, covariance
+        )
+        if status != OK:
+            return status, 0
+        ekf.calibration = moved
+        ekf.cross = cross
+        ekf.calibration_covariance = reduced
     ekf.last_nis = nis
     if accepted:
         ekf.pose = pose
@@ -178,3 +261,11 @@ def state(
 ) -> Returns(status=Int, pose=Real[3], pose_covariance=Real[9], last_nis=Real):
     """The robot pose, its covariance and the last NIS (copies)."""
     return OK, ekf.pose, ekf.covariance, ekf.last_nis
+
+
+@export
+def calibration_state(
+    ekf: Ref[PoseEkf],
+) -> Returns(status=Int, count=Int, calibration=Real[3], calibration_covariance=Real[9], cross=Real[9]):
+    """The calibration states: their count, c, Pc and C = cov(pose, c) (copies)."""
+    return OK, ekf.calibration_count, ekf.calibration, ekf.calibration_covariance, ekf.cross

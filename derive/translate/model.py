@@ -45,6 +45,7 @@ CONSTANTS = {
     "MIN_NORMAL": Constant("ANGLESTATE_REAL_MIN", 2.2250738585072014e-308, "the smallest positive normal real"),
     "REAL_MAX": Constant("ANGLESTATE_REAL_MAX", 1.7976931348623157e308, "the largest finite real"),
     "MAX_LANDMARKS": Constant("ANGLESTATE_MAX_LANDMARKS", 32, "the capacity of a filter struct"),
+    "MAX_CALIBRATION": Constant("ANGLESTATE_MAX_CALIBRATION", 3, "the calibration states a filter can carry"),
     "COVARIANCE_TOLERANCE": Constant(
         "ANGLESTATE_COVARIANCE_TOLERANCE", 1e-9, "the relative tolerance of the covariance checks (1e-5 in float)"
     ),

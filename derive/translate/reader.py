@@ -106,12 +106,38 @@ def _parse_module(name, structs, functions, comments, directory):
     return doc, prefix, uses, path
 
 
+def _program_imports(name, directory):
+    """The program modules a module imports (relative imports other than language, kernels)."""
+    tree = ast.parse((Path(directory) / f"{name}.py").read_text(encoding="utf-8"))
+    return [
+        node.module
+        for node in tree.body
+        if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module not in ("language", "kernels")
+    ]
+
+
+def _dependencies(name, directory):
+    """Every program module ``name`` uses, directly or not, each after the ones it uses."""
+    order, seen = [], {name}
+
+    def visit(module):
+        for used in _program_imports(module, directory):
+            if used not in seen:
+                seen.add(used)
+                visit(used)
+                order.append(used)
+
+    visit(name)
+    return order
+
+
 def load(name, kernels, directory=PROGRAMS_DIR):
-    """The Program of <directory>/<name>.py (derive/programs/ by default), type-checked
-    (ProgramError otherwise)."""
+    """The Program of <directory>/<name>.py (derive/programs/ by default) and of the program
+    modules it uses, directly or not, type-checked (ProgramError otherwise)."""
     structs, functions, comments = {}, {}, {}
-    doc, prefix, uses, path = _parse_module(name, structs, functions, comments, directory)
+    doc, prefix, _, path = _parse_module(name, structs, functions, comments, directory)
     own = [n for n, f in functions.items() if f.module == name]
+    uses = _dependencies(name, directory)
     for used in uses:
         _parse_module(used, structs, functions, comments, directory)
     program = Program(name, path, doc, prefix, structs, functions, own, uses, comments, kernels)

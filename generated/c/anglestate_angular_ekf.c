@@ -23,6 +23,55 @@ static int checks_checked_covariance(const anglestate_real m[9], anglestate_real
 static anglestate_real checks_variance_of(anglestate_real sigma);
 static int checks_valid_variance(anglestate_real variance);
 static int checks_gated(anglestate_real nis, anglestate_real threshold);
+static void calibration_masked_columns(const anglestate_real m[9], int count, anglestate_real result[9]);
+static void calibration_masked_square(const anglestate_real m[9], int count, anglestate_real result[9]);
+static int calibration_joint_psd(const anglestate_real covariance[9],
+                                 const anglestate_real cross[9],
+                                 const anglestate_real calibration_covariance[9]);
+static int calibration_checked_prior(int count,
+                                     const anglestate_real values[3],
+                                     const anglestate_real covariance[9],
+                                     anglestate_real values_out[3],
+                                     anglestate_real covariance_out[9]);
+static int calibration_checked_step_terms(int count,
+                                          const anglestate_real jacobian[9],
+                                          const anglestate_real noise[9],
+                                          anglestate_real jacobian_out[9],
+                                          anglestate_real noise_out[9]);
+static int calibration_calibrated_step(const anglestate_real f[9],
+                                       const anglestate_real g[9],
+                                       const anglestate_real covariance[9],
+                                       const anglestate_real sigma[9],
+                                       const anglestate_real cross[9],
+                                       const anglestate_real calibration_covariance[9],
+                                       const anglestate_real jacobian[9],
+                                       const anglestate_real noise[9],
+                                       anglestate_real covariance_out[9],
+                                       anglestate_real cross_out[9],
+                                       anglestate_real calibration_covariance_out[9]);
+static int calibration_calibrated_pose_predict(const anglestate_real pose[3],
+                                               const anglestate_real covariance[9],
+                                               const anglestate_real cross[9],
+                                               const anglestate_real calibration_covariance[9],
+                                               const anglestate_real delta[3],
+                                               const anglestate_real sigma[9],
+                                               const anglestate_real jacobian[9],
+                                               const anglestate_real noise[9],
+                                               anglestate_real pose_out[3],
+                                               anglestate_real covariance_out[9],
+                                               anglestate_real cross_out[9],
+                                               anglestate_real calibration_covariance_out[9]);
+static int calibration_calibration_after_update(const anglestate_real covariance[9],
+                                                const anglestate_real cross[9],
+                                                const anglestate_real calibration_covariance[9],
+                                                const anglestate_real calibration[3],
+                                                const anglestate_real row[3],
+                                                anglestate_real innovation,
+                                                anglestate_real noise,
+                                                const anglestate_real updated[9],
+                                                anglestate_real calibration_out[3],
+                                                anglestate_real cross_out[9],
+                                                anglestate_real calibration_covariance_out[9]);
 static int pose_steps_pose_predict(const anglestate_real pose[3],
                                    const anglestate_real covariance[9],
                                    const anglestate_real delta[3],
@@ -40,7 +89,9 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
                                           int *accepted,
                                           anglestate_real *nis,
                                           anglestate_real pose_out[3],
-                                          anglestate_real covariance_out[9]);
+                                          anglestate_real covariance_out[9],
+                                          anglestate_real row[3],
+                                          anglestate_real *innovation);
 static int angular_ekf_distinct(const anglestate_real *landmarks, int count);
 static void angular_ekf_make_basis(const anglestate_real *landmarks,
                                    const int indices[3],
@@ -71,7 +122,8 @@ static int angular_ekf_bearings_of(const anglestate_real pose[3],
                                    const anglestate_real covariance[9],
                                    const anglestate_real points[6],
                                    anglestate_real bearings[3],
-                                   anglestate_real transformed[9]);
+                                   anglestate_real transformed[9],
+                                   anglestate_real h[9]);
 static void angular_ekf_set_basis(anglestate_angular_ekf *ekf,
                                   const int indices[3],
                                   const anglestate_real points[6],
@@ -89,15 +141,28 @@ static int angular_ekf_angular_ok(const anglestate_angular_ekf *ekf,
                                   anglestate_real pose[3],
                                   anglestate_real pose_covariance[9],
                                   anglestate_real jacobian[9]);
+static void angular_ekf_keep_cross(anglestate_angular_ekf *ekf,
+                                   const anglestate_real cross[9],
+                                   const anglestate_real jacobian[9]);
 static void angular_ekf_commit_bearings(anglestate_angular_ekf *ekf,
                                         const anglestate_real bearings[3],
                                         const anglestate_real covariance[9],
                                         const anglestate_real pose[3],
                                         const anglestate_real pose_covariance[9],
-                                        const anglestate_real jacobian[9]);
+                                        const anglestate_real jacobian[9],
+                                        const anglestate_real cross[9]);
 static int angular_ekf_commit_pose(anglestate_angular_ekf *ekf,
                                    const anglestate_real pose[3],
-                                   const anglestate_real covariance[9]);
+                                   const anglestate_real covariance[9],
+                                   const anglestate_real sensor_cross[9]);
+static int angular_ekf_checked_step(const anglestate_real delta[3],
+                                    const anglestate_real delta_covariance[9],
+                                    anglestate_real sigma[9]);
+static int angular_ekf_step(anglestate_angular_ekf *ekf,
+                            const anglestate_real delta[3],
+                            const anglestate_real sigma[9],
+                            const anglestate_real jacobian[9],
+                            const anglestate_real noise[9]);
 static int angular_ekf_basis_position(const int basis[3], int landmark);
 static int angular_ekf_angular_update(const anglestate_angular_ekf *ekf,
                                       int landmark,
@@ -106,7 +171,9 @@ static int angular_ekf_angular_update(const anglestate_angular_ekf *ekf,
                                       int *accepted,
                                       anglestate_real *nis,
                                       anglestate_real bearings[3],
-                                      anglestate_real covariance[9]);
+                                      anglestate_real covariance[9],
+                                      anglestate_real h[3],
+                                      anglestate_real *innovation);
 static int angular_ekf_fuse(anglestate_angular_ekf *ekf,
                             int landmark,
                             anglestate_real bearing,
@@ -183,6 +250,256 @@ static int checks_gated(anglestate_real nis, anglestate_real threshold)
     return threshold > ANGLESTATE_R(0.0) && nis > threshold;
 }
 
+/* A row-major 3 × 3 with the columns from `count` on set to zero. */
+static void calibration_masked_columns(const anglestate_real m[9], int count, anglestate_real result[9])
+{
+    anglestate_real kept[9];
+    int i = 0;
+    int j = 0;
+    anglestate_program_fill(kept, 9, ANGLESTATE_R(0.0));
+    for (i = 0; i < 3; ++i) {
+        for (j = 0; j < count; ++j) {
+            kept[3 * i + j] = m[3 * i + j];
+        }
+    }
+    anglestate_program_copy(result, kept, 9);
+    return;
+}
+
+/* A row-major 3 × 3 with the rows and columns from `count` on set to zero. */
+static void calibration_masked_square(const anglestate_real m[9], int count, anglestate_real result[9])
+{
+    anglestate_real kept[9];
+    int i = 0;
+    int j = 0;
+    anglestate_program_fill(kept, 9, ANGLESTATE_R(0.0));
+    for (i = 0; i < count; ++i) {
+        for (j = 0; j < count; ++j) {
+            kept[3 * i + j] = m[3 * i + j];
+        }
+    }
+    anglestate_program_copy(result, kept, 9);
+    return;
+}
+
+/* [[P, C], [Cᵀ, Pc]] (finite, P and Pc symmetric) is positive semidefinite beyond
+ * rounding; the zero matrix is. */
+static int calibration_joint_psd(const anglestate_real covariance[9],
+                                 const anglestate_real cross[9],
+                                 const anglestate_real calibration_covariance[9])
+{
+    anglestate_real scale = ANGLESTATE_R(0.0);
+    anglestate_real cross_scale = ANGLESTATE_R(0.0);
+    anglestate_real calibration_scale = ANGLESTATE_R(0.0);
+    anglestate_real pivots[6];
+    int positive = 0;
+    int k = 0;
+    anglestate_largest_entry_body(covariance, &scale);
+    anglestate_largest_entry_body(cross, &cross_scale);
+    anglestate_largest_entry_body(calibration_covariance, &calibration_scale);
+    scale = anglestate_fmax(scale, anglestate_fmax(cross_scale, calibration_scale));
+    if (scale == ANGLESTATE_R(0.0)) {
+        return 1;
+    }
+    anglestate_joint_pivots_body(covariance, cross, calibration_covariance, (const anglestate_real[1]){scale}, (const
+            anglestate_real[1]){ANGLESTATE_COVARIANCE_TOLERANCE}, pivots);
+    positive = 1;
+    for (k = 0; k < 6; ++k) {
+        if (!(pivots[k] > ANGLESTATE_R(0.0))) {
+            positive = 0;
+        }
+    }
+    return positive;
+}
+
+/* A calibration prior: 0 <= count <= MAX_CALIBRATION (ERR_ARGUMENT), finite values
+ * (ERR_NONFINITE) and a covariance handed in as any (checked_covariance); the entries
+ * beyond the count zero. */
+static int calibration_checked_prior(int count,
+                                     const anglestate_real values[3],
+                                     const anglestate_real covariance[9],
+                                     anglestate_real values_out[3],
+                                     anglestate_real covariance_out[9])
+{
+    int status = 0;
+    anglestate_real symmetrized[9];
+    anglestate_real kept[3];
+    int i = 0;
+    anglestate_real prior[9];
+    if (count < 0 || count > ANGLESTATE_MAX_CALIBRATION) {
+        anglestate_program_copy(values_out, values, 3);
+        anglestate_program_copy(covariance_out, covariance, 9);
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    if (!(anglestate_all_finite(values, 3))) {
+        anglestate_program_copy(values_out, values, 3);
+        anglestate_program_copy(covariance_out, covariance, 9);
+        return ANGLESTATE_ERR_NONFINITE;
+    }
+    status = checks_checked_covariance(covariance, symmetrized);
+    if (status != ANGLESTATE_OK) {
+        anglestate_program_copy(values_out, values, 3);
+        anglestate_program_copy(covariance_out, covariance, 9);
+        return status;
+    }
+    anglestate_program_fill(kept, 3, ANGLESTATE_R(0.0));
+    for (i = 0; i < count; ++i) {
+        kept[i] = values[i];
+    }
+    calibration_masked_square(symmetrized, count, prior);
+    anglestate_program_copy(values_out, kept, 3);
+    anglestate_program_copy(covariance_out, prior, 9);
+    return ANGLESTATE_OK;
+}
+
+/* A prediction's D = ∂Δ/∂c (finite) and Q_c (a covariance), the entries beyond the count zero. */
+static int calibration_checked_step_terms(int count,
+                                          const anglestate_real jacobian[9],
+                                          const anglestate_real noise[9],
+                                          anglestate_real jacobian_out[9],
+                                          anglestate_real noise_out[9])
+{
+    int status = 0;
+    anglestate_real symmetrized[9];
+    anglestate_real kept[9];
+    anglestate_real walk[9];
+    if (!(anglestate_all_finite(jacobian, 9))) {
+        anglestate_program_copy(jacobian_out, jacobian, 9);
+        anglestate_program_copy(noise_out, noise, 9);
+        return ANGLESTATE_ERR_NONFINITE;
+    }
+    status = checks_checked_covariance(noise, symmetrized);
+    if (status != ANGLESTATE_OK) {
+        anglestate_program_copy(jacobian_out, jacobian, 9);
+        anglestate_program_copy(noise_out, noise, 9);
+        return status;
+    }
+    calibration_masked_columns(jacobian, count, kept);
+    calibration_masked_square(symmetrized, count, walk);
+    anglestate_program_copy(jacobian_out, kept, 9);
+    anglestate_program_copy(noise_out, walk, 9);
+    return ANGLESTATE_OK;
+}
+
+/* P', C', Pc' of a step with state Jacobian F, noise Jacobian G: ERR_OVERFLOW when not
+ * finite, ERR_INDEFINITE when the joint covariance is indefinite beyond rounding. */
+static int calibration_calibrated_step(const anglestate_real f[9],
+                                       const anglestate_real g[9],
+                                       const anglestate_real covariance[9],
+                                       const anglestate_real sigma[9],
+                                       const anglestate_real cross[9],
+                                       const anglestate_real calibration_covariance[9],
+                                       const anglestate_real jacobian[9],
+                                       const anglestate_real noise[9],
+                                       anglestate_real covariance_out[9],
+                                       anglestate_real cross_out[9],
+                                       anglestate_real calibration_covariance_out[9])
+{
+    anglestate_real propagated[9];
+    anglestate_real moved_cross[9];
+    anglestate_real grown[9];
+    int i = 0;
+    anglestate_calibrated_propagated_covariance_body(f, covariance, g, sigma, cross, calibration_covariance, jacobian,
+            propagated, moved_cross);
+    anglestate_program_fill(grown, 9, ANGLESTATE_R(0.0));
+    for (i = 0; i < 9; ++i) {
+        grown[i] = calibration_covariance[i] + noise[i];
+    }
+    if (!(anglestate_all_finite(propagated, 9) && anglestate_all_finite(moved_cross, 9) && anglestate_all_finite(grown,
+            9))) {
+        anglestate_program_copy(covariance_out, propagated, 9);
+        anglestate_program_copy(cross_out, moved_cross, 9);
+        anglestate_program_copy(calibration_covariance_out, grown, 9);
+        return ANGLESTATE_ERR_OVERFLOW;
+    }
+    if (!(calibration_joint_psd(propagated, moved_cross, grown))) {
+        anglestate_program_copy(covariance_out, propagated, 9);
+        anglestate_program_copy(cross_out, moved_cross, 9);
+        anglestate_program_copy(calibration_covariance_out, grown, 9);
+        return ANGLESTATE_ERR_INDEFINITE;
+    }
+    anglestate_program_copy(covariance_out, propagated, 9);
+    anglestate_program_copy(cross_out, moved_cross, 9);
+    anglestate_program_copy(calibration_covariance_out, grown, 9);
+    return ANGLESTATE_OK;
+}
+
+/* pose ⊕ Δ with the calibration blocks (pose_compose's F and G). */
+static int calibration_calibrated_pose_predict(const anglestate_real pose[3],
+                                               const anglestate_real covariance[9],
+                                               const anglestate_real cross[9],
+                                               const anglestate_real calibration_covariance[9],
+                                               const anglestate_real delta[3],
+                                               const anglestate_real sigma[9],
+                                               const anglestate_real jacobian[9],
+                                               const anglestate_real noise[9],
+                                               anglestate_real pose_out[3],
+                                               anglestate_real covariance_out[9],
+                                               anglestate_real cross_out[9],
+                                               anglestate_real calibration_covariance_out[9])
+{
+    anglestate_real moved[3];
+    anglestate_real f[9];
+    anglestate_real g[9];
+    int status = 0;
+    anglestate_real propagated[9];
+    anglestate_real moved_cross[9];
+    anglestate_real grown[9];
+    anglestate_pose_compose_body(pose, delta, moved, f, g);
+    if (!(anglestate_all_finite(moved, 3))) {
+        anglestate_program_copy(pose_out, moved, 3);
+        anglestate_program_copy(covariance_out, covariance, 9);
+        anglestate_program_copy(cross_out, cross, 9);
+        anglestate_program_copy(calibration_covariance_out, calibration_covariance, 9);
+        return ANGLESTATE_ERR_OVERFLOW;
+    }
+    status = calibration_calibrated_step(f, g, covariance, sigma, cross, calibration_covariance, jacobian, noise,
+            propagated, moved_cross, grown);
+    anglestate_program_copy(pose_out, moved, 3);
+    anglestate_program_copy(covariance_out, propagated, 9);
+    anglestate_program_copy(cross_out, moved_cross, 9);
+    anglestate_program_copy(calibration_covariance_out, grown, 9);
+    return status;
+}
+
+/* c', C', Pc' of an accepted measurement (row h on x, the prior P, C, Pc); `updated` is
+ * the x-block P' the update keeps, checked with them. */
+static int calibration_calibration_after_update(const anglestate_real covariance[9],
+                                                const anglestate_real cross[9],
+                                                const anglestate_real calibration_covariance[9],
+                                                const anglestate_real calibration[3],
+                                                const anglestate_real row[3],
+                                                anglestate_real innovation,
+                                                anglestate_real noise,
+                                                const anglestate_real updated[9],
+                                                anglestate_real calibration_out[3],
+                                                anglestate_real cross_out[9],
+                                                anglestate_real calibration_covariance_out[9])
+{
+    anglestate_real moved[3];
+    anglestate_real moved_cross[9];
+    anglestate_real reduced[9];
+    anglestate_calibration_update_body(covariance, cross, calibration_covariance, calibration, row, (const
+            anglestate_real[1]){innovation}, (const anglestate_real[1]){noise}, moved, moved_cross, reduced);
+    if (!(anglestate_all_finite(moved, 3) && anglestate_all_finite(moved_cross, 9) && anglestate_all_finite(reduced,
+            9))) {
+        anglestate_program_copy(calibration_out, moved, 3);
+        anglestate_program_copy(cross_out, moved_cross, 9);
+        anglestate_program_copy(calibration_covariance_out, reduced, 9);
+        return ANGLESTATE_ERR_OVERFLOW;
+    }
+    if (!(calibration_joint_psd(updated, moved_cross, reduced))) {
+        anglestate_program_copy(calibration_out, moved, 3);
+        anglestate_program_copy(cross_out, moved_cross, 9);
+        anglestate_program_copy(calibration_covariance_out, reduced, 9);
+        return ANGLESTATE_ERR_INDEFINITE;
+    }
+    anglestate_program_copy(calibration_out, moved, 3);
+    anglestate_program_copy(cross_out, moved_cross, 9);
+    anglestate_program_copy(calibration_covariance_out, reduced, 9);
+    return ANGLESTATE_OK;
+}
+
 /* pose ⊕ Δ and F P Fᵀ + G Σ Gᵀ: ERR_OVERFLOW when not finite, ERR_INDEFINITE when the
  * covariance is indefinite beyond rounding. */
 static int pose_steps_pose_predict(const anglestate_real pose[3],
@@ -216,7 +533,8 @@ static int pose_steps_pose_predict(const anglestate_real pose[3],
 /* A bearing z (sensor frame) of the landmark at `point` with variance `noise`: accepted 0
  * when the gate refuses it (nis set), ERR_ON_LANDMARK when the sensor is on it,
  * ERR_OVERFLOW / ERR_INDEFINITE when the update would not be finite / positive
- * semidefinite; else the updated pose (ψ wrapped) and covariance. */
+ * semidefinite; else the updated pose (ψ wrapped) and covariance; and the measurement's
+ * row h and innovation ν (for the calibration blocks). */
 static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
                                           const anglestate_real covariance[9],
                                           const anglestate_real point[2],
@@ -228,36 +546,42 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
                                           int *accepted,
                                           anglestate_real *nis,
                                           anglestate_real pose_out[3],
-                                          anglestate_real covariance_out[9])
+                                          anglestate_real covariance_out[9],
+                                          anglestate_real row[3],
+                                          anglestate_real *innovation)
 {
     anglestate_real predicted = ANGLESTATE_R(0.0);
-    anglestate_real row[3];
-    anglestate_real innovation = ANGLESTATE_R(0.0);
+    anglestate_real row_[3];
+    anglestate_real innovation_ = ANGLESTATE_R(0.0);
     anglestate_real variance = ANGLESTATE_R(0.0);
     anglestate_real nis_ = ANGLESTATE_R(0.0);
     anglestate_real moved[3];
     anglestate_real updated[9];
     anglestate_real result[3];
     if (mounted) {
-        anglestate_mounted_bearing_body(pose, point, mount, &predicted, row);
+        anglestate_mounted_bearing_body(pose, point, mount, &predicted, row_);
     } else {
-        anglestate_bearing_to_landmark_body(pose, point, &predicted, row);
+        anglestate_bearing_to_landmark_body(pose, point, &predicted, row_);
     }
-    if (!(isfinite(predicted) && anglestate_all_finite(row, 3))) {
+    if (!(isfinite(predicted) && anglestate_all_finite(row_, 3))) {
         *accepted = 0;
         *nis = ANGLESTATE_R(0.0);
         anglestate_program_copy(pose_out, pose, 3);
         anglestate_program_copy(covariance_out, covariance, 9);
-        return ANGLESTATE_ERR_ON_LANDMARK; /* the bearing of the sensor's own position is undefined */
+        anglestate_program_copy(row, row_, 3);
+        *innovation = ANGLESTATE_R(0.0);
+        return ANGLESTATE_ERR_ON_LANDMARK;
     }
-    innovation = anglestate_wrap_angle(bearing - predicted);
-    anglestate_bearing_update_body(pose, covariance, row, (const anglestate_real[1]){innovation}, (const
+    innovation_ = anglestate_wrap_angle(bearing - predicted);
+    anglestate_bearing_update_body(pose, covariance, row_, (const anglestate_real[1]){innovation_}, (const
             anglestate_real[1]){noise}, &variance, &nis_, moved, updated);
     if (!(isfinite(variance))) {
         *accepted = 0;
         *nis = nis_;
         anglestate_program_copy(pose_out, pose, 3);
         anglestate_program_copy(covariance_out, covariance, 9);
+        anglestate_program_copy(row, row_, 3);
+        *innovation = innovation_;
         return ANGLESTATE_ERR_OVERFLOW;
     }
     if (checks_gated(nis_, gate_threshold)) {
@@ -265,6 +589,8 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
         *nis = nis_;
         anglestate_program_copy(pose_out, pose, 3);
         anglestate_program_copy(covariance_out, covariance, 9);
+        anglestate_program_copy(row, row_, 3);
+        *innovation = innovation_;
         return ANGLESTATE_OK;
     }
     if (!(anglestate_fabs(moved[2]) <= ANGLESTATE_MAX_ANGLE)) {
@@ -272,7 +598,9 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
         *nis = nis_;
         anglestate_program_copy(pose_out, pose, 3);
         anglestate_program_copy(covariance_out, covariance, 9);
-        return ANGLESTATE_ERR_OVERFLOW; /* the covariance has lost all meaning for an angle */
+        anglestate_program_copy(row, row_, 3);
+        *innovation = innovation_;
+        return ANGLESTATE_ERR_OVERFLOW;
     }
     anglestate_program_fill(result, 3, ANGLESTATE_R(0.0));
     result[0] = moved[0];
@@ -283,6 +611,8 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
         *nis = nis_;
         anglestate_program_copy(pose_out, pose, 3);
         anglestate_program_copy(covariance_out, covariance, 9);
+        anglestate_program_copy(row, row_, 3);
+        *innovation = innovation_;
         return ANGLESTATE_ERR_OVERFLOW;
     }
     if (!(checks_still_psd(updated))) {
@@ -290,12 +620,16 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
         *nis = nis_;
         anglestate_program_copy(pose_out, pose, 3);
         anglestate_program_copy(covariance_out, covariance, 9);
+        anglestate_program_copy(row, row_, 3);
+        *innovation = innovation_;
         return ANGLESTATE_ERR_INDEFINITE;
     }
     *accepted = 1;
     *nis = nis_;
     anglestate_program_copy(pose_out, result, 3);
     anglestate_program_copy(covariance_out, updated, 9);
+    anglestate_program_copy(row, row_, 3);
+    *innovation = innovation_;
     return ANGLESTATE_OK;
 }
 
@@ -476,42 +810,46 @@ static int angular_ekf_clear_of_circle(const anglestate_real circle[5],
     return value_squared > margin * margin * spread;
 }
 
-/* The bearings of a sensor pose to three landmarks and H C H^T: ERR_ON_LANDMARK when
+/* The bearings of a sensor pose to three landmarks, H C H^T and H: ERR_ON_LANDMARK when
  * a bearing or its row is not finite, ERR_OVERFLOW when H C H^T is not. */
 static int angular_ekf_bearings_of(const anglestate_real pose[3],
                                    const anglestate_real covariance[9],
                                    const anglestate_real points[6],
                                    anglestate_real bearings[3],
-                                   anglestate_real transformed[9])
+                                   anglestate_real transformed[9],
+                                   anglestate_real h[9])
 {
     anglestate_real bearings_[3];
-    anglestate_real h[9];
+    anglestate_real h_[9];
     int m = 0;
     anglestate_real bearing = ANGLESTATE_R(0.0);
     anglestate_real row[3];
     anglestate_real transformed_[9];
     anglestate_program_fill(bearings_, 3, ANGLESTATE_R(0.0));
-    anglestate_program_fill(h, 9, ANGLESTATE_R(0.0));
+    anglestate_program_fill(h_, 9, ANGLESTATE_R(0.0));
     for (m = 0; m < 3; ++m) {
         anglestate_bearing_to_landmark_body(pose, &points[2 * m], &bearing, row);
         bearings_[m] = bearing;
-        h[3 * m] = row[0];
-        h[3 * m + 1] = row[1];
-        h[3 * m + 2] = row[2];
+        h_[3 * m] = row[0];
+        h_[3 * m + 1] = row[1];
+        h_[3 * m + 2] = row[2];
     }
-    anglestate_transformed_covariance_body(h, covariance, transformed_);
-    if (!(anglestate_all_finite(bearings_, 3) && anglestate_all_finite(h, 9))) {
+    anglestate_transformed_covariance_body(h_, covariance, transformed_);
+    if (!(anglestate_all_finite(bearings_, 3) && anglestate_all_finite(h_, 9))) {
         anglestate_program_copy(bearings, bearings_, 3);
         anglestate_program_copy(transformed, transformed_, 9);
+        anglestate_program_copy(h, h_, 9);
         return ANGLESTATE_ERR_ON_LANDMARK;
     }
     if (!(anglestate_all_finite(transformed_, 9))) {
         anglestate_program_copy(bearings, bearings_, 3);
         anglestate_program_copy(transformed, transformed_, 9);
+        anglestate_program_copy(h, h_, 9);
         return ANGLESTATE_ERR_OVERFLOW;
     }
     anglestate_program_copy(bearings, bearings_, 3);
     anglestate_program_copy(transformed, transformed_, 9);
+    anglestate_program_copy(h, h_, 9);
     return ANGLESTATE_OK;
 }
 
@@ -573,6 +911,17 @@ static int angular_ekf_angular_ok(const anglestate_angular_ekf *ekf,
     return away;
 }
 
+/* An angular state's cross-covariance C and the sensor pose's, J C. */
+static void angular_ekf_keep_cross(anglestate_angular_ekf *ekf,
+                                   const anglestate_real cross[9],
+                                   const anglestate_real jacobian[9])
+{
+    anglestate_real sensor[9];
+    anglestate_program_copy(ekf->cross, cross, 9);
+    anglestate_transformed_cross_body(jacobian, cross, sensor);
+    anglestate_program_copy(ekf->sensor_cross, sensor, 9);
+}
+
 /* Commit an angular result, then switch the basis when nearer than margin_leave to its
  * circle and another triplet is the best (kept only when its bearings triangulate and
  * their covariance H C H^T is positive semidefinite beyond rounding: a triplet of far,
@@ -583,7 +932,8 @@ static void angular_ekf_commit_bearings(anglestate_angular_ekf *ekf,
                                         const anglestate_real covariance[9],
                                         const anglestate_real pose[3],
                                         const anglestate_real pose_covariance[9],
-                                        const anglestate_real jacobian[9])
+                                        const anglestate_real jacobian[9],
+                                        const anglestate_real cross[9])
 {
     int best[3];
     anglestate_real points[6];
@@ -592,11 +942,16 @@ static void angular_ekf_commit_bearings(anglestate_angular_ekf *ekf,
     int status = 0;
     anglestate_real switched[3];
     anglestate_real transformed[9];
+    anglestate_real h[9];
     int found = 0;
     anglestate_real switched_pose[3];
     anglestate_real switched_covariance[9];
     anglestate_real switched_jacobian[9];
+    anglestate_real switched_cross[9];
     angular_ekf_keep_state(ekf, bearings, covariance, pose, pose_covariance, jacobian);
+    if (ekf->calibration_count > 0) {
+        angular_ekf_keep_cross(ekf, cross, jacobian);
+    }
     if (ekf->count == 3) {
         return;
     }
@@ -609,7 +964,7 @@ static void angular_ekf_commit_bearings(anglestate_angular_ekf *ekf,
         return;
     }
     angular_ekf_make_basis(ekf->landmarks, best, ekf->epsilon, points, &threshold, circle);
-    status = angular_ekf_bearings_of(pose, pose_covariance, points, switched, transformed);
+    status = angular_ekf_bearings_of(pose, pose_covariance, points, switched, transformed, h);
     if (status != ANGLESTATE_OK || !(checks_still_psd(transformed))) {
         return; /* keep the basis (its H C H^T would not be a covariance); the next step goes to pose mode if it must */
     }
@@ -620,16 +975,21 @@ static void angular_ekf_commit_bearings(anglestate_angular_ekf *ekf,
     }
     angular_ekf_set_basis(ekf, best, points, threshold, circle);
     angular_ekf_keep_state(ekf, switched, transformed, switched_pose, switched_covariance, switched_jacobian);
+    if (ekf->calibration_count > 0) {
+        anglestate_transformed_cross_body(h, ekf->sensor_cross, switched_cross);
+        angular_ekf_keep_cross(ekf, switched_cross, switched_jacobian);
+    }
     ekf->switches += 1;
 }
 
-/* Commit a pose-mode result (sensor pose and covariance) in the best basis (its
- * bearings and H C H^T beside it), back in angular mode when clear of that basis' circle
- * by margin_leave. ERR_OVERFLOW / ERR_INDEFINITE (nothing stored) when H C H^T is not
- * finite / positive semidefinite. */
+/* Commit a pose-mode result (sensor pose, covariance, cross-covariance) in the best
+ * basis (its bearings, H C H^T and H C_s beside it), back in angular mode when clear of
+ * that basis' circle by margin_leave. ERR_OVERFLOW / ERR_INDEFINITE (nothing stored) when
+ * H C H^T is not finite / positive semidefinite. */
 static int angular_ekf_commit_pose(anglestate_angular_ekf *ekf,
                                    const anglestate_real pose[3],
-                                   const anglestate_real covariance[9])
+                                   const anglestate_real covariance[9],
+                                   const anglestate_real sensor_cross[9])
 {
     int best[3];
     anglestate_real points[6];
@@ -638,6 +998,7 @@ static int angular_ekf_commit_pose(anglestate_angular_ekf *ekf,
     int status = 0;
     anglestate_real bearings[3];
     anglestate_real transformed[9];
+    anglestate_real h[9];
     int mode = 0;
     int found = 0;
     anglestate_real back_pose[3];
@@ -645,9 +1006,10 @@ static int angular_ekf_commit_pose(anglestate_angular_ekf *ekf,
     anglestate_real back_jacobian[9];
     anglestate_real leave = ANGLESTATE_R(0.0);
     anglestate_real unknown[9];
+    anglestate_real cross[9];
     angular_ekf_best_basis(ekf->landmarks, ekf->count, pose, covariance, best);
     angular_ekf_make_basis(ekf->landmarks, best, ekf->epsilon, points, &threshold, circle);
-    status = angular_ekf_bearings_of(pose, covariance, points, bearings, transformed);
+    status = angular_ekf_bearings_of(pose, covariance, points, bearings, transformed, h);
     if (status != ANGLESTATE_OK || !(anglestate_all_finite(pose, 3) && anglestate_all_finite(covariance, 9))) {
         return ANGLESTATE_ERR_OVERFLOW;
     }
@@ -673,6 +1035,15 @@ static int angular_ekf_commit_pose(anglestate_angular_ekf *ekf,
     } else {
         anglestate_program_fill(unknown, 9, (anglestate_real)NAN); /* no triangulation in pose mode */
         angular_ekf_keep_state(ekf, bearings, transformed, pose, covariance, unknown);
+    }
+    if (ekf->calibration_count > 0) {
+        anglestate_transformed_cross_body(h, sensor_cross, cross);
+        if (mode == ANGLESTATE_EKF_BEARING_MODE) {
+            angular_ekf_keep_cross(ekf, cross, back_jacobian);
+        } else {
+            anglestate_program_copy(ekf->cross, cross, 9);
+            anglestate_program_copy(ekf->sensor_cross, sensor_cross, 9);
+        }
     }
     return ANGLESTATE_OK;
 }
@@ -712,6 +1083,7 @@ int anglestate_angular_ekf_init_with_margins(anglestate_angular_ekf *ekf,
     anglestate_real circle[5];
     anglestate_real bearings[3];
     anglestate_real transformed[9];
+    anglestate_real h[9];
     int found = 0;
     anglestate_real triangulated_pose[3];
     anglestate_real triangulated_covariance[9];
@@ -775,7 +1147,7 @@ int anglestate_angular_ekf_init_with_margins(anglestate_angular_ekf *ekf,
     }
     angular_ekf_best_basis(landmarks, count, sensor, sensor_covariance, best);
     angular_ekf_make_basis(landmarks, best, epsilon, points, &threshold, circle);
-    status = angular_ekf_bearings_of(sensor, sensor_covariance, points, bearings, transformed);
+    status = angular_ekf_bearings_of(sensor, sensor_covariance, points, bearings, transformed, h);
     if (status != ANGLESTATE_OK) {
         return status;
     }
@@ -844,73 +1216,193 @@ int anglestate_angular_ekf_set_circle_margin(anglestate_angular_ekf *ekf, angles
     return ANGLESTATE_OK;
 }
 
-/* Odometry: delta' = mount^-1 (+) delta (+) mount, Sigma' = A Sigma A^T; theta' =
- * f(theta, delta'), P' = F P F^T + G Sigma' G^T; in pose mode, or when the angular step
- * would end near the circle or singular, s' = s (+) delta' from the kept sensor pose.
- * delta the robot's body-frame displacement (finite, |dpsi| <= MAX_ANGLE), Sigma its
- * covariance (symmetric positive semidefinite). */
-int anglestate_angular_ekf_predict(anglestate_angular_ekf *ekf,
-                                   const anglestate_real delta[3],
-                                   const anglestate_real delta_covariance[9])
+/* An odometry step's arguments: delta finite with |dpsi| <= MAX_ANGLE, Sigma a covariance. */
+static int angular_ekf_checked_step(const anglestate_real delta[3],
+                                    const anglestate_real delta_covariance[9],
+                                    anglestate_real sigma[9])
 {
-    int status = 0;
-    anglestate_real sigma[9];
+    int unused_1 = 0;
+    anglestate_real unused_2[9];
+    if (!(anglestate_all_finite(delta, 3))) {
+        anglestate_program_copy(sigma, delta_covariance, 9);
+        return ANGLESTATE_ERR_NONFINITE;
+    }
+    if (!(anglestate_fabs(delta[2]) <= ANGLESTATE_MAX_ANGLE)) {
+        anglestate_program_copy(sigma, delta_covariance, 9);
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    unused_1 = checks_checked_covariance(delta_covariance, unused_2);
+    anglestate_program_copy(sigma, unused_2, 9);
+    return unused_1;
+}
+
+/* The prediction on checked arguments (the calibration blocks when the filter has
+ * states: D and Q_c through the mount as A D and Q_c). */
+static int angular_ekf_step(anglestate_angular_ekf *ekf,
+                            const anglestate_real delta[3],
+                            const anglestate_real sigma[9],
+                            const anglestate_real jacobian[9],
+                            const anglestate_real noise[9])
+{
     anglestate_real moved[3];
     anglestate_real a[9];
     anglestate_real moved_sigma[9];
+    anglestate_real moved_jacobian[9];
+    int calibrated = 0;
     anglestate_real bearings[3];
     anglestate_real f[9];
     anglestate_real g[9];
     anglestate_real reliability = ANGLESTATE_R(0.0);
+    int status = 0;
     anglestate_real covariance[9];
+    anglestate_real cross[9];
+    anglestate_real grown[9];
+    int finite = 0;
     int ok = 0;
     anglestate_real pose[3];
     anglestate_real pose_covariance[9];
-    anglestate_real jacobian[9];
-    if (ekf == 0 || delta == 0 || delta_covariance == 0) {
-        return ANGLESTATE_ERR_ARGUMENT;
-    }
-    if (!(anglestate_all_finite(delta, 3))) {
-        return ANGLESTATE_ERR_NONFINITE;
-    }
-    if (!(anglestate_fabs(delta[2]) <= ANGLESTATE_MAX_ANGLE)) {
-        return ANGLESTATE_ERR_ARGUMENT;
-    }
-    status = checks_checked_covariance(delta_covariance, sigma);
-    if (status != ANGLESTATE_OK) {
-        return status;
-    }
+    anglestate_real triangulation[9];
+    anglestate_real sensor_cross[9];
     if (ekf->mounted) {
         anglestate_sensor_displacement_body(delta, ekf->mount, moved, a);
         anglestate_transformed_covariance_body(a, sigma, moved_sigma);
+        anglestate_transformed_cross_body(a, jacobian, moved_jacobian);
     } else {
         anglestate_program_copy(moved, delta, 3);
         anglestate_program_copy(moved_sigma, sigma, 9);
+        anglestate_program_copy(moved_jacobian, jacobian, 9);
     }
+    calibrated = ekf->calibration_count > 0;
     if (ekf->mode == ANGLESTATE_EKF_BEARING_MODE) {
         anglestate_angular_state_predict_body(ekf->bearings, ekf->basis_landmarks, moved, bearings, f, g, &reliability);
         if (reliability * ekf->singular_threshold < ANGLESTATE_R(1.0) && anglestate_all_finite(f, 9) &&
                 anglestate_all_finite(bearings, 3) && anglestate_all_finite(g, 9)) {
-            anglestate_propagated_covariance_body(f, ekf->covariance, g, moved_sigma, covariance);
-            if (anglestate_all_finite(covariance, 9)) {
-                if (!(checks_still_psd(covariance))) {
+            if (calibrated) {
+                status = calibration_calibrated_step(f, g, ekf->covariance, moved_sigma, ekf->cross,
+                        ekf->calibration_covariance, moved_jacobian, noise, covariance, cross, grown);
+                if (status == ANGLESTATE_ERR_INDEFINITE) {
                     return ANGLESTATE_ERR_INDEFINITE;
                 }
-                ok = angular_ekf_angular_ok(ekf, bearings, covariance, pose, pose_covariance, jacobian);
+                finite = status == ANGLESTATE_OK;
+            } else {
+                anglestate_propagated_covariance_body(f, ekf->covariance, g, moved_sigma, covariance);
+                anglestate_program_copy(cross, ekf->cross, 9);
+                anglestate_program_copy(grown, ekf->calibration_covariance, 9);
+                finite = anglestate_all_finite(covariance, 9);
+                if (finite && !(checks_still_psd(covariance))) {
+                    return ANGLESTATE_ERR_INDEFINITE;
+                }
+            }
+            if (finite) {
+                ok = angular_ekf_angular_ok(ekf, bearings, covariance, pose, pose_covariance, triangulation);
                 if (ok) {
-                    angular_ekf_commit_bearings(ekf, bearings, covariance, pose, pose_covariance, jacobian);
+                    angular_ekf_commit_bearings(ekf, bearings, covariance, pose, pose_covariance, triangulation, cross);
+                    anglestate_program_copy(ekf->calibration_covariance, grown, 9);
                     return ANGLESTATE_OK;
                 }
             }
         }
     }
     /* pose mode, or an angular step that would end near the circle: from the kept sensor pose */
+    if (calibrated) {
+        status = calibration_calibrated_pose_predict(ekf->sensor_pose, ekf->sensor_covariance, ekf->sensor_cross,
+                ekf->calibration_covariance, moved, moved_sigma, moved_jacobian, noise, pose, pose_covariance,
+                sensor_cross, grown);
+        if (status != ANGLESTATE_OK) {
+            return status;
+        }
+        status = angular_ekf_commit_pose(ekf, pose, pose_covariance, sensor_cross);
+        if (status == ANGLESTATE_OK) {
+            anglestate_program_copy(ekf->calibration_covariance, grown, 9);
+        }
+        return status;
+    }
     status = pose_steps_pose_predict(ekf->sensor_pose, ekf->sensor_covariance, moved, moved_sigma, pose,
             pose_covariance);
     if (status != ANGLESTATE_OK) {
         return status;
     }
-    return angular_ekf_commit_pose(ekf, pose, pose_covariance);
+    return angular_ekf_commit_pose(ekf, pose, pose_covariance, ekf->sensor_cross);
+}
+
+/* Odometry: delta' = mount^-1 (+) delta (+) mount, Sigma' = A Sigma A^T; theta' =
+ * f(theta, delta'), P' = F P F^T + G Sigma' G^T; in pose mode, or when the angular step
+ * would end near the circle or singular, s' = s (+) delta' from the kept sensor pose.
+ * delta the robot's body-frame displacement (finite, |dpsi| <= MAX_ANGLE), Sigma its
+ * covariance (symmetric positive semidefinite). With calibration states, the step as
+ * predict_calibrated with D = 0 and Q_c = 0. */
+int anglestate_angular_ekf_predict(anglestate_angular_ekf *ekf,
+                                   const anglestate_real delta[3],
+                                   const anglestate_real delta_covariance[9])
+{
+    int status = 0;
+    anglestate_real sigma[9];
+    anglestate_real none[9];
+    if (ekf == 0 || delta == 0 || delta_covariance == 0) {
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    status = angular_ekf_checked_step(delta, delta_covariance, sigma);
+    if (status != ANGLESTATE_OK) {
+        return status;
+    }
+    anglestate_program_fill(none, 9, ANGLESTATE_R(0.0));
+    return angular_ekf_step(ekf, delta, sigma, none, none);
+}
+
+/* predict with the calibration states: delta = Delta(c) at the filter's c (the caller's
+ * model), D = d Delta / d c of the robot's displacement (row-major 3 x 3, columns beyond
+ * the count ignored), Q_c the states' random walk over the step (a covariance). */
+int anglestate_angular_ekf_predict_calibrated(anglestate_angular_ekf *ekf,
+                                              const anglestate_real delta[3],
+                                              const anglestate_real delta_covariance[9],
+                                              const anglestate_real calibration_jacobian[9],
+                                              const anglestate_real calibration_noise[9])
+{
+    int status = 0;
+    anglestate_real sigma[9];
+    anglestate_real jacobian[9];
+    anglestate_real noise[9];
+    if (ekf == 0 || delta == 0 || delta_covariance == 0 || calibration_jacobian == 0 || calibration_noise == 0) {
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    status = angular_ekf_checked_step(delta, delta_covariance, sigma);
+    if (status != ANGLESTATE_OK) {
+        return status;
+    }
+    status = calibration_checked_step_terms(ekf->calibration_count, calibration_jacobian, calibration_noise, jacobian,
+            noise);
+    if (status != ANGLESTATE_OK) {
+        return status;
+    }
+    return angular_ekf_step(ekf, delta, sigma, jacobian, noise);
+}
+
+/* Append `count` calibration states (0 .. MAX_CALIBRATION; 0 removes them) with the
+ * prior c = values, Pc = covariance (a covariance; entries beyond the count ignored),
+ * independent of the state (C = 0). */
+int anglestate_angular_ekf_set_calibration(anglestate_angular_ekf *ekf,
+                                           int count,
+                                           const anglestate_real values[3],
+                                           const anglestate_real covariance[9])
+{
+    int status = 0;
+    anglestate_real kept[3];
+    anglestate_real prior[9];
+    anglestate_real independent[9];
+    if (ekf == 0 || values == 0 || covariance == 0) {
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    status = calibration_checked_prior(count, values, covariance, kept, prior);
+    if (status != ANGLESTATE_OK) {
+        return status;
+    }
+    ekf->calibration_count = count;
+    anglestate_program_copy(ekf->calibration, kept, 3);
+    anglestate_program_copy(ekf->calibration_covariance, prior, 9);
+    anglestate_program_fill(independent, 9, ANGLESTATE_R(0.0));
+    anglestate_program_copy(ekf->cross, independent, 9);
+    anglestate_program_copy(ekf->sensor_cross, independent, 9);
+    return ANGLESTATE_OK;
 }
 
 /* Where a landmark is in the basis (0, 1, 2), or -1. */
@@ -926,7 +1418,8 @@ static int angular_ekf_basis_position(const int basis[3], int landmark)
 }
 
 /* The linear update of a basis bearing (h = e_k), or of another landmark's bearing from
- * the kept sensor pose (h = h_j J): accepted 0 when gated out; the bearings wrapped. */
+ * the kept sensor pose (h = h_j J): accepted 0 when gated out; the bearings wrapped; h and
+ * the innovation (for the calibration blocks). */
 static int angular_ekf_angular_update(const anglestate_angular_ekf *ekf,
                                       int landmark,
                                       anglestate_real bearing,
@@ -934,10 +1427,13 @@ static int angular_ekf_angular_update(const anglestate_angular_ekf *ekf,
                                       int *accepted,
                                       anglestate_real *nis,
                                       anglestate_real bearings[3],
-                                      anglestate_real covariance[9])
+                                      anglestate_real covariance[9],
+                                      anglestate_real h[3],
+                                      anglestate_real *innovation)
 {
     int k = 0;
-    anglestate_real innovation = ANGLESTATE_R(0.0);
+    anglestate_real h_[3];
+    anglestate_real innovation_ = ANGLESTATE_R(0.0);
     anglestate_real variance = ANGLESTATE_R(0.0);
     anglestate_real nis_ = ANGLESTATE_R(0.0);
     anglestate_real moved[3];
@@ -945,24 +1441,25 @@ static int angular_ekf_angular_update(const anglestate_angular_ekf *ekf,
     const anglestate_real *point = 0;
     anglestate_real predicted = ANGLESTATE_R(0.0);
     anglestate_real row[3];
-    anglestate_real h[3];
     int c = 0;
     anglestate_real bearings_[3];
     int i = 0;
     k = angular_ekf_basis_position(ekf->basis, landmark);
+    anglestate_program_fill(h_, 3, ANGLESTATE_R(0.0));
     if (k >= 0) {
-        innovation = anglestate_wrap_angle(bearing - ekf->bearings[k]);
+        h_[k] = ANGLESTATE_R(1.0);
+        innovation_ = anglestate_wrap_angle(bearing - ekf->bearings[k]);
         if (k == 0) {
             anglestate_basis_bearing_update_0_body(ekf->bearings, ekf->covariance, (const
-                    anglestate_real[1]){innovation}, (const anglestate_real[1]){noise}, &variance, &nis_, moved,
+                    anglestate_real[1]){innovation_}, (const anglestate_real[1]){noise}, &variance, &nis_, moved,
                     covariance_);
         } else if (k == 1) {
             anglestate_basis_bearing_update_1_body(ekf->bearings, ekf->covariance, (const
-                    anglestate_real[1]){innovation}, (const anglestate_real[1]){noise}, &variance, &nis_, moved,
+                    anglestate_real[1]){innovation_}, (const anglestate_real[1]){noise}, &variance, &nis_, moved,
                     covariance_);
         } else {
             anglestate_basis_bearing_update_2_body(ekf->bearings, ekf->covariance, (const
-                    anglestate_real[1]){innovation}, (const anglestate_real[1]){noise}, &variance, &nis_, moved,
+                    anglestate_real[1]){innovation_}, (const anglestate_real[1]){noise}, &variance, &nis_, moved,
                     covariance_);
         }
     } else {
@@ -973,21 +1470,24 @@ static int angular_ekf_angular_update(const anglestate_angular_ekf *ekf,
             *nis = ANGLESTATE_R(0.0);
             anglestate_program_copy(bearings, ekf->bearings, 3);
             anglestate_program_copy(covariance, ekf->covariance, 9);
+            anglestate_program_copy(h, h_, 3);
+            *innovation = ANGLESTATE_R(0.0);
             return ANGLESTATE_ERR_ON_LANDMARK;
         }
-        anglestate_program_fill(h, 3, ANGLESTATE_R(0.0));
         for (c = 0; c < 3; ++c) {
-            h[c] = row[0] * ekf->jacobian[c] + row[1] * ekf->jacobian[3 + c] + row[2] * ekf->jacobian[6 + c];
+            h_[c] = row[0] * ekf->jacobian[c] + row[1] * ekf->jacobian[3 + c] + row[2] * ekf->jacobian[6 + c];
         }
-        innovation = anglestate_wrap_angle(bearing - predicted);
-        anglestate_bearing_update_body(ekf->bearings, ekf->covariance, h, (const anglestate_real[1]){innovation}, (const
-                anglestate_real[1]){noise}, &variance, &nis_, moved, covariance_);
+        innovation_ = anglestate_wrap_angle(bearing - predicted);
+        anglestate_bearing_update_body(ekf->bearings, ekf->covariance, h_, (const anglestate_real[1]){innovation_},
+                (const anglestate_real[1]){noise}, &variance, &nis_, moved, covariance_);
     }
     if (!(isfinite(variance))) {
         *accepted = 0;
         *nis = nis_;
         anglestate_program_copy(bearings, ekf->bearings, 3);
         anglestate_program_copy(covariance, ekf->covariance, 9);
+        anglestate_program_copy(h, h_, 3);
+        *innovation = innovation_;
         return ANGLESTATE_ERR_OVERFLOW;
     }
     if (checks_gated(nis_, ekf->gate_threshold)) {
@@ -995,6 +1495,8 @@ static int angular_ekf_angular_update(const anglestate_angular_ekf *ekf,
         *nis = nis_;
         anglestate_program_copy(bearings, ekf->bearings, 3);
         anglestate_program_copy(covariance, ekf->covariance, 9);
+        anglestate_program_copy(h, h_, 3);
+        *innovation = innovation_;
         return ANGLESTATE_OK;
     }
     anglestate_program_fill(bearings_, 3, ANGLESTATE_R(0.0));
@@ -1004,6 +1506,8 @@ static int angular_ekf_angular_update(const anglestate_angular_ekf *ekf,
             *nis = nis_;
             anglestate_program_copy(bearings, ekf->bearings, 3);
             anglestate_program_copy(covariance, ekf->covariance, 9);
+            anglestate_program_copy(h, h_, 3);
+            *innovation = innovation_;
             return ANGLESTATE_ERR_OVERFLOW; /* the covariance has blown up */
         }
         bearings_[i] = anglestate_wrap_angle(moved[i]);
@@ -1013,6 +1517,8 @@ static int angular_ekf_angular_update(const anglestate_angular_ekf *ekf,
         *nis = nis_;
         anglestate_program_copy(bearings, ekf->bearings, 3);
         anglestate_program_copy(covariance, ekf->covariance, 9);
+        anglestate_program_copy(h, h_, 3);
+        *innovation = innovation_;
         return ANGLESTATE_ERR_OVERFLOW;
     }
     if (!(checks_still_psd(covariance_))) {
@@ -1020,34 +1526,46 @@ static int angular_ekf_angular_update(const anglestate_angular_ekf *ekf,
         *nis = nis_;
         anglestate_program_copy(bearings, ekf->bearings, 3);
         anglestate_program_copy(covariance, ekf->covariance, 9);
+        anglestate_program_copy(h, h_, 3);
+        *innovation = innovation_;
         return ANGLESTATE_ERR_INDEFINITE;
     }
     *accepted = 1;
     *nis = nis_;
     anglestate_program_copy(bearings, bearings_, 3);
     anglestate_program_copy(covariance, covariance_, 9);
+    anglestate_program_copy(h, h_, 3);
+    *innovation = innovation_;
     return ANGLESTATE_OK;
 }
 
 /* A bearing z (sensor frame) of landmark `landmark` with variance `noise`: the angular
  * update, kept when clear of the circle; else (or in pose mode) the pose-mode update from
- * the kept sensor pose. */
+ * the kept sensor pose. The calibration states move with either. */
 static int angular_ekf_fuse(anglestate_angular_ekf *ekf,
                             int landmark,
                             anglestate_real bearing,
                             anglestate_real noise,
                             int *accepted)
 {
+    int calibrated = 0;
     int status = 0;
     int accepted_ = 0;
     anglestate_real nis = ANGLESTATE_R(0.0);
     anglestate_real bearings[3];
     anglestate_real covariance[9];
+    anglestate_real h[3];
+    anglestate_real innovation = ANGLESTATE_R(0.0);
+    anglestate_real moved[3];
+    anglestate_real cross[9];
+    anglestate_real reduced[9];
     int ok = 0;
     anglestate_real pose[3];
     anglestate_real pose_covariance[9];
     anglestate_real jacobian[9];
     const anglestate_real *point = 0;
+    anglestate_real row[3];
+    anglestate_real sensor_cross[9];
     if (landmark < 0 || landmark >= ekf->count) {
         *accepted = 0;
         return ANGLESTATE_ERR_INDEX;
@@ -1060,8 +1578,10 @@ static int angular_ekf_fuse(anglestate_angular_ekf *ekf,
         *accepted = 0;
         return ANGLESTATE_ERR_ARGUMENT;
     }
+    calibrated = ekf->calibration_count > 0;
     if (ekf->mode == ANGLESTATE_EKF_BEARING_MODE) {
-        status = angular_ekf_angular_update(ekf, landmark, bearing, noise, &accepted_, &nis, bearings, covariance);
+        status = angular_ekf_angular_update(ekf, landmark, bearing, noise, &accepted_, &nis, bearings, covariance, h,
+                &innovation);
         if (status != ANGLESTATE_OK) {
             *accepted = 0;
             return status;
@@ -1071,9 +1591,22 @@ static int angular_ekf_fuse(anglestate_angular_ekf *ekf,
             *accepted = 0;
             return ANGLESTATE_OK;
         }
+        anglestate_program_copy(moved, ekf->calibration, 3);
+        anglestate_program_copy(cross, ekf->cross, 9);
+        anglestate_program_copy(reduced, ekf->calibration_covariance, 9);
+        if (calibrated) {
+            status = calibration_calibration_after_update(ekf->covariance, ekf->cross, ekf->calibration_covariance,
+                    ekf->calibration, h, innovation, noise, covariance, moved, cross, reduced);
+            if (status != ANGLESTATE_OK) {
+                *accepted = 0;
+                return status;
+            }
+        }
         ok = angular_ekf_angular_ok(ekf, bearings, covariance, pose, pose_covariance, jacobian);
         if (ok) {
-            angular_ekf_commit_bearings(ekf, bearings, covariance, pose, pose_covariance, jacobian);
+            angular_ekf_commit_bearings(ekf, bearings, covariance, pose, pose_covariance, jacobian, cross);
+            anglestate_program_copy(ekf->calibration, moved, 3);
+            anglestate_program_copy(ekf->calibration_covariance, reduced, 9);
             ekf->last_nis = nis;
             *accepted = 1;
             return ANGLESTATE_OK;
@@ -1081,7 +1614,7 @@ static int angular_ekf_fuse(anglestate_angular_ekf *ekf,
     }
     point = &ekf->landmarks[2 * landmark];
     status = pose_steps_pose_bearing_update(ekf->sensor_pose, ekf->sensor_covariance, point, ekf->mount, 0, bearing,
-            noise, ekf->gate_threshold, &accepted_, &nis, pose, pose_covariance);
+            noise, ekf->gate_threshold, &accepted_, &nis, pose, pose_covariance, row, &innovation);
     if (status != ANGLESTATE_OK) {
         *accepted = 0;
         return status;
@@ -1091,11 +1624,25 @@ static int angular_ekf_fuse(anglestate_angular_ekf *ekf,
         *accepted = 0;
         return ANGLESTATE_OK;
     }
-    status = angular_ekf_commit_pose(ekf, pose, pose_covariance);
+    anglestate_program_copy(moved, ekf->calibration, 3);
+    anglestate_program_copy(sensor_cross, ekf->sensor_cross, 9);
+    anglestate_program_copy(reduced, ekf->calibration_covariance, 9);
+    if (calibrated) {
+        status = calibration_calibration_after_update(ekf->sensor_covariance, ekf->sensor_cross,
+                ekf->calibration_covariance, ekf->calibration, row, innovation, noise, pose_covariance, moved,
+                sensor_cross, reduced);
+        if (status != ANGLESTATE_OK) {
+            *accepted = 0;
+            return status;
+        }
+    }
+    status = angular_ekf_commit_pose(ekf, pose, pose_covariance, sensor_cross);
     if (status != ANGLESTATE_OK) {
         *accepted = 0;
         return status;
     }
+    anglestate_program_copy(ekf->calibration, moved, 3);
+    anglestate_program_copy(ekf->calibration_covariance, reduced, 9);
     ekf->last_nis = nis;
     *accepted = 1;
     return ANGLESTATE_OK;
@@ -1276,6 +1823,64 @@ int anglestate_angular_ekf_state(const anglestate_angular_ekf *ekf,
     }
     if (last_nis != 0) {
         *last_nis = ekf->last_nis;
+    }
+    return ANGLESTATE_OK;
+}
+
+/* The calibration states: their count, c, Pc and C = cov(robot pose, c), the sensor
+ * pose's carried through the mount (copies). */
+int anglestate_angular_ekf_calibration_state(const anglestate_angular_ekf *ekf,
+                                             int *count,
+                                             anglestate_real calibration[3],
+                                             anglestate_real calibration_covariance[9],
+                                             anglestate_real cross[9])
+{
+    anglestate_real robot[3];
+    anglestate_real jacobian[9];
+    anglestate_real cross_[9];
+    if (ekf == 0) {
+        if (count != 0) {
+            *count = 0;
+        }
+        if (calibration != 0) {
+            anglestate_program_fill(calibration, 3, (anglestate_real)NAN);
+        }
+        if (calibration_covariance != 0) {
+            anglestate_program_fill(calibration_covariance, 9, (anglestate_real)NAN);
+        }
+        if (cross != 0) {
+            anglestate_program_fill(cross, 9, (anglestate_real)NAN);
+        }
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    if (!ekf->mounted) {
+        if (count != 0) {
+            *count = ekf->calibration_count;
+        }
+        if (calibration != 0) {
+            anglestate_program_copy(calibration, ekf->calibration, 3);
+        }
+        if (calibration_covariance != 0) {
+            anglestate_program_copy(calibration_covariance, ekf->calibration_covariance, 9);
+        }
+        if (cross != 0) {
+            anglestate_program_copy(cross, ekf->sensor_cross, 9);
+        }
+        return ANGLESTATE_OK;
+    }
+    anglestate_robot_pose_body(ekf->sensor_pose, ekf->mount, robot, jacobian);
+    anglestate_transformed_cross_body(jacobian, ekf->sensor_cross, cross_);
+    if (count != 0) {
+        *count = ekf->calibration_count;
+    }
+    if (calibration != 0) {
+        anglestate_program_copy(calibration, ekf->calibration, 3);
+    }
+    if (calibration_covariance != 0) {
+        anglestate_program_copy(calibration_covariance, ekf->calibration_covariance, 9);
+    }
+    if (cross != 0) {
+        anglestate_program_copy(cross, cross_, 9);
     }
     return ANGLESTATE_OK;
 }

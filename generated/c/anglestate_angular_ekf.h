@@ -20,6 +20,9 @@
  *                basis circle, or with bearings that do not triangulate, it is taken on the
  *                sensor pose instead (pose ⊕ Δ', the nonlinear bearing: pose_steps.py); the
  *                filter goes back to the best triplet once more than margin_leave from it
+ *     calibration  up to MAX_CALIBRATION states c appended (set_calibration, calibration.py):
+ *                their cross-covariance is kept with the state (C = cov(θ, c)) and with the
+ *                sensor pose (J C), and follows every change of variables (A C)
  *
  * Every step keeps the sensor pose, its covariance and (angular mode) the triangulation
  * Jacobian of the state, so that a pose read or a derived update does not triangulate again.
@@ -63,6 +66,11 @@ typedef struct anglestate_angular_ekf {
     int mounted; /* 0 for the zero mount: no transforms at all */
     int switches; /* how many times the basis changed */
     anglestate_real last_nis; /* nu^2 / S of the last update that was not refused (NaN before) */
+    int calibration_count; /* calibration states appended to the state, 0 .. MAX_CALIBRATION */
+    anglestate_real calibration[3]; /* c (unused entries zero) */
+    anglestate_real calibration_covariance[9]; /* Pc, row-major 3 x 3 */
+    anglestate_real cross[9]; /* C = cov(theta, c), row-major 3 x 3; in pose mode that of the bearings of the pose */
+    anglestate_real sensor_cross[9]; /* cov(sensor pose, c): J C in angular mode, the state's in pose mode */
 } anglestate_angular_ekf;
 
 /* sizeof the filter struct, for bindings that hold it as opaque bytes. */
@@ -106,10 +114,28 @@ int anglestate_angular_ekf_set_circle_margin(anglestate_angular_ekf *ekf, angles
  * f(theta, delta'), P' = F P F^T + G Sigma' G^T; in pose mode, or when the angular step
  * would end near the circle or singular, s' = s (+) delta' from the kept sensor pose.
  * delta the robot's body-frame displacement (finite, |dpsi| <= MAX_ANGLE), Sigma its
- * covariance (symmetric positive semidefinite). */
+ * covariance (symmetric positive semidefinite). With calibration states, the step as
+ * predict_calibrated with D = 0 and Q_c = 0. */
 int anglestate_angular_ekf_predict(anglestate_angular_ekf *ekf,
                                    const anglestate_real delta[3],
                                    const anglestate_real delta_covariance[9]);
+
+/* predict with the calibration states: delta = Delta(c) at the filter's c (the caller's
+ * model), D = d Delta / d c of the robot's displacement (row-major 3 x 3, columns beyond
+ * the count ignored), Q_c the states' random walk over the step (a covariance). */
+int anglestate_angular_ekf_predict_calibrated(anglestate_angular_ekf *ekf,
+                                              const anglestate_real delta[3],
+                                              const anglestate_real delta_covariance[9],
+                                              const anglestate_real calibration_jacobian[9],
+                                              const anglestate_real calibration_noise[9]);
+
+/* Append `count` calibration states (0 .. MAX_CALIBRATION; 0 removes them) with the
+ * prior c = values, Pc = covariance (a covariance; entries beyond the count ignored),
+ * independent of the state (C = 0). */
+int anglestate_angular_ekf_set_calibration(anglestate_angular_ekf *ekf,
+                                           int count,
+                                           const anglestate_real values[3],
+                                           const anglestate_real covariance[9]);
 
 /* A bearing detection z (sensor frame, may be unwrapped) of landmark `landmark`
  * (0-based, any of the count) with the filter's bearing variance. Gated out: accepted 0,
@@ -144,6 +170,14 @@ int anglestate_angular_ekf_state(const anglestate_angular_ekf *ekf,
                                  anglestate_real covariance[9],
                                  int *switches,
                                  anglestate_real *last_nis);
+
+/* The calibration states: their count, c, Pc and C = cov(robot pose, c), the sensor
+ * pose's carried through the mount (copies). */
+int anglestate_angular_ekf_calibration_state(const anglestate_angular_ekf *ekf,
+                                             int *count,
+                                             anglestate_real calibration[3],
+                                             anglestate_real calibration_covariance[9],
+                                             anglestate_real cross[9]);
 
 #ifdef __cplusplus
 }

@@ -172,6 +172,10 @@ static inline void anglestate_program_fill_int(int *to, int count, int value)
 #error "ANGLESTATE_MAX_LANDMARKS must be at least 3"
 #endif
 
+/* The calibration states a filter struct can carry (derive/programs/calibration.py): fixed,
+ * since the blocks are 3 x 3 whatever the count. */
+#define ANGLESTATE_MAX_CALIBRATION 3
+
 /* Relative tolerance of the filters' covariance checks: 1e-9 in double; in float a few
  * hundred ulp (float rounding alone puts a rank-deficient covariance's lowest eigenvalue
  * near -1e-7 x scale). Define before including the headers to change it. */

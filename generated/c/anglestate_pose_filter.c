@@ -21,6 +21,55 @@ static int checks_checked_covariance(const anglestate_real m[9], anglestate_real
 static anglestate_real checks_variance_of(anglestate_real sigma);
 static int checks_valid_variance(anglestate_real variance);
 static int checks_gated(anglestate_real nis, anglestate_real threshold);
+static void calibration_masked_columns(const anglestate_real m[9], int count, anglestate_real result[9]);
+static void calibration_masked_square(const anglestate_real m[9], int count, anglestate_real result[9]);
+static int calibration_joint_psd(const anglestate_real covariance[9],
+                                 const anglestate_real cross[9],
+                                 const anglestate_real calibration_covariance[9]);
+static int calibration_checked_prior(int count,
+                                     const anglestate_real values[3],
+                                     const anglestate_real covariance[9],
+                                     anglestate_real values_out[3],
+                                     anglestate_real covariance_out[9]);
+static int calibration_checked_step_terms(int count,
+                                          const anglestate_real jacobian[9],
+                                          const anglestate_real noise[9],
+                                          anglestate_real jacobian_out[9],
+                                          anglestate_real noise_out[9]);
+static int calibration_calibrated_step(const anglestate_real f[9],
+                                       const anglestate_real g[9],
+                                       const anglestate_real covariance[9],
+                                       const anglestate_real sigma[9],
+                                       const anglestate_real cross[9],
+                                       const anglestate_real calibration_covariance[9],
+                                       const anglestate_real jacobian[9],
+                                       const anglestate_real noise[9],
+                                       anglestate_real covariance_out[9],
+                                       anglestate_real cross_out[9],
+                                       anglestate_real calibration_covariance_out[9]);
+static int calibration_calibrated_pose_predict(const anglestate_real pose[3],
+                                               const anglestate_real covariance[9],
+                                               const anglestate_real cross[9],
+                                               const anglestate_real calibration_covariance[9],
+                                               const anglestate_real delta[3],
+                                               const anglestate_real sigma[9],
+                                               const anglestate_real jacobian[9],
+                                               const anglestate_real noise[9],
+                                               anglestate_real pose_out[3],
+                                               anglestate_real covariance_out[9],
+                                               anglestate_real cross_out[9],
+                                               anglestate_real calibration_covariance_out[9]);
+static int calibration_calibration_after_update(const anglestate_real covariance[9],
+                                                const anglestate_real cross[9],
+                                                const anglestate_real calibration_covariance[9],
+                                                const anglestate_real calibration[3],
+                                                const anglestate_real row[3],
+                                                anglestate_real innovation,
+                                                anglestate_real noise,
+                                                const anglestate_real updated[9],
+                                                anglestate_real calibration_out[3],
+                                                anglestate_real cross_out[9],
+                                                anglestate_real calibration_covariance_out[9]);
 static int pose_steps_pose_predict(const anglestate_real pose[3],
                                    const anglestate_real covariance[9],
                                    const anglestate_real delta[3],
@@ -38,7 +87,17 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
                                           int *accepted,
                                           anglestate_real *nis,
                                           anglestate_real pose_out[3],
-                                          anglestate_real covariance_out[9]);
+                                          anglestate_real covariance_out[9],
+                                          anglestate_real row[3],
+                                          anglestate_real *innovation);
+static int pose_filter_checked_step(const anglestate_real delta[3],
+                                    const anglestate_real delta_covariance[9],
+                                    anglestate_real sigma[9]);
+static int pose_filter_calibrated(anglestate_pose_ekf *ekf,
+                                  const anglestate_real delta[3],
+                                  const anglestate_real sigma[9],
+                                  const anglestate_real jacobian[9],
+                                  const anglestate_real noise[9]);
 static int pose_filter_fuse(anglestate_pose_ekf *ekf,
                             int landmark,
                             anglestate_real bearing,
@@ -115,6 +174,256 @@ static int checks_gated(anglestate_real nis, anglestate_real threshold)
     return threshold > ANGLESTATE_R(0.0) && nis > threshold;
 }
 
+/* A row-major 3 × 3 with the columns from `count` on set to zero. */
+static void calibration_masked_columns(const anglestate_real m[9], int count, anglestate_real result[9])
+{
+    anglestate_real kept[9];
+    int i = 0;
+    int j = 0;
+    anglestate_program_fill(kept, 9, ANGLESTATE_R(0.0));
+    for (i = 0; i < 3; ++i) {
+        for (j = 0; j < count; ++j) {
+            kept[3 * i + j] = m[3 * i + j];
+        }
+    }
+    anglestate_program_copy(result, kept, 9);
+    return;
+}
+
+/* A row-major 3 × 3 with the rows and columns from `count` on set to zero. */
+static void calibration_masked_square(const anglestate_real m[9], int count, anglestate_real result[9])
+{
+    anglestate_real kept[9];
+    int i = 0;
+    int j = 0;
+    anglestate_program_fill(kept, 9, ANGLESTATE_R(0.0));
+    for (i = 0; i < count; ++i) {
+        for (j = 0; j < count; ++j) {
+            kept[3 * i + j] = m[3 * i + j];
+        }
+    }
+    anglestate_program_copy(result, kept, 9);
+    return;
+}
+
+/* [[P, C], [Cᵀ, Pc]] (finite, P and Pc symmetric) is positive semidefinite beyond
+ * rounding; the zero matrix is. */
+static int calibration_joint_psd(const anglestate_real covariance[9],
+                                 const anglestate_real cross[9],
+                                 const anglestate_real calibration_covariance[9])
+{
+    anglestate_real scale = ANGLESTATE_R(0.0);
+    anglestate_real cross_scale = ANGLESTATE_R(0.0);
+    anglestate_real calibration_scale = ANGLESTATE_R(0.0);
+    anglestate_real pivots[6];
+    int positive = 0;
+    int k = 0;
+    anglestate_largest_entry_body(covariance, &scale);
+    anglestate_largest_entry_body(cross, &cross_scale);
+    anglestate_largest_entry_body(calibration_covariance, &calibration_scale);
+    scale = anglestate_fmax(scale, anglestate_fmax(cross_scale, calibration_scale));
+    if (scale == ANGLESTATE_R(0.0)) {
+        return 1;
+    }
+    anglestate_joint_pivots_body(covariance, cross, calibration_covariance, (const anglestate_real[1]){scale}, (const
+            anglestate_real[1]){ANGLESTATE_COVARIANCE_TOLERANCE}, pivots);
+    positive = 1;
+    for (k = 0; k < 6; ++k) {
+        if (!(pivots[k] > ANGLESTATE_R(0.0))) {
+            positive = 0;
+        }
+    }
+    return positive;
+}
+
+/* A calibration prior: 0 <= count <= MAX_CALIBRATION (ERR_ARGUMENT), finite values
+ * (ERR_NONFINITE) and a covariance handed in as any (checked_covariance); the entries
+ * beyond the count zero. */
+static int calibration_checked_prior(int count,
+                                     const anglestate_real values[3],
+                                     const anglestate_real covariance[9],
+                                     anglestate_real values_out[3],
+                                     anglestate_real covariance_out[9])
+{
+    int status = 0;
+    anglestate_real symmetrized[9];
+    anglestate_real kept[3];
+    int i = 0;
+    anglestate_real prior[9];
+    if (count < 0 || count > ANGLESTATE_MAX_CALIBRATION) {
+        anglestate_program_copy(values_out, values, 3);
+        anglestate_program_copy(covariance_out, covariance, 9);
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    if (!(anglestate_all_finite(values, 3))) {
+        anglestate_program_copy(values_out, values, 3);
+        anglestate_program_copy(covariance_out, covariance, 9);
+        return ANGLESTATE_ERR_NONFINITE;
+    }
+    status = checks_checked_covariance(covariance, symmetrized);
+    if (status != ANGLESTATE_OK) {
+        anglestate_program_copy(values_out, values, 3);
+        anglestate_program_copy(covariance_out, covariance, 9);
+        return status;
+    }
+    anglestate_program_fill(kept, 3, ANGLESTATE_R(0.0));
+    for (i = 0; i < count; ++i) {
+        kept[i] = values[i];
+    }
+    calibration_masked_square(symmetrized, count, prior);
+    anglestate_program_copy(values_out, kept, 3);
+    anglestate_program_copy(covariance_out, prior, 9);
+    return ANGLESTATE_OK;
+}
+
+/* A prediction's D = ∂Δ/∂c (finite) and Q_c (a covariance), the entries beyond the count zero. */
+static int calibration_checked_step_terms(int count,
+                                          const anglestate_real jacobian[9],
+                                          const anglestate_real noise[9],
+                                          anglestate_real jacobian_out[9],
+                                          anglestate_real noise_out[9])
+{
+    int status = 0;
+    anglestate_real symmetrized[9];
+    anglestate_real kept[9];
+    anglestate_real walk[9];
+    if (!(anglestate_all_finite(jacobian, 9))) {
+        anglestate_program_copy(jacobian_out, jacobian, 9);
+        anglestate_program_copy(noise_out, noise, 9);
+        return ANGLESTATE_ERR_NONFINITE;
+    }
+    status = checks_checked_covariance(noise, symmetrized);
+    if (status != ANGLESTATE_OK) {
+        anglestate_program_copy(jacobian_out, jacobian, 9);
+        anglestate_program_copy(noise_out, noise, 9);
+        return status;
+    }
+    calibration_masked_columns(jacobian, count, kept);
+    calibration_masked_square(symmetrized, count, walk);
+    anglestate_program_copy(jacobian_out, kept, 9);
+    anglestate_program_copy(noise_out, walk, 9);
+    return ANGLESTATE_OK;
+}
+
+/* P', C', Pc' of a step with state Jacobian F, noise Jacobian G: ERR_OVERFLOW when not
+ * finite, ERR_INDEFINITE when the joint covariance is indefinite beyond rounding. */
+static int calibration_calibrated_step(const anglestate_real f[9],
+                                       const anglestate_real g[9],
+                                       const anglestate_real covariance[9],
+                                       const anglestate_real sigma[9],
+                                       const anglestate_real cross[9],
+                                       const anglestate_real calibration_covariance[9],
+                                       const anglestate_real jacobian[9],
+                                       const anglestate_real noise[9],
+                                       anglestate_real covariance_out[9],
+                                       anglestate_real cross_out[9],
+                                       anglestate_real calibration_covariance_out[9])
+{
+    anglestate_real propagated[9];
+    anglestate_real moved_cross[9];
+    anglestate_real grown[9];
+    int i = 0;
+    anglestate_calibrated_propagated_covariance_body(f, covariance, g, sigma, cross, calibration_covariance, jacobian,
+            propagated, moved_cross);
+    anglestate_program_fill(grown, 9, ANGLESTATE_R(0.0));
+    for (i = 0; i < 9; ++i) {
+        grown[i] = calibration_covariance[i] + noise[i];
+    }
+    if (!(anglestate_all_finite(propagated, 9) && anglestate_all_finite(moved_cross, 9) && anglestate_all_finite(grown,
+            9))) {
+        anglestate_program_copy(covariance_out, propagated, 9);
+        anglestate_program_copy(cross_out, moved_cross, 9);
+        anglestate_program_copy(calibration_covariance_out, grown, 9);
+        return ANGLESTATE_ERR_OVERFLOW;
+    }
+    if (!(calibration_joint_psd(propagated, moved_cross, grown))) {
+        anglestate_program_copy(covariance_out, propagated, 9);
+        anglestate_program_copy(cross_out, moved_cross, 9);
+        anglestate_program_copy(calibration_covariance_out, grown, 9);
+        return ANGLESTATE_ERR_INDEFINITE;
+    }
+    anglestate_program_copy(covariance_out, propagated, 9);
+    anglestate_program_copy(cross_out, moved_cross, 9);
+    anglestate_program_copy(calibration_covariance_out, grown, 9);
+    return ANGLESTATE_OK;
+}
+
+/* pose ⊕ Δ with the calibration blocks (pose_compose's F and G). */
+static int calibration_calibrated_pose_predict(const anglestate_real pose[3],
+                                               const anglestate_real covariance[9],
+                                               const anglestate_real cross[9],
+                                               const anglestate_real calibration_covariance[9],
+                                               const anglestate_real delta[3],
+                                               const anglestate_real sigma[9],
+                                               const anglestate_real jacobian[9],
+                                               const anglestate_real noise[9],
+                                               anglestate_real pose_out[3],
+                                               anglestate_real covariance_out[9],
+                                               anglestate_real cross_out[9],
+                                               anglestate_real calibration_covariance_out[9])
+{
+    anglestate_real moved[3];
+    anglestate_real f[9];
+    anglestate_real g[9];
+    int status = 0;
+    anglestate_real propagated[9];
+    anglestate_real moved_cross[9];
+    anglestate_real grown[9];
+    anglestate_pose_compose_body(pose, delta, moved, f, g);
+    if (!(anglestate_all_finite(moved, 3))) {
+        anglestate_program_copy(pose_out, moved, 3);
+        anglestate_program_copy(covariance_out, covariance, 9);
+        anglestate_program_copy(cross_out, cross, 9);
+        anglestate_program_copy(calibration_covariance_out, calibration_covariance, 9);
+        return ANGLESTATE_ERR_OVERFLOW;
+    }
+    status = calibration_calibrated_step(f, g, covariance, sigma, cross, calibration_covariance, jacobian, noise,
+            propagated, moved_cross, grown);
+    anglestate_program_copy(pose_out, moved, 3);
+    anglestate_program_copy(covariance_out, propagated, 9);
+    anglestate_program_copy(cross_out, moved_cross, 9);
+    anglestate_program_copy(calibration_covariance_out, grown, 9);
+    return status;
+}
+
+/* c', C', Pc' of an accepted measurement (row h on x, the prior P, C, Pc); `updated` is
+ * the x-block P' the update keeps, checked with them. */
+static int calibration_calibration_after_update(const anglestate_real covariance[9],
+                                                const anglestate_real cross[9],
+                                                const anglestate_real calibration_covariance[9],
+                                                const anglestate_real calibration[3],
+                                                const anglestate_real row[3],
+                                                anglestate_real innovation,
+                                                anglestate_real noise,
+                                                const anglestate_real updated[9],
+                                                anglestate_real calibration_out[3],
+                                                anglestate_real cross_out[9],
+                                                anglestate_real calibration_covariance_out[9])
+{
+    anglestate_real moved[3];
+    anglestate_real moved_cross[9];
+    anglestate_real reduced[9];
+    anglestate_calibration_update_body(covariance, cross, calibration_covariance, calibration, row, (const
+            anglestate_real[1]){innovation}, (const anglestate_real[1]){noise}, moved, moved_cross, reduced);
+    if (!(anglestate_all_finite(moved, 3) && anglestate_all_finite(moved_cross, 9) && anglestate_all_finite(reduced,
+            9))) {
+        anglestate_program_copy(calibration_out, moved, 3);
+        anglestate_program_copy(cross_out, moved_cross, 9);
+        anglestate_program_copy(calibration_covariance_out, reduced, 9);
+        return ANGLESTATE_ERR_OVERFLOW;
+    }
+    if (!(calibration_joint_psd(updated, moved_cross, reduced))) {
+        anglestate_program_copy(calibration_out, moved, 3);
+        anglestate_program_copy(cross_out, moved_cross, 9);
+        anglestate_program_copy(calibration_covariance_out, reduced, 9);
+        return ANGLESTATE_ERR_INDEFINITE;
+    }
+    anglestate_program_copy(calibration_out, moved, 3);
+    anglestate_program_copy(cross_out, moved_cross, 9);
+    anglestate_program_copy(calibration_covariance_out, reduced, 9);
+    return ANGLESTATE_OK;
+}
+
 /* pose ⊕ Δ and F P Fᵀ + G Σ Gᵀ: ERR_OVERFLOW when not finite, ERR_INDEFINITE when the
  * covariance is indefinite beyond rounding. */
 static int pose_steps_pose_predict(const anglestate_real pose[3],
@@ -148,7 +457,8 @@ static int pose_steps_pose_predict(const anglestate_real pose[3],
 /* A bearing z (sensor frame) of the landmark at `point` with variance `noise`: accepted 0
  * when the gate refuses it (nis set), ERR_ON_LANDMARK when the sensor is on it,
  * ERR_OVERFLOW / ERR_INDEFINITE when the update would not be finite / positive
- * semidefinite; else the updated pose (ψ wrapped) and covariance. */
+ * semidefinite; else the updated pose (ψ wrapped) and covariance; and the measurement's
+ * row h and innovation ν (for the calibration blocks). */
 static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
                                           const anglestate_real covariance[9],
                                           const anglestate_real point[2],
@@ -160,36 +470,42 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
                                           int *accepted,
                                           anglestate_real *nis,
                                           anglestate_real pose_out[3],
-                                          anglestate_real covariance_out[9])
+                                          anglestate_real covariance_out[9],
+                                          anglestate_real row[3],
+                                          anglestate_real *innovation)
 {
     anglestate_real predicted = ANGLESTATE_R(0.0);
-    anglestate_real row[3];
-    anglestate_real innovation = ANGLESTATE_R(0.0);
+    anglestate_real row_[3];
+    anglestate_real innovation_ = ANGLESTATE_R(0.0);
     anglestate_real variance = ANGLESTATE_R(0.0);
     anglestate_real nis_ = ANGLESTATE_R(0.0);
     anglestate_real moved[3];
     anglestate_real updated[9];
     anglestate_real result[3];
     if (mounted) {
-        anglestate_mounted_bearing_body(pose, point, mount, &predicted, row);
+        anglestate_mounted_bearing_body(pose, point, mount, &predicted, row_);
     } else {
-        anglestate_bearing_to_landmark_body(pose, point, &predicted, row);
+        anglestate_bearing_to_landmark_body(pose, point, &predicted, row_);
     }
-    if (!(isfinite(predicted) && anglestate_all_finite(row, 3))) {
+    if (!(isfinite(predicted) && anglestate_all_finite(row_, 3))) {
         *accepted = 0;
         *nis = ANGLESTATE_R(0.0);
         anglestate_program_copy(pose_out, pose, 3);
         anglestate_program_copy(covariance_out, covariance, 9);
-        return ANGLESTATE_ERR_ON_LANDMARK; /* the bearing of the sensor's own position is undefined */
+        anglestate_program_copy(row, row_, 3);
+        *innovation = ANGLESTATE_R(0.0);
+        return ANGLESTATE_ERR_ON_LANDMARK;
     }
-    innovation = anglestate_wrap_angle(bearing - predicted);
-    anglestate_bearing_update_body(pose, covariance, row, (const anglestate_real[1]){innovation}, (const
+    innovation_ = anglestate_wrap_angle(bearing - predicted);
+    anglestate_bearing_update_body(pose, covariance, row_, (const anglestate_real[1]){innovation_}, (const
             anglestate_real[1]){noise}, &variance, &nis_, moved, updated);
     if (!(isfinite(variance))) {
         *accepted = 0;
         *nis = nis_;
         anglestate_program_copy(pose_out, pose, 3);
         anglestate_program_copy(covariance_out, covariance, 9);
+        anglestate_program_copy(row, row_, 3);
+        *innovation = innovation_;
         return ANGLESTATE_ERR_OVERFLOW;
     }
     if (checks_gated(nis_, gate_threshold)) {
@@ -197,6 +513,8 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
         *nis = nis_;
         anglestate_program_copy(pose_out, pose, 3);
         anglestate_program_copy(covariance_out, covariance, 9);
+        anglestate_program_copy(row, row_, 3);
+        *innovation = innovation_;
         return ANGLESTATE_OK;
     }
     if (!(anglestate_fabs(moved[2]) <= ANGLESTATE_MAX_ANGLE)) {
@@ -204,7 +522,9 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
         *nis = nis_;
         anglestate_program_copy(pose_out, pose, 3);
         anglestate_program_copy(covariance_out, covariance, 9);
-        return ANGLESTATE_ERR_OVERFLOW; /* the covariance has lost all meaning for an angle */
+        anglestate_program_copy(row, row_, 3);
+        *innovation = innovation_;
+        return ANGLESTATE_ERR_OVERFLOW;
     }
     anglestate_program_fill(result, 3, ANGLESTATE_R(0.0));
     result[0] = moved[0];
@@ -215,6 +535,8 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
         *nis = nis_;
         anglestate_program_copy(pose_out, pose, 3);
         anglestate_program_copy(covariance_out, covariance, 9);
+        anglestate_program_copy(row, row_, 3);
+        *innovation = innovation_;
         return ANGLESTATE_ERR_OVERFLOW;
     }
     if (!(checks_still_psd(updated))) {
@@ -222,12 +544,16 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
         *nis = nis_;
         anglestate_program_copy(pose_out, pose, 3);
         anglestate_program_copy(covariance_out, covariance, 9);
+        anglestate_program_copy(row, row_, 3);
+        *innovation = innovation_;
         return ANGLESTATE_ERR_INDEFINITE;
     }
     *accepted = 1;
     *nis = nis_;
     anglestate_program_copy(pose_out, result, 3);
     anglestate_program_copy(covariance_out, updated, 9);
+    anglestate_program_copy(row, row_, 3);
+    *innovation = innovation_;
     return ANGLESTATE_OK;
 }
 
@@ -296,28 +622,72 @@ int anglestate_pose_ekf_init(anglestate_pose_ekf *ekf,
     return ANGLESTATE_OK;
 }
 
+/* An odometry step's arguments: delta finite with |dpsi| <= MAX_ANGLE, Sigma a covariance. */
+static int pose_filter_checked_step(const anglestate_real delta[3],
+                                    const anglestate_real delta_covariance[9],
+                                    anglestate_real sigma[9])
+{
+    int unused_1 = 0;
+    anglestate_real unused_2[9];
+    if (!(anglestate_all_finite(delta, 3))) {
+        anglestate_program_copy(sigma, delta_covariance, 9);
+        return ANGLESTATE_ERR_NONFINITE;
+    }
+    if (!(anglestate_fabs(delta[2]) <= ANGLESTATE_MAX_ANGLE)) {
+        anglestate_program_copy(sigma, delta_covariance, 9);
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    unused_1 = checks_checked_covariance(delta_covariance, unused_2);
+    anglestate_program_copy(sigma, unused_2, 9);
+    return unused_1;
+}
+
+/* The prediction with the calibration blocks, its arguments checked. */
+static int pose_filter_calibrated(anglestate_pose_ekf *ekf,
+                                  const anglestate_real delta[3],
+                                  const anglestate_real sigma[9],
+                                  const anglestate_real jacobian[9],
+                                  const anglestate_real noise[9])
+{
+    int status = 0;
+    anglestate_real pose[3];
+    anglestate_real covariance[9];
+    anglestate_real cross[9];
+    anglestate_real grown[9];
+    status = calibration_calibrated_pose_predict(ekf->pose, ekf->covariance, ekf->cross, ekf->calibration_covariance,
+            delta, sigma, jacobian, noise, pose, covariance, cross, grown);
+    if (status != ANGLESTATE_OK) {
+        return status;
+    }
+    anglestate_program_copy(ekf->pose, pose, 3);
+    anglestate_program_copy(ekf->covariance, covariance, 9);
+    anglestate_program_copy(ekf->cross, cross, 9);
+    anglestate_program_copy(ekf->calibration_covariance, grown, 9);
+    return ANGLESTATE_OK;
+}
+
 /* pose <- pose (+) delta, P <- F P F^T + G Sigma G^T: delta the robot's body-frame
- * displacement (finite, |dpsi| <= MAX_ANGLE), Sigma its covariance (symmetric PSD). */
+ * displacement (finite, |dpsi| <= MAX_ANGLE), Sigma its covariance (symmetric PSD).
+ * With calibration states, the step as predict_calibrated with D = 0 and Q_c = 0. */
 int anglestate_pose_ekf_predict(anglestate_pose_ekf *ekf,
                                 const anglestate_real delta[3],
                                 const anglestate_real delta_covariance[9])
 {
     int status = 0;
     anglestate_real sigma[9];
+    anglestate_real none[9];
     anglestate_real pose[3];
     anglestate_real covariance[9];
     if (ekf == 0 || delta == 0 || delta_covariance == 0) {
         return ANGLESTATE_ERR_ARGUMENT;
     }
-    if (!(anglestate_all_finite(delta, 3))) {
-        return ANGLESTATE_ERR_NONFINITE;
-    }
-    if (!(anglestate_fabs(delta[2]) <= ANGLESTATE_MAX_ANGLE)) {
-        return ANGLESTATE_ERR_ARGUMENT;
-    }
-    status = checks_checked_covariance(delta_covariance, sigma);
+    status = pose_filter_checked_step(delta, delta_covariance, sigma);
     if (status != ANGLESTATE_OK) {
         return status;
+    }
+    if (ekf->calibration_count > 0) {
+        anglestate_program_fill(none, 9, ANGLESTATE_R(0.0));
+        return pose_filter_calibrated(ekf, delta, sigma, none, none);
     }
     status = pose_steps_pose_predict(ekf->pose, ekf->covariance, delta, sigma, pose, covariance);
     if (status != ANGLESTATE_OK) {
@@ -325,6 +695,62 @@ int anglestate_pose_ekf_predict(anglestate_pose_ekf *ekf,
     }
     anglestate_program_copy(ekf->pose, pose, 3);
     anglestate_program_copy(ekf->covariance, covariance, 9);
+    return ANGLESTATE_OK;
+}
+
+/* predict with the calibration states: delta = Delta(c) at the filter's c (the caller's
+ * model), D = d Delta / d c (row-major 3 x 3, columns beyond the count ignored), Q_c the
+ * states' random walk over the step (a covariance); P, C, Pc by the augmented F
+ * [[F, G D], [0, I]]. */
+int anglestate_pose_ekf_predict_calibrated(anglestate_pose_ekf *ekf,
+                                           const anglestate_real delta[3],
+                                           const anglestate_real delta_covariance[9],
+                                           const anglestate_real calibration_jacobian[9],
+                                           const anglestate_real calibration_noise[9])
+{
+    int status = 0;
+    anglestate_real sigma[9];
+    anglestate_real jacobian[9];
+    anglestate_real noise[9];
+    if (ekf == 0 || delta == 0 || delta_covariance == 0 || calibration_jacobian == 0 || calibration_noise == 0) {
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    status = pose_filter_checked_step(delta, delta_covariance, sigma);
+    if (status != ANGLESTATE_OK) {
+        return status;
+    }
+    status = calibration_checked_step_terms(ekf->calibration_count, calibration_jacobian, calibration_noise, jacobian,
+            noise);
+    if (status != ANGLESTATE_OK) {
+        return status;
+    }
+    return pose_filter_calibrated(ekf, delta, sigma, jacobian, noise);
+}
+
+/* Append `count` calibration states (0 .. MAX_CALIBRATION; 0 removes them) with the
+ * prior c = values, Pc = covariance (a covariance; entries beyond the count ignored),
+ * independent of the pose (C = 0). */
+int anglestate_pose_ekf_set_calibration(anglestate_pose_ekf *ekf,
+                                        int count,
+                                        const anglestate_real values[3],
+                                        const anglestate_real covariance[9])
+{
+    int status = 0;
+    anglestate_real kept[3];
+    anglestate_real prior[9];
+    anglestate_real independent[9];
+    if (ekf == 0 || values == 0 || covariance == 0) {
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    status = calibration_checked_prior(count, values, covariance, kept, prior);
+    if (status != ANGLESTATE_OK) {
+        return status;
+    }
+    ekf->calibration_count = count;
+    anglestate_program_copy(ekf->calibration, kept, 3);
+    anglestate_program_copy(ekf->calibration_covariance, prior, 9);
+    anglestate_program_fill(independent, 9, ANGLESTATE_R(0.0));
+    anglestate_program_copy(ekf->cross, independent, 9);
     return ANGLESTATE_OK;
 }
 
@@ -341,6 +767,11 @@ static int pose_filter_fuse(anglestate_pose_ekf *ekf,
     anglestate_real nis = ANGLESTATE_R(0.0);
     anglestate_real pose[3];
     anglestate_real covariance[9];
+    anglestate_real row[3];
+    anglestate_real innovation = ANGLESTATE_R(0.0);
+    anglestate_real moved[3];
+    anglestate_real cross[9];
+    anglestate_real reduced[9];
     if (landmark < 0 || landmark >= ekf->count) {
         *accepted = 0;
         return ANGLESTATE_ERR_INDEX;
@@ -355,10 +786,21 @@ static int pose_filter_fuse(anglestate_pose_ekf *ekf,
     }
     point = &ekf->landmarks[2 * landmark];
     status = pose_steps_pose_bearing_update(ekf->pose, ekf->covariance, point, ekf->mount, ekf->mounted, bearing, noise,
-            ekf->gate_threshold, &accepted_, &nis, pose, covariance);
+            ekf->gate_threshold, &accepted_, &nis, pose, covariance, row, &innovation);
     if (status != ANGLESTATE_OK) {
         *accepted = 0;
         return status;
+    }
+    if (accepted_ && ekf->calibration_count > 0) {
+        status = calibration_calibration_after_update(ekf->covariance, ekf->cross, ekf->calibration_covariance,
+                ekf->calibration, row, innovation, noise, covariance, moved, cross, reduced);
+        if (status != ANGLESTATE_OK) {
+            *accepted = 0;
+            return status;
+        }
+        anglestate_program_copy(ekf->calibration, moved, 3);
+        anglestate_program_copy(ekf->cross, cross, 9);
+        anglestate_program_copy(ekf->calibration_covariance, reduced, 9);
     }
     ekf->last_nis = nis;
     if (accepted_) {
@@ -484,6 +926,43 @@ int anglestate_pose_ekf_state(const anglestate_pose_ekf *ekf,
     }
     if (last_nis != 0) {
         *last_nis = ekf->last_nis;
+    }
+    return ANGLESTATE_OK;
+}
+
+/* The calibration states: their count, c, Pc and C = cov(pose, c) (copies). */
+int anglestate_pose_ekf_calibration_state(const anglestate_pose_ekf *ekf,
+                                          int *count,
+                                          anglestate_real calibration[3],
+                                          anglestate_real calibration_covariance[9],
+                                          anglestate_real cross[9])
+{
+    if (ekf == 0) {
+        if (count != 0) {
+            *count = 0;
+        }
+        if (calibration != 0) {
+            anglestate_program_fill(calibration, 3, (anglestate_real)NAN);
+        }
+        if (calibration_covariance != 0) {
+            anglestate_program_fill(calibration_covariance, 9, (anglestate_real)NAN);
+        }
+        if (cross != 0) {
+            anglestate_program_fill(cross, 9, (anglestate_real)NAN);
+        }
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    if (count != 0) {
+        *count = ekf->calibration_count;
+    }
+    if (calibration != 0) {
+        anglestate_program_copy(calibration, ekf->calibration, 3);
+    }
+    if (calibration_covariance != 0) {
+        anglestate_program_copy(calibration_covariance, ekf->calibration_covariance, 9);
+    }
+    if (cross != 0) {
+        anglestate_program_copy(cross, ekf->cross, 9);
     }
     return ANGLESTATE_OK;
 }

@@ -10,6 +10,9 @@
  *              bearing_to_landmark for the zero mount), ν = wrap(z − h), S = h P hᵀ + R,
  *              the χ²₁ gate ν²/S > gate_threshold refuses it, else pose + K ν (ψ wrapped)
  *              and the Joseph form (bearing_update)
+ *     calibration  up to MAX_CALIBRATION states c appended (set_calibration): predict_calibrated
+ *              takes D = ∂Δ/∂c and a random walk Q_c, every update moves c, C, Pc too
+ *              (calibration.py)
  *
  * Every step returns OK or an error status and leaves the filter unchanged on an error; a
  * detection the gate refuses is OK with accepted 0. After each step the covariance must
@@ -41,6 +44,10 @@ typedef struct anglestate_pose_ekf {
     anglestate_real mount[3]; /* the sensor's pose in the robot frame */
     int mounted; /* 0 for the zero mount */
     anglestate_real last_nis; /* nu^2 / S of the last update that was not refused (NaN before) */
+    int calibration_count; /* calibration states appended to the pose, 0 .. MAX_CALIBRATION */
+    anglestate_real calibration[3]; /* c (unused entries zero) */
+    anglestate_real calibration_covariance[9]; /* Pc, row-major 3 x 3 */
+    anglestate_real cross[9]; /* C = cov(pose, c), row-major 3 x 3 */
 } anglestate_pose_ekf;
 
 /* sizeof the filter struct, for bindings that hold it as opaque bytes. */
@@ -59,10 +66,29 @@ int anglestate_pose_ekf_init(anglestate_pose_ekf *ekf,
                              const anglestate_real *mount);
 
 /* pose <- pose (+) delta, P <- F P F^T + G Sigma G^T: delta the robot's body-frame
- * displacement (finite, |dpsi| <= MAX_ANGLE), Sigma its covariance (symmetric PSD). */
+ * displacement (finite, |dpsi| <= MAX_ANGLE), Sigma its covariance (symmetric PSD).
+ * With calibration states, the step as predict_calibrated with D = 0 and Q_c = 0. */
 int anglestate_pose_ekf_predict(anglestate_pose_ekf *ekf,
                                 const anglestate_real delta[3],
                                 const anglestate_real delta_covariance[9]);
+
+/* predict with the calibration states: delta = Delta(c) at the filter's c (the caller's
+ * model), D = d Delta / d c (row-major 3 x 3, columns beyond the count ignored), Q_c the
+ * states' random walk over the step (a covariance); P, C, Pc by the augmented F
+ * [[F, G D], [0, I]]. */
+int anglestate_pose_ekf_predict_calibrated(anglestate_pose_ekf *ekf,
+                                           const anglestate_real delta[3],
+                                           const anglestate_real delta_covariance[9],
+                                           const anglestate_real calibration_jacobian[9],
+                                           const anglestate_real calibration_noise[9]);
+
+/* Append `count` calibration states (0 .. MAX_CALIBRATION; 0 removes them) with the
+ * prior c = values, Pc = covariance (a covariance; entries beyond the count ignored),
+ * independent of the pose (C = 0). */
+int anglestate_pose_ekf_set_calibration(anglestate_pose_ekf *ekf,
+                                        int count,
+                                        const anglestate_real values[3],
+                                        const anglestate_real covariance[9]);
 
 /* The bearing (sensor frame, may be unwrapped) of landmark `landmark` (0-based) with
  * the filter's bearing variance. Gated out: accepted 0, state unchanged, last_nis set. */
@@ -87,6 +113,13 @@ int anglestate_pose_ekf_state(const anglestate_pose_ekf *ekf,
                               anglestate_real pose[3],
                               anglestate_real pose_covariance[9],
                               anglestate_real *last_nis);
+
+/* The calibration states: their count, c, Pc and C = cov(pose, c) (copies). */
+int anglestate_pose_ekf_calibration_state(const anglestate_pose_ekf *ekf,
+                                          int *count,
+                                          anglestate_real calibration[3],
+                                          anglestate_real calibration_covariance[9],
+                                          anglestate_real cross[9]);
 
 #ifdef __cplusplus
 }

@@ -21,6 +21,9 @@ mapped landmarks, with the laser's mount on the robot.
                basis circle, or with bearings that do not triangulate, it is taken on the
                sensor pose instead (pose ⊕ Δ', the nonlinear bearing: pose_steps.py); the
                filter goes back to the best triplet once more than margin_leave from it
+    calibration  up to MAX_CALIBRATION states c appended (set_calibration, calibration.py):
+               their cross-covariance is kept with the state (C = cov(θ, c)) and with the
+               sensor pose (J C), and follows every change of variables (A C)
 
 Every step keeps the sensor pose, its covariance and (angular mode) the triangulation
 Jacobian of the state, so that a pose read or a derived update does not triangulate again.
@@ -34,13 +37,17 @@ from .ekf_steps_scalar import basis_bearing_update_0 as _basis_bearing_update_0
 from .ekf_steps_scalar import basis_bearing_update_1 as _basis_bearing_update_1
 from .ekf_steps_scalar import basis_bearing_update_2 as _basis_bearing_update_2
 from .ekf_steps_scalar import bearing_update as _bearing_update
+from .ekf_steps_scalar import calibrated_propagated_covariance as _calibrated_propagated_covariance
+from .ekf_steps_scalar import calibration_update as _calibration_update
 from .ekf_steps_scalar import circle_clearance as _circle_clearance
 from .ekf_steps_scalar import circle_form as _circle_form
 from .ekf_steps_scalar import covariance_pivots as _covariance_pivots
 from .ekf_steps_scalar import covariance_symmetry as _covariance_symmetry
+from .ekf_steps_scalar import joint_pivots as _joint_pivots
 from .ekf_steps_scalar import largest_entry as _largest_entry
 from .ekf_steps_scalar import propagated_covariance as _propagated_covariance
 from .ekf_steps_scalar import transformed_covariance as _transformed_covariance
+from .ekf_steps_scalar import transformed_cross as _transformed_cross
 from .ekf_steps_scalar import triplet_circle_ratio as _triplet_circle_ratio
 from .mount_scalar import mounted_bearing as _mounted_bearing
 from .mount_scalar import robot_pose as _robot_pose
@@ -69,6 +76,7 @@ ERR_OVERFLOW = 6
 ERR_SINGULAR = 2
 INFINITY = math.inf
 MAX_ANGLE = 1000000000.0
+MAX_CALIBRATION = 3
 MAX_LANDMARKS = 32
 MIN_NORMAL = 2.2250738585072014e-308
 NAN = math.nan
@@ -83,7 +91,8 @@ class AngularEkf:
 
     __slots__ = ("count", "landmarks", "basis", "basis_landmarks", "bearings", "covariance", "bearing_variance",
         "gate_threshold", "epsilon", "singular_threshold", "mode", "sensor_pose", "sensor_covariance", "jacobian",
-        "circle", "margin_enter", "margin_leave", "mount", "mounted", "switches", "last_nis")
+        "circle", "margin_enter", "margin_leave", "mount", "mounted", "switches", "last_nis", "calibration_count",
+        "calibration", "calibration_covariance", "cross", "sensor_cross")
 
     def __init__(self):
         self.clear()
@@ -111,6 +120,11 @@ class AngularEkf:
         self.mounted = 0
         self.switches = 0
         self.last_nis = 0.0
+        self.calibration_count = 0
+        self.calibration = [0.0] * 3
+        self.calibration_covariance = [0.0] * 9
+        self.cross = [0.0] * 9
+        self.sensor_cross = [0.0] * 9
 
     def copy(self):
         """An independent copy (the C's struct assignment)."""
@@ -136,6 +150,11 @@ class AngularEkf:
         other.mounted = self.mounted
         other.switches = self.switches
         other.last_nis = self.last_nis
+        other.calibration_count = self.calibration_count
+        other.calibration = list(self.calibration)
+        other.calibration_covariance = list(self.calibration_covariance)
+        other.cross = list(self.cross)
+        other.sensor_cross = list(self.sensor_cross)
         return other
 
 
@@ -184,6 +203,111 @@ def gated(nis, threshold):
     return threshold > 0.0 and nis > threshold
 
 
+def masked_columns(m, count):
+    """A row-major 3 × 3 with the columns from `count` on set to zero."""
+    kept = [0.0] * 9
+    for i in range(3):
+        for j in range(count):
+            kept[3 * i + j] = m[3 * i + j]
+    return tuple(kept)
+
+
+def masked_square(m, count):
+    """A row-major 3 × 3 with the rows and columns from `count` on set to zero."""
+    kept = [0.0] * 9
+    for i in range(count):
+        for j in range(count):
+            kept[3 * i + j] = m[3 * i + j]
+    return tuple(kept)
+
+
+def joint_psd(covariance, cross, calibration_covariance):
+    """[[P, C], [Cᵀ, Pc]] (finite, P and Pc symmetric) is positive semidefinite beyond
+    rounding; the zero matrix is."""
+    scale, = _largest_entry(covariance)
+    cross_scale, = _largest_entry(cross)
+    calibration_scale, = _largest_entry(calibration_covariance)
+    scale = _fmax(scale, _fmax(cross_scale, calibration_scale))
+    if scale == 0.0:
+        return 1
+    pivots, = _joint_pivots(covariance, cross, calibration_covariance, (scale,), (COVARIANCE_TOLERANCE,))
+    positive = 1
+    for k in range(6):
+        if not pivots[k] > 0.0:
+            positive = 0
+    return positive
+
+
+def checked_prior(count, values, covariance):
+    """A calibration prior: 0 <= count <= MAX_CALIBRATION (ERR_ARGUMENT), finite values
+    (ERR_NONFINITE) and a covariance handed in as any (checked_covariance); the entries
+    beyond the count zero."""
+    if count < 0 or count > MAX_CALIBRATION:
+        return ERR_ARGUMENT, values, covariance
+    if not _all_finite(values):
+        return ERR_NONFINITE, values, covariance
+    status, symmetrized = checked_covariance(covariance)
+    if status != OK:
+        return status, values, covariance
+    kept = [0.0] * 3
+    for i in range(count):
+        kept[i] = values[i]
+    prior = masked_square(symmetrized, count)
+    return OK, tuple(kept), prior
+
+
+def checked_step_terms(count, jacobian, noise):
+    """A prediction's D = ∂Δ/∂c (finite) and Q_c (a covariance), the entries beyond the count zero."""
+    if not _all_finite(jacobian):
+        return ERR_NONFINITE, jacobian, noise
+    status, symmetrized = checked_covariance(noise)
+    if status != OK:
+        return status, jacobian, noise
+    kept = masked_columns(jacobian, count)
+    walk = masked_square(symmetrized, count)
+    return OK, kept, walk
+
+
+def calibrated_step(f, g, covariance, sigma, cross, calibration_covariance, jacobian, noise):
+    """P', C', Pc' of a step with state Jacobian F, noise Jacobian G: ERR_OVERFLOW when not
+    finite, ERR_INDEFINITE when the joint covariance is indefinite beyond rounding."""
+    propagated, moved_cross = (
+        _calibrated_propagated_covariance(f, covariance, g, sigma, cross, calibration_covariance, jacobian)
+    )
+    grown = [0.0] * 9
+    for i in range(9):
+        grown[i] = calibration_covariance[i] + noise[i]
+    if not (_all_finite(propagated) and _all_finite(moved_cross) and _all_finite(grown)):
+        return ERR_OVERFLOW, propagated, moved_cross, tuple(grown)
+    if not joint_psd(propagated, moved_cross, grown):
+        return ERR_INDEFINITE, propagated, moved_cross, tuple(grown)
+    return OK, propagated, moved_cross, tuple(grown)
+
+
+def calibrated_pose_predict(pose, covariance, cross, calibration_covariance, delta, sigma, jacobian, noise):
+    """pose ⊕ Δ with the calibration blocks (pose_compose's F and G)."""
+    moved, f, g = _pose_compose(pose, delta)
+    if not _all_finite(moved):
+        return ERR_OVERFLOW, moved, covariance, cross, calibration_covariance
+    status, propagated, moved_cross, grown = (
+        calibrated_step(f, g, covariance, sigma, cross, calibration_covariance, jacobian, noise)
+    )
+    return status, moved, propagated, moved_cross, grown
+
+
+def calibration_after_update(covariance, cross, calibration_covariance, calibration, row, innovation, noise, updated):
+    """c', C', Pc' of an accepted measurement (row h on x, the prior P, C, Pc); `updated` is
+    the x-block P' the update keeps, checked with them."""
+    moved, moved_cross, reduced = (
+        _calibration_update(covariance, cross, calibration_covariance, calibration, row, (innovation,), (noise,))
+    )
+    if not (_all_finite(moved) and _all_finite(moved_cross) and _all_finite(reduced)):
+        return ERR_OVERFLOW, moved, moved_cross, reduced
+    if not joint_psd(updated, moved_cross, reduced):
+        return ERR_INDEFINITE, moved, moved_cross, reduced
+    return OK, moved, moved_cross, reduced
+
+
 def pose_predict(pose, covariance, delta, sigma):
     """pose ⊕ Δ and F P Fᵀ + G Σ Gᵀ: ERR_OVERFLOW when not finite, ERR_INDEFINITE when the
     covariance is indefinite beyond rounding."""
@@ -200,30 +324,31 @@ def pose_bearing_update(pose, covariance, point, mount, mounted, bearing, noise,
     """A bearing z (sensor frame) of the landmark at `point` with variance `noise`: accepted 0
     when the gate refuses it (nis set), ERR_ON_LANDMARK when the sensor is on it,
     ERR_OVERFLOW / ERR_INDEFINITE when the update would not be finite / positive
-    semidefinite; else the updated pose (ψ wrapped) and covariance."""
+    semidefinite; else the updated pose (ψ wrapped) and covariance; and the measurement's
+    row h and innovation ν (for the calibration blocks)."""
     if mounted:
         predicted, row = _mounted_bearing(pose, point, mount)
     else:
         predicted, row = _bearing_to_landmark(pose, point)
     if not (_isfinite(predicted) and _all_finite(row)):
-        return ERR_ON_LANDMARK, 0, 0.0, pose, covariance  # the bearing of the sensor's own position is undefined
+        return ERR_ON_LANDMARK, 0, 0.0, pose, covariance, row, 0.0
     innovation = _wrap_angle_float(bearing - predicted)
     variance, nis, moved, updated = _bearing_update(pose, covariance, row, (innovation,), (noise,))
     if not _isfinite(variance):
-        return ERR_OVERFLOW, 0, nis, pose, covariance
+        return ERR_OVERFLOW, 0, nis, pose, covariance, row, innovation
     if gated(nis, gate_threshold):
-        return OK, 0, nis, pose, covariance
+        return OK, 0, nis, pose, covariance, row, innovation
     if not abs(moved[2]) <= MAX_ANGLE:
-        return ERR_OVERFLOW, 0, nis, pose, covariance  # the covariance has lost all meaning for an angle
+        return ERR_OVERFLOW, 0, nis, pose, covariance, row, innovation
     result = [0.0] * 3
     result[0] = moved[0]
     result[1] = moved[1]
     result[2] = _wrap_angle_float(moved[2])
     if not (_all_finite(result) and _all_finite(updated)):
-        return ERR_OVERFLOW, 0, nis, pose, covariance
+        return ERR_OVERFLOW, 0, nis, pose, covariance, row, innovation
     if not still_psd(updated):
-        return ERR_INDEFINITE, 0, nis, pose, covariance
-    return OK, 1, nis, tuple(result), updated
+        return ERR_INDEFINITE, 0, nis, pose, covariance, row, innovation
+    return OK, 1, nis, tuple(result), updated, row, innovation
 
 
 def distinct(landmarks, count):
@@ -320,7 +445,7 @@ def clear_of_circle(circle, pose, covariance, margin, jacobian, variance):
 
 
 def bearings_of(pose, covariance, points):
-    """The bearings of a sensor pose to three landmarks and H C H^T: ERR_ON_LANDMARK when
+    """The bearings of a sensor pose to three landmarks, H C H^T and H: ERR_ON_LANDMARK when
     a bearing or its row is not finite, ERR_OVERFLOW when H C H^T is not."""
     bearings = [0.0] * 3
     h = [0.0] * 9
@@ -332,10 +457,10 @@ def bearings_of(pose, covariance, points):
         h[3 * m + 2] = row[2]
     transformed, = _transformed_covariance(h, covariance)
     if not (_all_finite(bearings) and _all_finite(h)):
-        return ERR_ON_LANDMARK, tuple(bearings), transformed
+        return ERR_ON_LANDMARK, tuple(bearings), transformed, tuple(h)
     if not _all_finite(transformed):
-        return ERR_OVERFLOW, tuple(bearings), transformed
-    return OK, tuple(bearings), transformed
+        return ERR_OVERFLOW, tuple(bearings), transformed, tuple(h)
+    return OK, tuple(bearings), transformed, tuple(h)
 
 
 def set_basis(ekf, indices, points, threshold, circle):
@@ -367,13 +492,22 @@ def angular_ok(ekf, bearings, covariance):
     return away, pose, pose_covariance, jacobian
 
 
-def commit_bearings(ekf, bearings, covariance, pose, pose_covariance, jacobian):
+def keep_cross(ekf, cross, jacobian):
+    """An angular state's cross-covariance C and the sensor pose's, J C."""
+    ekf.cross = cross
+    sensor, = _transformed_cross(jacobian, cross)
+    ekf.sensor_cross = sensor
+
+
+def commit_bearings(ekf, bearings, covariance, pose, pose_covariance, jacobian, cross):
     """Commit an angular result, then switch the basis when nearer than margin_leave to its
     circle and another triplet is the best (kept only when its bearings triangulate and
     their covariance H C H^T is positive semidefinite beyond rounding: a triplet of far,
     nearly aligned landmarks makes H ill-conditioned, and its rounding can leave H C H^T
     indefinite, which the next step would refuse)."""
     keep_state(ekf, bearings, covariance, pose, pose_covariance, jacobian)
+    if ekf.calibration_count > 0:
+        keep_cross(ekf, cross, jacobian)
     if ekf.count == 3:
         return
     if clear_of_circle(ekf.circle, pose, pose_covariance, ekf.margin_leave, jacobian, ekf.bearing_variance):
@@ -382,7 +516,7 @@ def commit_bearings(ekf, bearings, covariance, pose, pose_covariance, jacobian):
     if same_basis(best, ekf.basis):
         return
     points, threshold, circle = make_basis(ekf.landmarks, best, ekf.epsilon)
-    status, switched, transformed = bearings_of(pose, pose_covariance, points)
+    status, switched, transformed, h = bearings_of(pose, pose_covariance, points)
     if status != OK or not still_psd(transformed):
         return  # keep the basis (its H C H^T would not be a covariance); the next step goes to pose mode if it must
     found, switched_pose, switched_covariance, switched_jacobian = (
@@ -392,17 +526,20 @@ def commit_bearings(ekf, bearings, covariance, pose, pose_covariance, jacobian):
         return
     set_basis(ekf, best, points, threshold, circle)
     keep_state(ekf, switched, transformed, switched_pose, switched_covariance, switched_jacobian)
+    if ekf.calibration_count > 0:
+        switched_cross, = _transformed_cross(h, ekf.sensor_cross)
+        keep_cross(ekf, switched_cross, switched_jacobian)
     ekf.switches += 1
 
 
-def commit_pose(ekf, pose, covariance):
-    """Commit a pose-mode result (sensor pose and covariance) in the best basis (its
-    bearings and H C H^T beside it), back in angular mode when clear of that basis' circle
-    by margin_leave. ERR_OVERFLOW / ERR_INDEFINITE (nothing stored) when H C H^T is not
-    finite / positive semidefinite."""
+def commit_pose(ekf, pose, covariance, sensor_cross):
+    """Commit a pose-mode result (sensor pose, covariance, cross-covariance) in the best
+    basis (its bearings, H C H^T and H C_s beside it), back in angular mode when clear of
+    that basis' circle by margin_leave. ERR_OVERFLOW / ERR_INDEFINITE (nothing stored) when
+    H C H^T is not finite / positive semidefinite."""
     best = best_basis(ekf.landmarks, ekf.count, pose, covariance)
     points, threshold, circle = make_basis(ekf.landmarks, best, ekf.epsilon)
-    status, bearings, transformed = bearings_of(pose, covariance, points)
+    status, bearings, transformed, h = bearings_of(pose, covariance, points)
     if status != OK or not (_all_finite(pose) and _all_finite(covariance)):
         return ERR_OVERFLOW
     if not still_psd(transformed):
@@ -424,6 +561,13 @@ def commit_pose(ekf, pose, covariance):
     else:
         unknown = [math.nan] * 9  # no triangulation in pose mode
         keep_state(ekf, bearings, transformed, pose, covariance, unknown)
+    if ekf.calibration_count > 0:
+        cross, = _transformed_cross(h, sensor_cross)
+        if mode == BEARING_MODE:
+            keep_cross(ekf, cross, back_jacobian)
+        else:
+            ekf.cross = cross
+            ekf.sensor_cross = sensor_cross
     return OK
 
 
@@ -488,7 +632,7 @@ def init_with_margins(
         sensor_covariance = covariance
     best = best_basis(landmarks, count, sensor, sensor_covariance)
     points, threshold, circle = make_basis(landmarks, best, epsilon)
-    status, bearings, transformed = bearings_of(sensor, sensor_covariance, points)
+    status, bearings, transformed, h = bearings_of(sensor, sensor_covariance, points)
     if status != OK:
         return status
     found, triangulated_pose, triangulated_covariance, jacobian = triangulated(bearings, transformed, points, threshold)
@@ -535,41 +679,110 @@ def set_circle_margin(ekf, enter, leave):
     return OK
 
 
+def checked_step(delta, delta_covariance):
+    """An odometry step's arguments: delta finite with |dpsi| <= MAX_ANGLE, Sigma a covariance."""
+    if not _all_finite(delta):
+        return ERR_NONFINITE, delta_covariance
+    if not abs(delta[2]) <= MAX_ANGLE:
+        return ERR_ARGUMENT, delta_covariance
+    return checked_covariance(delta_covariance)
+
+
+def step(ekf, delta, sigma, jacobian, noise):
+    """The prediction on checked arguments (the calibration blocks when the filter has
+    states: D and Q_c through the mount as A D and Q_c)."""
+    if ekf.mounted:
+        moved, a = _sensor_displacement(delta, ekf.mount)
+        moved_sigma, = _transformed_covariance(a, sigma)
+        moved_jacobian, = _transformed_cross(a, jacobian)
+    else:
+        moved = delta
+        moved_sigma = sigma
+        moved_jacobian = jacobian
+    calibrated = ekf.calibration_count > 0
+    if ekf.mode == BEARING_MODE:
+        bearings, f, g, reliability = _angular_state_predict(ekf.bearings, ekf.basis_landmarks, moved)
+        if reliability * ekf.singular_threshold < 1.0 and _all_finite(f) and _all_finite(bearings) and _all_finite(g):
+            if calibrated:
+                status, covariance, cross, grown = (
+                    calibrated_step(f, g, ekf.covariance, moved_sigma, ekf.cross, ekf.calibration_covariance,
+                    moved_jacobian, noise)
+                )
+                if status == ERR_INDEFINITE:
+                    return ERR_INDEFINITE
+                finite = status == OK
+            else:
+                covariance, = _propagated_covariance(f, ekf.covariance, g, moved_sigma)
+                cross = ekf.cross
+                grown = ekf.calibration_covariance
+                finite = _all_finite(covariance)
+                if finite and not still_psd(covariance):
+                    return ERR_INDEFINITE
+            if finite:
+                ok, pose, pose_covariance, triangulation = angular_ok(ekf, bearings, covariance)
+                if ok:
+                    commit_bearings(ekf, bearings, covariance, pose, pose_covariance, triangulation, cross)
+                    ekf.calibration_covariance = grown
+                    return OK
+    # pose mode, or an angular step that would end near the circle: from the kept sensor pose
+    if calibrated:
+        status, pose, pose_covariance, sensor_cross, grown = (
+            calibrated_pose_predict(ekf.sensor_pose, ekf.sensor_covariance, ekf.sensor_cross,
+            ekf.calibration_covariance, moved, moved_sigma, moved_jacobian, noise)
+        )
+        if status != OK:
+            return status
+        status = commit_pose(ekf, pose, pose_covariance, sensor_cross)
+        if status == OK:
+            ekf.calibration_covariance = grown
+        return status
+    status, pose, pose_covariance = pose_predict(ekf.sensor_pose, ekf.sensor_covariance, moved, moved_sigma)
+    if status != OK:
+        return status
+    return commit_pose(ekf, pose, pose_covariance, ekf.sensor_cross)
+
+
 def predict(ekf, delta, delta_covariance):
     """Odometry: delta' = mount^-1 (+) delta (+) mount, Sigma' = A Sigma A^T; theta' =
     f(theta, delta'), P' = F P F^T + G Sigma' G^T; in pose mode, or when the angular step
     would end near the circle or singular, s' = s (+) delta' from the kept sensor pose.
     delta the robot's body-frame displacement (finite, |dpsi| <= MAX_ANGLE), Sigma its
-    covariance (symmetric positive semidefinite)."""
-    if not _all_finite(delta):
-        return ERR_NONFINITE
-    if not abs(delta[2]) <= MAX_ANGLE:
-        return ERR_ARGUMENT
-    status, sigma = checked_covariance(delta_covariance)
+    covariance (symmetric positive semidefinite). With calibration states, the step as
+    predict_calibrated with D = 0 and Q_c = 0."""
+    status, sigma = checked_step(delta, delta_covariance)
     if status != OK:
         return status
-    if ekf.mounted:
-        moved, a = _sensor_displacement(delta, ekf.mount)
-        moved_sigma, = _transformed_covariance(a, sigma)
-    else:
-        moved = delta
-        moved_sigma = sigma
-    if ekf.mode == BEARING_MODE:
-        bearings, f, g, reliability = _angular_state_predict(ekf.bearings, ekf.basis_landmarks, moved)
-        if reliability * ekf.singular_threshold < 1.0 and _all_finite(f) and _all_finite(bearings) and _all_finite(g):
-            covariance, = _propagated_covariance(f, ekf.covariance, g, moved_sigma)
-            if _all_finite(covariance):
-                if not still_psd(covariance):
-                    return ERR_INDEFINITE
-                ok, pose, pose_covariance, jacobian = angular_ok(ekf, bearings, covariance)
-                if ok:
-                    commit_bearings(ekf, bearings, covariance, pose, pose_covariance, jacobian)
-                    return OK
-    # pose mode, or an angular step that would end near the circle: from the kept sensor pose
-    status, pose, pose_covariance = pose_predict(ekf.sensor_pose, ekf.sensor_covariance, moved, moved_sigma)
+    none = [0.0] * 9
+    return step(ekf, delta, sigma, none, none)
+
+
+def predict_calibrated(ekf, delta, delta_covariance, calibration_jacobian, calibration_noise):
+    """predict with the calibration states: delta = Delta(c) at the filter's c (the caller's
+    model), D = d Delta / d c of the robot's displacement (row-major 3 x 3, columns beyond
+    the count ignored), Q_c the states' random walk over the step (a covariance)."""
+    status, sigma = checked_step(delta, delta_covariance)
     if status != OK:
         return status
-    return commit_pose(ekf, pose, pose_covariance)
+    status, jacobian, noise = checked_step_terms(ekf.calibration_count, calibration_jacobian, calibration_noise)
+    if status != OK:
+        return status
+    return step(ekf, delta, sigma, jacobian, noise)
+
+
+def set_calibration(ekf, count, values, covariance):
+    """Append `count` calibration states (0 .. MAX_CALIBRATION; 0 removes them) with the
+    prior c = values, Pc = covariance (a covariance; entries beyond the count ignored),
+    independent of the state (C = 0)."""
+    status, kept, prior = checked_prior(count, values, covariance)
+    if status != OK:
+        return status
+    ekf.calibration_count = count
+    ekf.calibration = kept
+    ekf.calibration_covariance = prior
+    independent = [0.0] * 9
+    ekf.cross = tuple(independent)
+    ekf.sensor_cross = tuple(independent)
+    return OK
 
 
 def basis_position(basis, landmark):
@@ -582,9 +795,12 @@ def basis_position(basis, landmark):
 
 def angular_update(ekf, landmark, bearing, noise):
     """The linear update of a basis bearing (h = e_k), or of another landmark's bearing from
-    the kept sensor pose (h = h_j J): accepted 0 when gated out; the bearings wrapped."""
+    the kept sensor pose (h = h_j J): accepted 0 when gated out; the bearings wrapped; h and
+    the innovation (for the calibration blocks)."""
     k = basis_position(ekf.basis, landmark)
+    h = [0.0] * 3
     if k >= 0:
+        h[k] = 1.0
         innovation = _wrap_angle_float(bearing - ekf.bearings[k])
         if k == 0:
             variance, nis, moved, covariance = (
@@ -602,52 +818,65 @@ def angular_update(ekf, landmark, bearing, noise):
         point = ekf.landmarks[2 * landmark:2 * landmark + 2]
         predicted, row = _bearing_to_landmark(ekf.sensor_pose, point)
         if not (_isfinite(predicted) and _all_finite(row)):
-            return ERR_ON_LANDMARK, 0, 0.0, ekf.bearings, ekf.covariance
-        h = [0.0] * 3
+            return ERR_ON_LANDMARK, 0, 0.0, ekf.bearings, ekf.covariance, tuple(h), 0.0
         for c in range(3):
             h[c] = row[0] * ekf.jacobian[c] + row[1] * ekf.jacobian[3 + c] + row[2] * ekf.jacobian[6 + c]
         innovation = _wrap_angle_float(bearing - predicted)
         variance, nis, moved, covariance = _bearing_update(ekf.bearings, ekf.covariance, h, (innovation,), (noise,))
     if not _isfinite(variance):
-        return ERR_OVERFLOW, 0, nis, ekf.bearings, ekf.covariance
+        return ERR_OVERFLOW, 0, nis, ekf.bearings, ekf.covariance, tuple(h), innovation
     if gated(nis, ekf.gate_threshold):
-        return OK, 0, nis, ekf.bearings, ekf.covariance
+        return OK, 0, nis, ekf.bearings, ekf.covariance, tuple(h), innovation
     bearings = [0.0] * 3
     for i in range(3):
         if not abs(moved[i]) <= MAX_ANGLE:
-            return ERR_OVERFLOW, 0, nis, ekf.bearings, ekf.covariance  # the covariance has blown up
+            # the covariance has blown up
+            return ERR_OVERFLOW, 0, nis, ekf.bearings, ekf.covariance, tuple(h), innovation
         bearings[i] = _wrap_angle_float(moved[i])
     if not (_all_finite(bearings) and _all_finite(covariance)):
-        return ERR_OVERFLOW, 0, nis, ekf.bearings, ekf.covariance
+        return ERR_OVERFLOW, 0, nis, ekf.bearings, ekf.covariance, tuple(h), innovation
     if not still_psd(covariance):
-        return ERR_INDEFINITE, 0, nis, ekf.bearings, ekf.covariance
-    return OK, 1, nis, tuple(bearings), covariance
+        return ERR_INDEFINITE, 0, nis, ekf.bearings, ekf.covariance, tuple(h), innovation
+    return OK, 1, nis, tuple(bearings), covariance, tuple(h), innovation
 
 
 def fuse(ekf, landmark, bearing, noise):
     """A bearing z (sensor frame) of landmark `landmark` with variance `noise`: the angular
     update, kept when clear of the circle; else (or in pose mode) the pose-mode update from
-    the kept sensor pose."""
+    the kept sensor pose. The calibration states move with either."""
     if landmark < 0 or landmark >= ekf.count:
         return ERR_INDEX, 0
     if not _isfinite(bearing):
         return ERR_NONFINITE, 0
     if not abs(bearing) <= MAX_ANGLE:
         return ERR_ARGUMENT, 0
+    calibrated = ekf.calibration_count > 0
     if ekf.mode == BEARING_MODE:
-        status, accepted, nis, bearings, covariance = angular_update(ekf, landmark, bearing, noise)
+        status, accepted, nis, bearings, covariance, h, innovation = angular_update(ekf, landmark, bearing, noise)
         if status != OK:
             return status, 0
         if not accepted:
             ekf.last_nis = nis
             return OK, 0
+        moved = ekf.calibration
+        cross = ekf.cross
+        reduced = ekf.calibration_covariance
+        if calibrated:
+            status, moved, cross, reduced = (
+                calibration_after_update(ekf.covariance, ekf.cross, ekf.calibration_covariance, ekf.calibration, h,
+                innovation, noise, covariance)
+            )
+            if status != OK:
+                return status, 0
         ok, pose, pose_covariance, jacobian = angular_ok(ekf, bearings, covariance)
         if ok:
-            commit_bearings(ekf, bearings, covariance, pose, pose_covariance, jacobian)
+            commit_bearings(ekf, bearings, covariance, pose, pose_covariance, jacobian, cross)
+            ekf.calibration = moved
+            ekf.calibration_covariance = reduced
             ekf.last_nis = nis
             return OK, 1
     point = ekf.landmarks[2 * landmark:2 * landmark + 2]
-    status, accepted, nis, pose, pose_covariance = (
+    status, accepted, nis, pose, pose_covariance, row, innovation = (
         pose_bearing_update(ekf.sensor_pose, ekf.sensor_covariance, point, ekf.mount, 0, bearing, noise,
         ekf.gate_threshold)
     )
@@ -656,9 +885,21 @@ def fuse(ekf, landmark, bearing, noise):
     if not accepted:
         ekf.last_nis = nis
         return OK, 0
-    status = commit_pose(ekf, pose, pose_covariance)
+    moved = ekf.calibration
+    sensor_cross = ekf.sensor_cross
+    reduced = ekf.calibration_covariance
+    if calibrated:
+        status, moved, sensor_cross, reduced = (
+            calibration_after_update(ekf.sensor_covariance, ekf.sensor_cross, ekf.calibration_covariance,
+            ekf.calibration, row, innovation, noise, pose_covariance)
+        )
+        if status != OK:
+            return status, 0
+    status = commit_pose(ekf, pose, pose_covariance, sensor_cross)
     if status != OK:
         return status, 0
+    ekf.calibration = moved
+    ekf.calibration_covariance = reduced
     ekf.last_nis = nis
     return OK, 1
 
@@ -702,3 +943,13 @@ def pose(ekf):
 def state(ekf):
     """The mode, the basis, the state and its covariance, the switches, the last NIS (copies)."""
     return OK, ekf.mode, ekf.basis, ekf.bearings, ekf.covariance, ekf.switches, ekf.last_nis
+
+
+def calibration_state(ekf):
+    """The calibration states: their count, c, Pc and C = cov(robot pose, c), the sensor
+    pose's carried through the mount (copies)."""
+    if not ekf.mounted:
+        return OK, ekf.calibration_count, ekf.calibration, ekf.calibration_covariance, ekf.sensor_cross
+    robot, jacobian = _robot_pose(ekf.sensor_pose, ekf.mount)
+    cross, = _transformed_cross(jacobian, ekf.sensor_cross)
+    return OK, ekf.calibration_count, ekf.calibration, ekf.calibration_covariance, cross

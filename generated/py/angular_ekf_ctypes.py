@@ -124,6 +124,39 @@ def bind(lib, real=ctypes.c_double):
         _c_predict_delta_covariance_pack(_c_predict_delta_covariance, 0, *delta_covariance)
         return _c_predict(ekf, _c_predict_delta, _c_predict_delta_covariance)
 
+    _c_predict_calibrated = lib.anglestate_angular_ekf_predict_calibrated
+    _c_predict_calibrated.restype = _INT
+    _c_predict_calibrated_delta = (_REAL * 3)()
+    _c_predict_calibrated_delta_pack = struct.Struct("3" + code).pack_into
+    _c_predict_calibrated_delta_covariance = (_REAL * 9)()
+    _c_predict_calibrated_delta_covariance_pack = struct.Struct("9" + code).pack_into
+    _c_predict_calibrated_calibration_jacobian = (_REAL * 9)()
+    _c_predict_calibrated_calibration_jacobian_pack = struct.Struct("9" + code).pack_into
+    _c_predict_calibrated_calibration_noise = (_REAL * 9)()
+    _c_predict_calibrated_calibration_noise_pack = struct.Struct("9" + code).pack_into
+
+    def predict_calibrated(ekf, delta, delta_covariance, calibration_jacobian, calibration_noise):
+        _c_predict_calibrated_delta_pack(_c_predict_calibrated_delta, 0, *delta)
+        _c_predict_calibrated_delta_covariance_pack(_c_predict_calibrated_delta_covariance, 0, *delta_covariance)
+        _c_predict_calibrated_calibration_jacobian_pack(_c_predict_calibrated_calibration_jacobian, 0, *calibration_jacobian)
+        _c_predict_calibrated_calibration_noise_pack(_c_predict_calibrated_calibration_noise, 0, *calibration_noise)
+        return (
+            _c_predict_calibrated(ekf, _c_predict_calibrated_delta, _c_predict_calibrated_delta_covariance,
+            _c_predict_calibrated_calibration_jacobian, _c_predict_calibrated_calibration_noise)
+        )
+
+    _c_set_calibration = lib.anglestate_angular_ekf_set_calibration
+    _c_set_calibration.restype = _INT
+    _c_set_calibration_values = (_REAL * 3)()
+    _c_set_calibration_values_pack = struct.Struct("3" + code).pack_into
+    _c_set_calibration_covariance = (_REAL * 9)()
+    _c_set_calibration_covariance_pack = struct.Struct("9" + code).pack_into
+
+    def set_calibration(ekf, count, values, covariance):
+        _c_set_calibration_values_pack(_c_set_calibration_values, 0, *values)
+        _c_set_calibration_covariance_pack(_c_set_calibration_covariance, 0, *covariance)
+        return _c_set_calibration(ekf, count, _c_set_calibration_values, _c_set_calibration_covariance)
+
     _c_update = lib.anglestate_angular_ekf_update
     _c_update.restype = _INT
     _c_update_bearing = _REAL()
@@ -205,6 +238,29 @@ def bind(lib, real=ctypes.c_double):
             _c_state_out_switches.value, _c_state_out_last_nis.value
         )
 
+    _c_calibration_state = lib.anglestate_angular_ekf_calibration_state
+    _c_calibration_state.restype = _INT
+    _c_calibration_state_out_count = _INT()
+    _c_calibration_state_ref_count = ctypes.byref(_c_calibration_state_out_count)
+    _c_calibration_state_out_calibration = (_REAL * 3)()
+    _c_calibration_state_unpack_calibration = struct.Struct("3" + code).unpack_from
+    _c_calibration_state_out_calibration_covariance = (_REAL * 9)()
+    _c_calibration_state_unpack_calibration_covariance = struct.Struct("9" + code).unpack_from
+    _c_calibration_state_out_cross = (_REAL * 9)()
+    _c_calibration_state_unpack_cross = struct.Struct("9" + code).unpack_from
+
+    def calibration_state(ekf):
+        result = (
+            _c_calibration_state(ekf, _c_calibration_state_ref_count, _c_calibration_state_out_calibration,
+            _c_calibration_state_out_calibration_covariance, _c_calibration_state_out_cross)
+        )
+        return (
+            result, _c_calibration_state_out_count.value,
+            _c_calibration_state_unpack_calibration(_c_calibration_state_out_calibration),
+            _c_calibration_state_unpack_calibration_covariance(_c_calibration_state_out_calibration_covariance),
+            _c_calibration_state_unpack_cross(_c_calibration_state_out_cross)
+        )
+
     return types.SimpleNamespace(
         new_state=new_state,
         copy_state=copy_state,
@@ -212,9 +268,12 @@ def bind(lib, real=ctypes.c_double):
         init=init,
         set_circle_margin=set_circle_margin,
         predict=predict,
+        predict_calibrated=predict_calibrated,
+        set_calibration=set_calibration,
         update=update,
         update_sigma=update_sigma,
         update_variance=update_variance,
         pose=pose,
         state=state,
+        calibration_state=calibration_state,
     )

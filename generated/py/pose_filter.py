@@ -11,6 +11,9 @@ with the laser's mount on the robot.
              bearing_to_landmark for the zero mount), ν = wrap(z − h), S = h P hᵀ + R,
              the χ²₁ gate ν²/S > gate_threshold refuses it, else pose + K ν (ψ wrapped)
              and the Joseph form (bearing_update)
+    calibration  up to MAX_CALIBRATION states c appended (set_calibration): predict_calibrated
+             takes D = ∂Δ/∂c and a random walk Q_c, every update moves c, C, Pc too
+             (calibration.py)
 
 Every step returns OK or an error status and leaves the filter unchanged on an error; a
 detection the gate refuses is OK with accepted 0. After each step the covariance must
@@ -20,8 +23,11 @@ import math  # noqa: F401 (not every program uses it)
 
 from ._helpers import _all_finite, _div, _fmax, _fmin, _isfinite, _sqrt, _wrap_angle_float  # noqa: F401
 from .ekf_steps_scalar import bearing_update as _bearing_update
+from .ekf_steps_scalar import calibrated_propagated_covariance as _calibrated_propagated_covariance
+from .ekf_steps_scalar import calibration_update as _calibration_update
 from .ekf_steps_scalar import covariance_pivots as _covariance_pivots
 from .ekf_steps_scalar import covariance_symmetry as _covariance_symmetry
+from .ekf_steps_scalar import joint_pivots as _joint_pivots
 from .ekf_steps_scalar import largest_entry as _largest_entry
 from .ekf_steps_scalar import propagated_covariance as _propagated_covariance
 from .mount_scalar import mounted_bearing as _mounted_bearing
@@ -40,6 +46,7 @@ ERR_NONFINITE = 1
 ERR_ON_LANDMARK = 8
 ERR_OVERFLOW = 6
 MAX_ANGLE = 1000000000.0
+MAX_CALIBRATION = 3
 MAX_LANDMARKS = 32
 MIN_NORMAL = 2.2250738585072014e-308
 NAN = math.nan
@@ -52,7 +59,7 @@ class PoseEkf:
     """The pose EKF. Caller-owned and opaque: fill it with init, read it with state."""
 
     __slots__ = ("count", "landmarks", "pose", "covariance", "bearing_variance", "gate_threshold", "mount", "mounted",
-        "last_nis")
+        "last_nis", "calibration_count", "calibration", "calibration_covariance", "cross")
 
     def __init__(self):
         self.clear()
@@ -68,6 +75,10 @@ class PoseEkf:
         self.mount = [0.0] * 3
         self.mounted = 0
         self.last_nis = 0.0
+        self.calibration_count = 0
+        self.calibration = [0.0] * 3
+        self.calibration_covariance = [0.0] * 9
+        self.cross = [0.0] * 9
 
     def copy(self):
         """An independent copy (the C's struct assignment)."""
@@ -81,6 +92,10 @@ class PoseEkf:
         other.mount = list(self.mount)
         other.mounted = self.mounted
         other.last_nis = self.last_nis
+        other.calibration_count = self.calibration_count
+        other.calibration = list(self.calibration)
+        other.calibration_covariance = list(self.calibration_covariance)
+        other.cross = list(self.cross)
         return other
 
 
@@ -129,6 +144,111 @@ def gated(nis, threshold):
     return threshold > 0.0 and nis > threshold
 
 
+def masked_columns(m, count):
+    """A row-major 3 × 3 with the columns from `count` on set to zero."""
+    kept = [0.0] * 9
+    for i in range(3):
+        for j in range(count):
+            kept[3 * i + j] = m[3 * i + j]
+    return tuple(kept)
+
+
+def masked_square(m, count):
+    """A row-major 3 × 3 with the rows and columns from `count` on set to zero."""
+    kept = [0.0] * 9
+    for i in range(count):
+        for j in range(count):
+            kept[3 * i + j] = m[3 * i + j]
+    return tuple(kept)
+
+
+def joint_psd(covariance, cross, calibration_covariance):
+    """[[P, C], [Cᵀ, Pc]] (finite, P and Pc symmetric) is positive semidefinite beyond
+    rounding; the zero matrix is."""
+    scale, = _largest_entry(covariance)
+    cross_scale, = _largest_entry(cross)
+    calibration_scale, = _largest_entry(calibration_covariance)
+    scale = _fmax(scale, _fmax(cross_scale, calibration_scale))
+    if scale == 0.0:
+        return 1
+    pivots, = _joint_pivots(covariance, cross, calibration_covariance, (scale,), (COVARIANCE_TOLERANCE,))
+    positive = 1
+    for k in range(6):
+        if not pivots[k] > 0.0:
+            positive = 0
+    return positive
+
+
+def checked_prior(count, values, covariance):
+    """A calibration prior: 0 <= count <= MAX_CALIBRATION (ERR_ARGUMENT), finite values
+    (ERR_NONFINITE) and a covariance handed in as any (checked_covariance); the entries
+    beyond the count zero."""
+    if count < 0 or count > MAX_CALIBRATION:
+        return ERR_ARGUMENT, values, covariance
+    if not _all_finite(values):
+        return ERR_NONFINITE, values, covariance
+    status, symmetrized = checked_covariance(covariance)
+    if status != OK:
+        return status, values, covariance
+    kept = [0.0] * 3
+    for i in range(count):
+        kept[i] = values[i]
+    prior = masked_square(symmetrized, count)
+    return OK, tuple(kept), prior
+
+
+def checked_step_terms(count, jacobian, noise):
+    """A prediction's D = ∂Δ/∂c (finite) and Q_c (a covariance), the entries beyond the count zero."""
+    if not _all_finite(jacobian):
+        return ERR_NONFINITE, jacobian, noise
+    status, symmetrized = checked_covariance(noise)
+    if status != OK:
+        return status, jacobian, noise
+    kept = masked_columns(jacobian, count)
+    walk = masked_square(symmetrized, count)
+    return OK, kept, walk
+
+
+def calibrated_step(f, g, covariance, sigma, cross, calibration_covariance, jacobian, noise):
+    """P', C', Pc' of a step with state Jacobian F, noise Jacobian G: ERR_OVERFLOW when not
+    finite, ERR_INDEFINITE when the joint covariance is indefinite beyond rounding."""
+    propagated, moved_cross = (
+        _calibrated_propagated_covariance(f, covariance, g, sigma, cross, calibration_covariance, jacobian)
+    )
+    grown = [0.0] * 9
+    for i in range(9):
+        grown[i] = calibration_covariance[i] + noise[i]
+    if not (_all_finite(propagated) and _all_finite(moved_cross) and _all_finite(grown)):
+        return ERR_OVERFLOW, propagated, moved_cross, tuple(grown)
+    if not joint_psd(propagated, moved_cross, grown):
+        return ERR_INDEFINITE, propagated, moved_cross, tuple(grown)
+    return OK, propagated, moved_cross, tuple(grown)
+
+
+def calibrated_pose_predict(pose, covariance, cross, calibration_covariance, delta, sigma, jacobian, noise):
+    """pose ⊕ Δ with the calibration blocks (pose_compose's F and G)."""
+    moved, f, g = _pose_compose(pose, delta)
+    if not _all_finite(moved):
+        return ERR_OVERFLOW, moved, covariance, cross, calibration_covariance
+    status, propagated, moved_cross, grown = (
+        calibrated_step(f, g, covariance, sigma, cross, calibration_covariance, jacobian, noise)
+    )
+    return status, moved, propagated, moved_cross, grown
+
+
+def calibration_after_update(covariance, cross, calibration_covariance, calibration, row, innovation, noise, updated):
+    """c', C', Pc' of an accepted measurement (row h on x, the prior P, C, Pc); `updated` is
+    the x-block P' the update keeps, checked with them."""
+    moved, moved_cross, reduced = (
+        _calibration_update(covariance, cross, calibration_covariance, calibration, row, (innovation,), (noise,))
+    )
+    if not (_all_finite(moved) and _all_finite(moved_cross) and _all_finite(reduced)):
+        return ERR_OVERFLOW, moved, moved_cross, reduced
+    if not joint_psd(updated, moved_cross, reduced):
+        return ERR_INDEFINITE, moved, moved_cross, reduced
+    return OK, moved, moved_cross, reduced
+
+
 def pose_predict(pose, covariance, delta, sigma):
     """pose ⊕ Δ and F P Fᵀ + G Σ Gᵀ: ERR_OVERFLOW when not finite, ERR_INDEFINITE when the
     covariance is indefinite beyond rounding."""
@@ -145,30 +265,31 @@ def pose_bearing_update(pose, covariance, point, mount, mounted, bearing, noise,
     """A bearing z (sensor frame) of the landmark at `point` with variance `noise`: accepted 0
     when the gate refuses it (nis set), ERR_ON_LANDMARK when the sensor is on it,
     ERR_OVERFLOW / ERR_INDEFINITE when the update would not be finite / positive
-    semidefinite; else the updated pose (ψ wrapped) and covariance."""
+    semidefinite; else the updated pose (ψ wrapped) and covariance; and the measurement's
+    row h and innovation ν (for the calibration blocks)."""
     if mounted:
         predicted, row = _mounted_bearing(pose, point, mount)
     else:
         predicted, row = _bearing_to_landmark(pose, point)
     if not (_isfinite(predicted) and _all_finite(row)):
-        return ERR_ON_LANDMARK, 0, 0.0, pose, covariance  # the bearing of the sensor's own position is undefined
+        return ERR_ON_LANDMARK, 0, 0.0, pose, covariance, row, 0.0
     innovation = _wrap_angle_float(bearing - predicted)
     variance, nis, moved, updated = _bearing_update(pose, covariance, row, (innovation,), (noise,))
     if not _isfinite(variance):
-        return ERR_OVERFLOW, 0, nis, pose, covariance
+        return ERR_OVERFLOW, 0, nis, pose, covariance, row, innovation
     if gated(nis, gate_threshold):
-        return OK, 0, nis, pose, covariance
+        return OK, 0, nis, pose, covariance, row, innovation
     if not abs(moved[2]) <= MAX_ANGLE:
-        return ERR_OVERFLOW, 0, nis, pose, covariance  # the covariance has lost all meaning for an angle
+        return ERR_OVERFLOW, 0, nis, pose, covariance, row, innovation
     result = [0.0] * 3
     result[0] = moved[0]
     result[1] = moved[1]
     result[2] = _wrap_angle_float(moved[2])
     if not (_all_finite(result) and _all_finite(updated)):
-        return ERR_OVERFLOW, 0, nis, pose, covariance
+        return ERR_OVERFLOW, 0, nis, pose, covariance, row, innovation
     if not still_psd(updated):
-        return ERR_INDEFINITE, 0, nis, pose, covariance
-    return OK, 1, nis, tuple(result), updated
+        return ERR_INDEFINITE, 0, nis, pose, covariance, row, innovation
+    return OK, 1, nis, tuple(result), updated, row, innovation
 
 
 def init(ekf, count, landmarks, pose, pose_covariance, bearing_sigma, gate_threshold, mount):
@@ -210,21 +331,74 @@ def init(ekf, count, landmarks, pose, pose_covariance, bearing_sigma, gate_thres
     return OK
 
 
-def predict(ekf, delta, delta_covariance):
-    """pose <- pose (+) delta, P <- F P F^T + G Sigma G^T: delta the robot's body-frame
-    displacement (finite, |dpsi| <= MAX_ANGLE), Sigma its covariance (symmetric PSD)."""
+def checked_step(delta, delta_covariance):
+    """An odometry step's arguments: delta finite with |dpsi| <= MAX_ANGLE, Sigma a covariance."""
     if not _all_finite(delta):
-        return ERR_NONFINITE
+        return ERR_NONFINITE, delta_covariance
     if not abs(delta[2]) <= MAX_ANGLE:
-        return ERR_ARGUMENT
-    status, sigma = checked_covariance(delta_covariance)
+        return ERR_ARGUMENT, delta_covariance
+    return checked_covariance(delta_covariance)
+
+
+def calibrated(ekf, delta, sigma, jacobian, noise):
+    """The prediction with the calibration blocks, its arguments checked."""
+    status, pose, covariance, cross, grown = (
+        calibrated_pose_predict(ekf.pose, ekf.covariance, ekf.cross, ekf.calibration_covariance, delta, sigma, jacobian,
+        noise)
+    )
     if status != OK:
         return status
+    ekf.pose = list(pose)
+    ekf.covariance = covariance
+    ekf.cross = cross
+    ekf.calibration_covariance = grown
+    return OK
+
+
+def predict(ekf, delta, delta_covariance):
+    """pose <- pose (+) delta, P <- F P F^T + G Sigma G^T: delta the robot's body-frame
+    displacement (finite, |dpsi| <= MAX_ANGLE), Sigma its covariance (symmetric PSD).
+    With calibration states, the step as predict_calibrated with D = 0 and Q_c = 0."""
+    status, sigma = checked_step(delta, delta_covariance)
+    if status != OK:
+        return status
+    if ekf.calibration_count > 0:
+        none = [0.0] * 9
+        return calibrated(ekf, delta, sigma, none, none)
     status, pose, covariance = pose_predict(ekf.pose, ekf.covariance, delta, sigma)
     if status != OK:
         return status
     ekf.pose = list(pose)
     ekf.covariance = covariance
+    return OK
+
+
+def predict_calibrated(ekf, delta, delta_covariance, calibration_jacobian, calibration_noise):
+    """predict with the calibration states: delta = Delta(c) at the filter's c (the caller's
+    model), D = d Delta / d c (row-major 3 x 3, columns beyond the count ignored), Q_c the
+    states' random walk over the step (a covariance); P, C, Pc by the augmented F
+    [[F, G D], [0, I]]."""
+    status, sigma = checked_step(delta, delta_covariance)
+    if status != OK:
+        return status
+    status, jacobian, noise = checked_step_terms(ekf.calibration_count, calibration_jacobian, calibration_noise)
+    if status != OK:
+        return status
+    return calibrated(ekf, delta, sigma, jacobian, noise)
+
+
+def set_calibration(ekf, count, values, covariance):
+    """Append `count` calibration states (0 .. MAX_CALIBRATION; 0 removes them) with the
+    prior c = values, Pc = covariance (a covariance; entries beyond the count ignored),
+    independent of the pose (C = 0)."""
+    status, kept, prior = checked_prior(count, values, covariance)
+    if status != OK:
+        return status
+    ekf.calibration_count = count
+    ekf.calibration = kept
+    ekf.calibration_covariance = prior
+    independent = [0.0] * 9
+    ekf.cross = tuple(independent)
     return OK
 
 
@@ -237,11 +411,21 @@ def fuse(ekf, landmark, bearing, noise):
     if not abs(bearing) <= MAX_ANGLE:
         return ERR_ARGUMENT, 0
     point = ekf.landmarks[2 * landmark:2 * landmark + 2]
-    status, accepted, nis, pose, covariance = (
+    status, accepted, nis, pose, covariance, row, innovation = (
         pose_bearing_update(ekf.pose, ekf.covariance, point, ekf.mount, ekf.mounted, bearing, noise, ekf.gate_threshold)
     )
     if status != OK:
         return status, 0
+    if accepted and ekf.calibration_count > 0:
+        status, moved, cross, reduced = (
+            calibration_after_update(ekf.covariance, ekf.cross, ekf.calibration_covariance, ekf.calibration, row,
+            innovation, noise, covariance)
+        )
+        if status != OK:
+            return status, 0
+        ekf.calibration = moved
+        ekf.cross = cross
+        ekf.calibration_covariance = reduced
     ekf.last_nis = nis
     if accepted:
         ekf.pose = list(pose)
@@ -277,3 +461,8 @@ def update_variance(ekf, landmark, bearing, variance):
 def state(ekf):
     """The robot pose, its covariance and the last NIS (copies)."""
     return OK, tuple(ekf.pose), ekf.covariance, ekf.last_nis
+
+
+def calibration_state(ekf):
+    """The calibration states: their count, c, Pc and C = cov(pose, c) (copies)."""
+    return OK, ekf.calibration_count, ekf.calibration, ekf.calibration_covariance, ekf.cross
