@@ -100,7 +100,12 @@ def _drive(c_filter, run, epsilon):
     """Run the C filter and the Python filter side by side; yield per step (step, python,
     (c pose status, pose, covariance), decision pair or None, python nis)."""
     python = AngularStateEKF(
-        LANDMARKS, run.initial_pose, run.initial_covariance, run.bearing_sigma, gate_probability=GATE_PROBABILITY
+        LANDMARKS,
+        run.initial_pose,
+        run.initial_covariance,
+        run.bearing_sigma,
+        gate_probability=GATE_PROBABILITY,
+        backend="python",
     )
     assert c_filter.init(LANDMARKS, run.initial_pose, run.initial_covariance, run.bearing_sigma, GATE, epsilon) == OK
     yield -1, python, c_filter.pose(), None, None
@@ -296,7 +301,7 @@ def test_a_step_onto_the_circle_goes_to_pose_mode_in_both(libraries):
     step in pose mode (the bearings there cannot be triangulated), keep predicting, keep a
     finite pose and agree."""
     c_filter = _fresh(libraries, "double")
-    python = AngularStateEKF(LANDMARKS, START, P0, SIGMA, gate_probability=GATE_PROBABILITY)
+    python = AngularStateEKF(LANDMARKS, START, P0, SIGMA, gate_probability=GATE_PROBABILITY, backend="python")
     assert c_filter.init(LANDMARKS, START, P0, SIGMA, GATE, DEFAULT_EPSILON) == OK
     target = _circle_point(0.0)
     heading = START[2]

@@ -118,6 +118,7 @@ def _compare(library, landmarks, initial, deltas, detections, mount=MOUNT, margi
         SIGMA,
         mount=mount,
         gate_probability=GATE_PROBABILITY,
+        backend="python",
         epsilon=DEFAULT_EPSILON,
         **options,
     )
@@ -238,7 +239,9 @@ def test_the_float_build_follows_python_over_n_landmarks(float_library, n, seed)
     and the state's errors random-walk between detections)."""
     landmarks, initial, deltas, detections = _run(seed, n)
     c_filter = CFilter(float_library, ctypes.c_float)
-    python = AngularStateEKF(landmarks, initial, P0, SIGMA, mount=MOUNT, gate_probability=GATE_PROBABILITY)
+    python = AngularStateEKF(
+        landmarks, initial, P0, SIGMA, mount=MOUNT, gate_probability=GATE_PROBABILITY, backend="python"
+    )
     assert c_filter.init(landmarks, initial, P0, SIGMA, GATE, 1e-4, mount=MOUNT) == OK
     sigma = np.diag(ODOMETRY_SIGMA**2)
     worst = 0.0

@@ -90,6 +90,33 @@ def test_both_backends_cross_the_circle_alike():
     assert modes == {"bearings", "pose"}
 
 
+def _alone(cls, seed, backend):
+    """Every state of one seeded run (n = 8, mount), the filter stepped by this thread alone."""
+    landmarks, initial, deltas, detections = _run(seed, 8, steps=300)
+    ekf = cls(landmarks, initial, P0, SIGMA, gate_probability=GATE_PROBABILITY, mount=MOUNT, backend=backend)
+    sigma, states = np.diag(ODOMETRY_SIGMA**2), []
+    for delta, (landmark, bearing) in zip(deltas, detections):
+        ekf.predict(delta, sigma)
+        ekf.update(landmark, bearing)
+        states.append(_state(ekf))
+    return states
+
+
+@pytest.mark.parametrize("cls", [AngularStateEKF, PoseEKF])
+def test_filters_stepped_from_several_threads_take_their_own_steps(cls):
+    """The C binding's argument buffers are shared by its calls and ctypes releases the GIL
+    during each: four threads stepping their own C filters at once give each filter the
+    states it has stepped alone (the binding's lock keeps a call's buffers its own)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    seeds = range(4)
+    expected = [_alone(cls, seed, "c") for seed in seeds]
+    for _ in range(3):
+        with ThreadPoolExecutor(max_workers=4) as pool:
+            found = list(pool.map(lambda seed: _alone(cls, seed, "c"), seeds))
+        assert found == expected
+
+
 def test_the_default_backend_is_the_c_one_when_it_builds():
     for cls in (AngularStateEKF, PoseEKF):
         assert cls(**GOOD).backend == "c"

@@ -359,7 +359,7 @@ def test_the_c_filter_takes_a_per_detection_sigma(c_filter):
     start = _start(0.5)
     p0 = np.eye(3) * 1e-4
     bearing = float(bearings_from_pose(start, LANDMARKS)[0]) + 2e-3
-    python = AngularStateEKF(LANDMARKS, start, p0, BEARING_SIGMA, gate_probability=0.999)
+    python = AngularStateEKF(LANDMARKS, start, p0, BEARING_SIGMA, gate_probability=0.999, backend="python")
     gate = float(chi2_quantile(0.999, 1))
     assert c_filter.init(LANDMARKS, start, p0, BEARING_SIGMA, gate, DEFAULT_EPSILON) == 0
     assert c_filter.update(0, bearing, sigma=4e-3) == (0, int(python.update(0, bearing, sigma=4e-3)))

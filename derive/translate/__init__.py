@@ -4,9 +4,11 @@ A program (derive/programs/, its vocabulary in derive/programs/language.py) is r
 annotated Python: structs of fixed-size fields, functions on scalars and fixed-size
 arrays, calls to the generated kernels (the specs of derive/derivation.py), ``if``,
 ``for i in range(...)``, ``while``, ``return``. ``load`` reads one with ``ast`` and checks
-its types; ``c_text`` and ``python_text`` print it. Both printings keep every expression's
-tree, so the two backends perform the same operations in the same order; with the C built
-at -ffp-contract=off and double, a step gives the same bits in both (tests/test_program.py).
+its types; ``render`` prints every program through the templates (c_printer.py and
+python_printer.py print each function). Both printings keep every expression's tree, so
+the two backends perform the same operations in the same order; with the C built at
+-ffp-contract=off and double, a step gives the same bits in both
+(tests/test_filter_backends.py).
 
 What each construct becomes:
 
@@ -14,7 +16,8 @@ What each construct becomes:
                                                             values; see language.py)
     a, b = f(...)           C: a = f(..., b) (the first result returned when it is a
                             scalar, the others written through out-parameters)
-    a, b = kernel(...)      C: anglestate_<kernel>_kernel(..., a, b)
+    a, b = kernel(...)      C: anglestate_<kernel>_body(..., a, b) (static inline,
+                            generated/c/anglestate_<module>_inline.h)
                             Python: the scalar backend's kernel
     x / y                   C: x / y                       Python: _div(x, y) (IEEE: inf, NaN)
     s.f, s.f[i]             C: s->f, s->f[i]               Python: s.f, s.f[i]

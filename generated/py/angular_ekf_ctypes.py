@@ -7,11 +7,14 @@ arguments and results of generated/py/angular_ekf.py's functions of the same nam
 with ANGLESTATE_USE_FLOAT) and returns them; the state is an
 opaque buffer of anglestate_angular_ekf_size() bytes (``new_state``; its layout is the C header's
 alone). Arrays go through one preallocated buffer per parameter, packed and unpacked by
-``struct`` (ctypes' element access is several times slower).
+``struct`` (ctypes' element access is several times slower); one lock per binding keeps
+a call's buffers its own while ctypes has released the GIL, so that filters may be
+stepped from several threads.
 """
 
 import ctypes
 import struct
+import threading
 import types
 
 _INT = ctypes.c_int
@@ -25,6 +28,7 @@ def bind(lib, real=ctypes.c_double):
     size_of.restype, size_of.argtypes = ctypes.c_size_t, []
     size = size_of()
     words = (size + 7) // 8  # whole doubles: the buffer aligned as any struct of reals and ints
+    lock = threading.Lock()  # the argument buffers below are this binding's, shared by its calls
 
     def new_state():
         return (ctypes.c_double * words)()
@@ -61,21 +65,22 @@ def bind(lib, real=ctypes.c_double):
         margin_enter,
         margin_leave,
     ):
-        _c_init_with_margins_pose_pack(_c_init_with_margins_pose, 0, *pose)
-        _c_init_with_margins_pose_covariance_pack(_c_init_with_margins_pose_covariance, 0, *pose_covariance)
-        _c_init_with_margins_bearing_sigma.value = bearing_sigma
-        _c_init_with_margins_gate_threshold.value = gate_threshold
-        _c_init_with_margins_epsilon.value = epsilon
-        if mount is not None:
-            _c_init_with_margins_mount_pack(_c_init_with_margins_mount, 0, *mount)
-        _c_init_with_margins_margin_enter.value = margin_enter
-        _c_init_with_margins_margin_leave.value = margin_leave
-        return (
-            _c_init_with_margins(ekf, count, (_REAL * len(landmarks))(*landmarks), _c_init_with_margins_pose,
-            _c_init_with_margins_pose_covariance, _c_init_with_margins_bearing_sigma,
-            _c_init_with_margins_gate_threshold, _c_init_with_margins_epsilon, None if mount is None else
-            _c_init_with_margins_mount, _c_init_with_margins_margin_enter, _c_init_with_margins_margin_leave)
-        )
+        with lock:
+            _c_init_with_margins_pose_pack(_c_init_with_margins_pose, 0, *pose)
+            _c_init_with_margins_pose_covariance_pack(_c_init_with_margins_pose_covariance, 0, *pose_covariance)
+            _c_init_with_margins_bearing_sigma.value = bearing_sigma
+            _c_init_with_margins_gate_threshold.value = gate_threshold
+            _c_init_with_margins_epsilon.value = epsilon
+            if mount is not None:
+                _c_init_with_margins_mount_pack(_c_init_with_margins_mount, 0, *mount)
+            _c_init_with_margins_margin_enter.value = margin_enter
+            _c_init_with_margins_margin_leave.value = margin_leave
+            return (
+                _c_init_with_margins(ekf, count, (_REAL * len(landmarks))(*landmarks), _c_init_with_margins_pose,
+                _c_init_with_margins_pose_covariance, _c_init_with_margins_bearing_sigma,
+                _c_init_with_margins_gate_threshold, _c_init_with_margins_epsilon, None if mount is None else
+                _c_init_with_margins_mount, _c_init_with_margins_margin_enter, _c_init_with_margins_margin_leave)
+            )
 
     _c_init = lib.anglestate_angular_ekf_init
     _c_init.restype = _INT
@@ -90,17 +95,19 @@ def bind(lib, real=ctypes.c_double):
     _c_init_mount_pack = struct.Struct("3" + code).pack_into
 
     def init(ekf, count, landmarks, pose, pose_covariance, bearing_sigma, gate_threshold, epsilon, mount):
-        _c_init_pose_pack(_c_init_pose, 0, *pose)
-        _c_init_pose_covariance_pack(_c_init_pose_covariance, 0, *pose_covariance)
-        _c_init_bearing_sigma.value = bearing_sigma
-        _c_init_gate_threshold.value = gate_threshold
-        _c_init_epsilon.value = epsilon
-        if mount is not None:
-            _c_init_mount_pack(_c_init_mount, 0, *mount)
-        return (
-            _c_init(ekf, count, (_REAL * len(landmarks))(*landmarks), _c_init_pose, _c_init_pose_covariance,
-            _c_init_bearing_sigma, _c_init_gate_threshold, _c_init_epsilon, None if mount is None else _c_init_mount)
-        )
+        with lock:
+            _c_init_pose_pack(_c_init_pose, 0, *pose)
+            _c_init_pose_covariance_pack(_c_init_pose_covariance, 0, *pose_covariance)
+            _c_init_bearing_sigma.value = bearing_sigma
+            _c_init_gate_threshold.value = gate_threshold
+            _c_init_epsilon.value = epsilon
+            if mount is not None:
+                _c_init_mount_pack(_c_init_mount, 0, *mount)
+            return (
+                _c_init(ekf, count, (_REAL * len(landmarks))(*landmarks), _c_init_pose, _c_init_pose_covariance,
+                _c_init_bearing_sigma, _c_init_gate_threshold, _c_init_epsilon, None if mount is None else
+                _c_init_mount)
+            )
 
     _c_set_circle_margin = lib.anglestate_angular_ekf_set_circle_margin
     _c_set_circle_margin.restype = _INT
@@ -108,9 +115,10 @@ def bind(lib, real=ctypes.c_double):
     _c_set_circle_margin_leave = _REAL()
 
     def set_circle_margin(ekf, enter, leave):
-        _c_set_circle_margin_enter.value = enter
-        _c_set_circle_margin_leave.value = leave
-        return _c_set_circle_margin(ekf, _c_set_circle_margin_enter, _c_set_circle_margin_leave)
+        with lock:
+            _c_set_circle_margin_enter.value = enter
+            _c_set_circle_margin_leave.value = leave
+            return _c_set_circle_margin(ekf, _c_set_circle_margin_enter, _c_set_circle_margin_leave)
 
     _c_predict = lib.anglestate_angular_ekf_predict
     _c_predict.restype = _INT
@@ -120,9 +128,10 @@ def bind(lib, real=ctypes.c_double):
     _c_predict_delta_covariance_pack = struct.Struct("9" + code).pack_into
 
     def predict(ekf, delta, delta_covariance):
-        _c_predict_delta_pack(_c_predict_delta, 0, *delta)
-        _c_predict_delta_covariance_pack(_c_predict_delta_covariance, 0, *delta_covariance)
-        return _c_predict(ekf, _c_predict_delta, _c_predict_delta_covariance)
+        with lock:
+            _c_predict_delta_pack(_c_predict_delta, 0, *delta)
+            _c_predict_delta_covariance_pack(_c_predict_delta_covariance, 0, *delta_covariance)
+            return _c_predict(ekf, _c_predict_delta, _c_predict_delta_covariance)
 
     _c_update = lib.anglestate_angular_ekf_update
     _c_update.restype = _INT
@@ -131,9 +140,10 @@ def bind(lib, real=ctypes.c_double):
     _c_update_ref_accepted = ctypes.byref(_c_update_out_accepted)
 
     def update(ekf, landmark, bearing):
-        _c_update_bearing.value = bearing
-        result = _c_update(ekf, landmark, _c_update_bearing, _c_update_ref_accepted)
-        return result, _c_update_out_accepted.value
+        with lock:
+            _c_update_bearing.value = bearing
+            result = _c_update(ekf, landmark, _c_update_bearing, _c_update_ref_accepted)
+            return result, _c_update_out_accepted.value
 
     _c_update_sigma = lib.anglestate_angular_ekf_update_sigma
     _c_update_sigma.restype = _INT
@@ -143,12 +153,14 @@ def bind(lib, real=ctypes.c_double):
     _c_update_sigma_ref_accepted = ctypes.byref(_c_update_sigma_out_accepted)
 
     def update_sigma(ekf, landmark, bearing, sigma):
-        _c_update_sigma_bearing.value = bearing
-        _c_update_sigma_sigma.value = sigma
-        result = (
-            _c_update_sigma(ekf, landmark, _c_update_sigma_bearing, _c_update_sigma_sigma, _c_update_sigma_ref_accepted)
-        )
-        return result, _c_update_sigma_out_accepted.value
+        with lock:
+            _c_update_sigma_bearing.value = bearing
+            _c_update_sigma_sigma.value = sigma
+            result = (
+                _c_update_sigma(ekf, landmark, _c_update_sigma_bearing, _c_update_sigma_sigma,
+                _c_update_sigma_ref_accepted)
+            )
+            return result, _c_update_sigma_out_accepted.value
 
     _c_update_variance = lib.anglestate_angular_ekf_update_variance
     _c_update_variance.restype = _INT
@@ -158,13 +170,14 @@ def bind(lib, real=ctypes.c_double):
     _c_update_variance_ref_accepted = ctypes.byref(_c_update_variance_out_accepted)
 
     def update_variance(ekf, landmark, bearing, variance):
-        _c_update_variance_bearing.value = bearing
-        _c_update_variance_variance.value = variance
-        result = (
-            _c_update_variance(ekf, landmark, _c_update_variance_bearing, _c_update_variance_variance,
-            _c_update_variance_ref_accepted)
-        )
-        return result, _c_update_variance_out_accepted.value
+        with lock:
+            _c_update_variance_bearing.value = bearing
+            _c_update_variance_variance.value = variance
+            result = (
+                _c_update_variance(ekf, landmark, _c_update_variance_bearing, _c_update_variance_variance,
+                _c_update_variance_ref_accepted)
+            )
+            return result, _c_update_variance_out_accepted.value
 
     _c_pose = lib.anglestate_angular_ekf_pose
     _c_pose.restype = _INT
@@ -174,10 +187,12 @@ def bind(lib, real=ctypes.c_double):
     _c_pose_unpack_pose_covariance = struct.Struct("9" + code).unpack_from
 
     def pose(ekf):
-        result = _c_pose(ekf, _c_pose_out_pose, _c_pose_out_pose_covariance)
-        return (
-            result, _c_pose_unpack_pose(_c_pose_out_pose), _c_pose_unpack_pose_covariance(_c_pose_out_pose_covariance)
-        )
+        with lock:
+            result = _c_pose(ekf, _c_pose_out_pose, _c_pose_out_pose_covariance)
+            return (
+                result, _c_pose_unpack_pose(_c_pose_out_pose),
+                _c_pose_unpack_pose_covariance(_c_pose_out_pose_covariance)
+            )
 
     _c_state = lib.anglestate_angular_ekf_state
     _c_state.restype = _INT
@@ -195,15 +210,16 @@ def bind(lib, real=ctypes.c_double):
     _c_state_ref_last_nis = ctypes.byref(_c_state_out_last_nis)
 
     def state(ekf):
-        result = (
-            _c_state(ekf, _c_state_ref_mode, _c_state_out_basis, _c_state_out_bearings, _c_state_out_covariance,
-            _c_state_ref_switches, _c_state_ref_last_nis)
-        )
-        return (
-            result, _c_state_out_mode.value, _c_state_unpack_basis(_c_state_out_basis),
-            _c_state_unpack_bearings(_c_state_out_bearings), _c_state_unpack_covariance(_c_state_out_covariance),
-            _c_state_out_switches.value, _c_state_out_last_nis.value
-        )
+        with lock:
+            result = (
+                _c_state(ekf, _c_state_ref_mode, _c_state_out_basis, _c_state_out_bearings, _c_state_out_covariance,
+                _c_state_ref_switches, _c_state_ref_last_nis)
+            )
+            return (
+                result, _c_state_out_mode.value, _c_state_unpack_basis(_c_state_out_basis),
+                _c_state_unpack_bearings(_c_state_out_bearings), _c_state_unpack_covariance(_c_state_out_covariance),
+                _c_state_out_switches.value, _c_state_out_last_nis.value
+            )
 
     return types.SimpleNamespace(
         new_state=new_state,

@@ -7,11 +7,14 @@ arguments and results of generated/py/pose_filter.py's functions of the same nam
 with ANGLESTATE_USE_FLOAT) and returns them; the state is an
 opaque buffer of anglestate_pose_ekf_size() bytes (``new_state``; its layout is the C header's
 alone). Arrays go through one preallocated buffer per parameter, packed and unpacked by
-``struct`` (ctypes' element access is several times slower).
+``struct`` (ctypes' element access is several times slower); one lock per binding keeps
+a call's buffers its own while ctypes has released the GIL, so that filters may be
+stepped from several threads.
 """
 
 import ctypes
 import struct
+import threading
 import types
 
 _INT = ctypes.c_int
@@ -25,6 +28,7 @@ def bind(lib, real=ctypes.c_double):
     size_of.restype, size_of.argtypes = ctypes.c_size_t, []
     size = size_of()
     words = (size + 7) // 8  # whole doubles: the buffer aligned as any struct of reals and ints
+    lock = threading.Lock()  # the argument buffers below are this binding's, shared by its calls
 
     def new_state():
         return (ctypes.c_double * words)()
@@ -46,16 +50,17 @@ def bind(lib, real=ctypes.c_double):
     _c_init_mount_pack = struct.Struct("3" + code).pack_into
 
     def init(ekf, count, landmarks, pose, pose_covariance, bearing_sigma, gate_threshold, mount):
-        _c_init_pose_pack(_c_init_pose, 0, *pose)
-        _c_init_pose_covariance_pack(_c_init_pose_covariance, 0, *pose_covariance)
-        _c_init_bearing_sigma.value = bearing_sigma
-        _c_init_gate_threshold.value = gate_threshold
-        if mount is not None:
-            _c_init_mount_pack(_c_init_mount, 0, *mount)
-        return (
-            _c_init(ekf, count, (_REAL * len(landmarks))(*landmarks), _c_init_pose, _c_init_pose_covariance,
-            _c_init_bearing_sigma, _c_init_gate_threshold, None if mount is None else _c_init_mount)
-        )
+        with lock:
+            _c_init_pose_pack(_c_init_pose, 0, *pose)
+            _c_init_pose_covariance_pack(_c_init_pose_covariance, 0, *pose_covariance)
+            _c_init_bearing_sigma.value = bearing_sigma
+            _c_init_gate_threshold.value = gate_threshold
+            if mount is not None:
+                _c_init_mount_pack(_c_init_mount, 0, *mount)
+            return (
+                _c_init(ekf, count, (_REAL * len(landmarks))(*landmarks), _c_init_pose, _c_init_pose_covariance,
+                _c_init_bearing_sigma, _c_init_gate_threshold, None if mount is None else _c_init_mount)
+            )
 
     _c_predict = lib.anglestate_pose_ekf_predict
     _c_predict.restype = _INT
@@ -65,9 +70,10 @@ def bind(lib, real=ctypes.c_double):
     _c_predict_delta_covariance_pack = struct.Struct("9" + code).pack_into
 
     def predict(ekf, delta, delta_covariance):
-        _c_predict_delta_pack(_c_predict_delta, 0, *delta)
-        _c_predict_delta_covariance_pack(_c_predict_delta_covariance, 0, *delta_covariance)
-        return _c_predict(ekf, _c_predict_delta, _c_predict_delta_covariance)
+        with lock:
+            _c_predict_delta_pack(_c_predict_delta, 0, *delta)
+            _c_predict_delta_covariance_pack(_c_predict_delta_covariance, 0, *delta_covariance)
+            return _c_predict(ekf, _c_predict_delta, _c_predict_delta_covariance)
 
     _c_update = lib.anglestate_pose_ekf_update
     _c_update.restype = _INT
@@ -76,9 +82,10 @@ def bind(lib, real=ctypes.c_double):
     _c_update_ref_accepted = ctypes.byref(_c_update_out_accepted)
 
     def update(ekf, landmark, bearing):
-        _c_update_bearing.value = bearing
-        result = _c_update(ekf, landmark, _c_update_bearing, _c_update_ref_accepted)
-        return result, _c_update_out_accepted.value
+        with lock:
+            _c_update_bearing.value = bearing
+            result = _c_update(ekf, landmark, _c_update_bearing, _c_update_ref_accepted)
+            return result, _c_update_out_accepted.value
 
     _c_update_sigma = lib.anglestate_pose_ekf_update_sigma
     _c_update_sigma.restype = _INT
@@ -88,12 +95,14 @@ def bind(lib, real=ctypes.c_double):
     _c_update_sigma_ref_accepted = ctypes.byref(_c_update_sigma_out_accepted)
 
     def update_sigma(ekf, landmark, bearing, sigma):
-        _c_update_sigma_bearing.value = bearing
-        _c_update_sigma_sigma.value = sigma
-        result = (
-            _c_update_sigma(ekf, landmark, _c_update_sigma_bearing, _c_update_sigma_sigma, _c_update_sigma_ref_accepted)
-        )
-        return result, _c_update_sigma_out_accepted.value
+        with lock:
+            _c_update_sigma_bearing.value = bearing
+            _c_update_sigma_sigma.value = sigma
+            result = (
+                _c_update_sigma(ekf, landmark, _c_update_sigma_bearing, _c_update_sigma_sigma,
+                _c_update_sigma_ref_accepted)
+            )
+            return result, _c_update_sigma_out_accepted.value
 
     _c_update_variance = lib.anglestate_pose_ekf_update_variance
     _c_update_variance.restype = _INT
@@ -103,13 +112,14 @@ def bind(lib, real=ctypes.c_double):
     _c_update_variance_ref_accepted = ctypes.byref(_c_update_variance_out_accepted)
 
     def update_variance(ekf, landmark, bearing, variance):
-        _c_update_variance_bearing.value = bearing
-        _c_update_variance_variance.value = variance
-        result = (
-            _c_update_variance(ekf, landmark, _c_update_variance_bearing, _c_update_variance_variance,
-            _c_update_variance_ref_accepted)
-        )
-        return result, _c_update_variance_out_accepted.value
+        with lock:
+            _c_update_variance_bearing.value = bearing
+            _c_update_variance_variance.value = variance
+            result = (
+                _c_update_variance(ekf, landmark, _c_update_variance_bearing, _c_update_variance_variance,
+                _c_update_variance_ref_accepted)
+            )
+            return result, _c_update_variance_out_accepted.value
 
     _c_state = lib.anglestate_pose_ekf_state
     _c_state.restype = _INT
@@ -121,11 +131,12 @@ def bind(lib, real=ctypes.c_double):
     _c_state_ref_last_nis = ctypes.byref(_c_state_out_last_nis)
 
     def state(ekf):
-        result = _c_state(ekf, _c_state_out_pose, _c_state_out_pose_covariance, _c_state_ref_last_nis)
-        return (
-            result, _c_state_unpack_pose(_c_state_out_pose),
-            _c_state_unpack_pose_covariance(_c_state_out_pose_covariance), _c_state_out_last_nis.value
-        )
+        with lock:
+            result = _c_state(ekf, _c_state_out_pose, _c_state_out_pose_covariance, _c_state_ref_last_nis)
+            return (
+                result, _c_state_unpack_pose(_c_state_out_pose),
+                _c_state_unpack_pose_covariance(_c_state_out_pose_covariance), _c_state_out_last_nis.value
+            )
 
     return types.SimpleNamespace(
         new_state=new_state,
