@@ -87,14 +87,15 @@ def bind(lib, real=ctypes.c_double):
     _c_predict_calibrated_calibration_noise_pack = struct.Struct("9" + code).pack_into
 
     def predict_calibrated(ekf, delta, delta_covariance, calibration_jacobian, calibration_noise):
-        _c_predict_calibrated_delta_pack(_c_predict_calibrated_delta, 0, *delta)
-        _c_predict_calibrated_delta_covariance_pack(_c_predict_calibrated_delta_covariance, 0, *delta_covariance)
-        _c_predict_calibrated_calibration_jacobian_pack(_c_predict_calibrated_calibration_jacobian, 0, *calibration_jacobian)
-        _c_predict_calibrated_calibration_noise_pack(_c_predict_calibrated_calibration_noise, 0, *calibration_noise)
-        return (
-            _c_predict_calibrated(ekf, _c_predict_calibrated_delta, _c_predict_calibrated_delta_covariance,
-            _c_predict_calibrated_calibration_jacobian, _c_predict_calibrated_calibration_noise)
-        )
+        with lock:
+            _c_predict_calibrated_delta_pack(_c_predict_calibrated_delta, 0, *delta)
+            _c_predict_calibrated_delta_covariance_pack(_c_predict_calibrated_delta_covariance, 0, *delta_covariance)
+            _c_predict_calibrated_calibration_jacobian_pack(_c_predict_calibrated_calibration_jacobian, 0, *calibration_jacobian)
+            _c_predict_calibrated_calibration_noise_pack(_c_predict_calibrated_calibration_noise, 0, *calibration_noise)
+            return (
+                _c_predict_calibrated(ekf, _c_predict_calibrated_delta, _c_predict_calibrated_delta_covariance,
+                _c_predict_calibrated_calibration_jacobian, _c_predict_calibrated_calibration_noise)
+            )
 
     _c_set_calibration = lib.anglestate_pose_ekf_set_calibration
     _c_set_calibration.restype = _INT
@@ -104,9 +105,10 @@ def bind(lib, real=ctypes.c_double):
     _c_set_calibration_covariance_pack = struct.Struct("9" + code).pack_into
 
     def set_calibration(ekf, count, values, covariance):
-        _c_set_calibration_values_pack(_c_set_calibration_values, 0, *values)
-        _c_set_calibration_covariance_pack(_c_set_calibration_covariance, 0, *covariance)
-        return _c_set_calibration(ekf, count, _c_set_calibration_values, _c_set_calibration_covariance)
+        with lock:
+            _c_set_calibration_values_pack(_c_set_calibration_values, 0, *values)
+            _c_set_calibration_covariance_pack(_c_set_calibration_covariance, 0, *covariance)
+            return _c_set_calibration(ekf, count, _c_set_calibration_values, _c_set_calibration_covariance)
 
     _c_update = lib.anglestate_pose_ekf_update
     _c_update.restype = _INT
@@ -183,16 +185,17 @@ def bind(lib, real=ctypes.c_double):
     _c_calibration_state_unpack_cross = struct.Struct("9" + code).unpack_from
 
     def calibration_state(ekf):
-        result = (
-            _c_calibration_state(ekf, _c_calibration_state_ref_count, _c_calibration_state_out_calibration,
-            _c_calibration_state_out_calibration_covariance, _c_calibration_state_out_cross)
-        )
-        return (
-            result, _c_calibration_state_out_count.value,
-            _c_calibration_state_unpack_calibration(_c_calibration_state_out_calibration),
-            _c_calibration_state_unpack_calibration_covariance(_c_calibration_state_out_calibration_covariance),
-            _c_calibration_state_unpack_cross(_c_calibration_state_out_cross)
-        )
+        with lock:
+            result = (
+                _c_calibration_state(ekf, _c_calibration_state_ref_count, _c_calibration_state_out_calibration,
+                _c_calibration_state_out_calibration_covariance, _c_calibration_state_out_cross)
+            )
+            return (
+                result, _c_calibration_state_out_count.value,
+                _c_calibration_state_unpack_calibration(_c_calibration_state_out_calibration),
+                _c_calibration_state_unpack_calibration_covariance(_c_calibration_state_out_calibration_covariance),
+                _c_calibration_state_unpack_cross(_c_calibration_state_out_cross)
+            )
 
     return types.SimpleNamespace(
         new_state=new_state,
