@@ -16,6 +16,7 @@ import sympy as sp
 
 from . import (
     angular_state,
+    calibration,
     differential_drive,
     domains,
     ekf_steps,
@@ -1112,6 +1113,79 @@ def compute_transformed_cross():
     )
 
 
+RATE = Argument("rate", (1,), "|ω| of the interval's turn (rad/s)")
+LAW = Argument("law", (2,), "the speed law's scale a and turn factor T (s): v' = a·v·(1 − T|ω|)")
+RADIUS_ERRORS = Argument("radius_errors", (3,), "relative wheel radius errors e1..3: true radius = r·(1 + e_j)")
+
+
+def compute_speed_law_displacement():
+    delta, law = DELTA.symbols(), LAW.symbols()
+    moved, jacobian, factor = calibration.speed_law(delta, RATE.symbols()[0], law)
+    return Spec(
+        "speed_law_displacement",
+        "A commanded displacement under the driven speed law (a, T): (a g Δx, a g Δy, Δψ), g = 1 − T|ω|; ∂/∂(a, T).",
+        (DELTA, RATE, LAW),
+        (
+            output("delta_next", (3,), "Δx, Δy scaled by a·g, Δψ (the law's displacement for g > 0)", moved),
+            output("jacobian", (3, 2), "row-major ∂Δ'/∂(a, T)", jacobian),
+            output("factor", (), "g = 1 − T|ω| (the runtime cuts the law at g <= 0)", factor),
+        ),
+        derivatives=(Derivative("jacobian", "delta_next", "law", tolerance=1e-9),),
+        reference=ref.calibration.speed_law_displacement,
+        # measured ≤ 2.2e-16: the same two products
+        compared=(
+            Compared("delta_next", "a·v·(1 − T|ω|) by AD's primal", metrics.SCALED, 1e-14),
+            Compared("jacobian", "AD of it", metrics.SCALED, 1e-14),
+            Compared("factor", "1 − T|ω|", metrics.RELATIVE, 1e-14),
+        ),
+        domain=domains.speed_law_displacement,
+    )
+
+
+def compute_omniwheel_radius_displacement():
+    dphi, geometry, noise, errors = (
+        WHEEL_INCREMENTS.symbols(),
+        GEOMETRY.symbols(),
+        ENCODER_NOISE.symbols(),
+        RADIUS_ERRORS.symbols(),
+    )
+    r, big_r, gamma = geometry
+    scaled = calibration.scaled_increments(dphi, errors)
+    twist, twist_definitions = intermediate_symbols("twist", omniwheel.body_increment(scaled, r, gamma, big_r))
+    delta = omniwheel.displacement_from_twist(twist)
+    by_twist = delta.jacobian(twist)
+    twist_values = sp.Matrix([d for _, d in twist_definitions])
+    jacobian = by_twist * twist_values.jacobian(sp.Matrix(dphi))
+    jac_symbols, jac_definitions = intermediate_symbols("jacobian", jacobian)
+    radius_jacobian = by_twist * twist_values.jacobian(sp.Matrix(errors))
+    covariance = omniwheel.displacement_covariance(jac_symbols, omniwheel.encoder_variances(dphi, noise[0], noise[1]))
+    return Spec(
+        "omniwheel_radius_displacement",
+        "omniwheel_displacement on wheels of radius r·(1 + e_j): Δ, ∂Δ/∂Δφ, Σ_Δ and ∂Δ/∂e.",
+        (WHEEL_INCREMENTS, GEOMETRY, ENCODER_NOISE, RADIUS_ERRORS),
+        (
+            output("delta", (3,), "Δx, Δy (m), Δψ (rad) in the robot frame at the start", delta),
+            output("jacobian", (3, 3), "row-major ∂Δ/∂Δφ", jac_symbols),
+            output("covariance", (3, 3), "row-major Σ_Δ = G diag(k·|Δφ| + floor) Gᵀ", covariance),
+            output("radius_jacobian", (3, 3), "row-major ∂Δ/∂e", radius_jacobian),
+        ),
+        twist_definitions + jac_definitions,
+        # the FD of omniwheel_displacement's (step and tolerance): the same function of (1 + e)∘Δφ
+        derivatives=(
+            Derivative("jacobian", "delta", "wheel_increments", step=3e-3, metric=metrics.SCALED, tolerance=1e-10),
+            Derivative("radius_jacobian", "delta", "radius_errors", step=3e-3, metric=metrics.SCALED, tolerance=1e-10),
+        ),
+        reference=ref.calibration.omniwheel_radius_displacement,
+        compared=(
+            Compared("delta", "Gauss-Legendre integral of the solved twist", metrics.SCALED, 5e-14),
+            Compared("jacobian", "AD of that integral", metrics.SCALED, 5e-14),
+            Compared("covariance", "J diag(k|Δφ| + floor) Jᵀ, J by AD", metrics.SCALED, 5e-14),
+            Compared("radius_jacobian", "AD of that integral in e", metrics.SCALED, 5e-14),
+        ),
+        domain=domains.omniwheel_radius_displacement,
+    )
+
+
 def modules():
     """Every generated module, in the order they are written."""
     return (
@@ -1181,6 +1255,11 @@ def modules():
                 compute_joint_pivots(),
                 compute_transformed_cross(),
             ),
+        ),
+        Module(
+            "calibration",
+            "The odometry models whose parameters the filters estimate: the driven speed law, wheel radius errors.",
+            (compute_speed_law_displacement(), compute_omniwheel_radius_displacement()),
         ),
     )
 

@@ -450,3 +450,25 @@ def joint_pivots(rng, n):
 def transformed_cross(rng, n):
     p, cross, pc = joint_covariances(rng, n)
     return {"jacobian": rng.normal(0.0, 3.0, (n, 9)), "cross": cross}
+
+
+def speed_law_displacement(rng, n):
+    """A commanded displacement over 0.01–0.5 s at up to 1 m/s and 2 rad/s, its |ω|, and a
+    law (a ~ U[0.8, 1.2], T ~ U[0, 0.45] s: g = 1 − T|ω| > 0.1)."""
+    dt = rng.uniform(0.01, 0.5, n)
+    v, w = rng.uniform(-1.0, 1.0, n), rng.uniform(-2.0, 2.0, n)
+    half = w * dt / 2
+    arc = np.where(np.abs(half) < 1e-12, 1.0, np.sin(half) / np.where(half == 0, 1.0, half))
+    delta = np.column_stack([v * dt * arc * np.cos(half), v * dt * arc * np.sin(half), w * dt])
+    return {
+        "delta": delta,
+        "rate": np.abs(w)[:, None],
+        "law": np.column_stack([rng.uniform(0.8, 1.2, n), rng.uniform(0.0, 0.45, n)]),
+    }
+
+
+def omniwheel_radius_displacement(rng, n):
+    """omniwheel_displacement's inputs and relative radius errors up to ±5 %."""
+    inputs = omniwheel_displacement(rng, n)
+    inputs["radius_errors"] = rng.uniform(-0.05, 0.05, (n, 3))
+    return inputs

@@ -79,6 +79,17 @@ def covariance_floats(name, value):
     return matrix.reshape(9).tolist()
 
 
+def padded_floats(name, value, rows, columns):
+    """A finite (rows, columns) array (rows, columns <= 3) as the 9 floats of a row-major
+    3 × 3 with zeros around it (the calibration blocks' layout)."""
+    matrix = finite_array(name, real_array(name, value, (rows, columns)))
+    if matrix.shape != (rows, columns):
+        raise ValueError(f"{name} must have shape ({rows}, {columns}), got {matrix.shape}")
+    padded = np.zeros((3, 3))
+    padded[:rows, :columns] = matrix
+    return padded.reshape(9).tolist()
+
+
 def delta_covariance_floats(value):
     """delta_covariance, a (3, 3) matrix or its diagonal (3,) of non-negative variances, as 9 floats."""
     if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (3, 3):

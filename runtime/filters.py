@@ -25,15 +25,18 @@ import numpy as np
 
 from ..generated.py import angular_ekf, pose_filter
 from . import cbuild, cprogram
-from .filter_base import BearingFilter, covariance_floats, delta_covariance_floats
+from .filter_base import BearingFilter, covariance_floats, delta_covariance_floats, padded_floats
 from .mount import ZERO_MOUNT
 from .status import SingularGeometryError, error_for
 from .triangulation import DEFAULT_EPSILON, MAX_ANGLE
-from .validation import real_scalar
+from .validation import finite_array, real_array, real_scalar
 
 __all__ = ["MAX_ANGLE", "AngularStateEKF", "PoseEKF", "SingularGeometryError"]
 
 BACKENDS = ("auto", "python", "c")
+
+MAX_CALIBRATION = pose_filter.MAX_CALIBRATION
+"""The calibration states a filter can carry (set_calibration)."""
 
 BEARING_MODE = "bearings"
 POSE_MODE = "pose"
@@ -98,6 +101,63 @@ class _ProgramFilter(BearingFilter):
         if status:
             raise error_for(status, "update", "bearing")
         return accepted == 1
+
+    def set_calibration(self, values, covariance):
+        """Append k = len(values) <= 3 calibration states c to the state (values the prior
+        mean, covariance its (k, k) covariance), independent of the pose; k = 0 removes
+        them. predict_calibrated then estimates them from the detections
+        (derive/programs/calibration.py)."""
+        try:
+            shape = np.shape(values)
+        except ValueError:
+            shape = None
+        if shape is None or len(shape) != 1:
+            raise ValueError(
+                f"calibration values must be a vector of at most {MAX_CALIBRATION} numbers, got {values!r}"
+            )
+        mean = finite_array("calibration values", real_array("calibration values", values, shape))
+        count = len(mean)
+        if count > MAX_CALIBRATION:
+            raise ValueError(f"at most {MAX_CALIBRATION} calibration states, got {count}")
+        padded = np.zeros(3)
+        padded[:count] = mean
+        prior = padded_floats("calibration covariance", covariance, count, count)
+        self._check(
+            self._program.set_calibration(self._state, count, padded.tolist(), prior),
+            "set_calibration",
+            "the calibration prior",
+        )
+
+    def predict_calibrated(self, delta, delta_covariance, calibration_jacobian, calibration_noise=None):
+        """predict with the calibration states: ``delta`` = Δ(c) of the caller's odometry
+        model at the filter's current c, ``calibration_jacobian`` D = ∂Δ/∂c (3, k), and
+        ``calibration_noise`` the states' random walk over the step ((k, k); None: none)."""
+        count = len(self.calibration)
+        jacobian = padded_floats("calibration_jacobian", calibration_jacobian, 3, count)
+        noise = (
+            [0.0] * 9
+            if calibration_noise is None
+            else padded_floats("calibration_noise", calibration_noise, count, count)
+        )
+        status = self._program.predict_calibrated(
+            self._state, self._delta_floats(delta), delta_covariance_floats(delta_covariance), jacobian, noise
+        )
+        if status:
+            raise error_for(status, "predict", "delta_covariance or calibration_noise")
+
+    def calibration_state(self):
+        """(c (k,), Pc (k, k), cov(robot pose, c) (3, k)): the calibration states, copies."""
+        _, count, values, covariance, cross = self._program.calibration_state(self._state)
+        return (
+            np.array(values[:count]),
+            np.array(covariance).reshape(3, 3)[:count, :count],
+            np.array(cross).reshape(3, 3)[:, :count],
+        )
+
+    @property
+    def calibration(self):
+        """The calibration states c (k,) (empty without any)."""
+        return self.calibration_state()[0]
 
     @property
     def pose(self):

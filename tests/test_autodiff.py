@@ -103,6 +103,9 @@ EXACT = (
     "circle_form.circle",
     "circle_clearance.value_squared",
     "circle_clearance.spread",
+    # A C is the same nine sums of three products on both sides; 1 − T|ω| one product and a difference
+    "transformed_cross.cross_next",
+    "speed_law_displacement.factor",
 )
 """Rows whose worst error is 0 because the reference's operations are the kernel's exact ones."""
 

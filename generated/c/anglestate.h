@@ -15,5 +15,6 @@
 #include "anglestate_differential_drive.h"
 #include "anglestate_mount.h"
 #include "anglestate_ekf_steps.h"
+#include "anglestate_calibration.h"
 
 #endif /* ANGLESTATE_H */

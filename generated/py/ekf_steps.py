@@ -701,7 +701,16 @@ def triplet_circle_ratio(landmarks, pose, covariance, out=None):
     )
 
 
-def calibrated_propagated_covariance(state_jacobian, covariance, noise_jacobian, noise_covariance, cross, calibration_covariance, calibration_jacobian, out=None):
+def calibrated_propagated_covariance(
+    state_jacobian,
+    covariance,
+    noise_jacobian,
+    noise_covariance,
+    cross,
+    calibration_covariance,
+    calibration_jacobian,
+    out=None,
+):
     """The prediction's covariance and cross-covariance with calibration states c (x' = f(x, Δ(c)), B = G D).
 
     state_jacobian: (..., 9) row-major F = ∂x'/∂x of the step

@@ -558,7 +558,15 @@ def triplet_circle_ratio(landmarks, pose, covariance):
         return _scalar_fallback(_numpy.triplet_circle_ratio, (landmarks, pose, covariance,), [()])
 
 
-def calibrated_propagated_covariance(state_jacobian, covariance, noise_jacobian, noise_covariance, cross, calibration_covariance, calibration_jacobian):
+def calibrated_propagated_covariance(
+    state_jacobian,
+    covariance,
+    noise_jacobian,
+    noise_covariance,
+    cross,
+    calibration_covariance,
+    calibration_jacobian,
+):
     """calibrated_propagated_covariance of one set of inputs, in floats (the NumPy kernel's docs)."""
     try:
         state_jacobian_0 = state_jacobian[0]

@@ -90,7 +90,9 @@ def bind(lib, real=ctypes.c_double):
         with lock:
             _c_predict_calibrated_delta_pack(_c_predict_calibrated_delta, 0, *delta)
             _c_predict_calibrated_delta_covariance_pack(_c_predict_calibrated_delta_covariance, 0, *delta_covariance)
-            _c_predict_calibrated_calibration_jacobian_pack(_c_predict_calibrated_calibration_jacobian, 0, *calibration_jacobian)
+            _c_predict_calibrated_calibration_jacobian_pack(
+                _c_predict_calibrated_calibration_jacobian, 0, *calibration_jacobian
+            )
             _c_predict_calibrated_calibration_noise_pack(_c_predict_calibrated_calibration_noise, 0, *calibration_noise)
             return (
                 _c_predict_calibrated(ekf, _c_predict_calibrated_delta, _c_predict_calibrated_delta_covariance,

@@ -555,6 +555,34 @@ FUNCTIONS = {
         in_place=None,
         checked=None,
     ),
+    "speed_law_displacement": Function(
+        name="speed_law_displacement",
+        module="calibration",
+        inputs=(Argument("delta", (3,)), Argument("rate", (1,)), Argument("law", (2,)), ),
+        outputs=(
+            Argument("delta_next", (3,), ()),
+            Argument("jacobian", (3, 2), ()),
+            Argument("factor", (), ()),
+        ),
+        backends=('py', 'c', 'scalar'),
+        in_place=None,
+        checked=None,
+    ),
+    "omniwheel_radius_displacement": Function(
+        name="omniwheel_radius_displacement",
+        module="calibration",
+        inputs=(Argument("wheel_increments", (3,)), Argument("geometry", (3,)), Argument("encoder_noise", (2,)),
+            Argument("radius_errors", (3,)), ),
+        outputs=(
+            Argument("delta", (3,), ()),
+            Argument("jacobian", (3, 3), ()),
+            Argument("covariance", (3, 3), ()),
+            Argument("radius_jacobian", (3, 3), ()),
+        ),
+        backends=('py', 'c', 'scalar'),
+        in_place=None,
+        checked=None,
+    ),
 }
 
 
