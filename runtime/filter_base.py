@@ -82,9 +82,13 @@ def covariance_floats(name, value):
 def padded_floats(name, value, rows, columns):
     """A finite (rows, columns) array (rows, columns <= 3) as the 9 floats of a row-major
     3 × 3 with zeros around it (the calibration blocks' layout)."""
+    try:
+        shape = np.shape(value)
+    except ValueError:  # ragged
+        shape = None
+    if shape != (rows, columns):
+        raise ValueError(f"{name} must have shape ({rows}, {columns}), got {shape if shape is not None else value!r}")
     matrix = finite_array(name, real_array(name, value, (rows, columns)))
-    if matrix.shape != (rows, columns):
-        raise ValueError(f"{name} must have shape ({rows}, {columns}), got {matrix.shape}")
     padded = np.zeros((3, 3))
     padded[:rows, :columns] = matrix
     return padded.reshape(9).tolist()

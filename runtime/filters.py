@@ -145,6 +145,13 @@ class _ProgramFilter(BearingFilter):
         if status:
             raise error_for(status, "predict", "delta_covariance or calibration_noise")
 
+    def _predict_calibrated_floats(self, delta, sigma, jacobian, noise):
+        """predict_calibrated on arguments already checked (the localizer's calibrator):
+        delta 3 floats, sigma, jacobian (D padded to 3 × 3) and noise (Q_c padded) 9 floats each."""
+        status = self._program.predict_calibrated(self._state, delta, sigma, jacobian, noise)
+        if status:
+            raise error_for(status, "predict", "delta_covariance or calibration_noise")
+
     def calibration_state(self):
         """(c (k,), Pc (k, k), cov(robot pose, c) (3, k)): the calibration states, copies."""
         _, count, values, covariance, cross = self._program.calibration_state(self._state)
@@ -153,6 +160,12 @@ class _ProgramFilter(BearingFilter):
             np.array(covariance).reshape(3, 3)[:count, :count],
             np.array(cross).reshape(3, 3)[:, :count],
         )
+
+    @property
+    def last_innovation_variance(self):
+        """S = h P hᵀ + R of the last update the gate did not stop from computing (None before one)."""
+        variance = self._program.last_innovation(self._state)[2]
+        return None if variance != variance else variance
 
     @property
     def calibration(self):

@@ -18,9 +18,10 @@ import pickle
 import numpy as np
 import pytest
 from cbuild import REPO, STRICT_FLAGS, missing
-from test_c_filter_n import GATE_PROBABILITY, MOUNT, ODOMETRY_SIGMA, P0, SIGMA, _run
+from test_c_filter_n import DT, GATE_PROBABILITY, MOUNT, ODOMETRY_SIGMA, P0, SIGMA, _run
 
 from anglestate.runtime import AngularStateEKF, PoseEKF, cbuild
+from anglestate.runtime.calibration import SpeedLaw
 
 SEEDS = range(50)
 STEPS = 500
@@ -36,26 +37,37 @@ def c_backend():
 def _state(ekf):
     """Everything a filter reports, as exact values."""
     pose, covariance = ekf.pose_and_covariance()
-    state = [pose.tobytes(), covariance.tobytes(), ekf.last_nis]
+    state = [pose.tobytes(), covariance.tobytes(), ekf.last_nis, *(a.tobytes() for a in ekf.calibration_state())]
     if isinstance(ekf, AngularStateEKF):
         state += [ekf.bearings.tobytes(), ekf.bearing_covariance.tobytes(), ekf.basis, ekf.mode, ekf.switches]
     return state
 
 
-def _compare(cls, landmarks, initial, deltas, detections, **options):
+def _compare(cls, landmarks, initial, deltas, detections, calibrated=False, **options):
     """Both backends side by side, the same state to the bit after every step; the
-    Python filter, the modes seen, the accepted counts."""
+    Python filter, the modes seen, the accepted counts. ``calibrated``: with the speed law's
+    calibration states, the odometry taken as its commands (runtime.calibration.SpeedLaw)."""
     filters = [
         cls(landmarks, initial, P0, SIGMA, gate_probability=GATE_PROBABILITY, backend=backend, **options)
         for backend in ("python", "c")
     ]
+    law = SpeedLaw() if calibrated else None
+    if calibrated:
+        for ekf in filters:
+            ekf.set_calibration([1.0, 0.0], np.diag([0.1**2, 1.5**2]))
     assert [f.backend for f in filters] == ["python", "c"]
     modes, counts = set(), {True: 0, False: 0}
     assert _state(filters[0]) == _state(filters[1])
     sigma = np.diag(ODOMETRY_SIGMA**2)
     for step, (delta, (landmark, bearing)) in enumerate(zip(deltas, detections)):
         for ekf in filters:
-            ekf.predict(delta, sigma)
+            if law is None:
+                ekf.predict(delta, sigma)
+            else:
+                moved, moved_sigma, jacobian = law.step(
+                    list(delta), sigma.reshape(9).tolist(), abs(delta[2]) / DT, ekf.calibration
+                )
+                ekf.predict_calibrated(moved, np.reshape(moved_sigma, (3, 3)), jacobian)
         assert _state(filters[0]) == _state(filters[1]), ("predict", step)
         own = 2e-3 if step % 5 == 0 else None  # some detections with their own sigma
         accepted = [ekf.update(landmark, bearing, sigma=own) for ekf in filters]
@@ -67,13 +79,14 @@ def _compare(cls, landmarks, initial, deltas, detections, **options):
     return filters[0], modes, counts
 
 
+@pytest.mark.parametrize("calibrated", [False, True])
 @pytest.mark.parametrize("n", [3, 8, 32])
 @pytest.mark.parametrize("cls", [AngularStateEKF, PoseEKF])
-def test_both_backends_take_the_same_steps_to_the_bit_over_50_seeds(cls, n):
+def test_both_backends_take_the_same_steps_to_the_bit_over_50_seeds(cls, n, calibrated):
     switches, refused = 0, 0
     for seed in SEEDS:
         landmarks, initial, deltas, detections = _run(seed, n, steps=STEPS)
-        ekf, _, counts = _compare(cls, landmarks, initial, deltas, detections, mount=MOUNT)
+        ekf, _, counts = _compare(cls, landmarks, initial, deltas, detections, calibrated, mount=MOUNT)
         refused += counts[False]
         switches += ekf.switches if cls is AngularStateEKF else 0
     assert refused >= len(SEEDS) * (STEPS // 17)  # the outliers were gated: the gate's path ran
@@ -81,12 +94,13 @@ def test_both_backends_take_the_same_steps_to_the_bit_over_50_seeds(cls, n):
         assert switches > 0  # and the basis switch's
 
 
-def test_both_backends_cross_the_circle_alike():
+@pytest.mark.parametrize("calibrated", [False, True])
+def test_both_backends_cross_the_circle_alike(calibrated):
     """Pose mode entered and left at the same steps by both backends."""
     landmarks = np.array([[0.0, 4.0], [-3.5, -2.0], [3.5, -2.0]])
     twist = np.tile([0.5, 0.0, 0.0], (1000, 1))
     landmarks, initial, deltas, detections = _run(5, 3, landmarks=landmarks, twist=twist, start=[0, -1, 0])
-    _, modes, _ = _compare(AngularStateEKF, landmarks, initial, deltas, detections, mount=MOUNT)
+    _, modes, _ = _compare(AngularStateEKF, landmarks, initial, deltas, detections, calibrated, mount=MOUNT)
     assert modes == {"bearings", "pose"}
 
 

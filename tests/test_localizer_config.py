@@ -148,7 +148,10 @@ def test_initial_covariance_is_the_diagonal_of_the_squared_sigmas():
             "[initial]\npose = [0, 0, 0]\nheading = 1\n",
             r"unknown key initial\.heading \(expected one of pose, sigma\)$",
         ),
-        ("[filter2]\n", r"unknown table \[filter2\] \(expected filter, odometry, sensor, association, initial\)$"),
+        (
+            "[filter2]\n",
+            r"unknown table \[filter2\] \(expected filter, odometry, sensor, association, calibration, initial\)$",
+        ),
         ("filter = 3\n", r"key filter: expected a table, got 3$"),
         ("[sensor]\nfov = 1.0\n", r"unknown key sensor\.fov \(expected one of mount, range, field_of_view\)$"),
         ("x = = 1\n", r"not valid TOML: "),

@@ -100,7 +100,7 @@ def _splitter():
     calls = []
     splitter = IntervalSplitter(
         NOISE,
-        lambda delta, sigma: calls.append(("move", delta, sigma)),
+        lambda delta, sigma, dt: calls.append(("move", delta, sigma, dt)),
         lambda t, index, bearing, row, instant=None, entry=None: calls.append(("detect", t, row, instant)),
     )
     return splitter, calls
@@ -119,10 +119,11 @@ def test_the_splitter_cuts_an_interval_at_its_detections_and_the_parts_compose_t
     assert [c[0] for c in calls] == ["move", "detect", "move", "detect", "move"]
     moves = [c for c in calls if c[0] == "move"]
     pose = np.zeros(3)
-    for _, part, _ in moves:
+    for _, part, _, _ in moves:
         pose = se2.compose(pose, np.array(part))
     assert np.allclose(pose, delta, atol=1e-15)
-    total = np.sum([np.reshape(sigma, (3, 3)) for _, _, sigma in moves], axis=0)
+    assert [dt for *_, dt in moves] == pytest.approx([0.025, 0.035, 0.04], rel=1e-12)  # the parts' durations
+    total = np.sum([np.reshape(sigma, (3, 3)) for _, _, sigma, _ in moves], axis=0)
     assert np.allclose(total, NOISE.covariance(se2.log(np.array(delta)), 0.1), rtol=1e-12, atol=0)
 
 
@@ -130,8 +131,8 @@ def test_an_interval_without_detections_is_one_move_over_its_duration():
     splitter, calls = _splitter()
     splitter.odometry(1.0, (0.0, 0.0, 0.0))
     splitter.odometry(1.5, (0.1, 0.0, 0.0))
-    (_, delta, sigma) = calls[-1]
-    assert delta == (0.1, 0.0, 0.0)
+    (_, delta, sigma, dt) = calls[-1]
+    assert delta == (0.1, 0.0, 0.0) and dt == 0.5
     assert sigma == NOISE.flat(0.1, 0.0, 0.0, 0.5)
 
 

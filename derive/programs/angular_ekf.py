@@ -118,6 +118,7 @@ class AngularEkf:
     mounted: Int  # 0 for the zero mount: no transforms at all
     switches: Int  # how many times the basis changed
     last_nis: Real  # nu^2 / S of the last update that was not refused (NaN before)
+    last_variance: Real  # its S = h P h^T + R (rad^2; NaN before)
     calibration_count: Int  # calibration states appended to the state, 0 .. MAX_CALIBRATION
     calibration: Real[3]  # c (unused entries zero)
     calibration_covariance: Real[9]  # Pc, row-major 3 x 3
@@ -458,6 +459,7 @@ def init_with_margins(
     ekf.mount = m
     ekf.mounted = mounted
     ekf.last_nis = NAN
+    ekf.last_variance = NAN
     set_basis(ekf, best, points, threshold, circle)
     ekf.mode = BEARING_MODE
     keep_state(ekf, bearings, transformed, triangulated_pose, triangulated_covariance, jacobian)
@@ -637,7 +639,7 @@ def basis_position(basis: Int[3], landmark: Int) -> Int:
 
 
 def angular_update(ekf: Ref[AngularEkf], landmark: Int, bearing: Real, noise: Real) -> Returns(
-    status=Int, accepted=Int, nis=Real, bearings=Real[3], covariance=Real[9], h=Real[3], innovation=Real
+    status=Int, accepted=Int, nis=Real, bearings=Real[3], covariance=Real[9], h=Real[3], innovation=Real, variance=Real
 ):
     """The linear update of a basis bearing (h = e_k), or of another landmark's bearing from
     the kept sensor pose (h = h_j J): accepted 0 when gated out; the bearings wrapped; h and
@@ -657,25 +659,26 @@ def angular_update(ekf: Ref[AngularEkf], landmark: Int, bearing: Real, noise: Re
         point = ekf.landmarks[2 * landmark : 2 * landmark + 2]
         predicted, row = bearing_to_landmark(ekf.sensor_pose, point)
         if not (isfinite(predicted) and all_finite(row)):
-            return ERR_ON_LANDMARK, 0, 0.0, ekf.bearings, ekf.covariance, h, 0.0
+            return ERR_ON_LANDMARK, 0, 0.0, ekf.bearings, ekf.covariance, h, 0.0, NAN
         for c in range(3):
             h[c] = row[0] * ekf.jacobian[c] + row[1] * ekf.jacobian[3 + c] + row[2] * ekf.jacobian[6 + c]
         innovation = wrap_angle(bearing - predicted)
         variance, nis, moved, covariance = bearing_update(ekf.bearings, ekf.covariance, h, innovation, noise)
     if not isfinite(variance):
-        return ERR_OVERFLOW, 0, nis, ekf.bearings, ekf.covariance, h, innovation
+        return ERR_OVERFLOW, 0, nis, ekf.bearings, ekf.covariance, h, innovation, variance
     if gated(nis, ekf.gate_threshold):
-        return OK, 0, nis, ekf.bearings, ekf.covariance, h, innovation
+        return OK, 0, nis, ekf.bearings, ekf.covariance, h, innovation, variance
     bearings = zeros(3)
     for i in range(3):
         if not fabs(moved[i]) <= MAX_ANGLE:
-            return ERR_OVERFLOW, 0, nis, ekf.bearings, ekf.covariance, h, innovation  # the covariance has blown up
+            # the covariance has blown up
+            return ERR_OVERFLOW, 0, nis, ekf.bearings, ekf.covariance, h, innovation, variance
         bearings[i] = wrap_angle(moved[i])
     if not (all_finite(bearings) and all_finite(covariance)):
-        return ERR_OVERFLOW, 0, nis, ekf.bearings, ekf.covariance, h, innovation
+        return ERR_OVERFLOW, 0, nis, ekf.bearings, ekf.covariance, h, innovation, variance
     if not still_psd(covariance):
-        return ERR_INDEFINITE, 0, nis, ekf.bearings, ekf.covariance, h, innovation
-    return OK, 1, nis, bearings, covariance, h, innovation
+        return ERR_INDEFINITE, 0, nis, ekf.bearings, ekf.covariance, h, innovation, variance
+    return OK, 1, nis, bearings, covariance, h, innovation, variance
 
 
 def fuse(ekf: AngularEkf, landmark: Int, bearing: Real, noise: Real) -> Returns(status=Int, accepted=Int):
@@ -690,11 +693,14 @@ def fuse(ekf: AngularEkf, landmark: Int, bearing: Real, noise: Real) -> Returns(
         return ERR_ARGUMENT, 0
     calibrated = ekf.calibration_count > 0
     if ekf.mode == BEARING_MODE:
-        status, accepted, nis, bearings, covariance, h, innovation = angular_update(ekf, landmark, bearing, noise)
+        status, accepted, nis, bearings, covariance, h, innovation, variance = angular_update(
+            ekf, landmark, bearing, noise
+        )
         if status != OK:
             return status, 0
         if not accepted:
             ekf.last_nis = nis
+            ekf.last_variance = variance
             return OK, 0
         moved = ekf.calibration
         cross = ekf.cross
@@ -711,15 +717,17 @@ def fuse(ekf: AngularEkf, landmark: Int, bearing: Real, noise: Real) -> Returns(
             ekf.calibration = moved
             ekf.calibration_covariance = reduced
             ekf.last_nis = nis
+            ekf.last_variance = variance
             return OK, 1
     point = ekf.landmarks[2 * landmark : 2 * landmark + 2]
-    status, accepted, nis, pose, pose_covariance, row, innovation = pose_bearing_update(
+    status, accepted, nis, pose, pose_covariance, row, innovation, variance = pose_bearing_update(
         ekf.sensor_pose, ekf.sensor_covariance, point, ekf.mount, 0, bearing, noise, ekf.gate_threshold
     )
     if status != OK:
         return status, 0
     if not accepted:
         ekf.last_nis = nis
+        ekf.last_variance = variance
         return OK, 0
     moved = ekf.calibration
     sensor_cross = ekf.sensor_cross
@@ -743,6 +751,7 @@ def fuse(ekf: AngularEkf, landmark: Int, bearing: Real, noise: Real) -> Returns(
     ekf.calibration = moved
     ekf.calibration_covariance = reduced
     ekf.last_nis = nis
+    ekf.last_variance = variance
     return OK, 1
 
 
@@ -805,3 +814,9 @@ def calibration_state(
     robot, jacobian = robot_pose(ekf.sensor_pose, ekf.mount)
     cross = transformed_cross(jacobian, ekf.sensor_cross)
     return OK, ekf.calibration_count, ekf.calibration, ekf.calibration_covariance, cross
+
+
+@export
+def last_innovation(ekf: Ref[AngularEkf]) -> Returns(status=Int, nis=Real, variance=Real):
+    """nu^2 / S and S of the last update that was not refused (NaN before one)."""
+    return OK, ekf.last_nis, ekf.last_variance

@@ -63,6 +63,7 @@ class PoseEkf:
     mount: Real[3]  # the sensor's pose in the robot frame
     mounted: Int  # 0 for the zero mount
     last_nis: Real  # nu^2 / S of the last update that was not refused (NaN before)
+    last_variance: Real  # its S = h P h^T + R (rad^2; NaN before)
     calibration_count: Int  # calibration states appended to the pose, 0 .. MAX_CALIBRATION
     calibration: Real[3]  # c (unused entries zero)
     calibration_covariance: Real[9]  # Pc, row-major 3 x 3
@@ -115,6 +116,7 @@ def init(
         ekf.mount = mount
         ekf.mounted = mount[0] != 0.0 or mount[1] != 0.0 or mount[2] != 0.0
     ekf.last_nis = NAN
+    ekf.last_variance = NAN
     return OK
 
 
@@ -206,7 +208,7 @@ def fuse(ekf: PoseEkf, landmark: Int, bearing: Real, noise: Real) -> Returns(sta
     if not fabs(bearing) <= MAX_ANGLE:
         return ERR_ARGUMENT, 0
     point = ekf.landmarks[2 * landmark : 2 * landmark + 2]
-    status, accepted, nis, pose, covariance, row, innovation = pose_bearing_update(
+    status, accepted, nis, pose, covariance, row, innovation, variance = pose_bearing_update(
         ekf.pose, ekf.covariance, point, ekf.mount, ekf.mounted, bearing, noise, ekf.gate_threshold
     )
     if status != OK:
@@ -221,6 +223,7 @@ def fuse(ekf: PoseEkf, landmark: Int, bearing: Real, noise: Real) -> Returns(sta
         ekf.cross = cross
         ekf.calibration_covariance = reduced
     ekf.last_nis = nis
+    ekf.last_variance = variance
     if accepted:
         ekf.pose = pose
         ekf.covariance = covariance
@@ -269,3 +272,9 @@ def calibration_state(
 ) -> Returns(status=Int, count=Int, calibration=Real[3], calibration_covariance=Real[9], cross=Real[9]):
     """The calibration states: their count, c, Pc and C = cov(pose, c) (copies)."""
     return OK, ekf.calibration_count, ekf.calibration, ekf.calibration_covariance, ekf.cross
+
+
+@export
+def last_innovation(ekf: Ref[PoseEkf]) -> Returns(status=Int, nis=Real, variance=Real):
+    """nu^2 / S and S of the last update that was not refused (NaN before one)."""
+    return OK, ekf.last_nis, ekf.last_variance

@@ -16,6 +16,7 @@ from .language import (
     ERR_ON_LANDMARK,
     ERR_OVERFLOW,
     MAX_ANGLE,
+    NAN,
     OK,
     Int,
     Real,
@@ -51,48 +52,36 @@ def pose_bearing_update(
     bearing: Real,
     noise: Real,
     gate_threshold: Real,
-) -> Returns(status=Int, accepted=Int, nis=Real, pose=Real[3], covariance=Real[9], row=Real[3], innovation=Real):
+) -> Returns(
+    status=Int, accepted=Int, nis=Real, pose=Real[3], covariance=Real[9], row=Real[3], innovation=Real, variance=Real
+):
     """A bearing z (sensor frame) of the landmark at `point` with variance `noise`: accepted 0
     when the gate refuses it (nis set), ERR_ON_LANDMARK when the sensor is on it,
     ERR_OVERFLOW / ERR_INDEFINITE when the update would not be finite / positive
     semidefinite; else the updated pose (ψ wrapped) and covariance; and the measurement's
-    row h and innovation ν (for the calibration blocks)."""
+    row h, innovation ν and variance S (for the calibration blocks and the likelihood)."""
     if mounted:
         predicted, row = mounted_bearing(pose, point, mount)
     else:
         predicted, row = bearing_to_landmark(pose, point)
     if not (isfinite(predicted) and all_finite(row)):
-        return (
-            ERR_ON_LANDMARK,
-            0,
-            0.0,
-            pose,
-            covariance,
-            row,
-            0.0,
-        )  # the bearing of the sensor's own position is undefined
+        # the bearing of the sensor's own position is undefined
+        return ERR_ON_LANDMARK, 0, 0.0, pose, covariance, row, 0.0, NAN
     innovation = wrap_angle(bearing - predicted)
     variance, nis, moved, updated = bearing_update(pose, covariance, row, innovation, noise)
     if not isfinite(variance):
-        return ERR_OVERFLOW, 0, nis, pose, covariance, row, innovation
+        return ERR_OVERFLOW, 0, nis, pose, covariance, row, innovation, variance
     if gated(nis, gate_threshold):
-        return OK, 0, nis, pose, covariance, row, innovation
+        return OK, 0, nis, pose, covariance, row, innovation, variance
     if not fabs(moved[2]) <= MAX_ANGLE:
-        return (
-            ERR_OVERFLOW,
-            0,
-            nis,
-            pose,
-            covariance,
-            row,
-            innovation,
-        )  # the covariance has lost all meaning for an angle
+        # the covariance has lost all meaning for an angle
+        return ERR_OVERFLOW, 0, nis, pose, covariance, row, innovation, variance
     result = zeros(3)
     result[0] = moved[0]
     result[1] = moved[1]
     result[2] = wrap_angle(moved[2])
     if not (all_finite(result) and all_finite(updated)):
-        return ERR_OVERFLOW, 0, nis, pose, covariance, row, innovation
+        return ERR_OVERFLOW, 0, nis, pose, covariance, row, innovation, variance
     if not still_psd(updated):
-        return ERR_INDEFINITE, 0, nis, pose, covariance, row, innovation
-    return OK, 1, nis, result, updated, row, innovation
+        return ERR_INDEFINITE, 0, nis, pose, covariance, row, innovation, variance
+    return OK, 1, nis, result, updated, row, innovation, variance

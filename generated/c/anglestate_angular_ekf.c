@@ -91,7 +91,8 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
                                           anglestate_real pose_out[3],
                                           anglestate_real covariance_out[9],
                                           anglestate_real row[3],
-                                          anglestate_real *innovation);
+                                          anglestate_real *innovation,
+                                          anglestate_real *variance);
 static int angular_ekf_distinct(const anglestate_real *landmarks, int count);
 static void angular_ekf_make_basis(const anglestate_real *landmarks,
                                    const int indices[3],
@@ -173,7 +174,8 @@ static int angular_ekf_angular_update(const anglestate_angular_ekf *ekf,
                                       anglestate_real bearings[3],
                                       anglestate_real covariance[9],
                                       anglestate_real h[3],
-                                      anglestate_real *innovation);
+                                      anglestate_real *innovation,
+                                      anglestate_real *variance);
 static int angular_ekf_fuse(anglestate_angular_ekf *ekf,
                             int landmark,
                             anglestate_real bearing,
@@ -534,7 +536,7 @@ static int pose_steps_pose_predict(const anglestate_real pose[3],
  * when the gate refuses it (nis set), ERR_ON_LANDMARK when the sensor is on it,
  * ERR_OVERFLOW / ERR_INDEFINITE when the update would not be finite / positive
  * semidefinite; else the updated pose (ψ wrapped) and covariance; and the measurement's
- * row h and innovation ν (for the calibration blocks). */
+ * row h, innovation ν and variance S (for the calibration blocks and the likelihood). */
 static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
                                           const anglestate_real covariance[9],
                                           const anglestate_real point[2],
@@ -548,12 +550,13 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
                                           anglestate_real pose_out[3],
                                           anglestate_real covariance_out[9],
                                           anglestate_real row[3],
-                                          anglestate_real *innovation)
+                                          anglestate_real *innovation,
+                                          anglestate_real *variance)
 {
     anglestate_real predicted = ANGLESTATE_R(0.0);
     anglestate_real row_[3];
     anglestate_real innovation_ = ANGLESTATE_R(0.0);
-    anglestate_real variance = ANGLESTATE_R(0.0);
+    anglestate_real variance_ = ANGLESTATE_R(0.0);
     anglestate_real nis_ = ANGLESTATE_R(0.0);
     anglestate_real moved[3];
     anglestate_real updated[9];
@@ -564,24 +567,27 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
         anglestate_bearing_to_landmark_body(pose, point, &predicted, row_);
     }
     if (!(isfinite(predicted) && anglestate_all_finite(row_, 3))) {
+        /* the bearing of the sensor's own position is undefined */
         *accepted = 0;
         *nis = ANGLESTATE_R(0.0);
         anglestate_program_copy(pose_out, pose, 3);
         anglestate_program_copy(covariance_out, covariance, 9);
         anglestate_program_copy(row, row_, 3);
         *innovation = ANGLESTATE_R(0.0);
+        *variance = (anglestate_real)NAN;
         return ANGLESTATE_ERR_ON_LANDMARK;
     }
     innovation_ = anglestate_wrap_angle(bearing - predicted);
     anglestate_bearing_update_body(pose, covariance, row_, (const anglestate_real[1]){innovation_}, (const
-            anglestate_real[1]){noise}, &variance, &nis_, moved, updated);
-    if (!(isfinite(variance))) {
+            anglestate_real[1]){noise}, &variance_, &nis_, moved, updated);
+    if (!(isfinite(variance_))) {
         *accepted = 0;
         *nis = nis_;
         anglestate_program_copy(pose_out, pose, 3);
         anglestate_program_copy(covariance_out, covariance, 9);
         anglestate_program_copy(row, row_, 3);
         *innovation = innovation_;
+        *variance = variance_;
         return ANGLESTATE_ERR_OVERFLOW;
     }
     if (checks_gated(nis_, gate_threshold)) {
@@ -591,15 +597,18 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
         anglestate_program_copy(covariance_out, covariance, 9);
         anglestate_program_copy(row, row_, 3);
         *innovation = innovation_;
+        *variance = variance_;
         return ANGLESTATE_OK;
     }
     if (!(anglestate_fabs(moved[2]) <= ANGLESTATE_MAX_ANGLE)) {
+        /* the covariance has lost all meaning for an angle */
         *accepted = 0;
         *nis = nis_;
         anglestate_program_copy(pose_out, pose, 3);
         anglestate_program_copy(covariance_out, covariance, 9);
         anglestate_program_copy(row, row_, 3);
         *innovation = innovation_;
+        *variance = variance_;
         return ANGLESTATE_ERR_OVERFLOW;
     }
     anglestate_program_fill(result, 3, ANGLESTATE_R(0.0));
@@ -613,6 +622,7 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
         anglestate_program_copy(covariance_out, covariance, 9);
         anglestate_program_copy(row, row_, 3);
         *innovation = innovation_;
+        *variance = variance_;
         return ANGLESTATE_ERR_OVERFLOW;
     }
     if (!(checks_still_psd(updated))) {
@@ -622,6 +632,7 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
         anglestate_program_copy(covariance_out, covariance, 9);
         anglestate_program_copy(row, row_, 3);
         *innovation = innovation_;
+        *variance = variance_;
         return ANGLESTATE_ERR_INDEFINITE;
     }
     *accepted = 1;
@@ -630,6 +641,7 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
     anglestate_program_copy(covariance_out, updated, 9);
     anglestate_program_copy(row, row_, 3);
     *innovation = innovation_;
+    *variance = variance_;
     return ANGLESTATE_OK;
 }
 
@@ -1169,6 +1181,7 @@ int anglestate_angular_ekf_init_with_margins(anglestate_angular_ekf *ekf,
     anglestate_program_copy(ekf->mount, m, 3);
     ekf->mounted = mounted;
     ekf->last_nis = (anglestate_real)NAN;
+    ekf->last_variance = (anglestate_real)NAN;
     angular_ekf_set_basis(ekf, best, points, threshold, circle);
     ekf->mode = ANGLESTATE_EKF_BEARING_MODE;
     angular_ekf_keep_state(ekf, bearings, transformed, triangulated_pose, triangulated_covariance, jacobian);
@@ -1429,12 +1442,13 @@ static int angular_ekf_angular_update(const anglestate_angular_ekf *ekf,
                                       anglestate_real bearings[3],
                                       anglestate_real covariance[9],
                                       anglestate_real h[3],
-                                      anglestate_real *innovation)
+                                      anglestate_real *innovation,
+                                      anglestate_real *variance)
 {
     int k = 0;
     anglestate_real h_[3];
     anglestate_real innovation_ = ANGLESTATE_R(0.0);
-    anglestate_real variance = ANGLESTATE_R(0.0);
+    anglestate_real variance_ = ANGLESTATE_R(0.0);
     anglestate_real nis_ = ANGLESTATE_R(0.0);
     anglestate_real moved[3];
     anglestate_real covariance_[9];
@@ -1451,15 +1465,15 @@ static int angular_ekf_angular_update(const anglestate_angular_ekf *ekf,
         innovation_ = anglestate_wrap_angle(bearing - ekf->bearings[k]);
         if (k == 0) {
             anglestate_basis_bearing_update_0_body(ekf->bearings, ekf->covariance, (const
-                    anglestate_real[1]){innovation_}, (const anglestate_real[1]){noise}, &variance, &nis_, moved,
+                    anglestate_real[1]){innovation_}, (const anglestate_real[1]){noise}, &variance_, &nis_, moved,
                     covariance_);
         } else if (k == 1) {
             anglestate_basis_bearing_update_1_body(ekf->bearings, ekf->covariance, (const
-                    anglestate_real[1]){innovation_}, (const anglestate_real[1]){noise}, &variance, &nis_, moved,
+                    anglestate_real[1]){innovation_}, (const anglestate_real[1]){noise}, &variance_, &nis_, moved,
                     covariance_);
         } else {
             anglestate_basis_bearing_update_2_body(ekf->bearings, ekf->covariance, (const
-                    anglestate_real[1]){innovation_}, (const anglestate_real[1]){noise}, &variance, &nis_, moved,
+                    anglestate_real[1]){innovation_}, (const anglestate_real[1]){noise}, &variance_, &nis_, moved,
                     covariance_);
         }
     } else {
@@ -1472,6 +1486,7 @@ static int angular_ekf_angular_update(const anglestate_angular_ekf *ekf,
             anglestate_program_copy(covariance, ekf->covariance, 9);
             anglestate_program_copy(h, h_, 3);
             *innovation = ANGLESTATE_R(0.0);
+            *variance = (anglestate_real)NAN;
             return ANGLESTATE_ERR_ON_LANDMARK;
         }
         for (c = 0; c < 3; ++c) {
@@ -1479,15 +1494,16 @@ static int angular_ekf_angular_update(const anglestate_angular_ekf *ekf,
         }
         innovation_ = anglestate_wrap_angle(bearing - predicted);
         anglestate_bearing_update_body(ekf->bearings, ekf->covariance, h_, (const anglestate_real[1]){innovation_},
-                (const anglestate_real[1]){noise}, &variance, &nis_, moved, covariance_);
+                (const anglestate_real[1]){noise}, &variance_, &nis_, moved, covariance_);
     }
-    if (!(isfinite(variance))) {
+    if (!(isfinite(variance_))) {
         *accepted = 0;
         *nis = nis_;
         anglestate_program_copy(bearings, ekf->bearings, 3);
         anglestate_program_copy(covariance, ekf->covariance, 9);
         anglestate_program_copy(h, h_, 3);
         *innovation = innovation_;
+        *variance = variance_;
         return ANGLESTATE_ERR_OVERFLOW;
     }
     if (checks_gated(nis_, ekf->gate_threshold)) {
@@ -1497,18 +1513,21 @@ static int angular_ekf_angular_update(const anglestate_angular_ekf *ekf,
         anglestate_program_copy(covariance, ekf->covariance, 9);
         anglestate_program_copy(h, h_, 3);
         *innovation = innovation_;
+        *variance = variance_;
         return ANGLESTATE_OK;
     }
     anglestate_program_fill(bearings_, 3, ANGLESTATE_R(0.0));
     for (i = 0; i < 3; ++i) {
         if (!(anglestate_fabs(moved[i]) <= ANGLESTATE_MAX_ANGLE)) {
+            /* the covariance has blown up */
             *accepted = 0;
             *nis = nis_;
             anglestate_program_copy(bearings, ekf->bearings, 3);
             anglestate_program_copy(covariance, ekf->covariance, 9);
             anglestate_program_copy(h, h_, 3);
             *innovation = innovation_;
-            return ANGLESTATE_ERR_OVERFLOW; /* the covariance has blown up */
+            *variance = variance_;
+            return ANGLESTATE_ERR_OVERFLOW;
         }
         bearings_[i] = anglestate_wrap_angle(moved[i]);
     }
@@ -1519,6 +1538,7 @@ static int angular_ekf_angular_update(const anglestate_angular_ekf *ekf,
         anglestate_program_copy(covariance, ekf->covariance, 9);
         anglestate_program_copy(h, h_, 3);
         *innovation = innovation_;
+        *variance = variance_;
         return ANGLESTATE_ERR_OVERFLOW;
     }
     if (!(checks_still_psd(covariance_))) {
@@ -1528,6 +1548,7 @@ static int angular_ekf_angular_update(const anglestate_angular_ekf *ekf,
         anglestate_program_copy(covariance, ekf->covariance, 9);
         anglestate_program_copy(h, h_, 3);
         *innovation = innovation_;
+        *variance = variance_;
         return ANGLESTATE_ERR_INDEFINITE;
     }
     *accepted = 1;
@@ -1536,6 +1557,7 @@ static int angular_ekf_angular_update(const anglestate_angular_ekf *ekf,
     anglestate_program_copy(covariance, covariance_, 9);
     anglestate_program_copy(h, h_, 3);
     *innovation = innovation_;
+    *variance = variance_;
     return ANGLESTATE_OK;
 }
 
@@ -1556,6 +1578,7 @@ static int angular_ekf_fuse(anglestate_angular_ekf *ekf,
     anglestate_real covariance[9];
     anglestate_real h[3];
     anglestate_real innovation = ANGLESTATE_R(0.0);
+    anglestate_real variance = ANGLESTATE_R(0.0);
     anglestate_real moved[3];
     anglestate_real cross[9];
     anglestate_real reduced[9];
@@ -1581,13 +1604,14 @@ static int angular_ekf_fuse(anglestate_angular_ekf *ekf,
     calibrated = ekf->calibration_count > 0;
     if (ekf->mode == ANGLESTATE_EKF_BEARING_MODE) {
         status = angular_ekf_angular_update(ekf, landmark, bearing, noise, &accepted_, &nis, bearings, covariance, h,
-                &innovation);
+                &innovation, &variance);
         if (status != ANGLESTATE_OK) {
             *accepted = 0;
             return status;
         }
         if (!accepted_) {
             ekf->last_nis = nis;
+            ekf->last_variance = variance;
             *accepted = 0;
             return ANGLESTATE_OK;
         }
@@ -1608,19 +1632,21 @@ static int angular_ekf_fuse(anglestate_angular_ekf *ekf,
             anglestate_program_copy(ekf->calibration, moved, 3);
             anglestate_program_copy(ekf->calibration_covariance, reduced, 9);
             ekf->last_nis = nis;
+            ekf->last_variance = variance;
             *accepted = 1;
             return ANGLESTATE_OK;
         }
     }
     point = &ekf->landmarks[2 * landmark];
     status = pose_steps_pose_bearing_update(ekf->sensor_pose, ekf->sensor_covariance, point, ekf->mount, 0, bearing,
-            noise, ekf->gate_threshold, &accepted_, &nis, pose, pose_covariance, row, &innovation);
+            noise, ekf->gate_threshold, &accepted_, &nis, pose, pose_covariance, row, &innovation, &variance);
     if (status != ANGLESTATE_OK) {
         *accepted = 0;
         return status;
     }
     if (!accepted_) {
         ekf->last_nis = nis;
+        ekf->last_variance = variance;
         *accepted = 0;
         return ANGLESTATE_OK;
     }
@@ -1644,6 +1670,7 @@ static int angular_ekf_fuse(anglestate_angular_ekf *ekf,
     anglestate_program_copy(ekf->calibration, moved, 3);
     anglestate_program_copy(ekf->calibration_covariance, reduced, 9);
     ekf->last_nis = nis;
+    ekf->last_variance = variance;
     *accepted = 1;
     return ANGLESTATE_OK;
 }
@@ -1881,6 +1908,29 @@ int anglestate_angular_ekf_calibration_state(const anglestate_angular_ekf *ekf,
     }
     if (cross != 0) {
         anglestate_program_copy(cross, cross_, 9);
+    }
+    return ANGLESTATE_OK;
+}
+
+/* nu^2 / S and S of the last update that was not refused (NaN before one). */
+int anglestate_angular_ekf_last_innovation(const anglestate_angular_ekf *ekf,
+                                           anglestate_real *nis,
+                                           anglestate_real *variance)
+{
+    if (ekf == 0) {
+        if (nis != 0) {
+            *nis = (anglestate_real)NAN;
+        }
+        if (variance != 0) {
+            *variance = (anglestate_real)NAN;
+        }
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    if (nis != 0) {
+        *nis = ekf->last_nis;
+    }
+    if (variance != 0) {
+        *variance = ekf->last_variance;
     }
     return ANGLESTATE_OK;
 }

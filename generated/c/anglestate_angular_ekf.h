@@ -66,6 +66,7 @@ typedef struct anglestate_angular_ekf {
     int mounted; /* 0 for the zero mount: no transforms at all */
     int switches; /* how many times the basis changed */
     anglestate_real last_nis; /* nu^2 / S of the last update that was not refused (NaN before) */
+    anglestate_real last_variance; /* its S = h P h^T + R (rad^2; NaN before) */
     int calibration_count; /* calibration states appended to the state, 0 .. MAX_CALIBRATION */
     anglestate_real calibration[3]; /* c (unused entries zero) */
     anglestate_real calibration_covariance[9]; /* Pc, row-major 3 x 3 */
@@ -178,6 +179,11 @@ int anglestate_angular_ekf_calibration_state(const anglestate_angular_ekf *ekf,
                                              anglestate_real calibration[3],
                                              anglestate_real calibration_covariance[9],
                                              anglestate_real cross[9]);
+
+/* nu^2 / S and S of the last update that was not refused (NaN before one). */
+int anglestate_angular_ekf_last_innovation(const anglestate_angular_ekf *ekf,
+                                           anglestate_real *nis,
+                                           anglestate_real *variance);
 
 #ifdef __cplusplus
 }

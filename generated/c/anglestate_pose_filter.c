@@ -89,7 +89,8 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
                                           anglestate_real pose_out[3],
                                           anglestate_real covariance_out[9],
                                           anglestate_real row[3],
-                                          anglestate_real *innovation);
+                                          anglestate_real *innovation,
+                                          anglestate_real *variance);
 static int pose_filter_checked_step(const anglestate_real delta[3],
                                     const anglestate_real delta_covariance[9],
                                     anglestate_real sigma[9]);
@@ -458,7 +459,7 @@ static int pose_steps_pose_predict(const anglestate_real pose[3],
  * when the gate refuses it (nis set), ERR_ON_LANDMARK when the sensor is on it,
  * ERR_OVERFLOW / ERR_INDEFINITE when the update would not be finite / positive
  * semidefinite; else the updated pose (ψ wrapped) and covariance; and the measurement's
- * row h and innovation ν (for the calibration blocks). */
+ * row h, innovation ν and variance S (for the calibration blocks and the likelihood). */
 static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
                                           const anglestate_real covariance[9],
                                           const anglestate_real point[2],
@@ -472,12 +473,13 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
                                           anglestate_real pose_out[3],
                                           anglestate_real covariance_out[9],
                                           anglestate_real row[3],
-                                          anglestate_real *innovation)
+                                          anglestate_real *innovation,
+                                          anglestate_real *variance)
 {
     anglestate_real predicted = ANGLESTATE_R(0.0);
     anglestate_real row_[3];
     anglestate_real innovation_ = ANGLESTATE_R(0.0);
-    anglestate_real variance = ANGLESTATE_R(0.0);
+    anglestate_real variance_ = ANGLESTATE_R(0.0);
     anglestate_real nis_ = ANGLESTATE_R(0.0);
     anglestate_real moved[3];
     anglestate_real updated[9];
@@ -488,24 +490,27 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
         anglestate_bearing_to_landmark_body(pose, point, &predicted, row_);
     }
     if (!(isfinite(predicted) && anglestate_all_finite(row_, 3))) {
+        /* the bearing of the sensor's own position is undefined */
         *accepted = 0;
         *nis = ANGLESTATE_R(0.0);
         anglestate_program_copy(pose_out, pose, 3);
         anglestate_program_copy(covariance_out, covariance, 9);
         anglestate_program_copy(row, row_, 3);
         *innovation = ANGLESTATE_R(0.0);
+        *variance = (anglestate_real)NAN;
         return ANGLESTATE_ERR_ON_LANDMARK;
     }
     innovation_ = anglestate_wrap_angle(bearing - predicted);
     anglestate_bearing_update_body(pose, covariance, row_, (const anglestate_real[1]){innovation_}, (const
-            anglestate_real[1]){noise}, &variance, &nis_, moved, updated);
-    if (!(isfinite(variance))) {
+            anglestate_real[1]){noise}, &variance_, &nis_, moved, updated);
+    if (!(isfinite(variance_))) {
         *accepted = 0;
         *nis = nis_;
         anglestate_program_copy(pose_out, pose, 3);
         anglestate_program_copy(covariance_out, covariance, 9);
         anglestate_program_copy(row, row_, 3);
         *innovation = innovation_;
+        *variance = variance_;
         return ANGLESTATE_ERR_OVERFLOW;
     }
     if (checks_gated(nis_, gate_threshold)) {
@@ -515,15 +520,18 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
         anglestate_program_copy(covariance_out, covariance, 9);
         anglestate_program_copy(row, row_, 3);
         *innovation = innovation_;
+        *variance = variance_;
         return ANGLESTATE_OK;
     }
     if (!(anglestate_fabs(moved[2]) <= ANGLESTATE_MAX_ANGLE)) {
+        /* the covariance has lost all meaning for an angle */
         *accepted = 0;
         *nis = nis_;
         anglestate_program_copy(pose_out, pose, 3);
         anglestate_program_copy(covariance_out, covariance, 9);
         anglestate_program_copy(row, row_, 3);
         *innovation = innovation_;
+        *variance = variance_;
         return ANGLESTATE_ERR_OVERFLOW;
     }
     anglestate_program_fill(result, 3, ANGLESTATE_R(0.0));
@@ -537,6 +545,7 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
         anglestate_program_copy(covariance_out, covariance, 9);
         anglestate_program_copy(row, row_, 3);
         *innovation = innovation_;
+        *variance = variance_;
         return ANGLESTATE_ERR_OVERFLOW;
     }
     if (!(checks_still_psd(updated))) {
@@ -546,6 +555,7 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
         anglestate_program_copy(covariance_out, covariance, 9);
         anglestate_program_copy(row, row_, 3);
         *innovation = innovation_;
+        *variance = variance_;
         return ANGLESTATE_ERR_INDEFINITE;
     }
     *accepted = 1;
@@ -554,6 +564,7 @@ static int pose_steps_pose_bearing_update(const anglestate_real pose[3],
     anglestate_program_copy(covariance_out, updated, 9);
     anglestate_program_copy(row, row_, 3);
     *innovation = innovation_;
+    *variance = variance_;
     return ANGLESTATE_OK;
 }
 
@@ -619,6 +630,7 @@ int anglestate_pose_ekf_init(anglestate_pose_ekf *ekf,
         ekf->mounted = mount[0] != ANGLESTATE_R(0.0) || mount[1] != ANGLESTATE_R(0.0) || mount[2] != ANGLESTATE_R(0.0);
     }
     ekf->last_nis = (anglestate_real)NAN;
+    ekf->last_variance = (anglestate_real)NAN;
     return ANGLESTATE_OK;
 }
 
@@ -769,6 +781,7 @@ static int pose_filter_fuse(anglestate_pose_ekf *ekf,
     anglestate_real covariance[9];
     anglestate_real row[3];
     anglestate_real innovation = ANGLESTATE_R(0.0);
+    anglestate_real variance = ANGLESTATE_R(0.0);
     anglestate_real moved[3];
     anglestate_real cross[9];
     anglestate_real reduced[9];
@@ -786,7 +799,7 @@ static int pose_filter_fuse(anglestate_pose_ekf *ekf,
     }
     point = &ekf->landmarks[2 * landmark];
     status = pose_steps_pose_bearing_update(ekf->pose, ekf->covariance, point, ekf->mount, ekf->mounted, bearing, noise,
-            ekf->gate_threshold, &accepted_, &nis, pose, covariance, row, &innovation);
+            ekf->gate_threshold, &accepted_, &nis, pose, covariance, row, &innovation, &variance);
     if (status != ANGLESTATE_OK) {
         *accepted = 0;
         return status;
@@ -803,6 +816,7 @@ static int pose_filter_fuse(anglestate_pose_ekf *ekf,
         anglestate_program_copy(ekf->calibration_covariance, reduced, 9);
     }
     ekf->last_nis = nis;
+    ekf->last_variance = variance;
     if (accepted_) {
         anglestate_program_copy(ekf->pose, pose, 3);
         anglestate_program_copy(ekf->covariance, covariance, 9);
@@ -963,6 +977,27 @@ int anglestate_pose_ekf_calibration_state(const anglestate_pose_ekf *ekf,
     }
     if (cross != 0) {
         anglestate_program_copy(cross, ekf->cross, 9);
+    }
+    return ANGLESTATE_OK;
+}
+
+/* nu^2 / S and S of the last update that was not refused (NaN before one). */
+int anglestate_pose_ekf_last_innovation(const anglestate_pose_ekf *ekf, anglestate_real *nis, anglestate_real *variance)
+{
+    if (ekf == 0) {
+        if (nis != 0) {
+            *nis = (anglestate_real)NAN;
+        }
+        if (variance != 0) {
+            *variance = (anglestate_real)NAN;
+        }
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    if (nis != 0) {
+        *nis = ekf->last_nis;
+    }
+    if (variance != 0) {
+        *variance = ekf->last_variance;
     }
     return ANGLESTATE_OK;
 }

@@ -44,6 +44,7 @@ typedef struct anglestate_pose_ekf {
     anglestate_real mount[3]; /* the sensor's pose in the robot frame */
     int mounted; /* 0 for the zero mount */
     anglestate_real last_nis; /* nu^2 / S of the last update that was not refused (NaN before) */
+    anglestate_real last_variance; /* its S = h P h^T + R (rad^2; NaN before) */
     int calibration_count; /* calibration states appended to the pose, 0 .. MAX_CALIBRATION */
     anglestate_real calibration[3]; /* c (unused entries zero) */
     anglestate_real calibration_covariance[9]; /* Pc, row-major 3 x 3 */
@@ -120,6 +121,9 @@ int anglestate_pose_ekf_calibration_state(const anglestate_pose_ekf *ekf,
                                           anglestate_real calibration[3],
                                           anglestate_real calibration_covariance[9],
                                           anglestate_real cross[9]);
+
+/* nu^2 / S and S of the last update that was not refused (NaN before one). */
+int anglestate_pose_ekf_last_innovation(const anglestate_pose_ekf *ekf, anglestate_real *nis, anglestate_real *variance);
 
 #ifdef __cplusplus
 }

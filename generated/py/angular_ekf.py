@@ -91,8 +91,8 @@ class AngularEkf:
 
     __slots__ = ("count", "landmarks", "basis", "basis_landmarks", "bearings", "covariance", "bearing_variance",
         "gate_threshold", "epsilon", "singular_threshold", "mode", "sensor_pose", "sensor_covariance", "jacobian",
-        "circle", "margin_enter", "margin_leave", "mount", "mounted", "switches", "last_nis", "calibration_count",
-        "calibration", "calibration_covariance", "cross", "sensor_cross")
+        "circle", "margin_enter", "margin_leave", "mount", "mounted", "switches", "last_nis", "last_variance",
+        "calibration_count", "calibration", "calibration_covariance", "cross", "sensor_cross")
 
     def __init__(self):
         self.clear()
@@ -120,6 +120,7 @@ class AngularEkf:
         self.mounted = 0
         self.switches = 0
         self.last_nis = 0.0
+        self.last_variance = 0.0
         self.calibration_count = 0
         self.calibration = [0.0] * 3
         self.calibration_covariance = [0.0] * 9
@@ -150,6 +151,7 @@ class AngularEkf:
         other.mounted = self.mounted
         other.switches = self.switches
         other.last_nis = self.last_nis
+        other.last_variance = self.last_variance
         other.calibration_count = self.calibration_count
         other.calibration = list(self.calibration)
         other.calibration_covariance = list(self.calibration_covariance)
@@ -325,30 +327,32 @@ def pose_bearing_update(pose, covariance, point, mount, mounted, bearing, noise,
     when the gate refuses it (nis set), ERR_ON_LANDMARK when the sensor is on it,
     ERR_OVERFLOW / ERR_INDEFINITE when the update would not be finite / positive
     semidefinite; else the updated pose (ψ wrapped) and covariance; and the measurement's
-    row h and innovation ν (for the calibration blocks)."""
+    row h, innovation ν and variance S (for the calibration blocks and the likelihood)."""
     if mounted:
         predicted, row = _mounted_bearing(pose, point, mount)
     else:
         predicted, row = _bearing_to_landmark(pose, point)
     if not (_isfinite(predicted) and _all_finite(row)):
-        return ERR_ON_LANDMARK, 0, 0.0, pose, covariance, row, 0.0
+        # the bearing of the sensor's own position is undefined
+        return ERR_ON_LANDMARK, 0, 0.0, pose, covariance, row, 0.0, NAN
     innovation = _wrap_angle_float(bearing - predicted)
     variance, nis, moved, updated = _bearing_update(pose, covariance, row, (innovation,), (noise,))
     if not _isfinite(variance):
-        return ERR_OVERFLOW, 0, nis, pose, covariance, row, innovation
+        return ERR_OVERFLOW, 0, nis, pose, covariance, row, innovation, variance
     if gated(nis, gate_threshold):
-        return OK, 0, nis, pose, covariance, row, innovation
+        return OK, 0, nis, pose, covariance, row, innovation, variance
     if not abs(moved[2]) <= MAX_ANGLE:
-        return ERR_OVERFLOW, 0, nis, pose, covariance, row, innovation
+        # the covariance has lost all meaning for an angle
+        return ERR_OVERFLOW, 0, nis, pose, covariance, row, innovation, variance
     result = [0.0] * 3
     result[0] = moved[0]
     result[1] = moved[1]
     result[2] = _wrap_angle_float(moved[2])
     if not (_all_finite(result) and _all_finite(updated)):
-        return ERR_OVERFLOW, 0, nis, pose, covariance, row, innovation
+        return ERR_OVERFLOW, 0, nis, pose, covariance, row, innovation, variance
     if not still_psd(updated):
-        return ERR_INDEFINITE, 0, nis, pose, covariance, row, innovation
-    return OK, 1, nis, tuple(result), updated, row, innovation
+        return ERR_INDEFINITE, 0, nis, pose, covariance, row, innovation, variance
+    return OK, 1, nis, tuple(result), updated, row, innovation, variance
 
 
 def distinct(landmarks, count):
@@ -650,6 +654,7 @@ def init_with_margins(
     ekf.mount = tuple(m)
     ekf.mounted = mounted
     ekf.last_nis = NAN
+    ekf.last_variance = NAN
     set_basis(ekf, best, points, threshold, circle)
     ekf.mode = BEARING_MODE
     keep_state(ekf, bearings, transformed, triangulated_pose, triangulated_covariance, jacobian)
@@ -818,26 +823,26 @@ def angular_update(ekf, landmark, bearing, noise):
         point = ekf.landmarks[2 * landmark:2 * landmark + 2]
         predicted, row = _bearing_to_landmark(ekf.sensor_pose, point)
         if not (_isfinite(predicted) and _all_finite(row)):
-            return ERR_ON_LANDMARK, 0, 0.0, ekf.bearings, ekf.covariance, tuple(h), 0.0
+            return ERR_ON_LANDMARK, 0, 0.0, ekf.bearings, ekf.covariance, tuple(h), 0.0, NAN
         for c in range(3):
             h[c] = row[0] * ekf.jacobian[c] + row[1] * ekf.jacobian[3 + c] + row[2] * ekf.jacobian[6 + c]
         innovation = _wrap_angle_float(bearing - predicted)
         variance, nis, moved, covariance = _bearing_update(ekf.bearings, ekf.covariance, h, (innovation,), (noise,))
     if not _isfinite(variance):
-        return ERR_OVERFLOW, 0, nis, ekf.bearings, ekf.covariance, tuple(h), innovation
+        return ERR_OVERFLOW, 0, nis, ekf.bearings, ekf.covariance, tuple(h), innovation, variance
     if gated(nis, ekf.gate_threshold):
-        return OK, 0, nis, ekf.bearings, ekf.covariance, tuple(h), innovation
+        return OK, 0, nis, ekf.bearings, ekf.covariance, tuple(h), innovation, variance
     bearings = [0.0] * 3
     for i in range(3):
         if not abs(moved[i]) <= MAX_ANGLE:
             # the covariance has blown up
-            return ERR_OVERFLOW, 0, nis, ekf.bearings, ekf.covariance, tuple(h), innovation
+            return ERR_OVERFLOW, 0, nis, ekf.bearings, ekf.covariance, tuple(h), innovation, variance
         bearings[i] = _wrap_angle_float(moved[i])
     if not (_all_finite(bearings) and _all_finite(covariance)):
-        return ERR_OVERFLOW, 0, nis, ekf.bearings, ekf.covariance, tuple(h), innovation
+        return ERR_OVERFLOW, 0, nis, ekf.bearings, ekf.covariance, tuple(h), innovation, variance
     if not still_psd(covariance):
-        return ERR_INDEFINITE, 0, nis, ekf.bearings, ekf.covariance, tuple(h), innovation
-    return OK, 1, nis, tuple(bearings), covariance, tuple(h), innovation
+        return ERR_INDEFINITE, 0, nis, ekf.bearings, ekf.covariance, tuple(h), innovation, variance
+    return OK, 1, nis, tuple(bearings), covariance, tuple(h), innovation, variance
 
 
 def fuse(ekf, landmark, bearing, noise):
@@ -852,11 +857,14 @@ def fuse(ekf, landmark, bearing, noise):
         return ERR_ARGUMENT, 0
     calibrated = ekf.calibration_count > 0
     if ekf.mode == BEARING_MODE:
-        status, accepted, nis, bearings, covariance, h, innovation = angular_update(ekf, landmark, bearing, noise)
+        status, accepted, nis, bearings, covariance, h, innovation, variance = (
+            angular_update(ekf, landmark, bearing, noise)
+        )
         if status != OK:
             return status, 0
         if not accepted:
             ekf.last_nis = nis
+            ekf.last_variance = variance
             return OK, 0
         moved = ekf.calibration
         cross = ekf.cross
@@ -874,9 +882,10 @@ def fuse(ekf, landmark, bearing, noise):
             ekf.calibration = moved
             ekf.calibration_covariance = reduced
             ekf.last_nis = nis
+            ekf.last_variance = variance
             return OK, 1
     point = ekf.landmarks[2 * landmark:2 * landmark + 2]
-    status, accepted, nis, pose, pose_covariance, row, innovation = (
+    status, accepted, nis, pose, pose_covariance, row, innovation, variance = (
         pose_bearing_update(ekf.sensor_pose, ekf.sensor_covariance, point, ekf.mount, 0, bearing, noise,
         ekf.gate_threshold)
     )
@@ -884,6 +893,7 @@ def fuse(ekf, landmark, bearing, noise):
         return status, 0
     if not accepted:
         ekf.last_nis = nis
+        ekf.last_variance = variance
         return OK, 0
     moved = ekf.calibration
     sensor_cross = ekf.sensor_cross
@@ -901,6 +911,7 @@ def fuse(ekf, landmark, bearing, noise):
     ekf.calibration = moved
     ekf.calibration_covariance = reduced
     ekf.last_nis = nis
+    ekf.last_variance = variance
     return OK, 1
 
 
@@ -953,3 +964,8 @@ def calibration_state(ekf):
     robot, jacobian = _robot_pose(ekf.sensor_pose, ekf.mount)
     cross, = _transformed_cross(jacobian, ekf.sensor_cross)
     return OK, ekf.calibration_count, ekf.calibration, ekf.calibration_covariance, cross
+
+
+def last_innovation(ekf):
+    """nu^2 / S and S of the last update that was not refused (NaN before one)."""
+    return OK, ekf.last_nis, ekf.last_variance

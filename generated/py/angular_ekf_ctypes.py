@@ -282,6 +282,18 @@ def bind(lib, real=ctypes.c_double):
                 _c_calibration_state_unpack_cross(_c_calibration_state_out_cross)
             )
 
+    _c_last_innovation = lib.anglestate_angular_ekf_last_innovation
+    _c_last_innovation.restype = _INT
+    _c_last_innovation_out_nis = _REAL()
+    _c_last_innovation_ref_nis = ctypes.byref(_c_last_innovation_out_nis)
+    _c_last_innovation_out_variance = _REAL()
+    _c_last_innovation_ref_variance = ctypes.byref(_c_last_innovation_out_variance)
+
+    def last_innovation(ekf):
+        with lock:
+            result = _c_last_innovation(ekf, _c_last_innovation_ref_nis, _c_last_innovation_ref_variance)
+            return result, _c_last_innovation_out_nis.value, _c_last_innovation_out_variance.value
+
     return types.SimpleNamespace(
         new_state=new_state,
         copy_state=copy_state,
@@ -297,4 +309,5 @@ def bind(lib, real=ctypes.c_double):
         pose=pose,
         state=state,
         calibration_state=calibration_state,
+        last_innovation=last_innovation,
     )

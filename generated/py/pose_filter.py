@@ -59,7 +59,7 @@ class PoseEkf:
     """The pose EKF. Caller-owned and opaque: fill it with init, read it with state."""
 
     __slots__ = ("count", "landmarks", "pose", "covariance", "bearing_variance", "gate_threshold", "mount", "mounted",
-        "last_nis", "calibration_count", "calibration", "calibration_covariance", "cross")
+        "last_nis", "last_variance", "calibration_count", "calibration", "calibration_covariance", "cross")
 
     def __init__(self):
         self.clear()
@@ -75,6 +75,7 @@ class PoseEkf:
         self.mount = [0.0] * 3
         self.mounted = 0
         self.last_nis = 0.0
+        self.last_variance = 0.0
         self.calibration_count = 0
         self.calibration = [0.0] * 3
         self.calibration_covariance = [0.0] * 9
@@ -92,6 +93,7 @@ class PoseEkf:
         other.mount = list(self.mount)
         other.mounted = self.mounted
         other.last_nis = self.last_nis
+        other.last_variance = self.last_variance
         other.calibration_count = self.calibration_count
         other.calibration = list(self.calibration)
         other.calibration_covariance = list(self.calibration_covariance)
@@ -266,30 +268,32 @@ def pose_bearing_update(pose, covariance, point, mount, mounted, bearing, noise,
     when the gate refuses it (nis set), ERR_ON_LANDMARK when the sensor is on it,
     ERR_OVERFLOW / ERR_INDEFINITE when the update would not be finite / positive
     semidefinite; else the updated pose (ψ wrapped) and covariance; and the measurement's
-    row h and innovation ν (for the calibration blocks)."""
+    row h, innovation ν and variance S (for the calibration blocks and the likelihood)."""
     if mounted:
         predicted, row = _mounted_bearing(pose, point, mount)
     else:
         predicted, row = _bearing_to_landmark(pose, point)
     if not (_isfinite(predicted) and _all_finite(row)):
-        return ERR_ON_LANDMARK, 0, 0.0, pose, covariance, row, 0.0
+        # the bearing of the sensor's own position is undefined
+        return ERR_ON_LANDMARK, 0, 0.0, pose, covariance, row, 0.0, NAN
     innovation = _wrap_angle_float(bearing - predicted)
     variance, nis, moved, updated = _bearing_update(pose, covariance, row, (innovation,), (noise,))
     if not _isfinite(variance):
-        return ERR_OVERFLOW, 0, nis, pose, covariance, row, innovation
+        return ERR_OVERFLOW, 0, nis, pose, covariance, row, innovation, variance
     if gated(nis, gate_threshold):
-        return OK, 0, nis, pose, covariance, row, innovation
+        return OK, 0, nis, pose, covariance, row, innovation, variance
     if not abs(moved[2]) <= MAX_ANGLE:
-        return ERR_OVERFLOW, 0, nis, pose, covariance, row, innovation
+        # the covariance has lost all meaning for an angle
+        return ERR_OVERFLOW, 0, nis, pose, covariance, row, innovation, variance
     result = [0.0] * 3
     result[0] = moved[0]
     result[1] = moved[1]
     result[2] = _wrap_angle_float(moved[2])
     if not (_all_finite(result) and _all_finite(updated)):
-        return ERR_OVERFLOW, 0, nis, pose, covariance, row, innovation
+        return ERR_OVERFLOW, 0, nis, pose, covariance, row, innovation, variance
     if not still_psd(updated):
-        return ERR_INDEFINITE, 0, nis, pose, covariance, row, innovation
-    return OK, 1, nis, tuple(result), updated, row, innovation
+        return ERR_INDEFINITE, 0, nis, pose, covariance, row, innovation, variance
+    return OK, 1, nis, tuple(result), updated, row, innovation, variance
 
 
 def init(ekf, count, landmarks, pose, pose_covariance, bearing_sigma, gate_threshold, mount):
@@ -328,6 +332,7 @@ def init(ekf, count, landmarks, pose, pose_covariance, bearing_sigma, gate_thres
         ekf.mount = mount
         ekf.mounted = mount[0] != 0.0 or mount[1] != 0.0 or mount[2] != 0.0
     ekf.last_nis = NAN
+    ekf.last_variance = NAN
     return OK
 
 
@@ -411,7 +416,7 @@ def fuse(ekf, landmark, bearing, noise):
     if not abs(bearing) <= MAX_ANGLE:
         return ERR_ARGUMENT, 0
     point = ekf.landmarks[2 * landmark:2 * landmark + 2]
-    status, accepted, nis, pose, covariance, row, innovation = (
+    status, accepted, nis, pose, covariance, row, innovation, variance = (
         pose_bearing_update(ekf.pose, ekf.covariance, point, ekf.mount, ekf.mounted, bearing, noise, ekf.gate_threshold)
     )
     if status != OK:
@@ -427,6 +432,7 @@ def fuse(ekf, landmark, bearing, noise):
         ekf.cross = cross
         ekf.calibration_covariance = reduced
     ekf.last_nis = nis
+    ekf.last_variance = variance
     if accepted:
         ekf.pose = list(pose)
         ekf.covariance = covariance
@@ -466,3 +472,8 @@ def state(ekf):
 def calibration_state(ekf):
     """The calibration states: their count, c, Pc and C = cov(pose, c) (copies)."""
     return OK, ekf.calibration_count, ekf.calibration, ekf.calibration_covariance, ekf.cross
+
+
+def last_innovation(ekf):
+    """nu^2 / S and S of the last update that was not refused (NaN before one)."""
+    return OK, ekf.last_nis, ekf.last_variance

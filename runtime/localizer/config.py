@@ -5,6 +5,7 @@
         odometry: OdometryConfig        [odometry]
         sensor: SensorConfig            [sensor]
         association: AssociationConfig  [association]
+        calibration: CalibrationConfig  [calibration]
         initial: InitialConfig | None   [initial] (optional: without it the localizer starts itself)
 
 The tables and keys are those of CONFIG.toml (docs/localize.md), one dataclass per table
@@ -189,6 +190,28 @@ class AssociationConfig(_Table):
 
 
 @dataclass(frozen=True)
+class CalibrationConfig(_Table):
+    """[calibration]: odometry parameters estimated from the log with the pose, as
+    calibration states of the track's filter (runtime.localizer.calibrator)."""
+
+    TABLE = "calibration"
+
+    model: str = _one_of("none", "speed_law")
+    """none, or speed_law: commanded odometry whose driven speed is a·v·max(0, 1 − T|ω|)
+    (docs/logs.md), a and T estimated."""
+    scale: tuple = _key((1.0, 0.1), lambda v: v[1] > 0, "[prior mean, prior sigma > 0]")
+    """the speed law's a: prior mean and standard deviation."""
+    turn_factor: tuple = _key((0.0, 1.5), lambda v: v[1] > 0, "[prior mean, prior sigma > 0] (s)")
+    """the speed law's T (s): prior mean and standard deviation."""
+    random_walk: tuple = _key((0.0, 0.0), lambda v: v[0] >= 0 and v[1] >= 0, "two non-negative variances per second")
+    """the variance each state (a, T) gains per second of odometry; 0: constants."""
+    settle_sigma: float = _key(0.0, lambda v: v >= 0, "a non-negative number (m)")
+    """m: the states are estimated once the track's position standard deviation is below
+    this (a start metres off would teach them the wrong law); 0: from the track's start.
+    Until then the odometry is taken at the current estimate."""
+
+
+@dataclass(frozen=True)
 class InitialConfig(_Table):
     """[initial]: a known start, pose and the standard deviations of its diagonal covariance."""
 
@@ -213,6 +236,7 @@ class LocalizerConfig:
     odometry: OdometryConfig = field(default_factory=OdometryConfig)
     sensor: SensorConfig = field(default_factory=SensorConfig)
     association: AssociationConfig = field(default_factory=AssociationConfig)
+    calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
     initial: InitialConfig | None = None
 
     TABLES = {
@@ -220,6 +244,7 @@ class LocalizerConfig:
         "odometry": OdometryConfig,
         "sensor": SensorConfig,
         "association": AssociationConfig,
+        "calibration": CalibrationConfig,
         "initial": InitialConfig,
     }
 

@@ -98,7 +98,7 @@ def _instants(pending):
 
 class IntervalSplitter:
     """Holds the detections released inside the odometry interval in progress; when the
-    odom row that ends it comes, calls move(Δ_part 3 floats, Σ_part 9 floats) and
+    odom row that ends it comes, calls move(Δ_part 3 floats, Σ_part 9 floats, dt_part s) and
     detect(t, index, bearing, row, instant, entry) in time order: each detection after the
     part of the interval up to its time, with the unidentified detections of its instant
     (or None). ``start_time``: the log's first time (its first odom row, or an earlier
@@ -126,11 +126,11 @@ class IntervalSplitter:
                 self._detect(td, index, bearing, drow)
             self._pending = []
             self._t_odom = t
-            self._move(delta, self.noise.flat(*_twist_floats(delta), 0.0))
+            self._move(delta, self.noise.flat(*_twist_floats(delta), 0.0), 0.0)
             return
         start, dt = self._t_odom, t - self._t_odom
         if not pending:
-            self._move(delta, self.noise.flat(*_twist_floats(delta), dt))
+            self._move(delta, self.noise.flat(*_twist_floats(delta), dt), dt)
         else:
             fractions = [min(max((td - start) / dt, 0.0), 1.0) if dt > 0 else 1.0 for td, *_ in pending]
             cuts = [s for s in fractions if s < 1.0]
@@ -139,12 +139,12 @@ class IntervalSplitter:
             instants = _instants(pending)
             for j, (s, (td, index, bearing, drow)) in enumerate(zip(fractions, pending)):
                 if s < 1.0:
-                    part, covariance, _ = parts[k]
-                    self._move(part, covariance)
+                    part, covariance, share = parts[k]
+                    self._move(part, covariance, share)
                     k += 1
                 self._detect(td, index, bearing, drow, instants[j], pending[j])
-            for part, covariance, _ in parts[k:]:
-                self._move(part, covariance)
+            for part, covariance, share in parts[k:]:
+                self._move(part, covariance, share)
             self._pending = []
         self._t_odom = t
 

@@ -14,10 +14,13 @@ window); without one, taken by the hypothesis search's candidates, and a start t
 dead reckoning, the track's filter and every candidate's.
 """
 
+import math
+
 import numpy as np
 
 from ..filters import SingularGeometryError
 from .associator import Associator
+from .calibrator import Calibrator
 from .config import LocalizerConfig
 from .event_queue import EventQueue
 from .initializer import Initializer
@@ -59,6 +62,8 @@ class Localizer:
         self.add_odometry = self.queue.add_odometry
         self.add_bearing = self.queue.add_bearing
         self._reckon, self._split, self._row = self.window.move, self.splitter.odometry, self.recorder.row
+        self.calibrator = None if config.calibration.model == "none" else Calibrator(config.calibration)
+        self.log_likelihood = 0.0  # of the identified detections while tracking (LIKELIHOOD_CLUTTER)
         self.filter = None  # the track's filter, None while searching
         if config.initial is not None:
             self._start(np.array(config.initial.pose), config.initial.covariance(), None)
@@ -88,8 +93,14 @@ class Localizer:
         return self.recorder.first_pose_time
 
     def summary(self):
-        """The counts, the first pose's time after the log's start and the start/loss events."""
-        return self.recorder.summary(self.splitter.start_time)
+        """The counts, the first pose's time after the log's start, the start/loss events,
+        the predictive log-likelihood of the identified detections and (with a
+        [calibration] model) the states' estimates {name: [value, sigma]}."""
+        summary = self.recorder.summary(self.splitter.start_time)
+        summary["log_likelihood"] = self.log_likelihood
+        if self.calibrator is not None:
+            summary["calibration"] = self.calibrator.summary(self.filter)
+        return summary
 
     # ----------------------------------------------------------------------------------
     # Processing, in time order (the event queue's and the splitter's callbacks)
@@ -99,13 +110,15 @@ class Localizer:
         self._split(t, delta)
         self._row(t, self.filter)
 
-    def _move(self, delta, sigma):
-        """Dead reckoning and every filter's prediction over a part of an odometry interval:
-        delta 3 floats, sigma its covariance's 9 floats (both checked by the event queue and
-        made by the [odometry] model)."""
-        self._reckon(delta, sigma)
-        if self.filter is not None:
+    def _move(self, delta, sigma, dt):
+        """Dead reckoning and every filter's prediction over a part of an odometry interval
+        of dt s: delta 3 floats, sigma its covariance's 9 floats (both checked by the event
+        queue and made by the [odometry] model), taken through the [calibration] model."""
+        if self.calibrator is not None:
+            delta, sigma = self.calibrator.step(self.filter, delta, sigma, dt)
+        elif self.filter is not None:
             self.filter._predict_floats(delta, sigma)
+        self._reckon(delta, sigma)
         if self.search.candidates:
             self.search.predict(delta, sigma)
 
@@ -129,6 +142,10 @@ class Localizer:
             self.recorder.decide(row, "singular", index)
             return
         accepted = outcome in ("accepted", "associated")
+        if index is not None and outcome in ("accepted", "gated"):
+            self.log_likelihood += _log_likelihood(self.filter)
+        if self.calibrator is not None:
+            self.calibrator.observe(self.filter)
         if accepted:
             counts["accepted"] += 1
         if outcome != "accepted":
@@ -139,6 +156,8 @@ class Localizer:
         since = self.monitor.observe(t, accepted, self.filter.last_nis if accepted else None)
         if since is not None:
             self.recorder.lost(t)
+            if self.calibrator is not None:
+                self.calibrator.drop(self.filter)
             self.filter = None
             self.window.keep_since(since)
 
@@ -163,3 +182,18 @@ class Localizer:
         self.search.clear()
         self.monitor.reset()
         self.recorder.started(t)
+
+
+LIKELIHOOD_CLUTTER = 0.01
+"""The share of detections the predictive log-likelihood takes as clutter, uniform over 2π:
+log((1 − ε) N(ν; 0, S) + ε / 2π) per identified detection, so that a few wild bearings do
+not decide it (odometry delay and model choices compare by it: runtime.localizer.delay)."""
+
+
+def _log_likelihood(filter):
+    """The last update's predictive log-likelihood (its ν²/S and S)."""
+    nis, variance = filter.last_nis, filter.last_innovation_variance
+    if nis is None or variance is None or not variance > 0.0:
+        return 0.0
+    density = math.exp(-0.5 * nis) / math.sqrt(2.0 * math.pi * variance)
+    return math.log((1.0 - LIKELIHOOD_CLUTTER) * density + LIKELIHOOD_CLUTTER / (2.0 * math.pi))
