@@ -41,6 +41,7 @@ def cmd_localize(args):
     from ..logs import events as ev
     from ..runtime import localizer as lz
     from ..runtime.cbuild import CBuildError
+    from ..runtime.localizer.delay import DelaySearchError, search_delay
 
     try:
         ids, xy = ev.read_landmarks(args.landmarks)
@@ -62,14 +63,21 @@ def cmd_localize(args):
     except (ValueError, CBuildError) as error:  # the filter at the [initial] pose refused, or no C backend
         print(f"anglestate localize: {args.config or 'the default configuration'}: {error}", file=sys.stderr)
         return 2
+    delays = config.odometry.delay_search
     progress = None
-    if not args.no_progress and len(rows) > 20000:
+    if not args.no_progress and (len(rows) > 20000 or delays):
         from ..experiment.comparison import progress_bar
 
-        progress = progress_bar(f"localize {Path(args.events).name}")
+        progress = progress_bar(f"localize {Path(args.events).name}" + (f", {len(delays)} delays" if delays else ""))
+    search = None
     try:
-        rate = lz.run(localizer, rows, progress)
-    except (lz.LocalizerError, CBuildError) as error:
+        if delays:
+            search = search_delay(xy, ids, config, rows, progress=progress)
+            localizer = search.localizer
+            rate = search.chosen.events_per_second
+        else:
+            rate = lz.run(localizer, rows, progress)
+    except (lz.LocalizerError, CBuildError, DelaySearchError) as error:
         if progress is not None:
             sys.stderr.write("\n")
         print(f"anglestate localize: {args.events}: {error}", file=sys.stderr)
@@ -84,6 +92,8 @@ def cmd_localize(args):
         "initial": config.initial is not None,
         "rows": len(rows),
         "events_per_second": rate,
+        "odometry_delay": config.odometry.delay if search is None else search.delay,
+        **({} if search is None else {"delay_search": search.summary()}),
         **localizer.summary(),
     }
     compared = None
@@ -106,6 +116,9 @@ def cmd_localize(args):
         f"{counts['lost']} lost; {rate:.0f} events/s"
     )
     print(line)
+    if search is not None:
+        scores = ", ".join(f"{c.delay:g} s {c.log_likelihood:.1f}" for c in search.candidates)
+        print(f"odometry delay {search.delay:g} s, the highest log-likelihood of {scores}")
     if truth is not None and "position_rmse_m" in summary["truth"]:
         m = summary["truth"]
         print(

@@ -40,19 +40,21 @@ def _show(value, limit=60):
     return text if len(text) <= limit else text[: limit - 4] + " ..."
 
 
-def _key(default, check=None, expected=None, missing=None):
+def _key(default, check=None, expected=None, missing=None, any_length=False):
     """A field whose value must have the default's type and pass ``check`` (else the
     error says it expected ``expected``). With ``missing`` (what the key must be) the key
-    is required and the default is only its type's template."""
-    metadata = {"check": check, "expected": expected, "template": default, "missing": missing}
+    is required and the default is only its type's template. ``any_length``: a list of
+    finite numbers of any length (the default's own length otherwise)."""
+    metadata = {"check": check, "expected": expected, "template": default, "missing": missing, "any_length": any_length}
     if missing is not None:
         return field(metadata=metadata)
     return field(default=default, metadata=metadata)
 
 
-def _converted(key, default, value):
+def _converted(key, default, value, any_length=False):
     """value in the default's type: a string, a positive integer, a finite float, or a tuple
-    of as many finite floats as the default has; else ConfigError."""
+    of as many finite floats as the default has (any number of them with ``any_length``);
+    else ConfigError."""
     if isinstance(default, str):
         if not isinstance(value, str):
             raise _error(key, "a string", value)
@@ -67,10 +69,12 @@ def _converted(key, default, value):
         return float(value)
     if (
         not isinstance(value, (list, tuple))
-        or len(value) != len(default)
+        or (len(value) != len(default) and not any_length)
         or not all(type(v) in (int, float) and math.isfinite(v) for v in value)
     ):
-        raise _error(key, f"a list of {len(default)} finite numbers", value)
+        raise _error(
+            key, "a list of finite numbers" if any_length else f"a list of {len(default)} finite numbers", value
+        )
     return tuple(float(v) for v in value)
 
 
@@ -86,7 +90,7 @@ class _Table:
     def __post_init__(self):
         for spec in fields(self):
             key = f"{self.TABLE}.{spec.name}"
-            value = _converted(key, spec.metadata["template"], getattr(self, spec.name))
+            value = _converted(key, spec.metadata["template"], getattr(self, spec.name), spec.metadata["any_length"])
             object.__setattr__(self, spec.name, value)
             check = spec.metadata.get("check")
             if check is not None and not check(value):
@@ -156,6 +160,18 @@ class OdometryConfig(_Table):
     """rad² per s."""
     delay: float = _key(0.0)
     """s added to every odom row's time (odometry that leads the motion, or a clock offset)."""
+    delay_search: tuple = _key((), lambda v: len(set(v)) == len(v), "distinct delays (s)", any_length=True)
+    """s: candidate delays, each a whole run of the log, the one of the highest predictive
+    log-likelihood kept (runtime.localizer.delay); empty: ``delay`` as it is. With
+    candidates, ``delay`` must stay 0."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.delay_search and self.delay != 0.0:
+            raise ConfigError(
+                f"key odometry.delay_search: expected delay = 0 beside candidates (the search sets the delay), "
+                f"got delay = {self.delay!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -253,6 +269,14 @@ class LocalizerConfig:
             value = getattr(self, name)
             if not (isinstance(value, table) or (name == "initial" and value is None)):
                 raise ConfigError(f"table [{name}]: expected {table.__name__}, got {_show(value)}")
+        latency = self.filter.latency
+        for delay in (self.odometry.delay, *self.odometry.delay_search):
+            if abs(delay) > latency:
+                key = "delay_search" if self.odometry.delay_search else "delay"
+                raise ConfigError(
+                    f"key odometry.{key}: expected delays of at most filter.latency = {latency:g} s "
+                    f"(the rows it shifts must stay inside the latency window), got {delay!r}"
+                )
 
     @classmethod
     def from_dict(cls, data, source=None):

@@ -63,7 +63,7 @@ class Localizer:
         self.add_bearing = self.queue.add_bearing
         self._reckon, self._split, self._row = self.window.move, self.splitter.odometry, self.recorder.row
         self.calibrator = None if config.calibration.model == "none" else Calibrator(config.calibration)
-        self.log_likelihood = 0.0  # of the identified detections while tracking (LIKELIHOOD_CLUTTER)
+        self.log_likelihood = 0.0  # of the decided detections while tracking (LIKELIHOOD_CLUTTER)
         self.filter = None  # the track's filter, None while searching
         if config.initial is not None:
             self._start(np.array(config.initial.pose), config.initial.covariance(), None)
@@ -94,7 +94,7 @@ class Localizer:
 
     def summary(self):
         """The counts, the first pose's time after the log's start, the start/loss events,
-        the predictive log-likelihood of the identified detections and (with a
+        the predictive log-likelihood of the detections decided while tracking and (with a
         [calibration] model) the states' estimates {name: [value, sigma]}."""
         summary = self.recorder.summary(self.splitter.start_time)
         summary["log_likelihood"] = self.log_likelihood
@@ -142,8 +142,10 @@ class Localizer:
             self.recorder.decide(row, "singular", index)
             return
         accepted = outcome in ("accepted", "associated")
-        if index is not None and outcome in ("accepted", "gated"):
+        if outcome in ("accepted", "gated", "associated"):
             self.log_likelihood += _log_likelihood(self.filter)
+        elif outcome == "rejected":
+            self.log_likelihood += _CLUTTER_LOG
         if self.calibrator is not None:
             self.calibrator.observe(self.filter)
         if accepted:
@@ -186,8 +188,11 @@ class Localizer:
 
 LIKELIHOOD_CLUTTER = 0.01
 """The share of detections the predictive log-likelihood takes as clutter, uniform over 2π:
-log((1 − ε) N(ν; 0, S) + ε / 2π) per identified detection, so that a few wild bearings do
-not decide it (odometry delay and model choices compare by it: runtime.localizer.delay)."""
+log((1 − ε) N(ν; 0, S) + ε / 2π) per detection fused or gated (with an id, or associated
+without one), log(ε / 2π) per unidentified detection no landmark explains (rejected;
+ambiguous ones count neither way), so that a few wild bearings do not decide it (odometry
+delay and model choices compare by it: runtime.localizer.delay)."""
+_CLUTTER_LOG = math.log(LIKELIHOOD_CLUTTER / (2.0 * math.pi))
 
 
 def _log_likelihood(filter):

@@ -1,0 +1,150 @@
+"""`anglestate evaluate` (cli/evaluate.py): one configuration over several converted logs
+(simulated here: tests/simulated_logs.py), one table; the scores are localize's own, the
+pool gives the same table as one process, and a bad folder is one line before any work."""
+
+import json
+import re
+import shutil
+
+import numpy as np
+import pytest
+import simulated_logs as sl
+
+from anglestate.cli.evaluate import case_row, localize_smooths, markdown_table
+from anglestate.cli.main import main
+from anglestate.logs import events as ev
+from anglestate.runtime.localizer import Localizer, errors_against_truth, run
+
+
+@pytest.fixture(scope="module")
+def fleet(tmp_path_factory):
+    """Two converted logs (robots a and b) and the configuration file."""
+    root = tmp_path_factory.mktemp("fleet")
+    cases = [sl.write_case(root / name, seed, duration=20.0) for name, seed in (("a", 11), ("b", 12))]
+    config = root / "CONFIG.toml"
+    config.write_text(sl.config_toml())
+    return cases, config
+
+
+def _evaluate(cases, config, output, *options):
+    paths = [str(case) for case in cases]
+    return main(["evaluate", *paths, "--config", str(config), "--output", str(output), "--no-progress", *options])
+
+
+def _rows(output):
+    return json.loads((output / "evaluate.json").read_text())["cases"]
+
+
+def test_each_case_is_scored_as_the_localizer_scores_it(fleet, tmp_path, capsys):
+    cases, config = fleet
+    assert _evaluate(cases, config, tmp_path / "out", "--jobs", "1") == 0
+    rows = _rows(tmp_path / "out")
+    assert [row["case"] for row in rows] == ["a", "b"]
+    for case, row in zip(cases, rows):
+        rows_in = ev.read_events(case / "EVENTS.csv")
+        ids, xy = ev.read_landmarks(case / "LANDMARKS.csv")
+        loc = Localizer(xy, ids, sl.CONFIG)
+        run(loc, rows_in)
+        metrics, compared = errors_against_truth(loc.trajectory, *ev.read_truth(case / "TRUTH.csv"))
+        for key in ("position_rmse_m", "position_max_m", "heading_rmse_rad", "nees_inside_95"):
+            assert row[key] == metrics[key], key
+        assert row["lost"] == loc.counts["lost"] and row["starts"] == loc.counts["initializations"]
+        assert row["odometry_delay"] == sl.DELAY and row["ids"] is True and row["filter"] == "pose"
+        assert row["first_pose_error_m"] == pytest.approx(float(np.hypot(*compared[1][0, :2])))
+        assert (tmp_path / "out" / row["case"] / "trajectory.csv").is_file()
+    table = (tmp_path / "out" / "evaluate.md").read_text()
+    lines = table.splitlines()
+    assert len(lines) == 4 and lines[0].startswith("| case | filter | ids | delay (s) | position RMSE (m)")
+    assert f"| a | pose | yes | 0.20 | {rows[0]['position_rmse_m']:.3f} |" in lines[2]
+    assert table.strip() in capsys.readouterr().out
+
+
+def test_the_pool_gives_the_table_of_one_process(fleet, tmp_path):
+    cases, config = fleet
+    assert _evaluate(cases, config, tmp_path / "one", "--jobs", "1") == 0
+    assert _evaluate(cases, config, tmp_path / "two", "--jobs", "2") == 0
+    assert (tmp_path / "one" / "evaluate.md").read_text() == (tmp_path / "two" / "evaluate.md").read_text()
+    one, two = _rows(tmp_path / "one"), _rows(tmp_path / "two")
+    assert [{k: v for k, v in r.items() if k != "folder"} for r in one] == [
+        {k: v for k, v in r.items() if k != "folder"} for r in two
+    ]
+
+
+def test_options_reach_localize_no_ids_filter_and_the_delay_search(fleet, tmp_path):
+    cases, config = fleet
+    searching = tmp_path / "SEARCH.toml"
+    searching.write_text(sl.config_toml(sl.CONFIG.updated({"odometry": {"delay": 0.0, "delay_search": [0.0, 0.2]}})))
+    assert _evaluate(cases[:1], searching, tmp_path / "out", "--no-ids", "--filter", "angular", "--jobs", "1") == 0
+    (row,) = _rows(tmp_path / "out")
+    assert row["ids"] is False and row["filter"] == "angular"
+    assert row["odometry_delay"] == 0.2 and [c["delay"] for c in row["delay_search"]] == [0.0, 0.2]
+    summary = json.loads((tmp_path / "out" / "a" / "summary.json").read_text())
+    assert summary["counts"]["associated"] > 0 and summary["counts"]["with_id"] == 0
+
+
+def test_a_case_without_truth_is_run_and_not_scored(fleet, tmp_path):
+    cases, config = fleet
+    case = tmp_path / "c"
+    shutil.copytree(cases[0], case)
+    (case / "TRUTH.csv").unlink()
+    assert _evaluate([case], config, tmp_path / "out", "--jobs", "1") == 0
+    (row,) = _rows(tmp_path / "out")
+    assert row["position_rmse_m"] is None and "first_pose_error_m" not in row and row["lost"] == 0
+    assert "| c | pose | yes | 0.20 | – | – | – | – | 0 | 1 |" in (tmp_path / "out" / "evaluate.md").read_text()
+
+
+def test_a_case_localize_refuses_is_a_row_and_an_error_and_the_others_are_scored(fleet, tmp_path, capsys):
+    cases, config = fleet
+    bad = tmp_path / "bad"
+    shutil.copytree(cases[0], bad)
+    with open(bad / "EVENTS.csv", "a") as events:
+        events.write("30.0,odom,0.1\n")
+    status = _evaluate([bad, cases[1]], config, tmp_path / "out", "--jobs", "1")
+    captured = capsys.readouterr()
+    assert status == 2
+    bad_row, good = _rows(tmp_path / "out")
+    assert "EVENTS.csv" in bad_row["error"] and good["position_rmse_m"] is not None
+    assert f"anglestate evaluate: {bad}: anglestate localize: " in captured.err
+    assert "| bad | – |" in (tmp_path / "out" / "evaluate.md").read_text()
+
+
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda tmp, cases, config: ([tmp / "none"], config), r"none: not a folder$"),
+        (lambda tmp, cases, config: ([config], config), r"CONFIG\.toml: a file, not a folder$"),
+        (lambda tmp, cases, config: ([tmp], config), r": no EVENTS\.csv or LANDMARKS\.csv \(a folder as `anglestate"),
+        (
+            lambda tmp, cases, config: ([cases[0], shutil.copytree(cases[0], tmp / "x" / "a")], config),
+            r"are both named 'a': their outputs would collide$",
+        ),
+        (lambda tmp, cases, config: (cases, tmp / "NONE.toml"), r"NONE\.toml: no such file$"),
+    ],
+)
+def test_a_bad_folder_or_configuration_is_one_line_before_any_work(fleet, tmp_path, capsys, make, message):
+    cases, config = make(tmp_path, *fleet)
+    assert _evaluate(cases, config, tmp_path / "out") == 2
+    err = capsys.readouterr().err
+    assert err.startswith("anglestate evaluate: ") and err.count("\n") == 1
+    assert re.search(message, err.strip()), err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_smoothed_trajectory_is_scored_beside_the_filters(fleet, tmp_path):
+    """With --smooth the row also scores the case's smoothed.csv (localize --smooth writes it,
+    the header of trajectory.csv): here the filter's own trajectory, so the scores agree."""
+    cases, config = fleet
+    assert _evaluate(cases[:1], config, tmp_path / "out", "--jobs", "1") == 0
+    output = tmp_path / "out" / "a"
+    shutil.copy(output / "trajectory.csv", output / "smoothed.csv")
+    row = case_row("a", cases[0], output, smooth=True)
+    assert row["smoothed"]["position_rmse_m"] == row["position_rmse_m"]
+    assert "smoothed RMSE (m)" in markdown_table([row]).splitlines()[0]
+    assert "smoothed" not in case_row("a", cases[0], output)
+
+
+@pytest.mark.skipif(localize_smooths(), reason="localize has --smooth")
+def test_smooth_without_a_smoother_is_refused(fleet, tmp_path, capsys):
+    cases, config = fleet
+    assert _evaluate(cases, config, tmp_path / "out", "--smooth") == 2
+    assert "has no --smooth" in capsys.readouterr().err
