@@ -63,9 +63,17 @@ def test_the_documented_block_reads_as_a_file(tmp_path):
 
 def test_mrclam_config_reads():
     config = LocalizerConfig.from_toml(REPO / "docs" / "configs" / "mrclam.toml")
-    assert config.filter.bearing_sigma == 0.007 and config.odometry.delay == 0.2
-    assert config.sensor.range == (0.0, 10.0) and config.initial is None
-    assert config.association == LocalizerConfig().association
+    assert config.initial is None  # the localizer finds the start (issue 27 item 4)
+    assert config.odometry.delay == 0.0 and config.odometry.delay_search == (0.0, 0.1, 0.2, 0.3)
+    assert config.calibration.model == "speed_law" and config.sensor.range == (0.0, 10.0)
+
+
+def test_mrclam_config_says_where_every_value_comes_from():
+    """Every key of docs/configs/mrclam.toml has a comment on its line (issue 27 item 4)."""
+    lines = (REPO / "docs" / "configs" / "mrclam.toml").read_text(encoding="utf-8").splitlines()
+    keys = [line for line in lines if "=" in line.split("#")[0] and not line.lstrip().startswith("#")]
+    assert len(keys) >= 10
+    assert [line for line in keys if "#" not in line or not line.split("#", 1)[1].strip()] == []
 
 
 def test_config_reads_the_issues_example(tmp_path):
