@@ -1,5 +1,5 @@
 """`anglestate evaluate CASE_DIR... --config CONFIG.toml --output DIR`: one configuration over
-several converted logs, one table (issue 27; docs/evaluate.md).
+several converted logs, one table (issue 27; docs/localize.md, "A fleet").
 
 Each CASE_DIR is a folder as `anglestate convert` writes it (EVENTS.csv, LANDMARKS.csv and,
 to be scored, TRUTH.csv). Each is localized by `anglestate localize` itself, into
