@@ -113,7 +113,8 @@ def run_case(name, case, output, argv, smooth=False):
 def case_row(name, case, output, smooth=False):
     """The row of a localized case from output/summary.json: scores (with TRUTH.csv), losses,
     starts, the first pose (its time, and its error with TRUTH.csv), the odometry delay and
-    the calibration estimates; with ``smooth`` the scores of output/smoothed.csv too."""
+    the calibration estimates; with ``smooth`` the smoothed trajectory's scores too
+    (summary.json's "smoothed_truth", else output/smoothed.csv scored here)."""
     from ..logs import events as ev
 
     summary = json.loads((output / "summary.json").read_text(encoding="utf-8"))
@@ -138,7 +139,7 @@ def case_row(name, case, output, smooth=False):
         truth_t, truth_poses = ev.read_truth(truth_file)
         row["first_pose_error_m"] = _first_pose_error(output / "trajectory.csv", truth_t, truth_poses)
         if smooth:
-            metrics = _scores(output / "smoothed.csv", truth_t, truth_poses)
+            metrics = summary.get("smoothed_truth") or _scores(output / "smoothed.csv", truth_t, truth_poses)
             row["smoothed"] = {key: metrics.get(key) for key in SCORES}
     return row
 

@@ -57,9 +57,9 @@ class DelaySearchError(ValueError):
     """A search that cannot choose: no candidate scored a detection (none tracked)."""
 
 
-def search_delay(landmarks, ids, config, rows, delays=None, progress=None):
+def search_delay(landmarks, ids, config, rows, delays=None, progress=None, **options):
     """DelaySearch over ``delays`` (default: config.odometry.delay_search), each a Localizer
-    (landmarks, ids, config with that delay) fed ``rows`` (replay.run). The highest
+    (landmarks, ids, config with that delay, ``options``) fed ``rows`` (replay.run). The highest
     log-likelihood wins; at a tie the first in the grid. progress(done, total) is called
     after each run, if given. DelaySearchError when no candidate scored a detection (no
     track: the criterion says nothing)."""
@@ -68,7 +68,9 @@ def search_delay(landmarks, ids, config, rows, delays=None, progress=None):
         raise ValueError("search_delay needs at least one candidate delay")
     candidates, best = [], None
     for done, delay in enumerate(delays, 1):
-        localizer = Localizer(landmarks, ids, config.updated({"odometry": {"delay": delay, "delay_search": []}}))
+        localizer = Localizer(
+            landmarks, ids, config.updated({"odometry": {"delay": delay, "delay_search": []}}), **options
+        )
         rate = run(localizer, rows)
         counts = localizer.counts
         scored = counts["accepted"] + counts["gated"] + counts["rejected"]
