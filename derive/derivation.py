@@ -16,6 +16,7 @@ import sympy as sp
 
 from . import (
     angular_state,
+    bearing_fit,
     differential_drive,
     domains,
     ekf_steps,
@@ -24,6 +25,7 @@ from . import (
     omniwheel,
     pose_ekf,
     program,
+    se2,
     trigonometry,
 )
 from . import mount as mounting
@@ -41,7 +43,7 @@ from .codegen import (
     output,
     template_environment,
 )
-from .functions import Fabs, WrapAngle
+from .functions import Fabs, Sinc, WrapAngle
 
 BEARINGS = Argument("bearings", (3,), "bearings θ1, θ2, θ3 to landmarks 1..3 in the robot frame (rad)")
 LANDMARKS = Argument("landmarks", (3, 2), "landmark positions x1, y1, x2, y2, x3, y3 (m)")
@@ -998,6 +1000,182 @@ def compute_triplet_circle_ratio():
     )
 
 
+START = Argument("start", (3,), "the start pose x, y (m), heading ψ (rad)")
+END = Argument("end", (3,), "the end pose x, y (m), heading ψ (rad)")
+UNIT_TWIST = Argument("twist", (3,), "a constant body twist over the interval (u, v, ω)·Δt: a, b (m), c (rad)")
+OFFSET = Argument(
+    "offset", (3,), "the sensor's pose when it measured, in the frame of the pose solved for: fx, fy (m), fψ (rad)"
+)
+MEASURED = Argument("measured", (1,), "the measured bearing z (rad, in the sensor frame)")
+WEIGHT = Argument("weight", (1,), "the bearing's weight w = 1/σ² (any common scale; 0: not used)")
+
+BETWEEN_DOC = "Δx, Δy (m), Δψ (rad, wrapped to (−π, π]) of end in the frame of start"
+TWIST_DELTA_DOC = "Δx, Δy (m), Δψ (rad) in the frame at the start of the interval"
+
+
+def compute_pose_between():
+    delta = se2.between(START.symbols(), END.symbols())
+    return Spec(
+        "pose_between",
+        "The displacement Δ = start⁻¹ ⊕ end = (R(−ψs)·(end_xy − start_xy), ψe − ψs).",
+        (START, END),
+        (output("delta", (3,), BETWEEN_DOC, _wrapped_heading(delta)),),
+        reference=ref.se2.pose_between,
+        # measured ≤ 3.6e-15 (m, rad) over 20 × 2000: a difference of positions up to 5 m
+        # (≲ 2e-15) rotated (a few ε more)
+        compared=(Compared("delta", "SE(2) T(start)⁻¹·T(end), solved", metrics.POSE, 5e-14),),
+        domain=domains.pose_pair,
+    )
+
+
+def compute_twist_displacement():
+    twist = UNIT_TWIST.symbols()
+    half_sinc, sinc = sp.Symbol("half_sinc", real=True), Sinc(twist[2] / 2)
+    delta = se2.exp(twist).xreplace({sinc: half_sinc})  # sinc(c/2) once: it is squared
+    return Spec(
+        "twist_displacement",
+        "The displacement of a constant twist (exp): Δ = (a·S − b·C, a·C + b·S, c), S = sinc c, C = (c/2)·sinc²(c/2).",
+        (UNIT_TWIST,),
+        (output("delta", (3,), TWIST_DELTA_DOC, delta),),
+        ((half_sinc, sinc),),
+        reference=ref.se2.twist_displacement,
+        # measured ≤ 7.3e-16 of the sample's scale over 20 × 2000 (the omniwheel's Δ, whose
+        # formula it is, is held to 5e-14 too)
+        compared=(Compared("delta", "Gauss-Legendre integral of the twist", metrics.SCALED, 5e-14),),
+        domain=domains.twists,
+    )
+
+
+def compute_displacement_twist():
+    twist = se2.log(DELTA.symbols())
+    return Spec(
+        "displacement_twist",
+        "The constant twist of a displacement (log, |Δψ| < 2π): ((S·Δx + C·Δy), (S·Δy − C·Δx))/(S² + C²), Δψ.",
+        (DELTA,),
+        (output("twist", (3,), UNIT_TWIST.doc, twist),),
+        reference=ref.se2.displacement_twist,
+        # measured ≤ 8.1e-16 of the sample's scale over 20 × 2000: a 2×2 solve of condition
+        # ≤ 1/sinc(3/2)² ≈ 1.7
+        compared=(Compared("twist", "the integral's 2×2 system solved", metrics.SCALED, 5e-14),),
+        domain=domains.twist_displacements,
+    )
+
+
+def compute_detection_bearing(with_jacobian):
+    pose, offset, landmark = POSE.symbols(), OFFSET.symbols(), LANDMARK.symbols()
+    value = mounting.mounted_bearing(pose, landmark, offset)
+    sensor = mounting.sensor_pose(pose, offset)
+    distance = sp.sqrt((landmark[0] - sensor[0]) ** 2 + (landmark[1] - sensor[1]) ** 2)
+    bearing = output("bearing", (), "bearing in the sensor frame, wrapped to (−π, π]", WrapAngle(value))
+    jacobian = output("jacobian", (1, 3), "∂θ/∂(x, y, ψ) of the pose", sp.Matrix([value]).jacobian(sp.Matrix(pose)))
+    distance = output("range", (), "the landmark's distance from the sensor (m)", distance)
+    # measured over 20 × 2000: 3.1e-15 rad, 1.9e-15 m, and 1.2e-14 for the row, whose ψ
+    # entry −1 + H_xy·∂s/∂ψ carries offsets up to ~4 m over landmarks as close as 0.5 m
+    compared = (
+        Compared("bearing", "atan2 of the landmark in the sensor frame (T(p)·T(f) solved)", metrics.ANGLE, 3e-14),
+        Compared("jacobian", "AD of that atan2", metrics.SCALED, 3e-13),
+        Compared("range", "|q| of the landmark in the sensor frame", metrics.RELATIVE, 3e-14),
+    )
+    if not with_jacobian:  # the hypotheses' scoring evaluates it over hypotheses × detections × landmarks
+        return Spec(
+            "detection_bearing",
+            "A detection's bearing θ = atan2(yl − sy, xl − sx) − (ψ + fψ) from the sensor at s = p ⊕ f, and the "
+            "range |L − s|.",
+            (POSE, OFFSET, LANDMARK),
+            (bearing, distance),
+            reference=ref.bearing_fit.detection_bearing,
+            compared=(compared[0], compared[2]),
+            domain=domains.detection,
+        )
+    return Spec(
+        "detection_bearing_jacobian",
+        "A detection's bearing θ from the sensor at s = p ⊕ f (detection_bearing), ∂θ/∂p and the range |L − s|.",
+        (POSE, OFFSET, LANDMARK),
+        (bearing, jacobian, distance),
+        # as mounted_bearing's at h = 1e-4, offsets up to ~4 m: measured ≤ 1.8e-11 over 20 × 2000
+        derivatives=(Derivative("jacobian", "bearing", "pose", tolerance=1e-9),),
+        reference=ref.bearing_fit.detection_bearing_jacobian,
+        compared=compared,
+        domain=domains.detection,
+    )
+
+
+NORMAL_TERMS_DOC = (
+    ("bearing", "the predicted bearing θ (rad, sensor frame), wrapped to (−π, π]"),
+    ("residual", "r = wrap(z − θ) (rad)"),
+    ("jacobian", "H = ∂θ/∂(x, y, ψ) of the pose solved for"),
+    ("cost", "w·r²"),
+    ("normal", "N = w·HᵀH, upper triangle 00 01 02 11 12 22"),
+    ("gradient", "g = w·Hᵀ·r"),
+    ("curvature", "S = w·r·∇²θ, upper triangle 00 01 02 11 12 22"),
+)
+
+
+def _normal_terms_spec(name, doc, inputs, bearing, pose, **declared):
+    """A Spec of one bearing's normal-equation terms (derive/bearing_fit.py), θ = ``bearing``
+    in the ``pose`` symbols, z and w the MEASURED and WEIGHT inputs."""
+    measured, weight = MEASURED.symbols()[0], WEIGHT.symbols()[0]
+    definitions, values = bearing_fit.normal_terms(bearing, pose, measured, weight)
+    shapes = dict(bearing=(), residual=(), jacobian=(1, 3), cost=(), normal=(6,), gradient=(3,), curvature=(6,))
+    outputs = tuple(output(key, shapes[key], text, values[key]) for key, text in NORMAL_TERMS_DOC)
+    return Spec(name, doc, inputs, outputs, definitions, **declared)
+
+
+def _normal_terms_compared(tolerance, residual_tolerance):
+    """The rows of a normal-terms spec: θ, r, H and N to ``tolerance`` (angles, or relative
+    to the sample's largest entry); the terms carrying r absolutely to ``residual_tolerance``:
+    r = wrap(z − θ) cancels (its error is a few ε·π rad, not relative to r), and on the
+    domains w ≤ 1 and |r| ≤ π bound what multiplies it, with |H| and |∇²θ| (≤ 2/d and
+    2/d² at d ≥ 0.5 m without an offset; an offset f adds |f|/d and |f|²/d²)."""
+    return (
+        Compared("bearing", "atan2 of the landmark in the sensor frame (solved)", metrics.ANGLE, tolerance),
+        Compared("residual", "atan2(sin, cos) of z − θ", metrics.ANGLE, tolerance),
+        Compared("jacobian", "AD of that atan2", metrics.SCALED, tolerance),
+        Compared("cost", "w·r²", metrics.ABSOLUTE, residual_tolerance),
+        Compared("normal", "w·HᵀH, H by AD", metrics.SCALED, tolerance),
+        Compared("gradient", "w·Hᵀr, H by AD", metrics.ABSOLUTE, residual_tolerance),
+        Compared("curvature", "w·r·∇²θ, ∇²θ by AD", metrics.ABSOLUTE, residual_tolerance),
+    )
+
+
+def compute_bearing_normal_terms():
+    pose, landmark = SENSOR_POSE.symbols(), LANDMARK.symbols()
+    return _normal_terms_spec(
+        "bearing_normal_terms",
+        "One bearing's terms of the ML pose's normal equations at a sensor pose: θ, r, H, w·r², w·HᵀH, w·Hᵀr, w·r·∇²θ.",
+        (SENSOR_POSE, LANDMARK, MEASURED, WEIGHT),
+        tri.bearing(landmark, pose[:2], pose[2]),
+        pose,
+        in_place="sensor_pose",
+        # FD of atan2 of a landmark ≥ 0.5 m away, as bearing_to_landmark's (measured 2.2e-12)
+        derivatives=(Derivative("jacobian", "bearing", "sensor_pose", step=5e-4, tolerance=1e-10),),
+        reference=ref.bearing_fit.bearing_normal_terms,
+        # measured over 20 × 2000: θ, r, H, N ≤ 5.2e-15; w·r², g, S ≤ 2e-14 absolute
+        compared=_normal_terms_compared(3e-14, 1e-12),
+        domain=domains.bearing_terms,
+    )
+
+
+def compute_detection_normal_terms():
+    pose, offset, landmark = POSE.symbols(), OFFSET.symbols(), LANDMARK.symbols()
+    return _normal_terms_spec(
+        "detection_normal_terms",
+        "One detection's terms of the ML pose's normal equations, the sensor at pose ⊕ offset: θ, r, H, w·r², "
+        "w·HᵀH, w·Hᵀr, w·r·∇²θ.",
+        (POSE, OFFSET, LANDMARK, MEASURED, WEIGHT),
+        mounting.mounted_bearing(pose, landmark, offset),
+        pose,
+        in_place="pose",
+        # as detection_bearing's (measured 1.9e-11)
+        derivatives=(Derivative("jacobian", "bearing", "pose", tolerance=1e-9),),
+        reference=ref.bearing_fit.detection_normal_terms,
+        # measured over 20 × 2000: θ, r ≤ 3.6e-15, H, N ≤ 1.5e-14 (offsets, as
+        # detection_bearing's row); w·r², g ≤ 2.5e-14, S ≤ 1.7e-13 absolute (|f|²/d² ≤ 64)
+        compared=_normal_terms_compared(3e-13, 1e-11),
+        domain=domains.detection_terms,
+    )
+
+
 def modules():
     """Every generated module, in the order they are written."""
     return (
@@ -1063,6 +1241,22 @@ def modules():
                 compute_circle_clearance(),
                 compute_triplet_circle_ratio(),
             ),
+        ),
+        Module(
+            "se2",
+            "Planar rigid motions: the displacement between two poses, the exp and log of a constant twist.",
+            (compute_pose_between(), compute_twist_displacement(), compute_displacement_twist()),
+        ),
+        Module(
+            "bearing_fit",
+            "The bearings of detections and one bearing's terms of the normal equations of the ML pose.",
+            (
+                compute_detection_bearing(with_jacobian=False),
+                compute_detection_bearing(with_jacobian=True),
+                compute_bearing_normal_terms(),
+                compute_detection_normal_terms(),
+            ),
+            tangent_sin_cos=True,
         ),
     )
 

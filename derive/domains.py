@@ -197,6 +197,77 @@ def landmark_bearing_and_delta(rng, n):
     return {"bearing": bearing, "distance": rng.uniform(0.5, 10.0, (n, 1)), "delta": rng.normal(0.0, 0.05, (n, 3))}
 
 
+def pose_pair(rng, n):
+    """Two poses (poses): a start and an end up to ~14 m and any turn apart."""
+    return {"start": poses(rng, n), "end": poses(rng, n)}
+
+
+TWIST_TURN_CLASSES = ("exactly 0", "tiny (1e-10..1e-8)", "0.01..0.5", "up to ±3")
+"""The turn c of the twist samples, cycling through the rows: sinc(c) and sinc(c/2) at 0,
+next to it, small and up to |c| = 3 (log needs |c| < 2π)."""
+
+
+def _twists(rng, n):
+    """Twists (a, b, c): a, b ~ U[±1] m, c from TWIST_TURN_CLASSES with a random sign."""
+    kind = np.arange(n) % len(TWIST_TURN_CLASSES)
+    turn = np.select(
+        [kind == 1, kind == 2, kind == 3],
+        [10.0 ** rng.uniform(-10, -8, n), rng.uniform(0.01, 0.5, n), rng.uniform(0.0, 3.0, n)],
+        0.0,
+    ) * rng.choice([-1.0, 1.0], n)
+    return np.column_stack([rng.uniform(-1.0, 1.0, (n, 2)), turn])
+
+
+def twists(rng, n):
+    """A constant twist (a, b, c) over unit time (_twists)."""
+    return {"twist": _twists(rng, n)}
+
+
+def twist_displacements(rng, n):
+    """The displacement Δ = exp(ξ) of a twist of _twists, in numpy: (V(c)·(a, b), c)."""
+    a, b, c = _twists(rng, n).T
+    s, v = np.sinc(c / np.pi), 0.5 * c * np.sinc(0.5 * c / np.pi) ** 2
+    return {"delta": np.column_stack([a * s - b * v, a * v + b * s, c])}
+
+
+def offsets(rng, n):
+    """A detection's offset (n, 3): the sensor's pose in the frame of the pose solved for,
+    the dead-reckoned motion since and the mount: x, y ~ U[±3] m, ψ ~ U[±π]."""
+    return np.column_stack([rng.uniform(-3.0, 3.0, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
+
+
+def _seen_from(rng, sensor):
+    """Landmarks 0.5 to 10 m from sensor positions (n, 2), in any direction."""
+    n = len(sensor)
+    radius, angle = rng.uniform(0.5, 10.0, n), rng.uniform(-np.pi, np.pi, n)
+    return sensor + np.column_stack([radius * np.cos(angle), radius * np.sin(angle)])
+
+
+def detection(rng, n):
+    """A pose, an offset (offsets) and a landmark 0.5 to 10 m from the sensor at pose ⊕ offset."""
+    pose, offset = poses(rng, n), offsets(rng, n)
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    sensor = pose[:, :2] + np.column_stack([c * offset[:, 0] - s * offset[:, 1], s * offset[:, 0] + c * offset[:, 1]])
+    return {"pose": pose, "offset": offset, "landmark": _seen_from(rng, sensor)}
+
+
+def _measured(rng, n):
+    """A measured bearing ~ U[±π] (any residual, the wrap included) and a weight 10^U[−2, 0]
+    (relative: the solver's largest weight is 1)."""
+    return {"measured": rng.uniform(-np.pi, np.pi, (n, 1)), "weight": 10.0 ** rng.uniform(-2.0, 0.0, (n, 1))}
+
+
+def bearing_terms(rng, n):
+    """A sensor pose, a landmark 0.5 to 10 m from it, a measured bearing and a weight."""
+    pose = poses(rng, n)
+    return {"sensor_pose": pose, "landmark": _seen_from(rng, pose[:, :2]), **_measured(rng, n)}
+
+
+def detection_terms(rng, n):
+    """detection, a measured bearing and a weight."""
+    return {**detection(rng, n), **_measured(rng, n)}
+
+
 # ---- the omniwheel ----------------------------------------------------------------------
 
 OMNIWHEEL_ROTATION_CLASSES = (

@@ -2,6 +2,8 @@
 kernels on hostile rows, the lowering keeps Python's evaluation order, and the runtime
 gives the same numbers whichever kernel it picks."""
 
+import importlib
+
 import numpy as np
 import pytest
 import sympy as sp
@@ -9,11 +11,14 @@ import sympy as sp
 from anglestate.derive import in_place, metrics
 from anglestate.derive.codegen import Argument, Compared, PrintedFunction, Spec, output
 from anglestate.generated.py import registry
-from anglestate.generated.py import triangulation as generated
 from anglestate.runtime import triangulation as rt
+from anglestate.verify import spec_checks
 
 KERNELS = sorted(name for name, f in registry.FUNCTIONS.items() if f.in_place is not None)
 """Every function whose spec declares an in-place kernel (the registry)."""
+
+TRIANGULATION = [name for name in KERNELS if registry.FUNCTIONS[name].module == "triangulation"]
+"""Those of the triangulation module: bearings and landmarks first, then noise σs."""
 
 
 def _bits(a):
@@ -33,7 +38,7 @@ def _hostile_rows(rng, n):
     return bearings
 
 
-@pytest.mark.parametrize("name", KERNELS)
+@pytest.mark.parametrize("name", TRIANGULATION)
 @pytest.mark.parametrize("per_row", [False, True], ids=["shared landmarks", "per-row landmarks"])
 def test_in_place_kernel_is_bit_identical_to_the_expression_kernel(name, per_row):
     rng = np.random.default_rng(5)
@@ -54,9 +59,32 @@ def test_in_place_kernel_is_bit_identical_to_the_expression_kernel(name, per_row
     assert np.isnan(got[0][::50]).all() and np.isfinite(got[0][6::50]).any()
 
 
+@pytest.mark.parametrize("name", sorted(set(KERNELS) - set(TRIANGULATION)))
+def test_in_place_kernel_is_bit_identical_on_its_domain(name):
+    """The other in-place kernels (one bearing's normal-equation terms) on their spec's
+    domain, with NaN rows and rows whose landmark sits on the sensor (0/0), against the
+    expression kernel; its row input as rows, the others per row."""
+    spec = spec_checks.specs()[name]
+    inputs = spec_checks.sample(spec, np.random.default_rng(3), 3000)
+    row = [a.name for a in spec.inputs].index(spec.in_place)
+    inputs[row][::50] = np.nan
+    if spec.inputs[0].name == "sensor_pose":  # no offset: the landmark on the sensor
+        inputs[1][7::61] = inputs[0][7::61, :2]
+    with np.errstate(all="ignore"):
+        expected = registry.kernel(name)(*inputs)
+        into, workspace = registry.in_place_kernel(name)
+        out = tuple(np.full(e.shape, 7.0) for e in expected)
+        got = into(*inputs, out=out, work=tuple(w[:3000] for w in workspace(3010)))
+    assert got is out
+    for e, g in zip(expected, got):
+        assert np.array_equal(_bits(e), _bits(g))
+    assert np.isnan(got[0][::50]).all() and np.isfinite(got[0][1::50]).all()
+
+
 def test_workspace_counts_and_calls_are_published():
     for name in KERNELS:
-        floats, bools = generated.WORKSPACE[name]
+        module = importlib.import_module(f"anglestate.generated.py.{registry.FUNCTIONS[name].module}")
+        floats, bools = module.WORKSPACE[name]
         assert len(registry.in_place_kernel(name)[1](4)) == floats + bools
         assert 0 < floats < 60  # reused buffers, far fewer than the operations
 

@@ -14,4 +14,14 @@ The modules import casadi, numpy and each other, never sympy or another derive/ 
 derive/metrics.py): the references never wrap, and nothing is differentiated through a wrap.
 """
 
-from . import angular_state, differential_drive, ekf_steps, mount, omniwheel, pose_ekf, triangulation  # noqa: F401
+from . import (  # noqa: F401
+    angular_state,
+    bearing_fit,
+    differential_drive,
+    ekf_steps,
+    mount,
+    omniwheel,
+    pose_ekf,
+    se2,
+    triangulation,
+)

@@ -15,5 +15,7 @@
 #include "anglestate_differential_drive.h"
 #include "anglestate_mount.h"
 #include "anglestate_ekf_steps.h"
+#include "anglestate_se2.h"
+#include "anglestate_bearing_fit.h"
 
 #endif /* ANGLESTATE_H */
