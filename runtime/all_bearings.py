@@ -8,7 +8,7 @@ sensor's displacement), di from the triangulated pose, so that
     F = diag(∂θ'/∂θ) + diag(∂θ'/∂d) ∂d/∂s J,   G = ∂θ'/∂Δ',
 J = (HᵀH)⁻¹Hᵀ the triangulation's Jacobian (H = ∂θ/∂s, n×3). A detection of landmark i
 is the linear z = θi + noise for every landmark. The pose is the Gauss–Newton
-least-squares fit of the n bearings (runtime.triangulation's, warm-started at the last pose), carried to the robot
+least-squares fit of the n bearings (runtime.pose_solver's, warm-started at the last pose), carried to the robot
 through the mount, its covariance J P Jᵀ. P has rank 3 (the bearings of one pose span a
 3-dimensional manifold) and stays in its tangent: every update moves θ along P's columns.
 The n×n algebra costs O(n²) to O(n³) a step where the triplet design costs O(1).
@@ -22,7 +22,7 @@ from ..generated.py import registry
 from .filter_base import MAX_ANGLE, BearingFilter, covariance_floats, delta_covariance_floats
 from .mount import ZERO_MOUNT
 from .status import SingularGeometryError
-from .triangulation import DEFAULT_EPSILON, _ml_pose_floats, distinct_landmarks, layout_scale, wrap_angle
+from .triangulation import DEFAULT_EPSILON, distinct_landmarks, fit_rows, layout_scale, wrap_angle
 
 _bearing_to_landmark = registry.kernel("bearing_to_landmark")
 _bearing_prediction = registry.kernel("bearing_prediction")
@@ -76,7 +76,6 @@ class AllBearingsEKF(BearingFilter):
             raise ValueError(f"AllBearingsEKF needs at least 3 landmarks, got {len(self.landmarks)}")
         if not distinct_landmarks(self.landmarks):
             raise ValueError("landmarks must be distinct: two of them coincide")
-        self._flat_landmarks = self.landmarks.reshape(-1).tolist()
         self._scale = float(layout_scale(self.landmarks))
         pose = self._start_pose(pose)
         pose[2] = float(wrap_angle(pose[2]))
@@ -107,22 +106,17 @@ class AllBearingsEKF(BearingFilter):
         return self._covariance.copy()
 
     def _triangulated(self, bearings):
-        """(sensor pose, J (3, n)): the least-squares fit of the bearings, Gauss–Newton
-        warm-started at the last pose (runtime.triangulation's one-row ML pose, equal
+        """(sensor pose, J (3, n)): the least-squares fit of the bearings by the solver of
+        runtime.pose_solver, warm-started at the last pose (triangulation.fit_rows, equal
         weights); SingularGeometryError when it cannot be fitted."""
         if self._last is not None and self._last[0] is bearings:
             return self._last[1]
-        found = _ml_pose_floats(
-            bearings.tolist(),
-            self._flat_landmarks,
-            start=self._sensor.tolist(),
-            scale=self._scale,
-            epsilon=self.epsilon,
+        pose, jacobian, _ = fit_rows(
+            bearings[None], self.landmarks, start=self._sensor[None], scale=self._scale, epsilon=self.epsilon
         )
-        if found is None:
+        if np.isnan(pose).any():
             raise SingularGeometryError("the bearings cannot be fitted: no consistent least-squares pose")
-        pose, jacobian, _ = found
-        result = (np.array(pose), np.array(jacobian).reshape(3, -1))
+        result = (pose[0], jacobian[0])
         self._last = (bearings, result)
         return result
 

@@ -18,8 +18,7 @@ Jacobians. docs/mount.md.
 """
 
 from ..generated.py import registry
-from .triangulation import MAX_ANGLE
-from .validation import finite_array, real_array
+from .validation import MAX_ANGLE, finite_array, real_array
 
 _sensor_pose = registry.kernel("sensor_pose")
 _robot_pose = registry.kernel("robot_pose")

@@ -4,9 +4,9 @@ Every function takes bearings of shape (..., n), n >= 3 (rad, sensor frame, CCW 
 they may be unwrapped) and landmarks of shape (n, 2) or (..., n, 2) (m), broadcast against
 each other. The heading comes out wrapped to (−π, π]. Three bearings are the closed form
 (the generated kernels, unchanged); more are the maximum-likelihood pose under independent
-Gaussian bearing noise, by damped Gauss–Newton from a closed-form start (NaN bearings are
-missing: fewer than three finite is a NaN row, exactly three the closed form on them;
-docs/triangulation-n.md). With a mount (runtime.mount) the bearings are the sensor's and
+Gaussian bearing noise, by the solver of runtime.pose_solver from a closed-form start (NaN
+bearings are missing: fewer than three finite is a NaN row, exactly three the closed form
+on them; docs/triangulation-n.md). With a mount (runtime.mount) the bearings are the sensor's and
 the robot pose comes out. pose_bias is three bearings only.
 
 Singular rows are NaN, never an exception: a row is NaN when a bearing is NaN or
@@ -18,30 +18,27 @@ circle construction reproduces their differences only modulo π, or returns a po
 within about 1e-9 ℓ of a landmark, where that landmark's bearing is undefined), or when a
 result overflows. A robot in line with two landmarks (a bearing difference of
 0 or π) is *not* singular and is triangulated exactly. For n > 3 a row with more than
-three finite bearings is NaN when Gauss–Newton does not converge within MAX_ITERATIONS,
+three finite bearings is NaN when the solver does not converge (pose_solver.MAX_ITERATIONS),
 when the relative squared position GDOP·epsilon >= 1 (reliability), or when the pose is
-within LANDMARK_CLEARANCE·ℓ of a landmark it sees. Wrong shapes or types, non-finite
+within pose_solver.LANDMARK_CLEARANCE·ℓ of a landmark it sees. Wrong shapes or types, non-finite
 landmarks or sigma, negative sigma (zero too for n > 3, where 1/σ² weights), a bad mount
 and a non-positive epsilon raise ValueError naming the argument.
 """
 
 import functools
-import math
 
 import numpy as np
 
 from ..generated.py import registry
-from ..generated.py._helpers import _wrap_angle, _wrap_angle_float
-from .validation import finite_array, nonnegative_array, positive_scalar, real_array
+from ..generated.py._helpers import _wrap_angle
+from . import pose_solver
+from .mount import ZERO_MOUNT, checked_mount, is_zero, robot_pose
+from .validation import MAX_ANGLE, finite_array, nonnegative_array, positive_scalar, real_array
 
 DEFAULT_EPSILON = 1e-9
 """Default singular threshold, relative: a row is singular when |D| <= epsilon·ℓ², i.e.
 reliability·ℓ²·epsilon >= 1 (ℓ² from layout_scale). D scales with the layout's size
 squared, so the threshold means the same for landmarks 1 cm or 1000 km apart."""
-
-MAX_ANGLE = 1e9
-"""Bearings beyond ±MAX_ANGLE rad are refused (NaN rows): at that size a float64 keeps
-no useful angle (its spacing at 1e9 is 1.2e-7 rad, at 1e17 it exceeds 2π)."""
 
 COINCIDENT = 1e-9
 """Landmarks closer than COINCIDENT × max(1 m, largest |coordinate|) count as coincident:
@@ -233,47 +230,16 @@ def _run(name, epsilon, **values):
 
 # ---- n bearings: validation ------------------------------------------------------------
 
-MAX_ITERATIONS = 50
-"""Gauss–Newton iterations per row at most (n > 3 bearings); a row that has not converged
-by then is NaN."""
-
-STEP_TOLERANCE = 1e-12
-"""A row has converged when its Gauss–Newton step changes the predicted bearings by at most
-this much (rad, weighted RMS over the row's bearings): sqrt(Δᵀ HᵀWH Δ / Σw)."""
-
 START_CANDIDATES = 4
 """Triplets of bearings tried for the closed-form start of an n > 3 row (spread around the
-robot in angle; the one with the smallest relative 1/|D| starts Gauss–Newton)."""
+robot in angle; the one with the smallest relative 1/|D| starts the solver)."""
 
-NEWTON_BELOW = 1e-3
-"""Below this Gauss–Newton step (rad, predicted bearing change) a positive definite Newton
-matrix (the residual curvature added) is used instead, for quadratic convergence."""
-
-COST_SLACK = 1e-10
-COST_ROUNDING = 1e-14
-COST_FLOOR = 1e-28
-"""A trial pose is accepted when its cost C' = Σ w r² is at most C·(1 + COST_SLACK) +
-COST_ROUNDING·sqrt(C·Σw) + COST_FLOOR·Σw, C the last accepted cost: residuals carry
-rounding of ~1e-16 rad each, so C carries ~2·sqrt(C·Σw)·1e-16, which is not an increase.
-A pose whose Gauss–Newton step is within STEP_TOLERANCE has converged whatever its cost."""
-
-MIN_FRACTION = 2.0**-30
-"""A row whose step has been halved below this fraction without lowering the cost fails."""
-
-LANDMARK_CLEARANCE = 1e-9
-"""An n > 3 row whose pose is within LANDMARK_CLEARANCE × ℓ of a landmark it has a bearing
-to is NaN: that bearing is undefined there (the three-landmark form's clearance, ρ)."""
-
-_bearing_to_landmark = registry.kernel("bearing_to_landmark")
-_bearing_to_landmark_scalar = registry.scalar_kernel("bearing_to_landmark")
-_triangulate_scalar = registry.scalar_kernel("triangulate")
-_triangulate_with_jacobian_scalar = registry.scalar_kernel("triangulate_with_jacobian")
+_bearing_terms = registry.kernel("bearing_normal_terms")
+_detection_bearing = registry.kernel("detection_bearing")
 
 
 def _mount(mount):
     """The checked mount as a tuple, or None for no mount or the zero mount (nothing to do)."""
-    from .mount import checked_mount, is_zero  # here: runtime.mount imports this module
-
     checked = checked_mount(mount)
     return None if is_zero(checked) else checked
 
@@ -324,7 +290,7 @@ def _rows(array, batch, size):
     return np.broadcast_to(array, batch + (size,)).reshape(-1, size)
 
 
-# ---- n bearings: the solver ------------------------------------------------------------
+# ---- n bearings: rows by their count of bearings ------------------------------------------
 
 
 def _three_rows(theta, finite, points, sigma, epsilon, n, want):
@@ -377,391 +343,144 @@ def _start(theta, finite, count, points, epsilon, n):
     return start
 
 
-def _normal_equations(theta, weights, points, pose, ell):
-    """At poses (rows, 3): the scaled Jacobian columns H̃x, H̃y (rows, n) (zero for missing
-    bearings), the weighted cost Σ w r², the entries of Ñ = H̃ᵀWH̃ (n00 n01 n02 n11 n12 n22)
-    and of g = H̃ᵀW r, r = wrap(θ − h(pose)), and the residual curvature s00, s01 of
-    Σ w r ∇²h (position block: ∇²h = [[−2hx·hy, hx² − hy²], [hx² − hy², 2hx·hy]], scaled)."""
-    h, rows = _bearing_to_landmark(pose[:, None, :], points)
-    present = weights > 0
-    hx = np.where(present, rows[..., 0, 0] * ell, 0.0)
-    hy = np.where(present, rows[..., 0, 1] * ell, 0.0)
-    r = np.where(present, _wrap_angle(np.where(present, theta - h, 0.0)), 0.0)
-    wx, wy, wr = weights * hx, weights * hy, weights * r
-    normal = ((wx * hx).sum(-1), (wx * hy).sum(-1), -wx.sum(-1), (wy * hy).sum(-1), -wy.sum(-1), weights.sum(-1))
-    gradient = ((wx * r).sum(-1), (wy * r).sum(-1), -wr.sum(-1))
-    curvature = ((wr * (-2.0 * hx * hy)).sum(-1), (wr * (hx * hx - hy * hy)).sum(-1))
-    return hx, hy, (wr * r).sum(-1), normal, gradient, curvature
+def _relative_weights(finite, sigma, weights):
+    """(w (rows, n), unit (rows,)): the weights relative to each row's largest over its
+    finite bearings (1) and zero for the others, and the variance of weight 1 (σ² of the
+    smallest σ, or 1/the largest weight): from sigma (..., n), weights (1/σ²), or neither
+    (equal)."""
+    m, n = finite.shape
+    if sigma is None and weights is None:
+        return finite.astype(float), np.ones(m)
+    with np.errstate(under="ignore", divide="ignore", invalid="ignore"):
+        if sigma is not None:
+            reference = np.where(finite, np.broadcast_to(sigma, (m, n)), np.inf).min(-1)
+            return np.where(finite, (reference[:, None] / np.broadcast_to(sigma, (m, n))) ** 2, 0.0), reference**2
+        weights = np.where(finite, np.broadcast_to(weights, (m, n)), 0.0)
+        largest = weights.max(-1)
+        return weights / largest[:, None], 1.0 / largest
 
 
-def _solve_3x3(entries, rhs):
-    """(x, det) with x = A⁻¹ rhs for symmetric A given by its entries, by the adjugate."""
-    n00, n01, n02, n11, n12, n22 = entries
-    g0, g1, g2 = rhs
-    c00, c01, c02 = n11 * n22 - n12 * n12, n02 * n12 - n01 * n22, n01 * n12 - n02 * n11
-    c11, c12, c22 = n00 * n22 - n02 * n02, n01 * n02 - n00 * n12, n00 * n11 - n01 * n01
-    det = n00 * c00 + n01 * c01 + n02 * c02
-    return ((c00 * g0 + c01 * g1 + c02 * g2) / det, (c01 * g0 + c11 * g1 + c12 * g2) / det,
-            (c02 * g0 + c12 * g1 + c22 * g2) / det), det  # fmt: skip
-
-
-def _cost_bound(cost, weight):
-    """The largest cost accepted after ``cost`` (Σw = weight): its rounding is no increase."""
-    with np.errstate(invalid="ignore"):
-        return cost * (1.0 + COST_SLACK) + COST_ROUNDING * np.sqrt(cost * weight) + COST_FLOOR * weight
-
-
-def _gauss_newton(theta, weights, points, scale, start, n):
-    """Damped Gauss–Newton on r_i = wrap(θi − h_i(s)) weighted by w_i (0: missing), per
-    row, in coordinates scaled by ℓ (position/ℓ, heading): H̃ = H·diag(ℓ, ℓ, 1). A step that
-    raises the cost is halved (from the last accepted pose); once the Gauss–Newton step is
-    below NEWTON_BELOW (rad, predicted bearing change) the residual curvature is added (a
-    Newton step) while that keeps the matrix positive definite, so that the last digits
-    converge quadratically. Returns (pose (rows, 3), NaN where it failed; H̃x, H̃y (rows,
-    n) and the entries of Ñ (rows, 6) at the converged pose)."""
-    m = theta.shape[0]
-    pose = start.copy()
-    hx_out, hy_out = np.full((m, n), np.nan), np.full((m, n), np.nan)
-    normal_out = np.full((m, 6), np.nan)
-    done = np.zeros(m, dtype=bool)
-    shared_points = points.ndim == 1
-    grid = points.reshape(-1, n, 2)
-    per_row_scale = np.ndim(scale) != 0
-    base = start.copy()  # the last accepted pose
-    base_cost = np.full(m, np.inf)
-    step = np.zeros((m, 3))  # the step from the base, in scaled coordinates
-    fraction = np.ones(m)
-    active = np.flatnonzero(np.isfinite(start).all(-1))
-    for _ in range(MAX_ITERATIONS):
-        if not active.size:
-            break
-        ell = scale[active] if per_row_scale else scale
-        w = weights[active]
-        hx, hy, cost, normal, gradient, curvature = _normal_equations(
-            theta[active],
-            w,
-            grid if shared_points else grid[active],
-            pose[active],
-            ell if not per_row_scale else ell[:, None],
-        )
-        accepted = cost <= _cost_bound(base_cost[active], normal[5])
-        rejected = ~accepted & np.isfinite(cost)
-        # accepted: the new base, and its step
-        full, det = _solve_3x3(normal, gradient)
-        moved = np.abs(full[0] * gradient[0] + full[1] * gradient[1] + full[2] * gradient[2]) / normal[5]
-        n00, n01, n02, n11, n12, n22 = normal
-        e00, e01, e11 = n00 - curvature[0], n01 - curvature[1], n11 + curvature[0]
-        newton, newton_det = _solve_3x3((e00, e01, n02, e11, n12, n22), gradient)
-        use_newton = (moved <= NEWTON_BELOW * NEWTON_BELOW) & (e00 > 0) & (e00 * e11 - e01 * e01 > 0) & (newton_det > 0)
-        chosen = np.stack([np.where(use_newton, newton[k], full[k]) for k in range(3)], -1)
-        # stationary to the tolerance converges, whatever the cost's rounding said
-        converged = (moved <= STEP_TOLERANCE * STEP_TOLERANCE) & (det > 0)
-        failed = (accepted & (~(det > 0) | ~np.isfinite(moved))) | ~(accepted | rejected)
-        fraction[active[rejected]] *= 0.5
-        failed |= rejected & (fraction[active] < MIN_FRACTION)
-        took = active[accepted]
-        base[took], base_cost[took] = pose[took], cost[accepted]
-        step[took], fraction[took] = chosen[accepted], np.minimum(1.0, 2.0 * fraction[took])
-        if converged.any():
-            finished = active[converged]
-            hx_out[finished], hy_out[finished] = hx[converged], hy[converged]
-            normal_out[finished] = np.stack(normal, -1)[converged]
-            done[finished] = True
-        active = active[~converged & ~failed]
-        ell_rows = scale[active] if per_row_scale else scale
-        stretch = np.stack([ell_rows * np.ones(active.size), ell_rows * np.ones(active.size), np.ones(active.size)], -1)
-        pose[active] = base[active] + fraction[active, None] * step[active] * stretch
-    pose[~done] = np.nan
-    return pose, hx_out, hy_out, normal_out
-
-
-def _inverse_entries(entries):
-    """(inverse entries (..., 6) in the same order, det) of symmetric 3×3 matrices given by
-    their entries n00 n01 n02 n11 n12 n22, by the adjugate."""
-    n00, n01, n02, n11, n12, n22 = np.moveaxis(entries, -1, 0)
-    c00, c01, c02 = n11 * n22 - n12 * n12, n02 * n12 - n01 * n22, n01 * n12 - n02 * n11
-    c11, c12, c22 = n00 * n22 - n02 * n02, n01 * n02 - n00 * n12, n00 * n11 - n01 * n01
-    det = n00 * c00 + n01 * c01 + n02 * c02
-    return np.stack([c00, c01, c02, c11, c12, c22], -1) / det[..., None], det
-
-
-def _full(entries):
-    """Symmetric (..., 3, 3) from entries (..., 6)."""
-    e = [entries[..., k] for k in range(6)]
-    return np.stack([e[0], e[1], e[2], e[1], e[3], e[4], e[2], e[4], e[5]], -1).reshape(entries.shape[:-1] + (3, 3))
-
-
-def _many_rows(theta, finite, count, points, sigma, scale, epsilon, n, want):
-    """Rows with more than three finite bearings: the maximum-likelihood pose by Gauss–Newton
-    from the closed-form start, {output: (rows, ...)} for ``want``."""
+def _many_rows(theta, finite, count, points, weights, unit, scale, epsilon, n, want, start=None):
+    """Rows with more than three finite bearings: the maximum-likelihood pose by the solver
+    (runtime.pose_solver) from ``start`` (rows, 3) where it converges, else from the
+    closed-form start; weights relative (_relative_weights) with ``unit`` the variance of
+    weight 1. {output: (rows, ...)} for ``want`` (and "information", Σ HᵀH/σ²)."""
     m = theta.shape[0]
     wrapped = _wrap_angle(np.where(finite, theta, 0.0))
-    if sigma is None:
-        weights, reference = finite.astype(float), np.ones(m)
-    else:
-        spread = np.broadcast_to(sigma, (m, n))
-        reference = np.where(finite, spread, np.inf).min(-1)
-        with np.errstate(under="ignore"):
-            weights = np.where(finite, (reference[:, None] / spread) ** 2, 0.0)
-    with np.errstate(all="ignore"):
-        start = _start(wrapped, finite, count, points, epsilon, n)
-        pose, hx, hy, normal = _gauss_newton(wrapped, weights, points, np.sqrt(scale), start, n)
-        # geometry alone (equal weights): the relative position GDOP² and the singular test
-        present = finite.astype(float)
-        plain = np.stack(
-            [(hx * hx).sum(-1), (hx * hy).sum(-1), -hx.sum(-1), (hy * hy).sum(-1), -hy.sum(-1), present.sum(-1)], -1
+    landmarks = points.reshape(n, 2) if points.ndim == 1 else points.reshape(m, n, 2)
+    asked = "jacobian" in want
+
+    def fit(rows, starts):
+        part = landmarks if landmarks.ndim == 2 else landmarks[rows]
+        scales = scale if np.ndim(scale) == 0 else scale[rows]
+        return pose_solver.solve(
+            wrapped[rows], weights[rows], part, starts, scales, epsilon=epsilon, pose_jacobian=asked
         )
-        plain_inverse, plain_det = _inverse_entries(plain if sigma is not None else normal)
-        gdop2 = plain_inverse[:, 0] + plain_inverse[:, 3]  # trace of the position block of (H̃ᵀH̃)⁻¹
-        value = np.where(plain_det > 0, gdop2 / scale, np.inf)
-        grid = points.reshape(-1, n, 2)
-        gaps = (grid[..., 0] - pose[:, None, 0]) ** 2 + (grid[..., 1] - pose[:, None, 1]) ** 2
-        clear = (
-            np.where(finite, gaps, np.inf).min(-1) > (LANDMARK_CLEARANCE * LANDMARK_CLEARANCE) * scale
-        ) | ~finite.any(-1)
-        good = np.isfinite(pose).all(-1) & (value * scale * epsilon < 1.0) & clear
-        inverse, det = _inverse_entries(normal)
-        good &= (det > 0) & np.isfinite(inverse).all(-1)
-        ell = np.broadcast_to(np.sqrt(scale), (m,))
-        out = {}
-        pose[:, 2] = _wrap_angle(pose[:, 2])
-        out["pose"] = pose
-        if "reliability" in want:
-            out["reliability"] = np.where(np.isfinite(pose).all(-1), value, np.inf)
-        stretch = np.stack([ell, ell, np.ones(m)], -1)  # diag(ℓ, ℓ, 1)
-        inverse_full = _full(inverse) * stretch[:, :, None] * stretch[:, None, :]  # (HᵀWH)⁻¹, unscaled
-        if "jacobian" in want:
-            rows = np.stack([hx / ell[:, None], hy / ell[:, None], -present], -2)  # H (m, 3, n)
-            out["jacobian"] = inverse_full @ (rows * weights[:, None, :])
-        if "covariance" in want:
-            out["covariance"] = inverse_full * (reference * reference)[:, None, None]
-        for name in ("jacobian", "covariance"):
-            if name in out:
-                good &= np.isfinite(out[name].reshape(m, -1)).all(-1)
-        for name, array in out.items():
-            if name != "reliability":
-                array[~good] = np.nan
+
+    everything = np.arange(m)
+    fits, pending = [], everything
+    if start is not None:
+        fits.append((everything, fit(everything, start)))
+        pending = np.flatnonzero(np.isnan(fits[0][1].pose).any(-1))
+    if pending.size:
+        part_points = points if points.ndim == 1 else points[pending]
+        with np.errstate(all="ignore"):
+            closed = _start(wrapped[pending], finite[pending], count[pending], part_points, epsilon, n)
+        fits.append((pending, fit(pending, closed)))
+    out = {"pose": np.full((m, 3), np.nan)}
+    for name, shape in (("jacobian", (3, n)), ("covariance", (3, 3)), ("information", (3, 3)), ("reliability", ())):
+        if name in want:
+            out[name] = np.full((m,) + shape, np.inf if name == "reliability" else np.nan)
+    for rows, solved in fits:  # the retried rows last: they replace the first attempt's NaN
+        out["pose"][rows] = solved.pose
+        with np.errstate(all="ignore"):
+            values = {
+                "jacobian": solved.pose_jacobian,
+                "covariance": solved.covariance * unit[rows, None, None],
+                "information": solved.information / unit[rows, None, None],
+                "reliability": solved.reliability,
+            }
+        for name in out.keys() - {"pose"}:
+            out[name][rows] = values[name]
+    good = np.isfinite(out["pose"]).all(-1)
+    for name in ("jacobian", "covariance", "information"):
+        if name in out:
+            good &= np.isfinite(out[name].reshape(m, -1)).all(-1)
+    for name, array in out.items():
+        if name != "reliability":
+            array[~good] = np.nan
     return out
 
 
-# ---- n bearings: one row in Python floats (for a filter's per-step call) ----------------
+def _information(theta, finite, points, weights, unit, pose, n):
+    """Σ w HᵀH/unit (rows, 3, 3) at poses (rows, 3) of the finite bearings (the generated
+    normal terms, summed): the closed form's information for fit_rows."""
+    landmarks = points.reshape(-1, n, 2)
+    with np.errstate(all="ignore"):
+        normal = _bearing_terms(pose[:, None, :], landmarks, theta[..., None], weights[..., None])[4]
+        normal = np.where(finite[..., None], normal, 0.0).sum(-2)
+    return pose_solver.full_matrix(normal) / unit[:, None, None]
 
 
-def _layout_floats(flat):
-    """(distinct, ℓ²) of flat landmark floats (x1, y1, ...), as _layout computes them."""
-    count = len(flat) // 2
-    size = max(1.0, max(abs(v) for v in flat)) * COINCIDENT
-    closest, largest = math.inf, 0.0
-    for i in range(count):
-        xi, yi = flat[2 * i], flat[2 * i + 1]
-        for j in range(i + 1, count):
-            dx, dy = xi - flat[2 * j], yi - flat[2 * j + 1]
-            gap = dx * dx + dy * dy
-            closest, largest = min(closest, gap), max(largest, gap)
-    return closest > size * size, largest
-
-
-def _triplet_floats(bearings, flat, epsilon, jacobian):
-    """The generated three-landmark kernel on three bearings and landmarks (flat 6), with
-    the runtime's row test (_evaluate): (pose, J flat 9 or None, relative 1/|D|·ℓ²), or None."""
-    try:
-        if jacobian:
-            pose, jac, value = _triangulate_with_jacobian_scalar(bearings, flat)
+def _by_count(theta, points, sigma, weights, scale, epsilon, n, want, start=None):
+    """Per row of bearings (rows, n) (NaN or beyond ±MAX_ANGLE: missing): NaN with fewer
+    than three finite, the closed form on exactly three, the ML pose on more;
+    {output: (rows, ...)} for ``want``. points (2n,) or (rows, 2n); sigma or weights (or
+    neither: equal); scale ℓ² of the landmarks, computed when None; start (rows, 3) or None."""
+    m = theta.shape[0]
+    shapes = {"pose": (3,), "jacobian": (3, n), "covariance": (3, 3), "information": (3, 3), "reliability": ()}
+    out = {name: np.full((m,) + shapes[name], np.nan) for name in ("pose",) + tuple(want)}
+    with np.errstate(all="ignore"):
+        theta = _without_huge(theta)
+        finite = np.isfinite(theta)
+        if weights is not None:
+            finite &= np.broadcast_to(weights, (m, n)) > 0
+        count = finite.sum(-1)
+    for three, select in ((True, count == 3), (False, count > 3)):
+        index = np.flatnonzero(select)
+        if not index.size:
+            continue
+        part_points = points if points.ndim == 1 else points[index]
+        part_sigma = None if sigma is None else (sigma if sigma.ndim == 1 else sigma[index])
+        part_weights = None if weights is None else (weights if np.ndim(weights) == 1 else weights[index])
+        relative, unit = _relative_weights(finite[index], part_sigma, part_weights)
+        if three:
+            part = _three_rows(theta[index], finite[index], part_points, part_sigma, epsilon, n, want)
+            if "information" in want:
+                part["information"] = _information(
+                    _wrap_angle(np.where(finite[index], theta[index], 0.0)), finite[index], part_points, relative,
+                    unit, part["pose"], n,
+                )  # fmt: skip
         else:
-            (pose, value), jac = _triangulate_scalar(bearings, flat), ()
-    except (ValueError, OverflowError, ZeroDivisionError):
-        return None
-    distinct, scale = _layout_floats(flat)
-    relative = value * scale
-    if not (distinct and relative * epsilon < 1.0 and all(map(math.isfinite, pose)) and all(map(math.isfinite, jac))):
-        return None
-    return pose, jac, relative
+            part_scale = _layout(part_points)[1] if scale is None else scale
+            part_start = None if start is None else start[index]
+            part = _many_rows(
+                theta[index], finite[index], count[index], part_points, relative, unit, part_scale, epsilon, n, want,
+                part_start,
+            )  # fmt: skip
+        for name, array in out.items():
+            array[index] = part[name]
+    return out
 
 
-def _start_floats(theta, flat, epsilon):
-    """_start of one row: theta the wrapped finite bearings, flat their landmarks."""
-    k = len(theta)
-    order = sorted(range(k), key=theta.__getitem__)
-    a, b = (k + 1) // 3, (2 * k + 1) // 3
-    best, best_score = None, math.inf
-    for j in range(START_CANDIDATES):
-        first = (j * k) // START_CANDIDATES
-        picks = [order[first % k], order[(first + a) % k], order[(first + b) % k]]
-        points = [c for i in picks for c in (flat[2 * i], flat[2 * i + 1])]
-        found = _triplet_floats([theta[i] for i in picks], points, epsilon, False)
-        if found is not None and found[2] < best_score:  # the first of equal scores, as argmin
-            best, best_score = found[0], found[2]
-    return best
+def fit_rows(bearings, landmarks, *, weights=None, start=None, scale=None, epsilon=DEFAULT_EPSILON):
+    """The triangulation of rows of n bearings with explicit weights and a start, without
+    checking: for a filter keeping all n bearings (runtime.all_bearings), warm-started at
+    its last pose, and for the C's n-bearing triangulation to be held to.
 
-
-def _normal_floats(theta, weights, flat, pose, ell):
-    """_normal_equations of one row in floats: (H̃x, H̃y lists, cost, Ñ entries, g, curvature)."""
-    hxs, hys = [], []
-    n00 = n01 = n02 = n11 = n12 = n22 = g0 = g1 = g2 = s00 = s01 = cost = 0.0
-    for i, t in enumerate(theta):
-        w = weights[i]
-        h, row = _bearing_to_landmark_scalar(pose, (flat[2 * i], flat[2 * i + 1]))
-        hx, hy = row[0] * ell, row[1] * ell
-        r = _wrap_angle_float(t - h)
-        wx, wy, wr = w * hx, w * hy, w * r
-        n00 += wx * hx
-        n01 += wx * hy
-        n02 -= wx
-        n11 += wy * hy
-        n12 -= wy
-        n22 += w
-        g0 += wx * r
-        g1 += wy * r
-        g2 -= wr
-        s00 += wr * (-2.0 * hx * hy)
-        s01 += wr * (hx * hx - hy * hy)
-        cost += wr * r
-        hxs.append(hx)
-        hys.append(hy)
-    return hxs, hys, cost, (n00, n01, n02, n11, n12, n22), (g0, g1, g2), (s00, s01)
-
-
-def _solve_3x3_floats(entries, rhs):
-    n00, n01, n02, n11, n12, n22 = entries
-    g0, g1, g2 = rhs
-    c00, c01, c02 = n11 * n22 - n12 * n12, n02 * n12 - n01 * n22, n01 * n12 - n02 * n11
-    c11, c12, c22 = n00 * n22 - n02 * n02, n01 * n02 - n00 * n12, n00 * n11 - n01 * n01
-    det = n00 * c00 + n01 * c01 + n02 * c02
-    if not det > 0 or not math.isfinite(det):
-        return None, (c00, c01, c02, c11, c12, c22), det
-    return ((c00 * g0 + c01 * g1 + c02 * g2) / det, (c01 * g0 + c11 * g1 + c12 * g2) / det,
-            (c02 * g0 + c12 * g1 + c22 * g2) / det), (c00, c01, c02, c11, c12, c22), det  # fmt: skip
-
-
-def _gauss_newton_floats(theta, weights, flat, ell, start):
-    """_gauss_newton of one row in floats: (pose, H̃x, H̃y, Ñ entries) or None."""
-    pose = base = tuple(start)
-    base_cost, step, fraction = math.inf, (0.0, 0.0, 0.0), 1.0
-    for _ in range(MAX_ITERATIONS):
-        hx, hy, cost, normal, gradient, curvature = _normal_floats(theta, weights, flat, pose, ell)
-        if not math.isfinite(cost):
-            return None
-        full, _, _ = _solve_3x3_floats(normal, gradient)
-        moved = math.inf if full is None else abs(full[0] * gradient[0] + full[1] * gradient[1] + full[2] * gradient[2])
-        if moved / normal[5] <= STEP_TOLERANCE * STEP_TOLERANCE:
-            return pose, hx, hy, normal
-        bound = (
-            math.inf
-            if base_cost == math.inf
-            else base_cost * (1.0 + COST_SLACK)
-            + COST_ROUNDING * math.sqrt(base_cost * normal[5])
-            + COST_FLOOR * normal[5]
-        )
-        if cost <= bound:
-            if full is None or not math.isfinite(moved):
-                return None
-            moved /= normal[5]
-            chosen = full
-            if moved <= NEWTON_BELOW * NEWTON_BELOW:
-                n00, n01, n02, n11, n12, n22 = normal
-                e00, e01, e11 = n00 - curvature[0], n01 - curvature[1], n11 + curvature[0]
-                if e00 > 0 and e00 * e11 - e01 * e01 > 0:
-                    newton, _, _ = _solve_3x3_floats((e00, e01, n02, e11, n12, n22), gradient)
-                    chosen = newton if newton is not None else full
-            base, base_cost, step, fraction = pose, cost, chosen, min(1.0, 2.0 * fraction)
-        else:
-            fraction *= 0.5
-            if fraction < MIN_FRACTION:
-                return None
-        pose = (base[0] + fraction * step[0] * ell, base[1] + fraction * step[1] * ell, base[2] + fraction * step[2])
-    return None
-
-
-def _ml_pose_floats(bearings, landmarks_flat, weights=None, start=None, scale=None, epsilon=DEFAULT_EPSILON):
-    """One row of n bearings in plain Python floats, for a filter's per-step call: (sensor
-    pose (x, y, ψ), ∂pose/∂θ flat row-major 3×n (zero columns for missing bearings), the
-    information HᵀWH flat 3×3) or None where the row is NaN for triangulate. No checking.
-
-    bearings: n floats, NaN (or beyond ±MAX_ANGLE) for a missing bearing; landmarks_flat:
-    2n floats; weights: n floats 1/σi² (None: equal weights 1; 0: missing); start: a pose
-    to start Gauss–Newton from (the filter's last one, say; None or a failure: the
-    closed-form start); scale: ℓ² of all n landmarks (layout_scale, computed when None);
-    epsilon: the singular threshold. No mount: compose with runtime.mount.robot_pose_floats.
-    The same algorithm as the batch functions, in floats (its sums in plain order, so it
-    agrees with them to rounding, not to the bit)."""
-    n = len(bearings)
-    used, theta, raw, chosen_weights, flat = [], [], [], [], []
-    for i in range(n):
-        value = bearings[i]
-        w = 1.0 if weights is None else weights[i]
-        if -MAX_ANGLE <= value <= MAX_ANGLE and w > 0:
-            used.append(i)
-            raw.append(value)
-            theta.append(_wrap_angle_float(value))
-            chosen_weights.append(w)
-            flat += (landmarks_flat[2 * i], landmarks_flat[2 * i + 1])
-    k = len(used)
-    if k < 3:
-        return None
-    if scale is None:
-        scale = _layout_floats(landmarks_flat)[1]
-    jacobian = [0.0] * (3 * n)
-    if k == 3:
-        found = _triplet_floats(raw, flat, epsilon, True)
-        if found is None:
-            return None
-        pose, jac, _ = found
-        for r in range(3):
-            for c, i in enumerate(used):
-                jacobian[r * n + i] = jac[3 * r + c]
-        information = [0.0] * 9
-        for c in range(3):
-            _, (hx, hy, hp) = _bearing_to_landmark_scalar(pose, (flat[2 * c], flat[2 * c + 1]))
-            row = (hx, hy, hp)
-            for a in range(3):
-                for b in range(3):
-                    information[3 * a + b] += chosen_weights[c] * row[a] * row[b]
-        return tuple(pose), jacobian, information
-    ell = math.sqrt(scale)
-    reference = max(chosen_weights)
-    relative = [w / reference for w in chosen_weights]
-    solved = None
-    if start is not None:
-        solved = _gauss_newton_floats(theta, relative, flat, ell, start)
-    if solved is None:
-        closed = _start_floats(theta, flat, epsilon)
-        if closed is None:
-            return None
-        solved = _gauss_newton_floats(theta, relative, flat, ell, closed)
-        if solved is None:
-            return None
-    pose, hx, hy, normal = solved
-    # the singular tests of _many_rows
-    plain = (sum(a * a for a in hx), sum(a * b for a, b in zip(hx, hy)), -sum(hx), sum(b * b for b in hy), -sum(hy),
-             float(k))  # fmt: skip
-    _, plain_adjugate, plain_det = _solve_3x3_floats(plain, (0.0, 0.0, 0.0))
-    if not plain_det > 0 or not (plain_adjugate[0] + plain_adjugate[3]) / plain_det * epsilon < 1.0:
-        return None
-    clearance = LANDMARK_CLEARANCE * LANDMARK_CLEARANCE * scale
-    for c in range(k):
-        dx, dy = flat[2 * c] - pose[0], flat[2 * c + 1] - pose[1]
-        if not dx * dx + dy * dy > clearance:
-            return None
-    _, adjugate, det = _solve_3x3_floats(normal, (0.0, 0.0, 0.0))
-    if not det > 0:
-        return None
-    c00, c01, c02, c11, c12, c22 = (a / det for a in adjugate)
-    inverse = (
-        (c00 * ell * ell, c01 * ell * ell, c02 * ell),
-        (c01 * ell * ell, c11 * ell * ell, c12 * ell),
-        (c02 * ell, c12 * ell, c22),
-    )  # fmt: skip  (H̃ᵀW̃H̃)⁻¹ unscaled
-    for c, i in enumerate(used):
-        w = relative[c]
-        row = (hx[c] / ell * w, hy[c] / ell * w, -w)
-        for r in range(3):
-            jacobian[r * n + i] = inverse[r][0] * row[0] + inverse[r][1] * row[1] + inverse[r][2] * row[2]
-    n00, n01, n02, n11, n12, n22 = (a * reference for a in normal)
-    information = [n00 / (ell * ell), n01 / (ell * ell), n02 / ell, n01 / (ell * ell), n11 / (ell * ell), n12 / ell,
-                   n02 / ell, n12 / ell, n22]  # fmt: skip
-    if not (all(map(math.isfinite, jacobian)) and all(map(math.isfinite, information))):
-        return None
-    return (pose[0], pose[1], _wrap_angle_float(pose[2])), jacobian, information
+    bearings (m, n) (NaN or beyond ±MAX_ANGLE: missing); landmarks (n, 2); weights None
+    (equal) or (n,) or (m, n) 1/σi² (0: missing); start None or (m, 3): the solver starts
+    there, and from the closed-form start where that fails; scale ℓ² (layout_scale of the
+    landmarks, computed when None). Returns (sensor poses (m, 3), ∂pose/∂θ (m, 3, n), the
+    information HᵀWH (m, 3, 3)), NaN rows where triangulate's are. No mount: compose with
+    runtime.mount.robot_pose."""
+    theta = np.asarray(bearings, dtype=float)
+    n = theta.shape[-1]
+    points = np.asarray(landmarks, dtype=float).reshape(2 * n)
+    weights = None if weights is None else np.asarray(weights, dtype=float)
+    start = None if start is None else np.asarray(start, dtype=float).reshape(-1, 3)
+    out = _by_count(theta, points, None, weights, scale, epsilon, n, ("jacobian", "information"), start)
+    return out["pose"], out["jacobian"], out["information"]
 
 
 def _solve(bearings, landmarks, sigma, epsilon, want, *, need_sigma=False):
@@ -780,33 +499,13 @@ def _solve(bearings, landmarks, sigma, epsilon, want, *, need_sigma=False):
     theta = np.broadcast_to(theta, batch + (n,)).reshape(m, n)
     points = _rows(points, batch, 2 * n)
     sigma = None if sigma is None else _rows(sigma, batch, n)
-    shapes = {"pose": (3,), "jacobian": (3, n), "covariance": (3, 3), "reliability": ()}
-    out = {name: np.full((m,) + shapes[name], np.nan) for name in ("pose",) + tuple(want)}
-    with np.errstate(all="ignore"):
-        theta = _without_huge(theta)
-        finite = np.isfinite(theta)
-        count = finite.sum(-1)
-    for select, solver in ((count == 3, _three_rows), (count > 3, _many_rows)):
-        index = np.flatnonzero(select)
-        if not index.size:
-            continue
-        part_points = points if points.ndim == 1 else points[index]
-        part_sigma = None if sigma is None else (sigma if sigma.ndim == 1 else sigma[index])
-        if solver is _three_rows:
-            part = solver(theta[index], finite[index], part_points, part_sigma, epsilon, n, want)
-        else:
-            scale = _layout(part_points)[1]
-            part = solver(theta[index], finite[index], count[index], part_points, part_sigma, scale, epsilon, n, want)
-        for name, array in out.items():
-            array[index] = part[name]
+    out = _by_count(theta, points, sigma, None, None, epsilon, n, tuple(want))
     return {name: array.reshape(batch + array.shape[1:]) for name, array in out.items()}, batch
 
 
 def _robot(pose, mount, jacobian=None, covariance=None):
     """The robot pose p = s ⊕ m⁻¹ of sensor poses s, with ∂p/∂θ = (∂p/∂s) J and (∂p/∂s) C
     (∂p/∂s)ᵀ (runtime.mount.robot_pose)."""
-    from .mount import robot_pose
-
     with np.errstate(all="ignore"):
         robot, chain = robot_pose(pose, np.asarray(mount))
         if jacobian is not None:
@@ -919,19 +618,16 @@ def reliability(bearings, landmarks):
 def bearings_from_pose(pose, landmarks, *, mount=None):
     """Bearings (..., n), wrapped to (−π, π], seen from poses (..., 3) to n landmarks
     (..., n, 2): θi = atan2(yi − y, xi − x) − ψ; with a mount, from the sensor pose
-    s = p ⊕ m, in the sensor frame."""
+    s = p ⊕ m, in the sensor frame (the generated detection_bearing, offset m)."""
     pose = real_array("pose", pose, (3,))
     landmarks = finite_array("landmarks", real_array("landmarks", landmarks, (2,)))
     if landmarks.ndim < 2:
         raise ValueError(f"landmarks must have shape (..., n, 2), got {landmarks.shape}")
     checked = _mount(mount)
-    if checked is not None:
-        from .mount import sensor_pose
-
-        pose = sensor_pose(pose, np.asarray(checked))[0]
-    dx = landmarks[..., 0] - pose[..., None, 0]
-    dy = landmarks[..., 1] - pose[..., None, 1]
-    return wrap_angle(np.arctan2(dy, dx) - pose[..., None, 2])
+    offset = np.array(ZERO_MOUNT if checked is None else checked)
+    with np.errstate(all="ignore"):
+        bearings, _ = _detection_bearing(pose[..., None, :], offset, landmarks)
+    return bearings
 
 
 def wrap_angle(angle):

@@ -2,6 +2,10 @@
 
 import numpy as np
 
+MAX_ANGLE = 1e9
+"""Angles beyond ±MAX_ANGLE rad are refused (NaN rows in a batch): at that size a float64
+keeps no useful angle (its spacing at 1e9 is 1.2e-7 rad, at 1e17 it exceeds 2π)."""
+
 
 def real_array(name, value, trailing):
     """``value`` as a float64 array whose last axes are ``trailing``.

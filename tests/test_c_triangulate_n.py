@@ -76,40 +76,40 @@ def _case(seed, n=6, rows=80):
 
 
 def test_double_matches_python(builds):
-    """The same algorithm as runtime.triangulation._ml_pose_floats from the same start:
-    within 1e-12. The batch functions stop within STEP_TOLERANCE of the same optimum from
+    """The same solver as runtime.pose_solver's with the same weights and start (through
+    runtime.triangulation.fit_rows): within 1e-12. The public batch functions weigh by σ
+    (relative to the smallest) and stop within STEP_TOLERANCE of the same optimum from
     their own iterates, so they agree to the convergence tolerance (~1e-11 m) instead."""
     c = builds["double"]
     landmarks, poses, bearings, sigma = _case(60)
     pose, jacobian = rt.triangulate_with_jacobian(bearings, landmarks, sigma=sigma)
     weights = 1 / sigma**2
-    flat = np.ravel(landmarks).tolist()
-    worst_floats, worst_batch = [0.0, 0.0, 0.0], 0.0
-    for row in range(len(bearings)):
-        for start in (None, poses[row] + [0.01, -0.01, 0.005]):
-            status, c_pose, c_jacobian, information = c(bearings[row], landmarks, weights, start)
-            floats = tri._ml_pose_floats(bearings[row].tolist(), flat, weights.tolist(), start)
-            if floats is None:
+    worst_python, worst_batch = [0.0, 0.0, 0.0], 0.0
+    for start in (None, poses + [0.01, -0.01, 0.005]):
+        python = tri.fit_rows(bearings, landmarks, weights=weights, start=start)
+        for row in range(len(bearings)):
+            status, c_pose, c_jacobian, information = c(
+                bearings[row], landmarks, weights, None if start is None else start[row]
+            )
+            fast_pose, fast_jacobian, fast_information = (v[row] for v in python)
+            if np.isnan(fast_pose).any():
                 assert np.isnan(pose[row]).all()
                 assert status == ERR_SINGULAR and np.isnan(c_pose).all()
                 continue
             assert status == OK, row
-            fast_pose, fast_jacobian, fast_information = (
-                np.array(v).reshape(s) for v, s in zip(floats, [3, (3, 6), (3, 3)])
+            worst_python[0] = max(worst_python[0], np.abs(rt.wrap_angle(c_pose - fast_pose)).max())
+            worst_python[1] = max(
+                worst_python[1], np.abs(c_jacobian - fast_jacobian).max() / np.abs(fast_jacobian).max()
             )
-            worst_floats[0] = max(worst_floats[0], np.abs(rt.wrap_angle(c_pose - fast_pose)).max())
-            worst_floats[1] = max(
-                worst_floats[1], np.abs(c_jacobian - fast_jacobian).max() / np.abs(fast_jacobian).max()
-            )
-            worst_floats[2] = max(
-                worst_floats[2], np.abs(information - fast_information).max() / np.abs(fast_information).max()
+            worst_python[2] = max(
+                worst_python[2], np.abs(information - fast_information).max() / np.abs(fast_information).max()
             )
             worst_batch = max(worst_batch, np.abs(rt.wrap_angle(c_pose - pose[row])).max())
     print(
-        f"\nC double vs _ml_pose_floats: pose {worst_floats[0]:.1e}, Jacobian {worst_floats[1]:.1e}, "
-        f"information {worst_floats[2]:.1e} (relative); pose vs the batch {worst_batch:.1e}"
+        f"\nC double vs fit_rows: pose {worst_python[0]:.1e}, Jacobian {worst_python[1]:.1e}, "
+        f"information {worst_python[2]:.1e} (relative); pose vs the batch {worst_batch:.1e}"
     )
-    assert max(worst_floats) <= 1e-12 and worst_batch <= 1e-10
+    assert max(worst_python) <= 1e-12 and worst_batch <= 1e-10
 
 
 def test_float_build_is_close(builds):

@@ -308,7 +308,9 @@ def test_singular_and_degenerate_rows_are_nan():
     assert np.isnan(rt.triangulate(bearings, landmarks)).all()
 
 
-def test_the_float_fast_path_agrees_with_the_batch():
+def test_explicit_weights_and_a_start_agree_with_the_batch():
+    """fit_rows (weights 1/σ², a warm start, the closed-form start where that fails: the
+    filters' and the C's entry) against the public batch functions with sigma."""
     rng = np.random.default_rng(32)
     landmarks = _layout(rng, 6)
     truth = _poses(rng, landmarks, 60)
@@ -318,20 +320,17 @@ def test_the_float_fast_path_agrees_with_the_batch():
     sigma = rng.uniform(5e-4, 2e-3, 6)
     pose, jacobian = rt.triangulate_with_jacobian(bearings, landmarks, sigma=sigma)
     covariance = rt.pose_covariance(bearings, landmarks, sigma)
-    flat, weights, scale = landmarks.reshape(-1).tolist(), (1 / sigma**2).tolist(), float(rt.layout_scale(landmarks))
-    for row in range(60):
-        for start in (None, (truth[row] + [0.01, -0.02, 0.01]).tolist()):
-            found = tri._ml_pose_floats(bearings[row].tolist(), flat, weights, start, scale)
-            if found is None:
-                assert np.isnan(pose[row]).all()
-                continue
-            fast_pose, fast_jacobian, information = found
-            assert np.abs(_wrapped(np.array(fast_pose) - pose[row])).max() <= 1e-11
-            np.testing.assert_allclose(np.array(fast_jacobian).reshape(3, 6), jacobian[row], atol=1e-8)
-            np.testing.assert_allclose(
-                np.linalg.inv(np.array(information).reshape(3, 3)), covariance[row], rtol=1e-8, atol=1e-14
-            )
-    assert tri._ml_pose_floats([0.1, np.nan, np.nan, 0.2, np.nan, np.nan], flat, None) is None
+    scale = float(rt.layout_scale(landmarks))
+    for start in (None, truth + [0.01, -0.02, 0.01]):
+        found, found_jacobian, information = tri.fit_rows(
+            bearings, landmarks, weights=1 / sigma**2, start=start, scale=scale
+        )
+        assert (np.isnan(found).any(-1) == np.isnan(pose).any(-1)).all()
+        good = np.isfinite(pose).all(-1)
+        assert np.abs(_wrapped(found[good] - pose[good])).max() <= 1e-11
+        np.testing.assert_allclose(found_jacobian[good], jacobian[good], atol=1e-8)
+        np.testing.assert_allclose(np.linalg.inv(information[good]), covariance[good], rtol=1e-8, atol=1e-14)
+    assert np.isnan(tri.fit_rows(np.array([[0.1, np.nan, np.nan, 0.2, np.nan, np.nan]]), landmarks)[0]).all()
 
 
 # ---- hostile input ----------------------------------------------------------------------

@@ -1,13 +1,14 @@
-/* Triangulation from n >= 3 bearings: runtime/triangulation.py's _ml_pose_floats in C99
- * (see anglestate_triangulate_n.h and docs/triangulation-n.md). The sums run in the same
- * plain order as the Python floats path. */
+/* Triangulation from n >= 3 bearings: runtime/pose_solver.py's solver in C99, with its
+ * stopping rule, on the generated normal-equation terms of one bearing
+ * (anglestate_bearing_normal_terms_kernel, derive/bearing_fit.py) summed in plain order
+ * (see anglestate_triangulate_n.h and docs/triangulation-n.md). */
 #include "anglestate_triangulate_n.h"
 
-#include "anglestate_pose_ekf.h"
+#include "anglestate_bearing_fit.h"
 #include "anglestate_triangulation.h"
 
-#define TN_ITERATIONS 50 /* MAX_ITERATIONS */
-#define TN_CANDIDATES 4  /* START_CANDIDATES */
+#define TN_ITERATIONS 50 /* pose_solver.MAX_ITERATIONS */
+#define TN_CANDIDATES 4  /* triangulation.START_CANDIDATES */
 #ifdef ANGLESTATE_USE_FLOAT
 #define TN_STEP_TOLERANCE ANGLESTATE_R(1e-5) /* float rounding is ~1e-7 rad */
 #define TN_COST_SLACK ANGLESTATE_R(1e-4)
@@ -117,49 +118,48 @@ static int tn_start(int k, const anglestate_real theta[], const anglestate_real 
     return found;
 }
 
-/* _normal_floats at pose: H~x, H~y, the cost, N~ entries, g and the curvature terms. */
+/* The sums of the generated terms of the k bearings at pose, scaled (D N D, D g, D S D with
+ * D = diag(ell, ell, 1)): returns the cost; H (unscaled) of each bearing in rows, N, g and
+ * N - S (the Newton matrix) as upper triangles. */
 static anglestate_real tn_normal(int k, const anglestate_real theta[], const anglestate_real w[],
                                  const anglestate_real flat[], const anglestate_real pose[3], anglestate_real ell,
-                                 anglestate_real hxs[], anglestate_real hys[], anglestate_real normal[6],
-                                 anglestate_real gradient[3], anglestate_real curvature[2])
+                                 anglestate_real rows[], anglestate_real normal[6], anglestate_real gradient[3],
+                                 anglestate_real newton[6])
 {
-    anglestate_real cost = ANGLESTATE_R(0.0);
-    int i;
-    for (i = 0; i < 6; ++i) {
-        normal[i] = ANGLESTATE_R(0.0);
+    anglestate_real cost = ANGLESTATE_R(0.0), curvature[6];
+    const anglestate_real six[6] = {ell * ell, ell * ell, ell, ell * ell, ell, ANGLESTATE_R(1.0)};
+    int i, e;
+    for (e = 0; e < 6; ++e) {
+        normal[e] = curvature[e] = ANGLESTATE_R(0.0);
     }
-    gradient[0] = gradient[1] = gradient[2] = curvature[0] = curvature[1] = ANGLESTATE_R(0.0);
+    gradient[0] = gradient[1] = gradient[2] = ANGLESTATE_R(0.0);
     for (i = 0; i < k; ++i) {
-        anglestate_real h, row[3];
-        anglestate_bearing_to_landmark_kernel(pose, &flat[2 * i], &h, row);
-        {
-            const anglestate_real hx = row[0] * ell, hy = row[1] * ell;
-            const anglestate_real r = anglestate_wrap_angle(theta[i] - h);
-            const anglestate_real wx = w[i] * hx, wy = w[i] * hy, wr = w[i] * r;
-            normal[0] += wx * hx;
-            normal[1] += wx * hy;
-            normal[2] -= wx;
-            normal[3] += wy * hy;
-            normal[4] -= wy;
-            normal[5] += w[i];
-            gradient[0] += wx * r;
-            gradient[1] += wy * r;
-            gradient[2] -= wr;
-            curvature[0] += wr * (ANGLESTATE_R(-2.0) * hx * hy);
-            curvature[1] += wr * (hx * hx - hy * hy);
-            cost += wr * r;
-            hxs[i] = hx;
-            hys[i] = hy;
+        anglestate_real bearing, residual, term_cost, term_normal[6], term_gradient[3], term_curvature[6];
+        anglestate_bearing_normal_terms_kernel(pose, &flat[2 * i], &theta[i], &w[i], &bearing, &residual,
+                                               &rows[3 * i], &term_cost, term_normal, term_gradient, term_curvature);
+        cost += term_cost;
+        for (e = 0; e < 6; ++e) {
+            normal[e] += term_normal[e];
+            curvature[e] += term_curvature[e];
+        }
+        for (e = 0; e < 3; ++e) {
+            gradient[e] += term_gradient[e];
         }
     }
+    for (e = 0; e < 6; ++e) {
+        normal[e] *= six[e];
+        newton[e] = normal[e] - curvature[e] * six[e];
+    }
+    gradient[0] *= ell;
+    gradient[1] *= ell;
     return cost;
 }
 
-/* _gauss_newton_floats: nonzero on convergence, with the pose, H~ and N~ there. */
-static int tn_gauss_newton(int k, const anglestate_real theta[], const anglestate_real w[],
-                           const anglestate_real flat[], anglestate_real ell, const anglestate_real start[3],
-                           anglestate_real pose[3], anglestate_real hxs[], anglestate_real hys[],
-                           anglestate_real normal[6])
+/* pose_solver.solve on one row: nonzero on convergence, with the pose, H (rows) and the
+ * scaled N there. total is the sum of the (relative) weights. */
+static int tn_solve_pose(int k, const anglestate_real theta[], const anglestate_real w[], anglestate_real total,
+                         const anglestate_real flat[], anglestate_real ell, const anglestate_real start[3],
+                         anglestate_real pose[3], anglestate_real rows[], anglestate_real normal[6])
 {
     anglestate_real base[3], step[3] = {ANGLESTATE_R(0.0), ANGLESTATE_R(0.0), ANGLESTATE_R(0.0)};
     anglestate_real base_cost = ANGLESTATE_R(0.0), fraction = ANGLESTATE_R(1.0);
@@ -168,15 +168,15 @@ static int tn_gauss_newton(int k, const anglestate_real theta[], const anglestat
         pose[i] = base[i] = start[i];
     }
     for (iteration = 0; iteration < TN_ITERATIONS; ++iteration) {
-        anglestate_real gradient[3], curvature[2], full[3], adj[6], det, moved;
-        const anglestate_real cost = tn_normal(k, theta, w, flat, pose, ell, hxs, hys, normal, gradient, curvature);
+        anglestate_real gradient[3], newton_matrix[6], full[3], adj[6], det, moved;
+        const anglestate_real cost = tn_normal(k, theta, w, flat, pose, ell, rows, normal, gradient, newton_matrix);
         if (!tn_finite(cost)) {
             return 0;
         }
         det = tn_solve(normal, gradient, full, adj);
         if (det > ANGLESTATE_R(0.0) && tn_finite(det)) {
             moved = anglestate_fabs(full[0] * gradient[0] + full[1] * gradient[1] + full[2] * gradient[2]);
-            if (moved / normal[5] <= TN_STEP_TOLERANCE * TN_STEP_TOLERANCE) {
+            if (moved / total <= TN_STEP_TOLERANCE * TN_STEP_TOLERANCE) {
                 return 1;
             }
         } else {
@@ -184,20 +184,18 @@ static int tn_gauss_newton(int k, const anglestate_real theta[], const anglestat
         }
         if (!have_base
             || cost <= base_cost * (ANGLESTATE_R(1.0) + TN_COST_SLACK)
-                           + TN_COST_ROUNDING * anglestate_sqrt(base_cost * normal[5]) + TN_COST_FLOOR * normal[5]) {
+                           + TN_COST_ROUNDING * anglestate_sqrt(base_cost * total) + TN_COST_FLOOR * total) {
             const anglestate_real *chosen = full;
             anglestate_real newton[3];
             if (!(det > ANGLESTATE_R(0.0) && tn_finite(det)) || !tn_finite(moved)) {
                 return 0;
             }
-            moved /= normal[5];
+            moved /= total;
             if (moved <= TN_NEWTON_BELOW * TN_NEWTON_BELOW) {
-                const anglestate_real e00 = normal[0] - curvature[0], e01 = normal[1] - curvature[1];
-                const anglestate_real e11 = normal[3] + curvature[0];
+                const anglestate_real e00 = newton_matrix[0], e01 = newton_matrix[1], e11 = newton_matrix[3];
                 if (e00 > ANGLESTATE_R(0.0) && e00 * e11 - e01 * e01 > ANGLESTATE_R(0.0)) {
-                    const anglestate_real e[6] = {e00, e01, normal[2], e11, normal[4], normal[5]};
                     anglestate_real eadj[6];
-                    const anglestate_real edet = tn_solve(e, gradient, newton, eadj);
+                    const anglestate_real edet = tn_solve(newton_matrix, gradient, newton, eadj);
                     if (edet > ANGLESTATE_R(0.0) && tn_finite(edet)) {
                         chosen = newton;
                     }
@@ -222,6 +220,19 @@ static int tn_gauss_newton(int k, const anglestate_real theta[], const anglestat
         pose[2] = base[2] + fraction * step[2];
     }
     return 0;
+}
+
+/* The symmetric 3x3 (row-major) of upper-triangle entries of D N D, D = diag(ell, ell, 1),
+ * unscaled and times factor: N factor. */
+static void tn_full(const anglestate_real upper[6], anglestate_real ell, anglestate_real factor,
+                    anglestate_real matrix[9])
+{
+    matrix[0] = upper[0] * factor / (ell * ell);
+    matrix[1] = matrix[3] = upper[1] * factor / (ell * ell);
+    matrix[2] = matrix[6] = upper[2] * factor / ell;
+    matrix[4] = upper[3] * factor / (ell * ell);
+    matrix[5] = matrix[7] = upper[4] * factor / ell;
+    matrix[8] = upper[5] * factor;
 }
 
 static int tn_fail(int status, int n, anglestate_real pose[3], anglestate_real jacobian[],
@@ -257,8 +268,8 @@ int anglestate_triangulate_n(int n,
 {
     int used[ANGLESTATE_MAX_LANDMARKS];
     anglestate_real theta[ANGLESTATE_MAX_LANDMARKS], raw[ANGLESTATE_MAX_LANDMARKS], w[ANGLESTATE_MAX_LANDMARKS];
-    anglestate_real flat[2 * ANGLESTATE_MAX_LANDMARKS], hxs[ANGLESTATE_MAX_LANDMARKS], hys[ANGLESTATE_MAX_LANDMARKS];
-    anglestate_real reference = ANGLESTATE_R(0.0), scale, ell, normal[6], solved[3];
+    anglestate_real flat[2 * ANGLESTATE_MAX_LANDMARKS], rows[3 * ANGLESTATE_MAX_LANDMARKS];
+    anglestate_real reference = ANGLESTATE_R(0.0), total = ANGLESTATE_R(0.0), scale, ell, normal[6], solved[3];
     int i, r, k = 0;
     if (n < 3 || n > ANGLESTATE_MAX_LANDMARKS || !bearings || !landmarks || !pose || !(epsilon > ANGLESTATE_R(0.0))
         || !tn_finite(epsilon)) {
@@ -311,20 +322,19 @@ int anglestate_triangulate_n(int n,
                 }
             }
         }
-        if (information) {
-            for (i = 0; i < 9; ++i) {
-                information[i] = ANGLESTATE_R(0.0);
-            }
+        if (information) { /* sum of w H^T H, the generated terms at the closed-form pose */
+            anglestate_real upper[6] = {ANGLESTATE_R(0.0), ANGLESTATE_R(0.0), ANGLESTATE_R(0.0),
+                                        ANGLESTATE_R(0.0), ANGLESTATE_R(0.0), ANGLESTATE_R(0.0)};
             for (i = 0; i < 3; ++i) {
-                anglestate_real h, row[3];
-                int a, b;
-                anglestate_bearing_to_landmark_kernel(pose, &flat[2 * i], &h, row);
-                for (a = 0; a < 3; ++a) {
-                    for (b = 0; b < 3; ++b) {
-                        information[3 * a + b] += w[i] * row[a] * row[b];
-                    }
+                anglestate_real bearing, residual, row[3], cost, term[6], gradient[3], curvature[6];
+                int e;
+                anglestate_bearing_normal_terms_kernel(pose, &flat[2 * i], &theta[i], &w[i], &bearing, &residual, row,
+                                                       &cost, term, gradient, curvature);
+                for (e = 0; e < 6; ++e) {
+                    upper[e] += term[e];
                 }
             }
+            tn_full(upper, ANGLESTATE_R(1.0), ANGLESTATE_R(1.0), information);
         }
         return ANGLESTATE_OK;
     }
@@ -332,43 +342,43 @@ int anglestate_triangulate_n(int n,
     ell = anglestate_sqrt(scale);
     for (i = 0; i < k; ++i) {
         w[i] = w[i] / reference;
+        total += w[i];
     }
     {
         int converged = 0;
         if (start) {
-            converged = tn_gauss_newton(k, theta, w, flat, ell, start, solved, hxs, hys, normal);
+            converged = tn_solve_pose(k, theta, w, total, flat, ell, start, solved, rows, normal);
         }
         if (!converged) {
             anglestate_real closed[3];
             if (!tn_start(k, theta, flat, epsilon, closed)
-                || !tn_gauss_newton(k, theta, w, flat, ell, closed, solved, hxs, hys, normal)) {
+                || !tn_solve_pose(k, theta, w, total, flat, ell, closed, solved, rows, normal)) {
                 return tn_fail(ANGLESTATE_ERR_SINGULAR, n, pose, jacobian, information);
             }
         }
     }
-    { /* the singular tests: relative GDOP^2 (equal weights), clearance, det */
+    { /* the refusals: relative GDOP^2 (equal weights), clearance, det */
         anglestate_real plain[6] = {ANGLESTATE_R(0.0), ANGLESTATE_R(0.0), ANGLESTATE_R(0.0),
                                     ANGLESTATE_R(0.0), ANGLESTATE_R(0.0), ANGLESTATE_R(0.0)};
         const anglestate_real zero[3] = {ANGLESTATE_R(0.0), ANGLESTATE_R(0.0), ANGLESTATE_R(0.0)};
-        anglestate_real unused[3], adj[6], det;
-        const anglestate_real clearance = TN_CLEARANCE * TN_CLEARANCE * scale;
+        anglestate_real unused[3], adj[6], det, closeness = ANGLESTATE_R(0.0);
         for (i = 0; i < k; ++i) {
-            plain[0] += hxs[i] * hxs[i];
-            plain[1] += hxs[i] * hys[i];
-            plain[2] -= hxs[i];
-            plain[3] += hys[i] * hys[i];
-            plain[4] -= hys[i];
+            const anglestate_real hx = rows[3 * i] * ell, hy = rows[3 * i + 1] * ell, hpsi = rows[3 * i + 2];
+            const anglestate_real inverse_d2 = rows[3 * i] * rows[3 * i] + rows[3 * i + 1] * rows[3 * i + 1];
+            plain[0] += hx * hx;
+            plain[1] += hx * hy;
+            plain[2] += hx * hpsi;
+            plain[3] += hy * hy;
+            plain[4] += hy * hpsi;
+            plain[5] += hpsi * hpsi;
+            closeness = inverse_d2 > closeness || inverse_d2 != inverse_d2 ? inverse_d2 : closeness;
         }
-        plain[5] = (anglestate_real)k;
         det = tn_solve(plain, zero, unused, adj);
         if (!(det > ANGLESTATE_R(0.0)) || !((adj[0] + adj[3]) / det * epsilon < ANGLESTATE_R(1.0))) {
             return tn_fail(ANGLESTATE_ERR_SINGULAR, n, pose, jacobian, information);
         }
-        for (i = 0; i < k; ++i) {
-            const anglestate_real dx = flat[2 * i] - solved[0], dy = flat[2 * i + 1] - solved[1];
-            if (!(dx * dx + dy * dy > clearance)) {
-                return tn_fail(ANGLESTATE_ERR_SINGULAR, n, pose, jacobian, information);
-            }
+        if (!(closeness * (TN_CLEARANCE * TN_CLEARANCE * scale) < ANGLESTATE_R(1.0))) {
+            return tn_fail(ANGLESTATE_ERR_SINGULAR, n, pose, jacobian, information);
         }
         det = tn_solve(normal, zero, unused, adj);
         if (!(det > ANGLESTATE_R(0.0))) {
@@ -383,7 +393,7 @@ int anglestate_triangulate_n(int n,
             int bad = 0;
             if (jacobian) {
                 for (i = 0; i < k; ++i) {
-                    const anglestate_real row[3] = {hxs[i] / ell * w[i], hys[i] / ell * w[i], -w[i]};
+                    const anglestate_real row[3] = {rows[3 * i] * w[i], rows[3 * i + 1] * w[i], rows[3 * i + 2] * w[i]};
                     for (r = 0; r < 3; ++r) {
                         const anglestate_real value
                             = inverse[3 * r] * row[0] + inverse[3 * r + 1] * row[1] + inverse[3 * r + 2] * row[2];
@@ -393,18 +403,7 @@ int anglestate_triangulate_n(int n,
                 }
             }
             if (information) {
-                const anglestate_real n00 = normal[0] * reference, n01 = normal[1] * reference;
-                const anglestate_real n02 = normal[2] * reference, n11 = normal[3] * reference;
-                const anglestate_real n12 = normal[4] * reference, n22 = normal[5] * reference;
-                information[0] = n00 / (ell * ell);
-                information[1] = n01 / (ell * ell);
-                information[2] = n02 / ell;
-                information[3] = n01 / (ell * ell);
-                information[4] = n11 / (ell * ell);
-                information[5] = n12 / ell;
-                information[6] = n02 / ell;
-                information[7] = n12 / ell;
-                information[8] = n22;
+                tn_full(normal, ell, reference, information);
                 for (i = 0; i < 9; ++i) {
                     bad |= !tn_finite(information[i]);
                 }

@@ -1,10 +1,11 @@
 /* Triangulation from n >= 3 bearings in C99 (docs/triangulation-n.md): the maximum-
- * likelihood sensor pose under independent Gaussian bearing noise, by the damped
- * Gauss-Newton of runtime/triangulation.py (_ml_pose_floats, step for step), on top of
- * the generated kernels in generated/c (anglestate_triangulate*, anglestate_bearing_to_
- * landmark). Compile with -I generated/c together with the generated .c files. No heap,
- * no state: the caller owns every array (up to ANGLESTATE_MAX_LANDMARKS bearings). The
- * real type is anglestate_real (float when ANGLESTATE_USE_FLOAT is defined).
+ * likelihood sensor pose under independent Gaussian bearing noise, by the solver of
+ * runtime/pose_solver.py with its stopping rule, on top of the generated kernels in
+ * generated/c (anglestate_triangulate* for the start and for three bearings,
+ * anglestate_bearing_normal_terms for the normal equations). Compile with -I generated/c
+ * together with the generated .c files. No heap, no state: the caller owns every array (up
+ * to ANGLESTATE_MAX_LANDMARKS bearings). The real type is anglestate_real (float when
+ * ANGLESTATE_USE_FLOAT is defined).
  */
 #ifndef ANGLESTATE_TRIANGULATE_N_H
 #define ANGLESTATE_TRIANGULATE_N_H
@@ -35,8 +36,7 @@ extern "C" {
  * or ANGLESTATE_ERR_ARGUMENT (n out of range, a NULL bearings, landmarks or pose, epsilon
  * not positive and finite, a negative or NaN weight), ANGLESTATE_ERR_NONFINITE (a
  * landmark, weight or start not finite), ANGLESTATE_ERR_SINGULAR (fewer than three usable
- * bearings, the closed form singular, Gauss-Newton not converged in
- * ANGLESTATE_TRIANGULATE_N_ITERATIONS, the relative squared position GDOP x epsilon >= 1,
+ * bearings, the closed form singular, the solver not converged in 50 evaluations, the relative squared position GDOP x epsilon >= 1,
  * or the pose within 1e-9 l of a landmark it has a bearing to). On any error every output
  * is NaN. */
 int anglestate_triangulate_n(int n,
