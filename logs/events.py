@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..runtime import se2
 from ..runtime.localizer.rows import BearingRow, OdomRow
 
 
@@ -285,13 +286,13 @@ def read_truth(path):
     return t[order], np.array(poses, dtype=float)[order]
 
 
-def _twist_displacement(v, omega, dt):
-    """The exact arc of a constant (v, omega) over dt: (dx, dy, dpsi)."""
-    theta = omega * dt
-    s = v * dt
-    if abs(theta) < 1e-9:
-        return s * (1.0 - theta * theta / 6.0), s * theta / 2.0, theta
-    return s * math.sin(theta) / theta, s * (1.0 - math.cos(theta)) / theta, theta
+def arc(v, omega, dt):
+    """The body-frame displacement (dx, dy, dpsi) after moving with forward speed v and turn
+    rate omega for dt: the exact arc, runtime.se2.exp((v·dt, 0, ω·dt)) (the generated
+    twist_displacement: dx = s·sinc θ, dy = s·(θ/2)·sinc²(θ/2), exact at θ = 0). A zero is
+    +0.0, never −0.0."""
+    dx, dy, dpsi = se2.exp_floats(v * dt, 0.0, omega * dt)
+    return dx + 0.0, dy + 0.0, dpsi + 0.0
 
 
 def read_events(path, *, finite=False):
@@ -325,7 +326,7 @@ def read_events(path, *, finite=False):
             dt = 0.0 if last_motion_t is None else t - last_motion_t
             if dt < 0:
                 raise LogFormatError(f"{path}:{line}: a twist row must come after the previous odom/twist row in time")
-            events.append(OdomRow(t, *_twist_displacement(v, omega, dt), line))
+            events.append(OdomRow(t, *arc(v, omega, dt), line))
             last_motion_t = t
         elif kind == "bearing":
             if len(fields) not in (4, 5):

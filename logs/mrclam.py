@@ -18,8 +18,8 @@ i over the exact arc, s = v·Δt, θ = ω·Δt:
 
     dx = s·sin θ / θ,   dy = s·(1 − cos θ)/θ,   dpsi = θ
 
-(written here with sinc so that it is exact at θ = 0; runtime.se2.exp((s, 0, θ)) is the
-same closed form). Each interval is the ``odom`` row at stamp i+1; the first row is a zero
+(events.arc: runtime.se2.exp((s, 0, θ)), the generated twist_displacement, with sinc so
+that it is exact at θ = 0). Each interval is the ``odom`` row at stamp i+1; the first row is a zero
 displacement at the first stamp, and the last row's velocities are not used. Rows with
 equal stamps (Δt = 0) give zero displacements, one output row per input row.
 
@@ -49,31 +49,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .events import write_events, write_landmarks, write_truth
+from .events import arc, write_events, write_landmarks, write_truth
 
 OUTPUTS = ("LANDMARKS.csv", "EVENTS.csv", "TRUTH.csv", "convert.json")
 
 
 class LogFormatError(ValueError):
     """A missing or malformed input file; the message is one line naming the file and line."""
-
-
-# ---- the arc ------------------------------------------------------------------------------
-
-
-def _sinc(x):
-    """sin x / x, exact at 0 (the series below 1e-4, where its next term is below 1e-17)."""
-    if abs(x) < 1e-4:
-        return 1.0 - x * x / 6.0
-    return math.sin(x) / x
-
-
-def arc(v, omega, dt):
-    """The body-frame displacement (dx, dy, dpsi) after moving with forward speed v and
-    turn rate omega for dt: the exact arc, dx = s·sinc θ, dy = s·(θ/2)·sinc²(θ/2)."""
-    s, theta = v * dt, omega * dt
-    half = 0.5 * theta
-    return s * _sinc(theta) + 0.0, s * half * _sinc(half) ** 2 + 0.0, theta + 0.0  # + 0.0: no -0.0
 
 
 # ---- reading ------------------------------------------------------------------------------

@@ -5,9 +5,11 @@ A detection j seen at time tj is written relative to the pose P wanted at the cu
 time: the sensor was at Sj = P ⊕ Fj, with Fj = Ej ⊕ mount and Ej the dead-reckoned
 displacement from now back to tj (O_now⁻¹ ⊕ O_j of the odometry). The bearing model is
 βj = atan2(Ly − Sj,y, Lx − Sj,x) − (ψ + Fj,ψ), its Jacobian with respect to P in closed form
-(``bearings_and_jacobian``). Association uses it with Fj = mount (one instant); the
-start-up solves for P from many detections (Gauss-Newton), with ids or, without them, from
-hypotheses of which landmarks three detections saw, verified against the others.
+and its range (``bearings_and_jacobian``: the generated detection_bearing_jacobian,
+derive/bearing_fit.py). Association uses it with Fj = mount (one instant); the start-up
+solves for P from many detections (the ML pose of runtime.pose_solver, ``fit_pose``), with
+ids or, without them, from hypotheses of which landmarks three detections saw, verified
+against the others.
 """
 
 import itertools
@@ -15,7 +17,10 @@ import math
 
 import numpy as np
 
-from .triangulation import triangulate, wrap_angle
+from ..generated.py import registry
+from ..generated.py._helpers import _wrap_angle_float
+from . import pose_solver
+from .triangulation import DEFAULT_EPSILON, layout_scale, triangulate, wrap_angle
 
 _TWO_PI = 2.0 * math.pi
 
@@ -25,46 +30,38 @@ PRESCREEN = 12
 KEEP = 64
 """... and this many of the best then on all of them."""
 
-
-def compose_floats(a, b):
-    """a ⊕ b of (x, y, ψ) float triples, heading wrapped."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], _wrap(a[2] + b[2]))
-
-
-def inverse_floats(a):
-    """a⁻¹ of an (x, y, ψ) float triple."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (-(c * a[0] + s * a[1]), s * a[0] - c * a[1], _wrap(-a[2]))
-
-
-def _wrap(angle):
-    """(−π, π] by floor-mod, as the package's wrap_angle (floats)."""
-    return angle - _TWO_PI * math.ceil((angle - math.pi) / _TWO_PI)
+_detection_bearing = registry.kernel("detection_bearing")
+_detection_bearing_jacobian = registry.kernel("detection_bearing_jacobian")
 
 
 def bearings_and_jacobian(pose, offsets, points):
-    """(β (..., ), H (..., 3), r (...,)) of bearings from sensors at pose ⊕ offsets to points.
-
-    pose (..., 3) broadcast against offsets (..., 3) and points (..., 2); β wrapped,
-    H = ∂β/∂pose, r the range."""
-    pose = np.asarray(pose, dtype=float)
-    offsets = np.asarray(offsets, dtype=float)
-    points = np.asarray(points, dtype=float)
-    x, y, psi = pose[..., 0], pose[..., 1], pose[..., 2]
-    fx, fy, fpsi = offsets[..., 0], offsets[..., 1], offsets[..., 2]
-    c, s = np.cos(psi), np.sin(psi)
-    sx = x + c * fx - s * fy
-    sy = y + s * fx + c * fy
-    dx, dy = points[..., 0] - sx, points[..., 1] - sy
-    r2 = dx * dx + dy * dy
-    beta = wrap_angle(np.arctan2(dy, dx) - psi - fpsi)
+    """(β (...), H (..., 3), r (...)) of bearings from sensors at pose ⊕ offsets to points:
+    the generated detection_bearing_jacobian. pose (..., 3) broadcast against offsets
+    (..., 3) and points (..., 2); β wrapped, H = ∂β/∂pose, r the range."""
+    pose, offsets, points = (np.asarray(v, dtype=float) for v in (pose, offsets, points))
     with np.errstate(all="ignore"):
-        hx, hy = dy / r2, -dx / r2
-    dsx, dsy = -s * fx - c * fy, c * fx - s * fy
-    hpsi = -1.0 + hx * dsx + hy * dsy
-    hx, hy, hpsi = np.broadcast_arrays(hx, hy, hpsi)
-    return beta, np.stack([hx, hy, hpsi], axis=-1), np.sqrt(r2)
+        beta, h, r = _detection_bearing_jacobian(pose, offsets, points)
+    return beta, h.reshape(h.shape[:-2] + (3,)), r
+
+
+def fit_pose(starts, offsets, points, bearings, weights, scale=None):
+    """The ML poses from detections of known landmarks by runtime.pose_solver, one per start
+    (s, 3): offsets (m, 3), points (m, 2) or (s, m, 2), bearings (m,), weights 1/σ² (m,) or
+    (s, m) (0: a detection left out); scale ℓ² of the landmarks (the largest squared distance
+    between two of them, computed when None). A pose_solver.Fit, NaN rows where it fails."""
+    starts = np.asarray(starts, dtype=float).reshape(-1, 3)
+    bearings = np.broadcast_to(wrap_angle(bearings), (len(starts), len(bearings)))
+    if scale is None:
+        scale = layout_scale(points if points.ndim == 3 else np.unique(points, axis=0))
+    return pose_solver.solve(
+        bearings,
+        np.broadcast_to(weights, bearings.shape),
+        points,
+        starts,
+        scale,
+        offsets=offsets,
+        epsilon=DEFAULT_EPSILON,
+    )
 
 
 def _predicted(pose, covariance, landmarks, mount, bearing, variance, sensor_range, field_of_view):
@@ -120,70 +117,6 @@ def in_view_mask(beta, r, sensor_range, field_of_view, slack_angle=0.0, slack_ra
     return mask
 
 
-def gauss_newton(pose, offsets, points, bearings, sigma, iterations=10):
-    """The pose P minimizing Σ (wrap(zj − βj(P)) / σj)² over detections with known landmarks:
-    (pose (3,), covariance (HᵀWH)⁻¹ (3, 3), residuals (m,), chi² ) or None when singular."""
-    pose = np.array(pose, dtype=float)
-    weights = 1.0 / np.broadcast_to(np.asarray(sigma, dtype=float), np.shape(bearings)) ** 2
-    for _ in range(iterations):
-        beta, h, _ = bearings_and_jacobian(pose, offsets, points)
-        residual = wrap_angle(bearings - beta)
-        a = (h * weights[:, None]).T @ h
-        b = (h * weights[:, None]).T @ residual
-        if not (np.isfinite(a).all() and np.isfinite(b).all()):
-            return None
-        try:
-            step = np.linalg.solve(a, b)
-        except np.linalg.LinAlgError:
-            return None
-        pose = pose + step
-        pose[2] = _wrap(float(pose[2]))
-        if np.abs(step[:2]).max() < 1e-7 and abs(step[2]) < 1e-8:
-            break
-    beta, h, _ = bearings_and_jacobian(pose, offsets, points)
-    residual = wrap_angle(bearings - beta)
-    a = (h * weights[:, None]).T @ h
-    try:
-        covariance = np.linalg.inv(a)
-    except np.linalg.LinAlgError:
-        return None
-    if not (np.isfinite(covariance).all() and np.isfinite(pose).all()):
-        return None
-    covariance = 0.5 * (covariance + covariance.T)
-    if np.linalg.eigvalsh(covariance)[0] <= 0:
-        return None
-    return pose, covariance, residual, float(np.sum(residual * residual * weights))
-
-
-def _batch_gauss_newton(poses, offsets, points, bearings, iterations=4):
-    """Gauss-Newton of many hypotheses at once, three detections each (exactly determined):
-    poses (H, 3), offsets (3, 3), points (H, 3, 2), bearings (3,). NaN where it fails."""
-    poses = poses.copy()
-    for _ in range(iterations):
-        beta, h, _ = bearings_and_jacobian(poses[:, None, :], offsets[None], points)
-        residual = wrap_angle(bearings[None] - beta)
-        with np.errstate(all="ignore"):
-            det = np.linalg.det(h)
-            good = np.isfinite(det) & (np.abs(det) > 1e-12)
-            step = np.full_like(poses, np.nan)
-            if good.any():
-                step[good] = np.linalg.solve(h[good], residual[good][..., None])[..., 0]
-        poses = poses + step
-        poses[:, 2] = wrap_angle(poses[:, 2])
-    return poses
-
-
-def _bearings_from(poses, offsets, landmarks):
-    """(β (H, m, n), r (H, m, n)) from sensors at poses (H, 3) ⊕ offsets (m, 3) to landmarks (n, 2)."""
-    c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
-    sx = poses[:, 0, None] + c * offsets[None, :, 0] - s * offsets[None, :, 1]
-    sy = poses[:, 1, None] + s * offsets[None, :, 0] + c * offsets[None, :, 1]
-    heading = poses[:, 2, None] + offsets[None, :, 2]
-    dx = landmarks[None, None, :, 0] - sx[..., None]
-    dy = landmarks[None, None, :, 1] - sy[..., None]
-    return np.arctan2(dy, dx) - heading[..., None], np.hypot(dx, dy)
-
-
 def _explained(poses, offsets, bearings, landmarks, tolerance, sensor_range, field_of_view, instants=None):
     """For hypotheses poses (H, 3) and detections (offsets (m, 3), bearings (m,)): the
     landmark index explaining each detection (H, m), the nearest in bearing among those in
@@ -199,8 +132,8 @@ def _explained(poses, offsets, bearings, landmarks, tolerance, sensor_range, fie
     residual is taken out and they are assigned again with the tight one, so that the
     spacing of reflectors seen together counts at the bearing noise's precision."""
     loose, tight = (np.broadcast_to(np.asarray(v, dtype=float), bearings.shape) for v in tolerance)
-    beta, r = _bearings_from(poses, offsets, landmarks)
-    beta = beta - 2.0 * np.pi * np.round(beta / (2.0 * np.pi))
+    with np.errstate(all="ignore"):  # (H, m, n), β wrapped
+        beta, r = _detection_bearing(poses[:, None, None, :], offsets[None, :, None, :], landmarks)
     error = bearings[None, :, None] - beta
     error = error - 2.0 * np.pi * np.round(error / (2.0 * np.pi))
     usable = (r >= CLOSEST) & in_view_mask(beta, r, sensor_range, field_of_view, loose[None, :, None])
@@ -256,8 +189,9 @@ def pose_with_ids(offsets, landmark_xy, bearings, sigma, guess=None, gate=None):
 
     The first guess triangulates the latest detection of every landmark seen, their
     bearings rotated to the current heading (translation of the odometry ignored; the
-    n-bearing runtime.triangulate), triplets as fallbacks; then
-    Gauss-Newton over all, detections beyond the χ² ``gate`` dropped once."""
+    n-bearing runtime.triangulate), triplets as fallbacks; then the ML pose over all of them
+    from each guess (fit_pose), the detections beyond the χ² ``gate`` dropped once; the one
+    with the most inliers, then the smallest χ², wins."""
     m = len(bearings)
     if m < 3:
         return None
@@ -282,22 +216,25 @@ def pose_with_ids(offsets, landmark_xy, bearings, sigma, guess=None, gate=None):
         pose = triangulate(bearings[triple] + offsets[triple, 2], landmark_xy[triple])
         if np.isfinite(pose).all():
             starts.append(pose)
+    if not starts:
+        return None
+    sigma = np.broadcast_to(np.asarray(sigma, dtype=float), np.shape(bearings))
+    weights = 1.0 / sigma**2
+    fit = fit_pose(np.array(starts), offsets, landmark_xy, bearings, weights)
+    pose, residual, covariance = fit.pose, fit.residual, fit.covariance
+    inliers = np.ones((len(starts), m), dtype=bool)
+    if gate is not None:
+        inliers = (residual / sigma) ** 2 <= gate
+        again = np.isfinite(pose).all(-1) & (inliers.sum(-1) >= 3) & ~inliers.all(-1)
+        if again.any():  # without the detections beyond the gate, from where they were
+            refit = fit_pose(pose[again], offsets, landmark_xy, bearings, weights * inliers[again])
+            pose[again], residual[again], covariance[again] = refit.pose, refit.residual, refit.covariance
     best = None
-    for start in starts:
-        result = gauss_newton(start, offsets, landmark_xy, bearings, sigma)
-        if result is None:
-            continue
-        pose, covariance, residual, chi2 = result
-        inliers = np.ones(m, dtype=bool)
-        if gate is not None:
-            inliers = (residual / sigma) ** 2 <= gate
-            if inliers.sum() >= 3 and not inliers.all():
-                again = gauss_newton(pose, offsets[inliers], landmark_xy[inliers], bearings[inliers], sigma)
-                if again is None:
-                    continue
-                pose, covariance, residual_in, chi2 = again
-        if best is None or inliers.sum() > best[2].sum() or (inliers.sum() == best[2].sum() and chi2 < best[3]):
-            best = (pose, covariance, inliers, chi2)
+    for k in np.flatnonzero(np.isfinite(pose).all(-1)):
+        chi2 = float(np.sum(residual[k] ** 2 * weights))  # over the detections fitted (r = 0 for the others)
+        count = inliers[k].sum()
+        if best is None or count > best[2].sum() or (count == best[2].sum() and chi2 < best[3]):
+            best = (pose[k], covariance[k], inliers[k], chi2)
     if best is None:
         return None
     return best[0], best[1], best[2]
@@ -361,7 +298,7 @@ def hypotheses_without_ids(
         good = np.isfinite(hypotheses).all(axis=1)
         if not good.any():
             continue
-        hypotheses = _batch_gauss_newton(hypotheses[good], offsets[seeds], landmarks[triples[good]], bearings[seeds])
+        hypotheses = fit_pose(hypotheses[good], offsets[seeds], landmarks[triples[good]], bearings[seeds], 1.0).pose
         hypotheses = hypotheses[np.isfinite(hypotheses).all(axis=1)]
         if not len(hypotheses):
             continue
@@ -373,17 +310,16 @@ def hypotheses_without_ids(
         worthy = score >= min_inliers
         found.extend(zip(hypotheses[worthy], index[worthy]))
         scores.extend(score[worthy].tolist())
-    chosen = []
-    for k in np.argsort(-np.asarray(scores, dtype=float), kind="stable"):
-        pose, assignment = found[k]
-        if any(near(pose, other[0]) for other in chosen):
+    chosen, refined = [], {}
+    order = np.argsort(-np.asarray(scores, dtype=float), kind="stable")
+    for position, k in enumerate(order):
+        if any(near(found[k][0], other[0]) for other in chosen):
             continue
-        used = assignment >= 0
-        refined = gauss_newton(pose, offsets[used], landmarks[assignment[used]], bearings[used], sigma)
-        if refined is None:
-            continue
-        pose, covariance = refined[0], refined[1]
-        if any(near(pose, other[0]) for other in chosen):
+        if k not in refined:  # this one and the next few not yet near a chosen one, together
+            batch = [j for j in order[position:] if not any(near(found[j][0], other[0]) for other in chosen)]
+            refined.update(_refined(batch[:REFINE_BATCH], found, offsets, landmarks, bearings, sigma))
+        pose, covariance = refined[k]
+        if np.isnan(pose).any() or any(near(pose, other[0]) for other in chosen):
             continue
         index, score = score_of(pose[None])
         if score[0] >= min_inliers:
@@ -396,10 +332,34 @@ def hypotheses_without_ids(
 DISTINCT = (0.3, 0.1)
 """Two poses closer than this (m, rad) are one hypothesis."""
 
+REFINE_BATCH = 64
+"""Hypotheses refined together (each over the detections it explains, alone in its row of
+the solver: the same pose as refined one by one)."""
+
+
+def _refined(candidates, found, offsets, landmarks, bearings, sigma):
+    """{k: (pose, covariance)} of the found hypotheses k of ``candidates``, each refined by
+    fit_pose over the detections it explains (the others weigh 0)."""
+    assignment = np.array([found[k][1] for k in candidates])
+    used = assignment >= 0
+    scale = np.array([layout_scale(np.unique(landmarks[a[a >= 0]], axis=0)) for a in assignment])
+    fit = fit_pose(
+        np.array([found[k][0] for k in candidates]),
+        offsets,
+        landmarks[np.maximum(assignment, 0)],
+        bearings,
+        used / sigma**2,
+        scale,
+    )
+    return {k: (fit.pose[i], fit.covariance[i]) for i, k in enumerate(candidates)}
+
 
 def near(a, b):
     """Whether poses a and b are within DISTINCT of each other."""
-    return math.hypot(a[0] - b[0], a[1] - b[1]) <= DISTINCT[0] and abs(_wrap(float(a[2] - b[2]))) <= DISTINCT[1]
+    return (
+        math.hypot(a[0] - b[0], a[1] - b[1]) <= DISTINCT[0]
+        and abs(_wrap_angle_float(float(a[2] - b[2]))) <= DISTINCT[1]
+    )
 
 
 def _score(index, miss, expected, n):
@@ -424,7 +384,7 @@ def _seed_triples(offsets, bearings, tries=6, among=PRESCREEN):
     latest = range(max(m - among, 0), m)
     ranked = []
     for triple in itertools.combinations(latest, 3):
-        spread = min(abs(_wrap(float(rays[p] - rays[q]))) for p, q in itertools.combinations(triple, 2))
+        spread = min(abs(_wrap_angle_float(float(rays[p] - rays[q]))) for p, q in itertools.combinations(triple, 2))
         if spread >= SEED_SPREAD:
             ranked.append((-spread, -triple[-1], list(triple)))
     ranked.sort()

@@ -28,6 +28,7 @@ from ..derive import domains
 from ..derive.domains import distance_to_singular_circle, random_configurations
 from ..generated.py import omniwheel as generated_omniwheel
 from ..generated.py import triangulation as generated
+from ..runtime import se2
 from ..runtime.triangulation import bearings_from_pose, pose_bias, pose_covariance, triangulate, wrap_angle
 from .rows import CheckRow, skipped
 
@@ -228,21 +229,6 @@ def check_monte_carlo(rng, configurations, draws, sigma=MONTE_CARLO_SIGMA, false
 # ---- the omniwheel: what spans its three specs and pose ⊕ Δ ---------------------------
 
 
-def compose(pose, delta):
-    """pose ⊕ Δ in numpy, written here (not the generated pose_compose): the position moves
-    by R(ψ)·(Δx, Δy), the heading by Δψ (unwrapped)."""
-    pose, delta = np.asarray(pose, dtype=float), np.asarray(delta, dtype=float)
-    c, s = np.cos(pose[..., 2]), np.sin(pose[..., 2])
-    return np.stack(
-        [
-            pose[..., 0] + c * delta[..., 0] - s * delta[..., 1],
-            pose[..., 1] + s * delta[..., 0] + c * delta[..., 1],
-            pose[..., 2] + delta[..., 2],
-        ],
-        axis=-1,
-    )
-
-
 def _per_sample(error, scale):
     """max |error| / scale, the scale one positive number per sample (row)."""
     error = np.abs(error).reshape(len(scale), -1) / np.asarray(scale)[:, None]
@@ -302,10 +288,10 @@ def check_omniwheel_integration(rng, samples):
     numpy (omniwheel_matrix). For an entire integrand with |c| ≤ 2 the quadrature error is
     below (|c|^48/48!)·|(a, b)| ≈ 0; rounding of the 24-term sum ≲ 24ε ≈ 2.7e-15, the
     numpy solve and the generated Δ a few ε more: bound ≈ 5e-15 (measured 1.3e-15). The
-    composition of two half steps (generated pose_compose) is exact for the SE(2)
-    exponential (``compose``, numpy); rounding a few ε (measured 6.4e-16). Errors in the
-    units (Δx, Δy, R·Δψ) relative to max(|a|, |b|, R|c|): tolerance 2e-14 for both. On the
-    domain of omniwheel_displacement.
+    composition of two half steps (the generated pose_compose, runtime.se2.compose, itself
+    held to the SE(2) matrix product by its spec) is exact for the SE(2) exponential;
+    rounding a few ε (measured 5.1e-16). Errors in the units (Δx, Δy, R·Δψ) relative to
+    max(|a|, |b|, R|c|): tolerance 2e-14 for both. On the domain of omniwheel_displacement.
     """
     inputs = domains.omniwheel_displacement(rng, samples)
     increments, geometry, noise = inputs["wheel_increments"], inputs["geometry"], inputs["encoder_noise"]
@@ -327,7 +313,7 @@ def check_omniwheel_integration(rng, samples):
     worst_quadrature = _per_sample((delta - integrated) * units, scale)
 
     half, _, _ = generated_omniwheel.omniwheel_displacement(increments / 2, geometry, noise)
-    composed = compose(half, half)  # half read as a pose
+    composed = se2.compose(half, half)  # half read as a pose
     worst_composition = _per_sample(pose_error(composed, delta) * units, scale)
     return [
         CheckRow("omniwheel Δ vs Gauss-Legendre integral of the twist", samples, worst_quadrature, 2e-14),

@@ -62,8 +62,7 @@ def split_interval(delta, dt, fractions, noise):
 
 def _twist_floats(delta):
     """se2.log of a displacement (3 floats, |Δψ| < π) as 3 floats."""
-    twist = se2.log_floats(*delta)
-    return twist if twist is not None else tuple(se2.log(np.array(delta)).tolist())
+    return se2.log_floats(*delta)
 
 
 def _split_floats(delta, dt, fractions, noise):

@@ -4,14 +4,16 @@ Dead reckoning composes every part of the odometry (O ← O ⊕ Δ) and sums its
 variance (Σxx + Σyy) and heading variance (Σψψ). Each detection is kept with the
 reckoning at its time, for ``seconds`` and at most WINDOW_DETECTIONS of them. The start-up
 writes detection j relative to the pose P wanted now: the sensor was at P ⊕ Fj,
-Fj = (O_now⁻¹ ⊕ O_j) ⊕ mount, with the odometry's variance accumulated since.
+Fj = (O_now⁻¹ ⊕ O_j) ⊕ mount, with the odometry's variance accumulated since. The parts
+are composed when the detections are asked for (``detections``: at a start-up attempt),
+from the oldest detection kept on, all at once: nothing is composed while a track runs.
 """
 
 from typing import NamedTuple
 
 import numpy as np
 
-from ..association import compose_floats, inverse_floats
+from .. import se2
 
 WINDOW_DETECTIONS = 60
 """At most this many of the latest detections are kept for the start-up."""
@@ -34,20 +36,31 @@ class WindowDetections(NamedTuple):
         return WindowDetections(*(a[mask] for a in self))
 
 
+def reckoned(parts):
+    """The poses (k + 1, 3) O_0 = 0, O_i = O_{i−1} ⊕ Δ_i of displacements (k, 3), heading
+    wrapped: each Δ_i turned into the start frame by the generated pose ⊕ (at the heading
+    O_{i−1,ψ} = Δ_1ψ + … + Δ_{i−1}ψ), the positions the running sums of those."""
+    headings = np.concatenate([[0.0], np.cumsum(parts[:, 2])])
+    turned = se2.compose(np.column_stack([np.zeros((len(parts), 2)), headings[:-1]]), parts)
+    positions = np.concatenate([np.zeros((1, 2)), np.cumsum(turned[:, :2], axis=0)])
+    return np.column_stack([positions, np.concatenate([[0.0], turned[:, 2]])])
+
+
 class StartWindow:
     """Dead reckoning (``move``) and the window of detections (``add``)."""
 
     def __init__(self, seconds, mount):
         self.seconds = float(seconds)
         self.mount = mount
-        self._entries = []  # (t, odometry pose, landmark index or None, bearing, position variance, heading variance)
-        self._pose = (0.0, 0.0, 0.0)
+        self._entries = []  # (t, parts before it, landmark index or None, bearing, position var., heading var.)
+        self._parts = []  # the odometry parts (3 floats each) since the oldest detection kept
+        self._dropped = 0  # how many parts came before _parts[0]
         self._variance = 0.0
         self._heading = 0.0
 
     def move(self, delta, sigma):
         """A part of the odometry: Δ 3 floats, Σ its covariance's 9 floats."""
-        self._pose = compose_floats(self._pose, delta)
+        self._parts.append(delta)
         self._variance += sigma[0] + sigma[4]
         self._heading += sigma[8]
 
@@ -55,13 +68,21 @@ class StartWindow:
         """A detection at t (map index or None); the window drops what is older than
         ``seconds`` or beyond WINDOW_DETECTIONS."""
         entries = self._entries
-        entries.append((t, self._pose, index, bearing, self._variance, self._heading))
+        entries.append((t, self._dropped + len(self._parts), index, bearing, self._variance, self._heading))
         while entries and (entries[0][0] < t - self.seconds or len(entries) > WINDOW_DETECTIONS):
             entries.pop(0)
+        self._forget()
 
     def keep_since(self, t):
         """Drop the detections before t."""
         self._entries = [entry for entry in self._entries if entry[0] >= t]
+        self._forget()
+
+    def _forget(self):
+        """Drop the parts before the oldest detection kept (all of them without one)."""
+        first = self._entries[0][1] if self._entries else self._dropped + len(self._parts)
+        del self._parts[: first - self._dropped]
+        self._dropped = first
 
     def identified(self):
         """How many of the window's detections have an id."""
@@ -69,13 +90,15 @@ class StartWindow:
 
     def detections(self):
         """WindowDetections of the window now."""
-        now_inverse = inverse_floats(self._pose)
-        times, offsets, bearings, indices, drift, turn = [], [], [], [], [], []
-        for t, pose, index, bearing, variance, heading in self._entries:
-            times.append(t)
-            offsets.append(compose_floats(compose_floats(now_inverse, pose), self.mount))
-            bearings.append(bearing)
-            indices.append(-1 if index is None else index)
-            drift.append(self._variance - variance)
-            turn.append(self._heading - heading)
-        return WindowDetections(*(np.array(a) for a in (times, offsets, bearings, indices, drift, turn)))
+        entries = self._entries
+        poses = reckoned(np.array(self._parts, dtype=float).reshape(-1, 3))
+        at = poses[[entry[1] - self._dropped for entry in entries]]
+        offsets = se2.compose(se2.between(poses[-1], at), np.array(self.mount, dtype=float)).reshape(-1, 3)
+        return WindowDetections(
+            np.array([entry[0] for entry in entries]),
+            offsets,
+            np.array([entry[3] for entry in entries]),
+            np.array([-1 if entry[2] is None else entry[2] for entry in entries]),
+            np.array([self._variance - entry[4] for entry in entries]),
+            np.array([self._heading - entry[5] for entry in entries]),
+        )
