@@ -3,9 +3,9 @@
 Read with ``ast`` from the sources (nothing is imported), over every module outside
 generated/ and tests/, plus generated/'s own imports. A module may import its own layer and
 the layers ``ALLOWED`` lists for it; a third-party package only if ``THIRD_PARTY`` lists it
-(the runtime is NumPy alone, with tomllib's backport on Python 3.10). No module-level import
-cycle between modules, and none in derive/ and verify/ even counting the imports inside
-functions.
+(the runtime is NumPy alone, with tomllib's backport on Python 3.10). No import cycle
+between modules, counting the imports inside functions (a lazy import that closes a cycle
+is a cycle).
 """
 
 import ast
@@ -142,9 +142,8 @@ def test_there_is_no_import_cycle():
     assert cycles() == []
 
 
-@pytest.mark.parametrize("layer", ["derive", "verify"])
-def test_there_is_no_cycle_counting_imports_inside_functions(layer):
-    assert cycles({n: p for n, p in MODULES.items() if _layer(n) == layer}, lazy=True) == []
+def test_there_is_no_cycle_counting_imports_inside_functions():
+    assert cycles(lazy=True) == []
 
 
 def test_a_lazy_cycle_is_found_when_counted(tmp_path):
