@@ -1092,6 +1092,7 @@ def compute_detection_bearing(with_jacobian):
         "A detection's bearing θ from the sensor at s = p ⊕ f (detection_bearing), ∂θ/∂p and the range |L − s|.",
         (POSE, OFFSET, LANDMARK),
         (bearing, jacobian, distance),
+        in_place="landmark",  # the association's: one pose and mount, every mapped landmark
         # as mounted_bearing's at h = 1e-4, offsets up to ~4 m: measured ≤ 1.8e-11 over 20 × 2000
         derivatives=(Derivative("jacobian", "bearing", "pose", tolerance=1e-9),),
         reference=ref.bearing_fit.detection_bearing_jacobian,

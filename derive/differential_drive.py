@@ -26,7 +26,8 @@ Noise, two models, each propagated to Σ_Δ = G Σ Gᵀ through G = ∂Δ/∂(no
 
 import sympy as sp
 
-from .functions import Fabs, Sinc
+from .functions import Fabs
+from .omniwheel import displacement_from_twist
 
 
 def twist_from_wheel_rates(rates, wheel_radius, track_width):
@@ -42,10 +43,10 @@ def wheel_rates_from_twist(twist, wheel_radius, track_width):
 
 
 def arc_displacement(arc_length, turn):
-    """Body-frame displacement of the arc (s, θ):
-    Δx = s·sinc(θ), Δy = s·(θ/2)·sinc²(θ/2), Δψ = θ."""
-    half = turn / 2
-    return sp.Matrix([arc_length * Sinc(turn), arc_length * half * Sinc(half) * Sinc(half), turn])
+    """Body-frame displacement of the arc (s, θ): the SE(2) exponential of the twist
+    (s, 0, θ) (omniwheel.displacement_from_twist), Δx = s·sinc(θ), Δy = s·(θ/2)·sinc²(θ/2),
+    Δψ = θ."""
+    return displacement_from_twist((arc_length, 0, turn))
 
 
 def wheel_variances(increments, noise_gain, noise_floor):

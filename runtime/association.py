@@ -31,17 +31,32 @@ KEEP = 64
 """... and this many of the best then on all of them."""
 
 _detection_bearing = registry.kernel("detection_bearing")
-_detection_bearing_jacobian = registry.kernel("detection_bearing_jacobian")
+_detection_bearing_jacobian, _detection_workspace = registry.in_place_kernel("detection_bearing_jacobian")
 
 
 def bearings_and_jacobian(pose, offsets, points):
     """(β (...), H (..., 3), r (...)) of bearings from sensors at pose ⊕ offsets to points:
-    the generated detection_bearing_jacobian. pose (..., 3) broadcast against offsets
-    (..., 3) and points (..., 2); β wrapped, H = ∂β/∂pose, r the range."""
+    the generated detection_bearing_jacobian (in place, a row per point). pose (..., 3)
+    broadcast against offsets (..., 3) and points (..., 2); β wrapped, H = ∂β/∂pose, r the
+    range."""
     pose, offsets, points = (np.asarray(v, dtype=float) for v in (pose, offsets, points))
+    batch = np.broadcast_shapes(pose.shape[:-1], offsets.shape[:-1], points.shape[:-1])
+    n = int(np.prod(batch, dtype=np.int64))
+
+    def rows(value, size):  # one row per point, or the value every row shares
+        return value if value.ndim == 1 else np.broadcast_to(value, batch + (size,)).reshape(n, size)
+
+    out = (np.empty(n), np.empty((n, 1, 3)), np.empty(n))
     with np.errstate(all="ignore"):
-        beta, h, r = _detection_bearing_jacobian(pose, offsets, points)
-    return beta, h.reshape(h.shape[:-2] + (3,)), r
+        _detection_bearing_jacobian(
+            rows(pose, 3),
+            rows(offsets, 3),
+            np.ascontiguousarray(rows(points, 2)),
+            out=out,
+            work=_detection_workspace(n),
+        )
+    beta, h, r = out
+    return beta.reshape(batch), h.reshape(batch + (3,)), r.reshape(batch)
 
 
 def fit_pose(starts, offsets, points, bearings, weights, scale=None):

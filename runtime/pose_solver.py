@@ -109,19 +109,25 @@ def _solve_3x3(entries, rhs):
 
 
 def inverse_entries(entries):
-    """(inverse entries (..., 6) in the same order, det) of symmetric 3×3 matrices given by
-    their entries n00 n01 n02 n11 n12 n22, by the adjugate."""
-    n00, n01, n02, n11, n12, n22 = np.moveaxis(entries, -1, 0)
+    """(inverse entries (rows, 6) in the same order, det) of symmetric 3×3 matrices given by
+    their entries (rows, 6) n00 n01 n02 n11 n12 n22, by the adjugate."""
+    n00, n01, n02, n11, n12, n22 = entries.T
     c00, c01, c02 = n11 * n22 - n12 * n12, n02 * n12 - n01 * n22, n01 * n12 - n02 * n11
     c11, c12, c22 = n00 * n22 - n02 * n02, n01 * n02 - n00 * n12, n00 * n11 - n01 * n01
     det = n00 * c00 + n01 * c01 + n02 * c02
-    return np.stack([c00, c01, c02, c11, c12, c22], -1) / det[..., None], det
+    return np.stack([c00, c01, c02, c11, c12, c22], -1) / det[:, None], det
+
+
+_FULL = np.array([0, 1, 2, 1, 3, 4, 2, 4, 5])
+"""The entry (00 01 02 11 12 22) of each element of a symmetric 3×3, row-major."""
+
+_UPPER = np.array([0, 1, 2, 4, 5, 8])
+"""The row-major elements of a 3×3 that are its entries 00 01 02 11 12 22."""
 
 
 def full_matrix(entries):
     """Symmetric (..., 3, 3) from entries (..., 6)."""
-    e = [entries[..., k] for k in range(6)]
-    return np.stack([e[0], e[1], e[2], e[1], e[3], e[4], e[2], e[4], e[5]], -1).reshape(entries.shape[:-1] + (3, 3))
+    return entries[..., _FULL].reshape(entries.shape[:-1] + (3, 3))
 
 
 def _cost_bound(cost, weight):
@@ -278,10 +284,10 @@ def _accepted(pose, rows, residual, normal, relative, present, reference, scale,
     the covariance and information in the weights' units."""
     m = len(pose)
     ell = np.broadcast_to(np.sqrt(scale), (m,))
-    scaled = rows * np.stack([ell, ell, np.ones(m)], -1)[:, None, :]  # H·D, zero where unused
-    hx, hy, hpsi = scaled[..., 0], scaled[..., 1], scaled[..., 2]
+    stretch = np.stack([ell, ell, np.ones(m)], -1)  # D = diag(ℓ, ℓ, 1)
+    scaled = rows * stretch[:, None, :]  # H·D, zero where unused
     # geometry alone (equal weights): the relative position GDOP² and the singular test
-    plain = _summed(np.stack([hx * hx, hx * hy, hx * hpsi, hy * hy, hy * hpsi, hpsi * hpsi], -1))
+    plain = np.einsum("rki,rkj->rij", scaled, scaled).reshape(m, 9)[:, _UPPER]
     plain_inverse, plain_det = inverse_entries(plain)
     value = np.where(plain_det > 0, (plain_inverse[:, 0] + plain_inverse[:, 3]) / scale, np.inf)
     closeness = np.where(present, rows[..., 0] ** 2 + rows[..., 1] ** 2, 0.0).max(-1)  # 1/d² of the nearest
@@ -290,9 +296,9 @@ def _accepted(pose, rows, residual, normal, relative, present, reference, scale,
     good = converged & (value * scale * epsilon < 1.0) & clear
     inverse, det = inverse_entries(normal)
     good &= (det > 0) & np.isfinite(inverse).all(-1)
-    stretch = np.stack([ell, ell, np.ones(m)], -1)  # diag(ℓ, ℓ, 1)
-    covariance = full_matrix(inverse) * stretch[:, :, None] * stretch[:, None, :]  # (Σ w̃ HᵀH)⁻¹, w̃ relative
-    information = full_matrix(normal) / stretch[:, :, None] / stretch[:, None, :]
+    outer = stretch[:, :, None] * stretch[:, None, :]
+    covariance = full_matrix(inverse) * outer  # (Σ w̃ HᵀH)⁻¹ = D (D Σ w̃ HᵀH D)⁻¹ D, w̃ relative
+    information = full_matrix(normal) / outer
     jacobian = covariance @ np.swapaxes(rows * relative[..., None], -1, -2) if pose_jacobian else None
     covariance /= reference[:, None, None]
     information *= reference[:, None, None]

@@ -26,6 +26,7 @@ OPS = {
 
 
 WORKSPACE = {
+    "detection_bearing_jacobian": (5, 0),  # 28 calls
     "bearing_normal_terms": (13, 0),  # 65 calls
     "detection_normal_terms": (23, 0),  # 122 calls
 }
@@ -103,6 +104,78 @@ def detection_bearing_jacobian(pose, offset, landmark, out=None):
         _stack([-t9, -t10, t10*(offset_1*t0 - t5) + t2*t9 - 1.0], batch, (1, 3), out[1]),
         _stack([np.sqrt(t7)], batch, (), out[2]),
     )
+
+
+def detection_bearing_jacobian_into(pose, offset, landmark, out, work):
+    """detection_bearing_jacobian in place (derive/in_place.py): the same operations in the same
+    order, so bit-identical results, each written into a buffer of ``work`` instead of a
+    new array. landmark: (rows, 2); the other inputs broadcast
+    against its rows. out: the 3 C-contiguous float64 result arrays (rows, ...), written
+    and returned. work: detection_bearing_jacobian_workspace(rows) or views of its arrays' first rows.
+    """
+    w0, w1, w2, w3, w4, = work
+    out_bearing = out[0]
+    out_jacobian = out[1].reshape(-1, 3)
+    out_range = out[2]
+    np_subtract, np_add, np_multiply, np_divide, np_negative, np_arctan2, np_ceil, np_copyto, np_sqrt = (
+        np.subtract, np.add, np.multiply, np.divide, np.negative, np.arctan2, np.ceil, np.copyto, np.sqrt
+    )
+    pose_0 = pose[..., 0]
+    pose_1 = pose[..., 1]
+    pose_2 = pose[..., 2]
+    offset_0 = offset[..., 0]
+    offset_1 = offset[..., 1]
+    offset_2 = offset[..., 2]
+    landmark_0 = landmark[..., 0]
+    landmark_1 = landmark[..., 1]
+    t0, t1 = _sin_cos_tangent(pose_2)
+    t2 = offset_0*t0 + offset_1*t1
+    t5 = offset_0*t1
+    k0 = np.asarray(pose_1 + t2, dtype=np.float64)
+    k1 = np.asarray(offset_1 * t0, dtype=np.float64)
+    k2 = np.asarray(pose_0, dtype=np.float64)
+    k3 = np.asarray(t5, dtype=np.float64)
+    k4 = np.asarray(1.0, dtype=np.float64)
+    k5 = np.asarray(offset_2, dtype=np.float64)
+    k6 = np.asarray(pose_2, dtype=np.float64)
+    k7 = np.asarray(np.pi, dtype=np.float64)
+    k8 = np.asarray(2.0 * np.pi, dtype=np.float64)
+    k9 = np.asarray(offset_1 * t0 - t5, dtype=np.float64)
+    k10 = np.asarray(t2, dtype=np.float64)
+    np_subtract(k0, landmark_1, w0)
+    np_add(landmark_0, k1, w1)
+    np_subtract(w1, k2, w1)
+    np_subtract(w1, k3, w1)
+    np_multiply(w0, w0, w2)
+    np_multiply(w1, w1, w3)
+    np_add(w2, w3, w3)
+    np_divide(k4, w3, w2)
+    np_multiply(w0, w2, w4)
+    np_multiply(w1, w2, w2)
+    np_negative(w0, w0)
+    np_arctan2(w0, w1, w1)
+    np_subtract(w1, k5, w1)
+    np_subtract(w1, k6, w1)
+    np_subtract(w1, k7, w0)
+    np_divide(w0, k8, w0)
+    np_ceil(w0, w0)
+    np_multiply(k8, w0, w0)
+    np_subtract(w1, w0, w0)
+    _fold_wrapped(w0)
+    np_copyto(out_bearing, w0)
+    np_negative(w4, out_jacobian[:, 0])
+    np_negative(w2, out_jacobian[:, 1])
+    np_multiply(w2, k9, w2)
+    np_multiply(k10, w4, w4)
+    np_add(w2, w4, w4)
+    np_subtract(w4, k4, out_jacobian[:, 2])
+    np_sqrt(w3, out_range)
+    return out
+
+
+def detection_bearing_jacobian_workspace(rows):
+    """The buffers detection_bearing_jacobian_into needs for up to ``rows`` rows."""
+    return _workspace(WORKSPACE["detection_bearing_jacobian"], rows)
 
 
 def bearing_normal_terms(sensor_pose, landmark, measured, weight, out=None):

@@ -558,7 +558,7 @@ FUNCTIONS = {
             Argument("range", (), ()),
         ),
         backends=('py', 'c', 'scalar'),
-        in_place=None,
+        in_place="landmark",
         checked=None,
     ),
     "bearing_normal_terms": Function(
