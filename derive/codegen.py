@@ -681,10 +681,11 @@ def py_statement(code, indent=4):
 
 
 def c_signature(head, parameters):
-    """``head(parameters...)`` on one line, or one parameter a line aligned after the
-    parenthesis when that is too long, or indented by 4 when the head is too long for that."""
+    """``head(parameters...)`` on one line (with room for the ``;`` or `` {`` after it), or
+    one parameter a line aligned after the parenthesis when that is too long, or indented by
+    4 when the head is too long for that."""
     one_line = f"{head}({', '.join(parameters)})"
-    if len(one_line) <= LINE_WIDTH:
+    if len(one_line) + 2 <= LINE_WIDTH:
         return one_line
     if len(head) + 2 + max(len(p) for p in parameters) <= LINE_WIDTH:
         return f"{head}(" + (",\n" + " " * (len(head) + 1)).join(parameters) + ")"

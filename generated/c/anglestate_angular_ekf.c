@@ -1213,7 +1213,9 @@ int anglestate_angular_ekf_init(anglestate_angular_ekf *ekf,
 }
 
 /* The pose-mode and switch margins (standard deviations; finite, 0 <= enter <= leave). */
-int anglestate_angular_ekf_set_circle_margin(anglestate_angular_ekf *ekf, anglestate_real enter, anglestate_real leave)
+int anglestate_angular_ekf_set_circle_margin(anglestate_angular_ekf *ekf,
+                                             anglestate_real enter,
+                                             anglestate_real leave)
 {
     if (ekf == 0) {
         return ANGLESTATE_ERR_ARGUMENT;

@@ -109,7 +109,9 @@ int anglestate_angular_ekf_init(anglestate_angular_ekf *ekf,
                                 const anglestate_real *mount);
 
 /* The pose-mode and switch margins (standard deviations; finite, 0 <= enter <= leave). */
-int anglestate_angular_ekf_set_circle_margin(anglestate_angular_ekf *ekf, anglestate_real enter, anglestate_real leave);
+int anglestate_angular_ekf_set_circle_margin(anglestate_angular_ekf *ekf,
+                                             anglestate_real enter,
+                                             anglestate_real leave);
 
 /* Odometry: delta' = mount^-1 (+) delta (+) mount, Sigma' = A Sigma A^T; theta' =
  * f(theta, delta'), P' = F P F^T + G Sigma' G^T; in pose mode, or when the angular step

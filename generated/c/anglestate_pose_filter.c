@@ -982,7 +982,9 @@ int anglestate_pose_ekf_calibration_state(const anglestate_pose_ekf *ekf,
 }
 
 /* nu^2 / S and S of the last update that was not refused (NaN before one). */
-int anglestate_pose_ekf_last_innovation(const anglestate_pose_ekf *ekf, anglestate_real *nis, anglestate_real *variance)
+int anglestate_pose_ekf_last_innovation(const anglestate_pose_ekf *ekf,
+                                        anglestate_real *nis,
+                                        anglestate_real *variance)
 {
     if (ekf == 0) {
         if (nis != 0) {
