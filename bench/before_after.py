@@ -11,7 +11,6 @@ the run's own sensitivity to rounding (docs/measurements.md, "Issue 23: before a
 """
 
 import argparse
-import tempfile
 
 import numpy as np
 
@@ -21,8 +20,9 @@ from . import baseline
 def record_calls(events, landmarks, config):
     """[("init", args, kwargs) | ("predict", Δ, Σ) | ("update", args, kwargs)] of the
     angular filter in `anglestate localize` on the log (Python backend)."""
-    from ..cli import main
+    from ..logs import events as ev
     from ..runtime import filters
+    from ..runtime import localizer as lz
 
     calls = []
     cls = filters.AngularStateEKF
@@ -40,11 +40,11 @@ def record_calls(events, landmarks, config):
         calls.append(("update", args, kwargs))
         return originals[2](self, *args, **kwargs)
 
+    ids, xy = ev.read_landmarks(landmarks)
+    settings = lz.LocalizerConfig.from_toml(config).updated({"filter": {"type": "angular", "backend": "python"}})
     cls.__init__, cls._predict_floats, cls.update = init, predict, update
     try:
-        with tempfile.TemporaryDirectory() as folder:
-            arguments = ["localize", events, "--landmarks", landmarks, "--config", config, "--filter", "angular"]
-            main([*arguments, "--backend", "python", "--no-progress", "--no-figures", "--output", folder])
+        lz.run(lz.Localizer(xy, ids, settings), ev.read_events(events), None)
     finally:
         cls.__init__, cls._predict_floats, cls.update = originals
     return calls

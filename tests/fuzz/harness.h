@@ -362,8 +362,9 @@ static inline const char *harness_filter_op(anglestate_angular_ekf *ekf, const d
             return "update failed but set *accepted";
         }
         if (status == ANGLESTATE_OK && accepted == 0) {
-            anglestate_angular_ekf gated = before; /* a gated-out update keeps its NIS as last_nis, nothing else */
+            anglestate_angular_ekf gated = before; /* a gated-out update keeps its NIS and S, nothing else */
             gated.last_nis = ekf->last_nis;
+            gated.last_variance = ekf->last_variance;
             if (memcmp(&gated, ekf, sizeof gated) != 0) {
                 return "a gated-out update changed the state";
             }
