@@ -17,8 +17,7 @@ from importlib import resources
 import jinja2
 import sympy as sp
 
-from . import in_place
-from . import program as programs  # the templates' filters of the filter programs
+from . import in_place, translate  # translate: the templates' filters of the filter programs
 from .files import stale_diff, write_files  # noqa: F401  (they moved to files.py, which needs no sympy)
 from .functions import SinCos, WrapAngle
 from .metrics import RELATIVE, Metric
@@ -301,7 +300,11 @@ BACKENDS = (
     Backend(
         "c",
         lambda module: CExpressionPrinter(),
-        (("c/module.h.jinja", "c/anglestate_{module}.h"), ("c/module.c.jinja", "c/anglestate_{module}.c")),
+        (
+            ("c/module.h.jinja", "c/anglestate_{module}.h"),
+            ("c/module_inline.h.jinja", "c/anglestate_{module}_inline.h"),
+            ("c/module.c.jinja", "c/anglestate_{module}.c"),
+        ),
     ),
     Backend(
         "scalar",
@@ -678,10 +681,11 @@ def py_statement(code, indent=4):
 
 
 def c_signature(head, parameters):
-    """``head(parameters...)`` on one line, or one parameter a line aligned after the
-    parenthesis when that is too long, or indented by 4 when the head is too long for that."""
+    """``head(parameters...)`` on one line (with room for the ``;`` or `` {`` after it), or
+    one parameter a line aligned after the parenthesis when that is too long, or indented by
+    4 when the head is too long for that."""
     one_line = f"{head}({', '.join(parameters)})"
-    if len(one_line) <= LINE_WIDTH:
+    if len(one_line) + 2 <= LINE_WIDTH:
         return one_line
     if len(head) + 2 + max(len(p) for p in parameters) <= LINE_WIDTH:
         return f"{head}(" + (",\n" + " " * (len(head) + 1)).join(parameters) + ")"
@@ -701,7 +705,7 @@ def _environment():
     environment.filters.update(
         wrap_words=wrap_words, c_statement=c_statement, py_statement=py_statement, c_signature=c_signature
     )
-    environment.filters.update(programs.FILTERS)
+    environment.filters.update(translate.FILTERS)
     environment.globals["LINE_WIDTH"] = LINE_WIDTH
     return environment
 

@@ -17,6 +17,7 @@ import sympy as sp
 from . import (
     angular_state,
     bearing_fit,
+    calibration,
     differential_drive,
     domains,
     ekf_steps,
@@ -24,8 +25,8 @@ from . import (
     metrics,
     omniwheel,
     pose_ekf,
-    program,
     se2,
+    translate,
     trigonometry,
 )
 from . import mount as mounting
@@ -931,12 +932,14 @@ def compute_covariance_symmetry():
 
 
 def compute_covariance_pivots():
-    pivots = ekf_steps.ldl_pivots(_symmetric(COVARIANCE), SCALE.symbols()[0], TOLERANCE.symbols()[0])
+    stages = _Stages()
+    pivots = ekf_steps.ldl_pivots(_symmetric(COVARIANCE), SCALE.symbols()[0], TOLERANCE.symbols()[0], stages)
     return Spec(
         "covariance_pivots",
         "The L D Lᵀ pivots of c / scale + tolerance·I: all positive when c is positive semidefinite to the tolerance.",
         (COVARIANCE, SCALE, TOLERANCE),
         (output("pivots", (3,), "d0, d1, d2", pivots),),
+        stages.definitions,
         reference=ref.ekf_steps.covariance_pivots,
         # measured ≤ 9.1e-13 (the minors' ratios lose digits with the conditioning, up to 1e4)
         compared=(Compared("pivots", "ratios of the leading minors", metrics.RELATIVE, 1e-10),),
@@ -1177,6 +1180,191 @@ def compute_detection_normal_terms():
     )
 
 
+CROSS = Argument("cross", (3, 3), "row-major cross-covariance C = cov(x, c), 3 × 3 (unused columns zero)")
+CALIBRATION_COVARIANCE = Argument(
+    "calibration_covariance", (3, 3), "symmetric covariance Pc of the calibration states (upper triangle read)"
+)
+CALIBRATION_JACOBIAN = Argument("calibration_jacobian", (3, 3), "row-major D = ∂Δ/∂c of the step's displacement")
+CALIBRATION = Argument("calibration", (3,), "the calibration states c (unused ones zero)")
+
+
+def compute_calibrated_propagated_covariance():
+    f, g, d, cross = _matrix(STATE_JACOBIAN), _matrix(NOISE_JACOBIAN), _matrix(CALIBRATION_JACOBIAN), _matrix(CROSS)
+    p, sigma, pc = _symmetric(COVARIANCE), _symmetric(NOISE_COVARIANCE), _symmetric(CALIBRATION_COVARIANCE)
+    stages = _Stages()
+    covariance, cross_next = ekf_steps.calibrated_propagated_covariance(f, p, g, sigma, cross, pc, d, stages)
+    return Spec(
+        "calibrated_propagated_covariance",
+        "The prediction's covariance and cross-covariance with calibration states c (x' = f(x, Δ(c)), B = G D).",
+        (
+            STATE_JACOBIAN,
+            COVARIANCE,
+            NOISE_JACOBIAN,
+            NOISE_COVARIANCE,
+            CROSS,
+            CALIBRATION_COVARIANCE,
+            CALIBRATION_JACOBIAN,
+        ),
+        (
+            output("covariance_next", (3, 3), "row-major F P Fᵀ + G Σ Gᵀ + F C Bᵀ + B Cᵀ Fᵀ + B Pc Bᵀ", covariance),
+            output("cross_next", (3, 3), "row-major F C + B Pc", cross_next),
+        ),
+        stages.definitions,
+        reference=ref.ekf_steps.calibrated_propagated_covariance,
+        # measured ≤ 1.3e-15 (P'), 5.8e-16 (C') over seeds 1-4
+        compared=(
+            Compared("covariance_next", "the augmented F P Fᵀ + Q, 6 × 6", metrics.SCALED, 1e-13),
+            Compared("cross_next", "its upper-right block", metrics.SCALED, 1e-13),
+        ),
+        domain=domains.calibrated_propagated_covariance,
+        backends=("c", "scalar", "py"),
+    )
+
+
+def compute_calibration_update():
+    p, pc, cross = _symmetric(COVARIANCE), _symmetric(CALIBRATION_COVARIANCE), _matrix(CROSS)
+    stages = _Stages()
+    moved, cross_next, reduced = ekf_steps.calibration_update(
+        p,
+        cross,
+        pc,
+        CALIBRATION.symbols(),
+        MEASUREMENT_ROW.symbols(),
+        INNOVATION.symbols()[0],
+        NOISE.symbols()[0],
+        stages,
+    )
+    return Spec(
+        "calibration_update",
+        "What a scalar measurement on x (row h) does to the calibration states: c', C' and Pc'.",
+        (COVARIANCE, CROSS, CALIBRATION_COVARIANCE, CALIBRATION, MEASUREMENT_ROW, INNOVATION, NOISE),
+        (
+            output("calibration_next", (3,), "c + (Cᵀ h) ν / S", moved),
+            output("cross_next", (3, 3), "row-major (I − K hᵀ) C", cross_next),
+            output("calibration_covariance_next", (3, 3), "row-major Pc − (Cᵀ h)(Cᵀ h)ᵀ / S", reduced),
+        ),
+        stages.definitions,
+        reference=ref.ekf_steps.calibration_update,
+        # measured ≤ 2.2e-16 (c'), 7.1e-14 (C'), 4.7e-14 (Pc': the reference's P − K S Kᵀ
+        # cancels where the update removes most of the covariance) over seeds 1-4
+        compared=(
+            Compared("calibration_next", "the augmented update's x + K ν", metrics.RELATIVE, 1e-13),
+            Compared("cross_next", "the augmented P − K S Kᵀ, upper-right block", metrics.SCALED, 1e-11),
+            Compared("calibration_covariance_next", "its lower-right block", metrics.SCALED, 1e-11),
+        ),
+        domain=domains.calibration_update,
+        backends=("c", "scalar", "py"),
+    )
+
+
+def compute_joint_pivots():
+    p, pc, cross = _symmetric(COVARIANCE), _symmetric(CALIBRATION_COVARIANCE), _matrix(CROSS)
+    stages = _Stages()
+    pivots = ekf_steps.joint_pivots(p, cross, pc, SCALE.symbols()[0], TOLERANCE.symbols()[0], stages)
+    return Spec(
+        "joint_pivots",
+        "The L D Lᵀ pivots of [[P, C], [Cᵀ, Pc]] / scale + tolerance·I: all positive when the joint covariance is "
+        "positive semidefinite to the tolerance.",
+        (COVARIANCE, CROSS, CALIBRATION_COVARIANCE, SCALE, TOLERANCE),
+        (output("pivots", (6,), "d0 … d5", pivots),),
+        stages.definitions,
+        reference=ref.ekf_steps.joint_pivots,
+        # measured ≤ 4.1e-10 over seeds 1-4: the reference's determinants of 6 × 6 minors
+        # (conditioning up to 1e4, squared in a determinant ratio) lose the digits
+        compared=(Compared("pivots", "ratios of the leading minors", metrics.RELATIVE, 4e-8),),
+        domain=domains.joint_pivots,
+        backends=("c", "scalar", "py"),
+    )
+
+
+def compute_transformed_cross():
+    a, cross = _matrix(CHANGE_JACOBIAN), _matrix(CROSS)
+    return Spec(
+        "transformed_cross",
+        "A cross-covariance through a change of variables of x, A C.",
+        (CHANGE_JACOBIAN, CROSS),
+        (output("cross_next", (3, 3), "row-major A C", a * cross),),
+        reference=ref.ekf_steps.transformed_cross,
+        # measured 0: the same products in the same order
+        compared=(Compared("cross_next", "A C as a product", metrics.SCALED, 1e-14),),
+        domain=domains.transformed_cross,
+        backends=("c", "scalar", "py"),
+    )
+
+
+RATE = Argument("rate", (1,), "|ω| of the interval's turn (rad/s)")
+LAW = Argument("law", (2,), "the speed law's scale a and turn factor T (s): v' = a·v·(1 − T|ω|)")
+RADIUS_ERRORS = Argument("radius_errors", (3,), "relative wheel radius errors e1..3: true radius = r·(1 + e_j)")
+
+
+def compute_speed_law_displacement():
+    delta, law = DELTA.symbols(), LAW.symbols()
+    moved, jacobian, factor = calibration.speed_law(delta, RATE.symbols()[0], law)
+    return Spec(
+        "speed_law_displacement",
+        "A commanded displacement under the driven speed law (a, T): (a g Δx, a g Δy, Δψ), g = 1 − T|ω|; ∂/∂(a, T).",
+        (DELTA, RATE, LAW),
+        (
+            output("delta_next", (3,), "Δx, Δy scaled by a·g, Δψ (the law's displacement for g > 0)", moved),
+            output("jacobian", (3, 2), "row-major ∂Δ'/∂(a, T)", jacobian),
+            output("factor", (), "g = 1 − T|ω| (the runtime cuts the law at g <= 0)", factor),
+        ),
+        derivatives=(Derivative("jacobian", "delta_next", "law", tolerance=1e-9),),
+        reference=ref.calibration.speed_law_displacement,
+        # measured ≤ 2.2e-16: the same two products
+        compared=(
+            Compared("delta_next", "a·v·(1 − T|ω|) by AD's primal", metrics.SCALED, 1e-14),
+            Compared("jacobian", "AD of it", metrics.SCALED, 1e-14),
+            Compared("factor", "1 − T|ω|", metrics.RELATIVE, 1e-14),
+        ),
+        domain=domains.speed_law_displacement,
+    )
+
+
+def compute_omniwheel_radius_displacement():
+    dphi, geometry, noise, errors = (
+        WHEEL_INCREMENTS.symbols(),
+        GEOMETRY.symbols(),
+        ENCODER_NOISE.symbols(),
+        RADIUS_ERRORS.symbols(),
+    )
+    r, big_r, gamma = geometry
+    scaled = calibration.scaled_increments(dphi, errors)
+    twist, twist_definitions = intermediate_symbols("twist", omniwheel.body_increment(scaled, r, gamma, big_r))
+    delta = omniwheel.displacement_from_twist(twist)
+    by_twist = delta.jacobian(twist)
+    twist_values = sp.Matrix([d for _, d in twist_definitions])
+    jacobian = by_twist * twist_values.jacobian(sp.Matrix(dphi))
+    jac_symbols, jac_definitions = intermediate_symbols("jacobian", jacobian)
+    radius_jacobian = by_twist * twist_values.jacobian(sp.Matrix(errors))
+    covariance = omniwheel.displacement_covariance(jac_symbols, omniwheel.encoder_variances(dphi, noise[0], noise[1]))
+    return Spec(
+        "omniwheel_radius_displacement",
+        "omniwheel_displacement on wheels of radius r·(1 + e_j): Δ, ∂Δ/∂Δφ, Σ_Δ and ∂Δ/∂e.",
+        (WHEEL_INCREMENTS, GEOMETRY, ENCODER_NOISE, RADIUS_ERRORS),
+        (
+            output("delta", (3,), "Δx, Δy (m), Δψ (rad) in the robot frame at the start", delta),
+            output("jacobian", (3, 3), "row-major ∂Δ/∂Δφ", jac_symbols),
+            output("covariance", (3, 3), "row-major Σ_Δ = G diag(k·|Δφ| + floor) Gᵀ", covariance),
+            output("radius_jacobian", (3, 3), "row-major ∂Δ/∂e", radius_jacobian),
+        ),
+        twist_definitions + jac_definitions,
+        # the FD of omniwheel_displacement's (step and tolerance): the same function of (1 + e)∘Δφ
+        derivatives=(
+            Derivative("jacobian", "delta", "wheel_increments", step=3e-3, metric=metrics.SCALED, tolerance=1e-10),
+            Derivative("radius_jacobian", "delta", "radius_errors", step=3e-3, metric=metrics.SCALED, tolerance=1e-10),
+        ),
+        reference=ref.calibration.omniwheel_radius_displacement,
+        compared=(
+            Compared("delta", "Gauss-Legendre integral of the solved twist", metrics.SCALED, 5e-14),
+            Compared("jacobian", "AD of that integral", metrics.SCALED, 5e-14),
+            Compared("covariance", "J diag(k|Δφ| + floor) Jᵀ, J by AD", metrics.SCALED, 5e-14),
+            Compared("radius_jacobian", "AD of that integral in e", metrics.SCALED, 5e-14),
+        ),
+        domain=domains.omniwheel_radius_displacement,
+    )
+
+
 def modules():
     """Every generated module, in the order they are written."""
     return (
@@ -1241,6 +1429,10 @@ def modules():
                 compute_circle_form(),
                 compute_circle_clearance(),
                 compute_triplet_circle_ratio(),
+                compute_calibrated_propagated_covariance(),
+                compute_calibration_update(),
+                compute_joint_pivots(),
+                compute_transformed_cross(),
             ),
         ),
         Module(
@@ -1258,6 +1450,11 @@ def modules():
                 compute_detection_normal_terms(),
             ),
             tangent_sin_cos=True,
+        ),
+        Module(
+            "calibration",
+            "The odometry models whose parameters the filters estimate: the driven speed law, wheel radius errors.",
+            (compute_speed_law_displacement(), compute_omniwheel_radius_displacement()),
         ),
     )
 
@@ -1279,14 +1476,14 @@ def constants():
         "trig": trigonometry.constants(),
         "wrap_angle": in_place.WRAP_ANGLE,
         "sin_cos_tangent": in_place.SIN_COS_TANGENT,
-        "statuses": program.STATUSES,
+        "statuses": translate.STATUSES,
     }
 
 
-def render_programs(directory=program.PROGRAMS_DIR):
+def render_programs(directory=translate.PROGRAMS_DIR):
     """{path: text} of the filter programs alone, read from ``directory`` (a test prints a
     changed copy of derive/programs/ to show every backend follows it)."""
-    return program.render(modules(), template_environment(constants()), directory)  # the same as generate's
+    return translate.render(modules(), template_environment(constants()), directory)  # the same as generate's
 
 
 def generate(**options):
@@ -1295,5 +1492,5 @@ def generate(**options):
     cached, parallel rendering)."""
     every = modules()
     files = generate_files(every, STATIC_TEMPLATES, constants(), **options)
-    files.update(program.render(every, template_environment(constants())))
+    files.update(translate.render(every, template_environment(constants())))
     return dict(sorted(files.items()))

@@ -4,17 +4,20 @@ detection is refused when ν²/S exceeds the χ²₁ threshold) is changed in a 
 programs to refuse only beyond four times the threshold; the copy is printed (C and
 Python), the C built, and a detection whose ν²/S lies between one and four thresholds is
 refused by both backends of today's programs and accepted by both of the changed ones;
-one beyond four thresholds is refused by all four."""
+one beyond four thresholds is refused by all four. And C source lives only in .c/.h files and
+templates, never in a Python string."""
 
+import ast
 import importlib
 import math
+import re
 import shutil
 import sys
 
 import pytest
 from cbuild import REPO, build_shared, missing
 
-from anglestate.derive import derivation, program
+from anglestate.derive import derivation, translate
 from anglestate.generated.py import angular_ekf, angular_ekf_ctypes, pose_filter, pose_filter_ctypes
 from anglestate.runtime import cbuild
 from anglestate.runtime.consistency import chi2_quantile
@@ -33,7 +36,7 @@ def changed(tmp_path_factory):
         missing("no C compiler ($CC or cc)")
     root = tmp_path_factory.mktemp("one_source")
     programs = root / "programs"
-    shutil.copytree(program.PROGRAMS_DIR, programs)
+    shutil.copytree(translate.PROGRAMS_DIR, programs)
     checks = programs / "checks.py"
     rule = "    return threshold > 0.0 and nis > threshold\n"
     text = checks.read_text()
@@ -101,3 +104,21 @@ def test_the_gate_changed_in_its_one_place_changes_both_backends(changed, name):
     assert _accepts(changed_module, changed_binding, library, 0.5) == [True, True]
     assert _accepts(changed_module, changed_binding, library, 2.0) == [True, True]  # changed: accepted by both
     assert _accepts(changed_module, changed_binding, library, 6.0) == [False, False]
+
+
+C_SOURCE = re.compile("#" + r"include|\)\s*\{[^{}]*;[^{}]*\}", re.S)
+"""What only C source has: an include directive, or a block with statements after a parenthesis."""
+
+
+def test_no_c_source_in_a_python_string():
+    """C lives in .c/.h files and templates: no Python module of the project holds C source
+    in a string (the C of a filter, a shim or a harness is a file the C build compiles)."""
+    found = []
+    for path in sorted(REPO.glob("**/*.py")):
+        parts = path.relative_to(REPO).parts
+        if parts[0] in (".venv", "build", ".git") or "site-packages" in parts:
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and C_SOURCE.search(node.value):
+                found.append(f"{path.relative_to(REPO)}:{node.lineno}")
+    assert not found, found

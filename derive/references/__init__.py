@@ -17,6 +17,7 @@ derive/metrics.py): the references never wrap, and nothing is differentiated thr
 from . import (  # noqa: F401
     angular_state,
     bearing_fit,
+    calibration,
     differential_drive,
     ekf_steps,
     mount,

@@ -17,5 +17,6 @@
 #include "anglestate_ekf_steps.h"
 #include "anglestate_se2.h"
 #include "anglestate_bearing_fit.h"
+#include "anglestate_calibration.h"
 
 #endif /* ANGLESTATE_H */

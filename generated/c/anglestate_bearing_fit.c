@@ -6,29 +6,7 @@
  *   bearing_normal_terms: 285 -> 52
  *   detection_normal_terms: 1754 -> 117
  */
-#include "anglestate_bearing_fit.h"
-
-static ANGLESTATE_ALWAYS_INLINE void anglestate_detection_bearing_body(const anglestate_real pose[3],
-                                                                       const anglestate_real offset[3],
-                                                                       const anglestate_real landmark[2],
-                                                                       anglestate_real bearing[1],
-                                                                       anglestate_real range[1])
-{
-    const anglestate_real pose_0 = pose[0];
-    const anglestate_real pose_1 = pose[1];
-    const anglestate_real pose_2 = pose[2];
-    const anglestate_real offset_0 = offset[0];
-    const anglestate_real offset_1 = offset[1];
-    const anglestate_real offset_2 = offset[2];
-    const anglestate_real landmark_0 = landmark[0];
-    const anglestate_real landmark_1 = landmark[1];
-    const anglestate_real t0 = anglestate_sin(pose_2);
-    const anglestate_real t1 = anglestate_cos(pose_2);
-    const anglestate_real t2 = offset_0*t0 + offset_1*t1 + pose_1 - landmark_1;
-    const anglestate_real t3 = landmark_0 + offset_1*t0 - offset_0*t1 - pose_0;
-    bearing[0] = anglestate_wrap_angle(anglestate_atan2(-t2, t3) - offset_2 - pose_2);
-    range[0] = anglestate_sqrt((t2*t2) + (t3*t3));
-}
+#include "anglestate_bearing_fit_inline.h"
 
 void anglestate_detection_bearing_kernel(const anglestate_real pose[3],
                                          const anglestate_real offset[3],
@@ -39,38 +17,6 @@ void anglestate_detection_bearing_kernel(const anglestate_real pose[3],
     anglestate_detection_bearing_body(pose, offset, landmark, bearing, range);
 }
 
-static ANGLESTATE_ALWAYS_INLINE void anglestate_detection_bearing_jacobian_body(const anglestate_real pose[3],
-                                                                                const anglestate_real offset[3],
-                                                                                const anglestate_real landmark[2],
-                                                                                anglestate_real bearing[1],
-                                                                                anglestate_real jacobian[3],
-                                                                                anglestate_real range[1])
-{
-    const anglestate_real pose_0 = pose[0];
-    const anglestate_real pose_1 = pose[1];
-    const anglestate_real pose_2 = pose[2];
-    const anglestate_real offset_0 = offset[0];
-    const anglestate_real offset_1 = offset[1];
-    const anglestate_real offset_2 = offset[2];
-    const anglestate_real landmark_0 = landmark[0];
-    const anglestate_real landmark_1 = landmark[1];
-    const anglestate_real t0 = anglestate_sin(pose_2);
-    const anglestate_real t1 = anglestate_cos(pose_2);
-    const anglestate_real t2 = offset_0*t0 + offset_1*t1;
-    const anglestate_real t3 = pose_1 + t2 - landmark_1;
-    const anglestate_real t5 = offset_0*t1;
-    const anglestate_real t6 = landmark_0 + offset_1*t0 - pose_0 - t5;
-    const anglestate_real t7 = (t3*t3) + (t6*t6);
-    const anglestate_real t8 = (ANGLESTATE_R(1.0)/(t7));
-    const anglestate_real t9 = t3*t8;
-    const anglestate_real t10 = t6*t8;
-    bearing[0] = anglestate_wrap_angle(anglestate_atan2(-t3, t6) - offset_2 - pose_2);
-    jacobian[0] = -t9;
-    jacobian[1] = -t10;
-    jacobian[2] = t10*(offset_1*t0 - t5) + t2*t9 - ANGLESTATE_R(1.0);
-    range[0] = anglestate_sqrt(t7);
-}
-
 void anglestate_detection_bearing_jacobian_kernel(const anglestate_real pose[3],
                                                   const anglestate_real offset[3],
                                                   const anglestate_real landmark[2],
@@ -79,63 +25,6 @@ void anglestate_detection_bearing_jacobian_kernel(const anglestate_real pose[3],
                                                   anglestate_real range[1])
 {
     anglestate_detection_bearing_jacobian_body(pose, offset, landmark, bearing, jacobian, range);
-}
-
-static ANGLESTATE_ALWAYS_INLINE void anglestate_bearing_normal_terms_body(const anglestate_real sensor_pose[3],
-                                                                          const anglestate_real landmark[2],
-                                                                          const anglestate_real measured[1],
-                                                                          const anglestate_real weight[1],
-                                                                          anglestate_real bearing[1],
-                                                                          anglestate_real residual[1],
-                                                                          anglestate_real jacobian[3],
-                                                                          anglestate_real cost[1],
-                                                                          anglestate_real normal[6],
-                                                                          anglestate_real gradient[3],
-                                                                          anglestate_real curvature[6])
-{
-    const anglestate_real sensor_pose_0 = sensor_pose[0];
-    const anglestate_real sensor_pose_1 = sensor_pose[1];
-    const anglestate_real sensor_pose_2 = sensor_pose[2];
-    const anglestate_real landmark_0 = landmark[0];
-    const anglestate_real landmark_1 = landmark[1];
-    const anglestate_real measured_0 = measured[0];
-    const anglestate_real weight_0 = weight[0];
-    const anglestate_real t0 = landmark_1 - sensor_pose_1;
-    const anglestate_real t1 = landmark_0 - sensor_pose_0;
-    const anglestate_real t2 = sensor_pose_2 - anglestate_atan2(t0, t1);
-    const anglestate_real t3 = anglestate_wrap_angle(measured_0 + t2);
-    const anglestate_real t5 = (t0*t0) + (t1*t1);
-    const anglestate_real t6 = (ANGLESTATE_R(1.0)/(t5));
-    const anglestate_real t10 = (ANGLESTATE_R(1.0)/(t5*t5));
-    const anglestate_real t11 = t0*t10;
-    const anglestate_real t12 = ANGLESTATE_R(2.0)*landmark_1 - ANGLESTATE_R(2.0)*sensor_pose_1;
-    const anglestate_real residual_value = t3;
-    const anglestate_real t9 = residual_value*weight_0;
-    const anglestate_real row_0 = t0*t6;
-    const anglestate_real t7 = row_0*weight_0;
-    const anglestate_real row_1 = -t1*t6;
-    const anglestate_real t8 = row_1*weight_0;
-    bearing[0] = anglestate_wrap_angle(-t2);
-    residual[0] = t3;
-    jacobian[0] = row_0;
-    jacobian[1] = row_1;
-    jacobian[2] = -ANGLESTATE_R(1.0);
-    cost[0] = (residual_value*residual_value)*weight_0;
-    normal[0] = (row_0*row_0)*weight_0;
-    normal[1] = row_1*t7;
-    normal[2] = -t7;
-    normal[3] = (row_1*row_1)*weight_0;
-    normal[4] = -t8;
-    normal[5] = weight_0;
-    gradient[0] = residual_value*t7;
-    gradient[1] = residual_value*t8;
-    gradient[2] = -t9;
-    curvature[0] = t11*t9*(ANGLESTATE_R(2.0)*landmark_0 - ANGLESTATE_R(2.0)*sensor_pose_0);
-    curvature[1] = t9*(t11*t12 - t6);
-    curvature[2] = ANGLESTATE_R(0.0);
-    curvature[3] = -t1*t10*t12*t9;
-    curvature[4] = ANGLESTATE_R(0.0);
-    curvature[5] = ANGLESTATE_R(0.0);
 }
 
 void anglestate_bearing_normal_terms_kernel(const anglestate_real sensor_pose[3],
@@ -152,86 +41,6 @@ void anglestate_bearing_normal_terms_kernel(const anglestate_real sensor_pose[3]
 {
     anglestate_bearing_normal_terms_body(sensor_pose, landmark, measured, weight, bearing, residual, jacobian, cost,
             normal, gradient, curvature);
-}
-
-static ANGLESTATE_ALWAYS_INLINE void anglestate_detection_normal_terms_body(const anglestate_real pose[3],
-                                                                            const anglestate_real offset[3],
-                                                                            const anglestate_real landmark[2],
-                                                                            const anglestate_real measured[1],
-                                                                            const anglestate_real weight[1],
-                                                                            anglestate_real bearing[1],
-                                                                            anglestate_real residual[1],
-                                                                            anglestate_real jacobian[3],
-                                                                            anglestate_real cost[1],
-                                                                            anglestate_real normal[6],
-                                                                            anglestate_real gradient[3],
-                                                                            anglestate_real curvature[6])
-{
-    const anglestate_real pose_0 = pose[0];
-    const anglestate_real pose_1 = pose[1];
-    const anglestate_real pose_2 = pose[2];
-    const anglestate_real offset_0 = offset[0];
-    const anglestate_real offset_1 = offset[1];
-    const anglestate_real offset_2 = offset[2];
-    const anglestate_real landmark_0 = landmark[0];
-    const anglestate_real landmark_1 = landmark[1];
-    const anglestate_real measured_0 = measured[0];
-    const anglestate_real weight_0 = weight[0];
-    const anglestate_real t0 = anglestate_sin(pose_2);
-    const anglestate_real t1 = offset_0*t0;
-    const anglestate_real t2 = anglestate_cos(pose_2);
-    const anglestate_real t3 = offset_1*t2;
-    const anglestate_real t4 = t1 + t3;
-    const anglestate_real t5 = pose_1 + t4 - landmark_1;
-    const anglestate_real t7 = offset_1*t0;
-    const anglestate_real t8 = offset_0*t2;
-    const anglestate_real t9 = landmark_0 + t7 - pose_0 - t8;
-    const anglestate_real t10 = offset_2 + pose_2 - anglestate_atan2(-t5, t9);
-    const anglestate_real t11 = anglestate_wrap_angle(measured_0 + t10);
-    const anglestate_real t12 = (t5*t5) + (t9*t9);
-    const anglestate_real t13 = (ANGLESTATE_R(1.0)/(t12));
-    const anglestate_real t14 = t13*t5;
-    const anglestate_real t15 = t13*t9;
-    const anglestate_real t16 = t8 - offset_1*t0;
-    const anglestate_real t21 = ANGLESTATE_R(2.0)*t8;
-    const anglestate_real t22 = (ANGLESTATE_R(1.0)/(t12*t12));
-    const anglestate_real t23 = t22*t5;
-    const anglestate_real t24 = ANGLESTATE_R(2.0)*t1 + ANGLESTATE_R(2.0)*t3;
-    const anglestate_real t25 = ANGLESTATE_R(2.0)*pose_1 + t24 - ANGLESTATE_R(2.0)*landmark_1;
-    const anglestate_real t26 = t13*t16;
-    const anglestate_real t27 = t5*(ANGLESTATE_R(2.0)*offset_1*t0 - t21) - t24*t9;
-    const anglestate_real t28 = t23*t27;
-    const anglestate_real t29 = t22*t9;
-    const anglestate_real t30 = t13*t4;
-    const anglestate_real t31 = t27*t29;
-    const anglestate_real residual_value = t11;
-    const anglestate_real t20 = residual_value*weight_0;
-    const anglestate_real row_0 = -t14;
-    const anglestate_real t18 = row_0*weight_0;
-    const anglestate_real row_1 = -t15;
-    const anglestate_real t19 = row_1*weight_0;
-    const anglestate_real row_2 = t14*t4 - t15*t16 - ANGLESTATE_R(1.0);
-    bearing[0] = anglestate_wrap_angle(-t10);
-    residual[0] = t11;
-    jacobian[0] = row_0;
-    jacobian[1] = row_1;
-    jacobian[2] = row_2;
-    cost[0] = (residual_value*residual_value)*weight_0;
-    normal[0] = (row_0*row_0)*weight_0;
-    normal[1] = row_1*t18;
-    normal[2] = row_2*t18;
-    normal[3] = (row_1*row_1)*weight_0;
-    normal[4] = row_2*t19;
-    normal[5] = (row_2*row_2)*weight_0;
-    gradient[0] = residual_value*t18;
-    gradient[1] = residual_value*t19;
-    gradient[2] = row_2*t20;
-    curvature[0] = -t20*t23*(ANGLESTATE_R(2.0)*landmark_0 + ANGLESTATE_R(2.0)*t7 - ANGLESTATE_R(2.0)*pose_0 - t21);
-    curvature[1] = t20*(t23*t25 - t13);
-    curvature[2] = -t20*(t26 + t28);
-    curvature[3] = t20*t25*t29;
-    curvature[4] = -t20*(t30 + t31);
-    curvature[5] = t20*(t14*t16 + t15*t4 + t26*t4 + t28*t4 - t16*t30 - t16*t31);
 }
 
 void anglestate_detection_normal_terms_kernel(const anglestate_real pose[3],

@@ -91,7 +91,7 @@ static inline anglestate_real anglestate_ceil(anglestate_real x)
 #endif
 }
 
-/* Copies and fills of the filter programs (derive/program.py). */
+/* Copies and fills of the filter programs (derive/translate/). */
 static inline void anglestate_program_copy(anglestate_real *to, const anglestate_real *from, int count)
 {
     int i;
@@ -124,7 +124,7 @@ static inline void anglestate_program_fill_int(int *to, int count, int value)
     }
 }
 
-/* Status codes returned by the checked entry points and the filters (derive/program.py
+/* Status codes returned by the checked entry points and the filters (derive/translate/
  * STATUSES; runtime/status.py maps each to one Python exception). */
 #define ANGLESTATE_OK 0 /* success (an update the gate refuses is a success) */
 #define ANGLESTATE_ERR_NONFINITE 1 /* an input is NaN or infinite */
@@ -171,6 +171,10 @@ static inline void anglestate_program_fill_int(int *to, int count, int value)
 #if ANGLESTATE_MAX_LANDMARKS < 3
 #error "ANGLESTATE_MAX_LANDMARKS must be at least 3"
 #endif
+
+/* The calibration states a filter struct can carry (derive/programs/calibration.py): fixed,
+ * since the blocks are 3 x 3 whatever the count. */
+#define ANGLESTATE_MAX_CALIBRATION 3
 
 /* Relative tolerance of the filters' covariance checks: 1e-9 in double; in float a few
  * hundred ulp (float rounding alone puts a rank-deficient covariance's lowest eigenvalue

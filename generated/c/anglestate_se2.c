@@ -5,26 +5,7 @@
  *   twist_displacement: 18 -> 12
  *   displacement_twist: 44 -> 23
  */
-#include "anglestate_se2.h"
-
-static ANGLESTATE_ALWAYS_INLINE void anglestate_pose_between_body(const anglestate_real start[3],
-                                                                  const anglestate_real end[3],
-                                                                  anglestate_real delta[3])
-{
-    const anglestate_real start_0 = start[0];
-    const anglestate_real start_1 = start[1];
-    const anglestate_real start_2 = start[2];
-    const anglestate_real end_0 = end[0];
-    const anglestate_real end_1 = end[1];
-    const anglestate_real end_2 = end[2];
-    const anglestate_real t0 = anglestate_cos(start_2);
-    const anglestate_real t1 = end_0 - start_0;
-    const anglestate_real t2 = anglestate_sin(start_2);
-    const anglestate_real t3 = end_1 - start_1;
-    delta[0] = t0*t1 + t2*t3;
-    delta[1] = t0*t3 - t1*t2;
-    delta[2] = anglestate_wrap_angle(end_2 - start_2);
-}
+#include "anglestate_se2_inline.h"
 
 void anglestate_pose_between_kernel(const anglestate_real start[3],
                                     const anglestate_real end[3],
@@ -33,40 +14,9 @@ void anglestate_pose_between_kernel(const anglestate_real start[3],
     anglestate_pose_between_body(start, end, delta);
 }
 
-static ANGLESTATE_ALWAYS_INLINE void anglestate_twist_displacement_body(const anglestate_real twist[3],
-                                                                        anglestate_real delta[3])
-{
-    const anglestate_real twist_0 = twist[0];
-    const anglestate_real twist_1 = twist[1];
-    const anglestate_real twist_2 = twist[2];
-    const anglestate_real t0 = (ANGLESTATE_R(0.5))*twist_2;
-    const anglestate_real t1 = anglestate_sinc(twist_2);
-    const anglestate_real half_sinc = anglestate_sinc(t0);
-    const anglestate_real t2 = (half_sinc*half_sinc)*t0;
-    delta[0] = t1*twist_0 - t2*twist_1;
-    delta[1] = t1*twist_1 + t2*twist_0;
-    delta[2] = twist_2;
-}
-
 void anglestate_twist_displacement_kernel(const anglestate_real twist[3], anglestate_real delta[3])
 {
     anglestate_twist_displacement_body(twist, delta);
-}
-
-static ANGLESTATE_ALWAYS_INLINE void anglestate_displacement_twist_body(const anglestate_real delta[3],
-                                                                        anglestate_real twist[3])
-{
-    const anglestate_real delta_0 = delta[0];
-    const anglestate_real delta_1 = delta[1];
-    const anglestate_real delta_2 = delta[2];
-    const anglestate_real t0 = anglestate_sinc(delta_2);
-    const anglestate_real t1 = (ANGLESTATE_R(0.5))*delta_2;
-    const anglestate_real t2 = anglestate_sinc(t1);
-    const anglestate_real t3 = t1*(t2*t2);
-    const anglestate_real t4 = (ANGLESTATE_R(1.0)/(((ANGLESTATE_R(0.25))*(delta_2*delta_2)*(t2*t2*t2*t2) + (t0*t0))));
-    twist[0] = t4*(delta_0*t0 + delta_1*t3);
-    twist[1] = t4*(delta_1*t0 - delta_0*t3);
-    twist[2] = delta_2;
 }
 
 void anglestate_displacement_twist_kernel(const anglestate_real delta[3], anglestate_real twist[3])
