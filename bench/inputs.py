@@ -40,6 +40,17 @@ def _displacement(twist, dt):
     return np.array([(a * np.sin(c) - b * (1 - np.cos(c))) / c, (a * (1 - np.cos(c)) + b * np.sin(c)) / c, c])
 
 
+def step_covariances(deltas, true_delta):
+    """Each step's own Σ_Δ (steps, 3, 3): diag(ODOMETRY_SIGMA²) scaled by the squared ratio of
+    the step's measured travel to the true one, as odometry noise grows with the distance.
+    A filter is handed a new Σ_Δ every step in use (the localizer computes one per part), so
+    a shortcut that skips the checks of a Σ_Δ equal to the last one never applies; with one
+    constant Σ_Δ the hand-written C filters of 6395f2f took that shortcut and these rows
+    measured it instead of the step."""
+    travel = np.hypot(deltas[:, 0], deltas[:, 1]) / np.hypot(true_delta[0], true_delta[1])
+    return np.diag(ODOMETRY_SIGMA**2)[None] * (travel**2)[:, None, None]
+
+
 class FilterRun:
     """A seeded run: deltas (steps, 3), detections [(landmark, bearing)] one per step."""
 
@@ -60,6 +71,7 @@ class FilterRun:
             bearing = bearings_from_pose(pose, FILTER_LANDMARKS)[landmark] + rng.normal(0.0, BEARING_SIGMA)
             detections.append((landmark, float(bearing)))
         self.deltas = np.array(deltas)
+        self.step_covariances = step_covariances(self.deltas, true_delta)
         self.detections = detections
 
     @property
@@ -69,8 +81,7 @@ class FilterRun:
     def run(self, cls):
         """Construct a filter of class ``cls`` and run every predict + update."""
         ekf = cls(self.landmarks, self.initial_pose, self.initial_covariance, self.bearing_sigma)
-        sigma = self.delta_covariance
-        for delta, (landmark, bearing) in zip(self.deltas, self.detections):
+        for delta, sigma, (landmark, bearing) in zip(self.deltas, self.step_covariances, self.detections):
             ekf.predict(delta, sigma)
             ekf.update(landmark, bearing)
         return ekf
@@ -139,6 +150,7 @@ class MountedFilterRun(FilterRun):
             pose = list(compose(pose, step_delta)[0])
             poses.append(pose)
         self.deltas = true_delta + rng.normal(0.0, ODOMETRY_SIGMA, (steps, 3))
+        self.step_covariances = step_covariances(self.deltas, true_delta)
         sensors = pose_ekf.pose_compose(np.array(poses), np.broadcast_to(self.mount, (steps, 3)))[0]
         landmarks = np.arange(steps) % count
         bearings = bearings_from_pose(sensors, self.landmarks)[np.arange(steps), landmarks]
@@ -147,8 +159,8 @@ class MountedFilterRun(FilterRun):
 
     def run(self, cls):
         ekf = cls(self.landmarks, self.initial_pose, self.initial_covariance, self.bearing_sigma, mount=self.mount)
-        for delta, (landmark, bearing) in zip(self.deltas, self.detections):
-            ekf.predict(delta, self.delta_covariance)
+        for delta, sigma, (landmark, bearing) in zip(self.deltas, self.step_covariances, self.detections):
+            ekf.predict(delta, sigma)
             ekf.update(landmark, bearing)
         return ekf
 

@@ -237,9 +237,9 @@ def _filterpy_run(run):
         ekf.x = np.array(run.initial_pose, dtype=float).reshape(3, 1)
         ekf.P = run.initial_covariance.copy()
         ekf.R = np.array([[run.bearing_sigma**2]])
-        for delta, (landmark, z) in zip(run.deltas, run.detections):
+        for delta, sigma, (landmark, z) in zip(run.deltas, run.step_covariances, run.detections):
             pose, f, g = compose(ekf.x[:, 0], delta)
-            ekf.F, ekf.Q = f, g @ run.delta_covariance @ g.T
+            ekf.F, ekf.Q = f, g @ sigma @ g.T
             ekf.predict()
             ekf.x = pose.reshape(3, 1)  # filterpy predicts x = F x; the motion is pose ⊕ Δ
             point = run.landmarks[landmark]
