@@ -10,6 +10,7 @@ their summary.json (and, with --smooth, their smoothed.csv), in the cases' order
 import contextlib
 import io
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -21,9 +22,8 @@ CASE_FILES = ("EVENTS.csv", "LANDMARKS.csv")
 """What a case folder must hold (TRUTH.csv is optional: without it a case is not scored)."""
 
 
-def add_arguments(parser):
-    from .main import _jobs
-
+def add_arguments(parser, jobs):
+    """evaluate's arguments on ``parser``; ``jobs`` the --jobs type (main._jobs)."""
     parser.add_argument("cases", nargs="+", metavar="CASE_DIR", help="folders as `anglestate convert` writes them")
     parser.add_argument("--config", required=True, metavar="CONFIG.toml", help="the configuration for every case")
     parser.add_argument(
@@ -32,16 +32,17 @@ def add_arguments(parser):
     parser.add_argument("--filter", choices=("angular", "pose"), help="override [filter] type")
     parser.add_argument("--backend", choices=("auto", "python", "c"), help="override [filter] backend")
     parser.add_argument("--no-ids", action="store_true", help="drop every landmark id (identical reflectors)")
-    parser.add_argument("--jobs", type=_jobs, metavar="N", help="processes, one case each (default: all cores)")
+    parser.add_argument("--jobs", type=jobs, metavar="N", help="processes, one case each (default: all cores)")
     parser.add_argument("--smooth", action="store_true", help="localize --smooth: score smoothed.csv too")
     parser.add_argument("--figures", action="store_true", help="write each case's figures too")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     parser.set_defaults(func=cmd_evaluate)
 
 
-def register(sub, command):
-    """The `evaluate` subcommand on build_parser's subparsers (command: main._command)."""
-    add_arguments(command(sub, "evaluate", USAGE))
+def register(sub, command, jobs):
+    """The `evaluate` subcommand on build_parser's subparsers (command: main._command, jobs:
+    main._jobs; passed in, so that cli.main and cli.evaluate do not import each other)."""
+    add_arguments(command(sub, "evaluate", USAGE), jobs)
 
 
 def case_problem(folder):
@@ -80,26 +81,30 @@ def localize_arguments(case, output, args):
     return argv
 
 
-def localize_smooths():
-    """Whether `anglestate localize` takes --smooth (the smoother's option)."""
+def localize_parser():
+    """The parser of `anglestate localize`'s arguments alone."""
     import argparse
 
     from . import localize
 
-    parser = argparse.ArgumentParser()
+    parser = argparse.ArgumentParser(prog="anglestate localize")
     localize.add_arguments(parser)
-    return "--smooth" in parser._option_string_actions
+    return parser
+
+
+def localize_smooths():
+    """Whether `anglestate localize` takes --smooth (the smoother's option)."""
+    return "--smooth" in localize_parser()._option_string_actions
 
 
 def run_case(name, case, output, argv, smooth=False):
     """One case localized (`anglestate localize` in this process, its output captured) and
     read back: the table's row, with "error" (localize's message) when it failed."""
-    from .main import main
-
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         try:
-            status = main(argv)
+            args = localize_parser().parse_args(argv[1:])
+            status = args.func(args)
         except SystemExit as stop:  # an output folder refused
             status = stop.code if isinstance(stop.code, int) else 2
             if not isinstance(stop.code, int):
@@ -167,15 +172,13 @@ def _scores(path, truth_t, truth_poses):
 
 def _first_pose_error(path, truth_t, truth_poses):
     """m: the first tracked pose's distance from the truth (None: none within its span)."""
-    import numpy as np
-
     from ..runtime.localizer import errors_against_truth
 
     first = next((row for row in _trajectory(path) if row[1] is not None and truth_t[0] <= row[0]), None)
     if first is None:
         return None
     _, compared = errors_against_truth([first], truth_t, truth_poses)
-    return None if compared is None else float(np.hypot(*compared[1][0, :2]))
+    return None if compared is None else math.hypot(*map(float, compared[1][0, :2]))
 
 
 def _number(value, digits):

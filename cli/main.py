@@ -366,7 +366,7 @@ def build_parser():
     ver.add_argument("--seed", type=_seed, default=1, help="random seed (default 1: the same table every run; printed)")
     ver.set_defaults(func=cmd_verify)
     localize.register(sub, _command)
-    evaluate.register(sub, _command)
+    evaluate.register(sub, _command, _jobs)
     _one_line_summaries(sub)
     return parser
 
