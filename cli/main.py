@@ -145,6 +145,25 @@ def _table(metrics):
     return "\n".join(rows)
 
 
+def _calibration_table(table):
+    """The calibration states at the last tick (ExperimentResult.calibration_metrics): per
+    method and state the mean estimate ± the filter's σ (RMS over runs), the RMS error over
+    the runs, the truth and the augmented bound's σ."""
+    bound = table.get("pcrlb", {})
+    header = f"{'method':<16}{'state':<16}{'estimate':>11}{'± sigma':>11}{'RMS error':>11}{'truth':>9}{'bound':>11}"
+    rows = [header, "-" * len(header)]
+    for method, states in table.items():
+        if method == "pcrlb":
+            continue
+        for name, m in states.items():
+            shown = f"{bound[name]['sigma']:>11.2e}" if name in bound else ""
+            rows.append(
+                f"{method:<16}{name:<16}{m['estimate_mean']:>11.5f}{m['sigma']:>11.2e}{m['error_rmse']:>11.2e}"
+                f"{m['truth']:>9g}{shown}"
+            )
+    return "\n".join(rows)
+
+
 def cmd_simulate(args):
     from ..experiment import comparison, parallel, plots
     from ..experiment.scenario import EMBEDDED, ScenarioError, default_scenario, embedded_scenario, load_scenario
@@ -178,10 +197,21 @@ def cmd_simulate(args):
     metrics = base.metrics()
     print(f"{scenario.name}: {args.runs} runs at {base_speed:g} m/s ({scenario.source})")
     print(_table(metrics))
-    print(
-        "pcrlb: the posterior Cramer-Rao bound along the truth with the simulator's odometry and bearing noise "
-        "(not its wheel-radius error, which no bound covers); in band: NEES averaged over the runs inside its 95 % band"
-    )
+    calibration = base.calibration_metrics()
+    if calibration:
+        print(
+            "pcrlb: the posterior Cramer-Rao bound along the truth with the simulator's odometry and bearing noise, "
+            "for the pose and the wheel radius errors (the EKFs' augmented state); in band: NEES averaged over the "
+            "runs inside its 95 % band"
+        )
+        print(f"\ncalibration states at the end of the run (mean over {args.runs} runs):")
+        print(_calibration_table(calibration))
+    else:
+        print(
+            "pcrlb: the posterior Cramer-Rao bound along the truth with the simulator's odometry and bearing noise "
+            "(not its wheel-radius error, which no bound covers); in band: NEES averaged over the runs inside its "
+            "95 % band"
+        )
     counts = base.counts()
     print(
         f"{counts['landmarks']} landmarks; the visible set changes {counts['visible_set_changes']} times over "
@@ -202,6 +232,9 @@ def cmd_simulate(args):
         plots.position_error(base, folder / "position_error.png"),
         plots.nees(base, folder / "nees.png", comparison.nees_band(args.runs)),
     ]
+    if calibration:
+        summary["calibration"] = calibration
+        files.append(plots.calibration(base, folder / "calibration.png"))
     if args.speeds:
         sweep = [(speed, results[speed].metrics()) for speed in args.speeds]
         for speed, m in sweep:
@@ -287,7 +320,7 @@ def build_parser():
         "scenario",
         nargs="?",
         help="an embedded scenario (default, differential, warehouse, camera, bad-start, fast, fast-4hz, "
-        "noisy-bearings) or a scenario TOML file "
+        "noisy-bearings, self-calibration) or a scenario TOML file "
         "(default: the paper's setting)",
     )
     sim.add_argument("--runs", type=_positive_int, default=20, help="Monte Carlo runs (default 20)")

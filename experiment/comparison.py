@@ -22,6 +22,14 @@ displacement Δ at the fraction s of the interval: the filters predict with exp(
 scored at the tick times, after a warm-up of one laser revolution or camera frame.
 ``ExperimentResult.counts()`` gives the scenario's detections and how often the visible set
 changes (``scenario_counts``).
+
+With ``[filter] calibration = "wheel_radii"`` both EKFs carry the three relative wheel
+radius errors e as calibration states (prior N(0, radius_error_sigma² I), constant: no
+random walk) and predict from the measured wheel increments Δφ through
+runtime/calibration.py WheelRadii at their current e: Δ(e), Σ_Δ(e) and D = ∂Δ/∂e (a share
+s of a tick is Δ(s·Δφ) with D of it, exact for the constant twist, and s·Σ_Δ as above).
+The other estimators are unchanged. ``ExperimentResult.calibration_metrics()`` scores the
+final estimates against the truth ([robot] wheel_radius_error) and the augmented bound.
 """
 
 import concurrent.futures
@@ -31,6 +39,7 @@ import sys
 import numpy as np
 
 from ..runtime import se2
+from ..runtime.calibration import WheelRadii
 from ..runtime.consistency import nees_bounds
 from ..runtime.filters import AngularStateEKF, PoseEKF, SingularGeometryError
 from ..runtime.triangulation import pose_covariance, triangulate, wrap_angle
@@ -50,9 +59,51 @@ class MethodTrack:
 
     poses: np.ndarray  # (K + 1, 3), NaN before the method has an estimate
     covariances: np.ndarray  # (K + 1, 3, 3)
+    calibration: np.ndarray | None = None  # (K + 1, k) the calibration states c, when estimated
+    calibration_covariances: np.ndarray | None = None  # (K + 1, k, k) their covariance Pc
 
 
-def _filter_track(cls, scenario, run, updates=True):
+def wheel_radii_model(scenario):
+    """The EKFs' model of the wheel radius errors: the nominal geometry (r, R, γ) and the
+    encoder noise they assume ([filter] noise_gain, noise_floor)."""
+    return WheelRadii(
+        (scenario.wheel_radius, scenario.base_radius, scenario.gamma),
+        (scenario.filter_noise_gain, scenario.filter_noise_floor),
+    )
+
+
+def _odometry_mover(ekf, run, k):
+    """move(share, whole): predict a share of tick k's odometry, exp(share·log Δ) with
+    share·Σ_Δ (Δ itself when ``whole``)."""
+    delta, sigma = run.deltas[k], run.delta_covariances[k]
+    twist = se2.log(delta)
+
+    def move(share, whole=False):
+        ekf.predict(delta if whole else se2.exp(share * twist), share * sigma)
+
+    return move
+
+
+def _calibrated_mover(ekf, run, k, model):
+    """move(share, whole): predict a share of tick k's wheel increments Δφ with the
+    calibration states at the filter's current e: Δ(share·Δφ, e), D of it, share·Σ_Δ(Δφ, e)."""
+    increments = run.wheel_increments[k]
+
+    def move(share, whole=False):
+        c = ekf.calibration
+        if whole:
+            delta, sigma, jacobian = model.step(increments, c)
+        else:
+            deltas, sigmas, jacobians = model.step(np.stack([share * increments, increments]), c)
+            delta, sigma, jacobian = deltas[0], share * sigmas[1], jacobians[0]
+        ekf.predict_calibrated(delta, sigma, jacobian)
+
+    return move
+
+
+def _filter_track(cls, scenario, run, updates=True, calibrated=False):
+    """The filter ``cls`` over a run: the odometry split at each detection, the bearing
+    fused; ``calibrated``: with the wheel radius errors as calibration states."""
     landmarks = np.array(scenario.landmarks)
     p0 = np.diag(np.square(scenario.initial_sigma))
     ekf = cls(
@@ -67,24 +118,31 @@ def _filter_track(cls, scenario, run, updates=True):
     poses = np.full((steps + 1, 3), np.nan)
     covariances = np.full((steps + 1, 3, 3), np.nan)
     poses[0], covariances[0] = ekf.pose_and_covariance()
+    values = states = model = None
+    if calibrated:
+        model = wheel_radii_model(scenario)
+        ekf.set_calibration(np.zeros(3), scenario.radius_error_sigma**2 * np.eye(3))
+        values, states = np.full((steps + 1, 3), np.nan), np.full((steps + 1, 3, 3), np.nan)
+        values[0], states[0] = ekf.calibration_state()[:2]
     by_tick = np.searchsorted(run.detection_ticks, np.arange(steps + 1))
     dt = run.times[1] - run.times[0]
     try:
         for k in range(steps):
-            delta, sigma = run.deltas[k], run.delta_covariances[k]
-            twist = se2.log(delta)
+            move = _odometry_mover(ekf, run, k) if model is None else _calibrated_mover(ekf, run, k, model)
             done = 0.0
             for m in range(by_tick[k], by_tick[k + 1]) if updates else ():
                 # in [done, 1]: a camera frame on a tick time may land an ulp past it
                 s = min(max((run.detection_times[m] - run.times[k]) / dt, done), 1.0)
-                ekf.predict(se2.exp((s - done) * twist), (s - done) * sigma)
+                move(s - done)
                 ekf.update(int(run.detection_landmarks[m]), run.detection_bearings[m])
                 done = s
-            ekf.predict(se2.exp((1.0 - done) * twist) if done else delta, (1.0 - done) * sigma)
+            move(1.0 - done, whole=not done)
             poses[k + 1], covariances[k + 1] = ekf.pose_and_covariance()
+            if model is not None:
+                values[k + 1], states[k + 1] = ekf.calibration_state()[:2]
     except (SingularGeometryError, np.linalg.LinAlgError):
         pass  # the rest of the run stays NaN: counted as lost (LinAlgError: a UKF's P lost definiteness)
-    return MethodTrack(poses, covariances)
+    return MethodTrack(poses, covariances, values, states)
 
 
 NAIVE_MAX_AGE = 1.5
@@ -125,10 +183,11 @@ def _naive_track(scenario, run):
 
 def run_methods(scenario, run, peers=True):
     """{method: MethodTrack} of one run: METHODS, or BASE_METHODS without the peers."""
+    calibrated = scenario.calibration == "wheel_radii"
     tracks = {
         "naive": _naive_track(scenario, run),
-        "pose_ekf": _filter_track(PoseEKF, scenario, run),
-        "angular_ekf": _filter_track(AngularStateEKF, scenario, run),
+        "pose_ekf": _filter_track(PoseEKF, scenario, run, calibrated=calibrated),
+        "angular_ekf": _filter_track(AngularStateEKF, scenario, run, calibrated=calibrated),
     }
     if peers:
         tracks["iekf"] = _filter_track(IteratedPoseEKF, scenario, run)
@@ -173,6 +232,9 @@ class ExperimentResult:
     warmup: int  # first scored tick
     detections: list = dataclasses.field(default_factory=list)  # per run, how many
     bound: np.ndarray | None = None  # (K + 1, 3, 3) the PCRLB covariance at the tick times (pcrlb.py)
+    calibration_errors: dict = dataclasses.field(default_factory=dict)  # method -> (runs, K + 1, k) c − truth
+    calibration_covariances: dict = dataclasses.field(default_factory=dict)  # method -> (runs, K + 1, k, k) Pc
+    calibration_bound: np.ndarray | None = None  # (K + 1, k, k) the augmented bound's calibration block
 
     def counts(self):
         """scenario_counts of this experiment (detections, changes of the visible set, ...)."""
@@ -219,6 +281,32 @@ class ExperimentResult:
             table["pcrlb"] = bound
         return table
 
+    def calibration_metrics(self):
+        """The calibration states at the last tick, per method that estimates them and per state
+        (WheelRadii.names): ``truth``, ``estimate_mean`` over the runs, ``error_rmse`` (RMS over
+        the runs of estimate − truth), ``sigma`` (RMS over the runs of the filter's own σ); then
+        the row ``pcrlb``: each state's σ by the augmented bound. Empty without calibration states."""
+        if not self.calibration_errors:
+            return {}
+        truth = np.asarray(self.scenario.wheel_radius_error, dtype=float)
+        table = {}
+        for method, errors in self.calibration_errors.items():
+            final = errors[:, -1]
+            variances = np.einsum("rii->ri", self.calibration_covariances[method][:, -1])
+            table[method] = {
+                name: {
+                    "truth": float(truth[j]),
+                    "estimate_mean": float(np.mean(final[:, j]) + truth[j]),
+                    "error_rmse": float(np.sqrt(np.mean(final[:, j] ** 2))),
+                    "sigma": float(np.sqrt(np.mean(variances[:, j]))),
+                }
+                for j, name in enumerate(WheelRadii.names)
+            }
+        if self.calibration_bound is not None:
+            sigma = np.sqrt(np.diag(self.calibration_bound[-1]))
+            table["pcrlb"] = {name: {"sigma": float(sigma[j])} for j, name in enumerate(WheelRadii.names)}
+        return table
+
 
 def _nees(error, covariance):
     with np.errstate(invalid="ignore"):
@@ -232,17 +320,21 @@ def _nees(error, covariance):
 
 def _one_run(scenario, index, peers=True):
     """Simulate run ``index`` and score the methods: (times, truth, errors, NEES, tracks,
-    detections), the tracks for run 0 only (the trajectory figure). A function of (scenario, index)
+    detections, calibration), the tracks for run 0 only (the trajectory figure), calibration
+    {method: (c − truth (K + 1, k), Pc (K + 1, k, k))} for the methods that estimate it. A function of (scenario, index)
     alone, so a worker process gives the same bits."""
     run = simulate_run(scenario, index)
     result = run_methods(scenario, run, peers)
-    errors, nees = {}, {}
+    errors, nees, calibration = {}, {}, {}
     for method, track in result.items():
         error = track.poses - run.true_poses
         error[:, 2] = wrap_angle(error[:, 2])
         errors[method] = error
         nees[method] = _nees(error, track.covariances)
-    return run.times, run.true_poses, errors, nees, result if index == 0 else None, len(run.detection_times)
+        if track.calibration is not None:
+            calibration[method] = (track.calibration - scenario.wheel_radius_error, track.calibration_covariances)
+    tracks = result if index == 0 else None
+    return run.times, run.true_poses, errors, nees, tracks, len(run.detection_times), calibration
 
 
 def worker_pool(jobs):
@@ -278,16 +370,18 @@ def run_experiment(scenario, runs, progress=None, jobs=1, pool=None, peers=True,
     worker_pool to reuse instead). Each run depends on its seed alone and the results are
     gathered in run order, so they are the same, bit for bit, whatever the number of jobs.
     ``peers``: also run the IEKF and the UKF (PEERS); ``bound``: compute the PCRLB along
-    the truth (pcrlb.scenario_bound, the same for every run), in a worker when there is a pool."""
+    the truth (pcrlb.augmented_bound, the same for every run: its pose block ``bound``, its
+    calibration block ``calibration_bound``), in a worker when there is a pool."""
     if pool is None and parallel.check_jobs(jobs) > 1:
         with worker_pool(max(1, min(jobs, runs))) as own:
             return run_experiment(scenario, runs, progress, pool=own, peers=peers, bound=bound)
     methods = METHODS if peers else BASE_METHODS
-    bound_future = pool.submit(pcrlb.scenario_bound, scenario) if bound and pool is not None else None
+    bound_future = pool.submit(pcrlb.augmented_bound, scenario) if bound and pool is not None else None
     errors = {m: [] for m in methods}
     nees = {m: [] for m in methods}
+    calibration = {}
     truths, tracks, times, detections = [], None, None, []
-    for run_times, true_poses, run_errors, run_nees, result, detected in _results_in_order(
+    for run_times, true_poses, run_errors, run_nees, result, detected, run_calibration in _results_in_order(
         scenario, runs, progress, pool, peers
     ):
         times = run_times
@@ -298,12 +392,14 @@ def run_experiment(scenario, runs, progress=None, jobs=1, pool=None, peers=True,
         for method in methods:
             errors[method].append(run_errors[method])
             nees[method].append(run_nees[method])
+        for method, pair in run_calibration.items():
+            calibration.setdefault(method, []).append(pair)
     revolution = 1.0 / scenario.sensor_rate
     warmup = int(np.ceil(revolution * scenario.odometry_rate)) + 1
     if bound_future is not None:
-        bound_covariance = bound_future.result()
+        augmented = bound_future.result()
     else:
-        bound_covariance = pcrlb.scenario_bound(scenario) if bound else None
+        augmented = pcrlb.augmented_bound(scenario) if bound else None
     return ExperimentResult(
         scenario,
         runs,
@@ -314,7 +410,10 @@ def run_experiment(scenario, runs, progress=None, jobs=1, pool=None, peers=True,
         tracks,
         warmup,
         detections,
-        bound_covariance,
+        None if augmented is None else augmented[:, :3, :3],
+        {m: np.array([error for error, _ in v]) for m, v in calibration.items()},
+        {m: np.array([covariance for _, covariance in v]) for m, v in calibration.items()},
+        None if augmented is None or not calibration else augmented[:, 3:, 3:],
     )
 
 

@@ -151,3 +151,46 @@ def speed_sweep(sweep, path):
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     return _save(fig, path)
+
+
+def calibration(result, path):
+    """One column per calibration state. Top: the estimate averaged over the runs against
+    time, per method that estimates it, ± the RMS over the runs of its own σ (shaded), and
+    the truth (dotted). Bottom (log scale): the RMS over the runs of estimate − truth (solid),
+    the filters' σ (dashed) and the augmented bound's σ (black)."""
+    plt = _pyplot()
+    rows = result.calibration_metrics()
+    methods = list(result.calibration_errors)
+    names = list(rows[methods[0]])
+    truth = np.asarray(result.scenario.wheel_radius_error, dtype=float)
+    prior = float(result.scenario.radius_error_sigma)
+    times = result.times
+    fig, axes = plt.subplots(2, len(names), figsize=(4.5 * len(names), 7), squeeze=False, sharex=True)
+    for j, name in enumerate(names):
+        top, bottom = axes[0][j], axes[1][j]
+        for method in methods:
+            color, style = STYLES[method]
+            with warnings.catch_warnings():  # a lost run's NaN
+                warnings.simplefilter("ignore", RuntimeWarning)
+                error = result.calibration_errors[method][..., j]
+                mean = np.nanmean(error, axis=0) + truth[j]
+                rms = np.sqrt(np.nanmean(error**2, axis=0))
+                sigma = np.sqrt(np.nanmean(result.calibration_covariances[method][..., j, j], axis=0))
+            top.plot(times, mean, color=color, ls=style, label=LABELS[method])
+            top.fill_between(times, mean - sigma, mean + sigma, color=color, alpha=0.12)
+            bottom.semilogy(times, rms, color=color, label=f"{LABELS[method]}: RMS error")
+            bottom.semilogy(times, sigma, color=color, ls="--", label=f"{LABELS[method]}: its σ")
+        if result.calibration_bound is not None:
+            bottom.semilogy(times, np.sqrt(result.calibration_bound[:, j, j]), color="black", lw=1.5, label="PCRLB σ")
+        top.axhline(truth[j], color="black", ls=":", lw=1.0, label="truth")
+        top.set_ylim(min(0.0, truth[j]) - 1.2 * prior, max(0.0, truth[j]) + 1.2 * prior)
+        top.set_title(f"{name} (truth {truth[j]:g})")
+        bottom.set_xlabel("time (s)")
+        for ax in (top, bottom):
+            ax.grid(True, which="both", alpha=0.3)
+    axes[0][0].set_ylabel("estimate, mean over runs (± σ)")
+    axes[1][0].set_ylabel("RMS error and σ over runs")
+    axes[0][0].legend(fontsize=8)
+    axes[1][0].legend(fontsize=7)
+    fig.suptitle(f"{result.scenario.name}: wheel radius errors as calibration states, {result.runs} runs")
+    return _save(fig, path)

@@ -7,7 +7,7 @@ expected (keys and values are shown escaped, long values cut, so the line stays 
 ``default_scenario()`` is the paper's setting,
 embedded in the package (experiment/scenarios/default.toml); ``embedded_scenario(name)``
 reads any of EMBEDDED (default, differential, warehouse, camera, bad-start, fast, fast-4hz,
-noisy-bearings).
+noisy-bearings, self-calibration).
 
 [landmarks] positions: at least three distinct points. [sensor] keys beyond rate and
 sigma, each with a default that keeps the paper's laser:
@@ -24,6 +24,19 @@ sigma, each with a default that keeps the paper's laser:
 
 [trajectory] ``corner_radius`` (waypoints only, m): arcs of that radius round the corners;
 0, sharp corners.
+
+[filter] keys beyond initial_sigma, each with a default that keeps the filters as they were:
+
+* ``gate_probability``: a Mahalanobis gate on bearings (χ²₁); none.
+* ``noise_gain``, ``noise_floor``: the encoder noise the estimators assume; [odometry]'s,
+  the true one (``self-calibration`` omits them: the filters are told the true noise).
+* ``calibration``: "none" or "wheel_radii": both EKFs append the three relative wheel
+  radius errors e as calibration states (runtime/calibration.py WheelRadii), constant (no
+  random walk), from the prior N(0, radius_error_sigma² I); the other estimators are
+  unchanged. Omniwheel drives only (a differential drive is refused: there is no
+  generated model of its radius errors). "none".
+* ``radius_error_sigma``: the prior σ of each e_j with "wheel_radii" (relative; 0.01,
+  a 1 % radius tolerance, twice the default's 0.5 % error); refused with "none".
 """
 
 import dataclasses
@@ -40,10 +53,24 @@ TRAJECTORIES = ("line", "circle", "figure_eight", "waypoints")
 DRIVES = ("omniwheel", "differential")
 HEADINGS = ("tangent", "fixed")
 SENSORS = ("laser", "camera")
-EMBEDDED = ("default", "differential", "warehouse", "camera", "bad-start", "fast", "fast-4hz", "noisy-bearings")
+CALIBRATIONS = ("none", "wheel_radii")
+DEFAULT_RADIUS_ERROR_SIGMA = 0.01  # [filter] radius_error_sigma: a 1 % radius tolerance
+EMBEDDED = (
+    "default",
+    "differential",
+    "warehouse",
+    "camera",
+    "bad-start",
+    "fast",
+    "fast-4hz",
+    "noisy-bearings",
+    "self-calibration",
+)
 """The scenarios embedded in the package (experiment/scenarios/<name>.toml). Issue 15's:
 bad-start (the default room, the filters 0.3 m and 0.2 rad off), fast and fast-4hz (a loop
-round the room at 3 m/s, the laser at 8 and 4 Hz), noisy-bearings (5 mrad bearings)."""
+round the room at 3 m/s, the laser at 8 and 4 Hz), noisy-bearings (5 mrad bearings). Issue
+27's self-calibration: the default room, the EKFs estimating the wheel radius errors and
+told the true encoder noise."""
 DEFAULT_REFLECTOR_RADIUS = 0.04  # m: [sensor] reflector_radius, the occlusion rule's disc
 
 
@@ -93,6 +120,8 @@ class Scenario:
     field_of_view: float = 2 * math.pi  # rad, a sector centred on the sensor's x axis (2π: all round)
     range_min: float = 0.0  # m; [sensor] range = [min, max] (sensor_range is the max)
     reflector_radius: float = DEFAULT_REFLECTOR_RADIUS  # m, the disc of a reflector for occlusion
+    calibration: str = "none"  # [filter] calibration: "none" or "wheel_radii" (the EKFs estimate e)
+    radius_error_sigma: float | None = None  # the prior σ of each e_j with "wheel_radii"
 
     def with_speed(self, speed):
         """The same scenario at another trajectory speed (m/s)."""
@@ -348,6 +377,7 @@ def parse_scenario(data, source):
             raise ScenarioError(f"{flt.where('gate_probability')}: expected a probability in (0, 1), got {_show(gate)}")
     filter_gain = float(_number(flt.where("noise_gain"), flt.get("noise_gain", noise_gain), non_negative=True))
     filter_floor = float(_number(flt.where("noise_floor"), flt.get("noise_floor", noise_floor), non_negative=True))
+    calibration, radius_error_sigma = _calibration(flt, drive)
     flt.finish()
     top.finish(allowed_tables=("landmarks", "robot", "odometry", "sensor", "trajectory", "filter"))
     _check_run_length(source, duration, odometry_rate, trajectory)
@@ -382,7 +412,39 @@ def parse_scenario(data, source):
         field_of_view=field_of_view,
         range_min=range_min,
         reflector_radius=reflector_radius,
+        calibration=calibration,
+        radius_error_sigma=radius_error_sigma,
     )
+
+
+def _calibration(section, drive):
+    """([filter] calibration, radius_error_sigma): "none" and None, or "wheel_radii" and the
+    prior σ (omniwheel only)."""
+    calibration = _string(section.where("calibration"), section.get("calibration", "none"), CALIBRATIONS)
+    if calibration == "none":
+        if "radius_error_sigma" in section.data:
+            raise ScenarioError(
+                f"{section.where('radius_error_sigma')}: expected no radius_error_sigma without "
+                'calibration = "wheel_radii"'
+            )
+        return calibration, None
+    if drive != "omniwheel":
+        raise ScenarioError(
+            f'{section.where("calibration")}: "wheel_radii" needs [robot] drive = "omniwheel" '
+            f"(no model of a {drive} drive's radius errors), got drive {_show(drive)}"
+        )
+    sigma = float(
+        _number(
+            section.where("radius_error_sigma"),
+            section.get("radius_error_sigma", DEFAULT_RADIUS_ERROR_SIGMA),
+            positive=True,
+        )
+    )
+    if not sigma < 1:
+        raise ScenarioError(
+            f"{section.where('radius_error_sigma')}: expected a relative sigma below 1, got {_show(sigma)}"
+        )
+    return calibration, sigma
 
 
 def _sensor_range(sensor):

@@ -11,6 +11,10 @@
   scenario.
 * Every embedded scenario (the named ones of issue 15 included) loads, has a finite
   positive bound and runs.
+* The bound on the state augmented with the wheel radius errors (issue 27): the bound itself
+  without the states, its pose block the bound with them known exactly, above it with them
+  unknown, wheel 1's error (a wheel that does not turn) at its prior, and the augmented
+  transition the numerical Jacobian of the motion with radius errors.
 """
 
 import dataclasses
@@ -21,6 +25,7 @@ import pytest
 
 from anglestate.experiment import comparison, pcrlb, simulator
 from anglestate.experiment.scenario import EMBEDDED, default_scenario, embedded_scenario
+from anglestate.runtime import se2
 
 Z = 3.5
 
@@ -212,3 +217,76 @@ def test_no_method_beats_the_bound_in_any_scenario(name):
         print(f"\n{name} {method}: position MSE / bound {position.mean() / bound['position_rmse_m'] ** 2:.3f}")
         assert not _below_by_more_than_sampling_error(position, bound["position_rmse_m"] ** 2), method
         assert not _below_by_more_than_sampling_error(heading, bound["heading_rmse_rad"] ** 2), method
+
+
+# --- the bound on the state augmented with the wheel radius errors (issue 27) ----------------
+
+
+def _self_calibration(**changes):
+    return dataclasses.replace(embedded_scenario("self-calibration"), duration=4.0, **changes)
+
+
+def test_without_calibration_states_the_augmented_bound_is_the_bound():
+    scenario = dataclasses.replace(default_scenario(), duration=3.0)
+    augmented = pcrlb.augmented_bound(scenario)
+    assert augmented.shape[1:] == (3, 3)
+    assert np.array_equal(augmented, pcrlb.scenario_bound(scenario))
+
+
+def test_with_the_radius_errors_known_exactly_the_pose_block_is_the_bound():
+    """radius_error_sigma 0: the states carry no uncertainty, so the pose block is the bound
+    without them, to rounding where the wheels are nominal; with the default's 0.5 % on
+    wheel 2 the encoder noise goes through the true wheels, (1.005)² on that wheel's share."""
+    nominal = _self_calibration(wheel_radius_error=(0.0, 0.0, 0.0))
+    plain = dataclasses.replace(nominal, calibration="none", radius_error_sigma=None)
+    known = pcrlb.augmented_bound(nominal, radius_error_sigma=0.0)
+    assert known.shape[1:] == (6, 6) and np.abs(known[:, 3:, :]).max() == 0.0
+    reference = pcrlb.scenario_bound(plain)
+    assert np.abs(known[:, :3, :3] - reference).max() < 1e-9 * np.abs(reference).max()
+    scenario = _self_calibration()
+    default_known = pcrlb.augmented_bound(scenario, radius_error_sigma=0.0)[:, :3, :3]
+    default_plain = pcrlb.scenario_bound(dataclasses.replace(scenario, calibration="none", radius_error_sigma=None))
+    ratio = (
+        pcrlb.bound_metrics(default_known, 14)["position_rmse_m"]
+        / pcrlb.bound_metrics(default_plain, 14)["position_rmse_m"]
+    )
+    assert 1.0 < ratio < 1.01
+
+
+def test_unknown_radius_errors_raise_the_pose_bound_and_wheel_1_keeps_its_prior():
+    scenario = _self_calibration()
+    augmented = pcrlb.augmented_bound(scenario)
+    known = pcrlb.augmented_bound(scenario, radius_error_sigma=0.0)
+    assert np.array_equal(pcrlb.scenario_bound(scenario), augmented[:, :3, :3])
+    for unknown, exact in zip(augmented[1:, :3, :3], known[1:, :3, :3]):
+        assert np.linalg.eigvalsh(unknown - exact).min() > -1e-12 * np.abs(exact).max()
+    assert np.trace(augmented[-1, :2, :2]) > 1.2 * np.trace(known[-1, :2, :2])
+    variances = np.einsum("kii->ki", augmented[:, 3:, 3:])
+    prior = scenario.radius_error_sigma**2
+    assert variances[0].tolist() == [prior] * 3
+    # wheel 1 (at γ = 0) does not turn when driving along x: nothing informs its radius
+    assert np.abs(variances[:, 0] / prior - 1.0).max() < 1e-12
+    # constant states: their variance never grows, and wheels 2 and 3 are learnt
+    assert (np.diff(variances[:, 1:], axis=0) <= 1e-18).all()
+    assert (variances[-1, 1:] < 0.01 * prior).all()
+
+
+def test_the_augmented_transition_is_the_jacobian_of_the_motion_with_radius_errors():
+    """F_a of a predict event against central differences of (x, e) ↦ (x ⊕ Δ(Δφ, e), e), Δ
+    the wheels' displacement (runtime/calibration.py WheelRadii), at a turning move."""
+    scenario = _self_calibration()
+    model = comparison.wheel_radii_model(scenario)
+    increments, errors = np.array([0.3, -0.2, 0.5]), np.array([0.01, -0.02, 0.005])
+    start = np.array([0.4, -1.0, 2.5])
+    delta, sigma, jacobian = model.step(increments, errors)
+    kind, f_a, q_a = pcrlb._predict(start, se2.compose(start, delta), sigma, jacobian)
+    assert kind == pcrlb.PREDICT and f_a.shape == q_a.shape == (6, 6)
+
+    def motion(state):
+        moved = se2.compose(state[:3], model.step(increments, state[3:])[0])
+        return np.concatenate([moved, state[3:]])
+
+    state, step = np.concatenate([start, errors]), 1e-6
+    numeric = np.stack([(motion(state + step * e) - motion(state - step * e)) / (2 * step) for e in np.eye(6)], axis=1)
+    np.testing.assert_allclose(f_a, numeric, rtol=0, atol=1e-8)
+    assert np.abs(q_a[3:]).max() == 0.0 and np.abs(q_a[:, 3:]).max() == 0.0
