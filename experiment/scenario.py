@@ -433,17 +433,10 @@ def _calibration(section, drive):
             f'{section.where("calibration")}: "wheel_radii" needs [robot] drive = "omniwheel" '
             f"(no model of a {drive} drive's radius errors), got drive {_show(drive)}"
         )
-    sigma = float(
-        _number(
-            section.where("radius_error_sigma"),
-            section.get("radius_error_sigma", DEFAULT_RADIUS_ERROR_SIGMA),
-            positive=True,
-        )
-    )
+    key = "radius_error_sigma"
+    sigma = float(_number(section.where(key), section.get(key, DEFAULT_RADIUS_ERROR_SIGMA), positive=True))
     if not sigma < 1:
-        raise ScenarioError(
-            f"{section.where('radius_error_sigma')}: expected a relative sigma below 1, got {_show(sigma)}"
-        )
+        raise ScenarioError(f"{section.where(key)}: expected a relative sigma below 1, got {_show(sigma)}")
     return calibration, sigma
 
 

@@ -23,23 +23,13 @@ import sys
 
 import numpy as np
 import pytest
+from test_scenarios_n import _write
 
-from anglestate.experiment import comparison, pcrlb, simulator
+from anglestate.experiment import comparison, pcrlb
 from anglestate.experiment.scenario import ScenarioError, embedded_scenario, load_scenario
 from anglestate.runtime import se2
 
 RUNS = 12
-SCENARIOS = simulator.__file__.replace("simulator.py", "scenarios")
-
-
-def _write(tmp_path, name, replace):
-    text = open(f"{SCENARIOS}/{name}.toml").read()
-    for old, new in replace.items():
-        assert old in text, old
-        text = text.replace(old, new)
-    path = tmp_path / "scenario.toml"
-    path.write_text(text)
-    return path
 
 
 def test_the_scenario_is_the_default_with_the_states_and_the_true_noise():
