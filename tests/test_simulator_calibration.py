@@ -6,10 +6,11 @@ The embedded ``self-calibration`` scenario is the default one with ``[filter] ca
 * the scenario keys and their errors (a differential drive is refused);
 * the share of a tick the EKFs predict with, Δ(s·Δφ), composes back to the tick (the
   constant twist), so the split at a detection loses nothing;
-* on the scenario both EKFs come within 1.2× of the augmented bound with the run-averaged
-  NEES in band at least 90 % of the scored ticks, estimate wheel 2's 0.5 % to within the
-  sampling error of their own σ, which is the bound's, and leave wheel 1 (which does not
-  turn on the line) at its prior; told the true noise without the states they fail both
+* on the scenario both EKFs come within 1.2× of the augmented bound (and at the documented
+  0.973× within the run-to-run spread) with the run-averaged NEES in band at least 90 % of
+  the scored ticks, estimate wheel 2's 0.5 % to within the sampling error of their own σ,
+  which is the bound's in every run, agree with each other, and leave wheel 1 (which does
+  not turn on the line) at its prior; told the true noise without the states they fail both
   criteria (the test can fail);
 * `anglestate simulate` prints and writes the estimates (summary.json "calibration",
   calibration.png) and leaves the default summary without them.
@@ -30,6 +31,7 @@ from anglestate.experiment.scenario import ScenarioError, embedded_scenario, loa
 from anglestate.runtime import se2
 
 RUNS = 12
+DOCUMENTED_RATIO = 0.973  # both EKFs' position RMSE over the augmented bound, 100 runs (docs/measurements.md)
 
 
 def test_the_scenario_is_the_default_with_the_states_and_the_true_noise():
@@ -112,15 +114,26 @@ def test_both_ekfs_are_at_the_augmented_bound_and_consistent(calibrated):
     metrics = calibrated.metrics()
     for method in ("pose_ekf", "angular_ekf"):
         row = metrics[method]
-        print(f"\n{method}: {row['position_rmse_over_pcrlb']:.3f} x bound, NEES in band {row['nees_inside_band']:.2f}")
-        assert row["position_rmse_over_pcrlb"] <= 1.2, method
+        ratio = row["position_rmse_over_pcrlb"]
+        print(f"\n{method}: {ratio:.3f} x bound, NEES in band {row['nees_inside_band']:.2f}")
+        # the issue's criteria
+        assert ratio <= 1.2, method
         assert row["nees_inside_band"] >= 0.9, method
         assert row["lost_runs"] == 0
-    # the bound is the augmented one: above the bound with the radius errors known exactly
+        # the documented 100-run ratio (docs/measurements.md), within 3 standard errors of a
+        # RUNS-run ratio by the spread of its per-run mean squared errors (0.043 by that of 96 runs)
+        error = calibrated.errors[method][:, calibrated.warmup :]
+        mse = np.mean(error[..., 0] ** 2 + error[..., 1] ** 2, axis=1)
+        standard_error = 0.5 * ratio * np.std(mse, ddof=1) / np.sqrt(RUNS) / np.mean(mse)
+        assert abs(ratio - DOCUMENTED_RATIO) < 3 * standard_error, (method, ratio, standard_error)
+    # the bound is the augmented one: 0.393 mm, 1.165x the bound with the radius errors known
+    # exactly (0.337 mm); both are deterministic (the truth does not depend on the seed)
     known = pcrlb.bound_metrics(
         pcrlb.augmented_bound(calibrated.scenario, radius_error_sigma=0.0)[:, :3, :3], calibrated.warmup
     )
-    assert metrics["pcrlb"]["position_rmse_m"] > 1.1 * known["position_rmse_m"]
+    assert metrics["pcrlb"]["position_rmse_m"] == pytest.approx(0.393e-3, abs=0.5e-6)
+    assert known["position_rmse_m"] == pytest.approx(0.337e-3, abs=0.5e-6)
+    assert metrics["pcrlb"]["position_rmse_m"] / known["position_rmse_m"] == pytest.approx(1.165, abs=5e-4)
 
 
 def test_the_radius_errors_are_estimated_within_their_sigma(calibrated):
@@ -130,10 +143,11 @@ def test_the_radius_errors_are_estimated_within_their_sigma(calibrated):
     for method in ("pose_ekf", "angular_ekf"):
         states = table[method]
         assert states["radius_error_2"]["truth"] == 0.005
-        for name in ("radius_error_2", "radius_error_3"):
+        for j, name in ((1, "radius_error_2"), (2, "radius_error_3")):
             row = states[name]
-            # the filter's own σ is the bound's, and far below the prior
-            assert row["sigma"] == pytest.approx(bound[name]["sigma"], rel=0.05), (method, name)
+            # the filter's own σ is the bound's in every run (within 0.21 % over 96 runs), far below the prior
+            sigmas = np.sqrt(calibrated.calibration_covariances[method][:, -1, j, j])
+            np.testing.assert_allclose(sigmas, bound[name]["sigma"], rtol=3e-3, err_msg=f"{method} {name}")
             assert row["sigma"] < 0.05 * 0.01
             # the mean over the runs is the truth within 4 standard errors of the spread the σ claims
             assert abs(row["estimate_mean"] - row["truth"]) < 4 * row["sigma"] / np.sqrt(RUNS), (method, name)
@@ -142,6 +156,9 @@ def test_the_radius_errors_are_estimated_within_their_sigma(calibrated):
         # wheel 1 barely moves from its prior: only the encoder noise turns it
         assert states["radius_error_1"]["sigma"] == pytest.approx(0.01, rel=1e-4)
         assert abs(states["radius_error_1"]["estimate_mean"]) < 1e-4
+    # the two EKFs agree: in each run within 0.1 σ (within 3.5 % of σ over 96 runs)
+    difference = calibrated.calibration_errors["pose_ekf"][:, -1] - calibrated.calibration_errors["angular_ekf"][:, -1]
+    assert np.all(np.abs(difference) < 0.1 * bound["radius_error_2"]["sigma"])
 
 
 def test_without_the_states_the_true_noise_fails_both_criteria():
