@@ -1,7 +1,8 @@
 """`anglestate localize EVENTS.csv --landmarks LANDMARKS.csv [--config CONFIG.toml]
-[--truth TRUTH.csv] --output DIR` (issue #13; docs/localize.md)."""
+[--truth TRUTH.csv] --output DIR [--smooth]` (issues #13, #27; docs/localize.md)."""
 
 import sys
+import time
 from pathlib import Path
 
 from .folders import writable_folder
@@ -29,6 +30,11 @@ def add_arguments(parser):
     parser.add_argument("--no-initial", action="store_true", help="ignore the [initial] table (start-up)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     parser.add_argument("--no-figures", action="store_true", help="write no figures")
+    parser.add_argument(
+        "--smooth",
+        action="store_true",
+        help="also write smoothed.csv: a fixed-interval (Rauch-Tung-Striebel) smoother over the whole log",
+    )
     parser.set_defaults(func=cmd_localize)
 
 
@@ -58,7 +64,7 @@ def cmd_localize(args):
         rows = [r._replace(landmark=None) if type(r) is ev.BearingRow else r for r in rows]
     folder = writable_folder(args.output)
     try:
-        localizer = lz.Localizer(xy, ids, config)
+        localizer = lz.Localizer(xy, ids, config, smooth=args.smooth)
     except (ValueError, CBuildError) as error:  # the filter at the [initial] pose refused, or no C backend
         print(f"anglestate localize: {args.config or 'the default configuration'}: {error}", file=sys.stderr)
         return 2
@@ -75,6 +81,21 @@ def cmd_localize(args):
         print(f"anglestate localize: {args.events}: {error}", file=sys.stderr)
         return 2
     ev.write_trajectory(folder / "trajectory.csv", localizer.trajectory)
+    files = [folder / "trajectory.csv", folder / "summary.json"]
+    smoothed = smoothing = None
+    if args.smooth:
+        started = time.perf_counter()
+        smoothed = localizer.smoothed()
+        log = localizer.smoothing.log
+        smoothing = {
+            "entries": len(log),
+            "segments": log.segments,
+            "detections": len(log.entry),
+            "recorded_bytes": log.nbytes,
+            "seconds": time.perf_counter() - started,
+        }
+        ev.write_trajectory(folder / "smoothed.csv", smoothed)
+        files.insert(1, folder / "smoothed.csv")
     summary = {
         "events": str(args.events),
         "landmarks": str(args.landmarks),
@@ -86,11 +107,14 @@ def cmd_localize(args):
         "events_per_second": rate,
         **localizer.summary(),
     }
+    if smoothing is not None:
+        summary["smoothing"] = smoothing
     compared = None
     if truth is not None:
         summary["truth"], compared = lz.errors_against_truth(localizer.trajectory, *truth)
+        if smoothed is not None:
+            summary["smoothed_truth"], _ = lz.errors_against_truth(smoothed, *truth)
     ev.write_summary(folder / "summary.json", summary)
-    files = [folder / "trajectory.csv", folder / "summary.json"]
     if not args.no_figures:
         try:
             from ..experiment import localize_plots
@@ -106,12 +130,18 @@ def cmd_localize(args):
         f"{counts['lost']} lost; {rate:.0f} events/s"
     )
     print(line)
-    if truth is not None and "position_rmse_m" in summary["truth"]:
-        m = summary["truth"]
+    if smoothing is not None:
         print(
-            f"position RMSE {m['position_rmse_m']:.4f} m (max {m['position_max_m']:.3f}), heading RMSE "
-            f"{m['heading_rmse_rad']:.4f} rad, NEES mean {m['nees_mean']:.2f}, inside its 95 % band "
-            f"{100 * m['nees_inside_95']:.1f} % of {m['compared_rows']} rows"
+            f"smoothed: {smoothing['entries']} steps in {smoothing['segments']} track(s), "
+            f"{smoothing['recorded_bytes'] / 1e6:.1f} MB recorded, {smoothing['seconds']:.1f} s"
         )
+    for key, label in (("truth", "position RMSE"), ("smoothed_truth", "smoothed position RMSE")):
+        m = summary.get(key)
+        if m is not None and "position_rmse_m" in m:
+            print(
+                f"{label} {m['position_rmse_m']:.4f} m (max {m['position_max_m']:.3f}), heading RMSE "
+                f"{m['heading_rmse_rad']:.4f} rad, NEES mean {m['nees_mean']:.2f}, inside its 95 % band "
+                f"{100 * m['nees_inside_95']:.1f} % of {m['compared_rows']} rows"
+            )
     print("wrote " + ", ".join(str(f) for f in files))
     return 0

@@ -131,8 +131,9 @@ and the localizer's state ("tracking", "lost" before a pose is known or after a 
 
 
 def write_trajectory(path, rows):
-    """trajectory.csv: rows (t, pose (3,), covariance (3, 3), mode), one per odom row; a
-    pose not known yet is written as empty fields (nan)."""
+    """trajectory.csv (and `localize --smooth`'s smoothed.csv, the same columns): rows (t,
+    pose (3,), covariance (3, 3), mode), one per odom row; a pose not known yet is written
+    as empty fields (nan)."""
     with open(path, "w", encoding="utf-8", newline="") as handle:
         handle.write(",".join(TRAJECTORY_HEADER) + "\n")
         for t, pose, cov, mode in rows:

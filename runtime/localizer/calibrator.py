@@ -30,18 +30,21 @@ class Calibrator:
 
     def step(self, filter, delta, sigma, dt):
         """Δ(c) and Σ(c) (3 and 9 floats) of a part of the odometry (dt s) at the current
-        estimate; the track's filter (or None) predicted with them."""
+        estimate, and the track's filter (or None) predicted with them: (Δ(c), Σ(c), terms),
+        terms (D, Q_c) (9 floats each, 3 × 3 padded) when the filter carries the states, else None."""
         values = self.current(filter)
         rate = abs(delta[2]) / dt if dt > 0.0 else 0.0
         moved, moved_sigma, jacobian = self.model.step(delta, sigma, rate, values)
+        terms = None
         if filter is not None:
             if filter is self._carried:
                 walk = [self.walk[0] * dt, 0.0, 0.0, 0.0, self.walk[1] * dt, 0.0, 0.0, 0.0, 0.0]
                 flat = [jacobian[i][j] if j < 2 else 0.0 for i in range(3) for j in range(3)]
                 filter._predict_calibrated_floats(moved, moved_sigma, flat, walk)
+                terms = (flat, walk)
             else:
                 filter._predict_floats(moved, moved_sigma)
-        return moved, moved_sigma
+        return moved, moved_sigma, terms
 
     def current(self, filter):
         """The estimate c: the carrying filter's, else the one kept."""

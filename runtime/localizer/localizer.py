@@ -29,21 +29,24 @@ from .landmarks import LandmarkMap
 from .monitor import TrackMonitor
 from .recorder import Recorder
 from .search import HypothesisSearch
+from .smoothing import Smoothing
 from .window import StartWindow
 
 
 class Localizer:
     """landmarks (n, 2) and ids (the map's integer ids; None: detections name landmarks by
     index), config a LocalizerConfig (None: every default); record keeps every detection's
-    decision in ``decisions``. ``add_odometry``, ``add_bearing``: event_queue.EventQueue's."""
+    decision in ``decisions``; smooth records the track's steps for ``smoothed()``.
+    ``add_odometry``, ``add_bearing``: event_queue.EventQueue's."""
 
-    def __init__(self, landmarks, ids=None, config=None, *, record=False):
+    def __init__(self, landmarks, ids=None, config=None, *, record=False, smooth=False):
         config = LocalizerConfig() if config is None else config
         if not isinstance(config, LocalizerConfig):
             raise TypeError(f"config must be a LocalizerConfig, got {type(config).__name__}")
         self.config = config
         self.map = LandmarkMap(landmarks, ids)
         self.recorder = Recorder(record)
+        self.smoothing = Smoothing(self.map.xy, config.sensor.mount) if smooth else None
         self.associator = Associator(self.map, config)
         self.window = StartWindow(config.association.startup_window, config.sensor.mount)
         self.initializer = Initializer(self.map, config, self.associator.gate(1))
@@ -80,6 +83,12 @@ class Localizer:
     def trajectory(self):
         return self.recorder.trajectory
 
+    def smoothed(self):
+        """The fixed-interval smoothed trajectory (rows as ``trajectory``'s; smooth=True)."""
+        if self.smoothing is None:
+            raise ValueError("smoothed() needs a Localizer made with smooth=True")
+        return self.smoothing.trajectory(self.trajectory)
+
     @property
     def counts(self):
         return self.recorder.counts
@@ -109,15 +118,22 @@ class Localizer:
     def _odometry(self, t, delta, row):
         self._split(t, delta)
         self._row(t, self.filter)
+        if self.smoothing is not None:
+            self.smoothing.row(self.filter)
 
     def _move(self, delta, sigma, dt):
         """Dead reckoning and every filter's prediction over a part of an odometry interval
         of dt s: delta 3 floats, sigma its covariance's 9 floats (both checked by the event
         queue and made by the [odometry] model), taken through the [calibration] model."""
+        if self.smoothing is not None:
+            self.smoothing.before(self.filter)
+        terms = None
         if self.calibrator is not None:
-            delta, sigma = self.calibrator.step(self.filter, delta, sigma, dt)
+            delta, sigma, terms = self.calibrator.step(self.filter, delta, sigma, dt)
         elif self.filter is not None:
             self.filter._predict_floats(delta, sigma)
+        if self.smoothing is not None:
+            self.smoothing.after(delta, sigma, terms)
         self._reckon(delta, sigma)
         if self.search.candidates:
             self.search.predict(delta, sigma)
@@ -142,6 +158,8 @@ class Localizer:
             self.recorder.decide(row, "singular", index)
             return
         accepted = outcome in ("accepted", "associated")
+        if accepted and self.smoothing is not None:
+            self.smoothing.measured(self.filter, index, bearing)
         if index is not None and outcome in ("accepted", "gated"):
             self.log_likelihood += _log_likelihood(self.filter)
         if self.calibrator is not None:
