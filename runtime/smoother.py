@@ -35,18 +35,32 @@ STATE = POSE + CALIBRATION
 CHUNK = 4096
 """Entries by which a StepLog grows, and the backward pass's block of vectorized entries."""
 
-_ENTRY_FIELDS = (
-    ("state", (STATE,), np.float64),
-    ("covariance", (STATE, STATE), np.float64),
-    ("delta", (3,), np.float64),
-    ("sigma", (3, 3), np.float64),
-    ("jacobian", (3, CALIBRATION), np.float64),
-    ("walk", (CALIBRATION, CALIBRATION), np.float64),
+ROW = (
+    ("pose", (POSE,)),
+    ("pose_covariance", (POSE, POSE)),
+    ("calibration", (CALIBRATION,)),
+    ("calibration_covariance", (CALIBRATION, CALIBRATION)),
+    ("cross", (POSE, CALIBRATION)),
+    ("delta", (3,)),
+    ("sigma", (3, 3)),
+    ("jacobian", (3, CALIBRATION)),
+    ("walk", (CALIBRATION, CALIBRATION)),
+)
+"""An entry's float64 row, in order (63 floats): the pose and its covariance, c, Pc and
+cov(pose, c) (padded to 3 × 3), Δ, Σ, D (padded) and Q_c (padded)."""
+_OFFSETS = {}
+_width = 0
+for _name, _shape in ROW:
+    _OFFSETS[_name] = (_width, _shape)
+    _width += int(np.prod(_shape))
+WIDTH = _width
+_ENTRY_COLUMNS = (
+    ("values", (WIDTH,), np.float64),
     ("count", (), np.int8),
     ("last", (), np.bool_),
     ("segment", (), np.int32),
 )
-_MEASUREMENT_FIELDS = (
+_MEASUREMENT_COLUMNS = (
     ("entry", (), np.int64),
     ("landmark", (2,), np.float64),
     ("bearing", (), np.float64),
@@ -54,24 +68,61 @@ _MEASUREMENT_FIELDS = (
 )
 
 
-def _bytes(fields):
-    return sum(int(np.prod(shape, dtype=int)) * np.dtype(dtype).itemsize for _, shape, dtype in fields)
+def _bytes(columns):
+    return sum(int(np.prod(shape, dtype=int)) * np.dtype(dtype).itemsize for _, shape, dtype in columns)
 
 
-BYTES_PER_ENTRY = _bytes(_ENTRY_FIELDS)
-"""Bytes a StepLog holds per entry (582: 72 float64, the count, the last-entry flag, the segment)."""
-BYTES_PER_MEASUREMENT = _bytes(_MEASUREMENT_FIELDS)
+BYTES_PER_ENTRY = _bytes(_ENTRY_COLUMNS)
+"""Bytes a StepLog holds per entry (510: 63 float64, the count, the last-entry flag, the segment)."""
+BYTES_PER_MEASUREMENT = _bytes(_MEASUREMENT_COLUMNS)
 """Bytes a StepLog holds per fused detection (40)."""
 
+_ZEROS_9 = (0.0,) * 9
 _pose_compose = registry.kernel("pose_compose")
+
+
+def joint_floats(pose, covariance, calibration=None):
+    """An entry's state in the filters' float layout: (pose 3, covariance 9, count, c 3,
+    Pc 9, cov(pose, c) 9), the calibration blocks padded to 3 × 3 (as the filters'
+    calibration API); calibration (c (k,), Pc (k, k), cov(pose, c) (3, k)) or None."""
+    pose, covariance = np.asarray(pose, dtype=float), np.asarray(covariance, dtype=float)
+    if pose.shape != (3,) or covariance.shape != (3, 3):
+        raise ValueError(
+            f"an entry's pose must have shape (3,) and its covariance (3, 3), got {pose.shape}, {covariance.shape}"
+        )
+    pose, covariance = pose.tolist(), covariance.reshape(9).tolist()
+    if calibration is None:
+        return pose, covariance, 0, (0.0,) * 3, _ZEROS_9, _ZEROS_9
+    values, calibration_covariance, cross = (np.asarray(v, dtype=float) for v in calibration)
+    count = len(values)
+    if count > CALIBRATION or calibration_covariance.shape != (count, count) or cross.shape != (3, count):
+        raise ValueError(
+            f"calibration must be (c (k,), Pc (k, k), cov(pose, c) (3, k)) with k <= {CALIBRATION}, "
+            f"got shapes {values.shape}, {calibration_covariance.shape}, {cross.shape}"
+        )
+    padded = np.zeros((3, 3, 3))
+    padded[0, 0, :count] = values
+    padded[1, :count, :count] = calibration_covariance
+    padded[2, :, :count] = cross
+    return pose, covariance, count, padded[0, 0].tolist(), padded[1].reshape(9).tolist(), padded[2].reshape(9).tolist()
+
+
+def padded_floats(matrix, rows, columns):
+    """A (rows, columns) matrix (rows, columns <= 3) as the 9 floats of a row-major 3 × 3
+    with zeros around it (None: zeros)."""
+    if matrix is None:
+        return _ZEROS_9
+    padded = np.zeros((3, 3))
+    padded[:rows, :columns] = np.reshape(matrix, (rows, columns))
+    return padded.reshape(9).tolist()
 
 
 class _Columns:
     """Named arrays of one length, grown by CHUNK rows; ``view(name)`` the rows so far."""
 
-    def __init__(self, fields):
+    def __init__(self, columns):
         self.size = 0
-        self.arrays = {name: np.zeros((0,) + shape, dtype) for name, shape, dtype in fields}
+        self.arrays = {name: np.zeros((0,) + shape, dtype) for name, shape, dtype in columns}
 
     def append(self):
         """The index of a new row (zeros)."""
@@ -93,29 +144,51 @@ class _Columns:
 
 
 class StepLog:
-    """A filter's recorded steps and the detections it fused: float64 arrays grown by
-    CHUNK rows (BYTES_PER_ENTRY per entry, BYTES_PER_MEASUREMENT per detection). ``step``
-    appends a state and the prediction that follows it, ``end`` a segment's last state,
-    ``measurement`` a detection fused into the state of the next entry. The entries'
-    arrays (``state``, ``covariance``, ``delta``, ``sigma``, ``jacobian``, ``walk``,
-    ``count``, ``last``, ``segment``) and the detections' (``entry``, ``landmark``,
-    ``bearing``, ``variance``) are views of the rows so far; ``mount`` the sensor's pose
-    in the robot frame (the detections' bearings are the sensor's)."""
+    """A filter's recorded steps and the detections it fused: arrays grown by CHUNK rows
+    (BYTES_PER_ENTRY per entry, BYTES_PER_MEASUREMENT per detection). ``step`` appends a
+    state and the prediction that follows it, ``end`` a segment's last state,
+    ``measurement`` a detection fused into the state of the next entry. The entries' ROW
+    fields (``pose`` (n, 3), ..., ``walk`` (n, 3, 3): views of their float64 rows),
+    ``count``, ``last``, ``segment``, and the detections' ``entry``, ``landmark``,
+    ``bearing``, ``variance`` are the rows so far; ``states()`` and ``covariances()`` the
+    joint x and P; ``mount`` the sensor's pose in the robot frame (the detections' bearings
+    are the sensor's)."""
 
     def __init__(self, mount=(0.0, 0.0, 0.0)):
         self.mount = tuple(float(v) for v in mount)
         self._segment = 0
-        self._entries = _Columns(_ENTRY_FIELDS)
-        self._measurements = _Columns(_MEASUREMENT_FIELDS)
+        self._entries = _Columns(_ENTRY_COLUMNS)
+        self._measurements = _Columns(_MEASUREMENT_COLUMNS)
 
     def __len__(self):
         return self._entries.size
 
     def __getattr__(self, name):
-        for columns in (self.__dict__.get("_entries"), self.__dict__.get("_measurements")):
+        entries = self.__dict__.get("_entries")
+        if entries is not None and name in _OFFSETS:
+            return self._field(name, 0, entries.size)
+        for columns in (entries, self.__dict__.get("_measurements")):
             if columns is not None and name in columns.arrays:
                 return columns.view(name)
         raise AttributeError(name)
+
+    def _field(self, name, start, stop):
+        """Entries start..stop−1 of a ROW field (a view)."""
+        offset, shape = _OFFSETS[name]
+        return self._entries.arrays["values"][start:stop, offset : offset + int(np.prod(shape))].reshape((-1,) + shape)
+
+    def states(self, start=0, stop=None):
+        """x = (pose, c) (m, STATE) of entries start..stop−1 (all: None)."""
+        stop = len(self) if stop is None else stop
+        return np.concatenate([self._field("pose", start, stop), self._field("calibration", start, stop)], axis=1)
+
+    def covariances(self, start=0, stop=None):
+        """The joint covariances [[P, C], [Cᵀ, Pc]] (m, STATE, STATE) of entries start..stop−1."""
+        stop = len(self) if stop is None else stop
+        cross = self._field("cross", start, stop)
+        top = np.concatenate([self._field("pose_covariance", start, stop), cross], axis=2)
+        bottom = np.concatenate([np.swapaxes(cross, 1, 2), self._field("calibration_covariance", start, stop)], axis=2)
+        return np.concatenate([top, bottom], axis=1)
 
     @property
     def segments(self):
@@ -127,59 +200,36 @@ class StepLog:
         """Bytes held by the arrays (their capacity)."""
         return self._entries.nbytes + self._measurements.nbytes
 
-    def _next(self, pose, covariance, calibration):
-        """The next entry's index, its state and covariance written: pose (3,), covariance
-        (3, 3) and calibration (c (k,), Pc (k, k), cov(pose, c) (3, k)) or None."""
-        count = 0 if calibration is None else len(calibration[0])
-        if count > CALIBRATION:
-            raise ValueError(f"at most {CALIBRATION} calibration states, got {count}")
+    def step(self, state, delta, sigma, jacobian=_ZEROS_9, walk=_ZEROS_9):
+        """An entry: the state before a prediction (joint_floats' layout) and the
+        prediction's Δ (3 floats), Σ (9), D and Q_c (9 each, padded 3 × 3; zeros: an
+        uncalibrated prediction)."""
+        return self._append(state, list(delta) + list(sigma) + list(jacobian) + list(walk), False)
+
+    def end(self, state):
+        """A segment's last entry (no prediction after it); the next entry starts a new one."""
+        i = self._append(state, [0.0] * 30, True)
+        self._segment += 1
+        return i
+
+    def _append(self, state, prediction, last):
+        pose, covariance, count, values, calibration_covariance, cross = state
+        row = [*pose, *covariance, *values, *calibration_covariance, *cross, *prediction]
+        if len(row) != WIDTH or not 0 <= count <= CALIBRATION:
+            raise ValueError(
+                f"step log entry {len(self)}: expected pose 3, covariance 9, count <= {CALIBRATION}, c 3, Pc 9, "
+                f"cross 9, delta 3, sigma 9, jacobian 9, walk 9 floats, got {len(row)} floats and count {count!r}"
+            )
         i = self._entries.append()
         arrays = self._entries.arrays
-        state, joint = arrays["state"][i], arrays["covariance"][i]
         try:
-            state[:POSE] = pose
-            joint[:POSE, :POSE] = covariance
-            if count:
-                values, calibration_covariance, cross = calibration
-                end = POSE + count
-                state[POSE:end] = values
-                joint[POSE:end, POSE:end] = calibration_covariance
-                joint[:POSE, POSE:end] = cross
-                joint[POSE:end, :POSE] = np.transpose(cross)
-        except ValueError as error:
+            arrays["values"][i] = row
+        except (TypeError, ValueError) as error:
             self._entries.size = i
-            raise ValueError(
-                f"step log entry {i}: pose (3,), covariance (3, 3), calibration (c, Pc, cross): {error}"
-            ) from None
+            raise ValueError(f"step log entry {i}: {error}") from None
         arrays["count"][i] = count
+        arrays["last"][i] = last
         arrays["segment"][i] = self._segment
-        return i
-
-    def step(self, pose, covariance, calibration, delta, sigma, jacobian=None, walk=None):
-        """An entry: the state before a prediction (see _next) and the prediction's Δ (3,),
-        Σ (3, 3), D (3, k) and Q_c (k, k) (None: an uncalibrated prediction)."""
-        i = self._next(pose, covariance, calibration)
-        arrays = self._entries.arrays
-        count = arrays["count"][i]
-        try:
-            arrays["delta"][i] = delta
-            arrays["sigma"][i] = np.reshape(sigma, (3, 3))
-            if jacobian is not None:
-                arrays["jacobian"][i, :, :count] = np.reshape(jacobian, (3, count))
-            if walk is not None:
-                arrays["walk"][i, :count, :count] = np.reshape(walk, (count, count))
-        except ValueError as error:
-            self._entries.size = i
-            raise ValueError(
-                f"step log entry {i}: delta (3,), sigma (3, 3), jacobian (3, {count}), walk: {error}"
-            ) from None
-        return i
-
-    def end(self, pose, covariance, calibration):
-        """A segment's last entry (no prediction after it); the next entry starts a new one."""
-        i = self._next(pose, covariance, calibration)
-        self._entries.arrays["last"][i] = True
-        self._segment += 1
         return i
 
     def measurement(self, landmark, bearing, variance):
@@ -200,7 +250,7 @@ def check(log):
     n = len(log)
     if n and not log.last[-1]:
         raise ValueError(f"step log entry {n - 1} is a prediction with no state after it (its segment has no end)")
-    for name in ("state", "covariance", "delta", "sigma", "jacobian", "walk"):
+    for name, _ in ROW:
         bad = ~np.isfinite(getattr(log, name).reshape(n, -1)).all(axis=1)
         if bad.any():
             raise ValueError(f"step log entry {int(np.argmax(bad))}: {name} is not finite")
@@ -210,23 +260,23 @@ def check(log):
 
 
 def _transition(log, start, stop):
-    """(x⁻, P⁻, C) of the predictions of entries start..stop−1 (none an end), vectorized:
-    pose_compose's F and G, the augmented F_a and Q_a, the unused states as unit variances."""
-    state = log.state[start:stop]
-    covariance = log.covariance[start:stop].copy()
-    count = log.count[start:stop]
-    unused = np.arange(CALIBRATION)[None, :] >= count[:, None]
+    """(x⁻, P⁻, C, x, P) of the predictions of entries start..stop−1, vectorized: pose_compose's
+    F and G, the augmented F_a and Q_a; the unused states zero in x and unit variances in P."""
+    used = _used(log.count[start:stop])
+    state = log.states(start, stop) * used
+    covariance = log.covariances(start, stop) * (used[:, :, None] & used[:, None, :])
     diagonal = np.arange(POSE, STATE)
-    covariance[:, diagonal, diagonal] += unused
+    covariance[:, diagonal, diagonal] += ~used[:, POSE:]
     moved, f, g = _pose_compose(state[:, :POSE], log.delta[start:stop])
+    calibrated = used[:, None, POSE:]
     m = stop - start
     fa = np.zeros((m, STATE, STATE))
     fa[:, :POSE, :POSE] = f
-    fa[:, :POSE, POSE:] = g @ log.jacobian[start:stop]
+    fa[:, :POSE, POSE:] = g @ (log.jacobian[start:stop] * calibrated)
     fa[:, diagonal, diagonal] = 1.0
     qa = np.zeros((m, STATE, STATE))
     qa[:, :POSE, :POSE] = g @ log.sigma[start:stop] @ np.swapaxes(g, 1, 2)
-    qa[:, POSE:, POSE:] = log.walk[start:stop]
+    qa[:, POSE:, POSE:] = log.walk[start:stop] * calibrated * np.swapaxes(calibrated, 1, 2)
     predicted = fa @ covariance @ np.swapaxes(fa, 1, 2) + qa
     predicted = 0.5 * (predicted + np.swapaxes(predicted, 1, 2))
     cross = fa @ covariance  # F_a P: Cᵀ = (P⁻)⁻¹ F_a P (P and P⁻ symmetric)
@@ -236,7 +286,12 @@ def _transition(log, start, stop):
         gain = np.swapaxes(np.linalg.pinv(predicted, hermitian=True) @ cross, 1, 2)
     mean = state.copy()
     mean[:, :POSE] = moved
-    return mean, predicted, gain, covariance
+    return mean, predicted, gain, state, covariance
+
+
+def _used(count):
+    """(n, STATE) bool: the pose and the first ``count`` calibration states of each entry."""
+    return np.concatenate([np.ones((len(count), POSE), bool), np.arange(CALIBRATION)[None, :] < count[:, None]], axis=1)
 
 
 def rts(log):
@@ -244,14 +299,13 @@ def rts(log):
     entries (states beyond each entry's count zero); ValueError for a malformed log."""
     check(log)
     n = len(log)
-    smoothed = log.state.copy()
-    smoothed_covariance = log.covariance.copy()
+    smoothed = log.states()
+    smoothed_covariance = log.covariances()
     ends = log.last
     stop = n - 1  # entries stop.. are done; the last entry is an end
     while stop > 0:
         start = max(stop - CHUNK, 0)
-        mean, predicted, gain, covariance = _transition(log, start, stop)
-        states = log.state[start:stop]
+        mean, predicted, gain, states, covariance = _transition(log, start, stop)
         for j in range(stop - start - 1, -1, -1):
             i = start + j
             if ends[i]:
@@ -262,9 +316,8 @@ def rts(log):
             smoothed[i] = states[j] + c @ residual
             smoothed_covariance[i] = covariance[j] + c @ (smoothed_covariance[i + 1] - predicted[j]) @ c.T
         stop = start
-    unused = np.arange(CALIBRATION)[None, :] >= log.count[:, None]
-    smoothed[:, POSE:][unused] = 0.0
-    mask = np.concatenate([np.ones((n, POSE), bool), ~unused], axis=1)
-    smoothed_covariance *= mask[:, :, None] & mask[:, None, :]
+    used = _used(log.count)
+    smoothed *= used
+    smoothed_covariance *= used[:, :, None] & used[:, None, :]
     smoothed[:, 2] = wrap_angle(smoothed[:, 2])
     return smoothed, smoothed_covariance

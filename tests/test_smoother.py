@@ -16,7 +16,7 @@ from anglestate.cli.main import main
 from anglestate.logs import events as ev
 from anglestate.runtime.localizer import Localizer, errors_against_truth
 from anglestate.runtime.localizer.recorder import SEARCHING
-from anglestate.runtime.smoother import BYTES_PER_ENTRY, CHUNK, StepLog, rts
+from anglestate.runtime.smoother import BYTES_PER_ENTRY, CHUNK, StepLog, joint_floats, padded_floats, rts
 
 # ---- a linear-Gaussian model in the smoother's own form -------------------------------------------
 #
@@ -119,10 +119,15 @@ def test_rts_is_the_batch_least_squares_posterior_of_a_linear_gaussian_model(joi
         entries, factors, names = _linear_track(rng, steps, joins)
         posterior = _batch(factors, names)
         for k, entry in enumerate(entries):
+            state = joint_floats(*entry[1:4])
             if entry[0] == "end":
-                log.end(*entry[1:])
+                log.end(state)
             else:
-                log.step(*entry[1:])
+                delta, sigma, jacobian, walk = entry[4:]
+                count = 0 if jacobian is None else 1
+                log.step(
+                    state, delta, sigma.reshape(9), padded_floats(jacobian, 3, count), padded_floats(walk, count, count)
+                )
             expected.append((posterior[("x", k)], posterior.get(("c", k))))
     assert log.segments == 2 and len(log) == 26 + 13
     states, covariances = rts(log)
@@ -136,17 +141,17 @@ def test_rts_is_the_batch_least_squares_posterior_of_a_linear_gaussian_model(joi
             np.testing.assert_allclose(covariances[i, 3, 3], calibration[1][0, 0], rtol=0, atol=1e-11)
     # the filtered estimate at a segment's end is its smoothed one; elsewhere the smoother moved it
     last = np.flatnonzero(log.last)
-    np.testing.assert_array_equal(states[last, :3], log.state[last, :3])
-    assert np.abs(states[:25, :3] - log.state[:25, :3]).max() > 1e-3
+    np.testing.assert_array_equal(states[last, :3], log.pose[last])
+    assert np.abs(states[:25, :3] - log.pose[:25]).max() > 1e-3
 
 
 def test_the_log_grows_in_chunks_and_says_its_bytes_per_entry():
-    log = StepLog()
+    log, state = StepLog(), joint_floats(np.zeros(3), np.eye(3))
     for _ in range(CHUNK + 1):
-        log.step(np.zeros(3), np.eye(3), None, np.zeros(3), np.eye(3) * 1e-4)
-    log.end(np.zeros(3), np.eye(3), None)
+        log.step(state, [0.0] * 3, [1e-4, 0, 0, 0, 1e-4, 0, 0, 0, 1e-4])
+    log.end(state)
     assert len(log) == CHUNK + 2 and log.nbytes == 2 * CHUNK * BYTES_PER_ENTRY
-    assert BYTES_PER_ENTRY == 582
+    assert BYTES_PER_ENTRY == 510
 
 
 # ---- the localizer's smoothed trajectory on simulated logs ---------------------------------------
@@ -262,7 +267,7 @@ def test_cli_smooth_writes_smoothed_csv_and_its_summary_rows(tmp_path, capsys):
 
 def _one_step_log():
     log = StepLog()
-    log.step(np.zeros(3), np.eye(3), None, np.zeros(3), np.eye(3) * 1e-4)
+    log.step(joint_floats(np.zeros(3), np.eye(3)), [0.0] * 3, [1e-4, 0, 0, 0, 1e-4, 0, 0, 0, 1e-4])
     return log
 
 
@@ -273,27 +278,34 @@ def test_a_segment_without_its_end_is_refused_naming_the_entry():
 
 def test_a_non_finite_entry_is_refused_naming_it():
     log = _one_step_log()
-    log.end(np.array([0.0, math.nan, 0.0]), np.eye(3), None)
-    with pytest.raises(ValueError, match="entry 1: state is not finite"):
+    log.end(joint_floats(np.array([0.0, math.nan, 0.0]), np.eye(3)))
+    with pytest.raises(ValueError, match="entry 1: pose is not finite"):
         rts(log)
 
 
+SIGMA_9 = [1e-4, 0, 0, 0, 1e-4, 0, 0, 0, 1e-4]
+
+
 @pytest.mark.parametrize(
-    "arguments, message",
+    "make, message",
     [
-        ((np.zeros(2), np.eye(3), None, np.zeros(3), np.eye(3)), "entry 0: pose"),
-        ((np.zeros(3), np.eye(3), None, np.zeros(4), np.eye(3)), "entry 0: delta"),
-        ((np.zeros(3), np.eye(3), (np.zeros(4), np.eye(4), np.zeros((3, 4))), np.zeros(3), np.eye(3)), "at most 3"),
-        (
-            (np.zeros(3), np.eye(3), (np.zeros(2), np.eye(2), np.zeros((3, 2))), np.zeros(3), np.eye(3), np.zeros(3)),
-            "jacobian \\(3, 2\\)",
-        ),
+        (lambda: joint_floats(np.zeros(2), np.eye(3)), "pose must have shape \\(3,\\).*got \\(2,\\)"),
+        (lambda: joint_floats(np.zeros(3), np.eye(3), (np.zeros(4), np.eye(4), np.zeros((3, 4)))), "k <= 3"),
+        (lambda: joint_floats(np.zeros(3), np.eye(3), (np.zeros(2), np.eye(2), np.zeros((2, 3)))), "got shapes"),
+        (lambda: StepLog().step(joint_floats(np.zeros(3), np.eye(3)), [0.0] * 4, SIGMA_9), "got 64 floats"),
+        (lambda: StepLog().step(joint_floats(np.zeros(3), np.eye(3)), [0.0] * 3, SIGMA_9[:8]), "got 62 floats"),
+        (lambda: StepLog().step(joint_floats(np.zeros(3), np.eye(3)), [0.0, "x", 0.0], SIGMA_9), "entry 0: could not"),
     ],
 )
-def test_a_wrongly_shaped_step_is_refused_naming_it_and_not_recorded(arguments, message):
-    log = StepLog()
+def test_a_wrongly_shaped_step_is_refused_naming_it(make, message):
     with pytest.raises(ValueError, match=message):
-        log.step(*arguments)
+        make()
+
+
+def test_a_refused_step_is_not_recorded():
+    log = StepLog()
+    with pytest.raises(ValueError):
+        log.step(joint_floats(np.zeros(3), np.eye(3)), [0.0, "x", 0.0], SIGMA_9)
     assert len(log) == 0
 
 

@@ -2,8 +2,8 @@
 (runtime.smoother), and the smoothed trajectory, one row per odom row.
 
 Before each prediction of the track's filter: its state (pose, calibration states) and
-joint covariance, from pose_and_covariance and calibration_state (for the angular-state
-filter these are the robot pose's marginal, the pose mode's or the triangulated bearings':
+joint covariance, as pose_and_covariance and calibration_state give them (for the angular-state
+filter the robot pose's marginal, the pose mode's or the triangulated bearings':
 docs/localize.md says why the smoother runs in the pose space); after it, the prediction's
 Δ, Σ, and with calibration states D = ∂Δ/∂c and their random walk; each detection fused
 into it (for an iterated smoother or a batch peer: the landmark, bearing and variance). A
@@ -15,7 +15,7 @@ its time (the next one recorded for its track), or to none while searching.
 
 import numpy as np
 
-from ..smoother import StepLog, rts
+from ..smoother import StepLog, joint_floats, rts
 from .recorder import SEARCHING, TRACKING
 
 
@@ -42,13 +42,10 @@ class Smoothing:
         (9 floats each, 3 × 3 padded) when it carried calibration states."""
         if self._state is None:
             return
-        pose, covariance, calibration = self._state
-        jacobian, walk = (None, None) if terms is None else terms
-        count = 0 if calibration is None else len(calibration[0])
-        if jacobian is not None:
-            jacobian = np.reshape(jacobian, (3, 3))[:, :count]
-            walk = np.reshape(walk, (3, 3))[:count, :count]
-        self.log.step(pose, covariance, calibration, delta, sigma, jacobian, walk)
+        if terms is None:
+            self.log.step(self._state, delta, sigma)
+        else:
+            self.log.step(self._state, delta, sigma, *terms)
         self._state = None
 
     def measured(self, filter, index, bearing):
@@ -72,7 +69,7 @@ class Smoothing:
         if filter is self._filter:
             return
         if self._filter is not None:
-            self.log.end(*_state(self._filter))
+            self.log.end(_state(self._filter))
         self._filter = filter
         self._opened = len(self.log)
 
@@ -101,7 +98,7 @@ class Smoothing:
 
 
 def _state(filter):
-    """(pose (3,), covariance (3, 3), (c, Pc, cov(pose, c)) or None) of a filter now."""
-    pose, covariance = filter.pose_and_covariance()
-    calibration = filter.calibration_state()
-    return pose, covariance, (calibration if len(calibration[0]) else None)
+    """A filter's state now in the StepLog's layout (runtime.smoother.joint_floats)."""
+    values, calibration_covariance, cross = filter.calibration_state()
+    calibration = (values, calibration_covariance, cross) if len(values) else None
+    return joint_floats(*filter.pose_and_covariance(), calibration)
