@@ -10,6 +10,9 @@ Groups (``--only`` picks some):
            and 8, beside the hand-written filters of 6395f2f and filterpy's pose EKF.
   localize runtime.Localizer over a MRCLAM-sized simulated log, both filters, backend
            python and c, each beside the same filter's calls alone.
+  smooth   the same log's fixed-interval smoother: the localizer recording its steps and
+           the RTS pass beside the localizer alone, GTSAM's batch over the same steps (the
+           smooth-peer extra); their RMSE, bytes per entry, peak memory.
   simulate `anglestate simulate` (the README's main job) as a command, beside --jobs 1.
   generate `anglestate generate --check` as a command, cold and warm, beside the generator of
            4487cff (before the cache, issue 17); the cold run in process.
@@ -569,6 +572,88 @@ def _name_what_is_missing(rows):
     return rows
 
 
+def bench_smooth(sizes):
+    """The fixed-interval smoother over the MRCLAM-sized simulated log (pose filter, C backend
+    when it builds): the localizer recording its steps (smooth=True) and the RTS pass
+    (runtime.smoother.rts), beside the localizer without smoothing (the anchor), and GTSAM's
+    Levenberg–Marquardt batch over the same recorded steps (bench/smooth_peer.py, the
+    smooth-peer extra) in the same rounds; the position RMSE of the filter, the smoother and
+    the peer on this log, the bytes recorded and the RTS pass's tracemalloc peak."""
+    from ..runtime.localizer import Localizer, OdomRow, errors_against_truth
+    from ..runtime.localizer import run as run_log
+    from ..runtime.smoother import BYTES_PER_ENTRY, BYTES_PER_MEASUREMENT, rts
+    from . import localize_bench as lb
+    from . import smooth_peer
+
+    rows_in, _ = lb.mrclam_sized_log(duration=sizes["localize_seconds"])
+    xy, ids = lb.landmarks()
+    backend = "c" if _c_backend() is None else "python"
+    config = lb.localizer_config("pose", backend)
+    recorded = {}
+
+    def recording():
+        localizer = Localizer(xy, ids, config, smooth=True)
+        run_log(localizer, rows_in)
+        localizer.smoothing.finish()
+        recorded["localizer"] = localizer
+
+    recording()
+    log = recorded["localizer"].smoothing.log
+    smoothed = rts(log)
+    peak = _peak_bytes(lambda: rts(log))
+    unavailable = smooth_peer.available()
+    anchor = f"smooth: localize pose ({backend}) anchor: no smoothing"
+    names = {
+        "recording": f"smooth: localize pose ({backend}) recording the steps",
+        "rts": "smooth: RTS pass",
+        "peer": "smooth: GTSAM LM batch (same steps)",
+    }
+    candidates = [
+        (anchor, lambda: run_log(Localizer(xy, ids, config), rows_in)),
+        (names["recording"], recording),
+        (names["rts"], lambda: rts(log)),
+    ]
+    if unavailable is None:
+        candidates.append((names["peer"], lambda: recorded.update(peer=smooth_peer.solve(log, smoothed[0]))))
+    samples = alternate(candidates, sizes["localize_rounds"])
+    entries = len(log)
+    rows = rows_from_samples(
+        samples,
+        "s",
+        baseline=anchor,
+        notes={
+            anchor: f"{len(rows_in)} rows ({sizes['localize_seconds']:g} s of log)",
+            names["recording"]: f"{entries} entries, {len(log.entry)} detections recorded",
+            names["rts"]: f"{entries} entries",
+            names["peer"]: f"{entries} Pose2, {entries - log.segments} between and {len(log.entry)} bearing factors",
+        },
+    )
+    if unavailable is not None:
+        rows.append(_skipped(names["peer"], unavailable))
+    times = np.array([row.t for row in rows_in if type(row) is OdomRow])
+    truth = (times, lb._truth(times))
+    localizer = recorded["localizer"]
+    scored = {"filter": localizer.trajectory, "RTS": localizer.smoothing.trajectory(localizer.trajectory, *smoothed)}
+    if unavailable is None:
+        scored["GTSAM LM"] = localizer.smoothing.trajectory(localizer.trajectory, recorded["peer"][0], None)
+    for name, trajectory in scored.items():
+        trajectory = [(t, p, np.eye(3) if c is None and p is not None else c, m) for t, p, c, m in trajectory]
+        metrics, _ = errors_against_truth(trajectory, *truth)
+        rows.append(constant_row(f"smooth: position RMSE, {name}", "m", metrics["position_rmse_m"]))
+    rows.append(
+        constant_row(
+            "smooth: bytes recorded per entry",
+            "B",
+            BYTES_PER_ENTRY,
+            note=f"{BYTES_PER_ENTRY} per step, {BYTES_PER_MEASUREMENT} per detection",
+        )
+    )
+    rows.append(
+        constant_row("smooth: RTS pass peak memory", "MB", peak / 1e6, note=f"{peak / entries:.0f} B per entry")
+    )
+    return rows
+
+
 def bench_ops(sizes):
     return _name_what_is_missing(ops.generated_rows() + ops.model_rows())
 
@@ -578,6 +663,7 @@ GROUP_FUNCTIONS = {
     "numpy": bench_numpy,
     "filters": bench_filters,
     "localize": bench_localize,
+    "smooth": bench_smooth,
     "simulate": bench_simulate,
     "generate": bench_generate,
     "ops": bench_ops,

@@ -39,7 +39,7 @@ THIRD_PARTY = {
     "logs": {"numpy", "tomli", "rosbags"},
     "verify": {"numpy", "casadi", "sympy"},
     "experiment": {"numpy", "matplotlib", "tomli"},
-    "bench": {"numpy", "casadi", "symforce", "filterpy", "symengine", "sympy"},
+    "bench": {"numpy", "casadi", "symforce", "filterpy", "symengine", "sympy", "gtsam"},
     "cli": set(),
 }
 
