@@ -46,7 +46,8 @@ class Localizer:
         self.config = config
         self.map = LandmarkMap(landmarks, ids)
         self.recorder = Recorder(record)
-        self.smoothing = Smoothing(self.map.xy, config.sensor.mount) if smooth else None
+        calibrated = config.calibration.model != "none"
+        self.smoothing = Smoothing(self.map.xy, config.sensor.mount, calibrated) if smooth else None
         self.associator = Associator(self.map, config)
         self.window = StartWindow(config.association.startup_window, config.sensor.mount)
         self.initializer = Initializer(self.map, config, self.associator.gate(1))

@@ -21,10 +21,11 @@ from .recorder import SEARCHING, TRACKING
 
 class Smoothing:
     """A StepLog of the localizer's track and the trajectory rows' entries; landmarks (n, 2)
-    the map, mount the sensor's."""
+    the map, mount the sensor's; calibrated: the track's filter may carry calibration states."""
 
-    def __init__(self, landmarks, mount):
+    def __init__(self, landmarks, mount, calibrated=True):
         self.landmarks = landmarks
+        self.calibrated = calibrated
         self.log = StepLog(mount)
         self._filter = None  # the filter whose segment is open
         self._opened = 0  # the entry at which it opened
@@ -35,7 +36,7 @@ class Smoothing:
     def before(self, filter):
         """Before a part of the odometry: the track's filter (or None)."""
         self._follow(filter)
-        self._state = None if filter is None else _state(filter)
+        self._state = None if filter is None else _state(filter, self.calibrated)
 
     def after(self, delta, sigma, terms=None):
         """After the track's prediction with Δ (3 floats) and Σ (9 floats); ``terms`` (D, Q_c)
@@ -69,7 +70,7 @@ class Smoothing:
         if filter is self._filter:
             return
         if self._filter is not None:
-            self.log.end(_state(self._filter))
+            self.log.end(_state(self._filter, self.calibrated))
         self._filter = filter
         self._opened = len(self.log)
 
@@ -97,8 +98,12 @@ class Smoothing:
         return smoothed
 
 
-def _state(filter):
-    """A filter's state now in the StepLog's layout (runtime.smoother.joint_floats)."""
-    values, calibration_covariance, cross = filter.calibration_state()
-    calibration = (values, calibration_covariance, cross) if len(values) else None
-    return joint_floats(*filter.pose_and_covariance(), calibration)
+def _state(filter, calibrated):
+    """A filter's state now in the StepLog's layout (runtime.smoother.joint_floats); its
+    calibration states asked for only when it may carry some."""
+    pose, covariance = filter.pose_and_covariance()
+    if calibrated:
+        values, calibration_covariance, cross = filter.calibration_state()
+        if len(values):
+            return joint_floats(pose, covariance, (values, calibration_covariance, cross))
+    return joint_floats(pose, covariance)
