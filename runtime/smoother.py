@@ -77,7 +77,7 @@ BYTES_PER_ENTRY = _bytes(_ENTRY_COLUMNS)
 BYTES_PER_MEASUREMENT = _bytes(_MEASUREMENT_COLUMNS)
 """Bytes a StepLog holds per fused detection (40)."""
 
-_ZEROS_9 = (0.0,) * 9
+_ZEROS_3, _ZEROS_9 = (0.0,) * 3, (0.0,) * 9
 _pose_compose = registry.kernel("pose_compose")
 
 
@@ -92,7 +92,7 @@ def joint_floats(pose, covariance, calibration=None):
         )
     pose, covariance = pose.tolist(), covariance.reshape(9).tolist()
     if calibration is None:
-        return pose, covariance, 0, (0.0,) * 3, _ZEROS_9, _ZEROS_9
+        return pose, covariance, 0, _ZEROS_3, _ZEROS_9, _ZEROS_9
     values, calibration_covariance, cross = (np.asarray(v, dtype=float) for v in calibration)
     count = len(values)
     if count > CALIBRATION or calibration_covariance.shape != (count, count) or cross.shape != (3, count):
@@ -100,11 +100,10 @@ def joint_floats(pose, covariance, calibration=None):
             f"calibration must be (c (k,), Pc (k, k), cov(pose, c) (3, k)) with k <= {CALIBRATION}, "
             f"got shapes {values.shape}, {calibration_covariance.shape}, {cross.shape}"
         )
-    padded = np.zeros((3, 3, 3))
-    padded[0, 0, :count] = values
-    padded[1, :count, :count] = calibration_covariance
-    padded[2, :, :count] = cross
-    return pose, covariance, count, padded[0, 0].tolist(), padded[1].reshape(9).tolist(), padded[2].reshape(9).tolist()
+    pad = [0.0] * (CALIBRATION - count)
+    padded_covariance = [x for row in calibration_covariance.tolist() for x in row + pad] + pad * CALIBRATION
+    padded_cross = [x for row in cross.tolist() for x in row + pad]
+    return pose, covariance, count, values.tolist() + pad, padded_covariance, padded_cross
 
 
 def padded_floats(matrix, rows, columns):
