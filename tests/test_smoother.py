@@ -7,6 +7,7 @@ and refuses bad input with one line naming it.
 
 import json
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -312,3 +313,34 @@ def test_a_refused_step_is_not_recorded():
 def test_smoothed_needs_smooth_true():
     with pytest.raises(ValueError, match="smooth=True"):
         Localizer(LANDMARKS, IDS, BASE).smoothed()
+
+
+# ---- the GTSAM peer (bench/smooth_peer.py, the smooth-peer extra) --------------------------------
+
+
+def test_the_gtsam_peer_is_skipped_with_its_reason_without_gtsam(monkeypatch):
+    from anglestate.bench import smooth_peer
+
+    monkeypatch.setitem(sys.modules, "gtsam", None)
+    assert "gtsam is not installed" in smooth_peer.available()
+    assert smooth_peer.main(["somewhere"]) == 2
+
+
+def test_the_gtsam_peer_solves_the_same_steps_near_the_rts_answer():
+    """The batch over the recorded steps (the MAP of the smoother's own model) starts at the
+    RTS poses and stays within a millimetre of them on a log of the filter's own noise model,
+    with an error below the filter's."""
+    pytest.importorskip("gtsam")
+    from anglestate.bench import smooth_peer
+
+    rows, times, poses, _ = simulate(5, duration=20.0, detection_rate=4.0)
+    loc = _run(rows, filter={"type": "pose"}, calibration={"model": "speed_law"})
+    loc.smoothing.finish()
+    states, _ = rts(loc.smoothing.log)
+    peer, _, iterations, _ = smooth_peer.solve(loc.smoothing.log, states)
+    assert iterations >= 1 and np.abs(peer[:, :2] - states[:, :2]).max() < 1e-3
+    trajectory = loc.smoothing.trajectory(loc.trajectory, peer, None)
+    trajectory = [(t, p, None if p is None else np.eye(3), m) for t, p, _, m in trajectory]
+    solved, _ = errors_against_truth(trajectory, times, poses)
+    filtered, _ = errors_against_truth(loc.trajectory, times, poses)
+    assert solved["position_rmse_m"] < filtered["position_rmse_m"]
