@@ -16,11 +16,13 @@ derive/metrics.py): the references never wrap, and nothing is differentiated thr
 
 from . import (  # noqa: F401
     angular_state,
+    bearing_fit,
     calibration,
     differential_drive,
     ekf_steps,
     mount,
     omniwheel,
     pose_ekf,
+    se2,
     triangulation,
 )
