@@ -11,7 +11,7 @@ import sys
 
 import numpy as np
 import pytest
-from test_localizer import BASE, IDS, LANDMARKS, simulate
+from test_localizer import BASE, IDS, LANDMARKS, _write_log, simulate
 
 from anglestate.cli.main import main
 from anglestate.logs import events as ev
@@ -232,18 +232,11 @@ def test_a_lost_track_and_the_next_are_smoothed_each_on_its_own():
 
 
 def test_cli_smooth_writes_smoothed_csv_and_its_summary_rows(tmp_path, capsys):
-    rows, times, poses, _ = simulate(5, duration=20.0, detection_rate=4.0)
-    ev.write_events(tmp_path / "EVENTS.csv", rows)
-    ev.write_landmarks(tmp_path / "LANDMARKS.csv", IDS, LANDMARKS)
-    ev.write_truth(tmp_path / "TRUTH.csv", times, poses)
-    (tmp_path / "CONFIG.toml").write_text(
-        '[filter]\ntype = "pose"\nbearing_sigma = 0.002\nlatency = 0.1\n'
-        "[odometry]\nalong = 2e-4\ncross = 1e-4\nheading = 4e-4\nheading_per_second = 1e-5\n"
-        "[initial]\npose = [1.5, 0.0, 1.5707963]\nsigma = [0.01, 0.01, 0.01]\n"
-    )
+    _write_log(tmp_path, seed=5, duration=20.0)
     out = tmp_path / "out"
     arguments = ["localize", str(tmp_path / "EVENTS.csv"), "--landmarks", str(tmp_path / "LANDMARKS.csv")]
     arguments += ["--config", str(tmp_path / "CONFIG.toml"), "--truth", str(tmp_path / "TRUTH.csv")]
+    arguments += ["--filter", "pose"]
     status = main(arguments + ["--output", str(out), "--no-figures", "--smooth"])
     assert status == 0, capsys.readouterr().err
     trajectory, smoothed = (out / "trajectory.csv").read_text(), (out / "smoothed.csv").read_text()
