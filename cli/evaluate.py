@@ -99,7 +99,8 @@ def localize_smooths():
 
 def run_case(name, case, output, argv, smooth=False):
     """One case localized (`anglestate localize` in this process, its output captured) and
-    read back: the table's row, with "error" (localize's message) when it failed."""
+    read back: the table's row, with "error" (localize's message, or the exception that
+    escaped it) when it failed."""
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         try:
@@ -109,6 +110,9 @@ def run_case(name, case, output, argv, smooth=False):
             status = stop.code if isinstance(stop.code, int) else 2
             if not isinstance(stop.code, int):
                 print(stop.code, file=sys.stderr)
+        except Exception as error:  # localize's own failure (a bug there): this case's row, not the fleet's end
+            status = 2
+            print(f"anglestate localize: {case}: uncaught {type(error).__name__}: {error}", file=sys.stderr)
     if status != 0:
         lines = err.getvalue().strip().splitlines() or [f"localize exited with status {status}"]
         return {"case": name, "folder": str(case), "error": lines[-1]}

@@ -148,3 +148,24 @@ def test_smooth_without_a_smoother_is_refused(fleet, tmp_path, capsys):
     cases, config = fleet
     assert _evaluate(cases, config, tmp_path / "out", "--smooth") == 2
     assert "has no --smooth" in capsys.readouterr().err
+
+
+def test_an_exception_that_escapes_localize_is_that_cases_error(fleet, tmp_path, monkeypatch, capsys):
+    """MRCLAM run 6 robot 1 with the angular filter raised ValueError (an indefinite update)
+    out of localize: the case is a row with that error and the others are still scored."""
+    from anglestate.cli import localize
+
+    cases, config = fleet
+    real = localize.cmd_localize
+
+    def failing(args):
+        if "/a/" in args.events.replace("\\", "/"):
+            raise ValueError("update would leave the covariance indefinite")
+        return real(args)
+
+    monkeypatch.setattr(localize, "cmd_localize", failing)
+    assert _evaluate(cases, config, tmp_path / "out", "--jobs", "1") == 2
+    bad, good = _rows(tmp_path / "out")
+    assert bad["error"].endswith("uncaught ValueError: update would leave the covariance indefinite")
+    assert good["position_rmse_m"] is not None
+    assert "uncaught ValueError" in capsys.readouterr().err
