@@ -1,6 +1,7 @@
 """Build and run the C timing harness (bench/c/harness.c).
 
-One executable per flag set links the harness, the plain C ToTal (bench/c/total_reference.c),
+One executable per flag set links the harness, the plain C ToTal (bench/c/total_reference.c,
+with libm, and total_reference_trig.c, the same with the generated code's inline trigonometry),
 every generated C file (the C filters among them: the C printing of derive/programs/),
 the hand-written C filter they replaced (BASELINE_FILTER, from git) and casadi's generated
 C of the same model: all compiled by the same compiler (runtime/cbuild.py's $CC or cc) with
@@ -132,6 +133,7 @@ def build(
     sources = [
         BENCH_C / "harness.c",
         BENCH_C / "total_reference.c",
+        BENCH_C / "total_reference_trig.c",
         *sorted(generated_c.glob("*.c")),
         *extra_sources,
     ]
@@ -206,24 +208,35 @@ TRIANGULATION_GOALS = {
     "anglestate_triangulate": "ratio <= 0.9",
     "anglestate_triangulate_with_jacobian": "ratio <= 1.3",
 }
+TRIANGULATION_BASELINE = "total_reference_anglestate_trig"
+"""The anchor of every triangulation row: ToTal with the generated code's own sin, cos and
+atan2 (bench/c/total_reference_trig.c), so that a ratio compares the models with the same
+trigonometry; each row's note gives its ratio to ToTal with libm (total_reference) too."""
 TRIANGULATION_NOTES = {
-    "total_reference": "plain C ToTal (bench/c/total_reference.c): the baseline",
+    "total_reference": "plain C ToTal with libm's tan and atan2 (bench/c/total_reference.c)",
+    "total_reference_anglestate_trig": "the same ToTal with anglestate's inline sin, cos, atan2"
+    " (bench/c/total_reference_trig.c): the baseline",
     "anglestate_triangulate": "checked entry point (input checks, status, NaN on error)",
     "anglestate_triangulate_kernel": "unchecked kernel",
     "anglestate_triangulate_with_jacobian": "checked; pose and J = H^-1",
     "anglestate_triangulate_with_jacobian_kernel": "unchecked kernel",
     "anglestate_triangulate_total_kernel": "generated published ToTal form (clamped cot)",
     "anglestate_triangulate_kernel_batch": "batch entry point",
-    "casadi_pose": "casadi 3 codegen of the same homogeneous model (ca.cse), no wrap",
-    "casadi_pose_jacobian": "casadi codegen, pose and AD Jacobian of the same model",
+    "casadi_pose": "casadi 3 codegen of the same homogeneous model (ca.cse), no wrap, libm",
+    "casadi_pose_jacobian": "casadi codegen, pose and AD Jacobian of the same model, libm",
 }
 
 
 def triangulation_rows(executable, label, bearings, landmarks, passes):
+    """Rows of the triangulation timings (ns per call), each with its ratio to ToTal with
+    the same trigonometry (TRIANGULATION_BASELINE) and, in its note, to ToTal with libm."""
     timings, _ = run_harness(executable, "triangulation", triangulation_data(bearings, landmarks), passes)
-    base = timings["total_reference"][0]
+    base, libm = timings[TRIANGULATION_BASELINE][0], timings["total_reference"][0]
     rows = []
     for name, (median, low, high) in timings.items():
+        note = TRIANGULATION_NOTES.get(name, "")
+        if name != "total_reference":
+            note += f"; {median / libm:.3f}x ToTal with libm"
         rows.append(
             Row(
                 f"C {label} {name}",
@@ -232,10 +245,10 @@ def triangulation_rows(executable, label, bearings, landmarks, passes):
                 low,
                 high,
                 median / base,
-                f"C {label} total_reference",
+                f"C {label} {TRIANGULATION_BASELINE}",
                 TRIANGULATION_GOALS.get(name),
                 None,
-                TRIANGULATION_NOTES.get(name),
+                note,
             ).check_goal()
         )
     return rows

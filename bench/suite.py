@@ -5,9 +5,11 @@ Groups (``--only`` picks some):
            and the unchecked kernels against the plain C ToTal, casadi's C of the same
            model; -O2 and -O3 -march=native (bench/c/harness.c, timed inside C).
   numpy    runtime triangulate, triangulate_with_jacobian, pose_covariance against a plain
-           NumPy ToTal (bench/numpy_total.py), and the peak memory of each call.
-  filters  Python predict + update per step of both filters, backend python and c, n = 3
-           and 8, beside the hand-written filters of 6395f2f and filterpy's pose EKF.
+           NumPy ToTal chunked and in place as the runtime is (bench/numpy_total.py; the
+           whole-batch ToTal beside it), and the peak memory of each call.
+  filters  Python predict + update per step of both filters, backend python, c and the
+           default, n = 3 and 8, beside filterpy's EKF on each filter's model (Python
+           against Python) and the hand-written filters of 6395f2f (C against C).
   localize runtime.Localizer over a MRCLAM-sized simulated log, both filters, backend
            python and c, each beside the same filter's calls alone.
   simulate `anglestate simulate` (the README's main job) as a command, beside --jobs 1.
@@ -179,6 +181,7 @@ def bench_numpy(sizes):
 
     bearings, landmarks, _ = inputs.pierlot_inputs(sizes["numpy_n"])
     candidates = [
+        ("total_numpy_chunked", lambda: numpy_total.total_numpy_chunked(bearings, landmarks)),
         ("total_numpy", lambda: numpy_total.total_numpy(bearings, landmarks)),
         ("triangulate", lambda: runtime.triangulate(bearings, landmarks)),
         ("triangulate_with_jacobian", lambda: runtime.triangulate_with_jacobian(bearings, landmarks)),
@@ -189,11 +192,13 @@ def bench_numpy(sizes):
     rows = rows_from_samples(
         samples,
         "ns/elem",
-        baseline="total_numpy",
+        baseline="total_numpy_chunked",
         prefix="numpy ",
         goals={"triangulate": "ratio <= 1.0", "triangulate_with_jacobian": "ratio <= 2.0"},
         notes={
-            "total_numpy": "plain NumPy ToTal (bench/numpy_total.py): the baseline",
+            "total_numpy_chunked": "plain NumPy ToTal in chunks of 8192 rows, in place in a reused workspace,"
+            " as the runtime evaluates its kernels (bench/numpy_total.py): the baseline",
+            "total_numpy": "the same ToTal on the whole batch at once (10^6-row temporaries)",
             "triangulate": "anglestate.runtime.triangulate (validation, chunks, NaN rows)",
         },
     )
@@ -211,46 +216,13 @@ def bench_numpy(sizes):
                 f"numpy {name} peak memory",
                 "MB",
                 peak,
-                ratio=peak / peaks["total_numpy"],
-                baseline="numpy total_numpy peak memory",
+                ratio=peak / peaks["total_numpy_chunked"],
+                baseline="numpy total_numpy_chunked peak memory",
                 goal=goal,
                 note=f"{memory_n} elements; {MEMORY_METHOD}",
             )
         )
     return rows
-
-
-def _filterpy_run(run):
-    """The pose EKF of run with filterpy's ExtendedKalmanFilter (predict with F and Q,
-    update with the bearing HJacobian and Hx): the anchor of the Python filter rows, or
-    None when filterpy (the bench extra) is missing."""
-    try:
-        from filterpy.kalman import ExtendedKalmanFilter
-    except ImportError:
-        return None
-    from ..generated.py import registry
-
-    compose, bearing = registry.kernel("pose_compose"), registry.kernel("bearing_to_landmark")
-
-    def go():
-        ekf = ExtendedKalmanFilter(3, 1)
-        ekf.x = np.array(run.initial_pose, dtype=float).reshape(3, 1)
-        ekf.P = run.initial_covariance.copy()
-        ekf.R = np.array([[run.bearing_sigma**2]])
-        for delta, (landmark, z) in zip(run.deltas, run.detections):
-            pose, f, g = compose(ekf.x[:, 0], delta)
-            ekf.F, ekf.Q = f, g @ run.delta_covariance @ g.T
-            ekf.predict()
-            ekf.x = pose.reshape(3, 1)  # filterpy predicts x = F x; the motion is pose ⊕ Δ
-            point = run.landmarks[landmark]
-            ekf.update(
-                np.array([[z]]),
-                lambda x, point=point: bearing(x[:, 0], point)[1].reshape(1, 3),
-                lambda x, point=point: bearing(x[:, 0], point)[0].reshape(1, 1),
-            )
-        return ekf
-
-    return go
 
 
 def _peak_bytes(function):
@@ -274,6 +246,13 @@ def _c_backend():
     return None
 
 
+FILTERPY = {
+    "PoseEKF": "filterpy ExtendedKalmanFilter, pose model",
+    "AngularStateEKF": "filterpy ExtendedKalmanFilter, angular-state model",
+}
+"""The filterpy anchor of each filter's n = 3 rows (bench/filter_anchors.py)."""
+
+
 def _filter_candidates(filters, label, run, run8, c_ok):
     """(name, callable) for both filters of the module ``filters`` on run (n = 3) and run8
     (n = 8, mount), backend python and, when c_ok, c; names end in ``label``."""
@@ -281,7 +260,7 @@ def _filter_candidates(filters, label, run, run8, c_ok):
     for cls in (filters.PoseEKF, filters.AngularStateEKF):
         backends = ("python", "c") if c_ok else ("python",)
         for backend in backends:
-            make = functools.partial(cls, backend=backend)  # today's default is "auto"
+            make = functools.partial(cls, backend=backend)
             suffix = "" if backend == "python" else " (backend c)"
             candidates.append((f"{cls.__name__} predict+update{suffix}{label}", lambda m=make: run.run(m)))
             candidates.append(
@@ -290,15 +269,46 @@ def _filter_candidates(filters, label, run, run8, c_ok):
     return candidates
 
 
+def _default_candidates(filters, run):
+    """(name, callable) for both filters built without a backend argument (the default,
+    "auto"), n = 3: what a user who chooses nothing gets; the name says the backend."""
+    candidates = []
+    for cls in (filters.PoseEKF, filters.AngularStateEKF):
+        chosen = run.run(cls).backend
+        candidates.append((f"{cls.__name__} predict+update (default backend: {chosen})", lambda c=cls: run.run(c)))
+    return candidates
+
+
+def _filter_row(name, values, medians, base, goal, note):
+    ratio = medians[name] / medians[base] if base else None
+    return Row(
+        "python " + name,
+        "us/step",
+        medians[name],
+        min(values),
+        max(values),
+        ratio,
+        "python " + base if base else None,
+        goal,
+        None,
+        note,
+    ).check_goal()
+
+
 def bench_filters(sizes):
-    """Python predict + update per step: filterpy's pose EKF (the anchor), both filters on
-    the scalar Python backend and on the C backend (backend="c": ctypes into the generated
-    C), at n = 3 (no mount) and n = 8 (the laser at inputs.FILTER_MOUNT), beside the
-    hand-written filters of bench/baseline.BASELINE_FILTERS (the same runs, both backends),
-    all in the same alternating rounds. Today's rows have their ratio to the hand-written
-    filter (issue 23: no step slower by more than 10 %), the hand-written rows to filterpy."""
+    """Python predict + update per step, backend against backend, all in the same
+    alternating rounds:
+
+    - filterpy's ExtendedKalmanFilter on each filter's model (bench/filter_anchors.py: the
+      same scalar kernels, each evaluated once per step, the same run), n = 3: the anchor
+      of the scalar Python backend's n = 3 rows (Python against Python) and of the default
+      backend's rows (a filter built without a backend argument: C through ctypes when a
+      compiler is there, the row says which), goal <= 0.5;
+    - the hand-written filters of bench/baseline.BASELINE_FILTERS on the same runs, both
+      backends: the anchor of today's C backend rows (C against C) and of the n = 8 rows
+      with the mount, goal <= 1.1 (issue 23: no step slower by more than 10 %)."""
     from ..runtime import filters
-    from . import baseline
+    from . import baseline, filter_anchors
 
     run = inputs.FilterRun(sizes["py_steps"])
     run8 = inputs.MountedFilterRun(sizes["py_steps"], 8)
@@ -311,58 +321,53 @@ def bench_filters(sizes):
         except baseline.Unavailable as error:
             old, before_reason = None, str(error)
         candidates = _filter_candidates(filters, "", run, run8, unavailable is None)
+        candidates += _default_candidates(filters, run)
         if old is not None:
             candidates += _filter_candidates(old, before, run, run8, unavailable is None)
-        anchor = _filterpy_run(run)
-        if anchor is not None:
-            candidates.insert(0, ("filterpy ExtendedKalmanFilter (pose EKF)", anchor))
+        anchors = {"PoseEKF": filter_anchors.pose_ekf(run), "AngularStateEKF": filter_anchors.angular_ekf(run)}
+        if anchors["PoseEKF"] is not None:
+            candidates = [(FILTERPY[k], anchors[k]) for k in FILTERPY] + candidates
         for _, function in candidates:
             function()  # the C libraries built and loaded, the modules imported, before any timing
         samples = alternate(candidates, sizes["py_rounds"], scale=1e6 / run.steps)
     medians = {name: statistics.median(values) for name, values in samples.items()}
-    filterpy = "filterpy ExtendedKalmanFilter (pose EKF)"
+    have_filterpy = anchors["PoseEKF"] is not None
     rows = []
     for name, values in samples.items():
-        if name == filterpy:
-            rows += rows_from_samples(
-                {name: values},
-                "us/step",
-                prefix="python ",
-                notes={name: "anchor: F, Q = G Σ Gᵀ, bearing HJacobian and Hx"},
-            )
+        if name in FILTERPY.values():
+            note = "anchor (Python): the same scalar kernels, each model once per step (bench/filter_anchors.py)"
+            rows.append(_filter_row(name, values, medians, None, None, note))
             continue
         hand_written = name.endswith(before)
         case = name[: -len(before)] if hand_written else name
+        cls_name = case.split()[0]
+        backend = "c" if "(backend c)" in case or "(default backend: c)" in case else "python"
+        mounted = "n = 8" in case
         note = (
-            ("C backend (ctypes)" if "(backend c)" in case else "scalar backend")
-            + (", 8 landmarks, mount (0.2, 0.05, 0.1)" if "n = 8" in case else ", 3 landmarks, no mount")
+            ("C backend (ctypes)" if backend == "c" else "scalar Python backend")
+            + (", 8 landmarks, mount (0.2, 0.05, 0.1)" if mounted else ", 3 landmarks, no mount")
             + "; includes construction"
         )
-        if hand_written or old is None:
-            base = filterpy if anchor is not None and "n = 8" not in case else None
-            goal = None
+        fair = FILTERPY[cls_name] if have_filterpy and not mounted else None
+        same = case + before if old is not None and "default backend" not in case else None
+        if hand_written:
+            base, goal = (fair, None) if backend == "python" else (None, None)
+            note = f"anchor: the hand-written filter of {baseline.BASELINE_FILTERS}; " + note
+        elif "default backend" in case:
+            base, goal = fair, "ratio <= 0.5"
+            note = "the default backend (auto), against filterpy in Python: what a user who picks none gets; " + note
+        elif backend == "python" and not mounted:
+            base, goal = fair, "ratio <= 0.5"
         else:
-            base, goal = case + before, "ratio <= 1.1"
-            if anchor is not None and "n = 8" not in case:
-                note += f"; {medians[name] / medians[filterpy]:.2f}x filterpy"
+            base, goal = same, "ratio <= 1.1"
+        if same and base != same and not hand_written:
+            note += f"; {medians[name] / medians[same]:.2f}x the hand-written filter"
+        if fair and base != fair and not hand_written:
+            note += f"; {medians[name] / medians[fair]:.3f}x filterpy (Python)"
         if old is None and not hand_written:
             note += f"; no hand-written anchor: {before_reason}"
-        ratio = medians[name] / medians[base] if base else None
-        rows.append(
-            Row(
-                "python " + name,
-                "us/step",
-                medians[name],
-                min(values),
-                max(values),
-                ratio,
-                "python " + base if base else None,
-                goal,
-                None,
-                note,
-            ).check_goal()
-        )
-    if anchor is None:
+        rows.append(_filter_row(name, values, medians, base, goal if base else None, note))
+    if not have_filterpy:
         rows.append(
             constant_row("python filterpy anchor", "us/step", float("nan"), note="needs filterpy (bench extra)")
         )

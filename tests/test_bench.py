@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 
+import numpy as np
 import pytest
 
 from anglestate import bench
@@ -63,6 +64,7 @@ def test_every_group_reports(document):
     names = [row["name"] for row in document["rows"]]
     expected = [
         "numpy total_numpy",
+        "numpy total_numpy_chunked",
         "numpy triangulate",
         "numpy triangulate_with_jacobian",
         "numpy pose_covariance",
@@ -89,6 +91,7 @@ def test_every_group_reports(document):
         missing("no C compiler: the C rows of the benchmark are not checked")
     for name in (
         "C O2 total_reference",
+        "C O2 total_reference_anglestate_trig",
         "C O2 anglestate_triangulate",
         "C O2 anglestate_triangulate_kernel",
         "C O2 anglestate_triangulate_with_jacobian",
@@ -96,8 +99,9 @@ def test_every_group_reports(document):
     ):
         assert name in names, name
     rows = {row["name"]: row for row in document["rows"]}
-    assert rows["C O2 total_reference"]["ratio"] == 1.0
-    assert rows["numpy total_numpy"]["ratio"] == 1.0
+    assert rows["C O2 total_reference_anglestate_trig"]["ratio"] == 1.0
+    assert rows["C O2 anglestate_triangulate"]["baseline"] == "C O2 total_reference_anglestate_trig"
+    assert rows["numpy total_numpy_chunked"]["ratio"] == 1.0
 
 
 def test_plain_numpy_total_matches_the_runtime():
@@ -105,8 +109,55 @@ def test_plain_numpy_total_matches_the_runtime():
 
     bearings, landmarks, poses = inputs.pierlot_inputs(2000, seed=3)
     total = numpy_total.total_numpy(bearings, landmarks)
+    chunked = numpy_total.total_numpy_chunked(bearings, landmarks, chunk=300)  # a short last chunk too
+    assert np.array_equal(chunked, total, equal_nan=True)  # the same operations, the same bits
     ours = runtime.triangulate(bearings, landmarks)
     good = inputs.np.isfinite(ours).all(axis=1) & (runtime.reliability(bearings, landmarks) < 1e3)
     assert good.mean() > 0.9
     error = runtime.wrap_angle(total[good] - ours[good])
     assert float(inputs.np.abs(error).max()) < 1e-6
+
+
+def test_total_with_anglestate_trigonometry_is_the_same_total(tmp_path):
+    """The C anchor with the generated trigonometry (bench/c/total_reference_trig.c) is the
+    libm ToTal to rounding: only the sin, cos and atan2 differ (each within 4.5e-16 of exact)."""
+    import ctypes
+
+    from cbuild import BENCH_C, build_shared, compiler, missing
+
+    if compiler() is None:
+        missing("no C compiler: the C ToTal anchors are not compared")
+    lib = build_shared([BENCH_C / "total_reference.c", BENCH_C / "total_reference_trig.c"], tmp_path)
+    bearings, landmarks, _ = inputs.pierlot_inputs(2000, seed=5)
+    lm = (ctypes.c_double * 6)(*landmarks.ravel())
+    worst = 0.0
+    for row in bearings:
+        b = (ctypes.c_double * 3)(*row)
+        libm, trig = (ctypes.c_double * 3)(), (ctypes.c_double * 3)()
+        assert lib.total_reference(b, lm, libm) == lib.total_reference_anglestate_trig(b, lm, trig)
+        a, c = np.array(libm[:]), np.array(trig[:])
+        if np.isfinite(a).all() and np.hypot(*a[:2]) < 10:  # away from the clamped cot's far poses
+            worst = max(worst, float(np.max(np.abs(a - c) / np.maximum(1.0, np.abs(a)))))
+    assert worst < 1e-12, worst  # 8.9e-14 measured: the trigonometry's 4.5e-16 times the conditioning
+
+
+def test_filterpy_anchors_run_the_same_filters():
+    """The filterpy anchors (bench/filter_anchors.py) are like for like: on the bench's run
+    they end where the Python filters end, pose and covariance to rounding, so the same
+    models, inputs and noise are timed."""
+    pytest.importorskip("filterpy")
+    from anglestate.bench import filter_anchors
+    from anglestate.runtime import AngularStateEKF, PoseEKF
+
+    run = inputs.FilterRun(200)
+    pose = filter_anchors.pose_ekf(run)()
+    angular = filter_anchors.angular_ekf(run)()
+    ours = run.run(lambda *a, **k: PoseEKF(*a, **k, backend="python"))
+    theirs = run.run(lambda *a, **k: AngularStateEKF(*a, **k, backend="python"))
+    for state, covariance, ekf in (
+        (pose.x[:, 0], pose.P, ours),
+        (angular.pose, np.reshape(angular.pose_covariance, (3, 3)), theirs),
+    ):
+        assert np.abs(np.asarray(state) - ekf.pose).max() < 1e-12
+        scale = np.abs(ekf.pose_covariance).max()
+        assert np.abs(covariance - ekf.pose_covariance).max() < 1e-12 * scale

@@ -71,6 +71,15 @@ static double run_total_reference(size_t n, const double *b, const double *lm)
     return ring_sum();
 }
 
+static double run_total_reference_trig(size_t n, const double *b, const double *lm)
+{
+    size_t i;
+    for (i = 0; i < n; ++i) {
+        total_reference_anglestate_trig(b + 3 * i, lm, ring_pose + 3 * (i & (RING - 1)));
+    }
+    return ring_sum();
+}
+
 static double run_triangulate(size_t n, const double *b, const double *lm)
 {
     size_t i;
@@ -178,7 +187,8 @@ struct candidate {
 };
 
 static const struct candidate TRIANGULATION[] = {
-    {"total_reference", run_total_reference}, /* the baseline: first */
+    {"total_reference", run_total_reference}, /* ToTal with libm */
+    {"total_reference_anglestate_trig", run_total_reference_trig}, /* ToTal with the generated trigonometry */
     {"anglestate_triangulate", run_triangulate},
     {"anglestate_triangulate_kernel", run_triangulate_kernel},
     {"anglestate_triangulate_with_jacobian", run_with_jacobian},

@@ -1,14 +1,33 @@
 /* Independent ToTal triangulation, see total_reference.h: the tests' reference and the
- * benchmark baseline (bench/), written from the published formulas. */
+ * benchmark baseline (bench/), written from the published formulas.
+ *
+ * Compiled as it is, it takes cot and atan2 from libm (total_reference). Compiled with
+ * TOTAL_WITH_ANGLESTATE_TRIG (bench/c/total_reference_trig.c) the same formulas take them
+ * from the generated code's inline sin, cos and atan2 (anglestate_common.h), as
+ * total_reference_anglestate_trig: the benchmark's like-for-like anchor, whose ratio is the
+ * model's and not the trigonometry's. */
 #include "total_reference.h"
 
 #include <math.h>
+
+#ifdef TOTAL_WITH_ANGLESTATE_TRIG
+#include "anglestate_common.h"
+#define TOTAL_NAME total_reference_anglestate_trig
+#define TOTAL_ATAN2 anglestate_atan2
+/* cot a = cos a / sin a from the one inline sin-cos pair: one division, as 1/tan */
+#define TOTAL_RAW_COT(a) (anglestate_cos(a) / anglestate_sin(a))
+#else
+#define TOTAL_NAME total_reference
+#define TOTAL_ATAN2 atan2
+#define TOTAL_RAW_COT(a) (1.0 / tan(a))
+#endif
 
 #define TOTAL_COT_MAX 1e8
 #define TOTAL_PI 3.14159265358979323846
 #define TOTAL_TWO_PI 6.28318530717958647692
 
-/* cot(a) = 1/tan(a), clamped to [-1e8, 1e8] (tan(0) = 0 gives +-inf before clamping).
+/* cot(a) = 1/tan(a) (cos/sin with the inline trigonometry), clamped to [-1e8, 1e8]
+ * (tan(0) = 0 gives +-inf before clamping).
  * Written with comparisons rather than fmin/fmax so that NaN propagates. */
 static double total_clamp(double value)
 {
@@ -23,7 +42,7 @@ static double total_clamp(double value)
 
 static double total_cot(double a)
 {
-    return total_clamp(1.0 / tan(a));
+    return total_clamp(TOTAL_RAW_COT(a));
 }
 
 /* Floor-mod wrap onto (-pi, pi]: a - 2 pi ceil((a - pi) / 2 pi). */
@@ -32,7 +51,7 @@ static double total_wrap(double a)
     return a - TOTAL_TWO_PI * ceil((a - TOTAL_PI) / TOTAL_TWO_PI);
 }
 
-int total_reference(const double bearings[3], const double landmarks[6], double pose[3])
+int TOTAL_NAME(const double bearings[3], const double landmarks[6], double pose[3])
 {
     const double x1 = landmarks[0], y1 = landmarks[1];
     const double x2 = landmarks[2], y2 = landmarks[3];
@@ -74,6 +93,6 @@ int total_reference(const double bearings[3], const double landmarks[6], double 
     y = y2 + k * (x23p - x12p);
     pose[0] = x;
     pose[1] = y;
-    pose[2] = total_wrap(atan2(y1 - y, x1 - x) - bearings[0]);
+    pose[2] = total_wrap(TOTAL_ATAN2(y1 - y, x1 - x) - bearings[0]);
     return 0;
 }

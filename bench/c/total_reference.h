@@ -18,6 +18,10 @@ extern "C" {
  * of 0 or pi (robot in line with two landmarks) are only approximated. */
 int total_reference(const double bearings[3], const double landmarks[6], double pose[3]);
 
+/* The same with cot and atan2 from anglestate's inline trigonometry (anglestate_common.h)
+ * instead of libm: bench/c/total_reference_trig.c. */
+int total_reference_anglestate_trig(const double bearings[3], const double landmarks[6], double pose[3]);
+
 #ifdef __cplusplus
 }
 #endif
