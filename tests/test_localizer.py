@@ -7,8 +7,8 @@ reflectors, odometry rows whose noise is drawn from the localizer's own [odometr
 (so the filter's model is the truth's), a rotating laser's detections with Gaussian noise,
 and, for the clutter tests, spurious detections: reflections from shiny surfaces where no
 landmark is. A reflection that lines up within 0.05 rad with a landmark's true bearing is
-indistinguishable from it by bearing alone; the simulated ones are kept clear of that (the
-clutter figure of docs/localize.md also reports uniformly random clutter).
+indistinguishable from it by bearing alone; the simulated ones here are kept clear of that
+(tests/test_clutter.py draws them uniformly, near the true bearings too).
 """
 
 import json
@@ -48,19 +48,33 @@ BASE = LocalizerConfig(
 CLEARANCE = 0.05  # rad: how far a simulated spurious reflection is from every true bearing
 
 
+SPEED, RADIUS = 0.4, 1.5  # the simulated robot drives a circle about the origin
+
+
+def truth(t):
+    """The simulated robot's pose at time t (closed form)."""
+    angle = SPEED / RADIUS * t
+    return np.array([RADIUS * math.cos(angle), RADIUS * math.sin(angle), wrap_angle(angle + math.pi / 2)])
+
+
 def simulate(
-    seed, duration=30.0, odom_rate=50.0, detection_rate=40.0, clutter=0.0, ids=True, landmarks=LANDMARKS, max_range=None
+    seed,
+    duration=30.0,
+    odom_rate=50.0,
+    detection_rate=40.0,
+    clutter=0.0,
+    ids=True,
+    landmarks=LANDMARKS,
+    max_range=None,
+    clearance=CLEARANCE,
+    near_share=0.0,
 ):
     """(rows in time order, truth times, truth poses, the indices of the spurious rows);
-    max_range: only landmarks this near are detected."""
+    max_range: only landmarks this near are detected. A spurious detection is uniform over
+    the bearings at least ``clearance`` from every true one (0: uniform over the circle);
+    with probability ``near_share`` it is uniform within CLEARANCE of a random true bearing
+    instead."""
     rng = np.random.default_rng(seed)
-    speed, radius = 0.4, 1.5
-    omega = speed / radius
-
-    def truth(t):
-        angle = omega * t
-        return np.array([radius * math.cos(angle), radius * math.sin(angle), wrap_angle(angle + math.pi / 2)])
-
     rows, spurious = [], {}
     t_odom = np.arange(0.0, duration + 1e-9, 1.0 / odom_rate)
     rows.append(ev.OdomRow(0.0, 0.0, 0.0, 0.0))
@@ -77,7 +91,9 @@ def simulate(
         if rng.random() < clutter:
             while True:
                 z = rng.uniform(-math.pi, math.pi)
-                if np.abs(wrap_angle(z - bearings)).min() > CLEARANCE:
+                if near_share and rng.random() < near_share:  # (no draw when 0: the runs as before)
+                    z = bearings[rng.integers(len(bearings))] + rng.uniform(-CLEARANCE, CLEARANCE)
+                if np.abs(wrap_angle(z - bearings)).min() > clearance:
                     break
             rows.append(ev.BearingRow(float(t), None, float(z)))
             spurious[id(rows[-1])] = True
