@@ -199,21 +199,25 @@ def test_a_bad_speed_law_is_refused_naming_it(tmp_path, capsys, text):
 
 def test_fit_speed_law_recovers_the_law_of_a_synthetic_run(tmp_path):
     """A robot that drives a·v·(1 − T·|ω|) 0.2 s after each command: the fit gives a and T
-    back from its ground truth."""
+    back from its ground truth, to twice the fit's own bias on it."""
     a, t_law, delay, dt = 1.04, 1.05, 0.2, 0.05
     rng = np.random.default_rng(5)
     times = np.arange(0.0, 200.0, dt)
     v = np.repeat(rng.uniform(0.05, 0.25, len(times) // 40 + 1), 40)[: len(times)]
     w = np.repeat(rng.uniform(-0.5, 0.5, len(times) // 40 + 1), 40)[: len(times)]
-    pose, truth = np.array([0.0, 0.0, 0.0]), []
-    fine = 0.005
-    for k in range(int(200.0 / fine)):
-        now = k * fine
-        i = max(int(np.searchsorted(times, now - delay, side="right")) - 1, 0)
-        speed = a * v[i] * max(0.0, 1.0 - t_law * abs(w[i])) if now >= delay else 0.0
-        turn = w[i] if now >= delay else 0.0
-        truth.append((now, *pose))
-        pose = se2.compose(pose, se2.exp([speed * fine, 0.0, turn * fine]))
+    fine = 0.005  # the truth integrated exactly (an arc per fine step) at 200 Hz
+    now = fine * np.arange(int(200.0 / fine))
+    i = np.maximum(np.searchsorted(times, now - delay, side="right") - 1, 0)
+    moving = now >= delay
+    speed = np.where(moving, a * v[i] * np.maximum(0.0, 1.0 - t_law * np.abs(w[i])), 0.0) * fine
+    turn = np.where(moving, w[i], 0.0) * fine
+    heading = np.concatenate([[0.0], np.cumsum(turn)[:-1]])  # at the start of each step
+    along, across = speed * np.sinc(turn / np.pi), speed * (1.0 - np.cos(turn)) / np.where(turn == 0, 1.0, turn)
+    step_x = np.cos(heading) * along - np.sin(heading) * across
+    step_y = np.sin(heading) * along + np.cos(heading) * across
+    x = np.concatenate([[0.0], np.cumsum(step_x)[:-1]])
+    y = np.concatenate([[0.0], np.cumsum(step_y)[:-1]])
+    truth = list(zip(now, x, y, np.angle(np.exp(1j * heading))))
     data = tmp_path / "data"
     data.mkdir()
     base = 1248444187.0
@@ -225,7 +229,8 @@ def test_fit_speed_law_recovers_the_law_of_a_synthetic_run(tmp_path):
     )
     fitted_a, fitted_t, windows = mrclam.fit_speed_law(data, 1, delay=delay)
     assert windows > 300
-    assert fitted_a == pytest.approx(a, abs=0.01) and fitted_t == pytest.approx(t_law, abs=0.05)
+    # the fit's own bias on this noise-free run (the chord of a 0.5 s window): 1.2e-4 in a, 2.5e-3 in T
+    assert fitted_a == pytest.approx(a, abs=5e-4) and fitted_t == pytest.approx(t_law, abs=5e-3)
 
 
 def test_fit_speed_law_refuses_a_run_too_short_to_fit(tmp_path):
