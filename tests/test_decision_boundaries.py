@@ -218,12 +218,13 @@ def pose_compose_with_the_heading_sign_flipped(pose, delta):
         (PoseEKF, pose_filter, "_pose_compose", pose_compose_with_the_heading_sign_flipped),
     ],
 )
-def test_a_process_jacobian_sign_error_fails_the_dead_reckoning_nees(cls, module, name, mutant, monkeypatch):
+def test_a_process_jacobian_sign_error_fails_the_dead_reckoning_nees(
+    cls, module, name, mutant, monkeypatch, dead_reckoning_nees
+):
     """The mutant's program (the Python printing, its kernel patched) fails the NEES test on
-    the first 300 of the runs that the filter passes: at 300 runs its acceptance interval
-    is wider than at 2000, so the full test fails it too."""
-    honest = _dead_reckoning_nees(cls, DR_MUTANT_RUNS, backend="python")
-    assert nees_test(honest)[0]
+    the first 300 of the runs that the filter passes (and passes on those 300): at 300 runs
+    its acceptance interval is wider than at 2000, so the full test fails it too."""
+    assert nees_test(dead_reckoning_nees[cls][:DR_MUTANT_RUNS])[0]
     monkeypatch.setattr(module, name, mutant)
     wrong = _dead_reckoning_nees(cls, DR_MUTANT_RUNS, backend="python")
     consistent, _, high = nees_test(wrong)
