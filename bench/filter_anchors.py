@@ -101,7 +101,7 @@ def angular_ekf(run):
 
     def go():
         ekf = AngularModelEKF(3, 1)
-        status, bearings, covariance = program.bearings_of(
+        status, bearings, covariance, _ = program.bearings_of(
             run.initial_pose.tolist(), run.initial_covariance.reshape(-1).tolist(), points
         )
         assert status == program.OK
