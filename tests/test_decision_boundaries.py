@@ -12,8 +12,8 @@
   covariance: F with a wrong sign in ∂d/∂p passes it. Here the robot dead-reckons 2 m
   (40 odometry steps of 0.1 s, no detection) from a start known to 5 cm and 0.03 rad, so
   the final covariance is F's: the same two-sided χ² test (false alarm 1e-3) over 2000
-  runs, which a 10 % covariance error fails with probability 0.977 (test_filters.
-  nees_power), and which F with the sign of ∂d/∂p flipped (the angular-state filter) or
+  runs, which a 10 % covariance error fails with probability 0.97 (test_filters.
+  nees_power: 0.974 and 0.972), and which F with the sign of ∂d/∂p flipped (the angular-state filter) or
   with ∂(x, y)/∂ψ negated (the pose filter) fails on 300 of the same runs.
 """
 
@@ -172,7 +172,7 @@ def dead_reckoning_nees():
 @pytest.mark.parametrize("cls", [PoseEKF, AngularStateEKF])
 def test_dead_reckoning_nees_is_consistent_and_detects_ten_percent(cls, dead_reckoning_nees):
     """Consistent over 2000 runs; the covariance 10 % too small or too large (scaling P0 and
-    Q scales P exactly: no update) fails: with probability 0.977 and 0.993 by nees_power,
+    Q scales P exactly: no update) fails: with probability 0.974 and 0.972 by nees_power,
     and on these runs."""
     nees = dead_reckoning_nees[cls]
     assert nees_test(nees)[0], nees.mean()

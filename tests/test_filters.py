@@ -1,5 +1,5 @@
 """Angular-state EKF and pose EKF: exact tracking without noise, NEES consistency over
-2000 independent runs (a 10 % miscalibration fails with probability ≥ 0.977), gating, and
+2000 independent runs (a 10 % miscalibration fails with probability ≥ 0.974), gating, and
 clear errors that leave the filter as it was. The truth is built in closed form
 (tests/filter_runs.py), not with the generated models the filters use."""
 
@@ -85,11 +85,11 @@ def final_nees():
 def test_nees_test_has_the_stated_power():
     """False alarm 1e-3 (two-sided); with 2000 runs (6000 degrees of freedom) a filter whose
     covariance is 10 % too small (true error covariance 1.1 P) fails with probability
-    0.977, one 10 % too large (0.9 P) with 0.993."""
+    0.974, one 10 % too large (0.9 P) with 0.993 (and 1 / 1.1 P with 0.972)."""
     assert nees_power(NEES_RUNS, 1.0) == pytest.approx(NEES_FALSE_ALARM, rel=1e-6)
-    assert nees_power(NEES_RUNS, 1.1) > 0.97
-    assert nees_power(NEES_RUNS, 1 / 1.1) > 0.97
-    assert nees_power(NEES_RUNS, 0.9) > 0.99
+    assert round(nees_power(NEES_RUNS, 1.1), 3) == 0.974
+    assert round(nees_power(NEES_RUNS, 0.9), 3) == 0.993
+    assert round(nees_power(NEES_RUNS, 1 / 1.1), 3) == 0.972
 
 
 @pytest.mark.parametrize("cls", FILTERS)
