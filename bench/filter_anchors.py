@@ -66,8 +66,8 @@ def pose_ekf(run):
         ekf.x = np.array(run.initial_pose, dtype=float).reshape(3, 1)
         ekf.P = run.initial_covariance.copy()
         ekf.R = np.array([[run.bearing_sigma**2]])
-        for delta, (landmark, z) in zip(run.deltas, run.detections):
-            ekf.predict((delta, run.delta_covariance))
+        for delta, sigma, (landmark, z) in zip(run.deltas, run.step_covariances, run.detections):
+            ekf.predict((delta, sigma))
             predicted, row = bearing(ekf.x[:, 0].tolist(), landmarks[landmark])  # once per update
             h, hx = np.array(row).reshape(1, 3), np.array([[predicted]])
             ekf.update(np.array([[z]]), lambda x, h=h: h, lambda x, hx=hx: hx, residual=_residual)
@@ -108,8 +108,8 @@ def angular_ekf(run):
         ekf.x = np.array(bearings).reshape(3, 1)
         ekf.P = np.array(covariance).reshape(3, 3)
         ekf.R = np.array([[run.bearing_sigma**2]])
-        for delta, (landmark, z) in zip(run.deltas, run.detections):
-            ekf.predict((delta, run.delta_covariance))
+        for delta, sigma, (landmark, z) in zip(run.deltas, run.step_covariances, run.detections):
+            ekf.predict((delta, sigma))
             h = rows[landmark]
             ekf.update(np.array([[z]]), lambda x, h=h: h, lambda x, h=h: h @ x, residual=_residual)
             theta = ekf.x[:, 0].tolist()
