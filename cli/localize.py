@@ -88,7 +88,7 @@ def cmd_localize(args):
     }
     compared = None
     if truth is not None:
-        summary["truth"], compared = lz.errors_against_truth(localizer.trajectory, *truth)
+        summary["truth"], compared = lz.errors_against_truth(localizer.trajectory, *truth, summary=summary)
     ev.write_summary(folder / "summary.json", summary)
     files = [folder / "trajectory.csv", folder / "summary.json"]
     if not args.no_figures:
@@ -103,7 +103,7 @@ def cmd_localize(args):
         f"{config.filter.type}: {counts['odom_rows']} odom rows, {counts['bearing_rows']} detections "
         f"({counts['accepted']} accepted, {counts['gated']} gated, {counts['associated']} associated, "
         f"{counts['ambiguous']} ambiguous, {counts['rejected']} rejected), {counts['initializations']} start(s), "
-        f"{counts['lost']} lost; {rate:.0f} events/s"
+        f"{counts['suspicions']} suspicion(s), {counts['lost']} lost; {rate:.0f} events/s"
     )
     print(line)
     if truth is not None and "position_rmse_m" in summary["truth"]:
@@ -111,7 +111,7 @@ def cmd_localize(args):
         print(
             f"position RMSE {m['position_rmse_m']:.4f} m (max {m['position_max_m']:.3f}), heading RMSE "
             f"{m['heading_rmse_rad']:.4f} rad, NEES mean {m['nees_mean']:.2f}, inside its 95 % band "
-            f"{100 * m['nees_inside_95']:.1f} % of {m['compared_rows']} rows"
+            f"{100 * m['nees_inside_95']:.1f} % of {m['compared_rows']} rows; false losses {m['false_losses']}"
         )
     print("wrote " + ", ".join(str(f) for f in files))
     return 0

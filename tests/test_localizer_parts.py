@@ -296,7 +296,7 @@ class _ScriptedAssociator:
     def __init__(self):
         self.script = {}
 
-    def log_likelihood(self, filter, bearing, clutter):
+    def log_likelihood(self, filter, bearing, clutter, index=None):
         return self.script[id(filter)][0]
 
     def associate(self, filter, index, bearing, instant=None, entry=None):
@@ -381,18 +381,22 @@ def test_the_recorder_keeps_rows_events_and_decisions():
     recorder.decide(3, "searching", None)
     recorder.started(0.5)
     recorder.row(1.0, _Filter([1.0, 2.0, 0.5]))
-    recorder.lost(2.0)
+    recorder.suspected(1.5, np.array([1.0, 2.0, 0.5]), np.eye(3))
+    recorder.lost(2.0, np.array([1.1, 2.0, 0.5]), 2.0 * np.eye(3))
     recorder.started(2.5)
     assert [r[3] for r in recorder.trajectory] == [SEARCHING, TRACKING]
     assert recorder.trajectory[1][1].tolist() == [1.0, 2.0, 0.5] and recorder.decisions == [(3, "searching", None)]
     summary = recorder.summary(start_time=0.25)
     assert summary["first_pose_after_s"] == 0.25 and summary["counts"]["initializations"] == 2
-    assert summary["counts"]["lost"] == 1
+    assert summary["counts"]["lost"] == 1 and summary["counts"]["suspicions"] == 1
     assert summary["events"] == [
         {"t": 0.5, "event": "start"},
+        {"t": 1.5, "event": "suspicion"},
         {"t": 2.0, "event": "lost"},
         {"t": 2.5, "event": "start"},
     ]
+    assert summary["suspicions"] == [{"t": 1.5, "pose": [1.0, 2.0, 0.5], "covariance": np.eye(3).tolist()}]
+    assert summary["losses"] == [{"t": 2.0, "pose": [1.1, 2.0, 0.5], "covariance": (2.0 * np.eye(3)).tolist()}]
     assert Recorder().decisions is None
 
 

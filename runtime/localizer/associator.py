@@ -59,18 +59,20 @@ class Associator:
         """filter's update with the landmark at map index ``index``: whether it was taken."""
         return filter.update(self.map.filter_id(index), bearing)
 
-    def log_likelihood(self, filter, bearing, clutter):
-        """log p(bearing) predicted by filter (association.predictive_log_likelihood)."""
-        return self.against(predictive_log_likelihood, filter, bearing, clutter)
+    def log_likelihood(self, filter, bearing, clutter, index=None):
+        """log p(bearing) predicted by filter (association.predictive_log_likelihood): one of
+        the landmarks in view, or with a map index that landmark alone, or clutter."""
+        landmarks = None if index is None else self.map.xy[index : index + 1]
+        return self.against(predictive_log_likelihood, filter, bearing, clutter, landmarks)
 
-    def against(self, function, filter, bearing, parameter):
+    def against(self, function, filter, bearing, parameter, landmarks=None):
         """function(pose, covariance, landmarks, mount, bearing, variance, parameter, sensor
-        range, field of view) at filter's pose."""
+        range, field of view) at filter's pose; landmarks (m, 2), None: the map's."""
         pose, covariance = filter.pose_and_covariance()
         return function(
             pose,
             covariance,
-            self.map.xy,
+            self.map.xy if landmarks is None else landmarks,
             self.mount,
             bearing,
             self.variance,

@@ -6,6 +6,7 @@
         sensor: SensorConfig            [sensor]
         association: AssociationConfig  [association]
         calibration: CalibrationConfig  [calibration]
+        recovery: RecoveryConfig        [recovery]
         initial: InitialConfig | None   [initial] (optional: without it the localizer starts itself)
 
 The tables and keys are those of CONFIG.toml (docs/localize.md), one dataclass per table
@@ -131,9 +132,10 @@ class FilterConfig(_Table):
     bad_rows: str = _one_of("error", "skip")
     """error | skip: a late row, a NaN, an unknown id (raise LocalizerError, or skip and count)."""
     lost_after: int = _key(20)
-    """refused detections in a row that mean a lost track."""
+    """refused detections in a row that make the track suspect ([recovery])."""
     nis_window: int = _key(30)
-    """accepted detections whose mean NIS is checked against its 99.9 % χ² bound."""
+    """accepted detections whose mean NIS is checked against its 99.9 % χ² bound (above it:
+    the track is suspect)."""
 
 
 _NON_NEGATIVE = (lambda v: v >= 0, "a non-negative number")
@@ -212,6 +214,25 @@ class CalibrationConfig(_Table):
 
 
 @dataclass(frozen=True)
+class RecoveryConfig(_Table):
+    """[recovery]: a suspect track is kept, and rivals run beside it and beside every young
+    track; one replaces the track only with a lead of [association] ``lead`` nats after
+    ``confirm`` associations (runtime.localizer.recovery)."""
+
+    TABLE = "recovery"
+
+    inflate: tuple = _key((0.25, 0.25, 0.1), lambda v: min(v) >= 0, "three non-negative standard deviations")
+    """m, m, rad: standard deviations added in quadrature to the track's x, y, psi when it
+    becomes suspect on an identified detection (without ids nothing is added: wider gates
+    there make wrong associations)."""
+    watch: int = _key(200)
+    """detections after a start or a suspicion during which a rival is sought while there
+    is none: with ids a start from the window, without them the hypothesis search."""
+    rival_lifetime: int = _key(200)
+    """detections a rival runs beside the track; then it dies, unless it took over."""
+
+
+@dataclass(frozen=True)
 class InitialConfig(_Table):
     """[initial]: a known start, pose and the standard deviations of its diagonal covariance."""
 
@@ -237,6 +258,7 @@ class LocalizerConfig:
     sensor: SensorConfig = field(default_factory=SensorConfig)
     association: AssociationConfig = field(default_factory=AssociationConfig)
     calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
+    recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
     initial: InitialConfig | None = None
 
     TABLES = {
@@ -245,6 +267,7 @@ class LocalizerConfig:
         "sensor": SensorConfig,
         "association": AssociationConfig,
         "calibration": CalibrationConfig,
+        "recovery": RecoveryConfig,
         "initial": InitialConfig,
     }
 

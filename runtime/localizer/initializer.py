@@ -44,6 +44,7 @@ class Initializer:
         self.map = map
         self.config = config
         self._gate = gate
+        self._doubt = np.diag(np.square(config.recovery.inflate))
         self._since_attempt = 0
 
     def new_filter(self, pose, covariance):
@@ -83,7 +84,10 @@ class Initializer:
     def with_ids(self, detections):
         """(pose, covariance) to start at from the identified detections, or None: no
         solution, fewer than max(4, min_inliers // 3) inliers of three distinct landmarks,
-        or a position not well determined."""
+        or a position not well determined. The covariance is ``inflated`` plus the
+        [recovery] inflation: the solution takes the odometry over the window as exact, and
+        a start from a few bearings taken while moving can be metres off (issue 27: 2.2 m,
+        4σ), so a start is doubted as a suspect track is."""
         known = detections.indices >= 0
         indices = detections.indices[known]
         found = pose_with_ids(
@@ -100,4 +104,4 @@ class Initializer:
             return None
         if not well_determined(covariance):
             return None
-        return pose, inflated(covariance, float(detections.drift[known][inliers].max()))
+        return pose, inflated(covariance, float(detections.drift[known][inliers].max())) + self._doubt

@@ -18,6 +18,7 @@ import math
 
 import numpy as np
 
+from ..association import near
 from ..filters import SingularGeometryError
 from .associator import Associator
 from .calibrator import Calibrator
@@ -28,6 +29,7 @@ from .interval import IntervalSplitter, OdometryNoise
 from .landmarks import LandmarkMap
 from .monitor import TrackMonitor
 from .recorder import Recorder
+from .recovery import Recovery
 from .search import HypothesisSearch
 from .window import StartWindow
 
@@ -49,6 +51,7 @@ class Localizer:
         self.initializer = Initializer(self.map, config, self.associator.gate(1))
         self.search = HypothesisSearch(self.map, config, self.associator)
         self.monitor = TrackMonitor(config.filter.lost_after, config.filter.nis_window)
+        self.recovery = Recovery(config, self.initializer.new_filter, self.associator.fuse)
         self.splitter = IntervalSplitter(OdometryNoise(config.odometry), self._move, self._detection)
         self.queue = EventQueue(
             config.filter.latency,
@@ -121,54 +124,82 @@ class Localizer:
         self._reckon(delta, sigma)
         if self.search.candidates:
             self.search.predict(delta, sigma)
+        self.recovery.predict(delta, sigma)
 
     def _detection(self, t, index, bearing, row, instant=None, entry=None):
         counts = self.recorder.counts
         counts["without_id" if index is None else "with_id"] += 1
         self.window.add(t, index, bearing)
-        if self.filter is None:
+        track = self.filter
+        if track is None:
             counts["while_searching"] += 1
             self.recorder.decide(row, "searching", index)
             adopted = self.search.verify(index, bearing, instant, entry)
             if adopted is not None:
                 self._adopt(adopted, t)
             else:
-                self._try_start(t)
+                self._seek(t)
             return
+        identified, rivals = index, self.search.candidates
+        score = self.search.score(track, index, bearing) if rivals else None  # before the update
         try:
-            outcome, index = self.associator.associate(self.filter, index, bearing, instant, entry)
+            outcome, index = self.associator.associate(track, index, bearing, instant, entry)
         except SingularGeometryError:
             counts["singular"] += 1
             self.recorder.decide(row, "singular", index)
             return
         accepted = outcome in ("accepted", "associated")
         if index is not None and outcome in ("accepted", "gated"):
-            self.log_likelihood += _log_likelihood(self.filter)
+            self.log_likelihood += _log_likelihood(track)
         if self.calibrator is not None:
-            self.calibrator.observe(self.filter)
+            self.calibrator.observe(track)
         if accepted:
             counts["accepted"] += 1
         if outcome != "accepted":
             counts[outcome] += 1
         self.recorder.decide(row, outcome, index if accepted else None)
-        if outcome == "ambiguous":
-            return  # no evidence either way: neither a refusal nor an acceptance for the loss test
-        since = self.monitor.observe(t, accepted, self.filter.last_nis if accepted else None)
-        if since is not None:
-            self.recorder.lost(t)
-            if self.calibrator is not None:
-                self.calibrator.drop(self.filter)
-            self.filter = None
-            self.window.keep_since(since)
+        self.recovery.follow(identified, bearing)
+        if rivals:
+            rival = self.search.verify(identified, bearing, instant, entry, (track, score))
+            if rival is not None:
+                self._replace(rival, t)
+                return
+        if outcome != "ambiguous":  # ambiguous: no evidence either way for the monitor
+            since = self.monitor.observe(t, accepted, track.last_nis if accepted else None)
+            if since is not None:
+                self._suspect(t, since, identified is not None)
+        if self.recovery.seeking(bool(self.search.candidates)):
+            self._seek(t)
 
-    def _try_start(self, t):
+    def _suspect(self, t, since, identified):
+        """The monitor doubts the track: recorded, kept (inflated on an identified
+        detection), and rivals sought from the detections since ``since``."""
+        track = self.filter
+        self.filter, (pose, covariance) = self.recovery.suspect(track, identified)
+        if self.filter is not track and self.calibrator is not None:
+            self.calibrator.drop(track)  # its states go on in the remade filter
+        self.recorder.suspected(t, pose, covariance)
+        self.window.keep_since(since)
+
+    def _seek(self, t):
+        """A start from the window when one is due: without a track it starts the track (with
+        ids) or the hypothesis search; beside one a start with ids becomes a rival unless it
+        is the track's pose, and without ids the search's candidates are rivals."""
         detections = self.initializer.due(self.window)
         if detections is None:
             return
         if self.initializer.identifies(detections):
             start = self.initializer.with_ids(detections)
-            if start is not None:
+            if start is None:
+                return
+            if self.filter is None:
                 self._start(*start, t)
+                return
+            known = [self.filter] + [c.filter for c in self.search.candidates]
+            if not any(near(start[0], f.pose_and_covariance()[0]) for f in known):
+                rival = self.initializer.new_filter(*start)
+                if rival is not None:
+                    self.search.add(rival)
         elif not self.search.candidates:
             self.search.spawn(detections.subset(detections.indices < 0), self.initializer.new_filter)
 
@@ -177,11 +208,20 @@ class Localizer:
         if filter is not None:
             self._adopt(filter, t)
 
+    def _replace(self, rival, t):
+        """A rival took over: the track is declared lost, the rival is the new track."""
+        pose, covariance = self.recovery.before_inflation(self.filter)
+        self.recorder.lost(t, pose, covariance)
+        if self.calibrator is not None:
+            self.calibrator.drop(self.filter)
+        self._adopt(rival, t)
+
     def _adopt(self, filter, t):
         self.filter = filter
-        self.search.clear()
+        self.search.clear(beside_track=True)
         self.monitor.reset()
         self.recorder.started(t)
+        self.recovery.started()
 
 
 LIKELIHOOD_CLUTTER = 0.01

@@ -2,7 +2,9 @@
 
 ``trajectory``: (t, pose (3,) or None, covariance (3, 3) or None, state) per odom row, state
 TRACKING or SEARCHING; ``counts`` (COUNTS); ``events``: (t, "start" | "lost"); with
-``record`` the ``decisions`` (row, outcome, landmark index or None) per detection.
+``record`` the ``decisions`` (row, outcome, landmark index or None) per detection;
+``suspicions`` and ``losses``: (t, pose (3,), covariance (3, 3)) of the track when the
+monitor doubted it and when a rival replaced it, before any inflation (recovery.py).
 """
 
 import math
@@ -26,6 +28,7 @@ COUNTS = (
     "skipped_nonfinite",
     "skipped_unknown_id",
     "initializations",
+    "suspicions",
     "lost",
 )
 
@@ -38,6 +41,8 @@ class Recorder:
         self.trajectory = []
         self.counts = dict.fromkeys(COUNTS, 0)
         self.events = []
+        self.suspicions = []
+        self.losses = []
         self.decisions = [] if record else None
         self.first_pose_time = None
 
@@ -66,14 +71,22 @@ class Recorder:
         """An initial pose was given: the first pose is the log's start."""
         self.first_pose_time = -math.inf
 
-    def lost(self, t):
-        """The track lost at t."""
+    def suspected(self, t, pose, covariance):
+        """The track doubted at t, where it was (before any inflation)."""
+        self.counts["suspicions"] += 1
+        self.events.append((t, "suspicion"))
+        self.suspicions.append((t, pose, covariance))
+
+    def lost(self, t, pose, covariance):
+        """The track declared lost at t (a rival replaced it), where it was (before any
+        inflation)."""
         self.counts["lost"] += 1
         self.events.append((t, "lost"))
+        self.losses.append((t, pose, covariance))
 
     def summary(self, start_time):
-        """The counts, the first pose's time after the log's start (start_time) and the
-        start/loss events."""
+        """The counts, the first pose's time after the log's start (start_time), the
+        start/suspicion/loss events, and the suspicions and losses [{t, pose, covariance}]."""
         found = self.first_pose_time
         if found == -math.inf:
             found = start_time
@@ -81,4 +94,10 @@ class Recorder:
             "counts": dict(self.counts),
             "first_pose_after_s": None if found is None else (0.0 if start_time is None else found - start_time),
             "events": [{"t": t, "event": kind} for t, kind in self.events],
+            "suspicions": _states(self.suspicions),
+            "losses": _states(self.losses),
         }
+
+
+def _states(records):
+    return [{"t": t, "pose": pose.tolist(), "covariance": covariance.tolist()} for t, pose, covariance in records]

@@ -6,14 +6,25 @@ import numpy as np
 from ..consistency import chi2_quantile
 from ..triangulation import wrap_angle
 
+FALSE_SIGMAS = 3.0
+"""A loss (or suspicion) is false when the track was within this many standard deviations of
+the truth (2-D Mahalanobis distance of the position)."""
 
-def errors_against_truth(trajectory, truth_t, truth_poses):
+FALSE_KINDS = ("losses", "suspicions")
+"""The summary's records of the track scored as false: ``false_losses``, ``false_suspicions``."""
+
+
+def errors_against_truth(trajectory, truth_t, truth_poses, summary=None):
     """Position RMSE / max, heading RMSE, NEES (mean, share inside the 95 % χ²₃ band) over
-    the tracked rows within the truth's time span (truth interpolated linearly): (metrics,
+    the tracked rows within the truth's time span (truth interpolated linearly), and with
+    the localizer's ``summary`` the false losses and suspicions (``false_states``): (metrics,
     (t, error, covariances, truth) of the compared rows, or None when there is none)."""
+    falses = {}
+    if summary is not None:
+        falses = {f"false_{kind}": false_states(summary[kind], truth_t, truth_poses) for kind in FALSE_KINDS}
     rows = [(t, p, c) for t, p, c, _ in trajectory if p is not None and truth_t[0] <= t <= truth_t[-1]]
     if not rows:
-        return {"compared_rows": 0}, None
+        return {"compared_rows": 0, **falses}, None
     t = np.array([r[0] for r in rows])
     poses = np.array([r[1] for r in rows])
     covs = np.array([r[2] for r in rows])
@@ -41,4 +52,21 @@ def errors_against_truth(trajectory, truth_t, truth_poses):
         "nees_median": float(np.median(nees)),
         "nees_inside_95": float(np.mean((nees >= low) & (nees <= high))),
         "nees_band_95": [low, high],
+        **falses,
     }, (t, error, covs, truth)
+
+
+def false_states(states, truth_t, truth_poses):
+    """How many of the recorded track states [{t, pose, covariance}] (a summary's losses or
+    suspicions) inside the truth's time span had the truth within FALSE_SIGMAS of the
+    track's position."""
+    count = 0
+    for state in states:
+        t = state["t"]
+        if not truth_t[0] <= t <= truth_t[-1]:
+            continue
+        truth = np.array([np.interp(t, truth_t, truth_poses[:, 0]), np.interp(t, truth_t, truth_poses[:, 1])])
+        error = np.asarray(state["pose"][:2]) - truth
+        covariance = np.asarray(state["covariance"])[:2, :2]
+        count += bool(error @ np.linalg.solve(covariance, error) <= FALSE_SIGMAS**2)
+    return count

@@ -1,13 +1,19 @@
-"""The hypothesis search: the start-up without ids.
+"""The hypothesis search: the start-up without ids, and the rivals of a track.
 
 Hypotheses of which mapped landmarks three of the window's unidentified detections saw,
 scored against the window (association.hypotheses_without_ids), become candidates, each
 tracked by its own filter on the following odometry and detections (the same association
 as tracking, joint per instant) and scored by the predictive log-likelihood of every
-detection. A candidate dies when more than REFUSED_SHARE of its decided detections are
-refused (from three on), when its filter fails, or when it falls PRUNE nats (or ``lead``,
-if more) behind the best; two that meet are one. The best is adopted once it has
-``confirm`` associations and leads every other by ``lead`` nats (docs/localize.md).
+detection (``score``: with an id, that landmark's; without, the mixture of those in view).
+A candidate dies when more than REFUSED_SHARE of its decided detections are refused (from
+three on), when its filter fails, or when it falls PRUNE nats (or ``lead``, if more) behind
+the best; two that meet are one. The best is adopted once it has ``confirm`` associations
+and leads every other by ``lead`` nats (docs/localize.md).
+
+Beside a track (runtime.localizer.recovery) the candidates are its rivals, starting level
+with it: the track is one more candidate, scored the same way, that cannot be adopted (it
+already is). A rival dies as above, when it meets the track, or after ``rival_lifetime``
+detections; it replaces the track only by leading it, and every other rival, by ``lead``.
 """
 
 import math
@@ -35,13 +41,15 @@ best one's dies."""
 class Candidate:
     """A pose hypothesis tracked by its own filter until the later detections pick one: the
     log-likelihood of the detections since it was born (each predicted by its filter before
-    the update), associated and refused counts."""
+    the update; from ``score``, the track's at its birth beside a track), its age in
+    detections, associated and refused counts."""
 
-    __slots__ = ("filter", "log_likelihood", "associated", "refused")
+    __slots__ = ("filter", "log_likelihood", "age", "associated", "refused")
 
-    def __init__(self, filter):
+    def __init__(self, filter, score=0.0):
         self.filter = filter
-        self.log_likelihood = 0.0
+        self.log_likelihood = score
+        self.age = 0
         self.associated = 0
         self.refused = 0
 
@@ -53,14 +61,16 @@ class Candidate:
 
 
 class HypothesisSearch:
-    """The candidates of the start-up without ids, on a LandmarkMap with a LocalizerConfig
-    and an associator.Associator."""
+    """The candidates of the start-up without ids, or a track's rivals, on a LandmarkMap
+    with a LocalizerConfig and an associator.Associator. ``track_score``: the track's
+    log-likelihood while its rivals run (None: no track, the start-up)."""
 
     def __init__(self, map, config, associator):
         self.map = map
         self.config = config
         self.associator = associator
         self.candidates = []
+        self.track_score = None
 
     def predict(self, delta, sigma):
         """Every candidate's prediction over a part of the odometry (3 floats, 9 floats)."""
@@ -70,8 +80,20 @@ class HypothesisSearch:
             except ValueError:  # this candidate's filter cannot go on: verify drops it
                 candidate.log_likelihood = math.nan
 
-    def clear(self):
+    def clear(self, beside_track=False):
+        """No candidates; ``beside_track``: those to come are a track's rivals."""
         self.candidates = []
+        self.track_score = 0.0 if beside_track else None
+
+    def score(self, filter, index, bearing):
+        """The predictive log-likelihood of a detection (map index or None) by filter, before
+        its update: with an id that landmark's N(ν; 0, S), without one the mixture of the
+        landmarks in view; CLUTTER uniform over the field of view (associator.log_likelihood)."""
+        return self.associator.log_likelihood(filter, bearing, CLUTTER, index)
+
+    def add(self, filter):
+        """A rival of the track (a start with ids from the window), level with it."""
+        self.candidates.append(Candidate(filter, self.track_score))
 
     def spawn(self, detections, new_filter):
         """New candidates from unidentified window.WindowDetections (at least min_inliers of
@@ -98,25 +120,28 @@ class HypothesisSearch:
             tolerance=(loose, tight),
             instants=instants,
         )
+        level = 0.0 if self.track_score is None else self.track_score
         for pose, covariance, assignment, _ in found:  # distinct poses, best first
             if not well_determined(covariance):
                 continue
             variance = float(drift[assignment >= 0].max())
             filter = new_filter(pose, inflated(covariance, variance))
             if filter is not None:
-                self.candidates.append(Candidate(filter))
+                self.candidates.append(Candidate(filter, level))
 
-    def verify(self, index, bearing, instant=None, entry=None):
-        """A detection while searching, for every candidate: its predictive log-likelihood,
-        then associate, fuse, count; drop the dead and the duplicates. Returns the filter
-        of the candidate to adopt (``confirm`` associations, ``lead`` nats ahead of every
-        other, a candidate left alone leading by any amount), or None."""
+    def verify(self, index, bearing, instant=None, entry=None, track=None):
+        """A detection, for every candidate: its predictive log-likelihood, then associate,
+        fuse, count; drop the dead and the duplicates. ``track``: (the track's filter, its
+        ``score`` of this detection) beside a track. Returns the filter of the candidate to
+        adopt (``confirm`` associations, ``lead`` nats ahead of every other and of the
+        track; while searching a candidate left alone leads by any amount), or None."""
         if not self.candidates:
             return None
         associator = self.associator
         for candidate in self.candidates:
+            candidate.age += 1
             try:
-                candidate.log_likelihood += associator.log_likelihood(candidate.filter, bearing, CLUTTER)
+                candidate.log_likelihood += self.score(candidate.filter, index, bearing)
                 outcome, _ = associator.associate(candidate.filter, index, bearing, instant, entry)
             except ValueError:  # SingularGeometryError too: a pose no filter can use
                 candidate.log_likelihood = math.nan
@@ -125,22 +150,29 @@ class HypothesisSearch:
                 candidate.associated += 1
             elif outcome != "ambiguous":
                 candidate.refused += 1
-        alive = sorted((c for c in self.candidates if not c.dead), key=lambda c: -c.log_likelihood)
-        kept, poses = [], []
         wanted = self.config.association
         prune = max(PRUNE, wanted.lead)  # the runner-up is kept until the best leads by ``lead``
-        for candidate in alive:  # two candidates that met are one: keep the likelier
+        alive = sorted((c for c in self.candidates if not c.dead), key=lambda c: -c.log_likelihood)
+        poses, best, lifetime = [], -math.inf, math.inf
+        if track is not None:
+            self.track_score += track[1]
+            poses, best = [track[0].pose_and_covariance()[0]], self.track_score
+            lifetime = self.config.recovery.rival_lifetime
+        best = max([best] + [c.log_likelihood for c in alive[:1]])
+        kept = []
+        for candidate in alive:  # two candidates that met are one: keep the likelier (the track)
             pose = candidate.filter.pose_and_covariance()[0]
-            if candidate.log_likelihood < alive[0].log_likelihood - prune:
+            if candidate.log_likelihood < best - prune:
                 break
-            if not any(near(pose, other) for other in poses):
+            if candidate.age <= lifetime and not any(near(pose, other) for other in poses):
                 kept.append(candidate)
                 poses.append(pose)
         self.candidates = kept
         if not kept:
             return None
-        best = kept[0]
-        lead = best.log_likelihood - kept[1].log_likelihood if len(kept) > 1 else math.inf
-        if best.associated >= wanted.confirm and lead >= wanted.lead:
-            return best.filter
+        first = kept[0]
+        others = [c.log_likelihood for c in kept[1:]] + ([] if track is None else [self.track_score])
+        lead = first.log_likelihood - max(others) if others else math.inf
+        if first.associated >= wanted.confirm and lead >= wanted.lead:
+            return first.filter
         return None
