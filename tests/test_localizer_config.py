@@ -121,6 +121,11 @@ def test_initial_covariance_is_the_diagonal_of_the_squared_sigmas():
         ("[filter]\nlost_after = 0\n", r"key filter\.lost_after: expected a positive integer, got 0$"),
         ("[filter]\nnis_window = 2.5\n", r"key filter\.nis_window: expected a positive integer, got 2\.5$"),
         ("[filter]\nnis_window = true\n", r"key filter\.nis_window: expected a positive integer, got True$"),
+        ("[recovery]\ncandidate_starts = 1\n", r"key recovery\.candidate_starts: expected true or false, got 1$"),
+        (
+            "[recovery]\ninflate = [0.1, -0.1, 0.0]\n",
+            r"key recovery\.inflate: expected three non-negative standard deviations, got \[0\.1, -0\.1, 0\.0\]$",
+        ),
         ('[odometry]\nalong = "big"\n', r"key odometry\.along: expected a finite number, got 'big'$"),
         ("[odometry]\ncross = -1e-3\n", r"key odometry\.cross: expected a non-negative number, got -0\.001$"),
         ("[odometry]\ndelay = inf\n", r"key odometry\.delay: expected a finite number, got inf$"),

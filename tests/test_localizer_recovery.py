@@ -292,3 +292,23 @@ def test_calibration_states_go_on_through_an_inflation():
     carried = [(f, c) for n, f, c in states[k:] if f is not old and len(c[0]) == 2]
     assert carried and carried[0][0] is loc.filter
     assert np.allclose(carried[0][1][0], values, atol=1e-3) and np.allclose(carried[0][1][1], covariance, rtol=0.05)
+
+
+def test_with_candidate_starts_a_start_with_ids_is_adopted_only_once_confirmed():
+    """candidate_starts: the start from the window is a candidate of the start-up search,
+    adopted after ``confirm`` associations (the start-up without ids' rule): at least
+    ``confirm`` more detections are taken while searching than when the start is adopted at
+    once, and the adopted track is where the robot is."""
+    rows, times, poses, _ = simulate(23, duration=12.0)
+    found = {}
+    for candidate in (False, True):
+        loc = _feed(
+            _localizer(initial=None, association={"min_inliers": 8}, recovery={"candidate_starts": candidate}), rows
+        )
+        assert loc.counts["initializations"] == 1 and loc.counts["lost"] == 0
+        found[candidate] = loc
+    confirm = LocalizerConfig().association.confirm
+    assert found[True].counts["while_searching"] >= found[False].counts["while_searching"] + confirm
+    assert found[True].first_pose_time > found[False].first_pose_time
+    t, error = _errors(found[True], times, poses)
+    assert t[0] >= found[True].first_pose_time and error[t > t[0] + 1.0].max() < 0.05

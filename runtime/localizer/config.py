@@ -52,8 +52,12 @@ def _key(default, check=None, expected=None, missing=None):
 
 
 def _converted(key, default, value):
-    """value in the default's type: a string, a positive integer, a finite float, or a tuple
+    """value in the default's type: a boolean, a string, a positive integer, a finite float, or a tuple
     of as many finite floats as the default has; else ConfigError."""
+    if isinstance(default, bool):
+        if type(value) is not bool:
+            raise _error(key, "true or false", value)
+        return value
     if isinstance(default, str):
         if not isinstance(value, str):
             raise _error(key, "a string", value)
@@ -228,6 +232,9 @@ class RecoveryConfig(_Table):
     watch: int = _key(200)
     """detections after a start or a suspicion during which a rival is sought while there
     is none: with ids a start from the window, without them the hypothesis search."""
+    candidate_starts: bool = _key(False)
+    """with ids a start from the window is a candidate of the start-up search, adopted as
+    the start-up without ids adopts one; false: adopted at once."""
     rival_lifetime: int = _key(200)
     """detections a rival runs beside the track; then it dies, unless it took over."""
 

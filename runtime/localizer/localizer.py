@@ -192,10 +192,10 @@ class Localizer:
             start = self.initializer.with_ids(detections)
             if start is None:
                 return
-            if self.filter is None:
+            if self.filter is None and not self.config.recovery.candidate_starts:
                 self._start(*start, t)
                 return
-            known = [self.filter] + [c.filter for c in self.search.candidates]
+            known = [self.filter] * (self.filter is not None) + [c.filter for c in self.search.candidates]
             if not any(near(start[0], f.pose_and_covariance()[0]) for f in known):
                 rival = self.initializer.new_filter(*start)
                 if rival is not None:

@@ -92,8 +92,12 @@ class HypothesisSearch:
         return self.associator.log_likelihood(filter, bearing, CLUTTER, index)
 
     def add(self, filter):
-        """A rival of the track (a start with ids from the window), level with it."""
-        self.candidates.append(Candidate(filter, self.track_score))
+        """A start with ids from the window: a rival of the track, level with it, or while
+        searching a candidate level with the best one (0 if none)."""
+        level = self.track_score
+        if level is None:
+            level = max((c.log_likelihood for c in self.candidates), default=0.0)
+        self.candidates.append(Candidate(filter, level))
 
     def spawn(self, detections, new_filter):
         """New candidates from unidentified window.WindowDetections (at least min_inliers of
