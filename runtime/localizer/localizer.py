@@ -218,7 +218,7 @@ class Localizer:
 
     def _adopt(self, filter, t):
         self.filter = filter
-        self.search.clear(beside_track=True)
+        self.search.adopted(filter)
         self.monitor.reset()
         self.recorder.started(t)
         self.recovery.started()

@@ -8,7 +8,9 @@ detection (``score``: with an id, that landmark's; without, the mixture of those
 A candidate dies when more than REFUSED_SHARE of its decided detections are refused (from
 three on), when its filter fails, or when it falls PRUNE nats (or ``lead``, if more) behind
 the best; two that meet are one. The best is adopted once it has ``confirm`` associations
-and leads every other by ``lead`` nats (docs/localize.md).
+and leads by ``lead`` nats every other that has as many (one not yet tested so far does
+not hold the adoption up); the others run on as the adopted track's rivals
+(docs/localize.md).
 
 Beside a track (runtime.localizer.recovery) the candidates are its rivals, starting level
 with it: the track is one more candidate, scored the same way, that cannot be adopted (it
@@ -85,6 +87,16 @@ class HypothesisSearch:
         self.candidates = []
         self.track_score = 0.0 if beside_track else None
 
+    def adopted(self, filter):
+        """filter is the track now: if it was a candidate, the others run on as its rivals
+        and its log-likelihood is the track's; else there are none yet."""
+        chosen = [c for c in self.candidates if c.filter is filter]
+        if not chosen:
+            self.clear(beside_track=True)
+            return
+        self.track_score = chosen[0].log_likelihood
+        self.candidates = [c for c in self.candidates if c is not chosen[0]]
+
     def score(self, filter, index, bearing):
         """The predictive log-likelihood of a detection (map index or None) by filter, before
         its update: with an id that landmark's N(ν; 0, S), without one the mixture of the
@@ -137,8 +149,9 @@ class HypothesisSearch:
         """A detection, for every candidate: its predictive log-likelihood, then associate,
         fuse, count; drop the dead and the duplicates. ``track``: (the track's filter, its
         ``score`` of this detection) beside a track. Returns the filter of the candidate to
-        adopt (``confirm`` associations, ``lead`` nats ahead of every other and of the
-        track; while searching a candidate left alone leads by any amount), or None."""
+        adopt (``confirm`` associations, ``lead`` nats ahead of the track and of every
+        other with ``confirm`` associations; while searching a candidate left alone, or
+        among untested ones, leads by any amount), or None."""
         if not self.candidates:
             return None
         associator = self.associator
@@ -175,7 +188,8 @@ class HypothesisSearch:
         if not kept:
             return None
         first = kept[0]
-        others = [c.log_likelihood for c in kept[1:]] + ([] if track is None else [self.track_score])
+        tested = [c.log_likelihood for c in kept[1:] if c.associated >= wanted.confirm]  # the untested run on
+        others = tested + ([] if track is None else [self.track_score])
         lead = first.log_likelihood - max(others) if others else math.inf
         if first.associated >= wanted.confirm and lead >= wanted.lead:
             return first.filter
