@@ -186,20 +186,22 @@ def _wild(rows, t0, count, offset=0.6):
 
 
 def test_a_burst_of_refusals_makes_the_track_suspect_not_lost():
-    """25 wild bearings in a row on a track that is fine: a suspicion, the track kept and
-    inflated (no loss), the suspicion recorded with the covariance before the inflation and
-    counted false against the truth; the track ends where the robot is."""
+    """25 wild bearings (0.6 rad off) on a track that is fine: suspicions, the track kept and
+    inflated (no loss), each suspicion recorded with the covariance before the inflation and
+    counted false against the truth; the track ends where the robot is. (The inflated gate,
+    0.2 rad in psi, admits some of the burst: a second suspicion follows.)"""
     rows, times, poses, _ = simulate(31, duration=16.0)
     loc = _feed(_localizer(), _wild(rows, 6.0, 25))
-    assert loc.counts["suspicions"] == 1 and loc.counts["lost"] == 0 and loc.counts["initializations"] == 1
+    assert loc.counts["suspicions"] >= 1 and loc.counts["lost"] == 0 and loc.counts["initializations"] == 1
     summary = loc.summary()
-    (suspicion,) = summary["suspicions"]
+    suspicion = summary["suspicions"][0]
     assert summary["losses"] == [] and 6.0 < suspicion["t"] < 8.0
-    assert np.sqrt(np.max(np.diag(suspicion["covariance"])[:2])) < 0.02  # not the inflated 0.25 m
+    for recorded in summary["suspicions"]:
+        assert np.sqrt(np.max(np.diag(recorded["covariance"])[:2])) < 0.02  # not the inflated 0.5 m
     after = next(c for t, _, c, _ in loc.trajectory if t > suspicion["t"])
-    assert np.sqrt(after[0, 0]) > 0.1  # the track went on inflated
+    assert np.sqrt(after[0, 0]) > 0.3  # the track went on inflated
     metrics, _ = errors_against_truth(loc.trajectory, times, poses, summary=summary)
-    assert metrics["false_suspicions"] == 1 and metrics["false_losses"] == 0
+    assert metrics["false_suspicions"] == loc.counts["suspicions"] and metrics["false_losses"] == 0
     t, error = _errors(loc, times, poses)
     assert error[t > 12.0].max() < 0.05
 
@@ -280,7 +282,7 @@ def test_calibration_states_go_on_through_an_inflation():
     rows, _, _, _ = simulate(31, duration=10.0)
     loc = _localizer(calibration={"model": "speed_law"})
     states = []  # (suspicions so far, the track, its calibration state)
-    for row in _wild(rows, 5.0, 25):
+    for row in _wild(rows, 5.0, 25, offset=1.0):  # outside the inflated gate: one suspicion
         if isinstance(row, ev.OdomRow):
             loc.add_odometry(row.t, row.dx, row.dy, row.dpsi)
         else:

@@ -225,18 +225,19 @@ class RecoveryConfig(_Table):
 
     TABLE = "recovery"
 
-    inflate: tuple = _key((0.25, 0.25, 0.1), lambda v: min(v) >= 0, "three non-negative standard deviations")
+    inflate: tuple = _key((0.5, 0.5, 0.2), lambda v: min(v) >= 0, "three non-negative standard deviations")
     """m, m, rad: standard deviations added in quadrature to the track's x, y, psi when it
     becomes suspect on an identified detection (without ids nothing is added: wider gates
-    there make wrong associations)."""
+    there make wrong associations), and to every start with ids."""
     watch: int = _key(200)
-    """detections after a start or a suspicion during which a rival is sought while there
-    is none: with ids a start from the window, without them the hypothesis search."""
+    """detections after a start or a suspicion during which rivals are sought: with ids a
+    start from the window whenever one is due, without them the hypothesis search while no
+    rival runs."""
+    rival_lifetime: int = _key(200)
+    """detections a rival runs beside the track; then it dies, unless it took over."""
     candidate_starts: bool = _key(False)
     """with ids a start from the window is a candidate of the start-up search, adopted as
     the start-up without ids adopts one; false: adopted at once."""
-    rival_lifetime: int = _key(200)
-    """detections a rival runs beside the track; then it dies, unless it took over."""
 
 
 @dataclass(frozen=True)
