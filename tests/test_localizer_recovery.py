@@ -223,7 +223,7 @@ def test_without_ids_a_suspect_track_is_not_inflated():
 @pytest.mark.parametrize("ids", [True, False])
 def test_a_kidnapped_robot_recovers(ids):
     """2 s of odometry cut out at 8 s (the robot drives 0.8 m and turns 0.53 rad unseen):
-    the track is doubted; it (inflated, with ids), or a rival that replaced it (without),
+    the track is doubted; it, or a rival that replaced it (both do, with ids and without),
     is back within 5 cm of the truth 2 s after the cut's end and stays there."""
     rows, times, poses, _ = simulate(21, duration=20.0, ids=ids)
     loc = _feed(_localizer(), kidnapped(rows, 8.0, 2.0))
