@@ -357,7 +357,12 @@ def test_a_candidate_whose_filter_fails_is_dropped_and_the_start_up_goes_on():
             loc.add_bearing(row.t, row.landmark, row.bearing, row=k)
     loc.finish()
     assert all(c.filter is not broken for c in loc.search.candidates) and loc.filter is not broken
-    assert loc.counts["initializations"] == 1
+    # the survivor, left alone, is adopted; if it is the twin (3 m off) a rival beside the
+    # young track replaces it once the odd landmark is seen (issue 27): the track ends right
+    assert loc.counts["initializations"] == 1 + loc.counts["lost"] <= 2
+    t, pose, _, state = loc.trajectory[-1]
+    truth = simulate(22, duration=14.0, ids=False, landmarks=np.vstack([SYMMETRIC, [[0.0, 6.2]]]), max_range=5.0)[2]
+    assert state == "tracking" and np.hypot(*(pose[:2] - truth[-1, :2])) < 0.05
 
 
 def _bearing_to(poses, times, t, landmark):
@@ -368,13 +373,13 @@ def _bearing_to(poses, times, t, landmark):
 @pytest.mark.parametrize("ids", [True, False])
 def test_a_lost_track_is_found_again(ids):
     """The odometry jumps 1 m sideways (a kidnapped robot): detections are refused in a row,
-    the track is declared lost, and the start-up finds the pose again (without ids: from
-    candidates that the later detections decide between)."""
+    the track is suspect (issue 27: not dropped), and it, inflated, or a rival that replaces
+    it (without ids: the hypothesis search's candidates) finds the pose again."""
     rows, times, poses, _ = simulate(21, duration=20.0, ids=ids)
     k = next(i for i, r in enumerate(rows) if isinstance(r, ev.OdomRow) and r.t >= 8.0)
     rows[k] = rows[k]._replace(dy=rows[k].dy + 1.0)
     loc = _feed(_localizer(), rows)
-    assert loc.counts["lost"] >= 1 and loc.counts["initializations"] >= 2
+    assert loc.counts["suspicions"] >= 1 and loc.counts["initializations"] == 1 + loc.counts["lost"]
     t, pose, _, state = loc.trajectory[-1]
     assert state == "tracking" and np.hypot(*(pose[:2] - poses[-1, :2])) < 0.05
 
