@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 import pytest
-from test_localizer import IDS, LANDMARKS, SIGMA, SYMMETRIC, _feed, _localizer, simulate
+from test_localizer import IDS, LANDMARKS, SIGMA, _feed, _localizer, simulate
 from test_localizer_parts import _Filter, _ScriptedAssociator
 
 from anglestate.logs import events as ev
@@ -250,30 +250,6 @@ def test_a_start_that_is_wrong_is_a_candidate_a_rival_replaces():
     assert metrics["false_losses"] == 0
     t, error = _errors(loc, times, poses)
     assert error[t > loss["t"] + 0.5].max() < 0.05
-
-
-def test_without_ids_a_young_track_at_the_twin_pose_is_replaced_once_the_tie_breaks():
-    """On the map symmetric under a half turn plus one landmark that breaks the tie from
-    t ≈ 4 s, a track started at the true pose's twin explains every detection until then;
-    the hypothesis search beside the young track finds the truth as a rival, which leads
-    once the odd landmark is seen, and replaces it."""
-    landmarks = np.vstack([SYMMETRIC, [[0.0, 6.2]]])
-    rows, times, poses, _ = simulate(22, duration=14.0, ids=False, landmarks=landmarks, max_range=5.0)
-    twin = [-float(poses[0, 0]), -float(poses[0, 1]), float(wrap_angle(poses[0, 2] + math.pi))]
-    loc = _localizer(
-        landmarks=landmarks,
-        ids=None,
-        filter={"type": "pose", **NEVER},
-        sensor={"range": [0.0, 5.0]},
-        association={"min_inliers": 8},
-        initial={"pose": twin, "sigma": [0.01, 0.01, 0.01]},
-    )
-    _feed(loc, rows)
-    assert loc.counts["lost"] == 1
-    (loss,) = loc.summary()["losses"]
-    assert loss["t"] > 3.0
-    t, error = _errors(loc, times, poses)
-    assert error[t < loss["t"]].min() > 1.0 and error[t > loss["t"]].max() < 0.05
 
 
 def test_calibration_states_go_on_through_an_inflation():

@@ -184,7 +184,8 @@ class Localizer:
     def _seek(self, t):
         """A start from the window when one is due: without a track it starts the track (with
         ids) or the hypothesis search; beside one a start with ids becomes a rival unless it
-        is the track's pose, and without ids the search's candidates are rivals."""
+        is the track's pose, and without ids, once the track has been doubted, the search's
+        candidates are rivals."""
         detections = self.initializer.due(self.window)
         if detections is None:
             return
@@ -200,7 +201,7 @@ class Localizer:
                 rival = self.initializer.new_filter(*start)
                 if rival is not None:
                     self.search.add(rival)
-        elif not self.search.candidates:
+        elif not self.search.candidates and (self.filter is None or self.recovery.doubted):
             self.search.spawn(detections.subset(detections.indices < 0), self.initializer.new_filter)
 
     def _start(self, pose, covariance, t):

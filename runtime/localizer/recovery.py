@@ -7,7 +7,10 @@ opens again before anyone gives up on it; without an id nothing is inflated (wid
 there make wrong associations). Then, and after every start, for ``watch`` detections a
 rival is sought while there is none (the localizer: with ids a start from the window,
 without them the hypothesis search): a start from a few bearings taken while moving can be
-metres off, so a start is a candidate too. The rivals run beside the track and are scored
+metres off, so a start is a candidate too. Without ids the hypothesis search runs beside
+a track only once it has been doubted (and the start-up's runners-up beside the track it
+adopted): on MRCLAM robot 1 a search beside a young track that was right (0.18 m off)
+found a rival that led it by 15 nats, and 4.75 m instead of 0.74 m. The rivals run beside the track and are scored
 against it (search.py); one replaces it only with a likelihood lead. That replacement is
 the only loss declared.
 
@@ -33,12 +36,14 @@ class Recovery:
         self._fuse = fuse
         self._left = 0  # detections left in which a rival is sought
         self._uninflated = None  # the track without its inflation, while one may replace it
+        self.doubted = False  # a suspicion since the track's start
 
     def started(self):
         """A new track (a start, or a rival that took over): rivals are sought for ``watch``
         detections."""
         self._left = self.watch
         self._uninflated = None
+        self.doubted = False
 
     def seeking(self, rivals):
         """At a detection of the track: whether rivals are sought now (the watch not over).
@@ -56,6 +61,7 @@ class Recovery:
         covariance inflated (the same filter if it cannot be); rivals are sought again."""
         pose, covariance = self.before_inflation(filter)
         self._left = self.watch
+        self.doubted = True
         if not identified or not self.inflation.any():
             return filter, (pose, covariance)
         now, now_covariance = filter.pose_and_covariance()
