@@ -16,7 +16,6 @@ from test_localizer import BASE, IDS, LANDMARKS, _write_log, simulate
 from anglestate.cli.main import main
 from anglestate.logs import events as ev
 from anglestate.runtime.localizer import Localizer, errors_against_truth
-from anglestate.runtime.localizer.recorder import SEARCHING
 from anglestate.runtime.smoother import BYTES_PER_ENTRY, CHUNK, StepLog, joint_floats, padded_floats, rts
 
 # ---- a linear-Gaussian model in the smoother's own form -------------------------------------------
@@ -207,20 +206,21 @@ def test_recording_leaves_the_filter_untouched_and_each_row_maps_to_its_step():
     assert smoothing.smoothing.entries[-1] == len(log) - 1
 
 
-def test_a_lost_track_and_the_next_are_smoothed_each_on_its_own():
-    """A kidnapped robot (1 m sideways in the odometry at 8 s): the track is lost and found
-    again; the searching rows stay searching, each track is a segment, and the smoothed pose
-    at the end of each is the filter's there."""
+def test_a_suspect_track_and_its_inflated_remake_are_smoothed_each_on_its_own():
+    """A kidnapped robot (1 m sideways in the odometry at 8 s): the track is suspect and
+    remade with its covariance inflated (issue 27: kept, not lost), which opens a segment;
+    the rows keep their states, and the smoothed pose at the end of each segment is the
+    filter's there."""
     rows, times, poses, _ = simulate(21, duration=20.0)
     k = next(i for i, r in enumerate(rows) if isinstance(r, ev.OdomRow) and r.t >= 8.0)
     rows[k] = rows[k]._replace(dy=rows[k].dy + 1.0)
     loc = _run(rows)
-    assert loc.counts["lost"] >= 1
+    assert loc.counts["suspicions"] >= 1
     smoothed = loc.smoothed()
     states = [r[3] for r in loc.trajectory]
-    assert [r[3] for r in smoothed] == states and SEARCHING in states
+    assert [r[3] for r in smoothed] == states
     log = loc.smoothing.log
-    assert log.segments == loc.counts["initializations"]
+    assert log.segments >= loc.counts["initializations"] + 1
     entries = loc.smoothing.entries
     for last in np.flatnonzero(log.last):
         at = np.flatnonzero(entries == last)
