@@ -92,11 +92,6 @@ def localize_parser():
     return parser
 
 
-def localize_smooths():
-    """Whether `anglestate localize` takes --smooth (the smoother's option)."""
-    return "--smooth" in localize_parser()._option_string_actions
-
-
 def run_case(name, case, output, argv, smooth=False):
     """One case localized (`anglestate localize` in this process, its output captured) and
     read back: the table's row, with "error" (localize's message, or the exception that
@@ -239,9 +234,6 @@ def cmd_evaluate(args):
         lz.LocalizerConfig.from_toml(args.config)
     except (ValueError, lz.ConfigError) as error:
         print(f"anglestate evaluate: {error}", file=sys.stderr)
-        return 2
-    if args.smooth and not localize_smooths():
-        print("anglestate evaluate: --smooth: this version's `anglestate localize` has no --smooth", file=sys.stderr)
         return 2
     folder = writable_folder(args.output)
     work = [

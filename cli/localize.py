@@ -121,7 +121,7 @@ def cmd_localize(args):
         summary["smoothing"] = smoothing
     compared = None
     if truth is not None:
-        summary["truth"], compared = lz.errors_against_truth(localizer.trajectory, *truth)
+        summary["truth"], compared = lz.errors_against_truth(localizer.trajectory, *truth, summary=summary)
         if smoothed is not None:
             summary["smoothed_truth"], _ = lz.errors_against_truth(smoothed, *truth)
     ev.write_summary(folder / "summary.json", summary)
@@ -137,7 +137,7 @@ def cmd_localize(args):
         f"{config.filter.type}: {counts['odom_rows']} odom rows, {counts['bearing_rows']} detections "
         f"({counts['accepted']} accepted, {counts['gated']} gated, {counts['associated']} associated, "
         f"{counts['ambiguous']} ambiguous, {counts['rejected']} rejected), {counts['initializations']} start(s), "
-        f"{counts['lost']} lost; {rate:.0f} events/s"
+        f"{counts['suspicions']} suspicion(s), {counts['lost']} lost; {rate:.0f} events/s"
     )
     print(line)
     if search is not None:
@@ -155,6 +155,7 @@ def cmd_localize(args):
                 f"{label} {m['position_rmse_m']:.4f} m (max {m['position_max_m']:.3f}), heading RMSE "
                 f"{m['heading_rmse_rad']:.4f} rad, NEES mean {m['nees_mean']:.2f}, inside its 95 % band "
                 f"{100 * m['nees_inside_95']:.1f} % of {m['compared_rows']} rows"
+                + (f"; false losses {m['false_losses']}" if "false_losses" in m else "")
             )
     print("wrote " + ", ".join(str(f) for f in files))
     return 0

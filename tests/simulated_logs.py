@@ -126,6 +126,8 @@ def config_toml(config=CONFIG):
 
 
 def _toml(value):
+    if isinstance(value, bool):
+        return "true" if value else "false"
     if isinstance(value, str):
         return f'"{value}"'
     if isinstance(value, list):

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import simulated_logs as sl
 
-from anglestate.cli.evaluate import case_row, localize_smooths, markdown_table
+from anglestate.cli.evaluate import case_row, markdown_table
 from anglestate.cli.main import main
 from anglestate.logs import events as ev
 from anglestate.runtime.localizer import Localizer, errors_against_truth, run
@@ -141,13 +141,6 @@ def test_a_smoothed_trajectory_is_scored_beside_the_filters(fleet, tmp_path):
     assert row["smoothed"]["position_rmse_m"] == row["position_rmse_m"]
     assert "smoothed RMSE (m)" in markdown_table([row]).splitlines()[0]
     assert "smoothed" not in case_row("a", cases[0], output)
-
-
-@pytest.mark.skipif(localize_smooths(), reason="localize has --smooth")
-def test_smooth_without_a_smoother_is_refused(fleet, tmp_path, capsys):
-    cases, config = fleet
-    assert _evaluate(cases, config, tmp_path / "out", "--smooth") == 2
-    assert "has no --smooth" in capsys.readouterr().err
 
 
 def test_an_exception_that_escapes_localize_is_that_cases_error(fleet, tmp_path, monkeypatch, capsys):

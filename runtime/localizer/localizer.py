@@ -18,6 +18,7 @@ import math
 
 import numpy as np
 
+from ..association import near
 from ..filters import SingularGeometryError
 from .associator import Associator
 from .calibrator import Calibrator
@@ -28,6 +29,7 @@ from .interval import IntervalSplitter, OdometryNoise
 from .landmarks import LandmarkMap
 from .monitor import TrackMonitor
 from .recorder import Recorder
+from .recovery import Recovery
 from .search import HypothesisSearch
 from .smoothing import Smoothing
 from .window import StartWindow
@@ -53,6 +55,7 @@ class Localizer:
         self.initializer = Initializer(self.map, config, self.associator.gate(1))
         self.search = HypothesisSearch(self.map, config, self.associator)
         self.monitor = TrackMonitor(config.filter.lost_after, config.filter.nis_window)
+        self.recovery = Recovery(config, self.initializer.new_filter, self.associator.fuse)
         self.splitter = IntervalSplitter(OdometryNoise(config.odometry), self._move, self._detection)
         self.queue = EventQueue(
             config.filter.latency,
@@ -69,6 +72,7 @@ class Localizer:
         self.calibrator = None if config.calibration.model == "none" else Calibrator(config.calibration)
         self.log_likelihood = 0.0  # of the decided detections while tracking (LIKELIHOOD_CLUTTER)
         self.filter = None  # the track's filter, None while searching
+        self._refused_step = None  # (filter, why) when the track's filter refused a prediction
         if config.initial is not None:
             self._start(np.array(config.initial.pose), config.initial.covariance(), None)
             self.recorder.known_from_start()
@@ -118,6 +122,8 @@ class Localizer:
 
     def _odometry(self, t, delta, row):
         self._split(t, delta)
+        if self._refused_step is not None:
+            self._refused_prediction(t)
         self._row(t, self.filter)
         if self.smoothing is not None:
             self.smoothing.row(self.filter)
@@ -129,68 +135,119 @@ class Localizer:
         if self.smoothing is not None:
             self.smoothing.before(self.filter)
         terms = None
-        if self.calibrator is not None:
-            delta, sigma, terms = self.calibrator.step(self.filter, delta, sigma, dt)
-        elif self.filter is not None:
-            self.filter._predict_floats(delta, sigma)
+        track = self.filter
+        try:
+            if self.calibrator is not None:
+                delta, sigma, terms = self.calibrator.step(track, delta, sigma, dt)
+            elif track is not None:
+                track._predict_floats(delta, sigma)
+        except ValueError as error:  # the track's filter refused the step (its state unchanged)
+            if track is None:
+                raise
+            self._refused_step = (track, str(error))
+            self.filter = None  # the rest of the interval without it; _odometry records the loss
+            if self.calibrator is not None:
+                delta, sigma, terms = self.calibrator.step(None, delta, sigma, dt)
         if self.smoothing is not None:
             self.smoothing.after(delta, sigma, terms)
         self._reckon(delta, sigma)
         if self.search.candidates:
             self.search.predict(delta, sigma)
+        self.recovery.predict(delta, sigma)
 
     def _detection(self, t, index, bearing, row, instant=None, entry=None):
         counts = self.recorder.counts
         counts["without_id" if index is None else "with_id"] += 1
         self.window.add(t, index, bearing)
-        if self.filter is None:
+        track = self.filter
+        if track is None:
             counts["while_searching"] += 1
             self.recorder.decide(row, "searching", index)
             adopted = self.search.verify(index, bearing, instant, entry)
             if adopted is not None:
                 self._adopt(adopted, t)
             else:
-                self._try_start(t)
+                self._seek(t)
             return
+        identified, rivals = index, self.search.candidates
+        score = self.search.score(track, index, bearing) if rivals else None  # before the update
         try:
-            outcome, index = self.associator.associate(self.filter, index, bearing, instant, entry)
-        except SingularGeometryError:
-            counts["singular"] += 1
-            self.recorder.decide(row, "singular", index)
+            outcome, index = self.associator.associate(track, index, bearing, instant, entry)
+        except ValueError as error:  # singular geometry, or an update the filter refused: unchanged
+            outcome = "singular" if isinstance(error, SingularGeometryError) else "refused"
+            counts[outcome] += 1
+            self.recorder.decide(row, outcome, index)
             return
         accepted = outcome in ("accepted", "associated")
         if accepted and self.smoothing is not None:
             self.smoothing.measured(self.filter, index, bearing)
         if outcome in ("accepted", "gated", "associated"):
-            self.log_likelihood += _log_likelihood(self.filter)
+            self.log_likelihood += _log_likelihood(track)
         elif outcome == "rejected":
             self.log_likelihood += _CLUTTER_LOG
         if self.calibrator is not None:
-            self.calibrator.observe(self.filter)
+            self.calibrator.observe(track)
         if accepted:
             counts["accepted"] += 1
         if outcome != "accepted":
             counts[outcome] += 1
         self.recorder.decide(row, outcome, index if accepted else None)
-        if outcome == "ambiguous":
-            return  # no evidence either way: neither a refusal nor an acceptance for the loss test
-        since = self.monitor.observe(t, accepted, self.filter.last_nis if accepted else None)
-        if since is not None:
-            self.recorder.lost(t)
-            if self.calibrator is not None:
-                self.calibrator.drop(self.filter)
-            self.filter = None
-            self.window.keep_since(since)
+        self.recovery.follow(identified, bearing)
+        if rivals:
+            rival = self.search.verify(identified, bearing, instant, entry, (track, score))
+            if rival is not None:
+                self._replace(rival, t)
+                return
+        if outcome != "ambiguous":  # ambiguous: no evidence either way for the monitor
+            since = self.monitor.observe(t, accepted, track.last_nis if accepted else None)
+            if since is not None:
+                self._suspect(t, since, identified is not None)
+        if self.recovery.seeking(bool(self.search.candidates)):
+            self._seek(t)
 
-    def _try_start(self, t):
+    def _refused_prediction(self, t):
+        """The track's filter refused an odometry step (a covariance indefinite beyond
+        rounding, a singular geometry): it cannot be carried on, so the track is lost at t
+        with its last state, and the start-up begins again from the window."""
+        track, _ = self._refused_step
+        self._refused_step = None
+        self.recorder.counts["refused"] += 1
+        pose, covariance = self.recovery.before_inflation(track)
+        self.recorder.lost(t, pose, covariance)
+        if self.calibrator is not None:
+            self.calibrator.drop(track)
+
+    def _suspect(self, t, since, identified):
+        """The monitor doubts the track: recorded, kept (inflated on an identified
+        detection), and rivals sought from the detections since ``since``."""
+        track = self.filter
+        self.filter, (pose, covariance) = self.recovery.suspect(track, identified)
+        if self.filter is not track and self.calibrator is not None:
+            self.calibrator.drop(track)  # its states go on in the remade filter
+        self.recorder.suspected(t, pose, covariance)
+        self.window.keep_since(since)
+
+    def _seek(self, t):
+        """A start from the window when one is due: without a track it starts the track (with
+        ids) or the hypothesis search; beside one a start with ids becomes a rival unless it
+        is the track's pose, and without ids, once the track has been doubted, the search's
+        candidates are rivals."""
         detections = self.initializer.due(self.window)
         if detections is None:
             return
         if self.initializer.identifies(detections):
             start = self.initializer.with_ids(detections)
-            if start is not None:
+            if start is None:
+                return
+            if self.filter is None and not self.config.recovery.candidate_starts:
                 self._start(*start, t)
-        elif not self.search.candidates:
+                return
+            known = [self.filter] * (self.filter is not None) + [c.filter for c in self.search.candidates]
+            if not any(near(start[0], f.pose_and_covariance()[0]) for f in known):
+                rival = self.initializer.new_filter(*start)
+                if rival is not None:
+                    self.search.add(rival)
+        elif not self.search.candidates and (self.filter is None or self.recovery.doubted):
             self.search.spawn(detections.subset(detections.indices < 0), self.initializer.new_filter)
 
     def _start(self, pose, covariance, t):
@@ -198,11 +255,20 @@ class Localizer:
         if filter is not None:
             self._adopt(filter, t)
 
+    def _replace(self, rival, t):
+        """A rival took over: the track is declared lost, the rival is the new track."""
+        pose, covariance = self.recovery.before_inflation(self.filter)
+        self.recorder.lost(t, pose, covariance)
+        if self.calibrator is not None:
+            self.calibrator.drop(self.filter)
+        self._adopt(rival, t)
+
     def _adopt(self, filter, t):
         self.filter = filter
-        self.search.clear()
+        self.search.adopted(filter)
         self.monitor.reset()
         self.recorder.started(t)
+        self.recovery.started()
 
 
 LIKELIHOOD_CLUTTER = 0.01
