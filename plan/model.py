@@ -46,7 +46,7 @@ from . import geometry
 _mounted_bearing = registry.kernel("mounted_bearing")
 
 ENTRIES = ("n00", "n01", "n02", "n11", "n12", "n22")
-"""The information N's six distinct entries, in this order along a last axis of 6."""
+"""The information N's six distinct entries, in this order along a first axis of 6."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -153,18 +153,23 @@ class Poses:
 
     robot: np.ndarray  # (P, 3)
     sensor: np.ndarray  # (P, 3)
-    to_robot: np.ndarray  # (P, 2): entries (0, 2), (1, 2) of ∂p/∂s, the rest is the identity
+    to_robot: np.ndarray  # (2, P): entries (0, 2), (1, 2) of ∂p/∂s, the rest is the identity
     point: np.ndarray  # (P,) index into points
     points: np.ndarray  # (F, 2) m
 
     def __len__(self):
         return len(self.robot)
 
+    @property
+    def jacobian(self):
+        """to_robot, or None when it is the identity everywhere (the laser at the centre)."""
+        return self.to_robot if np.any(self.to_robot) else None
+
     def subset(self, index):
         """The poses at ``index`` (sorted), their points renumbered."""
         index = np.asarray(index)
         used, point = np.unique(self.point[index], return_inverse=True)
-        return Poses(self.robot[index], self.sensor[index], self.to_robot[index], point, self.points[used])
+        return Poses(self.robot[index], self.sensor[index], self.to_robot[:, index], point, self.points[used])
 
 
 def headings(count):
@@ -180,7 +185,7 @@ def _poses(model, robot, point, points):
     robot, sensor, point = robot[keep], sensor[keep], point[keep]
     jacobian = robot_pose(sensor, mount[: len(sensor)])[1]
     used, point = np.unique(point, return_inverse=True)
-    return Poses(robot, sensor, jacobian[:, :2, 2].copy(), point, points[used])
+    return Poses(robot, sensor, np.ascontiguousarray(jacobian[:, :2, 2].T), point, points[used])
 
 
 def floor_poses(model, points, count):
@@ -231,72 +236,101 @@ def sightings(model, poses, c):
 
 
 def products(rows):
-    """h hᵀ of rows (..., 3) as the six entries (..., 6) (ENTRIES)."""
-    h0, h1, h2 = rows[..., 0], rows[..., 1], rows[..., 2]
-    return np.stack([h0 * h0, h0 * h1, h0 * h2, h1 * h1, h1 * h2, h2 * h2], axis=-1)
+    """h hᵀ of rows (k, 3) as the six entries (6, k) (ENTRIES)."""
+    h0, h1, h2 = rows[:, 0], rows[:, 1], rows[:, 2]
+    return np.stack([h0 * h0, h0 * h1, h0 * h2, h1 * h1, h1 * h2, h2 * h2])
 
 
 def schur(information):
-    """(s00, s01, s11) of the position block's Schur complement S of N (..., 6)."""
-    n00, n01, n02, n11, n12, n22 = np.moveaxis(information, -1, 0)
+    """(s00, s01, s11): S = N_pp − n_pψ n_pψᵀ / n_ψψ of N (6, ...)."""
+    n00, n01, n02, n11, n12, n22 = information
     with np.errstate(divide="ignore", invalid="ignore"):
-        return n00 - n02 * n02 / n22, n01 - n02 * n12 / n22, n11 - n12 * n12 / n22
-
-
-def gdop2(information, to_robot):
-    """trace(S_s⁻¹) (m² per rad², unit weights) of the sensor-frame information
-    N_s = Jᵀ N J, J = ∂p/∂s (identity but for to_robot's two entries)."""
-    n00, n01, n02, n11, n12, n22 = np.moveaxis(information, -1, 0)
-    j0, j1 = to_robot[..., 0], to_robot[..., 1]
-    m02 = n00 * j0 + n01 * j1 + n02
-    m12 = n01 * j0 + n11 * j1 + n12
-    m22 = j0 * m02 + j1 * m12 + n02 * j0 + n12 * j1 + n22
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s00, s01, s11 = n00 - m02 * m02 / m22, n01 - m02 * m12 / m22, n11 - m12 * m12 / m22
-        return (s00 + s11) / (s00 * s11 - s01 * s01)
+        a, b = n02 / n22, n12 / n22
+        return n00 - n02 * a, n01 - n02 * b, n11 - n12 * b
 
 
 def sigma(information, count, to_robot, scale, bearing_sigma, epsilon=DEFAULT_EPSILON):
-    """σ (m) per pose from N (..., 6), the number of reflectors in view and ℓ² (scalar or
-    per pose); inf with fewer than three, S not positive definite, or trace(S_s⁻¹)·ε >= ℓ²."""
-    s00, s01, s11 = schur(information)
+    """σ (m) per pose from N (6, ...) (ENTRIES along the first axis), the number of
+    reflectors in view and ℓ² (scalar or per pose); inf with fewer than three, S not
+    positive definite, or trace(S_s⁻¹)·ε >= ℓ². ``to_robot`` (2, ...): the entries (0, 2),
+    (1, 2) of J = ∂p/∂s, or None for a laser at the robot's centre (J = I)."""
+    n00, n01, n02, n11, n12, n22 = information
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        half = 0.5 * (s00 + s11)
-        largest = half + np.hypot(0.5 * (s00 - s11), s01)
-        smallest = (s00 * s11 - s01 * s01) / largest  # det / λmax: no cancellation
+        s00, s01, s11 = schur(information)
+        det = s00 * s11 - s01 * s01
+        trace = s00 + s11
+        largest = 0.5 * trace + np.hypot(0.5 * (s00 - s11), s01)
+        smallest = det / largest  # det / λmax: no cancellation
         result = bearing_sigma / np.sqrt(smallest)
-        g2 = gdop2(information, to_robot)
+        if to_robot is None:
+            g2 = trace / det
+        else:  # the sensor frame: N_s = Jᵀ N J
+            j0, j1 = to_robot
+            m02 = n00 * j0 + n01 * j1 + n02
+            m12 = n01 * j0 + n11 * j1 + n12
+            m22 = j0 * (m02 + n02) + j1 * (m12 + n12) + n22
+            a, b = m02 / m22, m12 / m22
+            t00, t01, t11 = n00 - m02 * a, n01 - m02 * b, n11 - m12 * b
+            g2 = (t00 + t11) / (t00 * t11 - t01 * t01)
         bad = (count < 3) | ~(smallest > 0) | ~(g2 > 0) | ~(g2 * epsilon < scale)
-    return np.where(bad, np.inf, result)
+    result[bad] = np.inf
+    return result
 
 
 @dataclasses.dataclass
 class Evaluation:
     """A layout on a set of poses: σ (P,) (inf where it cannot localize), the number of
-    reflectors in view (P,) and, per member, the poses it is seen from (M,)."""
+    reflectors in view (P,), per member the poses it is seen from (M,); with the covariance,
+    the RMS position error sqrt(σb² tr S⁻¹) (P,) and the unit major axis (P, 2)."""
 
     sigma: np.ndarray
     count: np.ndarray
     seen_from: np.ndarray
+    radius: np.ndarray | None = None
+    axis: np.ndarray | None = None
 
 
-def evaluate(model, poses, members, epsilon=DEFAULT_EPSILON):
+def poses_at(model, robot):
+    """Poses (each its own point) at robot poses (n, 3), whether or not the sensor is on the floor."""
+    robot = np.asarray(robot, dtype=float).reshape(-1, 3)
+    mount = np.broadcast_to(model.mount, robot.shape)
+    sensor = sensor_pose(robot, mount)[0]
+    jacobian = robot_pose(sensor, mount)[1]
+    return Poses(robot, sensor, np.ascontiguousarray(jacobian[:, :2, 2].T), np.arange(len(robot)), robot[:, :2].copy())
+
+
+def _major(information, bearing_sigma):
+    """(sqrt(σb² tr S⁻¹), the unit eigenvector of S's smallest eigenvalue (n, 2))."""
+    s00, s01, s11 = schur(information)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        det = s00 * s11 - s01 * s01
+        radius = bearing_sigma * np.sqrt((s00 + s11) / det)
+        smallest = 0.5 * (s00 + s11) - np.hypot(0.5 * (s00 - s11), s01)
+        first = np.stack([s01, smallest - s00], axis=-1)
+        second = np.stack([smallest - s11, s01], axis=-1)
+        axis = np.where((np.abs(s00 - smallest) < np.abs(s11 - smallest))[:, None], second, first)
+        length = np.hypot(axis[:, 0], axis[:, 1])
+        axis = np.where(length[:, None] > 0, axis / length[:, None], np.array([1.0, 0.0]))
+    return radius, axis
+
+
+def evaluate(model, poses, members, epsilon=DEFAULT_EPSILON, covariance=False):
     """The exact σ of the layout ``members`` (candidate indices) at every pose: the
     information of the reflectors in view and the runtime's singular rule with their own ℓ²
     (three in view: reliability·ℓ²·ε >= 1)."""
     members = np.asarray(members, dtype=int)
-    total = np.zeros((len(poses), 6))
+    total = np.zeros((6, len(poses)))
     count = np.zeros(len(poses), dtype=np.int64)
     seen = np.zeros((len(poses), len(members)), dtype=bool)
     bearings = np.full((len(poses), len(members)), np.nan)
     for k, c in enumerate(members):
         index, rows, bearing = sightings(model, poses, c)
-        total[index] += products(rows)
+        total[:, index] += products(rows)
         count[index] += 1
         seen[index, k] = True
         bearings[index, k] = bearing
     scale = _visible_scale(model.candidates[members], seen, count)
-    result = sigma(total, count, poses.to_robot, scale, model.bearing_sigma, epsilon)
+    result = sigma(total, count, poses.jacobian, scale, model.bearing_sigma, epsilon)
     three = np.flatnonzero((count == 3) & np.isfinite(result))
     if three.size:
         order = np.argsort(~seen[three], axis=1, kind="stable")[:, :3]
@@ -306,7 +340,11 @@ def evaluate(model, poses, members, epsilon=DEFAULT_EPSILON):
         with np.errstate(invalid="ignore", over="ignore"):
             regular = np.isfinite(value) & (value * layout_scale(landmarks) * epsilon < 1.0)
         result[three[~regular]] = np.inf
-    return Evaluation(result, count, seen.sum(axis=0))
+    if not covariance:
+        return Evaluation(result, count, seen.sum(axis=0))
+    radius, axis = _major(total, model.bearing_sigma)
+    radius[~np.isfinite(result)] = np.inf
+    return Evaluation(result, count, seen.sum(axis=0), radius, axis)
 
 
 def _visible_scale(positions, seen, count):

@@ -1,0 +1,103 @@
+"""The planner's tasks on dask.distributed: a LocalCluster on this machine by default, or
+the scheduler of a cluster (``--scheduler ADDRESS``).
+
+Every task is a function of its arguments alone (plan.search and plan.model): the
+sightings of a chunk of candidates, the scores of a batch of moves from a layout, the
+exact evaluation of a layout on a chunk of poses, a range of the exhaustive search. The
+large inputs (the model, the sightings of every candidate, the pose chunks) are scattered
+once to every worker and passed as futures; a task returns small arrays. The search's
+driver runs on the client and sends each batch of moves out split across the workers.
+"""
+
+import contextlib
+import logging
+import math
+
+import numpy as np
+
+from . import search
+
+CHUNKS_PER_WORKER = 2
+"""Tasks per worker for the maps that split a fixed amount of work (sightings, evaluation)."""
+
+
+@contextlib.contextmanager
+def connect(scheduler=None, workers=None):
+    """A dask.distributed Client: on the scheduler at ``scheduler`` (host:port, tcp://...),
+    else on a LocalCluster of ``workers`` single-threaded worker processes (default: one
+    per core this process may use)."""
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        with Client(scheduler, timeout="10s") as client:
+            yield client
+        return
+    if workers is None:
+        from ..experiment.parallel import default_jobs
+
+        workers = default_jobs()
+    with (
+        LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        yield client
+
+
+class Engine:
+    """The planner's maps and move evaluations on a Client; ``progress(label, done, total)``
+    hears of every finished task of the maps."""
+
+    def __init__(self, client, progress=None):
+        self.client = client
+        self.progress = progress
+
+    @property
+    def workers(self):
+        return max(1, len(self.client.scheduler_info(n_workers=-1)["workers"]))
+
+    def scatter(self, value):
+        """A future of ``value`` held by every worker."""
+        return self.client.scatter(value, broadcast=True, hash=False)
+
+    def map(self, function, label, *iterables):
+        """[function(*args)] over the zipped iterables, as tasks, in order."""
+        from distributed import as_completed
+
+        futures = self.client.map(function, *iterables, pure=False)
+        total = len(futures)
+        for done, _ in enumerate(as_completed(futures), 1):
+            if self.progress:
+                self.progress(label, done, total)
+        return self.client.gather(futures)
+
+    def chunks(self, count):
+        """Ranges splitting range(count) into CHUNKS_PER_WORKER tasks per worker."""
+        parts = max(1, min(count, self.workers * CHUNKS_PER_WORKER))
+        bounds = np.linspace(0, count, parts + 1).round().astype(int)
+        return [range(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+
+    def evaluator(self, pairs):
+        """evaluate(layout, moves) scoring the moves as one task per worker on the scattered
+        ``pairs`` (a future)."""
+
+        def evaluate(layout, moves):
+            moves = np.asarray(moves).reshape(-1, 2)
+            parts = max(1, min(len(moves), self.workers))
+            split = np.array_split(moves, parts)
+            futures = [self.client.submit(search.score_moves, pairs, layout, part, pure=False) for part in split]
+            return np.concatenate(self.client.gather(futures)) if futures else np.zeros((0, 3))
+
+        return evaluate
+
+
+def split(count, parts):
+    """Ranges splitting range(count) into at most ``parts`` pieces of nearly equal size."""
+    parts = max(1, min(count, parts))
+    size = math.ceil(count / parts) if count else 0
+    return [range(a, min(a + size, count)) for a in range(0, count, size)] if count else []
