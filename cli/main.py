@@ -1,4 +1,4 @@
-"""The `anglestate` command line: simulate, errormap, bench, verify, generate, convert."""
+"""The `anglestate` command line: simulate, errormap, bench, verify, generate, convert, localize, plan."""
 
 import argparse
 import json
@@ -6,7 +6,7 @@ import math
 import sys
 from pathlib import Path
 
-from . import convert, localize
+from . import convert, localize, plan
 from .folders import folder_problem
 
 
@@ -374,6 +374,7 @@ def build_parser():
     ver.add_argument("--seed", type=_seed, default=1, help="random seed (default 1: the same table every run; printed)")
     ver.set_defaults(func=cmd_verify)
     localize.register(sub, _command)
+    plan.register(sub, _command, _integer)
     _one_line_summaries(sub)
     return parser
 

@@ -10,8 +10,8 @@ driver runs on the client and sends each batch of moves out split across the wor
 """
 
 import contextlib
+import importlib.util
 import logging
-import math
 
 import numpy as np
 
@@ -19,6 +19,11 @@ from . import search
 
 CHUNKS_PER_WORKER = 2
 """Tasks per worker for the maps that split a fixed amount of work (sightings, evaluation)."""
+
+
+def available():
+    """True when dask.distributed can be imported (the plan extra)."""
+    return importlib.util.find_spec("distributed") is not None
 
 
 @contextlib.contextmanager
@@ -94,10 +99,3 @@ class Engine:
             return np.concatenate(self.client.gather(futures)) if futures else np.zeros((0, 3))
 
         return evaluate
-
-
-def split(count, parts):
-    """Ranges splitting range(count) into at most ``parts`` pieces of nearly equal size."""
-    parts = max(1, min(count, parts))
-    size = math.ceil(count / parts) if count else 0
-    return [range(a, min(a + size, count)) for a in range(0, count, size)] if count else []

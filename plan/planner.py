@@ -113,6 +113,13 @@ def walls_layout(model, count):
     return dataclasses.replace(model, candidates=positions, clearance=clear, fixed=0)
 
 
+def prepare(site):
+    """The site's Model, with the goal checked against its candidates (SiteError)."""
+    model = plan_model.build_model(site)
+    _check_goal(site, model)
+    return model
+
+
 def _check_goal(site, model):
     free = model.count - model.fixed
     count = site.goal.reflectors
@@ -188,8 +195,7 @@ def plan(site, engine, restarts=RESTARTS, seed=0):
     """Plan the site's layout on the Engine; a Result."""
     seconds = {}
     started = time.perf_counter()
-    model = plan_model.build_model(site)
-    _check_goal(site, model)
+    model = prepare(site)
     floor = fine_floor(model, site)
     index, step = search_index(floor)
     search_poses = floor.poses.subset(index)

@@ -489,14 +489,54 @@ def descend(pairs, evaluate, current, batch=BATCH, max_sigma=None, progress=None
     return current, swaps
 
 
+EXHAUSTIVE_BATCH = 256
+"""Layouts scored at once by exhaustive_chunk."""
+
+
+def _dense(pairs):
+    """(information (C, 6, P), seen (C, P)) of every candidate at every pose."""
+    info = np.zeros((pairs.candidates, 6, len(pairs.point)))
+    seen = np.zeros((pairs.candidates, len(pairs.point)), dtype=np.int64)
+    for c in range(pairs.candidates):
+        part = pairs.sees(c)
+        info[c][:, pairs.pose[part]] = pairs.info[:, part]
+        seen[c, pairs.pose[part]] = 1
+    return info, seen
+
+
+def objectives(pairs, layouts, dense=None):
+    """The objective (L, 3) of each of the layouts (L, k) at once (dense: _dense(pairs))."""
+    info, seen = _dense(pairs) if dense is None else dense
+    layouts = np.asarray(layouts, dtype=np.int64)
+    total = info[layouts].sum(axis=1)  # (L, 6, P)
+    count = seen[layouts].sum(axis=1)  # (L, P)
+    sigma = plan_model.sigma(np.moveaxis(total, 1, 0), count, pairs.to_robot, pairs.scale, pairs.bearing_sigma)
+    index = pairs.point_poses
+    point_sigma = np.where(index >= 0, sigma[:, np.maximum(index, 0)], -np.inf).max(axis=-1)
+    point_sigma = np.where(pairs.counted, point_sigma, -np.inf)
+    rank, counted = _rank(pairs)
+    skip = point_sigma.shape[1] - counted
+    q = np.partition(point_sigma, skip + rank, axis=1)[:, skip + rank] if counted else np.zeros(len(layouts))
+    missing = np.maximum(0, 3 - count) + ((count >= 3) & ~np.isfinite(sigma))
+    deficit = np.sum(missing, axis=1, where=pairs.pose_counted)
+    capped = np.minimum(np.where(point_sigma > -np.inf, point_sigma, 0.0), SOFT_CAP)
+    return np.stack([q, deficit, np.sum(capped * capped, axis=1)], axis=-1)
+
+
 def exhaustive_chunk(pairs, count, first, stop):
     """(best objective, its layout) over the layouts of ``count`` of the free candidates
     numbered first..stop − 1 in itertools.combinations order, the fixed ones added."""
     free = range(pairs.fixed, pairs.candidates)
     fixed = tuple(range(pairs.fixed))
+    dense = _dense(pairs)
     best, best_layout = None, None
-    for layout in itertools.islice(itertools.combinations(free, count), first, stop):
-        objective = state(pairs, fixed + layout).objective
-        if best is None or better(objective, best):
-            best, best_layout = objective, fixed + layout
+    layouts = itertools.islice(itertools.combinations(free, count), first, stop)
+    while True:
+        batch = [fixed + layout for layout in itertools.islice(layouts, EXHAUSTIVE_BATCH)]
+        if not batch:
+            break
+        scored = objectives(pairs, batch, dense)
+        k = int(_order(scored)[0])
+        if best is None or better(tuple(scored[k]), best):
+            best, best_layout = tuple(float(v) for v in scored[k]), batch[k]
     return best, best_layout

@@ -136,12 +136,12 @@ def _points(where, value, minimum, what):
 def _polygon(where, value):
     points = _points(where, value, 3, "a polygon of at least three points [[x, y], ...] (m)")
     array = np.array(points)
-    if abs(geometry.signed_area(array)) <= 1e-12 * max(1.0, float(np.abs(array).max())) ** 2:
-        raise SiteError(f"{where}: expected a polygon of non-zero area, got {_show(value)}")
     crossing = geometry.first_self_crossing(array)
     if crossing is not None:
         i, j = crossing
         raise SiteError(f"{where}: expected a simple polygon, but its edges {i} and {j} cross or touch")
+    if abs(geometry.signed_area(array)) <= 1e-12 * max(1.0, float(np.abs(array).max())) ** 2:
+        raise SiteError(f"{where}: expected a polygon of non-zero area, got {_show(value)}")
     return points
 
 

@@ -194,3 +194,20 @@ def summarize(model, layout, runs):
 
 def _rms(values):
     return float(np.sqrt(np.mean(values**2))) if values.size else None
+
+
+def validate(engine, site, model, layout, runs=None, seed=0):
+    """The validation's runs as tasks on the Engine (plan.engine), summarized; and its path."""
+    path = default_path(site, model)
+    runs = site.validation.runs if runs is None else runs
+    count = range(runs)
+    results = engine.map(
+        one_run,
+        "validation",
+        *[[value] * runs for value in (site, model, tuple(layout), path, site.validation.speed, seed)],
+        count,
+    )
+    summary = summarize(model, layout, results)
+    summary["path"] = path.tolist()
+    summary["speed_mps"] = site.validation.speed
+    return summary, path

@@ -1,4 +1,4 @@
-"""Imports run one way: derive → generated → runtime → verify → experiment → bench → cli.
+"""Imports run one way: derive → generated → runtime → logs → verify → experiment → plan → bench → cli.
 
 Read with ``ast`` from the sources (nothing is imported), over every module outside
 generated/ and tests/, plus generated/'s own imports. A module may import its own layer and
@@ -14,7 +14,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 
-LAYERS = ("derive", "templates", "generated", "runtime", "logs", "verify", "experiment", "bench", "cli")
+LAYERS = ("derive", "templates", "generated", "runtime", "logs", "verify", "experiment", "plan", "bench", "cli")
 
 ALLOWED = {
     "derive": {"derive", "templates"},
@@ -24,8 +24,9 @@ ALLOWED = {
     "logs": {"logs", "runtime", "generated"},
     "verify": {"verify", "logs", "runtime", "generated", "derive"},
     "experiment": {"experiment", "verify", "logs", "runtime", "generated"},
-    "bench": {"bench", "experiment", "verify", "logs", "runtime", "generated", "derive"},
-    "cli": {"cli", "bench", "experiment", "verify", "logs", "runtime", "generated", "derive"},
+    "plan": {"plan", "experiment", "logs", "runtime", "generated"},
+    "bench": {"bench", "plan", "experiment", "verify", "logs", "runtime", "generated", "derive"},
+    "cli": {"cli", "bench", "plan", "experiment", "verify", "logs", "runtime", "generated", "derive"},
 }
 """Which layers each layer may import (derive and the layers above it never run backwards)."""
 
@@ -37,6 +38,7 @@ THIRD_PARTY = {
     "logs": {"numpy", "tomli", "rosbags"},
     "verify": {"numpy", "casadi", "sympy"},
     "experiment": {"numpy", "matplotlib", "tomli"},
+    "plan": {"numpy", "matplotlib", "tomli", "distributed", "dask"},
     "bench": {"numpy", "casadi", "symforce", "filterpy", "symengine", "sympy"},
     "cli": set(),
 }
@@ -146,6 +148,8 @@ def test_there_is_no_import_cycle():
         ("runtime", "import sympy", "third-party 'sympy' is not allowed in runtime"),
         ("derive", "from ..generated.py import triangulation", "derive may not import generated"),
         ("generated", "from ..runtime import triangulation", "generated may not import runtime"),
+        ("runtime", "import distributed", "third-party 'distributed' is not allowed in runtime"),
+        ("experiment", "from ..plan import search", "experiment may not import plan"),
     ],
 )
 def test_a_backward_import_is_found(tmp_path, layer, line, expected):
