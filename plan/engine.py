@@ -30,7 +30,14 @@ def available():
 def connect(scheduler=None, workers=None):
     """A dask.distributed Client: on the scheduler at ``scheduler`` (host:port, tcp://...),
     else on a LocalCluster of ``workers`` single-threaded worker processes (default: one
-    per core this process may use)."""
+    per core this process may use).
+
+    The LocalCluster's workers start without the nanny's MALLOC_TRIM_THRESHOLD_ (in its
+    default pre-spawn environment): setting it turns off glibc's dynamic mmap threshold, so
+    every NumPy temporary above 128 kB is mapped and faulted in afresh, which made the
+    sightings 6-10x slower in a worker than in a process (docs/plan.md). The workers of a
+    cluster of one's own want the same (``distributed.nanny.pre-spawn-environ``)."""
+    import dask
     from distributed import Client, LocalCluster
 
     if scheduler:
@@ -41,7 +48,10 @@ def connect(scheduler=None, workers=None):
         from ..experiment.parallel import default_jobs
 
         workers = default_jobs()
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ"))
+    environ.pop("MALLOC_TRIM_THRESHOLD_", None)
     with (
+        dask.config.set({"distributed.nanny.pre-spawn-environ": environ}),
         LocalCluster(
             n_workers=workers,
             threads_per_worker=1,
