@@ -4,7 +4,7 @@ import argparse
 import os
 from pathlib import Path
 
-GROUPS = ("c", "numpy", "filters", "localize", "simulate", "generate", "ops")
+GROUPS = ("c", "numpy", "filters", "localize", "simulate", "plan", "generate", "ops")
 
 
 def _groups(text):

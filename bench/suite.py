@@ -11,6 +11,8 @@ Groups (``--only`` picks some):
   localize runtime.Localizer over a MRCLAM-sized simulated log, both filters, backend
            python and c, each beside the same filter's calls alone.
   simulate `anglestate simulate` (the README's main job) as a command, beside --jobs 1.
+  plan     `anglestate plan`'s planner on the embedded warehouse (a small room with --quick)
+           on a LocalCluster of 2 workers, beside 1.
   generate `anglestate generate --check` as a command, cold and warm, beside the generator of
            4487cff (before the cache, issue 17); the cold run in process.
   ops      op counts per generated function before/after CSE; casadi's and SymForce's.
@@ -54,6 +56,8 @@ SIZES = {
         localize_rounds=3,
         simulate_rounds=3,
         simulate_arguments=[],
+        plan_site="warehouse",
+        plan_rounds=3,
     ),
     "quick": dict(
         c_n=100_000,
@@ -71,6 +75,8 @@ SIZES = {
         localize_rounds=1,
         simulate_rounds=1,
         simulate_arguments=["--runs", "2"],
+        plan_site="room",
+        plan_rounds=1,
     ),
 }
 
@@ -434,6 +440,25 @@ def bench_simulate(sizes):
     )
 
 
+def bench_plan(sizes):
+    """`planner.plan` (the search and its checks, no validation) on a LocalCluster of one
+    worker (the baseline) and of two, alternately; the clusters started before the rounds."""
+    from ..plan import engine
+
+    if not engine.available():
+        return [_skipped("plan", "needs dask.distributed (the plan extra)")]
+    from . import plan_bench
+
+    target = plan_bench.site(sizes["plan_site"])
+    with plan_bench.engines((1, 2)) as engines:
+        one, two = f"plan {target.name}, 1 worker", f"plan {target.name}, 2 workers"
+        candidates = [(one, plan_bench.planning(target, engines[1])), (two, plan_bench.planning(target, engines[2]))]
+        samples = alternate(candidates, sizes["plan_rounds"])
+    goals = {two: "median <= 120"} if target.name == "warehouse" else {}
+    note = "planner.plan wall time: sightings, 3 restarts, refinement, walls, exhaustive when small"
+    return rows_from_samples(samples, "s", baseline=one, goals=goals, notes={one: note, two: note})
+
+
 def bench_generate(sizes):
     """`anglestate generate --check` as a command, cold (an empty cache folder each run) and
     warm (nothing changed), beside the generator of generate_bench.BASELINE (before
@@ -536,6 +561,7 @@ GROUP_FUNCTIONS = {
     "filters": bench_filters,
     "localize": bench_localize,
     "simulate": bench_simulate,
+    "plan": bench_plan,
     "generate": bench_generate,
     "ops": bench_ops,
 }

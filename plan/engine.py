@@ -56,7 +56,7 @@ def connect(scheduler=None, workers=None):
             n_workers=workers,
             threads_per_worker=1,
             processes=True,
-            dashboard_address=None,
+            dashboard_address=":0",  # any free port: no clash with other clusters on the machine
             silence_logs=logging.ERROR,
         ) as cluster,
         Client(cluster) as client,

@@ -38,6 +38,7 @@ The batches of moves are scored by an ``evaluate(layout, moves)`` callable: in p
 import dataclasses
 import itertools
 import math
+import uuid
 
 import numpy as np
 
@@ -84,6 +85,7 @@ class Pairs:
     fixed: int
     counted: np.ndarray  # (F,) bool: points some layout can cover (in the objective)
     pose_counted: np.ndarray  # (P,) bool: the poses of those points
+    token: str = dataclasses.field(default_factory=lambda: uuid.uuid4().hex)  # names it in caches
 
     @property
     def candidates(self):
@@ -232,7 +234,7 @@ have theirs)."""
 
 def _cached_state(pairs, layout):
     """state() of a layout on this Pairs, from the last CACHED_STATES asked for."""
-    key = (id(pairs), tuple(layout))
+    key = (pairs.token, tuple(layout))
     if key in _CACHE:
         _CACHE[key] = _CACHE.pop(key)  # most recent last
     else:

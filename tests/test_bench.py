@@ -29,6 +29,8 @@ TINY = dict(
     localize_rounds=1,
     simulate_rounds=1,
     simulate_arguments=["--runs", "1"],
+    plan_site="room",
+    plan_rounds=1,
 )
 
 
@@ -73,6 +75,8 @@ def test_every_group_reports(document):
         "localize angular (python) anchor: the filter alone",
         "simulate (all cores)",
         "simulate --jobs 1",
+        "plan room, 1 worker",
+        "plan room, 2 workers",
         "generate (in process)",
         "ops triangulation.triangulate after CSE",
         "ops model pose: anglestate",
@@ -98,6 +102,7 @@ def test_every_group_reports(document):
     rows = {row["name"]: row for row in document["rows"]}
     assert rows["C O2 total_reference"]["ratio"] == 1.0
     assert rows["numpy total_numpy"]["ratio"] == 1.0
+    assert rows["plan room, 1 worker"]["ratio"] == 1.0 and rows["plan room, 2 workers"]["median"] > 0
 
 
 def test_plain_numpy_total_matches_the_runtime():
