@@ -20,8 +20,8 @@ def add_arguments(parser, integer):
         help="LocalCluster worker processes (default: one per core)",
     )  # fmt: skip
     parser.add_argument(
-        "--restarts", type=integer(1, "a positive number of starts"), default=3, metavar="N",
-        help="searches from different starts, side by side (default 3: the greedy and two seeded GRASP starts)",
+        "--restarts", type=integer(1, "a positive number of starts"), metavar="N",
+        help="searches from different starts, one task each (default 4: the greedy and three seeded GRASP starts)",
     )  # fmt: skip
     parser.add_argument(
         "--seed", type=integer(0, "a non-negative integer"), default=0, help="seed of the restarts and the validation"
@@ -81,7 +81,7 @@ def cmd_plan(args):
     try:
         with engine.connect(args.scheduler, args.workers) as client:
             work = engine.Engine(client, progress)
-            result = planner.plan(site, work, restarts=args.restarts, seed=args.seed)
+            result = planner.plan(site, work, restarts=args.restarts or planner.RESTARTS, seed=args.seed)
             runs = site.validation.runs if args.runs is None else args.runs
             if runs:
                 checked, path = validation.validate(work, site, result.model, result.layout, runs, args.seed)

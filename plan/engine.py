@@ -1,12 +1,14 @@
 """The planner's tasks on dask.distributed: a LocalCluster on this machine by default, or
 the scheduler of a cluster (``--scheduler ADDRESS``).
 
-Every task is a function of its arguments alone (plan.search and plan.model): the
-sightings of a chunk of candidates, the scores of a batch of moves from a layout, the
-exact evaluation of a layout on a chunk of poses, a range of the exhaustive search. The
-large inputs (the model, the sightings of every candidate, the pose chunks) are scattered
-once to every worker and passed as futures; a task returns small arrays. The search's
-driver runs on the client and sends each batch of moves out split across the workers.
+Every task is a function of its arguments alone (plan.search, plan.model, plan.planner):
+the sightings of a chunk of candidates, one start's search (its moves scored in the task),
+a refinement's descent, the exact evaluation of a layout on a chunk of poses, a range of
+the exhaustive search, a validation run. The large inputs (the model, the sightings of
+every candidate, the pose chunks) are scattered once to every worker and passed as
+futures; a task returns small arrays or a State. The client only builds the sightings'
+index and joins the results: on a machine of two cores it must not compete with the
+workers.
 """
 
 import contextlib
@@ -14,8 +16,6 @@ import importlib.util
 import logging
 
 import numpy as np
-
-from . import search
 
 CHUNKS_PER_WORKER = 2
 """Tasks per worker for the maps that split a fixed amount of work (sightings, evaluation)."""
@@ -96,16 +96,3 @@ class Engine:
         parts = max(1, min(count, self.workers * CHUNKS_PER_WORKER))
         bounds = np.linspace(0, count, parts + 1).round().astype(int)
         return [range(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
-
-    def evaluator(self, pairs):
-        """evaluate(layout, moves) scoring the moves as one task per worker on the scattered
-        ``pairs`` (a future)."""
-
-        def evaluate(layout, moves):
-            moves = np.asarray(moves).reshape(-1, 2)
-            parts = max(1, min(len(moves), self.workers))
-            split = np.array_split(moves, parts)
-            futures = [self.client.submit(search.score_moves, pairs, layout, part, pure=False) for part in split]
-            return np.concatenate(self.client.gather(futures)) if futures else np.zeros((0, 3))
-
-        return evaluate

@@ -35,6 +35,8 @@ three as well, so that the information stays additive; the evaluation of a layou
 """
 
 import dataclasses
+import hashlib
+import uuid
 
 import numpy as np
 
@@ -156,6 +158,7 @@ class Poses:
     to_robot: np.ndarray  # (2, P): entries (0, 2), (1, 2) of ∂p/∂s, the rest is the identity
     point: np.ndarray  # (P,) index into points
     points: np.ndarray  # (F, 2) m
+    token: str = dataclasses.field(default_factory=lambda: uuid.uuid4().hex)  # names it in caches
 
     def __len__(self):
         return len(self.robot)
@@ -277,6 +280,36 @@ def sigma(information, count, to_robot, scale, bearing_sigma, epsilon=DEFAULT_EP
     return result
 
 
+SIGHTINGS_CACHED = 96
+"""(model, poses, candidate) sightings kept per process by evaluate: the refinement rounds
+evaluate layouts that differ by a few swaps on the same fine chunks (~7 MB an entry on
+the warehouse's chunks)."""
+
+_SIGHTINGS = {}
+
+
+def _fingerprint(model):
+    """A digest of everything in a Model that decides a sighting."""
+    digest = hashlib.sha1()
+    for array in (model.candidates, model.clearance, model.occluder_starts, model.occluder_ends, model.mount):
+        digest.update(np.ascontiguousarray(array, dtype=float).tobytes())
+    digest.update(repr((model.range_min, model.range_max, model.half_fov)).encode())
+    return digest.hexdigest()
+
+
+def _cached_sightings(model, poses, c, fingerprint=None):
+    """(pose indices, h hᵀ (6, k), bearings) of sightings(), from the last SIGHTINGS_CACHED."""
+    key = (poses.token, fingerprint or _fingerprint(model), int(c))
+    if key in _SIGHTINGS:
+        _SIGHTINGS[key] = _SIGHTINGS.pop(key)
+    else:
+        while len(_SIGHTINGS) >= SIGHTINGS_CACHED:
+            _SIGHTINGS.pop(next(iter(_SIGHTINGS)))
+        index, rows, bearing = sightings(model, poses, c)
+        _SIGHTINGS[key] = (index, products(rows), bearing)
+    return _SIGHTINGS[key]
+
+
 @dataclasses.dataclass
 class Evaluation:
     """A layout on a set of poses: σ (P,) (inf where it cannot localize), the number of
@@ -319,13 +352,14 @@ def evaluate(model, poses, members, epsilon=DEFAULT_EPSILON, covariance=False):
     information of the reflectors in view and the runtime's singular rule with their own ℓ²
     (three in view: reliability·ℓ²·ε >= 1)."""
     members = np.asarray(members, dtype=int)
+    fingerprint = _fingerprint(model)
     total = np.zeros((6, len(poses)))
     count = np.zeros(len(poses), dtype=np.int64)
     seen = np.zeros((len(poses), len(members)), dtype=bool)
     bearings = np.full((len(poses), len(members)), np.nan)
     for k, c in enumerate(members):
-        index, rows, bearing = sightings(model, poses, c)
-        total[:, index] += products(rows)
+        index, info, bearing = _cached_sightings(model, poses, c, fingerprint)
+        total[:, index] += info
         count[index] += 1
         seen[index, k] = True
         bearings[index, k] = bearing

@@ -7,19 +7,19 @@
 2. The *search* set: the fine set's points on a coarser grid (every s-th row and column,
    s the smallest with at most SEARCH_POSES poses; every s-th path sample), all headings.
    The sightings of every candidate there, as tasks (plan.engine).
-3. The search (plan.search) from ``restarts`` starts, run side by side: the greedy, then
-   coverage swaps, then the swap descent; the first start greedy, the others its seeded
-   GRASP variant. The best objective wins.
+3. The search (plan.search) from ``restarts`` starts, one task each, side by side on the
+   workers: the greedy, then coverage swaps, then the swap descent; the first start
+   greedy, the others its seeded GRASP variant. The best objective wins.
 4. Refinement: the layout is evaluated exactly on the fine set; while a fine point is
    worse than the search set's q, the REFINE_POINTS worst fine points join the search set
-   and the descent goes on from the layout (at most REFINE_ROUNDS rounds). With
-   percentile 100 the search then optimised the fine set's own worst point.
+   and the descent goes on from the layout, in a task (at most REFINE_ROUNDS rounds); the
+   layout of the best q on the fine set is kept. With percentile 100 and convergence the
+   search then optimised the fine set's own worst point.
 5. The exact evaluation on the fine set, the exhaustive optimum on small sites (the search
    set is then the fine set), and the same number of reflectors evenly spaced along the
    walls for comparison.
 """
 
-import concurrent.futures
 import dataclasses
 import math
 import time
@@ -35,13 +35,13 @@ SEARCH_POSES = 40_000
 until it fits (1 m for the 0.25 m warehouse grid at 8 headings)."""
 
 REFINE_ROUNDS = 4
-REFINE_POINTS = 64
+REFINE_POINTS = 128
 """Rounds of refinement at most, and fine points added to the search set per round."""
 
 EXHAUSTIVE_LAYOUTS = 20_000
 """The exhaustive check runs when the site has at most this many layouts of the count."""
 
-RESTARTS = 3
+RESTARTS = 4
 """Searches from different starts by default: the greedy one and two seeded GRASP ones."""
 
 
@@ -212,30 +212,28 @@ def plan(site, engine, restarts=RESTARTS, seed=0):
     pieces = engine.chunks(len(floor.poses))
     fine_chunks = [engine.scatter(floor.poses.subset(np.arange(r.start, r.stop))) for r in pieces]
     rounds = []
-    current = best
-    for _ in range(REFINE_ROUNDS):
+    current, kept = best, None
+    for round_ in range(REFINE_ROUNDS + 1):
         evaluation = _evaluate(engine, model_future, fine_chunks, current.layout)
         worst = point_worst(floor.poses, evaluation.sigma)
+        fine_q = float(np.percentile(worst, site.goal.percentile, method="higher"))
         q = current.objective[0]
-        rounds.append({"search_q": q, "fine_worst": float(worst.max()), "search_poses": int(len(search_poses))})
-        if site.goal.percentile < 100 or not worst.max() > q * (1 + 1e-9):
+        rounds.append({"search_q": q, "fine_q": fine_q, "search_poses": int(len(search_poses))})
+        key = _fine_key(site.goal, fine_q, len(current.layout))
+        if kept is None or key < kept[0]:
+            kept = (key, current, evaluation)
+        converged = site.goal.percentile < 100 or not fine_q > q * (1 + 1e-9)
+        if converged or round_ == REFINE_ROUNDS:
             break
         added = np.argsort(-worst, kind="stable")[:REFINE_POINTS]
-        extra = np.flatnonzero(np.isin(floor.poses.point, added))
-        extra_poses = floor.poses.subset(extra)
+        extra_poses = floor.poses.subset(np.flatnonzero(np.isin(floor.poses.point, added)))
         offset = len(search_poses)
         more = _sightings(engine, model_future, model, extra_poses)
         raw = raw + [(c, idx + offset, info) for c, idx, info in more]
         search_poses = _join(search_poses, extra_poses)
         pairs = search.build_pairs(model, search_poses, _by_candidate(raw), site.goal.percentile)
-        evaluate = engine.evaluator(engine.scatter(pairs))
-        current = search.state(pairs, current.layout)
-        if site.goal.max_sigma is not None and current.objective[0] > site.goal.max_sigma:
-            current = search.greedy(pairs, evaluate, current.layout, model.count, site.goal.max_sigma)
-        current, _ = search.cover(pairs, evaluate, current)
-        current, _ = search.descend(pairs, evaluate, current, max_sigma=site.goal.max_sigma)
-    else:
-        evaluation = _evaluate(engine, model_future, fine_chunks, current.layout)
+        (current,) = engine.map(refine_task, "descent", [engine.scatter(pairs)], [site.goal], [current.layout])
+    _, current, evaluation = kept
     seconds["refine"] = time.perf_counter() - mark
 
     mark = time.perf_counter()
@@ -265,6 +263,15 @@ def plan(site, engine, restarts=RESTARTS, seed=0):
     )
 
 
+def _fine_key(goal, fine_q, count):
+    """Which of the refinement's layouts to keep: the lowest q on the fine set; with
+    max_sigma, first those that reach it, by their count."""
+    if goal.max_sigma is None:
+        return (fine_q,)
+    reached = fine_q <= goal.max_sigma
+    return (not reached, count if reached else 0, fine_q)
+
+
 def _by_candidate(raw):
     """Sightings rows merged per candidate (the refinement adds rows for each again)."""
     merged = {}
@@ -284,20 +291,34 @@ def _join(a, b):
         np.concatenate([a.to_robot, b.to_robot], axis=1),
         np.concatenate([a.point, b.point + len(a.points)]),
         np.concatenate([a.points, b.points]),
-    )
+    )  # a new token: a new set of poses
+
+
+def search_task(pairs, goal, model, seed, k):
+    """One start's search in a task, its moves scored in the task: (State, moves taken)."""
+    rng = None if k == 0 else np.random.default_rng([seed, k])
+    return _one_search(pairs, search.local_evaluator(pairs), goal, model, rng)
+
+
+def refine_task(pairs, goal, layout):
+    """The search's continuation from ``layout`` on a grown search set, in a task: coverage
+    swaps and the descent (with max_sigma, first the greedy until it is reached again)."""
+    evaluate = search.local_evaluator(pairs)
+    current = search.state(pairs, layout)
+    if goal.max_sigma is not None and current.objective[0] > goal.max_sigma:
+        current = search.greedy(pairs, evaluate, current.layout, pairs.candidates, goal.max_sigma)
+    current, _ = search.cover(pairs, evaluate, current)
+    return search.descend(pairs, evaluate, current, max_sigma=goal.max_sigma)[0]
 
 
 def _restarts(engine, pairs, goal, model, restarts, seed):
-    """The searches from ``restarts`` starts side by side (client threads, each sending its
-    moves to the workers); (best State, [per start: objective, swaps])."""
-    evaluate = engine.evaluator(engine.scatter(pairs))
-
-    def run(k):
-        rng = None if k == 0 else np.random.default_rng([seed, k])
-        return _one_search(pairs, evaluate, goal, model, rng)
-
-    with concurrent.futures.ThreadPoolExecutor(max(1, restarts)) as pool:
-        results = list(pool.map(run, range(max(1, restarts))))
+    """The searches from ``restarts`` starts, one task each, side by side on the workers;
+    (best State, [per start: objective, moves])."""
+    count = max(1, restarts)
+    shared = engine.scatter(pairs)
+    results = engine.map(
+        search_task, "search", [shared] * count, [goal] * count, [model] * count, [seed] * count, range(count)
+    )
     found = [
         {"start": "greedy" if k == 0 else f"grasp seed {seed},{k}", "objective": list(r[0].objective), "swaps": r[1]}
         for k, r in enumerate(results)

@@ -31,8 +31,9 @@ helps a pose), so greedy and swaps draw their additions from the candidates in v
   one is taken; the scan stops when the lowest bound left reaches q.
 * ``exhaustive_chunk``: every layout of the count, scored whole, for small sites.
 
-The batches of moves are scored by an ``evaluate(layout, moves)`` callable: in process
-(``local_evaluator``) or as Dask tasks (plan.engine).
+The batches of moves are scored by an ``evaluate(layout, moves)`` callable
+(``local_evaluator``: in the process, which is the Dask task of one start's search,
+plan.planner.search_task).
 """
 
 import dataclasses

@@ -24,7 +24,7 @@ percentile = 100         # 100: the worst floor point; 95: the 95th percentile
 path = [[x, y], ...]     # the simulator's path; default the first of [site] paths, else
                          # the longest straight run along a row of the floor grid
 speed = 1.0              # m/s
-runs = 10                # seeded Monte Carlo runs
+runs = 4                 # seeded Monte Carlo runs
 ```
 
 Errors are ``SiteError`` (experiment.scenario's ScenarioError): one line naming the file,
@@ -107,7 +107,7 @@ class Validation:
 
     path: tuple | None = None  # ((x, y), ...); None: the default path (see the module doc)
     speed: float = 1.0  # m/s
-    runs: int = 10
+    runs: int = 4
 
 
 @dataclasses.dataclass(frozen=True)
