@@ -419,20 +419,25 @@ def _check_run_length(source, duration, odometry_rate, trajectory):
         )
 
 
-def load_scenario(path):
-    """Read and validate a scenario TOML file."""
+def read_toml(path, what):
+    """The parsed TOML of a file, or ScenarioError in one line naming the file and ``what``
+    it should be ("scenario", "site file")."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as error:
-        raise ScenarioError(f"{path}: cannot read the scenario: {error.strerror}") from None
+        raise ScenarioError(f"{path}: cannot read the {what}: {error.strerror}") from None
     except UnicodeDecodeError as error:
-        raise ScenarioError(f"{path}: not a UTF-8 text file (byte {error.start}): expected a TOML scenario") from None
+        raise ScenarioError(f"{path}: not a UTF-8 text file (byte {error.start}): expected a TOML {what}") from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise ScenarioError(f"{path}: not valid TOML: {' '.join(str(error).split())}") from None
-    return parse_scenario(data, path)
+
+
+def load_scenario(path):
+    """Read and validate a scenario TOML file."""
+    return parse_scenario(read_toml(path, "scenario"), Path(path))
 
 
 def default_scenario():

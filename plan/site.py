@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..experiment.scenario import ScenarioError, _number, _point, _Section, _show
+from ..experiment.scenario import ScenarioError, _number, _point, _Section, _show, read_toml
 from . import geometry
 
 try:
@@ -310,18 +310,7 @@ def parse_site(data, source, name=None):
 
 def load_site(path):
     """Read and validate a site TOML file (SiteError on any problem)."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as error:
-        raise SiteError(f"{path}: cannot read the site file: {error.strerror}") from None
-    except UnicodeDecodeError as error:
-        raise SiteError(f"{path}: not a UTF-8 text file (byte {error.start}): expected a TOML site file") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise SiteError(f"{path}: not valid TOML: {' '.join(str(error).split())}") from None
-    return parse_site(data, path)
+    return parse_site(read_toml(path, "site file"), Path(path))
 
 
 def embedded_site(name):
