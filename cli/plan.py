@@ -4,7 +4,7 @@ import sys
 import time
 from pathlib import Path
 
-USAGE = "where to put the reflectors: the layout of best worst-case σ, on Dask"
+USAGE = "plan where the reflectors go (the worst-case σ, on Dask)"
 
 
 def add_arguments(parser, integer):

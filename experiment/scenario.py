@@ -385,9 +385,10 @@ def parse_scenario(data, source):
     )
 
 
-def _sensor_range(sensor):
-    """(min, max) from [sensor] range: a number (the max, min 0) or [min, max]; default no limit."""
-    value = sensor.get("range", 1e9)
+def _sensor_range(sensor, default=1e9):
+    """(min, max) from [sensor] range: a number (the max, min 0) or [min, max]; default no
+    limit (the site file of `anglestate plan` gives its own)."""
+    value = sensor.get("range", default)
     where = sensor.where("range")
     if isinstance(value, list):
         if len(value) != 2:

@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..experiment.scenario import ScenarioError, _number, _point, _Section, _show, read_toml
+from ..experiment.scenario import ScenarioError, _number, _point, _Section, _sensor_range, _show, read_toml
 from . import geometry
 
 try:
@@ -208,17 +208,7 @@ def _sensor(section):
     mount = tuple(float(_number(f"{section.where('mount')}[{i}]", v)) for i, v in enumerate(mount))
     if abs(mount[2]) > math.pi:
         raise SiteError(f"{section.where('mount')}[2]: expected a yaw in [-pi, pi] rad, got {_show(mount[2])}")
-    where = section.where("range")
-    value = section.get("range", list(defaults.range))
-    if isinstance(value, list):
-        if len(value) != 2:
-            raise SiteError(f"{where}: expected [min, max] (m) or the max alone, got {_show(value)}")
-        low = float(_number(f"{where}[0]", value[0], non_negative=True))
-        high = float(_number(f"{where}[1]", value[1], positive=True))
-        if not low < high:
-            raise SiteError(f"{where}: expected min < max, got {_show(value)}")
-    else:
-        low, high = 0.0, float(_number(where, value, positive=True))
+    low, high = _sensor_range(section, list(defaults.range))
     fov = float(_number(section.where("field_of_view"), section.get("field_of_view", defaults.field_of_view)))
     if not 0 < fov <= FULL_CIRCLE + CIRCLE_SLACK:
         raise SiteError(
