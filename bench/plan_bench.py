@@ -3,12 +3,7 @@
 import contextlib
 
 from ..plan import engine, planner
-from ..plan.site import embedded_site, parse_site
-
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
+from ..plan.site import embedded_site, site_from_text
 
 ROOM = """
 [site]
@@ -29,7 +24,7 @@ reflectors = 6
 
 def site(name):
     """The embedded site ``name``, or "room" (ROOM)."""
-    return parse_site(tomllib.loads(ROOM), "room.toml", "room") if name == "room" else embedded_site(name)
+    return site_from_text(ROOM, "room.toml", "room") if name == "room" else embedded_site(name)
 
 
 @contextlib.contextmanager

@@ -308,4 +308,9 @@ def embedded_site(name):
     if name not in EMBEDDED:
         raise SiteError(f"no embedded site {_show(name)}: expected one of {', '.join(EMBEDDED)}")
     text = resources.files("anglestate.plan").joinpath(f"sites/{name}.toml").read_text(encoding="utf-8")
-    return parse_site(tomllib.loads(text), f"{name}.toml", name)
+    return site_from_text(text, f"{name}.toml", name)
+
+
+def site_from_text(text, source, name=None):
+    """A Site from the text of a site file (TOML assumed valid: an embedded or a test site)."""
+    return parse_site(tomllib.loads(text), source, name)
