@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from . import convert, localize, plan
-from .folders import folder_problem
+from .folders import writable_folder
 
 
 class _Parser(argparse.ArgumentParser):
@@ -49,26 +49,18 @@ def cmd_generate(args):
 def cmd_verify(args):
     """Exit 0 when every row passed, 1 when one failed, 2 when none failed but one could
     not run (casadi missing, say): a check that did not run is not a pass."""
-    from ..verify import checks
+    from ..verify import checks, rows
 
     print(f"anglestate verify: seed {args.seed} (--seed to vary), {args.samples} samples per check")
-    rows = checks.run_all(samples=args.samples, seed=args.seed, monte_carlo=args.monte_carlo)
-    print(checks.format_table(rows))
-    failed = [r for r in rows if r.passed is False]
-    skipped = [r for r in rows if r.passed is None]
+    table = checks.run_all(samples=args.samples, seed=args.seed, monte_carlo=args.monte_carlo)
+    print(rows.format_table(table))
+    failed = [r for r in table if r.passed is False]
+    skipped = [r for r in table if r.passed is None]
     if failed:
         print(f"{len(failed)} check(s) failed: {', '.join(r.name for r in failed)}", file=sys.stderr)
     if skipped:
         print(f"{len(skipped)} check(s) could not run: {', '.join(r.name for r in skipped)}", file=sys.stderr)
     return 1 if failed else 2 if skipped else 0
-
-
-def writable_folder(path):
-    """Create the folder (and parents) and prove it can be written, before any work."""
-    folder, reason = folder_problem(path)
-    if reason:
-        sys.exit(f"anglestate: cannot write to the output folder {folder}: {reason}")
-    return folder
 
 
 def generate_folder(path, write=True):

@@ -62,7 +62,7 @@ class _Progress:
 def cmd_plan(args):
     from ..plan import engine, planner, report, validation
     from ..plan.site import EMBEDDED, SiteError, embedded_site, load_site
-    from .main import writable_folder
+    from .folders import writable_folder
 
     try:
         embedded = args.site in EMBEDDED and not Path(args.site).exists()

@@ -1,16 +1,47 @@
 """What anglestate generates: one small function per spec, and the list of modules.
 
 Read top to bottom like PX4's EKF2 derivation.py: each ``compute_*`` builds the sympy
-expressions of one generated function from the models in this package; ``MODULES`` lists
-what ``anglestate generate`` writes under generated/.
+expressions of one generated function from the models in this package, and declares how
+`anglestate verify` checks it: its independent reference (derive/references/), the metric
+and tolerance of each output against it, its domain (derive/domains.py) and the
+finite-difference step and tolerance of each derivative. ``modules()`` lists what
+``anglestate generate`` writes under generated/.
+
+The tolerances come from error bounds at the domain's conditioning and sit one to two
+orders of magnitude above the worst errors measured over many seeds (the comments give
+both), so a correct model does not fail them; they are not probabilistic.
 """
 
 import sympy as sp
 
-from . import angular_state, differential_drive, in_place, omniwheel, pose_ekf, trigonometry
+from . import (
+    angular_state,
+    calibration,
+    differential_drive,
+    domains,
+    ekf_steps,
+    in_place,
+    metrics,
+    omniwheel,
+    pose_ekf,
+    translate,
+    trigonometry,
+)
 from . import mount as mounting
+from . import references as ref
 from . import triangulation as tri
-from .codegen import Argument, Checked, Derivative, Module, Spec, generate_files, intermediate_symbols, output
+from .codegen import (
+    Argument,
+    Checked,
+    Compared,
+    Derivative,
+    Module,
+    Spec,
+    generate_files,
+    intermediate_symbols,
+    output,
+    template_environment,
+)
 from .functions import Fabs, WrapAngle
 
 BEARINGS = Argument("bearings", (3,), "bearings θ1, θ2, θ3 to landmarks 1..3 in the robot frame (rad)")
@@ -73,6 +104,25 @@ RELIABILITY_DOC = (
 
 POSITION = sp.Matrix(sp.symbols("position_x position_y", real=True))
 
+TRIANGULATION_POSE = Compared("pose", "line-intersection pose", metrics.POSE, 1e-11)
+"""m / rad (measured 4e-13 over 3 × 20 000 samples). The inputs are bearings rounded to
+ε·|θ| ≲ 3e-15 rad (|θ| ≲ 5π with the added turns), amplified by |J| ≲ 1e2 at a 15 %
+margin from the circle: ≈ 3e-13 on either side, whichever formula. A formula error of any
+kind is orders larger (the clamped ToTal's 8e-7 m at a collinear robot is the smallest
+real one we know); this tolerance is 20 × the measured rounding."""
+
+TRIANGULATION_RELIABILITY = Compared("reliability", "1/|D| from circumcentres at that pose", metrics.RELIABILITY, 2e-12)
+"""Measured 7e-14 over 6 × 20 000: |D| is a difference of products of size ℓ⁴ that
+cancels towards the circle, and the reference's circumcentres divide by thin triangles
+when the robot is nearly in line with two landmarks, where 1/|D| → 0 (plain relative
+errors reach 1e-10 there, on both sides, against an mpmath reference)."""
+
+POSE_DERIVATIVES = 5e-12
+"""J, the Hessian diagonal, the covariance and the bias against AD of the line-intersection
+pose, SCALED (measured 1e-13 … 5.5e-13 over 50 × 2000): one more factor of the conditioning on each
+side than the pose; a 1e-5 relative error in one Hessian row (tests/test_autodiff.py) is
+1e6 × above."""
+
 
 def _position_stage(bearings, landmarks):
     """Intermediates (position_x, position_y) of the two-circle form and rotated_0..5 of
@@ -105,7 +155,9 @@ def compute_triangulate():
         position,
         in_place="bearings",
         checked=CHECKED_DEFAULT_EPSILON,
-        casadi=True,
+        reference=ref.triangulation.triangulate,
+        compared=(TRIANGULATION_POSE, TRIANGULATION_RELIABILITY),
+        domain=domains.triangulation,
     )
 
 
@@ -125,8 +177,19 @@ def compute_triangulate_with_jacobian():
         position + jacobian_definitions,
         in_place="bearings",
         checked=CHECKED_DEFAULT_EPSILON,
-        derivatives=(Derivative("jacobian", "pose", "bearings"),),
-        casadi=True,
+        # FD error O(h⁴·f⁽⁵⁾ + δf/h) (RELATIVE: absolute below 1), on bearings without added
+        # turns (whose rounding ε·|θ|·|J| in δf would dominate at h = 5e-5): measured ≤ 2.9e-10
+        # over 50 × 2000 (at h = 1e-4 truncation near the 15 % margin gives 1.5e-9)
+        derivatives=(
+            Derivative("jacobian", "pose", "bearings", step=5e-5, tolerance=1e-8, domain=domains.triangulation_seen),
+        ),
+        reference=ref.triangulation.triangulate_with_jacobian,
+        compared=(
+            TRIANGULATION_POSE,
+            Compared("jacobian", "AD of the line-intersection pose", metrics.SCALED, POSE_DERIVATIVES),
+            TRIANGULATION_RELIABILITY,
+        ),
+        domain=domains.triangulation,
     )
 
 
@@ -144,8 +207,42 @@ def compute_pose_hessian_diagonal():
             output("reliability", (), RELIABILITY_DOC, reliability),
         ),
         position + jacobian_definitions,
-        derivatives=(Derivative("hessian_diagonal", "pose", "bearings", "triangulate", True),),
-        casadi=True,
+        derivatives=(
+            # FD of the generated J's column k along θk, on bearings without added turns:
+            # measured ≤ 9.6e-9 over 50 × 2000 at h = 5e-5 (at 1e-4 the truncation of the
+            # configurations near the 15 % margin reaches 1.5e-7 on some seeds)
+            Derivative(
+                "hessian_diagonal",
+                "jacobian",
+                "bearings",
+                source="triangulate_with_jacobian",
+                diagonal=True,
+                step=5e-5,
+                tolerance=1e-7,
+                domain=domains.triangulation_seen,
+            ),
+            # second differences of the pose, where truncation h⁴·f⁽⁶⁾/90 and rounding
+            # 16ε·|f|/(3h²) balance at h = 3e-4, on bearings without added turns: measured
+            # ≤ 5.6e-8 of the sample's scale over 50 × 2000 (2e-4 gave 1.2e-7, 5e-4 1.9e-7)
+            Derivative(
+                "hessian_diagonal",
+                "pose",
+                "bearings",
+                source="triangulate",
+                order=2,
+                diagonal=True,
+                step=3e-4,
+                metric=metrics.SCALED_ABOVE_ONE,
+                tolerance=1e-6,
+                domain=domains.triangulation_seen,
+            ),
+        ),
+        reference=ref.triangulation.pose_hessian_diagonal,
+        compared=(
+            Compared("hessian_diagonal", "AD² of the line-intersection pose", metrics.SCALED, POSE_DERIVATIVES),
+            TRIANGULATION_RELIABILITY,
+        ),
+        domain=domains.triangulation,
     )
 
 
@@ -165,7 +262,12 @@ def compute_pose_covariance():
         position + jacobian_definitions,
         in_place="bearings",
         checked=CHECKED_WITH_SIGMA,
-        casadi=True,
+        reference=ref.triangulation.pose_covariance,
+        compared=(
+            Compared("covariance", "J Σ Jᵀ, J by AD of the line-intersection pose", metrics.SCALED, POSE_DERIVATIVES),
+            TRIANGULATION_RELIABILITY,
+        ),
+        domain=domains.triangulation_with_noise,
     )
 
 
@@ -185,7 +287,12 @@ def compute_pose_bias():
         position + jacobian_definitions,
         in_place="bearings",
         checked=CHECKED_WITH_SIGMA,
-        casadi=True,
+        reference=ref.triangulation.pose_bias,
+        compared=(
+            Compared("bias", "½ Σ ∂²pose σ², AD² of the line-intersection pose", metrics.SCALED, POSE_DERIVATIVES),
+            TRIANGULATION_RELIABILITY,
+        ),
+        domain=domains.triangulation_with_noise,
     )
 
 
@@ -200,7 +307,9 @@ def compute_triangulate_total():
             output("pose", (3,), POSE_DOC, tri.wrapped_pose(position, b, lm)),
             output("reliability", (), RELIABILITY_DOC, Fabs(1 / det)),
         ),
-        casadi=True,
+        reference=ref.triangulation.triangulate,
+        compared=(TRIANGULATION_POSE, TRIANGULATION_RELIABILITY),
+        domain=domains.triangulation_regular_forms,
     )
 
 
@@ -212,7 +321,9 @@ def compute_triangulate_font_llagunes():
         "The paper's Eq. A.7 (singular where the robot is on the normal to L2L3 at L2).",
         (BEARINGS, LANDMARKS),
         (output("pose", (3,), POSE_DOC, tri.wrapped_pose(position, b, lm)),),
-        casadi=True,
+        reference=ref.triangulation.triangulate_font_llagunes,
+        compared=(TRIANGULATION_POSE,),
+        domain=domains.triangulation_regular_forms,
     )
 
 
@@ -237,11 +348,26 @@ def compute_angular_state_predict():
             output("reliability", (), RELIABILITY_DOC, reliability),
         ),
         position + jacobian_definitions + distance_definitions,
+        # FD of θ' (RELATIVE: |F| ≲ 10, |G| ≲ 2 here): truncation h⁴·|f⁽⁵⁾|/30 plus rounding
+        # ≈ 1.5·δf/h, δf ≈ 1e-15 rad the evaluation noise of θ'. F: f⁽⁵⁾ from the
+        # triangulation's fifth derivatives, up to ~2e8 at 15-18 % of the radius: at
+        # h = 5e-5 truncation ≲ 5e-11, rounding ≈ 3e-11 (measured 6e-11 over 20 000). G: θ'
+        # depends on Δ only through atan2 of the landmark at d' ≳ 0.2 m, |f⁽⁵⁾| ≤ 24/d'⁵
+        # ≈ 7.5e4: at h = 3e-4 truncation ≤ 2e-11, rounding ≈ 1.8e-12 (measured 2e-12).
         derivatives=(
-            Derivative("state_jacobian", "bearings_next", "bearings"),
-            Derivative("noise_jacobian", "bearings_next", "delta"),
+            Derivative("state_jacobian", "bearings_next", "bearings", step=5e-5, tolerance=1e-9),
+            Derivative("noise_jacobian", "bearings_next", "delta", step=3e-4, tolerance=1e-10),
         ),
-        casadi=True,
+        reference=ref.angular_state.angular_state_predict,
+        # θ' 1e-12 rad (measured 1.2e-14: the triangulated position error ≲ 3e-13 m enters
+        # times |Δ|/d² ≲ 0.05); F 1e-11 (measured 3.3e-13, it carries J); G 1e-12 (2.4e-14)
+        compared=(
+            Compared("bearings_next", "bearings from line-intersection pose ⊕ Δ", metrics.ANGLE, 1e-12),
+            Compared("state_jacobian", "AD of those bearings", metrics.SCALED, 1e-11),
+            Compared("noise_jacobian", "AD of those bearings", metrics.SCALED, 1e-12),
+            TRIANGULATION_RELIABILITY,
+        ),
+        domain=domains.angular_state,
     )
 
 
@@ -258,12 +384,26 @@ def compute_bearing_prediction():
             output("distance_jacobian", (1, 1), "∂θ'/∂d", sp.Matrix([by_distance])),
             output("noise_jacobian", (1, 3), "∂θ'/∂Δ", by_delta),
         ),
+        # FD at h = 1e-4 of atan2 of a landmark d' ≳ 0.3 m away: truncation h⁴·(4!/d'⁵)/30
+        # ≲ 3e-15, rounding ≈ 1.5·ε·|θ'|/h ≲ 1e-11 (measured ≤ 6.8e-12 over 50 × 2000)
         derivatives=(
-            Derivative("bearing_jacobian", "bearing_next", "bearing"),
-            Derivative("distance_jacobian", "bearing_next", "distance"),
-            Derivative("noise_jacobian", "bearing_next", "delta"),
+            Derivative("bearing_jacobian", "bearing_next", "bearing", tolerance=1e-9),
+            Derivative("distance_jacobian", "bearing_next", "distance", tolerance=1e-9),
+            Derivative("noise_jacobian", "bearing_next", "delta", tolerance=1e-9),
         ),
-        casadi=True,
+        reference=ref.angular_state.bearing_prediction,
+        # measured ≤ 9e-16 (d ≥ 0.5 m, |Δ| ≲ 0.2 m). ∂θ'/∂d is a single entry
+        # ≈ (Δ across the landmark's direction)/d², which passes through 0 where the robot
+        # moves along that direction: compared in rad/m (ABSOLUTE), not relative to itself.
+        compared=(
+            Compared(
+                "bearing_next", "atan2 of the landmark mapped into the moved frame (solved)", metrics.ANGLE, 1e-14
+            ),
+            Compared("bearing_jacobian", "AD of that atan2", metrics.SCALED, 1e-14),
+            Compared("distance_jacobian", "AD of that atan2", metrics.ABSOLUTE, 1e-14),
+            Compared("noise_jacobian", "AD of that atan2", metrics.SCALED, 1e-14),
+        ),
+        domain=domains.landmark_bearing_and_delta,
     )
 
 
@@ -281,11 +421,20 @@ def compute_pose_compose():
             output("state_jacobian", (3, 3), "row-major ∂(pose ⊕ Δ)/∂pose", state_jac),
             output("noise_jacobian", (3, 3), "row-major ∂(pose ⊕ Δ)/∂Δ", noise_jac),
         ),
+        # FD: linear in (x, y, Δx, Δy), trigonometric in ψ, |f⁽⁵⁾| ≲ |Δ| ≲ 1: at h = 1e-3
+        # truncation ≲ 3e-14; rounding ≈ 1.5·ε·|pose|/h ≲ 1.3e-12 (measured 7.4e-13)
         derivatives=(
-            Derivative("state_jacobian", "pose_next", "pose"),
-            Derivative("noise_jacobian", "pose_next", "delta"),
+            Derivative("state_jacobian", "pose_next", "pose", step=1e-3, tolerance=1e-10),
+            Derivative("noise_jacobian", "pose_next", "delta", step=1e-3, tolerance=1e-10),
         ),
-        casadi=True,
+        reference=ref.pose_ekf.pose_compose,
+        # measured ≤ 9e-16: a handful of flops, no conditioning
+        compared=(
+            Compared("pose_next", "SE(2) matrix product", metrics.POSE, 1e-14),
+            Compared("state_jacobian", "AD of the SE(2) product", metrics.SCALED, 1e-14),
+            Compared("noise_jacobian", "AD of the SE(2) product", metrics.SCALED, 1e-14),
+        ),
+        domain=domains.pose_and_delta,
     )
 
 
@@ -300,8 +449,16 @@ def compute_bearing_to_landmark():
             output("bearing", (), "bearing in the robot frame, wrapped to (−π, π]", WrapAngle(value)),
             output("jacobian", (1, 3), "∂θ/∂(x, y, ψ)", jac),
         ),
-        derivatives=(Derivative("jacobian", "bearing", "pose"),),
-        casadi=True,
+        # FD of atan2 of a landmark d ≥ 0.5 m away: its n-th derivative is at most
+        # (n − 1)!/dⁿ, |f⁽⁵⁾| ≤ 768, at h = 5e-4 truncation ≤ 1.6e-12; rounding ≈ 1.5·ε·π/h
+        # ≈ 1e-12 (measured 2.3e-12 over 50 × 2000)
+        derivatives=(Derivative("jacobian", "bearing", "pose", step=5e-4, tolerance=1e-10),),
+        reference=ref.pose_ekf.bearing_to_landmark,
+        compared=(
+            Compared("bearing", "atan2 definition", metrics.ANGLE, 1e-14),
+            Compared("jacobian", "AD of the atan2 definition", metrics.SCALED, 1e-14),
+        ),
+        domain=domains.pose_and_landmark,
     )
 
 
@@ -323,8 +480,23 @@ def compute_omniwheel_displacement():
             output("covariance", (3, 3), "row-major Σ_Δ = G diag(k·|Δφ| + floor) Gᵀ", covariance),
         ),
         twist_definitions + jac_definitions,
-        derivatives=(Derivative("jacobian", "delta", "wheel_increments"),),
-        casadi=True,
+        # FD of Δ = (a·sinc c − b·(c/2)·sinc²(c/2), a·(c/2)·sinc²(c/2) + b·sinc c, c), SCALED
+        # (the sample's max |J| ≥ 0.013): |Δ⁽⁵⁾| ≲ 2r·κ⁴ + |(a, b)|·κ⁵ ≲ 5e-3 (κ = r/(3R)
+        # ≤ 1/3), truncation h⁴·|Δ⁽⁵⁾|/30 ≲ 1.3e-14 m at h = 3e-3 rad; rounding ≈ 1.5·3ε|Δ|/h
+        # ≲ 1e-13 m; so ≲ 8e-12 relative (measured 4e-12, in the |c| ≤ 2 class). Both the
+        # series branch of sinc' (|x| < 0.1) and the quotient are exercised.
+        derivatives=(
+            Derivative("jacobian", "delta", "wheel_increments", step=3e-3, metric=metrics.SCALED, tolerance=1e-10),
+        ),
+        reference=ref.omniwheel.omniwheel_displacement,
+        # measured ≤ 4e-15: a 3×3 solve of condition √2 in scaled units, a 24-term sum, and
+        # the generated sinc series / quotient at ~1e-15
+        compared=(
+            Compared("delta", "Gauss-Legendre integral of the solved twist", metrics.SCALED, 5e-14),
+            Compared("jacobian", "AD of that integral", metrics.SCALED, 5e-14),
+            Compared("covariance", "J diag(k|Δφ| + floor) Jᵀ, J by AD", metrics.SCALED, 5e-14),
+        ),
+        domain=domains.omniwheel_displacement,
     )
 
 
@@ -337,7 +509,9 @@ def compute_omniwheel_twist():
         "Forward kinematics: (u, v, ω) = r·M⁻¹·φ̇.",
         (WHEEL_RATES, GEOMETRY),
         (output("twist", (3,), TWIST.doc, twist),),
-        casadi=True,
+        reference=ref.omniwheel.omniwheel_twist,
+        compared=(Compared("twist", "ca.solve of the wheel equations", metrics.SCALED, 5e-14),),
+        domain=domains.omniwheel_rates,
     )
 
 
@@ -350,7 +524,9 @@ def compute_omniwheel_wheel_rates():
         "Inverse kinematics: φ̇ = M·(u, v, ω)/r, rows of M [−sin αj, cos αj, R].",
         (TWIST, GEOMETRY),
         (output("wheel_rates", (3,), WHEEL_RATES.doc, rates),),
-        casadi=True,
+        reference=ref.omniwheel.omniwheel_wheel_rates,
+        compared=(Compared("wheel_rates", "the wheel equations applied", metrics.SCALED, 5e-14),),
+        domain=domains.omniwheel_twist,
     )
 
 
@@ -374,8 +550,17 @@ def compute_differential_drive_displacement():
             output("covariance", (3, 3), "row-major Σ_Δ = G diag(k·|Δφ| + floor) Gᵀ", covariance),
         ),
         arc_definitions + jac_definitions,
-        derivatives=(Derivative("jacobian", "delta", "drive_wheel_increments"),),
-        casadi=True,
+        # FD at h = 1e-4: the arc's rounding ε·|Δ|/h ≲ 1e-12 (measured ≤ 1.4e-12 over 50 × 2000)
+        derivatives=(Derivative("jacobian", "delta", "drive_wheel_increments", tolerance=1e-9),),
+        reference=ref.differential_drive.differential_drive_displacement,
+        # measured ≤ 4.1e-16 (Δ) and 3.4e-15 (J, Σ_Δ) over 50 × 2000: the series below
+        # |θ| = 1e-2 and the closed forms above it agree to rounding
+        compared=(
+            Compared("delta", "the arc of the wheel equations", metrics.SCALED, 1e-14),
+            Compared("jacobian", "AD of that arc", metrics.SCALED, 1e-12),
+            Compared("covariance", "J diag(k|Δφ| + floor) Jᵀ, J by AD", metrics.SCALED, 1e-12),
+        ),
+        domain=domains.drive_wheel_increments,
     )
 
 
@@ -404,8 +589,15 @@ def compute_differential_drive_twist_displacement():
             ),
         ),
         arc_definitions + arc_jacobian_definitions,
-        derivatives=(Derivative("jacobian", "delta", "drive_twist"),),
-        casadi=True,
+        # FD at h = 1e-4 (measured ≤ 3.9e-13 over 50 × 2000)
+        derivatives=(Derivative("jacobian", "delta", "drive_twist", tolerance=1e-9),),
+        reference=ref.differential_drive.differential_drive_twist_displacement,
+        compared=(
+            Compared("delta", "the arc of v·dt, ω·dt", metrics.SCALED, 1e-14),
+            Compared("jacobian", "AD of that arc", metrics.SCALED, 1e-12),
+            Compared("covariance", "G diag(σs², σθ²) Gᵀ, G by AD", metrics.SCALED, 1e-12),
+        ),
+        domain=domains.drive_twist_interval,
     )
 
 
@@ -416,6 +608,10 @@ def compute_differential_drive_twist():
         "Forward kinematics: v = r·(φ̇R + φ̇L)/2, ω = r·(φ̇R − φ̇L)/b.",
         (DRIVE_WHEEL_RATES, DRIVE_GEOMETRY),
         (output("twist", (2,), DRIVE_TWIST.doc, differential_drive.twist_from_wheel_rates(rates, *geometry)),),
+        reference=ref.differential_drive.differential_drive_twist,
+        # a 2×2 solve against the closed form: measured ≤ 1.5e-15 over 50 × 2000
+        compared=(Compared("twist", "ca.solve of the wheel equations", metrics.SCALED, 5e-14),),
+        domain=domains.drive_wheel_rates,
     )
 
 
@@ -430,6 +626,10 @@ def compute_differential_drive_wheel_rates():
                 "wheel_rates", (2,), DRIVE_WHEEL_RATES.doc, differential_drive.wheel_rates_from_twist(twist, *geometry)
             ),
         ),
+        reference=ref.differential_drive.differential_drive_wheel_rates,
+        # a 2×2 product: measured ≤ 2.2e-16 over 50 × 2000
+        compared=(Compared("wheel_rates", "the wheel equations applied", metrics.SCALED, 5e-14),),
+        domain=domains.drive_twist,
     )
 
 
@@ -453,8 +653,18 @@ def compute_sensor_pose():
             ),
             output("jacobian", (3, 3), "row-major ∂s/∂p", sensor.jacobian(sp.Matrix(pose))),
         ),
-        derivatives=(Derivative("jacobian", "sensor_pose", "pose"),),
-        casadi=True,
+        # the mount's FD rows at h = 1e-4: rounding ≈ 1.5·ε·|pose|/h with |pose| ≲ 8 m
+        # (≲ 1.3e-11), truncation of the trigonometry in ψ ≲ h⁴/30 (measured ≤ 2.1e-11 over
+        # 50 × 2000, the mounted bearing's)
+        derivatives=(Derivative("jacobian", "sensor_pose", "pose", tolerance=1e-9),),
+        reference=ref.mount.sensor_pose,
+        # the mount's poses and displacements: measured ≤ 9e-16, their Jacobians ≤ 4e-16
+        # (a handful of flops and a 3×3 solve, as pose ⊕ Δ)
+        compared=(
+            Compared("sensor_pose", "SE(2) product T(p)·T(m)", metrics.POSE, 1e-14),
+            Compared("jacobian", "AD of that product", metrics.SCALED, 1e-14),
+        ),
+        domain=domains.pose_and_mount,
     )
 
 
@@ -469,8 +679,13 @@ def compute_robot_pose():
             output("pose", (3,), POSE_DOC, _wrapped_heading(pose)),
             output("jacobian", (3, 3), "row-major ∂p/∂s", pose.jacobian(sp.Matrix(sensor))),
         ),
-        derivatives=(Derivative("jacobian", "pose", "sensor_pose"),),
-        casadi=True,
+        derivatives=(Derivative("jacobian", "pose", "sensor_pose", tolerance=1e-9),),
+        reference=ref.mount.robot_pose,
+        compared=(
+            Compared("pose", "SE(2) T(s)·T(m)⁻¹, solved", metrics.POSE, 1e-14),
+            Compared("jacobian", "AD of that product", metrics.SCALED, 1e-14),
+        ),
+        domain=domains.sensor_pose_and_mount,
     )
 
 
@@ -490,8 +705,13 @@ def compute_sensor_displacement():
             ),
             output("jacobian", (3, 3), "row-major ∂Δs/∂Δ", displacement.jacobian(sp.Matrix(delta))),
         ),
-        derivatives=(Derivative("jacobian", "sensor_delta", "delta"),),
-        casadi=True,
+        derivatives=(Derivative("jacobian", "sensor_delta", "delta", tolerance=1e-9),),
+        reference=ref.mount.sensor_displacement,
+        compared=(
+            Compared("sensor_delta", "SE(2) T(m)⁻¹·T(Δ)·T(m), solved", metrics.POSE, 1e-14),
+            Compared("jacobian", "AD of that product", metrics.SCALED, 1e-14),
+        ),
+        domain=domains.delta_and_mount,
     )
 
 
@@ -506,8 +726,463 @@ def compute_mounted_bearing():
             output("bearing", (), "bearing in the sensor frame, wrapped to (−π, π]", WrapAngle(value)),
             output("jacobian", (1, 3), "∂θ/∂(x, y, ψ) of the robot pose", sp.Matrix([value]).jacobian(sp.Matrix(pose))),
         ),
-        derivatives=(Derivative("jacobian", "bearing", "pose"),),
-        casadi=True,
+        derivatives=(Derivative("jacobian", "bearing", "pose", tolerance=1e-9),),
+        reference=ref.mount.mounted_bearing,
+        # measured 2.7e-15 rad, 3e-15 for the row: the rounding of positions up to ~15 m
+        # divided by a landmark as close as 0.5 m
+        compared=(
+            Compared("bearing", "atan2 of the landmark in the sensor frame (T(p)·T(m) solved)", metrics.ANGLE, 3e-14),
+            Compared("jacobian", "AD of that atan2", metrics.SCALED, 3e-14),
+        ),
+        domain=domains.mounted_landmark,
+    )
+
+
+COVARIANCE = Argument("covariance", (3, 3), "symmetric covariance P (row-major; its upper triangle is read)")
+STATE_JACOBIAN = Argument("state_jacobian", (3, 3), "row-major F = ∂x'/∂x of the step")
+NOISE_JACOBIAN = Argument("noise_jacobian", (3, 3), "row-major G = ∂x'/∂Δ of the step")
+NOISE_COVARIANCE = Argument(
+    "noise_covariance", (3, 3), "symmetric covariance Σ of Δ (row-major; its upper triangle is read)"
+)
+CHANGE_JACOBIAN = Argument("jacobian", (3, 3), "row-major Jacobian A of a change of variables")
+STATE = Argument("state", (3,), "the filter's state x (pose, or bearings), before the update")
+MEASUREMENT_ROW = Argument("row", (3,), "the measurement's Jacobian row h = ∂θ/∂x")
+INNOVATION = Argument("innovation", (1,), "the innovation ν = wrap(z − h(x)) (rad)")
+NOISE = Argument("noise", (1,), "the measurement variance R (rad²)")
+CIRCLE = Argument("circle", (5,), "x₁, y₁, α, β, γ of the circle form g(p) = α uₓ + β u_y + γ |u|², u = p − L₁")
+TRIANGULATION_JACOBIAN = Argument("jacobian", (3, 3), "row-major triangulation Jacobian J = ∂pose/∂θ")
+VARIANCE = Argument("variance", (1,), "σ², the variance of one bearing (rad²)")
+
+UPDATE_OUTPUTS_DOC = (
+    ("innovation_variance", "S = h P hᵀ + R (rad²)"),
+    ("nis", "ν²/S, the normalized innovation squared"),
+    ("state_next", "x + K ν with K = P h / S (angles not wrapped)"),
+    ("covariance_next", "row-major (I − K hᵀ) P (I − K hᵀ)ᵀ + R K Kᵀ, exactly symmetric"),
+)
+
+
+def _symmetric(argument):
+    return ekf_steps.symmetric(argument.symbols())
+
+
+def _matrix(argument):
+    return sp.Matrix(3, 3, argument.symbols())
+
+
+class _Stages:
+    """``stage(prefix, matrix)`` for ekf_steps: the matrix's entries as intermediate symbols
+    ``prefix_i``, their definitions collected for the Spec (a stage of zeros and ones, as
+    with h = e_k, stays an expression: nothing to name)."""
+
+    def __init__(self):
+        self.definitions = ()
+
+    def __call__(self, prefix, matrix):
+        named = sp.Matrix(matrix)
+        for k, entry in enumerate(matrix):
+            if not entry.is_number:  # a 0 or a 1 stays a number: the products of e_k lose their terms
+                named[k] = sp.Symbol(f"{prefix}_{k}", real=True)
+                self.definitions += ((named[k], entry),)
+        return named
+
+
+def compute_propagated_covariance():
+    f, g = _matrix(STATE_JACOBIAN), _matrix(NOISE_JACOBIAN)
+    p, sigma = _symmetric(COVARIANCE), _symmetric(NOISE_COVARIANCE)
+    stages = _Stages()
+    covariance = ekf_steps.propagated_covariance(f, p, g, sigma, stages)
+    return Spec(
+        "propagated_covariance",
+        "The prediction's covariance F P Fᵀ + G Σ Gᵀ, exactly symmetric.",
+        (STATE_JACOBIAN, COVARIANCE, NOISE_JACOBIAN, NOISE_COVARIANCE),
+        (output("covariance_next", (3, 3), "row-major F P Fᵀ + G Σ Gᵀ", covariance),),
+        stages.definitions,
+        reference=ref.ekf_steps.propagated_covariance,
+        # measured ≤ 1.3e-15 (seeds 1-6, 2000 samples each)
+        compared=(Compared("covariance_next", "F P Fᵀ + G Σ Gᵀ as products", metrics.SCALED, 1e-13),),
+        domain=domains.propagated_covariance,
+        backends=("c", "scalar", "py"),
+    )
+
+
+def compute_transformed_covariance():
+    a, c = _matrix(CHANGE_JACOBIAN), _symmetric(COVARIANCE)
+    stages = _Stages()
+    covariance = ekf_steps.transformed_covariance(a, c, stages)
+    return Spec(
+        "transformed_covariance",
+        "A covariance through a change of variables, A C Aᵀ, exactly symmetric.",
+        (CHANGE_JACOBIAN, COVARIANCE),
+        (output("covariance_next", (3, 3), "row-major A C Aᵀ", covariance),),
+        stages.definitions,
+        reference=ref.ekf_steps.transformed_covariance,
+        # measured ≤ 3.7e-15
+        compared=(Compared("covariance_next", "A C Aᵀ as products", metrics.SCALED, 1e-13),),
+        domain=domains.transformed_covariance,
+        backends=("c", "scalar", "py"),
+    )
+
+
+def _update_outputs(values):
+    variance, nis, state, covariance = values
+    (v, nv), (n, nd), (s, sd), (c, cd) = UPDATE_OUTPUTS_DOC
+    return (
+        output(v, (), nv, variance),
+        output(n, (), nd, nis),
+        output(s, (3,), sd, state),
+        output(c, (3, 3), cd, covariance),
+    )
+
+
+def compute_bearing_update():
+    state, p, h = STATE.symbols(), _symmetric(COVARIANCE), MEASUREMENT_ROW.symbols()
+    stages = _Stages()
+    values = ekf_steps.bearing_update(state, p, h, INNOVATION.symbols()[0], NOISE.symbols()[0], stages)
+    return Spec(
+        "bearing_update",
+        "A scalar bearing measurement with Jacobian row h: S, ν²/S, the moved state and the Joseph-form covariance.",
+        (STATE, COVARIANCE, MEASUREMENT_ROW, INNOVATION, NOISE),
+        _update_outputs(values),
+        stages.definitions,
+        reference=ref.ekf_steps.bearing_update,
+        # measured ≤ 1.1e-15 (S), 5.2e-16 (ν²/S), 2.2e-16 (x'), 3.5e-12 (P': the reference's
+        # P − K S Kᵀ cancels where the update removes most of P) over seeds 1-6
+        compared=(
+            Compared("innovation_variance", "hᵀ P h + R", metrics.RELATIVE, 1e-13),
+            Compared("nis", "ν²/S", metrics.RELATIVE, 1e-13),
+            Compared("state_next", "x + K ν", metrics.RELATIVE, 1e-14),
+            Compared("covariance_next", "the optimal-gain form P − K S Kᵀ", metrics.SCALED, 1e-10),
+        ),
+        domain=domains.bearing_update,
+        backends=("c", "scalar", "py"),
+    )
+
+
+def compute_basis_bearing_update(k):
+    state, p = STATE.symbols(), _symmetric(COVARIANCE)
+    row = [1 if j == k else 0 for j in range(3)]
+    stages = _Stages()
+    values = ekf_steps.bearing_update(state, p, row, INNOVATION.symbols()[0], NOISE.symbols()[0], stages)
+    return Spec(
+        f"basis_bearing_update_{k}",
+        f"bearing_update with h = e_{k}: the linear measurement z = θ_{k} of the angular state's basis bearing {k}.",
+        (STATE, COVARIANCE, INNOVATION, NOISE),
+        _update_outputs(values),
+        stages.definitions,
+        reference=getattr(ref.ekf_steps, f"basis_bearing_update_{k}"),
+        # measured 0 (S), ≤ 2.2e-16 (ν²/S, x'), 7.9e-13 (P', the reference cancelling) over seeds 1-6
+        compared=(
+            Compared("innovation_variance", "P_kk + R", metrics.RELATIVE, 1e-14),
+            Compared("nis", "ν²/S", metrics.RELATIVE, 1e-13),
+            Compared("state_next", "x + K ν", metrics.RELATIVE, 1e-14),
+            Compared("covariance_next", "the optimal-gain form P − K S Kᵀ", metrics.SCALED, 1e-10),
+        ),
+        domain=domains.basis_bearing_update,
+        backends=("c", "scalar", "py"),
+    )
+
+
+MATRIX = Argument("matrix", (3, 3), "a 3×3 matrix, row-major (every entry read)")
+SCALE = Argument("scale", (1,), "max |c_ij| of the covariance, > 0")
+TOLERANCE = Argument("tolerance", (1,), "the relative tolerance of the test")
+
+
+def compute_largest_entry():
+    stages = _Stages()
+    scale = ekf_steps.largest_entry(MATRIX.symbols(), stages)
+    return Spec(
+        "largest_entry",
+        "max |m_ij| of a 3×3 (its scale).",
+        (MATRIX,),
+        (output("scale", (), "max |m_ij|", scale),),
+        stages.definitions,
+        reference=ref.ekf_steps.largest_entry,
+        # max and |·| are exact: measured 0
+        compared=(Compared("scale", "casadi's mmax of |m|", metrics.RELATIVE, 1e-15),),
+        domain=domains.matrices,
+        backends=("c", "scalar", "py"),
+    )
+
+
+def compute_covariance_symmetry():
+    stages = _Stages()
+    scale, asymmetry, symmetrized = ekf_steps.symmetry(_matrix(MATRIX), stages)
+    return Spec(
+        "covariance_symmetry",
+        "A covariance handed in: its scale max |m_ij|, its asymmetry max |m_ij − m_ji| and ½(m + mᵀ).",
+        (MATRIX,),
+        (
+            output("scale", (), "max |m_ij|", scale),
+            output("asymmetry", (), "max |m_ij − m_ji|", asymmetry),
+            output("symmetrized", (3, 3), "row-major ½(m + mᵀ)", symmetrized),
+        ),
+        stages.definitions,
+        reference=ref.ekf_steps.covariance_symmetry,
+        # exact operations (max, |·|, a sum halved): measured 0
+        compared=(
+            Compared("scale", "max |m|", metrics.RELATIVE, 1e-15),
+            Compared("asymmetry", "max |m − mᵀ|", metrics.RELATIVE, 1e-15),
+            Compared("symmetrized", "(m + mᵀ)/2", metrics.SCALED, 1e-15),
+        ),
+        domain=domains.matrices,
+        backends=("c", "scalar", "py"),
+    )
+
+
+def compute_covariance_pivots():
+    stages = _Stages()
+    pivots = ekf_steps.ldl_pivots(_symmetric(COVARIANCE), SCALE.symbols()[0], TOLERANCE.symbols()[0], stages)
+    return Spec(
+        "covariance_pivots",
+        "The L D Lᵀ pivots of c / scale + tolerance·I: all positive when c is positive semidefinite to the tolerance.",
+        (COVARIANCE, SCALE, TOLERANCE),
+        (output("pivots", (3,), "d0, d1, d2", pivots),),
+        stages.definitions,
+        reference=ref.ekf_steps.covariance_pivots,
+        # measured ≤ 9.1e-13 (the minors' ratios lose digits with the conditioning, up to 1e4)
+        compared=(Compared("pivots", "ratios of the leading minors", metrics.RELATIVE, 1e-10),),
+        domain=domains.covariance_pivots,
+        backends=("c", "scalar", "py"),
+    )
+
+
+def compute_circle_form():
+    return Spec(
+        "circle_form",
+        "The circle form (x₁, y₁, α, β, γ) of three landmarks: g(p) = 0 on the circle through them.",
+        (LANDMARKS,),
+        (output("circle", (5,), CIRCLE.doc, ekf_steps.circle_form(LANDMARKS.symbols())),),
+        reference=ref.ekf_steps.circle_form,
+        # measured 0: the same products, by AD of the determinant
+        compared=(Compared("circle", "AD of the determinant at landmark 1", metrics.SCALED, 1e-14),),
+        domain=domains.circle_form,
+        backends=("c", "scalar", "py"),
+    )
+
+
+def compute_circle_clearance():
+    circle, pose = CIRCLE.symbols(), POSE.symbols()
+    c, j = _symmetric(COVARIANCE), _matrix(TRIANGULATION_JACOBIAN)
+    g2, spread, sensor = ekf_steps.circle_clearance(circle, pose, c, j, VARIANCE.symbols()[0])
+    return Spec(
+        "circle_clearance",
+        "How far a pose is from a circle, to first order: g², ∇gᵀ C ∇g, and σ² ∇gᵀ J Jᵀ ∇g.",
+        (CIRCLE, POSE, COVARIANCE, TRIANGULATION_JACOBIAN, VARIANCE),
+        (
+            output("value_squared", (), "g(p)², the squared circle form at the position", g2),
+            output("spread", (), "∇gᵀ C ∇g, its variance from the pose covariance (position block)", spread),
+            output("sensor_spread", (), "σ² ∇gᵀ (J Jᵀ) ∇g, its variance from one triangulation's noise", sensor),
+        ),
+        reference=ref.ekf_steps.circle_clearance,
+        # measured 0 (g², spread), ≤ 2.4e-15 (sensor spread)
+        compared=(
+            Compared("value_squared", "g² of the form", metrics.RELATIVE, 1e-13),
+            Compared("spread", "∇gᵀ C ∇g, ∇g by AD", metrics.RELATIVE, 1e-13),
+            Compared("sensor_spread", "σ² ∇gᵀ J Jᵀ ∇g, ∇g by AD", metrics.RELATIVE, 1e-13),
+        ),
+        domain=domains.circle_clearance,
+        backends=("c", "scalar", "py"),
+    )
+
+
+def compute_triplet_circle_ratio():
+    c = _symmetric(COVARIANCE)
+    g, _, spread = ekf_steps.circle_terms(ekf_steps.circle_form(LANDMARKS.symbols()), POSE.symbols(), c)
+    return Spec(
+        "triplet_circle_ratio",
+        "g²/(∇gᵀ C ∇g): how many standard deviations squared a pose is from three landmarks' circle.",
+        (LANDMARKS, POSE, COVARIANCE),
+        (output("ratio", (), "g²/(∇gᵀ C ∇g) (+inf for a zero spread, NaN for 0/0)", g * g / spread),),
+        reference=ref.ekf_steps.triplet_circle_ratio,
+        # measured ≤ 2.5e-14 (g from the determinant against the expanded form)
+        compared=(Compared("ratio", "g²/(∇gᵀ C ∇g) of the determinant", metrics.RELATIVE, 1e-12),),
+        domain=domains.triplet_circle_ratio,
+        backends=("c", "scalar", "py"),
+    )
+
+
+CROSS = Argument("cross", (3, 3), "row-major cross-covariance C = cov(x, c), 3 × 3 (unused columns zero)")
+CALIBRATION_COVARIANCE = Argument(
+    "calibration_covariance", (3, 3), "symmetric covariance Pc of the calibration states (upper triangle read)"
+)
+CALIBRATION_JACOBIAN = Argument("calibration_jacobian", (3, 3), "row-major D = ∂Δ/∂c of the step's displacement")
+CALIBRATION = Argument("calibration", (3,), "the calibration states c (unused ones zero)")
+
+
+def compute_calibrated_propagated_covariance():
+    f, g, d, cross = _matrix(STATE_JACOBIAN), _matrix(NOISE_JACOBIAN), _matrix(CALIBRATION_JACOBIAN), _matrix(CROSS)
+    p, sigma, pc = _symmetric(COVARIANCE), _symmetric(NOISE_COVARIANCE), _symmetric(CALIBRATION_COVARIANCE)
+    stages = _Stages()
+    covariance, cross_next = ekf_steps.calibrated_propagated_covariance(f, p, g, sigma, cross, pc, d, stages)
+    return Spec(
+        "calibrated_propagated_covariance",
+        "The prediction's covariance and cross-covariance with calibration states c (x' = f(x, Δ(c)), B = G D).",
+        (
+            STATE_JACOBIAN,
+            COVARIANCE,
+            NOISE_JACOBIAN,
+            NOISE_COVARIANCE,
+            CROSS,
+            CALIBRATION_COVARIANCE,
+            CALIBRATION_JACOBIAN,
+        ),
+        (
+            output("covariance_next", (3, 3), "row-major F P Fᵀ + G Σ Gᵀ + F C Bᵀ + B Cᵀ Fᵀ + B Pc Bᵀ", covariance),
+            output("cross_next", (3, 3), "row-major F C + B Pc", cross_next),
+        ),
+        stages.definitions,
+        reference=ref.ekf_steps.calibrated_propagated_covariance,
+        # measured ≤ 1.3e-15 (P'), 5.8e-16 (C') over seeds 1-4
+        compared=(
+            Compared("covariance_next", "the augmented F P Fᵀ + Q, 6 × 6", metrics.SCALED, 1e-13),
+            Compared("cross_next", "its upper-right block", metrics.SCALED, 1e-13),
+        ),
+        domain=domains.calibrated_propagated_covariance,
+        backends=("c", "scalar", "py"),
+    )
+
+
+def compute_calibration_update():
+    p, pc, cross = _symmetric(COVARIANCE), _symmetric(CALIBRATION_COVARIANCE), _matrix(CROSS)
+    stages = _Stages()
+    moved, cross_next, reduced = ekf_steps.calibration_update(
+        p,
+        cross,
+        pc,
+        CALIBRATION.symbols(),
+        MEASUREMENT_ROW.symbols(),
+        INNOVATION.symbols()[0],
+        NOISE.symbols()[0],
+        stages,
+    )
+    return Spec(
+        "calibration_update",
+        "What a scalar measurement on x (row h) does to the calibration states: c', C' and Pc'.",
+        (COVARIANCE, CROSS, CALIBRATION_COVARIANCE, CALIBRATION, MEASUREMENT_ROW, INNOVATION, NOISE),
+        (
+            output("calibration_next", (3,), "c + (Cᵀ h) ν / S", moved),
+            output("cross_next", (3, 3), "row-major (I − K hᵀ) C", cross_next),
+            output("calibration_covariance_next", (3, 3), "row-major Pc − (Cᵀ h)(Cᵀ h)ᵀ / S", reduced),
+        ),
+        stages.definitions,
+        reference=ref.ekf_steps.calibration_update,
+        # measured ≤ 2.2e-16 (c'), 7.1e-14 (C'), 4.7e-14 (Pc': the reference's P − K S Kᵀ
+        # cancels where the update removes most of the covariance) over seeds 1-4
+        compared=(
+            Compared("calibration_next", "the augmented update's x + K ν", metrics.RELATIVE, 1e-13),
+            Compared("cross_next", "the augmented P − K S Kᵀ, upper-right block", metrics.SCALED, 1e-11),
+            Compared("calibration_covariance_next", "its lower-right block", metrics.SCALED, 1e-11),
+        ),
+        domain=domains.calibration_update,
+        backends=("c", "scalar", "py"),
+    )
+
+
+def compute_joint_pivots():
+    p, pc, cross = _symmetric(COVARIANCE), _symmetric(CALIBRATION_COVARIANCE), _matrix(CROSS)
+    stages = _Stages()
+    pivots = ekf_steps.joint_pivots(p, cross, pc, SCALE.symbols()[0], TOLERANCE.symbols()[0], stages)
+    return Spec(
+        "joint_pivots",
+        "The L D Lᵀ pivots of [[P, C], [Cᵀ, Pc]] / scale + tolerance·I: all positive when the joint covariance is "
+        "positive semidefinite to the tolerance.",
+        (COVARIANCE, CROSS, CALIBRATION_COVARIANCE, SCALE, TOLERANCE),
+        (output("pivots", (6,), "d0 … d5", pivots),),
+        stages.definitions,
+        reference=ref.ekf_steps.joint_pivots,
+        # measured ≤ 4.1e-10 over seeds 1-4: the reference's determinants of 6 × 6 minors
+        # (conditioning up to 1e4, squared in a determinant ratio) lose the digits
+        compared=(Compared("pivots", "ratios of the leading minors", metrics.RELATIVE, 4e-8),),
+        domain=domains.joint_pivots,
+        backends=("c", "scalar", "py"),
+    )
+
+
+def compute_transformed_cross():
+    a, cross = _matrix(CHANGE_JACOBIAN), _matrix(CROSS)
+    return Spec(
+        "transformed_cross",
+        "A cross-covariance through a change of variables of x, A C.",
+        (CHANGE_JACOBIAN, CROSS),
+        (output("cross_next", (3, 3), "row-major A C", a * cross),),
+        reference=ref.ekf_steps.transformed_cross,
+        # measured 0: the same products in the same order
+        compared=(Compared("cross_next", "A C as a product", metrics.SCALED, 1e-14),),
+        domain=domains.transformed_cross,
+        backends=("c", "scalar", "py"),
+    )
+
+
+RATE = Argument("rate", (1,), "|ω| of the interval's turn (rad/s)")
+LAW = Argument("law", (2,), "the speed law's scale a and turn factor T (s): v' = a·v·(1 − T|ω|)")
+RADIUS_ERRORS = Argument("radius_errors", (3,), "relative wheel radius errors e1..3: true radius = r·(1 + e_j)")
+
+
+def compute_speed_law_displacement():
+    delta, law = DELTA.symbols(), LAW.symbols()
+    moved, jacobian, factor = calibration.speed_law(delta, RATE.symbols()[0], law)
+    return Spec(
+        "speed_law_displacement",
+        "A commanded displacement under the driven speed law (a, T): (a g Δx, a g Δy, Δψ), g = 1 − T|ω|; ∂/∂(a, T).",
+        (DELTA, RATE, LAW),
+        (
+            output("delta_next", (3,), "Δx, Δy scaled by a·g, Δψ (the law's displacement for g > 0)", moved),
+            output("jacobian", (3, 2), "row-major ∂Δ'/∂(a, T)", jacobian),
+            output("factor", (), "g = 1 − T|ω| (the runtime cuts the law at g <= 0)", factor),
+        ),
+        derivatives=(Derivative("jacobian", "delta_next", "law", tolerance=1e-9),),
+        reference=ref.calibration.speed_law_displacement,
+        # measured ≤ 2.2e-16: the same two products
+        compared=(
+            Compared("delta_next", "a·v·(1 − T|ω|) by AD's primal", metrics.SCALED, 1e-14),
+            Compared("jacobian", "AD of it", metrics.SCALED, 1e-14),
+            Compared("factor", "1 − T|ω|", metrics.RELATIVE, 1e-14),
+        ),
+        domain=domains.speed_law_displacement,
+    )
+
+
+def compute_omniwheel_radius_displacement():
+    dphi, geometry, noise, errors = (
+        WHEEL_INCREMENTS.symbols(),
+        GEOMETRY.symbols(),
+        ENCODER_NOISE.symbols(),
+        RADIUS_ERRORS.symbols(),
+    )
+    r, big_r, gamma = geometry
+    scaled = calibration.scaled_increments(dphi, errors)
+    twist, twist_definitions = intermediate_symbols("twist", omniwheel.body_increment(scaled, r, gamma, big_r))
+    delta = omniwheel.displacement_from_twist(twist)
+    by_twist = delta.jacobian(twist)
+    twist_values = sp.Matrix([d for _, d in twist_definitions])
+    jacobian = by_twist * twist_values.jacobian(sp.Matrix(dphi))
+    jac_symbols, jac_definitions = intermediate_symbols("jacobian", jacobian)
+    radius_jacobian = by_twist * twist_values.jacobian(sp.Matrix(errors))
+    covariance = omniwheel.displacement_covariance(jac_symbols, omniwheel.encoder_variances(dphi, noise[0], noise[1]))
+    return Spec(
+        "omniwheel_radius_displacement",
+        "omniwheel_displacement on wheels of radius r·(1 + e_j): Δ, ∂Δ/∂Δφ, Σ_Δ and ∂Δ/∂e.",
+        (WHEEL_INCREMENTS, GEOMETRY, ENCODER_NOISE, RADIUS_ERRORS),
+        (
+            output("delta", (3,), "Δx, Δy (m), Δψ (rad) in the robot frame at the start", delta),
+            output("jacobian", (3, 3), "row-major ∂Δ/∂Δφ", jac_symbols),
+            output("covariance", (3, 3), "row-major Σ_Δ = G diag(k·|Δφ| + floor) Gᵀ", covariance),
+            output("radius_jacobian", (3, 3), "row-major ∂Δ/∂e", radius_jacobian),
+        ),
+        twist_definitions + jac_definitions,
+        # the FD of omniwheel_displacement's (step and tolerance): the same function of (1 + e)∘Δφ
+        derivatives=(
+            Derivative("jacobian", "delta", "wheel_increments", step=3e-3, metric=metrics.SCALED, tolerance=1e-10),
+            Derivative("radius_jacobian", "delta", "radius_errors", step=3e-3, metric=metrics.SCALED, tolerance=1e-10),
+        ),
+        reference=ref.calibration.omniwheel_radius_displacement,
+        compared=(
+            Compared("delta", "Gauss-Legendre integral of the solved twist", metrics.SCALED, 5e-14),
+            Compared("jacobian", "AD of that integral", metrics.SCALED, 5e-14),
+            Compared("covariance", "J diag(k|Δφ| + floor) Jᵀ, J by AD", metrics.SCALED, 5e-14),
+            Compared("radius_jacobian", "AD of that integral in e", metrics.SCALED, 5e-14),
+        ),
+        domain=domains.omniwheel_radius_displacement,
     )
 
 
@@ -538,6 +1213,7 @@ def modules():
             "pose_ekf",
             "Pose-state EKF motion and bearing measurement models.",
             (compute_pose_compose(), compute_bearing_to_landmark()),
+            exact_atan2=True,
         ),
         Module(
             "omniwheel",
@@ -558,6 +1234,32 @@ def modules():
             "mount",
             "The laser's mount on the robot: sensor and robot poses, sensor odometry, the mounted bearing.",
             (compute_sensor_pose(), compute_robot_pose(), compute_sensor_displacement(), compute_mounted_bearing()),
+            exact_atan2=True,
+        ),
+        Module(
+            "ekf_steps",
+            "The filters' steps: covariance propagation and checks, the bearing update (Joseph form), the circle.",
+            (
+                compute_propagated_covariance(),
+                compute_transformed_covariance(),
+                compute_bearing_update(),
+                *(compute_basis_bearing_update(k) for k in range(3)),
+                compute_largest_entry(),
+                compute_covariance_symmetry(),
+                compute_covariance_pivots(),
+                compute_circle_form(),
+                compute_circle_clearance(),
+                compute_triplet_circle_ratio(),
+                compute_calibrated_propagated_covariance(),
+                compute_calibration_update(),
+                compute_joint_pivots(),
+                compute_transformed_cross(),
+            ),
+        ),
+        Module(
+            "calibration",
+            "The odometry models whose parameters the filters estimate: the driven speed law, wheel radius errors.",
+            (compute_speed_law_displacement(), compute_omniwheel_radius_displacement()),
         ),
     )
 
@@ -567,6 +1269,7 @@ STATIC_TEMPLATES = {
     "py/subpackage_init.py.jinja": "py/__init__.py",
     "py/helpers.py.jinja": "py/_helpers.py",
     "py/registry.py.jinja": "py/registry.py",
+    "py/status.py.jinja": "py/status.py",
     "c/anglestate_common.h.jinja": "c/anglestate_common.h",
     "c/anglestate.h.jinja": "c/anglestate.h",
 }
@@ -578,10 +1281,21 @@ def constants():
         "trig": trigonometry.constants(),
         "wrap_angle": in_place.WRAP_ANGLE,
         "sin_cos_tangent": in_place.SIN_COS_TANGENT,
+        "statuses": translate.STATUSES,
     }
 
 
+def render_programs(directory=translate.PROGRAMS_DIR):
+    """{path: text} of the filter programs alone, read from ``directory`` (a test prints a
+    changed copy of derive/programs/ to show every backend follows it)."""
+    return translate.render(modules(), template_environment(constants()), directory)  # the same as generate's
+
+
 def generate(**options):
-    """{path relative to generated/: text} for everything anglestate generates; ``options``
-    go to generate_files (``render``: derive/generate.py's cached, parallel rendering)."""
-    return generate_files(modules(), STATIC_TEMPLATES, constants(), **options)
+    """{path relative to generated/: text} for everything anglestate generates, the filter
+    programs included; ``options`` go to generate_files (``render``: derive/generate.py's
+    cached, parallel rendering)."""
+    every = modules()
+    files = generate_files(every, STATIC_TEMPLATES, constants(), **options)
+    files.update(translate.render(every, template_environment(constants())))
+    return dict(sorted(files.items()))

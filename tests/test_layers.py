@@ -3,7 +3,9 @@
 Read with ``ast`` from the sources (nothing is imported), over every module outside
 generated/ and tests/, plus generated/'s own imports. A module may import its own layer and
 the layers ``ALLOWED`` lists for it; a third-party package only if ``THIRD_PARTY`` lists it
-(the runtime is NumPy alone). No module-level import cycle between modules.
+(the runtime is NumPy alone, with tomllib's backport on Python 3.10). No module-level import
+cycle between modules, and none in derive/ and verify/ even counting the imports inside
+functions.
 """
 
 import ast
@@ -31,10 +33,10 @@ ALLOWED = {
 """Which layers each layer may import (derive and the layers above it never run backwards)."""
 
 THIRD_PARTY = {
-    "derive": {"sympy", "mpmath", "jinja2", "numpy"},
+    "derive": {"sympy", "mpmath", "jinja2", "numpy", "casadi"},
     "templates": set(),
     "generated": {"numpy"},
-    "runtime": {"numpy"},
+    "runtime": {"numpy", "tomli"},  # tomli: tomllib on Python 3.10 (LocalizerConfig.from_toml)
     "logs": {"numpy", "tomli", "rosbags"},
     "verify": {"numpy", "casadi", "sympy"},
     "experiment": {"numpy", "matplotlib", "tomli"},
@@ -104,15 +106,16 @@ def violations(modules=MODULES):
     return found
 
 
-def cycles(modules=MODULES):
-    """Module-level import cycles, each as a list of module names."""
+def cycles(modules=MODULES, lazy=False):
+    """Module-level import cycles (with ``lazy``, counting imports inside functions too),
+    each as a list of module names."""
     graph = {}
     for name, path in modules.items():
         edges = set()
         for _, target, top in _imports(name, path):
             while target and target not in modules:
                 target = target.rpartition(".")[0]
-            if top and target and target != name:
+            if (top or lazy) and target and target != name:
                 edges.add(target)
         graph[name] = edges
     found, state = [], {}
@@ -139,6 +142,19 @@ def test_every_import_follows_the_layer_order():
 
 def test_there_is_no_import_cycle():
     assert cycles() == []
+
+
+@pytest.mark.parametrize("layer", ["derive", "verify"])
+def test_there_is_no_cycle_counting_imports_inside_functions(layer):
+    assert cycles({n: p for n, p in MODULES.items() if _layer(n) == layer}, lazy=True) == []
+
+
+def test_a_lazy_cycle_is_found_when_counted(tmp_path):
+    a, b = tmp_path / "a.py", tmp_path / "b.py"
+    a.write_text("from . import b\n")
+    b.write_text("def f():\n    from . import a\n")
+    modules = {"anglestate.verify.a": a, "anglestate.verify.b": b}
+    assert cycles(modules) == [] and len(cycles(modules, lazy=True)) == 1
 
 
 @pytest.mark.parametrize(

@@ -14,5 +14,7 @@
 #include "anglestate_omniwheel.h"
 #include "anglestate_differential_drive.h"
 #include "anglestate_mount.h"
+#include "anglestate_ekf_steps.h"
+#include "anglestate_calibration.h"
 
 #endif /* ANGLESTATE_H */

@@ -230,12 +230,20 @@ def _ceil_float(a):
     return float(math.ceil(a))
 
 
-def _max_float(a, b):
-    return float(np.maximum(a, b)) if a != a or b != b else max(a, b)  # NaN propagates, as np.maximum
+def _max_float(*values):
+    """The largest of floats, NaN when one is NaN (as np.maximum of them)."""
+    for value in values:
+        if value != value:
+            return value
+    return max(values)
 
 
-def _min_float(a, b):
-    return float(np.minimum(a, b)) if a != a or b != b else min(a, b)
+def _min_float(*values):
+    """The smallest of floats, NaN when one is NaN (as np.minimum of them)."""
+    for value in values:
+        if value != value:
+            return value
+    return min(values)
 
 
 def _sinc_float(x):
@@ -281,3 +289,39 @@ def _stack(entries, batch, shape, out=None):
         for k, entry in enumerate(entries):
             flat[..., k] = entry
     return out
+
+
+# The filter programs' operations (derive/translate/) with C's IEEE semantics on floats.
+
+_isfinite = math.isfinite
+
+
+def _div(x, y):
+    """x / y, an IEEE inf or NaN for y = 0 (where Python raises), as C divides."""
+    if y != 0.0:
+        return x / y
+    if x != x or y != y:
+        return math.nan
+    if x == 0.0:
+        return math.nan
+    return math.copysign(math.inf, x) * math.copysign(1.0, y)
+
+
+def _fmax(a, b):
+    """C99's fmax: a NaN argument yields the other (anglestate_fmax)."""
+    return a if (a > b or b != b) else b
+
+
+def _fmin(a, b):
+    """C99's fmin (anglestate_fmin)."""
+    return a if (a < b or b != b) else b
+
+
+def _sqrt(x):
+    """C's sqrt: NaN for a negative or NaN argument (math.sqrt raises), inf for inf."""
+    return math.sqrt(x) if x >= 0.0 else math.nan
+
+
+def _all_finite(values):
+    """Every entry finite (anglestate_all_finite)."""
+    return all(map(math.isfinite, values))
