@@ -122,7 +122,10 @@ def cmd_plan(args):
         print(
             f"validation ({checked['runs']} runs): one-scan fixes {scan['major_axis_rmse_m'] * 1e3:.2f} mm RMS "
             f"along sigma's axis against sigma {scan['predicted_sigma_rms_m'] * 1e3:.2f} mm "
-            f"({scan['major_axis_rmse_over_sigma']:.3f}x); angular-state EKF {ekf['position_rmse_m'] * 1e3:.2f} mm RMSE"
+            f"({scan['major_axis_rmse_over_sigma']:.3f}x); angular-state EKF {ekf['position_rmse_m'] * 1e3:.2f} mm "
+            f"RMSE against its PCRLB {ekf['predicted_position_rms_m'] * 1e3:.2f} mm "
+            f"({ekf['position_rmse_over_predicted']:.3f}x)"
+            + (f", stopped in {len(ekf['stopped'])} runs" if ekf["stopped"] else "")
         )
     print(f"planned in {result.seconds['total']:.1f} s; wrote " + ", ".join(str(f) for f in files))
     return 0

@@ -32,7 +32,7 @@ import numpy as np
 
 from ..runtime import se2
 from ..runtime.consistency import nees_bounds
-from ..runtime.filters import AngularStateEKF, PoseEKF, SingularGeometryError
+from ..runtime.filters import AngularStateEKF, PoseEKF
 from ..runtime.triangulation import pose_covariance, triangulate, wrap_angle
 from . import parallel, pcrlb
 from .peers import IteratedPoseEKF, PoseUKF
@@ -50,6 +50,7 @@ class MethodTrack:
 
     poses: np.ndarray  # (K + 1, 3), NaN before the method has an estimate
     covariances: np.ndarray  # (K + 1, 3, 3)
+    stopped: str | None = None  # why the filter stopped (a step it refused), the rest NaN
 
 
 def _filter_track(cls, scenario, run, updates=True):
@@ -82,8 +83,11 @@ def _filter_track(cls, scenario, run, updates=True):
                 done = s
             ekf.predict(se2.exp((1.0 - done) * twist) if done else delta, (1.0 - done) * sigma)
             poses[k + 1], covariances[k + 1] = ekf.pose_and_covariance()
-    except (SingularGeometryError, np.linalg.LinAlgError):
-        pass  # the rest of the run stays NaN: counted as lost (LinAlgError: a UKF's P lost definiteness)
+    except (ValueError, np.linalg.LinAlgError) as error:
+        # a step the filter refused (runtime.status: SingularGeometryError, or ValueError, e.g. a
+        # covariance that would go indefinite; LinAlgError: a UKF's P lost definiteness): the rest
+        # of the run stays NaN, counted as lost
+        return MethodTrack(poses, covariances, f"tick {k}: {error}")
     return MethodTrack(poses, covariances)
 
 

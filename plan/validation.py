@@ -12,28 +12,35 @@ rule). The path is the waypoints of [validation] path (default: the first of [si
 else the longest straight run along a row of the floor grid), corners rounded with
 CORNER_RADIUS (less where a segment is short).
 
-Two drives per run, the same path and seed:
+Two drives per run, the same path and seed, and two predictions, each set beside the
+estimators it describes:
 
 * ``scan``: the sensor as a camera (experiment.simulator, type "camera"): each frame has the
-  bearing of every reflector in view at one instant, which is what σ describes; each frame
-  is fixed on its own by runtime.triangulate (the n-bearing ML pose with the mount).
+  bearing of every reflector in view at one instant, each fixed on its own by
+  runtime.triangulate (the n-bearing ML pose with the mount). Predicted by the planner's
+  score: the one-scan ML covariance σb² N⁻¹ at the true pose (plan.model.evaluate with the
+  layout), σ its largest position axis.
 * ``angular_ekf``, ``pose_ekf``: the laser turning at 8 Hz and the filters of `anglestate
-  simulate` (experiment.comparison.run_methods) fusing its bearings with the odometry. They
-  average many scans, so their error is a fraction of σ set by the odometry, not by the
-  layout: it is reported beside σ, not checked against it.
+  simulate` (experiment.comparison.run_methods) fusing its bearings with the odometry.
+  Predicted by the posterior Cramér–Rao bound of the same drive (experiment.pcrlb.
+  scenario_bound: the covariance recursion along the truth with the simulator's own encoder
+  noise, the laser's detection instants and their bearing Jacobians, the occluded ones
+  dropped as for the filters, from the filters' prior). The one-scan σ at the same instants
+  is reported beside it: the filters average many scans, so they are a fraction of it.
 
-Predicted at the true pose of every scored instant (plan.model.evaluate with the layout):
-σ (the largest axis of the one-scan ML covariance) and the RMS position error of that
-covariance, sqrt(σb² tr S⁻¹). Measured: the position RMSE over the runs and the scored
-instants (the filters after one revolution), and the RMS of the error along the predicted
-covariance's largest axis, whose expectation is σ² for the scan fix.
+Per prediction, at every scored instant: σ (the largest axis of the predicted position
+covariance) and its RMS radius (sqrt of the block's trace). Measured: the position RMSE over
+the runs and the scored instants (the filters after one revolution), and the RMS of the
+error along the predicted covariance's largest axis, whose expectation is σ² for an
+estimator at its prediction. A filter that refuses a step stops there (its message in
+``stopped``); the rest of that run counts as ``lost``.
 """
 
 import dataclasses
 
 import numpy as np
 
-from ..experiment import comparison
+from ..experiment import comparison, pcrlb
 from ..experiment.scenario import embedded_scenario
 from ..experiment.simulator import Trajectory, corner_cuts, sensor_poses, simulate_run
 from ..runtime.triangulation import triangulate, wrap_angle
@@ -43,6 +50,8 @@ from . import model as plan_model
 LASER_RATE = 8.0  # Hz
 CORNER_RADIUS = 1.0  # m
 FILTERS = ("angular_ekf", "pose_ekf")
+ONE_SCAN = "one-scan ML covariance (plan.model, the planner's score)"
+FILTER_BOUND = "posterior Cramér–Rao bound of the filter along the drive (experiment.pcrlb.scenario_bound)"
 SCORED = 2000
 """Scored instants per estimator at most (evenly spaced along the path)."""
 
@@ -138,9 +147,17 @@ def _scan_errors(scene, run, index):
     return error, truth
 
 
-def one_run(site, model, layout, path, speed, seed, index):
+def warmup(laser):
+    """The filters' first scored tick: one laser revolution, as experiment.comparison."""
+    return int(np.ceil(laser.odometry_rate / laser.sensor_rate)) + 1
+
+
+def one_run(site, model, layout, path, speed, seed, index, bound=False):
     """{estimator: (errors (n, 3), true poses (n, 3))} of run ``index``: the scan fixes at
-    the camera frames, the filters at the laser run's ticks after one revolution."""
+    the camera frames, the filters at the laser run's ticks after one revolution;
+    ``stopped``: {filter: why} of those that refused a step; with ``bound``, ``bound``: the
+    filters' PCRLB covariances (n, 3, 3) at their ticks (the same for every run: the truth
+    and the detection instants do not depend on the seed)."""
     out = {}
     laser = scenario(site, model, layout, path, speed, seed)
     camera = dataclasses.replace(laser, sensor_type="camera")
@@ -148,46 +165,73 @@ def one_run(site, model, layout, path, speed, seed, index):
     out["scan"] = _scan_errors(camera, run, index)
     run = without_occluded(simulate_run(laser, index), laser, model, layout)
     tracks = comparison.run_methods(laser, run, peers=False)
-    warmup = int(np.ceil(laser.odometry_rate / laser.sensor_rate)) + 1
+    first = warmup(laser)
     for method in FILTERS:
-        error = tracks[method].poses[warmup:] - run.true_poses[warmup:]
+        error = tracks[method].poses[first:] - run.true_poses[first:]
         error[:, 2] = wrap_angle(error[:, 2])
-        out[method] = (error, run.true_poses[warmup:])
+        out[method] = (error, run.true_poses[first:])
+    out["stopped"] = {method: tracks[method].stopped for method in FILTERS if tracks[method].stopped}
+    if bound:
+        out["bound"] = pcrlb.scenario_bound(laser, run)[first:]
     return out
 
 
 def prediction(model, layout, robot):
-    """(σ, RMS radius sqrt(σb² tr S⁻¹), major axis (n, 2)) at robot poses (n, 3)."""
+    """The one-scan prediction at robot poses (n, 3): (σ, RMS radius sqrt(σb² tr S⁻¹), major
+    axis (n, 2))."""
     poses = plan_model.poses_at(model, robot)
     evaluation = plan_model.evaluate(model, poses, layout, covariance=True)
     return evaluation.sigma, evaluation.radius, evaluation.axis
 
 
+def bound_prediction(covariances):
+    """The filters' prediction from pose covariances (n, 3, 3): (σ = sqrt(λmax), RMS radius
+    sqrt(tr), major axis (n, 2)) of their position blocks."""
+    values, vectors = np.linalg.eigh(covariances[:, :2, :2])
+    return np.sqrt(values[:, -1]), np.sqrt(values.sum(axis=1)), vectors[:, :, -1]
+
+
+def _row(predicted, error):
+    """One estimator's numbers: ``predicted`` (σ, radius, axis) at the scored instants,
+    ``error`` (runs, n, 2) there."""
+    sigma, radius, axis = predicted
+    finite = np.isfinite(sigma)
+    along = np.einsum("rti,ti->rt", error, np.where(finite[:, None], axis, 0.0))
+    radial = np.hypot(error[..., 0], error[..., 1])
+    use = finite[None, :] & np.isfinite(radial)
+    row = {
+        "instants_scored": int(sigma.size),
+        "predicted_sigma_rms_m": _rms(sigma[finite]),
+        "predicted_sigma_max_m": float(np.max(sigma)) if sigma.size else None,
+        "predicted_position_rms_m": _rms(radius[finite]),
+        "share_predicted_infinite": float(np.mean(~finite)),
+        "position_rmse_m": _rms(radial[use]),
+        "major_axis_rmse_m": _rms(along[use]),
+        "lost": int(np.count_nonzero(finite[None, :] & ~np.isfinite(radial))),
+    }
+    if row["position_rmse_m"] is not None and row["predicted_sigma_rms_m"]:
+        row["major_axis_rmse_over_sigma"] = row["major_axis_rmse_m"] / row["predicted_sigma_rms_m"]
+        row["position_rmse_over_predicted"] = row["position_rmse_m"] / row["predicted_position_rms_m"]
+    return row
+
+
 def summarize(model, layout, runs):
-    """The validation's numbers from one_run results (every run has the same truth)."""
+    """The validation's numbers from one_run results (every run has the same truth; run 0
+    carries the bound): per estimator, its prediction (``predicted_by``) and the errors."""
     out = {"runs": len(runs), "estimators": {}}
     for name in ("scan",) + FILTERS:
         truth = runs[0][name][1]
         scored = np.unique(np.linspace(0, len(truth) - 1, min(SCORED, len(truth))).round().astype(int))
-        sigma, radius, axis = prediction(model, layout, truth[scored])
-        finite = np.isfinite(sigma)
+        one_scan = prediction(model, layout, truth[scored])
         error = np.stack([run[name][0][scored] for run in runs])[..., :2]  # (runs, n, 2)
-        along = np.einsum("rti,ti->rt", error, np.where(finite[:, None], axis, 0.0))
-        radial = np.hypot(error[..., 0], error[..., 1])
-        use = finite[None, :] & np.isfinite(radial)
-        row = {
-            "instants_scored": int(scored.size),
-            "predicted_sigma_rms_m": _rms(sigma[finite]),
-            "predicted_sigma_max_m": float(np.max(sigma)) if sigma.size else None,
-            "predicted_position_rms_m": _rms(radius[finite]),
-            "share_predicted_infinite": float(np.mean(~finite)),
-            "position_rmse_m": _rms(radial[use]),
-            "major_axis_rmse_m": _rms(along[use]),
-            "lost": int(np.count_nonzero(finite[None, :] & ~np.isfinite(radial))),
-        }
-        if row["position_rmse_m"] is not None and row["predicted_sigma_rms_m"]:
-            row["major_axis_rmse_over_sigma"] = row["major_axis_rmse_m"] / row["predicted_sigma_rms_m"]
-            row["position_rmse_over_predicted"] = row["position_rmse_m"] / row["predicted_position_rms_m"]
+        if name == "scan":
+            row = {"predicted_by": ONE_SCAN, **_row(one_scan, error)}
+        else:
+            row = {"predicted_by": FILTER_BOUND, **_row(bound_prediction(runs[0]["bound"][scored]), error)}
+            finite = np.isfinite(one_scan[0])
+            row["one_scan_sigma_rms_m"] = _rms(one_scan[0][finite])
+            stopped = [(r, run["stopped"][name]) for r, run in enumerate(runs) if name in run["stopped"]]
+            row["stopped"] = [f"run {r}: {why}" for r, why in stopped]
         out["estimators"][name] = row
     return out
 
@@ -206,6 +250,7 @@ def validate(engine, site, model, layout, runs=None, seed=0):
         "validation",
         *[[value] * runs for value in (site, model, tuple(layout), path, site.validation.speed, seed)],
         count,
+        [index == 0 for index in count],
     )
     summary = summarize(model, layout, results)
     summary["path"] = path.tolist()

@@ -250,3 +250,30 @@ def test_a_bad_start_keeps_the_angular_state_and_converges_in_every_run():
         worst = max(worst, float(np.sqrt(np.mean(np.hypot(error[:, 0], error[:, 1]) ** 2))))
         assert made[-1].mode == "bearings"
     assert worst < 2e-3, worst
+
+
+def test_a_filter_that_refuses_a_step_stops_there_and_the_rest_of_the_run_counts_as_lost():
+    """experiment.comparison: a step the filter refuses (runtime.status raises ValueError)
+    ends its track at that tick with the reason, instead of ending the whole experiment."""
+    from anglestate.experiment.comparison import _filter_track
+    from anglestate.experiment.scenario import embedded_scenario
+    from anglestate.experiment.simulator import simulate_run
+
+    scenario = embedded_scenario("default")
+    run = simulate_run(scenario, 0, duration=2.0)
+    refused = len(run.detection_ticks) // 2  # the detection whose update is refused
+    tick = int(run.detection_ticks[refused])
+
+    class Refusing(PoseEKF):
+        updates = 0
+
+        def update(self, landmark, bearing, sigma=None):
+            if self.updates == refused:
+                raise ValueError("update would leave the covariance indefinite (ANGLESTATE_ERR_INDEFINITE)")
+            self.updates += 1
+            return super().update(landmark, bearing, sigma)
+
+    track = _filter_track(Refusing, scenario, run)
+    assert track.stopped == f"tick {tick}: update would leave the covariance indefinite (ANGLESTATE_ERR_INDEFINITE)"
+    assert np.isfinite(track.poses[: tick + 1]).all() and np.isnan(track.poses[tick + 1 :]).all()
+    assert _filter_track(PoseEKF, scenario, run).stopped is None

@@ -17,6 +17,7 @@ from anglestate.cli.main import main
 from anglestate.logs.events import read_landmarks
 from anglestate.plan import geometry, planner, search, site
 from anglestate.plan import model as plan_model
+from anglestate.plan import validation as plan_validation
 from anglestate.runtime import bearings_from_pose, pose_covariance
 
 ROOM = """
@@ -274,6 +275,20 @@ def test_the_sentinel_bound_never_exceeds_a_moves_q_and_the_coverage_change_is_e
 # ---- the pipeline on Dask: the exhaustive optimum, the files, the validation -----------
 
 
+def _assert_the_predictions_hold(validation):
+    """The one-scan fixes within 20 % of σ (the planner's score), the filters within 20 % of
+    their PCRLB along the path (issue 26), which is a fraction of the one-scan σ."""
+    scan = validation["estimators"]["scan"]
+    assert scan["predicted_by"] == plan_validation.ONE_SCAN
+    assert 0.8 <= scan["major_axis_rmse_over_sigma"] <= 1.2, scan
+    for name in plan_validation.FILTERS:
+        row = validation["estimators"][name]
+        assert row["predicted_by"] == plan_validation.FILTER_BOUND and row["lost"] == 0 and row["stopped"] == [], row
+        assert 0.8 <= row["position_rmse_over_predicted"] <= 1.2, row
+        assert 0.8 <= row["major_axis_rmse_over_sigma"] <= 1.2, row
+        assert row["predicted_sigma_rms_m"] < 0.5 * row["one_scan_sigma_rms_m"], row
+
+
 def test_the_plan_of_a_small_room_is_the_exhaustive_optimum_and_its_files(tmp_path):
     path = tmp_path / "room.toml"
     path.write_text(ROOM)
@@ -289,8 +304,7 @@ def test_the_plan_of_a_small_room_is_the_exhaustive_optimum_and_its_files(tmp_pa
     ids, xy = read_landmarks(out / "layout.csv")
     assert ids == [1, 2, 3, 4] and [[r["x"], r["y"]] for r in report["layout"]] == xy.tolist()
     assert all(0 < r["seen_from_share"] <= 1 for r in report["layout"])
-    scan = report["validation"]["estimators"]["scan"]
-    assert 0.8 <= scan["major_axis_rmse_over_sigma"] <= 1.2, scan
+    _assert_the_predictions_hold(report["validation"])
     assert report["cluster"] == {"scheduler": "LocalCluster", "workers": 1}
     assert (out / "sigma_map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -316,5 +330,4 @@ def test_the_warehouse_plan_beats_the_walls_and_its_sigma_holds_in_simulation(tm
     assert report["sigma"]["share_fewer_than_three"] == 0.0 and report["sigma"]["share_infinite"] == 0.0
     walls = report["walls"]["sigma"]["worst_m"]
     assert walls == "inf" or report["sigma"]["worst_m"] <= 0.5 * walls
-    scan = report["validation"]["estimators"]["scan"]
-    assert 0.8 <= scan["major_axis_rmse_over_sigma"] <= 1.2, scan
+    _assert_the_predictions_hold(report["validation"])
