@@ -31,10 +31,18 @@ import math
 from importlib import resources
 from pathlib import Path
 
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
+from .toml_tables import (
+    Section,
+    TableError,
+    number,
+    parse_toml,
+    point,
+    range_limits,
+    read_toml,
+    show,
+    string,
+    vector,
+)
 
 TRAJECTORIES = ("line", "circle", "figure_eight", "waypoints")
 DRIVES = ("omniwheel", "differential")
@@ -46,20 +54,8 @@ bad-start (the default room, the filters 0.3 m and 0.2 rad off), fast and fast-4
 round the room at 3 m/s, the laser at 8 and 4 Hz), noisy-bearings (5 mrad bearings)."""
 DEFAULT_REFLECTOR_RADIUS = 0.04  # m: [sensor] reflector_radius, the occlusion rule's disc
 
-
-class ScenarioError(ValueError):
-    """A scenario file that cannot be used; the message is one line."""
-
-
-def _show(value, limit=80):
-    """repr of a value for a one-line message: escaped, and cut when long."""
-    text = repr(value)
-    return text if len(text) <= limit else text[: limit - 4] + " ..."
-
-
-def _key(key):
-    """A key as written in a message: bare when printable, else escaped."""
-    return key if isinstance(key, str) and key.isprintable() and key.strip() == key and key else repr(key)
+ScenarioError = TableError
+"""A scenario file that cannot be used; the message is one line (experiment.toml_tables)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -100,110 +96,38 @@ class Scenario:
         return dataclasses.replace(self, trajectory=trajectory)
 
 
-def _number(where, value, *, positive=False, non_negative=False, integer=False):
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(f"{where}: expected a number, got {_show(value)}")
-    if integer and not isinstance(value, int):
-        raise ScenarioError(f"{where}: expected an integer, got {_show(value)}")
-    try:
-        finite = math.isfinite(value) and (integer or math.isfinite(float(value)))
-    except OverflowError:  # an integer beyond the float range
-        finite = False
-    if not finite:
-        raise ScenarioError(f"{where}: expected a finite number, got {_show(value)}")
-    if positive and not value > 0:
-        raise ScenarioError(f"{where}: expected a positive number, got {_show(value)}")
-    if non_negative and value < 0:
-        raise ScenarioError(f"{where}: expected a non-negative number, got {_show(value)}")
-    return value
-
-
-def _point(where, value):
-    if not (isinstance(value, list) and len(value) == 2):
-        raise ScenarioError(f"{where}: expected a point [x, y], got {_show(value)}")
-    return tuple(float(_number(f"{where}[{i}]", v)) for i, v in enumerate(value))
-
-
-def _vector(where, value, length, **checks):
-    if not (isinstance(value, list) and len(value) == length):
-        raise ScenarioError(f"{where}: expected a list of {length} numbers, got {_show(value)}")
-    return tuple(float(_number(f"{where}[{i}]", v, **checks)) for i, v in enumerate(value))
-
-
-def _string(where, value, choices=None):
-    if not isinstance(value, str):
-        raise ScenarioError(f"{where}: expected a string, got {_show(value)}")
-    if choices and value not in choices:
-        raise ScenarioError(f"{where}: expected one of {', '.join(choices)}, got {_show(value)}")
-    return value
-
-
-class _Section:
-    """Reads the keys of one table, then refuses whatever is left over."""
-
-    def __init__(self, source, data, name):
-        self.source, self.name = source, name
-        if name is None:
-            self.data = data
-        else:
-            if name not in data:
-                raise ScenarioError(f"{source}: [{name}]: missing table")
-            if not isinstance(data[name], dict):
-                raise ScenarioError(f"{source}: [{name}]: expected a table, got {_show(data[name])}")
-            self.data = data[name]
-        self.used = set()
-
-    def where(self, key):
-        key = _key(key)
-        return f"{self.source}: {key}" if self.name is None else f"{self.source}: [{self.name}] {key}"
-
-    def get(self, key, default=dataclasses.MISSING, expected=None):
-        self.used.add(key)
-        if key not in self.data:
-            if default is dataclasses.MISSING:
-                raise ScenarioError(f"{self.where(key)}: missing key" + (f", expected {expected}" if expected else ""))
-            return default
-        return self.data[key]
-
-    def finish(self, allowed_tables=()):
-        unknown = sorted(set(self.data) - self.used - set(allowed_tables))
-        if unknown:
-            known = sorted(self.used | set(allowed_tables))
-            raise ScenarioError(f"{self.where(unknown[0])}: unknown key (expected one of: {', '.join(known)})")
-
-
 def _trajectory(section):
-    kind = _string(
+    kind = string(
         section.where("type"), section.get("type", expected="one of " + ", ".join(TRAJECTORIES)), TRAJECTORIES
     )
     trajectory = {
         "type": kind,
         "speed": float(
-            _number(section.where("speed"), section.get("speed", expected="a positive number (m/s)"), positive=True)
+            number(section.where("speed"), section.get("speed", expected="a positive number (m/s)"), positive=True)
         ),
-        "heading": _string(section.where("heading"), section.get("heading", "tangent"), HEADINGS),
+        "heading": string(section.where("heading"), section.get("heading", "tangent"), HEADINGS),
     }
     if kind == "line":
-        trajectory["start"] = _point(section.where("start"), section.get("start", expected="a point [x, y]"))
-        trajectory["end"] = _point(section.where("end"), section.get("end", expected="a point [x, y]"))
+        trajectory["start"] = point(section.where("start"), section.get("start", expected="a point [x, y]"))
+        trajectory["end"] = point(section.where("end"), section.get("end", expected="a point [x, y]"))
         if trajectory["start"] == trajectory["end"]:
             raise ScenarioError(f"{section.where('end')}: expected a point other than start")
     elif kind in ("circle", "figure_eight"):
-        trajectory["center"] = _point(section.where("center"), section.get("center", [0.0, 0.0]))
+        trajectory["center"] = point(section.where("center"), section.get("center", [0.0, 0.0]))
         trajectory["size"] = float(
-            _number(section.where("size"), section.get("size", expected="a positive number (m)"), positive=True)
+            number(section.where("size"), section.get("size", expected="a positive number (m)"), positive=True)
         )
     else:
         points = section.get("points", expected="a list of at least two points")
         if not (isinstance(points, list) and len(points) >= 2):
             raise ScenarioError(
-                f"{section.where('points')}: expected a list of at least two points, got {_show(points)}"
+                f"{section.where('points')}: expected a list of at least two points, got {show(points)}"
             )
-        trajectory["points"] = tuple(_point(f"{section.where('points')}[{i}]", p) for i, p in enumerate(points))
+        trajectory["points"] = tuple(point(f"{section.where('points')}[{i}]", p) for i, p in enumerate(points))
         if any(a == b for a, b in zip(trajectory["points"], trajectory["points"][1:])):
             raise ScenarioError(f"{section.where('points')}: expected consecutive points to differ")
         corner = section.get("corner_radius", 0.0)
-        trajectory["corner_radius"] = float(_number(section.where("corner_radius"), corner, non_negative=True))
+        trajectory["corner_radius"] = float(number(section.where("corner_radius"), corner, non_negative=True))
         if trajectory["corner_radius"] > 0:
             _check_corners(section, trajectory["points"], trajectory["corner_radius"])
     section.finish()
@@ -223,68 +147,68 @@ def _check_corners(section, points, radius):
 
 def parse_scenario(data, source):
     """A Scenario from parsed TOML data; ``source`` names the file in errors."""
-    top = _Section(source, data, None)
-    name = _string(top.where("name"), top.get("name", expected="a string"))
-    description = _string(top.where("description"), top.get("description", ""))
-    seed = int(_number(top.where("seed"), top.get("seed", 0), integer=True, non_negative=True))
+    top = Section(source, data, None)
+    name = string(top.where("name"), top.get("name", expected="a string"))
+    description = string(top.where("description"), top.get("description", ""))
+    seed = int(number(top.where("seed"), top.get("seed", 0), integer=True, non_negative=True))
     duration = top.get("duration", None)
     if duration is not None:
-        duration = float(_number(top.where("duration"), duration, positive=True))
+        duration = float(number(top.where("duration"), duration, positive=True))
 
-    lm = _Section(source, data, "landmarks")
+    lm = Section(source, data, "landmarks")
     positions = lm.get("positions", expected="at least three points [[x, y], ...]")
     if not (isinstance(positions, list) and len(positions) >= 3):
         raise ScenarioError(
-            f"{lm.where('positions')}: expected at least three points [[x, y], ...], got {_show(positions)}"
+            f"{lm.where('positions')}: expected at least three points [[x, y], ...], got {show(positions)}"
         )
-    landmarks = tuple(_point(f"{lm.where('positions')}[{i}]", p) for i, p in enumerate(positions))
+    landmarks = tuple(point(f"{lm.where('positions')}[{i}]", p) for i, p in enumerate(positions))
     for i, p in enumerate(landmarks):
         if p in landmarks[:i]:
             raise ScenarioError(
-                f"{lm.where('positions')}[{i}]: expected distinct landmarks, got {_show(list(p))} "
+                f"{lm.where('positions')}[{i}]: expected distinct landmarks, got {show(list(p))} "
                 f"twice (also [{landmarks.index(p)}])"
             )
     lm.finish()
 
-    robot = _Section(source, data, "robot")
-    drive = _string(robot.where("drive"), robot.get("drive", "omniwheel"), DRIVES)
+    robot = Section(source, data, "robot")
+    drive = string(robot.where("drive"), robot.get("drive", "omniwheel"), DRIVES)
     wheel_radius = float(
-        _number(robot.where("wheel_radius"), robot.get("wheel_radius", expected="a positive number (m)"), positive=True)
+        number(robot.where("wheel_radius"), robot.get("wheel_radius", expected="a positive number (m)"), positive=True)
     )
     wheels = 3 if drive == "omniwheel" else 2
     track_width = None
     if drive == "omniwheel":
         base_radius = float(
-            _number(
+            number(
                 robot.where("base_radius"), robot.get("base_radius", expected="a positive number (m)"), positive=True
             )
         )
-        gamma = float(_number(robot.where("gamma"), robot.get("gamma", 0.0)))
+        gamma = float(number(robot.where("gamma"), robot.get("gamma", 0.0)))
     else:
         base_radius, gamma = None, 0.0
         track_width = float(
-            _number(
+            number(
                 robot.where("track_width"),
                 robot.get("track_width", expected="a positive number (m, between the wheels)"),
                 positive=True,
             )
         )
-    radius_error = _vector(robot.where("wheel_radius_error"), robot.get("wheel_radius_error", [0] * wheels), wheels)
+    radius_error = vector(robot.where("wheel_radius_error"), robot.get("wheel_radius_error", [0] * wheels), wheels)
     if any(e <= -1 for e in radius_error):
         raise ScenarioError(
             f"{robot.where('wheel_radius_error')}: expected relative errors above -1, got {radius_error}"
         )
     robot.finish()
 
-    odo = _Section(source, data, "odometry")
-    odometry_rate = float(_number(odo.where("rate"), odo.get("rate", expected="a positive number (Hz)"), positive=True))
+    odo = Section(source, data, "odometry")
+    odometry_rate = float(number(odo.where("rate"), odo.get("rate", expected="a positive number (Hz)"), positive=True))
     noise_gain = float(
-        _number(
+        number(
             odo.where("noise_gain"), odo.get("noise_gain", expected="a non-negative number (rad)"), non_negative=True
         )
     )
     noise_floor = float(
-        _number(
+        number(
             odo.where("noise_floor"),
             odo.get("noise_floor", expected="a non-negative number (rad^2)"),
             non_negative=True,
@@ -292,31 +216,29 @@ def parse_scenario(data, source):
     )
     odo.finish()
 
-    sensor = _Section(source, data, "sensor")
-    sensor_type = _string(sensor.where("type"), sensor.get("type", "laser"), SENSORS)
+    sensor = Section(source, data, "sensor")
+    sensor_type = string(sensor.where("type"), sensor.get("type", "laser"), SENSORS)
     sensor_rate = float(
-        _number(sensor.where("rate"), sensor.get("rate", expected="a positive number (Hz)"), positive=True)
+        number(sensor.where("rate"), sensor.get("rate", expected="a positive number (Hz)"), positive=True)
     )
-    sigma = float(
-        _number(sensor.where("sigma"), sensor.get("sigma", expected="a positive number (rad)"), positive=True)
-    )
-    range_min, sensor_range = _sensor_range(sensor)
+    sigma = float(number(sensor.where("sigma"), sensor.get("sigma", expected="a positive number (rad)"), positive=True))
+    range_min, sensor_range = range_limits(sensor)
     if sensor_type == "camera" and "initial_angle" in sensor.data:
         raise ScenarioError(
             f'{sensor.where("initial_angle")}: expected no initial_angle for type = "camera" (a camera has no beam)'
         )
-    initial_angle = float(_number(sensor.where("initial_angle"), sensor.get("initial_angle", 0.0)))
-    mount = _vector(sensor.where("mount"), sensor.get("mount", [0.0, 0.0, 0.0]), 3)
+    initial_angle = float(number(sensor.where("initial_angle"), sensor.get("initial_angle", 0.0)))
+    mount = vector(sensor.where("mount"), sensor.get("mount", [0.0, 0.0, 0.0]), 3)
     if abs(mount[2]) > math.pi:
-        raise ScenarioError(f"{sensor.where('mount')}[2]: expected a yaw in [-pi, pi] rad, got {_show(mount[2])}")
-    field_of_view = float(_number(sensor.where("field_of_view"), sensor.get("field_of_view", 2 * math.pi)))
+        raise ScenarioError(f"{sensor.where('mount')}[2]: expected a yaw in [-pi, pi] rad, got {show(mount[2])}")
+    field_of_view = float(number(sensor.where("field_of_view"), sensor.get("field_of_view", 2 * math.pi)))
     if not 0 < field_of_view <= 2 * math.pi:
         raise ScenarioError(
             f"{sensor.where('field_of_view')}: expected an angle in (0, 2 pi] rad "
-            f"(2 pi = all round), got {_show(field_of_view)}"
+            f"(2 pi = all round), got {show(field_of_view)}"
         )
     reflector_radius = float(
-        _number(
+        number(
             sensor.where("reflector_radius"),
             sensor.get("reflector_radius", DEFAULT_REFLECTOR_RADIUS),
             non_negative=True,
@@ -329,25 +251,25 @@ def parse_scenario(data, source):
             f"({odometry_rate / 2:g} Hz), got {sensor_rate:g}"
         )
 
-    trajectory_section = _Section(source, data, "trajectory")
+    trajectory_section = Section(source, data, "trajectory")
     trajectory = _trajectory(trajectory_section)
     if drive == "differential" and trajectory["heading"] != "tangent":
         raise ScenarioError(
             f'{trajectory_section.where("heading")}: expected "tangent" for [robot] drive = "differential" '
-            f"(it cannot move sideways), got {_show(trajectory['heading'])}"
+            f"(it cannot move sideways), got {show(trajectory['heading'])}"
         )
 
-    flt = _Section(source, data, "filter")
-    initial_sigma = _vector(
+    flt = Section(source, data, "filter")
+    initial_sigma = vector(
         flt.where("initial_sigma"), flt.get("initial_sigma", expected="a list of 3 positive numbers"), 3, positive=True
     )
     gate = flt.get("gate_probability", None)
     if gate is not None:
-        gate = float(_number(flt.where("gate_probability"), gate))
+        gate = float(number(flt.where("gate_probability"), gate))
         if not 0 < gate < 1:
-            raise ScenarioError(f"{flt.where('gate_probability')}: expected a probability in (0, 1), got {_show(gate)}")
-    filter_gain = float(_number(flt.where("noise_gain"), flt.get("noise_gain", noise_gain), non_negative=True))
-    filter_floor = float(_number(flt.where("noise_floor"), flt.get("noise_floor", noise_floor), non_negative=True))
+            raise ScenarioError(f"{flt.where('gate_probability')}: expected a probability in (0, 1), got {show(gate)}")
+    filter_gain = float(number(flt.where("noise_gain"), flt.get("noise_gain", noise_gain), non_negative=True))
+    filter_floor = float(number(flt.where("noise_floor"), flt.get("noise_floor", noise_floor), non_negative=True))
     flt.finish()
     top.finish(allowed_tables=("landmarks", "robot", "odometry", "sensor", "trajectory", "filter"))
     _check_run_length(source, duration, odometry_rate, trajectory)
@@ -385,24 +307,6 @@ def parse_scenario(data, source):
     )
 
 
-def _sensor_range(sensor, default=1e9):
-    """(min, max) from [sensor] range: a number (the max, min 0) or [min, max]; default no
-    limit (the site file of `anglestate plan` gives its own)."""
-    value = sensor.get("range", default)
-    where = sensor.where("range")
-    if isinstance(value, list):
-        if len(value) != 2:
-            raise ScenarioError(f"{where}: expected a number (m, the maximum) or [min, max], got {_show(value)}")
-        low = float(_number(f"{where}[0]", value[0], non_negative=True))
-        high = float(_number(f"{where}[1]", value[1], positive=True))
-        if not low < high:
-            raise ScenarioError(f"{where}: expected min < max, got {_show(value)}")
-        return low, high
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(f"{where}: expected a number (m, the maximum) or [min, max], got {_show(value)}")
-    return 0.0, float(_number(where, value, positive=True))
-
-
 def _check_run_length(source, duration, odometry_rate, trajectory):
     """Refuse a run with more odometry ticks than the simulator may hold (MAX_TICKS)."""
     from .simulator import MAX_TICKS, Trajectory
@@ -420,22 +324,6 @@ def _check_run_length(source, duration, odometry_rate, trajectory):
         )
 
 
-def read_toml(path, what):
-    """The parsed TOML of a file, or ScenarioError in one line naming the file and ``what``
-    it should be ("scenario", "site file")."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as error:
-        raise ScenarioError(f"{path}: cannot read the {what}: {error.strerror}") from None
-    except UnicodeDecodeError as error:
-        raise ScenarioError(f"{path}: not a UTF-8 text file (byte {error.start}): expected a TOML {what}") from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise ScenarioError(f"{path}: not valid TOML: {' '.join(str(error).split())}") from None
-
-
 def load_scenario(path):
     """Read and validate a scenario TOML file."""
     return parse_scenario(read_toml(path, "scenario"), Path(path))
@@ -450,6 +338,6 @@ def embedded_scenario(name):
     """One of the scenarios embedded in the package (EMBEDDED), by name; ScenarioError
     naming the choices otherwise."""
     if name not in EMBEDDED:
-        raise ScenarioError(f"no embedded scenario {_show(name)}: expected one of {', '.join(EMBEDDED)}")
+        raise ScenarioError(f"no embedded scenario {show(name)}: expected one of {', '.join(EMBEDDED)}")
     text = resources.files("anglestate.experiment").joinpath(f"scenarios/{name}.toml").read_text(encoding="utf-8")
-    return parse_scenario(tomllib.loads(text), f"{name}.toml")
+    return parse_scenario(parse_toml(text), f"{name}.toml")

@@ -27,7 +27,7 @@ speed = 1.0              # m/s
 runs = 4                 # seeded Monte Carlo runs
 ```
 
-Errors are ``SiteError`` (experiment.scenario's ScenarioError): one line naming the file,
+Errors are ``SiteError`` (experiment.toml_tables' TableError, as a scenario file's): one line naming the file,
 the key and what was expected.
 """
 
@@ -38,15 +38,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..experiment.scenario import ScenarioError, _number, _point, _Section, _sensor_range, _show, read_toml
+from ..experiment.toml_tables import Section, TableError, number, parse_toml, point, range_limits, read_toml, show
 from . import geometry
 
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
-
-SiteError = ScenarioError
+SiteError = TableError
 EMBEDDED = ("warehouse",)
 """The sites embedded in the package (plan/sites/<name>.toml)."""
 
@@ -129,8 +124,8 @@ class Site:
 
 def _points(where, value, minimum, what):
     if not (isinstance(value, list) and len(value) >= minimum):
-        raise SiteError(f"{where}: expected {what}, got {_show(value)}")
-    return tuple(_point(f"{where}[{i}]", p) for i, p in enumerate(value))
+        raise SiteError(f"{where}: expected {what}, got {show(value)}")
+    return tuple(point(f"{where}[{i}]", p) for i, p in enumerate(value))
 
 
 def _polygon(where, value):
@@ -141,7 +136,7 @@ def _polygon(where, value):
         i, j = crossing
         raise SiteError(f"{where}: expected a simple polygon, but its edges {i} and {j} cross or touch")
     if abs(geometry.signed_area(array)) <= 1e-12 * max(1.0, float(np.abs(array).max())) ** 2:
-        raise SiteError(f"{where}: expected a polygon of non-zero area, got {_show(value)}")
+        raise SiteError(f"{where}: expected a polygon of non-zero area, got {show(value)}")
     return points
 
 
@@ -149,14 +144,14 @@ def _polyline(where, value):
     points = _points(where, value, 2, "a polyline of at least two points [[x, y], ...] (m)")
     for i in range(1, len(points)):
         if points[i] == points[i - 1]:
-            raise SiteError(f"{where}[{i}]: expected a point other than the one before it, got {_show(value[i])}")
+            raise SiteError(f"{where}[{i}]: expected a point other than the one before it, got {show(value[i])}")
     return points
 
 
 def _integer(where, value, low, high):
-    value = _number(where, value, integer=True)
+    value = number(where, value, integer=True)
     if not low <= value <= high:
-        raise SiteError(f"{where}: expected an integer from {low} to {high}, got {_show(value)}")
+        raise SiteError(f"{where}: expected an integer from {low} to {high}, got {show(value)}")
     return int(value)
 
 
@@ -176,9 +171,9 @@ def _floor(section):
     outline = _polygon(section.where("outline"), section.get("outline", expected="a polygon [[x, y], ...] (m)"))
     raw = section.get("obstacles", [])
     if not isinstance(raw, list):
-        raise SiteError(f"{section.where('obstacles')}: expected a list of polygons, got {_show(raw)}")
+        raise SiteError(f"{section.where('obstacles')}: expected a list of polygons, got {show(raw)}")
     obstacles = tuple(_polygon(f"{section.where('obstacles')}[{i}]", p) for i, p in enumerate(raw))
-    grid = float(_number(section.where("grid"), section.get("grid", Floor.grid), positive=True))
+    grid = float(number(section.where("grid"), section.get("grid", Floor.grid), positive=True))
     array = np.array(outline)
     extent = array.max(axis=0) - array.min(axis=0)
     cells = float(np.prod(np.maximum(1.0, np.floor(extent / grid))))
@@ -191,7 +186,7 @@ def _floor(section):
     ccw_obstacles = [geometry.counter_clockwise(o) for o in obstacles]
     raw = section.get("paths", [])
     if not isinstance(raw, list):
-        raise SiteError(f"{section.where('paths')}: expected a list of polylines, got {_show(raw)}")
+        raise SiteError(f"{section.where('paths')}: expected a list of polylines, got {show(raw)}")
     paths = tuple(_polyline(f"{section.where('paths')}[{i}]", p) for i, p in enumerate(raw))
     for i, path in enumerate(paths):
         _on_floor(f"{section.where('paths')}[{i}]", path, ccw_outline, ccw_obstacles, grid)
@@ -204,18 +199,18 @@ def _sensor(section):
     defaults = Sensor()
     mount = section.get("mount", list(defaults.mount))
     if not (isinstance(mount, list) and len(mount) == 3):
-        raise SiteError(f"{section.where('mount')}: expected [x, y, yaw] (m, m, rad), got {_show(mount)}")
-    mount = tuple(float(_number(f"{section.where('mount')}[{i}]", v)) for i, v in enumerate(mount))
+        raise SiteError(f"{section.where('mount')}: expected [x, y, yaw] (m, m, rad), got {show(mount)}")
+    mount = tuple(float(number(f"{section.where('mount')}[{i}]", v)) for i, v in enumerate(mount))
     if abs(mount[2]) > math.pi:
-        raise SiteError(f"{section.where('mount')}[2]: expected a yaw in [-pi, pi] rad, got {_show(mount[2])}")
-    low, high = _sensor_range(section, list(defaults.range))
-    fov = float(_number(section.where("field_of_view"), section.get("field_of_view", defaults.field_of_view)))
+        raise SiteError(f"{section.where('mount')}[2]: expected a yaw in [-pi, pi] rad, got {show(mount[2])}")
+    low, high = range_limits(section, list(defaults.range))
+    fov = float(number(section.where("field_of_view"), section.get("field_of_view", defaults.field_of_view)))
     if not 0 < fov <= FULL_CIRCLE + CIRCLE_SLACK:
         raise SiteError(
-            f"{section.where('field_of_view')}: expected an angle in (0, 2 pi] rad (2 pi = all round), got {_show(fov)}"
+            f"{section.where('field_of_view')}: expected an angle in (0, 2 pi] rad (2 pi = all round), got {show(fov)}"
         )
     sigma = float(
-        _number(section.where("bearing_sigma"), section.get("bearing_sigma", defaults.bearing_sigma), positive=True)
+        number(section.where("bearing_sigma"), section.get("bearing_sigma", defaults.bearing_sigma), positive=True)
     )
     section.finish()
     return Sensor(mount, (low, high), min(fov, FULL_CIRCLE), sigma)
@@ -232,17 +227,17 @@ def _boundary_distance(point, polygons):
 
 
 def _candidates(section, outline, obstacles):
-    spacing = float(_number(section.where("spacing"), section.get("spacing", Candidates.spacing), positive=True))
+    spacing = float(number(section.where("spacing"), section.get("spacing", Candidates.spacing), positive=True))
     fixed = _points(section.where("fixed"), section.get("fixed", []), 0, "a list of points [[x, y], ...] (m)")
     scale = float(np.abs(outline).max())
-    for i, point in enumerate(fixed):
+    for i, reflector in enumerate(fixed):
         where = f"{section.where('fixed')}[{i}]"
-        if point in fixed[:i]:
-            raise SiteError(f"{where}: expected distinct reflectors, got {_show(list(point))} twice")
-        p = np.array(point)
+        if reflector in fixed[:i]:
+            raise SiteError(f"{where}: expected distinct reflectors, got {show(list(reflector))} twice")
+        p = np.array(reflector)
         on_floor = bool(geometry.free(p[None], outline, obstacles)[0])
         if not on_floor and _boundary_distance(p, [outline, *obstacles]) > 1e-9 * max(1.0, scale):
-            raise SiteError(f"{where}: expected a point on the floor or on a wall or obstacle edge, got {point}")
+            raise SiteError(f"{where}: expected a point on the floor or on a wall or obstacle edge, got {reflector}")
     section.finish()
     return Candidates(spacing, fixed)
 
@@ -256,12 +251,12 @@ def _goal(section):
     reflectors, max_sigma = Goal.reflectors, None
     if has_sigma:
         reflectors = None
-        max_sigma = float(_number(section.where("max_sigma"), section.get("max_sigma"), positive=True))
+        max_sigma = float(number(section.where("max_sigma"), section.get("max_sigma"), positive=True))
     else:
         reflectors = _integer(section.where("reflectors"), section.get("reflectors", reflectors), 1, 100_000)
-    percentile = float(_number(section.where("percentile"), section.get("percentile", Goal.percentile), positive=True))
+    percentile = float(number(section.where("percentile"), section.get("percentile", Goal.percentile), positive=True))
     if percentile > 100:
-        raise SiteError(f"{section.where('percentile')}: expected a percentile in (0, 100], got {_show(percentile)}")
+        raise SiteError(f"{section.where('percentile')}: expected a percentile in (0, 100], got {show(percentile)}")
     section.finish()
     return Goal(reflectors, max_sigma, percentile)
 
@@ -271,7 +266,7 @@ def _validation(section, floor, outline, obstacles):
     if path is not None:
         path = _polyline(section.where("path"), path)
         _on_floor(section.where("path"), path, outline, obstacles, floor.grid)
-    speed = float(_number(section.where("speed"), section.get("speed", Validation.speed), positive=True))
+    speed = float(number(section.where("speed"), section.get("speed", Validation.speed), positive=True))
     runs = _integer(section.where("runs"), section.get("runs", Validation.runs), 1, 10_000)
     section.finish()
     return Validation(path, speed, runs)
@@ -280,16 +275,16 @@ def _validation(section, floor, outline, obstacles):
 def _optional(source, data, name):
     if name not in data:
         data = {**data, name: {}}
-    return _Section(source, data, name)
+    return Section(source, data, name)
 
 
 def parse_site(data, source, name=None):
     """A Site from parsed TOML data; ``source`` names the file in errors."""
-    top = _Section(source, data, None)
+    top = Section(source, data, None)
     name = top.get("name", name or Path(str(source)).stem)
     if not isinstance(name, str):
-        raise SiteError(f"{top.where('name')}: expected a string, got {_show(name)}")
-    floor, outline, obstacles = _floor(_Section(source, data, "site"))
+        raise SiteError(f"{top.where('name')}: expected a string, got {show(name)}")
+    floor, outline, obstacles = _floor(Section(source, data, "site"))
     sensor = _sensor(_optional(source, data, "sensor"))
     candidates = _candidates(_optional(source, data, "candidates"), outline, obstacles)
     goal = _goal(_optional(source, data, "goal"))
@@ -306,11 +301,11 @@ def load_site(path):
 def embedded_site(name):
     """One of the sites embedded in the package (EMBEDDED), by name."""
     if name not in EMBEDDED:
-        raise SiteError(f"no embedded site {_show(name)}: expected one of {', '.join(EMBEDDED)}")
+        raise SiteError(f"no embedded site {show(name)}: expected one of {', '.join(EMBEDDED)}")
     text = resources.files("anglestate.plan").joinpath(f"sites/{name}.toml").read_text(encoding="utf-8")
     return site_from_text(text, f"{name}.toml", name)
 
 
 def site_from_text(text, source, name=None):
     """A Site from the text of a site file (TOML assumed valid: an embedded or a test site)."""
-    return parse_site(tomllib.loads(text), source, name)
+    return parse_site(parse_toml(text), source, name)
