@@ -486,7 +486,7 @@ def bench_simulate(sizes):
 def bench_plan(sizes):
     """`planner.plan` (the search and its checks, no validation) on a LocalCluster of one
     worker (the baseline) and of two, alternately; the clusters started before the rounds."""
-    from ..plan import engine
+    from ..plan import engine, planner
 
     if not engine.available():
         return [_skipped("plan", "needs dask.distributed (the plan extra)")]
@@ -498,7 +498,7 @@ def bench_plan(sizes):
         candidates = [(one, plan_bench.planning(target, engines[1])), (two, plan_bench.planning(target, engines[2]))]
         samples = alternate(candidates, sizes["plan_rounds"])
     goals = {two: "median <= 120"} if target.name == "warehouse" else {}
-    note = "planner.plan wall time: sightings, 3 restarts, refinement, walls, exhaustive when small"
+    note = f"planner.plan wall time: sightings, {planner.RESTARTS} restarts, refinement, walls, exhaustive when small"
     return rows_from_samples(samples, "s", baseline=one, goals=goals, notes={one: note, two: note})
 
 

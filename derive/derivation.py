@@ -24,6 +24,7 @@ from . import (
     metrics,
     omniwheel,
     pose_ekf,
+    position_sigma,
     translate,
     trigonometry,
 )
@@ -1186,6 +1187,43 @@ def compute_omniwheel_radius_displacement():
     )
 
 
+INFORMATION = Argument(
+    "information", (6,), "the unit-weight pose information N = Σ h hᵀ of the bearings: n00, n01, n02, n11, n12, n22"
+)
+TO_ROBOT = Argument(
+    "to_robot", (2,), "the entries j0, j1 ((0, 2), (1, 2)) of J = ∂p/∂s, the robot pose's in the sensor's"
+)
+BEARING_SIGMA = Argument("bearing_sigma", (1,), "σb, the bearings' standard deviation (rad)")
+
+
+def compute_position_sigma():
+    stages = _Stages()
+    schur, sigma, radius, gdop2 = position_sigma.position_sigma(
+        INFORMATION.symbols(), TO_ROBOT.symbols(), BEARING_SIGMA.symbols()[0], stages
+    )
+    return Spec(
+        "position_sigma",
+        "The ML pose's position accuracy from its information N: S = N_pp − n_pψ n_pψᵀ / n_ψψ, σ, radius, tr(S_s⁻¹).",
+        (INFORMATION, TO_ROBOT, BEARING_SIGMA),
+        (
+            output("schur", (3,), "s00, s01, s11 of S, the inverse of the position block of N⁻¹", schur),
+            output("sigma", (), "σb / sqrt(λmin(S)): the position covariance's largest axis (m)", sigma),
+            output("radius", (), "σb sqrt(tr S⁻¹): the RMS position error (m)", radius),
+            output("sensor_gdop2", (), "tr(S_s⁻¹) of the sensor pose's N_s = Jᵀ N J (m²)", gdop2),
+        ),
+        stages.definitions,
+        reference=ref.position_sigma.position_sigma,
+        compared=(
+            Compared("schur", "the inverse of N⁻¹'s position block", metrics.SCALED, 1e-8),
+            Compared("sigma", "σb sqrt(λmax) of N⁻¹'s position block", metrics.RELATIVE, 1e-8),
+            Compared("radius", "σb sqrt(tr) of N⁻¹'s position block", metrics.RELATIVE, 1e-8),
+            Compared("sensor_gdop2", "tr of (Jᵀ N J)⁻¹'s position block", metrics.RELATIVE, 1e-8),
+        ),
+        domain=domains.position_sigma,
+        backends=("c", "scalar", "py"),
+    )
+
+
 def modules():
     """Every generated module, in the order they are written."""
     return (
@@ -1260,6 +1298,11 @@ def modules():
             "calibration",
             "The odometry models whose parameters the filters estimate: the driven speed law, wheel radius errors.",
             (compute_speed_law_displacement(), compute_omniwheel_radius_displacement()),
+        ),
+        Module(
+            "planning",
+            "The planner's score: the position accuracy of the n-bearing ML pose from its information.",
+            (compute_position_sigma(),),
         ),
     )
 

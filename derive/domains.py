@@ -472,3 +472,32 @@ def omniwheel_radius_displacement(rng, n):
     inputs = omniwheel_displacement(rng, n)
     inputs["radius_errors"] = rng.uniform(-0.05, 0.05, (n, 3))
     return inputs
+
+
+# ---- the planner's score ------------------------------------------------------------------
+
+
+def position_sigma(rng, n, most=10, conditioning=1e8):
+    """The information N = Σ h hᵀ of 3 to ``most`` reflectors 0.5 to 30 m from a mounted
+    sensor (mounts), each row h = ∂θ/∂(x, y, ψ) of the robot pose; ``to_robot`` the
+    entries (0, 2), (1, 2) of ∂p/∂s for that mount; σb 1e-4 to 1e-2 rad. Draws whose N is
+    conditioned beyond ``conditioning`` (three reflectors near their circle through the
+    sensor: σ unbounded) are drawn again."""
+    out = {"information": np.zeros((0, 6)), "to_robot": np.zeros((0, 2)), "bearing_sigma": np.zeros((0, 1))}
+    while len(out["information"]) < n:
+        mount, heading = mounts(rng, n), rng.uniform(-np.pi, np.pi, n)
+        c, s = np.cos(heading), np.sin(heading)
+        radius, angle = rng.uniform(0.5, 30.0, (n, most)), rng.uniform(-np.pi, np.pi, (n, most))
+        dx, dy = radius * np.cos(angle), radius * np.sin(angle)  # reflector − sensor
+        r2 = radius**2
+        ds_dpsi = np.column_stack([-s * mount[:, 0] - c * mount[:, 1], c * mount[:, 0] - s * mount[:, 1]])
+        rows = np.stack([dy / r2, -dx / r2, (dy * ds_dpsi[:, :1] - dx * ds_dpsi[:, 1:]) / r2 - 1.0], axis=-1)
+        rows *= (np.arange(most) < rng.integers(3, most + 1, (n, 1)))[..., None]  # the reflectors in view
+        information = np.einsum("nki,nkj->nij", rows, rows)
+        keep = np.linalg.cond(information) < conditioning
+        out["information"] = np.vstack(
+            [out["information"], information[keep][:, [0, 0, 0, 1, 1, 2], [0, 1, 2, 1, 2, 2]]]
+        )
+        out["to_robot"] = np.vstack([out["to_robot"], -ds_dpsi[keep]])
+        out["bearing_sigma"] = np.vstack([out["bearing_sigma"], 10.0 ** rng.uniform(-4.0, -2.0, (keep.sum(), 1))])
+    return {name: value[:n] for name, value in out.items()}

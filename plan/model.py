@@ -46,6 +46,9 @@ from ..runtime.triangulation import DEFAULT_EPSILON, layout_scale, reliability, 
 from . import geometry
 
 _mounted_bearing = registry.kernel("mounted_bearing")
+_position_sigma = registry.kernel("position_sigma")
+_ORIGIN = np.zeros(2)
+"""J's entries for a laser at the robot's centre (J = I)."""
 
 ENTRIES = ("n00", "n01", "n02", "n11", "n12", "n22")
 """The information N's six distinct entries, in this order along a first axis of 6."""
@@ -244,40 +247,27 @@ def products(rows):
     return np.stack([h0 * h0, h0 * h1, h0 * h2, h1 * h1, h1 * h2, h2 * h2])
 
 
-def schur(information):
-    """(s00, s01, s11): S = N_pp − n_pψ n_pψᵀ / n_ψψ of N (6, ...)."""
-    n00, n01, n02, n11, n12, n22 = information
-    with np.errstate(divide="ignore", invalid="ignore"):
-        a, b = n02 / n22, n12 / n22
-        return n00 - n02 * a, n01 - n02 * b, n11 - n12 * b
-
-
 def sigma(information, count, to_robot, scale, bearing_sigma, epsilon=DEFAULT_EPSILON):
     """σ (m) per pose from N (6, ...) (ENTRIES along the first axis), the number of
     reflectors in view and ℓ² (scalar or per pose); inf with fewer than three, S not
     positive definite, or trace(S_s⁻¹)·ε >= ℓ². ``to_robot`` (2, ...): the entries (0, 2),
-    (1, 2) of J = ∂p/∂s, or None for a laser at the robot's centre (J = I)."""
-    n00, n01, n02, n11, n12, n22 = information
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        s00, s01, s11 = schur(information)
-        det = s00 * s11 - s01 * s01
-        trace = s00 + s11
-        largest = 0.5 * trace + np.hypot(0.5 * (s00 - s11), s01)
-        smallest = det / largest  # det / λmax: no cancellation
-        result = bearing_sigma / np.sqrt(smallest)
-        if to_robot is None:
-            g2 = trace / det
-        else:  # the sensor frame: N_s = Jᵀ N J
-            j0, j1 = to_robot
-            m02 = n00 * j0 + n01 * j1 + n02
-            m12 = n01 * j0 + n11 * j1 + n12
-            m22 = j0 * (m02 + n02) + j1 * (m12 + n12) + n22
-            a, b = m02 / m22, m12 / m22
-            t00, t01, t11 = n00 - m02 * a, n01 - m02 * b, n11 - m12 * b
-            g2 = (t00 + t11) / (t00 * t11 - t01 * t01)
-        bad = (count < 3) | ~(smallest > 0) | ~(g2 > 0) | ~(g2 * epsilon < scale)
+    (1, 2) of J = ∂p/∂s, or None for a laser at the robot's centre (J = I). The algebra is
+    the generated kernel position_sigma (derive/position_sigma.py)."""
+    _, result, _, gdop2, smallest = _position(information, to_robot, bearing_sigma)
+    bad = (count < 3) | ~(smallest > 0) | ~(gdop2 > 0) | ~(gdop2 * epsilon < scale)
     result[bad] = np.inf
     return result
+
+
+def _position(information, to_robot, bearing_sigma):
+    """(S (..., 3), σ, radius, tr(S_s⁻¹), λmin(S)) of position_sigma on N (6, ...), NaN or inf
+    where N is singular."""
+    information = np.moveaxis(np.asarray(information, dtype=float), 0, -1)
+    to_robot = _ORIGIN if to_robot is None else np.moveaxis(np.asarray(to_robot, dtype=float), 0, -1)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        schur, result, radius, gdop2 = _position_sigma(information, to_robot, np.array([bearing_sigma]))
+        smallest = (bearing_sigma / result) ** 2
+    return schur, result, radius, gdop2, smallest
 
 
 SIGHTINGS_CACHED = 96
@@ -334,13 +324,11 @@ def poses_at(model, robot):
 
 def _major(information, bearing_sigma):
     """(sqrt(σb² tr S⁻¹), the unit eigenvector of S's smallest eigenvalue (n, 2))."""
-    s00, s01, s11 = schur(information)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        det = s00 * s11 - s01 * s01
-        radius = bearing_sigma * np.sqrt((s00 + s11) / det)
-        smallest = 0.5 * (s00 + s11) - np.hypot(0.5 * (s00 - s11), s01)
-        first = np.stack([s01, smallest - s00], axis=-1)
-        second = np.stack([smallest - s11, s01], axis=-1)
+    schur, _, radius, _, smallest = _position(information, None, bearing_sigma)
+    s00, s01, s11 = np.moveaxis(schur, -1, 0)
+    first = np.stack([s01, smallest - s00], axis=-1)
+    second = np.stack([smallest - s11, s01], axis=-1)
+    with np.errstate(invalid="ignore"):
         axis = np.where((np.abs(s00 - smallest) < np.abs(s11 - smallest))[:, None], second, first)
         length = np.hypot(axis[:, 0], axis[:, 1])
         axis = np.where(length[:, None] > 0, axis / length[:, None], np.array([1.0, 0.0]))

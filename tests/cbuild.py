@@ -5,6 +5,7 @@ which case it fails.
 """
 
 import ctypes
+import hashlib
 import os
 import pathlib
 
@@ -19,6 +20,8 @@ BENCH_C = REPO / "bench" / "c"  # the plain C ToTal (benchmark baseline and test
 STRICT_FLAGS = [*cbuild.FLAGS, *cbuild.WARNINGS, "-shared"]
 """runtime/cbuild.py's flags and warnings, as a shared library."""
 LIBS = ["-lm"]
+NAME_LIMIT = 120
+"""The longest library name build_shared joins from its sources and defines."""
 
 
 def required():
@@ -66,11 +69,14 @@ def build_shared(sources, tmp_dir, defines=(), flags=STRICT_FLAGS, include_dirs=
     """Compile ``sources`` into a shared library in ``tmp_dir`` and load it (ctypes.CDLL).
 
     Each distinct set of sources and defines gets its own file name unless ``name`` is
-    given, so a double and a float build can be loaded side by side.
+    given, so a double and a float build can be loaded side by side (a digest of it when
+    the names joined would pass NAME_LIMIT: file names have at most 255 bytes).
     """
     sources = [pathlib.Path(s) for s in sources]
     if name is None:
         name = "_".join([s.stem for s in sources] + [d.replace("=", "_") for d in defines])
+        if len(name) > NAME_LIMIT:
+            name = f"{sources[0].stem}_{hashlib.sha256(name.encode()).hexdigest()[:16]}"
     output = pathlib.Path(tmp_dir) / f"lib{name}.so"
     run_compiler(
         [*flags, *_define_flags(defines), *_include_flags(sources, include_dirs), *sources, "-o", output, *LIBS]

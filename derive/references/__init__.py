@@ -22,5 +22,6 @@ from . import (  # noqa: F401
     mount,
     omniwheel,
     pose_ekf,
+    position_sigma,
     triangulation,
 )

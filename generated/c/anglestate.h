@@ -16,5 +16,6 @@
 #include "anglestate_mount.h"
 #include "anglestate_ekf_steps.h"
 #include "anglestate_calibration.h"
+#include "anglestate_planning.h"
 
 #endif /* ANGLESTATE_H */

@@ -583,6 +583,20 @@ FUNCTIONS = {
         in_place=None,
         checked=None,
     ),
+    "position_sigma": Function(
+        name="position_sigma",
+        module="planning",
+        inputs=(Argument("information", (6,)), Argument("to_robot", (2,)), Argument("bearing_sigma", (1,)), ),
+        outputs=(
+            Argument("schur", (3,), ()),
+            Argument("sigma", (), ()),
+            Argument("radius", (), ()),
+            Argument("sensor_gdop2", (), ()),
+        ),
+        backends=('c', 'scalar', 'py'),
+        in_place=None,
+        checked=None,
+    ),
 }
 
 
