@@ -16,6 +16,7 @@ derive/metrics.py): the references never wrap, and nothing is differentiated thr
 
 from . import (  # noqa: F401
     angular_state,
+    bearing_fit,
     calibration,
     differential_drive,
     ekf_steps,
@@ -23,5 +24,6 @@ from . import (  # noqa: F401
     omniwheel,
     pose_ekf,
     position_sigma,
+    se2,
     triangulation,
 )
