@@ -41,7 +41,7 @@ THIRD_PARTY = {
     "verify": {"numpy", "casadi", "sympy"},
     "experiment": {"numpy", "matplotlib", "tomli"},
     "plan": {"numpy", "matplotlib", "tomli", "distributed", "dask"},
-    "bench": {"numpy", "casadi", "symforce", "filterpy", "symengine", "sympy"},
+    "bench": {"numpy", "casadi", "symforce", "filterpy", "symengine", "sympy", "gtsam"},
     "cli": set(),
 }
 
