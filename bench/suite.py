@@ -16,6 +16,8 @@ Groups (``--only`` picks some):
            the RTS pass beside the localizer alone, GTSAM's batch over the same steps (the
            smooth-peer extra); their RMSE, bytes per entry, peak memory.
   simulate `anglestate simulate` (the README's main job) as a command, beside --jobs 1.
+  plan     `anglestate plan`'s planner on the embedded warehouse (a small room with --quick)
+           on a LocalCluster of 2 workers, beside 1.
   generate `anglestate generate --check` as a command, cold and warm, beside the generator of
            4487cff (before the cache, issue 17); the cold run in process.
   ops      op counts per generated function before/after CSE; casadi's and SymForce's.
@@ -59,6 +61,8 @@ SIZES = {
         localize_rounds=3,
         simulate_rounds=3,
         simulate_arguments=[],
+        plan_site="warehouse",
+        plan_rounds=3,
     ),
     "quick": dict(
         c_n=100_000,
@@ -76,6 +80,8 @@ SIZES = {
         localize_rounds=1,
         simulate_rounds=1,
         simulate_arguments=["--runs", "2"],
+        plan_site="room",
+        plan_rounds=1,
     ),
 }
 
@@ -485,6 +491,25 @@ def bench_simulate(sizes):
     )
 
 
+def bench_plan(sizes):
+    """`planner.plan` (the search and its checks, no validation) on a LocalCluster of one
+    worker (the baseline) and of two, alternately; the clusters started before the rounds."""
+    from ..plan import engine, planner
+
+    if not engine.available():
+        return [_skipped("plan", "needs dask.distributed (the plan extra)")]
+    from . import plan_bench
+
+    target = plan_bench.site(sizes["plan_site"])
+    with plan_bench.engines((1, 2)) as engines:
+        one, two = f"plan {target.name}, 1 worker", f"plan {target.name}, 2 workers"
+        candidates = [(one, plan_bench.planning(target, engines[1])), (two, plan_bench.planning(target, engines[2]))]
+        samples = alternate(candidates, sizes["plan_rounds"])
+    goals = {two: "median <= 120"} if target.name == "warehouse" else {}
+    note = f"planner.plan wall time: sightings, {planner.RESTARTS} restarts, refinement, walls, exhaustive when small"
+    return rows_from_samples(samples, "s", baseline=one, goals=goals, notes={one: note, two: note})
+
+
 def bench_generate(sizes):
     """`anglestate generate --check` as a command, cold (an empty cache folder each run) and
     warm (nothing changed), beside the generator of generate_bench.BASELINE (before
@@ -670,6 +695,7 @@ GROUP_FUNCTIONS = {
     "localize": bench_localize,
     "smooth": bench_smooth,
     "simulate": bench_simulate,
+    "plan": bench_plan,
     "generate": bench_generate,
     "ops": bench_ops,
 }

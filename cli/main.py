@@ -1,4 +1,4 @@
-"""The `anglestate` command line: simulate, errormap, bench, verify, generate, convert, localize, evaluate."""
+"""The `anglestate` command line: simulate, errormap, bench, verify, generate, convert, localize, evaluate, plan."""
 
 import argparse
 import json
@@ -6,7 +6,7 @@ import math
 import sys
 from pathlib import Path
 
-from . import convert, evaluate, localize
+from . import convert, evaluate, localize, plan
 from .folders import writable_folder
 
 
@@ -400,6 +400,7 @@ def build_parser():
     ver.set_defaults(func=cmd_verify)
     localize.register(sub, _command)
     evaluate.register(sub, _command, _jobs)
+    plan.register(sub, _command, _integer)
     _one_line_summaries(sub)
     return parser
 

@@ -41,7 +41,7 @@ import numpy as np
 from ..runtime import se2
 from ..runtime.calibration import WheelRadii
 from ..runtime.consistency import nees_bounds
-from ..runtime.filters import AngularStateEKF, PoseEKF, SingularGeometryError
+from ..runtime.filters import AngularStateEKF, PoseEKF
 from ..runtime.triangulation import pose_covariance, triangulate, wrap_angle
 from . import parallel, pcrlb
 from .peers import IteratedPoseEKF, PoseUKF
@@ -61,6 +61,7 @@ class MethodTrack:
     covariances: np.ndarray  # (K + 1, 3, 3)
     calibration: np.ndarray | None = None  # (K + 1, k) the calibration states c, when estimated
     calibration_covariances: np.ndarray | None = None  # (K + 1, k, k) their covariance Pc
+    stopped: str | None = None  # why the filter stopped (a step it refused), the rest NaN
 
 
 def wheel_radii_model(scenario):
@@ -140,8 +141,11 @@ def _filter_track(cls, scenario, run, updates=True, calibrated=False):
             poses[k + 1], covariances[k + 1] = ekf.pose_and_covariance()
             if model is not None:
                 values[k + 1], states[k + 1] = ekf.calibration_state()[:2]
-    except (SingularGeometryError, np.linalg.LinAlgError):
-        pass  # the rest of the run stays NaN: counted as lost (LinAlgError: a UKF's P lost definiteness)
+    except (ValueError, np.linalg.LinAlgError) as error:
+        # a step the filter refused (runtime.status: SingularGeometryError, or ValueError, e.g. a
+        # covariance that would go indefinite; LinAlgError: a UKF's P lost definiteness): the rest
+        # of the run stays NaN, counted as lost
+        return MethodTrack(poses, covariances, values, states, f"tick {k}: {error}")
     return MethodTrack(poses, covariances, values, states)
 
 

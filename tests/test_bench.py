@@ -30,6 +30,8 @@ TINY = dict(
     localize_rounds=1,
     simulate_rounds=1,
     simulate_arguments=["--runs", "1"],
+    plan_site="room",
+    plan_rounds=1,
 )
 
 
@@ -78,6 +80,8 @@ def test_every_group_reports(document):
         "smooth: GTSAM LM batch (same steps)",
         "simulate (all cores)",
         "simulate --jobs 1",
+        "plan room, 1 worker",
+        "plan room, 2 workers",
         "generate (in process)",
         "ops triangulation.triangulate after CSE",
         "ops model pose: anglestate",
@@ -105,6 +109,7 @@ def test_every_group_reports(document):
     assert rows["C O2 total_reference_anglestate_trig"]["ratio"] == 1.0
     assert rows["C O2 anglestate_triangulate"]["baseline"] == "C O2 total_reference_anglestate_trig"
     assert rows["numpy total_numpy_chunked"]["ratio"] == 1.0
+    assert rows["plan room, 1 worker"]["ratio"] == 1.0 and rows["plan room, 2 workers"]["median"] > 0
 
 
 def test_plain_numpy_total_matches_the_runtime():

@@ -23,6 +23,7 @@ from . import (  # noqa: F401
     mount,
     omniwheel,
     pose_ekf,
+    position_sigma,
     se2,
     triangulation,
 )

@@ -18,5 +18,6 @@
 #include "anglestate_se2.h"
 #include "anglestate_bearing_fit.h"
 #include "anglestate_calibration.h"
+#include "anglestate_planning.h"
 
 #endif /* ANGLESTATE_H */
