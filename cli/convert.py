@@ -4,7 +4,8 @@ a trajectory back into a ROS 2 bag (docs/logs.md)."""
 import sys
 import time
 
-from .folders import folder_problem
+from .outputs import OutputError, Staging, check_folder
+from .stdout import say
 
 
 def _robot(text):
@@ -19,13 +20,18 @@ def _robot(text):
     return value
 
 
-def _out_dir(command, path):
-    """The output folder, created and proved writable; None (after one line) when it is not."""
-    folder, reason = folder_problem(path)
-    if reason:
-        print(f"anglestate convert {command}: cannot write to the output folder {folder}: {reason}", file=sys.stderr)
+def _staged(command, path, convert, inputs):
+    """convert(staging folder) -> counts, its files renamed into the output folder only when
+    it succeeds (cli/outputs.py: a failure creates nothing); (counts, files) or None after
+    one line on stderr."""
+    try:
+        folder = check_folder(path, inputs)
+        with Staging(folder) as staged:
+            counts = convert(staged.root)
+            return counts, staged.commit()
+    except (OutputError, ValueError) as error:  # LogFormatError, BagError: ValueErrors naming the file
+        print(f"anglestate convert {command}: {error}", file=sys.stderr)
         return None
-    return folder
 
 
 def _speed_law(text):
@@ -42,36 +48,36 @@ def _speed_law(text):
 def cmd_mrclam(args):
     from ..logs import mrclam
 
-    folder = _out_dir("mrclam", args.out_dir)
-    if folder is None:
-        return 2
     start = time.perf_counter()
-    try:
-        counts = mrclam.convert(args.data_dir, args.robot, folder, ranges=args.ranges, speed_law=args.speed_law)
-    except mrclam.LogFormatError as error:
-        print(f"anglestate convert mrclam: {error}", file=sys.stderr)
+    done = _staged(
+        "mrclam",
+        args.out_dir,
+        lambda folder: mrclam.convert(args.data_dir, args.robot, folder, ranges=args.ranges, speed_law=args.speed_law),
+        (),
+    )
+    if done is None:
         return 2
-    print(f"{mrclam.summary(counts)} ({time.perf_counter() - start:.2f} s)")
-    print(f"wrote {', '.join(str(folder / n) for n in mrclam.OUTPUTS)}")
+    counts, files = done
+    say([f"{mrclam.summary(counts)} ({time.perf_counter() - start:.2f} s)", f"wrote {', '.join(map(str, files))}"])
     return 0
 
 
 def cmd_rosbag(args):
     from ..logs import rosbag
 
-    folder = _out_dir("rosbag", args.out_dir)
-    if folder is None:
-        return 2
     start = time.perf_counter()
-    try:
-        counts = rosbag.convert(
+    done = _staged(
+        "rosbag",
+        args.out_dir,
+        lambda folder: rosbag.convert(
             args.bag, folder, odom_topic=args.odom_topic, detections_topic=args.detections_topic, ranges=args.ranges
-        )
-    except rosbag.BagError as error:
-        print(f"anglestate convert rosbag: {error}", file=sys.stderr)
+        ),
+        (),
+    )
+    if done is None:
         return 2
-    print(f"{rosbag.summary(counts)} ({time.perf_counter() - start:.2f} s)")
-    print(f"wrote {folder / 'EVENTS.csv'}, {folder / 'convert.json'}")
+    counts, files = done
+    say([f"{rosbag.summary(counts)} ({time.perf_counter() - start:.2f} s)", f"wrote {', '.join(map(str, files))}"])
     return 0
 
 

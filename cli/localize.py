@@ -4,7 +4,7 @@
 import sys
 from pathlib import Path
 
-from .folders import writable_folder
+from .stdout import say
 
 USAGE = "localize a log of odometry and bearings on a map of reflectors"
 
@@ -37,31 +37,46 @@ def register(sub, command):
     add_arguments(command(sub, "localize", USAGE))
 
 
+OUTPUTS = ("trajectory.csv", "summary.json", "trajectory.png", "error.png")
+"""Every file `localize` writes in DIR: the ones a run does not write are removed from DIR
+(a figure of a previous run beside this run's trajectory would be wrong)."""
+
+NOT_TRACKED = 3
+"""Exit status of a run that did not track its log ([verdict]; errors are 2)."""
+
+
+def _fail(message):
+    print(f"anglestate localize: {message}", file=sys.stderr)
+    return 2
+
+
 def cmd_localize(args):
     from ..logs import events as ev
     from ..runtime import localizer as lz
     from ..runtime.cbuild import CBuildError
+    from .outputs import OutputError, Staging, check_folder
 
     try:
+        folder = check_folder(args.output, (args.events, args.landmarks, args.config, args.truth))
         ids, xy = ev.read_landmarks(args.landmarks)
         config = lz.LocalizerConfig.from_toml(args.config) if args.config else lz.LocalizerConfig()
         rows = ev.read_events(args.events)
         truth = ev.read_truth(args.truth) if args.truth else None
-    except (ev.LogFormatError, lz.ConfigError) as error:
-        print(f"anglestate localize: {error}", file=sys.stderr)
-        return 2
+    except (ev.LogFormatError, lz.ConfigError, OutputError) as error:
+        return _fail(error)
     changes = {"filter": {key: value for key, value in (("type", args.filter), ("backend", args.backend)) if value}}
     if args.no_initial:
         changes["initial"] = None
     config = config.updated(changes)
     if args.no_ids:
         rows = [r._replace(landmark=None) if type(r) is ev.BearingRow else r for r in rows]
-    folder = writable_folder(args.output)
     try:
         localizer = lz.Localizer(xy, ids, config)
-    except (ValueError, CBuildError) as error:  # the filter at the [initial] pose refused, or no C backend
-        print(f"anglestate localize: {args.config or 'the default configuration'}: {error}", file=sys.stderr)
-        return 2
+    except CBuildError as error:
+        return _fail(error)
+    except ValueError as error:  # the filter at the [initial] pose on this map refused
+        where = f"{args.config}'s [initial]" if config.initial is not None and args.config else "the start-up"
+        return _fail(f"{args.landmarks} with {where}: {error}")
     progress = None
     if not args.no_progress and len(rows) > 20000:
         from ..experiment.comparison import progress_bar
@@ -69,12 +84,12 @@ def cmd_localize(args):
         progress = progress_bar(f"localize {Path(args.events).name}")
     try:
         rate = lz.run(localizer, rows, progress)
-    except (lz.LocalizerError, CBuildError) as error:
+    except (ValueError, ArithmeticError, CBuildError) as error:  # LocalizerError: a bad row; else a filter's
         if progress is not None:
             sys.stderr.write("\n")
-        print(f"anglestate localize: {args.events}: {error}", file=sys.stderr)
-        return 2
-    ev.write_trajectory(folder / "trajectory.csv", localizer.trajectory)
+        return _fail(f"{args.events}: {error}")
+    tracked = sum(1 for row in localizer.trajectory if row[1] is not None)
+    verdict = lz.verdict(localizer.counts, tracked, localizer.queue.largest_bearing, config.verdict)
     summary = {
         "events": str(args.events),
         "landmarks": str(args.landmarks),
@@ -85,33 +100,48 @@ def cmd_localize(args):
         "rows": len(rows),
         "events_per_second": rate,
         **localizer.summary(),
+        "verdict": verdict,
     }
     compared = None
-    if truth is not None:
-        summary["truth"], compared = lz.errors_against_truth(localizer.trajectory, *truth)
-    ev.write_summary(folder / "summary.json", summary)
-    files = [folder / "trajectory.csv", folder / "summary.json"]
-    if not args.no_figures:
-        try:
-            from ..experiment import localize_plots
-        except ImportError:
-            localize_plots = None
-        if localize_plots is not None and localize_plots.available():
-            files += localize_plots.figures(folder, localizer.trajectory, xy, truth, compared)
+    try:
+        if truth is not None:
+            summary["truth"], compared = lz.errors_against_truth(localizer.trajectory, *truth)
+        with Staging(folder, OUTPUTS) as staged:
+            ev.write_trajectory(staged.path("trajectory.csv"), localizer.trajectory)
+            ev.write_summary(staged.path("summary.json"), summary)
+            if not args.no_figures:
+                _figures(staged.root, localizer.trajectory, xy, truth, compared)
+            files = staged.commit()
+    except (OutputError, OSError) as error:
+        return _fail(error if isinstance(error, OutputError) else f"cannot write to {folder}: {error.strerror}")
     counts = localizer.counts
-    line = (
+    lines = [
         f"{config.filter.type}: {counts['odom_rows']} odom rows, {counts['bearing_rows']} detections "
         f"({counts['accepted']} accepted, {counts['gated']} gated, {counts['associated']} associated, "
         f"{counts['ambiguous']} ambiguous, {counts['rejected']} rejected), {counts['initializations']} start(s), "
         f"{counts['lost']} lost; {rate:.0f} events/s"
-    )
-    print(line)
+    ]
     if truth is not None and "position_rmse_m" in summary["truth"]:
         m = summary["truth"]
-        print(
+        lines.append(
             f"position RMSE {m['position_rmse_m']:.4f} m (max {m['position_max_m']:.3f}), heading RMSE "
             f"{m['heading_rmse_rad']:.4f} rad, NEES mean {m['nees_mean']:.2f}, inside its 95 % band "
             f"{100 * m['nees_inside_95']:.1f} % of {m['compared_rows']} rows"
         )
-    print("wrote " + ", ".join(str(f) for f in files))
+    lines.append("wrote " + ", ".join(str(f) for f in files))
+    if staged.removed:
+        lines.append("removed a previous run's " + ", ".join(str(f) for f in staged.removed))
+    say(lines)
+    if not verdict["passed"]:
+        print(f"anglestate localize: not tracked: {verdict['reason']}", file=sys.stderr)
+        return NOT_TRACKED
     return 0
+
+
+def _figures(folder, trajectory, xy, truth, compared):
+    try:
+        from ..experiment import localize_plots
+    except ImportError:
+        return
+    if localize_plots.available():
+        localize_plots.figures(folder, trajectory, xy, truth, compared)

@@ -6,7 +6,7 @@ import math
 import sys
 from pathlib import Path
 
-from . import convert, localize
+from . import convert, localize, stdout
 from .folders import writable_folder
 
 
@@ -371,12 +371,24 @@ def build_parser():
 
 
 def main(argv=None):
+    """Run a command; a closed stdout ends its output quietly (the command's own status),
+    a stdout that cannot be written is one line and status 2 (cli/stdout.py)."""
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        status = args.func(args)
+        sys.stdout.flush()
+        return status
     except KeyboardInterrupt:
         print(f"\nanglestate {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # a command that was still printing: quiet, 128 + SIGPIPE as a shell reports it
+        stdout.silence()
+        return 141
+    except (stdout.StdoutError, OSError) as error:
+        stdout.silence()
+        message = error if isinstance(error, stdout.StdoutError) else f"cannot write: {error.strerror or error}"
+        print(f"anglestate {args.command}: {message}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

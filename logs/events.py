@@ -12,7 +12,9 @@
 ``TRUTH.csv``      rows ``t,x,y,psi``.
 
 Every file: comma separated, an optional header row (a first row whose first field is not
-a number), ``#`` comments (a line starting with ``#``, or the rest of a line after ``#``)
+a number), numbers in ASCII decimal only (``-1.5``, ``.5``, ``2e-3``, ``nan``, ``inf``: not
+``1_0``, other scripts' digits, hexadecimal or full-width forms, which Python's ``float``
+would take), ``#`` comments (a line starting with ``#``, or the rest of a line after ``#``)
 and blank lines ignored. Rows of EVENTS.csv need not be in time order (the localizer's
 latency window).
 
@@ -34,6 +36,7 @@ runtime.localizer.config (LocalizerConfig.from_toml).
 import csv
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -154,7 +157,7 @@ def read_trajectory(path):
         if header is None and fields and not _is_number(fields[0]):
             header = fields
             continue
-        values = [float(f) for f in fields[:10]]
+        values = [decimal(f) for f in fields[:10]]
         t.append(values[0])
         poses.append(values[1:4])
         xx, xy, xp, yy, yp, pp = values[4:10]
@@ -208,12 +211,28 @@ def _rows(path):
     return found
 
 
-def _is_number(text):
+_DECIMAL = re.compile(r"[+-]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|nan|inf|infinity)", re.IGNORECASE)
+"""A number of these files: ASCII decimal (or nan / inf), nothing else float() accepts."""
+
+
+def decimal(text):
+    """float(text) for an ASCII decimal number (``_DECIMAL``); ValueError otherwise."""
+    if _DECIMAL.fullmatch(text) is None:
+        raise ValueError(f"not an ASCII decimal number: {text!r}")
+    return float(text)
+
+
+def _not_decimal(text):
+    """A note for a text Python's float() reads but these files refuse ('1_0', '١٠')."""
     try:
         float(text)
     except ValueError:
-        return False
-    return True
+        return ""
+    return " (not an ASCII decimal number)"
+
+
+def _is_number(text):
+    return _DECIMAL.fullmatch(text) is not None
 
 
 def _number(path, line, fields, k, what, finite=True):
@@ -222,9 +241,11 @@ def _number(path, line, fields, k, what, finite=True):
     except IndexError:
         raise LogFormatError(f"{path}:{line}: expected {what} in column {k + 1}, the row has {len(fields)}") from None
     try:
-        value = float(text)
+        value = decimal(text)
     except ValueError:
-        raise LogFormatError(f"{path}:{line}: expected {what} in column {k + 1}, got {_show(text)}") from None
+        raise LogFormatError(
+            f"{path}:{line}: expected {what} in column {k + 1}, got {_show(text)}{_not_decimal(text)}"
+        ) from None
     if finite and not math.isfinite(value):
         raise LogFormatError(f"{path}:{line}: expected a finite {what} in column {k + 1}, got {_show(text)}")
     return value
@@ -232,12 +253,13 @@ def _number(path, line, fields, k, what, finite=True):
 
 def _identifier(path, line, text, column):
     try:
-        value = float(text)
+        value = decimal(text)
     except ValueError:
         value = math.nan
     if not (math.isfinite(value) and value == math.floor(value) and abs(value) < 2.0**53):
         raise LogFormatError(
-            f"{path}:{line}: expected an integer landmark id (or nothing) in column {column}, got {_show(text)}"
+            f"{path}:{line}: expected an integer landmark id (or nothing) in column {column}, "
+            f"got {_show(text)}{_not_decimal(text)}"
         )
     return int(value)
 

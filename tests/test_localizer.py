@@ -372,8 +372,8 @@ def test_a_lost_track_is_found_again(ids):
     candidates that the later detections decide between)."""
     rows, times, poses, _ = simulate(21, duration=20.0, ids=ids)
     k = next(i for i, r in enumerate(rows) if isinstance(r, ev.OdomRow) and r.t >= 8.0)
-    rows[k] = rows[k]._replace(dy=rows[k].dy + 1.0)
-    loc = _feed(_localizer(), rows)
+    rows[k] = rows[k]._replace(dy=rows[k].dy + 1.0)  # 50 m/s: above the default odometry.max_speed
+    loc = _feed(_localizer(odometry={"max_speed": 100.0}), rows)
     assert loc.counts["lost"] >= 1 and loc.counts["initializations"] >= 2
     t, pose, _, state = loc.trajectory[-1]
     assert state == "tracking" and np.hypot(*(pose[:2] - poses[-1, :2])) < 0.05

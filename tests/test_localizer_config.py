@@ -150,7 +150,8 @@ def test_initial_covariance_is_the_diagonal_of_the_squared_sigmas():
         ),
         (
             "[filter2]\n",
-            r"unknown table \[filter2\] \(expected filter, odometry, sensor, association, calibration, initial\)$",
+            r"unknown table \[filter2\] \(expected filter, odometry, sensor, association, calibration, verdict, "
+            r"initial\)$",
         ),
         ("filter = 3\n", r"key filter: expected a table, got 3$"),
         ("[sensor]\nfov = 1.0\n", r"unknown key sensor\.fov \(expected one of mount, range, field_of_view\)$"),

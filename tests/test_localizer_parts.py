@@ -388,7 +388,7 @@ def test_the_recorder_keeps_rows_events_and_decisions():
     summary = recorder.summary(start_time=0.25)
     assert summary["first_pose_after_s"] == 0.25 and summary["counts"]["initializations"] == 2
     assert summary["counts"]["lost"] == 1
-    assert summary["events"] == [
+    assert summary["track_events"] == [
         {"t": 0.5, "event": "start"},
         {"t": 2.0, "event": "lost"},
         {"t": 2.5, "event": "start"},

@@ -15,6 +15,7 @@ with their own time stamps, late detections, unidentified reflectors, start-up a
     recorder        Recorder: trajectory, counts, events, decisions, summary
     localizer       Localizer: the parts composed
     replay, scoring run(localizer, rows); errors_against_truth
+    verdict         verdict: did the run track its log (tracked and accepted shares)
 
 Who calls whom, per row:
 
@@ -36,6 +37,7 @@ from .config import (
     LocalizerConfig,
     OdometryConfig,
     SensorConfig,
+    VerdictConfig,
 )
 from .event_queue import LocalizerError
 from .interval import OdometryNoise, split_interval
@@ -44,6 +46,7 @@ from .recorder import SEARCHING, TRACKING
 from .replay import run
 from .rows import BearingRow, OdomRow
 from .scoring import errors_against_truth
+from .verdict import verdict
 
 __all__ = [
     "SEARCHING",
@@ -60,7 +63,9 @@ __all__ = [
     "OdometryConfig",
     "OdometryNoise",
     "SensorConfig",
+    "VerdictConfig",
     "errors_against_truth",
     "run",
     "split_interval",
+    "verdict",
 ]

@@ -6,6 +6,7 @@
         sensor: SensorConfig            [sensor]
         association: AssociationConfig  [association]
         calibration: CalibrationConfig  [calibration]
+        verdict: VerdictConfig          [verdict]
         initial: InitialConfig | None   [initial] (optional: without it the localizer starts itself)
 
 The tables and keys are those of CONFIG.toml (docs/localize.md), one dataclass per table
@@ -156,6 +157,13 @@ class OdometryConfig(_Table):
     """rad² per s."""
     delay: float = _key(0.0)
     """s added to every odom row's time (odometry that leads the motion, or a clock offset)."""
+    max_speed: float = _key(10.0, lambda v: v > 0, "a positive number (m/s)")
+    """m/s: an odom row moving farther than this over its interval is a bad row (bad_rows:
+    an error, or skipped and counted as skipped_implausible). 10 m/s is several times what
+    wheeled indoor robots and warehouse vehicles drive (1–3 m/s); a physical bound, not a fit."""
+    max_turn_rate: float = _key(10.0, lambda v: v > 0, "a positive number (rad/s)")
+    """rad/s: the same for the turn |dpsi| over the interval (a robot spinning at 10 rad/s
+    turns 1.6 times a second)."""
 
 
 @dataclass(frozen=True)
@@ -212,6 +220,22 @@ class CalibrationConfig(_Table):
 
 
 @dataclass(frozen=True)
+class VerdictConfig(_Table):
+    """[verdict]: what `anglestate localize` calls a run it did not track (exit status 3,
+    docs/localize.md). Shares of the log, not of the truth: set before any run, not fitted."""
+
+    TABLE = "verdict"
+
+    min_tracked: float = _key(0.5, lambda v: 0 <= v <= 1, "a share in [0, 1]")
+    """the share of odom rows with a pose (tracking) below which the run failed."""
+    min_accepted: float = _key(0.3, lambda v: 0 <= v <= 1, "a share in [0, 1]")
+    """the share of detections accepted (or associated) below which the run failed. A track
+    accepts nearly all (MRCLAM run 6 with ids: 98.6 %), and without ids, where many are
+    ambiguous, about half (52 %); a wrong mount that restarts the track again and again
+    accepts about 10 %."""
+
+
+@dataclass(frozen=True)
 class InitialConfig(_Table):
     """[initial]: a known start, pose and the standard deviations of its diagonal covariance."""
 
@@ -219,7 +243,11 @@ class InitialConfig(_Table):
 
     pose: tuple = _key((0.0, 0.0, 0.0), missing="[x, y, psi] in an [initial] table")
     """x, y (m), psi (rad)."""
-    sigma: tuple = _key((0.1, 0.1, 0.05), lambda v: all(s > 0 for s in v), "three positive standard deviations")
+    sigma: tuple = _key(
+        (0.1, 0.1, 0.05),
+        lambda v: all(1e-150 < s < 1e150 for s in v),
+        "three positive standard deviations in (1e-150, 1e150) (their squares, the covariance, normal floats)",
+    )
     """m, m, rad."""
 
     def covariance(self):
@@ -237,6 +265,7 @@ class LocalizerConfig:
     sensor: SensorConfig = field(default_factory=SensorConfig)
     association: AssociationConfig = field(default_factory=AssociationConfig)
     calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
+    verdict: VerdictConfig = field(default_factory=VerdictConfig)
     initial: InitialConfig | None = None
 
     TABLES = {
@@ -245,6 +274,7 @@ class LocalizerConfig:
         "sensor": SensorConfig,
         "association": AssociationConfig,
         "calibration": CalibrationConfig,
+        "verdict": VerdictConfig,
         "initial": InitialConfig,
     }
 

@@ -7,10 +7,14 @@ the odom row (it belongs to the interval that row ends). The odometry's ``delay`
 to each odom row's time as it arrives.
 
 Bad rows: a row that would sort before one already released (time going back by more than
-the window), a non-finite value, an odom row turning by π or more, and a detection of an id
-not on the map. With ``bad_rows="error"`` the first raises LocalizerError naming the row;
-with ``"skip"`` each is skipped and counted (``skipped_late``, ``skipped_nonfinite``,
-``skipped_unknown_id``). Nothing else is dropped. The heap is the localizer's only buffer
+the window), a non-finite value, an odom row turning by π or more, a detection of an id
+not on the map, and implausible rows: a bearing outside [−2π, 2π] (degrees, or a corrupt
+number) and an odom row moving faster than ``max_speed`` or turning faster than
+``max_turn_rate`` over its interval (checked as rows are released, in time order; the first
+odom row's interval starts at the log's first row). With ``bad_rows="error"`` the first
+raises LocalizerError naming the row; with ``"skip"`` each is skipped and counted
+(``skipped_late``, ``skipped_nonfinite``, ``skipped_unknown_id``, ``skipped_implausible``).
+Nothing else is dropped. The heap is the localizer's only buffer
 of rows.
 """
 
@@ -29,8 +33,11 @@ class EventQueue:
     called in time order as rows are released; ``index`` {landmark id: map index};
     ``counts`` the localizer's counts (odom_rows, bearing_rows, skipped_*)."""
 
-    def __init__(self, latency, delay, bad_rows, index, counts, odometry, detection):
+    def __init__(self, latency, delay, bad_rows, index, counts, odometry, detection, limits=(math.inf, math.inf)):
         self.latency = float(latency)
+        self._max_speed, self._max_turn_rate = (float(v) for v in limits)
+        self._previous_odom_t = None
+        self.largest_bearing = 0.0  # the largest finite |bearing| added (rad): the verdict's hint at degrees
         self._delay = float(delay)
         self._raise = bad_rows == "error"
         self._index = index
@@ -66,6 +73,12 @@ class EventQueue:
         t, bearing = float(t), float(bearing)
         if not (math.isfinite(t) and math.isfinite(bearing)):
             return self._bad("skipped_nonfinite", row, f"bearing row has a non-finite time or bearing ({t}, {bearing})")
+        if abs(bearing) > self.largest_bearing:
+            self.largest_bearing = abs(bearing)
+        if abs(bearing) > 2.0 * math.pi:
+            return self._bad(
+                "skipped_implausible", row, f"bearing {bearing!r} is outside [-2 pi, 2 pi] rad (in degrees?)"
+            )
         index = None
         if landmark is not None:
             try:
@@ -95,13 +108,32 @@ class EventQueue:
             self._newest = t
         self.release(self._newest - self.latency)
 
+    def _plausible(self, t, delta, row):
+        """Whether an odom row (released, in time order) moves and turns within the limits
+        over its interval since the previous odom row (else a bad row)."""
+        dt = t - self._previous_odom_t
+        distance, turn = math.hypot(delta[0], delta[1]), abs(delta[2])
+        if distance > self._max_speed * dt or turn > self._max_turn_rate * dt:
+            self._bad(
+                "skipped_implausible",
+                row,
+                f"odom row at t={t!r} moves {distance:.6g} m and turns {turn:.6g} rad in {dt:.6g} s: faster than "
+                f"odometry.max_speed {self._max_speed:g} m/s or max_turn_rate {self._max_turn_rate:g} rad/s",
+            )
+            return False
+        self._previous_odom_t = t
+        return True
+
     def release(self, until=math.inf):
         """Process every held row up to time ``until`` (all of them by default: the end)."""
         heap = self._heap
         while heap and heap[0][0] <= until:
             t, kind, _, payload, row = heapq.heappop(heap)
+            if self._last_key is None:
+                self._previous_odom_t = t  # the first odom row's interval starts at the log's first row
             self._last_key = (t, kind)
             if kind == _ODOM:
-                self._odometry(t, payload, row)
+                if self._plausible(t, payload, row):
+                    self._odometry(t, payload, row)
             else:
                 self._detection(t, payload[0], payload[1], row)

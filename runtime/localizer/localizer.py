@@ -58,6 +58,7 @@ class Localizer:
             self.recorder.counts,
             self._odometry,
             self.splitter.detection,
+            (config.odometry.max_speed, config.odometry.max_turn_rate),
         )
         self.add_odometry = self.queue.add_odometry
         self.add_bearing = self.queue.add_bearing

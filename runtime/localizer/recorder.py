@@ -1,7 +1,7 @@
 """The recorder: what the localizer reports (docs/localize.md).
 
 ``trajectory``: (t, pose (3,) or None, covariance (3, 3) or None, state) per odom row, state
-TRACKING or SEARCHING; ``counts`` (COUNTS); ``events``: (t, "start" | "lost"); with
+TRACKING or SEARCHING; ``counts`` (COUNTS); ``events``: (t, "start" | "lost"), in the summary as ``track_events``; with
 ``record`` the ``decisions`` (row, outcome, landmark index or None) per detection.
 """
 
@@ -25,6 +25,7 @@ COUNTS = (
     "skipped_late",
     "skipped_nonfinite",
     "skipped_unknown_id",
+    "skipped_implausible",
     "initializations",
     "lost",
 )
@@ -73,12 +74,12 @@ class Recorder:
 
     def summary(self, start_time):
         """The counts, the first pose's time after the log's start (start_time) and the
-        start/loss events."""
+        start/loss events (``track_events``)."""
         found = self.first_pose_time
         if found == -math.inf:
             found = start_time
         return {
             "counts": dict(self.counts),
             "first_pose_after_s": None if found is None else (0.0 if start_time is None else found - start_time),
-            "events": [{"t": t, "event": kind} for t, kind in self.events],
+            "track_events": [{"t": t, "event": kind} for t, kind in self.events],
         }
