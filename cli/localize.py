@@ -50,6 +50,12 @@ def _fail(message):
     return 2
 
 
+def _after_progress(progress, message):
+    if progress is not None:
+        sys.stderr.write("\n")
+    return message
+
+
 def cmd_localize(args):
     from ..logs import events as ev
     from ..runtime import localizer as lz
@@ -60,7 +66,6 @@ def cmd_localize(args):
         folder = check_folder(args.output, (args.events, args.landmarks, args.config, args.truth))
         ids, xy = ev.read_landmarks(args.landmarks)
         config = lz.LocalizerConfig.from_toml(args.config) if args.config else lz.LocalizerConfig()
-        rows = ev.read_events(args.events)
         truth = ev.read_truth(args.truth) if args.truth else None
     except (ev.LogFormatError, lz.ConfigError, OutputError) as error:
         return _fail(error)
@@ -68,46 +73,51 @@ def cmd_localize(args):
     if args.no_initial:
         changes["initial"] = None
     config = config.updated(changes)
+    rows = ev.iter_events(args.events)  # read as the localizer goes
     if args.no_ids:
-        rows = [r._replace(landmark=None) if type(r) is ev.BearingRow else r for r in rows]
-    try:
-        localizer = lz.Localizer(xy, ids, config)
-    except CBuildError as error:
-        return _fail(error)
-    except ValueError as error:  # the filter at the [initial] pose on this map refused
-        where = f"{args.config}'s [initial]" if config.initial is not None and args.config else "the start-up"
-        return _fail(f"{args.landmarks} with {where}: {error}")
-    progress = None
-    if not args.no_progress and len(rows) > 20000:
+        rows = (r._replace(landmark=None) if type(r) is ev.BearingRow else r for r in rows)
+    progress, total = None, 0 if args.no_progress else ev.count_lines(args.events)
+    if total > 20000:
         from ..experiment.comparison import progress_bar
 
         progress = progress_bar(f"localize {Path(args.events).name}")
+    kept = truth is not None or not args.no_figures  # scoring and figures take the whole trajectory
     try:
-        rate = lz.run(localizer, rows, progress)
-    except (ValueError, ArithmeticError, CBuildError) as error:  # LocalizerError: a bad row; else a filter's
-        if progress is not None:
-            sys.stderr.write("\n")
-        return _fail(f"{args.events}: {error}")
-    tracked = sum(1 for row in localizer.trajectory if row[1] is not None)
-    verdict = lz.verdict(localizer.counts, tracked, localizer.queue.largest_bearing, config.verdict)
-    summary = {
-        "events": str(args.events),
-        "landmarks": str(args.landmarks),
-        "config": args.config,
-        "filter": config.filter.type,
-        "ids": not args.no_ids,
-        "initial": config.initial is not None,
-        "rows": len(rows),
-        "events_per_second": rate,
-        **localizer.summary(),
-        "verdict": verdict,
-    }
-    compared = None
-    try:
-        if truth is not None:
-            summary["truth"], compared = lz.errors_against_truth(localizer.trajectory, *truth)
         with Staging(folder, OUTPUTS) as staged:
-            ev.write_trajectory(staged.path("trajectory.csv"), localizer.trajectory)
+            with ev.TrajectoryWriter(staged.path("trajectory.csv")) as writer:
+                try:
+                    localizer = lz.Localizer(xy, ids, config, sink=None if kept else writer.write)
+                except CBuildError as error:
+                    return _fail(error)
+                except ValueError as error:  # the filter at the [initial] pose on this map refused
+                    where = f"{args.config}'s [initial]" if config.initial is not None and args.config else "start-up"
+                    return _fail(f"{args.landmarks} with {where}: {error}")
+                try:
+                    rate = lz.run(localizer, rows, progress, total)
+                except ev.LogFormatError as error:  # names the file
+                    return _fail(_after_progress(progress, error))
+                except (ValueError, ArithmeticError, CBuildError) as error:  # LocalizerError: a bad row
+                    return _fail(_after_progress(progress, f"{args.events}: {error}"))
+                for row in localizer.trajectory:
+                    writer.write(*row)
+            counts = localizer.counts
+            tracked, largest = localizer.recorder.tracked_rows, localizer.queue.largest_bearing
+            verdict = lz.verdict(counts, tracked, largest, config.verdict)
+            summary = {
+                "events": str(args.events),
+                "landmarks": str(args.landmarks),
+                "config": args.config,
+                "filter": config.filter.type,
+                "ids": not args.no_ids,
+                "initial": config.initial is not None,
+                "rows": counts["odom_rows"] + counts["bearing_rows"],
+                "events_per_second": rate,
+                **localizer.summary(),
+                "verdict": verdict,
+            }
+            compared = None
+            if truth is not None:
+                summary["truth"], compared = lz.errors_against_truth(localizer.trajectory, *truth)
             ev.write_summary(staged.path("summary.json"), summary)
             if not args.no_figures:
                 _figures(staged.root, localizer.trajectory, xy, truth, compared)

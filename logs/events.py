@@ -137,15 +137,36 @@ and the localizer's state ("tracking", "lost" before a pose is known or after a 
 def write_trajectory(path, rows):
     """trajectory.csv: rows (t, pose (3,), covariance (3, 3), mode), one per odom row; a
     pose not known yet is written as empty fields (nan)."""
-    with open(path, "w", encoding="utf-8", newline="") as handle:
-        handle.write(",".join(TRAJECTORY_HEADER) + "\n")
-        for t, pose, cov, mode in rows:
-            if pose is None:
-                handle.write(f"{_fmt(t)}" + ",nan" * 9 + f",{mode}\n")
-                continue
-            c = cov
-            values = (pose[0], pose[1], pose[2], c[0][0], c[0][1], c[0][2], c[1][1], c[1][2], c[2][2])
-            handle.write(_fmt(t) + "," + ",".join(_fmt(v) for v in values) + f",{mode}\n")
+    with TrajectoryWriter(path) as writer:
+        for row in rows:
+            writer.write(*row)
+
+
+class TrajectoryWriter:
+    """trajectory.csv written a row at a time (``write(t, pose, covariance, mode)``, as
+    ``write_trajectory``'s rows), for a trajectory never held in memory; a context manager."""
+
+    def __init__(self, path):
+        self._handle = open(path, "w", encoding="utf-8", newline="")  # noqa: SIM115 (closed by close)
+        self._handle.write(",".join(TRAJECTORY_HEADER) + "\n")
+
+    def write(self, t, pose, cov, mode):
+        if pose is None:
+            self._handle.write(f"{_fmt(t)}" + ",nan" * 9 + f",{mode}\n")
+            return
+        c = cov
+        values = (pose[0], pose[1], pose[2], c[0][0], c[0][1], c[0][2], c[1][1], c[1][2], c[2][2])
+        self._handle.write(_fmt(t) + "," + ",".join(_fmt(v) for v in values) + f",{mode}\n")
+
+    def close(self):
+        self._handle.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *error):
+        self.close()
+        return False
 
 
 def read_trajectory(path):
@@ -188,27 +209,34 @@ def write_summary(path, summary):
 # --------------------------------------------------------------------------------------
 
 
-def _rows(path):
-    """[(line number, [fields])] of a CSV: comments and blank lines dropped, fields stripped."""
+def _lines(path):
+    """(line number, [fields]) of a CSV, one line at a time (the file is never held whole):
+    comments and blank lines dropped, fields stripped."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        handle = open(path, "rb")  # noqa: SIM115 (closed by the with below, in the generator)
     except FileNotFoundError:
         raise LogFormatError(f"{path}: no such file") from None
     except IsADirectoryError:
         raise LogFormatError(f"{path}: is a folder, expected a CSV file") from None
-    except UnicodeDecodeError as error:
-        raise LogFormatError(f"{path}: not UTF-8 text (byte {error.start})") from None
     except OSError as error:
         raise LogFormatError(f"{path}: cannot be read: {error.strerror or error}") from None
-    found = []
-    for number, raw in enumerate(text.splitlines(), 1):
-        content = raw.split("#", 1)[0].strip()
-        if not content:
-            continue
-        fields = [f.strip() for f in next(csv.reader([content]))]
-        found.append((number, fields))
-    return found
+    with handle:
+        for number, raw in enumerate(handle, 1):
+            try:
+                text = raw.decode("utf-8")
+            except UnicodeDecodeError as error:
+                raise LogFormatError(f"{path}:{number}: not UTF-8 text (byte {error.start} of the line)") from None
+            content = text.split("#", 1)[0].strip()
+            if not content:
+                continue
+            parts = next(csv.reader([content])) if '"' in content else content.split(",")
+            yield number, [f.strip() for f in parts]
+
+
+def _rows(path):
+    """[(line number, [fields])] of a CSV (``_lines``, all of them)."""
+    return list(_lines(path))
 
 
 _DECIMAL = re.compile(r"[+-]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|nan|inf|infinity)", re.IGNORECASE)
@@ -265,15 +293,20 @@ def _identifier(path, line, text, column):
 
 
 def _data_rows(path, header_first):
-    rows = _rows(path)
-    if rows and not _is_number(rows[0][1][0]):
-        if rows[0][1][0].lower() != header_first:
-            raise LogFormatError(
-                f"{path}:{rows[0][0]}: expected a number (or a header row starting {header_first!r}) "
-                f"in column 1, got {_show(rows[0][1][0])}"
-            )
-        rows = rows[1:]
-    return rows
+    """``_lines`` without the optional header row (a first row whose first field is not a
+    number must start with ``header_first``)."""
+    lines = _lines(path)
+    for line, fields in lines:
+        if not _is_number(fields[0]):
+            if fields[0].lower() != header_first:
+                raise LogFormatError(
+                    f"{path}:{line}: expected a number (or a header row starting {header_first!r}) "
+                    f"in column 1, got {_show(fields[0])}"
+                )
+        else:
+            yield line, fields
+        break
+    yield from lines
 
 
 def read_landmarks(path):
@@ -318,12 +351,27 @@ def arc(v, omega, dt):
 
 
 def read_events(path, *, finite=False):
-    """[OdomRow | BearingRow] of EVENTS.csv, in file order (not sorted).
+    """[OdomRow | BearingRow] of EVENTS.csv, in file order (not sorted): ``iter_events``'s.
 
     Malformed rows raise LogFormatError naming the line. Non-finite numbers (``nan``) are
     kept as NaN when ``finite`` is False (the localizer names the row and counts or refuses
     it, as configured), refused here when True."""
-    events = []
+    return list(iter_events(path, finite=finite))
+
+
+def count_lines(path):
+    """The number of lines of a file (an upper bound of its rows, for a progress bar); 0
+    when it cannot be read (the reader then says why)."""
+    try:
+        with open(path, "rb") as handle:
+            return sum(block.count(b"\n") for block in iter(lambda: handle.read(1 << 20), b""))
+    except OSError:
+        return 0
+
+
+def iter_events(path, *, finite=False):
+    """The rows of ``read_events``, one at a time as the file is read: memory independent
+    of the log's length. An error in a row is raised when that row is reached."""
     last_motion_t = None
     for line, fields in _data_rows(path, "t"):
         if len(fields) < 2:
@@ -338,7 +386,7 @@ def read_events(path, *, finite=False):
             dx, dy, dpsi = (
                 _number(path, line, fields, k, w, finite) for k, w in ((2, "dx (m)"), (3, "dy (m)"), (4, "dpsi (rad)"))
             )
-            events.append(OdomRow(t, dx, dy, dpsi, line))
+            yield OdomRow(t, dx, dy, dpsi, line)
             last_motion_t = t
         elif kind == "twist":
             if len(fields) != 4:
@@ -348,7 +396,7 @@ def read_events(path, *, finite=False):
             dt = 0.0 if last_motion_t is None else t - last_motion_t
             if dt < 0:
                 raise LogFormatError(f"{path}:{line}: a twist row must come after the previous odom/twist row in time")
-            events.append(OdomRow(t, *arc(v, omega, dt), line))
+            yield OdomRow(t, *arc(v, omega, dt), line)
             last_motion_t = t
         elif kind == "bearing":
             if len(fields) not in (4, 5):
@@ -358,9 +406,8 @@ def read_events(path, *, finite=False):
             landmark = None if fields[2] == "" else _identifier(path, line, fields[2], 3)
             bearing = _number(path, line, fields, 3, "a bearing (rad)", finite)
             rng = _number(path, line, fields, 4, "a range (m)", finite) if len(fields) == 5 and fields[4] else None
-            events.append(BearingRow(t, landmark, bearing, rng, line))
+            yield BearingRow(t, landmark, bearing, rng, line)
         else:
             raise LogFormatError(
                 f"{path}:{line}: expected a row kind odom, bearing or twist in column 2, got {_show(fields[1])}"
             )
-    return events

@@ -35,15 +35,17 @@ from .window import StartWindow
 class Localizer:
     """landmarks (n, 2) and ids (the map's integer ids; None: detections name landmarks by
     index), config a LocalizerConfig (None: every default); record keeps every detection's
-    decision in ``decisions``. ``add_odometry``, ``add_bearing``: event_queue.EventQueue's."""
+    decision in ``decisions``; sink(t, pose, covariance, state), if given, takes each
+    trajectory row instead of ``trajectory`` (recorder.Recorder). ``add_odometry``,
+    ``add_bearing``: event_queue.EventQueue's."""
 
-    def __init__(self, landmarks, ids=None, config=None, *, record=False):
+    def __init__(self, landmarks, ids=None, config=None, *, record=False, sink=None):
         config = LocalizerConfig() if config is None else config
         if not isinstance(config, LocalizerConfig):
             raise TypeError(f"config must be a LocalizerConfig, got {type(config).__name__}")
         self.config = config
         self.map = LandmarkMap(landmarks, ids)
-        self.recorder = Recorder(record)
+        self.recorder = Recorder(record, sink)
         self.associator = Associator(self.map, config)
         self.window = StartWindow(config.association.startup_window, config.sensor.mount)
         self.initializer = Initializer(self.map, config, self.associator.gate(1))

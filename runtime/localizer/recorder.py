@@ -2,7 +2,8 @@
 
 ``trajectory``: (t, pose (3,) or None, covariance (3, 3) or None, state) per odom row, state
 TRACKING or SEARCHING; ``counts`` (COUNTS); ``events``: (t, "start" | "lost"), in the summary as ``track_events``; with
-``record`` the ``decisions`` (row, outcome, landmark index or None) per detection.
+``record`` the ``decisions`` (row, outcome, landmark index or None) per detection. With a
+``sink`` the trajectory rows go to it instead of the list.
 """
 
 import math
@@ -35,20 +36,29 @@ class Recorder:
     """The localizer's output; ``first_pose_time`` the time of the first start (−inf: an
     initial pose, known from the start)."""
 
-    def __init__(self, record=False):
+    def __init__(self, record=False, sink=None):
         self.trajectory = []
+        self._sink = sink
+        self.tracked_rows = 0  # trajectory rows with a pose (the verdict's tracked share)
         self.counts = dict.fromkeys(COUNTS, 0)
         self.events = []
         self.decisions = [] if record else None
         self.first_pose_time = None
 
     def row(self, t, filter):
-        """The trajectory row at t: filter's pose, or SEARCHING without a filter."""
+        """The trajectory row at t: filter's pose, or SEARCHING without a filter; kept in
+        ``trajectory``, or with a ``sink`` passed to sink(t, pose, covariance, state) and
+        not kept (a trajectory written as it goes)."""
         if filter is None:
-            self.trajectory.append((t, None, None, SEARCHING))
+            row = (t, None, None, SEARCHING)
         else:
             pose, covariance = filter.pose_and_covariance()
-            self.trajectory.append((t, pose, covariance, TRACKING))
+            row = (t, pose, covariance, TRACKING)
+            self.tracked_rows += 1
+        if self._sink is None:
+            self.trajectory.append(row)
+        else:
+            self._sink(*row)
 
     def decide(self, row, outcome, index):
         """A detection's outcome (kept with ``record``)."""
