@@ -224,8 +224,9 @@ CASES = [
 ]
 
 
-def _run(folder, output=None, truth=True, extra=()):
-    argv = [
+def _arguments(folder, output=None, truth=True):
+    """`localize` on the folder's files into output (default folder/out), no figures."""
+    return [
         "localize",
         str(folder / "EVENTS.csv"),
         "--landmarks",
@@ -237,9 +238,11 @@ def _run(folder, output=None, truth=True, extra=()):
         "--no-figures",
         "--no-progress",
         *(["--truth", str(folder / "TRUTH.csv")] if truth else []),
-        *extra,
     ]
-    return main(argv)
+
+
+def _run(folder, output=None, truth=True):
+    return main(_arguments(folder, output, truth))
 
 
 @pytest.mark.parametrize("name, edit, outcome, expected", CASES, ids=[c[0] for c in CASES])
@@ -325,21 +328,7 @@ def test_a_singular_covariance_scores_a_nan_nees_not_a_linalg_error():
 
 
 def _command(folder, output):
-    return [
-        sys.executable,
-        "-m",
-        "anglestate.cli",
-        "localize",
-        str(folder / "EVENTS.csv"),
-        "--landmarks",
-        str(folder / "LANDMARKS.csv"),
-        "--config",
-        str(folder / "CONFIG.toml"),
-        "--output",
-        str(output),
-        "--no-figures",
-        "--no-progress",
-    ]
+    return [sys.executable, "-m", "anglestate.cli", *_arguments(folder, output, truth=False)]
 
 
 def test_a_closed_pipe_ends_quietly_with_the_runs_status(tmp_path):
@@ -391,3 +380,36 @@ def test_convert_creates_nothing_when_it_fails(tmp_path, capsys):
     assert main(["convert", "mrclam", str(data), "3", str(target)]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["data"]
+
+
+# --------------------------------------------------------------------------------------
+# Streaming: the log read a line at a time, the trajectory written as it goes
+# --------------------------------------------------------------------------------------
+
+
+def test_the_streamed_trajectory_is_the_kept_one(tmp_path, capsys):
+    """Without --truth and figures the trajectory goes to the file row by row (never held);
+    it is the same file, byte for byte, as the one written from the kept list."""
+    _write_log(tmp_path)
+    assert _run(tmp_path, output=tmp_path / "kept", truth=True) == 0
+    assert _run(tmp_path, output=tmp_path / "streamed", truth=False) == 0
+    kept = (tmp_path / "kept" / "trajectory.csv").read_bytes()
+    assert kept == (tmp_path / "streamed" / "trajectory.csv").read_bytes() and kept.count(b"\n") == 202
+    streamed = json.loads((tmp_path / "streamed" / "summary.json").read_text())
+    assert streamed["verdict"] == json.loads((tmp_path / "kept" / "summary.json").read_text())["verdict"]
+
+
+def test_events_are_read_as_they_are_taken():
+    """iter_events yields the rows before a bad one, then raises at it (nothing is read
+    ahead into memory)."""
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as name:
+        path = Path(name) / "EVENTS.csv"
+        path.write_text("t,kind,a,b,c\n0.0,odom,0,0,0\n0.1,bearing,11,0.5\n0.2,odom,x,0,0\n")
+        rows = ev.iter_events(path)
+        assert next(rows) == ev.OdomRow(0.0, 0.0, 0.0, 0.0, 2)
+        assert next(rows) == ev.BearingRow(0.1, 11, 0.5, None, 3)
+        with pytest.raises(ev.LogFormatError, match=r"EVENTS\.csv:4: expected dx \(m\) in column 3, got 'x'$"):
+            next(rows)
