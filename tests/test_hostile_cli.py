@@ -291,6 +291,22 @@ def test_an_output_folder_holding_an_input_is_refused_and_left_alone(tmp_path, c
     assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
 
 
+@pytest.mark.parametrize(
+    "output, expected",
+    [
+        ("EVENTS.csv", r"output folder .*EVENTS\.csv: it is a file, not a folder$"),
+        ("EVENTS.csv/out", r"output folder .*EVENTS\.csv/out: .*EVENTS\.csv is not a writable folder$"),
+    ],
+)
+def test_an_output_folder_that_cannot_be_one_is_refused(tmp_path, capsys, output, expected):
+    _write_log(tmp_path)
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    assert _run(tmp_path, output=tmp_path / output) == 2
+    line = capsys.readouterr().err.strip()
+    assert "\n" not in line and re.search(expected, line), line
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+
+
 def test_a_previous_runs_files_are_replaced_or_removed(tmp_path, capsys):
     _write_log(tmp_path)
     out = tmp_path / "out"
