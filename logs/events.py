@@ -142,6 +142,9 @@ def write_trajectory(path, rows):
             writer.write(*row)
 
 
+_ROW = ",".join(["%r"] * 10) + ",%s\n"
+
+
 class TrajectoryWriter:
     """trajectory.csv written a row at a time (``write(t, pose, covariance, mode)``, as
     ``write_trajectory``'s rows), for a trajectory never held in memory; a context manager."""
@@ -151,12 +154,13 @@ class TrajectoryWriter:
         self._handle.write(",".join(TRAJECTORY_HEADER) + "\n")
 
     def write(self, t, pose, cov, mode):
+        """One row, floats by repr of Python floats (``_fmt``'s text), in one format call."""
         if pose is None:
             self._handle.write(f"{_fmt(t)}" + ",nan" * 9 + f",{mode}\n")
             return
-        c = cov
-        values = (pose[0], pose[1], pose[2], c[0][0], c[0][1], c[0][2], c[1][1], c[1][2], c[2][2])
-        self._handle.write(_fmt(t) + "," + ",".join(_fmt(v) for v in values) + f",{mode}\n")
+        x, y, psi = np.asarray(pose, dtype=float).tolist()
+        (xx, xy, xp), (_, yy, yp), (_, _, pp) = np.asarray(cov, dtype=float).tolist()
+        self._handle.write(_ROW % (float(t), x, y, psi, xx, xy, xp, yy, yp, pp, mode))
 
     def close(self):
         self._handle.close()
