@@ -34,6 +34,7 @@ runtime.localizer.config (LocalizerConfig.from_toml).
 """
 
 import csv
+import itertools
 import json
 import math
 import re
@@ -146,24 +147,39 @@ _ROW = ",".join(["%r"] * 10) + ",%s\n"
 
 
 class TrajectoryWriter:
-    """trajectory.csv written a row at a time (``write(t, pose, covariance, mode)``, as
-    ``write_trajectory``'s rows), for a trajectory never held in memory; a context manager."""
+    """trajectory.csv written as it goes (``write(t, pose, covariance, mode)``, as
+    ``write_trajectory``'s rows), for a trajectory never held whole: rows are formatted and
+    written ``chunk`` at a time (bounded memory; a burst of formatting, not one row between
+    each step of the localizer, keeps both faster). A context manager."""
 
-    def __init__(self, path):
+    def __init__(self, path, chunk=16384):
         self._handle = open(path, "w", encoding="utf-8", newline="")  # noqa: SIM115 (closed by close)
         self._handle.write(",".join(TRAJECTORY_HEADER) + "\n")
+        self._rows, self._chunk = [], chunk
 
     def write(self, t, pose, cov, mode):
-        """One row, floats by repr of Python floats (``_fmt``'s text), in one format call."""
-        if pose is None:
-            self._handle.write(f"{_fmt(t)}" + ",nan" * 9 + f",{mode}\n")
-            return
-        x, y, psi = np.asarray(pose, dtype=float).tolist()
-        (xx, xy, xp), (_, yy, yp), (_, _, pp) = np.asarray(cov, dtype=float).tolist()
-        self._handle.write(_ROW % (float(t), x, y, psi, xx, xy, xp, yy, yp, pp, mode))
+        self._rows.append((t, pose, cov, mode))
+        if len(self._rows) >= self._chunk:
+            self.flush()
+
+    def flush(self):
+        """Format and write the rows held: floats by repr of Python floats (``_fmt``'s text)."""
+        lines = []
+        for t, pose, cov, mode in self._rows:
+            if pose is None:
+                lines.append(f"{_fmt(t)}" + ",nan" * 9 + f",{mode}\n")
+                continue
+            x, y, psi = np.asarray(pose, dtype=float).tolist()
+            (xx, xy, xp), (_, yy, yp), (_, _, pp) = np.asarray(cov, dtype=float).tolist()
+            lines.append(_ROW % (float(t), x, y, psi, xx, xy, xp, yy, yp, pp, mode))
+        self._handle.writelines(lines)
+        self._rows = []
 
     def close(self):
-        self._handle.close()
+        try:
+            self.flush()
+        finally:
+            self._handle.close()
 
     def __enter__(self):
         return self
@@ -373,9 +389,25 @@ def count_lines(path):
         return 0
 
 
-def iter_events(path, *, finite=False):
-    """The rows of ``read_events``, one at a time as the file is read: memory independent
-    of the log's length. An error in a row is raised when that row is reached."""
+def iter_events(path, *, finite=False, chunk=16384):
+    """The rows of ``read_events``, one at a time, read ``chunk`` rows ahead (a burst of
+    parsing between bursts of localizing is faster than one row between each): memory
+    independent of the log's length. An error in a row is raised once the rows before it
+    have been taken."""
+    rows = _parsed_events(path, finite)
+    while True:
+        block = []
+        try:
+            block.extend(itertools.islice(rows, chunk))
+        except LogFormatError:
+            yield from block
+            raise
+        if not block:
+            return
+        yield from block
+
+
+def _parsed_events(path, finite):
     last_motion_t = None
     for line, fields in _data_rows(path, "t"):
         if len(fields) < 2:
