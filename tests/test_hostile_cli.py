@@ -429,3 +429,20 @@ def test_events_are_read_as_they_are_taken():
         assert next(rows) == ev.BearingRow(0.1, 11, 0.5, None, 3)
         with pytest.raises(ev.LogFormatError, match=r"EVENTS\.csv:4: expected dx \(m\) in column 3, got 'x'$"):
             next(rows)
+
+
+def test_chunks_change_no_row_and_no_byte(tmp_path):
+    _write_log(tmp_path)
+    path = tmp_path / "EVENTS.csv"
+    rows = ev.read_events(path)
+    assert list(ev.iter_events(path, chunk=7)) == rows and len(rows) == 361
+    odom = [r for r in rows if type(r) is ev.OdomRow][:50]
+    trajectory = [(r.t, np.array([r.dx, r.dy, r.dpsi]), np.eye(3) * r.t, "tracking") for r in odom]
+    trajectory[3] = (trajectory[3][0], None, None, "searching")
+    ev.write_trajectory(tmp_path / "whole.csv", trajectory)
+    with ev.TrajectoryWriter(tmp_path / "chunked.csv", chunk=4) as writer:
+        for row in trajectory:
+            writer.write(*row)
+    assert (tmp_path / "whole.csv").read_bytes() == (tmp_path / "chunked.csv").read_bytes()
+    t, poses, _, modes = ev.read_trajectory(tmp_path / "chunked.csv")
+    assert len(t) == 50 and modes[3] == "searching" and np.isnan(poses[3]).all()
