@@ -5,7 +5,7 @@ import sys
 import time
 from pathlib import Path
 
-from .folders import writable_folder
+from .stdout import say
 
 USAGE = "localize a log of odometry and bearings on a map of reflectors"
 
@@ -43,119 +43,165 @@ def register(sub, command):
     add_arguments(command(sub, "localize", USAGE))
 
 
+OUTPUTS = ("trajectory.csv", "smoothed.csv", "summary.json", "trajectory.png", "error.png")
+"""Every file `localize` writes in DIR: the ones a run does not write are removed from DIR
+(a figure of a previous run beside this run's trajectory would be wrong)."""
+
+NOT_TRACKED = 3
+"""Exit status of a run that did not track its log ([verdict]; errors are 2)."""
+
+
+def _fail(message):
+    print(f"anglestate localize: {message}", file=sys.stderr)
+    return 2
+
+
+def _after_progress(progress, message):
+    if progress is not None:
+        sys.stderr.write("\n")
+    return message
+
+
 def cmd_localize(args):
     from ..logs import events as ev
     from ..runtime import localizer as lz
     from ..runtime.cbuild import CBuildError
     from ..runtime.localizer.delay import DelaySearchError, search_delay
+    from .outputs import OutputError, Staging, check_folder
 
     try:
+        folder = check_folder(args.output, (args.events, args.landmarks, args.config, args.truth))
         ids, xy = ev.read_landmarks(args.landmarks)
         config = lz.LocalizerConfig.from_toml(args.config) if args.config else lz.LocalizerConfig()
-        rows = ev.read_events(args.events)
         truth = ev.read_truth(args.truth) if args.truth else None
-    except (ev.LogFormatError, lz.ConfigError) as error:
-        print(f"anglestate localize: {error}", file=sys.stderr)
-        return 2
+    except (ev.LogFormatError, lz.ConfigError, OutputError) as error:
+        return _fail(error)
     changes = {"filter": {key: value for key, value in (("type", args.filter), ("backend", args.backend)) if value}}
     if args.no_initial:
         changes["initial"] = None
     config = config.updated(changes)
-    if args.no_ids:
-        rows = [r._replace(landmark=None) if type(r) is ev.BearingRow else r for r in rows]
-    folder = writable_folder(args.output)
-    try:
-        localizer = lz.Localizer(xy, ids, config, smooth=args.smooth)
-    except (ValueError, CBuildError) as error:  # the filter at the [initial] pose refused, or no C backend
-        print(f"anglestate localize: {args.config or 'the default configuration'}: {error}", file=sys.stderr)
-        return 2
     delays = config.odometry.delay_search
-    progress = None
-    if not args.no_progress and (len(rows) > 20000 or delays):
+    rows = ev.iter_events(args.events)  # read as the localizer goes
+    if args.no_ids:
+        rows = (r._replace(landmark=None) if type(r) is ev.BearingRow else r for r in rows)
+    progress, total = None, 0 if args.no_progress else ev.count_lines(args.events)
+    if total > 20000 or (delays and not args.no_progress):
         from ..experiment.comparison import progress_bar
 
         progress = progress_bar(f"localize {Path(args.events).name}" + (f", {len(delays)} delays" if delays else ""))
-    search = None
+    # scoring, figures, the smoother and the delay search take the whole trajectory (or log)
+    kept = truth is not None or not args.no_figures or args.smooth or bool(delays)
+    search = smoothed = smoothing = None
     try:
-        if delays:
-            search = search_delay(xy, ids, config, rows, progress=progress, smooth=args.smooth)
-            localizer = search.localizer
-            rate = search.chosen.events_per_second
-        else:
-            rate = lz.run(localizer, rows, progress)
-    except (lz.LocalizerError, CBuildError, DelaySearchError) as error:
-        if progress is not None:
-            sys.stderr.write("\n")
-        print(f"anglestate localize: {args.events}: {error}", file=sys.stderr)
-        return 2
-    ev.write_trajectory(folder / "trajectory.csv", localizer.trajectory)
-    files = [folder / "trajectory.csv", folder / "summary.json"]
-    smoothed = smoothing = None
-    if args.smooth:
-        started = time.perf_counter()
-        smoothed = localizer.smoothed()
-        log = localizer.smoothing.log
-        smoothing = {
-            "entries": len(log),
-            "segments": log.segments,
-            "detections": len(log.entry),
-            "recorded_bytes": log.nbytes,
-            "seconds": time.perf_counter() - started,
-        }
-        ev.write_trajectory(folder / "smoothed.csv", smoothed)
-        files.insert(1, folder / "smoothed.csv")
-    summary = {
-        "events": str(args.events),
-        "landmarks": str(args.landmarks),
-        "config": args.config,
-        "filter": config.filter.type,
-        "ids": not args.no_ids,
-        "initial": config.initial is not None,
-        "rows": len(rows),
-        "events_per_second": rate,
-        "odometry_delay": config.odometry.delay if search is None else search.delay,
-        **({} if search is None else {"delay_search": search.summary()}),
-        **localizer.summary(),
-    }
-    if smoothing is not None:
-        summary["smoothing"] = smoothing
-    compared = None
-    if truth is not None:
-        summary["truth"], compared = lz.errors_against_truth(localizer.trajectory, *truth, summary=summary)
-        if smoothed is not None:
-            summary["smoothed_truth"], _ = lz.errors_against_truth(smoothed, *truth)
-    ev.write_summary(folder / "summary.json", summary)
-    if not args.no_figures:
-        try:
-            from ..experiment import localize_plots
-        except ImportError:
-            localize_plots = None
-        if localize_plots is not None and localize_plots.available():
-            files += localize_plots.figures(folder, localizer.trajectory, xy, truth, compared)
-    counts = localizer.counts
-    line = (
+        with Staging(folder, OUTPUTS) as staged:
+            with ev.TrajectoryWriter(staged.path("trajectory.csv")) as writer:
+                try:
+                    if delays:
+                        rows = list(rows)  # each candidate delay is a run of the whole log
+                        try:
+                            search = search_delay(xy, ids, config, rows, progress=progress, smooth=args.smooth)
+                        except (DelaySearchError, ValueError, ArithmeticError) as error:  # a bad row, a refusal
+                            return _fail(_after_progress(progress, f"{args.events}: {error}"))
+                        localizer, rate = search.localizer, search.chosen.events_per_second
+                    else:
+                        sink = None if kept else writer.write
+                        localizer = lz.Localizer(xy, ids, config, sink=sink, smooth=args.smooth)
+                except CBuildError as error:
+                    return _fail(_after_progress(progress, error))
+                except ev.LogFormatError as error:  # names the file
+                    return _fail(_after_progress(progress, error))
+                except ValueError as error:  # the filter at the [initial] pose on this map refused
+                    where = f"{args.config}'s [initial]" if config.initial is not None and args.config else "start-up"
+                    return _fail(_after_progress(progress, f"{args.landmarks} with {where}: {error}"))
+                if search is None:
+                    try:
+                        rate = lz.run(localizer, rows, progress, total)
+                    except ev.LogFormatError as error:  # names the file
+                        return _fail(_after_progress(progress, error))
+                    except (ValueError, ArithmeticError, CBuildError) as error:  # LocalizerError: a bad row
+                        return _fail(_after_progress(progress, f"{args.events}: {error}"))
+                for row in localizer.trajectory:
+                    writer.write(*row)
+            if args.smooth:
+                started = time.perf_counter()
+                smoothed = localizer.smoothed()
+                log = localizer.smoothing.log
+                smoothing = {
+                    "entries": len(log),
+                    "segments": log.segments,
+                    "detections": len(log.entry),
+                    "recorded_bytes": log.nbytes,
+                    "seconds": time.perf_counter() - started,
+                }
+                ev.write_trajectory(staged.path("smoothed.csv"), smoothed)
+            counts = localizer.counts
+            tracked, largest = localizer.recorder.tracked_rows, localizer.queue.largest_bearing
+            verdict = lz.verdict(counts, tracked, largest, config.verdict)
+            summary = {
+                "events": str(args.events),
+                "landmarks": str(args.landmarks),
+                "config": args.config,
+                "filter": config.filter.type,
+                "ids": not args.no_ids,
+                "initial": config.initial is not None,
+                "rows": counts["odom_rows"] + counts["bearing_rows"],
+                "events_per_second": rate,
+                "odometry_delay": config.odometry.delay if search is None else search.delay,
+                **({} if search is None else {"delay_search": search.summary()}),
+                **localizer.summary(),
+                "verdict": verdict,
+            }
+            if smoothing is not None:
+                summary["smoothing"] = smoothing
+            compared = None
+            if truth is not None:
+                summary["truth"], compared = lz.errors_against_truth(localizer.trajectory, *truth, summary=summary)
+                if smoothed is not None:
+                    summary["smoothed_truth"], _ = lz.errors_against_truth(smoothed, *truth)
+            ev.write_summary(staged.path("summary.json"), summary)
+            if not args.no_figures:
+                _figures(staged.root, localizer.trajectory, xy, truth, compared)
+            files = staged.commit()
+    except (OutputError, OSError) as error:
+        return _fail(error if isinstance(error, OutputError) else f"cannot write to {folder}: {error.strerror}")
+    lines = [
         f"{config.filter.type}: {counts['odom_rows']} odom rows, {counts['bearing_rows']} detections "
         f"({counts['accepted']} accepted, {counts['gated']} gated, {counts['associated']} associated, "
-        f"{counts['ambiguous']} ambiguous, {counts['rejected']} rejected), {counts['initializations']} start(s), "
-        f"{counts['suspicions']} suspicion(s), {counts['lost']} lost; {rate:.0f} events/s"
-    )
-    print(line)
+        f"{counts['ambiguous']} ambiguous, {counts['rejected']} rejected, {counts['refused']} refused), "
+        f"{counts['initializations']} start(s), {counts['suspicions']} suspicion(s), {counts['lost']} lost; "
+        f"{rate:.0f} events/s"
+    ]
     if search is not None:
         scores = ", ".join(f"{c.delay:g} s {c.log_likelihood:.1f}" for c in search.candidates)
-        print(f"odometry delay {search.delay:g} s, the highest log-likelihood of {scores}")
+        lines.append(f"odometry delay {search.delay:g} s, the highest log-likelihood of {scores}")
     if smoothing is not None:
-        print(
+        lines.append(
             f"smoothed: {smoothing['entries']} steps in {smoothing['segments']} track(s), "
             f"{smoothing['recorded_bytes'] / 1e6:.1f} MB recorded, {smoothing['seconds']:.1f} s"
         )
     for key, label in (("truth", "position RMSE"), ("smoothed_truth", "smoothed position RMSE")):
         m = summary.get(key)
         if m is not None and "position_rmse_m" in m:
-            print(
+            lines.append(
                 f"{label} {m['position_rmse_m']:.4f} m (max {m['position_max_m']:.3f}), heading RMSE "
                 f"{m['heading_rmse_rad']:.4f} rad, NEES mean {m['nees_mean']:.2f}, inside its 95 % band "
                 f"{100 * m['nees_inside_95']:.1f} % of {m['compared_rows']} rows"
                 + (f"; false losses {m['false_losses']}" if "false_losses" in m else "")
             )
-    print("wrote " + ", ".join(str(f) for f in files))
+    lines.append("wrote " + ", ".join(str(f) for f in files))
+    if staged.removed:
+        lines.append("removed a previous run's " + ", ".join(str(f) for f in staged.removed))
+    say(lines)
+    if not verdict["passed"]:
+        print(f"anglestate localize: not tracked: {verdict['reason']}", file=sys.stderr)
+        return NOT_TRACKED
     return 0
+
+
+def _figures(folder, trajectory, xy, truth, compared):
+    try:
+        from ..experiment import localize_plots
+    except ImportError:
+        return
+    if localize_plots.available():
+        localize_plots.figures(folder, trajectory, xy, truth, compared)

@@ -12,7 +12,9 @@
 ``TRUTH.csv``      rows ``t,x,y,psi``.
 
 Every file: comma separated, an optional header row (a first row whose first field is not
-a number), ``#`` comments (a line starting with ``#``, or the rest of a line after ``#``)
+a number), numbers in ASCII decimal only (``-1.5``, ``.5``, ``2e-3``, ``nan``, ``inf``: not
+``1_0``, other scripts' digits, hexadecimal or full-width forms, which Python's ``float``
+would take), ``#`` comments (a line starting with ``#``, or the rest of a line after ``#``)
 and blank lines ignored. Rows of EVENTS.csv need not be in time order (the localizer's
 latency window).
 
@@ -32,8 +34,10 @@ runtime.localizer.config (LocalizerConfig.from_toml).
 """
 
 import csv
+import itertools
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -135,15 +139,55 @@ def write_trajectory(path, rows):
     """trajectory.csv (and `localize --smooth`'s smoothed.csv, the same columns): rows (t,
     pose (3,), covariance (3, 3), mode), one per odom row; a pose not known yet is written
     as empty fields (nan)."""
-    with open(path, "w", encoding="utf-8", newline="") as handle:
-        handle.write(",".join(TRAJECTORY_HEADER) + "\n")
-        for t, pose, cov, mode in rows:
+    with TrajectoryWriter(path) as writer:
+        for row in rows:
+            writer.write(*row)
+
+
+_ROW = ",".join(["%r"] * 10) + ",%s\n"
+
+
+class TrajectoryWriter:
+    """trajectory.csv written as it goes (``write(t, pose, covariance, mode)``, as
+    ``write_trajectory``'s rows), for a trajectory never held whole: rows are formatted and
+    written ``chunk`` at a time (bounded memory; a burst of formatting, not one row between
+    each step of the localizer, keeps both faster). A context manager."""
+
+    def __init__(self, path, chunk=16384):
+        self._handle = open(path, "w", encoding="utf-8", newline="")  # noqa: SIM115 (closed by close)
+        self._handle.write(",".join(TRAJECTORY_HEADER) + "\n")
+        self._rows, self._chunk = [], chunk
+
+    def write(self, t, pose, cov, mode):
+        self._rows.append((t, pose, cov, mode))
+        if len(self._rows) >= self._chunk:
+            self.flush()
+
+    def flush(self):
+        """Format and write the rows held: floats by repr of Python floats (``_fmt``'s text)."""
+        lines = []
+        for t, pose, cov, mode in self._rows:
             if pose is None:
-                handle.write(f"{_fmt(t)}" + ",nan" * 9 + f",{mode}\n")
+                lines.append(f"{_fmt(t)}" + ",nan" * 9 + f",{mode}\n")
                 continue
-            c = cov
-            values = (pose[0], pose[1], pose[2], c[0][0], c[0][1], c[0][2], c[1][1], c[1][2], c[2][2])
-            handle.write(_fmt(t) + "," + ",".join(_fmt(v) for v in values) + f",{mode}\n")
+            x, y, psi = np.asarray(pose, dtype=float).tolist()
+            (xx, xy, xp), (_, yy, yp), (_, _, pp) = np.asarray(cov, dtype=float).tolist()
+            lines.append(_ROW % (float(t), x, y, psi, xx, xy, xp, yy, yp, pp, mode))
+        self._handle.writelines(lines)
+        self._rows = []
+
+    def close(self):
+        try:
+            self.flush()
+        finally:
+            self._handle.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *error):
+        self.close()
+        return False
 
 
 def read_trajectory(path):
@@ -155,7 +199,7 @@ def read_trajectory(path):
         if header is None and fields and not _is_number(fields[0]):
             header = fields
             continue
-        values = [float(f) for f in fields[:10]]
+        values = [decimal(f) for f in fields[:10]]
         t.append(values[0])
         poses.append(values[1:4])
         xx, xy, xp, yy, yp, pp = values[4:10]
@@ -186,35 +230,58 @@ def write_summary(path, summary):
 # --------------------------------------------------------------------------------------
 
 
-def _rows(path):
-    """[(line number, [fields])] of a CSV: comments and blank lines dropped, fields stripped."""
+def _lines(path):
+    """(line number, [fields]) of a CSV, one line at a time (the file is never held whole):
+    comments and blank lines dropped, fields stripped."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        handle = open(path, "rb")  # noqa: SIM115 (closed by the with below, in the generator)
     except FileNotFoundError:
         raise LogFormatError(f"{path}: no such file") from None
     except IsADirectoryError:
         raise LogFormatError(f"{path}: is a folder, expected a CSV file") from None
-    except UnicodeDecodeError as error:
-        raise LogFormatError(f"{path}: not UTF-8 text (byte {error.start})") from None
     except OSError as error:
         raise LogFormatError(f"{path}: cannot be read: {error.strerror or error}") from None
-    found = []
-    for number, raw in enumerate(text.splitlines(), 1):
-        content = raw.split("#", 1)[0].strip()
-        if not content:
-            continue
-        fields = [f.strip() for f in next(csv.reader([content]))]
-        found.append((number, fields))
-    return found
+    with handle:
+        for number, raw in enumerate(handle, 1):
+            try:
+                text = raw.decode("utf-8")
+            except UnicodeDecodeError as error:
+                raise LogFormatError(f"{path}:{number}: not UTF-8 text (byte {error.start} of the line)") from None
+            content = text.split("#", 1)[0].strip()
+            if not content:
+                continue
+            parts = next(csv.reader([content])) if '"' in content else content.split(",")
+            yield number, [f.strip() for f in parts]
 
 
-def _is_number(text):
+def _rows(path):
+    """[(line number, [fields])] of a CSV (``_lines``, all of them)."""
+    return list(_lines(path))
+
+
+_DECIMAL = re.compile(r"[+-]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|nan|inf|infinity)", re.IGNORECASE)
+"""A number of these files: ASCII decimal (or nan / inf), nothing else float() accepts."""
+
+
+def decimal(text):
+    """float(text) for an ASCII decimal number (``_DECIMAL``); ValueError otherwise."""
+    if _DECIMAL.fullmatch(text) is None:
+        raise ValueError(f"not an ASCII decimal number: {text!r}")
+    return float(text)
+
+
+def _not_decimal(text):
+    """A note for a text Python's float() reads but these files refuse ('1_0', '١٠')."""
     try:
         float(text)
     except ValueError:
-        return False
-    return True
+        return ""
+    return " (not an ASCII decimal number)"
+
+
+def _is_number(text):
+    return _DECIMAL.fullmatch(text) is not None
 
 
 def _number(path, line, fields, k, what, finite=True):
@@ -223,9 +290,11 @@ def _number(path, line, fields, k, what, finite=True):
     except IndexError:
         raise LogFormatError(f"{path}:{line}: expected {what} in column {k + 1}, the row has {len(fields)}") from None
     try:
-        value = float(text)
+        value = decimal(text)
     except ValueError:
-        raise LogFormatError(f"{path}:{line}: expected {what} in column {k + 1}, got {_show(text)}") from None
+        raise LogFormatError(
+            f"{path}:{line}: expected {what} in column {k + 1}, got {_show(text)}{_not_decimal(text)}"
+        ) from None
     if finite and not math.isfinite(value):
         raise LogFormatError(f"{path}:{line}: expected a finite {what} in column {k + 1}, got {_show(text)}")
     return value
@@ -233,26 +302,32 @@ def _number(path, line, fields, k, what, finite=True):
 
 def _identifier(path, line, text, column):
     try:
-        value = float(text)
+        value = decimal(text)
     except ValueError:
         value = math.nan
     if not (math.isfinite(value) and value == math.floor(value) and abs(value) < 2.0**53):
         raise LogFormatError(
-            f"{path}:{line}: expected an integer landmark id (or nothing) in column {column}, got {_show(text)}"
+            f"{path}:{line}: expected an integer landmark id (or nothing) in column {column}, "
+            f"got {_show(text)}{_not_decimal(text)}"
         )
     return int(value)
 
 
 def _data_rows(path, header_first):
-    rows = _rows(path)
-    if rows and not _is_number(rows[0][1][0]):
-        if rows[0][1][0].lower() != header_first:
-            raise LogFormatError(
-                f"{path}:{rows[0][0]}: expected a number (or a header row starting {header_first!r}) "
-                f"in column 1, got {_show(rows[0][1][0])}"
-            )
-        rows = rows[1:]
-    return rows
+    """``_lines`` without the optional header row (a first row whose first field is not a
+    number must start with ``header_first``)."""
+    lines = _lines(path)
+    for line, fields in lines:
+        if not _is_number(fields[0]):
+            if fields[0].lower() != header_first:
+                raise LogFormatError(
+                    f"{path}:{line}: expected a number (or a header row starting {header_first!r}) "
+                    f"in column 1, got {_show(fields[0])}"
+                )
+        else:
+            yield line, fields
+        break
+    yield from lines
 
 
 def read_landmarks(path):
@@ -297,12 +372,43 @@ def arc(v, omega, dt):
 
 
 def read_events(path, *, finite=False):
-    """[OdomRow | BearingRow] of EVENTS.csv, in file order (not sorted).
+    """[OdomRow | BearingRow] of EVENTS.csv, in file order (not sorted): ``iter_events``'s.
 
     Malformed rows raise LogFormatError naming the line. Non-finite numbers (``nan``) are
     kept as NaN when ``finite`` is False (the localizer names the row and counts or refuses
     it, as configured), refused here when True."""
-    events = []
+    return list(iter_events(path, finite=finite))
+
+
+def count_lines(path):
+    """The number of lines of a file (an upper bound of its rows, for a progress bar); 0
+    when it cannot be read (the reader then says why)."""
+    try:
+        with open(path, "rb") as handle:
+            return sum(block.count(b"\n") for block in iter(lambda: handle.read(1 << 20), b""))
+    except OSError:
+        return 0
+
+
+def iter_events(path, *, finite=False, chunk=16384):
+    """The rows of ``read_events``, one at a time, read ``chunk`` rows ahead (a burst of
+    parsing between bursts of localizing is faster than one row between each): memory
+    independent of the log's length. An error in a row is raised once the rows before it
+    have been taken."""
+    rows = _parsed_events(path, finite)
+    while True:
+        block = []
+        try:
+            block.extend(itertools.islice(rows, chunk))
+        except LogFormatError:
+            yield from block
+            raise
+        if not block:
+            return
+        yield from block
+
+
+def _parsed_events(path, finite):
     last_motion_t = None
     for line, fields in _data_rows(path, "t"):
         if len(fields) < 2:
@@ -317,7 +423,7 @@ def read_events(path, *, finite=False):
             dx, dy, dpsi = (
                 _number(path, line, fields, k, w, finite) for k, w in ((2, "dx (m)"), (3, "dy (m)"), (4, "dpsi (rad)"))
             )
-            events.append(OdomRow(t, dx, dy, dpsi, line))
+            yield OdomRow(t, dx, dy, dpsi, line)
             last_motion_t = t
         elif kind == "twist":
             if len(fields) != 4:
@@ -327,7 +433,7 @@ def read_events(path, *, finite=False):
             dt = 0.0 if last_motion_t is None else t - last_motion_t
             if dt < 0:
                 raise LogFormatError(f"{path}:{line}: a twist row must come after the previous odom/twist row in time")
-            events.append(OdomRow(t, *arc(v, omega, dt), line))
+            yield OdomRow(t, *arc(v, omega, dt), line)
             last_motion_t = t
         elif kind == "bearing":
             if len(fields) not in (4, 5):
@@ -337,9 +443,8 @@ def read_events(path, *, finite=False):
             landmark = None if fields[2] == "" else _identifier(path, line, fields[2], 3)
             bearing = _number(path, line, fields, 3, "a bearing (rad)", finite)
             rng = _number(path, line, fields, 4, "a range (m)", finite) if len(fields) == 5 and fields[4] else None
-            events.append(BearingRow(t, landmark, bearing, rng, line))
+            yield BearingRow(t, landmark, bearing, rng, line)
         else:
             raise LogFormatError(
                 f"{path}:{line}: expected a row kind odom, bearing or twist in column 2, got {_show(fields[1])}"
             )
-    return events

@@ -389,7 +389,7 @@ def test_the_recorder_keeps_rows_events_and_decisions():
     summary = recorder.summary(start_time=0.25)
     assert summary["first_pose_after_s"] == 0.25 and summary["counts"]["initializations"] == 2
     assert summary["counts"]["lost"] == 1 and summary["counts"]["suspicions"] == 1
-    assert summary["events"] == [
+    assert summary["track_events"] == [
         {"t": 0.5, "event": "start"},
         {"t": 1.5, "event": "suspicion"},
         {"t": 2.0, "event": "lost"},

@@ -213,8 +213,8 @@ def test_a_suspect_track_and_its_inflated_remake_are_smoothed_each_on_its_own():
     filter's there."""
     rows, times, poses, _ = simulate(21, duration=20.0)
     k = next(i for i, r in enumerate(rows) if isinstance(r, ev.OdomRow) and r.t >= 8.0)
-    rows[k] = rows[k]._replace(dy=rows[k].dy + 1.0)
-    loc = _run(rows)
+    rows[k] = rows[k]._replace(dy=rows[k].dy + 1.0)  # 50 m/s: above the default odometry.max_speed
+    loc = _run(rows, odometry={"max_speed": 100.0})
     assert loc.counts["suspicions"] >= 1
     smoothed = loc.smoothed()
     states = [r[3] for r in loc.trajectory]

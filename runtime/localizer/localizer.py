@@ -38,16 +38,18 @@ from .window import StartWindow
 class Localizer:
     """landmarks (n, 2) and ids (the map's integer ids; None: detections name landmarks by
     index), config a LocalizerConfig (None: every default); record keeps every detection's
-    decision in ``decisions``; smooth records the track's steps for ``smoothed()``.
-    ``add_odometry``, ``add_bearing``: event_queue.EventQueue's."""
+    decision in ``decisions``; smooth records the track's steps for ``smoothed()``;
+    sink(t, pose, covariance, state), if given, takes each trajectory row instead of
+    ``trajectory`` (recorder.Recorder). ``add_odometry``, ``add_bearing``:
+    event_queue.EventQueue's."""
 
-    def __init__(self, landmarks, ids=None, config=None, *, record=False, smooth=False):
+    def __init__(self, landmarks, ids=None, config=None, *, record=False, smooth=False, sink=None):
         config = LocalizerConfig() if config is None else config
         if not isinstance(config, LocalizerConfig):
             raise TypeError(f"config must be a LocalizerConfig, got {type(config).__name__}")
         self.config = config
         self.map = LandmarkMap(landmarks, ids)
-        self.recorder = Recorder(record)
+        self.recorder = Recorder(record, sink)
         calibrated = config.calibration.model != "none"
         self.smoothing = Smoothing(self.map.xy, config.sensor.mount, calibrated) if smooth else None
         self.associator = Associator(self.map, config)
@@ -65,6 +67,7 @@ class Localizer:
             self.recorder.counts,
             self._odometry,
             self.splitter.detection,
+            (config.odometry.max_speed, config.odometry.max_turn_rate),
         )
         self.add_odometry = self.queue.add_odometry
         self.add_bearing = self.queue.add_bearing

@@ -1,10 +1,11 @@
 """The recorder: what the localizer reports (docs/localize.md).
 
 ``trajectory``: (t, pose (3,) or None, covariance (3, 3) or None, state) per odom row, state
-TRACKING or SEARCHING; ``counts`` (COUNTS); ``events``: (t, "start" | "lost"); with
-``record`` the ``decisions`` (row, outcome, landmark index or None) per detection;
-``suspicions`` and ``losses``: (t, pose (3,), covariance (3, 3)) of the track when the
-monitor doubted it and when a rival replaced it, before any inflation (recovery.py).
+TRACKING or SEARCHING; ``counts`` (COUNTS); ``events``: (t, "start" | "lost"), in the
+summary as ``track_events``; with ``record`` the ``decisions`` (row, outcome, landmark
+index or None) per detection; ``suspicions`` and ``losses``: (t, pose (3,), covariance
+(3, 3)) of the track when the monitor doubted it and when a rival replaced it, before any
+inflation (recovery.py). With a ``sink`` the trajectory rows go to it instead of the list.
 """
 
 import math
@@ -28,6 +29,7 @@ COUNTS = (
     "skipped_late",
     "skipped_nonfinite",
     "skipped_unknown_id",
+    "skipped_implausible",
     "initializations",
     "suspicions",
     "lost",
@@ -38,8 +40,10 @@ class Recorder:
     """The localizer's output; ``first_pose_time`` the time of the first start (−inf: an
     initial pose, known from the start)."""
 
-    def __init__(self, record=False):
+    def __init__(self, record=False, sink=None):
         self.trajectory = []
+        self._sink = sink
+        self.tracked_rows = 0  # trajectory rows with a pose (the verdict's tracked share)
         self.counts = dict.fromkeys(COUNTS, 0)
         self.events = []
         self.suspicions = []
@@ -48,12 +52,19 @@ class Recorder:
         self.first_pose_time = None
 
     def row(self, t, filter):
-        """The trajectory row at t: filter's pose, or SEARCHING without a filter."""
+        """The trajectory row at t: filter's pose, or SEARCHING without a filter; kept in
+        ``trajectory``, or with a ``sink`` passed to sink(t, pose, covariance, state) and
+        not kept (a trajectory written as it goes)."""
         if filter is None:
-            self.trajectory.append((t, None, None, SEARCHING))
+            row = (t, None, None, SEARCHING)
         else:
             pose, covariance = filter.pose_and_covariance()
-            self.trajectory.append((t, pose, covariance, TRACKING))
+            row = (t, pose, covariance, TRACKING)
+            self.tracked_rows += 1
+        if self._sink is None:
+            self.trajectory.append(row)
+        else:
+            self._sink(*row)
 
     def decide(self, row, outcome, index):
         """A detection's outcome (kept with ``record``)."""
@@ -87,14 +98,15 @@ class Recorder:
 
     def summary(self, start_time):
         """The counts, the first pose's time after the log's start (start_time), the
-        start/suspicion/loss events, and the suspicions and losses [{t, pose, covariance}]."""
+        start/suspicion/loss events (``track_events``), and the suspicions and losses
+        [{t, pose, covariance}]."""
         found = self.first_pose_time
         if found == -math.inf:
             found = start_time
         return {
             "counts": dict(self.counts),
             "first_pose_after_s": None if found is None else (0.0 if start_time is None else found - start_time),
-            "events": [{"t": t, "event": kind} for t, kind in self.events],
+            "track_events": [{"t": t, "event": kind} for t, kind in self.events],
             "suspicions": _states(self.suspicions),
             "losses": _states(self.losses),
         }
