@@ -168,7 +168,9 @@ def make_basis(landmarks: Real[...], indices: Int[3], epsilon: Real) -> Returns(
 def best_basis(landmarks: Real[...], count: Int, pose: Real[3], covariance: Real[9]) -> Int[3]:
     """The triplet i < j < k whose circle is the most standard deviations (first order,
     g^2 / grad g^T C grad g, NaN counted as -inf) from the pose, the first in lexicographic
-    order among equals; (0, 1, 2) for three landmarks."""
+    order among equals; (0, 1, 2) for three landmarks. Equal means within 1e-9 relative:
+    concyclic landmarks (a symmetric layout) give one circle, whose ratios then differ by
+    rounding alone, and rounding must not choose the basis."""
     best = izeros(3)
     best[1] = 1
     best[2] = 2
@@ -189,7 +191,11 @@ def best_basis(landmarks: Real[...], count: Int, pose: Real[3], covariance: Real
                 ratio = triplet_circle_ratio(triplet, pose, covariance)
                 if ratio != ratio:
                     ratio = -INFINITY
-                if first or ratio > best_ratio:
+                if (
+                    first
+                    or (best_ratio == -INFINITY and ratio > best_ratio)
+                    or ratio > best_ratio + 1e-9 * fabs(best_ratio)
+                ):
                     first = 0
                     best_ratio = ratio
                     best[0] = i

@@ -713,7 +713,9 @@ static void angular_ekf_make_basis(const anglestate_real *landmarks,
 
 /* The triplet i < j < k whose circle is the most standard deviations (first order,
  * g^2 / grad g^T C grad g, NaN counted as -inf) from the pose, the first in lexicographic
- * order among equals; (0, 1, 2) for three landmarks. */
+ * order among equals; (0, 1, 2) for three landmarks. Equal means within 1e-9 relative:
+ * concyclic landmarks (a symmetric layout) give one circle, whose ratios then differ by
+ * rounding alone, and rounding must not choose the basis. */
 static void angular_ekf_best_basis(const anglestate_real *landmarks,
                                    int count,
                                    const anglestate_real pose[3],
@@ -751,7 +753,8 @@ static void angular_ekf_best_basis(const anglestate_real *landmarks,
                 if (ratio != ratio) {
                     ratio = -(anglestate_real)INFINITY;
                 }
-                if (first || ratio > best_ratio) {
+                if (first || best_ratio == -(anglestate_real)INFINITY && ratio > best_ratio || ratio > best_ratio +
+                        ANGLESTATE_R(1e-09) * anglestate_fabs(best_ratio)) {
                     first = 0;
                     best_ratio = ratio;
                     best[0] = i;

@@ -392,7 +392,9 @@ def make_basis(landmarks, indices, epsilon):
 def best_basis(landmarks, count, pose, covariance):
     """The triplet i < j < k whose circle is the most standard deviations (first order,
     g^2 / grad g^T C grad g, NaN counted as -inf) from the pose, the first in lexicographic
-    order among equals; (0, 1, 2) for three landmarks."""
+    order among equals; (0, 1, 2) for three landmarks. Equal means within 1e-9 relative:
+    concyclic landmarks (a symmetric layout) give one circle, whose ratios then differ by
+    rounding alone, and rounding must not choose the basis."""
     best = [0] * 3
     best[1] = 1
     best[2] = 2
@@ -413,7 +415,10 @@ def best_basis(landmarks, count, pose, covariance):
                 ratio, = _triplet_circle_ratio(triplet, pose, covariance)
                 if ratio != ratio:
                     ratio = -INFINITY
-                if first or ratio > best_ratio:
+                if (
+                    first or best_ratio == -INFINITY and ratio > best_ratio or ratio > best_ratio + 1e-09 *
+                    abs(best_ratio)
+                ):
                     first = 0
                     best_ratio = ratio
                     best[0] = i
