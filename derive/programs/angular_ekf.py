@@ -191,11 +191,10 @@ def best_basis(landmarks: Real[...], count: Int, pose: Real[3], covariance: Real
                 ratio = triplet_circle_ratio(triplet, pose, covariance)
                 if ratio != ratio:
                     ratio = -INFINITY
-                if (
-                    first
-                    or (best_ratio == -INFINITY and ratio > best_ratio)
-                    or ratio > best_ratio + 1e-9 * fabs(best_ratio)
-                ):
+                margin = 1e-9 * fabs(best_ratio)
+                if best_ratio == -INFINITY:
+                    margin = 0.0  # -inf + inf would be NaN
+                if first or ratio > best_ratio + margin:
                     first = 0
                     best_ratio = ratio
                     best[0] = i

@@ -730,6 +730,7 @@ static void angular_ekf_best_basis(const anglestate_real *landmarks,
     int j = 0;
     int k = 0;
     anglestate_real ratio = ANGLESTATE_R(0.0);
+    anglestate_real margin = ANGLESTATE_R(0.0);
     anglestate_program_fill_int(best, 3, 0);
     best[1] = 1;
     best[2] = 2;
@@ -753,8 +754,11 @@ static void angular_ekf_best_basis(const anglestate_real *landmarks,
                 if (ratio != ratio) {
                     ratio = -(anglestate_real)INFINITY;
                 }
-                if (first || best_ratio == -(anglestate_real)INFINITY && ratio > best_ratio || ratio > best_ratio +
-                        ANGLESTATE_R(1e-09) * anglestate_fabs(best_ratio)) {
+                margin = ANGLESTATE_R(1e-09) * anglestate_fabs(best_ratio);
+                if (best_ratio == -(anglestate_real)INFINITY) {
+                    margin = ANGLESTATE_R(0.0); /* -inf + inf would be NaN */
+                }
+                if (first || ratio > best_ratio + margin) {
                     first = 0;
                     best_ratio = ratio;
                     best[0] = i;

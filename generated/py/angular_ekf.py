@@ -415,10 +415,10 @@ def best_basis(landmarks, count, pose, covariance):
                 ratio, = _triplet_circle_ratio(triplet, pose, covariance)
                 if ratio != ratio:
                     ratio = -INFINITY
-                if (
-                    first or best_ratio == -INFINITY and ratio > best_ratio or ratio > best_ratio + 1e-09 *
-                    abs(best_ratio)
-                ):
+                margin = 1e-09 * abs(best_ratio)
+                if best_ratio == -INFINITY:
+                    margin = 0.0  # -inf + inf would be NaN
+                if first or ratio > best_ratio + margin:
                     first = 0
                     best_ratio = ratio
                     best[0] = i
