@@ -33,7 +33,7 @@ from .calibration import (
     checked_prior,
     checked_step_terms,
 )
-from .checks import checked_covariance, gated, still_psd, valid_variance, variance_of
+from .checks import checked_covariance, checked_step, gated, still_psd, valid_variance, variance_of
 from .kernels import (
     angular_state_predict,
     basis_bearing_update_0,
@@ -513,15 +513,6 @@ def set_circle_margin(ekf: AngularEkf, enter: Real, leave: Real) -> Int:
     ekf.margin_enter = enter
     ekf.margin_leave = leave
     return OK
-
-
-def checked_step(delta: Real[3], delta_covariance: Real[9]) -> Returns(status=Int, sigma=Real[9]):
-    """An odometry step's arguments: delta finite with |dpsi| <= MAX_ANGLE, Sigma a covariance."""
-    if not all_finite(delta):
-        return ERR_NONFINITE, delta_covariance
-    if not fabs(delta[2]) <= MAX_ANGLE:
-        return ERR_ARGUMENT, delta_covariance
-    return checked_covariance(delta_covariance)
 
 
 def step(ekf: AngularEkf, delta: Real[3], sigma: Real[9], jacobian: Real[9], noise: Real[9]) -> Int:

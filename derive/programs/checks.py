@@ -12,8 +12,10 @@ docs/c-filter.md.
 from .kernels import covariance_pivots, covariance_symmetry, largest_entry
 from .language import (
     COVARIANCE_TOLERANCE,
+    ERR_ARGUMENT,
     ERR_COVARIANCE,
     ERR_NONFINITE,
+    MAX_ANGLE,
     MIN_NORMAL,
     OK,
     REAL_MAX,
@@ -21,6 +23,7 @@ from .language import (
     Real,
     Returns,
     all_finite,
+    fabs,
 )
 
 
@@ -48,6 +51,15 @@ def checked_covariance(m: Real[9]) -> Returns(status=Int, covariance=Real[9]):
     if not (pivots[0] > 0.0 and pivots[1] > 0.0 and pivots[2] > 0.0):
         return ERR_COVARIANCE, symmetrized
     return OK, symmetrized
+
+
+def checked_step(delta: Real[3], delta_covariance: Real[9]) -> Returns(status=Int, sigma=Real[9]):
+    """An odometry step's arguments: delta finite with |dpsi| <= MAX_ANGLE, Sigma a covariance."""
+    if not all_finite(delta):
+        return ERR_NONFINITE, delta_covariance
+    if not fabs(delta[2]) <= MAX_ANGLE:
+        return ERR_ARGUMENT, delta_covariance
+    return checked_covariance(delta_covariance)
 
 
 def variance_of(sigma: Real) -> Real:

@@ -22,7 +22,7 @@ from .calibration import (
     checked_prior,
     checked_step_terms,
 )
-from .checks import checked_covariance, valid_variance, variance_of
+from .checks import checked_covariance, checked_step, valid_variance, variance_of
 from .language import (
     ERR_ARGUMENT,
     ERR_INDEX,
@@ -118,15 +118,6 @@ def init(
     ekf.last_nis = NAN
     ekf.last_variance = NAN
     return OK
-
-
-def checked_step(delta: Real[3], delta_covariance: Real[9]) -> Returns(status=Int, sigma=Real[9]):
-    """An odometry step's arguments: delta finite with |dpsi| <= MAX_ANGLE, Sigma a covariance."""
-    if not all_finite(delta):
-        return ERR_NONFINITE, delta_covariance
-    if not fabs(delta[2]) <= MAX_ANGLE:
-        return ERR_ARGUMENT, delta_covariance
-    return checked_covariance(delta_covariance)
 
 
 def calibrated(ekf: PoseEkf, delta: Real[3], sigma: Real[9], jacobian: Real[9], noise: Real[9]) -> Int:

@@ -20,6 +20,9 @@ size_t anglestate_angular_ekf_size(void)
 
 static int checks_still_psd(const anglestate_real m[9]);
 static int checks_checked_covariance(const anglestate_real m[9], anglestate_real covariance[9]);
+static int checks_checked_step(const anglestate_real delta[3],
+                               const anglestate_real delta_covariance[9],
+                               anglestate_real sigma[9]);
 static anglestate_real checks_variance_of(anglestate_real sigma);
 static int checks_valid_variance(anglestate_real variance);
 static int checks_gated(anglestate_real nis, anglestate_real threshold);
@@ -156,9 +159,6 @@ static int angular_ekf_commit_pose(anglestate_angular_ekf *ekf,
                                    const anglestate_real pose[3],
                                    const anglestate_real covariance[9],
                                    const anglestate_real sensor_cross[9]);
-static int angular_ekf_checked_step(const anglestate_real delta[3],
-                                    const anglestate_real delta_covariance[9],
-                                    anglestate_real sigma[9]);
 static int angular_ekf_step(anglestate_angular_ekf *ekf,
                             const anglestate_real delta[3],
                             const anglestate_real sigma[9],
@@ -226,6 +226,26 @@ static int checks_checked_covariance(const anglestate_real m[9], anglestate_real
     }
     anglestate_program_copy(covariance, symmetrized, 9);
     return ANGLESTATE_OK;
+}
+
+/* An odometry step's arguments: delta finite with |dpsi| <= MAX_ANGLE, Sigma a covariance. */
+static int checks_checked_step(const anglestate_real delta[3],
+                               const anglestate_real delta_covariance[9],
+                               anglestate_real sigma[9])
+{
+    int unused_1 = 0;
+    anglestate_real unused_2[9];
+    if (!(anglestate_all_finite(delta, 3))) {
+        anglestate_program_copy(sigma, delta_covariance, 9);
+        return ANGLESTATE_ERR_NONFINITE;
+    }
+    if (!(anglestate_fabs(delta[2]) <= ANGLESTATE_MAX_ANGLE)) {
+        anglestate_program_copy(sigma, delta_covariance, 9);
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    unused_1 = checks_checked_covariance(delta_covariance, unused_2);
+    anglestate_program_copy(sigma, unused_2, 9);
+    return unused_1;
 }
 
 /* sigma² of a sigma > 0 whose square is a positive normal real, else 0. */
@@ -1238,26 +1258,6 @@ int anglestate_angular_ekf_set_circle_margin(anglestate_angular_ekf *ekf,
     return ANGLESTATE_OK;
 }
 
-/* An odometry step's arguments: delta finite with |dpsi| <= MAX_ANGLE, Sigma a covariance. */
-static int angular_ekf_checked_step(const anglestate_real delta[3],
-                                    const anglestate_real delta_covariance[9],
-                                    anglestate_real sigma[9])
-{
-    int unused_1 = 0;
-    anglestate_real unused_2[9];
-    if (!(anglestate_all_finite(delta, 3))) {
-        anglestate_program_copy(sigma, delta_covariance, 9);
-        return ANGLESTATE_ERR_NONFINITE;
-    }
-    if (!(anglestate_fabs(delta[2]) <= ANGLESTATE_MAX_ANGLE)) {
-        anglestate_program_copy(sigma, delta_covariance, 9);
-        return ANGLESTATE_ERR_ARGUMENT;
-    }
-    unused_1 = checks_checked_covariance(delta_covariance, unused_2);
-    anglestate_program_copy(sigma, unused_2, 9);
-    return unused_1;
-}
-
 /* The prediction on checked arguments (the calibration blocks when the filter has
  * states: D and Q_c through the mount as A D and Q_c). */
 static int angular_ekf_step(anglestate_angular_ekf *ekf,
@@ -1363,7 +1363,7 @@ int anglestate_angular_ekf_predict(anglestate_angular_ekf *ekf,
     if (ekf == 0 || delta == 0 || delta_covariance == 0) {
         return ANGLESTATE_ERR_ARGUMENT;
     }
-    status = angular_ekf_checked_step(delta, delta_covariance, sigma);
+    status = checks_checked_step(delta, delta_covariance, sigma);
     if (status != ANGLESTATE_OK) {
         return status;
     }
@@ -1387,7 +1387,7 @@ int anglestate_angular_ekf_predict_calibrated(anglestate_angular_ekf *ekf,
     if (ekf == 0 || delta == 0 || delta_covariance == 0 || calibration_jacobian == 0 || calibration_noise == 0) {
         return ANGLESTATE_ERR_ARGUMENT;
     }
-    status = angular_ekf_checked_step(delta, delta_covariance, sigma);
+    status = checks_checked_step(delta, delta_covariance, sigma);
     if (status != ANGLESTATE_OK) {
         return status;
     }

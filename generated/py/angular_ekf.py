@@ -186,6 +186,15 @@ def checked_covariance(m):
     return OK, symmetrized
 
 
+def checked_step(delta, delta_covariance):
+    """An odometry step's arguments: delta finite with |dpsi| <= MAX_ANGLE, Sigma a covariance."""
+    if not _all_finite(delta):
+        return ERR_NONFINITE, delta_covariance
+    if not abs(delta[2]) <= MAX_ANGLE:
+        return ERR_ARGUMENT, delta_covariance
+    return checked_covariance(delta_covariance)
+
+
 def variance_of(sigma):
     """sigma² of a sigma > 0 whose square is a positive normal real, else 0."""
     variance = sigma * sigma
@@ -687,15 +696,6 @@ def set_circle_margin(ekf, enter, leave):
     ekf.margin_enter = enter
     ekf.margin_leave = leave
     return OK
-
-
-def checked_step(delta, delta_covariance):
-    """An odometry step's arguments: delta finite with |dpsi| <= MAX_ANGLE, Sigma a covariance."""
-    if not _all_finite(delta):
-        return ERR_NONFINITE, delta_covariance
-    if not abs(delta[2]) <= MAX_ANGLE:
-        return ERR_ARGUMENT, delta_covariance
-    return checked_covariance(delta_covariance)
 
 
 def step(ekf, delta, sigma, jacobian, noise):

@@ -127,6 +127,15 @@ def checked_covariance(m):
     return OK, symmetrized
 
 
+def checked_step(delta, delta_covariance):
+    """An odometry step's arguments: delta finite with |dpsi| <= MAX_ANGLE, Sigma a covariance."""
+    if not _all_finite(delta):
+        return ERR_NONFINITE, delta_covariance
+    if not abs(delta[2]) <= MAX_ANGLE:
+        return ERR_ARGUMENT, delta_covariance
+    return checked_covariance(delta_covariance)
+
+
 def variance_of(sigma):
     """sigma² of a sigma > 0 whose square is a positive normal real, else 0."""
     variance = sigma * sigma
@@ -334,15 +343,6 @@ def init(ekf, count, landmarks, pose, pose_covariance, bearing_sigma, gate_thres
     ekf.last_nis = NAN
     ekf.last_variance = NAN
     return OK
-
-
-def checked_step(delta, delta_covariance):
-    """An odometry step's arguments: delta finite with |dpsi| <= MAX_ANGLE, Sigma a covariance."""
-    if not _all_finite(delta):
-        return ERR_NONFINITE, delta_covariance
-    if not abs(delta[2]) <= MAX_ANGLE:
-        return ERR_ARGUMENT, delta_covariance
-    return checked_covariance(delta_covariance)
 
 
 def calibrated(ekf, delta, sigma, jacobian, noise):

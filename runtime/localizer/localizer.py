@@ -75,7 +75,7 @@ class Localizer:
         self.calibrator = None if config.calibration.model == "none" else Calibrator(config.calibration)
         self.log_likelihood = 0.0  # of the decided detections while tracking (LIKELIHOOD_CLUTTER)
         self.filter = None  # the track's filter, None while searching
-        self._refused_step = None  # (filter, why) when the track's filter refused a prediction
+        self._refused_step = None  # the track's filter, when it refused a prediction
         if config.initial is not None:
             self._start(np.array(config.initial.pose), config.initial.covariance(), None)
             self.recorder.known_from_start()
@@ -144,10 +144,10 @@ class Localizer:
                 delta, sigma, terms = self.calibrator.step(track, delta, sigma, dt)
             elif track is not None:
                 track._predict_floats(delta, sigma)
-        except ValueError as error:  # the track's filter refused the step (its state unchanged)
+        except ValueError:  # the track's filter refused the step (its state unchanged)
             if track is None:
                 raise
-            self._refused_step = (track, str(error))
+            self._refused_step = track
             self.filter = None  # the rest of the interval without it; _odometry records the loss
             if self.calibrator is not None:
                 delta, sigma, terms = self.calibrator.step(None, delta, sigma, dt)
@@ -212,8 +212,7 @@ class Localizer:
         """The track's filter refused an odometry step (a covariance indefinite beyond
         rounding, a singular geometry): it cannot be carried on, so the track is lost at t
         with its last state, and the start-up begins again from the window."""
-        track, _ = self._refused_step
-        self._refused_step = None
+        track, self._refused_step = self._refused_step, None
         self.recorder.counts["refused"] += 1
         pose, covariance = self.recovery.before_inflation(track)
         self.recorder.lost(t, pose, covariance)
