@@ -230,29 +230,40 @@ def write_summary(path, summary):
 # --------------------------------------------------------------------------------------
 
 
-def _lines(path):
-    """(line number, [fields]) of a CSV, one line at a time (the file is never held whole):
-    comments and blank lines dropped, fields stripped."""
-    path = Path(path)
+def _open(path):
+    """The file opened for reading bytes, or LogFormatError saying why not."""
     try:
-        handle = open(path, "rb")  # noqa: SIM115 (closed by the with below, in the generator)
+        return open(path, "rb")  # noqa: SIM115 (the caller closes it)
     except FileNotFoundError:
         raise LogFormatError(f"{path}: no such file") from None
     except IsADirectoryError:
         raise LogFormatError(f"{path}: is a folder, expected a CSV file") from None
     except OSError as error:
         raise LogFormatError(f"{path}: cannot be read: {error.strerror or error}") from None
-    with handle:
+
+
+def _fields(path, number, raw):
+    """The stripped fields of line ``number`` (bytes), or None for a comment or a blank line."""
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise LogFormatError(f"{path}:{number}: not UTF-8 text (byte {error.start} of the line)") from None
+    content = text.split("#", 1)[0].strip()
+    if not content:
+        return None
+    parts = next(csv.reader([content])) if '"' in content else content.split(",")
+    return [f.strip() for f in parts]
+
+
+def _lines(path):
+    """(line number, [fields]) of a CSV, one line at a time (the file is never held whole):
+    comments and blank lines dropped, fields stripped."""
+    path = Path(path)
+    with _open(path) as handle:
         for number, raw in enumerate(handle, 1):
-            try:
-                text = raw.decode("utf-8")
-            except UnicodeDecodeError as error:
-                raise LogFormatError(f"{path}:{number}: not UTF-8 text (byte {error.start} of the line)") from None
-            content = text.split("#", 1)[0].strip()
-            if not content:
-                continue
-            parts = next(csv.reader([content])) if '"' in content else content.split(",")
-            yield number, [f.strip() for f in parts]
+            fields = _fields(path, number, raw)
+            if fields is not None:
+                yield number, fields
 
 
 def _rows(path):
@@ -313,18 +324,24 @@ def _identifier(path, line, text, column):
     return int(value)
 
 
+def _header(path, line, fields, header_first):
+    """Whether a first row is the header (its first field not a number: it must start with
+    ``header_first``)."""
+    if _is_number(fields[0]):
+        return False
+    if fields[0].lower() != header_first:
+        raise LogFormatError(
+            f"{path}:{line}: expected a number (or a header row starting {header_first!r}) "
+            f"in column 1, got {_show(fields[0])}"
+        )
+    return True
+
+
 def _data_rows(path, header_first):
-    """``_lines`` without the optional header row (a first row whose first field is not a
-    number must start with ``header_first``)."""
+    """``_lines`` without the optional header row (``_header``)."""
     lines = _lines(path)
     for line, fields in lines:
-        if not _is_number(fields[0]):
-            if fields[0].lower() != header_first:
-                raise LogFormatError(
-                    f"{path}:{line}: expected a number (or a header row starting {header_first!r}) "
-                    f"in column 1, got {_show(fields[0])}"
-                )
-        else:
+        if not _header(path, line, fields, header_first):
             yield line, fields
         break
     yield from lines
@@ -391,60 +408,128 @@ def count_lines(path):
 
 
 def iter_events(path, *, finite=False, chunk=16384):
-    """The rows of ``read_events``, one at a time, read ``chunk`` rows ahead (a burst of
-    parsing between bursts of localizing is faster than one row between each): memory
+    """The rows of ``read_events``, one at a time, parsed ``chunk`` lines at a time (a burst
+    of parsing between bursts of localizing is faster than one row between each): memory
     independent of the log's length. An error in a row is raised once the rows before it
     have been taken."""
-    rows = _parsed_events(path, finite)
-    while True:
-        block = []
-        try:
-            block.extend(itertools.islice(rows, chunk))
-        except LogFormatError:
-            yield from block
-            raise
-        if not block:
+    path = Path(path)
+    with _open(path) as handle:
+        reader = _EventReader(path, finite)
+        while True:
+            lines = list(itertools.islice(handle, chunk))
+            if not lines:
+                return
+            rows = []
+            try:
+                reader.block(lines, rows)
+            except LogFormatError:
+                yield from rows
+                raise
+            yield from rows
+
+
+_PLAIN = (b"#", b'"', b"_")
+"""Bytes that send a block of lines to the line-by-line reader: a comment, a quoted field,
+and the underscore (float() reads '1_0'; with these absent and the block ASCII, float()
+of a field reads exactly the ASCII decimals ``decimal`` does)."""
+
+
+class _EventReader:
+    """EVENTS.csv's rows from blocks of lines. A block that is ASCII without ``_PLAIN``'s
+    bytes is read field by field with float() (the same numbers as ``decimal``); any row it
+    does not plainly read (the header, another kind, blank, an odd field, a non-finite
+    number with ``finite``) and every row of any other block goes through ``_event``, which
+    reads it or names what is wrong with it."""
+
+    def __init__(self, path, finite):
+        self.path, self.finite = path, finite
+        self.number = 0  # the last line's number
+        self.first = True  # the header row may still come
+        self.last_motion_t = None  # the last odom or twist row's time (twist rows' intervals)
+
+    def block(self, lines, rows):
+        """Append the rows of ``lines`` (bytes, in file order) to ``rows``."""
+        joined = b"".join(lines)
+        if not joined.isascii() or any(byte in joined for byte in _PLAIN):
+            for raw in lines:
+                self._slow(raw, rows)
             return
-        yield from block
+        append, finite, isfinite = rows.append, self.finite, math.isfinite
+        start = self.number
+        for number, raw in enumerate(lines, start + 1):
+            parts = raw.split(b",")
+            try:
+                kind = parts[1]
+                if kind == b"odom" and len(parts) == 5 and not self.first:
+                    t, dx, dy, dpsi = float(parts[0]), float(parts[2]), float(parts[3]), float(parts[4])
+                    if not finite or (isfinite(t) and isfinite(dx) and isfinite(dy) and isfinite(dpsi)):
+                        append(OdomRow(t, dx, dy, dpsi, number))
+                        self.last_motion_t = t
+                        continue
+                elif kind == b"bearing" and len(parts) in (4, 5) and not self.first:
+                    ident = parts[2]
+                    if not ident or (ident.isdigit() and len(ident) < 16):
+                        t, bearing = float(parts[0]), float(parts[3])
+                        rng = float(parts[4]) if len(parts) == 5 else None
+                        if not finite or (isfinite(t) and isfinite(bearing) and (rng is None or isfinite(rng))):
+                            append(BearingRow(t, int(ident) if ident else None, bearing, rng, number))
+                            continue
+            except (IndexError, ValueError):
+                pass
+            self.number = number - 1
+            self._slow(raw, rows)
+        self.number = start + len(lines)
+
+    def _slow(self, raw, rows):
+        """One line read and checked field by field (``_fields``, ``_event``)."""
+        self.number += 1
+        fields = _fields(self.path, self.number, raw)
+        if fields is None:
+            return
+        if self.first:
+            self.first = False
+            if _header(self.path, self.number, fields, "t"):
+                return
+        row = _event(self.path, self.number, fields, self.finite, self.last_motion_t)
+        if type(row) is OdomRow:
+            self.last_motion_t = row.t
+        rows.append(row)
 
 
-def _parsed_events(path, finite):
-    last_motion_t = None
-    for line, fields in _data_rows(path, "t"):
-        if len(fields) < 2:
+def _event(path, line, fields, finite, last_motion_t):
+    """The row of one line's fields (a twist row's interval starts at last_motion_t), or
+    LogFormatError naming what is wrong."""
+    if len(fields) < 2:
+        raise LogFormatError(
+            f"{path}:{line}: expected t,odom,dx,dy,dpsi or t,bearing,ID,bearing, got {len(fields)} column(s)"
+        )
+    t = _number(path, line, fields, 0, "a time t (s)", finite)
+    kind = fields[1].lower()
+    if kind == "odom":
+        if len(fields) != 5:
+            raise LogFormatError(f"{path}:{line}: expected 5 columns t,odom,dx,dy,dpsi, got {len(fields)}")
+        dx, dy, dpsi = (
+            _number(path, line, fields, k, w, finite) for k, w in ((2, "dx (m)"), (3, "dy (m)"), (4, "dpsi (rad)"))
+        )
+        return OdomRow(t, dx, dy, dpsi, line)
+    if kind == "twist":
+        if len(fields) != 4:
+            raise LogFormatError(f"{path}:{line}: expected 4 columns t,twist,v,omega, got {len(fields)}")
+        v = _number(path, line, fields, 2, "v (m/s)", finite)
+        omega = _number(path, line, fields, 3, "omega (rad/s)", finite)
+        dt = 0.0 if last_motion_t is None else t - last_motion_t
+        if dt < 0:
+            raise LogFormatError(f"{path}:{line}: a twist row must come after the previous odom/twist row in time")
+        return OdomRow(t, *arc(v, omega, dt), line)
+    if kind == "bearing":
+        if len(fields) not in (4, 5):
             raise LogFormatError(
-                f"{path}:{line}: expected t,odom,dx,dy,dpsi or t,bearing,ID,bearing, got {len(fields)} column(s)"
+                f"{path}:{line}: expected 4 columns t,bearing,ID,bearing (or a fifth, the range), got {len(fields)}"
             )
-        t = _number(path, line, fields, 0, "a time t (s)", finite)
-        kind = fields[1].lower()
-        if kind == "odom":
-            if len(fields) != 5:
-                raise LogFormatError(f"{path}:{line}: expected 5 columns t,odom,dx,dy,dpsi, got {len(fields)}")
-            dx, dy, dpsi = (
-                _number(path, line, fields, k, w, finite) for k, w in ((2, "dx (m)"), (3, "dy (m)"), (4, "dpsi (rad)"))
-            )
-            yield OdomRow(t, dx, dy, dpsi, line)
-            last_motion_t = t
-        elif kind == "twist":
-            if len(fields) != 4:
-                raise LogFormatError(f"{path}:{line}: expected 4 columns t,twist,v,omega, got {len(fields)}")
-            v = _number(path, line, fields, 2, "v (m/s)", finite)
-            omega = _number(path, line, fields, 3, "omega (rad/s)", finite)
-            dt = 0.0 if last_motion_t is None else t - last_motion_t
-            if dt < 0:
-                raise LogFormatError(f"{path}:{line}: a twist row must come after the previous odom/twist row in time")
-            yield OdomRow(t, *arc(v, omega, dt), line)
-            last_motion_t = t
-        elif kind == "bearing":
-            if len(fields) not in (4, 5):
-                raise LogFormatError(
-                    f"{path}:{line}: expected 4 columns t,bearing,ID,bearing (or a fifth, the range), got {len(fields)}"
-                )
-            landmark = None if fields[2] == "" else _identifier(path, line, fields[2], 3)
-            bearing = _number(path, line, fields, 3, "a bearing (rad)", finite)
-            rng = _number(path, line, fields, 4, "a range (m)", finite) if len(fields) == 5 and fields[4] else None
-            yield BearingRow(t, landmark, bearing, rng, line)
-        else:
-            raise LogFormatError(
-                f"{path}:{line}: expected a row kind odom, bearing or twist in column 2, got {_show(fields[1])}"
-            )
+        landmark = None if fields[2] == "" else _identifier(path, line, fields[2], 3)
+        bearing = _number(path, line, fields, 3, "a bearing (rad)", finite)
+        rng = _number(path, line, fields, 4, "a range (m)", finite) if len(fields) == 5 and fields[4] else None
+        return BearingRow(t, landmark, bearing, rng, line)
+    raise LogFormatError(
+        f"{path}:{line}: expected a row kind odom, bearing or twist in column 2, got {_show(fields[1])}"
+    )
