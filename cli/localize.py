@@ -104,7 +104,7 @@ def cmd_localize(args):
                             return _fail(_after_progress(progress, f"{args.events}: {error}"))
                         localizer, rate = search.localizer, search.chosen.events_per_second
                     else:
-                        sink = None if kept else writer.write
+                        sink = None if kept else writer.write_floats
                         localizer = lz.Localizer(xy, ids, config, sink=sink, smooth=args.smooth)
                 except CBuildError as error:
                     return _fail(_after_progress(progress, error))

@@ -33,6 +33,7 @@ number), what was expected and what was found. CONFIG.toml is read by
 runtime.localizer.config (LocalizerConfig.from_toml).
 """
 
+import array
 import csv
 import itertools
 import json
@@ -145,36 +146,55 @@ def write_trajectory(path, rows):
 
 
 _ROW = ",".join(["%r"] * 10) + ",%s\n"
+_FIELDS = 10  # t, the pose, the covariance's upper triangle
+
+
+def _formatted(values, modes):
+    """trajectory.csv's lines (one str) of rows given as ``values``, an array('d') of
+    _FIELDS floats per row, and their modes: every float by repr (``_fmt``'s text; a pose
+    not known yet is NaN, written nan)."""
+    floats = values.tolist()
+    rows = zip(*[iter(floats)] * _FIELDS)
+    return "".join([_ROW % (*row, mode) for row, mode in zip(rows, modes)])
 
 
 class TrajectoryWriter:
     """trajectory.csv written as it goes (``write(t, pose, covariance, mode)``, as
-    ``write_trajectory``'s rows), for a trajectory never held whole: rows are formatted and
-    written ``chunk`` at a time (bounded memory; a burst of formatting, not one row between
-    each step of the localizer, keeps both faster). A context manager."""
+    ``write_trajectory``'s rows, or ``write_floats``), for a trajectory never held whole:
+    rows held as floats (an array), formatted and written ``chunk`` at a time
+    (``_formatted``; bounded memory). A context manager."""
 
     def __init__(self, path, chunk=16384):
         self._handle = open(path, "w", encoding="utf-8", newline="")  # noqa: SIM115 (closed by close)
         self._handle.write(",".join(TRAJECTORY_HEADER) + "\n")
-        self._rows, self._chunk = [], chunk
+        self._chunk = chunk
+        self._values, self._modes = array.array("d"), []
 
     def write(self, t, pose, cov, mode):
-        self._rows.append((t, pose, cov, mode))
-        if len(self._rows) >= self._chunk:
+        """A row of pose (3,) and covariance (3, 3) (None: a pose not known yet)."""
+        if pose is None:
+            self.write_floats(t, None, None, mode)
+        else:
+            self.write_floats(t, np.asarray(pose, dtype=float).ravel(), np.asarray(cov, dtype=float).ravel(), mode)
+
+    def write_floats(self, t, pose, cov, mode):
+        """A row of pose 3 floats and covariance 9 (row-major; the upper triangle is
+        written), as a filter's pose_and_covariance_floats gives them (None: not known yet)."""
+        values = self._values
+        values.append(t)
+        if pose is None:
+            values.extend(_NAN9)
+        else:
+            values.extend(pose)
+            values.extend((cov[0], cov[1], cov[2], cov[4], cov[5], cov[8]))
+        self._modes.append(mode)
+        if len(self._modes) >= self._chunk:
             self.flush()
 
     def flush(self):
-        """Format and write the rows held: floats by repr of Python floats (``_fmt``'s text)."""
-        lines = []
-        for t, pose, cov, mode in self._rows:
-            if pose is None:
-                lines.append(f"{_fmt(t)}" + ",nan" * 9 + f",{mode}\n")
-                continue
-            x, y, psi = np.asarray(pose, dtype=float).tolist()
-            (xx, xy, xp), (_, yy, yp), (_, _, pp) = np.asarray(cov, dtype=float).tolist()
-            lines.append(_ROW % (float(t), x, y, psi, xx, xy, xp, yy, yp, pp, mode))
-        self._handle.writelines(lines)
-        self._rows = []
+        """Format and write the rows held."""
+        self._handle.write(_formatted(self._values, self._modes))
+        self._values, self._modes = array.array("d"), []
 
     def close(self):
         try:
@@ -188,6 +208,9 @@ class TrajectoryWriter:
     def __exit__(self, *error):
         self.close()
         return False
+
+
+_NAN9 = (math.nan,) * (_FIELDS - 1)
 
 
 def read_trajectory(path):

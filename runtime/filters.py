@@ -248,8 +248,14 @@ class PoseEKF(_ProgramFilter):
 
     def pose_and_covariance(self):
         """(pose (3,), covariance (3, 3)), copies."""
-        _, pose, covariance, _ = self._program.state(self._state)
+        pose, covariance = self.pose_and_covariance_floats()
         return np.array(pose), np.array(covariance).reshape(3, 3)
+
+    def pose_and_covariance_floats(self):
+        """(pose 3 floats, covariance 9 floats row-major): ``pose_and_covariance`` as the
+        program gives it (no arrays made: the localizer's trajectory written as it goes)."""
+        _, pose, covariance, _ = self._program.state(self._state)
+        return pose, covariance
 
     @property
     def last_nis(self):
@@ -332,8 +338,14 @@ class AngularStateEKF(_ProgramFilter):
     def pose_and_covariance(self):
         """(robot pose (3,), covariance (3, 3)): the triangulated state's (J P Jᵀ) or the
         pose mode's, carried from the sensor to the robot through the mount."""
-        _, pose, covariance = self._program.pose(self._state)
+        pose, covariance = self.pose_and_covariance_floats()
         return np.array(pose), np.array(covariance).reshape(3, 3)
+
+    def pose_and_covariance_floats(self):
+        """(pose 3 floats, covariance 9 floats row-major): ``pose_and_covariance`` as the
+        program gives it (no arrays made)."""
+        _, pose, covariance = self._program.pose(self._state)
+        return pose, covariance
 
     def _read(self):
         return self._program.state(self._state)

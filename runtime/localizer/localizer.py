@@ -40,7 +40,7 @@ class Localizer:
     index), config a LocalizerConfig (None: every default); record keeps every detection's
     decision in ``decisions``; smooth records the track's steps for ``smoothed()``;
     sink(t, pose, covariance, state), if given, takes each trajectory row instead of
-    ``trajectory`` (recorder.Recorder). ``add_odometry``, ``add_bearing``:
+    ``trajectory``, pose and covariance as 3 and 9 floats (recorder.Recorder). ``add_odometry``, ``add_bearing``:
     event_queue.EventQueue's."""
 
     def __init__(self, landmarks, ids=None, config=None, *, record=False, smooth=False, sink=None):

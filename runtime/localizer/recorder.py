@@ -5,7 +5,8 @@ TRACKING or SEARCHING; ``counts`` (COUNTS); ``events``: (t, "start" | "lost"), i
 summary as ``track_events``; with ``record`` the ``decisions`` (row, outcome, landmark
 index or None) per detection; ``suspicions`` and ``losses``: (t, pose (3,), covariance
 (3, 3)) of the track when the monitor doubted it and when a rival replaced it, before any
-inflation (recovery.py). With a ``sink`` the trajectory rows go to it instead of the list.
+inflation (recovery.py). With a ``sink`` the trajectory rows go to it instead of the list
+(their pose and covariance as flat floats).
 """
 
 import math
@@ -53,18 +54,22 @@ class Recorder:
 
     def row(self, t, filter):
         """The trajectory row at t: filter's pose, or SEARCHING without a filter; kept in
-        ``trajectory``, or with a ``sink`` passed to sink(t, pose, covariance, state) and
-        not kept (a trajectory written as it goes)."""
+        ``trajectory``, or with a ``sink`` passed to sink(t, pose 3 floats, covariance 9
+        floats row-major, state) (the filter's pose_and_covariance_floats; None, None
+        while searching) and not kept (a trajectory written as it goes)."""
         if filter is None:
-            row = (t, None, None, SEARCHING)
-        else:
-            pose, covariance = filter.pose_and_covariance()
-            row = (t, pose, covariance, TRACKING)
-            self.tracked_rows += 1
+            if self._sink is None:
+                self.trajectory.append((t, None, None, SEARCHING))
+            else:
+                self._sink(t, None, None, SEARCHING)
+            return
+        self.tracked_rows += 1
         if self._sink is None:
-            self.trajectory.append(row)
+            pose, covariance = filter.pose_and_covariance()
+            self.trajectory.append((t, pose, covariance, TRACKING))
         else:
-            self._sink(*row)
+            pose, covariance = filter.pose_and_covariance_floats()
+            self._sink(t, pose, covariance, TRACKING)
 
     def decide(self, row, outcome, index):
         """A detection's outcome (kept with ``record``)."""
