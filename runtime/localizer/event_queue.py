@@ -21,6 +21,7 @@ of rows.
 import heapq
 import math
 
+_isfinite = math.isfinite
 _DETECTION, _ODOM = 0, 1  # sort order at equal times: a detection at t_k belongs to (t_{k-1}, t_k]
 
 
@@ -58,13 +59,13 @@ class EventQueue:
     def add_odometry(self, t, dx, dy, dpsi, row=None):
         """An odom row: the body-frame displacement (dx, dy m, dpsi rad) over the interval
         since the previous odom row, ending at t (s)."""
-        values = (float(t) + self._delay, float(dx), float(dy), float(dpsi))
+        at, delta = float(t) + self._delay, (float(dx), float(dy), float(dpsi))
         self._counts["odom_rows"] += 1
-        if not all(map(math.isfinite, values)):
-            return self._bad("skipped_nonfinite", row, f"odom row at t={t!r} has a non-finite value {values}")
-        if abs(values[3]) >= math.pi:
+        if not (_isfinite(at) and _isfinite(delta[0]) and _isfinite(delta[1]) and _isfinite(delta[2])):
+            return self._bad("skipped_nonfinite", row, f"odom row at t={t!r} has a non-finite value {(at, *delta)}")
+        if abs(delta[2]) >= math.pi:
             return self._bad("skipped_nonfinite", row, f"odom row at t={t!r}: |dpsi| must be below pi, got {dpsi!r}")
-        self._push(values[0], _ODOM, (values[1], values[2], values[3]), row)
+        self._push(at, _ODOM, delta, row)
 
     def add_bearing(self, t, landmark, bearing, row=None):
         """A detection at t (s): landmark id (None: an unidentified reflector), bearing (rad)
@@ -102,11 +103,16 @@ class EventQueue:
                 f"time {t!r} s is before {self._last_key[0]!r} s, already processed: "
                 f"more than the latency window ({self.latency:g} s) late",
             )
-        heapq.heappush(self._heap, (t, kind, self._sequence, payload, row))
-        self._sequence += 1
         if t > self._newest:
             self._newest = t
-        self.release(self._newest - self.latency)
+        until, heap = self._newest - self.latency, self._heap
+        if not heap and t <= until:  # released as it comes (no latency, in order): the heap is not needed
+            self._take(t, kind, payload, row)
+            return
+        heapq.heappush(heap, (t, kind, self._sequence, payload, row))
+        self._sequence += 1
+        if heap[0][0] <= until:
+            self.release(until)
 
     def _plausible(self, t, delta, row):
         """Whether an odom row (released, in time order) moves and turns within the limits
@@ -129,11 +135,15 @@ class EventQueue:
         heap = self._heap
         while heap and heap[0][0] <= until:
             t, kind, _, payload, row = heapq.heappop(heap)
-            if self._last_key is None:
-                self._previous_odom_t = t  # the first odom row's interval starts at the log's first row
-            self._last_key = (t, kind)
-            if kind == _ODOM:
-                if self._plausible(t, payload, row):
-                    self._odometry(t, payload, row)
-            else:
-                self._detection(t, payload[0], payload[1], row)
+            self._take(t, kind, payload, row)
+
+    def _take(self, t, kind, payload, row):
+        """Process one row released, in time order."""
+        if self._last_key is None:
+            self._previous_odom_t = t  # the first odom row's interval starts at the log's first row
+        self._last_key = (t, kind)
+        if kind == _ODOM:
+            if self._plausible(t, payload, row):
+                self._odometry(t, payload, row)
+        else:
+            self._detection(t, payload[0], payload[1], row)

@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 
+from ...generated.py import registry
 from .. import se2
 
 
@@ -60,9 +61,12 @@ def split_interval(delta, dt, fractions, noise):
     ]
 
 
+_log = registry.scalar_kernel("displacement_twist")
+
+
 def _twist_floats(delta):
-    """se2.log of a displacement (3 floats, |Δψ| < π) as 3 floats."""
-    return se2.log_floats(*delta)
+    """se2.log of a displacement (3 floats, |Δψ| < π) as 3 floats (se2.log_floats)."""
+    return _log(delta)[0]
 
 
 def _split_floats(delta, dt, fractions, noise):
@@ -118,6 +122,11 @@ class IntervalSplitter:
     def odometry(self, t, delta):
         """The odom row ending the interval at t: Δ (3 floats) since the previous one."""
         pending = self._pending
+        if not pending and self._t_odom is not None:  # no detection in the interval: one part
+            dt = t - self._t_odom
+            self._move(delta, self.noise.flat(*_log(delta)[0], dt), dt)
+            self._t_odom = t
+            return
         if self.start_time is None:
             self.start_time = t if not pending else min(t, pending[0][0])
         if self._t_odom is None:  # the first odom row starts the clock

@@ -18,7 +18,7 @@ def run(localizer, rows, progress=None, total=None):
     k = -1
     for k, row in enumerate(rows):
         if type(row) is OdomRow:
-            add_odometry(row.t, row.dx, row.dy, row.dpsi, row.line)
+            add_odometry(*row)  # (t, dx, dy, dpsi, line)
         else:
             add_bearing(row.t, row.landmark, row.bearing, row.line)
         if progress is not None and k % step == 0:
