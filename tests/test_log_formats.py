@@ -80,3 +80,34 @@ def test_trajectory_round_trip(tmp_path):
     t, poses, covs, modes = ev.read_trajectory(tmp_path / "trajectory.csv")
     assert np.isnan(poses[0]).all() and np.array_equal(poses[1], rows[1][1]) and np.array_equal(covs[1], cov)
     assert modes == ["searching", "tracking"]
+
+
+def test_every_row_form_reads_the_same_in_any_chunk(tmp_path):
+    """EVENTS.csv read a block at a time (an ASCII block field by field, any other line by
+    line): the same rows and line numbers whatever the chunk, through a header, CRLF, blank
+    lines, spaces, upper-case kinds, leading zeros, an empty range, inf, a twist row and a
+    comment at the end of a row."""
+    text = (
+        "t,kind,a,b,c\r\n0.0,odom,0,0,0\n\n0.1,bearing,11,0.5\n0.1,bearing,,0.25,3.5\r\n"
+        "0.2, odom ,1e-3,-0.0,.5\n0.3,ODOM,1,2,0.1\n0.4,bearing,007,0.5,\n0.5,odom,inf,0,0\n"
+        "0.7,twist,0.2,0\n0.8,bearing,11,0.5 # seen\n0.9,bearing,6.0,-1E-1\n"
+    )
+    path = tmp_path / "EVENTS.csv"
+    path.write_bytes(text.encode())
+    expected = [
+        ev.OdomRow(0.0, 0.0, 0.0, 0.0, 2),
+        ev.BearingRow(0.1, 11, 0.5, None, 4),
+        ev.BearingRow(0.1, None, 0.25, 3.5, 5),
+        ev.OdomRow(0.2, 1e-3, 0.0, 0.5, 6),
+        ev.OdomRow(0.3, 1.0, 2.0, 0.1, 7),
+        ev.BearingRow(0.4, 7, 0.5, None, 8),
+        ev.OdomRow(0.5, math.inf, 0.0, 0.0, 9),
+        ev.OdomRow(0.7, *ev.arc(0.2, 0.0, 0.7 - 0.5), 10),
+        ev.BearingRow(0.8, 11, 0.5, None, 11),
+        ev.BearingRow(0.9, 6, -0.1, None, 12),
+    ]
+    for chunk in (1, 2, 3, 5, 64):
+        rows = list(ev.iter_events(path, chunk=chunk))
+        assert rows == expected and [r.line for r in rows] == [r.line for r in expected], chunk
+    with pytest.raises(ev.LogFormatError, match=r"EVENTS\.csv:9: expected a finite dx \(m\) in column 3, got 'inf'$"):
+        ev.read_events(path, finite=True)
