@@ -8,8 +8,10 @@ the lap span until it has the rows asked for (the pose at t and t + 20 laps is t
 the copies join without a jump; each copy starts with a zero odom row). Written to a
 temporary folder, never committed. Each command (this one, and ``--baseline``, another
 installation's `anglestate` executable, the code before the change) runs in a fresh process
-on the same files, one after the other: wall time, events/s (summary.json) and the
-process's peak RSS (getrusage of a fresh parent), with the baseline's over this one's.
+on the same files, one after the other: wall time, CPU time (user + system, of the
+process and its children: on a shared machine the steadier of the two), events/s
+(summary.json) and the process's peak RSS (getrusage of a fresh parent), with the
+baseline's over this one's.
 """
 
 import argparse
@@ -76,12 +78,13 @@ def write_log(folder, count):
 _MEASURE = (
     "import resource, subprocess, sys, time; start = time.perf_counter(); "
     "rc = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL).returncode; "
-    "print(rc, time.perf_counter() - start, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)"
+    "usage = resource.getrusage(resource.RUSAGE_CHILDREN); "
+    "print(rc, time.perf_counter() - start, usage.ru_utime + usage.ru_stime, usage.ru_maxrss)"
 )
 
 
 def measure(executable, folder, output):
-    """(status, wall s, events/s, peak RSS MB) of one localize run in a fresh process."""
+    """(status, wall s, CPU s, events/s, peak RSS MB) of one localize run in a fresh process."""
     command = [
         executable,
         "localize",
@@ -96,10 +99,10 @@ def measure(executable, folder, output):
         "--no-progress",
     ]
     done = subprocess.run([sys.executable, "-c", _MEASURE, *command], capture_output=True, text=True, check=True)
-    status, wall, rss_kb = done.stdout.split()
+    status, wall, cpu, rss_kb = done.stdout.split()
     summary = output / "summary.json"
     rate = json.loads(summary.read_text())["events_per_second"] if summary.exists() else math.nan
-    return int(status), float(wall), rate, int(rss_kb) / 1024.0
+    return int(status), float(wall), float(cpu), rate, int(rss_kb) / 1024.0
 
 
 def main(argv=None):
@@ -108,7 +111,7 @@ def main(argv=None):
     parser.add_argument("--baseline", help="another installation's anglestate executable (the code before)")
     parser.add_argument("--anglestate", default=str(Path(sys.executable).with_name("anglestate")))
     args = parser.parse_args(argv)
-    print("rows | command | status | wall (s) | events/s | peak RSS (MB) | baseline/this: wall, RSS")
+    print("rows | command | status | wall (s) | CPU (s) | events/s | peak RSS (MB) | baseline/this: wall, CPU, RSS")
     for count in (int(n) for n in args.rows.split(",")):
         with tempfile.TemporaryDirectory(prefix="anglestate-long-log-") as name:
             folder = Path(name)
@@ -119,12 +122,13 @@ def main(argv=None):
             for label, executable in (("this", args.anglestate), ("baseline", args.baseline)):
                 if executable:
                     results[label] = measure(executable, folder, folder / f"out-{label}")
-            for label, (status, wall, rate, rss) in results.items():
+            for label, (status, wall, cpu, rate, rss) in results.items():
                 ratio = ""
                 if label == "this" and "baseline" in results:
                     base = results["baseline"]
-                    ratio = f"{base[1] / wall:.2f}x, {base[3] / rss:.2f}x"
-                print(f"{count} | {label} | {status} | {wall:.1f} | {rate:.0f} | {rss:.0f} | {ratio}", flush=True)
+                    ratio = f"{base[1] / wall:.2f}x, {base[2] / cpu:.2f}x, {base[4] / rss:.2f}x"
+                row = f"{count} | {label} | {status} | {wall:.1f} | {cpu:.1f} | {rate:.0f} | {rss:.0f} | {ratio}"
+                print(row, flush=True)
     return 0
 
 
