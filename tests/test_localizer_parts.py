@@ -8,18 +8,18 @@ import numpy as np
 import pytest
 
 from anglestate.runtime import se2
-from anglestate.runtime.association import bearings_and_jacobian
+from anglestate.runtime.association import bearings_and_jacobian, pose_with_ids
 from anglestate.runtime.filters import PoseEKF
 from anglestate.runtime.localizer import LocalizerConfig, LocalizerError, OdometryNoise
 from anglestate.runtime.localizer.associator import Associator
 from anglestate.runtime.localizer.event_queue import EventQueue
-from anglestate.runtime.localizer.initializer import ATTEMPT_EVERY, Initializer
+from anglestate.runtime.localizer.initializer import ATTEMPT_EVERY, Initializer, correlated_covariance, well_determined
 from anglestate.runtime.localizer.interval import IntervalSplitter
 from anglestate.runtime.localizer.landmarks import LandmarkMap
 from anglestate.runtime.localizer.monitor import TrackMonitor
 from anglestate.runtime.localizer.recorder import COUNTS, SEARCHING, TRACKING, Recorder
 from anglestate.runtime.localizer.search import PRUNE, Candidate, HypothesisSearch
-from anglestate.runtime.localizer.window import WINDOW_DETECTIONS, StartWindow
+from anglestate.runtime.localizer.window import WINDOW_DETECTIONS, StartWindow, WindowDetections
 
 XY = np.array([[4.0, 0.0], [1.2, 3.8], [-3.3, 2.4], [-3.2, -2.5], [1.3, -3.8]])
 IDS = [11, 12, 13, 14, 15]
@@ -273,6 +273,52 @@ def test_the_start_with_ids_finds_the_pose_from_the_window_and_builds_the_config
     assert isinstance(initializer.new_filter(pose, covariance), PoseEKF)
     too_few = window.detections().subset(np.arange(5) < 3)  # 3 inliers, fewer than max(4, 12 // 3)
     assert initializer.with_ids(too_few) is None
+
+
+FAR = np.array([[6.0, -2.4], [8.0, 0.0], [6.0, 2.4], [-3.0, 2.0], [-3.5, -2.5], [0.5, -4.0]])
+"""Three landmarks ahead in a narrow cone (a weak resection), three more around."""
+
+
+def _window_of(landmarks, bias, seen=12, seed=1):
+    """WindowDetections from the robot at the origin (heading 0, not moving): each landmark
+    of FAR seen ``seen`` times, its bearings sharing its ``bias`` (rad) plus 0.05 deg noise."""
+    indices = np.repeat(landmarks, seen)
+    beta = _bearings((0.0, 0.0, 0.0), FAR[indices])
+    noise = np.random.default_rng(seed).normal(0.0, math.radians(0.05), len(indices))
+    n = len(indices)
+    zeros = np.zeros(n)
+    return WindowDetections(
+        np.linspace(-5.0, 0.0, n), np.zeros((n, 3)), beta + np.repeat(bias, seen) + noise, indices, zeros, zeros
+    )
+
+
+def test_a_start_from_few_landmarks_seen_many_times_is_refused_until_more_landmarks_confirm_it():
+    config = LocalizerConfig().updated({"filter": {"type": "pose", "bearing_sigma": 0.0105}})
+    map = LandmarkMap(FAR, list(range(len(FAR))))
+    gate = Associator(map, config).gate(1)
+    initializer = Initializer(map, config, gate)
+    three = _window_of([0, 1, 2], np.radians([1.0, -1.0, 1.0]))  # biases of 1.7 sigma, one per landmark
+    # main's rule (the fit's covariance, errors independent): 1.8 m off at a position sigma of 0.1-0.16 m
+    pose, covariance, inliers = pose_with_ids(three.offsets, FAR[three.indices], three.bearings, 0.0105, gate=gate)
+    assert inliers.all() and well_determined(covariance) and math.hypot(*pose[:2]) > 1.5
+    assert initializer.with_ids(three) is None  # each landmark counts once: not known to START_SIGMA
+    six = _window_of(range(6), np.radians([1.0, -1.0, 1.0, 0.3, -0.3, 0.2]))
+    pose, _ = initializer.with_ids(six)
+    assert math.hypot(*pose[:2]) < 0.05
+
+
+def test_the_start_covariance_counts_one_landmark_once_and_a_shared_heading_drift_in_the_heading():
+    pose = np.array([0.3, -0.2, 0.4])
+    _, h, _ = bearings_and_jacobian(pose, np.zeros(3), XY)
+    variances, sigma, landmarks = np.full(5, 0.01**2), 0.01, np.arange(5)
+    alone = correlated_covariance(h, variances, landmarks, sigma, np.zeros(5))
+    assert np.allclose(alone, np.linalg.inv(h.T @ h) * sigma**2)  # independent errors: the fit's own
+    copies = correlated_covariance(
+        np.tile(h, (4, 1)), np.tile(variances, 4), np.tile(landmarks, 4), sigma, np.zeros(20)
+    )
+    assert np.allclose(copies, alone)  # four detections of each landmark: no better than one each
+    drift = correlated_covariance(h, variances, landmarks, sigma, np.full(5, 0.003))
+    assert np.allclose(drift - alone, np.diag([0.0, 0.0, 0.003]), atol=1e-12)  # a drift all share: the heading's
 
 
 def test_without_three_identified_detections_a_start_is_tried_every_few_detections():
