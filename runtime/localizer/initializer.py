@@ -43,9 +43,11 @@ def correlated_covariance(jacobian, variances, landmarks, sigma, turn):
     landmark's error as shared by all its detections in the window (the map, its barcode,
     the mount: it does not average out over them); the second is the heading drift of the
     odometry, a random walk back from now (turn_j the heading variance since detection j),
-    which two detections share up to the later one. With independent errors this is
-    A (the fit's own covariance); on MRCLAM run 6 the start-up adopted poses 2-2.6 m off
-    with a position σ of 0.1-0.4 m from a few landmarks each seen many times (issue 27)."""
+    which two detections share up to the later one. With each landmark seen once and no
+    drift this is A, the fit's own covariance (errors independent), which on MRCLAM run 6
+    let the start-up adopt poses 2-2.6 m off at a position σ of 0.1-0.4 m from three or
+    four landmarks each seen many times while turning (issue 27). LinAlgError when HᵀWH
+    is singular."""
     weighted = jacobian / variances[:, None]
     a = np.linalg.inv(jacobian.T @ weighted)
     shared = sigma**2 * (landmarks[:, None] == landmarks[None, :]) + np.minimum(turn[:, None], turn[None, :])
@@ -107,11 +109,11 @@ class Initializer:
     def with_ids(self, detections):
         """(pose, covariance) to start at from the identified detections, or None: no
         solution, fewer than max(4, min_inliers // 3) inliers of three distinct landmarks,
-        or a position not well determined (by ``correlated_covariance``). The covariance is
-        ``inflated`` plus the
-        [recovery] inflation: the solution takes the odometry over the window as exact, and
-        a start from a few bearings taken while moving can be metres off (issue 27: 2.2 m,
-        4σ), so a start is doubted as a suspect track is."""
+        or a position not well determined by ``correlated_covariance``. The covariance is
+        ``inflated`` plus the [recovery] inflation: the solution takes the odometry's
+        translation over the window as exact, and a start from a few bearings taken while
+        moving can be metres off (issue 27: 2.2 m, 4σ), so a start is doubted as a suspect
+        track is."""
         known = detections.indices >= 0
         indices, offsets, turn = detections.indices[known], detections.offsets[known], detections.turn[known]
         sigma = self.config.filter.bearing_sigma
@@ -124,7 +126,10 @@ class Initializer:
         if inliers.sum() < max(4, self.config.association.min_inliers // 3) or len(set(indices[inliers].tolist())) < 3:
             return None
         _, jacobian, _ = bearings_and_jacobian(pose, offsets[inliers], self.map.xy[indices[inliers]])
-        covariance = correlated_covariance(jacobian, variances[inliers], indices[inliers], sigma, turn[inliers])
-        if not well_determined(covariance):
+        try:
+            covariance = correlated_covariance(jacobian, variances[inliers], indices[inliers], sigma, turn[inliers])
+        except np.linalg.LinAlgError:  # a geometry that fixes no pose
+            return None
+        if not np.isfinite(covariance).all() or not well_determined(covariance):
             return None
         return pose, inflated(covariance, float(detections.drift[known][inliers].max())) + self._doubt
