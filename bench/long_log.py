@@ -74,14 +74,17 @@ def write_log(folder, count):
 
 
 _MEASURE = (
-    "import resource, subprocess, sys, time; start = time.perf_counter(); "
-    "rc = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL).returncode; "
+    "import resource, subprocess, sys, time; start = time.perf_counter(); timeout = float(sys.argv[1]) or None\n"
+    "try:\n    rc = subprocess.run(sys.argv[2:], stdout=subprocess.DEVNULL, timeout=timeout).returncode\n"
+    "except subprocess.TimeoutExpired:\n    rc = 'timeout'\n"
     "print(rc, time.perf_counter() - start, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)"
 )
 
 
-def measure(executable, folder, output):
-    """(status, wall s, events/s, peak RSS MB) of one localize run in a fresh process."""
+def measure(executable, folder, output, extra=(), timeout=None):
+    """(status, wall s, events/s, peak RSS MB) of one localize run in a fresh process; extra
+    arguments after the others; the status None when it ran longer than ``timeout`` s (the run
+    stopped; its peak RSS until then)."""
     command = [
         executable,
         "localize",
@@ -94,12 +97,14 @@ def measure(executable, folder, output):
         str(output),
         "--no-figures",
         "--no-progress",
+        *extra,
     ]
-    done = subprocess.run([sys.executable, "-c", _MEASURE, *command], capture_output=True, text=True, check=True)
+    limit = str(timeout or 0.0)
+    done = subprocess.run([sys.executable, "-c", _MEASURE, limit, *command], capture_output=True, text=True, check=True)
     status, wall, rss_kb = done.stdout.split()
     summary = output / "summary.json"
     rate = json.loads(summary.read_text())["events_per_second"] if summary.exists() else math.nan
-    return int(status), float(wall), rate, int(rss_kb) / 1024.0
+    return None if status == "timeout" else int(status), float(wall), rate, int(rss_kb) / 1024.0
 
 
 def main(argv=None):

@@ -20,6 +20,7 @@ import numpy as np
 from ..generated.py import registry
 from ..generated.py._helpers import _wrap_angle_float
 from . import pose_solver
+from .landmark_grid import LandmarkGrid
 from .triangulation import DEFAULT_EPSILON, layout_scale, triangulate, wrap_angle
 
 _TWO_PI = 2.0 * math.pi
@@ -79,12 +80,12 @@ def fit_pose(starts, offsets, points, bearings, weights, scale=None):
     )
 
 
-def _predicted(pose, covariance, landmarks, mount, bearing, variance, sensor_range, field_of_view):
-    """(ν (n,), S (n,), in view (n,)) of a measured bearing against every mapped landmark:
-    the innovation, its variance S = h C hᵀ + variance, and whether the landmark is in view
-    (the predicted range within sensor_range widened by 3 standard deviations of the
-    position, the predicted bearing within ±field_of_view/2 widened by 3 standard
-    deviations of the prediction: a landmark just outside may still have been seen)."""
+def _view(pose, covariance, landmarks, mount, sensor_range, field_of_view):
+    """(β (n,), H (n, 3), h C hᵀ (n,), in view (n,)) of every mapped landmark from the
+    sensor at pose ⊕ mount: the predicted bearing, its Jacobian and variance, and whether the
+    landmark is in view (the predicted range within sensor_range widened by 3 standard
+    deviations of the position, the predicted bearing within ±field_of_view/2 widened by 3
+    standard deviations of the prediction: a landmark just outside may still have been seen)."""
     beta, h, r = bearings_and_jacobian(pose, mount, landmarks)
     predicted_variance = np.einsum("ni,ij,nj->n", h, covariance, h)
     position_sigma = math.sqrt(max(float(covariance[0, 0]), float(covariance[1, 1]), 0.0))
@@ -92,6 +93,24 @@ def _predicted(pose, covariance, landmarks, mount, bearing, variance, sensor_ran
     in_view = (r >= low - 3.0 * position_sigma) & (r <= high + 3.0 * position_sigma)
     if field_of_view < _TWO_PI:
         in_view &= np.abs(beta) <= 0.5 * field_of_view + 3.0 * np.sqrt(predicted_variance)
+    return beta, h, predicted_variance, in_view
+
+
+def view_radius(pose, covariance, mount, sensor_range):
+    """m: no landmark farther than this from the robot's position can be in view (_view):
+    the range widened by 3 standard deviations of the position, plus the mount's distance
+    from the robot's centre (and a rounding margin); inf when the pose is not finite."""
+    position_sigma = math.sqrt(max(float(covariance[0, 0]), float(covariance[1, 1]), 0.0))
+    radius = sensor_range[1] + 3.0 * position_sigma + math.hypot(mount[0], mount[1])
+    radius += 1e-9 * radius + 1e-9
+    return radius if math.isfinite(radius) and math.isfinite(pose[0]) and math.isfinite(pose[1]) else math.inf
+
+
+def _predicted(pose, covariance, landmarks, mount, bearing, variance, sensor_range, field_of_view):
+    """(ν (n,), S (n,), in view (n,)) of a measured bearing against every mapped landmark:
+    the innovation, its variance S = h C hᵀ + variance, and whether the landmark is in view
+    (_view)."""
+    beta, _, predicted_variance, in_view = _view(pose, covariance, landmarks, mount, sensor_range, field_of_view)
     return wrap_angle(bearing - beta), predicted_variance + variance, in_view
 
 
@@ -133,12 +152,13 @@ def in_view_mask(beta, r, sensor_range, field_of_view, slack_angle=0.0, slack_ra
 
 
 def _explained(poses, offsets, bearings, landmarks, tolerance, sensor_range, field_of_view, instants=None):
-    """For hypotheses poses (H, 3) and detections (offsets (m, 3), bearings (m,)): the
-    landmark index explaining each detection (H, m), the nearest in bearing among those in
-    view within tolerance, −1 when none is; how far it missed, in tolerances (H, m); and
-    the landmarks each hypothesis expects to have seen (H, n): well inside the view (range
-    and field of view shrunk by EXPECTED_MARGIN) at the poses of at least half of the
-    latest PRESCREEN detections.
+    """For hypotheses poses (H, 3) and detections (offsets (m, 3), bearings (m,)), each
+    hypothesis with its own landmarks (H, K, 2) (NaN: none; those near it): the landmark
+    column explaining each detection (H, m), the nearest in bearing among those in view
+    within tolerance, −1 when none is; how far it missed, in tolerances (H, m); and the
+    landmarks each hypothesis expects to have seen (H, K): well inside the view (range and
+    field of view shrunk by EXPECTED_MARGIN) at the poses of at least half of the latest
+    PRESCREEN detections.
 
     tolerance: (loose, tight), rad, scalars or one per detection: loose allows for the
     odometry's heading drift since the detection, tight only for its position drift. The
@@ -148,7 +168,7 @@ def _explained(poses, offsets, bearings, landmarks, tolerance, sensor_range, fie
     spacing of reflectors seen together counts at the bearing noise's precision."""
     loose, tight = (np.broadcast_to(np.asarray(v, dtype=float), bearings.shape) for v in tolerance)
     with np.errstate(all="ignore"):  # (H, m, n), β wrapped
-        beta, r = _detection_bearing(poses[:, None, None, :], offsets[None, :, None, :], landmarks)
+        beta, r = _detection_bearing(poses[:, None, None, :], offsets[None, :, None, :], landmarks[:, None, :, :])
     error = bearings[None, :, None] - beta
     error = error - 2.0 * np.pi * np.round(error / (2.0 * np.pi))
     usable = (r >= CLOSEST) & in_view_mask(beta, r, sensor_range, field_of_view, loose[None, :, None])
@@ -267,10 +287,13 @@ def hypotheses_without_ids(
     limit=8,
     tolerance=None,
     instants=None,
+    grid=None,
 ):
     """Candidate poses from unidentified detections: hypotheses of which mapped landmarks
-    three of them saw (every ordered triple of distinct landmarks, for a few seed triples
-    of detections), each scored against all the detections (_explained, _score): a
+    three of them saw (for a few seed triples of detections, the ordered triples of
+    landmarks that could have been seen together, ``covisible_triples``, whose triangulated
+    pose has them in range), each scored against all the detections (_explained, _score) on
+    the landmarks near it (``grid``, a LandmarkGrid over landmarks, built when None): a
     detection explained within its tolerance counts exp(−½ (miss/σ)²), an expected
     landmark nobody explains costs UNSEEN_WEIGHT.
 
@@ -290,30 +313,48 @@ def hypotheses_without_ids(
         tolerance = (3.0 * sigma, 3.0 * sigma)
     loose, tight = (np.broadcast_to(np.asarray(v, dtype=float), (m,)) for v in tolerance)
     instants = np.full(m, -1) if instants is None else np.asarray(instants)
-    triples = np.array(list(itertools.permutations(range(n), 3)), dtype=np.intp)
+    grid = LandmarkGrid(landmarks, sensor_range[1]) if grid is None else grid
+    # a landmark farther than this from a pose is out of range of every detection's sensor
+    reach = sensor_range[1] + float(np.hypot(offsets[:, 0], offsets[:, 1]).max()) + 1e-6
     found, scores = [], []
     recent = slice(max(m - PRESCREEN, 0), m)
 
     def score_of(poses, part=slice(None)):
-        index, miss, expected = _explained(
-            poses,
-            offsets[part],
-            bearings[part],
-            landmarks,
-            (loose[part], tight[part]),
-            sensor_range,
-            field_of_view,
-            instants[part],
-        )
-        return index, _score(index, miss, expected, n)
+        near = grid.within_many(poses[:, :2], reach)
+        rows = max(1, SCORE_ELEMENTS // (len(bearings[part]) * near.shape[1]))
+        index, score = [], []
+        for first in range(0, len(poses), rows):  # bounded temporaries: (rows, m, K)
+            local = near[first : first + rows]
+            xy = np.where(local[..., None] >= 0, landmarks[local], np.nan)
+            column, miss, expected = _explained(
+                poses[first : first + rows],
+                offsets[part],
+                bearings[part],
+                xy,
+                (loose[part], tight[part]),
+                sensor_range,
+                field_of_view,
+                instants[part],
+            )
+            score.append(_score(column, miss, expected, local.shape[1]))
+            index.append(np.where(column >= 0, np.take_along_axis(local, np.maximum(column, 0), axis=1), -1))
+        return np.concatenate(index), np.concatenate(score)
 
     for seeds in _seed_triples(offsets, bearings):
         rays = bearings[seeds] + offsets[seeds, 2]
-        hypotheses = triangulate(np.broadcast_to(rays, (len(triples), 3)), landmarks[triples])
-        good = np.isfinite(hypotheses).all(axis=1)
-        if not good.any():
+        sensors = offsets[seeds, :2]
+        spread = max(math.dist(sensors[p], sensors[q]) for p, q in ((0, 1), (1, 2), (0, 2)))
+        hypotheses, triples = [], []
+        for chunk in covisible_triples(grid, rays, loose[seeds], spread, sensor_range, field_of_view):
+            poses = triangulate(np.broadcast_to(rays, (len(chunk), 3)), landmarks[chunk])
+            distance = np.hypot(*np.moveaxis(landmarks[chunk] - poses[:, None, :2], -1, 0))
+            good = np.isfinite(poses).all(axis=1) & (distance <= sensor_range[1] + spread + PRUNE_SLACK).all(axis=1)
+            hypotheses.append(poses[good])
+            triples.append(chunk[good])
+        if not hypotheses or not sum(len(h) for h in hypotheses):
             continue
-        hypotheses = fit_pose(hypotheses[good], offsets[seeds], landmarks[triples[good]], bearings[seeds], 1.0).pose
+        hypotheses, triples = np.concatenate(hypotheses), np.concatenate(triples)
+        hypotheses = fit_pose(hypotheses, offsets[seeds], landmarks[triples], bearings[seeds], 1.0).pose
         hypotheses = hypotheses[np.isfinite(hypotheses).all(axis=1)]
         if not len(hypotheses):
             continue
@@ -342,6 +383,84 @@ def hypotheses_without_ids(
         if len(chosen) >= limit:
             break
     return chosen
+
+
+SCORE_ELEMENTS = 1 << 18
+"""Hypotheses are scored in chunks of at most this many (hypothesis, detection, landmark)
+elements: _explained's dozen temporaries stay a few MB each, whatever the number of
+hypotheses (2 MB a float array)."""
+
+PRUNE_SLACK = 2.0
+"""m: a hypothesis triangulated from three rays (the odometry's translation between the
+detections ignored) is kept when each of its three landmarks is within the range plus the
+seeds' spread plus this of it; the Gauss-Newton refinement after does not start from the
+others."""
+
+TRIPLE_CHUNK = 1 << 16
+"""Candidate triples are enumerated and triangulated this many at a time (bounded memory:
+a few MB of temporaries)."""
+
+MAX_TRIPLES = 1 << 21
+"""At most this many candidate triples per seed triple of detections are triangulated (the
+rest are not tried): a bound on the start-up's time on a dense map seen from far (300
+landmarks over 100 × 60 m with a 12 m range and a 270° view: about 10⁵ a seed)."""
+
+RADIUS_STEP = 1.0
+"""m: the neighbour lists of covisible_triples are built for its distance bound rounded up
+to a multiple of this, so that a few lists serve every seed (LandmarkGrid.pairs keeps them)."""
+
+
+def pair_reach(angle, sensor_range, field_of_view):
+    """m: how far apart two landmarks seen from one position at most ``angle`` apart can be,
+    both within the range: the chord |r₁u₁ − r₂u₂| with r₁, r₂ ≤ R and the angle between u₁
+    and u₂ at most min(angle, field of view, π) = a is largest at a corner of the box,
+    max(R, 2R sin(a/2))."""
+    high = sensor_range[1]
+    return high * max(1.0, 2.0 * math.sin(0.5 * min(angle, field_of_view, math.pi)))
+
+
+def covisible_triples(grid, rays, tolerance, spread, sensor_range, field_of_view):
+    """Ordered triples (T, 3) of map indices that three detections with rays (3,) (the
+    current frame) and tolerances (3,) could have seen, landmark t by ray t, in chunks of at
+    most about TRIPLE_CHUNK (MAX_TRIPLES in all): each pair no farther apart than pair_reach
+    of its rays' angle (plus the tolerances) plus ``spread`` (m, how far apart the sensor was
+    at the detections). The pair with the smallest bound is enumerated from the grid's
+    neighbour lists, the third landmark among the second's neighbours."""
+    angle = {pair: abs(_wrap_angle_float(float(rays[pair[1]] - rays[pair[0]]))) for pair in ((0, 1), (1, 2), (0, 2))}
+    bound = {
+        pair: pair_reach(a + tolerance[pair[0]] + tolerance[pair[1]], sensor_range, field_of_view) + spread
+        for pair, a in angle.items()
+    }
+    u, v = min(bound, key=bound.get)
+    w = 3 - u - v
+    between = {frozenset(pair): b for pair, b in bound.items()}
+    radius = math.ceil(max(bound.values()) / RADIUS_STEP) * RADIUS_STEP
+    starts, neighbours = grid.pairs(radius)
+    xy = grid.xy
+    degree = np.diff(starts)
+    first = np.repeat(np.arange(len(xy)), degree)
+    apart = xy[neighbours] - xy[first]
+    close = np.einsum("ij,ij->i", apart, apart) <= bound[(u, v)] ** 2
+    first, second = first[close], neighbours[close]
+    lengths = degree[second]
+    ends = np.cumsum(lengths)
+    limit_vw, limit_uw = between[frozenset((v, w))] ** 2, between[frozenset((u, w))] ** 2
+    emitted, a = 0, 0
+    while a < len(first) and emitted < MAX_TRIPLES:
+        b = max(int(np.searchsorted(ends, ends[a] - lengths[a] + TRIPLE_CHUNK, side="right")), a + 1)
+        count = lengths[a:b]
+        pair = np.repeat(np.arange(a, b), count)
+        before = np.repeat(np.cumsum(count) - count, count)
+        third = neighbours[np.repeat(starts[second[a:b]], count) + np.arange(len(pair)) - before]
+        to_second, to_first = xy[third] - xy[second[pair]], xy[third] - xy[first[pair]]
+        ok = (third != first[pair]) & (np.einsum("ij,ij->i", to_second, to_second) <= limit_vw)
+        ok &= np.einsum("ij,ij->i", to_first, to_first) <= limit_uw
+        triple = np.empty((int(ok.sum()), 3), dtype=np.intp)
+        triple[:, u], triple[:, v], triple[:, w] = first[pair[ok]], second[pair[ok]], third[ok]
+        triple = triple[: MAX_TRIPLES - emitted]
+        emitted += len(triple)
+        a = b
+        yield triple
 
 
 DISTINCT = (0.3, 0.1)
@@ -427,11 +546,11 @@ def joint_associations(pose, covariance, landmarks, mount, bearings, variance, g
 
     Returns [(outcome, landmark index or None)] in the order of the bearings."""
     k = len(bearings)
-    gate1 = gate_of(1)
-    candidates = []
-    for z in bearings:
-        inside, _ = gate_candidates(pose, covariance, landmarks, mount, z, variance, gate1, sensor_range, field_of_view)
-        candidates.append([int(i) for i in inside])
+    bearings = np.asarray(bearings, dtype=float)
+    beta, h, predicted_variance, in_view = _view(pose, covariance, landmarks, mount, sensor_range, field_of_view)
+    innovation = wrap_angle(bearings[:, None] - beta)  # gate_candidates' rule, every detection at once
+    inside = in_view & (innovation * innovation / (predicted_variance + variance) <= gate_of(1))
+    candidates = [np.flatnonzero(row).tolist() for row in inside]
     if k == 1 or math.prod(len(c) + 1 for c in candidates) > MAX_JOINT_HYPOTHESES:
         return [
             ("rejected", None) if not c else ("associated", c[0]) if len(c) == 1 else ("ambiguous", None)
@@ -440,11 +559,10 @@ def joint_associations(pose, covariance, landmarks, mount, bearings, variance, g
     used = sorted({i for c in candidates for i in c})
     if not used:
         return [("rejected", None)] * k
-    beta, h, _ = bearings_and_jacobian(pose, mount, landmarks[used])
+    beta, h = beta[used], h[used]
     where = {landmark: position for position, landmark in enumerate(used)}
     hc = h @ covariance @ h.T
     best, best_size = [], 0
-    bearings = np.asarray(bearings, dtype=float)
 
     def visit(i, chosen, taken):
         nonlocal best, best_size

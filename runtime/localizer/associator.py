@@ -6,10 +6,15 @@ view) whose predicted bearing has the detection inside its χ² gate; exactly on
 ``associated`` and fused, two or more are ``ambiguous`` and refused, none is ``rejected``
 (a spurious reflection). The unidentified detections of one instant are decided together
 (association.joint_associations), once per filter and instant. An association the filter's
-gate refuses is ``rejected``.
+gate refuses is ``rejected``. Only the landmarks that can be in view are looked at: those
+the map's grid (LandmarkMap.grid) finds within association.view_radius of the filter's
+position (the range, 3 σ of the position and the mount), the same decisions as over the
+whole map at a cost that grows with what is in view.
 """
 
-from ..association import gate_candidates, joint_associations, predictive_log_likelihood
+import numpy as np
+
+from ..association import gate_candidates, joint_associations, predictive_log_likelihood, view_radius
 from ..consistency import chi2_quantile
 
 
@@ -44,7 +49,8 @@ class Associator:
         if instant is not None:
             outcome, index = self._joint_for(filter, instant)[id(entry)]
         else:
-            candidates, _ = self.against(gate_candidates, filter, bearing, self.gate(1))
+            near, (candidates, _) = self.against(gate_candidates, filter, bearing, self.gate(1))
+            candidates = near[candidates]
             if len(candidates) == 0:
                 outcome, index = "rejected", None
             elif len(candidates) > 1:
@@ -63,16 +69,29 @@ class Associator:
         """log p(bearing) predicted by filter (association.predictive_log_likelihood): one of
         the landmarks in view, or with a map index that landmark alone, or clutter."""
         landmarks = None if index is None else self.map.xy[index : index + 1]
-        return self.against(predictive_log_likelihood, filter, bearing, clutter, landmarks)
+        return self.against(predictive_log_likelihood, filter, bearing, clutter, landmarks)[1]
+
+    def near(self, pose, covariance):
+        """Map indices (sorted) of the landmarks that can be in view from pose (the grid's
+        within association.view_radius)."""
+        radius = view_radius(pose, covariance, self.mount, self.sensor_range)
+        if radius == float("inf"):
+            return np.arange(len(self.map.xy))
+        return self.map.grid(self.sensor_range[1]).within(pose[:2], radius)
 
     def against(self, function, filter, bearing, parameter, landmarks=None):
-        """function(pose, covariance, landmarks, mount, bearing, variance, parameter, sensor
-        range, field of view) at filter's pose; landmarks (m, 2), None: the map's."""
+        """(map indices of the landmarks, function(pose, covariance, their xy, mount, bearing,
+        variance, parameter, sensor range, field of view)) at filter's pose; landmarks (m, 2),
+        None: those of the map that can be in view (``near``)."""
         pose, covariance = filter.pose_and_covariance()
-        return function(
+        near = None
+        if landmarks is None:
+            near = self.near(pose, covariance)
+            landmarks = self.map.xy[near]
+        return near, function(
             pose,
             covariance,
-            self.map.xy if landmarks is None else landmarks,
+            landmarks,
             self.mount,
             bearing,
             self.variance,
@@ -89,10 +108,11 @@ class Associator:
         cached = self._joint[1].get(id(filter))
         if cached is None or cached[0] is not filter:
             pose, covariance = filter.pose_and_covariance()
+            near = self.near(pose, covariance)
             decided = joint_associations(
                 pose,
                 covariance,
-                self.map.xy,
+                self.map.xy[near],
                 self.mount,
                 [p[2] for p in instant],
                 self.variance,
@@ -100,5 +120,6 @@ class Associator:
                 self.sensor_range,
                 self.field_of_view,
             )
+            decided = [(outcome, None if index is None else int(near[index])) for outcome, index in decided]
             cached = self._joint[1][id(filter)] = (filter, {id(p): d for p, d in zip(instant, decided)})
         return cached[1]

@@ -135,6 +135,7 @@ class HypothesisSearch:
             limit=MAX_CANDIDATES,
             tolerance=(loose, tight),
             instants=instants,
+            grid=self.map.grid(sensor.range[1]),
         )
         level = 0.0 if self.track_score is None else self.track_score
         for pose, covariance, assignment, _ in found:  # distinct poses, best first
