@@ -340,15 +340,21 @@ def hypotheses_without_ids(
             index.append(np.where(column >= 0, np.take_along_axis(local, np.maximum(column, 0), axis=1), -1))
         return np.concatenate(index), np.concatenate(score)
 
+    fine = grid.coarse(SUPPORT_CELL)
+    nearby = fine.near_cells(reach + PRUNE_SLACK)
     for seeds in _seed_triples(offsets, bearings):
         rays = bearings[seeds] + offsets[seeds, 2]
         sensors = offsets[seeds, :2]
         spread = max(math.dist(sensors[p], sensors[q]) for p, q in ((0, 1), (1, 2), (0, 2)))
+        checks = [j for j in range(m - 1, -1, -1) if j not in seeds][:SUPPORT]
+        support = (offsets[checks], bearings[checks], loose[checks])
         hypotheses, triples = [], []
         for chunk in covisible_triples(grid, rays, loose[seeds], spread, sensor_range, field_of_view):
             poses = triangulate(np.broadcast_to(rays, (len(chunk), 3)), landmarks[chunk])
             distance = np.hypot(*np.moveaxis(landmarks[chunk] - poses[:, None, :2], -1, 0))
             good = np.isfinite(poses).all(axis=1) & (distance <= sensor_range[1] + spread + PRUNE_SLACK).all(axis=1)
+            poses, chunk = _robot_poses(poses[good], sensors.mean(axis=0)), chunk[good]
+            good = _supported(poses, *support, landmarks, nearby, fine, sensor_range)
             hypotheses.append(poses[good])
             triples.append(chunk[good])
         if not hypotheses or not sum(len(h) for h in hypotheses):
@@ -385,18 +391,92 @@ def hypotheses_without_ids(
     return chosen
 
 
+SUPPORT = 6
+"""Before a triangulated hypothesis is refined and scored, this many of the latest other
+detections are looked for from it (_supported): the cheap test that thins the co-visible
+triples of a dense map (10⁵ a seed on 300 landmarks) to the few that a fourth and fifth
+bearing agree with."""
+
+SUPPORT_CELL = 2.0
+"""m: the cells of the table of landmarks near a hypothesis (LandmarkGrid.near_cells): the
+smaller, the fewer landmarks each hypothesis looks at beyond those in range (about 40 of
+them within 15 m on 300 landmarks over 100 × 60 m) and the larger the table."""
+
+SUPPORT_MISSES = 1
+"""... of which at most this many may go unexplained (a spurious or mis-measured one)."""
+
+SUPPORT_WIDEN = 5.0
+"""... each explained within this many times its tolerance: the triangulated pose is not
+yet refined (three bearings, the odometry's translation ignored)."""
+
+
+def _robot_poses(poses, offset):
+    """Robot poses (H, 3) from the sensor poses (H, 3) triangulated from rays in the robot
+    frame (the heading is the robot's), the sensor at ``offset`` (x, y) of the robot."""
+    cos, sin = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    x, y = offset.tolist()
+    return np.column_stack([poses[:, 0] - cos * x + sin * y, poses[:, 1] - sin * x - cos * y, poses[:, 2]])
+
+
+def _supported(poses, offsets, bearings, tolerance, landmarks, nearby, grid, sensor_range):
+    """Which hypotheses (H, 3) explain all but SUPPORT_MISSES of the detections (offsets
+    (v, 3), bearings (v,), tolerances (v,)): a landmark near the pose (``nearby``, the
+    grid's LandmarkGrid.near_cells) within the range (widened by PRUNE_SLACK) whose
+    direction from the sensor at pose ⊕ offset is within SUPPORT_WIDEN × the tolerance of
+    the bearing. One detection at a time, on the hypotheses still standing: (H,) bool."""
+    padded = np.vstack([landmarks, [[np.nan, np.nan]]]).astype(np.float32)  # index −1: no landmark
+    low, high = max(sensor_range[0] - PRUNE_SLACK, 0.0) ** 2, (sensor_range[1] + PRUNE_SLACK) ** 2
+    checks = [
+        (fx, fy, fpsi + z, math.tan(min(SUPPORT_WIDEN * width, 1.5)))
+        for (fx, fy, fpsi), z, width in zip(offsets.tolist(), bearings.tolist(), tolerance.tolist())
+    ]
+    supported = np.zeros(len(poses), dtype=bool)
+    for first in range(0, len(poses), SUPPORT_CHUNK):  # a chunk's temporaries stay in the cache
+        part = poses[first : first + SUPPORT_CHUNK]
+        candidates = nearby[grid.cell_of(part[:, :2])]
+        x, y = padded[candidates, 0], padded[candidates, 1]
+        standing = np.arange(len(part))
+        misses = np.zeros(len(part), dtype=np.intp)
+        with np.errstate(invalid="ignore"):
+            for fx, fy, turn, slope in checks:
+                pose = part[standing]
+                cos, sin = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+                sx = (pose[:, 0] + cos * fx - sin * fy).astype(np.float32)[:, None]
+                sy = (pose[:, 1] + sin * fx + cos * fy).astype(np.float32)[:, None]
+                direction = pose[:, 2] + turn
+                ux, uy = np.cos(direction).astype(np.float32)[:, None], np.sin(direction).astype(np.float32)[:, None]
+                dx, dy = x[standing] - sx, y[standing] - sy
+                along = dx * ux + dy * uy
+                across = dx * uy - dy * ux
+                squared = dx * dx + dy * dy
+                seen = (np.abs(across) <= slope * along) & (squared <= high)
+                if low > 0.0:
+                    seen &= squared >= low
+                misses[standing] += ~seen.any(axis=1)
+                standing = standing[misses[standing] <= SUPPORT_MISSES]
+                if not len(standing):
+                    break
+        supported[first + standing] = True
+    return supported
+
+
+SUPPORT_CHUNK = 2048
+"""Hypotheses tested together by _supported (their (chunk, ~50) temporaries stay in the
+cache)."""
+
+
 SCORE_ELEMENTS = 1 << 18
 """Hypotheses are scored in chunks of at most this many (hypothesis, detection, landmark)
 elements: _explained's dozen temporaries stay a few MB each, whatever the number of
 hypotheses (2 MB a float array)."""
 
-PRUNE_SLACK = 2.0
+PRUNE_SLACK = 1.0
 """m: a hypothesis triangulated from three rays (the odometry's translation between the
 detections ignored) is kept when each of its three landmarks is within the range plus the
 seeds' spread plus this of it; the Gauss-Newton refinement after does not start from the
 others."""
 
-TRIPLE_CHUNK = 1 << 16
+TRIPLE_CHUNK = 1 << 15
 """Candidate triples are enumerated and triangulated this many at a time (bounded memory:
 a few MB of temporaries)."""
 
@@ -512,15 +592,17 @@ def _score(index, miss, expected, n):
 def _seed_triples(offsets, bearings, tries=6, among=PRESCREEN):
     """Triples of detections to seed hypotheses: among the latest ``among``, those whose
     rays (rotated to the current heading) are the most spread apart (the smallest angle
-    between two of them the largest), at least SEED_SPREAD."""
+    between two of them the largest), at least SEED_SPREAD, those within SEED_NARROW of
+    each other first."""
     m = len(bearings)
     rays = wrap_angle(bearings + offsets[:, 2])
     latest = range(max(m - among, 0), m)
     ranked = []
     for triple in itertools.combinations(latest, 3):
-        spread = min(abs(_wrap_angle_float(float(rays[p] - rays[q]))) for p, q in itertools.combinations(triple, 2))
+        angles = [abs(_wrap_angle_float(float(rays[p] - rays[q]))) for p, q in itertools.combinations(triple, 2)]
+        spread = min(angles)
         if spread >= SEED_SPREAD:
-            ranked.append((-spread, -triple[-1], list(triple)))
+            ranked.append((max(angles) > SEED_NARROW, -spread, -triple[-1], list(triple)))
     ranked.sort()
     return [triple for *_, triple in ranked[:tries]]
 
@@ -528,6 +610,11 @@ def _seed_triples(offsets, bearings, tries=6, among=PRESCREEN):
 SEED_SPREAD = 0.05
 """rad: the rays of three seed detections at least this far apart (else they triangulate
 nothing)."""
+
+SEED_NARROW = math.pi / 3
+"""rad: seeds whose rays are all within this of each other come first: two landmarks seen
+at most 60° apart are at most the range apart (pair_reach), so a wide view's co-visible
+triples are then the fewest (a tenth of those of seeds 120° apart)."""
 
 
 MAX_JOINT_HYPOTHESES = 4096

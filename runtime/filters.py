@@ -95,12 +95,17 @@ class _ProgramFilter(BearingFilter):
         """Fuse a detection of a landmark (an index, or an id when the filter has
         landmark_ids) at bearing z (sensor frame), with standard deviation sigma (the
         filter's bearing_sigma when None). Returns False when the gate refuses it."""
-        i = self._landmark_index(landmark)
+        i = self._program_landmark(self._landmark_index(landmark))
         z = self._bearing(bearing)
         status, accepted = self._program.update_variance(self._state, i, z, self._detection_variance(sigma))
         if status:
             raise error_for(status, "update", "bearing")
         return accepted == 1
+
+    def _program_landmark(self, index):
+        """The program's landmark for map index ``index`` (the same but in PoseEKF over a
+        large map)."""
+        return index
 
     def set_calibration(self, values, covariance):
         """Append k = len(values) <= 3 calibration states c to the state (values the prior
@@ -184,6 +189,8 @@ class _ProgramFilter(BearingFilter):
         copied = type(self).__new__(type(self))
         copied.__dict__.update(self.__dict__)
         copied._state = self._program.copy_state(self._state)
+        if copied.__dict__.get("_slots") is not None:
+            copied._slots = copied._slots.copy()
         return copied
 
     def __deepcopy__(self, memo):
@@ -206,10 +213,41 @@ class _ProgramFilter(BearingFilter):
             self._state = buffer
 
 
+class LandmarkSlots:
+    """Which map landmark each of a program's ``count`` landmark slots holds (slot k starts
+    with map index k); a landmark not held goes into the slot loaded longest ago."""
+
+    __slots__ = ("slot_of", "held", "next")
+
+    def __init__(self, count):
+        self.slot_of = {k: k for k in range(count)}
+        self.held = list(range(count))
+        self.next = 0
+
+    def slot(self, index):
+        """(slot, whether the landmark must be loaded into it first) of map index ``index``."""
+        slot = self.slot_of.get(index)
+        if slot is not None:
+            return slot, False
+        slot = self.next
+        del self.slot_of[self.held[slot]]
+        self.held[slot], self.slot_of[index] = index, slot
+        self.next = (slot + 1) % len(self.held)
+        return slot, True
+
+    def copy(self):
+        copied = LandmarkSlots(0)
+        copied.slot_of, copied.held, copied.next = dict(self.slot_of), list(self.held), self.next
+        return copied
+
+
 class PoseEKF(_ProgramFilter):
     """The standard EKF on the robot pose (x, y, ψ): pose' = pose ⊕ Δ, and the nonlinear
     bearing measurement θi = atan2(yi − sy, xi − sx) − (ψ + mψ) from the sensor at
-    (sx, sy, ψ + mψ) = pose ⊕ mount. Any number of landmarks up to MAX_LANDMARKS (32)."""
+    (sx, sy, ψ + mψ) = pose ⊕ mount. Any number of landmarks: the program holds up to
+    MAX_LANDMARKS (32); on a larger map it holds that many slots and an update first loads the
+    landmark it names into one (LandmarkSlots, the program's set_landmark): the same update,
+    as the pose and its covariance do not depend on the landmarks."""
 
     _module = pose_filter
     _state_class = pose_filter.PoseEkf
@@ -228,16 +266,15 @@ class PoseEKF(_ProgramFilter):
         backend="auto",
     ):
         super().__init__(landmarks, bearing_sigma, gate_probability, epsilon, landmark_ids, mount)
-        count = len(self.landmarks)
-        if count > pose_filter.MAX_LANDMARKS:
-            raise ValueError(f"PoseEKF takes at most {pose_filter.MAX_LANDMARKS} landmarks, got {count}")
+        count = min(len(self.landmarks), pose_filter.MAX_LANDMARKS)
+        self._slots = None if count == len(self.landmarks) else LandmarkSlots(count)
         start = self._start_pose(pose)
         covariance = covariance_floats("pose_covariance", pose_covariance)
         self._start(backend)
         status = self._program.init(
             self._state,
             count,
-            self.landmarks.reshape(-1).tolist(),
+            self.landmarks[:count].reshape(-1).tolist(),
             start,
             covariance,
             math.sqrt(self.bearing_variance),
@@ -245,6 +282,15 @@ class PoseEKF(_ProgramFilter):
             self.mount,
         )
         self._check(status, "init", "pose_covariance")
+
+    def _program_landmark(self, index):
+        if self._slots is None:
+            return index
+        slot, load = self._slots.slot(index)
+        if load:
+            x, y = self.landmarks[index].tolist()
+            self._check(self._program.set_landmark(self._state, slot, x, y), "update", "landmark")
+        return slot
 
     def pose_and_covariance(self):
         """(pose (3,), covariance (3, 3)), copies."""

@@ -87,6 +87,40 @@ class LandmarkGrid:
         table[owner, np.arange(len(found)) - np.repeat(np.cumsum(counts) - counts, counts)] = found
         return table
 
+    def cell_of(self, points):
+        """(…,) the number of the cell of each point (…, 2), clipped to the grid (NaN: 0)."""
+        cells = self._cells(np.asarray(points, dtype=float))
+        return cells[..., 0] * self.rows + cells[..., 1]
+
+    def near_cells(self, radius):
+        """(cells, W): for each cell, the map indices (sorted, padded with −1) of the landmarks
+        within ``radius`` of some point of it (within radius + half its diagonal of its
+        centre): a superset, with the cell's slack, of those within ``radius`` of any point
+        in it (kept for the last PAIR_RADII radii asked)."""
+        key = ("cells", radius)
+        cached = self._pairs.get(key)
+        if cached is None:
+            x, y = np.divmod(np.arange(self.columns * self.rows), self.rows)
+            centres = self.origin + (np.column_stack([x, y]) + 0.5) * self.cell
+            cached = self.within_many(centres, radius + self.cell / math.sqrt(2.0))
+            self._remember(key, cached)
+        return cached
+
+    def coarse(self, cell):
+        """A LandmarkGrid over the same landmarks with cells ``cell`` m wide (kept for the
+        last PAIR_RADII asked)."""
+        key = ("grid", cell)
+        grid = self._pairs.get(key)
+        if grid is None:
+            grid = LandmarkGrid(self.xy, cell)
+            self._remember(key, grid)
+        return grid
+
+    def _remember(self, key, value):
+        if len(self._pairs) >= PAIR_RADII:
+            del self._pairs[next(iter(self._pairs))]
+        self._pairs[key] = value
+
     def pairs(self, radius):
         """(starts (n + 1,), neighbours): for each landmark i, neighbours[starts[i]:starts[i + 1]]
         are the other landmarks within ``radius`` of it, sorted (kept for the last PAIR_RADII
@@ -97,9 +131,7 @@ class LandmarkGrid:
             table[table == np.arange(len(self.xy))[:, None]] = -1
             kept = table >= 0
             cached = (np.concatenate([[0], np.cumsum(kept.sum(axis=1))]), table[kept])
-            if len(self._pairs) >= PAIR_RADII:
-                del self._pairs[next(iter(self._pairs))]
-            self._pairs[radius] = cached
+            self._remember(radius, cached)
         return cached
 
 

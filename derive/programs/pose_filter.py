@@ -120,6 +120,21 @@ def init(
     return OK
 
 
+@export
+def set_landmark(ekf: PoseEkf, landmark: Int, x: Real, y: Real) -> Int:
+    """Move landmark `landmark` (0-based, below the count) to (x, y) (finite). The pose and
+    its covariance do not depend on the landmarks, so a map of more than MAX_LANDMARKS is
+    served by loading the one a detection names into a slot first (runtime.filters.PoseEKF).
+    On error ekf is untouched."""
+    if landmark < 0 or landmark >= ekf.count:
+        return ERR_INDEX
+    if not isfinite(x) or not isfinite(y):
+        return ERR_NONFINITE
+    ekf.landmarks[2 * landmark] = x
+    ekf.landmarks[2 * landmark + 1] = y
+    return OK
+
+
 def calibrated(ekf: PoseEkf, delta: Real[3], sigma: Real[9], jacobian: Real[9], noise: Real[9]) -> Int:
     """The prediction with the calibration blocks, its arguments checked."""
     status, pose, covariance, cross, grown = calibrated_pose_predict(

@@ -654,6 +654,26 @@ int anglestate_pose_ekf_init(anglestate_pose_ekf *ekf,
     return ANGLESTATE_OK;
 }
 
+/* Move landmark `landmark` (0-based, below the count) to (x, y) (finite). The pose and
+ * its covariance do not depend on the landmarks, so a map of more than MAX_LANDMARKS is
+ * served by loading the one a detection names into a slot first (runtime.filters.PoseEKF).
+ * On error ekf is untouched. */
+int anglestate_pose_ekf_set_landmark(anglestate_pose_ekf *ekf, int landmark, anglestate_real x, anglestate_real y)
+{
+    if (ekf == 0) {
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    if (landmark < 0 || landmark >= ekf->count) {
+        return ANGLESTATE_ERR_INDEX;
+    }
+    if (!(isfinite(x)) || !(isfinite(y))) {
+        return ANGLESTATE_ERR_NONFINITE;
+    }
+    ekf->landmarks[2 * landmark] = x;
+    ekf->landmarks[2 * landmark + 1] = y;
+    return ANGLESTATE_OK;
+}
+
 /* The prediction with the calibration blocks, its arguments checked. */
 static int pose_filter_calibrated(anglestate_pose_ekf *ekf,
                                   const anglestate_real delta[3],

@@ -66,6 +66,12 @@ int anglestate_pose_ekf_init(anglestate_pose_ekf *ekf,
                              anglestate_real gate_threshold,
                              const anglestate_real *mount);
 
+/* Move landmark `landmark` (0-based, below the count) to (x, y) (finite). The pose and
+ * its covariance do not depend on the landmarks, so a map of more than MAX_LANDMARKS is
+ * served by loading the one a detection names into a slot first (runtime.filters.PoseEKF).
+ * On error ekf is untouched. */
+int anglestate_pose_ekf_set_landmark(anglestate_pose_ekf *ekf, int landmark, anglestate_real x, anglestate_real y);
+
 /* pose <- pose (+) delta, P <- F P F^T + G Sigma G^T: delta the robot's body-frame
  * displacement (finite, |dpsi| <= MAX_ANGLE), Sigma its covariance (symmetric PSD).
  * With calibration states, the step as predict_calibrated with D = 0 and Q_c = 0. */

@@ -345,6 +345,20 @@ def init(ekf, count, landmarks, pose, pose_covariance, bearing_sigma, gate_thres
     return OK
 
 
+def set_landmark(ekf, landmark, x, y):
+    """Move landmark `landmark` (0-based, below the count) to (x, y) (finite). The pose and
+    its covariance do not depend on the landmarks, so a map of more than MAX_LANDMARKS is
+    served by loading the one a detection names into a slot first (runtime.filters.PoseEKF).
+    On error ekf is untouched."""
+    if landmark < 0 or landmark >= ekf.count:
+        return ERR_INDEX
+    if not _isfinite(x) or not _isfinite(y):
+        return ERR_NONFINITE
+    ekf.landmarks[2 * landmark] = x
+    ekf.landmarks[2 * landmark + 1] = y
+    return OK
+
+
 def calibrated(ekf, delta, sigma, jacobian, noise):
     """The prediction with the calibration blocks, its arguments checked."""
     status, pose, covariance, cross, grown = (

@@ -62,6 +62,17 @@ def bind(lib, real=ctypes.c_double):
                 _c_init_bearing_sigma, _c_init_gate_threshold, None if mount is None else _c_init_mount)
             )
 
+    _c_set_landmark = lib.anglestate_pose_ekf_set_landmark
+    _c_set_landmark.restype = _INT
+    _c_set_landmark_x = _REAL()
+    _c_set_landmark_y = _REAL()
+
+    def set_landmark(ekf, landmark, x, y):
+        with lock:
+            _c_set_landmark_x.value = x
+            _c_set_landmark_y.value = y
+            return _c_set_landmark(ekf, landmark, _c_set_landmark_x, _c_set_landmark_y)
+
     _c_predict = lib.anglestate_pose_ekf_predict
     _c_predict.restype = _INT
     _c_predict_delta = (_REAL * 3)()
@@ -215,6 +226,7 @@ def bind(lib, real=ctypes.c_double):
         new_state=new_state,
         copy_state=copy_state,
         init=init,
+        set_landmark=set_landmark,
         predict=predict,
         predict_calibrated=predict_calibrated,
         set_calibration=set_calibration,
