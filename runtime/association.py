@@ -342,7 +342,10 @@ def hypotheses_without_ids(
 
     fine = grid.coarse(SUPPORT_CELL)
     nearby = fine.near_cells(reach + PRUNE_SLACK)
+    tried = 0
     for seeds in _seed_triples(offsets, bearings):
+        if tried >= SEED_BUDGET:
+            break
         rays = bearings[seeds] + offsets[seeds, 2]
         sensors = offsets[seeds, :2]
         spread = max(math.dist(sensors[p], sensors[q]) for p, q in ((0, 1), (1, 2), (0, 2)))
@@ -350,6 +353,7 @@ def hypotheses_without_ids(
         support = (offsets[checks], bearings[checks], loose[checks])
         hypotheses, triples = [], []
         for chunk in covisible_triples(grid, rays, loose[seeds], spread, sensor_range, field_of_view):
+            tried += len(chunk)
             poses = triangulate(np.broadcast_to(rays, (len(chunk), 3)), landmarks[chunk])
             distance = np.hypot(*np.moveaxis(landmarks[chunk] - poses[:, None, :2], -1, 0))
             good = np.isfinite(poses).all(axis=1) & (distance <= sensor_range[1] + spread + PRUNE_SLACK).all(axis=1)
@@ -390,6 +394,12 @@ def hypotheses_without_ids(
             break
     return chosen
 
+
+SEED_BUDGET = 1 << 17
+"""The seed triples of detections (up to six, the best first) are tried until this many
+candidate triples of landmarks have been triangulated: every seed on a small map (15
+landmarks: 2730 triples a seed), the first two on 300 landmarks over 100 × 60 m (about
+7·10⁴ a seed), so that a start-up attempt costs a bounded time whatever the map."""
 
 SUPPORT = 6
 """Before a triangulated hypothesis is refined and scored, this many of the latest other
@@ -651,8 +661,10 @@ def joint_associations(pose, covariance, landmarks, mount, bearings, variance, g
     hc = h @ covariance @ h.T
     best, best_size = [], 0
 
-    def visit(i, chosen, taken):
+    def visit(i, chosen, taken, size):
         nonlocal best, best_size
+        if size + k - i < best_size:  # cannot reach the largest compatible size found: nothing to keep below
+            return
         if i == k:
             assigned = [(d, landmark) for d, landmark in enumerate(chosen) if landmark is not None]
             size = len(assigned)
@@ -667,12 +679,12 @@ def joint_associations(pose, covariance, landmarks, mount, bearings, variance, g
                     best, best_size = [], size
                 best.append(tuple(chosen))
             return
-        visit(i + 1, chosen + [None], taken)
-        for landmark in candidates[i]:
+        for landmark in candidates[i]:  # the larger assignments first: their size bounds the rest
             if landmark not in taken:
-                visit(i + 1, chosen + [landmark], taken | {landmark})
+                visit(i + 1, chosen + [landmark], taken | {landmark}, size + 1)
+        visit(i + 1, chosen + [None], taken, size)
 
-    visit(0, [], frozenset())
+    visit(0, [], frozenset(), 0)
     decided = []
     for d in range(k):
         if not candidates[d]:
