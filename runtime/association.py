@@ -343,7 +343,7 @@ def hypotheses_without_ids(
     fine = grid.coarse(SUPPORT_CELL)
     nearby = fine.near_cells(reach + PRUNE_SLACK)
     tried = 0
-    for seeds in _seed_triples(offsets, bearings):
+    for seeds in _seed_triples(offsets, bearings, narrow_first=n * (n - 1) * (n - 2) > SEED_BUDGET):
         if tried >= SEED_BUDGET:
             break
         rays = bearings[seeds] + offsets[seeds, 2]
@@ -599,11 +599,11 @@ def _score(index, miss, expected, n):
     return np.where(seen.sum(axis=1) >= 3, explained - UNSEEN_WEIGHT * unseen, 0)
 
 
-def _seed_triples(offsets, bearings, tries=6, among=PRESCREEN):
+def _seed_triples(offsets, bearings, tries=6, among=PRESCREEN, narrow_first=False):
     """Triples of detections to seed hypotheses: among the latest ``among``, those whose
     rays (rotated to the current heading) are the most spread apart (the smallest angle
-    between two of them the largest), at least SEED_SPREAD, those within SEED_NARROW of
-    each other first."""
+    between two of them the largest), at least SEED_SPREAD; ``narrow_first`` (a map of more
+    ordered triples than SEED_BUDGET) those within SEED_NARROW of each other first."""
     m = len(bearings)
     rays = wrap_angle(bearings + offsets[:, 2])
     latest = range(max(m - among, 0), m)
@@ -612,7 +612,7 @@ def _seed_triples(offsets, bearings, tries=6, among=PRESCREEN):
         angles = [abs(_wrap_angle_float(float(rays[p] - rays[q]))) for p, q in itertools.combinations(triple, 2)]
         spread = min(angles)
         if spread >= SEED_SPREAD:
-            ranked.append((max(angles) > SEED_NARROW, -spread, -triple[-1], list(triple)))
+            ranked.append((narrow_first and max(angles) > SEED_NARROW, -spread, -triple[-1], list(triple)))
     ranked.sort()
     return [triple for *_, triple in ranked[:tries]]
 
@@ -622,9 +622,11 @@ SEED_SPREAD = 0.05
 nothing)."""
 
 SEED_NARROW = math.pi / 3
-"""rad: seeds whose rays are all within this of each other come first: two landmarks seen
-at most 60° apart are at most the range apart (pair_reach), so a wide view's co-visible
-triples are then the fewest (a tenth of those of seeds 120° apart)."""
+"""rad: on a large map, seeds whose rays are all within this of each other come first: two
+landmarks seen at most 60° apart are at most the range apart (pair_reach), so a wide view's
+co-visible triples are then the fewest (a tenth of those of seeds 120° apart). Not on a
+small map, where every seed is tried and the widest triangulate best (MRCLAM's camera:
+seeds 60-64° apart found the pose 5 s later)."""
 
 
 MAX_JOINT_HYPOTHESES = 4096
