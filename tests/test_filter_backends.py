@@ -283,10 +283,11 @@ def test_an_unknown_backend_is_refused():
 
 
 def test_more_landmarks_than_the_capacity_are_refused():
+    """By the angular-state filter (its state has an angle per landmark); the pose filter
+    takes any map (tests/test_landmark_scale.py)."""
     many = np.column_stack([np.arange(40.0), np.arange(40.0) ** 2 / 7.0])
-    for cls in (AngularStateEKF, PoseEKF):
-        with pytest.raises(ValueError, match="at most 32 landmarks"):
-            cls(many, [0.5, 3.0, 0.1], P0, SIGMA)
+    with pytest.raises(ValueError, match="at most 32 landmarks"):
+        AngularStateEKF(many, [0.5, 3.0, 0.1], P0, SIGMA)
 
 
 # ---- copies ------------------------------------------------------------------------------

@@ -6,6 +6,7 @@ more landmarks than its program holds, and the start-up without ids on a dense m
 
 import itertools
 import math
+import pickle
 
 import numpy as np
 import pytest
@@ -254,7 +255,8 @@ def test_the_pose_filter_over_a_large_map_updates_as_over_the_landmarks_it_saw()
                 np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
             if step == 60:
                 copied, twin = big.__copy__(), small.__copy__()
-        for k in range(len(used)):  # the copy's slots are its own: it fuses as its twin does
+        copied = pickle.loads(pickle.dumps(copied))
+        for k in range(len(used)):  # the copy's slots are its own (pickled too): it fuses as its twin does
             assert copied.update(int(used[k]), 0.1) == twin.update(k, 0.1)
             for a, b in zip(copied.pose_and_covariance(), twin.pose_and_covariance()):
                 np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
