@@ -395,11 +395,12 @@ def hypotheses_without_ids(
     return chosen
 
 
-SEED_BUDGET = 1 << 17
+SEED_BUDGET = 1 << 16
 """The seed triples of detections (up to six, the best first) are tried until this many
 candidate triples of landmarks have been triangulated: every seed on a small map (15
-landmarks: 2730 triples a seed), the first two on 300 landmarks over 100 × 60 m (about
-7·10⁴ a seed), so that a start-up attempt costs a bounded time whatever the map."""
+landmarks: 2730 triples a seed), the first one on 300 landmarks over 100 × 60 m (about
+7·10⁴ a seed), so that a start-up attempt costs a bounded time whatever the map (a seed
+that fails is followed by new ones at the next attempt, ATTEMPT_EVERY detections on)."""
 
 SUPPORT = 6
 """Before a triangulated hypothesis is refined and scored, this many of the latest other
@@ -434,35 +435,32 @@ def _supported(poses, offsets, bearings, tolerance, landmarks, nearby, grid, sen
     grid's LandmarkGrid.near_cells) within the range (widened by PRUNE_SLACK) whose
     direction from the sensor at pose ⊕ offset is within SUPPORT_WIDEN × the tolerance of
     the bearing. One detection at a time, on the hypotheses still standing: (H,) bool."""
-    padded = np.vstack([landmarks, [[np.nan, np.nan]]]).astype(np.float32)  # index −1: no landmark
+    padded = np.vstack([landmarks, [[np.nan, np.nan]]])  # index −1: no landmark
     low, high = max(sensor_range[0] - PRUNE_SLACK, 0.0) ** 2, (sensor_range[1] + PRUNE_SLACK) ** 2
     checks = [
-        (fx, fy, fpsi + z, math.tan(min(SUPPORT_WIDEN * width, 1.5)))
+        ((fx, fy), math.cos(fpsi + z), math.sin(fpsi + z), math.cos(min(SUPPORT_WIDEN * width, 1.5)))
         for (fx, fy, fpsi), z, width in zip(offsets.tolist(), bearings.tolist(), tolerance.tolist())
     ]
     supported = np.zeros(len(poses), dtype=bool)
     for first in range(0, len(poses), SUPPORT_CHUNK):  # a chunk's temporaries stay in the cache
         part = poses[first : first + SUPPORT_CHUNK]
         candidates = nearby[grid.cell_of(part[:, :2])]
-        x, y = padded[candidates, 0], padded[candidates, 1]
+        cos, sin = np.cos(part[:, 2:]), np.sin(part[:, 2:])
+        ex, ey = padded[candidates, 0] - part[:, :1], padded[candidates, 1] - part[:, 1:2]
+        along, left = (cos * ex + sin * ey).astype(np.float32), (cos * ey - sin * ex).astype(np.float32)
+        directions = {}  # per sensor offset: unit vectors to the landmarks in range (robot frame), NaN beyond
         standing = np.arange(len(part))
         misses = np.zeros(len(part), dtype=np.intp)
-        with np.errstate(invalid="ignore"):
-            for fx, fy, turn, slope in checks:
-                pose = part[standing]
-                cos, sin = np.cos(pose[:, 2]), np.sin(pose[:, 2])
-                sx = (pose[:, 0] + cos * fx - sin * fy).astype(np.float32)[:, None]
-                sy = (pose[:, 1] + sin * fx + cos * fy).astype(np.float32)[:, None]
-                direction = pose[:, 2] + turn
-                ux, uy = np.cos(direction).astype(np.float32)[:, None], np.sin(direction).astype(np.float32)[:, None]
-                dx, dy = x[standing] - sx, y[standing] - sy
-                along = dx * ux + dy * uy
-                across = dx * uy - dy * ux
-                squared = dx * dx + dy * dy
-                seen = (np.abs(across) <= slope * along) & (squared <= high)
-                if low > 0.0:
-                    seen &= squared >= low
-                misses[standing] += ~seen.any(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            for offset, c, s, threshold in checks:
+                unit = directions.get(offset)
+                if unit is None:
+                    dx, dy = along - offset[0], left - offset[1]
+                    squared = dx * dx + dy * dy
+                    inverse = np.where((squared <= high) & (squared >= low), 1.0 / np.sqrt(squared), np.nan)
+                    unit = directions[offset] = (dx * inverse, dy * inverse)
+                ux, uy = unit[0][standing], unit[1][standing]
+                misses[standing] += ~((ux * c + uy * s) >= threshold).any(axis=1)
                 standing = standing[misses[standing] <= SUPPORT_MISSES]
                 if not len(standing):
                     break
