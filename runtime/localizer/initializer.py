@@ -65,12 +65,14 @@ class Initializer:
         except SingularGeometryError:
             return None
 
-    def due(self, window):
+    def due(self, window, whole=True):
         """At a detection without a track: the window's WindowDetections when a start is to
         be tried now (three identified detections, or every ATTEMPT_EVERY detections), else
-        None."""
+        None. ``whole``: the detection is the last of its instant (one image, one sweep);
+        a start due before then waits for the instant's others (they share its time, and
+        without ids a scan's first detections alone seldom make a start)."""
         self._since_attempt += 1
-        if window.identified() < 3 and self._since_attempt < ATTEMPT_EVERY:
+        if not whole or (window.identified() < 3 and self._since_attempt < ATTEMPT_EVERY):
             return None
         self._since_attempt = 0
         return window.detections()
