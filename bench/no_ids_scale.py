@@ -169,7 +169,7 @@ def main(argv=None):
     sizes = [int(n) for n in args.landmarks.split(",")]
     baseline_sizes = sizes if args.baseline_landmarks is None else [int(n) for n in args.baseline_landmarks.split(",")]
     print(
-        "landmarks | log | command | status | wall (s) | events/s | peak RSS (MB) | first pose (s) | "
+        "landmarks | log | command | status | wall (s) | CPU (s) | events/s | peak RSS (MB) | first pose (s) | "
         "its error (m) | position RMSE (m)"
     )
     for count in sizes:
@@ -183,7 +183,7 @@ def main(argv=None):
             for label, executable in runs:
                 output = folder / f"out-{label}"
                 extra = ["--no-ids", "--truth", str(folder / "TRUTH.csv")]
-                status, wall, rate, rss = measure(executable, folder, output, extra, args.timeout)
+                status, wall, cpu, rate, rss = measure(executable, folder, output, extra, args.timeout)
                 found = first_pose(output, times, poses) if status in (0, 3) else None
                 summary = output / "summary.json"
                 rmse = math.nan
@@ -192,8 +192,8 @@ def main(argv=None):
                 when, error = found if found is not None else (math.nan, math.nan)
                 shown = "timeout" if status is None else status
                 print(
-                    f"{count} | {rows} rows, {args.seconds:g} s | {label} | {shown} | {wall:.1f} | {rate:.0f} | "
-                    f"{rss:.0f} | {when:.2f} | {error:.3f} | {rmse:.3f}",
+                    f"{count} | {rows} rows, {args.seconds:g} s | {label} | {shown} | {wall:.1f} | {cpu:.1f} | "
+                    f"{rate:.0f} | {rss:.0f} | {when:.2f} | {error:.3f} | {rmse:.3f}",
                     flush=True,
                 )
     return 0
