@@ -90,14 +90,12 @@ class Initializer:
         except SingularGeometryError:
             return None
 
-    def due(self, window, whole=True):
+    def due(self, window):
         """At a detection without a track: the window's WindowDetections when a start is to
         be tried now (three identified detections, or every ATTEMPT_EVERY detections), else
-        None. ``whole``: the detection is the last of its instant (one image, one sweep);
-        a start due before then waits for the instant's others (they share its time, and
-        without ids a scan's first detections alone seldom make a start)."""
+        None."""
         self._since_attempt += 1
-        if not whole or (window.identified() < 3 and self._since_attempt < ATTEMPT_EVERY):
+        if window.identified() < 3 and self._since_attempt < ATTEMPT_EVERY:
             return None
         self._since_attempt = 0
         return window.detections()

@@ -170,7 +170,7 @@ class Localizer:
             if adopted is not None:
                 self._adopt(adopted, t)
             else:
-                self._seek(t, instant is None or entry is instant[-1])
+                self._seek(t)
             return
         identified, rivals = index, self.search.candidates
         score = self.search.score(track, index, bearing) if rivals else None  # before the update
@@ -206,7 +206,7 @@ class Localizer:
             if since is not None:
                 self._suspect(t, since, identified is not None)
         if self.recovery.seeking(bool(self.search.candidates)):
-            self._seek(t, instant is None or entry is instant[-1])
+            self._seek(t)
 
     def _refused_prediction(self, t):
         """The track's filter refused an odometry step (a covariance indefinite beyond
@@ -229,12 +229,12 @@ class Localizer:
         self.recorder.suspected(t, pose, covariance)
         self.window.keep_since(since)
 
-    def _seek(self, t, whole=True):
+    def _seek(self, t):
         """A start from the window when one is due: without a track it starts the track (with
         ids) or the hypothesis search; beside one a start with ids becomes a rival unless it
         is the track's pose, and without ids, once the track has been doubted, the search's
         candidates are rivals."""
-        detections = self.initializer.due(self.window, whole)
+        detections = self.initializer.due(self.window)
         if detections is None:
             return
         if self.initializer.identifies(detections):
