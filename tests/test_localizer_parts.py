@@ -10,7 +10,7 @@ import pytest
 from anglestate.runtime import se2
 from anglestate.runtime.association import bearings_and_jacobian, pose_with_ids
 from anglestate.runtime.filters import PoseEKF
-from anglestate.runtime.localizer import LocalizerConfig, LocalizerError, OdometryNoise
+from anglestate.runtime.localizer import LocalizerConfig, LocalizerError, OdometryNoise, VerdictConfig, verdict
 from anglestate.runtime.localizer.associator import Associator
 from anglestate.runtime.localizer.event_queue import EventQueue
 from anglestate.runtime.localizer.initializer import ATTEMPT_EVERY, Initializer, correlated_covariance, well_determined
@@ -452,3 +452,53 @@ def test_an_initial_pose_is_the_first_pose_at_the_logs_start():
     recorder.known_from_start()
     assert recorder.summary(start_time=3.0)["first_pose_after_s"] == 0.0 and recorder.events == []
     assert Recorder().summary(start_time=None)["first_pose_after_s"] is None
+
+
+# ---- the verdict ------------------------------------------------------------------------------
+
+
+def _verdict(odom, tracked, detections, accepted, largest_bearing=1.0, **config):
+    counts = {"odom_rows": odom, "bearing_rows": detections, "accepted": accepted}
+    return verdict(counts, tracked, largest_bearing, VerdictConfig(**config))
+
+
+def test_the_verdict_passes_at_both_shares_and_fails_below_either():
+    """tracked 3/4 and accepted 3/10 against min_tracked 0.75 and min_accepted 0.3: a share
+    that reaches its minimum passes ("less than" fails, docs/localize.md)."""
+    at = _verdict(4, 3, 10, 3, min_tracked=0.75, min_accepted=0.3)
+    assert at == {"tracked_share": 0.75, "accepted_share": 0.3, "passed": True, "reason": None}
+    for odom, tracked, detections, accepted in ((4, 2, 10, 3), (4, 3, 10, 2), (4, 2, 10, 2)):
+        result = _verdict(odom, tracked, detections, accepted, min_tracked=0.75, min_accepted=0.3)
+        assert result["passed"] is False and result["reason"].startswith("tracked ")
+        assert (result["tracked_share"], result["accepted_share"]) == (tracked / odom, accepted / detections)
+
+
+def test_a_failed_verdict_gives_both_shares_in_percent_and_the_likely_cause():
+    result = _verdict(8, 2, 40, 5)  # the defaults: min_tracked 0.5, min_accepted 0.3
+    assert result["reason"] == (
+        "tracked 25.0 % of 8 odom rows (min_tracked 50 %), "
+        "accepted 12.5 % of 40 detections (min_accepted 30 %); "
+        "likely cause: a map (LANDMARKS.csv) that does not match the detections, or bearings of the other sign "
+        "(a mirrored sensor, a wrong [sensor] mount yaw)"
+    )
+
+
+@pytest.mark.parametrize(
+    "odom, detections, largest_bearing, cause",
+    [
+        (0, 0, 0.0, "the log has no rows"),
+        (0, 6, 1.0, "the log has no odom rows (only bearings)"),
+        (5, 0, 0.0, "the log has no detections (only odometry)"),
+        (5, 6, math.radians(123.4567), "a map (LANDMARKS.csv)"),
+        (5, 6, 2.0 * math.pi, "a map (LANDMARKS.csv)"),  # beyond 2π is degrees, 2π itself is not
+        (5, 6, 7.0, "bearings in degrees (the largest |bearing| is 7)"),
+        (5, 6, 123.4567891, "bearings in degrees (the largest |bearing| is 123.457)"),
+    ],
+)
+def test_the_likely_cause_is_read_from_the_log_alone(odom, detections, largest_bearing, cause):
+    """An empty side of the log has a share of 0 (not a division by zero), and the cause
+    names what is missing, else bearings beyond 2π (degrees), else the map or the sign."""
+    result = _verdict(odom, 0, detections, 0, largest_bearing)
+    assert (result["tracked_share"], result["accepted_share"], result["passed"]) == (0.0, 0.0, False)
+    assert result["reason"].partition("; likely cause: ")[2].startswith(cause)
+    assert result["reason"].startswith(f"tracked 0.0 % of {odom} odom rows (min_tracked 50 %), accepted 0.0 % of ")
