@@ -150,6 +150,36 @@ def test_nis_vector_and_scalar():
         cs.nis(np.nan, 1.0)
 
 
+def test_nis_of_one_innovation_vector_is_the_vector_form():
+    """A single innovation (m,) with its (m, m) covariance is the vector form νᵀS⁻¹ν, a
+    float like the scalar form's ν²/S (by hand: 1²/2 + 2²/4 = 1.5; 0.3²/0.04 = 2.25)."""
+    value = cs.nis([1.0, 2.0], [[2.0, 0.0], [0.0, 4.0]])
+    assert value == pytest.approx(1.5) and type(value) is float
+    correlated = np.array([[2.0, 1.0], [1.0, 2.0]])  # S⁻¹ = [[2, -1], [-1, 2]] / 3: (2 - 2 - 2 + 8) / 3
+    assert cs.nis([1.0, 2.0], correlated) == pytest.approx(2.0)
+    assert type(cs.nis(0.3, 0.04)) is float
+    np.testing.assert_allclose(cs.nis([[1.0, 2.0]], [[2.0, 0.0], [0.0, 4.0]]), [1.5])
+
+
+@pytest.mark.parametrize(
+    "innovation, covariance, message",
+    [
+        ("a", 1.0, r"^innovation must hold real numbers"),
+        (1.0, "a", r"^innovation_covariance must hold real numbers"),
+        ([np.nan, 1.0], np.eye(2), r"^innovation must be finite"),  # the vector form
+        ([1.0, 1.0], [[1.0, 2.0], [0.0, 1.0]], r"^innovation_covariance must be symmetric"),
+        ([1.0, 1.0], [[1.0, np.inf], [np.inf, 1.0]], r"^innovation_covariance must be finite"),
+        (np.nan, 1.0, r"^innovation must be finite"),  # the scalar form
+        (1.0, np.inf, r"^innovation_covariance must be finite"),
+        (1.0, [2.0, 0.5, -3.0, 0.0], r"^innovation_covariance must be positive, got \S*-3\.0"),  # the first one
+        ([1.0, 2.0, 3.0], [1.0, 2.0], r"^innovation \(3,\) and innovation_covariance \(2,\) do not broadcast"),
+    ],
+)
+def test_nis_refusals_name_the_argument(innovation, covariance, message):
+    with pytest.raises(ValueError, match=message):
+        cs.nis(innovation, covariance)
+
+
 def test_nees_bounds_match_scipy():
     for runs, dof, p in ((1, 3, 0.95), (50, 3, 0.95), (100, 2, 0.99), (1000, 1, 0.9), (30, 10, 0.95)):
         low, high = cs.nees_bounds(runs, dof, p)
