@@ -5,14 +5,17 @@ pool gives the same table as one process, and a bad folder is one line before an
 import json
 import re
 import shutil
+import warnings
 
 import numpy as np
 import pytest
 import simulated_logs as sl
+from scipy import stats
 
 from anglestate.cli.evaluate import case_row, markdown_table
 from anglestate.cli.main import main
 from anglestate.logs import events as ev
+from anglestate.runtime.consistency import chi2_quantile
 from anglestate.runtime.localizer import Localizer, errors_against_truth, run
 
 
@@ -162,3 +165,74 @@ def test_an_exception_that_escapes_localize_is_that_cases_error(fleet, tmp_path,
     assert bad["error"].endswith("uncaught ValueError: update would leave the covariance indefinite")
     assert good["position_rmse_m"] is not None
     assert "uncaught ValueError" in capsys.readouterr().err
+
+
+# ---- errors_against_truth (runtime/localizer/scoring.py), by hand ----------------------------
+
+TRUTH_T = np.array([0.0, 10.0])
+TRUTH_POSES = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 1.0]])  # (t, 0, 0.1 t) in between
+
+
+def _row(t, error, covariance):
+    """A tracked trajectory row at t whose pose is the truth plus error."""
+    return (t, np.array([t, 0.0, 0.1 * t]) + error, np.asarray(covariance, dtype=float), "tracking")
+
+
+def test_the_scores_against_truth_are_those_computed_by_hand():
+    """Four compared rows: position errors 5 (3, 4), 1 (0.6, -0.8), 0 and 0.5 m; heading
+    errors 0.1, -0.2, 0, 0 rad; NEES 9 + 16/4 + 1 = 14, 1 + 1 + 1 = 3, NaN (a singular
+    covariance), 0.25; rows outside the truth's span or without a pose are not compared."""
+    trajectory = [
+        (-1.0, np.zeros(3), np.eye(3), "tracking"),  # before the truth
+        _row(2.0, [3.0, 4.0, 0.1], np.diag([1.0, 4.0, 0.01])),
+        _row(5.0, [0.6, -0.8, -0.2], np.diag([0.36, 0.64, 0.04])),
+        (6.0, None, None, "searching"),
+        _row(8.0, [0.0, 0.0, 0.0], np.zeros((3, 3))),
+        _row(9.0, [0.0, 0.5, 0.0], np.eye(3)),
+        (11.0, np.zeros(3), np.eye(3), "tracking"),  # after it
+    ]
+    metrics, (t, error, covariances, truth) = errors_against_truth(trajectory, TRUTH_T, TRUTH_POSES)
+    band = metrics.pop("nees_band_95")
+    assert band == pytest.approx([stats.chi2.ppf(0.025, 3), stats.chi2.ppf(0.975, 3)], rel=1e-9)  # 0.216, 9.35
+    assert metrics == pytest.approx(
+        {
+            "compared_rows": 4,
+            "position_rmse_m": np.sqrt((25.0 + 1.0 + 0.0 + 0.25) / 4),
+            "position_max_m": 5.0,
+            "heading_rmse_rad": np.sqrt((0.01 + 0.04) / 4),
+            "nees_mean": (14.0 + 3.0 + 0.25) / 3,
+            "nees_median": 3.0,
+            "nees_inside_95": 2 / 4,  # 3 and 0.25 inside [0.216, 9.35]; 14 and NaN outside
+            "nees_singular_rows": 1,
+        },
+        rel=1e-9,
+    )
+    assert t.tolist() == [2.0, 5.0, 8.0, 9.0] and covariances.shape == (4, 3, 3)
+    np.testing.assert_allclose(truth, [[2.0, 0.0, 0.2], [5.0, 0.0, 0.5], [8.0, 0.0, 0.8], [9.0, 0.0, 0.9]])
+    np.testing.assert_allclose(error[:, :2], [[3.0, 4.0], [0.6, -0.8], [0.0, 0.0], [0.0, 0.5]], atol=1e-12)
+
+
+def test_without_a_compared_row_or_a_regular_covariance_the_scores_say_so():
+    """No row inside the truth's span: only compared_rows (and with the summary the false
+    losses and suspicions); every covariance singular: NaN NEES figures, without NumPy's
+    empty-slice warnings."""
+    outside = [(11.0, np.zeros(3), np.eye(3), "tracking")]
+    assert errors_against_truth(outside, TRUTH_T, TRUTH_POSES) == ({"compared_rows": 0}, None)
+    summary = {"losses": [{"t": 5.0, "pose": [5.1, 0.0, 0.5], "covariance": np.eye(3).tolist()}], "suspicions": []}
+    metrics, compared = errors_against_truth(outside, TRUTH_T, TRUTH_POSES, summary)
+    assert (metrics, compared) == ({"compared_rows": 0, "false_losses": 1, "false_suspicions": 0}, None)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        metrics, _ = errors_against_truth([_row(5.0, [0.1, 0.0, 0.0], np.zeros((3, 3)))], TRUTH_T, TRUTH_POSES)
+    assert metrics["compared_rows"] == 1 and metrics["nees_singular_rows"] == 1 and metrics["nees_inside_95"] == 0.0
+    assert np.isnan(metrics["nees_mean"]) and np.isnan(metrics["nees_median"])
+
+
+def test_a_nees_on_the_band_s_edge_is_inside():
+    """The 95 % band is closed, as consistency.fraction_inside's (low <= NEES <= high): an
+    error (b, 0, 0) with the covariance diag(b, 1, 1) has a NEES of b·(b/b) = b exactly (at
+    t = 0, where the truth is (0, 0, 0) and the error is the pose itself)."""
+    low, high = chi2_quantile(0.025, 3), chi2_quantile(0.975, 3)
+    edges = [_row(0.0, [b, 0.0, 0.0], np.diag([b, 1.0, 1.0])) for b in (low, high)]
+    metrics, _ = errors_against_truth(edges, TRUTH_T, TRUTH_POSES)
+    assert metrics["nees_band_95"] == [low, high] and metrics["nees_inside_95"] == 1.0
