@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import anglestate.runtime as rt
+from anglestate.runtime.validation import nonnegative_array
 from anglestate.verify import checks
 
 LANDMARKS = checks.PIERLOT_LANDMARKS
@@ -184,3 +185,31 @@ def test_bearings_consistent_only_modulo_pi_are_flagged_not_triangulated():
     turned = rt.triangulate(bearings + np.pi, lms)
     np.testing.assert_allclose(turned[:, :2], poses[:, :2], atol=1e-9)
     np.testing.assert_allclose(rt.wrap_angle(turned[:, 2] - poses[:, 2] - np.pi), 0.0, atol=1e-9)
+
+
+def test_a_standard_deviation_may_be_zero_and_a_scalar_is_every_entry():
+    """nonnegative_array (runtime/validation.py): zero is non-negative (a noise-free input),
+    a scalar fills (size,), integers become float64."""
+    assert np.array_equal(nonnegative_array("sigma", 0, 3), [0.0, 0.0, 0.0])
+    scalar = nonnegative_array("sigma", 2, 3)
+    assert scalar.dtype == np.float64 and scalar.tolist() == [2.0, 2.0, 2.0]
+    rows = nonnegative_array("sigma", [[0.0, 0.1, 0.0], [1, 0, 2]], 3)
+    assert rows.dtype == np.float64 and rows.tolist() == [[0.0, 0.1, 0.0], [1.0, 0.0, 2.0]]
+    bearings = _bearings(np.array([0.3, -0.2, 0.1]))
+    assert np.isfinite(rt.pose_covariance(bearings, LANDMARKS, [0.0, 0.0, 0.01])).all()
+
+
+@pytest.mark.parametrize(
+    "value, message",
+    [
+        (None, r"^sigma must be a scalar or have shape \(\.\.\., 3\), got None$"),
+        ([[0, 1], [2]], r"^sigma is not an array of numbers: "),
+        (["a", "b", "c"], r"^sigma must hold real numbers, got dtype <U1$"),
+        ([0.1, 0.2], r"^sigma must be a scalar or have shape \(\.\.\., 3\), got \(2,\)$"),
+        ([0.1, np.nan, 0.1], r"^sigma must be finite, got nan at index \(1,\)$"),
+        ([[0.5, 0.0, -1.0], [-2.0, 1.0, 1.0]], r"^sigma must be non-negative, got -1\.0$"),  # the first negative
+    ],
+)
+def test_a_bad_standard_deviation_is_named_with_what_is_wrong(value, message):
+    with pytest.raises(ValueError, match=message):
+        nonnegative_array("sigma", value, 3)
