@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from filter_runs import LANDMARKS, START, final_pose_and_covariance, make_run, run_filter
 
+from anglestate.generated.py import angular_ekf, pose_filter
 from anglestate.runtime import bearings_from_pose, wrap_angle
 from anglestate.runtime.consistency import pose_nees
 from anglestate.runtime.filters import AngularStateEKF, PoseEKF, SingularGeometryError
@@ -180,6 +181,29 @@ def test_bad_input_raises_and_keeps_the_state(cls):
             call()
         np.testing.assert_array_equal(ekf.pose, pose)
         np.testing.assert_array_equal(ekf.pose_covariance, covariance)
+
+
+@pytest.mark.parametrize("program", [pose_filter.PoseEkf, angular_ekf.AngularEkf])
+def test_the_programs_copy_is_every_field_and_shares_no_list(program):
+    """The Python printing's copy() is the C's struct assignment: every field of the
+    original, each list a new one (so stepping one leaves the other). Every field is given
+    its own value first (a zero filter would hide a field the copy drops)."""
+    original = program()
+    for k, name in enumerate(program.__slots__):
+        value = getattr(original, name)
+        if isinstance(value, list):
+            setattr(original, name, [type(v)(100 * k + i + 1) for i, v in enumerate(value)])
+        else:
+            setattr(original, name, type(value)(k + 1) + (0.5 if isinstance(value, float) else 0))
+    twin = original.copy()
+    assert type(twin) is program
+    for name in program.__slots__:
+        value = getattr(original, name)
+        assert getattr(twin, name) == value and type(getattr(twin, name)) is type(value), name
+        if isinstance(value, list):
+            assert getattr(twin, name) is not value, name
+            getattr(twin, name)[0] = -1
+            assert value[0] != -1, name  # the original's list untouched
 
 
 @pytest.mark.parametrize("cls", FILTERS)
