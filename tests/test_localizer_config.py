@@ -195,3 +195,17 @@ def test_tables_built_in_python_are_checked_the_same_way():
         LocalizerConfig(odometry={"along": 1.0})
     with pytest.raises(TypeError, match="config must be a LocalizerConfig"):
         Localizer(np.eye(3, 2), None, {"filter": {"type": "pose"}})
+
+
+def test_a_bad_value_is_shown_whole_up_to_60_characters_and_cut_beyond():
+    """The one-line error shows the bad value's repr (a tuple as the TOML list it stands
+    for) whole up to 60 characters; a longer one is cut to 60, its last four " ...", so a
+    long value keeps the line short."""
+    expected = r"^key filter\.type: expected \"angular\" or \"pose\", got "
+    with pytest.raises(ConfigError, match=expected + "'" + "a" * 58 + "'$"):
+        FilterConfig(type="a" * 58)  # its repr is 60 characters
+    with pytest.raises(ConfigError, match=expected + "'" + "a" * 55 + r" \.\.\.$"):
+        FilterConfig(type="a" * 59)  # 61: the first 56 and " ..."
+    tuple_shown = r"^key sensor\.mount: expected a list of 3 finite numbers, got \[1\.0, 2\.0\]$"
+    with pytest.raises(ConfigError, match=tuple_shown):
+        SensorConfig(mount=(1.0, 2.0))
