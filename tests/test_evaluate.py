@@ -17,6 +17,7 @@ from anglestate.cli.main import main
 from anglestate.logs import events as ev
 from anglestate.runtime.consistency import chi2_quantile
 from anglestate.runtime.localizer import Localizer, errors_against_truth, run
+from anglestate.runtime.localizer.scoring import false_states
 
 
 @pytest.fixture(scope="module")
@@ -236,3 +237,26 @@ def test_a_nees_on_the_band_s_edge_is_inside():
     edges = [_row(0.0, [b, 0.0, 0.0], np.diag([b, 1.0, 1.0])) for b in (low, high)]
     metrics, _ = errors_against_truth(edges, TRUTH_T, TRUTH_POSES)
     assert metrics["nees_band_95"] == [low, high] and metrics["nees_inside_95"] == 1.0
+
+
+def test_a_false_loss_is_a_recorded_state_within_three_sigmas_of_the_truth():
+    """false_states by hand, the truth at (t, 0) with the heading 0.1 t: a state inside the
+    truth's span (its ends included) whose position is within FALSE_SIGMAS = 3 standard
+    deviations (Mahalanobis, closed) counts; one outside the span is skipped, not the end."""
+    truth_t = np.array([0.0, 5.0, 10.0])
+    truth_poses = np.array([[0.0, 0.0, 0.0], [5.0, 0.0, 0.5], [10.0, 0.0, 1.0]])
+
+    def state(t, x, y, variance=1.0):
+        return {"t": t, "pose": [x, y, 0.0], "covariance": (variance * np.eye(3)).tolist()}
+
+    states = [
+        state(-1.0, -1.0, 0.0),  # before the truth: skipped
+        state(0.0, 0.1, 0.0),  # the span's first instant, 0.1 σ off: counts
+        state(5.0, 8.0, 0.0),  # exactly 3 σ off (3² = 9): counts
+        state(6.0, 10.0, 0.0),  # 4 σ off: a true loss
+        state(8.0, 8.0, 0.0, variance=0.01),  # on the truth's position (not its heading): counts
+        state(10.0, 10.0, 0.2),  # the span's last instant: counts
+        state(11.0, 11.0, 0.0),  # after it: skipped
+    ]
+    assert false_states(states, truth_t, truth_poses) == 4
+    assert false_states(states[3:4], truth_t, truth_poses) == 0 and false_states([], truth_t, truth_poses) == 0
