@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import anglestate.runtime as rt
-from anglestate.runtime.validation import nonnegative_array
+from anglestate.runtime.validation import nonnegative_array, real_scalar
 from anglestate.verify import checks
 
 LANDMARKS = checks.PIERLOT_LANDMARKS
@@ -213,3 +213,20 @@ def test_a_standard_deviation_may_be_zero_and_a_scalar_is_every_entry():
 def test_a_bad_standard_deviation_is_named_with_what_is_wrong(value, message):
     with pytest.raises(ValueError, match=message):
         nonnegative_array("sigma", value, 3)
+
+
+def test_a_real_scalar_is_a_number_or_a_0_d_real_array_and_anything_else_is_named():
+    """real_scalar (runtime/validation.py): ints, floats, NumPy real scalars and 0-d real
+    arrays as a float; a bool or complex 0-d array refused like True (float() takes both),
+    as is what float() refuses; the message names the argument and the value."""
+    for value, number in ((np.array(2.5), 2.5), (np.array(3), 3.0), (np.float32(1.5), 1.5), (7, 7.0)):
+        assert real_scalar("x", value) == number and type(real_scalar("x", value)) is float
+    for value, shown in (
+        (np.array(True), r"array\(True\)"),
+        (np.array(1 + 2j), r"array\(1\.\+2\.j\)"),
+        (True, "True"),
+        ("1e-9", "'1e-9'"),
+        ([1, 2], r"\[1, 2\]"),  # float() refuses it
+    ):
+        with pytest.raises(ValueError, match=rf"^x must be a real number, got {shown}$"):
+            real_scalar("x", value)
