@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import anglestate.runtime as rt
+from anglestate.runtime.validation import nonnegative_array, real_scalar
 from anglestate.verify import checks
 
 LANDMARKS = checks.PIERLOT_LANDMARKS
@@ -184,3 +185,48 @@ def test_bearings_consistent_only_modulo_pi_are_flagged_not_triangulated():
     turned = rt.triangulate(bearings + np.pi, lms)
     np.testing.assert_allclose(turned[:, :2], poses[:, :2], atol=1e-9)
     np.testing.assert_allclose(rt.wrap_angle(turned[:, 2] - poses[:, 2] - np.pi), 0.0, atol=1e-9)
+
+
+def test_a_standard_deviation_may_be_zero_and_a_scalar_is_every_entry():
+    """nonnegative_array (runtime/validation.py): zero is non-negative (a noise-free input),
+    a scalar fills (size,), integers become float64."""
+    assert np.array_equal(nonnegative_array("sigma", 0, 3), [0.0, 0.0, 0.0])
+    scalar = nonnegative_array("sigma", 2, 3)
+    assert scalar.dtype == np.float64 and scalar.tolist() == [2.0, 2.0, 2.0]
+    rows = nonnegative_array("sigma", [[0.0, 0.1, 0.0], [1, 0, 2]], 3)
+    assert rows.dtype == np.float64 and rows.tolist() == [[0.0, 0.1, 0.0], [1.0, 0.0, 2.0]]
+    bearings = _bearings(np.array([0.3, -0.2, 0.1]))
+    assert np.isfinite(rt.pose_covariance(bearings, LANDMARKS, [0.0, 0.0, 0.01])).all()
+
+
+@pytest.mark.parametrize(
+    "value, message",
+    [
+        (None, r"^sigma must be a scalar or have shape \(\.\.\., 3\), got None$"),
+        ([[0, 1], [2]], r"^sigma is not an array of numbers: "),
+        (["a", "b", "c"], r"^sigma must hold real numbers, got dtype <U1$"),
+        ([0.1, 0.2], r"^sigma must be a scalar or have shape \(\.\.\., 3\), got \(2,\)$"),
+        ([0.1, np.nan, 0.1], r"^sigma must be finite, got nan at index \(1,\)$"),
+        ([[0.5, 0.0, -1.0], [-2.0, 1.0, 1.0]], r"^sigma must be non-negative, got -1\.0$"),  # the first negative
+    ],
+)
+def test_a_bad_standard_deviation_is_named_with_what_is_wrong(value, message):
+    with pytest.raises(ValueError, match=message):
+        nonnegative_array("sigma", value, 3)
+
+
+def test_a_real_scalar_is_a_number_or_a_0_d_real_array_and_anything_else_is_named():
+    """real_scalar (runtime/validation.py): ints, floats, NumPy real scalars and 0-d real
+    arrays as a float; a bool or complex 0-d array refused like True (float() takes both),
+    as is what float() refuses; the message names the argument and the value."""
+    for value, number in ((np.array(2.5), 2.5), (np.array(3), 3.0), (np.float32(1.5), 1.5), (7, 7.0)):
+        assert real_scalar("x", value) == number and type(real_scalar("x", value)) is float
+    for value, shown in (
+        (np.array(True), r"array\(True\)"),
+        (np.array(1 + 2j), r"array\(1\.\+2\.j\)"),
+        (True, "True"),
+        ("1e-9", "'1e-9'"),
+        ([1, 2], r"\[1, 2\]"),  # float() refuses it
+    ):
+        with pytest.raises(ValueError, match=rf"^x must be a real number, got {shown}$"):
+            real_scalar("x", value)
