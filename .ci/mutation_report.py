@@ -2,8 +2,9 @@
 
 Run in the folder mutmut ran in (.mutation/): reads mutants/**/*.meta (mutmut's own record
 of each mutant's exit code) and prints, per module, the mutants killed (a test failed),
-timed out (counted as detected, as mutmut does), survived (every test passed) and not
-covered (no selected test calls the function), the score (killed + timed out) / (all but
+timed out (counted as detected, as mutmut does), survived (every test passed), suspicious
+(mutmut's worker itself failed, exit 35: not counted as detected) and not covered (no
+selected test calls the function, or not run yet), the score (killed + timed out) / (all but
 skipped), and each survivor not listed as equivalent in .ci/mutation_equivalent.txt.
 
     python .ci/mutation_report.py [--fail-on-survivors PATTERN...]
@@ -58,7 +59,10 @@ def main(argv):
     for name, status in found.items():
         by_module[module_of(name)][status] += 1
     total = Counter()
-    print(f"{'module':48} {'mutants':>7} {'killed':>6} {'timeout':>7} {'survived':>8} {'no tests':>8} {'score':>6}")
+    print(
+        f"{'module':48} {'mutants':>7} {'killed':>6} {'timeout':>7} {'survived':>8} {'suspect':>7} "
+        f"{'no tests':>8} {'score':>6}"
+    )
     for module in sorted(by_module):
         counts = by_module[module]
         total.update(counts)
@@ -80,7 +84,7 @@ def _line(module, counts):
     score = detected / counted if counted else float("nan")
     return (
         f"{module:48} {counted:7d} {counts['killed']:6d} {counts['timeout']:7d} {counts['survived']:8d} "
-        f"{counts['no tests'] + counts['not run']:8d} {score:6.1%}"
+        f"{counts['suspicious']:7d} {counts['no tests'] + counts['not run']:8d} {score:6.1%}"
     )
 
 
