@@ -19,7 +19,7 @@ import numpy as np
 
 from ..generated.py import registry
 from ..generated.py._helpers import _wrap_angle_float
-from . import pose_solver
+from . import pose_solver, se2
 from .landmark_grid import LandmarkGrid
 from .triangulation import DEFAULT_EPSILON, layout_scale, triangulate, wrap_angle
 
@@ -421,12 +421,23 @@ SUPPORT_WIDEN = 5.0
 yet refined (three bearings, the odometry's translation ignored)."""
 
 
+def _unit(angles):
+    """(cos, sin) of angles (...,), as the rotation of the x axis by each (the generated
+    pose_compose kernel: the runtime evaluates no trigonometry of its own)."""
+    angles = np.asarray(angles, dtype=float)
+    turned = se2.compose(np.stack([np.zeros_like(angles), np.zeros_like(angles), angles], axis=-1), _X_AXIS)
+    return turned[..., 0], turned[..., 1]
+
+
+_X_AXIS = np.array([1.0, 0.0, 0.0])
+
+
 def _robot_poses(poses, offset):
     """Robot poses (H, 3) from the sensor poses (H, 3) triangulated from rays in the robot
-    frame (the heading is the robot's), the sensor at ``offset`` (x, y) of the robot."""
-    cos, sin = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    frame (the heading is the robot's), the sensor at ``offset`` (x, y) of the robot:
+    sensor ⊕ (−x, −y, 0)."""
     x, y = offset.tolist()
-    return np.column_stack([poses[:, 0] - cos * x + sin * y, poses[:, 1] - sin * x - cos * y, poses[:, 2]])
+    return se2.compose(poses, np.array([-x, -y, 0.0]))
 
 
 def _supported(poses, offsets, bearings, tolerance, landmarks, nearby, grid, sensor_range):
@@ -437,15 +448,17 @@ def _supported(poses, offsets, bearings, tolerance, landmarks, nearby, grid, sen
     the bearing. One detection at a time, on the hypotheses still standing: (H,) bool."""
     padded = np.vstack([landmarks, [[np.nan, np.nan]]])  # index −1: no landmark
     low, high = max(sensor_range[0] - PRUNE_SLACK, 0.0) ** 2, (sensor_range[1] + PRUNE_SLACK) ** 2
+    c, s = _unit(offsets[:, 2] + bearings)
+    thresholds = _unit(np.minimum(SUPPORT_WIDEN * tolerance, 1.5))[0]
     checks = [
-        ((fx, fy), math.cos(fpsi + z), math.sin(fpsi + z), math.cos(min(SUPPORT_WIDEN * width, 1.5)))
-        for (fx, fy, fpsi), z, width in zip(offsets.tolist(), bearings.tolist(), tolerance.tolist())
+        ((fx, fy), ci, si, threshold)
+        for (fx, fy, _), ci, si, threshold in zip(offsets.tolist(), c.tolist(), s.tolist(), thresholds.tolist())
     ]
     supported = np.zeros(len(poses), dtype=bool)
     for first in range(0, len(poses), SUPPORT_CHUNK):  # a chunk's temporaries stay in the cache
         part = poses[first : first + SUPPORT_CHUNK]
         candidates = nearby[grid.cell_of(part[:, :2])]
-        cos, sin = np.cos(part[:, 2:]), np.sin(part[:, 2:])
+        cos, sin = _unit(part[:, 2:])
         ex, ey = padded[candidates, 0] - part[:, :1], padded[candidates, 1] - part[:, 1:2]
         along, left = (cos * ex + sin * ey).astype(np.float32), (cos * ey - sin * ex).astype(np.float32)
         directions = {}  # per sensor offset: unit vectors to the landmarks in range (robot frame), NaN beyond
@@ -504,7 +517,8 @@ def pair_reach(angle, sensor_range, field_of_view):
     and u₂ at most min(angle, field of view, π) = a is largest at a corner of the box,
     max(R, 2R sin(a/2))."""
     high = sensor_range[1]
-    return high * max(1.0, 2.0 * math.sin(0.5 * min(angle, field_of_view, math.pi)))
+    half_sin = float(_unit(0.5 * min(angle, field_of_view, math.pi))[1])
+    return high * max(1.0, 2.0 * half_sin)
 
 
 def covisible_triples(grid, rays, tolerance, spread, sensor_range, field_of_view):
