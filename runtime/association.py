@@ -88,7 +88,7 @@ def _view(pose, covariance, landmarks, mount, sensor_range, field_of_view):
     standard deviations of the prediction: a landmark just outside may still have been seen)."""
     beta, h, r = bearings_and_jacobian(pose, mount, landmarks)
     predicted_variance = np.einsum("ni,ij,nj->n", h, covariance, h)
-    position_sigma = math.sqrt(max(float(covariance[0, 0]), float(covariance[1, 1]), 0.0))
+    position_sigma = _position_sigma(covariance)
     low, high = sensor_range
     in_view = (r >= low - 3.0 * position_sigma) & (r <= high + 3.0 * position_sigma)
     if field_of_view < _TWO_PI:
@@ -96,12 +96,26 @@ def _view(pose, covariance, landmarks, mount, sensor_range, field_of_view):
     return beta, h, predicted_variance, in_view
 
 
+def _position_sigma(covariance):
+    """m: the larger standard deviation of the position's x and y (covariance (3, 3))."""
+    return math.sqrt(max(float(covariance[0, 0]), float(covariance[1, 1]), 0.0))
+
+
+def _gated(view, bearings, variance, gate):
+    """(inside, nis) of measured bearings against a view (_view): ν = wrap(z − β), the NIS
+    ν²/S with S = h C hᵀ + variance, and whether the landmark is in view with its NIS within
+    the gate; bearings a scalar (n,) or a column (k, 1) (k, n)."""
+    beta, _, predicted_variance, in_view = view
+    innovation = wrap_angle(bearings - beta)
+    nis = innovation * innovation / (predicted_variance + variance)
+    return in_view & (nis <= gate), nis
+
+
 def view_radius(pose, covariance, mount, sensor_range):
     """m: no landmark farther than this from the robot's position can be in view (_view):
     the range widened by 3 standard deviations of the position, plus the mount's distance
     from the robot's centre (and a rounding margin); inf when the pose is not finite."""
-    position_sigma = math.sqrt(max(float(covariance[0, 0]), float(covariance[1, 1]), 0.0))
-    radius = sensor_range[1] + 3.0 * position_sigma + math.hypot(mount[0], mount[1])
+    radius = sensor_range[1] + 3.0 * _position_sigma(covariance) + math.hypot(mount[0], mount[1])
     radius += 1e-9 * radius + 1e-9
     return radius if math.isfinite(radius) and math.isfinite(pose[0]) and math.isfinite(pose[1]) else math.inf
 
@@ -115,14 +129,12 @@ def _predicted(pose, covariance, landmarks, mount, bearing, variance, sensor_ran
 
 
 def gate_candidates(pose, covariance, landmarks, mount, bearing, variance, gate, sensor_range, field_of_view):
-    """(indices, nis) of the mapped landmarks in view (_predicted) whose predicted bearing
+    """(indices, nis) of the mapped landmarks in view (_view, _gated) whose predicted bearing
     (sensor frame, from the robot pose and its covariance) has the measured one inside its
     χ² gate."""
-    innovation, s, in_view = _predicted(
-        pose, covariance, landmarks, mount, bearing, variance, sensor_range, field_of_view
-    )
-    nis = innovation * innovation / s
-    inside = np.flatnonzero(in_view & (nis <= gate))
+    view = _view(pose, covariance, landmarks, mount, sensor_range, field_of_view)
+    inside, nis = _gated(view, bearing, variance, gate)
+    inside = np.flatnonzero(inside)
     return inside, nis[inside]
 
 
@@ -658,9 +670,8 @@ def joint_associations(pose, covariance, landmarks, mount, bearings, variance, g
     Returns [(outcome, landmark index or None)] in the order of the bearings."""
     k = len(bearings)
     bearings = np.asarray(bearings, dtype=float)
-    beta, h, predicted_variance, in_view = _view(pose, covariance, landmarks, mount, sensor_range, field_of_view)
-    innovation = wrap_angle(bearings[:, None] - beta)  # gate_candidates' rule, every detection at once
-    inside = in_view & (innovation * innovation / (predicted_variance + variance) <= gate_of(1))
+    view = _view(pose, covariance, landmarks, mount, sensor_range, field_of_view)
+    inside, _ = _gated(view, bearings[:, None], variance, gate_of(1))  # gate_candidates', every detection at once
     candidates = [np.flatnonzero(row).tolist() for row in inside]
     if k == 1 or math.prod(len(c) + 1 for c in candidates) > MAX_JOINT_HYPOTHESES:
         return [
@@ -670,7 +681,7 @@ def joint_associations(pose, covariance, landmarks, mount, bearings, variance, g
     used = sorted({i for c in candidates for i in c})
     if not used:
         return [("rejected", None)] * k
-    beta, h = beta[used], h[used]
+    beta, h = view[0][used], view[1][used]
     where = {landmark: position for position, landmark in enumerate(used)}
     hc = h @ covariance @ h.T
     best, best_size = [], 0

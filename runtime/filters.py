@@ -189,8 +189,6 @@ class _ProgramFilter(BearingFilter):
         copied = type(self).__new__(type(self))
         copied.__dict__.update(self.__dict__)
         copied._state = self._program.copy_state(self._state)
-        if copied.__dict__.get("_slots") is not None:
-            copied._slots = copied._slots.copy()
         return copied
 
     def __deepcopy__(self, memo):
@@ -282,6 +280,12 @@ class PoseEKF(_ProgramFilter):
             self.mount,
         )
         self._check(status, "init", "pose_covariance")
+
+    def __copy__(self):
+        copied = super().__copy__()
+        if self._slots is not None:  # the copy loads its own landmarks into its own slots
+            copied._slots = self._slots.copy()
+        return copied
 
     def _program_landmark(self, index):
         if self._slots is None:
