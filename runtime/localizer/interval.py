@@ -124,7 +124,7 @@ class IntervalSplitter:
         pending = self._pending
         if not pending and self._t_odom is not None:  # no detection in the interval: one part
             dt = t - self._t_odom
-            self._move(delta, self.noise.flat(*_log(delta)[0], dt), dt)
+            self._move(delta, self.noise.flat(*_twist_floats(delta), dt), dt)
             self._t_odom = t
             return
         if self.start_time is None:
