@@ -296,6 +296,21 @@ class PoseEKF(_ProgramFilter):
             self._check(self._program.set_landmark(self._state, slot, x, y), "update", "landmark")
         return slot
 
+    ODOMETRY_RUN, ODOMETRY_ROW = pose_filter.ODOMETRY_RUN, pose_filter.ODOMETRY_ROW
+    """The most odom rows ``_predict_odometry`` takes in one call, the floats it gives a row."""
+
+    def _predict_odometry(self, start, times, deltas, noise):
+        """Up to ODOMETRY_RUN odom rows in one program call (its predict_odometry): times a
+        float a row (the first's interval starting at ``start``), deltas 3 floats a row
+        (finite, |Δψ| < π), noise the [odometry] model's (along, cross, heading,
+        heading_per_second). (taken, states): the rows predicted before the first the
+        filter refused (its state as after them), and after each its time, the pose (3),
+        covariance (9) and the row's noise diagonal (3), ODOMETRY_ROW floats a row. The
+        same steps as ``_predict_floats`` of each row with the covariance
+        runtime.localizer.interval's model gives it."""
+        _, taken, states = self._program.predict_odometry(self._state, len(times), start, times, deltas, noise)
+        return taken, states
+
     def pose_and_covariance(self):
         """(pose (3,), covariance (3, 3)), copies."""
         pose, covariance = self.pose_and_covariance_floats()
@@ -310,7 +325,7 @@ class PoseEKF(_ProgramFilter):
     @property
     def last_nis(self):
         """ν²/S of the last update the gate did not stop from computing (None before one)."""
-        nis = self._program.state(self._state)[3]
+        nis = self._program.last_innovation(self._state)[1]
         return None if nis != nis else nis
 
 

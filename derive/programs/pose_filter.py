@@ -10,6 +10,8 @@ with the laser's mount on the robot.
     calibration  up to MAX_CALIBRATION states c appended (set_calibration): predict_calibrated
              takes D = ∂Δ/∂c and a random walk Q_c, every update moves c, C, Pc too
              (calibration.py)
+    odometry predict_odometry: up to ODOMETRY_RUN odom rows in one call, each predicted
+             with the [odometry] model's covariance of its twist (odometry.py)
 
 Every step returns OK or an error status and leaves the filter unchanged on an error; a
 detection the gate refuses is OK with accepted 0. After each step the covariance must
@@ -23,6 +25,7 @@ from .calibration import (
     checked_step_terms,
 )
 from .checks import checked_covariance, checked_step, valid_variance, variance_of
+from .kernels import displacement_twist
 from .language import (
     ERR_ARGUMENT,
     ERR_INDEX,
@@ -30,6 +33,8 @@ from .language import (
     MAX_ANGLE,
     MAX_LANDMARKS,
     NAN,
+    ODOMETRY_ROW,
+    ODOMETRY_RUN,
     OK,
     Int,
     Optional,
@@ -45,6 +50,7 @@ from .language import (
     wrap_angle,
     zeros,
 )
+from .odometry import checked_duration, checked_noise, odometry_noise
 from .pose_steps import pose_bearing_update, pose_predict
 
 PREFIX = "anglestate_pose_ekf"
@@ -187,6 +193,64 @@ def predict_calibrated(
     if status != OK:
         return status
     return calibrated(ekf, delta, sigma, jacobian, noise)
+
+
+@export
+def odometry_covariance(twist: Real[3], duration: Real, noise: Real[4]) -> Returns(status=Int, covariance=Real[9]):
+    """The [odometry] model's covariance (row-major) of a displacement of constant twist
+    over `duration` s (odometry.py): noise = along, cross, heading, heading_per_second
+    (finite, >= 0), twist and duration finite."""
+    status = checked_noise(noise)
+    if status == OK and not all_finite(twist):
+        status = ERR_NONFINITE
+    if status == OK:
+        status = checked_duration(duration)
+    covariance = odometry_noise(twist, duration, noise)
+    return status, covariance
+
+
+@export
+def predict_odometry(
+    ekf: PoseEkf, count: Int, start: Real, times: Real[...], deltas: Real[...], noise: Real[4]
+) -> Returns(status=Int, taken=Int, states=Real[ODOMETRY_ROW * ODOMETRY_RUN]):
+    """count (0 .. ODOMETRY_RUN) odom rows in one call: row k stamped times[k] (s), its
+    displacement deltas[3k : 3k + 3] over the interval since the row before (since `start`
+    for the first), predicted with the covariance odometry_covariance gives of its twist
+    (displacement_twist) over that interval, one row after the other; after row k,
+    states[ODOMETRY_ROW k ...] holds its time, the pose (3), its covariance (9, row-major)
+    and the row's covariance's diagonal (3). Stops at the first row that fails: its status,
+    taken the rows done, the filter as after them, the states beyond them 0."""
+    states = zeros(ODOMETRY_ROW * ODOMETRY_RUN)
+    if count < 0 or count > ODOMETRY_RUN:
+        return ERR_ARGUMENT, 0, states
+    status = checked_noise(noise)
+    if status != OK:
+        return status, 0, states
+    previous = start
+    for k in range(count):
+        delta = deltas[3 * k : 3 * k + 3]
+        duration = times[k] - previous
+        status = checked_duration(duration)
+        if status != OK:
+            return status, k, states
+        if not all_finite(delta):
+            return ERR_NONFINITE, k, states
+        twist = displacement_twist(delta)
+        sigma = odometry_noise(twist, duration, noise)
+        status = predict(ekf, delta, sigma)
+        if status != OK:
+            return status, k, states
+        at = ODOMETRY_ROW * k
+        states[at] = times[k]
+        for i in range(3):
+            states[at + 1 + i] = ekf.pose[i]
+        for i in range(9):
+            states[at + 4 + i] = ekf.covariance[i]
+        states[at + 13] = sigma[0]
+        states[at + 14] = sigma[4]
+        states[at + 15] = sigma[8]
+        previous = times[k]
+    return OK, count, states
 
 
 @export

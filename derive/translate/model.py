@@ -46,6 +46,8 @@ CONSTANTS = {
     "REAL_MAX": Constant("ANGLESTATE_REAL_MAX", 1.7976931348623157e308, "the largest finite real"),
     "MAX_LANDMARKS": Constant("ANGLESTATE_MAX_LANDMARKS", 32, "the capacity of a filter struct"),
     "MAX_CALIBRATION": Constant("ANGLESTATE_MAX_CALIBRATION", 3, "the calibration states a filter can carry"),
+    "ODOMETRY_RUN": Constant("ANGLESTATE_ODOMETRY_RUN", 32, "the most odom rows predict_odometry takes in one call"),
+    "ODOMETRY_ROW": Constant("ANGLESTATE_ODOMETRY_ROW", 16, "the reals predict_odometry gives per row"),
     "COVARIANCE_TOLERANCE": Constant(
         "ANGLESTATE_COVARIANCE_TOLERANCE", 1e-9, "the relative tolerance of the covariance checks (1e-5 in float)"
     ),

@@ -176,6 +176,12 @@ static inline void anglestate_program_fill_int(int *to, int count, int value)
  * since the blocks are 3 x 3 whatever the count. */
 #define ANGLESTATE_MAX_CALIBRATION 3
 
+/* predict_odometry (derive/programs/pose_filter.py): the most odom rows one call takes, and
+ * the reals it gives per row (its time, the pose 3, its covariance 9, the row's noise
+ * covariance's diagonal 3). */
+#define ANGLESTATE_ODOMETRY_RUN 32
+#define ANGLESTATE_ODOMETRY_ROW 16
+
 /* Relative tolerance of the filters' covariance checks: 1e-9 in double; in float a few
  * hundred ulp (float rounding alone puts a rank-deficient covariance's lowest eigenvalue
  * near -1e-7 x scale). Define before including the headers to change it. */

@@ -10,6 +10,7 @@
 #include "anglestate_ekf_steps_inline.h"
 #include "anglestate_mount_inline.h"
 #include "anglestate_pose_ekf_inline.h"
+#include "anglestate_se2_inline.h"
 
 size_t anglestate_pose_ekf_size(void)
 {
@@ -73,6 +74,12 @@ static int calibration_calibration_after_update(const anglestate_real covariance
                                                 anglestate_real calibration_out[3],
                                                 anglestate_real cross_out[9],
                                                 anglestate_real calibration_covariance_out[9]);
+static void odometry_odometry_noise(const anglestate_real twist[3],
+                                    anglestate_real duration,
+                                    const anglestate_real noise[4],
+                                    anglestate_real covariance[9]);
+static int odometry_checked_noise(const anglestate_real noise[4]);
+static int odometry_checked_duration(anglestate_real duration);
 static int pose_steps_pose_predict(const anglestate_real pose[3],
                                    const anglestate_real covariance[9],
                                    const anglestate_real delta[3],
@@ -445,6 +452,69 @@ static int calibration_calibration_after_update(const anglestate_real covariance
     return ANGLESTATE_OK;
 }
 
+/* Σ of a displacement of constant twist (a, b, c) over `duration` s, row-major. */
+static void odometry_odometry_noise(const anglestate_real twist[3],
+                                    anglestate_real duration,
+                                    const anglestate_real noise[4],
+                                    anglestate_real covariance[9])
+{
+    anglestate_real a = ANGLESTATE_R(0.0);
+    anglestate_real b = ANGLESTATE_R(0.0);
+    anglestate_real sigma[9];
+    anglestate_real scale = ANGLESTATE_R(0.0);
+    anglestate_real x = ANGLESTATE_R(0.0);
+    anglestate_real y = ANGLESTATE_R(0.0);
+    anglestate_real norm = ANGLESTATE_R(0.0);
+    anglestate_real length = ANGLESTATE_R(0.0);
+    anglestate_real ux = ANGLESTATE_R(0.0);
+    anglestate_real uy = ANGLESTATE_R(0.0);
+    anglestate_real va = ANGLESTATE_R(0.0);
+    anglestate_real vc = ANGLESTATE_R(0.0);
+    a = twist[0];
+    b = twist[1];
+    anglestate_program_fill(sigma, 9, ANGLESTATE_R(0.0));
+    scale = anglestate_fmax(anglestate_fabs(a), anglestate_fabs(b));
+    if (scale > ANGLESTATE_R(0.0)) {
+        x = a / scale;
+        y = b / scale;
+        norm = anglestate_sqrt(x * x + y * y);
+        length = scale * norm;
+        ux = x / norm;
+        uy = y / norm;
+        va = noise[0] * length;
+        vc = noise[1] * length;
+        sigma[0] = va * ux * ux + vc * uy * uy;
+        sigma[4] = va * uy * uy + vc * ux * ux;
+        sigma[1] = (va - vc) * ux * uy;
+        sigma[3] = sigma[1];
+    }
+    sigma[8] = noise[2] * anglestate_fabs(twist[2]) + noise[3] * anglestate_fmax(duration, ANGLESTATE_R(0.0));
+    anglestate_program_copy(covariance, sigma, 9);
+    return;
+}
+
+/* The model's four variances: ERR_NONFINITE unless finite, ERR_ARGUMENT if one is negative. */
+static int odometry_checked_noise(const anglestate_real noise[4])
+{
+    if (!(anglestate_all_finite(noise, 4))) {
+        return ANGLESTATE_ERR_NONFINITE;
+    }
+    if (!(noise[0] >= ANGLESTATE_R(0.0) && noise[1] >= ANGLESTATE_R(0.0) && noise[2] >= ANGLESTATE_R(0.0) && noise[3] >=
+            ANGLESTATE_R(0.0))) {
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    return ANGLESTATE_OK;
+}
+
+/* An odom row's duration: finite. */
+static int odometry_checked_duration(anglestate_real duration)
+{
+    if (!(isfinite(duration))) {
+        return ANGLESTATE_ERR_NONFINITE;
+    }
+    return ANGLESTATE_OK;
+}
+
 /* pose ⊕ Δ and F P Fᵀ + G Σ Gᵀ: ERR_OVERFLOW when not finite, ERR_INDEFINITE when the
  * covariance is indefinite beyond rounding. */
 static int pose_steps_pose_predict(const anglestate_real pose[3],
@@ -757,6 +827,148 @@ int anglestate_pose_ekf_predict_calibrated(anglestate_pose_ekf *ekf,
         return status;
     }
     return pose_filter_calibrated(ekf, delta, sigma, jacobian, noise);
+}
+
+/* The [odometry] model's covariance (row-major) of a displacement of constant twist
+ * over `duration` s (odometry.py): noise = along, cross, heading, heading_per_second
+ * (finite, >= 0), twist and duration finite. */
+int anglestate_pose_ekf_odometry_covariance(const anglestate_real twist[3],
+                                            anglestate_real duration,
+                                            const anglestate_real noise[4],
+                                            anglestate_real covariance[9])
+{
+    int status = 0;
+    anglestate_real covariance_[9];
+    if (twist == 0 || noise == 0) {
+        if (covariance != 0) {
+            anglestate_program_fill(covariance, 9, (anglestate_real)NAN);
+        }
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    status = odometry_checked_noise(noise);
+    if (status == ANGLESTATE_OK && !(anglestate_all_finite(twist, 3))) {
+        status = ANGLESTATE_ERR_NONFINITE;
+    }
+    if (status == ANGLESTATE_OK) {
+        status = odometry_checked_duration(duration);
+    }
+    odometry_odometry_noise(twist, duration, noise, covariance_);
+    if (covariance != 0) {
+        anglestate_program_copy(covariance, covariance_, 9);
+    }
+    return status;
+}
+
+/* count (0 .. ODOMETRY_RUN) odom rows in one call: row k stamped times[k] (s), its
+ * displacement deltas[3k : 3k + 3] over the interval since the row before (since `start`
+ * for the first), predicted with the covariance odometry_covariance gives of its twist
+ * (displacement_twist) over that interval, one row after the other; after row k,
+ * states[ODOMETRY_ROW k ...] holds its time, the pose (3), its covariance (9, row-major)
+ * and the row's covariance's diagonal (3). Stops at the first row that fails: its status,
+ * taken the rows done, the filter as after them, the states beyond them 0. */
+int anglestate_pose_ekf_predict_odometry(anglestate_pose_ekf *ekf,
+                                         int count,
+                                         anglestate_real start,
+                                         const anglestate_real *times,
+                                         const anglestate_real *deltas,
+                                         const anglestate_real noise[4],
+                                         int *taken,
+                                         anglestate_real states[ANGLESTATE_ODOMETRY_ROW * ANGLESTATE_ODOMETRY_RUN])
+{
+    anglestate_real states_[ANGLESTATE_ODOMETRY_ROW * ANGLESTATE_ODOMETRY_RUN];
+    int status = 0;
+    anglestate_real previous = ANGLESTATE_R(0.0);
+    int k = 0;
+    const anglestate_real *delta = 0;
+    anglestate_real duration = ANGLESTATE_R(0.0);
+    anglestate_real twist[3];
+    anglestate_real sigma[9];
+    int at = 0;
+    int i = 0;
+    if (ekf == 0 || times == 0 || deltas == 0 || noise == 0) {
+        if (taken != 0) {
+            *taken = 0;
+        }
+        if (states != 0) {
+            anglestate_program_fill(states, ANGLESTATE_ODOMETRY_ROW * ANGLESTATE_ODOMETRY_RUN, (anglestate_real)NAN);
+        }
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    anglestate_program_fill(states_, ANGLESTATE_ODOMETRY_ROW * ANGLESTATE_ODOMETRY_RUN, ANGLESTATE_R(0.0));
+    if (count < 0 || count > ANGLESTATE_ODOMETRY_RUN) {
+        if (taken != 0) {
+            *taken = 0;
+        }
+        if (states != 0) {
+            anglestate_program_copy(states, states_, ANGLESTATE_ODOMETRY_ROW * ANGLESTATE_ODOMETRY_RUN);
+        }
+        return ANGLESTATE_ERR_ARGUMENT;
+    }
+    status = odometry_checked_noise(noise);
+    if (status != ANGLESTATE_OK) {
+        if (taken != 0) {
+            *taken = 0;
+        }
+        if (states != 0) {
+            anglestate_program_copy(states, states_, ANGLESTATE_ODOMETRY_ROW * ANGLESTATE_ODOMETRY_RUN);
+        }
+        return status;
+    }
+    previous = start;
+    for (k = 0; k < count; ++k) {
+        delta = &deltas[3 * k];
+        duration = times[k] - previous;
+        status = odometry_checked_duration(duration);
+        if (status != ANGLESTATE_OK) {
+            if (taken != 0) {
+                *taken = k;
+            }
+            if (states != 0) {
+                anglestate_program_copy(states, states_, ANGLESTATE_ODOMETRY_ROW * ANGLESTATE_ODOMETRY_RUN);
+            }
+            return status;
+        }
+        if (!(anglestate_all_finite(delta, 3))) {
+            if (taken != 0) {
+                *taken = k;
+            }
+            if (states != 0) {
+                anglestate_program_copy(states, states_, ANGLESTATE_ODOMETRY_ROW * ANGLESTATE_ODOMETRY_RUN);
+            }
+            return ANGLESTATE_ERR_NONFINITE;
+        }
+        anglestate_displacement_twist_body(delta, twist);
+        odometry_odometry_noise(twist, duration, noise, sigma);
+        status = anglestate_pose_ekf_predict(ekf, delta, sigma);
+        if (status != ANGLESTATE_OK) {
+            if (taken != 0) {
+                *taken = k;
+            }
+            if (states != 0) {
+                anglestate_program_copy(states, states_, ANGLESTATE_ODOMETRY_ROW * ANGLESTATE_ODOMETRY_RUN);
+            }
+            return status;
+        }
+        at = ANGLESTATE_ODOMETRY_ROW * k;
+        states_[at] = times[k];
+        for (i = 0; i < 3; ++i) {
+            states_[at + 1 + i] = ekf->pose[i];
+        }
+        for (i = 0; i < 9; ++i) {
+            states_[at + 4 + i] = ekf->covariance[i];
+        }
+        states_[at + 13] = sigma[0];
+        states_[at + 14] = sigma[4];
+        states_[at + 15] = sigma[8];
+        previous = times[k];
+    }
+    if (taken != 0) {
+        *taken = count;
+    }
+    if (states != 0) {
+        anglestate_program_copy(states, states_, ANGLESTATE_ODOMETRY_ROW * ANGLESTATE_ODOMETRY_RUN);
+    }
+    return ANGLESTATE_OK;
 }
 
 /* Append `count` calibration states (0 .. MAX_CALIBRATION; 0 removes them) with the

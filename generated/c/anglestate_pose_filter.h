@@ -13,6 +13,8 @@
  *     calibration  up to MAX_CALIBRATION states c appended (set_calibration): predict_calibrated
  *              takes D = ∂Δ/∂c and a random walk Q_c, every update moves c, C, Pc too
  *              (calibration.py)
+ *     odometry predict_odometry: up to ODOMETRY_RUN odom rows in one call, each predicted
+ *              with the [odometry] model's covariance of its twist (odometry.py)
  *
  * Every step returns OK or an error status and leaves the filter unchanged on an error; a
  * detection the gate refuses is OK with accepted 0. After each step the covariance must
@@ -88,6 +90,30 @@ int anglestate_pose_ekf_predict_calibrated(anglestate_pose_ekf *ekf,
                                            const anglestate_real delta_covariance[9],
                                            const anglestate_real calibration_jacobian[9],
                                            const anglestate_real calibration_noise[9]);
+
+/* The [odometry] model's covariance (row-major) of a displacement of constant twist
+ * over `duration` s (odometry.py): noise = along, cross, heading, heading_per_second
+ * (finite, >= 0), twist and duration finite. */
+int anglestate_pose_ekf_odometry_covariance(const anglestate_real twist[3],
+                                            anglestate_real duration,
+                                            const anglestate_real noise[4],
+                                            anglestate_real covariance[9]);
+
+/* count (0 .. ODOMETRY_RUN) odom rows in one call: row k stamped times[k] (s), its
+ * displacement deltas[3k : 3k + 3] over the interval since the row before (since `start`
+ * for the first), predicted with the covariance odometry_covariance gives of its twist
+ * (displacement_twist) over that interval, one row after the other; after row k,
+ * states[ODOMETRY_ROW k ...] holds its time, the pose (3), its covariance (9, row-major)
+ * and the row's covariance's diagonal (3). Stops at the first row that fails: its status,
+ * taken the rows done, the filter as after them, the states beyond them 0. */
+int anglestate_pose_ekf_predict_odometry(anglestate_pose_ekf *ekf,
+                                         int count,
+                                         anglestate_real start,
+                                         const anglestate_real *times,
+                                         const anglestate_real *deltas,
+                                         const anglestate_real noise[4],
+                                         int *taken,
+                                         anglestate_real states[ANGLESTATE_ODOMETRY_ROW * ANGLESTATE_ODOMETRY_RUN]);
 
 /* Append `count` calibration states (0 .. MAX_CALIBRATION; 0 removes them) with the
  * prior c = values, Pc = covariance (a covariance; entries beyond the count ignored),

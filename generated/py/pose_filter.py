@@ -14,6 +14,8 @@ with the laser's mount on the robot.
     calibration  up to MAX_CALIBRATION states c appended (set_calibration): predict_calibrated
              takes D = ∂Δ/∂c and a random walk Q_c, every update moves c, C, Pc too
              (calibration.py)
+    odometry predict_odometry: up to ODOMETRY_RUN odom rows in one call, each predicted
+             with the [odometry] model's covariance of its twist (odometry.py)
 
 Every step returns OK or an error status and leaves the filter unchanged on an error; a
 detection the gate refuses is OK with accepted 0. After each step the covariance must
@@ -33,6 +35,7 @@ from .ekf_steps_scalar import propagated_covariance as _propagated_covariance
 from .mount_scalar import mounted_bearing as _mounted_bearing
 from .pose_ekf_scalar import bearing_to_landmark as _bearing_to_landmark
 from .pose_ekf_scalar import pose_compose as _pose_compose
+from .se2_scalar import displacement_twist as _displacement_twist
 
 PREFIX = "anglestate_pose_ekf"
 """The C names of the entry points: <PREFIX>_<name>."""
@@ -50,6 +53,8 @@ MAX_CALIBRATION = 3
 MAX_LANDMARKS = 32
 MIN_NORMAL = 2.2250738585072014e-308
 NAN = math.nan
+ODOMETRY_ROW = 16
+ODOMETRY_RUN = 32
 OK = 0
 REAL_MAX = 1.7976931348623157e+308
 
@@ -260,6 +265,45 @@ def calibration_after_update(covariance, cross, calibration_covariance, calibrat
     return OK, moved, moved_cross, reduced
 
 
+def odometry_noise(twist, duration, noise):
+    """Σ of a displacement of constant twist (a, b, c) over `duration` s, row-major."""
+    a = twist[0]
+    b = twist[1]
+    sigma = [0.0] * 9
+    scale = _fmax(abs(a), abs(b))
+    if scale > 0.0:
+        x = _div(a, scale)
+        y = _div(b, scale)
+        norm = _sqrt(x * x + y * y)
+        length = scale * norm
+        ux = _div(x, norm)
+        uy = _div(y, norm)
+        va = noise[0] * length
+        vc = noise[1] * length
+        sigma[0] = va * ux * ux + vc * uy * uy
+        sigma[4] = va * uy * uy + vc * ux * ux
+        sigma[1] = (va - vc) * ux * uy
+        sigma[3] = sigma[1]
+    sigma[8] = noise[2] * abs(twist[2]) + noise[3] * _fmax(duration, 0.0)
+    return tuple(sigma)
+
+
+def checked_noise(noise):
+    """The model's four variances: ERR_NONFINITE unless finite, ERR_ARGUMENT if one is negative."""
+    if not _all_finite(noise):
+        return ERR_NONFINITE
+    if not (noise[0] >= 0.0 and noise[1] >= 0.0 and noise[2] >= 0.0 and noise[3] >= 0.0):
+        return ERR_ARGUMENT
+    return OK
+
+
+def checked_duration(duration):
+    """An odom row's duration: finite."""
+    if not _isfinite(duration):
+        return ERR_NONFINITE
+    return OK
+
+
 def pose_predict(pose, covariance, delta, sigma):
     """pose ⊕ Δ and F P Fᵀ + G Σ Gᵀ: ERR_OVERFLOW when not finite, ERR_INDEFINITE when the
     covariance is indefinite beyond rounding."""
@@ -404,6 +448,60 @@ def predict_calibrated(ekf, delta, delta_covariance, calibration_jacobian, calib
     if status != OK:
         return status
     return calibrated(ekf, delta, sigma, jacobian, noise)
+
+
+def odometry_covariance(twist, duration, noise):
+    """The [odometry] model's covariance (row-major) of a displacement of constant twist
+    over `duration` s (odometry.py): noise = along, cross, heading, heading_per_second
+    (finite, >= 0), twist and duration finite."""
+    status = checked_noise(noise)
+    if status == OK and not _all_finite(twist):
+        status = ERR_NONFINITE
+    if status == OK:
+        status = checked_duration(duration)
+    covariance = odometry_noise(twist, duration, noise)
+    return status, covariance
+
+
+def predict_odometry(ekf, count, start, times, deltas, noise):
+    """count (0 .. ODOMETRY_RUN) odom rows in one call: row k stamped times[k] (s), its
+    displacement deltas[3k : 3k + 3] over the interval since the row before (since `start`
+    for the first), predicted with the covariance odometry_covariance gives of its twist
+    (displacement_twist) over that interval, one row after the other; after row k,
+    states[ODOMETRY_ROW k ...] holds its time, the pose (3), its covariance (9, row-major)
+    and the row's covariance's diagonal (3). Stops at the first row that fails: its status,
+    taken the rows done, the filter as after them, the states beyond them 0."""
+    states = [0.0] * 512
+    if count < 0 or count > ODOMETRY_RUN:
+        return ERR_ARGUMENT, 0, tuple(states)
+    status = checked_noise(noise)
+    if status != OK:
+        return status, 0, tuple(states)
+    previous = start
+    for k in range(count):
+        delta = deltas[3 * k:3 * k + 3]
+        duration = times[k] - previous
+        status = checked_duration(duration)
+        if status != OK:
+            return status, k, tuple(states)
+        if not _all_finite(delta):
+            return ERR_NONFINITE, k, tuple(states)
+        twist, = _displacement_twist(delta)
+        sigma = odometry_noise(twist, duration, noise)
+        status = predict(ekf, delta, sigma)
+        if status != OK:
+            return status, k, tuple(states)
+        at = ODOMETRY_ROW * k
+        states[at] = times[k]
+        for i in range(3):
+            states[at + 1 + i] = ekf.pose[i]
+        for i in range(9):
+            states[at + 4 + i] = ekf.covariance[i]
+        states[at + 13] = sigma[0]
+        states[at + 14] = sigma[4]
+        states[at + 15] = sigma[8]
+        previous = times[k]
+    return OK, count, tuple(states)
 
 
 def set_calibration(ekf, count, values, covariance):

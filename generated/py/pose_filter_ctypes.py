@@ -110,6 +110,51 @@ def bind(lib, real=ctypes.c_double):
                 _c_predict_calibrated_calibration_jacobian, _c_predict_calibrated_calibration_noise)
             )
 
+    _c_odometry_covariance = lib.anglestate_pose_ekf_odometry_covariance
+    _c_odometry_covariance.restype = _INT
+    _c_odometry_covariance_twist = (_REAL * 3)()
+    _c_odometry_covariance_twist_pack = struct.Struct("3" + code).pack_into
+    _c_odometry_covariance_duration = _REAL()
+    _c_odometry_covariance_noise = (_REAL * 4)()
+    _c_odometry_covariance_noise_pack = struct.Struct("4" + code).pack_into
+    _c_odometry_covariance_out_covariance = (_REAL * 9)()
+    _c_odometry_covariance_unpack_covariance = struct.Struct("9" + code).unpack_from
+
+    def odometry_covariance(twist, duration, noise):
+        with lock:
+            _c_odometry_covariance_twist_pack(_c_odometry_covariance_twist, 0, *twist)
+            _c_odometry_covariance_duration.value = duration
+            _c_odometry_covariance_noise_pack(_c_odometry_covariance_noise, 0, *noise)
+            result = (
+                _c_odometry_covariance(_c_odometry_covariance_twist, _c_odometry_covariance_duration,
+                _c_odometry_covariance_noise, _c_odometry_covariance_out_covariance)
+            )
+            return result, _c_odometry_covariance_unpack_covariance(_c_odometry_covariance_out_covariance)
+
+    _c_predict_odometry = lib.anglestate_pose_ekf_predict_odometry
+    _c_predict_odometry.restype = _INT
+    _c_predict_odometry_start = _REAL()
+    _c_predict_odometry_noise = (_REAL * 4)()
+    _c_predict_odometry_noise_pack = struct.Struct("4" + code).pack_into
+    _c_predict_odometry_out_taken = _INT()
+    _c_predict_odometry_ref_taken = ctypes.byref(_c_predict_odometry_out_taken)
+    _c_predict_odometry_out_states = (_REAL * 512)()
+    _c_predict_odometry_unpack_states = struct.Struct("512" + code).unpack_from
+
+    def predict_odometry(ekf, count, start, times, deltas, noise):
+        with lock:
+            _c_predict_odometry_start.value = start
+            _c_predict_odometry_noise_pack(_c_predict_odometry_noise, 0, *noise)
+            result = (
+                _c_predict_odometry(ekf, count, _c_predict_odometry_start, (_REAL * len(times))(*times), (_REAL *
+                len(deltas))(*deltas), _c_predict_odometry_noise, _c_predict_odometry_ref_taken,
+                _c_predict_odometry_out_states)
+            )
+            return (
+                result, _c_predict_odometry_out_taken.value,
+                _c_predict_odometry_unpack_states(_c_predict_odometry_out_states)
+            )
+
     _c_set_calibration = lib.anglestate_pose_ekf_set_calibration
     _c_set_calibration.restype = _INT
     _c_set_calibration_values = (_REAL * 3)()
@@ -229,6 +274,8 @@ def bind(lib, real=ctypes.c_double):
         set_landmark=set_landmark,
         predict=predict,
         predict_calibrated=predict_calibrated,
+        odometry_covariance=odometry_covariance,
+        predict_odometry=predict_odometry,
         set_calibration=set_calibration,
         update=update,
         update_sigma=update_sigma,

@@ -12,25 +12,26 @@ taken with the robot still; the first odom row starts the clock (its displacemen
 applied at its time).
 """
 
-import math
-
 import numpy as np
 
 from ...generated.py import registry
+from ...generated.py.pose_filter import odometry_noise as _odometry_noise
 from .. import se2
 
 
 class OdometryNoise:
     """The [odometry] model (config.OdometryConfig): variances of an odom row's
-    (dx, dy, dpsi) in the body frame."""
+    (dx, dy, dpsi) in the body frame, as the filter program computes them
+    (derive/programs/odometry.py; the C filter's predict_odometry takes the same)."""
 
-    __slots__ = ("along", "cross", "heading", "heading_per_second")
+    __slots__ = ("along", "cross", "heading", "heading_per_second", "variances")
 
     def __init__(self, config):
         self.along = config.along
         self.cross = config.cross
         self.heading = config.heading
         self.heading_per_second = config.heading_per_second
+        self.variances = (self.along, self.cross, self.heading, self.heading_per_second)
 
     def covariance(self, twist, dt):
         """Σ (3, 3) of a displacement with constant twist (a, b, c) over dt seconds."""
@@ -38,16 +39,7 @@ class OdometryNoise:
 
     def flat(self, a, b, c, dt):
         """Σ of ``covariance`` as 9 Python floats, row by row, for floats a, b, c and dt."""
-        length = math.hypot(a, b)
-        sxx = syy = sxy = 0.0
-        if length > 0.0:
-            ux, uy = a / length, b / length
-            va, vc = self.along * length, self.cross * length
-            sxx = va * ux * ux + vc * uy * uy
-            syy = va * uy * uy + vc * ux * ux
-            sxy = (va - vc) * ux * uy
-        spp = self.heading * abs(c) + self.heading_per_second * max(dt, 0.0)
-        return [sxx, sxy, 0.0, sxy, syy, 0.0, 0.0, 0.0, spp]
+        return _odometry_noise((a, b, c), dt, self.variances)
 
 
 def split_interval(delta, dt, fractions, noise):
@@ -114,6 +106,21 @@ class IntervalSplitter:
         self._pending = []  # detections waiting for the odom row that ends their interval
         self._t_odom = None  # time of the last odom row
         self.start_time = None
+
+    @property
+    def clear(self):
+        """The interval in progress holds no detection and the clock has started: the next
+        odom row is one part, Δ itself with the model's covariance (``ran`` then)."""
+        return not self._pending and self._t_odom is not None
+
+    @property
+    def time(self):
+        """The last odom row's time (None before the first)."""
+        return self._t_odom
+
+    def ran(self, t):
+        """Odom rows up to the one at t were taken whole (while ``clear``) by the caller."""
+        self._t_odom = t
 
     def detection(self, t, index, bearing, row):
         """A detection released by the event queue (map index or None, bearing rad)."""
