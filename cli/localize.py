@@ -81,7 +81,7 @@ def cmd_localize(args):
         changes["initial"] = None
     config = config.updated(changes)
     delays = config.odometry.delay_search
-    rows = ev.iter_events(args.events)  # read as the localizer goes
+    rows = ev.iter_events(args.events, runs=True)  # read as the localizer goes, odom rows in runs
     if args.no_ids:
         rows = (r._replace(landmark=None) if type(r) is ev.BearingRow else r for r in rows)
     progress, total = None, 0 if args.no_progress else ev.count_lines(args.events)
@@ -94,7 +94,7 @@ def cmd_localize(args):
     search = smoothed = smoothing = None
     try:
         with Staging(folder, OUTPUTS) as staged:
-            with ev.TrajectoryWriter(staged.path("trajectory.csv")) as writer:
+            with ev.TrajectoryWriter(staged.path("trajectory.csv"), worker=not kept) as writer:
                 try:
                     if delays:
                         rows = list(rows)  # each candidate delay is a run of the whole log
@@ -104,8 +104,8 @@ def cmd_localize(args):
                             return _fail(_after_progress(progress, f"{args.events}: {error}"))
                         localizer, rate = search.localizer, search.chosen.events_per_second
                     else:
-                        sink = None if kept else writer.write_floats
-                        localizer = lz.Localizer(xy, ids, config, sink=sink, smooth=args.smooth)
+                        sink, sink_rows = (None, None) if kept else (writer.write_floats, writer.write_rows)
+                        localizer = lz.Localizer(xy, ids, config, sink=sink, sink_rows=sink_rows, smooth=args.smooth)
                 except CBuildError as error:
                     return _fail(_after_progress(progress, error))
                 except ev.LogFormatError as error:  # names the file

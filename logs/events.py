@@ -39,12 +39,16 @@ import itertools
 import json
 import math
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 
+from ..generated.py.pose_filter import ODOMETRY_ROW
 from ..runtime import se2
-from ..runtime.localizer.rows import BearingRow, OdomRow
+from ..runtime.localizer.rows import BearingRow, OdomRow, OdomRun
+from . import trajectory_text
 
 
 class LogFormatError(ValueError):
@@ -119,19 +123,7 @@ def write_truth(path, t, poses):
     Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
-TRAJECTORY_HEADER = (
-    "t",
-    "x",
-    "y",
-    "psi",
-    "cov_xx",
-    "cov_xy",
-    "cov_xpsi",
-    "cov_yy",
-    "cov_ypsi",
-    "cov_psipsi",
-    "mode",
-)
+TRAJECTORY_HEADER = trajectory_text.HEADER
 """trajectory.csv's columns: the pose, the upper triangle of its covariance (row-major),
 and the localizer's state ("tracking", "lost" before a pose is known or after a loss)."""
 
@@ -145,30 +137,32 @@ def write_trajectory(path, rows):
             writer.write(*row)
 
 
-_ROW = ",".join(["%r"] * 10) + ",%s\n"
-_FIELDS = 10  # t, the pose, the covariance's upper triangle
-
-
-def _formatted(values, modes):
-    """trajectory.csv's lines (one str) of rows given as ``values``, an array('d') of
-    _FIELDS floats per row, and their modes: every float by repr (``_fmt``'s text; a pose
-    not known yet is NaN, written nan)."""
-    floats = values.tolist()
-    rows = zip(*[iter(floats)] * _FIELDS)
-    return "".join([_ROW % (*row, mode) for row, mode in zip(rows, modes)])
+_FIELDS = trajectory_text.FIELDS  # t, the pose, the covariance's upper triangle
+_formatted = trajectory_text.formatted
 
 
 class TrajectoryWriter:
     """trajectory.csv written as it goes (``write(t, pose, covariance, mode)``, as
-    ``write_trajectory``'s rows, or ``write_floats``), for a trajectory never held whole:
-    rows held as floats (an array), formatted and written ``chunk`` at a time
-    (``_formatted``; bounded memory). A context manager."""
+    ``write_trajectory``'s rows, ``write_floats`` or ``write_rows``), for a trajectory never
+    held whole: rows held as floats (an array), formatted and written ``chunk`` at a time
+    (``_formatted``; bounded memory). With ``worker`` the formatting and writing is done by
+    a second process (logs.trajectory_text, the same text) while this one goes on; ``close``
+    waits for it and raises OSError with its message if it failed. A context manager."""
 
-    def __init__(self, path, chunk=16384):
-        self._handle = open(path, "w", encoding="utf-8", newline="")  # noqa: SIM115 (closed by close)
-        self._handle.write(",".join(TRAJECTORY_HEADER) + "\n")
+    def __init__(self, path, chunk=16384, worker=False):
+        self._path = Path(path)
         self._chunk = chunk
         self._values, self._modes = array.array("d"), []
+        self._handle = self._worker = None
+        if worker and sys.executable:
+            command = [sys.executable, "-m", "anglestate.logs.trajectory_text", str(path)]
+            try:
+                self._worker = subprocess.Popen(command, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
+            except OSError:
+                self._worker = None  # no second process here: formatted in this one
+        if self._worker is None:
+            self._handle = open(path, "w", encoding="utf-8", newline="")  # noqa: SIM115 (closed by close)
+            self._handle.write(",".join(TRAJECTORY_HEADER) + "\n")
 
     def write(self, t, pose, cov, mode):
         """A row of pose (3,) and covariance (3, 3) (None: a pose not known yet)."""
@@ -183,24 +177,64 @@ class TrajectoryWriter:
         values = self._values
         values.append(t)
         if pose is None:
-            values.extend(_NAN9)
+            values.extend(_NAN15)
         else:
             values.extend(pose)
-            values.extend((cov[0], cov[1], cov[2], cov[4], cov[5], cov[8]))
+            values.extend(cov)
+            values.extend(_ZERO3)
         self._modes.append(mode)
         if len(self._modes) >= self._chunk:
             self.flush()
 
+    def write_rows(self, states, count, stride, mode):
+        """``count`` rows of one mode at once: states ``stride`` (_HELD) floats a row, its
+        time, the pose (3), its covariance (9, row-major) and 3 more, as a pose filter's
+        predict_odometry gives them (runtime.localizer.Recorder.rows)."""
+        if stride != _HELD:
+            raise ValueError(f"write_rows takes rows of {_HELD} floats, got a stride of {stride}")
+        self._values.extend(states[: _HELD * count])
+        self._modes.extend([mode] * count)
+        if len(self._modes) >= self._chunk:
+            self.flush()
+
     def flush(self):
-        """Format and write the rows held."""
-        self._handle.write(_formatted(self._values, self._modes))
+        """Format and write the rows held (or hand them to the worker)."""
+        held, modes = self._values, self._modes
         self._values, self._modes = array.array("d"), []
+        values = np.frombuffer(held, dtype=float).reshape(-1, _HELD)[:, _WRITTEN]  # t, pose, upper triangle
+        if self._worker is None:
+            self._handle.write(_formatted(values, modes))
+            return
+        text = "\n".join(modes).encode("ascii")
+        try:
+            self._worker.stdin.write(trajectory_text.BLOCK.pack(len(modes), len(text)) + values.tobytes() + text)
+        except BrokenPipeError:  # the worker stopped: its message
+            self._wait()
+
+    def _wait(self):
+        """Close the worker's input and wait for it; OSError with its message if it failed."""
+        worker, self._worker = self._worker, None
+        self._handle = _CLOSED
+        try:
+            worker.stdin.close()
+        except BrokenPipeError:
+            pass
+        message = worker.stderr.read().decode(errors="replace").strip()
+        worker.stderr.close()
+        if worker.wait() != 0:
+            raise OSError(message.splitlines()[-1] if message else f"{self._path}: not written ({worker.returncode})")
 
     def close(self):
+        if self._handle is _CLOSED:
+            return
         try:
             self.flush()
         finally:
-            self._handle.close()
+            if self._worker is not None:
+                self._wait()
+            elif self._handle is not _CLOSED:
+                self._handle.close()
+                self._handle = _CLOSED
 
     def __enter__(self):
         return self
@@ -210,7 +244,11 @@ class TrajectoryWriter:
         return False
 
 
-_NAN9 = (math.nan,) * (_FIELDS - 1)
+_CLOSED = object()  # a closed TrajectoryWriter's handle
+_HELD = ODOMETRY_ROW  # the floats a row is held as: t, pose, covariance (9), 3 more (predict_odometry's row)
+_WRITTEN = [0, 1, 2, 3, 4, 5, 6, 8, 9, 12]  # t, the pose, the covariance's upper triangle
+_NAN15 = (math.nan,) * (_HELD - 1)
+_ZERO3 = (0.0,) * 3
 
 
 def read_trajectory(path):
@@ -430,11 +468,12 @@ def count_lines(path):
         return 0
 
 
-def iter_events(path, *, finite=False, chunk=16384):
+def iter_events(path, *, finite=False, chunk=16384, runs=False):
     """The rows of ``read_events``, one at a time, parsed ``chunk`` lines at a time (a burst
     of parsing between bursts of localizing is faster than one row between each): memory
-    independent of the log's length. An error in a row is raised once the rows before it
-    have been taken."""
+    independent of the log's length. With ``runs`` consecutive odom rows that read plainly
+    come as one OdomRun (the localizer's add_odometry_run) in place of their OdomRows. An
+    error in a row is raised once the rows before it have been taken."""
     path = Path(path)
     with _open(path) as handle:
         reader = _EventReader(path, finite)
@@ -444,7 +483,7 @@ def iter_events(path, *, finite=False, chunk=16384):
                 return
             rows = []
             try:
-                reader.block(lines, rows)
+                reader.block(lines, rows, runs)
             except LogFormatError:
                 yield from rows
                 raise
@@ -470,15 +509,64 @@ class _EventReader:
         self.first = True  # the header row may still come
         self.last_motion_t = None  # the last odom or twist row's time (twist rows' intervals)
 
-    def block(self, lines, rows):
-        """Append the rows of ``lines`` (bytes, in file order) to ``rows``."""
+    def block(self, lines, rows, runs=False):
+        """Append the rows of ``lines`` (bytes, in file order) to ``rows``; with ``runs``
+        the plainly read odom rows one after the other as OdomRuns (``_runs``)."""
         joined = b"".join(lines)
         if not joined.isascii() or any(byte in joined for byte in _PLAIN):
             for raw in lines:
                 self._slow(raw, rows)
             return
+        if runs:
+            self._runs(lines, rows)
+            return
+        self._rows(lines, rows)
+
+    def _runs(self, lines, rows):
+        """``_rows`` with the odom rows in OdomRuns: each stretch of lines that are plainly
+        ``t,odom,dx,dy,dpsi`` (4 commas, odom the second field) read at once
+        (``_stretch``); the other lines as ``_rows`` reads them."""
+        stretch = []  # the odom lines after line self.number
+        for raw in lines:
+            comma = raw.find(b",")
+            if raw.startswith(b"odom,", comma + 1) and raw.count(b",") == 4 and not self.first:
+                stretch.append(raw)
+                continue
+            if stretch:
+                self._stretch(stretch, rows)
+                stretch = []
+            self._rows([raw], rows)
+        if stretch:
+            self._stretch(stretch, rows)
+
+    def _stretch(self, stretch, rows):
+        """The OdomRun of consecutive plain odom lines after line ``number``, by float() of
+        each field, or their rows line by line (``_rows``) when a field does not read so
+        or, with ``finite``, a number is not finite."""
+        joined = b"".join(stretch)
+        fields = joined.replace(b",odom,", b",").replace(b"\n", b",").split(b",")
+        if not fields[-1].strip():
+            fields.pop()  # after the last newline
+        try:
+            values = list(map(float, fields)) if len(fields) == 4 * len(stretch) else None
+        except ValueError:
+            values = None
+        if values is None or (self.finite and not all(map(math.isfinite, values))):
+            self._rows(stretch, rows, True)
+            return
+        times = values[0::4]
+        del values[0::4]
+        rows.append(OdomRun(times, values, self.number + 1))
+        self.number += len(stretch)
+        self.last_motion_t = times[-1]
+
+    def _rows(self, lines, rows, runs=False):
+        """The rows of lines from the one after ``number`` on, each plainly read by float()
+        of its fields, or by ``_slow`` (which names what is wrong); with ``runs`` odom rows
+        as OdomRuns (one per stretch of them)."""
         append, finite, isfinite = rows.append, self.finite, math.isfinite
         start = self.number
+        run = None  # the OdomRun being read (runs)
         for number, raw in enumerate(lines, start + 1):
             parts = raw.split(b",")
             try:
@@ -486,7 +574,14 @@ class _EventReader:
                 if kind == b"odom" and len(parts) == 5 and not self.first:
                     t, dx, dy, dpsi = float(parts[0]), float(parts[2]), float(parts[3]), float(parts[4])
                     if not finite or (isfinite(t) and isfinite(dx) and isfinite(dy) and isfinite(dpsi)):
-                        append(OdomRow(t, dx, dy, dpsi, number))
+                        if not runs:
+                            append(OdomRow(t, dx, dy, dpsi, number))
+                        elif run is None:
+                            run = OdomRun([t], [dx, dy, dpsi], number)
+                            append(run)
+                        else:
+                            run.t.append(t)
+                            run.delta.extend((dx, dy, dpsi))
                         self.last_motion_t = t
                         continue
                 elif kind == b"bearing" and len(parts) in (4, 5) and not self.first:
@@ -496,9 +591,11 @@ class _EventReader:
                         rng = float(parts[4]) if len(parts) == 5 else None
                         if not finite or (isfinite(t) and isfinite(bearing) and (rng is None or isfinite(rng))):
                             append(BearingRow(t, int(ident) if ident else None, bearing, rng, number))
+                            run = None
                             continue
             except (IndexError, ValueError):
                 pass
+            run = None
             self.number = number - 1
             self._slow(raw, rows)
         self.number = start + len(lines)

@@ -20,6 +20,9 @@ of rows.
 
 import heapq
 import math
+from itertools import repeat
+from math import isfinite
+from operator import gt, le, mul, sub
 
 _isfinite = math.isfinite
 _DETECTION, _ODOM = 0, 1  # sort order at equal times: a detection at t_k belongs to (t_{k-1}, t_k]
@@ -113,6 +116,42 @@ class EventQueue:
         self._sequence += 1
         if heap[0][0] <= until:
             self.release(until)
+
+    def run_release(self, times, deltas, start, stop):
+        """Odom rows start .. stop of a run (times, deltas 3 floats a row): their times with
+        the delay when every one would be released as it comes (no latency, nothing held,
+        in time order) and is good (finite, |dpsi| < pi, plausible): the rows
+        ``add_odometry`` would pass on one by one. None otherwise (they go one by one).
+        Nothing is changed: ``released`` commits them."""
+        if self.latency != 0.0 or self._heap or self._last_key is None:
+            return None
+        delay = self._delay
+        at = times[start:stop] if delay == 0.0 else [t + delay for t in times[start:stop]]
+        moves = deltas[3 * start : 3 * stop]
+        turns = list(map(abs, moves[2::3]))
+        # finite (a sum of finite numbers can only overflow: then one by one, which decides),
+        # in time order (a NaN is in no order), turning by less than pi
+        if not (isfinite(sum(moves)) and at[0] >= self._last_key[0] and isfinite(at[-1]) and max(turns) < math.pi):
+            return None
+        if not all(map(le, at, at[1:])):
+            return None
+        intervals = list(map(sub, at, [self._previous_odom_t, *at[:-1]]))
+        if self._max_speed != math.inf:
+            limits = map(mul, repeat(self._max_speed), intervals)
+            if any(map(gt, map(math.hypot, moves[0::3], moves[1::3]), limits)):
+                return None
+        if self._max_turn_rate != math.inf and any(map(gt, turns, map(mul, repeat(self._max_turn_rate), intervals))):
+            return None
+        return at
+
+    def released(self, at, count):
+        """The first ``count`` rows of a ``run_release`` were processed (at: their times)."""
+        t = at[count - 1]
+        self._counts["odom_rows"] += count
+        self._last_key = (t, _ODOM)
+        self._previous_odom_t = t
+        if t > self._newest:
+            self._newest = t
 
     def _plausible(self, t, delta, row):
         """Whether an odom row (released, in time order) moves and turns within the limits

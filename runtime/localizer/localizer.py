@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from ..association import near
-from ..filters import SingularGeometryError
+from ..filters import PoseEKF, SingularGeometryError
 from .associator import Associator
 from .calibrator import Calibrator
 from .config import LocalizerConfig
@@ -40,16 +40,18 @@ class Localizer:
     index), config a LocalizerConfig (None: every default); record keeps every detection's
     decision in ``decisions``; smooth records the track's steps for ``smoothed()``;
     sink(t, pose, covariance, state), if given, takes each trajectory row instead of
-    ``trajectory``, pose and covariance as 3 and 9 floats (recorder.Recorder). ``add_odometry``, ``add_bearing``:
-    event_queue.EventQueue's."""
+    ``trajectory``, pose and covariance as 3 and 9 floats, and sink_rows(states, count,
+    stride, state) beside it the rows of a run of odometry at once (recorder.Recorder).
+    ``add_odometry``, ``add_bearing``: event_queue.EventQueue's; ``add_odometry_run``
+    consecutive odom rows at once."""
 
-    def __init__(self, landmarks, ids=None, config=None, *, record=False, smooth=False, sink=None):
+    def __init__(self, landmarks, ids=None, config=None, *, record=False, smooth=False, sink=None, sink_rows=None):
         config = LocalizerConfig() if config is None else config
         if not isinstance(config, LocalizerConfig):
             raise TypeError(f"config must be a LocalizerConfig, got {type(config).__name__}")
         self.config = config
         self.map = LandmarkMap(landmarks, ids)
-        self.recorder = Recorder(record, sink)
+        self.recorder = Recorder(record, sink, sink_rows)
         calibrated = config.calibration.model != "none"
         self.smoothing = Smoothing(self.map.xy, config.sensor.mount, calibrated) if smooth else None
         self.associator = Associator(self.map, config)
@@ -79,6 +81,51 @@ class Localizer:
         if config.initial is not None:
             self._start(np.array(config.initial.pose), config.initial.covariance(), None)
             self.recorder.known_from_start()
+
+    def add_odometry_run(self, times, deltas, line=None):
+        """Consecutive odom rows: times, their displacements (dx, dy, dpsi of each in one flat
+        list), line the first's row number (the others' follow it); as ``add_odometry`` of
+        each. While the track's filter alone takes them (``_odometry_run``) they go to it
+        ODOMETRY_RUN at a time in one program call: the same steps and results."""
+        count, k = len(times), 0
+        while k < count:
+            taken = self._odometry_run(times, deltas, k, min(count, k + _RUN))
+            if not taken:
+                row = None if line is None else line + k
+                self.add_odometry(times[k], deltas[3 * k], deltas[3 * k + 1], deltas[3 * k + 2], row)
+                taken = 1
+            k += taken
+
+    def _odometry_run(self, times, deltas, start, stop):
+        """Rows start .. stop of a run in one call of the track's filter (its
+        _predict_odometry: the pose filter's program), when nothing else needs them one by
+        one: a track, no [calibration], no smoothing, no rival, no uninflated copy, no
+        detection in the interval, and every row released as it comes and good
+        (EventQueue.run_release). How many rows it took: 0 when it does not apply or the
+        first row is refused (that row then goes the one-by-one way)."""
+        track = self.filter
+        if (
+            track is None
+            or self.calibrator is not None
+            or self.smoothing is not None
+            or self.search.candidates
+            or self._refused_step is not None
+            or not self.recovery.idle
+            or not self.splitter.clear
+            or not hasattr(track, "_predict_odometry")
+        ):
+            return 0
+        at = self.queue.run_release(times, deltas, start, stop)
+        if at is None:
+            return 0
+        moves = deltas[3 * start : 3 * stop]
+        taken, states = track._predict_odometry(self.splitter.time, at, moves, self.splitter.noise.variances)
+        if taken:
+            self.queue.released(at, taken)
+            self.splitter.ran(at[taken - 1])
+            self.window.move_run(moves, states, taken, _ROW)
+            self.recorder.rows(states, taken, _ROW)
+        return taken
 
     def finish(self):
         """Process everything still buffered (the end of the log). Detections after the last
@@ -272,6 +319,8 @@ class Localizer:
         self.recorder.started(t)
         self.recovery.started()
 
+
+_RUN, _ROW = PoseEKF.ODOMETRY_RUN, PoseEKF.ODOMETRY_ROW  # rows of a _predict_odometry call, floats a row
 
 LIKELIHOOD_CLUTTER = 0.01
 """The share of detections the predictive log-likelihood takes as clutter, uniform over 2π:

@@ -6,10 +6,13 @@ summary as ``track_events``; with ``record`` the ``decisions`` (row, outcome, la
 index or None) per detection; ``suspicions`` and ``losses``: (t, pose (3,), covariance
 (3, 3)) of the track when the monitor doubted it and when a rival replaced it, before any
 inflation (recovery.py). With a ``sink`` the trajectory rows go to it instead of the list
-(their pose and covariance as flat floats).
+(their pose and covariance as flat floats), and with a ``sink_rows`` too the rows of a run
+of odometry taken in one call go to it at once.
 """
 
 import math
+
+import numpy as np
 
 TRACKING = "tracking"
 SEARCHING = "searching"
@@ -41,9 +44,10 @@ class Recorder:
     """The localizer's output; ``first_pose_time`` the time of the first start (−inf: an
     initial pose, known from the start)."""
 
-    def __init__(self, record=False, sink=None):
+    def __init__(self, record=False, sink=None, sink_rows=None):
         self.trajectory = []
         self._sink = sink
+        self._sink_rows = sink_rows
         self.tracked_rows = 0  # trajectory rows with a pose (the verdict's tracked share)
         self.counts = dict.fromkeys(COUNTS, 0)
         self.events = []
@@ -70,6 +74,22 @@ class Recorder:
         else:
             pose, covariance = filter.pose_and_covariance_floats()
             self._sink(t, pose, covariance, TRACKING)
+
+    def rows(self, states, count, stride):
+        """``row`` of the track's filter after each of ``count`` odom rows taken in one
+        program call: states ``stride`` floats a row starting with its time, the pose (3)
+        and its covariance (9, row-major). With a ``sink_rows`` beside the sink, passed to
+        sink_rows(states, count, stride, TRACKING) at once."""
+        self.tracked_rows += count
+        if self._sink_rows is not None:
+            self._sink_rows(states, count, stride, TRACKING)
+            return
+        for at in range(0, stride * count, stride):
+            t, pose, covariance = states[at], states[at + 1 : at + 4], states[at + 4 : at + 13]
+            if self._sink is None:
+                self.trajectory.append((t, np.array(pose), np.array(covariance).reshape(3, 3), TRACKING))
+            else:
+                self._sink(t, pose, covariance, TRACKING)
 
     def decide(self, row, outcome, index):
         """A detection's outcome (kept with ``record``)."""

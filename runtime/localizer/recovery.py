@@ -72,6 +72,11 @@ class Recovery:
             self._uninflated = self._new_filter(now, now_covariance)
         return inflated, (pose, covariance)
 
+    @property
+    def idle(self):
+        """No uninflated copy to move with the odometry (``predict`` does nothing)."""
+        return self._uninflated is None
+
     def before_inflation(self, filter):
         """(pose, covariance) of the track's filter, or of its uninflated copy if it has one."""
         return (filter if self._uninflated is None else self._uninflated).pose_and_covariance()

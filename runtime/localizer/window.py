@@ -53,22 +53,33 @@ class StartWindow:
         self.seconds = float(seconds)
         self.mount = mount
         self._entries = []  # (t, parts before it, landmark index or None, bearing, position var., heading var.)
-        self._parts = []  # the odometry parts (3 floats each) since the oldest detection kept
+        self._parts = []  # the odometry parts since the oldest detection kept, 3 floats each, flat
         self._dropped = 0  # how many parts came before _parts[0]
         self._variance = 0.0
         self._heading = 0.0
 
     def move(self, delta, sigma):
         """A part of the odometry: Δ 3 floats, Σ its covariance's 9 floats."""
-        self._parts.append(delta)
+        self._parts.extend(delta)
         self._variance += sigma[0] + sigma[4]
         self._heading += sigma[8]
+
+    def move_run(self, deltas, states, count, stride):
+        """``count`` odometry parts at once: deltas 3 floats each (flat), states ``stride``
+        floats each ending with the part's Σxx, Σyy, Σψψ (the filter program's
+        predict_odometry): as ``move`` of each."""
+        self._parts.extend(deltas[: 3 * count])
+        variance, heading = self._variance, self._heading
+        for end in range(stride, stride * count + 1, stride):
+            variance += states[end - 3] + states[end - 2]
+            heading += states[end - 1]
+        self._variance, self._heading = variance, heading
 
     def add(self, t, index, bearing):
         """A detection at t (map index or None); the window drops what is older than
         ``seconds`` or beyond WINDOW_DETECTIONS."""
         entries = self._entries
-        entries.append((t, self._dropped + len(self._parts), index, bearing, self._variance, self._heading))
+        entries.append((t, self._dropped + len(self._parts) // 3, index, bearing, self._variance, self._heading))
         while entries and (entries[0][0] < t - self.seconds or len(entries) > WINDOW_DETECTIONS):
             entries.pop(0)
         self._forget()
@@ -80,8 +91,8 @@ class StartWindow:
 
     def _forget(self):
         """Drop the parts before the oldest detection kept (all of them without one)."""
-        first = self._entries[0][1] if self._entries else self._dropped + len(self._parts)
-        del self._parts[: first - self._dropped]
+        first = self._entries[0][1] if self._entries else self._dropped + len(self._parts) // 3
+        del self._parts[: 3 * (first - self._dropped)]
         self._dropped = first
 
     def identified(self):

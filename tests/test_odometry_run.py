@@ -1,0 +1,311 @@
+"""Odom rows taken in runs (issue 24): the pose filter program's predict_odometry and the
+localizer's add_odometry_run are the same steps as one row at a time, to the bit.
+
+- predict_odometry (derive/programs/pose_filter.py) against predict of each row with
+  odometry_covariance of its twist, in both backends; its refusals (a row it stops at,
+  the filter as after the rows before; a count, a noise out of range);
+- odometry_covariance against the model written independently here with numpy;
+- the localizer fed its log in runs (logs.events.iter_events(runs=True)) against the same
+  log one row at a time: the same trajectory file, byte for byte, the same counts and
+  likelihood, with detections, bad rows skipped or raised, a latency, a field of view;
+- TrajectoryWriter.write_rows against write_floats, and the written text reading back as
+  the same doubles.
+"""
+
+import math
+
+import numpy as np
+import pytest
+import simulated_logs as sl
+from cbuild import missing
+from test_localizer import BASE, IDS, LANDMARKS, simulate
+
+from anglestate.logs import events as ev
+from anglestate.runtime import cbuild, se2
+from anglestate.runtime.filters import PoseEKF
+from anglestate.runtime.localizer import Localizer, LocalizerError, OdometryNoise
+from anglestate.runtime.localizer.replay import run
+from anglestate.runtime.localizer.rows import OdomRun
+
+NOISE = (2e-3, 5e-4, 1e-3, 1e-5)  # along, cross, heading, heading_per_second
+BACKENDS = ["python", "c"]
+
+
+def _compiler():
+    if cbuild.compiler() is None:
+        missing("no C compiler ($CC or cc) for the C backend")
+
+
+def _filter(backend):
+    if backend == "c":
+        _compiler()
+    return PoseEKF(LANDMARKS, [1.0, -0.5, 0.3], np.diag([1e-3, 2e-3, 1e-3]), 0.01, landmark_ids=IDS, backend=backend)
+
+
+def _rows(seed, count):
+    """(times, deltas) of count odom rows after t = 1 s: small random displacements over
+    random intervals of about 20 ms (one of them 0)."""
+    rng = np.random.default_rng(seed)
+    deltas = np.column_stack(
+        [rng.normal(0.01, 0.005, count), rng.normal(0.0, 0.002, count), rng.normal(0, 0.01, count)]
+    )
+    steps = rng.uniform(0.01, 0.03, count)
+    steps[count // 2] = 0.0
+    return (1.0 + np.cumsum(steps)).tolist(), deltas.ravel().tolist()
+
+
+def _model(twist, dt, noise):
+    """The [odometry] model written here on its own: Σ = along L u uᵀ + cross L (I − u uᵀ),
+    heading |ξψ| + heading_per_second dt (docs/localize.md)."""
+    along, cross, heading, per_second = noise
+    length = math.hypot(twist[0], twist[1])
+    sigma = np.zeros((3, 3))
+    if length > 0:
+        u = np.array(twist[:2]) / length
+        sigma[:2, :2] = along * length * np.outer(u, u) + cross * length * (np.eye(2) - np.outer(u, u))
+    sigma[2, 2] = heading * abs(twist[2]) + per_second * max(dt, 0.0)
+    return sigma
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_predict_odometry_is_predict_of_each_row_to_the_bit(backend):
+    count = PoseEKF.ODOMETRY_RUN - 3
+    times, deltas = _rows(1, count)
+    run_filter, row_filter = _filter(backend), _filter(backend)
+    taken, states = run_filter._predict_odometry(1.0, times, deltas, NOISE)
+    assert taken == count
+    program, previous, width = row_filter._program, 1.0, PoseEKF.ODOMETRY_ROW
+    for k in range(count):
+        delta = deltas[3 * k : 3 * k + 3]
+        twist = se2.log(np.array(delta)).tolist()
+        status, sigma = program.odometry_covariance(twist, times[k] - previous, NOISE)
+        previous = times[k]
+        assert status == 0
+        row_filter._predict_floats(delta, sigma)
+        pose, covariance = row_filter.pose_and_covariance_floats()
+        row = states[width * k : width * (k + 1)]
+        assert row[0] == times[k] and list(row[1:4]) == list(pose) and list(row[4:13]) == list(covariance)
+        assert list(row[13:]) == [sigma[0], sigma[4], sigma[8]]
+    assert list(states[width * count :]) == [0.0] * (width * 3)
+    assert run_filter.pose_and_covariance_floats() == row_filter.pose_and_covariance_floats()
+
+
+def test_predict_odometry_gives_the_same_bits_in_c_and_python():
+    times, deltas = _rows(2, PoseEKF.ODOMETRY_RUN)
+    c, python = _filter("c"), _filter("python")
+    assert c._predict_odometry(0.5, times, deltas, NOISE) == python._predict_odometry(0.5, times, deltas, NOISE)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_odometry_covariance_is_the_model(backend):
+    program = _filter(backend)._program
+    rng = np.random.default_rng(3)
+    for twist in [(0.0, 0.0, 0.0), (0.0, 0.0, -0.2), (1e-170, -3e-171, 0.0), (3e200, 4e200, 0.1)] + [
+        tuple(rng.normal(0.0, 0.1, 3)) for _ in range(20)
+    ]:
+        dt = float(rng.uniform(0.0, 0.1))
+        status, sigma = program.odometry_covariance(list(twist), dt, NOISE)
+        expected = _model(twist, dt, NOISE)
+        assert status == 0
+        np.testing.assert_allclose(np.reshape(sigma, (3, 3)), expected, rtol=1e-14, atol=0.0)
+    assert program.odometry_covariance([0.1, 0.0, 0.0], -1.0, NOISE)[1][8] == 0.0  # max(dt, 0)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_odometry_covariance_refuses_what_is_not_a_model(backend):
+    program = _filter(backend)._program
+    assert program.odometry_covariance([0.1, 0.0, 0.0], 0.1, (1e-3, -1e-9, 0.0, 0.0))[0] == 3  # ERR_ARGUMENT
+    assert program.odometry_covariance([0.1, 0.0, 0.0], 0.1, (1e-3, math.nan, 0.0, 0.0))[0] == 1  # ERR_NONFINITE
+    assert program.odometry_covariance([math.inf, 0.0, 0.0], 0.1, NOISE)[0] == 1
+    assert program.odometry_covariance([0.1, 0.0, 0.0], math.nan, NOISE)[0] == 1
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_predict_odometry_stops_at_the_row_it_refuses(backend):
+    times, deltas = _rows(4, 30)
+    whole, first = _filter(backend), _filter(backend)
+    bad = list(deltas)
+    bad[3 * 17 + 2] = 2e9  # |dpsi| beyond MAX_ANGLE: predict refuses it
+    taken, states = whole._predict_odometry(1.0, times, bad, NOISE)
+    assert taken == 17
+    assert first._predict_odometry(1.0, times[:17], deltas[: 3 * 17], NOISE)[1] == states
+    assert whole.pose_and_covariance_floats() == first.pose_and_covariance_floats()
+    nonfinite = list(deltas)
+    nonfinite[3 * 5] = math.nan
+    assert _filter(backend)._predict_odometry(1.0, times, nonfinite, NOISE)[0] == 5
+    program, state = whole._program, whole._state
+    assert program.predict_odometry(state, PoseEKF.ODOMETRY_RUN + 1, 1.0, times, deltas, NOISE)[:2] == (3, 0)
+    assert program.predict_odometry(state, 2, 1.0, times, deltas, (1e-3, 1e-3, -1.0, 0.0))[:2] == (3, 0)
+    assert whole.pose_and_covariance_floats() == first.pose_and_covariance_floats()  # untouched
+    assert program.predict_odometry(state, 2, 1.0, [1.02, math.inf], deltas, NOISE)[:2] == (1, 1)
+
+
+def test_the_localizer_noise_is_the_programs():
+    noise = OdometryNoise(BASE.odometry)
+    status, sigma = PoseEKF(
+        LANDMARKS, [0, 0, 0], np.eye(3) * 1e-3, 0.01, backend="python"
+    )._program.odometry_covariance([0.03, -0.01, 0.02], 0.02, noise.variances)
+    assert status == 0 and tuple(sigma) == tuple(noise.flat(0.03, -0.01, 0.02, 0.02))
+
+
+def _write(path, rows):
+    with open(path, "w", encoding="utf-8") as handle:
+        handle.write("t,kind,a,b,c\n")
+        for row in rows:
+            handle.write(ev._event_line(row) + "\n")
+
+
+def _localized(events, landmarks, ids, config, runs, one_by_one, path):
+    """(the localizer, trajectory.csv's bytes) of the log read in runs or row by row, with
+    the run path switched off when ``one_by_one``."""
+    with ev.TrajectoryWriter(path) as writer:
+        localizer = Localizer(landmarks, ids, config, sink=writer.write_floats, sink_rows=writer.write_rows)
+        if one_by_one:
+            localizer._odometry_run = lambda *_: 0
+        run(localizer, ev.iter_events(events, runs=runs))
+    return localizer, path.read_bytes()
+
+
+def _same_either_way(tmp_path, events, landmarks, ids, config):
+    fast, text = _localized(events, landmarks, ids, config, True, False, tmp_path / "fast.csv")
+    slow, reference = _localized(events, landmarks, ids, config, False, True, tmp_path / "slow.csv")
+    assert text == reference
+    assert fast.summary() == slow.summary() and fast.log_likelihood == slow.log_likelihood
+    return fast
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_log_in_runs_is_the_log_row_by_row(tmp_path, backend):
+    rows, *_ = simulate(5, duration=20.0)
+    rows.insert(400, ev.OdomRow(rows[399].t + 1e-3, 50.0, 0.0, 0.0))  # implausible: skipped, counted
+    rows.insert(700, ev.OdomRow(rows[699].t - 5.0, 0.01, 0.0, 0.0))  # late: skipped, counted
+    events = tmp_path / "EVENTS.csv"
+    _write(events, rows)
+    if backend == "c":
+        _compiler()
+    config = BASE.updated(
+        {"filter": {"latency": 0.0, "backend": backend, "bad_rows": "skip"}, "odometry": {"max_speed": 5.0}}
+    )
+    fast = _same_either_way(tmp_path, events, LANDMARKS, IDS, config)
+    counts = fast.counts
+    assert counts["skipped_implausible"] == 1 and counts["skipped_late"] == 1
+    assert counts["odom_rows"] == sum(isinstance(r, ev.OdomRow) for r in rows)
+
+
+def test_runs_are_taken_in_one_call_where_nothing_else_needs_the_rows(tmp_path):
+    rows, *_ = simulate(6, duration=20.0, detection_rate=5.0)
+    events = tmp_path / "EVENTS.csv"
+    _write(events, rows)
+    config = BASE.updated({"filter": {"latency": 0.0, "type": "pose"}})
+    localizer = Localizer(LANDMARKS, IDS, config, sink=lambda *_: None, sink_rows=lambda *_: None)
+    calls = []
+    original = localizer._odometry_run
+    localizer._odometry_run = lambda *a: calls.append(original(*a)) or calls[-1]
+    run(localizer, ev.iter_events(events, runs=True))
+    odom = localizer.counts["odom_rows"]
+    assert sum(calls) > 0.8 * odom  # most rows: all but those that end an interval with a detection
+    assert max(calls) <= PoseEKF.ODOMETRY_RUN
+    assert localizer.recorder.tracked_rows == odom  # every row with a pose (an [initial] pose)
+    for changes in ({"filter": {"latency": 0.2}}, {"filter": {"type": "angular"}}):  # rows held; no such call
+        other = Localizer(LANDMARKS, IDS, config.updated(changes), sink=lambda *_: None, sink_rows=lambda *_: None)
+        calls.clear()
+        other._odometry_run = lambda *a, other=other: calls.append(type(other)._odometry_run(other, *a)) or calls[-1]
+        run(other, ev.iter_events(events, runs=True))
+        assert calls and not any(calls)
+
+
+def test_a_bad_row_in_a_run_raises_what_it_raises_row_by_row(tmp_path):
+    rows, *_ = simulate(7, duration=10.0)
+    rows.insert(300, ev.OdomRow(rows[299].t + 1e-3, 50.0, 0.0, 0.0))
+    events = tmp_path / "EVENTS.csv"
+    _write(events, rows)
+    config = BASE.updated({"filter": {"latency": 0.0, "bad_rows": "error"}, "odometry": {"max_speed": 5.0}})
+    messages = []
+    for runs in (True, False):
+        with pytest.raises(LocalizerError) as raised:
+            run(Localizer(LANDMARKS, IDS, config, sink=lambda *_: None, sink_rows=lambda *_: None),
+                ev.iter_events(events, runs=runs))  # fmt: skip
+        messages.append(str(raised.value))
+    assert messages[0] == messages[1] and "row 302" in messages[0]  # the header is line 1
+
+
+def test_a_mounted_sensor_with_a_field_of_view_in_runs(tmp_path):
+    """The real features' simulated log (a mount, ±32°, heavy tails; no [initial]: the start
+    found; its odometry delay not modelled, as latency 0 allows none), with the run path
+    open once the track runs."""
+    rows, *_ = sl.simulate(8, duration=30.0)
+    events = tmp_path / "EVENTS.csv"
+    _write(events, rows)
+    config = sl.CONFIG.updated({"filter": {"latency": 0.0}, "odometry": {"delay": 0.0}})
+    fast = _same_either_way(tmp_path, events, sl.LANDMARKS, sl.IDS, config)
+    assert fast.counts["initializations"] >= 1
+
+
+def test_runs_expand_to_the_rows_read_one_by_one(tmp_path):
+    rows, *_ = simulate(9, duration=5.0)
+    events = tmp_path / "EVENTS.csv"
+    _write(events, rows)
+    for chunk in (7, 16384):
+        expanded = []
+        for item in ev.iter_events(events, runs=True, chunk=chunk):
+            expanded.extend(item.rows() if type(item) is OdomRun else [item])
+        assert expanded == list(ev.iter_events(events, chunk=chunk))
+
+
+@pytest.mark.parametrize("ending", ["\n", "\r\n"])
+def test_runs_read_what_rows_read_around_odd_lines(tmp_path, ending):
+    """Stretches of odom lines broken by what the reader takes line by line: a bearing, a
+    blank line, spaces around a number, exponents, a last line without its newline; and
+    a field float() refuses or a sixth field (the same error at its line either way)."""
+    lines = ["t,kind,a,b,c", "0.0,odom,0,0,0", "0.1,odom,1e-3,-2E-4,0.5", "0.2,odom, 0.01 ,0,0", "0.2,bearing,3,0.25",
+             "0.3,odom,0.02,0,0", "", "0.4,odom,0.02,0,0", "0.5,odom,0.02,0,0", "0.6,odom,0.03,0.0,-1e-2"]  # fmt: skip
+    path = tmp_path / "EVENTS.csv"
+    for bad in (None, "0.45,odom,0.02,x,0", "0.45,odom,0.02,0,0,7", ",odom,0,0,0"):
+        body = lines if bad is None else [*lines[:8], bad, *lines[8:]]
+        path.write_bytes(ending.join(body).encode())
+        outcomes = []
+        for runs in (True, False):
+            read = []
+            try:
+                for item in ev.iter_events(path, runs=runs, chunk=4):
+                    read.extend(item.rows() if type(item) is OdomRun else [item])
+            except ev.LogFormatError as error:
+                read.append(str(error))
+            outcomes.append(read)
+        assert outcomes[0] == outcomes[1]
+        assert (bad is None) == (type(outcomes[0][-1]) is not str)
+
+
+@pytest.mark.parametrize("worker", [False, True])
+def test_write_rows_writes_what_write_floats_writes(tmp_path, worker):
+    rng = np.random.default_rng(10)
+    width = PoseEKF.ODOMETRY_ROW
+    rows = rng.normal(0.0, 1.0, (40, width))
+    rows[:, 0] = np.cumsum(rng.uniform(0.0, 0.1, 40))
+    states = rows.ravel().tolist()
+    with ev.TrajectoryWriter(tmp_path / "a.csv", chunk=16, worker=worker) as writer:
+        writer.write_rows(states[: width * 25], 25, width, "tracking")
+        writer.write_floats(9.0, None, None, "lost")
+        writer.write_rows(states[width * 25 :], 15, width, "tracking")
+    with ev.TrajectoryWriter(tmp_path / "b.csv", chunk=16) as writer:
+        for k, row in enumerate(rows.tolist()):
+            writer.write_floats(row[0], row[1:4], row[4:13], "tracking")
+            if k == 24:
+                writer.write_floats(9.0, None, None, "lost")
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+    t, poses, covariances, modes = ev.read_trajectory(tmp_path / "a.csv")
+    assert np.isnan(poses[25]).all() and modes[25] == "lost" and modes.count("tracking") == 40
+    kept = np.delete(np.arange(41), 25)
+    assert t[kept].tolist() == rows[:, 0].tolist()
+    assert (poses[kept] == rows[:, 1:4]).all()  # 17 significant digits read back as the same doubles
+    upper = covariances[kept][:, [0, 0, 0, 1, 1, 2], [0, 1, 2, 1, 2, 2]]
+    assert (upper == rows[:, [4, 5, 6, 8, 9, 12]]).all()
+
+
+def test_a_worker_that_cannot_write_is_one_error(tmp_path):
+    writer = ev.TrajectoryWriter(tmp_path / "missing" / "a.csv", worker=True)
+    writer.write_floats(1.0, None, None, "lost")
+    with pytest.raises(OSError, match="a.csv: No such file or directory"):
+        writer.close()
+    with pytest.raises(FileNotFoundError):
+        ev.TrajectoryWriter(tmp_path / "missing" / "b.csv")
