@@ -81,7 +81,7 @@ def cmd_localize(args):
         changes["initial"] = None
     config = config.updated(changes)
     delays = config.odometry.delay_search
-    rows = ev.iter_events(args.events, runs=True)  # read as the localizer goes, odom rows in runs
+    rows = ev.iter_events(args.events, runs=True, worker=True)  # read beside the localizer, odom rows in runs
     if args.no_ids:
         rows = (r._replace(landmark=None) if type(r) is ev.BearingRow else r for r in rows)
     progress, total = None, 0 if args.no_progress else ev.count_lines(args.events)

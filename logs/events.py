@@ -160,6 +160,8 @@ class TrajectoryWriter:
                 self._worker = subprocess.Popen(command, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
             except OSError:
                 self._worker = None  # no second process here: formatted in this one
+            else:
+                _widen(self._worker.stdin)
         if self._worker is None:
             self._handle = open(path, "w", encoding="utf-8", newline="")  # noqa: SIM115 (closed by close)
             self._handle.write(",".join(TRAJECTORY_HEADER) + "\n")
@@ -468,12 +470,25 @@ def count_lines(path):
         return 0
 
 
-def iter_events(path, *, finite=False, chunk=16384, runs=False):
+def iter_events(path, *, finite=False, chunk=16384, runs=False, worker=False):
     """The rows of ``read_events``, one at a time, parsed ``chunk`` lines at a time (a burst
     of parsing between bursts of localizing is faster than one row between each): memory
     independent of the log's length. With ``runs`` consecutive odom rows that read plainly
     come as one OdomRun (the localizer's add_odometry_run) in place of their OdomRows. An
-    error in a row is raised once the rows before it have been taken."""
+    error in a row is raised once the rows before it have been taken. With ``worker`` the
+    file is read by a second process (logs.event_reader) while this one takes the rows: the
+    same rows and errors (read here when no second process can be started)."""
+    if worker and sys.executable:
+        flags = ("1" if finite else "0", "1" if runs else "0")
+        command = [sys.executable, "-m", "anglestate.logs.event_reader", str(path), str(chunk), *flags]
+        try:
+            process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        except OSError:
+            process = None
+        if process is not None:
+            _widen(process.stdout)
+            yield from _from_reader(process)
+            return
     path = Path(path)
     with _open(path) as handle:
         reader = _EventReader(path, finite)
@@ -488,6 +503,44 @@ def iter_events(path, *, finite=False, chunk=16384, runs=False):
                 yield from rows
                 raise
             yield from rows
+
+
+def _widen(pipe):
+    """A pipe's buffer made as large as the system allows (up to 1 MiB): the processes on
+    either side wait for each other less often."""
+    try:
+        import fcntl
+
+        fcntl.fcntl(pipe.fileno(), fcntl.F_SETPIPE_SZ, 1 << 20)
+    except (ImportError, AttributeError, OSError):
+        pass  # not Linux, or above the system's limit: the default buffer
+
+
+def _from_reader(process):
+    """iter_events' rows from an event_reader process; it is stopped when they are not all
+    taken (the generator closed)."""
+    from .event_reader import decode
+
+    try:
+        while True:
+            block = decode(process.stdout)
+            if block is None:
+                break
+            rows, message, last = block
+            yield from rows
+            if message is not None:
+                raise LogFormatError(message)
+            if last:
+                return
+        error = process.stderr.read().decode(errors="replace").strip()
+        process.wait()
+        raise OSError(error.splitlines()[-1] if error else f"the event reader stopped ({process.returncode})")
+    finally:
+        if process.poll() is None:
+            process.kill()
+        process.stdout.close()
+        process.stderr.close()
+        process.wait()
 
 
 _PLAIN = (b"#", b'"', b"_")

@@ -34,8 +34,12 @@ def formatted(values, modes):
     double, and formats faster than the shortest text); a pose not known yet is NaN,
     written nan."""
     floats = values.ravel().tolist() if hasattr(values, "ravel") else values.tolist()
-    rows = zip(*[iter(floats)] * FIELDS)
-    return "".join([_ROW % (*row, mode) for row, mode in zip(rows, modes)])
+    count = len(modes)
+    fields = [None] * ((FIELDS + 1) * count)  # each row's floats, then its mode: one % for all
+    for k in range(FIELDS):
+        fields[k :: FIELDS + 1] = floats[k::FIELDS]
+    fields[FIELDS :: FIELDS + 1] = modes
+    return (_ROW * count) % tuple(fields)
 
 
 def _read(stream, size):

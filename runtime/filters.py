@@ -169,8 +169,13 @@ class _ProgramFilter(BearingFilter):
     @property
     def last_innovation_variance(self):
         """S = h P hᵀ + R of the last update the gate did not stop from computing (None before one)."""
-        variance = self._program.last_innovation(self._state)[2]
-        return None if variance != variance else variance
+        return self.last_innovation()[1]
+
+    def last_innovation(self):
+        """(ν²/S, S) of the last update the gate did not stop from computing (each None
+        before one), from one program call."""
+        _, nis, variance = self._program.last_innovation(self._state)
+        return (None if nis != nis else nis), (None if variance != variance else variance)
 
     @property
     def calibration(self):
@@ -325,8 +330,7 @@ class PoseEKF(_ProgramFilter):
     @property
     def last_nis(self):
         """ν²/S of the last update the gate did not stop from computing (None before one)."""
-        nis = self._program.last_innovation(self._state)[1]
-        return None if nis != nis else nis
+        return self.last_innovation()[0]
 
 
 class AngularStateEKF(_ProgramFilter):
@@ -448,5 +452,4 @@ class AngularStateEKF(_ProgramFilter):
     @property
     def last_nis(self):
         """ν²/S of the last update the gate did not stop from computing (None before one)."""
-        nis = self._read()[6]
-        return None if nis != nis else nis
+        return self.last_innovation()[0]

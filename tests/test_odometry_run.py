@@ -264,16 +264,38 @@ def test_runs_read_what_rows_read_around_odd_lines(tmp_path, ending):
         body = lines if bad is None else [*lines[:8], bad, *lines[8:]]
         path.write_bytes(ending.join(body).encode())
         outcomes = []
-        for runs in (True, False):
+        for runs, worker in ((True, False), (False, False), (True, True), (False, True)):
             read = []
             try:
-                for item in ev.iter_events(path, runs=runs, chunk=4):
+                for item in ev.iter_events(path, runs=runs, chunk=4, worker=worker):
                     read.extend(item.rows() if type(item) is OdomRun else [item])
             except ev.LogFormatError as error:
                 read.append(str(error))
             outcomes.append(read)
-        assert outcomes[0] == outcomes[1]
+        assert outcomes[0] == outcomes[1] == outcomes[2] == outcomes[3]
         assert (bad is None) == (type(outcomes[0][-1]) is not str)
+
+
+def test_the_reader_process_gives_the_rows_and_the_errors_of_one_process(tmp_path):
+    rows, *_ = simulate(11, duration=5.0)
+    rows.append(ev.BearingRow(rows[-1].t, None, 0.5, 3.25))  # unidentified, with a range
+    rows.append(ev.BearingRow(rows[-1].t, -7, 0.5))  # a negative id
+    path = tmp_path / "EVENTS.csv"
+    _write(path, rows)
+    for finite in (False, True):
+        assert list(ev.iter_events(path, runs=True, worker=True, finite=finite)) == list(
+            ev.iter_events(path, runs=True, finite=finite)
+        )
+    for missing in (tmp_path / "none.csv", tmp_path):
+        messages = []
+        for worker in (False, True):
+            with pytest.raises(ev.LogFormatError) as raised:
+                list(ev.iter_events(missing, worker=worker))
+            messages.append(str(raised.value))
+        assert messages[0] == messages[1]
+    stopped = ev.iter_events(path, runs=True, worker=True)
+    next(stopped)
+    stopped.close()  # the reader process is stopped, not left behind
 
 
 @pytest.mark.parametrize("worker", [False, True])

@@ -231,8 +231,10 @@ class Localizer:
         accepted = outcome in ("accepted", "associated")
         if accepted and self.smoothing is not None:
             self.smoothing.measured(self.filter, index, bearing)
+        nis = None  # the update's ν²/S (the monitor's, once it was accepted)
         if outcome in ("accepted", "gated", "associated"):
-            self.log_likelihood += _log_likelihood(track)
+            nis, variance = track.last_innovation()
+            self.log_likelihood += _log_likelihood(nis, variance)
         elif outcome == "rejected":
             self.log_likelihood += _CLUTTER_LOG
         if self.calibrator is not None:
@@ -249,7 +251,7 @@ class Localizer:
                 self._replace(rival, t)
                 return
         if outcome != "ambiguous":  # ambiguous: no evidence either way for the monitor
-            since = self.monitor.observe(t, accepted, track.last_nis if accepted else None)
+            since = self.monitor.observe(t, accepted, nis if accepted else None)
             if since is not None:
                 self._suspect(t, since, identified is not None)
         if self.recovery.seeking(bool(self.search.candidates)):
@@ -331,9 +333,8 @@ delay and model choices compare by it: runtime.localizer.delay)."""
 _CLUTTER_LOG = math.log(LIKELIHOOD_CLUTTER / (2.0 * math.pi))
 
 
-def _log_likelihood(filter):
-    """The last update's predictive log-likelihood (its ν²/S and S)."""
-    nis, variance = filter.last_nis, filter.last_innovation_variance
+def _log_likelihood(nis, variance):
+    """An update's predictive log-likelihood from its ν²/S and S (None: none)."""
     if nis is None or variance is None or not variance > 0.0:
         return 0.0
     density = math.exp(-0.5 * nis) / math.sqrt(2.0 * math.pi * variance)
