@@ -286,11 +286,11 @@ def test_the_reader_process_gives_the_rows_and_the_errors_of_one_process(tmp_pat
         assert list(ev.iter_events(path, runs=True, worker=True, finite=finite)) == list(
             ev.iter_events(path, runs=True, finite=finite)
         )
-    for missing in (tmp_path / "none.csv", tmp_path):
+    for absent in (tmp_path / "none.csv", tmp_path):
         messages = []
         for worker in (False, True):
             with pytest.raises(ev.LogFormatError) as raised:
-                list(ev.iter_events(missing, worker=worker))
+                list(ev.iter_events(absent, worker=worker))
             messages.append(str(raised.value))
         assert messages[0] == messages[1]
     stopped = ev.iter_events(path, runs=True, worker=True)
