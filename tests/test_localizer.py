@@ -151,8 +151,13 @@ def _plain_loop(rows, cls):
                 if s < 1.0:
                     ekf.predict(se2.exp(twist * (s - done)), NOISE.covariance(twist * (s - done), dt * (s - done)))
                     done = s
+                elif done < 1.0:  # at the odom row's time: after the whole interval
+                    ekf.predict(
+                        se2.exp(twist * (1.0 - done)), NOISE.covariance(twist * (1.0 - done), dt * (1.0 - done))
+                    )
+                    done = 1.0
                 ekf.update(d.landmark, d.bearing)
-            if pending:
+            if pending and done < 1.0:
                 ekf.predict(se2.exp(twist * (1.0 - done)), NOISE.covariance(twist * (1.0 - done), dt * (1.0 - done)))
         pending, previous = [], row.t
         poses.append(ekf.pose_and_covariance())

@@ -127,6 +127,20 @@ def test_the_splitter_cuts_an_interval_at_its_detections_and_the_parts_compose_t
     assert np.allclose(total, NOISE.covariance(se2.log(np.array(delta)), 0.1), rtol=1e-12, atol=0)
 
 
+def test_a_detection_at_the_odom_rows_time_is_taken_after_the_whole_interval():
+    """A detection stamped t_k belongs to (t_{k-1}, t_k] (docs/logs.md: the bearing is seen
+    from the pose at the end of that odom row's interval), after every part of it."""
+    splitter, calls = _splitter()
+    splitter.odometry(1.0, (0.0, 0.0, 0.0))
+    calls.clear()
+    splitter.detection(1.05, 0, 0.1, row=1)
+    splitter.detection(1.1, 1, 0.2, row=2)
+    splitter.detection(1.1, 2, 0.3, row=3)
+    splitter.odometry(1.1, (0.05, 0.01, 0.08))
+    assert [c[0] for c in calls] == ["move", "detect", "move", "detect", "detect"]
+    assert [c[-1] for c in calls if c[0] == "move"] == pytest.approx([0.05, 0.05], rel=1e-12)
+
+
 def test_an_interval_without_detections_is_one_move_over_its_duration():
     splitter, calls = _splitter()
     splitter.odometry(1.0, (0.0, 0.0, 0.0))

@@ -157,6 +157,10 @@ class IntervalSplitter:
                     part, covariance, share = parts[k]
                     self._move(part, covariance, share)
                     k += 1
+                else:  # at the interval's end (its odom row's time): after all of it
+                    for part, covariance, share in parts[k:]:
+                        self._move(part, covariance, share)
+                    k = len(parts)
                 self._detect(td, index, bearing, drow, instants[j], pending[j])
             for part, covariance, share in parts[k:]:
                 self._move(part, covariance, share)
