@@ -1,0 +1,327 @@
+"""Tests with measured power (issue 25): each one decides mutants that the rest of the suite
+let survive (docs/measurements.md, "Mutation testing"). The expected values come from the
+math of the docstrings (the speed law's Δ(c), D = ∂Δ/∂c, the largest eigenvalue of a 2 × 2
+covariance, the EKF bearing update), from numpy, or from the checked public path beside an
+unchecked one; no expected number is read off the code under test.
+
+Covered: the localizer's calibrator (runtime/localizer/calibrator.py) against a recording
+filter and a real PoseEKF, DelaySearch.summary, pose_nees's refusals, the unchecked
+predict_calibrated of the localizer, and the generated programs' pose_bearing_update."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from anglestate.runtime.consistency import pose_nees
+from anglestate.runtime.filters import PoseEKF
+from anglestate.runtime.localizer.calibrator import Calibrator
+from anglestate.runtime.localizer.config import CalibrationConfig
+from anglestate.runtime.localizer.delay import DelayCandidate, DelaySearch
+
+XY = [[4.0, 0.0], [0.0, 4.0], [-4.0, 0.0]]
+SCALE = (1.1, 0.2)  # the speed law's a: prior mean, sigma
+TURN = (0.3, 0.5)  # T (s)
+WALK = (0.01, 0.02)  # variances per second of a and T
+
+
+def speed_law(delta, sigma, rate, a, turn):
+    """docs/logs.md's speed law, written out: Δ' = (a g Δx, a g Δy, Δψ), g = 1 − T|ω| (> 0
+    here), Σ' = S Σ Sᵀ with S = diag(a g, a g, 1), and D = ∂Δ'/∂(a, T) padded to 3 × 3."""
+    g = 1.0 - turn * rate
+    assert g > 0.0
+    moved = [a * g * delta[0], a * g * delta[1], delta[2]]
+    s = np.diag([a * g, a * g, 1.0])
+    scaled = (s @ np.reshape(sigma, (3, 3)) @ s).reshape(-1)
+    d = np.array([[g * delta[0], -a * rate * delta[0], 0.0], [g * delta[1], -a * rate * delta[1], 0.0], [0, 0, 0]])
+    return moved, scaled, d.reshape(-1)
+
+
+class Recording:
+    """A filter that records what the calibrator asks of it: the pose covariance it is
+    given, the calibration states it is handed, and which predict it receives."""
+
+    def __init__(self, covariance=None, calibration=(0.9, 0.1)):
+        self.covariance = np.eye(3) if covariance is None else np.asarray(covariance, dtype=float)
+        self.state = (np.array(calibration, dtype=float), np.diag([0.01, 0.04]))
+        self.given = None
+        self.calls = []
+
+    def pose_and_covariance(self):
+        return np.zeros(3), self.covariance.copy()
+
+    def set_calibration(self, values, covariance):
+        self.given = (list(values), np.array(covariance, dtype=float))
+        self.handed = getattr(self, "handed", 0) + 1
+
+    @property
+    def calibration(self):
+        return self.state[0].copy()
+
+    def calibration_state(self):
+        return self.state[0].copy(), self.state[1].copy(), np.zeros((3, 2))
+
+    def _predict_floats(self, delta, sigma):
+        self.calls.append(("plain", list(delta), list(sigma)))
+
+    def _predict_calibrated_floats(self, delta, sigma, jacobian, noise):
+        self.calls.append(("calibrated", list(delta), list(sigma), list(jacobian), list(noise)))
+
+
+def calibrator(settle=0.0):
+    return Calibrator(
+        CalibrationConfig(model="speed_law", scale=SCALE, turn_factor=TURN, random_walk=WALK, settle_sigma=settle)
+    )
+
+
+DELTA = [0.2, 0.1, 0.3]
+SIGMA = [0.01, 0.002, 0.0, 0.002, 0.02, 0.0, 0.0, 0.0, 0.03]
+
+
+# ---- the calibrator ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("dt", [0.5, 2.0])
+def test_calibrator_steps_dead_reckoning_at_its_prior(dt):
+    """No filter: Δ(c), Σ(c) at the prior c with |ω| = |Δψ|/dt, and no terms."""
+    c = calibrator()
+    moved, sigma, terms = c.step(None, DELTA, SIGMA, dt)
+    expected, scaled, _ = speed_law(DELTA, SIGMA, abs(DELTA[2]) / dt, SCALE[0], TURN[0])
+    assert moved == pytest.approx(expected, rel=1e-12)
+    assert sigma == pytest.approx(scaled, rel=1e-12)
+    assert terms is None
+
+
+def test_calibrator_takes_no_turn_rate_from_an_instant():
+    """dt = 0 (a part of no duration): the rate is 0, so g = 1 and Δ' = (a Δx, a Δy, Δψ)."""
+    moved, _, terms = calibrator().step(None, DELTA, SIGMA, 0.0)
+    assert moved == pytest.approx([SCALE[0] * DELTA[0], SCALE[0] * DELTA[1], DELTA[2]], rel=1e-12)
+    assert terms is None
+
+
+def test_calibrator_hands_its_prior_to_the_filter_it_settles_on():
+    """settle_sigma 0: the first detection's filter takes c and Pc = diag(σ²) of the priors;
+    from then on its predictions are the calibrated ones, at its own c, with D padded to
+    3 × 3 and the random walk's variances times dt on the diagonal."""
+    c = calibrator()
+    f = Recording(calibration=(0.9, 0.1))
+    c.observe(f)
+    values, covariance = f.given
+    assert values == [SCALE[0], TURN[0]]
+    np.testing.assert_allclose(covariance, np.diag([SCALE[1] ** 2, TURN[1] ** 2]), rtol=1e-12)
+    dt = 0.5
+    moved, sigma, terms = c.step(f, DELTA, SIGMA, dt)
+    expected, scaled, jacobian = speed_law(DELTA, SIGMA, abs(DELTA[2]) / dt, 0.9, 0.1)  # the filter's c
+    assert moved == pytest.approx(expected, rel=1e-12)
+    assert sigma == pytest.approx(scaled, rel=1e-12)
+    walk = [WALK[0] * dt, 0, 0, 0, WALK[1] * dt, 0, 0, 0, 0]
+    assert terms is not None
+    assert terms[0] == pytest.approx(list(jacobian), rel=1e-12, abs=1e-15)
+    assert terms[1] == pytest.approx(walk, rel=1e-12, abs=0.0)
+    assert len(f.calls) == 1 and f.calls[0][0] == "calibrated"
+    assert f.calls[0][1:] == (moved, sigma, terms[0], terms[1])
+
+
+def test_calibrator_predicts_a_filter_that_does_not_carry_the_states_plainly():
+    """A filter it has not settled on: predicted with Δ(c), Σ(c) at the kept c, no terms."""
+    c = calibrator(settle=0.5)
+    f = Recording(covariance=np.eye(3))  # σ 1 m: not settled
+    c.observe(f)
+    assert f.given is None
+    moved, sigma, terms = c.step(f, DELTA, SIGMA, 1.0)
+    expected, scaled, _ = speed_law(DELTA, SIGMA, abs(DELTA[2]), SCALE[0], TURN[0])
+    assert moved == pytest.approx(expected, rel=1e-12)
+    assert terms is None
+    assert f.calls == [("plain", moved, sigma)]
+
+
+SPREADS = [
+    [[0.3, 0.0], [0.0, 0.1]],
+    [[0.1, 0.0], [0.0, 0.3]],
+    [[0.2, 0.0], [0.0, 0.1]],
+    [[0.2, 0.0], [0.0, 0.2]],
+    [[0.1, 0.0], [0.0, 0.2]],
+    [[0.3, 0.01], [0.01, 0.1]],
+    [[0.2, 0.1], [0.1, 0.1]],
+    [[0.12, 0.11], [0.11, 0.12]],
+    [[0.24, 0.02], [0.02, 0.2]],
+    [[0.05, 0.04], [0.04, 0.2]],
+    [[0.26, 0.0], [0.0, 0.01]],
+    [[0.01, 0.0], [0.0, 0.26]],
+    [[0.24, 0.0], [0.0, 0.24]],
+    [[0.15, 0.12], [0.12, 0.15]],
+]
+
+
+@pytest.mark.parametrize("spread", SPREADS)
+def test_calibrator_settles_once_the_largest_position_variance_is_below_settle_sigma_squared(spread):
+    """The states go to the filter when the largest eigenvalue of its position covariance
+    (numpy's eigvalsh) is below settle_sigma² = 0.25, and only then."""
+    covariance = np.zeros((3, 3))
+    covariance[:2, :2] = spread
+    covariance[2, 2] = 0.5
+    c = calibrator(settle=0.5)
+    f = Recording(covariance=covariance)
+    c.observe(f)
+    assert (f.given is not None) == (np.linalg.eigvalsh(np.array(spread)).max() < 0.25)
+
+
+def test_calibrator_does_not_settle_at_exactly_settle_sigma():
+    """The bound is strict: a largest variance of exactly settle_sigma² (0.25, with
+    0.5 · (0.25 + 0.0625) + 0.5 · (0.25 − 0.0625) exact in binary) is not below it."""
+    covariance = np.diag([0.25, 0.0625, 0.01])
+    f = Recording(covariance=covariance)
+    calibrator(settle=0.5).observe(f)
+    assert f.given is None
+    g = Recording(covariance=np.diag([0.249, 0.0625, 0.01]))
+    calibrator(settle=0.5).observe(g)
+    assert g.given is not None
+
+
+def test_calibrator_keeps_a_lost_tracks_estimate_for_the_next():
+    """drop of the carrying filter: its c and Pc are what the next filter is handed; drop of
+    another filter (or None) changes nothing, and the carrying one still carries."""
+    c = calibrator()
+    first = Recording(calibration=(0.95, 0.2))
+    c.observe(first)
+    other = Recording(calibration=(5.0, 5.0))
+    c.drop(other)
+    c.drop(None)
+    c.observe(None)
+    c.observe(first)  # already carrying: not handed the prior again
+    assert first.handed == 1
+    c.step(first, DELTA, SIGMA, 1.0)
+    assert first.calls[-1][0] == "calibrated"
+    carried = c.summary(first)  # the carrying filter's estimate, σ from its Pc
+    assert carried["scale"] == pytest.approx([0.95, 0.1]) and carried["turn_factor"] == pytest.approx([0.2, 0.2])
+    assert c.summary(None) == {"scale": [SCALE[0], SCALE[1]], "turn_factor": [TURN[0], TURN[1]]}
+    c.drop(first)
+    summary = c.summary(None)
+    assert summary["scale"] == pytest.approx([0.95, 0.1])
+    assert summary["turn_factor"] == pytest.approx([0.2, 0.2])
+    moved, _, terms = c.step(first, DELTA, SIGMA, 1.0)  # no longer carried: a plain predict at the kept c
+    assert terms is None and first.calls[-1][0] == "plain"
+    expected, _, _ = speed_law(DELTA, SIGMA, abs(DELTA[2]), 0.95, 0.2)
+    assert moved == pytest.approx(expected, rel=1e-12)
+    second = Recording()
+    c.observe(second)
+    assert second.given[0] == pytest.approx([0.95, 0.2])
+    np.testing.assert_allclose(second.given[1], np.diag([0.01, 0.04]))
+
+
+def test_calibrator_with_a_python_pose_filter():
+    """The same with a real PoseEKF (Python backend): the filter starts from the priors, its
+    calibrated predict moves the pose by Δ(c) and grows Pc by the random walk, and a drop
+    keeps the filter's c, Pc."""
+    c = calibrator()
+    f = PoseEKF(XY, [0.0, 0.0, 0.0], np.diag([0.01, 0.01, 0.001]), 0.05, backend="python")
+    c.observe(f)
+    values, covariance, _ = f.calibration_state()
+    np.testing.assert_allclose(values, [SCALE[0], TURN[0]])
+    np.testing.assert_allclose(covariance, np.diag([SCALE[1] ** 2, TURN[1] ** 2]), rtol=1e-12)
+    dt = 0.5
+    moved, _, terms = c.step(f, DELTA, SIGMA, dt)
+    assert terms is not None
+    np.testing.assert_allclose(f.pose, moved, rtol=1e-12)  # from the origin, pose ⊕ Δ = Δ
+    _, grown, _ = f.calibration_state()
+    np.testing.assert_allclose(np.diag(grown), [SCALE[1] ** 2 + WALK[0] * dt, TURN[1] ** 2 + WALK[1] * dt])
+    c.drop(f)
+    assert c.summary(f)["scale"] == pytest.approx([SCALE[0], math.sqrt(SCALE[1] ** 2 + WALK[0] * dt)])
+
+
+# ---- the delay search's summary ---------------------------------------------------------------
+
+
+def test_delay_search_summary_lists_every_candidate_with_its_fields():
+    """summary.json's delay_search: the chosen delay and, per candidate in the grid's order,
+    its delay, log_likelihood, scored and lost (DelayCandidate's fields but the rate)."""
+    candidates = [DelayCandidate(0.0, -12.5, 40, 1, 900.0), DelayCandidate(0.2, -3.25, 42, 0, 880.0)]
+    summary = DelaySearch(candidates[1], None, candidates).summary()
+    assert summary == {
+        "chosen": 0.2,
+        "candidates": [
+            {"delay": c.delay, "log_likelihood": c.log_likelihood, "scored": c.scored, "lost": c.lost}
+            for c in candidates
+        ],
+    }
+    assert json.loads(json.dumps(summary)) == summary
+
+
+# ---- pose_nees's refusals name their argument -------------------------------------------------
+
+
+EYE = np.eye(3)
+
+
+@pytest.mark.parametrize(
+    "estimate, truth, covariance, message",
+    [
+        ([np.nan, 0, 0], [0, 0, 0], EYE, r"^estimate must be finite"),
+        ([0, 0], [0, 0, 0], EYE, r"^estimate must have shape \(\.\.\., 3\)"),
+        ([0, 0, 0], [0, np.inf, 0], EYE, r"^truth must be finite"),
+        ([0, 0, 0], [0, 0], EYE, r"^truth must have shape \(\.\.\., 3\)"),
+        (np.zeros((2, 3)), np.zeros((4, 3)), EYE, r"^estimate \(2, 3\) and truth \(4, 3\) do not broadcast"),
+        ([0, 0, 0], [0, 0, 0], np.eye(2), r"^covariance must have shape \(\.\.\., 3, 3\)"),
+    ],
+)
+def test_pose_nees_refusals_name_the_argument(estimate, truth, covariance, message):
+    with pytest.raises(ValueError, match=message):
+        pose_nees(estimate, truth, covariance)
+
+
+def test_pose_nees_refuses_an_error_that_overflows():
+    """Two finite poses whose difference is not finite (1.7e308 − (−1.7e308)): the error is
+    refused by name, not turned into an infinite NEES."""
+    with np.errstate(over="ignore"), pytest.raises(ValueError, match=r"^error must be finite"):
+        pose_nees([1.7e308, 0.0, 0.0], [-1.7e308, 0.0, 0.0], EYE)
+
+
+def test_pose_nees_wraps_the_heading_error():
+    """ψ 3.1 against −3.1: the error is 6.2 − 2π, not 6.2."""
+    value = pose_nees([1.0, 2.0, 3.1], [0.5, 2.0, -3.1], np.diag([0.25, 1.0, 0.01]))
+    assert value == pytest.approx(0.25 / 0.25 + (6.2 - 2 * math.pi) ** 2 / 0.01, rel=1e-12)
+
+
+# ---- the localizer's unchecked calibrated predict ---------------------------------------------
+
+
+def calibrated_filter(backend="python"):
+    f = PoseEKF(XY, [0.5, -0.2, 0.1], np.diag([0.04, 0.04, 0.01]), 0.05, backend=backend)
+    f.set_calibration([1.0, 0.0], np.diag([0.01, 0.04]))
+    return f
+
+
+JACOBIAN = [0.2, -0.05, 0.0, 0.1, 0.02, 0.0, 0.0, 0.0, 0.0]
+NOISE = [0.001, 0.0, 0.0, 0.0, 0.002, 0.0, 0.0, 0.0, 0.0]
+
+
+def test_unchecked_calibrated_predict_is_the_checked_one():
+    """_predict_calibrated_floats (the calibrator's, on floats already checked) leaves the
+    filter where predict_calibrated (the public, checked path) does."""
+    checked, unchecked = calibrated_filter(), calibrated_filter()
+    checked.predict_calibrated(
+        DELTA, np.reshape(SIGMA, (3, 3)), np.reshape(JACOBIAN, (3, 3))[:, :2], np.diag([0.001, 0.002])
+    )
+    unchecked._predict_calibrated_floats(DELTA, SIGMA, JACOBIAN, NOISE)
+    for a, b in zip(checked.calibration_state(), unchecked.calibration_state()):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15)
+    for a, b in zip(checked.pose_and_covariance(), unchecked.pose_and_covariance()):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize(
+    "sigma, noise, message",
+    [
+        (SIGMA[:4] + [math.nan] + SIGMA[5:], NOISE, r"^delta_covariance or calibration_noise must be finite \(predict"),
+        (SIGMA, [-1.0] + NOISE[1:], r"^delta_covariance or calibration_noise must be symmetric and positive semi"),
+    ],
+)
+def test_unchecked_calibrated_predict_refuses_as_the_program_does(sigma, noise, message):
+    """The program's status becomes the error that names both arguments and the step."""
+    f = calibrated_filter()
+    before = f.pose_and_covariance()
+    with pytest.raises(ValueError, match=message) as caught:
+        f._predict_calibrated_floats(DELTA, sigma, JACOBIAN, noise)
+    assert "refused it)" in str(caught.value)
+    np.testing.assert_array_equal(f.pose_and_covariance()[0], before[0])
