@@ -14,6 +14,7 @@ import math
 import numpy as np
 import pytest
 
+from anglestate.generated.py import angular_ekf, pose_filter
 from anglestate.runtime.consistency import pose_nees
 from anglestate.runtime.filters import PoseEKF
 from anglestate.runtime.localizer.calibrator import Calibrator
@@ -325,3 +326,166 @@ def test_unchecked_calibrated_predict_refuses_as_the_program_does(sigma, noise, 
         f._predict_calibrated_floats(DELTA, sigma, JACOBIAN, noise)
     assert "refused it)" in str(caught.value)
     np.testing.assert_array_equal(f.pose_and_covariance()[0], before[0])
+
+
+# ---- the generated programs' pose_bearing_update ----------------------------------------------
+
+PROGRAMS = [pose_filter, angular_ekf]
+POINT = (4.0, 1.0)
+MOUNT = (0.3, -0.1, 0.2)
+
+
+def wrap(angle):
+    return math.remainder(angle, 2.0 * math.pi)
+
+
+def ekf_bearing_update(pose, covariance, point, mount, bearing, noise):
+    """The EKF update of a bearing z (sensor frame) of `point` from the sensor at pose ⊕ mount,
+    written out: θ = atan2(ly − sy, lx − sx) − ψ − mψ, h = ∂θ/∂pose by hand, ν = wrap(z − θ),
+    S = h P hᵀ + R, K = P hᵀ / S, pose + K ν (ψ wrapped), Joseph form (I − K h) P (I − K h)ᵀ + K R Kᵀ.
+    (nis, pose', P', h, ν, S)."""
+    x, y, psi = pose
+    c, s = math.cos(psi), math.sin(psi)
+    sx, sy = x + c * mount[0] - s * mount[1], y + s * mount[0] + c * mount[1]
+    dx, dy = point[0] - sx, point[1] - sy
+    r2 = dx * dx + dy * dy
+    predicted = math.atan2(dy, dx) - psi - mount[2]
+    h = np.array(
+        [dy / r2, -dx / r2, (dy * (-s * mount[0] - c * mount[1]) - dx * (c * mount[0] - s * mount[1])) / r2 - 1]
+    )
+    p = np.reshape(covariance, (3, 3))
+    innovation = wrap(bearing - predicted)
+    variance = h @ p @ h + noise
+    gain = p @ h / variance
+    moved = np.array(pose, dtype=float) + gain * innovation
+    moved[2] = wrap(moved[2])
+    a = np.eye(3) - np.outer(gain, h)
+    updated = a @ p @ a.T + noise * np.outer(gain, gain)
+    return innovation * innovation / variance, moved, updated, h, innovation, variance
+
+
+def bearing_update(program, pose, covariance, mounted=1, mount=MOUNT, bearing=0.3, noise=0.0025, gate=0.0):
+    with np.errstate(all="ignore"):
+        return program.pose_bearing_update(
+            list(pose), tuple(np.ravel(covariance).tolist()), POINT, list(mount), mounted, bearing, noise, gate
+        )
+
+
+P0 = np.array([[0.04, 0.01, 0.002], [0.01, 0.05, -0.003], [0.002, -0.003, 0.01]])
+
+
+@pytest.mark.parametrize("program", PROGRAMS)
+@pytest.mark.parametrize("mounted", [0, 1])
+def test_pose_bearing_update_is_the_ekf_update(program, mounted):
+    """Accepted (no gate): OK, accepted 1 and the EKF update written out, from the sensor at
+    pose ⊕ mount when mounted, at the pose itself (the mount ignored) when not."""
+    pose = (0.2, -0.3, 0.4)
+    status, accepted, nis, moved, updated, row, innovation, variance = bearing_update(program, pose, P0, mounted)
+    expected = ekf_bearing_update(pose, P0, POINT, MOUNT if mounted else (0.0, 0.0, 0.0), 0.3, 0.0025)
+    assert (status, accepted) == (program.OK, 1)
+    assert nis == pytest.approx(expected[0], rel=1e-12)
+    np.testing.assert_allclose(moved, expected[1], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(np.reshape(updated, (3, 3)), expected[2], rtol=1e-10, atol=1e-15)
+    np.testing.assert_allclose(row, expected[3], rtol=1e-12, atol=1e-15)
+    assert innovation == pytest.approx(expected[4], rel=1e-12)
+    assert variance == pytest.approx(expected[5], rel=1e-12)
+
+
+@pytest.mark.parametrize("program", PROGRAMS)
+@pytest.mark.parametrize("mounted", [0, 1])
+def test_pose_bearing_update_gated_keeps_the_state(program, mounted):
+    """ν²/S above the gate's threshold: OK with accepted 0, the pose and covariance given back,
+    and the ν²/S, h, ν, S it decided on."""
+    pose = (0.2, -0.3, 0.4)
+    status, accepted, nis, moved, updated, row, innovation, variance = bearing_update(
+        program, pose, P0, mounted, bearing=2.5, gate=3.84
+    )
+    expected = ekf_bearing_update(pose, P0, POINT, MOUNT if mounted else (0.0, 0.0, 0.0), 2.5, 0.0025)
+    assert expected[0] > 3.84
+    assert (status, accepted) == (program.OK, 0)
+    assert nis == pytest.approx(expected[0], rel=1e-12)
+    assert list(moved) == list(pose) and list(updated) == P0.ravel().tolist()
+    np.testing.assert_allclose(row, expected[3], rtol=1e-12, atol=1e-15)
+    assert (innovation, variance) == pytest.approx(expected[4:], rel=1e-12)
+
+
+@pytest.mark.parametrize("program", PROGRAMS)
+@pytest.mark.parametrize("mounted, pose", [(0, (4.0, 1.0, 0.5)), (1, (3.5, 1.25, 0.0))])
+def test_pose_bearing_update_from_the_landmark_itself(program, mounted, pose):
+    """The sensor on the landmark (at pose ⊕ mount = (4, 1), exact in binary): ERR_ON_LANDMARK, nothing accepted,
+    the state given back, ν²/S and ν 0 and S NaN (the C twin's outputs, generated/c, of the
+    same program: ``*nis = 0, *innovation = 0, *variance = NAN``)."""
+    status, accepted, nis, moved, updated, _, innovation, variance = bearing_update(
+        program, pose, P0, mounted, mount=(0.5, -0.25, 0.2)
+    )
+    assert (status, accepted, nis, innovation) == (program.ERR_ON_LANDMARK, 0, 0.0, 0.0)
+    assert math.isnan(variance)
+    assert list(moved) == list(pose) and list(updated) == P0.ravel().tolist()
+
+
+def refused(program, result, status, pose, covariance):
+    assert result[:2] == (status, 0)
+    assert list(result[3]) == list(pose) and list(result[4]) == np.ravel(covariance).tolist()
+
+
+@pytest.mark.parametrize("program", PROGRAMS)
+def test_pose_bearing_update_refuses_an_innovation_variance_that_overflows(program):
+    """P = 1.7e308 I: S = h P hᵀ + R > REAL_MAX (h_ψ = −1 alone gives 1.7e308, plus the position
+    terms): ERR_OVERFLOW, nothing accepted."""
+    covariance = np.diag([1.7e308] * 3)
+    refused(
+        program, bearing_update(program, (0.0, 0.0, 0.1), covariance), program.ERR_OVERFLOW, (0.0, 0.0, 0.1), covariance
+    )
+
+
+@pytest.mark.parametrize("program", PROGRAMS)
+def test_pose_bearing_update_refuses_a_covariance_that_overflows(program):
+    """Position variances 1.5e308 correlated 0.9 with a finite S (about 5e306): the updated
+    pose is finite, its covariance not (1.5e308 · (1 + …) terms): ERR_OVERFLOW, nothing accepted."""
+    covariance = np.diag([1.5e308, 1.5e308, 1e-300])
+    covariance[0, 1] = covariance[1, 0] = 0.9 * 1.5e308
+    result = bearing_update(program, (0.0, 0.0, 0.1), covariance, mounted=0, noise=1e-300)
+    assert math.isfinite(result[7])
+    refused(program, result, program.ERR_OVERFLOW, (0.0, 0.0, 0.1), covariance)
+
+
+@pytest.mark.parametrize("program", PROGRAMS)
+def test_pose_bearing_update_heading_up_to_max_angle(program):
+    """The updated heading may reach MAX_ANGLE (|ψ| <= MAX_ANGLE, the bound fuse's bearing
+    check has too): ψ = MAX_ANGLE with a heading gain far below its ulp is accepted; a gain
+    that carries ψ beyond it is ERR_OVERFLOW with nothing accepted."""
+    at = (0.0, 0.0, program.MAX_ANGLE)
+    small = np.diag([0.01, 0.01, 1e-12])  # K_ψ ν ~ 1e-12, half an ulp of 1e9 is 6e-8
+    status, accepted = bearing_update(program, at, small)[:2]
+    assert (status, accepted) == (program.OK, 1)
+    expected = ekf_bearing_update(at, small, POINT, MOUNT, 0.3, 0.0025)
+    assert expected[1][2] == pytest.approx(wrap(program.MAX_ANGLE), abs=1e-6)
+    wide = np.diag([0.01, 0.01, 1.0])
+    assert ekf_bearing_update(at, wide, POINT, MOUNT, -1.0, 0.0025)[1][2] != 0.0
+    refused(program, bearing_update(program, at, wide, bearing=-1.0), program.ERR_OVERFLOW, at, wide)
+
+
+# eigenvalues 2.7, 3.0e7 and 7.8e18: a span beyond double precision (1/ε ≈ 4.5e15)
+SPANNING = np.array(
+    [
+        [4.566986384894916e16, -5.897883543489723e17, -7.86128050790158e16],
+        [-5.897883543489723e17, 7.616626669936591e18, 1.0152190751796352e18],
+        [-7.86128050790158e16, 1.0152190751796352e18, 1.353184047774308e17],
+    ]
+)
+
+
+@pytest.mark.parametrize("program", PROGRAMS)
+def test_pose_bearing_update_refuses_an_indefinite_result(program):
+    """A covariance whose numbers span more than double precision, updated by a precise
+    bearing: ERR_INDEFINITE, nothing accepted (docs of the status); the same covariance
+    with a bearing so noisy it changes nearly nothing is accepted."""
+    assert np.linalg.eigvalsh(SPANNING).min() / np.linalg.eigvalsh(SPANNING).max() < np.finfo(float).eps
+    refused(
+        program,
+        bearing_update(program, (0.0, 0.0, 0.1), SPANNING, mounted=0, noise=1e-3),
+        program.ERR_INDEFINITE,
+        (0.0, 0.0, 0.1),
+        SPANNING,
+    )
+    assert bearing_update(program, (0.0, 0.0, 0.1), SPANNING, mounted=0, noise=1e6)[:2] == (program.OK, 1)
