@@ -10,6 +10,7 @@ predict_calibrated of the localizer, and the generated programs' pose_bearing_up
 
 import json
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -18,7 +19,15 @@ from anglestate.generated.py import angular_ekf, pose_filter
 from anglestate.runtime.consistency import pose_nees
 from anglestate.runtime.filters import PoseEKF
 from anglestate.runtime.localizer.calibrator import Calibrator
-from anglestate.runtime.localizer.config import CalibrationConfig
+from anglestate.runtime.localizer.config import (
+    CalibrationConfig,
+    ConfigError,
+    FilterConfig,
+    LocalizerConfig,
+    _key,
+    _one_of,
+    _Table,
+)
 from anglestate.runtime.localizer.delay import DelayCandidate, DelaySearch
 
 XY = [[4.0, 0.0], [0.0, 4.0], [-4.0, 0.0]]
@@ -489,3 +498,209 @@ def test_pose_bearing_update_refuses_an_indefinite_result(program):
         SPANNING,
     )
     assert bearing_update(program, (0.0, 0.0, 0.1), SPANNING, mounted=0, noise=1e6)[:2] == (program.OK, 1)
+
+
+# ---- the config's field declarations (_key, _one_of), called in the test ----------------------
+
+
+def declared_table():
+    """A table declared with the config's own helpers inside the test (the real tables are
+    declared at import, where no test sees the helpers run): a choice, a checked number, a
+    required key and a list of any length."""
+
+    @dataclass(frozen=True)
+    class Demo(_Table):
+        TABLE = "demo"
+
+        need: tuple = _key((0.0, 0.0), missing="[a, b] in a [demo] table")
+        kind: str = _one_of("left", "right")
+        size: float = _key(1.5, lambda v: v > 0, "a positive number")
+        many: tuple = _key((1.0,), any_length=True)
+
+    return Demo
+
+
+def test_declared_table_defaults_and_requires():
+    demo = declared_table()
+    table = demo.from_dict({"need": [1, 2]})
+    assert (table.need, table.kind, table.size, table.many) == ((1.0, 2.0), "left", 1.5, (1.0,))
+    assert demo.from_dict({"need": [1, 2], "many": [1, 2, 3]}).many == (1.0, 2.0, 3.0)
+    with pytest.raises(ConfigError, match=r"^key demo\.need: expected \[a, b\] in a \[demo\] table, missing$"):
+        demo.from_dict({"kind": "right"})
+    with pytest.raises(TypeError):
+        demo()  # a required key has no default
+
+
+@pytest.mark.parametrize(
+    "keys, message",
+    [
+        ({"kind": "up"}, r"""^key demo\.kind: expected "left" or "right", got 'up'$"""),
+        ({"kind": 3}, r"^key demo\.kind: expected a string, got 3$"),
+        ({"size": -2}, r"^key demo\.size: expected a positive number, got -2\.0$"),
+        ({"need": [1]}, r"^key demo\.need: expected a list of 2 finite numbers, got \[1\]$"),
+        ({"many": [1, "x"]}, r"^key demo\.many: expected a list of finite numbers, got \[1, 'x'\]$"),
+    ],
+)
+def test_declared_table_refusals(keys, message):
+    with pytest.raises(ConfigError, match=message):
+        declared_table().from_dict({"need": [0, 0], **keys})
+
+
+def test_real_tables_choices_and_checks():
+    """The tables declared at import: the first choice is the default, another choice is
+    taken, one not offered is refused naming every choice; a check refuses by its words."""
+    assert FilterConfig().type == "angular" and FilterConfig(type="pose").type == "pose"
+    assert FilterConfig().backend == "auto"
+    with pytest.raises(ConfigError, match=r"""^key filter\.backend: expected "auto" or "python" or "c", got 'rust'$"""):
+        FilterConfig(backend="rust")
+    with pytest.raises(ConfigError, match=r"^key filter\.bearing_sigma: expected a positive number \(rad\), got 0\.0$"):
+        FilterConfig(bearing_sigma=0)
+    with pytest.raises(
+        ConfigError, match=r"^x\.toml: key initial\.pose: expected \[x, y, psi\] in an \[initial\] table"
+    ):
+        LocalizerConfig.from_dict({"initial": {"sigma": [1, 1, 1]}}, source="x.toml")
+
+
+# ---- the programs' steps the runtime does not call (their C API's) ----------------------------
+
+FLAT = [4.0, 0.0, 0.0, 4.0, -4.0, 0.0, 0.5, -3.5]  # four landmarks x1 y1 ...
+START = [0.3, -0.2, 0.1]
+START_P = (0.04, 0.0, 0.0, 0.0, 0.04, 0.0, 0.0, 0.0, 0.01)
+
+
+def fields_of(ekf):
+    return [getattr(ekf, name) for name in type(ekf).__slots__]
+
+
+def started(program):
+    if program is pose_filter:
+        ekf = pose_filter.PoseEkf()
+        status = pose_filter.init(ekf, 4, FLAT, START, START_P, 0.05, 0.0, (0.1, 0.0, 0.0))
+    else:
+        ekf = angular_ekf.AngularEkf()
+        status = angular_ekf.init_with_margins(
+            ekf, 4, FLAT, START, START_P, 0.05, 0.0, 1e-9, (0.1, 0.0, 0.0), angular_ekf.CIRCLE_MARGIN_ENTER, 8.0
+        )
+    assert status == program.OK
+    return ekf
+
+
+@pytest.mark.parametrize("program", PROGRAMS)
+@pytest.mark.parametrize("landmark, bearing", [(0, -0.2), (3, -1.9), (1, 1.4)])
+def test_program_update_is_update_variance_at_the_filters_variance(program, landmark, bearing):
+    """update: the bearing with the filter's bearing variance; update_sigma: with σ² of its own
+    σ; both the same step (result and every field) as update_variance with that variance."""
+    a, b = started(program), started(program)
+    assert a.bearing_variance == pytest.approx(0.05**2, rel=1e-15)
+    assert (
+        program.update(a, landmark, bearing)
+        == program.update_variance(b, landmark, bearing, 0.05**2)
+        == (program.OK, 1)
+    )
+    assert fields_of(a) == fields_of(b)
+    c, d = started(program), started(program)
+    assert program.update_sigma(c, landmark, bearing, 0.25) == program.update_variance(d, landmark, bearing, 0.0625)
+    assert fields_of(c) == fields_of(d)
+    assert fields_of(c) != fields_of(a)  # a different variance, a different step
+
+
+@pytest.mark.parametrize("program", PROGRAMS)
+@pytest.mark.parametrize(
+    "sigma, status",
+    [
+        (math.nan, "ERR_NONFINITE"),
+        (math.inf, "ERR_NONFINITE"),
+        (0.0, "ERR_ARGUMENT"),
+        (-0.1, "ERR_ARGUMENT"),
+        (1e-160, "ERR_ARGUMENT"),
+    ],
+)
+def test_program_update_sigma_refuses_a_sigma_without_a_normal_square(program, sigma, status):
+    """σ not finite: ERR_NONFINITE; σ <= 0 or with a square below the normal range (1e-320):
+    ERR_ARGUMENT; nothing accepted, the filter untouched."""
+    ekf = started(program)
+    before = fields_of(ekf)
+    assert program.update_sigma(ekf, 0, -0.2, sigma) == (getattr(program, status), 0)
+    assert fields_of(ekf) == before
+
+
+@pytest.mark.parametrize("program", PROGRAMS)
+@pytest.mark.parametrize("landmark", [-1, 4])
+def test_program_update_refuses_a_landmark_not_in_the_map(program, landmark):
+    ekf = started(program)
+    before = fields_of(ekf)
+    assert program.update(ekf, landmark, 0.1) == (program.ERR_INDEX, 0)
+    assert program.update_sigma(ekf, landmark, 0.1, 0.1) == (program.ERR_INDEX, 0)
+    assert fields_of(ekf) == before
+
+
+@pytest.mark.parametrize(
+    "landmark, x, y, status",
+    [
+        (-1, 1.0, 1.0, "ERR_INDEX"),
+        (4, 1.0, 1.0, "ERR_INDEX"),
+        (1, math.nan, 1.0, "ERR_NONFINITE"),
+        (1, 1.0, math.inf, "ERR_NONFINITE"),
+    ],
+)
+def test_pose_program_set_landmark_refusals(landmark, x, y, status):
+    ekf = started(pose_filter)
+    before = fields_of(ekf)
+    assert pose_filter.set_landmark(ekf, landmark, x, y) == getattr(pose_filter, status)
+    assert fields_of(ekf) == before
+
+
+@pytest.mark.parametrize("landmark", [0, 3])
+def test_pose_program_set_landmark_moves_one_landmark(landmark):
+    """The landmark's two coordinates and nothing else; its next bearing is predicted from
+    there: the same update as a filter started with the moved map."""
+    ekf = started(pose_filter)
+    assert pose_filter.set_landmark(ekf, landmark, 2.5, -1.5) == pose_filter.OK
+    moved = list(FLAT)
+    moved[2 * landmark : 2 * landmark + 2] = [2.5, -1.5]
+    assert ekf.landmarks[:8] == moved and ekf.landmarks[8:] == [0.0] * (len(ekf.landmarks) - 8)
+    fresh = pose_filter.PoseEkf()
+    assert pose_filter.init(fresh, 4, moved, START, START_P, 0.05, 0.0, (0.1, 0.0, 0.0)) == pose_filter.OK
+    assert pose_filter.update(ekf, landmark, -0.5) == pose_filter.update(fresh, landmark, -0.5)
+    assert fields_of(ekf) == fields_of(fresh)
+
+
+@pytest.mark.parametrize(
+    "start, epsilon", [(START, 1e-9), ([1.0, 1.0, 7.0], 1e-6), (START, 0.0), ([math.nan, 0.0, 0.0], 1e-9)]
+)
+def test_angular_program_init_is_init_with_margins_4_and_8(start, epsilon):
+    """init: init_with_margins with the default margins (4 and 8 standard deviations), the
+    same status and the same state, refusals included."""
+    a, b = angular_ekf.AngularEkf(), angular_ekf.AngularEkf()
+    assert (angular_ekf.CIRCLE_MARGIN_ENTER, angular_ekf.CIRCLE_MARGIN_LEAVE) == (4.0, 8.0)
+    mount = (0.1, -0.05, 0.2)
+    status = angular_ekf.init(a, 4, FLAT, start, START_P, 0.05, 3.84, epsilon, mount)
+    assert status == angular_ekf.init_with_margins(b, 4, FLAT, start, START_P, 0.05, 3.84, epsilon, mount, 4.0, 8.0)
+    assert status == (angular_ekf.OK if epsilon > 0 and start[0] == start[0] else status)
+    assert fields_of(a) == fields_of(b)
+    if status == angular_ekf.OK:
+        assert (a.margin_enter, a.margin_leave, a.count, a.gate_threshold, a.epsilon) == (4.0, 8.0, 4, 3.84, epsilon)
+
+
+@pytest.mark.parametrize(
+    "enter, leave, status",
+    [
+        (2.0, 3.0, "OK"),
+        (0.0, 0.0, "OK"),
+        (5.0, 5.0, "OK"),
+        (3.0, 2.0, "ERR_ARGUMENT"),
+        (-1.0, 2.0, "ERR_ARGUMENT"),
+        (math.nan, 2.0, "ERR_NONFINITE"),
+        (1.0, math.inf, "ERR_NONFINITE"),
+    ],
+)
+def test_angular_program_set_circle_margin(enter, leave, status):
+    """Finite margins with 0 <= enter <= leave are taken, as given; else refused, the filter untouched."""
+    ekf = started(angular_ekf)
+    before = fields_of(ekf)
+    assert angular_ekf.set_circle_margin(ekf, enter, leave) == getattr(angular_ekf, status)
+    if status == "OK":
+        assert (ekf.margin_enter, ekf.margin_leave) == (enter, leave)
+        before[type(ekf).__slots__.index("margin_enter")] = enter
+        before[type(ekf).__slots__.index("margin_leave")] = leave
+    assert fields_of(ekf) == before
