@@ -17,7 +17,7 @@ import pytest
 
 from anglestate.generated.py import angular_ekf, pose_filter
 from anglestate.runtime.consistency import pose_nees
-from anglestate.runtime.filters import PoseEKF
+from anglestate.runtime.filters import LandmarkSlots, PoseEKF
 from anglestate.runtime.localizer.calibrator import Calibrator
 from anglestate.runtime.localizer.config import (
     CalibrationConfig,
@@ -704,3 +704,38 @@ def test_angular_program_set_circle_margin(enter, leave, status):
         before[type(ekf).__slots__.index("margin_enter")] = enter
         before[type(ekf).__slots__.index("margin_leave")] = leave
     assert fields_of(ekf) == before
+
+
+# ---- the pose filter's landmark slots ---------------------------------------------------------
+
+
+def test_landmark_slots_load_into_the_slot_loaded_longest_ago():
+    """Slot k starts with map index k; an index not held goes into the slot loaded longest
+    ago (round robin from slot 0), and is then held there."""
+    slots = LandmarkSlots(3)
+    assert [slots.slot(k) for k in (0, 1, 2)] == [(0, False), (1, False), (2, False)]
+    assert slots.slot(7) == (0, True)
+    assert slots.slot(7) == (0, False)
+    assert slots.slot(0) == (1, True)  # 0 was evicted; slot 1 is now the oldest
+    assert slots.slot(9) == (2, True)
+    assert slots.slot(1) == (0, True)  # round again: 7 leaves slot 0
+    assert [slots.slot(k) for k in (1, 0, 9)] == [(0, False), (1, False), (2, False)]
+    copied = slots.copy()
+    assert copied.slot(4) == (1, True)  # 0 leaves the copy's slot 1
+    assert slots.slot(0) == (1, False)  # but not the original's
+    assert copied.slot(0) == (2, True)
+    assert slots.slot(4) == (1, True)
+
+
+def test_python_pose_filter_on_a_map_larger_than_its_slots():
+    """PoseEKF (Python backend) on 40 landmarks, more than the program's 32 slots: each
+    update is that of a filter holding only the landmarks it was given, whichever slot the
+    landmark was loaded into."""
+    angles = np.linspace(0.0, 2.0 * math.pi, 40, endpoint=False)
+    big = np.column_stack([6.0 * np.cos(angles), 6.0 * np.sin(angles)])
+    large = PoseEKF(big, START, np.reshape(START_P, (3, 3)), 0.05, backend="python")
+    for k, bearing in [(35, 0.4), (2, -1.0), (39, 0.2), (35, 0.35), (0, 0.1), (38, 1.0)]:
+        small = PoseEKF(big[[k]], large.pose, large.pose_covariance, 0.05, backend="python")
+        assert large.update(k, bearing) == small.update(0, bearing)
+        np.testing.assert_array_equal(large.pose, small.pose)
+        np.testing.assert_array_equal(large.pose_covariance, small.pose_covariance)
