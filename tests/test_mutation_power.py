@@ -8,16 +8,19 @@ Covered: the localizer's calibrator (runtime/localizer/calibrator.py) against a 
 filter and a real PoseEKF, DelaySearch.summary, pose_nees's refusals, the unchecked
 predict_calibrated of the localizer, and the generated programs' pose_bearing_update."""
 
+import copy
 import json
 import math
+import pickle
 from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
 from anglestate.generated.py import angular_ekf, pose_filter
-from anglestate.runtime.consistency import pose_nees
-from anglestate.runtime.filters import LandmarkSlots, PoseEKF
+from anglestate.runtime import cbuild, mount
+from anglestate.runtime.consistency import chi2_cdf, chi2_sf, fraction_inside, nees, nees_bounds, pose_nees
+from anglestate.runtime.filters import AngularStateEKF, LandmarkSlots, PoseEKF
 from anglestate.runtime.localizer.calibrator import Calibrator
 from anglestate.runtime.localizer.config import (
     CalibrationConfig,
@@ -739,3 +742,61 @@ def test_python_pose_filter_on_a_map_larger_than_its_slots():
         assert large.update(k, bearing) == small.update(0, bearing)
         np.testing.assert_array_equal(large.pose, small.pose)
         np.testing.assert_array_equal(large.pose_covariance, small.pose_covariance)
+
+
+# ---- refusals that name their argument (consistency, mount) -----------------------------------
+
+
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (lambda: chi2_cdf("a", 2), r"^x must hold real numbers"),
+        (lambda: chi2_sf([1j], 2), r"^x must hold real numbers"),
+        (lambda: nees([np.nan, 0.0], np.eye(2)), r"^error must be finite"),
+        (lambda: nees([0.0, 0.0], np.eye(3)), r"^covariance must have shape \(\.\.\., 2, 2\)"),
+        (lambda: nees_bounds(3, 2, probability="most"), r"^probability must be a number in \(0, 1\), got 'most'$"),
+        (lambda: fraction_inside(["a"], (0, 1)), r"^values must hold real numbers"),
+        (lambda: fraction_inside([], (0, 1)), r"^values must not be empty$"),
+        (lambda: mount.sensor_pose([0.0, 0.0], [0.0, 0.0, 0.0]), r"^pose must have shape \(\.\.\., 3\)"),
+        (lambda: mount.sensor_pose([0.0, 0.0, 0.0], [0.0, 0.0]), r"^mount must have shape \(\.\.\., 3\)"),
+        (lambda: mount.robot_pose([0.0, 0.0], [0.0, 0.0, 0.0]), r"^sensor pose must have shape \(\.\.\., 3\)"),
+        (lambda: mount.robot_pose([0.0, 0.0, 0.0], [0.0]), r"^mount must have shape \(\.\.\., 3\)"),
+        (lambda: mount.sensor_displacement([0.0], [0.0, 0.0, 0.0]), r"^delta must have shape \(\.\.\., 3\)"),
+        (lambda: mount.sensor_displacement([0.0, 0.0, 0.0], [0.0, 0.0]), r"^mount must have shape \(\.\.\., 3\)"),
+    ],
+)
+def test_refusals_name_the_argument(call, message):
+    with pytest.raises(ValueError, match=message):
+        call()
+
+
+def test_nees_of_an_empty_batch_is_empty():
+    """No rows (0, n) against (0, n, n): no NEES, not an error."""
+    result = nees(np.zeros((0, 3)), np.zeros((0, 3, 3)))
+    assert isinstance(result, np.ndarray) and result.shape == (0,)
+
+
+@pytest.mark.parametrize("cls", [PoseEKF, AngularStateEKF])
+def test_python_filter_copy_is_independent(cls):
+    """copy.copy of a Python-backend filter: the same state, stepped apart afterwards."""
+    ekf = cls(XY, START, np.reshape(START_P, (3, 3)), 0.05, backend="python")
+    twin = copy.copy(ekf)
+    assert twin.backend == "python"
+    np.testing.assert_array_equal(twin.pose, ekf.pose)
+    assert twin.update(0, -0.1)
+    assert not np.array_equal(twin.pose, ekf.pose)
+    assert ekf.update(0, -0.1)
+    np.testing.assert_array_equal(twin.pose, ekf.pose)
+
+
+@pytest.mark.skipif(not cbuild.available(), reason="no C compiler")
+@pytest.mark.parametrize("cls", [PoseEKF, AngularStateEKF])
+def test_c_filter_says_its_backend_and_pickles(cls):
+    """backend="c" reports "c"; a pickled C filter is restored into a state buffer of its own
+    and steps as the original does."""
+    ekf = cls(XY, START, np.reshape(START_P, (3, 3)), 0.05, backend="c")
+    assert ekf.backend == "c"
+    twin = pickle.loads(pickle.dumps(ekf))
+    assert twin.backend == "c" and not isinstance(twin._state, bytes)
+    assert twin.update(1, 1.2) == ekf.update(1, 1.2)
+    np.testing.assert_array_equal(twin.pose_covariance, ekf.pose_covariance)
