@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from anglestate.generated.py import angular_ekf, pose_filter
-from anglestate.runtime import cbuild, mount
+from anglestate.runtime import cbuild, cprogram, filters, mount
 from anglestate.runtime.consistency import chi2_cdf, chi2_sf, fraction_inside, nees, nees_bounds, pose_nees
 from anglestate.runtime.filters import AngularStateEKF, LandmarkSlots, PoseEKF
 from anglestate.runtime.localizer.calibrator import Calibrator
@@ -800,3 +800,37 @@ def test_c_filter_says_its_backend_and_pickles(cls):
     assert twin.backend == "c" and not isinstance(twin._state, bytes)
     assert twin.update(1, 1.2) == ekf.update(1, 1.2)
     np.testing.assert_array_equal(twin.pose_covariance, ekf.pose_covariance)
+
+
+@pytest.mark.parametrize("backend", ["python", "c"])
+def test_a_pickled_filter_restores_in_a_process_that_made_no_program(backend, monkeypatch):
+    """Unpickled where no program was made yet (a fresh worker process: the cache of
+    programs empty), the filter makes its own and steps as the original does."""
+    if backend == "c" and not cbuild.available():
+        pytest.skip("no C compiler")
+    ekf = PoseEKF(XY, START, np.reshape(START_P, (3, 3)), 0.05, backend=backend)
+    data = pickle.dumps(ekf)
+    monkeypatch.setattr(filters, "_PROGRAMS", {})
+    twin = pickle.loads(data)
+    assert twin.backend == backend
+    assert copy.copy(twin).update(2, 2.9) == ekf.update(2, 2.9)
+    assert twin.update(2, 2.9)
+    np.testing.assert_array_equal(twin.pose, ekf.pose)
+
+
+@pytest.mark.skipif(not cbuild.available(), reason="no C compiler")
+def test_c_program_binds_the_library_it_is_given():
+    """c_program(module, lib): the entry points are looked up in that library, not the build's."""
+
+    class Looked:
+        def __init__(self, lib):
+            self.lib, self.names = lib, []
+
+        def __getattr__(self, name):
+            self.names.append(name)
+            return getattr(self.lib, name)
+
+    lib = Looked(cbuild.library())
+    program = cprogram.c_program(pose_filter, lib)
+    assert program.backend == "c"
+    assert "anglestate_pose_ekf_init" in lib.names
