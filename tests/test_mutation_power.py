@@ -834,3 +834,16 @@ def test_c_program_binds_the_library_it_is_given():
     program = cprogram.c_program(pose_filter, lib)
     assert program.backend == "c"
     assert "anglestate_pose_ekf_init" in lib.names
+
+
+@pytest.mark.parametrize("scale", [1e-6, 1.0, 1e6])
+def test_nees_symmetry_tolerance_is_relative_to_the_matrix(scale):
+    """The covariance's asymmetry is judged against its largest entry (1e-9 of it) at any
+    scale: 1e-6 of it refused, 1e-12 of it taken (and the NEES of the symmetric part)."""
+    for relative, refused in ((1e-6, True), (1e-12, False)):
+        covariance = scale * np.array([[2.0, 1.0 + relative], [1.0, 2.0]])
+        if refused:
+            with pytest.raises(ValueError, match=r"^covariance must be symmetric"):
+                nees([1.0, 0.0], covariance)
+        else:
+            assert nees([1.0, 0.0], covariance) == pytest.approx(2.0 / 3.0 / scale, rel=1e-9)
