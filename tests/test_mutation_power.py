@@ -6,7 +6,10 @@ unchecked one; no expected number is read off the code under test.
 
 Covered: the localizer's calibrator (runtime/localizer/calibrator.py) against a recording
 filter and a real PoseEKF, DelaySearch.summary, pose_nees's refusals, the unchecked
-predict_calibrated of the localizer, and the generated programs' pose_bearing_update."""
+predict_calibrated of the localizer, the generated programs' pose_bearing_update and the
+steps of theirs the runtime does not call (update, update_sigma, set_landmark, the angular
+init and set_circle_margin), the config's field helpers called in the test, LandmarkSlots,
+refusals that name their argument, copies and pickles of both backends."""
 
 import copy
 import json
