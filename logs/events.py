@@ -49,6 +49,7 @@ from ..generated.py.pose_filter import ODOMETRY_ROW
 from ..runtime import se2
 from ..runtime.localizer.rows import BearingRow, OdomRow, OdomRun
 from . import trajectory_text
+from .row_blocks import decode
 
 
 class LogFormatError(ValueError):
@@ -519,8 +520,6 @@ def _widen(pipe):
 def _from_reader(process):
     """iter_events' rows from an event_reader process; it is stopped when they are not all
     taken (the generator closed)."""
-    from .event_reader import decode
-
     try:
         while True:
             block = decode(process.stdout)
