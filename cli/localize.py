@@ -44,6 +44,20 @@ def register(sub, command):
 
 
 OUTPUTS = ("trajectory.csv", "smoothed.csv", "summary.json", "trajectory.png", "error.png")
+
+PARALLEL_BYTES = 4 << 20
+"""EVENTS.csv above this size (about 100 k rows) is read, and its trajectory formatted, by
+two more processes beside the localizer (docs/localize.md, "Memory and time")."""
+
+
+def _size(path):
+    """The file's size in bytes (0 when it cannot be read: the reader then says why)."""
+    try:
+        return Path(path).stat().st_size
+    except OSError:
+        return 0
+
+
 """Every file `localize` writes in DIR: the ones a run does not write are removed from DIR
 (a figure of a previous run beside this run's trajectory would be wrong)."""
 
@@ -81,7 +95,10 @@ def cmd_localize(args):
         changes["initial"] = None
     config = config.updated(changes)
     delays = config.odometry.delay_search
-    rows = ev.iter_events(args.events, runs=True, worker=True)  # read beside the localizer, odom rows in runs
+    # a log of more than PARALLEL_BYTES is read and its trajectory written by two more processes
+    # (their start-up, ~0.4 s for the reader, is more than they save on a shorter one)
+    parallel = _size(args.events) > PARALLEL_BYTES
+    rows = ev.iter_events(args.events, runs=True, worker=parallel)  # odom rows in runs
     if args.no_ids:
         rows = (r._replace(landmark=None) if type(r) is ev.BearingRow else r for r in rows)
     progress, total = None, 0 if args.no_progress else ev.count_lines(args.events)
@@ -94,7 +111,7 @@ def cmd_localize(args):
     search = smoothed = smoothing = None
     try:
         with Staging(folder, OUTPUTS) as staged:
-            with ev.TrajectoryWriter(staged.path("trajectory.csv"), worker=not kept) as writer:
+            with ev.TrajectoryWriter(staged.path("trajectory.csv"), worker=parallel and not kept) as writer:
                 try:
                     if delays:
                         rows = list(rows)  # each candidate delay is a run of the whole log

@@ -12,6 +12,7 @@ localizer's add_odometry_run are the same steps as one row at a time, to the bit
   the same doubles.
 """
 
+import json
 import math
 
 import numpy as np
@@ -331,3 +332,30 @@ def test_a_worker_that_cannot_write_is_one_error(tmp_path):
         writer.close()
     with pytest.raises(FileNotFoundError):
         ev.TrajectoryWriter(tmp_path / "missing" / "b.csv")
+
+
+def test_localize_in_three_processes_writes_what_one_writes(tmp_path, monkeypatch):
+    """`anglestate localize` on a log above PARALLEL_BYTES (lowered here) reads it and writes
+    its trajectory in two more processes: the same trajectory.csv and counts as in one."""
+    from anglestate.cli import localize
+    from anglestate.cli.main import main
+
+    rows, *_ = simulate(12, duration=10.0, detection_rate=5.0)
+    events = tmp_path / "EVENTS.csv"
+    _write(events, rows)
+    landmarks = tmp_path / "LANDMARKS.csv"
+    ev.write_landmarks(landmarks, IDS, LANDMARKS)
+    config = tmp_path / "CONFIG.toml"
+    config.write_text(
+        '[filter]\ntype = "pose"\nlatency = 0.0\n[initial]\npose = [1.5, 0.0, 1.5707963267948966]\n'
+        "sigma = [0.01, 0.01, 0.01]\n"
+    )
+    outputs = []
+    for limit in (1 << 40, 0):
+        monkeypatch.setattr(localize, "PARALLEL_BYTES", limit)
+        folder = tmp_path / f"out{limit}"
+        arguments = ["localize", str(events), "--landmarks", str(landmarks), "--config", str(config)]
+        assert main([*arguments, "--output", str(folder), "--no-figures", "--no-progress"]) == 0
+        summary = json.loads((folder / "summary.json").read_text())
+        outputs.append(((folder / "trajectory.csv").read_bytes(), summary["counts"]))
+    assert outputs[0] == outputs[1] and outputs[0][1]["odom_rows"] == 501
