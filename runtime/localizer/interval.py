@@ -24,14 +24,10 @@ class OdometryNoise:
     (dx, dy, dpsi) in the body frame, as the filter program computes them
     (derive/programs/odometry.py; the C filter's predict_odometry takes the same)."""
 
-    __slots__ = ("along", "cross", "heading", "heading_per_second", "variances")
+    __slots__ = ("variances",)
 
     def __init__(self, config):
-        self.along = config.along
-        self.cross = config.cross
-        self.heading = config.heading
-        self.heading_per_second = config.heading_per_second
-        self.variances = (self.along, self.cross, self.heading, self.heading_per_second)
+        self.variances = (config.along, config.cross, config.heading, config.heading_per_second)
 
     def covariance(self, twist, dt):
         """Σ (3, 3) of a displacement with constant twist (a, b, c) over dt seconds."""
