@@ -204,7 +204,7 @@ class TrajectoryWriter:
         """Format and write the rows held (or hand them to the worker)."""
         held, modes = self._values, self._modes
         self._values, self._modes = array.array("d"), []
-        values = np.frombuffer(held, dtype=float).reshape(-1, _HELD)[:, _WRITTEN]  # t, pose, upper triangle
+        values = np.frombuffer(held, dtype=float).reshape(-1, _HELD)[:, _WRITTEN].ravel()  # t, pose, upper triangle
         if self._worker is None:
             self._handle.write(_formatted(values, modes))
             return
@@ -222,10 +222,9 @@ class TrajectoryWriter:
             worker.stdin.close()
         except BrokenPipeError:
             pass
-        message = worker.stderr.read().decode(errors="replace").strip()
-        worker.stderr.close()
-        if worker.wait() != 0:
-            raise OSError(message.splitlines()[-1] if message else f"{self._path}: not written ({worker.returncode})")
+        failure = _finished(worker, f"{self._path}: not written")
+        if failure is not None:
+            raise failure
 
     def close(self):
         if self._handle is _CLOSED:
@@ -517,6 +516,17 @@ def _widen(pipe):
         pass  # not Linux, or above the system's limit: the default buffer
 
 
+def _finished(process, what):
+    """Wait for a second process (its stdin or stdout closed, its stderr read first): None
+    when it exited with status 0, else OSError with the last line it wrote to stderr, or
+    ``what`` and its status."""
+    message = process.stderr.read().decode(errors="replace").strip()
+    process.stderr.close()
+    if process.wait() == 0:
+        return None
+    return OSError(message.splitlines()[-1] if message else f"{what} ({process.returncode})")
+
+
 def _from_reader(process):
     """iter_events' rows from an event_reader process; it is stopped when they are not all
     taken (the generator closed)."""
@@ -531,9 +541,8 @@ def _from_reader(process):
                 raise LogFormatError(message)
             if last:
                 return
-        error = process.stderr.read().decode(errors="replace").strip()
-        process.wait()
-        raise OSError(error.splitlines()[-1] if error else f"the event reader stopped ({process.returncode})")
+        failure = _finished(process, "the event reader stopped")
+        raise failure or OSError(f"the event reader stopped ({process.returncode})")
     finally:
         if process.poll() is None:
             process.kill()
@@ -604,7 +613,7 @@ class _EventReader:
         except ValueError:
             values = None
         if values is None or (self.finite and not all(map(math.isfinite, values))):
-            self._rows(stretch, rows, True)
+            self._rows(stretch, rows)  # as OdomRows, or the error of the line that does not read
             return
         times = values[0::4]
         del values[0::4]
@@ -612,13 +621,11 @@ class _EventReader:
         self.number += len(stretch)
         self.last_motion_t = times[-1]
 
-    def _rows(self, lines, rows, runs=False):
+    def _rows(self, lines, rows):
         """The rows of lines from the one after ``number`` on, each plainly read by float()
-        of its fields, or by ``_slow`` (which names what is wrong); with ``runs`` odom rows
-        as OdomRuns (one per stretch of them)."""
+        of its fields, or by ``_slow`` (which names what is wrong)."""
         append, finite, isfinite = rows.append, self.finite, math.isfinite
         start = self.number
-        run = None  # the OdomRun being read (runs)
         for number, raw in enumerate(lines, start + 1):
             parts = raw.split(b",")
             try:
@@ -626,14 +633,7 @@ class _EventReader:
                 if kind == b"odom" and len(parts) == 5 and not self.first:
                     t, dx, dy, dpsi = float(parts[0]), float(parts[2]), float(parts[3]), float(parts[4])
                     if not finite or (isfinite(t) and isfinite(dx) and isfinite(dy) and isfinite(dpsi)):
-                        if not runs:
-                            append(OdomRow(t, dx, dy, dpsi, number))
-                        elif run is None:
-                            run = OdomRun([t], [dx, dy, dpsi], number)
-                            append(run)
-                        else:
-                            run.t.append(t)
-                            run.delta.extend((dx, dy, dpsi))
+                        append(OdomRow(t, dx, dy, dpsi, number))
                         self.last_motion_t = t
                         continue
                 elif kind == b"bearing" and len(parts) in (4, 5) and not self.first:
@@ -643,11 +643,9 @@ class _EventReader:
                         rng = float(parts[4]) if len(parts) == 5 else None
                         if not finite or (isfinite(t) and isfinite(bearing) and (rng is None or isfinite(rng))):
                             append(BearingRow(t, int(ident) if ident else None, bearing, rng, number))
-                            run = None
                             continue
             except (IndexError, ValueError):
                 pass
-            run = None
             self.number = number - 1
             self._slow(raw, rows)
         self.number = start + len(lines)

@@ -28,12 +28,12 @@ BLOCK = struct.Struct("<II")
 
 
 def formatted(values, modes):
-    """The lines (one str) of rows given as ``values``, an array('d') (or a numpy array) of
-    FIELDS floats per row, and their modes: t by repr (the log's own text when it was written shortest), the
+    """The lines (one str) of rows given as ``values``, FIELDS floats per row in one flat
+    array('d') or 1-D numpy array, and their modes: t by repr (the log's own text when it was written shortest), the
     pose and covariance with 17 significant digits (%.17g: each reads back as the same
     double, and formats faster than the shortest text); a pose not known yet is NaN,
     written nan."""
-    floats = values.ravel().tolist() if hasattr(values, "ravel") else values.tolist()
+    floats = values.tolist()
     count = len(modes)
     fields = [None] * ((FIELDS + 1) * count)  # each row's floats, then its mode: one % for all
     for k in range(FIELDS):
