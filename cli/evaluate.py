@@ -134,6 +134,7 @@ def case_row(name, case, output, smooth=False):
         "starts": summary["counts"]["initializations"],
         "first_pose_after_s": summary.get("first_pose_after_s"),
         "calibration": summary.get("calibration"),
+        "bearing_noise": summary.get("bearing_noise"),
         **{key: truth.get(key) for key in SCORES},
     }
     if "delay_search" in summary:
@@ -184,12 +185,24 @@ def _number(value, digits):
     return "–" if value is None else f"{value:.{digits}f}"
 
 
+def _bearing_noise_cell(noise):
+    """The estimate ± sd of the bearing noise from the innovations, or its 95 % bound when
+    the estimate is within 2 sd of zero or at the search's floor (runtime/localizer/noise.py);
+    "–" without one."""
+    if noise is None:
+        return "–"
+    sd = noise["sigma_sd"]
+    if sd is not None and noise["sigma"] > 2.0 * sd:
+        return f"{noise['sigma']:.4f} ± {noise['sigma_sd']:.4f}"
+    return f"< {noise['sigma_upper_95']:.4f}"
+
+
 def markdown_table(rows):
     """The markdown table of the rows (one per case, "–" where a score is missing)."""
     smoothed = any("smoothed" in row for row in rows)
     header = ["case", "filter", "ids", "delay (s)", "position RMSE (m)", "max (m)", "heading RMSE (rad)"]
     header += ["NEES in band", "lost", "starts", "first pose (s, m off)"]
-    header += ["smoothed RMSE (m)"] * smoothed + ["calibration"]
+    header += ["smoothed RMSE (m)"] * smoothed + ["bearing σ (rad)", "calibration"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for row in rows:
         if "error" in row:
@@ -212,6 +225,7 @@ def markdown_table(rows):
         ]
         if smoothed:
             cells.append(_number(row.get("smoothed", {}).get("position_rmse_m"), 3))
+        cells.append(_bearing_noise_cell(row.get("bearing_noise")))
         calibration = row.get("calibration") or {}
         cells.append(", ".join(f"{k} {v:.3f} ± {s:.3f}" for k, (v, s) in calibration.items()) or "–")
         lines.append("| " + " | ".join(cells) + " |")

@@ -191,6 +191,9 @@ def cmd_localize(args):
     if search is not None:
         scores = ", ".join(f"{c.delay:g} s {c.log_likelihood:.1f}" for c in search.candidates)
         lines.append(f"odometry delay {search.delay:g} s, the highest log-likelihood of {scores}")
+    noise = summary.get("bearing_noise")
+    if noise is not None:
+        lines.append(f"bearing noise from the innovations: {bearing_noise_text(noise)}")
     if smoothing is not None:
         lines.append(
             f"smoothed: {smoothing['entries']} steps in {smoothing['segments']} track(s), "
@@ -222,3 +225,18 @@ def _figures(folder, trajectory, xy, truth, compared):
         return
     if localize_plots.available():
         localize_plots.figures(folder, trajectory, xy, truth, compared)
+
+
+def bearing_noise_text(noise):
+    """summary.json's "bearing_noise" in words (runtime/localizer/noise.py)."""
+    sigma, sd = noise["sigma"], noise["sigma_sd"]
+    if sigma > 0.0:
+        shown = f"σ {sigma:.4f}" + (f" ± {sd:.4f}" if sd is not None else "")
+    else:
+        shown = "σ at the search's floor"
+    scale, scale_sd = noise["prior_scale"], noise["prior_scale_sd"]
+    scale_text = f"{scale:.2f}" + (f" ± {scale_sd:.2f}" if scale_sd is not None else "")
+    return (
+        f"{shown} rad (below {noise['sigma_upper_95']:.4f} at 95 %; configured {noise['configured_sigma']:g}), "
+        f"the filter's predicted bearing variance scaled by {scale_text}, over {noise['detections']} fused detections"
+    )

@@ -28,6 +28,7 @@ from .initializer import Initializer
 from .interval import IntervalSplitter, OdometryNoise
 from .landmarks import LandmarkMap
 from .monitor import TrackMonitor
+from .noise import BearingNoise
 from .recorder import Recorder
 from .recovery import Recovery
 from .search import HypothesisSearch
@@ -76,6 +77,7 @@ class Localizer:
         self._reckon, self._split, self._row = self.window.move, self.splitter.odometry, self.recorder.row
         self.calibrator = None if config.calibration.model == "none" else Calibrator(config.calibration)
         self.log_likelihood = 0.0  # of the decided detections while tracking (LIKELIHOOD_CLUTTER)
+        self.bearing_noise = BearingNoise(self.associator.gate(1), config.filter.bearing_sigma**2)
         self.filter = None  # the track's filter, None while searching
         self._refused_step = None  # the track's filter, when it refused a prediction
         if config.initial is not None:
@@ -159,9 +161,12 @@ class Localizer:
     def summary(self):
         """The counts, the first pose's time after the log's start, the start/loss events,
         the predictive log-likelihood of the detections decided while tracking and (with a
-        [calibration] model) the states' estimates {name: [value, sigma]}."""
+        [calibration] model) the states' estimates {name: [value, sigma]}, and the bearing
+        noise estimated from the fused detections' innovations (noise.BearingNoise; None
+        with fewer than MIN_DETECTIONS of them)."""
         summary = self.recorder.summary(self.splitter.start_time)
         summary["log_likelihood"] = self.log_likelihood
+        summary["bearing_noise"] = self.bearing_noise.estimate()
         if self.calibrator is not None:
             summary["calibration"] = self.calibrator.summary(self.filter)
         return summary
@@ -235,6 +240,8 @@ class Localizer:
         if outcome in ("accepted", "gated", "associated"):
             nis, variance = track.last_innovation()
             self.log_likelihood += _log_likelihood(nis, variance)
+            if accepted:
+                self.bearing_noise.add(nis, variance)
         elif outcome == "rejected":
             self.log_likelihood += _CLUTTER_LOG
         if self.calibrator is not None:

@@ -1,0 +1,204 @@
+"""The bearing noise estimated from the track's own innovations (issue 27: what the truth was
+used for, from the log itself), with how far the filter's covariance agrees with them.
+
+Each detection the track's filter fuses gives its innovation ν and predicted variance
+S = a + r₀ (a = h P hᵀ, the prior's share; r₀ the configured bearing variance). Model: the
+bearings' variance is r and the prior's share is k·a (k = 1: the filter's covariance is
+right; k < 1: it is wider than its innovations show, as with generous odometry noise), so
+ν ~ N(0, k a + r). The filter took ν only inside its gate, ν² ≤ γ S, so a fused ν has the
+truncated density
+
+    p(ν | fused) = N(ν; 0, k a + r) / erf(√(γ S / (2 (k a + r))))
+
+and (r̂, k̂) maximize Σ log p over the fused detections (a grid over 10^±DECADES of r₀ and
+of 1, refined by golden-section searches along each in turn); their standard deviations
+are from the observed information (the log-likelihood's curvature at the maximum). The
+reported σ̂ = √r̂, sd(σ̂) = sd(r̂) / (2σ̂), and σ₉₅, the σ above which the
+profile log-likelihood (k at its best for each r) is more than 1.35 below its maximum (a one-sided 95 % bound: what
+the innovations allow, also where r̂ is at the search's lower end). Beyond MAX_DETECTIONS fused detections an evenly
+spaced subset of them is used. The estimate describes the innovations, not the bearings'
+error against the truth: an error the detections share (a landmark's misplacement, a
+clock offset) moves the filter's pose and does not show in them.
+"""
+
+import math
+from array import array
+
+import numpy as np
+
+from ..consistency import chi2_quantile
+
+MIN_DETECTIONS = 10
+"""Fewer fused detections than this give no estimate."""
+
+MAX_DETECTIONS = 20000
+"""At most this many fused detections (evenly spaced) enter the estimate."""
+
+DECADES = 4.0
+"""r̂ is sought within r₀·10^±DECADES, k̂ within 10^±DECADES."""
+
+BOUND_DROP = 0.5 * chi2_quantile(0.90, 1)
+"""The log-likelihood drop that bounds σ₉₅ (likelihood ratio, one-sided 95 %: 1.35)."""
+
+_GRID = 25  # points per parameter of the coarse grid
+_ROUNDS, _STEPS = 4, 40  # golden-section searches along each parameter, and their steps
+_PROFILE_STEPS, _HALVINGS = 25, 30  # the profile's search over k, and the bound's bisection
+_EDGE = 1e-6  # a maximum this near a bound (relative to the range) is at the bound
+
+
+class BearingNoise:
+    """Collects (ν², a, S) of fused detections; gate the χ²₁ threshold γ (None: no gate),
+    configured the filter's bearing variance r₀ (> 0)."""
+
+    def __init__(self, gate, configured):
+        self.gate = gate
+        self.configured = configured
+        self._squares = array("d")
+        self._priors = array("d")
+        self._variances = array("d")
+
+    def add(self, nis, variance):
+        """A fused detection: its ν²/S and S as the filter's last_innovation gives them
+        (a non-finite or non-positive one is left out)."""
+        if nis is None or variance is None or not (math.isfinite(nis) and math.isfinite(variance) and variance > 0.0):
+            return
+        self._squares.append(nis * variance)
+        self._priors.append(max(variance - self.configured, 0.0))
+        self._variances.append(variance)
+
+    def __len__(self):
+        return len(self._squares)
+
+    def log_likelihood(self, r, k=1.0):
+        """Σ log p(ν | fused) at bearing variance r > 0 and prior scale k > 0 (the constant
+        −½ log 2π per detection left out)."""
+        return float(self._log_likelihood(r, k, *self._arrays()))
+
+    def estimate(self):
+        """{"sigma", "sigma_sd", "sigma_upper_95", "prior_scale", "prior_scale_sd",
+        "detections", "configured_sigma"} (rad), or None with fewer than MIN_DETECTIONS fused detections.
+        "sigma" is 0 when r̂ is at the search's lower end (the innovations are explained by
+        the prior's share alone); an sd is None when its estimate is at a bound or the
+        curvature there is not negative."""
+        n = len(self)
+        if n < MIN_DETECTIONS:
+            return None
+        arrays = self._arrays()
+        if n > MAX_DETECTIONS:
+            keep = np.linspace(0, n - 1, MAX_DETECTIONS).round().astype(int)
+            arrays = tuple(x[keep] for x in arrays)
+        spread = DECADES * math.log(10.0)
+        centre = math.log(self.configured)
+        bounds = ((centre - spread, centre + spread), (-spread, spread))
+
+        def f(u, w):
+            return self._log_likelihood(math.exp(u), math.exp(w), *arrays)
+
+        u, w = _maximum(f, bounds)
+        r, k = math.exp(u), math.exp(w)
+        inside = [_EDGE * (hi - lo) < x - lo and _EDGE * (hi - lo) < hi - x for x, (lo, hi) in zip((u, w), bounds)]
+        sd_r = sd_k = None
+        covariance = _inverse_curvature(lambda r, k: self._log_likelihood(r, k, *arrays), r, k)
+        if covariance is not None:
+            sd_r, sd_k = (math.sqrt(covariance[i][i]) if inside[i] else None for i in range(2))
+        at_floor = not inside[0] and u < centre
+        peak = f(u, w)
+
+        def profile(x):  # the log-likelihood at r = exp(x), k at its best for that r
+            return f(x, _golden(lambda y: f(x, y), *bounds[1], steps=_PROFILE_STEPS)) - (peak - BOUND_DROP)
+
+        top = bounds[0][1]
+        upper = top if profile(top) > 0.0 else _crossing(profile, u, top)
+        return {
+            "sigma": 0.0 if at_floor else math.sqrt(r),
+            "sigma_sd": None if at_floor or sd_r is None else sd_r / (2.0 * math.sqrt(r)),
+            "sigma_upper_95": math.exp(0.5 * upper),
+            "prior_scale": k,
+            "prior_scale_sd": sd_k,
+            "detections": n,
+            "configured_sigma": math.sqrt(self.configured),
+        }
+
+    def _log_likelihood(self, r, k, squares, priors, variances):
+        total = k * priors + r
+        value = -0.5 * np.sum(np.log(total) + squares / total)
+        if self.gate is not None:
+            value -= np.sum(np.log(_erf(np.sqrt(0.5 * self.gate * variances / total))))
+        return value
+
+    def _arrays(self):
+        return np.array(self._squares), np.array(self._priors), np.array(self._variances)
+
+
+def _erf(x):
+    """erf(x) for x >= 0 (Abramowitz & Stegun 7.1.26, absolute error below 1.5e-7)."""
+    t = 1.0 / (1.0 + 0.3275911 * x)
+    poly = t * (0.254829592 + t * (-0.284496736 + t * (1.421413741 + t * (-1.453152027 + t * 1.061405429))))
+    return np.maximum(1.0 - poly * np.exp(-x * x), np.finfo(float).tiny)
+
+
+def _maximum(f, bounds):
+    """The maximizer (u, w) of f within bounds: the best of a grid, then golden-section
+    searches along u and w in turn, each within the grid's neighbouring points."""
+    grids = [np.linspace(lo, hi, _GRID) for lo, hi in bounds]
+    values = np.array([[f(u, w) for w in grids[1]] for u in grids[0]])
+    i, j = np.unravel_index(int(np.argmax(values)), values.shape)
+    best = [float(grids[0][i]), float(grids[1][j])]
+    steps = [grids[0][1] - grids[0][0], grids[1][1] - grids[1][0]]
+    for _ in range(_ROUNDS):
+        for axis in range(2):
+            lo, hi = bounds[axis]
+            a, b = max(best[axis] - steps[axis], lo), min(best[axis] + steps[axis], hi)
+
+            def along(x, axis=axis):
+                point = list(best)
+                point[axis] = x
+                return f(*point)
+
+            x = _golden(along, a, b)
+            if along(x) >= along(best[axis]):
+                best[axis] = x
+    return best
+
+
+def _golden(f, a, b, steps=_STEPS):
+    """The maximizer of a unimodal f on [a, b] by golden-section search."""
+    ratio = (math.sqrt(5.0) - 1.0) / 2.0
+    c, d = b - ratio * (b - a), a + ratio * (b - a)
+    fc, fd = f(c), f(d)
+    for _ in range(steps):
+        if fc >= fd:
+            b, d, fd = d, c, fc
+            c = b - ratio * (b - a)
+            fc = f(c)
+        else:
+            a, c, fc = c, d, fd
+            d = a + ratio * (b - a)
+            fd = f(d)
+    return 0.5 * (a + b)
+
+
+def _crossing(f, a, b):
+    """x in [a, b] with f(x) = 0 for f(a) > 0 >= f(b), by bisection."""
+    for _ in range(_HALVINGS):
+        m = 0.5 * (a + b)
+        if f(m) > 0.0:
+            a = m
+        else:
+            b = m
+    return 0.5 * (a + b)
+
+
+def _inverse_curvature(f, r, k):
+    """The inverse of −∇²f at (r, k) by central differences (steps 10⁻³ of each), or None
+    when it is not positive definite."""
+    h, g = 1e-3 * r, 1e-3 * k
+    f0 = f(r, k)
+    frr = (f(r + h, k) - 2.0 * f0 + f(r - h, k)) / (h * h)
+    fkk = (f(r, k + g) - 2.0 * f0 + f(r, k - g)) / (g * g)
+    frk = (f(r + h, k + g) - f(r + h, k - g) - f(r - h, k + g) + f(r - h, k - g)) / (4.0 * h * g)
+    a, b, c = -frr, -frk, -fkk
+    det = a * c - b * b
+    if not (a > 0.0 and det > 0.0):
+        return None
+    return [[c / det, -b / det], [-b / det, a / det]]
