@@ -29,20 +29,23 @@ COVARIANCE = [1e-4, 0.0, 0.0, 0.0, 1e-4, 0.0, 0.0, 0.0, 1e-5]
 SIGMA = 1e-3
 
 
-@pytest.fixture(scope="module")
-def changed(tmp_path_factory):
-    """The generated Python package and C library of programs whose gate is 4x looser."""
+GATE_RULE = "    return threshold > 0.0 and nis > threshold\n"
+"""The gate's one place (derive/programs/checks.py)."""
+
+
+def _rendered(tmp_path_factory, package_name, replacement):
+    """(the generated Python modules, the C library) of the programs with GATE_RULE
+    replaced, the C built with the strict warnings as errors."""
     if cbuild.compiler() is None:
         missing("no C compiler ($CC or cc)")
-    root = tmp_path_factory.mktemp("one_source")
+    root = tmp_path_factory.mktemp(package_name)
     programs = root / "programs"
     shutil.copytree(translate.PROGRAMS_DIR, programs)
     checks = programs / "checks.py"
-    rule = "    return threshold > 0.0 and nis > threshold\n"
     text = checks.read_text()
-    assert text.count(rule) == 1  # the gate's one place
-    checks.write_text(text.replace(rule, "    return threshold > 0.0 and nis > 4.0 * threshold\n"))
-    package = root / "changed_generated"
+    assert text.count(GATE_RULE) == 1
+    checks.write_text(text.replace(GATE_RULE, replacement))
+    package = root / package_name
     shutil.copytree(REPO / "generated", package)
     for path, content in derivation.render_programs(programs).items():
         (package / path).write_text(content)
@@ -50,13 +53,27 @@ def changed(tmp_path_factory):
     sys.path.insert(0, str(root))
     try:
         modules = {
-            name: importlib.import_module(f"changed_generated.py.{name}")
+            name: importlib.import_module(f"{package_name}.py.{name}")
             for name in ("angular_ekf", "angular_ekf_ctypes", "pose_filter", "pose_filter_ctypes")
         }
     finally:
         sys.path.remove(str(root))
-    library = build_shared(sorted((package / "c").glob("*.c")), root, include_dirs=[package / "c"], name="changed")
+    library = build_shared(sorted((package / "c").glob("*.c")), root, include_dirs=[package / "c"], name=package_name)
     return modules, library
+
+
+@pytest.fixture(scope="module")
+def changed(tmp_path_factory):
+    """The generated Python package and C library of programs whose gate is 4x looser."""
+    return _rendered(tmp_path_factory, "changed_generated", "    return threshold > 0.0 and nis > 4.0 * threshold\n")
+
+
+@pytest.fixture(scope="module")
+def regrouped(tmp_path_factory):
+    """The same gate written as an ``or`` of ``and``s: the C printing must parenthesize
+    the ``and``s (-Wparentheses under -Werror otherwise refuses to build it)."""
+    rule = "    return threshold > 0.0 and nis > threshold or threshold > 0.0 and nis > threshold and nis > 0.0\n"
+    return _rendered(tmp_path_factory, "regrouped_generated", rule)
 
 
 def _innovation(factor):
@@ -104,6 +121,14 @@ def test_the_gate_changed_in_its_one_place_changes_both_backends(changed, name):
     assert _accepts(changed_module, changed_binding, library, 0.5) == [True, True]
     assert _accepts(changed_module, changed_binding, library, 2.0) == [True, True]  # changed: accepted by both
     assert _accepts(changed_module, changed_binding, library, 6.0) == [False, False]
+
+
+@pytest.mark.parametrize("name", ["angular_ekf", "pose_filter"])
+def test_an_and_inside_an_or_prints_as_c_that_builds_strictly_and_decides_the_same(regrouped, name):
+    modules, library = regrouped
+    module, binding = modules[name], modules[f"{name}_ctypes"]
+    assert _accepts(module, binding, library, 0.5) == [True, True]
+    assert _accepts(module, binding, library, 2.0) == [False, False]
 
 
 C_SOURCE = re.compile("#" + r"include|\)\s*\{[^{}]*;[^{}]*\}", re.S)

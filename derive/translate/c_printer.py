@@ -67,6 +67,10 @@ class CPrinter(Printer):
     def boolean(self, op):
         return " && " if op == "and" else " || "
 
+    def boolean_operand(self, op):
+        """An ``and`` inside an ``or`` in parentheses (C's -Wparentheses asks for them)."""
+        return PRECEDENCE["and"] + 1 if op == "or" else PRECEDENCE[op] + 1
+
     def compare(self, node, needed):
         operands = [node.left, *node.comparators]
         parts = []

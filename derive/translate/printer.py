@@ -59,6 +59,10 @@ class Printer:
     def wrap(self, text, precedence, needed):
         return f"({text})" if precedence < needed else text
 
+    def boolean_operand(self, op):
+        """The precedence an operand of ``and``/``or`` needs (tighter than the operator)."""
+        return PRECEDENCE[op] + 1
+
     def expr(self, node, needed=0):
         """(text) of an expression at a position needing at least ``needed`` precedence."""
         if isinstance(node, ast.BinOp):
@@ -74,7 +78,8 @@ class Printer:
         if isinstance(node, ast.BoolOp):
             op = "and" if isinstance(node.op, ast.And) else "or"
             p = PRECEDENCE[op]
-            return self.wrap(self.boolean(op).join(self.expr(v, p + 1) for v in node.values), p, needed)
+            operand = self.boolean_operand(op)
+            return self.wrap(self.boolean(op).join(self.expr(v, operand) for v in node.values), p, needed)
         if isinstance(node, ast.Compare):
             return self.compare(node, needed)
         if isinstance(node, ast.IfExp):
