@@ -12,7 +12,7 @@ import pytest
 from anglestate.cli.evaluate import _bearing_noise_cell
 from anglestate.cli.localize import bearing_noise_text
 from anglestate.runtime.consistency import chi2_quantile
-from anglestate.runtime.localizer.noise import MIN_DETECTIONS, BearingNoise
+from anglestate.runtime.localizer.noise import DECADES, MAX_DETECTIONS, MIN_DETECTIONS, BearingNoise
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_localizer import SIGMA, _feed, _localizer, simulate  # noqa: E402
@@ -74,13 +74,61 @@ def test_a_consistent_filter_reads_its_own_noise_and_scale_one():
 
 
 def test_innovations_the_prior_explains_alone_give_the_floor_and_a_bound():
-    """No bearing noise at all (r = 0): σ at the floor (0, sd None) or tiny, and the bound
-    well under the configured σ."""
+    """No bearing noise at all (r = 0): σ at the search's floor (0, no sd), the bound well
+    under the configured σ, the scale estimated."""
     e = _estimate(_draws(3, 0.0, 0.7))
-    assert e["sigma_upper_95"] < 0.5 * math.sqrt(CONFIGURED)
-    assert e["sigma"] <= e["sigma_upper_95"]
-    if e["sigma"] == 0.0:
-        assert e["sigma_sd"] is None
+    assert e["sigma"] == 0.0 and e["sigma_sd"] is None
+    assert 0.0 < e["sigma_upper_95"] < 0.1 * math.sqrt(CONFIGURED)
+    assert abs(e["prior_scale"] - 0.7) <= 3.0 * e["prior_scale_sd"]
+
+
+def _gradient(draws, e):
+    """∂/∂(log r, log k) of the log-likelihood at the estimate."""
+    noise = BearingNoise(GATE, CONFIGURED)
+    for nis, s in draws:
+        noise.add(nis, s)
+    u, w, h = math.log(e["sigma"] ** 2), math.log(e["prior_scale"]), 1e-5
+
+    def f(u, w):
+        return noise.log_likelihood(math.exp(u), math.exp(w))
+
+    return (f(u + h, w) - f(u - h, w)) / (2 * h), (f(u, w + h) - f(u, w - h)) / (2 * h)
+
+
+@pytest.mark.parametrize("seed, r, k", [(0, 4.0 * CONFIGURED, 0.5), (1, CONFIGURED, 1.0), (2, 2.0 * CONFIGURED, 0.8)])
+def test_the_estimate_is_the_maximum(seed, r, k):
+    """The log-likelihood's gradient at (r̂, k̂) vanishes (its curvature there is ~10³ per
+    log unit: a search that stops 10⁻⁵ short leaves a gradient of 10⁻²)."""
+    draws = _draws(seed, r, k)
+    assert max(map(abs, _gradient(draws, _estimate(draws)))) < 1e-3
+
+
+def test_the_reported_sd_is_the_spread_over_runs():
+    """Over 40 seeds the standard deviation of σ̂ and of k̂ is their mean reported sd within
+    25 % (the sampling error of 40 runs' spread is about 11 %)."""
+    sigmas, sds, scales, scale_sds = [], [], [], []
+    for seed in range(100, 140):
+        e = _estimate(_draws(seed, 2.0 * CONFIGURED, 0.6, n=1500))
+        sigmas.append(e["sigma"])
+        sds.append(e["sigma_sd"])
+        scales.append(e["prior_scale"])
+        scale_sds.append(e["prior_scale_sd"])
+    assert 0.75 < np.std(sigmas, ddof=1) / np.mean(sds) < 1.33
+    assert 0.75 < np.std(scales, ddof=1) / np.mean(scale_sds) < 1.33
+
+
+def test_a_prior_share_of_zero_leaves_the_scale_undetermined():
+    """Every fused detection with a = 0 (S = r₀): ν ~ N(0, r) alone, k has no information,
+    so no sd is reported (the curvature is singular) while σ̂ is the truncated fit's."""
+    rng = np.random.default_rng(6)
+    noise = BearingNoise(GATE, CONFIGURED)
+    while len(noise) < 1000:
+        nu = rng.normal(0.0, math.sqrt(CONFIGURED))
+        if nu * nu <= GATE * CONFIGURED:
+            noise.add(nu * nu / CONFIGURED, CONFIGURED)
+    e = noise.estimate()
+    assert e["sigma_sd"] is None and e["prior_scale_sd"] is None
+    assert abs(e["sigma"] - math.sqrt(CONFIGURED)) < 0.1 * math.sqrt(CONFIGURED)
 
 
 def test_too_few_or_unusable_detections():
@@ -129,3 +177,43 @@ def test_the_words_and_the_cell():
     assert _bearing_noise_cell(floor) == "< 0.0012"
     assert _bearing_noise_cell(dict(inside, sigma=0.0004, sigma_sd=0.0024, sigma_upper_95=0.0016)) == "< 0.0016"
     assert _bearing_noise_cell(None) == "–"
+
+
+def test_the_log_likelihood_is_the_truncated_normal_sum():
+    """Three detections by hand: Σ −½ (log(k a + r) + ν²/(k a + r)) − log erf(√(γ S / 2(k a + r)))."""
+    draws = [(0.5, 2e-4), (2.0, 1.5e-4), (0.1, 4e-4)]
+    noise = BearingNoise(GATE, CONFIGURED)
+    for nis, s in draws:
+        noise.add(nis, s)
+    r, k = 3e-5, 0.7
+    expected = 0.0
+    for nis, s in draws:
+        total = k * (s - CONFIGURED) + r
+        expected += -0.5 * (math.log(total) + nis * s / total) - math.log(math.erf(math.sqrt(0.5 * GATE * s / total)))
+    assert noise.log_likelihood(r, k) == pytest.approx(expected, rel=1e-6, abs=1e-6)  # erf to 1.5e-7
+    ungated = BearingNoise(None, CONFIGURED)
+    for nis, s in draws:
+        ungated.add(nis, s)
+    plain = sum(-0.5 * (math.log(k * (s - CONFIGURED) + r) + nis * s / (k * (s - CONFIGURED) + r)) for nis, s in draws)
+    assert ungated.log_likelihood(r, k) == pytest.approx(plain, rel=1e-12)
+
+
+def test_innovations_beyond_the_search_give_its_upper_end_without_an_sd():
+    """Bearings 10⁶ times the configured variance: σ̂ at the search's upper end, r₀·10^DECADES,
+    and no sd there."""
+    e = _estimate(_draws(4, 1e6 * CONFIGURED, 1.0, n=200, gate=math.inf), gate=None)
+    end = math.sqrt(CONFIGURED * 10.0**DECADES)
+    assert e["sigma"] == pytest.approx(end, rel=1e-9) and e["sigma_upper_95"] == pytest.approx(end, rel=1e-9)
+    assert e["sigma_sd"] is None
+
+
+def test_beyond_max_detections_an_evenly_spaced_subset_decides():
+    """MAX_DETECTIONS + 1000 detections give the estimate of the evenly spaced MAX_DETECTIONS
+    of them (and count them all)."""
+    draws = _draws(5, 2.0 * CONFIGURED, 0.8, n=MAX_DETECTIONS + 1000)
+    e = _estimate(draws)
+    keep = np.linspace(0, len(draws) - 1, MAX_DETECTIONS).round().astype(int)
+    subset = _estimate([draws[i] for i in keep])
+    assert e["detections"] == MAX_DETECTIONS + 1000 and subset["detections"] == MAX_DETECTIONS
+    assert e["sigma"] == subset["sigma"] and e["prior_scale"] == subset["prior_scale"]
+    assert e["sigma"] != _estimate(draws[:MAX_DETECTIONS])["sigma"]

@@ -11,7 +11,7 @@ truncated density
     p(ν | fused) = N(ν; 0, k a + r) / erf(√(γ S / (2 (k a + r))))
 
 and (r̂, k̂) maximize Σ log p over the fused detections (a grid over 10^±DECADES of r₀ and
-of 1, refined by golden-section searches along each in turn); their standard deviations
+of 1, refined by Newton steps in log r and log k); their standard deviations
 are from the observed information (the log-likelihood's curvature at the maximum). The
 reported σ̂ = √r̂, sd(σ̂) = sd(r̂) / (2σ̂), and σ₉₅, the σ above which the
 profile log-likelihood (k at its best for each r) is more than 1.35 below its maximum (a one-sided 95 % bound: what
@@ -41,8 +41,9 @@ BOUND_DROP = 0.5 * chi2_quantile(0.90, 1)
 """The log-likelihood drop that bounds σ₉₅ (likelihood ratio, one-sided 95 %: 1.35)."""
 
 _GRID = 25  # points per parameter of the coarse grid
-_ROUNDS, _STEPS = 4, 40  # golden-section searches along each parameter, and their steps
-_PROFILE_STEPS, _HALVINGS = 25, 30  # the profile's search over k, and the bound's bisection
+_NEWTON_STEPS, _HALVINGS = 50, 30  # Newton steps at most, and halvings of a step (and of the bound's bisection)
+_DERIVATIVE_STEP, _TOLERANCE = 1e-4, 1e-10  # of the central differences, and the smallest move (log units)
+_PROFILE_STEPS = 25  # golden-section steps of the profile's search over k
 _EDGE = 1e-6  # a maximum this near a bound (relative to the range) is at the bound
 
 
@@ -105,7 +106,7 @@ class BearingNoise:
         peak = f(u, w)
 
         def profile(x):  # the log-likelihood at r = exp(x), k at its best for that r
-            return f(x, _golden(lambda y: f(x, y), *bounds[1], steps=_PROFILE_STEPS)) - (peak - BOUND_DROP)
+            return f(x, _golden(lambda y: f(x, y), *bounds[1])) - (peak - BOUND_DROP)
 
         top = bounds[0][1]
         upper = top if profile(top) > 0.0 else _crossing(profile, u, top)
@@ -138,35 +139,53 @@ def _erf(x):
 
 
 def _maximum(f, bounds):
-    """The maximizer (u, w) of f within bounds: the best of a grid, then golden-section
-    searches along u and w in turn, each within the grid's neighbouring points."""
+    """The maximizer (u, w) of a smooth f within bounds: the best of a grid, then Newton
+    steps (gradient and Hessian by central differences, halved until f rises, kept within
+    the bounds); a step along the gradient where the Hessian is not negative definite."""
     grids = [np.linspace(lo, hi, _GRID) for lo, hi in bounds]
     values = np.array([[f(u, w) for w in grids[1]] for u in grids[0]])
     i, j = np.unravel_index(int(np.argmax(values)), values.shape)
-    best = [float(grids[0][i]), float(grids[1][j])]
-    steps = [grids[0][1] - grids[0][0], grids[1][1] - grids[1][0]]
-    for _ in range(_ROUNDS):
-        for axis in range(2):
-            lo, hi = bounds[axis]
-            a, b = max(best[axis] - steps[axis], lo), min(best[axis] + steps[axis], hi)
+    x, fx = np.array([grids[0][i], grids[1][j]]), float(values[i, j])
+    lower, upper = np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
+    for _ in range(_NEWTON_STEPS):
+        gradient, hessian = _derivatives(f, x, fx)
+        if hessian[0, 0] < 0.0 and np.linalg.det(hessian) > 0.0:
+            step = -np.linalg.solve(hessian, gradient)
+        else:
+            step = gradient / max(float(np.abs(gradient).max()), 1.0)
+        moved = False
+        for _ in range(_HALVINGS):
+            candidate = np.clip(x + step, lower, upper)
+            value = f(*candidate)
+            if value > fx:
+                moved = not np.allclose(candidate, x, rtol=0.0, atol=_TOLERANCE)
+                x, fx = candidate, value
+                break
+            step = 0.5 * step
+        if not moved:
+            break
+    return [float(x[0]), float(x[1])]
 
-            def along(x, axis=axis):
-                point = list(best)
-                point[axis] = x
-                return f(*point)
 
-            x = _golden(along, a, b)
-            if along(x) >= along(best[axis]):
-                best[axis] = x
-    return best
+def _derivatives(f, x, fx, h=_DERIVATIVE_STEP):
+    """(gradient (2,), Hessian (2, 2)) of f at x by central differences of step h."""
+    e = np.eye(2) * h
+    gradient = np.array([(f(*(x + e[k])) - f(*(x - e[k]))) / (2.0 * h) for k in range(2)])
+    hessian = np.empty((2, 2))
+    for k in range(2):
+        hessian[k, k] = (f(*(x + e[k])) - 2.0 * fx + f(*(x - e[k]))) / (h * h)
+    hessian[0, 1] = hessian[1, 0] = (
+        f(*(x + e[0] + e[1])) - f(*(x + e[0] - e[1])) - f(*(x - e[0] + e[1])) + f(*(x - e[0] - e[1]))
+    ) / (4.0 * h * h)
+    return gradient, hessian
 
 
-def _golden(f, a, b, steps=_STEPS):
-    """The maximizer of a unimodal f on [a, b] by golden-section search."""
+def _golden(f, a, b):
+    """The maximizer of a unimodal f on [a, b] by golden-section search (_PROFILE_STEPS steps)."""
     ratio = (math.sqrt(5.0) - 1.0) / 2.0
     c, d = b - ratio * (b - a), a + ratio * (b - a)
     fc, fd = f(c), f(d)
-    for _ in range(steps):
+    for _ in range(_PROFILE_STEPS):
         if fc >= fd:
             b, d, fd = d, c, fc
             c = b - ratio * (b - a)
