@@ -118,8 +118,8 @@ def test_the_reported_sd_is_the_spread_over_runs():
 
 
 def test_a_prior_share_of_zero_leaves_the_scale_undetermined():
-    """Every fused detection with a = 0 (S = r₀): ν ~ N(0, r) alone, k has no information,
-    so no sd is reported (the curvature is singular) while σ̂ is the truncated fit's."""
+    """Every fused detection with a = 0 (S = r₀): ν ~ N(0, r) alone and k has no
+    information: no sd for k (the search leaves it at a bound), σ̂ with the sd of r alone."""
     rng = np.random.default_rng(6)
     noise = BearingNoise(GATE, CONFIGURED)
     while len(noise) < 1000:
@@ -127,8 +127,18 @@ def test_a_prior_share_of_zero_leaves_the_scale_undetermined():
         if nu * nu <= GATE * CONFIGURED:
             noise.add(nu * nu / CONFIGURED, CONFIGURED)
     e = noise.estimate()
-    assert e["sigma_sd"] is None and e["prior_scale_sd"] is None
-    assert abs(e["sigma"] - math.sqrt(CONFIGURED)) < 0.1 * math.sqrt(CONFIGURED)
+    assert e["prior_scale_sd"] is None
+    assert abs(e["sigma"] - math.sqrt(CONFIGURED)) <= 3.0 * e["sigma_sd"]
+    assert e["sigma_sd"] < 0.05 * math.sqrt(CONFIGURED)
+
+
+@pytest.mark.parametrize("seed", [7, 8])
+def test_innovations_that_do_not_grow_with_the_prior_give_a_scale_at_its_floor(seed):
+    """ν ~ N(0, r₀) whatever a (k = 0): k̂ at the search's lower end without an sd, σ̂ within
+    3 sd of the truth with the sd of r alone (k held at the bound)."""
+    e = _estimate(_draws(seed, CONFIGURED, 0.0))
+    assert e["prior_scale"] == pytest.approx(10.0**-DECADES, rel=1e-9) and e["prior_scale_sd"] is None
+    assert abs(e["sigma"] - math.sqrt(CONFIGURED)) <= 3.0 * e["sigma_sd"]
 
 
 def test_too_few_or_unusable_detections():
@@ -191,6 +201,7 @@ def test_the_log_likelihood_is_the_truncated_normal_sum():
         total = k * (s - CONFIGURED) + r
         expected += -0.5 * (math.log(total) + nis * s / total) - math.log(math.erf(math.sqrt(0.5 * GATE * s / total)))
     assert noise.log_likelihood(r, k) == pytest.approx(expected, rel=1e-6, abs=1e-6)  # erf to 1.5e-7
+    assert noise.log_likelihood(r) == noise.log_likelihood(r, 1.0)  # k = 1 by default
     ungated = BearingNoise(None, CONFIGURED)
     for nis, s in draws:
         ungated.add(nis, s)

@@ -12,7 +12,8 @@ truncated density
 
 and (r̂, k̂) maximize Σ log p over the fused detections (a grid over 10^±DECADES of r₀ and
 of 1, refined by Newton steps in log r and log k); their standard deviations
-are from the observed information (the log-likelihood's curvature at the maximum). The
+are from the observed information (the log-likelihood's curvature at the maximum; where
+one of them is at a bound, it is held there). The
 reported σ̂ = √r̂, sd(σ̂) = sd(r̂) / (2σ̂), and σ₉₅, the σ above which the
 profile log-likelihood (k at its best for each r) is more than 1.35 below its maximum (a one-sided 95 % bound: what
 the innovations allow, also where r̂ is at the search's lower end). Beyond MAX_DETECTIONS fused detections an evenly
@@ -80,7 +81,7 @@ class BearingNoise:
         "detections", "configured_sigma"} (rad), or None with fewer than MIN_DETECTIONS fused detections.
         "sigma" is 0 when r̂ is at the search's lower end (the innovations are explained by
         the prior's share alone); an sd is None when its estimate is at a bound or the
-        curvature there is not negative."""
+        curvature there is not negative (the other's is then taken with it held there)."""
         n = len(self)
         if n < MIN_DETECTIONS:
             return None
@@ -98,10 +99,10 @@ class BearingNoise:
         u, w = _maximum(f, bounds)
         r, k = math.exp(u), math.exp(w)
         inside = [_EDGE * (hi - lo) < x - lo and _EDGE * (hi - lo) < hi - x for x, (lo, hi) in zip((u, w), bounds)]
-        sd_r = sd_k = None
-        covariance = _inverse_curvature(lambda r, k: self._log_likelihood(r, k, *arrays), r, k)
-        if covariance is not None:
-            sd_r, sd_k = (math.sqrt(covariance[i][i]) if inside[i] else None for i in range(2))
+        sd_r, sd_k = (
+            None if v is None else math.sqrt(v)
+            for v in _variances(lambda r, k: self._log_likelihood(r, k, *arrays), r, k, inside)
+        )
         at_floor = not inside[0] and u < centre
         peak = f(u, w)
 
@@ -112,7 +113,7 @@ class BearingNoise:
         upper = top if profile(top) > 0.0 else _crossing(profile, u, top)
         return {
             "sigma": 0.0 if at_floor else math.sqrt(r),
-            "sigma_sd": None if at_floor or sd_r is None else sd_r / (2.0 * math.sqrt(r)),
+            "sigma_sd": None if sd_r is None else sd_r / (2.0 * math.sqrt(r)),
             "sigma_upper_95": math.exp(0.5 * upper),
             "prior_scale": k,
             "prior_scale_sd": sd_k,
@@ -208,16 +209,19 @@ def _crossing(f, a, b):
     return 0.5 * (a + b)
 
 
-def _inverse_curvature(f, r, k):
-    """The inverse of −∇²f at (r, k) by central differences (steps 10⁻³ of each), or None
-    when it is not positive definite."""
+def _variances(f, r, k, inside):
+    """(var r̂, var k̂) from f's curvature at (r, k) by central differences (steps 10⁻³ of
+    each): the inverse of the 2 × 2 (negated) Hessian where both are inside their bounds; where
+    one is at a bound it is held there and the other's variance is 1/its curvature alone;
+    None for one at a bound, or where the curvature is not negative definite."""
     h, g = 1e-3 * r, 1e-3 * k
     f0 = f(r, k)
-    frr = (f(r + h, k) - 2.0 * f0 + f(r - h, k)) / (h * h)
-    fkk = (f(r, k + g) - 2.0 * f0 + f(r, k - g)) / (g * g)
-    frk = (f(r + h, k + g) - f(r + h, k - g) - f(r - h, k + g) + f(r - h, k - g)) / (4.0 * h * g)
-    a, b, c = -frr, -frk, -fkk
+    a = -(f(r + h, k) - 2.0 * f0 + f(r - h, k)) / (h * h)
+    c = -(f(r, k + g) - 2.0 * f0 + f(r, k - g)) / (g * g)
+    if not (inside[0] and inside[1]):
+        return (1.0 / a if inside[0] and a > 0.0 else None), (1.0 / c if inside[1] and c > 0.0 else None)
+    b = -(f(r + h, k + g) - f(r + h, k - g) - f(r - h, k + g) + f(r - h, k - g)) / (4.0 * h * g)
     det = a * c - b * b
     if not (a > 0.0 and det > 0.0):
-        return None
-    return [[c / det, -b / det], [-b / det, a / det]]
+        return None, None
+    return c / det, a / det
