@@ -76,10 +76,28 @@ def test_a_consistent_filter_reads_its_own_noise_and_scale_one():
 def test_innovations_the_prior_explains_alone_give_the_floor_and_a_bound():
     """No bearing noise at all (r = 0): σ at the search's floor (0, no sd), the bound well
     under the configured σ, the scale estimated."""
-    e = _estimate(_draws(3, 0.0, 0.7))
+    draws = _draws(3, 0.0, 0.7)
+    e = _estimate(draws)
     assert e["sigma"] == 0.0 and e["sigma_sd"] is None
     assert 0.0 < e["sigma_upper_95"] < 0.1 * math.sqrt(CONFIGURED)
     assert abs(e["prior_scale"] - 0.7) <= 3.0 * e["prior_scale_sd"]
+    # k's sd with r held at the floor: its own curvature (another difference step)
+    noise, floor = _noise(draws), CONFIGURED * 10.0**-DECADES
+    sd = _curvature_sd(lambda k: noise.log_likelihood(floor, k), e["prior_scale"], 1e-2)
+    assert e["prior_scale_sd"] == pytest.approx(sd, rel=0.02)
+
+
+def _noise(draws):
+    noise = BearingNoise(GATE, CONFIGURED)
+    for nis, s in draws:
+        noise.add(nis, s)
+    return noise
+
+
+def _curvature_sd(f, x, step):
+    """1/√(−f''(x)) by a central difference of relative step ``step``."""
+    h = step * x
+    return 1.0 / math.sqrt(-(f(x + h) - 2.0 * f(x) + f(x - h)) / (h * h))
 
 
 def _gradient(draws, e):
@@ -136,9 +154,13 @@ def test_a_prior_share_of_zero_leaves_the_scale_undetermined():
 def test_innovations_that_do_not_grow_with_the_prior_give_a_scale_at_its_floor(seed):
     """ν ~ N(0, r₀) whatever a (k = 0): k̂ at the search's lower end without an sd, σ̂ within
     3 sd of the truth with the sd of r alone (k held at the bound)."""
-    e = _estimate(_draws(seed, CONFIGURED, 0.0))
+    draws = _draws(seed, CONFIGURED, 0.0)
+    e = _estimate(draws)
     assert e["prior_scale"] == pytest.approx(10.0**-DECADES, rel=1e-9) and e["prior_scale_sd"] is None
     assert abs(e["sigma"] - math.sqrt(CONFIGURED)) <= 3.0 * e["sigma_sd"]
+    noise, r = _noise(draws), e["sigma"] ** 2
+    sd_r = _curvature_sd(lambda r: noise.log_likelihood(r, e["prior_scale"]), r, 1e-2)
+    assert e["sigma_sd"] == pytest.approx(sd_r / (2.0 * e["sigma"]), rel=0.02)
 
 
 def test_too_few_or_unusable_detections():
