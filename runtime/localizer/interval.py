@@ -139,29 +139,25 @@ class IntervalSplitter:
             self._t_odom = t
             self._move(delta, self.noise.flat(*_twist_floats(delta), 0.0), 0.0)
             return
-        start, dt = self._t_odom, t - self._t_odom
-        if not pending:
-            self._move(delta, self.noise.flat(*_twist_floats(delta), dt), dt)
-        else:
-            fractions = [min(max((td - start) / dt, 0.0), 1.0) if dt > 0 else 1.0 for td, *_ in pending]
-            cuts = [s for s in fractions if s < 1.0]
-            parts = _split_floats(delta, dt, cuts, self.noise)
-            k = 0
-            instants = _instants(pending)
-            for j, (s, (td, index, bearing, drow)) in enumerate(zip(fractions, pending)):
-                if s < 1.0:
-                    part, covariance, share = parts[k]
-                    self._move(part, covariance, share)
-                    k += 1
-                else:  # at the interval's end (its odom row's time): after all of it
-                    for part, covariance, share in parts[k:]:
-                        self._move(part, covariance, share)
-                    k = len(parts)
-                self._detect(td, index, bearing, drow, instants[j], pending[j])
-            for part, covariance, share in parts[k:]:
-                self._move(part, covariance, share)
-            self._pending = []
+        start, dt = self._t_odom, t - self._t_odom  # a detection in the interval (else the first branch)
+        fractions = [min(max((td - start) / dt, 0.0), 1.0) if dt > 0 else 1.0 for td, *_ in pending]
+        parts = _split_floats(delta, dt, [s for s in fractions if s < 1.0], self.noise)
+        instants = _instants(pending)
+        k = 0  # the parts moved
+        for j, (s, (td, index, bearing, drow)) in enumerate(zip(fractions, pending)):
+            # a detection inside the interval after the part up to its cut, one at the
+            # interval's end (its odom row's time) after all of it
+            k = self._move_parts(parts, k, k + 1 if s < 1.0 else len(parts))
+            self._detect(td, index, bearing, drow, instants[j], pending[j])
+        self._move_parts(parts, k, len(parts))
+        self._pending = []
         self._t_odom = t
+
+    def _move_parts(self, parts, first, stop):
+        """Move parts[first:stop] ((Δ, Σ, dt) each); returns stop."""
+        for part, covariance, share in parts[first:stop]:
+            self._move(part, covariance, share)
+        return stop
 
     def finish(self):
         """The detections after the last odom row, taken with the robot still (at that row's
