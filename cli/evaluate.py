@@ -193,7 +193,7 @@ def _bearing_noise_cell(noise):
         return "–"
     sd = noise["sigma_sd"]
     if sd is not None and noise["sigma"] > 2.0 * sd:
-        return f"{noise['sigma']:.4f} ± {noise['sigma_sd']:.4f}"
+        return f"{noise['sigma']:.4f} ± {sd:.4f}"
     return f"< {noise['sigma_upper_95']:.4f}"
 
 

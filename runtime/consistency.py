@@ -168,7 +168,7 @@ def chi2_sf(x, dof):
     return _elementwise(_sf, real_array("x", x, ()), _dof_array(dof))
 
 
-def _brent(f, lo, hi, f_lo, f_hi, max_iterations=200):
+def brent_root(f, lo, hi, f_lo, f_hi, max_iterations=200):
     """Root of f in [lo, hi] with f(lo)·f(hi) <= 0 (Brent 1973, 'zeroin'), to ~2 ulp of x."""
     a, b, fa, fb = lo, hi, f_lo, f_hi
     c, fc = b, fb
@@ -240,7 +240,7 @@ def _quantile(probability, dof):
         return lo
     if f_hi == 0.0:
         return hi
-    return _brent(f, lo, hi, f_lo, f_hi)
+    return brent_root(f, lo, hi, f_lo, f_hi)
 
 
 def chi2_quantile(probability, dof):

@@ -27,7 +27,7 @@ from array import array
 
 import numpy as np
 
-from ..consistency import chi2_quantile
+from ..consistency import brent_root, chi2_quantile
 
 MIN_DETECTIONS = 10
 """Fewer fused detections than this give no estimate."""
@@ -42,7 +42,7 @@ BOUND_DROP = 0.5 * chi2_quantile(0.90, 1)
 """The log-likelihood drop that bounds σ₉₅ (likelihood ratio, one-sided 95 %: 1.35)."""
 
 _GRID = 25  # points per parameter of the coarse grid
-_NEWTON_STEPS, _HALVINGS = 50, 30  # Newton steps at most, and halvings of a step (and of the bound's bisection)
+_NEWTON_STEPS, _HALVINGS = 50, 30  # Newton steps at most, and halvings of a step
 _DERIVATIVE_STEP, _TOLERANCE = 1e-4, 1e-10  # of the central differences, and the smallest move (log units)
 _PROFILE_STEPS = 25  # golden-section steps of the profile's search over k
 _EDGE = 1e-6  # a maximum this near a bound (relative to the range) is at the bound
@@ -96,7 +96,7 @@ class BearingNoise:
         def f(u, w):
             return self._log_likelihood(math.exp(u), math.exp(w), *arrays)
 
-        u, w = _maximum(f, bounds)
+        (u, w), peak = _maximum(f, bounds)
         r, k = math.exp(u), math.exp(w)
         inside = [_EDGE * (hi - lo) < x - lo and _EDGE * (hi - lo) < hi - x for x, (lo, hi) in zip((u, w), bounds)]
         sd_r, sd_k = (
@@ -104,13 +104,14 @@ class BearingNoise:
             for v in _variances(lambda r, k: self._log_likelihood(r, k, *arrays), r, k, inside)
         )
         at_floor = not inside[0] and u < centre
-        peak = f(u, w)
 
         def profile(x):  # the log-likelihood at r = exp(x), k at its best for that r
             return f(x, _golden(lambda y: f(x, y), *bounds[1])) - (peak - BOUND_DROP)
 
         top = bounds[0][1]
-        upper = top if profile(top) > 0.0 else _crossing(profile, u, top)
+        at_top = profile(top)
+        # at r̂ the profile is the maximum itself: BOUND_DROP above the drop
+        upper = top if at_top > 0.0 else brent_root(profile, u, top, BOUND_DROP, at_top)
         return {
             "sigma": 0.0 if at_floor else math.sqrt(r),
             "sigma_sd": None if sd_r is None else sd_r / (2.0 * math.sqrt(r)),
@@ -140,7 +141,7 @@ def _erf(x):
 
 
 def _maximum(f, bounds):
-    """The maximizer (u, w) of a smooth f within bounds: the best of a grid, then Newton
+    """((u, w), f(u, w)) at the maximum of a smooth f within bounds: the best of a grid, then Newton
     steps (gradient and Hessian by central differences, halved until f rises, kept within
     the bounds); a step along the gradient where the Hessian is not negative definite."""
     grids = [np.linspace(lo, hi, _GRID) for lo, hi in bounds]
@@ -165,7 +166,7 @@ def _maximum(f, bounds):
             step = 0.5 * step
         if not moved:
             break
-    return [float(x[0]), float(x[1])]
+    return (float(x[0]), float(x[1])), fx
 
 
 def _derivatives(f, x, fx, h=_DERIVATIVE_STEP):
@@ -195,17 +196,6 @@ def _golden(f, a, b):
             a, c, fc = c, d, fd
             d = a + ratio * (b - a)
             fd = f(d)
-    return 0.5 * (a + b)
-
-
-def _crossing(f, a, b):
-    """x in [a, b] with f(x) = 0 for f(a) > 0 >= f(b), by bisection."""
-    for _ in range(_HALVINGS):
-        m = 0.5 * (a + b)
-        if f(m) > 0.0:
-            a = m
-        else:
-            b = m
     return 0.5 * (a + b)
 
 
