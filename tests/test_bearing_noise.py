@@ -250,3 +250,33 @@ def test_beyond_max_detections_an_evenly_spaced_subset_decides():
     assert e["detections"] == MAX_DETECTIONS + 1000 and subset["detections"] == MAX_DETECTIONS
     assert e["sigma"] == subset["sigma"] and e["prior_scale"] == subset["prior_scale"]
     assert e["sigma"] != _estimate(draws[:MAX_DETECTIONS])["sigma"]
+
+
+@pytest.mark.parametrize("seed", [1, 4])
+def test_innovations_that_cannot_bound_the_noise_give_the_search_end_as_the_bound(seed):
+    """Ten detections whose prior share is 10⁶ r₀: r is not determined (σ̂ at or near the
+    floor), and no σ within the search is excluded: the bound is its upper end."""
+    rng = np.random.default_rng(seed)
+    noise, a = BearingNoise(None, CONFIGURED), 1e6 * CONFIGURED
+    for _ in range(MIN_DETECTIONS):
+        nu = rng.normal(0.0, math.sqrt(a))
+        noise.add(nu * nu / (a + CONFIGURED), a + CONFIGURED)
+    e = noise.estimate()
+    assert e["sigma"] < 1e-3 * e["sigma_upper_95"]
+    assert e["sigma_upper_95"] == pytest.approx(math.sqrt(CONFIGURED * 10.0**DECADES), rel=1e-9)
+
+
+def test_a_bound_just_beyond_the_search_is_its_upper_end():
+    """Ten draws of N(0, 1) with no prior share: their 95 % bound B found with r₀ = 1, then
+    r₀ set so that the search's upper end is the variance 0.9 B²: the bound is that end."""
+    nus = np.random.default_rng(9).normal(0.0, 1.0, MIN_DETECTIONS)
+
+    def estimate(configured):
+        noise = BearingNoise(None, configured)
+        for nu in nus:
+            noise.add(nu * nu / configured, configured)
+        return noise.estimate()
+
+    bound = estimate(1.0)["sigma_upper_95"]
+    configured = 0.9 * bound**2 / 10.0**DECADES
+    assert estimate(configured)["sigma_upper_95"] == pytest.approx(math.sqrt(0.9) * bound, rel=1e-9)
