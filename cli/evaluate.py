@@ -135,6 +135,7 @@ def case_row(name, case, output, smooth=False):
         "first_pose_after_s": summary.get("first_pose_after_s"),
         "calibration": summary.get("calibration"),
         "bearing_noise": summary.get("bearing_noise"),
+        "bearing_span": summary.get("bearing_span"),
         **{key: truth.get(key) for key in SCORES},
     }
     if "delay_search" in summary:

@@ -194,6 +194,9 @@ def cmd_localize(args):
     noise = summary.get("bearing_noise")
     if noise is not None:
         lines.append(f"bearing noise from the innovations: {bearing_noise_text(noise)}")
+    span = summary.get("bearing_span")
+    if span is not None:
+        lines.append(f"bearings seen: {bearing_span_text(span)}")
     if smoothing is not None:
         lines.append(
             f"smoothed: {smoothing['entries']} steps in {smoothing['segments']} track(s), "
@@ -225,6 +228,23 @@ def _figures(folder, trajectory, xy, truth, compared):
         return
     if localize_plots.available():
         localize_plots.figures(folder, trajectory, xy, truth, compared)
+
+
+def bearing_span_text(span):
+    """summary.json's "bearing_span" in words (runtime/localizer/view.py)."""
+    low, high = span["quantiles"]
+    text = f"{span['min']:.3f} to {span['max']:.3f} rad, 99 % from {low:.3f} to {high:.3f}"
+    if span["configured"] is None:
+        return text + " (a full circle configured)"
+    text += f", against the configured view ±{span['configured'][1]:.3f}"
+    notes = []
+    if span["outside"]:
+        past = max(-span["min"], span["max"]) - span["configured"][1]
+        notes.append(f"{span['outside']} beyond it (up to {past:.3f} rad past its edge)")
+    for side in span["narrower"]:
+        part = span["unseen"][0 if side == "right" else 1]
+        notes.append(f"none in its {side} {part:.3f} rad: the sensor sees less there than configured")
+    return text + ("; " + "; ".join(notes) if notes else "")
 
 
 def bearing_noise_text(noise):

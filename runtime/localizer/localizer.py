@@ -33,6 +33,7 @@ from .recorder import Recorder
 from .recovery import Recovery
 from .search import HypothesisSearch
 from .smoothing import Smoothing
+from .view import BearingSpan
 from .window import StartWindow
 
 
@@ -78,6 +79,7 @@ class Localizer:
         self.calibrator = None if config.calibration.model == "none" else Calibrator(config.calibration)
         self.log_likelihood = 0.0  # of the decided detections while tracking (LIKELIHOOD_CLUTTER)
         self.bearing_noise = BearingNoise(self.associator.gate(1), config.filter.bearing_sigma**2)
+        self.view = BearingSpan(config.sensor.field_of_view)
         self.filter = None  # the track's filter, None while searching
         self._refused_step = None  # the track's filter, when it refused a prediction
         if config.initial is not None:
@@ -163,10 +165,12 @@ class Localizer:
         the predictive log-likelihood of the detections decided while tracking and (with a
         [calibration] model) the states' estimates {name: [value, sigma]}, and the bearing
         noise estimated from the fused detections' innovations (noise.BearingNoise; None
-        with fewer than MIN_DETECTIONS of them)."""
+        with fewer than MIN_DETECTIONS of them) and the span of every detection's bearing
+        against the configured field of view (view.BearingSpan; None without one)."""
         summary = self.recorder.summary(self.splitter.start_time)
         summary["log_likelihood"] = self.log_likelihood
         summary["bearing_noise"] = self.bearing_noise.estimate()
+        summary["bearing_span"] = self.view.summary()
         if self.calibrator is not None:
             summary["calibration"] = self.calibrator.summary(self.filter)
         return summary
@@ -213,6 +217,7 @@ class Localizer:
     def _detection(self, t, index, bearing, row, instant=None, entry=None):
         counts = self.recorder.counts
         counts["without_id" if index is None else "with_id"] += 1
+        self.view.add(bearing)
         self.window.add(t, index, bearing)
         track = self.filter
         if track is None:
