@@ -1,7 +1,7 @@
 """The span of a log's bearings against the configured field of view
 (runtime/localizer/view.py): its quantiles to a bin, the bearings beyond the view counted,
 the unseen part of a side named, and the localizer's summary and report on a simulated
-camera log with part of its image masked."""
+camera log with part of its image masked (the report's words: tests/test_cli.py)."""
 
 import math
 import sys
@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from anglestate.cli.localize import bearing_span_text
 from anglestate.logs import events as ev
 from anglestate.runtime.localizer import Localizer
 from anglestate.runtime.localizer.view import BINS, MIN_DETECTIONS, TAIL, UNSEEN_SHARE, BearingSpan
@@ -114,5 +113,3 @@ def test_the_localizer_reports_a_masked_camera():
     kept = np.array([r.bearing for r in masked if isinstance(r, ev.BearingRow)])
     k = int(math.floor(TAIL * len(kept)))
     assert m["unseen"][0] == pytest.approx(np.sort(kept)[k] + 0.5 * sl.FIELD_OF_VIEW, abs=BIN)
-    text = bearing_span_text(m)
-    assert "none in its right" in text and "left" not in text

@@ -308,3 +308,24 @@ def test_errormap_refuses_a_grid_beyond_its_bound_in_one_line(tmp_path):
     )
     assert result.returncode != 0 and "Traceback" not in result.stderr, result.stderr
     assert "--step 1e-07" in result.stderr and "triangulations" in result.stderr
+
+
+def test_localize_words_the_bearing_span():
+    """localize's line on summary.json's bearing_span (cli/localize.py): the unseen side and
+    the bearings beyond the view named with their figures, neither when there is none, and a
+    full circle said so."""
+    from anglestate.cli.localize import bearing_span_text
+    from anglestate.runtime.localizer.view import BearingSpan
+
+    def text(bearings, field_of_view=1.117):
+        span = BearingSpan(field_of_view)
+        for bearing in bearings:
+            span.add(bearing)
+        return bearing_span_text(span.summary()), span.summary()
+
+    masked, s = text(np.linspace(-0.2, 0.6, 400))  # 0.6: past the ±0.5585 edge
+    assert f"none in its right {s['unseen'][0]:.3f} rad" in masked and "left" not in masked
+    assert f"{s['outside']} beyond it (up to {0.6 - 0.5585:.3f} rad past its edge)" in masked
+    clean, _ = text(np.linspace(-0.55, 0.55, 400))
+    assert "none in" not in clean and "beyond" not in clean and "against the configured view ±0.558" in clean
+    assert text(np.linspace(-3.0, 3.0, 400), 2.0 * math.pi)[0].endswith("(a full circle configured)")
