@@ -113,3 +113,42 @@ def test_the_localizer_reports_a_masked_camera():
     kept = np.array([r.bearing for r in masked if isinstance(r, ev.BearingRow)])
     k = int(math.floor(TAIL * len(kept)))
     assert m["unseen"][0] == pytest.approx(np.sort(kept)[k] + 0.5 * sl.FIELD_OF_VIEW, abs=BIN)
+
+
+def _bin_edge(bearing, upper=False):
+    """The lower (upper) edge of the histogram bin that holds a bearing in (−π, π)."""
+    return -math.pi + BIN * (math.floor((bearing + math.pi) / BIN) + upper)
+
+
+def test_the_quantiles_are_exact_bin_edges_of_the_right_order_statistic():
+    """200 bearings 5 mrad apart (each in its own bin): TAIL × 200 = 1 exactly, so the low
+    quantile is the lower edge of the second smallest one's bin and the high one the upper
+    edge of the second largest's (the first bearing beyond the TAIL share, not the one at
+    it); the configured view is [−FOV/2, FOV/2]."""
+    bearings = np.linspace(-0.5, 0.495, 200)
+    assert TAIL * len(bearings) == 1.0
+    s = _span(bearings)
+    assert s["quantiles"][0] == pytest.approx(_bin_edge(bearings[1]), abs=1e-12)
+    assert s["quantiles"][1] == pytest.approx(_bin_edge(bearings[-2], upper=True), abs=1e-12)
+    assert s["configured"] == [-0.5 * FOV, 0.5 * FOV]
+
+
+@pytest.mark.parametrize("where", [math.pi, -math.pi, -math.pi + 0.5 * BIN])
+def test_bearings_at_the_ends_of_the_circle_are_in_its_end_bins(where):
+    """Every bearing at π (−π wraps to π) or just above −π: both quantiles are that bearing
+    (each bin's edge clipped to the extremes), from either end of the histogram."""
+    s = _span([where] * 300, 2.0 * math.pi)
+    angle = math.pi if abs(where) == math.pi else where
+    assert s["quantiles"] == [pytest.approx(angle, abs=1e-12)] * 2
+
+
+def test_the_view_edges_and_the_unseen_share_are_where_they_are_said_to_be():
+    """A bearing exactly at +FOV/2 is inside; an unseen part of 0.1 rad (under a tenth of
+    the 1.117 rad view) is not a narrower side, 0.13 rad is; views of any width in (0, 2π]
+    are taken (0.5 rad, and the circle's bound with the config's 1e-9 slack)."""
+    assert _span([0.5 * FOV, -0.5 * FOV, 0.0])["outside"] == 0
+    grid = np.linspace(-0.5 * FOV + 0.1, 0.5 * FOV, 400)
+    assert _span(grid)["narrower"] == []
+    assert _span(np.linspace(-0.5 * FOV + 0.13, 0.5 * FOV, 400))["narrower"] == ["right"]
+    assert _span(np.linspace(-0.2, 0.2, 200), 0.5)["configured"] == [-0.25, 0.25]
+    assert _span([0.0], 2.0 * math.pi + 1e-9)["configured"] is None
