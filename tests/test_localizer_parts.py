@@ -206,6 +206,29 @@ def test_the_window_keeps_its_seconds_and_at_most_its_count():
     assert window.detections().times.tolist() == [5.0]
 
 
+def test_a_run_of_parts_moves_the_window_as_each_part_alone():
+    """StartWindow.move_run of four parts (deltas 3 floats each, states 16 floats each ending
+    with the part's Σxx, Σyy, Σψψ, both buffers longer than the run) gives the detections
+    (offsets, drift, turn) that ``move`` of each part gives."""
+    rng = np.random.default_rng(7)
+    deltas = rng.normal(0.0, [0.02, 0.005, 0.01], (4, 3))
+    diagonals = rng.uniform(1e-6, 1e-4, (4, 3))
+    one, run = StartWindow(10.0, (0.1, 0.0, 0.2)), StartWindow(10.0, (0.1, 0.0, 0.2))
+    for window in (one, run):
+        window.add(0.0, 1, 0.1)
+    for delta, (sxx, syy, spp) in zip(deltas, diagonals):
+        one.move(delta.tolist(), [sxx, 0.0, 0.0, 0.0, syy, 0.0, 0.0, 0.0, spp])
+    states = np.full((5, 16), 99.0)
+    states[:4, 13:] = diagonals
+    run.move_run(deltas.ravel().tolist() + [99.0, 99.0, 99.0], states.ravel().tolist(), 4, 16)
+    for window in (one, run):
+        window.add(1.0, 2, 0.2)
+    a, b = one.detections(), run.detections()
+    assert np.array_equal(a.offsets, b.offsets)
+    assert a.drift.tolist() == b.drift.tolist() and a.turn.tolist() == b.turn.tolist()
+    assert a.drift[0] == pytest.approx(diagonals[:, :2].sum()) and a.turn[0] == pytest.approx(diagonals[:, 2].sum())
+
+
 # ---- the associator ---------------------------------------------------------------------------
 
 

@@ -359,3 +359,31 @@ def test_localize_in_three_processes_writes_what_one_writes(tmp_path, monkeypatc
         summary = json.loads((folder / "summary.json").read_text())
         outputs.append(((folder / "trajectory.csv").read_bytes(), summary["counts"]))
     assert outputs[0] == outputs[1] and outputs[0][1]["odom_rows"] == 501
+
+
+def test_the_program_takes_a_run_of_no_rows_and_a_variance_of_zero():
+    """The pose program's predict_odometry takes count 0 (nothing predicted, OK) and
+    refuses -1; its noise check takes each of the four variances at exactly 0 and refuses
+    each one just below it (the others positive)."""
+    f = _filter("python")
+    program = f._program
+    assert program.predict_odometry(f._state, 0, 1.0, [], [], NOISE)[:2] == (program.OK, 0)
+    assert program.predict_odometry(f._state, -1, 1.0, [], [], NOISE)[0] == program.ERR_ARGUMENT
+    for k in range(4):
+        noise = list(NOISE)
+        noise[k] = 0.0
+        assert program.checked_noise(tuple(noise)) == program.OK, noise
+        noise[k] = -1e-12
+        assert program.checked_noise(tuple(noise)) == program.ERR_ARGUMENT, noise
+
+
+def test_a_row_older_than_a_run_s_last_is_late():
+    """After a run of three odom rows taken in one program call (latency 0, a pose track), a row
+    stamped between the run's last two is late, refused naming the run's last time (not the
+    one before it)."""
+    loc = Localizer(LANDMARKS, IDS, BASE.updated({"filter": {"latency": 0.0, "type": "pose"}}))
+    loc.add_odometry(1.0, 0.0, 0.0, 0.0)
+    loc.add_odometry_run([1.1, 1.2, 1.3], [0.01, 0.0, 0.001] * 3)
+    assert loc.counts["odom_rows"] == 4
+    with pytest.raises(LocalizerError, match=r"time 1\.25 s is before 1\.3 s"):
+        loc.add_odometry(1.25, 0.01, 0.0, 0.0)
