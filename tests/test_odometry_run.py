@@ -387,3 +387,22 @@ def test_a_row_older_than_a_run_s_last_is_late():
     assert loc.counts["odom_rows"] == 4
     with pytest.raises(LocalizerError, match=r"time 1\.25 s is before 1\.3 s"):
         loc.add_odometry(1.25, 0.01, 0.0, 0.0)
+
+
+def test_the_run_path_s_trajectory_is_the_one_row_at_a_time_trajectory():
+    """A pose track at latency 0 fed 40 odom rows as one add_odometry_run records, row for
+    row, the times, poses and covariances that add_odometry of each row records (the run's
+    rows written from the program's states, Recorder.rows)."""
+    config = BASE.updated({"filter": {"latency": 0.0, "type": "pose", "backend": "python"}})
+    times, deltas = _rows(4, 40)
+    times = (1.0 + 0.02 * np.arange(1, 41)).tolist()  # no interval of 0 s: the queue refuses a move in it
+    run_loc, row_loc = Localizer(LANDMARKS, IDS, config), Localizer(LANDMARKS, IDS, config)
+    for loc in (run_loc, row_loc):
+        loc.add_odometry(1.0, 0.0, 0.0, 0.0)
+    run_loc.add_odometry_run(times, deltas)
+    for k, t in enumerate(times):
+        row_loc.add_odometry(t, *deltas[3 * k : 3 * k + 3])
+    a, b = run_loc.trajectory, row_loc.trajectory
+    assert len(a) == len(b) == 41
+    for (ta, pa, ca, ma), (tb, pb, cb, mb) in zip(a, b):
+        assert (ta, ma) == (tb, mb) and pa.tolist() == pb.tolist() and ca.tolist() == cb.tolist()
