@@ -277,3 +277,14 @@ def test_a_filter_that_refuses_a_step_stops_there_and_the_rest_of_the_run_counts
     assert track.stopped == f"tick {tick}: update would leave the covariance indefinite (ANGLESTATE_ERR_INDEFINITE)"
     assert np.isfinite(track.poses[: tick + 1]).all() and np.isnan(track.poses[tick + 1 :]).all()
     assert _filter_track(PoseEKF, scenario, run).stopped is None
+
+
+def test_the_all_bearings_filter_without_a_mount_starts_where_it_is_told():
+    """AllBearingsEKF with no mount (the robot is the sensor): its pose and covariance at
+    the start are the ones given, through the bearings of four landmarks and back."""
+    landmarks = np.array([[4.0, 0.0], [0.0, 4.0], [-4.0, 0.0], [0.0, -4.0]])
+    p0 = np.diag([1e-4, 2e-4, 1e-5])
+    pose, covariance = AllBearingsEKF(landmarks, [0.3, 0.2, 0.1], p0, 1e-3).pose_and_covariance()
+    assert pose.dtype == float and covariance.shape == (3, 3)
+    assert np.allclose(pose, [0.3, 0.2, 0.1], atol=1e-9)
+    assert np.allclose(covariance, p0, rtol=1e-6, atol=1e-12)

@@ -406,3 +406,24 @@ def test_the_run_path_s_trajectory_is_the_one_row_at_a_time_trajectory():
     assert len(a) == len(b) == 41
     for (ta, pa, ca, ma), (tb, pb, cb, mb) in zip(a, b):
         assert (ta, ma) == (tb, mb) and pa.tolist() == pb.tolist() and ca.tolist() == cb.tolist()
+
+
+def test_the_run_path_s_rows_reach_a_sink_as_one_row_at_a_time_s():
+    """With a sink (and no sink_rows) the run's rows are passed to it one by one, each
+    (t, pose 3 floats, covariance 9 floats, "tracking") as add_odometry of each row passes
+    them."""
+    config = BASE.updated({"filter": {"latency": 0.0, "type": "pose", "backend": "python"}})
+    _, deltas = _rows(5, 30)
+    times = (1.0 + 0.02 * np.arange(1, 31)).tolist()
+    got = {"run": [], "row": []}
+    run_loc = Localizer(LANDMARKS, IDS, config, sink=lambda *row: got["run"].append(row))
+    row_loc = Localizer(LANDMARKS, IDS, config, sink=lambda *row: got["row"].append(row))
+    for loc in (run_loc, row_loc):
+        loc.add_odometry(1.0, 0.0, 0.0, 0.0)
+    run_loc.add_odometry_run(times, deltas)
+    for k, t in enumerate(times):
+        row_loc.add_odometry(t, *deltas[3 * k : 3 * k + 3])
+    assert len(got["run"]) == len(got["row"]) == 31
+    for (ta, pa, ca, ma), (tb, pb, cb, mb) in zip(got["run"], got["row"]):
+        assert (ta, ma) == (tb, mb) == (ta, "tracking")
+        assert list(pa) == list(pb) and len(pa) == 3 and list(ca) == list(cb) and len(ca) == 9
