@@ -10,6 +10,8 @@ states (or with none appended) each filter is the one without calibration, to th
 states converge to the law that drove the robot.
 """
 
+import copy
+
 import numpy as np
 import pytest
 from test_c_filter_n import GATE_PROBABILITY, MOUNT, P0, SIGMA, _layout, _true_bearing
@@ -171,18 +173,28 @@ def test_without_states_the_filter_is_the_one_without_calibration(cls, backend):
         assert plain.pose_covariance.tobytes() == removed.pose_covariance.tobytes()
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("cls", [PoseEKF, AngularStateEKF])
-def test_a_plain_predict_keeps_the_states_and_carries_their_cross_covariance(cls):
+def test_a_plain_predict_keeps_the_states_and_carries_their_cross_covariance(cls, backend):
+    """With calibration states a plain predict leaves them and their covariance, moves
+    their cross-covariance with the pose, and is predict_calibrated with D = 0 and Q_c = 0
+    to the bit (both backends)."""
     landmarks, start, commands, detections, _ = _drive(5, 8, steps=50)
-    ekf = _filter(cls, landmarks, start, BACKENDS[-1])
+    ekf = _filter(cls, landmarks, start, backend)
     for (command, rate), (j, bearing) in zip(commands, detections):
         _step(ekf, command, rate)
         ekf.update(j, bearing)
+    twin = copy.deepcopy(ekf) if backend == "python" else None
     before = ekf.calibration_state()
     ekf.predict([0.05, 0.0, 0.01], ODOMETRY)
     after = ekf.calibration_state()
     assert np.array_equal(before[0], after[0]) and np.array_equal(before[1], after[1])
     assert not np.array_equal(before[2], after[2])  # cov(pose, c) moved with the pose
+    if twin is not None:
+        twin.predict_calibrated([0.05, 0.0, 0.01], ODOMETRY, np.zeros((3, 2)), np.zeros((2, 2)))
+        assert ekf.pose.tobytes() == twin.pose.tobytes()
+        assert ekf.pose_covariance.tobytes() == twin.pose_covariance.tobytes()
+        assert all(a.tobytes() == b.tobytes() for a, b in zip(ekf.calibration_state(), twin.calibration_state()))
 
 
 @pytest.mark.parametrize("cls", [PoseEKF, AngularStateEKF])

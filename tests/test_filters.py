@@ -237,3 +237,17 @@ def test_pose_filter_takes_any_number_of_landmarks():
     lms = np.vstack([LANDMARKS, [[5.0, 5.0]]])
     ekf = PoseEKF(lms, START, P0, 1e-3)
     assert ekf.update(3, bearings_from_pose(START, lms)[3]) is True
+
+
+def test_a_predict_whose_covariance_overflows_is_refused_as_an_overflow():
+    """A finite pose whose propagated covariance overflows (a step's covariance at 1.7e308):
+    predict refuses it as an overflow, the filter unchanged (the Python program: the pose and
+    the covariance are each checked, not either)."""
+    landmarks = np.array([[4.0, 0.0], [0.0, 4.0], [-4.0, 0.0], [0.0, -4.0]])
+    ekf = PoseEKF(landmarks, [0.3, 0.2, 0.1], np.diag([1e-4, 1e-4, 1e-5]), 1e-3, backend="python")
+    before = ekf.pose_and_covariance()
+    huge = np.array([[1.7e308, 1.7e308, 0.0], [1.7e308, 1.7e308, 0.0], [0.0, 0.0, 1.7e308]])
+    with pytest.raises(ValueError, match="overflow"):
+        ekf.predict([0.05, 0.0, 0.01], huge)
+    after = ekf.pose_and_covariance()
+    assert after[0].tobytes() == before[0].tobytes() and after[1].tobytes() == before[1].tobytes()
