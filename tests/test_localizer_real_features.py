@@ -80,12 +80,16 @@ def test_the_delay_search_finds_the_logs_delay_by_the_log_likelihood(ids):
 def test_the_delay_search_is_read_from_the_configuration_and_refuses_a_log_it_cannot_score():
     rows, *_ = sl.simulate(3, duration=20.0)
     config = sl.CONFIG.updated({"odometry": {"delay": 0.0, "delay_search": [0.2, 0.0]}})
-    search = search_delay(sl.LANDMARKS, sl.IDS, config, rows)
+    calls = []
+    search = search_delay(sl.LANDMARKS, sl.IDS, config, rows, progress=lambda *done: calls.append(done))
+    assert calls == [(1, 2), (2, 2)]  # after each run: how many are done, of how many
     assert [c.delay for c in search.candidates] == [0.2, 0.0] and search.delay == 0.2
     assert search.summary()["chosen"] == 0.2 and len(search.summary()["candidates"]) == 2
     odometry_only = [r for r in rows if type(r) is ev.OdomRow]
     with pytest.raises(DelaySearchError, match=r"scored no detection"):
         search_delay(sl.LANDMARKS, sl.IDS, config, odometry_only)
+    with pytest.raises(ValueError, match=r"^search_delay needs at least one candidate delay$"):
+        search_delay(sl.LANDMARKS, sl.IDS, config, rows, delays=())
 
 
 def test_without_ids_the_association_looks_from_the_mounted_sensor():
