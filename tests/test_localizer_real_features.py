@@ -75,13 +75,17 @@ def test_the_delay_search_finds_the_logs_delay_by_the_log_likelihood(ids):
     assert search.localizer.log_likelihood == alone.log_likelihood
     assert [r[0] for r in search.localizer.trajectory] == [r[0] for r in alone.trajectory]
     assert search.chosen.lost == 0 and _scored(search.localizer, times, poses)["position_rmse_m"] < 0.05
+    counts = search.localizer.counts  # a candidate scores what it fused, gated or rejected while tracking
+    assert search.chosen.scored == counts["accepted"] + counts["gated"] + counts["rejected"]
+    assert ids or counts["rejected"] > 0  # without ids some are rejected: they count too
 
 
 def test_the_delay_search_is_read_from_the_configuration_and_refuses_a_log_it_cannot_score():
     rows, *_ = sl.simulate(3, duration=20.0)
     config = sl.CONFIG.updated({"odometry": {"delay": 0.0, "delay_search": [0.2, 0.0]}})
     calls = []
-    search = search_delay(sl.LANDMARKS, sl.IDS, config, rows, progress=lambda *done: calls.append(done))
+    search = search_delay(sl.LANDMARKS, sl.IDS, config, rows, progress=lambda *done: calls.append(done), smooth=True)
+    assert search.localizer.smoothing is not None  # the options reach every candidate's localizer
     assert calls == [(1, 2), (2, 2)]  # after each run: how many are done, of how many
     assert [c.delay for c in search.candidates] == [0.2, 0.0] and search.delay == 0.2
     assert search.summary()["chosen"] == 0.2 and len(search.summary()["candidates"]) == 2
