@@ -90,7 +90,7 @@ def test_the_delay_search_is_read_from_the_configuration_and_refuses_a_log_it_ca
     assert [c.delay for c in search.candidates] == [0.2, 0.0] and search.delay == 0.2
     assert search.summary()["chosen"] == 0.2 and len(search.summary()["candidates"]) == 2
     odometry_only = [r for r in rows if type(r) is ev.OdomRow]
-    with pytest.raises(DelaySearchError, match=r"scored no detection"):
+    with pytest.raises(DelaySearchError, match=r"scored no detection: .*; set \[odometry\] delay instead$"):
         search_delay(sl.LANDMARKS, sl.IDS, config, odometry_only)
     with pytest.raises(ValueError, match=r"^search_delay needs at least one candidate delay$"):
         search_delay(sl.LANDMARKS, sl.IDS, config, rows, delays=())
@@ -154,3 +154,13 @@ def test_heavy_tailed_bearings_are_gated_and_the_track_is_kept():
     assert sum(outcome[k] == "gated" for k in tame) <= 0.02 * len(tame)
     m = _scored(loc, times, poses)
     assert loc.counts["lost"] == 0 and m["position_rmse_m"] < 0.05, m
+
+
+def test_at_a_tie_the_delay_search_keeps_the_first_in_its_grid():
+    """Two candidates of one delay score alike: the first run is the one chosen."""
+    rows, *_ = sl.simulate(3, duration=10.0)
+    config = sl.CONFIG.updated({"odometry": {"delay": 0.0}})
+    search = search_delay(sl.LANDMARKS, sl.IDS, config, rows, delays=(0.2, 0.2))
+    first, second = search.candidates
+    assert first.log_likelihood == second.log_likelihood
+    assert search.chosen is first
