@@ -539,3 +539,12 @@ def test_the_likely_cause_is_read_from_the_log_alone(odom, detections, largest_b
     assert (result["tracked_share"], result["accepted_share"], result["passed"]) == (0.0, 0.0, False)
     assert result["reason"].partition("; likely cause: ")[2].startswith(cause)
     assert result["reason"].startswith(f"tracked 0.0 % of {odom} odom rows (min_tracked 50 %), accepted 0.0 % of ")
+
+
+def test_the_map_s_grid_is_built_once_per_cell_and_a_pose_not_finite_is_near_every_landmark():
+    """LandmarkMap.grid keeps one grid per cell size; Associator.near from a pose that is not
+    finite (no radius bounds the view) gives every landmark of the map, in order."""
+    landmarks = LandmarkMap(XY, IDS)
+    assert landmarks.grid(5.0) is landmarks.grid(5.0) and landmarks.grid(5.0) is not landmarks.grid(6.0)
+    associator = Associator(landmarks, LocalizerConfig())
+    assert associator.near(np.array([np.nan, 0.0, 0.0]), np.eye(3)).tolist() == list(range(len(XY)))
