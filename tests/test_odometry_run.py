@@ -427,3 +427,42 @@ def test_the_run_path_s_rows_reach_a_sink_as_one_row_at_a_time_s():
     for (ta, pa, ca, ma), (tb, pb, cb, mb) in zip(got["run"], got["row"]):
         assert (ta, ma) == (tb, mb) == (ta, "tracking")
         assert list(pa) == list(pb) and len(pa) == 3 and list(ca) == list(cb) and len(ca) == 9
+
+
+def test_the_run_path_holds_a_run_under_a_latency_and_takes_a_first_run():
+    """With a latency the queue holds a run like any row (a detection between the run's
+    rows, within the latency, is taken in time order: no late row, the run not taken at
+    once); a run as the log's first rows is taken (latency 0, a pose track)."""
+    _, deltas = _rows(6, 20)
+    times = (1.0 + 0.02 * np.arange(1, 21)).tolist()
+    held = Localizer(LANDMARKS, IDS, BASE.updated({"filter": {"latency": 0.5, "type": "pose"}}))
+    held.add_odometry(1.0, 0.0, 0.0, 0.0)
+    held.add_odometry_run(times, deltas)
+    held.add_bearing(1.05, IDS[0], 0.3)  # between the run's rows, 0.35 s before its last
+    held.finish()
+    assert held.counts["skipped_late"] == 0 and held.counts["with_id"] == 1
+    first = Localizer(LANDMARKS, IDS, BASE.updated({"filter": {"latency": 0.0, "type": "pose"}}))
+    first.add_odometry_run([1.0, *times], [0.0, 0.0, 0.0, *deltas])  # the log's first row: no interval, no move
+    assert first.counts["odom_rows"] == len(times) + 1
+
+
+def test_the_queue_takes_no_run_before_its_first_row_nor_under_a_latency():
+    """EventQueue.run_release: None (one by one) before any row was taken, and at a latency
+    even with nothing held; a run after a first row at latency 0 is released with its times,
+    shifted by the queue's delay."""
+    from anglestate.runtime.localizer.event_queue import EventQueue
+
+    def queue(latency, delay=0.0):
+        return EventQueue(latency, delay, "error", {}, {"odom_rows": 0}, lambda *a: None, lambda *a: None)
+
+    times, deltas = [1.02, 1.04], [0.01, 0.0, 0.001] * 2
+    assert queue(0.0).run_release(times, deltas, 0, 2) is None  # no row taken yet
+    later = queue(0.5)
+    later._last_key, later._previous_odom_t = (1.0, 1), 1.0  # as after a first odom row, nothing held
+    assert later.run_release(times, deltas, 0, 2) is None
+    now = queue(0.0)
+    now._last_key, now._previous_odom_t = (1.0, 1), 1.0
+    assert now.run_release(times, deltas, 0, 2) == times
+    shifted = queue(0.0, delay=0.2)  # a queue's own delay (the configuration keeps it within the latency)
+    shifted._last_key, shifted._previous_odom_t = (1.0, 1), 1.0
+    assert shifted.run_release(times, deltas, 0, 2) == [t + 0.2 for t in times]
