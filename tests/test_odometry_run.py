@@ -389,19 +389,36 @@ def test_a_row_older_than_a_run_s_last_is_late():
         loc.add_odometry(1.25, 0.01, 0.0, 0.0)
 
 
-def test_the_run_path_s_trajectory_is_the_one_row_at_a_time_trajectory():
-    """A pose track at latency 0 fed 40 odom rows as one add_odometry_run records, row for
-    row, the times, poses and covariances that add_odometry of each row records (the run's
-    rows written from the program's states, Recorder.rows)."""
-    config = BASE.updated({"filter": {"latency": 0.0, "type": "pose", "backend": "python"}})
-    times, deltas = _rows(4, 40)
-    times = (1.0 + 0.02 * np.arange(1, 41)).tolist()  # no interval of 0 s: the queue refuses a move in it
-    run_loc, row_loc = Localizer(LANDMARKS, IDS, config), Localizer(LANDMARKS, IDS, config)
+def _spaced_rows(seed, count):
+    """_rows' displacements with their rows 20 ms apart after t = 1 s (no interval of 0 s:
+    the queue refuses a move in it)."""
+    _, deltas = _rows(seed, count)
+    return (1.0 + 0.02 * np.arange(1, count + 1)).tolist(), deltas
+
+
+RUN_PATH = BASE.updated({"filter": {"latency": 0.0, "type": "pose", "backend": "python"}})
+"""A pose track at latency 0: the run path applies."""
+
+
+def _run_and_row_by_row(seed, count, options):
+    """Two localizers on RUN_PATH (options("run") and options("row") their keywords),
+    after a still first row at 1 s, fed the same _spaced_rows: one as one
+    add_odometry_run, the other by add_odometry of each."""
+    times, deltas = _spaced_rows(seed, count)
+    run_loc, row_loc = (Localizer(LANDMARKS, IDS, RUN_PATH, **options(way)) for way in ("run", "row"))
     for loc in (run_loc, row_loc):
         loc.add_odometry(1.0, 0.0, 0.0, 0.0)
     run_loc.add_odometry_run(times, deltas)
     for k, t in enumerate(times):
         row_loc.add_odometry(t, *deltas[3 * k : 3 * k + 3])
+    return run_loc, row_loc
+
+
+def test_the_run_path_s_trajectory_is_the_one_row_at_a_time_trajectory():
+    """A pose track at latency 0 fed 40 odom rows as one add_odometry_run records, row for
+    row, the times, poses and covariances that add_odometry of each row records (the run's
+    rows written from the program's states, Recorder.rows)."""
+    run_loc, row_loc = _run_and_row_by_row(4, 40, options=lambda way: {})
     a, b = run_loc.trajectory, row_loc.trajectory
     assert len(a) == len(b) == 41
     for (ta, pa, ca, ma), (tb, pb, cb, mb) in zip(a, b):
@@ -412,17 +429,8 @@ def test_the_run_path_s_rows_reach_a_sink_as_one_row_at_a_time_s():
     """With a sink (and no sink_rows) the run's rows are passed to it one by one, each
     (t, pose 3 floats, covariance 9 floats, "tracking") as add_odometry of each row passes
     them."""
-    config = BASE.updated({"filter": {"latency": 0.0, "type": "pose", "backend": "python"}})
-    _, deltas = _rows(5, 30)
-    times = (1.0 + 0.02 * np.arange(1, 31)).tolist()
     got = {"run": [], "row": []}
-    run_loc = Localizer(LANDMARKS, IDS, config, sink=lambda *row: got["run"].append(row))
-    row_loc = Localizer(LANDMARKS, IDS, config, sink=lambda *row: got["row"].append(row))
-    for loc in (run_loc, row_loc):
-        loc.add_odometry(1.0, 0.0, 0.0, 0.0)
-    run_loc.add_odometry_run(times, deltas)
-    for k, t in enumerate(times):
-        row_loc.add_odometry(t, *deltas[3 * k : 3 * k + 3])
+    _run_and_row_by_row(5, 30, options=lambda way: {"sink": lambda *row: got[way].append(row)})
     assert len(got["run"]) == len(got["row"]) == 31
     for (ta, pa, ca, ma), (tb, pb, cb, mb) in zip(got["run"], got["row"]):
         assert (ta, ma) == (tb, mb) == (ta, "tracking")
@@ -433,8 +441,7 @@ def test_the_run_path_holds_a_run_under_a_latency_and_takes_a_first_run():
     """With a latency the queue holds a run like any row (a detection between the run's
     rows, within the latency, is taken in time order: no late row, the run not taken at
     once); a run as the log's first rows is taken (latency 0, a pose track)."""
-    _, deltas = _rows(6, 20)
-    times = (1.0 + 0.02 * np.arange(1, 21)).tolist()
+    times, deltas = _spaced_rows(6, 20)
     held = Localizer(LANDMARKS, IDS, BASE.updated({"filter": {"latency": 0.5, "type": "pose"}}))
     held.add_odometry(1.0, 0.0, 0.0, 0.0)
     held.add_odometry_run(times, deltas)
